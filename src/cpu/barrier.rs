@@ -1,0 +1,76 @@
+//! Pass `barrier` and its twin `barrier_reaction` (MODEL.md 3.3): each
+//! barrier unit feels the tangential force toward the threat axis and pushes
+//! its nearest threat (within `response.repel_cutoff`) away with `F_rep`; the
+//! unit receives the equal and opposite reaction. `barrier_reaction` gathers,
+//! for each threat, the pushes of the units that chose it, so no two agents
+//! write the same slot.
+
+use glam::Vec2;
+
+use super::View;
+use crate::analysis::ThreatAnalysis;
+use crate::model::{radial_unit, repulsion_magnitude, tangential_force};
+
+/// No repulsion target.
+pub const NO_TARGET: u32 = u32::MAX;
+
+/// Output of `barrier` for one defense agent.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct BarrierOut {
+    /// Force on the barrier unit: tangential plus the reaction of the push.
+    pub force: Vec2,
+    /// The threat it pushes ([`NO_TARGET`] if none).
+    pub target: u32,
+    /// Force applied to the target threat.
+    pub push: Vec2,
+}
+
+/// Defense agent `i` with barrier bit `barrier[i]`.
+#[inline]
+pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> BarrierOut {
+    let mut out = BarrierOut {
+        target: NO_TARGET,
+        ..Default::default()
+    };
+    if barrier[i] == 0 {
+        return out;
+    }
+    let r = &v.sc.response;
+    let p = v.pos[i];
+    let r_hat = radial_unit(p, v.leaders.q_d);
+    out.force = tangential_force(r_hat, an.d_threat, r.f_tan, an.sigma_strength);
+    // Nearest threat, ties to the lower id.
+    let mut best = (f32::INFINITY, NO_TARGET);
+    v.grid.visit(p, r.repel_cutoff, |j, pj| {
+        if j < v.n_defense {
+            return;
+        }
+        let z = (pj - p).length();
+        if z < r.repel_cutoff && (z < best.0 || (z == best.0 && (j as u32) < best.1)) {
+            best = (z, j as u32);
+        }
+    });
+    if best.1 != NO_TARGET {
+        let z = best.0;
+        let ratio = v.sc.defense.mass[v.class[i] as usize] / v.sc.threat.mass;
+        let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, an.sigma_repel);
+        let e = v.pos[best.1 as usize] - p;
+        let u = if z > 0.0 { e / z } else { Vec2::ZERO };
+        out.target = best.1;
+        out.push = mag * u;
+        out.force -= out.push;
+    }
+    out
+}
+
+/// Threat agent `j`: the sum of the pushes of the barrier units that target it.
+#[inline]
+pub fn barrier_reaction(j: usize, v: &View, target: &[u32], push: &[Vec2]) -> Vec2 {
+    let mut f = Vec2::ZERO;
+    v.grid.visit(v.pos[j], v.sc.response.repel_cutoff, |i, _| {
+        if i < v.n_defense && target[i] == j as u32 {
+            f += push[i];
+        }
+    });
+    f
+}

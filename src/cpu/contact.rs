@@ -1,0 +1,50 @@
+//! Pass `contact`: repulsion between the groups ([choice], MODEL.md 3.4). A
+//! defense agent of class k and a threat closer than `d_k` repel each other
+//! with magnitude `k_contact |phi_rep(z; d_k)|` along the line between them,
+//! equal and opposite (both ends compute the same vector `p_threat - p_defense`).
+
+use glam::Vec2;
+
+use super::View;
+use crate::model::phi_repulsive;
+
+#[inline]
+fn contact_push(v: &View, z: f32, k: usize) -> f32 {
+    let d = &v.sc.defense;
+    v.sc.response.k_contact * phi_repulsive(z, d.a, d.lambda_skin, d.safety_radius[k], d.exponent)
+}
+
+/// Agent `i` (either group): the contact force from the other group.
+#[inline]
+pub fn contact(i: usize, v: &View) -> Vec2 {
+    if v.sc.response.k_contact == 0.0 {
+        return Vec2::ZERO;
+    }
+    let p = v.pos[i];
+    let mut f = Vec2::ZERO;
+    if i < v.n_defense {
+        let k = v.class[i] as usize;
+        let dk = v.sc.defense.safety_radius[k];
+        v.grid.visit(p, dk, |j, pj| {
+            if j >= v.n_defense {
+                let e = pj - p;
+                let z = e.length();
+                if z < dk && z > 0.0 {
+                    f -= contact_push(v, z, k) / z * e;
+                }
+            }
+        });
+    } else {
+        v.grid.visit(p, v.derived.d_max, |j, pj| {
+            if j < v.n_defense {
+                let k = v.class[j] as usize;
+                let e = p - pj;
+                let z = e.length();
+                if z < v.sc.defense.safety_radius[k] && z > 0.0 {
+                    f += contact_push(v, z, k) / z * e;
+                }
+            }
+        });
+    }
+    f
+}

@@ -1,0 +1,281 @@
+//! The CPU backend: each pass is a per-agent kernel in its own file (the twin
+//! of `shaders/<pass>.wgsl`), run over all agents in parallel with rayon.
+//! Every kernel reads the step's inputs and writes only its own agent's
+//! outputs, so results do not depend on the thread count.
+//!
+//! The whole step is [`CpuSim::step`]:
+//!
+//! ```text
+//! build_grid -> detect -> propagate -> reduce_threats      (sensing)
+//! analyse_threats                                          (threat analysis, shared)
+//! select_barrier -> alpha | olfati_saber -> skin -> barrier
+//!   -> barrier_reaction -> contact -> integrate            (response and forces)
+//! ```
+
+pub mod alpha;
+pub mod barrier;
+pub mod build_grid;
+pub mod contact;
+pub mod detect;
+pub mod integrate;
+pub mod olfati_saber;
+pub mod propagate;
+pub mod reduce_threats;
+pub mod select_barrier;
+pub mod skin;
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
+use crate::model::{OsRanges, SkinPair};
+use crate::params::{DefenseModel, PairRadius, NUM_CLASSES};
+use crate::scenario::Scenario;
+use crate::state::{initial_agents, Agents, Leaders};
+use barrier::{BarrierOut, NO_TARGET};
+use build_grid::{build_grid, Grid, PAR_CHUNK};
+use reduce_threats::{reduce_spread, reduce_threats, SpreadSums};
+
+/// Quantities derived once per run from the scenario.
+#[derive(Clone, Debug)]
+pub struct Derived {
+    /// Perception (= communication) radius `r_k` per class.
+    pub r: [f32; NUM_CLASSES],
+    /// Largest `r_k` of a populated class.
+    pub r_max: f32,
+    /// Largest safety radius `d_k` of a populated class.
+    pub d_max: f32,
+    /// Largest detection radius of a populated class.
+    pub rho_threat_max: f32,
+    /// Skin pair coefficients for (class of i, class of j).
+    pub skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES],
+    /// Query radius of `alpha` for an agent of class k (max pair range over l).
+    pub pair_query: [f32; NUM_CLASSES],
+    /// Olfati-Saber ranges of the threat swarm.
+    pub os_threat: OsRanges,
+    /// Olfati-Saber ranges of the traditional defense, per class.
+    pub os_defense: [OsRanges; NUM_CLASSES],
+}
+
+impl Derived {
+    /// Derives the per-run constants.
+    pub fn new(sc: &Scenario) -> Self {
+        let d = &sc.defense;
+        let populated = |k: usize| d.counts[k] > 0;
+        let r: [f32; NUM_CLASSES] = std::array::from_fn(|k| d.perception_radius(k));
+        let max_over = |f: &dyn Fn(usize) -> f32| (0..NUM_CLASSES).filter(|&k| populated(k)).map(f).fold(0.0f32, f32::max);
+        let skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES] = std::array::from_fn(|k| {
+            std::array::from_fn(|l| {
+                let dk = match d.pair_radius {
+                    PairRadius::Own => d.safety_radius[k],
+                    PairRadius::Symmetric => 0.5 * (d.safety_radius[k] + d.safety_radius[l]),
+                };
+                SkinPair {
+                    a: d.a,
+                    b: d.b,
+                    lambda: d.lambda_skin,
+                    d: dk,
+                    r: d.perception_factor * dk,
+                    exponent: d.exponent,
+                }
+            })
+        });
+        let pair_query = std::array::from_fn(|k| skin_pair[k].iter().map(|p| p.r).fold(0.0f32, f32::max));
+        let law = &sc.traditional.law;
+        Derived {
+            r,
+            r_max: max_over(&|k| r[k]),
+            d_max: max_over(&|k| d.safety_radius[k]),
+            rho_threat_max: max_over(&|k| sc.response.rho_threat[k]),
+            skin_pair,
+            pair_query,
+            os_threat: OsRanges::new(sc.threat.d, sc.threat.r, sc.threat.law.eps),
+            os_defense: std::array::from_fn(|k| OsRanges::new(d.safety_radius[k], r[k], law.eps)),
+        }
+    }
+}
+
+/// Read-only inputs of a step's kernels.
+pub struct View<'a> {
+    /// The scenario.
+    pub sc: &'a Scenario,
+    /// Per-run constants.
+    pub derived: &'a Derived,
+    /// Positions at the start of the step.
+    pub pos: &'a [Vec2],
+    /// Velocities at the start of the step.
+    pub vel: &'a [Vec2],
+    /// Classes.
+    pub class: &'a [u32],
+    /// Number of defense agents.
+    pub n_defense: usize,
+    /// The grid built from `pos`.
+    pub grid: &'a Grid,
+    /// Leaders at the start of the step.
+    pub leaders: Leaders,
+}
+
+/// Runs `f(i)` for every index and stores the result in `out[i]`, in parallel.
+fn par_map<T: Send>(out: &mut [T], f: impl Fn(usize) -> T + Sync) {
+    out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o = f(i));
+}
+
+/// Runs `f(i)` for every index and adds the result to `out[i]`, in parallel.
+fn par_add(out: &mut [Vec2], f: impl Fn(usize) -> Vec2 + Sync) {
+    out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o += f(i));
+}
+
+/// A simulation on the CPU backend: state plus every buffer of the step,
+/// allocated once.
+pub struct CpuSim {
+    /// The scenario.
+    pub sc: Scenario,
+    /// Per-run constants.
+    pub derived: Derived,
+    /// Agent state.
+    pub agents: Agents,
+    /// Leaders.
+    pub leaders: Leaders,
+    /// Steps taken so far.
+    pub step_index: u32,
+    grid: Grid,
+    detected: Vec<u32>,
+    perceived: Vec<u32>,
+    alert_in: Vec<u32>,
+    force: Vec<Vec2>,
+    barrier_out: Vec<BarrierOut>,
+    target: Vec<u32>,
+    push: Vec<Vec2>,
+    scratch: Vec<(u32, u32)>,
+    new_state: Vec<(Vec2, Vec2)>,
+}
+
+impl CpuSim {
+    /// A simulation at its initial state.
+    pub fn new(sc: &Scenario) -> Self {
+        Self::from_state(sc, initial_agents(sc), Leaders::initial(sc))
+    }
+
+    /// A simulation from a given state (used by tests and by `verify`).
+    pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders) -> Self {
+        let n = agents.len();
+        let n_def = agents.n_defense;
+        CpuSim {
+            sc: sc.clone(),
+            derived: Derived::new(sc),
+            grid: Grid::new(n, sc.cell_size()),
+            detected: vec![0; n_def],
+            perceived: vec![0; n],
+            alert_in: vec![0; n_def],
+            force: vec![Vec2::ZERO; n],
+            barrier_out: vec![BarrierOut::default(); n_def],
+            target: vec![NO_TARGET; n_def],
+            push: vec![Vec2::ZERO; n_def],
+            scratch: Vec::with_capacity(n_def),
+            new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
+            agents,
+            leaders,
+            step_index: 0,
+        }
+    }
+
+    /// The neighbour grid of the last step.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Advances one step and returns the step's threat analysis.
+    pub fn step(&mut self) -> ThreatAnalysis {
+        let sc = &self.sc;
+        let n_def = self.agents.n_defense;
+        let adaptive = sc.model == DefenseModel::Adaptive;
+        let a = &mut self.agents;
+
+        // Sensing.
+        build_grid(&mut self.grid, &a.pos);
+        let view = View {
+            sc,
+            derived: &self.derived,
+            pos: &a.pos,
+            vel: &a.vel,
+            class: &a.class,
+            n_defense: n_def,
+            grid: &self.grid,
+            leaders: self.leaders,
+        };
+        let mut analysis = ThreatAnalysis::default();
+        if adaptive {
+            par_map(&mut self.detected, |i| detect::detect(i, &view));
+            par_map(&mut self.perceived[n_def..], |j| detect::perceive(j + n_def, &view));
+            for i in 0..n_def {
+                self.alert_in[i] = a.alert[i] | self.detected[i];
+            }
+            let alert_in = &self.alert_in;
+            par_map(&mut a.alert[..n_def], |i| propagate::propagate(i, &view, alert_in));
+
+            // Threat analysis (shared with every backend).
+            let sums = reduce_threats(&a.pos, &a.class, &a.alert, &self.perceived, n_def);
+            let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
+            let spread: SpreadSums = reduce_spread(&a.pos, &self.perceived, n_def, p_c);
+            analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
+
+            // Response.
+            select_barrier::select_barrier(
+                &mut a.barrier,
+                &mut self.scratch,
+                &a.pos,
+                &a.class,
+                &a.alert,
+                n_def,
+                self.leaders.q_d,
+                analysis.d_threat,
+                analysis.n_barrier as usize,
+            );
+        }
+
+        // Forces on the defense.
+        let (f_def, f_thr) = self.force.split_at_mut(n_def);
+        if adaptive {
+            par_map(f_def, |i| alpha::alpha(i, &view));
+            if sc.skin.enabled {
+                par_add(f_def, |i| skin::skin(i, &view));
+            }
+            let barrier_bits = &a.barrier;
+            par_map(&mut self.barrier_out, |i| barrier::barrier(i, &view, &analysis, barrier_bits));
+            for (i, b) in self.barrier_out.iter().enumerate() {
+                f_def[i] += b.force;
+                self.target[i] = b.target;
+                self.push[i] = b.push;
+            }
+        } else {
+            par_map(f_def, |i| olfati_saber::olfati_saber(i, &view));
+        }
+        // Forces on the threats.
+        par_map(f_thr, |j| olfati_saber::olfati_saber(j + n_def, &view));
+        if adaptive {
+            let (target, push) = (&self.target, &self.push);
+            par_add(f_thr, |j| barrier::barrier_reaction(j + n_def, &view, target, push));
+        }
+        // Contact between the groups (both ends).
+        par_add(&mut self.force, |i| contact::contact(i, &view));
+
+        // Integration.
+        let force = &self.force;
+        par_map(&mut self.new_state, |i| {
+            let (mass, v_max) = if i < n_def {
+                (sc.defense.mass[view.class[i] as usize], sc.defense.v_max)
+            } else {
+                (sc.threat.mass, sc.threat.v_max)
+            };
+            integrate::integrate(view.pos[i], view.vel[i], force[i], mass, v_max, sc.dt)
+        });
+        drop(view);
+        for (i, &(p, v)) in self.new_state.iter().enumerate() {
+            a.pos[i] = p;
+            a.vel[i] = v;
+        }
+        self.leaders.advance(sc);
+        self.step_index += 1;
+        analysis
+    }
+}

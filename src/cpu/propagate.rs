@@ -1,0 +1,28 @@
+//! Pass `propagate`: one hop of alert propagation per step (MODEL.md 3.1).
+//! `I_i(t+1) = I_i(t) OR (OR of I_j(t) over linked j)`. Two defense agents are
+//! linked when their distance is below the larger of their communication
+//! radii `r_c(k) = r_k` ([choice]: links are mutual, so the larger radius
+//! serves both ends). Alerts are sticky.
+
+use super::View;
+
+/// Defense agent `i`: its alert bit after one hop, from `alert_in` (which
+/// already includes this step's detections).
+#[inline]
+pub fn propagate(i: usize, v: &View, alert_in: &[u32]) -> u32 {
+    if alert_in[i] != 0 {
+        return 1;
+    }
+    let p = v.pos[i];
+    let rc_i = v.derived.r[v.class[i] as usize];
+    let mut heard = 0u32;
+    v.grid.visit(p, v.derived.r_max, |j, pj| {
+        if j < v.n_defense && j != i && alert_in[j] != 0 {
+            let link = rc_i.max(v.derived.r[v.class[j] as usize]);
+            if (pj - p).length() < link {
+                heard = 1;
+            }
+        }
+    });
+    heard
+}

@@ -1,0 +1,24 @@
+//! skinswarm: a simulator of heterogeneous swarms that defend themselves, after
+//! Ma, Yu, Li, Chen, "Heterogeneous Group Adaptive Defense Model Based on
+//! Symmetry-Breaking and Skin Effect", Symmetry 2025, 17(9), 1555
+//! (doi:10.3390/sym17091555).
+//!
+//! Layout: [`params`] and [`scenario`] hold the parameters, [`model`] the
+//! equations, [`cpu`] the per-agent passes of the CPU backend, [`analysis`]
+//! the threat-analysis stage shared by every backend, [`metrics`] the paper's
+//! metrics, [`run`] the step loop and its output files.
+
+pub mod analysis;
+pub mod cpu;
+pub mod error;
+pub mod metrics;
+pub mod model;
+pub mod output;
+pub mod params;
+pub mod rng;
+pub mod run;
+pub mod scenario;
+pub mod state;
+
+pub use error::{Error, Result};
+pub use scenario::Scenario;

@@ -1,0 +1,214 @@
+//! The model's equations as pure scalar functions (MODEL.md sections 2-4).
+//!
+//! The per-agent kernels of `src/cpu/` call these; the WGSL twins carry the
+//! same functions under the same names. Sign convention of `phi_skin`:
+//! positive attracts.
+
+use glam::Vec2;
+
+use crate::params::{Navigation, OlfatiSaberParams, OsDistance, SkinExponent};
+
+/// Coefficients of the skin pair potential for one pair.
+#[derive(Clone, Copy, Debug)]
+pub struct SkinPair {
+    /// Repulsion coefficient `a`.
+    pub a: f32,
+    /// Attraction coefficient `b`.
+    pub b: f32,
+    /// Skin factor `lambda_skin`.
+    pub lambda: f32,
+    /// Safety radius `d`.
+    pub d: f32,
+    /// Perception radius `r > d`.
+    pub r: f32,
+    /// Form of the repulsive exponential.
+    pub exponent: SkinExponent,
+}
+
+/// Magnitude of the repulsive branch of `phi_skin` at `z < d` (a positive number;
+/// `phi_skin = -phi_repulsive`). Zero for `z >= d`.
+#[inline]
+pub fn phi_repulsive(z: f32, a: f32, lambda: f32, d: f32, exponent: SkinExponent) -> f32 {
+    if z >= d {
+        return 0.0;
+    }
+    let e = match exponent {
+        SkinExponent::Normalised => (lambda * (d - z) / d).exp(),
+        SkinExponent::Literal => (-lambda * z / d).exp(),
+    };
+    a * e * (d - z)
+}
+
+/// The skin pair potential `phi_skin(z)` (MODEL.md 2.1): repulsive below `d`,
+/// attractive on `[d, r]`, zero beyond `r`.
+#[inline]
+pub fn phi_skin(z: f32, p: &SkinPair) -> f32 {
+    if z < p.d {
+        -phi_repulsive(z, p.a, p.lambda, p.d, p.exponent)
+    } else if z <= p.r {
+        p.b * (1.0 - (-(z - p.d) / (p.r - p.d)).exp()) * (z - p.d)
+    } else {
+        0.0
+    }
+}
+
+/// Soft-core factor `1 / sqrt(1 + eps z^2)` applied to the pair direction.
+#[inline]
+pub fn soft_core(z: f32, eps: f32) -> f32 {
+    1.0 / (1.0 + eps * z * z).sqrt()
+}
+
+/// Unit vector from `c` to `p`, or zero when they coincide (no NaN).
+#[inline]
+pub fn radial_unit(p: Vec2, c: Vec2) -> Vec2 {
+    let r = p - c;
+    let len = r.length();
+    if len > 0.0 {
+        r / len
+    } else {
+        Vec2::ZERO
+    }
+}
+
+/// Skin-effect radial force (MODEL.md 2.3), given `r_diff = |p - q_d| - r_target`
+/// and the outward unit vector `r_hat`.
+#[inline]
+pub fn skin_force(r_diff: f32, r_hat: Vec2, f_scale: f32, w_skin: f32, a_fine: f32) -> Vec2 {
+    let half = 0.5 * w_skin;
+    let s = if r_diff > half {
+        -f_scale * r_diff.abs()
+    } else if r_diff < -half {
+        f_scale * r_diff.abs()
+    } else {
+        -f_scale * r_diff * a_fine
+    };
+    s * r_hat
+}
+
+/// Adaptive damping coefficient `xi = xi_base + k_damp min(1, |r_diff| / w_skin)`.
+#[inline]
+pub fn damping_xi(r_diff: f32, w_skin: f32, xi_base: f32, k_damp: f32) -> f32 {
+    xi_base + k_damp * (r_diff.abs() / w_skin).min(1.0)
+}
+
+/// Virtual-leader force `F_gamma = -c1 (p - q) - c2 (v - pv)`.
+#[inline]
+pub fn gamma_force(p: Vec2, v: Vec2, q: Vec2, pv: Vec2, c1: f32, c2: f32) -> Vec2 {
+    -c1 * (p - q) - c2 * (v - pv)
+}
+
+/// `sign` with `sign(0) = 0`.
+#[inline]
+pub fn sign0(x: f32) -> f32 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// Tangential barrier force `F_tan sigma_strength sign(t_hat . d_threat) t_hat`,
+/// with `t_hat = r_hat` rotated by +90 degrees (MODEL.md 3.3).
+#[inline]
+pub fn tangential_force(r_hat: Vec2, d_threat: Vec2, f_tan: f32, sigma_strength: f32) -> Vec2 {
+    let t_hat = r_hat.perp();
+    f_tan * sigma_strength * sign0(t_hat.dot(d_threat)) * t_hat
+}
+
+/// Barrier repulsion magnitude
+/// `min(F_max, F_base exp(-2 d_min / rho_repel) (m_i / m_threat) sigma_repel)`.
+#[inline]
+pub fn repulsion_magnitude(
+    d_min: f32,
+    f_base: f32,
+    f_max: f32,
+    rho_repel: f32,
+    mass_ratio: f32,
+    sigma_repel: f32,
+) -> f32 {
+    (f_base * (-2.0 * d_min / rho_repel).exp() * mass_ratio * sigma_repel).min(f_max)
+}
+
+/// Olfati-Saber's sigma-norm of a length `z`: `(sqrt(1 + eps z^2) - 1) / eps`.
+#[inline]
+pub fn sigma_norm(z: f32, eps: f32) -> f32 {
+    ((1.0 + eps * z * z).sqrt() - 1.0) / eps
+}
+
+/// `sigma_1(z) = z / sqrt(1 + z^2)`.
+#[inline]
+pub fn sigma_1(z: f32) -> f32 {
+    z / (1.0 + z * z).sqrt()
+}
+
+/// Olfati-Saber's bump function `rho_h(s)`.
+#[inline]
+pub fn bump(s: f32, h: f32) -> f32 {
+    if s < 0.0 {
+        0.0
+    } else if s < h {
+        1.0
+    } else if s <= 1.0 {
+        0.5 * (1.0 + (std::f32::consts::PI * (s - h) / (1.0 - h)).cos())
+    } else {
+        0.0
+    }
+}
+
+/// Olfati-Saber's uneven sigmoid `phi(z) = 0.5 [(a + b) sigma_1(z + c) + (a - b)]`,
+/// `c = |a - b| / sqrt(4 a b)`.
+#[inline]
+pub fn os_phi(z: f32, a: f32, b: f32) -> f32 {
+    let c = (a - b).abs() / (4.0 * a * b).sqrt();
+    0.5 * ((a + b) * sigma_1(z + c) + (a - b))
+}
+
+/// Ranges of one Olfati-Saber interaction, precomputed from Euclidean `d`, `r`.
+#[derive(Clone, Copy, Debug)]
+pub struct OsRanges {
+    /// Euclidean interaction range `r`.
+    pub r: f32,
+    /// `r_alpha = |r|_sigma`.
+    pub r_alpha: f32,
+    /// `d_alpha = |d|_sigma` (or `d` for the Euclidean option).
+    pub d_alpha: f32,
+    /// Euclidean `d`.
+    pub d: f32,
+}
+
+impl OsRanges {
+    /// Ranges for Euclidean desired distance `d` and range `r`.
+    pub fn new(d: f32, r: f32, eps: f32) -> Self {
+        Self {
+            r,
+            r_alpha: sigma_norm(r, eps),
+            d_alpha: sigma_norm(d, eps),
+            d,
+        }
+    }
+}
+
+/// Olfati-Saber's action function `phi_alpha` at pair distance `z` (Euclidean),
+/// and the adjacency `a_ij`, as (phi_alpha, a_ij).
+#[inline]
+pub fn os_pair(z: f32, law: &OlfatiSaberParams, rg: &OsRanges) -> (f32, f32) {
+    let zs = sigma_norm(z, law.eps);
+    let phi_a = match law.distance {
+        OsDistance::Sigma => bump(zs / rg.r_alpha, law.h) * os_phi(zs - rg.d_alpha, law.a, law.b),
+        OsDistance::Euclidean => bump(z / rg.r, law.h) * os_phi(z - rg.d, law.a, law.b),
+    };
+    (phi_a, bump(zs / rg.r_alpha, law.h))
+}
+
+/// Olfati-Saber navigation (gamma-agent) term toward the leader (q_r, p_r).
+#[inline]
+pub fn os_navigation(p: Vec2, v: Vec2, q_r: Vec2, p_r: Vec2, law: &OlfatiSaberParams) -> Vec2 {
+    let dq = p - q_r;
+    let pos_term = match law.navigation {
+        Navigation::Linear => dq,
+        Navigation::Bounded => dq / (1.0 + dq.length_squared()).sqrt(),
+    };
+    -law.c1 * pos_term - law.c2 * (v - p_r)
+}

@@ -1,0 +1,128 @@
+//! Files a run writes, each complete or absent: every file is written under a
+//! temporary name in the same directory and renamed when complete.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use glam::Vec2;
+
+use crate::error::{Error, Result};
+use crate::metrics::{StepMetrics, COLUMNS};
+use crate::params::THREAT_CLASS;
+use crate::state::Agents;
+
+/// Writes `bytes` to `path` atomically (temporary file, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = tmp_name(path);
+    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, "writing", e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e))
+}
+
+fn tmp_name(path: &Path) -> PathBuf {
+    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(".partial");
+    path.with_file_name(name)
+}
+
+/// Streams `metrics.csv` rows to a temporary file; [`MetricsWriter::finish`]
+/// renames it into place holding every row written.
+pub struct MetricsWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    out: BufWriter<File>,
+}
+
+impl MetricsWriter {
+    /// Opens the temporary file and writes the header.
+    pub fn create(path: &Path) -> Result<Self> {
+        let tmp = tmp_name(path);
+        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
+        let mut w = MetricsWriter {
+            path: path.to_path_buf(),
+            tmp,
+            out: BufWriter::new(file),
+        };
+        let header = COLUMNS.join(",");
+        w.line(&header)?;
+        Ok(w)
+    }
+
+    fn line(&mut self, s: &str) -> Result<()> {
+        writeln!(self.out, "{s}").map_err(|e| Error::io(&self.tmp, "writing", e))
+    }
+
+    /// Appends one row.
+    pub fn row(&mut self, m: &StepMetrics) -> Result<()> {
+        self.line(&m.csv_row())
+    }
+
+    /// Flushes and renames into place.
+    pub fn finish(mut self) -> Result<()> {
+        self.out.flush().map_err(|e| Error::io(&self.tmp, "writing", e))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, "renaming into place", e))
+    }
+}
+
+/// Header of a snapshot CSV.
+pub const SNAPSHOT_COLUMNS: &str = "id,group,class,x,y,vx,vy,alerted,barrier";
+
+/// A snapshot of every agent as CSV: `id, group (defense|threat), class
+/// (0..2, empty for threats), x, y, vx, vy, alerted, barrier`.
+pub fn snapshot_csv(a: &Agents) -> String {
+    let mut s = String::with_capacity(64 * a.len() + 64);
+    s.push_str(SNAPSHOT_COLUMNS);
+    s.push('\n');
+    for i in 0..a.len() {
+        let (group, class) = if a.class[i] == THREAT_CLASS {
+            ("threat", String::new())
+        } else {
+            ("defense", a.class[i].to_string())
+        };
+        let (p, v): (Vec2, Vec2) = (a.pos[i], a.vel[i]);
+        s.push_str(&format!(
+            "{i},{group},{class},{},{},{},{},{},{}\n",
+            p.x, p.y, v.x, v.y, a.alert[i], a.barrier[i]
+        ));
+    }
+    s
+}
+
+/// Path of the snapshot of `step` in `dir`.
+pub fn snapshot_path(dir: &Path, step: u32) -> PathBuf {
+    dir.join("snapshots").join(format!("step_{step:06}.csv"))
+}
+
+/// Seconds since the Unix epoch as an RFC 3339 UTC time.
+pub fn rfc3339(unix_s: f64) -> String {
+    let secs = unix_s.floor() as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rfc3339_known_dates() {
+        assert_eq!(rfc3339(0.0), "1970-01-01T00:00:00Z");
+        // 2000-03-01 is day 11017 after the epoch (leap-year boundary).
+        assert_eq!(rfc3339(11_017.0 * 86_400.0 + 3_723.0), "2000-03-01T01:02:03Z");
+    }
+}

@@ -1,0 +1,149 @@
+//! Agent state as structure-of-arrays, sized once per run, and the two
+//! virtual leaders. Defense agents occupy ids `0..n_defense`, ordered by class
+//! (inner, middle, outer); threat agents follow.
+
+use glam::Vec2;
+
+use crate::params::{NUM_CLASSES, THREAT_CLASS};
+use crate::rng::{uniform01, Purpose};
+use crate::scenario::Scenario;
+
+/// Agent state (structure of arrays).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Agents {
+    /// Number of defense agents (ids `0..n_defense`).
+    pub n_defense: usize,
+    /// Positions.
+    pub pos: Vec<Vec2>,
+    /// Velocities.
+    pub vel: Vec<Vec2>,
+    /// Defense class 0..3, or [`THREAT_CLASS`] for threat agents.
+    pub class: Vec<u32>,
+    /// Alert bit `I_i` (0 or 1; always 0 for threats). Sticky.
+    pub alert: Vec<u32>,
+    /// Barrier-unit bit `I_barrier` of the current step.
+    pub barrier: Vec<u32>,
+}
+
+impl Agents {
+    /// Total number of agents.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    /// Whether there are no agents.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+    /// Number of threat agents.
+    pub fn n_threat(&self) -> usize {
+        self.len() - self.n_defense
+    }
+    /// Whether agent `i` belongs to the defense group.
+    #[inline]
+    pub fn is_defense(&self, i: usize) -> bool {
+        i < self.n_defense
+    }
+}
+
+/// The two virtual leaders.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Leaders {
+    /// Defense leader position `q_d`.
+    pub q_d: Vec2,
+    /// Defense leader velocity `p_d`.
+    pub p_d: Vec2,
+    /// Threat leader position `q_r`.
+    pub q_r: Vec2,
+    /// Threat leader velocity `p_r`.
+    pub p_r: Vec2,
+    /// Index of the waypoint the threat leader is heading for.
+    pub next_waypoint: usize,
+}
+
+impl Leaders {
+    /// Leaders at the start of a run.
+    pub fn initial(sc: &Scenario) -> Self {
+        let wp = &sc.threat.waypoints;
+        let q_r = Vec2::from(wp[0]);
+        let mut l = Leaders {
+            q_d: Vec2::from(sc.defense.leader_position),
+            p_d: Vec2::from(sc.defense.leader_velocity),
+            q_r,
+            p_r: Vec2::ZERO,
+            next_waypoint: 1,
+        };
+        l.p_r = l.threat_velocity(sc);
+        l
+    }
+
+    /// Velocity of the threat leader toward its next waypoint (zero once it has arrived).
+    fn threat_velocity(&self, sc: &Scenario) -> Vec2 {
+        match sc.threat.waypoints.get(self.next_waypoint) {
+            Some(&w) => crate::model::radial_unit(Vec2::from(w), self.q_r) * sc.threat.leader_speed,
+            None => Vec2::ZERO,
+        }
+    }
+
+    /// Advances both leaders by one step `dt`: the defense leader moves at `p_d`;
+    /// the threat leader moves along its waypoints at its speed and stops at the last.
+    pub fn advance(&mut self, sc: &Scenario) {
+        let dt = sc.dt;
+        self.q_d += self.p_d * dt;
+        let mut travel = sc.threat.leader_speed * dt;
+        while travel > 0.0 {
+            let Some(&w) = sc.threat.waypoints.get(self.next_waypoint) else {
+                break;
+            };
+            let w = Vec2::from(w);
+            let gap = (w - self.q_r).length();
+            if gap <= travel {
+                self.q_r = w;
+                travel -= gap;
+                self.next_waypoint += 1;
+            } else {
+                self.q_r += (w - self.q_r) / gap * travel;
+                travel = 0.0;
+            }
+        }
+        self.p_r = self.threat_velocity(sc);
+    }
+}
+
+/// A point uniform in the disk of radius `radius` about `centre`, from the
+/// counter-based streams of agent `id`.
+pub fn place_in_disk(seed: u64, id: u32, centre: Vec2, radius: f32) -> Vec2 {
+    let u = uniform01(seed, id, Purpose::PlaceRadius);
+    let a = uniform01(seed, id, Purpose::PlaceAngle) * std::f32::consts::TAU;
+    centre + radius * u.sqrt() * Vec2::new(a.cos(), a.sin())
+}
+
+/// Initial agents of a scenario: defense uniform in a disk about `q_d`,
+/// threats uniform in a disk about the first waypoint, all at rest.
+pub fn initial_agents(sc: &Scenario) -> Agents {
+    let n_def = sc.n_defense();
+    let n = n_def + sc.n_threat();
+    let mut class = Vec::with_capacity(n);
+    for k in 0..NUM_CLASSES {
+        class.extend(std::iter::repeat_n(k as u32, sc.defense.counts[k] as usize));
+    }
+    class.extend(std::iter::repeat_n(THREAT_CLASS, sc.n_threat()));
+    let q_d = Vec2::from(sc.defense.leader_position);
+    let q_r = Vec2::from(sc.threat.waypoints[0]);
+    let pos = (0..n)
+        .map(|i| {
+            if i < n_def {
+                place_in_disk(sc.seed, i as u32, q_d, sc.placement.defense_radius)
+            } else {
+                place_in_disk(sc.seed, i as u32, q_r, sc.placement.threat_radius)
+            }
+        })
+        .collect();
+    Agents {
+        n_defense: n_def,
+        pos,
+        vel: vec![Vec2::ZERO; n],
+        class,
+        alert: vec![0; n],
+        barrier: vec![0; n],
+    }
+}
