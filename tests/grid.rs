@@ -1,0 +1,93 @@
+//! The counting-sort grid finds exactly the neighbours that brute force finds,
+//! on random configurations, on cell borders and with coincident agents.
+
+use glam::Vec2;
+use proptest::prelude::*;
+use skinswarm::cpu::build_grid::{build_grid, Grid};
+
+fn brute(pos: &[Vec2], p: Vec2, r: f32) -> Vec<usize> {
+    (0..pos.len()).filter(|&j| (pos[j] - p).length() < r).collect()
+}
+
+fn via_grid(grid: &Grid, p: Vec2, r: f32) -> Vec<usize> {
+    let mut v = Vec::new();
+    grid.visit(p, r, |j, pj| {
+        if (pj - p).length() < r {
+            v.push(j);
+        }
+    });
+    v
+}
+
+fn check(pos: &[Vec2], cell: f32, radii: &[f32]) {
+    let mut grid = Grid::new(pos.len(), cell);
+    build_grid(&mut grid, pos);
+    // Stable counting sort: every agent once, ids ascending within a bucket.
+    let mut seen = vec![false; pos.len()];
+    for b in 0..=grid.mask as usize {
+        let (s, e) = (grid.bucket_start[b] as usize, grid.bucket_start[b + 1] as usize);
+        for k in s..e {
+            assert!(!seen[grid.sorted[k] as usize]);
+            seen[grid.sorted[k] as usize] = true;
+            if k > s {
+                assert!(grid.sorted[k - 1] < grid.sorted[k], "bucket {b} not sorted by id");
+            }
+        }
+    }
+    assert!(seen.iter().all(|&s| s));
+    for &r in radii {
+        for &p in pos.iter().take(60) {
+            let mut g = via_grid(&grid, p, r);
+            let n_raw = g.len();
+            g.sort_unstable();
+            g.dedup();
+            assert_eq!(g.len(), n_raw, "an agent was visited twice");
+            assert_eq!(g, brute(pos, p, r), "query at {p} radius {r}");
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn grid_equals_brute_force_random(
+        pts in prop::collection::vec((-200.0f32..200.0, -200.0f32..200.0), 1..400),
+        cell in 1.0f32..20.0,
+    ) {
+        let pos: Vec<Vec2> = pts.iter().map(|&(x, y)| Vec2::new(x, y)).collect();
+        check(&pos, cell, &[cell * 0.5, cell, cell * 2.7, 90.0]);
+    }
+
+    #[test]
+    fn grid_equals_brute_force_on_cell_borders(
+        cells in prop::collection::vec((-20i32..20, -20i32..20, 0u8..4), 1..300),
+    ) {
+        // Agents exactly on cell corners and edges (multiples of the cell size),
+        // and some duplicated (coincident agents).
+        let cell = 4.0f32;
+        let pos: Vec<Vec2> = cells
+            .iter()
+            .map(|&(x, y, k)| {
+                let base = Vec2::new(x as f32 * cell, y as f32 * cell);
+                match k {
+                    0 => base,
+                    1 => base + Vec2::new(cell * 0.5, 0.0),
+                    2 => base + Vec2::new(0.0, cell * 0.5),
+                    _ => base,
+                }
+            })
+            .collect();
+        check(&pos, cell, &[cell, cell * 1.5, 2.0 * cell]);
+    }
+}
+
+#[test]
+fn coincident_agents_and_exact_radius() {
+    // Three agents on one point and one at exactly the radius (strictly-less
+    // neighbourhoods exclude it).
+    let pos = vec![Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(5.0, 1.0)];
+    let mut grid = Grid::new(pos.len(), 4.0);
+    build_grid(&mut grid, &pos);
+    assert_eq!(via_grid(&grid, pos[0], 4.0), vec![0, 1, 2]);
+    assert_eq!(via_grid(&grid, pos[0], 4.0001), vec![0, 1, 2, 3]);
+}
