@@ -59,11 +59,7 @@ pub enum Error {
 impl Error {
     /// Wraps an I/O error with the path and the action that failed.
     pub fn io(path: impl Into<PathBuf>, action: &'static str, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            action,
-            source,
-        }
+        Error::Io { path: path.into(), action, source }
     }
 }
 

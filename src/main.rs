@@ -63,15 +63,23 @@ enum Command {
     },
 }
 
-fn load(path: &PathBuf, set: &[String], seed: Option<u64>, steps: Option<u32>) -> Result<Scenario, Error> {
+fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option<u32>) -> Result<Scenario, Error> {
     let mut all: Vec<String> = set.to_vec();
     if let Some(s) = seed {
         all.push(format!("seed={s}"));
     }
+    let mut sc = Scenario::load(path, &all)?;
     if let Some(s) = steps {
-        all.push(format!("steps={s}"));
+        // A shorter run keeps the snapshots that fall inside it.
+        sc.steps = s;
+        let before = sc.output.snapshots.len();
+        sc.output.snapshots.retain(|&x| x <= s);
+        if sc.output.snapshots.len() < before {
+            eprintln!("note: --steps {s} drops the scenario's snapshots after step {s}");
+        }
+        sc.validate(std::path::Path::new("--steps"), &["steps".to_string()])?;
     }
-    Scenario::load(path, &all)
+    Ok(sc)
 }
 
 fn main() -> ExitCode {
@@ -93,26 +101,19 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
             }
             eprintln!(
-                "{}: valid ({} defense + {} threat agents, {} steps, model {:?})",
+                "{}: valid ({} defense + {} threat agents, {} steps, {} model)",
                 scenario.display(),
                 sc.n_defense(),
                 sc.n_threat(),
                 sc.steps,
-                sc.model
+                match sc.model {
+                    skinswarm::params::DefenseModel::Adaptive => "adaptive",
+                    skinswarm::params::DefenseModel::Traditional => "traditional",
+                }
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run {
-            scenario,
-            out,
-            seed,
-            steps,
-            set,
-            snapshots,
-            force,
-            threads,
-            quiet,
-        } => {
+        Command::Run { scenario, out, seed, steps, set, snapshots, force, threads, quiet } => {
             let mut sets = set;
             if let Some(s) = &snapshots {
                 let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
@@ -121,16 +122,9 @@ fn real_main() -> anyhow::Result<ExitCode> {
             let sc = load(&scenario, &sets, seed, steps)?;
             if let Some(t) = threads {
                 if t == 0 {
-                    return Err(Error::BadOption {
-                        option: "--threads",
-                        message: "must be at least 1".into(),
-                    }
-                    .into());
+                    return Err(Error::BadOption { option: "--threads", message: "must be at least 1".into() }.into());
                 }
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build_global()
-                    .context("starting the thread pool")?;
+                rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("starting the thread pool")?;
             }
             let out_dir = out.unwrap_or_else(|| PathBuf::from("output").join(&sc.name));
             let flag = Arc::new(AtomicBool::new(false));
@@ -171,7 +165,10 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 m.psi_angular
             );
             if status == RunStatus::Interrupted {
-                eprintln!("  interrupted: the files hold the {} steps completed (see run.json)", summary.steps_completed);
+                eprintln!(
+                    "  interrupted: the files hold the {} steps completed (see run.json)",
+                    summary.steps_completed
+                );
                 return Ok(ExitCode::from(130));
             }
             Ok(ExitCode::SUCCESS)

@@ -296,11 +296,7 @@ impl MetricsTracker {
         }
         let radial = (rad / total as f64) as f32;
         let angular = (ang / total as f64) as f32;
-        Symmetry {
-            psi: m.w_radial * radial + m.w_angular * angular,
-            radial,
-            angular,
-        }
+        Symmetry { psi: m.w_radial * radial + m.w_angular * angular, radial, angular }
     }
 }
 

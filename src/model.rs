@@ -181,12 +181,7 @@ pub struct OsRanges {
 impl OsRanges {
     /// Ranges for Euclidean desired distance `d` and range `r`.
     pub fn new(d: f32, r: f32, eps: f32) -> Self {
-        Self {
-            r,
-            r_alpha: sigma_norm(r, eps),
-            d_alpha: sigma_norm(d, eps),
-            d,
-        }
+        Self { r, r_alpha: sigma_norm(r, eps), d_alpha: sigma_norm(d, eps), d }
     }
 }
 

@@ -38,11 +38,7 @@ impl MetricsWriter {
     pub fn create(path: &Path) -> Result<Self> {
         let tmp = tmp_name(path);
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
-        let mut w = MetricsWriter {
-            path: path.to_path_buf(),
-            tmp,
-            out: BufWriter::new(file),
-        };
+        let mut w = MetricsWriter { path: path.to_path_buf(), tmp, out: BufWriter::new(file) };
         let header = COLUMNS.join(",");
         w.line(&header)?;
         Ok(w)
@@ -74,16 +70,10 @@ pub fn snapshot_csv(a: &Agents) -> String {
     s.push_str(SNAPSHOT_COLUMNS);
     s.push('\n');
     for i in 0..a.len() {
-        let (group, class) = if a.class[i] == THREAT_CLASS {
-            ("threat", String::new())
-        } else {
-            ("defense", a.class[i].to_string())
-        };
+        let (group, class) =
+            if a.class[i] == THREAT_CLASS { ("threat", String::new()) } else { ("defense", a.class[i].to_string()) };
         let (p, v): (Vec2, Vec2) = (a.pos[i], a.vel[i]);
-        s.push_str(&format!(
-            "{i},{group},{class},{},{},{},{},{},{}\n",
-            p.x, p.y, v.x, v.y, a.alert[i], a.barrier[i]
-        ));
+        s.push_str(&format!("{i},{group},{class},{},{},{},{},{},{}\n", p.x, p.y, v.x, v.y, a.alert[i], a.barrier[i]));
     }
     s
 }
@@ -107,12 +97,7 @@ pub fn rfc3339(unix_s: f64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + (m <= 2) as i64;
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        (rem / 60) % 60,
-        rem % 60
-    )
+    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, (rem / 60) % 60, rem % 60)
 }
 
 #[cfg(test)]

@@ -368,15 +368,7 @@ pub struct TraditionalParams {
 
 impl Default for TraditionalParams {
     fn default() -> Self {
-        Self {
-            law: OlfatiSaberParams {
-                a: 4.0,
-                b: 10.0,
-                c1: 0.05,
-                c2: 0.3,
-                ..OlfatiSaberParams::default()
-            },
-        }
+        Self { law: OlfatiSaberParams { a: 4.0, b: 10.0, c1: 0.05, c2: 0.3, ..OlfatiSaberParams::default() } }
     }
 }
 
@@ -392,10 +384,7 @@ pub struct PlacementParams {
 
 impl Default for PlacementParams {
     fn default() -> Self {
-        Self {
-            defense_radius: 45.0,
-            threat_radius: 30.0,
-        }
+        Self { defense_radius: 45.0, threat_radius: 30.0 }
     }
 }
 

@@ -180,9 +180,11 @@ pub fn run_to_dir(sc: &Scenario, opts: &RunOptions) -> Result<(RunStatus, Summar
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(sc.steps as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} steps ({per_sec}, eta {eta})")
-                .expect("valid template")
-                .progress_chars("=> "),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:40}] {pos}/{len} steps ({per_sec}, eta {eta})",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
         );
         b.set_message(sc.name.clone());
         Some(b)

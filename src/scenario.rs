@@ -98,25 +98,21 @@ impl Scenario {
         let mut overridden = Vec::new();
         if !overrides.is_empty() {
             let mut table: toml::Table = toml::from_str(text).map_err(parse_err)?;
-            let reference = toml::Table::try_from(Scenario::default())
-                .expect("the default scenario serializes to TOML");
+            let reference =
+                toml::Table::try_from(Scenario::default()).expect("the default scenario serializes to TOML");
             for arg in overrides {
                 overridden.push(apply_override(&mut table, &reference, arg)?);
             }
-            scenario = toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| Error::Override {
-                    arg: overrides.join(" "),
-                    message: e.message().to_string(),
-                })?;
+            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| Error::Override {
+                arg: overrides.join(" "),
+                message: e.message().to_string(),
+            })?;
         }
         if scenario.name.is_empty() {
-            scenario.name = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "scenario".into());
+            scenario.name =
+                path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
         }
-        scenario.validate(path, &overridden)?;
+        scenario.validate(path, &overridden).map_err(|e| with_line(e, text))?;
         Ok(scenario)
     }
 
@@ -202,11 +198,7 @@ impl Scenario {
         ] {
             c.real(key, v, Lo::Closed(0.0), Hi::Closed(1.0))?;
         }
-        for (key, v) in [
-            ("response.f_tan", r.f_tan),
-            ("response.f_base", r.f_base),
-            ("response.f_max", r.f_max),
-        ] {
+        for (key, v) in [("response.f_tan", r.f_tan), ("response.f_base", r.f_base), ("response.f_max", r.f_max)] {
             c.real(key, v, Lo::Closed(0.0), Hi::Closed(1e6))?;
         }
         c.real("response.rho_repel", r.rho_repel, Lo::Open(0.0), Hi::Open(1e6))?;
@@ -274,10 +266,8 @@ impl Scenario {
     /// grid's default cell edge.
     pub fn short_range(&self) -> f32 {
         let d = &self.defense;
-        let r_def = (0..NUM_CLASSES)
-            .filter(|&k| d.counts[k] > 0)
-            .map(|k| d.perception_radius(k))
-            .fold(0.0f32, f32::max);
+        let r_def =
+            (0..NUM_CLASSES).filter(|&k| d.counts[k] > 0).map(|k| d.perception_radius(k)).fold(0.0f32, f32::max);
         r_def.max(self.threat.r).max(1e-3)
     }
 
@@ -289,6 +279,45 @@ impl Scenario {
             self.short_range()
         }
     }
+}
+
+/// Adds the line of the offending key to a range error on a key of the file.
+fn with_line(e: Error, text: &str) -> Error {
+    match e {
+        Error::Invalid { path, key, value, allowed } if !path.starts_with("--set") => {
+            let path = match key_line(text, &key) {
+                Some(line) => PathBuf::from(format!("{}:{line}", path.display())),
+                None => path,
+            };
+            Error::Invalid { path, key, value, allowed }
+        }
+        other => other,
+    }
+}
+
+/// Line (1-based) where the dotted `key` (array indices ignored) is assigned in
+/// `text`: under its `[table]` header, or as a dotted key at the top.
+pub fn key_line(text: &str, key: &str) -> Option<usize> {
+    let key: String = key.split('[').next().unwrap_or(key).to_string();
+    let (table, leaf) = match key.rsplit_once('.') {
+        Some((t, l)) => (t.to_string(), l.to_string()),
+        None => (String::new(), key.clone()),
+    };
+    let mut current = String::new();
+    for (n, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if let Some(h) = line.strip_prefix('[') {
+            current = h.trim_start_matches('[').split(']').next().unwrap_or("").trim().to_string();
+            continue;
+        }
+        let Some((lhs, _)) = line.split_once('=') else { continue };
+        let lhs = lhs.trim().trim_matches('"');
+        let full = if current.is_empty() { lhs.to_string() } else { format!("{current}.{lhs}") };
+        if full == key || (current == table && lhs == leaf) {
+            return Some(n + 1);
+        }
+    }
+    None
 }
 
 /// Lower bound of an allowed interval.
@@ -406,13 +435,9 @@ fn parse_key(key: &str) -> std::result::Result<Vec<KeyPart<'_>>, String> {
 /// Applies `key=value` to `table`, checking the key against the reference
 /// (default) scenario; returns the key.
 fn apply_override(table: &mut toml::Table, reference: &toml::Table, arg: &str) -> Result<String> {
-    let err = |message: String| Error::Override {
-        arg: arg.to_string(),
-        message,
-    };
-    let (key, raw) = arg
-        .split_once('=')
-        .ok_or_else(|| err("expected key=value, for example defense.v_max=8".into()))?;
+    let err = |message: String| Error::Override { arg: arg.to_string(), message };
+    let (key, raw) =
+        arg.split_once('=').ok_or_else(|| err("expected key=value, for example defense.v_max=8".into()))?;
     let key = key.trim();
     let raw = raw.trim();
     let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {

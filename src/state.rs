@@ -138,12 +138,5 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
             }
         })
         .collect();
-    Agents {
-        n_defense: n_def,
-        pos,
-        vel: vec![Vec2::ZERO; n],
-        class,
-        alert: vec![0; n],
-        barrier: vec![0; n],
-    }
+    Agents { n_defense: n_def, pos, vel: vec![Vec2::ZERO; n], class, alert: vec![0; n], barrier: vec![0; n] }
 }

@@ -1,5 +1,6 @@
 //! Threat analysis and barrier selection on hand-built configurations
 //! (MODEL.md 3.2, 3.3). Expected numbers are worked out in the comments.
+#![allow(clippy::excessive_precision, reason = "hand-computed constants keep the digits they were worked out to")]
 
 use approx::assert_relative_eq;
 use glam::{DVec2, Vec2};
@@ -12,7 +13,13 @@ use skinswarm::params::{ResponseParams, OUTER, THREAT_CLASS};
 const REL: f32 = 1e-6;
 
 /// Runs both reductions over the threats `pts` (all perceived) and the analysis.
-fn analyse_points(pts: &[Vec2], n_alerted: u32, n_alerted_outer: u32, n_def: usize, r: &ResponseParams) -> skinswarm::analysis::ThreatAnalysis {
+fn analyse_points(
+    pts: &[Vec2],
+    n_alerted: u32,
+    n_alerted_outer: u32,
+    n_def: usize,
+    r: &ResponseParams,
+) -> skinswarm::analysis::ThreatAnalysis {
     let mut pos = vec![Vec2::ZERO; n_def];
     pos.extend_from_slice(pts);
     let mut class = vec![OUTER as u32; n_def];
@@ -65,16 +72,9 @@ fn kappa_of_a_line_of_threats() {
 fn i_threat_saturates_above_n_i() {
     // 150 perceived threats all at distance 3 from their centre: sigma = 0 and
     // N_p >= N_sat, so kappa = 1; N_p >= N_I, so I_threat = 1 * (0.3 + 0.7) = 1.
-    let sums = ThreatSums {
-        n_perceived: 150,
-        sum_pos: DVec2::new(150.0 * 80.0, 0.0),
-        n_alerted: 126,
-        n_alerted_outer: 62,
-    };
-    let spread = SpreadSums {
-        sum_dist: 150.0 * 3.0,
-        sum_dist2: 150.0 * 9.0,
-    };
+    let sums =
+        ThreatSums { n_perceived: 150, sum_pos: DVec2::new(150.0 * 80.0, 0.0), n_alerted: 126, n_alerted_outer: 62 };
+    let spread = SpreadSums { sum_dist: 150.0 * 3.0, sum_dist2: 150.0 * 9.0 };
     let r = ResponseParams::default();
     let an = analyse_threats(&sums, &spread, 126, Vec2::ZERO, &r);
     assert_relative_eq!(an.kappa, 1.0, max_relative = REL);
@@ -96,12 +96,8 @@ fn i_threat_saturates_above_n_i() {
 #[test]
 fn barrier_count_is_a_ceiling_and_needs_rho_above_theta() {
     let mut r = ResponseParams::default();
-    let sums = |n_alerted: u32| ThreatSums {
-        n_perceived: 1,
-        sum_pos: DVec2::new(100.0, 0.0),
-        n_alerted,
-        n_alerted_outer: 10,
-    };
+    let sums =
+        |n_alerted: u32| ThreatSums { n_perceived: 1, sum_pos: DVec2::new(100.0, 0.0), n_alerted, n_alerted_outer: 10 };
     let spread = SpreadSums::default();
     // N_p = 1: kappa = 0.02, I = 0.01 * (0.3 + 0.014) = 0.00314, beta = 0.201884,
     // ceil(2.01884) = 3.

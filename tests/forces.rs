@@ -5,6 +5,7 @@
 //! Tolerance: these are single f32 evaluations of exp/sqrt/cos, accurate to a
 //! few ulp, so a relative error of 1e-5 (about 100 ulp) is ample; exact
 //! comparisons are used where the formula is exact in binary floating point.
+#![allow(clippy::excessive_precision, reason = "hand-computed constants keep the digits they were worked out to")]
 
 use approx::assert_relative_eq;
 use glam::Vec2;
@@ -18,14 +19,7 @@ const REL: f32 = 1e-5;
 
 fn outer_pair(exponent: SkinExponent) -> SkinPair {
     // Outer class: d = 4, r = 1.2 d = 4.8; a = 4, b = 10, lambda = 1.2.
-    SkinPair {
-        a: 4.0,
-        b: 10.0,
-        lambda: 1.2,
-        d: 4.0,
-        r: 4.8,
-        exponent,
-    }
+    SkinPair { a: 4.0, b: 10.0, lambda: 1.2, d: 4.0, r: 4.8, exponent }
 }
 
 #[test]
@@ -201,7 +195,7 @@ fn bump_function() {
     assert_eq!(bump(0.0, h), 1.0);
     assert_eq!(bump(0.1, h), 1.0);
     assert_eq!(bump(0.2, h), 1.0); // 0.5 (1 + cos 0)
-    // s = 0.6: 0.5 (1 + cos(pi * 0.4 / 0.8)) = 0.5
+                                   // s = 0.6: 0.5 (1 + cos(pi * 0.4 / 0.8)) = 0.5
     assert_relative_eq!(bump(0.6, h), 0.5, max_relative = REL);
     assert!(bump(1.0, h).abs() < 1e-7); // 0.5 (1 + cos pi)
     assert_eq!(bump(1.01, h), 0.0);

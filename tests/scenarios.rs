@@ -23,18 +23,18 @@ struct Trace {
 }
 
 fn run(sc: &Scenario) -> (Trace, Summary) {
-    let mut t = Trace {
-        rows: Vec::new(),
-        barrier_azimuth: Vec::new(),
-        threat_azimuth: Vec::new(),
-    };
+    let mut t = Trace { rows: Vec::new(), barrier_azimuth: Vec::new(), threat_azimuth: Vec::new() };
     let summary = simulate(sc, |m, sim| {
         t.rows.push(*m);
         let a = &sim.agents;
         let q = sim.leaders.q_d;
         let mean_dir = |ids: &mut dyn Iterator<Item = usize>| {
             let s: Vec2 = ids.map(|i| (a.pos[i] - q).normalize_or_zero()).sum();
-            if s == Vec2::ZERO { f32::NAN } else { s.y.atan2(s.x) }
+            if s == Vec2::ZERO {
+                f32::NAN
+            } else {
+                s.y.atan2(s.x)
+            }
         };
         t.barrier_azimuth.push(mean_dir(&mut (0..a.n_defense).filter(|&i| a.barrier[i] != 0)));
         t.threat_azimuth.push(mean_dir(&mut (a.n_defense..a.len())));
@@ -59,7 +59,12 @@ fn layering_converges_to_three_rings() {
     assert!(t.rows[0].lqi < 0.6, "initial LQI {}", t.rows[0].lqi);
     for k in 0..NUM_CLASSES {
         let err = (s.mean_radius_by_class[k] - sc.skin.r_target[k]).abs();
-        assert!(err <= sc.skin.w_skin / 2.0, "class {k}: mean radius {} vs target {}", s.mean_radius_by_class[k], sc.skin.r_target[k]);
+        assert!(
+            err <= sc.skin.w_skin / 2.0,
+            "class {k}: mean radius {} vs target {}",
+            s.mean_radius_by_class[k],
+            sc.skin.r_target[k]
+        );
     }
     // Radially symmetric rings.
     assert!(last.psi_radial > 0.8, "psi_radial {}", last.psi_radial);

@@ -28,10 +28,7 @@ pub struct BarrierOut {
 /// Defense agent `i` with barrier bit `barrier[i]`.
 #[inline]
 pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> BarrierOut {
-    let mut out = BarrierOut {
-        target: NO_TARGET,
-        ..Default::default()
-    };
+    let mut out = BarrierOut { target: NO_TARGET, ..Default::default() };
     if barrier[i] == 0 {
         return out;
     }

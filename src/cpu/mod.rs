@@ -63,7 +63,8 @@ impl Derived {
         let d = &sc.defense;
         let populated = |k: usize| d.counts[k] > 0;
         let r: [f32; NUM_CLASSES] = std::array::from_fn(|k| d.perception_radius(k));
-        let max_over = |f: &dyn Fn(usize) -> f32| (0..NUM_CLASSES).filter(|&k| populated(k)).map(f).fold(0.0f32, f32::max);
+        let max_over =
+            |f: &dyn Fn(usize) -> f32| (0..NUM_CLASSES).filter(|&k| populated(k)).map(f).fold(0.0f32, f32::max);
         let skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES] = std::array::from_fn(|k| {
             std::array::from_fn(|l| {
                 let dk = match d.pair_radius {
@@ -269,7 +270,6 @@ impl CpuSim {
             };
             integrate::integrate(view.pos[i], view.vel[i], force[i], mass, v_max, sc.dt)
         });
-        drop(view);
         for (i, &(p, v)) in self.new_state.iter().enumerate() {
             a.pos[i] = p;
             a.vel[i] = v;

@@ -1,0 +1,71 @@
+//! Reproducibility: the same scenario and seed give byte-identical
+//! `metrics.csv` and snapshots on the CPU backend, whatever the thread count.
+
+use std::path::{Path, PathBuf};
+
+use skinswarm::run::{run_to_dir, RunOptions, RunStatus};
+use skinswarm::Scenario;
+
+/// The barrier scenario with 20x the agents (2520 defense + 2520 threat), so
+/// that every per-agent pass really splits across threads (tasks hold at
+/// least 1024 agents), for 60 steps, with snapshots.
+fn big_scenario() -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/barrier.toml");
+    let sets: Vec<String> =
+        ["defense.counts=[240, 1040, 1240]", "threat.count=2520", "steps=60", "output.snapshots=[0, 30, 60]"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+    Scenario::load(&path, &sets).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn run_with_threads(sc: &Scenario, threads: usize, dir: &Path) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let opts =
+        RunOptions { scenario_file: PathBuf::from("barrier.toml"), out_dir: dir.to_path_buf(), ..Default::default() };
+    let (status, _) = pool.install(|| run_to_dir(sc, &opts)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(status, RunStatus::Completed);
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = vec![("metrics.csv".to_string(), std::fs::read(dir.join("metrics.csv")).unwrap())];
+    let mut snaps: Vec<_> = std::fs::read_dir(dir.join("snapshots")).unwrap().map(|e| e.unwrap().path()).collect();
+    snaps.sort();
+    for p in snaps {
+        out.push((p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()));
+    }
+    out
+}
+
+#[test]
+fn identical_bytes_for_one_two_and_three_threads() {
+    let sc = big_scenario();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut results = Vec::new();
+    for threads in [1, 2, 3] {
+        let dir = tmp.path().join(format!("t{threads}"));
+        run_with_threads(&sc, threads, &dir);
+        results.push(files(&dir));
+    }
+    assert_eq!(results[0].len(), 4, "metrics.csv and three snapshots");
+    assert_eq!(results[0][0].1.iter().filter(|&&b| b == b'\n').count(), 61, "header + 60 rows");
+    for r in &results[1..] {
+        assert_eq!(r.len(), results[0].len());
+        for ((name_a, a), (name_b, b)) in results[0].iter().zip(r) {
+            assert_eq!(name_a, name_b);
+            assert!(a == b, "{name_a} differs between thread counts");
+        }
+    }
+}
+
+#[test]
+fn different_seeds_differ() {
+    let mut sc = big_scenario();
+    sc.steps = 2;
+    sc.output.snapshots = vec![2];
+    let tmp = tempfile::tempdir().unwrap();
+    run_with_threads(&sc, 2, &tmp.path().join("a"));
+    sc.seed = 2;
+    run_with_threads(&sc, 2, &tmp.path().join("b"));
+    assert_ne!(files(&tmp.path().join("a"))[1].1, files(&tmp.path().join("b"))[1].1);
+}
