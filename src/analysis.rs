@@ -41,7 +41,7 @@ pub struct ThreatAnalysis {
 
 /// Centre of the perceived threats, `None` when there are none.
 pub fn centroid(s: &ThreatSums) -> Option<Vec2> {
-    (s.n_perceived > 0).then(|| (s.sum_pos / s.n_perceived as f64).as_vec2())
+    (s.n_perceived > 0).then(|| s.sum_pos / s.n_perceived as f32)
 }
 
 /// The threat analysis: `kappa_p`, `I_threat`, the three adaptive parameters,
@@ -59,8 +59,8 @@ pub fn analyse_threats(
         None => (Vec2::ZERO, 0.0, 0.0, 0.0),
         Some(p_c) => {
             let n = n_p as f64;
-            let mu = spread.sum_dist / n;
-            let var = (spread.sum_dist2 / n - mu * mu).max(0.0);
+            let mu = spread.sum_dist as f64 / n;
+            let var = (spread.sum_dist2 as f64 / n - mu * mu).max(0.0);
             let sigma = var.sqrt();
             let cv = if mu > 0.0 { sigma / mu } else { 0.0 };
             let kappa = (1.0 / (1.0 + cv)) * (n / r.n_sat as f64).min(1.0);

@@ -3,10 +3,11 @@
 #![allow(clippy::excessive_precision, reason = "hand-computed constants keep the digits they were worked out to")]
 
 use approx::assert_relative_eq;
-use glam::{DVec2, Vec2};
+use glam::Vec2;
+use proptest::prelude::*;
 use skinswarm::analysis::{analyse_threats, centroid};
 use skinswarm::cpu::reduce_threats::{reduce_spread, reduce_threats, SpreadSums, ThreatSums};
-use skinswarm::cpu::select_barrier::{order_key, select_barrier};
+use skinswarm::cpu::select_barrier::{alignment, order_key, select_barrier};
 use skinswarm::params::{ResponseParams, OUTER, THREAT_CLASS};
 
 /// Single-precision results of formulas evaluated in f64: 1e-6 relative.
@@ -28,11 +29,12 @@ fn analyse_points(
     for a in alert.iter_mut().take(n_alerted as usize) {
         *a = 1;
     }
-    let perceived: Vec<u32> = (0..pos.len()).map(|i| (i >= n_def) as u32).collect();
-    let mut sums = reduce_threats(&pos, &class, &alert, &perceived, n_def);
+    let sensed: Vec<u32> = (0..pos.len()).map(|i| (i >= n_def) as u32).collect();
+    let mut scratch = Vec::new();
+    let mut sums = reduce_threats(&pos, &class, &alert, &sensed, n_def, &mut scratch);
     sums.n_alerted_outer = n_alerted_outer;
     let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-    let spread = reduce_spread(&pos, &perceived, n_def, p_c);
+    let spread = reduce_spread(&pos, &sensed, n_def, p_c, &mut scratch);
     analyse_threats(&sums, &spread, n_def, Vec2::ZERO, r)
 }
 
@@ -73,7 +75,7 @@ fn i_threat_saturates_above_n_i() {
     // 150 perceived threats all at distance 3 from their centre: sigma = 0 and
     // N_p >= N_sat, so kappa = 1; N_p >= N_I, so I_threat = 1 * (0.3 + 0.7) = 1.
     let sums =
-        ThreatSums { n_perceived: 150, sum_pos: DVec2::new(150.0 * 80.0, 0.0), n_alerted: 126, n_alerted_outer: 62 };
+        ThreatSums { n_perceived: 150, sum_pos: Vec2::new(150.0 * 80.0, 0.0), n_alerted: 126, n_alerted_outer: 62 };
     let spread = SpreadSums { sum_dist: 150.0 * 3.0, sum_dist2: 150.0 * 9.0 };
     let r = ResponseParams::default();
     let an = analyse_threats(&sums, &spread, 126, Vec2::ZERO, &r);
@@ -97,7 +99,7 @@ fn i_threat_saturates_above_n_i() {
 fn barrier_count_is_a_ceiling_and_needs_rho_above_theta() {
     let mut r = ResponseParams::default();
     let sums =
-        |n_alerted: u32| ThreatSums { n_perceived: 1, sum_pos: DVec2::new(100.0, 0.0), n_alerted, n_alerted_outer: 10 };
+        |n_alerted: u32| ThreatSums { n_perceived: 1, sum_pos: Vec2::new(100.0, 0.0), n_alerted, n_alerted_outer: 10 };
     let spread = SpreadSums::default();
     // N_p = 1: kappa = 0.02, I = 0.01 * (0.3 + 0.014) = 0.00314, beta = 0.201884,
     // ceil(2.01884) = 3.
@@ -130,16 +132,60 @@ fn selection_takes_the_best_aligned_alerted_outer_agents_ties_to_lower_id() {
     let mut alert = vec![1u32; 8];
     alert[4] = 0;
     let mut barrier = vec![7u32; 8];
-    let mut scratch = Vec::new();
+    let mut keys = vec![0u32; 8];
+    let cand = 6; // ids 0, 1, 2, 3, 6, 7
+    let mut select = |n: u32| {
+        select_barrier(&mut barrier, &mut keys, &pos, &class, &alert, Vec2::ZERO, Vec2::X, n, cand);
+        barrier.clone()
+    };
     // Best three: id 3 (cos 5 deg), then ids 1 and 2 (cos 10 deg, tied).
-    select_barrier(&mut barrier, &mut scratch, &pos, &class, &alert, 8, Vec2::ZERO, Vec2::X, 3);
-    assert_eq!(barrier, vec![0, 1, 1, 1, 0, 0, 0, 0]);
+    assert_eq!(select(3), vec![0, 1, 1, 1, 0, 0, 0, 0]);
     // Best two: id 3, then the tie 1/2 goes to the lower id, 1.
-    select_barrier(&mut barrier, &mut scratch, &pos, &class, &alert, 8, Vec2::ZERO, Vec2::X, 2);
-    assert_eq!(barrier, vec![0, 1, 0, 1, 0, 0, 0, 0]);
+    assert_eq!(select(2), vec![0, 1, 0, 1, 0, 0, 0, 0]);
+    assert_eq!(select(1), vec![0, 0, 0, 1, 0, 0, 0, 0]);
+    assert_eq!(select(0), vec![0; 8]);
     // More requested than candidates: every alerted outer agent, nobody else.
-    select_barrier(&mut barrier, &mut scratch, &pos, &class, &alert, 8, Vec2::ZERO, Vec2::X, 50);
-    assert_eq!(barrier, vec![1, 1, 1, 1, 0, 0, 1, 1]);
+    assert_eq!(select(50), vec![1, 1, 1, 1, 0, 0, 1, 1]);
+}
+
+/// The oracle: sort the candidates by (alignment key descending, id ascending).
+fn oracle(pos: &[Vec2], class: &[u32], alert: &[u32], d: Vec2, n: usize) -> Vec<u32> {
+    let mut c: Vec<(u32, u32)> = (0..pos.len())
+        .filter(|&i| class[i] == OUTER as u32 && alert[i] != 0)
+        .map(|i| (order_key(alignment(pos[i], Vec2::ZERO, d)), i as u32))
+        .collect();
+    c.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut out = vec![0u32; pos.len()];
+    for &(_, i) in c.iter().take(n) {
+        out[i as usize] = 1;
+    }
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+    /// The radix select equals a full sort, including many exact ties (agents
+    /// on a few shared points) and every n from 0 to all candidates.
+    #[test]
+    fn radix_select_equals_sorting(
+        pts in prop::collection::vec((0u8..12, any::<bool>(), 0u8..3), 1..120),
+        angle in 0.0f32..6.28,
+        n_frac in 0.0f64..1.2,
+    ) {
+        let pos: Vec<Vec2> = pts.iter().map(|&(k, _, _)| {
+            let a = k as f32 * 0.5;
+            Vec2::new(a.cos(), a.sin()) * (30.0 + k as f32)
+        }).collect();
+        let alert: Vec<u32> = pts.iter().map(|&(_, a, _)| a as u32).collect();
+        let class: Vec<u32> = pts.iter().map(|&(_, _, c)| c as u32).collect();
+        let cand = (0..pos.len()).filter(|&i| class[i] == OUTER as u32 && alert[i] != 0).count() as u32;
+        let n = ((cand as f64) * n_frac).round() as u32;
+        let d = Vec2::new(angle.cos(), angle.sin());
+        let mut barrier = vec![0u32; pos.len()];
+        let mut keys = vec![0u32; pos.len()];
+        select_barrier(&mut barrier, &mut keys, &pos, &class, &alert, Vec2::ZERO, d, n, cand);
+        prop_assert_eq!(barrier, oracle(&pos, &class, &alert, d, n as usize));
+    }
 }
 
 #[test]

@@ -27,10 +27,10 @@ fn check(pos: &[Vec2], cell: f32, radii: &[f32]) {
     for b in 0..=grid.mask as usize {
         let (s, e) = (grid.bucket_start[b] as usize, grid.bucket_start[b + 1] as usize);
         for k in s..e {
-            assert!(!seen[grid.sorted[k] as usize]);
-            seen[grid.sorted[k] as usize] = true;
+            assert!(!seen[grid.entries[k].id as usize]);
+            seen[grid.entries[k].id as usize] = true;
             if k > s {
-                assert!(grid.sorted[k - 1] < grid.sorted[k], "bucket {b} not sorted by id");
+                assert!(grid.entries[k - 1].id < grid.entries[k].id, "bucket {b} not sorted by id");
             }
         }
     }

@@ -7,6 +7,7 @@
 //! Query order is fixed: cells by row (y) then column (x), agents by id within
 //! a cell, so every sum over neighbours has one summation order.
 
+use bytemuck::{Pod, Zeroable};
 use glam::{IVec2, Vec2};
 use rayon::prelude::*;
 
@@ -27,6 +28,21 @@ pub fn bucket_of(c: IVec2, mask: u32) -> u32 {
     mix32((c.x as u32).wrapping_mul(0x8da6_b343) ^ (c.y as u32).wrapping_mul(0xd816_3841)) & mask
 }
 
+/// One agent in cell order: its id, cell and position (the WGSL `GridEntry`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GridEntry {
+    /// Agent id.
+    pub id: u32,
+    /// Padding to the 8-byte alignment of `cell`.
+    pub _pad: u32,
+    /// Integer cell coordinates.
+    pub cell: IVec2,
+    /// Position.
+    pub pos: Vec2,
+}
+const _: () = assert!(std::mem::size_of::<GridEntry>() == 24);
+
 /// The neighbour grid and its counting-sort buffers (allocated once).
 #[derive(Clone, Debug)]
 pub struct Grid {
@@ -40,12 +56,8 @@ pub struct Grid {
     pub agent_bucket: Vec<u32>,
     /// Start of each bucket in `sorted` (exclusive prefix sum; `mask + 2` entries).
     pub bucket_start: Vec<u32>,
-    /// Agent ids sorted by bucket, by id within a bucket.
-    pub sorted: Vec<u32>,
-    /// Cell of `sorted[i]` (kept beside `sorted` for locality).
-    pub sorted_cell: Vec<IVec2>,
-    /// Agent positions in `sorted` order.
-    pub sorted_pos: Vec<Vec2>,
+    /// Agents sorted by bucket, by id within a bucket.
+    pub entries: Vec<GridEntry>,
     cursor: Vec<u32>,
 }
 
@@ -59,9 +71,7 @@ impl Grid {
             mask: (buckets - 1) as u32,
             agent_bucket: vec![0; n],
             bucket_start: vec![0; buckets + 1],
-            sorted: vec![0; n],
-            sorted_cell: vec![IVec2::ZERO; n],
-            sorted_pos: vec![Vec2::ZERO; n],
+            entries: vec![GridEntry::default(); n],
             cursor: vec![0; buckets],
         }
     }
@@ -78,9 +88,9 @@ impl Grid {
                 let c = IVec2::new(cx, cy);
                 let b = bucket_of(c, self.mask) as usize;
                 let (s, e) = (self.bucket_start[b] as usize, self.bucket_start[b + 1] as usize);
-                for k in s..e {
-                    if self.sorted_cell[k] == c {
-                        f(self.sorted[k] as usize, self.sorted_pos[k]);
+                for e in &self.entries[s..e] {
+                    if e.cell == c {
+                        f(e.id as usize, e.pos);
                     }
                 }
             }
@@ -115,8 +125,6 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2]) {
     for (i, &b) in grid.agent_bucket.iter().enumerate() {
         let slot = grid.cursor[b as usize] as usize;
         grid.cursor[b as usize] += 1;
-        grid.sorted[slot] = i as u32;
-        grid.sorted_cell[slot] = cell_of(pos[i], inv);
-        grid.sorted_pos[slot] = pos[i];
+        grid.entries[slot] = GridEntry { id: i as u32, _pad: 0, cell: cell_of(pos[i], inv), pos: pos[i] };
     }
 }

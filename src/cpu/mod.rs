@@ -34,7 +34,7 @@ use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders};
 use barrier::{BarrierOut, NO_TARGET};
 use build_grid::{build_grid, Grid, PAR_CHUNK};
-use reduce_threats::{reduce_spread, reduce_threats, SpreadSums};
+use reduce_threats::{reduce_spread, reduce_threats};
 
 /// Quantities derived once per run from the scenario.
 #[derive(Clone, Debug)]
@@ -140,14 +140,13 @@ pub struct CpuSim {
     /// Steps taken so far.
     pub step_index: u32,
     grid: Grid,
-    detected: Vec<u32>,
-    perceived: Vec<u32>,
-    alert_in: Vec<u32>,
+    sensed: Vec<u32>,
+    keys: Vec<u32>,
+    reduce_scratch: Vec<Vec2>,
     force: Vec<Vec2>,
     barrier_out: Vec<BarrierOut>,
     target: Vec<u32>,
     push: Vec<Vec2>,
-    scratch: Vec<(u32, u32)>,
     new_state: Vec<(Vec2, Vec2)>,
 }
 
@@ -165,14 +164,13 @@ impl CpuSim {
             sc: sc.clone(),
             derived: Derived::new(sc),
             grid: Grid::new(n, sc.cell_size()),
-            detected: vec![0; n_def],
-            perceived: vec![0; n],
-            alert_in: vec![0; n_def],
+            sensed: vec![0; n],
+            keys: vec![0; n_def],
+            reduce_scratch: Vec::new(),
             force: vec![Vec2::ZERO; n],
             barrier_out: vec![BarrierOut::default(); n_def],
             target: vec![NO_TARGET; n_def],
             push: vec![Vec2::ZERO; n_def],
-            scratch: Vec::with_capacity(n_def),
             new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
             agents,
             leaders,
@@ -206,31 +204,28 @@ impl CpuSim {
         };
         let mut analysis = ThreatAnalysis::default();
         if adaptive {
-            par_map(&mut self.detected, |i| detect::detect(i, &view));
-            par_map(&mut self.perceived[n_def..], |j| detect::perceive(j + n_def, &view));
-            for i in 0..n_def {
-                self.alert_in[i] = a.alert[i] | self.detected[i];
-            }
-            let alert_in = &self.alert_in;
-            par_map(&mut a.alert[..n_def], |i| propagate::propagate(i, &view, alert_in));
+            let alert = &a.alert;
+            par_map(&mut self.sensed, |i| detect::detect(i, &view, alert));
+            let sensed = &self.sensed;
+            par_map(&mut a.alert[..n_def], |i| propagate::propagate(i, &view, sensed));
 
             // Threat analysis (shared with every backend).
-            let sums = reduce_threats(&a.pos, &a.class, &a.alert, &self.perceived, n_def);
+            let sums = reduce_threats(&a.pos, &a.class, &a.alert, sensed, n_def, &mut self.reduce_scratch);
             let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-            let spread: SpreadSums = reduce_spread(&a.pos, &self.perceived, n_def, p_c);
+            let spread = reduce_spread(&a.pos, sensed, n_def, p_c, &mut self.reduce_scratch);
             analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
 
             // Response.
             select_barrier::select_barrier(
-                &mut a.barrier,
-                &mut self.scratch,
+                &mut a.barrier[..n_def],
+                &mut self.keys,
                 &a.pos,
                 &a.class,
                 &a.alert,
-                n_def,
                 self.leaders.q_d,
                 analysis.d_threat,
-                analysis.n_barrier as usize,
+                analysis.n_barrier,
+                sums.n_alerted_outer,
             );
         }
 

@@ -1,13 +1,22 @@
-//! Pass `select_barrier` (MODEL.md 3.3): among the alerted outer-class agents,
-//! the `n` best aligned with the threat direction (largest `r_hat . d_threat`)
-//! become barrier units for this step; ties go to the lower agent id
-//! ([choice]). The alignment is mapped to an order-preserving `u32` key so a
-//! GPU radix select can reproduce the choice exactly.
+//! Pass `select_barrier` (MODEL.md 3.3): among the alerted outer-class agents
+//! (the candidates), the `n` best aligned with the threat direction (largest
+//! `r_hat . d_threat`) become barrier units for this step; ties go to the lower
+//! agent id ([choice]).
+//!
+//! The selection is an exact radix select, the same on every backend: each
+//! candidate has a unique 64-bit value `(order_key(alignment) << 32) | !id`
+//! (larger is better); up to eight passes histogram one byte of the values
+//! that match the prefix found so far (256 bins, a small readback on the GPU),
+//! and [`RadixSelect`] (shared) picks the bin, until the threshold value `T`
+//! is known. Then `barrier = candidate && value >= T` selects exactly `n`.
 
 use glam::Vec2;
 
 use crate::model::radial_unit;
 use crate::params::OUTER;
+
+/// Bins of one radix pass.
+pub const RADIX_BINS: usize = 256;
 
 /// Maps an `f32` to a `u32` whose unsigned order is the float order.
 #[inline]
@@ -20,43 +29,136 @@ pub fn order_key(x: f32) -> u32 {
     }
 }
 
-/// Alignment `r_hat . d_threat` of agent at `p` about the centre `q_d`.
+/// Alignment `r_hat . d_threat` of an agent at `p` about the centre `q_d`.
 #[inline]
 pub fn alignment(p: Vec2, q_d: Vec2, d_threat: Vec2) -> f32 {
     radial_unit(p, q_d).dot(d_threat)
 }
 
-/// Sets `barrier[i] = 1` for the `n` best-aligned alerted outer agents and 0
-/// for every other agent. `scratch` is reused between steps.
+/// Whether defense agent `i` is a candidate: alerted and of the outer class.
+#[inline]
+pub fn is_candidate(i: usize, class: &[u32], alert: &[u32]) -> bool {
+    class[i] as usize == OUTER && alert[i] != 0
+}
+
+/// The 64-bit selection value of a candidate: key high, inverted id low.
+#[inline]
+pub fn composite(key: u32, id: u32) -> u64 {
+    ((key as u64) << 32) | (!id) as u64
+}
+
+/// Per defense agent: its alignment key (the pass `barrier_keys`).
+#[inline]
+pub fn barrier_key(i: usize, pos: &[Vec2], q_d: Vec2, d_threat: Vec2) -> u32 {
+    order_key(alignment(pos[i], q_d, d_threat))
+}
+
+/// One radix pass: histogram of byte `shift / 8` of the candidates' values that
+/// match `prefix` on the bits of `mask`.
+pub fn barrier_histogram(hist: &mut [u32; RADIX_BINS], keys: &[u32], class: &[u32], alert: &[u32], sel: &RadixSelect) {
+    hist.iter_mut().for_each(|h| *h = 0);
+    let mask = sel.fixed_mask();
+    for i in 0..keys.len() {
+        if is_candidate(i, class, alert) {
+            let v = composite(keys[i], i as u32);
+            if v & mask == sel.prefix & mask {
+                hist[((v >> sel.shift) & 0xff) as usize] += 1;
+            }
+        }
+    }
+}
+
+/// Per defense agent: the barrier bit once the threshold is known (the pass `barrier_mark`).
+#[inline]
+pub fn barrier_mark(i: usize, keys: &[u32], class: &[u32], alert: &[u32], sel: &RadixSelect) -> u32 {
+    (sel.need_any && is_candidate(i, class, alert) && composite(keys[i], i as u32) >= sel.prefix) as u32
+}
+
+/// State of the radix select, advanced by [`RadixSelect::feed`] with each histogram.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RadixSelect {
+    /// Bits found so far (the threshold once `done`).
+    pub prefix: u64,
+    /// Shift of the byte the next histogram counts (56, 48, ..., 0).
+    pub shift: u32,
+    /// Candidates still to select among those matching the prefix.
+    pub need: u32,
+    /// Whether the threshold is known.
+    pub done: bool,
+    /// Whether anything is selected at all.
+    pub need_any: bool,
+}
+
+impl RadixSelect {
+    /// A select of the best `n` among `candidates` candidates.
+    pub fn new(n: u32, candidates: u32) -> Self {
+        let n = n.min(candidates);
+        RadixSelect {
+            prefix: 0,
+            shift: 56,
+            need: n,
+            // Nothing to select, or everything: the threshold 0 is already right.
+            done: n == 0 || n == candidates,
+            need_any: n > 0,
+        }
+    }
+
+    /// Mask of the bits above the byte counted next.
+    pub fn fixed_mask(&self) -> u64 {
+        if self.shift >= 56 {
+            0
+        } else {
+            !0u64 << (self.shift + 8)
+        }
+    }
+
+    /// Takes the histogram of the current byte and fixes it.
+    pub fn feed(&mut self, hist: &[u32; RADIX_BINS]) {
+        debug_assert!(!self.done);
+        let mut above = 0u32;
+        for b in (0..RADIX_BINS).rev() {
+            if above + hist[b] >= self.need {
+                self.prefix |= (b as u64) << self.shift;
+                self.need -= above;
+                // Every candidate of this bin is taken (or it is the last byte): T is found.
+                if hist[b] == self.need || self.shift == 0 {
+                    self.done = true;
+                } else {
+                    self.shift -= 8;
+                }
+                return;
+            }
+            above += hist[b];
+        }
+        unreachable!("the histogram holds fewer candidates than requested");
+    }
+}
+
+/// Runs the whole selection on the CPU: keys, radix passes, mark.
 #[allow(clippy::too_many_arguments, reason = "mirrors the pass's bindings one to one")]
 pub fn select_barrier(
     barrier: &mut [u32],
-    scratch: &mut Vec<(u32, u32)>,
+    keys: &mut [u32],
     pos: &[Vec2],
     class: &[u32],
     alert: &[u32],
-    n_defense: usize,
     q_d: Vec2,
     d_threat: Vec2,
-    n: usize,
+    n: u32,
+    candidates: u32,
 ) {
-    barrier.iter_mut().for_each(|b| *b = 0);
-    if n == 0 {
-        return;
-    }
-    scratch.clear();
-    for i in 0..n_defense {
-        if class[i] as usize == OUTER && alert[i] != 0 {
-            scratch.push((order_key(alignment(pos[i], q_d, d_threat)), i as u32));
+    let mut sel = RadixSelect::new(n, candidates);
+    if sel.need_any {
+        for (i, k) in keys.iter_mut().enumerate() {
+            *k = barrier_key(i, pos, q_d, d_threat);
         }
     }
-    // Total order: key descending, then id ascending; the top n is unique.
-    let cmp = |a: &(u32, u32), b: &(u32, u32)| b.0.cmp(&a.0).then(a.1.cmp(&b.1));
-    let n = n.min(scratch.len());
-    if n < scratch.len() {
-        scratch.select_nth_unstable_by(n, cmp);
+    let mut hist = [0u32; RADIX_BINS];
+    while !sel.done {
+        barrier_histogram(&mut hist, keys, class, alert, &sel);
+        sel.feed(&hist);
     }
-    for &(_, i) in &scratch[..n] {
-        barrier[i as usize] = 1;
+    for (i, b) in barrier.iter_mut().enumerate() {
+        *b = barrier_mark(i, keys, class, alert, &sel);
     }
 }
