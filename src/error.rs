@@ -54,6 +54,62 @@ pub enum Error {
         /// What is wrong, with the allowed range.
         message: String,
     },
+    /// No GPU adapter could be found.
+    #[error("no GPU adapter found{detail}. Install a Vulkan driver (on Debian/Ubuntu without a GPU: `apt-get install mesa-vulkan-drivers libvulkan1` for the lavapipe software adapter), check `skinswarm adapters`, or run with `--backend cpu`")]
+    NoAdapter {
+        /// What wgpu said, if anything.
+        detail: String,
+    },
+    /// A WGSL shader or pipeline failed validation (a bug in skinswarm; please report it).
+    #[error("GPU pass `{pass}` failed validation on adapter {adapter}: {message}. This is a bug in skinswarm; `--backend cpu` still works")]
+    ShaderValidation {
+        /// The pass (shader entry point).
+        pass: String,
+        /// The adapter's name.
+        adapter: String,
+        /// wgpu's message (with the WGSL source line where it has one).
+        message: String,
+    },
+    /// The GPU ran out of memory.
+    #[error("the GPU ran out of memory allocating {what} ({bytes} bytes) on {adapter}. Use fewer agents, close other GPU programs, or run with `--backend cpu`")]
+    OutOfMemory {
+        /// What was being allocated.
+        what: String,
+        /// Its size.
+        bytes: u64,
+        /// The adapter's name.
+        adapter: String,
+    },
+    /// A buffer would exceed the adapter's limits (checked before allocating).
+    #[error("{n} agents need a {what} buffer of {bytes} bytes, above this adapter's limit of {limit} bytes ({adapter}); at most {n_fit} agents fit. Use fewer agents or `--backend cpu`")]
+    TooLarge {
+        /// Which buffer.
+        what: String,
+        /// Agents requested.
+        n: usize,
+        /// Bytes needed.
+        bytes: u64,
+        /// The adapter's limit.
+        limit: u64,
+        /// Agents that would fit.
+        n_fit: usize,
+        /// The adapter's name.
+        adapter: String,
+    },
+    /// The GPU device was lost (driver reset, GPU removed, timeout).
+    #[error("the GPU device was lost ({reason}). Rerun; if it repeats, update the driver or use `--backend cpu`")]
+    DeviceLost {
+        /// wgpu's reason.
+        reason: String,
+    },
+    /// Any other error reported by wgpu.
+    #[error("GPU error during {during}: {message}")]
+    Gpu {
+        /// What was being done.
+        during: String,
+        /// wgpu's message.
+        message: String,
+    },
 }
 
 impl Error {

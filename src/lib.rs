@@ -11,6 +11,7 @@
 pub mod analysis;
 pub mod cpu;
 pub mod error;
+pub mod gpu;
 pub mod metrics;
 pub mod model;
 pub mod output;
@@ -19,6 +20,8 @@ pub mod rng;
 pub mod run;
 pub mod scenario;
 pub mod state;
+pub mod trace;
+pub mod verify;
 
 pub use error::{Error, Result};
 pub use scenario::Scenario;

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use skinswarm::run::{run_to_dir, RunOptions, RunStatus};
+use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
 use skinswarm::{Error, Scenario};
 
 /// Simulator of heterogeneous swarms that defend themselves (Ma et al., Symmetry 2025, 17(9), 1555).
@@ -49,6 +49,22 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+        /// Backend: `auto` takes a GPU adapter if one exists, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
+    },
+    /// List the GPU adapters wgpu sees, with their limits.
+    Adapters,
+    /// Run both backends from the same state and compare every pass's outputs.
+    Verify {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Steps to compare (each from the CPU's state at that step).
+        #[arg(long, default_value_t = 3)]
+        steps: u32,
+        /// Override any scenario key, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Check a scenario file and print the resolved scenario.
     Validate {
@@ -83,6 +99,13 @@ fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option
 }
 
 fn main() -> ExitCode {
+    // The Vulkan loader complains when XDG_RUNTIME_DIR is unset (headless machines, CI).
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join("skinswarm-xdg-runtime");
+        if std::fs::create_dir_all(&dir).is_ok() {
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
     match real_main() {
         Ok(code) => code,
         Err(e) => {
@@ -113,7 +136,51 @@ fn real_main() -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scenario, out, seed, steps, set, snapshots, force, threads, quiet } => {
+        Command::Adapters => {
+            let list = skinswarm::gpu::list_adapters();
+            if list.is_empty() {
+                println!("no adapters found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)");
+            }
+            for (i, a) in list.iter().enumerate() {
+                println!("[{i}] {} ({}, {}, driver {})", a.name, a.backend, a.device_type, a.driver);
+                println!(
+                    "    max_storage_buffer_binding_size {} B, max_buffer_size {} B, {} storage buffers/stage,",
+                    a.max_storage_buffer_binding_size, a.max_buffer_size, a.max_storage_buffers_per_shader_stage
+                );
+                println!(
+                    "    {} workgroups/dimension, {} invocations/workgroup, timestamp queries {}",
+                    a.max_compute_workgroups_per_dimension,
+                    a.max_compute_invocations_per_workgroup,
+                    if a.timestamp_query { "yes" } else { "no" }
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Verify { scenario, steps, set } => {
+            let sc = load(&scenario, &set, None, None)?;
+            let t0 = std::time::Instant::now();
+            let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
+            eprintln!(
+                "verify {}: {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
+                sc.name,
+                steps,
+                gpu.adapter_name(),
+                t0.elapsed().as_secs_f64() * 1e3
+            );
+            let reports = skinswarm::verify::verify_passes(&sc, steps, &mut gpu)?;
+            skinswarm::verify::print_reports(&reports);
+            let bad = reports.iter().filter(|r| !r.ok).count();
+            if bad > 0 {
+                eprintln!(
+                    "{bad} buffers beyond tolerance (integers exact; floats within {:e} of the buffer's scale)",
+                    skinswarm::verify::REL_TOL
+                );
+                return Ok(ExitCode::from(1));
+            }
+            eprintln!("all passes agree within tolerance");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Run { scenario, out, seed, steps, set, snapshots, force, threads, quiet, backend } => {
             let mut sets = set;
             if let Some(s) = &snapshots {
                 let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
@@ -144,11 +211,17 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 force,
                 progress: !quiet,
                 interrupt: Some(flag),
+                backend,
             };
-            let (status, summary) = run_to_dir(&sc, &opts)?;
+            let (engine, note) = Engine::new(&sc, backend)?;
+            let on = match engine.adapter() {
+                Some(a) => format!("the gpu backend ({a})"),
+                None => "the cpu backend".to_string(),
+            };
+            let (status, summary) = run_engine_to_dir(&sc, &opts, engine, note)?;
             let m = &summary.last;
             eprintln!(
-                "{}: {} steps on the cpu backend in {:.2} s -> {}",
+                "{}: {} steps on {on} in {:.2} s -> {}",
                 sc.name,
                 summary.steps_completed,
                 summary.wall_time_s,

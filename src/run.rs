@@ -10,8 +10,11 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
 
+use crate::analysis::ThreatAnalysis;
 use crate::cpu::CpuSim;
 use crate::error::{Error, Result};
+use crate::gpu::{GpuContext, GpuSim};
+use crate::state::{Agents, Leaders};
 use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
 use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
 use crate::params::NUM_CLASSES;
@@ -31,6 +34,96 @@ pub enum RunStatus {
     Failed,
 }
 
+/// Which backend runs a simulation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendChoice {
+    /// The CPU backend (all cores, bit-for-bit deterministic).
+    Cpu,
+    /// The GPU backend on the best wgpu adapter (a real GPU or lavapipe).
+    Gpu,
+    /// The GPU if an adapter exists, else the CPU.
+    #[default]
+    Auto,
+}
+
+/// A simulation on either backend.
+pub enum Engine {
+    /// CPU backend.
+    Cpu(Box<CpuSim>),
+    /// GPU backend.
+    Gpu(Box<GpuSim>),
+}
+
+impl Engine {
+    /// Starts a simulation of `sc` at its initial state on the chosen backend;
+    /// also returns a note when `auto` fell back to the CPU.
+    pub fn new(sc: &Scenario, choice: BackendChoice) -> Result<(Engine, Option<String>)> {
+        match choice {
+            BackendChoice::Cpu => Ok((Engine::Cpu(Box::new(CpuSim::new(sc))), None)),
+            BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::new(sc)?)), None)),
+            BackendChoice::Auto => match GpuContext::new() {
+                Ok(ctx) => {
+                    let sim = GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)?;
+                    Ok((Engine::Gpu(Box::new(sim)), None))
+                }
+                Err(e) => Ok((
+                    Engine::Cpu(Box::new(CpuSim::new(sc))),
+                    Some(format!("no usable GPU adapter ({e}); running on the CPU backend")),
+                )),
+            },
+        }
+    }
+
+    /// Advances one step.
+    pub fn step(&mut self) -> Result<ThreatAnalysis> {
+        match self {
+            Engine::Cpu(s) => Ok(s.step()),
+            Engine::Gpu(s) => s.step(),
+        }
+    }
+
+    /// The agents after the last step (a readback on the GPU backend).
+    pub fn agents(&mut self) -> Result<&Agents> {
+        match self {
+            Engine::Cpu(s) => Ok(&s.agents),
+            Engine::Gpu(s) => s.read_agents(),
+        }
+    }
+
+    /// The leaders after the last step.
+    pub fn leaders(&self) -> Leaders {
+        match self {
+            Engine::Cpu(s) => s.leaders,
+            Engine::Gpu(s) => s.leaders,
+        }
+    }
+
+    /// Steps taken.
+    pub fn step_index(&self) -> u32 {
+        match self {
+            Engine::Cpu(s) => s.step_index,
+            Engine::Gpu(s) => s.step_index,
+        }
+    }
+
+    /// `"cpu"` or `"gpu"`.
+    pub fn backend(&self) -> &'static str {
+        match self {
+            Engine::Cpu(_) => "cpu",
+            Engine::Gpu(_) => "gpu",
+        }
+    }
+
+    /// The GPU adapter's name, if on the GPU.
+    pub fn adapter(&self) -> Option<String> {
+        match self {
+            Engine::Cpu(_) => None,
+            Engine::Gpu(s) => Some(s.adapter_name().to_string()),
+        }
+    }
+}
+
 /// Options of [`run_to_dir`].
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
@@ -44,6 +137,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Set to stop the run after the current step.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Backend.
+    pub backend: BackendChoice,
 }
 
 /// `summary.json`.
@@ -75,6 +170,7 @@ struct Manifest<'a> {
     crate_version: &'static str,
     git_commit: &'static str,
     backend: &'static str,
+    adapter: Option<String>,
     threads: usize,
     start_time: String,
     end_time: Option<String>,
@@ -83,28 +179,41 @@ struct Manifest<'a> {
     scenario: &'a Scenario,
 }
 
-/// Simulates a scenario in memory, calling `observe` with each step's metrics
-/// and the simulation after it. Returns the final summary.
-pub fn simulate(sc: &Scenario, mut observe: impl FnMut(&StepMetrics, &CpuSim) -> bool) -> Summary {
+/// Simulates a scenario in memory on `engine`, calling `observe` with each
+/// step's metrics, agents and leaders (stop by returning false). Returns the summary.
+pub fn simulate(
+    sc: &Scenario,
+    engine: &mut Engine,
+    mut observe: impl FnMut(&StepMetrics, &Agents, &Leaders) -> bool,
+) -> Result<Summary> {
     let start = Instant::now();
-    let mut sim = CpuSim::new(sc);
     let mut tracker = MetricsTracker::default();
     let mut last = StepMetrics::default();
     for _ in 0..sc.steps {
-        let an = sim.step();
-        last = tracker.observe(sim.step_index, &sim.agents, &sim.leaders, &an, sc);
-        if !observe(&last, &sim) {
+        let an = engine.step()?;
+        let step = engine.step_index();
+        let leaders = engine.leaders();
+        let agents = engine.agents()?;
+        last = tracker.observe(step, agents, &leaders, &an, sc);
+        if !observe(&last, agents, &leaders) {
             break;
         }
     }
-    Summary {
-        steps_completed: sim.step_index,
+    let leaders = engine.leaders();
+    Ok(Summary {
+        steps_completed: engine.step_index(),
         last,
         ct: tracker.ct,
-        mean_radius_by_class: mean_radius_by_class(&sim.agents, sim.leaders.q_d, sc),
+        mean_radius_by_class: mean_radius_by_class(engine.agents()?, leaders.q_d, sc),
         max_rho_perception: tracker.max_rho_perception,
         wall_time_s: start.elapsed().as_secs_f64(),
-    }
+    })
+}
+
+/// Simulates a scenario on the CPU backend (tests and sweeps).
+pub fn simulate_cpu(sc: &Scenario, observe: impl FnMut(&StepMetrics, &Agents, &Leaders) -> bool) -> Summary {
+    let mut engine = Engine::Cpu(Box::new(CpuSim::new(sc)));
+    simulate(sc, &mut engine, observe).expect("the CPU backend does not fail")
 }
 
 /// Makes sure `dir` exists and holds nothing (or, with `force`, removes the
@@ -138,6 +247,20 @@ fn now_s() -> f64 {
 /// Runs a scenario and writes `metrics.csv`, `summary.json`, `run.json` and
 /// the snapshots of `sc.output.snapshots` into `opts.out_dir`.
 pub fn run_to_dir(sc: &Scenario, opts: &RunOptions) -> Result<(RunStatus, Summary)> {
+    let (engine, note) = Engine::new(sc, opts.backend)?;
+    run_engine_to_dir(sc, opts, engine, note)
+}
+
+/// [`run_to_dir`] with an engine already started (and the note of its choice).
+pub fn run_engine_to_dir(
+    sc: &Scenario,
+    opts: &RunOptions,
+    mut engine: Engine,
+    note: Option<String>,
+) -> Result<(RunStatus, Summary)> {
+    if let Some(n) = &note {
+        eprintln!("note: {n}");
+    }
     prepare_out_dir(&opts.out_dir, opts.force)?;
     let dir = &opts.out_dir;
     let mut manifest = Manifest {
@@ -148,7 +271,8 @@ pub fn run_to_dir(sc: &Scenario, opts: &RunOptions) -> Result<(RunStatus, Summar
         steps_completed: 0,
         crate_version: env!("CARGO_PKG_VERSION"),
         git_commit: env!("SKINSWARM_GIT_COMMIT"),
-        backend: "cpu",
+        backend: engine.backend(),
+        adapter: engine.adapter(),
         threads: rayon::current_num_threads(),
         start_time: rfc3339(now_s()),
         end_time: None,
@@ -168,14 +292,14 @@ pub fn run_to_dir(sc: &Scenario, opts: &RunOptions) -> Result<(RunStatus, Summar
     let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
     let mut io_error: Option<Error> = None;
     let mut snapshots_written = Vec::new();
-    let write_snapshot = |step: u32, sim: &CpuSim, written: &mut Vec<u32>| -> Result<()> {
+    let write_snapshot = |step: u32, agents: &Agents, written: &mut Vec<u32>| -> Result<()> {
         if snaps.binary_search(&step).is_ok() {
-            write_atomic(&snapshot_path(dir, step), snapshot_csv(&sim.agents).as_bytes())?;
+            write_atomic(&snapshot_path(dir, step), snapshot_csv(agents).as_bytes())?;
             written.push(step);
         }
         Ok(())
     };
-    write_snapshot(0, &CpuSim::new(sc), &mut snapshots_written)?;
+    write_snapshot(0, engine.agents()?, &mut snapshots_written)?;
 
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(sc.steps as u64);
@@ -192,8 +316,8 @@ pub fn run_to_dir(sc: &Scenario, opts: &RunOptions) -> Result<(RunStatus, Summar
         None
     };
     let mut interrupted = false;
-    let summary = simulate(sc, |m, sim| {
-        if let Err(e) = metrics.row(m).and_then(|_| write_snapshot(m.step, sim, &mut snapshots_written)) {
+    let result = simulate(sc, &mut engine, |m, agents, _| {
+        if let Err(e) = metrics.row(m).and_then(|_| write_snapshot(m.step, agents, &mut snapshots_written)) {
             io_error = Some(e);
             return false;
         }
@@ -211,11 +335,25 @@ pub fn run_to_dir(sc: &Scenario, opts: &RunOptions) -> Result<(RunStatus, Summar
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    let (summary, sim_error) = match result {
+        Ok(s) => (s, None),
+        Err(e) => (
+            Summary {
+                steps_completed: engine.step_index(),
+                last: StepMetrics::default(),
+                ct: None,
+                mean_radius_by_class: [0.0; NUM_CLASSES],
+                max_rho_perception: 0.0,
+                wall_time_s: 0.0,
+            },
+            Some(e),
+        ),
+    };
     let finished = metrics.finish();
     manifest.steps_completed = summary.steps_completed;
     manifest.snapshots_written = snapshots_written;
     manifest.end_time = Some(rfc3339(now_s()));
-    let err = io_error.or(finished.err());
+    let err = sim_error.or(io_error).or(finished.err());
     manifest.status = match (&err, interrupted) {
         (Some(_), _) => RunStatus::Failed,
         (None, true) => RunStatus::Interrupted,

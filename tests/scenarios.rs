@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::Vec2;
 use skinswarm::metrics::StepMetrics;
 use skinswarm::params::NUM_CLASSES;
-use skinswarm::run::{simulate, Summary};
+use skinswarm::run::{simulate_cpu, Summary};
 use skinswarm::Scenario;
 
 fn load(name: &str) -> Scenario {
@@ -24,10 +24,9 @@ struct Trace {
 
 fn run(sc: &Scenario) -> (Trace, Summary) {
     let mut t = Trace { rows: Vec::new(), barrier_azimuth: Vec::new(), threat_azimuth: Vec::new() };
-    let summary = simulate(sc, |m, sim| {
+    let summary = simulate_cpu(sc, |m, a, leaders| {
         t.rows.push(*m);
-        let a = &sim.agents;
-        let q = sim.leaders.q_d;
+        let q = leaders.q_d;
         let mean_dir = |ids: &mut dyn Iterator<Item = usize>| {
             let s: Vec2 = ids.map(|i| (a.pos[i] - q).normalize_or_zero()).sum();
             if s == Vec2::ZERO {

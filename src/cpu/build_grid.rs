@@ -62,9 +62,14 @@ pub struct Grid {
 }
 
 impl Grid {
+    /// Buckets of the table for `n` agents: a power of two, at least 2n and 64.
+    pub fn table_size(n: usize) -> usize {
+        (2 * n).max(64).next_power_of_two()
+    }
+
     /// A grid for `n` agents with cell edge `cell_size`.
     pub fn new(n: usize, cell_size: f32) -> Self {
-        let buckets = (2 * n).max(64).next_power_of_two();
+        let buckets = Self::table_size(n);
         Grid {
             cell_size,
             inv_cell: 1.0 / cell_size,

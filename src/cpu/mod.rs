@@ -32,6 +32,7 @@ use crate::model::{OsRanges, SkinPair};
 use crate::params::{DefenseModel, PairRadius, NUM_CLASSES};
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders};
+use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 use barrier::{BarrierOut, NO_TARGET};
 use build_grid::{build_grid, Grid, PAR_CHUNK};
 use reduce_threats::{reduce_spread, reduce_threats};
@@ -185,6 +186,12 @@ impl CpuSim {
 
     /// Advances one step and returns the step's threat analysis.
     pub fn step(&mut self) -> ThreatAnalysis {
+        self.step_traced(None)
+    }
+
+    /// Advances one step; with `trace`, records every pass's outputs (the same
+    /// passes and buffers as the GPU backend's trace).
+    pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> ThreatAnalysis {
         let sc = &self.sc;
         let n_def = self.agents.n_defense;
         let adaptive = sc.model == DefenseModel::Adaptive;
@@ -192,6 +199,8 @@ impl CpuSim {
 
         // Sensing.
         build_grid(&mut self.grid, &a.pos);
+        record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));
+        trace_entries(&mut trace, &self.grid.entries);
         let view = View {
             sc,
             derived: &self.derived,
@@ -206,14 +215,18 @@ impl CpuSim {
         if adaptive {
             let alert = &a.alert;
             par_map(&mut self.sensed, |i| detect::detect(i, &view, alert));
+            record(&mut trace, "detect", "sensed", || TraceData::U32(self.sensed.clone()));
             let sensed = &self.sensed;
             par_map(&mut a.alert[..n_def], |i| propagate::propagate(i, &view, sensed));
+            record(&mut trace, "propagate", "alert", || TraceData::U32(a.alert[..n_def].to_vec()));
 
             // Threat analysis (shared with every backend).
             let sums = reduce_threats(&a.pos, &a.class, &a.alert, sensed, n_def, &mut self.reduce_scratch);
             let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
             let spread = reduce_spread(&a.pos, sensed, n_def, p_c, &mut self.reduce_scratch);
+            record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
             analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
+            record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
 
             // Response.
             select_barrier::select_barrier(
@@ -227,14 +240,15 @@ impl CpuSim {
                 analysis.n_barrier,
                 sums.n_alerted_outer,
             );
-        }
+            record(&mut trace, "select_barrier", "barrier", || TraceData::U32(a.barrier[..n_def].to_vec()));
 
-        // Forces on the defense.
-        let (f_def, f_thr) = self.force.split_at_mut(n_def);
-        if adaptive {
+            // Forces on the defense.
+            let f_def = &mut self.force[..n_def];
             par_map(f_def, |i| alpha::alpha(i, &view));
+            record(&mut trace, "alpha", "force", || TraceData::Vec2(f_def.to_vec()));
             if sc.skin.enabled {
                 par_add(f_def, |i| skin::skin(i, &view));
+                record(&mut trace, "skin", "force", || TraceData::Vec2(f_def.to_vec()));
             }
             let barrier_bits = &a.barrier;
             par_map(&mut self.barrier_out, |i| barrier::barrier(i, &view, &analysis, barrier_bits));
@@ -243,17 +257,22 @@ impl CpuSim {
                 self.target[i] = b.target;
                 self.push[i] = b.push;
             }
-        } else {
-            par_map(f_def, |i| olfati_saber::olfati_saber(i, &view));
+            record(&mut trace, "barrier", "force", || TraceData::Vec2(f_def.to_vec()));
+            record(&mut trace, "barrier", "target", || TraceData::U32(self.target.clone()));
+            record(&mut trace, "barrier", "push", || TraceData::Vec2(self.push.clone()));
         }
-        // Forces on the threats.
-        par_map(f_thr, |j| olfati_saber::olfati_saber(j + n_def, &view));
+        // The Olfati-Saber law: the threats, and the defense in the traditional model.
+        let first = if adaptive { n_def } else { 0 };
+        par_map(&mut self.force[first..], |j| olfati_saber::olfati_saber(j + first, &view));
+        record(&mut trace, "olfati_saber", "force", || TraceData::Vec2(self.force.clone()));
         if adaptive {
             let (target, push) = (&self.target, &self.push);
-            par_add(f_thr, |j| barrier::barrier_reaction(j + n_def, &view, target, push));
+            par_add(&mut self.force[n_def..], |j| barrier::barrier_reaction(j + n_def, &view, target, push));
+            record(&mut trace, "barrier_reaction", "force", || TraceData::Vec2(self.force.clone()));
         }
         // Contact between the groups (both ends).
         par_add(&mut self.force, |i| contact::contact(i, &view));
+        record(&mut trace, "contact", "force", || TraceData::Vec2(self.force.clone()));
 
         // Integration.
         let force = &self.force;
@@ -269,6 +288,8 @@ impl CpuSim {
             a.pos[i] = p;
             a.vel[i] = v;
         }
+        record(&mut trace, "integrate", "pos", || TraceData::Vec2(a.pos.clone()));
+        record(&mut trace, "integrate", "vel", || TraceData::Vec2(a.vel.clone()));
         self.leaders.advance(sc);
         self.step_index += 1;
         analysis

@@ -1,0 +1,92 @@
+// barrier.wgsl: barrier forces, twin of src/cpu/barrier.rs.
+//   barrier           per defense agent: tangential force, push on the nearest
+//                     threat, and its equal and opposite reaction
+//   barrier_reaction  per threat: the sum of the pushes aimed at it (a gather)
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(6) var<storage, read> barrier_bits: array<u32>;
+@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
+@group(0) @binding(8) var<storage, read_write> target_id: array<u32>;
+@group(0) @binding(9) var<storage, read_write> push: array<vec2<f32>>;
+
+fn sign0(x: f32) -> f32 {
+    if (x > 0.0) { return 1.0; }
+    if (x < 0.0) { return -1.0; }
+    return 0.0;
+}
+
+@compute @workgroup_size(WG)
+fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+           @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_defense) {
+        return;
+    }
+    var tgt = NO_TARGET;
+    var pu = vec2<f32>(0.0);
+    if (barrier_bits[i] != 0u) {
+        let p = pos[i];
+        let r_hat = radial_unit(p, S.q_d);
+        let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
+        var f = P.f_tan * S.sigma_strength * sign0(dot(t_hat, S.d_threat)) * t_hat;
+        var best_z = 3.4028235e38;
+        let cr = cell_range(p, P.repel_cutoff);
+        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+                let c = vec2<i32>(cx, cy);
+                let span = bucket_span(c);
+                for (var k = span.x; k < span.y; k++) {
+                    let e = entries[k];
+                    if (any(e.cell != c)) { continue; }
+                    let j = e.id;
+                    if (j < P.n_defense) { continue; }
+                    let z = length(e.pos - p);
+                    if (z < P.repel_cutoff && (z < best_z || (z == best_z && j < tgt))) {
+                        best_z = z;
+                        tgt = j;
+                    }
+                }
+            }
+        }
+        if (tgt != NO_TARGET) {
+            let ratio = P.mass[agent_class[i]] / P.threat_mass;
+            let mag = min(P.f_base * exp(-2.0 * best_z / P.rho_repel) * ratio * S.sigma_repel, P.f_max);
+            let ev = pos[tgt] - p;
+            var u = vec2<f32>(0.0);
+            if (best_z > 0.0) {
+                u = ev / best_z;
+            }
+            pu = mag * u;
+            f = f - pu;
+        }
+        force[i] = force[i] + f;
+    }
+    target_id[i] = tgt;
+    push[i] = pu;
+}
+
+@compute @workgroup_size(WG)
+fn barrier_reaction(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                    @builtin(local_invocation_index) lid: u32) {
+    let j = linear_index(wid, nwg, lid, WG);
+    if (j >= P.n_total || j < P.n_defense) {
+        return;
+    }
+    var f = vec2<f32>(0.0);
+    let cr = cell_range(pos[j], P.repel_cutoff);
+    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+            let c = vec2<i32>(cx, cy);
+            let span = bucket_span(c);
+            for (var k = span.x; k < span.y; k++) {
+                let e = entries[k];
+                if (any(e.cell != c)) { continue; }
+                if (e.id < P.n_defense && target_id[e.id] == j) {
+                    f = f + push[e.id];
+                }
+            }
+        }
+    }
+    force[j] = force[j] + f;
+}

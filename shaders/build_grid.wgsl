@@ -1,0 +1,156 @@
+// build_grid.wgsl: the counting sort of agents into hashed grid buckets, twin
+// of src/cpu/build_grid.rs. Entry points, in dispatch order:
+//   grid_count       per agent: its bucket, and a count per bucket (atomics)
+//   grid_scan_local  per bucket: exclusive prefix sum within blocks of REDUCE_WG
+//   grid_scan_blocks one workgroup: exclusive prefix sum of the block totals
+//   grid_scan_add    per bucket: add the block offsets; copy to the scatter cursor
+//   grid_scatter     per agent: claim a slot in its bucket (atomics, any order)
+//   grid_sort        per bucket: sort its slots by agent id (the CPU's stable order)
+//   grid_fill        per slot: the GridEntry (id, cell, position)
+// Integer atomics are exact, and the per-bucket sort makes the result equal to
+// the CPU's stable counting sort whatever order the atomics ran in.
+
+@group(0) @binding(2) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(3) var<storage, read_write> agent_bucket: array<u32>;
+@group(0) @binding(4) var<storage, read_write> bucket_count: array<atomic<u32>>;
+@group(0) @binding(5) var<storage, read_write> bucket_start: array<u32>;
+@group(0) @binding(6) var<storage, read_write> block_sums: array<u32>;
+@group(0) @binding(7) var<storage, read_write> cursor: array<atomic<u32>>;
+@group(0) @binding(8) var<storage, read_write> sorted_ids: array<u32>;
+@group(0) @binding(9) var<storage, read_write> entries: array<GridEntry>;
+
+var<workgroup> scratch: array<u32, REDUCE_WG>;
+
+@compute @workgroup_size(WG)
+fn grid_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+              @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_total) {
+        return;
+    }
+    let b = bucket_of(cell_of(pos[i]));
+    agent_bucket[i] = b;
+    atomicAdd(&bucket_count[b], 1u);
+}
+
+// Inclusive Hillis-Steele scan of `scratch` across the workgroup.
+fn scan_scratch(lid: u32) {
+    for (var off = 1u; off < REDUCE_WG; off = off * 2u) {
+        workgroupBarrier();
+        var add = 0u;
+        if (lid >= off) {
+            add = scratch[lid - off];
+        }
+        workgroupBarrier();
+        scratch[lid] = scratch[lid] + add;
+    }
+    workgroupBarrier();
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn grid_scan_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    let n_buckets = P.mask + 1u;
+    if (g * REDUCE_WG >= n_buckets) {
+        return;
+    }
+    let i = g * REDUCE_WG + lid;
+    var v = 0u;
+    if (i < n_buckets) {
+        v = atomicLoad(&bucket_count[i]);
+    }
+    scratch[lid] = v;
+    scan_scratch(lid);
+    if (i < n_buckets) {
+        bucket_start[i] = scratch[lid] - v;
+    }
+    if (lid == REDUCE_WG - 1u) {
+        block_sums[g] = scratch[lid];
+    }
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn grid_scan_blocks(@builtin(local_invocation_index) lid: u32) {
+    let n_blocks = (P.mask + REDUCE_WG) / REDUCE_WG;
+    let per = (n_blocks + REDUCE_WG - 1u) / REDUCE_WG;
+    let first = lid * per;
+    var total = 0u;
+    for (var k = 0u; k < per; k++) {
+        if (first + k < n_blocks) {
+            total = total + block_sums[first + k];
+        }
+    }
+    scratch[lid] = total;
+    scan_scratch(lid);
+    var acc = scratch[lid] - total;
+    for (var k = 0u; k < per; k++) {
+        if (first + k < n_blocks) {
+            let v = block_sums[first + k];
+            block_sums[first + k] = acc;
+            acc = acc + v;
+        }
+    }
+    if (lid == REDUCE_WG - 1u) {
+        bucket_start[P.mask + 1u] = scratch[lid];
+    }
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn grid_scan_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                 @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    let i = g * REDUCE_WG + lid;
+    if (g * REDUCE_WG > P.mask) {
+        return;
+    }
+    if (i <= P.mask) {
+        let s = bucket_start[i] + block_sums[g];
+        bucket_start[i] = s;
+        atomicStore(&cursor[i], s);
+    }
+}
+
+@compute @workgroup_size(WG)
+fn grid_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_total) {
+        return;
+    }
+    let slot = atomicAdd(&cursor[agent_bucket[i]], 1u);
+    sorted_ids[slot] = i;
+}
+
+@compute @workgroup_size(WG)
+fn grid_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+             @builtin(local_invocation_index) lid: u32) {
+    let b = linear_index(wid, nwg, lid, WG);
+    if (b > P.mask) {
+        return;
+    }
+    let s = bucket_start[b];
+    let e = bucket_start[b + 1u];
+    // Insertion sort: buckets hold a handful of agents.
+    for (var k = s + 1u; k < e; k++) {
+        let v = sorted_ids[k];
+        var m = k;
+        while (m > s && sorted_ids[m - 1u] > v) {
+            sorted_ids[m] = sorted_ids[m - 1u];
+            m = m - 1u;
+        }
+        sorted_ids[m] = v;
+    }
+}
+
+@compute @workgroup_size(WG)
+fn grid_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+             @builtin(local_invocation_index) lid: u32) {
+    let k = linear_index(wid, nwg, lid, WG);
+    if (k >= P.n_total) {
+        return;
+    }
+    let id = sorted_ids[k];
+    let p = pos[id];
+    entries[k] = GridEntry(id, cell_of(p), p);
+}

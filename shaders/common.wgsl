@@ -1,0 +1,157 @@
+// common.wgsl: structs shared with Rust (src/gpu/types.rs; a test compares
+// their layouts through naga) and the model's equations (twins of
+// src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER and
+// NO_TARGET are prepended from Rust.
+
+struct Law {
+    a: f32, b: f32, eps: f32, h: f32,
+    c1: f32, c2: f32, distance: u32, navigation: u32,
+}
+
+struct Params {
+    n_total: u32, n_defense: u32, mask: u32, adaptive: u32,
+    cell_size: f32, inv_cell: f32, dt: f32, eps: f32,
+    d: vec4<f32>, r: vec4<f32>, mass: vec4<f32>, rho_threat: vec4<f32>,
+    r_target: vec4<f32>, c1g: vec4<f32>, c2g: vec4<f32>, pair_query: vec4<f32>,
+    pair_d: array<vec4<f32>, 3>, pair_r: array<vec4<f32>, 3>,
+    c1a: array<vec4<f32>, 3>, c2a: array<vec4<f32>, 3>,
+    os_def_r: vec4<f32>, os_def_r_alpha: vec4<f32>, os_def_d_alpha: vec4<f32>, os_def_d: vec4<f32>,
+    a: f32, b: f32, lambda: f32, exponent: u32,
+    alignment: u32, bump_h: f32, alpha_gamma: f32, v_max_defense: f32,
+    skin_enabled: u32, f_scale: f32, w_skin: f32, a_fine: f32,
+    xi_base: f32, k_damp: f32, f_tan: f32, f_base: f32,
+    f_max: f32, rho_repel: f32, repel_cutoff: f32, k_contact: f32,
+    threat_mass: f32, v_max_threat: f32, r_max: f32, d_max: f32,
+    rho_threat_max: f32, threat_r: f32, threat_r_alpha: f32, threat_d_alpha: f32,
+    threat_d: f32, _pad0: u32, _pad1: u32, _pad2: u32,
+    threat_law: Law,
+    defense_law: Law,
+}
+
+struct Step {
+    q_d: vec2<f32>, p_d: vec2<f32>,
+    q_r: vec2<f32>, p_r: vec2<f32>,
+    p_c: vec2<f32>, d_threat: vec2<f32>,
+    sigma_repel: f32, sigma_strength: f32, sel_shift: u32, sel_need_any: u32,
+    sel_prefix_hi: u32, sel_prefix_lo: u32, sel_mask_hi: u32, sel_mask_lo: u32,
+}
+
+struct GridEntry {
+    id: u32,
+    cell: vec2<i32>,
+    pos: vec2<f32>,
+}
+
+struct Level {
+    n_in: u32, in_offset: u32, out_offset: u32, _pad: u32,
+}
+
+struct Counters {
+    n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<uniform> S: Step;
+
+// Linear invocation index over a 2-D grid of workgroups (more than 65535 groups).
+fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32, size: u32) -> u32 {
+    return (wid.y * nwg.x + wid.x) * size + lid;
+}
+
+fn mix32(x0: u32) -> u32 {
+    var x = x0;
+    x = x ^ (x >> 16u);
+    x = x * 0x7feb352du;
+    x = x ^ (x >> 15u);
+    x = x * 0x846ca68bu;
+    x = x ^ (x >> 16u);
+    return x;
+}
+
+fn cell_of(p: vec2<f32>) -> vec2<i32> {
+    return vec2<i32>(floor(p * P.inv_cell));
+}
+
+fn bucket_of(c: vec2<i32>) -> u32 {
+    return mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u)) & P.mask;
+}
+
+fn radial_unit(p: vec2<f32>, c: vec2<f32>) -> vec2<f32> {
+    let r = p - c;
+    let len = length(r);
+    if (len > 0.0) {
+        return r / len;
+    }
+    return vec2<f32>(0.0);
+}
+
+fn phi_repulsive(z: f32, d: f32) -> f32 {
+    if (z >= d) {
+        return 0.0;
+    }
+    var e: f32;
+    if (P.exponent == 0u) {
+        e = exp(P.lambda * (d - z) / d);
+    } else {
+        e = exp(-P.lambda * z / d);
+    }
+    return P.a * e * (d - z);
+}
+
+fn phi_skin(z: f32, d: f32, r: f32) -> f32 {
+    if (z < d) {
+        return -phi_repulsive(z, d);
+    } else if (z <= r) {
+        return P.b * (1.0 - exp(-(z - d) / (r - d))) * (z - d);
+    }
+    return 0.0;
+}
+
+fn soft_core(z: f32, eps: f32) -> f32 {
+    return 1.0 / sqrt(1.0 + eps * z * z);
+}
+
+fn sigma_norm(z: f32, eps: f32) -> f32 {
+    return (sqrt(1.0 + eps * z * z) - 1.0) / eps;
+}
+
+fn sigma_1(z: f32) -> f32 {
+    return z / sqrt(1.0 + z * z);
+}
+
+fn bump(s: f32, h: f32) -> f32 {
+    if (s < 0.0) {
+        return 0.0;
+    } else if (s < h) {
+        return 1.0;
+    } else if (s <= 1.0) {
+        return 0.5 * (1.0 + cos(3.14159265358979 * (s - h) / (1.0 - h)));
+    }
+    return 0.0;
+}
+
+fn os_phi(z: f32, a: f32, b: f32) -> f32 {
+    let c = abs(a - b) / sqrt(4.0 * a * b);
+    return 0.5 * ((a + b) * sigma_1(z + c) + (a - b));
+}
+
+// (phi_alpha, a_ij) of an Olfati-Saber pair at Euclidean distance z.
+fn os_pair(z: f32, law: Law, r: f32, r_alpha: f32, d_alpha: f32, d: f32) -> vec2<f32> {
+    let zs = sigma_norm(z, law.eps);
+    var phi_a: f32;
+    if (law.distance == 0u) {
+        phi_a = bump(zs / r_alpha, law.h) * os_phi(zs - d_alpha, law.a, law.b);
+    } else {
+        phi_a = bump(z / r, law.h) * os_phi(z - d, law.a, law.b);
+    }
+    return vec2<f32>(phi_a, bump(zs / r_alpha, law.h));
+}
+
+fn os_navigation(p: vec2<f32>, v: vec2<f32>, q_r: vec2<f32>, p_r: vec2<f32>, law: Law) -> vec2<f32> {
+    let dq = p - q_r;
+    var pos_term = dq;
+    if (law.navigation == 1u) {
+        pos_term = dq / sqrt(1.0 + dot(dq, dq));
+    }
+    return -law.c1 * pos_term - law.c2 * (v - p_r);
+}

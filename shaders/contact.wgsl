@@ -1,0 +1,65 @@
+// contact.wgsl: contact repulsion between the groups, twin of
+// src/cpu/contact.rs. Both ends use the vector p_threat - p_defense, so the
+// pair's forces are exactly opposite.
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(6) var<storage, read_write> force: array<vec2<f32>>;
+
+fn contact_push(z: f32, k: u32) -> f32 {
+    return P.k_contact * phi_repulsive(z, P.d[k]);
+}
+
+@compute @workgroup_size(WG)
+fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+           @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_total || P.k_contact == 0.0) {
+        return;
+    }
+    let p = pos[i];
+    var f = vec2<f32>(0.0);
+    if (i < P.n_defense) {
+        let k = agent_class[i];
+        let dk = P.d[k];
+        let cr = cell_range(p, dk);
+        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+                let c = vec2<i32>(cx, cy);
+                let span = bucket_span(c);
+                for (var kk = span.x; kk < span.y; kk++) {
+                    let e = entries[kk];
+                    if (any(e.cell != c)) { continue; }
+                    if (e.id >= P.n_defense) {
+                        let ev = e.pos - p;
+                        let z = length(ev);
+                        if (z < dk && z > 0.0) {
+                            f = f - contact_push(z, k) / z * ev;
+                        }
+                    }
+                }
+            }
+        }
+    } else {
+        let cr = cell_range(p, P.d_max);
+        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+                let c = vec2<i32>(cx, cy);
+                let span = bucket_span(c);
+                for (var kk = span.x; kk < span.y; kk++) {
+                    let e = entries[kk];
+                    if (any(e.cell != c)) { continue; }
+                    if (e.id < P.n_defense) {
+                        let k = agent_class[e.id];
+                        let ev = p - e.pos;
+                        let z = length(ev);
+                        if (z < P.d[k] && z > 0.0) {
+                            f = f + contact_push(z, k) / z * ev;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    force[i] = force[i] + f;
+}

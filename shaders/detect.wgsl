@@ -1,0 +1,55 @@
+// detect.wgsl: threat detection, twin of src/cpu/detect.rs. sensed[i] is the
+// alert bit including this step's detection for a defense agent, and 1 for a
+// threat perceived by at least one defense agent.
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(6) var<storage, read> alert: array<u32>;
+@group(0) @binding(7) var<storage, read_write> sensed: array<u32>;
+
+@compute @workgroup_size(WG)
+fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+          @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_total) {
+        return;
+    }
+    let p = pos[i];
+    var found = 0u;
+    if (i < P.n_defense) {
+        let rho = P.rho_threat[agent_class[i]];
+        if (rho > 0.0) {
+            let cr = cell_range(p, rho);
+            for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+                for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+                    let c = vec2<i32>(cx, cy);
+                    let span = bucket_span(c);
+                    for (var k = span.x; k < span.y; k++) {
+                        let e = entries[k];
+                        if (any(e.cell != c)) { continue; }
+                        if (e.id >= P.n_defense && length(e.pos - p) < rho) {
+                            found = 1u;
+                        }
+                    }
+                }
+            }
+        }
+        sensed[i] = found | alert[i];
+    } else {
+        let cr = cell_range(p, P.rho_threat_max);
+        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+                let c = vec2<i32>(cx, cy);
+                let span = bucket_span(c);
+                for (var k = span.x; k < span.y; k++) {
+                    let e = entries[k];
+                    if (any(e.cell != c)) { continue; }
+                    if (e.id < P.n_defense && length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
+                        found = 1u;
+                    }
+                }
+            }
+        }
+        sensed[i] = found;
+    }
+}

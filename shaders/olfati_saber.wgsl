@@ -1,0 +1,57 @@
+// olfati_saber.wgsl: the Olfati-Saber (2006) alpha/gamma-agent law, twin of
+// src/cpu/olfati_saber.rs. Writes force[i] for threats, and for defense agents
+// under the traditional model.
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
+@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
+
+@compute @workgroup_size(WG)
+fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_total) {
+        return;
+    }
+    let defense = i < P.n_defense;
+    if (defense && P.adaptive != 0u) {
+        return;
+    }
+    let p = pos[i];
+    let v = vel[i];
+    var law: Law;
+    var r: f32; var r_alpha: f32; var d_alpha: f32; var d: f32;
+    var q_r: vec2<f32>; var p_r: vec2<f32>;
+    if (defense) {
+        let k = agent_class[i];
+        law = P.defense_law;
+        r = P.os_def_r[k]; r_alpha = P.os_def_r_alpha[k]; d_alpha = P.os_def_d_alpha[k]; d = P.os_def_d[k];
+        q_r = S.q_d; p_r = S.p_d;
+    } else {
+        law = P.threat_law;
+        r = P.threat_r; r_alpha = P.threat_r_alpha; d_alpha = P.threat_d_alpha; d = P.threat_d;
+        q_r = S.q_r; p_r = S.p_r;
+    }
+    var f = vec2<f32>(0.0);
+    let cr = cell_range(p, r);
+    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+            let c = vec2<i32>(cx, cy);
+            let span = bucket_span(c);
+            for (var k = span.x; k < span.y; k++) {
+                let e = entries[k];
+                if (any(e.cell != c)) { continue; }
+                let j = e.id;
+                if ((j < P.n_defense) != defense || j == i) { continue; }
+                let ev = e.pos - p;
+                let z = length(ev);
+                if (z >= r) { continue; }
+                let pa = os_pair(z, law, r, r_alpha, d_alpha, d);
+                f = f + pa.x / sqrt(1.0 + law.eps * z * z) * ev;
+                f = f + pa.y * (vel[j] - v);
+            }
+        }
+    }
+    force[i] = f + os_navigation(p, v, q_r, p_r, law);
+}

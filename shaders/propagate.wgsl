@@ -1,0 +1,42 @@
+// propagate.wgsl: one hop of alert propagation, twin of src/cpu/propagate.rs.
+// Linked when closer than the larger of the two communication radii r_k.
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(6) var<storage, read> sensed: array<u32>;
+@group(0) @binding(7) var<storage, read_write> alert: array<u32>;
+
+@compute @workgroup_size(WG)
+fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+             @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_defense) {
+        return;
+    }
+    if (sensed[i] != 0u) {
+        alert[i] = 1u;
+        return;
+    }
+    let p = pos[i];
+    let rc_i = P.r[agent_class[i]];
+    var heard = 0u;
+    let cr = cell_range(p, P.r_max);
+    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+            let c = vec2<i32>(cx, cy);
+            let span = bucket_span(c);
+            for (var k = span.x; k < span.y; k++) {
+                let e = entries[k];
+                if (any(e.cell != c)) { continue; }
+                let j = e.id;
+                if (j < P.n_defense && j != i && sensed[j] != 0u) {
+                    let link = max(rc_i, P.r[agent_class[j]]);
+                    if (length(e.pos - p) < link) {
+                        heard = 1u;
+                    }
+                }
+            }
+        }
+    }
+    alert[i] = heard;
+}

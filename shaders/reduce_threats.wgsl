@@ -1,0 +1,95 @@
+// reduce_threats.wgsl: the fixed-size reductions for the threat analysis,
+// twin of src/cpu/reduce_threats.rs. Counts by atomics (exact); sums by the
+// fixed summation tree: blocks of REDUCE_WG values summed by halving strides.
+//   reduce_threats  per agent: counts; level 0 of the sum of perceived threat positions
+//   reduce_spread   per agent: level 0 of the sums of (|p - p_c|, |p - p_c|^2)
+//   reduce_level    further levels over the block sums, until one value remains
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(6) var<storage, read> alert: array<u32>;
+@group(0) @binding(7) var<storage, read> sensed: array<u32>;
+@group(0) @binding(8) var<storage, read_write> partials: array<vec2<f32>>;
+@group(0) @binding(9) var<storage, read_write> counters: Counters;
+@group(0) @binding(10) var<uniform> L: Level;
+
+var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
+
+// Sums `block` by halving strides; thread 0 holds the result.
+fn tree_block(lid: u32) {
+    for (var s = REDUCE_WG / 2u; s > 0u; s = s / 2u) {
+        workgroupBarrier();
+        if (lid < s) {
+            block[lid] = block[lid] + block[lid + s];
+        }
+    }
+    workgroupBarrier();
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g * REDUCE_WG >= P.n_total) {
+        return;
+    }
+    let i = g * REDUCE_WG + lid;
+    var v = vec2<f32>(0.0);
+    if (i < P.n_total) {
+        if (i < P.n_defense) {
+            if (alert[i] != 0u) {
+                atomicAdd(&counters.n_alerted, 1u);
+                if (agent_class[i] == OUTER) {
+                    atomicAdd(&counters.n_alerted_outer, 1u);
+                }
+            }
+        } else if (sensed[i] != 0u) {
+            atomicAdd(&counters.n_perceived, 1u);
+            v = pos[i];
+        }
+    }
+    block[lid] = v;
+    tree_block(lid);
+    if (lid == 0u) {
+        partials[g] = block[0];
+    }
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn reduce_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                 @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g * REDUCE_WG >= P.n_total) {
+        return;
+    }
+    let i = g * REDUCE_WG + lid;
+    var v = vec2<f32>(0.0);
+    if (i < P.n_total && i >= P.n_defense && sensed[i] != 0u) {
+        let d = length(pos[i] - S.p_c);
+        v = vec2<f32>(d, d * d);
+    }
+    block[lid] = v;
+    tree_block(lid);
+    if (lid == 0u) {
+        partials[g] = block[0];
+    }
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn reduce_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g * REDUCE_WG >= L.n_in) {
+        return;
+    }
+    let i = g * REDUCE_WG + lid;
+    var v = vec2<f32>(0.0);
+    if (i < L.n_in) {
+        v = partials[L.in_offset + i];
+    }
+    block[lid] = v;
+    tree_block(lid);
+    if (lid == 0u) {
+        partials[L.out_offset + g] = block[0];
+    }
+}

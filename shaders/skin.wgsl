@@ -1,0 +1,35 @@
+// skin.wgsl: skin-effect radial force plus adaptive damping, twin of
+// src/cpu/skin.rs. Adds to force[i] for defense agents.
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
+@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
+
+fn skin_force(r_diff: f32, r_hat: vec2<f32>) -> vec2<f32> {
+    let half = 0.5 * P.w_skin;
+    var s: f32;
+    if (r_diff > half) {
+        s = -P.f_scale * abs(r_diff);
+    } else if (r_diff < -half) {
+        s = P.f_scale * abs(r_diff);
+    } else {
+        s = -P.f_scale * r_diff * P.a_fine;
+    }
+    return s * r_hat;
+}
+
+@compute @workgroup_size(WG)
+fn skin(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_defense) {
+        return;
+    }
+    let k = agent_class[i];
+    let p = pos[i];
+    let r_hat = radial_unit(p, S.q_d);
+    let r_diff = length(p - S.q_d) - P.r_target[k];
+    let xi = P.xi_base + P.k_damp * min(abs(r_diff) / P.w_skin, 1.0);
+    force[i] = force[i] + (skin_force(r_diff, r_hat) - xi * P.f_scale * vel[i]);
+}

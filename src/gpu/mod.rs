@@ -1,0 +1,9 @@
+//! The GPU backend on wgpu: WGSL twins of every CPU pass (`shaders/<pass>.wgsl`),
+//! device setup with typed errors, and the step.
+
+pub mod context;
+pub mod sim;
+pub mod types;
+
+pub use context::{list_adapters, AdapterSummary, GpuContext};
+pub use sim::GpuSim;

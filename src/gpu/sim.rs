@@ -1,0 +1,519 @@
+//! The GPU backend: the same step as [`crate::cpu::CpuSim::step`], pass for
+//! pass, as WGSL compute dispatches over storage buffers that stay on the GPU.
+//! Between the sensing and the force passes the CPU runs the shared threat
+//! analysis on a readback of fixed size (counters, one tree sum, radix
+//! histograms of 256 bins). Agent state is read back only when asked
+//! ([`GpuSim::read_agents`]: snapshots, metrics, frames).
+
+use glam::Vec2;
+
+use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
+use crate::cpu::build_grid::{Grid, GridEntry};
+use crate::cpu::reduce_threats::{tree_levels, SpreadSums, ThreatSums, REDUCE_WG};
+use crate::cpu::select_barrier::{RadixSelect, RADIX_BINS};
+use crate::cpu::Derived;
+use crate::error::Result;
+use crate::gpu::context::{groups, Bind, GpuContext, Pass};
+use crate::gpu::types::{GpuCounters, GpuLevel, GpuParams, GpuStep, WORKGROUP_SIZE};
+use crate::params::DefenseModel;
+use crate::scenario::Scenario;
+use crate::state::{initial_agents, Agents, Leaders};
+use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
+
+use Bind::{Read as R, Uniform as U, Write as W};
+
+/// Storage buffers of the step (structure of arrays), sized once per run.
+struct Buffers {
+    params: wgpu::Buffer,
+    step: wgpu::Buffer,
+    pos: wgpu::Buffer,
+    vel: wgpu::Buffer,
+    class: wgpu::Buffer,
+    alert: wgpu::Buffer,
+    barrier: wgpu::Buffer,
+    sensed: wgpu::Buffer,
+    force: wgpu::Buffer,
+    agent_bucket: wgpu::Buffer,
+    bucket_count: wgpu::Buffer,
+    bucket_start: wgpu::Buffer,
+    block_sums: wgpu::Buffer,
+    cursor: wgpu::Buffer,
+    sorted_ids: wgpu::Buffer,
+    entries: wgpu::Buffer,
+    keys: wgpu::Buffer,
+    target: wgpu::Buffer,
+    push: wgpu::Buffer,
+    partials: wgpu::Buffer,
+    counters: wgpu::Buffer,
+    hist: wgpu::Buffer,
+}
+
+/// A pass with its bind group and how many invocations it runs.
+struct Bound {
+    pass: Pass,
+    group: wgpu::BindGroup,
+    invocations: usize,
+    size: u32,
+}
+
+/// Every pass of the step, bound to the run's buffers.
+struct Passes {
+    grid: Vec<Bound>,
+    detect: Bound,
+    propagate: Bound,
+    reduce_threats: Bound,
+    reduce_spread: Bound,
+    reduce_levels: Vec<Bound>,
+    barrier_keys: Bound,
+    barrier_histogram: Bound,
+    barrier_mark: Bound,
+    alpha: Bound,
+    skin: Bound,
+    barrier: Bound,
+    barrier_reaction: Bound,
+    olfati_saber: Bound,
+    contact: Bound,
+    integrate: Bound,
+}
+
+/// A simulation on the GPU backend.
+pub struct GpuSim {
+    /// The scenario.
+    pub sc: Scenario,
+    /// Leaders (advanced on the CPU, uploaded each step).
+    pub leaders: Leaders,
+    /// Steps taken.
+    pub step_index: u32,
+    ctx: GpuContext,
+    buf: Buffers,
+    passes: Passes,
+    n: usize,
+    n_def: usize,
+    table: usize,
+    /// Offset (in vec2 values) of the final tree sum in `partials`.
+    final_partial: u64,
+    host: Agents,
+    host_step: Option<u32>,
+}
+
+fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
+    bytemuck::cast_slice(v)
+}
+
+impl GpuSim {
+    /// A GPU simulation at the scenario's initial state, on the best adapter.
+    pub fn new(sc: &Scenario) -> Result<Self> {
+        Self::from_state(sc, initial_agents(sc), Leaders::initial(sc), GpuContext::new()?)
+    }
+
+    /// A GPU simulation from a given state on a given context.
+    pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders, ctx: GpuContext) -> Result<Self> {
+        let n = agents.len();
+        let n_def = agents.n_defense;
+        let derived = Derived::new(sc);
+        let table = Grid::table_size(n);
+        let levels = tree_levels(n);
+        let partial_count: usize = levels.iter().sum();
+        let st = |what: &str, bytes: usize, per: usize| ctx.storage(what, bytes as u64, n, per as u64);
+        let params = GpuParams::new(sc, &derived, n as u32, (table - 1) as u32);
+        let buf = Buffers {
+            params: ctx.uniform("params", bytemuck::bytes_of(&params)),
+            step: ctx.uniform("step", bytemuck::bytes_of(&GpuStep::default())),
+            pos: st("pos", 8 * n, 8)?,
+            vel: st("vel", 8 * n, 8)?,
+            class: st("class", 4 * n, 4)?,
+            alert: st("alert", 4 * n, 4)?,
+            barrier: st("barrier", 4 * n, 4)?,
+            sensed: st("sensed", 4 * n, 4)?,
+            force: st("force", 8 * n, 8)?,
+            agent_bucket: st("agent_bucket", 4 * n, 4)?,
+            bucket_count: st("bucket_count", 4 * table, 16)?,
+            bucket_start: st("bucket_start", 4 * (table + 1), 16)?,
+            block_sums: st("block_sums", 4 * table.div_ceil(REDUCE_WG), 1)?,
+            cursor: st("cursor", 4 * table, 16)?,
+            sorted_ids: st("sorted_ids", 4 * n, 4)?,
+            entries: st("entries", 24 * n, 24)?,
+            keys: st("keys", 4 * n_def, 4)?,
+            target: st("target", 4 * n_def, 4)?,
+            push: st("push", 8 * n_def, 8)?,
+            partials: st("partials", 8 * partial_count, 1)?,
+            counters: st("counters", std::mem::size_of::<GpuCounters>(), 1)?,
+            hist: st("hist", 4 * RADIX_BINS, 1)?,
+        };
+        let passes = Self::build_passes(&ctx, &buf, n, n_def, table, &levels)?;
+        let final_partial = (partial_count - 1) as u64;
+        let mut sim = GpuSim {
+            sc: sc.clone(),
+            leaders,
+            step_index: 0,
+            ctx,
+            buf,
+            passes,
+            n,
+            n_def,
+            table,
+            final_partial,
+            host: agents,
+            host_step: None,
+        };
+        sim.upload()?;
+        Ok(sim)
+    }
+
+    fn build_passes(
+        ctx: &GpuContext,
+        b: &Buffers,
+        n: usize,
+        n_def: usize,
+        table: usize,
+        levels: &[usize],
+    ) -> Result<Passes> {
+        let wg = WORKGROUP_SIZE;
+        let rw = REDUCE_WG as u32;
+        let bound = |module: &wgpu::ShaderModule,
+                     entry: &str,
+                     layout: &[(u32, Bind)],
+                     bufs: &[&wgpu::Buffer],
+                     invocations: usize,
+                     size: u32|
+         -> Result<Bound> {
+            let pass = ctx.pass(module, entry, layout)?;
+            let group = ctx.bind(&pass, bufs);
+            Ok(Bound {
+                pass,
+                group,
+                invocations,
+                size,
+            })
+        };
+        let m_grid = ctx.module("build_grid", include_str!("../../shaders/build_grid.wgsl"), false)?;
+        let grid = vec![
+            bound(&m_grid, "grid_count", &[(0, U), (2, R), (3, W), (4, W)], &[&b.params, &b.pos, &b.agent_bucket, &b.bucket_count], n, wg)?,
+            bound(&m_grid, "grid_scan_local", &[(0, U), (4, W), (5, W), (6, W)], &[&b.params, &b.bucket_count, &b.bucket_start, &b.block_sums], table, rw)?,
+            bound(&m_grid, "grid_scan_blocks", &[(0, U), (5, W), (6, W)], &[&b.params, &b.bucket_start, &b.block_sums], 1, 1)?,
+            bound(&m_grid, "grid_scan_add", &[(0, U), (5, W), (6, W), (7, W)], &[&b.params, &b.bucket_start, &b.block_sums, &b.cursor], table, rw)?,
+            bound(&m_grid, "grid_scatter", &[(0, U), (3, W), (7, W), (8, W)], &[&b.params, &b.agent_bucket, &b.cursor, &b.sorted_ids], n, wg)?,
+            bound(&m_grid, "grid_sort", &[(0, U), (5, W), (8, W)], &[&b.params, &b.bucket_start, &b.sorted_ids], table, wg)?,
+            bound(&m_grid, "grid_fill", &[(0, U), (2, R), (8, W), (9, W)], &[&b.params, &b.pos, &b.sorted_ids, &b.entries], n, wg)?,
+        ];
+        let g = |extra: &[(u32, Bind)]| -> Vec<(u32, Bind)> {
+            let mut v = vec![(0, U), (1, U), (2, R), (3, R)];
+            v.extend_from_slice(extra);
+            v
+        };
+        let m = ctx.module("detect", include_str!("../../shaders/detect.wgsl"), true)?;
+        let detect = bound(&m, "detect", &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed], n, wg)?;
+        let m = ctx.module("propagate", include_str!("../../shaders/propagate.wgsl"), true)?;
+        let propagate = bound(&m, "propagate", &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert], n_def, wg)?;
+        let m = ctx.module("reduce_threats", include_str!("../../shaders/reduce_threats.wgsl"), false)?;
+        let reduce_threats = bound(&m, "reduce_threats", &[(0, U), (4, R), (5, R), (6, R), (7, R), (8, W), (9, W)],
+            &[&b.params, &b.pos, &b.class, &b.alert, &b.sensed, &b.partials, &b.counters], n, rw)?;
+        let reduce_spread = bound(&m, "reduce_spread", &[(0, U), (1, U), (4, R), (7, R), (8, W)],
+            &[&b.params, &b.step, &b.pos, &b.sensed, &b.partials], n, rw)?;
+        let mut reduce_levels = Vec::new();
+        let mut in_offset = 0usize;
+        for w in levels.windows(2) {
+            let level = GpuLevel {
+                n_in: w[0] as u32,
+                in_offset: in_offset as u32,
+                out_offset: (in_offset + w[0]) as u32,
+                _pad: 0,
+            };
+            let u = ctx.uniform("level", bytemuck::bytes_of(&level));
+            reduce_levels.push(bound(&m, "reduce_level", &[(8, W), (10, U)], &[&b.partials, &u], w[0], rw)?);
+            in_offset += w[0];
+        }
+        let m = ctx.module("select_barrier", include_str!("../../shaders/select_barrier.wgsl"), false)?;
+        let barrier_keys = bound(&m, "barrier_keys", &[(0, U), (1, U), (4, R), (5, W)], &[&b.params, &b.step, &b.pos, &b.keys], n_def, wg)?;
+        let barrier_histogram = bound(&m, "barrier_histogram", &[(0, U), (1, U), (5, W), (6, R), (7, R), (8, W)],
+            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.hist], n_def, wg)?;
+        let barrier_mark = bound(&m, "barrier_mark", &[(0, U), (1, U), (5, W), (6, R), (7, R), (9, W)],
+            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.barrier], n_def, wg)?;
+        let m = ctx.module("alpha", include_str!("../../shaders/alpha.wgsl"), true)?;
+        let alpha = bound(&m, "alpha", &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force], n_def, wg)?;
+        let m = ctx.module("skin", include_str!("../../shaders/skin.wgsl"), false)?;
+        let skin = bound(&m, "skin", &[(0, U), (1, U), (4, R), (5, R), (6, R), (7, W)],
+            &[&b.params, &b.step, &b.pos, &b.vel, &b.class, &b.force], n_def, wg)?;
+        let m = ctx.module("barrier", include_str!("../../shaders/barrier.wgsl"), true)?;
+        let barrier = bound(&m, "barrier", &g(&[(4, R), (5, R), (6, R), (7, W), (8, W), (9, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.barrier, &b.force, &b.target, &b.push], n_def, wg)?;
+        let barrier_reaction = bound(&m, "barrier_reaction", &[(0, U), (2, R), (3, R), (4, R), (7, W), (8, W), (9, W)],
+            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.force, &b.target, &b.push], n, wg)?;
+        let m = ctx.module("olfati_saber", include_str!("../../shaders/olfati_saber.wgsl"), true)?;
+        let olfati_saber = bound(&m, "olfati_saber", &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force], n, wg)?;
+        let m = ctx.module("contact", include_str!("../../shaders/contact.wgsl"), true)?;
+        let contact = bound(&m, "contact", &[(0, U), (2, R), (3, R), (4, R), (5, R), (6, W)],
+            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.force], n, wg)?;
+        let m = ctx.module("integrate", include_str!("../../shaders/integrate.wgsl"), false)?;
+        let integrate = bound(&m, "integrate", &[(0, U), (4, W), (5, W), (6, R), (7, R)],
+            &[&b.params, &b.pos, &b.vel, &b.class, &b.force], n, wg)?;
+        ctx.check("creating the pipelines")?;
+        Ok(Passes {
+            grid,
+            detect,
+            propagate,
+            reduce_threats,
+            reduce_spread,
+            reduce_levels,
+            barrier_keys,
+            barrier_histogram,
+            barrier_mark,
+            alpha,
+            skin,
+            barrier,
+            barrier_reaction,
+            olfati_saber,
+            contact,
+            integrate,
+        })
+    }
+
+    /// The adapter's name.
+    pub fn adapter_name(&self) -> &str {
+        &self.ctx.summary.name
+    }
+
+    /// Bytes of GPU buffers per agent (the sum of all buffers / N).
+    pub fn buffer_bytes(&self) -> u64 {
+        let b = &self.buf;
+        [
+            &b.pos, &b.vel, &b.class, &b.alert, &b.barrier, &b.sensed, &b.force, &b.agent_bucket, &b.bucket_count,
+            &b.bucket_start, &b.block_sums, &b.cursor, &b.sorted_ids, &b.entries, &b.keys, &b.target, &b.push,
+            &b.partials, &b.counters, &b.hist,
+        ]
+        .iter()
+        .map(|x| x.size())
+        .sum()
+    }
+
+    /// Replaces the state on the GPU (for `verify`: both backends from one state).
+    pub fn set_state(&mut self, agents: &Agents, leaders: Leaders, step_index: u32) -> Result<()> {
+        assert_eq!(agents.len(), self.n, "agent count is fixed per run");
+        self.host = agents.clone();
+        self.leaders = leaders;
+        self.step_index = step_index;
+        self.upload()
+    }
+
+    /// Uploads the host copy of the agents.
+    fn upload(&mut self) -> Result<()> {
+        let q = &self.ctx.queue;
+        let a = &self.host;
+        q.write_buffer(&self.buf.pos, 0, bytes_of(&a.pos));
+        q.write_buffer(&self.buf.vel, 0, bytes_of(&a.vel));
+        q.write_buffer(&self.buf.class, 0, bytes_of(&a.class));
+        q.write_buffer(&self.buf.alert, 0, bytes_of(&a.alert));
+        q.write_buffer(&self.buf.barrier, 0, bytes_of(&a.barrier));
+        self.host_step = Some(self.step_index);
+        self.ctx.check("uploading the agents")
+    }
+
+    fn read_vec2(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<Vec2>> {
+        Ok(bytemuck::cast_slice(&self.ctx.read(b, 0, 8 * count as u64)?).to_vec())
+    }
+
+    fn read_u32(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<u32>> {
+        Ok(bytemuck::cast_slice(&self.ctx.read(b, 0, 4 * count as u64)?).to_vec())
+    }
+
+    /// The agents after the last step (read back from the GPU once per step at most).
+    pub fn read_agents(&mut self) -> Result<&Agents> {
+        if self.host_step != Some(self.step_index) {
+            self.host.pos = self.read_vec2(&self.buf.pos, self.n)?;
+            self.host.vel = self.read_vec2(&self.buf.vel, self.n)?;
+            self.host.alert = self.read_u32(&self.buf.alert, self.n)?;
+            self.host.barrier = self.read_u32(&self.buf.barrier, self.n)?;
+            self.host_step = Some(self.step_index);
+        }
+        Ok(&self.host)
+    }
+
+    fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
+        let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
+        let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(&b.pass.name),
+            timestamp_writes: None,
+        });
+        cp.set_pipeline(&b.pass.pipeline);
+        cp.set_bind_group(0, &b.group, &[]);
+        cp.dispatch_workgroups(x, y, 1);
+    }
+
+    fn submit(&self, enc: wgpu::CommandEncoder) -> wgpu::CommandEncoder {
+        self.ctx.queue.submit([enc.finish()]);
+        self.ctx.device.create_command_encoder(&Default::default())
+    }
+
+    fn write_step(&self, an: &ThreatAnalysis, sel: &RadixSelect) {
+        let s = GpuStep::from((&self.leaders, an, sel));
+        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::bytes_of(&s));
+    }
+
+    /// Reads the final tree sum and the counters.
+    fn read_sums(&self) -> Result<(Vec2, GpuCounters)> {
+        let v: Vec2 = bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.partials, 8 * self.final_partial, 8)?);
+        let c: GpuCounters = bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.counters, 0, 16)?);
+        Ok((v, c))
+    }
+
+    /// Submits the encoder and records buffers when tracing.
+    fn flush(
+        &self,
+        enc: wgpu::CommandEncoder,
+        trace: &mut Option<&mut Trace>,
+        pass: &'static str,
+        what: &[(&'static str, &wgpu::Buffer, usize, bool)],
+    ) -> Result<wgpu::CommandEncoder> {
+        if trace.is_none() {
+            return Ok(enc);
+        }
+        let enc = self.submit(enc);
+        for &(name, b, count, is_vec2) in what {
+            let data = if is_vec2 {
+                TraceData::Vec2(self.read_vec2(b, count)?)
+            } else {
+                TraceData::U32(self.read_u32(b, count)?)
+            };
+            record(trace, pass, name, || data);
+        }
+        Ok(enc)
+    }
+
+    /// Advances one step; with `trace`, records every pass's outputs.
+    pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> Result<ThreatAnalysis> {
+        let sc = &self.sc;
+        let (n, n_def) = (self.n, self.n_def);
+        let adaptive = sc.model == DefenseModel::Adaptive;
+        let p = &self.passes;
+        let none = RadixSelect::new(0, 0);
+        self.write_step(&ThreatAnalysis::default(), &none);
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+
+        // Sensing.
+        enc.clear_buffer(&self.buf.bucket_count, 0, None);
+        for b in &p.grid {
+            self.dispatch(&mut enc, b);
+        }
+        if trace.is_some() {
+            enc = self.submit(enc);
+            let entries: Vec<GridEntry> =
+                bytemuck::cast_slice(&self.ctx.read(&self.buf.entries, 0, 24 * n as u64)?).to_vec();
+            let start = self.read_u32(&self.buf.bucket_start, self.table + 1)?;
+            record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(start));
+            trace_entries(&mut trace, &entries);
+        }
+        let mut analysis = ThreatAnalysis::default();
+        if adaptive {
+            self.dispatch(&mut enc, &p.detect);
+            enc = self.flush(enc, &mut trace, "detect", &[("sensed", &self.buf.sensed, n, false)])?;
+            self.dispatch(&mut enc, &p.propagate);
+            enc = self.flush(enc, &mut trace, "propagate", &[("alert", &self.buf.alert, n_def, false)])?;
+
+            // Threat analysis: two fixed-size reductions, then the shared function.
+            enc.clear_buffer(&self.buf.counters, 0, None);
+            self.dispatch(&mut enc, &p.reduce_threats);
+            for l in &p.reduce_levels {
+                self.dispatch(&mut enc, l);
+            }
+            enc = self.submit(enc);
+            let (sum_pos, counters) = self.read_sums()?;
+            let sums = ThreatSums {
+                n_perceived: counters.n_perceived,
+                sum_pos,
+                n_alerted: counters.n_alerted,
+                n_alerted_outer: counters.n_alerted_outer,
+            };
+            let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
+            let pre = ThreatAnalysis {
+                p_c,
+                ..Default::default()
+            };
+            self.write_step(&pre, &none);
+            self.dispatch(&mut enc, &p.reduce_spread);
+            for l in &p.reduce_levels {
+                self.dispatch(&mut enc, l);
+            }
+            enc = self.submit(enc);
+            let (spread_v, _) = self.read_sums()?;
+            let spread = SpreadSums {
+                sum_dist: spread_v.x,
+                sum_dist2: spread_v.y,
+            };
+            record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
+            analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
+            record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
+
+            // Barrier selection: radix passes with a 256-bin readback each.
+            let mut sel = RadixSelect::new(analysis.n_barrier, sums.n_alerted_outer);
+            self.write_step(&analysis, &sel);
+            if sel.need_any {
+                self.dispatch(&mut enc, &p.barrier_keys);
+            }
+            while !sel.done {
+                enc.clear_buffer(&self.buf.hist, 0, None);
+                self.dispatch(&mut enc, &p.barrier_histogram);
+                enc = self.submit(enc);
+                let hist: [u32; RADIX_BINS] =
+                    bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.hist, 0, 4 * RADIX_BINS as u64)?);
+                sel.feed(&hist);
+                self.write_step(&analysis, &sel);
+            }
+            self.dispatch(&mut enc, &p.barrier_mark);
+            enc = self.flush(enc, &mut trace, "select_barrier", &[("barrier", &self.buf.barrier, n_def, false)])?;
+
+            // Forces on the defense.
+            self.dispatch(&mut enc, &p.alpha);
+            enc = self.flush(enc, &mut trace, "alpha", &[("force", &self.buf.force, n_def, true)])?;
+            if sc.skin.enabled {
+                self.dispatch(&mut enc, &p.skin);
+                enc = self.flush(enc, &mut trace, "skin", &[("force", &self.buf.force, n_def, true)])?;
+            }
+            self.dispatch(&mut enc, &p.barrier);
+            enc = self.flush(
+                enc,
+                &mut trace,
+                "barrier",
+                &[("force", &self.buf.force, n_def, true), ("target", &self.buf.target, n_def, false), ("push", &self.buf.push, n_def, true)],
+            )?;
+        }
+        self.dispatch(&mut enc, &p.olfati_saber);
+        enc = self.flush(enc, &mut trace, "olfati_saber", &[("force", &self.buf.force, n, true)])?;
+        if adaptive {
+            self.dispatch(&mut enc, &p.barrier_reaction);
+            enc = self.flush(enc, &mut trace, "barrier_reaction", &[("force", &self.buf.force, n, true)])?;
+        }
+        self.dispatch(&mut enc, &p.contact);
+        enc = self.flush(enc, &mut trace, "contact", &[("force", &self.buf.force, n, true)])?;
+        self.dispatch(&mut enc, &p.integrate);
+        enc = self.flush(
+            enc,
+            &mut trace,
+            "integrate",
+            &[("pos", &self.buf.pos, n, true), ("vel", &self.buf.vel, n, true)],
+        )?;
+        self.ctx.queue.submit([enc.finish()]);
+        self.ctx.check("running a step")?;
+        self.leaders.advance(sc);
+        self.step_index += 1;
+        Ok(analysis)
+    }
+
+    /// Advances one step.
+    pub fn step(&mut self) -> Result<ThreatAnalysis> {
+        self.step_traced(None)
+    }
+
+    /// Waits until the GPU has finished all submitted work.
+    pub fn finish(&self) -> Result<()> {
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| crate::Error::Gpu {
+            during: "waiting for the GPU".into(),
+            message: e.to_string(),
+        })?;
+        self.ctx.check("running a step")
+    }
+}
+

@@ -1,0 +1,350 @@
+//! Structs that cross to WGSL: `#[repr(C)]`, `Pod`, a `Gpu` prefix, built from
+//! host types with `From`, with compile-time size checks. The WGSL
+//! declarations are in `shaders/common.wgsl`; a test reflects them with naga
+//! and compares sizes and field offsets, so the two cannot drift.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::analysis::ThreatAnalysis;
+use crate::cpu::select_barrier::RadixSelect;
+use crate::cpu::Derived;
+use crate::params::{Alignment, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, SkinExponent, NUM_CLASSES};
+use crate::scenario::Scenario;
+use crate::state::Leaders;
+
+/// Invocations per workgroup of the per-agent passes.
+pub const WORKGROUP_SIZE: u32 = 64;
+
+/// One Olfati-Saber law (WGSL `Law`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuLaw {
+    /// Attraction bound `a`.
+    pub a: f32,
+    /// Repulsion bound `b`.
+    pub b: f32,
+    /// Sigma-norm `eps`.
+    pub eps: f32,
+    /// Bump `h`.
+    pub h: f32,
+    /// Leader position gain.
+    pub c1: f32,
+    /// Leader velocity gain.
+    pub c2: f32,
+    /// 0 sigma-norm, 1 Euclidean.
+    pub distance: u32,
+    /// 0 linear, 1 bounded.
+    pub navigation: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuLaw>() == 32);
+
+impl From<&OlfatiSaberParams> for GpuLaw {
+    fn from(l: &OlfatiSaberParams) -> Self {
+        GpuLaw {
+            a: l.a,
+            b: l.b,
+            eps: l.eps,
+            h: l.h,
+            c1: l.c1,
+            c2: l.c2,
+            distance: match l.distance {
+                OsDistance::Sigma => 0,
+                OsDistance::Euclidean => 1,
+            },
+            navigation: match l.navigation {
+                Navigation::Linear => 0,
+                Navigation::Bounded => 1,
+            },
+        }
+    }
+}
+
+/// Per-class values padded to a `vec4<f32>` (the fourth lane is unused).
+pub type Vec4 = [f32; 4];
+
+fn per_class(v: [f32; NUM_CLASSES]) -> Vec4 {
+    [v[0], v[1], v[2], 0.0]
+}
+
+/// Constants of a run (WGSL `Params`, a uniform buffer).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuParams {
+    /// Total agents.
+    pub n_total: u32,
+    /// Defense agents (ids `0..n_defense`).
+    pub n_defense: u32,
+    /// Grid table size minus one.
+    pub mask: u32,
+    /// 1 for the adaptive model, 0 for the traditional one.
+    pub adaptive: u32,
+    /// Grid cell edge.
+    pub cell_size: f32,
+    /// `1 / cell_size`.
+    pub inv_cell: f32,
+    /// Time step.
+    pub dt: f32,
+    /// Soft-core `eps` of the defense.
+    pub eps: f32,
+    /// Safety radius `d_k`.
+    pub d: Vec4,
+    /// Perception radius `r_k`.
+    pub r: Vec4,
+    /// Masses per class.
+    pub mass: Vec4,
+    /// Detection radius `rho_threat(k)`.
+    pub rho_threat: Vec4,
+    /// Target ring radius.
+    pub r_target: Vec4,
+    /// Leader position gain `c1g(k)`.
+    pub c1g: Vec4,
+    /// Leader velocity gain `c2g(k)`.
+    pub c2g: Vec4,
+    /// Query radius of `alpha` per class.
+    pub pair_query: Vec4,
+    /// Skin pair safety radius for (k, l): row k.
+    pub pair_d: [Vec4; NUM_CLASSES],
+    /// Skin pair perception radius for (k, l).
+    pub pair_r: [Vec4; NUM_CLASSES],
+    /// Coupling `c1a[k][l]`.
+    pub c1a: [Vec4; NUM_CLASSES],
+    /// Coupling `c2a[k][l]`.
+    pub c2a: [Vec4; NUM_CLASSES],
+    /// Traditional defense: Euclidean range per class.
+    pub os_def_r: Vec4,
+    /// Traditional defense: `r_alpha` per class.
+    pub os_def_r_alpha: Vec4,
+    /// Traditional defense: `d_alpha` (or `d`) per class.
+    pub os_def_d_alpha: Vec4,
+    /// Traditional defense: Euclidean `d` per class.
+    pub os_def_d: Vec4,
+    /// `phi_skin` repulsion coefficient.
+    pub a: f32,
+    /// `phi_skin` attraction coefficient.
+    pub b: f32,
+    /// `lambda_skin`.
+    pub lambda: f32,
+    /// 0 normalised, 1 literal.
+    pub exponent: u32,
+    /// 0 uniform, 1 bump.
+    pub alignment: u32,
+    /// Bump `h` of the alignment.
+    pub bump_h: f32,
+    /// `alpha_gamma`.
+    pub alpha_gamma: f32,
+    /// Defense speed limit.
+    pub v_max_defense: f32,
+    /// 1 when the skin force acts.
+    pub skin_enabled: u32,
+    /// `F_scale`.
+    pub f_scale: f32,
+    /// `w_skin`.
+    pub w_skin: f32,
+    /// `a_fine`.
+    pub a_fine: f32,
+    /// `xi_base`.
+    pub xi_base: f32,
+    /// `k_damp`.
+    pub k_damp: f32,
+    /// `F_tan`.
+    pub f_tan: f32,
+    /// `F_base`.
+    pub f_base: f32,
+    /// `F_max`.
+    pub f_max: f32,
+    /// `rho_repel`.
+    pub rho_repel: f32,
+    /// Barrier repulsion cut-off.
+    pub repel_cutoff: f32,
+    /// `k_contact`.
+    pub k_contact: f32,
+    /// Threat mass.
+    pub threat_mass: f32,
+    /// Threat speed limit.
+    pub v_max_threat: f32,
+    /// Largest `r_k` of a populated class.
+    pub r_max: f32,
+    /// Largest `d_k` of a populated class.
+    pub d_max: f32,
+    /// Largest detection radius.
+    pub rho_threat_max: f32,
+    /// Threat Euclidean range `r`.
+    pub threat_r: f32,
+    /// Threat `r_alpha`.
+    pub threat_r_alpha: f32,
+    /// Threat `d_alpha` (or `d`).
+    pub threat_d_alpha: f32,
+    /// Threat Euclidean `d`.
+    pub threat_d: f32,
+    /// Padding to a multiple of 16 bytes before the laws.
+    pub _pad: [u32; 3],
+    /// The threat swarm's law.
+    pub threat_law: GpuLaw,
+    /// The traditional defense's law.
+    pub defense_law: GpuLaw,
+}
+const _: () = assert!(std::mem::size_of::<GpuParams>() == 608);
+const _: () = assert!(std::mem::size_of::<GpuParams>() % 16 == 0);
+
+impl GpuParams {
+    /// Constants of a run with `n_total` agents and a grid table of `mask + 1` buckets.
+    pub fn new(sc: &Scenario, dv: &Derived, n_total: u32, mask: u32) -> Self {
+        let d = &sc.defense;
+        let s = &sc.skin;
+        let r = &sc.response;
+        let row = |f: &dyn Fn(usize, usize) -> f32| -> [Vec4; NUM_CLASSES] {
+            std::array::from_fn(|k| [f(k, 0), f(k, 1), f(k, 2), 0.0])
+        };
+        GpuParams {
+            n_total,
+            n_defense: sc.n_defense() as u32,
+            mask,
+            adaptive: (sc.model == DefenseModel::Adaptive) as u32,
+            cell_size: sc.cell_size(),
+            inv_cell: 1.0 / sc.cell_size(),
+            dt: sc.dt,
+            eps: d.eps,
+            d: per_class(d.safety_radius),
+            r: per_class(dv.r),
+            mass: per_class(d.mass),
+            rho_threat: per_class(r.rho_threat),
+            r_target: per_class(s.r_target),
+            c1g: per_class(d.c1g),
+            c2g: per_class(d.c2g),
+            pair_query: per_class(dv.pair_query),
+            pair_d: row(&|k, l| dv.skin_pair[k][l].d),
+            pair_r: row(&|k, l| dv.skin_pair[k][l].r),
+            c1a: row(&|k, l| d.c1a[k][l]),
+            c2a: row(&|k, l| d.c2a[k][l]),
+            os_def_r: per_class(std::array::from_fn(|k| dv.os_defense[k].r)),
+            os_def_r_alpha: per_class(std::array::from_fn(|k| dv.os_defense[k].r_alpha)),
+            os_def_d_alpha: per_class(std::array::from_fn(|k| dv.os_defense[k].d_alpha)),
+            os_def_d: per_class(std::array::from_fn(|k| dv.os_defense[k].d)),
+            a: d.a,
+            b: d.b,
+            lambda: d.lambda_skin,
+            exponent: match d.exponent {
+                SkinExponent::Normalised => 0,
+                SkinExponent::Literal => 1,
+            },
+            alignment: match d.alignment {
+                Alignment::Uniform => 0,
+                Alignment::Bump => 1,
+            },
+            bump_h: d.bump_h,
+            alpha_gamma: d.alpha_gamma,
+            v_max_defense: d.v_max,
+            skin_enabled: s.enabled as u32,
+            f_scale: s.f_scale,
+            w_skin: s.w_skin,
+            a_fine: s.a_fine,
+            xi_base: s.xi_base,
+            k_damp: s.k_damp,
+            f_tan: r.f_tan,
+            f_base: r.f_base,
+            f_max: r.f_max,
+            rho_repel: r.rho_repel,
+            repel_cutoff: r.repel_cutoff,
+            k_contact: r.k_contact,
+            threat_mass: sc.threat.mass,
+            v_max_threat: sc.threat.v_max,
+            r_max: dv.r_max,
+            d_max: dv.d_max,
+            rho_threat_max: dv.rho_threat_max,
+            threat_r: dv.os_threat.r,
+            threat_r_alpha: dv.os_threat.r_alpha,
+            threat_d_alpha: dv.os_threat.d_alpha,
+            threat_d: dv.os_threat.d,
+            _pad: [0; 3],
+            threat_law: GpuLaw::from(&sc.threat.law),
+            defense_law: GpuLaw::from(&sc.traditional.law),
+        }
+    }
+}
+
+/// Values of one step that the CPU sets between dispatches (WGSL `Step`, a uniform buffer).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuStep {
+    /// Defense leader position `q_d`.
+    pub q_d: [f32; 2],
+    /// Defense leader velocity `p_d`.
+    pub p_d: [f32; 2],
+    /// Threat leader position `q_r`.
+    pub q_r: [f32; 2],
+    /// Threat leader velocity `p_r`.
+    pub p_r: [f32; 2],
+    /// Centre of the perceived threats.
+    pub p_c: [f32; 2],
+    /// Unit threat direction.
+    pub d_threat: [f32; 2],
+    /// `sigma_repel`.
+    pub sigma_repel: f32,
+    /// `sigma_strength`.
+    pub sigma_strength: f32,
+    /// Radix select: shift of the byte counted (56 .. 0).
+    pub sel_shift: u32,
+    /// Radix select: 1 when anything is selected.
+    pub sel_need_any: u32,
+    /// Radix select: prefix (threshold once done), high word.
+    pub sel_prefix_hi: u32,
+    /// Radix select: prefix, low word.
+    pub sel_prefix_lo: u32,
+    /// Radix select: mask of the fixed bits, high word.
+    pub sel_mask_hi: u32,
+    /// Radix select: mask of the fixed bits, low word.
+    pub sel_mask_lo: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuStep>() == 80);
+
+impl From<(&Leaders, &ThreatAnalysis, &RadixSelect)> for GpuStep {
+    fn from((l, an, sel): (&Leaders, &ThreatAnalysis, &RadixSelect)) -> Self {
+        let mask = sel.fixed_mask();
+        GpuStep {
+            q_d: l.q_d.into(),
+            p_d: l.p_d.into(),
+            q_r: l.q_r.into(),
+            p_r: l.p_r.into(),
+            p_c: an.p_c.into(),
+            d_threat: an.d_threat.into(),
+            sigma_repel: an.sigma_repel,
+            sigma_strength: an.sigma_strength,
+            sel_shift: sel.shift,
+            sel_need_any: sel.need_any as u32,
+            sel_prefix_hi: (sel.prefix >> 32) as u32,
+            sel_prefix_lo: sel.prefix as u32,
+            sel_mask_hi: (mask >> 32) as u32,
+            sel_mask_lo: mask as u32,
+        }
+    }
+}
+
+/// One level of the summation tree (WGSL `Level`, a uniform buffer).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuLevel {
+    /// Values read at this level.
+    pub n_in: u32,
+    /// Offset of the first value read in the partials buffer.
+    pub in_offset: u32,
+    /// Offset of the first block sum written.
+    pub out_offset: u32,
+    /// Padding.
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuLevel>() == 16);
+
+/// Counters of the threat reduction (WGSL `Counters`, atomics).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuCounters {
+    /// Perceived threats.
+    pub n_perceived: u32,
+    /// Alerted defenders.
+    pub n_alerted: u32,
+    /// Alerted outer defenders.
+    pub n_alerted_outer: u32,
+    /// Padding.
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuCounters>() == 16);

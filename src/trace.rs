@@ -1,0 +1,132 @@
+//! Per-pass traces of one step: the output buffers of every pass, recorded by
+//! each backend when asked, so that `skinswarm verify` and the equivalence
+//! tests can compare the CPU twin and the GPU pass by pass and buffer by buffer.
+
+use glam::Vec2;
+
+use crate::analysis::ThreatAnalysis;
+use crate::cpu::build_grid::GridEntry;
+use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
+
+/// The content of one traced buffer.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TraceData {
+    /// Integers and flags: compared exactly.
+    U32(Vec<u32>),
+    /// Vectors (forces, positions): compared with a tolerance.
+    Vec2(Vec<Vec2>),
+    /// Named scalars (reduction results, analysis): compared with a tolerance.
+    Scalars(Vec<(&'static str, f64)>),
+}
+
+/// One traced buffer after one pass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceEntry {
+    /// The pass that wrote it.
+    pub pass: &'static str,
+    /// The buffer.
+    pub buffer: &'static str,
+    /// Its content.
+    pub data: TraceData,
+}
+
+/// The trace of one step.
+pub type Trace = Vec<TraceEntry>;
+
+/// Records `data` under (`pass`, `buffer`) when tracing.
+pub fn record(trace: &mut Option<&mut Trace>, pass: &'static str, buffer: &'static str, data: impl FnOnce() -> TraceData) {
+    if let Some(t) = trace.as_deref_mut() {
+        t.push(TraceEntry { pass, buffer, data: data() });
+    }
+}
+
+/// Largest differences between two traced buffers.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Diff {
+    /// Elements compared.
+    pub len: usize,
+    /// Integer elements that differ.
+    pub mismatches: usize,
+    /// Largest absolute difference of a float component.
+    pub max_abs: f64,
+    /// Largest relative difference `|a - b| / max(|a|, |b|, floor)`.
+    pub max_rel: f64,
+}
+
+/// Compares two buffers; `floor` keeps relative differences of tiny values meaningful.
+pub fn diff(a: &TraceData, b: &TraceData, floor: f64) -> Option<Diff> {
+    let mut d = Diff::default();
+    let mut float = |x: f64, y: f64| {
+        let abs = (x - y).abs();
+        let scale = x.abs().max(y.abs()).max(floor);
+        d.max_abs = d.max_abs.max(abs);
+        d.max_rel = d.max_rel.max(abs / scale);
+        if x.is_nan() != y.is_nan() {
+            d.max_abs = f64::INFINITY;
+            d.max_rel = f64::INFINITY;
+        }
+    };
+    match (a, b) {
+        (TraceData::U32(x), TraceData::U32(y)) if x.len() == y.len() => {
+            d.len = x.len();
+            d.mismatches = x.iter().zip(y).filter(|(p, q)| p != q).count();
+        }
+        (TraceData::Vec2(x), TraceData::Vec2(y)) if x.len() == y.len() => {
+            d.len = x.len();
+            for (p, q) in x.iter().zip(y) {
+                float(p.x as f64, q.x as f64);
+                float(p.y as f64, q.y as f64);
+            }
+        }
+        (TraceData::Scalars(x), TraceData::Scalars(y)) if x.len() == y.len() => {
+            d.len = x.len();
+            for ((na, p), (nb, q)) in x.iter().zip(y) {
+                if na != nb {
+                    return None;
+                }
+                float(*p, *q);
+            }
+        }
+        _ => return None,
+    }
+    Some(d)
+}
+
+/// Records the grid entries as ids, cells and positions.
+pub fn trace_entries(trace: &mut Option<&mut Trace>, entries: &[GridEntry]) {
+    record(trace, "build_grid", "entries.id", || TraceData::U32(entries.iter().map(|e| e.id).collect()));
+    record(trace, "build_grid", "entries.cell", || {
+        TraceData::U32(entries.iter().flat_map(|e| [e.cell.x as u32, e.cell.y as u32]).collect())
+    });
+    record(trace, "build_grid", "entries.pos", || TraceData::Vec2(entries.iter().map(|e| e.pos).collect()));
+}
+
+/// The reduction results as named scalars.
+pub fn sums_scalars(s: &ThreatSums, sp: &SpreadSums) -> TraceData {
+    TraceData::Scalars(vec![
+        ("n_perceived", s.n_perceived as f64),
+        ("n_alerted", s.n_alerted as f64),
+        ("n_alerted_outer", s.n_alerted_outer as f64),
+        ("sum_x", s.sum_pos.x as f64),
+        ("sum_y", s.sum_pos.y as f64),
+        ("sum_dist", sp.sum_dist as f64),
+        ("sum_dist2", sp.sum_dist2 as f64),
+    ])
+}
+
+/// The analysis as named scalars.
+pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
+    TraceData::Scalars(vec![
+        ("n_p", a.n_p as f64),
+        ("kappa", a.kappa as f64),
+        ("i_threat", a.i_threat as f64),
+        ("sigma_repel", a.sigma_repel as f64),
+        ("beta_barrier", a.beta_barrier as f64),
+        ("sigma_strength", a.sigma_strength as f64),
+        ("rho_perception", a.rho_perception as f64),
+        ("n_barrier", a.n_barrier as f64),
+        ("d_threat_x", a.d_threat.x as f64),
+        ("d_threat_y", a.d_threat.y as f64),
+    ])
+}
+
