@@ -14,11 +14,11 @@ use crate::analysis::ThreatAnalysis;
 use crate::cpu::CpuSim;
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuSim};
-use crate::state::{Agents, Leaders};
 use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
 use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
+use crate::state::{Agents, Leaders};
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

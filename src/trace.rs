@@ -34,7 +34,12 @@ pub struct TraceEntry {
 pub type Trace = Vec<TraceEntry>;
 
 /// Records `data` under (`pass`, `buffer`) when tracing.
-pub fn record(trace: &mut Option<&mut Trace>, pass: &'static str, buffer: &'static str, data: impl FnOnce() -> TraceData) {
+pub fn record(
+    trace: &mut Option<&mut Trace>,
+    pass: &'static str,
+    buffer: &'static str,
+    data: impl FnOnce() -> TraceData,
+) {
     if let Some(t) = trace.as_deref_mut() {
         t.push(TraceEntry { pass, buffer, data: data() });
     }
@@ -129,4 +134,3 @@ pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
         ("d_threat_y", a.d_threat.y as f64),
     ])
 }
-

@@ -82,14 +82,7 @@ pub fn compare(cpu: &Trace, gpu: &Trace, dt_over_m: f64, reports: &mut Vec<PassR
                 r.scale = r.scale.max(scale);
                 r.ok &= ok;
             }
-            None => reports.push(PassReport {
-                pass: c.pass,
-                buffer: c.buffer,
-                integer,
-                diff: d,
-                scale,
-                ok,
-            }),
+            None => reports.push(PassReport { pass: c.pass, buffer: c.buffer, integer, diff: d, scale, ok }),
         }
     }
 }

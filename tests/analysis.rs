@@ -169,7 +169,7 @@ proptest! {
     #[test]
     fn radix_select_equals_sorting(
         pts in prop::collection::vec((0u8..12, any::<bool>(), 0u8..3), 1..120),
-        angle in 0.0f32..6.28,
+        angle in 0.0f32..std::f32::consts::TAU,
         n_frac in 0.0f64..1.2,
     ) {
         let pos: Vec<Vec2> = pts.iter().map(|&(k, _, _)| {

@@ -57,7 +57,7 @@ fn run_writes_metrics_summary_manifest_and_snapshots() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let o = bin()
-        .args(["run", "-q", "--steps", "40", "--seed", "9", "--snapshots", "0,20,40", "--out"])
+        .args(["run", "-q", "--backend", "cpu", "--steps", "40", "--seed", "9", "--snapshots", "0,20,40", "--out"])
         .arg(&out)
         .arg(scenario("barrier.toml"))
         .output()
@@ -214,7 +214,7 @@ fn ctrl_c_leaves_complete_files_and_says_so() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let mut child = bin()
-        .args(["run", "-q", "--steps", "2000000", "--out"])
+        .args(["run", "-q", "--backend", "cpu", "--steps", "2000000", "--out"])
         .arg(&out)
         .arg(scenario("barrier.toml"))
         .spawn()
@@ -237,4 +237,58 @@ fn ctrl_c_leaves_complete_files_and_says_so() {
     let rows: Vec<&str> = metrics.lines().skip(1).collect();
     assert_eq!(rows.len() as u64, done, "one complete row per completed step");
     assert!(rows.iter().all(|r| r.split(',').count() == 19));
+}
+
+#[test]
+fn gpu_backend_without_an_adapter_is_a_clear_error_and_auto_falls_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = bin()
+        .env("SKINSWARM_ADAPTER", "no-such-adapter")
+        .args(["run", "-q", "--backend", "gpu", "--steps", "2", "--out"])
+        .arg(tmp.path().join("g"))
+        .arg(scenario("layering.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(err.contains("no GPU adapter") && err.contains("--backend cpu"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let out = tmp.path().join("a");
+    let o = bin()
+        .env("SKINSWARM_ADAPTER", "no-such-adapter")
+        .args(["run", "-q", "--backend", "auto", "--steps", "2", "--out"])
+        .arg(&out)
+        .arg(scenario("layering.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("running on the CPU backend"), "{}", stderr(&o));
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["backend"], "cpu");
+}
+
+#[test]
+fn gpu_run_records_its_backend_and_adapter() {
+    if skinswarm::gpu::list_adapters().is_empty() {
+        assert!(std::env::var_os("CI").is_none(), "CI is set but wgpu sees no adapter");
+        eprintln!("\n*** SKIPPED: no GPU adapter ***\n");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("g");
+    let o = bin()
+        .args(["run", "-q", "--backend", "gpu", "--steps", "5", "--snapshots", "5", "--out"])
+        .arg(&out)
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["backend"], "gpu");
+    assert!(run["adapter"].as_str().is_some_and(|a| !a.is_empty()));
+    assert_eq!(std::fs::read_to_string(out.join("snapshots/step_000005.csv")).unwrap().lines().count(), 253);
+    let v = bin().args(["verify", "--steps", "2"]).arg(scenario("barrier.toml")).output().unwrap();
+    assert!(v.status.success(), "{}", stderr(&v));
+    let table = String::from_utf8_lossy(&v.stdout);
+    assert!(table.contains("select_barrier") && table.contains("integrate") && !table.contains("BEYOND"), "{table}");
 }

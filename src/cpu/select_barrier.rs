@@ -58,9 +58,9 @@ pub fn barrier_key(i: usize, pos: &[Vec2], q_d: Vec2, d_threat: Vec2) -> u32 {
 pub fn barrier_histogram(hist: &mut [u32; RADIX_BINS], keys: &[u32], class: &[u32], alert: &[u32], sel: &RadixSelect) {
     hist.iter_mut().for_each(|h| *h = 0);
     let mask = sel.fixed_mask();
-    for i in 0..keys.len() {
+    for (i, &key) in keys.iter().enumerate() {
         if is_candidate(i, class, alert) {
-            let v = composite(keys[i], i as u32);
+            let v = composite(key, i as u32);
             if v & mask == sel.prefix & mask {
                 hist[((v >> sel.shift) & 0xff) as usize] += 1;
             }

@@ -45,7 +45,7 @@ impl AdapterSummary {
             backend: format!("{:?}", info.backend),
             device_type: format!("{:?}", info.device_type),
             driver: format!("{} {}", info.driver, info.driver_info).trim().to_string(),
-            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size as u64,
+            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
             max_buffer_size: l.max_buffer_size,
             max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
             max_storage_buffers_per_shader_stage: l.max_storage_buffers_per_shader_stage,
@@ -105,9 +105,7 @@ impl GpuContext {
             let want = want.to_lowercase();
             adapters.retain(|a| a.get_info().name.to_lowercase().contains(&want));
             if adapters.is_empty() {
-                return Err(Error::NoAdapter {
-                    detail: format!(" whose name contains SKINSWARM_ADAPTER={want}"),
-                });
+                return Err(Error::NoAdapter { detail: format!(" whose name contains SKINSWARM_ADAPTER={want}") });
             }
         }
         adapters.sort_by_key(rank);
@@ -137,15 +135,7 @@ impl GpuContext {
                 *l.lock().expect("lost lock") = Some(format!("{reason:?}: {msg}"));
             });
         }
-        Ok(GpuContext {
-            adapter,
-            device,
-            queue,
-            summary,
-            uncaptured,
-            lost,
-            staging: Mutex::new(None),
-        })
+        Ok(GpuContext { adapter, device, queue, summary, uncaptured, lost, staging: Mutex::new(None) })
     }
 
     /// Fails with the first error wgpu reported since the last check, if any.
@@ -157,10 +147,7 @@ impl GpuContext {
         if !u.is_empty() {
             let message = u.join("; ");
             u.clear();
-            return Err(Error::Gpu {
-                during: during.to_string(),
-                message,
-            });
+            return Err(Error::Gpu { during: during.to_string(), message });
         }
         Ok(())
     }
@@ -198,9 +185,7 @@ impl GpuContext {
                         min_binding_size: None,
                     },
                     Bind::Read | Bind::Write => wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage {
-                            read_only: kind == Bind::Read,
-                        },
+                        ty: wgpu::BufferBindingType::Storage { read_only: kind == Bind::Read },
                         has_dynamic_offset: false,
                         min_binding_size: None,
                     },
@@ -209,10 +194,9 @@ impl GpuContext {
             })
             .collect();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let layout = self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some(entry),
-            entries: &entries,
-        });
+        let layout = self
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(entry), entries: &entries });
         let pl = self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some(entry),
             bind_group_layouts: &[Some(&layout)],
@@ -233,12 +217,7 @@ impl GpuContext {
                 message: e.to_string(),
             });
         }
-        Ok(Pass {
-            name: entry.to_string(),
-            pipeline,
-            layout,
-            bindings: bindings.iter().map(|b| b.0).collect(),
-        })
+        Ok(Pass { name: entry.to_string(), pipeline, layout, bindings: bindings.iter().map(|b| b.0).collect() })
     }
 
     /// A bind group of `pass` from `buffers`, given in the pass's binding order.
@@ -248,10 +227,7 @@ impl GpuContext {
             .bindings
             .iter()
             .zip(buffers)
-            .map(|(&binding, b)| wgpu::BindGroupEntry {
-                binding,
-                resource: b.as_entire_binding(),
-            })
+            .map(|(&binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() })
             .collect();
         self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(&pass.name),
@@ -283,11 +259,7 @@ impl GpuContext {
             mapped_at_creation: false,
         });
         if pollster::block_on(scope.pop()).is_some() {
-            return Err(Error::OutOfMemory {
-                what: what.to_string(),
-                bytes,
-                adapter: self.summary.name.clone(),
-            });
+            return Err(Error::OutOfMemory { what: what.to_string(), bytes, adapter: self.summary.name.clone() });
         }
         Ok(b)
     }
@@ -323,23 +295,14 @@ impl GpuContext {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| self.poll_error(e))?;
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| self.poll_error(e))?;
         rx.recv()
-            .map_err(|e| Error::Gpu {
-                during: "reading back a buffer".into(),
-                message: e.to_string(),
-            })?
-            .map_err(|e| Error::Gpu {
-                during: "mapping a readback buffer".into(),
-                message: e.to_string(),
-            })?;
+            .map_err(|e| Error::Gpu { during: "reading back a buffer".into(), message: e.to_string() })?
+            .map_err(|e| Error::Gpu { during: "mapping a readback buffer".into(), message: e.to_string() })?;
         let out = {
-            let view = slice.get_mapped_range().map_err(|e| Error::Gpu {
-                during: "mapping a readback buffer".into(),
-                message: e.to_string(),
-            })?;
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Gpu { during: "mapping a readback buffer".into(), message: e.to_string() })?;
             view[..bytes as usize].to_vec()
         };
         staging.unmap();
@@ -351,10 +314,7 @@ impl GpuContext {
         if let Some(reason) = self.lost.lock().expect("lost lock").clone() {
             return Error::DeviceLost { reason };
         }
-        Error::Gpu {
-            during: "waiting for the GPU".into(),
-            message: e.to_string(),
-        }
+        Error::Gpu { during: "waiting for the GPU".into(), message: e.to_string() }
     }
 }
 

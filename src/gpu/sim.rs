@@ -179,22 +179,66 @@ impl GpuSim {
          -> Result<Bound> {
             let pass = ctx.pass(module, entry, layout)?;
             let group = ctx.bind(&pass, bufs);
-            Ok(Bound {
-                pass,
-                group,
-                invocations,
-                size,
-            })
+            Ok(Bound { pass, group, invocations, size })
         };
         let m_grid = ctx.module("build_grid", include_str!("../../shaders/build_grid.wgsl"), false)?;
         let grid = vec![
-            bound(&m_grid, "grid_count", &[(0, U), (2, R), (3, W), (4, W)], &[&b.params, &b.pos, &b.agent_bucket, &b.bucket_count], n, wg)?,
-            bound(&m_grid, "grid_scan_local", &[(0, U), (4, W), (5, W), (6, W)], &[&b.params, &b.bucket_count, &b.bucket_start, &b.block_sums], table, rw)?,
-            bound(&m_grid, "grid_scan_blocks", &[(0, U), (5, W), (6, W)], &[&b.params, &b.bucket_start, &b.block_sums], 1, 1)?,
-            bound(&m_grid, "grid_scan_add", &[(0, U), (5, W), (6, W), (7, W)], &[&b.params, &b.bucket_start, &b.block_sums, &b.cursor], table, rw)?,
-            bound(&m_grid, "grid_scatter", &[(0, U), (3, W), (7, W), (8, W)], &[&b.params, &b.agent_bucket, &b.cursor, &b.sorted_ids], n, wg)?,
-            bound(&m_grid, "grid_sort", &[(0, U), (5, W), (8, W)], &[&b.params, &b.bucket_start, &b.sorted_ids], table, wg)?,
-            bound(&m_grid, "grid_fill", &[(0, U), (2, R), (8, W), (9, W)], &[&b.params, &b.pos, &b.sorted_ids, &b.entries], n, wg)?,
+            bound(
+                &m_grid,
+                "grid_count",
+                &[(0, U), (2, R), (3, W), (4, W)],
+                &[&b.params, &b.pos, &b.agent_bucket, &b.bucket_count],
+                n,
+                wg,
+            )?,
+            bound(
+                &m_grid,
+                "grid_scan_local",
+                &[(0, U), (4, W), (5, W), (6, W)],
+                &[&b.params, &b.bucket_count, &b.bucket_start, &b.block_sums],
+                table,
+                rw,
+            )?,
+            bound(
+                &m_grid,
+                "grid_scan_blocks",
+                &[(0, U), (5, W), (6, W)],
+                &[&b.params, &b.bucket_start, &b.block_sums],
+                1,
+                1,
+            )?,
+            bound(
+                &m_grid,
+                "grid_scan_add",
+                &[(0, U), (5, W), (6, W), (7, W)],
+                &[&b.params, &b.bucket_start, &b.block_sums, &b.cursor],
+                table,
+                rw,
+            )?,
+            bound(
+                &m_grid,
+                "grid_scatter",
+                &[(0, U), (3, W), (7, W), (8, W)],
+                &[&b.params, &b.agent_bucket, &b.cursor, &b.sorted_ids],
+                n,
+                wg,
+            )?,
+            bound(
+                &m_grid,
+                "grid_sort",
+                &[(0, U), (5, W), (8, W)],
+                &[&b.params, &b.bucket_start, &b.sorted_ids],
+                table,
+                wg,
+            )?,
+            bound(
+                &m_grid,
+                "grid_fill",
+                &[(0, U), (2, R), (8, W), (9, W)],
+                &[&b.params, &b.pos, &b.sorted_ids, &b.entries],
+                n,
+                wg,
+            )?,
         ];
         let g = |extra: &[(u32, Bind)]| -> Vec<(u32, Bind)> {
             let mut v = vec![(0, U), (1, U), (2, R), (3, R)];
@@ -202,16 +246,40 @@ impl GpuSim {
             v
         };
         let m = ctx.module("detect", include_str!("../../shaders/detect.wgsl"), true)?;
-        let detect = bound(&m, "detect", &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed], n, wg)?;
+        let detect = bound(
+            &m,
+            "detect",
+            &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed],
+            n,
+            wg,
+        )?;
         let m = ctx.module("propagate", include_str!("../../shaders/propagate.wgsl"), true)?;
-        let propagate = bound(&m, "propagate", &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert], n_def, wg)?;
+        let propagate = bound(
+            &m,
+            "propagate",
+            &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert],
+            n_def,
+            wg,
+        )?;
         let m = ctx.module("reduce_threats", include_str!("../../shaders/reduce_threats.wgsl"), false)?;
-        let reduce_threats = bound(&m, "reduce_threats", &[(0, U), (4, R), (5, R), (6, R), (7, R), (8, W), (9, W)],
-            &[&b.params, &b.pos, &b.class, &b.alert, &b.sensed, &b.partials, &b.counters], n, rw)?;
-        let reduce_spread = bound(&m, "reduce_spread", &[(0, U), (1, U), (4, R), (7, R), (8, W)],
-            &[&b.params, &b.step, &b.pos, &b.sensed, &b.partials], n, rw)?;
+        let reduce_threats = bound(
+            &m,
+            "reduce_threats",
+            &[(0, U), (4, R), (5, R), (6, R), (7, R), (8, W), (9, W)],
+            &[&b.params, &b.pos, &b.class, &b.alert, &b.sensed, &b.partials, &b.counters],
+            n,
+            rw,
+        )?;
+        let reduce_spread = bound(
+            &m,
+            "reduce_spread",
+            &[(0, U), (1, U), (4, R), (7, R), (8, W)],
+            &[&b.params, &b.step, &b.pos, &b.sensed, &b.partials],
+            n,
+            rw,
+        )?;
         let mut reduce_levels = Vec::new();
         let mut in_offset = 0usize;
         for w in levels.windows(2) {
@@ -226,31 +294,103 @@ impl GpuSim {
             in_offset += w[0];
         }
         let m = ctx.module("select_barrier", include_str!("../../shaders/select_barrier.wgsl"), false)?;
-        let barrier_keys = bound(&m, "barrier_keys", &[(0, U), (1, U), (4, R), (5, W)], &[&b.params, &b.step, &b.pos, &b.keys], n_def, wg)?;
-        let barrier_histogram = bound(&m, "barrier_histogram", &[(0, U), (1, U), (5, W), (6, R), (7, R), (8, W)],
-            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.hist], n_def, wg)?;
-        let barrier_mark = bound(&m, "barrier_mark", &[(0, U), (1, U), (5, W), (6, R), (7, R), (9, W)],
-            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.barrier], n_def, wg)?;
+        let barrier_keys = bound(
+            &m,
+            "barrier_keys",
+            &[(0, U), (1, U), (4, R), (5, W)],
+            &[&b.params, &b.step, &b.pos, &b.keys],
+            n_def,
+            wg,
+        )?;
+        let barrier_histogram = bound(
+            &m,
+            "barrier_histogram",
+            &[(0, U), (1, U), (5, W), (6, R), (7, R), (8, W)],
+            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.hist],
+            n_def,
+            wg,
+        )?;
+        let barrier_mark = bound(
+            &m,
+            "barrier_mark",
+            &[(0, U), (1, U), (5, W), (6, R), (7, R), (9, W)],
+            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.barrier],
+            n_def,
+            wg,
+        )?;
         let m = ctx.module("alpha", include_str!("../../shaders/alpha.wgsl"), true)?;
-        let alpha = bound(&m, "alpha", &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force], n_def, wg)?;
+        let alpha = bound(
+            &m,
+            "alpha",
+            &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
+            n_def,
+            wg,
+        )?;
         let m = ctx.module("skin", include_str!("../../shaders/skin.wgsl"), false)?;
-        let skin = bound(&m, "skin", &[(0, U), (1, U), (4, R), (5, R), (6, R), (7, W)],
-            &[&b.params, &b.step, &b.pos, &b.vel, &b.class, &b.force], n_def, wg)?;
+        let skin = bound(
+            &m,
+            "skin",
+            &[(0, U), (1, U), (4, R), (5, R), (6, R), (7, W)],
+            &[&b.params, &b.step, &b.pos, &b.vel, &b.class, &b.force],
+            n_def,
+            wg,
+        )?;
         let m = ctx.module("barrier", include_str!("../../shaders/barrier.wgsl"), true)?;
-        let barrier = bound(&m, "barrier", &g(&[(4, R), (5, R), (6, R), (7, W), (8, W), (9, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.barrier, &b.force, &b.target, &b.push], n_def, wg)?;
-        let barrier_reaction = bound(&m, "barrier_reaction", &[(0, U), (2, R), (3, R), (4, R), (7, W), (8, W), (9, W)],
-            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.force, &b.target, &b.push], n, wg)?;
+        let barrier = bound(
+            &m,
+            "barrier",
+            &g(&[(4, R), (5, R), (6, R), (7, W), (8, W), (9, W)]),
+            &[
+                &b.params,
+                &b.step,
+                &b.bucket_start,
+                &b.entries,
+                &b.pos,
+                &b.class,
+                &b.barrier,
+                &b.force,
+                &b.target,
+                &b.push,
+            ],
+            n_def,
+            wg,
+        )?;
+        let barrier_reaction = bound(
+            &m,
+            "barrier_reaction",
+            &[(0, U), (2, R), (3, R), (4, R), (7, W), (8, W), (9, W)],
+            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.force, &b.target, &b.push],
+            n,
+            wg,
+        )?;
         let m = ctx.module("olfati_saber", include_str!("../../shaders/olfati_saber.wgsl"), true)?;
-        let olfati_saber = bound(&m, "olfati_saber", &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force], n, wg)?;
+        let olfati_saber = bound(
+            &m,
+            "olfati_saber",
+            &g(&[(4, R), (5, R), (6, R), (7, W)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
+            n,
+            wg,
+        )?;
         let m = ctx.module("contact", include_str!("../../shaders/contact.wgsl"), true)?;
-        let contact = bound(&m, "contact", &[(0, U), (2, R), (3, R), (4, R), (5, R), (6, W)],
-            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.force], n, wg)?;
+        let contact = bound(
+            &m,
+            "contact",
+            &[(0, U), (2, R), (3, R), (4, R), (5, R), (6, W)],
+            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.force],
+            n,
+            wg,
+        )?;
         let m = ctx.module("integrate", include_str!("../../shaders/integrate.wgsl"), false)?;
-        let integrate = bound(&m, "integrate", &[(0, U), (4, W), (5, W), (6, R), (7, R)],
-            &[&b.params, &b.pos, &b.vel, &b.class, &b.force], n, wg)?;
+        let integrate = bound(
+            &m,
+            "integrate",
+            &[(0, U), (4, W), (5, W), (6, R), (7, R)],
+            &[&b.params, &b.pos, &b.vel, &b.class, &b.force],
+            n,
+            wg,
+        )?;
         ctx.check("creating the pipelines")?;
         Ok(Passes {
             grid,
@@ -281,9 +421,26 @@ impl GpuSim {
     pub fn buffer_bytes(&self) -> u64 {
         let b = &self.buf;
         [
-            &b.pos, &b.vel, &b.class, &b.alert, &b.barrier, &b.sensed, &b.force, &b.agent_bucket, &b.bucket_count,
-            &b.bucket_start, &b.block_sums, &b.cursor, &b.sorted_ids, &b.entries, &b.keys, &b.target, &b.push,
-            &b.partials, &b.counters, &b.hist,
+            &b.pos,
+            &b.vel,
+            &b.class,
+            &b.alert,
+            &b.barrier,
+            &b.sensed,
+            &b.force,
+            &b.agent_bucket,
+            &b.bucket_count,
+            &b.bucket_start,
+            &b.block_sums,
+            &b.cursor,
+            &b.sorted_ids,
+            &b.entries,
+            &b.keys,
+            &b.target,
+            &b.push,
+            &b.partials,
+            &b.counters,
+            &b.hist,
         ]
         .iter()
         .map(|x| x.size())
@@ -334,10 +491,8 @@ impl GpuSim {
 
     fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
         let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
-        let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(&b.pass.name),
-            timestamp_writes: None,
-        });
+        let mut cp =
+            enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: None });
         cp.set_pipeline(&b.pass.pipeline);
         cp.set_bind_group(0, &b.group, &[]);
         cp.dispatch_workgroups(x, y, 1);
@@ -428,10 +583,7 @@ impl GpuSim {
                 n_alerted_outer: counters.n_alerted_outer,
             };
             let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-            let pre = ThreatAnalysis {
-                p_c,
-                ..Default::default()
-            };
+            let pre = ThreatAnalysis { p_c, ..Default::default() };
             self.write_step(&pre, &none);
             self.dispatch(&mut enc, &p.reduce_spread);
             for l in &p.reduce_levels {
@@ -439,10 +591,7 @@ impl GpuSim {
             }
             enc = self.submit(enc);
             let (spread_v, _) = self.read_sums()?;
-            let spread = SpreadSums {
-                sum_dist: spread_v.x,
-                sum_dist2: spread_v.y,
-            };
+            let spread = SpreadSums { sum_dist: spread_v.x, sum_dist2: spread_v.y };
             record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
             analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
             record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
@@ -477,7 +626,11 @@ impl GpuSim {
                 enc,
                 &mut trace,
                 "barrier",
-                &[("force", &self.buf.force, n_def, true), ("target", &self.buf.target, n_def, false), ("push", &self.buf.push, n_def, true)],
+                &[
+                    ("force", &self.buf.force, n_def, true),
+                    ("target", &self.buf.target, n_def, false),
+                    ("push", &self.buf.push, n_def, true),
+                ],
             )?;
         }
         self.dispatch(&mut enc, &p.olfati_saber);
@@ -509,11 +662,10 @@ impl GpuSim {
 
     /// Waits until the GPU has finished all submitted work.
     pub fn finish(&self) -> Result<()> {
-        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| crate::Error::Gpu {
-            during: "waiting for the GPU".into(),
-            message: e.to_string(),
-        })?;
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| crate::Error::Gpu { during: "waiting for the GPU".into(), message: e.to_string() })?;
         self.ctx.check("running a step")
     }
 }
-

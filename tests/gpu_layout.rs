@@ -1,0 +1,149 @@
+//! The structs that cross to WGSL have the same size and field offsets in Rust
+//! (`src/gpu/types.rs`, `GridEntry`) and in `shaders/common.wgsl`, as naga
+//! reflects them; and every shader composes and validates with naga.
+
+use std::mem::{offset_of, size_of};
+
+use skinswarm::cpu::build_grid::GridEntry;
+use skinswarm::gpu::context::compose;
+use skinswarm::gpu::types::{GpuCounters, GpuLaw, GpuLevel, GpuParams, GpuStep};
+
+fn module() -> naga::Module {
+    naga::front::wgsl::parse_str(&compose("", true)).expect("common.wgsl parses")
+}
+
+/// (size, [(member name, offset)]) of the WGSL struct `name`.
+fn wgsl_layout(m: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
+    let ty =
+        m.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("no struct {name}"));
+    match &ty.1.inner {
+        naga::TypeInner::Struct { members, span } => {
+            (*span, members.iter().map(|mm| (mm.name.clone().unwrap_or_default(), mm.offset)).collect())
+        }
+        other => panic!("{name} is not a struct: {other:?}"),
+    }
+}
+
+/// Asserts the WGSL struct has `size` and the listed (member, offset) pairs.
+fn check(m: &naga::Module, name: &str, size: usize, fields: &[(&str, usize)]) {
+    let (span, members) = wgsl_layout(m, name);
+    assert_eq!(span as usize, size, "{name}: WGSL size {span} vs Rust {size}");
+    for &(f, off) in fields {
+        let w = members.iter().find(|(n, _)| n == f).unwrap_or_else(|| panic!("{name}.{f} missing in WGSL"));
+        assert_eq!(w.1 as usize, off, "{name}.{f}: WGSL offset {} vs Rust {off}", w.1);
+    }
+    // Every WGSL member is checked (no field added on one side only).
+    let named: Vec<&str> = fields.iter().map(|f| f.0).collect();
+    for (n, _) in &members {
+        assert!(named.contains(&n.as_str()) || n.starts_with("_pad"), "{name}.{n} is not checked against Rust");
+    }
+}
+
+macro_rules! fields {
+    ($t:ty; $($rust:ident => $wgsl:literal),* $(,)?) => {
+        &[$(($wgsl, offset_of!($t, $rust))),*]
+    };
+}
+
+#[test]
+fn params_layout_matches() {
+    let m = module();
+    check(
+        &m,
+        "Params",
+        size_of::<GpuParams>(),
+        fields!(GpuParams;
+            n_total => "n_total", n_defense => "n_defense", mask => "mask", adaptive => "adaptive",
+            cell_size => "cell_size", inv_cell => "inv_cell", dt => "dt", eps => "eps",
+            d => "d", r => "r", mass => "mass", rho_threat => "rho_threat",
+            r_target => "r_target", c1g => "c1g", c2g => "c2g", pair_query => "pair_query",
+            pair_d => "pair_d", pair_r => "pair_r", c1a => "c1a", c2a => "c2a",
+            os_def_r => "os_def_r", os_def_r_alpha => "os_def_r_alpha", os_def_d_alpha => "os_def_d_alpha", os_def_d => "os_def_d",
+            a => "a", b => "b", lambda => "lambda", exponent => "exponent",
+            alignment => "alignment", bump_h => "bump_h", alpha_gamma => "alpha_gamma", v_max_defense => "v_max_defense",
+            skin_enabled => "skin_enabled", f_scale => "f_scale", w_skin => "w_skin", a_fine => "a_fine",
+            xi_base => "xi_base", k_damp => "k_damp", f_tan => "f_tan", f_base => "f_base",
+            f_max => "f_max", rho_repel => "rho_repel", repel_cutoff => "repel_cutoff", k_contact => "k_contact",
+            threat_mass => "threat_mass", v_max_threat => "v_max_threat", r_max => "r_max", d_max => "d_max",
+            rho_threat_max => "rho_threat_max", threat_r => "threat_r", threat_r_alpha => "threat_r_alpha",
+            threat_d_alpha => "threat_d_alpha", threat_d => "threat_d",
+            threat_law => "threat_law", defense_law => "defense_law",
+        ),
+    );
+}
+
+#[test]
+fn small_structs_match() {
+    let m = module();
+    check(
+        &m,
+        "Law",
+        size_of::<GpuLaw>(),
+        fields!(GpuLaw;
+        a => "a", b => "b", eps => "eps", h => "h", c1 => "c1", c2 => "c2", distance => "distance", navigation => "navigation"),
+    );
+    check(
+        &m,
+        "Step",
+        size_of::<GpuStep>(),
+        fields!(GpuStep;
+        q_d => "q_d", p_d => "p_d", q_r => "q_r", p_r => "p_r", p_c => "p_c", d_threat => "d_threat",
+        sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", sel_shift => "sel_shift",
+        sel_need_any => "sel_need_any", sel_prefix_hi => "sel_prefix_hi", sel_prefix_lo => "sel_prefix_lo",
+        sel_mask_hi => "sel_mask_hi", sel_mask_lo => "sel_mask_lo"),
+    );
+    check(&m, "GridEntry", size_of::<GridEntry>(), fields!(GridEntry; id => "id", cell => "cell", pos => "pos"));
+    check(
+        &m,
+        "Level",
+        size_of::<GpuLevel>(),
+        fields!(GpuLevel; n_in => "n_in", in_offset => "in_offset", out_offset => "out_offset"),
+    );
+    check(
+        &m,
+        "Counters",
+        size_of::<GpuCounters>(),
+        fields!(GpuCounters;
+        n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer"),
+    );
+}
+
+#[test]
+fn every_shader_validates_with_naga() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut count = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if name == "common.wgsl" || name == "grid.wgsl" || !name.ends_with(".wgsl") {
+            continue;
+        }
+        let src = std::fs::read_to_string(&p).unwrap();
+        // Passes that declare their own grid bindings (build_grid) do not take grid.wgsl.
+        let with_grid = src.contains("bucket_span(");
+        let full = compose(&src, with_grid);
+        let module =
+            naga::front::wgsl::parse_str(&full).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&full)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        count += 1;
+    }
+    assert!(count >= 11, "expected a shader per pass, found {count}");
+}
+
+#[test]
+fn every_cpu_pass_has_a_wgsl_twin_of_the_same_name() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    for e in std::fs::read_dir(root.join("src/cpu")).unwrap() {
+        let p = e.unwrap().path();
+        let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
+        if stem == "mod" {
+            continue;
+        }
+        assert!(
+            root.join("shaders").join(format!("{stem}.wgsl")).exists(),
+            "src/cpu/{stem}.rs has no shaders/{stem}.wgsl"
+        );
+    }
+}
