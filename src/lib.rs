@@ -11,11 +11,14 @@
 pub mod analysis;
 pub mod cpu;
 pub mod error;
+pub mod figures;
 pub mod gpu;
 pub mod metrics;
 pub mod model;
 pub mod output;
 pub mod params;
+pub mod plots;
+pub mod render;
 pub mod rng;
 pub mod run;
 pub mod scenario;

@@ -52,6 +52,36 @@ enum Command {
         /// Backend: `auto` takes a GPU adapter if one exists, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
+        /// Render frames: `every=N` or `at=100,120,150` (PNG files in DIR/frames/).
+        #[arg(long, value_name = "every=N|at=LIST")]
+        frames: Option<String>,
+        /// Frame size in pixels.
+        #[arg(long, default_value = "800x600", value_name = "WxH")]
+        size: String,
+        /// Also write the frames as an animated GIF (DIR/frames.gif).
+        #[arg(long)]
+        gif: bool,
+        /// Write plots of the metrics (figures 6-8) next to metrics.csv.
+        #[arg(long)]
+        plots: bool,
+    },
+    /// Regenerate the paper's figures from the shipped scenarios.
+    Figures {
+        /// Output directory.
+        #[arg(long, default_value = "output/figures")]
+        out: PathBuf,
+        /// Directory of the shipped scenarios.
+        #[arg(long, default_value = "scenarios")]
+        scenarios: PathBuf,
+        /// Backend.
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
+        /// Frame size in pixels.
+        #[arg(long, default_value = "560x420", value_name = "WxH")]
+        size: String,
+        /// Overwrite a non-empty output directory.
+        #[arg(long)]
+        force: bool,
     },
     /// List the GPU adapters wgpu sees, with their limits.
     Adapters,
@@ -180,7 +210,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
             eprintln!("all passes agree within tolerance");
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scenario, out, seed, steps, set, snapshots, force, threads, quiet, backend } => {
+        Command::Figures { out, scenarios, backend, size, force } => {
+            let size = skinswarm::render::parse_size(&size)?;
+            let secs = skinswarm::figures::make_figures(&scenarios, &out, backend, size, force)?;
+            eprintln!("figures written to {} in {secs:.1} s (index: {})", out.display(), out.join("index.md").display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Run { scenario, out, seed, steps, set, snapshots, force, threads, quiet, backend, frames, size, gif, plots } => {
             let mut sets = set;
             if let Some(s) = &snapshots {
                 let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
@@ -194,6 +230,19 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("starting the thread pool")?;
             }
             let out_dir = out.unwrap_or_else(|| PathBuf::from("output").join(&sc.name));
+            let (width, height) = skinswarm::render::parse_size(&size)?;
+            let frames_opt = match frames {
+                Some(f) => Some(skinswarm::run::FrameOptions {
+                    schedule: skinswarm::render::FrameSchedule::parse(&f, sc.steps)?,
+                    width,
+                    height,
+                    gif,
+                }),
+                None if gif => {
+                    return Err(Error::BadOption { option: "--gif", message: "needs --frames every=N or at=LIST".into() }.into())
+                }
+                None => None,
+            };
             let flag = Arc::new(AtomicBool::new(false));
             {
                 let flag = flag.clone();
@@ -212,6 +261,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 progress: !quiet,
                 interrupt: Some(flag),
                 backend,
+                frames: frames_opt,
+                plots,
             };
             let (engine, note) = Engine::new(&sc, backend)?;
             let on = match engine.adapter() {

@@ -115,6 +115,17 @@ impl Engine {
         }
     }
 
+    /// Renders the current state as a frame with its step label and legend.
+    pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
+        let step = self.step_index();
+        let mut frame = match self {
+            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders, width, height),
+            Engine::Gpu(s) => s.render(width, height)?,
+        };
+        crate::render::overlay(&mut frame, step, sc);
+        Ok(frame)
+    }
+
     /// The GPU adapter's name, if on the GPU.
     pub fn adapter(&self) -> Option<String> {
         match self {
@@ -139,6 +150,23 @@ pub struct RunOptions {
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Backend.
     pub backend: BackendChoice,
+    /// Frames to render, if any.
+    pub frames: Option<FrameOptions>,
+    /// Write the metric plots (figures 6-8) next to `metrics.csv`.
+    pub plots: bool,
+}
+
+/// Which frames a run renders, and how.
+#[derive(Clone, Debug)]
+pub struct FrameOptions {
+    /// The steps that get a frame.
+    pub schedule: crate::render::FrameSchedule,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Also write `frames.gif`.
+    pub gif: bool,
 }
 
 /// `summary.json`.
@@ -176,6 +204,8 @@ struct Manifest<'a> {
     end_time: Option<String>,
     error: Option<String>,
     snapshots_written: Vec<u32>,
+    frames_written: usize,
+    plots: Vec<String>,
     scenario: &'a Scenario,
 }
 
@@ -186,6 +216,29 @@ pub fn simulate(
     engine: &mut Engine,
     mut observe: impl FnMut(&StepMetrics, &Agents, &Leaders) -> bool,
 ) -> Result<Summary> {
+    let mut failed = None;
+    let summary = simulate_with(sc, engine, |m, e| {
+        let leaders = e.leaders();
+        match e.agents() {
+            Ok(a) => observe(m, a, &leaders),
+            Err(err) => {
+                failed = Some(err);
+                false
+            }
+        }
+    })?;
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(summary),
+    }
+}
+
+/// [`simulate`] with the engine itself passed to `observe` (to render frames).
+pub fn simulate_with(
+    sc: &Scenario,
+    engine: &mut Engine,
+    mut observe: impl FnMut(&StepMetrics, &mut Engine) -> bool,
+) -> Result<Summary> {
     let start = Instant::now();
     let mut tracker = MetricsTracker::default();
     let mut last = StepMetrics::default();
@@ -195,7 +248,7 @@ pub fn simulate(
         let leaders = engine.leaders();
         let agents = engine.agents()?;
         last = tracker.observe(step, agents, &leaders, &an, sc);
-        if !observe(&last, agents, &leaders) {
+        if !observe(&last, engine) {
             break;
         }
     }
@@ -208,6 +261,74 @@ pub fn simulate(
         max_rho_perception: tracker.max_rho_perception,
         wall_time_s: start.elapsed().as_secs_f64(),
     })
+}
+
+/// Writes the frames of a run: PNGs in `frames/`, and optionally `frames.gif`.
+struct FrameWriter {
+    dir: PathBuf,
+    opts: Option<FrameOptions>,
+    gif: Option<(PathBuf, image::codecs::gif::GifEncoder<std::io::BufWriter<std::fs::File>>)>,
+    written: usize,
+}
+
+impl FrameWriter {
+    fn new(dir: &Path, opts: Option<FrameOptions>) -> Result<Self> {
+        let mut gif = None;
+        if let Some(o) = &opts {
+            let fdir = dir.join("frames");
+            std::fs::create_dir_all(&fdir).map_err(|e| Error::io(&fdir, "creating", e))?;
+            if o.gif {
+                let tmp = dir.join("frames.gif.partial");
+                let f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
+                let mut enc = image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(f), 20);
+                enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| gif_err(&tmp, e))?;
+                gif = Some((tmp, enc));
+            }
+        }
+        Ok(FrameWriter {
+            dir: dir.to_path_buf(),
+            opts,
+            gif,
+            written: 0,
+        })
+    }
+
+    /// Renders and writes a frame if the schedule asks for this step.
+    fn maybe(&mut self, engine: &mut Engine, sc: &Scenario) -> Result<()> {
+        let Some(o) = &self.opts else { return Ok(()) };
+        let step = engine.step_index();
+        if !o.schedule.contains(step) {
+            return Ok(());
+        }
+        let frame = engine.render(sc, o.width, o.height)?;
+        frame.write_png(&self.dir.join("frames").join(format!("frame_{step:06}.png")))?;
+        if let Some((tmp, enc)) = &mut self.gif {
+            let img = image::RgbaImage::from_raw(frame.width, frame.height, frame.rgba).expect("frame size");
+            let f = image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(100, 1));
+            enc.encode_frame(f).map_err(|e| gif_err(tmp, e))?;
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Completes `frames.gif` and reports how many frames were written.
+    fn finish(self, written: &mut usize) -> Result<()> {
+        *written = self.written;
+        if let Some((tmp, enc)) = self.gif {
+            drop(enc);
+            let path = self.dir.join("frames.gif");
+            std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, "renaming into place", e))?;
+        }
+        Ok(())
+    }
+}
+
+fn gif_err(path: &Path, e: image::ImageError) -> Error {
+    Error::Io {
+        path: path.to_path_buf(),
+        action: "encoding GIF",
+        source: std::io::Error::other(e),
+    }
 }
 
 /// Simulates a scenario on the CPU backend (tests and sweeps).
@@ -225,15 +346,25 @@ pub fn prepare_out_dir(dir: &Path, force: bool) -> Result<()> {
             if !force {
                 return Err(Error::OutputNotEmpty(dir.to_path_buf()));
             }
-            for name in ["metrics.csv", "summary.json", "run.json"] {
+            for name in [
+                "metrics.csv",
+                "summary.json",
+                "run.json",
+                "frames.gif",
+                "fig6_defense.png",
+                "fig7_analysis.png",
+                "fig8_symmetry.png",
+            ] {
                 let p = dir.join(name);
                 if p.exists() {
                     std::fs::remove_file(&p).map_err(|e| Error::io(&p, "removing", e))?;
                 }
             }
-            let snaps = dir.join("snapshots");
-            if snaps.is_dir() {
-                std::fs::remove_dir_all(&snaps).map_err(|e| Error::io(&snaps, "removing", e))?;
+            for sub in ["snapshots", "frames"] {
+                let d = dir.join(sub);
+                if d.is_dir() {
+                    std::fs::remove_dir_all(&d).map_err(|e| Error::io(&d, "removing", e))?;
+                }
             }
         }
     }
@@ -278,6 +409,8 @@ pub fn run_engine_to_dir(
         end_time: None,
         error: None,
         snapshots_written: Vec::new(),
+        frames_written: 0,
+        plots: Vec::new(),
         scenario: sc,
     };
     let write_manifest = |m: &Manifest| -> Result<()> {
@@ -300,6 +433,9 @@ pub fn run_engine_to_dir(
         Ok(())
     };
     write_snapshot(0, engine.agents()?, &mut snapshots_written)?;
+    let mut frames = FrameWriter::new(dir, opts.frames.clone())?;
+    frames.maybe(&mut engine, sc)?;
+    let mut rows: Vec<StepMetrics> = Vec::new();
 
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(sc.steps as u64);
@@ -316,10 +452,24 @@ pub fn run_engine_to_dir(
         None
     };
     let mut interrupted = false;
-    let result = simulate(sc, &mut engine, |m, agents, _| {
-        if let Err(e) = metrics.row(m).and_then(|_| write_snapshot(m.step, agents, &mut snapshots_written)) {
+    let result = simulate_with(sc, &mut engine, |m, engine| {
+        let agents = match engine.agents() {
+            Ok(a) => a,
+            Err(e) => {
+                io_error = Some(e);
+                return false;
+            }
+        };
+        if let Err(e) = metrics
+            .row(m)
+            .and_then(|_| write_snapshot(m.step, agents, &mut snapshots_written))
+            .and_then(|_| frames.maybe(engine, sc))
+        {
             io_error = Some(e);
             return false;
+        }
+        if opts.plots {
+            rows.push(*m);
         }
         if let Some(b) = &bar {
             b.inc(1);
@@ -349,7 +499,15 @@ pub fn run_engine_to_dir(
             Some(e),
         ),
     };
-    let finished = metrics.finish();
+    let finished = metrics.finish().and(frames.finish(&mut manifest.frames_written));
+    if opts.plots && !rows.is_empty() {
+        match crate::plots::write_all(&rows, dir, (1000, 700)) {
+            Ok(paths) => {
+                manifest.plots = paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()
+            }
+            Err(e) => io_error = io_error.or(Some(e)),
+        }
+    }
     manifest.steps_completed = summary.steps_completed;
     manifest.snapshots_written = snapshots_written;
     manifest.end_time = Some(rfc3339(now_s()));

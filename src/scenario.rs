@@ -56,6 +56,8 @@ pub struct Scenario {
     pub grid: GridParams,
     /// Output options.
     pub output: OutputParams,
+    /// Frame rendering options.
+    pub render: crate::render::RenderParams,
 }
 
 impl Default for Scenario {
@@ -76,6 +78,7 @@ impl Default for Scenario {
             metrics: MetricParams::default(),
             grid: GridParams::default(),
             output: OutputParams::default(),
+            render: crate::render::RenderParams::default(),
         }
     }
 }
@@ -245,6 +248,15 @@ impl Scenario {
         let g = &self.grid;
         if g.cell_size != 0.0 {
             c.real("grid.cell_size", g.cell_size, Lo::Closed(0.1), Hi::Open(1e6))?;
+        }
+        let rp = &self.render;
+        c.int("render.max_links", rp.max_links as f64, 0.0, 64.0)?;
+        c.real("render.camera_width", rp.camera_width, Lo::Open(0.0), Hi::Open(1e8))?;
+        c.real("render.agent_size_px", rp.agent_size_px, Lo::Closed(0.5), Hi::Closed(100.0))?;
+        if let Some(cc) = rp.camera_center {
+            for (i, v) in cc.iter().enumerate() {
+                c.real(&format!("render.camera_center[{i}]"), *v, Lo::Open(-1e8), Hi::Open(1e8))?;
+            }
         }
         for (i, &s) in self.output.snapshots.iter().enumerate() {
             c.int(&format!("output.snapshots[{i}]"), s as f64, 0.0, self.steps as f64)?;

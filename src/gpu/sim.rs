@@ -23,29 +23,29 @@ use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace,
 use Bind::{Read as R, Uniform as U, Write as W};
 
 /// Storage buffers of the step (structure of arrays), sized once per run.
-struct Buffers {
-    params: wgpu::Buffer,
-    step: wgpu::Buffer,
-    pos: wgpu::Buffer,
-    vel: wgpu::Buffer,
-    class: wgpu::Buffer,
-    alert: wgpu::Buffer,
-    barrier: wgpu::Buffer,
-    sensed: wgpu::Buffer,
-    force: wgpu::Buffer,
-    agent_bucket: wgpu::Buffer,
-    bucket_count: wgpu::Buffer,
-    bucket_start: wgpu::Buffer,
-    block_sums: wgpu::Buffer,
-    cursor: wgpu::Buffer,
-    sorted_ids: wgpu::Buffer,
-    entries: wgpu::Buffer,
-    keys: wgpu::Buffer,
-    target: wgpu::Buffer,
-    push: wgpu::Buffer,
-    partials: wgpu::Buffer,
-    counters: wgpu::Buffer,
-    hist: wgpu::Buffer,
+pub(crate) struct Buffers {
+    pub(crate) params: wgpu::Buffer,
+    pub(crate) step: wgpu::Buffer,
+    pub(crate) pos: wgpu::Buffer,
+    pub(crate) vel: wgpu::Buffer,
+    pub(crate) class: wgpu::Buffer,
+    pub(crate) alert: wgpu::Buffer,
+    pub(crate) barrier: wgpu::Buffer,
+    pub(crate) sensed: wgpu::Buffer,
+    pub(crate) force: wgpu::Buffer,
+    pub(crate) agent_bucket: wgpu::Buffer,
+    pub(crate) bucket_count: wgpu::Buffer,
+    pub(crate) bucket_start: wgpu::Buffer,
+    pub(crate) block_sums: wgpu::Buffer,
+    pub(crate) cursor: wgpu::Buffer,
+    pub(crate) sorted_ids: wgpu::Buffer,
+    pub(crate) entries: wgpu::Buffer,
+    pub(crate) keys: wgpu::Buffer,
+    pub(crate) target: wgpu::Buffer,
+    pub(crate) push: wgpu::Buffer,
+    pub(crate) partials: wgpu::Buffer,
+    pub(crate) counters: wgpu::Buffer,
+    pub(crate) hist: wgpu::Buffer,
 }
 
 /// A pass with its bind group and how many invocations it runs.
@@ -84,9 +84,10 @@ pub struct GpuSim {
     pub leaders: Leaders,
     /// Steps taken.
     pub step_index: u32,
-    ctx: GpuContext,
-    buf: Buffers,
+    pub(crate) ctx: GpuContext,
+    pub(crate) buf: Buffers,
     passes: Passes,
+    pub(crate) renderer: Option<crate::gpu::render::GpuRenderer>,
     n: usize,
     n_def: usize,
     table: usize,
@@ -155,6 +156,7 @@ impl GpuSim {
             final_partial,
             host: agents,
             host_step: None,
+            renderer: None,
         };
         sim.upload()?;
         Ok(sim)
@@ -487,6 +489,31 @@ impl GpuSim {
             self.host_step = Some(self.step_index);
         }
         Ok(&self.host)
+    }
+
+    /// Rebuilds the neighbour grid from the current positions (for rendering links).
+    pub(crate) fn rebuild_grid(&self) {
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&self.buf.bucket_count, 0, None);
+        for b in &self.passes.grid {
+            self.dispatch(&mut enc, b);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+    }
+
+    /// Number of agents.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether there are no agents.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Number of defense agents.
+    pub fn n_defense(&self) -> usize {
+        self.n_def
     }
 
     fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {

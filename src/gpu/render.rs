@@ -1,0 +1,350 @@
+//! The off-screen wgpu renderer of the GPU backend: render pipelines that read
+//! the simulation's storage buffers directly (no agent readback), drawn into
+//! an RGBA8 texture that is read back with its row padding removed. The
+//! twin of [`crate::render::cpu::render_cpu`].
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::error::{Error, Result};
+use crate::gpu::GpuSim;
+use crate::params::NUM_CLASSES;
+use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
+
+/// Most circles a frame draws (three rings, two leaders).
+const MAX_CIRCLES: usize = 8;
+/// Texture format of frames (not sRGB: bytes are written as given, like the CPU renderer).
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// The view of a frame (WGSL `View`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuView {
+    /// Camera centre (world).
+    pub center: [f32; 2],
+    /// Pixels per world unit.
+    pub scale: f32,
+    /// Agent half-length (pixels).
+    pub size_px: f32,
+    /// Image size (pixels).
+    pub viewport: [f32; 2],
+    /// Links per agent.
+    pub max_links: u32,
+    /// Threat size relative to defense.
+    pub threat_size: f32,
+    /// Barrier outline scale.
+    pub outline_scale: f32,
+    /// Padding.
+    pub _pad: [f32; 3],
+    /// Defense colours by class.
+    pub defense: [[f32; 4]; NUM_CLASSES],
+    /// Alerted colours by class.
+    pub alerted: [[f32; 4]; NUM_CLASSES],
+    /// Threat colour.
+    pub threat: [f32; 4],
+    /// Barrier outline colour.
+    pub barrier: [f32; 4],
+    /// Link colour.
+    pub link: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<GpuView>() == 192);
+
+/// One circle (WGSL `Circle`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuCircle {
+    /// Centre (pixels).
+    pub center: [f32; 2],
+    /// Radius (pixels).
+    pub radius: f32,
+    /// Stroke width (pixels).
+    pub thickness: f32,
+    /// Colour.
+    pub color: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<GpuCircle>() == 32);
+
+fn unorm(c: [u8; 4]) -> [f32; 4] {
+    c.map(|x| x as f32 / 255.0)
+}
+
+impl From<&Circle> for GpuCircle {
+    fn from(c: &Circle) -> Self {
+        GpuCircle {
+            center: c.center.into(),
+            radius: c.radius,
+            thickness: c.thickness,
+            color: unorm(c.color),
+        }
+    }
+}
+
+/// Pipelines and per-size target of the renderer.
+pub struct GpuRenderer {
+    agents: wgpu::RenderPipeline,
+    links: wgpu::RenderPipeline,
+    circles: wgpu::RenderPipeline,
+    group: wgpu::BindGroup,
+    view: wgpu::Buffer,
+    circle_buf: wgpu::Buffer,
+    target: Option<(u32, u32, wgpu::Texture, wgpu::Buffer)>,
+}
+
+impl GpuRenderer {
+    fn new(sim: &GpuSim) -> Result<Self> {
+        let ctx = &sim.ctx;
+        let dev = &ctx.device;
+        let module = ctx.module("render", include_str!("../../shaders/render.wgsl"), true)?;
+        let vis = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
+        let storage = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: vis,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let uniform = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: vis,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("render"),
+            entries: &[
+                uniform(0),
+                storage(2),
+                storage(3),
+                storage(4),
+                storage(5),
+                storage(6),
+                storage(7),
+                storage(8),
+                storage(9),
+                uniform(10),
+            ],
+        });
+        let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
+        let circle_buf = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("circles"),
+            size: (MAX_CIRCLES * std::mem::size_of::<GpuCircle>()) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let b = &sim.buf;
+        let bufs: [(u32, &wgpu::Buffer); 10] = [
+            (0, &b.params),
+            (2, &b.bucket_start),
+            (3, &b.entries),
+            (4, &b.pos),
+            (5, &b.vel),
+            (6, &b.class),
+            (7, &b.alert),
+            (8, &b.barrier),
+            (9, &circle_buf),
+            (10, &view),
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> =
+            bufs.iter().map(|(binding, buf)| wgpu::BindGroupEntry { binding: *binding, resource: buf.as_entire_binding() }).collect();
+        let group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("render"),
+            layout: &layout,
+            entries: &entries,
+        });
+        let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("render"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |vs: &str, fs: &str, topology| {
+            dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(vs),
+                layout: Some(&pl),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..Default::default()
+                },
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let agents = pipeline("vs_agent", "fs_flat", wgpu::PrimitiveTopology::TriangleList);
+        let links = pipeline("vs_link", "fs_flat", wgpu::PrimitiveTopology::LineList);
+        let circles = pipeline("vs_circle", "fs_circle", wgpu::PrimitiveTopology::TriangleList);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::ShaderValidation {
+                pass: "render".into(),
+                adapter: ctx.summary.name.clone(),
+                message: e.to_string(),
+            });
+        }
+        Ok(GpuRenderer {
+            agents,
+            links,
+            circles,
+            group,
+            view,
+            circle_buf,
+            target: None,
+        })
+    }
+}
+
+impl GpuSim {
+    /// Renders the current state (without label and legend) from the GPU buffers.
+    pub fn render(&mut self, width: u32, height: u32) -> Result<Frame> {
+        if self.renderer.is_none() {
+            self.renderer = Some(GpuRenderer::new(self)?);
+        }
+        let sc = &self.sc;
+        let cam = Camera::for_frame(sc, &self.leaders, width, height);
+        let rings = ring_circles(sc, &cam, &self.leaders);
+        let leaders = leader_circles(sc, &cam, &self.leaders);
+        let circles: Vec<GpuCircle> = rings.iter().chain(&leaders).map(GpuCircle::from).collect();
+        let view = GpuView {
+            center: cam.center.into(),
+            scale: cam.scale,
+            size_px: sc.render.agent_size_px,
+            viewport: [width as f32, height as f32],
+            max_links: sc.render.max_links.max(1),
+            threat_size: THREAT_SIZE,
+            outline_scale: BARRIER_OUTLINE_SCALE,
+            _pad: [0.0; 3],
+            defense: palette::DEFENSE.map(unorm),
+            alerted: palette::ALERTED.map(unorm),
+            threat: unorm(palette::THREAT),
+            barrier: unorm(palette::BARRIER),
+            link: unorm(palette::LINK),
+        };
+        if sc.render.links {
+            self.rebuild_grid();
+        }
+        let links = sc.render.links && sc.render.max_links > 0;
+        let (n, n_def, max_links) = (self.len() as u32, self.n_defense() as u32, sc.render.max_links.max(1));
+        let ctx = &self.ctx;
+        let r = self.renderer.as_mut().expect("renderer created above");
+        ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(&view));
+        ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(&circles));
+        let padded = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        if r.target.as_ref().is_none_or(|t| (t.0, t.1) != (width, height)) {
+            let tex = ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("frame"),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("frame readback"),
+                size: padded as u64 * height as u64,
+                usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            r.target = Some((width, height, tex, buf));
+        }
+        let (_, _, tex, buf) = r.target.as_ref().expect("target created above");
+        let tv = tex.create_view(&Default::default());
+        let bg = palette::BACKGROUND.map(|c| c as f64 / 255.0);
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut rp = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &tv,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: bg[0],
+                            g: bg[1],
+                            b: bg[2],
+                            a: bg[3],
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            rp.set_bind_group(0, &r.group, &[]);
+            let n_rings = rings.len() as u32;
+            if n_rings > 0 {
+                rp.set_pipeline(&r.circles);
+                rp.draw(0..6, 0..n_rings);
+            }
+            if links && n_def > 0 {
+                rp.set_pipeline(&r.links);
+                rp.draw(0..2, 0..n_def * max_links);
+            }
+            if n > 0 {
+                rp.set_pipeline(&r.agents);
+                rp.draw(0..6, 0..n);
+            }
+            rp.set_pipeline(&r.circles);
+            rp.draw(0..6, n_rings..circles.len() as u32);
+        }
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: tex,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: buf,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded),
+                    rows_per_image: Some(height),
+                },
+            },
+            wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+        );
+        ctx.queue.submit([enc.finish()]);
+        let raw = ctx.read(buf, 0, padded as u64 * height as u64)?;
+        let mut rgba = Vec::with_capacity((4 * width * height) as usize);
+        for row in raw.chunks_exact(padded as usize) {
+            rgba.extend_from_slice(&row[..(4 * width) as usize]);
+        }
+        ctx.check("rendering a frame")?;
+        Ok(Frame { width, height, rgba })
+    }
+}

@@ -1,0 +1,112 @@
+//! The CPU renderer: the frame drawn with tiny-skia (no antialiasing, so that
+//! edges are sampled at pixel centres like the GPU rasteriser), from host
+//! agent state. The same order and geometry as `shaders/render.wgsl`:
+//! target rings, links, per agent (in id order) the barrier outline then the
+//! agent's triangle, leaders.
+
+use glam::Vec2;
+use tiny_skia::{Color, FillRule, Paint, PathBuilder, PixmapMut, Stroke, Transform};
+
+use super::{
+    agent_color, agent_triangle, leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE,
+    THREAT_SIZE,
+};
+use crate::cpu::build_grid::{build_grid, Grid};
+use crate::scenario::Scenario;
+use crate::state::{Agents, Leaders};
+
+fn paint(color: [u8; 4]) -> Paint<'static> {
+    let mut p = Paint::default();
+    p.set_color(Color::from_rgba8(color[0], color[1], color[2], color[3]));
+    p.anti_alias = false;
+    p
+}
+
+/// Fills a triangle (pixel coordinates).
+pub fn fill_triangle(pm: &mut PixmapMut, t: [Vec2; 3], color: [u8; 4]) {
+    let mut pb = PathBuilder::new();
+    pb.move_to(t[0].x, t[0].y);
+    pb.line_to(t[1].x, t[1].y);
+    pb.line_to(t[2].x, t[2].y);
+    pb.close();
+    if let Some(path) = pb.finish() {
+        pm.fill_path(&path, &paint(color), FillRule::Winding, Transform::identity(), None);
+    }
+}
+
+fn stroke_circle(pm: &mut PixmapMut, c: &Circle) {
+    if let Some(path) = PathBuilder::from_circle(c.center.x, c.center.y, c.radius) {
+        let stroke = Stroke {
+            width: c.thickness,
+            ..Stroke::default()
+        };
+        pm.stroke_path(&path, &paint(c.color), &stroke, Transform::identity(), None);
+    }
+}
+
+/// The links drawn for agent `i`: the first `max_links` defense agents `j > i`
+/// (in grid visit order) closer than the larger of the two communication radii.
+pub fn links_of(i: usize, a: &Agents, grid: &Grid, sc: &Scenario, r: &[f32; 3], r_max: f32) -> Vec<usize> {
+    let mut out = Vec::new();
+    let p = a.pos[i];
+    let ri = r[a.class[i] as usize];
+    grid.visit(p, r_max, |j, pj| {
+        if j < a.n_defense && j > i && out.len() < sc.render.max_links as usize {
+            let link = ri.max(r[a.class[j] as usize]);
+            if (pj - p).length() < link {
+                out.push(j);
+            }
+        }
+    });
+    out
+}
+
+/// Renders the frame of `agents` (without label and legend).
+pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, width: u32, height: u32) -> Frame {
+    let cam = Camera::for_frame(sc, leaders, width, height);
+    let mut frame = Frame {
+        width,
+        height,
+        rgba: palette::BACKGROUND.repeat((width * height) as usize),
+    };
+    let mut pm = PixmapMut::from_bytes(&mut frame.rgba, width, height).expect("frame size");
+    for c in ring_circles(sc, &cam, leaders) {
+        stroke_circle(&mut pm, &c);
+    }
+    if sc.render.links && agents.n_defense > 0 {
+        let derived = crate::cpu::Derived::new(sc);
+        let mut grid = Grid::new(agents.len(), sc.cell_size());
+        build_grid(&mut grid, &agents.pos);
+        let line = paint(palette::LINK);
+        let stroke = Stroke {
+            width: 1.0,
+            ..Stroke::default()
+        };
+        for i in 0..agents.n_defense {
+            for j in links_of(i, agents, &grid, sc, &derived.r, derived.r_max) {
+                let (p, q) = (cam.to_px(agents.pos[i]), cam.to_px(agents.pos[j]));
+                let mut pb = PathBuilder::new();
+                pb.move_to(p.x, p.y);
+                pb.line_to(q.x, q.y);
+                if let Some(path) = pb.finish() {
+                    pm.stroke_path(&path, &line, &stroke, Transform::identity(), None);
+                }
+            }
+        }
+    }
+    let s = sc.render.agent_size_px;
+    for i in 0..agents.len() {
+        let c = cam.to_px(agents.pos[i]);
+        let defense = i < agents.n_defense;
+        let size = if defense { s } else { s * THREAT_SIZE };
+        if defense && agents.barrier[i] != 0 {
+            fill_triangle(&mut pm, agent_triangle(c, agents.vel[i], size * BARRIER_OUTLINE_SCALE), palette::BARRIER);
+        }
+        let color = agent_color(agents.class[i], agents.alert[i] != 0);
+        fill_triangle(&mut pm, agent_triangle(c, agents.vel[i], size), color);
+    }
+    for c in leader_circles(sc, &cam, leaders) {
+        stroke_circle(&mut pm, &c);
+    }
+    frame
+}

@@ -1,0 +1,387 @@
+//! Frames of the swarm, rendered off-screen: the picture's conventions (the
+//! paper's figures: defense classes in three shades of red, dark to light;
+//! threats blue; alerted agents darker; barrier units outlined; links within
+//! communication radius; leaders as circles; target rings faint), the camera,
+//! the step label and legend, and PNG/GIF output. Two renderers draw the same
+//! picture: [`cpu::render_cpu`] (tiny-skia, no adapter needed) and the wgpu
+//! renderer of the GPU backend ([`crate::gpu::render`]), which draws straight
+//! from the simulation's storage buffers.
+
+pub mod cpu;
+pub mod text;
+
+use std::path::Path;
+
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::params::NUM_CLASSES;
+use crate::scenario::Scenario;
+use crate::state::Leaders;
+
+/// Rendering options stored with the scenario (`[render]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RenderParams {
+    /// Draw lines between defense agents within communication radius. Default: true.
+    pub links: bool,
+    /// At most this many links drawn per agent (to its nearest-in-grid-order partners). Default: 12.
+    pub max_links: u32,
+    /// Draw the target rings as faint circles. Default: true.
+    pub rings: bool,
+    /// Fixed camera centre (world units); absent: follow both groups.
+    pub camera_center: Option<[f32; 2]>,
+    /// Fixed camera width (world units) with `camera_center`. Default: 200.
+    pub camera_width: f32,
+    /// Agent triangle half-length in pixels. Default: 6.
+    pub agent_size_px: f32,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        Self {
+            links: true,
+            max_links: 12,
+            rings: true,
+            camera_center: None,
+            camera_width: 200.0,
+            agent_size_px: 6.0,
+        }
+    }
+}
+
+/// RGBA colours (0..=255) of the picture.
+pub mod palette {
+    /// Background.
+    pub const BACKGROUND: [u8; 4] = [255, 255, 255, 255];
+    /// Defense classes, inner (darkest) to outer (lightest).
+    pub const DEFENSE: [[u8; 4]; 3] = [[140, 0, 0, 255], [215, 40, 40, 255], [255, 140, 140, 255]];
+    /// Alerted defense agents (deep red, by class).
+    pub const ALERTED: [[u8; 4]; 3] = [[90, 0, 0, 255], [150, 0, 10, 255], [190, 20, 40, 255]];
+    /// Threat agents.
+    pub const THREAT: [u8; 4] = [30, 70, 220, 255];
+    /// Barrier-unit outline.
+    pub const BARRIER: [u8; 4] = [20, 20, 20, 255];
+    /// Links between agents within communication radius.
+    pub const LINK: [u8; 4] = [200, 200, 200, 255];
+    /// Target rings.
+    pub const RING: [u8; 4] = [225, 225, 225, 255];
+    /// Defense leader circle.
+    pub const DEFENSE_LEADER: [u8; 4] = [200, 0, 0, 255];
+    /// Threat leader circle.
+    pub const THREAT_LEADER: [u8; 4] = [0, 40, 200, 255];
+    /// Text.
+    pub const TEXT: [u8; 4] = [20, 20, 20, 255];
+}
+
+/// Colour of agent of `class` (threat when `class >= NUM_CLASSES`).
+pub fn agent_color(class: u32, alerted: bool) -> [u8; 4] {
+    let k = class as usize;
+    if k >= NUM_CLASSES {
+        palette::THREAT
+    } else if alerted {
+        palette::ALERTED[k]
+    } else {
+        palette::DEFENSE[k]
+    }
+}
+
+/// Maps world coordinates to pixels (y up in the world, down in the image).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// World point at the image centre.
+    pub center: Vec2,
+    /// Pixels per world unit.
+    pub scale: f32,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+}
+
+impl Camera {
+    /// Pixel coordinates (origin top-left, pixel centres at +0.5) of a world point.
+    pub fn to_px(&self, p: Vec2) -> Vec2 {
+        let d = (p - self.center) * self.scale;
+        Vec2::new(self.width as f32 * 0.5 + d.x, self.height as f32 * 0.5 - d.y)
+    }
+
+    /// The camera of a frame: fixed when the scenario says so, otherwise the
+    /// box around both groups' leaders (defense rings and the threat disk),
+    /// padded by 8 %, at the image's aspect ratio. Needs no agent positions, so
+    /// the GPU renderer follows the swarms without a readback.
+    pub fn for_frame(sc: &Scenario, leaders: &Leaders, width: u32, height: u32) -> Camera {
+        let r = &sc.render;
+        if let Some(c) = r.camera_center {
+            return Camera {
+                center: Vec2::from(c),
+                scale: width as f32 / r.camera_width,
+                width,
+                height,
+            };
+        }
+        let ring = sc.skin.r_target.iter().copied().fold(0.0f32, f32::max) + sc.skin.w_skin + 10.0;
+        let mut lo = leaders.q_d - Vec2::splat(ring);
+        let mut hi = leaders.q_d + Vec2::splat(ring);
+        if sc.n_threat() > 0 {
+            let t = sc.placement.threat_radius + 15.0;
+            lo = lo.min(leaders.q_r - Vec2::splat(t));
+            hi = hi.max(leaders.q_r + Vec2::splat(t));
+        }
+        let size = (hi - lo) * 1.08;
+        let scale = (width as f32 / size.x).min(height as f32 / size.y);
+        Camera {
+            center: 0.5 * (lo + hi),
+            scale,
+            width,
+            height,
+        }
+    }
+}
+
+/// Triangle of an agent at pixel `c` heading along `v` (world velocity; +x
+/// when at rest), half-length `s` pixels: tip, then the two back corners.
+pub fn agent_triangle(c: Vec2, v: Vec2, s: f32) -> [Vec2; 3] {
+    // Image y points down: flip the world heading.
+    let dir = if v.length_squared() > 0.0 { Vec2::new(v.x, -v.y).normalize() } else { Vec2::X };
+    let perp = Vec2::new(-dir.y, dir.x);
+    [c + dir * s, c - dir * (0.6 * s) + perp * (0.55 * s), c - dir * (0.6 * s) - perp * (0.55 * s)]
+}
+
+/// Scale of the barrier outline triangle relative to the agent's.
+pub const BARRIER_OUTLINE_SCALE: f32 = 1.7;
+/// Half-length of a threat triangle relative to a defense one.
+pub const THREAT_SIZE: f32 = 0.85;
+
+/// A circle drawn as a ring of `thickness` pixels: (centre px, radius px, thickness px, colour).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Circle {
+    /// Centre in pixels.
+    pub center: Vec2,
+    /// Radius in pixels.
+    pub radius: f32,
+    /// Stroke width in pixels.
+    pub thickness: f32,
+    /// Colour.
+    pub color: [u8; 4],
+}
+
+/// The target rings (if on), drawn first.
+pub fn ring_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circle> {
+    if !sc.render.rings || sc.model != crate::params::DefenseModel::Adaptive {
+        return Vec::new();
+    }
+    (0..NUM_CLASSES)
+        .filter(|&k| sc.defense.counts[k] > 0)
+        .map(|k| Circle {
+            center: cam.to_px(leaders.q_d),
+            radius: sc.skin.r_target[k] * cam.scale,
+            thickness: 1.5,
+            color: palette::RING,
+        })
+        .collect()
+}
+
+/// The two leaders' circles, drawn last.
+pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circle> {
+    let mut v = vec![Circle {
+        center: cam.to_px(leaders.q_d),
+        radius: 7.0,
+        thickness: 2.5,
+        color: palette::DEFENSE_LEADER,
+    }];
+    if sc.n_threat() > 0 {
+        v.push(Circle {
+            center: cam.to_px(leaders.q_r),
+            radius: 7.0,
+            thickness: 2.5,
+            color: palette::THREAT_LEADER,
+        });
+    }
+    v
+}
+
+/// An RGBA8 image, row-major, no padding.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height * 4` bytes.
+    pub rgba: Vec<u8>,
+}
+
+impl Frame {
+    /// Writes the frame as PNG, atomically.
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        let mut bytes = Vec::new();
+        image::RgbaImage::from_raw(self.width, self.height, self.rgba.clone())
+            .expect("frame buffer matches its size")
+            .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+            .map_err(|e| Error::Io {
+                path: path.to_path_buf(),
+                action: "encoding PNG",
+                source: std::io::Error::other(e),
+            })?;
+        crate::output::write_atomic(path, &bytes)
+    }
+}
+
+/// Which steps get a frame (`--frames every=N` or `--frames at=a,b,c`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum FrameSchedule {
+    /// Every N steps (and step 0).
+    Every(u32),
+    /// At the listed steps.
+    At(Vec<u32>),
+}
+
+impl FrameSchedule {
+    /// Parses `every=N` or `at=a,b,c`; `steps` bounds the listed steps.
+    pub fn parse(s: &str, steps: u32) -> Result<Self> {
+        let bad = |message: String| Error::BadOption {
+            option: "--frames",
+            message,
+        };
+        let (k, v) = s.split_once('=').ok_or_else(|| bad(format!("`{s}`: expected every=N or at=STEP,STEP,...")))?;
+        match k.trim() {
+            "every" => {
+                let n: u32 = v.trim().parse().map_err(|_| bad(format!("every={v}: N must be an integer in [1, {steps}]")))?;
+                if n == 0 || n > steps.max(1) {
+                    return Err(bad(format!("every={n}: N must be an integer in [1, {steps}]")));
+                }
+                Ok(FrameSchedule::Every(n))
+            }
+            "at" => {
+                let mut list = Vec::new();
+                for t in v.split(',') {
+                    let x: u32 = t
+                        .trim()
+                        .parse()
+                        .map_err(|_| bad(format!("at=...{t}...: steps must be integers in [0, {steps}]")))?;
+                    if x > steps {
+                        return Err(bad(format!("at=...{x}...: steps must be integers in [0, {steps}]")));
+                    }
+                    list.push(x);
+                }
+                list.sort_unstable();
+                list.dedup();
+                Ok(FrameSchedule::At(list))
+            }
+            other => Err(bad(format!("`{other}`: expected every=N or at=STEP,STEP,..."))),
+        }
+    }
+
+    /// Whether step `t` gets a frame.
+    pub fn contains(&self, t: u32) -> bool {
+        match self {
+            FrameSchedule::Every(n) => t % n == 0,
+            FrameSchedule::At(v) => v.binary_search(&t).is_ok(),
+        }
+    }
+}
+
+/// Parses `--size WxH` (each side in [64, 8192]).
+pub fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let bad = || Error::BadOption {
+        option: "--size",
+        message: format!("`{s}`: expected WIDTHxHEIGHT with each side an integer in [64, 8192], e.g. 800x600"),
+    };
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if !(64..=8192).contains(&w) || !(64..=8192).contains(&h) {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+/// Adds the step label and the legend to a frame.
+pub fn overlay(frame: &mut Frame, step: u32, sc: &Scenario) {
+    let mut pm = tiny_skia::PixmapMut::from_bytes(&mut frame.rgba, frame.width, frame.height)
+        .expect("frame buffer matches its size");
+    let fs = (frame.height as f32 / 32.0).clamp(11.0, 28.0);
+    text::draw_text(&mut pm, &format!("{}  step {step}", sc.name), Vec2::new(10.0, 8.0 + fs), fs, palette::TEXT);
+    let mut entries: Vec<([u8; 4], &str, bool)> = vec![
+        (palette::DEFENSE[0], "inner", false),
+        (palette::DEFENSE[1], "middle", false),
+        (palette::DEFENSE[2], "outer", false),
+    ];
+    if sc.model == crate::params::DefenseModel::Adaptive {
+        entries.push((palette::ALERTED[1], "alerted", false));
+        entries.push((palette::DEFENSE[2], "barrier", true));
+    }
+    if sc.n_threat() > 0 {
+        entries.push((palette::THREAT, "threat", false));
+    }
+    let lf = fs * 0.8;
+    let mut y = frame.height as f32 - 10.0 - lf * 1.3 * (entries.len() as f32 - 1.0);
+    for (color, label, outlined) in entries {
+        let c = Vec2::new(18.0, y - lf * 0.35);
+        if outlined {
+            cpu::fill_triangle(&mut pm, agent_triangle(c, Vec2::Y, 0.5 * lf * BARRIER_OUTLINE_SCALE), palette::BARRIER);
+        }
+        cpu::fill_triangle(&mut pm, agent_triangle(c, Vec2::Y, 0.5 * lf), color);
+        text::draw_text(&mut pm, label, Vec2::new(30.0, y), lf, palette::TEXT);
+        y += lf * 1.3;
+    }
+}
+
+/// Writes frames as an animated GIF (`delay_ms` per frame), atomically.
+pub fn write_gif(frames: &[Frame], delay_ms: u32, path: &Path) -> Result<()> {
+    let io = |e: image::ImageError| Error::Io {
+        path: path.to_path_buf(),
+        action: "encoding GIF",
+        source: std::io::Error::other(e),
+    };
+    let mut bytes = Vec::new();
+    {
+        let mut enc = image::codecs::gif::GifEncoder::new_with_speed(&mut bytes, 20);
+        enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(io)?;
+        for f in frames {
+            let img = image::RgbaImage::from_raw(f.width, f.height, f.rgba.clone()).expect("frame size");
+            let frame = image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
+            enc.encode_frame(frame).map_err(io)?;
+        }
+    }
+    crate::output::write_atomic(path, &bytes)
+}
+
+/// Image difference of two frames of equal size: (mean absolute channel
+/// difference in 0..=255, fraction of pixels whose largest channel difference exceeds 64).
+pub fn frame_difference(a: &Frame, b: &Frame) -> (f64, f64) {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    let mut sum = 0u64;
+    let mut far = 0usize;
+    for (p, q) in a.rgba.chunks_exact(4).zip(b.rgba.chunks_exact(4)) {
+        let mut m = 0u8;
+        for c in 0..3 {
+            let d = p[c].abs_diff(q[c]);
+            sum += d as u64;
+            m = m.max(d);
+        }
+        far += (m > 64) as usize;
+    }
+    let px = (a.width * a.height) as f64;
+    (sum as f64 / (3.0 * px), far as f64 / px)
+}
+
+/// A difference image: black where equal, bright where frames differ.
+pub fn difference_image(a: &Frame, b: &Frame) -> Frame {
+    let rgba = a
+        .rgba
+        .chunks_exact(4)
+        .zip(b.rgba.chunks_exact(4))
+        .flat_map(|(p, q)| {
+            let d = (0..3).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0);
+            [d, d, d, 255]
+        })
+        .collect();
+    Frame {
+        width: a.width,
+        height: a.height,
+        rgba,
+    }
+}
