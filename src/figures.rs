@@ -59,20 +59,29 @@ fn panel(frames: &[PathBuf], out: &Path) -> Result<()> {
         .collect::<Result<_>>()?;
     let (w, h) = (imgs[0].width(), imgs[0].height());
     let gap = 6;
-    let mut canvas = image::RgbaImage::from_pixel(imgs.len() as u32 * (w + gap) - gap, h, image::Rgba([255, 255, 255, 255]));
+    let mut canvas =
+        image::RgbaImage::from_pixel(imgs.len() as u32 * (w + gap) - gap, h, image::Rgba([255, 255, 255, 255]));
     for (i, img) in imgs.iter().enumerate() {
         image::imageops::overlay(&mut canvas, img, (i as u32 * (w + gap)) as i64, 0);
     }
     let mut bytes = Vec::new();
-    canvas
-        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| Error::Io { path: out.to_path_buf(), action: "encoding PNG", source: std::io::Error::other(e) })?;
+    canvas.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| Error::Io {
+        path: out.to_path_buf(),
+        action: "encoding PNG",
+        source: std::io::Error::other(e),
+    })?;
     crate::output::write_atomic(out, &bytes)
 }
 
 /// Runs the shipped scenarios from `scenarios_dir` and writes every figure and
 /// `index.md` into `out`. Returns the wall time in seconds.
-pub fn make_figures(scenarios_dir: &Path, out: &Path, backend: BackendChoice, size: (u32, u32), force: bool) -> Result<f64> {
+pub fn make_figures(
+    scenarios_dir: &Path,
+    out: &Path,
+    backend: BackendChoice,
+    size: (u32, u32),
+    force: bool,
+) -> Result<f64> {
     let t0 = Instant::now();
     crate::run::prepare_out_dir(out, force)?;
     let mut index = String::from(

@@ -213,10 +213,29 @@ fn real_main() -> anyhow::Result<ExitCode> {
         Command::Figures { out, scenarios, backend, size, force } => {
             let size = skinswarm::render::parse_size(&size)?;
             let secs = skinswarm::figures::make_figures(&scenarios, &out, backend, size, force)?;
-            eprintln!("figures written to {} in {secs:.1} s (index: {})", out.display(), out.join("index.md").display());
+            eprintln!(
+                "figures written to {} in {secs:.1} s (index: {})",
+                out.display(),
+                out.join("index.md").display()
+            );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scenario, out, seed, steps, set, snapshots, force, threads, quiet, backend, frames, size, gif, plots } => {
+        Command::Run {
+            scenario,
+            out,
+            seed,
+            steps,
+            set,
+            snapshots,
+            force,
+            threads,
+            quiet,
+            backend,
+            frames,
+            size,
+            gif,
+            plots,
+        } => {
             let mut sets = set;
             if let Some(s) = &snapshots {
                 let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
@@ -239,7 +258,11 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     gif,
                 }),
                 None if gif => {
-                    return Err(Error::BadOption { option: "--gif", message: "needs --frames every=N or at=LIST".into() }.into())
+                    return Err(Error::BadOption {
+                        option: "--gif",
+                        message: "needs --frames every=N or at=LIST".into(),
+                    }
+                    .into())
                 }
                 None => None,
             };

@@ -25,11 +25,7 @@ fn register_font() {
 }
 
 fn plot_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Io {
-        path: path.to_path_buf(),
-        action: "drawing a plot",
-        source: std::io::Error::other(e.to_string()),
-    }
+    Error::Io { path: path.to_path_buf(), action: "drawing a plot", source: std::io::Error::other(e.to_string()) }
 }
 
 /// One series of a panel: its name, colour and values.
@@ -40,7 +36,14 @@ struct Series<'a> {
 }
 
 /// Draws `panels` (each a title and its series) in a grid of `cols` columns into `path`.
-fn panels(path: &Path, title: &str, size: (u32, u32), cols: usize, steps: &[f64], panels: Vec<(&str, Vec<Series>)>) -> Result<()> {
+fn panels(
+    path: &Path,
+    title: &str,
+    size: (u32, u32),
+    cols: usize,
+    steps: &[f64],
+    panels: Vec<(&str, Vec<Series>)>,
+) -> Result<()> {
     register_font();
     let tmp = path.with_extension("partial.png");
     {

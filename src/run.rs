@@ -285,12 +285,7 @@ impl FrameWriter {
                 gif = Some((tmp, enc));
             }
         }
-        Ok(FrameWriter {
-            dir: dir.to_path_buf(),
-            opts,
-            gif,
-            written: 0,
-        })
+        Ok(FrameWriter { dir: dir.to_path_buf(), opts, gif, written: 0 })
     }
 
     /// Renders and writes a frame if the schedule asks for this step.
@@ -324,11 +319,7 @@ impl FrameWriter {
 }
 
 fn gif_err(path: &Path, e: image::ImageError) -> Error {
-    Error::Io {
-        path: path.to_path_buf(),
-        action: "encoding GIF",
-        source: std::io::Error::other(e),
-    }
+    Error::Io { path: path.to_path_buf(), action: "encoding GIF", source: std::io::Error::other(e) }
 }
 
 /// Simulates a scenario on the CPU backend (tests and sweeps).
@@ -503,7 +494,8 @@ pub fn run_engine_to_dir(
     if opts.plots && !rows.is_empty() {
         match crate::plots::write_all(&rows, dir, (1000, 700)) {
             Ok(paths) => {
-                manifest.plots = paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()
+                manifest.plots =
+                    paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()
             }
             Err(e) => io_error = io_error.or(Some(e)),
         }

@@ -21,13 +21,12 @@ fn big_scenario() -> Scenario {
 
 fn run_with_threads(sc: &Scenario, threads: usize, dir: &Path) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    let opts =
-        RunOptions {
-            scenario_file: PathBuf::from("barrier.toml"),
-            out_dir: dir.to_path_buf(),
-            backend: BackendChoice::Cpu,
-            ..Default::default()
-        };
+    let opts = RunOptions {
+        scenario_file: PathBuf::from("barrier.toml"),
+        out_dir: dir.to_path_buf(),
+        backend: BackendChoice::Cpu,
+        ..Default::default()
+    };
     let (status, _) = pool.install(|| run_to_dir(sc, &opts)).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(status, RunStatus::Completed);
 }

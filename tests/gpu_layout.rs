@@ -6,10 +6,16 @@ use std::mem::{offset_of, size_of};
 
 use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::compose;
+use skinswarm::gpu::render::{GpuCircle, GpuView};
 use skinswarm::gpu::types::{GpuCounters, GpuLaw, GpuLevel, GpuParams, GpuStep};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true)).expect("common.wgsl parses")
+}
+
+fn render_module() -> naga::Module {
+    let src = compose(include_str!("../shaders/render.wgsl"), true);
+    naga::front::wgsl::parse_str(&src).expect("render.wgsl parses")
 }
 
 /// (size, [(member name, offset)]) of the WGSL struct `name`.
@@ -105,6 +111,27 @@ fn small_structs_match() {
         size_of::<GpuCounters>(),
         fields!(GpuCounters;
         n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer"),
+    );
+}
+
+#[test]
+fn render_structs_match() {
+    let m = render_module();
+    check(
+        &m,
+        "View",
+        size_of::<GpuView>(),
+        fields!(GpuView;
+        center => "center", scale => "scale", size_px => "size_px", viewport => "viewport",
+        max_links => "max_links", threat_size => "threat_size", outline_scale => "outline_scale",
+        defense => "defense", alerted => "alerted", threat => "threat", barrier => "barrier", link => "link"),
+    );
+    check(
+        &m,
+        "Circle",
+        size_of::<GpuCircle>(),
+        fields!(GpuCircle;
+        center => "center", radius => "radius", thickness => "thickness", color => "color"),
     );
 }
 

@@ -69,12 +69,7 @@ fn unorm(c: [u8; 4]) -> [f32; 4] {
 
 impl From<&Circle> for GpuCircle {
     fn from(c: &Circle) -> Self {
-        GpuCircle {
-            center: c.center.into(),
-            radius: c.radius,
-            thickness: c.thickness,
-            color: unorm(c.color),
-        }
+        GpuCircle { center: c.center.into(), radius: c.radius, thickness: c.thickness, color: unorm(c.color) }
     }
 }
 
@@ -151,8 +146,10 @@ impl GpuRenderer {
             (9, &circle_buf),
             (10, &view),
         ];
-        let entries: Vec<wgpu::BindGroupEntry> =
-            bufs.iter().map(|(binding, buf)| wgpu::BindGroupEntry { binding: *binding, resource: buf.as_entire_binding() }).collect();
+        let entries: Vec<wgpu::BindGroupEntry> = bufs
+            .iter()
+            .map(|(binding, buf)| wgpu::BindGroupEntry { binding: *binding, resource: buf.as_entire_binding() })
+            .collect();
         let group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("render"),
             layout: &layout,
@@ -173,10 +170,7 @@ impl GpuRenderer {
                     compilation_options: Default::default(),
                     buffers: &[],
                 },
-                primitive: wgpu::PrimitiveState {
-                    topology,
-                    ..Default::default()
-                },
+                primitive: wgpu::PrimitiveState { topology, ..Default::default() },
                 depth_stencil: None,
                 multisample: wgpu::MultisampleState::default(),
                 fragment: Some(wgpu::FragmentState {
@@ -203,15 +197,7 @@ impl GpuRenderer {
                 message: e.to_string(),
             });
         }
-        Ok(GpuRenderer {
-            agents,
-            links,
-            circles,
-            group,
-            view,
-            circle_buf,
-            target: None,
-        })
+        Ok(GpuRenderer { agents, links, circles, group, view, circle_buf, target: None })
     }
 }
 
@@ -254,11 +240,7 @@ impl GpuSim {
         if r.target.as_ref().is_none_or(|t| (t.0, t.1) != (width, height)) {
             let tex = ctx.device.create_texture(&wgpu::TextureDescriptor {
                 label: Some("frame"),
-                size: wgpu::Extent3d {
-                    width,
-                    height,
-                    depth_or_array_layers: 1,
-                },
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
@@ -286,12 +268,7 @@ impl GpuSim {
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: bg[0],
-                            g: bg[1],
-                            b: bg[2],
-                            a: bg[3],
-                        }),
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r: bg[0], g: bg[1], b: bg[2], a: bg[3] }),
                         store: wgpu::StoreOp::Store,
                     },
                 })],
@@ -332,11 +309,7 @@ impl GpuSim {
                     rows_per_image: Some(height),
                 },
             },
-            wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
+            wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
         );
         ctx.queue.submit([enc.finish()]);
         let raw = ctx.read(buf, 0, padded as u64 * height as u64)?;

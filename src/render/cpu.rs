@@ -36,10 +36,7 @@ pub fn fill_triangle(pm: &mut PixmapMut, t: [Vec2; 3], color: [u8; 4]) {
 
 fn stroke_circle(pm: &mut PixmapMut, c: &Circle) {
     if let Some(path) = PathBuilder::from_circle(c.center.x, c.center.y, c.radius) {
-        let stroke = Stroke {
-            width: c.thickness,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width: c.thickness, ..Stroke::default() };
         pm.stroke_path(&path, &paint(c.color), &stroke, Transform::identity(), None);
     }
 }
@@ -64,11 +61,7 @@ pub fn links_of(i: usize, a: &Agents, grid: &Grid, sc: &Scenario, r: &[f32; 3], 
 /// Renders the frame of `agents` (without label and legend).
 pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, width: u32, height: u32) -> Frame {
     let cam = Camera::for_frame(sc, leaders, width, height);
-    let mut frame = Frame {
-        width,
-        height,
-        rgba: palette::BACKGROUND.repeat((width * height) as usize),
-    };
+    let mut frame = Frame { width, height, rgba: palette::BACKGROUND.repeat((width * height) as usize) };
     let mut pm = PixmapMut::from_bytes(&mut frame.rgba, width, height).expect("frame size");
     for c in ring_circles(sc, &cam, leaders) {
         stroke_circle(&mut pm, &c);
@@ -78,10 +71,7 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, width: u32,
         let mut grid = Grid::new(agents.len(), sc.cell_size());
         build_grid(&mut grid, &agents.pos);
         let line = paint(palette::LINK);
-        let stroke = Stroke {
-            width: 1.0,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width: 1.0, ..Stroke::default() };
         for i in 0..agents.n_defense {
             for j in links_of(i, agents, &grid, sc, &derived.r, derived.r_max) {
                 let (p, q) = (cam.to_px(agents.pos[i]), cam.to_px(agents.pos[j]));

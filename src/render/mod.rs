@@ -40,14 +40,7 @@ pub struct RenderParams {
 
 impl Default for RenderParams {
     fn default() -> Self {
-        Self {
-            links: true,
-            max_links: 12,
-            rings: true,
-            camera_center: None,
-            camera_width: 200.0,
-            agent_size_px: 6.0,
-        }
+        Self { links: true, max_links: 12, rings: true, camera_center: None, camera_width: 200.0, agent_size_px: 6.0 }
     }
 }
 
@@ -114,12 +107,7 @@ impl Camera {
     pub fn for_frame(sc: &Scenario, leaders: &Leaders, width: u32, height: u32) -> Camera {
         let r = &sc.render;
         if let Some(c) = r.camera_center {
-            return Camera {
-                center: Vec2::from(c),
-                scale: width as f32 / r.camera_width,
-                width,
-                height,
-            };
+            return Camera { center: Vec2::from(c), scale: width as f32 / r.camera_width, width, height };
         }
         let ring = sc.skin.r_target.iter().copied().fold(0.0f32, f32::max) + sc.skin.w_skin + 10.0;
         let mut lo = leaders.q_d - Vec2::splat(ring);
@@ -131,12 +119,7 @@ impl Camera {
         }
         let size = (hi - lo) * 1.08;
         let scale = (width as f32 / size.x).min(height as f32 / size.y);
-        Camera {
-            center: 0.5 * (lo + hi),
-            scale,
-            width,
-            height,
-        }
+        Camera { center: 0.5 * (lo + hi), scale, width, height }
     }
 }
 
@@ -185,19 +168,10 @@ pub fn ring_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circl
 
 /// The two leaders' circles, drawn last.
 pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circle> {
-    let mut v = vec![Circle {
-        center: cam.to_px(leaders.q_d),
-        radius: 7.0,
-        thickness: 2.5,
-        color: palette::DEFENSE_LEADER,
-    }];
+    let mut v =
+        vec![Circle { center: cam.to_px(leaders.q_d), radius: 7.0, thickness: 2.5, color: palette::DEFENSE_LEADER }];
     if sc.n_threat() > 0 {
-        v.push(Circle {
-            center: cam.to_px(leaders.q_r),
-            radius: 7.0,
-            thickness: 2.5,
-            color: palette::THREAT_LEADER,
-        });
+        v.push(Circle { center: cam.to_px(leaders.q_r), radius: 7.0, thickness: 2.5, color: palette::THREAT_LEADER });
     }
     v
 }
@@ -241,14 +215,12 @@ pub enum FrameSchedule {
 impl FrameSchedule {
     /// Parses `every=N` or `at=a,b,c`; `steps` bounds the listed steps.
     pub fn parse(s: &str, steps: u32) -> Result<Self> {
-        let bad = |message: String| Error::BadOption {
-            option: "--frames",
-            message,
-        };
+        let bad = |message: String| Error::BadOption { option: "--frames", message };
         let (k, v) = s.split_once('=').ok_or_else(|| bad(format!("`{s}`: expected every=N or at=STEP,STEP,...")))?;
         match k.trim() {
             "every" => {
-                let n: u32 = v.trim().parse().map_err(|_| bad(format!("every={v}: N must be an integer in [1, {steps}]")))?;
+                let n: u32 =
+                    v.trim().parse().map_err(|_| bad(format!("every={v}: N must be an integer in [1, {steps}]")))?;
                 if n == 0 || n > steps.max(1) {
                     return Err(bad(format!("every={n}: N must be an integer in [1, {steps}]")));
                 }
@@ -379,9 +351,5 @@ pub fn difference_image(a: &Frame, b: &Frame) -> Frame {
             [d, d, d, 255]
         })
         .collect();
-    Frame {
-        width: a.width,
-        height: a.height,
-        rgba,
-    }
+    Frame { width: a.width, height: a.height, rgba }
 }
