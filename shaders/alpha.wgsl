@@ -17,30 +17,23 @@ fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let p = pos[i];
     let v = vel[i];
     var f = vec2<f32>(0.0);
-    let cr = cell_range(p, P.pair_query[k]);
-    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-            let c = vec2<i32>(cx, cy);
-            let span = bucket_span(c);
-            for (var kk = span.x; kk < span.y; kk++) {
-                let e = entries[kk];
-                if (any(e.cell != c)) { continue; }
-                let j = e.id;
-                if (j >= P.n_defense || j == i) { continue; }
-                let l = agent_class[j];
-                let d = P.pair_d[k][l];
-                let r = P.pair_r[k][l];
-                let ev = e.pos - p;
-                let z = length(ev);
-                if (z >= r) { continue; }
-                f = f + P.c1a[k][l] * phi_skin(z, d, r) * soft_core(z, P.eps) * ev;
-                var a_ij = 1.0;
-                if (P.alignment == 1u) {
-                    a_ij = bump(z / r, P.bump_h);
-                }
-                f = f + P.c2a[k][l] * a_ij * (vel[j] - v);
-            }
+    var it = neighbours(p, P.pair_query[k]);
+    while (next_neighbour(&it)) {
+        let e = entries[it.cur];
+        let j = e.id;
+        if (j >= P.n_defense || j == i) { continue; }
+        let l = agent_class[j];
+        let d = P.pair_d[k][l];
+        let r = P.pair_r[k][l];
+        let ev = e.pos - p;
+        let z = length(ev);
+        if (z >= r) { continue; }
+        f = f + P.c1a[k][l] * phi_skin(z, d, r) * soft_core(z, P.eps) * ev;
+        var a_ij = 1.0;
+        if (P.alignment == 1u) {
+            a_ij = bump(z / r, P.bump_h);
         }
+        f = f + P.c2a[k][l] * a_ij * (vel[j] - v);
     }
     let g = -P.c1g[k] * (p - S.q_d) - P.c2g[k] * (v - S.p_d);
     force[i] = f + P.alpha_gamma * g;

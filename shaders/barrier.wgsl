@@ -31,22 +31,15 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
         var f = P.f_tan * S.sigma_strength * sign0(dot(t_hat, S.d_threat)) * t_hat;
         var best_z = 3.4028235e38;
-        let cr = cell_range(p, P.repel_cutoff);
-        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-                let c = vec2<i32>(cx, cy);
-                let span = bucket_span(c);
-                for (var k = span.x; k < span.y; k++) {
-                    let e = entries[k];
-                    if (any(e.cell != c)) { continue; }
-                    let j = e.id;
-                    if (j < P.n_defense) { continue; }
-                    let z = length(e.pos - p);
-                    if (z < P.repel_cutoff && (z < best_z || (z == best_z && j < tgt))) {
-                        best_z = z;
-                        tgt = j;
-                    }
-                }
+        var it = neighbours(p, P.repel_cutoff);
+        while (next_neighbour(&it)) {
+            let e = entries[it.cur];
+            let j = e.id;
+            if (j < P.n_defense) { continue; }
+            let z = length(e.pos - p);
+            if (z < P.repel_cutoff && (z < best_z || (z == best_z && j < tgt))) {
+                best_z = z;
+                tgt = j;
             }
         }
         if (tgt != NO_TARGET) {
@@ -74,18 +67,11 @@ fn barrier_reaction(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgrou
         return;
     }
     var f = vec2<f32>(0.0);
-    let cr = cell_range(pos[j], P.repel_cutoff);
-    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-            let c = vec2<i32>(cx, cy);
-            let span = bucket_span(c);
-            for (var k = span.x; k < span.y; k++) {
-                let e = entries[k];
-                if (any(e.cell != c)) { continue; }
-                if (e.id < P.n_defense && target_id[e.id] == j) {
-                    f = f + push[e.id];
-                }
-            }
+    var it = neighbours(pos[j], P.repel_cutoff);
+    while (next_neighbour(&it)) {
+        let e = entries[it.cur];
+        if (e.id < P.n_defense && target_id[e.id] == j) {
+            f = f + push[e.id];
         }
     }
     force[j] = force[j] + f;

@@ -22,41 +22,27 @@ fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     if (i < P.n_defense) {
         let k = agent_class[i];
         let dk = P.d[k];
-        let cr = cell_range(p, dk);
-        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-                let c = vec2<i32>(cx, cy);
-                let span = bucket_span(c);
-                for (var kk = span.x; kk < span.y; kk++) {
-                    let e = entries[kk];
-                    if (any(e.cell != c)) { continue; }
-                    if (e.id >= P.n_defense) {
-                        let ev = e.pos - p;
-                        let z = length(ev);
-                        if (z < dk && z > 0.0) {
-                            f = f - contact_push(z, k) / z * ev;
-                        }
-                    }
+        var it = neighbours(p, dk);
+        while (next_neighbour(&it)) {
+            let e = entries[it.cur];
+            if (e.id >= P.n_defense) {
+                let ev = e.pos - p;
+                let z = length(ev);
+                if (z < dk && z > 0.0) {
+                    f = f - contact_push(z, k) / z * ev;
                 }
             }
         }
     } else {
-        let cr = cell_range(p, P.d_max);
-        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-                let c = vec2<i32>(cx, cy);
-                let span = bucket_span(c);
-                for (var kk = span.x; kk < span.y; kk++) {
-                    let e = entries[kk];
-                    if (any(e.cell != c)) { continue; }
-                    if (e.id < P.n_defense) {
-                        let k = agent_class[e.id];
-                        let ev = p - e.pos;
-                        let z = length(ev);
-                        if (z < P.d[k] && z > 0.0) {
-                            f = f + contact_push(z, k) / z * ev;
-                        }
-                    }
+        var it = neighbours(p, P.d_max);
+        while (next_neighbour(&it)) {
+            let e = entries[it.cur];
+            if (e.id < P.n_defense) {
+                let k = agent_class[e.id];
+                let ev = p - e.pos;
+                let z = length(ev);
+                if (z < P.d[k] && z > 0.0) {
+                    f = f + contact_push(z, k) / z * ev;
                 }
             }
         }

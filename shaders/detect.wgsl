@@ -19,35 +19,21 @@ fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     if (i < P.n_defense) {
         let rho = P.rho_threat[agent_class[i]];
         if (rho > 0.0) {
-            let cr = cell_range(p, rho);
-            for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-                for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-                    let c = vec2<i32>(cx, cy);
-                    let span = bucket_span(c);
-                    for (var k = span.x; k < span.y; k++) {
-                        let e = entries[k];
-                        if (any(e.cell != c)) { continue; }
-                        if (e.id >= P.n_defense && length(e.pos - p) < rho) {
-                            found = 1u;
-                        }
-                    }
+            var it = neighbours(p, rho);
+            while (next_neighbour(&it)) {
+                let e = entries[it.cur];
+                if (e.id >= P.n_defense && length(e.pos - p) < rho) {
+                    found = 1u;
                 }
             }
         }
         sensed[i] = found | alert[i];
     } else {
-        let cr = cell_range(p, P.rho_threat_max);
-        for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-            for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-                let c = vec2<i32>(cx, cy);
-                let span = bucket_span(c);
-                for (var k = span.x; k < span.y; k++) {
-                    let e = entries[k];
-                    if (any(e.cell != c)) { continue; }
-                    if (e.id < P.n_defense && length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
-                        found = 1u;
-                    }
-                }
+        var it = neighbours(p, P.rho_threat_max);
+        while (next_neighbour(&it)) {
+            let e = entries[it.cur];
+            if (e.id < P.n_defense && length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
+                found = 1u;
             }
         }
         sensed[i] = found;

@@ -18,3 +18,48 @@ fn bucket_span(c: vec2<i32>) -> vec2<u32> {
     let b = bucket_of(c);
     return vec2<u32>(bucket_start[b], bucket_start[b + 1u]);
 }
+
+// Iteration over the neighbour candidates of a point, in the fixed order
+// (cell rows, then columns, then agent id):
+//     var it = neighbours(p, radius);
+//     while (next_neighbour(&it)) { let e = entries[it.cur]; ... }
+struct Neighbours {
+    lo: vec2<i32>, hi: vec2<i32>,
+    cell: vec2<i32>,
+    k: u32, end: u32, cur: u32,
+}
+
+fn neighbours(p: vec2<f32>, radius: f32) -> Neighbours {
+    let cr = cell_range(p, radius);
+    // Starts just before the first cell; the first call moves onto it.
+    return Neighbours(cr.lo, cr.hi, vec2<i32>(cr.lo.x - 1, cr.lo.y), 0u, 0u, 0u);
+}
+
+// Moves to the next entry of the visited cells, skipping entries of other
+// cells that share a bucket; false when every cell has been visited.
+fn next_neighbour(n: ptr<function, Neighbours>) -> bool {
+    loop {
+        while ((*n).k < (*n).end) {
+            let k = (*n).k;
+            (*n).k = k + 1u;
+            if (all(entries[k].cell == (*n).cell)) {
+                (*n).cur = k;
+                return true;
+            }
+        }
+        var c = (*n).cell;
+        c.x = c.x + 1;
+        if (c.x > (*n).hi.x) {
+            c.x = (*n).lo.x;
+            c.y = c.y + 1;
+        }
+        if (c.y > (*n).hi.y) {
+            return false;
+        }
+        (*n).cell = c;
+        let span = bucket_span(c);
+        (*n).k = span.x;
+        (*n).end = span.y;
+    }
+    return false;
+}

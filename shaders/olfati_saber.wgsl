@@ -34,24 +34,17 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         q_r = S.q_r; p_r = S.p_r;
     }
     var f = vec2<f32>(0.0);
-    let cr = cell_range(p, r);
-    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-            let c = vec2<i32>(cx, cy);
-            let span = bucket_span(c);
-            for (var k = span.x; k < span.y; k++) {
-                let e = entries[k];
-                if (any(e.cell != c)) { continue; }
-                let j = e.id;
-                if ((j < P.n_defense) != defense || j == i) { continue; }
-                let ev = e.pos - p;
-                let z = length(ev);
-                if (z >= r) { continue; }
-                let pa = os_pair(z, law, r, r_alpha, d_alpha, d);
-                f = f + pa.x / sqrt(1.0 + law.eps * z * z) * ev;
-                f = f + pa.y * (vel[j] - v);
-            }
-        }
+    var it = neighbours(p, r);
+    while (next_neighbour(&it)) {
+        let e = entries[it.cur];
+        let j = e.id;
+        if ((j < P.n_defense) != defense || j == i) { continue; }
+        let ev = e.pos - p;
+        let z = length(ev);
+        if (z >= r) { continue; }
+        let pa = os_pair(z, law, r, r_alpha, d_alpha, d);
+        f = f + pa.x / sqrt(1.0 + law.eps * z * z) * ev;
+        f = f + pa.y * (vel[j] - v);
     }
     force[i] = f + os_navigation(p, v, q_r, p_r, law);
 }

@@ -20,21 +20,14 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     let p = pos[i];
     let rc_i = P.r[agent_class[i]];
     var heard = 0u;
-    let cr = cell_range(p, P.r_max);
-    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-            let c = vec2<i32>(cx, cy);
-            let span = bucket_span(c);
-            for (var k = span.x; k < span.y; k++) {
-                let e = entries[k];
-                if (any(e.cell != c)) { continue; }
-                let j = e.id;
-                if (j < P.n_defense && j != i && sensed[j] != 0u) {
-                    let link = max(rc_i, P.r[agent_class[j]]);
-                    if (length(e.pos - p) < link) {
-                        heard = 1u;
-                    }
-                }
+    var it = neighbours(p, P.r_max);
+    while (next_neighbour(&it)) {
+        let e = entries[it.cur];
+        let j = e.id;
+        if (j < P.n_defense && j != i && sensed[j] != 0u) {
+            let link = max(rc_i, P.r[agent_class[j]]);
+            if (length(e.pos - p) < link) {
+                heard = 1u;
             }
         }
     }

@@ -15,8 +15,10 @@
 
 var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
 
-// Sums `block` by halving strides; thread 0 holds the result.
-fn tree_block(lid: u32) {
+// Sums the workgroup's values `v` by halving strides and writes the block sum
+// to partials[out].
+fn tree_block(lid: u32, v: vec2<f32>, out: u32) {
+    block[lid] = v;
     for (var s = REDUCE_WG / 2u; s > 0u; s = s / 2u) {
         workgroupBarrier();
         if (lid < s) {
@@ -24,6 +26,9 @@ fn tree_block(lid: u32) {
         }
     }
     workgroupBarrier();
+    if (lid == 0u) {
+        partials[out] = block[0];
+    }
 }
 
 @compute @workgroup_size(REDUCE_WG)
@@ -48,11 +53,7 @@ fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
             v = pos[i];
         }
     }
-    block[lid] = v;
-    tree_block(lid);
-    if (lid == 0u) {
-        partials[g] = block[0];
-    }
+    tree_block(lid, v, g);
 }
 
 @compute @workgroup_size(REDUCE_WG)
@@ -68,11 +69,7 @@ fn reduce_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
         let d = length(pos[i] - S.p_c);
         v = vec2<f32>(d, d * d);
     }
-    block[lid] = v;
-    tree_block(lid);
-    if (lid == 0u) {
-        partials[g] = block[0];
-    }
+    tree_block(lid, v, g);
 }
 
 @compute @workgroup_size(REDUCE_WG)
@@ -87,9 +84,5 @@ fn reduce_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     if (i < L.n_in) {
         v = partials[L.in_offset + i];
     }
-    block[lid] = v;
-    tree_block(lid);
-    if (lid == 0u) {
-        partials[L.out_offset + g] = block[0];
-    }
+    tree_block(lid, v, L.out_offset + g);
 }

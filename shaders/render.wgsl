@@ -111,23 +111,16 @@ fn vs_link(@builtin(vertex_index) vi: u32, @builtin(instance_index) inst: u32) -
     let ri = P.r[agent_class[i]];
     var count = 0u;
     var partner = NO_TARGET;
-    let cr = cell_range(p, P.r_max);
-    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-            let c = vec2<i32>(cx, cy);
-            let span = bucket_span(c);
-            for (var k = span.x; k < span.y; k++) {
-                let e = entries[k];
-                if (any(e.cell != c)) { continue; }
-                let j = e.id;
-                if (j < P.n_defense && j > i && count < V.max_links) {
-                    if (length(e.pos - p) < max(ri, P.r[agent_class[j]])) {
-                        if (count == slot) {
-                            partner = j;
-                        }
-                        count = count + 1u;
-                    }
+    var it = neighbours(p, P.r_max);
+    while (next_neighbour(&it)) {
+        let e = entries[it.cur];
+        let j = e.id;
+        if (j < P.n_defense && j > i && count < V.max_links) {
+            if (length(e.pos - p) < max(ri, P.r[agent_class[j]])) {
+                if (count == slot) {
+                    partner = j;
                 }
+                count = count + 1u;
             }
         }
     }

@@ -147,7 +147,7 @@ fn every_shader_validates_with_naga() {
         }
         let src = std::fs::read_to_string(&p).unwrap();
         // Passes that declare their own grid bindings (build_grid) do not take grid.wgsl.
-        let with_grid = src.contains("bucket_span(");
+        let with_grid = src.contains("next_neighbour(");
         let full = compose(&src, with_grid);
         let module =
             naga::front::wgsl::parse_str(&full).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&full)));
