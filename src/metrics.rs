@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::analysis::ThreatAnalysis;
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
-use crate::state::{Agents, Leaders};
+use crate::state::Agents;
 
 /// One row of `metrics.csv`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -118,46 +118,37 @@ pub struct Symmetry {
     pub angular: f32,
 }
 
-/// Radial and angular symmetry of one set of points about `c`:
-/// `(exp(-k_sym sigma_r / mu_r), exp(-Var(dtheta) / theta_ideal^2))`, with
-/// `dtheta` the n gaps between sorted azimuths (the last wraps around) and
-/// `theta_ideal = 2 pi / n`. `azimuths` is scratch space.
-pub fn ring_symmetry(points: &[Vec2], c: Vec2, k_sym: f32, azimuths: &mut Vec<f32>) -> (f32, f32) {
-    let n = points.len();
-    if n == 0 {
-        return (0.0, 0.0);
-    }
-    let mut sum = 0.0f64;
-    let mut sum2 = 0.0f64;
-    azimuths.clear();
-    for &p in points {
-        let e = p - c;
-        let r = e.length() as f64;
-        sum += r;
-        sum2 += r * r;
-        azimuths.push(e.y.atan2(e.x));
-    }
-    let mu = sum / n as f64;
-    let sigma = (sum2 / n as f64 - mu * mu).max(0.0).sqrt();
-    let radial = if mu > 0.0 { (-(k_sym as f64) * sigma / mu).exp() as f32 } else { 0.0 };
-    azimuths.sort_unstable_by(f32::total_cmp);
-    let ideal = std::f64::consts::TAU / n as f64;
-    let mut var = 0.0f64;
-    for w in 0..n {
-        let gap = if w + 1 < n {
-            (azimuths[w + 1] - azimuths[w]) as f64
-        } else {
-            (azimuths[0] as f64 + std::f64::consts::TAU) - azimuths[n - 1] as f64
-        };
-        var += (gap - ideal) * (gap - ideal);
-    }
-    var /= n as f64;
-    let angular = (-var / (ideal * ideal)).exp() as f32;
-    (radial, angular)
+/// Fixed-size sums from which every metric of a step follows. The CPU
+/// backend computes them from the agents ([`metric_sums`]); the GPU backend
+/// by reductions on the GPU (`shaders/metrics.wgsl`), so that no agent state
+/// is read back for the metrics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MetricSums {
+    /// Defense agents with `|r_diff| <= w_skin`.
+    pub in_band: u32,
+    /// Defense agents with `|r_diff| <= w_skin / 2`.
+    pub in_strict: u32,
+    /// Per class: sum of the distances to `q_d`.
+    pub sum_r: [f64; NUM_CLASSES],
+    /// Per class: sum of the squared distances to `q_d`.
+    pub sum_r2: [f64; NUM_CLASSES],
+    /// Per class: sum over the n gaps between sorted azimuths of `(gap - 2 pi / n)^2`.
+    pub gap_dev2: [f64; NUM_CLASSES],
+    /// Threat agents inside the core radius.
+    pub core: u32,
+    /// Sum of the threat agents' positions.
+    pub threat_sum_pos: [f64; 2],
+    /// Sum of the threat agents' velocities.
+    pub threat_sum_vel: [f64; 2],
+    /// Alerted defenders within the DRUR half-angle of the direction from `q_d`
+    /// to the threat group's centre.
+    pub drur_count: u32,
+    /// Barrier units.
+    pub n_barrier: u32,
 }
 
 /// Signed angle difference wrapped to (-pi, pi].
-fn wrap_angle(a: f32) -> f32 {
+pub fn wrap_angle(a: f32) -> f32 {
     let mut a = a % TAU;
     if a > PI {
         a -= TAU;
@@ -165,6 +156,106 @@ fn wrap_angle(a: f32) -> f32 {
         a += TAU;
     }
     a
+}
+
+/// Centre of the threat group from the sums (None without threats).
+pub fn threat_centre(s: &MetricSums, n_threat: usize) -> Option<Vec2> {
+    (n_threat > 0).then(|| {
+        Vec2::new((s.threat_sum_pos[0] / n_threat as f64) as f32, (s.threat_sum_pos[1] / n_threat as f64) as f32)
+    })
+}
+
+/// Whether a defender at `p` counts for DRUR given the threat direction angle `theta`.
+#[inline]
+pub fn in_drur_sector(p: Vec2, q: Vec2, theta: f32, half_angle: f32) -> bool {
+    let e = p - q;
+    wrap_angle(e.y.atan2(e.x) - theta).abs() <= half_angle
+}
+
+/// The metric sums of the agents on the CPU. `azimuths` is scratch space.
+pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) -> MetricSums {
+    let n_def = a.n_defense;
+    let mut s = MetricSums::default();
+    let w = sc.skin.w_skin;
+    for i in 0..n_def {
+        let k = a.class[i] as usize;
+        let r = (a.pos[i] - q).length();
+        let r_diff = (r - sc.skin.r_target[k]).abs();
+        s.in_band += (r_diff <= w) as u32;
+        s.in_strict += (r_diff <= 0.5 * w) as u32;
+        s.sum_r[k] += r as f64;
+        s.sum_r2[k] += r as f64 * r as f64;
+        s.n_barrier += a.barrier[i];
+    }
+    // Angular gaps per class (classes are contiguous by id).
+    let mut start = 0usize;
+    for k in 0..NUM_CLASSES {
+        let n_k = sc.defense.counts[k] as usize;
+        azimuths.clear();
+        azimuths.extend(a.pos[start..start + n_k].iter().map(|p| {
+            let e = *p - q;
+            e.y.atan2(e.x)
+        }));
+        start += n_k;
+        if n_k == 0 {
+            continue;
+        }
+        azimuths.sort_unstable_by(f32::total_cmp);
+        let ideal = std::f64::consts::TAU / n_k as f64;
+        for m in 0..n_k {
+            let gap = if m + 1 < n_k {
+                (azimuths[m + 1] - azimuths[m]) as f64
+            } else {
+                (azimuths[0] as f64 + std::f64::consts::TAU) - azimuths[n_k - 1] as f64
+            };
+            s.gap_dev2[k] += (gap - ideal) * (gap - ideal);
+        }
+    }
+    let core2 = sc.metrics.core_radius * sc.metrics.core_radius;
+    for j in n_def..a.len() {
+        s.core += ((a.pos[j] - q).length_squared() < core2) as u32;
+        s.threat_sum_pos[0] += a.pos[j].x as f64;
+        s.threat_sum_pos[1] += a.pos[j].y as f64;
+        s.threat_sum_vel[0] += a.vel[j].x as f64;
+        s.threat_sum_vel[1] += a.vel[j].y as f64;
+    }
+    if let Some(c) = threat_centre(&s, a.n_threat()) {
+        let dir = c - q;
+        if dir != Vec2::ZERO {
+            let theta = dir.y.atan2(dir.x);
+            let half = sc.metrics.drur_half_angle_deg.to_radians();
+            s.drur_count =
+                (0..n_def).filter(|&i| a.alert[i] != 0 && in_drur_sector(a.pos[i], q, theta, half)).count() as u32;
+        }
+    }
+    s
+}
+
+/// Symmetry indices from the sums: per class `exp(-k_sym sigma_r / mu_r)` and
+/// `exp(-Var(dtheta) / theta_ideal^2)`, averaged weighted by class size.
+pub fn symmetry(s: &MetricSums, sc: &Scenario) -> Symmetry {
+    let m = &sc.metrics;
+    let (mut rad, mut ang, mut total) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..NUM_CLASSES {
+        let n = sc.defense.counts[k] as f64;
+        if n == 0.0 {
+            continue;
+        }
+        let mu = s.sum_r[k] / n;
+        let sigma = (s.sum_r2[k] / n - mu * mu).max(0.0).sqrt();
+        let radial = if mu > 0.0 { (-(m.k_sym as f64) * sigma / mu).exp() } else { 0.0 };
+        let ideal = std::f64::consts::TAU / n;
+        let angular = (-(s.gap_dev2[k] / n) / (ideal * ideal)).exp();
+        rad += radial * n;
+        ang += angular * n;
+        total += n;
+    }
+    if total == 0.0 {
+        return Symmetry::default();
+    }
+    let radial = (rad / total) as f32;
+    let angular = (ang / total) as f32;
+    Symmetry { psi: m.w_radial * radial + m.w_angular * angular, radial, angular }
 }
 
 /// Running state of the time-series metrics.
@@ -178,69 +269,27 @@ pub struct MetricsTracker {
     pub ct: Option<u32>,
     /// Largest rho_perception seen.
     pub max_rho_perception: f32,
-    class_points: Vec<Vec2>,
-    azimuths: Vec<f32>,
 }
 
 impl MetricsTracker {
-    /// Metrics of the state after `step` steps, with that step's analysis.
-    pub fn observe(&mut self, step: u32, a: &Agents, l: &Leaders, an: &ThreatAnalysis, sc: &Scenario) -> StepMetrics {
+    /// Metrics of the state after `step` steps, from its sums and that step's analysis.
+    pub fn observe(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> StepMetrics {
         let m = &sc.metrics;
-        let n_def = a.n_defense;
-        let q = l.q_d;
-
-        // Layering quality.
-        let w = sc.skin.w_skin;
-        let (mut in_band, mut in_strict) = (0u32, 0u32);
-        for i in 0..n_def {
-            let r_diff = ((a.pos[i] - q).length() - sc.skin.r_target[a.class[i] as usize]).abs();
-            in_band += (r_diff <= w) as u32;
-            in_strict += (r_diff <= 0.5 * w) as u32;
-        }
+        let n_def = sc.n_defense();
         let frac = |c: u32| if n_def > 0 { c as f32 / n_def as f32 } else { 0.0 };
-        let lqi = frac(in_band);
+        let lqi = frac(s.in_band);
         if self.ct.is_none() && lqi > m.ct_threshold {
             self.ct = Some(step);
         }
-
-        // Symmetry, per class, weighted by class size.
-        let sym = self.symmetry(a, q, sc);
-
-        // Core intrusion, DSR, CAIP.
-        let core2 = m.core_radius * m.core_radius;
-        let core_intrusion = a.pos[n_def..].iter().filter(|p| (**p - q).length_squared() < core2).count() as u32;
+        let sym = symmetry(s, sc);
         self.steps += 1;
-        self.intrusion_steps += (core_intrusion > 0) as u32;
+        self.intrusion_steps += (s.core > 0) as u32;
         let caip = self.intrusion_steps as f32 / self.steps as f32;
         let dsr = (self.steps - self.intrusion_steps) as f32 / self.steps as f32;
-
-        // DRUR: direction from q_d to the threat group's centre (ground truth).
-        let n_thr = a.n_threat();
-        let mut drur = 0.0;
-        let mut mean_v = Vec2::ZERO;
-        if n_thr > 0 {
-            let mut c = Vec2::ZERO;
-            for j in n_def..a.len() {
-                c += a.pos[j];
-                mean_v += a.vel[j];
-            }
-            c /= n_thr as f32;
-            let dir = c - q;
-            if dir != Vec2::ZERO {
-                let theta = dir.y.atan2(dir.x);
-                let half = m.drur_half_angle_deg.to_radians();
-                let count = (0..n_def)
-                    .filter(|&i| {
-                        let e = a.pos[i] - q;
-                        a.alert[i] != 0 && wrap_angle(e.y.atan2(e.x) - theta).abs() <= half
-                    })
-                    .count();
-                drur = frac(count as u32);
-            }
-        }
         // TDT: turns of the threat group's mean heading above the threshold.
-        if mean_v != Vec2::ZERO {
-            let h = mean_v.y.atan2(mean_v.x);
+        let v = s.threat_sum_vel;
+        if sc.n_threat() > 0 && (v[0] != 0.0 || v[1] != 0.0) {
+            let h = (v[1] as f32).atan2(v[0] as f32);
             if let Some(prev) = self.prev_heading {
                 if wrap_angle(h - prev).abs() > m.tdt_threshold_deg.to_radians() {
                     self.tdt += 1;
@@ -249,11 +298,10 @@ impl MetricsTracker {
             self.prev_heading = Some(h);
         }
         self.max_rho_perception = self.max_rho_perception.max(an.rho_perception);
-
         StepMetrics {
             step,
             lqi,
-            lqi_strict: frac(in_strict),
+            lqi_strict: frac(s.in_strict),
             psi: sym.psi,
             psi_radial: sym.radial,
             psi_angular: sym.angular,
@@ -264,52 +312,22 @@ impl MetricsTracker {
             sigma_repel: an.sigma_repel,
             beta_barrier: an.beta_barrier,
             sigma_strength: an.sigma_strength,
-            n_barrier: a.barrier[..n_def].iter().sum(),
+            n_barrier: s.n_barrier,
             dsr,
             caip,
-            drur,
+            drur: frac(s.drur_count),
             tdt: self.tdt,
-            core_intrusion,
+            core_intrusion: s.core,
         }
-    }
-
-    /// Symmetry indices of the defense group about `q`.
-    pub fn symmetry(&mut self, a: &Agents, q: Vec2, sc: &Scenario) -> Symmetry {
-        let m = &sc.metrics;
-        let mut start = 0usize;
-        let (mut rad, mut ang, mut total) = (0.0f64, 0.0f64, 0usize);
-        for k in 0..NUM_CLASSES {
-            let n_k = sc.defense.counts[k] as usize;
-            self.class_points.clear();
-            self.class_points.extend_from_slice(&a.pos[start..start + n_k]);
-            start += n_k;
-            if n_k == 0 {
-                continue;
-            }
-            let (r, g) = ring_symmetry(&self.class_points, q, m.k_sym, &mut self.azimuths);
-            rad += r as f64 * n_k as f64;
-            ang += g as f64 * n_k as f64;
-            total += n_k;
-        }
-        if total == 0 {
-            return Symmetry::default();
-        }
-        let radial = (rad / total as f64) as f32;
-        let angular = (ang / total as f64) as f32;
-        Symmetry { psi: m.w_radial * radial + m.w_angular * angular, radial, angular }
     }
 }
 
 /// Mean distance to `q_d` per defense class (0 for an empty class).
-pub fn mean_radius_by_class(a: &Agents, q: Vec2, sc: &Scenario) -> [f32; NUM_CLASSES] {
-    let mut sum = [0.0f64; NUM_CLASSES];
-    for i in 0..a.n_defense {
-        sum[a.class[i] as usize] += (a.pos[i] - q).length() as f64;
-    }
+pub fn mean_radius_by_class(s: &MetricSums, sc: &Scenario) -> [f32; NUM_CLASSES] {
     std::array::from_fn(|k| {
         let n = sc.defense.counts[k];
         if n > 0 {
-            (sum[k] / n as f64) as f32
+            (s.sum_r[k] / n as f64) as f32
         } else {
             0.0
         }

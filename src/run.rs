@@ -115,6 +115,14 @@ impl Engine {
         }
     }
 
+    /// The metric sums of the current state (no agent readback on the GPU).
+    pub fn metric_sums(&mut self) -> Result<crate::metrics::MetricSums> {
+        match self {
+            Engine::Cpu(s) => Ok(s.metric_sums()),
+            Engine::Gpu(s) => s.metric_sums(),
+        }
+    }
+
     /// Renders the current state as a frame with its step label and legend.
     pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
         let step = self.step_index();
@@ -242,22 +250,21 @@ pub fn simulate_with(
     let start = Instant::now();
     let mut tracker = MetricsTracker::default();
     let mut last = StepMetrics::default();
+    let mut sums = engine.metric_sums()?;
     for _ in 0..sc.steps {
         let an = engine.step()?;
         let step = engine.step_index();
-        let leaders = engine.leaders();
-        let agents = engine.agents()?;
-        last = tracker.observe(step, agents, &leaders, &an, sc);
+        sums = engine.metric_sums()?;
+        last = tracker.observe(step, &sums, &an, sc);
         if !observe(&last, engine) {
             break;
         }
     }
-    let leaders = engine.leaders();
     Ok(Summary {
         steps_completed: engine.step_index(),
         last,
         ct: tracker.ct,
-        mean_radius_by_class: mean_radius_by_class(engine.agents()?, leaders.q_d, sc),
+        mean_radius_by_class: mean_radius_by_class(&sums, sc),
         max_rho_perception: tracker.max_rho_perception,
         wall_time_s: start.elapsed().as_secs_f64(),
     })
@@ -444,17 +451,14 @@ pub fn run_engine_to_dir(
     };
     let mut interrupted = false;
     let result = simulate_with(sc, &mut engine, |m, engine| {
-        let agents = match engine.agents() {
-            Ok(a) => a,
-            Err(e) => {
-                io_error = Some(e);
-                return false;
+        let snap = |engine: &mut Engine, written: &mut Vec<u32>| -> Result<()> {
+            if snaps.binary_search(&m.step).is_ok() {
+                write_snapshot(m.step, engine.agents()?, written)?;
             }
+            Ok(())
         };
-        if let Err(e) = metrics
-            .row(m)
-            .and_then(|_| write_snapshot(m.step, agents, &mut snapshots_written))
-            .and_then(|_| frames.maybe(engine, sc))
+        if let Err(e) =
+            metrics.row(m).and_then(|_| snap(engine, &mut snapshots_written)).and_then(|_| frames.maybe(engine, sc))
         {
             io_error = Some(e);
             return false;

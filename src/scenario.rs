@@ -22,6 +22,18 @@ pub struct OutputParams {
     pub snapshots: Vec<u32>,
 }
 
+/// Scaling of a scenario to another number of agents (`[scale]`, or `--scale N`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScaleParams {
+    /// Total agents (both groups) to scale to; 0 keeps the scenario as written.
+    /// Class proportions are kept; ring radii, layer width, placement radii, the
+    /// core radius and the threat's path (about `q_d`) scale by sqrt(N / N0), so
+    /// the density stays constant. Interaction and sensing ranges do not scale
+    /// (they are the agents' own), so the cost per agent-step stays constant.
+    pub agents: u64,
+}
+
 /// A complete, resolved scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -58,6 +70,8 @@ pub struct Scenario {
     pub output: OutputParams,
     /// Frame rendering options.
     pub render: crate::render::RenderParams,
+    /// Scaling to N agents.
+    pub scale: ScaleParams,
 }
 
 impl Default for Scenario {
@@ -79,6 +93,7 @@ impl Default for Scenario {
             grid: GridParams::default(),
             output: OutputParams::default(),
             render: crate::render::RenderParams::default(),
+            scale: ScaleParams::default(),
         }
     }
 }
@@ -115,8 +130,39 @@ impl Scenario {
             scenario.name =
                 path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
         }
+        if scenario.scale.agents > 0 {
+            let c = Checker { path, overridden: &overridden };
+            c.int("scale.agents", scenario.scale.agents as f64, 1.0, 1e8).map_err(|e| with_line(e, text))?;
+            scenario.scale_to(scenario.scale.agents as usize);
+        }
         scenario.validate(path, &overridden).map_err(|e| with_line(e, text))?;
         Ok(scenario)
+    }
+
+    /// Scales the scenario to about `n` agents in all (see [`ScaleParams`]).
+    /// Idempotent: scaling to the current total changes nothing.
+    pub fn scale_to(&mut self, n: usize) {
+        let n0 = (self.n_defense() + self.n_threat()).max(1) as f64;
+        let ratio = n as f64 / n0;
+        if ratio == 1.0 {
+            return;
+        }
+        let s = ratio.sqrt() as f32;
+        for c in self.defense.counts.iter_mut() {
+            *c = (*c as f64 * ratio).round() as u32;
+        }
+        self.threat.count = (self.threat.count as f64 * ratio).round() as u32;
+        self.skin.r_target = self.skin.r_target.map(|r| r * s);
+        self.skin.w_skin *= s;
+        self.placement.defense_radius *= s;
+        self.placement.threat_radius *= s;
+        self.metrics.core_radius *= s;
+        let q = self.defense.leader_position;
+        for w in &mut self.threat.waypoints {
+            *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
+        }
+        self.render.camera_width *= s;
+        self.scale.agents = n as u64;
     }
 
     /// Checks every value against its allowed range. `overridden` lists the keys

@@ -284,3 +284,51 @@ fn shader_errors_are_typed_with_the_source_line() {
         Ok(_) => panic!("invalid WGSL compiled"),
     }
 }
+
+#[test]
+fn metric_sums_on_the_gpu_match_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let sc = scenario("threat_turn");
+    let mut cpu = CpuSim::new(&sc);
+    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+    for target in [0u32, 40, 150, 220] {
+        while cpu.step_index < target {
+            cpu.step();
+        }
+        gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap();
+        let c = cpu.metric_sums();
+        let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}"));
+        // Counts from the same inputs and the same f32 distance formula: exact.
+        assert_eq!(
+            (c.in_band, c.in_strict, c.core, c.n_barrier),
+            (g.in_band, g.in_strict, g.core, g.n_barrier),
+            "step {target}"
+        );
+        // DRUR counts agents by angle to a centre computed from a sum; a defender
+        // within an ulp of the sector's edge may flip: allow one.
+        assert!(c.drur_count.abs_diff(g.drur_count) <= 1, "step {target}: drur {} vs {}", c.drur_count, g.drur_count);
+        // Sums: f64 sequential on the CPU, f32 tree on the GPU, of at most ~250
+        // terms: 1e-5 relative (~100 ulp of f32).
+        let close = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * a.abs().max(b.abs()).max(1e-9);
+        for k in 0..3 {
+            assert!(close(c.sum_r[k], g.sum_r[k], 1e-5), "step {target} sum_r[{k}]: {} vs {}", c.sum_r[k], g.sum_r[k]);
+            assert!(close(c.sum_r2[k], g.sum_r2[k], 1e-5), "step {target} sum_r2[{k}]");
+            // Gap deviations (gap - 2 pi / n)^2 cancel: the gaps are ~0.1 rad and
+            // an f32 azimuth near pi carries 2.4e-7 of rounding, so each squared
+            // deviation is good to ~1e-4 relative; 1e-3 over the sum.
+            assert!(
+                close(c.gap_dev2[k], g.gap_dev2[k], 1e-3),
+                "step {target} gap_dev2[{k}]: {} vs {}",
+                c.gap_dev2[k],
+                g.gap_dev2[k]
+            );
+        }
+        for d in 0..2 {
+            assert!(close(c.threat_sum_pos[d], g.threat_sum_pos[d], 1e-5), "step {target} threat pos");
+            assert!(
+                (c.threat_sum_vel[d] - g.threat_sum_vel[d]).abs() <= 1e-5 * 20.0 * 126.0,
+                "step {target} threat vel"
+            );
+        }
+    }
+}

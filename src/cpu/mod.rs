@@ -149,6 +149,7 @@ pub struct CpuSim {
     target: Vec<u32>,
     push: Vec<Vec2>,
     new_state: Vec<(Vec2, Vec2)>,
+    metric_scratch: Vec<f32>,
 }
 
 impl CpuSim {
@@ -173,10 +174,16 @@ impl CpuSim {
             target: vec![NO_TARGET; n_def],
             push: vec![Vec2::ZERO; n_def],
             new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
+            metric_scratch: Vec::new(),
             agents,
             leaders,
             step_index: 0,
         }
+    }
+
+    /// The metric sums of the current state.
+    pub fn metric_sums(&mut self) -> crate::metrics::MetricSums {
+        crate::metrics::metric_sums(&self.agents, self.leaders.q_d, &self.sc, &mut self.metric_scratch)
     }
 
     /// The neighbour grid of the last step.

@@ -49,7 +49,7 @@ pub(crate) struct Buffers {
 }
 
 /// A pass with its bind group and how many invocations it runs.
-struct Bound {
+pub(crate) struct Bound {
     pass: Pass,
     group: wgpu::BindGroup,
     invocations: usize,
@@ -88,6 +88,7 @@ pub struct GpuSim {
     pub(crate) buf: Buffers,
     passes: Passes,
     pub(crate) renderer: Option<crate::gpu::render::GpuRenderer>,
+    pub(crate) metrics: Option<crate::gpu::metrics::GpuMetrics>,
     n: usize,
     n_def: usize,
     table: usize,
@@ -99,6 +100,21 @@ pub struct GpuSim {
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
+}
+
+/// Creates a pass and binds it to `bufs` (in the layout's order).
+pub(crate) fn bind_pass(
+    ctx: &GpuContext,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+    layout: &[(u32, Bind)],
+    bufs: &[&wgpu::Buffer],
+    invocations: usize,
+    size: u32,
+) -> Result<Bound> {
+    let pass = ctx.pass(module, entry, layout)?;
+    let group = ctx.bind(&pass, bufs);
+    Ok(Bound { pass, group, invocations, size })
 }
 
 impl GpuSim {
@@ -157,6 +173,7 @@ impl GpuSim {
             host: agents,
             host_step: None,
             renderer: None,
+            metrics: None,
         };
         sim.upload()?;
         Ok(sim)
@@ -516,7 +533,7 @@ impl GpuSim {
         self.n_def
     }
 
-    fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
+    pub(crate) fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
         let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
         let mut cp =
             enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: None });
@@ -525,7 +542,7 @@ impl GpuSim {
         cp.dispatch_workgroups(x, y, 1);
     }
 
-    fn submit(&self, enc: wgpu::CommandEncoder) -> wgpu::CommandEncoder {
+    pub(crate) fn submit(&self, enc: wgpu::CommandEncoder) -> wgpu::CommandEncoder {
         self.ctx.queue.submit([enc.finish()]);
         self.ctx.device.create_command_encoder(&Default::default())
     }

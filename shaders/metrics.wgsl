@@ -1,0 +1,194 @@
+// metrics.wgsl: the metric sums of a step on the GPU (the twin of
+// metric_sums in src/metrics.rs), so that no agent state is read back for
+// the metrics. Sums use the fixed summation tree of reduce_threats.wgsl, on
+// vec4 values; counts use atomics.
+//   metrics_agents   per agent: LQI counts, per-class sums of r and r^2 (trees 0, 1),
+//                    threat position and velocity sums (tree 2), core count, barrier count
+//   metrics_level    further levels of a tree
+//   metrics_keys     per defense agent: sort key (class, order_key(azimuth)); padding keys last
+//   metrics_bitonic  one compare-exchange stage of a bitonic sort of the keys
+//   metrics_gaps     per sorted key: (gap - 2 pi / n_k)^2 into lane k of tree 3; DRUR count
+
+struct MetricView {
+    centre: vec2<f32>, has_centre: u32, half_angle: f32,
+    class_start: vec4<u32>,
+    class_count: vec4<u32>,
+    w_skin: f32, core_radius: f32, n_sorted: u32, tree_stride: u32,
+}
+
+struct Stage {
+    j: u32, k: u32, _pad0: u32, _pad1: u32,
+}
+
+struct MetricCounters {
+    in_band: atomic<u32>, in_strict: atomic<u32>, core: atomic<u32>, n_barrier: atomic<u32>,
+    drur: atomic<u32>, _pad0: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>,
+}
+
+@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
+@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
+@group(0) @binding(7) var<storage, read> alert: array<u32>;
+@group(0) @binding(8) var<storage, read> barrier_bits: array<u32>;
+@group(0) @binding(9) var<storage, read_write> mpartials: array<vec4<f32>>;
+@group(0) @binding(10) var<storage, read_write> mcounters: MetricCounters;
+@group(0) @binding(11) var<storage, read_write> sort_keys: array<vec2<u32>>;
+@group(0) @binding(12) var<uniform> M: MetricView;
+@group(0) @binding(13) var<uniform> L: Level;
+@group(0) @binding(14) var<uniform> B: Stage;
+
+var<workgroup> block: array<vec4<f32>, REDUCE_WG>;
+
+// Sums the workgroup's values by halving strides into mpartials[out].
+fn tree_block4(lid: u32, v: vec4<f32>, out: u32) {
+    block[lid] = v;
+    for (var s = REDUCE_WG / 2u; s > 0u; s = s / 2u) {
+        workgroupBarrier();
+        if (lid < s) {
+            block[lid] = block[lid] + block[lid + s];
+        }
+    }
+    workgroupBarrier();
+    if (lid == 0u) {
+        mpartials[out] = block[0];
+    }
+}
+
+fn lane(k: u32, x: f32) -> vec4<f32> {
+    var v = vec4<f32>(0.0);
+    v[k] = x;
+    return v;
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g * REDUCE_WG >= P.n_total) {
+        return;
+    }
+    let i = g * REDUCE_WG + lid;
+    var t0 = vec4<f32>(0.0);
+    var t1 = vec4<f32>(0.0);
+    var t2 = vec4<f32>(0.0);
+    if (i < P.n_defense) {
+        let k = agent_class[i];
+        let r = length(pos[i] - S.q_d);
+        let r_diff = abs(r - P.r_target[k]);
+        if (r_diff <= M.w_skin) { atomicAdd(&mcounters.in_band, 1u); }
+        if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&mcounters.in_strict, 1u); }
+        if (barrier_bits[i] != 0u) { atomicAdd(&mcounters.n_barrier, 1u); }
+        t0 = lane(k, r);
+        t1 = lane(k, r * r);
+    } else if (i < P.n_total) {
+        let e = pos[i] - S.q_d;
+        if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&mcounters.core, 1u); }
+        t2 = vec4<f32>(pos[i], vel[i]);
+    }
+    tree_block4(lid, t0, g);
+    tree_block4(lid, t1, M.tree_stride + g);
+    tree_block4(lid, t2, 2u * M.tree_stride + g);
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn metrics_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                 @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g * REDUCE_WG >= L.n_in) {
+        return;
+    }
+    let i = g * REDUCE_WG + lid;
+    var v = vec4<f32>(0.0);
+    if (i < L.n_in) {
+        v = mpartials[L.in_offset + i];
+    }
+    tree_block4(lid, v, L.out_offset + g);
+}
+
+fn order_key(x: f32) -> u32 {
+    let b = bitcast<u32>(x);
+    if ((b & 0x80000000u) != 0u) {
+        return ~b;
+    }
+    return b | 0x80000000u;
+}
+
+fn from_key(b: u32) -> f32 {
+    if ((b & 0x80000000u) != 0u) {
+        return bitcast<f32>(b & 0x7fffffffu);
+    }
+    return bitcast<f32>(~b);
+}
+
+@compute @workgroup_size(WG)
+fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= M.n_sorted) {
+        return;
+    }
+    if (i < P.n_defense) {
+        let e = pos[i] - S.q_d;
+        sort_keys[i] = vec2<u32>(agent_class[i], order_key(atan2(e.y, e.x)));
+    } else {
+        sort_keys[i] = vec2<u32>(0xffffffffu, 0xffffffffu);
+    }
+}
+
+fn key_less(a: vec2<u32>, b: vec2<u32>) -> bool {
+    return a.x < b.x || (a.x == b.x && a.y < b.y);
+}
+
+@compute @workgroup_size(WG)
+fn metrics_bitonic(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    let l = i ^ B.j;
+    if (i >= M.n_sorted || l <= i) {
+        return;
+    }
+    let a = sort_keys[i];
+    let b = sort_keys[l];
+    let ascending = (i & B.k) == 0u;
+    if (ascending == key_less(b, a)) {
+        sort_keys[i] = b;
+        sort_keys[l] = a;
+    }
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn metrics_gaps(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g * REDUCE_WG >= P.n_defense) {
+        return;
+    }
+    let m = g * REDUCE_WG + lid;
+    var v = vec4<f32>(0.0);
+    if (m < P.n_defense) {
+        let key = sort_keys[m];
+        let k = key.x;
+        let az = from_key(key.y);
+        let end = M.class_start[k] + M.class_count[k];
+        var next: f32;
+        if (m + 1u < end) {
+            next = from_key(sort_keys[m + 1u].y);
+        } else {
+            next = from_key(sort_keys[M.class_start[k]].y) + 6.2831853071795864;
+        }
+        let ideal = 6.2831853071795864 / f32(M.class_count[k]);
+        let dev = (next - az) - ideal;
+        v = lane(k, dev * dev);
+        // DRUR: agent m (by id) in the sector about the threat direction.
+        if (M.has_centre != 0u && alert[m] != 0u) {
+            let dir = M.centre - S.q_d;
+            let e = pos[m] - S.q_d;
+            var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
+            d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
+            if (abs(d) <= M.half_angle) {
+                atomicAdd(&mcounters.drur, 1u);
+            }
+        }
+    }
+    tree_block4(lid, v, 3u * M.tree_stride + g);
+}
