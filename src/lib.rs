@@ -23,6 +23,7 @@ pub mod rng;
 pub mod run;
 pub mod scenario;
 pub mod state;
+pub mod sweep;
 pub mod trace;
 pub mod verify;
 

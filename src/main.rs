@@ -85,6 +85,25 @@ enum Command {
     },
     /// List the GPU adapters wgpu sees, with their limits.
     Adapters,
+    /// The robustness sweep (figure 3): d_k shifts x F_scale factors x seeds.
+    Sweep {
+        /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml.
+        sweep: PathBuf,
+        /// Output directory [default: output/sweep/].
+        #[arg(long, default_value = "output/sweep")]
+        out: PathBuf,
+        /// Run only shard I of N (every N-th run) and write its part file; merge with `sweep-merge`.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Overwrite a non-empty output directory (not needed for shards writing their parts).
+        #[arg(long)]
+        force: bool,
+    },
+    /// Merge the part files of a sharded sweep into sweep.csv, sweep_summary.csv and the plot.
+    SweepMerge {
+        /// Directory holding sweep.part-I-of-N.csv files.
+        dir: PathBuf,
+    },
     /// Run both backends from the same state and compare every pass's outputs.
     Verify {
         /// Scenario file (TOML).
@@ -208,6 +227,38 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 return Ok(ExitCode::from(1));
             }
             eprintln!("all passes agree within tolerance");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Sweep { sweep, out, shard, force } => {
+            let sw = skinswarm::sweep::Sweep::load(&sweep)?;
+            let t0 = std::time::Instant::now();
+            match shard {
+                Some(s) => {
+                    let (i, n) = skinswarm::sweep::parse_shard(&s)?;
+                    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
+                    let pts = skinswarm::sweep::shard_points(&sw.points, i, n);
+                    let rows = skinswarm::sweep::run_points(&sw.base, &pts);
+                    let p = skinswarm::sweep::write_part(&rows, &out, i, n, sw.points.len())?;
+                    eprintln!("shard {i}/{n}: {} of {} runs in {:.2} s -> {}", rows.len(), sw.points.len(), t0.elapsed().as_secs_f64(), p.display());
+                }
+                None => {
+                    skinswarm::run::prepare_out_dir(&out, force)?;
+                    let mut rows = skinswarm::sweep::run_points(&sw.base, &sw.points);
+                    let secs = t0.elapsed().as_secs_f64();
+                    skinswarm::sweep::write_outputs(&mut rows, &out)?;
+                    eprintln!(
+                        "sweep: {} runs in {secs:.2} s ({:.1} simulations/s) -> {}",
+                        rows.len(),
+                        rows.len() as f64 / secs,
+                        out.display()
+                    );
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::SweepMerge { dir } => {
+            let n = skinswarm::sweep::merge(&dir)?;
+            eprintln!("merged {n} runs -> {}", dir.join("sweep.csv").display());
             Ok(ExitCode::SUCCESS)
         }
         Command::Figures { out, scenarios, backend, size, force } => {

@@ -220,3 +220,71 @@ pub fn write_all(rows: &[StepMetrics], dir: &Path, size: (u32, u32)) -> Result<V
     plot_symmetry(rows, &out[2], size)?;
     Ok(out)
 }
+
+/// Figure 3: LQI (left axis, mean with one standard deviation) and CT (right
+/// axis, mean over the converged runs) against the shift of d_k at F_scale x 1
+/// (left panel) and against the F_scale factor at delta_d = 0 (right panel).
+pub fn plot_robustness(points: &[crate::sweep::PointSummary], path: &Path, size: (u32, u32)) -> Result<()> {
+    register_font();
+    let near = |xs: Vec<f64>, target: f64| xs.into_iter().fold(f64::NAN, |b, x| if b.is_nan() || (x - target).abs() < (b - target).abs() { x } else { b });
+    let base_f = near(points.iter().map(|p| p.f_scale_factor as f64).collect(), 1.0);
+    let base_d = near(points.iter().map(|p| p.delta_d as f64).collect(), 0.0);
+    let row: Vec<_> = points.iter().filter(|p| p.f_scale_factor as f64 == base_f).map(|p| (p.delta_d as f64, p)).collect();
+    let col: Vec<_> = points.iter().filter(|p| p.delta_d as f64 == base_d).map(|p| (p.f_scale_factor as f64, p)).collect();
+    let ct_max = points.iter().filter_map(|p| p.ct.map(|c| c.0 + c.1)).fold(1.0f64, f64::max) * 1.15;
+    let tmp = path.with_extension("partial.png");
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let root = root.titled("Robustness of layering (figure 3)", (FONT, 22)).map_err(|e| plot_err(path, e))?;
+        let areas = root.split_evenly((1, 2));
+        for (area, (data, xname, caption)) in areas.iter().zip([
+            (&row, "shift of every d_k (delta_d)", format!("(a) d_k + delta_d, F_scale x {base_f}")),
+            (&col, "F_scale factor", format!("(b) F_scale x factor, delta_d = {base_d}")),
+        ]) {
+            let xs: Vec<f64> = data.iter().map(|d| d.0).collect();
+            let (lo, hi) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+            let pad = ((hi - lo) * 0.1).max(0.05);
+            let mut chart = ChartBuilder::on(area)
+                .caption(caption, (FONT, 16))
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(48)
+                .right_y_label_area_size(48)
+                .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.05)
+                .map_err(|e| plot_err(path, e))?
+                .set_secondary_coord((lo - pad)..(hi + pad), 0.0..ct_max);
+            chart.configure_mesh().x_desc(xname).y_desc("LQI").label_style((FONT, 12)).draw().map_err(|e| plot_err(path, e))?;
+            chart.configure_secondary_axes().y_desc("CT (steps)").label_style((FONT, 12)).draw().map_err(|e| plot_err(path, e))?;
+            chart
+                .draw_series(LineSeries::new(data.iter().map(|(x, p)| (*x, p.lqi.0)), BLUE.stroke_width(2)))
+                .map_err(|e| plot_err(path, e))?
+                .label("LQI (mean +- std)")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(2)));
+            chart
+                .draw_series(data.iter().map(|(x, p)| {
+                    ErrorBar::new_vertical(*x, p.lqi.0 - p.lqi.1, p.lqi.0, p.lqi.0 + p.lqi.1, BLUE.filled(), 8)
+                }))
+                .map_err(|e| plot_err(path, e))?;
+            let ct: Vec<(f64, f64, f64)> = data.iter().filter_map(|(x, p)| p.ct.map(|c| (*x, c.0, c.1))).collect();
+            chart
+                .draw_secondary_series(LineSeries::new(ct.iter().map(|c| (c.0, c.1)), RED.stroke_width(2)))
+                .map_err(|e| plot_err(path, e))?
+                .label("CT (mean +- std, converged runs)")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED.stroke_width(2)));
+            chart
+                .draw_secondary_series(ct.iter().map(|c| ErrorBar::new_vertical(c.0, c.1 - c.2, c.1, c.1 + c.2, RED.filled(), 8)))
+                .map_err(|e| plot_err(path, e))?;
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .label_font((FONT, 12))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| plot_err(path, e))?;
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e))
+}
