@@ -17,7 +17,7 @@ fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let p = pos[i];
     let v = vel[i];
     var f = vec2<f32>(0.0);
-    var it = neighbours(p, P.pair_query[k]);
+    var it = neighbours(p, P.pair_query[k], 0u);
     while (next_neighbour(&it)) {
         let e = entries[it.cur];
         let j = e.id;

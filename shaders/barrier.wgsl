@@ -31,7 +31,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
         var f = P.f_tan * S.sigma_strength * sign0(dot(t_hat, S.d_threat)) * t_hat;
         var best_z = 3.4028235e38;
-        var it = neighbours(p, P.repel_cutoff);
+        var it = neighbours(p, P.repel_cutoff, 1u);
         while (next_neighbour(&it)) {
             let e = entries[it.cur];
             let j = e.id;
@@ -67,7 +67,7 @@ fn barrier_reaction(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgrou
         return;
     }
     var f = vec2<f32>(0.0);
-    var it = neighbours(pos[j], P.repel_cutoff);
+    var it = neighbours(pos[j], P.repel_cutoff, 0u);
     while (next_neighbour(&it)) {
         let e = entries[it.cur];
         if (e.id < P.n_defense && target_id[e.id] == j) {

@@ -28,7 +28,7 @@ fn grid_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     if (i >= P.n_total) {
         return;
     }
-    let b = bucket_of(cell_of(pos[i]));
+    let b = bucket_of(cell_of(pos[i]), group_of(i));
     agent_bucket[i] = b;
     atomicAdd(&bucket_count[b], 1u);
 }
@@ -152,5 +152,5 @@ fn grid_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     }
     let id = sorted_ids[k];
     let p = pos[id];
-    entries[k] = GridEntry(id, cell_of(p), p);
+    entries[k] = GridEntry(id, group_of(id), cell_of(p), p);
 }

@@ -38,6 +38,7 @@ struct Step {
 
 struct GridEntry {
     id: u32,
+    group: u32,
     cell: vec2<i32>,
     pos: vec2<f32>,
 }
@@ -72,8 +73,13 @@ fn cell_of(p: vec2<f32>) -> vec2<i32> {
     return vec2<i32>(floor(p * P.inv_cell));
 }
 
-fn bucket_of(c: vec2<i32>) -> u32 {
-    return mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u)) & P.mask;
+// Group of agent i: 0 defense, 1 threat.
+fn group_of(i: u32) -> u32 {
+    return select(0u, 1u, i >= P.n_defense);
+}
+
+fn bucket_of(c: vec2<i32>, g: u32) -> u32 {
+    return mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u) ^ (g * 0x9e3779b9u)) & P.mask;
 }
 
 fn radial_unit(p: vec2<f32>, c: vec2<f32>) -> vec2<f32> {

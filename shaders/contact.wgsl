@@ -22,7 +22,7 @@ fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     if (i < P.n_defense) {
         let k = agent_class[i];
         let dk = P.d[k];
-        var it = neighbours(p, dk);
+        var it = neighbours(p, dk, 1u);
         while (next_neighbour(&it)) {
             let e = entries[it.cur];
             if (e.id >= P.n_defense) {
@@ -34,7 +34,7 @@ fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
             }
         }
     } else {
-        var it = neighbours(p, P.d_max);
+        var it = neighbours(p, P.d_max, 0u);
         while (next_neighbour(&it)) {
             let e = entries[it.cur];
             if (e.id < P.n_defense) {

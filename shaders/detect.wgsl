@@ -1,6 +1,7 @@
 // detect.wgsl: threat detection, twin of src/cpu/detect.rs. sensed[i] is the
 // alert bit including this step's detection for a defense agent, and 1 for a
-// threat perceived by at least one defense agent.
+// threat perceived by at least one defense agent. The search stops at the
+// first agent found.
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
@@ -19,21 +20,23 @@ fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     if (i < P.n_defense) {
         let rho = P.rho_threat[agent_class[i]];
         if (rho > 0.0) {
-            var it = neighbours(p, rho);
+            var it = neighbours(p, rho, 1u);
             while (next_neighbour(&it)) {
                 let e = entries[it.cur];
-                if (e.id >= P.n_defense && length(e.pos - p) < rho) {
+                if (length(e.pos - p) < rho) {
                     found = 1u;
+                    break;
                 }
             }
         }
         sensed[i] = found | alert[i];
     } else {
-        var it = neighbours(p, P.rho_threat_max);
+        var it = neighbours(p, P.rho_threat_max, 0u);
         while (next_neighbour(&it)) {
             let e = entries[it.cur];
-            if (e.id < P.n_defense && length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
+            if (length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
                 found = 1u;
+                break;
             }
         }
         sensed[i] = found;

@@ -13,26 +13,27 @@ fn cell_range(p: vec2<f32>, radius: f32) -> CellRange {
     return CellRange(cell_of(p - vec2<f32>(radius)), cell_of(p + vec2<f32>(radius)));
 }
 
-// [start, end) of the bucket of cell c in `entries`.
-fn bucket_span(c: vec2<i32>) -> vec2<u32> {
-    let b = bucket_of(c);
+// [start, end) of the bucket of cell c of group g in `entries`.
+fn bucket_span(c: vec2<i32>, g: u32) -> vec2<u32> {
+    let b = bucket_of(c, g);
     return vec2<u32>(bucket_start[b], bucket_start[b + 1u]);
 }
 
 // Iteration over the neighbour candidates of a point, in the fixed order
 // (cell rows, then columns, then agent id):
-//     var it = neighbours(p, radius);
+//     var it = neighbours(p, radius, group);
 //     while (next_neighbour(&it)) { let e = entries[it.cur]; ... }
 struct Neighbours {
     lo: vec2<i32>, hi: vec2<i32>,
     cell: vec2<i32>,
-    k: u32, end: u32, cur: u32,
+    k: u32, end: u32, cur: u32, group: u32,
 }
 
-fn neighbours(p: vec2<f32>, radius: f32) -> Neighbours {
+// The agents of group `g` whose cells overlap the square of half-side `radius` about p.
+fn neighbours(p: vec2<f32>, radius: f32, g: u32) -> Neighbours {
     let cr = cell_range(p, radius);
     // Starts just before the first cell; the first call moves onto it.
-    return Neighbours(cr.lo, cr.hi, vec2<i32>(cr.lo.x - 1, cr.lo.y), 0u, 0u, 0u);
+    return Neighbours(cr.lo, cr.hi, vec2<i32>(cr.lo.x - 1, cr.lo.y), 0u, 0u, 0u, g);
 }
 
 // Moves to the next entry of the visited cells, skipping entries of other
@@ -42,7 +43,7 @@ fn next_neighbour(n: ptr<function, Neighbours>) -> bool {
         while ((*n).k < (*n).end) {
             let k = (*n).k;
             (*n).k = k + 1u;
-            if (all(entries[k].cell == (*n).cell)) {
+            if (all(entries[k].cell == (*n).cell) && entries[k].group == (*n).group) {
                 (*n).cur = k;
                 return true;
             }
@@ -57,7 +58,7 @@ fn next_neighbour(n: ptr<function, Neighbours>) -> bool {
             return false;
         }
         (*n).cell = c;
-        let span = bucket_span(c);
+        let span = bucket_span(c, (*n).group);
         (*n).k = span.x;
         (*n).end = span.y;
     }

@@ -34,7 +34,7 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         q_r = S.q_r; p_r = S.p_r;
     }
     var f = vec2<f32>(0.0);
-    var it = neighbours(p, r);
+    var it = neighbours(p, r, group_of(i));
     while (next_neighbour(&it)) {
         let e = entries[it.cur];
         let j = e.id;

@@ -20,7 +20,7 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     let p = pos[i];
     let rc_i = P.r[agent_class[i]];
     var heard = 0u;
-    var it = neighbours(p, P.r_max);
+    var it = neighbours(p, P.r_max, 0u);
     while (next_neighbour(&it)) {
         let e = entries[it.cur];
         let j = e.id;

@@ -111,7 +111,7 @@ fn vs_link(@builtin(vertex_index) vi: u32, @builtin(instance_index) inst: u32) -
     let ri = P.r[agent_class[i]];
     var count = 0u;
     var partner = NO_TARGET;
-    var it = neighbours(p, P.r_max);
+    var it = neighbours(p, P.r_max, 0u);
     while (next_neighbour(&it)) {
         let e = entries[it.cur];
         let j = e.id;

@@ -9,6 +9,7 @@
 //! metrics, [`run`] the step loop and its output files.
 
 pub mod analysis;
+pub mod bench;
 pub mod cpu;
 pub mod error;
 pub mod figures;

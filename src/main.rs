@@ -34,6 +34,9 @@ enum Command {
         /// Override the scenario's step count.
         #[arg(long)]
         steps: Option<u32>,
+        /// Scale the scenario to N agents at constant density (`scale.agents`).
+        #[arg(long, value_name = "N")]
+        scale: Option<u64>,
         /// Override any scenario key: `--set defense.v_max=8`, `--set skin.r_target[2]=36`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -98,6 +101,27 @@ enum Command {
         /// Overwrite a non-empty output directory (not needed for shards writing their parts).
         #[arg(long)]
         force: bool,
+    },
+    /// Throughput of each backend on the scaled barrier scenario; writes DIR/bench.csv.
+    Bench {
+        /// Output directory.
+        #[arg(long, default_value = "output/bench")]
+        out: PathBuf,
+        /// Agent counts (both groups).
+        #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000,1000000")]
+        sizes: Vec<usize>,
+        /// Backends to measure.
+        #[arg(long, value_delimiter = ',', default_value = "cpu,gpu")]
+        backends: Vec<String>,
+        /// Timed steps per size (warm-up: a third of it, at least 2).
+        #[arg(long, default_value_t = 10)]
+        steps: u32,
+        /// Scenario to scale.
+        #[arg(long, default_value = "scenarios/scaling.toml")]
+        scenario: PathBuf,
+        /// Sweep file whose throughput is measured too (empty to skip).
+        #[arg(long, default_value = "scenarios/sweep_robustness.toml")]
+        sweep: String,
     },
     /// Merge the part files of a sharded sweep into sweep.csv, sweep_summary.csv and the plot.
     SweepMerge {
@@ -239,7 +263,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     let pts = skinswarm::sweep::shard_points(&sw.points, i, n);
                     let rows = skinswarm::sweep::run_points(&sw.base, &pts);
                     let p = skinswarm::sweep::write_part(&rows, &out, i, n, sw.points.len())?;
-                    eprintln!("shard {i}/{n}: {} of {} runs in {:.2} s -> {}", rows.len(), sw.points.len(), t0.elapsed().as_secs_f64(), p.display());
+                    eprintln!(
+                        "shard {i}/{n}: {} of {} runs in {:.2} s -> {}",
+                        rows.len(),
+                        sw.points.len(),
+                        t0.elapsed().as_secs_f64(),
+                        p.display()
+                    );
                 }
                 None => {
                     skinswarm::run::prepare_out_dir(&out, force)?;
@@ -254,6 +284,68 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     );
                 }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { out, sizes, backends, steps, scenario, sweep } => {
+            let base = Scenario::load(&scenario, &[])?;
+            std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
+            let mut rows = Vec::new();
+            println!(
+                "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10}",
+                "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag"
+            );
+            for name in &backends {
+                let backend = match name.as_str() {
+                    "cpu" => BackendChoice::Cpu,
+                    "gpu" => BackendChoice::Gpu,
+                    other => {
+                        return Err(Error::BadOption {
+                            option: "--backends",
+                            message: format!("`{other}`: expected cpu or gpu"),
+                        }
+                        .into())
+                    }
+                };
+                for &n in &sizes {
+                    let r = match skinswarm::bench::measure(&base, n, backend, (steps / 3).max(2), steps) {
+                        Ok(r) => r,
+                        Err(e) => {
+                            eprintln!("{name} at N = {n}: {e}");
+                            continue;
+                        }
+                    };
+                    println!(
+                        "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1}",
+                        r.backend,
+                        r.adapter,
+                        r.n,
+                        r.steps,
+                        r.steps_per_s,
+                        r.agent_steps_per_s,
+                        r.host_bytes_per_agent,
+                        r.gpu_bytes_per_agent
+                    );
+                    if !r.pass_ms.is_empty() {
+                        let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
+                        println!("     ms/step by pass: {}", parts.join(", "));
+                    }
+                    rows.push(r);
+                    skinswarm::bench::write_csv(&rows, &out)?;
+                }
+            }
+            if !sweep.is_empty() {
+                let sw = skinswarm::sweep::Sweep::load(std::path::Path::new(&sweep))?;
+                let t0 = std::time::Instant::now();
+                let r = skinswarm::sweep::run_points(&sw.base, &sw.points);
+                let secs = t0.elapsed().as_secs_f64();
+                println!(
+                    "sweep {sweep}: {} simulations in {secs:.2} s = {:.1} simulations/s (cpu, {} threads)",
+                    r.len(),
+                    r.len() as f64 / secs,
+                    rayon::current_num_threads()
+                );
+            }
+            eprintln!("-> {}", out.join("bench.csv").display());
             Ok(ExitCode::SUCCESS)
         }
         Command::SweepMerge { dir } => {
@@ -276,6 +368,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             out,
             seed,
             steps,
+            scale,
             set,
             snapshots,
             force,
@@ -288,6 +381,9 @@ fn real_main() -> anyhow::Result<ExitCode> {
             plots,
         } => {
             let mut sets = set;
+            if let Some(n) = scale {
+                sets.push(format!("scale.agents={n}"));
+            }
             if let Some(s) = &snapshots {
                 let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
                 sets.push(format!("output.snapshots=[{}]", list.join(",")));

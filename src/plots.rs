@@ -226,11 +226,15 @@ pub fn write_all(rows: &[StepMetrics], dir: &Path, size: (u32, u32)) -> Result<V
 /// (left panel) and against the F_scale factor at delta_d = 0 (right panel).
 pub fn plot_robustness(points: &[crate::sweep::PointSummary], path: &Path, size: (u32, u32)) -> Result<()> {
     register_font();
-    let near = |xs: Vec<f64>, target: f64| xs.into_iter().fold(f64::NAN, |b, x| if b.is_nan() || (x - target).abs() < (b - target).abs() { x } else { b });
+    let near = |xs: Vec<f64>, target: f64| {
+        xs.into_iter().fold(f64::NAN, |b, x| if b.is_nan() || (x - target).abs() < (b - target).abs() { x } else { b })
+    };
     let base_f = near(points.iter().map(|p| p.f_scale_factor as f64).collect(), 1.0);
     let base_d = near(points.iter().map(|p| p.delta_d as f64).collect(), 0.0);
-    let row: Vec<_> = points.iter().filter(|p| p.f_scale_factor as f64 == base_f).map(|p| (p.delta_d as f64, p)).collect();
-    let col: Vec<_> = points.iter().filter(|p| p.delta_d as f64 == base_d).map(|p| (p.f_scale_factor as f64, p)).collect();
+    let row: Vec<_> =
+        points.iter().filter(|p| p.f_scale_factor as f64 == base_f).map(|p| (p.delta_d as f64, p)).collect();
+    let col: Vec<_> =
+        points.iter().filter(|p| p.delta_d as f64 == base_d).map(|p| (p.f_scale_factor as f64, p)).collect();
     let ct_max = points.iter().filter_map(|p| p.ct.map(|c| c.0 + c.1)).fold(1.0f64, f64::max) * 1.15;
     let tmp = path.with_extension("partial.png");
     {
@@ -254,8 +258,19 @@ pub fn plot_robustness(points: &[crate::sweep::PointSummary], path: &Path, size:
                 .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.05)
                 .map_err(|e| plot_err(path, e))?
                 .set_secondary_coord((lo - pad)..(hi + pad), 0.0..ct_max);
-            chart.configure_mesh().x_desc(xname).y_desc("LQI").label_style((FONT, 12)).draw().map_err(|e| plot_err(path, e))?;
-            chart.configure_secondary_axes().y_desc("CT (steps)").label_style((FONT, 12)).draw().map_err(|e| plot_err(path, e))?;
+            chart
+                .configure_mesh()
+                .x_desc(xname)
+                .y_desc("LQI")
+                .label_style((FONT, 12))
+                .draw()
+                .map_err(|e| plot_err(path, e))?;
+            chart
+                .configure_secondary_axes()
+                .y_desc("CT (steps)")
+                .label_style((FONT, 12))
+                .draw()
+                .map_err(|e| plot_err(path, e))?;
             chart
                 .draw_series(LineSeries::new(data.iter().map(|(x, p)| (*x, p.lqi.0)), BLUE.stroke_width(2)))
                 .map_err(|e| plot_err(path, e))?
@@ -273,7 +288,9 @@ pub fn plot_robustness(points: &[crate::sweep::PointSummary], path: &Path, size:
                 .label("CT (mean +- std, converged runs)")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED.stroke_width(2)));
             chart
-                .draw_secondary_series(ct.iter().map(|c| ErrorBar::new_vertical(c.0, c.1 - c.2, c.1, c.1 + c.2, RED.filled(), 8)))
+                .draw_secondary_series(
+                    ct.iter().map(|c| ErrorBar::new_vertical(c.0, c.1 - c.2, c.1, c.1 + c.2, RED.filled(), 8)),
+                )
                 .map_err(|e| plot_err(path, e))?;
             chart
                 .configure_series_labels()

@@ -69,10 +69,8 @@ impl Sweep {
     /// Reads a sweep file and its base scenario.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
-        let f: SweepFile = toml::from_str(&text).map_err(|e| Error::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let f: SweepFile = toml::from_str(&text)
+            .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         let invalid = |key: &str, value: String, allowed: &str| Error::Invalid {
             path: path.to_path_buf(),
             key: key.into(),
@@ -93,7 +91,11 @@ impl Sweep {
         let mut points = Vec::new();
         for &delta_d in &f.delta_d {
             if min_d + delta_d as f32 <= 0.0 {
-                return Err(invalid("delta_d", delta_d.to_string(), &format!("shifts that keep every d_k > 0 (smallest d_k is {min_d})")));
+                return Err(invalid(
+                    "delta_d",
+                    delta_d.to_string(),
+                    &format!("shifts that keep every d_k > 0 (smallest d_k is {min_d})"),
+                ));
             }
             for &f_scale_factor in &f.f_scale_factor {
                 for &seed in &f.seeds {
@@ -274,7 +276,11 @@ pub fn merge(dir: &Path) -> Result<usize> {
         }
     }
     let bad = |m: String| Error::BadOption { option: "sweep-merge", message: m };
-    let n = parts.values().next().map(|v| v.1).ok_or_else(|| bad(format!("no sweep.part-*-of-*.csv files in {}", dir.display())))?;
+    let n = parts
+        .values()
+        .next()
+        .map(|v| v.1)
+        .ok_or_else(|| bad(format!("no sweep.part-*-of-*.csv files in {}", dir.display())))?;
     if parts.values().any(|v| v.1 != n) || parts.len() != n {
         let have: Vec<String> = parts.values().map(|v| format!("{}/{}", v.0, v.1)).collect();
         return Err(bad(format!("incomplete or mixed shards in {}: found {}", dir.display(), have.join(", "))));
@@ -285,7 +291,12 @@ pub fn merge(dir: &Path) -> Result<usize> {
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, "reading", e))?;
         let mut lines = text.lines();
         let head = lines.next().unwrap_or_default();
-        let t: usize = head.rsplit(", ").next().and_then(|x| x.strip_suffix(" points")).and_then(|x| x.parse().ok()).ok_or_else(|| bad(format!("{}: not a sweep part file", path.display())))?;
+        let t: usize = head
+            .rsplit(", ")
+            .next()
+            .and_then(|x| x.strip_suffix(" points"))
+            .and_then(|x| x.parse().ok())
+            .ok_or_else(|| bad(format!("{}: not a sweep part file", path.display())))?;
         if *total.get_or_insert(t) != t {
             return Err(bad(format!("{}: the parts come from different sweeps", path.display())));
         }

@@ -98,7 +98,12 @@ fn small_structs_match() {
         sel_need_any => "sel_need_any", sel_prefix_hi => "sel_prefix_hi", sel_prefix_lo => "sel_prefix_lo",
         sel_mask_hi => "sel_mask_hi", sel_mask_lo => "sel_mask_lo"),
     );
-    check(&m, "GridEntry", size_of::<GridEntry>(), fields!(GridEntry; id => "id", cell => "cell", pos => "pos"));
+    check(
+        &m,
+        "GridEntry",
+        size_of::<GridEntry>(),
+        fields!(GridEntry; id => "id", group => "group", cell => "cell", pos => "pos"),
+    );
     check(
         &m,
         "Level",

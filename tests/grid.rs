@@ -11,7 +11,7 @@ fn brute(pos: &[Vec2], p: Vec2, r: f32) -> Vec<usize> {
 
 fn via_grid(grid: &Grid, p: Vec2, r: f32) -> Vec<usize> {
     let mut v = Vec::new();
-    grid.visit(p, r, |j, pj| {
+    grid.visit(p, r, 0, |j, pj| {
         if (pj - p).length() < r {
             v.push(j);
         }
@@ -21,7 +21,7 @@ fn via_grid(grid: &Grid, p: Vec2, r: f32) -> Vec<usize> {
 
 fn check(pos: &[Vec2], cell: f32, radii: &[f32]) {
     let mut grid = Grid::new(pos.len(), cell);
-    build_grid(&mut grid, pos);
+    build_grid(&mut grid, pos, pos.len());
     // Stable counting sort: every agent once, ids ascending within a bucket.
     let mut seen = vec![false; pos.len()];
     for b in 0..=grid.mask as usize {
@@ -87,7 +87,7 @@ fn coincident_agents_and_exact_radius() {
     // neighbourhoods exclude it).
     let pos = vec![Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(5.0, 1.0)];
     let mut grid = Grid::new(pos.len(), 4.0);
-    build_grid(&mut grid, &pos);
+    build_grid(&mut grid, &pos, pos.len());
     assert_eq!(via_grid(&grid, pos[0], 4.0), vec![0, 1, 2]);
     assert_eq!(via_grid(&grid, pos[0], 4.0001), vec![0, 1, 2, 3]);
 }

@@ -15,7 +15,7 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
     let k = v.class[i] as usize;
     let (p, vel) = (v.pos[i], v.vel[i]);
     let mut f = Vec2::ZERO;
-    v.grid.visit(p, v.derived.pair_query[k], |j, pj| {
+    v.grid.visit(p, v.derived.pair_query[k], 0, |j, pj| {
         if j >= v.n_defense || j == i {
             return;
         }

@@ -38,7 +38,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     out.force = tangential_force(r_hat, an.d_threat, r.f_tan, an.sigma_strength);
     // Nearest threat, ties to the lower id.
     let mut best = (f32::INFINITY, NO_TARGET);
-    v.grid.visit(p, r.repel_cutoff, |j, pj| {
+    v.grid.visit(p, r.repel_cutoff, 1, |j, pj| {
         if j < v.n_defense {
             return;
         }
@@ -64,7 +64,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
 #[inline]
 pub fn barrier_reaction(j: usize, v: &View, target: &[u32], push: &[Vec2]) -> Vec2 {
     let mut f = Vec2::ZERO;
-    v.grid.visit(v.pos[j], v.sc.response.repel_cutoff, |i, _| {
+    v.grid.visit(v.pos[j], v.sc.response.repel_cutoff, 0, |i, _| {
         if i < v.n_defense && target[i] == j as u32 {
             f += push[i];
         }

@@ -1,8 +1,10 @@
 //! Pass `build_grid`: a uniform grid over all agents, built by counting sort
 //! (count per cell, exclusive prefix sum, scatter), stable by agent id within
-//! a cell. Cells are unbounded (integer coordinates `floor(p / cell)`) and
-//! hashed into a power-of-two table; a query filters each bucket by the exact
-//! cell, so hash collisions never produce duplicates or false neighbours.
+//! a cell. Cells are unbounded (integer coordinates `floor(p / cell)`) and,
+//! with the agent's group (defense 0, threat 1), hashed into a power-of-two
+//! table: a query visits one group's agents only and filters each bucket by the
+//! exact cell and group, so hash collisions never produce duplicates or false
+//! neighbours.
 //!
 //! Query order is fixed: cells by row (y) then column (x), agents by id within
 //! a cell, so every sum over neighbours has one summation order.
@@ -22,10 +24,17 @@ pub fn cell_of(p: Vec2, inv_cell: f32) -> IVec2 {
     IVec2::new((p.x * inv_cell).floor() as i32, (p.y * inv_cell).floor() as i32)
 }
 
-/// Bucket of a cell in a table of `mask + 1` buckets.
+/// Bucket of a cell of group `g` in a table of `mask + 1` buckets.
 #[inline]
-pub fn bucket_of(c: IVec2, mask: u32) -> u32 {
-    mix32((c.x as u32).wrapping_mul(0x8da6_b343) ^ (c.y as u32).wrapping_mul(0xd816_3841)) & mask
+pub fn bucket_of(c: IVec2, g: u32, mask: u32) -> u32 {
+    mix32((c.x as u32).wrapping_mul(0x8da6_b343) ^ (c.y as u32).wrapping_mul(0xd816_3841) ^ g.wrapping_mul(0x9e37_79b9))
+        & mask
+}
+
+/// Group of agent `i`: 0 defense, 1 threat.
+#[inline]
+pub fn group_of(i: usize, n_defense: usize) -> u32 {
+    (i >= n_defense) as u32
 }
 
 /// One agent in cell order: its id, cell and position (the WGSL `GridEntry`).
@@ -34,8 +43,8 @@ pub fn bucket_of(c: IVec2, mask: u32) -> u32 {
 pub struct GridEntry {
     /// Agent id.
     pub id: u32,
-    /// Padding to the 8-byte alignment of `cell`.
-    pub _pad: u32,
+    /// Group: 0 defense, 1 threat.
+    pub group: u32,
     /// Integer cell coordinates.
     pub cell: IVec2,
     /// Position.
@@ -81,37 +90,49 @@ impl Grid {
         }
     }
 
-    /// Calls `f(j, p_j)` for every agent `j` whose cell overlaps the square of
+    /// Calls `f(j, p_j)` for every agent `j` of group `group` whose cell overlaps the square of
     /// half-side `radius` about `p` (a superset of the disk; callers test the
     /// distance). Order: cell rows, then columns, then agent id.
     #[inline]
-    pub fn visit(&self, p: Vec2, radius: f32, mut f: impl FnMut(usize, Vec2)) {
+    pub fn visit(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2)) {
+        self.visit_until(p, radius, group, |j, pj| {
+            f(j, pj);
+            false
+        });
+    }
+
+    /// [`Grid::visit`] that stops as soon as `f` returns true; returns whether it did.
+    #[inline]
+    pub fn visit_until(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2) -> bool) -> bool {
         let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
         let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
         for cy in lo.y..=hi.y {
             for cx in lo.x..=hi.x {
                 let c = IVec2::new(cx, cy);
-                let b = bucket_of(c, self.mask) as usize;
+                let b = bucket_of(c, group, self.mask) as usize;
                 let (s, e) = (self.bucket_start[b] as usize, self.bucket_start[b + 1] as usize);
                 for e in &self.entries[s..e] {
-                    if e.cell == c {
-                        f(e.id as usize, e.pos);
+                    if e.cell == c && e.group == group && f(e.id as usize, e.pos) {
+                        return true;
                     }
                 }
             }
         }
+        false
     }
 }
 
-/// Builds the grid from positions: count, prefix sum, stable scatter.
-pub fn build_grid(grid: &mut Grid, pos: &[Vec2]) {
+/// Builds the grid from positions (agents `0..n_defense` are group 0, the
+/// rest group 1): count, prefix sum, stable scatter.
+pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
     let (inv, mask) = (grid.inv_cell, grid.mask);
     // Per agent: its bucket.
     grid.agent_bucket
         .par_iter_mut()
         .with_min_len(PAR_CHUNK)
         .zip(pos.par_iter())
-        .for_each(|(b, &p)| *b = bucket_of(cell_of(p, inv), mask));
+        .enumerate()
+        .for_each(|(i, (b, &p))| *b = bucket_of(cell_of(p, inv), group_of(i, n_defense), mask));
     // Count.
     grid.cursor.iter_mut().for_each(|c| *c = 0);
     for &b in &grid.agent_bucket {
@@ -130,6 +151,7 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2]) {
     for (i, &b) in grid.agent_bucket.iter().enumerate() {
         let slot = grid.cursor[b as usize] as usize;
         grid.cursor[b as usize] += 1;
-        grid.entries[slot] = GridEntry { id: i as u32, _pad: 0, cell: cell_of(pos[i], inv), pos: pos[i] };
+        grid.entries[slot] =
+            GridEntry { id: i as u32, group: group_of(i, n_defense), cell: cell_of(pos[i], inv), pos: pos[i] };
     }
 }

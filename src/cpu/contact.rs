@@ -25,7 +25,7 @@ pub fn contact(i: usize, v: &View) -> Vec2 {
     if i < v.n_defense {
         let k = v.class[i] as usize;
         let dk = v.sc.defense.safety_radius[k];
-        v.grid.visit(p, dk, |j, pj| {
+        v.grid.visit(p, dk, 1, |j, pj| {
             if j >= v.n_defense {
                 let e = pj - p;
                 let z = e.length();
@@ -35,7 +35,7 @@ pub fn contact(i: usize, v: &View) -> Vec2 {
             }
         });
     } else {
-        v.grid.visit(p, v.derived.d_max, |j, pj| {
+        v.grid.visit(p, v.derived.d_max, 0, |j, pj| {
             if j < v.n_defense {
                 let k = v.class[j] as usize;
                 let e = p - pj;

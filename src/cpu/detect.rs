@@ -3,6 +3,8 @@
 //! threat is *perceived* (belongs to T_p) when at least one defense agent
 //! detects it. Detection is isotropic: it depends on distance only.
 //!
+//! The search stops at the first agent found (the flag is all that is needed).
+//!
 //! Output `sensed[i]`: for a defense agent, its alert bit including this
 //! step's detection (`alert_in` of `propagate`); for a threat, 1 if perceived.
 
@@ -16,7 +18,7 @@ pub fn detect(i: usize, v: &View, alert: &[u32]) -> u32 {
     if i < v.n_defense {
         let rho = v.sc.response.rho_threat[v.class[i] as usize];
         if rho > 0.0 {
-            v.grid.visit(p, rho, |j, pj| {
+            v.grid.visit(p, rho, 1, |j, pj| {
                 if j >= v.n_defense && (pj - p).length() < rho {
                     found = 1;
                 }
@@ -24,7 +26,7 @@ pub fn detect(i: usize, v: &View, alert: &[u32]) -> u32 {
         }
         found | alert[i]
     } else {
-        v.grid.visit(p, v.derived.rho_threat_max, |j, pj| {
+        v.grid.visit(p, v.derived.rho_threat_max, 0, |j, pj| {
             if j < v.n_defense && (pj - p).length() < v.sc.response.rho_threat[v.class[j] as usize] {
                 found = 1;
             }

@@ -127,6 +127,35 @@ fn par_add(out: &mut [Vec2], f: impl Fn(usize) -> Vec2 + Sync) {
     out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o += f(i));
 }
 
+/// Per-pass wall time of one step, when profiling (no allocation otherwise).
+struct Lap {
+    last: Option<std::time::Instant>,
+    laps: Vec<(&'static str, f64)>,
+}
+
+impl Lap {
+    fn new(on: bool) -> Self {
+        Lap { last: on.then(std::time::Instant::now), laps: Vec::new() }
+    }
+
+    fn mark(&mut self, pass: &'static str) {
+        if let Some(t) = self.last {
+            let now = std::time::Instant::now();
+            self.laps.push((pass, (now - t).as_secs_f64()));
+            self.last = Some(now);
+        }
+    }
+
+    fn add_to(self, total: &mut Vec<(&'static str, f64)>) {
+        for (name, t) in self.laps {
+            match total.iter_mut().find(|e| e.0 == name) {
+                Some(e) => e.1 += t,
+                None => total.push((name, t)),
+            }
+        }
+    }
+}
+
 /// A simulation on the CPU backend: state plus every buffer of the step,
 /// allocated once.
 pub struct CpuSim {
@@ -150,6 +179,10 @@ pub struct CpuSim {
     push: Vec<Vec2>,
     new_state: Vec<(Vec2, Vec2)>,
     metric_scratch: Vec<f32>,
+    /// Time each pass (for `skinswarm bench`).
+    pub profile: bool,
+    /// Accumulated seconds per pass while `profile` is set.
+    pub pass_seconds: Vec<(&'static str, f64)>,
 }
 
 impl CpuSim {
@@ -175,6 +208,8 @@ impl CpuSim {
             push: vec![Vec2::ZERO; n_def],
             new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
             metric_scratch: Vec::new(),
+            profile: false,
+            pass_seconds: Vec::new(),
             agents,
             leaders,
             step_index: 0,
@@ -203,11 +238,13 @@ impl CpuSim {
         let n_def = self.agents.n_defense;
         let adaptive = sc.model == DefenseModel::Adaptive;
         let a = &mut self.agents;
+        let mut lap = Lap::new(self.profile);
 
         // Sensing.
-        build_grid(&mut self.grid, &a.pos);
+        build_grid(&mut self.grid, &a.pos, n_def);
         record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));
         trace_entries(&mut trace, &self.grid.entries);
+        lap.mark("build_grid");
         let view = View {
             sc,
             derived: &self.derived,
@@ -223,9 +260,11 @@ impl CpuSim {
             let alert = &a.alert;
             par_map(&mut self.sensed, |i| detect::detect(i, &view, alert));
             record(&mut trace, "detect", "sensed", || TraceData::U32(self.sensed.clone()));
+            lap.mark("detect");
             let sensed = &self.sensed;
             par_map(&mut a.alert[..n_def], |i| propagate::propagate(i, &view, sensed));
             record(&mut trace, "propagate", "alert", || TraceData::U32(a.alert[..n_def].to_vec()));
+            lap.mark("propagate");
 
             // Threat analysis (shared with every backend).
             let sums = reduce_threats(&a.pos, &a.class, &a.alert, sensed, n_def, &mut self.reduce_scratch);
@@ -234,6 +273,7 @@ impl CpuSim {
             record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
             analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
             record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
+            lap.mark("reduce_threats");
 
             // Response.
             select_barrier::select_barrier(
@@ -248,14 +288,17 @@ impl CpuSim {
                 sums.n_alerted_outer,
             );
             record(&mut trace, "select_barrier", "barrier", || TraceData::U32(a.barrier[..n_def].to_vec()));
+            lap.mark("select_barrier");
 
             // Forces on the defense.
             let f_def = &mut self.force[..n_def];
             par_map(f_def, |i| alpha::alpha(i, &view));
             record(&mut trace, "alpha", "force", || TraceData::Vec2(f_def.to_vec()));
+            lap.mark("alpha");
             if sc.skin.enabled {
                 par_add(f_def, |i| skin::skin(i, &view));
                 record(&mut trace, "skin", "force", || TraceData::Vec2(f_def.to_vec()));
+                lap.mark("skin");
             }
             let barrier_bits = &a.barrier;
             par_map(&mut self.barrier_out, |i| barrier::barrier(i, &view, &analysis, barrier_bits));
@@ -267,19 +310,24 @@ impl CpuSim {
             record(&mut trace, "barrier", "force", || TraceData::Vec2(f_def.to_vec()));
             record(&mut trace, "barrier", "target", || TraceData::U32(self.target.clone()));
             record(&mut trace, "barrier", "push", || TraceData::Vec2(self.push.clone()));
+            lap.mark("barrier");
         }
         // The Olfati-Saber law: the threats, and the defense in the traditional model.
         let first = if adaptive { n_def } else { 0 };
         par_map(&mut self.force[first..], |j| olfati_saber::olfati_saber(j + first, &view));
         record(&mut trace, "olfati_saber", "force", || TraceData::Vec2(self.force.clone()));
-        if adaptive {
+        lap.mark("olfati_saber");
+        // The reactions of the barrier units' pushes (none without barrier units).
+        if adaptive && analysis.n_barrier > 0 {
             let (target, push) = (&self.target, &self.push);
             par_add(&mut self.force[n_def..], |j| barrier::barrier_reaction(j + n_def, &view, target, push));
             record(&mut trace, "barrier_reaction", "force", || TraceData::Vec2(self.force.clone()));
+            lap.mark("barrier_reaction");
         }
         // Contact between the groups (both ends).
         par_add(&mut self.force, |i| contact::contact(i, &view));
         record(&mut trace, "contact", "force", || TraceData::Vec2(self.force.clone()));
+        lap.mark("contact");
 
         // Integration.
         let force = &self.force;
@@ -297,8 +345,10 @@ impl CpuSim {
         }
         record(&mut trace, "integrate", "pos", || TraceData::Vec2(a.pos.clone()));
         record(&mut trace, "integrate", "vel", || TraceData::Vec2(a.vel.clone()));
+        lap.mark("integrate");
         self.leaders.advance(sc);
         self.step_index += 1;
+        lap.add_to(&mut self.pass_seconds);
         analysis
     }
 }

@@ -21,7 +21,7 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
         (&v.sc.threat.law, v.derived.os_threat, v.leaders.q_r, v.leaders.p_r)
     };
     let mut f = Vec2::ZERO;
-    v.grid.visit(p, rg.r, |j, pj| {
+    v.grid.visit(p, rg.r, !defense as u32, |j, pj| {
         if (j < v.n_defense) != defense || j == i {
             return;
         }

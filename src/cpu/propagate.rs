@@ -16,7 +16,7 @@ pub fn propagate(i: usize, v: &View, alert_in: &[u32]) -> u32 {
     let p = v.pos[i];
     let rc_i = v.derived.r[v.class[i] as usize];
     let mut heard = 0u32;
-    v.grid.visit(p, v.derived.r_max, |j, pj| {
+    v.grid.visit(p, v.derived.r_max, 0, |j, pj| {
         if j < v.n_defense && j != i && alert_in[j] != 0 {
             let link = rc_i.max(v.derived.r[v.class[j] as usize]);
             if (pj - p).length() < link {

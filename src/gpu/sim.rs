@@ -679,7 +679,7 @@ impl GpuSim {
         }
         self.dispatch(&mut enc, &p.olfati_saber);
         enc = self.flush(enc, &mut trace, "olfati_saber", &[("force", &self.buf.force, n, true)])?;
-        if adaptive {
+        if adaptive && analysis.n_barrier > 0 {
             self.dispatch(&mut enc, &p.barrier_reaction);
             enc = self.flush(enc, &mut trace, "barrier_reaction", &[("force", &self.buf.force, n, true)])?;
         }

@@ -47,7 +47,7 @@ pub fn links_of(i: usize, a: &Agents, grid: &Grid, sc: &Scenario, r: &[f32; 3], 
     let mut out = Vec::new();
     let p = a.pos[i];
     let ri = r[a.class[i] as usize];
-    grid.visit(p, r_max, |j, pj| {
+    grid.visit(p, r_max, 0, |j, pj| {
         if j < a.n_defense && j > i && out.len() < sc.render.max_links as usize {
             let link = ri.max(r[a.class[j] as usize]);
             if (pj - p).length() < link {
@@ -69,7 +69,7 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, width: u32,
     if sc.render.links && agents.n_defense > 0 {
         let derived = crate::cpu::Derived::new(sc);
         let mut grid = Grid::new(agents.len(), sc.cell_size());
-        build_grid(&mut grid, &agents.pos);
+        build_grid(&mut grid, &agents.pos, agents.n_defense);
         let line = paint(palette::LINK);
         let stroke = Stroke { width: 1.0, ..Stroke::default() };
         for i in 0..agents.n_defense {

@@ -1,0 +1,126 @@
+//! `skinswarm bench`: throughput of each backend on the scaled barrier
+//! scenario at several N, after a warm-up: steps per second, agent-steps per
+//! second (both groups counted), bytes per agent (host resident memory and GPU
+//! buffers), milliseconds per step by pass on the CPU; and the sweep's
+//! throughput in simulations per second.
+
+use std::path::Path;
+use std::time::Instant;
+
+use crate::error::Result;
+use crate::run::{BackendChoice, Engine};
+use crate::scenario::Scenario;
+
+/// One measurement.
+#[derive(Clone, Debug)]
+pub struct BenchRow {
+    /// `cpu` or `gpu`.
+    pub backend: &'static str,
+    /// Adapter name (or the CPU's thread count).
+    pub adapter: String,
+    /// Agents (both groups).
+    pub n: usize,
+    /// Steps timed.
+    pub steps: u32,
+    /// Steps per second.
+    pub steps_per_s: f64,
+    /// Agent-steps per second.
+    pub agent_steps_per_s: f64,
+    /// Host resident memory added by the simulation, per agent.
+    pub host_bytes_per_agent: f64,
+    /// GPU buffer bytes per agent (0 on the CPU).
+    pub gpu_bytes_per_agent: f64,
+    /// Milliseconds per step by pass (CPU only).
+    pub pass_ms: Vec<(&'static str, f64)>,
+}
+
+/// Resident set size of this process in bytes (Linux; 0 elsewhere).
+pub fn rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| s.split_whitespace().nth(1).and_then(|x| x.parse::<u64>().ok()))
+        .map_or(0, |pages| pages * 4096)
+}
+
+/// Header of `bench.csv`.
+pub const HEADER: &str = "backend,adapter,n,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step";
+
+impl BenchRow {
+    /// The row as CSV; `bytes_per_agent` is host plus GPU bytes.
+    pub fn csv(&self) -> String {
+        format!(
+            "{},\"{}\",{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3}",
+            self.backend,
+            self.adapter,
+            self.n,
+            self.steps,
+            self.steps_per_s,
+            self.agent_steps_per_s,
+            self.host_bytes_per_agent + self.gpu_bytes_per_agent,
+            self.host_bytes_per_agent,
+            self.gpu_bytes_per_agent,
+            1e3 / self.steps_per_s
+        )
+    }
+}
+
+/// Measures one backend at `n` agents: `warmup` steps, then `steps` timed steps
+/// (each a simulation step and its metric sums, as in a run).
+pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, steps: u32) -> Result<BenchRow> {
+    let mut sc = base.clone();
+    sc.scale_to(n);
+    sc.steps = warmup + steps;
+    let rss0 = rss_bytes();
+    let (mut engine, _) = Engine::new(&sc, backend)?;
+    if let Engine::Cpu(s) = &mut engine {
+        s.profile = true;
+    }
+    for _ in 0..warmup {
+        engine.step()?;
+        engine.metric_sums()?;
+    }
+    if let Engine::Cpu(s) = &mut engine {
+        s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0);
+    }
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        engine.step()?;
+        engine.metric_sums()?;
+    }
+    if let Engine::Gpu(g) = &engine {
+        g.finish()?;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let rss1 = rss_bytes();
+    let n_real = sc.n_defense() + sc.n_threat();
+    let (adapter, gpu_bytes, pass_ms) = match &engine {
+        Engine::Cpu(s) => (
+            format!("{} threads", rayon::current_num_threads()),
+            0.0,
+            s.pass_seconds.iter().map(|(name, t)| (*name, 1e3 * t / steps as f64)).collect(),
+        ),
+        Engine::Gpu(g) => (g.adapter_name().to_string(), g.buffer_bytes() as f64 / n_real as f64, Vec::new()),
+    };
+    Ok(BenchRow {
+        backend: engine.backend(),
+        adapter,
+        n: n_real,
+        steps,
+        steps_per_s: steps as f64 / secs,
+        agent_steps_per_s: n_real as f64 * steps as f64 / secs,
+        host_bytes_per_agent: rss1.saturating_sub(rss0) as f64 / n_real as f64,
+        gpu_bytes_per_agent: gpu_bytes,
+        pass_ms,
+    })
+}
+
+/// Writes `bench.csv`.
+pub fn write_csv(rows: &[BenchRow], dir: &Path) -> Result<()> {
+    let mut s = String::from(HEADER);
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.csv());
+        s.push('\n');
+    }
+    crate::output::write_atomic(&dir.join("bench.csv"), s.as_bytes())
+}
