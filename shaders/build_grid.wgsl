@@ -6,7 +6,8 @@
 //   grid_scan_add    per bucket: add the block offsets; copy to the scatter cursor
 //   grid_scatter     per agent: claim a slot in its bucket (atomics, any order)
 //   grid_sort        per bucket: sort its slots by agent id (the CPU's stable order)
-//   grid_fill        per slot: the GridEntry (id, cell, position)
+//   grid_fill        per slot: the GridEntry (id, group, cell, position)
+//   grid_coarse      per agent: count in the coarse occupancy table (detection's quick test)
 // Integer atomics are exact, and the per-bucket sort makes the result equal to
 // the CPU's stable counting sort whatever order the atomics ran in.
 
@@ -18,6 +19,7 @@
 @group(0) @binding(7) var<storage, read_write> cursor: array<atomic<u32>>;
 @group(0) @binding(8) var<storage, read_write> sorted_ids: array<u32>;
 @group(0) @binding(9) var<storage, read_write> entries: array<GridEntry>;
+@group(0) @binding(10) var<storage, read_write> coarse: array<atomic<u32>>;
 
 var<workgroup> scratch: array<u32, REDUCE_WG>;
 
@@ -153,4 +155,15 @@ fn grid_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     let id = sorted_ids[k];
     let p = pos[id];
     entries[k] = GridEntry(id, group_of(id), cell_of(p), p);
+}
+
+@compute @workgroup_size(WG)
+fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (i >= P.n_total) {
+        return;
+    }
+    let c = vec2<i32>(floor(pos[i] * P.coarse_inv));
+    atomicAdd(&coarse[coarse_bucket_of(c, group_of(i))], 1u);
 }

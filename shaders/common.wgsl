@@ -23,7 +23,7 @@ struct Params {
     f_max: f32, rho_repel: f32, repel_cutoff: f32, k_contact: f32,
     threat_mass: f32, v_max_threat: f32, r_max: f32, d_max: f32,
     rho_threat_max: f32, threat_r: f32, threat_r_alpha: f32, threat_d_alpha: f32,
-    threat_d: f32, _pad0: u32, _pad1: u32, _pad2: u32,
+    threat_d: f32, coarse_inv: f32, coarse_mask: u32, _pad0: u32,
     threat_law: Law,
     defense_law: Law,
 }
@@ -78,8 +78,22 @@ fn group_of(i: u32) -> u32 {
     return select(0u, 1u, i >= P.n_defense);
 }
 
+fn part1by1(x0: u32) -> u32 {
+    var x = x0 & 0x0000ffffu;
+    x = (x | (x << 8u)) & 0x00ff00ffu;
+    x = (x | (x << 4u)) & 0x0f0f0f0fu;
+    x = (x | (x << 2u)) & 0x33333333u;
+    return (x | (x << 1u)) & 0x55555555u;
+}
+
+// Morton order of the cell in its group's half of the table (twin of bucket_of in build_grid.rs).
 fn bucket_of(c: vec2<i32>, g: u32) -> u32 {
-    return mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u) ^ (g * 0x9e3779b9u)) & P.mask;
+    let half = P.mask >> 1u;
+    return ((part1by1(u32(c.x)) | (part1by1(u32(c.y)) << 1u)) & half) | ((g & 1u) * (half + 1u));
+}
+
+fn coarse_bucket_of(c: vec2<i32>, g: u32) -> u32 {
+    return mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u) ^ (g * 0x9e3779b9u)) & P.coarse_mask;
 }
 
 fn radial_unit(p: vec2<f32>, c: vec2<f32>) -> vec2<f32> {

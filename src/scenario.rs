@@ -329,6 +329,12 @@ impl Scenario {
         r_def.max(self.threat.r).max(1e-3)
     }
 
+    /// Cell edge of the coarse occupancy table used by detection: the largest
+    /// detection radius (at least the grid's cell).
+    pub fn coarse_cell_size(&self) -> f32 {
+        self.response.rho_threat.iter().copied().fold(self.cell_size(), f32::max)
+    }
+
     /// Cell edge of the neighbour grid.
     pub fn cell_size(&self) -> f32 {
         if self.grid.cell_size > 0.0 {

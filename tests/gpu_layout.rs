@@ -72,7 +72,7 @@ fn params_layout_matches() {
             f_max => "f_max", rho_repel => "rho_repel", repel_cutoff => "repel_cutoff", k_contact => "k_contact",
             threat_mass => "threat_mass", v_max_threat => "v_max_threat", r_max => "r_max", d_max => "d_max",
             rho_threat_max => "rho_threat_max", threat_r => "threat_r", threat_r_alpha => "threat_r_alpha",
-            threat_d_alpha => "threat_d_alpha", threat_d => "threat_d",
+            threat_d_alpha => "threat_d_alpha", threat_d => "threat_d", coarse_inv => "coarse_inv", coarse_mask => "coarse_mask",
             threat_law => "threat_law", defense_law => "defense_law",
         ),
     );

@@ -27,6 +27,34 @@ pub fn cell_of(p: Vec2, inv_cell: f32) -> IVec2 {
 /// Bucket of a cell of group `g` in a table of `mask + 1` buckets.
 #[inline]
 pub fn bucket_of(c: IVec2, g: u32, mask: u32) -> u32 {
+    // Morton order of the cell (low 16 bits of each coordinate), so that nearby
+    // cells have nearby buckets and a query reads few cache lines; each group
+    // has its own half of the table, so a query of one group never scans the
+    // other's agents.
+    let half = mask >> 1;
+    (morton(c.x as u32, c.y as u32) & half) | ((g & 1) * (half + 1))
+}
+
+/// Spreads the low 16 bits of `x` to the even bit positions.
+#[inline]
+fn part1by1(x: u32) -> u32 {
+    let mut x = x & 0x0000_ffff;
+    x = (x | (x << 8)) & 0x00ff_00ff;
+    x = (x | (x << 4)) & 0x0f0f_0f0f;
+    x = (x | (x << 2)) & 0x3333_3333;
+    (x | (x << 1)) & 0x5555_5555
+}
+
+/// Interleaves the low 16 bits of `x` (even bits) and `y` (odd bits).
+#[inline]
+pub fn morton(x: u32, y: u32) -> u32 {
+    part1by1(x) | (part1by1(y) << 1)
+}
+
+/// Bucket of a coarse cell of group `g` (a random hash: the coarse table only
+/// counts agents, and collisions can only say "maybe" where the answer is no).
+#[inline]
+pub fn coarse_bucket_of(c: IVec2, g: u32, mask: u32) -> u32 {
     mix32((c.x as u32).wrapping_mul(0x8da6_b343) ^ (c.y as u32).wrapping_mul(0xd816_3841) ^ g.wrapping_mul(0x9e37_79b9))
         & mask
 }
@@ -68,6 +96,13 @@ pub struct Grid {
     /// Agents sorted by bucket, by id within a bucket.
     pub entries: Vec<GridEntry>,
     cursor: Vec<u32>,
+    /// `1 / coarse cell edge` (0: no coarse table).
+    pub coarse_inv: f32,
+    /// Coarse table size minus one.
+    pub coarse_mask: u32,
+    /// Agents per (coarse cell, group) bucket: a quick "nobody of that group is
+    /// near" for wide queries (detection).
+    pub coarse: Vec<u32>,
 }
 
 impl Grid {
@@ -87,7 +122,44 @@ impl Grid {
             bucket_start: vec![0; buckets + 1],
             entries: vec![GridEntry::default(); n],
             cursor: vec![0; buckets],
+            coarse_inv: 0.0,
+            coarse_mask: 0,
+            coarse: Vec::new(),
         }
+    }
+
+    /// Coarse table size for `n` agents.
+    pub fn coarse_size(n: usize) -> usize {
+        n.max(64).next_power_of_two()
+    }
+
+    /// A grid with a coarse occupancy table of cell edge `coarse_cell`.
+    pub fn with_coarse(n: usize, cell_size: f32, coarse_cell: f32) -> Self {
+        let mut g = Self::new(n, cell_size);
+        let size = Self::coarse_size(n);
+        g.coarse_inv = 1.0 / coarse_cell;
+        g.coarse_mask = (size - 1) as u32;
+        g.coarse = vec![0; size];
+        g
+    }
+
+    /// False when no agent of `group` can be within `radius` of `p` (by the
+    /// coarse table); true when one may be (or without a coarse table).
+    #[inline]
+    pub fn may_have(&self, p: Vec2, radius: f32, group: u32) -> bool {
+        if self.coarse.is_empty() {
+            return true;
+        }
+        let lo = cell_of(p - Vec2::splat(radius), self.coarse_inv);
+        let hi = cell_of(p + Vec2::splat(radius), self.coarse_inv);
+        for cy in lo.y..=hi.y {
+            for cx in lo.x..=hi.x {
+                if self.coarse[coarse_bucket_of(IVec2::new(cx, cy), group, self.coarse_mask) as usize] > 0 {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// Calls `f(j, p_j)` for every agent `j` of group `group` whose cell overlaps the square of
@@ -133,6 +205,14 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
         .zip(pos.par_iter())
         .enumerate()
         .for_each(|(i, (b, &p))| *b = bucket_of(cell_of(p, inv), group_of(i, n_defense), mask));
+    // Coarse occupancy.
+    if !grid.coarse.is_empty() {
+        grid.coarse.iter_mut().for_each(|c| *c = 0);
+        for (i, &p) in pos.iter().enumerate() {
+            let b = coarse_bucket_of(cell_of(p, grid.coarse_inv), group_of(i, n_defense), grid.coarse_mask);
+            grid.coarse[b as usize] += 1;
+        }
+    }
     // Count.
     grid.cursor.iter_mut().for_each(|c| *c = 0);
     for &b in &grid.agent_bucket {

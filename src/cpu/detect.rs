@@ -14,23 +14,16 @@ use super::View;
 #[inline]
 pub fn detect(i: usize, v: &View, alert: &[u32]) -> u32 {
     let p = v.pos[i];
-    let mut found = 0u32;
     if i < v.n_defense {
         let rho = v.sc.response.rho_threat[v.class[i] as usize];
-        if rho > 0.0 {
-            v.grid.visit(p, rho, 1, |j, pj| {
-                if j >= v.n_defense && (pj - p).length() < rho {
-                    found = 1;
-                }
-            });
-        }
-        found | alert[i]
+        let found =
+            rho > 0.0 && v.grid.may_have(p, rho, 1) && v.grid.visit_until(p, rho, 1, |_, pj| (pj - p).length() < rho);
+        found as u32 | alert[i]
     } else {
-        v.grid.visit(p, v.derived.rho_threat_max, 0, |j, pj| {
-            if j < v.n_defense && (pj - p).length() < v.sc.response.rho_threat[v.class[j] as usize] {
-                found = 1;
-            }
-        });
-        found
+        let rho = &v.sc.response.rho_threat;
+        let r = v.derived.rho_threat_max;
+        let found = v.grid.may_have(p, r, 0)
+            && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize]);
+        found as u32
     }
 }

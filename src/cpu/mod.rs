@@ -198,7 +198,7 @@ impl CpuSim {
         CpuSim {
             sc: sc.clone(),
             derived: Derived::new(sc),
-            grid: Grid::new(n, sc.cell_size()),
+            grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
             sensed: vec![0; n],
             keys: vec![0; n_def],
             reduce_scratch: Vec::new(),

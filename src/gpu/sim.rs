@@ -39,6 +39,7 @@ pub(crate) struct Buffers {
     pub(crate) block_sums: wgpu::Buffer,
     pub(crate) cursor: wgpu::Buffer,
     pub(crate) sorted_ids: wgpu::Buffer,
+    pub(crate) coarse: wgpu::Buffer,
     pub(crate) entries: wgpu::Buffer,
     pub(crate) keys: wgpu::Buffer,
     pub(crate) target: wgpu::Buffer,
@@ -149,6 +150,7 @@ impl GpuSim {
             block_sums: st("block_sums", 4 * table.div_ceil(REDUCE_WG), 1)?,
             cursor: st("cursor", 4 * table, 16)?,
             sorted_ids: st("sorted_ids", 4 * n, 4)?,
+            coarse: st("coarse", 4 * Grid::coarse_size(n), 4)?,
             entries: st("entries", 24 * n, 24)?,
             keys: st("keys", 4 * n_def, 4)?,
             target: st("target", 4 * n_def, 4)?,
@@ -258,6 +260,7 @@ impl GpuSim {
                 n,
                 wg,
             )?,
+            bound(&m_grid, "grid_coarse", &[(0, U), (2, R), (10, W)], &[&b.params, &b.pos, &b.coarse], n, wg)?,
         ];
         let g = |extra: &[(u32, Bind)]| -> Vec<(u32, Bind)> {
             let mut v = vec![(0, U), (1, U), (2, R), (3, R)];
@@ -268,8 +271,8 @@ impl GpuSim {
         let detect = bound(
             &m,
             "detect",
-            &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed],
+            &g(&[(4, R), (5, R), (6, R), (7, W), (8, R)]),
+            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed, &b.coarse],
             n,
             wg,
         )?;
@@ -512,6 +515,7 @@ impl GpuSim {
     pub(crate) fn rebuild_grid(&self) {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         enc.clear_buffer(&self.buf.bucket_count, 0, None);
+        enc.clear_buffer(&self.buf.coarse, 0, None);
         for b in &self.passes.grid {
             self.dispatch(&mut enc, b);
         }
@@ -594,6 +598,7 @@ impl GpuSim {
 
         // Sensing.
         enc.clear_buffer(&self.buf.bucket_count, 0, None);
+        enc.clear_buffer(&self.buf.coarse, 0, None);
         for b in &p.grid {
             self.dispatch(&mut enc, b);
         }

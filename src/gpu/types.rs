@@ -176,8 +176,12 @@ pub struct GpuParams {
     pub threat_d_alpha: f32,
     /// Threat Euclidean `d`.
     pub threat_d: f32,
+    /// `1 / coarse cell edge` of the detection occupancy table.
+    pub coarse_inv: f32,
+    /// Coarse table size minus one.
+    pub coarse_mask: u32,
     /// Padding to a multiple of 16 bytes before the laws.
-    pub _pad: [u32; 3],
+    pub _pad: u32,
     /// The threat swarm's law.
     pub threat_law: GpuLaw,
     /// The traditional defense's law.
@@ -255,7 +259,9 @@ impl GpuParams {
             threat_r_alpha: dv.os_threat.r_alpha,
             threat_d_alpha: dv.os_threat.d_alpha,
             threat_d: dv.os_threat.d,
-            _pad: [0; 3],
+            coarse_inv: 1.0 / sc.coarse_cell_size(),
+            coarse_mask: (crate::cpu::build_grid::Grid::coarse_size(n_total as usize) - 1) as u32,
+            _pad: 0,
             threat_law: GpuLaw::from(&sc.threat.law),
             defense_law: GpuLaw::from(&sc.traditional.law),
         }
