@@ -99,7 +99,11 @@ pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, s
             0.0,
             s.pass_seconds.iter().map(|(name, t)| (*name, 1e3 * t / steps as f64)).collect(),
         ),
-        Engine::Gpu(g) => (g.adapter_name().to_string(), g.buffer_bytes() as f64 / n_real as f64, Vec::new()),
+        Engine::Gpu(g) => (
+            format!("{} (wg {})", g.adapter_name(), crate::gpu::types::workgroup_size()),
+            g.buffer_bytes() as f64 / n_real as f64,
+            Vec::new(),
+        ),
     };
     Ok(BenchRow {
         backend: engine.backend(),

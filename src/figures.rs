@@ -1,6 +1,7 @@
 //! `skinswarm figures`: the paper's figures regenerated from the shipped
 //! scenarios: the snapshot panels of figures 2, 4, 5 and 9 at the paper's
-//! steps (MODEL.md section 7), the plots of figures 6-8, and an index.
+//! steps (MODEL.md section 7), the plots of figures 6-8, the robustness sweep
+//! of figure 3, and an index.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -131,6 +132,21 @@ pub fn make_figures(
                 index.push_str(&format!("## Figure {n}\n\n{caption}\n\n![figure {n}]({file})\n\n"));
             }
         }
+    }
+    // Figure 3: the robustness sweep of simulation 1.
+    let sweep_path = scenarios_dir.join("sweep_robustness.toml");
+    if sweep_path.exists() {
+        let sw = crate::sweep::Sweep::load(&sweep_path)?;
+        let mut rows = crate::sweep::run_points(&sw.base, &sw.points);
+        let dir = out.join("sweep");
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "creating", e))?;
+        crate::sweep::write_outputs(&mut rows, &dir)?;
+        std::fs::copy(dir.join("fig3_robustness.png"), out.join("fig3_robustness.png"))
+            .map_err(|e| Error::io(out.join("fig3_robustness.png"), "copying", e))?;
+        index.push_str(&format!(
+            "## Figure 3: robustness sweep\n\nLQI and CT of layering with every d_k shifted by delta_d and F_scale scaled, {} runs (data in `sweep/`).\n\n![figure 3](fig3_robustness.png)\n\n",
+            rows.len()
+        ));
     }
     let secs = t0.elapsed().as_secs_f64();
     index.push_str(&format!("Generated in {secs:.1} s.\n"));

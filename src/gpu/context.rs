@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
-use crate::gpu::types::WORKGROUP_SIZE;
+use crate::gpu::types::workgroup_size;
 use crate::params::{NUM_CLASSES, OUTER};
 
 /// What wgpu reports about an adapter, for listings and manifests.
@@ -344,8 +344,9 @@ pub struct Pass {
 /// Constants shared with Rust, prepended to every shader (one source: Rust).
 pub fn wgsl_header() -> String {
     format!(
-        "const WG: u32 = {WORKGROUP_SIZE}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
+        "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
          const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\n",
+        workgroup_size(),
         crate::cpu::reduce_threats::REDUCE_WG,
         crate::cpu::barrier::NO_TARGET
     )

@@ -7,7 +7,7 @@ use crate::cpu::reduce_threats::{tree_levels, REDUCE_WG};
 use crate::error::Result;
 use crate::gpu::context::Bind;
 use crate::gpu::sim::{bind_pass, Bound, GpuSim};
-use crate::gpu::types::{GpuLevel, WORKGROUP_SIZE};
+use crate::gpu::types::{workgroup_size, GpuLevel};
 use crate::metrics::MetricSums;
 use crate::params::NUM_CLASSES;
 
@@ -146,7 +146,7 @@ impl GpuMetrics {
             &[(0, U), (1, U), (4, R), (6, R), (11, W), (12, U)],
             &[&b.params, &b.step, &b.pos, &b.class, &keys, &view],
             n_sorted,
-            WORKGROUP_SIZE,
+            workgroup_size(),
         )?;
         let mut stages = Vec::new();
         let mut k = 2usize;
@@ -162,7 +162,7 @@ impl GpuMetrics {
                     &[(11, W), (12, U), (14, U)],
                     &[&keys, &view, &u],
                     n_sorted,
-                    WORKGROUP_SIZE,
+                    workgroup_size(),
                 )?);
                 j /= 2;
             }

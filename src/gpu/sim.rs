@@ -14,7 +14,7 @@ use crate::cpu::select_barrier::{RadixSelect, RADIX_BINS};
 use crate::cpu::Derived;
 use crate::error::Result;
 use crate::gpu::context::{groups, Bind, GpuContext, Pass};
-use crate::gpu::types::{GpuCounters, GpuLevel, GpuParams, GpuStep, WORKGROUP_SIZE};
+use crate::gpu::types::{workgroup_size, GpuCounters, GpuLevel, GpuParams, GpuStep};
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders};
@@ -189,7 +189,7 @@ impl GpuSim {
         table: usize,
         levels: &[usize],
     ) -> Result<Passes> {
-        let wg = WORKGROUP_SIZE;
+        let wg = workgroup_size();
         let rw = REDUCE_WG as u32;
         let bound = |module: &wgpu::ShaderModule,
                      entry: &str,

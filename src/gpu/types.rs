@@ -12,8 +12,24 @@ use crate::params::{Alignment, DefenseModel, Navigation, OlfatiSaberParams, OsDi
 use crate::scenario::Scenario;
 use crate::state::Leaders;
 
-/// Invocations per workgroup of the per-agent passes.
-pub const WORKGROUP_SIZE: u32 = 64;
+/// Invocations per workgroup of the per-agent passes (default; see [`workgroup_size`]).
+/// Chosen by measurement: on lavapipe 128 ran 2-35 % faster than 32 and 64 and
+/// level with 256 (`SKINSWARM_WORKGROUP_SIZE=... skinswarm bench --backends gpu`).
+pub const WORKGROUP_SIZE: u32 = 128;
+
+/// The workgroup size of the per-agent passes: [`WORKGROUP_SIZE`], or
+/// `SKINSWARM_WORKGROUP_SIZE` (32, 64, 128 or 256) to measure another on an
+/// adapter (`skinswarm bench` records it).
+pub fn workgroup_size() -> u32 {
+    static WG: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+    *WG.get_or_init(|| {
+        std::env::var("SKINSWARM_WORKGROUP_SIZE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .filter(|v| [32, 64, 128, 256].contains(v))
+            .unwrap_or(WORKGROUP_SIZE)
+    })
+}
 
 /// One Olfati-Saber law (WGSL `Law`).
 #[repr(C)]
