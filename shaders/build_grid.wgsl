@@ -167,3 +167,38 @@ fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
     let c = vec2<i32>(floor(pos[i] * P.coarse_inv));
     atomicAdd(&coarse[coarse_bucket_of(c, group_of(i))], 1u);
 }
+
+// Renumbering in grid order (twin of reorder_agents in build_grid.rs): every
+// per-agent array is gathered through entries[k].id into a scratch buffer and
+// copied back; then the entries are renumbered.
+@group(0) @binding(11) var<storage, read> src2: array<vec2<f32>>;
+@group(0) @binding(12) var<storage, read_write> dst2: array<vec2<f32>>;
+@group(0) @binding(13) var<storage, read> src1: array<u32>;
+@group(0) @binding(14) var<storage, read_write> dst1: array<u32>;
+
+@compute @workgroup_size(WG)
+fn reorder_vec2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let k = linear_index(wid, nwg, lid, WG);
+    if (k < P.n_total) {
+        dst2[k] = src2[entries[k].id];
+    }
+}
+
+@compute @workgroup_size(WG)
+fn reorder_u32(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_index) lid: u32) {
+    let k = linear_index(wid, nwg, lid, WG);
+    if (k < P.n_total) {
+        dst1[k] = src1[entries[k].id];
+    }
+}
+
+@compute @workgroup_size(WG)
+fn reorder_ids(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_index) lid: u32) {
+    let k = linear_index(wid, nwg, lid, WG);
+    if (k < P.n_total) {
+        entries[k].id = k;
+    }
+}

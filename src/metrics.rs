@@ -187,16 +187,14 @@ pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) 
         s.sum_r2[k] += r as f64 * r as f64;
         s.n_barrier += a.barrier[i];
     }
-    // Angular gaps per class (classes are contiguous by id).
-    let mut start = 0usize;
+    // Angular gaps per class (the agents of a class need not be contiguous).
     for k in 0..NUM_CLASSES {
-        let n_k = sc.defense.counts[k] as usize;
         azimuths.clear();
-        azimuths.extend(a.pos[start..start + n_k].iter().map(|p| {
-            let e = *p - q;
+        azimuths.extend((0..n_def).filter(|&i| a.class[i] as usize == k).map(|i| {
+            let e = a.pos[i] - q;
             e.y.atan2(e.x)
         }));
-        start += n_k;
+        let n_k = azimuths.len();
         if n_k == 0 {
             continue;
         }

@@ -69,11 +69,17 @@ pub fn snapshot_csv(a: &Agents) -> String {
     let mut s = String::with_capacity(64 * a.len() + 64);
     s.push_str(SNAPSHOT_COLUMNS);
     s.push('\n');
-    for i in 0..a.len() {
+    // Rows in the order of the original ids (the state may have been reordered).
+    let mut order: Vec<usize> = (0..a.len()).collect();
+    order.sort_unstable_by_key(|&i| a.orig_id[i]);
+    for i in order {
         let (group, class) =
             if a.class[i] == THREAT_CLASS { ("threat", String::new()) } else { ("defense", a.class[i].to_string()) };
         let (p, v): (Vec2, Vec2) = (a.pos[i], a.vel[i]);
-        s.push_str(&format!("{i},{group},{class},{},{},{},{},{},{}\n", p.x, p.y, v.x, v.y, a.alert[i], a.barrier[i]));
+        s.push_str(&format!(
+            "{},{group},{class},{},{},{},{},{},{}\n",
+            a.orig_id[i], p.x, p.y, v.x, v.y, a.alert[i], a.barrier[i]
+        ));
     }
     s
 }

@@ -23,6 +23,9 @@ pub struct Agents {
     pub alert: Vec<u32>,
     /// Barrier-unit bit `I_barrier` of the current step.
     pub barrier: Vec<u32>,
+    /// The id each agent had at the start of the run (agents are renumbered
+    /// when the state is reordered by cell; outputs use these ids).
+    pub orig_id: Vec<u32>,
 }
 
 impl Agents {
@@ -138,5 +141,13 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
             }
         })
         .collect();
-    Agents { n_defense: n_def, pos, vel: vec![Vec2::ZERO; n], class, alert: vec![0; n], barrier: vec![0; n] }
+    Agents {
+        n_defense: n_def,
+        pos,
+        vel: vec![Vec2::ZERO; n],
+        class,
+        alert: vec![0; n],
+        barrier: vec![0; n],
+        orig_id: (0..n as u32).collect(),
+    }
 }

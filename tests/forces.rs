@@ -164,6 +164,7 @@ fn barrier_repulsion_conserves_the_pair_momentum_exactly() {
         class: vec![OUTER as u32, THREAT_CLASS],
         alert: vec![0; 2],
         barrier: vec![0; 2],
+        orig_id: vec![0, 1],
     };
     let mut sim = CpuSim::from_state(&sc, agents, Leaders::initial(&sc));
     let an = sim.step();

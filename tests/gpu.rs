@@ -71,7 +71,7 @@ fn agents_at(sc: &Scenario, pos: Vec<Vec2>, vel: Vec<Vec2>, alert: Vec<u32>) -> 
     class.extend(std::iter::repeat_n(THREAT_CLASS, sc.n_threat()));
     let n = class.len();
     assert_eq!(pos.len(), n);
-    Agents { n_defense: sc.n_defense(), pos, vel, class, alert, barrier: vec![0; n] }
+    Agents { n_defense: sc.n_defense(), pos, vel, class, alert, barrier: vec![0; n], orig_id: (0..n as u32).collect() }
 }
 
 /// Deterministic pseudo-random number in [0, 1).
@@ -331,4 +331,32 @@ fn metric_sums_on_the_gpu_match_the_cpu() {
             );
         }
     }
+}
+
+#[test]
+fn every_pass_agrees_with_reordering() {
+    // Renumbering every 3 steps: the GPU gathers its buffers in grid order like the CPU.
+    let Some(ctx) = context() else { return };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/barrier.toml");
+    let sc = Scenario::load(&path, &["grid.reorder_every=3".into()]).unwrap();
+    let mut gpu = GpuSim::from_state(&sc, skinswarm::state::initial_agents(&sc), Leaders::initial(&sc), ctx)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let reports = verify_passes(&sc, 10, &mut gpu).unwrap_or_else(|e| panic!("{e}"));
+    assert_all_ok(&reports, "reorder_every = 3");
+    // And the renumbering itself: after 10 free steps both backends hold the same permutation.
+    let mut cpu = CpuSim::new(&sc);
+    let mut g = GpuSim::from_state(
+        &sc,
+        skinswarm::state::initial_agents(&sc),
+        Leaders::initial(&sc),
+        GpuContext::new().unwrap(),
+    )
+    .unwrap();
+    for _ in 0..4 {
+        cpu.step();
+        g.step().unwrap();
+    }
+    let ga = g.read_agents().unwrap();
+    assert_eq!(cpu.agents.orig_id, ga.orig_id);
+    assert_eq!(cpu.agents.class, ga.class);
 }

@@ -91,3 +91,46 @@ fn coincident_agents_and_exact_radius() {
     assert_eq!(via_grid(&grid, pos[0], 4.0), vec![0, 1, 2]);
     assert_eq!(via_grid(&grid, pos[0], 4.0001), vec![0, 1, 2, 3]);
 }
+
+/// After the agents are renumbered in cell order (every 5 steps of a real run),
+/// the grid still finds exactly the neighbours brute force finds, the original
+/// ids are a permutation, and each class keeps its size.
+#[test]
+fn neighbour_search_is_correct_after_reordering() {
+    use skinswarm::cpu::CpuSim;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/barrier.toml");
+    let sc = skinswarm::Scenario::load(&path, &["grid.reorder_every=5".into()]).unwrap();
+    let mut sim = CpuSim::new(&sc);
+    for _ in 0..12 {
+        sim.step();
+    }
+    let a = &sim.agents;
+    let mut ids = a.orig_id.clone();
+    ids.sort_unstable();
+    assert_eq!(ids, (0..a.len() as u32).collect::<Vec<_>>());
+    assert_ne!(a.orig_id, (0..a.len() as u32).collect::<Vec<_>>(), "the run was reordered");
+    for k in 0..3u32 {
+        let n = a.class[..a.n_defense].iter().filter(|&&c| c == k).count();
+        assert_eq!(n as u32, sc.defense.counts[k as usize]);
+    }
+    assert!(a.class[a.n_defense..].iter().all(|&c| c == skinswarm::params::THREAT_CLASS));
+    let mut grid = Grid::new(a.len(), sc.cell_size());
+    build_grid(&mut grid, &a.pos, a.n_defense);
+    for group in [0u32, 1] {
+        let members: Vec<usize> = (0..a.len()).filter(|&j| (j >= a.n_defense) as u32 == group).collect();
+        for &i in a.pos.iter().enumerate().step_by(7).map(|(i, _)| i).collect::<Vec<_>>().iter() {
+            let p = a.pos[i];
+            for r in [4.8f32, 13.2, 90.0] {
+                let mut got = Vec::new();
+                grid.visit(p, r, group, |j, pj| {
+                    if (pj - p).length() < r {
+                        got.push(j);
+                    }
+                });
+                got.sort_unstable();
+                let want: Vec<usize> = members.iter().copied().filter(|&j| (a.pos[j] - p).length() < r).collect();
+                assert_eq!(got, want, "agent {i}, radius {r}, group {group}");
+            }
+        }
+    }
+}

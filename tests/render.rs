@@ -42,6 +42,7 @@ fn known_state() -> (Scenario, Agents, Leaders) {
         class: vec![0, 1, 2, 2, THREAT_CLASS, THREAT_CLASS],
         alert: vec![0, 0, 1, 0, 0, 0],
         barrier: vec![0, 0, 0, 1, 0, 0],
+        orig_id: (0..6).collect(),
     };
     let mut leaders = Leaders::initial(&sc);
     leaders.q_r = Vec2::new(90.0, 60.0);

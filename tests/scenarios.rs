@@ -133,3 +133,11 @@ fn barrier_reforms_when_the_threat_turns() {
         assert!(d < 30.0, "step {s}: barrier {d} degrees off the threat direction");
     }
 }
+
+#[test]
+fn reordering_keeps_the_barrier_behaviour() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/barrier.toml");
+    let sc = Scenario::load(&path, &["grid.reorder_every=10".into()]).unwrap();
+    let (t, _) = run(&sc);
+    check_adaptive_defense(&t);
+}

@@ -194,6 +194,30 @@ impl Grid {
     }
 }
 
+/// Renumbers the agents in grid order (the order of `grid.entries`, which
+/// keeps the defense before the threats): applies the permutation to every
+/// per-agent array of `a` and to the entries' ids, so the grid stays valid.
+/// `scratch` is reused.
+pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &mut Vec<u8>) {
+    fn gather<T: Copy + bytemuck::Pod>(v: &mut [T], perm: &[GridEntry], scratch: &mut Vec<u8>) {
+        scratch.clear();
+        scratch.extend_from_slice(bytemuck::cast_slice(v));
+        let old: &[T] = bytemuck::cast_slice(scratch);
+        for (k, e) in perm.iter().enumerate() {
+            v[k] = old[e.id as usize];
+        }
+    }
+    gather(&mut a.pos, &grid.entries, scratch);
+    gather(&mut a.vel, &grid.entries, scratch);
+    gather(&mut a.class, &grid.entries, scratch);
+    gather(&mut a.alert, &grid.entries, scratch);
+    gather(&mut a.barrier, &grid.entries, scratch);
+    gather(&mut a.orig_id, &grid.entries, scratch);
+    for (k, e) in grid.entries.iter_mut().enumerate() {
+        e.id = k as u32;
+    }
+}
+
 /// Builds the grid from positions (agents `0..n_defense` are group 0, the
 /// rest group 1): count, prefix sum, stable scatter.
 pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {

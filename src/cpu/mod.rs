@@ -34,7 +34,7 @@ use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 use barrier::{BarrierOut, NO_TARGET};
-use build_grid::{build_grid, Grid, PAR_CHUNK};
+use build_grid::{build_grid, reorder_agents, Grid, PAR_CHUNK};
 use reduce_threats::{reduce_spread, reduce_threats};
 
 /// Quantities derived once per run from the scenario.
@@ -179,6 +179,7 @@ pub struct CpuSim {
     push: Vec<Vec2>,
     new_state: Vec<(Vec2, Vec2)>,
     metric_scratch: Vec<f32>,
+    reorder_scratch: Vec<u8>,
     /// Time each pass (for `skinswarm bench`).
     pub profile: bool,
     /// Accumulated seconds per pass while `profile` is set.
@@ -208,6 +209,7 @@ impl CpuSim {
             push: vec![Vec2::ZERO; n_def],
             new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
             metric_scratch: Vec::new(),
+            reorder_scratch: Vec::new(),
             profile: false,
             pass_seconds: Vec::new(),
             agents,
@@ -242,6 +244,10 @@ impl CpuSim {
 
         // Sensing.
         build_grid(&mut self.grid, &a.pos, n_def);
+        let every = sc.grid.reorder_every;
+        if every > 0 && self.step_index > 0 && self.step_index % every == 0 {
+            reorder_agents(&mut self.grid, a, &mut self.reorder_scratch);
+        }
         record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));
         trace_entries(&mut trace, &self.grid.entries);
         lap.mark("build_grid");

@@ -67,6 +67,14 @@ pub struct GpuMetrics {
     levels_d: Vec<Bound>,
     final_n: u64,
     final_d: u64,
+    keys_bytes: u64,
+}
+
+impl GpuMetrics {
+    /// Bytes of the metric buffers.
+    pub fn bytes(&self) -> u64 {
+        self.partials.size() + self.counters.size() + self.out.size() + self.keys_bytes
+    }
 }
 
 /// Level bind groups of one tree (tree `t`, over `n` values).
@@ -202,6 +210,7 @@ impl GpuMetrics {
             levels_d,
             final_n,
             final_d,
+            keys_bytes: keys.size(),
         })
     }
 }

@@ -40,6 +40,8 @@ pub(crate) struct Buffers {
     pub(crate) cursor: wgpu::Buffer,
     pub(crate) sorted_ids: wgpu::Buffer,
     pub(crate) coarse: wgpu::Buffer,
+    pub(crate) orig_id: wgpu::Buffer,
+    pub(crate) scratch: wgpu::Buffer,
     pub(crate) entries: wgpu::Buffer,
     pub(crate) keys: wgpu::Buffer,
     pub(crate) target: wgpu::Buffer,
@@ -60,6 +62,8 @@ pub(crate) struct Bound {
 /// Every pass of the step, bound to the run's buffers.
 struct Passes {
     grid: Vec<Bound>,
+    /// Gathers into `scratch` (each followed by a copy back), then `reorder_ids`.
+    reorder: Vec<(Bound, usize)>,
     detect: Bound,
     propagate: Bound,
     reduce_threats: Bound,
@@ -151,6 +155,8 @@ impl GpuSim {
             cursor: st("cursor", 4 * table, 16)?,
             sorted_ids: st("sorted_ids", 4 * n, 4)?,
             coarse: st("coarse", 4 * Grid::coarse_size(n), 4)?,
+            orig_id: st("orig_id", 4 * n, 4)?,
+            scratch: st("scratch", 8 * n, 8)?,
             entries: st("entries", 24 * n, 24)?,
             keys: st("keys", 4 * n_def, 4)?,
             target: st("target", 4 * n_def, 4)?,
@@ -414,8 +420,33 @@ impl GpuSim {
             wg,
         )?;
         ctx.check("creating the pipelines")?;
+        // Renumbering: (pass, bytes per agent) for each per-agent array, then the ids.
+        let mut reorder = Vec::new();
+        for (buf, vec2) in [
+            (&b.pos, true),
+            (&b.vel, true),
+            (&b.class, false),
+            (&b.alert, false),
+            (&b.barrier, false),
+            (&b.orig_id, false),
+        ] {
+            let (entry, src, dst, per) = if vec2 { ("reorder_vec2", 11, 12, 8) } else { ("reorder_u32", 13, 14, 4) };
+            reorder.push((
+                bound(
+                    &m_grid,
+                    entry,
+                    &[(0, U), (9, W), (src, R), (dst, W)],
+                    &[&b.params, &b.entries, buf, &b.scratch],
+                    n,
+                    wg,
+                )?,
+                per,
+            ));
+        }
+        reorder.push((bound(&m_grid, "reorder_ids", &[(0, U), (9, W)], &[&b.params, &b.entries], n, wg)?, 0));
         Ok(Passes {
             grid,
+            reorder,
             detect,
             propagate,
             reduce_threats,
@@ -439,7 +470,8 @@ impl GpuSim {
         &self.ctx.summary.name
     }
 
-    /// Bytes of GPU buffers per agent (the sum of all buffers / N).
+    /// Bytes of the GPU buffers: the step's, and the metric reductions' once
+    /// created (the renderer's frame target is not counted).
     pub fn buffer_bytes(&self) -> u64 {
         let b = &self.buf;
         [
@@ -456,6 +488,9 @@ impl GpuSim {
             &b.block_sums,
             &b.cursor,
             &b.sorted_ids,
+            &b.coarse,
+            &b.orig_id,
+            &b.scratch,
             &b.entries,
             &b.keys,
             &b.target,
@@ -466,7 +501,8 @@ impl GpuSim {
         ]
         .iter()
         .map(|x| x.size())
-        .sum()
+        .sum::<u64>()
+            + self.metrics.as_ref().map_or(0, |m| m.bytes())
     }
 
     /// Replaces the state on the GPU (for `verify`: both backends from one state).
@@ -487,6 +523,7 @@ impl GpuSim {
         q.write_buffer(&self.buf.class, 0, bytes_of(&a.class));
         q.write_buffer(&self.buf.alert, 0, bytes_of(&a.alert));
         q.write_buffer(&self.buf.barrier, 0, bytes_of(&a.barrier));
+        q.write_buffer(&self.buf.orig_id, 0, bytes_of(&a.orig_id));
         self.host_step = Some(self.step_index);
         self.ctx.check("uploading the agents")
     }
@@ -506,6 +543,8 @@ impl GpuSim {
             self.host.vel = self.read_vec2(&self.buf.vel, self.n)?;
             self.host.alert = self.read_u32(&self.buf.alert, self.n)?;
             self.host.barrier = self.read_u32(&self.buf.barrier, self.n)?;
+            self.host.class = self.read_u32(&self.buf.class, self.n)?;
+            self.host.orig_id = self.read_u32(&self.buf.orig_id, self.n)?;
             self.host_step = Some(self.step_index);
         }
         Ok(&self.host)
@@ -601,6 +640,16 @@ impl GpuSim {
         enc.clear_buffer(&self.buf.coarse, 0, None);
         for b in &p.grid {
             self.dispatch(&mut enc, b);
+        }
+        let every = sc.grid.reorder_every;
+        if every > 0 && self.step_index > 0 && self.step_index % every == 0 {
+            let arrays =
+                [&self.buf.pos, &self.buf.vel, &self.buf.class, &self.buf.alert, &self.buf.barrier, &self.buf.orig_id];
+            for ((pass, per), dst) in p.reorder.iter().zip(arrays) {
+                self.dispatch(&mut enc, pass);
+                enc.copy_buffer_to_buffer(&self.buf.scratch, 0, dst, 0, (per * n) as u64);
+            }
+            self.dispatch(&mut enc, &p.reorder[6].0);
         }
         if trace.is_some() {
             enc = self.submit(enc);
