@@ -19,6 +19,10 @@ fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     }
     let p = pos[i];
     var f = vec2<f32>(0.0);
+    // Most of the time the groups are apart: the coarse table says so at once.
+    if (!may_have(p, P.d_max, select(0u, 1u, i < P.n_defense))) {
+        return;
+    }
     if (i < P.n_defense) {
         let k = agent_class[i];
         let dk = P.d[k];

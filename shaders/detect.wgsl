@@ -7,22 +7,6 @@
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
 @group(0) @binding(6) var<storage, read> alert: array<u32>;
 @group(0) @binding(7) var<storage, read_write> sensed: array<u32>;
-@group(0) @binding(8) var<storage, read> coarse: array<u32>;
-
-// False when the coarse occupancy table says no agent of group g is within
-// radius of p (twin of Grid::may_have).
-fn may_have(p: vec2<f32>, radius: f32, g: u32) -> bool {
-    let lo = vec2<i32>(floor((p - vec2<f32>(radius)) * P.coarse_inv));
-    let hi = vec2<i32>(floor((p + vec2<f32>(radius)) * P.coarse_inv));
-    for (var cy = lo.y; cy <= hi.y; cy++) {
-        for (var cx = lo.x; cx <= hi.x; cx++) {
-            if (coarse[coarse_bucket_of(vec2<i32>(cx, cy), g)] > 0u) {
-                return true;
-            }
-        }
-    }
-    return false;
-}
 
 @compute @workgroup_size(WG)
 fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

@@ -64,3 +64,21 @@ fn next_neighbour(n: ptr<function, Neighbours>) -> bool {
     }
     return false;
 }
+
+// The coarse occupancy table (counts per coarse cell and group) for quick rejects.
+@group(0) @binding(15) var<storage, read> coarse: array<u32>;
+
+// False when the coarse occupancy table says no agent of group g is within
+// radius of p (twin of Grid::may_have).
+fn may_have(p: vec2<f32>, radius: f32, g: u32) -> bool {
+    let lo = vec2<i32>(floor((p - vec2<f32>(radius)) * P.coarse_inv));
+    let hi = vec2<i32>(floor((p + vec2<f32>(radius)) * P.coarse_inv));
+    for (var cy = lo.y; cy <= hi.y; cy++) {
+        for (var cx = lo.x; cx <= hi.x; cx++) {
+            if (coarse[coarse_bucket_of(vec2<i32>(cx, cy), g)] > 0u) {
+                return true;
+            }
+        }
+    }
+    return false;
+}

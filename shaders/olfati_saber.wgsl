@@ -40,6 +40,8 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         let j = e.id;
         if ((j < P.n_defense) != defense || j == i) { continue; }
         let ev = e.pos - p;
+        // Cheap reject before the square root (see the CPU twin).
+        if (dot(ev, ev) > r * r * 1.000001) { continue; }
         let z = length(ev);
         if (z >= r) { continue; }
         let pa = os_pair(z, law, r, r_alpha, d_alpha, d);

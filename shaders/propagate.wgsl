@@ -1,5 +1,6 @@
 // propagate.wgsl: one hop of alert propagation, twin of src/cpu/propagate.rs.
-// Linked when closer than the larger of the two communication radii r_k.
+// Linked when closer than the larger of the two communication radii r_k; the
+// first alerted partner is enough.
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
@@ -28,6 +29,7 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
             let link = max(rc_i, P.r[agent_class[j]]);
             if (length(e.pos - p) < link) {
                 heard = 1u;
+                break;
             }
         }
     }

@@ -22,6 +22,11 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
         let l = v.class[j] as usize;
         let pair = &v.derived.skin_pair[k][l];
         let e = pj - p;
+        // Cheap reject before the square root: beyond r by more than the f32
+        // rounding of both squares (1e-6 >> 2 x 6e-8), so the exact test below decides alone.
+        if e.length_squared() > pair.r * pair.r * 1.000_001 {
+            return;
+        }
         let z = e.length();
         if z >= pair.r {
             return;

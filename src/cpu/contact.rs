@@ -22,6 +22,11 @@ pub fn contact(i: usize, v: &View) -> Vec2 {
     }
     let p = v.pos[i];
     let mut f = Vec2::ZERO;
+    // Most of the time the groups are apart: the coarse table says so at once.
+    let other = (i < v.n_defense) as u32;
+    if !v.grid.may_have(p, v.derived.d_max, other) {
+        return f;
+    }
     if i < v.n_defense {
         let k = v.class[i] as usize;
         let dk = v.sc.defense.safety_radius[k];

@@ -26,6 +26,11 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
             return;
         }
         let e = pj - p;
+        // Cheap reject before the square root: beyond r by more than the f32
+        // rounding of both squares (1e-6 >> 2 x 6e-8), so the exact test below decides alone.
+        if e.length_squared() > rg.r * rg.r * 1.000_001 {
+            return;
+        }
         let z = e.length();
         if z >= rg.r {
             return;

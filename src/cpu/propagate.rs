@@ -15,14 +15,8 @@ pub fn propagate(i: usize, v: &View, alert_in: &[u32]) -> u32 {
     }
     let p = v.pos[i];
     let rc_i = v.derived.r[v.class[i] as usize];
-    let mut heard = 0u32;
-    v.grid.visit(p, v.derived.r_max, 0, |j, pj| {
-        if j < v.n_defense && j != i && alert_in[j] != 0 {
-            let link = rc_i.max(v.derived.r[v.class[j] as usize]);
-            if (pj - p).length() < link {
-                heard = 1;
-            }
-        }
-    });
-    heard
+    // The first alerted partner is enough.
+    v.grid.visit_until(p, v.derived.r_max, 0, |j, pj| {
+        j != i && alert_in[j] != 0 && (pj - p).length() < rc_i.max(v.derived.r[v.class[j] as usize])
+    }) as u32
 }

@@ -277,7 +277,7 @@ impl GpuSim {
         let detect = bound(
             &m,
             "detect",
-            &g(&[(4, R), (5, R), (6, R), (7, W), (8, R)]),
+            &g(&[(4, R), (5, R), (6, R), (7, W), (15, R)]),
             &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed, &b.coarse],
             n,
             wg,
@@ -405,8 +405,8 @@ impl GpuSim {
         let contact = bound(
             &m,
             "contact",
-            &[(0, U), (2, R), (3, R), (4, R), (5, R), (6, W)],
-            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.force],
+            &[(0, U), (2, R), (3, R), (4, R), (5, R), (6, W), (15, R)],
+            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.force, &b.coarse],
             n,
             wg,
         )?;
