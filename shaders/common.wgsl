@@ -69,6 +69,16 @@ fn mix32(x0: u32) -> u32 {
     return x;
 }
 
+// Maps an f32 to a u32 whose unsigned order is the float order (twin of
+// select_barrier::order_key).
+fn order_key(x: f32) -> u32 {
+    let b = bitcast<u32>(x);
+    if ((b & 0x80000000u) != 0u) {
+        return ~b;
+    }
+    return b | 0x80000000u;
+}
+
 fn cell_of(p: vec2<f32>) -> vec2<i32> {
     return vec2<i32>(floor(p * P.inv_cell));
 }

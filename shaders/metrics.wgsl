@@ -105,14 +105,6 @@ fn metrics_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
     tree_block4(lid, v, L.out_offset + g);
 }
 
-fn order_key(x: f32) -> u32 {
-    let b = bitcast<u32>(x);
-    if ((b & 0x80000000u) != 0u) {
-        return ~b;
-    }
-    return b | 0x80000000u;
-}
-
 fn from_key(b: u32) -> f32 {
     if ((b & 0x80000000u) != 0u) {
         return bitcast<f32>(b & 0x7fffffffu);

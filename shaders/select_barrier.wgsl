@@ -12,14 +12,6 @@
 @group(0) @binding(8) var<storage, read_write> hist: array<atomic<u32>, 256>;
 @group(0) @binding(9) var<storage, read_write> barrier: array<u32>;
 
-fn order_key(x: f32) -> u32 {
-    let b = bitcast<u32>(x);
-    if ((b & 0x80000000u) != 0u) {
-        return ~b;
-    }
-    return b | 0x80000000u;
-}
-
 fn is_candidate(i: u32) -> bool {
     return agent_class[i] == OUTER && alert[i] != 0u;
 }
