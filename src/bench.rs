@@ -30,8 +30,8 @@ pub struct BenchRow {
     pub host_bytes_per_agent: f64,
     /// GPU buffer bytes per agent (0 on the CPU).
     pub gpu_bytes_per_agent: f64,
-    /// Milliseconds per step by pass (CPU only).
-    pub pass_ms: Vec<(&'static str, f64)>,
+    /// Milliseconds per step by pass (CPU timers; GPU timestamp queries where supported).
+    pub pass_ms: Vec<(String, f64)>,
 }
 
 /// Resident set size of this process in bytes (Linux; 0 elsewhere).
@@ -82,6 +82,10 @@ pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, s
     if let Engine::Cpu(s) = &mut engine {
         s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0);
     }
+    let profiling = match &engine {
+        Engine::Gpu(g) => g.enable_profiling(),
+        Engine::Cpu(_) => false,
+    };
     let t0 = Instant::now();
     for _ in 0..steps {
         engine.step()?;
@@ -97,12 +101,16 @@ pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, s
         Engine::Cpu(s) => (
             format!("{} threads", rayon::current_num_threads()),
             0.0,
-            s.pass_seconds.iter().map(|(name, t)| (*name, 1e3 * t / steps as f64)).collect(),
+            s.pass_seconds.iter().map(|(name, t)| (name.to_string(), 1e3 * t / steps as f64)).collect(),
         ),
         Engine::Gpu(g) => (
             format!("{} (wg {})", g.adapter_name(), crate::gpu::types::workgroup_size()),
             g.buffer_bytes() as f64 / n_real as f64,
-            Vec::new(),
+            if profiling {
+                g.pass_milliseconds()?.into_iter().map(|(name, ms)| (name, ms / steps as f64)).collect()
+            } else {
+                Vec::new()
+            },
         ),
     };
     Ok(BenchRow {

@@ -113,7 +113,8 @@ impl GpuContext {
         let summary = AdapterSummary::of(&adapter);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("skinswarm"),
-            required_features: wgpu::Features::empty(),
+            // Timestamp queries, where the adapter has them, time the passes in `bench`.
+            required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
             required_limits: adapter.limits(),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,

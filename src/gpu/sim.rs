@@ -101,10 +101,34 @@ pub struct GpuSim {
     final_partial: u64,
     host: Agents,
     host_step: Option<u32>,
+    profiler: std::cell::RefCell<Option<Profiler>>,
 }
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
+}
+
+/// Timestamp queries available per profiling round (two per pass).
+const PROFILE_QUERIES: u32 = 4096;
+
+/// GPU pass timing with timestamp queries (for `skinswarm bench`).
+struct Profiler {
+    queries: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    labels: Vec<String>,
+    totals: Vec<(String, f64)>,
+}
+
+impl Profiler {
+    /// Reserves two queries for a pass, if room is left.
+    fn claim(&mut self, name: &str) -> Option<u32> {
+        let i = 2 * self.labels.len() as u32;
+        if i + 2 > PROFILE_QUERIES {
+            return None;
+        }
+        self.labels.push(name.to_string());
+        Some(i)
+    }
 }
 
 /// Creates a pass and binds it to `bufs` (in the layout's order).
@@ -182,6 +206,7 @@ impl GpuSim {
             host_step: None,
             renderer: None,
             metrics: None,
+            profiler: std::cell::RefCell::new(None),
         };
         sim.upload()?;
         Ok(sim)
@@ -550,6 +575,51 @@ impl GpuSim {
         Ok(&self.host)
     }
 
+    /// Times every pass with GPU timestamp queries from now on (false when the
+    /// adapter has none).
+    pub fn enable_profiling(&self) -> bool {
+        if !self.ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return false;
+        }
+        let queries = self.ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("pass timestamps"),
+            ty: wgpu::QueryType::Timestamp,
+            count: PROFILE_QUERIES,
+        });
+        let resolve = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("timestamps"),
+            size: 8 * PROFILE_QUERIES as u64,
+            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        *self.profiler.borrow_mut() = Some(Profiler { queries, resolve, labels: Vec::new(), totals: Vec::new() });
+        true
+    }
+
+    /// Reads the timestamps written so far and returns the accumulated
+    /// milliseconds per pass name (empty when not profiling).
+    pub fn pass_milliseconds(&self) -> Result<Vec<(String, f64)>> {
+        let mut guard = self.profiler.borrow_mut();
+        let Some(p) = guard.as_mut() else { return Ok(Vec::new()) };
+        if !p.labels.is_empty() {
+            let n = 2 * p.labels.len() as u32;
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            enc.resolve_query_set(&p.queries, 0..n, &p.resolve, 0);
+            self.ctx.queue.submit([enc.finish()]);
+            let raw = self.ctx.read(&p.resolve, 0, 8 * n as u64)?;
+            let ts: &[u64] = bytemuck::cast_slice(&raw);
+            let period_ms = self.ctx.queue.get_timestamp_period() as f64 * 1e-6;
+            for (k, name) in p.labels.drain(..).enumerate() {
+                let ms = ts[2 * k + 1].saturating_sub(ts[2 * k]) as f64 * period_ms;
+                match p.totals.iter_mut().find(|t| t.0 == name) {
+                    Some(t) => t.1 += ms,
+                    None => p.totals.push((name, ms)),
+                }
+            }
+        }
+        Ok(p.totals.clone())
+    }
+
     /// Rebuilds the neighbour grid from the current positions (for rendering links).
     pub(crate) fn rebuild_grid(&self) {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
@@ -578,8 +648,15 @@ impl GpuSim {
 
     pub(crate) fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
         let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
-        let mut cp =
-            enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: None });
+        let mut prof = self.profiler.borrow_mut();
+        let slot = prof.as_mut().and_then(|p| p.claim(&b.pass.name));
+        let writes = slot.map(|i| wgpu::ComputePassTimestampWrites {
+            query_set: &prof.as_ref().expect("profiling").queries,
+            beginning_of_pass_write_index: Some(i),
+            end_of_pass_write_index: Some(i + 1),
+        });
+        let mut cp = enc
+            .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: writes });
         cp.set_pipeline(&b.pass.pipeline);
         cp.set_bind_group(0, &b.group, &[]);
         cp.dispatch_workgroups(x, y, 1);
@@ -627,6 +704,10 @@ impl GpuSim {
 
     /// Advances one step; with `trace`, records every pass's outputs.
     pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> Result<ThreatAnalysis> {
+        if self.profiler.borrow().is_some() {
+            // Fold the previous step's timestamps into the totals, freeing the queries.
+            self.pass_milliseconds()?;
+        }
         let sc = &self.sc;
         let (n, n_def) = (self.n, self.n_def);
         let adaptive = sc.model == DefenseModel::Adaptive;
