@@ -1,4 +1,5 @@
-//! Pass `build_grid`: a uniform grid over all agents, built by counting sort
+//! Pass `build_grid`: a uniform grid over all agents (both groups, each
+//! queried separately), built by counting sort
 //! (count per cell, exclusive prefix sum, scatter), stable by agent id within
 //! a cell. Cells are unbounded (integer coordinates `floor(p / cell)`) and,
 //! with the agent's group (defense 0, threat 1), hashed into a power-of-two

@@ -6,11 +6,17 @@
 //! The whole step is [`CpuSim::step`]:
 //!
 //! ```text
-//! build_grid -> detect -> propagate -> reduce_threats      (sensing)
+//! build_grid [-> renumbering every grid.reorder_every steps]
+//!   -> detect -> propagate -> reduce_threats               (sensing)
 //! analyse_threats                                          (threat analysis, shared)
-//! select_barrier -> alpha | olfati_saber -> skin -> barrier
-//!   -> barrier_reaction -> contact -> integrate            (response and forces)
+//! select_barrier -> alpha -> skin -> barrier               (response, defense forces)
+//!   -> olfati_saber -> barrier_reaction -> contact         (threat forces, contact)
+//!   -> integrate
 //! ```
+//!
+//! The traditional model runs build_grid, olfati_saber (both groups), contact
+//! and integrate only. The metrics are computed after the step from
+//! [`CpuSim::metric_sums`].
 
 pub mod alpha;
 pub mod barrier;

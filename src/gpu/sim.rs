@@ -227,12 +227,7 @@ impl GpuSim {
                      layout: &[(u32, Bind)],
                      bufs: &[&wgpu::Buffer],
                      invocations: usize,
-                     size: u32|
-         -> Result<Bound> {
-            let pass = ctx.pass(module, entry, layout)?;
-            let group = ctx.bind(&pass, bufs);
-            Ok(Bound { pass, group, invocations, size })
-        };
+                     size: u32| bind_pass(ctx, module, entry, layout, bufs, invocations, size);
         let m_grid = ctx.module("build_grid", include_str!("../../shaders/build_grid.wgsl"), false)?;
         let grid = vec![
             bound(
