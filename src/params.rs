@@ -1,5 +1,5 @@
 //! Typed model parameters: every parameter of MODEL.md section 5 with the
-//! paper's value as its default, and every `[choice]` parameter with the
+//! paper's value as its default, and every `\[choice\]` parameter with the
 //! default documented on its field.
 //!
 //! These structs are what a scenario file deserializes into (unknown keys are
@@ -35,7 +35,7 @@ pub enum DefenseModel {
     Traditional,
 }
 
-/// Form of the exponential in the repulsive branch of `phi_skin` (MODEL.md 2.1 [choice]).
+/// Form of the exponential in the repulsive branch of `phi_skin` (MODEL.md 2.1 \[choice\]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum SkinExponent {
@@ -46,7 +46,7 @@ pub enum SkinExponent {
     Literal,
 }
 
-/// Which safety radius a pair of defense agents uses (MODEL.md 2.1 [choice]).
+/// Which safety radius a pair of defense agents uses (MODEL.md 2.1 \[choice\]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PairRadius {
@@ -58,7 +58,7 @@ pub enum PairRadius {
     Symmetric,
 }
 
-/// Velocity-alignment weights `a_ij` of `F_alpha` (MODEL.md 2.1 [choice]).
+/// Velocity-alignment weights `a_ij` of `F_alpha` (MODEL.md 2.1 \[choice\]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Alignment {
@@ -101,9 +101,9 @@ pub struct DefenseParams {
     pub safety_radius: PerClass<f32>,
     /// `r_k = perception_factor * d_k` (perception and communication radius). Paper: 1.2.
     pub perception_factor: f32,
-    /// Mass per class. [choice] 1.
+    /// Mass per class. \[choice\] 1.
     pub mass: PerClass<f32>,
-    /// Speed limit (length / time); 0 disables it. [choice] 10.
+    /// Speed limit (length / time); 0 disables it. \[choice\] 10.
     pub v_max: f32,
     /// Repulsion coefficient `a` of `phi_skin`. Paper: 4.
     pub a: f32,
@@ -111,29 +111,29 @@ pub struct DefenseParams {
     pub b: f32,
     /// Skin factor `lambda_skin` of the repulsive branch. Paper: 1.2.
     pub lambda_skin: f32,
-    /// Form of the repulsive exponential. [choice] `normalised`.
+    /// Form of the repulsive exponential. \[choice\] `normalised`.
     pub exponent: SkinExponent,
-    /// Which safety radius a pair uses. [choice] `own`.
+    /// Which safety radius a pair uses. \[choice\] `own`.
     pub pair_radius: PairRadius,
-    /// Soft-core parameter `eps` in `1 / sqrt(1 + eps z^2)`, in (0, 1). [choice] 0.1.
+    /// Soft-core parameter `eps` in `1 / sqrt(1 + eps z^2)`, in (0, 1). \[choice\] 0.1.
     pub eps: f32,
-    /// Position coupling `c1a[k][l]` (row: class of agent i). [choice] see MODEL.md.
+    /// Position coupling `c1a[k][l]` (row: class of agent i). \[choice\] see MODEL.md.
     pub c1a: PerClass<PerClass<f32>>,
-    /// Velocity coupling `c2a[k][l]`. [choice] 0.1 same class, 0.05 across.
+    /// Velocity coupling `c2a[k][l]`. \[choice\] 0.1 same class, 0.05 across.
     pub c2a: PerClass<PerClass<f32>>,
-    /// Velocity-alignment weights. [choice] `uniform` (`a_ij = 1`).
+    /// Velocity-alignment weights. \[choice\] `uniform` (`a_ij = 1`).
     pub alignment: Alignment,
-    /// Bump-function parameter `h` when `alignment = "bump"`, in [0, 1). [choice] 0.2.
+    /// Bump-function parameter `h` when `alignment = "bump"`, in [0, 1). \[choice\] 0.2.
     pub bump_h: f32,
-    /// Weight `alpha_gamma` of the virtual-leader term. [choice] 1.
+    /// Weight `alpha_gamma` of the virtual-leader term. \[choice\] 1.
     pub alpha_gamma: f32,
-    /// Leader position gain `c1g(k)`. [choice] 0.02.
+    /// Leader position gain `c1g(k)`. \[choice\] 0.02.
     pub c1g: PerClass<f32>,
-    /// Leader velocity gain `c2g(k)`. [choice] 0.3.
+    /// Leader velocity gain `c2g(k)`. \[choice\] 0.3.
     pub c2g: PerClass<f32>,
-    /// Virtual leader position `q_d` (the symmetry centre). [choice] (0, 0).
+    /// Virtual leader position `q_d` (the symmetry centre). \[choice\] (0, 0).
     pub leader_position: [f32; 2],
-    /// Virtual leader velocity `p_d`. [choice] (0, 0): the leader is fixed.
+    /// Virtual leader velocity `p_d`. \[choice\] (0, 0): the leader is fixed.
     pub leader_velocity: [f32; 2],
 }
 
@@ -189,9 +189,9 @@ pub struct SkinParams {
     pub a_fine: f32,
     /// Target ring radius per class (length). Paper: about [12, 25, 35].
     pub r_target: PerClass<f32>,
-    /// Base damping `xi_base`. [choice] 0.15.
+    /// Base damping `xi_base`. \[choice\] 0.15.
     pub xi_base: f32,
-    /// Adaptive damping gain `k_damp`. [choice] 0.65.
+    /// Adaptive damping gain `k_damp`. \[choice\] 0.65.
     pub k_damp: f32,
 }
 
@@ -216,9 +216,9 @@ impl Default for SkinParams {
 pub struct ResponseParams {
     /// Threat detection radius `rho_threat(k)` (length). Paper: [14.3, 84, 90].
     pub rho_threat: PerClass<f32>,
-    /// Saturation count `N_sat` of `kappa_p`. [choice] 50.
+    /// Saturation count `N_sat` of `kappa_p`. \[choice\] 50.
     pub n_sat: f32,
-    /// Saturation count `N_I` of `I_threat`. [choice] 100.
+    /// Saturation count `N_I` of `I_threat`. \[choice\] 100.
     pub n_i: f32,
     /// `w_base` of `I_threat`. Paper: 0.3.
     pub w_base: f32,
@@ -238,18 +238,18 @@ pub struct ResponseParams {
     pub k_strength: f32,
     /// Barrier activation threshold `theta_barrier` on `rho_perception`. Paper: 0.2.
     pub theta_barrier: f32,
-    /// Tangential force scale `F_tan`. [choice] 12.
+    /// Tangential force scale `F_tan`. \[choice\] 12.
     pub f_tan: f32,
-    /// Repulsion scale `F_base`. [choice] 150.
+    /// Repulsion scale `F_base`. \[choice\] 150.
     pub f_base: f32,
-    /// Repulsion clamp `F_max`. [choice] 25.
+    /// Repulsion clamp `F_max`. \[choice\] 25.
     pub f_max: f32,
-    /// Repulsion decay length `rho_repel` (length). [choice] 10.
+    /// Repulsion decay length `rho_repel` (length). \[choice\] 10.
     pub rho_repel: f32,
     /// Barrier repulsion cut-off (length): beyond it a barrier unit ignores threats.
-    /// [choice] 50 = 5 rho_repel, where `F_base exp(-10)` is below 0.01 (per unit sigma_repel).
+    /// \[choice\] 50 = 5 rho_repel, where `F_base exp(-10)` is below 0.01 (per unit sigma_repel).
     pub repel_cutoff: f32,
-    /// Contact repulsion gain `k_contact` between groups; 0 turns contact off. [choice] 3.
+    /// Contact repulsion gain `k_contact` between groups; 0 turns contact off. \[choice\] 3.
     pub k_contact: f32,
 }
 
@@ -323,20 +323,20 @@ impl Default for OlfatiSaberParams {
 pub struct ThreatParams {
     /// Number of threat agents. Paper: 126.
     pub count: u32,
-    /// Mass of a threat agent `m_threat`. [choice] 1.
+    /// Mass of a threat agent `m_threat`. \[choice\] 1.
     pub mass: f32,
-    /// Speed limit (length / time); 0 disables it. [choice] 20.
+    /// Speed limit (length / time); 0 disables it. \[choice\] 20.
     pub v_max: f32,
-    /// Desired distance `d` (Euclidean; `d_alpha` is its sigma-norm). [choice] 6.
+    /// Desired distance `d` (Euclidean; `d_alpha` is its sigma-norm). \[choice\] 6.
     pub d: f32,
-    /// Interaction range `r` (Euclidean; `r_alpha` is its sigma-norm). [choice] 7.2.
+    /// Interaction range `r` (Euclidean; `r_alpha` is its sigma-norm). \[choice\] 7.2.
     pub r: f32,
-    /// The Olfati-Saber law. [choice] a = b = 5, eps = 0.1, h = 0.2, c1 = 0.05, c2 = 0.2.
+    /// The Olfati-Saber law. \[choice\] a = b = 5, eps = 0.1, h = 0.2, c1 = 0.05, c2 = 0.2.
     pub law: OlfatiSaberParams,
     /// Leader path: the leader starts at the first waypoint and moves along
-    /// the polyline, stopping at the last. [choice] (295, 0) -> (0, 0).
+    /// the polyline, stopping at the last. \[choice\] (295, 0) -> (0, 0).
     pub waypoints: Vec<[f32; 2]>,
-    /// Leader speed (length / time). [choice] 13 (1.3 per step at dt = 0.1).
+    /// Leader speed (length / time). \[choice\] 13 (1.3 per step at dt = 0.1).
     pub leader_speed: f32,
 }
 
@@ -361,7 +361,7 @@ impl Default for ThreatParams {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TraditionalParams {
-    /// The law. Paper: a = 4, b = 10 (Olfati-Saber naming); [choice] eps = 0.1,
+    /// The law. Paper: a = 4, b = 10 (Olfati-Saber naming); \[choice\] eps = 0.1,
     /// h = 0.2, c1 = 0.05, c2 = 0.3.
     pub law: OlfatiSaberParams,
 }
@@ -372,13 +372,13 @@ impl Default for TraditionalParams {
     }
 }
 
-/// Initial placement (MODEL.md 5 [choice]).
+/// Initial placement (MODEL.md 5 \[choice\]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlacementParams {
-    /// Defense agents uniform in a disk of this radius about `q_d`. [choice] 45.
+    /// Defense agents uniform in a disk of this radius about `q_d`. \[choice\] 45.
     pub defense_radius: f32,
-    /// Threat agents uniform in a disk of this radius about the first waypoint. [choice] 30.
+    /// Threat agents uniform in a disk of this radius about the first waypoint. \[choice\] 30.
     pub threat_radius: f32,
 }
 
@@ -388,17 +388,17 @@ impl Default for PlacementParams {
     }
 }
 
-/// Metric definitions (MODEL.md 6 [choice]s).
+/// Metric definitions (MODEL.md 6 \[choice\]s).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MetricParams {
-    /// Core radius about `q_d` for DSR / CAIP. [choice] r_target(inner) + w_skin / 2 = 15.
+    /// Core radius about `q_d` for DSR / CAIP. \[choice\] r_target(inner) + w_skin / 2 = 15.
     pub core_radius: f32,
-    /// `k_sym` of Psi_radial. [choice] 5.
+    /// `k_sym` of Psi_radial. \[choice\] 5.
     pub k_sym: f32,
-    /// `w_radial` of Psi (w_radial + w_angular = 1). [choice] 0.5.
+    /// `w_radial` of Psi (w_radial + w_angular = 1). \[choice\] 0.5.
     pub w_radial: f32,
-    /// `w_angular` of Psi. [choice] 0.5.
+    /// `w_angular` of Psi. \[choice\] 0.5.
     pub w_angular: f32,
     /// DRUR half-angle about the threat direction (degrees). Paper: 45.
     pub drur_half_angle_deg: f32,
@@ -427,11 +427,11 @@ impl Default for MetricParams {
 #[serde(default, deny_unknown_fields)]
 pub struct GridParams {
     /// Cell edge (length); 0 picks the largest short-range interaction radius
-    /// (max of the defense perception radii and the threat range). [choice] 0.
+    /// (max of the defense perception radii and the threat range). \[choice\] 0.
     pub cell_size: f32,
     /// Renumber the agents in cell order every this many steps (0: never), so
     /// that neighbours are near each other in memory. Results stay deterministic;
-    /// ties broken "by lower id" then use the current numbering. [choice] 0.
+    /// ties broken "by lower id" then use the current numbering. \[choice\] 0.
     pub reorder_every: u32,
 }
 

@@ -1,7 +1,7 @@
 //! Scenario files: TOML documents that set every parameter of a run.
 //!
 //! A scenario deserializes into [`Scenario`]; every key is optional and takes
-//! the paper's value (or the documented `[choice]`) when absent. Unknown keys,
+//! the paper's value (or the documented `\[choice\]`) when absent. Unknown keys,
 //! wrong types, non-finite numbers and out-of-range values are rejected with
 //! an [`Error`] that names the file, the key and the allowed range.
 //! Command-line overrides (`--set key=value`, with `key[i]` for array items)
@@ -46,7 +46,7 @@ pub struct Scenario {
     pub seed: u64,
     /// Number of steps to simulate, at least 1.
     pub steps: u32,
-    /// Time step `dt`. [choice] 0.1.
+    /// Time step `dt`. \[choice\] 0.1.
     pub dt: f32,
     /// Which defense law runs: `adaptive` (the paper's model) or `traditional` (Table 2).
     pub model: DefenseModel,

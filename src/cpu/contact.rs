@@ -1,4 +1,4 @@
-//! Pass `contact`: repulsion between the groups ([choice], MODEL.md 3.4). A
+//! Pass `contact`: repulsion between the groups (\[choice\], MODEL.md 3.4). A
 //! defense agent of class k and a threat closer than `d_k` repel each other
 //! with magnitude `k_contact |phi_rep(z; d_k)|` along the line between them,
 //! equal and opposite (both ends compute the same vector `p_threat - p_defense`).

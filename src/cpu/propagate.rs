@@ -1,7 +1,7 @@
 //! Pass `propagate`: one hop of alert propagation per step (MODEL.md 3.1).
 //! `I_i(t+1) = I_i(t) OR (OR of I_j(t) over linked j)`. Two defense agents are
 //! linked when their distance is below the larger of their communication
-//! radii `r_c(k) = r_k` ([choice]: links are mutual, so the larger radius
+//! radii `r_c(k) = r_k` (\[choice\]: links are mutual, so the larger radius
 //! serves both ends). Alerts are sticky.
 
 use super::View;

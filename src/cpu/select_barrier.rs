@@ -1,7 +1,7 @@
 //! Pass `select_barrier` (MODEL.md 3.3): among the alerted outer-class agents
 //! (the candidates), the `n` best aligned with the threat direction (largest
 //! `r_hat . d_threat`) become barrier units for this step; ties go to the lower
-//! agent id ([choice]).
+//! agent id (\[choice\]).
 //!
 //! The selection is an exact radix select, the same on every backend: each
 //! candidate has a unique 64-bit value `(order_key(alignment) << 32) | !id`
