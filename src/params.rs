@@ -1,5 +1,5 @@
 //! Typed model parameters: every parameter of MODEL.md section 5 with the
-//! paper's value as its default, and every `\[choice\]` parameter with the
+//! paper's value as its default, and every `[choice]` parameter with the
 //! default documented on its field.
 //!
 //! These structs are what a scenario file deserializes into (unknown keys are
