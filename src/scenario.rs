@@ -1,7 +1,7 @@
 //! Scenario files: TOML documents that set every parameter of a run.
 //!
 //! A scenario deserializes into [`Scenario`]; every key is optional and takes
-//! the paper's value (or the documented `\[choice\]`) when absent. Unknown keys,
+//! the paper's value (or the documented `[choice]`) when absent. Unknown keys,
 //! wrong types, non-finite numbers and out-of-range values are rejected with
 //! an [`Error`] that names the file, the key and the allowed range.
 //! Command-line overrides (`--set key=value`, with `key[i]` for array items)
