@@ -148,6 +148,50 @@ fn metrics_bitonic(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
     }
 }
 
+// Keys sorted inside one workgroup (twin of BITONIC_BLOCK in src/gpu/metrics.rs).
+const BLOCK: u32 = 512u;
+var<workgroup> skeys: array<vec2<u32>, BLOCK>;
+
+// The stages whose partners lie in one block of BLOCK keys, in shared memory:
+// with B.k = 0 every stage of k = 2 .. BLOCK (a full sort of each block, in the
+// direction the global sort needs); otherwise the stages j = B.j .. 1 of B.k.
+@compute @workgroup_size(256)
+fn metrics_bitonic_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                         @builtin(local_invocation_index) lid: u32) {
+    let base = (wid.y * nwg.x + wid.x) * BLOCK;
+    if (base >= M.n_sorted) {
+        return;
+    }
+    skeys[lid] = sort_keys[base + lid];
+    skeys[lid + 256u] = sort_keys[base + lid + 256u];
+    var k = B.k;
+    var k_end = B.k;
+    if (B.k == 0u) {
+        k = 2u;
+        k_end = BLOCK;
+    }
+    for (; k <= k_end; k = k * 2u) {
+        var j = B.j;
+        if (B.k == 0u) {
+            j = k / 2u;
+        }
+        for (; j > 0u; j = j / 2u) {
+            workgroupBarrier();
+            let i = (lid / j) * 2u * j + (lid % j);
+            let a = skeys[i];
+            let b = skeys[i + j];
+            let ascending = ((base + i) & k) == 0u;
+            if (ascending == key_less(b, a)) {
+                skeys[i] = b;
+                skeys[i + j] = a;
+            }
+        }
+    }
+    workgroupBarrier();
+    sort_keys[base + lid] = skeys[lid];
+    sort_keys[base + lid + 256u] = skeys[lid + 256u];
+}
+
 @compute @workgroup_size(REDUCE_WG)
 fn metrics_gaps(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {

@@ -360,3 +360,26 @@ fn every_pass_agrees_with_reordering() {
     assert_eq!(cpu.agents.orig_id, ga.orig_id);
     assert_eq!(cpu.agents.class, ga.class);
 }
+
+#[test]
+fn metric_sums_match_with_a_multi_block_sort() {
+    // 1260 defenders: the azimuth keys (2048 padded) are sorted by the local
+    // block sort and the global stages of k = 1024 and 2048, which a wrong merge
+    // would betray in the gap sums; tolerances as in the single-block test above.
+    let Some(ctx) = context() else { return };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/scaling.toml");
+    let sc = Scenario::load(&path, &["scale.agents=2520".into()]).unwrap();
+    assert!(sc.n_defense() > 1024);
+    let mut cpu = CpuSim::new(&sc);
+    for _ in 0..30 {
+        cpu.step();
+    }
+    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+    gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap();
+    let (c, g) = (cpu.metric_sums(), gpu.metric_sums().unwrap());
+    assert_eq!((c.in_band, c.in_strict, c.core), (g.in_band, g.in_strict, g.core));
+    for k in 0..3 {
+        let rel = (c.gap_dev2[k] - g.gap_dev2[k]).abs() / c.gap_dev2[k].abs().max(1e-12);
+        assert!(rel <= 1e-3, "class {k}: gap_dev2 {} vs {}", c.gap_dev2[k], g.gap_dev2[k]);
+    }
+}

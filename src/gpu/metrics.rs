@@ -38,7 +38,10 @@ pub struct GpuMetricView {
 }
 const _: () = assert!(std::mem::size_of::<GpuMetricView>() == 64);
 
-/// One bitonic stage (WGSL `Stage`).
+/// Keys sorted inside one workgroup by `metrics_bitonic_local` (WGSL `BLOCK`).
+pub const BITONIC_BLOCK: usize = 512;
+
+/// One bitonic stage (WGSL `Stage`): `k = 0` is the full sort of every block.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuStage {
@@ -110,7 +113,8 @@ impl GpuMetrics {
         let sc = &sim.sc;
         let (n, d) = (sim.len(), sim.n_defense());
         let stride: usize = tree_levels(n).iter().sum();
-        let n_sorted = d.max(1).next_power_of_two();
+        // A power of two, at least one local block (padding keys sort last).
+        let n_sorted = d.max(BITONIC_BLOCK).next_power_of_two();
         let partials = ctx.storage("metric partials", (16 * 4 * stride) as u64, n, 16)?;
         let counters = ctx.storage("metric counters", 32, n, 1)?;
         let out = ctx.storage("metric results", 96, n, 1)?;
@@ -156,14 +160,24 @@ impl GpuMetrics {
             n_sorted,
             workgroup_size(),
         )?;
+        // Bitonic sort: stages with partners closer than a block run inside
+        // workgroups (shared memory), the others one dispatch each.
         let mut stages = Vec::new();
-        let mut k = 2usize;
-        while k <= n_sorted {
-            let mut j = k / 2;
-            while j > 0 {
-                let u = ctx
-                    .uniform("bitonic stage", bytemuck::bytes_of(&GpuStage { j: j as u32, k: k as u32, _pad: [0; 2] }));
-                stages.push(bind_pass(
+        let stage = |j: usize, k: usize, local: bool| -> Result<Bound> {
+            let u =
+                ctx.uniform("bitonic stage", bytemuck::bytes_of(&GpuStage { j: j as u32, k: k as u32, _pad: [0; 2] }));
+            if local {
+                bind_pass(
+                    ctx,
+                    &m,
+                    "metrics_bitonic_local",
+                    &[(11, W), (12, U), (14, U)],
+                    &[&keys, &view, &u],
+                    n_sorted / 2,
+                    (BITONIC_BLOCK / 2) as u32,
+                )
+            } else {
+                bind_pass(
                     ctx,
                     &m,
                     "metrics_bitonic",
@@ -171,9 +185,18 @@ impl GpuMetrics {
                     &[&keys, &view, &u],
                     n_sorted,
                     workgroup_size(),
-                )?);
+                )
+            }
+        };
+        stages.push(stage(0, 0, true)?);
+        let mut k = 2 * BITONIC_BLOCK;
+        while k <= n_sorted {
+            let mut j = k / 2;
+            while j >= BITONIC_BLOCK {
+                stages.push(stage(j, k, false)?);
                 j /= 2;
             }
+            stages.push(stage(BITONIC_BLOCK / 2, k, true)?);
             k *= 2;
         }
         let gaps = bind_pass(
