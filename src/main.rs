@@ -263,6 +263,16 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     let pts = skinswarm::sweep::shard_points(&sw.points, i, n);
                     let rows = skinswarm::sweep::run_points(&sw.base, &pts);
                     let p = skinswarm::sweep::write_part(&rows, &out, i, n, sw.points.len())?;
+                    let name = format!("sweep.part-{i}-of-{n}.json");
+                    skinswarm::sweep::write_manifest(
+                        &sw,
+                        &sweep,
+                        &out,
+                        &name,
+                        Some((i, n)),
+                        rows.len(),
+                        t0.elapsed().as_secs_f64(),
+                    )?;
                     eprintln!(
                         "shard {i}/{n}: {} of {} runs in {:.2} s -> {}",
                         rows.len(),
@@ -276,6 +286,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     let mut rows = skinswarm::sweep::run_points(&sw.base, &sw.points);
                     let secs = t0.elapsed().as_secs_f64();
                     skinswarm::sweep::write_outputs(&mut rows, &out)?;
+                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, rows.len(), secs)?;
                     eprintln!(
                         "sweep: {} runs in {secs:.2} s ({:.1} simulations/s) -> {}",
                         rows.len(),

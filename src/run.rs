@@ -366,7 +366,7 @@ pub fn prepare_out_dir(dir: &Path, force: bool) -> Result<()> {
             }
         }
     }
-    std::fs::create_dir_all(dir.join("snapshots")).map_err(|e| Error::io(dir, "creating", e))
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "creating", e))
 }
 
 fn now_s() -> f64 {
@@ -392,6 +392,10 @@ pub fn run_engine_to_dir(
     }
     prepare_out_dir(&opts.out_dir, opts.force)?;
     let dir = &opts.out_dir;
+    if !sc.output.snapshots.is_empty() {
+        let s = dir.join("snapshots");
+        std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
+    }
     let mut manifest = Manifest {
         status: RunStatus::Running,
         scenario_file: opts.scenario_file.display().to_string(),

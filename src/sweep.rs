@@ -57,8 +57,10 @@ pub struct SweepRow {
     pub ct: Option<u32>,
 }
 
-/// A loaded sweep: the base scenario and every point.
+/// A loaded sweep: the file, the base scenario and every point.
 pub struct Sweep {
+    /// The sweep file as read.
+    pub file: SweepFile,
     /// The base scenario (with the overrides).
     pub base: Scenario,
     /// The runs, in the fixed order.
@@ -107,7 +109,7 @@ impl Sweep {
         for p in &points {
             point_scenario(&base, p).validate(&base_path, &[])?;
         }
-        Ok(Sweep { base, points })
+        Ok(Sweep { file: f, base, points })
     }
 }
 
@@ -222,6 +224,48 @@ pub fn write_outputs(rows: &mut [SweepRow], dir: &Path) -> Result<()> {
     }
     crate::output::write_atomic(&dir.join("sweep_summary.csv"), s.as_bytes())?;
     crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))
+}
+
+/// Writes the manifest of a sweep (or of one shard) as `name` in `dir`: the
+/// sweep file, the resolved base scenario, the build and the timing.
+pub fn write_manifest(
+    sw: &Sweep,
+    sweep_file: &Path,
+    dir: &Path,
+    name: &str,
+    shard: Option<(usize, usize)>,
+    runs: usize,
+    secs: f64,
+) -> Result<()> {
+    #[derive(Serialize)]
+    struct Manifest<'a> {
+        sweep_file: String,
+        sweep: &'a SweepFile,
+        base_scenario: &'a Scenario,
+        points: usize,
+        runs_here: usize,
+        shard: Option<String>,
+        backend: &'static str,
+        threads: usize,
+        crate_version: &'static str,
+        git_commit: &'static str,
+        wall_time_s: f64,
+    }
+    let m = Manifest {
+        sweep_file: sweep_file.display().to_string(),
+        sweep: &sw.file,
+        base_scenario: &sw.base,
+        points: sw.points.len(),
+        runs_here: runs,
+        shard: shard.map(|(i, n)| format!("{i}/{n}")),
+        backend: "cpu",
+        threads: rayon::current_num_threads(),
+        crate_version: env!("CARGO_PKG_VERSION"),
+        git_commit: env!("SKINSWARM_GIT_COMMIT"),
+        wall_time_s: secs,
+    };
+    let text = serde_json::to_string_pretty(&m).expect("manifest serializes");
+    crate::output::write_atomic(&dir.join(name), text.as_bytes())
 }
 
 /// Parses `I/N` (0 <= I < N).
