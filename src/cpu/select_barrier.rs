@@ -112,8 +112,11 @@ impl RadixSelect {
         }
     }
 
-    /// Takes the histogram of the current byte and fixes it.
-    pub fn feed(&mut self, hist: &[u32; RADIX_BINS]) {
+    /// Takes the histogram of the current byte and fixes it. Returns false (and
+    /// changes nothing) when the histogram holds fewer candidates than still
+    /// needed, which consistent inputs never do.
+    #[must_use]
+    pub fn feed(&mut self, hist: &[u32; RADIX_BINS]) -> bool {
         debug_assert!(!self.done);
         let mut above = 0u32;
         for b in (0..RADIX_BINS).rev() {
@@ -126,11 +129,11 @@ impl RadixSelect {
                 } else {
                     self.shift -= 8;
                 }
-                return;
+                return true;
             }
             above += hist[b];
         }
-        unreachable!("the histogram holds fewer candidates than requested");
+        false
     }
 }
 
@@ -156,7 +159,8 @@ pub fn select_barrier(
     let mut hist = [0u32; RADIX_BINS];
     while !sel.done {
         barrier_histogram(&mut hist, keys, class, alert, &sel);
-        sel.feed(&hist);
+        let consistent = sel.feed(&hist);
+        assert!(consistent, "the candidates counted by the analysis are the ones histogrammed");
     }
     for (i, b) in barrier.iter_mut().enumerate() {
         *b = barrier_mark(i, keys, class, alert, &sel);

@@ -782,7 +782,12 @@ impl GpuSim {
                 enc = self.submit(enc);
                 let hist: [u32; RADIX_BINS] =
                     bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.hist, 0, 4 * RADIX_BINS as u64)?);
-                sel.feed(&hist);
+                if !sel.feed(&hist) {
+                    return Err(crate::Error::Gpu {
+                        during: "selecting the barrier units".into(),
+                        message: format!("a radix histogram holds fewer than the {} candidates still needed", sel.need),
+                    });
+                }
                 self.write_step(&analysis, &sel);
             }
             self.dispatch(&mut enc, &p.barrier_mark);
