@@ -62,16 +62,20 @@ impl Engine {
         match choice {
             BackendChoice::Cpu => Ok((Engine::Cpu(Box::new(CpuSim::new(sc))), None)),
             BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::new(sc)?)), None)),
-            BackendChoice::Auto => match GpuContext::new() {
-                Ok(ctx) => {
-                    let sim = GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)?;
-                    Ok((Engine::Gpu(Box::new(sim)), None))
+            BackendChoice::Auto => {
+                // Any GPU failure (no adapter, buffers above its limits, no memory,
+                // a driver that rejects a shader) falls back to the CPU, saying why.
+                let gpu = GpuContext::new().and_then(|ctx| {
+                    GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)
+                });
+                match gpu {
+                    Ok(sim) => Ok((Engine::Gpu(Box::new(sim)), None)),
+                    Err(e) => Ok((
+                        Engine::Cpu(Box::new(CpuSim::new(sc))),
+                        Some(format!("no usable GPU ({e}); running on the CPU backend")),
+                    )),
                 }
-                Err(e) => Ok((
-                    Engine::Cpu(Box::new(CpuSim::new(sc))),
-                    Some(format!("no usable GPU adapter ({e}); running on the CPU backend")),
-                )),
-            },
+            }
         }
     }
 
