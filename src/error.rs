@@ -81,7 +81,7 @@ pub enum Error {
         adapter: String,
     },
     /// A buffer would exceed the adapter's limits (checked before allocating).
-    #[error("{n} agents need a {what} buffer of {bytes} bytes, above this adapter's limit of {limit} bytes ({adapter}); at most {n_fit} agents fit. Use fewer agents or `--backend cpu`")]
+    #[error("{n} agents need {bytes} bytes for the `{what}` buffer, above this adapter's limit of {limit} bytes ({adapter}); at most {n_fit} agents fit. Use fewer agents or `--backend cpu`")]
     TooLarge {
         /// Which buffer.
         what: String,

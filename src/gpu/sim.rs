@@ -108,6 +108,22 @@ fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
 }
 
+/// The largest storage buffer a simulation of `n` agents needs: (name, bytes),
+/// with the sizes used by [`GpuSim::from_state`] and the metric reductions.
+fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
+    let table = Grid::table_size(n) as u64;
+    let n = n as u64;
+    [
+        ("entries", 24 * n),
+        ("pos", 8 * n),
+        ("bucket_start", 4 * (table + 1)),
+        ("coarse", 4 * Grid::coarse_size(n as usize) as u64),
+        ("sort keys", 8 * n.next_power_of_two().max(crate::gpu::metrics::BITONIC_BLOCK as u64)),
+    ]
+    .into_iter()
+    .max_by_key(|&(_, b)| b)
+}
+
 /// Timestamp queries available per profiling round (two per pass).
 const PROFILE_QUERIES: u32 = 4096;
 
@@ -160,6 +176,29 @@ impl GpuSim {
         let table = Grid::table_size(n);
         let levels = tree_levels(n);
         let partial_count: usize = levels.iter().sum();
+        // Check every size against the adapter's limit before allocating anything,
+        // and say how many agents would fit.
+        let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
+        if let Some((what, bytes)) = largest_buffer(n).filter(|&(_, b)| b > limit) {
+            let mut lo = 1usize;
+            let mut hi = n;
+            while lo + 1 < hi {
+                let mid = lo + (hi - lo) / 2;
+                if largest_buffer(mid).is_some_and(|(_, b)| b <= limit) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            return Err(crate::Error::TooLarge {
+                what: what.into(),
+                n,
+                bytes,
+                limit,
+                n_fit: lo,
+                adapter: ctx.summary.name.clone(),
+            });
+        }
         let st = |what: &str, bytes: usize, per: usize| ctx.storage(what, bytes as u64, n, per as u64);
         let params = GpuParams::new(sc, &derived, n as u32, (table - 1) as u32);
         let buf = Buffers {
