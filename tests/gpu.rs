@@ -383,3 +383,27 @@ fn metric_sums_match_with_a_multi_block_sort() {
         assert!(rel <= 1e-3, "class {k}: gap_dev2 {} vs {}", c.gap_dev2[k], g.gap_dev2[k]);
     }
 }
+
+#[test]
+fn a_scenario_too_large_for_the_adapter_is_refused_with_the_number_that_fits() {
+    let Some(ctx) = context() else { return };
+    let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
+    if limit > 256 << 20 {
+        eprintln!("(adapter limit {limit} B: the scenario needed to exceed it is too large for a test)");
+        return;
+    }
+    // The grid entries (24 B per agent) are the largest buffer: N = limit / 24 fits, one more does not.
+    let fit = (limit / 24) as usize;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/scaling.toml");
+    let sc = Scenario::load(&path, &[format!("scale.agents={}", fit + 200)]).unwrap();
+    let n = sc.n_defense() + sc.n_threat();
+    assert!(n > fit);
+    match GpuSim::from_state(&sc, skinswarm::state::initial_agents(&sc), Leaders::initial(&sc), ctx) {
+        Err(Error::TooLarge { what, n_fit, .. }) => {
+            assert_eq!(what, "entries");
+            assert_eq!(n_fit, fit);
+        }
+        Err(e) => panic!("expected TooLarge, got {e}"),
+        Ok(_) => panic!("a simulation above the adapter's limit was created"),
+    }
+}
