@@ -210,3 +210,35 @@ fn run_writes_frames_and_gif() {
     assert!(gif.starts_with(b"GIF89a"));
     assert!(out.join("fig8_symmetry.png").exists());
 }
+
+#[test]
+fn figures_command_writes_every_figure_in_order() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("figs");
+    let secs = skinswarm::figures::make_figures(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios"),
+        &out,
+        skinswarm::run::BackendChoice::Cpu,
+        (160, 120),
+        false,
+    )
+    .unwrap();
+    assert!(secs > 0.0);
+    let index = std::fs::read_to_string(out.join("index.md")).unwrap();
+    let numbers: Vec<u32> = index
+        .lines()
+        .filter_map(|l| l.strip_prefix("## Figure "))
+        .map(|l| l.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9]);
+    // Snapshot panels: one 160x120 frame per paper step, side by side with 6 px gaps.
+    for (file, frames) in
+        [("fig2_layering.png", 4u32), ("fig4_traditional.png", 4), ("fig5_barrier.png", 5), ("fig9_threat_turn.png", 5)]
+    {
+        let img = image::open(out.join(file)).unwrap();
+        assert_eq!((img.width(), img.height()), (frames * 166 - 6, 120), "{file}");
+    }
+    for file in ["fig3_robustness.png", "fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png"] {
+        assert!(image::open(out.join(file)).is_ok(), "{file}");
+    }
+}
