@@ -438,7 +438,9 @@ pub fn run_engine_to_dir(
         }
         Ok(())
     };
-    write_snapshot(0, engine.agents()?, &mut snapshots_written)?;
+    if snaps.first() == Some(&0) {
+        write_snapshot(0, engine.agents()?, &mut snapshots_written)?;
+    }
     let mut frames = FrameWriter::new(dir, opts.frames.clone())?;
     frames.maybe(&mut engine, sc)?;
     let mut rows: Vec<StepMetrics> = Vec::new();
