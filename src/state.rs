@@ -41,11 +41,6 @@ impl Agents {
     pub fn n_threat(&self) -> usize {
         self.len() - self.n_defense
     }
-    /// Whether agent `i` belongs to the defense group.
-    #[inline]
-    pub fn is_defense(&self, i: usize) -> bool {
-        i < self.n_defense
-    }
 }
 
 /// The two virtual leaders.

@@ -229,11 +229,6 @@ impl CpuSim {
         crate::metrics::metric_sums(&self.agents, self.leaders.q_d, &self.sc, &mut self.metric_scratch)
     }
 
-    /// The neighbour grid of the last step.
-    pub fn grid(&self) -> &Grid {
-        &self.grid
-    }
-
     /// Advances one step and returns the step's threat analysis.
     pub fn step(&mut self) -> ThreatAnalysis {
         self.step_traced(None)

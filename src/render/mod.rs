@@ -301,26 +301,6 @@ pub fn overlay(frame: &mut Frame, step: u32, sc: &Scenario) {
     }
 }
 
-/// Writes frames as an animated GIF (`delay_ms` per frame), atomically.
-pub fn write_gif(frames: &[Frame], delay_ms: u32, path: &Path) -> Result<()> {
-    let io = |e: image::ImageError| Error::Io {
-        path: path.to_path_buf(),
-        action: "encoding GIF",
-        source: std::io::Error::other(e),
-    };
-    let mut bytes = Vec::new();
-    {
-        let mut enc = image::codecs::gif::GifEncoder::new_with_speed(&mut bytes, 20);
-        enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(io)?;
-        for f in frames {
-            let img = image::RgbaImage::from_raw(f.width, f.height, f.rgba.clone()).expect("frame size");
-            let frame = image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
-            enc.encode_frame(frame).map_err(io)?;
-        }
-    }
-    crate::output::write_atomic(path, &bytes)
-}
-
 /// Image difference of two frames of equal size: (mean absolute channel
 /// difference in 0..=255, fraction of pixels whose largest channel difference exceeds 64).
 pub fn frame_difference(a: &Frame, b: &Frame) -> (f64, f64) {
