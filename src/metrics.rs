@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::analysis::ThreatAnalysis;
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
-use crate::state::Agents;
+use crate::state::AgentSlices;
 
 /// One row of `metrics.csv`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -173,7 +173,7 @@ pub fn in_drur_sector(p: Vec2, q: Vec2, theta: f32, half_angle: f32) -> bool {
 }
 
 /// The metric sums of the agents on the CPU. `azimuths` is scratch space.
-pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) -> MetricSums {
+pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) -> MetricSums {
     let n_def = a.n_defense;
     let mut s = MetricSums::default();
     let w = sc.skin.w_skin;

@@ -79,8 +79,8 @@ impl Engine {
         }
     }
 
-    /// Advances one step.
-    pub fn step(&mut self) -> Result<ThreatAnalysis> {
+    /// Advances one step; returns each member's threat analysis (one for a single simulation).
+    pub fn step(&mut self) -> Result<&[ThreatAnalysis]> {
         match self {
             Engine::Cpu(s) => Ok(s.step()),
             Engine::Gpu(s) => s.step(),
@@ -98,7 +98,7 @@ impl Engine {
     /// The leaders after the last step.
     pub fn leaders(&self) -> Leaders {
         match self {
-            Engine::Cpu(s) => s.leaders,
+            Engine::Cpu(s) => s.leaders(),
             Engine::Gpu(s) => s.leaders,
         }
     }
@@ -119,8 +119,8 @@ impl Engine {
         }
     }
 
-    /// The metric sums of the current state (no agent readback on the GPU).
-    pub fn metric_sums(&mut self) -> Result<crate::metrics::MetricSums> {
+    /// The metric sums of the current state, per member (no agent readback on the GPU).
+    pub fn metric_sums(&mut self) -> Result<&[crate::metrics::MetricSums]> {
         match self {
             Engine::Cpu(s) => Ok(s.metric_sums()),
             Engine::Gpu(s) => s.metric_sums(),
@@ -131,7 +131,7 @@ impl Engine {
     pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
         let step = self.step_index();
         let mut frame = match self {
-            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders, width, height),
+            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders(), width, height),
             Engine::Gpu(s) => s.render(width, height)?,
         };
         crate::render::overlay(&mut frame, step, sc);
@@ -251,27 +251,53 @@ pub fn simulate_with(
     engine: &mut Engine,
     mut observe: impl FnMut(&StepMetrics, &mut Engine) -> bool,
 ) -> Result<Summary> {
+    let mut s = simulate_members(std::slice::from_ref(sc), engine, |m, e| observe(&m[0], e))?;
+    Ok(s.pop().expect("one member"))
+}
+
+/// Simulates every member of `engine` (the scenarios it was made from, in
+/// order) for the first member's `steps` steps, calling `observe` with each
+/// step's metrics of every member (stop by returning false). Returns a summary per member.
+pub fn simulate_members(
+    members: &[Scenario],
+    engine: &mut Engine,
+    mut observe: impl FnMut(&[StepMetrics], &mut Engine) -> bool,
+) -> Result<Vec<Summary>> {
     let start = Instant::now();
-    let mut tracker = MetricsTracker::default();
-    let mut last = StepMetrics::default();
-    let mut sums = engine.metric_sums()?;
-    for _ in 0..sc.steps {
-        let an = engine.step()?;
+    let k = members.len();
+    let mut trackers = vec![MetricsTracker::default(); k];
+    let mut last = vec![StepMetrics::default(); k];
+    let mut radii = vec![[0.0f32; NUM_CLASSES]; k];
+    let record_radii = |sums: &[crate::metrics::MetricSums], radii: &mut [[f32; NUM_CLASSES]]| {
+        for ((r, s), sc) in radii.iter_mut().zip(sums).zip(members) {
+            *r = mean_radius_by_class(s, sc);
+        }
+    };
+    record_radii(engine.metric_sums()?, &mut radii);
+    let mut analyses = vec![ThreatAnalysis::default(); k];
+    for _ in 0..members[0].steps {
+        analyses.copy_from_slice(engine.step()?);
         let step = engine.step_index();
-        sums = engine.metric_sums()?;
-        last = tracker.observe(step, &sums, &an, sc);
+        let sums = engine.metric_sums()?;
+        for (m, sc) in members.iter().enumerate() {
+            last[m] = trackers[m].observe(step, &sums[m], &analyses[m], sc);
+        }
+        record_radii(sums, &mut radii);
         if !observe(&last, engine) {
             break;
         }
     }
-    Ok(Summary {
-        steps_completed: engine.step_index(),
-        last,
-        ct: tracker.ct,
-        mean_radius_by_class: mean_radius_by_class(&sums, sc),
-        max_rho_perception: tracker.max_rho_perception,
-        wall_time_s: start.elapsed().as_secs_f64(),
-    })
+    let wall_time_s = start.elapsed().as_secs_f64();
+    Ok((0..k)
+        .map(|m| Summary {
+            steps_completed: engine.step_index(),
+            last: last[m],
+            ct: trackers[m].ct,
+            mean_radius_by_class: radii[m],
+            max_rho_perception: trackers[m].max_rho_perception,
+            wall_time_s,
+        })
+        .collect())
 }
 
 /// Writes the frames of a run: PNGs in `frames/`, and optionally `frames.gif`.

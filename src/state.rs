@@ -1,6 +1,8 @@
 //! Agent state as structure-of-arrays, sized once per run, and the two
-//! virtual leaders. Defense agents occupy ids `0..n_defense`, ordered by class
-//! (inner, middle, outer); threat agents follow.
+//! virtual leaders. In one simulation, defense agents occupy ids
+//! `0..n_defense`, ordered by class (inner, middle, outer); threat agents
+//! follow. An ensemble keeps its members back to back in one set of arrays,
+//! each member laid out as if alone ([`MemberRange`]).
 
 use glam::Vec2;
 
@@ -11,7 +13,8 @@ use crate::scenario::Scenario;
 /// Agent state (structure of arrays).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Agents {
-    /// Number of defense agents (ids `0..n_defense`).
+    /// Number of defense agents (ids `0..n_defense` in one simulation; in an
+    /// ensemble, the total of the members, each member's own first).
     pub n_defense: usize,
     /// Positions.
     pub pos: Vec<Vec2>,
@@ -38,6 +41,123 @@ impl Agents {
         self.pos.is_empty()
     }
     /// Number of threat agents.
+    pub fn n_threat(&self) -> usize {
+        self.len() - self.n_defense
+    }
+
+    /// The members' agents back to back in one set of arrays, and where each
+    /// member lies. Ids (`orig_id`) stay each member's own.
+    pub fn concat(parts: &[Agents]) -> (Agents, Vec<MemberRange>) {
+        let n: usize = parts.iter().map(Agents::len).sum();
+        let mut all = Agents {
+            n_defense: parts.iter().map(|p| p.n_defense).sum(),
+            pos: Vec::with_capacity(n),
+            vel: Vec::with_capacity(n),
+            class: Vec::with_capacity(n),
+            alert: Vec::with_capacity(n),
+            barrier: Vec::with_capacity(n),
+            orig_id: Vec::with_capacity(n),
+        };
+        let mut ranges = Vec::with_capacity(parts.len());
+        for p in parts {
+            ranges.push(MemberRange { start: all.len(), n_defense: p.n_defense, len: p.len() });
+            all.pos.extend_from_slice(&p.pos);
+            all.vel.extend_from_slice(&p.vel);
+            all.class.extend_from_slice(&p.class);
+            all.alert.extend_from_slice(&p.alert);
+            all.barrier.extend_from_slice(&p.barrier);
+            all.orig_id.extend_from_slice(&p.orig_id);
+        }
+        (all, ranges)
+    }
+
+    /// A copy of one member's agents (as if it ran alone).
+    pub fn member(&self, r: &MemberRange) -> Agents {
+        let s = r.start..r.start + r.len;
+        Agents {
+            n_defense: r.n_defense,
+            pos: self.pos[s.clone()].to_vec(),
+            vel: self.vel[s.clone()].to_vec(),
+            class: self.class[s.clone()].to_vec(),
+            alert: self.alert[s.clone()].to_vec(),
+            barrier: self.barrier[s.clone()].to_vec(),
+            orig_id: self.orig_id[s].to_vec(),
+        }
+    }
+
+    /// Mutable views of the members' agents (`ranges` back to back from 0, as made by [`Agents::concat`]).
+    pub fn split_members(&mut self, ranges: &[MemberRange]) -> Vec<AgentSlices<'_>> {
+        let mut out = Vec::with_capacity(ranges.len());
+        let (mut pos, mut vel, mut class) = (&mut self.pos[..], &mut self.vel[..], &mut self.class[..]);
+        let (mut alert, mut barrier, mut orig_id) = (&mut self.alert[..], &mut self.barrier[..], &mut self.orig_id[..]);
+        for r in ranges {
+            fn take<'a, T>(v: &mut &'a mut [T], n: usize) -> &'a mut [T] {
+                let (head, tail) = std::mem::take(v).split_at_mut(n);
+                *v = tail;
+                head
+            }
+            out.push(AgentSlices {
+                n_defense: r.n_defense,
+                pos: take(&mut pos, r.len),
+                vel: take(&mut vel, r.len),
+                class: take(&mut class, r.len),
+                alert: take(&mut alert, r.len),
+                barrier: take(&mut barrier, r.len),
+                orig_id: take(&mut orig_id, r.len),
+            });
+        }
+        out
+    }
+}
+
+/// Where one member of an ensemble lies in the shared agent arrays: agents
+/// `start..start + len`, its defense first (`n_defense` of them), then its threats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemberRange {
+    /// First agent.
+    pub start: usize,
+    /// Defense agents of the member.
+    pub n_defense: usize,
+    /// Agents of the member.
+    pub len: usize,
+}
+
+impl MemberRange {
+    /// Threat agents of the member.
+    pub fn n_threat(&self) -> usize {
+        self.len - self.n_defense
+    }
+}
+
+/// One member's agents as mutable slices of the shared arrays, indexed by the
+/// member's own ids (`0..len`, defense first).
+pub struct AgentSlices<'a> {
+    /// Defense agents (ids `0..n_defense`).
+    pub n_defense: usize,
+    /// Positions.
+    pub pos: &'a mut [Vec2],
+    /// Velocities.
+    pub vel: &'a mut [Vec2],
+    /// Classes.
+    pub class: &'a mut [u32],
+    /// Alert bits.
+    pub alert: &'a mut [u32],
+    /// Barrier-unit bits.
+    pub barrier: &'a mut [u32],
+    /// Ids at the start of the run.
+    pub orig_id: &'a mut [u32],
+}
+
+impl AgentSlices<'_> {
+    /// Agents of the member.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    /// Whether the member has no agents.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+    /// Threat agents of the member.
     pub fn n_threat(&self) -> usize {
         self.len() - self.n_defense
     }

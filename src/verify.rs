@@ -96,7 +96,7 @@ pub fn verify_passes(sc: &Scenario, steps: u32, gpu: &mut GpuSim) -> Result<Vec<
     let m_min = sc.defense.mass.iter().copied().fold(sc.threat.mass, f32::min);
     let dt_over_m = (sc.dt / m_min) as f64;
     for _ in 0..steps {
-        gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index)?;
+        gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index)?;
         let mut tc = Trace::new();
         let mut tg = Trace::new();
         cpu.step_traced(Some(&mut tc));

@@ -167,7 +167,7 @@ fn barrier_repulsion_conserves_the_pair_momentum_exactly() {
         orig_id: vec![0, 1],
     };
     let mut sim = CpuSim::from_state(&sc, agents, Leaders::initial(&sc));
-    let an = sim.step();
+    let an = sim.step()[0];
     assert!(an.barrier_active);
     assert_eq!(sim.agents.barrier[0], 1);
     let p = 2.0 * sim.agents.vel[0] + 1.0 * sim.agents.vel[1];

@@ -290,14 +290,14 @@ fn metric_sums_on_the_gpu_match_the_cpu() {
     let Some(ctx) = context() else { return };
     let sc = scenario("threat_turn");
     let mut cpu = CpuSim::new(&sc);
-    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders(), ctx).unwrap_or_else(|e| panic!("{e}"));
     for target in [0u32, 40, 150, 220] {
         while cpu.step_index < target {
             cpu.step();
         }
-        gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap();
-        let c = cpu.metric_sums();
-        let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}"));
+        gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index).unwrap();
+        let c = cpu.metric_sums()[0];
+        let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}"))[0];
         // Counts from the same inputs and the same f32 distance formula: exact.
         assert_eq!(
             (c.in_band, c.in_strict, c.core, c.n_barrier),
@@ -374,9 +374,9 @@ fn metric_sums_match_with_a_multi_block_sort() {
     for _ in 0..30 {
         cpu.step();
     }
-    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
-    gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap();
-    let (c, g) = (cpu.metric_sums(), gpu.metric_sums().unwrap());
+    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders(), ctx).unwrap_or_else(|e| panic!("{e}"));
+    gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index).unwrap();
+    let (c, g) = (cpu.metric_sums()[0], gpu.metric_sums().unwrap()[0]);
     assert_eq!((c.in_band, c.in_strict, c.core), (g.in_band, g.in_strict, g.core));
     for k in 0..3 {
         let rel = (c.gap_dev2[k] - g.gap_dev2[k]).abs() / c.gap_dev2[k].abs().max(1e-12);

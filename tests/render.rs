@@ -108,10 +108,10 @@ fn gpu_and_cpu_renderers_agree() {
     for _ in 0..180 {
         sim.step();
     }
-    let mut gpu = GpuSim::from_state(&sc, sim.agents.clone(), sim.leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+    let mut gpu = GpuSim::from_state(&sc, sim.agents.clone(), sim.leaders(), ctx).unwrap_or_else(|e| panic!("{e}"));
     let (w, h) = (640, 480);
     let g = gpu.render(w, h).unwrap_or_else(|e| panic!("{e}"));
-    let c = render_cpu(&sc, &sim.agents, &sim.leaders, w, h);
+    let c = render_cpu(&sc, &sim.agents, &sim.leaders(), w, h);
     let (mean, far) = frame_difference(&g, &c);
     eprintln!("gpu vs cpu frame: mean {mean:.4}/255, far {:.4} %", far * 100.0);
     // The two rasterisers differ only along edges (coverage rules of triangles,

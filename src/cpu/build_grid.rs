@@ -199,7 +199,7 @@ impl Grid {
 /// keeps the defense before the threats): applies the permutation to every
 /// per-agent array of `a` and to the entries' ids, so the grid stays valid.
 /// `scratch` is reused.
-pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &mut Vec<u8>) {
+pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::AgentSlices<'_>, scratch: &mut Vec<u8>) {
     fn gather<T: Copy + bytemuck::Pod>(v: &mut [T], perm: &[GridEntry], scratch: &mut Vec<u8>) {
         scratch.clear();
         scratch.extend_from_slice(bytemuck::cast_slice(v));
@@ -208,12 +208,12 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &m
             v[k] = old[e.id as usize];
         }
     }
-    gather(&mut a.pos, &grid.entries, scratch);
-    gather(&mut a.vel, &grid.entries, scratch);
-    gather(&mut a.class, &grid.entries, scratch);
-    gather(&mut a.alert, &grid.entries, scratch);
-    gather(&mut a.barrier, &grid.entries, scratch);
-    gather(&mut a.orig_id, &grid.entries, scratch);
+    gather(a.pos, &grid.entries, scratch);
+    gather(a.vel, &grid.entries, scratch);
+    gather(a.class, &grid.entries, scratch);
+    gather(a.alert, &grid.entries, scratch);
+    gather(a.barrier, &grid.entries, scratch);
+    gather(a.orig_id, &grid.entries, scratch);
     for (k, e) in grid.entries.iter_mut().enumerate() {
         e.id = k as u32;
     }

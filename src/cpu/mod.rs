@@ -37,7 +37,7 @@ use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
 use crate::model::{OsRanges, SkinPair};
 use crate::params::{DefenseModel, PairRadius, NUM_CLASSES};
 use crate::scenario::Scenario;
-use crate::state::{initial_agents, Agents, Leaders};
+use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 use barrier::{BarrierOut, NO_TARGET};
 use build_grid::{build_grid, reorder_agents, Grid, PAR_CHUNK};
@@ -162,19 +162,18 @@ impl Lap {
     }
 }
 
-/// A simulation on the CPU backend: state plus every buffer of the step,
-/// allocated once.
-pub struct CpuSim {
+/// One simulation's context on the CPU backend: its scenario, leaders, grid
+/// and every buffer of its step (allocated once). Its agents live in the
+/// shared arrays of [`CpuSim`] and reach its step as [`AgentSlices`].
+pub struct Member {
     /// The scenario.
     pub sc: Scenario,
     /// Per-run constants.
     pub derived: Derived,
-    /// Agent state.
-    pub agents: Agents,
     /// Leaders.
     pub leaders: Leaders,
-    /// Steps taken so far.
-    pub step_index: u32,
+    /// Where the member lies in the shared agent arrays.
+    pub range: MemberRange,
     grid: Grid,
     sensed: Vec<u32>,
     keys: Vec<u32>,
@@ -186,25 +185,36 @@ pub struct CpuSim {
     new_state: Vec<(Vec2, Vec2)>,
     metric_scratch: Vec<f32>,
     reorder_scratch: Vec<u8>,
-    /// Time each pass (for `skinswarm bench`).
+}
+
+/// A simulation on the CPU backend, or an ensemble of independent ones: the
+/// agents of every member back to back in one set of arrays (each member laid
+/// out as if alone), one [`Member`] context per member. Members interact only
+/// with themselves; each member's results are bit-for-bit those of the member
+/// run alone.
+pub struct CpuSim {
+    /// Agent state of all members.
+    pub agents: Agents,
+    /// The members (one for a single simulation).
+    pub members: Vec<Member>,
+    /// Steps taken so far.
+    pub step_index: u32,
+    analyses: Vec<ThreatAnalysis>,
+    sums: Vec<crate::metrics::MetricSums>,
+    /// Time each pass (for `skinswarm bench`; single simulations only).
     pub profile: bool,
     /// Accumulated seconds per pass while `profile` is set.
     pub pass_seconds: Vec<(&'static str, f64)>,
 }
 
-impl CpuSim {
-    /// A simulation at its initial state.
-    pub fn new(sc: &Scenario) -> Self {
-        Self::from_state(sc, initial_agents(sc), Leaders::initial(sc))
-    }
-
-    /// A simulation from a given state (used by tests and by `verify`).
-    pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders) -> Self {
-        let n = agents.len();
-        let n_def = agents.n_defense;
-        CpuSim {
+impl Member {
+    fn new(sc: &Scenario, range: MemberRange, leaders: Leaders) -> Self {
+        let (n, n_def) = (range.len, range.n_defense);
+        Member {
             sc: sc.clone(),
             derived: Derived::new(sc),
+            leaders,
+            range,
             grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
             sensed: vec![0; n],
             keys: vec![0; n_def],
@@ -216,37 +226,110 @@ impl CpuSim {
             new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
             metric_scratch: Vec::new(),
             reorder_scratch: Vec::new(),
+        }
+    }
+}
+
+impl CpuSim {
+    /// A simulation at its initial state.
+    pub fn new(sc: &Scenario) -> Self {
+        Self::from_state(sc, initial_agents(sc), Leaders::initial(sc))
+    }
+
+    /// A simulation from a given state (used by tests and by `verify`).
+    pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders) -> Self {
+        let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
+        Self::assemble(agents, vec![Member::new(sc, range, leaders)])
+    }
+
+    /// An ensemble of independent simulations at their initial states, one per
+    /// scenario (each with its own parameters, seed and agent counts).
+    pub fn ensemble(members: &[Scenario]) -> Self {
+        let parts: Vec<Agents> = members.iter().map(initial_agents).collect();
+        let (agents, ranges) = Agents::concat(&parts);
+        let members = members.iter().zip(ranges).map(|(sc, r)| Member::new(sc, r, Leaders::initial(sc))).collect();
+        Self::assemble(agents, members)
+    }
+
+    fn assemble(agents: Agents, members: Vec<Member>) -> Self {
+        let k = members.len();
+        CpuSim {
+            agents,
+            members,
+            step_index: 0,
+            analyses: vec![ThreatAnalysis::default(); k],
+            sums: vec![crate::metrics::MetricSums::default(); k],
             profile: false,
             pass_seconds: Vec::new(),
-            agents,
-            leaders,
-            step_index: 0,
         }
     }
 
-    /// The metric sums of the current state.
-    pub fn metric_sums(&mut self) -> crate::metrics::MetricSums {
-        crate::metrics::metric_sums(&self.agents, self.leaders.q_d, &self.sc, &mut self.metric_scratch)
+    /// The scenario of the first member (of the simulation, when there is one).
+    pub fn scenario(&self) -> &Scenario {
+        &self.members[0].sc
     }
 
-    /// Advances one step and returns the step's threat analysis.
-    pub fn step(&mut self) -> ThreatAnalysis {
+    /// The leaders of the first member.
+    pub fn leaders(&self) -> Leaders {
+        self.members[0].leaders
+    }
+
+    /// The metric sums of the current state, per member.
+    pub fn metric_sums(&mut self) -> &[crate::metrics::MetricSums] {
+        let ranges: Vec<MemberRange> = self.members.iter().map(|m| m.range).collect();
+        let views = self.agents.split_members(&ranges);
+        self.members.par_iter_mut().zip(views).zip(self.sums.par_iter_mut()).for_each(|((m, a), out)| {
+            *out = crate::metrics::metric_sums(&a, m.leaders.q_d, &m.sc, &mut m.metric_scratch);
+        });
+        &self.sums
+    }
+
+    /// Advances one step and returns each member's threat analysis.
+    pub fn step(&mut self) -> &[ThreatAnalysis] {
         self.step_traced(None)
     }
 
-    /// Advances one step; with `trace`, records every pass's outputs (the same
-    /// passes and buffers as the GPU backend's trace).
-    pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> ThreatAnalysis {
+    /// Advances one step; with `trace` (single simulations), records every
+    /// pass's outputs (the same passes and buffers as the GPU backend's trace).
+    pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> &[ThreatAnalysis] {
+        let step_index = self.step_index;
+        if let ([m], [out]) = (&mut self.members[..], &mut self.analyses[..]) {
+            let mut a = self.agents.split_members(&[m.range]).pop().expect("one member");
+            let mut lap = Lap::new(self.profile);
+            *out = m.step(&mut a, step_index, trace, &mut lap);
+            lap.add_to(&mut self.pass_seconds);
+        } else {
+            assert!(trace.is_none(), "traces are recorded for single simulations");
+            let ranges: Vec<MemberRange> = self.members.iter().map(|m| m.range).collect();
+            let views = self.agents.split_members(&ranges);
+            self.members
+                .par_iter_mut()
+                .zip(views)
+                .zip(self.analyses.par_iter_mut())
+                .for_each(|((m, mut a), out)| *out = m.step(&mut a, step_index, None, &mut Lap::new(false)));
+        }
+        self.step_index += 1;
+        &self.analyses
+    }
+}
+
+impl Member {
+    /// One step of this member over its agents `a`.
+    fn step(
+        &mut self,
+        a: &mut AgentSlices<'_>,
+        step_index: u32,
+        mut trace: Option<&mut Trace>,
+        lap: &mut Lap,
+    ) -> ThreatAnalysis {
         let sc = &self.sc;
-        let n_def = self.agents.n_defense;
+        let n_def = a.n_defense;
         let adaptive = sc.model == DefenseModel::Adaptive;
-        let a = &mut self.agents;
-        let mut lap = Lap::new(self.profile);
 
         // Sensing.
-        build_grid(&mut self.grid, &a.pos, n_def);
+        build_grid(&mut self.grid, a.pos, n_def);
         let every = sc.grid.reorder_every;
-        if every > 0 && self.step_index > 0 && self.step_index % every == 0 {
+        if every > 0 && step_index > 0 && step_index % every == 0 {
             reorder_agents(&mut self.grid, a, &mut self.reorder_scratch);
         }
         record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));
@@ -255,16 +338,16 @@ impl CpuSim {
         let view = View {
             sc,
             derived: &self.derived,
-            pos: &a.pos,
-            vel: &a.vel,
-            class: &a.class,
+            pos: a.pos,
+            vel: a.vel,
+            class: a.class,
             n_defense: n_def,
             grid: &self.grid,
             leaders: self.leaders,
         };
         let mut analysis = ThreatAnalysis::default();
         if adaptive {
-            let alert = &a.alert;
+            let alert = &*a.alert;
             par_map(&mut self.sensed, |i| detect::detect(i, &view, alert));
             record(&mut trace, "detect", "sensed", || TraceData::U32(self.sensed.clone()));
             lap.mark("detect");
@@ -307,7 +390,7 @@ impl CpuSim {
                 record(&mut trace, "skin", "force", || TraceData::Vec2(f_def.to_vec()));
                 lap.mark("skin");
             }
-            let barrier_bits = &a.barrier;
+            let barrier_bits = &*a.barrier;
             par_map(&mut self.barrier_out, |i| barrier::barrier(i, &view, &analysis, barrier_bits));
             for (i, b) in self.barrier_out.iter().enumerate() {
                 f_def[i] += b.force;
@@ -350,12 +433,10 @@ impl CpuSim {
             a.pos[i] = p;
             a.vel[i] = v;
         }
-        record(&mut trace, "integrate", "pos", || TraceData::Vec2(a.pos.clone()));
-        record(&mut trace, "integrate", "vel", || TraceData::Vec2(a.vel.clone()));
+        record(&mut trace, "integrate", "pos", || TraceData::Vec2(a.pos.to_vec()));
+        record(&mut trace, "integrate", "vel", || TraceData::Vec2(a.vel.to_vec()));
         lap.mark("integrate");
         self.leaders.advance(sc);
-        self.step_index += 1;
-        lap.add_to(&mut self.pass_seconds);
         analysis
     }
 }

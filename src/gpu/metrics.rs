@@ -240,7 +240,7 @@ impl GpuMetrics {
 
 impl GpuSim {
     /// The metric sums of the current state, reduced on the GPU.
-    pub fn metric_sums(&mut self) -> Result<MetricSums> {
+    pub fn metric_sums(&mut self) -> Result<&[MetricSums]> {
         if self.metrics.is_none() {
             self.metrics = Some(GpuMetrics::new(self)?);
         }
@@ -305,6 +305,7 @@ impl GpuSim {
         s.core = r[6];
         s.n_barrier = r[7];
         s.drur_count = r[8];
-        Ok(s)
+        self.sums[0] = s;
+        Ok(&self.sums)
     }
 }

@@ -102,6 +102,8 @@ pub struct GpuSim {
     host: Agents,
     host_step: Option<u32>,
     profiler: std::cell::RefCell<Option<Profiler>>,
+    analyses: Vec<ThreatAnalysis>,
+    pub(crate) sums: Vec<crate::metrics::MetricSums>,
 }
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
@@ -246,6 +248,8 @@ impl GpuSim {
             renderer: None,
             metrics: None,
             profiler: std::cell::RefCell::new(None),
+            analyses: vec![ThreatAnalysis::default()],
+            sums: vec![crate::metrics::MetricSums::default()],
         };
         sim.upload()?;
         Ok(sim)
@@ -737,7 +741,7 @@ impl GpuSim {
     }
 
     /// Advances one step; with `trace`, records every pass's outputs.
-    pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> Result<ThreatAnalysis> {
+    pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> Result<&[ThreatAnalysis]> {
         if self.profiler.borrow().is_some() {
             // Fold the previous step's timestamps into the totals, freeing the queries.
             self.pass_milliseconds()?;
@@ -870,11 +874,12 @@ impl GpuSim {
         self.ctx.check("running a step")?;
         self.leaders.advance(sc);
         self.step_index += 1;
-        Ok(analysis)
+        self.analyses[0] = analysis;
+        Ok(&self.analyses)
     }
 
     /// Advances one step.
-    pub fn step(&mut self) -> Result<ThreatAnalysis> {
+    pub fn step(&mut self) -> Result<&[ThreatAnalysis]> {
         self.step_traced(None)
     }
 

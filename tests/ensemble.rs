@@ -1,0 +1,74 @@
+//! Ensembles: many independent simulations in one set of buffers. Each
+//! member of an ensemble must give exactly (bit for bit) the metrics and the
+//! final state of the same scenario run alone; members differ in seed,
+//! parameters (d_k, F_scale, as in the robustness sweep) and agent counts.
+
+use std::path::Path;
+
+use skinswarm::cpu::CpuSim;
+use skinswarm::metrics::StepMetrics;
+use skinswarm::run::{simulate_members, Engine};
+use skinswarm::Scenario;
+
+fn scenario(name: &str, sets: &[&str]) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name);
+    let sets: Vec<String> = ["output.snapshots=[]"].iter().chain(sets).map(|s| s.to_string()).collect();
+    Scenario::load(&path, &sets).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Members of the adaptive model: the barrier scenario (threat detection at
+/// ~step 120, so 160 steps cover detection, propagation, the barrier and its
+/// reactions), other seeds, shifted d_k and F_scale, a scaled member of
+/// another size and one renumbered by cell every 7 steps.
+pub fn adaptive_members() -> Vec<Scenario> {
+    vec![
+        scenario("barrier.toml", &["steps=160"]),
+        scenario("barrier.toml", &["steps=160", "seed=2", "defense.safety_radius=[4.0, 5.0, 6.0]"]),
+        scenario("layering.toml", &["steps=160", "seed=3", "skin.f_scale=10.8"]),
+        scenario("scaling.toml", &["steps=160", "scale.agents=1500", "grid.reorder_every=7", "seed=4"]),
+        scenario("threat_turn.toml", &["steps=160", "seed=5"]),
+    ]
+}
+
+/// Every step's metrics of every member, and the members' final agents.
+fn run_cpu(members: &[Scenario]) -> (Vec<Vec<StepMetrics>>, Vec<skinswarm::state::Agents>) {
+    let mut engine = Engine::Cpu(Box::new(CpuSim::ensemble(members)));
+    let mut series = vec![Vec::new(); members.len()];
+    simulate_members(members, &mut engine, |m, _| {
+        for (s, x) in series.iter_mut().zip(m) {
+            s.push(*x);
+        }
+        true
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    let Engine::Cpu(sim) = engine else { unreachable!() };
+    let finals = sim.members.iter().map(|m| sim.agents.member(&m.range)).collect();
+    (series, finals)
+}
+
+#[test]
+fn each_member_of_a_cpu_ensemble_equals_its_run_alone() {
+    let members = adaptive_members();
+    let (together, finals) = run_cpu(&members);
+    for (m, sc) in members.iter().enumerate() {
+        let (alone, alone_final) = run_cpu(std::slice::from_ref(sc));
+        assert_eq!(together[m].len(), 160);
+        // Bit for bit: StepMetrics compares every f32 exactly.
+        assert_eq!(together[m], alone[0], "member {m} ({}) differs from its run alone", sc.name);
+        assert!(finals[m] == alone_final[0], "member {m}: final agents differ");
+    }
+    // The members are really different runs (a copy of one member's results would pass the above).
+    assert_ne!(together[0], together[1]);
+    assert!(together[0].iter().any(|s| s.n_barrier > 0), "the barrier member forms a barrier");
+}
+
+#[test]
+fn traditional_members_equal_their_runs_alone() {
+    let members =
+        vec![scenario("traditional.toml", &["steps=80"]), scenario("traditional.toml", &["steps=80", "seed=9"])];
+    let (together, _) = run_cpu(&members);
+    for (m, sc) in members.iter().enumerate() {
+        let (alone, _) = run_cpu(std::slice::from_ref(sc));
+        assert_eq!(together[m], alone[0], "member {m}");
+    }
+}
