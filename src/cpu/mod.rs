@@ -357,9 +357,9 @@ impl Member {
             lap.mark("propagate");
 
             // Threat analysis (shared with every backend).
-            let sums = reduce_threats(&a.pos, &a.class, &a.alert, sensed, n_def, &mut self.reduce_scratch);
+            let sums = reduce_threats(a.pos, a.class, a.alert, sensed, n_def, &mut self.reduce_scratch);
             let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-            let spread = reduce_spread(&a.pos, sensed, n_def, p_c, &mut self.reduce_scratch);
+            let spread = reduce_spread(a.pos, sensed, n_def, p_c, &mut self.reduce_scratch);
             record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
             analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
             record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
@@ -369,9 +369,9 @@ impl Member {
             select_barrier::select_barrier(
                 &mut a.barrier[..n_def],
                 &mut self.keys,
-                &a.pos,
-                &a.class,
-                &a.alert,
+                a.pos,
+                a.class,
+                a.alert,
                 self.leaders.q_d,
                 analysis.d_threat,
                 analysis.n_barrier,
