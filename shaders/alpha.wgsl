@@ -10,7 +10,7 @@
 fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
          @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_defense) {
+    if (!enter_agent(i) || i >= P.n_defense) {
         return;
     }
     let k = agent_class[i];

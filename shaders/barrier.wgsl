@@ -20,7 +20,7 @@ fn sign0(x: f32) -> f32 {
 fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_defense) {
+    if (!enter_agent(i) || i >= P.n_defense) {
         return;
     }
     var tgt = NO_TARGET;
@@ -63,7 +63,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
 fn barrier_reaction(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                     @builtin(local_invocation_index) lid: u32) {
     let j = linear_index(wid, nwg, lid, WG);
-    if (j >= P.n_total || j < P.n_defense) {
+    if (!enter_agent(j) || j < P.n_defense || S.reaction == 0u) {
         return;
     }
     var f = vec2<f32>(0.0);

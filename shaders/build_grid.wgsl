@@ -27,7 +27,7 @@ var<workgroup> scratch: array<u32, REDUCE_WG>;
 fn grid_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
               @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_total) {
+    if (!enter_agent(i)) {
         return;
     }
     let b = bucket_of(cell_of(pos[i]), group_of(i));
@@ -53,7 +53,7 @@ fn scan_scratch(lid: u32) {
 fn grid_scan_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                    @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    let n_buckets = P.mask + 1u;
+    let n_buckets = member_params[0].table_all;
     if (g * REDUCE_WG >= n_buckets) {
         return;
     }
@@ -74,7 +74,7 @@ fn grid_scan_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
 
 @compute @workgroup_size(REDUCE_WG)
 fn grid_scan_blocks(@builtin(local_invocation_index) lid: u32) {
-    let n_blocks = (P.mask + REDUCE_WG) / REDUCE_WG;
+    let n_blocks = (member_params[0].table_all + REDUCE_WG - 1u) / REDUCE_WG;
     let per = (n_blocks + REDUCE_WG - 1u) / REDUCE_WG;
     let first = lid * per;
     var total = 0u;
@@ -94,7 +94,7 @@ fn grid_scan_blocks(@builtin(local_invocation_index) lid: u32) {
         }
     }
     if (lid == REDUCE_WG - 1u) {
-        bucket_start[P.mask + 1u] = scratch[lid];
+        bucket_start[member_params[0].table_all] = scratch[lid];
     }
 }
 
@@ -103,10 +103,11 @@ fn grid_scan_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
                  @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
     let i = g * REDUCE_WG + lid;
-    if (g * REDUCE_WG > P.mask) {
+    let n_buckets = member_params[0].table_all;
+    if (g * REDUCE_WG >= n_buckets) {
         return;
     }
-    if (i <= P.mask) {
+    if (i < n_buckets) {
         let s = bucket_start[i] + block_sums[g];
         bucket_start[i] = s;
         atomicStore(&cursor[i], s);
@@ -117,7 +118,7 @@ fn grid_scan_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
 fn grid_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_total) {
+    if (i >= n_all()) {
         return;
     }
     let slot = atomicAdd(&cursor[agent_bucket[i]], 1u);
@@ -128,7 +129,7 @@ fn grid_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
 fn grid_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_index) lid: u32) {
     let b = linear_index(wid, nwg, lid, WG);
-    if (b > P.mask) {
+    if (b >= member_params[0].table_all) {
         return;
     }
     let s = bucket_start[b];
@@ -149,10 +150,11 @@ fn grid_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
 fn grid_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_index) lid: u32) {
     let k = linear_index(wid, nwg, lid, WG);
-    if (k >= P.n_total) {
+    if (k >= n_all()) {
         return;
     }
     let id = sorted_ids[k];
+    _ = enter_agent(id);
     let p = pos[id];
     entries[k] = GridEntry(id, group_of(id), cell_of(p), p);
 }
@@ -161,7 +163,7 @@ fn grid_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
 fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_total) {
+    if (!enter_agent(i)) {
         return;
     }
     let c = vec2<i32>(floor(pos[i] * P.coarse_inv));
@@ -180,7 +182,7 @@ fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 fn reorder_vec2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
     let k = linear_index(wid, nwg, lid, WG);
-    if (k < P.n_total) {
+    if (k < n_all()) {
         dst2[k] = src2[entries[k].id];
     }
 }
@@ -189,7 +191,7 @@ fn reorder_vec2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
 fn reorder_u32(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) lid: u32) {
     let k = linear_index(wid, nwg, lid, WG);
-    if (k < P.n_total) {
+    if (k < n_all()) {
         dst1[k] = src1[entries[k].id];
     }
 }
@@ -198,7 +200,7 @@ fn reorder_u32(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 fn reorder_ids(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) lid: u32) {
     let k = linear_index(wid, nwg, lid, WG);
-    if (k < P.n_total) {
+    if (k < n_all()) {
         entries[k].id = k;
     }
 }

@@ -23,7 +23,8 @@ struct Params {
     f_max: f32, rho_repel: f32, repel_cutoff: f32, k_contact: f32,
     threat_mass: f32, v_max_threat: f32, r_max: f32, d_max: f32,
     rho_threat_max: f32, threat_r: f32, threat_r_alpha: f32, threat_d_alpha: f32,
-    threat_d: f32, coarse_inv: f32, coarse_mask: u32, _pad0: u32,
+    threat_d: f32, coarse_inv: f32, coarse_mask: u32, first: u32,
+    n_all: u32, table_start: u32, coarse_start: u32, table_all: u32,
     threat_law: Law,
     defense_law: Law,
 }
@@ -34,6 +35,7 @@ struct Step {
     p_c: vec2<f32>, d_threat: vec2<f32>,
     sigma_repel: f32, sigma_strength: f32, sel_shift: u32, sel_need_any: u32,
     sel_prefix_hi: u32, sel_prefix_lo: u32, sel_mask_hi: u32, sel_mask_lo: u32,
+    sel_active: u32, reaction: u32,
 }
 
 struct GridEntry {
@@ -43,16 +45,46 @@ struct GridEntry {
     pos: vec2<f32>,
 }
 
-struct Level {
-    n_in: u32, in_offset: u32, out_offset: u32, _pad: u32,
+// One block of a summation tree: its member, first input, number of inputs
+// (at most REDUCE_WG) and where its sum goes.
+struct Block {
+    member: u32, first: u32, count: u32, out: u32,
 }
 
 struct Counters {
     n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
 }
 
-@group(0) @binding(0) var<uniform> P: Params;
-@group(0) @binding(1) var<uniform> S: Step;
+// One Params and one Step per member of the ensemble (one for a single
+// simulation), and the member of every agent. A kernel enters an agent's
+// member first, and from then on reads that member's constants as P and S.
+// In P, agent indices are global: the member's agents are first..n_total,
+// its defense first..n_defense.
+@group(0) @binding(0) var<storage, read> member_params: array<Params>;
+@group(0) @binding(1) var<storage, read> member_steps: array<Step>;
+@group(0) @binding(16) var<storage, read> member_of: array<u32>;
+var<private> P: Params;
+var<private> S: Step;
+
+// Agents of all members together.
+fn n_all() -> u32 {
+    return member_params[0].n_all;
+}
+
+// Loads member m's constants into P and S.
+fn enter_member(m: u32) {
+    P = member_params[m];
+    S = member_steps[m];
+}
+
+// Loads the constants of agent i's member; false when i is past the last agent.
+fn enter_agent(i: u32) -> bool {
+    if (i >= n_all()) {
+        return false;
+    }
+    enter_member(member_of[i]);
+    return true;
+}
 
 // Linear invocation index over a 2-D grid of workgroups (more than 65535 groups).
 fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32, size: u32) -> u32 {
@@ -83,7 +115,7 @@ fn cell_of(p: vec2<f32>) -> vec2<i32> {
     return vec2<i32>(floor(p * P.inv_cell));
 }
 
-// Group of agent i: 0 defense, 1 threat.
+// Group of agent i of the entered member: 0 defense, 1 threat.
 fn group_of(i: u32) -> u32 {
     return select(0u, 1u, i >= P.n_defense);
 }
@@ -96,14 +128,16 @@ fn part1by1(x0: u32) -> u32 {
     return (x | (x << 1u)) & 0x55555555u;
 }
 
-// Morton order of the cell in its group's half of the table (twin of bucket_of in build_grid.rs).
+// Morton order of the cell in its group's half of the member's table (twin
+// of bucket_of in build_grid.rs); each member's table follows the previous one's.
 fn bucket_of(c: vec2<i32>, g: u32) -> u32 {
     let half = P.mask >> 1u;
-    return ((part1by1(u32(c.x)) | (part1by1(u32(c.y)) << 1u)) & half) | ((g & 1u) * (half + 1u));
+    return P.table_start + (((part1by1(u32(c.x)) | (part1by1(u32(c.y)) << 1u)) & half) | ((g & 1u) * (half + 1u)));
 }
 
 fn coarse_bucket_of(c: vec2<i32>, g: u32) -> u32 {
-    return mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u) ^ (g * 0x9e3779b9u)) & P.coarse_mask;
+    return P.coarse_start
+        + (mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u) ^ (g * 0x9e3779b9u)) & P.coarse_mask);
 }
 
 fn radial_unit(p: vec2<f32>, c: vec2<f32>) -> vec2<f32> {

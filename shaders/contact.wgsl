@@ -14,7 +14,7 @@ fn contact_push(z: f32, k: u32) -> f32 {
 fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_total || P.k_contact == 0.0) {
+    if (!enter_agent(i) || P.k_contact == 0.0) {
         return;
     }
     let p = pos[i];

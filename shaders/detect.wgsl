@@ -12,7 +12,7 @@
 fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
           @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_total) {
+    if (!enter_agent(i)) {
         return;
     }
     let p = pos[i];

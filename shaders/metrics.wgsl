@@ -1,19 +1,22 @@
 // metrics.wgsl: the metric sums of a step on the GPU (the twin of
-// metric_sums in src/metrics.rs), so that no agent state is read back for
-// the metrics. Sums use the fixed summation tree of reduce_threats.wgsl, on
-// vec4 values; counts use atomics.
-//   metrics_agents   per agent: LQI counts, per-class sums of r and r^2 (trees 0, 1),
+// metric_sums in src/metrics.rs), for every member of the ensemble at once,
+// so that no agent state is read back for the metrics. Sums use the fixed
+// summation tree of reduce_threats.wgsl (one tree per member, described by
+// `blocks`), on vec4 values; counts use atomics, one set per member.
+//   metrics_agents   per block of a member's agents: LQI counts, per-class sums of r and r^2 (trees 0, 1),
 //                    threat position and velocity sums (tree 2), core count, barrier count
 //   metrics_level    further levels of a tree
-//   metrics_keys     per defense agent: sort key (class, order_key(azimuth)); padding keys last
+//   metrics_keys     per defense agent: sort key (member, class, order_key(azimuth)) in the
+//                    member's slots; padding keys last; the DRUR count
 //   metrics_bitonic  one compare-exchange stage of a bitonic sort of the keys
-//   metrics_gaps     per sorted key: (gap - 2 pi / n_k)^2 into lane k of tree 3; DRUR count
+//   metrics_gaps     per block of a member's sorted keys: (gap - 2 pi / n_k)^2 into lane k of tree 3
 
 struct MetricView {
     centre: vec2<f32>, has_centre: u32, half_angle: f32,
     class_start: vec4<u32>,
     class_count: vec4<u32>,
     w_skin: f32, core_radius: f32, n_sorted: u32, tree_stride: u32,
+    def_start: u32, n_def_all: u32, _pad0: u32, _pad1: u32,
 }
 
 struct Stage {
@@ -31,10 +34,10 @@ struct MetricCounters {
 @group(0) @binding(7) var<storage, read> alert: array<u32>;
 @group(0) @binding(8) var<storage, read> barrier_bits: array<u32>;
 @group(0) @binding(9) var<storage, read_write> mpartials: array<vec4<f32>>;
-@group(0) @binding(10) var<storage, read_write> mcounters: MetricCounters;
+@group(0) @binding(10) var<storage, read_write> mcounters: array<MetricCounters>;
 @group(0) @binding(11) var<storage, read_write> sort_keys: array<vec2<u32>>;
-@group(0) @binding(12) var<uniform> M: MetricView;
-@group(0) @binding(13) var<uniform> L: Level;
+@group(0) @binding(12) var<storage, read> views: array<MetricView>;
+@group(0) @binding(13) var<storage, read> blocks: array<Block>;
 @group(0) @binding(14) var<uniform> B: Stage;
 
 var<workgroup> block: array<vec4<f32>, REDUCE_WG>;
@@ -64,45 +67,50 @@ fn lane(k: u32, x: f32) -> vec4<f32> {
 fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    if (g * REDUCE_WG >= P.n_total) {
+    if (g >= arrayLength(&blocks)) {
         return;
     }
-    let i = g * REDUCE_WG + lid;
+    let b = blocks[g];
+    enter_member(b.member);
+    let M = views[b.member];
+    let i = b.first + lid;
     var t0 = vec4<f32>(0.0);
     var t1 = vec4<f32>(0.0);
     var t2 = vec4<f32>(0.0);
-    if (i < P.n_defense) {
-        let k = agent_class[i];
-        let r = length(pos[i] - S.q_d);
-        let r_diff = abs(r - P.r_target[k]);
-        if (r_diff <= M.w_skin) { atomicAdd(&mcounters.in_band, 1u); }
-        if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&mcounters.in_strict, 1u); }
-        if (barrier_bits[i] != 0u) { atomicAdd(&mcounters.n_barrier, 1u); }
-        t0 = lane(k, r);
-        t1 = lane(k, r * r);
-    } else if (i < P.n_total) {
-        let e = pos[i] - S.q_d;
-        if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&mcounters.core, 1u); }
-        t2 = vec4<f32>(pos[i], vel[i]);
+    if (lid < b.count) {
+        if (i < P.n_defense) {
+            let k = agent_class[i];
+            let r = length(pos[i] - S.q_d);
+            let r_diff = abs(r - P.r_target[k]);
+            if (r_diff <= M.w_skin) { atomicAdd(&mcounters[b.member].in_band, 1u); }
+            if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&mcounters[b.member].in_strict, 1u); }
+            if (barrier_bits[i] != 0u) { atomicAdd(&mcounters[b.member].n_barrier, 1u); }
+            t0 = lane(k, r);
+            t1 = lane(k, r * r);
+        } else {
+            let e = pos[i] - S.q_d;
+            if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&mcounters[b.member].core, 1u); }
+            t2 = vec4<f32>(pos[i], vel[i]);
+        }
     }
-    tree_block4(lid, t0, g);
-    tree_block4(lid, t1, M.tree_stride + g);
-    tree_block4(lid, t2, 2u * M.tree_stride + g);
+    tree_block4(lid, t0, b.out);
+    tree_block4(lid, t1, M.tree_stride + b.out);
+    tree_block4(lid, t2, 2u * M.tree_stride + b.out);
 }
 
 @compute @workgroup_size(REDUCE_WG)
 fn metrics_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                  @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    if (g * REDUCE_WG >= L.n_in) {
+    if (g >= arrayLength(&blocks)) {
         return;
     }
-    let i = g * REDUCE_WG + lid;
+    let b = blocks[g];
     var v = vec4<f32>(0.0);
-    if (i < L.n_in) {
-        v = mpartials[L.in_offset + i];
+    if (lid < b.count) {
+        v = mpartials[b.first + lid];
     }
-    tree_block4(lid, v, L.out_offset + g);
+    tree_block4(lid, v, b.out);
 }
 
 fn from_key(b: u32) -> f32 {
@@ -115,15 +123,27 @@ fn from_key(b: u32) -> f32 {
 @compute @workgroup_size(WG)
 fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wid, nwg, lid, WG);
-    if (i >= M.n_sorted) {
+    let t = linear_index(wid, nwg, lid, WG);
+    let all = views[0];
+    // Padding slots after every member's defense sort last.
+    if (t >= all.n_def_all && t < all.n_sorted) {
+        sort_keys[t] = vec2<u32>(0xffffffffu, 0xffffffffu);
+    }
+    if (!enter_agent(t) || t >= P.n_defense) {
         return;
     }
-    if (i < P.n_defense) {
-        let e = pos[i] - S.q_d;
-        sort_keys[i] = vec2<u32>(agent_class[i], order_key(atan2(e.y, e.x)));
-    } else {
-        sort_keys[i] = vec2<u32>(0xffffffffu, 0xffffffffu);
+    let m = member_of[t];
+    let M = views[m];
+    let e = pos[t] - S.q_d;
+    sort_keys[M.def_start + t - P.first] = vec2<u32>(4u * m + agent_class[t], order_key(atan2(e.y, e.x)));
+    // DRUR: the agent is alerted and in the sector about the threat direction.
+    if (M.has_centre != 0u && alert[t] != 0u) {
+        let dir = M.centre - S.q_d;
+        var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
+        d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
+        if (abs(d) <= M.half_angle) {
+            atomicAdd(&mcounters[m].drur, 1u);
+        }
     }
 }
 
@@ -136,7 +156,7 @@ fn metrics_bitonic(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
                    @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
     let l = i ^ B.j;
-    if (i >= M.n_sorted || l <= i) {
+    if (i >= views[0].n_sorted || l <= i) {
         return;
     }
     let a = sort_keys[i];
@@ -159,7 +179,7 @@ var<workgroup> skeys: array<vec2<u32>, BLOCK>;
 fn metrics_bitonic_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                          @builtin(local_invocation_index) lid: u32) {
     let base = (wid.y * nwg.x + wid.x) * BLOCK;
-    if (base >= M.n_sorted) {
+    if (base >= views[0].n_sorted) {
         return;
     }
     skeys[lid] = sort_keys[base + lid];
@@ -196,35 +216,28 @@ fn metrics_bitonic_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_wor
 fn metrics_gaps(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    if (g * REDUCE_WG >= P.n_defense) {
+    if (g >= arrayLength(&blocks)) {
         return;
     }
-    let m = g * REDUCE_WG + lid;
+    let b = blocks[g];
+    let M = views[b.member];
+    let s = b.first + lid;
     var v = vec4<f32>(0.0);
-    if (m < P.n_defense) {
-        let key = sort_keys[m];
-        let k = key.x;
+    if (lid < b.count) {
+        let key = sort_keys[s];
+        let k = key.x & 3u;
         let az = from_key(key.y);
-        let end = M.class_start[k] + M.class_count[k];
+        let start = M.def_start + M.class_start[k];
+        let end = start + M.class_count[k];
         var next: f32;
-        if (m + 1u < end) {
-            next = from_key(sort_keys[m + 1u].y);
+        if (s + 1u < end) {
+            next = from_key(sort_keys[s + 1u].y);
         } else {
-            next = from_key(sort_keys[M.class_start[k]].y) + 6.2831853071795864;
+            next = from_key(sort_keys[start].y) + 6.2831853071795864;
         }
         let ideal = 6.2831853071795864 / f32(M.class_count[k]);
         let dev = (next - az) - ideal;
         v = lane(k, dev * dev);
-        // DRUR: agent m (by id) in the sector about the threat direction.
-        if (M.has_centre != 0u && alert[m] != 0u) {
-            let dir = M.centre - S.q_d;
-            let e = pos[m] - S.q_d;
-            var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
-            d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
-            if (abs(d) <= M.half_angle) {
-                atomicAdd(&mcounters.drur, 1u);
-            }
-        }
     }
-    tree_block4(lid, v, 3u * M.tree_stride + g);
+    tree_block4(lid, v, b.out);
 }

@@ -11,7 +11,7 @@
 fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_defense) {
+    if (!enter_agent(i) || i >= P.n_defense) {
         return;
     }
     if (sensed[i] != 0u) {

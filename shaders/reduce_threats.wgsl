@@ -1,17 +1,20 @@
 // reduce_threats.wgsl: the fixed-size reductions for the threat analysis,
-// twin of src/cpu/reduce_threats.rs. Counts by atomics (exact); sums by the
-// fixed summation tree: blocks of REDUCE_WG values summed by halving strides.
-//   reduce_threats  per agent: counts; level 0 of the sum of perceived threat positions
-//   reduce_spread   per agent: level 0 of the sums of (|p - p_c|, |p - p_c|^2)
-//   reduce_level    further levels over the block sums, until one value remains
+// twin of src/cpu/reduce_threats.rs. Counts by atomics (exact, one set per
+// member); sums by the fixed summation tree: blocks of REDUCE_WG values summed
+// by halving strides. Each workgroup sums one block, described by `blocks`
+// (its member, its first input, how many inputs it has, where its sum goes),
+// so every member's tree is exactly the tree of that member run alone.
+//   reduce_threats  per block of a member's agents: counts; level 0 of the sum of perceived threat positions
+//   reduce_spread   per block of a member's agents: level 0 of the sums of (|p - p_c|, |p - p_c|^2)
+//   reduce_level    further levels over the block sums, until one value per member remains
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
 @group(0) @binding(6) var<storage, read> alert: array<u32>;
 @group(0) @binding(7) var<storage, read> sensed: array<u32>;
 @group(0) @binding(8) var<storage, read_write> partials: array<vec2<f32>>;
-@group(0) @binding(9) var<storage, read_write> counters: Counters;
-@group(0) @binding(10) var<uniform> L: Level;
+@group(0) @binding(9) var<storage, read_write> counters: array<Counters>;
+@group(0) @binding(10) var<storage, read> blocks: array<Block>;
 
 var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
 
@@ -35,54 +38,58 @@ fn tree_block(lid: u32, v: vec2<f32>, out: u32) {
 fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    if (g * REDUCE_WG >= P.n_total) {
+    if (g >= arrayLength(&blocks)) {
         return;
     }
-    let i = g * REDUCE_WG + lid;
+    let b = blocks[g];
+    enter_member(b.member);
+    let i = b.first + lid;
     var v = vec2<f32>(0.0);
-    if (i < P.n_total) {
+    if (lid < b.count) {
         if (i < P.n_defense) {
             if (alert[i] != 0u) {
-                atomicAdd(&counters.n_alerted, 1u);
+                atomicAdd(&counters[b.member].n_alerted, 1u);
                 if (agent_class[i] == OUTER) {
-                    atomicAdd(&counters.n_alerted_outer, 1u);
+                    atomicAdd(&counters[b.member].n_alerted_outer, 1u);
                 }
             }
         } else if (sensed[i] != 0u) {
-            atomicAdd(&counters.n_perceived, 1u);
+            atomicAdd(&counters[b.member].n_perceived, 1u);
             v = pos[i];
         }
     }
-    tree_block(lid, v, g);
+    tree_block(lid, v, b.out);
 }
 
 @compute @workgroup_size(REDUCE_WG)
 fn reduce_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                  @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    if (g * REDUCE_WG >= P.n_total) {
+    if (g >= arrayLength(&blocks)) {
         return;
     }
-    let i = g * REDUCE_WG + lid;
+    let b = blocks[g];
+    enter_member(b.member);
+    let i = b.first + lid;
     var v = vec2<f32>(0.0);
-    if (i < P.n_total && i >= P.n_defense && sensed[i] != 0u) {
+    if (lid < b.count && i >= P.n_defense && sensed[i] != 0u) {
         let d = length(pos[i] - S.p_c);
         v = vec2<f32>(d, d * d);
     }
-    tree_block(lid, v, g);
+    tree_block(lid, v, b.out);
 }
 
 @compute @workgroup_size(REDUCE_WG)
 fn reduce_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    if (g * REDUCE_WG >= L.n_in) {
+    if (g >= arrayLength(&blocks)) {
         return;
     }
-    let i = g * REDUCE_WG + lid;
+    let b = blocks[g];
     var v = vec2<f32>(0.0);
-    if (i < L.n_in) {
-        v = partials[L.in_offset + i];
+    if (lid < b.count) {
+        v = partials[b.first + lid];
     }
-    tree_block(lid, v, L.out_offset + g);
+    tree_block(lid, v, b.out);
 }

@@ -23,7 +23,7 @@ fn skin_force(r_diff: f32, r_hat: vec2<f32>) -> vec2<f32> {
 fn skin(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (i >= P.n_defense) {
+    if (!enter_agent(i) || i >= P.n_defense || P.skin_enabled == 0u) {
         return;
     }
     let k = agent_class[i];

@@ -101,6 +101,9 @@ enum Command {
         /// Overwrite a non-empty output directory (not needed for shards writing their parts).
         #[arg(long)]
         force: bool,
+        /// Backend of the ensemble: cpu (bit-for-bit reproducible, the default), gpu, or auto.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
     },
     /// Throughput of each backend on the scaled barrier scenario; writes DIR/bench.csv.
     Bench {
@@ -253,7 +256,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             eprintln!("all passes agree within tolerance");
             Ok(ExitCode::SUCCESS)
         }
-        Command::Sweep { sweep, out, shard, force } => {
+        Command::Sweep { sweep, out, shard, force, backend } => {
             let sw = skinswarm::sweep::Sweep::load(&sweep)?;
             let t0 = std::time::Instant::now();
             match shard {
@@ -261,7 +264,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     let (i, n) = skinswarm::sweep::parse_shard(&s)?;
                     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
                     let pts = skinswarm::sweep::shard_points(&sw.points, i, n);
-                    let rows = skinswarm::sweep::run_points(&sw.base, &pts);
+                    let (rows, used) = skinswarm::sweep::run_points_on(&sw.base, &pts, backend)?;
                     let p = skinswarm::sweep::write_part(&rows, &out, i, n, sw.points.len())?;
                     let name = format!("sweep.part-{i}-of-{n}.json");
                     skinswarm::sweep::write_manifest(
@@ -272,6 +275,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                         Some((i, n)),
                         rows.len(),
                         t0.elapsed().as_secs_f64(),
+                        used,
                     )?;
                     eprintln!(
                         "shard {i}/{n}: {} of {} runs in {:.2} s -> {}",
@@ -283,12 +287,12 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
                 None => {
                     skinswarm::run::prepare_out_dir(&out, force)?;
-                    let mut rows = skinswarm::sweep::run_points(&sw.base, &sw.points);
+                    let (mut rows, used) = skinswarm::sweep::run_points_on(&sw.base, &sw.points, backend)?;
                     let secs = t0.elapsed().as_secs_f64();
                     skinswarm::sweep::write_outputs(&mut rows, &out)?;
-                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, rows.len(), secs)?;
+                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, rows.len(), secs, used)?;
                     eprintln!(
-                        "sweep: {} runs in {secs:.2} s ({:.1} simulations/s) -> {}",
+                        "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {used} ensemble) -> {}",
                         rows.len(),
                         rows.len() as f64 / secs,
                         out.display()

@@ -79,6 +79,20 @@ impl Engine {
         }
     }
 
+    /// Starts an ensemble: one member per scenario, in one set of buffers, on
+    /// the chosen backend (`auto` falls back to the CPU, with a note).
+    pub fn ensemble(members: &[Scenario], choice: BackendChoice) -> Result<(Engine, Option<String>)> {
+        let cpu = || Engine::Cpu(Box::new(CpuSim::ensemble(members)));
+        match choice {
+            BackendChoice::Cpu => Ok((cpu(), None)),
+            BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::ensemble(members, GpuContext::new()?)?)), None)),
+            BackendChoice::Auto => match GpuContext::new().and_then(|ctx| GpuSim::ensemble(members, ctx)) {
+                Ok(sim) => Ok((Engine::Gpu(Box::new(sim)), None)),
+                Err(e) => Ok((cpu(), Some(format!("no usable GPU ({e}); running on the CPU backend")))),
+            },
+        }
+    }
+
     /// Advances one step; returns each member's threat analysis (one for a single simulation).
     pub fn step(&mut self) -> Result<&[ThreatAnalysis]> {
         match self {
@@ -99,7 +113,7 @@ impl Engine {
     pub fn leaders(&self) -> Leaders {
         match self {
             Engine::Cpu(s) => s.leaders(),
-            Engine::Gpu(s) => s.leaders,
+            Engine::Gpu(s) => s.leaders(),
         }
     }
 

@@ -1,19 +1,18 @@
 //! `skinswarm sweep`: the paper's robustness analysis (MODEL.md section 7,
 //! simulation 1): every d_k shifted by `delta_d` times `F_scale` scaled by a
 //! factor, several seeds per point, LQI and CT of each run; a summary per
-//! point; the two-panel plot of figure 3. Runs are independent simulations
-//! stepped together on all cores; `--shard I/N` runs a deterministic share of
+//! point; the two-panel plot of figure 3. The runs are one ensemble (every
+//! run a member, in one set of buffers, stepped together); `--shard I/N` runs a deterministic share of
 //! them and `sweep-merge` combines the shards into the same files as an
 //! unsharded run.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::run::simulate_cpu;
+use crate::run::{simulate_members, BackendChoice, Engine};
 use crate::scenario::Scenario;
 
 /// A sweep file.
@@ -125,18 +124,32 @@ pub fn point_scenario(base: &Scenario, p: &SweepPoint) -> Scenario {
     sc
 }
 
-/// Runs `points` (all on the CPU backend, in parallel, each bit-for-bit as if alone).
+/// Runs `points` as one ensemble on the CPU backend (members stepped together
+/// on all cores, each bit-for-bit as if alone).
 pub fn run_points(base: &Scenario, points: &[SweepPoint]) -> Vec<SweepRow> {
-    points
-        .par_iter()
-        .map(|p| {
-            let sc = point_scenario(base, p);
-            let s = simulate_cpu(&sc, |_, _, _| true);
-            SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct }
-        })
-        .collect()
+    run_points_on(base, points, BackendChoice::Cpu).expect("the CPU backend does not fail").0
 }
 
+/// Runs `points` as one ensemble on `backend` (one set of buffers; on the GPU,
+/// one dispatch per pass and one readback per analysis stage for all members).
+/// Also returns the backend that ran them.
+pub fn run_points_on(
+    base: &Scenario,
+    points: &[SweepPoint],
+    backend: BackendChoice,
+) -> Result<(Vec<SweepRow>, &'static str)> {
+    let members: Vec<Scenario> = points.iter().map(|p| point_scenario(base, p)).collect();
+    if members.is_empty() {
+        return Ok((Vec::new(), "cpu"));
+    }
+    let (mut engine, note) = Engine::ensemble(&members, backend)?;
+    if let Some(n) = note {
+        eprintln!("note: {n}");
+    }
+    let summaries = simulate_members(&members, &mut engine, |_, _| true)?;
+    let rows = points.iter().zip(summaries).map(|(p, s)| SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct }).collect();
+    Ok((rows, engine.backend()))
+}
 /// Header of `sweep.csv`.
 pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,lqi,ct";
 /// Header of `sweep_summary.csv`.
@@ -236,6 +249,7 @@ pub fn write_manifest(
     shard: Option<(usize, usize)>,
     runs: usize,
     secs: f64,
+    backend: &'static str,
 ) -> Result<()> {
     #[derive(Serialize)]
     struct Manifest<'a> {
@@ -258,7 +272,7 @@ pub fn write_manifest(
         points: sw.points.len(),
         runs_here: runs,
         shard: shard.map(|(i, n)| format!("{i}/{n}")),
-        backend: "cpu",
+        backend,
         threads: rayon::current_num_threads(),
         crate_version: env!("CARGO_PKG_VERSION"),
         git_commit: env!("SKINSWARM_GIT_COMMIT"),

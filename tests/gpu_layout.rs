@@ -6,8 +6,9 @@ use std::mem::{offset_of, size_of};
 
 use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::compose;
+use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
-use skinswarm::gpu::types::{GpuCounters, GpuLaw, GpuLevel, GpuParams, GpuStep};
+use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuStep};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true)).expect("common.wgsl parses")
@@ -73,6 +74,8 @@ fn params_layout_matches() {
             threat_mass => "threat_mass", v_max_threat => "v_max_threat", r_max => "r_max", d_max => "d_max",
             rho_threat_max => "rho_threat_max", threat_r => "threat_r", threat_r_alpha => "threat_r_alpha",
             threat_d_alpha => "threat_d_alpha", threat_d => "threat_d", coarse_inv => "coarse_inv", coarse_mask => "coarse_mask",
+            first => "first", n_all => "n_all", table_start => "table_start", coarse_start => "coarse_start",
+            table_all => "table_all",
             threat_law => "threat_law", defense_law => "defense_law",
         ),
     );
@@ -96,7 +99,8 @@ fn small_structs_match() {
         q_d => "q_d", p_d => "p_d", q_r => "q_r", p_r => "p_r", p_c => "p_c", d_threat => "d_threat",
         sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", sel_shift => "sel_shift",
         sel_need_any => "sel_need_any", sel_prefix_hi => "sel_prefix_hi", sel_prefix_lo => "sel_prefix_lo",
-        sel_mask_hi => "sel_mask_hi", sel_mask_lo => "sel_mask_lo"),
+        sel_mask_hi => "sel_mask_hi", sel_mask_lo => "sel_mask_lo", sel_active => "sel_active",
+        reaction => "reaction"),
     );
     check(
         &m,
@@ -106,9 +110,9 @@ fn small_structs_match() {
     );
     check(
         &m,
-        "Level",
-        size_of::<GpuLevel>(),
-        fields!(GpuLevel; n_in => "n_in", in_offset => "in_offset", out_offset => "out_offset"),
+        "Block",
+        size_of::<GpuBlock>(),
+        fields!(GpuBlock; member => "member", first => "first", count => "count", out => "out"),
     );
     check(
         &m,
@@ -116,6 +120,21 @@ fn small_structs_match() {
         size_of::<GpuCounters>(),
         fields!(GpuCounters;
         n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer"),
+    );
+}
+
+#[test]
+fn metric_view_matches() {
+    let src = compose(include_str!("../shaders/metrics.wgsl"), false);
+    let m = naga::front::wgsl::parse_str(&src).expect("metrics.wgsl parses");
+    check(
+        &m,
+        "MetricView",
+        size_of::<GpuMetricView>(),
+        fields!(GpuMetricView;
+        centre => "centre", has_centre => "has_centre", half_angle => "half_angle", class_start => "class_start",
+        class_count => "class_count", w_skin => "w_skin", core_radius => "core_radius", n_sorted => "n_sorted",
+        tree_stride => "tree_stride", def_start => "def_start", n_def_all => "n_def_all"),
     );
 }
 

@@ -265,6 +265,13 @@ impl GpuContext {
         Ok(b)
     }
 
+    /// A storage buffer holding `data` (checked and reported as [`GpuContext::storage`]).
+    pub fn storage_init(&self, what: &str, data: &[u8], n_agents: usize) -> Result<wgpu::Buffer> {
+        let b = self.storage(what, data.len() as u64, n_agents, 1)?;
+        self.queue.write_buffer(&b, 0, data);
+        Ok(b)
+    }
+
     /// A uniform buffer holding `data`.
     pub fn uniform(&self, what: &str, data: &[u8]) -> wgpu::Buffer {
         self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {

@@ -114,7 +114,8 @@ impl GpuRenderer {
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render"),
             entries: &[
-                uniform(0),
+                storage(0),
+                storage(1),
                 storage(2),
                 storage(3),
                 storage(4),
@@ -134,8 +135,9 @@ impl GpuRenderer {
             mapped_at_creation: false,
         });
         let b = &sim.buf;
-        let bufs: [(u32, &wgpu::Buffer); 10] = [
+        let bufs: [(u32, &wgpu::Buffer); 11] = [
             (0, &b.params),
+            (1, &b.step),
             (2, &b.bucket_start),
             (3, &b.entries),
             (4, &b.pos),
@@ -207,11 +209,12 @@ impl GpuSim {
         if self.renderer.is_none() {
             self.renderer = Some(GpuRenderer::new(self)?);
         }
-        let sc = &self.sc;
-        let cam = Camera::for_frame(sc, &self.leaders, width, height);
-        let rings = ring_circles(sc, &cam, &self.leaders);
-        let leaders = leader_circles(sc, &cam, &self.leaders);
-        let circles: Vec<GpuCircle> = rings.iter().chain(&leaders).map(GpuCircle::from).collect();
+        let sc = &self.members[0].sc;
+        let leaders = self.leaders();
+        let cam = Camera::for_frame(sc, &leaders, width, height);
+        let rings = ring_circles(sc, &cam, &leaders);
+        let leader_marks = leader_circles(sc, &cam, &leaders);
+        let circles: Vec<GpuCircle> = rings.iter().chain(&leader_marks).map(GpuCircle::from).collect();
         let view = GpuView {
             center: cam.center.into(),
             scale: cam.scale,

@@ -9,23 +9,24 @@ use glam::Vec2;
 
 use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
 use crate::cpu::build_grid::{Grid, GridEntry};
-use crate::cpu::reduce_threats::{tree_levels, SpreadSums, ThreatSums, REDUCE_WG};
+use crate::cpu::reduce_threats::{SpreadSums, ThreatSums, REDUCE_WG};
 use crate::cpu::select_barrier::{RadixSelect, RADIX_BINS};
 use crate::cpu::Derived;
 use crate::error::Result;
 use crate::gpu::context::{groups, Bind, GpuContext, Pass};
-use crate::gpu::types::{workgroup_size, GpuCounters, GpuLevel, GpuParams, GpuStep};
+use crate::gpu::types::{workgroup_size, GpuBlock, GpuCounters, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
-use crate::state::{initial_agents, Agents, Leaders};
+use crate::state::{initial_agents, Agents, Leaders, MemberRange};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 
-use Bind::{Read as R, Uniform as U, Write as W};
+use Bind::{Read as R, Write as W};
 
 /// Storage buffers of the step (structure of arrays), sized once per run.
 pub(crate) struct Buffers {
     pub(crate) params: wgpu::Buffer,
     pub(crate) step: wgpu::Buffer,
+    pub(crate) member_of: wgpu::Buffer,
     pub(crate) pos: wgpu::Buffer,
     pub(crate) vel: wgpu::Buffer,
     pub(crate) class: wgpu::Buffer,
@@ -81,12 +82,23 @@ struct Passes {
     integrate: Bound,
 }
 
-/// A simulation on the GPU backend.
-pub struct GpuSim {
+/// One member of a GPU simulation (the only one, for a single simulation).
+pub struct GpuMember {
     /// The scenario.
     pub sc: Scenario,
     /// Leaders (advanced on the CPU, uploaded each step).
     pub leaders: Leaders,
+    /// Where the member's agents lie in the shared buffers.
+    pub range: MemberRange,
+}
+
+/// A simulation on the GPU backend, or an ensemble of independent ones in
+/// one set of buffers: every pass is one dispatch over the agents of all
+/// members, each agent reading its member's constants; each analysis stage
+/// is one readback for all members.
+pub struct GpuSim {
+    /// The members (one for a single simulation).
+    pub members: Vec<GpuMember>,
     /// Steps taken.
     pub step_index: u32,
     pub(crate) ctx: GpuContext,
@@ -97,13 +109,14 @@ pub struct GpuSim {
     n: usize,
     n_def: usize,
     table: usize,
-    /// Offset (in vec2 values) of the final tree sum in `partials`.
-    final_partial: u64,
+    /// Index (in vec2 values) of member 0's final tree sum in `partials`.
+    finals: u64,
     host: Agents,
     host_step: Option<u32>,
     profiler: std::cell::RefCell<Option<Profiler>>,
     analyses: Vec<ThreatAnalysis>,
     pub(crate) sums: Vec<crate::metrics::MetricSums>,
+    pub(crate) steps: Vec<GpuStep>,
 }
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
@@ -172,12 +185,77 @@ impl GpuSim {
 
     /// A GPU simulation from a given state on a given context.
     pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders, ctx: GpuContext) -> Result<Self> {
+        let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
+        Self::assemble(vec![GpuMember { sc: sc.clone(), leaders, range }], agents, ctx)
+    }
+
+    /// An ensemble at the members' initial states. The members may differ in
+    /// every parameter, seed and agent count, but share the defense model and
+    /// the renumbering period (the passes dispatched depend on them).
+    pub fn ensemble(members: &[Scenario], ctx: GpuContext) -> Result<Self> {
+        let first = members.first().ok_or_else(|| crate::Error::BadOption {
+            option: "ensemble",
+            message: "an ensemble needs at least one member".into(),
+        })?;
+        for (m, sc) in members.iter().enumerate() {
+            if sc.model != first.model || sc.grid.reorder_every != first.grid.reorder_every {
+                return Err(crate::Error::BadOption {
+                    option: "ensemble",
+                    message: format!(
+                        "member {m} ({}) has model {:?} and grid.reorder_every {}, member 0 has {:?} and {}: \
+                         the GPU backend steps an ensemble's members together, so these must be equal \
+                         (the CPU backend has no such limit)",
+                        sc.name, sc.model, sc.grid.reorder_every, first.model, first.grid.reorder_every
+                    ),
+                });
+            }
+        }
+        let parts: Vec<Agents> = members.iter().map(initial_agents).collect();
+        let (agents, ranges) = Agents::concat(&parts);
+        let members = members
+            .iter()
+            .zip(ranges)
+            .map(|(sc, range)| GpuMember { sc: sc.clone(), leaders: Leaders::initial(sc), range })
+            .collect();
+        Self::assemble(members, agents, ctx)
+    }
+
+    /// The scenario of the first member.
+    pub fn scenario(&self) -> &Scenario {
+        &self.members[0].sc
+    }
+
+    /// The leaders of the first member.
+    pub fn leaders(&self) -> Leaders {
+        self.members[0].leaders
+    }
+
+    fn assemble(members: Vec<GpuMember>, agents: Agents, ctx: GpuContext) -> Result<Self> {
         let n = agents.len();
         let n_def = agents.n_defense;
-        let derived = Derived::new(sc);
-        let table = Grid::table_size(n);
-        let levels = tree_levels(n);
-        let partial_count: usize = levels.iter().sum();
+        let k = members.len();
+        // Each member has its own grid and coarse tables, one after another.
+        let mut layouts = Vec::with_capacity(k);
+        let (mut table, mut coarse) = (0usize, 0usize);
+        for m in &members {
+            let (t, c) = (Grid::table_size(m.range.len), Grid::coarse_size(m.range.len));
+            layouts.push(MemberLayout {
+                first: m.range.start as u32,
+                n_defense: m.range.n_defense as u32,
+                n: m.range.len as u32,
+                table_start: table as u32,
+                table: t as u32,
+                coarse_start: coarse as u32,
+                coarse: c as u32,
+                n_all: n as u32,
+                table_all: 0,
+            });
+            table += t;
+            coarse += c;
+        }
+        layouts.iter_mut().for_each(|l| l.table_all = table as u32);
+        let plan =
+            TreePlan::new(&members.iter().map(|m| (m.range.start as u32, m.range.len as u32)).collect::<Vec<_>>());
         // Check every size against the adapter's limit before allocating anything,
         // and say how many agents would fit.
         let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
@@ -202,10 +280,14 @@ impl GpuSim {
             });
         }
         let st = |what: &str, bytes: usize, per: usize| ctx.storage(what, bytes as u64, n, per as u64);
-        let params = GpuParams::new(sc, &derived, n as u32, (table - 1) as u32);
+        let params: Vec<GpuParams> =
+            members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, &Derived::new(&m.sc), l)).collect();
+        let member_of: Vec<u32> =
+            members.iter().enumerate().flat_map(|(i, m)| std::iter::repeat_n(i as u32, m.range.len)).collect();
         let buf = Buffers {
-            params: ctx.uniform("params", bytemuck::bytes_of(&params)),
-            step: ctx.uniform("step", bytemuck::bytes_of(&GpuStep::default())),
+            params: ctx.storage_init("params", bytes_of(&params), n)?,
+            step: st("step", std::mem::size_of::<GpuStep>() * k, 0)?,
+            member_of: ctx.storage_init("member_of", bytes_of(&member_of), n)?,
             pos: st("pos", 8 * n, 8)?,
             vel: st("vel", 8 * n, 8)?,
             class: st("class", 4 * n, 4)?,
@@ -219,22 +301,21 @@ impl GpuSim {
             block_sums: st("block_sums", 4 * table.div_ceil(REDUCE_WG), 1)?,
             cursor: st("cursor", 4 * table, 16)?,
             sorted_ids: st("sorted_ids", 4 * n, 4)?,
-            coarse: st("coarse", 4 * Grid::coarse_size(n), 4)?,
+            coarse: st("coarse", 4 * coarse, 4)?,
             orig_id: st("orig_id", 4 * n, 4)?,
             scratch: st("scratch", 8 * n, 8)?,
             entries: st("entries", 24 * n, 24)?,
-            keys: st("keys", 4 * n_def, 4)?,
-            target: st("target", 4 * n_def, 4)?,
-            push: st("push", 8 * n_def, 8)?,
-            partials: st("partials", 8 * partial_count, 1)?,
-            counters: st("counters", std::mem::size_of::<GpuCounters>(), 1)?,
-            hist: st("hist", 4 * RADIX_BINS, 1)?,
+            keys: st("keys", 4 * n, 4)?,
+            target: st("target", 4 * n, 4)?,
+            push: st("push", 8 * n, 8)?,
+            partials: st("partials", 8 * plan.partials, 1)?,
+            counters: st("counters", std::mem::size_of::<GpuCounters>() * k, 1)?,
+            hist: st("hist", 4 * RADIX_BINS * k, 1)?,
         };
-        let passes = Self::build_passes(&ctx, &buf, n, n_def, table, &levels)?;
-        let final_partial = (partial_count - 1) as u64;
+        let tree: Vec<wgpu::Buffer> =
+            plan.levels.iter().map(|l| ctx.storage_init("tree blocks", bytes_of(l), n)).collect::<Result<_>>()?;
+        let passes = Self::build_passes(&ctx, &buf, n, table, &tree)?;
         let mut sim = GpuSim {
-            sc: sc.clone(),
-            leaders,
             step_index: 0,
             ctx,
             buf,
@@ -242,97 +323,80 @@ impl GpuSim {
             n,
             n_def,
             table,
-            final_partial,
+            finals: plan.finals as u64,
             host: agents,
             host_step: None,
             renderer: None,
             metrics: None,
             profiler: std::cell::RefCell::new(None),
-            analyses: vec![ThreatAnalysis::default()],
-            sums: vec![crate::metrics::MetricSums::default()],
+            analyses: vec![ThreatAnalysis::default(); k],
+            sums: vec![crate::metrics::MetricSums::default(); k],
+            steps: vec![GpuStep::default(); k],
+            members,
         };
         sim.upload()?;
         Ok(sim)
     }
 
-    fn build_passes(
-        ctx: &GpuContext,
-        b: &Buffers,
-        n: usize,
-        n_def: usize,
-        table: usize,
-        levels: &[usize],
-    ) -> Result<Passes> {
+    fn build_passes(ctx: &GpuContext, b: &Buffers, n: usize, table: usize, tree: &[wgpu::Buffer]) -> Result<Passes> {
         let wg = workgroup_size();
         let rw = REDUCE_WG as u32;
+        // Every pass binds the members' Params (0), Steps (1) and the member of
+        // each agent (16), then its own buffers.
         let bound = |module: &wgpu::ShaderModule,
                      entry: &str,
                      layout: &[(u32, Bind)],
                      bufs: &[&wgpu::Buffer],
                      invocations: usize,
-                     size: u32| bind_pass(ctx, module, entry, layout, bufs, invocations, size);
+                     size: u32| {
+            let mut l = vec![(0, R), (1, R), (16, R)];
+            l.extend_from_slice(layout);
+            let mut v: Vec<&wgpu::Buffer> = vec![&b.params, &b.step, &b.member_of];
+            v.extend_from_slice(bufs);
+            bind_pass(ctx, module, entry, &l, &v, invocations, size)
+        };
         let m_grid = ctx.module("build_grid", include_str!("../../shaders/build_grid.wgsl"), false)?;
         let grid = vec![
             bound(
                 &m_grid,
                 "grid_count",
-                &[(0, U), (2, R), (3, W), (4, W)],
-                &[&b.params, &b.pos, &b.agent_bucket, &b.bucket_count],
+                &[(2, R), (3, W), (4, W)],
+                &[&b.pos, &b.agent_bucket, &b.bucket_count],
                 n,
                 wg,
             )?,
             bound(
                 &m_grid,
                 "grid_scan_local",
-                &[(0, U), (4, W), (5, W), (6, W)],
-                &[&b.params, &b.bucket_count, &b.bucket_start, &b.block_sums],
+                &[(4, W), (5, W), (6, W)],
+                &[&b.bucket_count, &b.bucket_start, &b.block_sums],
                 table,
                 rw,
             )?,
-            bound(
-                &m_grid,
-                "grid_scan_blocks",
-                &[(0, U), (5, W), (6, W)],
-                &[&b.params, &b.bucket_start, &b.block_sums],
-                1,
-                1,
-            )?,
+            bound(&m_grid, "grid_scan_blocks", &[(5, W), (6, W)], &[&b.bucket_start, &b.block_sums], 1, 1)?,
             bound(
                 &m_grid,
                 "grid_scan_add",
-                &[(0, U), (5, W), (6, W), (7, W)],
-                &[&b.params, &b.bucket_start, &b.block_sums, &b.cursor],
+                &[(5, W), (6, W), (7, W)],
+                &[&b.bucket_start, &b.block_sums, &b.cursor],
                 table,
                 rw,
             )?,
             bound(
                 &m_grid,
                 "grid_scatter",
-                &[(0, U), (3, W), (7, W), (8, W)],
-                &[&b.params, &b.agent_bucket, &b.cursor, &b.sorted_ids],
+                &[(3, W), (7, W), (8, W)],
+                &[&b.agent_bucket, &b.cursor, &b.sorted_ids],
                 n,
                 wg,
             )?,
-            bound(
-                &m_grid,
-                "grid_sort",
-                &[(0, U), (5, W), (8, W)],
-                &[&b.params, &b.bucket_start, &b.sorted_ids],
-                table,
-                wg,
-            )?,
-            bound(
-                &m_grid,
-                "grid_fill",
-                &[(0, U), (2, R), (8, W), (9, W)],
-                &[&b.params, &b.pos, &b.sorted_ids, &b.entries],
-                n,
-                wg,
-            )?,
-            bound(&m_grid, "grid_coarse", &[(0, U), (2, R), (10, W)], &[&b.params, &b.pos, &b.coarse], n, wg)?,
+            bound(&m_grid, "grid_sort", &[(5, W), (8, W)], &[&b.bucket_start, &b.sorted_ids], table, wg)?,
+            bound(&m_grid, "grid_fill", &[(2, R), (8, W), (9, W)], &[&b.pos, &b.sorted_ids, &b.entries], n, wg)?,
+            bound(&m_grid, "grid_coarse", &[(2, R), (10, W)], &[&b.pos, &b.coarse], n, wg)?,
         ];
+        // Passes that read the grid: bucket starts (2) and entries (3) first.
         let g = |extra: &[(u32, Bind)]| -> Vec<(u32, Bind)> {
-            let mut v = vec![(0, U), (1, U), (2, R), (3, R)];
+            let mut v = vec![(2, R), (3, R)];
             v.extend_from_slice(extra);
             v
         };
@@ -341,7 +405,7 @@ impl GpuSim {
             &m,
             "detect",
             &g(&[(4, R), (5, R), (6, R), (7, W), (15, R)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed, &b.coarse],
+            &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.alert, &b.sensed, &b.coarse],
             n,
             wg,
         )?;
@@ -350,63 +414,49 @@ impl GpuSim {
             &m,
             "propagate",
             &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert],
-            n_def,
+            &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert],
+            n,
             wg,
         )?;
         let m = ctx.module("reduce_threats", include_str!("../../shaders/reduce_threats.wgsl"), false)?;
+        let blocks0 = tree[0].size() as usize / std::mem::size_of::<GpuBlock>() * REDUCE_WG;
         let reduce_threats = bound(
             &m,
             "reduce_threats",
-            &[(0, U), (4, R), (5, R), (6, R), (7, R), (8, W), (9, W)],
-            &[&b.params, &b.pos, &b.class, &b.alert, &b.sensed, &b.partials, &b.counters],
-            n,
+            &[(4, R), (5, R), (6, R), (7, R), (8, W), (9, W), (10, R)],
+            &[&b.pos, &b.class, &b.alert, &b.sensed, &b.partials, &b.counters, &tree[0]],
+            blocks0,
             rw,
         )?;
         let reduce_spread = bound(
             &m,
             "reduce_spread",
-            &[(0, U), (1, U), (4, R), (7, R), (8, W)],
-            &[&b.params, &b.step, &b.pos, &b.sensed, &b.partials],
-            n,
+            &[(4, R), (7, R), (8, W), (10, R)],
+            &[&b.pos, &b.sensed, &b.partials, &tree[0]],
+            blocks0,
             rw,
         )?;
         let mut reduce_levels = Vec::new();
-        let mut in_offset = 0usize;
-        for w in levels.windows(2) {
-            let level = GpuLevel {
-                n_in: w[0] as u32,
-                in_offset: in_offset as u32,
-                out_offset: (in_offset + w[0]) as u32,
-                _pad: 0,
-            };
-            let u = ctx.uniform("level", bytemuck::bytes_of(&level));
-            reduce_levels.push(bound(&m, "reduce_level", &[(8, W), (10, U)], &[&b.partials, &u], w[0], rw)?);
-            in_offset += w[0];
+        for t in &tree[1..] {
+            let blocks = t.size() as usize / std::mem::size_of::<GpuBlock>() * REDUCE_WG;
+            reduce_levels.push(bound(&m, "reduce_level", &[(8, W), (10, R)], &[&b.partials, t], blocks, rw)?);
         }
         let m = ctx.module("select_barrier", include_str!("../../shaders/select_barrier.wgsl"), false)?;
-        let barrier_keys = bound(
-            &m,
-            "barrier_keys",
-            &[(0, U), (1, U), (4, R), (5, W)],
-            &[&b.params, &b.step, &b.pos, &b.keys],
-            n_def,
-            wg,
-        )?;
+        let barrier_keys = bound(&m, "barrier_keys", &[(4, R), (5, W)], &[&b.pos, &b.keys], n, wg)?;
         let barrier_histogram = bound(
             &m,
             "barrier_histogram",
-            &[(0, U), (1, U), (5, W), (6, R), (7, R), (8, W)],
-            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.hist],
-            n_def,
+            &[(5, W), (6, R), (7, R), (8, W)],
+            &[&b.keys, &b.class, &b.alert, &b.hist],
+            n,
             wg,
         )?;
         let barrier_mark = bound(
             &m,
             "barrier_mark",
-            &[(0, U), (1, U), (5, W), (6, R), (7, R), (9, W)],
-            &[&b.params, &b.step, &b.keys, &b.class, &b.alert, &b.barrier],
-            n_def,
+            &[(5, W), (6, R), (7, R), (9, W)],
+            &[&b.keys, &b.class, &b.alert, &b.barrier],
+            n,
             wg,
         )?;
         let m = ctx.module("alpha", include_str!("../../shaders/alpha.wgsl"), true)?;
@@ -414,44 +464,26 @@ impl GpuSim {
             &m,
             "alpha",
             &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
-            n_def,
+            &[&b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
+            n,
             wg,
         )?;
         let m = ctx.module("skin", include_str!("../../shaders/skin.wgsl"), false)?;
-        let skin = bound(
-            &m,
-            "skin",
-            &[(0, U), (1, U), (4, R), (5, R), (6, R), (7, W)],
-            &[&b.params, &b.step, &b.pos, &b.vel, &b.class, &b.force],
-            n_def,
-            wg,
-        )?;
+        let skin = bound(&m, "skin", &[(4, R), (5, R), (6, R), (7, W)], &[&b.pos, &b.vel, &b.class, &b.force], n, wg)?;
         let m = ctx.module("barrier", include_str!("../../shaders/barrier.wgsl"), true)?;
         let barrier = bound(
             &m,
             "barrier",
             &g(&[(4, R), (5, R), (6, R), (7, W), (8, W), (9, W)]),
-            &[
-                &b.params,
-                &b.step,
-                &b.bucket_start,
-                &b.entries,
-                &b.pos,
-                &b.class,
-                &b.barrier,
-                &b.force,
-                &b.target,
-                &b.push,
-            ],
-            n_def,
+            &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.barrier, &b.force, &b.target, &b.push],
+            n,
             wg,
         )?;
         let barrier_reaction = bound(
             &m,
             "barrier_reaction",
-            &[(0, U), (2, R), (3, R), (4, R), (7, W), (8, W), (9, W)],
-            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.force, &b.target, &b.push],
+            &g(&[(4, R), (7, W), (8, W), (9, W)]),
+            &[&b.bucket_start, &b.entries, &b.pos, &b.force, &b.target, &b.push],
             n,
             wg,
         )?;
@@ -460,7 +492,7 @@ impl GpuSim {
             &m,
             "olfati_saber",
             &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
+            &[&b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
             n,
             wg,
         )?;
@@ -468,20 +500,14 @@ impl GpuSim {
         let contact = bound(
             &m,
             "contact",
-            &[(0, U), (2, R), (3, R), (4, R), (5, R), (6, W), (15, R)],
-            &[&b.params, &b.bucket_start, &b.entries, &b.pos, &b.class, &b.force, &b.coarse],
+            &g(&[(4, R), (5, R), (6, W), (15, R)]),
+            &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.force, &b.coarse],
             n,
             wg,
         )?;
         let m = ctx.module("integrate", include_str!("../../shaders/integrate.wgsl"), false)?;
-        let integrate = bound(
-            &m,
-            "integrate",
-            &[(0, U), (4, W), (5, W), (6, R), (7, R)],
-            &[&b.params, &b.pos, &b.vel, &b.class, &b.force],
-            n,
-            wg,
-        )?;
+        let integrate =
+            bound(&m, "integrate", &[(4, W), (5, W), (6, R), (7, R)], &[&b.pos, &b.vel, &b.class, &b.force], n, wg)?;
         ctx.check("creating the pipelines")?;
         // Renumbering: (pass, bytes per agent) for each per-agent array, then the ids.
         let mut reorder = Vec::new();
@@ -495,18 +521,11 @@ impl GpuSim {
         ] {
             let (entry, src, dst, per) = if vec2 { ("reorder_vec2", 11, 12, 8) } else { ("reorder_u32", 13, 14, 4) };
             reorder.push((
-                bound(
-                    &m_grid,
-                    entry,
-                    &[(0, U), (9, W), (src, R), (dst, W)],
-                    &[&b.params, &b.entries, buf, &b.scratch],
-                    n,
-                    wg,
-                )?,
+                bound(&m_grid, entry, &[(9, W), (src, R), (dst, W)], &[&b.entries, buf, &b.scratch], n, wg)?,
                 per,
             ));
         }
-        reorder.push((bound(&m_grid, "reorder_ids", &[(0, U), (9, W)], &[&b.params, &b.entries], n, wg)?, 0));
+        reorder.push((bound(&m_grid, "reorder_ids", &[(9, W)], &[&b.entries], n, wg)?, 0));
         Ok(Passes {
             grid,
             reorder,
@@ -571,8 +590,9 @@ impl GpuSim {
     /// Replaces the state on the GPU (for `verify`: both backends from one state).
     pub fn set_state(&mut self, agents: &Agents, leaders: Leaders, step_index: u32) -> Result<()> {
         assert_eq!(agents.len(), self.n, "agent count is fixed per run");
+        assert_eq!(self.members.len(), 1, "set_state is for single simulations");
         self.host = agents.clone();
-        self.leaders = leaders;
+        self.members[0].leaders = leaders;
         self.step_index = step_index;
         self.upload()
     }
@@ -705,15 +725,19 @@ impl GpuSim {
         self.ctx.device.create_command_encoder(&Default::default())
     }
 
-    fn write_step(&self, an: &ThreatAnalysis, sel: &RadixSelect) {
-        let s = GpuStep::from((&self.leaders, an, sel));
-        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::bytes_of(&s));
+    /// Uploads every member's Step: its leaders, analysis and selection state.
+    fn write_steps(&mut self, an: &[ThreatAnalysis], sel: &[RadixSelect]) {
+        for (m, st) in self.steps.iter_mut().enumerate() {
+            *st = GpuStep::from((&self.members[m].leaders, &an[m], &sel[m]));
+        }
+        self.ctx.queue.write_buffer(&self.buf.step, 0, bytes_of(&self.steps));
     }
 
-    /// Reads the final tree sum and the counters.
-    fn read_sums(&self) -> Result<(Vec2, GpuCounters)> {
-        let v: Vec2 = bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.partials, 8 * self.final_partial, 8)?);
-        let c: GpuCounters = bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.counters, 0, 16)?);
+    /// Reads every member's final tree sum and counters.
+    fn read_sums(&self) -> Result<(Vec<Vec2>, Vec<GpuCounters>)> {
+        let k = self.members.len() as u64;
+        let v = bytemuck::cast_slice(&self.ctx.read(&self.buf.partials, 8 * self.finals, 8 * k)?).to_vec();
+        let c = bytemuck::cast_slice(&self.ctx.read(&self.buf.counters, 0, 16 * k)?).to_vec();
         Ok((v, c))
     }
 
@@ -740,18 +764,24 @@ impl GpuSim {
         Ok(enc)
     }
 
-    /// Advances one step; with `trace`, records every pass's outputs.
+    /// Advances one step; with `trace` (single simulations), records every
+    /// pass's outputs. Returns each member's threat analysis.
     pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> Result<&[ThreatAnalysis]> {
         if self.profiler.borrow().is_some() {
             // Fold the previous step's timestamps into the totals, freeing the queries.
             self.pass_milliseconds()?;
         }
-        let sc = &self.sc;
+        let k = self.members.len();
+        assert!(trace.is_none() || k == 1, "traces are recorded for single simulations");
         let (n, n_def) = (self.n, self.n_def);
-        let adaptive = sc.model == DefenseModel::Adaptive;
+        let sc0 = &self.members[0].sc;
+        let adaptive = sc0.model == DefenseModel::Adaptive;
+        let every = sc0.grid.reorder_every;
+        let skin = self.members.iter().any(|m| m.sc.skin.enabled);
+        let mut analyses = vec![ThreatAnalysis::default(); k];
+        let mut sels = vec![RadixSelect::new(0, 0); k];
+        self.write_steps(&analyses, &sels);
         let p = &self.passes;
-        let none = RadixSelect::new(0, 0);
-        self.write_step(&ThreatAnalysis::default(), &none);
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
 
         // Sensing.
@@ -760,7 +790,6 @@ impl GpuSim {
         for b in &p.grid {
             self.dispatch(&mut enc, b);
         }
-        let every = sc.grid.reorder_every;
         if every > 0 && self.step_index > 0 && self.step_index % every == 0 {
             let arrays =
                 [&self.buf.pos, &self.buf.vel, &self.buf.class, &self.buf.alert, &self.buf.barrier, &self.buf.orig_id];
@@ -778,68 +807,85 @@ impl GpuSim {
             record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(start));
             trace_entries(&mut trace, &entries);
         }
-        let mut analysis = ThreatAnalysis::default();
         if adaptive {
             self.dispatch(&mut enc, &p.detect);
             enc = self.flush(enc, &mut trace, "detect", &[("sensed", &self.buf.sensed, n, false)])?;
             self.dispatch(&mut enc, &p.propagate);
             enc = self.flush(enc, &mut trace, "propagate", &[("alert", &self.buf.alert, n_def, false)])?;
 
-            // Threat analysis: two fixed-size reductions, then the shared function.
+            // Threat analysis: two fixed-size reductions per member, then the shared function.
             enc.clear_buffer(&self.buf.counters, 0, None);
             self.dispatch(&mut enc, &p.reduce_threats);
             for l in &p.reduce_levels {
                 self.dispatch(&mut enc, l);
             }
-            enc = self.submit(enc);
+            self.submit(enc);
             let (sum_pos, counters) = self.read_sums()?;
-            let sums = ThreatSums {
-                n_perceived: counters.n_perceived,
-                sum_pos,
-                n_alerted: counters.n_alerted,
-                n_alerted_outer: counters.n_alerted_outer,
-            };
-            let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-            let pre = ThreatAnalysis { p_c, ..Default::default() };
-            self.write_step(&pre, &none);
-            self.dispatch(&mut enc, &p.reduce_spread);
-            for l in &p.reduce_levels {
-                self.dispatch(&mut enc, l);
+            let sums: Vec<ThreatSums> = (0..k)
+                .map(|m| ThreatSums {
+                    n_perceived: counters[m].n_perceived,
+                    sum_pos: sum_pos[m],
+                    n_alerted: counters[m].n_alerted,
+                    n_alerted_outer: counters[m].n_alerted_outer,
+                })
+                .collect();
+            for (a, s) in analyses.iter_mut().zip(&sums) {
+                a.p_c = centroid(s).unwrap_or(Vec2::ZERO);
             }
-            enc = self.submit(enc);
+            self.write_steps(&analyses, &sels);
+            let p = &self.passes;
+            let mut e = self.ctx.device.create_command_encoder(&Default::default());
+            self.dispatch(&mut e, &p.reduce_spread);
+            for l in &p.reduce_levels {
+                self.dispatch(&mut e, l);
+            }
+            self.submit(e);
             let (spread_v, _) = self.read_sums()?;
-            let spread = SpreadSums { sum_dist: spread_v.x, sum_dist2: spread_v.y };
-            record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
-            analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
-            record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
+            for m in 0..k {
+                let spread = SpreadSums { sum_dist: spread_v[m].x, sum_dist2: spread_v[m].y };
+                let mb = &self.members[m];
+                record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums[m], &spread));
+                analyses[m] = analyse_threats(&sums[m], &spread, mb.range.n_defense, mb.leaders.q_d, &mb.sc.response);
+                record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analyses[m]));
+                sels[m] = RadixSelect::new(analyses[m].n_barrier, sums[m].n_alerted_outer);
+            }
 
-            // Barrier selection: radix passes with a 256-bin readback each.
-            let mut sel = RadixSelect::new(analysis.n_barrier, sums.n_alerted_outer);
-            self.write_step(&analysis, &sel);
-            if sel.need_any {
+            // Barrier selection: radix passes with a 256-bin readback per member each.
+            self.write_steps(&analyses, &sels);
+            let p = &self.passes;
+            enc = self.ctx.device.create_command_encoder(&Default::default());
+            if sels.iter().any(|s| s.need_any) {
                 self.dispatch(&mut enc, &p.barrier_keys);
             }
-            while !sel.done {
+            while sels.iter().any(|s| !s.done) {
                 enc.clear_buffer(&self.buf.hist, 0, None);
-                self.dispatch(&mut enc, &p.barrier_histogram);
-                enc = self.submit(enc);
-                let hist: [u32; RADIX_BINS] =
-                    bytemuck::pod_read_unaligned(&self.ctx.read(&self.buf.hist, 0, 4 * RADIX_BINS as u64)?);
-                if !sel.feed(&hist) {
-                    return Err(crate::Error::Gpu {
-                        during: "selecting the barrier units".into(),
-                        message: format!("a radix histogram holds fewer than the {} candidates still needed", sel.need),
-                    });
+                self.dispatch(&mut enc, &self.passes.barrier_histogram);
+                self.submit(enc);
+                let raw = self.ctx.read(&self.buf.hist, 0, (4 * RADIX_BINS * k) as u64)?;
+                let hist: &[u32] = bytemuck::cast_slice(&raw);
+                for (m, sel) in sels.iter_mut().enumerate().filter(|(_, s)| !s.done) {
+                    let h: &[u32; RADIX_BINS] = hist[m * RADIX_BINS..][..RADIX_BINS].try_into().expect("256 bins");
+                    if !sel.feed(h) {
+                        return Err(crate::Error::Gpu {
+                            during: "selecting the barrier units".into(),
+                            message: format!(
+                                "member {m}: a radix histogram holds fewer than the {} candidates still needed",
+                                sel.need
+                            ),
+                        });
+                    }
                 }
-                self.write_step(&analysis, &sel);
+                self.write_steps(&analyses, &sels);
+                enc = self.ctx.device.create_command_encoder(&Default::default());
             }
+            let p = &self.passes;
             self.dispatch(&mut enc, &p.barrier_mark);
             enc = self.flush(enc, &mut trace, "select_barrier", &[("barrier", &self.buf.barrier, n_def, false)])?;
 
             // Forces on the defense.
             self.dispatch(&mut enc, &p.alpha);
             enc = self.flush(enc, &mut trace, "alpha", &[("force", &self.buf.force, n_def, true)])?;
-            if sc.skin.enabled {
+            if skin {
                 self.dispatch(&mut enc, &p.skin);
                 enc = self.flush(enc, &mut trace, "skin", &[("force", &self.buf.force, n_def, true)])?;
             }
@@ -855,9 +901,10 @@ impl GpuSim {
                 ],
             )?;
         }
+        let p = &self.passes;
         self.dispatch(&mut enc, &p.olfati_saber);
         enc = self.flush(enc, &mut trace, "olfati_saber", &[("force", &self.buf.force, n, true)])?;
-        if adaptive && analysis.n_barrier > 0 {
+        if adaptive && analyses.iter().any(|a| a.n_barrier > 0) {
             self.dispatch(&mut enc, &p.barrier_reaction);
             enc = self.flush(enc, &mut trace, "barrier_reaction", &[("force", &self.buf.force, n, true)])?;
         }
@@ -872,9 +919,11 @@ impl GpuSim {
         )?;
         self.ctx.queue.submit([enc.finish()]);
         self.ctx.check("running a step")?;
-        self.leaders.advance(sc);
+        for m in &mut self.members {
+            m.leaders.advance(&m.sc);
+        }
         self.step_index += 1;
-        self.analyses[0] = analysis;
+        self.analyses = analyses;
         Ok(&self.analyses)
     }
 

@@ -86,11 +86,11 @@ fn per_class(v: [f32; NUM_CLASSES]) -> Vec4 {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuParams {
-    /// Total agents.
+    /// End of the member's agents (global index: its agents are `first..n_total`).
     pub n_total: u32,
-    /// Defense agents (ids `0..n_defense`).
+    /// End of the member's defense (its defense agents are `first..n_defense`).
     pub n_defense: u32,
-    /// Grid table size minus one.
+    /// The member's grid table size minus one.
     pub mask: u32,
     /// 1 for the adaptive model, 0 for the traditional one.
     pub adaptive: u32,
@@ -194,21 +194,52 @@ pub struct GpuParams {
     pub threat_d: f32,
     /// `1 / coarse cell edge` of the detection occupancy table.
     pub coarse_inv: f32,
-    /// Coarse table size minus one.
+    /// The member's coarse table size minus one.
     pub coarse_mask: u32,
-    /// Padding to a multiple of 16 bytes before the laws.
-    pub _pad: u32,
+    /// The member's first agent.
+    pub first: u32,
+    /// Agents of all members.
+    pub n_all: u32,
+    /// First bucket of the member's grid table.
+    pub table_start: u32,
+    /// First bucket of the member's coarse table.
+    pub coarse_start: u32,
+    /// Buckets of all members' grid tables.
+    pub table_all: u32,
     /// The threat swarm's law.
     pub threat_law: GpuLaw,
     /// The traditional defense's law.
     pub defense_law: GpuLaw,
 }
-const _: () = assert!(std::mem::size_of::<GpuParams>() == 608);
+const _: () = assert!(std::mem::size_of::<GpuParams>() == 624);
 const _: () = assert!(std::mem::size_of::<GpuParams>() % 16 == 0);
 
+/// Where one member lies in the shared buffers of a GPU simulation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MemberLayout {
+    /// First agent.
+    pub first: u32,
+    /// Defense agents.
+    pub n_defense: u32,
+    /// Agents.
+    pub n: u32,
+    /// First bucket and size of its grid table.
+    pub table_start: u32,
+    /// Buckets of its grid table (a power of two).
+    pub table: u32,
+    /// First bucket of its coarse table.
+    pub coarse_start: u32,
+    /// Buckets of its coarse table (a power of two).
+    pub coarse: u32,
+    /// Agents of all members.
+    pub n_all: u32,
+    /// Buckets of all members' grid tables.
+    pub table_all: u32,
+}
+
 impl GpuParams {
-    /// Constants of a run with `n_total` agents and a grid table of `mask + 1` buckets.
-    pub fn new(sc: &Scenario, dv: &Derived, n_total: u32, mask: u32) -> Self {
+    /// Constants of one member laid out as `at`.
+    pub fn new(sc: &Scenario, dv: &Derived, at: &MemberLayout) -> Self {
         let d = &sc.defense;
         let s = &sc.skin;
         let r = &sc.response;
@@ -216,9 +247,9 @@ impl GpuParams {
             std::array::from_fn(|k| [f(k, 0), f(k, 1), f(k, 2), 0.0])
         };
         GpuParams {
-            n_total,
-            n_defense: sc.n_defense() as u32,
-            mask,
+            n_total: at.first + at.n,
+            n_defense: at.first + at.n_defense,
+            mask: at.table - 1,
             adaptive: (sc.model == DefenseModel::Adaptive) as u32,
             cell_size: sc.cell_size(),
             inv_cell: 1.0 / sc.cell_size(),
@@ -276,8 +307,12 @@ impl GpuParams {
             threat_d_alpha: dv.os_threat.d_alpha,
             threat_d: dv.os_threat.d,
             coarse_inv: 1.0 / sc.coarse_cell_size(),
-            coarse_mask: (crate::cpu::build_grid::Grid::coarse_size(n_total as usize) - 1) as u32,
-            _pad: 0,
+            coarse_mask: at.coarse - 1,
+            first: at.first,
+            n_all: at.n_all,
+            table_start: at.table_start,
+            coarse_start: at.coarse_start,
+            table_all: at.table_all,
             threat_law: GpuLaw::from(&sc.threat.law),
             defense_law: GpuLaw::from(&sc.traditional.law),
         }
@@ -316,8 +351,12 @@ pub struct GpuStep {
     pub sel_mask_hi: u32,
     /// Radix select: mask of the fixed bits, low word.
     pub sel_mask_lo: u32,
+    /// Radix select: 1 while the member's selection needs more histograms.
+    pub sel_active: u32,
+    /// 1 when the barrier units' reactions act this step (`n_barrier > 0`).
+    pub reaction: u32,
 }
-const _: () = assert!(std::mem::size_of::<GpuStep>() == 80);
+const _: () = assert!(std::mem::size_of::<GpuStep>() == 88);
 
 impl From<(&Leaders, &ThreatAnalysis, &RadixSelect)> for GpuStep {
     fn from((l, an, sel): (&Leaders, &ThreatAnalysis, &RadixSelect)) -> Self {
@@ -337,24 +376,97 @@ impl From<(&Leaders, &ThreatAnalysis, &RadixSelect)> for GpuStep {
             sel_prefix_lo: sel.prefix as u32,
             sel_mask_hi: (mask >> 32) as u32,
             sel_mask_lo: mask as u32,
+            sel_active: !sel.done as u32,
+            reaction: (an.n_barrier > 0) as u32,
         }
     }
 }
 
-/// One level of the summation tree (WGSL `Level`, a uniform buffer).
+/// One block of a summation tree (WGSL `Block`): its member, first input,
+/// number of inputs (at most `REDUCE_WG`) and the index its sum is written to.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuLevel {
-    /// Values read at this level.
-    pub n_in: u32,
-    /// Offset of the first value read in the partials buffer.
-    pub in_offset: u32,
-    /// Offset of the first block sum written.
-    pub out_offset: u32,
-    /// Padding.
-    pub _pad: u32,
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct GpuBlock {
+    /// Member.
+    pub member: u32,
+    /// First input.
+    pub first: u32,
+    /// Inputs of the block.
+    pub count: u32,
+    /// Where the block's sum goes.
+    pub out: u32,
 }
-const _: () = assert!(std::mem::size_of::<GpuLevel>() == 16);
+const _: () = assert!(std::mem::size_of::<GpuBlock>() == 16);
+
+/// The summation trees of several members at once: each member's tree has
+/// exactly the blocks of [`crate::cpu::reduce_threats::tree_sum`] over its own
+/// values, so each member's sum has the bits of the member summed alone.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TreePlan {
+    /// The blocks of each level (level 0 reads the inputs, later levels the partials).
+    pub levels: Vec<Vec<GpuBlock>>,
+    /// Partial sums the trees need, finals included.
+    pub partials: usize,
+    /// Index of member 0's final sum; member m's is at `finals + m`.
+    pub finals: usize,
+}
+
+impl TreePlan {
+    /// Trees over `segments`: (first input, number of inputs) per member.
+    pub fn new(segments: &[(u32, u32)]) -> Self {
+        use crate::cpu::reduce_threats::{tree_levels, REDUCE_WG};
+        let per: Vec<Vec<usize>> = segments.iter().map(|&(_, n)| tree_levels(n as usize)).collect();
+        let depth = per.iter().map(Vec::len).max().unwrap_or(0);
+        // Intermediate levels, level by level, then one final per member.
+        let mut base = vec![vec![0usize; depth]; segments.len()];
+        let mut offset = 0;
+        for l in 0..depth {
+            for (m, lv) in per.iter().enumerate() {
+                if l + 1 < lv.len() {
+                    base[m][l] = offset;
+                    offset += lv[l];
+                }
+            }
+        }
+        let finals = offset;
+        let mut levels = vec![Vec::new(); depth];
+        for (m, lv) in per.iter().enumerate() {
+            for (l, &blocks) in lv.iter().enumerate() {
+                let (first, inputs) =
+                    if l == 0 { (segments[m].0 as usize, segments[m].1 as usize) } else { (base[m][l - 1], lv[l - 1]) };
+                for b in 0..blocks {
+                    let out = if l + 1 == lv.len() { finals + m } else { base[m][l] + b };
+                    levels[l].push(GpuBlock {
+                        member: m as u32,
+                        first: (first + b * REDUCE_WG) as u32,
+                        count: inputs.saturating_sub(b * REDUCE_WG).min(REDUCE_WG) as u32,
+                        out: out as u32,
+                    });
+                }
+            }
+        }
+        TreePlan { levels, partials: finals + segments.len(), finals }
+    }
+
+    /// The plan with every input and output index moved by `by` (for trees
+    /// stored one after another in one buffer; level 0 inputs stay).
+    pub fn shifted(&self, by: usize) -> Vec<Vec<GpuBlock>> {
+        self.levels
+            .iter()
+            .enumerate()
+            .map(|(l, blocks)| {
+                blocks
+                    .iter()
+                    .map(|b| GpuBlock {
+                        first: if l == 0 { b.first } else { b.first + by as u32 },
+                        out: b.out + by as u32,
+                        ..*b
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
 
 /// Counters of the threat reduction (WGSL `Counters`, atomics).
 #[repr(C)]
