@@ -1,11 +1,14 @@
 //! Ensembles: many independent simulations in one set of buffers. Each
 //! member of an ensemble must give exactly (bit for bit) the metrics and the
-//! final state of the same scenario run alone; members differ in seed,
-//! parameters (d_k, F_scale, as in the robustness sweep) and agent counts.
+//! final state of the same scenario run alone on the same backend; members
+//! differ in seed, parameters (d_k, F_scale, as in the robustness sweep) and
+//! agent counts. The GPU tests need an adapter (lavapipe in CI): without one
+//! they fail when `CI` is set and otherwise say loudly that they skipped.
 
 use std::path::Path;
 
 use skinswarm::cpu::CpuSim;
+use skinswarm::gpu::{GpuContext, GpuSim};
 use skinswarm::metrics::StepMetrics;
 use skinswarm::run::{simulate_members, Engine};
 use skinswarm::Scenario;
@@ -33,17 +36,79 @@ pub fn adaptive_members() -> Vec<Scenario> {
 /// Every step's metrics of every member, and the members' final agents.
 fn run_cpu(members: &[Scenario]) -> (Vec<Vec<StepMetrics>>, Vec<skinswarm::state::Agents>) {
     let mut engine = Engine::Cpu(Box::new(CpuSim::ensemble(members)));
+    let series = series_of(members, &mut engine);
+    let Engine::Cpu(sim) = engine else { unreachable!() };
+    let finals = sim.members.iter().map(|m| sim.agents.member(&m.range)).collect();
+    (series, finals)
+}
+
+/// Every step's metrics of every member of `engine`.
+fn series_of(members: &[Scenario], engine: &mut Engine) -> Vec<Vec<StepMetrics>> {
     let mut series = vec![Vec::new(); members.len()];
-    simulate_members(members, &mut engine, |m, _| {
+    simulate_members(members, engine, |m, _| {
         for (s, x) in series.iter_mut().zip(m) {
             s.push(*x);
         }
         true
     })
     .unwrap_or_else(|e| panic!("{e}"));
-    let Engine::Cpu(sim) = engine else { unreachable!() };
-    let finals = sim.members.iter().map(|m| sim.agents.member(&m.range)).collect();
-    (series, finals)
+    series
+}
+
+/// A GPU context, or `None` (loudly) without an adapter outside CI.
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var_os("CI").is_some() {
+                panic!("CI is set but no GPU adapter is usable: {e}");
+            }
+            eprintln!("\n*** SKIPPED: no GPU adapter ({e}) ***\n");
+            None
+        }
+    }
+}
+
+/// Every step's metrics of every member on the GPU, and the final agents.
+fn run_gpu(members: &[Scenario], ctx: GpuContext) -> (Vec<Vec<StepMetrics>>, Vec<skinswarm::state::Agents>) {
+    let mut engine = Engine::Gpu(Box::new(GpuSim::ensemble(members, ctx).unwrap_or_else(|e| panic!("{e}"))));
+    let series = series_of(members, &mut engine);
+    let Engine::Gpu(mut sim) = engine else { unreachable!() };
+    let ranges: Vec<_> = sim.members.iter().map(|m| m.range).collect();
+    let all = sim.read_agents().unwrap_or_else(|e| panic!("{e}")).clone();
+    (series, ranges.iter().map(|r| all.member(r)).collect())
+}
+
+#[test]
+fn each_member_of_a_gpu_ensemble_equals_its_run_alone() {
+    let Some(ctx) = context() else { return };
+    // The GPU steps its members together, so they share the renumbering period;
+    // 140 steps cover the barrier member's detection (~step 120) and barrier.
+    let members: Vec<Scenario> = adaptive_members()
+        .into_iter()
+        .map(|mut sc| {
+            sc.grid.reorder_every = 7;
+            sc.steps = 140;
+            sc
+        })
+        .collect();
+    let (together, finals) = run_gpu(&members, ctx);
+    for (m, sc) in members.iter().enumerate() {
+        let ctx = GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
+        let (alone, alone_final) = run_gpu(std::slice::from_ref(sc), ctx);
+        assert_eq!(together[m], alone[0], "member {m} ({}) differs from its run alone on the GPU", sc.name);
+        assert!(finals[m] == alone_final[0], "member {m}: final agents differ on the GPU");
+    }
+    assert_ne!(together[0], together[1]);
+    assert!(together[0].iter().any(|s| s.n_barrier > 0), "the barrier member forms a barrier");
+}
+
+#[test]
+fn gpu_ensembles_refuse_members_that_cannot_step_together() {
+    let Some(ctx) = context() else { return };
+    let members = vec![scenario("barrier.toml", &[]), scenario("traditional.toml", &[])];
+    let err = GpuSim::ensemble(&members, ctx).err().expect("a mixed ensemble is refused");
+    assert!(err.to_string().contains("model"), "{err}");
 }
 
 #[test]
