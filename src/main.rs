@@ -273,9 +273,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                         &out,
                         &name,
                         Some((i, n)),
-                        rows.len(),
-                        t0.elapsed().as_secs_f64(),
-                        used,
+                        skinswarm::sweep::Ran { runs: rows.len(), secs: t0.elapsed().as_secs_f64(), backend: used },
                     )?;
                     eprintln!(
                         "shard {i}/{n}: {} of {} runs in {:.2} s -> {}",
@@ -290,7 +288,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     let (mut rows, used) = skinswarm::sweep::run_points_on(&sw.base, &sw.points, backend)?;
                     let secs = t0.elapsed().as_secs_f64();
                     skinswarm::sweep::write_outputs(&mut rows, &out)?;
-                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, rows.len(), secs, used)?;
+                    let ran = skinswarm::sweep::Ran { runs: rows.len(), secs, backend: used };
+                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, ran)?;
                     eprintln!(
                         "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {used} ensemble) -> {}",
                         rows.len(),
@@ -349,16 +348,44 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
             }
             if !sweep.is_empty() {
+                // The sweep as one ensemble on each backend (one set of buffers).
                 let sw = skinswarm::sweep::Sweep::load(std::path::Path::new(&sweep))?;
-                let t0 = std::time::Instant::now();
-                let r = skinswarm::sweep::run_points(&sw.base, &sw.points);
-                let secs = t0.elapsed().as_secs_f64();
-                println!(
-                    "sweep {sweep}: {} simulations in {secs:.2} s = {:.1} simulations/s (cpu, {} threads)",
-                    r.len(),
-                    r.len() as f64 / secs,
-                    rayon::current_num_threads()
-                );
+                for name in &backends {
+                    let b = if name == "gpu" { BackendChoice::Gpu } else { BackendChoice::Cpu };
+                    let t0 = std::time::Instant::now();
+                    let (r, used) = match skinswarm::sweep::run_points_on(&sw.base, &sw.points, b) {
+                        Ok(x) => x,
+                        Err(e) => {
+                            eprintln!("sweep on {name}: {e}");
+                            continue;
+                        }
+                    };
+                    let secs = t0.elapsed().as_secs_f64();
+                    let agents: usize = sw.base.n_defense() + sw.base.n_threat();
+                    println!(
+                        "sweep {sweep} ({used} ensemble of {} members, {} agents): {secs:.2} s = {:.1} simulations/s, \
+                         {:.3e} agent-steps/s",
+                        r.len(),
+                        r.len() * agents,
+                        r.len() as f64 / secs,
+                        (r.len() * agents) as f64 * sw.base.steps as f64 / secs
+                    );
+                    // The same runs one simulation at a time (a few), for the ratio.
+                    let few = &sw.points[..sw.points.len().min(5)];
+                    let t0 = std::time::Instant::now();
+                    let mut done = 0;
+                    for p in few {
+                        if skinswarm::sweep::run_points_on(&sw.base, std::slice::from_ref(p), b).is_ok() {
+                            done += 1;
+                        }
+                    }
+                    let one_by_one = done as f64 / t0.elapsed().as_secs_f64();
+                    println!(
+                        "     one simulation at a time on {used}: {one_by_one:.1} simulations/s ({done} runs); \
+                         ensemble / separate = {:.1}x",
+                        r.len() as f64 / secs / one_by_one
+                    );
+                }
             }
             eprintln!("-> {}", out.join("bench.csv").display());
             Ok(ExitCode::SUCCESS)

@@ -239,6 +239,17 @@ pub fn write_outputs(rows: &mut [SweepRow], dir: &Path) -> Result<()> {
     crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))
 }
 
+/// What ran: the runs, their wall time and the backend (for the manifest).
+#[derive(Clone, Copy, Debug)]
+pub struct Ran {
+    /// Runs simulated here.
+    pub runs: usize,
+    /// Wall time in seconds.
+    pub secs: f64,
+    /// Backend of the ensemble.
+    pub backend: &'static str,
+}
+
 /// Writes the manifest of a sweep (or of one shard) as `name` in `dir`: the
 /// sweep file, the resolved base scenario, the build and the timing.
 pub fn write_manifest(
@@ -247,10 +258,9 @@ pub fn write_manifest(
     dir: &Path,
     name: &str,
     shard: Option<(usize, usize)>,
-    runs: usize,
-    secs: f64,
-    backend: &'static str,
+    ran: Ran,
 ) -> Result<()> {
+    let Ran { runs, secs, backend } = ran;
     #[derive(Serialize)]
     struct Manifest<'a> {
         sweep_file: String,
