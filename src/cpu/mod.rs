@@ -3,7 +3,8 @@
 //! Every kernel reads the step's inputs and writes only its own agent's
 //! outputs, so results do not depend on the thread count.
 //!
-//! The whole step is [`CpuSim::step`]:
+//! The whole step of one simulation is `Member::step` ([`CpuSim::step`] steps
+//! every member of an ensemble, in parallel):
 //!
 //! ```text
 //! build_grid [-> renumbering every grid.reorder_every steps]
