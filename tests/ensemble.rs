@@ -13,6 +13,9 @@ use skinswarm::metrics::StepMetrics;
 use skinswarm::run::{simulate_members, Engine};
 use skinswarm::Scenario;
 
+mod common;
+use common::context;
+
 fn scenario(name: &str, sets: &[&str]) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name);
     let sets: Vec<String> = ["output.snapshots=[]"].iter().chain(sets).map(|s| s.to_string()).collect();
@@ -53,20 +56,6 @@ fn series_of(members: &[Scenario], engine: &mut Engine) -> Vec<Vec<StepMetrics>>
     })
     .unwrap_or_else(|e| panic!("{e}"));
     series
-}
-
-/// A GPU context, or `None` (loudly) without an adapter outside CI.
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("\n*** SKIPPED: no GPU adapter ({e}) ***\n");
-            None
-        }
-    }
 }
 
 /// Every step's metrics of every member on the GPU, and the final agents.

@@ -19,20 +19,8 @@ use skinswarm::trace::Trace;
 use skinswarm::verify::{compare, verify_passes, PassReport, REL_TOL};
 use skinswarm::{Error, Scenario};
 
-/// A GPU context, or `None` (with a loud message) when no adapter exists
-/// outside CI. In CI a missing adapter is a failure.
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("\n*** SKIPPED: no GPU adapter ({e}) ***\n");
-            None
-        }
-    }
-}
+mod common;
+use common::context;
 
 fn scenario(name: &str) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"));
