@@ -53,7 +53,7 @@ fn scan_scratch(lid: u32) {
 fn grid_scan_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                    @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
-    let n_buckets = member_params[0].table_all;
+    let n_buckets = table_all();
     if (g * REDUCE_WG >= n_buckets) {
         return;
     }
@@ -74,7 +74,7 @@ fn grid_scan_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
 
 @compute @workgroup_size(REDUCE_WG)
 fn grid_scan_blocks(@builtin(local_invocation_index) lid: u32) {
-    let n_blocks = (member_params[0].table_all + REDUCE_WG - 1u) / REDUCE_WG;
+    let n_blocks = (table_all() + REDUCE_WG - 1u) / REDUCE_WG;
     let per = (n_blocks + REDUCE_WG - 1u) / REDUCE_WG;
     let first = lid * per;
     var total = 0u;
@@ -94,7 +94,7 @@ fn grid_scan_blocks(@builtin(local_invocation_index) lid: u32) {
         }
     }
     if (lid == REDUCE_WG - 1u) {
-        bucket_start[member_params[0].table_all] = scratch[lid];
+        bucket_start[table_all()] = scratch[lid];
     }
 }
 
@@ -103,7 +103,7 @@ fn grid_scan_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
                  @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
     let i = g * REDUCE_WG + lid;
-    let n_buckets = member_params[0].table_all;
+    let n_buckets = table_all();
     if (g * REDUCE_WG >= n_buckets) {
         return;
     }
@@ -129,7 +129,7 @@ fn grid_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
 fn grid_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_index) lid: u32) {
     let b = linear_index(wid, nwg, lid, WG);
-    if (b >= member_params[0].table_all) {
+    if (b >= table_all()) {
         return;
     }
     let s = bucket_start[b];

@@ -55,36 +55,13 @@ struct Counters {
     n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
 }
 
-// One Params and one Step per member of the ensemble (one for a single
-// simulation), and the member of every agent. A kernel enters an agent's
-// member first, and from then on reads that member's constants as P and S.
-// In P, agent indices are global: the member's agents are first..n_total,
-// its defense first..n_defense.
-@group(0) @binding(0) var<storage, read> member_params: array<Params>;
-@group(0) @binding(1) var<storage, read> member_steps: array<Step>;
-@group(0) @binding(16) var<storage, read> member_of: array<u32>;
-var<private> P: Params;
-var<private> S: Step;
-
-// Agents of all members together.
-fn n_all() -> u32 {
-    return member_params[0].n_all;
-}
-
-// Loads member m's constants into P and S.
-fn enter_member(m: u32) {
-    P = member_params[m];
-    S = member_steps[m];
-}
-
-// Loads the constants of agent i's member; false when i is past the last agent.
-fn enter_agent(i: u32) -> bool {
-    if (i >= n_all()) {
-        return false;
-    }
-    enter_member(member_of[i]);
-    return true;
-}
+// P (the constants) and S (the step's values) of the agent's simulation come
+// from the prelude composed before this file: members_one.wgsl (a single
+// simulation: uniforms) or members_many.wgsl (an ensemble: one Params and one
+// Step per member in storage, loaded per agent). Both define n_all(),
+// table_all(), member_index(i), enter_member(m) and enter_agent(i). Agent
+// indices in P are global: the member's agents are P.first..P.n_total, its
+// defense P.first..P.n_defense.
 
 // Linear invocation index over a 2-D grid of workgroups (more than 65535 groups).
 fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32, size: u32) -> u32 {

@@ -132,7 +132,7 @@ fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     if (!enter_agent(t) || t >= P.n_defense) {
         return;
     }
-    let m = member_of[t];
+    let m = member_index(t);
     let M = views[m];
     let e = pos[t] - S.q_d;
     sort_keys[M.def_start + t - P.first] = vec2<u32>(4u * m + agent_class[t], order_key(atan2(e.y, e.x)));

@@ -65,8 +65,6 @@ fn triangle_corner(c: vec2<f32>, w: vec2<f32>, s: f32, v: u32) -> vec2<f32> {
 fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> Out {
     var o: Out;
     o.circle = 0u;
-    // Frames are drawn of single simulations (member 0).
-    enter_member(0u);
     let defense = i < P.n_defense;
     var s = V.size_px;
     if (!defense) {
@@ -104,7 +102,6 @@ fn vs_link(@builtin(vertex_index) vi: u32, @builtin(instance_index) inst: u32) -
     o.circle = 0u;
     o.color = V.link;
     o.clip = HIDDEN;
-    enter_member(0u);
     let i = inst / V.max_links;
     let slot = inst % V.max_links;
     if (i >= P.n_defense) {

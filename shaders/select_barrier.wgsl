@@ -46,7 +46,7 @@ fn barrier_histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgro
     } else {
         byte = (lo >> S.sel_shift) & 0xffu;
     }
-    atomicAdd(&hist[256u * member_of[i] + byte], 1u);
+    atomicAdd(&hist[256u * member_index(i) + byte], 1u);
 }
 
 @compute @workgroup_size(WG)

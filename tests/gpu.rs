@@ -263,7 +263,7 @@ fn oversized_buffers_are_refused_before_allocation() {
 #[test]
 fn shader_errors_are_typed_with_the_source_line() {
     let Some(ctx) = context() else { return };
-    match ctx.module("broken", "fn broken( {", false) {
+    match ctx.module("broken", "fn broken( {", false, skinswarm::gpu::context::Members::One) {
         Err(Error::ShaderValidation { pass, message, .. }) => {
             assert_eq!(pass, "broken");
             assert!(message.contains("wgsl:"), "{message}");

@@ -5,17 +5,17 @@
 use std::mem::{offset_of, size_of};
 
 use skinswarm::cpu::build_grid::GridEntry;
-use skinswarm::gpu::context::compose;
+use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
 use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuStep};
 
 fn module() -> naga::Module {
-    naga::front::wgsl::parse_str(&compose("", true)).expect("common.wgsl parses")
+    naga::front::wgsl::parse_str(&compose("", true, Members::One)).expect("common.wgsl parses")
 }
 
 fn render_module() -> naga::Module {
-    let src = compose(include_str!("../shaders/render.wgsl"), true);
+    let src = compose(include_str!("../shaders/render.wgsl"), true, Members::One);
     naga::front::wgsl::parse_str(&src).expect("render.wgsl parses")
 }
 
@@ -125,7 +125,7 @@ fn small_structs_match() {
 
 #[test]
 fn metric_view_matches() {
-    let src = compose(include_str!("../shaders/metrics.wgsl"), false);
+    let src = compose(include_str!("../shaders/metrics.wgsl"), false, Members::Many);
     let m = naga::front::wgsl::parse_str(&src).expect("metrics.wgsl parses");
     check(
         &m,
@@ -166,18 +166,26 @@ fn every_shader_validates_with_naga() {
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
-        if name == "common.wgsl" || name == "grid.wgsl" || !name.ends_with(".wgsl") {
+        if ["common.wgsl", "grid.wgsl", "members_one.wgsl", "members_many.wgsl"].contains(&name.as_str())
+            || !name.ends_with(".wgsl")
+        {
             continue;
         }
         let src = std::fs::read_to_string(&p).unwrap();
         // Passes that declare their own grid bindings (build_grid) do not take grid.wgsl.
         let with_grid = src.contains("next_neighbour(");
-        let full = compose(&src, with_grid);
-        let module =
-            naga::front::wgsl::parse_str(&full).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&full)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        // Every pass in both preludes: a single simulation (uniforms) and an ensemble.
+        for members in [Members::One, Members::Many] {
+            if name == "render.wgsl" && members == Members::Many {
+                continue; // frames are drawn of single simulations
+            }
+            let full = compose(&src, with_grid, members);
+            let module = naga::front::wgsl::parse_str(&full)
+                .unwrap_or_else(|e| panic!("{name} ({members:?}): {}", e.emit_to_string(&full)));
+            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+                .validate(&module)
+                .unwrap_or_else(|e| panic!("{name} ({members:?}): {e:?}"));
+        }
         count += 1;
     }
     assert!(count >= 11, "expected a shader per pass, found {count}");

@@ -155,8 +155,8 @@ impl GpuContext {
 
     /// Compiles `shaders/common.wgsl` (+ `grid.wgsl`) + the pass source into a module,
     /// reporting validation errors as [`Error::ShaderValidation`].
-    pub fn module(&self, name: &str, source: &str, with_grid: bool) -> Result<wgpu::ShaderModule> {
-        let full = compose(source, with_grid);
+    pub fn module(&self, name: &str, source: &str, with_grid: bool, members: Members) -> Result<wgpu::ShaderModule> {
+        let full = compose(source, with_grid, members);
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let m = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(name),
@@ -365,9 +365,38 @@ pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
 /// `shaders/grid.wgsl`.
 pub const GRID_WGSL: &str = include_str!("../../shaders/grid.wgsl");
 
-/// The full source of a pass: header, common, optionally grid access, the pass.
-pub fn compose(pass_source: &str, with_grid: bool) -> String {
+/// How a simulation's constants reach the shaders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Members {
+    /// A single simulation: Params and Step are uniform buffers.
+    One,
+    /// An ensemble: per-member arrays in storage buffers, and `member_of`.
+    Many,
+}
+
+impl Members {
+    /// The binding kind of Params (0) and Step (1).
+    pub fn bind(self) -> Bind {
+        match self {
+            Members::One => Bind::Uniform,
+            Members::Many => Bind::Read,
+        }
+    }
+}
+
+/// `shaders/members_one.wgsl`.
+pub const MEMBERS_ONE_WGSL: &str = include_str!("../../shaders/members_one.wgsl");
+/// `shaders/members_many.wgsl`.
+pub const MEMBERS_MANY_WGSL: &str = include_str!("../../shaders/members_many.wgsl");
+
+/// The full source of a pass: header, the members prelude, common, optionally
+/// grid access, the pass.
+pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
     let mut s = wgsl_header();
+    s.push_str(match members {
+        Members::One => MEMBERS_ONE_WGSL,
+        Members::Many => MEMBERS_MANY_WGSL,
+    });
     s.push_str(COMMON_WGSL);
     if with_grid {
         s.push_str(GRID_WGSL);

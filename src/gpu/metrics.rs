@@ -6,7 +6,7 @@ use bytemuck::{Pod, Zeroable};
 use crate::cpu::reduce_threats::REDUCE_WG;
 use crate::error::Result;
 use crate::gpu::context::Bind;
-use crate::gpu::sim::{bind_pass, Bound, GpuSim};
+use crate::gpu::sim::{bind_pass, member_bindings, Bound, GpuSim};
 use crate::gpu::types::{workgroup_size, GpuBlock, GpuStep, TreePlan};
 use crate::metrics::MetricSums;
 use crate::params::NUM_CLASSES;
@@ -168,7 +168,7 @@ impl GpuMetrics {
             })
             .collect();
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
-        let m = ctx.module("metrics", include_str!("../../shaders/metrics.wgsl"), false)?;
+        let m = ctx.module("metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
         let b = &sim.buf;
         let rw = REDUCE_WG as u32;
         let mut extra_bytes = keys.size();
@@ -176,24 +176,20 @@ impl GpuMetrics {
         let shifted_d = plan_d.shifted(3 * stride);
         let blocks_d = ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), n)?;
         extra_bytes += blocks_n.size() + blocks_d.size();
-        let agents = bind_pass(
-            ctx,
-            &m,
-            "metrics_agents",
-            &[(0, R), (1, R), (4, R), (5, R), (6, R), (8, R), (9, W), (10, W), (12, R), (13, R)],
-            &[&b.params, &b.step, &b.pos, &b.vel, &b.class, &b.barrier, &partials, &counters, &views, &blocks_n],
-            plan_n.levels[0].len() * REDUCE_WG,
-            rw,
-        )?;
-        let keys_pass = bind_pass(
-            ctx,
-            &m,
-            "metrics_keys",
-            &[(0, R), (1, R), (16, R), (4, R), (6, R), (7, R), (10, W), (11, W), (12, R)],
-            &[&b.params, &b.step, &b.member_of, &b.pos, &b.class, &b.alert, &counters, &keys, &views],
-            n.max(n_sorted),
-            workgroup_size(),
-        )?;
+        let (l, v) = member_bindings(
+            b,
+            sim.mode,
+            &[(4, R), (5, R), (6, R), (8, R), (9, W), (10, W), (12, R), (13, R)],
+            &[&b.pos, &b.vel, &b.class, &b.barrier, &partials, &counters, &views, &blocks_n],
+        );
+        let agents = bind_pass(ctx, &m, "metrics_agents", &l, &v, plan_n.levels[0].len() * REDUCE_WG, rw)?;
+        let (l, v) = member_bindings(
+            b,
+            sim.mode,
+            &[(4, R), (6, R), (7, R), (10, W), (11, W), (12, R)],
+            &[&b.pos, &b.class, &b.alert, &counters, &keys, &views],
+        );
+        let keys_pass = bind_pass(ctx, &m, "metrics_keys", &l, &v, n.max(n_sorted), workgroup_size())?;
         // Bitonic sort: stages with partners closer than a block run inside
         // workgroups (shared memory), the others one dispatch each.
         let mut stages = Vec::new();

@@ -88,7 +88,13 @@ impl GpuRenderer {
     fn new(sim: &GpuSim) -> Result<Self> {
         let ctx = &sim.ctx;
         let dev = &ctx.device;
-        let module = ctx.module("render", include_str!("../../shaders/render.wgsl"), true)?;
+        if sim.members.len() > 1 {
+            return Err(crate::Error::BadOption {
+                option: "render",
+                message: "frames are drawn of single simulations, not of ensembles".into(),
+            });
+        }
+        let module = ctx.module("render", include_str!("../../shaders/render.wgsl"), true, sim.mode)?;
         let vis = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
         let storage = |binding| wgpu::BindGroupLayoutEntry {
             binding,
@@ -114,8 +120,8 @@ impl GpuRenderer {
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render"),
             entries: &[
-                storage(0),
-                storage(1),
+                uniform(0),
+                uniform(1),
                 storage(2),
                 storage(3),
                 storage(4),

@@ -13,7 +13,7 @@ use crate::cpu::reduce_threats::{SpreadSums, ThreatSums, REDUCE_WG};
 use crate::cpu::select_barrier::{RadixSelect, RADIX_BINS};
 use crate::cpu::Derived;
 use crate::error::Result;
-use crate::gpu::context::{groups, Bind, GpuContext, Pass};
+use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
 use crate::gpu::types::{workgroup_size, GpuBlock, GpuCounters, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
@@ -117,6 +117,8 @@ pub struct GpuSim {
     analyses: Vec<ThreatAnalysis>,
     pub(crate) sums: Vec<crate::metrics::MetricSums>,
     pub(crate) steps: Vec<GpuStep>,
+    /// How the members' constants reach the shaders.
+    pub(crate) mode: Members,
 }
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
@@ -160,6 +162,25 @@ impl Profiler {
         self.labels.push(name.to_string());
         Some(i)
     }
+}
+
+/// The bindings of a pass: Params (0) and Step (1), in an ensemble the member
+/// of each agent (16), then the pass's own.
+pub(crate) fn member_bindings<'a>(
+    b: &'a Buffers,
+    mode: Members,
+    layout: &[(u32, Bind)],
+    bufs: &[&'a wgpu::Buffer],
+) -> (Vec<(u32, Bind)>, Vec<&'a wgpu::Buffer>) {
+    let mut l = vec![(0, mode.bind()), (1, mode.bind())];
+    let mut v: Vec<&wgpu::Buffer> = vec![&b.params, &b.step];
+    if mode == Members::Many {
+        l.push((16, R));
+        v.push(&b.member_of);
+    }
+    l.extend_from_slice(layout);
+    v.extend_from_slice(bufs);
+    (l, v)
 }
 
 /// Creates a pass and binds it to `bufs` (in the layout's order).
@@ -284,9 +305,20 @@ impl GpuSim {
             members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, &Derived::new(&m.sc), l)).collect();
         let member_of: Vec<u32> =
             members.iter().enumerate().flat_map(|(i, m)| std::iter::repeat_n(i as u32, m.range.len)).collect();
+        let mode = if k == 1 { Members::One } else { Members::Many };
+        // Per-defender buffers are indexed by agent: up to the last member's defense.
+        let def_end = members.iter().map(|m| m.range.start + m.range.n_defense).max().unwrap_or(0);
+        let (params_buf, step_buf) = match mode {
+            Members::One => {
+                (ctx.uniform("params", bytes_of(&params)), ctx.uniform("step", bytemuck::bytes_of(&GpuStep::default())))
+            }
+            Members::Many => {
+                (ctx.storage_init("params", bytes_of(&params), n)?, st("step", std::mem::size_of::<GpuStep>() * k, 0)?)
+            }
+        };
         let buf = Buffers {
-            params: ctx.storage_init("params", bytes_of(&params), n)?,
-            step: st("step", std::mem::size_of::<GpuStep>() * k, 0)?,
+            params: params_buf,
+            step: step_buf,
             member_of: ctx.storage_init("member_of", bytes_of(&member_of), n)?,
             pos: st("pos", 8 * n, 8)?,
             vel: st("vel", 8 * n, 8)?,
@@ -305,16 +337,16 @@ impl GpuSim {
             orig_id: st("orig_id", 4 * n, 4)?,
             scratch: st("scratch", 8 * n, 8)?,
             entries: st("entries", 24 * n, 24)?,
-            keys: st("keys", 4 * n, 4)?,
-            target: st("target", 4 * n, 4)?,
-            push: st("push", 8 * n, 8)?,
+            keys: st("keys", 4 * def_end, 4)?,
+            target: st("target", 4 * def_end, 4)?,
+            push: st("push", 8 * def_end, 8)?,
             partials: st("partials", 8 * plan.partials, 1)?,
             counters: st("counters", std::mem::size_of::<GpuCounters>() * k, 1)?,
             hist: st("hist", 4 * RADIX_BINS * k, 1)?,
         };
         let tree: Vec<wgpu::Buffer> =
             plan.levels.iter().map(|l| ctx.storage_init("tree blocks", bytes_of(l), n)).collect::<Result<_>>()?;
-        let passes = Self::build_passes(&ctx, &buf, n, table, &tree)?;
+        let passes = Self::build_passes(&ctx, &buf, mode, (n, n_def, table), &tree)?;
         let mut sim = GpuSim {
             step_index: 0,
             ctx,
@@ -332,30 +364,35 @@ impl GpuSim {
             analyses: vec![ThreatAnalysis::default(); k],
             sums: vec![crate::metrics::MetricSums::default(); k],
             steps: vec![GpuStep::default(); k],
+            mode,
             members,
         };
         sim.upload()?;
         Ok(sim)
     }
 
-    fn build_passes(ctx: &GpuContext, b: &Buffers, n: usize, table: usize, tree: &[wgpu::Buffer]) -> Result<Passes> {
+    fn build_passes(
+        ctx: &GpuContext,
+        b: &Buffers,
+        mode: Members,
+        (n, n_def, table): (usize, usize, usize),
+        tree: &[wgpu::Buffer],
+    ) -> Result<Passes> {
         let wg = workgroup_size();
         let rw = REDUCE_WG as u32;
-        // Every pass binds the members' Params (0), Steps (1) and the member of
-        // each agent (16), then its own buffers.
+        // Defense passes: a single simulation's defense is 0..n_def; an
+        // ensemble's lies in every member's range, so they run over all agents.
+        let nd = if mode == Members::One { n_def } else { n };
         let bound = |module: &wgpu::ShaderModule,
                      entry: &str,
                      layout: &[(u32, Bind)],
                      bufs: &[&wgpu::Buffer],
                      invocations: usize,
                      size: u32| {
-            let mut l = vec![(0, R), (1, R), (16, R)];
-            l.extend_from_slice(layout);
-            let mut v: Vec<&wgpu::Buffer> = vec![&b.params, &b.step, &b.member_of];
-            v.extend_from_slice(bufs);
+            let (l, v) = member_bindings(b, mode, layout, bufs);
             bind_pass(ctx, module, entry, &l, &v, invocations, size)
         };
-        let m_grid = ctx.module("build_grid", include_str!("../../shaders/build_grid.wgsl"), false)?;
+        let m_grid = ctx.module("build_grid", include_str!("../../shaders/build_grid.wgsl"), false, mode)?;
         let grid = vec![
             bound(
                 &m_grid,
@@ -400,7 +437,7 @@ impl GpuSim {
             v.extend_from_slice(extra);
             v
         };
-        let m = ctx.module("detect", include_str!("../../shaders/detect.wgsl"), true)?;
+        let m = ctx.module("detect", include_str!("../../shaders/detect.wgsl"), true, mode)?;
         let detect = bound(
             &m,
             "detect",
@@ -409,16 +446,16 @@ impl GpuSim {
             n,
             wg,
         )?;
-        let m = ctx.module("propagate", include_str!("../../shaders/propagate.wgsl"), true)?;
+        let m = ctx.module("propagate", include_str!("../../shaders/propagate.wgsl"), true, mode)?;
         let propagate = bound(
             &m,
             "propagate",
             &g(&[(4, R), (5, R), (6, R), (7, W)]),
             &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert],
-            n,
+            nd,
             wg,
         )?;
-        let m = ctx.module("reduce_threats", include_str!("../../shaders/reduce_threats.wgsl"), false)?;
+        let m = ctx.module("reduce_threats", include_str!("../../shaders/reduce_threats.wgsl"), false, mode)?;
         let blocks0 = tree[0].size() as usize / std::mem::size_of::<GpuBlock>() * REDUCE_WG;
         let reduce_threats = bound(
             &m,
@@ -441,14 +478,14 @@ impl GpuSim {
             let blocks = t.size() as usize / std::mem::size_of::<GpuBlock>() * REDUCE_WG;
             reduce_levels.push(bound(&m, "reduce_level", &[(8, W), (10, R)], &[&b.partials, t], blocks, rw)?);
         }
-        let m = ctx.module("select_barrier", include_str!("../../shaders/select_barrier.wgsl"), false)?;
-        let barrier_keys = bound(&m, "barrier_keys", &[(4, R), (5, W)], &[&b.pos, &b.keys], n, wg)?;
+        let m = ctx.module("select_barrier", include_str!("../../shaders/select_barrier.wgsl"), false, mode)?;
+        let barrier_keys = bound(&m, "barrier_keys", &[(4, R), (5, W)], &[&b.pos, &b.keys], nd, wg)?;
         let barrier_histogram = bound(
             &m,
             "barrier_histogram",
             &[(5, W), (6, R), (7, R), (8, W)],
             &[&b.keys, &b.class, &b.alert, &b.hist],
-            n,
+            nd,
             wg,
         )?;
         let barrier_mark = bound(
@@ -456,27 +493,27 @@ impl GpuSim {
             "barrier_mark",
             &[(5, W), (6, R), (7, R), (9, W)],
             &[&b.keys, &b.class, &b.alert, &b.barrier],
-            n,
+            nd,
             wg,
         )?;
-        let m = ctx.module("alpha", include_str!("../../shaders/alpha.wgsl"), true)?;
+        let m = ctx.module("alpha", include_str!("../../shaders/alpha.wgsl"), true, mode)?;
         let alpha = bound(
             &m,
             "alpha",
             &g(&[(4, R), (5, R), (6, R), (7, W)]),
             &[&b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.force],
-            n,
+            nd,
             wg,
         )?;
-        let m = ctx.module("skin", include_str!("../../shaders/skin.wgsl"), false)?;
-        let skin = bound(&m, "skin", &[(4, R), (5, R), (6, R), (7, W)], &[&b.pos, &b.vel, &b.class, &b.force], n, wg)?;
-        let m = ctx.module("barrier", include_str!("../../shaders/barrier.wgsl"), true)?;
+        let m = ctx.module("skin", include_str!("../../shaders/skin.wgsl"), false, mode)?;
+        let skin = bound(&m, "skin", &[(4, R), (5, R), (6, R), (7, W)], &[&b.pos, &b.vel, &b.class, &b.force], nd, wg)?;
+        let m = ctx.module("barrier", include_str!("../../shaders/barrier.wgsl"), true, mode)?;
         let barrier = bound(
             &m,
             "barrier",
             &g(&[(4, R), (5, R), (6, R), (7, W), (8, W), (9, W)]),
             &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.barrier, &b.force, &b.target, &b.push],
-            n,
+            nd,
             wg,
         )?;
         let barrier_reaction = bound(
@@ -487,7 +524,7 @@ impl GpuSim {
             n,
             wg,
         )?;
-        let m = ctx.module("olfati_saber", include_str!("../../shaders/olfati_saber.wgsl"), true)?;
+        let m = ctx.module("olfati_saber", include_str!("../../shaders/olfati_saber.wgsl"), true, mode)?;
         let olfati_saber = bound(
             &m,
             "olfati_saber",
@@ -496,7 +533,7 @@ impl GpuSim {
             n,
             wg,
         )?;
-        let m = ctx.module("contact", include_str!("../../shaders/contact.wgsl"), true)?;
+        let m = ctx.module("contact", include_str!("../../shaders/contact.wgsl"), true, mode)?;
         let contact = bound(
             &m,
             "contact",
@@ -505,7 +542,7 @@ impl GpuSim {
             n,
             wg,
         )?;
-        let m = ctx.module("integrate", include_str!("../../shaders/integrate.wgsl"), false)?;
+        let m = ctx.module("integrate", include_str!("../../shaders/integrate.wgsl"), false, mode)?;
         let integrate =
             bound(&m, "integrate", &[(4, W), (5, W), (6, R), (7, R)], &[&b.pos, &b.vel, &b.class, &b.force], n, wg)?;
         ctx.check("creating the pipelines")?;
