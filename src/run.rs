@@ -270,7 +270,7 @@ pub fn simulate_with(
 }
 
 /// Simulates every member of `engine` (the scenarios it was made from, in
-/// order) for the first member's `steps` steps, calling `observe` with each
+/// order, all with the same `steps`) for those steps, calling `observe` with each
 /// step's metrics of every member (stop by returning false). Returns a summary per member.
 pub fn simulate_members(
     members: &[Scenario],
@@ -279,6 +279,15 @@ pub fn simulate_members(
 ) -> Result<Vec<Summary>> {
     let start = Instant::now();
     let k = members.len();
+    if let Some((m, sc)) = members.iter().enumerate().find(|(_, sc)| sc.steps != members[0].steps) {
+        return Err(Error::BadOption {
+            option: "ensemble",
+            message: format!(
+                "member {m} ({}) has {} steps and member 0 has {}: an ensemble's members run the same number of steps",
+                sc.name, sc.steps, members[0].steps
+            ),
+        });
+    }
     let mut trackers = vec![MetricsTracker::default(); k];
     let mut last = vec![StepMetrics::default(); k];
     let mut radii = vec![[0.0f32; NUM_CLASSES]; k];

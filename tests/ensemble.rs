@@ -10,7 +10,7 @@ use std::path::Path;
 use skinswarm::cpu::CpuSim;
 use skinswarm::gpu::{GpuContext, GpuSim};
 use skinswarm::metrics::StepMetrics;
-use skinswarm::run::{simulate_members, Engine};
+use skinswarm::run::{simulate_members, BackendChoice, Engine};
 use skinswarm::Scenario;
 
 mod common;
@@ -124,5 +124,37 @@ fn traditional_members_equal_their_runs_alone() {
     for (m, sc) in members.iter().enumerate() {
         let (alone, _) = run_cpu(std::slice::from_ref(sc));
         assert_eq!(together[m], alone[0], "member {m}");
+    }
+}
+
+#[test]
+fn members_with_different_step_counts_are_refused() {
+    let members = vec![scenario("barrier.toml", &["steps=10"]), scenario("barrier.toml", &["steps=20"])];
+    let mut engine = Engine::Cpu(Box::new(CpuSim::ensemble(&members)));
+    let err = simulate_members(&members, &mut engine, |_, _| true).err().expect("refused");
+    assert!(err.to_string().contains("steps"), "{err}");
+}
+
+#[test]
+fn the_sweep_as_a_gpu_ensemble_agrees_with_the_cpu() {
+    let Some(_ctx) = context() else { return };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/sweep_robustness.toml");
+    let sw = skinswarm::sweep::Sweep::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    // Every fifth point: all shifts and factors, one seed each.
+    let points = skinswarm::sweep::shard_points(&sw.points, 0, 5);
+    let (cpu, _) = skinswarm::sweep::run_points_on(&sw.base, &points, BackendChoice::Cpu).unwrap();
+    let (gpu, used) = skinswarm::sweep::run_points_on(&sw.base, &points, BackendChoice::Gpu).unwrap();
+    assert_eq!(used, "gpu");
+    for (c, g) in cpu.iter().zip(&gpu) {
+        assert_eq!(c.point, g.point);
+        // The backends' trajectories differ by f32 rounding (~1e-4 after 50 steps, see
+        // tests/gpu.rs), so an agent on a band edge may fall on the other side: LQI may
+        // differ by one defense agent's share and CT by a step.
+        let one = 1.0 / sw.base.n_defense() as f32 + 1e-6;
+        assert!((c.lqi - g.lqi).abs() <= one, "{:?}: lqi {} vs {}", c.point, c.lqi, g.lqi);
+        match (c.ct, g.ct) {
+            (Some(a), Some(b)) => assert!(a.abs_diff(b) <= 1, "{:?}: ct {a} vs {b}", c.point),
+            (a, b) => assert_eq!(a, b, "{:?}: convergence differs", c.point),
+        }
     }
 }
