@@ -131,7 +131,7 @@ fn traditional_members_equal_their_runs_alone() {
 fn members_with_different_step_counts_are_refused() {
     let members = vec![scenario("barrier.toml", &["steps=10"]), scenario("barrier.toml", &["steps=20"])];
     let mut engine = Engine::Cpu(Box::new(CpuSim::ensemble(&members)));
-    let err = simulate_members(&members, &mut engine, |_, _| true).err().expect("refused");
+    let err = simulate_members(&members, &mut engine, |_, _| true).expect_err("refused");
     assert!(err.to_string().contains("steps"), "{err}");
 }
 
