@@ -85,6 +85,19 @@ impl Agents {
         }
     }
 
+    /// All agents as one member's mutable slices (a single simulation).
+    pub fn as_slices(&mut self) -> AgentSlices<'_> {
+        AgentSlices {
+            n_defense: self.n_defense,
+            pos: &mut self.pos,
+            vel: &mut self.vel,
+            class: &mut self.class,
+            alert: &mut self.alert,
+            barrier: &mut self.barrier,
+            orig_id: &mut self.orig_id,
+        }
+    }
+
     /// Mutable views of the members' agents (`ranges` back to back from 0, as made by [`Agents::concat`]).
     pub fn split_members(&mut self, ranges: &[MemberRange]) -> Vec<AgentSlices<'_>> {
         let mut out = Vec::with_capacity(ranges.len());

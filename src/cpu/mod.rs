@@ -277,6 +277,10 @@ impl CpuSim {
 
     /// The metric sums of the current state, per member.
     pub fn metric_sums(&mut self) -> &[crate::metrics::MetricSums] {
+        if let ([m], [out]) = (&mut self.members[..], &mut self.sums[..]) {
+            *out = crate::metrics::metric_sums(&self.agents.as_slices(), m.leaders.q_d, &m.sc, &mut m.metric_scratch);
+            return &self.sums;
+        }
         let ranges: Vec<MemberRange> = self.members.iter().map(|m| m.range).collect();
         let views = self.agents.split_members(&ranges);
         self.members.par_iter_mut().zip(views).zip(self.sums.par_iter_mut()).for_each(|((m, a), out)| {
@@ -295,7 +299,7 @@ impl CpuSim {
     pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> &[ThreatAnalysis] {
         let step_index = self.step_index;
         if let ([m], [out]) = (&mut self.members[..], &mut self.analyses[..]) {
-            let mut a = self.agents.split_members(&[m.range]).pop().expect("one member");
+            let mut a = self.agents.as_slices();
             let mut lap = Lap::new(self.profile);
             *out = m.step(&mut a, step_index, trace, &mut lap);
             lap.add_to(&mut self.pass_seconds);
