@@ -22,7 +22,18 @@ pub const PAR_CHUNK: usize = 1024;
 /// Integer cell coordinates of a position.
 #[inline]
 pub fn cell_of(p: Vec2, inv_cell: f32) -> IVec2 {
-    IVec2::new((p.x * inv_cell).floor() as i32, (p.y * inv_cell).floor() as i32)
+    IVec2::new(floor_i32(p.x * inv_cell), floor_i32(p.y * inv_cell))
+}
+
+/// `x.floor() as i32`, bit for bit (saturating, NaN to 0), without the libm
+/// call that `floor` compiles to on baseline x86-64 (no SSE4.1 `roundss`): it
+/// was 7 % of a step. Truncation toward zero is one too high exactly when
+/// the truncated value exceeds `x` (negative non-integers); integers at or
+/// beyond 2^24 are exact, so the comparison is exact too.
+#[inline]
+pub fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t.saturating_sub((t as f32 > x) as i32)
 }
 
 /// Bucket of a cell of group `g` in a table of `mask + 1` buckets.
@@ -104,6 +115,45 @@ pub struct Grid {
     /// Agents per (coarse cell, group) bucket: a quick "nobody of that group is
     /// near" for wide queries (detection).
     pub coarse: Vec<u32>,
+    /// Cell of each agent (by id), computed once per build.
+    agent_cell: Vec<IVec2>,
+    /// Dense cell index of each agent within its group's table (by id).
+    agent_slot: Vec<u32>,
+    /// Per group: the dense row-major cell table the CPU queries use.
+    dense: [Dense; 2],
+    /// Agent ids in dense order: each group's agents by cell row, column, then
+    /// id (group 0 in `0..n_defense`, group 1 after).
+    sorted_id: Vec<u32>,
+    /// Positions in the same order as `sorted_id`.
+    sorted_pos: Vec<Vec2>,
+}
+
+/// A dense, row-major table of one group's cells over the bounding box of the
+/// cells it occupies. Each row of a query's square is then one contiguous run
+/// of `sorted_id`/`sorted_pos` (cells by column, agents by id: the query order),
+/// so a query reads no hash table, filters nothing and skips empty cells for
+/// free. The hashed table (`entries`, the GPU's layout) stays the reference and
+/// the fallback where the box would be too large for the group's agents.
+#[derive(Clone, Debug, Default)]
+struct Dense {
+    /// Whether the table is in use for this step.
+    on: bool,
+    /// Lowest cell of the box.
+    x0: i32,
+    y0: i32,
+    /// Box size in cells (0 by 0 for an empty group).
+    w: i32,
+    h: i32,
+    /// Start of each cell in the sorted arrays (`w h + 1` entries, absolute indices).
+    start: Vec<u32>,
+}
+
+impl Dense {
+    /// Cells a table may hold for `n` agents: a few per agent, so the table
+    /// costs at most about as much memory and prefix-sum time as the agents.
+    fn max_cells(n: usize) -> i64 {
+        4 * n as i64 + 4096
+    }
 }
 
 impl Grid {
@@ -126,6 +176,11 @@ impl Grid {
             coarse_inv: 0.0,
             coarse_mask: 0,
             coarse: Vec::new(),
+            agent_cell: vec![IVec2::ZERO; n],
+            agent_slot: vec![0; n],
+            dense: [Dense::default(), Dense::default()],
+            sorted_id: vec![0; n],
+            sorted_pos: vec![Vec2::ZERO; n],
         }
     }
 
@@ -179,6 +234,34 @@ impl Grid {
     pub fn visit_until(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2) -> bool) -> bool {
         let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
         let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
+        if group > 1 {
+            return false;
+        }
+        let d = &self.dense[group as usize];
+        if d.on {
+            // The query square clipped to the group's box (i64: no overflow at
+            // saturated cells); every row is one run of the sorted arrays.
+            let (x0, y0) = (d.x0 as i64, d.y0 as i64);
+            let xa = (lo.x as i64).max(x0);
+            let xb = (hi.x as i64).min(x0 + d.w as i64 - 1);
+            let ya = (lo.y as i64).max(y0);
+            let yb = (hi.y as i64).min(y0 + d.h as i64 - 1);
+            if xa > xb {
+                return false;
+            }
+            let w = d.w as i64;
+            for cy in ya..=yb {
+                let row = (cy - y0) * w - x0;
+                let s = d.start[(row + xa) as usize] as usize;
+                let e = d.start[(row + xb + 1) as usize] as usize;
+                for (&j, &pj) in self.sorted_id[s..e].iter().zip(&self.sorted_pos[s..e]) {
+                    if f(j as usize, pj) {
+                        return true;
+                    }
+                }
+            }
+            return false;
+        }
         for cy in lo.y..=hi.y {
             for cx in lo.x..=hi.x {
                 let c = IVec2::new(cx, cy);
@@ -214,8 +297,19 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &m
     gather(&mut a.alert, &grid.entries, scratch);
     gather(&mut a.barrier, &grid.entries, scratch);
     gather(&mut a.orig_id, &grid.entries, scratch);
+    // The dense order's ids follow the renumbering: new id of old id `e.id` is `k`
+    // (`agent_slot` is free scratch here; the tables themselves are unchanged).
     for (k, e) in grid.entries.iter_mut().enumerate() {
+        grid.agent_slot[e.id as usize] = k as u32;
         e.id = k as u32;
+    }
+    for j in grid.sorted_id.iter_mut() {
+        *j = grid.agent_slot[*j as usize];
+    }
+    // Per-agent cells are indexed by id: reorder them too (the next build
+    // recomputes them anyway; kept consistent for clarity).
+    for e in &grid.entries {
+        grid.agent_cell[e.id as usize] = e.cell;
     }
 }
 
@@ -223,13 +317,17 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &m
 /// rest group 1): count, prefix sum, stable scatter.
 pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
     let (inv, mask) = (grid.inv_cell, grid.mask);
-    // Per agent: its bucket.
+    // Per agent: its cell and bucket.
     grid.agent_bucket
         .par_iter_mut()
         .with_min_len(PAR_CHUNK)
+        .zip(grid.agent_cell.par_iter_mut())
         .zip(pos.par_iter())
         .enumerate()
-        .for_each(|(i, (b, &p))| *b = bucket_of(cell_of(p, inv), group_of(i, n_defense), mask));
+        .for_each(|(i, ((b, c), &p))| {
+            *c = cell_of(p, inv);
+            *b = bucket_of(*c, group_of(i, n_defense), mask);
+        });
     // Coarse occupancy.
     if !grid.coarse.is_empty() {
         grid.coarse.iter_mut().for_each(|c| *c = 0);
@@ -257,6 +355,162 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
         let slot = grid.cursor[b as usize] as usize;
         grid.cursor[b as usize] += 1;
         grid.entries[slot] =
-            GridEntry { id: i as u32, group: group_of(i, n_defense), cell: cell_of(pos[i], inv), pos: pos[i] };
+            GridEntry { id: i as u32, group: group_of(i, n_defense), cell: grid.agent_cell[i], pos: pos[i] };
+    }
+    let n_defense = n_defense.min(pos.len());
+    build_dense(grid, pos, 0, n_defense, 0);
+    build_dense(grid, pos, n_defense, pos.len(), 1);
+}
+
+/// Builds group `g`'s dense table over agents `a..b` (counting sort by dense
+/// cell, stable by id), or turns it off when the box is too large.
+fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
+    let cells = &grid.agent_cell[a..b];
+    let (mut lo, mut hi) = (IVec2::MAX, IVec2::MIN);
+    for &c in cells {
+        lo = lo.min(c);
+        hi = hi.max(c);
+    }
+    let d = &mut grid.dense[g];
+    if a == b {
+        *d = Dense { on: true, start: std::mem::take(&mut d.start), ..Dense::default() };
+        d.start.clear();
+        d.start.push(a as u32);
+        return;
+    }
+    let (w, h) = (hi.x as i64 - lo.x as i64 + 1, hi.y as i64 - lo.y as i64 + 1);
+    if w * h > Dense::max_cells(b - a) {
+        d.on = false;
+        return;
+    }
+    let n_cells = (w * h) as usize;
+    d.on = true;
+    (d.x0, d.y0, d.w, d.h) = (lo.x, lo.y, w as i32, h as i32);
+    // Count (into start[c + 1]), prefix sum, then scatter in id order.
+    d.start.clear();
+    d.start.resize(n_cells + 1, 0);
+    let slots = &mut grid.agent_slot[a..b];
+    for (s, &c) in slots.iter_mut().zip(cells) {
+        *s = ((c.y - lo.y) as u32) * (w as u32) + (c.x - lo.x) as u32;
+        d.start[*s as usize + 1] += 1;
+    }
+    d.start[0] = a as u32;
+    for k in 0..n_cells {
+        d.start[k + 1] += d.start[k];
+    }
+    for (i, &s) in slots.iter().enumerate() {
+        let slot = d.start[s as usize] as usize;
+        d.start[s as usize] += 1;
+        grid.sorted_id[slot] = (a + i) as u32;
+        grid.sorted_pos[slot] = pos[a + i];
+    }
+    // The scatter advanced each start to the next cell's: shift back by one.
+    for k in (1..=n_cells).rev() {
+        d.start[k] = d.start[k - 1];
+    }
+    d.start[0] = a as u32;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every visit of a query, in order.
+    fn visits(grid: &Grid, p: Vec2, r: f32, group: u32) -> Vec<(usize, Vec2)> {
+        let mut v = Vec::new();
+        grid.visit(p, r, group, |j, pj| v.push((j, pj)));
+        v
+    }
+
+    /// The dense tables visit exactly the agents of the hashed table, in the
+    /// same order, for both groups, before and after a renumbering.
+    #[test]
+    fn dense_visits_equal_hashed_visits() {
+        let mut seed = 12345u32;
+        let mut rnd = || {
+            seed = mix32(seed.wrapping_add(0x9e37_79b9));
+            seed as f32 / u32::MAX as f32
+        };
+        for case in 0..40 {
+            let n = 1 + (rnd() * 600.0) as usize;
+            let n_def = (rnd() * n as f32) as usize;
+            let cell = 0.5 + rnd() * 20.0;
+            let span = cell * (1.0 + rnd() * 60.0);
+            let mut pos: Vec<Vec2> =
+                (0..n).map(|_| Vec2::new((rnd() - 0.5) * span, (rnd() - 0.3) * span * 0.5)).collect();
+            // Coincident agents, agents on cell borders, and (some cases) a far
+            // outlier that makes a group's box too large for its table.
+            pos[n / 2] = pos[0];
+            pos[n - 1] = Vec2::new(cell * 3.0, -cell * 2.0);
+            if case % 5 == 4 {
+                pos[n / 3] = Vec2::new(1e7, -3e6);
+            }
+            let mut grid = Grid::new(n, cell);
+            build_grid(&mut grid, &pos, n_def);
+            if case % 5 != 4 && n_def > 0 && n_def < n {
+                assert!(grid.dense[0].on && grid.dense[1].on, "case {case}");
+            }
+            let mut agents = crate::state::Agents {
+                n_defense: n_def,
+                pos: pos.clone(),
+                vel: vec![Vec2::ZERO; n],
+                class: vec![0; n],
+                alert: vec![0; n],
+                barrier: vec![0; n],
+                orig_id: (0..n as u32).collect(),
+            };
+            for round in 0..2 {
+                for k in (0..n).step_by(7) {
+                    for r in [cell * 0.3, cell, cell * 2.5, 90.0] {
+                        for g in 0..3 {
+                            let p = agents.pos[k] + Vec2::new(0.25 * cell, -0.1 * cell) * (g as f32);
+                            let got = visits(&grid, p, r, g);
+                            let on = [grid.dense[0].on, grid.dense[1].on];
+                            grid.dense[0].on = false;
+                            grid.dense[1].on = false;
+                            let want = visits(&grid, p, r, g);
+                            [grid.dense[0].on, grid.dense[1].on] = on;
+                            assert_eq!(got, want, "case {case} round {round} agent {k} r {r} group {g}");
+                        }
+                    }
+                }
+                let mut scratch = Vec::new();
+                reorder_agents(&mut grid, &mut agents, &mut scratch);
+            }
+        }
+    }
+
+    #[test]
+    fn floor_i32_equals_floor_as_i32() {
+        let specials = [
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.5,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            2147483648.0,
+            -2147483648.0,
+            -2147483904.0,
+            16777217.0,
+            -8388608.5,
+            -8388609.0,
+        ];
+        for &x in &specials {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+        // Every 4099th bit pattern (covers all exponents and signs).
+        for bits in (0..=u32::MAX).step_by(4099) {
+            let x = f32::from_bits(bits);
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x} ({bits:#x})");
+        }
     }
 }
