@@ -146,9 +146,25 @@ struct Dense {
     h: i32,
     /// Start of each cell in the sorted arrays (`w h + 1` entries, absolute indices).
     start: Vec<u32>,
+    /// Summed-area table of the agent counts, `(w + 1) (h + 1)` entries:
+    /// `sat[y (w + 1) + x]` counts the agents in cells `[0, x) x [0, y)` of the box,
+    /// so "is anyone in this rectangle of cells" is four loads (`may_have`).
+    sat: Vec<u32>,
 }
 
 impl Dense {
+    /// The query square of `lo..=hi` clipped to the box, as box-relative
+    /// (x range, y range) with `xa <= xb`, `ya <= yb`; None when they do not meet.
+    /// i64: no overflow at saturated cells.
+    #[inline]
+    fn clip(&self, lo: IVec2, hi: IVec2) -> Option<(i64, i64, i64, i64)> {
+        let xa = (lo.x as i64 - self.x0 as i64).max(0);
+        let xb = (hi.x as i64 - self.x0 as i64).min(self.w as i64 - 1);
+        let ya = (lo.y as i64 - self.y0 as i64).max(0);
+        let yb = (hi.y as i64 - self.y0 as i64).min(self.h as i64 - 1);
+        (xa <= xb && ya <= yb).then_some((xa, xb, ya, yb))
+    }
+
     /// Cells a table may hold for `n` agents: a few per agent, so the table
     /// costs at most about as much memory and prefix-sum time as the agents.
     fn max_cells(n: usize) -> i64 {
@@ -203,6 +219,21 @@ impl Grid {
     /// coarse table); true when one may be (or without a coarse table).
     #[inline]
     pub fn may_have(&self, p: Vec2, radius: f32, group: u32) -> bool {
+        if group <= 1 && self.dense[group as usize].on {
+            // Exact for the cells the query visits (finer than the coarse
+            // table, no hash collisions): a count over a rectangle of cells.
+            let d = &self.dense[group as usize];
+            let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
+            let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
+            let Some((xa, xb, ya, yb)) = d.clip(lo, hi) else {
+                return false;
+            };
+            let w1 = d.w as i64 + 1;
+            let at = |x: i64, y: i64| d.sat[(y * w1 + x) as usize];
+            let n =
+                at(xb + 1, yb + 1).wrapping_sub(at(xa, yb + 1)).wrapping_sub(at(xb + 1, ya)).wrapping_add(at(xa, ya));
+            return n > 0;
+        }
         if self.coarse.is_empty() {
             return true;
         }
@@ -239,19 +270,14 @@ impl Grid {
         }
         let d = &self.dense[group as usize];
         if d.on {
-            // The query square clipped to the group's box (i64: no overflow at
-            // saturated cells); every row is one run of the sorted arrays.
-            let (x0, y0) = (d.x0 as i64, d.y0 as i64);
-            let xa = (lo.x as i64).max(x0);
-            let xb = (hi.x as i64).min(x0 + d.w as i64 - 1);
-            let ya = (lo.y as i64).max(y0);
-            let yb = (hi.y as i64).min(y0 + d.h as i64 - 1);
-            if xa > xb {
+            // The query square clipped to the group's box; every row is one
+            // run of the sorted arrays.
+            let Some((xa, xb, ya, yb)) = d.clip(lo, hi) else {
                 return false;
-            }
+            };
             let w = d.w as i64;
             for cy in ya..=yb {
-                let row = (cy - y0) * w - x0;
+                let row = cy * w;
                 let s = d.start[(row + xa) as usize] as usize;
                 let e = d.start[(row + xb + 1) as usize] as usize;
                 for (&j, &pj) in self.sorted_id[s..e].iter().zip(&self.sorted_pos[s..e]) {
@@ -373,9 +399,12 @@ fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
     }
     let d = &mut grid.dense[g];
     if a == b {
-        *d = Dense { on: true, start: std::mem::take(&mut d.start), ..Dense::default() };
+        d.on = true;
+        (d.x0, d.y0, d.w, d.h) = (0, 0, 0, 0);
         d.start.clear();
         d.start.push(a as u32);
+        d.sat.clear();
+        d.sat.push(0);
         return;
     }
     let (w, h) = (hi.x as i64 - lo.x as i64 + 1, hi.y as i64 - lo.y as i64 + 1);
@@ -409,6 +438,18 @@ fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
         d.start[k] = d.start[k - 1];
     }
     d.start[0] = a as u32;
+    // Summed-area table: row y + 1 is row y plus the prefix counts of cell row
+    // y, which `start` already holds (`start[y w + x] - start[y w]`).
+    let (w, h) = (w as usize, h as usize);
+    d.sat.clear();
+    d.sat.resize((w + 1) * (h + 1), 0);
+    for y in 0..h {
+        let (above, below) = d.sat[y * (w + 1)..(y + 2) * (w + 1)].split_at_mut(w + 1);
+        let row = &d.start[y * w..=(y + 1) * w];
+        for x in 0..=w {
+            below[x] = above[x] + (row[x] - row[0]);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -471,6 +512,10 @@ mod tests {
                             let want = visits(&grid, p, r, g);
                             [grid.dense[0].on, grid.dense[1].on] = on;
                             assert_eq!(got, want, "case {case} round {round} agent {k} r {r} group {g}");
+                            // may_have: true exactly when the visited cells hold someone.
+                            if g <= 1 && grid.dense[g as usize].on {
+                                assert_eq!(grid.may_have(p, r, g), !got.is_empty());
+                            }
                         }
                     }
                 }
