@@ -2,11 +2,76 @@
 //! (Algorithm 2), used by the threat swarm and by the traditional baseline
 //! defense (MODEL.md 4):
 //! `u_i = sum phi_alpha(|q_j - q_i|_sigma) n_ij + sum a_ij (p_j - p_i) + f_gamma`.
+//!
+//! The loop is the WGSL twin's (visit, reject, pair term, accumulate), with
+//! one difference of scheduling only: the neighbours that pass the distance
+//! tests are buffered in small batches and their pair scalars computed
+//! together, so the square roots and divisions of independent pairs run side
+//! by side (SIMD lanes, no branch between them); the forces are then added in
+//! visit order. Every scalar is the same IEEE expression as `os_pair`'s, so
+//! the result is bit for bit that of the one-pair-at-a-time loop.
 
 use glam::Vec2;
 
 use super::View;
-use crate::model::{os_navigation, os_pair};
+use crate::model::{bump, os_navigation, OsRanges};
+use crate::params::{OlfatiSaberParams, OsDistance};
+
+/// Neighbours per batch (two 4-lane SIMD vectors; most agents have about 6).
+const BATCH: usize = 8;
+
+/// Accepted neighbours waiting for their pair terms.
+struct Pending {
+    n: usize,
+    j: [u32; BATCH],
+    e: [Vec2; BATCH],
+    z: [f32; BATCH],
+}
+
+/// Per-agent constants of the pair terms.
+struct Consts<'a> {
+    law: &'a OlfatiSaberParams,
+    rg: OsRanges,
+    /// `os_phi`'s offset `c = |a - b| / sqrt(4 a b)` (the same expression, once).
+    c: f32,
+    sigma: bool,
+}
+
+/// Adds the pair terms of the pending neighbours to `f`, in order, and empties the batch.
+#[inline]
+fn flush(p: &mut Pending, f: &mut Vec2, k: &Consts, vel_all: &[Vec2], vel: Vec2) {
+    let (law, rg) = (k.law, &k.rg);
+    let (eps, h) = (law.eps, law.h);
+    // Lane-wise, branch-free: sigma_norm with its root kept (the soft core
+    // divides by the same root), the bump argument, and os_phi. Lanes past
+    // `n` hold stale values and are ignored.
+    let mut root = [0.0f32; BATCH];
+    let mut s_phi = [0.0f32; BATCH];
+    let mut s_a = [0.0f32; BATCH];
+    let mut phi = [0.0f32; BATCH];
+    for t in 0..BATCH {
+        let z = p.z[t];
+        let r = (1.0 + eps * z * z).sqrt();
+        let zs = (r - 1.0) / eps;
+        let sa = zs / rg.r_alpha;
+        let (s, x) = if k.sigma { (sa, zs - rg.d_alpha) } else { (z / rg.r, z - rg.d) };
+        // os_phi(x, a, b) = 0.5 [(a + b) sigma_1(x + c) + (a - b)].
+        let y = x + k.c;
+        let sig = y / (1.0 + y * y).sqrt();
+        root[t] = r;
+        s_phi[t] = s;
+        s_a[t] = sa;
+        phi[t] = 0.5 * ((law.a + law.b) * sig + (law.a - law.b));
+    }
+    for t in 0..p.n {
+        let b_phi = bump(s_phi[t], h);
+        let b_a = if k.sigma { b_phi } else { bump(s_a[t], h) };
+        let phi_a = b_phi * phi[t];
+        *f += phi_a / root[t] * p.e[t];
+        *f += b_a * (vel_all[p.j[t] as usize] - vel);
+    }
+    p.n = 0;
+}
 
 /// Agent `i`: its Olfati-Saber control input, with neighbours from its own
 /// group within its range, navigating toward its group's leader.
@@ -20,7 +85,15 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
     } else {
         (&v.sc.threat.law, v.derived.os_threat, v.leaders.q_r, v.leaders.p_r)
     };
+    let k = Consts {
+        law,
+        rg,
+        c: (law.a - law.b).abs() / (4.0 * law.a * law.b).sqrt(),
+        sigma: law.distance == OsDistance::Sigma,
+    };
     let mut f = Vec2::ZERO;
+    let mut pending = Pending { n: 0, j: [0; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
+    let r2 = rg.r * rg.r * 1.000_001;
     v.grid.visit(p, rg.r, !defense as u32, |j, pj| {
         if (j < v.n_defense) != defense || j == i {
             return;
@@ -28,16 +101,22 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
         let e = pj - p;
         // Cheap reject before the square root: beyond r by more than the f32
         // rounding of both squares (1e-6 >> 2 x 6e-8), so the exact test below decides alone.
-        if e.length_squared() > rg.r * rg.r * 1.000_001 {
+        if e.length_squared() > r2 {
             return;
         }
         let z = e.length();
         if z >= rg.r {
             return;
         }
-        let (phi_a, a_ij) = os_pair(z, law, &rg);
-        f += phi_a / (1.0 + law.eps * z * z).sqrt() * e;
-        f += a_ij * (v.vel[j] - vel);
+        let t = pending.n;
+        pending.j[t] = j as u32;
+        pending.e[t] = e;
+        pending.z[t] = z;
+        pending.n += 1;
+        if pending.n == BATCH {
+            flush(&mut pending, &mut f, &k, v.vel, vel);
+        }
     });
+    flush(&mut pending, &mut f, &k, v.vel, vel);
     f + os_navigation(p, vel, q_r, p_r, law)
 }
