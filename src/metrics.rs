@@ -5,9 +5,11 @@
 use std::f32::consts::{PI, TAU};
 
 use glam::Vec2;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::analysis::ThreatAnalysis;
+use crate::cpu::build_grid::PAR_CHUNK;
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::Agents;
@@ -172,14 +174,86 @@ pub fn in_drur_sector(p: Vec2, q: Vec2, theta: f32, half_angle: f32) -> bool {
     wrap_angle(e.y.atan2(e.x) - theta).abs() <= half_angle
 }
 
-/// The metric sums of the agents on the CPU. `azimuths` is scratch space.
-pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) -> MetricSums {
+/// Key of `x` whose unsigned order is `f32::total_cmp`'s order.
+#[inline]
+fn total_order_key(x: f32) -> u32 {
+    let b = x.to_bits();
+    if b >> 31 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+/// Inverse of [`total_order_key`].
+#[inline]
+fn from_total_order_key(k: u32) -> f32 {
+    f32::from_bits(if k >> 31 != 0 { k & 0x7fff_ffff } else { !k })
+}
+
+/// Sorts `v` by `f32::total_cmp` (LSD radix sort, 11 bits per pass, on the
+/// total-order keys; `tmp` has the length of `v`). Elements that compare equal
+/// under `total_cmp` have the same bits, so this is the one sorted sequence
+/// that any sort gives, in O(n) instead of O(n log n).
+fn sort_total(v: &mut [f32], tmp: &mut [f32]) {
+    if v.len() < 512 {
+        v.sort_unstable_by(f32::total_cmp);
+        return;
+    }
+    let keys: &mut [u32] = bytemuck::cast_slice_mut(v);
+    let other: &mut [u32] = bytemuck::cast_slice_mut(tmp);
+    for k in keys.iter_mut() {
+        *k = total_order_key(f32::from_bits(*k));
+    }
+    let (mut src, mut dst) = (keys, other);
+    for shift in [0u32, 11, 22] {
+        let mut count = [0u32; 2048];
+        for &k in src.iter() {
+            count[((k >> shift) & 0x7ff) as usize] += 1;
+        }
+        let mut acc = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = acc;
+            acc += n;
+        }
+        for &k in src.iter() {
+            let b = &mut count[((k >> shift) & 0x7ff) as usize];
+            dst[*b as usize] = k;
+            *b += 1;
+        }
+        std::mem::swap(&mut src, &mut dst);
+    }
+    // Three passes: the sorted keys are in `tmp`; decode them into `v`.
+    for (o, &k) in dst.iter_mut().zip(src.iter()) {
+        *o = from_total_order_key(k).to_bits();
+    }
+}
+
+/// The metric sums of the agents on the CPU. `scratch` is reused between calls.
+///
+/// The per-agent values (distance and azimuth about `q`) are computed in
+/// parallel; every floating-point sum is then taken sequentially in agent
+/// order, so the sums do not depend on the thread count.
+pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, scratch: &mut Vec<f32>) -> MetricSums {
     let n_def = a.n_defense;
     let mut s = MetricSums::default();
     let w = sc.skin.w_skin;
-    for i in 0..n_def {
+    // scratch: distances, azimuths, then two sort buffers.
+    scratch.clear();
+    scratch.resize(4 * n_def, 0.0);
+    let (radius, rest) = scratch.split_at_mut(n_def);
+    let (azimuth, rest) = rest.split_at_mut(n_def);
+    let (sort_a, sort_b) = rest.split_at_mut(n_def);
+    radius.par_chunks_mut(PAR_CHUNK).zip(azimuth.par_chunks_mut(PAR_CHUNK)).enumerate().for_each(|(c, (r, az))| {
+        for (t, (r, az)) in r.iter_mut().zip(az.iter_mut()).enumerate() {
+            let e = a.pos[c * PAR_CHUNK + t] - q;
+            *r = e.length();
+            *az = e.y.atan2(e.x);
+        }
+    });
+    for (i, &r) in radius.iter().enumerate() {
         let k = a.class[i] as usize;
-        let r = (a.pos[i] - q).length();
         let r_diff = (r - sc.skin.r_target[k]).abs();
         s.in_band += (r_diff <= w) as u32;
         s.in_strict += (r_diff <= 0.5 * w) as u32;
@@ -187,18 +261,28 @@ pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) 
         s.sum_r2[k] += r as f64 * r as f64;
         s.n_barrier += a.barrier[i];
     }
-    // Angular gaps per class (the agents of a class need not be contiguous).
+    // Angular gaps per class (the agents of a class need not be contiguous):
+    // the azimuths gathered by class in one pass, each class's run sorted.
+    let mut start = [0usize; NUM_CLASSES + 1];
+    for i in 0..n_def {
+        start[a.class[i] as usize + 1] += 1;
+    }
     for k in 0..NUM_CLASSES {
-        azimuths.clear();
-        azimuths.extend((0..n_def).filter(|&i| a.class[i] as usize == k).map(|i| {
-            let e = a.pos[i] - q;
-            e.y.atan2(e.x)
-        }));
-        let n_k = azimuths.len();
+        start[k + 1] += start[k];
+    }
+    let mut next = start;
+    for (&c, &az) in a.class[..n_def].iter().zip(azimuth.iter()) {
+        let k = c as usize;
+        sort_a[next[k]] = az;
+        next[k] += 1;
+    }
+    for k in 0..NUM_CLASSES {
+        let n_k = start[k + 1] - start[k];
         if n_k == 0 {
             continue;
         }
-        azimuths.sort_unstable_by(f32::total_cmp);
+        let azimuths = &mut sort_a[start[k]..start[k + 1]];
+        sort_total(azimuths, &mut sort_b[start[k]..start[k + 1]]);
         let ideal = std::f64::consts::TAU / n_k as f64;
         for m in 0..n_k {
             let gap = if m + 1 < n_k {
@@ -222,8 +306,13 @@ pub fn metric_sums(a: &Agents, q: Vec2, sc: &Scenario, azimuths: &mut Vec<f32>) 
         if dir != Vec2::ZERO {
             let theta = dir.y.atan2(dir.x);
             let half = sc.metrics.drur_half_angle_deg.to_radians();
-            s.drur_count =
-                (0..n_def).filter(|&i| a.alert[i] != 0 && in_drur_sector(a.pos[i], q, theta, half)).count() as u32;
+            // in_drur_sector's test, on the azimuth computed above (the same
+            // `atan2` of the same `p - q`); an integer count in any order.
+            s.drur_count = (0..n_def)
+                .into_par_iter()
+                .with_min_len(PAR_CHUNK)
+                .filter(|&i| a.alert[i] != 0 && wrap_angle(azimuth[i] - theta).abs() <= half)
+                .count() as u32;
         }
     }
     s
@@ -330,4 +419,35 @@ pub fn mean_radius_by_class(s: &MetricSums, sc: &Scenario) -> [f32; NUM_CLASSES]
             0.0
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radix_sort_equals_total_cmp_sort() {
+        let mut x = 7u32;
+        let mut v: Vec<f32> = (0..5000)
+            .map(|i| {
+                x = crate::rng::mix32(x.wrapping_add(i));
+                match i % 50 {
+                    0 => f32::NAN,
+                    1 => -0.0,
+                    2 => 0.0,
+                    3 => f32::INFINITY,
+                    4 => -f32::NAN,
+                    5 => f32::from_bits(x),
+                    _ => (x as f32 / u32::MAX as f32 - 0.5) * 7.0,
+                }
+            })
+            .collect();
+        v[10] = v[11];
+        let mut want = v.clone();
+        want.sort_unstable_by(f32::total_cmp);
+        let mut tmp = vec![0.0; v.len()];
+        sort_total(&mut v, &mut tmp);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&v), bits(&want));
+    }
 }
