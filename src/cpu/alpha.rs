@@ -62,7 +62,7 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
     // `query >= r` gives `query^2 (1 + 1e-6) >= r^2 (1 + 1e-6)` in f32 as well.
     let q2 = query * query * 1.000_001;
     let mut pending = Pending { n: 0, j: [0; BATCH], l: [0; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
-    v.grid.visit(p, query, 0, |j, pj| {
+    v.grid.visit_near(p, query, q2, 0, |j, pj| {
         if j >= v.n_defense || j == i {
             return;
         }

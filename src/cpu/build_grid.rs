@@ -71,6 +71,14 @@ pub fn coarse_bucket_of(c: IVec2, g: u32, mask: u32) -> u32 {
         & mask
 }
 
+/// `!(d2 > max)`: the complement of a caller's `d2 > max` reject, which keeps
+/// NaN (unlike `d2 <= max`).
+#[inline]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn not_beyond(d2: f32, max: f32) -> bool {
+    !(d2 > max)
+}
+
 /// Group of agent `i`: 0 defense, 1 threat.
 #[inline]
 pub fn group_of(i: usize, n_defense: usize) -> u32 {
@@ -302,6 +310,53 @@ impl Grid {
         }
         false
     }
+
+    /// [`Grid::visit`] that skips the agents `j` with `|p_j - p|^2 > max_d2`
+    /// (exactly the agents a caller's own `(p_j - p).length_squared() > max_d2`
+    /// reject would skip; NaN distances are kept, as such a test keeps them).
+    /// Same order as `visit` for the others. On the dense table the test runs
+    /// branch-free over blocks of a row and only the survivors reach `f`: the
+    /// reject of a typical query (two thirds of the candidates) costs no
+    /// mispredicted branch.
+    #[inline]
+    pub fn visit_near(&self, p: Vec2, radius: f32, max_d2: f32, group: u32, mut f: impl FnMut(usize, Vec2)) {
+        if group > 1 {
+            return;
+        }
+        let d = &self.dense[group as usize];
+        if !d.on {
+            self.visit(p, radius, group, |j, pj| {
+                if not_beyond((pj - p).length_squared(), max_d2) {
+                    f(j, pj);
+                }
+            });
+            return;
+        }
+        let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
+        let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
+        let Some((xa, xb, ya, yb)) = d.clip(lo, hi) else {
+            return;
+        };
+        const BLOCK: usize = 16;
+        let mut keep = [0u8; BLOCK];
+        let w = d.w as i64;
+        for cy in ya..=yb {
+            let row = cy * w;
+            let s = d.start[(row + xa) as usize] as usize;
+            let e = d.start[(row + xb + 1) as usize] as usize;
+            let (ids, pos) = (&self.sorted_id[s..e], &self.sorted_pos[s..e]);
+            for (ids, pos) in ids.chunks(BLOCK).zip(pos.chunks(BLOCK)) {
+                let mut n = 0;
+                for (t, &pj) in pos.iter().enumerate() {
+                    keep[n] = t as u8;
+                    n += not_beyond((pj - p).length_squared(), max_d2) as usize;
+                }
+                for &t in &keep[..n] {
+                    f(ids[t as usize] as usize, pos[t as usize]);
+                }
+            }
+        }
+    }
 }
 
 /// Renumbers the agents in grid order (the order of `grid.entries`, which
@@ -512,6 +567,14 @@ mod tests {
                             let want = visits(&grid, p, r, g);
                             [grid.dense[0].on, grid.dense[1].on] = on;
                             assert_eq!(got, want, "case {case} round {round} agent {k} r {r} group {g}");
+                            let near: Vec<(usize, Vec2)> = got
+                                .iter()
+                                .copied()
+                                .filter(|&(_, pj)| not_beyond((pj - p).length_squared(), r * r))
+                                .collect();
+                            let mut near_got = Vec::new();
+                            grid.visit_near(p, r, r * r, g, |j, pj| near_got.push((j, pj)));
+                            assert_eq!(near_got, near, "visit_near: case {case} agent {k} r {r} group {g}");
                             // may_have: true exactly when the visited cells hold someone.
                             if g <= 1 && grid.dense[g as usize].on {
                                 assert_eq!(grid.may_have(p, r, g), !got.is_empty());

@@ -94,13 +94,14 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
     let mut f = Vec2::ZERO;
     let mut pending = Pending { n: 0, j: [0; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
     let r2 = rg.r * rg.r * 1.000_001;
-    v.grid.visit(p, rg.r, !defense as u32, |j, pj| {
+    v.grid.visit_near(p, rg.r, r2, !defense as u32, |j, pj| {
         if (j < v.n_defense) != defense || j == i {
             return;
         }
         let e = pj - p;
         // Cheap reject before the square root: beyond r by more than the f32
-        // rounding of both squares (1e-6 >> 2 x 6e-8), so the exact test below decides alone.
+        // rounding of both squares (1e-6 >> 2 x 6e-8), so the exact test below
+        // decides alone. (`visit_near` has already applied it, branch-free.)
         if e.length_squared() > r2 {
             return;
         }
