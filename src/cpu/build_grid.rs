@@ -13,6 +13,7 @@
 use bytemuck::{Pod, Zeroable};
 use glam::{IVec2, Vec2};
 use rayon::prelude::*;
+use std::sync::OnceLock;
 
 use crate::rng::mix32;
 
@@ -134,6 +135,17 @@ pub struct Grid {
     sorted_id: Vec<u32>,
     /// Positions in the same order as `sorted_id`.
     sorted_pos: Vec<Vec2>,
+    /// Summed-area table of flagged group-0 agents per cell, built on the first
+    /// [`Grid::may_have_flagged`] after a build (cleared by every build).
+    flagged: OnceLock<FlagTable>,
+}
+
+/// Counts of flagged agents per cell of the group-0 table, as a summed-area
+/// table, and the flag slice (address, length) they were counted from.
+#[derive(Clone, Debug)]
+struct FlagTable {
+    key: (usize, usize),
+    sat: Vec<u32>,
 }
 
 /// A dense, row-major table of one group's cells over the bounding box of the
@@ -205,6 +217,7 @@ impl Grid {
             dense: [Dense::default(), Dense::default()],
             sorted_id: vec![0; n],
             sorted_pos: vec![Vec2::ZERO; n],
+            flagged: OnceLock::new(),
         }
     }
 
@@ -255,6 +268,49 @@ impl Grid {
             }
         }
         false
+    }
+
+    /// False when no defense (group 0) agent `j` with `flags[j] != 0` lies in
+    /// the cells that `visit(p, radius, 0, ..)` reads; true when one may.
+    ///
+    /// The per-cell counts are taken from `flags` on the first call after the
+    /// grid was built and reused until the next build: every call in between
+    /// must pass the same contents (`propagate` passes the step's `sensed`,
+    /// written before the pass and not after). A call with another slice gets
+    /// "may" (true), never a wrong "no".
+    #[inline]
+    pub(crate) fn may_have_flagged(&self, p: Vec2, radius: f32, flags: &[u32]) -> bool {
+        let d = &self.dense[0];
+        if !d.on {
+            return true;
+        }
+        let key = (flags.as_ptr() as usize, flags.len());
+        let t = self.flagged.get_or_init(|| {
+            // Count per cell over the sorted runs, then prefix in 2-D, as in `build_dense`.
+            let (w, h) = (d.w as usize, d.h as usize);
+            let mut sat = vec![0u32; (w + 1) * (h + 1)];
+            for y in 0..h {
+                let mut acc = 0u32;
+                for x in 0..w {
+                    let c = y * w + x;
+                    let run = &self.sorted_id[d.start[c] as usize..d.start[c + 1] as usize];
+                    acc += run.iter().map(|&j| (flags.get(j as usize).is_none_or(|&f| f != 0)) as u32).sum::<u32>();
+                    sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + acc;
+                }
+            }
+            FlagTable { key, sat }
+        });
+        if t.key != key {
+            return true;
+        }
+        let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
+        let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
+        let Some((xa, xb, ya, yb)) = d.clip(lo, hi) else {
+            return false;
+        };
+        let w1 = d.w as i64 + 1;
+        let at = |x: i64, y: i64| t.sat[(y * w1 + x) as usize];
+        at(xb + 1, yb + 1).wrapping_sub(at(xa, yb + 1)).wrapping_sub(at(xb + 1, ya)).wrapping_add(at(xa, ya)) > 0
     }
 
     /// Calls `f(j, p_j)` for every agent `j` of group `group` whose cell overlaps the square of
@@ -387,6 +443,7 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &m
     for j in grid.sorted_id.iter_mut() {
         *j = grid.agent_slot[*j as usize];
     }
+    grid.flagged.take();
     // Per-agent cells are indexed by id: reorder them too (the next build
     // recomputes them anyway; kept consistent for clarity).
     for e in &grid.entries {
@@ -397,6 +454,7 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &m
 /// Builds the grid from positions (agents `0..n_defense` are group 0, the
 /// rest group 1): count, prefix sum, stable scatter.
 pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
+    grid.flagged.take();
     let (inv, mask) = (grid.inv_cell, grid.mask);
     // Per agent: its cell and bucket.
     grid.agent_bucket
@@ -556,6 +614,21 @@ mod tests {
                 orig_id: (0..n as u32).collect(),
             };
             for round in 0..2 {
+                // Flags on some agents (none in a few cases): may_have_flagged
+                // says "no" exactly when the visit finds no flagged agent.
+                let flags: Vec<u32> =
+                    (0..n).map(|j| (case % 3 != 0 && mix32(j as u32 ^ case) % 17 == 0) as u32).collect();
+                for k in (0..n).step_by(3) {
+                    for r in [cell * 0.3, cell, cell * 2.5] {
+                        let p = agents.pos[k];
+                        let any = grid.visit_until(p, r, 0, |j, _| flags[j] != 0);
+                        assert_eq!(
+                            grid.may_have_flagged(p, r, &flags),
+                            any || !grid.dense[0].on,
+                            "case {case} agent {k}"
+                        );
+                    }
+                }
                 for k in (0..n).step_by(7) {
                     for r in [cell * 0.3, cell, cell * 2.5, 90.0] {
                         for g in 0..3 {

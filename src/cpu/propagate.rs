@@ -14,6 +14,11 @@ pub fn propagate(i: usize, v: &View, alert_in: &[u32]) -> u32 {
         return 1;
     }
     let p = v.pos[i];
+    // Exact early exit: no alerted agent at all in the cells the visit below
+    // reads (a per-cell count, so most agents away from alerts stop here).
+    if !v.grid.may_have_flagged(p, v.derived.r_max, alert_in) {
+        return 0;
+    }
     let rc_i = v.derived.r[v.class[i] as usize];
     // The first alerted partner is enough.
     v.grid.visit_until(p, v.derived.r_max, 0, |j, pj| {
