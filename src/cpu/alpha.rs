@@ -20,7 +20,7 @@ const BATCH: usize = 8;
 /// Accepted neighbours waiting for their pair terms.
 struct Pending {
     n: usize,
-    j: [u32; BATCH],
+    vj: [Vec2; BATCH],
     l: [u8; BATCH],
     e: [Vec2; BATCH],
     z: [f32; BATCH],
@@ -43,7 +43,7 @@ fn flush(p: &mut Pending, f: &mut Vec2, v: &View, k: usize, vel: Vec2) {
             Alignment::Uniform => 1.0,
             Alignment::Bump => bump(z / pair.r, d.bump_h),
         };
-        *f += d.c2a[k][l] * a_ij * (v.vel[p.j[t] as usize] - vel);
+        *f += d.c2a[k][l] * a_ij * (p.vj[t] - vel);
     }
     p.n = 0;
 }
@@ -61,8 +61,8 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
     // before the neighbour's class is read. Rounding is monotone, so
     // `query >= r` gives `query^2 (1 + 1e-6) >= r^2 (1 + 1e-6)` in f32 as well.
     let q2 = query * query * 1.000_001;
-    let mut pending = Pending { n: 0, j: [0; BATCH], l: [0; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
-    v.grid.visit_near(p, query, q2, 0, |j, pj| {
+    let mut pending = Pending { n: 0, vj: [Vec2::ZERO; BATCH], l: [0; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
+    v.grid.visit_near_vc(p, query, q2, 0, (v.vel, v.class), |j, pj, vj, cj| {
         if j >= v.n_defense || j == i {
             return;
         }
@@ -71,7 +71,7 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
         if d2 > q2 {
             return;
         }
-        let l = v.class[j] as usize;
+        let l = cj as usize;
         let pair = &v.derived.skin_pair[k][l];
         // Cheap reject before the square root: beyond r by more than the f32
         // rounding of both squares (1e-6 >> 2 x 6e-8), so the exact test below decides alone.
@@ -83,7 +83,7 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
             return;
         }
         let t = pending.n;
-        pending.j[t] = j as u32;
+        pending.vj[t] = vj;
         pending.l[t] = l as u8;
         pending.e[t] = e;
         pending.z[t] = z;

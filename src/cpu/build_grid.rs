@@ -124,8 +124,6 @@ pub struct Grid {
     /// Agents per (coarse cell, group) bucket: a quick "nobody of that group is
     /// near" for wide queries (detection).
     pub coarse: Vec<u32>,
-    /// Cell of each agent (by id), computed once per build.
-    agent_cell: Vec<IVec2>,
     /// Dense cell index of each agent within its group's table (by id).
     agent_slot: Vec<u32>,
     /// Per group: the dense row-major cell table the CPU queries use.
@@ -138,6 +136,9 @@ pub struct Grid {
     /// Summed-area table of flagged group-0 agents per cell, built on the first
     /// [`Grid::may_have_flagged`] after a build (cleared by every build).
     flagged: OnceLock<FlagTable>,
+    /// Velocities and classes in the dense order, gathered on the first
+    /// [`Grid::visit_near_vc`] after a build (cleared by every build).
+    gathered: OnceLock<Gathered>,
 }
 
 /// Counts of flagged agents per cell of the group-0 table, as a summed-area
@@ -212,12 +213,12 @@ impl Grid {
             coarse_inv: 0.0,
             coarse_mask: 0,
             coarse: Vec::new(),
-            agent_cell: vec![IVec2::ZERO; n],
             agent_slot: vec![0; n],
             dense: [Dense::default(), Dense::default()],
             sorted_id: vec![0; n],
             sorted_pos: vec![Vec2::ZERO; n],
             flagged: OnceLock::new(),
+            gathered: OnceLock::new(),
         }
     }
 
@@ -413,6 +414,78 @@ impl Grid {
             }
         }
     }
+
+    /// [`Grid::visit_near`] that also passes `vel[j]` and `class[j]` (`(vel, class)`):
+    /// `f(j, p_j, v_j, class_j)`. On the dense table they are read from copies
+    /// in the table's order, next to the positions, instead of from wherever
+    /// agent `j` lives in `vel` and `class` (one cache miss each at large N
+    /// between renumberings). The copies are gathered on the first call after
+    /// a build and reused until the next: every call in between must pass the
+    /// same contents (the kernels pass the step's velocities and classes,
+    /// which change only after the forces). Other slices are read directly.
+    #[inline]
+    pub(crate) fn visit_near_vc(
+        &self,
+        p: Vec2,
+        radius: f32,
+        max_d2: f32,
+        group: u32,
+        (vel, class): (&[Vec2], &[u32]),
+        mut f: impl FnMut(usize, Vec2, Vec2, u32),
+    ) {
+        let direct = |f: &mut dyn FnMut(usize, Vec2, Vec2, u32)| {
+            self.visit_near(p, radius, max_d2, group, |j, pj| f(j, pj, vel[j], class[j]));
+        };
+        if group > 1 || !self.dense[group as usize].on || vel.len() != self.sorted_id.len() || class.len() != vel.len()
+        {
+            return direct(&mut f);
+        }
+        let key = (vel.as_ptr() as usize, class.as_ptr() as usize, vel.len());
+        let g = self.gathered.get_or_init(|| Gathered {
+            key,
+            vel: self.sorted_id.iter().map(|&j| vel[j as usize]).collect(),
+            class: self.sorted_id.iter().map(|&j| class[j as usize]).collect(),
+        });
+        if g.key != key {
+            return direct(&mut f);
+        }
+        let d = &self.dense[group as usize];
+        let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
+        let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
+        let Some((xa, xb, ya, yb)) = d.clip(lo, hi) else {
+            return;
+        };
+        const BLOCK: usize = 16;
+        let mut keep = [0u8; BLOCK];
+        let w = d.w as i64;
+        for cy in ya..=yb {
+            let row = cy * w;
+            let mut s = d.start[(row + xa) as usize] as usize;
+            let e = d.start[(row + xb + 1) as usize] as usize;
+            while s < e {
+                let b = (e - s).min(BLOCK);
+                let mut n = 0;
+                for (t, &pj) in self.sorted_pos[s..s + b].iter().enumerate() {
+                    keep[n] = t as u8;
+                    n += not_beyond((pj - p).length_squared(), max_d2) as usize;
+                }
+                for &t in &keep[..n] {
+                    let m = s + t as usize;
+                    f(self.sorted_id[m] as usize, self.sorted_pos[m], g.vel[m], g.class[m]);
+                }
+                s += b;
+            }
+        }
+    }
+}
+
+/// Velocities and classes in the dense order, and the slices (addresses,
+/// length) they were gathered from.
+#[derive(Clone, Debug)]
+struct Gathered {
+    key: (usize, usize, usize),
+    vel: Vec<Vec2>,
+    class: Vec<u32>,
 }
 
 /// Renumbers the agents in grid order (the order of `grid.entries`, which
@@ -444,31 +517,28 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::Agents, scratch: &m
         *j = grid.agent_slot[*j as usize];
     }
     grid.flagged.take();
-    // Per-agent cells are indexed by id: reorder them too (the next build
-    // recomputes them anyway; kept consistent for clarity).
-    for e in &grid.entries {
-        grid.agent_cell[e.id as usize] = e.cell;
-    }
+    grid.gathered.take();
 }
 
 /// Builds the grid from positions (agents `0..n_defense` are group 0, the
 /// rest group 1): count, prefix sum, stable scatter.
 pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
     grid.flagged.take();
+    grid.gathered.take();
     let (inv, mask) = (grid.inv_cell, grid.mask);
-    // Per agent: its cell and bucket.
+    // Per agent: its bucket.
     grid.agent_bucket
         .par_iter_mut()
         .with_min_len(PAR_CHUNK)
-        .zip(grid.agent_cell.par_iter_mut())
         .zip(pos.par_iter())
         .enumerate()
-        .for_each(|(i, ((b, c), &p))| {
-            *c = cell_of(p, inv);
-            *b = bucket_of(*c, group_of(i, n_defense), mask);
-        });
-    // Coarse occupancy.
-    if !grid.coarse.is_empty() {
+        .for_each(|(i, (b, &p))| *b = bucket_of(cell_of(p, inv), group_of(i, n_defense), mask));
+    let n_def = n_defense.min(pos.len());
+    build_dense(grid, pos, 0, n_def, 0);
+    build_dense(grid, pos, n_def, pos.len(), 1);
+    // Coarse occupancy: only `may_have` on a group without a dense table reads it.
+    let all_dense = grid.dense[0].on && grid.dense[1].on;
+    if !grid.coarse.is_empty() && !all_dense {
         grid.coarse.iter_mut().for_each(|c| *c = 0);
         for (i, &p) in pos.iter().enumerate() {
             let b = coarse_bucket_of(cell_of(p, grid.coarse_inv), group_of(i, n_defense), grid.coarse_mask);
@@ -494,19 +564,17 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
         let slot = grid.cursor[b as usize] as usize;
         grid.cursor[b as usize] += 1;
         grid.entries[slot] =
-            GridEntry { id: i as u32, group: group_of(i, n_defense), cell: grid.agent_cell[i], pos: pos[i] };
+            GridEntry { id: i as u32, group: group_of(i, n_defense), cell: cell_of(pos[i], inv), pos: pos[i] };
     }
-    let n_defense = n_defense.min(pos.len());
-    build_dense(grid, pos, 0, n_defense, 0);
-    build_dense(grid, pos, n_defense, pos.len(), 1);
 }
 
 /// Builds group `g`'s dense table over agents `a..b` (counting sort by dense
 /// cell, stable by id), or turns it off when the box is too large.
 fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
-    let cells = &grid.agent_cell[a..b];
+    let inv = grid.inv_cell;
     let (mut lo, mut hi) = (IVec2::MAX, IVec2::MIN);
-    for &c in cells {
+    for &p in &pos[a..b] {
+        let c = cell_of(p, inv);
         lo = lo.min(c);
         hi = hi.max(c);
     }
@@ -532,7 +600,8 @@ fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
     d.start.clear();
     d.start.resize(n_cells + 1, 0);
     let slots = &mut grid.agent_slot[a..b];
-    for (s, &c) in slots.iter_mut().zip(cells) {
+    for (s, &p) in slots.iter_mut().zip(&pos[a..b]) {
+        let c = cell_of(p, inv);
         *s = ((c.y - lo.y) as u32) * (w as u32) + (c.x - lo.x) as u32;
         d.start[*s as usize + 1] += 1;
     }

@@ -23,7 +23,7 @@ const BATCH: usize = 8;
 /// Accepted neighbours waiting for their pair terms.
 struct Pending {
     n: usize,
-    j: [u32; BATCH],
+    vj: [Vec2; BATCH],
     e: [Vec2; BATCH],
     z: [f32; BATCH],
 }
@@ -39,7 +39,7 @@ struct Consts<'a> {
 
 /// Adds the pair terms of the pending neighbours to `f`, in order, and empties the batch.
 #[inline]
-fn flush(p: &mut Pending, f: &mut Vec2, k: &Consts, vel_all: &[Vec2], vel: Vec2) {
+fn flush(p: &mut Pending, f: &mut Vec2, k: &Consts, vel: Vec2) {
     let (law, rg) = (k.law, &k.rg);
     let (eps, h) = (law.eps, law.h);
     // Lane-wise, branch-free: sigma_norm with its root kept (the soft core
@@ -68,7 +68,7 @@ fn flush(p: &mut Pending, f: &mut Vec2, k: &Consts, vel_all: &[Vec2], vel: Vec2)
         let b_a = if k.sigma { b_phi } else { bump(s_a[t], h) };
         let phi_a = b_phi * phi[t];
         *f += phi_a / root[t] * p.e[t];
-        *f += b_a * (vel_all[p.j[t] as usize] - vel);
+        *f += b_a * (p.vj[t] - vel);
     }
     p.n = 0;
 }
@@ -92,9 +92,9 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
         sigma: law.distance == OsDistance::Sigma,
     };
     let mut f = Vec2::ZERO;
-    let mut pending = Pending { n: 0, j: [0; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
+    let mut pending = Pending { n: 0, vj: [Vec2::ZERO; BATCH], e: [Vec2::ZERO; BATCH], z: [0.0; BATCH] };
     let r2 = rg.r * rg.r * 1.000_001;
-    v.grid.visit_near(p, rg.r, r2, !defense as u32, |j, pj| {
+    v.grid.visit_near_vc(p, rg.r, r2, !defense as u32, (v.vel, v.class), |j, pj, vj, _| {
         if (j < v.n_defense) != defense || j == i {
             return;
         }
@@ -110,14 +110,14 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
             return;
         }
         let t = pending.n;
-        pending.j[t] = j as u32;
+        pending.vj[t] = vj;
         pending.e[t] = e;
         pending.z[t] = z;
         pending.n += 1;
         if pending.n == BATCH {
-            flush(&mut pending, &mut f, &k, v.vel, vel);
+            flush(&mut pending, &mut f, &k, vel);
         }
     });
-    flush(&mut pending, &mut f, &k, v.vel, vel);
+    flush(&mut pending, &mut f, &k, vel);
     f + os_navigation(p, vel, q_r, p_r, law)
 }
