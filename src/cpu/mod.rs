@@ -340,20 +340,31 @@ impl Member {
         record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));
         trace_entries(&mut trace, &self.grid.entries);
         lap.mark("build_grid");
-        let view = View {
-            sc,
-            derived: &self.derived,
-            pos: a.pos,
-            vel: a.vel,
-            class: a.class,
-            n_defense: n_def,
-            grid: &self.grid,
-            leaders: self.leaders,
-        };
+        // Dense-order copies of the velocities and classes for the force passes.
+        self.grid.gather_agents(a.vel, a.class);
+        // The kernels' read-only inputs (a macro: the borrows stay per field).
+        macro_rules! view {
+            () => {
+                View {
+                    sc,
+                    derived: &self.derived,
+                    pos: a.pos,
+                    vel: a.vel,
+                    class: a.class,
+                    n_defense: n_def,
+                    grid: &self.grid,
+                    leaders: self.leaders,
+                }
+            };
+        }
+        let mut view = view!();
         let mut analysis = ThreatAnalysis::default();
         if adaptive {
             let alert = &*a.alert;
             par_map(&mut self.sensed, |i| detect::detect(i, &view, alert));
+            // Where the step's sensed flags are, for propagate's early exit.
+            self.grid.index_flags(&self.sensed);
+            view = view!();
             record(&mut trace, "detect", "sensed", || TraceData::U32(self.sensed.clone()));
             lap.mark("detect");
             let sensed = &self.sensed;
