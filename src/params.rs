@@ -429,7 +429,7 @@ pub struct GridParams {
     /// Cell edge (length); 0 picks the largest short-range interaction radius
     /// (max of the defense perception radii and the threat range). \[choice\] 0.
     pub cell_size: f32,
-    /// Renumber the agents in cell order every this many steps (0: never), so
+    /// Renumber the agents in cell order at step 0 and every this many steps (0: never), so
     /// that neighbours are near each other in memory. Results stay deterministic;
     /// ties broken "by lower id" then use the current numbering. \[choice\] 0.
     pub reorder_every: u32,

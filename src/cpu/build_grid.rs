@@ -525,18 +525,19 @@ pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::AgentSlices<'_>, sc
 }
 
 /// Builds the grid from positions (agents `0..n_defense` are group 0, the
-/// rest group 1): count, prefix sum, stable scatter.
+/// rest group 1): count, prefix sum, stable scatter; both the dense tables the
+/// CPU queries and the hashed table (`entries`, the GPU's layout).
 pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
+    build_grid_with(grid, pos, n_defense, true);
+}
+
+/// [`build_grid`]; with `hashed` false the hashed table is built only where a
+/// group has no dense table (the queries then never read it). A step needs it
+/// when it renumbers the agents (in the hashed order, as the GPU does) or
+/// records a trace.
+pub fn build_grid_with(grid: &mut Grid, pos: &[Vec2], n_defense: usize, hashed: bool) {
     grid.flags_indexed = false;
     grid.gathered = false;
-    let (inv, mask) = (grid.inv_cell, grid.mask);
-    // Per agent: its bucket.
-    grid.agent_bucket
-        .par_iter_mut()
-        .with_min_len(PAR_CHUNK)
-        .zip(pos.par_iter())
-        .enumerate()
-        .for_each(|(i, (b, &p))| *b = bucket_of(cell_of(p, inv), group_of(i, n_defense), mask));
     let n_def = n_defense.min(pos.len());
     build_dense(grid, pos, 0, n_def, 0);
     build_dense(grid, pos, n_def, pos.len(), 1);
@@ -549,6 +550,21 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
             grid.coarse[b as usize] += 1;
         }
     }
+    if hashed || !all_dense {
+        build_hashed(grid, pos, n_defense);
+    }
+}
+
+/// The hashed table: bucket per agent, count, prefix sum, stable scatter.
+fn build_hashed(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
+    let (inv, mask) = (grid.inv_cell, grid.mask);
+    // Per agent: its bucket.
+    grid.agent_bucket
+        .par_iter_mut()
+        .with_min_len(PAR_CHUNK)
+        .zip(pos.par_iter())
+        .enumerate()
+        .for_each(|(i, (b, &p))| *b = bucket_of(cell_of(p, inv), group_of(i, n_defense), mask));
     // Count.
     grid.cursor.iter_mut().for_each(|c| *c = 0);
     for &b in &grid.agent_bucket {

@@ -41,7 +41,7 @@ use crate::scenario::Scenario;
 use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 use barrier::{BarrierOut, NO_TARGET};
-use build_grid::{build_grid, reorder_agents, Grid, PAR_CHUNK};
+use build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
 use reduce_threats::{reduce_spread, reduce_threats};
 
 /// Quantities derived once per run from the scenario.
@@ -332,9 +332,10 @@ impl Member {
         let adaptive = sc.model == DefenseModel::Adaptive;
 
         // Sensing.
-        build_grid(&mut self.grid, a.pos, n_def);
         let every = sc.grid.reorder_every;
-        if every > 0 && step_index > 0 && step_index % every == 0 {
+        let renumber = every > 0 && step_index % every == 0;
+        build_grid_with(&mut self.grid, a.pos, n_def, renumber || trace.is_some());
+        if renumber {
             reorder_agents(&mut self.grid, a, &mut self.reorder_scratch);
         }
         record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));

@@ -827,7 +827,7 @@ impl GpuSim {
         for b in &p.grid {
             self.dispatch(&mut enc, b);
         }
-        if every > 0 && self.step_index > 0 && self.step_index % every == 0 {
+        if every > 0 && self.step_index % every == 0 {
             let arrays =
                 [&self.buf.pos, &self.buf.vel, &self.buf.class, &self.buf.alert, &self.buf.barrier, &self.buf.orig_id];
             for ((pass, per), dst) in p.reorder.iter().zip(arrays) {
