@@ -160,13 +160,28 @@ fn sigma_1(z: f32) -> f32 {
     return z / sqrt(1.0 + z * z);
 }
 
+// cos(pi u) for u in [0, 1]: the polynomial of cos_pi in src/model.rs.
+fn cos_pi(u: f32) -> f32 {
+    var v = u;
+    var sign = 1.0;
+    if (u > 0.5) {
+        v = 1.0 - u;
+        sign = -1.0;
+    }
+    let x = v * v;
+    let p = 1.0
+        + x * (-4.9348022
+            + x * (4.0587121 + x * (-1.3352628 + x * (0.23533063 + x * (-0.025806891 + x * 0.0019295743)))));
+    return sign * p;
+}
+
 fn bump(s: f32, h: f32) -> f32 {
     if (s < 0.0) {
         return 0.0;
     } else if (s < h) {
         return 1.0;
     } else if (s <= 1.0) {
-        return 0.5 * (1.0 + cos(3.14159265358979 * (s - h) / (1.0 - h)));
+        return 0.5 * (1.0 + cos_pi(clamp((s - h) / (1.0 - h), 0.0, 1.0)));
     }
     return 0.0;
 }

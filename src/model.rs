@@ -143,15 +143,33 @@ pub fn sigma_1(z: f32) -> f32 {
     z / (1.0 + z * z).sqrt()
 }
 
-/// Olfati-Saber's bump function `rho_h(s)`.
+/// `cos(pi u)` for `u` in `[0, 1]`, by its Taylor polynomial to `u^12` on
+/// `[0, 1/2]` (truncation error below 7e-9) mirrored by `cos(pi u) = -cos(pi (1 - u))`:
+/// within 2e-7 of the true value (f32 rounding), with no libm call, so a
+/// batch of them vectorises. The WGSL twin (`cos_pi` in common.wgsl) is the
+/// same expression.
+#[inline]
+pub fn cos_pi(u: f32) -> f32 {
+    let (v, sign) = if u <= 0.5 { (u, 1.0) } else { (1.0 - u, -1.0) };
+    let x = v * v;
+    // (-1)^k pi^(2k) / (2k)!, k = 0..6.
+    let p = 1.0
+        + x * (-4.934_802_2
+            + x * (4.058_712_1 + x * (-1.335_262_8 + x * (0.235_330_63 + x * (-0.025_806_891 + x * 0.001_929_574_3)))));
+    sign * p
+}
+
+/// Olfati-Saber's bump function `rho_h(s)`. Written without branches around
+/// the cosine (it is computed and then selected), so batches vectorise.
 #[inline]
 pub fn bump(s: f32, h: f32) -> f32 {
+    let c = 0.5 * (1.0 + cos_pi(((s - h) / (1.0 - h)).clamp(0.0, 1.0)));
     if s < 0.0 {
         0.0
     } else if s < h {
         1.0
     } else if s <= 1.0 {
-        0.5 * (1.0 + (std::f32::consts::PI * (s - h) / (1.0 - h)).cos())
+        c
     } else {
         0.0
     }

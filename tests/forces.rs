@@ -204,6 +204,24 @@ fn bump_function() {
 }
 
 #[test]
+fn polynomial_cosine_is_within_f32_rounding() {
+    // cos_pi replaces libm's cos in the bump: against f64 cos on a fine grid of
+    // [0, 1], the error is the Taylor truncation (< 7e-9) plus f32 rounding of
+    // about six operations on values below 5 (a few ulp of 1: < 2e-7).
+    let mut worst = 0.0f64;
+    for k in 0..=100_000 {
+        let u = k as f32 / 100_000.0;
+        let exact = (std::f64::consts::PI * u as f64).cos();
+        worst = worst.max((cos_pi(u) as f64 - exact).abs());
+    }
+    assert!(worst < 2e-7, "max |cos_pi - cos| = {worst:e}");
+    // The ends and the middle are exact or nearly so.
+    assert_eq!(cos_pi(0.0), 1.0);
+    assert_eq!(cos_pi(1.0), -1.0);
+    assert!(cos_pi(0.5).abs() < 1e-7);
+}
+
+#[test]
 fn olfati_saber_phi() {
     // phi(0) = 0 for every 0 < a <= b: c is chosen so that sigma_1(c) = (b - a) / (a + b).
     for (a, b) in [(5.0, 5.0), (4.0, 10.0), (1.0, 3.0)] {

@@ -43,11 +43,11 @@ fn flush(p: &mut Pending, f: &mut Vec2, k: &Consts, vel: Vec2) {
     let (law, rg) = (k.law, &k.rg);
     let (eps, h) = (law.eps, law.h);
     // Lane-wise, branch-free: sigma_norm with its root kept (the soft core
-    // divides by the same root), the bump argument, and os_phi. Lanes past
+    // divides by the same root), the bumps (a polynomial cosine), and os_phi. Lanes past
     // `n` hold stale values and are ignored.
     let mut root = [0.0f32; BATCH];
-    let mut s_phi = [0.0f32; BATCH];
-    let mut s_a = [0.0f32; BATCH];
+    let mut b_phi = [0.0f32; BATCH];
+    let mut b_a = [0.0f32; BATCH];
     let mut phi = [0.0f32; BATCH];
     for t in 0..BATCH {
         let z = p.z[t];
@@ -59,16 +59,14 @@ fn flush(p: &mut Pending, f: &mut Vec2, k: &Consts, vel: Vec2) {
         let y = x + k.c;
         let sig = y / (1.0 + y * y).sqrt();
         root[t] = r;
-        s_phi[t] = s;
-        s_a[t] = sa;
+        b_phi[t] = bump(s, h);
+        b_a[t] = if k.sigma { b_phi[t] } else { bump(sa, h) };
         phi[t] = 0.5 * ((law.a + law.b) * sig + (law.a - law.b));
     }
     for t in 0..p.n {
-        let b_phi = bump(s_phi[t], h);
-        let b_a = if k.sigma { b_phi } else { bump(s_a[t], h) };
-        let phi_a = b_phi * phi[t];
+        let phi_a = b_phi[t] * phi[t];
         *f += phi_a / root[t] * p.e[t];
-        *f += b_a * (p.vj[t] - vel);
+        *f += b_a[t] * (p.vj[t] - vel);
     }
     p.n = 0;
 }
