@@ -44,7 +44,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         }
         if (tgt != NO_TARGET) {
             let ratio = P.mass[agent_class[i]] / P.threat_mass;
-            let mag = min(P.f_base * exp(-2.0 * best_z / P.rho_repel) * ratio * S.sigma_repel, P.f_max);
+            let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * S.sigma_repel, P.f_max);
             let ev = pos[tgt] - p;
             var u = vec2<f32>(0.0);
             if (best_z > 0.0) {

@@ -132,9 +132,9 @@ fn phi_repulsive(z: f32, d: f32) -> f32 {
     }
     var e: f32;
     if (P.exponent == 0u) {
-        e = exp(P.lambda * (d - z) / d);
+        e = exp_poly(P.lambda * (d - z) / d);
     } else {
-        e = exp(-P.lambda * z / d);
+        e = exp_poly(-P.lambda * z / d);
     }
     return P.a * e * (d - z);
 }
@@ -143,7 +143,7 @@ fn phi_skin(z: f32, d: f32, r: f32) -> f32 {
     if (z < d) {
         return -phi_repulsive(z, d);
     } else if (z <= r) {
-        return P.b * (1.0 - exp(-(z - d) / (r - d))) * (z - d);
+        return P.b * (1.0 - exp_poly(-(z - d) / (r - d))) * (z - d);
     }
     return 0.0;
 }
@@ -158,6 +158,19 @@ fn sigma_norm(z: f32, eps: f32) -> f32 {
 
 fn sigma_1(z: f32) -> f32 {
     return z / sqrt(1.0 + z * z);
+}
+
+// e^x: the expression of exp_poly in src/model.rs (range reduction by ln 2,
+// Taylor polynomial to r^7, 2^n from the exponent bits).
+fn exp_poly(x0: f32) -> f32 {
+    let x = clamp(x0, -87.0, 88.0);
+    let n = (x * 1.44269504 + 12582912.0) - 12582912.0;
+    let r = (x - n * 0.69314575) - n * 1.4286068e-6;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (0.16666667 + r * (0.041666668 + r * (0.008333334 + r * (0.0013888889 + r * 0.0001984127))))));
+    return p * bitcast<f32>(u32(i32(n) + 127) << 23u);
 }
 
 // cos(pi u) for u in [0, 1]: the polynomial of cos_pi in src/model.rs.

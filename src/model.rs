@@ -33,8 +33,8 @@ pub fn phi_repulsive(z: f32, a: f32, lambda: f32, d: f32, exponent: SkinExponent
         return 0.0;
     }
     let e = match exponent {
-        SkinExponent::Normalised => (lambda * (d - z) / d).exp(),
-        SkinExponent::Literal => (-lambda * z / d).exp(),
+        SkinExponent::Normalised => exp_poly(lambda * (d - z) / d),
+        SkinExponent::Literal => exp_poly(-lambda * z / d),
     };
     a * e * (d - z)
 }
@@ -46,7 +46,7 @@ pub fn phi_skin(z: f32, p: &SkinPair) -> f32 {
     if z < p.d {
         -phi_repulsive(z, p.a, p.lambda, p.d, p.exponent)
     } else if z <= p.r {
-        p.b * (1.0 - (-(z - p.d) / (p.r - p.d)).exp()) * (z - p.d)
+        p.b * (1.0 - exp_poly(-(z - p.d) / (p.r - p.d))) * (z - p.d)
     } else {
         0.0
     }
@@ -128,7 +128,7 @@ pub fn repulsion_magnitude(
     mass_ratio: f32,
     sigma_repel: f32,
 ) -> f32 {
-    (f_base * (-2.0 * d_min / rho_repel).exp() * mass_ratio * sigma_repel).min(f_max)
+    (f_base * exp_poly(-2.0 * d_min / rho_repel) * mass_ratio * sigma_repel).min(f_max)
 }
 
 /// Olfati-Saber's sigma-norm of a length `z`: `(sqrt(1 + eps z^2) - 1) / eps`.
@@ -141,6 +141,32 @@ pub fn sigma_norm(z: f32, eps: f32) -> f32 {
 #[inline]
 pub fn sigma_1(z: f32) -> f32 {
     z / (1.0 + z * z).sqrt()
+}
+
+/// `e^x` in f32 without a libm call (so batches vectorise and both backends
+/// evaluate the same expression; the WGSL twin is `exp_poly` in common.wgsl):
+/// `x = n ln 2 + r` with `n` the nearest integer to `x / ln 2` and
+/// `|r| <= ln 2 / 2`, `e^r` by its Taylor polynomial to `r^7` (truncation
+/// below 6e-9 relative), times `2^n` built in the exponent bits. Within 3e-7
+/// relative of the true value for `x` in `[-87, 88]` (clamped there: results
+/// stay finite and normal).
+#[inline]
+pub fn exp_poly(x: f32) -> f32 {
+    const LOG2_E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 in two parts, so that n ln2_hi is exact for |n| < 2^11.
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // 1.5 * 2^23: adding and subtracting it rounds to the nearest integer (ties
+    // to even) for |v| < 2^22, exactly, without `round` (a libm call on baseline x86-64).
+    const SHIFTER: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * LOG2_E + SHIFTER) - SHIFTER;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
 
 /// `cos(pi u)` for `u` in `[0, 1]`, by its Taylor polynomial to `u^12` on

@@ -204,6 +204,23 @@ fn bump_function() {
 }
 
 #[test]
+fn polynomial_exponential_is_within_f32_rounding() {
+    // exp_poly replaces libm's exp in the skin potential and the barrier force:
+    // against f64 exp on [-87, 88], the error is the Taylor truncation
+    // (< 6e-9) plus f32 rounding of the reduction and of ~9 operations (a few
+    // ulp: < 3e-7 relative).
+    let mut worst = 0.0f64;
+    for k in 0..=350_000 {
+        let x = (-87.0 + k as f32 * (175.0 / 350_000.0)).min(88.0);
+        let exact = (x as f64).exp();
+        worst = worst.max(((exp_poly(x) as f64 - exact) / exact).abs());
+    }
+    assert!(worst < 3e-7, "max relative |exp_poly - exp| = {worst:e}");
+    assert_eq!(exp_poly(0.0), 1.0);
+    assert!(exp_poly(-1e9) > 0.0 && exp_poly(1e9).is_finite());
+}
+
+#[test]
 fn polynomial_cosine_is_within_f32_rounding() {
     // cos_pi replaces libm's cos in the bump: against f64 cos on a fine grid of
     // [0, 1], the error is the Taylor truncation (< 7e-9) plus f32 rounding of
