@@ -161,10 +161,12 @@ fn sigma_1(z: f32) -> f32 {
 }
 
 // e^x: the expression of exp_poly in src/model.rs (range reduction by ln 2,
-// Taylor polynomial to r^7, 2^n from the exponent bits).
+// Taylor polynomial to r^7, 2^n from the exponent bits). n uses round()
+// (ties to even, as the CPU's shifter trick): shader compilers may fold
+// (a + c) - c to a.
 fn exp_poly(x0: f32) -> f32 {
     let x = clamp(x0, -87.0, 88.0);
-    let n = (x * 1.44269504 + 12582912.0) - 12582912.0;
+    let n = round(x * 1.44269504);
     let r = (x - n * 0.69314575) - n * 1.4286068e-6;
     let p = 1.0
         + r * (1.0
@@ -183,8 +185,8 @@ fn cos_pi(u: f32) -> f32 {
     }
     let x = v * v;
     let p = 1.0
-        + x * (-4.9348022
-            + x * (4.0587121 + x * (-1.3352628 + x * (0.23533063 + x * (-0.025806891 + x * 0.0019295743)))));
+        + x * (-4.934802
+            + x * (4.058712 + x * (-1.3352628 + x * (0.23533063 + x * (-0.02580689 + x * 0.0019295743)))));
     return sign * p;
 }
 
