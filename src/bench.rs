@@ -32,6 +32,8 @@ pub struct BenchRow {
     pub gpu_bytes_per_agent: f64,
     /// Milliseconds per step by pass (CPU timers; GPU timestamp queries where supported).
     pub pass_ms: Vec<(String, f64)>,
+    /// Repetitions measured (the row is the median one).
+    pub reps: usize,
 }
 
 /// Resident set size of this process in bytes (Linux; 0 elsewhere).
@@ -43,13 +45,13 @@ pub fn rss_bytes() -> u64 {
 }
 
 /// Header of `bench.csv`.
-pub const HEADER: &str = "backend,adapter,n,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step";
+pub const HEADER: &str = "backend,adapter,n,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps";
 
 impl BenchRow {
     /// The row as CSV; `bytes_per_agent` is host plus GPU bytes.
     pub fn csv(&self) -> String {
         format!(
-            "{},\"{}\",{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3}",
+            "{},\"{}\",{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{}",
             self.backend,
             self.adapter,
             self.n,
@@ -59,14 +61,45 @@ impl BenchRow {
             self.host_bytes_per_agent + self.gpu_bytes_per_agent,
             self.host_bytes_per_agent,
             self.gpu_bytes_per_agent,
-            1e3 / self.steps_per_s
+            1e3 / self.steps_per_s,
+            self.reps
         )
     }
 }
 
-/// Measures one backend at `n` agents: `warmup` steps, then `steps` timed steps
-/// (each a simulation step and its metric sums, as in a run).
+/// Seconds of timed steps a measurement gathers at least, over repetitions:
+/// short windows are at the mercy of the machine's noise (on the 2-core
+/// development VM, single 0.2 s windows varied by 30 %).
+pub const MIN_TIMED_S: f64 = 3.0;
+
+/// Repetitions at most.
+pub const MAX_REPS: usize = 7;
+
+/// Measures one backend at `n` agents: [`measure_once`] repeated from the same
+/// initial state (so every repetition times the same phase of the run) until
+/// [`MIN_TIMED_S`] of timed steps (at most [`MAX_REPS`]); the repetition with
+/// the median speed (the slower middle one of an even count) is returned (its host memory is the first repetition's:
+/// later ones reuse memory the process already holds).
 pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, steps: u32) -> Result<BenchRow> {
+    let mut rows = vec![measure_once(base, n, backend, warmup, steps)?];
+    let mut timed = steps as f64 / rows[0].steps_per_s;
+    while timed < MIN_TIMED_S && rows.len() < MAX_REPS {
+        let r = measure_once(base, n, backend, warmup, steps)?;
+        timed += steps as f64 / r.steps_per_s;
+        rows.push(r);
+    }
+    let reps = rows.len();
+    let host = rows[0].host_bytes_per_agent;
+    rows.sort_by(|a, b| a.steps_per_s.total_cmp(&b.steps_per_s));
+    let mut row = rows.swap_remove((reps - 1) / 2);
+    row.host_bytes_per_agent = host;
+    row.reps = reps;
+    Ok(row)
+}
+
+/// One measurement: `warmup` steps, then `steps` timed steps (each a
+/// simulation step and its metric sums, as in a run).
+pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, steps: u32) -> Result<BenchRow> {
     let mut sc = base.clone();
     sc.scale_to(n);
     sc.steps = warmup + steps;
@@ -123,6 +156,7 @@ pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, s
         host_bytes_per_agent: rss1.saturating_sub(rss0) as f64 / n_real as f64,
         gpu_bytes_per_agent: gpu_bytes,
         pass_ms,
+        reps: 1,
     })
 }
 

@@ -305,8 +305,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
             let mut rows = Vec::new();
             println!(
-                "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10}",
-                "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag"
+                "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
+                "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
             );
             for name in &backends {
                 let backend = match name.as_str() {
@@ -329,7 +329,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                         }
                     };
                     println!(
-                        "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1}",
+                        "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
                         r.backend,
                         r.adapter,
                         r.n,
@@ -337,7 +337,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                         r.steps_per_s,
                         r.agent_steps_per_s,
                         r.host_bytes_per_agent,
-                        r.gpu_bytes_per_agent
+                        r.gpu_bytes_per_agent,
+                        r.reps
                     );
                     if !r.pass_ms.is_empty() {
                         let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
