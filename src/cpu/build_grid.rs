@@ -539,8 +539,16 @@ pub fn build_grid_with(grid: &mut Grid, pos: &[Vec2], n_defense: usize, hashed: 
     grid.flags_indexed = false;
     grid.gathered = false;
     let n_def = n_defense.min(pos.len());
-    build_dense(grid, pos, 0, n_def, 0);
-    build_dense(grid, pos, n_def, pos.len(), 1);
+    // The two groups' tables touch disjoint parts of the arrays: one thread each.
+    let inv = grid.inv_cell;
+    let [d0, d1] = &mut grid.dense;
+    let (slot0, slot1) = grid.agent_slot.split_at_mut(n_def);
+    let (id0, id1) = grid.sorted_id.split_at_mut(n_def);
+    let (pos0, pos1) = grid.sorted_pos.split_at_mut(n_def);
+    rayon::join(
+        || build_dense(d0, Sorted { slot: slot0, id: id0, pos: pos0 }, pos, 0, inv),
+        || build_dense(d1, Sorted { slot: slot1, id: id1, pos: pos1 }, pos, n_def, inv),
+    );
     // Coarse occupancy: only `may_have` on a group without a dense table reads it.
     let all_dense = grid.dense[0].on && grid.dense[1].on;
     if !grid.coarse.is_empty() && !all_dense {
@@ -588,17 +596,24 @@ fn build_hashed(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
     }
 }
 
-/// Builds group `g`'s dense table over agents `a..b` (counting sort by dense
+/// One group's part of the dense order: per agent its cell slot, and the
+/// ids and positions sorted by cell (indices relative to the group's first agent).
+struct Sorted<'a> {
+    slot: &'a mut [u32],
+    id: &'a mut [u32],
+    pos: &'a mut [Vec2],
+}
+
+/// Builds one group's dense table over agents `a..a + out.id.len()` (counting sort by dense
 /// cell, stable by id), or turns it off when the box is too large.
-fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
-    let inv = grid.inv_cell;
+fn build_dense(d: &mut Dense, out: Sorted<'_>, pos: &[Vec2], a: usize, inv: f32) {
+    let b = a + out.id.len();
     let (mut lo, mut hi) = (IVec2::MAX, IVec2::MIN);
     for &p in &pos[a..b] {
         let c = cell_of(p, inv);
         lo = lo.min(c);
         hi = hi.max(c);
     }
-    let d = &mut grid.dense[g];
     if a == b {
         d.on = true;
         (d.x0, d.y0, d.w, d.h) = (0, 0, 0, 0);
@@ -619,7 +634,7 @@ fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
     // Count (into start[c + 1]), prefix sum, then scatter in id order.
     d.start.clear();
     d.start.resize(n_cells + 1, 0);
-    let slots = &mut grid.agent_slot[a..b];
+    let slots = out.slot;
     for (s, &p) in slots.iter_mut().zip(&pos[a..b]) {
         let c = cell_of(p, inv);
         *s = ((c.y - lo.y) as u32) * (w as u32) + (c.x - lo.x) as u32;
@@ -632,8 +647,8 @@ fn build_dense(grid: &mut Grid, pos: &[Vec2], a: usize, b: usize, g: usize) {
     for (i, &s) in slots.iter().enumerate() {
         let slot = d.start[s as usize] as usize;
         d.start[s as usize] += 1;
-        grid.sorted_id[slot] = (a + i) as u32;
-        grid.sorted_pos[slot] = pos[a + i];
+        out.id[slot - a] = (a + i) as u32;
+        out.pos[slot - a] = pos[a + i];
     }
     // The scatter advanced each start to the next cell's: shift back by one.
     for k in (1..=n_cells).rev() {
