@@ -403,8 +403,7 @@ impl Grid {
         if group > 1 {
             return;
         }
-        let d = &self.dense[group as usize];
-        if !d.on {
+        if !self.dense[group as usize].on {
             self.visit(p, radius, group, |j, pj| {
                 if not_beyond((pj - p).length_squared(), max_d2) {
                     f(j, pj);
@@ -412,40 +411,16 @@ impl Grid {
             });
             return;
         }
-        let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
-        let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
-        let Some((xa, xb, ya, yb)) = d.clip(lo, hi) else {
-            return;
-        };
-        const BLOCK: usize = 16;
-        let mut keep = [0u8; BLOCK];
-        let w = d.w as i64;
-        for cy in ya..=yb {
-            let row = cy * w;
-            let s = d.start[(row + xa) as usize] as usize;
-            let e = d.start[(row + xb + 1) as usize] as usize;
-            let (ids, pos) = (&self.sorted_id[s..e], &self.sorted_pos[s..e]);
-            for (ids, pos) in ids.chunks(BLOCK).zip(pos.chunks(BLOCK)) {
-                let mut n = 0;
-                for (t, &pj) in pos.iter().enumerate() {
-                    keep[n] = t as u8;
-                    n += not_beyond((pj - p).length_squared(), max_d2) as usize;
-                }
-                for &t in &keep[..n] {
-                    f(ids[t as usize] as usize, pos[t as usize]);
-                }
-            }
-        }
+        self.dense_near(p, radius, max_d2, group, |m| f(self.sorted_id[m] as usize, self.sorted_pos[m]));
     }
 
     /// [`Grid::visit_near`] that also passes `vel[j]` and `class[j]` (`(vel, class)`):
-    /// `f(j, p_j, v_j, class_j)`. On the dense table they are read from copies
-    /// in the table's order, next to the positions, instead of from wherever
-    /// agent `j` lives in `vel` and `class` (one cache miss each at large N
-    /// between renumberings). The copies are gathered on the first call after
-    /// a build and reused until the next: every call in between must pass the
-    /// same contents (the kernels pass the step's velocities and classes,
-    /// which change only after the forces). Other slices are read directly.
+    /// `f(j, p_j, v_j, class_j)`. On the dense table they are read from the
+    /// copies in the table's order that [`Grid::gather_agents`] made after the
+    /// build, next to the positions, instead of from wherever agent `j` lives in
+    /// `vel` and `class` (one cache miss each at large N between renumberings);
+    /// the caller passes the same arrays it gathered. Without copies (or a
+    /// dense table) the arrays are read directly.
     #[inline]
     pub(crate) fn visit_near_vc(
         &self,
@@ -456,12 +431,21 @@ impl Grid {
         (vel, class): (&[Vec2], &[u32]),
         mut f: impl FnMut(usize, Vec2, Vec2, u32),
     ) {
-        let direct = |f: &mut dyn FnMut(usize, Vec2, Vec2, u32)| {
-            self.visit_near(p, radius, max_d2, group, |j, pj| f(j, pj, vel[j], class[j]));
-        };
         if group > 1 || !self.dense[group as usize].on || !self.gathered {
-            return direct(&mut f);
+            self.visit_near(p, radius, max_d2, group, |j, pj| f(j, pj, vel[j], class[j]));
+            return;
         }
+        self.dense_near(p, radius, max_d2, group, |m| {
+            f(self.sorted_id[m] as usize, self.sorted_pos[m], self.gathered_vel[m], self.gathered_class[m])
+        });
+    }
+
+    /// The dense-order indices `m` of the agents of `group` (whose dense table
+    /// is on) in the query's cells with `|p_m - p|^2 <= max_d2`, in visit order:
+    /// each row of the query square is one run, tested branch-free in blocks,
+    /// and only the survivors reach `f`.
+    #[inline]
+    fn dense_near(&self, p: Vec2, radius: f32, max_d2: f32, group: u32, mut f: impl FnMut(usize)) {
         let d = &self.dense[group as usize];
         let lo = cell_of(p - Vec2::splat(radius), self.inv_cell);
         let hi = cell_of(p + Vec2::splat(radius), self.inv_cell);
@@ -483,8 +467,7 @@ impl Grid {
                     n += not_beyond((pj - p).length_squared(), max_d2) as usize;
                 }
                 for &t in &keep[..n] {
-                    let m = s + t as usize;
-                    f(self.sorted_id[m] as usize, self.sorted_pos[m], self.gathered_vel[m], self.gathered_class[m]);
+                    f(s + t as usize);
                 }
                 s += b;
             }
