@@ -115,6 +115,7 @@ pub struct GpuSim {
     host_step: Option<u32>,
     profiler: std::cell::RefCell<Option<Profiler>>,
     analyses: Vec<ThreatAnalysis>,
+    sels: Vec<RadixSelect>,
     pub(crate) sums: Vec<crate::metrics::MetricSums>,
     pub(crate) steps: Vec<GpuStep>,
     /// How the members' constants reach the shaders.
@@ -362,6 +363,7 @@ impl GpuSim {
             metrics: None,
             profiler: std::cell::RefCell::new(None),
             analyses: vec![ThreatAnalysis::default(); k],
+            sels: vec![RadixSelect::new(0, 0); k],
             sums: vec![crate::metrics::MetricSums::default(); k],
             steps: vec![GpuStep::default(); k],
             mode,
@@ -815,8 +817,13 @@ impl GpuSim {
         let adaptive = sc0.model == DefenseModel::Adaptive;
         let every = sc0.grid.reorder_every;
         let skin = self.members.iter().any(|m| m.sc.skin.enabled);
-        let mut analyses = vec![ThreatAnalysis::default(); k];
-        let mut sels = vec![RadixSelect::new(0, 0); k];
+        // The per-member analyses and selections, in buffers kept between steps.
+        let mut analyses = std::mem::take(&mut self.analyses);
+        analyses.clear();
+        analyses.resize(k, ThreatAnalysis::default());
+        let mut sels = std::mem::take(&mut self.sels);
+        sels.clear();
+        sels.resize(k, RadixSelect::new(0, 0));
         self.write_steps(&analyses, &sels);
         let p = &self.passes;
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
@@ -961,6 +968,7 @@ impl GpuSim {
         }
         self.step_index += 1;
         self.analyses = analyses;
+        self.sels = sels;
         Ok(&self.analyses)
     }
 
