@@ -200,6 +200,8 @@ pub struct CpuSim {
     pub members: Vec<Member>,
     /// Steps taken so far.
     pub step_index: u32,
+    /// The members' ranges (fixed for the run; the slices of each step).
+    ranges: Vec<MemberRange>,
     analyses: Vec<ThreatAnalysis>,
     sums: Vec<crate::metrics::MetricSums>,
     /// Time each pass (for `skinswarm bench`; single simulations only).
@@ -256,6 +258,7 @@ impl CpuSim {
         let k = members.len();
         CpuSim {
             agents,
+            ranges: members.iter().map(|m| m.range).collect(),
             members,
             step_index: 0,
             analyses: vec![ThreatAnalysis::default(); k],
@@ -281,8 +284,7 @@ impl CpuSim {
             *out = crate::metrics::metric_sums(&self.agents.as_slices(), m.leaders.q_d, &m.sc, &mut m.metric_scratch);
             return &self.sums;
         }
-        let ranges: Vec<MemberRange> = self.members.iter().map(|m| m.range).collect();
-        let views = self.agents.split_members(&ranges);
+        let views = self.agents.split_members(&self.ranges);
         self.members.par_iter_mut().zip(views).zip(self.sums.par_iter_mut()).for_each(|((m, a), out)| {
             *out = crate::metrics::metric_sums(&a, m.leaders.q_d, &m.sc, &mut m.metric_scratch);
         });
@@ -305,8 +307,7 @@ impl CpuSim {
             lap.add_to(&mut self.pass_seconds);
         } else {
             assert!(trace.is_none(), "traces are recorded for single simulations");
-            let ranges: Vec<MemberRange> = self.members.iter().map(|m| m.range).collect();
-            let views = self.agents.split_members(&ranges);
+            let views = self.agents.split_members(&self.ranges);
             self.members
                 .par_iter_mut()
                 .zip(views)
