@@ -110,6 +110,20 @@ pub enum Error {
         /// wgpu's message.
         message: String,
     },
+    /// A checkpoint cannot be used to resume a run.
+    #[error("{path}: cannot resume from this checkpoint: {message}")]
+    Checkpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What is wrong, and what to do.
+        message: String,
+    },
+    /// skinswarm itself failed (a panic caught at the edge of a run): a bug.
+    #[error("internal error (a bug in skinswarm, please report it): {message}")]
+    Internal {
+        /// The panic's message.
+        message: String,
+    },
 }
 
 impl Error {

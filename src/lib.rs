@@ -10,18 +10,21 @@
 
 pub mod analysis;
 pub mod bench;
+pub mod checkpoint;
 pub mod cpu;
 pub mod error;
 pub mod figures;
 pub mod gpu;
 pub mod metrics;
 pub mod model;
+pub mod outdir;
 pub mod output;
 pub mod params;
 pub mod plots;
 pub mod render;
 pub mod rng;
 pub mod run;
+pub mod rundir;
 pub mod scenario;
 pub mod state;
 pub mod sweep;

@@ -67,6 +67,13 @@ enum Command {
         /// Write plots of the metrics (figures 6-8) next to metrics.csv.
         #[arg(long)]
         plots: bool,
+        /// Write the whole state to DIR/checkpoint.bin every K steps (an interrupted run always writes one).
+        #[arg(long, value_name = "K", default_value_t = 0)]
+        checkpoint_every: u32,
+        /// Continue the run in DIR from its checkpoint.bin, with the same scenario, --set and --seed
+        /// (--steps may go further). The files there are completed as if the run had never stopped.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["force", "out"])]
+        resume: Option<PathBuf>,
     },
     /// Regenerate the paper's figures from the shipped scenarios.
     Figures {
@@ -186,6 +193,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
+            // A caught panic is a bug, not bad input: the exit code of a Rust panic.
+            if matches!(e.downcast_ref::<Error>(), Some(Error::Internal { .. })) {
+                return ExitCode::from(101);
+            }
             ExitCode::from(2)
         }
     }
@@ -257,6 +268,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep { sweep, out, shard, force, backend } => {
+            let out = skinswarm::outdir::normalize(&out)?;
             let sw = skinswarm::sweep::Sweep::load(&sweep)?;
             let t0 = std::time::Instant::now();
             match shard {
@@ -284,7 +296,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     );
                 }
                 None => {
-                    skinswarm::run::prepare_out_dir(&out, force)?;
+                    skinswarm::outdir::prepare(&out, force, skinswarm::outdir::SWEEP_FILES)?;
                     let (mut rows, used) = skinswarm::sweep::run_points_on(&sw.base, &sw.points, backend)?;
                     let secs = t0.elapsed().as_secs_f64();
                     skinswarm::sweep::write_outputs(&mut rows, &out)?;
@@ -422,6 +434,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             size,
             gif,
             plots,
+            checkpoint_every,
+            resume,
         } => {
             let mut sets = set;
             if let Some(n) = scale {
@@ -438,7 +452,9 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("starting the thread pool")?;
             }
-            let out_dir = out.unwrap_or_else(|| PathBuf::from("output").join(&sc.name));
+            let out_dir = skinswarm::outdir::normalize(
+                &resume.clone().or(out).unwrap_or_else(|| PathBuf::from("output").join(&sc.name)),
+            )?;
             let (width, height) = skinswarm::render::parse_size(&size)?;
             let frames_opt = match frames {
                 Some(f) => Some(skinswarm::run::FrameOptions {
@@ -476,13 +492,41 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 backend,
                 frames: frames_opt,
                 plots,
+                checkpoint_every,
             };
             let (engine, note) = Engine::new(&sc, backend)?;
             let on = match engine.adapter() {
                 Some(a) => format!("the gpu backend ({a})"),
                 None => "the cpu backend".to_string(),
             };
-            let (status, summary) = run_engine_to_dir(&sc, &opts, engine, note)?;
+            let (status, summary) = match resume {
+                None => run_engine_to_dir(&sc, &opts, engine, note)?,
+                Some(_) => {
+                    let ck = skinswarm::checkpoint::Checkpoint::read(&out_dir)?;
+                    ck.check_matches(&sc, &out_dir.join(skinswarm::checkpoint::FILE))?;
+                    if ck.binary != skinswarm::checkpoint::binary_identity() {
+                        eprintln!(
+                            "warning: the checkpoint was written by skinswarm {}, this is {}: the continued run may \
+                             differ from a straight run of either",
+                            ck.binary,
+                            skinswarm::checkpoint::binary_identity()
+                        );
+                    }
+                    if ck.backend != engine.backend() {
+                        eprintln!(
+                            "note: the checkpoint's steps ran on the {} backend, the rest runs on {}: the result \
+                             agrees with a straight run within the `verify` tolerances, not bit for bit",
+                            ck.backend,
+                            engine.backend()
+                        );
+                    }
+                    if let Some(n) = &note {
+                        eprintln!("note: {n}");
+                    }
+                    eprintln!("resuming {} from step {} of {}", sc.name, ck.step, sc.steps);
+                    skinswarm::run::resume_engine_to_dir(&sc, &opts, engine, ck)?
+                }
+            };
             let m = &summary.last;
             eprintln!(
                 "{}: {} steps on {on} in {:.2} s -> {}",
@@ -503,8 +547,11 @@ fn real_main() -> anyhow::Result<ExitCode> {
             );
             if status == RunStatus::Interrupted {
                 eprintln!(
-                    "  interrupted: the files hold the {} steps completed (see run.json)",
-                    summary.steps_completed
+                    "  interrupted: the files hold the {} steps completed (see run.json); continue with \
+                     `skinswarm run {} --resume {}` (and the same --set/--seed)",
+                    summary.steps_completed,
+                    scenario.display(),
+                    out_dir.display()
                 );
                 return Ok(ExitCode::from(130));
             }

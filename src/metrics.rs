@@ -81,6 +81,64 @@ pub const COLUMNS: [&str; 19] = [
 ];
 
 impl StepMetrics {
+    /// Appends the row to a checkpoint, every field in [`COLUMNS`] order (floats as bits).
+    pub fn encode(&self, w: &mut crate::checkpoint::Writer) {
+        let f = |x: f32| x.to_bits();
+        for x in [
+            self.step,
+            f(self.lqi),
+            f(self.lqi_strict),
+            f(self.psi),
+            f(self.psi_radial),
+            f(self.psi_angular),
+            f(self.rho_perception),
+            self.n_perceived,
+            f(self.kappa),
+            f(self.i_threat),
+            f(self.sigma_repel),
+            f(self.beta_barrier),
+            f(self.sigma_strength),
+            self.n_barrier,
+            f(self.dsr),
+            f(self.caip),
+            f(self.drur),
+            self.tdt,
+            self.core_intrusion,
+        ] {
+            w.u32(x);
+        }
+    }
+
+    /// Reads what [`StepMetrics::encode`] wrote.
+    pub fn decode(r: &mut crate::checkpoint::Reader<'_>) -> Result<Self, crate::checkpoint::Truncated> {
+        let mut v = [0u32; COLUMNS.len()];
+        for x in &mut v {
+            *x = r.u32()?;
+        }
+        let f = f32::from_bits;
+        Ok(StepMetrics {
+            step: v[0],
+            lqi: f(v[1]),
+            lqi_strict: f(v[2]),
+            psi: f(v[3]),
+            psi_radial: f(v[4]),
+            psi_angular: f(v[5]),
+            rho_perception: f(v[6]),
+            n_perceived: v[7],
+            kappa: f(v[8]),
+            i_threat: f(v[9]),
+            sigma_repel: f(v[10]),
+            beta_barrier: f(v[11]),
+            sigma_strength: f(v[12]),
+            n_barrier: v[13],
+            dsr: f(v[14]),
+            caip: f(v[15]),
+            drur: f(v[16]),
+            tdt: v[17],
+            core_intrusion: v[18],
+        })
+    }
+
     /// The row as CSV (Rust's shortest round-trip float formatting, so the
     /// bytes are a pure function of the values).
     pub fn csv_row(&self) -> String {
@@ -346,7 +404,7 @@ pub fn symmetry(s: &MetricSums, sc: &Scenario) -> Symmetry {
 }
 
 /// Running state of the time-series metrics.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct MetricsTracker {
     steps: u32,
     intrusion_steps: u32,
@@ -359,6 +417,28 @@ pub struct MetricsTracker {
 }
 
 impl MetricsTracker {
+    /// Appends the accumulators to a checkpoint (floats as bits: a resumed run continues exactly).
+    pub fn encode(&self, w: &mut crate::checkpoint::Writer) {
+        w.u32(self.steps);
+        w.u32(self.intrusion_steps);
+        w.u32(self.tdt);
+        w.opt_u32(self.prev_heading.map(f32::to_bits));
+        w.opt_u32(self.ct);
+        w.f32(self.max_rho_perception);
+    }
+
+    /// Reads what [`MetricsTracker::encode`] wrote.
+    pub fn decode(r: &mut crate::checkpoint::Reader<'_>) -> Result<Self, crate::checkpoint::Truncated> {
+        Ok(MetricsTracker {
+            steps: r.u32()?,
+            intrusion_steps: r.u32()?,
+            tdt: r.u32()?,
+            prev_heading: r.opt_u32()?.map(f32::from_bits),
+            ct: r.opt_u32()?,
+            max_rho_perception: r.f32()?,
+        })
+    }
+
     /// Metrics of the state after `step` steps, from its sums and that step's analysis.
     pub fn observe(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> StepMetrics {
         let m = &sc.metrics;

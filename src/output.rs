@@ -12,14 +12,21 @@ use crate::metrics::{StepMetrics, COLUMNS};
 use crate::params::THREAT_CLASS;
 use crate::state::Agents;
 
-/// Writes `bytes` to `path` atomically (temporary file, then rename).
+/// Writes `bytes` to `path` atomically (temporary file, then rename). On any
+/// failure the temporary file is removed, so nothing half-written stays behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_name(path);
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, "writing", e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e))
+    let done = std::fs::write(&tmp, bytes)
+        .map_err(|e| Error::io(&tmp, "writing", e))
+        .and_then(|_| std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e)));
+    if done.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    done
 }
 
-fn tmp_name(path: &Path) -> PathBuf {
+/// The temporary name under which `path` is written (`NAME.partial`).
+pub fn tmp_name(path: &Path) -> PathBuf {
     let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
     name.push(".partial");
     path.with_file_name(name)
@@ -53,10 +60,22 @@ impl MetricsWriter {
         self.line(&m.csv_row())
     }
 
-    /// Flushes and renames into place.
+    /// Flushes and renames into place. On failure the temporary file is removed.
     pub fn finish(mut self) -> Result<()> {
-        self.out.flush().map_err(|e| Error::io(&self.tmp, "writing", e))?;
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, "renaming into place", e))
+        let done = self.out.flush().map_err(|e| Error::io(&self.tmp, "writing", e)).and_then(|_| {
+            std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, "renaming into place", e))
+        });
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        done
+    }
+
+    /// Gives up: removes the temporary file (a run whose metrics cannot be written).
+    pub fn abandon(self) {
+        let MetricsWriter { tmp, out, .. } = self;
+        drop(out);
+        let _ = std::fs::remove_file(&tmp);
     }
 }
 

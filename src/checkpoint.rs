@@ -1,0 +1,336 @@
+//! Checkpoints: the whole state of a single run at a step, so that a killed or
+//! interrupted run can be continued (`run --resume DIR`) with the same result.
+//!
+//! `DIR/checkpoint.bin` holds the agents (in their current, possibly
+//! renumbered, order), the leaders, the metric accumulators behind DSR, CAIP,
+//! TDT and CT, every metrics row so far, the snapshots and frames already
+//! written, the step index, and the identity of the scenario (a hash of the
+//! resolved scenario with what does not change the trajectory left out, and
+//! its text) and of the binary. Every float is stored as its bits, so a resumed CPU run continues
+//! exactly where the straight run would be. The file is written atomically and
+//! ends with a checksum of its content, so a torn or foreign file is refused.
+//!
+//! Layout (little-endian): the magic `SKSWCKPT`, the format version (u32),
+//! then the fields in the order of [`Checkpoint::encode`], then the FNV-1a 64
+//! hash of everything before it.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec2;
+
+use crate::error::{Error, Result};
+use crate::metrics::{MetricsTracker, StepMetrics};
+use crate::scenario::Scenario;
+use crate::state::{Agents, Leaders};
+
+/// Name of the checkpoint file in a run's output directory.
+pub const FILE: &str = "checkpoint.bin";
+const MAGIC: &[u8; 8] = b"SKSWCKPT";
+const VERSION: u32 = 1;
+
+/// The state of a single run after `step` steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checkpoint {
+    /// Steps completed.
+    pub step: u32,
+    /// [`scenario_identity`] of the run's scenario.
+    pub scenario_hash: u64,
+    /// The resolved scenario as TOML (what the run was started with).
+    pub scenario_toml: String,
+    /// `crate_version git_commit` of the binary that wrote it.
+    pub binary: String,
+    /// Backend that ran the steps (`cpu` or `gpu`).
+    pub backend: String,
+    /// Agents after `step` steps.
+    pub agents: Agents,
+    /// Leaders after `step` steps.
+    pub leaders: Leaders,
+    /// The metric accumulators.
+    pub tracker: MetricsTracker,
+    /// Every metrics row so far (steps 1..=step).
+    pub rows: Vec<StepMetrics>,
+    /// Snapshot steps already written.
+    pub snapshots_written: Vec<u32>,
+    /// Frames already written.
+    pub frames_written: usize,
+    /// Seconds of stepping so far.
+    pub wall_time_s: f64,
+}
+
+/// The identity of the binary (`crate_version git_commit`).
+pub fn binary_identity() -> String {
+    format!("{} {}", env!("CARGO_PKG_VERSION"), env!("SKINSWARM_GIT_COMMIT"))
+}
+
+/// FNV-1a, 64 bits: a stable content hash (not cryptographic).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// The resolved scenario as TOML with what does not change the trajectory
+/// left out (the step count, so a resumed run may go further; the snapshot
+/// steps, the rendering, the name and description), and its hash.
+pub fn scenario_identity(sc: &Scenario) -> (String, u64) {
+    let mut s = sc.clone();
+    s.steps = 1;
+    s.output = Default::default();
+    s.render = Default::default();
+    s.name.clear();
+    s.description.clear();
+    let text = toml::to_string(&s).unwrap_or_default();
+    let h = fnv1a64(text.as_bytes());
+    (text, h)
+}
+
+/// Little-endian writer of the checkpoint fields.
+#[derive(Default)]
+pub struct Writer(pub Vec<u8>);
+
+impl Writer {
+    /// A u32.
+    pub fn u32(&mut self, x: u32) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    /// A u64.
+    pub fn u64(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    /// An f32, as its bits.
+    pub fn f32(&mut self, x: f32) {
+        self.u32(x.to_bits());
+    }
+    /// An f64, as its bits.
+    pub fn f64(&mut self, x: f64) {
+        self.u64(x.to_bits());
+    }
+    /// An optional u32 (a flag, then the value).
+    pub fn opt_u32(&mut self, x: Option<u32>) {
+        self.u32(x.is_some() as u32);
+        self.u32(x.unwrap_or(0));
+    }
+    /// A string (length, then UTF-8 bytes).
+    pub fn str(&mut self, s: &str) {
+        self.u64(s.len() as u64);
+        self.0.extend_from_slice(s.as_bytes());
+    }
+    /// A slice of u32 (length, then the values).
+    pub fn u32s(&mut self, v: &[u32]) {
+        self.u64(v.len() as u64);
+        v.iter().for_each(|&x| self.u32(x));
+    }
+    /// A slice of Vec2 (length, then x, y bits).
+    pub fn vec2s(&mut self, v: &[Vec2]) {
+        self.u64(v.len() as u64);
+        for p in v {
+            self.f32(p.x);
+            self.f32(p.y);
+        }
+    }
+}
+
+/// Little-endian reader of the checkpoint fields; every read is bounds-checked.
+pub struct Reader<'a> {
+    buf: &'a [u8],
+    at: usize,
+}
+
+/// Why a checkpoint could not be read (turned into [`Error::Checkpoint`]).
+#[derive(Debug)]
+pub struct Truncated;
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> std::result::Result<&'a [u8], Truncated> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.buf.len()).ok_or(Truncated)?;
+        let s = &self.buf[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    /// A u32.
+    pub fn u32(&mut self) -> std::result::Result<u32, Truncated> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().map_err(|_| Truncated)?))
+    }
+    /// A u64.
+    pub fn u64(&mut self) -> std::result::Result<u64, Truncated> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().map_err(|_| Truncated)?))
+    }
+    /// An f32.
+    pub fn f32(&mut self) -> std::result::Result<f32, Truncated> {
+        self.u32().map(f32::from_bits)
+    }
+    /// An f64.
+    pub fn f64(&mut self) -> std::result::Result<f64, Truncated> {
+        self.u64().map(f64::from_bits)
+    }
+    /// An optional u32.
+    pub fn opt_u32(&mut self) -> std::result::Result<Option<u32>, Truncated> {
+        let some = self.u32()? != 0;
+        let x = self.u32()?;
+        Ok(some.then_some(x))
+    }
+    fn len(&mut self, elem: usize) -> std::result::Result<usize, Truncated> {
+        let n = usize::try_from(self.u64()?).map_err(|_| Truncated)?;
+        // A length the rest of the file cannot hold is corruption, not an allocation.
+        if n.checked_mul(elem).is_none_or(|b| b > self.buf.len() - self.at) {
+            return Err(Truncated);
+        }
+        Ok(n)
+    }
+    /// A string.
+    pub fn str(&mut self) -> std::result::Result<String, Truncated> {
+        let n = self.len(1)?;
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| Truncated)
+    }
+    /// A vector of u32.
+    pub fn u32s(&mut self) -> std::result::Result<Vec<u32>, Truncated> {
+        let n = self.len(4)?;
+        (0..n).map(|_| self.u32()).collect()
+    }
+    /// A vector of Vec2.
+    pub fn vec2s(&mut self) -> std::result::Result<Vec<Vec2>, Truncated> {
+        let n = self.len(8)?;
+        (0..n).map(|_| Ok(Vec2::new(self.f32()?, self.f32()?))).collect()
+    }
+}
+
+impl Checkpoint {
+    /// The file's bytes.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = Writer(Vec::with_capacity(64 + self.agents.len() * 32 + self.rows.len() * 80));
+        w.0.extend_from_slice(MAGIC);
+        w.u32(VERSION);
+        w.u32(self.step);
+        w.u64(self.scenario_hash);
+        w.str(&self.scenario_toml);
+        w.str(&self.binary);
+        w.str(&self.backend);
+        let a = &self.agents;
+        w.u64(a.n_defense as u64);
+        w.vec2s(&a.pos);
+        w.vec2s(&a.vel);
+        w.u32s(&a.class);
+        w.u32s(&a.alert);
+        w.u32s(&a.barrier);
+        w.u32s(&a.orig_id);
+        let l = &self.leaders;
+        w.vec2s(&[l.q_d, l.p_d, l.q_r, l.p_r]);
+        w.u64(l.next_waypoint as u64);
+        self.tracker.encode(&mut w);
+        w.u64(self.rows.len() as u64);
+        self.rows.iter().for_each(|r| r.encode(&mut w));
+        w.u32s(&self.snapshots_written);
+        w.u64(self.frames_written as u64);
+        w.f64(self.wall_time_s);
+        let h = fnv1a64(&w.0);
+        w.u64(h);
+        w.0
+    }
+
+    /// Parses a checkpoint file's bytes (`path` names it in errors).
+    pub fn decode(bytes: &[u8], path: &Path) -> Result<Self> {
+        let bad = |why: &str| Error::Checkpoint { path: path.to_path_buf(), message: why.to_string() };
+        if bytes.len() < MAGIC.len() + 12 || &bytes[..8] != MAGIC {
+            return Err(bad("not a skinswarm checkpoint (bad magic)"));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        if fnv1a64(body) != u64::from_le_bytes(tail.try_into().expect("8 bytes")) {
+            return Err(bad("the checksum does not match: the file is truncated or damaged"));
+        }
+        let mut r = Reader { buf: body, at: 8 };
+        let version = r.u32().map_err(|_| bad("truncated"))?;
+        if version != VERSION {
+            return Err(bad(&format!("format version {version}; this binary reads version {VERSION}")));
+        }
+        Self::decode_fields(&mut r).map_err(|_| bad("truncated or inconsistent fields"))
+    }
+
+    fn decode_fields(r: &mut Reader<'_>) -> std::result::Result<Self, Truncated> {
+        let step = r.u32()?;
+        let scenario_hash = r.u64()?;
+        let scenario_toml = r.str()?;
+        let binary = r.str()?;
+        let backend = r.str()?;
+        let n_defense = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
+        let agents = Agents {
+            n_defense,
+            pos: r.vec2s()?,
+            vel: r.vec2s()?,
+            class: r.u32s()?,
+            alert: r.u32s()?,
+            barrier: r.u32s()?,
+            orig_id: r.u32s()?,
+        };
+        let n = agents.len();
+        let lens =
+            [agents.vel.len(), agents.class.len(), agents.alert.len(), agents.barrier.len(), agents.orig_id.len()];
+        if n_defense > n || lens.iter().any(|&l| l != n) {
+            return Err(Truncated);
+        }
+        let lv = r.vec2s()?;
+        let [q_d, p_d, q_r, p_r] = <[Vec2; 4]>::try_from(lv).map_err(|_| Truncated)?;
+        let next_waypoint = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
+        let leaders = Leaders { q_d, p_d, q_r, p_r, next_waypoint };
+        let tracker = MetricsTracker::decode(r)?;
+        let n_rows = r.len(4)?;
+        let rows = (0..n_rows).map(|_| StepMetrics::decode(r)).collect::<std::result::Result<Vec<_>, _>>()?;
+        let snapshots_written = r.u32s()?;
+        let frames_written = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
+        let wall_time_s = r.f64()?;
+        if r.at != r.buf.len() || rows.len() != step as usize {
+            return Err(Truncated);
+        }
+        Ok(Checkpoint {
+            step,
+            scenario_hash,
+            scenario_toml,
+            binary,
+            backend,
+            agents,
+            leaders,
+            tracker,
+            rows,
+            snapshots_written,
+            frames_written,
+            wall_time_s,
+        })
+    }
+
+    /// Writes `dir/checkpoint.bin` atomically.
+    pub fn write(&self, dir: &Path) -> Result<PathBuf> {
+        let path = dir.join(FILE);
+        crate::output::write_atomic(&path, &self.encode())?;
+        Ok(path)
+    }
+
+    /// Reads `dir/checkpoint.bin`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(FILE);
+        let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, "reading the checkpoint", e))?;
+        Self::decode(&bytes, &path)
+    }
+
+    /// Refuses to continue `sc` from this checkpoint unless it is the same
+    /// scenario (step count aside) and goes at least as far.
+    pub fn check_matches(&self, sc: &Scenario, path: &Path) -> Result<()> {
+        let bad = |why: String| Error::Checkpoint { path: path.to_path_buf(), message: why };
+        let (text, h) = scenario_identity(sc);
+        if h != self.scenario_hash {
+            let first = text
+                .lines()
+                .zip(self.scenario_toml.lines())
+                .find(|(a, b)| a != b)
+                .map(|(a, b)| format!(" (first difference: the checkpoint has `{b}`, this run `{a}`)"))
+                .unwrap_or_default();
+            return Err(bad(format!(
+                "it was written for another scenario{first}; resume with the same scenario file, --set and --seed \
+                 (only --steps may differ)"
+            )));
+        }
+        if sc.steps < self.step {
+            return Err(bad(format!(
+                "it is at step {} but the run asks for {} steps; give --steps {} or more",
+                self.step, sc.steps, self.step
+            )));
+        }
+        Ok(())
+    }
+}

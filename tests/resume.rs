@@ -1,0 +1,211 @@
+//! Checkpoint and resume: a run stopped at any step and continued from its
+//! checkpoint writes the same files as the run never stopped: byte-identical
+//! `metrics.csv` and snapshots on the CPU (every float of the state is kept as
+//! its bits, and the CPU backend is deterministic), and the same within the
+//! `verify` tolerances on the GPU. A checkpoint of another scenario, a step
+//! count short of it, or a damaged file is refused with a message.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use skinswarm::checkpoint::Checkpoint;
+use skinswarm::run::{resume_engine_to_dir, run_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
+use skinswarm::Scenario;
+
+mod common;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `metrics.csv` and every snapshot, by name.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = vec![("metrics.csv".to_string(), std::fs::read(dir.join("metrics.csv")).unwrap())];
+    let mut snaps: Vec<_> = std::fs::read_dir(dir.join("snapshots")).unwrap().map(|e| e.unwrap().path()).collect();
+    snaps.sort();
+    for p in snaps {
+        out.push((p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()));
+    }
+    out
+}
+
+fn cli(args: &[&str], out: &Path, sc: &str) -> Output {
+    bin().args(["run", "-q"]).args(args).arg("--out").arg(out).arg(scenario(sc)).output().unwrap()
+}
+
+fn resume(args: &[&str], dir: &Path, sc: &str) -> Output {
+    bin().args(["run", "-q"]).args(args).arg("--resume").arg(dir).arg(scenario(sc)).output().unwrap()
+}
+
+/// Each shipped scenario stopped after `stop` steps (its checkpoint is the
+/// state a kill at that step leaves) and resumed equals the straight run.
+#[test]
+fn resumed_cpu_runs_are_byte_identical_to_straight_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let snaps = "--snapshots=0,60,100,150";
+    for (sc, stop) in [("barrier.toml", 117), ("layering.toml", 40), ("threat_turn.toml", 201), ("traditional.toml", 1)]
+    {
+        let straight = tmp.path().join(format!("{sc}-straight"));
+        let o = cli(&["--backend", "cpu", snaps], &straight, sc);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let parts = tmp.path().join(format!("{sc}-parts"));
+        let stop_s = stop.to_string();
+        let o = cli(&["--backend", "cpu", snaps, "--steps", &stop_s, "--checkpoint-every", "1000"], &parts, sc);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = resume(&["--backend", "cpu", "--threads", "1", snaps], &parts, sc);
+        assert!(o.status.success(), "{sc}: {}", stderr(&o));
+        assert!(files(&straight) == files(&parts), "{sc}: resumed from step {stop} differs from the straight run");
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(parts.join("run.json")).unwrap()).unwrap();
+        assert_eq!(m["status"], "completed");
+        assert_eq!(m["resumed_from"], stop);
+        assert_eq!(m["steps_completed"], Scenario::load(&scenario(sc), &[]).unwrap().steps);
+    }
+}
+
+/// A run renumbered every 7 steps (agents reordered by cell) and stopped
+/// between two renumberings resumes exactly too: the checkpoint keeps the order.
+#[test]
+fn a_renumbered_run_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let args = ["--backend", "cpu", "--scale", "3000", "--set", "grid.reorder_every=7", "--snapshots=0,90"];
+    let straight = tmp.path().join("straight");
+    assert!(cli(&[&args[..], &["--steps", "90"]].concat(), &straight, "barrier.toml").status.success());
+    let parts = tmp.path().join("parts");
+    let o = cli(&[&args[..], &["--steps", "45", "--checkpoint-every", "1000"]].concat(), &parts, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = resume(&[&args[..], &["--steps", "90"]].concat(), &parts, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(files(&straight) == files(&parts));
+}
+
+/// The interrupt path of the library: the run stops after its current step,
+/// says `interrupted`, and leaves a checkpoint of that step that resumes to the
+/// straight run's files.
+#[test]
+fn an_interrupted_run_leaves_a_checkpoint_that_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut sc = Scenario::load(&scenario("barrier.toml"), &[]).unwrap();
+    sc.output.snapshots = vec![0, 150, 300];
+    let opts = |dir: &Path, flag: Option<Arc<AtomicBool>>| RunOptions {
+        scenario_file: scenario("barrier.toml"),
+        out_dir: dir.to_path_buf(),
+        backend: BackendChoice::Cpu,
+        interrupt: flag,
+        ..Default::default()
+    };
+    let straight = tmp.path().join("straight");
+    assert_eq!(run_to_dir(&sc, &opts(&straight, None)).unwrap().0, RunStatus::Completed);
+    // Set before the first step: the run stops after step 1.
+    let parts = tmp.path().join("parts");
+    let flag = Arc::new(AtomicBool::new(true));
+    let (status, summary) = run_to_dir(&sc, &opts(&parts, Some(flag.clone()))).unwrap();
+    assert_eq!((status, summary.steps_completed), (RunStatus::Interrupted, 1));
+    let ck = Checkpoint::read(&parts).unwrap();
+    assert_eq!(ck.step, 1);
+    flag.store(false, Ordering::SeqCst);
+    let (engine, _) = Engine::new(&sc, BackendChoice::Cpu).unwrap();
+    let (status, _) = resume_engine_to_dir(&sc, &opts(&parts, Some(flag)), engine, ck).unwrap();
+    assert_eq!(status, RunStatus::Completed);
+    assert!(files(&straight) == files(&parts));
+}
+
+#[test]
+fn a_checkpoint_round_trips_and_refuses_damage() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = cli(&["--backend", "cpu", "--steps", "30", "--checkpoint-every", "10"], &dir, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ck = Checkpoint::read(&dir).unwrap();
+    assert_eq!((ck.step, ck.rows.len()), (30, 30));
+    let bytes = ck.encode();
+    assert_eq!(Checkpoint::decode(&bytes, &dir).unwrap(), ck);
+    // Any one flipped byte, and any truncation, is refused (the checksum).
+    for at in [9, bytes.len() / 2, bytes.len() - 1] {
+        let mut b = bytes.clone();
+        b[at] ^= 0x40;
+        assert!(Checkpoint::decode(&b, &dir).is_err(), "a flipped byte at {at} was accepted");
+    }
+    for len in [0, 7, 20, bytes.len() - 9] {
+        assert!(Checkpoint::decode(&bytes[..len], &dir).is_err(), "a file cut at {len} was accepted");
+    }
+    std::fs::write(dir.join("checkpoint.bin"), &bytes[..bytes.len() / 3]).unwrap();
+    let o = resume(&["--backend", "cpu"], &dir, "barrier.toml");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("checkpoint.bin") && stderr(&o).contains("truncated or damaged"), "{}", stderr(&o));
+}
+
+#[test]
+fn resume_refuses_another_scenario_or_fewer_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = cli(&["--backend", "cpu", "--steps", "30", "--checkpoint-every", "10"], &dir, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(dir.join("metrics.csv")).unwrap();
+    let o = resume(&["--backend", "cpu", "--set", "defense.v_max=8"], &dir, "barrier.toml");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("another scenario") && stderr(&o).contains("v_max"), "{}", stderr(&o));
+    let o = resume(&["--backend", "cpu", "--seed", "77"], &dir, "barrier.toml");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = resume(&["--backend", "cpu", "--steps", "20"], &dir, "barrier.toml");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--steps 30 or more"), "{}", stderr(&o));
+    let o = resume(&["--backend", "cpu"], &tmp.path().join("nowhere"), "barrier.toml");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("checkpoint.bin"), "{}", stderr(&o));
+    // Nothing was touched by the refusals.
+    assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), before);
+    // A finished run can be taken further.
+    let o = resume(&["--backend", "cpu", "--steps", "45"], &dir, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let straight = tmp.path().join("straight");
+    assert!(cli(&["--backend", "cpu", "--steps", "45"], &straight, "barrier.toml").status.success());
+    assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), std::fs::read(straight.join("metrics.csv")).unwrap());
+}
+
+/// On the GPU the resumed run agrees with the straight one within the
+/// tolerance `verify` uses for positions (1e-5 of the buffer's scale): the
+/// state is restored exactly, and only the adapter's own arithmetic can differ.
+#[test]
+fn resumed_gpu_runs_agree_with_straight_runs() {
+    // An adapter is required in CI (lavapipe); elsewhere the helper says loudly that this is skipped.
+    if common::context().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let args = ["--backend", "gpu", "--snapshots=300"];
+    let straight = tmp.path().join("straight");
+    let o = cli(&args, &straight, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let parts = tmp.path().join("parts");
+    let o = cli(&[&args[..], &["--steps", "150", "--checkpoint-every", "1000"]].concat(), &parts, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = resume(&args, &parts, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |d: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(d.join("snapshots/step_000300.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').skip(3).take(4).map(|x| x.parse().unwrap()).collect())
+            .collect()
+    };
+    let (a, b) = (read(&straight), read(&parts));
+    assert_eq!(a.len(), b.len());
+    let scale = a.iter().flat_map(|r| r[..2].iter()).fold(0.0f64, |m, x| m.max(x.abs()));
+    let worst =
+        a.iter().zip(&b).flat_map(|(x, y)| x[..2].iter().zip(&y[..2]).map(|(p, q)| (p - q).abs())).fold(0.0, f64::max);
+    assert!(worst <= 1e-5 * scale, "positions differ by {worst} (scale {scale})");
+    let rows = |d: &Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().count();
+    assert_eq!(rows(&straight), rows(&parts));
+}
