@@ -166,7 +166,7 @@ fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
     if (!enter_agent(i)) {
         return;
     }
-    let c = vec2<i32>(floor(pos[i] * P.coarse_inv));
+    let c = cell_at(pos[i], P.coarse_inv);
     atomicAdd(&coarse[coarse_bucket_of(c, group_of(i))], 1u);
 }
 

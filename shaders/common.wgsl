@@ -88,8 +88,15 @@ fn order_key(x: f32) -> u32 {
     return b | 0x80000000u;
 }
 
+// Cell of p at 1 / inv cells, clamped to +-CELL_CLAMP (twin of cell_of in
+// build_grid.rs): a position at infinity or NaN still gives a cell whose
+// neighbour c + 1 does not wrap, so loops over cells end.
+fn cell_at(p: vec2<f32>, inv: f32) -> vec2<i32> {
+    return vec2<i32>(floor(clamp(p * inv, vec2<f32>(-CELL_CLAMP), vec2<f32>(CELL_CLAMP))));
+}
+
 fn cell_of(p: vec2<f32>) -> vec2<i32> {
-    return vec2<i32>(floor(p * P.inv_cell));
+    return cell_at(p, P.inv_cell);
 }
 
 // Group of agent i of the entered member: 0 defense, 1 threat.

@@ -71,8 +71,8 @@ fn next_neighbour(n: ptr<function, Neighbours>) -> bool {
 // False when the coarse occupancy table says no agent of group g is within
 // radius of p (twin of Grid::may_have).
 fn may_have(p: vec2<f32>, radius: f32, g: u32) -> bool {
-    let lo = vec2<i32>(floor((p - vec2<f32>(radius)) * P.coarse_inv));
-    let hi = vec2<i32>(floor((p + vec2<f32>(radius)) * P.coarse_inv));
+    let lo = cell_at(p - vec2<f32>(radius), P.coarse_inv);
+    let hi = cell_at(p + vec2<f32>(radius), P.coarse_inv);
     for (var cy = lo.y; cy <= hi.y; cy++) {
         for (var cx = lo.x; cx <= hi.x; cx++) {
             if (coarse[coarse_bucket_of(vec2<i32>(cx, cy), g)] > 0u) {

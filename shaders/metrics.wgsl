@@ -4,7 +4,8 @@
 // summation tree of reduce_threats.wgsl (one tree per member, described by
 // `blocks`), on vec4 values; counts use atomics, one set per member.
 //   metrics_agents   per block of a member's agents: LQI counts, per-class sums of r and r^2 (trees 0, 1),
-//                    threat position and velocity sums (tree 2), core count, barrier count
+//                    threat position and velocity sums (tree 2), core count, barrier count,
+//                    the count of agents with a non-finite position or velocity (the guard)
 //   metrics_level    further levels of a tree
 //   metrics_keys     per defense agent: sort key (member, class, order_key(azimuth)) in the
 //                    member's slots; padding keys last; the DRUR count
@@ -25,7 +26,7 @@ struct Stage {
 
 struct MetricCounters {
     in_band: atomic<u32>, in_strict: atomic<u32>, core: atomic<u32>, n_barrier: atomic<u32>,
-    drur: atomic<u32>, _pad0: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>,
+    drur: atomic<u32>, non_finite: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>,
 }
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
@@ -78,6 +79,10 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     var t1 = vec4<f32>(0.0);
     var t2 = vec4<f32>(0.0);
     if (lid < b.count) {
+        // The finite-state guard: an exponent of all ones is inf or NaN (a
+        // bit test, which no fast-math assumption removes).
+        let bits = bitcast<vec4<u32>>(vec4<f32>(pos[i], vel[i])) & vec4<u32>(0x7f800000u);
+        if (any(bits == vec4<u32>(0x7f800000u))) { atomicAdd(&mcounters[b.member].non_finite, 1u); }
         if (i < P.n_defense) {
             let k = agent_class[i];
             let r = length(pos[i] - S.q_d);

@@ -103,6 +103,8 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
     let mut sc = base.clone();
     sc.scale_to(n);
     sc.steps = warmup + steps;
+    // A size too small for the scenario (no defense agent left) is an error, not a panic.
+    sc.validate(Path::new("--sizes"), &[])?;
     let rss0 = rss_bytes();
     let (mut engine, _) = Engine::new(&sc, backend)?;
     if let Engine::Cpu(s) = &mut engine {

@@ -102,6 +102,59 @@ pub enum Error {
         /// wgpu's reason.
         reason: String,
     },
+    /// The finite-state guard: an agent's position or velocity became
+    /// infinite or NaN (the dynamics blew up); the run stops there.
+    #[error(
+        "after step {step}: {}agent {orig_id} ({}) has a non-finite {quantity} = {value} \
+         ({count} agent(s) non-finite), so the run stops there. Likely cause: {cause}",
+        member.as_ref().map_or(String::new(), |(m, name)| format!("ensemble member {m} ({name}): ")),
+        class.map_or("threat".to_string(), |k| format!("defense, class {k}"))
+    )]
+    NonFinite {
+        /// Steps taken when the state was found non-finite (0: the initial state).
+        step: u32,
+        /// In an ensemble, the member's index and scenario name.
+        member: Option<(usize, String)>,
+        /// The agent's original id (its index in the initial state of its simulation).
+        orig_id: u32,
+        /// Its defense class, `None` for a threat agent.
+        class: Option<u32>,
+        /// The offending component: `x`, `y`, `vx` or `vy`.
+        quantity: &'static str,
+        /// Its value (inf, -inf or NaN).
+        value: f32,
+        /// Agents of the simulation with a non-finite position or velocity.
+        count: u32,
+        /// What in the scenario most likely made it blow up, and what to change.
+        cause: String,
+    },
+    /// The estimated memory of a simulation exceeds what is available now
+    /// (the resource pre-flight).
+    #[error(
+        "{what}: {n} agents need an estimated {} of {memory} memory ({bytes_per_agent} bytes per agent), \
+         but only {} is available ({source_of_limit}); at most {n_fit} agents fit. Use fewer agents, \
+         or pass --no-memory-check to try anyway",
+        crate::preflight::human_bytes(*needed),
+        crate::preflight::human_bytes(*available)
+    )]
+    NotEnoughMemory {
+        /// What was being started (`run`, `bench cpu at N = ...`, ...).
+        what: String,
+        /// `host` or `GPU`.
+        memory: &'static str,
+        /// Agents requested (all members).
+        n: usize,
+        /// Estimated bytes needed.
+        needed: u64,
+        /// Bytes available.
+        available: u64,
+        /// Where `available` comes from (`MemAvailable in /proc/meminfo`, the adapter's limit).
+        source_of_limit: String,
+        /// The estimate's bytes per agent.
+        bytes_per_agent: u64,
+        /// Agents that would fit.
+        n_fit: usize,
+    },
     /// Any other error reported by wgpu.
     #[error("GPU error during {during}: {message}")]
     Gpu {

@@ -17,6 +17,36 @@ use skinswarm::{Error, Scenario};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Skip the memory pre-flight (the estimate of host and GPU memory checked
+    /// against what is available before allocating).
+    #[arg(long, global = true)]
+    no_memory_check: bool,
+}
+
+/// `--threads` above this multiple of the available parallelism is refused.
+const MAX_THREADS_PER_CORE: usize = 4;
+
+/// Checks `--threads` (at least 1, at most [`MAX_THREADS_PER_CORE`] x the cores).
+fn check_threads(t: usize) -> Result<(), Error> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let max = MAX_THREADS_PER_CORE * cores;
+    if t == 0 || t > max {
+        return Err(Error::BadOption {
+            option: "--threads",
+            message: format!(
+                "{t} is out of range: allowed 1 to {max} ({MAX_THREADS_PER_CORE} x the {cores} cores available); \
+                 leave it out to use every core"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Prints the stability bounds `sc` breaks as warnings.
+fn warn_stability(sc: &Scenario) {
+    for w in skinswarm::guard::stability_warnings(sc) {
+        eprintln!("warning: {w}");
+    }
 }
 
 #[derive(Subcommand)]
@@ -193,6 +223,7 @@ fn main() -> ExitCode {
 
 fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
+    skinswarm::preflight::set_enabled(!cli.no_memory_check);
     match cli.command {
         Command::Validate { scenario, set, print } => {
             let sc = load(&scenario, &set, None, None)?;
@@ -210,9 +241,12 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     skinswarm::params::DefenseModel::Traditional => "traditional",
                 }
             );
+            warn_stability(&sc);
+            eprintln!("note: {}", skinswarm::preflight::describe(&sc));
             Ok(ExitCode::SUCCESS)
         }
         Command::Adapters => {
+            skinswarm::gpu::backends()?;
             let list = skinswarm::gpu::list_adapters();
             if list.is_empty() {
                 println!("no adapters found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)");
@@ -233,9 +267,27 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Verify { scenario, steps, set } => {
+            if steps == 0 {
+                return Err(Error::BadOption {
+                    option: "--steps",
+                    message: "0 steps compares nothing: allowed 1 or more".into(),
+                }
+                .into());
+            }
             let sc = load(&scenario, &set, None, None)?;
+            warn_stability(&sc);
             let t0 = std::time::Instant::now();
-            let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
+            let one = std::slice::from_ref(&sc);
+            skinswarm::preflight::check_cpu("verify (the cpu side)", one)?;
+            let ctx = skinswarm::gpu::GpuContext::new()?;
+            let desc = format!("verify (the gpu side, {})", ctx.summary.name);
+            skinswarm::preflight::check_gpu(&desc, one, &ctx.summary.device_type)?;
+            let mut gpu = skinswarm::gpu::GpuSim::from_state(
+                &sc,
+                skinswarm::state::initial_agents(&sc),
+                skinswarm::state::Leaders::initial(&sc),
+                ctx,
+            )?;
             eprintln!(
                 "verify {}: {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
                 sc.name,
@@ -301,6 +353,20 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { out, sizes, backends, steps, scenario, sweep } => {
+            if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
+                return Err(Error::BadOption {
+                    option: "--sizes",
+                    message: format!("{z} agents: every size must be at least 1"),
+                }
+                .into());
+            }
+            if steps == 0 {
+                return Err(Error::BadOption {
+                    option: "--steps",
+                    message: "0 timed steps measure nothing: allowed 1 or more".into(),
+                }
+                .into());
+            }
             let base = Scenario::load(&scenario, &[])?;
             std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
             let mut rows = Vec::new();
@@ -432,10 +498,9 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 sets.push(format!("output.snapshots=[{}]", list.join(",")));
             }
             let sc = load(&scenario, &sets, seed, steps)?;
+            warn_stability(&sc);
             if let Some(t) = threads {
-                if t == 0 {
-                    return Err(Error::BadOption { option: "--threads", message: "must be at least 1".into() }.into());
-                }
+                check_threads(t)?;
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("starting the thread pool")?;
             }
             let out_dir = out.unwrap_or_else(|| PathBuf::from("output").join(&sc.name));

@@ -147,6 +147,9 @@ pub struct MetricSums {
     pub drur_count: u32,
     /// Barrier units.
     pub n_barrier: u32,
+    /// Agents (both groups) with a non-finite position or velocity component:
+    /// the finite-state guard ([`crate::guard`]) stops a run when it is not 0.
+    pub non_finite: u32,
 }
 
 /// Signed angle difference wrapped to (-pi, pi].
@@ -260,6 +263,7 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         s.sum_r[k] += r as f64;
         s.sum_r2[k] += r as f64 * r as f64;
         s.n_barrier += a.barrier[i];
+        s.non_finite += !(a.pos[i].is_finite() && a.vel[i].is_finite()) as u32;
     }
     // Angular gaps per class (the agents of a class need not be contiguous):
     // the azimuths gathered by class in one pass, each class's run sorted.
@@ -300,6 +304,7 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         s.threat_sum_pos[1] += a.pos[j].y as f64;
         s.threat_sum_vel[0] += a.vel[j].x as f64;
         s.threat_sum_vel[1] += a.vel[j].y as f64;
+        s.non_finite += !(a.pos[j].is_finite() && a.vel[j].is_finite()) as u32;
     }
     if let Some(c) = threat_centre(&s, a.n_threat()) {
         let dir = c - q;

@@ -57,38 +57,53 @@ pub enum Engine {
 
 impl Engine {
     /// Starts a simulation of `sc` at its initial state on the chosen backend;
-    /// also returns a note when `auto` fell back to the CPU.
+    /// also returns which backend runs it and why, in one line (`backend_reason`
+    /// in `run.json`). `auto` takes a hardware GPU adapter, else the CPU backend
+    /// (a software adapter only when `SKINSWARM_ADAPTER` names it). Memory is
+    /// checked first ([`crate::preflight`]).
     pub fn new(sc: &Scenario, choice: BackendChoice) -> Result<(Engine, Option<String>)> {
-        match choice {
-            BackendChoice::Cpu => Ok((Engine::Cpu(Box::new(CpuSim::new(sc))), None)),
-            BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::new(sc)?)), None)),
-            BackendChoice::Auto => {
-                // Any GPU failure (no adapter, buffers above its limits, no memory,
-                // a driver that rejects a shader) falls back to the CPU, saying why.
-                let gpu = GpuContext::new().and_then(|ctx| {
-                    GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)
-                });
-                match gpu {
-                    Ok(sim) => Ok((Engine::Gpu(Box::new(sim)), None)),
-                    Err(e) => Ok((
-                        Engine::Cpu(Box::new(CpuSim::new(sc))),
-                        Some(format!("no usable GPU ({e}); running on the CPU backend")),
-                    )),
-                }
-            }
-        }
+        Self::start(std::slice::from_ref(sc), choice, false)
     }
 
     /// Starts an ensemble: one member per scenario, in one set of buffers, on
-    /// the chosen backend (`auto` falls back to the CPU, with a note).
+    /// the chosen backend (chosen as by [`Engine::new`]).
     pub fn ensemble(members: &[Scenario], choice: BackendChoice) -> Result<(Engine, Option<String>)> {
-        let cpu = || Engine::Cpu(Box::new(CpuSim::ensemble(members)));
+        Self::start(members, choice, true)
+    }
+
+    fn start(members: &[Scenario], choice: BackendChoice, ensemble: bool) -> Result<(Engine, Option<String>)> {
+        let cpu = |why: &str| -> Result<(Engine, Option<String>)> {
+            crate::preflight::check_cpu("the cpu backend", members)?;
+            let sim = if ensemble { CpuSim::ensemble(members) } else { CpuSim::new(&members[0]) };
+            Ok((Engine::Cpu(Box::new(sim)), Some(format!("cpu backend ({why})"))))
+        };
+        let gpu = |ctx: GpuContext, why: &str| -> Result<(Engine, Option<String>)> {
+            let desc = format!("{} ({})", ctx.summary.name, ctx.summary.device_type);
+            crate::preflight::check_gpu(&format!("the gpu backend on {desc}"), members, &ctx.summary.device_type)?;
+            let sim = if ensemble {
+                GpuSim::ensemble(members, ctx)?
+            } else {
+                let sc = &members[0];
+                GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)?
+            };
+            Ok((Engine::Gpu(Box::new(sim)), Some(format!("gpu backend on {desc} ({why})"))))
+        };
         match choice {
-            BackendChoice::Cpu => Ok((cpu(), None)),
-            BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::ensemble(members, GpuContext::new()?)?)), None)),
-            BackendChoice::Auto => match GpuContext::new().and_then(|ctx| GpuSim::ensemble(members, ctx)) {
-                Ok(sim) => Ok((Engine::Gpu(Box::new(sim)), None)),
-                Err(e) => Ok((cpu(), Some(format!("no usable GPU ({e}); running on the CPU backend")))),
+            BackendChoice::Cpu => cpu("requested with --backend cpu"),
+            BackendChoice::Gpu => gpu(GpuContext::new()?, "requested with --backend gpu"),
+            BackendChoice::Auto => match GpuContext::auto()? {
+                Ok(ctx) => {
+                    let why = if std::env::var_os("SKINSWARM_ADAPTER").is_some() {
+                        "--backend auto: the adapter SKINSWARM_ADAPTER names"
+                    } else {
+                        "--backend auto prefers a hardware GPU adapter"
+                    };
+                    let name = ctx.summary.name.clone();
+                    // Any GPU failure (buffers above its limits, no memory, a
+                    // driver that rejects a shader) falls back to the CPU, saying why.
+                    gpu(ctx, why).or_else(|e| cpu(&format!("--backend auto: the GPU adapter {name} failed: {e}")))
+                }
+                Err(why) => cpu(&format!("--backend auto found {why}")),
             },
         }
     }
@@ -133,11 +148,34 @@ impl Engine {
         }
     }
 
-    /// The metric sums of the current state, per member (no agent readback on the GPU).
+    /// The metric sums of the current state, per member (no agent readback on
+    /// the GPU). The finite-state guard: fails with [`Error::NonFinite`] when a
+    /// member has an agent with a non-finite position or velocity.
     pub fn metric_sums(&mut self) -> Result<&[crate::metrics::MetricSums]> {
-        match self {
-            Engine::Cpu(s) => Ok(s.metric_sums()),
-            Engine::Gpu(s) => s.metric_sums(),
+        let bad = match self {
+            Engine::Cpu(s) => first_non_finite(s.metric_sums()),
+            Engine::Gpu(s) => first_non_finite(s.metric_sums()?),
+        };
+        if let Some((m, count)) = bad {
+            return Err(self.non_finite_error(m, count));
+        }
+        Ok(match self {
+            Engine::Cpu(s) => s.last_metric_sums(),
+            Engine::Gpu(s) => &s.sums,
+        })
+    }
+
+    /// The guard's error for member `m` with `count` non-finite agents.
+    fn non_finite_error(&mut self, m: usize, count: u32) -> Error {
+        let step = self.step_index();
+        let (sc, range, k) = match self {
+            Engine::Cpu(s) => (s.members[m].sc.clone(), s.members[m].range, s.members.len()),
+            Engine::Gpu(s) => (s.members[m].sc.clone(), s.members[m].range, s.members.len()),
+        };
+        let member = (k > 1).then_some(m);
+        match self.agents() {
+            Ok(a) => crate::guard::non_finite_error(step, member, count, &sc, range, a),
+            Err(e) => e,
         }
     }
 
@@ -159,6 +197,11 @@ impl Engine {
             Engine::Gpu(s) => Some(s.adapter_name().to_string()),
         }
     }
+}
+
+/// The first member whose sums count non-finite agents, with the count.
+fn first_non_finite(sums: &[crate::metrics::MetricSums]) -> Option<(usize, u32)> {
+    sums.iter().position(|s| s.non_finite > 0).map(|m| (m, sums[m].non_finite))
 }
 
 /// Options of [`run_to_dir`].
@@ -224,6 +267,7 @@ struct Manifest<'a> {
     crate_version: &'static str,
     git_commit: &'static str,
     backend: &'static str,
+    backend_reason: Option<String>,
     adapter: Option<String>,
     threads: usize,
     start_time: String,
@@ -441,7 +485,7 @@ pub fn run_engine_to_dir(
     note: Option<String>,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
-        eprintln!("note: {n}");
+        eprintln!("backend: {n}");
     }
     prepare_out_dir(&opts.out_dir, opts.force)?;
     let dir = &opts.out_dir;
@@ -458,6 +502,7 @@ pub fn run_engine_to_dir(
         crate_version: env!("CARGO_PKG_VERSION"),
         git_commit: env!("SKINSWARM_GIT_COMMIT"),
         backend: engine.backend(),
+        backend_reason: note.clone(),
         adapter: engine.adapter(),
         threads: rayon::current_num_threads(),
         start_time: rfc3339(now_s()),
@@ -509,6 +554,7 @@ pub fn run_engine_to_dir(
         None
     };
     let mut interrupted = false;
+    let mut last_row = StepMetrics::default();
     let result = simulate_with(sc, &mut engine, |m, engine| {
         let snap = |engine: &mut Engine, written: &mut Vec<u32>| -> Result<()> {
             if snaps.binary_search(&m.step).is_ok() {
@@ -525,6 +571,7 @@ pub fn run_engine_to_dir(
         if opts.plots {
             rows.push(*m);
         }
+        last_row = *m;
         if let Some(b) = &bar {
             b.inc(1);
         }
@@ -543,8 +590,13 @@ pub fn run_engine_to_dir(
         Ok(s) => (s, None),
         Err(e) => (
             Summary {
-                steps_completed: engine.step_index(),
-                last: StepMetrics::default(),
+                // A step whose state the guard found non-finite is not complete
+                // (its metrics row, snapshot and frame were not written).
+                steps_completed: match &e {
+                    Error::NonFinite { step, .. } => step.saturating_sub(1),
+                    _ => engine.step_index(),
+                },
+                last: last_row,
                 ct: None,
                 mean_radius_by_class: [0.0; NUM_CLASSES],
                 max_rho_perception: 0.0,

@@ -209,19 +209,8 @@ impl Scenario {
         for k in 0..NUM_CLASSES {
             c.real(&format!("skin.r_target[{k}]"), s.r_target[k], Lo::Closed(0.0), Hi::Open(1e7))?;
         }
-        if s.enabled && self.model == DefenseModel::Adaptive {
-            // Explicit damping is stable only while dt (xi_base + k_damp) F_scale / m < 1 (MODEL.md 2.3).
-            let m_min = d.mass.iter().copied().fold(f32::INFINITY, f32::min);
-            let limit = m_min / (self.dt * s.f_scale);
-            let xi_max = s.xi_base + s.k_damp;
-            if xi_max >= limit {
-                return Err(c.invalid(
-                    "skin.k_damp",
-                    &format!("{} (xi_base + k_damp = {xi_max})", s.k_damp),
-                    &format!("xi_base + k_damp < m / (dt F_scale) = {limit} for stable damping"),
-                ));
-            }
-        }
+        // The stability bounds (explicit damping, the skin spring) are warnings,
+        // not refusals: see `crate::guard::stability_warnings`.
 
         let r = &self.response;
         for k in 0..NUM_CLASSES {

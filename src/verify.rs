@@ -96,6 +96,8 @@ pub fn verify_passes(sc: &Scenario, steps: u32, gpu: &mut GpuSim) -> Result<Vec<
     let m_min = sc.defense.mass.iter().copied().fold(sc.threat.mass, f32::min);
     let dt_over_m = (sc.dt / m_min) as f64;
     for _ in 0..steps {
+        // The finite-state guard (on the CPU's state, which both backends start from).
+        guard(&mut cpu)?;
         gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index)?;
         let mut tc = Trace::new();
         let mut tg = Trace::new();
@@ -103,7 +105,18 @@ pub fn verify_passes(sc: &Scenario, steps: u32, gpu: &mut GpuSim) -> Result<Vec<
         gpu.step_traced(Some(&mut tg))?;
         compare(&tc, &tg, dt_over_m, &mut reports);
     }
+    guard(&mut cpu)?;
     Ok(reports)
+}
+
+/// Fails with [`crate::Error::NonFinite`] when the CPU's state is not finite.
+fn guard(cpu: &mut CpuSim) -> Result<()> {
+    let count = cpu.metric_sums()[0].non_finite;
+    if count == 0 {
+        return Ok(());
+    }
+    let m = &cpu.members[0];
+    Err(crate::guard::non_finite_error(cpu.step_index, None, count, &m.sc, m.range, &cpu.agents))
 }
 
 /// Prints the reports as a table.

@@ -181,8 +181,10 @@ fn rejects_non_finite_and_out_of_range_values_naming_key_and_range() {
     let (ok, err) = validate_text("[threat.law]\na = 5\nb = 2\n");
     assert!(!ok && err.contains("`threat.law.b`"), "{err}");
     // The damping stability bound dt (xi_base + k_damp) F_scale / m < 1.
+    // Broken, it is a warning (exit 0): a speed cap can keep such a run finite,
+    // and the finite-state guard stops one that blows up (tests/guard.rs).
     let (ok, err) = validate_text("[skin]\nk_damp = 5\n");
-    assert!(!ok && err.contains("stable damping"), "{err}");
+    assert!(ok && err.contains("warning: explicit damping is unstable"), "{err}");
     // Snapshots past the last step.
     let (ok, err) = validate_text("steps = 10\n[output]\nsnapshots = [5, 11]\n");
     assert!(!ok && err.contains("`output.snapshots[1]`"), "{err}");
@@ -262,7 +264,7 @@ fn gpu_backend_without_an_adapter_is_a_clear_error_and_auto_falls_back() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("running on the CPU backend"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("backend: cpu backend (--backend auto found no adapter"), "{}", stderr(&o));
     let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["backend"], "cpu");
 }

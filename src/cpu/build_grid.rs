@@ -19,10 +19,18 @@ use crate::rng::mix32;
 /// Minimum agents per rayon task in the per-agent passes.
 pub const PAR_CHUNK: usize = 1024;
 
-/// Integer cell coordinates of a position.
+/// Cell coordinates are clamped to `[-CELL_CLAMP, CELL_CLAMP]` (2^30) before
+/// the conversion, on both backends (`cell_at` in `shaders/common.wgsl`), so
+/// that a position at infinity (or NaN, which goes to one end) gives a cell
+/// whose neighbours `c + 1` still exist: loops over cells always end. Finite
+/// states of any real scenario lie far inside (2^30 cells).
+pub const CELL_CLAMP: f32 = 1_073_741_824.0;
+
+/// Integer cell coordinates of a position (clamped, see [`CELL_CLAMP`]).
 #[inline]
 pub fn cell_of(p: Vec2, inv_cell: f32) -> IVec2 {
-    IVec2::new(floor_i32(p.x * inv_cell), floor_i32(p.y * inv_cell))
+    let c = |x: f32| floor_i32((x * inv_cell).max(-CELL_CLAMP).min(CELL_CLAMP));
+    IVec2::new(c(p.x), c(p.y))
 }
 
 /// `x.floor() as i32`, bit for bit (saturating, NaN to 0), without the libm
@@ -607,7 +615,8 @@ fn build_dense(d: &mut Dense, out: Sorted<'_>, pos: &[Vec2], a: usize, inv: f32)
         return;
     }
     let (w, h) = (hi.x as i64 - lo.x as i64 + 1, hi.y as i64 - lo.y as i64 + 1);
-    if w * h > Dense::max_cells(b - a) {
+    // Saturating: a box of 2^31 x 2^31 cells (agents at opposite infinities) must not wrap.
+    if w.saturating_mul(h) > Dense::max_cells(b - a) {
         d.on = false;
         return;
     }

@@ -291,6 +291,11 @@ impl CpuSim {
         &self.sums
     }
 
+    /// The metric sums computed by the last [`CpuSim::metric_sums`].
+    pub fn last_metric_sums(&self) -> &[crate::metrics::MetricSums] {
+        &self.sums
+    }
+
     /// Advances one step and returns each member's threat analysis.
     pub fn step(&mut self) -> &[ThreatAnalysis] {
         self.step_traced(None)

@@ -59,11 +59,45 @@ fn instance() -> wgpu::Instance {
     wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
 }
 
-/// Every adapter wgpu sees (all backends, or those of `WGPU_BACKEND`).
+/// The names `WGPU_BACKEND` may list (comma separated), as wgpu reads them.
+pub const WGPU_BACKEND_NAMES: &str = "vulkan (vk), metal (mtl), dx12 (d3d12), gl (gles, opengl), webgpu";
+
+/// The backends to search: all, or those `WGPU_BACKEND` lists; an unknown
+/// name there is an error naming the variable and the allowed values (wgpu
+/// itself would only log it and find no adapter).
+pub fn backends() -> Result<wgpu::Backends> {
+    let Ok(v) = std::env::var("WGPU_BACKEND") else { return Ok(wgpu::Backends::all()) };
+    let known = ["vulkan", "vk", "metal", "mtl", "dx12", "d3d12", "gl", "gles", "opengl", "webgpu", "noop"];
+    let bad: Vec<&str> =
+        v.split(',').map(str::trim).filter(|b| !known.contains(&b.to_lowercase().as_str())).collect();
+    let set = wgpu::Backends::from_comma_list(&v);
+    if !bad.is_empty() || set.is_empty() {
+        return Err(Error::BadOption {
+            option: "WGPU_BACKEND",
+            message: format!(
+                "`{v}` is not a list of wgpu backends (unknown: {}); allowed, comma separated: {WGPU_BACKEND_NAMES}; \
+                 or unset it to search all",
+                if bad.is_empty() { "none given".to_string() } else { bad.join(", ") }
+            ),
+        });
+    }
+    Ok(set)
+}
+
+fn enumerate() -> Result<Vec<wgpu::Adapter>> {
+    let b = backends()?;
+    Ok(pollster::block_on(instance().enumerate_adapters(b)))
+}
+
+/// Every adapter wgpu sees (all backends, or those of `WGPU_BACKEND`; none
+/// when that is invalid, which [`backends`] reports).
 pub fn list_adapters() -> Vec<AdapterSummary> {
-    let inst = instance();
-    let adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all().with_env()));
-    adapters.iter().map(AdapterSummary::of).collect()
+    enumerate().map(|v| v.iter().map(AdapterSummary::of).collect()).unwrap_or_default()
+}
+
+/// Whether an adapter is a software rasterizer on the CPU (lavapipe, llvmpipe, WARP).
+fn is_software(a: &wgpu::Adapter) -> bool {
+    a.get_info().device_type == wgpu::DeviceType::Cpu
 }
 
 /// Ranks adapters: discrete, integrated, virtual, CPU; Vulkan/Metal/DX12 before GL.
@@ -99,8 +133,7 @@ impl GpuContext {
     /// Opens the best adapter (or the first whose name contains
     /// `SKINSWARM_ADAPTER`), with the adapter's own limits.
     pub fn new() -> Result<Self> {
-        let inst = instance();
-        let mut adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all().with_env()));
+        let mut adapters = enumerate()?;
         if let Ok(want) = std::env::var("SKINSWARM_ADAPTER") {
             let want = want.to_lowercase();
             adapters.retain(|a| a.get_info().name.to_lowercase().contains(&want));
@@ -110,6 +143,38 @@ impl GpuContext {
         }
         adapters.sort_by_key(rank);
         let adapter = adapters.into_iter().next().ok_or_else(|| Error::NoAdapter { detail: String::new() })?;
+        Self::open(adapter)
+    }
+
+    /// The context `--backend auto` uses: with `SKINSWARM_ADAPTER` set, the
+    /// adapter it names (even a software one: asked for by name); otherwise
+    /// the best hardware adapter. `Ok(Err(why))` when there is none to use:
+    /// only software adapters, or none at all (the reason, for the one-line
+    /// note and `run.json`).
+    pub fn auto() -> Result<std::result::Result<Self, String>> {
+        if std::env::var_os("SKINSWARM_ADAPTER").is_some() {
+            return match Self::new() {
+                Ok(ctx) => Ok(Ok(ctx)),
+                Err(e) => Ok(Err(format!("no adapter to use as SKINSWARM_ADAPTER asks ({e})"))),
+            };
+        }
+        let (mut hard, soft): (Vec<_>, Vec<_>) = enumerate()?.into_iter().partition(|a| !is_software(a));
+        hard.sort_by_key(rank);
+        match hard.into_iter().next() {
+            Some(a) => Ok(Self::open(a).map_err(|e| e.to_string())),
+            None if soft.is_empty() => Ok(Err("no GPU adapter".into())),
+            None => {
+                let names: Vec<String> = soft.iter().map(|a| a.get_info().name).collect();
+                Ok(Err(format!(
+                    "only software adapters ({}), slower than the CPU backend; `--backend gpu` uses one anyway",
+                    names.join(", ")
+                )))
+            }
+        }
+    }
+
+    /// Opens a device on `adapter`.
+    fn open(adapter: wgpu::Adapter) -> Result<Self> {
         let summary = AdapterSummary::of(&adapter);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("skinswarm"),
@@ -353,10 +418,11 @@ pub struct Pass {
 pub fn wgsl_header() -> String {
     format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
-         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\n",
+         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n",
         workgroup_size(),
         crate::cpu::reduce_threats::REDUCE_WG,
-        crate::cpu::barrier::NO_TARGET
+        crate::cpu::barrier::NO_TARGET,
+        crate::cpu::build_grid::CELL_CLAMP
     )
 }
 

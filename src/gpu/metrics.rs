@@ -345,6 +345,7 @@ impl GpuSim {
             s.core = r[2];
             s.n_barrier = r[3];
             s.drur_count = r[4];
+            s.non_finite = r[5];
         }
         Ok(&self.sums)
     }

@@ -7,5 +7,5 @@ pub mod render;
 pub mod sim;
 pub mod types;
 
-pub use context::{list_adapters, AdapterSummary, GpuContext};
+pub use context::{backends, list_adapters, AdapterSummary, GpuContext};
 pub use sim::GpuSim;

@@ -1,0 +1,293 @@
+//! The resource pre-flight: before a simulation allocates anything, its host
+//! and GPU memory is estimated from the buffers it will allocate, and the run
+//! is refused ([`Error::NotEnoughMemory`]) when that does not fit the memory
+//! available now.
+//!
+//! The estimates add up the actual buffer list, per agent and per table:
+//! [`cpu_host_bytes`] the CPU backend's agent arrays, grid and per-step
+//! buffers (`src/cpu/mod.rs`, `src/cpu/build_grid.rs`), [`gpu_device_bytes`]
+//! every storage buffer of `GpuSim::assemble` and of the metric reductions
+//! (`src/gpu/metrics.rs`), [`gpu_host_bytes`] the GPU backend's host side
+//! (the host copy of the agents, the readback staging buffer and its copies).
+//! `tests/preflight.rs` checks them against `GpuSim::buffer_bytes` and the
+//! resident memory of a CPU run.
+//!
+//! Available memory: on Linux, `MemAvailable` of `/proc/meminfo`, lowered to
+//! the cgroup's `memory.max - memory.current` where one is set. A software
+//! adapter (wgpu device type `Cpu`, such as lavapipe) keeps its buffers in
+//! host memory, so its device bytes count against the host. wgpu does not
+//! report a hardware GPU's free memory; there each buffer is checked against
+//! the adapter's limits (`Error::TooLarge`) and an allocation failure is
+//! reported as `Error::OutOfMemory`.
+//!
+//! `--no-memory-check` ([`set_enabled`]) turns the check off.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::cpu::barrier::BarrierOut;
+use crate::cpu::build_grid::{Grid, GridEntry};
+use crate::cpu::reduce_threats::{tree_levels, REDUCE_WG};
+use crate::error::{Error, Result};
+use crate::scenario::Scenario;
+
+static ENABLED: AtomicBool = AtomicBool::new(true);
+
+/// Turns the memory check on or off for this process (`--no-memory-check`).
+pub fn set_enabled(on: bool) {
+    ENABLED.store(on, Ordering::SeqCst);
+}
+
+/// Whether the memory check is on.
+pub fn enabled() -> bool {
+    ENABLED.load(Ordering::SeqCst)
+}
+
+/// Bytes of the agent arrays per agent: pos, vel (vec2), class, alert,
+/// barrier, orig_id (u32).
+const AGENT_BYTES: u64 = 8 + 8 + 4 + 4 + 4 + 4;
+
+/// Bytes per agent of a snapshot while it is written: the CSV text (at most
+/// about 64 bytes a row, the capacity `output::snapshot_csv` reserves) and
+/// the row order (8).
+const SNAPSHOT_BYTES: u64 = 64 + 8;
+
+/// Cells per agent assumed for each dense table of the CPU grid: its box is
+/// the swarm's bounding box in cells of the interaction range, about one cell
+/// per agent in the shipped scenarios (the table is capped at 4 cells per
+/// agent, and turned off beyond).
+const DENSE_CELLS_PER_AGENT: u64 = 1;
+
+/// Sizes of a member: (agents, defense agents).
+fn sizes(sc: &Scenario) -> (u64, u64) {
+    let d = sc.n_defense() as u64;
+    (d + sc.n_threat() as u64, d)
+}
+
+/// Host bytes of the CPU backend for an ensemble of `members` (one for a run).
+pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
+    let mut total = 0u64;
+    for sc in members {
+        let (n, d) = sizes(sc);
+        let t = Grid::table_size(n as usize) as u64;
+        let c = Grid::coarse_size(n as usize) as u64;
+        let agents = AGENT_BYTES * n;
+        // Grid: agent_bucket, entries, agent_slot, sorted_id, sorted_pos,
+        // gathered_vel, gathered_class; bucket_start + cursor; coarse; the two
+        // dense tables' start and summed-area rows and the flag table.
+        let grid = (4 + std::mem::size_of::<GridEntry>() as u64 + 4 + 4 + 8 + 8 + 4) * n
+            + 4 * (2 * t + 1)
+            + 4 * c
+            + 4 * 3 * DENSE_CELLS_PER_AGENT * n;
+        // Member: sensed, force, new_state, the reorder scratch (the widest
+        // array, vec2); per defender keys, barrier_out, target, push and the
+        // metric scratch (radius, azimuth, two sort buffers).
+        let step = (4 + 8 + 16 + 8) * n + (4 + std::mem::size_of::<BarrierOut>() as u64 + 4 + 8 + 16) * d;
+        let snapshots = if sc.output.snapshots.is_empty() { 0 } else { SNAPSHOT_BYTES * n };
+        total += agents + grid + step + snapshots;
+    }
+    if members.len() > 1 {
+        // The members' initial states are concatenated into one set of arrays.
+        total += members.iter().map(|sc| AGENT_BYTES * sizes(sc).0).sum::<u64>();
+    }
+    total
+}
+
+/// A storage buffer's allocated size (`GpuContext::storage`: at least 16, a multiple of 16).
+fn buf(bytes: u64) -> u64 {
+    bytes.max(16).next_multiple_of(16)
+}
+
+/// Blocks and partial sums of the summation trees over `segments` (lengths):
+/// (blocks of level 0, blocks of the later levels, partials).
+fn trees(segments: &[u64]) -> (u64, u64, u64) {
+    let (mut first, mut rest, mut partials) = (0u64, 0u64, 0u64);
+    for &s in segments {
+        let lv = tree_levels(s as usize);
+        first += lv[0] as u64;
+        rest += lv[1..].iter().map(|&b| b as u64).sum::<u64>();
+        partials += lv[..lv.len() - 1].iter().map(|&b| b as u64).sum::<u64>() + 1;
+    }
+    (first, rest, partials)
+}
+
+/// Device bytes of the GPU backend for an ensemble of `members`: the step's
+/// storage buffers and those of the metric reductions (what
+/// `GpuSim::buffer_bytes` reports once the metrics have run).
+pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
+    let k = members.len() as u64;
+    let lens: Vec<u64> = members.iter().map(|sc| sizes(sc).0).collect();
+    let defs: Vec<u64> = members.iter().map(|sc| sizes(sc).1).collect();
+    let n: u64 = lens.iter().sum();
+    let n_def: u64 = defs.iter().sum();
+    let table: u64 = lens.iter().map(|&l| Grid::table_size(l as usize) as u64).sum();
+    let coarse: u64 = lens.iter().map(|&l| Grid::coarse_size(l as usize) as u64).sum();
+    let def_end = n - lens.last().copied().unwrap_or(0) + defs.last().copied().unwrap_or(0);
+    let rw = REDUCE_WG as u64;
+    let (t0, t_rest, partials) = trees(&lens);
+    let mut b = 0;
+    // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
+    // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
+    b += 4 * buf(8 * n) + 8 * buf(4 * n) + buf(24 * n);
+    b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
+    b += 2 * buf(4 * def_end) + buf(8 * def_end);
+    b += buf(8 * partials) + buf(16 * k) + buf(4 * 256 * k);
+    // The sim's tree blocks: one buffer per level.
+    b += tree_level_buffers(&lens);
+    // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
+    let (_, _, p_d) = trees(&defs);
+    let stride = partials.max(p_d);
+    let n_sorted = (n_def.max(crate::gpu::metrics::BITONIC_BLOCK as u64)).next_power_of_two();
+    b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(8 * n_sorted) + buf(80 * k);
+    let (d0, _, _) = trees(&defs);
+    b += buf(16 * t0) + buf(16 * d0);
+    b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
+    let _ = t_rest;
+    b
+}
+
+/// Bytes of one buffer per tree level (all levels) over `segments`.
+fn tree_level_buffers(segments: &[u64]) -> u64 {
+    level_counts(segments).iter().map(|&c| buf(16 * c)).sum()
+}
+
+/// [`tree_level_buffers`] without level 0.
+fn tree_level_buffers_after_first(segments: &[u64]) -> u64 {
+    level_counts(segments).iter().skip(1).map(|&c| buf(16 * c)).sum()
+}
+
+/// Blocks per level, all segments together.
+fn level_counts(segments: &[u64]) -> Vec<u64> {
+    let mut out: Vec<u64> = Vec::new();
+    for &s in segments {
+        for (l, &b) in tree_levels(s as usize).iter().enumerate() {
+            if out.len() <= l {
+                out.push(0);
+            }
+            out[l] += b as u64;
+        }
+    }
+    out
+}
+
+/// Host bytes of the GPU backend (besides the driver): the initial state and
+/// the host copy of the agents, the readback staging buffer (a power of two
+/// at least the largest read, 8 bytes per agent) and a readback's two copies.
+pub fn gpu_host_bytes(members: &[Scenario]) -> u64 {
+    let n: u64 = members.iter().map(|sc| sizes(sc).0).sum();
+    let snapshots = members.iter().any(|sc| !sc.output.snapshots.is_empty());
+    AGENT_BYTES * n + (8 * n).next_power_of_two() + 16 * n + if snapshots { SNAPSHOT_BYTES * n } else { 0 }
+}
+
+/// Memory available now to this process: `MemAvailable` of `/proc/meminfo`,
+/// lowered to the cgroup v2 limit's headroom; with where the number comes from.
+/// `None` where neither can be read (then nothing is checked).
+pub fn available_host_bytes() -> Option<(u64, String)> {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
+        s.lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            .map(|kb| kb * 1024)
+    });
+    let cg = |f: &str| std::fs::read_to_string(format!("/sys/fs/cgroup/{f}")).ok()?.trim().parse::<u64>().ok();
+    let cgroup = cg("memory.max").map(|max| max.saturating_sub(cg("memory.current").unwrap_or(0)));
+    match (meminfo, cgroup) {
+        (Some(m), Some(c)) if c < m => Some((c, "the cgroup's memory.max - memory.current".into())),
+        (Some(m), _) => Some((m, "MemAvailable in /proc/meminfo".into())),
+        (None, Some(c)) => Some((c, "the cgroup's memory.max - memory.current".into())),
+        (None, None) => None,
+    }
+}
+
+/// Total agents of `members`.
+fn agents(members: &[Scenario]) -> usize {
+    members.iter().map(|sc| sc.n_defense() + sc.n_threat()).sum()
+}
+
+/// Fails when `needed` bytes for `members` exceed `available`.
+fn fits(what: &str, memory: &'static str, members: &[Scenario], needed: u64, available: (u64, String)) -> Result<()> {
+    if needed <= available.0 {
+        return Ok(());
+    }
+    let n = agents(members).max(1);
+    let per = needed.div_ceil(n as u64).max(1);
+    Err(Error::NotEnoughMemory {
+        what: what.to_string(),
+        memory,
+        n,
+        needed,
+        available: available.0,
+        source_of_limit: available.1,
+        bytes_per_agent: per,
+        n_fit: (available.0 / per) as usize,
+    })
+}
+
+/// The check before a CPU simulation of `members` (skipped when off).
+pub fn check_cpu(what: &str, members: &[Scenario]) -> Result<()> {
+    if !enabled() {
+        return Ok(());
+    }
+    match available_host_bytes() {
+        Some(avail) => fits(what, "host", members, cpu_host_bytes(members), avail),
+        None => Ok(()),
+    }
+}
+
+/// The check before a GPU simulation of `members` on an adapter of wgpu
+/// device type `device_type` (`"Cpu"` for a software adapter, whose buffers
+/// are host memory). Skipped when off.
+pub fn check_gpu(what: &str, members: &[Scenario], device_type: &str) -> Result<()> {
+    if !enabled() {
+        return Ok(());
+    }
+    let Some(avail) = available_host_bytes() else { return Ok(()) };
+    let mut host = gpu_host_bytes(members);
+    if device_type == "Cpu" {
+        host += gpu_device_bytes(members);
+    }
+    fits(what, "host", members, host, avail)
+}
+
+/// `1.23 GB`-style sizes (powers of 1000).
+pub fn human_bytes(b: u64) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
+    let mut x = b as f64;
+    let mut u = 0;
+    while x >= 1000.0 && u + 1 < units.len() {
+        x /= 1000.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{b} B")
+    } else {
+        format!("{x:.2} {}", units[u])
+    }
+}
+
+/// One line for `validate`: the estimated memory of a run on each backend
+/// and whether it fits now (with how many agents would).
+pub fn describe(sc: &Scenario) -> String {
+    let one = std::slice::from_ref(sc);
+    let n = agents(one).max(1) as u64;
+    let cpu = cpu_host_bytes(one);
+    let gpu = gpu_device_bytes(one) + gpu_host_bytes(one);
+    let mut s = format!(
+        "memory estimate: {} on the CPU backend ({} B/agent), {} on the GPU backend (device and host, {} B/agent)",
+        human_bytes(cpu),
+        cpu / n,
+        human_bytes(gpu),
+        gpu / n
+    );
+    if let Some((avail, from)) = available_host_bytes() {
+        if cpu > avail {
+            s.push_str(&format!(
+                "; this will NOT fit here: {} available ({from}), at most {} agents fit on the CPU backend",
+                human_bytes(avail),
+                avail / (cpu / n).max(1)
+            ));
+        } else {
+            s.push_str(&format!("; {} available ({from})", human_bytes(avail)));
+        }
+    }
+    s
+}
