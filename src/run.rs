@@ -57,38 +57,53 @@ pub enum Engine {
 
 impl Engine {
     /// Starts a simulation of `sc` at its initial state on the chosen backend;
-    /// also returns a note when `auto` fell back to the CPU.
+    /// also returns which backend runs it and why, in one line (`backend_reason`
+    /// in `run.json`). `auto` takes a hardware GPU adapter, else the CPU backend
+    /// (a software adapter only when `SKINSWARM_ADAPTER` names it). Memory is
+    /// checked first ([`crate::preflight`]).
     pub fn new(sc: &Scenario, choice: BackendChoice) -> Result<(Engine, Option<String>)> {
-        match choice {
-            BackendChoice::Cpu => Ok((Engine::Cpu(Box::new(CpuSim::new(sc))), None)),
-            BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::new(sc)?)), None)),
-            BackendChoice::Auto => {
-                // Any GPU failure (no adapter, buffers above its limits, no memory,
-                // a driver that rejects a shader) falls back to the CPU, saying why.
-                let gpu = GpuContext::new().and_then(|ctx| {
-                    GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)
-                });
-                match gpu {
-                    Ok(sim) => Ok((Engine::Gpu(Box::new(sim)), None)),
-                    Err(e) => Ok((
-                        Engine::Cpu(Box::new(CpuSim::new(sc))),
-                        Some(format!("no usable GPU ({e}); running on the CPU backend")),
-                    )),
-                }
-            }
-        }
+        Self::start(std::slice::from_ref(sc), choice, false)
     }
 
     /// Starts an ensemble: one member per scenario, in one set of buffers, on
-    /// the chosen backend (`auto` falls back to the CPU, with a note).
+    /// the chosen backend (chosen as by [`Engine::new`]).
     pub fn ensemble(members: &[Scenario], choice: BackendChoice) -> Result<(Engine, Option<String>)> {
-        let cpu = || Engine::Cpu(Box::new(CpuSim::ensemble(members)));
+        Self::start(members, choice, true)
+    }
+
+    fn start(members: &[Scenario], choice: BackendChoice, ensemble: bool) -> Result<(Engine, Option<String>)> {
+        let cpu = |why: &str| -> Result<(Engine, Option<String>)> {
+            crate::preflight::check_cpu("the cpu backend", members)?;
+            let sim = if ensemble { CpuSim::ensemble(members) } else { CpuSim::new(&members[0]) };
+            Ok((Engine::Cpu(Box::new(sim)), Some(format!("cpu backend ({why})"))))
+        };
+        let gpu = |ctx: GpuContext, why: &str| -> Result<(Engine, Option<String>)> {
+            let desc = format!("{} ({})", ctx.summary.name, ctx.summary.device_type);
+            crate::preflight::check_gpu(&format!("the gpu backend on {desc}"), members, &ctx.summary.device_type)?;
+            let sim = if ensemble {
+                GpuSim::ensemble(members, ctx)?
+            } else {
+                let sc = &members[0];
+                GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)?
+            };
+            Ok((Engine::Gpu(Box::new(sim)), Some(format!("gpu backend on {desc} ({why})"))))
+        };
         match choice {
-            BackendChoice::Cpu => Ok((cpu(), None)),
-            BackendChoice::Gpu => Ok((Engine::Gpu(Box::new(GpuSim::ensemble(members, GpuContext::new()?)?)), None)),
-            BackendChoice::Auto => match GpuContext::new().and_then(|ctx| GpuSim::ensemble(members, ctx)) {
-                Ok(sim) => Ok((Engine::Gpu(Box::new(sim)), None)),
-                Err(e) => Ok((cpu(), Some(format!("no usable GPU ({e}); running on the CPU backend")))),
+            BackendChoice::Cpu => cpu("requested with --backend cpu"),
+            BackendChoice::Gpu => gpu(GpuContext::new()?, "requested with --backend gpu"),
+            BackendChoice::Auto => match GpuContext::auto()? {
+                Ok(ctx) => {
+                    let why = if std::env::var_os("SKINSWARM_ADAPTER").is_some() {
+                        "--backend auto: the adapter SKINSWARM_ADAPTER names"
+                    } else {
+                        "--backend auto prefers a hardware GPU adapter"
+                    };
+                    let name = ctx.summary.name.clone();
+                    // Any GPU failure (buffers above its limits, no memory, a
+                    // driver that rejects a shader) falls back to the CPU, saying why.
+                    gpu(ctx, why).or_else(|e| cpu(&format!("--backend auto: the GPU adapter {name} failed: {e}")))
+                }
+                Err(why) => cpu(&format!("--backend auto found {why}")),
             },
         }
     }
@@ -163,11 +178,34 @@ impl Engine {
         }
     }
 
-    /// The metric sums of the current state, per member (no agent readback on the GPU).
+    /// The metric sums of the current state, per member (no agent readback on
+    /// the GPU). The finite-state guard: fails with [`Error::NonFinite`] when a
+    /// member has an agent with a non-finite position or velocity.
     pub fn metric_sums(&mut self) -> Result<&[crate::metrics::MetricSums]> {
-        match self {
-            Engine::Cpu(s) => Ok(s.metric_sums()),
-            Engine::Gpu(s) => s.metric_sums(),
+        let bad = match self {
+            Engine::Cpu(s) => first_non_finite(s.metric_sums()),
+            Engine::Gpu(s) => first_non_finite(s.metric_sums()?),
+        };
+        if let Some((m, count)) = bad {
+            return Err(self.non_finite_error(m, count));
+        }
+        Ok(match self {
+            Engine::Cpu(s) => s.last_metric_sums(),
+            Engine::Gpu(s) => &s.sums,
+        })
+    }
+
+    /// The guard's error for member `m` with `count` non-finite agents.
+    fn non_finite_error(&mut self, m: usize, count: u32) -> Error {
+        let step = self.step_index();
+        let (sc, range, k) = match self {
+            Engine::Cpu(s) => (s.members[m].sc.clone(), s.members[m].range, s.members.len()),
+            Engine::Gpu(s) => (s.members[m].sc.clone(), s.members[m].range, s.members.len()),
+        };
+        let member = (k > 1).then_some(m);
+        match self.agents() {
+            Ok(a) => crate::guard::non_finite_error(step, member, count, &sc, range, a),
+            Err(e) => e,
         }
     }
 
@@ -189,6 +227,11 @@ impl Engine {
             Engine::Gpu(s) => Some(s.adapter_name().to_string()),
         }
     }
+}
+
+/// The first member whose sums count non-finite agents, with the count.
+fn first_non_finite(sums: &[crate::metrics::MetricSums]) -> Option<(usize, u32)> {
+    sums.iter().position(|s| s.non_finite > 0).map(|m| (m, sums[m].non_finite))
 }
 
 /// `summary.json`.

@@ -67,6 +67,8 @@ struct Manifest<'a> {
     crate_version: &'static str,
     git_commit: &'static str,
     backend: &'static str,
+    /// Which backend runs and why, in one line.
+    backend_reason: Option<String>,
     adapter: Option<String>,
     threads: usize,
     start_time: String,
@@ -206,11 +208,11 @@ pub fn run_engine_to_dir(
     note: Option<String>,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
-        eprintln!("note: {n}");
+        eprintln!("backend: {n}");
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     prepare_out_dir(&dir, opts.force)?;
-    run_in_dir(sc, opts, &dir, engine, None)
+    run_in_dir(sc, opts, &dir, engine, note, None)
 }
 
 /// Continues the run in `opts.out_dir` from its `checkpoint.bin` (already
@@ -223,11 +225,15 @@ pub fn resume_engine_to_dir(
     sc: &Scenario,
     opts: &RunOptions,
     mut engine: Engine,
+    note: Option<String>,
     ckpt: Checkpoint,
 ) -> Result<(RunStatus, Summary)> {
+    if let Some(n) = &note {
+        eprintln!("backend: {n}");
+    }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     engine.restore(ckpt.agents.clone(), ckpt.leaders, ckpt.step)?;
-    run_in_dir(sc, opts, &dir, engine, Some(ckpt))
+    run_in_dir(sc, opts, &dir, engine, note, Some(ckpt))
 }
 
 /// The open files of a run and what was written so far.
@@ -253,7 +259,14 @@ fn fault_step() -> Option<u32> {
 }
 
 impl<'a> RunFiles<'a> {
-    fn open(sc: &'a Scenario, opts: &RunOptions, dir: &Path, engine: &Engine, ck: Option<&Checkpoint>) -> Result<Self> {
+    fn open(
+        sc: &'a Scenario,
+        opts: &RunOptions,
+        dir: &Path,
+        engine: &Engine,
+        backend_reason: Option<String>,
+        ck: Option<&Checkpoint>,
+    ) -> Result<Self> {
         if !sc.output.snapshots.is_empty() {
             let s = dir.join("snapshots");
             std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
@@ -267,6 +280,7 @@ impl<'a> RunFiles<'a> {
             crate_version: env!("CARGO_PKG_VERSION"),
             git_commit: env!("SKINSWARM_GIT_COMMIT"),
             backend: engine.backend(),
+            backend_reason,
             adapter: engine.adapter(),
             threads: rayon::current_num_threads(),
             start_time: rfc3339(now_s()),
@@ -448,9 +462,10 @@ fn run_in_dir(
     opts: &RunOptions,
     dir: &Path,
     mut engine: Engine,
+    backend_reason: Option<String>,
     ck: Option<Checkpoint>,
 ) -> Result<(RunStatus, Summary)> {
-    let mut files = RunFiles::open(sc, opts, dir, &engine, ck.as_ref())?;
+    let mut files = RunFiles::open(sc, opts, dir, &engine, backend_reason, ck.as_ref())?;
     let trackers: Vec<MetricsTracker> = ck.map(|c| vec![c.tracker]).unwrap_or_default();
     let mut first: Option<Error> = None;
     if engine.step_index() == 0 {

@@ -115,7 +115,7 @@ fn an_interrupted_run_leaves_a_checkpoint_that_resumes_exactly() {
     assert_eq!(ck.step, 1);
     flag.store(false, Ordering::SeqCst);
     let (engine, _) = Engine::new(&sc, BackendChoice::Cpu).unwrap();
-    let (status, _) = resume_engine_to_dir(&sc, &opts(&parts, Some(flag)), engine, ck).unwrap();
+    let (status, _) = resume_engine_to_dir(&sc, &opts(&parts, Some(flag)), engine, None, ck).unwrap();
     assert_eq!(status, RunStatus::Completed);
     assert!(files(&straight) == files(&parts));
 }
