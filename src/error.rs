@@ -102,6 +102,22 @@ pub enum Error {
         /// wgpu's reason.
         reason: String,
     },
+    /// `sweep-merge` refused the part files of a directory.
+    #[error("sweep-merge: {path}: {problem}")]
+    SweepMerge {
+        /// The part file (or the directory, for a missing part).
+        path: PathBuf,
+        /// What is wrong and what to do.
+        problem: String,
+    },
+    /// A signal handler could not be installed.
+    #[error("installing the {signal} handler failed: {message}")]
+    Signal {
+        /// The signal (`SIGINT`, `SIGTERM`).
+        signal: &'static str,
+        /// The operating system's message.
+        message: String,
+    },
     /// Any other error reported by wgpu.
     #[error("GPU error during {during}: {message}")]
     Gpu {

@@ -1,14 +1,14 @@
 //! The `skinswarm` command line.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
+use skinswarm::interrupt::{CommandManifest, Interrupt, Signal};
 use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
+use skinswarm::sweep::Sweep;
 use skinswarm::{Error, Scenario};
 
 /// Simulator of heterogeneous swarms that defend themselves (Ma et al., Symmetry 2025, 17(9), 1555).
@@ -73,9 +73,9 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "output/figures")]
         out: PathBuf,
-        /// Directory of the shipped scenarios.
-        #[arg(long, default_value = "scenarios")]
-        scenarios: PathBuf,
+        /// Directory of the scenario files [default: the built-in copies of the shipped ones].
+        #[arg(long)]
+        scenarios: Option<PathBuf>,
         /// Backend.
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
@@ -119,12 +119,13 @@ enum Command {
         /// Timed steps per size (warm-up: a third of it, at least 2).
         #[arg(long, default_value_t = 10)]
         steps: u32,
-        /// Scenario to scale.
-        #[arg(long, default_value = "scenarios/scaling.toml")]
-        scenario: PathBuf,
-        /// Sweep file whose throughput is measured too (empty to skip).
-        #[arg(long, default_value = "scenarios/sweep_robustness.toml")]
-        sweep: String,
+        /// Scenario to scale [default: the built-in scenarios/scaling.toml].
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Sweep file whose throughput is measured too, empty to skip [default: the built-in
+        /// scenarios/sweep_robustness.toml].
+        #[arg(long)]
+        sweep: Option<String>,
     },
     /// Merge the part files of a sharded sweep into sweep.csv, sweep_summary.csv and the plot.
     SweepMerge {
@@ -160,7 +161,7 @@ fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option
     if let Some(s) = seed {
         all.push(format!("seed={s}"));
     }
-    let mut sc = Scenario::load(path, &all)?;
+    let mut sc = Scenario::load(path, &all).map_err(|e| not_a_sweep(path, e))?;
     if let Some(s) = steps {
         // A shorter run keeps the snapshots that fall inside it.
         sc.steps = s;
@@ -172,6 +173,27 @@ fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option
         sc.validate(std::path::Path::new("--steps"), &["steps".to_string()])?;
     }
     Ok(sc)
+}
+
+/// A scenario error on a sweep file becomes a pointer to `skinswarm sweep`.
+fn not_a_sweep(path: &Path, e: Error) -> Error {
+    let is_sweep = std::fs::read_to_string(path).is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
+    match e {
+        Error::Parse { .. } if is_sweep => Error::Parse {
+            path: path.to_path_buf(),
+            message: format!(
+                "this is a sweep file (it has `delta_d`, `f_scale_factor`, `seeds`), not a scenario: run it with \
+                 `skinswarm sweep {}` (`skinswarm validate` checks it too)",
+                path.display()
+            ),
+        },
+        e => e,
+    }
+}
+
+/// The exit code of a command stopped by `sig`.
+fn exit_for(sig: Signal) -> ExitCode {
+    ExitCode::from(sig.exit_code())
 }
 
 fn main() -> ExitCode {
@@ -195,6 +217,19 @@ fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
         Command::Validate { scenario, set, print } => {
+            let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
+            if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
+                let sw = Sweep::load(&scenario)?;
+                eprintln!(
+                    "{}: a valid sweep file ({} runs of {}, {} steps each); run it with `skinswarm sweep {}`",
+                    scenario.display(),
+                    sw.points.len(),
+                    sw.base.name,
+                    sw.base.steps,
+                    scenario.display()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
             let sc = load(&scenario, &set, None, None)?;
             if print {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
@@ -243,8 +278,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 gpu.adapter_name(),
                 t0.elapsed().as_secs_f64() * 1e3
             );
-            let reports = skinswarm::verify::verify_passes(&sc, steps, &mut gpu)?;
+            let stop = Interrupt::install()?;
+            let (reports, compared) = skinswarm::verify::verify_passes_until(&sc, steps, &mut gpu, Some(&stop))?;
             skinswarm::verify::print_reports(&reports);
+            if let Some(sig) = stop.signal().filter(|_| compared < steps) {
+                eprintln!("interrupted by {sig}: {compared} of {steps} steps compared (the table covers those)");
+                return Ok(exit_for(sig));
+            }
             let bad = reports.iter().filter(|r| !r.ok).count();
             if bad > 0 {
                 eprintln!(
@@ -257,139 +297,10 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep { sweep, out, shard, force, backend } => {
-            let sw = skinswarm::sweep::Sweep::load(&sweep)?;
-            let t0 = std::time::Instant::now();
-            match shard {
-                Some(s) => {
-                    let (i, n) = skinswarm::sweep::parse_shard(&s)?;
-                    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
-                    let pts = skinswarm::sweep::shard_points(&sw.points, i, n);
-                    let (rows, used) = skinswarm::sweep::run_points_on(&sw.base, &pts, backend)?;
-                    let p = skinswarm::sweep::write_part(&rows, &out, i, n, sw.points.len())?;
-                    let name = format!("sweep.part-{i}-of-{n}.json");
-                    skinswarm::sweep::write_manifest(
-                        &sw,
-                        &sweep,
-                        &out,
-                        &name,
-                        Some((i, n)),
-                        skinswarm::sweep::Ran { runs: rows.len(), secs: t0.elapsed().as_secs_f64(), backend: used },
-                    )?;
-                    eprintln!(
-                        "shard {i}/{n}: {} of {} runs in {:.2} s -> {}",
-                        rows.len(),
-                        sw.points.len(),
-                        t0.elapsed().as_secs_f64(),
-                        p.display()
-                    );
-                }
-                None => {
-                    skinswarm::run::prepare_out_dir(&out, force)?;
-                    let (mut rows, used) = skinswarm::sweep::run_points_on(&sw.base, &sw.points, backend)?;
-                    let secs = t0.elapsed().as_secs_f64();
-                    skinswarm::sweep::write_outputs(&mut rows, &out)?;
-                    let ran = skinswarm::sweep::Ran { runs: rows.len(), secs, backend: used };
-                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, ran)?;
-                    eprintln!(
-                        "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {used} ensemble) -> {}",
-                        rows.len(),
-                        rows.len() as f64 / secs,
-                        out.display()
-                    );
-                }
-            }
-            Ok(ExitCode::SUCCESS)
+            sweep_cmd(&sweep, &out, shard.as_deref(), force, backend)
         }
         Command::Bench { out, sizes, backends, steps, scenario, sweep } => {
-            let base = Scenario::load(&scenario, &[])?;
-            std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
-            let mut rows = Vec::new();
-            println!(
-                "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
-                "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
-            );
-            for name in &backends {
-                let backend = match name.as_str() {
-                    "cpu" => BackendChoice::Cpu,
-                    "gpu" => BackendChoice::Gpu,
-                    other => {
-                        return Err(Error::BadOption {
-                            option: "--backends",
-                            message: format!("`{other}`: expected cpu or gpu"),
-                        }
-                        .into())
-                    }
-                };
-                for &n in &sizes {
-                    let r = match skinswarm::bench::measure(&base, n, backend, (steps / 3).max(2), steps) {
-                        Ok(r) => r,
-                        Err(e) => {
-                            eprintln!("{name} at N = {n}: {e}");
-                            continue;
-                        }
-                    };
-                    println!(
-                        "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
-                        r.backend,
-                        r.adapter,
-                        r.n,
-                        r.steps,
-                        r.steps_per_s,
-                        r.agent_steps_per_s,
-                        r.host_bytes_per_agent,
-                        r.gpu_bytes_per_agent,
-                        r.reps
-                    );
-                    if !r.pass_ms.is_empty() {
-                        let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
-                        println!("     ms/step by pass: {}", parts.join(", "));
-                    }
-                    rows.push(r);
-                    skinswarm::bench::write_csv(&rows, &out)?;
-                }
-            }
-            if !sweep.is_empty() {
-                // The sweep as one ensemble on each backend (one set of buffers).
-                let sw = skinswarm::sweep::Sweep::load(std::path::Path::new(&sweep))?;
-                for name in &backends {
-                    let b = if name == "gpu" { BackendChoice::Gpu } else { BackendChoice::Cpu };
-                    let t0 = std::time::Instant::now();
-                    let (r, used) = match skinswarm::sweep::run_points_on(&sw.base, &sw.points, b) {
-                        Ok(x) => x,
-                        Err(e) => {
-                            eprintln!("sweep on {name}: {e}");
-                            continue;
-                        }
-                    };
-                    let secs = t0.elapsed().as_secs_f64();
-                    let agents: usize = sw.base.n_defense() + sw.base.n_threat();
-                    println!(
-                        "sweep {sweep} ({used} ensemble of {} members, {} agents): {secs:.2} s = {:.1} simulations/s, \
-                         {:.3e} agent-steps/s",
-                        r.len(),
-                        r.len() * agents,
-                        r.len() as f64 / secs,
-                        (r.len() * agents) as f64 * sw.base.steps as f64 / secs
-                    );
-                    // The same runs one simulation at a time (a few), for the ratio.
-                    let few = &sw.points[..sw.points.len().min(5)];
-                    let t0 = std::time::Instant::now();
-                    let mut done = 0;
-                    for p in few {
-                        if skinswarm::sweep::run_points_on(&sw.base, std::slice::from_ref(p), b).is_ok() {
-                            done += 1;
-                        }
-                    }
-                    let one_by_one = done as f64 / t0.elapsed().as_secs_f64();
-                    println!(
-                        "     one simulation at a time on {used}: {one_by_one:.1} simulations/s ({done} runs); \
-                         ensemble / separate = {:.1}x",
-                        r.len() as f64 / secs / one_by_one
-                    );
-                }
-            }
-            eprintln!("-> {}", out.join("bench.csv").display());
-            Ok(ExitCode::SUCCESS)
+            bench_cmd(&out, &sizes, &backends, steps, scenario.as_deref(), sweep.as_deref())
         }
         Command::SweepMerge { dir } => {
             let n = skinswarm::sweep::merge(&dir)?;
@@ -398,10 +309,20 @@ fn real_main() -> anyhow::Result<ExitCode> {
         }
         Command::Figures { out, scenarios, backend, size, force } => {
             let size = skinswarm::render::parse_size(&size)?;
-            let secs = skinswarm::figures::make_figures(&scenarios, &out, backend, size, force)?;
+            let stop = Interrupt::install()?;
+            let r = skinswarm::figures::make_figures(scenarios.as_deref(), &out, backend, size, force, Some(&stop))?;
+            if let Some(sig) = r.interrupted {
+                eprintln!(
+                    "figures interrupted by {sig} after {:.1} s: the finished ones are in {} (see figures.json)",
+                    r.secs,
+                    out.display()
+                );
+                return Ok(exit_for(sig));
+            }
             eprintln!(
-                "figures written to {} in {secs:.1} s (index: {})",
+                "figures written to {} in {:.1} s (index: {})",
                 out.display(),
+                r.secs,
                 out.join("index.md").display()
             );
             Ok(ExitCode::SUCCESS)
@@ -456,23 +377,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
                 None => None,
             };
-            let flag = Arc::new(AtomicBool::new(false));
-            {
-                let flag = flag.clone();
-                // A second Ctrl-C while stopping falls through to the default handler's exit.
-                ctrlc::set_handler(move || {
-                    if flag.swap(true, Ordering::SeqCst) {
-                        std::process::exit(130);
-                    }
-                })
-                .context("installing the Ctrl-C handler")?;
-            }
+            let stop = Interrupt::install()?;
             let opts = RunOptions {
                 scenario_file: scenario.clone(),
                 out_dir: out_dir.clone(),
                 force,
                 progress: !quiet,
-                interrupt: Some(flag),
+                interrupt: Some(stop.clone()),
                 backend,
                 frames: frames_opt,
                 plots,
@@ -502,13 +413,227 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 m.psi_angular
             );
             if status == RunStatus::Interrupted {
+                let sig = stop.signal().unwrap_or(Signal::Int);
                 eprintln!(
-                    "  interrupted: the files hold the {} steps completed (see run.json)",
+                    "  interrupted by {sig}: the files hold the {} steps completed (see run.json)",
                     summary.steps_completed
                 );
-                return Ok(ExitCode::from(130));
+                return Ok(exit_for(sig));
             }
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `skinswarm sweep`: the whole sweep, or one shard's part file.
+fn sweep_cmd(
+    sweep: &Path,
+    out: &Path,
+    shard: Option<&str>,
+    force: bool,
+    backend: BackendChoice,
+) -> anyhow::Result<ExitCode> {
+    let sw = Sweep::load(sweep)?;
+    let shard = shard.map(skinswarm::sweep::parse_shard).transpose()?;
+    let manifest_name = match shard {
+        Some((i, n)) => {
+            std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+            // A part file from an earlier try is stale until this shard completes.
+            let old = out.join(skinswarm::sweep::part_name(i, n));
+            if old.is_file() {
+                std::fs::remove_file(&old).map_err(|e| Error::io(&old, "removing", e))?;
+            }
+            skinswarm::shard::part_manifest_name(i, n)
+        }
+        None => {
+            skinswarm::run::prepare_out_dir(out, force)?;
+            "sweep.json".to_string()
+        }
+    };
+    let stop = Interrupt::install()?;
+    let t0 = std::time::Instant::now();
+    let e = skinswarm::sweep::run_sweep_to_dir(&sw, sweep, out, shard, backend, Some(&stop))?;
+    let secs = t0.elapsed().as_secs_f64();
+    if let Some(sig) = e.interrupted {
+        eprintln!(
+            "sweep interrupted by {sig} at step {} of {}: no run finished, no rows written ({} says interrupted)",
+            e.steps_completed,
+            sw.base.steps,
+            out.join(&manifest_name).display()
+        );
+        return Ok(exit_for(sig));
+    }
+    match shard {
+        Some((i, n)) => {
+            let p = out.join(skinswarm::sweep::part_name(i, n));
+            eprintln!("shard {i}/{n}: {} of {} runs in {secs:.2} s -> {}", e.rows.len(), sw.points.len(), p.display());
+        }
+        None => {
+            eprintln!(
+                "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {} ensemble) -> {}",
+                e.rows.len(),
+                e.rows.len() as f64 / secs,
+                e.backend,
+                out.display()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+/// `skinswarm bench`: every backend at every size, then the sweep; stops
+/// between measurements on SIGINT or SIGTERM, `bench.csv` holding the finished ones.
+fn bench_cmd(
+    out: &Path,
+    sizes: &[usize],
+    backends: &[String],
+    steps: u32,
+    scenario: Option<&Path>,
+    sweep: Option<&str>,
+) -> anyhow::Result<ExitCode> {
+    let base = match scenario {
+        Some(p) => Scenario::load(p, &[])?,
+        None => skinswarm::shipped::scenario("scaling.toml", &[])?,
+    };
+    let sw = match sweep {
+        Some("") => None,
+        Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
+        None => Some((
+            skinswarm::shipped::sweep("sweep_robustness.toml")?,
+            skinswarm::shipped::label("sweep_robustness.toml").display().to_string(),
+        )),
+    };
+    let mut chosen = Vec::new();
+    for name in backends {
+        chosen.push(match name.as_str() {
+            "cpu" => BackendChoice::Cpu,
+            "gpu" => BackendChoice::Gpu,
+            other => {
+                return Err(Error::BadOption {
+                    option: "--backends",
+                    message: format!("`{other}`: expected cpu or gpu"),
+                }
+                .into())
+            }
+        });
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+    let stop = Interrupt::install()?;
+    let mut manifest = CommandManifest::start("bench");
+    let manifest_path = out.join("bench.json");
+    manifest.write(&manifest_path)?;
+    let result = bench_all(out, sizes, &chosen, steps, &base, sw.as_ref(), &stop, &mut manifest.done);
+    manifest.end(stop.signal(), result.as_ref().err());
+    manifest.write(&manifest_path)?;
+    result?;
+    eprintln!("-> {}", out.join("bench.csv").display());
+    if let Some(sig) = stop.signal() {
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", manifest.done.len());
+        return Ok(exit_for(sig));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The measurements of `bench`, each finished one named in `done`.
+#[allow(clippy::too_many_arguments, reason = "the bench command's options, passed through once")]
+fn bench_all(
+    out: &Path,
+    sizes: &[usize],
+    backends: &[BackendChoice],
+    steps: u32,
+    base: &Scenario,
+    sweep: Option<&(Sweep, String)>,
+    stop: &Interrupt,
+    done: &mut Vec<String>,
+) -> Result<(), Error> {
+    let mut rows = Vec::new();
+    println!(
+        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
+        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
+    );
+    for &backend in backends {
+        for &n in sizes {
+            if stop.is_set() {
+                return Ok(());
+            }
+            let r = match skinswarm::bench::measure(base, n, backend, (steps / 3).max(2), steps) {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("{backend:?} at N = {n}: {e}");
+                    continue;
+                }
+            };
+            println!(
+                "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
+                r.backend,
+                r.adapter,
+                r.n,
+                r.steps,
+                r.steps_per_s,
+                r.agent_steps_per_s,
+                r.host_bytes_per_agent,
+                r.gpu_bytes_per_agent,
+                r.reps
+            );
+            if !r.pass_ms.is_empty() {
+                let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
+                println!("     ms/step by pass: {}", parts.join(", "));
+            }
+            done.push(format!("{} N={}", r.backend, r.n));
+            rows.push(r);
+            skinswarm::bench::write_csv(&rows, out)?;
+        }
+    }
+    if let Some((sw, label)) = sweep {
+        for &b in backends {
+            bench_sweep(sw, label, b, stop, done);
+        }
+    }
+    Ok(())
+}
+
+/// The sweep as one ensemble on backend `b` (one set of buffers), then a few
+/// of its runs one at a time, for the ratio.
+fn bench_sweep(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt, done: &mut Vec<String>) {
+    if stop.is_set() {
+        return;
+    }
+    let t0 = std::time::Instant::now();
+    let e = match skinswarm::sweep::run_points_until(&sw.base, &sw.points, b, Some(stop)) {
+        Ok(e) if e.interrupted.is_none() => e,
+        Ok(_) => return,
+        Err(e) => {
+            eprintln!("sweep on {b:?}: {e}");
+            return;
+        }
+    };
+    let (r, used) = (e.rows, e.backend);
+    let secs = t0.elapsed().as_secs_f64();
+    let agents: usize = sw.base.n_defense() + sw.base.n_threat();
+    println!(
+        "sweep {label} ({used} ensemble of {} members, {} agents): {secs:.2} s = {:.1} simulations/s, \
+         {:.3e} agent-steps/s",
+        r.len(),
+        r.len() * agents,
+        r.len() as f64 / secs,
+        (r.len() * agents) as f64 * sw.base.steps as f64 / secs
+    );
+    done.push(format!("sweep {used} ensemble"));
+    let few = &sw.points[..sw.points.len().min(5)];
+    let t0 = std::time::Instant::now();
+    let mut ran = 0;
+    for p in few {
+        if stop.is_set() {
+            return;
+        }
+        if skinswarm::sweep::run_points_on(&sw.base, std::slice::from_ref(p), b).is_ok() {
+            ran += 1;
+        }
+    }
+    let one_by_one = ran as f64 / t0.elapsed().as_secs_f64();
+    println!(
+        "     one simulation at a time on {used}: {one_by_one:.1} simulations/s ({ran} runs); \
+         ensemble / separate = {:.1}x",
+        r.len() as f64 / secs / one_by_one
+    );
+    done.push(format!("sweep {used} one at a time"));
 }

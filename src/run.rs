@@ -4,11 +4,9 @@
 //! in `run.json`.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::CpuSim;
@@ -21,14 +19,14 @@ use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders};
 
 /// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunStatus {
     /// Still running (what `run.json` says while the run is in progress).
     Running,
     /// Every step was simulated.
     Completed,
-    /// Stopped by Ctrl-C; the files hold the steps completed.
+    /// Stopped by SIGINT (Ctrl-C) or SIGTERM; the files hold the steps completed.
     Interrupted,
     /// Stopped by an error.
     Failed,
@@ -172,8 +170,8 @@ pub struct RunOptions {
     pub force: bool,
     /// Show a progress bar.
     pub progress: bool,
-    /// Set to stop the run after the current step.
-    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Stops the run after the current step once set (SIGINT, SIGTERM).
+    pub interrupt: Option<crate::interrupt::Interrupt>,
     /// Backend.
     pub backend: BackendChoice,
     /// Frames to render, if any.
@@ -528,13 +526,8 @@ pub fn run_engine_to_dir(
         if let Some(b) = &bar {
             b.inc(1);
         }
-        if let Some(flag) = &opts.interrupt {
-            if flag.load(Ordering::SeqCst) {
-                interrupted = true;
-                return false;
-            }
-        }
-        true
+        interrupted = opts.interrupt.as_ref().is_some_and(|i| i.is_set());
+        !interrupted
     });
     if let Some(b) = bar {
         b.finish_and_clear();

@@ -4,16 +4,22 @@
 //! point; the two-panel plot of figure 3. The runs are one ensemble (every
 //! run a member, in one set of buffers, stepped together); `--shard I/N` runs a deterministic share of
 //! them and `sweep-merge` combines the shards into the same files as an
-//! unsharded run.
+//! unsharded run (the part files and the merge are in [`crate::shard`]).
+//!
+//! An interrupted sweep (SIGINT, SIGTERM) has no finished run: the ensemble
+//! steps every run together, so it writes only its manifest, saying
+//! `interrupted` and at which step, and no rows of runs that did not finish.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::run::{simulate_members, BackendChoice, Engine};
+use crate::interrupt::{Interrupt, Signal};
+use crate::run::{simulate_members, BackendChoice, Engine, RunStatus};
 use crate::scenario::Scenario;
+
+pub use crate::shard::{merge, part_name, shard_points, write_part};
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -64,13 +70,62 @@ pub struct Sweep {
     pub base: Scenario,
     /// The runs, in the fixed order.
     pub points: Vec<SweepPoint>,
+    /// FNV-1a 64 hash of the sweep file's bytes.
+    pub sweep_hash: u64,
+    /// [`scenario_hash`] of the resolved base scenario.
+    pub base_hash: u64,
+}
+
+/// FNV-1a, 64 bits: a small stable hash that ties a sweep's parts to their origin
+/// (not a defence against forgery).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// Hash of a resolved scenario: [`fnv1a64`] of its compact JSON (every
+/// parameter, in the struct's fixed field order).
+pub fn scenario_hash(sc: &Scenario) -> u64 {
+    fnv1a64(&serde_json::to_vec(sc).expect("a scenario serializes"))
+}
+
+/// A hash as written in manifests and part files: `fnv1a64:` and 16 hex digits.
+pub fn hash_hex(h: u64) -> String {
+    format!("fnv1a64:{h:016x}")
+}
+
+/// The runs of a sweep file in its fixed order: every shift, every factor, every seed.
+pub fn points_of(f: &SweepFile) -> Vec<SweepPoint> {
+    let mut points = Vec::with_capacity(f.delta_d.len() * f.f_scale_factor.len() * f.seeds.len());
+    for &delta_d in &f.delta_d {
+        for &f_scale_factor in &f.f_scale_factor {
+            for &seed in &f.seeds {
+                points.push(SweepPoint { index: points.len(), delta_d, f_scale_factor, seed });
+            }
+        }
+    }
+    points
 }
 
 impl Sweep {
-    /// Reads a sweep file and its base scenario.
+    /// Reads a sweep file and its base scenario (relative to the sweep file).
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
-        let f: SweepFile = toml::from_str(&text)
+        let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        Self::from_toml(&text, path, |base: &Path, overrides: &[String]| {
+            let p = dir.join(base);
+            Ok((Scenario::load(&p, overrides)?, p))
+        })
+    }
+
+    /// Parses a sweep file's text (`path` names it in messages); `load_base`
+    /// resolves its `scenario` with the overrides, returning the scenario and
+    /// the path to name it by.
+    pub fn from_toml(
+        text: &str,
+        path: &Path,
+        load_base: impl FnOnce(&Path, &[String]) -> Result<(Scenario, PathBuf)>,
+    ) -> Result<Self> {
+        let f: SweepFile = toml::from_str(text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         let invalid = |key: &str, value: String, allowed: &str| Error::Invalid {
             path: path.to_path_buf(),
@@ -86,10 +141,8 @@ impl Sweep {
                 return Err(invalid(&format!("f_scale_factor[{i}]"), x.to_string(), "a finite number in (0, 10]"));
             }
         }
-        let base_path = path.parent().unwrap_or(Path::new(".")).join(&f.scenario);
-        let base = Scenario::load(&base_path, &f.overrides)?;
+        let (base, base_path) = load_base(&f.scenario, &f.overrides)?;
         let min_d = base.defense.safety_radius.iter().copied().fold(f32::INFINITY, f32::min);
-        let mut points = Vec::new();
         for &delta_d in &f.delta_d {
             if min_d + delta_d as f32 <= 0.0 {
                 return Err(invalid(
@@ -98,18 +151,23 @@ impl Sweep {
                     &format!("shifts that keep every d_k > 0 (smallest d_k is {min_d})"),
                 ));
             }
-            for &f_scale_factor in &f.f_scale_factor {
-                for &seed in &f.seeds {
-                    points.push(SweepPoint { index: points.len(), delta_d, f_scale_factor, seed });
-                }
-            }
         }
+        let points = points_of(&f);
         // Every point must be a valid scenario (for example the damping stability bound).
         for p in &points {
             point_scenario(&base, p).validate(&base_path, &[])?;
         }
-        Ok(Sweep { file: f, base, points })
+        let base_hash = scenario_hash(&base);
+        Ok(Sweep { file: f, base, points, sweep_hash: fnv1a64(text.as_bytes()), base_hash })
     }
+}
+
+/// Whether a TOML text looks like a sweep file rather than a scenario (it
+/// has a sweep's own keys at the top level).
+pub fn looks_like_sweep(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .map(|t| ["delta_d", "f_scale_factor", "seeds"].iter().any(|k| t.contains_key(*k)))
+        .unwrap_or(false)
 }
 
 /// The scenario of one sweep point.
@@ -138,24 +196,60 @@ pub fn run_points_on(
     points: &[SweepPoint],
     backend: BackendChoice,
 ) -> Result<(Vec<SweepRow>, &'static str)> {
+    let e = run_points_until(base, points, backend, None)?;
+    Ok((e.rows, e.backend))
+}
+
+/// How an ensemble of sweep runs ended.
+#[derive(Clone, Debug)]
+pub struct EnsembleRun {
+    /// One row per point, in the order given: the final LQI and CT when the
+    /// ensemble ran to the end; the values at `steps_completed` when it was interrupted.
+    pub rows: Vec<SweepRow>,
+    /// Backend that ran the ensemble.
+    pub backend: &'static str,
+    /// Steps every member completed.
+    pub steps_completed: u32,
+    /// The signal that stopped it before the last step, if one did.
+    pub interrupted: Option<Signal>,
+}
+
+/// [`run_points_on`], stopping after the current step once `interrupt` is set.
+pub fn run_points_until(
+    base: &Scenario,
+    points: &[SweepPoint],
+    backend: BackendChoice,
+    interrupt: Option<&Interrupt>,
+) -> Result<EnsembleRun> {
     let members: Vec<Scenario> = points.iter().map(|p| point_scenario(base, p)).collect();
     if members.is_empty() {
-        return Ok((Vec::new(), "cpu"));
+        return Ok(EnsembleRun { rows: Vec::new(), backend: "cpu", steps_completed: 0, interrupted: None });
     }
     let (mut engine, note) = Engine::ensemble(&members, backend)?;
     if let Some(n) = note {
         eprintln!("note: {n}");
     }
-    let summaries = simulate_members(&members, &mut engine, |_, _| true)?;
+    let mut interrupted = None;
+    let summaries = simulate_members(&members, &mut engine, |_, _| {
+        interrupted = crate::interrupt::requested(interrupt);
+        interrupted.is_none()
+    })?;
+    let steps_completed = engine.step_index();
+    // A signal after the last step stopped nothing: the runs are complete.
+    if steps_completed >= base.steps {
+        interrupted = None;
+    }
     let rows = points.iter().zip(summaries).map(|(p, s)| SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct }).collect();
-    Ok((rows, engine.backend()))
+    Ok(EnsembleRun { rows, backend: engine.backend(), steps_completed, interrupted })
 }
+
 /// Header of `sweep.csv`.
 pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,lqi,ct";
 /// Header of `sweep_summary.csv`.
 pub const SUMMARY_HEADER: &str = "delta_d,f_scale_factor,runs,lqi_mean,lqi_std,ct_mean,ct_std,converged";
 
-fn row_line(r: &SweepRow) -> String {
+/// One row of `sweep.csv` (without the index).
+pub(crate) fn row_line(r: &SweepRow) -> String {
     let ct = r.ct.map_or("never".to_string(), |c| c.to_string());
     format!("{},{},{},{},{}", r.point.delta_d, r.point.f_scale_factor, r.point.seed, r.lqi, ct)
 }
@@ -239,57 +333,139 @@ pub fn write_outputs(rows: &mut [SweepRow], dir: &Path) -> Result<()> {
     crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))
 }
 
-/// What ran: the runs, their wall time and the backend (for the manifest).
-#[derive(Clone, Copy, Debug)]
-pub struct Ran {
-    /// Runs simulated here.
-    pub runs: usize,
-    /// Wall time in seconds.
-    pub secs: f64,
-    /// Backend of the ensemble.
-    pub backend: &'static str,
+/// `sweep.json` (and each shard's `sweep.part-I-of-N.json`): what was run,
+/// from what, how it ended. Unsharded, sharded and merged sweeps write the same fields.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepManifest {
+    /// `running` while the ensemble runs, then `completed`, `interrupted` or `failed`.
+    pub status: RunStatus,
+    /// The signal that interrupted it (null otherwise).
+    pub signal: Option<Signal>,
+    /// The error that failed it (null otherwise).
+    pub error: Option<String>,
+    /// The sweep file as given on the command line.
+    pub sweep_file: String,
+    /// [`fnv1a64`] of the sweep file's bytes ([`hash_hex`] form).
+    pub sweep_hash: String,
+    /// [`scenario_hash`] of the resolved base scenario ([`hash_hex`] form).
+    pub base_scenario_hash: String,
+    /// The sweep file as parsed.
+    pub sweep: SweepFile,
+    /// The resolved base scenario (overrides applied).
+    pub base_scenario: Scenario,
+    /// Runs in the whole sweep.
+    pub points: usize,
+    /// Steps of each run.
+    pub steps_requested: u32,
+    /// Steps the ensemble completed (every member the same).
+    pub steps_completed: u32,
+    /// Complete runs whose rows this directory holds from this command.
+    pub runs_here: usize,
+    /// `I/N` for a shard, null otherwise.
+    pub shard: Option<String>,
+    /// The shard's run indices (every N-th from I), null for a whole sweep.
+    pub run_indices: Option<Vec<usize>>,
+    /// The part files a merged `sweep.json` was made from (empty otherwise).
+    pub parts: Vec<String>,
+    /// Backend of the ensemble (of the parts, comma separated, when merged from several).
+    pub backend: String,
+    /// Worker threads (null when merged parts used different counts).
+    pub threads: Option<usize>,
+    /// skinswarm's version.
+    pub crate_version: String,
+    /// The git commit skinswarm was built from.
+    pub git_commit: String,
+    /// Wall time in seconds (the sum over the parts when merged).
+    pub wall_time_s: f64,
 }
 
-/// Writes the manifest of a sweep (or of one shard) as `name` in `dir`: the
-/// sweep file, the resolved base scenario, the build and the timing.
-pub fn write_manifest(
+impl SweepManifest {
+    /// A manifest of `sw` saying `running`, for the whole sweep or for shard `(i, n)`.
+    pub fn start(sw: &Sweep, sweep_file: &Path, shard: Option<(usize, usize)>) -> Self {
+        SweepManifest {
+            status: RunStatus::Running,
+            signal: None,
+            error: None,
+            sweep_file: sweep_file.display().to_string(),
+            sweep_hash: hash_hex(sw.sweep_hash),
+            base_scenario_hash: hash_hex(sw.base_hash),
+            sweep: sw.file.clone(),
+            base_scenario: sw.base.clone(),
+            points: sw.points.len(),
+            steps_requested: sw.base.steps,
+            steps_completed: 0,
+            runs_here: 0,
+            shard: shard.map(|(i, n)| format!("{i}/{n}")),
+            run_indices: shard.map(|(i, n)| shard_points(&sw.points, i, n).iter().map(|p| p.index).collect()),
+            parts: Vec::new(),
+            backend: String::new(),
+            threads: Some(rayon::current_num_threads()),
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            git_commit: env!("SKINSWARM_GIT_COMMIT").to_string(),
+            wall_time_s: 0.0,
+        }
+    }
+
+    /// Records how the ensemble ended: `completed` (its `runs` rows are
+    /// written) or `interrupted` (no rows).
+    pub fn finish(&mut self, e: &EnsembleRun, secs: f64) {
+        self.status = if e.interrupted.is_some() { RunStatus::Interrupted } else { RunStatus::Completed };
+        self.signal = e.interrupted;
+        self.steps_completed = e.steps_completed;
+        self.runs_here = if e.interrupted.is_some() { 0 } else { e.rows.len() };
+        self.backend = e.backend.to_string();
+        self.wall_time_s = secs;
+    }
+
+    /// Records a failure.
+    pub fn fail(&mut self, err: &Error, secs: f64) {
+        self.status = RunStatus::Failed;
+        self.error = Some(err.to_string());
+        self.wall_time_s = secs;
+    }
+
+    /// Writes the manifest as `dir/name` (atomically).
+    pub fn write(&self, dir: &Path, name: &str) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).expect("manifest serializes");
+        crate::output::write_atomic(&dir.join(name), text.as_bytes())
+    }
+}
+
+/// Runs the whole sweep (`shard` None) or shard `(i, n)` of it into `dir`
+/// (which must exist): the manifest (`sweep.json`, or the shard's
+/// `sweep.part-I-of-N.json`) says `running`, then how it ended; a complete
+/// run writes `sweep.csv`, `sweep_summary.csv` and the plot (or the shard's
+/// part file), an interrupted one no rows.
+pub fn run_sweep_to_dir(
     sw: &Sweep,
     sweep_file: &Path,
     dir: &Path,
-    name: &str,
     shard: Option<(usize, usize)>,
-    ran: Ran,
-) -> Result<()> {
-    let Ran { runs, secs, backend } = ran;
-    #[derive(Serialize)]
-    struct Manifest<'a> {
-        sweep_file: String,
-        sweep: &'a SweepFile,
-        base_scenario: &'a Scenario,
-        points: usize,
-        runs_here: usize,
-        shard: Option<String>,
-        backend: &'static str,
-        threads: usize,
-        crate_version: &'static str,
-        git_commit: &'static str,
-        wall_time_s: f64,
+    backend: BackendChoice,
+    interrupt: Option<&Interrupt>,
+) -> Result<EnsembleRun> {
+    let t0 = std::time::Instant::now();
+    let name = shard.map_or("sweep.json".to_string(), |(i, n)| crate::shard::part_manifest_name(i, n));
+    let points = shard.map_or_else(|| sw.points.clone(), |(i, n)| shard_points(&sw.points, i, n));
+    let mut m = SweepManifest::start(sw, sweep_file, shard);
+    m.write(dir, &name)?;
+    let result = run_points_until(&sw.base, &points, backend, interrupt).and_then(|mut e| {
+        m.finish(&e, t0.elapsed().as_secs_f64());
+        if e.interrupted.is_none() {
+            match shard {
+                Some((i, n)) => {
+                    write_part(&e.rows, dir, i, n, &m)?;
+                }
+                None => write_outputs(&mut e.rows, dir)?,
+            }
+        }
+        Ok(e)
+    });
+    if let Err(err) = &result {
+        m.fail(err, t0.elapsed().as_secs_f64());
     }
-    let m = Manifest {
-        sweep_file: sweep_file.display().to_string(),
-        sweep: &sw.file,
-        base_scenario: &sw.base,
-        points: sw.points.len(),
-        runs_here: runs,
-        shard: shard.map(|(i, n)| format!("{i}/{n}")),
-        backend,
-        threads: rayon::current_num_threads(),
-        crate_version: env!("CARGO_PKG_VERSION"),
-        git_commit: env!("SKINSWARM_GIT_COMMIT"),
-        wall_time_s: secs,
-    };
-    let text = serde_json::to_string_pretty(&m).expect("manifest serializes");
-    crate::output::write_atomic(&dir.join(name), text.as_bytes())
+    m.write(dir, &name)?;
+    result
 }
 
 /// Parses `I/N` (0 <= I < N).
@@ -304,93 +480,4 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
         return Err(bad());
     }
     Ok((i, n))
-}
-
-/// The points of shard `i` of `n` (every n-th point, starting at i).
-pub fn shard_points(points: &[SweepPoint], i: usize, n: usize) -> Vec<SweepPoint> {
-    points.iter().filter(|p| p.index % n == i).copied().collect()
-}
-
-/// File name of a shard's partial results.
-pub fn part_name(i: usize, n: usize) -> String {
-    format!("sweep.part-{i}-of-{n}.csv")
-}
-
-/// Writes a shard's rows (with their point indices) to its part file.
-pub fn write_part(rows: &[SweepRow], dir: &Path, i: usize, n: usize, total: usize) -> Result<PathBuf> {
-    let mut s = format!("# skinswarm sweep part {i} of {n}, {total} points\nindex,{SWEEP_HEADER}\n");
-    for r in rows {
-        s.push_str(&format!("{},{}\n", r.point.index, row_line(r)));
-    }
-    let path = dir.join(part_name(i, n));
-    crate::output::write_atomic(&path, s.as_bytes())?;
-    Ok(path)
-}
-
-/// Reads every part file in `dir`, checks that the shards are complete and
-/// consistent, and writes the same outputs as an unsharded sweep.
-pub fn merge(dir: &Path) -> Result<usize> {
-    let mut parts: BTreeMap<usize, (usize, usize, PathBuf)> = BTreeMap::new();
-    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing", e))?;
-    for e in entries {
-        let p = e.map_err(|e| Error::io(dir, "listing", e))?.path();
-        let name = p.file_name().unwrap_or_default().to_string_lossy().into_owned();
-        if let Some(rest) = name.strip_prefix("sweep.part-").and_then(|r| r.strip_suffix(".csv")) {
-            if let Some((i, n)) = rest.split_once("-of-") {
-                if let (Ok(i), Ok(n)) = (i.parse::<usize>(), n.parse::<usize>()) {
-                    parts.insert(i, (i, n, p.clone()));
-                }
-            }
-        }
-    }
-    let bad = |m: String| Error::BadOption { option: "sweep-merge", message: m };
-    let n = parts
-        .values()
-        .next()
-        .map(|v| v.1)
-        .ok_or_else(|| bad(format!("no sweep.part-*-of-*.csv files in {}", dir.display())))?;
-    if parts.values().any(|v| v.1 != n) || parts.len() != n {
-        let have: Vec<String> = parts.values().map(|v| format!("{}/{}", v.0, v.1)).collect();
-        return Err(bad(format!("incomplete or mixed shards in {}: found {}", dir.display(), have.join(", "))));
-    }
-    let mut rows = Vec::new();
-    let mut total = None;
-    for (_, (_, _, path)) in parts {
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, "reading", e))?;
-        let mut lines = text.lines();
-        let head = lines.next().unwrap_or_default();
-        let t: usize = head
-            .rsplit(", ")
-            .next()
-            .and_then(|x| x.strip_suffix(" points"))
-            .and_then(|x| x.parse().ok())
-            .ok_or_else(|| bad(format!("{}: not a sweep part file", path.display())))?;
-        if *total.get_or_insert(t) != t {
-            return Err(bad(format!("{}: the parts come from different sweeps", path.display())));
-        }
-        lines.next();
-        for l in lines {
-            let f: Vec<&str> = l.split(',').collect();
-            let parse_err = || bad(format!("{}: bad row `{l}`", path.display()));
-            if f.len() != 6 {
-                return Err(parse_err());
-            }
-            rows.push(SweepRow {
-                point: SweepPoint {
-                    index: f[0].parse().map_err(|_| parse_err())?,
-                    delta_d: f[1].parse().map_err(|_| parse_err())?,
-                    f_scale_factor: f[2].parse().map_err(|_| parse_err())?,
-                    seed: f[3].parse().map_err(|_| parse_err())?,
-                },
-                lqi: f[4].parse().map_err(|_| parse_err())?,
-                ct: if f[5] == "never" { None } else { Some(f[5].parse().map_err(|_| parse_err())?) },
-            });
-        }
-    }
-    let total = total.unwrap_or(0);
-    if rows.len() != total {
-        return Err(bad(format!("the parts hold {} of the sweep's {total} runs", rows.len())));
-    }
-    write_outputs(&mut rows, dir)?;
-    Ok(total)
 }

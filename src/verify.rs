@@ -91,19 +91,35 @@ pub fn compare(cpu: &Trace, gpu: &Trace, dt_over_m: f64, reports: &mut Vec<PassR
 /// state and both trace the step. Returns the per-pass reports and the GPU
 /// simulation (for further use).
 pub fn verify_passes(sc: &Scenario, steps: u32, gpu: &mut GpuSim) -> Result<Vec<PassReport>> {
+    Ok(verify_passes_until(sc, steps, gpu, None)?.0)
+}
+
+/// [`verify_passes`], stopping between steps once `interrupt` is set; also
+/// returns the number of steps compared.
+pub fn verify_passes_until(
+    sc: &Scenario,
+    steps: u32,
+    gpu: &mut GpuSim,
+    interrupt: Option<&crate::interrupt::Interrupt>,
+) -> Result<(Vec<PassReport>, u32)> {
     let mut cpu = CpuSim::new(sc);
     let mut reports = Vec::new();
     let m_min = sc.defense.mass.iter().copied().fold(sc.threat.mass, f32::min);
     let dt_over_m = (sc.dt / m_min) as f64;
+    let mut compared = 0;
     for _ in 0..steps {
+        if crate::interrupt::requested(interrupt).is_some() {
+            break;
+        }
         gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index)?;
         let mut tc = Trace::new();
         let mut tg = Trace::new();
         cpu.step_traced(Some(&mut tc));
         gpu.step_traced(Some(&mut tg))?;
         compare(&tc, &tg, dt_over_m, &mut reports);
+        compared += 1;
     }
-    Ok(reports)
+    Ok((reports, compared))
 }
 
 /// Prints the reports as a table.

@@ -215,15 +215,20 @@ fn run_writes_frames_and_gif() {
 fn figures_command_writes_every_figure_in_order() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("figs");
-    let secs = skinswarm::figures::make_figures(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios"),
+    let r = skinswarm::figures::make_figures(
+        Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")),
         &out,
         skinswarm::run::BackendChoice::Cpu,
         (160, 120),
         false,
+        None,
     )
     .unwrap();
-    assert!(secs > 0.0);
+    assert!(r.secs > 0.0 && r.interrupted.is_none());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();
+    assert_eq!(m["status"], "completed");
+    assert_eq!(m["done"].as_array().unwrap().len(), 8, "every figure file is listed: {m}");
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     let numbers: Vec<u32> = index
         .lines()

@@ -5,8 +5,9 @@
 use std::path::Path;
 
 use skinswarm::cpu::build_grid::{build_grid, Grid};
+use skinswarm::run::BackendChoice;
 use skinswarm::state::initial_agents;
-use skinswarm::sweep::{merge, run_points, shard_points, write_outputs, write_part, Sweep};
+use skinswarm::sweep::{merge, run_points, run_sweep_to_dir, Sweep};
 use skinswarm::Scenario;
 
 fn root() -> &'static Path {
@@ -61,29 +62,38 @@ fn scaled_scenarios_keep_their_density() {
 
 #[test]
 fn sharded_and_merged_sweep_equals_the_unsharded_one() {
-    let sw = Sweep::load(&root().join("scenarios/sweep_robustness.toml")).unwrap();
+    let file = root().join("scenarios/sweep_robustness.toml");
+    let sw = Sweep::load(&file).unwrap();
     assert_eq!(sw.points.len(), 125, "5 shifts x 5 factors x 5 seeds");
     let tmp = tempfile::tempdir().unwrap();
     let whole = tmp.path().join("whole");
     std::fs::create_dir_all(&whole).unwrap();
-    let mut rows = run_points(&sw.base, &sw.points);
-    write_outputs(&mut rows, &whole).unwrap();
+    run_sweep_to_dir(&sw, &file, &whole, None, BackendChoice::Cpu, None).unwrap();
     let parts = tmp.path().join("parts");
     std::fs::create_dir_all(&parts).unwrap();
     for i in 0..4 {
-        let pts = shard_points(&sw.points, i, 4);
-        write_part(&run_points(&sw.base, &pts), &parts, i, 4, sw.points.len()).unwrap();
+        run_sweep_to_dir(&sw, &file, &parts, Some((i, 4)), BackendChoice::Cpu, None).unwrap();
     }
     assert_eq!(merge(&parts).unwrap(), 125);
-    for f in ["sweep.csv", "sweep_summary.csv"] {
+    for f in ["sweep.csv", "sweep_summary.csv", "fig3_robustness.png"] {
         assert_eq!(std::fs::read(whole.join(f)).unwrap(), std::fs::read(parts.join(f)).unwrap(), "{f} differs");
     }
     let header = std::fs::read_to_string(whole.join("sweep_summary.csv")).unwrap();
     assert!(header.starts_with("delta_d,f_scale_factor,runs,lqi_mean,lqi_std,ct_mean,ct_std"));
-    assert!(whole.join("fig3_robustness.png").exists());
-    // A missing shard is an error, not a silently smaller sweep.
-    std::fs::remove_file(parts.join("sweep.part-2-of-4.csv")).unwrap();
-    assert!(merge(&parts).unwrap_err().to_string().contains("incomplete"));
+    // The merged sweep.json has the unsharded one's fields and origin, and names its parts.
+    let json = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("sweep.json")).unwrap()).unwrap()
+    };
+    let (a, b) = (json(&whole), json(&parts));
+    let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    assert_eq!(keys(&a), keys(&b));
+    for k in ["status", "sweep_hash", "base_scenario_hash", "sweep", "base_scenario", "points", "runs_here", "shard"] {
+        assert_eq!(a[k], b[k], "sweep.json `{k}`");
+    }
+    assert_eq!(a["status"], "completed");
+    assert_eq!(a["parts"], serde_json::json!([]));
+    let names: Vec<String> = (0..4).map(|i| format!("sweep.part-{i}-of-4.csv")).collect();
+    assert_eq!(b["parts"], serde_json::json!(names));
 }
 
 #[test]

@@ -1,0 +1,301 @@
+//! Sharded sweeps: the part files that `sweep --shard I/N` writes and the
+//! checks `sweep-merge` makes before combining them.
+//!
+//! A shard writes `sweep.part-I-of-N.csv` (its rows, under a first line that
+//! names the shard, the sweep's size and the hashes of the sweep file and of
+//! the resolved base scenario) and `sweep.part-I-of-N.json` (its
+//! [`SweepManifest`], with the shard's run indices). The merge refuses a
+//! missing, duplicated, foreign, unfinished or malformed part, naming it and
+//! the problem, and writes the same `sweep.csv`, `sweep_summary.csv`, plot and
+//! `sweep.json` fields as an unsharded sweep.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::run::RunStatus;
+use crate::sweep::{
+    hash_hex, points_of, row_line, scenario_hash, write_outputs, SweepManifest, SweepPoint, SweepRow, SWEEP_HEADER,
+};
+
+/// The points of shard `i` of `n` (every n-th point, starting at i).
+pub fn shard_points(points: &[SweepPoint], i: usize, n: usize) -> Vec<SweepPoint> {
+    points.iter().filter(|p| p.index % n == i).copied().collect()
+}
+
+/// File name of a shard's rows.
+pub fn part_name(i: usize, n: usize) -> String {
+    format!("sweep.part-{i}-of-{n}.csv")
+}
+
+/// File name of a shard's manifest.
+pub fn part_manifest_name(i: usize, n: usize) -> String {
+    format!("sweep.part-{i}-of-{n}.json")
+}
+
+/// The first line of a part file.
+fn part_header(i: usize, n: usize, m: &SweepManifest) -> String {
+    format!(
+        "# skinswarm sweep part {i} of {n}, {} points, sweep {}, base {}",
+        m.points, m.sweep_hash, m.base_scenario_hash
+    )
+}
+
+/// Writes shard `i` of `n`'s rows (with their run indices) to its part file;
+/// `m` is the shard's manifest (its hashes head the file).
+pub fn write_part(rows: &[SweepRow], dir: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<PathBuf> {
+    let mut s = format!("{}\nindex,{SWEEP_HEADER}\n", part_header(i, n, m));
+    for r in rows {
+        s.push_str(&format!("{},{}\n", r.point.index, row_line(r)));
+    }
+    let path = dir.join(part_name(i, n));
+    crate::output::write_atomic(&path, s.as_bytes())?;
+    Ok(path)
+}
+
+fn refuse(path: &Path, problem: impl Into<String>) -> Error {
+    Error::SweepMerge { path: path.to_path_buf(), problem: problem.into() }
+}
+
+/// `(i, n)` of a part file name with extension `ext`.
+fn parse_part_name(name: &str, ext: &str) -> Option<(usize, usize)> {
+    let rest = name.strip_prefix("sweep.part-")?.strip_suffix(ext)?;
+    let (i, n) = rest.split_once("-of-")?;
+    Some((i.parse().ok()?, n.parse().ok()?))
+}
+
+/// The part files in `dir`: rows and manifests, keyed by `(n, i)`.
+type Found = (BTreeMap<(usize, usize), PathBuf>, BTreeMap<(usize, usize), PathBuf>);
+
+fn list_parts(dir: &Path) -> Result<Found> {
+    let (mut csv, mut json) = (BTreeMap::new(), BTreeMap::new());
+    for e in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing", e))? {
+        let p = e.map_err(|e| Error::io(dir, "listing", e))?.path();
+        let name = p.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        if let Some((i, n)) = parse_part_name(&name, ".csv") {
+            csv.insert((n, i), p);
+        } else if let Some((i, n)) = parse_part_name(&name, ".json") {
+            json.insert((n, i), p);
+        }
+    }
+    Ok((csv, json))
+}
+
+fn read_manifest(path: &Path) -> Result<SweepManifest> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    serde_json::from_str(&text).map_err(|e| refuse(path, format!("not a sweep part manifest ({e})")))
+}
+
+/// What a shard's manifest says about why it has no part file.
+fn unfinished(json: Option<&PathBuf>) -> String {
+    match json.map(|p| read_manifest(p)) {
+        Some(Ok(m)) if m.status != RunStatus::Completed => format!(
+            ", its manifest says {} at step {} of {}",
+            serde_json::to_value(m.status).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
+            m.steps_completed,
+            m.steps_requested
+        ),
+        _ => String::new(),
+    }
+}
+
+/// Checks that every part of one sharding is there; returns `n`.
+fn complete_set(dir: &Path, found: &Found) -> Result<usize> {
+    let (csv, json) = found;
+    let ns: BTreeSet<usize> = csv.keys().chain(json.keys()).map(|k| k.0).collect();
+    let n = match ns.len() {
+        0 => {
+            return Err(refuse(dir, "no part files (sweep.part-I-of-N.csv) here; write them with `sweep --shard I/N`"))
+        }
+        1 => *ns.iter().next().expect("one"),
+        _ => {
+            let names: Vec<String> = csv.keys().chain(json.keys()).map(|&(n, i)| part_name(i, n)).collect();
+            return Err(refuse(
+                dir,
+                format!("parts of different shardings ({}): keep the parts of one N", names.join(", ")),
+            ));
+        }
+    };
+    let missing: Vec<String> = (0..n)
+        .filter(|&i| !csv.contains_key(&(n, i)))
+        .map(|i| format!("{} (shard {i}/{n}{})", part_name(i, n), unfinished(json.get(&(n, i)))))
+        .collect();
+    if !missing.is_empty() {
+        return Err(refuse(
+            dir,
+            format!(
+                "found {}/{n} parts; missing {}: run `skinswarm sweep SWEEP --shard I/{n} --out DIR` for each",
+                n - missing.len(),
+                missing.join(", ")
+            ),
+        ));
+    }
+    if let Some(i) = (0..n).find(|&i| !json.contains_key(&(n, i))) {
+        return Err(refuse(
+            &dir.join(part_name(i, n)),
+            format!("its manifest {} is missing (the shard writes both)", part_manifest_name(i, n)),
+        ));
+    }
+    Ok(n)
+}
+
+/// Checks one part's manifest against its file name and the first part's.
+fn check_manifest(path: &Path, m: &SweepManifest, i: usize, n: usize, first: &SweepManifest) -> Result<()> {
+    if m.status != RunStatus::Completed {
+        return Err(refuse(path, format!("the shard did not complete (status {:?}); rerun it", m.status)));
+    }
+    if m.shard.as_deref() != Some(&format!("{i}/{n}")) {
+        return Err(refuse(
+            path,
+            format!(
+                "holds shard {}, not {i}/{n} as its name says (a copy of another part?)",
+                m.shard.as_deref().unwrap_or("none")
+            ),
+        ));
+    }
+    if m.sweep_hash != first.sweep_hash || m.sweep != first.sweep {
+        return Err(refuse(
+            path,
+            format!(
+                "comes from another sweep file (sweep hash {}, the first part's is {})",
+                m.sweep_hash, first.sweep_hash
+            ),
+        ));
+    }
+    if m.base_scenario_hash != first.base_scenario_hash || m.base_scenario != first.base_scenario {
+        return Err(refuse(
+            path,
+            format!(
+                "comes from another base scenario (hash {}, the first part's is {})",
+                m.base_scenario_hash, first.base_scenario_hash
+            ),
+        ));
+    }
+    if hash_hex(scenario_hash(&m.base_scenario)) != m.base_scenario_hash {
+        return Err(refuse(path, "its base scenario does not match its recorded hash (edited, or another version)"));
+    }
+    let points = points_of(&m.sweep).len();
+    let want: Vec<usize> = (i..points).step_by(n).collect();
+    if m.points != points || m.run_indices.as_ref() != Some(&want) {
+        return Err(refuse(path, format!("its run indices are not those of shard {i}/{n} of a {points}-run sweep")));
+    }
+    Ok(())
+}
+
+/// Parses and checks one part file's rows against its manifest.
+fn check_rows(path: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<Vec<SweepRow>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let mut lines = text.lines();
+    let want = part_header(i, n, m);
+    let head = lines.next().unwrap_or_default();
+    if head != want {
+        return Err(refuse(path, format!("its first line is `{head}`, expected `{want}` (from its manifest)")));
+    }
+    let cols = format!("index,{SWEEP_HEADER}");
+    let got = lines.next().unwrap_or_default();
+    if got != cols {
+        return Err(refuse(path, format!("its columns are `{got}`, expected `{cols}`")));
+    }
+    let points = points_of(&m.sweep);
+    let expected = m.run_indices.as_deref().unwrap_or_default();
+    let mut rows = Vec::with_capacity(expected.len());
+    for (k, l) in lines.enumerate() {
+        let row = parse_row(l, m.steps_requested).map_err(|p| refuse(path, format!("row {}: {p}", k + 1)))?;
+        let Some(&idx) = expected.get(k) else {
+            return Err(refuse(path, format!("row {}: more rows than the shard's {} runs", k + 1, expected.len())));
+        };
+        let p = &points[idx];
+        if row.point.index != idx {
+            return Err(refuse(path, format!("row {}: run index {}, expected {idx}", k + 1, row.point.index)));
+        }
+        let q = &row.point;
+        if (q.delta_d, q.f_scale_factor.to_bits(), q.seed) != (p.delta_d, p.f_scale_factor.to_bits(), p.seed) {
+            return Err(refuse(
+                path,
+                format!(
+                    "row {} (run {idx}): delta_d {}, f_scale_factor {}, seed {}; the sweep's run {idx} has {}, {}, {}",
+                    k + 1,
+                    q.delta_d,
+                    q.f_scale_factor,
+                    q.seed,
+                    p.delta_d,
+                    p.f_scale_factor,
+                    p.seed
+                ),
+            ));
+        }
+        rows.push(row);
+    }
+    if rows.len() != expected.len() {
+        return Err(refuse(path, format!("holds {} rows; shard {i}/{n} has {} runs", rows.len(), expected.len())));
+    }
+    Ok(rows)
+}
+
+/// One row `index,delta_d,f_scale_factor,seed,lqi,ct` with a finite LQI in
+/// [0, 1] and a CT that is `never` or a step in 1..=`steps`.
+fn parse_row(l: &str, steps: u32) -> std::result::Result<SweepRow, String> {
+    let f: Vec<&str> = l.split(',').collect();
+    if f.len() != 6 {
+        return Err(format!("`{l}` has {} columns, expected 6", f.len()));
+    }
+    let bad = |what: &str, v: &str| format!("{what} `{v}` is not valid");
+    let lqi: f32 = f[4].parse().map_err(|_| bad("lqi", f[4]))?;
+    if !(0.0..=1.0).contains(&lqi) {
+        return Err(format!("lqi `{}` is not a number in [0, 1]", f[4]));
+    }
+    let ct = match f[5] {
+        "never" => None,
+        c => match c.parse::<u32>() {
+            Ok(v) if (1..=steps).contains(&v) => Some(v),
+            _ => return Err(format!("ct `{c}` is neither `never` nor a step in 1..={steps}")),
+        },
+    };
+    Ok(SweepRow {
+        point: SweepPoint {
+            index: f[0].parse().map_err(|_| bad("index", f[0]))?,
+            delta_d: f[1].parse().map_err(|_| bad("delta_d", f[1]))?,
+            f_scale_factor: f[2].parse().map_err(|_| bad("f_scale_factor", f[2]))?,
+            seed: f[3].parse().map_err(|_| bad("seed", f[3]))?,
+        },
+        lqi,
+        ct,
+    })
+}
+
+/// The merged `sweep.json`: the first part's origin, every part's backend and time.
+fn merged_manifest(parts: &[(String, SweepManifest)]) -> SweepManifest {
+    let mut m = parts[0].1.clone();
+    let backends: BTreeSet<&str> = parts.iter().map(|p| p.1.backend.as_str()).collect();
+    let threads: BTreeSet<Option<usize>> = parts.iter().map(|p| p.1.threads).collect();
+    m.backend = backends.into_iter().collect::<Vec<_>>().join(",");
+    m.threads = if threads.len() == 1 { m.threads } else { None };
+    m.wall_time_s = parts.iter().map(|p| p.1.wall_time_s).sum();
+    m.runs_here = m.points;
+    m.shard = None;
+    m.run_indices = None;
+    m.parts = parts.iter().map(|p| p.0.clone()).collect();
+    m.crate_version = env!("CARGO_PKG_VERSION").to_string();
+    m.git_commit = env!("SKINSWARM_GIT_COMMIT").to_string();
+    m
+}
+
+/// Reads every part in `dir`, checks that the shards are complete, of one
+/// sweep and well formed, and writes the same outputs as an unsharded sweep
+/// (`sweep.json` included). Returns the number of runs.
+pub fn merge(dir: &Path) -> Result<usize> {
+    let found = list_parts(dir)?;
+    let n = complete_set(dir, &found)?;
+    let mut manifests: Vec<(String, SweepManifest)> = Vec::with_capacity(n);
+    let mut rows = Vec::new();
+    for i in 0..n {
+        let json = &found.1[&(n, i)];
+        let m = read_manifest(json)?;
+        check_manifest(json, &m, i, n, manifests.first().map_or(&m, |f| &f.1))?;
+        rows.extend(check_rows(&found.0[&(n, i)], i, n, &m)?);
+        manifests.push((part_name(i, n), m));
+    }
+    write_outputs(&mut rows, dir)?;
+    merged_manifest(&manifests).write(dir, "sweep.json")?;
+    Ok(rows.len())
+}
