@@ -10,6 +10,7 @@
 
 pub mod analysis;
 pub mod bench;
+pub mod bench_run;
 pub mod cpu;
 pub mod error;
 pub mod figures;

@@ -269,6 +269,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
         }
         Command::Verify { scenario, steps, set } => {
             let sc = load(&scenario, &set, None, None)?;
+            let stop = Interrupt::install()?;
             let t0 = std::time::Instant::now();
             let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
             eprintln!(
@@ -278,7 +279,6 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 gpu.adapter_name(),
                 t0.elapsed().as_secs_f64() * 1e3
             );
-            let stop = Interrupt::install()?;
             let (reports, compared) = skinswarm::verify::verify_passes_until(&sc, steps, &mut gpu, Some(&stop))?;
             skinswarm::verify::print_reports(&reports);
             if let Some(sig) = stop.signal().filter(|_| compared < steps) {
@@ -521,119 +521,16 @@ fn bench_cmd(
     let mut manifest = CommandManifest::start("bench");
     let manifest_path = out.join("bench.json");
     manifest.write(&manifest_path)?;
-    let result = bench_all(out, sizes, &chosen, steps, &base, sw.as_ref(), &stop, &mut manifest.done);
-    manifest.end(stop.signal(), result.as_ref().err());
+    let sweep = sw.as_ref().map(|(s, l)| (s, l.as_str()));
+    let result = skinswarm::bench_run::run_all(out, sizes, &chosen, steps, &base, sweep, &stop, &mut manifest.done);
+    let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
+    manifest.end(signal, result.as_ref().err());
     manifest.write(&manifest_path)?;
     result?;
     eprintln!("-> {}", out.join("bench.csv").display());
-    if let Some(sig) = stop.signal() {
+    if let Some(sig) = signal {
         eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", manifest.done.len());
         return Ok(exit_for(sig));
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// The measurements of `bench`, each finished one named in `done`.
-#[allow(clippy::too_many_arguments, reason = "the bench command's options, passed through once")]
-fn bench_all(
-    out: &Path,
-    sizes: &[usize],
-    backends: &[BackendChoice],
-    steps: u32,
-    base: &Scenario,
-    sweep: Option<&(Sweep, String)>,
-    stop: &Interrupt,
-    done: &mut Vec<String>,
-) -> Result<(), Error> {
-    let mut rows = Vec::new();
-    println!(
-        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
-        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
-    );
-    for &backend in backends {
-        for &n in sizes {
-            if stop.is_set() {
-                return Ok(());
-            }
-            let r = match skinswarm::bench::measure(base, n, backend, (steps / 3).max(2), steps) {
-                Ok(r) => r,
-                Err(e) => {
-                    eprintln!("{backend:?} at N = {n}: {e}");
-                    continue;
-                }
-            };
-            println!(
-                "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
-                r.backend,
-                r.adapter,
-                r.n,
-                r.steps,
-                r.steps_per_s,
-                r.agent_steps_per_s,
-                r.host_bytes_per_agent,
-                r.gpu_bytes_per_agent,
-                r.reps
-            );
-            if !r.pass_ms.is_empty() {
-                let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
-                println!("     ms/step by pass: {}", parts.join(", "));
-            }
-            done.push(format!("{} N={}", r.backend, r.n));
-            rows.push(r);
-            skinswarm::bench::write_csv(&rows, out)?;
-        }
-    }
-    if let Some((sw, label)) = sweep {
-        for &b in backends {
-            bench_sweep(sw, label, b, stop, done);
-        }
-    }
-    Ok(())
-}
-
-/// The sweep as one ensemble on backend `b` (one set of buffers), then a few
-/// of its runs one at a time, for the ratio.
-fn bench_sweep(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt, done: &mut Vec<String>) {
-    if stop.is_set() {
-        return;
-    }
-    let t0 = std::time::Instant::now();
-    let e = match skinswarm::sweep::run_points_until(&sw.base, &sw.points, b, Some(stop)) {
-        Ok(e) if e.interrupted.is_none() => e,
-        Ok(_) => return,
-        Err(e) => {
-            eprintln!("sweep on {b:?}: {e}");
-            return;
-        }
-    };
-    let (r, used) = (e.rows, e.backend);
-    let secs = t0.elapsed().as_secs_f64();
-    let agents: usize = sw.base.n_defense() + sw.base.n_threat();
-    println!(
-        "sweep {label} ({used} ensemble of {} members, {} agents): {secs:.2} s = {:.1} simulations/s, \
-         {:.3e} agent-steps/s",
-        r.len(),
-        r.len() * agents,
-        r.len() as f64 / secs,
-        (r.len() * agents) as f64 * sw.base.steps as f64 / secs
-    );
-    done.push(format!("sweep {used} ensemble"));
-    let few = &sw.points[..sw.points.len().min(5)];
-    let t0 = std::time::Instant::now();
-    let mut ran = 0;
-    for p in few {
-        if stop.is_set() {
-            return;
-        }
-        if skinswarm::sweep::run_points_on(&sw.base, std::slice::from_ref(p), b).is_ok() {
-            ran += 1;
-        }
-    }
-    let one_by_one = ran as f64 / t0.elapsed().as_secs_f64();
-    println!(
-        "     one simulation at a time on {used}: {one_by_one:.1} simulations/s ({ran} runs); \
-         ensemble / separate = {:.1}x",
-        r.len() as f64 / secs / one_by_one
-    );
-    done.push(format!("sweep {used} one at a time"));
 }

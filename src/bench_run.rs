@@ -1,0 +1,130 @@
+//! The `bench` command's loop: every backend at every size (a row of
+//! `bench.csv` after each), then the sweep's throughput as one ensemble and
+//! one run at a time. It stops between measurements once the interrupt is
+//! set; `bench.csv` then holds the finished ones.
+
+use std::path::Path;
+
+use crate::error::Result;
+use crate::interrupt::Interrupt;
+use crate::run::BackendChoice;
+use crate::scenario::Scenario;
+use crate::sweep::Sweep;
+
+/// A backend as named on the command line.
+fn name_of(b: BackendChoice) -> &'static str {
+    match b {
+        BackendChoice::Cpu => "cpu",
+        BackendChoice::Gpu => "gpu",
+        BackendChoice::Auto => "auto",
+    }
+}
+
+/// The measurements of `bench`, each finished one named in `done`; returns
+/// whether all were made (false: interrupted).
+#[allow(clippy::too_many_arguments, reason = "the bench command's options, passed through once")]
+pub fn run_all(
+    out: &Path,
+    sizes: &[usize],
+    backends: &[BackendChoice],
+    steps: u32,
+    base: &Scenario,
+    sweep: Option<(&Sweep, &str)>,
+    stop: &Interrupt,
+    done: &mut Vec<String>,
+) -> Result<bool> {
+    let mut rows = Vec::new();
+    println!(
+        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
+        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
+    );
+    for &backend in backends {
+        for &n in sizes {
+            if stop.is_set() {
+                return Ok(false);
+            }
+            let r = match crate::bench::measure(base, n, backend, (steps / 3).max(2), steps) {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("{} at N = {n}: {e}", name_of(backend));
+                    continue;
+                }
+            };
+            println!(
+                "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
+                r.backend,
+                r.adapter,
+                r.n,
+                r.steps,
+                r.steps_per_s,
+                r.agent_steps_per_s,
+                r.host_bytes_per_agent,
+                r.gpu_bytes_per_agent,
+                r.reps
+            );
+            if !r.pass_ms.is_empty() {
+                let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
+                println!("     ms/step by pass: {}", parts.join(", "));
+            }
+            done.push(format!("{} N={}", r.backend, r.n));
+            rows.push(r);
+            crate::bench::write_csv(&rows, out)?;
+        }
+    }
+    if let Some((sw, label)) = sweep {
+        for &b in backends {
+            if !sweep_throughput(sw, label, b, stop, done) {
+                return Ok(false);
+            }
+        }
+    }
+    Ok(true)
+}
+
+/// The sweep as one ensemble on backend `b` (one set of buffers), then a few
+/// of its runs one at a time, for the ratio; returns false when interrupted.
+fn sweep_throughput(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt, done: &mut Vec<String>) -> bool {
+    if stop.is_set() {
+        return false;
+    }
+    let t0 = std::time::Instant::now();
+    let e = match crate::sweep::run_points_until(&sw.base, &sw.points, b, Some(stop)) {
+        Ok(e) if e.interrupted.is_none() => e,
+        Ok(_) => return false,
+        Err(e) => {
+            eprintln!("sweep on {}: {e}", name_of(b));
+            return true;
+        }
+    };
+    let (r, used) = (e.rows, e.backend);
+    let secs = t0.elapsed().as_secs_f64();
+    let agents: usize = sw.base.n_defense() + sw.base.n_threat();
+    println!(
+        "sweep {label} ({used} ensemble of {} members, {} agents): {secs:.2} s = {:.1} simulations/s, \
+         {:.3e} agent-steps/s",
+        r.len(),
+        r.len() * agents,
+        r.len() as f64 / secs,
+        (r.len() * agents) as f64 * sw.base.steps as f64 / secs
+    );
+    done.push(format!("sweep {used} ensemble"));
+    let few = &sw.points[..sw.points.len().min(5)];
+    let t0 = std::time::Instant::now();
+    let mut ran = 0;
+    for p in few {
+        if stop.is_set() {
+            return false;
+        }
+        if crate::sweep::run_points_on(&sw.base, std::slice::from_ref(p), b).is_ok() {
+            ran += 1;
+        }
+    }
+    let one_by_one = ran as f64 / t0.elapsed().as_secs_f64();
+    println!(
+        "     one simulation at a time on {used}: {one_by_one:.1} simulations/s ({ran} runs); \
+         ensemble / separate = {:.1}x",
+        r.len() as f64 / secs / one_by_one
+    );
+    done.push(format!("sweep {used} one at a time"));
+    true
+}
