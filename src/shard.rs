@@ -189,7 +189,13 @@ fn check_rows(path: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<Vec<
     let want = part_header(i, n, m);
     let head = lines.next().unwrap_or_default();
     if head != want {
-        return Err(refuse(path, format!("its first line is `{head}`, expected `{want}` (from its manifest)")));
+        return Err(refuse(
+            path,
+            format!(
+                "its first line is `{head}`, expected `{want}` (from its manifest): a copy of another part, or the \
+                 rows of another sweep?"
+            ),
+        ));
     }
     let cols = format!("index,{SWEEP_HEADER}");
     let got = lines.next().unwrap_or_default();

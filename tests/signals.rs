@@ -125,7 +125,7 @@ fn sigterm_stops_a_run_with_complete_files_and_exit_143() {
     assert_eq!(run["status"], "interrupted");
     let done = run["steps_completed"].as_u64().unwrap();
     // The run checks after each step, so at least the step under way when the signal came is complete.
-    assert!(done >= 1 && done < 2_000_000, "{done}");
+    assert!((1..2_000_000).contains(&done), "{done}");
     let rows = std::fs::read_to_string(out.join("metrics.csv")).unwrap().lines().count() as u64 - 1;
     assert_eq!(rows, done, "one complete row per completed step");
     assert!(out.join("summary.json").exists());
@@ -171,7 +171,7 @@ fn sigint_stops_a_sweep_without_rows_of_unfinished_runs() {
     assert_eq!(m["runs_here"], 0);
     assert_eq!(m["steps_requested"], 1_000_000);
     let done = m["steps_completed"].as_u64().unwrap();
-    assert!(done >= 1 && done < 1_000_000, "{done}");
+    assert!((1..1_000_000).contains(&done), "{done}");
     for f in ["sweep.csv", "sweep_summary.csv", "fig3_robustness.png"] {
         assert!(!out.join(f).exists(), "{f} written from unfinished runs");
     }
@@ -233,7 +233,7 @@ fn sigint_stops_bench_between_measurements_from_any_directory() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<&str> = text.lines().skip(1).collect();
     assert_eq!(rows.len(), done, "bench.csv holds every finished measurement");
-    assert!(done >= 1 && done < 400, "{done}");
+    assert!((1..400).contains(&done), "{done}");
     assert!(rows.iter().all(|r| r.starts_with("cpu,") && r.split(',').count() == 11), "{text}");
     assert_no_partial(tmp.path());
 }
@@ -243,7 +243,7 @@ fn sigterm_stops_figures_with_the_finished_figures_listed() {
     // From a directory without scenarios/: the built-in copies are used.
     let tmp = tempfile::tempdir().unwrap();
     let mut r =
-        start(bin().current_dir(tmp.path()).args(["figures", "--backend", "cpu", "--size", "80x60", "--out", "f"]));
+        start(bin().current_dir(tmp.path()).args(["figures", "--backend", "cpu", "--size", "96x72", "--out", "f"]));
     let manifest = tmp.path().join("f/figures.json");
     r.wait_for("figures.json", |_| manifest.exists());
     r.signal("TERM");

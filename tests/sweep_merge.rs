@@ -21,7 +21,7 @@ fn sweep_file(dir: &Path, seeds: &str, dt: &str) -> PathBuf {
     std::fs::write(dir.join("base.toml"), layering.replace("\ndt = 0.1\n", &format!("\ndt = {dt}\n"))).unwrap();
     let p = dir.join("sweep.toml");
     let text = format!(
-        "scenario = \"base.toml\"\noverrides = [\"skin.k_damp=0.5\", \"steps=20\"]\ndelta_d = [0, 1]\nf_scale_factor = [1.0]\nseeds = {seeds}\n"
+        "scenario = \"base.toml\"\noverrides = [\"skin.k_damp=0.5\", \"steps=20\", \"output.snapshots=[]\"]\ndelta_d = [0, 1]\nf_scale_factor = [1.0]\nseeds = {seeds}\n"
     );
     std::fs::write(&p, text).unwrap();
     p
