@@ -10,12 +10,14 @@
 
 pub mod analysis;
 pub mod bench;
+pub mod bench_run;
 pub mod checkpoint;
 pub mod cpu;
 pub mod error;
 pub mod figures;
 pub mod gpu;
 pub mod guard;
+pub mod interrupt;
 pub mod metrics;
 pub mod model;
 pub mod outdir;
@@ -28,6 +30,8 @@ pub mod rng;
 pub mod run;
 pub mod rundir;
 pub mod scenario;
+pub mod shard;
+pub mod shipped;
 pub mod state;
 pub mod sweep;
 pub mod trace;
