@@ -155,23 +155,30 @@ enum Command {
     },
 }
 
-fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option<u32>) -> Result<Scenario, Error> {
-    let mut all: Vec<String> = set.to_vec();
-    if let Some(s) = seed {
-        all.push(format!("seed={s}"));
-    }
-    let mut sc = Scenario::load(path, &all)?;
-    if let Some(s) = steps {
-        // A shorter run keeps the snapshots that fall inside it.
-        sc.steps = s;
-        let before = sc.output.snapshots.len();
-        sc.output.snapshots.retain(|&x| x <= s);
-        if sc.output.snapshots.len() < before {
-            eprintln!("note: --steps {s} drops the scenario's snapshots after step {s}");
-        }
-        sc.validate(std::path::Path::new("--steps"), &["steps".to_string()])?;
+/// Loads a scenario with its overrides (flags and `--set`), printing the loader's notes.
+fn load(path: &std::path::Path, overrides: &skinswarm::scenario::Overrides) -> Result<Scenario, Error> {
+    let (sc, notes) = Scenario::load_with(path, overrides)?;
+    for n in notes {
+        eprintln!("note: {n}");
     }
     Ok(sc)
+}
+
+/// Only `--set` overrides.
+fn sets(set: &[String]) -> skinswarm::scenario::Overrides {
+    skinswarm::scenario::Overrides::from_set(set)
+}
+
+/// The error and its causes, each cause once (an error's message often includes its source's).
+fn report(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg = format!("{msg}: {c}");
+        }
+    }
+    msg
 }
 
 fn main() -> ExitCode {
@@ -185,7 +192,7 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", report(&e));
             ExitCode::from(2)
         }
     }
@@ -195,7 +202,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
         Command::Validate { scenario, set, print } => {
-            let sc = load(&scenario, &set, None, None)?;
+            let sc = load(&scenario, &sets(&set))?;
             if print {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
             }
@@ -233,7 +240,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Verify { scenario, steps, set } => {
-            let sc = load(&scenario, &set, None, None)?;
+            let sc = load(&scenario, &sets(&set))?;
             let t0 = std::time::Instant::now();
             let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
             eprintln!(
@@ -423,15 +430,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             gif,
             plots,
         } => {
-            let mut sets = set;
-            if let Some(n) = scale {
-                sets.push(format!("scale.agents={n}"));
-            }
-            if let Some(s) = &snapshots {
-                let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
-                sets.push(format!("output.snapshots=[{}]", list.join(",")));
-            }
-            let sc = load(&scenario, &sets, seed, steps)?;
+            let overrides = skinswarm::scenario::Overrides { set, seed, steps, snapshots, scale };
+            let sc = load(&scenario, &overrides)?;
             if let Some(t) = threads {
                 if t == 0 {
                     return Err(Error::BadOption { option: "--threads", message: "must be at least 1".into() }.into());

@@ -14,6 +14,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::params::*;
 
+pub mod input;
+pub use input::Overrides;
+
 /// Output options stored with the scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -101,42 +104,76 @@ impl Default for Scenario {
 impl Scenario {
     /// Reads, overrides and validates a scenario file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self> {
+        Self::load_with(path, &Overrides::from_set(overrides)).map(|(sc, _)| sc)
+    }
+
+    /// [`Scenario::load`] with flag overrides too; returns the notes for the user with the scenario.
+    pub fn load_with(path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
-        Self::from_toml(&text, path, overrides)
+        Self::from_toml_with(&text, path, overrides)
     }
 
     /// Parses a scenario from TOML text; `path` is used in messages and for the default name.
     pub fn from_toml(text: &str, path: &Path, overrides: &[String]) -> Result<Self> {
+        Self::from_toml_with(text, path, &Overrides::from_set(overrides)).map(|(sc, _)| sc)
+    }
+
+    /// [`Scenario::from_toml`] with flag overrides, applied after `--set` and before
+    /// validation; returns the notes for the user with the scenario.
+    pub fn from_toml_with(text: &str, path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
         let parse_err = |e: toml::de::Error| Error::Parse {
             path: path.to_path_buf(),
-            message: e.to_string().trim_end().to_string(),
+            message: input::clip_message(e.to_string().trim_end()),
         };
+        let mut ov = overrides.clone();
+        ov.take_seed_sets();
         // First pass on the file alone: the parser's errors carry line and column.
         let mut scenario: Scenario = toml::from_str(text).map_err(parse_err)?;
-        let mut overridden = Vec::new();
-        if !overrides.is_empty() {
+        let mut sources: Vec<(String, &'static str)> = Vec::new();
+        if !ov.set.is_empty() {
             let mut table: toml::Table = toml::from_str(text).map_err(parse_err)?;
-            let reference =
-                toml::Table::try_from(Scenario::default()).expect("the default scenario serializes to TOML");
-            for arg in overrides {
-                overridden.push(apply_override(&mut table, &reference, arg)?);
+            let reference = input::reference_table();
+            for arg in &ov.set {
+                sources.push((apply_override(&mut table, &reference, arg).map_err(clip_override)?, "--set"));
             }
-            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| Error::Override {
-                arg: overrides.join(" "),
-                message: e.message().to_string(),
+            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+                clip_override(Error::Override { arg: ov.set.join(" "), message: e.message().to_string() })
             })?;
         }
+        let (flag_keys, notes) = ov.apply_flags(&mut scenario);
+        sources.extend(flag_keys);
         if scenario.name.is_empty() {
             scenario.name =
                 path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
         }
         if scenario.scale.agents > 0 {
-            let c = Checker { path, overridden: &overridden };
-            c.int("scale.agents", scenario.scale.agents as f64, 1.0, 1e8).map_err(|e| with_line(e, text))?;
-            scenario.scale_to(scenario.scale.agents as usize);
+            scenario.scale_checked(path, &sources).map_err(|e| with_line(e, text))?;
         }
-        scenario.validate(path, &overridden).map_err(|e| with_line(e, text))?;
-        Ok(scenario)
+        scenario.validate_from(path, &sources).map_err(|e| with_line(e, text))?;
+        Ok((scenario, notes))
+    }
+
+    /// Checks `scale.agents` (the range, and that a defense agent remains) and scales to it.
+    fn scale_checked(&mut self, path: &Path, sources: &[(String, &'static str)]) -> Result<()> {
+        let c = Checker { path, overridden: sources };
+        let n = self.scale.agents;
+        c.int("scale.agents", n as f64, 1.0, 1e8)?;
+        if let Some(min) = input::min_scale_agents(self) {
+            if n < min {
+                return Err(c.invalid(
+                    "scale.agents",
+                    &n.to_string(),
+                    &format!(
+                        "at least {min}: scaling {} agents ({:?} defense, {} threat) to fewer leaves no defense agent",
+                        self.n_defense() + self.n_threat(),
+                        self.defense.counts,
+                        self.threat.count
+                    ),
+                ));
+            }
+        }
+        self.scale_to(n as usize);
+        Ok(())
     }
 
     /// Scales the scenario to about `n` agents in all (see [`ScaleParams`]).
@@ -168,7 +205,17 @@ impl Scenario {
     /// Checks every value against its allowed range. `overridden` lists the keys
     /// set on the command line, whose errors are attributed to `--set`.
     pub fn validate(&self, path: &Path, overridden: &[String]) -> Result<()> {
+        let sources: Vec<(String, &'static str)> = overridden.iter().map(|k| (k.clone(), "--set")).collect();
+        self.validate_from(path, &sources)
+    }
+
+    /// [`Scenario::validate`] with the flag (`--set`, `--steps`, ...) that set each overridden key.
+    fn validate_from(&self, path: &Path, overridden: &[(String, &'static str)]) -> Result<()> {
         let c = Checker { path, overridden };
+        if let Err(why) = input::check_name(&self.name) {
+            let allowed = format!("{} ({why}; without `name`, the file's stem is used)", input::NAME_RULE);
+            return Err(c.invalid("name", &input::show_name(&self.name), &allowed));
+        }
         c.int("steps", self.steps as f64, 1.0, 1e8)?;
         c.real("dt", self.dt, Lo::Open(0.0), Hi::Closed(1.0))?;
 
@@ -348,7 +395,8 @@ impl Scenario {
 /// Adds the line of the offending key to a range error on a key of the file.
 fn with_line(e: Error, text: &str) -> Error {
     match e {
-        Error::Invalid { path, key, value, allowed } if !path.starts_with("--set") => {
+        // Errors on command-line values (`--set (over FILE)`, `--steps (over FILE)`) get no line.
+        Error::Invalid { path, key, value, allowed } if !path.to_string_lossy().starts_with("--") => {
             let path = match key_line(text, &key) {
                 Some(line) => PathBuf::from(format!("{}:{line}", path.display())),
                 None => path,
@@ -401,21 +449,20 @@ enum Hi {
 /// Produces range errors that name the file (or `--set`) and the key.
 struct Checker<'a> {
     path: &'a Path,
-    overridden: &'a [String],
+    /// Keys set on the command line, each with its flag (the last one wins).
+    overridden: &'a [(String, &'static str)],
 }
 
 impl Checker<'_> {
     fn invalid(&self, key: &str, value: &str, allowed: &str) -> Error {
         let base = key.split('[').next().unwrap_or(key);
-        let from_cli = self
-            .overridden
-            .iter()
-            .any(|o| o == key || o == base || key.starts_with(&format!("{o}.")) || key.starts_with(&format!("{o}[")));
+        let from_cli = self.overridden.iter().rev().find(|(o, _)| {
+            o == key || o == base || key.starts_with(&format!("{o}.")) || key.starts_with(&format!("{o}["))
+        });
         Error::Invalid {
-            path: if from_cli {
-                PathBuf::from(format!("--set (over {})", self.path.display()))
-            } else {
-                self.path.to_path_buf()
+            path: match from_cli {
+                Some((_, flag)) => PathBuf::from(format!("{flag} (over {})", self.path.display())),
+                None => self.path.to_path_buf(),
             },
             key: key.to_string(),
             value: value.to_string(),
@@ -596,6 +643,16 @@ fn apply_override(table: &mut toml::Table, reference: &toml::Table, arg: &str) -
         }
     }
     unreachable!("the loop returns at the last key part")
+}
+
+/// Cuts the echoed argument and message of an override error.
+fn clip_override(e: Error) -> Error {
+    match e {
+        Error::Override { arg, message } => {
+            Error::Override { arg: input::clip_line(&arg), message: input::clip_message(&message) }
+        }
+        other => other,
+    }
 }
 
 fn key_prefix(parts: &[KeyPart<'_>], n: usize) -> String {
