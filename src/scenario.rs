@@ -342,6 +342,22 @@ impl Scenario {
         if g.cell_size != 0.0 {
             c.real("grid.cell_size", g.cell_size, Lo::Closed(0.1), Hi::Open(1e6))?;
         }
+        let (widest, radius) = input::widest_query(self);
+        let cell = self.cell_size();
+        if radius > input::MAX_QUERY_CELLS * cell {
+            let (key, value) =
+                if g.cell_size != 0.0 { ("grid.cell_size", g.cell_size) } else { (widest.as_str(), radius) };
+            return Err(c.invalid(
+                key,
+                &value.to_string(),
+                &format!(
+                    "a neighbour query radius ({widest} gives {radius}) of at most {} grid cells of {cell}: \
+                     set grid.cell_size to at least {}",
+                    input::MAX_QUERY_CELLS,
+                    radius / input::MAX_QUERY_CELLS
+                ),
+            ));
+        }
         let rp = &self.render;
         c.int("render.max_links", rp.max_links as f64, 0.0, 64.0)?;
         c.real("render.camera_width", rp.camera_width, Lo::Open(0.0), Hi::Open(1e8))?;

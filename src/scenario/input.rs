@@ -256,3 +256,38 @@ pub(crate) fn show_name(name: &str) -> String {
         q
     }
 }
+
+/// Most grid cells a neighbour query's radius may span (the cell edge times
+/// this bounds every query radius). A query visits up to `(2 R / cell + 1)^2`
+/// cells when the agents are too spread out for the dense table, so an
+/// unbounded ratio can stall a step; 32 allows at most 65^2 cells, and the
+/// paper's radii use about 7 (`rho_threat` 90 over the 13.2 default cell).
+pub const MAX_QUERY_CELLS: f32 = 32.0;
+
+/// The largest radius a neighbour query of `sc` uses on the grid, with its
+/// key: perception radii and detection radii of the classes present, the
+/// threat's range, and the barrier's repulsion cut-off (adaptive model).
+pub(crate) fn widest_query(sc: &Scenario) -> (String, f32) {
+    use crate::params::{DefenseModel, NUM_CLASSES};
+    let d = &sc.defense;
+    let mut best = (String::from("defense.safety_radius"), 0.0f32);
+    let mut consider = |key: String, r: f32| {
+        if r > best.1 {
+            best = (key, r);
+        }
+    };
+    let adaptive = sc.model == DefenseModel::Adaptive;
+    for k in (0..NUM_CLASSES).filter(|&k| d.counts[k] > 0) {
+        consider(format!("defense.safety_radius[{k}]"), d.perception_radius(k));
+        if adaptive {
+            consider(format!("response.rho_threat[{k}]"), sc.response.rho_threat[k]);
+        }
+    }
+    if sc.threat.count > 0 {
+        consider("threat.r".into(), sc.threat.r);
+    }
+    if adaptive {
+        consider("response.repel_cutoff".into(), sc.response.repel_cutoff);
+    }
+    best
+}
