@@ -117,7 +117,9 @@ fn nulls_in(v: &serde_json::Value, at: &str) -> Vec<String> {
     match v {
         serde_json::Value::Null => vec![at.to_string()],
         serde_json::Value::Object(m) => m.iter().flat_map(|(k, v)| nulls_in(v, &join(k))).collect(),
-        serde_json::Value::Array(a) => a.iter().enumerate().flat_map(|(i, v)| nulls_in(v, &format!("{at}[{i}]"))).collect(),
+        serde_json::Value::Array(a) => {
+            a.iter().enumerate().flat_map(|(i, v)| nulls_in(v, &format!("{at}[{i}]"))).collect()
+        }
         _ => Vec::new(),
     }
 }

@@ -1,0 +1,212 @@
+//! Scenario input safety (issue 9): a scenario `name` is one plain file-name
+//! component; flags override with their exact types before validation;
+//! `--set` knows the optional keys; `scale.agents` too small is reported
+//! against itself; long input lines are not echoed whole; an OS error is
+//! printed once; a neighbour query spans a bounded number of grid cells.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use skinswarm::scenario::input::{check_name, clip_message, NAME_MAX_BYTES, QUOTE_MAX_CHARS};
+use skinswarm::Scenario;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `validate` of a scenario text with extra arguments: (exit code, stderr).
+fn validate(text: &str, args: &[&str]) -> (i32, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("case.toml");
+    std::fs::write(&p, text).unwrap();
+    let o = bin().arg("validate").arg(&p).args(args).output().unwrap();
+    (o.status.code().unwrap_or(-1), stderr(&o))
+}
+
+#[test]
+fn names_that_leave_the_output_directory_are_refused_by_validate_and_run() {
+    for name in ["..", "../../x", "/abs/path", ".", "a\\\\b", "tab\\there", "nul\\u0000"] {
+        let (code, err) = validate(&format!("name = \"{name}\"\n"), &[]);
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains("case.toml:1") && err.contains("`name`") && err.contains("file-name component"), "{err}");
+    }
+    // `run` refuses before writing anything, in the working directory or elsewhere.
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("evil.toml");
+    std::fs::write(&p, "name = \"..\"\nsteps = 2\n").unwrap();
+    let work = tmp.path().join("work");
+    std::fs::create_dir(&work).unwrap();
+    let o = bin().current_dir(&work).args(["run", "-q", "--backend", "cpu"]).arg(&p).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`name`"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(&work).unwrap().count(), 0, "run wrote into the working directory");
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 2, "run wrote next to the scenario");
+    // Through --set too.
+    let o = bin().args(["validate", "--set", "name=../x"]).arg(scenario("barrier.toml")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--set") && stderr(&o).contains("`name`"), "{}", stderr(&o));
+}
+
+#[test]
+fn the_name_rule_in_detail() {
+    assert!(check_name("barrier").is_ok());
+    assert!(check_name("run-2 (copy).v3").is_ok());
+    assert!(check_name("Schwärme").is_ok());
+    assert!(check_name(&"x".repeat(NAME_MAX_BYTES)).is_ok());
+    assert!(check_name(&"x".repeat(NAME_MAX_BYTES + 1)).is_err());
+    // 51 two-byte characters are 102 bytes: the bound is on bytes, as file systems count.
+    assert!(check_name(&"ä".repeat(51)).is_err());
+    for bad in ["", ".", "..", "a/b", "/", "a\\b", "a\0b", "a\nb", "\u{7f}", "\u{85}"] {
+        assert!(check_name(bad).is_err(), "{bad:?} accepted");
+    }
+    // A file without `name` takes its stem, which is checked too (a control character here).
+    let e = Scenario::from_toml("", Path::new("dir/bad\u{1}.toml"), &[]).unwrap_err().to_string();
+    assert!(e.contains("`name`") && e.contains("stem"), "{e}");
+}
+
+#[test]
+fn steps_and_snapshots_flags_are_validated_together() {
+    // The file's steps = 300; --steps 400 makes a snapshot at 350 valid.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("o");
+    let o = bin()
+        .args(["run", "-q", "--backend", "cpu", "--steps", "400", "--snapshots", "350", "--scale", "20", "--out"])
+        .arg(&out)
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("snapshots/step_000350.csv").exists());
+    // A snapshot past --steps is refused, naming the flag.
+    let o = bin()
+        .args(["run", "-q", "--backend", "cpu", "--steps", "4", "--snapshots", "5", "--out"])
+        .arg(tmp.path().join("p"))
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("--snapshots (over") && err.contains("`output.snapshots[0]`") && err.contains("[0, 4]"),
+        "{err}"
+    );
+    // --steps 0 names --steps and the range, with no line of the file (the file says 300).
+    let o = bin().args(["run", "-q", "--steps", "0"]).arg(scenario("barrier.toml")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(err.contains("--steps (over") && err.contains("barrier.toml): key `steps` = 0"), "{err}");
+    assert!(err.contains("[1, 100000000]"), "{err}");
+}
+
+#[test]
+fn seeds_take_the_whole_u64_range_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (flag, value) in [("--seed", u64::MAX), ("--set", (1u64 << 63) + 1)] {
+        let out = tmp.path().join(format!("o{value}"));
+        let arg = if flag == "--seed" { value.to_string() } else { format!("seed={value}") };
+        let o = bin()
+            .args(["run", "-q", "--backend", "cpu", "--steps", "2", "--scale", "20", flag, &arg, "--out"])
+            .arg(&out)
+            .arg(scenario("barrier.toml"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{flag} {arg}: {}", stderr(&o));
+        let run: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+        assert_eq!(run["seed"].as_u64(), Some(value));
+        assert_eq!(run["scenario"]["seed"].as_u64(), Some(value));
+    }
+}
+
+#[test]
+fn set_accepts_optional_keys_absent_from_the_file() {
+    let o = bin()
+        .args(["validate", "--print", "--set", "render.camera_center=[5, -2]"])
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let printed: toml::Table = toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    let cc = printed["render"]["camera_center"].as_array().unwrap();
+    assert_eq!((cc[0].as_float(), cc[1].as_float()), (Some(5.0), Some(-2.0)));
+    // Still typed and range-checked.
+    let o = bin()
+        .args(["validate", "--set", "render.camera_center=[1e9, 0]"])
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`render.camera_center[0]`"), "{}", stderr(&o));
+}
+
+#[test]
+fn too_few_agents_to_scale_to_is_reported_against_scale_agents() {
+    // barrier: [12, 52, 62] defense + 126 threat = 252. At N = 2 the largest
+    // class rounds to 62 * 2 / 252 = 0.49 -> 0; at N = 3 to 0.74 -> 1.
+    let (code, err) = validate("", &["--set", "scale.agents=2"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("`scale.agents` = 2") && err.contains("at least 3"), "{err}");
+    let o = bin().args(["validate", "--set", "scale.agents=3"]).arg(scenario("barrier.toml")).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = bin().args(["run", "-q", "--scale", "1"]).arg(scenario("barrier.toml")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--scale (over") && stderr(&o).contains("at least 3"), "{}", stderr(&o));
+}
+
+#[test]
+fn long_and_deeply_nested_lines_are_not_echoed_whole() {
+    let long = format!("description = \"{}\" 3\n", "x".repeat(300_000));
+    let deep = format!("steps = {}{}\n", "[".repeat(100_000), "]".repeat(100_000));
+    let key = format!("{} = 1\n", "k".repeat(100_000));
+    for text in [long, deep, key] {
+        let (code, err) = validate(&text, &[]);
+        assert_eq!(code, 2, "{}", &err[..err.len().min(500)]);
+        assert!(err.len() < 2000, "{} bytes of message: {}", err.len(), &err[..500]);
+        assert!(err.contains("case.toml") && err.contains("line 1"), "{err}");
+    }
+    // The window keeps the column the caret points at.
+    let msg = format!(
+        "TOML parse error at line 1, column 250\n  |\n1 | {}Z{}\n  | {}^\nbad",
+        "a".repeat(249),
+        "b".repeat(500),
+        " ".repeat(249)
+    );
+    let clipped = clip_message(&msg);
+    let lines: Vec<&str> = clipped.lines().collect();
+    let quoted = lines[2].strip_prefix("1 | ").unwrap();
+    let caret = lines[3].strip_prefix("  | ").unwrap();
+    assert_eq!(quoted.chars().count(), QUOTE_MAX_CHARS + 2, "{quoted}"); // the window and two ellipses
+    assert_eq!(quoted.chars().nth(caret.find('^').unwrap()), Some('Z'), "{clipped}");
+    assert!(clipped.contains("column 250") && clipped.ends_with("bad"), "{clipped}");
+}
+
+#[test]
+fn a_missing_file_is_reported_once() {
+    let o = bin().args(["validate", "no/such/file.toml"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(err.contains("no/such/file.toml"), "{err}");
+    let os = std::fs::read("no/such/file.toml").unwrap_err().to_string();
+    assert_eq!(err.matches(&os).count(), 1, "the OS error `{os}` is not printed exactly once: {err}");
+}
+
+#[test]
+fn a_neighbour_query_spans_at_most_32_cells() {
+    // barrier's widest query is rho_threat[2] = 90: a cell of 90 / 32 = 2.8125 is the smallest allowed.
+    let (code, err) = validate("[grid]\ncell_size = 2.8\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("case.toml:2") && err.contains("`grid.cell_size`") && err.contains("2.8125"), "{err}");
+    assert_eq!(validate("[grid]\ncell_size = 2.82\n", &[]).0, 0);
+    // Without a cell size, the default cell (the largest perception radius, 11 * 1.2 = 13.2) bounds the radii.
+    let (code, err) = validate("[response]\nrho_threat = [14.3, 84, 500]\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("`response.rho_threat[2]` = 500") && err.contains("15.625"), "{err}");
+}
