@@ -428,6 +428,8 @@ impl Default for MetricParams {
 pub struct GridParams {
     /// Cell edge (length); 0 picks the largest short-range interaction radius
     /// (max of the defense perception radii and the threat range). \[choice\] 0.
+    /// Validation keeps every neighbour query within 32 cells of this edge
+    /// (see [`crate::scenario::input::MAX_QUERY_CELLS`]).
     pub cell_size: f32,
     /// Renumber the agents in cell order at step 0 and every this many steps (0: never), so
     /// that neighbours are near each other in memory. Results stay deterministic;

@@ -28,7 +28,7 @@ const VALIDATE_PROCESSES: u64 = 24;
 /// Short `run` cases on the CPU backend.
 const CPU_RUNS: u64 = 16;
 /// Short `run` cases on the GPU backend (lavapipe in CI).
-const GPU_RUNS: u64 = 4;
+const GPU_RUNS: u64 = 6;
 /// The longest a case may take before it counts as a hang. A short run of at
 /// most 63 agents for 5 steps takes well under a second; lavapipe's start-up
 /// takes a few seconds on a loaded 2-core machine.
@@ -179,21 +179,26 @@ fn tiny_run(sc: &Scenario) -> Result<(), String> {
     if sc.n_defense() == 0 {
         return Ok(());
     }
-    let mut bad = None;
-    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        skinswarm::run::simulate_cpu(&sc, |m, _, _| {
-            let nulls = nulls_in(&serde_json::to_value(m).unwrap(), "");
-            if !nulls.is_empty() && bad.is_none() {
-                bad = Some(format!("non-finite {nulls:?} at step {}", m.step));
-            }
-            true
-        })
-    }));
-    match (r, bad) {
-        (Err(_), _) => Err("panic in a short CPU run".into()),
-        (Ok(_), Some(b)) => Err(b),
-        (Ok(_), None) => Ok(()),
-    }
+    // On a thread of its own, so that a hang is a failure after the timeout, not a stalled test.
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut bad = None;
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            skinswarm::run::simulate_cpu(&sc, |m, _, _| {
+                let nulls = nulls_in(&serde_json::to_value(m).unwrap(), "");
+                if !nulls.is_empty() && bad.is_none() {
+                    bad = Some(format!("non-finite {nulls:?} at step {}", m.step));
+                }
+                true
+            })
+        }));
+        let _ = tx.send(match (r, bad) {
+            (Err(_), _) => Err("panic in a short CPU run".to_string()),
+            (Ok(_), Some(b)) => Err(b),
+            (Ok(_), None) => Ok(()),
+        });
+    });
+    rx.recv_timeout(CASE_TIMEOUT).unwrap_or_else(|_| Err(format!("no end of a short CPU run after {CASE_TIMEOUT:?}")))
 }
 
 /// Runs the binary with `args`, killing it after [`CASE_TIMEOUT`]; returns (exit code, stderr).
@@ -326,6 +331,7 @@ fn generated_short_gpu_runs_exit_0_or_2_with_finite_outputs() {
     }
     let (ran, refused) = short_runs("gpu", 3_000_000, GPU_RUNS);
     eprintln!("{GPU_RUNS} gpu runs: {ran} ran, {refused} refused");
+    assert!(ran >= 1, "no generated GPU run passed validation: the harness runs nothing");
 }
 
 /// Prints case `FUZZ_CASE` (its seed; runs use seeds from 2,000,000) and its

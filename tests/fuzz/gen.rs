@@ -111,7 +111,7 @@ fn slot<'a>(table: &'a mut Table, path: &[Seg]) -> Option<&'a mut Value> {
 pub fn bad_value(rng: &mut Rng, old: &Value) -> Value {
     let f = |x: f64| Value::Float(x);
     let i = |x: i64| Value::Integer(x);
-    match rng.below(22) {
+    match rng.below(24) {
         0 => Value::String("x".into()),
         1 => Value::Boolean(true),
         2 => Value::Table(Table::new()),
@@ -137,6 +137,9 @@ pub fn bad_value(rng: &mut Rng, old: &Value) -> Value {
             _ => f(0.5),
         },
         20 => i(1 + rng.below(200_000_000) as i64),
+        // Small and large positive values, in range for many keys (cell sizes, radii).
+        21 => f(*rng.pick(&[0.1, 0.5, 2.0])),
+        22 => f(*rng.pick(&[1e3, 1e4, 9e5])),
         _ => f((rng.below(2001) as f64 - 1000.0) / 7.0),
     }
 }
