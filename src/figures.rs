@@ -122,7 +122,8 @@ pub fn make_figures(
     interrupt: Option<&Interrupt>,
 ) -> Result<FiguresRun> {
     let t0 = Instant::now();
-    crate::run::prepare_out_dir(out, force)?;
+    let out = &crate::outdir::normalize(out)?;
+    crate::outdir::prepare(out, force, crate::outdir::FIGURE_FILES)?;
     let mut manifest = CommandManifest::start("figures");
     let manifest_path = out.join("figures.json");
     manifest.write(&manifest_path)?;
@@ -182,6 +183,7 @@ fn all_figures(
                 gif: false,
             }),
             plots: is_barrier,
+            checkpoint_every: 0,
         };
         if run_to_dir(&sc, &opts)?.0 == RunStatus::Interrupted {
             return Ok(false);

@@ -111,6 +111,8 @@ pub fn verify_passes_until(
         if crate::interrupt::requested(interrupt).is_some() {
             break;
         }
+        // The finite-state guard (on the CPU's state, which both backends start from).
+        guard(&mut cpu)?;
         gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index)?;
         let mut tc = Trace::new();
         let mut tg = Trace::new();
@@ -119,7 +121,18 @@ pub fn verify_passes_until(
         compare(&tc, &tg, dt_over_m, &mut reports);
         compared += 1;
     }
+    guard(&mut cpu)?;
     Ok((reports, compared))
+}
+
+/// Fails with [`crate::Error::NonFinite`] when the CPU's state is not finite.
+fn guard(cpu: &mut CpuSim) -> Result<()> {
+    let count = cpu.metric_sums()[0].non_finite;
+    if count == 0 {
+        return Ok(());
+    }
+    let m = &cpu.members[0];
+    Err(crate::guard::non_finite_error(cpu.step_index, None, count, &m.sc, m.range, &cpu.agents))
 }
 
 /// Prints the reports as a table.
