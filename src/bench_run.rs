@@ -5,11 +5,87 @@
 
 use std::path::Path;
 
-use crate::error::Result;
-use crate::interrupt::Interrupt;
+use crate::error::{Error, Result};
+use crate::interrupt::{CommandManifest, Interrupt, Signal};
 use crate::run::BackendChoice;
 use crate::scenario::Scenario;
 use crate::sweep::Sweep;
+
+/// What `bench` measures, checked and loaded.
+pub struct Inputs {
+    /// Agent counts.
+    pub sizes: Vec<usize>,
+    /// Backends, in order.
+    pub backends: Vec<BackendChoice>,
+    /// Timed steps per measurement.
+    pub steps: u32,
+    /// The scenario scaled to each size.
+    pub base: Scenario,
+    /// The sweep whose throughput is measured, with the name to print.
+    pub sweep: Option<(Sweep, String)>,
+}
+
+impl Inputs {
+    /// Checks the options (sizes and steps at least 1, backends `cpu` or
+    /// `gpu`) and loads the scenario and the sweep: the built-in
+    /// `scaling.toml` and `sweep_robustness.toml` when no path is given,
+    /// no sweep for an empty path.
+    pub fn resolve(
+        sizes: &[usize],
+        backends: &[String],
+        steps: u32,
+        scenario: Option<&Path>,
+        sweep: Option<&str>,
+    ) -> Result<Self> {
+        if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
+            let message = format!("{z} agents: every size must be at least 1");
+            return Err(Error::BadOption { option: "--sizes", message });
+        }
+        if steps == 0 {
+            let message = "0 timed steps measure nothing: allowed 1 or more".into();
+            return Err(Error::BadOption { option: "--steps", message });
+        }
+        let backends = backends
+            .iter()
+            .map(|name| match name.as_str() {
+                "cpu" => Ok(BackendChoice::Cpu),
+                "gpu" => Ok(BackendChoice::Gpu),
+                other => {
+                    Err(Error::BadOption { option: "--backends", message: format!("`{other}`: expected cpu or gpu") })
+                }
+            })
+            .collect::<Result<_>>()?;
+        let base = match scenario {
+            Some(p) => Scenario::load(p, &[])?,
+            None => crate::shipped::scenario("scaling.toml", &[])?,
+        };
+        let sweep = match sweep {
+            Some("") => None,
+            Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
+            None => Some((
+                crate::shipped::sweep("sweep_robustness.toml")?,
+                crate::shipped::label("sweep_robustness.toml").display().to_string(),
+            )),
+        };
+        Ok(Inputs { sizes: sizes.to_vec(), backends, steps, base, sweep })
+    }
+}
+
+/// Runs every measurement into `out` (which must exist): `bench.csv` after
+/// each, `bench.json` saying `running`, then how it ended. Returns the signal
+/// that stopped it early, if one did, and the number of finished measurements.
+pub fn bench_to_dir(out: &Path, inputs: &Inputs, stop: &Interrupt) -> Result<(Option<Signal>, usize)> {
+    let mut manifest = CommandManifest::start("bench");
+    let manifest_path = out.join("bench.json");
+    manifest.write(&manifest_path)?;
+    let sweep = inputs.sweep.as_ref().map(|(s, l)| (s, l.as_str()));
+    let i = inputs;
+    let result = run_all(out, &i.sizes, &i.backends, i.steps, &i.base, sweep, stop, &mut manifest.done);
+    let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
+    manifest.end(signal, result.as_ref().err());
+    manifest.write(&manifest_path)?;
+    result.map(|_| (signal, manifest.done.len()))
+}
 
 /// A backend as named on the command line.
 fn name_of(b: BackendChoice) -> &'static str {

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use skinswarm::interrupt::{CommandManifest, Interrupt, Signal};
+use skinswarm::interrupt::{Interrupt, Signal};
 use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
 use skinswarm::sweep::Sweep;
 use skinswarm::{Error, Scenario};
@@ -585,60 +585,13 @@ fn bench_cmd(
     scenario: Option<&Path>,
     sweep: Option<&str>,
 ) -> anyhow::Result<ExitCode> {
-    if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
-        return Err(Error::BadOption {
-            option: "--sizes",
-            message: format!("{z} agents: every size must be at least 1"),
-        }
-        .into());
-    }
-    if steps == 0 {
-        return Err(Error::BadOption {
-            option: "--steps",
-            message: "0 timed steps measure nothing: allowed 1 or more".into(),
-        }
-        .into());
-    }
-    let base = match scenario {
-        Some(p) => Scenario::load(p, &[])?,
-        None => skinswarm::shipped::scenario("scaling.toml", &[])?,
-    };
-    let sw = match sweep {
-        Some("") => None,
-        Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
-        None => Some((
-            skinswarm::shipped::sweep("sweep_robustness.toml")?,
-            skinswarm::shipped::label("sweep_robustness.toml").display().to_string(),
-        )),
-    };
-    let mut chosen = Vec::new();
-    for name in backends {
-        chosen.push(match name.as_str() {
-            "cpu" => BackendChoice::Cpu,
-            "gpu" => BackendChoice::Gpu,
-            other => {
-                return Err(Error::BadOption {
-                    option: "--backends",
-                    message: format!("`{other}`: expected cpu or gpu"),
-                }
-                .into())
-            }
-        });
-    }
+    let inputs = skinswarm::bench_run::Inputs::resolve(sizes, backends, steps, scenario, sweep)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
     let stop = Interrupt::install()?;
-    let mut manifest = CommandManifest::start("bench");
-    let manifest_path = out.join("bench.json");
-    manifest.write(&manifest_path)?;
-    let sweep = sw.as_ref().map(|(s, l)| (s, l.as_str()));
-    let result = skinswarm::bench_run::run_all(out, sizes, &chosen, steps, &base, sweep, &stop, &mut manifest.done);
-    let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
-    manifest.end(signal, result.as_ref().err());
-    manifest.write(&manifest_path)?;
-    result?;
+    let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
     eprintln!("-> {}", out.join("bench.csv").display());
     if let Some(sig) = signal {
-        eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", manifest.done.len());
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {done} finished measurements");
         return Ok(exit_for(sig));
     }
     Ok(ExitCode::SUCCESS)
