@@ -575,6 +575,7 @@ fn sweep_cmd(
     }
     Ok(ExitCode::SUCCESS)
 }
+
 /// `skinswarm bench`: every backend at every size, then the sweep; stops
 /// between measurements on SIGINT or SIGTERM, `bench.csv` holding the finished ones.
 fn bench_cmd(
@@ -586,6 +587,7 @@ fn bench_cmd(
     sweep: Option<&str>,
 ) -> anyhow::Result<ExitCode> {
     let inputs = skinswarm::bench_run::Inputs::resolve(sizes, backends, steps, scenario, sweep)?;
+    let out = &skinswarm::outdir::normalize(out)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
     let stop = Interrupt::install()?;
     let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;

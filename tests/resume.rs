@@ -5,13 +5,12 @@
 //! `verify` tolerances on the GPU. A checkpoint of another scenario, a step
 //! count short of it, or a damaged file is refused with a message.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
 use skinswarm::checkpoint::Checkpoint;
 use skinswarm::interrupt::{Interrupt, Signal};
 use skinswarm::run::{resume_engine_to_dir, run_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
 use skinswarm::Scenario;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 mod common;
 
@@ -108,7 +107,7 @@ fn an_interrupted_run_leaves_a_checkpoint_that_resumes_exactly() {
     // Set before the first step: the run stops after step 1.
     let parts = tmp.path().join("parts");
     let flag = Interrupt::new();
-    flag.trigger(Signal::Term);
+    flag.trigger(Signal::Int);
     let (status, summary) = run_to_dir(&sc, &opts(&parts, Some(flag))).unwrap();
     assert_eq!((status, summary.steps_completed), (RunStatus::Interrupted, 1));
     let ck = Checkpoint::read(&parts).unwrap();
