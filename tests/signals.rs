@@ -149,9 +149,11 @@ fn a_second_signal_ends_the_process_at_once() {
     std::thread::sleep(Duration::from_millis(20));
     r.signal("TERM");
     let (code, err) = r.finish();
-    // The second signal's code: the process did not wait for the step to finish.
-    assert_eq!(code, Some(143), "{err}");
-    assert!(!err.contains("interrupted by"), "the graceful stop did not run: {err}");
+    // Ended by a signal's code (the second's, unless a loaded machine delivered both at
+    // once in either order), without the graceful stop: run.json was never closed.
+    assert!(code == Some(143) || code == Some(130), "{code:?}: {err}");
+    assert!(!err.contains("interrupted by"), "the graceful stop ran: {err}");
+    assert_eq!(json(&manifest)["status"], "running", "the process did not wait for the step to finish");
 }
 
 #[test]
