@@ -103,6 +103,10 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
     let mut sc = base.clone();
     sc.scale_to(n);
     sc.steps = warmup + steps;
+    if backend == BackendChoice::Cpu {
+        // The memory first: a size far too large is refused for that, not for its counts.
+        crate::preflight::check_cpu(&format!("bench at N = {n}"), std::slice::from_ref(&sc))?;
+    }
     // A size too small for the scenario (no defense agent left) is an error, not a panic.
     sc.validate(Path::new("--sizes"), &[])?;
     let rss0 = rss_bytes();

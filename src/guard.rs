@@ -129,3 +129,14 @@ pub fn non_finite_error(
         cause: likely_causes(sc),
     }
 }
+
+/// `e` with the ensemble member it names described by `describe(m)` instead
+/// of its scenario name (a sweep names the point: shift, factor, seed).
+pub fn describe_member(e: Error, describe: impl Fn(usize) -> String) -> Error {
+    match e {
+        Error::NonFinite { step, member: Some((m, _)), orig_id, class, quantity, value, count, cause } => {
+            Error::NonFinite { step, member: Some((m, describe(m))), orig_id, class, quantity, value, count, cause }
+        }
+        other => other,
+    }
+}

@@ -13,7 +13,8 @@
 //! resident memory of a CPU run.
 //!
 //! Available memory: on Linux, `MemAvailable` of `/proc/meminfo`, lowered to
-//! the cgroup's `memory.max - memory.current` where one is set. A software
+//! the cgroup's `memory.max - memory.current` where one is set, and to
+//! `SKINSWARM_MEMORY_LIMIT` (bytes) where that is set. A software
 //! adapter (wgpu device type `Cpu`, such as lavapipe) keeps its buffers in
 //! host memory, so its device bytes count against the host. wgpu does not
 //! report a hardware GPU's free memory; there each buffer is checked against
@@ -123,7 +124,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let coarse: u64 = lens.iter().map(|&l| Grid::coarse_size(l as usize) as u64).sum();
     let def_end = n - lens.last().copied().unwrap_or(0) + defs.last().copied().unwrap_or(0);
     let rw = REDUCE_WG as u64;
-    let (t0, t_rest, partials) = trees(&lens);
+    let (t0, _, partials) = trees(&lens);
     let mut b = 0;
     // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
     // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
@@ -141,7 +142,6 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let (d0, _, _) = trees(&defs);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
-    let _ = t_rest;
     b
 }
 
@@ -179,9 +179,10 @@ pub fn gpu_host_bytes(members: &[Scenario]) -> u64 {
 }
 
 /// Memory available now to this process: `MemAvailable` of `/proc/meminfo`,
-/// lowered to the cgroup v2 limit's headroom; with where the number comes from.
-/// `None` where neither can be read (then nothing is checked).
-pub fn available_host_bytes() -> Option<(u64, String)> {
+/// lowered to the cgroup v2 limit's headroom and to `SKINSWARM_MEMORY_LIMIT`
+/// (bytes) where set; with where the number comes from. `None` where none of
+/// them can be read (then nothing is checked).
+pub fn available_host_bytes() -> Result<Option<(u64, String)>> {
     let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
         s.lines()
             .find_map(|l| l.strip_prefix("MemAvailable:"))
@@ -190,12 +191,19 @@ pub fn available_host_bytes() -> Option<(u64, String)> {
     });
     let cg = |f: &str| std::fs::read_to_string(format!("/sys/fs/cgroup/{f}")).ok()?.trim().parse::<u64>().ok();
     let cgroup = cg("memory.max").map(|max| max.saturating_sub(cg("memory.current").unwrap_or(0)));
-    match (meminfo, cgroup) {
-        (Some(m), Some(c)) if c < m => Some((c, "the cgroup's memory.max - memory.current".into())),
-        (Some(m), _) => Some((m, "MemAvailable in /proc/meminfo".into())),
-        (None, Some(c)) => Some((c, "the cgroup's memory.max - memory.current".into())),
-        (None, None) => None,
-    }
+    let limit = match std::env::var("SKINSWARM_MEMORY_LIMIT") {
+        Ok(v) => Some(v.trim().parse::<u64>().map_err(|_| Error::BadOption {
+            option: "SKINSWARM_MEMORY_LIMIT",
+            message: format!("`{v}` is not a number of bytes (an integer, e.g. 8000000000 for 8 GB)"),
+        })?),
+        Err(_) => None,
+    };
+    let candidates = [
+        (meminfo, "MemAvailable in /proc/meminfo"),
+        (cgroup, "the cgroup's memory.max - memory.current"),
+        (limit, "SKINSWARM_MEMORY_LIMIT"),
+    ];
+    Ok(candidates.into_iter().filter_map(|(v, from)| v.map(|v| (v, from.to_string()))).min_by_key(|(v, _)| *v))
 }
 
 /// Total agents of `members`.
@@ -227,7 +235,7 @@ pub fn check_cpu(what: &str, members: &[Scenario]) -> Result<()> {
     if !enabled() {
         return Ok(());
     }
-    match available_host_bytes() {
+    match available_host_bytes()? {
         Some(avail) => fits(what, "host", members, cpu_host_bytes(members), avail),
         None => Ok(()),
     }
@@ -240,7 +248,7 @@ pub fn check_gpu(what: &str, members: &[Scenario], device_type: &str) -> Result<
     if !enabled() {
         return Ok(());
     }
-    let Some(avail) = available_host_bytes() else { return Ok(()) };
+    let Some(avail) = available_host_bytes()? else { return Ok(()) };
     let mut host = gpu_host_bytes(members);
     if device_type == "Cpu" {
         host += gpu_device_bytes(members);
@@ -278,7 +286,7 @@ pub fn describe(sc: &Scenario) -> String {
         human_bytes(gpu),
         gpu / n
     );
-    if let Some((avail, from)) = available_host_bytes() {
+    if let Ok(Some((avail, from))) = available_host_bytes() {
         if cpu > avail {
             s.push_str(&format!(
                 "; this will NOT fit here: {} available ({from}), at most {} agents fit on the CPU backend",

@@ -146,7 +146,12 @@ pub fn run_points_on(
     if let Some(n) = note {
         eprintln!("note: {n}");
     }
-    let summaries = simulate_members(&members, &mut engine, |_, _| true)?;
+    let summaries = simulate_members(&members, &mut engine, |_, _| true).map_err(|e| {
+        crate::guard::describe_member(e, |m| {
+            let p = &points[m];
+            format!("sweep point delta_d = {}, f_scale_factor = {}, seed = {}", p.delta_d, p.f_scale_factor, p.seed)
+        })
+    })?;
     let rows = points.iter().zip(summaries).map(|(p, s)| SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct }).collect();
     Ok((rows, engine.backend()))
 }
