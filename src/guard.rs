@@ -39,8 +39,9 @@ pub fn stability_warnings(sc: &Scenario) -> Vec<String> {
     }
     // The populated classes breaking a bound, with the largest value (at the smallest mass).
     let worst = |f: &dyn Fn(f32) -> f32, bound: f32| -> Option<(Vec<String>, f32, f32)> {
-        let bad: Vec<usize> =
-            (0..sc.defense.mass.len()).filter(|&k| sc.defense.counts[k] > 0 && f(sc.defense.mass[k]) >= bound).collect();
+        let bad: Vec<usize> = (0..sc.defense.mass.len())
+            .filter(|&k| sc.defense.counts[k] > 0 && f(sc.defense.mass[k]) >= bound)
+            .collect();
         let m = bad.iter().map(|&k| sc.defense.mass[k]).fold(f32::INFINITY, f32::min);
         (!bad.is_empty()).then(|| (bad.iter().map(|k| k.to_string()).collect(), m, f(m)))
     };

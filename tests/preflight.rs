@@ -91,7 +91,8 @@ fn run_sweep_and_verify_refuse_what_does_not_fit_and_the_flag_bypasses() {
     let out = tmp.path().join("r");
     let out = out.to_str().unwrap();
     // 1e5 agents need about 18 MB on the CPU (182 B/agent): refused under 10 MB.
-    let o = limited(10_000_000, &["run", "-q", "--backend", "cpu", "--scale", "100000", "--steps", "1", "--out", out, sc]);
+    let o =
+        limited(10_000_000, &["run", "-q", "--backend", "cpu", "--scale", "100000", "--steps", "1", "--out", out, sc]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("100000 agents need an estimated") && err.contains("only 10.00 MB is available"), "{err}");
@@ -141,10 +142,7 @@ fn bench_refuses_bad_sizes_and_steps_and_goes_on_past_a_size_that_does_not_fit()
     let scen = scenario_path("scaling.toml");
     let scen = scen.to_str().unwrap();
     let base = ["bench", "--backends", "cpu", "--sweep", "", "--scenario", scen, "--out", out];
-    for (extra, want) in [
-        (["--sizes", "0"], "--sizes: 0 agents"),
-        (["--steps", "0"], "--steps: 0 timed steps"),
-    ] {
+    for (extra, want) in [(["--sizes", "0"], "--sizes: 0 agents"), (["--steps", "0"], "--steps: 0 timed steps")] {
         let o = bin().args(base).args(extra).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains(want) && !stderr(&o).contains("panicked"), "{}", stderr(&o));

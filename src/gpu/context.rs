@@ -68,8 +68,7 @@ pub const WGPU_BACKEND_NAMES: &str = "vulkan (vk), metal (mtl), dx12 (d3d12), gl
 pub fn backends() -> Result<wgpu::Backends> {
     let Ok(v) = std::env::var("WGPU_BACKEND") else { return Ok(wgpu::Backends::all()) };
     let known = ["vulkan", "vk", "metal", "mtl", "dx12", "d3d12", "gl", "gles", "opengl", "webgpu", "noop"];
-    let bad: Vec<&str> =
-        v.split(',').map(str::trim).filter(|b| !known.contains(&b.to_lowercase().as_str())).collect();
+    let bad: Vec<&str> = v.split(',').map(str::trim).filter(|b| !known.contains(&b.to_lowercase().as_str())).collect();
     let set = wgpu::Backends::from_comma_list(&v);
     if !bad.is_empty() || set.is_empty() {
         return Err(Error::BadOption {
