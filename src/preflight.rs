@@ -98,17 +98,16 @@ fn buf(bytes: u64) -> u64 {
     bytes.max(16).next_multiple_of(16)
 }
 
-/// Blocks and partial sums of the summation trees over `segments` (lengths):
-/// (blocks of level 0, blocks of the later levels, partials).
-fn trees(segments: &[u64]) -> (u64, u64, u64) {
-    let (mut first, mut rest, mut partials) = (0u64, 0u64, 0u64);
+/// Blocks of level 0 and partial sums of the summation trees over `segments`
+/// (lengths), as `TreePlan::new` lays them out.
+fn trees(segments: &[u64]) -> (u64, u64) {
+    let (mut first, mut partials) = (0u64, 0u64);
     for &s in segments {
         let lv = tree_levels(s as usize);
         first += lv[0] as u64;
-        rest += lv[1..].iter().map(|&b| b as u64).sum::<u64>();
         partials += lv[..lv.len() - 1].iter().map(|&b| b as u64).sum::<u64>() + 1;
     }
-    (first, rest, partials)
+    (first, partials)
 }
 
 /// Device bytes of the GPU backend for an ensemble of `members`: the step's
@@ -124,7 +123,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let coarse: u64 = lens.iter().map(|&l| Grid::coarse_size(l as usize) as u64).sum();
     let def_end = n - lens.last().copied().unwrap_or(0) + defs.last().copied().unwrap_or(0);
     let rw = REDUCE_WG as u64;
-    let (t0, _, partials) = trees(&lens);
+    let (t0, partials) = trees(&lens);
     let mut b = 0;
     // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
     // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
@@ -135,11 +134,10 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     // The sim's tree blocks: one buffer per level.
     b += tree_level_buffers(&lens);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
-    let (_, _, p_d) = trees(&defs);
+    let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);
     let n_sorted = (n_def.max(crate::gpu::metrics::BITONIC_BLOCK as u64)).next_power_of_two();
     b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(8 * n_sorted) + buf(80 * k);
-    let (d0, _, _) = trees(&defs);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
     b

@@ -114,7 +114,7 @@ fn an_ensemble_names_the_member_that_blew_up() {
     let bad = load("layering.toml", &REPRO, 30);
     let members = [ok.clone(), bad, ok];
     let (mut engine, _) = Engine::ensemble(&members, BackendChoice::Cpu).unwrap();
-    let e = skinswarm::run::simulate_members(&members, &mut engine, |_, _| true).err().expect("member 1 blows up");
+    let e = skinswarm::run::simulate_members(&members, &mut engine, |_, _| true).expect_err("member 1 blows up");
     match &e {
         Error::NonFinite { member: Some((1, name)), .. } => assert_eq!(name, "layering"),
         other => panic!("expected member 1 named, got {other}"),

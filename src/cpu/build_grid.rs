@@ -21,15 +21,15 @@ pub const PAR_CHUNK: usize = 1024;
 
 /// Cell coordinates are clamped to `[-CELL_CLAMP, CELL_CLAMP]` (2^30) before
 /// the conversion, on both backends (`cell_at` in `shaders/common.wgsl`), so
-/// that a position at infinity (or NaN, which goes to one end) gives a cell
-/// whose neighbours `c + 1` still exist: loops over cells always end. Finite
-/// states of any real scenario lie far inside (2^30 cells).
+/// that a position at infinity gives a cell whose neighbour `c + 1` still
+/// exists: loops over cells always end (NaN goes to cell 0 on the CPU, to a
+/// finite cell on a GPU). Finite states of any real scenario lie far inside.
 pub const CELL_CLAMP: f32 = 1_073_741_824.0;
 
 /// Integer cell coordinates of a position (clamped, see [`CELL_CLAMP`]).
 #[inline]
 pub fn cell_of(p: Vec2, inv_cell: f32) -> IVec2 {
-    let c = |x: f32| floor_i32((x * inv_cell).max(-CELL_CLAMP).min(CELL_CLAMP));
+    let c = |x: f32| floor_i32((x * inv_cell).clamp(-CELL_CLAMP, CELL_CLAMP));
     IVec2::new(c(p.x), c(p.y))
 }
 
