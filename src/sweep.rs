@@ -233,6 +233,12 @@ pub fn run_points_until(
     let summaries = simulate_members(&members, &mut engine, |_, _| {
         interrupted = crate::interrupt::requested(interrupt);
         interrupted.is_none()
+    })
+    .map_err(|e| {
+        crate::guard::describe_member(e, |m| {
+            let p = &points[m];
+            format!("sweep point delta_d = {}, f_scale_factor = {}, seed = {}", p.delta_d, p.f_scale_factor, p.seed)
+        })
     })?;
     let steps_completed = engine.step_index();
     // A signal after the last step stopped nothing: the runs are complete.
