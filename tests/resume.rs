@@ -50,7 +50,12 @@ fn resume(args: &[&str], dir: &Path, sc: &str) -> Output {
 #[test]
 fn resumed_cpu_runs_are_byte_identical_to_straight_runs() {
     let tmp = tempfile::tempdir().unwrap();
-    let snaps = "--snapshots=0,60,100,150";
+    let all = [0u32, 60, 100, 150];
+    let list = |upto: u32| {
+        let s: Vec<String> = all.iter().filter(|&&x| x <= upto).map(|x| x.to_string()).collect();
+        format!("--snapshots={}", s.join(","))
+    };
+    let snaps = &list(u32::MAX);
     for (sc, stop) in [("barrier.toml", 117), ("layering.toml", 40), ("threat_turn.toml", 201), ("traditional.toml", 1)]
     {
         let straight = tmp.path().join(format!("{sc}-straight"));
@@ -58,7 +63,8 @@ fn resumed_cpu_runs_are_byte_identical_to_straight_runs() {
         assert!(o.status.success(), "{}", stderr(&o));
         let parts = tmp.path().join(format!("{sc}-parts"));
         let stop_s = stop.to_string();
-        let o = cli(&["--backend", "cpu", snaps, "--steps", &stop_s, "--checkpoint-every", "1000"], &parts, sc);
+        // The stopped run writes the snapshots up to its stop (the list is not part of the scenario's identity).
+        let o = cli(&["--backend", "cpu", &list(stop), "--steps", &stop_s, "--checkpoint-every", "1000"], &parts, sc);
         assert!(o.status.success(), "{}", stderr(&o));
         let o = resume(&["--backend", "cpu", "--threads", "1", snaps], &parts, sc);
         assert!(o.status.success(), "{sc}: {}", stderr(&o));
@@ -76,13 +82,15 @@ fn resumed_cpu_runs_are_byte_identical_to_straight_runs() {
 #[test]
 fn a_renumbered_run_resumes_exactly() {
     let tmp = tempfile::tempdir().unwrap();
-    let args = ["--backend", "cpu", "--scale", "3000", "--set", "grid.reorder_every=7", "--snapshots=0,90"];
+    let args = ["--backend", "cpu", "--scale", "3000", "--set", "grid.reorder_every=7"];
     let straight = tmp.path().join("straight");
-    assert!(cli(&[&args[..], &["--steps", "90"]].concat(), &straight, "barrier.toml").status.success());
-    let parts = tmp.path().join("parts");
-    let o = cli(&[&args[..], &["--steps", "45", "--checkpoint-every", "1000"]].concat(), &parts, "barrier.toml");
+    let o = cli(&[&args[..], &["--steps", "90", "--snapshots=0,90"]].concat(), &straight, "barrier.toml");
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = resume(&[&args[..], &["--steps", "90"]].concat(), &parts, "barrier.toml");
+    let parts = tmp.path().join("parts");
+    let first = ["--steps", "45", "--snapshots=0", "--checkpoint-every", "1000"];
+    let o = cli(&[&args[..], &first].concat(), &parts, "barrier.toml");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = resume(&[&args[..], &["--steps", "90", "--snapshots=0,90"]].concat(), &parts, "barrier.toml");
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(files(&straight) == files(&parts));
 }
@@ -186,7 +194,7 @@ fn resumed_gpu_runs_agree_with_straight_runs() {
     let o = cli(&args, &straight, "barrier.toml");
     assert!(o.status.success(), "{}", stderr(&o));
     let parts = tmp.path().join("parts");
-    let o = cli(&[&args[..], &["--steps", "150", "--checkpoint-every", "1000"]].concat(), &parts, "barrier.toml");
+    let o = cli(&["--backend", "gpu", "--steps", "150", "--checkpoint-every", "1000"], &parts, "barrier.toml");
     assert!(o.status.success(), "{}", stderr(&o));
     let o = resume(&args, &parts, "barrier.toml");
     assert!(o.status.success(), "{}", stderr(&o));

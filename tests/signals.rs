@@ -130,6 +130,26 @@ fn sigterm_stops_a_run_with_complete_files_and_exit_143() {
     assert_eq!(rows, done, "one complete row per completed step");
     assert!(out.join("summary.json").exists());
     assert_no_partial(&out);
+    // The interrupted run left a checkpoint of its last complete step: resumed
+    // a little further, it equals the straight run of that length, byte for byte.
+    assert_eq!(run["checkpoint"], done);
+    let further = (done + 7).to_string();
+    let o = bin()
+        .args(["run", "-q", "--backend", "cpu", "--steps", &further, "--resume"])
+        .arg(&out)
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let straight = tmp.path().join("straight");
+    let o = bin()
+        .args(["run", "-q", "--backend", "cpu", "--steps", &further, "--out"])
+        .arg(&straight)
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(std::fs::read(out.join("metrics.csv")).unwrap() == std::fs::read(straight.join("metrics.csv")).unwrap());
 }
 
 #[test]
