@@ -17,6 +17,36 @@ use skinswarm::{Error, Scenario};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Skip the memory pre-flight (the estimate of host and GPU memory checked
+    /// against what is available before allocating).
+    #[arg(long, global = true)]
+    no_memory_check: bool,
+}
+
+/// `--threads` above this multiple of the available parallelism is refused.
+const MAX_THREADS_PER_CORE: usize = 4;
+
+/// Checks `--threads` (at least 1, at most [`MAX_THREADS_PER_CORE`] x the cores).
+fn check_threads(t: usize) -> Result<(), Error> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let max = MAX_THREADS_PER_CORE * cores;
+    if t == 0 || t > max {
+        return Err(Error::BadOption {
+            option: "--threads",
+            message: format!(
+                "{t} is out of range: allowed 1 to {max} ({MAX_THREADS_PER_CORE} x the {cores} cores available); \
+                 leave it out to use every core"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Prints the stability bounds `sc` breaks as warnings.
+fn warn_stability(sc: &Scenario) {
+    for w in skinswarm::guard::stability_warnings(sc) {
+        eprintln!("warning: {w}");
+    }
 }
 
 #[derive(Subcommand)]
@@ -67,6 +97,13 @@ enum Command {
         /// Write plots of the metrics (figures 6-8) next to metrics.csv.
         #[arg(long)]
         plots: bool,
+        /// Write the whole state to DIR/checkpoint.bin every K steps (an interrupted run always writes one).
+        #[arg(long, value_name = "K", default_value_t = 0)]
+        checkpoint_every: u32,
+        /// Continue the run in DIR from its checkpoint.bin, with the same scenario, --set and --seed
+        /// (--steps may go further). The files there are completed as if the run had never stopped.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["force", "out"])]
+        resume: Option<PathBuf>,
     },
     /// Regenerate the paper's figures from the shipped scenarios.
     Figures {
@@ -193,6 +230,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {}", report(&e));
+            // A caught panic is a bug, not bad input: the exit code of a Rust panic.
+            if matches!(e.downcast_ref::<Error>(), Some(Error::Internal { .. })) {
+                return ExitCode::from(101);
+            }
             ExitCode::from(2)
         }
     }
@@ -200,6 +241,7 @@ fn main() -> ExitCode {
 
 fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
+    skinswarm::preflight::set_enabled(!cli.no_memory_check);
     match cli.command {
         Command::Validate { scenario, set, print } => {
             let sc = load(&scenario, &sets(&set))?;
@@ -217,9 +259,12 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     skinswarm::params::DefenseModel::Traditional => "traditional",
                 }
             );
+            warn_stability(&sc);
+            eprintln!("note: {}", skinswarm::preflight::describe(&sc));
             Ok(ExitCode::SUCCESS)
         }
         Command::Adapters => {
+            skinswarm::gpu::backends()?;
             let list = skinswarm::gpu::list_adapters();
             if list.is_empty() {
                 println!("no adapters found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)");
@@ -240,9 +285,27 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Verify { scenario, steps, set } => {
+            if steps == 0 {
+                return Err(Error::BadOption {
+                    option: "--steps",
+                    message: "0 steps compares nothing: allowed 1 or more".into(),
+                }
+                .into());
+            }
             let sc = load(&scenario, &sets(&set))?;
+            warn_stability(&sc);
             let t0 = std::time::Instant::now();
-            let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
+            let one = std::slice::from_ref(&sc);
+            skinswarm::preflight::check_cpu("verify (the cpu side)", one)?;
+            let ctx = skinswarm::gpu::GpuContext::new()?;
+            let desc = format!("verify (the gpu side, {})", ctx.summary.name);
+            skinswarm::preflight::check_gpu(&desc, one, &ctx.summary.device_type)?;
+            let mut gpu = skinswarm::gpu::GpuSim::from_state(
+                &sc,
+                skinswarm::state::initial_agents(&sc),
+                skinswarm::state::Leaders::initial(&sc),
+                ctx,
+            )?;
             eprintln!(
                 "verify {}: {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
                 sc.name,
@@ -264,6 +327,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep { sweep, out, shard, force, backend } => {
+            let out = skinswarm::outdir::normalize(&out)?;
             let sw = skinswarm::sweep::Sweep::load(&sweep)?;
             let t0 = std::time::Instant::now();
             match shard {
@@ -291,7 +355,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     );
                 }
                 None => {
-                    skinswarm::run::prepare_out_dir(&out, force)?;
+                    skinswarm::outdir::prepare(&out, force, skinswarm::outdir::SWEEP_FILES)?;
                     let (mut rows, used) = skinswarm::sweep::run_points_on(&sw.base, &sw.points, backend)?;
                     let secs = t0.elapsed().as_secs_f64();
                     skinswarm::sweep::write_outputs(&mut rows, &out)?;
@@ -308,6 +372,20 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { out, sizes, backends, steps, scenario, sweep } => {
+            if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
+                return Err(Error::BadOption {
+                    option: "--sizes",
+                    message: format!("{z} agents: every size must be at least 1"),
+                }
+                .into());
+            }
+            if steps == 0 {
+                return Err(Error::BadOption {
+                    option: "--steps",
+                    message: "0 timed steps measure nothing: allowed 1 or more".into(),
+                }
+                .into());
+            }
             let base = Scenario::load(&scenario, &[])?;
             std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
             let mut rows = Vec::new();
@@ -429,16 +507,19 @@ fn real_main() -> anyhow::Result<ExitCode> {
             size,
             gif,
             plots,
+            checkpoint_every,
+            resume,
         } => {
             let overrides = skinswarm::scenario::Overrides { set, seed, steps, snapshots, scale };
             let sc = load(&scenario, &overrides)?;
+            warn_stability(&sc);
             if let Some(t) = threads {
-                if t == 0 {
-                    return Err(Error::BadOption { option: "--threads", message: "must be at least 1".into() }.into());
-                }
+                check_threads(t)?;
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("starting the thread pool")?;
             }
-            let out_dir = out.unwrap_or_else(|| PathBuf::from("output").join(&sc.name));
+            let out_dir = skinswarm::outdir::normalize(
+                &resume.clone().or(out).unwrap_or_else(|| PathBuf::from("output").join(&sc.name)),
+            )?;
             let (width, height) = skinswarm::render::parse_size(&size)?;
             let frames_opt = match frames {
                 Some(f) => Some(skinswarm::run::FrameOptions {
@@ -476,13 +557,38 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 backend,
                 frames: frames_opt,
                 plots,
+                checkpoint_every,
             };
             let (engine, note) = Engine::new(&sc, backend)?;
             let on = match engine.adapter() {
                 Some(a) => format!("the gpu backend ({a})"),
                 None => "the cpu backend".to_string(),
             };
-            let (status, summary) = run_engine_to_dir(&sc, &opts, engine, note)?;
+            let (status, summary) = match resume {
+                None => run_engine_to_dir(&sc, &opts, engine, note)?,
+                Some(_) => {
+                    let ck = skinswarm::checkpoint::Checkpoint::read(&out_dir)?;
+                    ck.check_matches(&sc, &out_dir.join(skinswarm::checkpoint::FILE))?;
+                    if ck.binary != skinswarm::checkpoint::binary_identity() {
+                        eprintln!(
+                            "warning: the checkpoint was written by skinswarm {}, this is {}: the continued run may \
+                             differ from a straight run of either",
+                            ck.binary,
+                            skinswarm::checkpoint::binary_identity()
+                        );
+                    }
+                    if ck.backend != engine.backend() {
+                        eprintln!(
+                            "note: the checkpoint's steps ran on the {} backend, the rest runs on {}: the result \
+                             agrees with a straight run within the `verify` tolerances, not bit for bit",
+                            ck.backend,
+                            engine.backend()
+                        );
+                    }
+                    eprintln!("resuming {} from step {} of {}", sc.name, ck.step, sc.steps);
+                    skinswarm::run::resume_engine_to_dir(&sc, &opts, engine, note, ck)?
+                }
+            };
             let m = &summary.last;
             eprintln!(
                 "{}: {} steps on {on} in {:.2} s -> {}",
@@ -503,8 +609,11 @@ fn real_main() -> anyhow::Result<ExitCode> {
             );
             if status == RunStatus::Interrupted {
                 eprintln!(
-                    "  interrupted: the files hold the {} steps completed (see run.json)",
-                    summary.steps_completed
+                    "  interrupted: the files hold the {} steps completed (see run.json); continue with \
+                     `skinswarm run {} --resume {}` (and the same --set/--seed)",
+                    summary.steps_completed,
+                    scenario.display(),
+                    out_dir.display()
                 );
                 return Ok(ExitCode::from(130));
             }
