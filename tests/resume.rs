@@ -5,14 +5,12 @@
 //! `verify` tolerances on the GPU. A checkpoint of another scenario, a step
 //! count short of it, or a damaged file is refused with a message.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-
 use skinswarm::checkpoint::Checkpoint;
+use skinswarm::interrupt::{Interrupt, Signal};
 use skinswarm::run::{resume_engine_to_dir, run_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
 use skinswarm::Scenario;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 mod common;
 
@@ -97,7 +95,7 @@ fn an_interrupted_run_leaves_a_checkpoint_that_resumes_exactly() {
     let tmp = tempfile::tempdir().unwrap();
     let mut sc = Scenario::load(&scenario("barrier.toml"), &[]).unwrap();
     sc.output.snapshots = vec![0, 150, 300];
-    let opts = |dir: &Path, flag: Option<Arc<AtomicBool>>| RunOptions {
+    let opts = |dir: &Path, flag: Option<Interrupt>| RunOptions {
         scenario_file: scenario("barrier.toml"),
         out_dir: dir.to_path_buf(),
         backend: BackendChoice::Cpu,
@@ -108,14 +106,14 @@ fn an_interrupted_run_leaves_a_checkpoint_that_resumes_exactly() {
     assert_eq!(run_to_dir(&sc, &opts(&straight, None)).unwrap().0, RunStatus::Completed);
     // Set before the first step: the run stops after step 1.
     let parts = tmp.path().join("parts");
-    let flag = Arc::new(AtomicBool::new(true));
-    let (status, summary) = run_to_dir(&sc, &opts(&parts, Some(flag.clone()))).unwrap();
+    let flag = Interrupt::new();
+    flag.trigger(Signal::Int);
+    let (status, summary) = run_to_dir(&sc, &opts(&parts, Some(flag))).unwrap();
     assert_eq!((status, summary.steps_completed), (RunStatus::Interrupted, 1));
     let ck = Checkpoint::read(&parts).unwrap();
     assert_eq!(ck.step, 1);
-    flag.store(false, Ordering::SeqCst);
     let (engine, _) = Engine::new(&sc, BackendChoice::Cpu).unwrap();
-    let (status, _) = resume_engine_to_dir(&sc, &opts(&parts, Some(flag)), engine, None, ck).unwrap();
+    let (status, _) = resume_engine_to_dir(&sc, &opts(&parts, Some(Interrupt::new())), engine, None, ck).unwrap();
     assert_eq!(status, RunStatus::Completed);
     assert!(files(&straight) == files(&parts));
 }
