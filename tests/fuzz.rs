@@ -96,7 +96,9 @@ fn case(seed: u64, for_run: bool) -> Case {
 fn check_message(msg: &str, file: &str, case: &Case) {
     assert!(!msg.trim().is_empty(), "empty message for {case}");
     assert!(msg.len() <= MESSAGE_MAX_BYTES, "message of {} bytes for {case}: {}", msg.len(), &msg[..300]);
-    assert!(msg.contains(file) || msg.contains("--"), "message names neither the file nor an option for {case}: {msg}");
+    // A sweep file's error may name its base scenario instead (resolved next to it).
+    let names_a_file = msg.contains(file) || (case.base.starts_with("sweep") && msg.contains(".toml"));
+    assert!(names_a_file || msg.contains("--"), "message names neither the file nor an option for {case}: {msg}");
 }
 
 /// Checks an accepted scenario: every number in it is finite and the derived sizes are usable.
