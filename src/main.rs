@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use skinswarm::interrupt::{CommandManifest, Interrupt, Signal};
+use skinswarm::interrupt::{Interrupt, Signal};
 use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
 use skinswarm::sweep::Sweep;
 use skinswarm::{Error, Scenario};
@@ -202,23 +202,6 @@ fn load(path: &std::path::Path, overrides: &skinswarm::scenario::Overrides) -> R
     Ok(sc)
 }
 
-/// Only `--set` overrides.
-fn sets(set: &[String]) -> skinswarm::scenario::Overrides {
-    skinswarm::scenario::Overrides::from_set(set)
-}
-
-/// The error and its causes, each cause once (an error's message often includes its source's).
-fn report(e: &anyhow::Error) -> String {
-    let mut msg = e.to_string();
-    for cause in e.chain().skip(1) {
-        let c = cause.to_string();
-        if !msg.contains(&c) {
-            msg = format!("{msg}: {c}");
-        }
-    }
-    msg
-}
-
 /// A scenario error on a sweep file becomes a pointer to `skinswarm sweep`.
 fn not_a_sweep(path: &Path, e: Error) -> Error {
     let is_sweep = std::fs::read_to_string(path).is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
@@ -238,6 +221,23 @@ fn not_a_sweep(path: &Path, e: Error) -> Error {
 /// The exit code of a command stopped by `sig`.
 fn exit_for(sig: Signal) -> ExitCode {
     ExitCode::from(sig.exit_code())
+}
+
+/// Only `--set` overrides.
+fn sets(set: &[String]) -> skinswarm::scenario::Overrides {
+    skinswarm::scenario::Overrides::from_set(set)
+}
+
+/// The error and its causes, each cause once (an error's message often includes its source's).
+fn report(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg = format!("{msg}: {c}");
+        }
+    }
+    msg
 }
 
 fn main() -> ExitCode {
@@ -268,7 +268,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
         Command::Validate { scenario, set, print } => {
             let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
             if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
-                let sw = Sweep::load(&scenario)?;
+                let sw = Sweep::load(&scenario).map_err(|e| match e {
+                    // The sweep's base scenario is another file: say which sweep asked for it.
+                    e @ (Error::Io { .. } | Error::Parse { .. } | Error::Invalid { .. }) => {
+                        Error::Parse { path: scenario.clone(), message: format!("in the sweep's base scenario: {e}") }
+                    }
+                    e => e,
+                })?;
                 eprintln!(
                     "{}: a valid sweep file ({} runs of {}, {} steps each); run it with `skinswarm sweep {}`",
                     scenario.display(),
@@ -586,61 +592,14 @@ fn bench_cmd(
     scenario: Option<&Path>,
     sweep: Option<&str>,
 ) -> anyhow::Result<ExitCode> {
-    if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
-        return Err(Error::BadOption {
-            option: "--sizes",
-            message: format!("{z} agents: every size must be at least 1"),
-        }
-        .into());
-    }
-    if steps == 0 {
-        return Err(Error::BadOption {
-            option: "--steps",
-            message: "0 timed steps measure nothing: allowed 1 or more".into(),
-        }
-        .into());
-    }
+    let inputs = skinswarm::bench_run::Inputs::resolve(sizes, backends, steps, scenario, sweep)?;
     let out = &skinswarm::outdir::normalize(out)?;
-    let base = match scenario {
-        Some(p) => Scenario::load(p, &[])?,
-        None => skinswarm::shipped::scenario("scaling.toml", &[])?,
-    };
-    let sw = match sweep {
-        Some("") => None,
-        Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
-        None => Some((
-            skinswarm::shipped::sweep("sweep_robustness.toml")?,
-            skinswarm::shipped::label("sweep_robustness.toml").display().to_string(),
-        )),
-    };
-    let mut chosen = Vec::new();
-    for name in backends {
-        chosen.push(match name.as_str() {
-            "cpu" => BackendChoice::Cpu,
-            "gpu" => BackendChoice::Gpu,
-            other => {
-                return Err(Error::BadOption {
-                    option: "--backends",
-                    message: format!("`{other}`: expected cpu or gpu"),
-                }
-                .into())
-            }
-        });
-    }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
     let stop = Interrupt::install()?;
-    let mut manifest = CommandManifest::start("bench");
-    let manifest_path = out.join("bench.json");
-    manifest.write(&manifest_path)?;
-    let sweep = sw.as_ref().map(|(s, l)| (s, l.as_str()));
-    let result = skinswarm::bench_run::run_all(out, sizes, &chosen, steps, &base, sweep, &stop, &mut manifest.done);
-    let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
-    manifest.end(signal, result.as_ref().err());
-    manifest.write(&manifest_path)?;
-    result?;
+    let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
     eprintln!("-> {}", out.join("bench.csv").display());
     if let Some(sig) = signal {
-        eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", manifest.done.len());
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {done} finished measurements");
         return Ok(exit_for(sig));
     }
     Ok(ExitCode::SUCCESS)

@@ -13,7 +13,8 @@
 //! resident memory of a CPU run.
 //!
 //! Available memory: on Linux, `MemAvailable` of `/proc/meminfo`, lowered to
-//! the cgroup's `memory.max - memory.current` where one is set. A software
+//! the cgroup's `memory.max - memory.current` where one is set, and to
+//! `SKINSWARM_MEMORY_LIMIT` (bytes) where that is set. A software
 //! adapter (wgpu device type `Cpu`, such as lavapipe) keeps its buffers in
 //! host memory, so its device bytes count against the host. wgpu does not
 //! report a hardware GPU's free memory; there each buffer is checked against
@@ -97,17 +98,16 @@ fn buf(bytes: u64) -> u64 {
     bytes.max(16).next_multiple_of(16)
 }
 
-/// Blocks and partial sums of the summation trees over `segments` (lengths):
-/// (blocks of level 0, blocks of the later levels, partials).
-fn trees(segments: &[u64]) -> (u64, u64, u64) {
-    let (mut first, mut rest, mut partials) = (0u64, 0u64, 0u64);
+/// Blocks of level 0 and partial sums of the summation trees over `segments`
+/// (lengths), as `TreePlan::new` lays them out.
+fn trees(segments: &[u64]) -> (u64, u64) {
+    let (mut first, mut partials) = (0u64, 0u64);
     for &s in segments {
         let lv = tree_levels(s as usize);
         first += lv[0] as u64;
-        rest += lv[1..].iter().map(|&b| b as u64).sum::<u64>();
         partials += lv[..lv.len() - 1].iter().map(|&b| b as u64).sum::<u64>() + 1;
     }
-    (first, rest, partials)
+    (first, partials)
 }
 
 /// Device bytes of the GPU backend for an ensemble of `members`: the step's
@@ -123,7 +123,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let coarse: u64 = lens.iter().map(|&l| Grid::coarse_size(l as usize) as u64).sum();
     let def_end = n - lens.last().copied().unwrap_or(0) + defs.last().copied().unwrap_or(0);
     let rw = REDUCE_WG as u64;
-    let (t0, t_rest, partials) = trees(&lens);
+    let (t0, partials) = trees(&lens);
     let mut b = 0;
     // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
     // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
@@ -134,14 +134,12 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     // The sim's tree blocks: one buffer per level.
     b += tree_level_buffers(&lens);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
-    let (_, _, p_d) = trees(&defs);
+    let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);
     let n_sorted = (n_def.max(crate::gpu::metrics::BITONIC_BLOCK as u64)).next_power_of_two();
     b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(8 * n_sorted) + buf(80 * k);
-    let (d0, _, _) = trees(&defs);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
-    let _ = t_rest;
     b
 }
 
@@ -179,9 +177,10 @@ pub fn gpu_host_bytes(members: &[Scenario]) -> u64 {
 }
 
 /// Memory available now to this process: `MemAvailable` of `/proc/meminfo`,
-/// lowered to the cgroup v2 limit's headroom; with where the number comes from.
-/// `None` where neither can be read (then nothing is checked).
-pub fn available_host_bytes() -> Option<(u64, String)> {
+/// lowered to the cgroup v2 limit's headroom and to `SKINSWARM_MEMORY_LIMIT`
+/// (bytes) where set; with where the number comes from. `None` where none of
+/// them can be read (then nothing is checked).
+pub fn available_host_bytes() -> Result<Option<(u64, String)>> {
     let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
         s.lines()
             .find_map(|l| l.strip_prefix("MemAvailable:"))
@@ -190,12 +189,19 @@ pub fn available_host_bytes() -> Option<(u64, String)> {
     });
     let cg = |f: &str| std::fs::read_to_string(format!("/sys/fs/cgroup/{f}")).ok()?.trim().parse::<u64>().ok();
     let cgroup = cg("memory.max").map(|max| max.saturating_sub(cg("memory.current").unwrap_or(0)));
-    match (meminfo, cgroup) {
-        (Some(m), Some(c)) if c < m => Some((c, "the cgroup's memory.max - memory.current".into())),
-        (Some(m), _) => Some((m, "MemAvailable in /proc/meminfo".into())),
-        (None, Some(c)) => Some((c, "the cgroup's memory.max - memory.current".into())),
-        (None, None) => None,
-    }
+    let limit = match std::env::var("SKINSWARM_MEMORY_LIMIT") {
+        Ok(v) => Some(v.trim().parse::<u64>().map_err(|_| Error::BadOption {
+            option: "SKINSWARM_MEMORY_LIMIT",
+            message: format!("`{v}` is not a number of bytes (an integer, e.g. 8000000000 for 8 GB)"),
+        })?),
+        Err(_) => None,
+    };
+    let candidates = [
+        (meminfo, "MemAvailable in /proc/meminfo"),
+        (cgroup, "the cgroup's memory.max - memory.current"),
+        (limit, "SKINSWARM_MEMORY_LIMIT"),
+    ];
+    Ok(candidates.into_iter().filter_map(|(v, from)| v.map(|v| (v, from.to_string()))).min_by_key(|(v, _)| *v))
 }
 
 /// Total agents of `members`.
@@ -227,7 +233,7 @@ pub fn check_cpu(what: &str, members: &[Scenario]) -> Result<()> {
     if !enabled() {
         return Ok(());
     }
-    match available_host_bytes() {
+    match available_host_bytes()? {
         Some(avail) => fits(what, "host", members, cpu_host_bytes(members), avail),
         None => Ok(()),
     }
@@ -240,7 +246,7 @@ pub fn check_gpu(what: &str, members: &[Scenario], device_type: &str) -> Result<
     if !enabled() {
         return Ok(());
     }
-    let Some(avail) = available_host_bytes() else { return Ok(()) };
+    let Some(avail) = available_host_bytes()? else { return Ok(()) };
     let mut host = gpu_host_bytes(members);
     if device_type == "Cpu" {
         host += gpu_device_bytes(members);
@@ -278,7 +284,7 @@ pub fn describe(sc: &Scenario) -> String {
         human_bytes(gpu),
         gpu / n
     );
-    if let Some((avail, from)) = available_host_bytes() {
+    if let Ok(Some((avail, from))) = available_host_bytes() {
         if cpu > avail {
             s.push_str(&format!(
                 "; this will NOT fit here: {} available ({from}), at most {} agents fit on the CPU backend",
