@@ -18,6 +18,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use gen::{Flags, Rng, Seg};
+use skinswarm::run::{BackendChoice, Engine};
 use skinswarm::scenario::Overrides;
 use skinswarm::Scenario;
 
@@ -95,7 +96,9 @@ fn case(seed: u64, for_run: bool) -> Case {
 fn check_message(msg: &str, file: &str, case: &Case) {
     assert!(!msg.trim().is_empty(), "empty message for {case}");
     assert!(msg.len() <= MESSAGE_MAX_BYTES, "message of {} bytes for {case}: {}", msg.len(), &msg[..300]);
-    assert!(msg.contains(file) || msg.contains("--"), "message names neither the file nor an option for {case}: {msg}");
+    // A sweep file's error may name its base scenario instead (resolved next to it).
+    let names_a_file = msg.contains(file) || (case.base.starts_with("sweep") && msg.contains(".toml"));
+    assert!(names_a_file || msg.contains("--"), "message names neither the file nor an option for {case}: {msg}");
 }
 
 /// Checks an accepted scenario: every number in it is finite and the derived sizes are usable.
@@ -168,7 +171,8 @@ fn generated_scenarios_and_flags_validate_in_process_without_panics() {
 }
 
 /// Runs an accepted scenario for 3 steps at no more than 100 agents on the CPU
-/// backend, in process; every metric of every step must be finite.
+/// backend, in process: it must end, without a panic, and every metric it
+/// reports must be finite (a typed error, such as the finite-state guard's, is a clean end).
 fn tiny_run(sc: &Scenario) -> Result<(), String> {
     let mut sc = sc.clone();
     sc.steps = 3;
@@ -184,7 +188,8 @@ fn tiny_run(sc: &Scenario) -> Result<(), String> {
     std::thread::spawn(move || {
         let mut bad = None;
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            skinswarm::run::simulate_cpu(&sc, |m, _, _| {
+            let (mut engine, _) = Engine::new(&sc, BackendChoice::Cpu)?;
+            skinswarm::run::simulate(&sc, &mut engine, |m, _, _| {
                 let nulls = nulls_in(&serde_json::to_value(m).unwrap(), "");
                 if !nulls.is_empty() && bad.is_none() {
                     bad = Some(format!("non-finite {nulls:?} at step {}", m.step));
@@ -195,7 +200,10 @@ fn tiny_run(sc: &Scenario) -> Result<(), String> {
         let _ = tx.send(match (r, bad) {
             (Err(_), _) => Err("panic in a short CPU run".to_string()),
             (Ok(_), Some(b)) => Err(b),
-            (Ok(_), None) => Ok(()),
+            // A typed error (the finite-state guard's, for one) is a clean end.
+            (Ok(Err(e)), None) if !e.to_string().is_empty() => Ok(()),
+            (Ok(Err(_)), None) => Err("an error without a message".to_string()),
+            (Ok(Ok(_)), None) => Ok(()),
         });
     });
     rx.recv_timeout(CASE_TIMEOUT).unwrap_or_else(|_| Err(format!("no end of a short CPU run after {CASE_TIMEOUT:?}")))
@@ -300,9 +308,15 @@ fn check_outputs(dir: &Path, case: &Case) {
         let text = std::fs::read_to_string(&f).unwrap_or_else(|e| panic!("{}: {e} for {case}", f.display()));
         if f.extension().is_some_and(|e| e == "json") {
             let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-            // The nulls that mean "none", not a non-finite number.
-            let allowed = ["ct", "adapter", "error", "scenario.render.camera_center", "checkpoint", "resumed_from"];
-            let bad: Vec<String> = nulls_in(&v, "").into_iter().filter(|k| !allowed.contains(&k.as_str())).collect();
+            // serde_json writes a non-finite float as null. The numbers checked: the
+            // whole summary (its `ct` is null for "never") and the scenario of the
+            // manifest (its `render.camera_center` is null for "follow the groups");
+            // the manifest's other nulls mean "none" (adapter, error, checkpoint).
+            let checked = |k: &String| {
+                let summary = f.ends_with("summary.json") && k != "ct";
+                summary || (k.starts_with("scenario.") && k != "scenario.render.camera_center")
+            };
+            let bad: Vec<String> = nulls_in(&v, "").into_iter().filter(checked).collect();
             assert!(bad.is_empty(), "{}: null (non-finite) at {bad:?} for {case}", f.display());
         } else {
             for (n, line) in text.lines().enumerate().skip(1) {
