@@ -97,6 +97,7 @@ pub fn make_figures(
         let is_barrier = f.scenario == "barrier";
         let opts = RunOptions {
             scenario_file: path.clone(),
+            overlays: Vec::new(),
             out_dir: run_dir.clone(),
             force: true,
             progress: false,

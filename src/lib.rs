@@ -17,6 +17,7 @@ pub mod gpu;
 pub mod metrics;
 pub mod model;
 pub mod output;
+pub mod overlay;
 pub mod params;
 pub mod plots;
 pub mod render;

@@ -37,6 +37,9 @@ enum Command {
         /// Scale the scenario to N agents at constant density (`scale.agents`).
         #[arg(long, value_name = "N")]
         scale: Option<u64>,
+        /// Partial scenario merged over the scenario before `--set` (repeatable; later ones win).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
         /// Override any scenario key: `--set defense.v_max=8`, `--set skin.r_target[2]=36`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -92,6 +95,9 @@ enum Command {
     Sweep {
         /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml.
         sweep: PathBuf,
+        /// Partial scenario merged over the sweep's base scenario before its overrides `--set` (repeatable; later ones win).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
         /// Output directory [default: output/sweep/].
         #[arg(long, default_value = "output/sweep")]
         out: PathBuf,
@@ -146,6 +152,9 @@ enum Command {
     Validate {
         /// Scenario file (TOML).
         scenario: PathBuf,
+        /// Partial scenario merged over the scenario before `--set` (repeatable; later ones win).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
         /// Override any scenario key, as for `run`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -155,12 +164,18 @@ enum Command {
     },
 }
 
-fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option<u32>) -> Result<Scenario, Error> {
+fn load(
+    path: &std::path::Path,
+    overlays: &[PathBuf],
+    set: &[String],
+    seed: Option<u64>,
+    steps: Option<u32>,
+) -> Result<Scenario, Error> {
     let mut all: Vec<String> = set.to_vec();
     if let Some(s) = seed {
         all.push(format!("seed={s}"));
     }
-    let mut sc = Scenario::load(path, &all)?;
+    let mut sc = Scenario::load_with(path, overlays, &all)?;
     if let Some(s) = steps {
         // A shorter run keeps the snapshots that fall inside it.
         sc.steps = s;
@@ -194,8 +209,8 @@ fn main() -> ExitCode {
 fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Validate { scenario, set, print } => {
-            let sc = load(&scenario, &set, None, None)?;
+        Command::Validate { scenario, overlay, set, print } => {
+            let sc = load(&scenario, &overlay, &set, None, None)?;
             if print {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
             }
@@ -233,7 +248,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Verify { scenario, steps, set } => {
-            let sc = load(&scenario, &set, None, None)?;
+            let sc = load(&scenario, &[], &set, None, None)?;
             let t0 = std::time::Instant::now();
             let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
             eprintln!(
@@ -256,8 +271,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             eprintln!("all passes agree within tolerance");
             Ok(ExitCode::SUCCESS)
         }
-        Command::Sweep { sweep, out, shard, force, backend } => {
-            let sw = skinswarm::sweep::Sweep::load(&sweep)?;
+        Command::Sweep { sweep, overlay, out, shard, force, backend } => {
+            let sw = skinswarm::sweep::Sweep::load_with(&sweep, &overlay, &[])?;
             let t0 = std::time::Instant::now();
             match shard {
                 Some(s) => {
@@ -412,6 +427,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             seed,
             steps,
             scale,
+            overlay,
             set,
             snapshots,
             force,
@@ -431,7 +447,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
                 sets.push(format!("output.snapshots=[{}]", list.join(",")));
             }
-            let sc = load(&scenario, &sets, seed, steps)?;
+            let sc = load(&scenario, &overlay, &sets, seed, steps)?;
             if let Some(t) = threads {
                 if t == 0 {
                     return Err(Error::BadOption { option: "--threads", message: "must be at least 1".into() }.into());
@@ -469,6 +485,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             let opts = RunOptions {
                 scenario_file: scenario.clone(),
+                overlays: overlay.clone(),
                 out_dir: out_dir.clone(),
                 force,
                 progress: !quiet,

@@ -166,6 +166,8 @@ impl Engine {
 pub struct RunOptions {
     /// Scenario file (recorded in the manifest).
     pub scenario_file: PathBuf,
+    /// Overlays merged over the scenario file (recorded in the manifest).
+    pub overlays: Vec<PathBuf>,
     /// Output directory.
     pub out_dir: PathBuf,
     /// Overwrite a non-empty output directory.
@@ -218,6 +220,7 @@ pub struct Summary {
 struct Manifest<'a> {
     status: RunStatus,
     scenario_file: String,
+    overlays: Vec<String>,
     seed: u64,
     steps_requested: u32,
     steps_completed: u32,
@@ -452,6 +455,7 @@ pub fn run_engine_to_dir(
     let mut manifest = Manifest {
         status: RunStatus::Running,
         scenario_file: opts.scenario_file.display().to_string(),
+        overlays: opts.overlays.iter().map(|p| p.display().to_string()).collect(),
         seed: sc.seed,
         steps_requested: sc.steps,
         steps_completed: 0,

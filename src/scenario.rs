@@ -105,8 +105,35 @@ impl Scenario {
         Self::from_toml(&text, path, overrides)
     }
 
+    /// Reads a scenario file, merges the overlays over it in order (each a
+    /// partial scenario: its tables merge key by key, its values and arrays
+    /// replace the file's), then applies the overrides and validates.
+    /// A range error names the file (with the line) that set the key last:
+    /// the last overlay holding it, else the scenario file.
+    pub fn load_with(path: &Path, overlays: &[PathBuf], overrides: &[String]) -> Result<Self> {
+        if overlays.is_empty() {
+            return Self::load(path, overrides);
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let mut table = parse_partial(&text, path)?;
+        let mut layers = Vec::with_capacity(overlays.len());
+        for o in overlays {
+            let otext = std::fs::read_to_string(o).map_err(|e| Error::io(o, "reading", e))?;
+            crate::overlay::merge(&mut table, parse_partial(&otext, o)?);
+            layers.push((o.as_path(), otext));
+        }
+        let merged = toml::to_string(&table)
+            .map_err(|e| Error::Parse { path: path.to_path_buf(), message: format!("merging the overlays: {e}") })?;
+        Self::from_toml_with(&merged, path, overrides, &|e| crate::overlay::attribute(e, path, &text, &layers))
+    }
+
     /// Parses a scenario from TOML text; `path` is used in messages and for the default name.
     pub fn from_toml(text: &str, path: &Path, overrides: &[String]) -> Result<Self> {
+        Self::from_toml_with(text, path, overrides, &|e| with_line(e, text))
+    }
+
+    /// [`Scenario::from_toml`] with `locate` adding the file and line to range errors.
+    fn from_toml_with(text: &str, path: &Path, overrides: &[String], locate: &dyn Fn(Error) -> Error) -> Result<Self> {
         let parse_err = |e: toml::de::Error| Error::Parse {
             path: path.to_path_buf(),
             message: e.to_string().trim_end().to_string(),
@@ -132,10 +159,10 @@ impl Scenario {
         }
         if scenario.scale.agents > 0 {
             let c = Checker { path, overridden: &overridden };
-            c.int("scale.agents", scenario.scale.agents as f64, 1.0, 1e8).map_err(|e| with_line(e, text))?;
+            c.int("scale.agents", scenario.scale.agents as f64, 1.0, 1e8).map_err(locate)?;
             scenario.scale_to(scenario.scale.agents as usize);
         }
-        scenario.validate(path, &overridden).map_err(|e| with_line(e, text))?;
+        scenario.validate(path, &overridden).map_err(locate)?;
         Ok(scenario)
     }
 
@@ -345,8 +372,17 @@ impl Scenario {
     }
 }
 
+/// Parses a (partial) scenario document: checked against the scenario's keys
+/// and types first, so that an error carries the file's line and column.
+fn parse_partial(text: &str, path: &Path) -> Result<toml::Table> {
+    let parse_err =
+        |e: toml::de::Error| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() };
+    let _: Scenario = toml::from_str(text).map_err(parse_err)?;
+    toml::from_str(text).map_err(parse_err)
+}
+
 /// Adds the line of the offending key to a range error on a key of the file.
-fn with_line(e: Error, text: &str) -> Error {
+pub(crate) fn with_line(e: Error, text: &str) -> Error {
     match e {
         Error::Invalid { path, key, value, allowed } if !path.starts_with("--set") => {
             let path = match key_line(text, &key) {
@@ -498,7 +534,7 @@ fn parse_key(key: &str) -> std::result::Result<Vec<KeyPart<'_>>, String> {
 
 /// Applies `key=value` to `table`, checking the key against the reference
 /// (default) scenario; returns the key.
-fn apply_override(table: &mut toml::Table, reference: &toml::Table, arg: &str) -> Result<String> {
+pub(crate) fn apply_override(table: &mut toml::Table, reference: &toml::Table, arg: &str) -> Result<String> {
     let err = |message: String| Error::Override { arg: arg.to_string(), message };
     let (key, raw) =
         arg.split_once('=').ok_or_else(|| err("expected key=value, for example defense.v_max=8".into()))?;

@@ -64,11 +64,19 @@ pub struct Sweep {
     pub base: Scenario,
     /// The runs, in the fixed order.
     pub points: Vec<SweepPoint>,
+    /// Overlays merged over the base scenario (recorded in the manifest).
+    pub overlays: Vec<PathBuf>,
 }
 
 impl Sweep {
     /// Reads a sweep file and its base scenario.
     pub fn load(path: &Path) -> Result<Self> {
+        Self::load_with(path, &[], &[])
+    }
+
+    /// Reads a sweep file and its base scenario with `overlays` merged over the
+    /// base scenario and `extra` overrides applied after the sweep file's own.
+    pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
         let f: SweepFile = toml::from_str(&text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
@@ -87,7 +95,8 @@ impl Sweep {
             }
         }
         let base_path = path.parent().unwrap_or(Path::new(".")).join(&f.scenario);
-        let base = Scenario::load(&base_path, &f.overrides)?;
+        let overrides: Vec<String> = f.overrides.iter().chain(extra).cloned().collect();
+        let base = Scenario::load_with(&base_path, overlays, &overrides)?;
         let min_d = base.defense.safety_radius.iter().copied().fold(f32::INFINITY, f32::min);
         let mut points = Vec::new();
         for &delta_d in &f.delta_d {
@@ -108,7 +117,7 @@ impl Sweep {
         for p in &points {
             point_scenario(&base, p).validate(&base_path, &[])?;
         }
-        Ok(Sweep { file: f, base, points })
+        Ok(Sweep { file: f, base, points, overlays: overlays.to_vec() })
     }
 }
 
@@ -265,6 +274,7 @@ pub fn write_manifest(
     struct Manifest<'a> {
         sweep_file: String,
         sweep: &'a SweepFile,
+        overlays: Vec<String>,
         base_scenario: &'a Scenario,
         points: usize,
         runs_here: usize,
@@ -278,6 +288,7 @@ pub fn write_manifest(
     let m = Manifest {
         sweep_file: sweep_file.display().to_string(),
         sweep: &sw.file,
+        overlays: sw.overlays.iter().map(|p| p.display().to_string()).collect(),
         base_scenario: &sw.base,
         points: sw.points.len(),
         runs_here: runs,
