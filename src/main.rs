@@ -148,6 +148,30 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Fit scenario keys to targets (a fit file: parameters, experiments, targets, budget);
+    /// writes fit.csv, best.toml (an overlay), fit_convergence.png and fit.json.
+    Fit {
+        /// Fit file (TOML), e.g. scenarios/fit_paper.toml.
+        fit: PathBuf,
+        /// Output directory [default: output/fit-<file stem>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Partial scenario merged over every experiment's scenario (repeatable).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
+        /// Override the fit file's evaluation budget.
+        #[arg(long, value_name = "N")]
+        evaluations: Option<u32>,
+        /// Backend of the ensembles: cpu (bit-for-bit reproducible, the default), gpu, or auto.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+        /// Overwrite a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+        /// No line per evaluation.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Check a scenario file and print the resolved scenario.
     Validate {
         /// Scenario file (TOML).
@@ -187,6 +211,19 @@ fn load(
         sc.validate(std::path::Path::new("--steps"), &["steps".to_string()])?;
     }
     Ok(sc)
+}
+
+/// A flag set by Ctrl-C (a second Ctrl-C exits at once with code 130).
+fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    ctrlc::set_handler(move || {
+        if f.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    })
+    .context("installing the Ctrl-C handler")?;
+    Ok(flag)
 }
 
 fn main() -> ExitCode {
@@ -404,6 +441,34 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
             }
             eprintln!("-> {}", out.join("bench.csv").display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Fit { fit, out, overlay, evaluations, backend, force, quiet } => {
+            let mut f = skinswarm::fit::Fit::load(&fit, &overlay)?;
+            if let Some(n) = evaluations {
+                if n == 0 {
+                    return Err(
+                        Error::BadOption { option: "--evaluations", message: "must be at least 1".into() }.into()
+                    );
+                }
+                f.file.budget.evaluations = n;
+            }
+            let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(&fit));
+            skinswarm::run::prepare_out_dir(&out, force)?;
+            let flag = interrupt_flag()?;
+            let command: Vec<String> = std::env::args().collect();
+            let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(flag), &command.join(" "), !quiet)?;
+            eprintln!(
+                "fit: {} evaluations in {:.1} s ({:?}); best loss {} -> {}",
+                r.evaluations,
+                r.secs,
+                r.stop,
+                r.best.as_ref().map_or("none".into(), |b| format!("{:.4} at evaluation {}", b.loss, b.index)),
+                out.display()
+            );
+            if r.stop == skinswarm::fit::Stop::Interrupted {
+                return Ok(ExitCode::from(130));
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::SweepMerge { dir } => {

@@ -58,5 +58,20 @@ pub fn overlay_from_overrides(reference: &toml::Table, overrides: &[String]) -> 
     for arg in overrides {
         crate::scenario::apply_override(&mut out, reference, arg)?;
     }
+    shortest_f32(&mut out);
     Ok(out)
+}
+
+/// Rewrites every float as the shortest decimal of its f32 (the scenario's
+/// precision), so `0.05` reads `0.05` rather than `0.05000000074505806`.
+fn shortest_f32(t: &mut toml::Table) {
+    fn fix(v: &mut toml::Value) {
+        match v {
+            toml::Value::Float(x) => *x = (*x as f32).to_string().parse().unwrap_or(*x),
+            toml::Value::Array(a) => a.iter_mut().for_each(fix),
+            toml::Value::Table(t) => t.iter_mut().for_each(|(_, v)| fix(v)),
+            _ => {}
+        }
+    }
+    t.iter_mut().for_each(|(_, v)| fix(v));
 }

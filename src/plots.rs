@@ -305,3 +305,65 @@ pub fn plot_robustness(points: &[crate::sweep::PointSummary], path: &Path, size:
     }
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e))
 }
+
+/// The convergence of a fit: every evaluation's loss (points) and the best so
+/// far (line), on a log axis (losses below 1e-4 drawn at 1e-4).
+pub fn plot_convergence(losses: &[f64], path: &Path, size: (u32, u32)) -> Result<()> {
+    register_font();
+    let floor = 1e-4;
+    let ys: Vec<f64> = losses.iter().map(|&l| if l.is_finite() { l.max(floor) } else { floor }).collect();
+    let mut best = f64::INFINITY;
+    let best_so_far: Vec<(f64, f64)> = ys
+        .iter()
+        .enumerate()
+        .map(|(i, &y)| {
+            best = best.min(y);
+            (i as f64, best)
+        })
+        .collect();
+    let hi = ys.iter().copied().fold(floor * 10.0, f64::max) * 2.0;
+    let lo = ys.iter().copied().fold(hi, f64::min).max(floor) / 2.0;
+    let x_max = (ys.len().max(2) - 1) as f64;
+    let tmp = path.with_extension("partial.png");
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Fit convergence", (FONT, 20))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..x_max, (lo..hi).log_scale())
+            .map_err(|e| plot_err(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("evaluation")
+            .y_desc("loss")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.1e}"))
+            .label_style((FONT, 12))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+        chart
+            .draw_series(ys.iter().enumerate().map(|(i, &y)| Circle::new((i as f64, y), 2, BLUE.mix(0.5).filled())))
+            .map_err(|e| plot_err(path, e))?
+            .label("loss of each evaluation")
+            .legend(|(x, y)| Circle::new((x + 8, y), 3, BLUE.filled()));
+        chart
+            .draw_series(LineSeries::new(best_so_far, RED.stroke_width(2)))
+            .map_err(|e| plot_err(path, e))?
+            .label("best so far")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 12))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e))
+}

@@ -1,0 +1,488 @@
+//! `skinswarm fit`: fits scenario keys to targets on experiments.
+//!
+//! A fit file names the parameters (scenario keys with bounds, linear or log
+//! scale), the experiments (sweeps or scenarios with seeds, see
+//! [`crate::experiment`]), the targets (a statistic of an experiment with a
+//! target value or band, a tolerance and a weight) and the budget. The
+//! optimiser works in the unit cube of the parameters' scales; each
+//! evaluation runs all the experiments' members as ensembles and scores
+//! `loss = sum weight (distance / tolerance)^2` (distance 0 inside a band),
+//! plus a penalty for leaving the bounds. The optimisers are argmin's
+//! Nelder-Mead (restarted from the best point with a smaller simplex when it
+//! converges before the budget) and the `cmaes` crate's CMA-ES.
+//! The files written are in [`crate::fit_out`].
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::experiment::{run_all, ExperimentSpec, Loaded, StatSpec};
+use crate::run::BackendChoice;
+
+/// Loss of an evaluation whose scenario is invalid (for example unstable damping).
+pub const INVALID_LOSS: f64 = 1e9;
+/// Weight of the squared distance outside the unit cube.
+const BOUND_PENALTY: f64 = 100.0;
+
+/// The optimiser.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Optimiser {
+    /// argmin's Nelder-Mead simplex, restarted while budget remains.
+    #[default]
+    NelderMead,
+    /// CMA-ES (the `cmaes` crate), restarted while budget remains.
+    Cmaes,
+}
+
+/// Scale on which a parameter is searched.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scale {
+    /// Uniform in [min, max].
+    #[default]
+    Linear,
+    /// Uniform in [ln min, ln max] (min > 0).
+    Log,
+}
+
+/// A fitted parameter: one value written to one or more scenario keys.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamSpec {
+    /// The scenario keys that take the value (`--set` syntax, e.g. `defense.c1a[2][2]`).
+    pub keys: Vec<String>,
+    /// Lower bound.
+    pub min: f64,
+    /// Upper bound.
+    pub max: f64,
+    /// Search scale.
+    #[serde(default)]
+    pub scale: Scale,
+    /// Start value (default: the geometric or arithmetic middle of the bounds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+}
+
+impl ParamSpec {
+    /// The value at unit coordinate `u` in [0, 1], rounded to f32 (the scenario's precision).
+    pub fn at(&self, u: f64) -> f64 {
+        let x = match self.scale {
+            Scale::Linear => self.min + u * (self.max - self.min),
+            Scale::Log => self.min * (self.max / self.min).powf(u),
+        };
+        x as f32 as f64
+    }
+
+    /// The unit coordinate of `x`.
+    pub fn unit(&self, x: f64) -> f64 {
+        match self.scale {
+            Scale::Linear => (x - self.min) / (self.max - self.min),
+            Scale::Log => (x / self.min).ln() / (self.max / self.min).ln(),
+        }
+    }
+}
+
+/// A target: a statistic, its wanted value or band, tolerance and weight.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// Column name in fit.csv (letters, digits, `_`, `-`, `.`).
+    pub name: String,
+    /// The statistic.
+    pub of: StatSpec,
+    /// Wanted value.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+    /// Wanted band `[lo, hi]` (no loss inside).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub band: Option<[f64; 2]>,
+    /// Distance that costs `weight` (default: the band's width, or 5 % of |value|).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    /// Weight of the target.
+    #[serde(default = "one")]
+    pub weight: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl TargetSpec {
+    /// The target's loss term for the statistic's value `x`.
+    pub fn loss(&self, x: f64) -> f64 {
+        let (d, tol) = match (self.value, self.band) {
+            (Some(v), _) => ((x - v).abs(), self.tolerance.unwrap_or((0.05 * v.abs()).max(1e-6))),
+            (None, Some([lo, hi])) => ((lo - x).max(x - hi).max(0.0), self.tolerance.unwrap_or((hi - lo).max(1e-6))),
+            (None, None) => (0.0, 1.0),
+        };
+        self.weight * (d / tol) * (d / tol)
+    }
+}
+
+/// The budget of a fit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Budget {
+    /// Evaluations at most.
+    pub evaluations: u32,
+    /// Wall-clock seconds at most (checked before each evaluation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
+}
+
+/// A fit file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitFile {
+    /// One line on what is fitted.
+    #[serde(default)]
+    pub description: String,
+    /// The optimiser.
+    #[serde(default)]
+    pub optimiser: Optimiser,
+    /// Seed of CMA-ES's sampling (Nelder-Mead is deterministic).
+    #[serde(default = "seed_one")]
+    pub seed: u64,
+    /// Initial step (simplex edge, or CMA-ES sigma) in the unit cube, in (0, 1].
+    #[serde(default = "initial_step")]
+    pub initial_step: f64,
+    /// The budget.
+    pub budget: Budget,
+    /// Fitted parameters.
+    #[serde(rename = "parameter")]
+    pub parameters: Vec<ParamSpec>,
+    /// Experiments.
+    #[serde(rename = "experiment")]
+    pub experiments: Vec<ExperimentSpec>,
+    /// Targets.
+    #[serde(rename = "target")]
+    pub targets: Vec<TargetSpec>,
+}
+
+fn seed_one() -> u64 {
+    1
+}
+fn initial_step() -> f64 {
+    0.25
+}
+
+/// A loaded fit: the file, where it lives, the overlays under it and the experiments at the start.
+pub struct Fit {
+    /// The fit file as read.
+    pub file: FitFile,
+    /// Its path.
+    pub path: PathBuf,
+    /// Overlays merged over every experiment's scenario.
+    pub overlays: Vec<PathBuf>,
+    /// The experiments at the start point (for the manifest and the overlay's reference).
+    pub start: Vec<Loaded>,
+}
+
+fn invalid(path: &Path, key: &str, value: impl ToString, allowed: &str) -> Error {
+    Error::Invalid { path: path.to_path_buf(), key: key.into(), value: value.to_string(), allowed: allowed.into() }
+}
+
+impl Fit {
+    /// Reads and checks a fit file; `overlays` apply to every experiment.
+    pub fn load(path: &Path, overlays: &[PathBuf]) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let file: FitFile = toml::from_str(&text)
+            .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
+        check_file(&file, path)?;
+        let mut fit = Fit { file, path: path.to_path_buf(), overlays: overlays.to_vec(), start: Vec::new() };
+        let u0 = fit.start_unit();
+        fit.start = fit.load_experiments(&fit.overrides(&u0))?;
+        for (i, t) in fit.file.targets.iter().enumerate() {
+            t.of.check(&fit.start, path, &format!("target[{i}] ({})", t.name))?;
+        }
+        Ok(fit)
+    }
+
+    /// The start point in the unit cube.
+    pub fn start_unit(&self) -> Vec<f64> {
+        self.file.parameters.iter().map(|p| p.start.map_or(0.5, |s| p.unit(s))).collect()
+    }
+
+    /// The `key=value` overrides of the point `u` (clamped to the cube).
+    pub fn overrides(&self, u: &[f64]) -> Vec<String> {
+        let mut out = Vec::new();
+        for (p, &ui) in self.file.parameters.iter().zip(u) {
+            let x = p.at(ui.clamp(0.0, 1.0)) as f32;
+            out.extend(p.keys.iter().map(|k| format!("{k}={x:?}")));
+        }
+        out
+    }
+
+    /// The experiments with the overrides applied.
+    pub fn load_experiments(&self, overrides: &[String]) -> Result<Vec<Loaded>> {
+        let dir = self.path.parent().unwrap_or(Path::new("."));
+        self.file.experiments.iter().map(|e| e.load(dir, &self.overlays, overrides, &self.path)).collect()
+    }
+}
+
+fn check_file(f: &FitFile, path: &Path) -> Result<()> {
+    if f.parameters.is_empty() || f.experiments.is_empty() || f.targets.is_empty() {
+        return Err(invalid(
+            path,
+            "parameter / experiment / target",
+            "[]",
+            "at least one [[parameter]], [[experiment]] and [[target]]",
+        ));
+    }
+    if !(1..=1_000_000).contains(&f.budget.evaluations) {
+        return Err(invalid(path, "budget.evaluations", f.budget.evaluations, "an integer in [1, 1000000]"));
+    }
+    if let Some(s) = f.budget.seconds {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(invalid(path, "budget.seconds", s, "a finite number > 0"));
+        }
+    }
+    if !(f.initial_step > 0.0 && f.initial_step <= 1.0) {
+        return Err(invalid(path, "initial_step", f.initial_step, "a number in (0, 1]"));
+    }
+    for (i, p) in f.parameters.iter().enumerate() {
+        let key = |k: &str| format!("parameter[{i}].{k}");
+        if p.keys.is_empty() {
+            return Err(invalid(path, &key("keys"), "[]", "at least one scenario key"));
+        }
+        if !(p.min.is_finite() && p.max.is_finite() && p.min < p.max) {
+            return Err(invalid(path, &key("max"), p.max, &format!("a finite number above min = {}", p.min)));
+        }
+        if p.scale == Scale::Log && p.min <= 0.0 {
+            return Err(invalid(path, &key("min"), p.min, "a number > 0 for scale = \"log\""));
+        }
+        if let Some(s) = p.start {
+            if !(s >= p.min && s <= p.max) {
+                return Err(invalid(path, &key("start"), s, &format!("a number in [{}, {}]", p.min, p.max)));
+            }
+        }
+    }
+    let mut names: Vec<&str> = Vec::new();
+    for (i, t) in f.targets.iter().enumerate() {
+        let key = |k: &str| format!("target[{i}].{k}");
+        let safe = |c: char| c.is_ascii_alphanumeric() || "_-.".contains(c);
+        if t.name.is_empty() || !t.name.chars().all(safe) || names.contains(&t.name.as_str()) {
+            return Err(invalid(path, &key("name"), &t.name, "a unique non-empty name of letters, digits, _ - ."));
+        }
+        names.push(&t.name);
+        match (t.value, t.band) {
+            (Some(v), None) if v.is_finite() => {}
+            (None, Some([lo, hi])) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
+            _ => {
+                return Err(invalid(
+                    path,
+                    &key("value"),
+                    "value / band",
+                    "exactly one of value = X or band = [LO, HI], LO <= HI",
+                ))
+            }
+        }
+        if t.tolerance.is_some_and(|x| !(x.is_finite() && x > 0.0)) {
+            return Err(invalid(path, &key("tolerance"), t.tolerance.unwrap_or(0.0), "a finite number > 0"));
+        }
+        if !(t.weight.is_finite() && t.weight >= 0.0) {
+            return Err(invalid(path, &key("weight"), t.weight, "a finite number >= 0"));
+        }
+    }
+    let mut ex: Vec<&str> = Vec::new();
+    for (i, e) in f.experiments.iter().enumerate() {
+        if e.name.is_empty() || ex.contains(&e.name.as_str()) {
+            return Err(invalid(path, &format!("experiment[{i}].name"), &e.name, "a unique non-empty name"));
+        }
+        ex.push(&e.name);
+    }
+    Ok(())
+}
+
+/// One evaluation: the parameters, each target's statistic, the loss.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    /// Index (from 0).
+    pub index: usize,
+    /// Parameter values (clamped to the bounds, f32 precision).
+    pub params: Vec<f64>,
+    /// Each target's statistic (empty if the scenario was invalid).
+    pub targets: Vec<f64>,
+    /// The loss (with the bound penalty).
+    pub loss: f64,
+    /// Wall time of the evaluation in seconds.
+    pub secs: f64,
+    /// Why the point is invalid, if it is.
+    pub invalid: Option<String>,
+}
+
+/// Why a fit stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stop {
+    /// The evaluation budget was used.
+    Evaluations,
+    /// The time budget was used.
+    Seconds,
+    /// Interrupted (Ctrl-C); the evaluations so far are kept.
+    Interrupted,
+}
+
+/// Runs evaluations within the budget and records them.
+pub struct Evaluator<'a> {
+    fit: &'a Fit,
+    backend: BackendChoice,
+    interrupt: Option<Arc<AtomicBool>>,
+    start: Instant,
+    /// Every evaluation so far.
+    pub records: Vec<Evaluation>,
+    /// Why it stopped, once it has.
+    pub stop: Option<Stop>,
+    /// A hard error (the backend failed), which ends the fit.
+    pub error: Option<Error>,
+    /// Called after each evaluation (to write fit.csv and report progress).
+    on_eval: Box<dyn FnMut(&[Evaluation]) + 'a>,
+}
+
+impl<'a> Evaluator<'a> {
+    /// An evaluator of `fit` on `backend`; `on_eval` is called after each evaluation.
+    pub fn new(
+        fit: &'a Fit,
+        backend: BackendChoice,
+        interrupt: Option<Arc<AtomicBool>>,
+        on_eval: Box<dyn FnMut(&[Evaluation]) + 'a>,
+    ) -> Self {
+        Evaluator {
+            fit,
+            backend,
+            interrupt,
+            start: Instant::now(),
+            records: Vec::new(),
+            stop: None,
+            error: None,
+            on_eval,
+        }
+    }
+
+    /// The loss at `u`, or None once the fit has stopped.
+    pub fn eval(&mut self, u: &[f64]) -> Option<f64> {
+        if self.stop.is_none() {
+            let b = &self.fit.file.budget;
+            if self.records.len() >= b.evaluations as usize {
+                self.stop = Some(Stop::Evaluations);
+            } else if b.seconds.is_some_and(|s| self.start.elapsed().as_secs_f64() >= s) {
+                self.stop = Some(Stop::Seconds);
+            } else if self.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+                self.stop = Some(Stop::Interrupted);
+            }
+        }
+        if self.stop.is_some() || self.error.is_some() {
+            return None;
+        }
+        let t0 = Instant::now();
+        let penalty: f64 = BOUND_PENALTY * u.iter().map(|x| (x - x.clamp(0.0, 1.0)).powi(2)).sum::<f64>();
+        let params: Vec<f64> = self.fit.file.parameters.iter().zip(u).map(|(p, x)| p.at(x.clamp(0.0, 1.0))).collect();
+        let (targets, loss, invalid) = match self.fit.load_experiments(&self.fit.overrides(u)) {
+            Err(e) => (Vec::new(), INVALID_LOSS, Some(e.to_string())),
+            Ok(exps) => match run_all(&exps, self.backend, self.interrupt.as_ref()) {
+                Err(e) => {
+                    self.error = Some(e);
+                    return None;
+                }
+                Ok(None) => {
+                    self.stop = Some(Stop::Interrupted);
+                    return None;
+                }
+                Ok(Some(results)) => {
+                    let vals: Vec<f64> =
+                        self.fit.file.targets.iter().map(|t| t.of.value(&exps, &results).mean).collect();
+                    let loss = self.fit.file.targets.iter().zip(&vals).map(|(t, &v)| t.loss(v)).sum::<f64>();
+                    (vals, loss, None)
+                }
+            },
+        };
+        let loss = loss + penalty;
+        let index = self.records.len();
+        self.records.push(Evaluation { index, params, targets, loss, secs: t0.elapsed().as_secs_f64(), invalid });
+        (self.on_eval)(&self.records);
+        Some(loss)
+    }
+
+    /// The best evaluation so far (the lowest loss, the earliest on ties).
+    pub fn best(&self) -> Option<&Evaluation> {
+        self.records.iter().min_by(|a, b| a.loss.total_cmp(&b.loss).then(a.index.cmp(&b.index)))
+    }
+
+    /// Unit coordinates of an evaluation's parameters.
+    pub fn unit_of(&self, e: &Evaluation) -> Vec<f64> {
+        self.fit.file.parameters.iter().zip(&e.params).map(|(p, &x)| p.unit(x)).collect()
+    }
+
+    /// Seconds since the evaluator started.
+    pub fn elapsed(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+}
+
+/// Runs the fit's optimiser until the budget is spent (or an interrupt).
+pub fn optimise(ev: &mut Evaluator<'_>) {
+    let f = &ev.fit.file;
+    let (opt, step0, seed) = (f.optimiser, f.initial_step, f.seed);
+    let mut x0 = ev.fit.start_unit();
+    let mut step = step0;
+    for restart in 0u64.. {
+        match opt {
+            Optimiser::NelderMead => nelder_mead(ev, &x0, step),
+            Optimiser::Cmaes => cmaes_run(ev, &x0, step, seed.wrapping_add(restart)),
+        }
+        if ev.stop.is_some() || ev.error.is_some() {
+            break;
+        }
+        // Converged before the budget: restart from the best point with half the step.
+        x0 = ev.best().map(|b| ev.unit_of(b)).unwrap_or(x0);
+        step = (step * 0.5).max(0.02);
+    }
+}
+
+struct NmProblem<'e, 'a>(std::cell::RefCell<&'e mut Evaluator<'a>>);
+
+impl argmin::core::CostFunction for NmProblem<'_, '_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, p: &Vec<f64>) -> std::result::Result<f64, argmin::core::Error> {
+        // argmin's Nelder-Mead unwraps the costs of its first simplex, so a
+        // spent budget is a (cheap, unrecorded) worst loss, never an error;
+        // the iteration limit then ends the run.
+        Ok(self.0.borrow_mut().eval(p).unwrap_or(INVALID_LOSS))
+    }
+}
+
+fn nelder_mead(ev: &mut Evaluator<'_>, x0: &[f64], step: f64) {
+    let mut simplex = vec![x0.to_vec()];
+    for i in 0..x0.len() {
+        let mut v = x0.to_vec();
+        v[i] += if v[i] + step <= 1.0 { step } else { -step };
+        simplex.push(v);
+    }
+    let solver =
+        argmin::solver::neldermead::NelderMead::new(simplex).with_sd_tolerance(1e-6).expect("a non-negative tolerance");
+    // Every iteration evaluates at least once, so the evaluations left bound the iterations needed.
+    let left = (ev.fit.file.budget.evaluations as usize).saturating_sub(ev.records.len()) as u64;
+    let problem = NmProblem(std::cell::RefCell::new(ev));
+    // Ends by convergence or at the iteration limit; a cost never fails.
+    let _ = argmin::core::Executor::new(problem, solver).configure(|s| s.max_iters(left)).run();
+}
+
+fn cmaes_run(ev: &mut Evaluator<'_>, x0: &[f64], step: f64, seed: u64) {
+    let cell = std::cell::RefCell::new(ev);
+    let objective = |x: &cmaes::DVector<f64>| cell.borrow_mut().eval(x.as_slice()).unwrap_or(INVALID_LOSS);
+    let built = cmaes::CMAESOptions::new(x0.to_vec(), step).seed(seed).tol_fun(1e-9).build(objective);
+    let Ok(mut state) = built else { return };
+    while state.next().is_none() {
+        let ev = cell.borrow();
+        if ev.stop.is_some() || ev.error.is_some() {
+            break;
+        }
+    }
+}
