@@ -121,6 +121,8 @@ pub struct MemberResult {
     pub ct: Option<u32>,
     /// Steps the member ran for.
     pub steps: u32,
+    /// Mean distance to q_d per defense class at the last step.
+    pub radii: [f32; crate::params::NUM_CLASSES],
 }
 
 /// Runs every member of `experiments`, grouped into as few ensembles as the
@@ -162,7 +164,8 @@ pub fn run_all(
             return Ok(None);
         }
         for ((&(e, m), s), sum) in pairs.iter().zip(series).zip(summaries) {
-            out[e][m] = MemberResult { series: s, ct: sum.ct, steps: sum.steps_completed };
+            out[e][m] =
+                MemberResult { series: s, ct: sum.ct, steps: sum.steps_completed, radii: sum.mean_radius_by_class };
         }
     }
     Ok(Some(out))
@@ -180,6 +183,12 @@ pub enum Statistic {
     Converged,
     /// A metrics.csv column (`metric`) at `step`, or its mean over `window`.
     Metric,
+    /// The largest value of a column over `window` (or at `step`).
+    MetricMax,
+    /// The smallest value of a column over `window` (or at `step`).
+    MetricMin,
+    /// The mean distance to q_d of defense class `class` at the last step.
+    Radius,
 }
 
 /// A statistic of a selection of an experiment's members.
@@ -205,6 +214,9 @@ pub struct StatSpec {
     /// The steps `[first, last]` over which `statistic = "metric"` is averaged.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<[u32; 2]>,
+    /// The defense class (0 inner, 1 middle, 2 outer) of `statistic = "radius"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub class: Option<usize>,
 }
 
 /// Mean, population standard deviation and count of a statistic.
@@ -228,7 +240,10 @@ impl StatSpec {
         if ex.labels.iter().filter(|l| self.selects(l)).count() == 0 {
             return Err(invalid(file, what, "its delta_d / f_scale_factor", "a selection of at least one member"));
         }
-        if self.statistic == Statistic::Metric {
+        if self.statistic == Statistic::Radius && !self.class.is_some_and(|c| c < crate::params::NUM_CLASSES) {
+            return Err(invalid(file, &format!("{what}.class"), format!("{:?}", self.class).as_str(), "0, 1 or 2"));
+        }
+        if matches!(self.statistic, Statistic::Metric | Statistic::MetricMax | Statistic::MetricMin) {
             let name = self.metric.as_deref().unwrap_or("");
             if !crate::metrics::COLUMNS[1..].contains(&name) {
                 return Err(invalid(file, &format!("{what}.metric"), name, "a metrics.csv column other than step"));
@@ -278,13 +293,19 @@ impl StatSpec {
             Statistic::Lqi => r.series.last().map_or(0.0, |m| m.lqi as f64),
             Statistic::Ct => r.ct.unwrap_or(r.steps) as f64,
             Statistic::Converged => r.ct.is_some() as u8 as f64,
-            Statistic::Metric => {
+            Statistic::Metric | Statistic::MetricMax | Statistic::MetricMin => {
                 let name = self.metric.as_deref().unwrap_or("");
                 let (a, b) =
                     self.window.map_or_else(|| (self.step.unwrap_or(1), self.step.unwrap_or(1)), |w| (w[0], w[1]));
                 let rows = &r.series[(a as usize - 1).min(r.series.len())..(b as usize).min(r.series.len())];
-                rows.iter().map(|m| column(m, name)).sum::<f64>() / rows.len().max(1) as f64
+                let xs = rows.iter().map(|m| column(m, name));
+                match self.statistic {
+                    Statistic::MetricMax => xs.fold(f64::NEG_INFINITY, f64::max),
+                    Statistic::MetricMin => xs.fold(f64::INFINITY, f64::min),
+                    _ => xs.sum::<f64>() / rows.len().max(1) as f64,
+                }
             }
+            Statistic::Radius => r.radii[self.class.unwrap_or(0)] as f64,
         }
     }
 }

@@ -402,7 +402,8 @@ impl<'a> Evaluator<'a> {
                 }
             },
         };
-        let loss = loss + penalty;
+        // A state that left the finite numbers scores as an invalid point (and keeps CMA-ES going).
+        let loss = if loss.is_nan() { INVALID_LOSS } else { loss.min(INVALID_LOSS) } + penalty;
         let index = self.records.len();
         self.records.push(Evaluation { index, params, targets, loss, secs: t0.elapsed().as_secs_f64(), invalid });
         (self.on_eval)(&self.records);

@@ -24,6 +24,7 @@ pub mod overlay;
 pub mod params;
 pub mod plots;
 pub mod render;
+pub mod reproduce;
 pub mod rng;
 pub mod run;
 pub mod scenario;

@@ -172,6 +172,27 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run every claim of the paper for the defaults and the fitted overlay; writes a report with figures.
+    Reproduce {
+        /// Directory of the figures.
+        #[arg(long, default_value = "output/reproduce")]
+        out: PathBuf,
+        /// The report [default: OUT/REPRODUCTION.md].
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// The fitted overlay; `none` for the defaults alone.
+        #[arg(long, default_value = "scenarios/overlays/paper_fit.toml")]
+        overlay: String,
+        /// Seeds 1..=N per claim.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Directory of the shipped scenarios.
+        #[arg(long, default_value = "scenarios")]
+        scenarios: PathBuf,
+        /// Backend of the ensembles: cpu (the default), gpu, or auto.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+    },
     /// Check a scenario file and print the resolved scenario.
     Validate {
         /// Scenario file (TOML).
@@ -469,6 +490,32 @@ fn real_main() -> anyhow::Result<ExitCode> {
             if r.stop == skinswarm::fit::Stop::Interrupted {
                 return Ok(ExitCode::from(130));
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Reproduce { out, report, overlay, seeds, scenarios, backend } => {
+            if !(1..=1000).contains(&seeds) {
+                return Err(
+                    Error::BadOption { option: "--seeds", message: format!("{seeds}: allowed 1..=1000") }.into()
+                );
+            }
+            let report = report.unwrap_or_else(|| out.join("REPRODUCTION.md"));
+            let overlay = (overlay != "none").then(|| PathBuf::from(&overlay));
+            let flag = interrupt_flag()?;
+            let t0 = std::time::Instant::now();
+            let opts = skinswarm::reproduce::ReproduceOptions {
+                scenarios,
+                overlay,
+                seeds,
+                out: out.clone(),
+                report: report.clone(),
+                backend,
+                interrupt: Some(flag),
+            };
+            if !skinswarm::reproduce::reproduce(&opts)? {
+                eprintln!("reproduce: interrupted; nothing written");
+                return Ok(ExitCode::from(130));
+            }
+            eprintln!("reproduce: {:.1} s -> {}", t0.elapsed().as_secs_f64(), report.display());
             Ok(ExitCode::SUCCESS)
         }
         Command::SweepMerge { dir } => {

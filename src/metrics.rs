@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::PAR_CHUNK;
-use crate::params::NUM_CLASSES;
+use crate::params::{TdtReading, NUM_CLASSES};
 use crate::scenario::Scenario;
 use crate::state::AgentSlices;
 
@@ -51,10 +51,21 @@ pub struct StepMetrics {
     pub caip: f32,
     /// DRUR(t): alerted defenders within the half-angle of the threat direction / N_defense.
     pub drur: f32,
-    /// TDT(t): steps so far at which the threat group's mean heading turned by more than the threshold.
-    pub tdt: u32,
+    /// TDT(t) in the scenario's reading (`metrics.tdt_reading`); by default the
+    /// steps so far at which the threat group's mean heading turned by more than the threshold.
+    #[serde(serialize_with = "integral_as_integer")]
+    pub tdt: f32,
     /// Threat agents inside the core radius at this step.
     pub core_intrusion: u32,
+}
+
+/// Writes an integral float as an integer (TDT's default reading is a count, written as before).
+fn integral_as_integer<S: serde::Serializer>(x: &f32, s: S) -> std::result::Result<S::Ok, S::Error> {
+    if x.fract() == 0.0 && x.abs() < 1e9 {
+        s.serialize_i64(*x as i64)
+    } else {
+        s.serialize_f32(*x)
+    }
 }
 
 /// Column names of `metrics.csv`, in order.
@@ -352,6 +363,12 @@ pub struct MetricsTracker {
     intrusion_steps: u32,
     tdt: u32,
     prev_heading: Option<f32>,
+    /// Steps of the first and the latest group-heading turn (for the interval reading).
+    turn_steps: Option<(u32, u32)>,
+    /// Each threat agent's previous heading, by original id less N_defense (agent reading).
+    agent_heading: Vec<Option<f32>>,
+    /// Turns of all threat agents so far (agent reading).
+    agent_turns: u64,
     /// First step with LQI above the CT threshold.
     pub ct: Option<u32>,
     /// Largest rho_perception seen.
@@ -380,6 +397,8 @@ impl MetricsTracker {
             if let Some(prev) = self.prev_heading {
                 if wrap_angle(h - prev).abs() > m.tdt_threshold_deg.to_radians() {
                     self.tdt += 1;
+                    let first = self.turn_steps.map_or(step, |t| t.0);
+                    self.turn_steps = Some((first, step));
                 }
             }
             self.prev_heading = Some(h);
@@ -403,8 +422,56 @@ impl MetricsTracker {
             dsr,
             caip,
             drur: frac(s.drur_count),
-            tdt: self.tdt,
+            tdt: self.tdt_value(sc),
             core_intrusion: s.core,
+        }
+    }
+}
+
+impl MetricsTracker {
+    /// TDT in the scenario's reading.
+    fn tdt_value(&self, sc: &Scenario) -> f32 {
+        match sc.metrics.tdt_reading {
+            TdtReading::GroupCount => self.tdt as f32,
+            TdtReading::AgentMeanCount => {
+                let n = sc.n_threat();
+                if n == 0 {
+                    0.0
+                } else {
+                    (self.agent_turns as f64 / n as f64) as f32
+                }
+            }
+            TdtReading::GroupInterval => match self.turn_steps {
+                Some((first, last)) if self.tdt >= 2 => (last - first) as f32 / (self.tdt - 1) as f32,
+                _ => 0.0,
+            },
+        }
+    }
+
+    /// Counts the turns of each threat agent's own heading (the `agent_mean_count`
+    /// reading), from the velocities of one simulation's agents (`range` of `a`)
+    /// after a step; call it before [`MetricsTracker::observe`] of that step.
+    pub fn observe_agents(&mut self, a: &crate::state::Agents, range: std::ops::Range<usize>, sc: &Scenario) {
+        let n_def = sc.n_defense();
+        let threshold = sc.metrics.tdt_threshold_deg.to_radians();
+        self.agent_heading.resize(sc.n_threat(), None);
+        for i in range {
+            if a.class[i] != crate::params::THREAT_CLASS {
+                continue;
+            }
+            let v = a.vel[i];
+            let Some(slot) = (a.orig_id[i] as usize).checked_sub(n_def).and_then(|j| self.agent_heading.get_mut(j))
+            else {
+                continue;
+            };
+            if v == Vec2::ZERO {
+                continue;
+            }
+            let h = v.y.atan2(v.x);
+            if let Some(prev) = *slot {
+                self.agent_turns += (wrap_angle(h - prev).abs() > threshold) as u64;
+            }
+            *slot = Some(h);
         }
     }
 }

@@ -35,6 +35,20 @@ pub enum DefenseModel {
     Traditional,
 }
 
+/// How TDT is read (the paper defines it as an average interval between
+/// forced path changes but computes a count of turns above pi/6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TdtReading {
+    /// Steps so far at which the threat group's mean heading turned by more than the threshold.
+    #[default]
+    GroupCount,
+    /// Mean over threat agents of each agent's own count of steps at which its heading turned by more than the threshold.
+    AgentMeanCount,
+    /// Mean interval (steps) between successive turns of the group's mean heading (0 until the second turn).
+    GroupInterval,
+}
+
 /// Form of the exponential in the repulsive branch of `phi_skin` (MODEL.md 2.1 \[choice\]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -404,6 +418,8 @@ pub struct MetricParams {
     pub drur_half_angle_deg: f32,
     /// TDT heading-change threshold (degrees). Paper: 30 (pi / 6).
     pub tdt_threshold_deg: f32,
+    /// How TDT is read: `group_count` (the paper's computation), `agent_mean_count` or `group_interval`.
+    pub tdt_reading: TdtReading,
     /// LQI convergence threshold of CT. Paper: 0.9.
     pub ct_threshold: f32,
 }
@@ -417,6 +433,7 @@ impl Default for MetricParams {
             w_angular: 0.5,
             drur_half_angle_deg: 45.0,
             tdt_threshold_deg: 30.0,
+            tdt_reading: TdtReading::GroupCount,
             ct_threshold: 0.9,
         }
     }

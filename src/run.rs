@@ -301,9 +301,20 @@ pub fn simulate_members(
     };
     record_radii(engine.metric_sums()?, &mut radii);
     let mut analyses = vec![ThreatAnalysis::default(); k];
+    let agent_tdt = members.iter().any(|sc| sc.metrics.tdt_reading == crate::params::TdtReading::AgentMeanCount);
     for _ in 0..members[0].steps {
         analyses.copy_from_slice(engine.step()?);
         let step = engine.step_index();
+        if agent_tdt {
+            // The per-agent TDT reading needs the agents' velocities (a readback on the GPU).
+            let a = engine.agents()?;
+            let mut first = 0;
+            for (t, sc) in trackers.iter_mut().zip(members) {
+                let n = sc.n_defense() + sc.n_threat();
+                t.observe_agents(a, first..first + n, sc);
+                first += n;
+            }
+        }
         let sums = engine.metric_sums()?;
         for (m, sc) in members.iter().enumerate() {
             last[m] = trackers[m].observe(step, &sums[m], &analyses[m], sc);

@@ -1,0 +1,215 @@
+//! Overlays, `fit` (a tiny budget), `reproduce` (one seed) and the TDT readings,
+//! through the command line. Small scenarios and few steps: seconds in all.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
+}
+
+fn scenarios() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn print_resolved(args: &[&str]) -> toml::Table {
+    let o = bin().arg("validate").args(args).arg("--print").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap()
+}
+
+#[test]
+fn overlays_merge_in_order_under_set() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = write(tmp.path(), "a.toml", "[defense]\nv_max = 5.0\n[skin]\nxi_base = 0.1\n");
+    let b = write(tmp.path(), "b.toml", "[defense]\nv_max = 6.0\n");
+    let barrier = scenarios().join("barrier.toml");
+    let (bs, a_s, b_s) = (barrier.to_str().unwrap(), a.to_str().unwrap(), b.to_str().unwrap());
+    let t = print_resolved(&[bs, "--overlay", a_s, "--overlay", b_s]);
+    // The later overlay wins, the earlier one's other keys stay, the file's own keys stay.
+    assert_eq!(t["defense"]["v_max"].as_float(), Some(6.0));
+    assert_eq!(t["skin"]["xi_base"].as_float().map(|x| x as f32), Some(0.1));
+    assert_eq!(t["output"]["snapshots"].as_array().unwrap().len(), 6);
+    assert_eq!(t["defense"]["a"].as_float(), Some(4.0));
+    // --set applies after the overlays.
+    let t = print_resolved(&[bs, "--overlay", a_s, "--set", "defense.v_max=7"]);
+    assert_eq!(t["defense"]["v_max"].as_float(), Some(7.0));
+}
+
+#[test]
+fn a_bad_overlay_is_named_with_its_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = write(tmp.path(), "bad.toml", "# comment\n[defense]\nv_max = -3.0\n");
+    let o = bin().arg("validate").arg(scenarios().join("barrier.toml")).arg("--overlay").arg(&bad).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("bad.toml:3") && e.contains("defense.v_max") && e.contains("[0, 1000000)"), "{e}");
+    let unknown = write(tmp.path(), "unknown.toml", "[defense]\nvmax = 3.0\n");
+    let o =
+        bin().arg("validate").arg(scenarios().join("barrier.toml")).arg("--overlay").arg(&unknown).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("unknown.toml") && stderr(&o).contains("vmax"), "{}", stderr(&o));
+}
+
+#[test]
+fn target_loss_is_the_squared_distance_in_tolerances() {
+    use skinswarm::experiment::{StatSpec, Statistic};
+    use skinswarm::fit::TargetSpec;
+    let of = StatSpec {
+        experiment: "e".into(),
+        statistic: Statistic::Ct,
+        delta_d: None,
+        f_scale_factor: None,
+        metric: None,
+        step: None,
+        window: None,
+        class: None,
+    };
+    let band = TargetSpec {
+        name: "t".into(),
+        of: of.clone(),
+        value: None,
+        band: Some([42.0, 80.0]),
+        tolerance: Some(10.0),
+        weight: 2.0,
+    };
+    // Inside the band nothing; 20 steps above it is 2 tolerances: 2 * 2^2.
+    assert_eq!(band.loss(60.0), 0.0);
+    assert!((band.loss(100.0) - 8.0).abs() < 1e-12);
+    assert!((band.loss(37.0) - 2.0 * 0.25).abs() < 1e-12);
+    // A value with the default tolerance, 5 % of it: 0.99 is 0.09 = 2 tolerances from 0.9.
+    let value = TargetSpec { name: "v".into(), of, value: Some(0.9), band: None, tolerance: None, weight: 1.0 };
+    assert!((value.loss(0.99) - 4.0).abs() < 1e-9);
+}
+
+const TINY_FIT: &str = r#"
+budget = { evaluations = 5 }
+initial_step = 0.4
+
+[[parameter]]
+keys = ["defense.v_max"]
+min = 2.0
+max = 10.0
+scale = "log"
+start = 10.0
+
+[[experiment]]
+name = "layer"
+scenario = "LAYERING"
+seeds = [1, 2]
+overrides = ["steps=40"]
+
+[[target]]
+name = "ct"
+of = { experiment = "layer", statistic = "ct" }
+band = [24.0, 30.0]
+tolerance = 3.0
+"#;
+
+#[test]
+fn a_tiny_fit_writes_every_evaluation_and_an_overlay_of_its_best() {
+    let tmp = tempfile::tempdir().unwrap();
+    let layering = scenarios().join("layering.toml");
+    let fit = write(tmp.path(), "tiny.toml", &TINY_FIT.replace("LAYERING", layering.to_str().unwrap()));
+    let out = tmp.path().join("out");
+    let o = bin().arg("fit").arg(&fit).arg("--out").arg(&out).arg("-q").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["fit.csv", "best.toml", "fit.json", "fit_convergence.png"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("fit.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("eval,defense.v_max,ct,loss,seconds,invalid"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').take(4).map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 5, "the budget is 5 evaluations");
+    // The first evaluation is the start (v_max 10; CT 15 at the default speed per docs/model.md,
+    // and within a step of it over these seeds); every loss is the band distance in tolerances, squared.
+    assert_eq!(rows[0][1], 10.0);
+    assert!((rows[0][2] - 15.0).abs() <= 1.0, "CT at v_max 10: {}", rows[0][2]);
+    for r in &rows {
+        let d = (24.0 - r[2]).max(r[2] - 30.0).max(0.0);
+        assert!((r[3] - (d / 3.0).powi(2)).abs() < 1e-4, "row {r:?}");
+    }
+    // A slower defense takes longer to reach its rings, so the fit moves v_max down.
+    let best = rows.iter().min_by(|a, b| a[3].total_cmp(&b[3])).unwrap();
+    assert!(best[1] < 10.0 && best[3] < rows[0][3], "best {best:?} start {:?}", rows[0]);
+    // best.toml is an overlay holding the best evaluation's value.
+    let t = print_resolved(&[layering.to_str().unwrap(), "--overlay", out.join("best.toml").to_str().unwrap()]);
+    assert_eq!(t["defense"]["v_max"].as_float().map(|x| x as f32), Some(best[1] as f32));
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(m["evaluations"], 5);
+    assert_eq!(m["stop"], "evaluations");
+    assert_eq!(m["experiments"][0]["seeds"], serde_json::json!([1, 2]));
+}
+
+#[test]
+fn reproduce_writes_a_row_per_claim_for_both_sets() {
+    let tmp = tempfile::tempdir().unwrap();
+    let overlay = write(tmp.path(), "o.toml", "[defense]\nv_max = 5.0\n");
+    let out = tmp.path().join("rep");
+    let o = bin()
+        .args(["reproduce", "--seeds", "1", "--scenarios"])
+        .arg(scenarios())
+        .arg("--out")
+        .arg(&out)
+        .arg("--overlay")
+        .arg(&overlay)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(out.join("REPRODUCTION.md")).unwrap();
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| figure")).collect();
+    assert_eq!(rows.len(), 38, "{md}");
+    assert!(md.contains("| defaults | in band | fitted | in band |"));
+    // Simulation 3 keeps the core clean with the defaults (docs/model.md): DSR 1 throughout.
+    let dsr = rows.iter().find(|l| l.contains("DSR 100 %")).unwrap();
+    assert!(dsr.contains("| 1.000 +- 0.000 | yes |"), "{dsr}");
+    for set in ["defaults", "fitted"] {
+        for f in ["fig3_robustness.png", "fig6_defense.png", "fig8_symmetry.png"] {
+            assert!(out.join(set).join(f).is_file(), "{set}/{f}");
+        }
+    }
+}
+
+fn tdt_column(dir: &Path, reading: Option<&str>) -> Vec<f64> {
+    let mut c = bin();
+    c.arg("run").arg(scenarios().join("barrier.toml")).args(["--backend", "cpu", "-q", "--out"]).arg(dir);
+    if let Some(r) = reading {
+        c.arg("--set").arg(format!("metrics.tdt_reading={r}"));
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let col = csv.lines().next().unwrap().split(',').position(|h| h == "tdt").unwrap();
+    csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect()
+}
+
+#[test]
+fn tdt_readings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let default = tdt_column(&tmp.path().join("d"), None);
+    let group = tdt_column(&tmp.path().join("g"), Some("group_count"));
+    assert_eq!(default, group, "the default reading is the group count");
+    let agent = tdt_column(&tmp.path().join("a"), Some("agent_mean_count"));
+    let interval = tdt_column(&tmp.path().join("i"), Some("group_interval"));
+    // Counts never decrease, and a mean of per-agent counts is at most the steps so far.
+    for (t, w) in agent.windows(2).enumerate() {
+        assert!(w[1] >= w[0] && w[1] <= (t + 2) as f64, "step {}: {w:?}", t + 2);
+    }
+    // The interval reading is 0 until the group has turned twice.
+    for (g, i) in group.iter().zip(&interval) {
+        if *g < 2.0 {
+            assert_eq!(*i, 0.0);
+        }
+    }
+}
