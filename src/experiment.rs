@@ -125,6 +125,9 @@ pub struct MemberResult {
     pub radii: [f32; crate::params::NUM_CLASSES],
 }
 
+/// What the members of one ensemble share: steps, adaptive model, renumbering period.
+type EnsembleKey = (u32, bool, u32);
+
 /// Runs every member of `experiments`, grouped into as few ensembles as the
 /// backend allows. Returns, per experiment, its members' results; None if
 /// `interrupt` was set before all of them finished.
@@ -134,7 +137,7 @@ pub fn run_all(
     interrupt: Option<&Arc<AtomicBool>>,
 ) -> Result<Option<Vec<Vec<MemberResult>>>> {
     // Group (experiment, member) pairs by what an ensemble's members must share.
-    let mut groups: Vec<((u32, bool, u32), Vec<(usize, usize)>)> = Vec::new();
+    let mut groups: Vec<(EnsembleKey, Vec<(usize, usize)>)> = Vec::new();
     for (e, ex) in experiments.iter().enumerate() {
         for (m, sc) in ex.members.iter().enumerate() {
             let key = (sc.steps, sc.model == crate::params::DefenseModel::Adaptive, sc.grid.reorder_every);
@@ -240,7 +243,7 @@ impl StatSpec {
         if ex.labels.iter().filter(|l| self.selects(l)).count() == 0 {
             return Err(invalid(file, what, "its delta_d / f_scale_factor", "a selection of at least one member"));
         }
-        if self.statistic == Statistic::Radius && !self.class.is_some_and(|c| c < crate::params::NUM_CLASSES) {
+        if self.statistic == Statistic::Radius && self.class.is_none_or(|c| c >= crate::params::NUM_CLASSES) {
             return Err(invalid(file, &format!("{what}.class"), format!("{:?}", self.class).as_str(), "0, 1 or 2"));
         }
         if matches!(self.statistic, Statistic::Metric | Statistic::MetricMax | Statistic::MetricMin) {

@@ -342,8 +342,11 @@ pub struct Evaluator<'a> {
     /// A hard error (the backend failed), which ends the fit.
     pub error: Option<Error>,
     /// Called after each evaluation (to write fit.csv and report progress).
-    on_eval: Box<dyn FnMut(&[Evaluation]) + 'a>,
+    on_eval: OnEval<'a>,
 }
+
+/// The callback after each evaluation, with every evaluation so far.
+pub type OnEval<'a> = Box<dyn FnMut(&[Evaluation]) + 'a>;
 
 impl<'a> Evaluator<'a> {
     /// An evaluator of `fit` on `backend`; `on_eval` is called after each evaluation.
@@ -351,7 +354,7 @@ impl<'a> Evaluator<'a> {
         fit: &'a Fit,
         backend: BackendChoice,
         interrupt: Option<Arc<AtomicBool>>,
-        on_eval: Box<dyn FnMut(&[Evaluation]) + 'a>,
+        on_eval: OnEval<'a>,
     ) -> Self {
         Evaluator {
             fit,

@@ -75,3 +75,26 @@ fn shortest_f32(t: &mut toml::Table) {
     }
     t.iter_mut().for_each(|(_, v)| fix(v));
 }
+
+/// The overlay at `path` as `key=value` overrides (every leaf value, arrays
+/// whole), so it can be applied after an experiment's own overrides, the way
+/// `fit` applied the fitted keys.
+pub fn to_overrides(path: &Path) -> crate::Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let _: crate::Scenario = toml::from_str(&text)
+        .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
+    let table: toml::Table = toml::from_str(&text)
+        .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
+    fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            match v {
+                toml::Value::Table(sub) => walk(&key, sub, out),
+                other => out.push(format!("{key}={other}")),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk("", &table, &mut out);
+    Ok(out)
+}

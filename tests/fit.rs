@@ -107,7 +107,7 @@ start = 10.0
 name = "layer"
 scenario = "LAYERING"
 seeds = [1, 2]
-overrides = ["steps=40"]
+overrides = ["steps=40", "output.snapshots=[]"]
 
 [[target]]
 name = "ct"
