@@ -9,8 +9,6 @@
 //! that converged, or a metrics.csv column at a step or averaged over a window.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -134,7 +132,7 @@ type EnsembleKey = (u32, bool, u32);
 pub fn run_all(
     experiments: &[Loaded],
     backend: BackendChoice,
-    interrupt: Option<&Arc<AtomicBool>>,
+    interrupt: Option<&crate::interrupt::Interrupt>,
 ) -> Result<Option<Vec<Vec<MemberResult>>>> {
     // Group (experiment, member) pairs by what an ensemble's members must share.
     let mut groups: Vec<(EnsembleKey, Vec<(usize, usize)>)> = Vec::new();
@@ -158,7 +156,7 @@ pub fn run_all(
             for (s, r) in series.iter_mut().zip(rows) {
                 s.push(*r);
             }
-            if interrupt.is_some_and(|f| f.load(Ordering::SeqCst)) {
+            if interrupt.is_some_and(|f| f.is_set()) {
                 stopped = true;
             }
             !stopped

@@ -13,8 +13,6 @@
 //! The files written are in [`crate::fit_out`].
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -333,7 +331,7 @@ pub enum Stop {
 pub struct Evaluator<'a> {
     fit: &'a Fit,
     backend: BackendChoice,
-    interrupt: Option<Arc<AtomicBool>>,
+    interrupt: Option<crate::interrupt::Interrupt>,
     start: Instant,
     /// Every evaluation so far.
     pub records: Vec<Evaluation>,
@@ -353,7 +351,7 @@ impl<'a> Evaluator<'a> {
     pub fn new(
         fit: &'a Fit,
         backend: BackendChoice,
-        interrupt: Option<Arc<AtomicBool>>,
+        interrupt: Option<crate::interrupt::Interrupt>,
         on_eval: OnEval<'a>,
     ) -> Self {
         Evaluator {
@@ -376,7 +374,7 @@ impl<'a> Evaluator<'a> {
                 self.stop = Some(Stop::Evaluations);
             } else if b.seconds.is_some_and(|s| self.start.elapsed().as_secs_f64() >= s) {
                 self.stop = Some(Stop::Seconds);
-            } else if self.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+            } else if self.interrupt.as_ref().is_some_and(|f| f.is_set()) {
                 self.stop = Some(Stop::Interrupted);
             }
         }

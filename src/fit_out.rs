@@ -4,8 +4,6 @@
 //! and `fit.json` (the manifest).
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use serde::Serialize;
 
@@ -89,7 +87,7 @@ pub fn run_fit(
     fit: &Fit,
     out: &Path,
     backend: BackendChoice,
-    interrupt: Option<Arc<AtomicBool>>,
+    interrupt: Option<crate::interrupt::Interrupt>,
     command: &str,
     progress: bool,
 ) -> Result<FitReport> {

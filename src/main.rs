@@ -1,14 +1,14 @@
 //! The `skinswarm` command line.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
+use skinswarm::interrupt::{CommandManifest, Interrupt, Signal};
 use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
+use skinswarm::sweep::Sweep;
 use skinswarm::{Error, Scenario};
 
 /// Simulator of heterogeneous swarms that defend themselves (Ma et al., Symmetry 2025, 17(9), 1555).
@@ -17,6 +17,36 @@ use skinswarm::{Error, Scenario};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Skip the memory pre-flight (the estimate of host and GPU memory checked
+    /// against what is available before allocating).
+    #[arg(long, global = true)]
+    no_memory_check: bool,
+}
+
+/// `--threads` above this multiple of the available parallelism is refused.
+const MAX_THREADS_PER_CORE: usize = 4;
+
+/// Checks `--threads` (at least 1, at most [`MAX_THREADS_PER_CORE`] x the cores).
+fn check_threads(t: usize) -> Result<(), Error> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let max = MAX_THREADS_PER_CORE * cores;
+    if t == 0 || t > max {
+        return Err(Error::BadOption {
+            option: "--threads",
+            message: format!(
+                "{t} is out of range: allowed 1 to {max} ({MAX_THREADS_PER_CORE} x the {cores} cores available); \
+                 leave it out to use every core"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Prints the stability bounds `sc` breaks as warnings.
+fn warn_stability(sc: &Scenario) {
+    for w in skinswarm::guard::stability_warnings(sc) {
+        eprintln!("warning: {w}");
+    }
 }
 
 #[derive(Subcommand)]
@@ -70,15 +100,22 @@ enum Command {
         /// Write plots of the metrics (figures 6-8) next to metrics.csv.
         #[arg(long)]
         plots: bool,
+        /// Write the whole state to DIR/checkpoint.bin every K steps (an interrupted run always writes one).
+        #[arg(long, value_name = "K", default_value_t = 0)]
+        checkpoint_every: u32,
+        /// Continue the run in DIR from its checkpoint.bin, with the same scenario, --set and --seed
+        /// (--steps may go further). The files there are completed as if the run had never stopped.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["force", "out"])]
+        resume: Option<PathBuf>,
     },
     /// Regenerate the paper's figures from the shipped scenarios.
     Figures {
         /// Output directory.
         #[arg(long, default_value = "output/figures")]
         out: PathBuf,
-        /// Directory of the shipped scenarios.
-        #[arg(long, default_value = "scenarios")]
-        scenarios: PathBuf,
+        /// Directory of the scenario files [default: the built-in copies of the shipped ones].
+        #[arg(long)]
+        scenarios: Option<PathBuf>,
         /// Backend.
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
@@ -95,7 +132,7 @@ enum Command {
     Sweep {
         /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml.
         sweep: PathBuf,
-        /// Partial scenario merged over the sweep's base scenario before its overrides `--set` (repeatable; later ones win).
+        /// Partial scenario merged over the sweep's base scenario before its overrides (repeatable; later ones win).
         #[arg(long = "overlay", value_name = "FILE")]
         overlay: Vec<PathBuf>,
         /// Output directory [default: output/sweep/].
@@ -125,12 +162,13 @@ enum Command {
         /// Timed steps per size (warm-up: a third of it, at least 2).
         #[arg(long, default_value_t = 10)]
         steps: u32,
-        /// Scenario to scale.
-        #[arg(long, default_value = "scenarios/scaling.toml")]
-        scenario: PathBuf,
-        /// Sweep file whose throughput is measured too (empty to skip).
-        #[arg(long, default_value = "scenarios/sweep_robustness.toml")]
-        sweep: String,
+        /// Scenario to scale [default: the built-in scenarios/scaling.toml].
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Sweep file whose throughput is measured too, empty to skip [default: the built-in
+        /// scenarios/sweep_robustness.toml].
+        #[arg(long)]
+        sweep: Option<String>,
     },
     /// Merge the part files of a sharded sweep into sweep.csv, sweep_summary.csv and the plot.
     SweepMerge {
@@ -220,7 +258,7 @@ fn load(
     if let Some(s) = seed {
         all.push(format!("seed={s}"));
     }
-    let mut sc = Scenario::load_with(path, overlays, &all)?;
+    let mut sc = Scenario::load_with(path, overlays, &all).map_err(|e| not_a_sweep(path, e))?;
     if let Some(s) = steps {
         // A shorter run keeps the snapshots that fall inside it.
         sc.steps = s;
@@ -234,17 +272,25 @@ fn load(
     Ok(sc)
 }
 
-/// A flag set by Ctrl-C (a second Ctrl-C exits at once with code 130).
-fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    ctrlc::set_handler(move || {
-        if f.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-    })
-    .context("installing the Ctrl-C handler")?;
-    Ok(flag)
+/// A scenario error on a sweep file becomes a pointer to `skinswarm sweep`.
+fn not_a_sweep(path: &Path, e: Error) -> Error {
+    let is_sweep = std::fs::read_to_string(path).is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
+    match e {
+        Error::Parse { .. } if is_sweep => Error::Parse {
+            path: path.to_path_buf(),
+            message: format!(
+                "this is a sweep file (it has `delta_d`, `f_scale_factor`, `seeds`), not a scenario: run it with \
+                 `skinswarm sweep {}` (`skinswarm validate` checks it too)",
+                path.display()
+            ),
+        },
+        e => e,
+    }
+}
+
+/// The exit code of a command stopped by `sig`.
+fn exit_for(sig: Signal) -> ExitCode {
+    ExitCode::from(sig.exit_code())
 }
 
 fn main() -> ExitCode {
@@ -259,6 +305,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
+            // A caught panic is a bug, not bad input: the exit code of a Rust panic.
+            if matches!(e.downcast_ref::<Error>(), Some(Error::Internal { .. })) {
+                return ExitCode::from(101);
+            }
             ExitCode::from(2)
         }
     }
@@ -266,8 +316,22 @@ fn main() -> ExitCode {
 
 fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
+    skinswarm::preflight::set_enabled(!cli.no_memory_check);
     match cli.command {
         Command::Validate { scenario, overlay, set, print } => {
+            let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
+            if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
+                let sw = Sweep::load(&scenario)?;
+                eprintln!(
+                    "{}: a valid sweep file ({} runs of {}, {} steps each); run it with `skinswarm sweep {}`",
+                    scenario.display(),
+                    sw.points.len(),
+                    sw.base.name,
+                    sw.base.steps,
+                    scenario.display()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
             let sc = load(&scenario, &overlay, &set, None, None)?;
             if print {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
@@ -283,9 +347,12 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     skinswarm::params::DefenseModel::Traditional => "traditional",
                 }
             );
+            warn_stability(&sc);
+            eprintln!("note: {}", skinswarm::preflight::describe(&sc));
             Ok(ExitCode::SUCCESS)
         }
         Command::Adapters => {
+            skinswarm::gpu::backends()?;
             let list = skinswarm::gpu::list_adapters();
             if list.is_empty() {
                 println!("no adapters found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)");
@@ -306,9 +373,28 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Verify { scenario, steps, set } => {
+            if steps == 0 {
+                return Err(Error::BadOption {
+                    option: "--steps",
+                    message: "0 steps compares nothing: allowed 1 or more".into(),
+                }
+                .into());
+            }
             let sc = load(&scenario, &[], &set, None, None)?;
+            warn_stability(&sc);
+            let stop = Interrupt::install()?;
             let t0 = std::time::Instant::now();
-            let mut gpu = skinswarm::gpu::GpuSim::new(&sc)?;
+            let one = std::slice::from_ref(&sc);
+            skinswarm::preflight::check_cpu("verify (the cpu side)", one)?;
+            let ctx = skinswarm::gpu::GpuContext::new()?;
+            let desc = format!("verify (the gpu side, {})", ctx.summary.name);
+            skinswarm::preflight::check_gpu(&desc, one, &ctx.summary.device_type)?;
+            let mut gpu = skinswarm::gpu::GpuSim::from_state(
+                &sc,
+                skinswarm::state::initial_agents(&sc),
+                skinswarm::state::Leaders::initial(&sc),
+                ctx,
+            )?;
             eprintln!(
                 "verify {}: {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
                 sc.name,
@@ -316,8 +402,12 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 gpu.adapter_name(),
                 t0.elapsed().as_secs_f64() * 1e3
             );
-            let reports = skinswarm::verify::verify_passes(&sc, steps, &mut gpu)?;
+            let (reports, compared) = skinswarm::verify::verify_passes_until(&sc, steps, &mut gpu, Some(&stop))?;
             skinswarm::verify::print_reports(&reports);
+            if let Some(sig) = stop.signal().filter(|_| compared < steps) {
+                eprintln!("interrupted by {sig}: {compared} of {steps} steps compared (the table covers those)");
+                return Ok(exit_for(sig));
+            }
             let bad = reports.iter().filter(|r| !r.ok).count();
             if bad > 0 {
                 eprintln!(
@@ -330,167 +420,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep { sweep, overlay, out, shard, force, backend } => {
-            let sw = skinswarm::sweep::Sweep::load_with(&sweep, &overlay, &[])?;
-            let t0 = std::time::Instant::now();
-            match shard {
-                Some(s) => {
-                    let (i, n) = skinswarm::sweep::parse_shard(&s)?;
-                    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
-                    let pts = skinswarm::sweep::shard_points(&sw.points, i, n);
-                    let (rows, used) = skinswarm::sweep::run_points_on(&sw.base, &pts, backend)?;
-                    let p = skinswarm::sweep::write_part(&rows, &out, i, n, sw.points.len())?;
-                    let name = format!("sweep.part-{i}-of-{n}.json");
-                    skinswarm::sweep::write_manifest(
-                        &sw,
-                        &sweep,
-                        &out,
-                        &name,
-                        Some((i, n)),
-                        skinswarm::sweep::Ran { runs: rows.len(), secs: t0.elapsed().as_secs_f64(), backend: used },
-                    )?;
-                    eprintln!(
-                        "shard {i}/{n}: {} of {} runs in {:.2} s -> {}",
-                        rows.len(),
-                        sw.points.len(),
-                        t0.elapsed().as_secs_f64(),
-                        p.display()
-                    );
-                }
-                None => {
-                    skinswarm::run::prepare_out_dir(&out, force)?;
-                    let (mut rows, used) = skinswarm::sweep::run_points_on(&sw.base, &sw.points, backend)?;
-                    let secs = t0.elapsed().as_secs_f64();
-                    skinswarm::sweep::write_outputs(&mut rows, &out)?;
-                    let ran = skinswarm::sweep::Ran { runs: rows.len(), secs, backend: used };
-                    skinswarm::sweep::write_manifest(&sw, &sweep, &out, "sweep.json", None, ran)?;
-                    eprintln!(
-                        "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {used} ensemble) -> {}",
-                        rows.len(),
-                        rows.len() as f64 / secs,
-                        out.display()
-                    );
-                }
-            }
-            Ok(ExitCode::SUCCESS)
+            sweep_cmd(&sweep, &overlay, &out, shard.as_deref(), force, backend)
         }
         Command::Bench { out, sizes, backends, steps, scenario, sweep } => {
-            let base = Scenario::load(&scenario, &[])?;
-            std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "creating", e))?;
-            let mut rows = Vec::new();
-            println!(
-                "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
-                "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
-            );
-            for name in &backends {
-                let backend = match name.as_str() {
-                    "cpu" => BackendChoice::Cpu,
-                    "gpu" => BackendChoice::Gpu,
-                    other => {
-                        return Err(Error::BadOption {
-                            option: "--backends",
-                            message: format!("`{other}`: expected cpu or gpu"),
-                        }
-                        .into())
-                    }
-                };
-                for &n in &sizes {
-                    let r = match skinswarm::bench::measure(&base, n, backend, (steps / 3).max(2), steps) {
-                        Ok(r) => r,
-                        Err(e) => {
-                            eprintln!("{name} at N = {n}: {e}");
-                            continue;
-                        }
-                    };
-                    println!(
-                        "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
-                        r.backend,
-                        r.adapter,
-                        r.n,
-                        r.steps,
-                        r.steps_per_s,
-                        r.agent_steps_per_s,
-                        r.host_bytes_per_agent,
-                        r.gpu_bytes_per_agent,
-                        r.reps
-                    );
-                    if !r.pass_ms.is_empty() {
-                        let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
-                        println!("     ms/step by pass: {}", parts.join(", "));
-                    }
-                    rows.push(r);
-                    skinswarm::bench::write_csv(&rows, &out)?;
-                }
-            }
-            if !sweep.is_empty() {
-                // The sweep as one ensemble on each backend (one set of buffers).
-                let sw = skinswarm::sweep::Sweep::load(std::path::Path::new(&sweep))?;
-                for name in &backends {
-                    let b = if name == "gpu" { BackendChoice::Gpu } else { BackendChoice::Cpu };
-                    let t0 = std::time::Instant::now();
-                    let (r, used) = match skinswarm::sweep::run_points_on(&sw.base, &sw.points, b) {
-                        Ok(x) => x,
-                        Err(e) => {
-                            eprintln!("sweep on {name}: {e}");
-                            continue;
-                        }
-                    };
-                    let secs = t0.elapsed().as_secs_f64();
-                    let agents: usize = sw.base.n_defense() + sw.base.n_threat();
-                    println!(
-                        "sweep {sweep} ({used} ensemble of {} members, {} agents): {secs:.2} s = {:.1} simulations/s, \
-                         {:.3e} agent-steps/s",
-                        r.len(),
-                        r.len() * agents,
-                        r.len() as f64 / secs,
-                        (r.len() * agents) as f64 * sw.base.steps as f64 / secs
-                    );
-                    // The same runs one simulation at a time (a few), for the ratio.
-                    let few = &sw.points[..sw.points.len().min(5)];
-                    let t0 = std::time::Instant::now();
-                    let mut done = 0;
-                    for p in few {
-                        if skinswarm::sweep::run_points_on(&sw.base, std::slice::from_ref(p), b).is_ok() {
-                            done += 1;
-                        }
-                    }
-                    let one_by_one = done as f64 / t0.elapsed().as_secs_f64();
-                    println!(
-                        "     one simulation at a time on {used}: {one_by_one:.1} simulations/s ({done} runs); \
-                         ensemble / separate = {:.1}x",
-                        r.len() as f64 / secs / one_by_one
-                    );
-                }
-            }
-            eprintln!("-> {}", out.join("bench.csv").display());
-            Ok(ExitCode::SUCCESS)
+            bench_cmd(&out, &sizes, &backends, steps, scenario.as_deref(), sweep.as_deref())
         }
         Command::Fit { fit, out, overlay, evaluations, backend, force, quiet } => {
-            let mut f = skinswarm::fit::Fit::load(&fit, &overlay)?;
-            if let Some(n) = evaluations {
-                if n == 0 {
-                    return Err(
-                        Error::BadOption { option: "--evaluations", message: "must be at least 1".into() }.into()
-                    );
-                }
-                f.file.budget.evaluations = n;
-            }
-            let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(&fit));
-            skinswarm::run::prepare_out_dir(&out, force)?;
-            let flag = interrupt_flag()?;
-            let command: Vec<String> = std::env::args().collect();
-            let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(flag), &command.join(" "), !quiet)?;
-            eprintln!(
-                "fit: {} evaluations in {:.1} s ({:?}); best loss {} -> {}",
-                r.evaluations,
-                r.secs,
-                r.stop,
-                r.best.as_ref().map_or("none".into(), |b| format!("{:.4} at evaluation {}", b.loss, b.index)),
-                out.display()
-            );
-            if r.stop == skinswarm::fit::Stop::Interrupted {
-                return Ok(ExitCode::from(130));
-            }
-            Ok(ExitCode::SUCCESS)
+            fit_cmd(&fit, out, &overlay, evaluations, backend, force, quiet)
         }
         Command::Reproduce { out, report, overlay, seeds, scenarios, backend } => {
             if !(1..=1000).contains(&seeds) {
@@ -500,7 +436,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             let report = report.unwrap_or_else(|| out.join("REPRODUCTION.md"));
             let overlay = (overlay != "none").then(|| PathBuf::from(&overlay));
-            let flag = interrupt_flag()?;
+            let stop = Interrupt::install()?;
             let t0 = std::time::Instant::now();
             let opts = skinswarm::reproduce::ReproduceOptions {
                 scenarios,
@@ -509,11 +445,11 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 out: out.clone(),
                 report: report.clone(),
                 backend,
-                interrupt: Some(flag),
+                interrupt: Some(stop.clone()),
             };
             if !skinswarm::reproduce::reproduce(&opts)? {
                 eprintln!("reproduce: interrupted; nothing written");
-                return Ok(ExitCode::from(130));
+                return Ok(exit_for(stop.signal().unwrap_or(Signal::Int)));
             }
             eprintln!("reproduce: {:.1} s -> {}", t0.elapsed().as_secs_f64(), report.display());
             Ok(ExitCode::SUCCESS)
@@ -525,10 +461,20 @@ fn real_main() -> anyhow::Result<ExitCode> {
         }
         Command::Figures { out, scenarios, backend, size, force } => {
             let size = skinswarm::render::parse_size(&size)?;
-            let secs = skinswarm::figures::make_figures(&scenarios, &out, backend, size, force)?;
+            let stop = Interrupt::install()?;
+            let r = skinswarm::figures::make_figures(scenarios.as_deref(), &out, backend, size, force, Some(&stop))?;
+            if let Some(sig) = r.interrupted {
+                eprintln!(
+                    "figures interrupted by {sig} after {:.1} s: the finished ones are in {} (see figures.json)",
+                    r.secs,
+                    out.display()
+                );
+                return Ok(exit_for(sig));
+            }
             eprintln!(
-                "figures written to {} in {secs:.1} s (index: {})",
+                "figures written to {} in {:.1} s (index: {})",
                 out.display(),
+                r.secs,
                 out.join("index.md").display()
             );
             Ok(ExitCode::SUCCESS)
@@ -550,6 +496,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             size,
             gif,
             plots,
+            checkpoint_every,
+            resume,
         } => {
             let mut sets = set;
             if let Some(n) = scale {
@@ -560,13 +508,14 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 sets.push(format!("output.snapshots=[{}]", list.join(",")));
             }
             let sc = load(&scenario, &overlay, &sets, seed, steps)?;
+            warn_stability(&sc);
             if let Some(t) = threads {
-                if t == 0 {
-                    return Err(Error::BadOption { option: "--threads", message: "must be at least 1".into() }.into());
-                }
+                check_threads(t)?;
                 rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("starting the thread pool")?;
             }
-            let out_dir = out.unwrap_or_else(|| PathBuf::from("output").join(&sc.name));
+            let out_dir = skinswarm::outdir::normalize(
+                &resume.clone().or(out).unwrap_or_else(|| PathBuf::from("output").join(&sc.name)),
+            )?;
             let (width, height) = skinswarm::render::parse_size(&size)?;
             let frames_opt = match frames {
                 Some(f) => Some(skinswarm::run::FrameOptions {
@@ -584,34 +533,49 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
                 None => None,
             };
-            let flag = Arc::new(AtomicBool::new(false));
-            {
-                let flag = flag.clone();
-                // A second Ctrl-C while stopping falls through to the default handler's exit.
-                ctrlc::set_handler(move || {
-                    if flag.swap(true, Ordering::SeqCst) {
-                        std::process::exit(130);
-                    }
-                })
-                .context("installing the Ctrl-C handler")?;
-            }
+            let stop = Interrupt::install()?;
             let opts = RunOptions {
                 scenario_file: scenario.clone(),
                 overlays: overlay.clone(),
                 out_dir: out_dir.clone(),
                 force,
                 progress: !quiet,
-                interrupt: Some(flag),
+                interrupt: Some(stop.clone()),
                 backend,
                 frames: frames_opt,
                 plots,
+                checkpoint_every,
             };
             let (engine, note) = Engine::new(&sc, backend)?;
             let on = match engine.adapter() {
                 Some(a) => format!("the gpu backend ({a})"),
                 None => "the cpu backend".to_string(),
             };
-            let (status, summary) = run_engine_to_dir(&sc, &opts, engine, note)?;
+            let (status, summary) = match resume {
+                None => run_engine_to_dir(&sc, &opts, engine, note)?,
+                Some(_) => {
+                    let ck = skinswarm::checkpoint::Checkpoint::read(&out_dir)?;
+                    ck.check_matches(&sc, &out_dir.join(skinswarm::checkpoint::FILE))?;
+                    if ck.binary != skinswarm::checkpoint::binary_identity() {
+                        eprintln!(
+                            "warning: the checkpoint was written by skinswarm {}, this is {}: the continued run may \
+                             differ from a straight run of either",
+                            ck.binary,
+                            skinswarm::checkpoint::binary_identity()
+                        );
+                    }
+                    if ck.backend != engine.backend() {
+                        eprintln!(
+                            "note: the checkpoint's steps ran on the {} backend, the rest runs on {}: the result \
+                             agrees with a straight run within the `verify` tolerances, not bit for bit",
+                            ck.backend,
+                            engine.backend()
+                        );
+                    }
+                    eprintln!("resuming {} from step {} of {}", sc.name, ck.step, sc.steps);
+                    skinswarm::run::resume_engine_to_dir(&sc, &opts, engine, note, ck)?
+                }
+            };
             let m = &summary.last;
             eprintln!(
                 "{}: {} steps on {on} in {:.2} s -> {}",
@@ -631,13 +595,181 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 m.psi_angular
             );
             if status == RunStatus::Interrupted {
+                let sig = stop.signal().unwrap_or(Signal::Int);
                 eprintln!(
-                    "  interrupted: the files hold the {} steps completed (see run.json)",
-                    summary.steps_completed
+                    "  interrupted by {sig}: the files hold the {} steps completed (see run.json); continue with \
+                     `skinswarm run {} --resume {}` (and the same --set/--seed)",
+                    summary.steps_completed,
+                    scenario.display(),
+                    out_dir.display()
                 );
-                return Ok(ExitCode::from(130));
+                return Ok(exit_for(sig));
             }
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `skinswarm fit`: runs the fit to its budget (or a signal) and writes its files.
+fn fit_cmd(
+    fit: &Path,
+    out: Option<PathBuf>,
+    overlays: &[PathBuf],
+    evaluations: Option<u32>,
+    backend: BackendChoice,
+    force: bool,
+    quiet: bool,
+) -> anyhow::Result<ExitCode> {
+    let mut f = skinswarm::fit::Fit::load(fit, overlays)?;
+    if let Some(n) = evaluations {
+        if n == 0 {
+            return Err(Error::BadOption { option: "--evaluations", message: "must be at least 1".into() }.into());
+        }
+        f.file.budget.evaluations = n;
+    }
+    let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(fit));
+    skinswarm::run::prepare_out_dir(&out, force)?;
+    let stop = Interrupt::install()?;
+    let command: Vec<String> = std::env::args().collect();
+    let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(stop.clone()), &command.join(" "), !quiet)?;
+    eprintln!(
+        "fit: {} evaluations in {:.1} s ({:?}); best loss {} -> {}",
+        r.evaluations,
+        r.secs,
+        r.stop,
+        r.best.as_ref().map_or("none".into(), |b| format!("{:.4} at evaluation {}", b.loss, b.index)),
+        out.display()
+    );
+    if r.stop == skinswarm::fit::Stop::Interrupted {
+        return Ok(exit_for(stop.signal().unwrap_or(Signal::Int)));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `skinswarm sweep`: the whole sweep, or one shard's part file.
+fn sweep_cmd(
+    sweep: &Path,
+    overlays: &[PathBuf],
+    out: &Path,
+    shard: Option<&str>,
+    force: bool,
+    backend: BackendChoice,
+) -> anyhow::Result<ExitCode> {
+    let out = &skinswarm::outdir::normalize(out)?;
+    let sw = Sweep::load_with(sweep, overlays, &[])?;
+    let shard = shard.map(skinswarm::sweep::parse_shard).transpose()?;
+    let manifest_name = match shard {
+        Some((i, n)) => {
+            std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+            // A part file from an earlier try is stale until this shard completes.
+            let old = out.join(skinswarm::sweep::part_name(i, n));
+            if old.is_file() {
+                std::fs::remove_file(&old).map_err(|e| Error::io(&old, "removing", e))?;
+            }
+            skinswarm::shard::part_manifest_name(i, n)
+        }
+        None => {
+            skinswarm::outdir::prepare(out, force, skinswarm::outdir::SWEEP_FILES)?;
+            "sweep.json".to_string()
+        }
+    };
+    let stop = Interrupt::install()?;
+    let t0 = std::time::Instant::now();
+    let e = skinswarm::sweep::run_sweep_to_dir(&sw, sweep, out, shard, backend, Some(&stop))?;
+    let secs = t0.elapsed().as_secs_f64();
+    if let Some(sig) = e.interrupted {
+        eprintln!(
+            "sweep interrupted by {sig} at step {} of {}: no run finished, no rows written ({} says interrupted)",
+            e.steps_completed,
+            sw.base.steps,
+            out.join(&manifest_name).display()
+        );
+        return Ok(exit_for(sig));
+    }
+    match shard {
+        Some((i, n)) => {
+            let p = out.join(skinswarm::sweep::part_name(i, n));
+            eprintln!("shard {i}/{n}: {} of {} runs in {secs:.2} s -> {}", e.rows.len(), sw.points.len(), p.display());
+        }
+        None => {
+            eprintln!(
+                "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {} ensemble) -> {}",
+                e.rows.len(),
+                e.rows.len() as f64 / secs,
+                e.backend,
+                out.display()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `skinswarm bench`: every backend at every size, then the sweep; stops
+/// between measurements on SIGINT or SIGTERM, `bench.csv` holding the finished ones.
+fn bench_cmd(
+    out: &Path,
+    sizes: &[usize],
+    backends: &[String],
+    steps: u32,
+    scenario: Option<&Path>,
+    sweep: Option<&str>,
+) -> anyhow::Result<ExitCode> {
+    if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
+        return Err(Error::BadOption {
+            option: "--sizes",
+            message: format!("{z} agents: every size must be at least 1"),
+        }
+        .into());
+    }
+    if steps == 0 {
+        return Err(Error::BadOption {
+            option: "--steps",
+            message: "0 timed steps measure nothing: allowed 1 or more".into(),
+        }
+        .into());
+    }
+    let out = &skinswarm::outdir::normalize(out)?;
+    let base = match scenario {
+        Some(p) => Scenario::load(p, &[])?,
+        None => skinswarm::shipped::scenario("scaling.toml", &[])?,
+    };
+    let sw = match sweep {
+        Some("") => None,
+        Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
+        None => Some((
+            skinswarm::shipped::sweep("sweep_robustness.toml")?,
+            skinswarm::shipped::label("sweep_robustness.toml").display().to_string(),
+        )),
+    };
+    let mut chosen = Vec::new();
+    for name in backends {
+        chosen.push(match name.as_str() {
+            "cpu" => BackendChoice::Cpu,
+            "gpu" => BackendChoice::Gpu,
+            other => {
+                return Err(Error::BadOption {
+                    option: "--backends",
+                    message: format!("`{other}`: expected cpu or gpu"),
+                }
+                .into())
+            }
+        });
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+    let stop = Interrupt::install()?;
+    let mut manifest = CommandManifest::start("bench");
+    let manifest_path = out.join("bench.json");
+    manifest.write(&manifest_path)?;
+    let sweep = sw.as_ref().map(|(s, l)| (s, l.as_str()));
+    let result = skinswarm::bench_run::run_all(out, sizes, &chosen, steps, &base, sweep, &stop, &mut manifest.done);
+    let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
+    manifest.end(signal, result.as_ref().err());
+    manifest.write(&manifest_path)?;
+    result?;
+    eprintln!("-> {}", out.join("bench.csv").display());
+    if let Some(sig) = signal {
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", manifest.done.len());
+        return Ok(exit_for(sig));
+    }
+    Ok(ExitCode::SUCCESS)
 }

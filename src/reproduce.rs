@@ -9,8 +9,6 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use crate::error::{Error, Result};
 use crate::experiment::{run_all, ExperimentSpec, Loaded, MemberResult, StatSpec, Statistic, Value};
@@ -273,7 +271,7 @@ fn run_set(
     overlays: &[PathBuf],
     seeds: &[u64],
     backend: BackendChoice,
-    interrupt: Option<&Arc<AtomicBool>>,
+    interrupt: Option<&crate::interrupt::Interrupt>,
 ) -> Result<Option<SetResult>> {
     let file = scenarios.join("(reproduce)");
     // The overlay applies after each experiment's own overrides (the sweep's
@@ -341,7 +339,7 @@ pub struct ReproduceOptions {
     /// Backend of the ensembles.
     pub backend: BackendChoice,
     /// Set to stop between runs (nothing is written then).
-    pub interrupt: Option<Arc<AtomicBool>>,
+    pub interrupt: Option<crate::interrupt::Interrupt>,
 }
 
 /// Runs every claim for the defaults and the overlay, writes the figures and the report.
