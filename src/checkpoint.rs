@@ -26,7 +26,7 @@ use crate::state::{Agents, Leaders};
 /// Name of the checkpoint file in a run's output directory.
 pub const FILE: &str = "checkpoint.bin";
 const MAGIC: &[u8; 8] = b"SKSWCKPT";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// The state of a single run after `step` steps.
 #[derive(Clone, Debug, PartialEq)]

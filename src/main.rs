@@ -67,6 +67,9 @@ enum Command {
         /// Scale the scenario to N agents at constant density (`scale.agents`).
         #[arg(long, value_name = "N")]
         scale: Option<u64>,
+        /// Partial scenario merged over the scenario before `--set` (repeatable; later ones win).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
         /// Override any scenario key: `--set defense.v_max=8`, `--set skin.r_target[2]=36`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -129,6 +132,9 @@ enum Command {
     Sweep {
         /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml.
         sweep: PathBuf,
+        /// Partial scenario merged over the sweep's base scenario before its overrides (repeatable; later ones win).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
         /// Output directory [default: output/sweep/].
         #[arg(long, default_value = "output/sweep")]
         out: PathBuf,
@@ -180,10 +186,58 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Fit scenario keys to targets (a fit file: parameters, experiments, targets, budget);
+    /// writes fit.csv, best.toml (an overlay), fit_convergence.png and fit.json.
+    Fit {
+        /// Fit file (TOML), e.g. scenarios/fit_paper.toml.
+        fit: PathBuf,
+        /// Output directory [default: output/fit-<file stem>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Partial scenario merged over every experiment's scenario (repeatable).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
+        /// Override the fit file's evaluation budget.
+        #[arg(long, value_name = "N")]
+        evaluations: Option<u32>,
+        /// Backend of the ensembles: cpu (bit-for-bit reproducible, the default), gpu, or auto.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+        /// Overwrite a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+        /// No line per evaluation.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Run every claim of the paper for the defaults and the fitted overlay; writes a report with figures.
+    Reproduce {
+        /// Directory of the figures.
+        #[arg(long, default_value = "output/reproduce")]
+        out: PathBuf,
+        /// The report [default: OUT/REPRODUCTION.md].
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// The fitted overlay; `none` for the defaults alone.
+        #[arg(long, default_value = "scenarios/overlays/paper_fit.toml")]
+        overlay: String,
+        /// Seeds 1..=N per claim.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Directory of the shipped scenarios.
+        #[arg(long, default_value = "scenarios")]
+        scenarios: PathBuf,
+        /// Backend of the ensembles: cpu (the default), gpu, or auto.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+    },
     /// Check a scenario file and print the resolved scenario.
     Validate {
         /// Scenario file (TOML).
         scenario: PathBuf,
+        /// Partial scenario merged over the scenario before `--set` (repeatable; later ones win).
+        #[arg(long = "overlay", value_name = "FILE")]
+        overlay: Vec<PathBuf>,
         /// Override any scenario key, as for `run`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -265,7 +319,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     skinswarm::preflight::set_enabled(!cli.no_memory_check);
     match cli.command {
-        Command::Validate { scenario, set, print } => {
+        Command::Validate { scenario, overlay, set, print } => {
             let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
             if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
                 let sw = Sweep::load(&scenario).map_err(|e| match e {
@@ -285,7 +339,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 );
                 return Ok(ExitCode::SUCCESS);
             }
-            let sc = load(&scenario, &sets(&set))?;
+            let sc = load(&scenario, &skinswarm::scenario::Overrides { overlays: overlay.clone(), ..sets(&set) })?;
             if print {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
             }
@@ -372,11 +426,40 @@ fn real_main() -> anyhow::Result<ExitCode> {
             eprintln!("all passes agree within tolerance");
             Ok(ExitCode::SUCCESS)
         }
-        Command::Sweep { sweep, out, shard, force, backend } => {
-            sweep_cmd(&sweep, &out, shard.as_deref(), force, backend)
+        Command::Sweep { sweep, overlay, out, shard, force, backend } => {
+            sweep_cmd(&sweep, &overlay, &out, shard.as_deref(), force, backend)
         }
         Command::Bench { out, sizes, backends, steps, scenario, sweep } => {
             bench_cmd(&out, &sizes, &backends, steps, scenario.as_deref(), sweep.as_deref())
+        }
+        Command::Fit { fit, out, overlay, evaluations, backend, force, quiet } => {
+            fit_cmd(&fit, out, &overlay, evaluations, backend, force, quiet)
+        }
+        Command::Reproduce { out, report, overlay, seeds, scenarios, backend } => {
+            if !(1..=1000).contains(&seeds) {
+                return Err(
+                    Error::BadOption { option: "--seeds", message: format!("{seeds}: allowed 1..=1000") }.into()
+                );
+            }
+            let report = report.unwrap_or_else(|| out.join("REPRODUCTION.md"));
+            let overlay = (overlay != "none").then(|| PathBuf::from(&overlay));
+            let stop = Interrupt::install()?;
+            let t0 = std::time::Instant::now();
+            let opts = skinswarm::reproduce::ReproduceOptions {
+                scenarios,
+                overlay,
+                seeds,
+                out: out.clone(),
+                report: report.clone(),
+                backend,
+                interrupt: Some(stop.clone()),
+            };
+            if !skinswarm::reproduce::reproduce(&opts)? {
+                eprintln!("reproduce: interrupted; nothing written");
+                return Ok(exit_for(stop.signal().unwrap_or(Signal::Int)));
+            }
+            eprintln!("reproduce: {:.1} s -> {}", t0.elapsed().as_secs_f64(), report.display());
+            Ok(ExitCode::SUCCESS)
         }
         Command::SweepMerge { dir } => {
             let n = skinswarm::sweep::merge(&dir)?;
@@ -409,6 +492,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             seed,
             steps,
             scale,
+            overlay,
             set,
             snapshots,
             force,
@@ -422,7 +506,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             checkpoint_every,
             resume,
         } => {
-            let overrides = skinswarm::scenario::Overrides { set, seed, steps, snapshots, scale };
+            let overrides =
+                skinswarm::scenario::Overrides { overlays: overlay.clone(), set, seed, steps, snapshots, scale };
             let sc = load(&scenario, &overrides)?;
             warn_stability(&sc);
             if let Some(t) = threads {
@@ -452,6 +537,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             let stop = Interrupt::install()?;
             let opts = RunOptions {
                 scenario_file: scenario.clone(),
+                overlays: overlay.clone(),
                 out_dir: out_dir.clone(),
                 force,
                 progress: !quiet,
@@ -525,16 +611,53 @@ fn real_main() -> anyhow::Result<ExitCode> {
     }
 }
 
+/// `skinswarm fit`: runs the fit to its budget (or a signal) and writes its files.
+fn fit_cmd(
+    fit: &Path,
+    out: Option<PathBuf>,
+    overlays: &[PathBuf],
+    evaluations: Option<u32>,
+    backend: BackendChoice,
+    force: bool,
+    quiet: bool,
+) -> anyhow::Result<ExitCode> {
+    let mut f = skinswarm::fit::Fit::load(fit, overlays)?;
+    if let Some(n) = evaluations {
+        if n == 0 {
+            return Err(Error::BadOption { option: "--evaluations", message: "must be at least 1".into() }.into());
+        }
+        f.file.budget.evaluations = n;
+    }
+    let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(fit));
+    skinswarm::run::prepare_out_dir(&out, force)?;
+    let stop = Interrupt::install()?;
+    let command: Vec<String> = std::env::args().collect();
+    let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(stop.clone()), &command.join(" "), !quiet)?;
+    eprintln!(
+        "fit: {} evaluations in {:.1} s ({:?}); best loss {} -> {}",
+        r.evaluations,
+        r.secs,
+        r.stop,
+        r.best.as_ref().map_or("none".into(), |b| format!("{:.4} at evaluation {}", b.loss, b.index)),
+        out.display()
+    );
+    if r.stop == skinswarm::fit::Stop::Interrupted {
+        return Ok(exit_for(stop.signal().unwrap_or(Signal::Int)));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `skinswarm sweep`: the whole sweep, or one shard's part file.
 fn sweep_cmd(
     sweep: &Path,
+    overlays: &[PathBuf],
     out: &Path,
     shard: Option<&str>,
     force: bool,
     backend: BackendChoice,
 ) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(out)?;
-    let sw = Sweep::load(sweep)?;
+    let sw = Sweep::load_with(sweep, overlays, &[])?;
     let shard = shard.map(skinswarm::sweep::parse_shard).transpose()?;
     let manifest_name = match shard {
         Some((i, n)) => {

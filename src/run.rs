@@ -343,6 +343,7 @@ pub fn simulate_members_from(
     };
     record_radii(engine.metric_sums()?, &mut radii);
     let mut analyses = vec![ThreatAnalysis::default(); k];
+    let agent_tdt = members.iter().any(|sc| sc.metrics.tdt_reading == crate::params::TdtReading::AgentMeanCount);
     let mut error = None;
     // The steps completed (a step that fails does not count).
     let mut done = engine.step_index();
@@ -352,6 +353,23 @@ pub fn simulate_members_from(
             break;
         }
         let step = engine.step_index();
+        if agent_tdt {
+            // The per-agent TDT reading needs the agents' velocities (a readback on the GPU).
+            match engine.agents() {
+                Ok(a) => {
+                    let mut first = 0;
+                    for (t, sc) in trackers.iter_mut().zip(members) {
+                        let n = sc.n_defense() + sc.n_threat();
+                        t.observe_agents(a, first..first + n, sc);
+                        first += n;
+                    }
+                }
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
+            }
+        }
         let sums = match engine.metric_sums() {
             Ok(s) => s,
             Err(e) => {

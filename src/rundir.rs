@@ -23,6 +23,8 @@ use crate::scenario::Scenario;
 pub struct RunOptions {
     /// Scenario file (recorded in the manifest).
     pub scenario_file: PathBuf,
+    /// Overlays merged over the scenario file (recorded in the manifest).
+    pub overlays: Vec<PathBuf>,
     /// Output directory.
     pub out_dir: PathBuf,
     /// Overwrite a non-empty output directory (removing only the files a run writes).
@@ -59,6 +61,7 @@ pub struct FrameOptions {
 struct Manifest<'a> {
     status: RunStatus,
     scenario_file: String,
+    overlays: Vec<String>,
     seed: u64,
     steps_requested: u32,
     steps_completed: u32,
@@ -272,6 +275,7 @@ impl<'a> RunFiles<'a> {
         let manifest = Manifest {
             status: RunStatus::Running,
             scenario_file: opts.scenario_file.display().to_string(),
+            overlays: opts.overlays.iter().map(|p| p.display().to_string()).collect(),
             seed: sc.seed,
             steps_requested: sc.steps,
             steps_completed: engine.step_index(),

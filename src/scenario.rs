@@ -107,10 +107,34 @@ impl Scenario {
         Self::load_with(path, &Overrides::from_set(overrides)).map(|(sc, _)| sc)
     }
 
-    /// [`Scenario::load`] with flag overrides too; returns the notes for the user with the scenario.
+    /// [`Scenario::load`] with flag overrides and overlays too; returns the
+    /// notes for the user with the scenario. The overlays
+    /// ([`Overrides::overlays`]) merge over the file in order (each a partial
+    /// scenario: its tables merge key by key, its values and arrays replace the
+    /// file's), then `--set` and the flags apply and the result is validated.
+    /// A range error names the file (with the line) that set the key last:
+    /// the last overlay holding it, else the scenario file.
     pub fn load_with(path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
-        Self::from_toml_with(&text, path, overrides)
+        if overrides.overlays.is_empty() {
+            return Self::from_toml_with(&text, path, overrides);
+        }
+        let mut table = parse_partial(&text, path)?;
+        let mut layers = Vec::with_capacity(overrides.overlays.len());
+        for o in &overrides.overlays {
+            let otext = std::fs::read_to_string(o).map_err(|e| Error::io(o, "reading", e))?;
+            crate::overlay::merge(&mut table, parse_partial(&otext, o)?);
+            layers.push((o.as_path(), otext));
+        }
+        let merged = toml::to_string(&table)
+            .map_err(|e| Error::Parse { path: path.to_path_buf(), message: format!("merging the overlays: {e}") })?;
+        Self::from_toml_located(&merged, path, overrides, &|e| crate::overlay::attribute(e, path, &text, &layers))
+    }
+
+    /// [`Scenario::load`] over `overlays` (see [`Scenario::load_with`]).
+    pub fn load_overlaid(path: &Path, overlays: &[PathBuf], overrides: &[String]) -> Result<Self> {
+        let ov = Overrides { overlays: overlays.to_vec(), ..Overrides::from_set(overrides) };
+        Self::load_with(path, &ov).map(|(sc, _)| sc)
     }
 
     /// Parses a scenario from TOML text; `path` is used in messages and for the default name.
@@ -121,6 +145,16 @@ impl Scenario {
     /// [`Scenario::from_toml`] with flag overrides, applied after `--set` and before
     /// validation; returns the notes for the user with the scenario.
     pub fn from_toml_with(text: &str, path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
+        Self::from_toml_located(text, path, overrides, &|e| with_line(e, text))
+    }
+
+    /// [`Scenario::from_toml_with`] with `locate` adding the file and line to range errors.
+    fn from_toml_located(
+        text: &str,
+        path: &Path,
+        overrides: &Overrides,
+        locate: &dyn Fn(Error) -> Error,
+    ) -> Result<(Self, Vec<String>)> {
         let parse_err = |e: toml::de::Error| Error::Parse {
             path: path.to_path_buf(),
             message: input::clip_message(e.to_string().trim_end()),
@@ -147,9 +181,9 @@ impl Scenario {
                 path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
         }
         if scenario.scale.agents > 0 {
-            scenario.scale_checked(path, &sources).map_err(|e| with_line(e, text))?;
+            scenario.scale_checked(path, &sources).map_err(locate)?;
         }
-        scenario.validate_from(path, &sources).map_err(|e| with_line(e, text))?;
+        scenario.validate_from(path, &sources).map_err(locate)?;
         Ok((scenario, notes))
     }
 
@@ -397,8 +431,17 @@ impl Scenario {
     }
 }
 
+/// Parses a (partial) scenario document: checked against the scenario's keys
+/// and types first, so that an error carries the file's line and column.
+fn parse_partial(text: &str, path: &Path) -> Result<toml::Table> {
+    let parse_err =
+        |e: toml::de::Error| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() };
+    let _: Scenario = toml::from_str(text).map_err(parse_err)?;
+    toml::from_str(text).map_err(parse_err)
+}
+
 /// Adds the line of the offending key to a range error on a key of the file.
-fn with_line(e: Error, text: &str) -> Error {
+pub(crate) fn with_line(e: Error, text: &str) -> Error {
     match e {
         // Errors on command-line values (`--set (over FILE)`, `--steps (over FILE)`) get no line.
         Error::Invalid { path, key, value, allowed } if !path.to_string_lossy().starts_with("--") => {
@@ -550,7 +593,7 @@ fn parse_key(key: &str) -> std::result::Result<Vec<KeyPart<'_>>, String> {
 
 /// Applies `key=value` to `table`, checking the key against the reference
 /// (default) scenario; returns the key.
-fn apply_override(table: &mut toml::Table, reference: &toml::Table, arg: &str) -> Result<String> {
+pub(crate) fn apply_override(table: &mut toml::Table, reference: &toml::Table, arg: &str) -> Result<String> {
     let err = |message: String| Error::Override { arg: arg.to_string(), message };
     let (key, raw) =
         arg.split_once('=').ok_or_else(|| err("expected key=value, for example defense.v_max=8".into()))?;

@@ -74,6 +74,8 @@ pub struct Sweep {
     pub sweep_hash: u64,
     /// [`scenario_hash`] of the resolved base scenario.
     pub base_hash: u64,
+    /// Overlays merged over the base scenario (recorded in the manifest).
+    pub overlays: Vec<PathBuf>,
 }
 
 /// FNV-1a, 64 bits: a small stable hash that ties a sweep's parts to their origin
@@ -109,12 +111,21 @@ pub fn points_of(f: &SweepFile) -> Vec<SweepPoint> {
 impl Sweep {
     /// Reads a sweep file and its base scenario (relative to the sweep file).
     pub fn load(path: &Path) -> Result<Self> {
+        Self::load_with(path, &[], &[])
+    }
+
+    /// Reads a sweep file and its base scenario with `overlays` merged over the
+    /// base scenario and `extra` overrides applied after the sweep file's own.
+    pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        Self::from_toml(&text, path, |base: &Path, overrides: &[String]| {
+        let mut sw = Self::from_toml(&text, path, |base: &Path, overrides: &[String]| {
             let p = dir.join(base);
-            Ok((Scenario::load(&p, overrides)?, p))
-        })
+            let all: Vec<String> = overrides.iter().chain(extra).cloned().collect();
+            Ok((Scenario::load_overlaid(&p, overlays, &all)?, p))
+        })?;
+        sw.overlays = overlays.to_vec();
+        Ok(sw)
     }
 
     /// Parses a sweep file's text (`path` names it in messages); `load_base`
@@ -158,7 +169,7 @@ impl Sweep {
             point_scenario(&base, p).validate(&base_path, &[])?;
         }
         let base_hash = scenario_hash(&base);
-        Ok(Sweep { file: f, base, points, sweep_hash: fnv1a64(text.as_bytes()), base_hash })
+        Ok(Sweep { file: f, base, points, sweep_hash: fnv1a64(text.as_bytes()), base_hash, overlays: Vec::new() })
     }
 }
 
@@ -357,6 +368,9 @@ pub struct SweepManifest {
     pub base_scenario_hash: String,
     /// The sweep file as parsed.
     pub sweep: SweepFile,
+    /// Overlays merged over the base scenario before its overrides.
+    #[serde(default)]
+    pub overlays: Vec<String>,
     /// The resolved base scenario (overrides applied).
     pub base_scenario: Scenario,
     /// Runs in the whole sweep.
@@ -396,6 +410,7 @@ impl SweepManifest {
             sweep_hash: hash_hex(sw.sweep_hash),
             base_scenario_hash: hash_hex(sw.base_hash),
             sweep: sw.file.clone(),
+            overlays: sw.overlays.iter().map(|p| p.display().to_string()).collect(),
             base_scenario: sw.base.clone(),
             points: sw.points.len(),
             steps_requested: sw.base.steps,

@@ -143,6 +143,7 @@ fn generated_scenarios_and_flags_validate_in_process_without_panics() {
             steps: f.steps,
             snapshots: f.snapshots.clone(),
             scale: f.scale,
+            overlays: Vec::new(),
         };
         let path = Path::new("fuzz.toml");
         let result = std::panic::catch_unwind(|| Scenario::from_toml_with(&case.text, path, &ov));

@@ -55,6 +55,8 @@ pub fn check_name(name: &str) -> Result<(), String> {
 /// `u64` range and snapshots are checked against the overridden step count.
 #[derive(Clone, Debug, Default)]
 pub struct Overrides {
+    /// `--overlay FILE`s, merged over the scenario file in order before `--set`.
+    pub overlays: Vec<std::path::PathBuf>,
     /// `--set key=value` overrides, in order.
     pub set: Vec<String>,
     /// `--seed`: the seed of the run.
