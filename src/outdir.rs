@@ -40,10 +40,10 @@ pub const SWEEP_FILES: &[&str] = &[
 
 /// The files `figures` writes at the top of its directory (each scenario's run
 /// and the sweep have directories of their own, prepared as those commands do).
-pub const FIGURE_FILES: &[&str] = &["fig#_*.png", "index.md"];
+pub const FIGURE_FILES: &[&str] = &["fig#_*.png", "index.md", "figures.json"];
 
 /// The files `bench` writes.
-pub const BENCH_FILES: &[&str] = &["bench.csv"];
+pub const BENCH_FILES: &[&str] = &["bench.csv", "bench.json"];
 
 /// The sub-directories holding owned files; removed only when empty afterwards.
 const OWNED_DIRS: &[&str] = &["snapshots", "frames"];

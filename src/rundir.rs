@@ -7,8 +7,6 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
@@ -31,8 +29,8 @@ pub struct RunOptions {
     pub force: bool,
     /// Show a progress bar.
     pub progress: bool,
-    /// Set to stop the run after the current step.
-    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Stops the run after the current step once set (SIGINT, SIGTERM).
+    pub interrupt: Option<crate::interrupt::Interrupt>,
     /// Backend.
     pub backend: BackendChoice,
     /// Frames to render, if any.
@@ -488,7 +486,7 @@ fn run_in_dir(
             if let Some(b) = &bar {
                 b.inc(1);
             }
-            if opts.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+            if opts.interrupt.as_ref().is_some_and(|i| i.is_set()) {
                 interrupted = true;
                 return false;
             }
