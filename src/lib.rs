@@ -29,4 +29,5 @@ pub mod trace;
 pub mod verify;
 
 pub use error::{Error, Result};
+pub use run::session::Session;
 pub use scenario::Scenario;

@@ -20,6 +20,8 @@ use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders};
 
+pub mod session;
+
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]

@@ -1,5 +1,6 @@
 //! Pass `integrate`: semi-implicit Euler with an optional speed limit
-//! (MODEL.md 1): `v += F / m dt`, `|v| <= v_max`, `p += v dt`.
+//! (MODEL.md 1): `v += F / m dt`, `|v| <= v_max`, `p += v dt`; `F` may include
+//! an external force set by the caller ([`with_external`]).
 
 use glam::Vec2;
 
@@ -14,4 +15,13 @@ pub fn integrate(p: Vec2, v: Vec2, force: Vec2, mass: f32, v_max: f32, dt: f32) 
         }
     }
     (p + v * dt, v)
+}
+
+/// `force` plus an external force, component by component; a component of
+/// exactly zero adds nothing (not even `-0 + 0`), so a zero external force
+/// leaves the step bit for bit as without one.
+#[inline]
+pub fn with_external(force: Vec2, external: Vec2) -> Vec2 {
+    let add = |f: f32, e: f32| if e == 0.0 { f } else { f + e };
+    Vec2::new(add(force.x, external.x), add(force.y, external.y))
 }

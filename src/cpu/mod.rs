@@ -186,6 +186,8 @@ pub struct Member {
     new_state: Vec<(Vec2, Vec2)>,
     metric_scratch: Vec<f32>,
     reorder_scratch: Vec<u8>,
+    /// External force by original id, added before integration (none: nothing added).
+    external: Option<Vec<Vec2>>,
 }
 
 /// A simulation on the CPU backend, or an ensemble of independent ones: the
@@ -229,6 +231,7 @@ impl Member {
             new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
             metric_scratch: Vec::new(),
             reorder_scratch: Vec::new(),
+            external: None,
         }
     }
 }
@@ -289,6 +292,16 @@ impl CpuSim {
             *out = crate::metrics::metric_sums(&a, m.leaders.q_d, &m.sc, &mut m.metric_scratch);
         });
         &self.sums
+    }
+
+    /// Sets member `m`'s external force, by the member's original ids (one
+    /// per agent), added to each agent's total force before integration from
+    /// the next step on; `None` removes it.
+    pub fn set_external_force(&mut self, m: usize, force: Option<Vec<Vec2>>) {
+        if let Some(f) = &force {
+            assert_eq!(f.len(), self.members[m].range.len, "one external force per agent of the member");
+        }
+        self.members[m].external = force;
     }
 
     /// Advances one step and returns each member's threat analysis.
@@ -439,13 +452,18 @@ impl Member {
 
         // Integration.
         let force = &self.force;
+        let (external, orig_id) = (self.external.as_deref(), &*a.orig_id);
         par_map(&mut self.new_state, |i| {
             let (mass, v_max) = if i < n_def {
                 (sc.defense.mass[view.class[i] as usize], sc.defense.v_max)
             } else {
                 (sc.threat.mass, sc.threat.v_max)
             };
-            integrate::integrate(view.pos[i], view.vel[i], force[i], mass, v_max, sc.dt)
+            let f = match external {
+                Some(e) => integrate::with_external(force[i], e[orig_id[i] as usize]),
+                None => force[i],
+            };
+            integrate::integrate(view.pos[i], view.vel[i], f, mass, v_max, sc.dt)
         });
         for (i, &(p, v)) in self.new_state.iter().enumerate() {
             a.pos[i] = p;

@@ -2,6 +2,7 @@
 //! device setup with typed errors, and the step.
 
 pub mod context;
+pub mod external;
 pub mod metrics;
 pub mod render;
 pub mod sim;

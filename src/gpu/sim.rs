@@ -120,6 +120,8 @@ pub struct GpuSim {
     pub(crate) steps: Vec<GpuStep>,
     /// How the members' constants reach the shaders.
     pub(crate) mode: Members,
+    /// The external force, once one was set.
+    pub(crate) external: Option<crate::gpu::external::ExternalForce>,
 }
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
@@ -368,6 +370,7 @@ impl GpuSim {
             steps: vec![GpuStep::default(); k],
             mode,
             members,
+            external: None,
         };
         sim.upload()?;
         Ok(sim)
@@ -954,7 +957,10 @@ impl GpuSim {
         }
         self.dispatch(&mut enc, &p.contact);
         enc = self.flush(enc, &mut trace, "contact", &[("force", &self.buf.force, n, true)])?;
-        self.dispatch(&mut enc, &p.integrate);
+        match &self.external {
+            Some(x) if x.active => self.dispatch(&mut enc, &x.pass),
+            _ => self.dispatch(&mut enc, &p.integrate),
+        }
         enc = self.flush(
             enc,
             &mut trace,

@@ -1,0 +1,273 @@
+//! A run driven one step at a time (the Python package's handle): the same
+//! metrics, summary, snapshots and output files as [`run_to_dir`](super::run_to_dir),
+//! recorded in memory while the caller steps, optionally with an external
+//! force on every agent, and written on request by [`Session::save`].
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::Vec2;
+
+use super::{now_s, BackendChoice, Engine, Manifest, RunStatus, Summary};
+use crate::analysis::ThreatAnalysis;
+use crate::error::{Error, Result};
+use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
+use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
+use crate::params::NUM_CLASSES;
+use crate::scenario::Scenario;
+use crate::state::{Agents, MemberRange};
+
+/// One member's record of a session.
+struct Record {
+    tracker: MetricsTracker,
+    rows: Vec<StepMetrics>,
+    radii: [f32; NUM_CLASSES],
+    /// Snapshot CSVs taken at the scenario's snapshot steps: (step, text).
+    snapshots: Vec<(u32, String)>,
+}
+
+/// A simulation (or an ensemble of independent ones) stepped by the caller.
+/// Each member's metrics rows are those [`super::simulate_members`] computes, so
+/// [`Session::save`] after [`Session::run`] writes the `metrics.csv` of the CLI's run,
+/// byte for byte, on the same backend.
+pub struct Session {
+    members: Vec<Scenario>,
+    engine: Engine,
+    note: Option<String>,
+    records: Vec<Record>,
+    analyses: Vec<ThreatAnalysis>,
+    /// Seconds spent stepping (the summary's `wall_time_s`).
+    wall_time_s: f64,
+    start_time: f64,
+}
+
+impl Session {
+    /// Starts one simulation of `sc` at its initial state.
+    pub fn new(sc: &Scenario, backend: BackendChoice) -> Result<Self> {
+        let (engine, note) = Engine::new(sc, backend)?;
+        Self::with_engine(vec![sc.clone()], engine, note)
+    }
+
+    /// Starts an ensemble, one member per scenario (see [`Engine::ensemble`]).
+    pub fn ensemble(members: &[Scenario], backend: BackendChoice) -> Result<Self> {
+        if members.is_empty() {
+            return Err(Error::BadOption { option: "ensemble", message: "needs at least one scenario".into() });
+        }
+        let (engine, note) = Engine::ensemble(members, backend)?;
+        Self::with_engine(members.to_vec(), engine, note)
+    }
+
+    fn with_engine(members: Vec<Scenario>, mut engine: Engine, note: Option<String>) -> Result<Self> {
+        let sums = engine.metric_sums()?.to_vec();
+        let records = members
+            .iter()
+            .zip(&sums)
+            .map(|(sc, s)| Record {
+                tracker: MetricsTracker::default(),
+                rows: Vec::new(),
+                radii: mean_radius_by_class(s, sc),
+                snapshots: Vec::new(),
+            })
+            .collect();
+        let k = members.len();
+        let mut s = Session {
+            members,
+            engine,
+            note,
+            records,
+            analyses: vec![ThreatAnalysis::default(); k],
+            wall_time_s: 0.0,
+            start_time: now_s(),
+        };
+        s.take_snapshots()?;
+        Ok(s)
+    }
+
+    /// The note of the backend choice (`auto` fell back to the CPU), if any.
+    pub fn note(&self) -> Option<&str> {
+        self.note.as_deref()
+    }
+
+    /// The members' scenarios.
+    pub fn scenarios(&self) -> &[Scenario] {
+        &self.members
+    }
+
+    /// The engine (for state, rendering and the backend's name).
+    pub fn engine(&mut self) -> &mut Engine {
+        &mut self.engine
+    }
+
+    /// Steps taken.
+    pub fn step_index(&self) -> u32 {
+        self.engine.step_index()
+    }
+
+    /// Where each member lies in the engine's agent arrays.
+    pub fn ranges(&self) -> Vec<MemberRange> {
+        let mut start = 0;
+        self.members
+            .iter()
+            .map(|sc| {
+                let r = MemberRange { start, n_defense: sc.n_defense(), len: sc.n_defense() + sc.n_threat() };
+                start += r.len;
+                r
+            })
+            .collect()
+    }
+
+    /// Sets the external force added to every agent's total force from the next
+    /// step on, until changed: `force[r.start + id]` for the agent of original id
+    /// `id` of the member at `r` (see [`Session::ranges`]); `None` removes it.
+    /// A force of exactly zero on an agent leaves its step bit for bit as without one.
+    pub fn set_external_force(&mut self, force: Option<&[Vec2]>) -> Result<()> {
+        let n: usize = self.ranges().iter().map(|r| r.len).sum();
+        if let Some(f) = force {
+            if f.len() != n {
+                return Err(Error::BadOption {
+                    option: "external_force",
+                    message: format!("has {} rows, the simulation has {n} agents: give one (fx, fy) per agent", f.len()),
+                });
+            }
+            if let Some(i) = f.iter().position(|v| !v.is_finite()) {
+                return Err(Error::BadOption {
+                    option: "external_force",
+                    message: format!("row {i} is {:?}: every component must be finite", f[i]),
+                });
+            }
+        }
+        // An all-zero force is no force: the step dispatches exactly what it does without one.
+        let force = force.filter(|f| f.iter().any(|v| *v != Vec2::ZERO));
+        self.engine.set_external_force(&self.ranges(), force)
+    }
+
+    /// Advances one step and records every member's metrics (and snapshots).
+    pub fn step(&mut self) -> Result<()> {
+        let t = Instant::now();
+        self.analyses.copy_from_slice(self.engine.step()?);
+        let step = self.engine.step_index();
+        let sums = self.engine.metric_sums()?;
+        for ((r, sc), (s, an)) in self.records.iter_mut().zip(&self.members).zip(sums.iter().zip(&self.analyses)) {
+            let m = r.tracker.observe(step, s, an, sc);
+            r.rows.push(m);
+            r.radii = mean_radius_by_class(s, sc);
+        }
+        self.wall_time_s += t.elapsed().as_secs_f64();
+        self.take_snapshots()
+    }
+
+    /// Steps until the scenarios' `steps` are done (nothing if they are).
+    pub fn run(&mut self) -> Result<()> {
+        while self.step_index() < self.members[0].steps {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn take_snapshots(&mut self) -> Result<()> {
+        let step = self.engine.step_index();
+        if !self.members.iter().any(|sc| sc.output.snapshots.contains(&step)) {
+            return Ok(());
+        }
+        let ranges = self.ranges();
+        let agents = self.engine.agents()?;
+        for ((r, sc), range) in self.records.iter_mut().zip(&self.members).zip(&ranges) {
+            if sc.output.snapshots.contains(&step) && !r.snapshots.iter().any(|(s, _)| *s == step) {
+                r.snapshots.push((step, snapshot_csv(&agents.member(range))));
+            }
+        }
+        Ok(())
+    }
+
+    /// Member `m`'s metrics rows so far (one per step).
+    pub fn metrics(&self, m: usize) -> &[StepMetrics] {
+        &self.records[m].rows
+    }
+
+    /// The threat analyses of the last step, per member (defaults before the first step).
+    pub fn analyses(&self) -> &[ThreatAnalysis] {
+        &self.analyses
+    }
+
+    /// Member `m`'s agents, by current index (a readback on the GPU).
+    pub fn member_agents(&mut self, m: usize) -> Result<Agents> {
+        let range = self.ranges()[m];
+        Ok(self.engine.agents()?.member(&range))
+    }
+
+    /// Member `m`'s summary so far (what `summary.json` holds).
+    pub fn summary(&self, m: usize) -> Summary {
+        let r = &self.records[m];
+        Summary {
+            steps_completed: self.step_index(),
+            last: r.rows.last().copied().unwrap_or_default(),
+            ct: r.tracker.ct,
+            mean_radius_by_class: r.radii,
+            max_rho_perception: r.tracker.max_rho_perception,
+            wall_time_s: self.wall_time_s,
+        }
+    }
+
+    /// Writes member `m`'s run into `dir` (created if missing): `metrics.csv`,
+    /// `summary.json`, `run.json` and the snapshots taken, the files
+    /// `skinswarm run` writes; `scenario_file` is recorded in `run.json`. Like
+    /// the CLI, refuses a non-empty `dir` unless `force`.
+    pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
+        super::prepare_out_dir(dir, force)?;
+        let r = &self.records[m];
+        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
+        for row in &r.rows {
+            metrics.row(row)?;
+        }
+        metrics.finish()?;
+        if !r.snapshots.is_empty() {
+            let s = dir.join("snapshots");
+            std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
+        }
+        for (step, csv) in &r.snapshots {
+            write_atomic(&snapshot_path(dir, *step), csv.as_bytes())?;
+        }
+        let summary = self.summary(m);
+        let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
+        write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+        let sc = &self.members[m];
+        let manifest = Manifest {
+            status: if summary.steps_completed >= sc.steps { RunStatus::Completed } else { RunStatus::Interrupted },
+            scenario_file: scenario_file.display().to_string(),
+            seed: sc.seed,
+            steps_requested: sc.steps,
+            steps_completed: summary.steps_completed,
+            crate_version: env!("CARGO_PKG_VERSION"),
+            git_commit: env!("SKINSWARM_GIT_COMMIT"),
+            backend: self.engine.backend(),
+            adapter: self.engine.adapter(),
+            threads: rayon::current_num_threads(),
+            start_time: rfc3339(self.start_time),
+            end_time: Some(rfc3339(now_s())),
+            error: None,
+            snapshots_written: r.snapshots.iter().map(|(s, _)| *s).collect(),
+            frames_written: 0,
+            plots: Vec::new(),
+            scenario: sc,
+        };
+        let json = serde_json::to_string_pretty(&manifest).expect("manifest serializes");
+        write_atomic(&dir.join("run.json"), json.as_bytes())
+    }
+}
+
+impl Engine {
+    /// Sets (or, with `None`, removes) the external force added to every
+    /// agent's total force before integration, by member and original id:
+    /// `force[ranges[m].start + id]` (see [`Session::set_external_force`]).
+    pub fn set_external_force(&mut self, ranges: &[MemberRange], force: Option<&[Vec2]>) -> Result<()> {
+        match self {
+            Engine::Cpu(s) => {
+                for (m, r) in ranges.iter().enumerate() {
+                    s.set_external_force(m, force.map(|f| f[r.start..r.start + r.len].to_vec()));
+                }
+                Ok(())
+            }
+            Engine::Gpu(s) => s.set_external_force(force),
+        }
+    }
+}
