@@ -1,0 +1,99 @@
+//! Library values as Python objects: agent state by original id, metrics
+//! columns and the threat analysis, as dicts of NumPy arrays and scalars.
+
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use skinswarm::analysis::ThreatAnalysis;
+use skinswarm::metrics::StepMetrics;
+use skinswarm::params::THREAT_CLASS;
+use skinswarm::state::Agents;
+
+/// `x, y, vx, vy` (float32), `group` (uint8: 0 defense, 1 threat), `class`
+/// (int8, -1 for threats), `alerted`, `barrier` (bool), indexed by original id.
+pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py, PyDict>> {
+    let n = a.len();
+    let (mut x, mut y, mut vx, mut vy) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    let (mut group, mut class) = (vec![0u8; n], vec![0i8; n]);
+    let (mut alerted, mut barrier) = (vec![false; n], vec![false; n]);
+    for i in 0..n {
+        let id = a.orig_id[i] as usize;
+        (x[id], y[id], vx[id], vy[id]) = (a.pos[i].x, a.pos[i].y, a.vel[i].x, a.vel[i].y);
+        let threat = a.class[i] == THREAT_CLASS;
+        group[id] = threat as u8;
+        class[id] = if threat { -1 } else { a.class[i] as i8 };
+        alerted[id] = a.alert[i] != 0;
+        barrier[id] = a.barrier[i] != 0;
+    }
+    let d = PyDict::new(py);
+    d.set_item("x", PyArray1::from_vec(py, x))?;
+    d.set_item("y", PyArray1::from_vec(py, y))?;
+    d.set_item("vx", PyArray1::from_vec(py, vx))?;
+    d.set_item("vy", PyArray1::from_vec(py, vy))?;
+    d.set_item("group", PyArray1::from_vec(py, group))?;
+    d.set_item("class", PyArray1::from_vec(py, class))?;
+    d.set_item("alerted", PyArray1::from_vec(py, alerted))?;
+    d.set_item("barrier", PyArray1::from_vec(py, barrier))?;
+    Ok(d)
+}
+
+/// A metrics column: integers as int64, floats as float32 (the values `metrics.csv` prints).
+enum Col {
+    Int(fn(&StepMetrics) -> u32),
+    Float(fn(&StepMetrics) -> f32),
+}
+
+/// The columns of `metrics.csv`, in its order (a test compares the names with its header).
+const COLUMNS: [(&str, Col); 19] = [
+    ("step", Col::Int(|m| m.step)),
+    ("lqi", Col::Float(|m| m.lqi)),
+    ("lqi_strict", Col::Float(|m| m.lqi_strict)),
+    ("psi", Col::Float(|m| m.psi)),
+    ("psi_radial", Col::Float(|m| m.psi_radial)),
+    ("psi_angular", Col::Float(|m| m.psi_angular)),
+    ("rho_perception", Col::Float(|m| m.rho_perception)),
+    ("n_perceived", Col::Int(|m| m.n_perceived)),
+    ("kappa", Col::Float(|m| m.kappa)),
+    ("i_threat", Col::Float(|m| m.i_threat)),
+    ("sigma_repel", Col::Float(|m| m.sigma_repel)),
+    ("beta_barrier", Col::Float(|m| m.beta_barrier)),
+    ("sigma_strength", Col::Float(|m| m.sigma_strength)),
+    ("n_barrier", Col::Int(|m| m.n_barrier)),
+    ("dsr", Col::Float(|m| m.dsr)),
+    ("caip", Col::Float(|m| m.caip)),
+    ("drur", Col::Float(|m| m.drur)),
+    ("tdt", Col::Int(|m| m.tdt)),
+    ("core_intrusion", Col::Int(|m| m.core_intrusion)),
+];
+
+/// Column name to array, one element per step, in `metrics.csv`'s order.
+pub(crate) fn metrics_dict<'py>(py: Python<'py>, rows: &[StepMetrics]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, col) in &COLUMNS {
+        match col {
+            Col::Int(f) => d.set_item(*name, PyArray1::from_iter(py, rows.iter().map(|m| f(m) as i64)))?,
+            Col::Float(f) => d.set_item(*name, PyArray1::from_iter(py, rows.iter().map(f)))?,
+        }
+    }
+    Ok(d)
+}
+
+/// The threat analysis of a step as a dict of Python scalars (vectors as (x, y) tuples).
+pub(crate) fn analysis_dict<'py>(py: Python<'py>, a: &ThreatAnalysis) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("n_p", a.n_p)?;
+    d.set_item("p_c", (a.p_c.x, a.p_c.y))?;
+    d.set_item("mu_d", a.mu_d)?;
+    d.set_item("sigma_d", a.sigma_d)?;
+    d.set_item("kappa", a.kappa)?;
+    d.set_item("i_threat", a.i_threat)?;
+    d.set_item("sigma_repel", a.sigma_repel)?;
+    d.set_item("beta_barrier", a.beta_barrier)?;
+    d.set_item("sigma_strength", a.sigma_strength)?;
+    d.set_item("rho_perception", a.rho_perception)?;
+    d.set_item("barrier_active", a.barrier_active)?;
+    d.set_item("d_threat", (a.d_threat.x, a.d_threat.y))?;
+    d.set_item("n_barrier", a.n_barrier)?;
+    Ok(d)
+}

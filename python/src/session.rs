@@ -1,0 +1,219 @@
+//! `Session`: one simulation or an ensemble, stepped from Python with the GIL
+//! released during every step and Ctrl-C checked between steps; and the
+//! robustness sweep.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use glam::Vec2;
+use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyIndexError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use skinswarm::run::session::Session;
+
+use crate::convert::{analysis_dict, metrics_dict, state_dict};
+use crate::scenario::PyScenario;
+use crate::{backend_choice, to_py_err};
+
+/// A simulation (one member) or an ensemble (several) on one backend.
+#[pyclass(name = "Session", module = "skinswarm._native")]
+pub struct PySession {
+    /// The session (a Mutex only to make the class `Sync`: every method takes
+    /// `&mut self`, so PyO3's borrow check already excludes concurrent use and
+    /// `get_mut` never blocks).
+    inner: std::sync::Mutex<Session>,
+    /// The scenario files of the members (recorded in `run.json`).
+    files: Vec<PathBuf>,
+}
+
+impl PySession {
+    fn session(&mut self) -> &mut Session {
+        // A panic inside a step poisons the lock; the state is still the last complete step's.
+        self.inner.get_mut().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn member(&mut self, m: usize) -> PyResult<usize> {
+        let k = self.session().scenarios().len();
+        if m < k {
+            Ok(m)
+        } else {
+            Err(PyIndexError::new_err(format!("member {m}: the session has {k} member(s)")))
+        }
+    }
+
+    /// `steps` steps, the GIL released during each, Ctrl-C checked after each.
+    fn advance(&mut self, py: Python<'_>, steps: u32, progress: bool) -> PyResult<()> {
+        let inner = self.session();
+        let (start, name) = (inner.step_index(), inner.scenarios()[0].name.clone());
+        let mut shown = Instant::now();
+        for done in 1..=steps {
+            py.detach(|| inner.step()).map_err(to_py_err)?;
+            py.check_signals()?;
+            if progress && (shown.elapsed().as_secs_f64() > 0.5 || done == steps) {
+                shown = Instant::now();
+                eprint!("\r{name}: step {} ({done}/{steps})", start + done);
+                if done == steps {
+                    eprintln!();
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl PySession {
+    /// Starts the members at their initial states on `backend` ("auto", "cpu", "gpu").
+    #[new]
+    fn new(py: Python<'_>, scenarios: Vec<PyRef<'_, PyScenario>>, backend: &str) -> PyResult<Self> {
+        let choice = backend_choice(backend)?;
+        if scenarios.is_empty() {
+            return Err(PyValueError::new_err("an ensemble needs at least one scenario"));
+        }
+        let files = scenarios.iter().map(|s| s.path.clone()).collect();
+        let members: Vec<_> = scenarios.iter().map(|s| s.sc.clone()).collect();
+        let inner = py
+            .detach(|| if members.len() == 1 { Session::new(&members[0], choice) } else { Session::ensemble(&members, choice) })
+            .map_err(to_py_err)?;
+        Ok(PySession { inner: std::sync::Mutex::new(inner), files })
+    }
+
+    /// Advances `n` steps; `external_force` (float32, shape (n_agents, 2), by
+    /// member and original id) is added to every agent's total force during them.
+    #[pyo3(signature = (n, external_force=None))]
+    fn step(&mut self, py: Python<'_>, n: u32, external_force: Option<PyReadonlyArray2<'_, f32>>) -> PyResult<()> {
+        let Some(f) = external_force else { return self.advance(py, n, false) };
+        if f.shape()[1] != 2 {
+            return Err(PyValueError::new_err(format!("external_force: shape {:?}, expected (n_agents, 2)", f.shape())));
+        }
+        let forces: Vec<Vec2> = f.as_array().rows().into_iter().map(|r| Vec2::new(r[0], r[1])).collect();
+        self.session().set_external_force(Some(&forces)).map_err(to_py_err)?;
+        let r = self.advance(py, n, false);
+        self.session().set_external_force(None).map_err(to_py_err)?;
+        r
+    }
+
+    /// Advances `steps` steps, or with None until the scenarios' `steps` are done.
+    #[pyo3(signature = (steps=None, progress=false))]
+    fn run(&mut self, py: Python<'_>, steps: Option<u32>, progress: bool) -> PyResult<()> {
+        let s = self.session();
+        let n = steps.unwrap_or_else(|| s.scenarios()[0].steps.saturating_sub(s.step_index()));
+        self.advance(py, n, progress)
+    }
+
+    /// Member `m`'s agents by original id (see `convert::state_dict`).
+    fn state<'py>(&mut self, py: Python<'py>, m: usize) -> PyResult<Bound<'py, PyDict>> {
+        let m = self.member(m)?;
+        let agents = self.session().member_agents(m).map_err(to_py_err)?;
+        state_dict(py, &agents)
+    }
+
+    /// Member `m`'s metrics so far, column name to array.
+    fn metrics<'py>(&mut self, py: Python<'py>, m: usize) -> PyResult<Bound<'py, PyDict>> {
+        let m = self.member(m)?;
+        metrics_dict(py, self.session().metrics(m))
+    }
+
+    /// Member `m`'s threat analysis of the last step.
+    fn analysis<'py>(&mut self, py: Python<'py>, m: usize) -> PyResult<Bound<'py, PyDict>> {
+        let m = self.member(m)?;
+        analysis_dict(py, &self.session().analyses()[m])
+    }
+
+    /// Member `m`'s summary (`summary.json`) as JSON text.
+    fn summary_json(&mut self, m: usize) -> PyResult<String> {
+        let m = self.member(m)?;
+        Ok(serde_json::to_string(&self.session().summary(m)).expect("a summary serializes"))
+    }
+
+    /// Writes member `m`'s run into `out_dir` (the CLI's files; a non-empty directory needs `force`).
+    fn save(&mut self, py: Python<'_>, m: usize, out_dir: PathBuf, force: bool) -> PyResult<()> {
+        let m = self.member(m)?;
+        let file = self.files[m].clone();
+        let inner = self.session();
+        py.detach(|| inner.save(m, &out_dir, &file, force)).map_err(to_py_err)
+    }
+
+    /// The frame of the current state the CLI would write, as RGB (height, width, 3) uint8.
+    fn render<'py>(&mut self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        if !(16..=8192).contains(&width) || !(16..=8192).contains(&height) {
+            return Err(PyValueError::new_err(format!("size: {width}x{height}; allowed 16..=8192 pixels each way")));
+        }
+        if self.session().scenarios().len() != 1 {
+            return Err(PyValueError::new_err("render: an ensemble has no single frame; render a Simulation"));
+        }
+        let sc = self.session().scenarios()[0].clone();
+        let inner = self.session();
+        let frame = py.detach(|| inner.engine().render(&sc, width, height)).map_err(to_py_err)?;
+        let rgb: Vec<u8> = frame.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        PyArray1::from_vec(py, rgb).reshape([height as usize, width as usize, 3])
+    }
+
+    /// `"cpu"` or `"gpu"`.
+    #[getter]
+    fn backend(&mut self) -> &'static str {
+        self.session().engine().backend()
+    }
+
+    /// The GPU adapter's name (None on the CPU).
+    #[getter]
+    fn adapter(&mut self) -> Option<String> {
+        self.session().engine().adapter()
+    }
+
+    /// Why `auto` chose the CPU, if it did.
+    #[getter]
+    fn note(&mut self) -> Option<String> {
+        self.session().note().map(str::to_string)
+    }
+
+    /// Steps taken.
+    #[getter]
+    fn step_index(&mut self) -> u32 {
+        self.session().step_index()
+    }
+
+    /// Agents of each member.
+    #[getter]
+    fn member_agents(&mut self) -> Vec<usize> {
+        self.session().ranges().iter().map(|r| r.len).collect()
+    }
+}
+
+/// The robustness sweep of `path` (a sweep file) as one ensemble on
+/// `backend`: (columns, backend used), columns `delta_d, f_scale_factor,
+/// seed, lqi, ct` (`ct` NaN where the run never converged), in `sweep.csv`'s order.
+#[pyfunction]
+#[pyo3(signature = (path, backend))]
+pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bound<'py, PyDict>, &'static str)> {
+    let choice = backend_choice(backend)?;
+    let (rows, used) = py
+        .detach(|| {
+            let sw = skinswarm::sweep::Sweep::load(&path)?;
+            skinswarm::sweep::run_points_on(&sw.base, &sw.points, choice)
+        })
+        .map_err(to_py_err)?;
+    let d = PyDict::new(py);
+    d.set_item("delta_d", PyArray1::from_iter(py, rows.iter().map(|r| r.point.delta_d)))?;
+    d.set_item("f_scale_factor", PyArray1::from_iter(py, rows.iter().map(|r| r.point.f_scale_factor)))?;
+    d.set_item("seed", PyArray1::from_iter(py, rows.iter().map(|r| r.point.seed)))?;
+    d.set_item("lqi", PyArray1::from_iter(py, rows.iter().map(|r| r.lqi)))?;
+    d.set_item("ct", PyArray1::from_iter(py, rows.iter().map(|r| r.ct.map_or(f64::NAN, f64::from))))?;
+    Ok((d, used))
+}
+
+/// The members of the sweep `path`, one scenario per point, and each point's
+/// (delta_d, f_scale_factor, seed), for running the sweep as an `Ensemble`.
+#[pyfunction]
+pub fn sweep_members(path: PathBuf) -> PyResult<(Vec<PyScenario>, Vec<(i32, f32, u64)>)> {
+    let sw = skinswarm::sweep::Sweep::load(&path).map_err(to_py_err)?;
+    let file = sw.file.scenario.clone();
+    let members = sw
+        .points
+        .iter()
+        .map(|p| PyScenario { sc: skinswarm::sweep::point_scenario(&sw.base, p), path: file.clone() })
+        .collect();
+    Ok((members, sw.points.iter().map(|p| (p.delta_d, p.f_scale_factor, p.seed)).collect()))
+}
