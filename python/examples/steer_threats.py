@@ -41,7 +41,7 @@ def main():
     ap.add_argument("--backend", default="cpu", choices=skinswarm.BACKENDS)
     args = ap.parse_args()
 
-    sc = skinswarm.Scenario.load(ROOT / "scenarios" / "barrier.toml", **{"steps": args.steps})
+    sc = skinswarm.Scenario.load(ROOT / "scenarios" / "barrier.toml", **{"steps": args.steps, "output.snapshots": []})
     nd, n = sc.n_defense, sc.n_agents
     mass = sc.resolved()["threat"]["mass"]
 

@@ -14,13 +14,13 @@ mod scenario;
 mod session;
 
 pyo3::create_exception!(
-    _native,
+    skinswarm,
     ScenarioError,
     PyValueError,
     "A scenario file, overlay or override is invalid: the CLI's message, with the file (`path`), the dotted `key` and the `line` where known (else None)."
 );
 pyo3::create_exception!(
-    _native,
+    skinswarm,
     GpuError,
     PyRuntimeError,
     "The GPU backend failed (no adapter, out of memory, a buffer above the adapter's limits, device lost); the message says what to do."

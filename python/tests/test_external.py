@@ -11,7 +11,7 @@ import skinswarm
 def free(scenarios):
     # No speed limit for the threats, so one step's velocity change is exactly F / m dt
     # (with the limit the clipped velocity would hide it).
-    return skinswarm.Scenario.load(scenarios / "barrier.toml", **{"steps": 40, "threat.v_max": 0.0})
+    return skinswarm.Scenario.load(scenarios / "barrier.toml", **{"steps": 40, "output.snapshots": [], "threat.v_max": 0.0})
 
 
 def states_equal(a, b):
@@ -58,21 +58,30 @@ def test_force_on_one_agent_changes_only_it_in_that_step(free):
 
 
 def test_force_steers_the_group(free):
-    """A constant push along +y on every threat for 20 steps moves their mean y by
-    about a t^2 / 2 = F / m (20 dt)^2 / 2 relative to the free run."""
+    """A constant push along +y on every threat for 20 steps shifts their mean y as the
+    mean of a linear system: the flock's pair forces depend only on relative positions
+    (a common shift leaves them unchanged), and the navigation feedback toward the leader
+    is linear, -c1 (y - y_r) - c2 (v - v_r), so the shift follows the same
+    semi-implicit Euler recursion with F / m, -c1 y, -c2 v."""
     a = skinswarm.Simulation(free, backend="cpu")
     b = skinswarm.Simulation(free, backend="cpu")
     nd, n = free.n_defense, free.n_agents
+    push = 2.0
     f = np.zeros((n, 2))
-    f[nd:, 1] = 2.0
+    f[nd:, 1] = push
     a.step(20)
     b.step(20, external_force=f)
     r = free.resolved()
-    expected = 2.0 / r["threat"]["mass"] * (20 * r["dt"]) ** 2 / 2
-    dy = float(np.mean(b.state()["y"][nd:]) - np.mean(a.state()["y"][nd:]))
-    # The flock's own forces respond to the shift (cohesion keeps the group together but
-    # does not act on its mean), so the mean moves nearly as a free body: within 25 %.
-    assert dy == pytest.approx(expected, rel=0.25)
+    law, m, dt = r["threat"]["law"], r["threat"]["mass"], r["dt"]
+    assert law["navigation"] == "linear"
+    y = v = 0.0
+    for _ in range(20):
+        v += (push - law["c1"] * y - law["c2"] * v) / m * dt
+        y += v * dt
+    dy = float(np.mean(b.state()["y"][nd:], dtype=np.float64) - np.mean(a.state()["y"][nd:], dtype=np.float64))
+    # Far from the defense at step 20 (no contact); what remains is float32 rounding of
+    # positions ~300 (ulp 3e-5) against a shift of ~3.6: 1e-3 relative is ample.
+    assert dy == pytest.approx(y, rel=1e-3)
 
 
 @pytest.mark.parametrize(

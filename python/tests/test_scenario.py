@@ -21,12 +21,12 @@ def test_load_and_resolved(scenarios):
 
 def test_overrides_use_the_cli_keys(scenarios):
     sc = skinswarm.Scenario.load(
-        scenarios / "barrier.toml", **{"defense.v_max": 8, "steps": 20, "skin.enabled": False}
+        scenarios / "barrier.toml", **{"defense.v_max": 8, "steps": 20, "output.snapshots": [0, 20], "skin.enabled": False}
     )
     r = sc.resolved()
     assert r["defense"]["v_max"] == 8.0
     assert r["skin"]["enabled"] is False
-    assert sc.steps == 20
+    assert sc.steps == 20 and r["output"]["snapshots"] == [0, 20]
     assert sc.with_seed(7).seed == 7
 
 
@@ -35,7 +35,7 @@ def test_overlays_apply_in_order_then_overrides(scenarios, tmp_path):
     a.write_text("steps = 40\n[defense]\nv_max = 6.0\n")
     b = tmp_path / "b.toml"
     b.write_text("[defense]\nv_max = 7.0\n")
-    sc = skinswarm.Scenario.load(scenarios / "barrier.toml", overlays=[a, b], **{"steps": 30})
+    sc = skinswarm.Scenario.load(scenarios / "barrier.toml", overlays=[a, b], **{"steps": 30, "output.snapshots": []})
     assert sc.resolved()["defense"]["v_max"] == 7.0
     assert sc.steps == 30
 

@@ -13,11 +13,12 @@ from conftest import run_cli
 # Short runs keep the suite cheap; 130 steps pass the paper's snapshots at 0, 100 and 120
 # and the first barrier formation (the threat is perceived around step 90).
 STEPS = 130
+SNAPSHOTS = [0, 100, 120]  # the scenario's within STEPS (a snapshot past the end is an error)
 
 
 @pytest.fixture(scope="module")
 def barrier(scenarios):
-    return skinswarm.Scenario.load(scenarios / "barrier.toml", **{"steps": STEPS})
+    return skinswarm.Scenario.load(scenarios / "barrier.toml", **{"steps": STEPS, "output.snapshots": SNAPSHOTS})
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +86,8 @@ def test_analysis_and_summary(finished):
 def test_save_equals_the_cli_byte_for_byte(barrier, scenarios, cli, tmp_path):
     cli_dir, py_dir = tmp_path / "cli", tmp_path / "py"
     p = run_cli(
-        cli, "run", str(scenarios / "barrier.toml"), "--backend", "cpu", "--set", f"steps={STEPS}", "--quiet",
+        cli, "run", str(scenarios / "barrier.toml"), "--backend", "cpu", "--set", f"steps={STEPS}",
+        "--set", f"output.snapshots={SNAPSHOTS}", "--quiet",
         "--out", str(cli_dir),
     )
     assert p.returncode == 0, p.stderr
