@@ -85,7 +85,7 @@ fn gpu_external_force_matches_the_cpu() {
     gpu.step_index = cpu.step_index;
     // A different push on every threat, zero on the defense.
     let f: Vec<Vec2> = (0..n)
-        .map(|i| if i < sc.n_defense() { Vec2::ZERO } else { Vec2::new((i % 7) as f32 - 3.0, (i % 5) as f32) * 4.0 })
+        .map(|i| if i < sc.n_defense() { Vec2::ZERO } else { Vec2::new((i % 7) as f32 - 3.0, (i % 5) as f32) * 40.0 })
         .collect();
     cpu.set_external_force(0, Some(f.clone()));
     gpu.set_external_force(Some(&f)).unwrap_or_else(|e| panic!("{e}"));

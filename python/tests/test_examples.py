@@ -11,13 +11,16 @@ from nbclient import NotebookClient
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
 
 
-def test_quickstart_notebook_executes():
+def test_quickstart_notebook_executes(monkeypatch):
+    # The CPU backend keeps the suite cheap (on lavapipe the notebook takes minutes);
+    # test_gpu.py covers the package on the GPU backend.
+    monkeypatch.setenv("SKINSWARM_BACKEND", "cpu")
     nb = nbformat.read(EXAMPLES / "quickstart.ipynb", as_version=4)
     # Run where it lives (it finds scenarios/ from there); errors in any cell raise.
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(EXAMPLES)}}).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     images = [o for o in outputs if "image/png" in o.get("data", {})]
-    # Four figures: metrics, symmetry + frame, sweep (the two metric panels share one figure).
+    # Three figures: the metrics (two panels), the frame, the sweep (two panels).
     assert len(images) == 3, [o.get("output_type") for o in outputs]
     text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
     assert "125 members" in text and "final DSR 1.0" in text
