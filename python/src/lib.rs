@@ -79,7 +79,9 @@ pub(crate) fn backend_choice(name: &str) -> PyResult<BackendChoice> {
         "auto" => Ok(BackendChoice::Auto),
         "cpu" => Ok(BackendChoice::Cpu),
         "gpu" => Ok(BackendChoice::Gpu),
-        other => Err(PyValueError::new_err(format!("backend: unknown backend {other:?}; allowed: \"auto\", \"cpu\", \"gpu\""))),
+        other => Err(PyValueError::new_err(format!(
+            "backend: unknown backend {other:?}; allowed: \"auto\", \"cpu\", \"gpu\""
+        ))),
     }
 }
 

@@ -75,7 +75,13 @@ impl PySession {
         let files = scenarios.iter().map(|s| s.path.clone()).collect();
         let members: Vec<_> = scenarios.iter().map(|s| s.sc.clone()).collect();
         let inner = py
-            .detach(|| if members.len() == 1 { Session::new(&members[0], choice) } else { Session::ensemble(&members, choice) })
+            .detach(|| {
+                if members.len() == 1 {
+                    Session::new(&members[0], choice)
+                } else {
+                    Session::ensemble(&members, choice)
+                }
+            })
             .map_err(to_py_err)?;
         Ok(PySession { inner: std::sync::Mutex::new(inner), files })
     }
@@ -86,7 +92,10 @@ impl PySession {
     fn step(&mut self, py: Python<'_>, n: u32, external_force: Option<PyReadonlyArray2<'_, f32>>) -> PyResult<()> {
         let Some(f) = external_force else { return self.advance(py, n, false) };
         if f.shape()[1] != 2 {
-            return Err(PyValueError::new_err(format!("external_force: shape {:?}, expected (n_agents, 2)", f.shape())));
+            return Err(PyValueError::new_err(format!(
+                "external_force: shape {:?}, expected (n_agents, 2)",
+                f.shape()
+            )));
         }
         let forces: Vec<Vec2> = f.as_array().rows().into_iter().map(|r| Vec2::new(r[0], r[1])).collect();
         self.session().set_external_force(Some(&forces)).map_err(to_py_err)?;
@@ -204,10 +213,13 @@ pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bo
     Ok((d, used))
 }
 
+/// A sweep point: (delta_d, f_scale_factor, seed).
+type Point = (i32, f32, u64);
+
 /// The members of the sweep `path`, one scenario per point, and each point's
 /// (delta_d, f_scale_factor, seed), for running the sweep as an `Ensemble`.
 #[pyfunction]
-pub fn sweep_members(path: PathBuf) -> PyResult<(Vec<PyScenario>, Vec<(i32, f32, u64)>)> {
+pub fn sweep_members(path: PathBuf) -> PyResult<(Vec<PyScenario>, Vec<Point>)> {
     let sw = skinswarm::sweep::Sweep::load(&path).map_err(to_py_err)?;
     let file = sw.file.scenario.clone();
     let members = sw

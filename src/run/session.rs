@@ -126,7 +126,10 @@ impl Session {
             if f.len() != n {
                 return Err(Error::BadOption {
                     option: "external_force",
-                    message: format!("has {} rows, the simulation has {n} agents: give one (fx, fy) per agent", f.len()),
+                    message: format!(
+                        "has {} rows, the simulation has {n} agents: give one (fx, fy) per agent",
+                        f.len()
+                    ),
                 });
             }
             if let Some(i) = f.iter().position(|v| !v.is_finite()) {
