@@ -10,18 +10,23 @@
 
 pub mod analysis;
 pub mod bench;
+pub mod checkpoint;
 pub mod cpu;
 pub mod error;
 pub mod figures;
 pub mod gpu;
+pub mod guard;
 pub mod metrics;
 pub mod model;
+pub mod outdir;
 pub mod output;
 pub mod params;
 pub mod plots;
+pub mod preflight;
 pub mod render;
 pub mod rng;
 pub mod run;
+pub mod rundir;
 pub mod scenario;
 pub mod state;
 pub mod sweep;
@@ -29,5 +34,5 @@ pub mod trace;
 pub mod verify;
 
 pub use error::{Error, Result};
-pub use run::session::Session;
+pub use rundir::session::Session;
 pub use scenario::Scenario;

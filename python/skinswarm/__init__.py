@@ -208,7 +208,7 @@ class _Base:
 
     @property
     def note(self) -> Optional[str]:
-        """Why ``backend="auto"`` fell back to the CPU, if it did."""
+        """Which backend runs and why, in one line (``backend_reason`` in ``run.json``)."""
         return self._session.note
 
     @property

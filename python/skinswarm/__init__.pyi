@@ -66,7 +66,7 @@ class _Base:
         """The GPU adapter's name, None on the CPU."""
     @property
     def note(self) -> Optional[str]:
-        """Why ``auto`` fell back to the CPU, if it did."""
+        """Which backend runs and why, in one line."""
     @property
     def step_index(self) -> int:
         """Steps taken so far."""

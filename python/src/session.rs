@@ -11,7 +11,7 @@ use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use skinswarm::run::session::Session;
+use skinswarm::Session;
 
 use crate::convert::{analysis_dict, metrics_dict, state_dict};
 use crate::scenario::PyScenario;
@@ -172,7 +172,7 @@ impl PySession {
         self.session().engine().adapter()
     }
 
-    /// Why `auto` chose the CPU, if it did.
+    /// Which backend runs and why, in one line.
     #[getter]
     fn note(&mut self) -> Option<String> {
         self.session().note().map(str::to_string)

@@ -1,5 +1,5 @@
 //! A run driven one step at a time (the Python package's handle): the same
-//! metrics, summary, snapshots and output files as [`run_to_dir`](super::run_to_dir),
+//! metrics, summary, snapshots and output files as [`run_to_dir`](crate::run::run_to_dir),
 //! recorded in memory while the caller steps, optionally with an external
 //! force on every agent, and written on request by [`Session::save`].
 
@@ -8,12 +8,13 @@ use std::time::Instant;
 
 use glam::Vec2;
 
-use super::{now_s, BackendChoice, Engine, Manifest, RunStatus, Summary};
+use super::{now_s, prepare_out_dir, Manifest};
 use crate::analysis::ThreatAnalysis;
 use crate::error::{Error, Result};
 use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
 use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
 use crate::params::NUM_CLASSES;
+use crate::run::{BackendChoice, Engine, RunStatus, Summary};
 use crate::scenario::Scenario;
 use crate::state::{Agents, MemberRange};
 
@@ -27,7 +28,7 @@ struct Record {
 }
 
 /// A simulation (or an ensemble of independent ones) stepped by the caller.
-/// Each member's metrics rows are those [`super::simulate_members`] computes, so
+/// Each member's metrics rows are those [`crate::run::simulate_members`] computes, so
 /// [`Session::save`] after [`Session::run`] writes the `metrics.csv` of the CLI's run,
 /// byte for byte, on the same backend.
 pub struct Session {
@@ -83,7 +84,7 @@ impl Session {
         Ok(s)
     }
 
-    /// The note of the backend choice (`auto` fell back to the CPU), if any.
+    /// Which backend runs and why, in one line (`backend_reason` in `run.json`).
     pub fn note(&self) -> Option<&str> {
         self.note.as_deref()
     }
@@ -216,7 +217,7 @@ impl Session {
     /// `skinswarm run` writes; `scenario_file` is recorded in `run.json`. Like
     /// the CLI, refuses a non-empty `dir` unless `force`.
     pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
-        super::prepare_out_dir(dir, force)?;
+        prepare_out_dir(dir, force)?;
         let r = &self.records[m];
         let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
         for row in &r.rows {
@@ -243,6 +244,7 @@ impl Session {
             crate_version: env!("CARGO_PKG_VERSION"),
             git_commit: env!("SKINSWARM_GIT_COMMIT"),
             backend: self.engine.backend(),
+            backend_reason: self.note.clone(),
             adapter: self.engine.adapter(),
             threads: rayon::current_num_threads(),
             start_time: rfc3339(self.start_time),
@@ -251,6 +253,9 @@ impl Session {
             snapshots_written: r.snapshots.iter().map(|(s, _)| *s).collect(),
             frames_written: 0,
             plots: Vec::new(),
+            checkpoint: None,
+            checkpoint_every: 0,
+            resumed_from: None,
             scenario: sc,
         };
         let json = serde_json::to_string_pretty(&manifest).expect("manifest serializes");
