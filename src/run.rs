@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::CpuSim;
@@ -21,14 +21,14 @@ pub use crate::rundir::{
 };
 
 /// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunStatus {
     /// Still running (what `run.json` says while the run is in progress).
     Running,
     /// Every step was simulated.
     Completed,
-    /// Stopped by Ctrl-C; the files hold the steps completed.
+    /// Stopped by SIGINT (Ctrl-C) or SIGTERM; the files hold the steps completed.
     Interrupted,
     /// Stopped by an error.
     Failed,
