@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use skinswarm::interrupt::{CommandManifest, Interrupt, Signal};
+use skinswarm::interrupt::{Interrupt, Signal};
 use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
 use skinswarm::sweep::Sweep;
 use skinswarm::{Error, Scenario};
@@ -193,21 +193,11 @@ enum Command {
     },
 }
 
-fn load(path: &std::path::Path, set: &[String], seed: Option<u64>, steps: Option<u32>) -> Result<Scenario, Error> {
-    let mut all: Vec<String> = set.to_vec();
-    if let Some(s) = seed {
-        all.push(format!("seed={s}"));
-    }
-    let mut sc = Scenario::load(path, &all).map_err(|e| not_a_sweep(path, e))?;
-    if let Some(s) = steps {
-        // A shorter run keeps the snapshots that fall inside it.
-        sc.steps = s;
-        let before = sc.output.snapshots.len();
-        sc.output.snapshots.retain(|&x| x <= s);
-        if sc.output.snapshots.len() < before {
-            eprintln!("note: --steps {s} drops the scenario's snapshots after step {s}");
-        }
-        sc.validate(std::path::Path::new("--steps"), &["steps".to_string()])?;
+/// Loads a scenario with its overrides (flags and `--set`), printing the loader's notes.
+fn load(path: &std::path::Path, overrides: &skinswarm::scenario::Overrides) -> Result<Scenario, Error> {
+    let (sc, notes) = Scenario::load_with(path, overrides).map_err(|e| not_a_sweep(path, e))?;
+    for n in notes {
+        eprintln!("note: {n}");
     }
     Ok(sc)
 }
@@ -233,6 +223,23 @@ fn exit_for(sig: Signal) -> ExitCode {
     ExitCode::from(sig.exit_code())
 }
 
+/// Only `--set` overrides.
+fn sets(set: &[String]) -> skinswarm::scenario::Overrides {
+    skinswarm::scenario::Overrides::from_set(set)
+}
+
+/// The error and its causes, each cause once (an error's message often includes its source's).
+fn report(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg = format!("{msg}: {c}");
+        }
+    }
+    msg
+}
+
 fn main() -> ExitCode {
     // The Vulkan loader complains when XDG_RUNTIME_DIR is unset (headless machines, CI).
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
@@ -244,7 +251,7 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", report(&e));
             // A caught panic is a bug, not bad input: the exit code of a Rust panic.
             if matches!(e.downcast_ref::<Error>(), Some(Error::Internal { .. })) {
                 return ExitCode::from(101);
@@ -261,7 +268,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
         Command::Validate { scenario, set, print } => {
             let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
             if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
-                let sw = Sweep::load(&scenario)?;
+                let sw = Sweep::load(&scenario).map_err(|e| match e {
+                    // The sweep's base scenario is another file: say which sweep asked for it.
+                    e @ (Error::Io { .. } | Error::Parse { .. } | Error::Invalid { .. }) => {
+                        Error::Parse { path: scenario.clone(), message: format!("in the sweep's base scenario: {e}") }
+                    }
+                    e => e,
+                })?;
                 eprintln!(
                     "{}: a valid sweep file ({} runs of {}, {} steps each); run it with `skinswarm sweep {}`",
                     scenario.display(),
@@ -272,7 +285,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 );
                 return Ok(ExitCode::SUCCESS);
             }
-            let sc = load(&scenario, &set, None, None)?;
+            let sc = load(&scenario, &sets(&set))?;
             if print {
                 print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
             }
@@ -320,7 +333,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
                 .into());
             }
-            let sc = load(&scenario, &set, None, None)?;
+            let sc = load(&scenario, &sets(&set))?;
             warn_stability(&sc);
             let stop = Interrupt::install()?;
             let t0 = std::time::Instant::now();
@@ -409,15 +422,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             checkpoint_every,
             resume,
         } => {
-            let mut sets = set;
-            if let Some(n) = scale {
-                sets.push(format!("scale.agents={n}"));
-            }
-            if let Some(s) = &snapshots {
-                let list: Vec<String> = s.iter().map(|x| x.to_string()).collect();
-                sets.push(format!("output.snapshots=[{}]", list.join(",")));
-            }
-            let sc = load(&scenario, &sets, seed, steps)?;
+            let overrides = skinswarm::scenario::Overrides { set, seed, steps, snapshots, scale };
+            let sc = load(&scenario, &overrides)?;
             warn_stability(&sc);
             if let Some(t) = threads {
                 check_threads(t)?;
@@ -586,61 +592,14 @@ fn bench_cmd(
     scenario: Option<&Path>,
     sweep: Option<&str>,
 ) -> anyhow::Result<ExitCode> {
-    if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
-        return Err(Error::BadOption {
-            option: "--sizes",
-            message: format!("{z} agents: every size must be at least 1"),
-        }
-        .into());
-    }
-    if steps == 0 {
-        return Err(Error::BadOption {
-            option: "--steps",
-            message: "0 timed steps measure nothing: allowed 1 or more".into(),
-        }
-        .into());
-    }
+    let inputs = skinswarm::bench_run::Inputs::resolve(sizes, backends, steps, scenario, sweep)?;
     let out = &skinswarm::outdir::normalize(out)?;
-    let base = match scenario {
-        Some(p) => Scenario::load(p, &[])?,
-        None => skinswarm::shipped::scenario("scaling.toml", &[])?,
-    };
-    let sw = match sweep {
-        Some("") => None,
-        Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
-        None => Some((
-            skinswarm::shipped::sweep("sweep_robustness.toml")?,
-            skinswarm::shipped::label("sweep_robustness.toml").display().to_string(),
-        )),
-    };
-    let mut chosen = Vec::new();
-    for name in backends {
-        chosen.push(match name.as_str() {
-            "cpu" => BackendChoice::Cpu,
-            "gpu" => BackendChoice::Gpu,
-            other => {
-                return Err(Error::BadOption {
-                    option: "--backends",
-                    message: format!("`{other}`: expected cpu or gpu"),
-                }
-                .into())
-            }
-        });
-    }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
     let stop = Interrupt::install()?;
-    let mut manifest = CommandManifest::start("bench");
-    let manifest_path = out.join("bench.json");
-    manifest.write(&manifest_path)?;
-    let sweep = sw.as_ref().map(|(s, l)| (s, l.as_str()));
-    let result = skinswarm::bench_run::run_all(out, sizes, &chosen, steps, &base, sweep, &stop, &mut manifest.done);
-    let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
-    manifest.end(signal, result.as_ref().err());
-    manifest.write(&manifest_path)?;
-    result?;
+    let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
     eprintln!("-> {}", out.join("bench.csv").display());
     if let Some(sig) = signal {
-        eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", manifest.done.len());
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {done} finished measurements");
         return Ok(exit_for(sig));
     }
     Ok(ExitCode::SUCCESS)
