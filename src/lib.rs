@@ -43,4 +43,5 @@ pub mod trace;
 pub mod verify;
 
 pub use error::{Error, Result};
+pub use rundir::session::Session;
 pub use scenario::Scenario;

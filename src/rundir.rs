@@ -18,6 +18,8 @@ use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsW
 use crate::run::{simulate_members_from, BackendChoice, Engine, RunStatus, Summary};
 use crate::scenario::Scenario;
 
+pub mod session;
+
 /// Options of [`run_to_dir`].
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
