@@ -9,10 +9,13 @@ use crate::scenario::Scenario;
 use crate::sweep::Sweep;
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 6] = [
+pub const FILES: [(&str, &str); 9] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
+    ("fit_paper.toml", include_str!("../scenarios/fit_paper.toml")),
     ("layering.toml", include_str!("../scenarios/layering.toml")),
     ("scaling.toml", include_str!("../scenarios/scaling.toml")),
+    ("sweep_fig3a.toml", include_str!("../scenarios/sweep_fig3a.toml")),
+    ("sweep_fig3b.toml", include_str!("../scenarios/sweep_fig3b.toml")),
     ("sweep_robustness.toml", include_str!("../scenarios/sweep_robustness.toml")),
     ("threat_turn.toml", include_str!("../scenarios/threat_turn.toml")),
     ("traditional.toml", include_str!("../scenarios/traditional.toml")),
