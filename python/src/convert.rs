@@ -63,7 +63,7 @@ const COLUMNS: [(&str, Col); 19] = [
     ("dsr", Col::Float(|m| m.dsr)),
     ("caip", Col::Float(|m| m.caip)),
     ("drur", Col::Float(|m| m.drur)),
-    ("tdt", Col::Int(|m| m.tdt)),
+    ("tdt", Col::Float(|m| m.tdt)),
     ("core_intrusion", Col::Int(|m| m.core_intrusion)),
 ];
 
