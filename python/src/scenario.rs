@@ -1,7 +1,7 @@
 //! `Scenario`: a scenario file loaded with overlays and the CLI's dotted
 //! overrides, validated by the library.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use pyo3::prelude::*;
 
@@ -19,41 +19,15 @@ pub struct PyScenario {
     pub(crate) path: PathBuf,
 }
 
-/// Appends `key=value` overrides for every leaf of an overlay table, in order.
-fn flatten(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
-    for (k, v) in table {
-        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-        match v {
-            toml::Value::Table(t) => flatten(&key, t, out),
-            other => out.push(format!("{key}={other}")),
-        }
-    }
-}
-
-/// The overrides an overlay file stands for.
-fn overlay_overrides(path: &Path) -> PyResult<Vec<String>> {
-    let text = std::fs::read_to_string(path).map_err(|e| to_py_err(skinswarm::Error::io(path, "reading", e)))?;
-    let table: toml::Table = toml::from_str(&text).map_err(|e| {
-        to_py_err(skinswarm::Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })
-    })?;
-    let mut out = Vec::new();
-    flatten("", &table, &mut out);
-    Ok(out)
-}
-
 #[pymethods]
 impl PyScenario {
-    /// Loads `path`, applies each overlay file's keys in order, then the
-    /// `key=value` overrides (the CLI's `--set`), and validates the result.
+    /// Loads `path`, merges each overlay file over it in order (as the CLI's
+    /// `--overlay`), then applies the `key=value` overrides (the CLI's `--set`),
+    /// and validates the result; errors name the file (overlay or scenario) and line.
     #[staticmethod]
     #[pyo3(signature = (path, overlays, overrides))]
     fn load(path: PathBuf, overlays: Vec<PathBuf>, overrides: Vec<String>) -> PyResult<Self> {
-        let mut all = Vec::new();
-        for o in &overlays {
-            all.extend(overlay_overrides(o)?);
-        }
-        all.extend(overrides);
-        let sc = Scenario::load(&path, &all).map_err(to_py_err)?;
+        let sc = Scenario::load_overlaid(&path, &overlays, &overrides).map_err(to_py_err)?;
         Ok(PyScenario { sc, path })
     }
 

@@ -40,6 +40,16 @@ def test_overlays_apply_in_order_then_overrides(scenarios, tmp_path):
     assert sc.steps == 30
 
 
+def test_a_bad_overlay_value_names_the_overlay(scenarios, tmp_path):
+    bad = tmp_path / "bad_overlay.toml"
+    bad.write_text("[defense]\nv_max = -1.0\n")
+    with pytest.raises(skinswarm.ScenarioError) as e:
+        skinswarm.Scenario.load(scenarios / "barrier.toml", overlays=[bad])
+    # The library's overlay loader names the file (and line 2) that set the key, as the CLI does.
+    assert "bad_overlay.toml:2" in str(e.value), str(e.value)
+    assert e.value.key == "defense.v_max"
+
+
 def cli_error(cli, *args):
     p = run_cli(cli, "validate", *args)
     assert p.returncode == 2, p.stderr
