@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 
+pub use crate::codec::{Reader, Truncated, Writer};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::scenario::Scenario;
@@ -82,116 +83,6 @@ pub fn scenario_identity(sc: &Scenario) -> (String, u64) {
     (text, h)
 }
 
-/// Little-endian writer of the checkpoint fields.
-#[derive(Default)]
-pub struct Writer(pub Vec<u8>);
-
-impl Writer {
-    /// A u32.
-    pub fn u32(&mut self, x: u32) {
-        self.0.extend_from_slice(&x.to_le_bytes());
-    }
-    /// A u64.
-    pub fn u64(&mut self, x: u64) {
-        self.0.extend_from_slice(&x.to_le_bytes());
-    }
-    /// An f32, as its bits.
-    pub fn f32(&mut self, x: f32) {
-        self.u32(x.to_bits());
-    }
-    /// An f64, as its bits.
-    pub fn f64(&mut self, x: f64) {
-        self.u64(x.to_bits());
-    }
-    /// An optional u32 (a flag, then the value).
-    pub fn opt_u32(&mut self, x: Option<u32>) {
-        self.u32(x.is_some() as u32);
-        self.u32(x.unwrap_or(0));
-    }
-    /// A string (length, then UTF-8 bytes).
-    pub fn str(&mut self, s: &str) {
-        self.u64(s.len() as u64);
-        self.0.extend_from_slice(s.as_bytes());
-    }
-    /// A slice of u32 (length, then the values).
-    pub fn u32s(&mut self, v: &[u32]) {
-        self.u64(v.len() as u64);
-        v.iter().for_each(|&x| self.u32(x));
-    }
-    /// A slice of Vec2 (length, then x, y bits).
-    pub fn vec2s(&mut self, v: &[Vec2]) {
-        self.u64(v.len() as u64);
-        for p in v {
-            self.f32(p.x);
-            self.f32(p.y);
-        }
-    }
-}
-
-/// Little-endian reader of the checkpoint fields; every read is bounds-checked.
-pub struct Reader<'a> {
-    buf: &'a [u8],
-    at: usize,
-}
-
-/// Why a checkpoint could not be read (turned into [`Error::Checkpoint`]).
-#[derive(Debug)]
-pub struct Truncated;
-
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> std::result::Result<&'a [u8], Truncated> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.buf.len()).ok_or(Truncated)?;
-        let s = &self.buf[self.at..end];
-        self.at = end;
-        Ok(s)
-    }
-    /// A u32.
-    pub fn u32(&mut self) -> std::result::Result<u32, Truncated> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().map_err(|_| Truncated)?))
-    }
-    /// A u64.
-    pub fn u64(&mut self) -> std::result::Result<u64, Truncated> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().map_err(|_| Truncated)?))
-    }
-    /// An f32.
-    pub fn f32(&mut self) -> std::result::Result<f32, Truncated> {
-        self.u32().map(f32::from_bits)
-    }
-    /// An f64.
-    pub fn f64(&mut self) -> std::result::Result<f64, Truncated> {
-        self.u64().map(f64::from_bits)
-    }
-    /// An optional u32.
-    pub fn opt_u32(&mut self) -> std::result::Result<Option<u32>, Truncated> {
-        let some = self.u32()? != 0;
-        let x = self.u32()?;
-        Ok(some.then_some(x))
-    }
-    fn len(&mut self, elem: usize) -> std::result::Result<usize, Truncated> {
-        let n = usize::try_from(self.u64()?).map_err(|_| Truncated)?;
-        // A length the rest of the file cannot hold is corruption, not an allocation.
-        if n.checked_mul(elem).is_none_or(|b| b > self.buf.len() - self.at) {
-            return Err(Truncated);
-        }
-        Ok(n)
-    }
-    /// A string.
-    pub fn str(&mut self) -> std::result::Result<String, Truncated> {
-        let n = self.len(1)?;
-        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| Truncated)
-    }
-    /// A vector of u32.
-    pub fn u32s(&mut self) -> std::result::Result<Vec<u32>, Truncated> {
-        let n = self.len(4)?;
-        (0..n).map(|_| self.u32()).collect()
-    }
-    /// A vector of Vec2.
-    pub fn vec2s(&mut self) -> std::result::Result<Vec<Vec2>, Truncated> {
-        let n = self.len(8)?;
-        (0..n).map(|_| Ok(Vec2::new(self.f32()?, self.f32()?))).collect()
-    }
-}
-
 impl Checkpoint {
     /// The file's bytes.
     pub fn encode(&self) -> Vec<u8> {
@@ -235,7 +126,7 @@ impl Checkpoint {
         if fnv1a64(body) != u64::from_le_bytes(tail.try_into().expect("8 bytes")) {
             return Err(bad("the checksum does not match: the file is truncated or damaged"));
         }
-        let mut r = Reader { buf: body, at: 8 };
+        let mut r = Reader::new(body, 8);
         let version = r.u32().map_err(|_| bad("truncated"))?;
         if version != VERSION {
             return Err(bad(&format!("format version {version}; this binary reads version {VERSION}")));
@@ -275,7 +166,7 @@ impl Checkpoint {
         let snapshots_written = r.u32s()?;
         let frames_written = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
         let wall_time_s = r.f64()?;
-        if r.at != r.buf.len() || rows.len() != step as usize {
+        if !r.at_end() || rows.len() != step as usize {
             return Err(Truncated);
         }
         Ok(Checkpoint {

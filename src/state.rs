@@ -10,6 +10,9 @@ use crate::params::{NUM_CLASSES, THREAT_CLASS};
 use crate::rng::{uniform01, Purpose};
 use crate::scenario::Scenario;
 
+/// Minimum agents per rayon task in the per-agent passes (and the metric sums).
+pub const PAR_CHUNK: usize = 1024;
+
 /// Agent state (structure of arrays).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Agents {

@@ -16,8 +16,7 @@ use rayon::prelude::*;
 
 use crate::rng::mix32;
 
-/// Minimum agents per rayon task in the per-agent passes.
-pub const PAR_CHUNK: usize = 1024;
+pub use crate::state::PAR_CHUNK;
 
 /// Cell coordinates are clamped to `[-CELL_CLAMP, CELL_CLAMP]` (2^30) before
 /// the conversion, on both backends (`cell_at` in `shaders/common.wgsl`), so

@@ -18,16 +18,7 @@ use crate::params::OUTER;
 /// Bins of one radix pass.
 pub const RADIX_BINS: usize = 256;
 
-/// Maps an `f32` to a `u32` whose unsigned order is the float order.
-#[inline]
-pub fn order_key(x: f32) -> u32 {
-    let b = x.to_bits();
-    if b & 0x8000_0000 != 0 {
-        !b
-    } else {
-        b | 0x8000_0000
-    }
-}
+pub use crate::order::order_key;
 
 /// Alignment `r_hat . d_threat` of an agent at `p` about the centre `q_d`.
 #[inline]

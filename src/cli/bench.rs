@@ -1,0 +1,52 @@
+//! `skinswarm bench`: throughput of each backend at each size, then of the sweep.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use skinswarm::interrupt::Interrupt;
+use skinswarm::Error;
+
+use super::common::exit_for;
+
+/// The arguments of `bench`.
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Output directory.
+    #[arg(long, default_value = "output/bench")]
+    out: PathBuf,
+    /// Agent counts (both groups).
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000,1000000")]
+    sizes: Vec<usize>,
+    /// Backends to measure.
+    #[arg(long, value_delimiter = ',', default_value = "cpu,gpu")]
+    backends: Vec<String>,
+    /// Timed steps per size (warm-up: a third of it, at least 2).
+    #[arg(long, default_value_t = 10)]
+    steps: u32,
+    /// Scenario to scale [default: the built-in scenarios/scaling.toml].
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Sweep file whose throughput is measured too, empty to skip [default: the built-in
+    /// scenarios/sweep_robustness.toml].
+    #[arg(long)]
+    sweep: Option<String>,
+}
+
+/// Runs `bench`; stops between measurements on SIGINT or SIGTERM, `bench.csv`
+/// holding the finished ones.
+pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
+    let inputs =
+        skinswarm::bench_run::Inputs::resolve(&a.sizes, &a.backends, a.steps, a.scenario.as_deref(), a.sweep.as_deref())?;
+    let out = &skinswarm::outdir::normalize(&a.out)?;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+    let stop = Interrupt::install()?;
+    let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
+    eprintln!("-> {}", out.join("bench.csv").display());
+    if let Some(sig) = signal {
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {done} finished measurements");
+        return Ok(exit_for(sig));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,49 @@
+//! `skinswarm figures`: the paper's figures from the shipped scenarios.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use skinswarm::interrupt::Interrupt;
+use skinswarm::run::BackendChoice;
+
+use super::common::exit_for;
+
+/// The arguments of `figures`.
+#[derive(Args)]
+pub struct FiguresArgs {
+    /// Output directory.
+    #[arg(long, default_value = "output/figures")]
+    out: PathBuf,
+    /// Directory of the scenario files [default: the built-in copies of the shipped ones].
+    #[arg(long)]
+    scenarios: Option<PathBuf>,
+    /// Backend.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Frame size in pixels.
+    #[arg(long, default_value = "560x420", value_name = "WxH")]
+    size: String,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Runs `figures`.
+pub fn exec(a: FiguresArgs) -> anyhow::Result<ExitCode> {
+    let FiguresArgs { out, scenarios, backend, size, force } = a;
+    let size = skinswarm::render::parse_size(&size)?;
+    let stop = Interrupt::install()?;
+    let r = skinswarm::figures::make_figures(scenarios.as_deref(), &out, backend, size, force, Some(&stop))?;
+    if let Some(sig) = r.interrupted {
+        eprintln!(
+            "figures interrupted by {sig} after {:.1} s: the finished ones are in {} (see figures.json)",
+            r.secs,
+            out.display()
+        );
+        return Ok(exit_for(sig));
+    }
+    eprintln!("figures written to {} in {:.1} s (index: {})", out.display(), r.secs, out.join("index.md").display());
+    Ok(ExitCode::SUCCESS)
+}

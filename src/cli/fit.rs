@@ -1,0 +1,66 @@
+//! `skinswarm fit`: scenario keys fitted to targets, with the fit's files.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use skinswarm::interrupt::{Interrupt, Signal};
+use skinswarm::run::BackendChoice;
+use skinswarm::Error;
+
+use super::common::exit_for;
+
+/// The arguments of `fit`.
+#[derive(Args)]
+pub struct FitArgs {
+    /// Fit file (TOML), e.g. scenarios/fit_paper.toml.
+    fit: PathBuf,
+    /// Output directory [default: output/fit-<file stem>/].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Partial scenario merged over every experiment's scenario (repeatable).
+    #[arg(long = "overlay", value_name = "FILE")]
+    overlay: Vec<PathBuf>,
+    /// Override the fit file's evaluation budget.
+    #[arg(long, value_name = "N")]
+    evaluations: Option<u32>,
+    /// Backend of the ensembles: cpu (bit-for-bit reproducible, the default), gpu, or auto.
+    #[arg(long, value_enum, default_value = "cpu")]
+    backend: BackendChoice,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    force: bool,
+    /// No line per evaluation.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Runs `fit` to its budget (or a signal) and writes its files.
+pub fn exec(a: FitArgs) -> anyhow::Result<ExitCode> {
+    let FitArgs { fit, out, overlay, evaluations, backend, force, quiet } = a;
+    let mut f = skinswarm::fit::Fit::load(&fit, &overlay)?;
+    if let Some(n) = evaluations {
+        if n == 0 {
+            return Err(Error::BadOption { option: "--evaluations", message: "must be at least 1".into() }.into());
+        }
+        f.file.budget.evaluations = n;
+    }
+    let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(&fit));
+    skinswarm::run::prepare_out_dir(&out, force)?;
+    let stop = Interrupt::install()?;
+    let command: Vec<String> = std::env::args().collect();
+    let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(stop.clone()), &command.join(" "), !quiet)?;
+    eprintln!(
+        "fit: {} evaluations in {:.1} s ({:?}); best loss {} -> {}",
+        r.evaluations,
+        r.secs,
+        r.stop,
+        r.best.as_ref().map_or("none".into(), |b| format!("{:.4} at evaluation {}", b.loss, b.index)),
+        out.display()
+    );
+    if r.stop == skinswarm::fit::Stop::Interrupted {
+        return Ok(exit_for(stop.signal().unwrap_or(Signal::Int)));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,91 @@
+//! `skinswarm sweep`: the robustness sweep, whole or one shard of it.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Args;
+
+use skinswarm::interrupt::Interrupt;
+use skinswarm::run::BackendChoice;
+use skinswarm::sweep::Sweep;
+use skinswarm::Error;
+
+use super::common::exit_for;
+
+/// The arguments of `sweep`.
+#[derive(Args)]
+pub struct SweepArgs {
+    /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml.
+    sweep: PathBuf,
+    /// Partial scenario merged over the sweep's base scenario before its overrides (repeatable; later ones win).
+    #[arg(long = "overlay", value_name = "FILE")]
+    overlay: Vec<PathBuf>,
+    /// Output directory [default: output/sweep/].
+    #[arg(long, default_value = "output/sweep")]
+    out: PathBuf,
+    /// Run only shard I of N (every N-th run) and write its part file; merge with `sweep-merge`.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// Overwrite a non-empty output directory (not needed for shards writing their parts).
+    #[arg(long)]
+    force: bool,
+    /// Backend of the ensemble: cpu (bit-for-bit reproducible, the default), gpu, or auto.
+    #[arg(long, value_enum, default_value = "cpu")]
+    backend: BackendChoice,
+}
+
+/// Runs `sweep`: the whole sweep, or one shard's part file.
+pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
+    let out = &skinswarm::outdir::normalize(&a.out)?;
+    let sw = Sweep::load_with(&a.sweep, &a.overlay, &[])?;
+    let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
+    let manifest_name = prepare(out, shard, a.force)?;
+    let stop = Interrupt::install()?;
+    let t0 = std::time::Instant::now();
+    let e = skinswarm::sweep::run_sweep_to_dir(&sw, &a.sweep, out, shard, a.backend, Some(&stop))?;
+    let secs = t0.elapsed().as_secs_f64();
+    if let Some(sig) = e.interrupted {
+        eprintln!(
+            "sweep interrupted by {sig} at step {} of {}: no run finished, no rows written ({} says interrupted)",
+            e.steps_completed,
+            sw.base.steps,
+            out.join(&manifest_name).display()
+        );
+        return Ok(exit_for(sig));
+    }
+    match shard {
+        Some((i, n)) => {
+            let p = out.join(skinswarm::sweep::part_name(i, n));
+            eprintln!("shard {i}/{n}: {} of {} runs in {secs:.2} s -> {}", e.rows.len(), sw.points.len(), p.display());
+        }
+        None => {
+            eprintln!(
+                "sweep: {} runs in {secs:.2} s ({:.1} simulations/s, {} ensemble) -> {}",
+                e.rows.len(),
+                e.rows.len() as f64 / secs,
+                e.backend,
+                out.display()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prepares `out` for the whole sweep or for one shard; returns the name of the manifest it writes.
+fn prepare(out: &Path, shard: Option<(usize, usize)>, force: bool) -> anyhow::Result<String> {
+    Ok(match shard {
+        Some((i, n)) => {
+            std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+            // A part file from an earlier try is stale until this shard completes.
+            let old = out.join(skinswarm::sweep::part_name(i, n));
+            if old.is_file() {
+                std::fs::remove_file(&old).map_err(|e| Error::io(&old, "removing", e))?;
+            }
+            skinswarm::shard::part_manifest_name(i, n)
+        }
+        None => {
+            skinswarm::outdir::prepare(out, force, skinswarm::outdir::SWEEP_FILES)?;
+            "sweep.json".to_string()
+        }
+    })
+}

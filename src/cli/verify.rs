@@ -1,0 +1,73 @@
+//! `skinswarm verify`: both backends from the same state, every pass's outputs compared.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use skinswarm::interrupt::Interrupt;
+use skinswarm::Error;
+
+use super::common::{exit_for, load, sets, warn_stability};
+
+/// The arguments of `verify`.
+#[derive(Args)]
+pub struct VerifyArgs {
+    /// Scenario file (TOML).
+    scenario: PathBuf,
+    /// Steps to compare (each from the CPU's state at that step).
+    #[arg(long, default_value_t = 3)]
+    steps: u32,
+    /// Override any scenario key, as for `run`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+/// Runs `verify`: exit 0 when every buffer agrees, 1 when some do not.
+pub fn exec(a: VerifyArgs) -> anyhow::Result<ExitCode> {
+    let VerifyArgs { scenario, steps, set } = a;
+    if steps == 0 {
+        return Err(
+            Error::BadOption { option: "--steps", message: "0 steps compares nothing: allowed 1 or more".into() }
+                .into(),
+        );
+    }
+    let sc = load(&scenario, &sets(&set))?;
+    warn_stability(&sc);
+    let stop = Interrupt::install()?;
+    let t0 = std::time::Instant::now();
+    let one = std::slice::from_ref(&sc);
+    skinswarm::preflight::check_cpu("verify (the cpu side)", one)?;
+    let ctx = skinswarm::gpu::GpuContext::new()?;
+    let desc = format!("verify (the gpu side, {})", ctx.summary.name);
+    skinswarm::preflight::check_gpu(&desc, one, &ctx.summary.device_type)?;
+    let mut gpu = skinswarm::gpu::GpuSim::from_state(
+        &sc,
+        skinswarm::state::initial_agents(&sc),
+        skinswarm::state::Leaders::initial(&sc),
+        ctx,
+    )?;
+    eprintln!(
+        "verify {}: {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
+        sc.name,
+        steps,
+        gpu.adapter_name(),
+        t0.elapsed().as_secs_f64() * 1e3
+    );
+    let (reports, compared) = skinswarm::verify::verify_passes_until(&sc, steps, &mut gpu, Some(&stop))?;
+    skinswarm::verify::print_reports(&reports);
+    if let Some(sig) = stop.signal().filter(|_| compared < steps) {
+        eprintln!("interrupted by {sig}: {compared} of {steps} steps compared (the table covers those)");
+        return Ok(exit_for(sig));
+    }
+    let bad = reports.iter().filter(|r| !r.ok).count();
+    if bad > 0 {
+        eprintln!(
+            "{bad} buffers beyond tolerance (integers exact; floats within {:e} of the buffer's scale)",
+            skinswarm::verify::REL_TOL
+        );
+        return Ok(ExitCode::from(1));
+    }
+    eprintln!("all passes agree within tolerance");
+    Ok(ExitCode::SUCCESS)
+}

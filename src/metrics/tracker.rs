@@ -1,0 +1,172 @@
+//! The running state behind the time-series metrics (DSR, CAIP, TDT, CT):
+//! each step's row follows from the step's sums, its threat analysis and this.
+
+use glam::Vec2;
+
+use super::{symmetry, wrap_angle, MetricSums, StepMetrics};
+use crate::analysis::ThreatAnalysis;
+use crate::params::TdtReading;
+use crate::scenario::Scenario;
+
+/// Running state of the time-series metrics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MetricsTracker {
+    steps: u32,
+    intrusion_steps: u32,
+    tdt: u32,
+    prev_heading: Option<f32>,
+    /// Steps of the first and the latest group-heading turn (for the interval reading).
+    turn_steps: Option<(u32, u32)>,
+    /// Each threat agent's previous heading, by original id less N_defense (agent reading).
+    agent_heading: Vec<Option<f32>>,
+    /// Turns of all threat agents so far (agent reading).
+    agent_turns: u64,
+    /// First step with LQI above the CT threshold.
+    pub ct: Option<u32>,
+    /// Largest rho_perception seen.
+    pub max_rho_perception: f32,
+}
+
+impl MetricsTracker {
+    /// Appends the accumulators to a checkpoint (floats as bits: a resumed run continues exactly).
+    pub fn encode(&self, w: &mut crate::codec::Writer) {
+        w.u32(self.steps);
+        w.u32(self.intrusion_steps);
+        w.u32(self.tdt);
+        w.opt_u32(self.prev_heading.map(f32::to_bits));
+        w.opt_u32(self.ct);
+        w.f32(self.max_rho_perception);
+        w.opt_u32(self.turn_steps.map(|t| t.0));
+        w.opt_u32(self.turn_steps.map(|t| t.1));
+        w.u32(self.agent_turns as u32);
+        w.u32((self.agent_turns >> 32) as u32);
+        w.u32(self.agent_heading.len() as u32);
+        for h in &self.agent_heading {
+            w.opt_u32(h.map(f32::to_bits));
+        }
+    }
+
+    /// Reads what [`MetricsTracker::encode`] wrote.
+    pub fn decode(r: &mut crate::codec::Reader<'_>) -> Result<Self, crate::codec::Truncated> {
+        Ok(MetricsTracker {
+            steps: r.u32()?,
+            intrusion_steps: r.u32()?,
+            tdt: r.u32()?,
+            prev_heading: r.opt_u32()?.map(f32::from_bits),
+            ct: r.opt_u32()?,
+            max_rho_perception: r.f32()?,
+            turn_steps: match (r.opt_u32()?, r.opt_u32()?) {
+                (Some(a), Some(b)) => Some((a, b)),
+                _ => None,
+            },
+            agent_turns: r.u32()? as u64 | (r.u32()? as u64) << 32,
+            agent_heading: {
+                let n = r.u32()? as usize;
+                let mut v = Vec::with_capacity(n.min(1 << 24));
+                for _ in 0..n {
+                    v.push(r.opt_u32()?.map(f32::from_bits));
+                }
+                v
+            },
+        })
+    }
+
+    /// Metrics of the state after `step` steps, from its sums and that step's analysis.
+    pub fn observe(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> StepMetrics {
+        let m = &sc.metrics;
+        let n_def = sc.n_defense();
+        let frac = |c: u32| if n_def > 0 { c as f32 / n_def as f32 } else { 0.0 };
+        let lqi = frac(s.in_band);
+        if self.ct.is_none() && lqi > m.ct_threshold {
+            self.ct = Some(step);
+        }
+        let sym = symmetry(s, sc);
+        self.steps += 1;
+        self.intrusion_steps += (s.core > 0) as u32;
+        let caip = self.intrusion_steps as f32 / self.steps as f32;
+        let dsr = (self.steps - self.intrusion_steps) as f32 / self.steps as f32;
+        // TDT: turns of the threat group's mean heading above the threshold.
+        let v = s.threat_sum_vel;
+        if sc.n_threat() > 0 && (v[0] != 0.0 || v[1] != 0.0) {
+            let h = (v[1] as f32).atan2(v[0] as f32);
+            if let Some(prev) = self.prev_heading {
+                if wrap_angle(h - prev).abs() > m.tdt_threshold_deg.to_radians() {
+                    self.tdt += 1;
+                    let first = self.turn_steps.map_or(step, |t| t.0);
+                    self.turn_steps = Some((first, step));
+                }
+            }
+            self.prev_heading = Some(h);
+        }
+        self.max_rho_perception = self.max_rho_perception.max(an.rho_perception);
+        StepMetrics {
+            step,
+            lqi,
+            lqi_strict: frac(s.in_strict),
+            psi: sym.psi,
+            psi_radial: sym.radial,
+            psi_angular: sym.angular,
+            rho_perception: an.rho_perception,
+            n_perceived: an.n_p,
+            kappa: an.kappa,
+            i_threat: an.i_threat,
+            sigma_repel: an.sigma_repel,
+            beta_barrier: an.beta_barrier,
+            sigma_strength: an.sigma_strength,
+            n_barrier: s.n_barrier,
+            dsr,
+            caip,
+            drur: frac(s.drur_count),
+            tdt: self.tdt_value(sc),
+            core_intrusion: s.core,
+        }
+    }
+}
+
+impl MetricsTracker {
+    /// TDT in the scenario's reading.
+    fn tdt_value(&self, sc: &Scenario) -> f32 {
+        match sc.metrics.tdt_reading {
+            TdtReading::GroupCount => self.tdt as f32,
+            TdtReading::AgentMeanCount => {
+                let n = sc.n_threat();
+                if n == 0 {
+                    0.0
+                } else {
+                    (self.agent_turns as f64 / n as f64) as f32
+                }
+            }
+            TdtReading::GroupInterval => match self.turn_steps {
+                Some((first, last)) if self.tdt >= 2 => (last - first) as f32 / (self.tdt - 1) as f32,
+                _ => 0.0,
+            },
+        }
+    }
+
+    /// Counts the turns of each threat agent's own heading (the `agent_mean_count`
+    /// reading), from the velocities of one simulation's agents (`range` of `a`)
+    /// after a step; call it before [`MetricsTracker::observe`] of that step.
+    pub fn observe_agents(&mut self, a: &crate::state::Agents, range: std::ops::Range<usize>, sc: &Scenario) {
+        let n_def = sc.n_defense();
+        let threshold = sc.metrics.tdt_threshold_deg.to_radians();
+        self.agent_heading.resize(sc.n_threat(), None);
+        for i in range {
+            if a.class[i] != crate::params::THREAT_CLASS {
+                continue;
+            }
+            let v = a.vel[i];
+            let Some(slot) = (a.orig_id[i] as usize).checked_sub(n_def).and_then(|j| self.agent_heading.get_mut(j))
+            else {
+                continue;
+            };
+            if v == Vec2::ZERO {
+                continue;
+            }
+            let h = v.y.atan2(v.x);
+            if let Some(prev) = *slot {
+                self.agent_turns += (wrap_angle(h - prev).abs() > threshold) as u64;
+            }
+            *slot = Some(h);
+        }
+    }
+}

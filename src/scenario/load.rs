@@ -1,0 +1,146 @@
+//! Loading a scenario: the file, its overlays, `--set` and the flags, merged,
+//! deserialized, scaled (`scale.agents`) and validated.
+
+use std::path::{Path, PathBuf};
+
+use super::input;
+use super::keys::{apply_override, clip_override, parse_partial, with_line};
+use super::validate::Checker;
+use super::{Overrides, Scenario};
+use crate::error::{Error, Result};
+
+impl Scenario {
+    /// Reads, overrides and validates a scenario file.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self> {
+        Self::load_with(path, &Overrides::from_set(overrides)).map(|(sc, _)| sc)
+    }
+
+    /// [`Scenario::load`] with flag overrides and overlays too; returns the
+    /// notes for the user with the scenario. The overlays
+    /// ([`Overrides::overlays`]) merge over the file in order (each a partial
+    /// scenario: its tables merge key by key, its values and arrays replace the
+    /// file's), then `--set` and the flags apply and the result is validated.
+    /// A range error names the file (with the line) that set the key last:
+    /// the last overlay holding it, else the scenario file.
+    pub fn load_with(path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        if overrides.overlays.is_empty() {
+            return Self::from_toml_with(&text, path, overrides);
+        }
+        let mut table = parse_partial(&text, path)?;
+        let mut layers = Vec::with_capacity(overrides.overlays.len());
+        for o in &overrides.overlays {
+            let otext = std::fs::read_to_string(o).map_err(|e| Error::io(o, "reading", e))?;
+            crate::overlay::merge(&mut table, parse_partial(&otext, o)?);
+            layers.push((o.as_path(), otext));
+        }
+        let merged = toml::to_string(&table)
+            .map_err(|e| Error::Parse { path: path.to_path_buf(), message: format!("merging the overlays: {e}") })?;
+        Self::from_toml_located(&merged, path, overrides, &|e| crate::overlay::attribute(e, path, &text, &layers))
+    }
+
+    /// [`Scenario::load`] over `overlays` (see [`Scenario::load_with`]).
+    pub fn load_overlaid(path: &Path, overlays: &[PathBuf], overrides: &[String]) -> Result<Self> {
+        let ov = Overrides { overlays: overlays.to_vec(), ..Overrides::from_set(overrides) };
+        Self::load_with(path, &ov).map(|(sc, _)| sc)
+    }
+
+    /// Parses a scenario from TOML text; `path` is used in messages and for the default name.
+    pub fn from_toml(text: &str, path: &Path, overrides: &[String]) -> Result<Self> {
+        Self::from_toml_with(text, path, &Overrides::from_set(overrides)).map(|(sc, _)| sc)
+    }
+
+    /// [`Scenario::from_toml`] with flag overrides, applied after `--set` and before
+    /// validation; returns the notes for the user with the scenario.
+    pub fn from_toml_with(text: &str, path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
+        Self::from_toml_located(text, path, overrides, &|e| with_line(e, text))
+    }
+
+    /// [`Scenario::from_toml_with`] with `locate` adding the file and line to range errors.
+    fn from_toml_located(
+        text: &str,
+        path: &Path,
+        overrides: &Overrides,
+        locate: &dyn Fn(Error) -> Error,
+    ) -> Result<(Self, Vec<String>)> {
+        let parse_err = |e: toml::de::Error| Error::Parse {
+            path: path.to_path_buf(),
+            message: input::clip_message(e.to_string().trim_end()),
+        };
+        let mut ov = overrides.clone();
+        ov.take_seed_sets();
+        // First pass on the file alone: the parser's errors carry line and column.
+        let mut scenario: Scenario = toml::from_str(text).map_err(parse_err)?;
+        let mut sources: Vec<(String, &'static str)> = Vec::new();
+        if !ov.set.is_empty() {
+            let mut table: toml::Table = toml::from_str(text).map_err(parse_err)?;
+            let reference = input::reference_table();
+            for arg in &ov.set {
+                sources.push((apply_override(&mut table, &reference, arg).map_err(clip_override)?, "--set"));
+            }
+            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+                clip_override(Error::Override { arg: ov.set.join(" "), message: e.message().to_string() })
+            })?;
+        }
+        let (flag_keys, notes) = ov.apply_flags(&mut scenario);
+        sources.extend(flag_keys);
+        if scenario.name.is_empty() {
+            scenario.name =
+                path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+        }
+        if scenario.scale.agents > 0 {
+            scenario.scale_checked(path, &sources).map_err(locate)?;
+        }
+        scenario.validate_from(path, &sources).map_err(locate)?;
+        Ok((scenario, notes))
+    }
+
+    /// Checks `scale.agents` (the range, and that a defense agent remains) and scales to it.
+    fn scale_checked(&mut self, path: &Path, sources: &[(String, &'static str)]) -> Result<()> {
+        let c = Checker { path, overridden: sources };
+        let n = self.scale.agents;
+        c.int("scale.agents", n as f64, 1.0, 1e8)?;
+        if let Some(min) = input::min_scale_agents(self) {
+            if n < min {
+                return Err(c.invalid(
+                    "scale.agents",
+                    &n.to_string(),
+                    &format!(
+                        "at least {min}: scaling {} agents ({:?} defense, {} threat) to fewer leaves no defense agent",
+                        self.n_defense() + self.n_threat(),
+                        self.defense.counts,
+                        self.threat.count
+                    ),
+                ));
+            }
+        }
+        self.scale_to(n as usize);
+        Ok(())
+    }
+
+    /// Scales the scenario to about `n` agents in all (see [`ScaleParams`]).
+    /// Idempotent: scaling to the current total changes nothing.
+    pub fn scale_to(&mut self, n: usize) {
+        let n0 = (self.n_defense() + self.n_threat()).max(1) as f64;
+        let ratio = n as f64 / n0;
+        if ratio == 1.0 {
+            return;
+        }
+        let s = ratio.sqrt() as f32;
+        for c in self.defense.counts.iter_mut() {
+            *c = (*c as f64 * ratio).round() as u32;
+        }
+        self.threat.count = (self.threat.count as f64 * ratio).round() as u32;
+        self.skin.r_target = self.skin.r_target.map(|r| r * s);
+        self.skin.w_skin *= s;
+        self.placement.defense_radius *= s;
+        self.placement.threat_radius *= s;
+        self.metrics.core_radius *= s;
+        let q = self.defense.leader_position;
+        for w in &mut self.threat.waypoints {
+            *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
+        }
+        self.render.camera_width *= s;
+        self.scale.agents = n as u64;
+    }
+}
