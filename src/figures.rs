@@ -13,7 +13,8 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::interrupt::{CommandManifest, Interrupt, Signal};
 use crate::render::FrameSchedule;
-use crate::run::{run_to_dir, BackendChoice, FrameOptions, RunOptions, RunStatus};
+use crate::run::{BackendChoice, RunStatus};
+use crate::rundir::{run_to_dir, FrameOptions, RunOptions};
 use crate::scenario::Scenario;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.

@@ -16,10 +16,6 @@ use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders};
 
-pub use crate::rundir::{
-    prepare_out_dir, resume_engine_to_dir, run_engine_to_dir, run_to_dir, FrameOptions, RunOptions,
-};
-
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -207,17 +203,6 @@ impl Engine {
             Ok(a) => crate::guard::non_finite_error(step, member, count, &sc, range, a),
             Err(e) => e,
         }
-    }
-
-    /// Renders the current state as a frame with its step label and legend.
-    pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
-        let step = self.step_index();
-        let mut frame = match self {
-            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders(), width, height),
-            Engine::Gpu(s) => s.render(width, height)?,
-        };
-        crate::render::overlay(&mut frame, step, sc);
-        Ok(frame)
     }
 
     /// The GPU adapter's name, if on the GPU.

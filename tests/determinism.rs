@@ -3,7 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use skinswarm::run::{run_to_dir, BackendChoice, RunOptions, RunStatus};
+use skinswarm::run::{BackendChoice, RunStatus};
+use skinswarm::rundir::{run_to_dir, RunOptions};
 use skinswarm::Scenario;
 
 /// The barrier scenario with 20x the agents (2520 defense + 2520 threat), so

@@ -7,7 +7,8 @@
 
 use skinswarm::checkpoint::Checkpoint;
 use skinswarm::interrupt::{Interrupt, Signal};
-use skinswarm::run::{resume_engine_to_dir, run_to_dir, BackendChoice, Engine, RunOptions, RunStatus};
+use skinswarm::run::{BackendChoice, Engine, RunStatus};
+use skinswarm::rundir::{resume_engine_to_dir, run_to_dir, RunOptions};
 use skinswarm::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -8,7 +8,8 @@ use clap::Args;
 
 use skinswarm::checkpoint::{binary_identity, Checkpoint};
 use skinswarm::interrupt::{Interrupt, Signal};
-use skinswarm::run::{run_engine_to_dir, BackendChoice, Engine, FrameOptions, RunOptions, RunStatus, Summary};
+use skinswarm::run::{BackendChoice, Engine, RunStatus, Summary};
+use skinswarm::rundir::{run_engine_to_dir, FrameOptions, RunOptions};
 use skinswarm::{Error, Scenario};
 
 use super::common::{check_threads, exit_for, load, warn_stability};
@@ -172,7 +173,7 @@ fn resume(
         );
     }
     eprintln!("resuming {} from step {} of {}", sc.name, ck.step, sc.steps);
-    skinswarm::run::resume_engine_to_dir(sc, opts, engine, note, ck)
+    skinswarm::rundir::resume_engine_to_dir(sc, opts, engine, note, ck)
 }
 
 /// The two lines a finished (or stopped) run prints.

@@ -1,5 +1,5 @@
 //! A run driven one step at a time (the Python package's handle): the same
-//! metrics, summary, snapshots and output files as [`run_to_dir`](crate::run::run_to_dir),
+//! metrics, summary, snapshots and output files as [`run_to_dir`](crate::rundir::run_to_dir),
 //! recorded in memory while the caller steps, optionally with an external
 //! force on every agent, and written on request by [`Session::save`].
 

@@ -1,0 +1,212 @@
+//! The open files of a run: `run.json` (the manifest), `metrics.csv`, the
+//! snapshots, frames and checkpoints, written as the steps come and closed
+//! with `summary.json` however the run ends.
+
+use std::path::{Path, PathBuf};
+
+use super::frames::FrameWriter;
+use super::{now_s, Manifest, RunOptions};
+use crate::checkpoint::{binary_identity, scenario_identity, Checkpoint};
+use crate::error::{Error, Result};
+use crate::metrics::{MetricsTracker, StepMetrics};
+use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
+use crate::run::{Engine, RunStatus, Summary};
+use crate::scenario::Scenario;
+
+/// The open files of a run and what was written so far.
+pub(super) struct RunFiles<'a> {
+    sc: &'a Scenario,
+    dir: PathBuf,
+    manifest: Manifest<'a>,
+    metrics: Option<MetricsWriter>,
+    snaps: Vec<u32>,
+    frames: Option<FrameWriter>,
+    /// The metrics rows so far (a resumed run's start with the checkpoint's).
+    pub(super) rows: Vec<StepMetrics>,
+    wall_before: f64,
+    wants_plots: bool,
+    /// Test seam (`SKINSWARM_FAULT=panic@N`, see [`fault_step`]).
+    fault: Option<u32>,
+}
+
+/// A test seam: `SKINSWARM_FAULT=panic@N` makes a run panic after step N, so
+/// tests can check that a panic still leaves `run.json` saying `failed` and no
+/// `.partial` file. Read once per run; unset, it costs nothing.
+fn fault_step() -> Option<u32> {
+    std::env::var("SKINSWARM_FAULT").ok()?.strip_prefix("panic@")?.parse().ok()
+}
+
+impl<'a> RunFiles<'a> {
+    pub(super) fn open(
+        sc: &'a Scenario,
+        opts: &RunOptions,
+        dir: &Path,
+        engine: &Engine,
+        backend_reason: Option<String>,
+        ck: Option<&Checkpoint>,
+    ) -> Result<Self> {
+        if !sc.output.snapshots.is_empty() {
+            let s = dir.join("snapshots");
+            std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
+        }
+        let manifest = Manifest {
+            status: RunStatus::Running,
+            scenario_file: opts.scenario_file.display().to_string(),
+            overlays: opts.overlays.iter().map(|p| p.display().to_string()).collect(),
+            seed: sc.seed,
+            steps_requested: sc.steps,
+            steps_completed: engine.step_index(),
+            crate_version: env!("CARGO_PKG_VERSION"),
+            git_commit: env!("SKINSWARM_GIT_COMMIT"),
+            backend: engine.backend(),
+            backend_reason,
+            adapter: engine.adapter(),
+            threads: rayon::current_num_threads(),
+            start_time: rfc3339(now_s()),
+            end_time: None,
+            error: None,
+            snapshots_written: ck.map(|c| c.snapshots_written.clone()).unwrap_or_default(),
+            frames_written: 0,
+            plots: Vec::new(),
+            checkpoint: ck.map(|c| c.step),
+            checkpoint_every: opts.checkpoint_every,
+            resumed_from: ck.map(|c| c.step),
+            scenario: sc,
+        };
+        let mut snaps: Vec<u32> = sc.output.snapshots.clone();
+        snaps.sort_unstable();
+        snaps.dedup();
+        let mut f = RunFiles {
+            sc,
+            dir: dir.to_path_buf(),
+            manifest,
+            metrics: None,
+            snaps,
+            frames: None,
+            rows: ck.map(|c| c.rows.clone()).unwrap_or_default(),
+            wall_before: ck.map_or(0.0, |c| c.wall_time_s),
+            wants_plots: opts.plots,
+            fault: fault_step(),
+        };
+        f.write_manifest()?;
+        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
+        for r in &f.rows {
+            metrics.row(r)?;
+        }
+        f.metrics = Some(metrics);
+        let mut frames = FrameWriter::new(dir, opts.frames.clone())?;
+        if let Some(c) = ck {
+            frames.replay(c.step, c.frames_written)?;
+        }
+        f.frames = Some(frames);
+        Ok(f)
+    }
+
+    fn write_manifest(&self) -> Result<()> {
+        let json = serde_json::to_string_pretty(&self.manifest).expect("manifest serializes");
+        let path = self.dir.join("run.json");
+        write_atomic(&path, json.as_bytes()).or_else(|e| {
+            // A full disk may refuse a new file but not the blocks run.json already has.
+            std::fs::write(&path, json.as_bytes()).map_err(|_| e)
+        })
+    }
+
+    /// The snapshot and frame of the engine's current step, as scheduled.
+    pub(super) fn snapshot_and_frame(&mut self, engine: &mut Engine) -> Result<()> {
+        let step = engine.step_index();
+        if self.snaps.binary_search(&step).is_ok() {
+            write_atomic(&snapshot_path(&self.dir, step), snapshot_csv(engine.agents()?).as_bytes())?;
+            self.manifest.snapshots_written.push(step);
+        }
+        self.frames.as_mut().expect("open").maybe(engine, self.sc)
+    }
+
+    /// Everything a step's row brings: the metrics row, snapshot, frame, checkpoint.
+    pub(super) fn on_step(&mut self, m: &StepMetrics, engine: &mut Engine, tracker: &MetricsTracker, every: u32) -> Result<()> {
+        assert!(self.fault != Some(m.step), "SKINSWARM_FAULT: a panic injected after step {}", m.step);
+        self.metrics.as_mut().expect("open").row(m)?;
+        self.rows.push(*m);
+        self.snapshot_and_frame(engine)?;
+        // The last step too, so that a finished run can be taken further (`--resume DIR --steps N`).
+        if every > 0 && (m.step % every == 0 || m.step == self.sc.steps) {
+            self.checkpoint(engine, tracker)?;
+        }
+        Ok(())
+    }
+
+    pub(super) fn checkpoint(&mut self, engine: &mut Engine, tracker: &MetricsTracker) -> Result<()> {
+        let (scenario_toml, scenario_hash) = scenario_identity(self.sc);
+        let step = engine.step_index();
+        let ck = Checkpoint {
+            step,
+            scenario_hash,
+            scenario_toml,
+            binary: binary_identity(),
+            backend: engine.backend().to_string(),
+            agents: engine.agents()?.clone(),
+            leaders: engine.leaders(),
+            tracker: tracker.clone(),
+            rows: self.rows.clone(),
+            snapshots_written: self.manifest.snapshots_written.clone(),
+            frames_written: self.frames.as_ref().map_or(0, |f| f.written),
+            wall_time_s: self.wall_before,
+        };
+        ck.write(&self.dir)?;
+        self.manifest.checkpoint = Some(step);
+        Ok(())
+    }
+
+    /// Closes every file and writes the summary and the final manifest.
+    /// Returns the first error of the run (`first`), else the first of closing.
+    pub(super) fn close(mut self, status: RunStatus, mut summary: Summary, first: Option<Error>) -> Result<(RunStatus, Summary)> {
+        let mut err = first;
+        let ok = err.is_none();
+        let metrics = self.metrics.take().expect("open");
+        // A run that could not write its rows keeps none (the file would be short).
+        let metrics_broken = matches!(&err, Some(Error::Io { path, .. }) if path.ends_with("metrics.csv.partial"));
+        if metrics_broken {
+            metrics.abandon();
+        } else if let Err(e) = metrics.finish() {
+            err.get_or_insert(e);
+        }
+        let frames = self.frames.take().expect("open");
+        if let Err(e) = frames.finish(ok, &mut self.manifest.frames_written) {
+            err.get_or_insert(e);
+        }
+        if self.manifest.plots.is_empty() && self.wants_plots && !self.rows.is_empty() {
+            match crate::plots::write_all(&self.rows, &self.dir, (1000, 700)) {
+                Ok(paths) => {
+                    self.manifest.plots =
+                        paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()
+                }
+                Err(e) => {
+                    err.get_or_insert(e);
+                }
+            }
+        }
+        summary.wall_time_s += self.wall_before;
+        // A resumed run that had no step left to take ends on the checkpoint's last row.
+        if let Some(r) = self.rows.last() {
+            if summary.last.step != r.step && summary.steps_completed == r.step {
+                summary.last = *r;
+            }
+        }
+        self.manifest.steps_completed = summary.steps_completed;
+        self.manifest.end_time = Some(rfc3339(now_s()));
+        self.manifest.status = if err.is_some() { RunStatus::Failed } else { status };
+        self.manifest.error = err.as_ref().map(|e| e.to_string());
+        let summary_json = serde_json::to_string_pretty(&summary).expect("summary serializes");
+        if let Err(e) = write_atomic(&self.dir.join("summary.json"), summary_json.as_bytes()) {
+            err.get_or_insert(e);
+            self.manifest.status = RunStatus::Failed;
+            self.manifest.error = err.as_ref().map(|e| e.to_string());
+        }
+        if let Err(e) = self.write_manifest() {
+            err.get_or_insert(e);
+        }
+        match err {
+            Some(e) => Err(e),
+            None => Ok((self.manifest.status, summary)),
+        }
+    }
+}

@@ -1,0 +1,133 @@
+//! The frames of a run: PNGs in `frames/`, optionally `frames.gif`, and the
+//! rendering of an engine's current state with its step label and legend.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::run::Engine;
+use crate::scenario::Scenario;
+
+/// Which frames a run renders, and how.
+#[derive(Clone, Debug)]
+pub struct FrameOptions {
+    /// The steps that get a frame.
+    pub schedule: crate::render::FrameSchedule,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Also write `frames.gif`.
+    pub gif: bool,
+}
+
+/// Writes the frames of a run: PNGs in `frames/`, and optionally `frames.gif`.
+pub(super) struct FrameWriter {
+    dir: PathBuf,
+    opts: Option<FrameOptions>,
+    gif: Option<(PathBuf, image::codecs::gif::GifEncoder<std::io::BufWriter<std::fs::File>>)>,
+    /// Frames written so far.
+    pub(super) written: usize,
+}
+
+impl FrameWriter {
+    pub(super) fn new(dir: &Path, opts: Option<FrameOptions>) -> Result<Self> {
+        let mut gif = None;
+        if let Some(o) = &opts {
+            let fdir = dir.join("frames");
+            std::fs::create_dir_all(&fdir).map_err(|e| Error::io(&fdir, "creating", e))?;
+            if o.gif {
+                let tmp = dir.join("frames.gif.partial");
+                let f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
+                let mut enc = image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(f), 20);
+                enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| gif_err(&tmp, e))?;
+                gif = Some((tmp, enc));
+            }
+        }
+        Ok(FrameWriter { dir: dir.to_path_buf(), opts, gif, written: 0 })
+    }
+
+    fn path(&self, step: u32) -> PathBuf {
+        self.dir.join("frames").join(format!("frame_{step:06}.png"))
+    }
+
+    fn add_to_gif(&mut self, rgba: image::RgbaImage) -> Result<()> {
+        if let Some((tmp, enc)) = &mut self.gif {
+            let f = image::Frame::from_parts(rgba, 0, 0, image::Delay::from_numer_denom_ms(100, 1));
+            enc.encode_frame(f).map_err(|e| gif_err(tmp, e))?;
+        }
+        Ok(())
+    }
+
+    /// Renders and writes a frame if the schedule asks for this step.
+    pub(super) fn maybe(&mut self, engine: &mut Engine, sc: &Scenario) -> Result<()> {
+        let Some(o) = &self.opts else { return Ok(()) };
+        let step = engine.step_index();
+        if !o.schedule.contains(step) {
+            return Ok(());
+        }
+        let frame = engine.render(sc, o.width, o.height)?;
+        frame.write_png(&self.path(step))?;
+        if self.gif.is_some() {
+            let img = image::RgbaImage::from_raw(frame.width, frame.height, frame.rgba).expect("frame size");
+            self.add_to_gif(img)?;
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    /// A resumed run: the frames of steps `0..=step` are on disk already; the
+    /// GIF gets them again, read back from their PNGs.
+    pub(super) fn replay(&mut self, step: u32, written: usize) -> Result<()> {
+        self.written = written;
+        let Some(o) = self.opts.clone() else { return Ok(()) };
+        if self.gif.is_none() {
+            return Ok(());
+        }
+        for s in (0..=step).filter(|&s| o.schedule.contains(s)) {
+            let p = self.path(s);
+            let img = image::open(&p).map_err(|e| Error::Io {
+                path: p.clone(),
+                action: "reading a frame back for frames.gif (resume without --gif, or with the frames in place)",
+                source: std::io::Error::other(e),
+            })?;
+            self.add_to_gif(img.to_rgba8())?;
+        }
+        Ok(())
+    }
+
+    /// Completes `frames.gif` (or, after an error, removes its temporary file)
+    /// and reports how many frames were written.
+    pub(super) fn finish(self, ok: bool, written: &mut usize) -> Result<()> {
+        *written = self.written;
+        if let Some((tmp, enc)) = self.gif {
+            drop(enc);
+            if !ok {
+                let _ = std::fs::remove_file(&tmp);
+                return Ok(());
+            }
+            let path = self.dir.join("frames.gif");
+            if let Err(e) = std::fs::rename(&tmp, &path) {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(Error::io(&path, "renaming into place", e));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn gif_err(path: &Path, e: image::ImageError) -> Error {
+    Error::Io { path: path.to_path_buf(), action: "encoding GIF", source: std::io::Error::other(e) }
+}
+
+impl Engine {
+    /// Renders the current state as a frame with its step label and legend.
+    pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
+        let step = self.step_index();
+        let mut frame = match self {
+            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders(), width, height),
+            Engine::Gpu(s) => s.render(width, height)?,
+        };
+        crate::render::overlay(&mut frame, step, sc);
+        Ok(frame)
+    }
+}
