@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 
-pub use crate::codec::{Reader, Truncated, Writer};
+pub use crate::codec::{fnv1a64, Reader, Truncated, Writer};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::scenario::Scenario;
@@ -61,11 +61,6 @@ pub struct Checkpoint {
 /// The identity of the binary (`crate_version git_commit`).
 pub fn binary_identity() -> String {
     format!("{} {}", env!("CARGO_PKG_VERSION"), env!("SKINSWARM_GIT_COMMIT"))
-}
-
-/// FNV-1a, 64 bits: a stable content hash (not cryptographic).
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// The resolved scenario as TOML with what does not change the trajectory

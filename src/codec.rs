@@ -1,8 +1,16 @@
 //! The little-endian field codec of checkpoints: a [`Writer`] and a
 //! bounds-checked [`Reader`] of integers, floats (as their bits), strings and
-//! arrays. Below every module that stores state in a checkpoint.
+//! arrays, and the FNV-1a hash of checkpoints and sweeps. Below every module
+//! that stores state in a checkpoint.
 
 use glam::Vec2;
+
+/// FNV-1a, 64 bits: the small stable hash of checkpoints (their checksum and
+/// scenario identity) and sweeps (what ties a sweep's parts to their origin);
+/// not a defence against forgery.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
 
 /// Little-endian writer of the checkpoint fields.
 #[derive(Default)]

@@ -21,7 +21,6 @@ pub fn from_order_key(k: u32) -> f32 {
     f32::from_bits(if k & 0x8000_0000 != 0 { k & 0x7fff_ffff } else { !k })
 }
 
-
 /// Sorts `v` by `f32::total_cmp` (LSD radix sort, 11 bits per pass, on the
 /// total-order keys; `tmp` has the length of `v`). Elements that compare equal
 /// under `total_cmp` have the same bits, so this is the one sorted sequence

@@ -153,23 +153,15 @@ fn check_manifest(path: &Path, m: &SweepManifest, i: usize, n: usize, first: &Sw
             ),
         ));
     }
+    // The part and the first one must come from the same input: its text and its recorded hash.
+    let another = |what: &str, hash: &str, theirs: &str, first: &str| {
+        refuse(path, format!("comes from another {what} ({hash} {theirs}, the first part's is {first})"))
+    };
     if m.sweep_hash != first.sweep_hash || m.sweep != first.sweep {
-        return Err(refuse(
-            path,
-            format!(
-                "comes from another sweep file (sweep hash {}, the first part's is {})",
-                m.sweep_hash, first.sweep_hash
-            ),
-        ));
+        return Err(another("sweep file", "sweep hash", &m.sweep_hash, &first.sweep_hash));
     }
     if m.base_scenario_hash != first.base_scenario_hash || m.base_scenario != first.base_scenario {
-        return Err(refuse(
-            path,
-            format!(
-                "comes from another base scenario (hash {}, the first part's is {})",
-                m.base_scenario_hash, first.base_scenario_hash
-            ),
-        ));
+        return Err(another("base scenario", "hash", &m.base_scenario_hash, &first.base_scenario_hash));
     }
     if hash_hex(scenario_hash(&m.base_scenario)) != m.base_scenario_hash {
         return Err(refuse(path, "its base scenario does not match its recorded hash (edited, or another version)"));

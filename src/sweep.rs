@@ -16,10 +16,17 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::interrupt::{Interrupt, Signal};
-use crate::run::{simulate_members, BackendChoice, Engine, RunStatus};
+use crate::run::{simulate_members, BackendChoice, Engine};
 use crate::scenario::Scenario;
 
+mod manifest;
+mod outputs;
+
+pub use crate::codec::fnv1a64;
 pub use crate::shard::{merge, part_name, shard_points, write_part};
+pub use manifest::SweepManifest;
+pub(crate) use outputs::row_line;
+pub use outputs::{summarize, write_outputs, PointSummary, SUMMARY_HEADER, SWEEP_HEADER};
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -76,12 +83,6 @@ pub struct Sweep {
     pub base_hash: u64,
     /// Overlays merged over the base scenario (recorded in the manifest).
     pub overlays: Vec<PathBuf>,
-}
-
-/// FNV-1a, 64 bits: a small stable hash that ties a sweep's parts to their origin
-/// (not a defence against forgery).
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// Hash of a resolved scenario: [`fnv1a64`] of its compact JSON (every
@@ -258,198 +259,6 @@ pub fn run_points_until(
     }
     let rows = points.iter().zip(summaries).map(|(p, s)| SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct }).collect();
     Ok(EnsembleRun { rows, backend: engine.backend(), steps_completed, interrupted })
-}
-
-/// Header of `sweep.csv`.
-pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,lqi,ct";
-/// Header of `sweep_summary.csv`.
-pub const SUMMARY_HEADER: &str = "delta_d,f_scale_factor,runs,lqi_mean,lqi_std,ct_mean,ct_std,converged";
-
-/// One row of `sweep.csv` (without the index).
-pub(crate) fn row_line(r: &SweepRow) -> String {
-    let ct = r.ct.map_or("never".to_string(), |c| c.to_string());
-    format!("{},{},{},{},{}", r.point.delta_d, r.point.f_scale_factor, r.point.seed, r.lqi, ct)
-}
-
-/// Mean and population standard deviation.
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
-    (m, var.sqrt())
-}
-
-/// Per-point summary of the runs: (delta_d, factor, runs, lqi mean/std, ct mean/std over converged runs, converged).
-#[derive(Clone, Debug, PartialEq)]
-pub struct PointSummary {
-    /// Shift.
-    pub delta_d: i32,
-    /// Factor.
-    pub f_scale_factor: f32,
-    /// Runs.
-    pub runs: usize,
-    /// LQI mean and standard deviation.
-    pub lqi: (f64, f64),
-    /// CT mean and standard deviation over the runs that converged (None if none did).
-    pub ct: Option<(f64, f64)>,
-    /// Runs that converged.
-    pub converged: usize,
-}
-
-/// Summaries of the rows, in the sweep's order of points.
-pub fn summarize(rows: &[SweepRow]) -> Vec<PointSummary> {
-    let mut groups: Vec<((i32, u32), Vec<&SweepRow>)> = Vec::new();
-    for r in rows {
-        let key = (r.point.delta_d, r.point.f_scale_factor.to_bits());
-        match groups.iter_mut().find(|g| g.0 == key) {
-            Some(g) => g.1.push(r),
-            None => groups.push((key, vec![r])),
-        }
-    }
-    groups
-        .into_iter()
-        .map(|(_, g)| {
-            let lqi: Vec<f64> = g.iter().map(|r| r.lqi as f64).collect();
-            let ct: Vec<f64> = g.iter().filter_map(|r| r.ct.map(|c| c as f64)).collect();
-            PointSummary {
-                delta_d: g[0].point.delta_d,
-                f_scale_factor: g[0].point.f_scale_factor,
-                runs: g.len(),
-                lqi: mean_std(&lqi),
-                ct: (!ct.is_empty()).then(|| mean_std(&ct)),
-                converged: ct.len(),
-            }
-        })
-        .collect()
-}
-
-/// Writes `sweep.csv`, `sweep_summary.csv` and `fig3_robustness.png` for a complete set of rows.
-pub fn write_outputs(rows: &mut [SweepRow], dir: &Path) -> Result<()> {
-    rows.sort_by_key(|r| r.point.index);
-    let mut csv = String::from(SWEEP_HEADER);
-    csv.push('\n');
-    for r in rows.iter() {
-        csv.push_str(&row_line(r));
-        csv.push('\n');
-    }
-    crate::output::write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;
-    let sums = summarize(rows);
-    let mut s = String::from(SUMMARY_HEADER);
-    s.push('\n');
-    for p in &sums {
-        let (cm, cs) = match p.ct {
-            Some((m, sd)) => (format!("{m:.3}"), format!("{sd:.3}")),
-            None => ("never".into(), "never".into()),
-        };
-        s.push_str(&format!(
-            "{},{},{},{:.6},{:.6},{cm},{cs},{}\n",
-            p.delta_d, p.f_scale_factor, p.runs, p.lqi.0, p.lqi.1, p.converged
-        ));
-    }
-    crate::output::write_atomic(&dir.join("sweep_summary.csv"), s.as_bytes())?;
-    crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))
-}
-
-/// `sweep.json` (and each shard's `sweep.part-I-of-N.json`): what was run,
-/// from what, how it ended. Unsharded, sharded and merged sweeps write the same fields.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SweepManifest {
-    /// `running` while the ensemble runs, then `completed`, `interrupted` or `failed`.
-    pub status: RunStatus,
-    /// The signal that interrupted it (null otherwise).
-    pub signal: Option<Signal>,
-    /// The error that failed it (null otherwise).
-    pub error: Option<String>,
-    /// The sweep file as given on the command line.
-    pub sweep_file: String,
-    /// [`fnv1a64`] of the sweep file's bytes ([`hash_hex`] form).
-    pub sweep_hash: String,
-    /// [`scenario_hash`] of the resolved base scenario ([`hash_hex`] form).
-    pub base_scenario_hash: String,
-    /// The sweep file as parsed.
-    pub sweep: SweepFile,
-    /// Overlays merged over the base scenario before its overrides.
-    #[serde(default)]
-    pub overlays: Vec<String>,
-    /// The resolved base scenario (overrides applied).
-    pub base_scenario: Scenario,
-    /// Runs in the whole sweep.
-    pub points: usize,
-    /// Steps of each run.
-    pub steps_requested: u32,
-    /// Steps the ensemble completed (every member the same).
-    pub steps_completed: u32,
-    /// Complete runs whose rows this directory holds from this command.
-    pub runs_here: usize,
-    /// `I/N` for a shard, null otherwise.
-    pub shard: Option<String>,
-    /// The shard's run indices (every N-th from I), null for a whole sweep.
-    pub run_indices: Option<Vec<usize>>,
-    /// The part files a merged `sweep.json` was made from (empty otherwise).
-    pub parts: Vec<String>,
-    /// Backend of the ensemble (of the parts, comma separated, when merged from several).
-    pub backend: String,
-    /// Worker threads (null when merged parts used different counts).
-    pub threads: Option<usize>,
-    /// skinswarm's version.
-    pub crate_version: String,
-    /// The git commit skinswarm was built from.
-    pub git_commit: String,
-    /// Wall time in seconds (the sum over the parts when merged).
-    pub wall_time_s: f64,
-}
-
-impl SweepManifest {
-    /// A manifest of `sw` saying `running`, for the whole sweep or for shard `(i, n)`.
-    pub fn start(sw: &Sweep, sweep_file: &Path, shard: Option<(usize, usize)>) -> Self {
-        SweepManifest {
-            status: RunStatus::Running,
-            signal: None,
-            error: None,
-            sweep_file: sweep_file.display().to_string(),
-            sweep_hash: hash_hex(sw.sweep_hash),
-            base_scenario_hash: hash_hex(sw.base_hash),
-            sweep: sw.file.clone(),
-            overlays: sw.overlays.iter().map(|p| p.display().to_string()).collect(),
-            base_scenario: sw.base.clone(),
-            points: sw.points.len(),
-            steps_requested: sw.base.steps,
-            steps_completed: 0,
-            runs_here: 0,
-            shard: shard.map(|(i, n)| format!("{i}/{n}")),
-            run_indices: shard.map(|(i, n)| shard_points(&sw.points, i, n).iter().map(|p| p.index).collect()),
-            parts: Vec::new(),
-            backend: String::new(),
-            threads: Some(rayon::current_num_threads()),
-            crate_version: env!("CARGO_PKG_VERSION").to_string(),
-            git_commit: env!("SKINSWARM_GIT_COMMIT").to_string(),
-            wall_time_s: 0.0,
-        }
-    }
-
-    /// Records how the ensemble ended: `completed` (its `runs` rows are
-    /// written) or `interrupted` (no rows).
-    pub fn finish(&mut self, e: &EnsembleRun, secs: f64) {
-        self.status = if e.interrupted.is_some() { RunStatus::Interrupted } else { RunStatus::Completed };
-        self.signal = e.interrupted;
-        self.steps_completed = e.steps_completed;
-        self.runs_here = if e.interrupted.is_some() { 0 } else { e.rows.len() };
-        self.backend = e.backend.to_string();
-        self.wall_time_s = secs;
-    }
-
-    /// Records a failure.
-    pub fn fail(&mut self, err: &Error, secs: f64) {
-        self.status = RunStatus::Failed;
-        self.error = Some(err.to_string());
-        self.wall_time_s = secs;
-    }
-
-    /// Writes the manifest as `dir/name` (atomically).
-    pub fn write(&self, dir: &Path, name: &str) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).expect("manifest serializes");
-        crate::output::write_atomic(&dir.join(name), text.as_bytes())
-    }
 }
 
 /// Runs the whole sweep (`shard` None) or shard `(i, n)` of it into `dir`

@@ -3,11 +3,9 @@
 //! and `run` on a sweep file point to `skinswarm sweep`.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
-}
+mod common;
+use common::bin;
 
 fn shipped(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)

@@ -7,6 +7,9 @@ use skinswarm::run::{BackendChoice, RunStatus};
 use skinswarm::rundir::{run_to_dir, RunOptions};
 use skinswarm::Scenario;
 
+mod common;
+use common::run_files as files;
+
 /// The barrier scenario with 20x the agents (2520 defense + 2520 threat), so
 /// that every per-agent pass really splits across threads (tasks hold at
 /// least 1024 agents), for 60 steps, with snapshots.
@@ -30,16 +33,6 @@ fn run_with_threads(sc: &Scenario, threads: usize, dir: &Path) {
     };
     let (status, _) = pool.install(|| run_to_dir(sc, &opts)).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(status, RunStatus::Completed);
-}
-
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut out = vec![("metrics.csv".to_string(), std::fs::read(dir.join("metrics.csv")).unwrap())];
-    let mut snaps: Vec<_> = std::fs::read_dir(dir.join("snapshots")).unwrap().map(|e| e.unwrap().path()).collect();
-    snaps.sort();
-    for p in snaps {
-        out.push((p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()));
-    }
-    out
 }
 
 #[test]

@@ -4,9 +4,7 @@
 //! panics or hangs on non-finite input. Also the stability bounds as warnings.
 
 mod common;
-
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{bin, scenario_path, stderr};
 
 use glam::Vec2;
 use skinswarm::cpu::build_grid::{build_grid, Grid};
@@ -15,18 +13,6 @@ use skinswarm::gpu::GpuSim;
 use skinswarm::run::{simulate, BackendChoice, Engine};
 use skinswarm::state::{initial_agents, Leaders};
 use skinswarm::{Error, Scenario};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
-}
-
-fn scenario_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// The first repro: large dt and F_scale, no speed limit, no damping.
 const REPRO: [&str; 5] = ["dt=0.5", "skin.f_scale=1000", "defense.v_max=0", "skin.xi_base=0", "skin.k_damp=0"];

@@ -4,23 +4,13 @@
 //! against itself; long input lines are not echoed whole; an OS error is
 //! printed once; a neighbour query spans a bounded number of grid cells.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
 use skinswarm::scenario::input::{check_name, clip_message, NAME_MAX_BYTES, QUOTE_MAX_CHARS};
 use skinswarm::Scenario;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
-}
-
-fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{bin, scenario_path as scenario, stderr};
 
 /// `validate` of a scenario text with extra arguments: (exit code, stderr).
 fn validate(text: &str, args: &[&str]) -> (i32, String) {

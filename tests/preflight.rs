@@ -4,26 +4,15 @@
 //! `WGPU_BACKEND` checked, and which backend `--backend auto` picks.
 
 mod common;
+use common::{bin, scenario_path, stderr};
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use skinswarm::gpu::GpuSim;
 use skinswarm::preflight::{cpu_host_bytes, gpu_device_bytes};
 use skinswarm::state::{initial_agents, Leaders};
 use skinswarm::Scenario;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
-}
-
-fn scenario_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn scaled(n: u64) -> Scenario {
     Scenario::load(&scenario_path("scaling.toml"), &[format!("scale.agents={n}"), "steps=2".into()]).unwrap()

@@ -10,34 +10,13 @@ use skinswarm::interrupt::{Interrupt, Signal};
 use skinswarm::run::{BackendChoice, Engine, RunStatus};
 use skinswarm::rundir::{resume_engine_to_dir, run_to_dir, RunOptions};
 use skinswarm::Scenario;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 mod common;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
-}
-
-fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{bin, run_files as files, scenario_path as scenario, stderr};
 
 /// `metrics.csv` and every snapshot, by name.
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut out = vec![("metrics.csv".to_string(), std::fs::read(dir.join("metrics.csv")).unwrap())];
-    let mut snaps: Vec<_> = std::fs::read_dir(dir.join("snapshots")).unwrap().map(|e| e.unwrap().path()).collect();
-    snaps.sort();
-    for p in snaps {
-        out.push((p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()));
-    }
-    out
-}
-
 fn cli(args: &[&str], out: &Path, sc: &str) -> Output {
     bin().args(["run", "-q"]).args(args).arg("--out").arg(out).arg(scenario(sc)).output().unwrap()
 }

@@ -5,11 +5,9 @@
 //! steps keeps each case to a fraction of a second.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
-}
+mod common;
+use common::bin;
 
 /// A sweep file in `dir` over `base.toml` (a copy of `layering.toml` with
 /// time step `dt`), 2 shifts x 1 factor x `seeds`, 20 steps.

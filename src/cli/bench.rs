@@ -37,8 +37,13 @@ pub struct BenchArgs {
 /// Runs `bench`; stops between measurements on SIGINT or SIGTERM, `bench.csv`
 /// holding the finished ones.
 pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
-    let inputs =
-        skinswarm::bench_run::Inputs::resolve(&a.sizes, &a.backends, a.steps, a.scenario.as_deref(), a.sweep.as_deref())?;
+    let inputs = skinswarm::bench_run::Inputs::resolve(
+        &a.sizes,
+        &a.backends,
+        a.steps,
+        a.scenario.as_deref(),
+        a.sweep.as_deref(),
+    )?;
     let out = &skinswarm::outdir::normalize(&a.out)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
     let stop = Interrupt::install()?;

@@ -140,9 +140,7 @@ fn frame_options(a: &RunArgs, sc: &Scenario) -> Result<Option<FrameOptions>, Err
             height,
             gif: a.gif,
         })),
-        None if a.gif => {
-            Err(Error::BadOption { option: "--gif", message: "needs --frames every=N or at=LIST".into() })
-        }
+        None if a.gif => Err(Error::BadOption { option: "--gif", message: "needs --frames every=N or at=LIST".into() }),
         None => Ok(None),
     }
 }

@@ -27,10 +27,11 @@ pub struct VerifyArgs {
 pub fn exec(a: VerifyArgs) -> anyhow::Result<ExitCode> {
     let VerifyArgs { scenario, steps, set } = a;
     if steps == 0 {
-        return Err(
-            Error::BadOption { option: "--steps", message: "0 steps compares nothing: allowed 1 or more".into() }
-                .into(),
-        );
+        return Err(Error::BadOption {
+            option: "--steps",
+            message: "0 steps compares nothing: allowed 1 or more".into(),
+        }
+        .into());
     }
     let sc = load(&scenario, &sets(&set))?;
     warn_stability(&sc);

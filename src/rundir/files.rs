@@ -122,7 +122,13 @@ impl<'a> RunFiles<'a> {
     }
 
     /// Everything a step's row brings: the metrics row, snapshot, frame, checkpoint.
-    pub(super) fn on_step(&mut self, m: &StepMetrics, engine: &mut Engine, tracker: &MetricsTracker, every: u32) -> Result<()> {
+    pub(super) fn on_step(
+        &mut self,
+        m: &StepMetrics,
+        engine: &mut Engine,
+        tracker: &MetricsTracker,
+        every: u32,
+    ) -> Result<()> {
         assert!(self.fault != Some(m.step), "SKINSWARM_FAULT: a panic injected after step {}", m.step);
         self.metrics.as_mut().expect("open").row(m)?;
         self.rows.push(*m);
@@ -158,7 +164,12 @@ impl<'a> RunFiles<'a> {
 
     /// Closes every file and writes the summary and the final manifest.
     /// Returns the first error of the run (`first`), else the first of closing.
-    pub(super) fn close(mut self, status: RunStatus, mut summary: Summary, first: Option<Error>) -> Result<(RunStatus, Summary)> {
+    pub(super) fn close(
+        mut self,
+        status: RunStatus,
+        mut summary: Summary,
+        first: Option<Error>,
+    ) -> Result<(RunStatus, Summary)> {
         let mut err = first;
         let ok = err.is_none();
         let metrics = self.metrics.take().expect("open");

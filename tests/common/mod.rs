@@ -1,4 +1,7 @@
-//! Helpers shared by the GPU test files.
+//! Helpers shared by the test files: the binary, the shipped scenarios, a
+//! command's stderr, a run's files, a GPU context.
+
+#![allow(dead_code, reason = "each test binary uses some of the shared helpers")]
 
 use skinswarm::gpu::GpuContext;
 
@@ -15,4 +18,31 @@ pub fn context() -> Option<GpuContext> {
             None
         }
     }
+}
+
+/// The `skinswarm` binary built for the tests.
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_skinswarm"))
+}
+
+/// A shipped scenario file, `scenarios/NAME`.
+pub fn scenario_path(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
+}
+
+/// A finished command's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The files of a run directory that must agree byte for byte between two runs
+/// of the same trajectory: `metrics.csv`, then the snapshots by name.
+pub fn run_files(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = vec![("metrics.csv".to_string(), std::fs::read(dir.join("metrics.csv")).unwrap())];
+    let mut snaps: Vec<_> = std::fs::read_dir(dir.join("snapshots")).unwrap().map(|e| e.unwrap().path()).collect();
+    snaps.sort();
+    for p in snaps {
+        out.push((p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()));
+    }
+    out
 }

@@ -1,0 +1,113 @@
+//! `sweep.json` and the shards' manifests: what a sweep ran, from what, and how it ended.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::{hash_hex, shard_points, EnsembleRun, Sweep, SweepFile};
+use crate::error::{Error, Result};
+use crate::interrupt::Signal;
+use crate::run::RunStatus;
+use crate::scenario::Scenario;
+
+/// `sweep.json` (and each shard's `sweep.part-I-of-N.json`): what was run,
+/// from what, how it ended. Unsharded, sharded and merged sweeps write the same fields.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepManifest {
+    /// `running` while the ensemble runs, then `completed`, `interrupted` or `failed`.
+    pub status: RunStatus,
+    /// The signal that interrupted it (null otherwise).
+    pub signal: Option<Signal>,
+    /// The error that failed it (null otherwise).
+    pub error: Option<String>,
+    /// The sweep file as given on the command line.
+    pub sweep_file: String,
+    /// [`fnv1a64`] of the sweep file's bytes ([`hash_hex`] form).
+    pub sweep_hash: String,
+    /// [`scenario_hash`] of the resolved base scenario ([`hash_hex`] form).
+    pub base_scenario_hash: String,
+    /// The sweep file as parsed.
+    pub sweep: SweepFile,
+    /// Overlays merged over the base scenario before its overrides.
+    #[serde(default)]
+    pub overlays: Vec<String>,
+    /// The resolved base scenario (overrides applied).
+    pub base_scenario: Scenario,
+    /// Runs in the whole sweep.
+    pub points: usize,
+    /// Steps of each run.
+    pub steps_requested: u32,
+    /// Steps the ensemble completed (every member the same).
+    pub steps_completed: u32,
+    /// Complete runs whose rows this directory holds from this command.
+    pub runs_here: usize,
+    /// `I/N` for a shard, null otherwise.
+    pub shard: Option<String>,
+    /// The shard's run indices (every N-th from I), null for a whole sweep.
+    pub run_indices: Option<Vec<usize>>,
+    /// The part files a merged `sweep.json` was made from (empty otherwise).
+    pub parts: Vec<String>,
+    /// Backend of the ensemble (of the parts, comma separated, when merged from several).
+    pub backend: String,
+    /// Worker threads (null when merged parts used different counts).
+    pub threads: Option<usize>,
+    /// skinswarm's version.
+    pub crate_version: String,
+    /// The git commit skinswarm was built from.
+    pub git_commit: String,
+    /// Wall time in seconds (the sum over the parts when merged).
+    pub wall_time_s: f64,
+}
+
+impl SweepManifest {
+    /// A manifest of `sw` saying `running`, for the whole sweep or for shard `(i, n)`.
+    pub fn start(sw: &Sweep, sweep_file: &Path, shard: Option<(usize, usize)>) -> Self {
+        SweepManifest {
+            status: RunStatus::Running,
+            signal: None,
+            error: None,
+            sweep_file: sweep_file.display().to_string(),
+            sweep_hash: hash_hex(sw.sweep_hash),
+            base_scenario_hash: hash_hex(sw.base_hash),
+            sweep: sw.file.clone(),
+            overlays: sw.overlays.iter().map(|p| p.display().to_string()).collect(),
+            base_scenario: sw.base.clone(),
+            points: sw.points.len(),
+            steps_requested: sw.base.steps,
+            steps_completed: 0,
+            runs_here: 0,
+            shard: shard.map(|(i, n)| format!("{i}/{n}")),
+            run_indices: shard.map(|(i, n)| shard_points(&sw.points, i, n).iter().map(|p| p.index).collect()),
+            parts: Vec::new(),
+            backend: String::new(),
+            threads: Some(rayon::current_num_threads()),
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            git_commit: env!("SKINSWARM_GIT_COMMIT").to_string(),
+            wall_time_s: 0.0,
+        }
+    }
+
+    /// Records how the ensemble ended: `completed` (its `runs` rows are
+    /// written) or `interrupted` (no rows).
+    pub fn finish(&mut self, e: &EnsembleRun, secs: f64) {
+        self.status = if e.interrupted.is_some() { RunStatus::Interrupted } else { RunStatus::Completed };
+        self.signal = e.interrupted;
+        self.steps_completed = e.steps_completed;
+        self.runs_here = if e.interrupted.is_some() { 0 } else { e.rows.len() };
+        self.backend = e.backend.to_string();
+        self.wall_time_s = secs;
+    }
+
+    /// Records a failure.
+    pub fn fail(&mut self, err: &Error, secs: f64) {
+        self.status = RunStatus::Failed;
+        self.error = Some(err.to_string());
+        self.wall_time_s = secs;
+    }
+
+    /// Writes the manifest as `dir/name` (atomically).
+    pub fn write(&self, dir: &Path, name: &str) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).expect("manifest serializes");
+        crate::output::write_atomic(&dir.join(name), text.as_bytes())
+    }
+}

@@ -1,0 +1,97 @@
+//! The files of a complete sweep: `sweep.csv` (a row per run),
+//! `sweep_summary.csv` (a row per point) and the plot of figure 3.
+
+use std::path::Path;
+
+use super::SweepRow;
+use crate::error::Result;
+
+/// Header of `sweep.csv`.
+pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,lqi,ct";
+/// Header of `sweep_summary.csv`.
+pub const SUMMARY_HEADER: &str = "delta_d,f_scale_factor,runs,lqi_mean,lqi_std,ct_mean,ct_std,converged";
+
+/// One row of `sweep.csv` (without the index).
+pub(crate) fn row_line(r: &SweepRow) -> String {
+    let ct = r.ct.map_or("never".to_string(), |c| c.to_string());
+    format!("{},{},{},{},{}", r.point.delta_d, r.point.f_scale_factor, r.point.seed, r.lqi, ct)
+}
+
+/// Mean and population standard deviation.
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
+/// Per-point summary of the runs: (delta_d, factor, runs, lqi mean/std, ct mean/std over converged runs, converged).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointSummary {
+    /// Shift.
+    pub delta_d: i32,
+    /// Factor.
+    pub f_scale_factor: f32,
+    /// Runs.
+    pub runs: usize,
+    /// LQI mean and standard deviation.
+    pub lqi: (f64, f64),
+    /// CT mean and standard deviation over the runs that converged (None if none did).
+    pub ct: Option<(f64, f64)>,
+    /// Runs that converged.
+    pub converged: usize,
+}
+
+/// Summaries of the rows, in the sweep's order of points.
+pub fn summarize(rows: &[SweepRow]) -> Vec<PointSummary> {
+    let mut groups: Vec<((i32, u32), Vec<&SweepRow>)> = Vec::new();
+    for r in rows {
+        let key = (r.point.delta_d, r.point.f_scale_factor.to_bits());
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => g.1.push(r),
+            None => groups.push((key, vec![r])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(_, g)| {
+            let lqi: Vec<f64> = g.iter().map(|r| r.lqi as f64).collect();
+            let ct: Vec<f64> = g.iter().filter_map(|r| r.ct.map(|c| c as f64)).collect();
+            PointSummary {
+                delta_d: g[0].point.delta_d,
+                f_scale_factor: g[0].point.f_scale_factor,
+                runs: g.len(),
+                lqi: mean_std(&lqi),
+                ct: (!ct.is_empty()).then(|| mean_std(&ct)),
+                converged: ct.len(),
+            }
+        })
+        .collect()
+}
+
+/// Writes `sweep.csv`, `sweep_summary.csv` and `fig3_robustness.png` for a complete set of rows.
+pub fn write_outputs(rows: &mut [SweepRow], dir: &Path) -> Result<()> {
+    rows.sort_by_key(|r| r.point.index);
+    let mut csv = String::from(SWEEP_HEADER);
+    csv.push('\n');
+    for r in rows.iter() {
+        csv.push_str(&row_line(r));
+        csv.push('\n');
+    }
+    crate::output::write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;
+    let sums = summarize(rows);
+    let mut s = String::from(SUMMARY_HEADER);
+    s.push('\n');
+    for p in &sums {
+        let (cm, cs) = match p.ct {
+            Some((m, sd)) => (format!("{m:.3}"), format!("{sd:.3}")),
+            None => ("never".into(), "never".into()),
+        };
+        s.push_str(&format!(
+            "{},{},{},{:.6},{:.6},{cm},{cs},{}\n",
+            p.delta_d, p.f_scale_factor, p.runs, p.lqi.0, p.lqi.1, p.converged
+        ));
+    }
+    crate::output::write_atomic(&dir.join("sweep_summary.csv"), s.as_bytes())?;
+    crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))
+}
