@@ -6,7 +6,8 @@
 //! Layout: [`params`] and [`scenario`] hold the parameters, [`model`] the
 //! equations, [`cpu`] the per-agent passes of the CPU backend, [`analysis`]
 //! the threat-analysis stage shared by every backend, [`metrics`] the paper's
-//! metrics, [`run`] the step loop and its output files.
+//! metrics, [`run`] the step loop, [`rundir`] its output files. The modules
+//! form layers (docs/developing.md, "Layers"), checked by `scripts/check-layers`.
 
 pub mod analysis;
 pub mod bench;

@@ -297,6 +297,33 @@ pub struct Outcome {
     pub error: Option<Error>,
 }
 
+/// An ensemble's members run the same number of steps.
+fn check_same_steps(members: &[Scenario]) -> Result<()> {
+    match members.iter().enumerate().find(|(_, sc)| sc.steps != members[0].steps) {
+        Some((m, sc)) => Err(Error::BadOption {
+            option: "ensemble",
+            message: format!(
+                "member {m} ({}) has {} steps and member 0 has {}: an ensemble's members run the same number of steps",
+                sc.name, sc.steps, members[0].steps
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The per-agent TDT reading: each member's threat headings after a step, from
+/// the agents' velocities (a readback on the GPU).
+fn observe_headings(engine: &mut Engine, trackers: &mut [MetricsTracker], members: &[Scenario]) -> Result<()> {
+    let a = engine.agents()?;
+    let mut first = 0;
+    for (t, sc) in trackers.iter_mut().zip(members) {
+        let n = sc.n_defense() + sc.n_threat();
+        t.observe_agents(a, first..first + n, sc);
+        first += n;
+    }
+    Ok(())
+}
+
 /// [`simulate_members`] from the engine's current step (a resumed run) up to
 /// the members' `steps`, with the metric accumulators `trackers` of the steps
 /// already taken (empty: fresh ones), passing them to `observe` too. A step that
@@ -309,15 +336,7 @@ pub fn simulate_members_from(
 ) -> Result<Outcome> {
     let start = Instant::now();
     let k = members.len();
-    if let Some((m, sc)) = members.iter().enumerate().find(|(_, sc)| sc.steps != members[0].steps) {
-        return Err(Error::BadOption {
-            option: "ensemble",
-            message: format!(
-                "member {m} ({}) has {} steps and member 0 has {}: an ensemble's members run the same number of steps",
-                sc.name, sc.steps, members[0].steps
-            ),
-        });
-    }
+    check_same_steps(members)?;
     let mut trackers = if trackers.is_empty() { vec![MetricsTracker::default(); k] } else { trackers };
     let mut last = vec![StepMetrics::default(); k];
     let mut radii = vec![[0.0f32; NUM_CLASSES]; k];
@@ -339,20 +358,9 @@ pub fn simulate_members_from(
         }
         let step = engine.step_index();
         if agent_tdt {
-            // The per-agent TDT reading needs the agents' velocities (a readback on the GPU).
-            match engine.agents() {
-                Ok(a) => {
-                    let mut first = 0;
-                    for (t, sc) in trackers.iter_mut().zip(members) {
-                        let n = sc.n_defense() + sc.n_threat();
-                        t.observe_agents(a, first..first + n, sc);
-                        first += n;
-                    }
-                }
-                Err(e) => {
-                    error = Some(e);
-                    break;
-                }
+            if let Err(e) = observe_headings(engine, &mut trackers, members) {
+                error = Some(e);
+                break;
             }
         }
         let sums = match engine.metric_sums() {

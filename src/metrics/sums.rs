@@ -42,38 +42,7 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         s.n_barrier += a.barrier[i];
         s.non_finite += !(a.pos[i].is_finite() && a.vel[i].is_finite()) as u32;
     }
-    // Angular gaps per class (the agents of a class need not be contiguous):
-    // the azimuths gathered by class in one pass, each class's run sorted.
-    let mut start = [0usize; NUM_CLASSES + 1];
-    for i in 0..n_def {
-        start[a.class[i] as usize + 1] += 1;
-    }
-    for k in 0..NUM_CLASSES {
-        start[k + 1] += start[k];
-    }
-    let mut next = start;
-    for (&c, &az) in a.class[..n_def].iter().zip(azimuth.iter()) {
-        let k = c as usize;
-        sort_a[next[k]] = az;
-        next[k] += 1;
-    }
-    for k in 0..NUM_CLASSES {
-        let n_k = start[k + 1] - start[k];
-        if n_k == 0 {
-            continue;
-        }
-        let azimuths = &mut sort_a[start[k]..start[k + 1]];
-        sort_total(azimuths, &mut sort_b[start[k]..start[k + 1]]);
-        let ideal = std::f64::consts::TAU / n_k as f64;
-        for m in 0..n_k {
-            let gap = if m + 1 < n_k {
-                (azimuths[m + 1] - azimuths[m]) as f64
-            } else {
-                (azimuths[0] as f64 + std::f64::consts::TAU) - azimuths[n_k - 1] as f64
-            };
-            s.gap_dev2[k] += (gap - ideal) * (gap - ideal);
-        }
-    }
+    s.gap_dev2 = gap_deviations(&a.class[..n_def], azimuth, sort_a, sort_b);
     let core2 = sc.metrics.core_radius * sc.metrics.core_radius;
     for j in n_def..a.len() {
         s.core += ((a.pos[j] - q).length_squared() < core2) as u32;
@@ -98,4 +67,44 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         }
     }
     s
+}
+
+/// Per class, the sum over the gaps between its sorted azimuths of
+/// `(gap - 2 pi / n)^2` (the agents of a class need not be contiguous: the
+/// azimuths are gathered by class in one pass, each class's run sorted).
+/// `class` and `azimuth` are the defense agents'; `sort_a` and `sort_b` are
+/// scratch of their length.
+fn gap_deviations(class: &[u32], azimuth: &[f32], sort_a: &mut [f32], sort_b: &mut [f32]) -> [f64; NUM_CLASSES] {
+    let mut dev2 = [0.0f64; NUM_CLASSES];
+    let mut start = [0usize; NUM_CLASSES + 1];
+    for &c in class {
+        start[c as usize + 1] += 1;
+    }
+    for k in 0..NUM_CLASSES {
+        start[k + 1] += start[k];
+    }
+    let mut next = start;
+    for (&c, &az) in class.iter().zip(azimuth.iter()) {
+        let k = c as usize;
+        sort_a[next[k]] = az;
+        next[k] += 1;
+    }
+    for k in 0..NUM_CLASSES {
+        let n_k = start[k + 1] - start[k];
+        if n_k == 0 {
+            continue;
+        }
+        let azimuths = &mut sort_a[start[k]..start[k + 1]];
+        sort_total(azimuths, &mut sort_b[start[k]..start[k + 1]]);
+        let ideal = std::f64::consts::TAU / n_k as f64;
+        for m in 0..n_k {
+            let gap = if m + 1 < n_k {
+                (azimuths[m + 1] - azimuths[m]) as f64
+            } else {
+                (azimuths[0] as f64 + std::f64::consts::TAU) - azimuths[n_k - 1] as f64
+            };
+            dev2[k] += (gap - ideal) * (gap - ideal);
+        }
+    }
+    dev2
 }
