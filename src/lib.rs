@@ -38,6 +38,7 @@ pub mod scenario;
 pub mod shard;
 pub mod shipped;
 pub mod state;
+pub mod step;
 pub mod sweep;
 pub mod trace;
 pub mod verify;

@@ -3,20 +3,10 @@
 //! Every kernel reads the step's inputs and writes only its own agent's
 //! outputs, so results do not depend on the thread count.
 //!
-//! The whole step of one simulation is `Member::step` ([`CpuSim::step`] steps
-//! every member of an ensemble, in parallel):
-//!
-//! ```text
-//! build_grid [-> renumbering every grid.reorder_every steps]
-//!   -> detect -> propagate -> reduce_threats               (sensing)
-//! analyse_threats                                          (threat analysis, shared)
-//! select_barrier -> alpha -> skin -> barrier               (response, defense forces)
-//!   -> olfati_saber -> barrier_reaction -> contact         (threat forces, contact)
-//!   -> integrate
-//! ```
-//!
-//! The traditional model runs build_grid, olfati_saber (both groups), contact
-//! and integrate only. The metrics are computed after the step from
+//! The step is the list [`crate::step::STEP`]; this file is its CPU runner:
+//! [`Member::step`] walks the list and calls each pass's twin
+//! ([`passes`]) over the member's agents ([`CpuSim::step`] steps every member
+//! of an ensemble, in parallel). The metrics are computed after the step from
 //! [`CpuSim::metric_sums`].
 
 pub mod alpha;
@@ -26,6 +16,7 @@ pub mod contact;
 pub mod detect;
 pub mod integrate;
 pub mod olfati_saber;
+pub mod passes;
 pub mod propagate;
 pub mod reduce_threats;
 pub mod select_barrier;
@@ -34,15 +25,16 @@ pub mod skin;
 use glam::Vec2;
 use rayon::prelude::*;
 
-use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
+use crate::analysis::{analyse_threats, ThreatAnalysis};
 use crate::model::{OsRanges, SkinPair};
 use crate::params::{DefenseModel, PairRadius, NUM_CLASSES};
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
+use crate::step::{Conditions, Extent, Host, Out, Pass, Stage, STEP};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
-use barrier::{BarrierOut, NO_TARGET};
-use build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
-use reduce_threats::{reduce_spread, reduce_threats};
+use build_grid::Grid;
+use passes::{CpuStep, MemberBuffers};
+use reduce_threats::{SpreadSums, ThreatSums};
 
 /// Quantities derived once per run from the scenario.
 #[derive(Clone, Debug)]
@@ -124,16 +116,6 @@ pub struct View<'a> {
     pub leaders: Leaders,
 }
 
-/// Runs `f(i)` for every index and stores the result in `out[i]`, in parallel.
-fn par_map<T: Send>(out: &mut [T], f: impl Fn(usize) -> T + Sync) {
-    out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o = f(i));
-}
-
-/// Runs `f(i)` for every index and adds the result to `out[i]`, in parallel.
-fn par_add(out: &mut [Vec2], f: impl Fn(usize) -> Vec2 + Sync) {
-    out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o += f(i));
-}
-
 /// Per-pass wall time of one step, when profiling (no allocation otherwise).
 struct Lap {
     last: Option<std::time::Instant>,
@@ -175,17 +157,9 @@ pub struct Member {
     pub leaders: Leaders,
     /// Where the member lies in the shared agent arrays.
     pub range: MemberRange,
-    grid: Grid,
-    sensed: Vec<u32>,
-    keys: Vec<u32>,
-    reduce_scratch: Vec<Vec2>,
-    force: Vec<Vec2>,
-    barrier_out: Vec<BarrierOut>,
-    target: Vec<u32>,
-    push: Vec<Vec2>,
-    new_state: Vec<(Vec2, Vec2)>,
+    /// The step's buffers.
+    bufs: MemberBuffers,
     metric_scratch: Vec<f32>,
-    reorder_scratch: Vec<u8>,
     /// External force by original id, added before integration (none: nothing added).
     external: Option<Vec<Vec2>>,
 }
@@ -214,23 +188,13 @@ pub struct CpuSim {
 
 impl Member {
     fn new(sc: &Scenario, range: MemberRange, leaders: Leaders) -> Self {
-        let (n, n_def) = (range.len, range.n_defense);
         Member {
             sc: sc.clone(),
             derived: Derived::new(sc),
             leaders,
             range,
-            grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
-            sensed: vec![0; n],
-            keys: vec![0; n_def],
-            reduce_scratch: Vec::new(),
-            force: vec![Vec2::ZERO; n],
-            barrier_out: vec![BarrierOut::default(); n_def],
-            target: vec![NO_TARGET; n_def],
-            push: vec![Vec2::ZERO; n_def],
-            new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
+            bufs: MemberBuffers::new(sc, &range),
             metric_scratch: Vec::new(),
-            reorder_scratch: Vec::new(),
             external: None,
         }
     }
@@ -338,7 +302,7 @@ impl CpuSim {
 }
 
 impl Member {
-    /// One step of this member over its agents `a`.
+    /// One step of this member over its agents `a`: the step list, pass by pass.
     fn step(
         &mut self,
         a: &mut AgentSlices<'_>,
@@ -347,137 +311,72 @@ impl Member {
         lap: &mut Lap,
     ) -> ThreatAnalysis {
         let sc = &self.sc;
-        let n_def = a.n_defense;
-        let adaptive = sc.model == DefenseModel::Adaptive;
-
-        // Sensing.
         let every = sc.grid.reorder_every;
-        let renumber = every > 0 && step_index % every == 0;
-        build_grid_with(&mut self.grid, a.pos, n_def, renumber || trace.is_some());
-        if renumber {
-            reorder_agents(&mut self.grid, a, &mut self.reorder_scratch);
-        }
-        record(&mut trace, "build_grid", "bucket_start", || TraceData::U32(self.grid.bucket_start.clone()));
-        trace_entries(&mut trace, &self.grid.entries);
-        lap.mark("build_grid");
-        // Dense-order copies of the velocities and classes for the force passes.
-        self.grid.gather_agents(a.vel, a.class);
-        // The kernels' read-only inputs (a macro: the borrows stay per field).
-        macro_rules! view {
-            () => {
-                View {
-                    sc,
-                    derived: &self.derived,
-                    pos: a.pos,
-                    vel: a.vel,
-                    class: a.class,
-                    n_defense: n_def,
-                    grid: &self.grid,
-                    leaders: self.leaders,
+        let cond = Conditions {
+            adaptive: sc.model == DefenseModel::Adaptive,
+            skin: sc.skin.enabled,
+            reaction: false,
+            renumber: every > 0 && step_index % every == 0,
+            external: self.external.is_some(),
+        };
+        let mut s = CpuStep {
+            sc,
+            derived: &self.derived,
+            leaders: &mut self.leaders,
+            a,
+            b: &mut self.bufs,
+            external: self.external.as_deref(),
+            cond,
+            traced: trace.is_some(),
+            sums: ThreatSums::default(),
+            spread: SpreadSums::default(),
+            analysis: ThreatAnalysis::default(),
+        };
+        for stage in STEP {
+            match stage {
+                Stage::Pass(p) if p.when.holds(&s.cond) => {
+                    (p.cpu)(&mut s);
+                    if let Some(t) = trace.as_deref_mut() {
+                        trace_pass(t, p, &s);
+                    }
+                    lap.mark(p.name);
                 }
-            };
-        }
-        let mut view = view!();
-        let mut analysis = ThreatAnalysis::default();
-        if adaptive {
-            let alert = &*a.alert;
-            par_map(&mut self.sensed, |i| detect::detect(i, &view, alert));
-            // Where the step's sensed flags are, for propagate's early exit.
-            self.grid.index_flags(&self.sensed);
-            view = view!();
-            record(&mut trace, "detect", "sensed", || TraceData::U32(self.sensed.clone()));
-            lap.mark("detect");
-            let sensed = &self.sensed;
-            par_map(&mut a.alert[..n_def], |i| propagate::propagate(i, &view, sensed));
-            record(&mut trace, "propagate", "alert", || TraceData::U32(a.alert[..n_def].to_vec()));
-            lap.mark("propagate");
-
-            // Threat analysis (shared with every backend).
-            let sums = reduce_threats(a.pos, a.class, a.alert, sensed, n_def, &mut self.reduce_scratch);
-            let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-            let spread = reduce_spread(a.pos, sensed, n_def, p_c, &mut self.reduce_scratch);
-            record(&mut trace, "reduce_threats", "sums", || sums_scalars(&sums, &spread));
-            analysis = analyse_threats(&sums, &spread, n_def, self.leaders.q_d, &sc.response);
-            record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&analysis));
-            lap.mark("reduce_threats");
-
-            // Response.
-            select_barrier::select_barrier(
-                &mut a.barrier[..n_def],
-                &mut self.keys,
-                a.pos,
-                a.class,
-                a.alert,
-                self.leaders.q_d,
-                analysis.d_threat,
-                analysis.n_barrier,
-                sums.n_alerted_outer,
-            );
-            record(&mut trace, "select_barrier", "barrier", || TraceData::U32(a.barrier[..n_def].to_vec()));
-            lap.mark("select_barrier");
-
-            // Forces on the defense.
-            let f_def = &mut self.force[..n_def];
-            par_map(f_def, |i| alpha::alpha(i, &view));
-            record(&mut trace, "alpha", "force", || TraceData::Vec2(f_def.to_vec()));
-            lap.mark("alpha");
-            if sc.skin.enabled {
-                par_add(f_def, |i| skin::skin(i, &view));
-                record(&mut trace, "skin", "force", || TraceData::Vec2(f_def.to_vec()));
-                lap.mark("skin");
+                Stage::Pass(_) => {}
+                Stage::Host(Host::AnalyseThreats) if s.cond.adaptive => {
+                    let n_def = s.a.n_defense;
+                    s.analysis = analyse_threats(&s.sums, &s.spread, n_def, s.leaders.q_d, &s.sc.response);
+                    s.cond.reaction = s.analysis.n_barrier > 0;
+                    record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&s.analysis));
+                }
+                Stage::Host(Host::AnalyseThreats) => {}
+                Stage::Host(Host::AdvanceLeaders) => s.leaders.advance(s.sc),
             }
-            let barrier_bits = &*a.barrier;
-            par_map(&mut self.barrier_out, |i| barrier::barrier(i, &view, &analysis, barrier_bits));
-            for (i, b) in self.barrier_out.iter().enumerate() {
-                f_def[i] += b.force;
-                self.target[i] = b.target;
-                self.push[i] = b.push;
-            }
-            record(&mut trace, "barrier", "force", || TraceData::Vec2(f_def.to_vec()));
-            record(&mut trace, "barrier", "target", || TraceData::U32(self.target.clone()));
-            record(&mut trace, "barrier", "push", || TraceData::Vec2(self.push.clone()));
-            lap.mark("barrier");
         }
-        // The Olfati-Saber law: the threats, and the defense in the traditional model.
-        let first = if adaptive { n_def } else { 0 };
-        par_map(&mut self.force[first..], |j| olfati_saber::olfati_saber(j + first, &view));
-        record(&mut trace, "olfati_saber", "force", || TraceData::Vec2(self.force.clone()));
-        lap.mark("olfati_saber");
-        // The reactions of the barrier units' pushes (none without barrier units).
-        if adaptive && analysis.n_barrier > 0 {
-            let (target, push) = (&self.target, &self.push);
-            par_add(&mut self.force[n_def..], |j| barrier::barrier_reaction(j + n_def, &view, target, push));
-            record(&mut trace, "barrier_reaction", "force", || TraceData::Vec2(self.force.clone()));
-            lap.mark("barrier_reaction");
-        }
-        // Contact between the groups (both ends).
-        par_add(&mut self.force, |i| contact::contact(i, &view));
-        record(&mut trace, "contact", "force", || TraceData::Vec2(self.force.clone()));
-        lap.mark("contact");
+        s.analysis
+    }
+}
 
-        // Integration.
-        let force = &self.force;
-        let (external, orig_id) = (self.external.as_deref(), &*a.orig_id);
-        par_map(&mut self.new_state, |i| {
-            let (mass, v_max) = if i < n_def {
-                (sc.defense.mass[view.class[i] as usize], sc.defense.v_max)
-            } else {
-                (sc.threat.mass, sc.threat.v_max)
-            };
-            let f = match external {
-                Some(e) => integrate::with_external(force[i], e[orig_id[i] as usize]),
-                None => force[i],
-            };
-            integrate::integrate(view.pos[i], view.vel[i], f, mass, v_max, sc.dt)
-        });
-        for (i, &(p, v)) in self.new_state.iter().enumerate() {
-            a.pos[i] = p;
-            a.vel[i] = v;
+/// Records what `verify` traces after pass `p`.
+fn trace_pass(t: &mut Trace, p: &Pass, s: &CpuStep<'_, '_>) {
+    let n_def = s.a.n_defense;
+    let len = |e: Extent, n: usize| if e == Extent::Defense { n_def } else { n };
+    let mut trace = Some(t);
+    for out in p.traces {
+        match *out {
+            Out::U32(name, e) => {
+                let b = s.buffer_u32(name);
+                record(&mut trace, p.name, name, || TraceData::U32(b[..len(e, b.len())].to_vec()));
+            }
+            Out::Vec2(name, e) => {
+                let b = s.buffer_vec2(name);
+                record(&mut trace, p.name, name, || TraceData::Vec2(b[..len(e, b.len())].to_vec()));
+            }
+            Out::Grid => {
+                record(&mut trace, p.name, "bucket_start", || TraceData::U32(s.b.grid.bucket_start.clone()));
+                trace_entries(&mut trace, &s.b.grid.entries);
+            }
+            Out::Sums => record(&mut trace, p.name, "sums", || sums_scalars(&s.sums, &s.spread)),
+            Out::Analysis => record(&mut trace, p.name, "analysis", || analysis_scalars(&s.analysis)),
         }
-        record(&mut trace, "integrate", "pos", || TraceData::Vec2(a.pos.to_vec()));
-        record(&mut trace, "integrate", "vel", || TraceData::Vec2(a.vel.to_vec()));
-        lap.mark("integrate");
-        self.leaders.advance(sc);
-        analysis
     }
 }

@@ -4,6 +4,7 @@
 pub mod context;
 pub mod external;
 pub mod metrics;
+pub mod reflect;
 pub mod render;
 pub mod sim;
 pub mod types;

@@ -1,0 +1,260 @@
+//! The CPU twins of the step's passes, as the CPU runner calls them: each takes
+//! the member's [`CpuStep`] (its agents, buffers and step values, under the
+//! names the WGSL gives them) and runs its kernel of `src/cpu/<pass>.rs`
+//! over every agent of its domain. [`crate::step::STEP`] names these.
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+use crate::analysis::{centroid, ThreatAnalysis};
+use crate::cpu::barrier::{BarrierOut, NO_TARGET};
+use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
+use crate::cpu::reduce_threats::{reduce_spread, SpreadSums, ThreatSums};
+use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};
+use crate::cpu::{Derived, View};
+use crate::scenario::Scenario;
+use crate::state::{AgentSlices, Leaders, MemberRange};
+use crate::step::Conditions;
+
+/// The step's buffers of one member (besides its agents), allocated once.
+pub struct MemberBuffers {
+    /// The neighbour grid.
+    pub grid: Grid,
+    /// `sensed`: the detection flags of the step.
+    pub sensed: Vec<u32>,
+    /// `keys`: the barrier selection's alignment keys.
+    pub keys: Vec<u32>,
+    /// `force`: the total force of the step.
+    pub force: Vec<Vec2>,
+    /// The barrier pass's outputs per defense agent.
+    pub barrier_out: Vec<BarrierOut>,
+    /// `target`: each barrier unit's pushed threat.
+    pub target: Vec<u32>,
+    /// `push`: each barrier unit's push.
+    pub push: Vec<Vec2>,
+    /// Integration's new (position, velocity), written back after the pass.
+    new_state: Vec<(Vec2, Vec2)>,
+    /// The reductions' tree scratch.
+    reduce_scratch: Vec<Vec2>,
+    /// The renumbering's scratch.
+    reorder_scratch: Vec<u8>,
+}
+
+impl MemberBuffers {
+    /// The buffers of a member laid out as `range`.
+    pub fn new(sc: &Scenario, range: &MemberRange) -> Self {
+        let (n, n_def) = (range.len, range.n_defense);
+        MemberBuffers {
+            grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
+            sensed: vec![0; n],
+            keys: vec![0; n_def],
+            force: vec![Vec2::ZERO; n],
+            barrier_out: vec![BarrierOut::default(); n_def],
+            target: vec![NO_TARGET; n_def],
+            push: vec![Vec2::ZERO; n_def],
+            new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
+            reduce_scratch: Vec::new(),
+            reorder_scratch: Vec::new(),
+        }
+    }
+}
+
+/// One member's step as its passes see it.
+pub struct CpuStep<'s, 'a> {
+    /// The scenario.
+    pub sc: &'s Scenario,
+    /// Per-run constants.
+    pub derived: &'s Derived,
+    /// The leaders (advanced by the last host stage).
+    pub leaders: &'s mut Leaders,
+    /// The member's agents.
+    pub a: &'s mut AgentSlices<'a>,
+    /// The member's buffers.
+    pub b: &'s mut MemberBuffers,
+    /// The external force by original id, if one is set.
+    pub external: Option<&'s [Vec2]>,
+    /// What decides which passes run.
+    pub cond: Conditions,
+    /// Whether the step is traced (the grid then keeps its hashed entries).
+    pub traced: bool,
+    /// The threat reduction's results.
+    pub sums: ThreatSums,
+    /// The spread reduction's results.
+    pub spread: SpreadSums,
+    /// The threat analysis.
+    pub analysis: ThreatAnalysis,
+}
+
+impl CpuStep<'_, '_> {
+    /// A traced integer buffer, by its WGSL name.
+    pub fn buffer_u32(&self, name: &str) -> &[u32] {
+        match name {
+            "sensed" => &self.b.sensed,
+            "alert" => self.a.alert,
+            "barrier" => self.a.barrier,
+            "target" => &self.b.target,
+            _ => panic!("no integer buffer `{name}` on the CPU backend"),
+        }
+    }
+
+    /// A traced vector buffer, by its WGSL name.
+    pub fn buffer_vec2(&self, name: &str) -> &[Vec2] {
+        match name {
+            "force" => &self.b.force,
+            "push" => &self.b.push,
+            "pos" => self.a.pos,
+            "vel" => self.a.vel,
+            _ => panic!("no vector buffer `{name}` on the CPU backend"),
+        }
+    }
+}
+
+/// The kernels' read-only inputs (a macro: the borrows stay per field, so a
+/// pass may write its outputs while the view is alive).
+macro_rules! view {
+    ($s:ident) => {
+        View {
+            sc: $s.sc,
+            derived: $s.derived,
+            pos: &*$s.a.pos,
+            vel: &*$s.a.vel,
+            class: &*$s.a.class,
+            n_defense: $s.a.n_defense,
+            grid: &$s.b.grid,
+            leaders: *$s.leaders,
+        }
+    };
+}
+
+/// Runs `f(i)` for every index and stores the result in `out[i]`, in parallel.
+fn par_map<T: Send>(out: &mut [T], f: impl Fn(usize) -> T + Sync) {
+    out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o = f(i));
+}
+
+/// Runs `f(i)` for every index and adds the result to `out[i]`, in parallel.
+fn par_add(out: &mut [Vec2], f: impl Fn(usize) -> Vec2 + Sync) {
+    out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o += f(i));
+}
+
+/// `build_grid`: the neighbour grid, and the renumbering by cell when due.
+pub fn build_grid(s: &mut CpuStep<'_, '_>) {
+    build_grid_with(&mut s.b.grid, s.a.pos, s.a.n_defense, s.cond.renumber || s.traced);
+    if s.cond.renumber {
+        reorder_agents(&mut s.b.grid, s.a, &mut s.b.reorder_scratch);
+    }
+    // Dense-order copies of the velocities and classes for the force passes.
+    s.b.grid.gather_agents(s.a.vel, s.a.class);
+}
+
+/// `detect`: the sensed flags, then their index for propagate's early exit.
+pub fn detect(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    let alert = &*s.a.alert;
+    par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert));
+    s.b.grid.index_flags(&s.b.sensed);
+}
+
+/// `propagate`: the alert bits of the defense.
+pub fn propagate(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    let sensed = &s.b.sensed;
+    par_map(&mut s.a.alert[..s.a.n_defense], |i| propagate::propagate(i, &view, sensed));
+}
+
+/// `reduce_threats`: the counts and sums of the threat analysis.
+pub fn reduce_threats(s: &mut CpuStep<'_, '_>) {
+    let n_def = s.a.n_defense;
+    let sums = crate::cpu::reduce_threats::reduce_threats(
+        s.a.pos,
+        s.a.class,
+        s.a.alert,
+        &s.b.sensed,
+        n_def,
+        &mut s.b.reduce_scratch,
+    );
+    let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
+    s.spread = reduce_spread(s.a.pos, &s.b.sensed, n_def, p_c, &mut s.b.reduce_scratch);
+    s.sums = sums;
+}
+
+/// `select_barrier`: the barrier units of the step.
+pub fn select_barrier(s: &mut CpuStep<'_, '_>) {
+    let n_def = s.a.n_defense;
+    select_barrier::select_barrier(
+        &mut s.a.barrier[..n_def],
+        &mut s.b.keys,
+        s.a.pos,
+        s.a.class,
+        s.a.alert,
+        s.leaders.q_d,
+        s.analysis.d_threat,
+        s.analysis.n_barrier,
+        s.sums.n_alerted_outer,
+    );
+}
+
+/// `alpha`: the pair forces on the defense (the pass sets the defense's force).
+pub fn alpha(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    par_map(&mut s.b.force[..s.a.n_defense], |i| alpha::alpha(i, &view));
+}
+
+/// `skin`: the skin force, added.
+pub fn skin(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    par_add(&mut s.b.force[..s.a.n_defense], |i| skin::skin(i, &view));
+}
+
+/// `barrier`: the barrier units' forces, added, with their targets and pushes.
+pub fn barrier(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    let (analysis, bits) = (&s.analysis, &*s.a.barrier);
+    par_map(&mut s.b.barrier_out, |i| barrier::barrier(i, &view, analysis, bits));
+    let b = &mut *s.b;
+    for (i, o) in b.barrier_out.iter().enumerate() {
+        b.force[i] += o.force;
+        b.target[i] = o.target;
+        b.push[i] = o.push;
+    }
+}
+
+/// `olfati_saber`: the threats' law (and the traditional defense's); sets the force.
+pub fn olfati_saber(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    let first = if s.cond.adaptive { s.a.n_defense } else { 0 };
+    par_map(&mut s.b.force[first..], |j| olfati_saber::olfati_saber(j + first, &view));
+}
+
+/// `barrier_reaction`: the reactions of the barrier units' pushes on the threats, added.
+pub fn barrier_reaction(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    let n_def = s.a.n_defense;
+    let (target, push) = (&s.b.target, &s.b.push);
+    par_add(&mut s.b.force[n_def..], |j| barrier::barrier_reaction(j + n_def, &view, target, push));
+}
+
+/// `contact`: contact between the groups, added at both ends.
+pub fn contact(s: &mut CpuStep<'_, '_>) {
+    let view = view!(s);
+    par_add(&mut s.b.force, |i| contact::contact(i, &view));
+}
+
+/// `integrate`: the new velocities and positions.
+pub fn integrate(s: &mut CpuStep<'_, '_>) {
+    let (sc, n_def) = (s.sc, s.a.n_defense);
+    let (pos, vel, class, orig_id) = (&*s.a.pos, &*s.a.vel, &*s.a.class, &*s.a.orig_id);
+    let (force, external) = (&s.b.force, s.external);
+    par_map(&mut s.b.new_state, |i| {
+        let (mass, v_max) =
+            if i < n_def { (sc.defense.mass[class[i] as usize], sc.defense.v_max) } else { (sc.threat.mass, sc.threat.v_max) };
+        let f = match external {
+            Some(e) => integrate::with_external(force[i], e[orig_id[i] as usize]),
+            None => force[i],
+        };
+        integrate::integrate(pos[i], vel[i], f, mass, v_max, sc.dt)
+    });
+    for (i, &(p, v)) in s.b.new_state.iter().enumerate() {
+        s.a.pos[i] = p;
+        s.a.vel[i] = v;
+    }
+}

@@ -1,0 +1,361 @@
+//! The simulation step, written once, as data: the list [`STEP`] of the
+//! model's passes in the model's order (MODEL.md sections 3-5), with the host
+//! stages between them. Both backends execute this list and nothing else
+//! spells out the pass order:
+//!
+//! - the CPU runner ([`crate::cpu::CpuSim::step`]) calls each pass's CPU twin
+//!   ([`Pass::cpu`]) over the member's buffers;
+//! - the GPU runner ([`crate::gpu::GpuSim::step`]) turns each pass's
+//!   [`Pass::gpu`] dispatches into pipelines, binding buffers by the names the
+//!   WGSL declares (reflected with naga), and dispatches them;
+//! - tracing (`verify`) records each pass's [`Pass::traces`] after it runs;
+//!   profiling (`bench`) times each pass by its [`Pass::name`].
+//!
+//! A new pass is a shader `shaders/<pass>.wgsl`, its CPU twin in
+//! `src/cpu/<pass>.rs` (with its entry in [`crate::cpu::passes`]), one entry of
+//! [`STEP`] and its parameters (docs/developing.md walks through it).
+
+use crate::cpu::passes as twin;
+use crate::cpu::passes::CpuStep;
+
+/// What a dispatch runs over (its number of invocations).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Domain {
+    /// Every agent (of every member).
+    Agents,
+    /// The defense agents (in an ensemble, every agent: each member's defense
+    /// lies in its own range, and a kernel returns for the others).
+    Defense,
+    /// The grid's buckets (of every member's table).
+    Cells,
+    /// A single invocation.
+    One,
+    /// One invocation per member.
+    Members,
+    /// One workgroup per member (the workgroup size is the entry point's).
+    MemberGroups,
+}
+
+/// When a pass (or one dispatch of it) runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum When {
+    /// Every step.
+    Always,
+    /// The adaptive model (`model = "adaptive"`), not the traditional one.
+    Adaptive,
+    /// The adaptive model with the skin force (`skin.enabled`).
+    Skin,
+    /// The adaptive model in a step with barrier units (`n_barrier > 0`).
+    Reaction,
+    /// A step at which the agents are renumbered by cell (`grid.reorder_every`).
+    Renumber,
+    /// An external force is set (Python's `Session.set_external_force`).
+    External,
+    /// No external force is set.
+    NoExternal,
+}
+
+/// The facts a [`When`] is decided on, for one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Conditions {
+    /// The adaptive model.
+    pub adaptive: bool,
+    /// The skin force acts.
+    pub skin: bool,
+    /// Barrier units act this step.
+    pub reaction: bool,
+    /// The agents are renumbered this step.
+    pub renumber: bool,
+    /// An external force is set.
+    pub external: bool,
+}
+
+impl When {
+    /// Whether it holds under `c`.
+    pub fn holds(self, c: &Conditions) -> bool {
+        match self {
+            When::Always => true,
+            When::Adaptive => c.adaptive,
+            When::Skin => c.adaptive && c.skin,
+            When::Reaction => c.adaptive && c.reaction,
+            When::Renumber => c.renumber,
+            When::External => c.external,
+            When::NoExternal => !c.external,
+        }
+    }
+}
+
+/// What the GPU does for a pass: dispatches and the buffer operations between them.
+#[derive(Clone, Copy, Debug)]
+pub enum Gpu {
+    /// Zeroes the named buffers.
+    Clear(&'static [&'static str]),
+    /// Dispatches the pass module's entry point over the domain.
+    Run(&'static str, Domain),
+    /// A summation tree: the entry point over the level-0 blocks of every
+    /// member's agents (binding `blocks`), then `reduce_level` up to one sum
+    /// per member (see [`crate::gpu::types::TreePlan`]).
+    Tree(&'static str),
+    /// Copies the members' values into the host stage's readback.
+    Save(Slot),
+    /// Gathers every per-agent array ([`crate::state::AGENT_ARRAYS`]) into
+    /// the grid's order, then renumbers the grid's ids.
+    Renumber,
+    /// The dispatches when the condition holds.
+    If(When, &'static [Gpu]),
+    /// The dispatches repeated a fixed number of times (a bound, not a loop
+    /// on the host: a round whose work is done returns at once).
+    Rounds(u32, &'static [Gpu]),
+}
+
+/// A region of the host stage's readback (`readback`, one value per member).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Slot {
+    /// The sum of the perceived threats' positions (a tree's final sums).
+    SumPos,
+    /// The sums of `|p - p_c|` and `|p - p_c|^2` (a tree's final sums).
+    Spread,
+    /// The reduction's counters.
+    Counters,
+    /// The previous step's barrier selection state (its consistency flag).
+    Select,
+}
+
+/// How many elements of a buffer a trace records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Extent {
+    /// One per agent.
+    Agents,
+    /// One per defense agent.
+    Defense,
+}
+
+/// What `verify` records after a pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Out {
+    /// A buffer of integers and flags (compared exactly).
+    U32(&'static str, Extent),
+    /// A buffer of vectors (compared with a tolerance).
+    Vec2(&'static str, Extent),
+    /// The grid: bucket starts and the entries' ids, cells and positions.
+    Grid,
+    /// The threat reduction's results.
+    Sums,
+    /// The threat analysis.
+    Analysis,
+}
+
+/// One pass of the step.
+pub struct Pass {
+    /// Its name (traces, profiles, the CPU twin's file).
+    pub name: &'static str,
+    /// The WGSL module: `shaders/<shader>.wgsl`.
+    pub shader: &'static str,
+    /// Whether the module reads the grid (`shaders/grid.wgsl` composed in).
+    pub grid: bool,
+    /// When it runs.
+    pub when: When,
+    /// Its GPU dispatches.
+    pub gpu: &'static [Gpu],
+    /// Its CPU twin, over one member.
+    pub cpu: fn(&mut CpuStep<'_, '_>),
+    /// What `verify` records after it.
+    pub traces: &'static [Out],
+}
+
+/// A stage that runs on the host for both backends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Host {
+    /// The threat analysis (MODEL.md 3.2-3.3) from the reduction's fixed-size
+    /// results: on the GPU backend the step's one wait for the device.
+    AnalyseThreats,
+    /// The virtual leaders move (MODEL.md 2.3, 4.1).
+    AdvanceLeaders,
+}
+
+/// An entry of the step.
+pub enum Stage {
+    /// A pass on the backend.
+    Pass(Pass),
+    /// A host stage.
+    Host(Host),
+}
+
+use Domain::{Agents, Cells, Defense, MemberGroups, Members, One};
+use Extent::{Agents as AllAgents, Defense as Def};
+use Gpu::{Clear, If, Renumber, Rounds, Run, Save, Tree};
+
+/// Upper bound of the barrier selection's radix rounds: a candidate's value
+/// has 64 bits, 8 per round.
+pub const SELECT_ROUNDS: u32 = 8;
+
+/// The step, in the model's order.
+pub const STEP: &[Stage] = &[
+    // Sensing (MODEL.md 3.1): the neighbour grid, detection, alert propagation.
+    Stage::Pass(Pass {
+        name: "build_grid",
+        shader: "build_grid",
+        grid: false,
+        when: When::Always,
+        gpu: &[
+            Clear(&["bucket_count", "coarse"]),
+            Run("grid_count", Agents),
+            Run("grid_scan_local", Cells),
+            Run("grid_scan_blocks", One),
+            Run("grid_scan_add", Cells),
+            Run("grid_scatter", Agents),
+            Run("grid_sort", Cells),
+            Run("grid_fill", Agents),
+            Run("grid_coarse", Agents),
+            If(When::Renumber, &[Renumber]),
+        ],
+        cpu: twin::build_grid,
+        traces: &[Out::Grid],
+    }),
+    Stage::Pass(Pass {
+        name: "detect",
+        shader: "detect",
+        grid: true,
+        when: When::Adaptive,
+        gpu: &[Run("detect", Agents)],
+        cpu: twin::detect,
+        traces: &[Out::U32("sensed", AllAgents)],
+    }),
+    Stage::Pass(Pass {
+        name: "propagate",
+        shader: "propagate",
+        grid: true,
+        when: When::Adaptive,
+        gpu: &[Run("propagate", Defense)],
+        cpu: twin::propagate,
+        traces: &[Out::U32("alert", Def)],
+    }),
+    // Threat analysis (MODEL.md 3.2-3.3): fixed-size reductions, then the host.
+    Stage::Pass(Pass {
+        name: "reduce_threats",
+        shader: "reduce_threats",
+        grid: false,
+        when: When::Adaptive,
+        gpu: &[
+            Save(Slot::Select),
+            Clear(&["counters"]),
+            Tree("reduce_threats"),
+            Save(Slot::SumPos),
+            Run("threat_centroid", Members),
+            Tree("reduce_spread"),
+            Save(Slot::Spread),
+            Save(Slot::Counters),
+        ],
+        cpu: twin::reduce_threats,
+        traces: &[Out::Sums],
+    }),
+    Stage::Host(Host::AnalyseThreats),
+    // Response (MODEL.md 3.3): the barrier units, then the forces on the defense.
+    Stage::Pass(Pass {
+        name: "select_barrier",
+        shader: "select_barrier",
+        grid: false,
+        when: When::Adaptive,
+        gpu: &[
+            Run("barrier_keys", Defense),
+            Run("barrier_init", MemberGroups),
+            Rounds(SELECT_ROUNDS, &[Run("barrier_histogram", Defense), Run("barrier_select", MemberGroups)]),
+            Run("barrier_mark", Defense),
+        ],
+        cpu: twin::select_barrier,
+        traces: &[Out::U32("barrier", Def)],
+    }),
+    Stage::Pass(Pass {
+        name: "alpha",
+        shader: "alpha",
+        grid: true,
+        when: When::Adaptive,
+        gpu: &[Run("alpha", Defense)],
+        cpu: twin::alpha,
+        traces: &[Out::Vec2("force", Def)],
+    }),
+    Stage::Pass(Pass {
+        name: "skin",
+        shader: "skin",
+        grid: false,
+        when: When::Skin,
+        gpu: &[Run("skin", Defense)],
+        cpu: twin::skin,
+        traces: &[Out::Vec2("force", Def)],
+    }),
+    Stage::Pass(Pass {
+        name: "barrier",
+        shader: "barrier",
+        grid: true,
+        when: When::Adaptive,
+        gpu: &[Run("barrier", Defense)],
+        cpu: twin::barrier,
+        traces: &[Out::Vec2("force", Def), Out::U32("target", Def), Out::Vec2("push", Def)],
+    }),
+    // The threat swarm (MODEL.md 4), and the traditional defense's own law (5).
+    Stage::Pass(Pass {
+        name: "olfati_saber",
+        shader: "olfati_saber",
+        grid: true,
+        when: When::Always,
+        gpu: &[Run("olfati_saber", Agents)],
+        cpu: twin::olfati_saber,
+        traces: &[Out::Vec2("force", AllAgents)],
+    }),
+    Stage::Pass(Pass {
+        name: "barrier_reaction",
+        shader: "barrier",
+        grid: true,
+        when: When::Reaction,
+        gpu: &[Run("barrier_reaction", Agents)],
+        cpu: twin::barrier_reaction,
+        traces: &[Out::Vec2("force", AllAgents)],
+    }),
+    Stage::Pass(Pass {
+        name: "contact",
+        shader: "contact",
+        grid: true,
+        when: When::Always,
+        gpu: &[Run("contact", Agents)],
+        cpu: twin::contact,
+        traces: &[Out::Vec2("force", AllAgents)],
+    }),
+    // Integration (MODEL.md 2.2).
+    Stage::Pass(Pass {
+        name: "integrate",
+        shader: "integrate",
+        grid: false,
+        when: When::Always,
+        gpu: &[
+            If(When::NoExternal, &[Run("integrate", Agents)]),
+            If(When::External, &[Run("integrate_external", Agents)]),
+        ],
+        cpu: twin::integrate,
+        traces: &[Out::Vec2("pos", AllAgents), Out::Vec2("vel", AllAgents)],
+    }),
+    Stage::Host(Host::AdvanceLeaders),
+];
+
+/// The passes of the step, in order.
+pub fn passes() -> impl Iterator<Item = &'static Pass> {
+    STEP.iter().filter_map(|s| match s {
+        Stage::Pass(p) => Some(p),
+        Stage::Host(_) => None,
+    })
+}
+
+/// The step as text, one line per entry (docs/developing.md shows it; a test
+/// keeps the two equal).
+pub fn describe() -> String {
+    let mut s = String::new();
+    for stage in STEP {
+        match stage {
+            Stage::Pass(p) => {
+                let when = if p.when == When::Always { String::new() } else { format!("  [{:?}]", p.when) };
+                s.push_str(&format!("{:<17} shaders/{}.wgsl{when}\n", p.name, p.shader));
+            }
+            Stage::Host(h) => s.push_str(&format!("{:<17} (host)\n", format!("{h:?}"))),
+        }
+    }
+    s
+}
