@@ -134,8 +134,8 @@ pub enum Error {
         "{what}: {n} agents need an estimated {} of {memory} memory ({bytes_per_agent} bytes per agent), \
          but only {} is available ({source_of_limit}); at most {n_fit} agents fit. Use fewer agents, \
          or pass --no-memory-check to try anyway",
-        crate::preflight::human_bytes(*needed),
-        crate::preflight::human_bytes(*available)
+        human_bytes(*needed),
+        human_bytes(*available)
     )]
     NotEnoughMemory {
         /// What was being started (`run`, `bench cpu at N = ...`, ...).
@@ -204,3 +204,19 @@ impl Error {
 
 /// Result alias of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// `1.23 GB`-style sizes (powers of 1000).
+pub fn human_bytes(b: u64) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
+    let mut x = b as f64;
+    let mut u = 0;
+    while x >= 1000.0 && u + 1 < units.len() {
+        x /= 1000.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{b} B")
+    } else {
+        format!("{x:.2} {}", units[u])
+    }
+}

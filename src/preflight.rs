@@ -31,6 +31,8 @@ use crate::cpu::reduce_threats::{tree_levels, REDUCE_WG};
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
 
+pub use crate::error::human_bytes;
+
 static ENABLED: AtomicBool = AtomicBool::new(true);
 
 /// Turns the memory check on or off for this process (`--no-memory-check`).
@@ -252,22 +254,6 @@ pub fn check_gpu(what: &str, members: &[Scenario], device_type: &str) -> Result<
         host += gpu_device_bytes(members);
     }
     fits(what, "host", members, host, avail)
-}
-
-/// `1.23 GB`-style sizes (powers of 1000).
-pub fn human_bytes(b: u64) -> String {
-    let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
-    let mut x = b as f64;
-    let mut u = 0;
-    while x >= 1000.0 && u + 1 < units.len() {
-        x /= 1000.0;
-        u += 1;
-    }
-    if u == 0 {
-        format!("{b} B")
-    } else {
-        format!("{x:.2} {}", units[u])
-    }
 }
 
 /// One line for `validate`: the estimated memory of a run on each backend
