@@ -220,6 +220,22 @@ pub struct StatSpec {
     pub class: Option<usize>,
 }
 
+impl StatSpec {
+    /// `statistic` of every member of `experiment` (no selection; set the other fields after).
+    pub fn of(experiment: &str, statistic: Statistic) -> Self {
+        StatSpec {
+            experiment: experiment.into(),
+            statistic,
+            delta_d: None,
+            f_scale_factor: None,
+            metric: None,
+            step: None,
+            window: None,
+            class: None,
+        }
+    }
+}
+
 /// Mean, population standard deviation and count of a statistic.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Value {

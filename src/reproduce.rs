@@ -28,25 +28,12 @@ struct Claim {
     fitted: bool,
 }
 
-fn spec(experiment: &str, statistic: Statistic) -> StatSpec {
-    StatSpec {
-        experiment: experiment.into(),
-        statistic,
-        delta_d: None,
-        f_scale_factor: None,
-        metric: None,
-        step: None,
-        window: None,
-        class: None,
-    }
-}
-
 fn sweep_at(statistic: Statistic, d: i32, f: f32) -> StatSpec {
-    StatSpec { delta_d: Some(d), f_scale_factor: Some(f), ..spec("fig3", statistic) }
+    StatSpec { delta_d: Some(d), f_scale_factor: Some(f), ..StatSpec::of("fig3", statistic) }
 }
 
 fn metric(experiment: &str, statistic: Statistic, name: &str, window: [u32; 2]) -> StatSpec {
-    StatSpec { metric: Some(name.into()), window: Some(window), ..spec(experiment, statistic) }
+    StatSpec { metric: Some(name.into()), window: Some(window), ..StatSpec::of(experiment, statistic) }
 }
 
 fn claim(figure: &'static str, paper: &'static str, reading: &str, stat: StatSpec, band: (f64, f64)) -> Claim {
@@ -119,14 +106,20 @@ fn claims(steps: u32) -> Vec<Claim> {
             ..claim("3b", "CT between 48 and 78", &format!("CT, F_scale x {f}"), sweep_at(Ct, 0, f), (48.0, 78.0))
         });
     }
-    c.push(claim("2", "step 30: still converging", "CT > 30 (LQI <= 0.9 at step 30)", spec("fig2", Ct), (31.0, INF)));
+    c.push(claim(
+        "2",
+        "step 30: still converging",
+        "CT > 30 (LQI <= 0.9 at step 30)",
+        StatSpec::of("fig2", Ct),
+        (31.0, INF),
+    ));
     c.push(Claim {
-        minus: Some(StatSpec { metric: Some("lqi_strict".into()), step: Some(30), ..spec("fig2", Metric) }),
+        minus: Some(StatSpec { metric: Some("lqi_strict".into()), step: Some(30), ..StatSpec::of("fig2", Metric) }),
         ..claim(
             "2",
             "step 60: refines into layers",
             "lqi_strict(60) - lqi_strict(30) >= 0.01",
-            StatSpec { metric: Some("lqi_strict".into()), step: Some(60), ..spec("fig2", Metric) },
+            StatSpec { metric: Some("lqi_strict".into()), step: Some(60), ..StatSpec::of("fig2", Metric) },
             (0.01, INF),
         )
     });
@@ -135,7 +128,7 @@ fn claims(steps: u32) -> Vec<Claim> {
             "2",
             "step 100: three stable rings near r = 12, 25, 35",
             &format!("{name} class mean radius at step 100 (+- 3)"),
-            StatSpec { class: Some(k), ..spec("fig2", Radius) },
+            StatSpec { class: Some(k), ..StatSpec::of("fig2", Radius) },
             (r - 3.0, r + 3.0),
         ));
     }

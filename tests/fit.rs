@@ -59,16 +59,7 @@ fn a_bad_overlay_is_named_with_its_line() {
 fn target_loss_is_the_squared_distance_in_tolerances() {
     use skinswarm::experiment::{StatSpec, Statistic};
     use skinswarm::fit::TargetSpec;
-    let of = StatSpec {
-        experiment: "e".into(),
-        statistic: Statistic::Ct,
-        delta_d: None,
-        f_scale_factor: None,
-        metric: None,
-        step: None,
-        window: None,
-        class: None,
-    };
+    let of = StatSpec::of("e", Statistic::Ct);
     let band = TargetSpec {
         name: "t".into(),
         of: of.clone(),
