@@ -33,9 +33,13 @@ struct Step {
     q_d: vec2<f32>, p_d: vec2<f32>,
     q_r: vec2<f32>, p_r: vec2<f32>,
     p_c: vec2<f32>, d_threat: vec2<f32>,
-    sigma_repel: f32, sigma_strength: f32, sel_shift: u32, sel_need_any: u32,
-    sel_prefix_hi: u32, sel_prefix_lo: u32, sel_mask_hi: u32, sel_mask_lo: u32,
-    sel_active: u32, reaction: u32,
+    sigma_repel: f32, sigma_strength: f32, n_barrier: u32, reaction: u32,
+}
+
+// One member's radix select of the barrier units (GpuSelect).
+struct Select {
+    prefix_hi: u32, prefix_lo: u32, shift: u32, need: u32,
+    done: u32, need_any: u32, error: u32, _pad: u32,
 }
 
 struct GridEntry {

@@ -38,3 +38,8 @@ fn enter_agent(i: u32) -> bool {
     enter_member(member_of[i]);
     return true;
 }
+
+// Members of the ensemble.
+fn n_members() -> u32 {
+    return arrayLength(&member_params);
+}

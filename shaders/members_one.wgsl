@@ -26,3 +26,8 @@ fn enter_member(m: u32) {}
 fn enter_agent(i: u32) -> bool {
     return i < P.n_all;
 }
+
+// Members of the simulation.
+fn n_members() -> u32 {
+    return 1u;
+}

@@ -5,6 +5,8 @@
 // (its member, its first input, how many inputs it has, where its sum goes),
 // so every member's tree is exactly the tree of that member run alone.
 //   reduce_threats  per block of a member's agents: counts; level 0 of the sum of perceived threat positions
+//   threat_centroid per member: p_c, the mean of the perceived threats' positions
+//                   (analysis::centroid), from the saved sum and count
 //   reduce_spread   per block of a member's agents: level 0 of the sums of (|p - p_c|, |p - p_c|^2)
 //   reduce_level    further levels over the block sums, until one value per member remains
 
@@ -15,6 +17,9 @@
 @group(0) @binding(8) var<storage, read_write> partials: array<vec2<f32>>;
 @group(0) @binding(9) var<storage, read_write> counters: array<Counters>;
 @group(0) @binding(10) var<storage, read> blocks: array<Block>;
+// The host stage's readback: the members' sums of positions first (Slot::SumPos).
+@group(0) @binding(11) var<storage, read_write> readback: array<vec2<f32>>;
+@group(0) @binding(12) var<storage, read_write> centroid: array<vec2<f32>>;
 
 var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
 
@@ -73,7 +78,7 @@ fn reduce_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
     let i = b.first + lid;
     var v = vec2<f32>(0.0);
     if (lid < b.count && i >= P.n_defense && sensed[i] != 0u) {
-        let d = length(pos[i] - S.p_c);
+        let d = length(pos[i] - centroid[b.member]);
         v = vec2<f32>(d, d * d);
     }
     tree_block(lid, v, b.out);
@@ -92,4 +97,19 @@ fn reduce_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         v = partials[b.first + lid];
     }
     tree_block(lid, v, b.out);
+}
+
+@compute @workgroup_size(WG)
+fn threat_centroid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    let m = linear_index(wid, nwg, lid, WG);
+    if (m >= n_members()) {
+        return;
+    }
+    let count = atomicLoad(&counters[m].n_perceived);
+    var c = vec2<f32>(0.0);
+    if (count > 0u) {
+        c = readback[m] / f32(count);
+    }
+    centroid[m] = c;
 }

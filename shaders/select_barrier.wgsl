@@ -1,9 +1,14 @@
 // select_barrier.wgsl: exact radix select of the barrier units, twin of
-// src/cpu/select_barrier.rs. A candidate (alerted, outer agent_class) has the 64-bit
-// value (key << 32) | !id (the member's own id), larger is better.
+// src/cpu/select_barrier.rs, wholly on the GPU. A candidate (alerted, outer
+// agent_class) has the 64-bit value (key << 32) | !id (the member's own id),
+// larger is better. Each member's select state lives in select_state.
 //   barrier_keys       per defense agent: the order-preserving key of r_hat . d_threat
+//   barrier_init       per member (a workgroup): the state for S.n_barrier among the
+//                      counted candidates; zeroes the member's histogram
 //   barrier_histogram  per defense agent: count the current byte of matching candidates
-//                      (a histogram per member; members whose selection is done skip)
+//                      (members whose selection is done skip)
+//   barrier_select     per member (a workgroup of RADIX_BINS): a suffix scan of the
+//                      histogram picks the byte (RadixSelect::feed), zeroes the histogram
 //   barrier_mark       per defense agent: barrier = candidate && value >= threshold
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
@@ -11,7 +16,14 @@
 @group(0) @binding(6) var<storage, read> agent_class: array<u32>;
 @group(0) @binding(7) var<storage, read> alert: array<u32>;
 @group(0) @binding(8) var<storage, read_write> hist: array<atomic<u32>>;
-@group(0) @binding(9) var<storage, read_write> barrier: array<u32>;
+@group(0) @binding(9) var<storage, read_write> barrier_bits: array<u32>;
+@group(0) @binding(10) var<storage, read_write> select_state: array<Select>;
+@group(0) @binding(11) var<storage, read_write> counters: array<Counters>;
+
+var<workgroup> suffix: array<u32, RADIX_BINS>;
+// barrier_select: the member's state at the start of the round (read by every
+// invocation before any writes the new one).
+var<workgroup> round_state: Select;
 
 fn is_candidate(i: u32) -> bool {
     return agent_class[i] == OUTER && alert[i] != 0u;
@@ -31,22 +43,38 @@ fn barrier_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
 fn barrier_histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                      @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (!enter_agent(i) || i >= P.n_defense || S.sel_active == 0u || !is_candidate(i)) {
+    if (!enter_agent(i) || i >= P.n_defense || !is_candidate(i)) {
         return;
+    }
+    let m = member_index(i);
+    let st = select_state[m];
+    if (st.done != 0u) {
+        return;
+    }
+    // The bits above the byte counted are fixed (none in the first round).
+    var mask_hi = 0u;
+    var mask_lo = 0u;
+    if (st.shift < 56u) {
+        let s = st.shift + 8u;
+        if (s >= 32u) {
+            mask_hi = 0xffffffffu << (s - 32u);
+        } else {
+            mask_hi = 0xffffffffu;
+            mask_lo = 0xffffffffu << s;
+        }
     }
     let hi = keys[i];
     let lo = ~(i - P.first);
-    if ((hi & S.sel_mask_hi) != (S.sel_prefix_hi & S.sel_mask_hi)
-        || (lo & S.sel_mask_lo) != (S.sel_prefix_lo & S.sel_mask_lo)) {
+    if ((hi & mask_hi) != (st.prefix_hi & mask_hi) || (lo & mask_lo) != (st.prefix_lo & mask_lo)) {
         return;
     }
     var byte: u32;
-    if (S.sel_shift >= 32u) {
-        byte = (hi >> (S.sel_shift - 32u)) & 0xffu;
+    if (st.shift >= 32u) {
+        byte = (hi >> (st.shift - 32u)) & 0xffu;
     } else {
-        byte = (lo >> S.sel_shift) & 0xffu;
+        byte = (lo >> st.shift) & 0xffu;
     }
-    atomicAdd(&hist[256u * member_index(i) + byte], 1u);
+    atomicAdd(&hist[RADIX_BINS * m + byte], 1u);
 }
 
 @compute @workgroup_size(WG)
@@ -56,13 +84,95 @@ fn barrier_mark(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     if (!enter_agent(i) || i >= P.n_defense) {
         return;
     }
+    let st = select_state[member_index(i)];
     var b = 0u;
-    if (S.sel_need_any != 0u && is_candidate(i)) {
+    if (st.need_any != 0u && is_candidate(i)) {
         let hi = keys[i];
         let lo = ~(i - P.first);
-        if (hi > S.sel_prefix_hi || (hi == S.sel_prefix_hi && lo >= S.sel_prefix_lo)) {
+        if (hi > st.prefix_hi || (hi == st.prefix_hi && lo >= st.prefix_lo)) {
             b = 1u;
         }
     }
-    barrier[i] = b;
+    barrier_bits[i] = b;
+}
+
+@compute @workgroup_size(RADIX_BINS)
+fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let m = wid.y * nwg.x + wid.x;
+    if (m >= n_members()) {
+        return;
+    }
+    enter_member(m);
+    atomicStore(&hist[RADIX_BINS * m + lid], 0u);
+    if (lid == 0u) {
+        // RadixSelect::new(n_barrier, candidates).
+        let candidates = atomicLoad(&counters[m].n_alerted_outer);
+        let n = min(S.n_barrier, candidates);
+        var st: Select;
+        st.prefix_hi = 0u;
+        st.prefix_lo = 0u;
+        st.shift = 56u;
+        st.need = n;
+        // Nothing to select, or everything: the threshold 0 is already right.
+        st.done = select(0u, 1u, n == 0u || n == candidates);
+        st.need_any = select(0u, 1u, n > 0u);
+        st.error = 0u;
+        select_state[m] = st;
+    }
+}
+
+@compute @workgroup_size(RADIX_BINS)
+fn barrier_select(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let m = wid.y * nwg.x + wid.x;
+    if (m >= n_members()) {
+        return;
+    }
+    let h = atomicLoad(&hist[RADIX_BINS * m + lid]);
+    atomicStore(&hist[RADIX_BINS * m + lid], 0u);
+    if (lid == 0u) {
+        round_state = select_state[m];
+    }
+    // Inclusive suffix sums: suffix[b] = sum of the bins b..RADIX_BINS-1 (Hillis-Steele).
+    suffix[lid] = h;
+    workgroupBarrier();
+    for (var off = 1u; off < RADIX_BINS; off = off * 2u) {
+        var v = 0u;
+        if (lid + off < RADIX_BINS) {
+            v = suffix[lid + off];
+        }
+        workgroupBarrier();
+        suffix[lid] = suffix[lid] + v;
+        workgroupBarrier();
+    }
+    let st = round_state;
+    if (st.done != 0u) {
+        return;
+    }
+    // RadixSelect::feed: the highest bin whose candidates, with those above it, reach need.
+    let above = suffix[lid] - h;
+    if (above < st.need && above + h >= st.need) {
+        var next = st;
+        if (st.shift >= 32u) {
+            next.prefix_hi = st.prefix_hi | (lid << (st.shift - 32u));
+        } else {
+            next.prefix_lo = st.prefix_lo | (lid << st.shift);
+        }
+        next.need = st.need - above;
+        // Every candidate of this bin is taken (or it is the last byte): the threshold is found.
+        if (h == next.need || st.shift == 0u) {
+            next.done = 1u;
+        } else {
+            next.shift = st.shift - 8u;
+        }
+        select_state[m] = next;
+    }
+    if (lid == 0u && suffix[0] < st.need) {
+        // Fewer candidates than needed: inconsistent inputs (the host reports it).
+        var bad = st;
+        bad.done = 1u;
+        bad.error = 1u;
+        select_state[m] = bad;
+    }
 }

@@ -131,6 +131,12 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
     b += 2 * buf(4 * def_end) + buf(8 * def_end);
     b += buf(8 * partials) + buf(16 * k) + buf(4 * 256 * k);
+    // Per member: constants (P), step values (S), the selection state, the
+    // centroid and the host stage's readback.
+    let per = |t: usize| buf(t as u64 * k);
+    use crate::gpu::types::{GpuParams, GpuSelect, GpuStep};
+    b += per(size_of::<GpuParams>()) + per(size_of::<GpuStep>()) + per(size_of::<GpuSelect>()) + per(8);
+    b += per(crate::gpu::buffers::READBACK_PER_MEMBER);
     // The sim's tree blocks: one buffer per level.
     b += tree_level_buffers(&lens);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.

@@ -31,7 +31,39 @@ pub struct Agents {
     pub orig_id: Vec<u32>,
 }
 
+/// The per-agent arrays of [`Agents`]: (name, bytes per agent). The GPU
+/// backend's buffers of the agent state, its upload, readback and renumbering
+/// follow this list; [`Agents::array_bytes`] gives each array by name.
+pub const AGENT_ARRAYS: &[(&str, usize)] =
+    &[("pos", 8), ("vel", 8), ("class", 4), ("alert", 4), ("barrier", 4), ("orig_id", 4)];
+
 impl Agents {
+    /// The array `name` of [`AGENT_ARRAYS`] as bytes.
+    pub fn array_bytes(&self, name: &str) -> &[u8] {
+        match name {
+            "pos" => bytemuck::cast_slice(&self.pos),
+            "vel" => bytemuck::cast_slice(&self.vel),
+            "class" => bytemuck::cast_slice(&self.class),
+            "alert" => bytemuck::cast_slice(&self.alert),
+            "barrier" => bytemuck::cast_slice(&self.barrier),
+            "orig_id" => bytemuck::cast_slice(&self.orig_id),
+            _ => panic!("no per-agent array `{name}`"),
+        }
+    }
+
+    /// The array `name` of [`AGENT_ARRAYS`] as mutable bytes.
+    pub fn array_bytes_mut(&mut self, name: &str) -> &mut [u8] {
+        match name {
+            "pos" => bytemuck::cast_slice_mut(&mut self.pos),
+            "vel" => bytemuck::cast_slice_mut(&mut self.vel),
+            "class" => bytemuck::cast_slice_mut(&mut self.class),
+            "alert" => bytemuck::cast_slice_mut(&mut self.alert),
+            "barrier" => bytemuck::cast_slice_mut(&mut self.barrier),
+            "orig_id" => bytemuck::cast_slice_mut(&mut self.orig_id),
+            _ => panic!("no per-agent array `{name}`"),
+        }
+    }
+
     /// Total number of agents.
     pub fn len(&self) -> usize {
         self.pos.len()

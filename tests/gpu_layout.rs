@@ -8,7 +8,7 @@ use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
-use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuStep};
+use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuSelect, GpuStep};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true, Members::One)).expect("common.wgsl parses")
@@ -97,10 +97,16 @@ fn small_structs_match() {
         size_of::<GpuStep>(),
         fields!(GpuStep;
         q_d => "q_d", p_d => "p_d", q_r => "q_r", p_r => "p_r", p_c => "p_c", d_threat => "d_threat",
-        sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", sel_shift => "sel_shift",
-        sel_need_any => "sel_need_any", sel_prefix_hi => "sel_prefix_hi", sel_prefix_lo => "sel_prefix_lo",
-        sel_mask_hi => "sel_mask_hi", sel_mask_lo => "sel_mask_lo", sel_active => "sel_active",
+        sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", n_barrier => "n_barrier",
         reaction => "reaction"),
+    );
+    check(
+        &m,
+        "Select",
+        size_of::<GpuSelect>(),
+        fields!(GpuSelect;
+        prefix_hi => "prefix_hi", prefix_lo => "prefix_lo", shift => "shift", need => "need", done => "done",
+        need_any => "need_any", error => "error"),
     );
     check(
         &m,
@@ -197,7 +203,8 @@ fn every_cpu_pass_has_a_wgsl_twin_of_the_same_name() {
     for e in std::fs::read_dir(root.join("src/cpu")).unwrap() {
         let p = e.unwrap().path();
         let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
-        if stem == "mod" {
+        // mod.rs is the CPU runner, passes.rs the twins' entries it calls.
+        if stem == "mod" || stem == "passes" {
             continue;
         }
         assert!(

@@ -245,8 +245,11 @@ pub fn integrate(s: &mut CpuStep<'_, '_>) {
     let (pos, vel, class, orig_id) = (&*s.a.pos, &*s.a.vel, &*s.a.class, &*s.a.orig_id);
     let (force, external) = (&s.b.force, s.external);
     par_map(&mut s.b.new_state, |i| {
-        let (mass, v_max) =
-            if i < n_def { (sc.defense.mass[class[i] as usize], sc.defense.v_max) } else { (sc.threat.mass, sc.threat.v_max) };
+        let (mass, v_max) = if i < n_def {
+            (sc.defense.mass[class[i] as usize], sc.defense.v_max)
+        } else {
+            (sc.threat.mass, sc.threat.v_max)
+        };
         let f = match external {
             Some(e) => integrate::with_external(force[i], e[orig_id[i] as usize]),
             None => force[i],

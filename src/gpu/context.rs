@@ -417,11 +417,13 @@ pub struct Pass {
 pub fn wgsl_header() -> String {
     format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
-         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n",
+         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
+         const RADIX_BINS: u32 = {}u;\n",
         workgroup_size(),
         crate::cpu::reduce_threats::REDUCE_WG,
         crate::cpu::barrier::NO_TARGET,
-        crate::cpu::build_grid::CELL_CLAMP
+        crate::cpu::build_grid::CELL_CLAMP,
+        crate::cpu::select_barrier::RADIX_BINS
     )
 }
 

@@ -276,9 +276,8 @@ impl GpuSim {
         }
         let k = self.members.len();
         // The Steps hold the leaders of the state (after the last step).
-        let none = crate::cpu::select_barrier::RadixSelect::new(0, 0);
         for (m, st) in self.steps.iter_mut().enumerate() {
-            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default(), &none));
+            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default()));
         }
         let gm = self.metrics.as_ref().expect("created above");
         let ctx = &self.ctx;

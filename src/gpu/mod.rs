@@ -1,12 +1,15 @@
 //! The GPU backend on wgpu: WGSL twins of every CPU pass (`shaders/<pass>.wgsl`),
 //! device setup with typed errors, and the step.
 
+pub mod buffers;
 pub mod context;
 pub mod external;
 pub mod metrics;
 pub mod reflect;
 pub mod render;
+pub(crate) mod runner;
 pub mod sim;
+mod step;
 pub mod types;
 
 pub use context::{backends, list_adapters, AdapterSummary, GpuContext};

@@ -237,7 +237,7 @@ impl GpuSim {
             link: unorm(palette::LINK),
         };
         if sc.render.links {
-            self.rebuild_grid();
+            self.rebuild_grid()?;
         }
         let links = sc.render.links && sc.render.max_links > 0;
         let (n, n_def, max_links) = (self.len() as u32, self.n_defense() as u32, sc.render.max_links.max(1));

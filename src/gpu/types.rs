@@ -319,7 +319,8 @@ impl GpuParams {
     }
 }
 
-/// Values of one step that the CPU sets between dispatches (WGSL `Step`, a uniform buffer).
+/// Values of one step that the host stages set (WGSL `Step`): the leaders at
+/// the start of the step, then the threat analysis.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuStep {
@@ -339,28 +340,15 @@ pub struct GpuStep {
     pub sigma_repel: f32,
     /// `sigma_strength`.
     pub sigma_strength: f32,
-    /// Radix select: shift of the byte counted (56 .. 0).
-    pub sel_shift: u32,
-    /// Radix select: 1 when anything is selected.
-    pub sel_need_any: u32,
-    /// Radix select: prefix (threshold once done), high word.
-    pub sel_prefix_hi: u32,
-    /// Radix select: prefix, low word.
-    pub sel_prefix_lo: u32,
-    /// Radix select: mask of the fixed bits, high word.
-    pub sel_mask_hi: u32,
-    /// Radix select: mask of the fixed bits, low word.
-    pub sel_mask_lo: u32,
-    /// Radix select: 1 while the member's selection needs more histograms.
-    pub sel_active: u32,
+    /// Barrier units wanted, `n_barrier` (the selection takes at most the candidates).
+    pub n_barrier: u32,
     /// 1 when the barrier units' reactions act this step (`n_barrier > 0`).
     pub reaction: u32,
 }
-const _: () = assert!(std::mem::size_of::<GpuStep>() == 88);
+const _: () = assert!(std::mem::size_of::<GpuStep>() == 64);
 
-impl From<(&Leaders, &ThreatAnalysis, &RadixSelect)> for GpuStep {
-    fn from((l, an, sel): (&Leaders, &ThreatAnalysis, &RadixSelect)) -> Self {
-        let mask = sel.fixed_mask();
+impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
+    fn from((l, an): (&Leaders, &ThreatAnalysis)) -> Self {
         GpuStep {
             q_d: l.q_d.into(),
             p_d: l.p_d.into(),
@@ -370,14 +358,48 @@ impl From<(&Leaders, &ThreatAnalysis, &RadixSelect)> for GpuStep {
             d_threat: an.d_threat.into(),
             sigma_repel: an.sigma_repel,
             sigma_strength: an.sigma_strength,
-            sel_shift: sel.shift,
-            sel_need_any: sel.need_any as u32,
-            sel_prefix_hi: (sel.prefix >> 32) as u32,
-            sel_prefix_lo: sel.prefix as u32,
-            sel_mask_hi: (mask >> 32) as u32,
-            sel_mask_lo: mask as u32,
-            sel_active: !sel.done as u32,
+            n_barrier: an.n_barrier,
             reaction: (an.n_barrier > 0) as u32,
+        }
+    }
+}
+
+/// The state of one member's radix select of the barrier units on the GPU
+/// (WGSL `Select`): [`RadixSelect`] with the 64-bit prefix in two words, kept
+/// on the device between the rounds.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct GpuSelect {
+    /// Prefix (the threshold once done), high word.
+    pub prefix_hi: u32,
+    /// Prefix, low word.
+    pub prefix_lo: u32,
+    /// Shift of the byte the next round counts (56 .. 0).
+    pub shift: u32,
+    /// Candidates still to select among those matching the prefix.
+    pub need: u32,
+    /// 1 once the threshold is known.
+    pub done: u32,
+    /// 1 when anything is selected.
+    pub need_any: u32,
+    /// 1 when a histogram held fewer candidates than needed (inconsistent inputs).
+    pub error: u32,
+    /// Padding.
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuSelect>() == 32);
+
+impl From<&RadixSelect> for GpuSelect {
+    fn from(s: &RadixSelect) -> Self {
+        GpuSelect {
+            prefix_hi: (s.prefix >> 32) as u32,
+            prefix_lo: s.prefix as u32,
+            shift: s.shift,
+            need: s.need,
+            done: s.done as u32,
+            need_any: s.need_any as u32,
+            error: 0,
+            _pad: 0,
         }
     }
 }

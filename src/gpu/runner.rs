@@ -1,0 +1,216 @@
+//! The GPU runner's plan: the step list [`crate::step::STEP`] turned into
+//! pipelines and bind groups once per run. Each dispatch's bindings are read
+//! from its entry point with naga ([`crate::gpu::reflect`]) and bound by name
+//! to the run's [`Buffers`]; its workgroup size is the entry point's. The
+//! simulation ([`crate::gpu::sim::GpuSim`]) executes the plan.
+
+use std::collections::HashMap;
+
+use crate::error::{Error, Result};
+use crate::gpu::buffers::{buffer_name, Buffers};
+use crate::gpu::context::{GpuContext, Members};
+use crate::gpu::reflect::Reflection;
+use crate::gpu::sim::Bound;
+use crate::state::AGENT_ARRAYS;
+use crate::step::{Domain, Gpu, Host, Pass, Slot, Stage, When, STEP};
+
+/// How many invocations each domain has in this run.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Extents {
+    /// Agents of all members.
+    pub n: usize,
+    /// Invocations of a defense pass (a single simulation's defense; every agent in an ensemble).
+    pub nd: usize,
+    /// Buckets of all grid tables.
+    pub table: usize,
+    /// Members.
+    pub members: usize,
+}
+
+/// One GPU operation of a pass, resolved against the run's buffers.
+pub(crate) enum Op {
+    /// Zero these buffers.
+    Clear(Vec<&'static str>),
+    /// A dispatch.
+    Dispatch(Bound),
+    /// A dispatch that cannot be bound yet (a buffer it needs is created later).
+    Unbound { entry: &'static str, var: String },
+    /// Copy the members' values into the readback.
+    Save(Slot),
+    /// For each per-agent array: gather it into `scratch` and copy it back
+    /// (bytes per agent); then renumber the grid's ids.
+    Renumber(Vec<(Bound, &'static str, u64)>, Bound),
+    /// Operations run when the condition holds.
+    If(When, Vec<Op>),
+    /// Operations repeated.
+    Rounds(u32, Vec<Op>),
+}
+
+/// One stage of the plan.
+pub(crate) enum PlanStage {
+    /// A pass and its operations.
+    Pass(&'static Pass, Vec<Op>),
+    /// A host stage.
+    Host(Host),
+}
+
+/// The step as the GPU runs it.
+pub(crate) struct Plan {
+    /// The stages, in [`STEP`]'s order.
+    pub stages: Vec<PlanStage>,
+}
+
+/// Compiled modules, each with its reflection.
+pub(crate) type Modules = HashMap<(&'static str, bool), (wgpu::ShaderModule, Reflection)>;
+
+/// What building a plan needs.
+pub(crate) struct Builder<'a> {
+    /// The device.
+    pub ctx: &'a GpuContext,
+    /// The run's buffers.
+    pub buf: &'a Buffers,
+    /// How the members' constants are bound.
+    pub mode: Members,
+    /// The domains' sizes.
+    pub ext: Extents,
+}
+
+/// The WGSL source of `shaders/<name>.wgsl`.
+pub(crate) fn shader_source(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "build_grid" => include_str!("../../shaders/build_grid.wgsl"),
+        "detect" => include_str!("../../shaders/detect.wgsl"),
+        "propagate" => include_str!("../../shaders/propagate.wgsl"),
+        "reduce_threats" => include_str!("../../shaders/reduce_threats.wgsl"),
+        "select_barrier" => include_str!("../../shaders/select_barrier.wgsl"),
+        "alpha" => include_str!("../../shaders/alpha.wgsl"),
+        "skin" => include_str!("../../shaders/skin.wgsl"),
+        "barrier" => include_str!("../../shaders/barrier.wgsl"),
+        "olfati_saber" => include_str!("../../shaders/olfati_saber.wgsl"),
+        "contact" => include_str!("../../shaders/contact.wgsl"),
+        "integrate" => include_str!("../../shaders/integrate.wgsl"),
+        _ => return None,
+    })
+}
+
+impl Builder<'_> {
+    /// The plan of the whole step.
+    pub fn plan(&self) -> Result<Plan> {
+        let mut modules = Modules::new();
+        let mut stages = Vec::with_capacity(STEP.len());
+        for stage in STEP {
+            stages.push(match stage {
+                Stage::Pass(p) => PlanStage::Pass(p, self.pass_ops(p, &mut modules)?),
+                Stage::Host(h) => PlanStage::Host(*h),
+            });
+        }
+        self.ctx.check("creating the pipelines")?;
+        Ok(Plan { stages })
+    }
+
+    /// The operations of pass `p` (also to rebind one pass once a buffer exists).
+    pub fn pass_ops(&self, p: &'static Pass, modules: &mut Modules) -> Result<Vec<Op>> {
+        let key = (p.shader, p.grid);
+        if let std::collections::hash_map::Entry::Vacant(slot) = modules.entry(key) {
+            let source = shader_source(p.shader).ok_or_else(|| Error::Internal {
+                message: format!("pass {} names shaders/{}.wgsl, which is not built in", p.name, p.shader),
+            })?;
+            let full = crate::gpu::context::compose(source, p.grid, self.mode);
+            let reflection = Reflection::new(p.shader, &full)?;
+            let module = self.ctx.module(p.shader, source, p.grid, self.mode)?;
+            slot.insert((module, reflection));
+        }
+        let (module, refl) = &modules[&key];
+        self.ops(p.gpu, module, refl)
+    }
+
+    fn ops(&self, gpu: &[Gpu], module: &wgpu::ShaderModule, refl: &Reflection) -> Result<Vec<Op>> {
+        let mut out = Vec::with_capacity(gpu.len());
+        for g in gpu {
+            match *g {
+                Gpu::Clear(names) => out.push(Op::Clear(names.to_vec())),
+                Gpu::Run(entry, domain) => out.push(self.kernel(module, refl, entry, Some(domain), &[])?),
+                Gpu::Tree(entry) => {
+                    for (level, blocks) in self.buf.tree.iter().enumerate() {
+                        let e = if level == 0 { entry } else { "reduce_level" };
+                        out.push(self.kernel(module, refl, e, None, &[("blocks", blocks)])?);
+                    }
+                }
+                Gpu::Save(slot) => out.push(Op::Save(slot)),
+                Gpu::Renumber => out.push(self.renumber(module, refl)?),
+                Gpu::If(w, inner) => out.push(Op::If(w, self.ops(inner, module, refl)?)),
+                Gpu::Rounds(n, inner) => out.push(Op::Rounds(n, self.ops(inner, module, refl)?)),
+            }
+        }
+        Ok(out)
+    }
+
+    /// The renumbering of every per-agent array, then of the ids.
+    fn renumber(&self, module: &wgpu::ShaderModule, refl: &Reflection) -> Result<Op> {
+        let scratch = &self.buf.scratch;
+        let mut gathers = Vec::with_capacity(AGENT_ARRAYS.len());
+        for &(name, bytes) in AGENT_ARRAYS {
+            let array = self.buf.get(name).expect("every per-agent array has a buffer");
+            let (entry, src, dst) =
+                if bytes == 8 { ("reorder_vec2", "src2", "dst2") } else { ("reorder_u32", "src1", "dst1") };
+            match self.kernel(module, refl, entry, Some(Domain::Agents), &[(src, array), (dst, scratch)])? {
+                Op::Dispatch(b) => gathers.push((b, name, bytes as u64)),
+                _ => unreachable!("the renumbering binds only the step's buffers"),
+            }
+        }
+        match self.kernel(module, refl, "reorder_ids", Some(Domain::Agents), &[])? {
+            Op::Dispatch(ids) => Ok(Op::Renumber(gathers, ids)),
+            _ => unreachable!("the renumbering binds only the step's buffers"),
+        }
+    }
+
+    /// One dispatch of `entry`, its buffers bound by name (`with` first).
+    /// `domain` None: a tree level, one workgroup per block of `blocks`.
+    fn kernel(
+        &self,
+        module: &wgpu::ShaderModule,
+        refl: &Reflection,
+        entry: &'static str,
+        domain: Option<Domain>,
+        with: &[(&str, &wgpu::Buffer)],
+    ) -> Result<Op> {
+        let iface = refl.entry(entry)?;
+        let mut layout = Vec::with_capacity(iface.bindings.len());
+        let mut bufs: Vec<&wgpu::Buffer> = Vec::with_capacity(iface.bindings.len());
+        for b in &iface.bindings {
+            let found = with.iter().find(|w| w.0 == b.name).map(|w| w.1).or_else(|| self.buf.get(buffer_name(&b.name)));
+            match found {
+                Some(buffer) => {
+                    layout.push((b.binding, b.kind));
+                    bufs.push(buffer);
+                }
+                None if b.name == "external_force" => return Ok(Op::Unbound { entry, var: b.name.clone() }),
+                None => {
+                    return Err(Error::Internal {
+                        message: format!(
+                            "entry point {entry} binds `{}`, which no buffer of the step provides",
+                            b.name
+                        ),
+                    })
+                }
+            }
+        }
+        let size = iface.workgroup_size;
+        let e = &self.ext;
+        let invocations = match domain {
+            Some(Domain::Agents) => e.n,
+            Some(Domain::Defense) => e.nd,
+            Some(Domain::Cells) => e.table,
+            Some(Domain::One) => 1,
+            Some(Domain::Members) => e.members,
+            Some(Domain::MemberGroups) => e.members * size as usize,
+            None => {
+                let blocks = with.iter().find(|w| w.0 == "blocks").expect("a tree level binds its blocks").1;
+                blocks.size() as usize / std::mem::size_of::<crate::gpu::types::GpuBlock>() * size as usize
+            }
+        };
+        let pass = self.ctx.pass(module, entry, &layout)?;
+        let group = self.ctx.bind(&pass, &bufs);
+        Ok(Op::Dispatch(Bound { pass, group, invocations, size }))
+    }
+}
