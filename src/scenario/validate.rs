@@ -25,7 +25,13 @@ impl Scenario {
         }
         c.int("steps", self.steps as f64, 1.0, 1e8)?;
         c.real("dt", self.dt, Lo::Open(0.0), Hi::Closed(1.0))?;
+        self.check_defense(&c)?;
+        self.check_response_and_threat(&c)?;
+        self.check_placement_to_output(&c)
+    }
 
+    /// The `defense` and `skin` tables.
+    fn check_defense(&self, c: &Checker<'_>) -> Result<()> {
         let d = &self.defense;
         for k in 0..NUM_CLASSES {
             c.int(&format!("defense.counts[{k}]"), d.counts[k] as f64, 0.0, 5e7)?;
@@ -65,7 +71,11 @@ impl Scenario {
         }
         // The stability bounds (explicit damping, the skin spring) are warnings,
         // not refusals: see `crate::guard::stability_warnings`.
+        Ok(())
+    }
 
+    /// The `response` and `threat` tables.
+    fn check_response_and_threat(&self, c: &Checker<'_>) -> Result<()> {
         let r = &self.response;
         for k in 0..NUM_CLASSES {
             c.real(&format!("response.rho_threat[{k}]"), r.rho_threat[k], Lo::Closed(0.0), Hi::Open(1e7))?;
@@ -113,7 +123,11 @@ impl Scenario {
             }
         }
         c.law("traditional.law", &self.traditional.law)?;
+        Ok(())
+    }
 
+    /// The `placement`, `metrics`, `grid`, `render` and `output` tables.
+    fn check_placement_to_output(&self, c: &Checker<'_>) -> Result<()> {
         let p = &self.placement;
         c.real("placement.defense_radius", p.defense_radius, Lo::Closed(0.0), Hi::Open(1e7))?;
         c.real("placement.threat_radius", p.threat_radius, Lo::Closed(0.0), Hi::Open(1e7))?;
