@@ -395,3 +395,38 @@ fn a_scenario_too_large_for_the_adapter_is_refused_with_the_number_that_fits() {
         Ok(_) => panic!("a simulation above the adapter's limit was created"),
     }
 }
+
+/// The barrier selection on the GPU (radix rounds in one workgroup per member,
+/// no host round trip) picks exactly the CPU's units when every candidate has
+/// the same alignment key: the ties are broken by id, so the select runs
+/// through the low 32 bits of the value (at least 5 of its 8 rounds).
+#[test]
+fn barrier_selection_breaks_ties_by_id_on_the_gpu() {
+    let Some(ctx) = context() else { return };
+    let sc = scenario("barrier");
+    let mut agents = rings_and_threat_front(&sc);
+    let outer = sc.defense.counts[0] as usize + sc.defense.counts[1] as usize..sc.n_defense();
+    for i in outer.clone() {
+        // One point on the outer ring, facing the threat front: equal keys.
+        agents.pos[i] = Vec2::new(sc.skin.r_target[2], 0.0);
+        agents.alert[i] = 1;
+    }
+    let leaders = Leaders::initial(&sc);
+    let mut cpu = CpuSim::from_state(&sc, agents.clone(), leaders);
+    let mut gpu = GpuSim::from_state(&sc, agents, leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+    let (mut tc, mut tg) = (Trace::new(), Trace::new());
+    let n_barrier = cpu.step_traced(Some(&mut tc))[0].n_barrier as usize;
+    gpu.step_traced(Some(&mut tg)).unwrap_or_else(|e| panic!("{e}"));
+    let bits = |t: &Trace| match &t.iter().find(|e| e.pass == "select_barrier").expect("traced").data {
+        skinswarm::trace::TraceData::U32(v) => v.clone(),
+        other => panic!("barrier bits are integers, got {other:?}"),
+    };
+    let (bc, bg) = (bits(&tc), bits(&tg));
+    // A real selection among ties: some but not all candidates.
+    assert!(n_barrier > 0 && n_barrier < outer.len(), "n_barrier {n_barrier} of {} candidates", outer.len());
+    assert_eq!(bc.iter().sum::<u32>() as usize, n_barrier, "the CPU selects n_barrier units");
+    assert_eq!(bc, bg, "the GPU selects the same units");
+    // Ties go to the lower id: the selected are the first n_barrier candidates.
+    let chosen: Vec<usize> = outer.clone().filter(|&i| bg[i] == 1).collect();
+    assert_eq!(chosen, (outer.start..outer.start + n_barrier).collect::<Vec<_>>());
+}
