@@ -149,6 +149,48 @@ pub(crate) fn bind_pass(
     Ok(Bound { pass, group, invocations, size })
 }
 
+/// Where each member lies in the shared buffers (its grid and coarse tables
+/// one after another), and the tables' total sizes.
+fn member_layouts(members: &[GpuMember], n: usize) -> (Vec<MemberLayout>, usize, usize) {
+    let mut layouts = Vec::with_capacity(members.len());
+    let (mut table, mut coarse) = (0usize, 0usize);
+    for m in members {
+        let (t, c) = (Grid::table_size(m.range.len), Grid::coarse_size(m.range.len));
+        layouts.push(MemberLayout {
+            first: m.range.start as u32,
+            n_defense: m.range.n_defense as u32,
+            n: m.range.len as u32,
+            table_start: table as u32,
+            table: t as u32,
+            coarse_start: coarse as u32,
+            coarse: c as u32,
+            n_all: n as u32,
+            table_all: 0,
+        });
+        table += t;
+        coarse += c;
+    }
+    layouts.iter_mut().for_each(|l| l.table_all = table as u32);
+    (layouts, table, coarse)
+}
+
+/// Checks every size against the adapter's limit before allocating anything,
+/// and says how many agents would fit.
+fn check_fits(ctx: &GpuContext, n: usize) -> Result<()> {
+    let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
+    let Some((what, bytes)) = largest_buffer(n).filter(|&(_, b)| b > limit) else { return Ok(()) };
+    let (mut lo, mut hi) = (1usize, n);
+    while lo + 1 < hi {
+        let mid = lo + (hi - lo) / 2;
+        if largest_buffer(mid).is_some_and(|(_, b)| b <= limit) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Err(crate::Error::TooLarge { what: what.into(), n, bytes, limit, n_fit: lo, adapter: ctx.summary.name.clone() })
+}
+
 impl GpuSim {
     /// A GPU simulation at the scenario's initial state, on the best adapter.
     pub fn new(sc: &Scenario) -> Result<Self> {
@@ -206,51 +248,10 @@ impl GpuSim {
         let n = agents.len();
         let n_def = agents.n_defense;
         let k = members.len();
-        // Each member has its own grid and coarse tables, one after another.
-        let mut layouts = Vec::with_capacity(k);
-        let (mut table, mut coarse) = (0usize, 0usize);
-        for m in &members {
-            let (t, c) = (Grid::table_size(m.range.len), Grid::coarse_size(m.range.len));
-            layouts.push(MemberLayout {
-                first: m.range.start as u32,
-                n_defense: m.range.n_defense as u32,
-                n: m.range.len as u32,
-                table_start: table as u32,
-                table: t as u32,
-                coarse_start: coarse as u32,
-                coarse: c as u32,
-                n_all: n as u32,
-                table_all: 0,
-            });
-            table += t;
-            coarse += c;
-        }
-        layouts.iter_mut().for_each(|l| l.table_all = table as u32);
+        let (layouts, table, coarse) = member_layouts(&members, n);
         let plan =
             TreePlan::new(&members.iter().map(|m| (m.range.start as u32, m.range.len as u32)).collect::<Vec<_>>());
-        // Check every size against the adapter's limit before allocating anything,
-        // and say how many agents would fit.
-        let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
-        if let Some((what, bytes)) = largest_buffer(n).filter(|&(_, b)| b > limit) {
-            let mut lo = 1usize;
-            let mut hi = n;
-            while lo + 1 < hi {
-                let mid = lo + (hi - lo) / 2;
-                if largest_buffer(mid).is_some_and(|(_, b)| b <= limit) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            return Err(crate::Error::TooLarge {
-                what: what.into(),
-                n,
-                bytes,
-                limit,
-                n_fit: lo,
-                adapter: ctx.summary.name.clone(),
-            });
-        }
+        check_fits(&ctx, n)?;
         let params: Vec<GpuParams> =
             members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, &Derived::new(&m.sc), l)).collect();
         let member_of: Vec<u32> =
