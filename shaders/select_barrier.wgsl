@@ -6,7 +6,8 @@
 //   barrier_init       per member (a workgroup): the state for S.n_barrier among the
 //                      counted candidates; zeroes the member's histogram
 //   barrier_histogram  per defense agent: count the current byte of matching candidates
-//                      (members whose selection is done skip)
+//                      (members whose selection is done skip; dispatched indirectly
+//                      over select_args, so not at all once every member is done)
 //   barrier_select     per member (a workgroup of RADIX_BINS): a suffix scan of the
 //                      histogram picks the byte (RadixSelect::feed), zeroes the histogram
 //   barrier_mark       per defense agent: barrier = candidate && value >= threshold
@@ -19,6 +20,17 @@
 @group(0) @binding(9) var<storage, read_write> barrier_bits: array<u32>;
 @group(0) @binding(10) var<storage, read_write> select_state: array<Select>;
 @group(0) @binding(11) var<storage, read_write> counters: array<Counters>;
+// The next round's histogram dispatch: (x, y, 1) workgroups while a member's
+// select needs it, all zero (cleared before) when none does.
+@group(0) @binding(12) var<storage, read_write> select_args: array<atomic<u32>, 3>;
+@group(0) @binding(13) var<storage, read> select_grid: array<u32, 2>;
+
+// Asks for a full histogram round (called by a member whose select is not done).
+fn need_round() {
+    atomicMax(&select_args[0], select_grid[0]);
+    atomicMax(&select_args[1], select_grid[1]);
+    atomicMax(&select_args[2], 1u);
+}
 
 var<workgroup> suffix: array<u32, RADIX_BINS>;
 // barrier_select: the member's state at the start of the round (read by every
@@ -119,6 +131,9 @@ fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         st.need_any = select(0u, 1u, n > 0u);
         st.error = 0u;
         select_state[m] = st;
+        if (st.done == 0u) {
+            need_round();
+        }
     }
 }
 
@@ -165,6 +180,7 @@ fn barrier_select(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
             next.done = 1u;
         } else {
             next.shift = st.shift - 8u;
+            need_round();
         }
         select_state[m] = next;
     }

@@ -137,6 +137,8 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     use crate::gpu::types::{GpuParams, GpuSelect, GpuStep};
     b += per(size_of::<GpuParams>()) + per(size_of::<GpuStep>()) + per(size_of::<GpuSelect>()) + per(8);
     b += per(crate::gpu::buffers::READBACK_PER_MEMBER);
+    // The selection rounds' indirect arguments and full grid.
+    b += 2 * buf(16);
     // The sim's tree blocks: one buffer per level.
     b += tree_level_buffers(&lens);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.

@@ -92,6 +92,10 @@ pub enum Gpu {
     Clear(&'static [&'static str]),
     /// Dispatches the pass module's entry point over the domain.
     Run(&'static str, Domain),
+    /// Dispatches the entry point over the workgroup counts an earlier
+    /// dispatch wrote into the named buffer (a GPU-side early exit: none
+    /// when there is nothing left to do); at most the domain's.
+    RunIndirect(&'static str, Domain, &'static str),
     /// A summation tree: the entry point over the level-0 blocks of every
     /// member's agents (binding `blocks`), then `reduce_level` up to one sum
     /// per member (see [`crate::gpu::types::TreePlan`]).
@@ -183,7 +187,7 @@ pub enum Stage {
 
 use Domain::{Agents, Cells, Defense, MemberGroups, Members, One};
 use Extent::{Agents as AllAgents, Defense as Def};
-use Gpu::{Clear, If, Renumber, Rounds, Run, Save, Tree};
+use Gpu::{Clear, If, Renumber, Rounds, Run, RunIndirect, Save, Tree};
 
 /// Upper bound of the barrier selection's radix rounds: a candidate's value
 /// has 64 bits, 8 per round.
@@ -258,8 +262,16 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[
             Run("barrier_keys", Defense),
+            Clear(&["select_args"]),
             Run("barrier_init", MemberGroups),
-            Rounds(SELECT_ROUNDS, &[Run("barrier_histogram", Defense), Run("barrier_select", MemberGroups)]),
+            Rounds(
+                SELECT_ROUNDS,
+                &[
+                    RunIndirect("barrier_histogram", Defense, "select_args"),
+                    Clear(&["select_args"]),
+                    Run("barrier_select", MemberGroups),
+                ],
+            ),
             Run("barrier_mark", Defense),
         ],
         cpu: twin::select_barrier,

@@ -29,6 +29,8 @@ pub(crate) struct Dims<'a> {
     pub params: &'a [u8],
     /// The member of every agent, as bytes.
     pub member_of: &'a [u8],
+    /// Workgroups (x, y) of a defense pass: the indirect dispatches' full size.
+    pub defense_groups: [u32; 2],
 }
 
 /// How big a buffer is.
@@ -56,6 +58,10 @@ pub(crate) enum Size {
     Step,
     /// The member of every agent.
     MemberOf,
+    /// Indirect dispatch arguments (x, y, z workgroups), written by the GPU.
+    Indirect,
+    /// The workgroups (x, y) of a full defense pass.
+    DefenseGroups,
 }
 
 impl Dims<'_> {
@@ -81,6 +87,8 @@ impl Dims<'_> {
                 Members::Many => st(std::mem::size_of::<GpuStep>() * self.members, 0),
             },
             Size::MemberOf => ctx.storage_init(name, self.member_of, n),
+            Size::Indirect => ctx.indirect_args(name),
+            Size::DefenseGroups => ctx.storage_init(name, bytemuck::cast_slice(&self.defense_groups), n),
         }
     }
 }
@@ -180,6 +188,10 @@ step_buffers! {
     select_state: Size::Members(std::mem::size_of::<GpuSelect>()),
     /// The centre of the perceived threats.
     centroid: Size::Members(8),
+    /// The next selection round's histogram dispatch (0 workgroups once every member is done).
+    select_args: Size::Indirect,
+    /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.
+    select_grid: Size::DefenseGroups,
     /// What the host stage reads: the slots of [`crate::step::Slot`].
     readback: Size::Members(READBACK_PER_MEMBER),
 }

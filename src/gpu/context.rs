@@ -329,6 +329,24 @@ impl GpuContext {
         Ok(b)
     }
 
+    /// A small storage buffer the GPU writes indirect dispatch arguments into.
+    pub fn indirect_args(&self, what: &str) -> Result<wgpu::Buffer> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let b = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(what),
+            size: 16,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::INDIRECT
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        if pollster::block_on(scope.pop()).is_some() {
+            return Err(Error::OutOfMemory { what: what.to_string(), bytes: 16, adapter: self.summary.name.clone() });
+        }
+        Ok(b)
+    }
+
     /// A storage buffer holding `data` (checked and reported as [`GpuContext::storage`]).
     pub fn storage_init(&self, what: &str, data: &[u8], n_agents: usize) -> Result<wgpu::Buffer> {
         let b = self.storage(what, data.len() as u64, n_agents, 1)?;

@@ -33,6 +33,8 @@ pub(crate) enum Op {
     Clear(Vec<&'static str>),
     /// A dispatch.
     Dispatch(Bound),
+    /// A dispatch over the workgroup counts in the named buffer.
+    Indirect(Bound, &'static str),
     /// A dispatch that cannot be bound yet (a buffer it needs is created later).
     Unbound { entry: &'static str, var: String },
     /// Copy the members' values into the readback.
@@ -130,6 +132,10 @@ impl Builder<'_> {
             match *g {
                 Gpu::Clear(names) => out.push(Op::Clear(names.to_vec())),
                 Gpu::Run(entry, domain) => out.push(self.kernel(module, refl, entry, Some(domain), &[])?),
+                Gpu::RunIndirect(entry, domain, args) => match self.kernel(module, refl, entry, Some(domain), &[])? {
+                    Op::Dispatch(b) => out.push(Op::Indirect(b, args)),
+                    other => out.push(other),
+                },
                 Gpu::Tree(entry) => {
                     for (level, blocks) in self.buf.tree.iter().enumerate() {
                         let e = if level == 0 { entry } else { "reduce_level" };

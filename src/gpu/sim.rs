@@ -15,7 +15,7 @@ pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::Dims;
 use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
-use crate::gpu::types::{GpuParams, GpuStep, MemberLayout, TreePlan};
+use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
@@ -270,6 +270,11 @@ impl GpuSim {
             mode,
             params: bytes_of(&params),
             member_of: bytes_of(&member_of),
+            defense_groups: {
+                let nd = if mode == Members::One { n_def } else { n };
+                let (x, y) = groups(nd, workgroup_size(), ctx.summary.max_compute_workgroups_per_dimension);
+                [x, y]
+            },
         };
         let buf = Buffers::new(&ctx, &dims, tree)?;
         // Defense passes: a single simulation's defense is 0..n_def; an
@@ -445,6 +450,12 @@ impl GpuSim {
     }
 
     pub(crate) fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
+        self.dispatch_with(enc, b, None);
+    }
+
+    /// Dispatches `b`, over its workgroups or, with `indirect`, over the
+    /// workgroup counts the GPU wrote there (none when the x count is 0).
+    pub(crate) fn dispatch_with(&self, enc: &mut wgpu::CommandEncoder, b: &Bound, indirect: Option<&wgpu::Buffer>) {
         let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
         let mut prof = self.profiler.borrow_mut();
         let slot = prof.as_mut().and_then(|p| p.claim(&b.pass.name));
@@ -457,7 +468,10 @@ impl GpuSim {
             .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: writes });
         cp.set_pipeline(&b.pass.pipeline);
         cp.set_bind_group(0, &b.group, &[]);
-        cp.dispatch_workgroups(x, y, 1);
+        match indirect {
+            Some(args) => cp.dispatch_workgroups_indirect(args, 0),
+            None => cp.dispatch_workgroups(x, y, 1),
+        }
     }
 
     pub(crate) fn submit(&self, enc: wgpu::CommandEncoder) -> wgpu::CommandEncoder {

@@ -127,6 +127,9 @@ impl GpuSim {
                     }
                 }
                 Op::Dispatch(b) => self.dispatch(enc, b),
+                Op::Indirect(b, args) => {
+                    self.dispatch_with(enc, b, Some(self.buf.get(args).expect("indirect arguments exist")))
+                }
                 Op::Unbound { entry, var } => {
                     return Err(Error::Internal {
                         message: format!("entry point {entry} ran before its buffer `{var}` was created"),
