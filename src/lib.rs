@@ -21,6 +21,7 @@ pub mod fit_out;
 pub mod gpu;
 pub mod guard;
 pub mod interrupt;
+pub mod kernel;
 pub mod metrics;
 pub mod model;
 pub mod outdir;

@@ -3,6 +3,11 @@
 //! The per-agent kernels of `src/cpu/` call these; the WGSL twins carry the
 //! same functions under the same names. Sign convention of `phi_skin`:
 //! positive attracts.
+//!
+//! The `*_x8` functions are the lane forms the batched pair loops call (see
+//! `Grid::for_each_near_batch`): each lane is the scalar function's own
+//! expression, written without branches between lanes so that a batch
+//! vectorises, so lane `t` has the bits of the scalar call on lane `t`.
 
 use glam::Vec2;
 
@@ -56,6 +61,16 @@ pub fn phi_skin(z: f32, p: &SkinPair) -> f32 {
 #[inline]
 pub fn soft_core(z: f32, eps: f32) -> f32 {
     1.0 / (1.0 + eps * z * z).sqrt()
+}
+
+/// [`soft_core`] of eight lanes.
+#[inline]
+pub fn soft_core_x8(z: &[f32; 8], eps: f32) -> [f32; 8] {
+    let mut out = [0.0f32; 8];
+    for (o, &z) in out.iter_mut().zip(z) {
+        *o = soft_core(z, eps);
+    }
+    out
 }
 
 /// Unit vector from `c` to `p`, or zero when they coincide (no NaN).
@@ -229,25 +244,107 @@ impl OsRanges {
     }
 }
 
+/// The scalars of one Olfati-Saber law that its pair terms use.
+#[derive(Clone, Copy, Debug)]
+pub struct OsPairLaw {
+    /// Attraction bound `a`.
+    pub a: f32,
+    /// Repulsion bound `b`.
+    pub b: f32,
+    /// Sigma-norm `eps`.
+    pub eps: f32,
+    /// Bump `h`.
+    pub h: f32,
+    /// Whether `phi_alpha` reads sigma-norm distances (else Euclidean).
+    pub sigma: bool,
+    /// [`os_phi`]'s offset `c = |a - b| / sqrt(4 a b)` (the same expression, once).
+    pub c: f32,
+}
+
+impl OsPairLaw {
+    /// The pair scalars of a law with bounds `a`, `b`, sigma-norm `eps` and bump `h`.
+    pub fn new(a: f32, b: f32, eps: f32, h: f32, sigma: bool) -> Self {
+        OsPairLaw { a, b, eps, h, sigma, c: (a - b).abs() / (4.0 * a * b).sqrt() }
+    }
+}
+
+impl From<&OlfatiSaberParams> for OsPairLaw {
+    fn from(l: &OlfatiSaberParams) -> Self {
+        OsPairLaw::new(l.a, l.b, l.eps, l.h, l.distance == OsDistance::Sigma)
+    }
+}
+
+/// One pair's Olfati-Saber terms: `phi_alpha`, the adjacency `a_ij` and the
+/// soft-core root `sqrt(1 + eps z^2)` (the pair's force is
+/// `phi_alpha / root n + a_ij (p_j - p_i)`, as in the WGSL loop).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct OsPairTerms {
+    /// `phi_alpha`.
+    pub phi_a: f32,
+    /// `a_ij`.
+    pub a_ij: f32,
+    /// `sqrt(1 + eps z^2)`.
+    pub root: f32,
+}
+
+/// [`os_pair`] with the soft-core root kept. Branch-free: both distances'
+/// bumps are computed and one selected, so lanes of [`os_pair_x8`] vectorise.
+/// The same expressions as [`sigma_norm`], [`bump`] and [`os_phi`] (the root
+/// is `sigma_norm`'s), so the bits are those of the functions called one by one.
+#[inline(always)]
+pub fn os_pair_terms(z: f32, law: &OsPairLaw, rg: &OsRanges) -> OsPairTerms {
+    let root = (1.0 + law.eps * z * z).sqrt();
+    let zs = (root - 1.0) / law.eps;
+    let sa = zs / rg.r_alpha;
+    let (s, x) = if law.sigma { (sa, zs - rg.d_alpha) } else { (z / rg.r, z - rg.d) };
+    // os_phi(x, a, b) = 0.5 [(a + b) sigma_1(x + c) + (a - b)].
+    let y = x + law.c;
+    let phi = 0.5 * ((law.a + law.b) * (y / (1.0 + y * y).sqrt()) + (law.a - law.b));
+    let b_phi = bump(s, law.h);
+    let a_ij = if law.sigma { b_phi } else { bump(sa, law.h) };
+    OsPairTerms { phi_a: b_phi * phi, a_ij, root }
+}
+
 /// Olfati-Saber's action function `phi_alpha` at pair distance `z` (Euclidean),
 /// and the adjacency `a_ij`, as (phi_alpha, a_ij).
 #[inline]
-pub fn os_pair(z: f32, law: &OlfatiSaberParams, rg: &OsRanges) -> (f32, f32) {
-    let zs = sigma_norm(z, law.eps);
-    let phi_a = match law.distance {
-        OsDistance::Sigma => bump(zs / rg.r_alpha, law.h) * os_phi(zs - rg.d_alpha, law.a, law.b),
-        OsDistance::Euclidean => bump(z / rg.r, law.h) * os_phi(z - rg.d, law.a, law.b),
-    };
-    (phi_a, bump(zs / rg.r_alpha, law.h))
+pub fn os_pair(z: f32, law: &OsPairLaw, rg: &OsRanges) -> (f32, f32) {
+    let t = os_pair_terms(z, law, rg);
+    (t.phi_a, t.a_ij)
+}
+
+/// [`os_pair_terms`] of eight lanes, as arrays of `phi_alpha`, `a_ij` and roots.
+#[inline]
+pub fn os_pair_x8(z: &[f32; 8], law: &OsPairLaw, rg: &OsRanges) -> ([f32; 8], [f32; 8], [f32; 8]) {
+    let (mut phi_a, mut a_ij, mut root) = ([0.0f32; 8], [0.0f32; 8], [0.0f32; 8]);
+    for t in 0..8 {
+        let p = os_pair_terms(z[t], law, rg);
+        (phi_a[t], a_ij[t], root[t]) = (p.phi_a, p.a_ij, p.root);
+    }
+    (phi_a, a_ij, root)
+}
+
+/// The gains of Olfati-Saber's navigation (gamma-agent) term.
+#[derive(Clone, Copy, Debug)]
+pub struct OsNavigation {
+    /// Leader position gain `c1`.
+    pub c1: f32,
+    /// Leader velocity gain `c2`.
+    pub c2: f32,
+    /// Bounded position term `dq / sqrt(1 + |dq|^2)` (else linear `dq`).
+    pub bounded: bool,
+}
+
+impl From<&OlfatiSaberParams> for OsNavigation {
+    fn from(l: &OlfatiSaberParams) -> Self {
+        OsNavigation { c1: l.c1, c2: l.c2, bounded: l.navigation == Navigation::Bounded }
+    }
 }
 
 /// Olfati-Saber navigation (gamma-agent) term toward the leader (q_r, p_r).
 #[inline]
-pub fn os_navigation(p: Vec2, v: Vec2, q_r: Vec2, p_r: Vec2, law: &OlfatiSaberParams) -> Vec2 {
+pub fn os_navigation(p: Vec2, v: Vec2, q_r: Vec2, p_r: Vec2, nav: &OsNavigation) -> Vec2 {
     let dq = p - q_r;
-    let pos_term = match law.navigation {
-        Navigation::Linear => dq,
-        Navigation::Bounded => dq / (1.0 + dq.length_squared()).sqrt(),
-    };
-    -law.c1 * pos_term - law.c2 * (v - p_r)
+    let pos_term = if nav.bounded { dq / (1.0 + dq.length_squared()).sqrt() } else { dq };
+    -nav.c1 * pos_term - nav.c2 * (v - p_r)
 }

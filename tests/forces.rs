@@ -257,14 +257,15 @@ fn olfati_saber_action_function_vanishes_at_the_lattice_distance() {
     let rg = OsRanges::new(6.0, 7.2, law.eps);
     // r_alpha = |7.2|_sigma = (sqrt(1 + 0.1 * 51.84) - 1) / 0.1 = 14.870 (hand: sqrt(6.184) = 2.48676).
     assert_relative_eq!(rg.r_alpha, 14.867_6, max_relative = 1e-4);
-    let (phi_d, a_d) = os_pair(6.0, &law, &rg);
+    let pl = OsPairLaw::from(&law);
+    let (phi_d, a_d) = os_pair(6.0, &pl, &rg);
     assert!(phi_d.abs() < 1e-6, "phi_alpha(d_alpha) = 0, got {phi_d}");
     // Closer than d: repulsive; farther (inside r): attractive; the bump is 1
     // below h r_alpha and 0 at r.
-    assert!(os_pair(4.0, &law, &rg).0 < 0.0);
-    assert!(os_pair(6.8, &law, &rg).0 > 0.0);
-    assert_eq!(os_pair(1.0, &law, &rg).1, 1.0);
-    assert!(os_pair(7.2, &law, &rg).1.abs() < 1e-6);
+    assert!(os_pair(4.0, &pl, &rg).0 < 0.0);
+    assert!(os_pair(6.8, &pl, &rg).0 > 0.0);
+    assert_eq!(os_pair(1.0, &pl, &rg).1, 1.0);
+    assert!(os_pair(7.2, &pl, &rg).1.abs() < 1e-6);
     assert!(a_d > 0.0 && a_d < 1.0);
 }
 
@@ -272,11 +273,11 @@ fn olfati_saber_action_function_vanishes_at_the_lattice_distance() {
 fn olfati_saber_navigation_terms() {
     let mut law = OlfatiSaberParams::default();
     // Linear: -0.05 (3, 4) - 0.2 ((1, 1) - (1, 0)) = (-0.15, -0.4)
-    let f = os_navigation(Vec2::new(3.0, 4.0), Vec2::new(1.0, 1.0), Vec2::ZERO, Vec2::X, &law);
+    let f = os_navigation(Vec2::new(3.0, 4.0), Vec2::new(1.0, 1.0), Vec2::ZERO, Vec2::X, &OsNavigation::from(&law));
     assert_relative_eq!(f.x, -0.15, max_relative = REL);
     assert_relative_eq!(f.y, -0.4, max_relative = REL);
     // Bounded: -0.05 (3, 4) / sqrt(26) - ...
     law.navigation = skinswarm::params::Navigation::Bounded;
-    let f = os_navigation(Vec2::new(3.0, 4.0), Vec2::X, Vec2::ZERO, Vec2::X, &law);
+    let f = os_navigation(Vec2::new(3.0, 4.0), Vec2::X, Vec2::ZERO, Vec2::X, &OsNavigation::from(&law));
     assert_relative_eq!(f.x, -0.05 * 3.0 / 26f32.sqrt(), max_relative = REL);
 }

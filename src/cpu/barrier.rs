@@ -32,7 +32,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     if barrier[i] == 0 {
         return out;
     }
-    let r = &v.sc.response;
+    let r = v.p;
     let p = v.pos[i];
     let r_hat = radial_unit(p, v.leaders.q_d);
     out.force = tangential_force(r_hat, an.d_threat, r.f_tan, an.sigma_strength);
@@ -49,7 +49,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     });
     if best.1 != NO_TARGET {
         let z = best.0;
-        let ratio = v.sc.defense.mass[v.class[i] as usize] / v.sc.threat.mass;
+        let ratio = r.mass[v.class[i] as usize] / r.threat_mass;
         let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, an.sigma_repel);
         let e = v.pos[best.1 as usize] - p;
         let u = if z > 0.0 { e / z } else { Vec2::ZERO };
@@ -64,7 +64,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
 #[inline]
 pub fn barrier_reaction(j: usize, v: &View, target: &[u32], push: &[Vec2]) -> Vec2 {
     let mut f = Vec2::ZERO;
-    v.grid.visit(v.pos[j], v.sc.response.repel_cutoff, 0, |i, _| {
+    v.grid.visit(v.pos[j], v.p.repel_cutoff, 0, |i, _| {
         if i < v.n_defense && target[i] == j as u32 {
             f += push[i];
         }

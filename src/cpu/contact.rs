@@ -10,26 +10,25 @@ use crate::model::phi_repulsive;
 
 #[inline]
 fn contact_push(v: &View, z: f32, k: usize) -> f32 {
-    let d = &v.sc.defense;
-    v.sc.response.k_contact * phi_repulsive(z, d.a, d.lambda_skin, d.safety_radius[k], d.exponent)
+    v.p.k_contact * phi_repulsive(z, v.p.a, v.p.lambda, v.p.d[k], v.p.skin_exponent())
 }
 
 /// Agent `i` (either group): the contact force from the other group.
 #[inline]
 pub fn contact(i: usize, v: &View) -> Vec2 {
-    if v.sc.response.k_contact == 0.0 {
+    if v.p.k_contact == 0.0 {
         return Vec2::ZERO;
     }
     let p = v.pos[i];
     let mut f = Vec2::ZERO;
     // Most of the time the groups are apart: the coarse table says so at once.
     let other = (i < v.n_defense) as u32;
-    if !v.grid.may_have(p, v.derived.d_max, other) {
+    if !v.grid.may_have(p, v.p.d_max, other) {
         return f;
     }
     if i < v.n_defense {
         let k = v.class[i] as usize;
-        let dk = v.sc.defense.safety_radius[k];
+        let dk = v.p.d[k];
         v.grid.visit(p, dk, 1, |j, pj| {
             if j >= v.n_defense {
                 let e = pj - p;
@@ -40,12 +39,12 @@ pub fn contact(i: usize, v: &View) -> Vec2 {
             }
         });
     } else {
-        v.grid.visit(p, v.derived.d_max, 0, |j, pj| {
+        v.grid.visit(p, v.p.d_max, 0, |j, pj| {
             if j < v.n_defense {
                 let k = v.class[j] as usize;
                 let e = p - pj;
                 let z = e.length();
-                if z < v.sc.defense.safety_radius[k] && z > 0.0 {
+                if z < v.p.d[k] && z > 0.0 {
                     f += contact_push(v, z, k) / z * e;
                 }
             }

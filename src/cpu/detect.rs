@@ -15,13 +15,13 @@ use super::View;
 pub fn detect(i: usize, v: &View, alert: &[u32]) -> u32 {
     let p = v.pos[i];
     if i < v.n_defense {
-        let rho = v.sc.response.rho_threat[v.class[i] as usize];
+        let rho = v.p.rho_threat[v.class[i] as usize];
         let found =
             rho > 0.0 && v.grid.may_have(p, rho, 1) && v.grid.visit_until(p, rho, 1, |_, pj| (pj - p).length() < rho);
         found as u32 | alert[i]
     } else {
-        let rho = &v.sc.response.rho_threat;
-        let r = v.derived.rho_threat_max;
+        let rho = &v.p.rho_threat;
+        let r = v.p.rho_threat_max;
         let found = v.grid.may_have(p, r, 0)
             && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize]);
         found as u32

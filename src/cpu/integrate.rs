@@ -4,6 +4,18 @@
 
 use glam::Vec2;
 
+use super::View;
+
+/// Agent `i` under total force `force`: its new (position, velocity), with
+/// the mass and speed limit of its group (and class) from `v.p`.
+#[inline]
+pub fn integrate_agent(i: usize, v: &View, force: Vec2) -> (Vec2, Vec2) {
+    let p = v.p;
+    let (mass, v_max) =
+        if i < v.n_defense { (p.mass[v.class[i] as usize], p.v_max_defense) } else { (p.threat_mass, p.v_max_threat) };
+    integrate(v.pos[i], v.vel[i], force, mass, v_max, p.dt)
+}
+
 /// New (position, velocity) of one agent.
 #[inline]
 pub fn integrate(p: Vec2, v: Vec2, force: Vec2, mass: f32, v_max: f32, dt: f32) -> (Vec2, Vec2) {

@@ -35,8 +35,8 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
-use crate::model::{OsRanges, SkinPair};
-use crate::params::{DefenseModel, PairRadius, NUM_CLASSES};
+use crate::kernel::params::{GpuParams, MemberLayout};
+use crate::params::DefenseModel;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
@@ -44,72 +44,13 @@ use barrier::{BarrierOut, NO_TARGET};
 use build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
 use reduce_threats::{reduce_spread, reduce_threats};
 
-/// Quantities derived once per run from the scenario.
-#[derive(Clone, Debug)]
-pub struct Derived {
-    /// Perception (= communication) radius `r_k` per class.
-    pub r: [f32; NUM_CLASSES],
-    /// Largest `r_k` of a populated class.
-    pub r_max: f32,
-    /// Largest safety radius `d_k` of a populated class.
-    pub d_max: f32,
-    /// Largest detection radius of a populated class.
-    pub rho_threat_max: f32,
-    /// Skin pair coefficients for (class of i, class of j).
-    pub skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES],
-    /// Query radius of `alpha` for an agent of class k (max pair range over l).
-    pub pair_query: [f32; NUM_CLASSES],
-    /// Olfati-Saber ranges of the threat swarm.
-    pub os_threat: OsRanges,
-    /// Olfati-Saber ranges of the traditional defense, per class.
-    pub os_defense: [OsRanges; NUM_CLASSES],
-}
-
-impl Derived {
-    /// Derives the per-run constants.
-    pub fn new(sc: &Scenario) -> Self {
-        let d = &sc.defense;
-        let populated = |k: usize| d.counts[k] > 0;
-        let r: [f32; NUM_CLASSES] = std::array::from_fn(|k| d.perception_radius(k));
-        let max_over =
-            |f: &dyn Fn(usize) -> f32| (0..NUM_CLASSES).filter(|&k| populated(k)).map(f).fold(0.0f32, f32::max);
-        let skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES] = std::array::from_fn(|k| {
-            std::array::from_fn(|l| {
-                let dk = match d.pair_radius {
-                    PairRadius::Own => d.safety_radius[k],
-                    PairRadius::Symmetric => 0.5 * (d.safety_radius[k] + d.safety_radius[l]),
-                };
-                SkinPair {
-                    a: d.a,
-                    b: d.b,
-                    lambda: d.lambda_skin,
-                    d: dk,
-                    r: d.perception_factor * dk,
-                    exponent: d.exponent,
-                }
-            })
-        });
-        let pair_query = std::array::from_fn(|k| skin_pair[k].iter().map(|p| p.r).fold(0.0f32, f32::max));
-        let law = &sc.traditional.law;
-        Derived {
-            r,
-            r_max: max_over(&|k| r[k]),
-            d_max: max_over(&|k| d.safety_radius[k]),
-            rho_threat_max: max_over(&|k| sc.response.rho_threat[k]),
-            skin_pair,
-            pair_query,
-            os_threat: OsRanges::new(sc.threat.d, sc.threat.r, sc.threat.law.eps),
-            os_defense: std::array::from_fn(|k| OsRanges::new(d.safety_radius[k], r[k], law.eps)),
-        }
-    }
-}
+/// The per-run quantities of the parameter translation (moved to the passes layer).
+pub use crate::kernel::params::Derived;
 
 /// Read-only inputs of a step's kernels.
 pub struct View<'a> {
-    /// The scenario.
-    pub sc: &'a Scenario,
-    /// Per-run constants.
-    pub derived: &'a Derived,
+    /// The parameters (the WGSL `Params`, one translation of the scenario).
+    pub p: &'a GpuParams,
     /// Positions at the start of the step.
     pub pos: &'a [Vec2],
     /// Velocities at the start of the step.
@@ -169,8 +110,8 @@ impl Lap {
 pub struct Member {
     /// The scenario.
     pub sc: Scenario,
-    /// Per-run constants.
-    pub derived: Derived,
+    /// The kernels' parameters (the same struct as the GPU's `Params`).
+    pub params: GpuParams,
     /// Leaders.
     pub leaders: Leaders,
     /// Where the member lies in the shared agent arrays.
@@ -217,7 +158,10 @@ impl Member {
         let (n, n_def) = (range.len, range.n_defense);
         Member {
             sc: sc.clone(),
-            derived: Derived::new(sc),
+            params: GpuParams::new(
+                sc,
+                &MemberLayout::alone(n_def, n, Grid::table_size(n) as u32, Grid::coarse_size(n) as u32),
+            ),
             leaders,
             range,
             grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
@@ -366,8 +310,7 @@ impl Member {
         macro_rules! view {
             () => {
                 View {
-                    sc,
-                    derived: &self.derived,
+                    p: &self.params,
                     pos: a.pos,
                     vel: a.vel,
                     class: a.class,
@@ -459,16 +402,11 @@ impl Member {
         let force = &self.force;
         let (external, orig_id) = (self.external.as_deref(), &*a.orig_id);
         par_map(&mut self.new_state, |i| {
-            let (mass, v_max) = if i < n_def {
-                (sc.defense.mass[view.class[i] as usize], sc.defense.v_max)
-            } else {
-                (sc.threat.mass, sc.threat.v_max)
-            };
             let f = match external {
                 Some(e) => integrate::with_external(force[i], e[orig_id[i] as usize]),
                 None => force[i],
             };
-            integrate::integrate(view.pos[i], view.vel[i], f, mass, v_max, sc.dt)
+            integrate::integrate_agent(i, &view, f)
         });
         for (i, &(p, v)) in self.new_state.iter().enumerate() {
             a.pos[i] = p;

@@ -16,12 +16,12 @@ pub fn propagate(i: usize, v: &View, alert_in: &[u32]) -> u32 {
     let p = v.pos[i];
     // Exact early exit: no alerted agent at all in the cells the visit below
     // reads (a per-cell count, so most agents away from alerts stop here).
-    if !v.grid.may_have_flagged(p, v.derived.r_max) {
+    if !v.grid.may_have_flagged(p, v.p.r_max) {
         return 0;
     }
-    let rc_i = v.derived.r[v.class[i] as usize];
+    let rc_i = v.p.r[v.class[i] as usize];
     // The first alerted partner is enough.
-    v.grid.visit_until(p, v.derived.r_max, 0, |j, pj| {
-        j != i && alert_in[j] != 0 && (pj - p).length() < rc_i.max(v.derived.r[v.class[j] as usize])
+    v.grid.visit_until(p, v.p.r_max, 0, |j, pj| {
+        j != i && alert_in[j] != 0 && (pj - p).length() < rc_i.max(v.p.r[v.class[j] as usize])
     }) as u32
 }

@@ -9,7 +9,7 @@ use crate::model::{damping_xi, radial_unit, skin_force};
 /// Defense agent `i`: `F_skin,i + F_damping,i`.
 #[inline]
 pub fn skin(i: usize, v: &View) -> Vec2 {
-    let s = &v.sc.skin;
+    let s = v.p;
     let k = v.class[i] as usize;
     let (p, vel) = (v.pos[i], v.vel[i]);
     let q = v.leaders.q_d;

@@ -11,7 +11,6 @@ use crate::analysis::{analyse_threats, centroid, ThreatAnalysis};
 use crate::cpu::build_grid::{Grid, GridEntry};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums, REDUCE_WG};
 use crate::cpu::select_barrier::{RadixSelect, RADIX_BINS};
-use crate::cpu::Derived;
 use crate::error::Result;
 use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
 use crate::gpu::types::{workgroup_size, GpuBlock, GpuCounters, GpuParams, GpuStep, MemberLayout, TreePlan};
@@ -304,8 +303,7 @@ impl GpuSim {
             });
         }
         let st = |what: &str, bytes: usize, per: usize| ctx.storage(what, bytes as u64, n, per as u64);
-        let params: Vec<GpuParams> =
-            members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, &Derived::new(&m.sc), l)).collect();
+        let params: Vec<GpuParams> = members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, l)).collect();
         let member_of: Vec<u32> =
             members.iter().enumerate().flat_map(|(i, m)| std::iter::repeat_n(i as u32, m.range.len)).collect();
         let mode = if k == 1 { Members::One } else { Members::Many };

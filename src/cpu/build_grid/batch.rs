@@ -1,0 +1,95 @@
+//! The batched neighbour iterator of the pair-force passes (`alpha`,
+//! `olfati_saber`): the neighbours of one agent that pass the kernel's tests
+//! (the same visit, rejects and order as the WGSL loop), handed over in lanes
+//! of [`LANES`] so that the pair scalars of a batch are computed together by
+//! the lane functions of `src/model.rs` (`*_x8`, no branch between lanes); the
+//! kernel then adds the terms in visit order, so its sum is bit for bit that
+//! of the one-pair-at-a-time loop.
+
+use glam::Vec2;
+
+use super::Grid;
+
+/// Neighbours per batch (two 4-lane SIMD vectors; most agents have about 6).
+pub const LANES: usize = 8;
+
+/// Up to [`LANES`] accepted neighbours of one agent at `p`, in visit order.
+/// Lanes `n..` hold stale but finite values (earlier neighbours or zeros):
+/// lane functions may compute them; sums must stop at `n`.
+#[derive(Clone, Copy, Debug)]
+pub struct NearBatch {
+    /// Lanes in use.
+    pub n: usize,
+    /// `p_j - p` per lane.
+    pub e: [Vec2; LANES],
+    /// `|p_j - p|` per lane.
+    pub z: [f32; LANES],
+    /// Velocity of `j` at the start of the step.
+    pub vel: [Vec2; LANES],
+    /// Class of `j`.
+    pub class: [u32; LANES],
+}
+
+impl Default for NearBatch {
+    fn default() -> Self {
+        NearBatch { n: 0, e: [Vec2::ZERO; LANES], z: [0.0; LANES], vel: [Vec2::ZERO; LANES], class: [0; LANES] }
+    }
+}
+
+/// The distance test of one candidate neighbour at offset `e` against its
+/// pair range `r`: `|e| < r`, with the cheap reject before the square root
+/// (beyond `r` by more than the f32 rounding of both squares, 1e-6 >> 2 x 6e-8,
+/// so the exact test decides alone). The WGSL loops test the same.
+#[inline]
+pub fn within(e: Vec2, r: f32) -> Option<f32> {
+    if e.length_squared() > r * r * 1.000_001 {
+        return None;
+    }
+    let z = e.length();
+    (z < r).then_some(z)
+}
+
+impl Grid {
+    /// The neighbours of an agent at `p` among the agents of `group` in the
+    /// cells of the square of half-side `radius` with `|p_j - p|^2 <= max_d2`,
+    /// in visit order, that the kernel accepts: `range(j, class_j)` gives the
+    /// pair range of `j` (None: not a neighbour, e.g. the agent itself), and
+    /// `j` is kept when [`within`] its range. Full batches, then the last
+    /// partial one, go to `f`. The velocities and classes are the copies of
+    /// [`Grid::gather_agents`].
+    ///
+    /// # Panics
+    /// When nothing was gathered since the last build or renumbering (the
+    /// runner gathers after every build; a query without the copies would read
+    /// velocities of another step).
+    #[inline]
+    pub fn for_each_near_batch(
+        &self,
+        p: Vec2,
+        (radius, max_d2, group): (f32, f32, u32),
+        mut range: impl FnMut(usize, u32) -> Option<f32>,
+        mut f: impl FnMut(&NearBatch),
+    ) {
+        let mut b = NearBatch::default();
+        let gathered = self.visit_near_gathered(p, radius, max_d2, group, |j, pj, vj, cj| {
+            let Some(r) = range(j, cj) else {
+                return;
+            };
+            let e = pj - p;
+            let Some(z) = within(e, r) else {
+                return;
+            };
+            let t = b.n;
+            (b.e[t], b.z[t], b.vel[t], b.class[t]) = (e, z, vj, cj);
+            b.n += 1;
+            if b.n == LANES {
+                f(&b);
+                b.n = 0;
+            }
+        });
+        assert!(gathered, "Grid::gather_agents must run after every build, before the pair-force passes");
+        if b.n > 0 {
+            f(&b);
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! The grid's queries: occupancy tests (`may_have`, `may_have_flagged`) and
+//! visits of one group's agents in the cells around a point, in the fixed
+//! query order (cell rows, then columns, then agent id), on the dense table
+//! of the group where there is one and on the hashed table otherwise.
+
+use glam::{IVec2, Vec2};
+
+use super::dense::{rect_count, Clip, Dense};
+use super::{bucket_of, cell_of, coarse_bucket_of, not_beyond, Grid};
+
+impl Grid {
+    /// The dense table of `group`, when it has one in the current build.
+    #[inline]
+    pub(super) fn dense_of(&self, group: u32) -> Option<&Dense> {
+        self.dense.get(group as usize).and_then(|d| d.get())
+    }
+
+    /// The cells `lo..=hi` of the square of half-side `radius` about `p`.
+    #[inline]
+    fn square(&self, p: Vec2, radius: f32) -> (IVec2, IVec2) {
+        (cell_of(p - Vec2::splat(radius), self.inv_cell), cell_of(p + Vec2::splat(radius), self.inv_cell))
+    }
+
+    /// False when no agent of `group` can be within `radius` of `p` (by the
+    /// coarse table); true when one may be (or without a coarse table).
+    #[inline]
+    pub fn may_have(&self, p: Vec2, radius: f32, group: u32) -> bool {
+        if let Some(d) = self.dense_of(group) {
+            // Exact for the cells the query visits (finer than the coarse
+            // table, no hash collisions): a count over a rectangle of cells.
+            let (lo, hi) = self.square(p, radius);
+            return d.clip(lo, hi).is_some_and(|c| rect_count(&d.sat, d.w, c) > 0);
+        }
+        if self.coarse.is_empty() {
+            return true;
+        }
+        let lo = cell_of(p - Vec2::splat(radius), self.coarse_inv);
+        let hi = cell_of(p + Vec2::splat(radius), self.coarse_inv);
+        for cy in lo.y..=hi.y {
+            for cx in lo.x..=hi.x {
+                if self.coarse[coarse_bucket_of(IVec2::new(cx, cy), group, self.coarse_mask) as usize] > 0 {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// False when no defense (group 0) agent flagged in the last
+    /// [`Grid::index_flags`] lies in the cells that `visit(p, radius, 0, ..)`
+    /// reads; true when one may (and always true when nothing was indexed
+    /// since the last build, or without a dense table).
+    #[inline]
+    pub fn may_have_flagged(&self, p: Vec2, radius: f32) -> bool {
+        let (Some(d), Some(sat)) = (self.dense_of(0), self.flag_sat.get()) else {
+            return true;
+        };
+        let (lo, hi) = self.square(p, radius);
+        d.clip(lo, hi).is_some_and(|c| rect_count(sat, d.w, c) > 0)
+    }
+
+    /// Calls `f(j, p_j)` for every agent `j` of group `group` whose cell overlaps the square of
+    /// half-side `radius` about `p` (a superset of the disk; callers test the
+    /// distance). Order: cell rows, then columns, then agent id.
+    #[inline]
+    pub fn visit(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2)) {
+        self.visit_until(p, radius, group, |j, pj| {
+            f(j, pj);
+            false
+        });
+    }
+
+    /// [`Grid::visit`] that stops as soon as `f` returns true; returns whether it did.
+    #[inline]
+    pub fn visit_until(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2) -> bool) -> bool {
+        if group > 1 {
+            return false;
+        }
+        let (lo, hi) = self.square(p, radius);
+        if let Some(d) = self.dense_of(group) {
+            // The query square clipped to the group's box; every row is one
+            // run of the sorted arrays.
+            let Some(c) = d.clip(lo, hi) else {
+                return false;
+            };
+            let w = d.w as i64;
+            for cy in c.ya..=c.yb {
+                let row = cy * w;
+                let s = d.start[(row + c.xa) as usize] as usize;
+                let e = d.start[(row + c.xb + 1) as usize] as usize;
+                for (&j, &pj) in self.sorted_id[s..e].iter().zip(&self.sorted_pos[s..e]) {
+                    if f(j as usize, pj) {
+                        return true;
+                    }
+                }
+            }
+            return false;
+        }
+        for cy in lo.y..=hi.y {
+            for cx in lo.x..=hi.x {
+                let c = IVec2::new(cx, cy);
+                let b = bucket_of(c, group, self.mask) as usize;
+                let (s, e) = (self.bucket_start[b] as usize, self.bucket_start[b + 1] as usize);
+                for e in &self.entries[s..e] {
+                    if e.cell == c && e.group == group && f(e.id as usize, e.pos) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// [`Grid::visit`] that skips the agents `j` with `|p_j - p|^2 > max_d2`
+    /// (exactly the agents a caller's own `(p_j - p).length_squared() > max_d2`
+    /// reject would skip; NaN distances are kept, as such a test keeps them).
+    /// Same order as `visit` for the others. On the dense table the test runs
+    /// branch-free over blocks of a row and only the survivors reach `f`: the
+    /// reject of a typical query (two thirds of the candidates) costs no
+    /// mispredicted branch.
+    #[inline]
+    pub fn visit_near(&self, p: Vec2, radius: f32, max_d2: f32, group: u32, mut f: impl FnMut(usize, Vec2)) {
+        if group > 1 {
+            return;
+        }
+        let Some(d) = self.dense_of(group) else {
+            self.visit(p, radius, group, |j, pj| {
+                if not_beyond((pj - p).length_squared(), max_d2) {
+                    f(j, pj);
+                }
+            });
+            return;
+        };
+        self.dense_near(d, p, radius, max_d2, |m| f(self.sorted_id[m] as usize, self.sorted_pos[m]));
+    }
+
+    /// [`Grid::visit_near`] that also passes the velocity and class of each
+    /// agent from the copies that [`Grid::gather_agents`] made after the
+    /// build (stored next to the positions in the query order, so the force
+    /// queries take no cache miss per neighbour at large N):
+    /// `f(j, p_j, v_j, class_j)`. Returns false, visiting nothing, when
+    /// nothing was gathered since the last build or renumbering.
+    #[inline]
+    pub(super) fn visit_near_gathered(
+        &self,
+        p: Vec2,
+        radius: f32,
+        max_d2: f32,
+        group: u32,
+        mut f: impl FnMut(usize, Vec2, Vec2, u32),
+    ) -> bool {
+        let Some(g) = self.gathered.get() else {
+            return false;
+        };
+        match self.dense_of(group) {
+            Some(d) => self.dense_near(d, p, radius, max_d2, |m| {
+                f(self.sorted_id[m] as usize, self.sorted_pos[m], g.vel[m], g.class[m])
+            }),
+            // Without a dense table the copies are in id order.
+            None => self.visit_near(p, radius, max_d2, group, |j, pj| f(j, pj, g.vel[j], g.class[j])),
+        }
+        true
+    }
+
+    /// The dense-order indices `m` of the agents in `d`'s cells of the query
+    /// with `|p_m - p|^2 <= max_d2`, in visit order: each row of the query
+    /// square is one run, tested branch-free in blocks, and only the survivors
+    /// reach `f`.
+    #[inline]
+    fn dense_near(&self, d: &Dense, p: Vec2, radius: f32, max_d2: f32, mut f: impl FnMut(usize)) {
+        let (lo, hi) = self.square(p, radius);
+        let Some(Clip { xa, xb, ya, yb }) = d.clip(lo, hi) else {
+            return;
+        };
+        const BLOCK: usize = 16;
+        let mut keep = [0u8; BLOCK];
+        let w = d.w as i64;
+        for cy in ya..=yb {
+            let row = cy * w;
+            let mut s = d.start[(row + xa) as usize] as usize;
+            let e = d.start[(row + xb + 1) as usize] as usize;
+            while s < e {
+                let b = (e - s).min(BLOCK);
+                let mut n = 0;
+                for (t, &pj) in self.sorted_pos[s..s + b].iter().enumerate() {
+                    keep[n] = t as u8;
+                    n += not_beyond((pj - p).length_squared(), max_d2) as usize;
+                }
+                for &t in &keep[..n] {
+                    f(s + t as usize);
+                }
+                s += b;
+            }
+        }
+    }
+}

@@ -1,0 +1,440 @@
+//! The parameters every kernel reads, on both backends: [`GpuParams`] (WGSL
+//! `Params` in `shaders/common.wgsl`) is the one translation of a
+//! [`Scenario`]; the CPU kernels read `v.p.<field>` where the shaders read
+//! `P.<field>`. [`Derived`] holds the per-run quantities that the translation
+//! computes (maxima over populated classes, pair tables, sigma-norm ranges).
+//! The WGSL layout is checked against these structs by `tests/gpu_layout.rs`.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
+use crate::params::{
+    Alignment, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent, NUM_CLASSES,
+};
+use crate::scenario::Scenario;
+
+/// Quantities derived once per run from the scenario.
+#[derive(Clone, Debug)]
+pub struct Derived {
+    /// Perception (= communication) radius `r_k` per class.
+    pub r: [f32; NUM_CLASSES],
+    /// Largest `r_k` of a populated class.
+    pub r_max: f32,
+    /// Largest safety radius `d_k` of a populated class.
+    pub d_max: f32,
+    /// Largest detection radius of a populated class.
+    pub rho_threat_max: f32,
+    /// Skin pair coefficients for (class of i, class of j).
+    pub skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES],
+    /// Query radius of `alpha` for an agent of class k (max pair range over l).
+    pub pair_query: [f32; NUM_CLASSES],
+    /// Olfati-Saber ranges of the threat swarm.
+    pub os_threat: OsRanges,
+    /// Olfati-Saber ranges of the traditional defense, per class.
+    pub os_defense: [OsRanges; NUM_CLASSES],
+}
+
+impl Derived {
+    /// Derives the per-run constants.
+    pub fn new(sc: &Scenario) -> Self {
+        let d = &sc.defense;
+        let populated = |k: usize| d.counts[k] > 0;
+        let r: [f32; NUM_CLASSES] = std::array::from_fn(|k| d.perception_radius(k));
+        let max_over =
+            |f: &dyn Fn(usize) -> f32| (0..NUM_CLASSES).filter(|&k| populated(k)).map(f).fold(0.0f32, f32::max);
+        let skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES] = std::array::from_fn(|k| {
+            std::array::from_fn(|l| {
+                let dk = match d.pair_radius {
+                    PairRadius::Own => d.safety_radius[k],
+                    PairRadius::Symmetric => 0.5 * (d.safety_radius[k] + d.safety_radius[l]),
+                };
+                SkinPair {
+                    a: d.a,
+                    b: d.b,
+                    lambda: d.lambda_skin,
+                    d: dk,
+                    r: d.perception_factor * dk,
+                    exponent: d.exponent,
+                }
+            })
+        });
+        let pair_query = std::array::from_fn(|k| skin_pair[k].iter().map(|p| p.r).fold(0.0f32, f32::max));
+        let law = &sc.traditional.law;
+        Derived {
+            r,
+            r_max: max_over(&|k| r[k]),
+            d_max: max_over(&|k| d.safety_radius[k]),
+            rho_threat_max: max_over(&|k| sc.response.rho_threat[k]),
+            skin_pair,
+            pair_query,
+            os_threat: OsRanges::new(sc.threat.d, sc.threat.r, sc.threat.law.eps),
+            os_defense: std::array::from_fn(|k| OsRanges::new(d.safety_radius[k], r[k], law.eps)),
+        }
+    }
+}
+
+/// One Olfati-Saber law (WGSL `Law`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuLaw {
+    /// Attraction bound `a`.
+    pub a: f32,
+    /// Repulsion bound `b`.
+    pub b: f32,
+    /// Sigma-norm `eps`.
+    pub eps: f32,
+    /// Bump `h`.
+    pub h: f32,
+    /// Leader position gain.
+    pub c1: f32,
+    /// Leader velocity gain.
+    pub c2: f32,
+    /// 0 sigma-norm, 1 Euclidean.
+    pub distance: u32,
+    /// 0 linear, 1 bounded.
+    pub navigation: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuLaw>() == 32);
+
+impl From<&OlfatiSaberParams> for GpuLaw {
+    fn from(l: &OlfatiSaberParams) -> Self {
+        GpuLaw {
+            a: l.a,
+            b: l.b,
+            eps: l.eps,
+            h: l.h,
+            c1: l.c1,
+            c2: l.c2,
+            distance: match l.distance {
+                OsDistance::Sigma => 0,
+                OsDistance::Euclidean => 1,
+            },
+            navigation: match l.navigation {
+                Navigation::Linear => 0,
+                Navigation::Bounded => 1,
+            },
+        }
+    }
+}
+
+/// Per-class values padded to a `vec4<f32>` (the fourth lane is unused).
+pub type Vec4 = [f32; 4];
+
+fn per_class(v: [f32; NUM_CLASSES]) -> Vec4 {
+    [v[0], v[1], v[2], 0.0]
+}
+
+/// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
+/// what every kernel of either backend reads of the scenario.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuParams {
+    /// End of the member's agents (global index: its agents are `first..n_total`).
+    pub n_total: u32,
+    /// End of the member's defense (its defense agents are `first..n_defense`).
+    pub n_defense: u32,
+    /// The member's grid table size minus one.
+    pub mask: u32,
+    /// 1 for the adaptive model, 0 for the traditional one.
+    pub adaptive: u32,
+    /// Grid cell edge.
+    pub cell_size: f32,
+    /// `1 / cell_size`.
+    pub inv_cell: f32,
+    /// Time step.
+    pub dt: f32,
+    /// Soft-core `eps` of the defense.
+    pub eps: f32,
+    /// Safety radius `d_k`.
+    pub d: Vec4,
+    /// Perception radius `r_k`.
+    pub r: Vec4,
+    /// Masses per class.
+    pub mass: Vec4,
+    /// Detection radius `rho_threat(k)`.
+    pub rho_threat: Vec4,
+    /// Target ring radius.
+    pub r_target: Vec4,
+    /// Leader position gain `c1g(k)`.
+    pub c1g: Vec4,
+    /// Leader velocity gain `c2g(k)`.
+    pub c2g: Vec4,
+    /// Query radius of `alpha` per class.
+    pub pair_query: Vec4,
+    /// Skin pair safety radius for (k, l): row k.
+    pub pair_d: [Vec4; NUM_CLASSES],
+    /// Skin pair perception radius for (k, l).
+    pub pair_r: [Vec4; NUM_CLASSES],
+    /// Coupling `c1a[k][l]`.
+    pub c1a: [Vec4; NUM_CLASSES],
+    /// Coupling `c2a[k][l]`.
+    pub c2a: [Vec4; NUM_CLASSES],
+    /// Traditional defense: Euclidean range per class.
+    pub os_def_r: Vec4,
+    /// Traditional defense: `r_alpha` per class.
+    pub os_def_r_alpha: Vec4,
+    /// Traditional defense: `d_alpha` (or `d`) per class.
+    pub os_def_d_alpha: Vec4,
+    /// Traditional defense: Euclidean `d` per class.
+    pub os_def_d: Vec4,
+    /// `phi_skin` repulsion coefficient.
+    pub a: f32,
+    /// `phi_skin` attraction coefficient.
+    pub b: f32,
+    /// `lambda_skin`.
+    pub lambda: f32,
+    /// 0 normalised, 1 literal.
+    pub exponent: u32,
+    /// 0 uniform, 1 bump.
+    pub alignment: u32,
+    /// Bump `h` of the alignment.
+    pub bump_h: f32,
+    /// `alpha_gamma`.
+    pub alpha_gamma: f32,
+    /// Defense speed limit.
+    pub v_max_defense: f32,
+    /// 1 when the skin force acts.
+    pub skin_enabled: u32,
+    /// `F_scale`.
+    pub f_scale: f32,
+    /// `w_skin`.
+    pub w_skin: f32,
+    /// `a_fine`.
+    pub a_fine: f32,
+    /// `xi_base`.
+    pub xi_base: f32,
+    /// `k_damp`.
+    pub k_damp: f32,
+    /// `F_tan`.
+    pub f_tan: f32,
+    /// `F_base`.
+    pub f_base: f32,
+    /// `F_max`.
+    pub f_max: f32,
+    /// `rho_repel`.
+    pub rho_repel: f32,
+    /// Barrier repulsion cut-off.
+    pub repel_cutoff: f32,
+    /// `k_contact`.
+    pub k_contact: f32,
+    /// Threat mass.
+    pub threat_mass: f32,
+    /// Threat speed limit.
+    pub v_max_threat: f32,
+    /// Largest `r_k` of a populated class.
+    pub r_max: f32,
+    /// Largest `d_k` of a populated class.
+    pub d_max: f32,
+    /// Largest detection radius.
+    pub rho_threat_max: f32,
+    /// Threat Euclidean range `r`.
+    pub threat_r: f32,
+    /// Threat `r_alpha`.
+    pub threat_r_alpha: f32,
+    /// Threat `d_alpha` (or `d`).
+    pub threat_d_alpha: f32,
+    /// Threat Euclidean `d`.
+    pub threat_d: f32,
+    /// `1 / coarse cell edge` of the detection occupancy table.
+    pub coarse_inv: f32,
+    /// The member's coarse table size minus one.
+    pub coarse_mask: u32,
+    /// The member's first agent.
+    pub first: u32,
+    /// Agents of all members.
+    pub n_all: u32,
+    /// First bucket of the member's grid table.
+    pub table_start: u32,
+    /// First bucket of the member's coarse table.
+    pub coarse_start: u32,
+    /// Buckets of all members' grid tables.
+    pub table_all: u32,
+    /// The threat swarm's law.
+    pub threat_law: GpuLaw,
+    /// The traditional defense's law.
+    pub defense_law: GpuLaw,
+}
+const _: () = assert!(std::mem::size_of::<GpuParams>() == 624);
+const _: () = assert!(std::mem::size_of::<GpuParams>() % 16 == 0);
+
+/// Where one member lies in the shared buffers of a GPU simulation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MemberLayout {
+    /// First agent.
+    pub first: u32,
+    /// Defense agents.
+    pub n_defense: u32,
+    /// Agents.
+    pub n: u32,
+    /// First bucket and size of its grid table.
+    pub table_start: u32,
+    /// Buckets of its grid table (a power of two).
+    pub table: u32,
+    /// First bucket of its coarse table.
+    pub coarse_start: u32,
+    /// Buckets of its coarse table (a power of two).
+    pub coarse: u32,
+    /// Agents of all members.
+    pub n_all: u32,
+    /// Buckets of all members' grid tables.
+    pub table_all: u32,
+}
+
+impl MemberLayout {
+    /// The layout of a simulation alone in its buffers (`n` agents, the first
+    /// `n_defense` of them defense) with grid and coarse tables of `table` and
+    /// `coarse` buckets, as the GPU lays out a single member.
+    pub fn alone(n_defense: usize, n: usize, table: u32, coarse: u32) -> Self {
+        MemberLayout {
+            first: 0,
+            n_defense: n_defense as u32,
+            n: n as u32,
+            table_start: 0,
+            table,
+            coarse_start: 0,
+            coarse,
+            n_all: n as u32,
+            table_all: table,
+        }
+    }
+}
+
+impl GpuParams {
+    /// Constants of one member laid out as `at`: the one translation of the
+    /// scenario that both backends' kernels read.
+    pub fn new(sc: &Scenario, at: &MemberLayout) -> Self {
+        let dv = &Derived::new(sc);
+        let d = &sc.defense;
+        let s = &sc.skin;
+        let r = &sc.response;
+        let row = |f: &dyn Fn(usize, usize) -> f32| -> [Vec4; NUM_CLASSES] {
+            std::array::from_fn(|k| [f(k, 0), f(k, 1), f(k, 2), 0.0])
+        };
+        GpuParams {
+            n_total: at.first + at.n,
+            n_defense: at.first + at.n_defense,
+            mask: at.table - 1,
+            adaptive: (sc.model == DefenseModel::Adaptive) as u32,
+            cell_size: sc.cell_size(),
+            inv_cell: 1.0 / sc.cell_size(),
+            dt: sc.dt,
+            eps: d.eps,
+            d: per_class(d.safety_radius),
+            r: per_class(dv.r),
+            mass: per_class(d.mass),
+            rho_threat: per_class(r.rho_threat),
+            r_target: per_class(s.r_target),
+            c1g: per_class(d.c1g),
+            c2g: per_class(d.c2g),
+            pair_query: per_class(dv.pair_query),
+            pair_d: row(&|k, l| dv.skin_pair[k][l].d),
+            pair_r: row(&|k, l| dv.skin_pair[k][l].r),
+            c1a: row(&|k, l| d.c1a[k][l]),
+            c2a: row(&|k, l| d.c2a[k][l]),
+            os_def_r: per_class(std::array::from_fn(|k| dv.os_defense[k].r)),
+            os_def_r_alpha: per_class(std::array::from_fn(|k| dv.os_defense[k].r_alpha)),
+            os_def_d_alpha: per_class(std::array::from_fn(|k| dv.os_defense[k].d_alpha)),
+            os_def_d: per_class(std::array::from_fn(|k| dv.os_defense[k].d)),
+            a: d.a,
+            b: d.b,
+            lambda: d.lambda_skin,
+            exponent: match d.exponent {
+                SkinExponent::Normalised => 0,
+                SkinExponent::Literal => 1,
+            },
+            alignment: match d.alignment {
+                Alignment::Uniform => 0,
+                Alignment::Bump => 1,
+            },
+            bump_h: d.bump_h,
+            alpha_gamma: d.alpha_gamma,
+            v_max_defense: d.v_max,
+            skin_enabled: s.enabled as u32,
+            f_scale: s.f_scale,
+            w_skin: s.w_skin,
+            a_fine: s.a_fine,
+            xi_base: s.xi_base,
+            k_damp: s.k_damp,
+            f_tan: r.f_tan,
+            f_base: r.f_base,
+            f_max: r.f_max,
+            rho_repel: r.rho_repel,
+            repel_cutoff: r.repel_cutoff,
+            k_contact: r.k_contact,
+            threat_mass: sc.threat.mass,
+            v_max_threat: sc.threat.v_max,
+            r_max: dv.r_max,
+            d_max: dv.d_max,
+            rho_threat_max: dv.rho_threat_max,
+            threat_r: dv.os_threat.r,
+            threat_r_alpha: dv.os_threat.r_alpha,
+            threat_d_alpha: dv.os_threat.d_alpha,
+            threat_d: dv.os_threat.d,
+            coarse_inv: 1.0 / sc.coarse_cell_size(),
+            coarse_mask: at.coarse - 1,
+            first: at.first,
+            n_all: at.n_all,
+            table_start: at.table_start,
+            coarse_start: at.coarse_start,
+            table_all: at.table_all,
+            threat_law: GpuLaw::from(&sc.threat.law),
+            defense_law: GpuLaw::from(&sc.traditional.law),
+        }
+    }
+}
+
+impl GpuLaw {
+    /// The scalars of the law's pair terms (`distance` 0: sigma-norm).
+    #[inline]
+    pub fn pair_law(&self) -> OsPairLaw {
+        OsPairLaw::new(self.a, self.b, self.eps, self.h, self.distance == 0)
+    }
+
+    /// The gains of the law's navigation term (`navigation` 1: bounded).
+    #[inline]
+    pub fn navigation(&self) -> OsNavigation {
+        OsNavigation { c1: self.c1, c2: self.c2, bounded: self.navigation == 1 }
+    }
+}
+
+impl GpuParams {
+    /// The form of the skin potential's repulsive exponential (`exponent` 1: literal).
+    #[inline]
+    pub fn skin_exponent(&self) -> SkinExponent {
+        if self.exponent == 1 {
+            SkinExponent::Literal
+        } else {
+            SkinExponent::Normalised
+        }
+    }
+
+    /// The skin pair coefficients of (class `k`, class `l`).
+    #[inline]
+    pub fn skin_pair(&self, k: usize, l: usize) -> SkinPair {
+        SkinPair {
+            a: self.a,
+            b: self.b,
+            lambda: self.lambda,
+            d: self.pair_d[k][l],
+            r: self.pair_r[k][l],
+            exponent: self.skin_exponent(),
+        }
+    }
+
+    /// The Olfati-Saber ranges of the threat swarm.
+    #[inline]
+    pub fn os_threat(&self) -> OsRanges {
+        OsRanges { r: self.threat_r, r_alpha: self.threat_r_alpha, d_alpha: self.threat_d_alpha, d: self.threat_d }
+    }
+
+    /// The Olfati-Saber ranges of the traditional defense's class `k`.
+    #[inline]
+    pub fn os_defense(&self, k: usize) -> OsRanges {
+        OsRanges {
+            r: self.os_def_r[k],
+            r_alpha: self.os_def_r_alpha[k],
+            d_alpha: self.os_def_d_alpha[k],
+            d: self.os_def_d[k],
+        }
+    }
+}
