@@ -31,10 +31,10 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
     let range = |j: usize, l: u32| (j < n_def && j != i).then(|| p.pair_r[k][l as usize]);
     v.grid.for_each_near_batch(pos, (query, q2, 0), range, |b| {
         let soft = model::soft_core_x8(&b.z, p.eps);
-        for t in 0..b.n {
+        for (t, &soft) in soft.iter().enumerate().take(b.n) {
             let (l, z) = (b.class[t] as usize, b.z[t]);
             let pair = p.skin_pair(k, l);
-            f += p.c1a[k][l] * phi_skin(z, &pair) * soft[t] * b.e[t];
+            f += p.c1a[k][l] * phi_skin(z, &pair) * soft * b.e[t];
             let a_ij = if p.alignment == 1 { bump(z / pair.r, p.bump_h) } else { 1.0 };
             f += p.c2a[k][l] * a_ij * (b.vel[t] - vel);
         }
