@@ -8,7 +8,8 @@ use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
-use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuStep};
+use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuStep};
+use skinswarm::kernel::params::{GpuLaw, GpuParams};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true, Members::One)).expect("common.wgsl parses")
