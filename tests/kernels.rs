@@ -55,7 +55,8 @@ impl Case {
         grid.gather_agents(&vel, &class);
         let layout = MemberLayout::alone(n_def, n, Grid::table_size(n) as u32, Grid::coarse_size(n) as u32);
         let params = GpuParams::new(&sc, &layout);
-        let leaders = Leaders { q_d: Vec2::new(3.0, -2.0), p_d: Vec2::X, q_r: Vec2::new(-5.0, 1.0), ..Leaders::initial(&sc) };
+        let leaders =
+            Leaders { q_d: Vec2::new(3.0, -2.0), p_d: Vec2::X, q_r: Vec2::new(-5.0, 1.0), ..Leaders::initial(&sc) };
         Case { sc, params, pos, vel, class, n_def, grid, leaders }
     }
 
