@@ -26,8 +26,8 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::analysis::{analyse_threats, ThreatAnalysis};
-use crate::model::{OsRanges, SkinPair};
-use crate::params::{DefenseModel, PairRadius, NUM_CLASSES};
+use crate::kernel::params::{GpuParams, MemberLayout};
+use crate::params::DefenseModel;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
 use crate::step::{Conditions, Extent, Host, Out, Pass, Stage, STEP};
@@ -36,72 +36,13 @@ use build_grid::Grid;
 use passes::{CpuStep, MemberBuffers};
 use reduce_threats::{SpreadSums, ThreatSums};
 
-/// Quantities derived once per run from the scenario.
-#[derive(Clone, Debug)]
-pub struct Derived {
-    /// Perception (= communication) radius `r_k` per class.
-    pub r: [f32; NUM_CLASSES],
-    /// Largest `r_k` of a populated class.
-    pub r_max: f32,
-    /// Largest safety radius `d_k` of a populated class.
-    pub d_max: f32,
-    /// Largest detection radius of a populated class.
-    pub rho_threat_max: f32,
-    /// Skin pair coefficients for (class of i, class of j).
-    pub skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES],
-    /// Query radius of `alpha` for an agent of class k (max pair range over l).
-    pub pair_query: [f32; NUM_CLASSES],
-    /// Olfati-Saber ranges of the threat swarm.
-    pub os_threat: OsRanges,
-    /// Olfati-Saber ranges of the traditional defense, per class.
-    pub os_defense: [OsRanges; NUM_CLASSES],
-}
-
-impl Derived {
-    /// Derives the per-run constants.
-    pub fn new(sc: &Scenario) -> Self {
-        let d = &sc.defense;
-        let populated = |k: usize| d.counts[k] > 0;
-        let r: [f32; NUM_CLASSES] = std::array::from_fn(|k| d.perception_radius(k));
-        let max_over =
-            |f: &dyn Fn(usize) -> f32| (0..NUM_CLASSES).filter(|&k| populated(k)).map(f).fold(0.0f32, f32::max);
-        let skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES] = std::array::from_fn(|k| {
-            std::array::from_fn(|l| {
-                let dk = match d.pair_radius {
-                    PairRadius::Own => d.safety_radius[k],
-                    PairRadius::Symmetric => 0.5 * (d.safety_radius[k] + d.safety_radius[l]),
-                };
-                SkinPair {
-                    a: d.a,
-                    b: d.b,
-                    lambda: d.lambda_skin,
-                    d: dk,
-                    r: d.perception_factor * dk,
-                    exponent: d.exponent,
-                }
-            })
-        });
-        let pair_query = std::array::from_fn(|k| skin_pair[k].iter().map(|p| p.r).fold(0.0f32, f32::max));
-        let law = &sc.traditional.law;
-        Derived {
-            r,
-            r_max: max_over(&|k| r[k]),
-            d_max: max_over(&|k| d.safety_radius[k]),
-            rho_threat_max: max_over(&|k| sc.response.rho_threat[k]),
-            skin_pair,
-            pair_query,
-            os_threat: OsRanges::new(sc.threat.d, sc.threat.r, sc.threat.law.eps),
-            os_defense: std::array::from_fn(|k| OsRanges::new(d.safety_radius[k], r[k], law.eps)),
-        }
-    }
-}
+/// The per-run quantities of the parameter translation (moved to the passes layer).
+pub use crate::kernel::params::Derived;
 
 /// Read-only inputs of a step's kernels.
 pub struct View<'a> {
-    /// The scenario.
-    pub sc: &'a Scenario,
-    /// Per-run constants.
-    pub derived: &'a Derived,
+    /// The parameters (the WGSL `Params`, one translation of the scenario).
+    pub p: &'a GpuParams,
     /// Positions at the start of the step.
     pub pos: &'a [Vec2],
     /// Velocities at the start of the step.
@@ -151,8 +92,8 @@ impl Lap {
 pub struct Member {
     /// The scenario.
     pub sc: Scenario,
-    /// Per-run constants.
-    pub derived: Derived,
+    /// The kernels' parameters (the same struct as the GPU's `Params`).
+    pub params: GpuParams,
     /// Leaders.
     pub leaders: Leaders,
     /// Where the member lies in the shared agent arrays.
@@ -188,9 +129,10 @@ pub struct CpuSim {
 
 impl Member {
     fn new(sc: &Scenario, range: MemberRange, leaders: Leaders) -> Self {
+        let (table, coarse) = (Grid::table_size(range.len) as u32, Grid::coarse_size(range.len) as u32);
         Member {
             sc: sc.clone(),
-            derived: Derived::new(sc),
+            params: GpuParams::new(sc, &MemberLayout::alone(range.n_defense, range.len, table, coarse)),
             leaders,
             range,
             bufs: MemberBuffers::new(sc, &range),
@@ -321,7 +263,7 @@ impl Member {
         };
         let mut s = CpuStep {
             sc,
-            derived: &self.derived,
+            p: &self.params,
             leaders: &mut self.leaders,
             a,
             b: &mut self.bufs,

@@ -9,7 +9,6 @@ use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::Grid;
-use crate::cpu::Derived;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::Dims;
@@ -252,8 +251,7 @@ impl GpuSim {
         let plan =
             TreePlan::new(&members.iter().map(|m| (m.range.start as u32, m.range.len as u32)).collect::<Vec<_>>());
         check_fits(&ctx, n)?;
-        let params: Vec<GpuParams> =
-            members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, &Derived::new(&m.sc), l)).collect();
+        let params: Vec<GpuParams> = members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, l)).collect();
         let member_of: Vec<u32> =
             members.iter().enumerate().flat_map(|(i, m)| std::iter::repeat_n(i as u32, m.range.len)).collect();
         let mode = if k == 1 { Members::One } else { Members::Many };
