@@ -9,13 +9,12 @@ use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::Grid;
-use crate::cpu::Derived;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::Dims;
 use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
-use crate::gpu::types::{GpuParams, GpuStep, MemberLayout, TreePlan};
+use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
@@ -149,6 +148,48 @@ pub(crate) fn bind_pass(
     Ok(Bound { pass, group, invocations, size })
 }
 
+/// Where each member lies in the shared buffers (its grid and coarse tables
+/// one after another), and the tables' total sizes.
+fn member_layouts(members: &[GpuMember], n: usize) -> (Vec<MemberLayout>, usize, usize) {
+    let mut layouts = Vec::with_capacity(members.len());
+    let (mut table, mut coarse) = (0usize, 0usize);
+    for m in members {
+        let (t, c) = (Grid::table_size(m.range.len), Grid::coarse_size(m.range.len));
+        layouts.push(MemberLayout {
+            first: m.range.start as u32,
+            n_defense: m.range.n_defense as u32,
+            n: m.range.len as u32,
+            table_start: table as u32,
+            table: t as u32,
+            coarse_start: coarse as u32,
+            coarse: c as u32,
+            n_all: n as u32,
+            table_all: 0,
+        });
+        table += t;
+        coarse += c;
+    }
+    layouts.iter_mut().for_each(|l| l.table_all = table as u32);
+    (layouts, table, coarse)
+}
+
+/// Checks every size against the adapter's limit before allocating anything,
+/// and says how many agents would fit.
+fn check_fits(ctx: &GpuContext, n: usize) -> Result<()> {
+    let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
+    let Some((what, bytes)) = largest_buffer(n).filter(|&(_, b)| b > limit) else { return Ok(()) };
+    let (mut lo, mut hi) = (1usize, n);
+    while lo + 1 < hi {
+        let mid = lo + (hi - lo) / 2;
+        if largest_buffer(mid).is_some_and(|(_, b)| b <= limit) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Err(crate::Error::TooLarge { what: what.into(), n, bytes, limit, n_fit: lo, adapter: ctx.summary.name.clone() })
+}
+
 impl GpuSim {
     /// A GPU simulation at the scenario's initial state, on the best adapter.
     pub fn new(sc: &Scenario) -> Result<Self> {
@@ -206,53 +247,11 @@ impl GpuSim {
         let n = agents.len();
         let n_def = agents.n_defense;
         let k = members.len();
-        // Each member has its own grid and coarse tables, one after another.
-        let mut layouts = Vec::with_capacity(k);
-        let (mut table, mut coarse) = (0usize, 0usize);
-        for m in &members {
-            let (t, c) = (Grid::table_size(m.range.len), Grid::coarse_size(m.range.len));
-            layouts.push(MemberLayout {
-                first: m.range.start as u32,
-                n_defense: m.range.n_defense as u32,
-                n: m.range.len as u32,
-                table_start: table as u32,
-                table: t as u32,
-                coarse_start: coarse as u32,
-                coarse: c as u32,
-                n_all: n as u32,
-                table_all: 0,
-            });
-            table += t;
-            coarse += c;
-        }
-        layouts.iter_mut().for_each(|l| l.table_all = table as u32);
+        let (layouts, table, coarse) = member_layouts(&members, n);
         let plan =
             TreePlan::new(&members.iter().map(|m| (m.range.start as u32, m.range.len as u32)).collect::<Vec<_>>());
-        // Check every size against the adapter's limit before allocating anything,
-        // and say how many agents would fit.
-        let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
-        if let Some((what, bytes)) = largest_buffer(n).filter(|&(_, b)| b > limit) {
-            let mut lo = 1usize;
-            let mut hi = n;
-            while lo + 1 < hi {
-                let mid = lo + (hi - lo) / 2;
-                if largest_buffer(mid).is_some_and(|(_, b)| b <= limit) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            return Err(crate::Error::TooLarge {
-                what: what.into(),
-                n,
-                bytes,
-                limit,
-                n_fit: lo,
-                adapter: ctx.summary.name.clone(),
-            });
-        }
-        let params: Vec<GpuParams> =
-            members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, &Derived::new(&m.sc), l)).collect();
+        check_fits(&ctx, n)?;
+        let params: Vec<GpuParams> = members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, l)).collect();
         let member_of: Vec<u32> =
             members.iter().enumerate().flat_map(|(i, m)| std::iter::repeat_n(i as u32, m.range.len)).collect();
         let mode = if k == 1 { Members::One } else { Members::Many };
@@ -269,6 +268,11 @@ impl GpuSim {
             mode,
             params: bytes_of(&params),
             member_of: bytes_of(&member_of),
+            defense_groups: {
+                let nd = if mode == Members::One { n_def } else { n };
+                let (x, y) = groups(nd, workgroup_size(), ctx.summary.max_compute_workgroups_per_dimension);
+                [x, y]
+            },
         };
         let buf = Buffers::new(&ctx, &dims, tree)?;
         // Defense passes: a single simulation's defense is 0..n_def; an
@@ -444,6 +448,12 @@ impl GpuSim {
     }
 
     pub(crate) fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
+        self.dispatch_with(enc, b, None);
+    }
+
+    /// Dispatches `b`, over its workgroups or, with `indirect`, over the
+    /// workgroup counts the GPU wrote there (none when the x count is 0).
+    pub(crate) fn dispatch_with(&self, enc: &mut wgpu::CommandEncoder, b: &Bound, indirect: Option<&wgpu::Buffer>) {
         let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
         let mut prof = self.profiler.borrow_mut();
         let slot = prof.as_mut().and_then(|p| p.claim(&b.pass.name));
@@ -456,7 +466,10 @@ impl GpuSim {
             .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: writes });
         cp.set_pipeline(&b.pass.pipeline);
         cp.set_bind_group(0, &b.group, &[]);
-        cp.dispatch_workgroups(x, y, 1);
+        match indirect {
+            Some(args) => cp.dispatch_workgroups_indirect(args, 0),
+            None => cp.dispatch_workgroups(x, y, 1),
+        }
     }
 
     pub(crate) fn submit(&self, enc: wgpu::CommandEncoder) -> wgpu::CommandEncoder {
