@@ -2,7 +2,10 @@
 //! scenarios: the snapshot panels of figures 2, 4, 5 and 9 at the paper's
 //! steps (MODEL.md section 7), the plots of figures 6-8, the robustness sweep
 //! of figure 3, and an index. Without a scenario directory the built-in
-//! copies of the shipped files are used ([`crate::shipped`]). SIGINT or
+//! copies of the shipped files are used ([`crate::shipped`]). The frames of
+//! one panel share one camera: a first run without outputs, up to the panel's
+//! last step, finds the box holding every agent of every panel (plus the
+//! target rings), and the frames' run fits that box. SIGINT or
 //! SIGTERM stops it after the current step of the current run: the figures
 //! finished so far, `index.md` listing them and `figures.json` saying
 //! `interrupted` are written.
@@ -12,8 +15,8 @@ use std::time::Instant;
 
 use crate::error::{Error, Result};
 use crate::interrupt::{CommandManifest, Interrupt, Signal};
-use crate::render::FrameSchedule;
-use crate::run::{run_to_dir, BackendChoice, FrameOptions, RunOptions, RunStatus};
+use crate::render::{Bounds, FrameSchedule};
+use crate::run::{run_to_dir, BackendChoice, Engine, FrameOptions, RunOptions, RunStatus};
 use crate::scenario::Scenario;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.
@@ -151,6 +154,108 @@ pub fn make_figures(
     result.map(|_| FiguresRun { secs, interrupted: signal })
 }
 
+/// The world box that the panels of a figure share: the agents, leaders and
+/// rings of `sc` at each of `steps`, found by a run without outputs on
+/// `backend` up to the last of them. `None`: interrupted.
+pub fn panel_bounds(
+    sc: &Scenario,
+    steps: &[u32],
+    backend: BackendChoice,
+    interrupt: Option<&Interrupt>,
+) -> Result<Option<Bounds>> {
+    let mut short = sc.clone();
+    short.steps = steps.iter().copied().max().unwrap_or(0);
+    let (mut engine, _) = Engine::new(&short, backend)?;
+    let mut b = Bounds::EMPTY;
+    if steps.contains(&0) {
+        b = b.union(Bounds::of_frame(&short, &engine.leaders(), &engine.agents()?.pos));
+    }
+    let mut failed = None;
+    let mut stopped = false;
+    crate::run::simulate_with(&short, &mut engine, |_, e| {
+        if steps.contains(&e.step_index()) {
+            let leaders = e.leaders();
+            match e.agents() {
+                Ok(a) => b = b.union(Bounds::of_frame(&short, &leaders, &a.pos)),
+                Err(err) => failed = Some(err),
+            }
+        }
+        stopped = crate::interrupt::requested(interrupt).is_some();
+        failed.is_none() && !stopped
+    })?;
+    match failed {
+        Some(e) => Err(e),
+        None => Ok((!stopped).then_some(b)),
+    }
+}
+
+/// Makes the snapshot panel of `f` (and, for the barrier scenario, figures
+/// 6-8 from the same run); returns false when interrupted.
+fn snapshot_figure(
+    f: &SnapshotFigure,
+    scenarios_dir: Option<&Path>,
+    out: &Path,
+    (backend, size): (BackendChoice, (u32, u32)),
+    interrupt: Option<&Interrupt>,
+    sections: &mut std::collections::BTreeMap<u32, String>,
+    done: &mut Vec<String>,
+) -> Result<bool> {
+    let (sc, path) = load_source(scenarios_dir, &format!("{}.toml", f.scenario))?;
+    let Some(camera) = panel_bounds(&sc, f.steps, backend, interrupt)? else { return Ok(false) };
+    let run_dir = out.join(f.scenario);
+    let is_barrier = f.scenario == "barrier";
+    let opts = RunOptions {
+        scenario_file: path.clone(),
+        overlays: Vec::new(),
+        out_dir: run_dir.clone(),
+        force: true,
+        progress: false,
+        interrupt: interrupt.cloned(),
+        backend,
+        frames: Some(FrameOptions {
+            schedule: FrameSchedule::At(f.steps.to_vec()),
+            width: size.0,
+            height: size.1,
+            gif: false,
+            camera: Some(camera),
+        }),
+        plots: is_barrier,
+        checkpoint_every: 0,
+    };
+    if run_to_dir(&sc, &opts)?.0 == RunStatus::Interrupted {
+        return Ok(false);
+    }
+    let frames: Vec<PathBuf> =
+        f.steps.iter().map(|s| run_dir.join("frames").join(format!("frame_{s:06}.png"))).collect();
+    let name = format!("fig{}_{}.png", f.number, f.scenario);
+    panel(&frames, &out.join(&name))?;
+    done.push(name.clone());
+    let steps: Vec<String> = f.steps.iter().map(|s| s.to_string()).collect();
+    sections.insert(
+        f.number,
+        format!(
+            "## Figure {}: `{}` at steps {}\n\n{}\n\n![figure {}]({name})\n\n",
+            f.number,
+            f.scenario,
+            steps.join(", "),
+            f.caption,
+            f.number
+        ),
+    );
+    if is_barrier {
+        for (n, file, caption) in [
+            (6, "fig6_defense.png", "DSR stays at 1 and CAIP at 0 while DRUR rises as alerted defenders face the threat (simulation 3)."),
+            (7, "fig7_analysis.png", "The online threat analysis: perceived threats N_p, concentration kappa_p, the adaptive repulsion gain sigma_repel and the number of barrier units (simulation 3)."),
+            (8, "fig8_symmetry.png", "Symmetry analysis: angular symmetry drops when the barrier forms while radial symmetry stays high; rho_perception on the right axis (simulation 4)."),
+        ] {
+            std::fs::copy(run_dir.join(file), out.join(file)).map_err(|e| Error::io(out.join(file), "copying", e))?;
+            sections.insert(n, format!("## Figure {n}\n\n{caption}\n\n![figure {n}]({file})\n\n"));
+            done.push(file.to_string());
+        }
+    }
+    Ok(true)
+}
+
 /// Makes every figure into `sections` (by number) and `done` (file names);
 /// returns whether all were made (false: interrupted).
 fn all_figures(
@@ -163,59 +268,10 @@ fn all_figures(
     done: &mut Vec<String>,
 ) -> Result<bool> {
     for f in &SNAPSHOTS {
-        if crate::interrupt::requested(interrupt).is_some() {
+        if crate::interrupt::requested(interrupt).is_some()
+            || !snapshot_figure(f, scenarios_dir, out, (backend, size), interrupt, sections, done)?
+        {
             return Ok(false);
-        }
-        let (sc, path) = load_source(scenarios_dir, &format!("{}.toml", f.scenario))?;
-        let run_dir = out.join(f.scenario);
-        let is_barrier = f.scenario == "barrier";
-        let opts = RunOptions {
-            scenario_file: path.clone(),
-            overlays: Vec::new(),
-            out_dir: run_dir.clone(),
-            force: true,
-            progress: false,
-            interrupt: interrupt.cloned(),
-            backend,
-            frames: Some(FrameOptions {
-                schedule: FrameSchedule::At(f.steps.to_vec()),
-                width: size.0,
-                height: size.1,
-                gif: false,
-            }),
-            plots: is_barrier,
-            checkpoint_every: 0,
-        };
-        if run_to_dir(&sc, &opts)?.0 == RunStatus::Interrupted {
-            return Ok(false);
-        }
-        let frames: Vec<PathBuf> =
-            f.steps.iter().map(|s| run_dir.join("frames").join(format!("frame_{s:06}.png"))).collect();
-        let name = format!("fig{}_{}.png", f.number, f.scenario);
-        panel(&frames, &out.join(&name))?;
-        done.push(name.clone());
-        let steps: Vec<String> = f.steps.iter().map(|s| s.to_string()).collect();
-        sections.insert(
-            f.number,
-            format!(
-                "## Figure {}: `{}` at steps {}\n\n{}\n\n![figure {}]({name})\n\n",
-                f.number,
-                f.scenario,
-                steps.join(", "),
-                f.caption,
-                f.number
-            ),
-        );
-        if is_barrier {
-            for (n, file, caption) in [
-                (6, "fig6_defense.png", "DSR stays at 1 and CAIP at 0 while DRUR rises as alerted defenders face the threat (simulation 3)."),
-                (7, "fig7_analysis.png", "The online threat analysis: perceived threats N_p, concentration kappa_p, the adaptive repulsion gain sigma_repel and the number of barrier units (simulation 3)."),
-                (8, "fig8_symmetry.png", "Symmetry analysis: angular symmetry drops when the barrier forms while radial symmetry stays high; rho_perception on the right axis (simulation 4)."),
-            ] {
-                std::fs::copy(run_dir.join(file), out.join(file)).map_err(|e| Error::io(out.join(file), "copying", e))?;
-                sections.insert(n, format!("## Figure {n}\n\n{caption}\n\n![figure {n}]({file})\n\n"));
-                done.push(file.to_string());
-            }
         }
     }
     // Figure 3: the robustness sweep of simulation 1.

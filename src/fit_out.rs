@@ -56,6 +56,19 @@ pub fn csv(f: &FitFile, records: &[Evaluation]) -> String {
     s
 }
 
+/// `command` with its program named by its file name only (`skinswarm fit
+/// ...`, not the temporary or build path it ran from), so the header says
+/// what to type.
+pub fn command_name(command: &str) -> String {
+    let (prog, rest) = command.split_once(' ').unwrap_or((command, ""));
+    let name = std::path::Path::new(prog).file_name().map_or(prog.into(), |n| n.to_string_lossy().into_owned());
+    if rest.is_empty() {
+        name
+    } else {
+        format!("{name} {rest}")
+    }
+}
+
 /// The overlay of the fitted keys at `best`, with a header saying where it came from.
 pub fn best_overlay(fit: &Fit, best: &Evaluation, command: &str) -> Result<String> {
     let u: Vec<f64> = fit.file.parameters.iter().zip(&best.params).map(|(p, &x)| p.unit(x)).collect();
@@ -67,6 +80,7 @@ pub fn best_overlay(fit: &Fit, best: &Evaluation, command: &str) -> Result<Strin
     let reference = toml::Table::try_from(base).expect("a scenario serializes to TOML");
     let table = crate::overlay::overlay_from_overrides(&reference, &fit.overrides(&u))?;
     let body = toml::to_string(&table).expect("an overlay serializes to TOML");
+    let command = command_name(command);
     let mut head = format!(
         "# Overlay written by `skinswarm fit` (skinswarm {}, commit {}).\n# Fit file: {}\n# Command: {command}\n\
          # Best loss {:.6} at evaluation {} of the fit.\n",

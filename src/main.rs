@@ -524,6 +524,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     width,
                     height,
                     gif,
+                    camera: None,
                 }),
                 None if gif => {
                     return Err(Error::BadOption {

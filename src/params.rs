@@ -9,6 +9,9 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod render;
+pub use render::RenderParams;
+
 /// Number of defense classes (inner, middle, outer).
 pub const NUM_CLASSES: usize = 3;
 /// Class index of the inner ring (largest agents).

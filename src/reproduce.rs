@@ -389,9 +389,11 @@ fn write_figures(r: &SetResult, dir: &Path) -> Result<()> {
         .collect();
     rows.sort_by_key(|x| x.point.index);
     let sums = crate::sweep::summarize(&rows);
-    crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))?;
+    let points: Vec<_> = sums.iter().map(crate::sweep::PointSummary::plot_point).collect();
+    crate::plots::plot_robustness(&points, &dir.join("fig3_robustness.png"), (1100, 480))?;
     let s34 = find("sim34");
-    crate::plots::plot_defense(&r.results[s34][0].series, &dir.join("fig6_defense.png"), (900, 600))?;
+    let tdt = r.loaded[s34].members[0].metrics.tdt_reading;
+    crate::plots::plot_defense(&r.results[s34][0].series, tdt, &dir.join("fig6_defense.png"), (900, 600))?;
     crate::plots::plot_symmetry(&r.results[s34][0].series, &dir.join("fig8_symmetry.png"), (900, 450))?;
     Ok(())
 }

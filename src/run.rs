@@ -209,14 +209,27 @@ impl Engine {
         }
     }
 
-    /// Renders the current state as a frame with its step label and legend.
-    pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
-        let step = self.step_index();
-        let mut frame = match self {
-            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders(), width, height),
-            Engine::Gpu(s) => s.render(width, height)?,
+    /// Renders the current state as a frame with its overlay (border, step
+    /// label, scale bar, legend). The camera fits `shared` when given (the box
+    /// of a figure's panels), else every agent of this state (a readback on the GPU).
+    pub fn render(
+        &mut self,
+        sc: &Scenario,
+        width: u32,
+        height: u32,
+        shared: Option<&crate::render::Bounds>,
+    ) -> Result<crate::render::Frame> {
+        let (step, leaders) = (self.step_index(), self.leaders());
+        let cam = if shared.is_none() && sc.render.camera_center.is_none() {
+            crate::render::frame_camera(sc, &leaders, &self.agents()?.pos, None, width, height)
+        } else {
+            crate::render::frame_camera(sc, &leaders, &[], shared, width, height)
         };
-        crate::render::overlay(&mut frame, step, sc);
+        let mut frame = match self {
+            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &leaders, &cam),
+            Engine::Gpu(s) => s.render(&cam)?,
+        };
+        crate::render::overlay(&mut frame, step, sc, &cam);
         Ok(frame)
     }
 

@@ -56,6 +56,9 @@ pub struct FrameOptions {
     pub height: u32,
     /// Also write `frames.gif`.
     pub gif: bool,
+    /// The world box every frame's camera fits (a figure's panels share it);
+    /// `None`: each frame fits its own state's agents.
+    pub camera: Option<crate::render::Bounds>,
 }
 
 /// `run.json`: everything needed to reproduce and audit the run.
@@ -132,7 +135,7 @@ impl FrameWriter {
         if !o.schedule.contains(step) {
             return Ok(());
         }
-        let frame = engine.render(sc, o.width, o.height)?;
+        let frame = engine.render(sc, o.width, o.height, o.camera.as_ref())?;
         frame.write_png(&self.path(step))?;
         if self.gif.is_some() {
             let img = image::RgbaImage::from_raw(frame.width, frame.height, frame.rgba).expect("frame size");
@@ -399,7 +402,7 @@ impl<'a> RunFiles<'a> {
             err.get_or_insert(e);
         }
         if self.manifest.plots.is_empty() && self.wants_plots && !self.rows.is_empty() {
-            match crate::plots::write_all(&self.rows, &self.dir, (1000, 700)) {
+            match crate::plots::write_all(&self.rows, self.manifest.scenario.metrics.tdt_reading, &self.dir, (1000, 700)) {
                 Ok(paths) => {
                     self.manifest.plots =
                         paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()

@@ -72,7 +72,7 @@ pub struct Scenario {
     /// Output options.
     pub output: OutputParams,
     /// Frame rendering options.
-    pub render: crate::render::RenderParams,
+    pub render: RenderParams,
     /// Scaling to N agents.
     pub scale: ScaleParams,
 }
@@ -95,7 +95,7 @@ impl Default for Scenario {
             metrics: MetricParams::default(),
             grid: GridParams::default(),
             output: OutputParams::default(),
-            render: crate::render::RenderParams::default(),
+            render: RenderParams::default(),
             scale: ScaleParams::default(),
         }
     }

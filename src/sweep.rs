@@ -296,6 +296,18 @@ pub struct PointSummary {
     pub converged: usize,
 }
 
+impl PointSummary {
+    /// The point as figure 3 draws it.
+    pub fn plot_point(&self) -> crate::plots::RobustnessPoint {
+        crate::plots::RobustnessPoint {
+            delta_d: self.delta_d as f64,
+            f_scale_factor: self.f_scale_factor as f64,
+            lqi: self.lqi,
+            ct: self.ct,
+        }
+    }
+}
+
 /// Summaries of the rows, in the sweep's order of points.
 pub fn summarize(rows: &[SweepRow]) -> Vec<PointSummary> {
     let mut groups: Vec<((i32, u32), Vec<&SweepRow>)> = Vec::new();
@@ -347,7 +359,8 @@ pub fn write_outputs(rows: &mut [SweepRow], dir: &Path) -> Result<()> {
         ));
     }
     crate::output::write_atomic(&dir.join("sweep_summary.csv"), s.as_bytes())?;
-    crate::plots::plot_robustness(&sums, &dir.join("fig3_robustness.png"), (1100, 480))
+    let points: Vec<_> = sums.iter().map(PointSummary::plot_point).collect();
+    crate::plots::plot_robustness(&points, &dir.join("fig3_robustness.png"), (1100, 480))
 }
 
 /// `sweep.json` (and each shard's `sweep.part-I-of-N.json`): what was run,

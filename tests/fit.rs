@@ -143,6 +143,9 @@ fn a_tiny_fit_writes_every_evaluation_and_an_overlay_of_its_best() {
     // A slower defense takes longer to reach its rings, so the fit moves v_max down.
     let best = rows.iter().min_by(|a, b| a[3].total_cmp(&b[3])).unwrap();
     assert!(best[1] < 10.0 && best[3] < rows[0][3], "best {best:?} start {:?}", rows[0]);
+    // best.toml's header names the command by the binary's file name, not the path it ran from.
+    let best_toml = std::fs::read_to_string(out.join("best.toml")).unwrap();
+    assert!(best_toml.lines().any(|l| l.starts_with("# Command: skinswarm fit ")), "{best_toml}");
     // best.toml is an overlay holding the best evaluation's value.
     let t = print_resolved(&[layering.to_str().unwrap(), "--overlay", out.join("best.toml").to_str().unwrap()]);
     assert_eq!(t["defense"]["v_max"].as_float().map(|x| x as f32), Some(best[1] as f32));

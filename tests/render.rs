@@ -1,6 +1,10 @@
 //! Frames and plots: rendered frames of a known state have the expected
-//! content; the GPU and CPU renderers agree; plots are valid PNGs of the
-//! requested size; bad frame options are rejected with a clear message.
+//! content; the GPU and CPU renderers agree; a figure's shared camera holds
+//! every agent of every panel clear of the legend, title and border; the scale
+//! bar is a round length drawn at the camera's scale; the alerted swatch is
+//! unlike any class colour; count axes tick at integers and constant series
+//! get a range; plots are valid PNGs of the requested size; bad frame options
+//! are rejected with a clear message.
 
 use std::path::{Path, PathBuf};
 
@@ -8,7 +12,11 @@ use glam::Vec2;
 use skinswarm::gpu::{GpuContext, GpuSim};
 use skinswarm::params::THREAT_CLASS;
 use skinswarm::render::cpu::render_cpu;
-use skinswarm::render::{difference_image, frame_difference, palette, parse_size, Camera, Frame, FrameSchedule};
+use skinswarm::params::TdtReading;
+use skinswarm::render::overlay::{layout, legend_entries, round_length, scale_bar, SCALE_BAR_MAX};
+use skinswarm::render::{
+    difference_image, frame_camera, frame_difference, palette, parse_size, Camera, Frame, FrameSchedule,
+};
 use skinswarm::run::simulate_cpu;
 use skinswarm::state::{Agents, Leaders};
 use skinswarm::Scenario;
@@ -58,8 +66,8 @@ fn pixel(f: &Frame, p: Vec2) -> [u8; 4] {
 #[test]
 fn cpu_frame_has_each_class_colour_at_its_agent_and_background_elsewhere() {
     let (sc, agents, leaders) = known_state();
-    let f = render_cpu(&sc, &agents, &leaders, 400, 300);
-    let cam = Camera::for_frame(&sc, &leaders, 400, 300);
+    let cam = frame_camera(&sc, &leaders, &agents.pos, None, 400, 300);
+    let f = render_cpu(&sc, &agents, &leaders, &cam);
     // The centroid of each triangle lies inside it: its colour is the agent's.
     let centroid = |i: usize| {
         let t = skinswarm::render::agent_triangle(cam.to_px(agents.pos[i]), agents.vel[i], sc.render.agent_size_px);
@@ -67,7 +75,7 @@ fn cpu_frame_has_each_class_colour_at_its_agent_and_background_elsewhere() {
     };
     assert_eq!(pixel(&f, centroid(0)), palette::DEFENSE[0]);
     assert_eq!(pixel(&f, centroid(1)), palette::DEFENSE[1]);
-    assert_eq!(pixel(&f, centroid(2)), palette::ALERTED[2], "alerted agents are darker");
+    assert_eq!(pixel(&f, centroid(2)), palette::ALERTED[2], "alerted agents are gold");
     assert_eq!(pixel(&f, centroid(3)), palette::DEFENSE[2]);
     assert_eq!(pixel(&f, centroid(4)), palette::THREAT);
     // The barrier unit is outlined: just behind its triangle's back edge, outline colour.
@@ -110,8 +118,9 @@ fn gpu_and_cpu_renderers_agree() {
     }
     let mut gpu = GpuSim::from_state(&sc, sim.agents.clone(), sim.leaders(), ctx).unwrap_or_else(|e| panic!("{e}"));
     let (w, h) = (640, 480);
-    let g = gpu.render(w, h).unwrap_or_else(|e| panic!("{e}"));
-    let c = render_cpu(&sc, &sim.agents, &sim.leaders(), w, h);
+    let cam = frame_camera(&sc, &sim.leaders(), &sim.agents.pos, None, w, h);
+    let g = gpu.render(&cam).unwrap_or_else(|e| panic!("{e}"));
+    let c = render_cpu(&sc, &sim.agents, &sim.leaders(), &cam);
     let (mean, far) = frame_difference(&g, &c);
     eprintln!("gpu vs cpu frame: mean {mean:.4}/255, far {:.4} %", far * 100.0);
     // The two rasterisers differ only along edges (coverage rules of triangles,
@@ -138,7 +147,7 @@ fn plots_are_valid_pngs_of_the_requested_size() {
         true
     });
     let tmp = tempfile::tempdir().unwrap();
-    let paths = skinswarm::plots::write_all(&rows, tmp.path(), (900, 640)).unwrap();
+    let paths = skinswarm::plots::write_all(&rows, TdtReading::GroupCount, tmp.path(), (900, 640)).unwrap();
     assert_eq!(paths.len(), 3);
     for p in paths {
         let img = image::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
@@ -246,4 +255,162 @@ fn figures_command_writes_every_figure_in_order() {
     for file in ["fig3_robustness.png", "fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png"] {
         assert!(image::open(out.join(file)).is_ok(), "{file}");
     }
+}
+
+/// The largest channel difference of two colours.
+fn colour_distance(a: [u8; 4], b: [u8; 4]) -> u8 {
+    (0..3).map(|c| a[c].abs_diff(b[c])).max().unwrap()
+}
+
+#[test]
+fn alerted_agents_and_their_legend_swatch_differ_clearly_from_every_class() {
+    let sc = scenario("barrier");
+    let legend = legend_entries(&sc);
+    let alerted = legend.iter().find(|e| e.label.starts_with("alerted")).expect("an alerted entry");
+    assert!(alerted.label.contains("gold"), "the legend states the choice: {}", alerted.label);
+    // Every alerted shade is at least 100 of 255 away in some channel from every class
+    // colour and from the threat colour (the old swatch was 10 away from the inner class).
+    for a in palette::ALERTED {
+        for c in palette::DEFENSE.iter().chain([&palette::THREAT]) {
+            assert!(colour_distance(a, *c) >= 100, "{a:?} vs {c:?}");
+        }
+    }
+    // The swatch drawn in a frame's legend has that colour: the legend's
+    // entries are drawn bottom-aligned, swatches centred at x = 18.
+    let (w, h) = (640, 480);
+    let cam = frame_camera(&sc, &Leaders::initial(&sc), &[], None, w, h);
+    let mut f = Frame { width: w, height: h, rgba: palette::BACKGROUND.repeat((w * h) as usize) };
+    skinswarm::render::overlay(&mut f, 0, &sc, &cam);
+    let lay = layout(&sc, w, h);
+    let lf = 0.8 * lay.font_px;
+    let k = legend.iter().position(|e| e.label.starts_with("alerted")).unwrap();
+    let y = h as f32 - 10.0 - lf * 1.3 * (legend.len() - 1 - k) as f32 - lf * 0.35;
+    assert_eq!(pixel(&f, Vec2::new(18.0, y + 0.5)), alerted.color);
+}
+
+/// The barrier scenario's agents at the steps of figure 5 and at 250 and 300
+/// (where threats used to leave the frame).
+const STEPS: [u32; 7] = [100, 120, 150, 180, 210, 250, 300];
+
+#[test]
+fn a_figures_shared_camera_holds_every_agent_of_every_panel_clear_of_the_overlay() {
+    let sc = scenario("barrier");
+    let shared = skinswarm::figures::panel_bounds(&sc, &STEPS, skinswarm::run::BackendChoice::Cpu, None)
+        .unwrap()
+        .expect("not interrupted");
+    let mut states = Vec::new();
+    simulate_cpu(&sc, |m, a, l| {
+        if STEPS.contains(&m.step) {
+            states.push((a.pos.clone(), *l));
+        }
+        true
+    });
+    assert_eq!(states.len(), STEPS.len());
+    for (w, h) in [(800, 600), (400, 300), (640, 640)] {
+        let lay = layout(&sc, w, h);
+        let margin = skinswarm::render::camera::agent_margin_px(sc.render.agent_size_px);
+        // Every panel gets the same camera: it depends on the shared box only.
+        let cams: Vec<Camera> = states.iter().map(|(_, l)| frame_camera(&sc, l, &[], Some(&shared), w, h)).collect();
+        assert!(cams.windows(2).all(|c| c[0] == c[1]));
+        let cam = cams[0];
+        for (pos, _) in &states {
+            for &p in pos {
+                let q = cam.to_px(p);
+                // The agent's drawing (within `margin` of q) clears the legend column,
+                // the title band and the border (1 px), with 0.01 px for rounding.
+                assert!(q.x - margin >= lay.legend_px - 0.01, "{w}x{h}: agent at {p} drawn at {q} under the legend");
+                assert!(q.y - margin >= lay.inset.top - margin - 0.01, "{w}x{h}: {p} at {q} under the title");
+                assert!(q.x + margin <= w as f32 - 1.0 + 0.01 && q.y + margin <= h as f32 - 1.0 + 0.01, "{w}x{h}: {p} at {q}");
+            }
+        }
+        // The box is used fully along one axis: the camera is as large as fits.
+        let (a, b) = (cam.to_px(shared.lo), cam.to_px(shared.hi));
+        let used_w = (b.x - a.x) / (w as f32 - lay.inset.left - lay.inset.right);
+        let used_h = (a.y - b.y) / (h as f32 - lay.inset.top - lay.inset.bottom);
+        assert!((used_w.max(used_h) - 1.0).abs() < 1e-3, "{w}x{h}: box fills {used_w} x {used_h} of the free area");
+    }
+    // The shared box holds every agent of every panel (threats included, which
+    // used to leave the frame at steps 250-300).
+    for (pos, _) in &states {
+        assert!(pos.iter().all(|p| p.cmpge(shared.lo).all() && p.cmple(shared.hi).all()));
+    }
+}
+
+#[test]
+fn the_scale_bar_is_a_round_length_drawn_at_the_cameras_scale() {
+    let sc = scenario("barrier");
+    for (w, h, scale) in [(800u32, 600u32, 2.37f32), (400, 300, 0.61), (640, 480, 13.0), (800, 600, 0.004)] {
+        let cam = Camera { center: Vec2::ZERO, scale, width: w, height: h };
+        let lay = layout(&sc, w, h);
+        let bar = scale_bar(&cam, &lay);
+        // 1, 2 or 5 times a power of ten.
+        let e = bar.length.log10().floor();
+        let m = bar.length / 10f32.powf(e);
+        assert!([1.0, 2.0, 5.0].iter().any(|k| (m - k).abs() < 1e-4), "{} is not round", bar.length);
+        // At most SCALE_BAR_MAX of the width, and more than SCALE_BAR_MAX / 2.5 of it
+        // (the next round length up, at most 2.5 times longer, would not fit).
+        let px = bar.length * scale;
+        let max = SCALE_BAR_MAX * w as f32;
+        assert!(px <= max + 1e-3 && px > max / 2.5, "{px} px of {max}");
+        // Drawn: the bar's row is ink over exactly x0..x1, whose length is length * scale within 1 px.
+        let mut f = Frame { width: w, height: h, rgba: palette::BACKGROUND.repeat((w * h) as usize) };
+        skinswarm::render::overlay(&mut f, 0, &sc, &cam);
+        let row: Vec<bool> = (0..w).map(|x| pixel(&f, Vec2::new(x as f32, bar.y as f32)) == palette::TEXT).collect();
+        assert!(row[bar.x0 as usize..bar.x1 as usize].iter().all(|&i| i), "{w}x{h}: bar has gaps");
+        assert!(!row[bar.x0 as usize - 1] && !row[bar.x1 as usize], "{w}x{h}: bar runs past its ends");
+        assert!(((bar.x1 - bar.x0) as f32 - px).abs() <= 1.0, "{} px drawn for {px}", bar.x1 - bar.x0);
+        assert!(bar.label.starts_with(&format!("{}", bar.length)) && bar.label.ends_with(" units"), "{}", bar.label);
+    }
+    assert_eq!(round_length(7.3), 5.0);
+    assert_eq!(round_length(19.9), 10.0);
+    assert!((round_length(0.031) - 0.02).abs() < 1e-7);
+}
+
+#[test]
+fn frames_have_a_border() {
+    let (sc, agents, leaders) = known_state();
+    let cam = frame_camera(&sc, &leaders, &agents.pos, None, 320, 240);
+    let mut f = render_cpu(&sc, &agents, &leaders, &cam);
+    skinswarm::render::overlay(&mut f, 5, &sc, &cam);
+    let border = skinswarm::render::overlay::BORDER;
+    for x in 0..320 {
+        assert_eq!(pixel(&f, Vec2::new(x as f32, 0.0)), border);
+        assert_eq!(pixel(&f, Vec2::new(x as f32, 239.0)), border);
+    }
+    for y in 0..240 {
+        assert_eq!(pixel(&f, Vec2::new(0.0, y as f32)), border);
+        assert_eq!(pixel(&f, Vec2::new(319.0, y as f32)), border);
+    }
+}
+
+#[test]
+fn count_axes_tick_at_integers_and_constant_series_get_a_range() {
+    use skinswarm::plots::{ticks, value_range, Axis};
+    for (lo, hi) in [(0.0, 1.05), (0.0, 3.15), (0.0, 7.0), (-2.0, 13.0), (0.0, 252.0), (0.0, 20.0)] {
+        let t = ticks(lo, hi, 6, true);
+        assert!(!t.is_empty() && t.len() <= 7, "{lo}..{hi}: {t:?}");
+        assert!(t.iter().all(|v| v.fract() == 0.0 && (lo..=hi).contains(v)), "{lo}..{hi}: {t:?}");
+        assert!(t.windows(2).all(|w| w[1] > w[0]));
+    }
+    // Not integers where the axis is real: 0..1 ticks in tenths or fifths.
+    assert!(ticks(0.0, 1.0, 6, false).iter().any(|v| v.fract() != 0.0));
+    // Constant series: a count of 0 spans 0..1 (plus 5 % headroom); a real constant a band of
+    // +-10 % (at least 0.1); a fraction always shows 0..1.
+    assert_eq!(value_range([0.0; 5].into_iter(), Axis::Count), (0.0, 1.05));
+    let (lo, hi) = value_range([2.0; 5].into_iter(), Axis::Real);
+    assert!((lo - 1.8).abs() < 1e-12 && (hi - 2.2).abs() < 1e-12, "{lo} {hi}");
+    assert_eq!(value_range([1.0; 5].into_iter(), Axis::Fraction), (-0.03, 1.03));
+    // The TDT panel names the reading and is a count axis only for the count reading.
+    let rows = vec![skinswarm::metrics::StepMetrics::default(); 3];
+    for (r, key, axis) in [
+        (TdtReading::GroupCount, "group_count", Axis::Count),
+        (TdtReading::AgentMeanCount, "agent_mean_count", Axis::Real),
+        (TdtReading::GroupInterval, "group_interval", Axis::Real),
+    ] {
+        let fig = skinswarm::plots::defense_figure(&rows, r);
+        let p = &fig.panels[3];
+        assert!(p.title.contains(key) && p.axis == axis, "{r:?}: {} {:?}", p.title, p.axis);
+    }
+    let fig7 = skinswarm::plots::analysis_figure(&rows);
+    assert_eq!(fig7.panels.iter().filter(|p| p.axis == Axis::Count).count(), 2, "N_p and barrier units are counts");
 }

@@ -155,7 +155,7 @@ impl PySession {
         }
         let sc = self.session().scenarios()[0].clone();
         let inner = self.session();
-        let frame = py.detach(|| inner.engine().render(&sc, width, height)).map_err(to_py_err)?;
+        let frame = py.detach(|| inner.engine().render(&sc, width, height, None)).map_err(to_py_err)?;
         let rgb: Vec<u8> = frame.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
         PyArray1::from_vec(py, rgb).reshape([height as usize, width as usize, 3])
     }

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::gpu::GpuSim;
 use crate::params::NUM_CLASSES;
 use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
+use crate::scenario::Scenario;
 
 /// Most circles a frame draws (three rings, two leaders).
 const MAX_CIRCLES: usize = 8;
@@ -73,6 +74,16 @@ impl From<&Circle> for GpuCircle {
     }
 }
 
+/// The frame's texture and its readback buffer, for one size.
+struct Target {
+    width: u32,
+    height: u32,
+    /// Bytes per row of the readback buffer (rows padded to the copy alignment).
+    padded: u32,
+    tex: wgpu::Texture,
+    buf: wgpu::Buffer,
+}
+
 /// Pipelines and per-size target of the renderer.
 pub struct GpuRenderer {
     agents: wgpu::RenderPipeline,
@@ -81,7 +92,52 @@ pub struct GpuRenderer {
     group: wgpu::BindGroup,
     view: wgpu::Buffer,
     circle_buf: wgpu::Buffer,
-    target: Option<(u32, u32, wgpu::Texture, wgpu::Buffer)>,
+    target: Option<Target>,
+}
+
+/// The bind group layout of `shaders/render.wgsl`: uniforms at 0, 1 and 10, read-only storage at 2..=9.
+fn bind_group_layout(dev: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let entry = |binding: u32| {
+        let ty = if matches!(binding, 0 | 1 | 10) {
+            wgpu::BufferBindingType::Uniform
+        } else {
+            wgpu::BufferBindingType::Storage { read_only: true }
+        };
+        wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+            count: None,
+        }
+    };
+    let entries: Vec<wgpu::BindGroupLayoutEntry> = (0..=10).map(entry).collect();
+    dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("render"), entries: &entries })
+}
+
+/// A render pipeline of `module` drawing `topology` with the vertex entry `vs` and the fragment entry `fs`.
+fn pipeline(
+    dev: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    (vs, fs): (&str, &str),
+    topology: wgpu::PrimitiveTopology,
+) -> wgpu::RenderPipeline {
+    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(vs),
+        layout: Some(layout),
+        vertex: wgpu::VertexState { module, entry_point: Some(vs), compilation_options: Default::default(), buffers: &[] },
+        primitive: wgpu::PrimitiveState { topology, ..Default::default() },
+        depth_stencil: None,
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some(fs),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState { format: FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 impl GpuRenderer {
@@ -95,44 +151,8 @@ impl GpuRenderer {
             });
         }
         let module = ctx.module("render", include_str!("../../shaders/render.wgsl"), true, sim.mode)?;
-        let vis = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
-        let storage = |binding| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: vis,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only: true },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let uniform = |binding| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: vis,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
         let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
-        let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("render"),
-            entries: &[
-                uniform(0),
-                uniform(1),
-                storage(2),
-                storage(3),
-                storage(4),
-                storage(5),
-                storage(6),
-                storage(7),
-                storage(8),
-                storage(9),
-                uniform(10),
-            ],
-        });
+        let layout = bind_group_layout(dev);
         let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
         let circle_buf = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("circles"),
@@ -141,63 +161,24 @@ impl GpuRenderer {
             mapped_at_creation: false,
         });
         let b = &sim.buf;
-        let bufs: [(u32, &wgpu::Buffer); 11] = [
-            (0, &b.params),
-            (1, &b.step),
-            (2, &b.bucket_start),
-            (3, &b.entries),
-            (4, &b.pos),
-            (5, &b.vel),
-            (6, &b.class),
-            (7, &b.alert),
-            (8, &b.barrier),
-            (9, &circle_buf),
-            (10, &view),
-        ];
+        let bufs: [&wgpu::Buffer; 11] =
+            [&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.alert, &b.barrier, &circle_buf, &view];
         let entries: Vec<wgpu::BindGroupEntry> = bufs
             .iter()
-            .map(|(binding, buf)| wgpu::BindGroupEntry { binding: *binding, resource: buf.as_entire_binding() })
+            .enumerate()
+            .map(|(binding, buf)| wgpu::BindGroupEntry { binding: binding as u32, resource: buf.as_entire_binding() })
             .collect();
-        let group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("render"),
-            layout: &layout,
-            entries: &entries,
-        });
+        let group =
+            dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("render"), layout: &layout, entries: &entries });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("render"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = |vs: &str, fs: &str, topology| {
-            dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(vs),
-                layout: Some(&pl),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some(vs),
-                    compilation_options: Default::default(),
-                    buffers: &[],
-                },
-                primitive: wgpu::PrimitiveState { topology, ..Default::default() },
-                depth_stencil: None,
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let agents = pipeline("vs_agent", "fs_flat", wgpu::PrimitiveTopology::TriangleList);
-        let links = pipeline("vs_link", "fs_flat", wgpu::PrimitiveTopology::LineList);
-        let circles = pipeline("vs_circle", "fs_circle", wgpu::PrimitiveTopology::TriangleList);
+        use wgpu::PrimitiveTopology::{LineList, TriangleList};
+        let agents = pipeline(dev, &module, &pl, ("vs_agent", "fs_flat"), TriangleList);
+        let links = pipeline(dev, &module, &pl, ("vs_link", "fs_flat"), LineList);
+        let circles = pipeline(dev, &module, &pl, ("vs_circle", "fs_circle"), TriangleList);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::ShaderValidation {
                 pass: "render".into(),
@@ -207,47 +188,12 @@ impl GpuRenderer {
         }
         Ok(GpuRenderer { agents, links, circles, group, view, circle_buf, target: None })
     }
-}
 
-impl GpuSim {
-    /// Renders the current state (without label and legend) from the GPU buffers.
-    pub fn render(&mut self, width: u32, height: u32) -> Result<Frame> {
-        if self.renderer.is_none() {
-            self.renderer = Some(GpuRenderer::new(self)?);
-        }
-        let sc = &self.members[0].sc;
-        let leaders = self.leaders();
-        let cam = Camera::for_frame(sc, &leaders, width, height);
-        let rings = ring_circles(sc, &cam, &leaders);
-        let leader_marks = leader_circles(sc, &cam, &leaders);
-        let circles: Vec<GpuCircle> = rings.iter().chain(&leader_marks).map(GpuCircle::from).collect();
-        let view = GpuView {
-            center: cam.center.into(),
-            scale: cam.scale,
-            size_px: sc.render.agent_size_px,
-            viewport: [width as f32, height as f32],
-            max_links: sc.render.max_links.max(1),
-            threat_size: THREAT_SIZE,
-            outline_scale: BARRIER_OUTLINE_SCALE,
-            _pad: [0.0; 3],
-            defense: palette::DEFENSE.map(unorm),
-            alerted: palette::ALERTED.map(unorm),
-            threat: unorm(palette::THREAT),
-            barrier: unorm(palette::BARRIER),
-            link: unorm(palette::LINK),
-        };
-        if sc.render.links {
-            self.rebuild_grid();
-        }
-        let links = sc.render.links && sc.render.max_links > 0;
-        let (n, n_def, max_links) = (self.len() as u32, self.n_defense() as u32, sc.render.max_links.max(1));
-        let ctx = &self.ctx;
-        let r = self.renderer.as_mut().expect("renderer created above");
-        ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(&view));
-        ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(&circles));
-        let padded = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-        if r.target.as_ref().is_none_or(|t| (t.0, t.1) != (width, height)) {
-            let tex = ctx.device.create_texture(&wgpu::TextureDescriptor {
+    /// The target for `width` x `height` frames, made when the size changes.
+    fn target(&mut self, dev: &wgpu::Device, width: u32, height: u32) -> &Target {
+        if self.target.as_ref().is_none_or(|t| (t.width, t.height) != (width, height)) {
+            let padded = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+            let tex = dev.create_texture(&wgpu::TextureDescriptor {
                 label: Some("frame"),
                 size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
                 mip_level_count: 1,
@@ -257,73 +203,139 @@ impl GpuSim {
                 usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
                 view_formats: &[],
             });
-            let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            let buf = dev.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("frame readback"),
                 size: padded as u64 * height as u64,
                 usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            r.target = Some((width, height, tex, buf));
+            self.target = Some(Target { width, height, padded, tex, buf });
         }
-        let (_, _, tex, buf) = r.target.as_ref().expect("target created above");
-        let tv = tex.create_view(&Default::default());
-        let bg = palette::BACKGROUND.map(|c| c as f64 / 255.0);
+        self.target.as_ref().expect("target made above")
+    }
+}
+
+/// The WGSL `View` of a frame of `sc` seen by `cam`.
+fn view_of(sc: &Scenario, cam: &Camera) -> GpuView {
+    GpuView {
+        center: cam.center.into(),
+        scale: cam.scale,
+        size_px: sc.render.agent_size_px,
+        viewport: [cam.width as f32, cam.height as f32],
+        max_links: sc.render.max_links.max(1),
+        threat_size: THREAT_SIZE,
+        outline_scale: BARRIER_OUTLINE_SCALE,
+        _pad: [0.0; 3],
+        defense: palette::DEFENSE.map(unorm),
+        alerted: palette::ALERTED.map(unorm),
+        threat: unorm(palette::THREAT),
+        barrier: unorm(palette::BARRIER),
+        link: unorm(palette::LINK),
+    }
+}
+
+/// How many instances each draw of a frame has.
+struct Draws {
+    /// Target rings (the first circles).
+    rings: u32,
+    /// All circles: the rings, then the leaders.
+    circles: u32,
+    /// Link instances (`n_defense * max_links`; 0 without links).
+    links: u32,
+    /// Agents.
+    agents: u32,
+}
+
+/// Records the frame's render pass into `enc`: rings, links, agents, leaders.
+fn encode_draws(enc: &mut wgpu::CommandEncoder, r: &GpuRenderer, tv: &wgpu::TextureView, d: &Draws) {
+    let bg = palette::BACKGROUND.map(|c| c as f64 / 255.0);
+    let mut rp = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("frame"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: tv,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color { r: bg[0], g: bg[1], b: bg[2], a: bg[3] }),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    rp.set_bind_group(0, &r.group, &[]);
+    if d.rings > 0 {
+        rp.set_pipeline(&r.circles);
+        rp.draw(0..6, 0..d.rings);
+    }
+    if d.links > 0 {
+        rp.set_pipeline(&r.links);
+        rp.draw(0..2, 0..d.links);
+    }
+    if d.agents > 0 {
+        rp.set_pipeline(&r.agents);
+        rp.draw(0..6, 0..d.agents);
+    }
+    rp.set_pipeline(&r.circles);
+    rp.draw(0..6, d.rings..d.circles);
+}
+
+impl GpuSim {
+    /// Renders the current state seen by `cam` (without the overlay) from the GPU buffers.
+    pub fn render(&mut self, cam: &Camera) -> Result<Frame> {
+        if self.renderer.is_none() {
+            self.renderer = Some(GpuRenderer::new(self)?);
+        }
+        let sc = &self.members[0].sc;
+        let leaders = self.leaders();
+        let rings = ring_circles(sc, cam, &leaders);
+        let leader_marks = leader_circles(sc, cam, &leaders);
+        let circles: Vec<GpuCircle> = rings.iter().chain(&leader_marks).map(GpuCircle::from).collect();
+        let view = view_of(sc, cam);
+        let links = sc.render.links && sc.render.max_links > 0;
+        if sc.render.links {
+            self.rebuild_grid();
+        }
+        let n_def = self.n_defense() as u32;
+        let draws = Draws {
+            rings: rings.len() as u32,
+            circles: circles.len() as u32,
+            links: if links { n_def * view.max_links } else { 0 },
+            agents: self.len() as u32,
+        };
+        let (width, height) = (cam.width, cam.height);
+        let ctx = &self.ctx;
+        let r = self.renderer.as_mut().expect("renderer created above");
+        ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(&view));
+        ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(&circles));
+        r.target(&ctx.device, width, height);
+        let (r, t) = (&*r, r.target.as_ref().expect("target made above"));
+        let tv = t.tex.create_view(&Default::default());
         let mut enc = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut rp = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("frame"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &tv,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r: bg[0], g: bg[1], b: bg[2], a: bg[3] }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            rp.set_bind_group(0, &r.group, &[]);
-            let n_rings = rings.len() as u32;
-            if n_rings > 0 {
-                rp.set_pipeline(&r.circles);
-                rp.draw(0..6, 0..n_rings);
-            }
-            if links && n_def > 0 {
-                rp.set_pipeline(&r.links);
-                rp.draw(0..2, 0..n_def * max_links);
-            }
-            if n > 0 {
-                rp.set_pipeline(&r.agents);
-                rp.draw(0..6, 0..n);
-            }
-            rp.set_pipeline(&r.circles);
-            rp.draw(0..6, n_rings..circles.len() as u32);
-        }
+        encode_draws(&mut enc, r, &tv, &draws);
         enc.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
-                texture: tex,
+                texture: &t.tex,
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
-                buffer: buf,
+                buffer: &t.buf,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
-                    bytes_per_row: Some(padded),
+                    bytes_per_row: Some(t.padded),
                     rows_per_image: Some(height),
                 },
             },
             wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
         );
         ctx.queue.submit([enc.finish()]);
-        let raw = ctx.read(buf, 0, padded as u64 * height as u64)?;
+        let raw = ctx.read(&t.buf, 0, t.padded as u64 * height as u64)?;
         let mut rgba = Vec::with_capacity((4 * width * height) as usize);
-        for row in raw.chunks_exact(padded as usize) {
+        for row in raw.chunks_exact(t.padded as usize) {
             rgba.extend_from_slice(&row[..(4 * width) as usize]);
         }
         ctx.check("rendering a frame")?;

@@ -58,12 +58,12 @@ pub fn links_of(i: usize, a: &Agents, grid: &Grid, sc: &Scenario, r: &[f32; 3], 
     out
 }
 
-/// Renders the frame of `agents` (without label and legend).
-pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, width: u32, height: u32) -> Frame {
-    let cam = Camera::for_frame(sc, leaders, width, height);
+/// Renders the frame of `agents` seen by `cam` (without the overlay: border, label, scale bar, legend).
+pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, cam: &Camera) -> Frame {
+    let (width, height) = (cam.width, cam.height);
     let mut frame = Frame { width, height, rgba: palette::BACKGROUND.repeat((width * height) as usize) };
     let mut pm = PixmapMut::from_bytes(&mut frame.rgba, width, height).expect("frame size");
-    for c in ring_circles(sc, &cam, leaders) {
+    for c in ring_circles(sc, cam, leaders) {
         stroke_circle(&mut pm, &c);
     }
     if sc.render.links && agents.n_defense > 0 {
@@ -95,7 +95,7 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, width: u32,
         let color = agent_color(agents.class[i], agents.alert[i] != 0);
         fill_triangle(&mut pm, agent_triangle(c, agents.vel[i], size), color);
     }
-    for c in leader_circles(sc, &cam, leaders) {
+    for c in leader_circles(sc, cam, leaders) {
         stroke_circle(&mut pm, &c);
     }
     frame

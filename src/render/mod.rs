@@ -1,48 +1,29 @@
 //! Frames of the swarm, rendered off-screen: the picture's conventions (the
 //! paper's figures: defense classes in three shades of red, dark to light;
-//! threats blue; alerted agents darker; barrier units outlined; links within
-//! communication radius; leaders as circles; target rings faint), the camera,
-//! the step label and legend, and PNG/GIF output. Two renderers draw the same
+//! threats blue; alerted agents gold; barrier units outlined; links within
+//! communication radius; leaders as circles; target rings faint), the camera
+//! ([`camera`]), the border, title, scale bar and legend ([`overlay`]), and
+//! PNG output. Two renderers draw the same
 //! picture: [`cpu::render_cpu`] (tiny-skia, no adapter needed) and the wgpu
 //! renderer of the GPU backend ([`crate::gpu::render`]), which draws straight
 //! from the simulation's storage buffers.
 
+pub mod camera;
 pub mod cpu;
+pub mod overlay;
 pub mod text;
 
 use std::path::Path;
 
 use glam::Vec2;
-use serde::{Deserialize, Serialize};
-
 use crate::error::{Error, Result};
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::Leaders;
 
-/// Rendering options stored with the scenario (`[render]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RenderParams {
-    /// Draw lines between defense agents within communication radius. Default: true.
-    pub links: bool,
-    /// At most this many links drawn per agent (to its nearest-in-grid-order partners). Default: 12.
-    pub max_links: u32,
-    /// Draw the target rings as faint circles. Default: true.
-    pub rings: bool,
-    /// Fixed camera centre (world units); absent: follow both groups.
-    pub camera_center: Option<[f32; 2]>,
-    /// Fixed camera width (world units) with `camera_center`. Default: 200.
-    pub camera_width: f32,
-    /// Agent triangle half-length in pixels. Default: 6.
-    pub agent_size_px: f32,
-}
-
-impl Default for RenderParams {
-    fn default() -> Self {
-        Self { links: true, max_links: 12, rings: true, camera_center: None, camera_width: 200.0, agent_size_px: 6.0 }
-    }
-}
+pub use crate::params::RenderParams;
+pub use camera::{Bounds, Camera, Inset};
+pub use overlay::overlay;
 
 /// RGBA colours (0..=255) of the picture.
 pub mod palette {
@@ -50,8 +31,9 @@ pub mod palette {
     pub const BACKGROUND: [u8; 4] = [255, 255, 255, 255];
     /// Defense classes, inner (darkest) to outer (lightest).
     pub const DEFENSE: [[u8; 4]; 3] = [[140, 0, 0, 255], [215, 40, 40, 255], [255, 140, 140, 255]];
-    /// Alerted defense agents (deep red, by class).
-    pub const ALERTED: [[u8; 4]; 3] = [[90, 0, 0, 255], [150, 0, 10, 255], [190, 20, 40, 255]];
+    /// Alerted defense agents: gold, dark to light by class (a hue of their
+    /// own, so an alerted agent is never mistaken for the dark inner class).
+    pub const ALERTED: [[u8; 4]; 3] = [[180, 140, 0, 255], [225, 180, 0, 255], [250, 225, 0, 255]];
     /// Threat agents.
     pub const THREAT: [u8; 4] = [30, 70, 220, 255];
     /// Barrier-unit outline.
@@ -80,47 +62,23 @@ pub fn agent_color(class: u32, alerted: bool) -> [u8; 4] {
     }
 }
 
-/// Maps world coordinates to pixels (y up in the world, down in the image).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Camera {
-    /// World point at the image centre.
-    pub center: Vec2,
-    /// Pixels per world unit.
-    pub scale: f32,
-    /// Image width in pixels.
-    pub width: u32,
-    /// Image height in pixels.
-    pub height: u32,
-}
-
-impl Camera {
-    /// Pixel coordinates (origin top-left, pixel centres at +0.5) of a world point.
-    pub fn to_px(&self, p: Vec2) -> Vec2 {
-        let d = (p - self.center) * self.scale;
-        Vec2::new(self.width as f32 * 0.5 + d.x, self.height as f32 * 0.5 - d.y)
-    }
-
-    /// The camera of a frame: fixed when the scenario says so, otherwise the
-    /// box around both groups' leaders (defense rings and the threat disk),
-    /// padded by 8 %, at the image's aspect ratio. Needs no agent positions, so
-    /// the GPU renderer follows the swarms without a readback.
-    pub fn for_frame(sc: &Scenario, leaders: &Leaders, width: u32, height: u32) -> Camera {
-        let r = &sc.render;
-        if let Some(c) = r.camera_center {
-            return Camera { center: Vec2::from(c), scale: width as f32 / r.camera_width, width, height };
-        }
-        let ring = sc.skin.r_target.iter().copied().fold(0.0f32, f32::max) + sc.skin.w_skin + 10.0;
-        let mut lo = leaders.q_d - Vec2::splat(ring);
-        let mut hi = leaders.q_d + Vec2::splat(ring);
-        if sc.n_threat() > 0 {
-            let t = sc.placement.threat_radius + 15.0;
-            lo = lo.min(leaders.q_r - Vec2::splat(t));
-            hi = hi.max(leaders.q_r + Vec2::splat(t));
-        }
-        let size = (hi - lo) * 1.08;
-        let scale = (width as f32 / size.x).min(height as f32 / size.y);
-        Camera { center: 0.5 * (lo + hi), scale, width, height }
-    }
+/// The camera of a frame: fixed when the scenario says so; else fitted to
+/// `shared` (the box every panel of a figure shares) when given, or to the
+/// state itself (every agent in `pos`, both leaders, the rings drawn), inside
+/// the overlay's inset.
+pub fn frame_camera(
+    sc: &Scenario,
+    leaders: &Leaders,
+    pos: &[Vec2],
+    shared: Option<&Bounds>,
+    width: u32,
+    height: u32,
+) -> Camera {
+    let b = match shared {
+        Some(b) => *b,
+        None => Bounds::of_frame(sc, leaders, pos),
+    };
+    Camera::for_frame(sc, &b, &overlay::layout(sc, width, height).inset, width, height)
 }
 
 /// Triangle of an agent at pixel `c` heading along `v` (world velocity; +x
@@ -136,6 +94,10 @@ pub fn agent_triangle(c: Vec2, v: Vec2, s: f32) -> [Vec2; 3] {
 pub const BARRIER_OUTLINE_SCALE: f32 = 1.7;
 /// Half-length of a threat triangle relative to a defense one.
 pub const THREAT_SIZE: f32 = 0.85;
+/// Radius of a leader's circle (pixels).
+pub const LEADER_RADIUS_PX: f32 = 7.0;
+/// Stroke width of a leader's circle (pixels).
+pub const LEADER_STROKE_PX: f32 = 2.5;
 
 /// A circle drawn as a ring of `thickness` pixels: (centre px, radius px, thickness px, colour).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -168,10 +130,10 @@ pub fn ring_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circl
 
 /// The two leaders' circles, drawn last.
 pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circle> {
-    let mut v =
-        vec![Circle { center: cam.to_px(leaders.q_d), radius: 7.0, thickness: 2.5, color: palette::DEFENSE_LEADER }];
+    let circle = |p, color| Circle { center: cam.to_px(p), radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
+    let mut v = vec![circle(leaders.q_d, palette::DEFENSE_LEADER)];
     if sc.n_threat() > 0 {
-        v.push(Circle { center: cam.to_px(leaders.q_r), radius: 7.0, thickness: 2.5, color: palette::THREAT_LEADER });
+        v.push(circle(leaders.q_r, palette::THREAT_LEADER));
     }
     v
 }
@@ -268,37 +230,6 @@ pub fn parse_size(s: &str) -> Result<(u32, u32)> {
         return Err(bad());
     }
     Ok((w, h))
-}
-
-/// Adds the step label and the legend to a frame.
-pub fn overlay(frame: &mut Frame, step: u32, sc: &Scenario) {
-    let mut pm = tiny_skia::PixmapMut::from_bytes(&mut frame.rgba, frame.width, frame.height)
-        .expect("frame buffer matches its size");
-    let fs = (frame.height as f32 / 32.0).clamp(11.0, 28.0);
-    text::draw_text(&mut pm, &format!("{}  step {step}", sc.name), Vec2::new(10.0, 8.0 + fs), fs, palette::TEXT);
-    let mut entries: Vec<([u8; 4], &str, bool)> = vec![
-        (palette::DEFENSE[0], "inner", false),
-        (palette::DEFENSE[1], "middle", false),
-        (palette::DEFENSE[2], "outer", false),
-    ];
-    if sc.model == crate::params::DefenseModel::Adaptive {
-        entries.push((palette::ALERTED[1], "alerted", false));
-        entries.push((palette::DEFENSE[2], "barrier", true));
-    }
-    if sc.n_threat() > 0 {
-        entries.push((palette::THREAT, "threat", false));
-    }
-    let lf = fs * 0.8;
-    let mut y = frame.height as f32 - 10.0 - lf * 1.3 * (entries.len() as f32 - 1.0);
-    for (color, label, outlined) in entries {
-        let c = Vec2::new(18.0, y - lf * 0.35);
-        if outlined {
-            cpu::fill_triangle(&mut pm, agent_triangle(c, Vec2::Y, 0.5 * lf * BARRIER_OUTLINE_SCALE), palette::BARRIER);
-        }
-        cpu::fill_triangle(&mut pm, agent_triangle(c, Vec2::Y, 0.5 * lf), color);
-        text::draw_text(&mut pm, label, Vec2::new(30.0, y), lf, palette::TEXT);
-        y += lf * 1.3;
-    }
 }
 
 /// Image difference of two frames of equal size: (mean absolute channel

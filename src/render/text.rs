@@ -42,3 +42,20 @@ pub fn draw_text(pm: &mut tiny_skia::PixmapMut, s: &str, origin: Vec2, px: f32, 
         });
     }
 }
+
+/// Width in pixels of `s` drawn at height `px` (advances and kerning, as [`draw_text`] places it).
+pub fn text_width(s: &str, px: f32) -> f32 {
+    let font = font();
+    let scaled = font.as_scaled(PxScale::from(px));
+    let mut x = 0.0;
+    let mut prev = None;
+    for ch in s.chars() {
+        let id = scaled.glyph_id(ch);
+        if let Some(p) = prev {
+            x += scaled.kern(p, id);
+        }
+        x += scaled.h_advance(id);
+        prev = Some(id);
+    }
+    x
+}
