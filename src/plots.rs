@@ -19,10 +19,15 @@ use crate::error::{Error, Result};
 use crate::metrics::StepMetrics;
 use crate::params::TdtReading;
 
-/// Font family name the plots use.
-const FONT: &str = "sans-serif";
+mod fit;
+mod robustness;
+pub use fit::plot_convergence;
+pub use robustness::{plot_robustness, RobustnessPoint};
 
-fn register_font() {
+/// Font family name the plots use.
+pub(crate) const FONT: &str = "sans-serif";
+
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT)
@@ -31,7 +36,7 @@ fn register_font() {
     });
 }
 
-fn plot_err(path: &Path, e: impl std::fmt::Display) -> Error {
+pub(crate) fn plot_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Io { path: path.to_path_buf(), action: "drawing a plot", source: std::io::Error::other(e.to_string()) }
 }
 
@@ -132,7 +137,7 @@ pub fn value_range(values: impl Iterator<Item = f64>, axis: Axis) -> (f64, f64) 
 /// A linear axis over `lo..hi` ticked at exactly `ticks` (plotters' own
 /// choice may put ticks at fractions of a count).
 #[derive(Clone, Debug)]
-struct Ticked {
+pub(crate) struct Ticked {
     lo: f64,
     hi: f64,
     ticks: Vec<f64>,
@@ -140,7 +145,7 @@ struct Ticked {
 
 impl Ticked {
     /// The axis over `lo..hi` with at most about `max_ticks` ticks, integers only when `integer`.
-    fn new(lo: f64, hi: f64, max_ticks: usize, integer: bool) -> Self {
+    pub(crate) fn new(lo: f64, hi: f64, max_ticks: usize, integer: bool) -> Self {
         Ticked { lo, hi, ticks: ticks(lo, hi, max_ticks, integer) }
     }
 }
@@ -167,17 +172,17 @@ impl Ranged for Ticked {
     }
 }
 
-const RED: RGBColor = RGBColor(200, 30, 30);
-const BLUE: RGBColor = RGBColor(30, 70, 200);
-const GREEN: RGBColor = RGBColor(20, 140, 60);
-const ORANGE: RGBColor = RGBColor(230, 120, 0);
+pub(crate) const RED: RGBColor = RGBColor(200, 30, 30);
+pub(crate) const BLUE: RGBColor = RGBColor(30, 70, 200);
+pub(crate) const GREEN: RGBColor = RGBColor(20, 140, 60);
+pub(crate) const ORANGE: RGBColor = RGBColor(230, 120, 0);
 /// Colours of a panel's series, in order.
 const COLORS: [RGBColor; 4] = [BLUE, RED, GREEN, ORANGE];
 
-type Root<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+pub(crate) type Root<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 /// Draws into a PNG at `path` of `size` through `draw`, via a temporary file renamed into place.
-fn draw_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()>) -> Result<()> {
+pub(crate) fn draw_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()>) -> Result<()> {
     register_font();
     let tmp = path.with_extension("partial.png");
     {
@@ -190,7 +195,7 @@ fn draw_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()
 }
 
 /// Draws the legend box of `chart`'s labelled series at `pos`.
-fn legend<'a, 'b: 'a, CT: plotters::coord::CoordTranslate>(
+pub(crate) fn legend<'a, 'b: 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
     pos: SeriesLabelPosition,
     path: &Path,
@@ -206,7 +211,7 @@ fn legend<'a, 'b: 'a, CT: plotters::coord::CoordTranslate>(
 }
 
 /// A line's legend mark in `color`.
-fn mark(color: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+pub(crate) fn mark(color: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
 }
 
@@ -236,7 +241,10 @@ fn draw_panel(area: &Root, fig: &PanelFigure, index: usize, path: &Path) -> Resu
     for (k, s) in panel.series.iter().enumerate() {
         let color = COLORS[(index + k) % COLORS.len()];
         chart
-            .draw_series(LineSeries::new(fig.steps.iter().copied().zip(s.values.iter().copied()), color.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                fig.steps.iter().copied().zip(s.values.iter().copied()),
+                color.stroke_width(2),
+            ))
             .map_err(|e| plot_err(path, e))?
             .label(&s.name)
             .legend(mark(color));
@@ -273,12 +281,8 @@ fn one(title: &str, name: &str, axis: Axis, values: Vec<f64>) -> Panel {
 pub fn tdt_panel(reading: TdtReading) -> (&'static str, Axis) {
     match reading {
         TdtReading::GroupCount => ("TDT: group heading turns > pi/6 (tdt_reading = group_count)", Axis::Count),
-        TdtReading::AgentMeanCount => {
-            ("TDT: mean per-agent turns > pi/6 (tdt_reading = agent_mean_count)", Axis::Real)
-        }
-        TdtReading::GroupInterval => {
-            ("TDT: mean steps between group turns (tdt_reading = group_interval)", Axis::Real)
-        }
+        TdtReading::AgentMeanCount => ("TDT: mean per-agent turns > pi/6 (tdt_reading = agent_mean_count)", Axis::Real),
+        TdtReading::GroupInterval => ("TDT: mean steps between group turns (tdt_reading = group_interval)", Axis::Real),
     }
 }
 
@@ -383,139 +387,4 @@ pub fn write_all(rows: &[StepMetrics], tdt_reading: TdtReading, dir: &Path, size
     plot_analysis(rows, &out[1], size)?;
     plot_symmetry(rows, &out[2], size)?;
     Ok(out)
-}
-
-/// One point of the robustness sweep, as figure 3 draws it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RobustnessPoint {
-    /// Shift of every safety radius d_k.
-    pub delta_d: f64,
-    /// Factor of F_scale.
-    pub f_scale_factor: f64,
-    /// LQI mean and standard deviation.
-    pub lqi: (f64, f64),
-    /// CT mean and standard deviation over the runs that converged (None if none did).
-    pub ct: Option<(f64, f64)>,
-}
-
-/// One panel of figure 3: its points (x, point), x axis name and caption.
-type RobustnessPanel<'a> = (Vec<(f64, &'a RobustnessPoint)>, &'static str, String);
-
-/// Draws one panel of figure 3 into `area`; CT on the right axis up to `ct_max`.
-fn robustness_panel(area: &Root, (data, xname, caption): RobustnessPanel, ct_max: f64, path: &Path) -> Result<()> {
-    let (lo, hi) = value_range(data.iter().map(|d| d.0), Axis::Real);
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, (FONT, 16))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(48)
-        .right_y_label_area_size(48)
-        .build_cartesian_2d(lo..hi, 0.0..1.05)
-        .map_err(|e| plot_err(path, e))?
-        .set_secondary_coord(lo..hi, 0.0..ct_max);
-    chart.configure_mesh().x_desc(xname).y_desc("LQI").label_style((FONT, 12)).draw().map_err(|e| plot_err(path, e))?;
-    chart
-        .configure_secondary_axes()
-        .y_desc("CT (steps)")
-        .y_label_formatter(&|y| format!("{y:.0}"))
-        .label_style((FONT, 12))
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
-    chart
-        .draw_series(LineSeries::new(data.iter().map(|(x, p)| (*x, p.lqi.0)), BLUE.stroke_width(2)))
-        .map_err(|e| plot_err(path, e))?
-        .label("LQI (mean +- std)")
-        .legend(mark(BLUE));
-    chart
-        .draw_series(data.iter().map(|(x, p)| {
-            ErrorBar::new_vertical(*x, p.lqi.0 - p.lqi.1, p.lqi.0, p.lqi.0 + p.lqi.1, BLUE.filled(), 8)
-        }))
-        .map_err(|e| plot_err(path, e))?;
-    let ct: Vec<(f64, f64, f64)> = data.iter().filter_map(|(x, p)| p.ct.map(|c| (*x, c.0, c.1))).collect();
-    chart
-        .draw_secondary_series(LineSeries::new(ct.iter().map(|c| (c.0, c.1)), RED.stroke_width(2)))
-        .map_err(|e| plot_err(path, e))?
-        .label("CT (mean +- std, converged runs)")
-        .legend(mark(RED));
-    chart
-        .draw_secondary_series(
-            ct.iter().map(|c| ErrorBar::new_vertical(c.0, c.1 - c.2, c.1, c.1 + c.2, RED.filled(), 8)),
-        )
-        .map_err(|e| plot_err(path, e))?;
-    legend(&mut chart, SeriesLabelPosition::LowerRight, path)
-}
-
-/// Figure 3: LQI (left axis, mean with one standard deviation) and CT (right
-/// axis, mean over the converged runs) against the shift of d_k at F_scale x 1
-/// (left panel) and against the F_scale factor at delta_d = 0 (right panel).
-pub fn plot_robustness(points: &[RobustnessPoint], path: &Path, size: (u32, u32)) -> Result<()> {
-    let near = |xs: Vec<f64>, target: f64| {
-        xs.into_iter().fold(f64::NAN, |b, x| if b.is_nan() || (x - target).abs() < (b - target).abs() { x } else { b })
-    };
-    let base_f = near(points.iter().map(|p| p.f_scale_factor).collect(), 1.0);
-    let base_d = near(points.iter().map(|p| p.delta_d).collect(), 0.0);
-    let row: Vec<_> = points.iter().filter(|p| p.f_scale_factor == base_f).map(|p| (p.delta_d, p)).collect();
-    let col: Vec<_> = points.iter().filter(|p| p.delta_d == base_d).map(|p| (p.f_scale_factor, p)).collect();
-    let ct_max = points.iter().filter_map(|p| p.ct.map(|c| c.0 + c.1)).fold(1.0f64, f64::max) * 1.15;
-    draw_png(path, size, |root| {
-        let root = root.titled("Robustness of layering (figure 3)", (FONT, 22)).map_err(|e| plot_err(path, e))?;
-        let areas = root.split_evenly((1, 2));
-        let panels = [
-            (row, "shift of every d_k (delta_d)", format!("(a) d_k + delta_d, F_scale x {base_f}")),
-            (col, "F_scale factor", format!("(b) F_scale x factor, delta_d = {base_d}")),
-        ];
-        for (area, p) in areas.iter().zip(panels) {
-            robustness_panel(area, p, ct_max, path)?;
-        }
-        Ok(())
-    })
-}
-
-/// The convergence of a fit: every evaluation's loss (points) and the best so
-/// far (line), on a log axis (losses below 1e-4 drawn at 1e-4).
-pub fn plot_convergence(losses: &[f64], path: &Path, size: (u32, u32)) -> Result<()> {
-    let floor = 1e-4;
-    let ys: Vec<f64> = losses.iter().map(|&l| if l.is_finite() { l.max(floor) } else { floor }).collect();
-    let mut best = f64::INFINITY;
-    let best_so_far: Vec<(f64, f64)> = ys
-        .iter()
-        .enumerate()
-        .map(|(i, &y)| {
-            best = best.min(y);
-            (i as f64, best)
-        })
-        .collect();
-    let hi = ys.iter().copied().fold(floor * 10.0, f64::max) * 2.0;
-    let lo = ys.iter().copied().fold(hi, f64::min).max(floor) / 2.0;
-    let x_max = (ys.len().max(2) - 1) as f64;
-    draw_png(path, size, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption("Fit convergence", (FONT, 20))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(60)
-            .build_cartesian_2d(Ticked::new(0.0, x_max, 8, true), (lo..hi).log_scale())
-            .map_err(|e| plot_err(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc("evaluation")
-            .y_desc("loss")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_label_formatter(&|y| format!("{y:.1e}"))
-            .label_style((FONT, 12))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .draw()
-            .map_err(|e| plot_err(path, e))?;
-        chart
-            .draw_series(ys.iter().enumerate().map(|(i, &y)| Circle::new((i as f64, y), 2, BLUE.mix(0.5).filled())))
-            .map_err(|e| plot_err(path, e))?
-            .label("loss of each evaluation")
-            .legend(|(x, y)| Circle::new((x + 8, y), 3, BLUE.filled()));
-        chart
-            .draw_series(LineSeries::new(best_so_far, RED.stroke_width(2)))
-            .map_err(|e| plot_err(path, e))?
-            .label("best so far")
-            .legend(mark(RED));
-        legend(&mut chart, SeriesLabelPosition::UpperRight, path)
-    })
 }

@@ -402,7 +402,12 @@ impl<'a> RunFiles<'a> {
             err.get_or_insert(e);
         }
         if self.manifest.plots.is_empty() && self.wants_plots && !self.rows.is_empty() {
-            match crate::plots::write_all(&self.rows, self.manifest.scenario.metrics.tdt_reading, &self.dir, (1000, 700)) {
+            match crate::plots::write_all(
+                &self.rows,
+                self.manifest.scenario.metrics.tdt_reading,
+                &self.dir,
+                (1000, 700),
+            ) {
                 Ok(paths) => {
                     self.manifest.plots =
                         paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()

@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 use skinswarm::gpu::{GpuContext, GpuSim};
+use skinswarm::params::TdtReading;
 use skinswarm::params::THREAT_CLASS;
 use skinswarm::render::cpu::render_cpu;
-use skinswarm::params::TdtReading;
 use skinswarm::render::overlay::{layout, legend_entries, round_length, scale_bar, SCALE_BAR_MAX};
 use skinswarm::render::{
     difference_image, frame_camera, frame_difference, palette, parse_size, Camera, Frame, FrameSchedule,
@@ -320,7 +320,10 @@ fn a_figures_shared_camera_holds_every_agent_of_every_panel_clear_of_the_overlay
                 // the title band and the border (1 px), with 0.01 px for rounding.
                 assert!(q.x - margin >= lay.legend_px - 0.01, "{w}x{h}: agent at {p} drawn at {q} under the legend");
                 assert!(q.y - margin >= lay.inset.top - margin - 0.01, "{w}x{h}: {p} at {q} under the title");
-                assert!(q.x + margin <= w as f32 - 1.0 + 0.01 && q.y + margin <= h as f32 - 1.0 + 0.01, "{w}x{h}: {p} at {q}");
+                assert!(
+                    q.x + margin <= w as f32 - 1.0 + 0.01 && q.y + margin <= h as f32 - 1.0 + 0.01,
+                    "{w}x{h}: {p} at {q}"
+                );
             }
         }
         // The box is used fully along one axis: the camera is as large as fits.

@@ -125,7 +125,12 @@ fn pipeline(
     dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(vs),
         layout: Some(layout),
-        vertex: wgpu::VertexState { module, entry_point: Some(vs), compilation_options: Default::default(), buffers: &[] },
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some(vs),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
         primitive: wgpu::PrimitiveState { topology, ..Default::default() },
         depth_stencil: None,
         multisample: wgpu::MultisampleState::default(),
@@ -133,7 +138,11 @@ fn pipeline(
             module,
             entry_point: Some(fs),
             compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState { format: FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+            targets: &[Some(wgpu::ColorTargetState {
+                format: FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
         }),
         multiview_mask: None,
         cache: None,
@@ -161,15 +170,29 @@ impl GpuRenderer {
             mapped_at_creation: false,
         });
         let b = &sim.buf;
-        let bufs: [&wgpu::Buffer; 11] =
-            [&b.params, &b.step, &b.bucket_start, &b.entries, &b.pos, &b.vel, &b.class, &b.alert, &b.barrier, &circle_buf, &view];
+        let bufs: [&wgpu::Buffer; 11] = [
+            &b.params,
+            &b.step,
+            &b.bucket_start,
+            &b.entries,
+            &b.pos,
+            &b.vel,
+            &b.class,
+            &b.alert,
+            &b.barrier,
+            &circle_buf,
+            &view,
+        ];
         let entries: Vec<wgpu::BindGroupEntry> = bufs
             .iter()
             .enumerate()
             .map(|(binding, buf)| wgpu::BindGroupEntry { binding: binding as u32, resource: buf.as_entire_binding() })
             .collect();
-        let group =
-            dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("render"), layout: &layout, entries: &entries });
+        let group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("render"),
+            layout: &layout,
+            entries: &entries,
+        });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("render"),
             bind_group_layouts: &[Some(&layout)],

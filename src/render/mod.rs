@@ -15,11 +15,11 @@ pub mod text;
 
 use std::path::Path;
 
-use glam::Vec2;
 use crate::error::{Error, Result};
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::Leaders;
+use glam::Vec2;
 
 pub use crate::params::RenderParams;
 pub use camera::{Bounds, Camera, Inset};
@@ -130,7 +130,8 @@ pub fn ring_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circl
 
 /// The two leaders' circles, drawn last.
 pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circle> {
-    let circle = |p, color| Circle { center: cam.to_px(p), radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
+    let circle =
+        |p, color| Circle { center: cam.to_px(p), radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
     let mut v = vec![circle(leaders.q_d, palette::DEFENSE_LEADER)];
     if sc.n_threat() > 0 {
         v.push(circle(leaders.q_r, palette::THREAT_LEADER));
