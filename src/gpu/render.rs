@@ -319,7 +319,7 @@ impl GpuSim {
         let view = view_of(sc, cam);
         let links = sc.render.links && sc.render.max_links > 0;
         if sc.render.links {
-            self.rebuild_grid();
+            self.rebuild_grid()?;
         }
         let n_def = self.n_defense() as u32;
         let draws = Draws {
