@@ -139,6 +139,7 @@ fn frame_options(a: &RunArgs, sc: &Scenario) -> Result<Option<FrameOptions>, Err
             width,
             height,
             gif: a.gif,
+            camera: None,
         })),
         None if a.gif => Err(Error::BadOption { option: "--gif", message: "needs --frames every=N or at=LIST".into() }),
         None => Ok(None),

@@ -18,6 +18,9 @@ pub struct FrameOptions {
     pub height: u32,
     /// Also write `frames.gif`.
     pub gif: bool,
+    /// The world box every frame's camera fits (a figure's panels share it);
+    /// `None`: each frame fits its own state's agents.
+    pub camera: Option<crate::render::Bounds>,
 }
 
 /// Writes the frames of a run: PNGs in `frames/`, and optionally `frames.gif`.
@@ -65,7 +68,7 @@ impl FrameWriter {
         if !o.schedule.contains(step) {
             return Ok(());
         }
-        let frame = engine.render(sc, o.width, o.height)?;
+        let frame = engine.render(sc, o.width, o.height, o.camera.as_ref())?;
         frame.write_png(&self.path(step))?;
         if self.gif.is_some() {
             let img = image::RgbaImage::from_raw(frame.width, frame.height, frame.rgba).expect("frame size");
@@ -120,14 +123,27 @@ fn gif_err(path: &Path, e: image::ImageError) -> Error {
 }
 
 impl Engine {
-    /// Renders the current state as a frame with its step label and legend.
-    pub fn render(&mut self, sc: &Scenario, width: u32, height: u32) -> Result<crate::render::Frame> {
-        let step = self.step_index();
-        let mut frame = match self {
-            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &s.leaders(), width, height),
-            Engine::Gpu(s) => s.render(width, height)?,
+    /// Renders the current state as a frame with its overlay (border, step
+    /// label, scale bar, legend). The camera fits `shared` when given (the box
+    /// of a figure's panels), else every agent of this state (a readback on the GPU).
+    pub fn render(
+        &mut self,
+        sc: &Scenario,
+        width: u32,
+        height: u32,
+        shared: Option<&crate::render::Bounds>,
+    ) -> Result<crate::render::Frame> {
+        let (step, leaders) = (self.step_index(), self.leaders());
+        let cam = if shared.is_none() && sc.render.camera_center.is_none() {
+            crate::render::frame_camera(sc, &leaders, &self.agents()?.pos, None, width, height)
+        } else {
+            crate::render::frame_camera(sc, &leaders, &[], shared, width, height)
         };
-        crate::render::overlay(&mut frame, step, sc);
+        let mut frame = match self {
+            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &leaders, &cam),
+            Engine::Gpu(s) => s.render(&cam)?,
+        };
+        crate::render::overlay(&mut frame, step, sc, &cam);
         Ok(frame)
     }
 }
