@@ -1,7 +1,7 @@
 // build_grid.wgsl: the counting sort of agents into hashed grid buckets, twin
 // of src/cpu/build_grid.rs. Entry points, in dispatch order:
 //   grid_count       per agent: its bucket, and a count per bucket (atomics)
-//   grid_scan_local  per bucket: exclusive prefix sum within blocks of REDUCE_WG
+//   grid_scan_local  per block of SCAN_BLOCK buckets: exclusive prefix sum within it
 //   grid_scan_blocks one workgroup: exclusive prefix sum of the block totals
 //   grid_scan_add    per bucket: add the block offsets; copy to the scatter cursor
 //   grid_scatter     per agent: claim a slot in its bucket (atomics, any order)
@@ -35,80 +35,120 @@ fn grid_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     atomicAdd(&bucket_count[b], 1u);
 }
 
-// Inclusive Hillis-Steele scan of `scratch` across the workgroup.
-fn scan_scratch(lid: u32) {
-    for (var off = 1u; off < REDUCE_WG; off = off * 2u) {
-        workgroupBarrier();
-        var add = 0u;
-        if (lid >= off) {
-            add = scratch[lid - off];
+// The bucket scan is work-efficient (O(table) additions in all, a constant
+// number of barriers per workgroup): grid_scan_local gives each invocation
+// SCAN_PER consecutive buckets to sum serially, and the workgroup scans its
+// REDUCE_WG invocation totals by raking (RAKE invocations each scan a run of
+// them serially, one invocation scans the RAKE run totals): three barriers
+// per block of SCAN_BLOCK buckets, where a Hillis-Steele scan of one bucket
+// per invocation took 2 log2(REDUCE_WG) barriers per REDUCE_WG buckets.
+
+// Buckets per workgroup of grid_scan_local (one entry of block_sums each).
+const SCAN_BLOCK: u32 = REDUCE_WG * SCAN_PER;
+// Invocations that rake the workgroup's totals, and the run each scans.
+const RAKE: u32 = 16u;
+const RAKE_RUN: u32 = (REDUCE_WG + RAKE - 1u) / RAKE;
+
+var<workgroup> rake: array<u32, RAKE>;
+var<workgroup> rake_total: u32;
+
+// Exclusive prefix sum of `scratch` (one value per invocation, written by the
+// caller) across the workgroup, by raking; returns this invocation's prefix.
+// The workgroup's total is left in `rake_total`. Integer sums are exact, so
+// the result is the serial prefix sum whatever the partition.
+fn scan_scratch(lid: u32) -> u32 {
+    workgroupBarrier();
+    if (lid < RAKE) {
+        var acc = 0u;
+        for (var k = lid * RAKE_RUN; k < min((lid + 1u) * RAKE_RUN, REDUCE_WG); k++) {
+            let v = scratch[k];
+            scratch[k] = acc;
+            acc = acc + v;
         }
-        workgroupBarrier();
-        scratch[lid] = scratch[lid] + add;
+        rake[lid] = acc;
     }
     workgroupBarrier();
+    if (lid == 0u) {
+        var acc = 0u;
+        for (var r = 0u; r < RAKE; r++) {
+            let v = rake[r];
+            rake[r] = acc;
+            acc = acc + v;
+        }
+        rake_total = acc;
+    }
+    workgroupBarrier();
+    return scratch[lid] + rake[lid / RAKE_RUN];
 }
 
+// Per block of SCAN_BLOCK buckets (one workgroup): the exclusive prefix sum of
+// the counts within the block into bucket_start, the block's total into
+// block_sums. Invocation lid owns buckets first + lid SCAN_PER + [0, SCAN_PER).
 @compute @workgroup_size(REDUCE_WG)
 fn grid_scan_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                    @builtin(local_invocation_index) lid: u32) {
     let g = wid.y * nwg.x + wid.x;
     let n_buckets = table_all();
-    if (g * REDUCE_WG >= n_buckets) {
+    if (g * SCAN_BLOCK >= n_buckets) {
         return;
     }
-    let i = g * REDUCE_WG + lid;
-    var v = 0u;
-    if (i < n_buckets) {
-        v = atomicLoad(&bucket_count[i]);
+    let base = g * SCAN_BLOCK + lid * SCAN_PER;
+    var v: array<u32, SCAN_PER>;
+    var sum = 0u;
+    for (var k = 0u; k < SCAN_PER; k++) {
+        var c = 0u;
+        if (base + k < n_buckets) {
+            c = atomicLoad(&bucket_count[base + k]);
+        }
+        v[k] = c;
+        sum = sum + c;
     }
-    scratch[lid] = v;
-    scan_scratch(lid);
-    if (i < n_buckets) {
-        bucket_start[i] = scratch[lid] - v;
+    scratch[lid] = sum;
+    var acc = scan_scratch(lid);
+    for (var k = 0u; k < SCAN_PER; k++) {
+        if (base + k < n_buckets) {
+            bucket_start[base + k] = acc;
+        }
+        acc = acc + v[k];
     }
-    if (lid == REDUCE_WG - 1u) {
-        block_sums[g] = scratch[lid];
+    if (lid == 0u) {
+        block_sums[g] = rake_total;
     }
 }
 
+// One workgroup: the exclusive prefix sum of the block totals in place (each
+// invocation a run of consecutive blocks, serially, around the raking scan of
+// the run totals), and the grand total into bucket_start[table_all()].
 @compute @workgroup_size(REDUCE_WG)
 fn grid_scan_blocks(@builtin(local_invocation_index) lid: u32) {
-    let n_blocks = (table_all() + REDUCE_WG - 1u) / REDUCE_WG;
+    let n_blocks = (table_all() + SCAN_BLOCK - 1u) / SCAN_BLOCK;
     let per = (n_blocks + REDUCE_WG - 1u) / REDUCE_WG;
     let first = lid * per;
+    let last = min(first + per, n_blocks);
     var total = 0u;
-    for (var k = 0u; k < per; k++) {
-        if (first + k < n_blocks) {
-            total = total + block_sums[first + k];
-        }
+    for (var k = first; k < last; k++) {
+        total = total + block_sums[k];
     }
     scratch[lid] = total;
-    scan_scratch(lid);
-    var acc = scratch[lid] - total;
-    for (var k = 0u; k < per; k++) {
-        if (first + k < n_blocks) {
-            let v = block_sums[first + k];
-            block_sums[first + k] = acc;
-            acc = acc + v;
-        }
+    var acc = scan_scratch(lid);
+    for (var k = first; k < last; k++) {
+        let v = block_sums[k];
+        block_sums[k] = acc;
+        acc = acc + v;
     }
-    if (lid == REDUCE_WG - 1u) {
-        bucket_start[table_all()] = scratch[lid];
+    if (lid == 0u) {
+        bucket_start[table_all()] = rake_total;
     }
 }
 
+// Per bucket: its block's offset added to the local prefix; the scatter
+// cursor starts there.
 @compute @workgroup_size(REDUCE_WG)
 fn grid_scan_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                  @builtin(local_invocation_index) lid: u32) {
-    let g = wid.y * nwg.x + wid.x;
-    let i = g * REDUCE_WG + lid;
-    let n_buckets = table_all();
-    if (g * REDUCE_WG >= n_buckets) {
-        return;
-    }
-    if (i < n_buckets) {
-        let s = bucket_start[i] + block_sums[g];
+    let i = linear_index(wid, nwg, lid, REDUCE_WG);
+    if (i < table_all()) {
+        let s = bucket_start[i] + block_sums[i / SCAN_BLOCK];
         bucket_start[i] = s;
         atomicStore(&cursor[i], s);
     }

@@ -1,11 +1,35 @@
 // propagate.wgsl: one hop of alert propagation, twin of src/cpu/propagate.rs.
 // Linked when closer than the larger of the two communication radii r_k; the
-// first alerted partner is enough.
+// first alerted partner is enough. Entry points, in dispatch order:
+//   propagate_index  per defense agent: count the sensed ones per grid bucket
+//                    (into `flagged`, cleared before; twin of Grid::index_flags)
+//   propagate        per defense agent: its alert after one hop
+// The CPU twin's exact early exits are kept: a sensed agent is alerted without
+// a visit, and the visit skips every cell whose bucket holds no sensed
+// defender (the CPU asks its per-cell counts the same question for the whole
+// square at once), so an agent far from any alert reads one count per cell of
+// its square and no grid entry. A bucket may also hold other cells (hashing):
+// its count can only say "maybe", never skip a sensed partner, so the result
+// is the full visit's, bit for bit.
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
 @group(0) @binding(6) var<storage, read> sensed: array<u32>;
 @group(0) @binding(7) var<storage, read_write> alert: array<u32>;
+@group(0) @binding(8) var<storage, read_write> flagged: array<atomic<u32>>;
+
+@compute @workgroup_size(WG)
+fn propagate_index(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (!enter_agent(i) || i >= P.n_defense) {
+        return;
+    }
+    if (sensed[i] != 0u) {
+        // The bucket grid_count gave agent i (its cell, group 0).
+        atomicAdd(&flagged[bucket_of(cell_of(pos[i]), 0u)], 1u);
+    }
+}
 
 @compute @workgroup_size(WG)
 fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -20,18 +44,30 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     }
     let p = pos[i];
     let rc_i = P.r[agent_class[i]];
-    var heard = 0u;
-    var it = neighbours(p, P.r_max, 0u);
-    while (next_neighbour(&it)) {
-        let e = entries[it.cur];
-        let j = e.id;
-        if (j < P.n_defense && j != i && sensed[j] != 0u) {
-            let link = max(rc_i, P.r[agent_class[j]]);
-            if (length(e.pos - p) < link) {
-                heard = 1u;
-                break;
+    // The cells of Grid::visit's square, in its order, each bucket's entries
+    // filtered by cell and group (as next_neighbour in grid.wgsl), buckets
+    // without a sensed defender skipped.
+    let cr = cell_range(p, P.r_max);
+    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+            let c = vec2<i32>(cx, cy);
+            let b = bucket_of(c, 0u);
+            if (atomicLoad(&flagged[b]) == 0u) {
+                continue;
+            }
+            let end = bucket_start[b + 1u];
+            for (var k = bucket_start[b]; k < end; k++) {
+                let e = entries[k];
+                let j = e.id;
+                if (all(e.cell == c) && e.group == 0u && j != i && sensed[j] != 0u) {
+                    let link = max(rc_i, P.r[agent_class[j]]);
+                    if (length(e.pos - p) < link) {
+                        alert[i] = 1u;
+                        return;
+                    }
+                }
             }
         }
     }
-    alert[i] = heard;
+    alert[i] = 0u;
 }

@@ -1,7 +1,8 @@
 //! `skinswarm bench`: throughput of each backend on the scaled barrier
 //! scenario at several N, after a warm-up: steps per second, agent-steps per
 //! second (both groups counted), bytes per agent (host resident memory and GPU
-//! buffers), milliseconds per step by pass on the CPU; and the sweep's
+//! buffers), host round trips per step (GPU), milliseconds per step by pass
+//! (CPU timers, GPU timestamp queries; `passes.csv`); and the sweep's
 //! throughput in simulations per second.
 
 use std::path::Path;
@@ -34,6 +35,10 @@ pub struct BenchRow {
     pub pass_ms: Vec<(String, f64)>,
     /// Repetitions measured (the row is the median one).
     pub reps: usize,
+    /// Host round trips per step (waits on the device: readbacks and
+    /// blocking polls), counted over the warm-up steps, where the profiler
+    /// reads no timestamps back; 0 on the CPU, None without warm-up steps.
+    pub round_trips_per_step: Option<f64>,
 }
 
 /// Resident set size of this process in bytes (Linux; 0 elsewhere).
@@ -45,13 +50,18 @@ pub fn rss_bytes() -> u64 {
 }
 
 /// Header of `bench.csv`.
-pub const HEADER: &str = "backend,adapter,n,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps";
+pub const HEADER: &str = "backend,adapter,n,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step";
+
+/// Header of `passes.csv`: milliseconds per step of each pass, one row per
+/// (measurement, pass), in the order the passes ran.
+pub const PASSES_HEADER: &str = "backend,n,pass,ms_per_step";
 
 impl BenchRow {
-    /// The row as CSV; `bytes_per_agent` is host plus GPU bytes.
+    /// The row as CSV; `bytes_per_agent` is host plus GPU bytes; the round
+    /// trips are empty where they were not counted.
     pub fn csv(&self) -> String {
         format!(
-            "{},\"{}\",{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{}",
+            "{},\"{}\",{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{}",
             self.backend,
             self.adapter,
             self.n,
@@ -62,8 +72,23 @@ impl BenchRow {
             self.host_bytes_per_agent,
             self.gpu_bytes_per_agent,
             1e3 / self.steps_per_s,
-            self.reps
+            self.reps,
+            self.round_trips_per_step.map_or(String::new(), |t| format!("{t:.2}"))
         )
+    }
+
+    /// The rows of `passes.csv` for this measurement (none where passes were
+    /// not timed: an adapter without timestamp queries).
+    pub fn pass_rows(&self) -> String {
+        self.pass_ms.iter().map(|(pass, ms)| format!("{},{},{pass},{ms:.4}\n", self.backend, self.n)).collect()
+    }
+}
+
+/// Host round trips so far on the engine's device (0 on the CPU).
+fn round_trips(engine: &Engine) -> u64 {
+    match engine {
+        Engine::Gpu(g) => g.ctx.round_trips(),
+        Engine::Cpu(_) => 0,
     }
 }
 
@@ -114,10 +139,12 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
     if let Engine::Cpu(s) = &mut engine {
         s.profile = true;
     }
+    let trips0 = round_trips(&engine);
     for _ in 0..warmup {
         engine.step()?;
         engine.metric_sums()?;
     }
+    let round_trips_per_step = (warmup > 0).then(|| (round_trips(&engine) - trips0) as f64 / warmup as f64);
     if let Engine::Cpu(s) = &mut engine {
         s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0);
     }
@@ -163,16 +190,21 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
         gpu_bytes_per_agent: gpu_bytes,
         pass_ms,
         reps: 1,
+        round_trips_per_step,
     })
 }
 
-/// Writes `bench.csv`.
+/// Writes `bench.csv` and `passes.csv` (the per-pass times of the same rows).
 pub fn write_csv(rows: &[BenchRow], dir: &Path) -> Result<()> {
     let mut s = String::from(HEADER);
     s.push('\n');
+    let mut p = String::from(PASSES_HEADER);
+    p.push('\n');
     for r in rows {
         s.push_str(&r.csv());
         s.push('\n');
+        p.push_str(&r.pass_rows());
     }
-    crate::output::write_atomic(&dir.join("bench.csv"), s.as_bytes())
+    crate::output::write_atomic(&dir.join("bench.csv"), s.as_bytes())?;
+    crate::output::write_atomic(&dir.join("passes.csv"), p.as_bytes())
 }

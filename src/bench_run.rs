@@ -1,5 +1,5 @@
 //! The `bench` command's loop: every backend at every size (a row of
-//! `bench.csv` after each), then the sweep's throughput as one ensemble and
+//! `bench.csv` and `passes.csv` after each), then the sweep's throughput as one ensemble and
 //! one run at a time. It stops between measurements once the interrupt is
 //! set; `bench.csv` then holds the finished ones.
 
@@ -111,8 +111,8 @@ pub fn run_all(
 ) -> Result<bool> {
     let mut rows = Vec::new();
     println!(
-        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5}",
-        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps"
+        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5} {:>10}",
+        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps", "trips/step"
     );
     for &backend in backends {
         for &n in sizes {
@@ -127,7 +127,7 @@ pub fn run_all(
                 }
             };
             println!(
-                "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5}",
+                "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
                 r.backend,
                 r.adapter,
                 r.n,
@@ -136,7 +136,8 @@ pub fn run_all(
                 r.agent_steps_per_s,
                 r.host_bytes_per_agent,
                 r.gpu_bytes_per_agent,
-                r.reps
+                r.reps,
+                r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
             );
             if !r.pass_ms.is_empty() {
                 let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();

@@ -43,7 +43,7 @@ pub const SWEEP_FILES: &[&str] = &[
 pub const FIGURE_FILES: &[&str] = &["fig#_*.png", "index.md", "figures.json"];
 
 /// The files `bench` writes.
-pub const BENCH_FILES: &[&str] = &["bench.csv", "bench.json"];
+pub const BENCH_FILES: &[&str] = &["bench.csv", "passes.csv", "bench.json"];
 
 /// The sub-directories holding owned files; removed only when empty afterwards.
 const OWNED_DIRS: &[&str] = &["snapshots", "frames"];

@@ -3,6 +3,7 @@
 //! modules composed from `shaders/`, compute passes with explicit layouts, and
 //! one readback helper.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use wgpu::util::DeviceExt;
@@ -126,6 +127,9 @@ pub struct GpuContext {
     uncaptured: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
     staging: Mutex<Option<wgpu::Buffer>>,
+    /// Host waits on the device so far: every [`GpuContext::read`] and every
+    /// [`GpuContext::wait`] (each a blocking poll).
+    round_trips: AtomicU64,
 }
 
 impl GpuContext {
@@ -200,7 +204,16 @@ impl GpuContext {
                 *l.lock().expect("lost lock") = Some(format!("{reason:?}: {msg}"));
             });
         }
-        Ok(GpuContext { adapter, device, queue, summary, uncaptured, lost, staging: Mutex::new(None) })
+        Ok(GpuContext {
+            adapter,
+            device,
+            queue,
+            summary,
+            uncaptured,
+            lost,
+            staging: Mutex::new(None),
+            round_trips: AtomicU64::new(0),
+        })
     }
 
     /// Fails with the first error wgpu reported since the last check, if any.
@@ -345,8 +358,23 @@ impl GpuContext {
         })
     }
 
-    /// Copies `bytes` bytes at `offset` of `buf` back to the host (blocking).
-    /// One staging buffer is kept and grown as needed.
+    /// Host round trips so far: how many times the host waited on the device
+    /// (every [`GpuContext::read`] and [`GpuContext::wait`]); `bench` reports
+    /// them per step.
+    pub fn round_trips(&self) -> u64 {
+        self.round_trips.load(Ordering::Relaxed)
+    }
+
+    /// Waits until the device has finished all submitted work (a blocking
+    /// poll, counted in [`GpuContext::round_trips`]).
+    pub fn wait(&self) -> Result<()> {
+        self.round_trips.fetch_add(1, Ordering::Relaxed);
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| self.poll_error(e))?;
+        Ok(())
+    }
+
+    /// Copies `bytes` bytes at `offset` of `buf` back to the host (blocking,
+    /// one host round trip). One staging buffer is kept and grown as needed.
     pub fn read(&self, buf: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>> {
         let bytes4 = bytes.next_multiple_of(4);
         let mut guard = self.staging.lock().expect("staging lock");
@@ -367,7 +395,7 @@ impl GpuContext {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| self.poll_error(e))?;
+        self.wait()?;
         rx.recv()
             .map_err(|e| Error::Gpu { during: "reading back a buffer".into(), message: e.to_string() })?
             .map_err(|e| Error::Gpu { during: "mapping a readback buffer".into(), message: e.to_string() })?;
@@ -413,11 +441,24 @@ pub struct Pass {
     pub bindings: Vec<u32>,
 }
 
+/// Buckets each invocation of `grid_scan_local` (shaders/build_grid.wgsl)
+/// scans serially: a workgroup of `REDUCE_WG` invocations scans a block of
+/// `REDUCE_WG * SCAN_PER` buckets, so that pass runs `table / SCAN_PER`
+/// invocations ([`scan_invocations`]).
+pub const SCAN_PER: u32 = 8;
+
+/// Invocations of `grid_scan_local` for a bucket table of `table` entries
+/// (one workgroup of `REDUCE_WG` per block of `REDUCE_WG * SCAN_PER` buckets).
+pub fn scan_invocations(table: usize) -> usize {
+    table.div_ceil(SCAN_PER as usize)
+}
+
 /// Constants shared with Rust, prepended to every shader (one source: Rust).
 pub fn wgsl_header() -> String {
     format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
-         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n",
+         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
+         const SCAN_PER: u32 = {SCAN_PER}u;\n",
         workgroup_size(),
         crate::cpu::reduce_threats::REDUCE_WG,
         crate::cpu::barrier::NO_TARGET,

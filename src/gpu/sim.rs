@@ -13,7 +13,7 @@ use crate::cpu::reduce_threats::{SpreadSums, ThreatSums, REDUCE_WG};
 use crate::cpu::select_barrier::{RadixSelect, RADIX_BINS};
 use crate::cpu::Derived;
 use crate::error::Result;
-use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
+use crate::gpu::context::{groups, scan_invocations, Bind, GpuContext, Members, Pass};
 use crate::gpu::types::{workgroup_size, GpuBlock, GpuCounters, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
@@ -41,6 +41,8 @@ pub(crate) struct Buffers {
     pub(crate) cursor: wgpu::Buffer,
     pub(crate) sorted_ids: wgpu::Buffer,
     pub(crate) coarse: wgpu::Buffer,
+    /// Sensed defenders per grid bucket (propagate's early exit).
+    pub(crate) flagged: wgpu::Buffer,
     pub(crate) orig_id: wgpu::Buffer,
     pub(crate) scratch: wgpu::Buffer,
     pub(crate) entries: wgpu::Buffer,
@@ -66,6 +68,7 @@ struct Passes {
     /// Gathers into `scratch` (each followed by a copy back), then `reorder_ids`.
     reorder: Vec<(Bound, usize)>,
     detect: Bound,
+    propagate_index: Bound,
     propagate: Bound,
     reduce_threats: Bound,
     reduce_spread: Bound,
@@ -337,6 +340,7 @@ impl GpuSim {
             cursor: st("cursor", 4 * table, 16)?,
             sorted_ids: st("sorted_ids", 4 * n, 4)?,
             coarse: st("coarse", 4 * coarse, 4)?,
+            flagged: st("flagged", 4 * table, 16)?,
             orig_id: st("orig_id", 4 * n, 4)?,
             scratch: st("scratch", 8 * n, 8)?,
             entries: st("entries", 24 * n, 24)?,
@@ -412,7 +416,7 @@ impl GpuSim {
                 "grid_scan_local",
                 &[(4, W), (5, W), (6, W)],
                 &[&b.bucket_count, &b.bucket_start, &b.block_sums],
-                table,
+                scan_invocations(table),
                 rw,
             )?,
             bound(&m_grid, "grid_scan_blocks", &[(5, W), (6, W)], &[&b.bucket_start, &b.block_sums], 1, 1)?,
@@ -452,11 +456,13 @@ impl GpuSim {
             wg,
         )?;
         let m = ctx.module("propagate", include_str!("../../shaders/propagate.wgsl"), true, mode)?;
+        let propagate_index =
+            bound(&m, "propagate_index", &[(4, R), (6, R), (8, W)], &[&b.pos, &b.sensed, &b.flagged], nd, wg)?;
         let propagate = bound(
             &m,
             "propagate",
-            &g(&[(4, R), (5, R), (6, R), (7, W)]),
-            &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert],
+            &g(&[(4, R), (5, R), (6, R), (7, W), (8, W)]),
+            &[&b.bucket_start, &b.entries, &b.pos, &b.class, &b.sensed, &b.alert, &b.flagged],
             nd,
             wg,
         )?;
@@ -572,6 +578,7 @@ impl GpuSim {
             grid,
             reorder,
             detect,
+            propagate_index,
             propagate,
             reduce_threats,
             reduce_spread,
@@ -613,6 +620,7 @@ impl GpuSim {
             &b.cursor,
             &b.sorted_ids,
             &b.coarse,
+            &b.flagged,
             &b.orig_id,
             &b.scratch,
             &b.entries,
@@ -857,6 +865,8 @@ impl GpuSim {
         if adaptive {
             self.dispatch(&mut enc, &p.detect);
             enc = self.flush(enc, &mut trace, "detect", &[("sensed", &self.buf.sensed, n, false)])?;
+            enc.clear_buffer(&self.buf.flagged, 0, None);
+            self.dispatch(&mut enc, &p.propagate_index);
             self.dispatch(&mut enc, &p.propagate);
             enc = self.flush(enc, &mut trace, "propagate", &[("alert", &self.buf.alert, n_def, false)])?;
 
@@ -985,10 +995,7 @@ impl GpuSim {
 
     /// Waits until the GPU has finished all submitted work.
     pub fn finish(&self) -> Result<()> {
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| crate::Error::Gpu { during: "waiting for the GPU".into(), message: e.to_string() })?;
+        self.ctx.wait()?;
         self.ctx.check("running a step")
     }
 }
