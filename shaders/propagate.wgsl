@@ -2,15 +2,20 @@
 // Linked when closer than the larger of the two communication radii r_k; the
 // first alerted partner is enough. Entry points, in dispatch order:
 //   propagate_index  per defense agent: count the sensed ones per grid bucket
-//                    (into `flagged`, cleared before; twin of Grid::index_flags)
+//                    and per coarse bucket (into `flagged`, cleared before;
+//                    twin of Grid::index_flags)
 //   propagate        per defense agent: its alert after one hop
 // The CPU twin's exact early exits are kept: a sensed agent is alerted without
-// a visit, and the visit skips every cell whose bucket holds no sensed
-// defender (the CPU asks its per-cell counts the same question for the whole
-// square at once), so an agent far from any alert reads one count per cell of
-// its square and no grid entry. A bucket may also hold other cells (hashing):
-// its count can only say "maybe", never skip a sensed partner, so the result
-// is the full visit's, bit for bit.
+// a visit; an agent with no sensed defender in the coarse cells covering its
+// square (the detection's coarse table, edge at least the square's side, so
+// at most four cells) stops there, as the CPU's per-cell counts answer the
+// same question for the whole square at once; and the visit skips every cell
+// whose bucket holds no sensed defender. A bucket may also hold other cells
+// (hashing): its count can only say "maybe", never skip a sensed partner, so
+// the result is the full visit's, bit for bit.
+//
+// `flagged` holds table_all() fine-bucket counts (the grid's buckets, group 0
+// half used), then the coarse-bucket counts (indexed as `coarse`).
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
@@ -26,9 +31,28 @@ fn propagate_index(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
         return;
     }
     if (sensed[i] != 0u) {
-        // The bucket grid_count gave agent i (its cell, group 0).
-        atomicAdd(&flagged[bucket_of(cell_of(pos[i]), 0u)], 1u);
+        // The bucket grid_count gave agent i (its cell, group 0), and its
+        // coarse bucket as grid_coarse counts it.
+        let p = pos[i];
+        atomicAdd(&flagged[bucket_of(cell_of(p), 0u)], 1u);
+        atomicAdd(&flagged[table_all() + coarse_bucket_of(cell_at(p, P.coarse_inv), 0u)], 1u);
     }
+}
+
+// False when no sensed defender lies in the coarse cells that cover the
+// square of half-side radius about p (twin of may_have in grid.wgsl over the
+// coarse counts of sensed defenders).
+fn may_be_flagged(p: vec2<f32>, radius: f32) -> bool {
+    let lo = cell_at(p - vec2<f32>(radius), P.coarse_inv);
+    let hi = cell_at(p + vec2<f32>(radius), P.coarse_inv);
+    for (var cy = lo.y; cy <= hi.y; cy++) {
+        for (var cx = lo.x; cx <= hi.x; cx++) {
+            if (atomicLoad(&flagged[table_all() + coarse_bucket_of(vec2<i32>(cx, cy), 0u)]) > 0u) {
+                return true;
+            }
+        }
+    }
+    return false;
 }
 
 @compute @workgroup_size(WG)
@@ -43,6 +67,10 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
         return;
     }
     let p = pos[i];
+    if (!may_be_flagged(p, P.r_max)) {
+        alert[i] = 0u;
+        return;
+    }
     let rc_i = P.r[agent_class[i]];
     // The cells of Grid::visit's square, in its order, each bucket's entries
     // filtered by cell and group (as next_neighbour in grid.wgsl), buckets

@@ -128,8 +128,9 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
     // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
     b += 4 * buf(8 * n) + 8 * buf(4 * n) + buf(24 * n);
-    // bucket_count, cursor, flagged; bucket_start; block_sums; coarse.
-    b += buf(4 * table) * 3 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
+    // bucket_count, cursor; bucket_start; block_sums; coarse; flagged (fine and coarse buckets).
+    b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
+    b += buf(4 * (table + coarse));
     b += 2 * buf(4 * def_end) + buf(8 * def_end);
     b += buf(8 * partials) + buf(16 * k) + buf(4 * 256 * k);
     // The sim's tree blocks: one buffer per level.

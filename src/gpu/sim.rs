@@ -41,7 +41,7 @@ pub(crate) struct Buffers {
     pub(crate) cursor: wgpu::Buffer,
     pub(crate) sorted_ids: wgpu::Buffer,
     pub(crate) coarse: wgpu::Buffer,
-    /// Sensed defenders per grid bucket (propagate's early exit).
+    /// Sensed defenders per grid bucket, then per coarse bucket (propagate's early exits).
     pub(crate) flagged: wgpu::Buffer,
     pub(crate) orig_id: wgpu::Buffer,
     pub(crate) scratch: wgpu::Buffer,
@@ -340,7 +340,7 @@ impl GpuSim {
             cursor: st("cursor", 4 * table, 16)?,
             sorted_ids: st("sorted_ids", 4 * n, 4)?,
             coarse: st("coarse", 4 * coarse, 4)?,
-            flagged: st("flagged", 4 * table, 16)?,
+            flagged: st("flagged", 4 * (table + coarse), 16)?,
             orig_id: st("orig_id", 4 * n, 4)?,
             scratch: st("scratch", 8 * n, 8)?,
             entries: st("entries", 24 * n, 24)?,
