@@ -172,8 +172,9 @@ fn every_shader_validates_with_naga() {
             continue;
         }
         let src = std::fs::read_to_string(&p).unwrap();
-        // Passes that declare their own grid bindings (build_grid) do not take grid.wgsl.
-        let with_grid = src.contains("next_neighbour(");
+        // Passes that declare their own grid bindings (build_grid) do not take
+        // grid.wgsl; the others call one of its functions.
+        let with_grid = ["next_neighbour(", "cell_range(", "bucket_span("].iter().any(|f| src.contains(f));
         // Every pass in both preludes: a single simulation (uniforms) and an ensemble.
         for members in [Members::One, Members::Many] {
             if name == "render.wgsl" && members == Members::Many {
