@@ -48,6 +48,8 @@ pub(crate) enum Size {
     ScanBlocks,
     /// One `u32` per coarse bucket.
     Coarse,
+    /// One `u32` per grid bucket, then one per coarse bucket.
+    CellsAndCoarse,
     /// One `vec2<f32>` per partial sum of the trees.
     Partials,
     /// Bytes per member.
@@ -76,6 +78,7 @@ impl Dims<'_> {
             Size::CellsPlus1 => st(4 * (self.table + 1), 16),
             Size::ScanBlocks => st(4 * self.table.div_ceil(REDUCE_WG), 1),
             Size::Coarse => st(4 * self.coarse, 4),
+            Size::CellsAndCoarse => st(4 * (self.table + self.coarse), 16),
             Size::Partials => st(8 * self.partials, 1),
             Size::Members(b) => st(b * self.members, 1),
             Size::Params => match self.mode {
@@ -168,6 +171,8 @@ step_buffers! {
     sorted_ids: Size::Agents(4),
     /// The coarse occupancy table of detection and contact.
     coarse: Size::Coarse,
+    /// Sensed defenders per grid bucket, then per coarse bucket (propagate's early exits).
+    flagged: Size::CellsAndCoarse,
     /// Gather target of the renumbering.
     scratch: Size::Agents(8),
     /// The grid's entries in bucket order.

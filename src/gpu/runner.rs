@@ -207,6 +207,7 @@ impl Builder<'_> {
             Some(Domain::Agents) => e.n,
             Some(Domain::Defense) => e.nd,
             Some(Domain::Cells) => e.table,
+            Some(Domain::ScanBlocks) => crate::gpu::context::scan_invocations(e.table),
             Some(Domain::One) => 1,
             Some(Domain::Members) => e.members,
             Some(Domain::MemberGroups) => e.members * size as usize,

@@ -484,10 +484,7 @@ impl GpuSim {
 
     /// Waits until the GPU has finished all submitted work.
     pub fn finish(&self) -> Result<()> {
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| crate::Error::Gpu { during: "waiting for the GPU".into(), message: e.to_string() })?;
+        self.ctx.wait()?;
         self.ctx.check("running a step")
     }
 }
