@@ -7,21 +7,17 @@
 //                    threat position and velocity sums (tree 2), core count, barrier count,
 //                    the count of agents with a non-finite position or velocity (the guard)
 //   metrics_level    further levels of a tree
-//   metrics_keys     per defense agent: sort key (member, class, order_key(azimuth)) in the
-//                    member's slots; padding keys last; the DRUR count
-//   metrics_bitonic  one compare-exchange stage of a bitonic sort of the keys
+//   metrics_keys     per defense agent: sort key (4 member + class, order_key(azimuth)) in the
+//                    member's slots; the DRUR count
+//   (the keys are then sorted by the radix sort of sort.wgsl, src/gpu/sort.rs)
 //   metrics_gaps     per block of a member's sorted keys: (gap - 2 pi / n_k)^2 into lane k of tree 3
 
 struct MetricView {
     centre: vec2<f32>, has_centre: u32, half_angle: f32,
     class_start: vec4<u32>,
     class_count: vec4<u32>,
-    w_skin: f32, core_radius: f32, n_sorted: u32, tree_stride: u32,
-    def_start: u32, n_def_all: u32, _pad0: u32, _pad1: u32,
-}
-
-struct Stage {
-    j: u32, k: u32, _pad0: u32, _pad1: u32,
+    w_skin: f32, core_radius: f32, tree_stride: u32, def_start: u32,
+    n_def_all: u32, _pad0: u32, _pad1: u32, _pad2: u32,
 }
 
 struct MetricCounters {
@@ -39,7 +35,6 @@ struct MetricCounters {
 @group(0) @binding(11) var<storage, read_write> sort_keys: array<vec2<u32>>;
 @group(0) @binding(12) var<storage, read> views: array<MetricView>;
 @group(0) @binding(13) var<storage, read> blocks: array<Block>;
-@group(0) @binding(14) var<uniform> B: Stage;
 
 var<workgroup> block: array<vec4<f32>, REDUCE_WG>;
 
@@ -129,11 +124,6 @@ fn from_key(b: u32) -> f32 {
 fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
     let t = linear_index(wid, nwg, lid, WG);
-    let all = views[0];
-    // Padding slots after every member's defense sort last.
-    if (t >= all.n_def_all && t < all.n_sorted) {
-        sort_keys[t] = vec2<u32>(0xffffffffu, 0xffffffffu);
-    }
     if (!enter_agent(t) || t >= P.n_defense) {
         return;
     }
@@ -150,71 +140,6 @@ fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
             atomicAdd(&mcounters[m].drur, 1u);
         }
     }
-}
-
-fn key_less(a: vec2<u32>, b: vec2<u32>) -> bool {
-    return a.x < b.x || (a.x == b.x && a.y < b.y);
-}
-
-@compute @workgroup_size(WG)
-fn metrics_bitonic(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-                   @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wid, nwg, lid, WG);
-    let l = i ^ B.j;
-    if (i >= views[0].n_sorted || l <= i) {
-        return;
-    }
-    let a = sort_keys[i];
-    let b = sort_keys[l];
-    let ascending = (i & B.k) == 0u;
-    if (ascending == key_less(b, a)) {
-        sort_keys[i] = b;
-        sort_keys[l] = a;
-    }
-}
-
-// Keys sorted inside one workgroup (twin of BITONIC_BLOCK in src/gpu/metrics.rs).
-const BLOCK: u32 = 512u;
-var<workgroup> skeys: array<vec2<u32>, BLOCK>;
-
-// The stages whose partners lie in one block of BLOCK keys, in shared memory:
-// with B.k = 0 every stage of k = 2 .. BLOCK (a full sort of each block, in the
-// direction the global sort needs); otherwise the stages j = B.j .. 1 of B.k.
-@compute @workgroup_size(256)
-fn metrics_bitonic_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-                         @builtin(local_invocation_index) lid: u32) {
-    let base = (wid.y * nwg.x + wid.x) * BLOCK;
-    if (base >= views[0].n_sorted) {
-        return;
-    }
-    skeys[lid] = sort_keys[base + lid];
-    skeys[lid + 256u] = sort_keys[base + lid + 256u];
-    var k = B.k;
-    var k_end = B.k;
-    if (B.k == 0u) {
-        k = 2u;
-        k_end = BLOCK;
-    }
-    for (; k <= k_end; k = k * 2u) {
-        var j = B.j;
-        if (B.k == 0u) {
-            j = k / 2u;
-        }
-        for (; j > 0u; j = j / 2u) {
-            workgroupBarrier();
-            let i = (lid / j) * 2u * j + (lid % j);
-            let a = skeys[i];
-            let b = skeys[i + j];
-            let ascending = ((base + i) & k) == 0u;
-            if (ascending == key_less(b, a)) {
-                skeys[i] = b;
-                skeys[i + j] = a;
-            }
-        }
-    }
-    workgroupBarrier();
-    sort_keys[base + lid] = skeys[lid];
-    sort_keys[base + lid + 256u] = skeys[lid + 256u];
 }
 
 @compute @workgroup_size(REDUCE_WG)

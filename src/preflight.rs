@@ -136,8 +136,8 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
     let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);
-    let n_sorted = (n_def.max(crate::gpu::metrics::BITONIC_BLOCK as u64)).next_power_of_two();
-    b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(8 * n_sorted) + buf(80 * k);
+    b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(80 * k);
+    b += crate::gpu::sort::buffer_bytes(n_def, crate::params::NUM_CLASSES * k as usize);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
     b

@@ -8,6 +8,7 @@ use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
+use skinswarm::gpu::sort::GpuSortPass;
 use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuStep};
 
 fn module() -> naga::Module {
@@ -133,8 +134,20 @@ fn metric_view_matches() {
         size_of::<GpuMetricView>(),
         fields!(GpuMetricView;
         centre => "centre", has_centre => "has_centre", half_angle => "half_angle", class_start => "class_start",
-        class_count => "class_count", w_skin => "w_skin", core_radius => "core_radius", n_sorted => "n_sorted",
+        class_count => "class_count", w_skin => "w_skin", core_radius => "core_radius",
         tree_stride => "tree_stride", def_start => "def_start", n_def_all => "n_def_all"),
+    );
+}
+
+#[test]
+fn sort_pass_matches() {
+    let src = compose(&skinswarm::gpu::sort::sort_wgsl(), false, Members::One);
+    let m = naga::front::wgsl::parse_str(&src).expect("sort.wgsl parses");
+    check(
+        &m,
+        "SortPass",
+        size_of::<GpuSortPass>(),
+        fields!(GpuSortPass; n => "n", shift => "shift", word => "word", tiles => "tiles"),
     );
 }
 
@@ -171,7 +184,10 @@ fn every_shader_validates_with_naga() {
         {
             continue;
         }
-        let src = std::fs::read_to_string(&p).unwrap();
+        let mut src = std::fs::read_to_string(&p).unwrap();
+        if name == "sort.wgsl" {
+            src = skinswarm::gpu::sort::sort_wgsl(); // with the constants Rust prepends
+        }
         // Passes that declare their own grid bindings (build_grid) do not take grid.wgsl.
         let with_grid = src.contains("next_neighbour(");
         // Every pass in both preludes: a single simulation (uniforms) and an ensemble.

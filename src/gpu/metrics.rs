@@ -1,5 +1,7 @@
 //! The metric sums on the GPU (`shaders/metrics.wgsl`): two fixed-size
 //! readbacks per step (counters and four tree sums) instead of the agent state.
+//! The angular gaps sort the defense azimuths by (member, class) with the
+//! radix sort of [`crate::gpu::sort`].
 
 use bytemuck::{Pod, Zeroable};
 
@@ -7,11 +9,12 @@ use crate::cpu::reduce_threats::REDUCE_WG;
 use crate::error::Result;
 use crate::gpu::context::Bind;
 use crate::gpu::sim::{bind_pass, member_bindings, Bound, GpuSim};
+use crate::gpu::sort::GpuRadixSort;
 use crate::gpu::types::{workgroup_size, GpuBlock, GpuStep, TreePlan};
 use crate::metrics::MetricSums;
 use crate::params::NUM_CLASSES;
 
-use Bind::{Read as R, Uniform as U, Write as W};
+use Bind::{Read as R, Write as W};
 
 /// What the metric passes need of a member besides its `Params` and `Step` (WGSL `MetricView`).
 #[repr(C)]
@@ -31,8 +34,6 @@ pub struct GpuMetricView {
     pub w_skin: f32,
     /// Core radius.
     pub core_radius: f32,
-    /// Keys sorted, all members (a power of two >= their defense agents).
-    pub n_sorted: u32,
     /// Distance between the four trees in the partials buffer.
     pub tree_stride: u32,
     /// The member's first sort slot (the defense agents of the members before it).
@@ -40,25 +41,9 @@ pub struct GpuMetricView {
     /// Defense agents of all members.
     pub n_def_all: u32,
     /// Padding.
-    pub _pad: [u32; 2],
+    pub _pad: [u32; 3],
 }
 const _: () = assert!(std::mem::size_of::<GpuMetricView>() == 80);
-
-/// Keys sorted inside one workgroup by `metrics_bitonic_local` (WGSL `BLOCK`).
-pub const BITONIC_BLOCK: usize = 512;
-
-/// One bitonic stage (WGSL `Stage`): `k = 0` is the full sort of every block.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuStage {
-    /// Partner distance.
-    pub j: u32,
-    /// Sequence length.
-    pub k: u32,
-    /// Padding.
-    pub _pad: [u32; 2],
-}
-const _: () = assert!(std::mem::size_of::<GpuStage>() == 16);
 
 /// Buffers and passes of the metric reductions.
 pub struct GpuMetrics {
@@ -71,7 +56,7 @@ pub struct GpuMetrics {
     agents: Bound,
     levels_n: Vec<Bound>,
     keys: Bound,
-    stages: Vec<Bound>,
+    sort: GpuRadixSort,
     gaps: Bound,
     levels_d: Vec<Bound>,
     /// Index of member 0's final sum of tree 0 and of tree 3.
@@ -85,8 +70,94 @@ pub struct GpuMetrics {
 impl GpuMetrics {
     /// Bytes of the metric buffers.
     pub fn bytes(&self) -> u64 {
-        self.partials.size() + self.counters.size() + self.out.size() + self.views.size() + self.extra_bytes
+        self.partials.size()
+            + self.counters.size()
+            + self.out.size()
+            + self.views.size()
+            + self.sort.bytes()
+            + self.extra_bytes
     }
+}
+
+/// What the metrics read of the simulation's buffers: the one place that
+/// names [`GpuSim`]'s buffers.
+struct SimBuffers<'a> {
+    /// All of them, for the Params, Step and `member_of` bindings.
+    all: &'a crate::gpu::sim::Buffers,
+    pos: &'a wgpu::Buffer,
+    vel: &'a wgpu::Buffer,
+    class: &'a wgpu::Buffer,
+    alert: &'a wgpu::Buffer,
+    barrier: &'a wgpu::Buffer,
+    step: &'a wgpu::Buffer,
+}
+
+fn sim_buffers(sim: &GpuSim) -> SimBuffers<'_> {
+    let b = &sim.buf;
+    SimBuffers { all: b, pos: &b.pos, vel: &b.vel, class: &b.class, alert: &b.alert, barrier: &b.barrier, step: &b.step }
+}
+
+/// Where each member's agents and defense agents lie in the trees and the sort.
+struct Layout {
+    /// Trees 0-2 over each member's agents.
+    plan_n: TreePlan,
+    /// Tree 3 over each member's sorted defense keys.
+    plan_d: TreePlan,
+    /// Distance between the four trees in the partials buffer.
+    stride: usize,
+    /// Each member's first sort slot.
+    def_start: Vec<u32>,
+    /// Defense agents of all members.
+    n_def_all: usize,
+}
+
+impl Layout {
+    fn of(sim: &GpuSim) -> Self {
+        let ranges: Vec<_> = sim.members.iter().map(|m| m.range).collect();
+        let mut def_start = Vec::with_capacity(ranges.len());
+        let mut acc = 0u32;
+        for r in &ranges {
+            def_start.push(acc);
+            acc += r.n_defense as u32;
+        }
+        let plan_n = TreePlan::new(&ranges.iter().map(|r| (r.start as u32, r.len as u32)).collect::<Vec<_>>());
+        let plan_d =
+            TreePlan::new(&ranges.iter().zip(&def_start).map(|(r, &d)| (d, r.n_defense as u32)).collect::<Vec<_>>());
+        let stride = plan_n.partials.max(plan_d.partials);
+        Layout { plan_n, plan_d, stride, def_start, n_def_all: acc as usize }
+    }
+}
+
+/// Each member's view before the DRUR centre is known.
+fn member_views(sim: &GpuSim, lay: &Layout) -> Vec<GpuMetricView> {
+    sim.members
+        .iter()
+        .zip(&lay.def_start)
+        .map(|(m, &d)| {
+            let sc = &m.sc;
+            let mut class_start = [0u32; 4];
+            let mut class_count = [0u32; 4];
+            let mut acc = 0;
+            for c in 0..NUM_CLASSES {
+                class_start[c] = acc;
+                class_count[c] = sc.defense.counts[c];
+                acc += sc.defense.counts[c];
+            }
+            GpuMetricView {
+                centre: [0.0; 2],
+                has_centre: 0,
+                half_angle: sc.metrics.drur_half_angle_deg.to_radians(),
+                class_start,
+                class_count,
+                w_skin: sc.skin.w_skin,
+                core_radius: sc.metrics.core_radius,
+                tree_stride: lay.stride as u32,
+                def_start: d,
+                n_def_all: lay.n_def_all as u32,
+                _pad: [0; 3],
+            }
+        })
+        .collect()
 }
 
 /// Level passes of a tree whose levels after the first are `levels`.
@@ -114,138 +185,82 @@ fn level_passes(
     Ok((out, bytes))
 }
 
+/// The metric buffers every pass shares.
+struct Shared<'a> {
+    m: &'a wgpu::ShaderModule,
+    partials: &'a wgpu::Buffer,
+    counters: &'a wgpu::Buffer,
+    views: &'a wgpu::Buffer,
+}
+
+/// The passes over agents: `metrics_agents` (level 0 of trees 0-2) and
+/// `metrics_keys` (into `keys`); and the bytes of their block buffer.
+fn agent_passes(sim: &GpuSim, sh: &Shared, lay: &Layout, keys: &wgpu::Buffer) -> Result<(Bound, Bound, u64)> {
+    let ctx = &sim.ctx;
+    let n = sim.len();
+    let sb = sim_buffers(sim);
+    let blocks_n = ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&lay.plan_n.levels[0]), n)?;
+    let (l, v) = member_bindings(
+        sb.all,
+        sim.mode,
+        &[(4, R), (5, R), (6, R), (8, R), (9, W), (10, W), (12, R), (13, R)],
+        &[sb.pos, sb.vel, sb.class, sb.barrier, sh.partials, sh.counters, sh.views, &blocks_n],
+    );
+    let invocations = lay.plan_n.levels[0].len() * REDUCE_WG;
+    let agents = bind_pass(ctx, sh.m, "metrics_agents", &l, &v, invocations, REDUCE_WG as u32)?;
+    let (l, v) = member_bindings(
+        sb.all,
+        sim.mode,
+        &[(4, R), (6, R), (7, R), (10, W), (11, W), (12, R)],
+        &[sb.pos, sb.class, sb.alert, sh.counters, keys, sh.views],
+    );
+    let keys = bind_pass(ctx, sh.m, "metrics_keys", &l, &v, n, workgroup_size())?;
+    Ok((agents, keys, blocks_n.size()))
+}
+
+/// Tree 3: `metrics_gaps` over the sorted keys and its level passes; and the
+/// bytes of their block buffers.
+fn gap_passes(sim: &GpuSim, sh: &Shared, lay: &Layout, sorted: &wgpu::Buffer) -> Result<(Bound, Vec<Bound>, u64)> {
+    let shifted_d = lay.plan_d.shifted(3 * lay.stride);
+    let blocks_d = sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), sim.len())?;
+    let gaps = bind_pass(
+        &sim.ctx,
+        sh.m,
+        "metrics_gaps",
+        &[(9, W), (11, W), (12, R), (13, R)],
+        &[sh.partials, sorted, sh.views, &blocks_d],
+        shifted_d[0].len() * REDUCE_WG,
+        REDUCE_WG as u32,
+    )?;
+    let (levels, bytes) = level_passes(sim, sh.m, sh.partials, &shifted_d[1..])?;
+    Ok((gaps, levels, bytes + blocks_d.size()))
+}
+
 impl GpuMetrics {
     fn new(sim: &GpuSim) -> Result<Self> {
         let ctx = &sim.ctx;
         let n = sim.len();
         let k = sim.members.len();
-        let ranges: Vec<_> = sim.members.iter().map(|m| m.range).collect();
-        let n_def_all: usize = ranges.iter().map(|r| r.n_defense).sum();
-        let mut def_start = Vec::with_capacity(k);
-        let mut acc = 0u32;
-        for r in &ranges {
-            def_start.push(acc);
-            acc += r.n_defense as u32;
-        }
-        let plan_n = TreePlan::new(&ranges.iter().map(|r| (r.start as u32, r.len as u32)).collect::<Vec<_>>());
-        let plan_d =
-            TreePlan::new(&ranges.iter().zip(&def_start).map(|(r, &d)| (d, r.n_defense as u32)).collect::<Vec<_>>());
-        let stride = plan_n.partials.max(plan_d.partials);
-        // A power of two, at least one local block (padding keys sort last).
-        let n_sorted = n_def_all.max(BITONIC_BLOCK).next_power_of_two();
+        let lay = Layout::of(sim);
+        let stride = lay.stride;
         let partials = ctx.storage("metric partials", (16 * 4 * stride) as u64, n, 16)?;
         let counters = ctx.storage("metric counters", 32 * k as u64, n, 1)?;
         let out = ctx.storage("metric results", (4 * 16 * k + 32 * k) as u64, n, 1)?;
-        let keys = ctx.storage("sort keys", (8 * n_sorted) as u64, n, 16)?;
-        let base: Vec<GpuMetricView> = sim
-            .members
-            .iter()
-            .zip(&def_start)
-            .map(|(m, &d)| {
-                let sc = &m.sc;
-                let mut class_start = [0u32; 4];
-                let mut class_count = [0u32; 4];
-                let mut acc = 0;
-                for c in 0..NUM_CLASSES {
-                    class_start[c] = acc;
-                    class_count[c] = sc.defense.counts[c];
-                    acc += sc.defense.counts[c];
-                }
-                GpuMetricView {
-                    centre: [0.0; 2],
-                    has_centre: 0,
-                    half_angle: sc.metrics.drur_half_angle_deg.to_radians(),
-                    class_start,
-                    class_count,
-                    w_skin: sc.skin.w_skin,
-                    core_radius: sc.metrics.core_radius,
-                    n_sorted: n_sorted as u32,
-                    tree_stride: stride as u32,
-                    def_start: d,
-                    n_def_all: n_def_all as u32,
-                    _pad: [0; 2],
-                }
-            })
-            .collect();
+        let base = member_views(sim, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
         let m = ctx.module("metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
-        let b = &sim.buf;
-        let rw = REDUCE_WG as u32;
-        let mut extra_bytes = keys.size();
-        let blocks_n = ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&plan_n.levels[0]), n)?;
-        let shifted_d = plan_d.shifted(3 * stride);
-        let blocks_d = ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), n)?;
-        extra_bytes += blocks_n.size() + blocks_d.size();
-        let (l, v) = member_bindings(
-            b,
-            sim.mode,
-            &[(4, R), (5, R), (6, R), (8, R), (9, W), (10, W), (12, R), (13, R)],
-            &[&b.pos, &b.vel, &b.class, &b.barrier, &partials, &counters, &views, &blocks_n],
-        );
-        let agents = bind_pass(ctx, &m, "metrics_agents", &l, &v, plan_n.levels[0].len() * REDUCE_WG, rw)?;
-        let (l, v) = member_bindings(
-            b,
-            sim.mode,
-            &[(4, R), (6, R), (7, R), (10, W), (11, W), (12, R)],
-            &[&b.pos, &b.class, &b.alert, &counters, &keys, &views],
-        );
-        let keys_pass = bind_pass(ctx, &m, "metrics_keys", &l, &v, n.max(n_sorted), workgroup_size())?;
-        // Bitonic sort: stages with partners closer than a block run inside
-        // workgroups (shared memory), the others one dispatch each.
-        let mut stages = Vec::new();
-        let stage = |j: usize, k: usize, local: bool| -> Result<Bound> {
-            let u =
-                ctx.uniform("bitonic stage", bytemuck::bytes_of(&GpuStage { j: j as u32, k: k as u32, _pad: [0; 2] }));
-            if local {
-                bind_pass(
-                    ctx,
-                    &m,
-                    "metrics_bitonic_local",
-                    &[(11, W), (12, R), (14, U)],
-                    &[&keys, &views, &u],
-                    n_sorted / 2,
-                    (BITONIC_BLOCK / 2) as u32,
-                )
-            } else {
-                bind_pass(
-                    ctx,
-                    &m,
-                    "metrics_bitonic",
-                    &[(11, W), (12, R), (14, U)],
-                    &[&keys, &views, &u],
-                    n_sorted,
-                    workgroup_size(),
-                )
-            }
-        };
-        stages.push(stage(0, 0, true)?);
-        let mut kk = 2 * BITONIC_BLOCK;
-        while kk <= n_sorted {
-            let mut j = kk / 2;
-            while j >= BITONIC_BLOCK {
-                stages.push(stage(j, kk, false)?);
-                j /= 2;
-            }
-            stages.push(stage(BITONIC_BLOCK / 2, kk, true)?);
-            kk *= 2;
-        }
-        let gaps = bind_pass(
-            ctx,
-            &m,
-            "metrics_gaps",
-            &[(9, W), (11, W), (12, R), (13, R)],
-            &[&partials, &keys, &views, &blocks_d],
-            shifted_d[0].len() * REDUCE_WG,
-            rw,
-        )?;
+        // Keys (4 member + class, azimuth): segments below 4 K.
+        let sort = GpuRadixSort::new(ctx, lay.n_def_all, NUM_CLASSES * k)?;
+        let sh = Shared { m: &m, partials: &partials, counters: &counters, views: &views };
+        let (agents, keys, mut extra_bytes) = agent_passes(sim, &sh, &lay, sort.keys())?;
+        let (gaps, levels_d, bytes) = gap_passes(sim, &sh, &lay, sort.sorted())?;
+        extra_bytes += bytes;
         let mut levels_n = Vec::new();
         for t in 0..3 {
-            let (l, bytes) = level_passes(sim, &m, &partials, &plan_n.shifted(t * stride)[1..])?;
+            let (l, bytes) = level_passes(sim, &m, &partials, &lay.plan_n.shifted(t * stride)[1..])?;
             levels_n.extend(l);
             extra_bytes += bytes;
         }
-        let (levels_d, bytes) = level_passes(sim, &m, &partials, &shifted_d[1..])?;
-        extra_bytes += bytes;
         ctx.check("creating the metric passes")?;
         Ok(GpuMetrics {
             views,
@@ -255,14 +270,14 @@ impl GpuMetrics {
             base,
             agents,
             levels_n,
-            keys: keys_pass,
-            stages,
+            keys,
+            sort,
             gaps,
             levels_d,
-            final_n: plan_n.finals as u64,
-            final_d: (3 * stride + plan_d.finals) as u64,
+            final_n: lay.plan_n.finals as u64,
+            final_d: (3 * stride + lay.plan_d.finals) as u64,
             stride: stride as u64,
-            n_def_all,
+            n_def_all: lay.n_def_all,
             extra_bytes,
         })
     }
@@ -274,15 +289,22 @@ impl GpuSim {
         if self.metrics.is_none() {
             self.metrics = Some(GpuMetrics::new(self)?);
         }
-        let k = self.members.len();
         // The Steps hold the leaders of the state (after the last step).
         let none = crate::cpu::select_barrier::RadixSelect::new(0, 0);
         for (m, st) in self.steps.iter_mut().enumerate() {
             *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default(), &none));
         }
-        let gm = self.metrics.as_ref().expect("created above");
+        self.ctx.queue.write_buffer(sim_buffers(self).step, 0, bytemuck::cast_slice(&self.steps));
+        self.metric_trees()?;
+        self.metric_gaps_and_counts()?;
+        Ok(&self.sums)
+    }
+
+    /// Phase 1: trees 0-2 (per-class sums of r and r^2, the threats' sums) into `self.sums`.
+    fn metric_trees(&mut self) -> Result<()> {
+        let gm = self.metrics.as_ref().expect("created by metric_sums");
         let ctx = &self.ctx;
-        ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
+        let k = self.members.len();
         ctx.queue.write_buffer(&gm.views, 0, bytemuck::cast_slice(&gm.base));
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         enc.clear_buffer(&gm.counters, 0, None);
@@ -306,7 +328,16 @@ impl GpuSim {
                 ..Default::default()
             };
         }
-        // The DRUR direction needs each threat group's centre: a second phase.
+        Ok(())
+    }
+
+    /// Phase 2, which needs each threat group's centre (for DRUR) from phase 1:
+    /// the sort keys and DRUR count, the sort, tree 3 (the gaps), the counters.
+    fn metric_gaps_and_counts(&mut self) -> Result<()> {
+        let gm = self.metrics.as_ref().expect("created by metric_sums");
+        let ctx = &self.ctx;
+        let k = self.members.len();
+        let kb = 16 * k as u64;
         let mut views = gm.base.clone();
         for ((v, s), mb) in views.iter_mut().zip(&self.sums).zip(&self.members) {
             if let Some(c) = crate::metrics::threat_centre(s, mb.range.n_threat()) {
@@ -320,9 +351,7 @@ impl GpuSim {
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         self.dispatch(&mut enc, &gm.keys);
         if gm.n_def_all > 0 {
-            for st in &gm.stages {
-                self.dispatch(&mut enc, st);
-            }
+            gm.sort.encode(|b| self.dispatch(&mut enc, b));
             self.dispatch(&mut enc, &gm.gaps);
             for l in &gm.levels_d {
                 self.dispatch(&mut enc, l);
@@ -347,6 +376,6 @@ impl GpuSim {
             s.drur_count = r[4];
             s.non_finite = r[5];
         }
-        Ok(&self.sums)
+        Ok(())
     }
 }

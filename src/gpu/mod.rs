@@ -6,6 +6,7 @@ pub mod external;
 pub mod metrics;
 pub mod render;
 pub mod sim;
+pub mod sort;
 pub mod types;
 
 pub use context::{backends, list_adapters, AdapterSummary, GpuContext};

@@ -138,7 +138,7 @@ fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
         ("pos", 8 * n),
         ("bucket_start", 4 * (table + 1)),
         ("coarse", 4 * Grid::coarse_size(n as usize) as u64),
-        ("sort keys", 8 * n.next_power_of_two().max(crate::gpu::metrics::BITONIC_BLOCK as u64)),
+        ("sort keys", 8 * n),
     ]
     .into_iter()
     .max_by_key(|&(_, b)| b)
