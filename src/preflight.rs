@@ -137,7 +137,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);
     b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(80 * k);
-    b += crate::gpu::sort::buffer_bytes(n_def, crate::params::NUM_CLASSES * k as usize);
+    b += crate::gpu::sort::buffer_bytes(n_def, crate::gpu::metrics::SEGMENTS_PER_MEMBER * k as usize);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
     b

@@ -9,8 +9,9 @@ use std::path::Path;
 
 use glam::Vec2;
 use skinswarm::cpu::CpuSim;
+use skinswarm::gpu::metrics::SEGMENTS_PER_MEMBER;
 use skinswarm::gpu::{GpuContext, GpuSim};
-use skinswarm::metrics::StepMetrics;
+use skinswarm::metrics::{MetricSums, StepMetrics};
 use skinswarm::params::{NUM_CLASSES, THREAT_CLASS};
 use skinswarm::rng::mix32;
 use skinswarm::run::{simulate, Engine};
@@ -321,6 +322,65 @@ fn metric_sums_on_the_gpu_match_the_cpu() {
     }
 }
 
+/// The counts and sums of the gap metric agree between `c` (CPU) and `g` (GPU).
+fn assert_sorted_metrics_agree(c: &MetricSums, g: &MetricSums, what: &str) {
+    // Counts from the same inputs and the same f32 distance formula: exact.
+    assert_eq!((c.in_band, c.in_strict, c.core, c.n_barrier), (g.in_band, g.in_strict, g.core, g.n_barrier), "{what}");
+    let close = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * a.abs().max(b.abs()).max(1e-9);
+    for k in 0..NUM_CLASSES {
+        // f64 sequential against an f32 tree of depth <= 3 over <= 1e4 terms: the
+        // tree's error is ~log2(n) ulp (~1e-6 relative); 1e-5 leaves a margin.
+        assert!(close(c.sum_r[k], g.sum_r[k], 1e-5), "{what} sum_r[{k}]: {} vs {}", c.sum_r[k], g.sum_r[k]);
+        // The gaps of the sorted azimuths: equal order (ties give a gap of 0 on
+        // both), azimuths apart by the atan2 ulps of the two backends; each squared
+        // deviation is good to ~1e-3 relative at gaps of ~2e-3 rad, the errors of
+        // different gaps do not add up coherently: 1e-3 over the sum.
+        assert!(close(c.gap_dev2[k], g.gap_dev2[k], 1e-3), "{what} gap_dev2[{k}]: {} vs {}", c.gap_dev2[k], g.gap_dev2[k]);
+    }
+}
+
+#[test]
+fn gap_metrics_agree_over_many_sort_tiles_with_ties() {
+    // ~9 000 defense agents: the radix sort's histogram and scatter run over
+    // five tiles of 2 048 keys, so the scan across tiles and the stable
+    // scatter between them matter.
+    let Some(ctx) = context() else { return };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/scaling.toml");
+    let sc = Scenario::load(&path, &["scale.agents=18000".into()]).unwrap_or_else(|e| panic!("{e}"));
+    let mut cpu = CpuSim::new(&sc);
+    let n_def = cpu.agents.n_defense;
+    assert!(n_def > 4 * skinswarm::gpu::sort::TILE, "{n_def} defense agents");
+    // Ties: every 7th defender on the one before it (equal azimuths, zero gaps).
+    for i in (7..n_def).step_by(7) {
+        cpu.agents.pos[i] = cpu.agents.pos[i - 1];
+    }
+    let mut gpu = GpuSim::from_state(&sc, cpu.agents.clone(), cpu.leaders(), ctx).unwrap_or_else(|e| panic!("{e}"));
+    let c = cpu.metric_sums()[0];
+    let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}"))[0];
+    assert_sorted_metrics_agree(&c, &g, "scaling at 18000");
+}
+
+#[test]
+fn gap_metrics_of_an_ensemble_of_65_members_agree_with_each_member() {
+    // 65 members: sort segments (4 member + class) up to 259 need two 8-bit
+    // segment passes after the four key passes.
+    let Some(ctx) = context() else { return };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/scaling.toml");
+    let members: Vec<Scenario> = (0..65)
+        .map(|m| {
+            let sets = ["scale.agents=40".to_string(), format!("seed={}", m + 1)];
+            Scenario::load(&path, &sets).unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    assert_eq!(skinswarm::gpu::sort::pass_count(SEGMENTS_PER_MEMBER * members.len()), 6);
+    let mut gpu = GpuSim::ensemble(&members, ctx).unwrap_or_else(|e| panic!("{e}"));
+    let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}")).to_vec();
+    for (m, sc) in members.iter().enumerate() {
+        let c = CpuSim::new(sc).metric_sums()[0];
+        assert_sorted_metrics_agree(&c, &g[m], &format!("member {m}"));
+    }
+}
+
 #[test]
 fn every_pass_agrees_with_reordering() {
     // Renumbering every 3 steps: the GPU gathers its buffers in grid order like the CPU.
@@ -351,9 +411,9 @@ fn every_pass_agrees_with_reordering() {
 
 #[test]
 fn metric_sums_match_with_a_multi_block_sort() {
-    // 1260 defenders: the azimuth keys (2048 padded) are sorted by the local
-    // block sort and the global stages of k = 1024 and 2048, which a wrong merge
-    // would betray in the gap sums; tolerances as in the single-block test above.
+    // 1260 defenders: one tile of the radix sort, scattered in five chunks of
+    // 256 keys, whose ranks a wrong offset between chunks would betray in the
+    // gap sums; tolerances as in the single-block test above.
     let Some(ctx) = context() else { return };
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/scaling.toml");
     let sc = Scenario::load(&path, &["scale.agents=2520".into()]).unwrap();

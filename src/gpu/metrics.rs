@@ -45,6 +45,11 @@ pub struct GpuMetricView {
 }
 const _: () = assert!(std::mem::size_of::<GpuMetricView>() == 80);
 
+/// Sort segments per member: `metrics_keys` keys a defender by `4 m + class`
+/// (a lane of a vec4 per class).
+pub const SEGMENTS_PER_MEMBER: usize = 4;
+const _: () = assert!(NUM_CLASSES <= SEGMENTS_PER_MEMBER);
+
 /// Buffers and passes of the metric reductions.
 pub struct GpuMetrics {
     views: wgpu::Buffer,
@@ -249,8 +254,7 @@ impl GpuMetrics {
         let base = member_views(sim, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
         let m = ctx.module("metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
-        // Keys (4 member + class, azimuth): segments below 4 K.
-        let sort = GpuRadixSort::new(ctx, lay.n_def_all, NUM_CLASSES * k)?;
+        let sort = GpuRadixSort::new(ctx, lay.n_def_all, SEGMENTS_PER_MEMBER * k)?;
         let sh = Shared { m: &m, partials: &partials, counters: &counters, views: &views };
         let (agents, keys, mut extra_bytes) = agent_passes(sim, &sh, &lay, sort.keys())?;
         let (gaps, levels_d, bytes) = gap_passes(sim, &sh, &lay, sort.sorted())?;
