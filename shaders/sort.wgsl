@@ -1,18 +1,18 @@
 // sort.wgsl: a stable LSD radix sort of (segment, key) pairs, 8 bits a pass
-// (driven by src/gpu/sort.rs, which prepends RADIX, SORT_WG, TILE_ITEMS and
-// TILE). One pass orders the pairs by the digit (SP.word's bits SP.shift ..
+// (driven by src/gpu/sort.rs, which prepends RADIX, SORT_WG, TILE_ITEMS, TILE,
+// SCAN_ITEMS and SCAN_BLOCK). One pass orders the pairs by the digit (SP.word's bits SP.shift ..
 // SP.shift + 7) and keeps the order of equal digits, so the passes over key
 // bits 0-31, then segment bits 0-7, 8-15, ... sort by (segment, key) with ties
-// in their input order. Each pass is three dispatches, all O(n):
+// in their input order. Each pass is five dispatches, all O(n):
 //   radix_histogram per tile of TILE pairs: the count of each digit, into
 //                   hist[digit * tiles + tile] (digit-major: the table's scan order)
-//   radix_scan      per digit: the exclusive scan of its row of hist (where its
-//                   pairs of each tile start among the digit's pairs), and the
-//                   digit's total
-//   radix_scatter   per tile: each pair to the start of its digit (the scan of
-//                   the totals) plus its tile's offset plus its rank among the
-//                   tile's earlier pairs of the same digit (from bit masks in
-//                   shared memory, which makes the scatter stable)
+//   radix_reduce    per block of SCAN_BLOCK entries of hist: their sum
+//   radix_spine     one workgroup: the exclusive scan of the block sums
+//   radix_down      per block: the exclusive scan of hist over the whole table,
+//                   in place: where the pairs of each (digit, tile) start
+//   radix_scatter   per tile: each pair to its (digit, tile)'s start plus its
+//                   rank among the tile's earlier pairs of the same digit (from
+//                   bit masks in shared memory, which makes the scatter stable)
 
 struct SortPass {
     n: u32, shift: u32, word: u32, tiles: u32,
@@ -22,7 +22,7 @@ struct SortPass {
 @group(0) @binding(21) var<storage, read> src: array<vec2<u32>>;
 @group(0) @binding(22) var<storage, read_write> dst: array<vec2<u32>>;
 @group(0) @binding(23) var<storage, read_write> hist: array<u32>;
-@group(0) @binding(24) var<storage, read_write> totals: array<u32>;
+@group(0) @binding(24) var<storage, read_write> block_sums: array<u32>;
 
 fn digit_of(p: vec2<u32>) -> u32 {
     return (p[SP.word] >> SP.shift) & (RADIX - 1u);
@@ -82,31 +82,77 @@ fn wg_exclusive_scan(lid: u32, v: u32) -> u32 {
     return sh[lid];
 }
 
-// One workgroup per digit: each thread rakes a run of `chunk` tiles (sum,
-// then prefixes), the workgroup scans the runs' sums.
+// The table's length and its scan blocks of SCAN_BLOCK entries.
+fn table_len() -> u32 {
+    return RADIX * SP.tiles;
+}
+
+fn scan_blocks() -> u32 {
+    return (table_len() + SCAN_BLOCK - 1u) / SCAN_BLOCK;
+}
+
+// The sum of thread lid's run of SCAN_ITEMS entries of `hist` from `first`.
+fn run_sum(first: u32, lid: u32) -> u32 {
+    var sum = 0u;
+    let end = min(first + (lid + 1u) * SCAN_ITEMS, table_len());
+    for (var i = first + lid * SCAN_ITEMS; i < end; i = i + 1u) {
+        sum = sum + hist[i];
+    }
+    return sum;
+}
+
+// Per scan block: the sum of its entries.
 @compute @workgroup_size(SORT_WG)
-fn radix_scan(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-              @builtin(local_invocation_index) lid: u32) {
-    let d = wid.y * nwg.x + wid.x;
-    if (d >= RADIX) {
+fn radix_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                @builtin(local_invocation_index) lid: u32) {
+    let b = wid.y * nwg.x + wid.x;
+    if (b >= scan_blocks()) {
         return;
     }
-    let row = d * SP.tiles;
-    let chunk = (SP.tiles + SORT_WG - 1u) / SORT_WG;
-    let first = min(lid * chunk, SP.tiles);
-    let last = min(first + chunk, SP.tiles);
-    var sum = 0u;
-    for (var t = first; t < last; t = t + 1u) {
-        sum = sum + hist[row + t];
-    }
-    var acc = wg_exclusive_scan(lid, sum);
-    for (var t = first; t < last; t = t + 1u) {
-        let c = hist[row + t];
-        hist[row + t] = acc;
-        acc = acc + c;
-    }
+    _ = wg_exclusive_scan(lid, run_sum(b * SCAN_BLOCK, lid));
     if (lid == 0u) {
-        totals[d] = sh_total;
+        block_sums[b] = sh_total;
+    }
+}
+
+// One workgroup: the exclusive scan of the blocks' sums, SCAN_BLOCK at a time.
+@compute @workgroup_size(SORT_WG)
+fn radix_spine(@builtin(local_invocation_index) lid: u32) {
+    let n = scan_blocks();
+    var carry = 0u;
+    for (var c = 0u; c < n; c = c + SCAN_BLOCK) {
+        let first = c + lid * SCAN_ITEMS;
+        let end = min(first + SCAN_ITEMS, n);
+        var sum = 0u;
+        for (var i = first; i < end; i = i + 1u) {
+            sum = sum + block_sums[i];
+        }
+        var acc = carry + wg_exclusive_scan(lid, sum);
+        for (var i = first; i < end; i = i + 1u) {
+            let v = block_sums[i];
+            block_sums[i] = acc;
+            acc = acc + v;
+        }
+        carry = carry + sh_total;
+    }
+}
+
+// Per scan block: its entries replaced by their exclusive prefix over the
+// whole table (the block's offset from the spine plus the prefix inside it).
+@compute @workgroup_size(SORT_WG)
+fn radix_down(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+              @builtin(local_invocation_index) lid: u32) {
+    let b = wid.y * nwg.x + wid.x;
+    if (b >= scan_blocks()) {
+        return;
+    }
+    let first = b * SCAN_BLOCK;
+    var acc = block_sums[b] + wg_exclusive_scan(lid, run_sum(first, lid));
+    let end = min(first + (lid + 1u) * SCAN_ITEMS, table_len());
+    for (var i = first + lid * SCAN_ITEMS; i < end; i = i + 1u) {
+        let v = hist[i];
+        hist[i] = acc;
+        acc = acc + v;
     }
 }
 
@@ -125,8 +171,7 @@ fn radix_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
         return;
     }
     // Thread lid owns digit lid (RADIX == SORT_WG).
-    let start = wg_exclusive_scan(lid, totals[lid]);
-    next_slot[lid] = start + hist[lid * SP.tiles + tile];
+    next_slot[lid] = hist[lid * SP.tiles + tile];
     for (var c = 0u; c < TILE_ITEMS; c = c + 1u) {
         for (var w = 0u; w < MASK_WORDS; w = w + 1u) {
             atomicStore(&masks[lid * MASK_WORDS + w], 0u);

@@ -1,8 +1,9 @@
 //! A stable LSD radix sort of `(segment, key)` pairs of `u32` on the GPU
 //! (`shaders/sort.wgsl`): 8 bits a pass, key bits first, then as many passes
 //! over the segment as its largest value needs. Each pass is a histogram per
-//! tile, a scan per digit of the (digit, tile) table and a stable scatter:
-//! O(n) work and three dispatches a pass, whatever n.
+//! tile, a work-efficient scan of the (digit, tile) table (reduce per block,
+//! scan of the block sums, down-sweep) and a stable scatter: O(n) work and
+//! five dispatches a pass, whatever n.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -20,6 +21,10 @@ pub const SORT_WG: usize = 256;
 pub const TILE_ITEMS: usize = 8;
 /// Pairs of one tile (one workgroup of the histogram and scatter).
 pub const TILE: usize = SORT_WG * TILE_ITEMS;
+/// Entries of the (digit, tile) table each thread of a scan workgroup adds up.
+pub const SCAN_ITEMS: usize = 16;
+/// Entries of one scan block (one workgroup of the reduce and down-sweep).
+pub const SCAN_BLOCK: usize = SORT_WG * SCAN_ITEMS;
 const _: () = assert!(RADIX == SORT_WG && SORT_WG % 32 == 0);
 
 /// Passes over the key (a `u32`, 8 bits a pass).
@@ -42,8 +47,8 @@ const _: () = assert!(std::mem::size_of::<GpuSortPass>() == 16);
 
 /// The sort's passes for `n` pairs: their uniforms, bound to two ping-pong buffers.
 pub struct GpuRadixSort {
-    /// Histogram, scan and scatter of each pass.
-    passes: Vec<[Bound; 3]>,
+    /// Histogram, scan (reduce, spine, down-sweep) and scatter of each pass.
+    passes: Vec<[Bound; 5]>,
     /// Where the pairs to sort are written.
     keys: wgpu::Buffer,
     /// The other half of the ping-pong.
@@ -56,7 +61,8 @@ pub struct GpuRadixSort {
 pub fn sort_wgsl() -> String {
     format!(
         "const RADIX: u32 = {RADIX}u;\nconst SORT_WG: u32 = {SORT_WG}u;\nconst TILE_ITEMS: u32 = {TILE_ITEMS}u;\n\
-         const TILE: u32 = {TILE}u;\n{}",
+         const TILE: u32 = {TILE}u;\nconst SCAN_ITEMS: u32 = {SCAN_ITEMS}u;\n\
+         const SCAN_BLOCK: u32 = {SCAN_BLOCK}u;\n{}",
         include_str!("../../shaders/sort.wgsl")
     )
 }
@@ -70,8 +76,8 @@ pub fn pass_count(segments: usize) -> u32 {
 /// Bytes of the buffers a sort of `n` pairs allocates (for the memory pre-flight).
 pub fn buffer_bytes(n: u64, segments: usize) -> u64 {
     let buf = |b: u64| b.max(16).next_multiple_of(16);
-    let tiles = n.div_ceil(TILE as u64);
-    2 * buf(8 * n) + buf(4 * RADIX as u64 * tiles) + buf(4 * RADIX as u64) + 16 * pass_count(segments) as u64
+    let table = RADIX as u64 * n.div_ceil(TILE as u64);
+    2 * buf(8 * n) + buf(4 * table) + buf(4 * table.div_ceil(SCAN_BLOCK as u64)) + 16 * pass_count(segments) as u64
 }
 
 impl GpuRadixSort {
@@ -80,8 +86,9 @@ impl GpuRadixSort {
         let tiles = n.div_ceil(TILE);
         let keys = ctx.storage("sort keys", 8 * n as u64, n, 16)?;
         let other = ctx.storage("sort keys (ping-pong)", 8 * n as u64, n, 16)?;
-        let hist = ctx.storage("sort histograms", (4 * RADIX * tiles) as u64, n, 4)?;
-        let totals = ctx.storage("sort digit totals", 4 * RADIX as u64, n, 1)?;
+        let table = RADIX * tiles;
+        let hist = ctx.storage("sort histograms", 4 * table as u64, n, 4)?;
+        let block_sums = ctx.storage("sort scan blocks", 4 * table.div_ceil(SCAN_BLOCK) as u64, n, 1)?;
         let m = ctx.module("sort", &sort_wgsl(), false, Members::One)?;
         let layout = [(20, U), (21, R), (22, W), (23, W), (24, W)];
         let mut passes = Vec::new();
@@ -90,16 +97,19 @@ impl GpuRadixSort {
             let sp = GpuSortPass { n: n as u32, shift, word, tiles: tiles as u32 };
             let u = ctx.uniform("sort pass", bytemuck::bytes_of(&sp));
             let (src, dst) = if p % 2 == 0 { (&keys, &other) } else { (&other, &keys) };
-            let bufs = [&u, src, dst, &hist, &totals];
+            let bufs = [&u, src, dst, &hist, &block_sums];
             let per_tile = tiles * SORT_WG;
+            let per_block = table.div_ceil(SCAN_BLOCK) * SORT_WG;
             let sw = SORT_WG as u32;
             passes.push([
                 bind_pass(ctx, &m, "radix_histogram", &layout, &bufs, per_tile, sw)?,
-                bind_pass(ctx, &m, "radix_scan", &layout, &bufs, RADIX * SORT_WG, sw)?,
+                bind_pass(ctx, &m, "radix_reduce", &layout, &bufs, per_block, sw)?,
+                bind_pass(ctx, &m, "radix_spine", &layout, &bufs, SORT_WG, sw)?,
+                bind_pass(ctx, &m, "radix_down", &layout, &bufs, per_block, sw)?,
                 bind_pass(ctx, &m, "radix_scatter", &layout, &bufs, per_tile, sw)?,
             ]);
         }
-        let bytes = keys.size() + other.size() + hist.size() + totals.size() + 16 * passes.len() as u64;
+        let bytes = keys.size() + other.size() + hist.size() + block_sums.size() + 16 * passes.len() as u64;
         Ok(GpuRadixSort { passes, keys, other, bytes, n })
     }
 
