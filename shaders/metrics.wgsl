@@ -3,7 +3,8 @@
 // so that no agent state is read back for the metrics. Sums use the fixed
 // summation tree of reduce_threats.wgsl (one tree per member, described by
 // `blocks`), on vec4 values; counts use atomics, one set per member.
-//   metrics_agents   per block of a member's agents: LQI counts, per-class sums of r and r^2 (trees 0, 1),
+//   metrics_agents   per block of a member's agents (counts per workgroup, then one atomic
+//                    add each): LQI counts, per-class sums of r and r^2 (trees 0, 1),
 //                    threat position and velocity sums (tree 2), core count, barrier count,
 //                    the count of agents with a non-finite position or velocity (the guard)
 //   metrics_level    further levels of a tree
@@ -53,6 +54,30 @@ fn tree_block4(lid: u32, v: vec4<f32>, out: u32) {
     }
 }
 
+var<workgroup> block3: array<array<vec4<f32>, 3>, REDUCE_WG>;
+
+// Three trees of tree_block4 at once (the same additions in the same order,
+// one set of barriers): v[t] into mpartials[t * stride + out].
+fn tree_block3x4(lid: u32, v: array<vec4<f32>, 3>, stride: u32, out: u32) {
+    block3[lid] = v;
+    for (var s = REDUCE_WG / 2u; s > 0u; s = s / 2u) {
+        workgroupBarrier();
+        if (lid < s) {
+            for (var t = 0u; t < 3u; t = t + 1u) {
+                block3[lid][t] = block3[lid][t] + block3[lid + s][t];
+            }
+        }
+    }
+    workgroupBarrier();
+    if (lid < 3u) {
+        mpartials[lid * stride + out] = block3[0][lid];
+    }
+}
+
+// The workgroup's counts of metrics_agents (in_band, in_strict, core,
+// n_barrier, non_finite), added to the member's once.
+var<workgroup> wg_counts: array<atomic<u32>, 5>;
+
 fn lane(k: u32, x: f32) -> vec4<f32> {
     var v = vec4<f32>(0.0);
     v[k] = x;
@@ -70,32 +95,46 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     enter_member(b.member);
     let M = views[b.member];
     let i = b.first + lid;
-    var t0 = vec4<f32>(0.0);
-    var t1 = vec4<f32>(0.0);
-    var t2 = vec4<f32>(0.0);
+    if (lid < 5u) {
+        atomicStore(&wg_counts[lid], 0u);
+    }
+    workgroupBarrier();
+    // Trees 0, 1 and 2.
+    var t = array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
     if (lid < b.count) {
         // The finite-state guard: an exponent of all ones is inf or NaN (a
         // bit test, which no fast-math assumption removes).
         let bits = bitcast<vec4<u32>>(vec4<f32>(pos[i], vel[i])) & vec4<u32>(0x7f800000u);
-        if (any(bits == vec4<u32>(0x7f800000u))) { atomicAdd(&mcounters[b.member].non_finite, 1u); }
+        if (any(bits == vec4<u32>(0x7f800000u))) { atomicAdd(&wg_counts[4], 1u); }
         if (i < P.n_defense) {
             let k = agent_class[i];
             let r = length(pos[i] - S.q_d);
             let r_diff = abs(r - P.r_target[k]);
-            if (r_diff <= M.w_skin) { atomicAdd(&mcounters[b.member].in_band, 1u); }
-            if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&mcounters[b.member].in_strict, 1u); }
-            if (barrier_bits[i] != 0u) { atomicAdd(&mcounters[b.member].n_barrier, 1u); }
-            t0 = lane(k, r);
-            t1 = lane(k, r * r);
+            if (r_diff <= M.w_skin) { atomicAdd(&wg_counts[0], 1u); }
+            if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&wg_counts[1], 1u); }
+            if (barrier_bits[i] != 0u) { atomicAdd(&wg_counts[3], 1u); }
+            t[0] = lane(k, r);
+            t[1] = lane(k, r * r);
         } else {
             let e = pos[i] - S.q_d;
-            if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&mcounters[b.member].core, 1u); }
-            t2 = vec4<f32>(pos[i], vel[i]);
+            if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&wg_counts[2], 1u); }
+            t[2] = vec4<f32>(pos[i], vel[i]);
         }
     }
-    tree_block4(lid, t0, b.out);
-    tree_block4(lid, t1, M.tree_stride + b.out);
-    tree_block4(lid, t2, 2u * M.tree_stride + b.out);
+    tree_block3x4(lid, t, M.tree_stride, b.out);
+    // (tree_block3x4 ends on a barrier: every count is in.)
+    if (lid < 5u) {
+        let c = atomicLoad(&wg_counts[lid]);
+        if (c != 0u) {
+            switch lid {
+                case 0u: { atomicAdd(&mcounters[b.member].in_band, c); }
+                case 1u: { atomicAdd(&mcounters[b.member].in_strict, c); }
+                case 2u: { atomicAdd(&mcounters[b.member].core, c); }
+                case 3u: { atomicAdd(&mcounters[b.member].n_barrier, c); }
+                default: { atomicAdd(&mcounters[b.member].non_finite, c); }
+            }
+        }
+    }
 }
 
 @compute @workgroup_size(REDUCE_WG)
