@@ -88,7 +88,7 @@ impl GpuMetrics {
 /// names [`GpuSim`]'s buffers.
 struct SimBuffers<'a> {
     /// All of them, for the Params, Step and `member_of` bindings.
-    all: &'a crate::gpu::sim::Buffers,
+    all: &'a crate::gpu::buffers::Buffers,
     pos: &'a wgpu::Buffer,
     vel: &'a wgpu::Buffer,
     class: &'a wgpu::Buffer,
@@ -294,9 +294,8 @@ impl GpuSim {
             self.metrics = Some(GpuMetrics::new(self)?);
         }
         // The Steps hold the leaders of the state (after the last step).
-        let none = crate::cpu::select_barrier::RadixSelect::new(0, 0);
         for (m, st) in self.steps.iter_mut().enumerate() {
-            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default(), &none));
+            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default()));
         }
         self.ctx.queue.write_buffer(sim_buffers(self).step, 0, bytemuck::cast_slice(&self.steps));
         self.metric_trees()?;
