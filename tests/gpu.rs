@@ -335,7 +335,12 @@ fn assert_sorted_metrics_agree(c: &MetricSums, g: &MetricSums, what: &str) {
         // both), azimuths apart by the atan2 ulps of the two backends; each squared
         // deviation is good to ~1e-3 relative at gaps of ~2e-3 rad, the errors of
         // different gaps do not add up coherently: 1e-3 over the sum.
-        assert!(close(c.gap_dev2[k], g.gap_dev2[k], 1e-3), "{what} gap_dev2[{k}]: {} vs {}", c.gap_dev2[k], g.gap_dev2[k]);
+        assert!(
+            close(c.gap_dev2[k], g.gap_dev2[k], 1e-3),
+            "{what} gap_dev2[{k}]: {} vs {}",
+            c.gap_dev2[k],
+            g.gap_dev2[k]
+        );
     }
 }
 

@@ -99,7 +99,15 @@ struct SimBuffers<'a> {
 
 fn sim_buffers(sim: &GpuSim) -> SimBuffers<'_> {
     let b = &sim.buf;
-    SimBuffers { all: b, pos: &b.pos, vel: &b.vel, class: &b.class, alert: &b.alert, barrier: &b.barrier, step: &b.step }
+    SimBuffers {
+        all: b,
+        pos: &b.pos,
+        vel: &b.vel,
+        class: &b.class,
+        alert: &b.alert,
+        barrier: &b.barrier,
+        step: &b.step,
+    }
 }
 
 /// Where each member's agents and defense agents lie in the trees and the sort.
