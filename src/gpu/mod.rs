@@ -9,6 +9,7 @@ pub mod reflect;
 pub mod render;
 pub(crate) mod runner;
 pub mod sim;
+pub mod sort;
 mod step;
 pub mod types;
 
