@@ -3,25 +3,22 @@
 // so that no agent state is read back for the metrics. Sums use the fixed
 // summation tree of reduce_threats.wgsl (one tree per member, described by
 // `blocks`), on vec4 values; counts use atomics, one set per member.
-//   metrics_agents   per block of a member's agents: LQI counts, per-class sums of r and r^2 (trees 0, 1),
+//   metrics_agents   per block of a member's agents (counts per workgroup, then one atomic
+//                    add each): LQI counts, per-class sums of r and r^2 (trees 0, 1),
 //                    threat position and velocity sums (tree 2), core count, barrier count,
 //                    the count of agents with a non-finite position or velocity (the guard)
 //   metrics_level    further levels of a tree
-//   metrics_keys     per defense agent: sort key (member, class, order_key(azimuth)) in the
-//                    member's slots; padding keys last; the DRUR count
-//   metrics_bitonic  one compare-exchange stage of a bitonic sort of the keys
+//   metrics_keys     per defense agent: sort key (4 member + class, order_key(azimuth)) in the
+//                    member's slots; the DRUR count
+//   (the keys are then sorted by the radix sort of sort.wgsl, src/gpu/sort.rs)
 //   metrics_gaps     per block of a member's sorted keys: (gap - 2 pi / n_k)^2 into lane k of tree 3
 
 struct MetricView {
     centre: vec2<f32>, has_centre: u32, half_angle: f32,
     class_start: vec4<u32>,
     class_count: vec4<u32>,
-    w_skin: f32, core_radius: f32, n_sorted: u32, tree_stride: u32,
-    def_start: u32, n_def_all: u32, _pad0: u32, _pad1: u32,
-}
-
-struct Stage {
-    j: u32, k: u32, _pad0: u32, _pad1: u32,
+    w_skin: f32, core_radius: f32, tree_stride: u32, def_start: u32,
+    n_def_all: u32, _pad0: u32, _pad1: u32, _pad2: u32,
 }
 
 struct MetricCounters {
@@ -39,7 +36,6 @@ struct MetricCounters {
 @group(0) @binding(11) var<storage, read_write> sort_keys: array<vec2<u32>>;
 @group(0) @binding(12) var<storage, read> views: array<MetricView>;
 @group(0) @binding(13) var<storage, read> blocks: array<Block>;
-@group(0) @binding(14) var<uniform> B: Stage;
 
 var<workgroup> block: array<vec4<f32>, REDUCE_WG>;
 
@@ -58,6 +54,30 @@ fn tree_block4(lid: u32, v: vec4<f32>, out: u32) {
     }
 }
 
+var<workgroup> block3: array<array<vec4<f32>, 3>, REDUCE_WG>;
+
+// Three trees of tree_block4 at once (the same additions in the same order,
+// one set of barriers): v[t] into mpartials[t * stride + out].
+fn tree_block3x4(lid: u32, v: array<vec4<f32>, 3>, stride: u32, out: u32) {
+    block3[lid] = v;
+    for (var s = REDUCE_WG / 2u; s > 0u; s = s / 2u) {
+        workgroupBarrier();
+        if (lid < s) {
+            for (var t = 0u; t < 3u; t = t + 1u) {
+                block3[lid][t] = block3[lid][t] + block3[lid + s][t];
+            }
+        }
+    }
+    workgroupBarrier();
+    if (lid < 3u) {
+        mpartials[lid * stride + out] = block3[0][lid];
+    }
+}
+
+// The workgroup's counts of metrics_agents (in_band, in_strict, core,
+// n_barrier, non_finite), added to the member's once.
+var<workgroup> wg_counts: array<atomic<u32>, 5>;
+
 fn lane(k: u32, x: f32) -> vec4<f32> {
     var v = vec4<f32>(0.0);
     v[k] = x;
@@ -75,32 +95,46 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     enter_member(b.member);
     let M = views[b.member];
     let i = b.first + lid;
-    var t0 = vec4<f32>(0.0);
-    var t1 = vec4<f32>(0.0);
-    var t2 = vec4<f32>(0.0);
+    if (lid < 5u) {
+        atomicStore(&wg_counts[lid], 0u);
+    }
+    workgroupBarrier();
+    // Trees 0, 1 and 2.
+    var t = array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
     if (lid < b.count) {
         // The finite-state guard: an exponent of all ones is inf or NaN (a
         // bit test, which no fast-math assumption removes).
         let bits = bitcast<vec4<u32>>(vec4<f32>(pos[i], vel[i])) & vec4<u32>(0x7f800000u);
-        if (any(bits == vec4<u32>(0x7f800000u))) { atomicAdd(&mcounters[b.member].non_finite, 1u); }
+        if (any(bits == vec4<u32>(0x7f800000u))) { atomicAdd(&wg_counts[4], 1u); }
         if (i < P.n_defense) {
             let k = agent_class[i];
             let r = length(pos[i] - S.q_d);
             let r_diff = abs(r - P.r_target[k]);
-            if (r_diff <= M.w_skin) { atomicAdd(&mcounters[b.member].in_band, 1u); }
-            if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&mcounters[b.member].in_strict, 1u); }
-            if (barrier_bits[i] != 0u) { atomicAdd(&mcounters[b.member].n_barrier, 1u); }
-            t0 = lane(k, r);
-            t1 = lane(k, r * r);
+            if (r_diff <= M.w_skin) { atomicAdd(&wg_counts[0], 1u); }
+            if (r_diff <= 0.5 * M.w_skin) { atomicAdd(&wg_counts[1], 1u); }
+            if (barrier_bits[i] != 0u) { atomicAdd(&wg_counts[3], 1u); }
+            t[0] = lane(k, r);
+            t[1] = lane(k, r * r);
         } else {
             let e = pos[i] - S.q_d;
-            if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&mcounters[b.member].core, 1u); }
-            t2 = vec4<f32>(pos[i], vel[i]);
+            if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&wg_counts[2], 1u); }
+            t[2] = vec4<f32>(pos[i], vel[i]);
         }
     }
-    tree_block4(lid, t0, b.out);
-    tree_block4(lid, t1, M.tree_stride + b.out);
-    tree_block4(lid, t2, 2u * M.tree_stride + b.out);
+    tree_block3x4(lid, t, M.tree_stride, b.out);
+    // (tree_block3x4 ends on a barrier: every count is in.)
+    if (lid < 5u) {
+        let c = atomicLoad(&wg_counts[lid]);
+        if (c != 0u) {
+            switch lid {
+                case 0u: { atomicAdd(&mcounters[b.member].in_band, c); }
+                case 1u: { atomicAdd(&mcounters[b.member].in_strict, c); }
+                case 2u: { atomicAdd(&mcounters[b.member].core, c); }
+                case 3u: { atomicAdd(&mcounters[b.member].n_barrier, c); }
+                default: { atomicAdd(&mcounters[b.member].non_finite, c); }
+            }
+        }
+    }
 }
 
 @compute @workgroup_size(REDUCE_WG)
@@ -129,11 +163,6 @@ fn from_key(b: u32) -> f32 {
 fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
     let t = linear_index(wid, nwg, lid, WG);
-    let all = views[0];
-    // Padding slots after every member's defense sort last.
-    if (t >= all.n_def_all && t < all.n_sorted) {
-        sort_keys[t] = vec2<u32>(0xffffffffu, 0xffffffffu);
-    }
     if (!enter_agent(t) || t >= P.n_defense) {
         return;
     }
@@ -150,71 +179,6 @@ fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
             atomicAdd(&mcounters[m].drur, 1u);
         }
     }
-}
-
-fn key_less(a: vec2<u32>, b: vec2<u32>) -> bool {
-    return a.x < b.x || (a.x == b.x && a.y < b.y);
-}
-
-@compute @workgroup_size(WG)
-fn metrics_bitonic(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-                   @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wid, nwg, lid, WG);
-    let l = i ^ B.j;
-    if (i >= views[0].n_sorted || l <= i) {
-        return;
-    }
-    let a = sort_keys[i];
-    let b = sort_keys[l];
-    let ascending = (i & B.k) == 0u;
-    if (ascending == key_less(b, a)) {
-        sort_keys[i] = b;
-        sort_keys[l] = a;
-    }
-}
-
-// Keys sorted inside one workgroup (twin of BITONIC_BLOCK in src/gpu/metrics.rs).
-const BLOCK: u32 = 512u;
-var<workgroup> skeys: array<vec2<u32>, BLOCK>;
-
-// The stages whose partners lie in one block of BLOCK keys, in shared memory:
-// with B.k = 0 every stage of k = 2 .. BLOCK (a full sort of each block, in the
-// direction the global sort needs); otherwise the stages j = B.j .. 1 of B.k.
-@compute @workgroup_size(256)
-fn metrics_bitonic_local(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-                         @builtin(local_invocation_index) lid: u32) {
-    let base = (wid.y * nwg.x + wid.x) * BLOCK;
-    if (base >= views[0].n_sorted) {
-        return;
-    }
-    skeys[lid] = sort_keys[base + lid];
-    skeys[lid + 256u] = sort_keys[base + lid + 256u];
-    var k = B.k;
-    var k_end = B.k;
-    if (B.k == 0u) {
-        k = 2u;
-        k_end = BLOCK;
-    }
-    for (; k <= k_end; k = k * 2u) {
-        var j = B.j;
-        if (B.k == 0u) {
-            j = k / 2u;
-        }
-        for (; j > 0u; j = j / 2u) {
-            workgroupBarrier();
-            let i = (lid / j) * 2u * j + (lid % j);
-            let a = skeys[i];
-            let b = skeys[i + j];
-            let ascending = ((base + i) & k) == 0u;
-            if (ascending == key_less(b, a)) {
-                skeys[i] = b;
-                skeys[i + j] = a;
-            }
-        }
-    }
-    workgroupBarrier();
-    sort_keys[base + lid] = skeys[lid];
-    sort_keys[base + lid + 256u] = skeys[lid + 256u];
 }
 
 @compute @workgroup_size(REDUCE_WG)

@@ -1,11 +1,59 @@
 // propagate.wgsl: one hop of alert propagation, twin of src/cpu/propagate.rs.
 // Linked when closer than the larger of the two communication radii r_k; the
-// first alerted partner is enough.
+// first alerted partner is enough. Entry points, in dispatch order:
+//   propagate_index  per defense agent: count the sensed ones per grid bucket
+//                    and per coarse bucket (into `flagged`, cleared before;
+//                    twin of Grid::index_flags)
+//   propagate        per defense agent: its alert after one hop
+// The CPU twin's exact early exits are kept: a sensed agent is alerted without
+// a visit; an agent with no sensed defender in the coarse cells covering its
+// square (the detection's coarse table, edge at least the square's side, so
+// at most four cells) stops there, as the CPU's per-cell counts answer the
+// same question for the whole square at once; and the visit skips every cell
+// whose bucket holds no sensed defender. A bucket may also hold other cells
+// (hashing): its count can only say "maybe", never skip a sensed partner, so
+// the result is the full visit's, bit for bit.
+//
+// `flagged` holds table_all() fine-bucket counts (the grid's buckets, group 0
+// half used), then the coarse-bucket counts (indexed as `coarse`).
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
 @group(0) @binding(6) var<storage, read> sensed: array<u32>;
 @group(0) @binding(7) var<storage, read_write> alert: array<u32>;
+@group(0) @binding(8) var<storage, read_write> flagged: array<atomic<u32>>;
+
+@compute @workgroup_size(WG)
+fn propagate_index(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (!enter_agent(i) || i >= P.n_defense) {
+        return;
+    }
+    if (sensed[i] != 0u) {
+        // The bucket grid_count gave agent i (its cell, group 0), and its
+        // coarse bucket as grid_coarse counts it.
+        let p = pos[i];
+        atomicAdd(&flagged[bucket_of(cell_of(p), 0u)], 1u);
+        atomicAdd(&flagged[table_all() + coarse_bucket_of(cell_at(p, P.coarse_inv), 0u)], 1u);
+    }
+}
+
+// False when no sensed defender lies in the coarse cells that cover the
+// square of half-side radius about p (twin of may_have in grid.wgsl over the
+// coarse counts of sensed defenders).
+fn may_be_flagged(p: vec2<f32>, radius: f32) -> bool {
+    let lo = cell_at(p - vec2<f32>(radius), P.coarse_inv);
+    let hi = cell_at(p + vec2<f32>(radius), P.coarse_inv);
+    for (var cy = lo.y; cy <= hi.y; cy++) {
+        for (var cx = lo.x; cx <= hi.x; cx++) {
+            if (atomicLoad(&flagged[table_all() + coarse_bucket_of(vec2<i32>(cx, cy), 0u)]) > 0u) {
+                return true;
+            }
+        }
+    }
+    return false;
+}
 
 @compute @workgroup_size(WG)
 fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -19,19 +67,35 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
         return;
     }
     let p = pos[i];
+    if (!may_be_flagged(p, P.r_max)) {
+        alert[i] = 0u;
+        return;
+    }
     let rc_i = P.r[agent_class[i]];
-    var heard = 0u;
-    var it = neighbours(p, P.r_max, 0u);
-    while (next_neighbour(&it)) {
-        let e = entries[it.cur];
-        let j = e.id;
-        if (j < P.n_defense && j != i && sensed[j] != 0u) {
-            let link = max(rc_i, P.r[agent_class[j]]);
-            if (length(e.pos - p) < link) {
-                heard = 1u;
-                break;
+    // The cells of Grid::visit's square, in its order, each bucket's entries
+    // filtered by cell and group (as next_neighbour in grid.wgsl), buckets
+    // without a sensed defender skipped.
+    let cr = cell_range(p, P.r_max);
+    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
+        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
+            let c = vec2<i32>(cx, cy);
+            let b = bucket_of(c, 0u);
+            if (atomicLoad(&flagged[b]) == 0u) {
+                continue;
+            }
+            let end = bucket_start[b + 1u];
+            for (var k = bucket_start[b]; k < end; k++) {
+                let e = entries[k];
+                let j = e.id;
+                if (all(e.cell == c) && e.group == 0u && j != i && sensed[j] != 0u) {
+                    let link = max(rc_i, P.r[agent_class[j]]);
+                    if (length(e.pos - p) < link) {
+                        alert[i] = 1u;
+                        return;
+                    }
+                }
             }
         }
     }
-    alert[i] = heard;
+    alert[i] = 0u;
 }

@@ -28,6 +28,9 @@ pub enum Domain {
     Defense,
     /// The grid's buckets (of every member's table).
     Cells,
+    /// One workgroup per block of the bucket scan (`REDUCE_WG * SCAN_PER`
+    /// buckets, [`crate::gpu::context::scan_invocations`]).
+    ScanBlocks,
     /// A single invocation.
     One,
     /// One invocation per member.
@@ -185,7 +188,7 @@ pub enum Stage {
     Host(Host),
 }
 
-use Domain::{Agents, Cells, Defense, MemberGroups, Members, One};
+use Domain::{Agents, Cells, Defense, MemberGroups, Members, One, ScanBlocks};
 use Extent::{Agents as AllAgents, Defense as Def};
 use Gpu::{Clear, If, Renumber, Rounds, Run, RunIndirect, Save, Tree};
 
@@ -204,7 +207,7 @@ pub const STEP: &[Stage] = &[
         gpu: &[
             Clear(&["bucket_count", "coarse"]),
             Run("grid_count", Agents),
-            Run("grid_scan_local", Cells),
+            Run("grid_scan_local", ScanBlocks),
             Run("grid_scan_blocks", One),
             Run("grid_scan_add", Cells),
             Run("grid_scatter", Agents),
@@ -230,7 +233,7 @@ pub const STEP: &[Stage] = &[
         shader: "propagate",
         grid: true,
         when: When::Adaptive,
-        gpu: &[Run("propagate", Defense)],
+        gpu: &[Clear(&["flagged"]), Run("propagate_index", Defense), Run("propagate", Defense)],
         cpu: twin::propagate,
         traces: &[Out::U32("alert", Def)],
     }),

@@ -85,7 +85,7 @@ fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
         ("pos", 8 * n),
         ("bucket_start", 4 * (table + 1)),
         ("coarse", 4 * Grid::coarse_size(n as usize) as u64),
-        ("sort keys", 8 * n.next_power_of_two().max(crate::gpu::metrics::BITONIC_BLOCK as u64)),
+        ("sort keys", 8 * n),
     ]
     .into_iter()
     .max_by_key(|&(_, b)| b)
@@ -484,10 +484,7 @@ impl GpuSim {
 
     /// Waits until the GPU has finished all submitted work.
     pub fn finish(&self) -> Result<()> {
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| crate::Error::Gpu { during: "waiting for the GPU".into(), message: e.to_string() })?;
+        self.ctx.wait()?;
         self.ctx.check("running a step")
     }
 }
