@@ -128,7 +128,9 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
     // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
     b += 4 * buf(8 * n) + 8 * buf(4 * n) + buf(24 * n);
+    // bucket_count, cursor; bucket_start; block_sums; coarse; flagged (fine and coarse buckets).
     b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
+    b += buf(4 * (table + coarse));
     b += 2 * buf(4 * def_end) + buf(8 * def_end);
     b += buf(8 * partials) + buf(16 * k) + buf(4 * 256 * k);
     // Per member: constants (P), step values (S), the selection state, the
@@ -137,13 +139,15 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     use crate::gpu::types::{GpuParams, GpuSelect, GpuStep};
     b += per(size_of::<GpuParams>()) + per(size_of::<GpuStep>()) + per(size_of::<GpuSelect>()) + per(8);
     b += per(crate::gpu::buffers::READBACK_PER_MEMBER);
+    // The selection rounds' indirect arguments and full grid.
+    b += 2 * buf(16);
     // The sim's tree blocks: one buffer per level.
     b += tree_level_buffers(&lens);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
     let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);
-    let n_sorted = (n_def.max(crate::gpu::metrics::BITONIC_BLOCK as u64)).next_power_of_two();
-    b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(8 * n_sorted) + buf(80 * k);
+    b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(80 * k);
+    b += crate::gpu::sort::buffer_bytes(n_def, crate::gpu::metrics::SEGMENTS_PER_MEMBER * k as usize);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);
     b

@@ -29,6 +29,8 @@ pub(crate) struct Dims<'a> {
     pub params: &'a [u8],
     /// The member of every agent, as bytes.
     pub member_of: &'a [u8],
+    /// Workgroups (x, y) of a defense pass: the indirect dispatches' full size.
+    pub defense_groups: [u32; 2],
 }
 
 /// How big a buffer is.
@@ -46,6 +48,8 @@ pub(crate) enum Size {
     ScanBlocks,
     /// One `u32` per coarse bucket.
     Coarse,
+    /// One `u32` per grid bucket, then one per coarse bucket.
+    CellsAndCoarse,
     /// One `vec2<f32>` per partial sum of the trees.
     Partials,
     /// Bytes per member.
@@ -56,6 +60,10 @@ pub(crate) enum Size {
     Step,
     /// The member of every agent.
     MemberOf,
+    /// Indirect dispatch arguments (x, y, z workgroups), written by the GPU.
+    Indirect,
+    /// The workgroups (x, y) of a full defense pass.
+    DefenseGroups,
 }
 
 impl Dims<'_> {
@@ -70,6 +78,7 @@ impl Dims<'_> {
             Size::CellsPlus1 => st(4 * (self.table + 1), 16),
             Size::ScanBlocks => st(4 * self.table.div_ceil(REDUCE_WG), 1),
             Size::Coarse => st(4 * self.coarse, 4),
+            Size::CellsAndCoarse => st(4 * (self.table + self.coarse), 16),
             Size::Partials => st(8 * self.partials, 1),
             Size::Members(b) => st(b * self.members, 1),
             Size::Params => match self.mode {
@@ -81,6 +90,8 @@ impl Dims<'_> {
                 Members::Many => st(std::mem::size_of::<GpuStep>() * self.members, 0),
             },
             Size::MemberOf => ctx.storage_init(name, self.member_of, n),
+            Size::Indirect => ctx.indirect_args(name),
+            Size::DefenseGroups => ctx.storage_init(name, bytemuck::cast_slice(&self.defense_groups), n),
         }
     }
 }
@@ -160,6 +171,8 @@ step_buffers! {
     sorted_ids: Size::Agents(4),
     /// The coarse occupancy table of detection and contact.
     coarse: Size::Coarse,
+    /// Sensed defenders per grid bucket, then per coarse bucket (propagate's early exits).
+    flagged: Size::CellsAndCoarse,
     /// Gather target of the renumbering.
     scratch: Size::Agents(8),
     /// The grid's entries in bucket order.
@@ -180,6 +193,10 @@ step_buffers! {
     select_state: Size::Members(std::mem::size_of::<GpuSelect>()),
     /// The centre of the perceived threats.
     centroid: Size::Members(8),
+    /// The next selection round's histogram dispatch (0 workgroups once every member is done).
+    select_args: Size::Indirect,
+    /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.
+    select_grid: Size::DefenseGroups,
     /// What the host stage reads: the slots of [`crate::step::Slot`].
     readback: Size::Members(READBACK_PER_MEMBER),
 }

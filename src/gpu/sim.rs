@@ -14,7 +14,7 @@ pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::Dims;
 use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
-use crate::gpu::types::{GpuParams, GpuStep, MemberLayout, TreePlan};
+use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
@@ -85,7 +85,7 @@ fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
         ("pos", 8 * n),
         ("bucket_start", 4 * (table + 1)),
         ("coarse", 4 * Grid::coarse_size(n as usize) as u64),
-        ("sort keys", 8 * n.next_power_of_two().max(crate::gpu::metrics::BITONIC_BLOCK as u64)),
+        ("sort keys", 8 * n),
     ]
     .into_iter()
     .max_by_key(|&(_, b)| b)
@@ -268,6 +268,11 @@ impl GpuSim {
             mode,
             params: bytes_of(&params),
             member_of: bytes_of(&member_of),
+            defense_groups: {
+                let nd = if mode == Members::One { n_def } else { n };
+                let (x, y) = groups(nd, workgroup_size(), ctx.summary.max_compute_workgroups_per_dimension);
+                [x, y]
+            },
         };
         let buf = Buffers::new(&ctx, &dims, tree)?;
         // Defense passes: a single simulation's defense is 0..n_def; an
@@ -443,6 +448,12 @@ impl GpuSim {
     }
 
     pub(crate) fn dispatch(&self, enc: &mut wgpu::CommandEncoder, b: &Bound) {
+        self.dispatch_with(enc, b, None);
+    }
+
+    /// Dispatches `b`, over its workgroups or, with `indirect`, over the
+    /// workgroup counts the GPU wrote there (none when the x count is 0).
+    pub(crate) fn dispatch_with(&self, enc: &mut wgpu::CommandEncoder, b: &Bound, indirect: Option<&wgpu::Buffer>) {
         let (x, y) = groups(b.invocations, b.size, self.ctx.summary.max_compute_workgroups_per_dimension);
         let mut prof = self.profiler.borrow_mut();
         let slot = prof.as_mut().and_then(|p| p.claim(&b.pass.name));
@@ -455,7 +466,10 @@ impl GpuSim {
             .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&b.pass.name), timestamp_writes: writes });
         cp.set_pipeline(&b.pass.pipeline);
         cp.set_bind_group(0, &b.group, &[]);
-        cp.dispatch_workgroups(x, y, 1);
+        match indirect {
+            Some(args) => cp.dispatch_workgroups_indirect(args, 0),
+            None => cp.dispatch_workgroups(x, y, 1),
+        }
     }
 
     pub(crate) fn submit(&self, enc: wgpu::CommandEncoder) -> wgpu::CommandEncoder {
@@ -470,10 +484,7 @@ impl GpuSim {
 
     /// Waits until the GPU has finished all submitted work.
     pub fn finish(&self) -> Result<()> {
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| crate::Error::Gpu { during: "waiting for the GPU".into(), message: e.to_string() })?;
+        self.ctx.wait()?;
         self.ctx.check("running a step")
     }
 }
