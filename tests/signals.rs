@@ -256,7 +256,8 @@ fn sigint_stops_bench_between_measurements_from_any_directory() {
     let rows: Vec<&str> = text.lines().skip(1).collect();
     assert_eq!(rows.len(), done, "bench.csv holds every finished measurement");
     assert!((1..400).contains(&done), "{done}");
-    assert!(rows.iter().all(|r| r.starts_with("cpu,") && r.split(',').count() == 11), "{text}");
+    let columns = skinswarm::bench::HEADER.split(',').count();
+    assert!(rows.iter().all(|r| r.starts_with("cpu,") && r.split(',').count() == columns), "{text}");
     assert_no_partial(tmp.path());
 }
 
