@@ -28,6 +28,9 @@ pub enum Domain {
     Defense,
     /// The grid's buckets (of every member's table).
     Cells,
+    /// One workgroup per block of the bucket scan (`REDUCE_WG * SCAN_PER`
+    /// buckets, [`crate::gpu::context::scan_invocations`]).
+    ScanBlocks,
     /// A single invocation.
     One,
     /// One invocation per member.
@@ -92,6 +95,10 @@ pub enum Gpu {
     Clear(&'static [&'static str]),
     /// Dispatches the pass module's entry point over the domain.
     Run(&'static str, Domain),
+    /// Dispatches the entry point over the workgroup counts an earlier
+    /// dispatch wrote into the named buffer (a GPU-side early exit: none
+    /// when there is nothing left to do); at most the domain's.
+    RunIndirect(&'static str, Domain, &'static str),
     /// A summation tree: the entry point over the level-0 blocks of every
     /// member's agents (binding `blocks`), then `reduce_level` up to one sum
     /// per member (see [`crate::gpu::types::TreePlan`]).
@@ -181,9 +188,9 @@ pub enum Stage {
     Host(Host),
 }
 
-use Domain::{Agents, Cells, Defense, MemberGroups, Members, One};
+use Domain::{Agents, Cells, Defense, MemberGroups, Members, One, ScanBlocks};
 use Extent::{Agents as AllAgents, Defense as Def};
-use Gpu::{Clear, If, Renumber, Rounds, Run, Save, Tree};
+use Gpu::{Clear, If, Renumber, Rounds, Run, RunIndirect, Save, Tree};
 
 /// Upper bound of the barrier selection's radix rounds: a candidate's value
 /// has 64 bits, 8 per round.
@@ -200,7 +207,7 @@ pub const STEP: &[Stage] = &[
         gpu: &[
             Clear(&["bucket_count", "coarse"]),
             Run("grid_count", Agents),
-            Run("grid_scan_local", Cells),
+            Run("grid_scan_local", ScanBlocks),
             Run("grid_scan_blocks", One),
             Run("grid_scan_add", Cells),
             Run("grid_scatter", Agents),
@@ -226,7 +233,7 @@ pub const STEP: &[Stage] = &[
         shader: "propagate",
         grid: true,
         when: When::Adaptive,
-        gpu: &[Run("propagate", Defense)],
+        gpu: &[Clear(&["flagged"]), Run("propagate_index", Defense), Run("propagate", Defense)],
         cpu: twin::propagate,
         traces: &[Out::U32("alert", Def)],
     }),
@@ -258,8 +265,16 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[
             Run("barrier_keys", Defense),
+            Clear(&["select_args"]),
             Run("barrier_init", MemberGroups),
-            Rounds(SELECT_ROUNDS, &[Run("barrier_histogram", Defense), Run("barrier_select", MemberGroups)]),
+            Rounds(
+                SELECT_ROUNDS,
+                &[
+                    RunIndirect("barrier_histogram", Defense, "select_args"),
+                    Clear(&["select_args"]),
+                    Run("barrier_select", MemberGroups),
+                ],
+            ),
             Run("barrier_mark", Defense),
         ],
         cpu: twin::select_barrier,

@@ -9,7 +9,8 @@ use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
 use skinswarm::gpu::sort::GpuSortPass;
-use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuLaw, GpuParams, GpuSelect, GpuStep};
+use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuSelect, GpuStep};
+use skinswarm::kernel::params::{GpuLaw, GpuParams};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true, Members::One)).expect("common.wgsl parses")
@@ -194,8 +195,9 @@ fn every_shader_validates_with_naga() {
         if name == "sort.wgsl" {
             src = skinswarm::gpu::sort::sort_wgsl(); // with the constants Rust prepends
         }
-        // Passes that declare their own grid bindings (build_grid) do not take grid.wgsl.
-        let with_grid = src.contains("next_neighbour(");
+        // Passes that declare their own grid bindings (build_grid) do not take
+        // grid.wgsl; the others call one of its functions.
+        let with_grid = ["next_neighbour(", "cell_range(", "bucket_span("].iter().any(|f| src.contains(f));
         // Every pass in both preludes: a single simulation (uniforms) and an ensemble.
         for members in [Members::One, Members::Many] {
             if name == "render.wgsl" && members == Members::Many {

@@ -10,8 +10,9 @@ use crate::analysis::{centroid, ThreatAnalysis};
 use crate::cpu::barrier::{BarrierOut, NO_TARGET};
 use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
 use crate::cpu::reduce_threats::{reduce_spread, SpreadSums, ThreatSums};
+use crate::cpu::View;
 use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};
-use crate::cpu::{Derived, View};
+use crate::kernel::params::GpuParams;
 use crate::scenario::Scenario;
 use crate::state::{AgentSlices, Leaders, MemberRange};
 use crate::step::Conditions;
@@ -63,8 +64,8 @@ impl MemberBuffers {
 pub struct CpuStep<'s, 'a> {
     /// The scenario.
     pub sc: &'s Scenario,
-    /// Per-run constants.
-    pub derived: &'s Derived,
+    /// The kernels' parameters (the WGSL `Params`).
+    pub p: &'s GpuParams,
     /// The leaders (advanced by the last host stage).
     pub leaders: &'s mut Leaders,
     /// The member's agents.
@@ -114,8 +115,7 @@ impl CpuStep<'_, '_> {
 macro_rules! view {
     ($s:ident) => {
         View {
-            sc: $s.sc,
-            derived: $s.derived,
+            p: $s.p,
             pos: &*$s.a.pos,
             vel: &*$s.a.vel,
             class: &*$s.a.class,
@@ -241,20 +241,15 @@ pub fn contact(s: &mut CpuStep<'_, '_>) {
 
 /// `integrate`: the new velocities and positions.
 pub fn integrate(s: &mut CpuStep<'_, '_>) {
-    let (sc, n_def) = (s.sc, s.a.n_defense);
-    let (pos, vel, class, orig_id) = (&*s.a.pos, &*s.a.vel, &*s.a.class, &*s.a.orig_id);
+    let view = view!(s);
+    let orig_id = &*s.a.orig_id;
     let (force, external) = (&s.b.force, s.external);
     par_map(&mut s.b.new_state, |i| {
-        let (mass, v_max) = if i < n_def {
-            (sc.defense.mass[class[i] as usize], sc.defense.v_max)
-        } else {
-            (sc.threat.mass, sc.threat.v_max)
-        };
         let f = match external {
             Some(e) => integrate::with_external(force[i], e[orig_id[i] as usize]),
             None => force[i],
         };
-        integrate::integrate(pos[i], vel[i], f, mass, v_max, sc.dt)
+        integrate::integrate_agent(i, &view, f)
     });
     for (i, &(p, v)) in s.b.new_state.iter().enumerate() {
         s.a.pos[i] = p;
