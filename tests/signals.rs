@@ -11,8 +11,13 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-mod common;
-use common::{bin, scenario_path as scenario};
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_skinswarm"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
+}
 
 fn json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -251,8 +256,7 @@ fn sigint_stops_bench_between_measurements_from_any_directory() {
     let rows: Vec<&str> = text.lines().skip(1).collect();
     assert_eq!(rows.len(), done, "bench.csv holds every finished measurement");
     assert!((1..400).contains(&done), "{done}");
-    // Every row has the header's columns (the adapter field, "N threads", has no comma).
-    let columns = text.lines().next().unwrap().split(',').count();
+    let columns = skinswarm::bench::HEADER.split(',').count();
     assert!(rows.iter().all(|r| r.starts_with("cpu,") && r.split(',').count() == columns), "{text}");
     assert_no_partial(tmp.path());
 }
