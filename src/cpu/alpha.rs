@@ -11,7 +11,7 @@
 
 use glam::Vec2;
 
-use super::View;
+use super::view::View;
 use crate::model::{self, bump, gamma_force, phi_skin};
 
 /// Defense agent `i`: `F_alpha,i + alpha_gamma F_gamma,i`.

@@ -7,7 +7,7 @@
 
 use glam::Vec2;
 
-use super::View;
+use super::view::View;
 use crate::analysis::ThreatAnalysis;
 use crate::model::{radial_unit, repulsion_magnitude, tangential_force};
 

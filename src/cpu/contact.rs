@@ -5,7 +5,7 @@
 
 use glam::Vec2;
 
-use super::View;
+use super::view::View;
 use crate::model::phi_repulsive;
 
 #[inline]

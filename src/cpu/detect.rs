@@ -8,7 +8,7 @@
 //! Output `sensed[i]`: for a defense agent, its alert bit including this
 //! step's detection (`alert_in` of `propagate`); for a threat, 1 if perceived.
 
-use super::View;
+use super::view::View;
 
 /// `sensed[i]` for agent `i` of either group.
 #[inline]

@@ -4,7 +4,7 @@
 
 use glam::Vec2;
 
-use super::View;
+use super::view::View;
 
 /// Agent `i` under total force `force`: its new (position, velocity), with
 /// the mass and speed limit of its group (and class) from `v.p`.

@@ -21,6 +21,7 @@ pub mod propagate;
 pub mod reduce_threats;
 pub mod select_barrier;
 pub mod skin;
+pub mod view;
 
 use glam::Vec2;
 use rayon::prelude::*;
@@ -38,24 +39,7 @@ use reduce_threats::{SpreadSums, ThreatSums};
 
 /// The per-run quantities of the parameter translation (moved to the passes layer).
 pub use crate::kernel::params::Derived;
-
-/// Read-only inputs of a step's kernels.
-pub struct View<'a> {
-    /// The parameters (the WGSL `Params`, one translation of the scenario).
-    pub p: &'a GpuParams,
-    /// Positions at the start of the step.
-    pub pos: &'a [Vec2],
-    /// Velocities at the start of the step.
-    pub vel: &'a [Vec2],
-    /// Classes.
-    pub class: &'a [u32],
-    /// Number of defense agents.
-    pub n_defense: usize,
-    /// The grid built from `pos`.
-    pub grid: &'a Grid,
-    /// Leaders at the start of the step.
-    pub leaders: Leaders,
-}
+pub use view::View;
 
 /// Per-pass wall time of one step, when profiling (no allocation otherwise).
 struct Lap {

@@ -13,7 +13,7 @@
 
 use glam::Vec2;
 
-use super::View;
+use super::view::View;
 use crate::model::{self, os_navigation};
 
 /// Agent `i`: its Olfati-Saber control input, with neighbours from its own

@@ -10,12 +10,12 @@ use crate::analysis::{centroid, ThreatAnalysis};
 use crate::cpu::barrier::{BarrierOut, NO_TARGET};
 use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
 use crate::cpu::reduce_threats::{reduce_spread, SpreadSums, ThreatSums};
-use crate::cpu::View;
+use crate::cpu::view::View;
 use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};
 use crate::kernel::params::GpuParams;
 use crate::scenario::Scenario;
 use crate::state::{AgentSlices, Leaders, MemberRange};
-use crate::step::Conditions;
+use crate::step::when::Conditions;
 
 /// The step's buffers of one member (besides its agents), allocated once.
 pub struct MemberBuffers {

@@ -4,7 +4,7 @@
 //! radii `r_c(k) = r_k` (\[choice\]: links are mutual, so the larger radius
 //! serves both ends). Alerts are sticky.
 
-use super::View;
+use super::view::View;
 
 /// Defense agent `i`: its alert bit after one hop, from `alert_in` (which
 /// already includes this step's detections).

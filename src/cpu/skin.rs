@@ -3,7 +3,7 @@
 
 use glam::Vec2;
 
-use super::View;
+use super::view::View;
 use crate::model::{damping_xi, radial_unit, skin_force};
 
 /// Defense agent `i`: `F_skin,i + F_damping,i`.

@@ -1,0 +1,27 @@
+//! What every CPU pass kernel reads: the member's parameters (the WGSL
+//! `Params`), the agents' state at the start of the step and the grid (the
+//! kernels' read-only inputs, the twin of a shader's read bindings).
+
+use glam::Vec2;
+
+use crate::cpu::build_grid::Grid;
+use crate::kernel::params::GpuParams;
+use crate::state::Leaders;
+
+/// Read-only inputs of a step's kernels.
+pub struct View<'a> {
+    /// The parameters (the WGSL `Params`, one translation of the scenario).
+    pub p: &'a GpuParams,
+    /// Positions at the start of the step.
+    pub pos: &'a [Vec2],
+    /// Velocities at the start of the step.
+    pub vel: &'a [Vec2],
+    /// Classes.
+    pub class: &'a [u32],
+    /// Number of defense agents.
+    pub n_defense: usize,
+    /// The grid built from `pos`.
+    pub grid: &'a Grid,
+    /// Leaders at the start of the step.
+    pub leaders: Leaders,
+}
