@@ -221,8 +221,9 @@ fn every_cpu_pass_has_a_wgsl_twin_of_the_same_name() {
     for e in std::fs::read_dir(root.join("src/cpu")).unwrap() {
         let p = e.unwrap().path();
         let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
-        // mod.rs is the CPU runner, passes.rs the twins' entries it calls.
-        if stem == "mod" || stem == "passes" {
+        // mod.rs is the CPU runner, passes.rs the twins' entries it calls,
+        // view.rs the kernels' inputs (a shader's read bindings).
+        if ["mod", "passes", "view"].contains(&stem.as_str()) {
             continue;
         }
         assert!(
