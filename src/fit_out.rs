@@ -144,6 +144,22 @@ fn now_s() -> f64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
 
+/// The optimiser and its settings, as `fit.json` records them.
+fn optimiser_settings(f: &FitFile) -> String {
+    match f.optimiser {
+        crate::fit::Optimiser::NelderMead => format!(
+            "argmin {} Nelder-Mead (alpha 1, gamma 2, rho 0.5, sigma 0.5, sd_tolerance 1e-6), initial simplex edge {} \
+             in the unit cube, restarted from the best point with half the edge (at least 0.02) on convergence",
+            "0.11", f.initial_step
+        ),
+        crate::fit::Optimiser::Cmaes => format!(
+            "cmaes 0.2 CMA-ES (default population, tol_fun 1e-9), sigma {} in the unit cube, seed {} (+1 per \
+             restart), restarted from the best point with half the sigma (at least 0.02) on convergence",
+            f.initial_step, f.seed
+        ),
+    }
+}
+
 fn write_manifest(
     fit: &Fit,
     out: &Path,
@@ -186,18 +202,7 @@ fn write_manifest(
         wall_time_s: f64,
     }
     let f = &fit.file;
-    let opt = match f.optimiser {
-        crate::fit::Optimiser::NelderMead => format!(
-            "argmin {} Nelder-Mead (alpha 1, gamma 2, rho 0.5, sigma 0.5, sd_tolerance 1e-6), initial simplex edge {} \
-             in the unit cube, restarted from the best point with half the edge (at least 0.02) on convergence",
-            "0.11", f.initial_step
-        ),
-        crate::fit::Optimiser::Cmaes => format!(
-            "cmaes 0.2 CMA-ES (default population, tol_fun 1e-9), sigma {} in the unit cube, seed {} (+1 per \
-             restart), restarted from the best point with half the sigma (at least 0.02) on convergence",
-            f.initial_step, f.seed
-        ),
-    };
+    let opt = optimiser_settings(f);
     let m = Manifest {
         fit_file: fit.path.display().to_string(),
         command,

@@ -9,8 +9,6 @@ use std::sync::{Arc, Mutex};
 use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
-use crate::gpu::types::workgroup_size;
-use crate::params::{NUM_CLASSES, OUTER};
 
 /// What wgpu reports about an adapter, for listings and manifests.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -459,82 +457,7 @@ pub struct Pass {
     pub bindings: Vec<u32>,
 }
 
-/// Buckets each invocation of `grid_scan_local` (shaders/build_grid.wgsl)
-/// scans serially: a workgroup of `REDUCE_WG` invocations scans a block of
-/// `REDUCE_WG * SCAN_PER` buckets, so that pass runs `table / SCAN_PER`
-/// invocations ([`scan_invocations`]).
-pub const SCAN_PER: u32 = 8;
-
-/// Invocations of `grid_scan_local` for a bucket table of `table` entries
-/// (one workgroup of `REDUCE_WG` per block of `REDUCE_WG * SCAN_PER` buckets).
-pub fn scan_invocations(table: usize) -> usize {
-    table.div_ceil(SCAN_PER as usize)
-}
-
-/// Constants shared with Rust, prepended to every shader (one source: Rust).
-pub fn wgsl_header() -> String {
-    format!(
-        "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
-         const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
-         const RADIX_BINS: u32 = {}u;\nconst SCAN_PER: u32 = {SCAN_PER}u;\n",
-        workgroup_size(),
-        crate::cpu::reduce_threats::REDUCE_WG,
-        crate::cpu::barrier::NO_TARGET,
-        crate::cpu::build_grid::CELL_CLAMP,
-        crate::cpu::select_barrier::RADIX_BINS
-    )
-}
-
-/// `shaders/common.wgsl`.
-pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
-/// `shaders/grid.wgsl`.
-pub const GRID_WGSL: &str = include_str!("../../shaders/grid.wgsl");
-
-/// How a simulation's constants reach the shaders.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Members {
-    /// A single simulation: Params and Step are uniform buffers.
-    One,
-    /// An ensemble: per-member arrays in storage buffers, and `member_of`.
-    Many,
-}
-
-impl Members {
-    /// The binding kind of Params (0) and Step (1).
-    pub fn bind(self) -> Bind {
-        match self {
-            Members::One => Bind::Uniform,
-            Members::Many => Bind::Read,
-        }
-    }
-}
-
-/// `shaders/members_one.wgsl`.
-pub const MEMBERS_ONE_WGSL: &str = include_str!("../../shaders/members_one.wgsl");
-/// `shaders/members_many.wgsl`.
-pub const MEMBERS_MANY_WGSL: &str = include_str!("../../shaders/members_many.wgsl");
-
-/// The full source of a pass: header, the members prelude, common, optionally
-/// grid access, the pass.
-pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
-    let mut s = wgsl_header();
-    s.push_str(match members {
-        Members::One => MEMBERS_ONE_WGSL,
-        Members::Many => MEMBERS_MANY_WGSL,
-    });
-    s.push_str(COMMON_WGSL);
-    if with_grid {
-        s.push_str(GRID_WGSL);
-    }
-    s.push_str(pass_source);
-    s
-}
-
-/// Workgroups for `n` invocations of `size`, as a 2-D grid within the
-/// per-dimension limit (the shaders linearise it).
-pub fn groups(n: usize, size: u32, max_dim: u32) -> (u32, u32) {
-    let g = (n.max(1) as u64).div_ceil(size as u64);
-    let x = g.min(max_dim as u64);
-    let y = g.div_ceil(x);
-    (x as u32, y as u32)
-}
+pub use crate::gpu::shader::{
+    compose, groups, scan_invocations, wgsl_header, Members, COMMON_WGSL, GRID_WGSL, MEMBERS_MANY_WGSL,
+    MEMBERS_ONE_WGSL, SCAN_PER,
+};

@@ -8,6 +8,7 @@ pub mod metrics;
 pub mod reflect;
 pub mod render;
 pub(crate) mod runner;
+pub mod shader;
 pub mod sim;
 pub mod sort;
 mod step;
