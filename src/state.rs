@@ -13,60 +13,112 @@ use crate::scenario::Scenario;
 /// Minimum agents per rayon task in the per-agent passes (and the metric sums).
 pub const PAR_CHUNK: usize = 1024;
 
-/// Agent state (structure of arrays).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Agents {
-    /// Number of defense agents (ids `0..n_defense` in one simulation; in an
-    /// ensemble, the total of the members, each member's own first).
-    pub n_defense: usize,
-    /// Positions.
-    pub pos: Vec<Vec2>,
-    /// Velocities.
-    pub vel: Vec<Vec2>,
-    /// Defense class 0..3, or [`THREAT_CLASS`] for threat agents.
-    pub class: Vec<u32>,
-    /// Alert bit `I_i` (0 or 1; always 0 for threats). Sticky.
-    pub alert: Vec<u32>,
-    /// Barrier-unit bit `I_barrier` of the current step.
-    pub barrier: Vec<u32>,
-    /// The id each agent had at the start of the run (agents are renumbered
-    /// when the state is reordered by cell; outputs use these ids).
-    pub orig_id: Vec<u32>,
+/// Declares the per-agent arrays once: [`Agents`] and [`AgentSlices`] get a
+/// field per array, [`AGENT_ARRAYS`] lists them (the GPU backend's upload,
+/// readback and renumbering loop over it), and concatenation, member copies,
+/// slicing and byte views are written over the list.
+macro_rules! agent_arrays {
+    ($($(#[$doc:meta])* $name:ident: $t:ty,)*) => {
+        /// Agent state (structure of arrays).
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct Agents {
+            /// Number of defense agents (ids `0..n_defense` in one simulation; in an
+            /// ensemble, the total of the members, each member's own first).
+            pub n_defense: usize,
+            $($(#[$doc])* pub $name: Vec<$t>,)*
+        }
+
+        /// One member's agents as mutable slices of the shared arrays, indexed by the
+        /// member's own ids (`0..len`, defense first).
+        pub struct AgentSlices<'a> {
+            /// Defense agents (ids `0..n_defense`).
+            pub n_defense: usize,
+            $($(#[$doc])* pub $name: &'a mut [$t],)*
+        }
+
+        /// The per-agent arrays of [`Agents`]: (name, bytes per agent).
+        pub const AGENT_ARRAYS: &[(&str, usize)] = &[$((stringify!($name), std::mem::size_of::<$t>()),)*];
+
+        impl Agents {
+            /// The array `name` of [`AGENT_ARRAYS`] as bytes.
+            pub fn array_bytes(&self, name: &str) -> &[u8] {
+                match name {
+                    $(stringify!($name) => bytemuck::cast_slice(&self.$name),)*
+                    _ => panic!("no per-agent array `{name}`"),
+                }
+            }
+
+            /// The array `name` of [`AGENT_ARRAYS`] as mutable bytes.
+            pub fn array_bytes_mut(&mut self, name: &str) -> &mut [u8] {
+                match name {
+                    $(stringify!($name) => bytemuck::cast_slice_mut(&mut self.$name),)*
+                    _ => panic!("no per-agent array `{name}`"),
+                }
+            }
+
+            /// The members' agents back to back in one set of arrays, and where each
+            /// member lies. Ids (`orig_id`) stay each member's own.
+            pub fn concat(parts: &[Agents]) -> (Agents, Vec<MemberRange>) {
+                let n: usize = parts.iter().map(Agents::len).sum();
+                let mut all = Agents {
+                    n_defense: parts.iter().map(|p| p.n_defense).sum(),
+                    $($name: Vec::with_capacity(n),)*
+                };
+                let mut ranges = Vec::with_capacity(parts.len());
+                for p in parts {
+                    ranges.push(MemberRange { start: all.len(), n_defense: p.n_defense, len: p.len() });
+                    $(all.$name.extend_from_slice(&p.$name);)*
+                }
+                (all, ranges)
+            }
+
+            /// A copy of one member's agents (as if it ran alone).
+            pub fn member(&self, r: &MemberRange) -> Agents {
+                let s = r.start..r.start + r.len;
+                Agents { n_defense: r.n_defense, $($name: self.$name[s.clone()].to_vec(),)* }
+            }
+
+            /// All agents as one member's mutable slices (a single simulation).
+            pub fn as_slices(&mut self) -> AgentSlices<'_> {
+                AgentSlices { n_defense: self.n_defense, $($name: &mut self.$name,)* }
+            }
+
+            /// Mutable views of the members' agents (`ranges` back to back from 0, as
+            /// made by [`Agents::concat`]).
+            pub fn split_members(&mut self, ranges: &[MemberRange]) -> Vec<AgentSlices<'_>> {
+                fn take<'a, T>(v: &mut &'a mut [T], n: usize) -> &'a mut [T] {
+                    let (head, tail) = std::mem::take(v).split_at_mut(n);
+                    *v = tail;
+                    head
+                }
+                let mut out = Vec::with_capacity(ranges.len());
+                $(let mut $name = &mut self.$name[..];)*
+                for r in ranges {
+                    out.push(AgentSlices { n_defense: r.n_defense, $($name: take(&mut $name, r.len),)* });
+                }
+                out
+            }
+        }
+    };
 }
 
-/// The per-agent arrays of [`Agents`]: (name, bytes per agent). The GPU
-/// backend's buffers of the agent state, its upload, readback and renumbering
-/// follow this list; [`Agents::array_bytes`] gives each array by name.
-pub const AGENT_ARRAYS: &[(&str, usize)] =
-    &[("pos", 8), ("vel", 8), ("class", 4), ("alert", 4), ("barrier", 4), ("orig_id", 4)];
+agent_arrays! {
+    /// Positions.
+    pos: Vec2,
+    /// Velocities.
+    vel: Vec2,
+    /// Defense class 0..3, or [`THREAT_CLASS`] for threat agents.
+    class: u32,
+    /// Alert bit `I_i` (0 or 1; always 0 for threats). Sticky.
+    alert: u32,
+    /// Barrier-unit bit `I_barrier` of the current step.
+    barrier: u32,
+    /// The id each agent had at the start of the run (agents are renumbered
+    /// when the state is reordered by cell; outputs use these ids).
+    orig_id: u32,
+}
 
 impl Agents {
-    /// The array `name` of [`AGENT_ARRAYS`] as bytes.
-    pub fn array_bytes(&self, name: &str) -> &[u8] {
-        match name {
-            "pos" => bytemuck::cast_slice(&self.pos),
-            "vel" => bytemuck::cast_slice(&self.vel),
-            "class" => bytemuck::cast_slice(&self.class),
-            "alert" => bytemuck::cast_slice(&self.alert),
-            "barrier" => bytemuck::cast_slice(&self.barrier),
-            "orig_id" => bytemuck::cast_slice(&self.orig_id),
-            _ => panic!("no per-agent array `{name}`"),
-        }
-    }
-
-    /// The array `name` of [`AGENT_ARRAYS`] as mutable bytes.
-    pub fn array_bytes_mut(&mut self, name: &str) -> &mut [u8] {
-        match name {
-            "pos" => bytemuck::cast_slice_mut(&mut self.pos),
-            "vel" => bytemuck::cast_slice_mut(&mut self.vel),
-            "class" => bytemuck::cast_slice_mut(&mut self.class),
-            "alert" => bytemuck::cast_slice_mut(&mut self.alert),
-            "barrier" => bytemuck::cast_slice_mut(&mut self.barrier),
-            "orig_id" => bytemuck::cast_slice_mut(&mut self.orig_id),
-            _ => panic!("no per-agent array `{name}`"),
-        }
-    }
-
     /// Total number of agents.
     pub fn len(&self) -> usize {
         self.pos.len()
@@ -78,83 +130,6 @@ impl Agents {
     /// Number of threat agents.
     pub fn n_threat(&self) -> usize {
         self.len() - self.n_defense
-    }
-
-    /// The members' agents back to back in one set of arrays, and where each
-    /// member lies. Ids (`orig_id`) stay each member's own.
-    pub fn concat(parts: &[Agents]) -> (Agents, Vec<MemberRange>) {
-        let n: usize = parts.iter().map(Agents::len).sum();
-        let mut all = Agents {
-            n_defense: parts.iter().map(|p| p.n_defense).sum(),
-            pos: Vec::with_capacity(n),
-            vel: Vec::with_capacity(n),
-            class: Vec::with_capacity(n),
-            alert: Vec::with_capacity(n),
-            barrier: Vec::with_capacity(n),
-            orig_id: Vec::with_capacity(n),
-        };
-        let mut ranges = Vec::with_capacity(parts.len());
-        for p in parts {
-            ranges.push(MemberRange { start: all.len(), n_defense: p.n_defense, len: p.len() });
-            all.pos.extend_from_slice(&p.pos);
-            all.vel.extend_from_slice(&p.vel);
-            all.class.extend_from_slice(&p.class);
-            all.alert.extend_from_slice(&p.alert);
-            all.barrier.extend_from_slice(&p.barrier);
-            all.orig_id.extend_from_slice(&p.orig_id);
-        }
-        (all, ranges)
-    }
-
-    /// A copy of one member's agents (as if it ran alone).
-    pub fn member(&self, r: &MemberRange) -> Agents {
-        let s = r.start..r.start + r.len;
-        Agents {
-            n_defense: r.n_defense,
-            pos: self.pos[s.clone()].to_vec(),
-            vel: self.vel[s.clone()].to_vec(),
-            class: self.class[s.clone()].to_vec(),
-            alert: self.alert[s.clone()].to_vec(),
-            barrier: self.barrier[s.clone()].to_vec(),
-            orig_id: self.orig_id[s].to_vec(),
-        }
-    }
-
-    /// All agents as one member's mutable slices (a single simulation).
-    pub fn as_slices(&mut self) -> AgentSlices<'_> {
-        AgentSlices {
-            n_defense: self.n_defense,
-            pos: &mut self.pos,
-            vel: &mut self.vel,
-            class: &mut self.class,
-            alert: &mut self.alert,
-            barrier: &mut self.barrier,
-            orig_id: &mut self.orig_id,
-        }
-    }
-
-    /// Mutable views of the members' agents (`ranges` back to back from 0, as made by [`Agents::concat`]).
-    pub fn split_members(&mut self, ranges: &[MemberRange]) -> Vec<AgentSlices<'_>> {
-        let mut out = Vec::with_capacity(ranges.len());
-        let (mut pos, mut vel, mut class) = (&mut self.pos[..], &mut self.vel[..], &mut self.class[..]);
-        let (mut alert, mut barrier, mut orig_id) = (&mut self.alert[..], &mut self.barrier[..], &mut self.orig_id[..]);
-        for r in ranges {
-            fn take<'a, T>(v: &mut &'a mut [T], n: usize) -> &'a mut [T] {
-                let (head, tail) = std::mem::take(v).split_at_mut(n);
-                *v = tail;
-                head
-            }
-            out.push(AgentSlices {
-                n_defense: r.n_defense,
-                pos: take(&mut pos, r.len),
-                vel: take(&mut vel, r.len),
-                class: take(&mut class, r.len),
-                alert: take(&mut alert, r.len),
-                barrier: take(&mut barrier, r.len),
-                orig_id: take(&mut orig_id, r.len),
-            });
-        }
-        out
     }
 }
 
@@ -175,25 +150,6 @@ impl MemberRange {
     pub fn n_threat(&self) -> usize {
         self.len - self.n_defense
     }
-}
-
-/// One member's agents as mutable slices of the shared arrays, indexed by the
-/// member's own ids (`0..len`, defense first).
-pub struct AgentSlices<'a> {
-    /// Defense agents (ids `0..n_defense`).
-    pub n_defense: usize,
-    /// Positions.
-    pub pos: &'a mut [Vec2],
-    /// Velocities.
-    pub vel: &'a mut [Vec2],
-    /// Classes.
-    pub class: &'a mut [u32],
-    /// Alert bits.
-    pub alert: &'a mut [u32],
-    /// Barrier-unit bits.
-    pub barrier: &'a mut [u32],
-    /// Ids at the start of the run.
-    pub orig_id: &'a mut [u32],
 }
 
 impl AgentSlices<'_> {
