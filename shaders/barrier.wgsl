@@ -43,7 +43,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
             }
         }
         if (tgt != NO_TARGET) {
-            let ratio = P.mass[agent_class[i]] / P.threat_mass;
+            let ratio = P.mass[agent_class[i]] / P.threat[agent_class[tgt] - THREAT_CLASS].mass;
             let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * S.sigma_repel, P.f_max);
             let ev = pos[tgt] - p;
             var u = vec2<f32>(0.0);

@@ -1,11 +1,18 @@
 // common.wgsl: structs shared with Rust (src/gpu/types.rs; a test compares
 // their layouts through naga) and the model's equations (twins of
-// src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER and
-// NO_TARGET are prepended from Rust.
+// src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER,
+// THREAT_CLASS, MAX_THREAT_GROUPS and NO_TARGET are prepended from Rust.
 
 struct Law {
     a: f32, b: f32, eps: f32, h: f32,
     c1: f32, c2: f32, distance: u32, navigation: u32,
+}
+
+// One threat group's constants (GpuThreat).
+struct ThreatGroup {
+    law: Law,
+    mass: f32, v_max: f32, r: f32, r_alpha: f32,
+    d_alpha: f32, d: f32, _pad0: u32, _pad1: u32,
 }
 
 struct Params {
@@ -21,19 +28,19 @@ struct Params {
     skin_enabled: u32, f_scale: f32, w_skin: f32, a_fine: f32,
     xi_base: f32, k_damp: f32, f_tan: f32, f_base: f32,
     f_max: f32, rho_repel: f32, repel_cutoff: f32, k_contact: f32,
-    threat_mass: f32, v_max_threat: f32, r_max: f32, d_max: f32,
-    rho_threat_max: f32, threat_r: f32, threat_r_alpha: f32, threat_d_alpha: f32,
-    threat_d: f32, coarse_inv: f32, coarse_mask: u32, first: u32,
-    n_all: u32, table_start: u32, coarse_start: u32, table_all: u32,
-    threat_law: Law,
+    r_max: f32, d_max: f32, rho_threat_max: f32, coarse_inv: f32,
+    coarse_mask: u32, first: u32, n_all: u32, table_start: u32,
+    coarse_start: u32, table_all: u32, n_threat_groups: u32, _pad: u32,
     defense_law: Law,
+    threat: array<ThreatGroup, MAX_THREAT_GROUPS>,
 }
 
 struct Step {
     q_d: vec2<f32>, p_d: vec2<f32>,
-    q_r: vec2<f32>, p_r: vec2<f32>,
     p_c: vec2<f32>, d_threat: vec2<f32>,
     sigma_repel: f32, sigma_strength: f32, n_barrier: u32, reaction: u32,
+    // Each threat group's leader: xy = q_r, zw = p_r.
+    threat_leader: array<vec4<f32>, MAX_THREAT_GROUPS>,
 }
 
 // One member's radix select of the barrier units (GpuSelect).

@@ -11,11 +11,15 @@
 
 // Integrates agent i under the total force f.
 fn integrate_agent(i: u32, f: vec2<f32>) {
-    var mass = P.threat_mass;
-    var v_max = P.v_max_threat;
+    var mass: f32;
+    var v_max: f32;
     if (i < P.n_defense) {
         mass = P.mass[agent_class[i]];
         v_max = P.v_max_defense;
+    } else {
+        let tg = P.threat[agent_class[i] - THREAT_CLASS];
+        mass = tg.mass;
+        v_max = tg.v_max;
     }
     var v = vel[i] + f / mass * P.dt;
     if (v_max > 0.0) {

@@ -1,6 +1,7 @@
 // olfati_saber.wgsl: the Olfati-Saber (2006) alpha/gamma-agent law, twin of
 // src/cpu/olfati_saber.rs. Writes force[i] for threats, and for defense agents
-// under the traditional model.
+// under the traditional model. A threat flocks with its own group, toward
+// its group's leader, under its group's law.
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
@@ -23,22 +24,26 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     var law: Law;
     var r: f32; var r_alpha: f32; var d_alpha: f32; var d: f32;
     var q_r: vec2<f32>; var p_r: vec2<f32>;
+    let ci = agent_class[i];
     if (defense) {
-        let k = agent_class[i];
         law = P.defense_law;
-        r = P.os_def_r[k]; r_alpha = P.os_def_r_alpha[k]; d_alpha = P.os_def_d_alpha[k]; d = P.os_def_d[k];
+        r = P.os_def_r[ci]; r_alpha = P.os_def_r_alpha[ci]; d_alpha = P.os_def_d_alpha[ci]; d = P.os_def_d[ci];
         q_r = S.q_d; p_r = S.p_d;
     } else {
-        law = P.threat_law;
-        r = P.threat_r; r_alpha = P.threat_r_alpha; d_alpha = P.threat_d_alpha; d = P.threat_d;
-        q_r = S.q_r; p_r = S.p_r;
+        let g = ci - THREAT_CLASS;
+        let tg = P.threat[g];
+        law = tg.law;
+        r = tg.r; r_alpha = tg.r_alpha; d_alpha = tg.d_alpha; d = tg.d;
+        let l = S.threat_leader[g];
+        q_r = l.xy; p_r = l.zw;
     }
     var f = vec2<f32>(0.0);
     var it = neighbours(p, r, group_of(i));
     while (next_neighbour(&it)) {
         let e = entries[it.cur];
         let j = e.id;
-        if ((j < P.n_defense) != defense || j == i) { continue; }
+        // Defense with defense; a threat with its own group only.
+        if ((j < P.n_defense) != defense || j == i || (!defense && agent_class[j] != ci)) { continue; }
         let ev = e.pos - p;
         // Cheap reject before the square root (see the CPU twin).
         if (dot(ev, ev) > r * r * 1.000001) { continue; }

@@ -21,7 +21,8 @@ use glam::Vec2;
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::scenario::Scenario;
-use crate::state::{Agents, Leaders};
+use crate::params::MAX_THREAT_GROUPS;
+use crate::state::{Agents, Leaders, ThreatLeader};
 
 /// Name of the checkpoint file in a run's output directory.
 pub const FILE: &str = "checkpoint.bin";
@@ -212,8 +213,15 @@ impl Checkpoint {
         w.u32s(&a.barrier);
         w.u32s(&a.orig_id);
         let l = &self.leaders;
-        w.vec2s(&[l.q_d, l.p_d, l.q_r, l.p_r]);
-        w.u64(l.next_waypoint as u64);
+        // q_d, p_d, then each threat group's q_r, p_r; each group's waypoint
+        // index with its remaining wait in the high word (one group, no wait:
+        // the bytes of the one-leader format).
+        let mut lv = vec![l.q_d, l.p_d];
+        lv.extend(l.threats().iter().flat_map(|t| [t.q, t.p]));
+        w.vec2s(&lv);
+        for t in l.threats() {
+            w.u64(t.next_waypoint as u64 | (t.wait as u64) << 32);
+        }
         self.tracker.encode(&mut w);
         w.u64(self.rows.len() as u64);
         self.rows.iter().for_each(|r| r.encode(&mut w));
@@ -266,9 +274,17 @@ impl Checkpoint {
             return Err(Truncated);
         }
         let lv = r.vec2s()?;
-        let [q_d, p_d, q_r, p_r] = <[Vec2; 4]>::try_from(lv).map_err(|_| Truncated)?;
-        let next_waypoint = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
-        let leaders = Leaders { q_d, p_d, q_r, p_r, next_waypoint };
+        let n_groups = lv.len().checked_sub(2).map(|n| n / 2).ok_or(Truncated)?;
+        if lv.len() % 2 != 0 || n_groups == 0 || n_groups > MAX_THREAT_GROUPS {
+            return Err(Truncated);
+        }
+        let mut threat = [ThreatLeader::default(); MAX_THREAT_GROUPS];
+        for (g, t) in threat.iter_mut().take(n_groups).enumerate() {
+            let word = r.u64()?;
+            let next_waypoint = usize::try_from(word & 0xffff_ffff).map_err(|_| Truncated)?;
+            *t = ThreatLeader { q: lv[2 + 2 * g], p: lv[3 + 2 * g], next_waypoint, wait: (word >> 32) as u32 };
+        }
+        let leaders = Leaders { q_d: lv[0], p_d: lv[1], threat, n_groups };
         let tracker = MetricsTracker::decode(r)?;
         let n_rows = r.len(4)?;
         let rows = (0..n_rows).map(|_| StepMetrics::decode(r)).collect::<std::result::Result<Vec<_>, _>>()?;

@@ -562,7 +562,7 @@ impl MetricsTracker {
         let threshold = sc.metrics.tdt_threshold_deg.to_radians();
         self.agent_heading.resize(sc.n_threat(), None);
         for i in range {
-            if a.class[i] != crate::params::THREAT_CLASS {
+            if a.class[i] < crate::params::THREAT_CLASS {
                 continue;
             }
             let v = a.vel[i];

@@ -83,7 +83,8 @@ impl MetricsWriter {
 pub const SNAPSHOT_COLUMNS: &str = "id,group,class,x,y,vx,vy,alerted,barrier";
 
 /// A snapshot of every agent as CSV: `id, group (defense|threat), class
-/// (0..2, empty for threats), x, y, vx, vy, alerted, barrier`.
+/// (0..2 for defense; for threats their threat group, 1..3, empty for the
+/// first group, so one-group files are unchanged), x, y, vx, vy, alerted, barrier`.
 pub fn snapshot_csv(a: &Agents) -> String {
     let mut s = String::with_capacity(64 * a.len() + 64);
     s.push_str(SNAPSHOT_COLUMNS);
@@ -92,8 +93,11 @@ pub fn snapshot_csv(a: &Agents) -> String {
     let mut order: Vec<usize> = (0..a.len()).collect();
     order.sort_unstable_by_key(|&i| a.orig_id[i]);
     for i in order {
-        let (group, class) =
-            if a.class[i] == THREAT_CLASS { ("threat", String::new()) } else { ("defense", a.class[i].to_string()) };
+        let (group, class) = match a.class[i].checked_sub(THREAT_CLASS) {
+            Some(0) => ("threat", String::new()),
+            Some(g) => ("threat", g.to_string()),
+            None => ("defense", a.class[i].to_string()),
+        };
         let (p, v): (Vec2, Vec2) = (a.pos[i], a.vel[i]);
         s.push_str(&format!(
             "{},{group},{class},{},{},{},{},{},{}\n",

@@ -22,6 +22,9 @@ pub const MIDDLE: usize = 1;
 pub const OUTER: usize = 2;
 /// Class value stored for threat agents (they have no defense class).
 pub const THREAT_CLASS: u32 = NUM_CLASSES as u32;
+/// Most threat groups a scenario may hold (`[[threats]]`); threat agents of
+/// group `g` store class `THREAT_CLASS + g`. Shared with WGSL.
+pub const MAX_THREAT_GROUPS: usize = 4;
 
 /// Per-class array: index with [`INNER`], [`MIDDLE`], [`OUTER`].
 pub type PerClass<T> = [T; NUM_CLASSES];
@@ -355,6 +358,9 @@ pub struct ThreatParams {
     pub waypoints: Vec<[f32; 2]>,
     /// Leader speed (length / time). \[choice\] 13 (1.3 per step at dt = 0.1).
     pub leader_speed: f32,
+    /// Step at which the leader starts moving (it holds at its first waypoint
+    /// until then). \[choice\] 0.
+    pub start_step: u32,
 }
 
 impl Default for ThreatParams {
@@ -368,6 +374,7 @@ impl Default for ThreatParams {
             law: OlfatiSaberParams::default(),
             waypoints: vec![[295.0, 0.0], [0.0, 0.0]],
             leader_speed: 13.0,
+            start_step: 0,
         }
     }
 }

@@ -59,8 +59,12 @@ pub struct Scenario {
     pub skin: SkinParams,
     /// Threat response.
     pub response: ResponseParams,
-    /// The threat swarm.
+    /// The threat swarm (one group; ignored where `threats` is given).
     pub threat: ThreatParams,
+    /// Several threat groups (`[[threats]]`, at most [`MAX_THREAT_GROUPS`]);
+    /// empty: the one group `threat`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub threats: Vec<ThreatParams>,
     /// The traditional baseline defense.
     pub traditional: TraditionalParams,
     /// Initial placement.
@@ -90,6 +94,7 @@ impl Default for Scenario {
             skin: SkinParams::default(),
             response: ResponseParams::default(),
             threat: ThreatParams::default(),
+            threats: Vec::new(),
             traditional: TraditionalParams::default(),
             placement: PlacementParams::default(),
             metrics: MetricParams::default(),
@@ -222,16 +227,19 @@ impl Scenario {
         for c in self.defense.counts.iter_mut() {
             *c = (*c as f64 * ratio).round() as u32;
         }
-        self.threat.count = (self.threat.count as f64 * ratio).round() as u32;
+        let q = self.defense.leader_position;
+        let groups = std::iter::once(&mut self.threat).chain(self.threats.iter_mut());
+        for t in groups {
+            t.count = (t.count as f64 * ratio).round() as u32;
+            for w in &mut t.waypoints {
+                *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
+            }
+        }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);
         self.skin.w_skin *= s;
         self.placement.defense_radius *= s;
         self.placement.threat_radius *= s;
         self.metrics.core_radius *= s;
-        let q = self.defense.leader_position;
-        for w in &mut self.threat.waypoints {
-            *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
-        }
         self.render.camera_width *= s;
         self.scale.agents = n as u64;
     }
@@ -323,20 +331,30 @@ impl Scenario {
         c.real("response.rho_repel", r.rho_repel, Lo::Open(0.0), Hi::Open(1e6))?;
         c.real("response.repel_cutoff", r.repel_cutoff, Lo::Closed(0.0), Hi::Open(1e7))?;
 
-        let t = &self.threat;
-        c.int("threat.count", t.count as f64, 0.0, 5e7)?;
-        c.real("threat.mass", t.mass, Lo::Open(0.0), Hi::Open(1e6))?;
-        c.real("threat.v_max", t.v_max, Lo::Closed(0.0), Hi::Open(1e6))?;
-        c.real("threat.d", t.d, Lo::Open(0.0), Hi::Open(1e6))?;
-        c.real("threat.r", t.r, Lo::Open(t.d), Hi::Open(1e6))?;
-        c.real("threat.leader_speed", t.leader_speed, Lo::Closed(0.0), Hi::Open(1e6))?;
-        c.law("threat.law", &t.law)?;
-        if t.waypoints.is_empty() {
-            return Err(c.invalid("threat.waypoints", "[]", "at least one waypoint [x, y]"));
+        if self.threats.len() > MAX_THREAT_GROUPS {
+            let n = self.threats.len().to_string();
+            return Err(c.invalid("threats", &n, &format!("at most {MAX_THREAT_GROUPS} [[threats]] tables")));
         }
-        for (i, w) in t.waypoints.iter().enumerate() {
-            for (j, v) in w.iter().enumerate() {
-                c.real(&format!("threat.waypoints[{i}][{j}]"), *v, Lo::Open(-1e7), Hi::Open(1e7))?;
+        if !self.threats.is_empty() && self.threat != ThreatParams::default() {
+            return Err(c.invalid("threat", "[threat] with [[threats]]", "either one [threat] table or [[threats]] tables"));
+        }
+        for (g, t) in self.threat_groups().iter().enumerate() {
+            let k = self.threat_key(g);
+            c.int(&format!("{k}.count"), t.count as f64, 0.0, 5e7)?;
+            c.real(&format!("{k}.mass"), t.mass, Lo::Open(0.0), Hi::Open(1e6))?;
+            c.real(&format!("{k}.v_max"), t.v_max, Lo::Closed(0.0), Hi::Open(1e6))?;
+            c.real(&format!("{k}.d"), t.d, Lo::Open(0.0), Hi::Open(1e6))?;
+            c.real(&format!("{k}.r"), t.r, Lo::Open(t.d), Hi::Open(1e6))?;
+            c.real(&format!("{k}.leader_speed"), t.leader_speed, Lo::Closed(0.0), Hi::Open(1e6))?;
+            c.int(&format!("{k}.start_step"), t.start_step as f64, 0.0, 1e9)?;
+            c.law(&format!("{k}.law"), &t.law)?;
+            if t.waypoints.is_empty() {
+                return Err(c.invalid(&format!("{k}.waypoints"), "[]", "at least one waypoint [x, y]"));
+            }
+            for (i, w) in t.waypoints.iter().enumerate() {
+                for (j, v) in w.iter().enumerate() {
+                    c.real(&format!("{k}.waypoints[{i}][{j}]"), *v, Lo::Open(-1e7), Hi::Open(1e7))?;
+                }
             }
         }
         c.law("traditional.law", &self.traditional.law)?;
@@ -403,7 +421,25 @@ impl Scenario {
 
     /// Number of threat agents.
     pub fn n_threat(&self) -> usize {
-        self.threat.count as usize
+        self.threat_groups().iter().map(|t| t.count as usize).sum()
+    }
+
+    /// The threat groups: `threats`, or the one group `threat` where it is empty.
+    pub fn threat_groups(&self) -> &[ThreatParams] {
+        if self.threats.is_empty() {
+            std::slice::from_ref(&self.threat)
+        } else {
+            &self.threats
+        }
+    }
+
+    /// The table name of threat group `g` in messages: `threat`, or `threats[g]`.
+    pub fn threat_key(&self, g: usize) -> String {
+        if self.threats.is_empty() {
+            "threat".to_string()
+        } else {
+            format!("threats[{g}]")
+        }
     }
 
     /// Largest short-range (same-group and contact) interaction radius: the
@@ -412,7 +448,7 @@ impl Scenario {
         let d = &self.defense;
         let r_def =
             (0..NUM_CLASSES).filter(|&k| d.counts[k] > 0).map(|k| d.perception_radius(k)).fold(0.0f32, f32::max);
-        r_def.max(self.threat.r).max(1e-3)
+        self.threat_groups().iter().map(|t| t.r).fold(r_def, f32::max).max(1e-3)
     }
 
     /// Cell edge of the coarse occupancy table used by detection: the largest

@@ -6,7 +6,7 @@
 
 use glam::Vec2;
 
-use crate::params::{NUM_CLASSES, THREAT_CLASS};
+use crate::params::{ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::rng::{uniform01, Purpose};
 use crate::scenario::Scenario;
 
@@ -20,7 +20,7 @@ pub struct Agents {
     pub pos: Vec<Vec2>,
     /// Velocities.
     pub vel: Vec<Vec2>,
-    /// Defense class 0..3, or [`THREAT_CLASS`] for threat agents.
+    /// Defense class 0..3, or [`THREAT_CLASS`] plus the threat group for threat agents.
     pub class: Vec<u32>,
     /// Alert bit `I_i` (0 or 1; always 0 for threats). Sticky.
     pub alert: Vec<u32>,
@@ -208,67 +208,103 @@ impl AgentSlices<'_> {
     }
 }
 
-/// The two virtual leaders.
+/// One threat group's virtual leader.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ThreatLeader {
+    /// Position `q_r`.
+    pub q: Vec2,
+    /// Velocity `p_r`.
+    pub p: Vec2,
+    /// Index of the waypoint the leader is heading for.
+    pub next_waypoint: usize,
+    /// Steps the leader still holds at its first waypoint before it starts
+    /// moving (`start_step` at the start of a run).
+    pub wait: u32,
+}
+
+/// The virtual leaders: the defense's and one per threat group.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Leaders {
     /// Defense leader position `q_d`.
     pub q_d: Vec2,
     /// Defense leader velocity `p_d`.
     pub p_d: Vec2,
-    /// Threat leader position `q_r`.
-    pub q_r: Vec2,
-    /// Threat leader velocity `p_r`.
-    pub p_r: Vec2,
-    /// Index of the waypoint the threat leader is heading for.
-    pub next_waypoint: usize,
+    /// The threat groups' leaders (the first `n_groups` are used).
+    pub threat: [ThreatLeader; MAX_THREAT_GROUPS],
+    /// Number of threat groups.
+    pub n_groups: usize,
 }
 
 impl Leaders {
     /// Leaders at the start of a run.
     pub fn initial(sc: &Scenario) -> Self {
-        let wp = &sc.threat.waypoints;
-        let q_r = Vec2::from(wp[0]);
-        let mut l = Leaders {
+        let groups = sc.threat_groups();
+        let mut threat = [ThreatLeader::default(); MAX_THREAT_GROUPS];
+        for (l, g) in threat.iter_mut().zip(groups) {
+            *l = ThreatLeader { q: Vec2::from(g.waypoints[0]), p: Vec2::ZERO, next_waypoint: 1, wait: g.start_step };
+            if l.wait == 0 {
+                l.p = l.velocity(g);
+            }
+        }
+        Leaders {
             q_d: Vec2::from(sc.defense.leader_position),
             p_d: Vec2::from(sc.defense.leader_velocity),
-            q_r,
-            p_r: Vec2::ZERO,
-            next_waypoint: 1,
-        };
-        l.p_r = l.threat_velocity(sc);
-        l
+            threat,
+            n_groups: groups.len(),
+        }
     }
 
-    /// Velocity of the threat leader toward its next waypoint (zero once it has arrived).
-    fn threat_velocity(&self, sc: &Scenario) -> Vec2 {
-        match sc.threat.waypoints.get(self.next_waypoint) {
-            Some(&w) => crate::model::radial_unit(Vec2::from(w), self.q_r) * sc.threat.leader_speed,
+    /// The used threat leaders.
+    pub fn threats(&self) -> &[ThreatLeader] {
+        &self.threat[..self.n_groups]
+    }
+
+    /// Advances the leaders by one step `dt`: the defense leader moves at
+    /// `p_d`; each threat leader holds until its start step, then moves along
+    /// its waypoints at its speed and stops at the last.
+    pub fn advance(&mut self, sc: &Scenario) {
+        self.q_d += self.p_d * sc.dt;
+        for (l, g) in self.threat.iter_mut().zip(sc.threat_groups()) {
+            l.advance(g, sc.dt);
+        }
+    }
+}
+
+impl ThreatLeader {
+    /// Velocity toward the next waypoint (zero once arrived).
+    fn velocity(&self, g: &ThreatParams) -> Vec2 {
+        match g.waypoints.get(self.next_waypoint) {
+            Some(&w) => crate::model::radial_unit(Vec2::from(w), self.q) * g.leader_speed,
             None => Vec2::ZERO,
         }
     }
 
-    /// Advances both leaders by one step `dt`: the defense leader moves at `p_d`;
-    /// the threat leader moves along its waypoints at its speed and stops at the last.
-    pub fn advance(&mut self, sc: &Scenario) {
-        let dt = sc.dt;
-        self.q_d += self.p_d * dt;
-        let mut travel = sc.threat.leader_speed * dt;
+    /// One step `dt` of group `g`'s leader.
+    fn advance(&mut self, g: &ThreatParams, dt: f32) {
+        if self.wait > 0 {
+            self.wait -= 1;
+            if self.wait == 0 {
+                self.p = self.velocity(g);
+            }
+            return;
+        }
+        let mut travel = g.leader_speed * dt;
         while travel > 0.0 {
-            let Some(&w) = sc.threat.waypoints.get(self.next_waypoint) else {
+            let Some(&w) = g.waypoints.get(self.next_waypoint) else {
                 break;
             };
             let w = Vec2::from(w);
-            let gap = (w - self.q_r).length();
+            let gap = (w - self.q).length();
             if gap <= travel {
-                self.q_r = w;
+                self.q = w;
                 travel -= gap;
                 self.next_waypoint += 1;
             } else {
-                self.q_r += (w - self.q_r) / gap * travel;
+                self.q += (w - self.q) / gap * travel;
                 travel = 0.0;
             }
         }
-        self.p_r = self.threat_velocity(sc);
+        self.p = self.velocity(g);
     }
 }
 
@@ -280,8 +316,9 @@ pub fn place_in_disk(seed: u64, id: u32, centre: Vec2, radius: f32) -> Vec2 {
     centre + radius * u.sqrt() * Vec2::new(a.cos(), a.sin())
 }
 
-/// Initial agents of a scenario: defense uniform in a disk about `q_d`,
-/// threats uniform in a disk about the first waypoint, all at rest.
+/// Initial agents of a scenario: defense uniform in a disk about `q_d`, each
+/// threat group's agents (after the previous groups', class
+/// `THREAT_CLASS + group`) uniform in a disk about its first waypoint, all at rest.
 pub fn initial_agents(sc: &Scenario) -> Agents {
     let n_def = sc.n_defense();
     let n = n_def + sc.n_threat();
@@ -289,15 +326,18 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
     for k in 0..NUM_CLASSES {
         class.extend(std::iter::repeat_n(k as u32, sc.defense.counts[k] as usize));
     }
-    class.extend(std::iter::repeat_n(THREAT_CLASS, sc.n_threat()));
+    for (g, t) in sc.threat_groups().iter().enumerate() {
+        class.extend(std::iter::repeat_n(THREAT_CLASS + g as u32, t.count as usize));
+    }
     let q_d = Vec2::from(sc.defense.leader_position);
-    let q_r = Vec2::from(sc.threat.waypoints[0]);
+    let centres: Vec<Vec2> = sc.threat_groups().iter().map(|t| Vec2::from(t.waypoints[0])).collect();
     let pos = (0..n)
         .map(|i| {
             if i < n_def {
                 place_in_disk(sc.seed, i as u32, q_d, sc.placement.defense_radius)
             } else {
-                place_in_disk(sc.seed, i as u32, q_r, sc.placement.threat_radius)
+                let g = (class[i] - THREAT_CLASS) as usize;
+                place_in_disk(sc.seed, i as u32, centres[g], sc.placement.threat_radius)
             }
         })
         .collect();

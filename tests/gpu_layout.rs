@@ -10,7 +10,7 @@ use skinswarm::gpu::metrics::GpuMetricView;
 use skinswarm::gpu::render::{GpuCircle, GpuView};
 use skinswarm::gpu::sort::GpuSortPass;
 use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuSelect, GpuStep};
-use skinswarm::kernel::params::{GpuLaw, GpuParams};
+use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true, Members::One)).expect("common.wgsl parses")
@@ -73,12 +73,10 @@ fn params_layout_matches() {
             skin_enabled => "skin_enabled", f_scale => "f_scale", w_skin => "w_skin", a_fine => "a_fine",
             xi_base => "xi_base", k_damp => "k_damp", f_tan => "f_tan", f_base => "f_base",
             f_max => "f_max", rho_repel => "rho_repel", repel_cutoff => "repel_cutoff", k_contact => "k_contact",
-            threat_mass => "threat_mass", v_max_threat => "v_max_threat", r_max => "r_max", d_max => "d_max",
-            rho_threat_max => "rho_threat_max", threat_r => "threat_r", threat_r_alpha => "threat_r_alpha",
-            threat_d_alpha => "threat_d_alpha", threat_d => "threat_d", coarse_inv => "coarse_inv", coarse_mask => "coarse_mask",
-            first => "first", n_all => "n_all", table_start => "table_start", coarse_start => "coarse_start",
-            table_all => "table_all",
-            threat_law => "threat_law", defense_law => "defense_law",
+            r_max => "r_max", d_max => "d_max", rho_threat_max => "rho_threat_max", coarse_inv => "coarse_inv",
+            coarse_mask => "coarse_mask", first => "first", n_all => "n_all", table_start => "table_start",
+            coarse_start => "coarse_start", table_all => "table_all", n_threat_groups => "n_threat_groups",
+            defense_law => "defense_law", threat => "threat",
         ),
     );
 }
@@ -98,9 +96,17 @@ fn small_structs_match() {
         "Step",
         size_of::<GpuStep>(),
         fields!(GpuStep;
-        q_d => "q_d", p_d => "p_d", q_r => "q_r", p_r => "p_r", p_c => "p_c", d_threat => "d_threat",
+        q_d => "q_d", p_d => "p_d", p_c => "p_c", d_threat => "d_threat",
         sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", n_barrier => "n_barrier",
-        reaction => "reaction"),
+        reaction => "reaction", threat_leader => "threat_leader"),
+    );
+    check(
+        &m,
+        "ThreatGroup",
+        size_of::<GpuThreat>(),
+        fields!(GpuThreat;
+        law => "law", mass => "mass", v_max => "v_max", r => "r", r_alpha => "r_alpha", d_alpha => "d_alpha",
+        d => "d"),
     );
     check(
         &m,

@@ -55,8 +55,8 @@ impl Case {
         grid.gather_agents(&vel, &class);
         let layout = MemberLayout::alone(n_def, n, Grid::table_size(n) as u32, Grid::coarse_size(n) as u32);
         let params = GpuParams::new(&sc, &layout);
-        let leaders =
-            Leaders { q_d: Vec2::new(3.0, -2.0), p_d: Vec2::X, q_r: Vec2::new(-5.0, 1.0), ..Leaders::initial(&sc) };
+        let mut leaders = Leaders { q_d: Vec2::new(3.0, -2.0), p_d: Vec2::X, ..Leaders::initial(&sc) };
+        leaders.threat[0].q = Vec2::new(-5.0, 1.0);
         Case { sc, params, pos, vel, class, n_def, grid, leaders }
     }
 
@@ -104,14 +104,16 @@ fn alpha_scalar(i: usize, v: &View) -> Vec2 {
 fn olfati_saber_scalar(i: usize, v: &View) -> Vec2 {
     let (pos, vel) = (v.pos[i], v.vel[i]);
     let defense = i < v.n_defense;
+    let ci = v.class[i];
     let (law, rg, q, pv) = if defense {
-        (&v.p.defense_law, v.p.os_defense(v.class[i] as usize), v.leaders.q_d, v.leaders.p_d)
+        (&v.p.defense_law, v.p.os_defense(ci as usize), v.leaders.q_d, v.leaders.p_d)
     } else {
-        (&v.p.threat_law, v.p.os_threat(), v.leaders.q_r, v.leaders.p_r)
+        let l = &v.leaders.threat[(ci - THREAT_CLASS) as usize];
+        (&v.p.threat_group(ci).law, v.p.threat_group(ci).os_ranges(), l.q, l.p)
     };
     let mut f = Vec2::ZERO;
     v.grid.visit(pos, rg.r, !defense as u32, |j, pj| {
-        if (j < v.n_defense) != defense || j == i {
+        if (j < v.n_defense) != defense || j == i || (!defense && v.class[j] != ci) {
             return;
         }
         let e = pj - pos;
@@ -155,7 +157,7 @@ fn batched_pair_forces_equal_the_scalar_loops_bit_for_bit() {
             }
             assert_eq!(bits(olfati_saber(i, &v)), bits(olfati_saber_scalar(i, &v)), "os: case {case} agent {i}");
             let mut full = false;
-            let rg = c.params.os_threat();
+            let rg = c.params.threat[0].os_ranges();
             if i >= c.n_def {
                 let range = |j: usize, _| (j >= c.n_def && j != i).then_some(rg.r);
                 let r2 = rg.r * rg.r * 1.000_001;

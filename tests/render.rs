@@ -53,7 +53,7 @@ fn known_state() -> (Scenario, Agents, Leaders) {
         orig_id: (0..6).collect(),
     };
     let mut leaders = Leaders::initial(&sc);
-    leaders.q_r = Vec2::new(90.0, 60.0);
+    leaders.threat[0].q = Vec2::new(90.0, 60.0);
     (sc, agents, leaders)
 }
 

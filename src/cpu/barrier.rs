@@ -49,7 +49,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     });
     if best.1 != NO_TARGET {
         let z = best.0;
-        let ratio = r.mass[v.class[i] as usize] / r.threat_mass;
+        let ratio = r.mass[v.class[i] as usize] / r.threat_group(v.class[best.1 as usize]).mass;
         let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, an.sigma_repel);
         let e = v.pos[best.1 as usize] - p;
         let u = if z > 0.0 { e / z } else { Vec2::ZERO };

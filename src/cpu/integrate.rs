@@ -11,8 +11,12 @@ use super::View;
 #[inline]
 pub fn integrate_agent(i: usize, v: &View, force: Vec2) -> (Vec2, Vec2) {
     let p = v.p;
-    let (mass, v_max) =
-        if i < v.n_defense { (p.mass[v.class[i] as usize], p.v_max_defense) } else { (p.threat_mass, p.v_max_threat) };
+    let (mass, v_max) = if i < v.n_defense {
+        (p.mass[v.class[i] as usize], p.v_max_defense)
+    } else {
+        let t = p.threat_group(v.class[i]);
+        (t.mass, t.v_max)
+    };
     integrate(v.pos[i], v.vel[i], force, mass, v_max, p.dt)
 }
 

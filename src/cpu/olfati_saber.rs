@@ -17,22 +17,24 @@ use super::View;
 use crate::model::{self, os_navigation};
 
 /// Agent `i`: its Olfati-Saber control input, with neighbours from its own
-/// group within its range, navigating toward its group's leader.
+/// group within its range (defense with defense; a threat with the agents of
+/// its own threat group), navigating toward its group's leader.
 #[inline]
 pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
     let (pos, vel) = (v.pos[i], v.vel[i]);
     let defense = i < v.n_defense;
+    let ci = v.class[i];
     let (law, rg, q_r, p_r) = if defense {
-        let k = v.class[i] as usize;
-        (&v.p.defense_law, v.p.os_defense(k), v.leaders.q_d, v.leaders.p_d)
+        (&v.p.defense_law, v.p.os_defense(ci as usize), v.leaders.q_d, v.leaders.p_d)
     } else {
-        (&v.p.threat_law, v.p.os_threat(), v.leaders.q_r, v.leaders.p_r)
+        let (t, l) = (v.p.threat_group(ci), &v.leaders.threat[(ci - crate::params::THREAT_CLASS) as usize]);
+        (&t.law, t.os_ranges(), l.q, l.p)
     };
     let pair_law = law.pair_law();
     let mut f = Vec2::ZERO;
     let r2 = rg.r * rg.r * 1.000_001;
     let n_def = v.n_defense;
-    let range = |j: usize, _| ((j < n_def) == defense && j != i).then_some(rg.r);
+    let range = |j: usize, cj: u32| ((j < n_def) == defense && j != i && (defense || cj == ci)).then_some(rg.r);
     v.grid.for_each_near_batch(pos, (rg.r, r2, !defense as u32), range, |b| {
         let (phi_a, a_ij, root) = model::os_pair_x8(&b.z, &pair_law, &rg);
         for t in 0..b.n {

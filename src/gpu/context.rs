@@ -10,7 +10,7 @@ use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
 use crate::gpu::types::workgroup_size;
-use crate::params::{NUM_CLASSES, OUTER};
+use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES, OUTER, THREAT_CLASS};
 
 /// What wgpu reports about an adapter, for listings and manifests.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -476,7 +476,8 @@ pub fn wgsl_header() -> String {
     format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
          const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
-         const RADIX_BINS: u32 = {}u;\nconst SCAN_PER: u32 = {SCAN_PER}u;\n",
+         const RADIX_BINS: u32 = {}u;\nconst SCAN_PER: u32 = {SCAN_PER}u;\n\
+         const THREAT_CLASS: u32 = {THREAT_CLASS}u;\nconst MAX_THREAT_GROUPS: u32 = {MAX_THREAT_GROUPS}u;\n",
         workgroup_size(),
         crate::cpu::reduce_threats::REDUCE_WG,
         crate::cpu::barrier::NO_TARGET,

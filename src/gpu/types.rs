@@ -9,6 +9,7 @@ use crate::analysis::ThreatAnalysis;
 use crate::cpu::select_barrier::RadixSelect;
 /// The parameter structs moved to the passes layer (shared with the CPU kernels).
 pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
+use crate::params::MAX_THREAT_GROUPS;
 use crate::state::Leaders;
 
 /// Invocations per workgroup of the per-agent passes (default; see [`workgroup_size`]).
@@ -39,10 +40,6 @@ pub struct GpuStep {
     pub q_d: [f32; 2],
     /// Defense leader velocity `p_d`.
     pub p_d: [f32; 2],
-    /// Threat leader position `q_r`.
-    pub q_r: [f32; 2],
-    /// Threat leader velocity `p_r`.
-    pub p_r: [f32; 2],
     /// Centre of the perceived threats.
     pub p_c: [f32; 2],
     /// Unit threat direction.
@@ -55,22 +52,26 @@ pub struct GpuStep {
     pub n_barrier: u32,
     /// 1 when the barrier units' reactions act this step (`n_barrier > 0`).
     pub reaction: u32,
+    /// Each threat group's leader: `[q_r.x, q_r.y, p_r.x, p_r.y]` (unused groups zero).
+    pub threat_leader: [[f32; 4]; MAX_THREAT_GROUPS],
 }
-const _: () = assert!(std::mem::size_of::<GpuStep>() == 64);
+const _: () = assert!(std::mem::size_of::<GpuStep>() == 112);
 
 impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
     fn from((l, an): (&Leaders, &ThreatAnalysis)) -> Self {
         GpuStep {
             q_d: l.q_d.into(),
             p_d: l.p_d.into(),
-            q_r: l.q_r.into(),
-            p_r: l.p_r.into(),
             p_c: an.p_c.into(),
             d_threat: an.d_threat.into(),
             sigma_repel: an.sigma_repel,
             sigma_strength: an.sigma_strength,
             n_barrier: an.n_barrier,
             reaction: (an.n_barrier > 0) as u32,
+            threat_leader: std::array::from_fn(|g| {
+                let t = &l.threat[g];
+                [t.q.x, t.q.y, t.p.x, t.p.y]
+            }),
         }
     }
 }

@@ -9,7 +9,8 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::{
-    Alignment, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent, NUM_CLASSES,
+    Alignment, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent, ThreatParams,
+    MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
 use crate::scenario::Scenario;
 
@@ -28,8 +29,8 @@ pub struct Derived {
     pub skin_pair: [[SkinPair; NUM_CLASSES]; NUM_CLASSES],
     /// Query radius of `alpha` for an agent of class k (max pair range over l).
     pub pair_query: [f32; NUM_CLASSES],
-    /// Olfati-Saber ranges of the threat swarm.
-    pub os_threat: OsRanges,
+    /// Olfati-Saber ranges of each threat group.
+    pub os_threat: Vec<OsRanges>,
     /// Olfati-Saber ranges of the traditional defense, per class.
     pub os_defense: [OsRanges; NUM_CLASSES],
 }
@@ -67,7 +68,7 @@ impl Derived {
             rho_threat_max: max_over(&|k| sc.response.rho_threat[k]),
             skin_pair,
             pair_query,
-            os_threat: OsRanges::new(sc.threat.d, sc.threat.r, sc.threat.law.eps),
+            os_threat: sc.threat_groups().iter().map(|t| OsRanges::new(t.d, t.r, t.law.eps)).collect(),
             os_defense: std::array::from_fn(|k| OsRanges::new(d.safety_radius[k], r[k], law.eps)),
         }
     }
@@ -113,6 +114,44 @@ impl From<&OlfatiSaberParams> for GpuLaw {
                 Navigation::Linear => 0,
                 Navigation::Bounded => 1,
             },
+        }
+    }
+}
+
+/// One threat group's constants (WGSL `ThreatGroup`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuThreat {
+    /// The group's Olfati-Saber law.
+    pub law: GpuLaw,
+    /// Mass of its agents.
+    pub mass: f32,
+    /// Speed limit of its agents.
+    pub v_max: f32,
+    /// Euclidean range `r`.
+    pub r: f32,
+    /// `r_alpha`.
+    pub r_alpha: f32,
+    /// `d_alpha` (or `d`).
+    pub d_alpha: f32,
+    /// Euclidean `d`.
+    pub d: f32,
+    /// Padding to 64 bytes.
+    pub _pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<GpuThreat>() == 64);
+
+impl GpuThreat {
+    fn new(t: &ThreatParams, rg: &OsRanges) -> Self {
+        GpuThreat {
+            law: GpuLaw::from(&t.law),
+            mass: t.mass,
+            v_max: t.v_max,
+            r: rg.r,
+            r_alpha: rg.r_alpha,
+            d_alpha: rg.d_alpha,
+            d: rg.d,
+            _pad: [0; 2],
         }
     }
 }
@@ -217,24 +256,12 @@ pub struct GpuParams {
     pub repel_cutoff: f32,
     /// `k_contact`.
     pub k_contact: f32,
-    /// Threat mass.
-    pub threat_mass: f32,
-    /// Threat speed limit.
-    pub v_max_threat: f32,
     /// Largest `r_k` of a populated class.
     pub r_max: f32,
     /// Largest `d_k` of a populated class.
     pub d_max: f32,
     /// Largest detection radius.
     pub rho_threat_max: f32,
-    /// Threat Euclidean range `r`.
-    pub threat_r: f32,
-    /// Threat `r_alpha`.
-    pub threat_r_alpha: f32,
-    /// Threat `d_alpha` (or `d`).
-    pub threat_d_alpha: f32,
-    /// Threat Euclidean `d`.
-    pub threat_d: f32,
     /// `1 / coarse cell edge` of the detection occupancy table.
     pub coarse_inv: f32,
     /// The member's coarse table size minus one.
@@ -249,12 +276,16 @@ pub struct GpuParams {
     pub coarse_start: u32,
     /// Buckets of all members' grid tables.
     pub table_all: u32,
-    /// The threat swarm's law.
-    pub threat_law: GpuLaw,
+    /// Number of threat groups (the first entries of `threat`).
+    pub n_threat_groups: u32,
+    /// Padding to a 16-byte row.
+    pub _pad: u32,
     /// The traditional defense's law.
     pub defense_law: GpuLaw,
+    /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
+    pub threat: [GpuThreat; MAX_THREAT_GROUPS],
 }
-const _: () = assert!(std::mem::size_of::<GpuParams>() == 624);
+const _: () = assert!(std::mem::size_of::<GpuParams>() == 832);
 const _: () = assert!(std::mem::size_of::<GpuParams>() % 16 == 0);
 
 /// Where one member lies in the shared buffers of a GPU simulation.
@@ -361,15 +392,9 @@ impl GpuParams {
             rho_repel: r.rho_repel,
             repel_cutoff: r.repel_cutoff,
             k_contact: r.k_contact,
-            threat_mass: sc.threat.mass,
-            v_max_threat: sc.threat.v_max,
             r_max: dv.r_max,
             d_max: dv.d_max,
             rho_threat_max: dv.rho_threat_max,
-            threat_r: dv.os_threat.r,
-            threat_r_alpha: dv.os_threat.r_alpha,
-            threat_d_alpha: dv.os_threat.d_alpha,
-            threat_d: dv.os_threat.d,
             coarse_inv: 1.0 / sc.coarse_cell_size(),
             coarse_mask: at.coarse - 1,
             first: at.first,
@@ -377,9 +402,22 @@ impl GpuParams {
             table_start: at.table_start,
             coarse_start: at.coarse_start,
             table_all: at.table_all,
-            threat_law: GpuLaw::from(&sc.threat.law),
+            n_threat_groups: sc.threat_groups().len() as u32,
+            _pad: 0,
             defense_law: GpuLaw::from(&sc.traditional.law),
+            threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
+                Some(t) => GpuThreat::new(t, &dv.os_threat[g]),
+                None => GpuThreat::default(),
+            }),
         }
+    }
+}
+
+impl GpuThreat {
+    /// The group's Olfati-Saber ranges.
+    #[inline]
+    pub fn os_ranges(&self) -> OsRanges {
+        OsRanges { r: self.r, r_alpha: self.r_alpha, d_alpha: self.d_alpha, d: self.d }
     }
 }
 
@@ -421,10 +459,10 @@ impl GpuParams {
         }
     }
 
-    /// The Olfati-Saber ranges of the threat swarm.
+    /// The constants of the threat group of class `class` (`THREAT_CLASS + g`).
     #[inline]
-    pub fn os_threat(&self) -> OsRanges {
-        OsRanges { r: self.threat_r, r_alpha: self.threat_r_alpha, d_alpha: self.threat_d_alpha, d: self.threat_d }
+    pub fn threat_group(&self, class: u32) -> &GpuThreat {
+        &self.threat[(class - THREAT_CLASS) as usize]
     }
 
     /// The Olfati-Saber ranges of the traditional defense's class `k`.

@@ -68,8 +68,10 @@ impl Bounds {
         let mut b = Bounds::EMPTY;
         b.add_all(pos);
         b.add(leaders.q_d);
-        if sc.n_threat() > 0 {
-            b.add(leaders.q_r);
+        for (l, t) in leaders.threats().iter().zip(sc.threat_groups()) {
+            if t.count > 0 {
+                b.add(l.q);
+            }
         }
         if sc.render.rings && sc.model == DefenseModel::Adaptive {
             for k in (0..NUM_CLASSES).filter(|&k| sc.defense.counts[k] > 0) {

@@ -133,8 +133,10 @@ pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Cir
     let circle =
         |p, color| Circle { center: cam.to_px(p), radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
     let mut v = vec![circle(leaders.q_d, palette::DEFENSE_LEADER)];
-    if sc.n_threat() > 0 {
-        v.push(circle(leaders.q_r, palette::THREAT_LEADER));
+    for (l, t) in leaders.threats().iter().zip(sc.threat_groups()) {
+        if t.count > 0 {
+            v.push(circle(l.q, palette::THREAT_LEADER));
+        }
     }
     v
 }
