@@ -79,13 +79,16 @@ pub fn likely_causes(sc: &Scenario) -> String {
     if sc.skin.enabled && sc.skin.xi_base + sc.skin.k_damp == 0.0 {
         causes.push("the skin force is undamped (skin.xi_base = skin.k_damp = 0)".into());
     }
-    for (key, v) in [("defense.v_max", sc.defense.v_max), ("threat.v_max", sc.threat.v_max)] {
+    let groups = sc.threat_groups().iter().enumerate();
+    let threat_v = groups.clone().map(|(g, t)| (format!("{}.v_max", sc.threat_key(g)), t.v_max));
+    for (key, v) in std::iter::once(("defense.v_max".to_string(), sc.defense.v_max)).chain(threat_v) {
         if v == 0.0 {
             causes.push(format!("{key} = 0 turns the speed limit off, so nothing bounds the velocities"));
         }
     }
     let masses = sc.defense.mass.iter().enumerate().map(|(k, &m)| (format!("defense.mass[{k}]"), m));
-    for (key, m) in masses.chain(std::iter::once(("threat.mass".to_string(), sc.threat.mass))) {
+    let threat_m = groups.map(|(g, t)| (format!("{}.mass", sc.threat_key(g)), t.mass));
+    for (key, m) in masses.chain(threat_m) {
         if m < 1e-3 {
             causes.push(format!("{key} = {m} is tiny, so the accelerations F / m are huge"));
         }

@@ -206,7 +206,7 @@ impl Scenario {
                         "at least {min}: scaling {} agents ({:?} defense, {} threat) to fewer leaves no defense agent",
                         self.n_defense() + self.n_threat(),
                         self.defense.counts,
-                        self.threat.count
+                        self.n_threat()
                     ),
                 ));
             }

@@ -285,8 +285,8 @@ pub(crate) fn widest_query(sc: &Scenario) -> (String, f32) {
             consider(format!("response.rho_threat[{k}]"), sc.response.rho_threat[k]);
         }
     }
-    if sc.threat.count > 0 {
-        consider("threat.r".into(), sc.threat.r);
+    for (g, t) in sc.threat_groups().iter().enumerate().filter(|(_, t)| t.count > 0) {
+        consider(format!("{}.r", sc.threat_key(g)), t.r);
     }
     if adaptive {
         consider("response.repel_cutoff".into(), sc.response.repel_cutoff);
