@@ -66,7 +66,7 @@ fn the_new_keys_are_validated_with_file_key_and_range() {
     let five = format!("{TWO_GROUPS}{}", "[[threats]]\ncount = 1\n".repeat(3));
     let e = load(&five).expect_err("five groups are refused").to_string();
     assert!(e.contains("threats") && e.contains("at most 4"), "{e}");
-    let both = format!("[threat]\ncount = 5\n{TWO_GROUPS}");
+    let both = format!("{TWO_GROUPS}[threat]\ncount = 5\n");
     let e = load(&both).expect_err("[threat] with [[threats]] is refused").to_string();
     assert!(e.contains("either one [threat] table or [[threats]]"), "{e}");
     let e = load("[[threats]]\nstart_step = -1\n").expect_err("a negative start step is refused").to_string();
@@ -133,37 +133,44 @@ fn initial_agents_carry_their_group_in_the_class() {
 
 #[test]
 fn a_threat_flocks_only_with_its_own_group() {
-    // Both groups start in the same disk; group 1's trajectory is the same
-    // whether group 0 is there or not (without defenders nothing couples them).
-    let text = "steps = 30\n[defense]\ncounts = [0, 0, 0]\n[[threats]]\ncount = 15\nwaypoints = [[0.0, 0.0], [40.0, 0.0]]\n\
+    // Both groups start in the same disk; group 1's trajectory is the same,
+    // bit for bit, whether group 0 is there or not (one defender far away, so
+    // nothing else couples them).
+    let text = "steps = 30\n[defense]\ncounts = [0, 0, 1]\nleader_position = [900.0, 900.0]\n\
+                [[threats]]\ncount = 15\nwaypoints = [[0.0, 0.0], [40.0, 0.0]]\n\
                 [[threats]]\ncount = 15\nwaypoints = [[0.0, 0.0], [0.0, 40.0]]\n";
     let both = load(text).unwrap();
     let mut sim = CpuSim::new(&both);
     let mut alone = {
         let mut sc = both.clone();
         sc.threats[0].count = 0;
-        // Group 1's agents placed exactly as in `both` (same ids, same seed streams).
+        // Group 1's agents placed exactly as in `both`, group 0's removed.
         let mut a = initial_agents(&both);
-        a.pos.drain(0..15);
-        a.vel.drain(0..15);
-        a.class.drain(0..15);
-        a.alert.drain(0..15);
-        a.barrier.drain(0..15);
-        a.orig_id = (0..15).collect();
+        a.pos.drain(1..16);
+        a.vel.drain(1..16);
+        a.class.drain(1..16);
+        a.alert.drain(1..16);
+        a.barrier.drain(1..16);
+        a.orig_id = (0..16).collect();
         CpuSim::from_state(&sc, a, Leaders::initial(&sc))
     };
     for _ in 0..both.steps {
         sim.step();
         alone.step();
     }
-    let mut by_id = vec![Vec2::ZERO; 30];
-    for i in 0..30 {
+    let mut by_id = vec![Vec2::ZERO; 31];
+    for i in 0..31 {
         by_id[sim.agents.orig_id[i] as usize] = sim.agents.pos[i];
     }
-    for i in 0..15 {
+    let mut moved = 0.0f32;
+    for i in 0..16 {
         let j = alone.agents.orig_id[i] as usize;
-        assert_eq!(by_id[15 + j], alone.agents.pos[i], "group 1 agent {j}");
+        if j > 0 {
+            assert_eq!(by_id[15 + j], alone.agents.pos[i], "group 1 agent {j}");
+            moved = moved.max(alone.agents.pos[i].y);
+        }
     }
+    assert!(moved > 5.0, "group 1 followed its leader north (max y {moved})");
 }
 
 #[test]
