@@ -64,6 +64,7 @@ struct Block {
 
 struct Counters {
     n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
+    group_perceived: array<atomic<u32>, MAX_THREAT_GROUPS>,
 }
 
 // P (the constants) and S (the step's values) of the agent's simulation come

@@ -24,6 +24,8 @@ struct MetricView {
 struct MetricCounters {
     in_band: atomic<u32>, in_strict: atomic<u32>, core: atomic<u32>, n_barrier: atomic<u32>,
     drur: atomic<u32>, non_finite: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>,
+    // Threats in the core per threat group (added per agent: few are).
+    group_core: array<atomic<u32>, MAX_THREAT_GROUPS>,
 }
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
@@ -117,7 +119,10 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
             t[1] = lane(k, r * r);
         } else {
             let e = pos[i] - S.q_d;
-            if (dot(e, e) < M.core_radius * M.core_radius) { atomicAdd(&wg_counts[2], 1u); }
+            if (dot(e, e) < M.core_radius * M.core_radius) {
+                atomicAdd(&wg_counts[2], 1u);
+                atomicAdd(&mcounters[b.member].group_core[agent_class[i] - THREAT_CLASS], 1u);
+            }
             t[2] = vec4<f32>(pos[i], vel[i]);
         }
     }

@@ -60,6 +60,7 @@ fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
             }
         } else if (sensed[i] != 0u) {
             atomicAdd(&counters[b.member].n_perceived, 1u);
+            atomicAdd(&counters[b.member].group_perceived[agent_class[i] - THREAT_CLASS], 1u);
             v = pos[i];
         }
     }

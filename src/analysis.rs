@@ -37,6 +37,9 @@ pub struct ThreatAnalysis {
     pub d_threat: Vec2,
     /// Number of barrier units to select: `ceil(beta_barrier * alerted outer agents)`, 0 when inactive.
     pub n_barrier: u32,
+    /// Perceived threats of each threat group (an observation for the
+    /// metrics; the analysis itself uses the total `n_p`).
+    pub group_perceived: [u32; crate::params::MAX_THREAT_GROUPS],
 }
 
 /// Centre of the perceived threats, `None` when there are none.
@@ -94,5 +97,6 @@ pub fn analyse_threats(
         barrier_active,
         d_threat,
         n_barrier: n_barrier.min(s.n_alerted_outer),
+        group_perceived: s.group_perceived,
     }
 }

@@ -207,6 +207,8 @@ pub struct MetricSums {
     pub gap_dev2: [f64; NUM_CLASSES],
     /// Threat agents inside the core radius.
     pub core: u32,
+    /// Threat agents inside the core radius, per threat group.
+    pub group_core: [u32; crate::params::MAX_THREAT_GROUPS],
     /// Sum of the threat agents' positions.
     pub threat_sum_pos: [f64; 2],
     /// Sum of the threat agents' velocities.
@@ -368,7 +370,9 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
     }
     let core2 = sc.metrics.core_radius * sc.metrics.core_radius;
     for j in n_def..a.len() {
-        s.core += ((a.pos[j] - q).length_squared() < core2) as u32;
+        let inside = ((a.pos[j] - q).length_squared() < core2) as u32;
+        s.core += inside;
+        s.group_core[(a.class[j] - crate::params::THREAT_CLASS) as usize] += inside;
         s.threat_sum_pos[0] += a.pos[j].x as f64;
         s.threat_sum_pos[1] += a.pos[j].y as f64;
         s.threat_sum_vel[0] += a.vel[j].x as f64;

@@ -133,7 +133,8 @@ fn small_structs_match() {
         "Counters",
         size_of::<GpuCounters>(),
         fields!(GpuCounters;
-        n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer"),
+        n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer",
+        group_perceived => "group_perceived"),
     );
 }
 

@@ -8,7 +8,7 @@
 
 use glam::Vec2;
 
-use crate::params::OUTER;
+use crate::params::{MAX_THREAT_GROUPS, OUTER, THREAT_CLASS};
 
 /// Values per block of the summation tree (the WGSL workgroup size of the reduction).
 pub const REDUCE_WG: usize = 256;
@@ -24,6 +24,8 @@ pub struct ThreatSums {
     pub n_alerted: u32,
     /// Alerted defense agents of the outer class.
     pub n_alerted_outer: u32,
+    /// Perceived threats of each threat group.
+    pub group_perceived: [u32; MAX_THREAT_GROUPS],
 }
 
 /// Second reduction: spread of the perceived threats about their centre `p_c`.
@@ -126,7 +128,12 @@ pub fn reduce_threats(
             s.n_alerted_outer += (class[i] as usize == OUTER) as u32;
         }
     }
-    s.n_perceived = sensed[n_defense..].iter().filter(|&&x| x != 0).count() as u32;
+    for (&x, &c) in sensed[n_defense..].iter().zip(&class[n_defense..]) {
+        if x != 0 {
+            s.n_perceived += 1;
+            s.group_perceived[(c - THREAT_CLASS) as usize] += 1;
+        }
+    }
     s.sum_pos = tree_sum(pos.len(), |i| threat_value(i, pos, sensed, n_defense), scratch);
     s
 }

@@ -202,7 +202,7 @@ step_buffers! {
 }
 
 /// Bytes of the host stage's readback per member: sum of positions (8), spread
-/// sums (8), counters (16), selection state (32).
+/// sums (8), counters (32), selection state (32).
 pub const READBACK_PER_MEMBER: usize = 8 + 8 + std::mem::size_of::<GpuCounters>() + std::mem::size_of::<GpuSelect>();
 
 /// The buffer a WGSL variable names: the same, except where WGSL cannot use

@@ -16,6 +16,12 @@ use crate::params::NUM_CLASSES;
 
 use Bind::{Read as R, Write as W};
 
+/// Words of one member's WGSL `MetricCounters`: in_band, in_strict, core,
+/// n_barrier, drur, non_finite, two pads, then the core count of each threat group.
+const COUNTER_WORDS: usize = 8 + crate::params::MAX_THREAT_GROUPS;
+/// Bytes of one member's `MetricCounters`.
+const COUNTER_BYTES: u64 = 4 * COUNTER_WORDS as u64;
+
 /// What the metric passes need of a member besides its `Params` and `Step` (WGSL `MetricView`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -257,8 +263,8 @@ impl GpuMetrics {
         let lay = Layout::of(sim);
         let stride = lay.stride;
         let partials = ctx.storage("metric partials", (16 * 4 * stride) as u64, n, 16)?;
-        let counters = ctx.storage("metric counters", 32 * k as u64, n, 1)?;
-        let out = ctx.storage("metric results", (4 * 16 * k + 32 * k) as u64, n, 1)?;
+        let counters = ctx.storage("metric counters", COUNTER_BYTES * k as u64, n, 1)?;
+        let out = ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64, n, 1)?;
         let base = member_views(sim, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
         let m = ctx.module("metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
@@ -369,12 +375,12 @@ impl GpuSim {
             }
             enc.copy_buffer_to_buffer(&gm.partials, 16 * gm.final_d, &gm.out, 3 * kb, kb);
         }
-        enc.copy_buffer_to_buffer(&gm.counters, 0, &gm.out, 4 * kb, 32 * k as u64);
+        enc.copy_buffer_to_buffer(&gm.counters, 0, &gm.out, 4 * kb, COUNTER_BYTES * k as u64);
         self.submit(enc);
-        let raw = ctx.read(&gm.out, 3 * kb, kb + 32 * k as u64)?;
+        let raw = ctx.read(&gm.out, 3 * kb, kb + COUNTER_BYTES * k as u64)?;
         let (gaps, counts) = raw.split_at(kb as usize);
         let gaps: &[[f32; 4]] = bytemuck::cast_slice(gaps);
-        let counts: &[[u32; 8]] = bytemuck::cast_slice(counts);
+        let counts: &[[u32; COUNTER_WORDS]] = bytemuck::cast_slice(counts);
         for (m, s) in self.sums.iter_mut().enumerate() {
             if self.members[m].range.n_defense > 0 {
                 s.gap_dev2 = std::array::from_fn(|c| gaps[m][c] as f64);
@@ -386,6 +392,7 @@ impl GpuSim {
             s.n_barrier = r[3];
             s.drur_count = r[4];
             s.non_finite = r[5];
+            s.group_core = std::array::from_fn(|g| r[8 + g]);
         }
         Ok(())
     }

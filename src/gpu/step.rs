@@ -198,6 +198,7 @@ impl GpuSim {
                     sum_pos: sum_pos[m],
                     n_alerted: counters[m].n_alerted,
                     n_alerted_outer: counters[m].n_alerted_outer,
+                    group_perceived: counters[m].group_perceived,
                 })
                 .collect(),
             spread: spread.iter().map(|v| SpreadSums { sum_dist: v.x, sum_dist2: v.y }).collect(),

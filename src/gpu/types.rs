@@ -214,5 +214,7 @@ pub struct GpuCounters {
     pub n_alerted_outer: u32,
     /// Padding.
     pub _pad: u32,
+    /// Perceived threats of each threat group.
+    pub group_perceived: [u32; MAX_THREAT_GROUPS],
 }
-const _: () = assert!(std::mem::size_of::<GpuCounters>() == 16);
+const _: () = assert!(std::mem::size_of::<GpuCounters>() == 32);
