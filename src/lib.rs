@@ -6,12 +6,14 @@
 //! Layout: [`params`] and [`scenario`] hold the parameters, [`model`] the
 //! equations, [`cpu`] the per-agent passes of the CPU backend, [`analysis`]
 //! the threat-analysis stage shared by every backend, [`metrics`] the paper's
-//! metrics, [`run`] the step loop and its output files.
+//! metrics, [`run`] the step loop, [`rundir`] its output files. The modules
+//! form layers (docs/developing.md, "Layers"), checked by `scripts/check-layers`.
 
 pub mod analysis;
 pub mod bench;
 pub mod bench_run;
 pub mod checkpoint;
+pub mod codec;
 pub mod cpu;
 pub mod error;
 pub mod experiment;
@@ -24,6 +26,7 @@ pub mod interrupt;
 pub mod kernel;
 pub mod metrics;
 pub mod model;
+pub mod order;
 pub mod outdir;
 pub mod output;
 pub mod overlay;
