@@ -113,6 +113,19 @@ impl Checkpoint {
         w.u32s(&self.snapshots_written);
         w.u64(self.frames_written as u64);
         w.f64(self.wall_time_s);
+        // Several threat groups only (one group: the one-group bytes): the
+        // first detections and each row's per-group counts.
+        let fd = &self.tracker.first_detected;
+        if !fd.is_empty() {
+            w.u32(fd.len() as u32);
+            fd.iter().for_each(|&f| w.opt_u32(f));
+            for r in &self.rows {
+                for g in 0..fd.len() {
+                    w.u32(r.groups.core[g]);
+                    w.u32(r.groups.perceived[g]);
+                }
+            }
+        }
         let h = fnv1a64(&w.0);
         w.u64(h);
         w.0
@@ -176,6 +189,10 @@ impl Checkpoint {
         let snapshots_written = r.u32s()?;
         let frames_written = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
         let wall_time_s = r.f64()?;
+        let (mut tracker, mut rows) = (tracker, rows);
+        if !r.at_end() {
+            decode_groups(r, &mut tracker, &mut rows)?;
+        }
         if !r.at_end() || rows.len() != step as usize {
             return Err(Truncated);
         }
@@ -234,4 +251,32 @@ impl Checkpoint {
         }
         Ok(())
     }
+}
+
+/// Reads the checkpoint's threat-group section (several groups only): the
+/// tracker's first detections and each row's per-group values.
+fn decode_groups(
+    r: &mut Reader<'_>,
+    tracker: &mut MetricsTracker,
+    rows: &mut [StepMetrics],
+) -> std::result::Result<(), Truncated> {
+    let n = r.u32()? as usize;
+    if !(2..=MAX_THREAT_GROUPS).contains(&n) {
+        return Err(Truncated);
+    }
+    tracker.first_detected = (0..n).map(|_| r.opt_u32()).collect::<std::result::Result<_, _>>()?;
+    // Each row's first detections follow from the rows before it.
+    let mut first = [None; MAX_THREAT_GROUPS];
+    for row in rows.iter_mut() {
+        row.groups.n_groups = n as u32;
+        for g in 0..n {
+            row.groups.core[g] = r.u32()?;
+            row.groups.perceived[g] = r.u32()?;
+            if first[g].is_none() && row.groups.perceived[g] > 0 {
+                first[g] = Some(row.step);
+            }
+        }
+        row.groups.first_detected = first;
+    }
+    Ok(())
 }

@@ -7,7 +7,7 @@ use std::f32::consts::{PI, TAU};
 use glam::Vec2;
 use serde::Serialize;
 
-use crate::params::NUM_CLASSES;
+use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::scenario::Scenario;
 
 mod sums;
@@ -59,6 +59,45 @@ pub struct StepMetrics {
     pub tdt: f32,
     /// Threat agents inside the core radius at this step.
     pub core_intrusion: u32,
+    /// Per threat group values: extra columns of `metrics.csv` only where the
+    /// scenario has several groups (not in the summary's JSON).
+    #[serde(skip)]
+    pub groups: GroupMetrics,
+}
+
+/// One step's metrics per threat group (several groups only; `n_groups` 0 otherwise).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GroupMetrics {
+    /// Threat groups (0 for a one-group scenario: no extra columns).
+    pub n_groups: u32,
+    /// Threats of each group inside the core radius at this step.
+    pub core: [u32; MAX_THREAT_GROUPS],
+    /// Threats of each group perceived by the defense at this step.
+    pub perceived: [u32; MAX_THREAT_GROUPS],
+    /// First step at which each group had a perceived threat, if any yet.
+    pub first_detected: [Option<u32>; MAX_THREAT_GROUPS],
+}
+
+impl GroupMetrics {
+    /// The extra column names for `n_groups` groups (none for fewer than two):
+    /// `core_intrusion_g`, `n_perceived_g`, `first_detected_g` for each group `g`.
+    pub fn columns(n_groups: usize) -> Vec<String> {
+        if n_groups < 2 {
+            return Vec::new();
+        }
+        let names = ["core_intrusion", "n_perceived", "first_detected"];
+        (0..n_groups).flat_map(|g| names.iter().map(move |n| format!("{n}_{g}"))).collect()
+    }
+
+    /// The extra CSV fields (each preceded by a comma; `first_detected` empty until detected).
+    fn csv(&self) -> String {
+        let mut s = String::new();
+        for g in 0..self.n_groups as usize {
+            let first = self.first_detected[g].map_or(String::new(), |t| t.to_string());
+            s.push_str(&format!(",{},{},{first}", self.core[g], self.perceived[g]));
+        }
+        s
+    }
 }
 
 /// Writes an integral float as an integer (TDT's default reading is a count, written as before).
@@ -149,6 +188,7 @@ impl StepMetrics {
             drur: f(v[16]),
             tdt: f(v[17]),
             core_intrusion: v[18],
+            groups: GroupMetrics::default(),
         })
     }
 
@@ -176,7 +216,7 @@ impl StepMetrics {
             self.drur,
             self.tdt,
             self.core_intrusion
-        )
+        ) + &self.groups.csv()
     }
 }
 

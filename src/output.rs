@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec2;
 
 use crate::error::{Error, Result};
-use crate::metrics::{StepMetrics, COLUMNS};
+use crate::metrics::{GroupMetrics, StepMetrics, COLUMNS};
 use crate::params::THREAT_CLASS;
 use crate::state::Agents;
 
@@ -41,12 +41,13 @@ pub struct MetricsWriter {
 }
 
 impl MetricsWriter {
-    /// Opens the temporary file and writes the header.
-    pub fn create(path: &Path) -> Result<Self> {
+    /// Opens the temporary file and writes the header (with the per-group
+    /// columns of [`GroupMetrics::columns`] where `n_groups` is more than one).
+    pub fn create(path: &Path, n_groups: usize) -> Result<Self> {
         let tmp = tmp_name(path);
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
         let mut w = MetricsWriter { path: path.to_path_buf(), tmp, out: BufWriter::new(file) };
-        let header = COLUMNS.join(",");
+        let header = COLUMNS.iter().map(|c| c.to_string()).chain(GroupMetrics::columns(n_groups)).collect::<Vec<_>>().join(",");
         w.line(&header)?;
         Ok(w)
     }

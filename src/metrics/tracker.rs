@@ -3,7 +3,7 @@
 
 use glam::Vec2;
 
-use super::{symmetry, wrap_angle, MetricSums, StepMetrics};
+use super::{symmetry, wrap_angle, GroupMetrics, MetricSums, StepMetrics};
 use crate::analysis::ThreatAnalysis;
 use crate::params::TdtReading;
 use crate::scenario::Scenario;
@@ -25,6 +25,10 @@ pub struct MetricsTracker {
     pub ct: Option<u32>,
     /// Largest rho_perception seen.
     pub max_rho_perception: f32,
+    /// First step with a perceived threat of each threat group (several
+    /// groups only; empty for one group). Kept in the checkpoint's group
+    /// section, not in [`MetricsTracker::encode`].
+    pub first_detected: Vec<Option<u32>>,
 }
 
 impl MetricsTracker {
@@ -68,7 +72,25 @@ impl MetricsTracker {
                 }
                 v
             },
+            first_detected: Vec::new(),
         })
+    }
+
+    /// The step's per-group values (several groups only), and the first detections so far.
+    fn observe_groups(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> GroupMetrics {
+        let n = sc.threat_groups().len();
+        if n < 2 {
+            return GroupMetrics::default();
+        }
+        self.first_detected.resize(n, None);
+        let mut g = GroupMetrics { n_groups: n as u32, core: s.group_core, perceived: an.group_perceived, ..Default::default() };
+        for (k, first) in self.first_detected.iter_mut().enumerate() {
+            if first.is_none() && an.group_perceived[k] > 0 {
+                *first = Some(step);
+            }
+            g.first_detected[k] = *first;
+        }
+        g
     }
 
     /// Metrics of the state after `step` steps, from its sums and that step's analysis.
@@ -119,6 +141,7 @@ impl MetricsTracker {
             drur: frac(s.drur_count),
             tdt: self.tdt_value(sc),
             core_intrusion: s.core,
+            groups: self.observe_groups(step, s, an, sc),
         }
     }
 }

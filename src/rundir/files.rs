@@ -89,7 +89,7 @@ impl<'a> RunFiles<'a> {
             fault: fault_step(),
         };
         f.write_manifest()?;
-        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
+        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"), f.sc.threat_groups().len())?;
         for r in &f.rows {
             metrics.row(r)?;
         }
