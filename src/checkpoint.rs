@@ -16,12 +16,11 @@
 
 use std::path::{Path, PathBuf};
 
-
 pub use crate::codec::{fnv1a64, Reader, Truncated, Writer};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
-use crate::scenario::Scenario;
 use crate::params::MAX_THREAT_GROUPS;
+use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders, ThreatLeader};
 
 /// Name of the checkpoint file in a run's output directory.

@@ -47,7 +47,8 @@ impl MetricsWriter {
         let tmp = tmp_name(path);
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
         let mut w = MetricsWriter { path: path.to_path_buf(), tmp, out: BufWriter::new(file) };
-        let header = COLUMNS.iter().map(|c| c.to_string()).chain(GroupMetrics::columns(n_groups)).collect::<Vec<_>>().join(",");
+        let header =
+            COLUMNS.iter().map(|c| c.to_string()).chain(GroupMetrics::columns(n_groups)).collect::<Vec<_>>().join(",");
         w.line(&header)?;
         Ok(w)
     }

@@ -104,7 +104,12 @@ pub fn verify_passes_until(
 ) -> Result<(Vec<PassReport>, u32)> {
     let mut cpu = CpuSim::new(sc);
     let mut reports = Vec::new();
-    let m_min = sc.defense.mass.iter().copied().fold(sc.threat_groups().iter().map(|t| t.mass).fold(f32::INFINITY, f32::min), f32::min);
+    let m_min = sc
+        .defense
+        .mass
+        .iter()
+        .copied()
+        .fold(sc.threat_groups().iter().map(|t| t.mass).fold(f32::INFINITY, f32::min), f32::min);
     let dt_over_m = (sc.dt / m_min) as f64;
     let mut compared = 0;
     for _ in 0..steps {

@@ -74,8 +74,13 @@ fn kappa_of_a_line_of_threats() {
 fn i_threat_saturates_above_n_i() {
     // 150 perceived threats all at distance 3 from their centre: sigma = 0 and
     // N_p >= N_sat, so kappa = 1; N_p >= N_I, so I_threat = 1 * (0.3 + 0.7) = 1.
-    let sums =
-        ThreatSums { n_perceived: 150, sum_pos: Vec2::new(150.0 * 80.0, 0.0), n_alerted: 126, n_alerted_outer: 62, ..Default::default() };
+    let sums = ThreatSums {
+        n_perceived: 150,
+        sum_pos: Vec2::new(150.0 * 80.0, 0.0),
+        n_alerted: 126,
+        n_alerted_outer: 62,
+        ..Default::default()
+    };
     let spread = SpreadSums { sum_dist: 150.0 * 3.0, sum_dist2: 150.0 * 9.0 };
     let r = ResponseParams::default();
     let an = analyse_threats(&sums, &spread, 126, Vec2::ZERO, &r);
@@ -98,8 +103,13 @@ fn i_threat_saturates_above_n_i() {
 #[test]
 fn barrier_count_is_a_ceiling_and_needs_rho_above_theta() {
     let mut r = ResponseParams::default();
-    let sums =
-        |n_alerted: u32| ThreatSums { n_perceived: 1, sum_pos: Vec2::new(100.0, 0.0), n_alerted, n_alerted_outer: 10, ..Default::default() };
+    let sums = |n_alerted: u32| ThreatSums {
+        n_perceived: 1,
+        sum_pos: Vec2::new(100.0, 0.0),
+        n_alerted,
+        n_alerted_outer: 10,
+        ..Default::default()
+    };
     let spread = SpreadSums::default();
     // N_p = 1: kappa = 0.02, I = 0.01 * (0.3 + 0.014) = 0.00314, beta = 0.201884,
     // ceil(2.01884) = 3.

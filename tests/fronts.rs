@@ -18,7 +18,7 @@ use skinswarm::verify::{verify_passes, REL_TOL};
 use skinswarm::Scenario;
 
 mod common;
-use common::context;
+use common::{bin, context, run_files, stderr};
 
 /// A small two-group scenario: 60 defenders, 12 + 10 threats from the east and
 /// from the north (the second starting at step 3, with its own law, speed,
@@ -180,7 +180,8 @@ fn every_pass_agrees_on_two_groups() {
     let mut gpu =
         GpuSim::from_state(&sc, initial_agents(&sc), Leaders::initial(&sc), ctx).unwrap_or_else(|e| panic!("{e}"));
     let reports = verify_passes(&sc, sc.steps, &mut gpu).unwrap_or_else(|e| panic!("{e}"));
-    let bad: Vec<String> = reports.iter().filter(|r| !r.ok).map(|r| format!("{}.{}: {:?}", r.pass, r.buffer, r.diff)).collect();
+    let bad: Vec<String> =
+        reports.iter().filter(|r| !r.ok).map(|r| format!("{}.{}: {:?}", r.pass, r.buffer, r.diff)).collect();
     assert!(bad.is_empty(), "two groups: beyond tolerance (REL_TOL {REL_TOL}): {bad:?}");
     assert!(reports.iter().any(|r| r.pass == "olfati_saber"), "the threats' pass was compared");
 }
@@ -233,4 +234,79 @@ fn a_two_group_member_of_a_gpu_ensemble_equals_its_run_alone() {
         let alone = gpu(std::slice::from_ref(sc), GpuContext::new().unwrap_or_else(|e| panic!("{e}")));
         assert_eq!(together[m], alone[0], "member {m} differs from its run alone on the GPU");
     }
+}
+
+/// Checks one run's per-group values: they add up to the totals, and each
+/// group's first detection is the first row where it had a perceived threat.
+fn assert_groups_consistent(rows: &[StepMetrics], what: &str) {
+    let mut first = [None; 2];
+    for r in rows {
+        let g = &r.groups;
+        assert_eq!(g.n_groups, 2, "{what}");
+        assert_eq!(g.core[0] + g.core[1], r.core_intrusion, "{what} step {}", r.step);
+        assert_eq!(g.perceived[0] + g.perceived[1], r.n_perceived, "{what} step {}", r.step);
+        for k in 0..2 {
+            if first[k].is_none() && g.perceived[k] > 0 {
+                first[k] = Some(r.step);
+            }
+        }
+        assert_eq!(&g.first_detected[..2], &first[..], "{what} step {}", r.step);
+    }
+    assert!(first.iter().all(Option::is_some), "{what}: both groups are detected within the run: {first:?}");
+}
+
+#[test]
+fn per_group_metrics_add_up_on_both_backends() {
+    let sc = two_groups();
+    let cpu = series_of(std::slice::from_ref(&sc), &mut Engine::Cpu(Box::new(CpuSim::new(&sc))));
+    assert_groups_consistent(&cpu[0], "cpu");
+    let Some(ctx) = context() else { return };
+    let sim =
+        GpuSim::from_state(&sc, initial_agents(&sc), Leaders::initial(&sc), ctx).unwrap_or_else(|e| panic!("{e}"));
+    let gpu = series_of(std::slice::from_ref(&sc), &mut Engine::Gpu(Box::new(sim)));
+    assert_groups_consistent(&gpu[0], "gpu");
+    // Detection is a threshold on positions that agree to ~1e-4 (tests/gpu.rs):
+    // the first detection steps are the same on both backends.
+    let last = |s: &Vec<StepMetrics>| s.last().unwrap().groups.first_detected;
+    assert_eq!(last(&cpu[0]), last(&gpu[0]));
+}
+
+#[test]
+fn a_two_group_run_writes_the_group_columns_and_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("two.toml");
+    std::fs::write(&path, TWO_GROUPS).unwrap();
+    let run = |args: &[&str], out: &str| {
+        let o = bin()
+            .args(["run", "-q", "--backend", "cpu"])
+            .args(args)
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    run(&["--snapshots=0,50"], "straight");
+    let csv = std::fs::read_to_string(tmp.path().join("straight/metrics.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 19 + 6);
+    assert_eq!(&header[19..22], ["core_intrusion_0", "n_perceived_0", "first_detected_0"]);
+    assert!(csv.lines().all(|l| l.split(',').count() == header.len()), "every row has the header's columns");
+    // Stopped at step 25 and resumed: the same files (the checkpoint keeps the groups).
+    run(&["--steps", "25", "--snapshots=0", "--checkpoint-every", "1000"], "parts");
+    let o = bin()
+        .args(["run", "-q", "--backend", "cpu", "--snapshots=0,50", "--resume"])
+        .arg(tmp.path().join("parts"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(run_files(&tmp.path().join("straight")) == run_files(&tmp.path().join("parts")), "resumed run differs");
+    // A bad group key: exit 2, naming the file and the key.
+    std::fs::write(&path, TWO_GROUPS.replace("r = 6.5", "r = 4.0")).unwrap();
+    let o = bin().args(["validate"]).arg(&path).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("two.toml") && e.contains("threats[1].r"), "{e}");
 }

@@ -46,7 +46,13 @@ fn one_step(sc: &Scenario, agents: Agents, ctx: GpuContext, what: &str) -> Vec<P
     cpu.step_traced(Some(&mut tc));
     gpu.step_traced(Some(&mut tg)).unwrap_or_else(|e| panic!("{e}"));
     let mut reports = Vec::new();
-    compare(&tc, &tg, (sc.dt / sc.defense.mass[0].min(sc.threat_groups().iter().map(|t| t.mass).fold(f32::INFINITY, f32::min))) as f64, &mut reports);
+    compare(
+        &tc,
+        &tg,
+        (sc.dt / sc.defense.mass[0].min(sc.threat_groups().iter().map(|t| t.mass).fold(f32::INFINITY, f32::min)))
+            as f64,
+        &mut reports,
+    );
     assert_all_ok(&reports, what);
     reports
 }

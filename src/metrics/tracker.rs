@@ -83,7 +83,12 @@ impl MetricsTracker {
             return GroupMetrics::default();
         }
         self.first_detected.resize(n, None);
-        let mut g = GroupMetrics { n_groups: n as u32, core: s.group_core, perceived: an.group_perceived, ..Default::default() };
+        let mut g = GroupMetrics {
+            n_groups: n as u32,
+            core: s.group_core,
+            perceived: an.group_perceived,
+            ..Default::default()
+        };
         for (k, first) in self.first_detected.iter_mut().enumerate() {
             if first.is_none() && an.group_perceived[k] > 0 {
                 *first = Some(step);
