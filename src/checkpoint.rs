@@ -268,11 +268,11 @@ fn decode_groups(
     let mut first = [None; MAX_THREAT_GROUPS];
     for row in rows.iter_mut() {
         row.groups.n_groups = n as u32;
-        for g in 0..n {
+        for (g, f) in first.iter_mut().enumerate().take(n) {
             row.groups.core[g] = r.u32()?;
             row.groups.perceived[g] = r.u32()?;
-            if first[g].is_none() && row.groups.perceived[g] > 0 {
-                first[g] = Some(row.step);
+            if f.is_none() && row.groups.perceived[g] > 0 {
+                *f = Some(row.step);
             }
         }
         row.groups.first_detected = first;

@@ -214,7 +214,8 @@ fn a_two_group_member_of_a_cpu_ensemble_equals_its_run_alone() {
     let members = members();
     let together = series_of(&members, &mut Engine::Cpu(Box::new(CpuSim::ensemble(&members))));
     for (m, sc) in members.iter().enumerate() {
-        let alone = series_of(std::slice::from_ref(sc), &mut Engine::Cpu(Box::new(CpuSim::ensemble(&[sc.clone()]))));
+        let alone =
+            series_of(std::slice::from_ref(sc), &mut Engine::Cpu(Box::new(CpuSim::ensemble(std::slice::from_ref(sc)))));
         assert_eq!(together[m], alone[0], "member {m} differs from its run alone");
     }
     assert_ne!(together[0], together[2]);
@@ -245,9 +246,9 @@ fn assert_groups_consistent(rows: &[StepMetrics], what: &str) {
         assert_eq!(g.n_groups, 2, "{what}");
         assert_eq!(g.core[0] + g.core[1], r.core_intrusion, "{what} step {}", r.step);
         assert_eq!(g.perceived[0] + g.perceived[1], r.n_perceived, "{what} step {}", r.step);
-        for k in 0..2 {
-            if first[k].is_none() && g.perceived[k] > 0 {
-                first[k] = Some(r.step);
+        for (f, &n) in first.iter_mut().zip(&g.perceived) {
+            if f.is_none() && n > 0 {
+                *f = Some(r.step);
             }
         }
         assert_eq!(&g.first_detected[..2], &first[..], "{what} step {}", r.step);

@@ -106,7 +106,7 @@ impl Scenario {
         c.real("response.rho_repel", r.rho_repel, Lo::Open(0.0), Hi::Open(1e6))?;
         c.real("response.repel_cutoff", r.repel_cutoff, Lo::Closed(0.0), Hi::Open(1e7))?;
 
-        self.check_threat_groups(&c)?;
+        self.check_threat_groups(c)?;
         c.law("traditional.law", &self.traditional.law)?;
         Ok(())
     }
