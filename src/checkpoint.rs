@@ -16,13 +16,12 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::Vec2;
-
 pub use crate::codec::{fnv1a64, Reader, Truncated, Writer};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
+use crate::params::MAX_THREAT_GROUPS;
 use crate::scenario::Scenario;
-use crate::state::{Agents, Leaders};
+use crate::state::{Agents, Leaders, ThreatLeader};
 
 /// Name of the checkpoint file in a run's output directory.
 pub const FILE: &str = "checkpoint.bin";
@@ -98,14 +97,34 @@ impl Checkpoint {
         w.u32s(&a.barrier);
         w.u32s(&a.orig_id);
         let l = &self.leaders;
-        w.vec2s(&[l.q_d, l.p_d, l.q_r, l.p_r]);
-        w.u64(l.next_waypoint as u64);
+        // q_d, p_d, then each threat group's q_r, p_r; each group's waypoint
+        // index with its remaining wait in the high word (one group, no wait:
+        // the bytes of the one-leader format).
+        let mut lv = vec![l.q_d, l.p_d];
+        lv.extend(l.threats().iter().flat_map(|t| [t.q, t.p]));
+        w.vec2s(&lv);
+        for t in l.threats() {
+            w.u64(t.next_waypoint as u64 | (t.wait as u64) << 32);
+        }
         self.tracker.encode(&mut w);
         w.u64(self.rows.len() as u64);
         self.rows.iter().for_each(|r| r.encode(&mut w));
         w.u32s(&self.snapshots_written);
         w.u64(self.frames_written as u64);
         w.f64(self.wall_time_s);
+        // Several threat groups only (one group: the one-group bytes): the
+        // first detections and each row's per-group counts.
+        let fd = &self.tracker.first_detected;
+        if !fd.is_empty() {
+            w.u32(fd.len() as u32);
+            fd.iter().for_each(|&f| w.opt_u32(f));
+            for r in &self.rows {
+                for g in 0..fd.len() {
+                    w.u32(r.groups.core[g]);
+                    w.u32(r.groups.perceived[g]);
+                }
+            }
+        }
         let h = fnv1a64(&w.0);
         w.u64(h);
         w.0
@@ -152,15 +171,27 @@ impl Checkpoint {
             return Err(Truncated);
         }
         let lv = r.vec2s()?;
-        let [q_d, p_d, q_r, p_r] = <[Vec2; 4]>::try_from(lv).map_err(|_| Truncated)?;
-        let next_waypoint = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
-        let leaders = Leaders { q_d, p_d, q_r, p_r, next_waypoint };
+        let n_groups = lv.len().checked_sub(2).map(|n| n / 2).ok_or(Truncated)?;
+        if lv.len() % 2 != 0 || n_groups == 0 || n_groups > MAX_THREAT_GROUPS {
+            return Err(Truncated);
+        }
+        let mut threat = [ThreatLeader::default(); MAX_THREAT_GROUPS];
+        for (g, t) in threat.iter_mut().take(n_groups).enumerate() {
+            let word = r.u64()?;
+            let next_waypoint = usize::try_from(word & 0xffff_ffff).map_err(|_| Truncated)?;
+            *t = ThreatLeader { q: lv[2 + 2 * g], p: lv[3 + 2 * g], next_waypoint, wait: (word >> 32) as u32 };
+        }
+        let leaders = Leaders { q_d: lv[0], p_d: lv[1], threat, n_groups };
         let tracker = MetricsTracker::decode(r)?;
         let n_rows = r.len(4)?;
         let rows = (0..n_rows).map(|_| StepMetrics::decode(r)).collect::<std::result::Result<Vec<_>, _>>()?;
         let snapshots_written = r.u32s()?;
         let frames_written = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
         let wall_time_s = r.f64()?;
+        let (mut tracker, mut rows) = (tracker, rows);
+        if !r.at_end() {
+            decode_groups(r, &mut tracker, &mut rows)?;
+        }
         if !r.at_end() || rows.len() != step as usize {
             return Err(Truncated);
         }
@@ -219,4 +250,32 @@ impl Checkpoint {
         }
         Ok(())
     }
+}
+
+/// Reads the checkpoint's threat-group section (several groups only): the
+/// tracker's first detections and each row's per-group values.
+fn decode_groups(
+    r: &mut Reader<'_>,
+    tracker: &mut MetricsTracker,
+    rows: &mut [StepMetrics],
+) -> std::result::Result<(), Truncated> {
+    let n = r.u32()? as usize;
+    if !(2..=MAX_THREAT_GROUPS).contains(&n) {
+        return Err(Truncated);
+    }
+    tracker.first_detected = (0..n).map(|_| r.opt_u32()).collect::<std::result::Result<_, _>>()?;
+    // Each row's first detections follow from the rows before it.
+    let mut first = [None; MAX_THREAT_GROUPS];
+    for row in rows.iter_mut() {
+        row.groups.n_groups = n as u32;
+        for (g, f) in first.iter_mut().enumerate().take(n) {
+            row.groups.core[g] = r.u32()?;
+            row.groups.perceived[g] = r.u32()?;
+            if f.is_none() && row.groups.perceived[g] > 0 {
+                *f = Some(row.step);
+            }
+        }
+        row.groups.first_detected = first;
+    }
+    Ok(())
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec2;
 
 use crate::error::{Error, Result};
-use crate::metrics::{StepMetrics, COLUMNS};
+use crate::metrics::{GroupMetrics, StepMetrics, COLUMNS};
 use crate::params::THREAT_CLASS;
 use crate::state::Agents;
 
@@ -41,12 +41,14 @@ pub struct MetricsWriter {
 }
 
 impl MetricsWriter {
-    /// Opens the temporary file and writes the header.
-    pub fn create(path: &Path) -> Result<Self> {
+    /// Opens the temporary file and writes the header (with the per-group
+    /// columns of [`GroupMetrics::columns`] where `n_groups` is more than one).
+    pub fn create(path: &Path, n_groups: usize) -> Result<Self> {
         let tmp = tmp_name(path);
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
         let mut w = MetricsWriter { path: path.to_path_buf(), tmp, out: BufWriter::new(file) };
-        let header = COLUMNS.join(",");
+        let header =
+            COLUMNS.iter().map(|c| c.to_string()).chain(GroupMetrics::columns(n_groups)).collect::<Vec<_>>().join(",");
         w.line(&header)?;
         Ok(w)
     }
@@ -83,7 +85,8 @@ impl MetricsWriter {
 pub const SNAPSHOT_COLUMNS: &str = "id,group,class,x,y,vx,vy,alerted,barrier";
 
 /// A snapshot of every agent as CSV: `id, group (defense|threat), class
-/// (0..2, empty for threats), x, y, vx, vy, alerted, barrier`.
+/// (0..2 for defense; for threats their threat group, 1..3, empty for the
+/// first group, so one-group files are unchanged), x, y, vx, vy, alerted, barrier`.
 pub fn snapshot_csv(a: &Agents) -> String {
     let mut s = String::with_capacity(64 * a.len() + 64);
     s.push_str(SNAPSHOT_COLUMNS);
@@ -92,8 +95,11 @@ pub fn snapshot_csv(a: &Agents) -> String {
     let mut order: Vec<usize> = (0..a.len()).collect();
     order.sort_unstable_by_key(|&i| a.orig_id[i]);
     for i in order {
-        let (group, class) =
-            if a.class[i] == THREAT_CLASS { ("threat", String::new()) } else { ("defense", a.class[i].to_string()) };
+        let (group, class) = match a.class[i].checked_sub(THREAT_CLASS) {
+            Some(0) => ("threat", String::new()),
+            Some(g) => ("threat", g.to_string()),
+            None => ("defense", a.class[i].to_string()),
+        };
         let (p, v): (Vec2, Vec2) = (a.pos[i], a.vel[i]);
         s.push_str(&format!(
             "{},{group},{class},{},{},{},{},{},{}\n",

@@ -62,8 +62,12 @@ pub struct Scenario {
     pub skin: SkinParams,
     /// Threat response.
     pub response: ResponseParams,
-    /// The threat swarm.
+    /// The threat swarm (one group; ignored where `threats` is given).
     pub threat: ThreatParams,
+    /// Several threat groups (`[[threats]]`, at most [`MAX_THREAT_GROUPS`]);
+    /// empty: the one group `threat`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub threats: Vec<ThreatParams>,
     /// The traditional baseline defense.
     pub traditional: TraditionalParams,
     /// Initial placement.
@@ -93,6 +97,7 @@ impl Default for Scenario {
             skin: SkinParams::default(),
             response: ResponseParams::default(),
             threat: ThreatParams::default(),
+            threats: Vec::new(),
             traditional: TraditionalParams::default(),
             placement: PlacementParams::default(),
             metrics: MetricParams::default(),
@@ -112,7 +117,25 @@ impl Scenario {
 
     /// Number of threat agents.
     pub fn n_threat(&self) -> usize {
-        self.threat.count as usize
+        self.threat_groups().iter().map(|t| t.count as usize).sum()
+    }
+
+    /// The threat groups: `threats`, or the one group `threat` where it is empty.
+    pub fn threat_groups(&self) -> &[ThreatParams] {
+        if self.threats.is_empty() {
+            std::slice::from_ref(&self.threat)
+        } else {
+            &self.threats
+        }
+    }
+
+    /// The table name of threat group `g` in messages: `threat`, or `threats[g]`.
+    pub fn threat_key(&self, g: usize) -> String {
+        if self.threats.is_empty() {
+            "threat".to_string()
+        } else {
+            format!("threats[{g}]")
+        }
     }
 
     /// Largest short-range (same-group and contact) interaction radius: the
@@ -121,7 +144,7 @@ impl Scenario {
         let d = &self.defense;
         let r_def =
             (0..NUM_CLASSES).filter(|&k| d.counts[k] > 0).map(|k| d.perception_radius(k)).fold(0.0f32, f32::max);
-        r_def.max(self.threat.r).max(1e-3)
+        self.threat_groups().iter().map(|t| t.r).fold(r_def, f32::max).max(1e-3)
     }
 
     /// Cell edge of the coarse occupancy table used by detection: the largest

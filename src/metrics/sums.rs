@@ -45,7 +45,9 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
     s.gap_dev2 = gap_deviations(&a.class[..n_def], azimuth, sort_a, sort_b);
     let core2 = sc.metrics.core_radius * sc.metrics.core_radius;
     for j in n_def..a.len() {
-        s.core += ((a.pos[j] - q).length_squared() < core2) as u32;
+        let inside = ((a.pos[j] - q).length_squared() < core2) as u32;
+        s.core += inside;
+        s.group_core[(a.class[j] - crate::params::THREAT_CLASS) as usize] += inside;
         s.threat_sum_pos[0] += a.pos[j].x as f64;
         s.threat_sum_pos[1] += a.pos[j].y as f64;
         s.threat_sum_vel[0] += a.vel[j].x as f64;

@@ -109,7 +109,7 @@ impl Scenario {
                         "at least {min}: scaling {} agents ({:?} defense, {} threat) to fewer leaves no defense agent",
                         self.n_defense() + self.n_threat(),
                         self.defense.counts,
-                        self.threat.count
+                        self.n_threat()
                     ),
                 ));
             }
@@ -130,16 +130,18 @@ impl Scenario {
         for c in self.defense.counts.iter_mut() {
             *c = (*c as f64 * ratio).round() as u32;
         }
-        self.threat.count = (self.threat.count as f64 * ratio).round() as u32;
+        let q = self.defense.leader_position;
+        for t in std::iter::once(&mut self.threat).chain(self.threats.iter_mut()) {
+            t.count = (t.count as f64 * ratio).round() as u32;
+            for w in &mut t.waypoints {
+                *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
+            }
+        }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);
         self.skin.w_skin *= s;
         self.placement.defense_radius *= s;
         self.placement.threat_radius *= s;
         self.metrics.core_radius *= s;
-        let q = self.defense.leader_position;
-        for w in &mut self.threat.waypoints {
-            *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
-        }
         self.render.camera_width *= s;
         self.scale.agents = n as u64;
     }

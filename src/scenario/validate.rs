@@ -106,27 +106,44 @@ impl Scenario {
         c.real("response.rho_repel", r.rho_repel, Lo::Open(0.0), Hi::Open(1e6))?;
         c.real("response.repel_cutoff", r.repel_cutoff, Lo::Closed(0.0), Hi::Open(1e7))?;
 
-        let t = &self.threat;
-        c.int("threat.count", t.count as f64, 0.0, 5e7)?;
-        c.real("threat.mass", t.mass, Lo::Open(0.0), Hi::Open(1e6))?;
-        c.real("threat.v_max", t.v_max, Lo::Closed(0.0), Hi::Open(1e6))?;
-        c.real("threat.d", t.d, Lo::Open(0.0), Hi::Open(1e6))?;
-        c.real("threat.r", t.r, Lo::Open(t.d), Hi::Open(1e6))?;
-        c.real("threat.leader_speed", t.leader_speed, Lo::Closed(0.0), Hi::Open(1e6))?;
-        c.law("threat.law", &t.law)?;
-        if t.waypoints.is_empty() {
-            return Err(c.invalid("threat.waypoints", "[]", "at least one waypoint [x, y]"));
-        }
-        for (i, w) in t.waypoints.iter().enumerate() {
-            for (j, v) in w.iter().enumerate() {
-                c.real(&format!("threat.waypoints[{i}][{j}]"), *v, Lo::Open(-1e7), Hi::Open(1e7))?;
-            }
-        }
+        self.check_threat_groups(c)?;
         c.law("traditional.law", &self.traditional.law)?;
         Ok(())
     }
 
     /// The `placement`, `metrics`, `grid`, `render` and `output` tables.
+    /// `[threat]` or each `[[threats]]` table (`threats[g].key` in messages).
+    fn check_threat_groups(&self, c: &Checker<'_>) -> Result<()> {
+        if self.threats.len() > MAX_THREAT_GROUPS {
+            let n = self.threats.len().to_string();
+            return Err(c.invalid("threats", &n, &format!("at most {MAX_THREAT_GROUPS} [[threats]] tables")));
+        }
+        if !self.threats.is_empty() && self.threat != ThreatParams::default() {
+            let allowed = "either one [threat] table or [[threats]] tables";
+            return Err(c.invalid("threat", "[threat] with [[threats]]", allowed));
+        }
+        for (g, t) in self.threat_groups().iter().enumerate() {
+            let k = self.threat_key(g);
+            c.int(&format!("{k}.count"), t.count as f64, 0.0, 5e7)?;
+            c.real(&format!("{k}.mass"), t.mass, Lo::Open(0.0), Hi::Open(1e6))?;
+            c.real(&format!("{k}.v_max"), t.v_max, Lo::Closed(0.0), Hi::Open(1e6))?;
+            c.real(&format!("{k}.d"), t.d, Lo::Open(0.0), Hi::Open(1e6))?;
+            c.real(&format!("{k}.r"), t.r, Lo::Open(t.d), Hi::Open(1e6))?;
+            c.real(&format!("{k}.leader_speed"), t.leader_speed, Lo::Closed(0.0), Hi::Open(1e6))?;
+            c.int(&format!("{k}.start_step"), t.start_step as f64, 0.0, 1e9)?;
+            c.law(&format!("{k}.law"), &t.law)?;
+            if t.waypoints.is_empty() {
+                return Err(c.invalid(&format!("{k}.waypoints"), "[]", "at least one waypoint [x, y]"));
+            }
+            for (i, w) in t.waypoints.iter().enumerate() {
+                for (j, v) in w.iter().enumerate() {
+                    c.real(&format!("{k}.waypoints[{i}][{j}]"), *v, Lo::Open(-1e7), Hi::Open(1e7))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn check_placement_to_output(&self, c: &Checker<'_>) -> Result<()> {
         let p = &self.placement;
         c.real("placement.defense_radius", p.defense_radius, Lo::Closed(0.0), Hi::Open(1e7))?;
