@@ -5,16 +5,15 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::cpu::reduce_threats::REDUCE_WG;
 use crate::error::Result;
-use crate::gpu::context::Bind;
-use crate::gpu::sim::{bind_pass, member_bindings, Bound, GpuSim};
+use crate::gpu::bind::{bind_entry, reflected_module, Extent};
+use crate::gpu::buffers::buffer_name;
+use crate::gpu::reflect::Reflection;
+use crate::gpu::sim::{Bound, GpuSim};
 use crate::gpu::sort::GpuRadixSort;
-use crate::gpu::types::{workgroup_size, GpuBlock, GpuStep, TreePlan};
+use crate::gpu::types::{GpuBlock, GpuStep, TreePlan};
 use crate::metrics::MetricSums;
 use crate::params::NUM_CLASSES;
-
-use Bind::{Read as R, Write as W};
 
 /// What the metric passes need of a member besides its `Params` and `Step` (WGSL `MetricView`).
 #[repr(C)]
@@ -84,32 +83,6 @@ impl GpuMetrics {
     }
 }
 
-/// What the metrics read of the simulation's buffers: the one place that
-/// names [`GpuSim`]'s buffers.
-struct SimBuffers<'a> {
-    /// All of them, for the Params, Step and `member_of` bindings.
-    all: &'a crate::gpu::buffers::Buffers,
-    pos: &'a wgpu::Buffer,
-    vel: &'a wgpu::Buffer,
-    class: &'a wgpu::Buffer,
-    alert: &'a wgpu::Buffer,
-    barrier: &'a wgpu::Buffer,
-    step: &'a wgpu::Buffer,
-}
-
-fn sim_buffers(sim: &GpuSim) -> SimBuffers<'_> {
-    let b = &sim.buf;
-    SimBuffers {
-        all: b,
-        pos: &b.pos,
-        vel: &b.vel,
-        class: &b.class,
-        alert: &b.alert,
-        barrier: &b.barrier,
-        step: &b.step,
-    }
-}
-
 /// Where each member's agents and defense agents lie in the trees and the sort.
 struct Layout {
     /// Trees 0-2 over each member's agents.
@@ -173,79 +146,62 @@ fn member_views(sim: &GpuSim, lay: &Layout) -> Vec<GpuMetricView> {
         .collect()
 }
 
-/// Level passes of a tree whose levels after the first are `levels`.
-fn level_passes(
-    sim: &GpuSim,
-    m: &wgpu::ShaderModule,
-    partials: &wgpu::Buffer,
-    levels: &[Vec<GpuBlock>],
-) -> Result<(Vec<Bound>, u64)> {
-    let mut out = Vec::new();
-    let mut bytes = 0;
-    for l in levels {
-        let blocks = sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(l), sim.len())?;
-        bytes += blocks.size();
-        out.push(bind_pass(
-            &sim.ctx,
-            m,
-            "metrics_level",
-            &[(9, W), (13, R)],
-            &[partials, &blocks],
-            l.len() * REDUCE_WG,
-            REDUCE_WG as u32,
-        )?);
-    }
-    Ok((out, bytes))
-}
-
 /// The metric buffers every pass shares.
 struct Shared<'a> {
-    m: &'a wgpu::ShaderModule,
+    sim: &'a GpuSim,
+    m: (&'a wgpu::ShaderModule, &'a Reflection),
     partials: &'a wgpu::Buffer,
     counters: &'a wgpu::Buffer,
     views: &'a wgpu::Buffer,
 }
 
+impl Shared<'_> {
+    /// Entry point `entry` of `shaders/metrics.wgsl` over `extent`, its
+    /// variables bound by name: `sort_keys` and `blocks` to the given
+    /// buffers, the metric buffers, then the simulation's (`pos`, `P`, ...).
+    fn bind(&self, entry: &str, sort_keys: &wgpu::Buffer, blocks: &wgpu::Buffer, extent: Extent) -> Result<Bound> {
+        let lookup = |var: &str| match var {
+            "mpartials" => Some(self.partials),
+            "mcounters" => Some(self.counters),
+            "views" => Some(self.views),
+            "sort_keys" => Some(sort_keys),
+            "blocks" => Some(blocks),
+            v => self.sim.buf.get(buffer_name(v)),
+        };
+        bind_entry(&self.sim.ctx, self.m, entry, "the metrics or the simulation", lookup, extent)
+    }
+
+    /// Level passes of a tree whose levels after the first are `levels`.
+    fn levels(&self, levels: &[Vec<GpuBlock>], keys: &wgpu::Buffer) -> Result<(Vec<Bound>, u64)> {
+        let mut out = Vec::new();
+        let mut bytes = 0;
+        for l in levels {
+            let blocks = self.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(l), self.sim.len())?;
+            bytes += blocks.size();
+            out.push(self.bind("metrics_level", keys, &blocks, Extent::Workgroups(l.len()))?);
+        }
+        Ok((out, bytes))
+    }
+}
+
 /// The passes over agents: `metrics_agents` (level 0 of trees 0-2) and
 /// `metrics_keys` (into `keys`); and the bytes of their block buffer.
-fn agent_passes(sim: &GpuSim, sh: &Shared, lay: &Layout, keys: &wgpu::Buffer) -> Result<(Bound, Bound, u64)> {
-    let ctx = &sim.ctx;
-    let n = sim.len();
-    let sb = sim_buffers(sim);
-    let blocks_n = ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&lay.plan_n.levels[0]), n)?;
-    let (l, v) = member_bindings(
-        sb.all,
-        sim.mode,
-        &[(4, R), (5, R), (6, R), (8, R), (9, W), (10, W), (12, R), (13, R)],
-        &[sb.pos, sb.vel, sb.class, sb.barrier, sh.partials, sh.counters, sh.views, &blocks_n],
-    );
-    let invocations = lay.plan_n.levels[0].len() * REDUCE_WG;
-    let agents = bind_pass(ctx, sh.m, "metrics_agents", &l, &v, invocations, REDUCE_WG as u32)?;
-    let (l, v) = member_bindings(
-        sb.all,
-        sim.mode,
-        &[(4, R), (6, R), (7, R), (10, W), (11, W), (12, R)],
-        &[sb.pos, sb.class, sb.alert, sh.counters, keys, sh.views],
-    );
-    let keys = bind_pass(ctx, sh.m, "metrics_keys", &l, &v, n, workgroup_size())?;
+fn agent_passes(sh: &Shared, lay: &Layout, keys: &wgpu::Buffer) -> Result<(Bound, Bound, u64)> {
+    let n = sh.sim.len();
+    let level0 = &lay.plan_n.levels[0];
+    let blocks_n = sh.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(level0), n)?;
+    let agents = sh.bind("metrics_agents", keys, &blocks_n, Extent::Workgroups(level0.len()))?;
+    let keys = sh.bind("metrics_keys", keys, &blocks_n, Extent::Invocations(n))?;
     Ok((agents, keys, blocks_n.size()))
 }
 
 /// Tree 3: `metrics_gaps` over the sorted keys and its level passes; and the
 /// bytes of their block buffers.
-fn gap_passes(sim: &GpuSim, sh: &Shared, lay: &Layout, sorted: &wgpu::Buffer) -> Result<(Bound, Vec<Bound>, u64)> {
+fn gap_passes(sh: &Shared, lay: &Layout, sorted: &wgpu::Buffer) -> Result<(Bound, Vec<Bound>, u64)> {
     let shifted_d = lay.plan_d.shifted(3 * lay.stride);
-    let blocks_d = sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), sim.len())?;
-    let gaps = bind_pass(
-        &sim.ctx,
-        sh.m,
-        "metrics_gaps",
-        &[(9, W), (11, W), (12, R), (13, R)],
-        &[sh.partials, sorted, sh.views, &blocks_d],
-        shifted_d[0].len() * REDUCE_WG,
-        REDUCE_WG as u32,
-    )?;
-    let (levels, bytes) = level_passes(sim, sh.m, sh.partials, &shifted_d[1..])?;
+    let blocks_d = sh.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), sh.sim.len())?;
+    let gaps = sh.bind("metrics_gaps", sorted, &blocks_d, Extent::Workgroups(shifted_d[0].len()))?;
+    let (levels, bytes) = sh.levels(&shifted_d[1..], sorted)?;
     Ok((gaps, levels, bytes + blocks_d.size()))
 }
 
@@ -261,15 +217,15 @@ impl GpuMetrics {
         let out = ctx.storage("metric results", (4 * 16 * k + 32 * k) as u64, n, 1)?;
         let base = member_views(sim, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
-        let m = ctx.module("metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
+        let (m, refl) = reflected_module(ctx, "metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
         let sort = GpuRadixSort::new(ctx, lay.n_def_all, SEGMENTS_PER_MEMBER * k)?;
-        let sh = Shared { m: &m, partials: &partials, counters: &counters, views: &views };
-        let (agents, keys, mut extra_bytes) = agent_passes(sim, &sh, &lay, sort.keys())?;
-        let (gaps, levels_d, bytes) = gap_passes(sim, &sh, &lay, sort.sorted())?;
+        let sh = Shared { sim, m: (&m, &refl), partials: &partials, counters: &counters, views: &views };
+        let (agents, keys, mut extra_bytes) = agent_passes(&sh, &lay, sort.keys())?;
+        let (gaps, levels_d, bytes) = gap_passes(&sh, &lay, sort.sorted())?;
         extra_bytes += bytes;
         let mut levels_n = Vec::new();
         for t in 0..3 {
-            let (l, bytes) = level_passes(sim, &m, &partials, &lay.plan_n.shifted(t * stride)[1..])?;
+            let (l, bytes) = sh.levels(&lay.plan_n.shifted(t * stride)[1..], sort.keys())?;
             levels_n.extend(l);
             extra_bytes += bytes;
         }
@@ -305,7 +261,7 @@ impl GpuSim {
         for (m, st) in self.steps.iter_mut().enumerate() {
             *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default()));
         }
-        self.ctx.queue.write_buffer(sim_buffers(self).step, 0, bytemuck::cast_slice(&self.steps));
+        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
         self.metric_trees()?;
         self.metric_gaps_and_counts()?;
         Ok(&self.sums)

@@ -73,6 +73,35 @@ impl Reflection {
                 adapter: "naga (reflection)".into(),
                 message: format!("no compute entry point `{entry}` (the module has: {})", self.entries().join(", ")),
             })?;
+        let bindings = self.bindings_at(index);
+        Ok(EntryInterface { entry: entry.to_string(), bindings, workgroup_size: ep.workgroup_size[0] })
+    }
+
+    /// The resources any of `entries` (entry points of any stage, such as the
+    /// vertex and fragment entries of render pipelines sharing one layout)
+    /// uses, by binding number, each once.
+    pub fn bindings(&self, entries: &[&str]) -> Result<Vec<Binding>> {
+        let mut all: Vec<Binding> = Vec::new();
+        for &entry in entries {
+            let index = self.module.entry_points.iter().position(|e| e.name == entry).ok_or_else(|| {
+                Error::ShaderValidation {
+                    pass: entry.to_string(),
+                    adapter: "naga (reflection)".into(),
+                    message: format!("no entry point `{entry}` in the module"),
+                }
+            })?;
+            for b in self.bindings_at(index) {
+                if !all.iter().any(|a| a.binding == b.binding) {
+                    all.push(b);
+                }
+            }
+        }
+        all.sort_by_key(|b| b.binding);
+        Ok(all)
+    }
+
+    /// The resources entry point number `index` reaches, by binding number.
+    fn bindings_at(&self, index: usize) -> Vec<Binding> {
         let uses = self.info.get_entry_point(index);
         let mut bindings: Vec<Binding> = self
             .module
@@ -94,6 +123,6 @@ impl Reflection {
             })
             .collect();
         bindings.sort_by_key(|b| b.binding);
-        Ok(EntryInterface { entry: entry.to_string(), bindings, workgroup_size: ep.workgroup_size[0] })
+        bindings
     }
 }

@@ -6,6 +6,10 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
+use crate::gpu::bind::{reflected_module, resolve, unbound};
+use crate::gpu::buffers::buffer_name;
+use crate::gpu::context::Bind;
+use crate::gpu::reflect::Reflection;
 use crate::gpu::GpuSim;
 use crate::params::NUM_CLASSES;
 use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
@@ -95,23 +99,56 @@ pub struct GpuRenderer {
     target: Option<Target>,
 }
 
-/// The bind group layout of `shaders/render.wgsl`: uniforms at 0, 1 and 10, read-only storage at 2..=9.
-fn bind_group_layout(dev: &wgpu::Device) -> wgpu::BindGroupLayout {
-    let entry = |binding: u32| {
-        let ty = if matches!(binding, 0 | 1 | 10) {
-            wgpu::BufferBindingType::Uniform
-        } else {
-            wgpu::BufferBindingType::Storage { read_only: true }
-        };
-        wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
-            ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        }
-    };
-    let entries: Vec<wgpu::BindGroupLayoutEntry> = (0..=10).map(entry).collect();
+/// The entry points of `shaders/render.wgsl` (vertex, then fragment).
+const ENTRIES: [&str; 5] = ["vs_agent", "vs_link", "vs_circle", "fs_flat", "fs_circle"];
+
+/// The bind group layout of `layout` (binding, access, reflected from the
+/// shader), seen by the vertex and fragment stages.
+fn bind_group_layout(dev: &wgpu::Device, layout: &[(u32, Bind)]) -> wgpu::BindGroupLayout {
+    let entries: Vec<wgpu::BindGroupLayoutEntry> = layout
+        .iter()
+        .map(|&(binding, kind)| {
+            let ty = match kind {
+                Bind::Uniform => wgpu::BufferBindingType::Uniform,
+                Bind::Read => wgpu::BufferBindingType::Storage { read_only: true },
+                Bind::Write => wgpu::BufferBindingType::Storage { read_only: false },
+            };
+            wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            }
+        })
+        .collect();
     dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("render"), entries: &entries })
+}
+
+/// The render's bind group layout and group: every variable the entry points
+/// reach, bound by name to `circles`, `V` (`view`) or the simulation's buffers.
+fn bind_group(
+    sim: &GpuSim,
+    refl: &Reflection,
+    circles: &wgpu::Buffer,
+    view: &wgpu::Buffer,
+) -> Result<(wgpu::BindGroupLayout, wgpu::BindGroup)> {
+    let lookup = |var: &str| match var {
+        "circles" => Some(circles),
+        "V" => Some(view),
+        v => sim.buf.get(buffer_name(v)),
+    };
+    let (layout, bufs) = resolve(&refl.bindings(&ENTRIES)?, lookup)
+        .map_err(|var| unbound("render", &var, "the renderer or the simulation"))?;
+    let dev = &sim.ctx.device;
+    let bgl = bind_group_layout(dev, &layout);
+    let entries: Vec<wgpu::BindGroupEntry> = layout
+        .iter()
+        .zip(&bufs)
+        .map(|(&(binding, _), buf)| wgpu::BindGroupEntry { binding, resource: buf.as_entire_binding() })
+        .collect();
+    let group =
+        dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("render"), layout: &bgl, entries: &entries });
+    Ok((bgl, group))
 }
 
 /// A render pipeline of `module` drawing `topology` with the vertex entry `vs` and the fragment entry `fs`.
@@ -159,9 +196,9 @@ impl GpuRenderer {
                 message: "frames are drawn of single simulations, not of ensembles".into(),
             });
         }
-        let module = ctx.module("render", include_str!("../../shaders/render.wgsl"), true, sim.mode)?;
+        let (module, refl) =
+            reflected_module(ctx, "render", include_str!("../../shaders/render.wgsl"), true, sim.mode)?;
         let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
-        let layout = bind_group_layout(dev);
         let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
         let circle_buf = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("circles"),
@@ -169,30 +206,7 @@ impl GpuRenderer {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let b = &sim.buf;
-        let bufs: [&wgpu::Buffer; 11] = [
-            &b.params,
-            &b.step,
-            &b.bucket_start,
-            &b.entries,
-            &b.pos,
-            &b.vel,
-            &b.class,
-            &b.alert,
-            &b.barrier,
-            &circle_buf,
-            &view,
-        ];
-        let entries: Vec<wgpu::BindGroupEntry> = bufs
-            .iter()
-            .enumerate()
-            .map(|(binding, buf)| wgpu::BindGroupEntry { binding: binding as u32, resource: buf.as_entire_binding() })
-            .collect();
-        let group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("render"),
-            layout: &layout,
-            entries: &entries,
-        });
+        let (layout, group) = bind_group(sim, &refl, &circle_buf, &view)?;
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("render"),
             bind_group_layouts: &[Some(&layout)],

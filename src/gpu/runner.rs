@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 
 use crate::error::{Error, Result};
+use crate::gpu::bind::{resolve, unbound};
 use crate::gpu::buffers::{buffer_name, Buffers};
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
@@ -181,26 +182,13 @@ impl Builder<'_> {
         with: &[(&str, &wgpu::Buffer)],
     ) -> Result<Op> {
         let iface = refl.entry(entry)?;
-        let mut layout = Vec::with_capacity(iface.bindings.len());
-        let mut bufs: Vec<&wgpu::Buffer> = Vec::with_capacity(iface.bindings.len());
-        for b in &iface.bindings {
-            let found = with.iter().find(|w| w.0 == b.name).map(|w| w.1).or_else(|| self.buf.get(buffer_name(&b.name)));
-            match found {
-                Some(buffer) => {
-                    layout.push((b.binding, b.kind));
-                    bufs.push(buffer);
-                }
-                None if b.name == "external_force" => return Ok(Op::Unbound { entry, var: b.name.clone() }),
-                None => {
-                    return Err(Error::Internal {
-                        message: format!(
-                            "entry point {entry} binds `{}`, which no buffer of the step provides",
-                            b.name
-                        ),
-                    })
-                }
-            }
-        }
+        let lookup =
+            |var: &str| with.iter().find(|w| w.0 == var).map(|w| w.1).or_else(|| self.buf.get(buffer_name(var)));
+        let (layout, bufs) = match resolve(&iface.bindings, lookup) {
+            Ok(found) => found,
+            Err(var) if var == "external_force" => return Ok(Op::Unbound { entry, var }),
+            Err(var) => return Err(unbound(entry, &var, "the step")),
+        };
         let size = iface.workgroup_size;
         let e = &self.ext;
         let invocations = match domain {

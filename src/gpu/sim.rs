@@ -12,14 +12,12 @@ use crate::cpu::build_grid::Grid;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::Dims;
-use crate::gpu::context::{groups, Bind, GpuContext, Members, Pass};
+use crate::gpu::context::{groups, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
-
-use Bind::Read as R;
 
 /// A pass with its bind group and how many invocations it runs.
 pub(crate) struct Bound {
@@ -112,40 +110,6 @@ impl Profiler {
         self.labels.push(name.to_string());
         Some(i)
     }
-}
-
-/// The bindings of a pass: Params (0) and Step (1), in an ensemble the member
-/// of each agent (16), then the pass's own.
-pub(crate) fn member_bindings<'a>(
-    b: &'a Buffers,
-    mode: Members,
-    layout: &[(u32, Bind)],
-    bufs: &[&'a wgpu::Buffer],
-) -> (Vec<(u32, Bind)>, Vec<&'a wgpu::Buffer>) {
-    let mut l = vec![(0, mode.bind()), (1, mode.bind())];
-    let mut v: Vec<&wgpu::Buffer> = vec![&b.params, &b.step];
-    if mode == Members::Many {
-        l.push((16, R));
-        v.push(&b.member_of);
-    }
-    l.extend_from_slice(layout);
-    v.extend_from_slice(bufs);
-    (l, v)
-}
-
-/// Creates a pass and binds it to `bufs` (in the layout's order).
-pub(crate) fn bind_pass(
-    ctx: &GpuContext,
-    module: &wgpu::ShaderModule,
-    entry: &str,
-    layout: &[(u32, Bind)],
-    bufs: &[&wgpu::Buffer],
-    invocations: usize,
-    size: u32,
-) -> Result<Bound> {
-    let pass = ctx.pass(module, entry, layout)?;
-    let group = ctx.bind(&pass, bufs);
-    Ok(Bound { pass, group, invocations, size })
 }
 
 /// Where each member lies in the shared buffers (its grid and coarse tables

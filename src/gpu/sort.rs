@@ -8,10 +8,9 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::Result;
-use crate::gpu::context::{Bind, GpuContext, Members};
-use crate::gpu::sim::{bind_pass, Bound};
-
-use Bind::{Read as R, Uniform as U, Write as W};
+use crate::gpu::bind::{bind_entry, reflected_module, Extent};
+use crate::gpu::context::{GpuContext, Members};
+use crate::gpu::sim::Bound;
 
 /// Digit values of one pass (8 bits).
 pub const RADIX: usize = 256;
@@ -89,24 +88,30 @@ impl GpuRadixSort {
         let table = RADIX * tiles;
         let hist = ctx.storage("sort histograms", 4 * table as u64, n, 4)?;
         let block_sums = ctx.storage("sort scan blocks", 4 * table.div_ceil(SCAN_BLOCK) as u64, n, 1)?;
-        let m = ctx.module("sort", &sort_wgsl(), false, Members::One)?;
-        let layout = [(20, U), (21, R), (22, W), (23, W), (24, W)];
+        let (m, refl) = reflected_module(ctx, "sort", &sort_wgsl(), false, Members::One)?;
+        let blocks = table.div_ceil(SCAN_BLOCK);
         let mut passes = Vec::new();
         for p in 0..pass_count(segments) {
             let (word, shift) = if p < KEY_PASSES { (1, 8 * p) } else { (0, 8 * (p - KEY_PASSES)) };
             let sp = GpuSortPass { n: n as u32, shift, word, tiles: tiles as u32 };
             let u = ctx.uniform("sort pass", bytemuck::bytes_of(&sp));
             let (src, dst) = if p % 2 == 0 { (&keys, &other) } else { (&other, &keys) };
-            let bufs = [&u, src, dst, &hist, &block_sums];
-            let per_tile = tiles * SORT_WG;
-            let per_block = table.div_ceil(SCAN_BLOCK) * SORT_WG;
-            let sw = SORT_WG as u32;
+            let lookup = |var: &str| match var {
+                "SP" => Some(&u),
+                "src" => Some(src),
+                "dst" => Some(dst),
+                "hist" => Some(&hist),
+                "block_sums" => Some(&block_sums),
+                _ => None,
+            };
+            let bind =
+                |entry, groups| bind_entry(ctx, (&m, &refl), entry, "the sort", lookup, Extent::Workgroups(groups));
             passes.push([
-                bind_pass(ctx, &m, "radix_histogram", &layout, &bufs, per_tile, sw)?,
-                bind_pass(ctx, &m, "radix_reduce", &layout, &bufs, per_block, sw)?,
-                bind_pass(ctx, &m, "radix_spine", &layout, &bufs, SORT_WG, sw)?,
-                bind_pass(ctx, &m, "radix_down", &layout, &bufs, per_block, sw)?,
-                bind_pass(ctx, &m, "radix_scatter", &layout, &bufs, per_tile, sw)?,
+                bind("radix_histogram", tiles)?,
+                bind("radix_reduce", blocks)?,
+                bind("radix_spine", 1)?,
+                bind("radix_down", blocks)?,
+                bind("radix_scatter", tiles)?,
             ]);
         }
         let bytes = keys.size() + other.size() + hist.size() + block_sums.size() + 16 * passes.len() as u64;
