@@ -79,3 +79,43 @@ pub(crate) fn bind_entry<'a>(
     let group = ctx.bind(&pass, &bufs);
     Ok(Bound { pass, group, invocations, size })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A module with a render pair and a compute entry, each reaching part of the globals.
+    const WGSL: &str = "
+@group(0) @binding(0) var<uniform> a: vec4<f32>;
+@group(0) @binding(1) var<storage, read_write> c: array<u32>;
+@group(0) @binding(3) var<storage, read> b: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> unused: array<u32>;
+@vertex fn vs() -> @builtin(position) vec4<f32> { return a; }
+@fragment fn fs() -> @location(0) vec4<f32> { return a + b[0]; }
+@compute @workgroup_size(64) fn cs(@builtin(global_invocation_id) id: vec3<u32>) { c[id.x] = 1u; }
+";
+
+    fn binding(name: &str, binding: u32, kind: Bind) -> Binding {
+        Binding { name: name.into(), binding, kind }
+    }
+
+    #[test]
+    fn a_render_pair_binds_the_union_of_what_its_entries_reach_once_each() {
+        let refl = Reflection::new("test", WGSL).expect("the test module is valid WGSL");
+        let both = refl.bindings(&["vs", "fs"]).expect("both entries exist");
+        assert_eq!(both, vec![binding("a", 0, Bind::Uniform), binding("b", 3, Bind::Read)]);
+        assert_eq!(refl.bindings(&["vs"]).expect("vs exists"), vec![binding("a", 0, Bind::Uniform)]);
+        let cs = refl.entry("cs").expect("cs is a compute entry");
+        assert_eq!((cs.bindings, cs.workgroup_size), (vec![binding("c", 1, Bind::Write)], 64));
+        assert!(refl.bindings(&["vs", "nope"]).is_err());
+    }
+
+    #[test]
+    fn resolving_names_the_first_variable_no_buffer_provides() {
+        let refl = Reflection::new("test", WGSL).expect("the test module is valid WGSL");
+        let both = refl.bindings(&["fs", "vs"]).expect("both entries exist");
+        assert_eq!(resolve(&both, |_| None).err().as_deref(), Some("a"));
+        let message = unbound("fs", "b", "the renderer").to_string();
+        assert!(message.contains("fs") && message.contains("`b`") && message.contains("the renderer"), "{message}");
+    }
+}
