@@ -4,7 +4,6 @@
 //! read the neighbour grid, `shaders/grid.wgsl`; and how invocations become
 //! workgroups.
 
-use crate::gpu::context::Bind;
 use crate::gpu::types::workgroup_size;
 use crate::params::{NUM_CLASSES, OUTER};
 
@@ -46,16 +45,6 @@ pub enum Members {
     One,
     /// An ensemble: per-member arrays in storage buffers, and `member_of`.
     Many,
-}
-
-impl Members {
-    /// The binding kind of Params (0) and Step (1).
-    pub fn bind(self) -> Bind {
-        match self {
-            Members::One => Bind::Uniform,
-            Members::Many => Bind::Read,
-        }
-    }
 }
 
 /// `shaders/members_one.wgsl`.
