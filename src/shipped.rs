@@ -9,7 +9,7 @@ use crate::scenario::Scenario;
 use crate::sweep::Sweep;
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 9] = [
+pub const FILES: [(&str, &str); 10] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
     ("fit_paper.toml", include_str!("../scenarios/fit_paper.toml")),
     ("layering.toml", include_str!("../scenarios/layering.toml")),
@@ -19,6 +19,7 @@ pub const FILES: [(&str, &str); 9] = [
     ("sweep_robustness.toml", include_str!("../scenarios/sweep_robustness.toml")),
     ("threat_turn.toml", include_str!("../scenarios/threat_turn.toml")),
     ("traditional.toml", include_str!("../scenarios/traditional.toml")),
+    ("two_fronts.toml", include_str!("../scenarios/two_fronts.toml")),
 ];
 
 /// The text of the shipped file `name` (e.g. `barrier.toml`).

@@ -323,7 +323,7 @@ impl GpuSim {
     /// Renders the current state seen by `cam` (without the overlay) from the GPU buffers.
     pub fn render(&mut self, cam: &Camera) -> Result<Frame> {
         if self.renderer.is_none() {
-            self.renderer = Some(GpuRenderer::new(self)?);
+            self.renderer = Some(Box::new(GpuRenderer::new(self)?));
         }
         let sc = &self.members[0].sc;
         let leaders = self.leaders();
@@ -344,7 +344,8 @@ impl GpuSim {
         };
         let (width, height) = (cam.width, cam.height);
         let ctx = &self.ctx;
-        let r = self.renderer.as_mut().expect("renderer created above");
+        let r =
+            self.renderer.as_mut().and_then(|r| r.downcast_mut::<GpuRenderer>()).expect("the renderer created above");
         ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(&view));
         ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(&circles));
         r.target(&ctx.device, width, height);

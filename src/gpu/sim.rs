@@ -50,7 +50,10 @@ pub struct GpuSim {
     pub(crate) buf: Buffers,
     pub(crate) plan: Plan,
     ext: Extents,
-    pub(crate) renderer: Option<crate::gpu::render::GpuRenderer>,
+    /// The frame renderer's state, once a frame was drawn: owned here (it binds
+    /// this simulation's buffers) but typed by `gpu::render`, a layer above,
+    /// which creates and downcasts it.
+    pub(crate) renderer: Option<Box<dyn std::any::Any + Send>>,
     pub(crate) metrics: Option<crate::gpu::metrics::GpuMetrics>,
     n: usize,
     n_def: usize,
