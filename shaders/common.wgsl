@@ -1,4 +1,4 @@
-// common.wgsl: structs shared with Rust (src/gpu/types.rs; a test compares
+// common.wgsl: structs shared with Rust (src/kernel/params.rs, src/gpu/types.rs; a test compares
 // their layouts through naga) and the model's equations (twins of
 // src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER,
 // THREAT_CLASS, MAX_THREAT_GROUPS and NO_TARGET are prepended from Rust.

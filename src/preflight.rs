@@ -134,7 +134,8 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
     b += buf(4 * (table + coarse));
     b += 2 * buf(4 * def_end) + buf(8 * def_end);
-    b += buf(8 * partials) + buf(16 * k) + buf(4 * 256 * k);
+    let counters = size_of::<crate::gpu::types::GpuCounters>() as u64;
+    b += buf(8 * partials) + buf(counters * k) + buf(4 * 256 * k);
     // Per member: constants (P), step values (S), the selection state, the
     // centroid and the host stage's readback.
     let per = |t: usize| buf(t as u64 * k);
@@ -148,7 +149,10 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
     let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);
-    b += buf(64 * stride) + buf(32 * k) + buf(96 * k) + buf(80 * k);
+    // Metric counters (one MetricCounters per member), results (four vec4 sums
+    // and the counters per member), views.
+    let mc = crate::gpu::metrics::COUNTER_BYTES;
+    b += buf(64 * stride) + buf(mc * k) + buf((64 + mc) * k) + buf(80 * k);
     b += crate::gpu::sort::buffer_bytes(n_def, crate::gpu::metrics::SEGMENTS_PER_MEMBER * k as usize);
     b += buf(16 * t0) + buf(16 * d0);
     b += 3 * tree_level_buffers_after_first(&lens) + tree_level_buffers_after_first(&defs);

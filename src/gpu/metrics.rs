@@ -17,9 +17,9 @@ use crate::params::NUM_CLASSES;
 
 /// Words of one member's WGSL `MetricCounters`: in_band, in_strict, core,
 /// n_barrier, drur, non_finite, two pads, then the core count of each threat group.
-const COUNTER_WORDS: usize = 8 + crate::params::MAX_THREAT_GROUPS;
+pub(crate) const COUNTER_WORDS: usize = 8 + crate::params::MAX_THREAT_GROUPS;
 /// Bytes of one member's `MetricCounters`.
-const COUNTER_BYTES: u64 = 4 * COUNTER_WORDS as u64;
+pub(crate) const COUNTER_BYTES: u64 = 4 * COUNTER_WORDS as u64;
 
 /// What the metric passes need of a member besides its `Params` and `Step` (WGSL `MetricView`).
 #[repr(C)]
