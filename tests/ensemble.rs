@@ -14,7 +14,7 @@ use skinswarm::run::{simulate_members, BackendChoice, Engine};
 use skinswarm::Scenario;
 
 mod common;
-use common::context;
+use common::{context, series_of};
 
 fn scenario(name: &str, sets: &[&str]) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name);
@@ -43,19 +43,6 @@ fn run_cpu(members: &[Scenario]) -> (Vec<Vec<StepMetrics>>, Vec<skinswarm::state
     let Engine::Cpu(sim) = engine else { unreachable!() };
     let finals = sim.members.iter().map(|m| sim.agents.member(&m.range)).collect();
     (series, finals)
-}
-
-/// Every step's metrics of every member of `engine`.
-fn series_of(members: &[Scenario], engine: &mut Engine) -> Vec<Vec<StepMetrics>> {
-    let mut series = vec![Vec::new(); members.len()];
-    simulate_members(members, engine, |m, _| {
-        for (s, x) in series.iter_mut().zip(m) {
-            s.push(*x);
-        }
-        true
-    })
-    .unwrap_or_else(|e| panic!("{e}"));
-    series
 }
 
 /// Every step's metrics of every member on the GPU, and the final agents.

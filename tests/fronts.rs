@@ -12,13 +12,13 @@ use skinswarm::cpu::CpuSim;
 use skinswarm::gpu::{GpuContext, GpuSim};
 use skinswarm::metrics::StepMetrics;
 use skinswarm::params::THREAT_CLASS;
-use skinswarm::run::{simulate_members, Engine};
+use skinswarm::run::Engine;
 use skinswarm::state::{initial_agents, Leaders};
 use skinswarm::verify::{verify_passes, REL_TOL};
 use skinswarm::Scenario;
 
 mod common;
-use common::{bin, context, run_files, stderr};
+use common::{bin, context, run_files, series_of, stderr};
 
 /// A small two-group scenario: 60 defenders, 12 + 10 threats from the east and
 /// from the north (the second starting at step 3, with its own law, speed,
@@ -184,19 +184,6 @@ fn every_pass_agrees_on_two_groups() {
         reports.iter().filter(|r| !r.ok).map(|r| format!("{}.{}: {:?}", r.pass, r.buffer, r.diff)).collect();
     assert!(bad.is_empty(), "two groups: beyond tolerance (REL_TOL {REL_TOL}): {bad:?}");
     assert!(reports.iter().any(|r| r.pass == "olfati_saber"), "the threats' pass was compared");
-}
-
-/// Every step's metrics of every member of `engine`.
-fn series_of(members: &[Scenario], engine: &mut Engine) -> Vec<Vec<StepMetrics>> {
-    let mut series = vec![Vec::new(); members.len()];
-    simulate_members(members, engine, |m, _| {
-        for (s, x) in series.iter_mut().zip(m) {
-            s.push(*x);
-        }
-        true
-    })
-    .unwrap_or_else(|e| panic!("{e}"));
-    series
 }
 
 /// Members: the two-group scenario, the barrier scenario, and the two-group one with another seed.

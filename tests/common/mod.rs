@@ -46,3 +46,19 @@ pub fn run_files(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
     }
     out
 }
+
+/// Every step's metrics of every member of `engine`.
+pub fn series_of(
+    members: &[skinswarm::Scenario],
+    engine: &mut skinswarm::run::Engine,
+) -> Vec<Vec<skinswarm::metrics::StepMetrics>> {
+    let mut series = vec![Vec::new(); members.len()];
+    skinswarm::run::simulate_members(members, engine, |m, _| {
+        for (s, x) in series.iter_mut().zip(m) {
+            s.push(*x);
+        }
+        true
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    series
+}
