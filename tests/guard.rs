@@ -166,13 +166,7 @@ fn a_failed_run_keeps_the_finished_steps_and_draws_no_frame_from_nan() {
     let mut cmd = bin();
     cmd.args(["run", "-q", "--backend", "cpu", "--steps", "40", "--snapshots", "0,5,39", "--frames", "every=1"]);
     cmd.args(["--size", "80x64", "--out"]).arg(&out).arg(scenario_path("barrier.toml"));
-    for s in REPRO {
-        cmd.args(["--set", s]);
-    }
-    let o = cmd.output().unwrap();
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("non-finite") && !err.contains("panicked"), "{err}");
+    refused_as_non_finite(&mut cmd);
     let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["status"], "failed");
     let error = run["error"].as_str().unwrap();
@@ -249,13 +243,7 @@ fn sweep_and_verify_report_a_blow_up_instead_of_panicking() {
     }
     let mut cmd = bin();
     cmd.args(["verify", "--steps", "30"]).arg(scenario_path("barrier.toml"));
-    for s in REPRO {
-        cmd.args(["--set", s]);
-    }
-    let o = cmd.output().unwrap();
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("non-finite") && !err.contains("panicked"), "{err}");
+    refused_as_non_finite(&mut cmd);
 }
 
 #[test]
@@ -272,4 +260,16 @@ fn validate_warns_about_broken_stability_bounds() {
     // The shipped scenario itself breaks no bound: 0.1 x 0.8 x 12 / 1 = 0.96 < 1, 0.01 x 12 = 0.12 < 4.
     let o = bin().arg("validate").arg(scenario_path("barrier.toml")).output().unwrap();
     assert!(o.status.success() && !stderr(&o).contains("warning"), "{}", stderr(&o));
+}
+
+/// Runs `cmd` with the REPRO settings and checks it stops with exit 2 on a
+/// non-finite state, without a panic.
+fn refused_as_non_finite(cmd: &mut std::process::Command) {
+    for s in REPRO {
+        cmd.args(["--set", s]);
+    }
+    let o = cmd.output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("non-finite") && !err.contains("panicked"), "{err}");
 }
