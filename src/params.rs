@@ -271,6 +271,14 @@ pub struct ResponseParams {
     pub repel_cutoff: f32,
     /// Contact repulsion gain `k_contact` between groups; 0 turns contact off. \[choice\] 3.
     pub k_contact: f32,
+    /// The threat analysis: `single` (the paper's) or `clustered`. \[extension\] single.
+    pub analysis: Analysis,
+    /// Clustered analysis: the fewest consecutive empty azimuth bins (of 10 degrees)
+    /// that separate two clusters. \[choice\] 2.
+    pub cluster_gap: u32,
+    /// Clustered analysis: the most clusters; beyond it the clusters across the
+    /// smallest gaps merge. \[choice\] 4.
+    pub max_clusters: u32,
 }
 
 impl Default for ResponseParams {
@@ -294,9 +302,32 @@ impl Default for ResponseParams {
             rho_repel: 10.0,
             repel_cutoff: 50.0,
             k_contact: 3.0,
+            analysis: Analysis::Single,
+            cluster_gap: 2,
+            max_clusters: MAX_CLUSTERS as u32,
         }
     }
 }
+
+/// How the threat analysis reads the perceived threats (issue 13; docs/model.md,
+/// "Clustered threat analysis").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Analysis {
+    /// The paper's: one centroid, one direction, one barrier arc (default).
+    #[default]
+    Single,
+    /// The perceived threats grouped by azimuth about the defended point (a
+    /// circular histogram cut at its empty gaps): one direction, intensity,
+    /// share of the barrier units and arc per cluster.
+    Clustered,
+}
+
+/// Bins of the clustered analysis' circular histogram of azimuths (10 degrees each).
+pub const CLUSTER_BINS: usize = 36;
+
+/// Most clusters the clustered analysis forms (also the barrier selection's lanes).
+pub const MAX_CLUSTERS: usize = 4;
 
 /// Parameters of one Olfati-Saber (2006) alpha/gamma-agent law. Note the
 /// naming of the 2006 paper: `a` bounds the attraction and `b` the repulsion,

@@ -105,6 +105,8 @@ impl Scenario {
         }
         c.real("response.rho_repel", r.rho_repel, Lo::Open(0.0), Hi::Open(1e6))?;
         c.real("response.repel_cutoff", r.repel_cutoff, Lo::Closed(0.0), Hi::Open(1e7))?;
+        c.int("response.cluster_gap", r.cluster_gap as f64, 1.0, (CLUSTER_BINS / 2) as f64)?;
+        c.int("response.max_clusters", r.max_clusters as f64, 1.0, MAX_CLUSTERS as f64)?;
 
         self.check_threat_groups(c)?;
         c.law("traditional.law", &self.traditional.law)?;
