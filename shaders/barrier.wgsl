@@ -1,5 +1,5 @@
 // barrier.wgsl: barrier forces, twin of src/cpu/barrier.rs.
-//   barrier           per defense agent: tangential force, push on the nearest
+//   barrier           per defense agent: tangential force toward its front's axis, push on the nearest
 //                     threat, and its equal and opposite reaction
 //   barrier_reaction  per threat: the sum of the pushes aimed at it (a gather)
 
@@ -27,9 +27,11 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     var pu = vec2<f32>(0.0);
     if (barrier_bits[i] != 0u) {
         let p = pos[i];
+        // Its front (lane barrier - 1): xy its direction, z sigma_repel, w sigma_strength.
+        let front = S.front[barrier_bits[i] - 1u];
         let r_hat = radial_unit(p, S.q_d);
         let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
-        var f = P.f_tan * S.sigma_strength * sign0(dot(t_hat, S.d_threat)) * t_hat;
+        var f = P.f_tan * front.w * sign0(dot(t_hat, front.xy)) * t_hat;
         var best_z = 3.4028235e38;
         var it = neighbours(p, P.repel_cutoff, 1u);
         while (next_neighbour(&it)) {
@@ -44,7 +46,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         }
         if (tgt != NO_TARGET) {
             let ratio = P.mass[agent_class[i]] / P.threat[agent_class[tgt] - THREAT_CLASS].mass;
-            let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * S.sigma_repel, P.f_max);
+            let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * front.z, P.f_max);
             let ev = pos[tgt] - p;
             var u = vec2<f32>(0.0);
             if (best_z > 0.0) {

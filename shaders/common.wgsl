@@ -1,7 +1,8 @@
 // common.wgsl: structs shared with Rust (src/kernel/params.rs, src/gpu/types.rs; a test compares
 // their layouts through naga) and the model's equations (twins of
 // src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER,
-// THREAT_CLASS, MAX_THREAT_GROUPS and NO_TARGET are prepended from Rust.
+// THREAT_CLASS, MAX_THREAT_GROUPS, NO_TARGET, CLUSTER_BINS, MAX_CLUSTERS,
+// NO_CLUSTER and the azimuth bins' edges BIN_EDGES are prepended from Rust.
 
 struct Law {
     a: f32, b: f32, eps: f32, h: f32,
@@ -30,9 +31,10 @@ struct Params {
     f_max: f32, rho_repel: f32, repel_cutoff: f32, k_contact: f32,
     r_max: f32, d_max: f32, rho_threat_max: f32, coarse_inv: f32,
     coarse_mask: u32, first: u32, n_all: u32, table_start: u32,
-    coarse_start: u32, table_all: u32, n_threat_groups: u32, _pad: u32,
+    coarse_start: u32, table_all: u32, n_threat_groups: u32, analysis: u32,
     defense_law: Law,
     threat: array<ThreatGroup, MAX_THREAT_GROUPS>,
+    cluster_gap: u32, max_clusters: u32, _pad0: u32, _pad1: u32,
 }
 
 struct Step {
@@ -41,6 +43,11 @@ struct Step {
     sigma_repel: f32, sigma_strength: f32, n_barrier: u32, reaction: u32,
     // Each threat group's leader: xy = q_r, zw = p_r.
     threat_leader: array<vec4<f32>, MAX_THREAT_GROUPS>,
+    // Each front (barrier lane): xy = its direction, z = sigma_repel, w = sigma_strength.
+    front: array<vec4<f32>, MAX_CLUSTERS>,
+    // Each front's barrier units.
+    front_n: vec4<u32>,
+    n_fronts: u32, _pad0: u32, _pad1: u32, _pad2: u32,
 }
 
 // One member's radix select of the barrier units (GpuSelect).
@@ -65,6 +72,9 @@ struct Block {
 struct Counters {
     n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
     group_perceived: array<atomic<u32>, MAX_THREAT_GROUPS>,
+    // The clustered analysis: each cluster's perceived threats, and how many clusters.
+    cluster_count: array<atomic<u32>, MAX_CLUSTERS>,
+    n_clusters: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>, _pad3: atomic<u32>,
 }
 
 // P (the constants) and S (the step's values) of the agent's simulation come

@@ -9,6 +9,16 @@
 //                   (analysis::centroid), from the saved sum and count
 //   reduce_spread   per block of a member's agents: level 0 of the sums of (|p - p_c|, |p - p_c|^2)
 //   reduce_level    further levels over the block sums, until one value per member remains
+// The clustered analysis (P.analysis == 1; twin of src/cpu/cluster.rs):
+//   reduce_threats  also: each perceived threat's azimuth bin about S.q_d (front_of) and the
+//                   member's circular histogram of them (azimuths[0..CLUSTER_BINS])
+//   cluster_label   per member: cuts the histogram into clusters (cluster_bins), writes each
+//                   bin's label (azimuths[CLUSTER_BINS..]) and the clusters' counts
+//   cluster_assign  per agent: its bin becomes its cluster
+//   cluster_sum     per block of a member's agents and front lane: level 0 of the lane's
+//                   cluster's sum of positions (a tree per member and lane, `blocks`)
+//   cluster_centre  per member: each cluster's centre from the saved sums
+//   cluster_spread  per block and lane: level 0 of the cluster's (|p - p_k|, |p - p_k|^2)
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read> agent_class: array<u32>;
@@ -20,6 +30,12 @@
 // The host stage's readback: the members' sums of positions first (Slot::SumPos).
 @group(0) @binding(11) var<storage, read_write> readback: array<vec2<f32>>;
 @group(0) @binding(12) var<storage, read_write> centroid: array<vec2<f32>>;
+// Per member: the histogram of azimuth bins (atomics), then each bin's cluster.
+@group(0) @binding(13) var<storage, read_write> azimuths: array<atomic<u32>>;
+// Per agent: the azimuth bin, then the cluster, of a perceived threat (NO_CLUSTER otherwise).
+@group(0) @binding(14) var<storage, read_write> front_of: array<u32>;
+// Per member and lane: the cluster's centre.
+@group(0) @binding(15) var<storage, read_write> front_centre: array<vec2<f32>>;
 
 var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
 
@@ -63,8 +79,227 @@ fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
             atomicAdd(&counters[b.member].group_perceived[agent_class[i] - THREAT_CLASS], 1u);
             v = pos[i];
         }
+        if (P.analysis == 1u) {
+            var f = NO_CLUSTER;
+            if (i >= P.n_defense && sensed[i] != 0u) {
+                f = azimuth_bin(pos[i] - S.q_d);
+                atomicAdd(&azimuths[2u * CLUSTER_BINS * b.member + f], 1u);
+            }
+            front_of[i] = f;
+        }
     }
     tree_block(lid, v, b.out);
+}
+
+// The bin of the azimuth of u (twin of cluster::azimuth_bin): atan2 guesses,
+// the signs of two cross products with the edges decide.
+fn azimuth_bin(u: vec2<f32>) -> u32 {
+    let nb = i32(CLUSTER_BINS);
+    if (u.x == 0.0 && u.y == 0.0) {
+        return 0u;
+    }
+    let t = atan2(u.y, u.x) / 6.28318530717958647692 * f32(CLUSTER_BINS);
+    var b = i32(floor(t)) % nb;
+    if (b < 0) {
+        b = b + nb;
+    }
+    for (var k = 0; k < 2; k = k + 1) {
+        let e0 = BIN_EDGES[b];
+        let e1 = BIN_EDGES[(b + 1) % nb];
+        if (e0.x * u.y - e0.y * u.x < 0.0) {
+            b = (b + nb - 1) % nb;
+        } else if (e1.x * u.y - e1.y * u.x >= 0.0) {
+            b = (b + 1) % nb;
+        } else {
+            break;
+        }
+    }
+    return u32(b);
+}
+
+// Member m's histogram cut into clusters (twin of cluster::cluster_bins).
+@compute @workgroup_size(WG)
+fn cluster_label(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                 @builtin(local_invocation_index) lid: u32) {
+    let m = linear_index(wid, nwg, lid, WG);
+    if (m >= n_members()) {
+        return;
+    }
+    enter_member(m);
+    if (P.analysis != 1u) {
+        return;
+    }
+    let base = 2u * CLUSTER_BINS * m;
+    var hist: array<u32, CLUSTER_BINS>;
+    var total = 0u;
+    for (var b = 0u; b < CLUSTER_BINS; b = b + 1u) {
+        hist[b] = atomicLoad(&azimuths[base + b]);
+        total = total + hist[b];
+        atomicStore(&azimuths[base + CLUSTER_BINS + b], NO_CLUSTER);
+    }
+    for (var k = 0u; k < MAX_CLUSTERS; k = k + 1u) {
+        atomicStore(&counters[m].cluster_count[k], 0u);
+    }
+    atomicStore(&counters[m].n_clusters, 0u);
+    if (total == 0u) {
+        return;
+    }
+    // The separating gaps (runs of at least cluster_gap empty bins), by first bin.
+    var gap_first: array<u32, CLUSTER_BINS>;
+    var gap_len: array<u32, CLUSTER_BINS>;
+    var keep: array<bool, CLUSTER_BINS>;
+    var n_gaps = 0u;
+    for (var b = 0u; b < CLUSTER_BINS; b = b + 1u) {
+        if (hist[b] == 0u && hist[(b + CLUSTER_BINS - 1u) % CLUSTER_BINS] != 0u) {
+            var len = 0u;
+            while (len < CLUSTER_BINS && hist[(b + len) % CLUSTER_BINS] == 0u) {
+                len = len + 1u;
+            }
+            if (len >= P.cluster_gap) {
+                gap_first[n_gaps] = b;
+                gap_len[n_gaps] = len;
+                keep[n_gaps] = false;
+                n_gaps = n_gaps + 1u;
+            }
+        }
+    }
+    // The max_clusters longest (ties: the lower first bin).
+    for (var r = 0u; r < min(n_gaps, min(P.max_clusters, MAX_CLUSTERS)); r = r + 1u) {
+        var best = NO_CLUSTER;
+        for (var j = 0u; j < n_gaps; j = j + 1u) {
+            if (!keep[j] && (best == NO_CLUSTER || gap_len[j] > gap_len[best])) {
+                best = j;
+            }
+        }
+        keep[best] = true;
+    }
+    var start = 0u;
+    for (var j = 0u; j < n_gaps; j = j + 1u) {
+        if (keep[j]) {
+            start = (gap_first[j] + gap_len[j]) % CLUSTER_BINS;
+            break;
+        }
+    }
+    // The arcs, walking the circle from the end of the first kept gap.
+    var arc_first: array<u32, MAX_CLUSTERS>;
+    var arc_count: array<u32, MAX_CLUSTERS>;
+    var arc_of: array<u32, CLUSTER_BINS>;
+    var n_arcs = 0u;
+    var current = NO_CLUSTER;
+    for (var s = 0u; s < CLUSTER_BINS; s = s + 1u) {
+        let b = (start + s) % CLUSTER_BINS;
+        arc_of[b] = NO_CLUSTER;
+        for (var j = 0u; j < n_gaps; j = j + 1u) {
+            if (keep[j] && gap_first[j] == b) {
+                current = NO_CLUSTER;
+            }
+        }
+        if (hist[b] != 0u) {
+            if (current == NO_CLUSTER) {
+                current = n_arcs;
+                arc_first[n_arcs] = b;
+                arc_count[n_arcs] = 0u;
+                n_arcs = n_arcs + 1u;
+            }
+            arc_of[b] = current;
+            arc_count[current] = arc_count[current] + hist[b];
+        }
+    }
+    // Numbered by count, largest first (ties: the lower first bin).
+    var rank: array<u32, MAX_CLUSTERS>;
+    for (var a = 0u; a < n_arcs; a = a + 1u) {
+        var r = 0u;
+        for (var o = 0u; o < n_arcs; o = o + 1u) {
+            if (arc_count[o] > arc_count[a] || (arc_count[o] == arc_count[a] && arc_first[o] < arc_first[a])) {
+                r = r + 1u;
+            }
+        }
+        rank[a] = r;
+        atomicStore(&counters[m].cluster_count[r], arc_count[a]);
+    }
+    for (var b = 0u; b < CLUSTER_BINS; b = b + 1u) {
+        if (arc_of[b] != NO_CLUSTER) {
+            atomicStore(&azimuths[base + CLUSTER_BINS + b], rank[arc_of[b]]);
+        }
+    }
+    atomicStore(&counters[m].n_clusters, n_arcs);
+}
+
+// Agent i's azimuth bin becomes its cluster.
+@compute @workgroup_size(WG)
+fn cluster_assign(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid, WG);
+    if (!enter_agent(i) || P.analysis != 1u) {
+        return;
+    }
+    let f = front_of[i];
+    if (f != NO_CLUSTER) {
+        front_of[i] = atomicLoad(&azimuths[2u * CLUSTER_BINS * member_index(i) + CLUSTER_BINS + f]);
+    }
+}
+
+// The block of a clusters' tree: (member, lane) from its segment index.
+fn lane_block(g: u32) -> vec2<u32> {
+    let seg = blocks[g].member;
+    return vec2<u32>(seg / MAX_CLUSTERS, seg % MAX_CLUSTERS);
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn cluster_sum(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g >= arrayLength(&blocks)) {
+        return;
+    }
+    let b = blocks[g];
+    let ml = lane_block(g);
+    enter_member(ml.x);
+    let i = b.first + lid;
+    var v = vec2<f32>(0.0);
+    if (P.analysis == 1u && lid < b.count && front_of[i] == ml.y) {
+        v = pos[i];
+    }
+    tree_block(lid, v, b.out);
+}
+
+@compute @workgroup_size(REDUCE_WG)
+fn cluster_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let g = wid.y * nwg.x + wid.x;
+    if (g >= arrayLength(&blocks)) {
+        return;
+    }
+    let b = blocks[g];
+    let ml = lane_block(g);
+    enter_member(ml.x);
+    let i = b.first + lid;
+    var v = vec2<f32>(0.0);
+    if (P.analysis == 1u && lid < b.count && front_of[i] == ml.y) {
+        let d = length(pos[i] - front_centre[b.member]);
+        v = vec2<f32>(d, d * d);
+    }
+    tree_block(lid, v, b.out);
+}
+
+// Each cluster's centre (cluster::cluster_centre) from the saved sums: the
+// readback holds the members' sums of positions, their spreads, then the
+// clusters' sums (Slot::FrontSums).
+@compute @workgroup_size(WG)
+fn cluster_centre(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let m = linear_index(wid, nwg, lid, WG);
+    if (m >= n_members()) {
+        return;
+    }
+    for (var k = 0u; k < MAX_CLUSTERS; k = k + 1u) {
+        let count = atomicLoad(&counters[m].cluster_count[k]);
+        var c = vec2<f32>(0.0);
+        if (count > 0u) {
+            c = readback[2u * n_members() + MAX_CLUSTERS * m + k] / f32(count);
+        }
+        front_centre[MAX_CLUSTERS * m + k] = c;
+    }
 }
 
 @compute @workgroup_size(REDUCE_WG)

@@ -1,16 +1,21 @@
 // select_barrier.wgsl: exact radix select of the barrier units, twin of
 // src/cpu/select_barrier.rs, wholly on the GPU. A candidate (alerted, outer
 // agent_class) has the 64-bit value (key << 32) | !id (the member's own id),
-// larger is better. Each member's select state lives in select_state.
-//   barrier_keys       per defense agent: the order-preserving key of r_hat . d_threat
-//   barrier_init       per member (a workgroup): the state for S.n_barrier among the
-//                      counted candidates; zeroes the member's histogram
+// larger is better. With several fronts (the clustered analysis) every
+// candidate is in the lane of the front it is best aligned with, and each
+// (member, lane) runs its own select: its state is select_state[MAX_CLUSTERS m + lane].
+//   barrier_keys       per defense agent: its lane (sector) and the order-preserving key of
+//                      its alignment r_hat . d (select_barrier::front_key); counts the lanes'
+//                      candidates when there are several fronts
+//   barrier_init       per member and lane (a workgroup): the state for the lane's share
+//                      among its counted candidates; zeroes its histogram
 //   barrier_histogram  per defense agent: count the current byte of matching candidates
 //                      (members whose selection is done skip; dispatched indirectly
 //                      over select_args, so not at all once every member is done)
-//   barrier_select     per member (a workgroup of RADIX_BINS): a suffix scan of the
+//   barrier_select     per member and lane (a workgroup of RADIX_BINS): a suffix scan of the
 //                      histogram picks the byte (RadixSelect::feed), zeroes the histogram
-//   barrier_mark       per defense agent: barrier = candidate && value >= threshold
+//   barrier_mark       per defense agent: barrier = lane + 1 if candidate && value >= its
+//                      lane's threshold, else 0
 
 @group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read_write> keys: array<u32>;
@@ -24,6 +29,10 @@
 // select needs it, all zero (cleared before) when none does.
 @group(0) @binding(12) var<storage, read_write> select_args: array<atomic<u32>, 3>;
 @group(0) @binding(13) var<storage, read> select_grid: array<u32, 2>;
+// Per defense agent: its front lane.
+@group(0) @binding(14) var<storage, read_write> sector: array<u32>;
+// Per member and lane: the lane's candidates (counted with several fronts).
+@group(0) @binding(15) var<storage, read_write> lane_count: array<atomic<u32>>;
 
 // Asks for a full histogram round (called by a member whose select is not done).
 fn need_round() {
@@ -48,7 +57,28 @@ fn barrier_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     if (!enter_agent(i) || i >= P.n_defense) {
         return;
     }
-    keys[i] = order_key(dot(radial_unit(pos[i], S.q_d), S.d_threat));
+    let r_hat = radial_unit(pos[i], S.q_d);
+    var lane = 0u;
+    var best = dot(r_hat, S.d_threat);
+    if (S.n_fronts > 1u) {
+        var found = false;
+        for (var k = 0u; k < S.n_fronts; k = k + 1u) {
+            let a = dot(r_hat, S.front[k].xy);
+            if (S.front_n[k] > 0u && (!found || a > best)) {
+                best = a;
+                lane = k;
+                found = true;
+            }
+        }
+        if (!found) {
+            best = dot(r_hat, S.d_threat);
+        }
+        if (is_candidate(i)) {
+            atomicAdd(&lane_count[MAX_CLUSTERS * member_index(i) + lane], 1u);
+        }
+    }
+    keys[i] = order_key(best);
+    sector[i] = lane;
 }
 
 @compute @workgroup_size(WG)
@@ -58,7 +88,7 @@ fn barrier_histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgro
     if (!enter_agent(i) || i >= P.n_defense || !is_candidate(i)) {
         return;
     }
-    let m = member_index(i);
+    let m = MAX_CLUSTERS * member_index(i) + sector[i];
     let st = select_state[m];
     if (st.done != 0u) {
         return;
@@ -96,13 +126,14 @@ fn barrier_mark(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     if (!enter_agent(i) || i >= P.n_defense) {
         return;
     }
-    let st = select_state[member_index(i)];
+    let lane = sector[i];
+    let st = select_state[MAX_CLUSTERS * member_index(i) + lane];
     var b = 0u;
     if (st.need_any != 0u && is_candidate(i)) {
         let hi = keys[i];
         let lo = ~(i - P.first);
         if (hi > st.prefix_hi || (hi == st.prefix_hi && lo >= st.prefix_lo)) {
-            b = 1u;
+            b = lane + 1u;
         }
     }
     barrier_bits[i] = b;
@@ -111,16 +142,27 @@ fn barrier_mark(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
 @compute @workgroup_size(RADIX_BINS)
 fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
-    let m = wid.y * nwg.x + wid.x;
+    // One workgroup per (member, lane): ml = MAX_CLUSTERS m + lane.
+    let ml = wid.y * nwg.x + wid.x;
+    let m = ml / MAX_CLUSTERS;
+    let lane = ml % MAX_CLUSTERS;
     if (m >= n_members()) {
         return;
     }
     enter_member(m);
-    atomicStore(&hist[RADIX_BINS * m + lid], 0u);
+    atomicStore(&hist[RADIX_BINS * ml + lid], 0u);
     if (lid == 0u) {
-        // RadixSelect::new(n_barrier, candidates).
-        let candidates = atomicLoad(&counters[m].n_alerted_outer);
-        let n = min(S.n_barrier, candidates);
+        // RadixSelect::new(the lane's share, its candidates): one front has them all in lane 0.
+        var candidates = 0u;
+        var wanted = 0u;
+        if (S.n_fronts > 1u) {
+            candidates = atomicLoad(&lane_count[ml]);
+            wanted = S.front_n[lane];
+        } else if (lane == 0u) {
+            candidates = atomicLoad(&counters[m].n_alerted_outer);
+            wanted = S.n_barrier;
+        }
+        let n = min(wanted, candidates);
         var st: Select;
         st.prefix_hi = 0u;
         st.prefix_lo = 0u;
@@ -130,7 +172,7 @@ fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         st.done = select(0u, 1u, n == 0u || n == candidates);
         st.need_any = select(0u, 1u, n > 0u);
         st.error = 0u;
-        select_state[m] = st;
+        select_state[ml] = st;
         if (st.done == 0u) {
             need_round();
         }
@@ -141,7 +183,7 @@ fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
 fn barrier_select(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
     let m = wid.y * nwg.x + wid.x;
-    if (m >= n_members()) {
+    if (m >= MAX_CLUSTERS * n_members()) {
         return;
     }
     let h = atomicLoad(&hist[RADIX_BINS * m + lid]);

@@ -40,6 +40,8 @@ pub enum Domain {
     Members,
     /// One workgroup per member (the workgroup size is the entry point's).
     MemberGroups,
+    /// One workgroup per member and front lane (`MAX_CLUSTERS` per member).
+    LaneGroups,
 }
 
 /// What the GPU does for a pass: dispatches and the buffer operations between them.
@@ -57,6 +59,10 @@ pub enum Gpu {
     /// member's agents (binding `blocks`), then `reduce_level` up to one sum
     /// per member (see [`crate::gpu::types::TreePlan`]).
     Tree(&'static str),
+    /// The summation trees of the clusters: one per member and front lane
+    /// (`MAX_CLUSTERS` per member, the block's `member` its segment
+    /// `MAX_CLUSTERS m + lane`), over every agent of the member like [`Gpu::Tree`].
+    FrontTree(&'static str),
     /// Copies the members' values into the host stage's readback.
     Save(Slot),
     /// Gathers every per-agent array ([`crate::state::AGENT_ARRAYS`]) into
@@ -76,6 +82,10 @@ pub enum Slot {
     SumPos,
     /// The sums of `|p - p_c|` and `|p - p_c|^2` (a tree's final sums).
     Spread,
+    /// The clusters' sums of positions (a front tree's final sums, per lane).
+    FrontSums,
+    /// The clusters' spread sums (a front tree's final sums, per lane).
+    FrontSpread,
     /// The reduction's counters.
     Counters,
     /// The previous step's barrier selection state (its consistency flag).
@@ -142,9 +152,9 @@ pub enum Stage {
     Host(Host),
 }
 
-use Domain::{Agents, Cells, Defense, MemberGroups, Members, One, ScanBlocks};
+use Domain::{Agents, Cells, Defense, LaneGroups, Members, One, ScanBlocks};
 use Extent::{Agents as AllAgents, Defense as Def};
-use Gpu::{Clear, If, Renumber, Rounds, Run, RunIndirect, Save, Tree};
+use Gpu::{Clear, FrontTree, If, Renumber, Rounds, Run, RunIndirect, Save, Tree};
 
 /// Upper bound of the barrier selection's radix rounds: a candidate's value
 /// has 64 bits, 8 per round.
@@ -199,12 +209,25 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[
             Save(Slot::Select),
-            Clear(&["counters"]),
+            Clear(&["counters", "azimuths"]),
             Tree("reduce_threats"),
             Save(Slot::SumPos),
             Run("threat_centroid", Members),
             Tree("reduce_spread"),
             Save(Slot::Spread),
+            // The clustered analysis: the clusters, then a tree per cluster.
+            If(
+                When::Clustered,
+                &[
+                    Run("cluster_label", Members),
+                    Run("cluster_assign", Agents),
+                    FrontTree("cluster_sum"),
+                    Save(Slot::FrontSums),
+                    Run("cluster_centre", Members),
+                    FrontTree("cluster_spread"),
+                    Save(Slot::FrontSpread),
+                ],
+            ),
             Save(Slot::Counters),
         ],
         cpu: twin::reduce_threats,
@@ -218,15 +241,16 @@ pub const STEP: &[Stage] = &[
         grid: false,
         when: When::Adaptive,
         gpu: &[
+            Clear(&["lane_count"]),
             Run("barrier_keys", Defense),
             Clear(&["select_args"]),
-            Run("barrier_init", MemberGroups),
+            Run("barrier_init", LaneGroups),
             Rounds(
                 SELECT_ROUNDS,
                 &[
                     RunIndirect("barrier_histogram", Defense, "select_args"),
                     Clear(&["select_args"]),
-                    Run("barrier_select", MemberGroups),
+                    Run("barrier_select", LaneGroups),
                 ],
             ),
             Run("barrier_mark", Defense),

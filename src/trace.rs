@@ -6,6 +6,7 @@ use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::GridEntry;
+use crate::cpu::cluster::{ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 
 /// The content of one traced buffer.
@@ -106,9 +107,25 @@ pub fn trace_entries(trace: &mut Option<&mut Trace>, entries: &[GridEntry]) {
     record(trace, "build_grid", "entries.pos", || TraceData::Vec2(entries.iter().map(|e| e.pos).collect()));
 }
 
-/// The reduction results as named scalars.
-pub fn sums_scalars(s: &ThreatSums, sp: &SpreadSums) -> TraceData {
-    TraceData::Scalars(vec![
+/// Names of the clustered reductions' scalars, per cluster.
+const CLUSTER_SCALARS: [[&str; 5]; MAX_CLUSTERS] = [
+    ["cluster0_count", "cluster0_sum_x", "cluster0_sum_y", "cluster0_dist", "cluster0_dist2"],
+    ["cluster1_count", "cluster1_sum_x", "cluster1_sum_y", "cluster1_dist", "cluster1_dist2"],
+    ["cluster2_count", "cluster2_sum_x", "cluster2_sum_y", "cluster2_dist", "cluster2_dist2"],
+    ["cluster3_count", "cluster3_sum_x", "cluster3_sum_y", "cluster3_dist", "cluster3_dist2"],
+];
+
+/// Names of the analysis' scalars, per front.
+const FRONT_SCALARS: [[&str; 4]; MAX_CLUSTERS] = [
+    ["front0_n_barrier", "front0_d_x", "front0_d_y", "front0_i_threat"],
+    ["front1_n_barrier", "front1_d_x", "front1_d_y", "front1_i_threat"],
+    ["front2_n_barrier", "front2_d_x", "front2_d_y", "front2_i_threat"],
+    ["front3_n_barrier", "front3_d_x", "front3_d_y", "front3_i_threat"],
+];
+
+/// The reduction results as named scalars (the clusters' always, zero in the single analysis).
+pub fn sums_scalars(s: &ThreatSums, sp: &SpreadSums, c: &ClusterSums) -> TraceData {
+    let mut v = vec![
         ("n_perceived", s.n_perceived as f64),
         ("n_alerted", s.n_alerted as f64),
         ("n_alerted_outer", s.n_alerted_outer as f64),
@@ -116,12 +133,19 @@ pub fn sums_scalars(s: &ThreatSums, sp: &SpreadSums) -> TraceData {
         ("sum_y", s.sum_pos.y as f64),
         ("sum_dist", sp.sum_dist as f64),
         ("sum_dist2", sp.sum_dist2 as f64),
-    ])
+        ("n_clusters", c.clusters.n as f64),
+    ];
+    for (k, names) in CLUSTER_SCALARS.iter().enumerate() {
+        let values = [c.clusters.count[k] as f64, c.sum_pos[k].x as f64, c.sum_pos[k].y as f64];
+        let spread = [c.spread[k].x as f64, c.spread[k].y as f64];
+        v.extend(names.iter().copied().zip(values.into_iter().chain(spread)));
+    }
+    TraceData::Scalars(v)
 }
 
 /// The analysis as named scalars.
 pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
-    TraceData::Scalars(vec![
+    let mut v = vec![
         ("n_p", a.n_p as f64),
         ("kappa", a.kappa as f64),
         ("i_threat", a.i_threat as f64),
@@ -132,5 +156,11 @@ pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
         ("n_barrier", a.n_barrier as f64),
         ("d_threat_x", a.d_threat.x as f64),
         ("d_threat_y", a.d_threat.y as f64),
-    ])
+        ("n_fronts", a.n_fronts as f64),
+    ];
+    for (f, names) in a.fronts.iter().zip(FRONT_SCALARS) {
+        let values = [f.n_barrier as f64, f.d_threat.x as f64, f.d_threat.y as f64, f.i_threat as f64];
+        v.extend(names.into_iter().zip(values));
+    }
+    TraceData::Scalars(v)
 }

@@ -1,5 +1,5 @@
 //! Pass `barrier` and its twin `barrier_reaction` (MODEL.md 3.3): each
-//! barrier unit feels the tangential force toward the threat axis and pushes
+//! barrier unit feels the tangential force toward its front's threat axis and pushes
 //! its nearest threat (within `response.repel_cutoff`) away with `F_rep`; the
 //! unit receives the equal and opposite reaction. `barrier_reaction` gathers,
 //! for each threat, the pushes of the units that chose it, so no two agents
@@ -34,8 +34,10 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     }
     let r = v.p;
     let p = v.pos[i];
+    // Its front: lane `barrier - 1` (the only one in the single analysis).
+    let front = &an.fronts[barrier[i] as usize - 1];
     let r_hat = radial_unit(p, v.leaders.q_d);
-    out.force = tangential_force(r_hat, an.d_threat, r.f_tan, an.sigma_strength);
+    out.force = tangential_force(r_hat, front.d_threat, r.f_tan, front.sigma_strength);
     // Nearest threat, ties to the lower id.
     let mut best = (f32::INFINITY, NO_TARGET);
     v.grid.visit(p, r.repel_cutoff, 1, |j, pj| {
@@ -50,7 +52,7 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     if best.1 != NO_TARGET {
         let z = best.0;
         let ratio = r.mass[v.class[i] as usize] / r.threat_group(v.class[best.1 as usize]).mass;
-        let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, an.sigma_repel);
+        let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, front.sigma_repel);
         let e = v.pos[best.1 as usize] - p;
         let u = if z > 0.0 { e / z } else { Vec2::ZERO };
         out.target = best.1;

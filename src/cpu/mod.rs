@@ -12,6 +12,7 @@
 pub mod alpha;
 pub mod barrier;
 pub mod build_grid;
+pub mod cluster;
 pub mod contact;
 pub mod detect;
 pub mod integrate;
@@ -26,7 +27,7 @@ pub mod view;
 use glam::Vec2;
 use rayon::prelude::*;
 
-use crate::analysis::{analyse_threats, ThreatAnalysis};
+use crate::analysis::{analyse, ThreatAnalysis};
 use crate::kernel::params::{GpuParams, MemberLayout};
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
@@ -244,6 +245,7 @@ impl Member {
             reaction: false,
             renumber: every > 0 && step_index % every == 0,
             external: self.external.is_some(),
+            clustered: sc.response.analysis == crate::params::Analysis::Clustered,
         };
         let mut s = CpuStep {
             sc,
@@ -256,6 +258,7 @@ impl Member {
             traced: trace.is_some(),
             sums: ThreatSums::default(),
             spread: SpreadSums::default(),
+            clusters: Default::default(),
             analysis: ThreatAnalysis::default(),
         };
         for stage in STEP {
@@ -270,7 +273,7 @@ impl Member {
                 Stage::Pass(_) => {}
                 Stage::Host(Host::AnalyseThreats) if s.cond.adaptive => {
                     let n_def = s.a.n_defense;
-                    s.analysis = analyse_threats(&s.sums, &s.spread, n_def, s.leaders.q_d, &s.sc.response);
+                    s.analysis = analyse(&s.sums, &s.spread, &s.clusters, n_def, s.leaders.q_d, &s.sc.response);
                     s.cond.reaction = s.analysis.n_barrier > 0;
                     record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&s.analysis));
                 }
@@ -301,7 +304,7 @@ fn trace_pass(t: &mut Trace, p: &Pass, s: &CpuStep<'_, '_>) {
                 record(&mut trace, p.name, "bucket_start", || TraceData::U32(s.b.grid.bucket_start.clone()));
                 trace_entries(&mut trace, &s.b.grid.entries);
             }
-            Out::Sums => record(&mut trace, p.name, "sums", || sums_scalars(&s.sums, &s.spread)),
+            Out::Sums => record(&mut trace, p.name, "sums", || sums_scalars(&s.sums, &s.spread, &s.clusters)),
             Out::Analysis => record(&mut trace, p.name, "analysis", || analysis_scalars(&s.analysis)),
         }
     }

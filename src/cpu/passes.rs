@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use crate::analysis::{centroid, ThreatAnalysis};
 use crate::cpu::barrier::{BarrierOut, NO_TARGET};
 use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
+use crate::cpu::cluster::{reduce_clusters, ClusterSums};
 use crate::cpu::reduce_threats::{reduce_spread, SpreadSums, ThreatSums};
 use crate::cpu::view::View;
 use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};
@@ -25,6 +26,10 @@ pub struct MemberBuffers {
     pub sensed: Vec<u32>,
     /// `keys`: the barrier selection's alignment keys.
     pub keys: Vec<u32>,
+    /// `sector`: each defense agent's front lane in the barrier selection.
+    pub sector: Vec<u32>,
+    /// The clustered analysis: the cluster of every agent (`front_of`).
+    pub front_of: Vec<u32>,
     /// `force`: the total force of the step.
     pub force: Vec<Vec2>,
     /// The barrier pass's outputs per defense agent.
@@ -49,6 +54,8 @@ impl MemberBuffers {
             grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
             sensed: vec![0; n],
             keys: vec![0; n_def],
+            sector: vec![0; n_def],
+            front_of: Vec::new(),
             force: vec![Vec2::ZERO; n],
             barrier_out: vec![BarrierOut::default(); n_def],
             target: vec![NO_TARGET; n_def],
@@ -82,6 +89,8 @@ pub struct CpuStep<'s, 'a> {
     pub sums: ThreatSums,
     /// The spread reduction's results.
     pub spread: SpreadSums,
+    /// The clustered analysis' reductions (default in the single analysis).
+    pub clusters: ClusterSums,
     /// The threat analysis.
     pub analysis: ThreatAnalysis,
 }
@@ -175,6 +184,12 @@ pub fn reduce_threats(s: &mut CpuStep<'_, '_>) {
     let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
     s.spread = reduce_spread(s.a.pos, &s.b.sensed, n_def, p_c, &mut s.b.reduce_scratch);
     s.sums = sums;
+    if s.p.analysis == 1 {
+        let b = &mut *s.b;
+        let (gap, max) = (s.p.cluster_gap, s.p.max_clusters);
+        s.clusters =
+            reduce_clusters(s.a.pos, &b.sensed, n_def, s.leaders.q_d, gap, max, &mut b.front_of, &mut b.reduce_scratch);
+    }
 }
 
 /// `select_barrier`: the barrier units of the step.
@@ -183,13 +198,12 @@ pub fn select_barrier(s: &mut CpuStep<'_, '_>) {
     select_barrier::select_barrier(
         &mut s.a.barrier[..n_def],
         &mut s.b.keys,
+        &mut s.b.sector,
         s.a.pos,
         s.a.class,
         s.a.alert,
         s.leaders.q_d,
-        s.analysis.d_threat,
-        s.analysis.n_barrier,
-        s.sums.n_alerted_outer,
+        &s.analysis,
     );
 }
 

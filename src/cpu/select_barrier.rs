@@ -9,11 +9,17 @@
 //! that match the prefix found so far (256 bins, a small readback on the GPU),
 //! and [`RadixSelect`] (shared) picks the bin, until the threshold value `T`
 //! is known. Then `barrier = candidate && value >= T` selects exactly `n`.
+//!
+//! With several fronts (the clustered analysis), every candidate joins the
+//! lane of the front it is best aligned with, and each lane selects its
+//! front's share among its own candidates; a unit's `barrier` value is its
+//! lane + 1 (1 with one front).
 
 use glam::Vec2;
 
+use crate::analysis::ThreatAnalysis;
 use crate::model::radial_unit;
-use crate::params::OUTER;
+use crate::params::{MAX_CLUSTERS, OUTER};
 
 /// Bins of one radix pass.
 pub const RADIX_BINS: usize = 256;
@@ -44,13 +50,21 @@ pub fn barrier_key(i: usize, pos: &[Vec2], q_d: Vec2, d_threat: Vec2) -> u32 {
     order_key(alignment(pos[i], q_d, d_threat))
 }
 
-/// One radix pass: histogram of byte `shift / 8` of the candidates' values that
-/// match `prefix` on the bits of `mask`.
-pub fn barrier_histogram(hist: &mut [u32; RADIX_BINS], keys: &[u32], class: &[u32], alert: &[u32], sel: &RadixSelect) {
+/// One radix pass of front lane `lane`: histogram of byte `shift / 8` of its
+/// candidates' values that match `prefix` on the bits of `mask`.
+pub fn barrier_histogram(
+    hist: &mut [u32; RADIX_BINS],
+    keys: &[u32],
+    sector: &[u32],
+    lane: u32,
+    class: &[u32],
+    alert: &[u32],
+    sel: &RadixSelect,
+) {
     hist.iter_mut().for_each(|h| *h = 0);
     let mask = sel.fixed_mask();
     for (i, &key) in keys.iter().enumerate() {
-        if is_candidate(i, class, alert) {
+        if is_candidate(i, class, alert) && sector[i] == lane {
             let v = composite(key, i as u32);
             if v & mask == sel.prefix & mask {
                 hist[((v >> sel.shift) & 0xff) as usize] += 1;
@@ -59,10 +73,25 @@ pub fn barrier_histogram(hist: &mut [u32; RADIX_BINS], keys: &[u32], class: &[u3
     }
 }
 
-/// Per defense agent: the barrier bit once the threshold is known (the pass `barrier_mark`).
+/// Per defense agent: its barrier value once its lane's threshold is known
+/// (the pass `barrier_mark`): lane + 1 for a barrier unit, else 0.
 #[inline]
-pub fn barrier_mark(i: usize, keys: &[u32], class: &[u32], alert: &[u32], sel: &RadixSelect) -> u32 {
-    (sel.need_any && is_candidate(i, class, alert) && composite(keys[i], i as u32) >= sel.prefix) as u32
+pub fn barrier_mark(
+    i: usize,
+    keys: &[u32],
+    sector: &[u32],
+    class: &[u32],
+    alert: &[u32],
+    sel: &[RadixSelect; MAX_CLUSTERS],
+) -> u32 {
+    let lane = sector[i];
+    let sel = &sel[lane as usize];
+    let unit = sel.need_any && is_candidate(i, class, alert) && composite(keys[i], i as u32) >= sel.prefix;
+    if unit {
+        lane + 1
+    } else {
+        0
+    }
 }
 
 /// State of the radix select, advanced by [`RadixSelect::feed`] with each histogram.
@@ -128,32 +157,73 @@ impl RadixSelect {
     }
 }
 
-/// Runs the whole selection on the CPU: keys, radix passes, mark.
+/// Per defense agent: its front lane and alignment key (the pass
+/// `barrier_keys`). One front (the single analysis, or one cluster): lane 0,
+/// aligned with `d_threat`. Several: the front with barrier units whose
+/// direction it is best aligned with (ties to the lower lane), its key that
+/// alignment.
+#[inline]
+pub fn front_key(p: Vec2, q_d: Vec2, an: &ThreatAnalysis) -> (u32, u32) {
+    let r_hat = radial_unit(p, q_d);
+    if an.n_fronts <= 1 {
+        return (0, order_key(r_hat.dot(an.d_threat)));
+    }
+    let mut best: Option<(u32, f32)> = None;
+    for (k, f) in an.fronts[..an.n_fronts as usize].iter().enumerate() {
+        let a = r_hat.dot(f.d_threat);
+        if f.n_barrier > 0 && best.is_none_or(|(_, b)| a > b) {
+            best = Some((k as u32, a));
+        }
+    }
+    match best {
+        Some((k, a)) => (k, order_key(a)),
+        None => (0, order_key(r_hat.dot(an.d_threat))),
+    }
+}
+
+/// Runs the whole selection on the CPU: keys and lanes, then per front lane
+/// the radix passes over its candidates, then the mark (`barrier` = lane + 1).
 #[allow(clippy::too_many_arguments, reason = "mirrors the pass's bindings one to one")]
 pub fn select_barrier(
     barrier: &mut [u32],
     keys: &mut [u32],
+    sector: &mut [u32],
     pos: &[Vec2],
     class: &[u32],
     alert: &[u32],
     q_d: Vec2,
-    d_threat: Vec2,
-    n: u32,
-    candidates: u32,
+    an: &ThreatAnalysis,
 ) {
-    let mut sel = RadixSelect::new(n, candidates);
-    if sel.need_any {
-        for (i, k) in keys.iter_mut().enumerate() {
-            *k = barrier_key(i, pos, q_d, d_threat);
+    let n_def = barrier.len();
+    let wanted = |k: usize| if an.n_fronts <= 1 && k == 0 { an.n_barrier } else { an.fronts[k].n_barrier };
+    let any = (0..MAX_CLUSTERS).any(|k| wanted(k) > 0);
+    if any {
+        for i in 0..n_def {
+            (sector[i], keys[i]) = front_key(pos[i], q_d, an);
+        }
+    } else {
+        sector.iter_mut().for_each(|s| *s = 0);
+    }
+    // Candidates per lane: all of them in lane 0 with one front.
+    let mut candidates = [0u32; MAX_CLUSTERS];
+    if an.n_fronts <= 1 {
+        candidates[0] = an.n_alerted_outer;
+    } else {
+        for i in (0..n_def).filter(|&i| is_candidate(i, class, alert)) {
+            candidates[sector[i] as usize] += 1;
         }
     }
     let mut hist = [0u32; RADIX_BINS];
-    while !sel.done {
-        barrier_histogram(&mut hist, keys, class, alert, &sel);
-        let consistent = sel.feed(&hist);
-        assert!(consistent, "the candidates counted by the analysis are the ones histogrammed");
-    }
+    let sel: [RadixSelect; MAX_CLUSTERS] = std::array::from_fn(|k| {
+        let mut sel = RadixSelect::new(wanted(k), candidates[k]);
+        while !sel.done {
+            barrier_histogram(&mut hist, keys, sector, k as u32, class, alert, &sel);
+            let consistent = sel.feed(&hist);
+            assert!(consistent, "the candidates counted by the analysis are the ones histogrammed");
+        }
+        sel
+    });
     for (i, b) in barrier.iter_mut().enumerate() {
-        *b = barrier_mark(i, keys, class, alert, &sel);
+        *b = barrier_mark(i, keys, sector, class, alert, &sel);
     }
 }

@@ -4,6 +4,7 @@
 //! are those of [`crate::state::AGENT_ARRAYS`].
 
 use crate::cpu::reduce_threats::REDUCE_WG;
+use crate::cpu::cluster::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::cpu::select_barrier::RADIX_BINS;
 use crate::error::Result;
 use crate::gpu::context::{GpuContext, Members};
@@ -104,14 +105,26 @@ macro_rules! step_buffers {
             $($(#[$doc])* pub(crate) $name: wgpu::Buffer,)*
             /// The summation trees' block lists, one buffer per level (binding `blocks`).
             pub(crate) tree: Vec<wgpu::Buffer>,
+            /// The clusters' trees (one per member and front lane), one buffer per level.
+            pub(crate) front_tree: Vec<wgpu::Buffer>,
             /// The external force (`external_force`), once one is set.
             pub(crate) external_force: Option<wgpu::Buffer>,
         }
 
         impl Buffers {
             /// Creates every buffer (the trees' block lists are given).
-            pub(crate) fn new(ctx: &GpuContext, d: &Dims<'_>, tree: Vec<wgpu::Buffer>) -> Result<Self> {
-                Ok(Buffers { $($name: d.make(ctx, stringify!($name), $size)?,)* tree, external_force: None })
+            pub(crate) fn new(
+                ctx: &GpuContext,
+                d: &Dims<'_>,
+                tree: Vec<wgpu::Buffer>,
+                front_tree: Vec<wgpu::Buffer>,
+            ) -> Result<Self> {
+                Ok(Buffers {
+                    $($name: d.make(ctx, stringify!($name), $size)?,)*
+                    tree,
+                    front_tree,
+                    external_force: None,
+                })
             }
 
             /// The buffer called `name` (a WGSL variable's name after [`buffer_name`]).
@@ -127,7 +140,7 @@ macro_rules! step_buffers {
             pub(crate) fn all(&self) -> impl Iterator<Item = (&'static str, &wgpu::Buffer)> {
                 [$((stringify!($name), &self.$name),)*]
                     .into_iter()
-                    .chain(self.tree.iter().map(|b| ("blocks", b)))
+                    .chain(self.tree.iter().chain(&self.front_tree).map(|b| ("blocks", b)))
                     .chain(self.external_force.iter().map(|b| ("external_force", b)))
             }
         }
@@ -179,6 +192,10 @@ step_buffers! {
     entries: Size::Agents(24),
     /// The barrier selection's keys.
     keys: Size::Defense(4),
+    /// The barrier selection's front lane of every defense agent.
+    sector: Size::Defense(4),
+    /// The clustered analysis: each agent's azimuth bin, then cluster.
+    front_of: Size::Agents(4),
     /// Each barrier unit's target.
     target: Size::Defense(4),
     /// Each barrier unit's push.
@@ -187,12 +204,18 @@ step_buffers! {
     partials: Size::Partials,
     /// The threat reduction's counters.
     counters: Size::Members(std::mem::size_of::<GpuCounters>()),
-    /// The radix select's histograms.
-    hist: Size::Members(4 * RADIX_BINS),
-    /// The radix select's state.
-    select_state: Size::Members(std::mem::size_of::<GpuSelect>()),
+    /// The radix select's histograms (per member and front lane).
+    hist: Size::Members(4 * RADIX_BINS * MAX_CLUSTERS),
+    /// The radix select's state (per member and front lane).
+    select_state: Size::Members(std::mem::size_of::<GpuSelect>() * MAX_CLUSTERS),
+    /// The front lanes' candidates (per member and lane).
+    lane_count: Size::Members(4 * MAX_CLUSTERS),
     /// The centre of the perceived threats.
     centroid: Size::Members(8),
+    /// The clustered analysis: the histogram of azimuth bins, then each bin's cluster.
+    azimuths: Size::Members(4 * 2 * CLUSTER_BINS),
+    /// The clustered analysis: each cluster's centre (per member and lane).
+    front_centre: Size::Members(8 * MAX_CLUSTERS),
     /// The next selection round's histogram dispatch (0 workgroups once every member is done).
     select_args: Size::Indirect,
     /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.
@@ -202,8 +225,13 @@ step_buffers! {
 }
 
 /// Bytes of the host stage's readback per member: sum of positions (8), spread
-/// sums (8), counters (32), selection state (32).
-pub const READBACK_PER_MEMBER: usize = 8 + 8 + std::mem::size_of::<GpuCounters>() + std::mem::size_of::<GpuSelect>();
+/// sums (8), the clusters' sums of positions and spreads (8 per lane each),
+/// counters (64), the lanes' selection states (32 per lane).
+pub const READBACK_PER_MEMBER: usize = 8
+    + 8
+    + 2 * 8 * MAX_CLUSTERS
+    + std::mem::size_of::<GpuCounters>()
+    + std::mem::size_of::<GpuSelect>() * MAX_CLUSTERS;
 
 /// The buffer a WGSL variable names: the same, except where WGSL cannot use
 /// the name (`class` is reserved; `barrier` and `target` are also entry points

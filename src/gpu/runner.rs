@@ -137,8 +137,9 @@ impl Builder<'_> {
                     Op::Dispatch(b) => out.push(Op::Indirect(b, args)),
                     other => out.push(other),
                 },
-                Gpu::Tree(entry) => {
-                    for (level, blocks) in self.buf.tree.iter().enumerate() {
+                Gpu::Tree(entry) | Gpu::FrontTree(entry) => {
+                    let levels = if matches!(g, Gpu::Tree(_)) { &self.buf.tree } else { &self.buf.front_tree };
+                    for (level, blocks) in levels.iter().enumerate() {
                         let e = if level == 0 { entry } else { "reduce_level" };
                         out.push(self.kernel(module, refl, e, None, &[("blocks", blocks)])?);
                     }
@@ -199,6 +200,7 @@ impl Builder<'_> {
             Some(Domain::One) => 1,
             Some(Domain::Members) => e.members,
             Some(Domain::MemberGroups) => e.members * size as usize,
+            Some(Domain::LaneGroups) => e.members * crate::params::MAX_CLUSTERS * size as usize,
             None => {
                 let blocks = with.iter().find(|w| w.0 == "blocks").expect("a tree level binds its blocks").1;
                 blocks.size() as usize / std::mem::size_of::<crate::gpu::types::GpuBlock>() * size as usize

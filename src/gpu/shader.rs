@@ -4,6 +4,7 @@
 //! read the neighbour grid, `shaders/grid.wgsl`; and how invocations become
 //! workgroups.
 
+use crate::cpu::cluster::{bin_edges, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
 use crate::gpu::types::workgroup_size;
 use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES, OUTER, THREAT_CLASS};
 
@@ -21,7 +22,7 @@ pub fn scan_invocations(table: usize) -> usize {
 
 /// Constants shared with Rust, prepended to every shader (one source: Rust).
 pub fn wgsl_header() -> String {
-    format!(
+    let mut s = format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
          const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
          const RADIX_BINS: u32 = {}u;\nconst SCAN_PER: u32 = {SCAN_PER}u;\n\
@@ -31,7 +32,18 @@ pub fn wgsl_header() -> String {
         crate::cpu::barrier::NO_TARGET,
         crate::cpu::build_grid::CELL_CLAMP,
         crate::cpu::select_barrier::RADIX_BINS
-    )
+    );
+    // The clustered analysis' azimuth bins: the edges as exact f32 literals
+    // (Rust's shortest round-trip form), in a private copy that can be indexed.
+    let edges: Vec<String> =
+        bin_edges().iter().map(|e| format!("vec2<f32>({:?}, {:?})", e.x as f64, e.y as f64)).collect();
+    s.push_str(&format!(
+        "const CLUSTER_BINS: u32 = {CLUSTER_BINS}u;\nconst MAX_CLUSTERS: u32 = {MAX_CLUSTERS}u;\n\
+         const NO_CLUSTER: u32 = {NO_CLUSTER}u;\n\
+         var<private> BIN_EDGES: array<vec2<f32>, CLUSTER_BINS> = array<vec2<f32>, CLUSTER_BINS>({});\n",
+        edges.join(", ")
+    ));
+    s
 }
 
 /// `shaders/common.wgsl`.

@@ -15,6 +15,7 @@ use crate::gpu::buffers::Dims;
 use crate::gpu::context::{groups, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
+use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
@@ -60,6 +61,8 @@ pub struct GpuSim {
     table: usize,
     /// Index (in vec2 values) of member 0's final tree sum in `partials`.
     pub(crate) finals: u64,
+    /// Index (in vec2 values) of member 0's lane 0 final sum of the clusters' trees.
+    pub(crate) front_finals: u64,
     host: Agents,
     host_step: Option<u32>,
     profiler: std::cell::RefCell<Option<Profiler>>,
@@ -224,13 +227,25 @@ impl GpuSim {
         let mode = if k == 1 { Members::One } else { Members::Many };
         let tree: Vec<wgpu::Buffer> =
             plan.levels.iter().map(|l| ctx.storage_init("tree blocks", bytes_of(l), n)).collect::<Result<_>>()?;
+        // The clusters' trees: one per member and front lane (segment MAX_CLUSTERS m + lane),
+        // stored after the members' trees in `partials`.
+        let lanes: Vec<(u32, u32)> = members
+            .iter()
+            .flat_map(|m| std::iter::repeat_n((m.range.start as u32, m.range.len as u32), MAX_CLUSTERS))
+            .collect();
+        let front_plan = TreePlan::new(&lanes);
+        let front_tree: Vec<wgpu::Buffer> = front_plan
+            .shifted(plan.partials)
+            .iter()
+            .map(|l| ctx.storage_init("front tree blocks", bytes_of(l), n))
+            .collect::<Result<_>>()?;
         let dims = Dims {
             n,
             // Per-defender buffers are indexed by agent: up to the last member's defense.
             def_end: members.iter().map(|m| m.range.start + m.range.n_defense).max().unwrap_or(0),
             table,
             coarse,
-            partials: plan.partials,
+            partials: plan.partials + front_plan.partials,
             members: k,
             mode,
             params: bytes_of(&params),
@@ -241,7 +256,7 @@ impl GpuSim {
                 [x, y]
             },
         };
-        let buf = Buffers::new(&ctx, &dims, tree)?;
+        let buf = Buffers::new(&ctx, &dims, tree, front_tree)?;
         // Defense passes: a single simulation's defense is 0..n_def; an
         // ensemble's lies in every member's range, so they run over all agents.
         let ext = Extents { n, nd: if mode == Members::One { n_def } else { n }, table, members: k };
@@ -256,6 +271,7 @@ impl GpuSim {
             n_def,
             table,
             finals: plan.finals as u64,
+            front_finals: (plan.partials + front_plan.finals) as u64,
             host: agents,
             host_step: None,
             renderer: None,

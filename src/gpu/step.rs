@@ -7,7 +7,8 @@
 
 use glam::Vec2;
 
-use crate::analysis::{analyse_threats, ThreatAnalysis};
+use crate::analysis::{analyse, ThreatAnalysis};
+use crate::cpu::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::{Error, Result};
@@ -15,7 +16,7 @@ use crate::gpu::buffers::READBACK_PER_MEMBER;
 use crate::gpu::runner::{Op, PlanStage};
 use crate::gpu::sim::GpuSim;
 use crate::gpu::types::{GpuCounters, GpuSelect, GpuStep};
-use crate::params::DefenseModel;
+use crate::params::{Analysis, DefenseModel};
 use crate::step::{Conditions, Extent, Host, Out, Pass, Slot};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 
@@ -23,6 +24,7 @@ use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace,
 struct Readback {
     sums: Vec<ThreatSums>,
     spread: Vec<SpreadSums>,
+    clusters: Vec<ClusterSums>,
     select: Vec<GpuSelect>,
 }
 
@@ -44,6 +46,7 @@ impl GpuSim {
             reaction: false,
             renumber: every > 0 && self.step_index % every == 0,
             external: self.external,
+            clustered: self.members.iter().any(|m| m.sc.response.analysis == Analysis::Clustered),
         };
         let mut analyses = std::mem::take(&mut self.analyses);
         analyses.clear();
@@ -101,7 +104,7 @@ impl GpuSim {
     fn analyse(&self, trace: &mut Option<&mut Trace>, analyses: &mut [ThreatAnalysis]) -> Result<()> {
         let rb = self.read_readback()?;
         for (m, an) in analyses.iter_mut().enumerate() {
-            if rb.select[m].error != 0 {
+            if rb.select[m * MAX_CLUSTERS..(m + 1) * MAX_CLUSTERS].iter().any(|s| s.error != 0) {
                 return Err(Error::Gpu {
                     during: "selecting the barrier units".into(),
                     message: format!(
@@ -111,7 +114,8 @@ impl GpuSim {
                 });
             }
             let mb = &self.members[m];
-            *an = analyse_threats(&rb.sums[m], &rb.spread[m], mb.range.n_defense, mb.leaders.q_d, &mb.sc.response);
+            let (n_def, q_d) = (mb.range.n_defense, mb.leaders.q_d);
+            *an = analyse(&rb.sums[m], &rb.spread[m], &rb.clusters[m], n_def, q_d, &mb.sc.response);
             record(trace, "analyse_threats", "analysis", || analysis_scalars(an));
         }
         Ok(())
@@ -157,14 +161,19 @@ impl GpuSim {
     }
 
     /// Where a slot lies in the readback: (byte offset, bytes), for all members.
+    /// The clusters' sums follow the members' two sums (`cluster_centre` reads them there).
     fn slot(&self, slot: Slot) -> (u64, u64) {
         let k = self.members.len() as u64;
+        let l = MAX_CLUSTERS as u64;
         let (c, s) = (std::mem::size_of::<GpuCounters>() as u64, std::mem::size_of::<GpuSelect>() as u64);
+        let counters = (16 + 16 * l) * k;
         match slot {
             Slot::SumPos => (0, 8 * k),
             Slot::Spread => (8 * k, 8 * k),
-            Slot::Counters => (16 * k, c * k),
-            Slot::Select => ((16 + c) * k, s * k),
+            Slot::FrontSums => (16 * k, 8 * l * k),
+            Slot::FrontSpread => ((16 + 8 * l) * k, 8 * l * k),
+            Slot::Counters => (counters, c * k),
+            Slot::Select => (counters + c * k, s * l * k),
         }
     }
 
@@ -173,6 +182,7 @@ impl GpuSim {
         let (at, bytes) = self.slot(slot);
         let (src, from) = match slot {
             Slot::SumPos | Slot::Spread => (&self.buf.partials, 8 * self.finals),
+            Slot::FrontSums | Slot::FrontSpread => (&self.buf.partials, 8 * self.front_finals),
             Slot::Counters => (&self.buf.counters, 0),
             Slot::Select => (&self.buf.select_state, 0),
         };
@@ -191,6 +201,11 @@ impl GpuSim {
         let spread: &[Vec2] = bytemuck::cast_slice(part(Slot::Spread));
         let counters: &[GpuCounters] = bytemuck::cast_slice(part(Slot::Counters));
         let select: &[GpuSelect] = bytemuck::cast_slice(part(Slot::Select));
+        let front_sums: &[Vec2] = bytemuck::cast_slice(part(Slot::FrontSums));
+        let front_spread: &[Vec2] = bytemuck::cast_slice(part(Slot::FrontSpread));
+        let lanes = |v: &[Vec2], m: usize| -> [Vec2; MAX_CLUSTERS] {
+            std::array::from_fn(|l| v[m * MAX_CLUSTERS + l])
+        };
         Ok(Readback {
             sums: (0..k)
                 .map(|m| ThreatSums {
@@ -202,6 +217,21 @@ impl GpuSim {
                 })
                 .collect(),
             spread: spread.iter().map(|v| SpreadSums { sum_dist: v.x, sum_dist2: v.y }).collect(),
+            clusters: (0..k)
+                .map(|m| {
+                    let c = &counters[m];
+                    let n = c.n_clusters;
+                    // The clusters exist only where the clustered analysis ran this step.
+                    if self.members[m].sc.response.analysis != Analysis::Clustered {
+                        return ClusterSums::default();
+                    }
+                    ClusterSums {
+                        clusters: Clusters { n, count: c.cluster_count, ..Default::default() },
+                        sum_pos: lanes(front_sums, m),
+                        spread: lanes(front_spread, m),
+                    }
+                })
+                .collect(),
             select: select.to_vec(),
         })
     }
@@ -242,7 +272,7 @@ impl GpuSim {
                 }
                 Out::Sums => {
                     let rb = self.read_readback()?;
-                    record(trace, p.name, "sums", || sums_scalars(&rb.sums[0], &rb.spread[0]));
+                    record(trace, p.name, "sums", || sums_scalars(&rb.sums[0], &rb.spread[0], &rb.clusters[0]));
                 }
                 Out::Analysis => {
                     let a = self.analyses.first().copied().unwrap_or_default();

@@ -9,7 +9,7 @@ use crate::analysis::ThreatAnalysis;
 use crate::cpu::select_barrier::RadixSelect;
 /// The parameter structs moved to the passes layer (shared with the CPU kernels).
 pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
-use crate::params::MAX_THREAT_GROUPS;
+use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS};
 use crate::state::Leaders;
 
 /// Invocations per workgroup of the per-agent passes (default; see [`workgroup_size`]).
@@ -54,8 +54,16 @@ pub struct GpuStep {
     pub reaction: u32,
     /// Each threat group's leader: `[q_r.x, q_r.y, p_r.x, p_r.y]` (unused groups zero).
     pub threat_leader: [[f32; 4]; MAX_THREAT_GROUPS],
+    /// Each front (barrier lane): `[d.x, d.y, sigma_repel, sigma_strength]`.
+    pub front: [[f32; 4]; MAX_CLUSTERS],
+    /// Each front's barrier units.
+    pub front_n: [u32; MAX_CLUSTERS],
+    /// Fronts of the analysis (the lanes in use).
+    pub n_fronts: u32,
+    /// Padding to a 16-byte row.
+    pub _pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<GpuStep>() == 112);
+const _: () = assert!(std::mem::size_of::<GpuStep>() == 208);
 
 impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
     fn from((l, an): (&Leaders, &ThreatAnalysis)) -> Self {
@@ -72,6 +80,10 @@ impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
                 let t = &l.threat[g];
                 [t.q.x, t.q.y, t.p.x, t.p.y]
             }),
+            front: an.fronts.map(|f| [f.d_threat.x, f.d_threat.y, f.sigma_repel, f.sigma_strength]),
+            front_n: an.fronts.map(|f| f.n_barrier),
+            n_fronts: an.n_fronts,
+            _pad: [0; 3],
         }
     }
 }
@@ -216,5 +228,11 @@ pub struct GpuCounters {
     pub _pad: u32,
     /// Perceived threats of each threat group.
     pub group_perceived: [u32; MAX_THREAT_GROUPS],
+    /// The clustered analysis: each cluster's perceived threats.
+    pub cluster_count: [u32; MAX_CLUSTERS],
+    /// The clustered analysis: how many clusters.
+    pub n_clusters: u32,
+    /// Padding.
+    pub _pad1: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<GpuCounters>() == 32);
+const _: () = assert!(std::mem::size_of::<GpuCounters>() == 64);

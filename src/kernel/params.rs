@@ -9,7 +9,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::{
-    Alignment, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent, ThreatParams,
+    Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent, ThreatParams,
     MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
 use crate::scenario::Scenario;
@@ -278,14 +278,20 @@ pub struct GpuParams {
     pub table_all: u32,
     /// Number of threat groups (the first entries of `threat`).
     pub n_threat_groups: u32,
-    /// Padding to a 16-byte row.
-    pub _pad: u32,
+    /// The threat analysis: 0 single, 1 clustered.
+    pub analysis: u32,
     /// The traditional defense's law.
     pub defense_law: GpuLaw,
     /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
     pub threat: [GpuThreat; MAX_THREAT_GROUPS],
+    /// Clustered analysis: the fewest empty bins that separate two clusters.
+    pub cluster_gap: u32,
+    /// Clustered analysis: the most clusters.
+    pub max_clusters: u32,
+    /// Padding to a 16-byte row.
+    pub _pad: [u32; 2],
 }
-const _: () = assert!(std::mem::size_of::<GpuParams>() == 832);
+const _: () = assert!(std::mem::size_of::<GpuParams>() == 848);
 const _: () = assert!(std::mem::size_of::<GpuParams>() % 16 == 0);
 
 /// Where one member lies in the shared buffers of a GPU simulation.
@@ -403,12 +409,15 @@ impl GpuParams {
             coarse_start: at.coarse_start,
             table_all: at.table_all,
             n_threat_groups: sc.threat_groups().len() as u32,
-            _pad: 0,
+            analysis: (r.analysis == Analysis::Clustered) as u32,
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),
                 None => GpuThreat::default(),
             }),
+            cluster_gap: r.cluster_gap,
+            max_clusters: r.max_clusters,
+            _pad: [0; 2],
         }
     }
 }

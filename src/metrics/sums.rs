@@ -39,7 +39,7 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         s.in_strict += (r_diff <= 0.5 * w) as u32;
         s.sum_r[k] += r as f64;
         s.sum_r2[k] += r as f64 * r as f64;
-        s.n_barrier += a.barrier[i];
+        s.n_barrier += (a.barrier[i] != 0) as u32;
         s.non_finite += !(a.pos[i].is_finite() && a.vel[i].is_finite()) as u32;
     }
     s.gap_dev2 = gap_deviations(&a.class[..n_def], azimuth, sort_a, sort_b);

@@ -19,6 +19,8 @@ pub enum When {
     External,
     /// No external force is set.
     NoExternal,
+    /// The adaptive model with the clustered threat analysis (of any member).
+    Clustered,
 }
 
 /// The facts a [`When`] is decided on, for one step.
@@ -34,6 +36,8 @@ pub struct Conditions {
     pub renumber: bool,
     /// An external force is set.
     pub external: bool,
+    /// Some member's threat analysis is clustered.
+    pub clustered: bool,
 }
 
 impl When {
@@ -47,6 +51,7 @@ impl When {
             When::Renumber => c.renumber,
             When::External => c.external,
             When::NoExternal => !c.external,
+            When::Clustered => c.adaptive && c.clustered,
         }
     }
 }
