@@ -130,6 +130,8 @@ pub(crate) fn reference_table() -> toml::Table {
     let mut sc = Scenario::default();
     // Every `Option` field of the scenario types, given a value of its type.
     sc.render.camera_center = Some([0.0, 0.0]);
+    // `threats[g].key` overrides: each [[threats]] table has the keys of [threat].
+    sc.threats = vec![sc.threat.clone()];
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
 }
 
