@@ -7,7 +7,7 @@ use glam::Vec2;
 use proptest::prelude::*;
 use skinswarm::analysis::{analyse_threats, centroid};
 use skinswarm::cpu::reduce_threats::{reduce_spread, reduce_threats, SpreadSums, ThreatSums};
-use skinswarm::cpu::select_barrier::{alignment, order_key, select_barrier};
+use skinswarm::cpu::select_barrier::{alignment, order_key, select_toward};
 use skinswarm::params::{ResponseParams, OUTER, THREAT_CLASS};
 
 /// Single-precision results of formulas evaluated in f64: 1e-6 relative.
@@ -145,7 +145,7 @@ fn selection_takes_the_best_aligned_alerted_outer_agents_ties_to_lower_id() {
     let mut keys = vec![0u32; 8];
     let cand = 6; // ids 0, 1, 2, 3, 6, 7
     let mut select = |n: u32| {
-        select_barrier(&mut barrier, &mut keys, &pos, &class, &alert, Vec2::ZERO, Vec2::X, n, cand);
+        select_toward(&mut barrier, &mut keys, &pos, &class, &alert, Vec2::ZERO, Vec2::X, n, cand);
         barrier.clone()
     };
     // Best three: id 3 (cos 5 deg), then ids 1 and 2 (cos 10 deg, tied).
@@ -193,7 +193,7 @@ proptest! {
         let d = Vec2::new(angle.cos(), angle.sin());
         let mut barrier = vec![0u32; pos.len()];
         let mut keys = vec![0u32; pos.len()];
-        select_barrier(&mut barrier, &mut keys, &pos, &class, &alert, Vec2::ZERO, d, n, cand);
+        select_toward(&mut barrier, &mut keys, &pos, &class, &alert, Vec2::ZERO, d, n, cand);
         prop_assert_eq!(barrier, oracle(&pos, &class, &alert, d, n as usize));
     }
 }

@@ -227,3 +227,22 @@ pub fn select_barrier(
         *b = barrier_mark(i, keys, sector, class, alert, &sel);
     }
 }
+
+/// The selection of one front (the paper's single analysis): the `n` best
+/// aligned with `d_threat` among `candidates` candidates (tests and tools).
+#[allow(clippy::too_many_arguments, reason = "the selection's inputs, one to one")]
+pub fn select_toward(
+    barrier: &mut [u32],
+    keys: &mut [u32],
+    pos: &[Vec2],
+    class: &[u32],
+    alert: &[u32],
+    q_d: Vec2,
+    d_threat: Vec2,
+    n: u32,
+    candidates: u32,
+) {
+    let an = ThreatAnalysis { n_fronts: 1, d_threat, n_barrier: n, n_alerted_outer: candidates, ..Default::default() };
+    let mut sector = vec![0; barrier.len()];
+    select_barrier(barrier, keys, &mut sector, pos, class, alert, q_d, &an);
+}
