@@ -4,7 +4,7 @@
 
 use glam::Vec2;
 
-use crate::cpu::cluster::{cluster_centre, ClusterSums, MAX_CLUSTERS};
+use crate::cpu::reduce_threats::cluster::{cluster_centre, ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::model::radial_unit;
 use crate::params::{Analysis, ResponseParams};

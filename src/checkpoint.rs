@@ -125,6 +125,11 @@ impl Checkpoint {
                 }
             }
         }
+        // The clustered analysis only: its tag, then each row's fronts.
+        if self.rows.first().is_some_and(|r| r.n_fronts.is_some()) {
+            w.u32(FRONTS_SECTION);
+            self.rows.iter().for_each(|r| w.u32(r.n_fronts.unwrap_or(0)));
+        }
         let h = fnv1a64(&w.0);
         w.u64(h);
         w.0
@@ -189,8 +194,17 @@ impl Checkpoint {
         let frames_written = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
         let wall_time_s = r.f64()?;
         let (mut tracker, mut rows) = (tracker, rows);
-        if !r.at_end() {
-            decode_groups(r, &mut tracker, &mut rows)?;
+        // The optional sections: the threat groups' (led by their number, 2 to
+        // 4), then the clustered analysis' (led by its tag).
+        while !r.at_end() {
+            match r.u32()? {
+                FRONTS_SECTION => {
+                    for row in rows.iter_mut() {
+                        row.n_fronts = Some(r.u32()?);
+                    }
+                }
+                n => decode_groups(n as usize, r, &mut tracker, &mut rows)?,
+            }
         }
         if !r.at_end() || rows.len() != step as usize {
             return Err(Truncated);
@@ -252,14 +266,18 @@ impl Checkpoint {
     }
 }
 
+/// The tag of the checkpoint's section of the clustered analysis' per-row
+/// fronts (after the threat groups' section, whose first word is 2 to 4).
+const FRONTS_SECTION: u32 = 0x4652_4f4e;
+
 /// Reads the checkpoint's threat-group section (several groups only): the
 /// tracker's first detections and each row's per-group values.
 fn decode_groups(
+    n: usize,
     r: &mut Reader<'_>,
     tracker: &mut MetricsTracker,
     rows: &mut [StepMetrics],
 ) -> std::result::Result<(), Truncated> {
-    let n = r.u32()? as usize;
     if !(2..=MAX_THREAT_GROUPS).contains(&n) {
         return Err(Truncated);
     }

@@ -63,6 +63,10 @@ pub struct StepMetrics {
     /// scenario has several groups (not in the summary's JSON).
     #[serde(skip)]
     pub groups: GroupMetrics,
+    /// The fronts of the clustered threat analysis this step (`n_fronts`, an
+    /// extra column of `metrics.csv` only where `response.analysis = "clustered"`).
+    #[serde(skip)]
+    pub n_fronts: Option<u32>,
 }
 
 /// One step's metrics per threat group (several groups only; `n_groups` 0 otherwise).
@@ -189,6 +193,7 @@ impl StepMetrics {
             tdt: f(v[17]),
             core_intrusion: v[18],
             groups: GroupMetrics::default(),
+            n_fronts: None,
         })
     }
 
@@ -217,6 +222,7 @@ impl StepMetrics {
             self.tdt,
             self.core_intrusion
         ) + &self.groups.csv()
+            + &self.n_fronts.map_or(String::new(), |n| format!(",{n}"))
     }
 }
 

@@ -42,13 +42,20 @@ pub struct MetricsWriter {
 
 impl MetricsWriter {
     /// Opens the temporary file and writes the header (with the per-group
-    /// columns of [`GroupMetrics::columns`] where `n_groups` is more than one).
-    pub fn create(path: &Path, n_groups: usize) -> Result<Self> {
+    /// columns of [`GroupMetrics::columns`] where `n_groups` is more than one,
+    /// and `n_fronts` where the threat analysis is clustered).
+    pub fn create(path: &Path, n_groups: usize, clustered: bool) -> Result<Self> {
         let tmp = tmp_name(path);
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "creating", e))?;
         let mut w = MetricsWriter { path: path.to_path_buf(), tmp, out: BufWriter::new(file) };
-        let header =
-            COLUMNS.iter().map(|c| c.to_string()).chain(GroupMetrics::columns(n_groups)).collect::<Vec<_>>().join(",");
+        let fronts = clustered.then(|| "n_fronts".to_string());
+        let header = COLUMNS
+            .iter()
+            .map(|c| c.to_string())
+            .chain(GroupMetrics::columns(n_groups))
+            .chain(fronts)
+            .collect::<Vec<_>>()
+            .join(",");
         w.line(&header)?;
         Ok(w)
     }

@@ -29,6 +29,7 @@ use crate::cpu::barrier::BarrierOut;
 use crate::cpu::build_grid::{Grid, GridEntry};
 use crate::cpu::reduce_threats::{tree_levels, REDUCE_WG};
 use crate::error::{Error, Result};
+use crate::params::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::scenario::Scenario;
 
 pub use crate::error::human_bytes;
@@ -82,9 +83,12 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
             + 4 * c
             + 4 * 3 * DENSE_CELLS_PER_AGENT * n;
         // Member: sensed, force, new_state, the reorder scratch (the widest
-        // array, vec2); per defender keys, barrier_out, target, push and the
-        // metric scratch (radius, azimuth, two sort buffers).
-        let step = (4 + 8 + 16 + 8) * n + (4 + std::mem::size_of::<BarrierOut>() as u64 + 4 + 8 + 16) * d;
+        // array, vec2), the clustered analysis' front_of (clustered only); per
+        // defender keys, sector, barrier_out, target, push and the metric
+        // scratch (radius, azimuth, two sort buffers).
+        let front_of = if sc.clustered() { 4 } else { 0 };
+        let step =
+            (4 + 8 + 16 + 8 + front_of) * n + (4 + 4 + std::mem::size_of::<BarrierOut>() as u64 + 4 + 8 + 16) * d;
         let snapshots = if sc.output.snapshots.is_empty() { 0 } else { SNAPSHOT_BYTES * n };
         total += agents + grid + step + snapshots;
     }
@@ -125,27 +129,34 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let coarse: u64 = lens.iter().map(|&l| Grid::coarse_size(l as usize) as u64).sum();
     let def_end = n - lens.last().copied().unwrap_or(0) + defs.last().copied().unwrap_or(0);
     let rw = REDUCE_WG as u64;
-    let (t0, partials) = trees(&lens);
+    let (t0, member_partials) = trees(&lens);
+    // The clusters' trees: one per member and front lane, after the members' in `partials`.
+    let lanes: Vec<u64> = lens.iter().flat_map(|&l| std::iter::repeat_n(l, MAX_CLUSTERS)).collect();
+    let partials = member_partials + trees(&lanes).1;
     let mut b = 0;
     // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
-    // agent_bucket, sorted_ids, orig_id, member_of (u32); entries.
-    b += 4 * buf(8 * n) + 8 * buf(4 * n) + buf(24 * n);
+    // agent_bucket, sorted_ids, orig_id, member_of, front_of (u32); entries.
+    b += 4 * buf(8 * n) + 9 * buf(4 * n) + buf(24 * n);
     // bucket_count, cursor; bucket_start; block_sums; coarse; flagged (fine and coarse buckets).
     b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
     b += buf(4 * (table + coarse));
-    b += 2 * buf(4 * def_end) + buf(8 * def_end);
+    // keys, sector, target (u32); push (vec2).
+    b += 3 * buf(4 * def_end) + buf(8 * def_end);
     let counters = size_of::<crate::gpu::types::GpuCounters>() as u64;
-    b += buf(8 * partials) + buf(counters * k) + buf(4 * 256 * k);
-    // Per member: constants (P), step values (S), the selection state, the
-    // centroid and the host stage's readback.
+    let lanes_k = MAX_CLUSTERS as u64 * k;
+    b += buf(8 * partials) + buf(counters * k) + buf(4 * 256 * lanes_k);
+    // Per member: constants (P), step values (S), the lanes' selection states
+    // and candidate counts, the centroid, the azimuth histogram and labels, the
+    // clusters' centres and the host stage's readback.
     let per = |t: usize| buf(t as u64 * k);
     use crate::gpu::types::{GpuParams, GpuSelect, GpuStep};
-    b += per(size_of::<GpuParams>()) + per(size_of::<GpuStep>()) + per(size_of::<GpuSelect>()) + per(8);
+    b += per(size_of::<GpuParams>()) + per(size_of::<GpuStep>()) + per(size_of::<GpuSelect>() * MAX_CLUSTERS);
+    b += per(4 * MAX_CLUSTERS) + per(8) + per(8 * CLUSTER_BINS) + per(8 * MAX_CLUSTERS);
     b += per(crate::gpu::buffers::READBACK_PER_MEMBER);
     // The selection rounds' indirect arguments and full grid.
     b += 2 * buf(16);
-    // The sim's tree blocks: one buffer per level.
-    b += tree_level_buffers(&lens);
+    // The sim's tree blocks: one buffer per level, members' and clusters'.
+    b += tree_level_buffers(&lens) + tree_level_buffers(&lanes);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
     let (d0, p_d) = trees(&defs);
     let stride = partials.max(p_d);

@@ -120,6 +120,11 @@ impl Scenario {
         self.threat_groups().iter().map(|t| t.count as usize).sum()
     }
 
+    /// Whether the threat analysis is the clustered one (`response.analysis`).
+    pub fn clustered(&self) -> bool {
+        self.response.analysis == crate::params::Analysis::Clustered
+    }
+
     /// The threat groups: `threats`, or the one group `threat` where it is empty.
     pub fn threat_groups(&self) -> &[ThreatParams] {
         if self.threats.is_empty() {

@@ -6,7 +6,7 @@ use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::GridEntry;
-use crate::cpu::cluster::{ClusterSums, MAX_CLUSTERS};
+use crate::cpu::reduce_threats::cluster::{ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 
 /// The content of one traced buffer.

@@ -11,7 +11,7 @@ use std::path::Path;
 use approx::assert_relative_eq;
 use glam::Vec2;
 use skinswarm::analysis::{analyse, analyse_threats, apportion, ThreatAnalysis};
-use skinswarm::cpu::cluster::{reduce_clusters, ClusterSums};
+use skinswarm::cpu::reduce_threats::cluster::{reduce_clusters, ClusterSums};
 use skinswarm::cpu::reduce_threats::{reduce_spread, reduce_threats, SpreadSums, ThreatSums};
 use skinswarm::cpu::select_barrier::select_barrier;
 use skinswarm::cpu::CpuSim;
@@ -345,4 +345,47 @@ fn the_clustered_keys_are_validated_with_file_key_and_range() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("bad.toml") && e.contains("single") && e.contains("clustered"), "{e}");
+}
+
+#[test]
+fn a_clustered_run_writes_its_fronts_and_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = scenario_path("two_fronts.toml");
+    let run = |args: &[&str], out: &str| {
+        let o = common::bin()
+            .args(["run", "-q", "--backend", "cpu", "--set", "response.analysis=\"clustered\"", "--set", "steps=160"])
+            .args(args)
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", common::stderr(&o));
+    };
+    run(&["--snapshots=0,150"], "straight");
+    let csv = std::fs::read_to_string(tmp.path().join("straight/metrics.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    // 19 columns, 3 per threat group, then the fronts.
+    assert_eq!((header.len(), header[25]), (26, "n_fronts"));
+    let fronts: Vec<u32> = csv.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(fronts[100], 0, "nothing perceived at step 101");
+    assert_eq!(fronts[150], 2, "both swarms perceived, apart, at step 151");
+    // Barrier units of both fronts in the snapshot at step 150.
+    let snap = std::fs::read_to_string(tmp.path().join("straight/snapshots/step_000150.csv")).unwrap();
+    let lanes: std::collections::BTreeSet<&str> = snap.lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert_eq!(lanes.into_iter().collect::<Vec<_>>(), ["0", "1", "2"]);
+    // Stopped at step 140 (two fronts) and resumed: the same files.
+    run(&["--steps", "140", "--snapshots=0", "--checkpoint-every", "1000"], "parts");
+    let o = common::bin()
+        .args(["run", "-q", "--backend", "cpu", "--set", "response.analysis=\"clustered\"", "--set", "steps=160"])
+        .args(["--snapshots=0,150", "--resume"])
+        .arg(tmp.path().join("parts"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(
+        common::run_files(&tmp.path().join("straight")) == common::run_files(&tmp.path().join("parts")),
+        "resumed run differs"
+    );
 }

@@ -76,7 +76,8 @@ fn params_layout_matches() {
             r_max => "r_max", d_max => "d_max", rho_threat_max => "rho_threat_max", coarse_inv => "coarse_inv",
             coarse_mask => "coarse_mask", first => "first", n_all => "n_all", table_start => "table_start",
             coarse_start => "coarse_start", table_all => "table_all", n_threat_groups => "n_threat_groups",
-            defense_law => "defense_law", threat => "threat",
+            analysis => "analysis", defense_law => "defense_law", threat => "threat",
+            cluster_gap => "cluster_gap", max_clusters => "max_clusters",
         ),
     );
 }
@@ -98,7 +99,8 @@ fn small_structs_match() {
         fields!(GpuStep;
         q_d => "q_d", p_d => "p_d", p_c => "p_c", d_threat => "d_threat",
         sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", n_barrier => "n_barrier",
-        reaction => "reaction", threat_leader => "threat_leader"),
+        reaction => "reaction", threat_leader => "threat_leader", front => "front", front_n => "front_n",
+        n_fronts => "n_fronts"),
     );
     check(
         &m,
@@ -134,7 +136,7 @@ fn small_structs_match() {
         size_of::<GpuCounters>(),
         fields!(GpuCounters;
         n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer",
-        group_perceived => "group_perceived"),
+        group_perceived => "group_perceived", cluster_count => "cluster_count", n_clusters => "n_clusters"),
     );
 }
 

@@ -12,7 +12,6 @@
 pub mod alpha;
 pub mod barrier;
 pub mod build_grid;
-pub mod cluster;
 pub mod contact;
 pub mod detect;
 pub mod integrate;

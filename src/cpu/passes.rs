@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::analysis::{centroid, ThreatAnalysis};
 use crate::cpu::barrier::{BarrierOut, NO_TARGET};
 use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
-use crate::cpu::cluster::{reduce_clusters, ClusterSums};
+use crate::cpu::reduce_threats::cluster::{reduce_clusters, ClusterSums};
 use crate::cpu::reduce_threats::{reduce_spread, SpreadSums, ThreatSums};
 use crate::cpu::view::View;
 use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};

@@ -10,6 +10,8 @@ use glam::Vec2;
 
 use crate::params::{MAX_THREAT_GROUPS, OUTER, THREAT_CLASS};
 
+pub mod cluster;
+
 /// Values per block of the summation tree (the WGSL workgroup size of the reduction).
 pub const REDUCE_WG: usize = 256;
 

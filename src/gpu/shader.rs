@@ -4,7 +4,7 @@
 //! read the neighbour grid, `shaders/grid.wgsl`; and how invocations become
 //! workgroups.
 
-use crate::cpu::cluster::{bin_edges, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
+use crate::cpu::reduce_threats::cluster::{bin_edges, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
 use crate::gpu::types::workgroup_size;
 use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES, OUTER, THREAT_CLASS};
 

@@ -147,6 +147,7 @@ impl MetricsTracker {
             tdt: self.tdt_value(sc),
             core_intrusion: s.core,
             groups: self.observe_groups(step, s, an, sc),
+            n_fronts: (sc.response.analysis == crate::params::Analysis::Clustered).then_some(an.n_fronts),
         }
     }
 }

@@ -89,7 +89,8 @@ impl<'a> RunFiles<'a> {
             fault: fault_step(),
         };
         f.write_manifest()?;
-        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"), f.sc.threat_groups().len())?;
+        let mut metrics =
+            MetricsWriter::create(&dir.join("metrics.csv"), f.sc.threat_groups().len(), f.sc.clustered())?;
         for r in &f.rows {
             metrics.row(r)?;
         }

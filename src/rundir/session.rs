@@ -219,7 +219,11 @@ impl Session {
     pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
         prepare_out_dir(dir, force)?;
         let r = &self.records[m];
-        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"), self.members[m].threat_groups().len())?;
+        let mut metrics = MetricsWriter::create(
+            &dir.join("metrics.csv"),
+            self.members[m].threat_groups().len(),
+            self.members[m].clustered(),
+        )?;
         for row in &r.rows {
             metrics.row(row)?;
         }

@@ -23,9 +23,9 @@ pub fn bin_edges() -> [Vec2; CLUSTER_BINS] {
     const Q: usize = CLUSTER_BINS / 4;
     const _: () = assert!(CLUSTER_BINS % 4 == 0, "the edges are built by quarter turns");
     let mut e = [Vec2::ZERO; CLUSTER_BINS];
-    for b in 0..Q {
+    for (b, v) in e.iter_mut().enumerate().take(Q) {
         let t = std::f64::consts::TAU * b as f64 / CLUSTER_BINS as f64;
-        e[b] = Vec2::new(t.cos() as f32, t.sin() as f32);
+        *v = Vec2::new(t.cos() as f32, t.sin() as f32);
     }
     e[0] = Vec2::X;
     for b in Q..CLUSTER_BINS {
@@ -152,9 +152,7 @@ pub fn cluster_bins(hist: &[u32; CLUSTER_BINS], gap: u32, max: u32) -> Clusters 
     let mut rank = [0u32; MAX_CLUSTERS];
     for a in 0..n_arcs {
         rank[a] = (0..n_arcs)
-            .filter(|&o| {
-                arc_count[o] > arc_count[a] || (arc_count[o] == arc_count[a] && arc_first[o] < arc_first[a])
-            })
+            .filter(|&o| arc_count[o] > arc_count[a] || (arc_count[o] == arc_count[a] && arc_first[o] < arc_first[a]))
             .count() as u32;
     }
     out.n = n_arcs as u32;
@@ -210,7 +208,7 @@ pub fn reduce_clusters(
     of: &mut Vec<u32>,
     scratch: &mut Vec<Vec2>,
 ) -> ClusterSums {
-    use super::reduce_threats::tree_sum;
+    use super::tree_sum;
     let edges = bin_edges();
     let mut hist = [0u32; CLUSTER_BINS];
     of.clear();
