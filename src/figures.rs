@@ -299,5 +299,6 @@ fn all_figures(
             ),
         );
     }
-    Ok(true)
+    // The fronts sweep (issue 13), its code in src/sweep/fronts_out.rs.
+    crate::sweep::fronts_figure(scenarios_dir, out, interrupt, sections, done)
 }

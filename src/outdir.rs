@@ -34,6 +34,7 @@ pub const SWEEP_FILES: &[&str] = &[
     "sweep_summary.csv",
     "sweep.json",
     "fig3_robustness.png",
+    "fronts_sweep.png",
     "sweep.part-#-of-#.csv",
     "sweep.part-#-of-#.json",
 ];

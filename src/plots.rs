@@ -20,8 +20,10 @@ use crate::metrics::StepMetrics;
 use crate::params::TdtReading;
 
 mod fit;
+mod fronts_sweep;
 mod robustness;
 pub use fit::plot_convergence;
+pub use fronts_sweep::{plot_fronts_sweep, FrontsLine, FrontsStat};
 pub use robustness::{plot_robustness, RobustnessPoint};
 
 /// Font family name the plots use.

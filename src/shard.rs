@@ -7,7 +7,9 @@
 //! [`SweepManifest`], with the shard's run indices). The merge refuses a
 //! missing, duplicated, foreign, unfinished or malformed part, naming it and
 //! the problem, and writes the same `sweep.csv`, `sweep_summary.csv`, plot and
-//! `sweep.json` fields as an unsharded sweep.
+//! `sweep.json` fields as an unsharded sweep. Both kinds of sweep (the
+//! robustness sweep and the fronts sweep) shard the same way: their rows are
+//! [`PartRow`]s, and the first part's manifest says which kind to merge.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -15,8 +17,63 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::run::RunStatus;
 use crate::sweep::{
-    hash_hex, points_of, row_line, scenario_hash, write_outputs, SweepManifest, SweepPoint, SweepRow, SWEEP_HEADER,
+    hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, FrontsRow, SweepManifest,
+    SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
 };
+
+/// A row of `sweep.csv` of one kind of sweep, as its part files hold it.
+pub trait PartRow: Sized {
+    /// The sweep's run, as the sweep file defines it.
+    type Point;
+    /// Columns of `sweep.csv` (the part file adds `index` in front).
+    const HEADER: &'static str;
+    /// The runs of `spec` in their fixed order (None: a sweep of another kind).
+    fn points(spec: &SweepSpec) -> Option<Vec<Self::Point>>;
+    /// The run's index in the sweep's fixed order.
+    fn index(&self) -> usize;
+    /// The row as `sweep.csv` writes it (without the index).
+    fn line(&self) -> String;
+    /// Parses `index,<line>`, checking every value's range (`steps`: the runs' steps).
+    fn parse(line: &str, steps: u32) -> std::result::Result<Self, String>;
+    /// None if the row is of run `p`; else what differs, for the message.
+    fn mismatch(&self, p: &Self::Point) -> Option<String>;
+}
+
+impl PartRow for SweepRow {
+    type Point = SweepPoint;
+    const HEADER: &'static str = SWEEP_HEADER;
+
+    fn points(spec: &SweepSpec) -> Option<Vec<SweepPoint>> {
+        match spec {
+            SweepSpec::Robustness(f) => Some(points_of(f)),
+            SweepSpec::Fronts(_) => None,
+        }
+    }
+
+    fn index(&self) -> usize {
+        self.point.index
+    }
+
+    fn line(&self) -> String {
+        row_line(self)
+    }
+
+    fn parse(line: &str, steps: u32) -> std::result::Result<Self, String> {
+        parse_row(line, steps)
+    }
+
+    fn mismatch(&self, p: &SweepPoint) -> Option<String> {
+        let q = &self.point;
+        ((q.delta_d, q.f_scale_factor.to_bits(), q.seed) != (p.delta_d, p.f_scale_factor.to_bits(), p.seed)).then(
+            || {
+                format!(
+                    "delta_d {}, f_scale_factor {}, seed {}; the sweep's run {} has {}, {}, {}",
+                    q.delta_d, q.f_scale_factor, q.seed, p.index, p.delta_d, p.f_scale_factor, p.seed
+                )
+            },
+        )
+    }
+}
 
 /// The points of shard `i` of `n` (every n-th point, starting at i).
 pub fn shard_points(points: &[SweepPoint], i: usize, n: usize) -> Vec<SweepPoint> {
@@ -43,10 +100,10 @@ fn part_header(i: usize, n: usize, m: &SweepManifest) -> String {
 
 /// Writes shard `i` of `n`'s rows (with their run indices) to its part file;
 /// `m` is the shard's manifest (its hashes head the file).
-pub fn write_part(rows: &[SweepRow], dir: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<PathBuf> {
-    let mut s = format!("{}\nindex,{SWEEP_HEADER}\n", part_header(i, n, m));
+pub fn write_part<R: PartRow>(rows: &[R], dir: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<PathBuf> {
+    let mut s = format!("{}\nindex,{}\n", part_header(i, n, m), R::HEADER);
     for r in rows {
-        s.push_str(&format!("{},{}\n", r.point.index, row_line(r)));
+        s.push_str(&format!("{},{}\n", r.index(), r.line()));
     }
     let path = dir.join(part_name(i, n));
     crate::output::write_atomic(&path, s.as_bytes())?;
@@ -166,7 +223,7 @@ fn check_manifest(path: &Path, m: &SweepManifest, i: usize, n: usize, first: &Sw
     if hash_hex(scenario_hash(&m.base_scenario)) != m.base_scenario_hash {
         return Err(refuse(path, "its base scenario does not match its recorded hash (edited, or another version)"));
     }
-    let points = points_of(&m.sweep).len();
+    let points = m.sweep.runs();
     let want: Vec<usize> = (i..points).step_by(n).collect();
     if m.points != points || m.run_indices.as_ref() != Some(&want) {
         return Err(refuse(path, format!("its run indices are not those of shard {i}/{n} of a {points}-run sweep")));
@@ -175,7 +232,7 @@ fn check_manifest(path: &Path, m: &SweepManifest, i: usize, n: usize, first: &Sw
 }
 
 /// Parses and checks one part file's rows against its manifest.
-fn check_rows(path: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<Vec<SweepRow>> {
+fn check_rows<R: PartRow>(path: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<Vec<R>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
     let mut lines = text.lines();
     let want = part_header(i, n, m);
@@ -189,38 +246,27 @@ fn check_rows(path: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<Vec<
             ),
         ));
     }
-    let cols = format!("index,{SWEEP_HEADER}");
+    let cols = format!("index,{}", R::HEADER);
     let got = lines.next().unwrap_or_default();
     if got != cols {
         return Err(refuse(path, format!("its columns are `{got}`, expected `{cols}`")));
     }
-    let points = points_of(&m.sweep);
+    let points = R::points(&m.sweep).unwrap_or_default();
     let expected = m.run_indices.as_deref().unwrap_or_default();
     let mut rows = Vec::with_capacity(expected.len());
     for (k, l) in lines.enumerate() {
-        let row = parse_row(l, m.steps_requested).map_err(|p| refuse(path, format!("row {}: {p}", k + 1)))?;
+        let row = R::parse(l, m.steps_requested).map_err(|p| refuse(path, format!("row {}: {p}", k + 1)))?;
         let Some(&idx) = expected.get(k) else {
             return Err(refuse(path, format!("row {}: more rows than the shard's {} runs", k + 1, expected.len())));
         };
-        let p = &points[idx];
-        if row.point.index != idx {
-            return Err(refuse(path, format!("row {}: run index {}, expected {idx}", k + 1, row.point.index)));
+        if row.index() != idx {
+            return Err(refuse(path, format!("row {}: run index {}, expected {idx}", k + 1, row.index())));
         }
-        let q = &row.point;
-        if (q.delta_d, q.f_scale_factor.to_bits(), q.seed) != (p.delta_d, p.f_scale_factor.to_bits(), p.seed) {
-            return Err(refuse(
-                path,
-                format!(
-                    "row {} (run {idx}): delta_d {}, f_scale_factor {}, seed {}; the sweep's run {idx} has {}, {}, {}",
-                    k + 1,
-                    q.delta_d,
-                    q.f_scale_factor,
-                    q.seed,
-                    p.delta_d,
-                    p.f_scale_factor,
-                    p.seed
-                ),
-            ));
+        let Some(p) = points.get(idx) else {
+            return Err(refuse(path, format!("row {}: run index {idx} is not a run of this sweep", k + 1)));
+        };
+        if let Some(d) = row.mismatch(p) {
+            return Err(refuse(path, format!("row {} (run {idx}): {d}", k + 1)));
         }
         rows.push(row);
     }
@@ -284,16 +330,30 @@ fn merged_manifest(parts: &[(String, SweepManifest)]) -> SweepManifest {
 pub fn merge(dir: &Path) -> Result<usize> {
     let found = list_parts(dir)?;
     let n = complete_set(dir, &found)?;
+    let first = read_manifest(&found.1[&(n, 0)])?;
+    match first.sweep {
+        SweepSpec::Robustness(_) => merge_rows::<SweepRow>(dir, &found, n, write_outputs),
+        SweepSpec::Fronts(_) => merge_rows::<FrontsRow>(dir, &found, n, write_fronts_outputs),
+    }
+}
+
+/// [`merge`] of the parts of a sweep whose rows are `R`, written by `write`.
+fn merge_rows<R: PartRow>(
+    dir: &Path,
+    found: &Found,
+    n: usize,
+    write: impl FnOnce(&mut [R], &Path) -> Result<()>,
+) -> Result<usize> {
     let mut manifests: Vec<(String, SweepManifest)> = Vec::with_capacity(n);
     let mut rows = Vec::new();
     for i in 0..n {
         let json = &found.1[&(n, i)];
         let m = read_manifest(json)?;
         check_manifest(json, &m, i, n, manifests.first().map_or(&m, |f| &f.1))?;
-        rows.extend(check_rows(&found.0[&(n, i)], i, n, &m)?);
+        rows.extend(check_rows::<R>(&found.0[&(n, i)], i, n, &m)?);
         manifests.push((part_name(i, n), m));
     }
-    write_outputs(&mut rows, dir)?;
+    write(&mut rows, dir)?;
     merged_manifest(&manifests).write(dir, "sweep.json")?;
     Ok(rows.len())
 }

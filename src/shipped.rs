@@ -6,16 +6,17 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
-use crate::sweep::Sweep;
+use crate::sweep::{FrontsSweep, Sweep};
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 10] = [
+pub const FILES: [(&str, &str); 11] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
     ("fit_paper.toml", include_str!("../scenarios/fit_paper.toml")),
     ("layering.toml", include_str!("../scenarios/layering.toml")),
     ("scaling.toml", include_str!("../scenarios/scaling.toml")),
     ("sweep_fig3a.toml", include_str!("../scenarios/sweep_fig3a.toml")),
     ("sweep_fig3b.toml", include_str!("../scenarios/sweep_fig3b.toml")),
+    ("sweep_fronts.toml", include_str!("../scenarios/sweep_fronts.toml")),
     ("sweep_robustness.toml", include_str!("../scenarios/sweep_robustness.toml")),
     ("threat_turn.toml", include_str!("../scenarios/threat_turn.toml")),
     ("traditional.toml", include_str!("../scenarios/traditional.toml")),
@@ -50,6 +51,15 @@ pub fn scenario(name: &str, overrides: &[String]) -> Result<Scenario> {
 pub fn sweep(name: &str) -> Result<Sweep> {
     let t = text(name).ok_or_else(|| unknown(name))?;
     Sweep::from_toml(t, &label(name), |base: &Path, overrides: &[String]| {
+        let base_name = base.to_string_lossy();
+        Ok((scenario(&base_name, overrides)?, label(&base_name)))
+    })
+}
+
+/// The shipped fronts sweep file `name`, its base scenario taken from the shipped files too.
+pub fn fronts_sweep(name: &str) -> Result<FrontsSweep> {
+    let t = text(name).ok_or_else(|| unknown(name))?;
+    FrontsSweep::from_toml(t, &label(name), |base: &Path, overrides: &[String]| {
         let base_name = base.to_string_lossy();
         Ok((scenario(&base_name, overrides)?, label(&base_name)))
     })

@@ -19,12 +19,18 @@ use crate::interrupt::{Interrupt, Signal};
 use crate::run::{simulate_members, BackendChoice, Engine};
 use crate::scenario::Scenario;
 
+pub mod fronts;
+mod fronts_out;
 mod manifest;
 mod outputs;
 
 pub use crate::codec::fnv1a64;
-pub use crate::shard::{merge, part_name, shard_points, write_part};
-pub use manifest::SweepManifest;
+pub use crate::shard::{merge, part_name, shard_points, write_part, PartRow};
+pub use fronts::{
+    fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, FrontsFile, FrontsPoint, FrontsRow, FrontsSweep,
+};
+pub use fronts_out::{fronts_figure, summarize_fronts, write_fronts_outputs, FrontsSummary, FRONTS_HEADER};
+pub use manifest::{SweepManifest, SweepOrigin, SweepSpec};
 pub(crate) use outputs::row_line;
 pub use outputs::{summarize, write_outputs, PointSummary, SUMMARY_HEADER, SWEEP_HEADER};
 
@@ -175,11 +181,48 @@ impl Sweep {
 }
 
 /// Whether a TOML text looks like a sweep file rather than a scenario (it
-/// has a sweep's own keys at the top level).
+/// has a sweep's own keys at the top level: the robustness sweep's or the fronts sweep's).
 pub fn looks_like_sweep(text: &str) -> bool {
     toml::from_str::<toml::Table>(text)
-        .map(|t| ["delta_d", "f_scale_factor", "seeds"].iter().any(|k| t.contains_key(*k)))
+        .map(|t| ["delta_d", "f_scale_factor", "seeds", "angle"].iter().any(|k| t.contains_key(*k)))
         .unwrap_or(false)
+}
+
+/// A loaded sweep file of either kind.
+pub enum AnySweep {
+    /// The robustness sweep (`delta_d`, `f_scale_factor`, `seeds`).
+    Robustness(Sweep),
+    /// The fronts sweep (`angle`, `analysis`, `seeds`).
+    Fronts(FrontsSweep),
+}
+
+impl AnySweep {
+    /// Reads a sweep file of either kind ([`is_fronts`] tells them apart)
+    /// with `overlays` merged over its base scenario and `extra` overrides after its own.
+    pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        Ok(if is_fronts(&text) {
+            AnySweep::Fronts(FrontsSweep::load_with(path, overlays, extra)?)
+        } else {
+            AnySweep::Robustness(Sweep::load_with(path, overlays, extra)?)
+        })
+    }
+
+    /// Runs in the sweep.
+    pub fn runs(&self) -> usize {
+        match self {
+            AnySweep::Robustness(s) => s.points.len(),
+            AnySweep::Fronts(s) => s.points.len(),
+        }
+    }
+
+    /// The resolved base scenario.
+    pub fn base(&self) -> &Scenario {
+        match self {
+            AnySweep::Robustness(s) => &s.base,
+            AnySweep::Fronts(s) => &s.base,
+        }
+    }
 }
 
 /// The scenario of one sweep point.
@@ -212,12 +255,12 @@ pub fn run_points_on(
     Ok((e.rows, e.backend))
 }
 
-/// How an ensemble of sweep runs ended.
+/// How an ensemble of sweep runs ended (rows of the robustness sweep by default).
 #[derive(Clone, Debug)]
-pub struct EnsembleRun {
-    /// One row per point, in the order given: the final LQI and CT when the
+pub struct EnsembleRun<R = SweepRow> {
+    /// One row per point, in the order given: the final values when the
     /// ensemble ran to the end; the values at `steps_completed` when it was interrupted.
-    pub rows: Vec<SweepRow>,
+    pub rows: Vec<R>,
     /// Backend that ran the ensemble.
     pub backend: &'static str,
     /// Steps every member completed.
@@ -274,19 +317,32 @@ pub fn run_sweep_to_dir(
     backend: BackendChoice,
     interrupt: Option<&Interrupt>,
 ) -> Result<EnsembleRun> {
+    let points = shard.map_or_else(|| sw.points.clone(), |(i, n)| shard_points(&sw.points, i, n));
+    let m = SweepManifest::start(sw, sweep_file, shard);
+    drive_to_dir(m, dir, shard, || run_points_until(&sw.base, &points, backend, interrupt), write_outputs)
+}
+
+/// The run of a sweep of either kind into `dir`: the manifest `m` written
+/// before and after `run`, then the part file (a shard) or `write_whole`'s
+/// files (the whole sweep) of a complete run.
+pub(crate) fn drive_to_dir<R: PartRow>(
+    mut m: SweepManifest,
+    dir: &Path,
+    shard: Option<(usize, usize)>,
+    run: impl FnOnce() -> Result<EnsembleRun<R>>,
+    write_whole: impl FnOnce(&mut [R], &Path) -> Result<()>,
+) -> Result<EnsembleRun<R>> {
     let t0 = std::time::Instant::now();
     let name = shard.map_or("sweep.json".to_string(), |(i, n)| crate::shard::part_manifest_name(i, n));
-    let points = shard.map_or_else(|| sw.points.clone(), |(i, n)| shard_points(&sw.points, i, n));
-    let mut m = SweepManifest::start(sw, sweep_file, shard);
     m.write(dir, &name)?;
-    let result = run_points_until(&sw.base, &points, backend, interrupt).and_then(|mut e| {
+    let result = run().and_then(|mut e| {
         m.finish(&e, t0.elapsed().as_secs_f64());
         if e.interrupted.is_none() {
             match shard {
                 Some((i, n)) => {
                     write_part(&e.rows, dir, i, n, &m)?;
                 }
-                None => write_outputs(&mut e.rows, dir)?,
+                None => write_whole(&mut e.rows, dir)?,
             }
         }
         Ok(e)

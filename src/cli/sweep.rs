@@ -1,4 +1,4 @@
-//! `skinswarm sweep`: the robustness sweep, whole or one shard of it.
+//! `skinswarm sweep`: the robustness sweep or the fronts sweep, whole or one shard of it.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -7,7 +7,7 @@ use clap::Args;
 
 use skinswarm::interrupt::Interrupt;
 use skinswarm::run::BackendChoice;
-use skinswarm::sweep::Sweep;
+use skinswarm::sweep::{AnySweep, EnsembleRun};
 use skinswarm::Error;
 
 use super::common::exit_for;
@@ -37,18 +37,25 @@ pub struct SweepArgs {
 /// Runs `sweep`: the whole sweep, or one shard's part file.
 pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(&a.out)?;
-    let sw = Sweep::load_with(&a.sweep, &a.overlay, &[])?;
+    let sw = AnySweep::load_with(&a.sweep, &a.overlay, &[])?;
     let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
     let manifest_name = prepare(out, shard, a.force)?;
     let stop = Interrupt::install()?;
     let t0 = std::time::Instant::now();
-    let e = skinswarm::sweep::run_sweep_to_dir(&sw, &a.sweep, out, shard, a.backend, Some(&stop))?;
+    let e = match &sw {
+        AnySweep::Robustness(s) => {
+            strip(skinswarm::sweep::run_sweep_to_dir(s, &a.sweep, out, shard, a.backend, Some(&stop))?)
+        }
+        AnySweep::Fronts(s) => {
+            strip(skinswarm::sweep::fronts::run_fronts_to_dir(s, &a.sweep, out, shard, a.backend, Some(&stop))?)
+        }
+    };
     let secs = t0.elapsed().as_secs_f64();
     if let Some(sig) = e.interrupted {
         eprintln!(
             "sweep interrupted by {sig} at step {} of {}: no run finished, no rows written ({} says interrupted)",
             e.steps_completed,
-            sw.base.steps,
+            sw.base().steps,
             out.join(&manifest_name).display()
         );
         return Ok(exit_for(sig));
@@ -56,7 +63,7 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     match shard {
         Some((i, n)) => {
             let p = out.join(skinswarm::sweep::part_name(i, n));
-            eprintln!("shard {i}/{n}: {} of {} runs in {secs:.2} s -> {}", e.rows.len(), sw.points.len(), p.display());
+            eprintln!("shard {i}/{n}: {} of {} runs in {secs:.2} s -> {}", e.rows.len(), sw.runs(), p.display());
         }
         None => {
             eprintln!(
@@ -69,6 +76,16 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// How an ensemble ended, without its rows' values (their count kept).
+fn strip<R>(e: EnsembleRun<R>) -> EnsembleRun<()> {
+    EnsembleRun {
+        rows: vec![(); e.rows.len()],
+        backend: e.backend,
+        steps_completed: e.steps_completed,
+        interrupted: e.interrupted,
+    }
 }
 
 /// Prepares `out` for the whole sweep or for one shard; returns the name of the manifest it writes.

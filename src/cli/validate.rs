@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Args;
 
-use skinswarm::sweep::Sweep;
+use skinswarm::sweep::AnySweep;
 use skinswarm::Error;
 
 use super::common::{load, sets, warn_stability};
@@ -56,7 +56,7 @@ pub fn exec(a: ValidateArgs) -> anyhow::Result<ExitCode> {
 
 /// A sweep file: loads it (and its base scenario) and says how to run it.
 fn validate_sweep(scenario: &Path) -> anyhow::Result<ExitCode> {
-    let sw = Sweep::load(scenario).map_err(|e| match e {
+    let sw = AnySweep::load_with(scenario, &[], &[]).map_err(|e| match e {
         // The sweep's base scenario is another file: say which sweep asked for it.
         e @ (Error::Io { .. } | Error::Parse { .. } | Error::Invalid { .. }) => {
             Error::Parse { path: scenario.to_path_buf(), message: format!("in the sweep's base scenario: {e}") }
@@ -66,9 +66,9 @@ fn validate_sweep(scenario: &Path) -> anyhow::Result<ExitCode> {
     eprintln!(
         "{}: a valid sweep file ({} runs of {}, {} steps each); run it with `skinswarm sweep {}`",
         scenario.display(),
-        sw.points.len(),
-        sw.base.name,
-        sw.base.steps,
+        sw.runs(),
+        sw.base().name,
+        sw.base().steps,
         scenario.display()
     );
     Ok(ExitCode::SUCCESS)

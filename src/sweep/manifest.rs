@@ -4,7 +4,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{hash_hex, shard_points, EnsembleRun, Sweep, SweepFile};
+use super::fronts::FrontsFile;
+use super::{hash_hex, points_of, EnsembleRun, Sweep, SweepFile};
 use crate::error::{Error, Result};
 use crate::interrupt::Signal;
 use crate::run::RunStatus;
@@ -26,8 +27,8 @@ pub struct SweepManifest {
     pub sweep_hash: String,
     /// [`scenario_hash`] of the resolved base scenario ([`hash_hex`] form).
     pub base_scenario_hash: String,
-    /// The sweep file as parsed.
-    pub sweep: SweepFile,
+    /// The sweep file as parsed (its axes and seeds).
+    pub sweep: SweepSpec,
     /// Overlays merged over the base scenario before its overrides.
     #[serde(default)]
     pub overlays: Vec<String>,
@@ -59,25 +60,74 @@ pub struct SweepManifest {
     pub wall_time_s: f64,
 }
 
+/// A sweep file as parsed: the robustness sweep's or the fronts sweep's
+/// (written in the manifest as the file's own keys, so a robustness
+/// manifest reads as before).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SweepSpec {
+    /// `delta_d` x `f_scale_factor` x `seeds` (figure 3).
+    Robustness(SweepFile),
+    /// `angle` x `analysis` x `seeds` (issue 13).
+    Fronts(FrontsFile),
+}
+
+impl SweepSpec {
+    /// Runs in the sweep.
+    pub fn runs(&self) -> usize {
+        match self {
+            SweepSpec::Robustness(f) => points_of(f).len(),
+            SweepSpec::Fronts(f) => super::fronts::fronts_points(f).len(),
+        }
+    }
+}
+
+/// What a manifest records of a loaded sweep of either kind.
+pub struct SweepOrigin<'a> {
+    /// The sweep file as parsed.
+    pub spec: SweepSpec,
+    /// FNV-1a 64 of the sweep file's bytes.
+    pub sweep_hash: u64,
+    /// Hash of the resolved base scenario.
+    pub base_hash: u64,
+    /// Overlays merged over the base scenario.
+    pub overlays: &'a [std::path::PathBuf],
+    /// The resolved base scenario.
+    pub base: &'a Scenario,
+}
+
 impl SweepManifest {
     /// A manifest of `sw` saying `running`, for the whole sweep or for shard `(i, n)`.
     pub fn start(sw: &Sweep, sweep_file: &Path, shard: Option<(usize, usize)>) -> Self {
+        let origin = SweepOrigin {
+            spec: SweepSpec::Robustness(sw.file.clone()),
+            sweep_hash: sw.sweep_hash,
+            base_hash: sw.base_hash,
+            overlays: &sw.overlays,
+            base: &sw.base,
+        };
+        Self::start_of(origin, sweep_file, shard)
+    }
+
+    /// A manifest saying `running` of the sweep `o`, for the whole sweep or for shard `(i, n)`.
+    pub fn start_of(o: SweepOrigin, sweep_file: &Path, shard: Option<(usize, usize)>) -> Self {
+        let points = o.spec.runs();
         SweepManifest {
             status: RunStatus::Running,
             signal: None,
             error: None,
             sweep_file: sweep_file.display().to_string(),
-            sweep_hash: hash_hex(sw.sweep_hash),
-            base_scenario_hash: hash_hex(sw.base_hash),
-            sweep: sw.file.clone(),
-            overlays: sw.overlays.iter().map(|p| p.display().to_string()).collect(),
-            base_scenario: sw.base.clone(),
-            points: sw.points.len(),
-            steps_requested: sw.base.steps,
+            sweep_hash: hash_hex(o.sweep_hash),
+            base_scenario_hash: hash_hex(o.base_hash),
+            sweep: o.spec,
+            overlays: o.overlays.iter().map(|p| p.display().to_string()).collect(),
+            base_scenario: o.base.clone(),
+            points,
+            steps_requested: o.base.steps,
             steps_completed: 0,
             runs_here: 0,
             shard: shard.map(|(i, n)| format!("{i}/{n}")),
-            run_indices: shard.map(|(i, n)| shard_points(&sw.points, i, n).iter().map(|p| p.index).collect()),
+            run_indices: shard.map(|(i, n)| (i..points).step_by(n).collect()),
             parts: Vec::new(),
             backend: String::new(),
             threads: Some(rayon::current_num_threads()),
@@ -89,7 +139,7 @@ impl SweepManifest {
 
     /// Records how the ensemble ended: `completed` (its `runs` rows are
     /// written) or `interrupted` (no rows).
-    pub fn finish(&mut self, e: &EnsembleRun, secs: f64) {
+    pub fn finish<R>(&mut self, e: &EnsembleRun<R>, secs: f64) {
         self.status = if e.interrupted.is_some() { RunStatus::Interrupted } else { RunStatus::Completed };
         self.signal = e.interrupted;
         self.steps_completed = e.steps_completed;

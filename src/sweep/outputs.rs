@@ -18,7 +18,7 @@ pub(crate) fn row_line(r: &SweepRow) -> String {
 }
 
 /// Mean and population standard deviation.
-fn mean_std(v: &[f64]) -> (f64, f64) {
+pub(super) fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
