@@ -165,8 +165,9 @@ fn check(f: &FrontsFile, path: &Path, base: &Scenario, base_path: &Path) -> Resu
             return Err(invalid(&format!("analysis[{i}]"), analysis_name(*a).into(), "distinct analyses"));
         }
     }
-    let groups = base.threats.len();
-    if groups != 2 {
+    // `threats` empty: the one group `[threat]`.
+    let groups = base.threat_groups().len();
+    if base.threats.len() != 2 {
         return Err(invalid(
             "scenario",
             format!("{} ({groups} threat group{})", base_path.display(), if groups == 1 { "" } else { "s" }),
@@ -177,11 +178,14 @@ fn check(f: &FrontsFile, path: &Path, base: &Scenario, base_path: &Path) -> Resu
     for (g, t) in base.threats.iter().enumerate() {
         let w = t.waypoints[0];
         if w == q {
-            return Err(invalid(
-                &format!("scenario: threats[{g}].waypoints[0]"),
-                format!("{w:?}"),
-                "a first waypoint away from defense.leader_position (it gives the group's approach direction)",
-            ));
+            return Err(Error::Invalid {
+                path: base_path.to_path_buf(),
+                key: format!("threats[{g}].waypoints[0]"),
+                value: format!("{w:?}"),
+                allowed: "a first waypoint away from defense.leader_position, which gives the group's approach \
+                          direction in a fronts sweep"
+                    .into(),
+            });
         }
     }
     Ok(())
