@@ -271,3 +271,27 @@ fn the_gpu_ensemble_runs_the_fronts_sweep_like_the_cpu() {
         }
     }
 }
+
+#[test]
+fn the_shipped_fronts_sweep_is_built_in_and_figures_draws_a_fronts_sweep() {
+    let built_in = skinswarm::shipped::fronts_sweep("sweep_fronts.toml").unwrap();
+    let disk = FrontsSweep::load_with(&scenario_path("sweep_fronts.toml"), &[], &[]).unwrap();
+    assert_eq!((built_in.sweep_hash, built_in.base_hash), (disk.sweep_hash, disk.base_hash));
+    assert_eq!(disk.points.len(), 7 * 2 * 3, "7 angles x 2 analyses x 3 seeds");
+    // The figure's entry over a directory holding a tiny fronts sweep as sweep_fronts.toml.
+    let tmp = tempfile::tempdir().unwrap();
+    let file = sweep_file(tmp.path(), "[0, 90]", "");
+    std::fs::rename(&file, tmp.path().join("sweep_fronts.toml")).unwrap();
+    let out = tmp.path().join("figs");
+    std::fs::create_dir_all(&out).unwrap();
+    let (mut sections, mut done) = (std::collections::BTreeMap::new(), Vec::new());
+    assert!(skinswarm::sweep::fronts_figure(Some(tmp.path()), &out, None, &mut sections, &mut done).unwrap());
+    assert_eq!(done, ["fig11_fronts_sweep.png"]);
+    assert!(out.join("fig11_fronts_sweep.png").is_file() && out.join("sweep_fronts/sweep_summary.csv").is_file());
+    assert!(sections[&11].contains("8 runs of 80 steps"), "{}", sections[&11]);
+    // A directory without the sweep file: no figure, not an error.
+    let empty = tempfile::tempdir().unwrap();
+    let (mut sections, mut done) = (std::collections::BTreeMap::new(), Vec::new());
+    assert!(skinswarm::sweep::fronts_figure(Some(empty.path()), &out, None, &mut sections, &mut done).unwrap());
+    assert!(done.is_empty() && sections.is_empty());
+}
