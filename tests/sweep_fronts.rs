@@ -129,20 +129,34 @@ fn merged_shards_equal_the_unsharded_fronts_sweep() {
     for k in ["status", "sweep", "sweep_hash", "base_scenario_hash", "points", "runs_here", "steps_completed"] {
         assert_eq!(a[k], b[k], "`{k}`");
     }
-    // A row edited to another analysis is refused, naming the part, the row and both points.
+    // Edited rows are refused (exit 2), naming the part, the row and the problem.
     let csv = parts.join("sweep.part-1-of-3.csv");
     let text = std::fs::read_to_string(&csv).unwrap();
-    let row = text.lines().nth(2).unwrap();
+    let row = text.lines().nth(2).unwrap().to_string();
     assert!(row.starts_with("1,0,single,2,"), "{row}");
-    std::fs::write(&csv, text.replacen("1,0,single,2,", "1,0,clustered,2,", 1)).unwrap();
-    let o = bin().arg("sweep-merge").arg(&parts).output().unwrap();
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("sweep.part-1-of-3.csv")
-            && err.contains("row 1 (run 1): angle 0, analysis clustered, seed 2; the sweep's run 1 has 0, single, 2"),
-        "{err}"
-    );
+    let field = |k: usize, v: &str| {
+        let mut f: Vec<&str> = row.split(',').collect();
+        f[k] = v;
+        text.replacen(&row, &f.join(","), 1)
+    };
+    for (edited, problem) in [
+        (
+            field(2, "clustered"),
+            "row 1 (run 1): angle 0, analysis clustered, seed 2; the sweep's run 1 has 0, single, 2",
+        ),
+        (field(2, "kmeans"), "row 1: analysis `kmeans` is neither `single` nor `clustered`"),
+        (field(4, "1.5"), "row 1: dsr `1.5` is not a number in [0, 1]"),
+        (field(7, "NaN"), "row 1: drur_avg `NaN` is not a number in [0, 1]"),
+        (field(8, "0"), &format!("row 1: first_detected `0` is neither `never` nor a step in 1..={STEPS}")),
+        (field(11, "81"), &format!("row 1: core_steps `81` is not a count in 0..={STEPS}")),
+        (text.replacen(&row, &format!("{row},1"), 1), "has 13 columns, expected 12"),
+    ] {
+        std::fs::write(&csv, edited).unwrap();
+        let o = bin().arg("sweep-merge").arg(&parts).output().unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("sweep.part-1-of-3.csv") && err.contains(problem), "expected `{problem}` in: {err}");
+    }
 }
 
 /// Angle (degrees, in [0, 180]) between `a` and `b` seen from `c`.
