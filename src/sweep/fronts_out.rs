@@ -248,7 +248,7 @@ pub fn write_fronts_outputs(rows: &mut [FrontsRow], dir: &Path) -> Result<()> {
 
 /// The fronts figure of `skinswarm figures`: the fronts sweep from
 /// `scenarios_dir` (skipped when the directory has no `sweep_fronts.toml`)
-/// or the built-in one, every run of it (42 runs of 300 steps: about 2 s on
+/// or the built-in one, every run of it (520 runs of 300 steps: about 16 s on
 /// two cores), on the CPU, into
 /// `out/sweep_fronts/`, and its plot copied to `out/fig11_fronts_sweep.png`.
 /// Returns false when interrupted.
