@@ -1,7 +1,8 @@
 // render.wgsl: the frame drawn straight from the simulation's storage buffers,
 // twin of src/render/cpu.rs (same order and geometry). Draws, in order:
 // target rings (vs_circle), links (vs_link), agents with their barrier
-// outline (vs_agent), leaders (vs_circle).
+// outline (vs_agent; threats in their group's shade, outlines in their
+// cluster's), leaders (vs_circle).
 
 struct View {
     center: vec2<f32>, scale: f32, size_px: f32,
@@ -9,8 +10,11 @@ struct View {
     outline_scale: f32, _pad0: f32, _pad1: f32, _pad2: f32,
     defense: array<vec4<f32>, 3>,
     alerted: array<vec4<f32>, 3>,
-    threat: vec4<f32>,
-    barrier: vec4<f32>,
+    // By threat group (class - THREAT_CLASS).
+    threat: array<vec4<f32>, MAX_THREAT_GROUPS>,
+    // By barrier cluster (the barrier value - 1); 4 = MAX_CLUSTERS (src/params.rs,
+    // asserted beside GpuView in src/gpu/render.rs).
+    barrier: array<vec4<f32>, 4>,
     link: vec4<f32>,
 }
 
@@ -79,7 +83,8 @@ fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> 
             return o;
         }
         o.clip = px_to_clip(triangle_corner(c, vel[i], s * V.outline_scale, vi));
-        o.color = V.barrier;
+        // Clusters past the last shade take it (render::barrier_outline clamps alike).
+        o.color = V.barrier[min(barrier_bits[i] - 1u, 3u)];
         return o;
     }
     o.clip = px_to_clip(triangle_corner(c, vel[i], s, vi - 3u));
@@ -91,7 +96,8 @@ fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> 
             o.color = V.defense[k];
         }
     } else {
-        o.color = V.threat;
+        // The group's shade; past the last group the last (render::threat_color clamps alike).
+        o.color = V.threat[min(agent_class[i] - THREAT_CLASS, MAX_THREAT_GROUPS - 1u)];
     }
     return o;
 }

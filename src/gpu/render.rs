@@ -11,12 +11,12 @@ use crate::gpu::buffers::buffer_name;
 use crate::gpu::context::Bind;
 use crate::gpu::reflect::Reflection;
 use crate::gpu::GpuSim;
-use crate::params::NUM_CLASSES;
+use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
 use crate::scenario::Scenario;
 
-/// Most circles a frame draws (three rings, two leaders).
-const MAX_CIRCLES: usize = 8;
+/// Most circles a frame draws: the rings, the defense leader and every threat group's leader.
+const MAX_CIRCLES: usize = NUM_CLASSES + 1 + MAX_THREAT_GROUPS;
 /// Texture format of frames (not sRGB: bytes are written as given, like the CPU renderer).
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
@@ -44,14 +44,19 @@ pub struct GpuView {
     pub defense: [[f32; 4]; NUM_CLASSES],
     /// Alerted colours by class.
     pub alerted: [[f32; 4]; NUM_CLASSES],
-    /// Threat colour.
-    pub threat: [f32; 4],
-    /// Barrier outline colour.
-    pub barrier: [f32; 4],
+    /// Threat colours by group.
+    pub threat: [[f32; 4]; MAX_THREAT_GROUPS],
+    /// Barrier outline colours by cluster (the `barrier` value minus 1).
+    pub barrier: [[f32; 4]; MAX_CLUSTERS],
     /// Link colour.
     pub link: [f32; 4],
 }
-const _: () = assert!(std::mem::size_of::<GpuView>() == 192);
+// WGSL `View`: 48 bytes of scalars, then vec4 colours (16 bytes each): 3 + 3
+// by class, MAX_THREAT_GROUPS threat, MAX_CLUSTERS barrier (the literal 4 of
+// `View.barrier` in shaders/render.wgsl), one link.
+const _: () = assert!(MAX_CLUSTERS == 4, "shaders/render.wgsl sizes View.barrier with the literal 4");
+const _: () =
+    assert!(std::mem::size_of::<GpuView>() == 48 + 16 * (2 * NUM_CLASSES + MAX_THREAT_GROUPS + MAX_CLUSTERS + 1));
 
 /// One circle (WGSL `Circle`).
 #[repr(C)]
@@ -265,8 +270,8 @@ fn view_of(sc: &Scenario, cam: &Camera) -> GpuView {
         _pad: [0.0; 3],
         defense: palette::DEFENSE.map(unorm),
         alerted: palette::ALERTED.map(unorm),
-        threat: unorm(palette::THREAT),
-        barrier: unorm(palette::BARRIER),
+        threat: palette::THREAT_GROUPS.map(unorm),
+        barrier: palette::BARRIER_CLUSTERS.map(unorm),
         link: unorm(palette::LINK),
     }
 }

@@ -1,15 +1,15 @@
 //! The CPU renderer: the frame drawn with tiny-skia (no antialiasing, so that
 //! edges are sampled at pixel centres like the GPU rasteriser), from host
 //! agent state. The same order and geometry as `shaders/render.wgsl`:
-//! target rings, links, per agent (in id order) the barrier outline then the
-//! agent's triangle, leaders.
+//! target rings, links, per agent (in id order) the barrier outline (in its
+//! cluster's shade) then the agent's triangle (a threat in its group's), leaders.
 
 use glam::Vec2;
 use tiny_skia::{Color, FillRule, Paint, PathBuilder, PixmapMut, Stroke, Transform};
 
 use super::{
-    agent_color, agent_triangle, leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE,
-    THREAT_SIZE,
+    agent_color, agent_triangle, barrier_outline, leader_circles, palette, ring_circles, Camera, Circle, Frame,
+    BARRIER_OUTLINE_SCALE, THREAT_SIZE,
 };
 use crate::cpu::build_grid::{build_grid, Grid};
 use crate::scenario::Scenario;
@@ -89,8 +89,8 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, cam: &Camer
         let c = cam.to_px(agents.pos[i]);
         let defense = i < agents.n_defense;
         let size = if defense { s } else { s * THREAT_SIZE };
-        if defense && agents.barrier[i] != 0 {
-            fill_triangle(&mut pm, agent_triangle(c, agents.vel[i], size * BARRIER_OUTLINE_SCALE), palette::BARRIER);
+        if let Some(outline) = barrier_outline(agents.barrier[i]).filter(|_| defense) {
+            fill_triangle(&mut pm, agent_triangle(c, agents.vel[i], size * BARRIER_OUTLINE_SCALE), outline);
         }
         let color = agent_color(agents.class[i], agents.alert[i] != 0);
         fill_triangle(&mut pm, agent_triangle(c, agents.vel[i], size), color);

@@ -1,7 +1,9 @@
 //! Frames of the swarm, rendered off-screen: the picture's conventions (the
 //! paper's figures: defense classes in three shades of red, dark to light;
 //! threats blue; alerted agents gold; barrier units outlined; links within
-//! communication radius; leaders as circles; target rings faint), the camera
+//! communication radius; leaders as circles; target rings faint; with several
+//! threat groups each in its own shade of blue, and with the clustered
+//! analysis each cluster's barrier units in their own dark outline), the camera
 //! ([`camera`]), the border, title, scale bar and legend ([`overlay`]), and
 //! PNG output. Two renderers draw the same
 //! picture: [`cpu::render_cpu`] (tiny-skia, no adapter needed) and the wgpu
@@ -16,7 +18,7 @@ pub mod text;
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::params::NUM_CLASSES;
+use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::scenario::Scenario;
 use crate::state::Leaders;
 use glam::Vec2;
@@ -27,6 +29,8 @@ pub use overlay::overlay;
 
 /// RGBA colours (0..=255) of the picture.
 pub mod palette {
+    use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS};
+
     /// Background.
     pub const BACKGROUND: [u8; 4] = [255, 255, 255, 255];
     /// Defense classes, inner (darkest) to outer (lightest).
@@ -34,32 +38,63 @@ pub mod palette {
     /// Alerted defense agents: gold, dark to light by class (a hue of their
     /// own, so an alerted agent is never mistaken for the dark inner class).
     pub const ALERTED: [[u8; 4]; 3] = [[180, 140, 0, 255], [225, 180, 0, 255], [250, 225, 0, 255]];
-    /// Threat agents.
-    pub const THREAT: [u8; 4] = [30, 70, 220, 255];
-    /// Barrier-unit outline.
-    pub const BARRIER: [u8; 4] = [20, 20, 20, 255];
+    /// Threat agents by group (`[[threats]]`, class `THREAT_CLASS + g`):
+    /// shades of blue, group 0 first (royal blue, the one-group colour), then
+    /// cerulean, navy and light blue, each at least 90 of 255 from the others
+    /// in some channel.
+    pub const THREAT_GROUPS: [[u8; 4]; MAX_THREAT_GROUPS] =
+        [[30, 70, 220, 255], [0, 160, 200, 255], [20, 20, 120, 255], [120, 160, 255, 255]];
+    /// Threat agents of group 0 (and of a one-group scenario).
+    pub const THREAT: [u8; 4] = THREAT_GROUPS[0];
+    /// Barrier-unit outline by cluster (a unit's `barrier` value is its
+    /// cluster + 1): near-black for cluster 1 (every unit of the single
+    /// analysis), then dark brown, dark teal and dark plum: all dark rims
+    /// around the light outer-class and gold triangles, each at least 80 of
+    /// 255 from the others in some channel.
+    pub const BARRIER_CLUSTERS: [[u8; 4]; MAX_CLUSTERS] =
+        [[20, 20, 20, 255], [120, 70, 0, 255], [0, 100, 90, 255], [110, 30, 120, 255]];
+    /// Barrier-unit outline of cluster 1 (the single analysis' only one).
+    pub const BARRIER: [u8; 4] = BARRIER_CLUSTERS[0];
     /// Links between agents within communication radius.
     pub const LINK: [u8; 4] = [200, 200, 200, 255];
     /// Target rings.
     pub const RING: [u8; 4] = [225, 225, 225, 255];
     /// Defense leader circle.
     pub const DEFENSE_LEADER: [u8; 4] = [200, 0, 0, 255];
-    /// Threat leader circle.
-    pub const THREAT_LEADER: [u8; 4] = [0, 40, 200, 255];
+    /// Threat leader circle by group: each a darker shade of its group's colour.
+    pub const THREAT_LEADERS: [[u8; 4]; MAX_THREAT_GROUPS] =
+        [[0, 40, 200, 255], [0, 110, 150, 255], [0, 0, 70, 255], [60, 110, 230, 255]];
+    /// Threat leader circle of group 0.
+    pub const THREAT_LEADER: [u8; 4] = THREAT_LEADERS[0];
     /// Text.
     pub const TEXT: [u8; 4] = [20, 20, 20, 255];
 }
 
-/// Colour of agent of `class` (threat when `class >= NUM_CLASSES`).
+/// Colour of agent of `class` (a threat of group `class - THREAT_CLASS`
+/// when `class >= THREAT_CLASS`).
 pub fn agent_color(class: u32, alerted: bool) -> [u8; 4] {
     let k = class as usize;
-    if k >= NUM_CLASSES {
-        palette::THREAT
+    if class >= THREAT_CLASS {
+        threat_color(class - THREAT_CLASS)
     } else if alerted {
         palette::ALERTED[k]
     } else {
         palette::DEFENSE[k]
     }
+}
+
+/// Colour of threat group `group` (the last shade for an out-of-range group,
+/// as `shaders/render.wgsl` clamps it).
+pub fn threat_color(group: u32) -> [u8; 4] {
+    palette::THREAT_GROUPS[(group as usize).min(MAX_THREAT_GROUPS - 1)]
+}
+
+/// The barrier outline of a defense agent whose `barrier` value is `barrier`
+/// (its cluster + 1; 0: not a barrier unit, no outline). Clusters past the
+/// palette's last take its last shade, as `shaders/render.wgsl` clamps them.
+pub fn barrier_outline(barrier: u32) -> Option<[u8; 4]> {
+    let k = barrier.checked_sub(1)? as usize;
+    Some(palette::BARRIER_CLUSTERS[k.min(MAX_CLUSTERS - 1)])
 }
 
 /// The camera of a frame: fixed when the scenario says so; else fitted to
@@ -133,9 +168,9 @@ pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Cir
     let circle =
         |p, color| Circle { center: cam.to_px(p), radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
     let mut v = vec![circle(leaders.q_d, palette::DEFENSE_LEADER)];
-    for (l, t) in leaders.threats().iter().zip(sc.threat_groups()) {
+    for (g, (l, t)) in leaders.threats().iter().zip(sc.threat_groups()).enumerate() {
         if t.count > 0 {
-            v.push(circle(l.q, palette::THREAT_LEADER));
+            v.push(circle(l.q, palette::THREAT_LEADERS[g.min(MAX_THREAT_GROUPS - 1)]));
         }
     }
     v

@@ -1,6 +1,8 @@
 //! What is drawn over a rendered frame, the same for both renderers: a
 //! one-pixel border, the title band (scenario name and step, with the scale
-//! bar at its right), and the legend in a column at the left. [`layout`]
+//! bar at its right), and the legend in a column at the left (naming each
+//! threat group when there are several, and the clustered analysis' barrier
+//! clusters). [`layout`]
 //! places them and gives the inset a fitted camera must keep clear of, so no
 //! agent is drawn under the legend, the title or the border.
 
@@ -9,36 +11,56 @@ use tiny_skia::PixmapMut;
 
 use super::camera::{agent_margin_px, Camera, Inset};
 use super::{agent_triangle, cpu, palette, text, Frame, BARRIER_OUTLINE_SCALE};
-use crate::params::DefenseModel;
+use crate::params::{Analysis, DefenseModel, MAX_CLUSTERS, MAX_THREAT_GROUPS};
 use crate::scenario::Scenario;
 
-/// One legend line: the swatch's colour, its label, and whether it has the barrier outline.
+/// One legend line: the swatch's colour, its label, and the outline drawn behind it, if any.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LegendEntry {
     /// Fill colour of the swatch.
     pub color: [u8; 4],
     /// Label.
     pub label: &'static str,
-    /// Drawn with the barrier outline behind it.
-    pub outlined: bool,
+    /// Colour of the barrier outline drawn behind the swatch (`None`: no outline).
+    pub outline: Option<[u8; 4]>,
 }
+
+/// Legend labels of the threat groups when there are several (numbered from
+/// 0 like the metrics' `core_intrusion_g` columns).
+const GROUP_LABELS: [&str; MAX_THREAT_GROUPS] =
+    ["threat group 0", "threat group 1", "threat group 2", "threat group 3"];
+/// Legend labels of the barrier clusters after the first (the clustered analysis).
+const CLUSTER_LABELS: [&str; MAX_CLUSTERS - 1] = ["barrier, cluster 2", "barrier, cluster 3", "barrier, cluster 4"];
 
 /// The legend of a frame of `sc`: the three classes; alerted agents (a
 /// different hue, gold, so that they cannot be taken for the dark inner
-/// class) and barrier units for the adaptive model; threats when there are any.
+/// class) and barrier units for the adaptive model (with the clustered
+/// analysis also the outline of every further cluster it may form); threats
+/// when there are any: one line, or one per group when there are several.
 pub fn legend_entries(sc: &Scenario) -> Vec<LegendEntry> {
-    let e = |color, label, outlined| LegendEntry { color, label, outlined };
+    let e = |color, label, outline| LegendEntry { color, label, outline };
     let mut v = vec![
-        e(palette::DEFENSE[0], "inner", false),
-        e(palette::DEFENSE[1], "middle", false),
-        e(palette::DEFENSE[2], "outer", false),
+        e(palette::DEFENSE[0], "inner", None),
+        e(palette::DEFENSE[1], "middle", None),
+        e(palette::DEFENSE[2], "outer", None),
     ];
     if sc.model == DefenseModel::Adaptive {
-        v.push(e(palette::ALERTED[1], "alerted (gold)", false));
-        v.push(e(palette::DEFENSE[2], "barrier (outlined)", true));
+        v.push(e(palette::ALERTED[1], "alerted (gold)", None));
+        v.push(e(palette::DEFENSE[2], "barrier (outlined)", Some(palette::BARRIER)));
+        if sc.response.analysis == Analysis::Clustered {
+            let further = (sc.response.max_clusters as usize).clamp(1, MAX_CLUSTERS) - 1;
+            for (k, label) in CLUSTER_LABELS.iter().enumerate().take(further) {
+                v.push(e(palette::DEFENSE[2], label, Some(palette::BARRIER_CLUSTERS[k + 1])));
+            }
+        }
     }
-    if sc.n_threat() > 0 {
-        v.push(e(palette::THREAT, "threat", false));
+    let groups = sc.threat_groups();
+    if groups.len() > 1 {
+        for (g, _) in groups.iter().enumerate().filter(|(_, t)| t.count > 0) {
+            v.push(e(palette::THREAT_GROUPS[g], GROUP_LABELS[g], None));
+        }
+    } else if sc.n_threat() > 0 {
+        v.push(e(palette::THREAT, "threat", None));
     }
     v
 }
@@ -147,8 +169,8 @@ fn draw_legend(pm: &mut PixmapMut, lay: &Layout, height: u32) {
     let mut y = height as f32 - 10.0 - lf * 1.3 * (lay.legend.len() as f32 - 1.0);
     for e in &lay.legend {
         let c = Vec2::new(18.0, y - lf * 0.35);
-        if e.outlined {
-            cpu::fill_triangle(pm, agent_triangle(c, Vec2::Y, 0.5 * lf * BARRIER_OUTLINE_SCALE), palette::BARRIER);
+        if let Some(outline) = e.outline {
+            cpu::fill_triangle(pm, agent_triangle(c, Vec2::Y, 0.5 * lf * BARRIER_OUTLINE_SCALE), outline);
         }
         cpu::fill_triangle(pm, agent_triangle(c, Vec2::Y, 0.5 * lf), e.color);
         text::draw_text(pm, e.label, Vec2::new(30.0, y), lf, palette::TEXT);
