@@ -1,7 +1,7 @@
 //! `skinswarm figures`: the paper's figures regenerated from the shipped
 //! scenarios: the snapshot panels of figures 2, 4, 5 and 9 at the paper's
 //! steps (MODEL.md section 7), the plots of figures 6-8, the robustness sweep
-//! of figure 3, and an index. Without a scenario directory the built-in
+//! of figure 3, the two-fronts panel of issue 13 (figure 10, src/figures/fronts.rs), and an index. Without a scenario directory the built-in
 //! copies of the shipped files are used ([`crate::shipped`]). The frames of
 //! one panel share one camera: a first run without outputs, up to the panel's
 //! last step, finds the box holding every agent of every panel (plus the
@@ -19,6 +19,8 @@ use crate::render::{Bounds, FrameSchedule};
 use crate::run::{BackendChoice, Engine, RunStatus};
 use crate::rundir::{run_to_dir, FrameOptions, RunOptions};
 use crate::scenario::Scenario;
+
+mod fronts;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.
 struct SnapshotFigure {
@@ -274,6 +276,12 @@ fn all_figures(
         {
             return Ok(false);
         }
+    }
+    // Figure 10: the two-fronts panel, single and clustered analysis (issue 13).
+    if crate::interrupt::requested(interrupt).is_some()
+        || !fronts::two_fronts_figure(scenarios_dir, out, (backend, size), interrupt, sections, done)?
+    {
+        return Ok(false);
     }
     // Figure 3: the robustness sweep of simulation 1.
     if let Some(sw) = load_sweep(scenarios_dir)? {
