@@ -8,7 +8,7 @@ mod common;
 
 use glam::Vec2;
 use skinswarm::gpu::GpuSim;
-use skinswarm::params::{Analysis, MAX_CLUSTERS, MAX_THREAT_GROUPS, THREAT_CLASS};
+use skinswarm::params::{Analysis, MAX_CLUSTERS, MAX_THREAT_GROUPS, OUTER, THREAT_CLASS};
 use skinswarm::render::cpu::render_cpu;
 use skinswarm::render::overlay::legend_entries;
 use skinswarm::render::{
@@ -54,15 +54,16 @@ fn group_and_cluster_colours_are_distinct_and_the_first_keep_the_one_group_colou
         }
     }
     // Cluster outlines: 80 apart from each other, dark (no channel above 120),
-    // and 100 from the outer class and gold fills they rim.
+    // and 100 from the fills they rim: barrier units are of the outer class,
+    // plain or alerted.
     for (k, c) in palette::BARRIER_CLUSTERS.iter().enumerate() {
         assert_eq!(barrier_outline(k as u32 + 1), Some(*c));
         assert!(c[..3].iter().all(|&x| x <= 120), "cluster {} {c:?} is not dark", k + 1);
         for d in &palette::BARRIER_CLUSTERS[k + 1..] {
             assert!(distance(*c, *d) >= 80, "{c:?} vs {d:?}");
         }
-        for f in [palette::DEFENSE[2]].iter().chain(&palette::ALERTED) {
-            assert!(distance(*c, *f) >= 100, "cluster {} {c:?} vs {f:?}", k + 1);
+        for f in [palette::DEFENSE[OUTER], palette::ALERTED[OUTER]] {
+            assert!(distance(*c, f) >= 100, "cluster {} {c:?} vs {f:?}", k + 1);
         }
     }
     // Out of range values take the last shade, as the shader clamps them.
@@ -170,9 +171,15 @@ fn gpu_and_cpu_renderers_agree_on_two_groups_and_several_clusters() {
     // rules at pixel centres); a group or cluster in a wrong shade moves
     // dozens of agents' pixels by 80 or more, far beyond it.
     assert!(mean <= 1.0 && far <= 0.005, "renderers differ: mean {mean:.3}/255, far {:.3} %", far * 100.0);
-    // Each group's shade and each cluster's outline is in the frame.
+    // Each group's shade and each cluster's outline is in both frames, on
+    // about as many pixels: the frame-wide tolerance above cannot see one
+    // cluster's few rims in a wrong shade (~50 pixels a unit), a count can.
+    // 5 %: the renderers' edge differences, measured on lavapipe at most
+    // 0.45 % of a colour's pixels (2 of 444); a wrong shade moves all of them.
+    let count = |f: &Frame, colour: &[u8; 4]| f.rgba.chunks_exact(4).filter(|p| p == colour).count() as f64;
     for colour in palette::THREAT_GROUPS[..2].iter().chain(&palette::BARRIER_CLUSTERS) {
-        let n = c.rgba.chunks_exact(4).filter(|p| p == colour).count();
-        assert!(n >= 20, "{colour:?}: {n} pixels");
+        let (nc, ng) = (count(&c, colour), count(&g, colour));
+        assert!(nc >= 20.0, "{colour:?}: {nc} pixels");
+        assert!((ng - nc).abs() <= 0.05 * nc, "{colour:?}: gpu {ng} pixels, cpu {nc}");
     }
 }
