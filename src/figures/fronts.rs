@@ -2,11 +2,14 @@
 //! figure of the paper): `two_fronts.toml` run once with
 //! `response.analysis = "single"` and once with `"clustered"`, its frames at
 //! the scenario's snapshot steps in two rows (single above, clustered below),
-//! each frame titled with the analysis and its step. Every frame of both rows
-//! has one camera ([`shared_camera`]): it fits the union of the two analyses'
-//! panel boxes ([`super::panel_bounds`]) clear of both rows' overlays, so
-//! positions and scale bars compare across rows and columns. Frames are drawn by the backend's renderer and composed in
-//! memory; no run directory is written.
+//! each frame titled with the analysis and its step. Each analysis runs once:
+//! its states at those steps are kept, every frame of both rows gets one
+//! camera ([`shared_camera`]) fitting the box of all of them (as
+//! [`super::panel_bounds`] finds it for the other panels) clear of both rows'
+//! overlays, so positions and scale bars compare across rows and columns, and
+//! each state is set back into its engine ([`Engine::restore`]) and drawn by
+//! the backend's renderer. The panel is composed in memory; no run directory
+//! is written.
 
 use std::path::Path;
 
@@ -17,6 +20,7 @@ use crate::render::overlay::layout;
 use crate::render::{Bounds, Camera, Frame, Inset};
 use crate::run::{BackendChoice, Engine};
 use crate::scenario::Scenario;
+use crate::state::{Agents, Leaders};
 
 /// The figure's number in `index.md` (after the paper's 2-9).
 pub(super) const NUMBER: u32 = 10;
@@ -85,25 +89,24 @@ fn draw(engine: &mut Engine, sc: &Scenario, cam: &Camera) -> Result<Frame> {
     Ok(frame)
 }
 
-/// The frames of `sc` at `steps`, drawn on `backend` seen by `cam`; `None`: interrupted.
-fn row_frames(
-    sc: &Scenario,
-    steps: &[u32],
-    cam: &Camera,
-    backend: BackendChoice,
-    interrupt: Option<&Interrupt>,
-) -> Result<Option<Vec<Frame>>> {
-    let (mut engine, _) = Engine::new(sc, backend)?;
-    let mut frames = Vec::with_capacity(steps.len());
+/// One row's states at the panel's steps: (step, agents, leaders).
+type States = Vec<(u32, Agents, Leaders)>;
+
+/// Runs `engine` (of `sc`, at its initial state) up to the panel's last step,
+/// keeping its states at `steps` (a readback at each on the GPU); `None`: interrupted.
+fn capture(sc: &Scenario, engine: &mut Engine, steps: &[u32], interrupt: Option<&Interrupt>) -> Result<Option<States>> {
+    let mut states = Vec::with_capacity(steps.len());
     if steps.contains(&0) {
-        frames.push(draw(&mut engine, sc, cam)?);
+        states.push((0, engine.agents()?.clone(), engine.leaders()));
     }
     let mut failed = None;
     let mut stopped = false;
-    crate::run::simulate_with(sc, &mut engine, |_, e| {
-        if steps.contains(&e.step_index()) {
-            match draw(e, sc, cam) {
-                Ok(f) => frames.push(f),
+    crate::run::simulate_with(sc, engine, |_, e| {
+        let step = e.step_index();
+        if steps.contains(&step) {
+            let leaders = e.leaders();
+            match e.agents() {
+                Ok(a) => states.push((step, a.clone(), leaders)),
                 Err(err) => failed = Some(err),
             }
         }
@@ -112,8 +115,18 @@ fn row_frames(
     })?;
     match failed {
         Some(e) => Err(e),
-        None => Ok((!stopped).then_some(frames)),
+        None => Ok((!stopped).then_some(states)),
     }
+}
+
+/// The frames of `states`, each set into `engine` and drawn by its backend's renderer seen by `cam`.
+fn row_frames(engine: &mut Engine, sc: &Scenario, states: States, cam: &Camera) -> Result<Vec<Frame>> {
+    let mut frames = Vec::with_capacity(states.len());
+    for (step, agents, leaders) in states {
+        engine.restore(agents, leaders, step)?;
+        frames.push(draw(engine, sc, cam)?);
+    }
+    Ok(frames)
 }
 
 /// Composes `rows` of equally sized frames into one image, `GAP` pixels apart, on white.
@@ -162,16 +175,22 @@ pub(super) fn two_fronts_figure(
     let steps = panel_steps(&sc);
     let last = *steps.last().expect("at least one step");
     let scs: Vec<Scenario> = ROWS.iter().map(|&row| row_scenario(&sc, row, last)).collect();
+    // One run per analysis; its states at the steps give the shared box, then
+    // each is set back into its engine and drawn.
+    let mut runs = Vec::with_capacity(scs.len());
     let mut camera = Bounds::EMPTY;
     for s in &scs {
-        let Some(b) = super::panel_bounds(s, &steps, backend, interrupt)? else { return Ok(false) };
-        camera = camera.union(b);
+        let (mut engine, _) = Engine::new(s, backend)?;
+        let Some(states) = capture(s, &mut engine, &steps, interrupt)? else { return Ok(false) };
+        for (_, agents, leaders) in &states {
+            camera = camera.union(Bounds::of_frame(s, leaders, &agents.pos));
+        }
+        runs.push((engine, states));
     }
     let cam = shared_camera(&scs, &camera, size);
     let mut rows = Vec::with_capacity(scs.len());
-    for s in &scs {
-        let Some(frames) = row_frames(s, &steps, &cam, backend, interrupt)? else { return Ok(false) };
-        rows.push(frames);
+    for (s, (mut engine, states)) in scs.iter().zip(runs) {
+        rows.push(row_frames(&mut engine, s, states, &cam)?);
     }
     write_png(&compose_rows(&rows), &out.join(FILE))?;
     done.push(FILE.to_string());
