@@ -12,9 +12,8 @@ struct View {
     alerted: array<vec4<f32>, 3>,
     // By threat group (class - THREAT_CLASS).
     threat: array<vec4<f32>, MAX_THREAT_GROUPS>,
-    // By barrier cluster (the barrier value - 1); 4 = MAX_CLUSTERS (src/params.rs,
-    // asserted beside GpuView in src/gpu/render.rs).
-    barrier: array<vec4<f32>, 4>,
+    // By barrier cluster (the barrier value - 1).
+    barrier: array<vec4<f32>, MAX_CLUSTERS>,
     link: vec4<f32>,
 }
 
@@ -84,7 +83,7 @@ fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> 
         }
         o.clip = px_to_clip(triangle_corner(c, vel[i], s * V.outline_scale, vi));
         // Clusters past the last shade take it (render::barrier_outline clamps alike).
-        o.color = V.barrier[min(barrier_bits[i] - 1u, 3u)];
+        o.color = V.barrier[min(barrier_bits[i] - 1u, MAX_CLUSTERS - 1u)];
         return o;
     }
     o.clip = px_to_clip(triangle_corner(c, vel[i], s, vi - 3u));

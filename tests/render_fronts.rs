@@ -53,14 +53,15 @@ fn group_and_cluster_colours_are_distinct_and_the_first_keep_the_one_group_colou
             assert!(distance(*c, *f) >= 100, "group {g} {c:?} vs {f:?}");
         }
     }
-    // Cluster outlines: 80 apart from each other, dark (no channel above 120),
+    // Cluster outlines: 90 apart from each other (the palette's stated
+    // spacing), dark (no channel above 140; the pink and gold fills have one of 250 or more),
     // and 100 from the fills they rim: barrier units are of the outer class,
     // plain or alerted.
     for (k, c) in palette::BARRIER_CLUSTERS.iter().enumerate() {
         assert_eq!(barrier_outline(k as u32 + 1), Some(*c));
-        assert!(c[..3].iter().all(|&x| x <= 120), "cluster {} {c:?} is not dark", k + 1);
+        assert!(c[..3].iter().all(|&x| x <= 140), "cluster {} {c:?} is not dark", k + 1);
         for d in &palette::BARRIER_CLUSTERS[k + 1..] {
-            assert!(distance(*c, *d) >= 80, "{c:?} vs {d:?}");
+            assert!(distance(*c, *d) >= 90, "{c:?} vs {d:?}");
         }
         for f in [palette::DEFENSE[OUTER], palette::ALERTED[OUTER]] {
             assert!(distance(*c, f) >= 100, "cluster {} {c:?} vs {f:?}", k + 1);
@@ -128,12 +129,14 @@ fn the_legend_names_the_groups_only_when_there_are_several() {
     assert!(l.contains(&("threat group 0", palette::THREAT_GROUPS[0])), "{l:?}");
     assert!(l.contains(&("threat group 1", palette::THREAT_GROUPS[1])), "{l:?}");
     assert!(!l.iter().any(|(n, _)| *n == "threat" || n.contains("cluster")), "{l:?}");
-    // The clustered analysis adds the outline of every further cluster it may form.
+    // The clustered analysis: one line per cluster it may form, in its outline.
     sc.response.analysis = Analysis::Clustered;
     sc.response.max_clusters = 3;
     let e = legend_entries(&sc);
-    let clusters: Vec<_> = e.iter().filter(|e| e.label.contains("cluster")).map(|e| e.outline).collect();
-    assert_eq!(clusters, vec![Some(palette::BARRIER_CLUSTERS[1]), Some(palette::BARRIER_CLUSTERS[2])]);
+    let clusters: Vec<_> = e.iter().filter(|e| e.label.contains("barrier")).map(|e| (e.label, e.outline)).collect();
+    let want: Vec<_> = (0..3).map(|k| Some(palette::BARRIER_CLUSTERS[k])).collect();
+    assert_eq!(clusters.iter().map(|c| c.1).collect::<Vec<_>>(), want, "{clusters:?}");
+    assert_eq!(clusters[2].0, "barrier, cluster 3");
     // One group: the one-group legend, as before issue 13.
     let one = Scenario::load(&common::scenario_path("barrier.toml"), &[]).unwrap();
     let l = labels(&one);

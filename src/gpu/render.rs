@@ -52,9 +52,7 @@ pub struct GpuView {
     pub link: [f32; 4],
 }
 // WGSL `View`: 48 bytes of scalars, then vec4 colours (16 bytes each): 3 + 3
-// by class, MAX_THREAT_GROUPS threat, MAX_CLUSTERS barrier (the literal 4 of
-// `View.barrier` in shaders/render.wgsl), one link.
-const _: () = assert!(MAX_CLUSTERS == 4, "shaders/render.wgsl sizes View.barrier with the literal 4");
+// by class, MAX_THREAT_GROUPS threat, MAX_CLUSTERS barrier, one link.
 const _: () =
     assert!(std::mem::size_of::<GpuView>() == 48 + 16 * (2 * NUM_CLASSES + MAX_THREAT_GROUPS + MAX_CLUSTERS + 1));
 

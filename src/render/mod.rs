@@ -48,11 +48,11 @@ pub mod palette {
     pub const THREAT: [u8; 4] = THREAT_GROUPS[0];
     /// Barrier-unit outline by cluster (a unit's `barrier` value is its
     /// cluster + 1): near-black for cluster 1 (every unit of the single
-    /// analysis), then dark brown, dark teal and dark plum: all dark rims
-    /// around the light outer-class and gold triangles, each at least 80 of
+    /// analysis), then dark magenta, dark green and dark petrol: all dark rims
+    /// around the light outer-class and gold triangles, each at least 90 of
     /// 255 from the others in some channel.
     pub const BARRIER_CLUSTERS: [[u8; 4]; MAX_CLUSTERS] =
-        [[20, 20, 20, 255], [120, 70, 0, 255], [0, 100, 90, 255], [110, 30, 120, 255]];
+        [[20, 20, 20, 255], [140, 0, 110, 255], [0, 110, 40, 255], [0, 90, 130, 255]];
     /// Barrier-unit outline of cluster 1 (the single analysis' only one).
     pub const BARRIER: [u8; 4] = BARRIER_CLUSTERS[0];
     /// Links between agents within communication radius.

@@ -29,13 +29,14 @@ pub struct LegendEntry {
 /// 0 like the metrics' `core_intrusion_g` columns).
 const GROUP_LABELS: [&str; MAX_THREAT_GROUPS] =
     ["threat group 0", "threat group 1", "threat group 2", "threat group 3"];
-/// Legend labels of the barrier clusters after the first (the clustered analysis).
-const CLUSTER_LABELS: [&str; MAX_CLUSTERS - 1] = ["barrier, cluster 2", "barrier, cluster 3", "barrier, cluster 4"];
+/// Legend labels of the barrier clusters (the clustered analysis).
+const CLUSTER_LABELS: [&str; MAX_CLUSTERS] =
+    ["barrier, cluster 1", "barrier, cluster 2", "barrier, cluster 3", "barrier, cluster 4"];
 
 /// The legend of a frame of `sc`: the three classes; alerted agents (a
 /// different hue, gold, so that they cannot be taken for the dark inner
 /// class) and barrier units for the adaptive model (with the clustered
-/// analysis also the outline of every further cluster it may form); threats
+/// analysis one line per cluster it may form, in its outline); threats
 /// when there are any: one line, or one per group when there are several.
 pub fn legend_entries(sc: &Scenario) -> Vec<LegendEntry> {
     let e = |color, label, outline| LegendEntry { color, label, outline };
@@ -46,12 +47,13 @@ pub fn legend_entries(sc: &Scenario) -> Vec<LegendEntry> {
     ];
     if sc.model == DefenseModel::Adaptive {
         v.push(e(palette::ALERTED[1], "alerted (gold)", None));
-        v.push(e(palette::DEFENSE[2], "barrier (outlined)", Some(palette::BARRIER)));
         if sc.response.analysis == Analysis::Clustered {
-            let further = (sc.response.max_clusters as usize).clamp(1, MAX_CLUSTERS) - 1;
-            for (k, label) in CLUSTER_LABELS.iter().enumerate().take(further) {
-                v.push(e(palette::DEFENSE[2], label, Some(palette::BARRIER_CLUSTERS[k + 1])));
+            let n = (sc.response.max_clusters as usize).clamp(1, MAX_CLUSTERS);
+            for (label, outline) in CLUSTER_LABELS.iter().zip(palette::BARRIER_CLUSTERS).take(n) {
+                v.push(e(palette::DEFENSE[2], label, Some(outline)));
             }
+        } else {
+            v.push(e(palette::DEFENSE[2], "barrier (outlined)", Some(palette::BARRIER)));
         }
     }
     let groups = sc.threat_groups();
