@@ -152,7 +152,9 @@ pub fn cluster_bins(hist: &[u32; CLUSTER_BINS], gap: u32, max: u32) -> Clusters 
     let mut rank = [0u32; MAX_CLUSTERS];
     for a in 0..n_arcs {
         rank[a] = (0..n_arcs)
-            .filter(|&o| arc_count[o] > arc_count[a] || (arc_count[o] == arc_count[a] && arc_first[o] < arc_first[a]))
+            .filter(|&o| {
+                arc_count[o] > arc_count[a] || (arc_count[o] == arc_count[a] && arc_first[o] < arc_first[a])
+            })
             .count() as u32;
     }
     out.n = n_arcs as u32;

@@ -3,8 +3,8 @@
 //! rule. The runner binds them by name; the per-agent state arrays among them
 //! are those of [`crate::state::AGENT_ARRAYS`].
 
-use crate::cpu::cluster::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::REDUCE_WG;
+use crate::cpu::cluster::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::cpu::select_barrier::RADIX_BINS;
 use crate::error::Result;
 use crate::gpu::context::{GpuContext, Members};
@@ -227,8 +227,11 @@ step_buffers! {
 /// Bytes of the host stage's readback per member: sum of positions (8), spread
 /// sums (8), the clusters' sums of positions and spreads (8 per lane each),
 /// counters (64), the lanes' selection states (32 per lane).
-pub const READBACK_PER_MEMBER: usize =
-    8 + 8 + 2 * 8 * MAX_CLUSTERS + std::mem::size_of::<GpuCounters>() + std::mem::size_of::<GpuSelect>() * MAX_CLUSTERS;
+pub const READBACK_PER_MEMBER: usize = 8
+    + 8
+    + 2 * 8 * MAX_CLUSTERS
+    + std::mem::size_of::<GpuCounters>()
+    + std::mem::size_of::<GpuSelect>() * MAX_CLUSTERS;
 
 /// The buffer a WGSL variable names: the same, except where WGSL cannot use
 /// the name (`class` is reserved; `barrier` and `target` are also entry points

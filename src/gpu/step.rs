@@ -8,8 +8,8 @@
 use glam::Vec2;
 
 use crate::analysis::{analyse, ThreatAnalysis};
-use crate::cpu::build_grid::GridEntry;
 use crate::cpu::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
+use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::{Error, Result};
 use crate::gpu::buffers::READBACK_PER_MEMBER;
@@ -203,7 +203,9 @@ impl GpuSim {
         let select: &[GpuSelect] = bytemuck::cast_slice(part(Slot::Select));
         let front_sums: &[Vec2] = bytemuck::cast_slice(part(Slot::FrontSums));
         let front_spread: &[Vec2] = bytemuck::cast_slice(part(Slot::FrontSpread));
-        let lanes = |v: &[Vec2], m: usize| -> [Vec2; MAX_CLUSTERS] { std::array::from_fn(|l| v[m * MAX_CLUSTERS + l]) };
+        let lanes = |v: &[Vec2], m: usize| -> [Vec2; MAX_CLUSTERS] {
+            std::array::from_fn(|l| v[m * MAX_CLUSTERS + l])
+        };
         Ok(Readback {
             sums: (0..k)
                 .map(|m| ThreatSums {

@@ -9,8 +9,8 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::{
-    Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
-    ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
+    Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent, ThreatParams,
+    MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
 use crate::scenario::Scenario;
 
