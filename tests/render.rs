@@ -237,7 +237,7 @@ fn figures_command_writes_every_figure_in_order() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();
     assert_eq!(m["status"], "completed");
-    assert_eq!(m["done"].as_array().unwrap().len(), 9, "every figure file is listed: {m}");
+    assert_eq!(m["done"].as_array().unwrap().len(), 10, "every figure file is listed: {m}");
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     let numbers: Vec<u32> = index
         .lines()
@@ -256,7 +256,9 @@ fn figures_command_writes_every_figure_in_order() {
     // scenario's 4 snapshot steps, 6 px apart both ways.
     let img = image::open(out.join("fig10_two_fronts.png")).unwrap();
     assert_eq!((img.width(), img.height()), (4 * 166 - 6, 2 * 126 - 6), "fig10_two_fronts.png");
-    for file in ["fig3_robustness.png", "fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png"] {
+    for file in
+        ["fig3_robustness.png", "fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png", "fig11_fronts_sweep.png"]
+    {
         assert!(image::open(out.join(file)).is_ok(), "{file}");
     }
 }

@@ -276,7 +276,7 @@ fn sigterm_stops_figures_with_the_finished_figures_listed() {
     assert_eq!(m["status"], "interrupted");
     assert_eq!(m["signal"], "SIGTERM");
     let done = m["done"].as_array().unwrap();
-    assert!(done.len() < 9, "not every one of the 9 figure files: {m}");
+    assert!(done.len() < 10, "not every one of the 10 figure files: {m}");
     for f in done {
         assert!(tmp.path().join("f").join(f.as_str().unwrap()).is_file(), "{f} listed but missing");
     }
