@@ -291,7 +291,7 @@ fn the_shipped_fronts_sweep_is_built_in_and_figures_draws_a_fronts_sweep() {
     let built_in = skinswarm::shipped::fronts_sweep("sweep_fronts.toml").unwrap();
     let disk = FrontsSweep::load_with(&scenario_path("sweep_fronts.toml"), &[], &[]).unwrap();
     assert_eq!((built_in.sweep_hash, built_in.base_hash), (disk.sweep_hash, disk.base_hash));
-    assert_eq!(disk.points.len(), 7 * 2 * 3, "7 angles x 2 analyses x 3 seeds");
+    assert_eq!(disk.points.len(), 13 * 2 * 20, "13 angles x 2 analyses x 20 seeds");
     // The figure's entry over a directory holding a tiny fronts sweep as sweep_fronts.toml.
     let tmp = tempfile::tempdir().unwrap();
     let file = sweep_file(tmp.path(), "[0, 90]", "");
