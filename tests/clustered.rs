@@ -15,15 +15,14 @@ use skinswarm::cpu::reduce_threats::cluster::{reduce_clusters, ClusterSums};
 use skinswarm::cpu::reduce_threats::{reduce_spread, reduce_threats, SpreadSums, ThreatSums};
 use skinswarm::cpu::select_barrier::select_barrier;
 use skinswarm::cpu::CpuSim;
-use skinswarm::gpu::{GpuContext, GpuSim};
+use skinswarm::gpu::GpuSim;
 use skinswarm::params::{Analysis, ResponseParams, OUTER, THREAT_CLASS};
-use skinswarm::run::Engine;
 use skinswarm::state::{initial_agents, Agents, Leaders};
 use skinswarm::verify::{verify_passes, PassReport, REL_TOL};
 use skinswarm::Scenario;
 
 mod common;
-use common::{context, scenario_path, series_of};
+use common::{context, cpu_together_and_alone, gpu_together_and_alone, scenario_path};
 
 /// Single-precision results of formulas evaluated in f64: 1e-6 relative.
 const REL: f32 = 1e-6;
@@ -308,11 +307,9 @@ fn members() -> Vec<Scenario> {
 #[test]
 fn a_clustered_member_of_a_cpu_ensemble_equals_its_run_alone() {
     let members = members();
-    let together = series_of(&members, &mut Engine::Cpu(Box::new(CpuSim::ensemble(&members))));
-    for (m, sc) in members.iter().enumerate() {
-        let alone =
-            series_of(std::slice::from_ref(sc), &mut Engine::Cpu(Box::new(CpuSim::ensemble(std::slice::from_ref(sc)))));
-        assert_eq!(together[m], alone[0], "member {m} differs from its run alone");
+    let (together, alone) = cpu_together_and_alone(&members);
+    for m in 0..members.len() {
+        assert_eq!(together[m], alone[m], "member {m} differs from its run alone");
     }
     // The analyses differ, so do the runs.
     assert_ne!(together[0], together[1]);
@@ -322,14 +319,9 @@ fn a_clustered_member_of_a_cpu_ensemble_equals_its_run_alone() {
 fn a_clustered_member_of_a_gpu_ensemble_equals_its_run_alone() {
     let Some(ctx) = context() else { return };
     let members = members();
-    let gpu = |ms: &[Scenario], ctx: GpuContext| {
-        let sim = GpuSim::ensemble(ms, ctx).unwrap_or_else(|e| panic!("{e}"));
-        series_of(ms, &mut Engine::Gpu(Box::new(sim)))
-    };
-    let together = gpu(&members, ctx);
-    for (m, sc) in members.iter().enumerate() {
-        let alone = gpu(std::slice::from_ref(sc), GpuContext::new().unwrap_or_else(|e| panic!("{e}")));
-        assert_eq!(together[m], alone[0], "member {m} differs from its run alone on the GPU");
+    let (together, alone) = gpu_together_and_alone(&members, ctx);
+    for m in 0..members.len() {
+        assert_eq!(together[m], alone[m], "member {m} differs from its run alone on the GPU");
     }
     assert_ne!(together[0], together[1]);
 }

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use glam::Vec2;
 use skinswarm::cpu::CpuSim;
-use skinswarm::gpu::{GpuContext, GpuSim};
+use skinswarm::gpu::GpuSim;
 use skinswarm::metrics::StepMetrics;
 use skinswarm::params::THREAT_CLASS;
 use skinswarm::run::Engine;
@@ -18,7 +18,7 @@ use skinswarm::verify::{verify_passes, REL_TOL};
 use skinswarm::Scenario;
 
 mod common;
-use common::{bin, context, run_files, series_of, stderr};
+use common::{bin, context, cpu_together_and_alone, gpu_together_and_alone, run_files, series_of, stderr};
 
 /// A small two-group scenario: 60 defenders, 12 + 10 threats from the east and
 /// from the north (the second starting at step 3, with its own law, speed,
@@ -199,11 +199,9 @@ fn members() -> Vec<Scenario> {
 #[test]
 fn a_two_group_member_of_a_cpu_ensemble_equals_its_run_alone() {
     let members = members();
-    let together = series_of(&members, &mut Engine::Cpu(Box::new(CpuSim::ensemble(&members))));
-    for (m, sc) in members.iter().enumerate() {
-        let alone =
-            series_of(std::slice::from_ref(sc), &mut Engine::Cpu(Box::new(CpuSim::ensemble(std::slice::from_ref(sc)))));
-        assert_eq!(together[m], alone[0], "member {m} differs from its run alone");
+    let (together, alone) = cpu_together_and_alone(&members);
+    for m in 0..members.len() {
+        assert_eq!(together[m], alone[m], "member {m} differs from its run alone");
     }
     assert_ne!(together[0], together[2]);
     assert!(together[0].iter().any(|s| s.n_perceived > 0), "the two-group member is detected");
@@ -213,14 +211,9 @@ fn a_two_group_member_of_a_cpu_ensemble_equals_its_run_alone() {
 fn a_two_group_member_of_a_gpu_ensemble_equals_its_run_alone() {
     let Some(ctx) = context() else { return };
     let members = members();
-    let gpu = |ms: &[Scenario], ctx: GpuContext| {
-        let sim = GpuSim::ensemble(ms, ctx).unwrap_or_else(|e| panic!("{e}"));
-        series_of(ms, &mut Engine::Gpu(Box::new(sim)))
-    };
-    let together = gpu(&members, ctx);
-    for (m, sc) in members.iter().enumerate() {
-        let alone = gpu(std::slice::from_ref(sc), GpuContext::new().unwrap_or_else(|e| panic!("{e}")));
-        assert_eq!(together[m], alone[0], "member {m} differs from its run alone on the GPU");
+    let (together, alone) = gpu_together_and_alone(&members, ctx);
+    for m in 0..members.len() {
+        assert_eq!(together[m], alone[m], "member {m} differs from its run alone on the GPU");
     }
 }
 

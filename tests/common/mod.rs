@@ -62,3 +62,38 @@ pub fn series_of(
     .unwrap_or_else(|e| panic!("{e}"));
     series
 }
+
+/// Every step's metrics of `members` stepped as one ensemble (first), and of
+/// each member run alone as an ensemble of one (second), on the CPU.
+pub fn cpu_together_and_alone(members: &[skinswarm::Scenario]) -> (Vec<Series>, Vec<Series>) {
+    use skinswarm::cpu::CpuSim;
+    use skinswarm::run::Engine;
+    let together = series_of(members, &mut Engine::Cpu(Box::new(CpuSim::ensemble(members))));
+    let alone = members
+        .iter()
+        .map(|sc| {
+            let one = std::slice::from_ref(sc);
+            series_of(one, &mut Engine::Cpu(Box::new(CpuSim::ensemble(one)))).remove(0)
+        })
+        .collect();
+    (together, alone)
+}
+
+/// [`cpu_together_and_alone`] on the GPU (each run alone on a fresh context).
+pub fn gpu_together_and_alone(members: &[skinswarm::Scenario], ctx: GpuContext) -> (Vec<Series>, Vec<Series>) {
+    use skinswarm::gpu::GpuSim;
+    use skinswarm::run::Engine;
+    let gpu = |ms: &[skinswarm::Scenario], ctx: GpuContext| {
+        let sim = GpuSim::ensemble(ms, ctx).unwrap_or_else(|e| panic!("{e}"));
+        series_of(ms, &mut Engine::Gpu(Box::new(sim)))
+    };
+    let together = gpu(members, ctx);
+    let alone = members
+        .iter()
+        .map(|sc| gpu(std::slice::from_ref(sc), GpuContext::new().unwrap_or_else(|e| panic!("{e}"))).remove(0))
+        .collect();
+    (together, alone)
+}
+
+/// One run's metrics, step by step.
+pub type Series = Vec<skinswarm::metrics::StepMetrics>;
