@@ -262,14 +262,19 @@ class Simulation(_Base):
 
     def metrics(self, frame: bool = False) -> Any:
         """The metrics of every step so far: column name to array, the columns of
-        ``metrics.csv`` in its order; with ``frame=True`` a pandas DataFrame."""
+        ``metrics.csv`` in its order (with several threat groups their per-group
+        columns, ``first_detected_g`` -1 until detected; with the clustered analysis
+        ``n_fronts``); with ``frame=True`` a pandas DataFrame."""
         cols = self._session.metrics(0)
         return _frame(cols) if frame else cols
 
     def analysis(self) -> Dict[str, Any]:
         """The threat analysis of the last step (``n_p, p_c, mu_d, sigma_d, kappa,
         i_threat, sigma_repel, beta_barrier, sigma_strength, rho_perception,
-        barrier_active, d_threat, n_barrier``)."""
+        barrier_active, d_threat, n_barrier``, and ``n_fronts`` with ``fronts``: one
+        dict per barrier arc, ``n_p, p_c, kappa, i_threat, d_threat, sigma_repel,
+        sigma_strength, n_barrier``; one front in the paper's single analysis, one per
+        cluster of perceived threats with ``response.analysis = "clustered"``)."""
         return self._session.analysis(0)
 
     def summary(self) -> Dict[str, Any]:

@@ -67,7 +67,10 @@ const COLUMNS: [(&str, Col); 19] = [
     ("core_intrusion", Col::Int(|m| m.core_intrusion)),
 ];
 
-/// Column name to array, one element per step, in `metrics.csv`'s order.
+/// Column name to array, one element per step, in `metrics.csv`'s order:
+/// with several threat groups also `core_intrusion_g`, `n_perceived_g` and
+/// `first_detected_g` (-1 until the group is detected; the CSV leaves it
+/// empty), with the clustered analysis also `n_fronts`.
 pub(crate) fn metrics_dict<'py>(py: Python<'py>, rows: &[StepMetrics]) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (name, col) in &COLUMNS {
@@ -75,6 +78,16 @@ pub(crate) fn metrics_dict<'py>(py: Python<'py>, rows: &[StepMetrics]) -> PyResu
             Col::Int(f) => d.set_item(*name, PyArray1::from_iter(py, rows.iter().map(|m| f(m) as i64)))?,
             Col::Float(f) => d.set_item(*name, PyArray1::from_iter(py, rows.iter().map(f)))?,
         }
+    }
+    let Some(first) = rows.first() else { return Ok(d) };
+    let int = |f: &dyn Fn(&StepMetrics) -> i64| PyArray1::from_iter(py, rows.iter().map(f));
+    for g in 0..first.groups.n_groups as usize {
+        d.set_item(format!("core_intrusion_{g}"), int(&|m| m.groups.core[g] as i64))?;
+        d.set_item(format!("n_perceived_{g}"), int(&|m| m.groups.perceived[g] as i64))?;
+        d.set_item(format!("first_detected_{g}"), int(&|m| m.groups.first_detected[g].map_or(-1, i64::from)))?;
+    }
+    if first.n_fronts.is_some() {
+        d.set_item("n_fronts", int(&|m| m.n_fronts.unwrap_or(0) as i64))?;
     }
     Ok(d)
 }
@@ -95,5 +108,21 @@ pub(crate) fn analysis_dict<'py>(py: Python<'py>, a: &ThreatAnalysis) -> PyResul
     d.set_item("barrier_active", a.barrier_active)?;
     d.set_item("d_threat", (a.d_threat.x, a.d_threat.y))?;
     d.set_item("n_barrier", a.n_barrier)?;
+    // The fronts (barrier arcs): one in the single analysis, the clusters' in the clustered one.
+    d.set_item("n_fronts", a.n_fronts)?;
+    let fronts = pyo3::types::PyList::empty(py);
+    for f in &a.fronts[..a.n_fronts as usize] {
+        let fd = PyDict::new(py);
+        fd.set_item("n_p", f.n_p)?;
+        fd.set_item("p_c", (f.p_c.x, f.p_c.y))?;
+        fd.set_item("kappa", f.kappa)?;
+        fd.set_item("i_threat", f.i_threat)?;
+        fd.set_item("d_threat", (f.d_threat.x, f.d_threat.y))?;
+        fd.set_item("sigma_repel", f.sigma_repel)?;
+        fd.set_item("sigma_strength", f.sigma_strength)?;
+        fd.set_item("n_barrier", f.n_barrier)?;
+        fronts.append(fd)?;
+    }
+    d.set_item("fronts", fronts)?;
     Ok(d)
 }

@@ -159,3 +159,28 @@ def test_render_is_the_cli_frame(barrier, scenarios, cli, tmp_path):
     assert np.array_equal(np.round(png[..., :3] * 255).astype(np.uint8), img)
     with pytest.raises(ValueError, match="allowed 16..=8192"):
         skinswarm.render(sim, size=(0, 10))
+
+
+def test_a_clustered_two_front_run_shows_its_fronts(scenarios, tmp_path):
+    # two_fronts.toml with the clustered analysis: at step 150 both swarms are
+    # perceived, apart (docs/model.md): two fronts whose units add up to n_barrier.
+    sc = skinswarm.Scenario.load(
+        scenarios / "two_fronts.toml",
+        **{"steps": 150, "response.analysis": "clustered", "output.snapshots": []},
+    )
+    sim = skinswarm.Simulation(sc, backend="cpu")
+    sim.run()
+    a = sim.analysis()
+    assert a["n_fronts"] == len(a["fronts"]) == 2
+    assert sum(f["n_barrier"] for f in a["fronts"]) == a["n_barrier"] > 0
+    # The fronts point east and north (within 10 degrees), in either order.
+    angles = sorted(float(np.degrees(np.arctan2(f["d_threat"][1], f["d_threat"][0]))) for f in a["fronts"])
+    assert abs(angles[0]) < 10 and abs(angles[1] - 90) < 10, angles
+    # The metrics are the CSV's columns: the groups' and n_fronts included.
+    sim.save(tmp_path / "out")
+    with open(tmp_path / "out" / "metrics.csv") as f:
+        rows = list(csv.reader(f))
+    m = sim.metrics()
+    assert list(m) == rows[0]
+    assert m["n_fronts"][-1] == 2 and int(rows[-1][-1]) == 2
+    assert m["first_detected_1"][-1] == int(rows[-1][rows[0].index("first_detected_1")])
