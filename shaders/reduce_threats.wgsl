@@ -9,7 +9,7 @@
 //                   (analysis::centroid), from the saved sum and count
 //   reduce_spread   per block of a member's agents: level 0 of the sums of (|p - p_c|, |p - p_c|^2)
 //   reduce_level    further levels over the block sums, until one value per member remains
-// The clustered analysis (P.analysis == 1; twin of src/cpu/cluster.rs):
+// The clustered analysis (P.analysis == 1; twin of src/cpu/reduce_threats/cluster.rs):
 //   reduce_threats  also: each perceived threat's azimuth bin about S.q_d (front_of) and the
 //                   member's circular histogram of them (azimuths[0..CLUSTER_BINS])
 //   cluster_label   per member: cuts the histogram into clusters (cluster_bins), writes each

@@ -152,17 +152,32 @@ fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     enter_member(m);
     atomicStore(&hist[RADIX_BINS * ml + lid], 0u);
     if (lid == 0u) {
-        // RadixSelect::new(the lane's share, its candidates): one front has them all in lane 0.
-        var candidates = 0u;
-        var wanted = 0u;
-        if (S.n_fronts > 1u) {
-            candidates = atomicLoad(&lane_count[ml]);
-            wanted = S.front_n[lane];
-        } else if (lane == 0u) {
-            candidates = atomicLoad(&counters[m].n_alerted_outer);
-            wanted = S.n_barrier;
+        // RadixSelect::new(the lane's share, its candidates): one front has them all in
+        // lane 0; with several, select_barrier::lane_shares over every lane of the member
+        // (the same integers in each lane's workgroup).
+        var cand: array<u32, MAX_CLUSTERS>;
+        var take: array<u32, MAX_CLUSTERS>;
+        var left = 0u;
+        for (var k = 0u; k < MAX_CLUSTERS; k = k + 1u) {
+            var wanted = 0u;
+            cand[k] = 0u;
+            if (S.n_fronts > 1u) {
+                cand[k] = atomicLoad(&lane_count[MAX_CLUSTERS * m + k]);
+                wanted = S.front_n[k];
+            } else if (k == 0u) {
+                cand[k] = atomicLoad(&counters[m].n_alerted_outer);
+                wanted = S.n_barrier;
+            }
+            take[k] = min(wanted, cand[k]);
+            left = left + wanted - take[k];
         }
-        let n = min(wanted, candidates);
+        for (var k = 0u; k < MAX_CLUSTERS; k = k + 1u) {
+            let extra = min(left, cand[k] - take[k]);
+            take[k] = take[k] + extra;
+            left = left - extra;
+        }
+        let candidates = cand[lane];
+        let n = take[lane];
         var st: Select;
         st.prefix_hi = 0u;
         st.prefix_lo = 0u;

@@ -381,3 +381,33 @@ fn a_clustered_run_writes_its_fronts_and_resumes_exactly() {
         "resumed run differs"
     );
 }
+
+#[test]
+fn a_lane_short_of_candidates_hands_its_share_on() {
+    use skinswarm::cpu::select_barrier::lane_shares;
+    // Shares 3 and 5; every candidate faces front 0: front 0's lane takes all 8.
+    assert_eq!(lane_shares([3, 5, 0, 0], [10, 0, 0, 0]), [8, 0, 0, 0]);
+    // Lane 1 has 2 of its 5: the other 3 go to lane 0 (the first with spare candidates), then lane 2.
+    assert_eq!(lane_shares([4, 5, 1, 0], [5, 2, 9, 0]), [5, 2, 3, 0]);
+    // Never more than the candidates, every share given where they suffice.
+    assert_eq!(lane_shares([6, 6, 0, 0], [4, 5, 0, 0]), [4, 5, 0, 0]);
+    assert_eq!(lane_shares([2, 3, 0, 0], [7, 7, 0, 0]), [2, 3, 0, 0]);
+    // The selection: 10 alerted outer agents between -45 and 45 degrees, fronts
+    // east (3 units) and west (5): all 10 face east, 8 units in lane 1, the 8 best aligned.
+    let pos: Vec<Vec2> = (0..10)
+        .map(|k| {
+            let a = (-45.0 + 10.0 * k as f32).to_radians();
+            35.0 * Vec2::new(a.cos(), a.sin())
+        })
+        .collect();
+    let (class, alert) = (vec![OUTER as u32; 10], vec![1u32; 10]);
+    let mut an = ThreatAnalysis { n_fronts: 2, n_barrier: 8, n_alerted_outer: 10, ..Default::default() };
+    an.fronts[0].d_threat = Vec2::X;
+    an.fronts[0].n_barrier = 3;
+    an.fronts[1].d_threat = -Vec2::X;
+    an.fronts[1].n_barrier = 5;
+    let (mut barrier, mut keys, mut sector) = (vec![0u32; 10], vec![0u32; 10], vec![0u32; 10]);
+    select_barrier(&mut barrier, &mut keys, &mut sector, &pos, &class, &alert, Vec2::ZERO, &an);
+    // The two outermost (-45 and 45 degrees) are left out.
+    assert_eq!(barrier, vec![0, 1, 1, 1, 1, 1, 1, 1, 1, 0]);
+}

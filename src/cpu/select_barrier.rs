@@ -12,8 +12,9 @@
 //!
 //! With several fronts (the clustered analysis), every candidate joins the
 //! lane of the front it is best aligned with, and each lane selects its
-//! front's share among its own candidates; a unit's `barrier` value is its
-//! lane + 1 (1 with one front).
+//! front's share among its own candidates (a share its lane cannot fill goes
+//! to the lanes with candidates to spare, [`lane_shares`]); a unit's `barrier`
+//! value is its lane + 1 (1 with one front).
 
 use glam::Vec2;
 
@@ -181,6 +182,22 @@ pub fn front_key(p: Vec2, q_d: Vec2, an: &ThreatAnalysis) -> (u32, u32) {
     }
 }
 
+/// The units each lane selects: its front's share, at most its candidates;
+/// what a lane short of candidates cannot take goes, in lane order (the
+/// largest front first), to the lanes with candidates to spare, so the barrier
+/// has `min(sum of the shares, candidates)` units as with one front (the
+/// selection's `barrier_init` computes the same in every lane's workgroup).
+pub fn lane_shares(wanted: [u32; MAX_CLUSTERS], candidates: [u32; MAX_CLUSTERS]) -> [u32; MAX_CLUSTERS] {
+    let mut take: [u32; MAX_CLUSTERS] = std::array::from_fn(|k| wanted[k].min(candidates[k]));
+    let mut left = wanted.iter().sum::<u32>() - take.iter().sum::<u32>();
+    for (t, c) in take.iter_mut().zip(candidates) {
+        let extra = left.min(c - *t);
+        *t += extra;
+        left -= extra;
+    }
+    take
+}
+
 /// Runs the whole selection on the CPU: keys and lanes, then per front lane
 /// the radix passes over its candidates, then the mark (`barrier` = lane + 1).
 #[allow(clippy::too_many_arguments, reason = "mirrors the pass's bindings one to one")]
@@ -213,9 +230,10 @@ pub fn select_barrier(
             candidates[sector[i] as usize] += 1;
         }
     }
+    let take = lane_shares(std::array::from_fn(wanted), candidates);
     let mut hist = [0u32; RADIX_BINS];
     let sel: [RadixSelect; MAX_CLUSTERS] = std::array::from_fn(|k| {
-        let mut sel = RadixSelect::new(wanted(k), candidates[k]);
+        let mut sel = RadixSelect::new(take[k], candidates[k]);
         while !sel.done {
             barrier_histogram(&mut hist, keys, sector, k as u32, class, alert, &sel);
             let consistent = sel.feed(&hist);
