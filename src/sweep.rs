@@ -30,7 +30,8 @@ mod outputs;
 pub use crate::codec::fnv1a64;
 pub use crate::shard::{merge, part_name, shard_points, write_part, PartRow};
 pub use fronts::{
-    fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, FrontsFile, FrontsPoint, FrontsRow, FrontsSweep,
+    analysis_name, fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, run_fronts_until, FrontsFile,
+    FrontsPoint, FrontsRow, FrontsSweep,
 };
 pub use fronts_out::{fronts_figure, summarize_fronts, write_fronts_outputs, FrontsSummary, FRONTS_HEADER};
 pub use manifest::{SweepManifest, SweepOrigin, SweepSpec};

@@ -338,16 +338,20 @@ class Ensemble(_Base):
 
 def sweep(path: PathLike, backend: str = "auto", frame: bool = False) -> Any:
     """Runs the sweep file ``path`` (``skinswarm sweep``) as one ensemble and
-    returns the table of ``sweep.csv``: columns ``delta_d, f_scale_factor,
-    seed, lqi, ct`` (``ct`` NaN where a run never converged); with
-    ``frame=True`` a pandas DataFrame."""
+    returns the table of ``sweep.csv``, one row per run in the sweep's order. A
+    robustness sweep: columns ``delta_d, f_scale_factor, seed, lqi, ct`` (``ct``
+    NaN where a run never converged). A fronts sweep (``angle``, ``analysis``):
+    ``angle, analysis, seed, dsr, caip, drur, drur_avg, first_detected_0,
+    first_detected_1`` (-1 where a group was never detected), ``core_steps_0,
+    core_steps_1``. With ``frame=True`` a pandas DataFrame."""
     cols, _used = _native.sweep(os.fspath(path), _check_backend(backend))
     return _frame(cols) if frame else cols
 
 
-def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[int, float, int]]]:
-    """The scenarios of the sweep file ``path``, one per point, and each point's
-    ``(delta_d, f_scale_factor, seed)``: pass the scenarios to :class:`Ensemble`."""
+def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[Any, ...]]]:
+    """The scenarios of the sweep file ``path``, one per point, and each point:
+    ``(delta_d, f_scale_factor, seed)`` for a robustness sweep, ``(angle,
+    analysis, seed)`` for a fronts sweep; pass the scenarios to :class:`Ensemble`."""
     members, points = _native.sweep_members(os.fspath(path))
     return [Scenario(m) for m in members], points
 

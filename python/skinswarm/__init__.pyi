@@ -117,7 +117,7 @@ class Ensemble(_Base):
 def sweep(path: PathLike, backend: str = "auto", frame: bool = False) -> Any:
     """Runs a sweep file as one ensemble; returns the sweep table."""
 
-def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[int, float, int]]]:
+def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[Any, ...]]]:
     """The sweep's scenarios and points."""
 
 def render(sim: Simulation, size: Tuple[int, int] = (800, 600)) -> npt.NDArray[np.uint8]:

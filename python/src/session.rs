@@ -9,7 +9,7 @@ use glam::Vec2;
 use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList};
 
 use skinswarm::Session;
 
@@ -191,41 +191,72 @@ impl PySession {
     }
 }
 
-/// The robustness sweep of `path` (a sweep file) as one ensemble on
-/// `backend`: (columns, backend used), columns `delta_d, f_scale_factor,
-/// seed, lqi, ct` (`ct` NaN where the run never converged), in `sweep.csv`'s order.
+/// The sweep of `path` (a sweep file of either kind) as one ensemble on
+/// `backend`: (columns, backend used). A robustness sweep: `delta_d,
+/// f_scale_factor, seed, lqi, ct` (`ct` NaN where the run never converged). A
+/// fronts sweep: `angle, analysis, seed, dsr, caip, drur, drur_avg,
+/// first_detected_0, first_detected_1` (-1: never), `core_steps_0, core_steps_1`.
+/// Rows in the sweep's point order.
 #[pyfunction]
 #[pyo3(signature = (path, backend))]
 pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bound<'py, PyDict>, &'static str)> {
+    use skinswarm::sweep::AnySweep;
     let choice = backend_choice(backend)?;
-    let (rows, used) = py
-        .detach(|| {
-            let sw = skinswarm::sweep::Sweep::load(&path)?;
-            skinswarm::sweep::run_points_on(&sw.base, &sw.points, choice)
-        })
-        .map_err(to_py_err)?;
+    let sw = py.detach(|| AnySweep::load_with(&path, &[], &[])).map_err(to_py_err)?;
     let d = PyDict::new(py);
-    d.set_item("delta_d", PyArray1::from_iter(py, rows.iter().map(|r| r.point.delta_d)))?;
-    d.set_item("f_scale_factor", PyArray1::from_iter(py, rows.iter().map(|r| r.point.f_scale_factor)))?;
-    d.set_item("seed", PyArray1::from_iter(py, rows.iter().map(|r| r.point.seed)))?;
-    d.set_item("lqi", PyArray1::from_iter(py, rows.iter().map(|r| r.lqi)))?;
-    d.set_item("ct", PyArray1::from_iter(py, rows.iter().map(|r| r.ct.map_or(f64::NAN, f64::from))))?;
+    let used = match sw {
+        AnySweep::Robustness(sw) => {
+            let run = py.detach(|| skinswarm::sweep::run_points_on(&sw.base, &sw.points, choice));
+            let (rows, used) = run.map_err(to_py_err)?;
+            d.set_item("delta_d", PyArray1::from_iter(py, rows.iter().map(|r| r.point.delta_d)))?;
+            d.set_item("f_scale_factor", PyArray1::from_iter(py, rows.iter().map(|r| r.point.f_scale_factor)))?;
+            d.set_item("seed", PyArray1::from_iter(py, rows.iter().map(|r| r.point.seed)))?;
+            d.set_item("lqi", PyArray1::from_iter(py, rows.iter().map(|r| r.lqi)))?;
+            d.set_item("ct", PyArray1::from_iter(py, rows.iter().map(|r| r.ct.map_or(f64::NAN, f64::from))))?;
+            used
+        }
+        AnySweep::Fronts(sw) => {
+            let run = py.detach(|| skinswarm::sweep::run_fronts_until(&sw.base, &sw.points, choice, None));
+            let run = run.map_err(to_py_err)?;
+            let rows = &run.rows;
+            let names: Vec<&str> = rows.iter().map(|r| skinswarm::sweep::analysis_name(r.point.analysis)).collect();
+            d.set_item("angle", PyArray1::from_iter(py, rows.iter().map(|r| r.point.angle)))?;
+            d.set_item("analysis", names)?;
+            d.set_item("seed", PyArray1::from_iter(py, rows.iter().map(|r| r.point.seed)))?;
+            d.set_item("dsr", PyArray1::from_iter(py, rows.iter().map(|r| r.dsr)))?;
+            d.set_item("caip", PyArray1::from_iter(py, rows.iter().map(|r| r.caip)))?;
+            d.set_item("drur", PyArray1::from_iter(py, rows.iter().map(|r| r.drur)))?;
+            d.set_item("drur_avg", PyArray1::from_iter(py, rows.iter().map(|r| r.drur_avg)))?;
+            for g in 0..2 {
+                let first = rows.iter().map(|r| r.first_detected[g].map_or(-1, i64::from));
+                d.set_item(format!("first_detected_{g}"), PyArray1::from_iter(py, first))?;
+                let core = rows.iter().map(|r| r.core_steps[g] as i64);
+                d.set_item(format!("core_steps_{g}"), PyArray1::from_iter(py, core))?;
+            }
+            run.backend
+        }
+    };
     Ok((d, used))
 }
 
-/// A sweep point: (delta_d, f_scale_factor, seed).
-type Point = (i32, f32, u64);
-
-/// The members of the sweep `path`, one scenario per point, and each point's
-/// (delta_d, f_scale_factor, seed), for running the sweep as an `Ensemble`.
+/// The members of the sweep `path`, one scenario per point, and each point:
+/// `(delta_d, f_scale_factor, seed)` for a robustness sweep, `(angle,
+/// analysis, seed)` for a fronts sweep, for running the sweep as an `Ensemble`.
 #[pyfunction]
-pub fn sweep_members(path: PathBuf) -> PyResult<(Vec<PyScenario>, Vec<Point>)> {
-    let sw = skinswarm::sweep::Sweep::load(&path).map_err(to_py_err)?;
-    let file = sw.file.scenario.clone();
-    let members = sw
-        .points
-        .iter()
-        .map(|p| PyScenario { sc: skinswarm::sweep::point_scenario(&sw.base, p), path: file.clone() })
-        .collect();
-    Ok((members, sw.points.iter().map(|p| (p.delta_d, p.f_scale_factor, p.seed)).collect()))
+pub fn sweep_members<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Vec<PyScenario>, Bound<'py, PyList>)> {
+    use skinswarm::sweep::{analysis_name, fronts_point_scenario, point_scenario, AnySweep};
+    let scenario = |sc, file: &PathBuf| PyScenario { sc, path: file.clone() };
+    match AnySweep::load_with(&path, &[], &[]).map_err(to_py_err)? {
+        AnySweep::Robustness(sw) => {
+            let members = sw.points.iter().map(|p| scenario(point_scenario(&sw.base, p), &sw.file.scenario)).collect();
+            let points = sw.points.iter().map(|p| (p.delta_d, p.f_scale_factor, p.seed));
+            Ok((members, PyList::new(py, points)?))
+        }
+        AnySweep::Fronts(sw) => {
+            let file = &sw.file.scenario;
+            let members = sw.points.iter().map(|p| scenario(fronts_point_scenario(&sw.base, p), file)).collect();
+            let points = sw.points.iter().map(|p| (p.angle, analysis_name(p.analysis), p.seed));
+            Ok((members, PyList::new(py, points)?))
+        }
+    }
 }

@@ -184,3 +184,26 @@ def test_a_clustered_two_front_run_shows_its_fronts(scenarios, tmp_path):
     assert list(m) == rows[0]
     assert m["n_fronts"][-1] == 2 and int(rows[-1][-1]) == 2
     assert m["first_detected_1"][-1] == int(rows[-1][rows[0].index("first_detected_1")])
+
+
+def test_a_fronts_sweep_table_equals_the_cli(scenarios, cli, tmp_path):
+    # A small fronts sweep (2 angles x 2 analyses x 1 seed, 140 steps: both swarms detected).
+    f = tmp_path / "fronts.toml"
+    f.write_text(
+        f'scenario = "{(scenarios / "two_fronts.toml").as_posix()}"\nangle = [60, 150]\n'
+        'analysis = ["single", "clustered"]\nseeds = [1]\noverrides = ["steps=140", "output.snapshots=[]"]\n'
+    )
+    p = run_cli(cli, "sweep", str(f), "--backend", "cpu", "--out", str(tmp_path / "out"))
+    assert p.returncode == 0, p.stderr
+    with open(tmp_path / "out" / "sweep.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = skinswarm.sweep(f, backend="cpu")
+    assert len(t["dsr"]) == len(rows) == 4
+    got = {(float(a), an, int(s)): (float(d), float(c), int(f0)) for a, an, s, d, c, f0 in
+           zip(t["angle"], t["analysis"], t["seed"], t["dsr"], t["caip"], t["first_detected_0"])}
+    for r in rows:
+        d, c, f0 = got[(float(r["angle"]), r["analysis"], int(r["seed"]))]
+        assert d == float(np.float32(r["dsr"])) and c == float(np.float32(r["caip"]))
+        assert f0 == int(r["first_detected_0"])
+    members, points = skinswarm.sweep_members(f)
+    assert len(members) == 4 and points[0] == (60.0, "single", 1)
