@@ -239,10 +239,13 @@ fn cluster_assign(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     }
 }
 
-// The block of a clusters' tree: (member, lane) from its segment index.
-fn lane_block(g: u32) -> vec2<u32> {
-    let seg = blocks[g].member;
-    return vec2<u32>(seg / MAX_CLUSTERS, seg % MAX_CLUSTERS);
+// Whether input lid of block g of a clusters' tree is a threat of the block's
+// lane's cluster (the block's `member` is its segment MAX_CLUSTERS m + lane);
+// enters member m.
+fn in_lane(g: u32, lid: u32) -> bool {
+    let b = blocks[g];
+    enter_member(b.member / MAX_CLUSTERS);
+    return P.analysis == 1u && lid < b.count && front_of[b.first + lid] == b.member % MAX_CLUSTERS;
 }
 
 @compute @workgroup_size(REDUCE_WG)
@@ -252,15 +255,11 @@ fn cluster_sum(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
     if (g >= arrayLength(&blocks)) {
         return;
     }
-    let b = blocks[g];
-    let ml = lane_block(g);
-    enter_member(ml.x);
-    let i = b.first + lid;
     var v = vec2<f32>(0.0);
-    if (P.analysis == 1u && lid < b.count && front_of[i] == ml.y) {
-        v = pos[i];
+    if (in_lane(g, lid)) {
+        v = pos[blocks[g].first + lid];
     }
-    tree_block(lid, v, b.out);
+    tree_block(lid, v, blocks[g].out);
 }
 
 @compute @workgroup_size(REDUCE_WG)
@@ -270,16 +269,12 @@ fn cluster_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     if (g >= arrayLength(&blocks)) {
         return;
     }
-    let b = blocks[g];
-    let ml = lane_block(g);
-    enter_member(ml.x);
-    let i = b.first + lid;
     var v = vec2<f32>(0.0);
-    if (P.analysis == 1u && lid < b.count && front_of[i] == ml.y) {
-        let d = length(pos[i] - front_centre[b.member]);
+    if (in_lane(g, lid)) {
+        let d = length(pos[blocks[g].first + lid] - front_centre[blocks[g].member]);
         v = vec2<f32>(d, d * d);
     }
-    tree_block(lid, v, b.out);
+    tree_block(lid, v, blocks[g].out);
 }
 
 // Each cluster's centre (cluster::cluster_centre) from the saved sums: the

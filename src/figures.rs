@@ -170,16 +170,34 @@ pub fn panel_bounds(
     short.steps = steps.iter().copied().max().unwrap_or(0);
     let (mut engine, _) = Engine::new(&short, backend)?;
     let mut b = Bounds::EMPTY;
+    let done = at_steps(&short, &mut engine, steps, interrupt, |_, a, leaders| {
+        b = b.union(Bounds::of_frame(&short, leaders, &a.pos));
+    })?;
+    Ok(done.then_some(b))
+}
+
+/// Runs `engine` (of `sc`, at its initial state) up to `sc.steps`, calling
+/// `at(step, agents, leaders)` at each of `steps` (step 0 first when listed; a
+/// readback at each on the GPU). Returns false when interrupted.
+pub(crate) fn at_steps(
+    sc: &Scenario,
+    engine: &mut Engine,
+    steps: &[u32],
+    interrupt: Option<&Interrupt>,
+    mut at: impl FnMut(u32, &crate::state::Agents, &crate::state::Leaders),
+) -> Result<bool> {
     if steps.contains(&0) {
-        b = b.union(Bounds::of_frame(&short, &engine.leaders(), &engine.agents()?.pos));
+        let leaders = engine.leaders();
+        at(0, engine.agents()?, &leaders);
     }
     let mut failed = None;
     let mut stopped = false;
-    crate::run::simulate_with(&short, &mut engine, |_, e| {
-        if steps.contains(&e.step_index()) {
+    crate::run::simulate_with(sc, engine, |_, e| {
+        let step = e.step_index();
+        if steps.contains(&step) {
             let leaders = e.leaders();
             match e.agents() {
-                Ok(a) => b = b.union(Bounds::of_frame(&short, &leaders, &a.pos)),
+                Ok(a) => at(step, a, &leaders),
                 Err(err) => failed = Some(err),
             }
         }
@@ -188,7 +206,7 @@ pub fn panel_bounds(
     })?;
     match failed {
         Some(e) => Err(e),
-        None => Ok((!stopped).then_some(b)),
+        None => Ok(!stopped),
     }
 }
 

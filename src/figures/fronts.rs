@@ -96,27 +96,9 @@ type States = Vec<(u32, Agents, Leaders)>;
 /// keeping its states at `steps` (a readback at each on the GPU); `None`: interrupted.
 fn capture(sc: &Scenario, engine: &mut Engine, steps: &[u32], interrupt: Option<&Interrupt>) -> Result<Option<States>> {
     let mut states = Vec::with_capacity(steps.len());
-    if steps.contains(&0) {
-        states.push((0, engine.agents()?.clone(), engine.leaders()));
-    }
-    let mut failed = None;
-    let mut stopped = false;
-    crate::run::simulate_with(sc, engine, |_, e| {
-        let step = e.step_index();
-        if steps.contains(&step) {
-            let leaders = e.leaders();
-            match e.agents() {
-                Ok(a) => states.push((step, a.clone(), leaders)),
-                Err(err) => failed = Some(err),
-            }
-        }
-        stopped = crate::interrupt::requested(interrupt).is_some();
-        failed.is_none() && !stopped
-    })?;
-    match failed {
-        Some(e) => Err(e),
-        None => Ok((!stopped).then_some(states)),
-    }
+    let done =
+        super::at_steps(sc, engine, steps, interrupt, |step, a, leaders| states.push((step, a.clone(), *leaders)))?;
+    Ok(done.then_some(states))
 }
 
 /// The frames of `states`, each set into `engine` and drawn by its backend's renderer seen by `cam`.

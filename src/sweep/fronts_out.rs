@@ -153,17 +153,9 @@ pub struct FrontsSummary {
 
 /// Summaries of the rows, in the sweep's order of points.
 pub fn summarize_fronts(rows: &[FrontsRow]) -> Vec<FrontsSummary> {
-    let mut groups: Vec<((u32, Analysis), Vec<&FrontsRow>)> = Vec::new();
-    for r in rows {
-        let key = (r.point.angle.to_bits(), r.point.analysis);
-        match groups.iter_mut().find(|g| g.0 == key) {
-            Some(g) => g.1.push(r),
-            None => groups.push((key, vec![r])),
-        }
-    }
-    groups
+    super::outputs::group_in_order(rows, |r| (r.point.angle.to_bits(), r.point.analysis))
         .into_iter()
-        .map(|(_, g)| {
+        .map(|g| {
             let stat = |f: fn(&FrontsRow) -> f32| mean_std(&g.iter().map(|r| f(r) as f64).collect::<Vec<_>>());
             let firsts = |k: usize| g.iter().filter_map(|r| r.first_detected[k].map(f64::from)).collect::<Vec<_>>();
             let (f0, f1) = (firsts(0), firsts(1));

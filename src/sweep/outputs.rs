@@ -54,19 +54,24 @@ impl PointSummary {
     }
 }
 
-/// Summaries of the rows, in the sweep's order of points.
-pub fn summarize(rows: &[SweepRow]) -> Vec<PointSummary> {
-    let mut groups: Vec<((i32, u32), Vec<&SweepRow>)> = Vec::new();
+/// The rows grouped by `key`, the groups in the order of their first row.
+pub(crate) fn group_in_order<R, K: PartialEq>(rows: &[R], key: impl Fn(&R) -> K) -> Vec<Vec<&R>> {
+    let mut groups: Vec<(K, Vec<&R>)> = Vec::new();
     for r in rows {
-        let key = (r.point.delta_d, r.point.f_scale_factor.to_bits());
-        match groups.iter_mut().find(|g| g.0 == key) {
+        let k = key(r);
+        match groups.iter_mut().find(|g| g.0 == k) {
             Some(g) => g.1.push(r),
-            None => groups.push((key, vec![r])),
+            None => groups.push((k, vec![r])),
         }
     }
-    groups
+    groups.into_iter().map(|(_, g)| g).collect()
+}
+
+/// Summaries of the rows, in the sweep's order of points.
+pub fn summarize(rows: &[SweepRow]) -> Vec<PointSummary> {
+    group_in_order(rows, |r| (r.point.delta_d, r.point.f_scale_factor.to_bits()))
         .into_iter()
-        .map(|(_, g)| {
+        .map(|g| {
             let lqi: Vec<f64> = g.iter().map(|r| r.lqi as f64).collect();
             let ct: Vec<f64> = g.iter().filter_map(|r| r.ct.map(|c| c as f64)).collect();
             PointSummary {
