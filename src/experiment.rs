@@ -283,7 +283,8 @@ impl StatSpec {
         Ok(())
     }
 
-    fn selects(&self, l: &MemberLabel) -> bool {
+    /// Whether the member labelled `l` is in the statistic's selection.
+    pub fn selects(&self, l: &MemberLabel) -> bool {
         self.delta_d.is_none_or(|d| l.delta_d == Some(d))
             && self.f_scale_factor.is_none_or(|f| l.f_scale_factor.is_some_and(|g| (g - f).abs() <= 1e-6 * f.abs()))
     }

@@ -18,13 +18,45 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::experiment::{run_all, ExperimentSpec, Loaded, StatSpec};
+use crate::experiment::{run_all, ExperimentSpec, Loaded, MemberResult, StatSpec};
 use crate::run::BackendChoice;
 
 /// Loss of an evaluation whose scenario is invalid (for example unstable damping).
 pub const INVALID_LOSS: f64 = 1e9;
 /// Weight of the squared distance outside the unit cube.
 const BOUND_PENALTY: f64 = 100.0;
+/// Loss added to a point that misses a constraint, above any feasible point's
+/// (whose target loss is capped just below it).
+pub const INFEASIBLE_LOSS: f64 = 1e6;
+
+/// The loss of a point whose objectives have the values `vals`, by the
+/// feasibility rule (Deb 2000): a feasible point scores its targets' loss
+/// (capped below [`INFEASIBLE_LOSS`]); a point that misses a constraint scores
+/// `INFEASIBLE_LOSS` plus its constraints' violation `sum (distance /
+/// tolerance)^2`, so every feasible point beats every infeasible one, and among
+/// infeasible points the one nearer to keeping the claims wins, which leads
+/// the search back into the feasible set. A penalty would instead trade a
+/// broken constraint against targets met, which is how a fit of figure 3 alone
+/// bought figure 3 by breaking the defense (docs/model.md).
+pub fn score(objectives: &[Objective], vals: &[f64]) -> f64 {
+    let mut target = 0.0;
+    let mut violation = 0.0;
+    let mut feasible = true;
+    for (o, &x) in objectives.iter().zip(vals) {
+        match o.role {
+            Role::Target => target += o.loss(x),
+            Role::Constraint => {
+                feasible &= o.feasible(x);
+                violation += o.loss(x);
+            }
+        }
+    }
+    if feasible {
+        target.min(INFEASIBLE_LOSS * 0.999_999)
+    } else {
+        INFEASIBLE_LOSS + violation.min(INVALID_LOSS - INFEASIBLE_LOSS)
+    }
+}
 
 /// The optimiser.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -155,12 +187,135 @@ pub struct FitFile {
     /// Fitted parameters.
     #[serde(rename = "parameter")]
     pub parameters: Vec<ParamSpec>,
-    /// Experiments.
-    #[serde(rename = "experiment")]
+    /// Experiments of the file's own targets.
+    #[serde(rename = "experiment", default)]
     pub experiments: Vec<ExperimentSpec>,
-    /// Targets.
-    #[serde(rename = "target")]
+    /// The file's own targets (statistics of its experiments).
+    #[serde(rename = "target", default)]
     pub targets: Vec<TargetSpec>,
+    /// The report's claims (`skinswarm reproduce`) as targets and constraints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub claims: Option<ClaimsSpec>,
+    /// The budget of `fit --reach`'s search per missed claim.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reach: Option<Budget>,
+}
+
+/// The report's claims that a fit targets or must keep (`[claims]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClaimsSpec {
+    /// Claim ids fitted (an id, or a prefix ending in `*`), each `weight (distance / tolerance)^2`.
+    #[serde(default)]
+    pub targets: Vec<String>,
+    /// Claim ids the fitted set must keep (feasibility rule: see [`crate::fit`]).
+    #[serde(default)]
+    pub constraints: Vec<String>,
+    /// The claim experiments run seeds 1..=seeds, as `reproduce --seeds`.
+    #[serde(default = "claim_seeds")]
+    pub seeds: u64,
+    /// Directory of the scenarios the claim experiments run, relative to the fit file (default: its own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenarios: Option<PathBuf>,
+}
+
+fn claim_seeds() -> u64 {
+    crate::claims::DEFAULT_SEEDS
+}
+
+/// Whether an objective is minimised or kept.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Its loss is minimised.
+    Target,
+    /// It must be met; a point that misses it is infeasible.
+    Constraint,
+}
+
+/// What an objective measures: a target of the file, or a claim of the report.
+#[derive(Clone, Debug)]
+pub enum Measure {
+    /// A `[[target]]` of the fit file.
+    File(TargetSpec),
+    /// A claim of the report.
+    Claim(crate::claims::Claim),
+}
+
+/// One column of fit.csv: a target or a constraint.
+#[derive(Clone, Debug)]
+pub struct Objective {
+    /// Its name in fit.csv (a target's name, or the claim's id).
+    pub name: String,
+    /// Target or constraint.
+    pub role: Role,
+    /// What it measures.
+    pub measure: Measure,
+}
+
+impl Objective {
+    /// Its value over the experiments' results.
+    pub fn value(&self, experiments: &[Loaded], results: &[Vec<MemberResult>]) -> f64 {
+        match &self.measure {
+            Measure::File(t) => t.of.value(experiments, results).mean,
+            Measure::Claim(c) => c.value(experiments, results).mean,
+        }
+    }
+
+    /// Whether `x` meets the objective: its claim's band, or its target's value or band (zero loss).
+    pub fn met(&self, x: f64) -> bool {
+        match &self.measure {
+            Measure::Claim(c) => c.met(x),
+            Measure::File(t) => t.loss(x) == 0.0,
+        }
+    }
+
+    /// Whether `x` keeps the objective (a target always does; a constraint when its claim is met).
+    pub fn feasible(&self, x: f64) -> bool {
+        match (&self.measure, self.role) {
+            (_, Role::Target) => true,
+            (Measure::Claim(c), Role::Constraint) => c.met(x),
+            (Measure::File(t), Role::Constraint) => t.loss(x) == 0.0,
+        }
+    }
+
+    /// `weight (distance / tolerance)^2` of the value `x` (0 when it is met).
+    pub fn loss(&self, x: f64) -> f64 {
+        match &self.measure {
+            Measure::File(t) => t.loss(x),
+            Measure::Claim(c) => (c.distance(x) / c.tolerance).powi(2),
+        }
+    }
+}
+
+/// The roles the `[claims]` of a fit file give the report's claims (see [`claim_roles`]).
+#[derive(Clone, Debug, Default)]
+pub struct ClaimRoles {
+    /// Target patterns.
+    pub targets: Vec<String>,
+    /// Constraint patterns.
+    pub constraints: Vec<String>,
+}
+
+impl ClaimRoles {
+    /// `target`, `constraint` or `held out`.
+    pub fn of(&self, c: &crate::claims::Claim) -> &'static str {
+        if self.targets.iter().any(|p| crate::claims::matches(&c.id, p)) {
+            "target"
+        } else if self.constraints.iter().any(|p| crate::claims::matches(&c.id, p)) {
+            "constraint"
+        } else {
+            "held out"
+        }
+    }
+}
+
+/// The claim patterns of the fit file at `path` (empty when it has no `[claims]`).
+pub fn claim_roles(path: &Path) -> Result<ClaimRoles> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let file: FitFile = toml::from_str(&text)
+        .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
+    Ok(file.claims.map_or_else(ClaimRoles::default, |c| ClaimRoles { targets: c.targets, constraints: c.constraints }))
 }
 
 fn seed_one() -> u64 {
@@ -180,6 +335,12 @@ pub struct Fit {
     pub overlays: Vec<PathBuf>,
     /// The experiments at the start point (for the manifest and the overlay's reference).
     pub start: Vec<Loaded>,
+    /// The targets and constraints, in fit.csv's order: the file's targets, then the claims'.
+    pub objectives: Vec<Objective>,
+    /// The start point in the unit cube, when it is not the parameters' `start` (`fit --reach`).
+    pub start_at: Option<Vec<f64>>,
+    /// End at the first point that meets every objective (`fit --reach`).
+    pub stop_when_met: bool,
 }
 
 fn invalid(path: &Path, key: &str, value: impl ToString, allowed: &str) -> Error {
@@ -193,7 +354,36 @@ impl Fit {
         let file: FitFile = toml::from_str(&text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         check_file(&file, path)?;
-        let mut fit = Fit { file, path: path.to_path_buf(), overlays: overlays.to_vec(), start: Vec::new() };
+        let mut fit = Fit {
+            file,
+            path: path.to_path_buf(),
+            overlays: overlays.to_vec(),
+            start: Vec::new(),
+            objectives: Vec::new(),
+            start_at: None,
+            stop_when_met: false,
+        };
+        fit.objectives = fit
+            .file
+            .targets
+            .iter()
+            .map(|t| Objective { name: t.name.clone(), role: Role::Target, measure: Measure::File(t.clone()) })
+            .collect();
+        if let Some(c) = &fit.file.claims {
+            let u0 = fit.start_unit();
+            let steps = crate::claims::barrier_steps(&fit.claim_dir(), overlays, &fit.overrides(&u0))?;
+            let all = crate::claims::all(steps);
+            let targets = crate::claims::select(&all, &c.targets, path, "claims.targets")?;
+            let constraints = crate::claims::select(&all, &c.constraints, path, "claims.constraints")?;
+            if let Some(both) = targets.iter().find(|t| constraints.iter().any(|k| k.id == t.id)) {
+                return Err(invalid(path, "claims.constraints", &both.id, "claims that are not also targets"));
+            }
+            for (list, role) in [(targets, Role::Target), (constraints, Role::Constraint)] {
+                for cl in list {
+                    fit.objectives.push(Objective { name: cl.id.clone(), role, measure: Measure::Claim(cl.clone()) });
+                }
+            }
+        }
         let u0 = fit.start_unit();
         fit.start = fit.load_experiments(&fit.overrides(&u0))?;
         for (i, t) in fit.file.targets.iter().enumerate() {
@@ -202,9 +392,52 @@ impl Fit {
         Ok(fit)
     }
 
+    /// A fit of the same parameters, bounds and experiments with `objectives`
+    /// instead of the file's, started at `u` (the searches of `fit --reach`).
+    /// With `stop_when_met` the search ends at the first point that meets every objective.
+    pub fn aimed_at(&self, objectives: Vec<Objective>, u: Vec<f64>, budget: Budget, stop_when_met: bool) -> Fit {
+        let mut file = self.file.clone();
+        file.budget = budget;
+        Fit {
+            file,
+            path: self.path.clone(),
+            overlays: self.overlays.clone(),
+            start: self.start.clone(),
+            objectives,
+            start_at: Some(u),
+            stop_when_met,
+        }
+    }
+
+    /// The directory of the claim experiments' scenarios.
+    pub fn claim_dir(&self) -> PathBuf {
+        let dir = self.path.parent().unwrap_or(Path::new("."));
+        match self.file.claims.as_ref().and_then(|c| c.scenarios.as_ref()) {
+            Some(s) => dir.join(s),
+            None => dir.to_path_buf(),
+        }
+    }
+
     /// The start point in the unit cube.
     pub fn start_unit(&self) -> Vec<f64> {
+        if let Some(u) = &self.start_at {
+            return u.clone();
+        }
         self.file.parameters.iter().map(|p| p.start.map_or(0.5, |s| p.unit(s))).collect()
+    }
+
+    /// The unit coordinates of the values an overlay gives the parameters' first
+    /// keys (a parameter the overlay does not set keeps its start).
+    pub fn unit_of_overlay(&self, overlay: &Path) -> Result<Vec<f64>> {
+        let sets = crate::overlay::to_overrides(overlay)?;
+        let start = self.start_unit();
+        let mut u = Vec::new();
+        for (p, &u0) in self.file.parameters.iter().zip(&start) {
+            let prefix = format!("{}=", p.keys[0]);
+            let v = sets.iter().find_map(|s| s.strip_prefix(&prefix)).and_then(|v| v.trim().parse::<f64>().ok());
+            u.push(v.map_or(u0, |x| p.unit(x).clamp(0.0, 1.0)));
+        }
+        Ok(u)
     }
 
     /// The `key=value` overrides of the point `u` (clamped to the cube).
@@ -220,18 +453,75 @@ impl Fit {
     /// The experiments with the overrides applied.
     pub fn load_experiments(&self, overrides: &[String]) -> Result<Vec<Loaded>> {
         let dir = self.path.parent().unwrap_or(Path::new("."));
-        self.file.experiments.iter().map(|e| e.load(dir, &self.overlays, overrides, &self.path)).collect()
+        let mut out: Vec<Loaded> = self
+            .file
+            .experiments
+            .iter()
+            .map(|e| e.load(dir, &self.overlays, overrides, &self.path))
+            .collect::<Result<_>>()?;
+        let claims: Vec<&crate::claims::Claim> = self
+            .objectives
+            .iter()
+            .filter_map(|o| match &o.measure {
+                Measure::Claim(c) => Some(c),
+                Measure::File(_) => None,
+            })
+            .collect();
+        if !claims.is_empty() {
+            let mut names: Vec<&str> = claims.iter().flat_map(|c| c.experiments()).collect();
+            names.sort_unstable();
+            names.dedup();
+            let seeds: Vec<u64> = (1..=self.file.claims.as_ref().map_or(claim_seeds(), |c| c.seeds)).collect();
+            let mut loaded = crate::claims::load_experiments(
+                &self.claim_dir(),
+                &self.overlays,
+                overrides,
+                &seeds,
+                Some(&names),
+                &self.path,
+            )?;
+            // Only the members some objective reads (a few of figure 3's points need not run the whole sweep).
+            crate::claims::prune_to(&mut loaded, &claims);
+            out.extend(loaded);
+        }
+        Ok(out)
     }
 }
 
 fn check_file(f: &FitFile, path: &Path) -> Result<()> {
-    if f.parameters.is_empty() || f.experiments.is_empty() || f.targets.is_empty() {
+    let claim_targets = f.claims.as_ref().map_or(0, |c| c.targets.len());
+    if f.parameters.is_empty() || (f.targets.is_empty() && claim_targets == 0) {
         return Err(invalid(
             path,
-            "parameter / experiment / target",
+            "parameter / target",
             "[]",
-            "at least one [[parameter]], [[experiment]] and [[target]]",
+            "at least one [[parameter]], and at least one [[target]] or claim in claims.targets",
         ));
+    }
+    if !f.targets.is_empty() && f.experiments.is_empty() {
+        return Err(invalid(path, "experiment", "[]", "at least one [[experiment]] for the [[target]] tables"));
+    }
+    if let Some(c) = &f.claims {
+        if !(1..=1000).contains(&c.seeds) {
+            return Err(invalid(path, "claims.seeds", c.seeds, "an integer in [1, 1000]"));
+        }
+        let reserved: Vec<String> = crate::claims::experiment_specs(&[1]).into_iter().map(|e| e.name).collect();
+        if let Some(e) = f.experiments.iter().find(|e| reserved.contains(&e.name)) {
+            return Err(invalid(
+                path,
+                "experiment.name",
+                &e.name,
+                &format!("a name other than the claim experiments' ({})", reserved.join(", ")),
+            ));
+        }
+    }
+    if let Some(r) = &f.reach {
+        if !(1..=1_000_000).contains(&r.evaluations) {
+            return Err(invalid(path, "reach.evaluations", r.evaluations, "an integer in [1, 1000000]"));
+        }
+        if r.seconds.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+            return Err(invalid(path, "reach.seconds", r.seconds.unwrap_or(0.0), "a finite number > 0"));
+        }
     }
     if !(1..=1_000_000).contains(&f.budget.evaluations) {
         return Err(invalid(path, "budget.evaluations", f.budget.evaluations, "an integer in [1, 1000000]"));
@@ -313,6 +603,8 @@ pub struct Evaluation {
     pub secs: f64,
     /// Why the point is invalid, if it is.
     pub invalid: Option<String>,
+    /// Whether every constraint is met (true when there are none).
+    pub feasible: bool,
 }
 
 /// Why a fit stopped.
@@ -325,6 +617,8 @@ pub enum Stop {
     Seconds,
     /// Interrupted (Ctrl-C); the evaluations so far are kept.
     Interrupted,
+    /// Every objective was met (a search of `fit --reach`).
+    Met,
 }
 
 /// Runs evaluations within the budget and records them.
@@ -396,17 +690,23 @@ impl<'a> Evaluator<'a> {
                     return None;
                 }
                 Ok(Some(results)) => {
-                    let vals: Vec<f64> =
-                        self.fit.file.targets.iter().map(|t| t.of.value(&exps, &results).mean).collect();
-                    let loss = self.fit.file.targets.iter().zip(&vals).map(|(t, &v)| t.loss(v)).sum::<f64>();
-                    (vals, loss, None)
+                    let vals: Vec<f64> = self.fit.objectives.iter().map(|o| o.value(&exps, &results)).collect();
+                    (vals.clone(), score(&self.fit.objectives, &vals), None)
                 }
             },
         };
         // A state that left the finite numbers scores as an invalid point (and keeps CMA-ES going).
         let loss = if loss.is_nan() { INVALID_LOSS } else { loss.min(INVALID_LOSS) } + penalty;
         let index = self.records.len();
-        self.records.push(Evaluation { index, params, targets, loss, secs: t0.elapsed().as_secs_f64(), invalid });
+        let feasible = !targets.is_empty() && self.fit.objectives.iter().zip(&targets).all(|(o, &x)| o.feasible(x));
+        let secs = t0.elapsed().as_secs_f64();
+        let met = self.fit.stop_when_met
+            && !targets.is_empty()
+            && self.fit.objectives.iter().zip(&targets).all(|(o, &x)| o.met(x));
+        self.records.push(Evaluation { index, params, targets, loss, secs, invalid, feasible });
+        if met {
+            self.stop = Some(Stop::Met);
+        }
         (self.on_eval)(&self.records);
         Some(loss)
     }

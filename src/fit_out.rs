@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::fit::{optimise, Evaluation, Evaluator, Fit, FitFile, Stop};
+use crate::fit::{optimise, Evaluation, Evaluator, Fit, FitFile, Role, Stop};
 use crate::output::{rfc3339, write_atomic};
 use crate::run::BackendChoice;
 
@@ -25,28 +25,41 @@ pub struct FitReport {
     pub secs: f64,
 }
 
-/// The header of `fit.csv`: `eval`, the parameters (first key of each), the targets, `loss, seconds, invalid`.
-pub fn csv_header(f: &FitFile) -> String {
+fn has_constraints(fit: &Fit) -> bool {
+    fit.objectives.iter().any(|o| o.role == Role::Constraint)
+}
+
+/// The header of `fit.csv`: `eval`, the parameters (first key of each), the
+/// objectives (targets, then constraints), `loss`, `feasible` (only when the fit
+/// has constraints), `seconds, invalid`.
+pub fn csv_header(fit: &Fit) -> String {
     let mut cols = vec!["eval".to_string()];
-    cols.extend(f.parameters.iter().map(|p| p.keys[0].clone()));
-    cols.extend(f.targets.iter().map(|t| t.name.clone()));
-    cols.extend(["loss", "seconds", "invalid"].map(String::from));
+    cols.extend(fit.file.parameters.iter().map(|p| p.keys[0].clone()));
+    cols.extend(fit.objectives.iter().map(|o| o.name.clone()));
+    cols.push("loss".into());
+    if has_constraints(fit) {
+        cols.push("feasible".into());
+    }
+    cols.extend(["seconds", "invalid"].map(String::from));
     cols.join(",")
 }
 
 /// `fit.csv` for the evaluations so far.
-pub fn csv(f: &FitFile, records: &[Evaluation]) -> String {
-    let mut s = csv_header(f);
+pub fn csv(fit: &Fit, records: &[Evaluation]) -> String {
+    let mut s = csv_header(fit);
     s.push('\n');
     for e in records {
         let mut cols = vec![e.index.to_string()];
         cols.extend(e.params.iter().map(|x| (*x as f32).to_string()));
         if e.targets.is_empty() {
-            cols.extend(f.targets.iter().map(|_| "nan".to_string()));
+            cols.extend(fit.objectives.iter().map(|_| "nan".to_string()));
         } else {
             cols.extend(e.targets.iter().map(|x| format!("{x:.6}")));
         }
         cols.push(format!("{:.6}", e.loss));
+        if has_constraints(fit) {
+            cols.push(e.feasible.to_string());
+        }
         cols.push(format!("{:.3}", e.secs));
         // The reason, without the characters that would break the row.
         cols.push(e.invalid.as_deref().unwrap_or("").replace([',', '"', '\n'], " "));
@@ -90,8 +103,16 @@ pub fn best_overlay(fit: &Fit, best: &Evaluation, command: &str) -> Result<Strin
         best.loss,
         best.index
     );
-    for (t, v) in fit.file.targets.iter().zip(&best.targets) {
-        head.push_str(&format!("#   {} = {v:.4}\n", t.name));
+    if has_constraints(fit) {
+        let kept = if best.feasible { "keeps every constraint" } else { "MISSES a constraint" };
+        head.push_str(&format!("# The best point {kept}.\n"));
+    }
+    for (o, v) in fit.objectives.iter().zip(&best.targets) {
+        let role = match o.role {
+            Role::Target => "",
+            Role::Constraint => " (constraint)",
+        };
+        head.push_str(&format!("#   {} = {v:.4}{role}\n", o.name));
     }
     Ok(format!("{head}\n{body}"))
 }
@@ -110,7 +131,7 @@ pub fn run_fit(
     let mut write_err: Option<Error> = None;
     let budget = fit.file.budget.evaluations;
     let on_eval = Box::new(|records: &[Evaluation]| {
-        if let Err(e) = write_atomic(&csv_path, csv(&fit.file, records).as_bytes()) {
+        if let Err(e) = write_atomic(&csv_path, csv(fit, records).as_bytes()) {
             write_err.get_or_insert(e);
         }
         if progress {
@@ -128,7 +149,7 @@ pub fn run_fit(
         return Err(e);
     }
     let stop = stop.unwrap_or(Stop::Evaluations);
-    write_atomic(&csv_path, csv(&fit.file, &records).as_bytes())?;
+    write_atomic(&csv_path, csv(fit, &records).as_bytes())?;
     let best = records.iter().min_by(|a, b| a.loss.total_cmp(&b.loss).then(a.index.cmp(&b.index))).cloned();
     if let Some(b) = &best {
         write_atomic(&out.join("best.toml"), best_overlay(fit, b, command)?.as_bytes())?;
@@ -180,7 +201,8 @@ fn write_manifest(
         evaluation: usize,
         loss: f64,
         params: Vec<(String, f64)>,
-        targets: Vec<(&'a str, f64)>,
+        feasible: bool,
+        targets: Vec<(&'a str, Role, f64)>,
     }
     #[derive(Serialize)]
     struct Manifest<'a> {
@@ -225,7 +247,8 @@ fn write_manifest(
             evaluation: b.index,
             loss: b.loss,
             params: f.parameters.iter().zip(&b.params).map(|(p, &x)| (p.keys.join(" "), x)).collect(),
-            targets: f.targets.iter().zip(&b.targets).map(|(t, &v)| (t.name.as_str(), v)).collect(),
+            feasible: b.feasible,
+            targets: fit.objectives.iter().zip(&b.targets).map(|(o, &v)| (o.name.as_str(), o.role, v)).collect(),
         }),
         backend: format!("{backend:?}").to_lowercase(),
         threads: rayon::current_num_threads(),

@@ -34,12 +34,44 @@ pub struct FitArgs {
     /// No line per evaluation.
     #[arg(long, short)]
     quiet: bool,
+    /// Instead of fitting: from this calibrated overlay, search for every claim of the
+    /// report it misses, each claim alone, within the fit's bounds (`[reach]` budget per
+    /// claim); writes reach.csv and reach.json [default out: output/fit-<stem>-reach/].
+    #[arg(long, value_name = "OVERLAY")]
+    reach: Option<PathBuf>,
 }
 
 /// Runs `fit` to its budget (or a signal) and writes its files.
 pub fn exec(a: FitArgs) -> anyhow::Result<ExitCode> {
-    let FitArgs { fit, out, overlay, evaluations, backend, force, quiet } = a;
+    let FitArgs { fit, out, overlay, evaluations, backend, force, quiet, reach } = a;
     let mut f = skinswarm::fit::Fit::load(&fit, &overlay)?;
+    if let Some(from) = reach {
+        if let Some(n) = evaluations {
+            f.file.reach = Some(skinswarm::fit::Budget { evaluations: n.max(1), seconds: None });
+        }
+        let out = out.unwrap_or_else(|| {
+            let d = skinswarm::fit_out::default_out(&fit);
+            d.with_file_name(format!("{}-reach", d.file_name().map_or("fit".into(), |n| n.to_string_lossy())))
+        });
+        skinswarm::rundir::prepare_out_dir(&out, force)?;
+        let stop = Interrupt::install()?;
+        let r = skinswarm::reach::run_reach(&f, &from, &out, backend, Some(stop.clone()), !quiet)?;
+        let met = r.rows.iter().filter(|x| x.met).count();
+        eprintln!(
+            "fit --reach: {} claims missed by {}; {} searched, {met} met, {} not reached; {} evaluations in {:.1} s -> {}",
+            r.missed,
+            from.display(),
+            r.rows.len(),
+            r.rows.len() - met,
+            r.evaluations,
+            r.secs,
+            out.join("reach.csv").display()
+        );
+        if r.interrupted {
+            return Ok(exit_for(stop.signal().unwrap_or(Signal::Int)));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     if let Some(n) = evaluations {
         if n == 0 {
             return Err(Error::BadOption { option: "--evaluations", message: "must be at least 1".into() }.into());

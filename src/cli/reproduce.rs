@@ -32,11 +32,29 @@ pub struct ReproduceArgs {
     /// Backend of the ensembles: cpu (the default), gpu, or auto.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: BackendChoice,
+    /// The fit file whose `[claims]` give each claim its role (target, constraint, held out);
+    /// `none` for no roles [default: scenarios/fit_paper.toml where it exists].
+    #[arg(long, value_name = "FILE")]
+    fit: Option<String>,
+    /// The `reach.csv` of `skinswarm fit --reach` for the column `best reachable`; `none` for
+    /// no column values [default: scenarios/overlays/paper_reach.csv where it exists].
+    #[arg(long, value_name = "FILE")]
+    reach: Option<String>,
+}
+
+/// An optional input: `none` is none, a given path must exist (it is checked when read),
+/// and with nothing given the default is used where it exists.
+fn optional_input(given: Option<String>, default: &str) -> Option<PathBuf> {
+    match given.as_deref() {
+        Some("none") => None,
+        Some(p) => Some(PathBuf::from(p)),
+        None => Some(PathBuf::from(default)).filter(|p| p.is_file()),
+    }
 }
 
 /// Runs `reproduce`.
 pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
-    let ReproduceArgs { out, report, overlay, seeds, scenarios, backend } = a;
+    let ReproduceArgs { out, report, overlay, seeds, scenarios, backend, fit, reach } = a;
     if !(1..=1000).contains(&seeds) {
         return Err(Error::BadOption { option: "--seeds", message: format!("{seeds}: allowed 1..=1000") }.into());
     }
@@ -52,6 +70,8 @@ pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
         report: report.clone(),
         backend,
         interrupt: Some(stop.clone()),
+        fit: optional_input(fit, "scenarios/fit_paper.toml"),
+        reach: optional_input(reach, "scenarios/overlays/paper_reach.csv"),
     };
     if !skinswarm::reproduce::reproduce(&opts)? {
         eprintln!("reproduce: interrupted; nothing written");
