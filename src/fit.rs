@@ -196,9 +196,37 @@ pub struct FitFile {
     /// The report's claims (`skinswarm reproduce`) as targets and constraints.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub claims: Option<ClaimsSpec>,
-    /// The budget of `fit --reach`'s search per missed claim.
+    /// The searches of `fit --reach`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub reach: Option<Budget>,
+    pub reach: Option<ReachSpec>,
+}
+
+/// The searches of `fit --reach` (`[reach]`): which missed claims, and the budget of each.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReachSpec {
+    /// Evaluations per claim at most (a search stops early once its claim is met).
+    #[serde(default = "reach_evaluations")]
+    pub evaluations: u32,
+    /// Wall-clock seconds per claim at most.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
+    /// The missed claims searched (ids or prefixes ending in `*`; default every one).
+    #[serde(default = "every_claim")]
+    pub claims: Vec<String>,
+}
+
+impl Default for ReachSpec {
+    fn default() -> Self {
+        ReachSpec { evaluations: reach_evaluations(), seconds: None, claims: every_claim() }
+    }
+}
+
+fn reach_evaluations() -> u32 {
+    60
+}
+fn every_claim() -> Vec<String> {
+    vec!["*".into()]
 }
 
 /// The report's claims that a fit targets or must keep (`[claims]`).
@@ -516,6 +544,8 @@ fn check_file(f: &FitFile, path: &Path) -> Result<()> {
         }
     }
     if let Some(r) = &f.reach {
+        let all = crate::claims::all(300);
+        crate::claims::select(&all, &r.claims, path, "reach.claims")?;
         if !(1..=1_000_000).contains(&r.evaluations) {
             return Err(invalid(path, "reach.evaluations", r.evaluations, "an integer in [1, 1000000]"));
         }

@@ -19,12 +19,9 @@ use serde::Serialize;
 
 use crate::claims::Claim;
 use crate::error::{Error, Result};
-use crate::fit::{optimise, Budget, Evaluation, Evaluator, Fit, Measure, Objective, Role, Stop};
+use crate::fit::{optimise, Budget, Evaluation, Evaluator, Fit, Measure, Objective, ReachSpec, Role, Stop};
 use crate::output::write_atomic;
 use crate::run::BackendChoice;
-
-/// The `[reach]` budget when the fit file gives none.
-pub const DEFAULT_BUDGET: u32 = 60;
 
 /// One missed claim's search.
 #[derive(Clone, Debug, PartialEq)]
@@ -217,7 +214,7 @@ fn probe(
 pub struct ReachReport {
     /// A row per missed claim searched.
     pub rows: Vec<ReachRow>,
-    /// Claims the calibrated set misses.
+    /// Claims the calibrated set misses (of those `[reach] claims` names).
     pub missed: usize,
     /// Evaluations in all (probes included).
     pub evaluations: usize,
@@ -240,7 +237,8 @@ pub fn run_reach(
     let u0 = fit.unit_of_overlay(from)?;
     let all = all_claims(fit)?;
     let params: Vec<String> = fit.file.parameters.iter().map(|p| p.keys[0].clone()).collect();
-    let budget = fit.file.reach.clone().unwrap_or(Budget { evaluations: DEFAULT_BUDGET, seconds: None });
+    let spec = fit.file.reach.clone().unwrap_or_default();
+    let budget = Budget { evaluations: spec.evaluations, seconds: spec.seconds };
     let stopped = |i: &Option<crate::interrupt::Interrupt>| i.as_ref().is_some_and(|f| f.is_set());
     let mut report = ReachReport { rows: Vec::new(), missed: 0, evaluations: 0, secs: 0.0, interrupted: false };
     let Some(start) = probe(fit, &all, &u0, backend, interrupt.clone())? else {
@@ -250,7 +248,8 @@ pub fn run_reach(
         });
     };
     report.evaluations += 1;
-    let missed: Vec<usize> = (0..all.len()).filter(|&k| !all[k].met(start.targets[k])).collect();
+    let wanted = |k: usize| spec.claims.iter().any(|p| crate::claims::matches(&all[k].name, p));
+    let missed: Vec<usize> = (0..all.len()).filter(|&k| !all[k].met(start.targets[k]) && wanted(k)).collect();
     report.missed = missed.len();
     for (n, &k) in missed.iter().enumerate() {
         if stopped(&interrupt) {
@@ -317,7 +316,7 @@ pub fn run_reach(
     }
     report.secs = t0.elapsed().as_secs_f64();
     write_atomic(&out.join("reach.csv"), csv(&params, &report.rows).as_bytes())?;
-    write_manifest(fit, from, out, &budget, &report, backend)?;
+    write_manifest(fit, from, out, (&budget, &spec), &report, backend)?;
     Ok(report)
 }
 
@@ -325,7 +324,7 @@ fn write_manifest(
     fit: &Fit,
     from: &Path,
     out: &Path,
-    budget: &Budget,
+    (budget, spec): (&Budget, &ReachSpec),
     r: &ReachReport,
     backend: BackendChoice,
 ) -> Result<()> {
@@ -334,6 +333,7 @@ fn write_manifest(
         fit_file: String,
         from: String,
         budget_per_claim: &'a Budget,
+        claims: &'a [String],
         optimiser: String,
         missed: usize,
         searched: usize,
@@ -350,6 +350,7 @@ fn write_manifest(
         fit_file: fit.path.display().to_string(),
         from: from.display().to_string(),
         budget_per_claim: budget,
+        claims: &spec.claims,
         optimiser: format!("{:?}, seed {}, initial step {}", fit.file.optimiser, fit.file.seed, fit.file.initial_step),
         missed: r.missed,
         searched: r.rows.len(),

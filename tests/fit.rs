@@ -201,3 +201,190 @@ fn tdt_readings() {
         }
     }
 }
+
+#[test]
+fn the_claims_have_stable_unique_ids_and_patterns_select_them() {
+    use skinswarm::claims::{all, select};
+    let claims = all(300);
+    // The report's 38 claims (docs/reproduction.md), each with its own id.
+    assert_eq!(claims.len(), 38);
+    let mut ids: Vec<&str> = claims.iter().map(|c| c.id.as_str()).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), 38, "duplicate claim ids");
+    let file = Path::new("f.toml");
+    let pick = |p: &[&str]| {
+        let p: Vec<String> = p.iter().map(|s| s.to_string()).collect();
+        select(&claims, &p, file, "claims.targets").map(|v| v.iter().map(|c| c.id.clone()).collect::<Vec<_>>())
+    };
+    // Figure 3a: LQI and CT at three shifts, the ordering, and the three rows at +1 and +2.
+    assert_eq!(pick(&["fig3a.*"]).unwrap().len(), 10);
+    assert_eq!(pick(&["fig3b.*"]).unwrap().len(), 10);
+    assert_eq!(pick(&["sim3.tdt.*"]).unwrap().len(), 3);
+    // A claim named twice is selected once; an exact id is exact.
+    assert_eq!(pick(&["sim3.dsr", "sim3.*"]).unwrap().len(), 7);
+    assert_eq!(pick(&["fig2.ct"]).unwrap(), vec!["fig2.ct".to_string()]);
+    // A pattern that matches nothing names the key and lists the ids.
+    let e = pick(&["fig9.*"]).unwrap_err().to_string();
+    assert!(e.contains("claims.targets") && e.contains("fig9.*") && e.contains("sim5.drur"), "{e}");
+}
+
+#[test]
+fn the_feasibility_rule_puts_every_feasible_point_first() {
+    use skinswarm::claims::all;
+    use skinswarm::fit::{score, Measure, Objective, Role, INFEASIBLE_LOSS};
+    let claims = all(300);
+    let get = |id: &str| claims.iter().find(|c| c.id == id).unwrap().clone();
+    let obj = |id: &str, role| Objective { name: id.into(), role, measure: Measure::Claim(get(id)) };
+    // Target: CT at delta_d = 0 in [42, 80], tolerance 10. Constraint: DSR = 1, tolerance 0.01.
+    let objs = [obj("fig3a.ct.d0", Role::Target), obj("sim3.dsr", Role::Constraint)];
+    // Feasible: the target's loss alone, (42 - 12) / 10 squared = 9.
+    assert!((score(&objs, &[12.0, 1.0]) - 9.0).abs() < 1e-12);
+    // A feasible point far from the target still beats an infeasible one that meets it.
+    let far = score(&objs, &[1000.0, 1.0]);
+    let broken = score(&objs, &[60.0, 0.99]);
+    assert!(far < broken, "{far} {broken}");
+    // Infeasible: the offset plus the violation, (1 - 0.98) / 0.01 squared = 4, whatever the target.
+    assert!((score(&objs, &[60.0, 0.98]) - (INFEASIBLE_LOSS + 4.0)).abs() < 1e-6);
+    assert!((score(&objs, &[12.0, 0.98]) - (INFEASIBLE_LOSS + 4.0)).abs() < 1e-6);
+    // Nearer to keeping the constraint is better among infeasible points.
+    assert!(score(&objs, &[60.0, 0.99]) < score(&objs, &[60.0, 0.98]));
+}
+
+/// A fit of two of the report's claims: figure 2's CT as the target, the outer
+/// ring's radius as a constraint, one seed, the shipped scenarios.
+fn claims_fit(dir: &Path, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"
+budget = {{ evaluations = 6 }}
+initial_step = 0.5
+
+[[parameter]]
+keys = ["defense.v_max"]
+min = 1.0
+max = 10.0
+scale = "log"
+start = 10.0
+
+[claims]
+seeds = 1
+scenarios = "{}"
+targets = ["fig2.ct"]
+constraints = ["fig2.radius.outer"]
+{extra}"#,
+        scenarios().display()
+    );
+    write(dir, "claims_fit.toml", &text)
+}
+
+#[test]
+fn a_fit_of_claims_scores_targets_and_keeps_constraints() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fit = claims_fit(tmp.path(), "");
+    let out = tmp.path().join("out");
+    let o = bin().arg("fit").arg(&fit).arg("--out").arg(&out).arg("-q").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("fit.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("eval,defense.v_max,fig2.ct,fig2.radius.outer,loss,feasible,seconds,invalid"));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    assert_eq!(rows.len(), 6);
+    let mut feasible = 0;
+    for r in &rows {
+        let (ct, outer, loss) =
+            (r[2].parse::<f64>().unwrap(), r[3].parse::<f64>().unwrap(), r[4].parse::<f64>().unwrap());
+        // The claims' bands and tolerances (src/claims.rs): CT >= 31, tolerance 10; outer ring 32-38, tolerance 3.
+        let ok = (32.0..=38.0).contains(&outer);
+        assert_eq!(r[5], ok.to_string(), "row {r:?}");
+        let want = if ok {
+            ((31.0 - ct).max(0.0) / 10.0).powi(2)
+        } else {
+            let d = (32.0 - outer).max(outer - 38.0);
+            1e6 + (d / 3.0).powi(2)
+        };
+        assert!((loss - want).abs() < 1e-3 * want.max(1.0), "row {r:?}: want {want}");
+        feasible += ok as usize;
+    }
+    assert!(feasible > 0, "no feasible point: {csv}");
+    // The overlay's header marks the constraint.
+    let best = std::fs::read_to_string(out.join("best.toml")).unwrap();
+    assert!(best.contains("fig2.radius.outer") && best.contains("(constraint)"), "{best}");
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(m["fit"]["claims"]["constraints"][0], "fig2.radius.outer");
+}
+
+#[test]
+fn a_claim_that_is_target_and_constraint_or_unknown_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fit = claims_fit(tmp.path(), "");
+    let text = std::fs::read_to_string(&fit)
+        .unwrap()
+        .replace("constraints = [\"fig2.radius.outer\"]", "constraints = [\"fig2.*\"]");
+    std::fs::write(&fit, text).unwrap();
+    let o = bin().arg("fit").arg(&fit).arg("--out").arg(tmp.path().join("o")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("claims.constraints") && stderr(&o).contains("fig2.ct"), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&fit).unwrap().replace("constraints = [\"fig2.*\"]", "constraints = [\"sim9\"]");
+    std::fs::write(&fit, text).unwrap();
+    let o = bin().arg("fit").arg(&fit).arg("--out").arg(tmp.path().join("o")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("sim9") && stderr(&o).contains("claim id"), "{}", stderr(&o));
+}
+
+#[test]
+fn reach_searches_each_missed_claim_alone_and_reproduce_reports_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Figure 2's CT > 30 is missed at the default speed (CT 15, docs/reproduction.md); a slower
+    // defense converges later, so the search can reach it. The outer ring is met and not searched.
+    let fit = claims_fit(tmp.path(), "\n[reach]\nevaluations = 8\nclaims = [\"fig2.*\"]\n");
+    let overlay = write(tmp.path(), "cal.toml", "[defense]\nv_max = 10.0\n");
+    let out = tmp.path().join("reach");
+    let o = bin().arg("fit").arg(&fit).arg("--reach").arg(&overlay).arg("--out").arg(&out).arg("-q").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = skinswarm::reach::read(&out.join("reach.csv")).unwrap();
+    let ct = rows.iter().find(|r| r.claim == "fig2.ct").expect("fig2.ct is missed at v_max 10 and searched");
+    assert!(ct.start < 31.0, "{ct:?}");
+    assert!(ct.best >= ct.start && ct.evaluations <= 8, "{ct:?}");
+    // The search stops at the first point that meets its claim.
+    if ct.met {
+        assert!(ct.best >= 31.0);
+    }
+    assert!(rows.iter().all(|r| r.claim.starts_with("fig2.") && r.claim != "fig2.radius.outer"), "{rows:?}");
+    assert_eq!(rows[0].params[0].0, "defense.v_max");
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("reach.json")).unwrap()).unwrap();
+    assert_eq!(m["searched"].as_u64(), Some(rows.len() as u64));
+
+    // reproduce: the roles from the fit file, the best reachable column, the verdicts.
+    let rep = tmp.path().join("rep");
+    let o = bin()
+        .args(["reproduce", "--seeds", "1", "--scenarios"])
+        .arg(scenarios())
+        .arg("--out")
+        .arg(&rep)
+        .arg("--overlay")
+        .arg(&overlay)
+        .arg("--fit")
+        .arg(&fit)
+        .arg("--reach")
+        .arg(out.join("reach.csv"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(rep.join("REPRODUCTION.md")).unwrap();
+    let row =
+        |id: &str| md.lines().find(|l| l.contains(&format!("| `{id}` |"))).unwrap_or_else(|| panic!("{id}: {md}"));
+    assert!(
+        row("fig2.ct").contains("| target |") && row("fig2.ct").contains(&format!("{:.1}: ", ct.best)),
+        "{}",
+        row("fig2.ct")
+    );
+    assert!(row("fig2.radius.outer").contains("| constraint |"), "{}", row("fig2.radius.outer"));
+    assert!(row("sim3.dsr").contains("| held out |"), "{}", row("sim3.dsr"));
+    // A claim the calibrated set misses and the search did not cover says so.
+    assert!(row("fig3a.lqi.dp2").ends_with("| not searched |"), "{}", row("fig3a.lqi.dp2"));
+    assert!(
+        md.contains("### Which claims one set meets")
+            && md.lines().nth(2).is_some_and(|l| l.starts_with("Claims met: defaults ")),
+        "{md}"
+    );
+}

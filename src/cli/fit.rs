@@ -47,7 +47,8 @@ pub fn exec(a: FitArgs) -> anyhow::Result<ExitCode> {
     let mut f = skinswarm::fit::Fit::load(&fit, &overlay)?;
     if let Some(from) = reach {
         if let Some(n) = evaluations {
-            f.file.reach = Some(skinswarm::fit::Budget { evaluations: n.max(1), seconds: None });
+            f.file.reach =
+                Some(skinswarm::fit::ReachSpec { evaluations: n.max(1), ..f.file.reach.unwrap_or_default() });
         }
         let out = out.unwrap_or_else(|| {
             let d = skinswarm::fit_out::default_out(&fit);
