@@ -245,6 +245,15 @@ pub struct ClaimsSpec {
     /// Directory of the scenarios the claim experiments run, relative to the fit file (default: its own).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scenarios: Option<PathBuf>,
+    /// Loss added for each target claim outside its band (default 10): the report
+    /// counts claims met, so the fit should prefer meeting one more claim to
+    /// moving another one closer by about three tolerances (`3^2 = 9 < 10`).
+    #[serde(default = "miss_cost")]
+    pub miss_cost: f64,
+}
+
+fn miss_cost() -> f64 {
+    10.0
 }
 
 fn claim_seeds() -> u64 {
@@ -279,6 +288,8 @@ pub struct Objective {
     pub role: Role,
     /// What it measures.
     pub measure: Measure,
+    /// Loss added when a claim is missed (`[claims] miss_cost`; 0 for a file target and a constraint).
+    pub miss_cost: f64,
 }
 
 impl Objective {
@@ -307,11 +318,12 @@ impl Objective {
         }
     }
 
-    /// `weight (distance / tolerance)^2` of the value `x` (0 when it is met).
+    /// `weight (distance / tolerance)^2` of the value `x` (0 when it is met), plus
+    /// `miss_cost` for a claim outside its band.
     pub fn loss(&self, x: f64) -> f64 {
         match &self.measure {
             Measure::File(t) => t.loss(x),
-            Measure::Claim(c) => (c.distance(x) / c.tolerance).powi(2),
+            Measure::Claim(c) => (c.distance(x) / c.tolerance).powi(2) + if c.met(x) { 0.0 } else { self.miss_cost },
         }
     }
 }
@@ -395,7 +407,12 @@ impl Fit {
             .file
             .targets
             .iter()
-            .map(|t| Objective { name: t.name.clone(), role: Role::Target, measure: Measure::File(t.clone()) })
+            .map(|t| Objective {
+                name: t.name.clone(),
+                role: Role::Target,
+                measure: Measure::File(t.clone()),
+                miss_cost: 0.0,
+            })
             .collect();
         if let Some(c) = &fit.file.claims {
             let u0 = fit.start_unit();
@@ -406,9 +423,10 @@ impl Fit {
             if let Some(both) = targets.iter().find(|t| constraints.iter().any(|k| k.id == t.id)) {
                 return Err(invalid(path, "claims.constraints", &both.id, "claims that are not also targets"));
             }
-            for (list, role) in [(targets, Role::Target), (constraints, Role::Constraint)] {
+            for (list, role, miss) in [(targets, Role::Target, c.miss_cost), (constraints, Role::Constraint, 0.0)] {
                 for cl in list {
-                    fit.objectives.push(Objective { name: cl.id.clone(), role, measure: Measure::Claim(cl.clone()) });
+                    let measure = Measure::Claim(cl.clone());
+                    fit.objectives.push(Objective { name: cl.id.clone(), role, measure, miss_cost: miss });
                 }
             }
         }
@@ -530,6 +548,9 @@ fn check_file(f: &FitFile, path: &Path) -> Result<()> {
         return Err(invalid(path, "experiment", "[]", "at least one [[experiment]] for the [[target]] tables"));
     }
     if let Some(c) = &f.claims {
+        if !(c.miss_cost.is_finite() && c.miss_cost >= 0.0) {
+            return Err(invalid(path, "claims.miss_cost", c.miss_cost, "a finite number >= 0"));
+        }
         if !(1..=1000).contains(&c.seeds) {
             return Err(invalid(path, "claims.seeds", c.seeds, "an integer in [1, 1000]"));
         }

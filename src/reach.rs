@@ -188,7 +188,7 @@ fn all_claims(fit: &Fit) -> Result<Vec<Objective>> {
     let steps = crate::claims::barrier_steps(&fit.claim_dir(), &fit.overlays, &fit.overrides(&u))?;
     Ok(crate::claims::all(steps)
         .into_iter()
-        .map(|c| Objective { name: c.id.clone(), role: Role::Target, measure: Measure::Claim(c) })
+        .map(|c| Objective { name: c.id.clone(), role: Role::Target, measure: Measure::Claim(c), miss_cost: 0.0 })
         .collect())
 }
 

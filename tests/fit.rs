@@ -235,11 +235,13 @@ fn the_feasibility_rule_puts_every_feasible_point_first() {
     use skinswarm::fit::{score, Measure, Objective, Role, INFEASIBLE_LOSS};
     let claims = all(300);
     let get = |id: &str| claims.iter().find(|c| c.id == id).unwrap().clone();
-    let obj = |id: &str, role| Objective { name: id.into(), role, measure: Measure::Claim(get(id)) };
-    // Target: CT at delta_d = 0 in [42, 80], tolerance 10. Constraint: DSR = 1, tolerance 0.01.
-    let objs = [obj("fig3a.ct.d0", Role::Target), obj("sim3.dsr", Role::Constraint)];
-    // Feasible: the target's loss alone, (42 - 12) / 10 squared = 9.
-    assert!((score(&objs, &[12.0, 1.0]) - 9.0).abs() < 1e-12);
+    let obj =
+        |id: &str, role, miss_cost| Objective { name: id.into(), role, measure: Measure::Claim(get(id)), miss_cost };
+    // Target: CT at delta_d = 0 in [42, 80], tolerance 10, 5 for missing it. Constraint: DSR = 1, tolerance 0.01.
+    let objs = [obj("fig3a.ct.d0", Role::Target, 5.0), obj("sim3.dsr", Role::Constraint, 0.0)];
+    // Feasible: the target's loss alone, (42 - 12) / 10 squared = 9, plus 5 for missing its band.
+    assert!((score(&objs, &[12.0, 1.0]) - 14.0).abs() < 1e-12);
+    assert_eq!(score(&objs, &[42.0, 1.0]), 0.0);
     // A feasible point far from the target still beats an infeasible one that meets it.
     let far = score(&objs, &[1000.0, 1.0]);
     let broken = score(&objs, &[60.0, 0.99]);
@@ -297,7 +299,8 @@ fn a_fit_of_claims_scores_targets_and_keeps_constraints() {
         let ok = (32.0..=38.0).contains(&outer);
         assert_eq!(r[5], ok.to_string(), "row {r:?}");
         let want = if ok {
-            ((31.0 - ct).max(0.0) / 10.0).powi(2)
+            // The default miss_cost, 10, for a target claim outside its band.
+            ((31.0 - ct).max(0.0) / 10.0).powi(2) + if ct >= 31.0 { 0.0 } else { 10.0 }
         } else {
             let d = (32.0 - outer).max(outer - 38.0);
             1e6 + (d / 3.0).powi(2)
