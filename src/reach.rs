@@ -263,7 +263,16 @@ pub fn run_reach(
             return Err(e);
         }
         report.interrupted |= ev.stop == Some(Stop::Interrupted);
-        let Some(best) = ev.best().filter(|b| b.invalid.is_none()).cloned() else { continue };
+        // The point nearest the band (the first on ties). Not the lowest loss: a point the
+        // optimiser proposed outside the cube is run at the nearest bound (its recorded
+        // parameters) and pays a bound penalty, yet its value is one the bounds reach.
+        let objective = &all[k];
+        let nearest = ev
+            .records
+            .iter()
+            .filter(|r| r.invalid.is_none() && !r.targets.is_empty())
+            .min_by(|a, b| objective.loss(a.targets[0]).total_cmp(&objective.loss(b.targets[0])).then(a.index.cmp(&b.index)));
+        let Some(best) = nearest.cloned() else { continue };
         report.evaluations += ev.records.len();
         let evaluations = ev.records.len();
         let seconds = ev.elapsed();
