@@ -43,6 +43,16 @@ pub enum Error {
         /// What is wrong with it.
         message: String,
     },
+    /// A key or value of a sweep file (or of its points file) is refused.
+    #[error("{path}: key `{key}`: {message}")]
+    SweepKey {
+        /// The sweep file or points file, with the line (`sweep.toml:7`).
+        path: PathBuf,
+        /// The key as the file writes it (`defense.c1a[2][2]`), or the keys of a run.
+        key: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
     /// The output directory holds files from an earlier run.
     #[error("output directory {0} is not empty; pass --force to overwrite it or --out to choose another")]
     OutputNotEmpty(PathBuf),

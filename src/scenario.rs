@@ -17,8 +17,8 @@ mod load;
 mod validate;
 
 pub use input::Overrides;
-pub use keys::key_line;
 pub(crate) use keys::{apply_override, with_line};
+pub use keys::{key_line, value_at};
 
 /// Output options stored with the scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]

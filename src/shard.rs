@@ -17,16 +17,16 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::run::RunStatus;
 use crate::sweep::{
-    hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, FrontsRow, SweepManifest,
-    SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
+    hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, write_plan_outputs, FrontsRow,
+    PlanRow, SweepManifest, SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
 };
 
 /// A row of `sweep.csv` of one kind of sweep, as its part files hold it.
 pub trait PartRow: Sized {
     /// The sweep's run, as the sweep file defines it.
     type Point;
-    /// Columns of `sweep.csv` (the part file adds `index` in front).
-    const HEADER: &'static str;
+    /// Columns of `sweep.csv` of the sweep `spec` (the part file adds `index` in front).
+    fn header(spec: &SweepSpec) -> String;
     /// The runs of `spec` in their fixed order (None: a sweep of another kind).
     fn points(spec: &SweepSpec) -> Option<Vec<Self::Point>>;
     /// The run's index in the sweep's fixed order.
@@ -41,12 +41,15 @@ pub trait PartRow: Sized {
 
 impl PartRow for SweepRow {
     type Point = SweepPoint;
-    const HEADER: &'static str = SWEEP_HEADER;
+
+    fn header(_: &SweepSpec) -> String {
+        SWEEP_HEADER.to_string()
+    }
 
     fn points(spec: &SweepSpec) -> Option<Vec<SweepPoint>> {
         match spec {
             SweepSpec::Robustness(f) => Some(points_of(f)),
-            SweepSpec::Fronts(_) => None,
+            _ => None,
         }
     }
 
@@ -101,7 +104,7 @@ fn part_header(i: usize, n: usize, m: &SweepManifest) -> String {
 /// Writes shard `i` of `n`'s rows (with their run indices) to its part file;
 /// `m` is the shard's manifest (its hashes head the file).
 pub fn write_part<R: PartRow>(rows: &[R], dir: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<PathBuf> {
-    let mut s = format!("{}\nindex,{}\n", part_header(i, n, m), R::HEADER);
+    let mut s = format!("{}\nindex,{}\n", part_header(i, n, m), R::header(&m.sweep));
     for r in rows {
         s.push_str(&format!("{},{}\n", r.index(), r.line()));
     }
@@ -246,7 +249,7 @@ fn check_rows<R: PartRow>(path: &Path, i: usize, n: usize, m: &SweepManifest) ->
             ),
         ));
     }
-    let cols = format!("index,{}", R::HEADER);
+    let cols = format!("index,{}", R::header(&m.sweep));
     let got = lines.next().unwrap_or_default();
     if got != cols {
         return Err(refuse(path, format!("its columns are `{got}`, expected `{cols}`")));
@@ -334,6 +337,9 @@ pub fn merge(dir: &Path) -> Result<usize> {
     match first.sweep {
         SweepSpec::Robustness(_) => merge_rows::<SweepRow>(dir, &found, n, write_outputs),
         SweepSpec::Fronts(_) => merge_rows::<FrontsRow>(dir, &found, n, write_fronts_outputs),
+        SweepSpec::General(spec) => merge_rows::<PlanRow>(dir, &found, n, |rows: &mut [PlanRow], d: &Path| {
+            write_plan_outputs(&spec.keys, rows, d)
+        }),
     }
 }
 

@@ -22,13 +22,19 @@ use crate::interrupt::{Interrupt, Signal};
 use crate::run::{simulate_members, BackendChoice, Engine};
 use crate::scenario::Scenario;
 
+pub mod design;
+pub mod finals;
 pub mod fronts;
 mod fronts_out;
 mod manifest;
 mod outputs;
+pub mod plan;
+mod plan_input;
+mod plan_out;
 
 pub use crate::codec::fnv1a64;
 pub use crate::shard::{merge, part_name, shard_points, write_part, PartRow};
+pub use finals::{Finals, FINALS_HEADER};
 pub use fronts::{
     analysis_name, fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, run_fronts_until, FrontsFile,
     FrontsPoint, FrontsRow, FrontsSweep,
@@ -37,6 +43,8 @@ pub use fronts_out::{fronts_figure, summarize_fronts, write_fronts_outputs, Fron
 pub use manifest::{SweepManifest, SweepOrigin, SweepSpec};
 pub(crate) use outputs::row_line;
 pub use outputs::{summarize, write_outputs, PointSummary, SUMMARY_HEADER, SWEEP_HEADER};
+pub use plan::{is_plan, PlanRow, PlanRun, PlanSpec, SweepPlan};
+pub use plan_out::{summary_text, write_plan_outputs, SUMMARY_METRICS};
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -188,7 +196,11 @@ impl Sweep {
 /// has a sweep's own keys at the top level: the robustness sweep's or the fronts sweep's).
 pub fn looks_like_sweep(text: &str) -> bool {
     toml::from_str::<toml::Table>(text)
-        .map(|t| ["delta_d", "f_scale_factor", "seeds", "angle"].iter().any(|k| t.contains_key(*k)))
+        .map(|t| {
+            ["delta_d", "f_scale_factor", "seeds", "angle", "grid", "points", "sample"]
+                .iter()
+                .any(|k| t.contains_key(*k))
+        })
         .unwrap_or(false)
 }
 
@@ -198,14 +210,18 @@ pub enum AnySweep {
     Robustness(Sweep),
     /// The fronts sweep (`angle`, `analysis`, `seeds`).
     Fronts(FrontsSweep),
+    /// A general sweep (`[grid]`, `[points]` or `[sample]`).
+    General(Box<SweepPlan>),
 }
 
 impl AnySweep {
-    /// Reads a sweep file of either kind ([`is_fronts`] tells them apart)
+    /// Reads a sweep file of any kind ([`is_plan`] and [`is_fronts`] tell them apart)
     /// with `overlays` merged over its base scenario and `extra` overrides after its own.
     pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
-        Ok(if is_fronts(&text) {
+        Ok(if is_plan(&text) {
+            AnySweep::General(Box::new(SweepPlan::load(path, overlays, extra)?))
+        } else if is_fronts(&text) {
             AnySweep::Fronts(FrontsSweep::load_with(path, overlays, extra)?)
         } else {
             AnySweep::Robustness(Sweep::load_with(path, overlays, extra)?)
@@ -217,6 +233,7 @@ impl AnySweep {
         match self {
             AnySweep::Robustness(s) => s.points.len(),
             AnySweep::Fronts(s) => s.points.len(),
+            AnySweep::General(s) => s.runs().len(),
         }
     }
 
@@ -225,6 +242,7 @@ impl AnySweep {
         match self {
             AnySweep::Robustness(s) => &s.base,
             AnySweep::Fronts(s) => &s.base,
+            AnySweep::General(s) => &s.base,
         }
     }
 }

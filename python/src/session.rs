@@ -235,6 +235,28 @@ pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bo
             }
             run.backend
         }
+        AnySweep::General(plan) => {
+            let n = plan.runs().len();
+            let run = py.detach(|| plan.run_indices(&(0..n).collect::<Vec<_>>(), choice, None, &mut |_| {}));
+            let run = run.map_err(to_py_err)?;
+            for (j, k) in plan.keys().iter().enumerate() {
+                d.set_item(k, run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
+            }
+            d.set_item("seed", PyArray1::from_iter(py, run.rows.iter().map(|r| r.run.seed)))?;
+            for (c, name) in skinswarm::sweep::FINALS_HEADER.split(',').enumerate() {
+                let col = run.rows.iter().map(|r| {
+                    let cells = r.finals.cells();
+                    let v = cells.split(',').nth(c).unwrap_or("nan");
+                    if v == "never" {
+                        f64::NAN
+                    } else {
+                        v.parse().unwrap_or(f64::NAN)
+                    }
+                });
+                d.set_item(name, PyArray1::from_iter(py, col))?;
+            }
+            run.backend
+        }
     };
     Ok((d, used))
 }
@@ -256,6 +278,12 @@ pub fn sweep_members<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Vec<PySce
             let file = &sw.file.scenario;
             let members = sw.points.iter().map(|p| scenario(fronts_point_scenario(&sw.base, p), file)).collect();
             let points = sw.points.iter().map(|p| (p.angle, analysis_name(p.analysis), p.seed));
+            Ok((members, PyList::new(py, points)?))
+        }
+        AnySweep::General(plan) => {
+            let file = PathBuf::from(&plan.spec.file.scenario);
+            let members = (0..plan.runs().len()).map(|i| scenario(plan.member(i).clone(), &file)).collect();
+            let points = plan.runs().iter().map(|r| (r.values.clone(), r.seed));
             Ok((members, PyList::new(py, points)?))
         }
     }

@@ -1,4 +1,6 @@
-//! `skinswarm sweep`: the robustness sweep or the fronts sweep, whole or one shard of it.
+//! `skinswarm sweep`: a general sweep (`[grid]`, `[points]`, `[sample]`), the
+//! robustness sweep or the fronts sweep, whole or one shard of it, with a
+//! progress bar on a terminal.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -20,6 +22,12 @@ pub struct SweepArgs {
     /// Partial scenario merged over the sweep's base scenario before its overrides (repeatable; later ones win).
     #[arg(long = "overlay", value_name = "FILE")]
     overlay: Vec<PathBuf>,
+    /// Override a key of the base scenario after the sweep file's `overrides` (repeatable), as `run --set`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Runs per ensemble of a general sweep (members stepped together in one set of buffers).
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    batch: u32,
     /// Output directory [default: output/sweep/].
     #[arg(long, default_value = "output/sweep")]
     out: PathBuf,
@@ -37,7 +45,7 @@ pub struct SweepArgs {
 /// Runs `sweep`: the whole sweep, or one shard's part file.
 pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(&a.out)?;
-    let sw = AnySweep::load_with(&a.sweep, &a.overlay, &[])?;
+    let sw = AnySweep::load_with(&a.sweep, &a.overlay, &a.set)?;
     let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
     let manifest_name = prepare(out, shard, a.force)?;
     let stop = Interrupt::install()?;
@@ -48,6 +56,19 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
         }
         AnySweep::Fronts(s) => {
             strip(skinswarm::sweep::fronts::run_fronts_to_dir(s, &a.sweep, out, shard, a.backend, Some(&stop))?)
+        }
+        AnySweep::General(p) => {
+            let bar = progress_bar(p.member_steps(&p.shard_indices(shard)), p.shard_indices(shard).len());
+            let mut tick = |k: u64| {
+                if let Some(b) = &bar {
+                    b.inc(k);
+                }
+            };
+            let e = p.run_to_dir(&a.sweep, out, shard, a.backend, a.batch as usize, Some(&stop), &mut tick);
+            if let Some(b) = &bar {
+                b.finish_and_clear();
+            }
+            strip(e?)
         }
     };
     let secs = t0.elapsed().as_secs_f64();
@@ -76,6 +97,21 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A bar over the member-steps of a sweep's `runs` runs, on a terminal only (quiet in a pipe).
+fn progress_bar(member_steps: u64, runs: usize) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(member_steps);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("sweep [{bar:40}] {percent}% of {msg} runs ({elapsed}, eta {eta})")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        b.set_message(runs.to_string());
+        b
+    })
 }
 
 /// How an ensemble ended, without its rows' values (their count kept).

@@ -230,3 +230,19 @@ fn key_prefix(parts: &[KeyPart<'_>], n: usize) -> String {
     }
     s
 }
+
+/// The value at the dotted `key` (with array indices) of `table`, if it has one.
+pub fn value_at(table: &toml::Table, key: &str) -> Option<toml::Value> {
+    let parts = parse_key(key).ok()?;
+    let mut cur: Option<&toml::Value> = None;
+    for part in &parts {
+        cur = match (part, cur) {
+            (KeyPart::Key(k), None) => table.get(*k),
+            (KeyPart::Key(k), Some(v)) => v.get(*k),
+            (KeyPart::Index(i), Some(v)) => v.get(*i),
+            (KeyPart::Index(_), None) => None,
+        };
+        cur?;
+    }
+    cur.cloned()
+}

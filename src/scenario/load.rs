@@ -24,10 +24,16 @@ impl Scenario {
     /// the last overlay holding it, else the scenario file.
     pub fn load_with(path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        Self::from_toml_overlaid(&text, path, overrides)
+    }
+
+    /// [`Scenario::load_with`] of a scenario's text (`path` names it in
+    /// messages): the overlays (files) merge over it, then `--set` and the flags.
+    pub fn from_toml_overlaid(text: &str, path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
         if overrides.overlays.is_empty() {
-            return Self::from_toml_with(&text, path, overrides);
+            return Self::from_toml_with(text, path, overrides);
         }
-        let mut table = parse_partial(&text, path)?;
+        let mut table = parse_partial(text, path)?;
         let mut layers = Vec::with_capacity(overrides.overlays.len());
         for o in &overrides.overlays {
             let otext = std::fs::read_to_string(o).map_err(|e| Error::io(o, "reading", e))?;
@@ -36,7 +42,7 @@ impl Scenario {
         }
         let merged = toml::to_string(&table)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: format!("merging the overlays: {e}") })?;
-        Self::from_toml_located(&merged, path, overrides, &|e| crate::overlay::attribute(e, path, &text, &layers))
+        Self::from_toml_located(&merged, path, overrides, &|e| crate::overlay::attribute(e, path, text, &layers))
     }
 
     /// [`Scenario::load`] over `overlays` (see [`Scenario::load_with`]).

@@ -34,12 +34,15 @@ fn step_or_never(s: Option<u32>) -> String {
 
 impl PartRow for FrontsRow {
     type Point = FrontsPoint;
-    const HEADER: &'static str = FRONTS_HEADER;
+
+    fn header(_: &SweepSpec) -> String {
+        FRONTS_HEADER.to_string()
+    }
 
     fn points(spec: &SweepSpec) -> Option<Vec<FrontsPoint>> {
         match spec {
             SweepSpec::Fronts(f) => Some(super::fronts_points(f)),
-            SweepSpec::Robustness(_) => None,
+            _ => None,
         }
     }
 

@@ -70,6 +70,8 @@ pub enum SweepSpec {
     Robustness(SweepFile),
     /// `angle` x `analysis` x `seeds` (issue 13).
     Fronts(FrontsFile),
+    /// A general sweep (`[grid]`, `[points]` or `[sample]`, issue 20): the file, its keys and every run.
+    General(super::plan::PlanSpec),
 }
 
 impl SweepSpec {
@@ -78,6 +80,7 @@ impl SweepSpec {
         match self {
             SweepSpec::Robustness(f) => points_of(f).len(),
             SweepSpec::Fronts(f) => super::fronts::fronts_points(f).len(),
+            SweepSpec::General(s) => s.runs.len(),
         }
     }
 }
