@@ -378,6 +378,12 @@ fn write_figures(r: &SetResult, dir: &Path) -> Result<()> {
             },
             lqi: m.series.last().map_or(0.0, |x| x.lqi),
             ct: m.ct,
+            // Only the plot's LQI and CT are read of these rows.
+            finals: crate::sweep::Finals {
+                last: m.series.last().copied().unwrap_or_default(),
+                ct: m.ct,
+                ..Default::default()
+            },
         })
         .collect();
     rows.sort_by_key(|x| x.point.index);

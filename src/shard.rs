@@ -17,8 +17,8 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::run::RunStatus;
 use crate::sweep::{
-    hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, write_plan_outputs, FrontsRow,
-    PlanRow, SweepManifest, SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
+    hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, write_plan_outputs, Finals,
+    FrontsRow, PlanRow, SweepManifest, SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
 };
 
 /// A row of `sweep.csv` of one kind of sweep, as its part files hold it.
@@ -279,25 +279,17 @@ fn check_rows<R: PartRow>(path: &Path, i: usize, n: usize, m: &SweepManifest) ->
     Ok(rows)
 }
 
-/// One row `index,delta_d,f_scale_factor,seed,lqi,ct` with a finite LQI in
-/// [0, 1] and a CT that is `never` or a step in 1..=`steps`.
+/// One row `index,delta_d,f_scale_factor,seed,<final metrics>` with every
+/// metric in its range ([`Finals::parse`]: LQI in [0, 1], CT `never` or a step in 1..=`steps`, ...).
 fn parse_row(l: &str, steps: u32) -> std::result::Result<SweepRow, String> {
     let f: Vec<&str> = l.split(',').collect();
-    if f.len() != 6 {
-        return Err(format!("`{l}` has {} columns, expected 6", f.len()));
+    let want = 4 + crate::sweep::finals::FINALS_COLUMNS;
+    if f.len() != want {
+        return Err(format!("`{l}` has {} columns, expected {want}", f.len()));
     }
     let bad = |what: &str, v: &str| format!("{what} `{v}` is not valid");
-    let lqi: f32 = f[4].parse().map_err(|_| bad("lqi", f[4]))?;
-    if !(0.0..=1.0).contains(&lqi) {
-        return Err(format!("lqi `{}` is not a number in [0, 1]", f[4]));
-    }
-    let ct = match f[5] {
-        "never" => None,
-        c => match c.parse::<u32>() {
-            Ok(v) if (1..=steps).contains(&v) => Some(v),
-            _ => return Err(format!("ct `{c}` is neither `never` nor a step in 1..={steps}")),
-        },
-    };
+    let finals = Finals::parse(&f[4..], steps)?;
+    let (lqi, ct) = (finals.last.lqi, finals.ct);
     Ok(SweepRow {
         point: SweepPoint {
             index: f[0].parse().map_err(|_| bad("index", f[0]))?,
@@ -307,6 +299,7 @@ fn parse_row(l: &str, steps: u32) -> std::result::Result<SweepRow, String> {
         },
         lqi,
         ct,
+        finals,
     })
 }
 

@@ -85,6 +85,8 @@ pub struct SweepRow {
     pub lqi: f32,
     /// Convergence time (None: never converged).
     pub ct: Option<u32>,
+    /// Every final metric of the run (the metric columns of `sweep.csv`; `lqi` and `ct` are among them).
+    pub finals: Finals,
 }
 
 /// A loaded sweep: the file, the base scenario and every point.
@@ -219,7 +221,11 @@ impl AnySweep {
     /// with `overlays` merged over its base scenario and `extra` overrides after its own.
     pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
-        Ok(if is_plan(&text) {
+        // Neither the robustness sweep's nor the fronts sweep's axes: a general
+        // sweep (so that a misspelt `[grid]` is told the general form's fields).
+        let legacy = toml::from_str::<toml::Table>(&text)
+            .is_ok_and(|t| t.contains_key("delta_d") || t.contains_key("f_scale_factor"));
+        Ok(if is_plan(&text) || (!legacy && !is_fronts(&text)) {
             AnySweep::General(Box::new(SweepPlan::load(path, overlays, extra)?))
         } else if is_fronts(&text) {
             AnySweep::Fronts(FrontsSweep::load_with(path, overlays, extra)?)
@@ -322,7 +328,11 @@ pub fn run_points_until(
     if steps_completed >= base.steps {
         interrupted = None;
     }
-    let rows = points.iter().zip(summaries).map(|(p, s)| SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct }).collect();
+    let rows = points
+        .iter()
+        .zip(summaries)
+        .map(|(p, s)| SweepRow { point: *p, lqi: s.last.lqi, ct: s.ct, finals: Finals::of(&s) })
+        .collect();
     Ok(EnsembleRun { rows, backend: engine.backend(), steps_completed, interrupted })
 }
 

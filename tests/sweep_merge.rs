@@ -190,11 +190,11 @@ fn refuses_malformed_rows_naming_part_row_and_problem() {
     let good = std::fs::read(&csv).unwrap();
     let restore = || std::fs::write(&csv, &good).unwrap();
     // Row lines start at line 2 (after the origin line and the column names); fields:
-    // index, delta_d, f_scale_factor, seed, lqi, ct.
-    edit_field(&csv, 2, 4, "NaN");
+    // index, delta_d, f_scale_factor, seed, then the final metrics (lqi at 6, ct at 13).
+    edit_field(&csv, 2, 6, "NaN");
     refused(&parts, "sweep.part-1-of-2.csv", "row 1: lqi `NaN` is not a number in [0, 1]");
     restore();
-    edit_field(&csv, 3, 4, "inf");
+    edit_field(&csv, 3, 6, "inf");
     refused(&parts, "sweep.part-1-of-2.csv", "row 2: lqi `inf`");
     restore();
     edit_field(&csv, 2, 3, "7");
@@ -207,11 +207,11 @@ fn refuses_malformed_rows_naming_part_row_and_problem() {
     edit_field(&csv, 2, 0, "0");
     refused(&parts, "sweep.part-1-of-2.csv", "row 1: run index 0, expected 1");
     restore();
-    edit_field(&csv, 2, 5, "21");
+    edit_field(&csv, 2, 13, "21");
     refused(&parts, "sweep.part-1-of-2.csv", "ct `21` is neither `never` nor a step in 1..=20");
     restore();
     edit_line(&csv, 2, |l| format!("{l},1"));
-    refused(&parts, "sweep.part-1-of-2.csv", "has 7 columns, expected 6");
+    refused(&parts, "sweep.part-1-of-2.csv", "has 28 columns, expected 27");
     restore();
     edit_line(&csv, 1, |_| "index,delta_d,f_scale_factor,seed,lqi".into());
     refused(&parts, "sweep.part-1-of-2.csv", "its columns are `index,delta_d,f_scale_factor,seed,lqi`");

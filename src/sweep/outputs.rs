@@ -6,15 +6,16 @@ use std::path::Path;
 use super::SweepRow;
 use crate::error::Result;
 
-/// Header of `sweep.csv`.
-pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,lqi,ct";
+/// Header of `sweep.csv`: the point, the seed, then every final metric ([`super::FINALS_HEADER`]).
+pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,dsr,caip,lqi,lqi_strict,psi,psi_radial,psi_angular,drur,\
+tdt,ct,rho_perception,n_perceived,kappa,i_threat,sigma_repel,beta_barrier,sigma_strength,n_barrier,core_intrusion,\
+max_rho_perception,mean_radius_class_0,mean_radius_class_1,mean_radius_class_2";
 /// Header of `sweep_summary.csv`.
 pub const SUMMARY_HEADER: &str = "delta_d,f_scale_factor,runs,lqi_mean,lqi_std,ct_mean,ct_std,converged";
 
 /// One row of `sweep.csv` (without the index).
 pub(crate) fn row_line(r: &SweepRow) -> String {
-    let ct = r.ct.map_or("never".to_string(), |c| c.to_string());
-    format!("{},{},{},{},{}", r.point.delta_d, r.point.f_scale_factor, r.point.seed, r.lqi, ct)
+    format!("{},{},{},{}", r.point.delta_d, r.point.f_scale_factor, r.point.seed, r.finals.cells())
 }
 
 /// Mean and population standard deviation.

@@ -219,6 +219,20 @@ impl SweepPlan {
             message: format!("its scenario with the overrides and overlays: {e}"),
         })?;
         let design = plan_input::read_design(&file, path, &text, &base)?;
+        // A sampled key's range is checked at its ends, before any value inside it.
+        for (j, (lo, hi)) in design.range_ends.iter().enumerate() {
+            for end in [lo, hi] {
+                let mut one = common.clone();
+                one.push(format!("{}={end}", design.keys[j]));
+                if let Err(e) = make(&one) {
+                    return Err(Error::SweepKey {
+                        path: design.located[0].keys[j].clone(),
+                        key: design.keys[j].clone(),
+                        message: format!("the range [{lo}, {hi}] leaves the key's allowed values at {end}: {e}"),
+                    });
+                }
+            }
+        }
         let mut members = Vec::with_capacity(design.runs.len());
         let mut seen: HashMap<u64, usize> = HashMap::new();
         let n_common = common.len();
@@ -228,16 +242,7 @@ impl SweepPlan {
             common.push(format!("seed={}", r.seed));
             let sc = make(&common).map_err(|e| attribute(e, &design.keys, r, loc, &make, &common[..n_common]))?;
             if let Some(&first) = seen.get(&scenario_hash(&sc)) {
-                return Err(Error::SweepKey {
-                    path: loc.run.clone(),
-                    key: design.keys.join(", "),
-                    message: format!(
-                        "run {} ({}) repeats run {first} ({}): the same scenario and seed; remove one",
-                        r.index,
-                        label(&design.keys, r),
-                        label(&design.keys, &design.runs[first])
-                    ),
-                });
+                return Err(duplicate(&design, r, first, loc));
             }
             seen.insert(scenario_hash(&sc), r.index);
             members.push(sc);
@@ -396,6 +401,34 @@ pub fn csv_text(keys: &[String], rows: &[PlanRow]) -> String {
         s.push('\n');
     }
     s
+}
+
+/// The refusal of run `r`, which makes the same scenario and seed as run `first`.
+fn duplicate(design: &plan_input::Design, r: &PlanRun, first: usize, loc: &Located) -> Error {
+    let earlier = &design.runs[first];
+    let differ: Vec<usize> = (0..design.keys.len()).filter(|&j| r.values[j] != earlier.values[j]).collect();
+    let (path, key) = match (design.form, differ.first()) {
+        // Equal values: a repeated seed (grid, sample) or a repeated row (points).
+        (PlanForm::Points, None) => (loc.run.clone(), design.keys.join(", ")),
+        (_, None) => (design.seeds_at.clone(), "seeds".to_string()),
+        (_, Some(&j)) => (loc.keys[j].clone(), design.keys[j].clone()),
+    };
+    let hint = match design.form {
+        PlanForm::Sample => {
+            " (a sampled integer key has fewer values than the design's points: widen its range or lower n)"
+        }
+        _ => "; remove one",
+    };
+    Error::SweepKey {
+        path,
+        key,
+        message: format!(
+            "run {} ({}) repeats run {first} ({}): the same scenario and seed{hint}",
+            r.index,
+            label(&design.keys, r),
+            label(&design.keys, earlier)
+        ),
+    }
 }
 
 /// `key = value, ..., seed = S` of a run.

@@ -34,6 +34,10 @@ pub(super) struct Design {
     pub located: Vec<Located>,
     /// The points file's bytes (hashed with the sweep file's), empty otherwise.
     pub extra_bytes: Vec<u8>,
+    /// Per key of a sampled design, the ends of its range as `--set` takes them (empty otherwise).
+    pub range_ends: Vec<(String, String)>,
+    /// Where the seeds come from (the `seeds` line, or the file).
+    pub seeds_at: PathBuf,
 }
 
 /// `path:LINE` where `key` is set in `text` under the table `table` (None: at
@@ -180,7 +184,7 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
             located.push(Located { sets, keys: key_at, run: run_at });
         }
     }
-    Ok(Design { form: PlanForm::Grid, keys, runs, located, extra_bytes: Vec::new() })
+    Ok(Design { form: PlanForm::Grid, keys, runs, located, extra_bytes: Vec::new(), range_ends: Vec::new(), seeds_at })
 }
 
 /// Splits one CSV line into trimmed cells (RFC 4180 quotes, no line breaks inside).
@@ -261,7 +265,7 @@ fn points(rel: &Path, file: &PlanFile, path: &Path, text: &str, base: &Scenario)
             return Err(refuse(line_at(hn), k, "a column named twice"));
         }
     }
-    let (seeds, _) = match (seed_col, &file.seeds) {
+    let (seeds, seeds_at) = match (seed_col, &file.seeds) {
         (Some(_), Some(_)) => {
             return Err(refuse(
                 at_line(path, text, None, "seeds"),
@@ -301,7 +305,7 @@ fn points(rel: &Path, file: &PlanFile, path: &Path, text: &str, base: &Scenario)
     if runs.is_empty() {
         return Err(refuse(line_at(hn), "rows", "no points under the header"));
     }
-    Ok(Design { form: PlanForm::Points, keys, runs, located, extra_bytes: bytes })
+    Ok(Design { form: PlanForm::Points, keys, runs, located, extra_bytes: bytes, range_ends: Vec::new(), seeds_at })
 }
 
 /// One key's sampling range: `[low, high]`, integers when the key is.
@@ -309,6 +313,17 @@ struct Range1 {
     lo: f64,
     hi: f64,
     integer: bool,
+}
+
+impl Range1 {
+    /// An end of the range as `--set` takes it.
+    fn end(&self, x: f64) -> String {
+        if self.integer {
+            format!("{}", x as i64)
+        } else {
+            format!("{:?}", x as f32)
+        }
+    }
 }
 
 fn range_of(key: &str, v: &toml::Value, at: &Path, base_table: &toml::Table) -> Result<Range1> {
@@ -387,7 +402,7 @@ fn sample(s: &SampleSpec, file: &PlanFile, path: &Path, text: &str, base: &Scena
         SampleMethod::Sobol => design::sobol(s.n, keys.len(), s.seed),
         SampleMethod::Random => design::random(s.n, keys.len(), s.seed),
     };
-    let (seeds, _) = seeds_of(file, path, text, base)?;
+    let (seeds, seeds_at) = seeds_of(file, path, text, base)?;
     let mut runs = Vec::with_capacity(s.n * seeds.len());
     let mut located = Vec::with_capacity(s.n * seeds.len());
     let run_at = at_line(path, text, Some("sample"), "");
@@ -398,7 +413,8 @@ fn sample(s: &SampleSpec, file: &PlanFile, path: &Path, text: &str, base: &Scena
             located.push(Located { sets: values.clone(), keys: key_at.clone(), run: run_at.clone() });
         }
     }
-    Ok(Design { form: PlanForm::Sample, keys, runs, located, extra_bytes: Vec::new() })
+    let range_ends = ranges.iter().map(|r| (r.end(r.lo), r.end(r.hi))).collect();
+    Ok(Design { form: PlanForm::Sample, keys, runs, located, extra_bytes: Vec::new(), range_ends, seeds_at })
 }
 
 #[cfg(test)]
