@@ -407,11 +407,11 @@ pub fn csv_text(keys: &[String], rows: &[PlanRow]) -> String {
 fn duplicate(design: &plan_input::Design, r: &PlanRun, first: usize, loc: &Located) -> Error {
     let earlier = &design.runs[first];
     let differ: Vec<usize> = (0..design.keys.len()).filter(|&j| r.values[j] != earlier.values[j]).collect();
-    let (path, key) = match (design.form, differ.first()) {
-        // Equal values: a repeated seed (grid, sample) or a repeated row (points).
-        (PlanForm::Points, None) => (loc.run.clone(), design.keys.join(", ")),
-        (_, None) => (design.seeds_at.clone(), "seeds".to_string()),
-        (_, Some(&j)) => (loc.keys[j].clone(), design.keys[j].clone()),
+    // The seeds and a grid's values are checked distinct as written: equal
+    // values here are a repeated row (points) or sampled point.
+    let (path, key) = match differ.first() {
+        None => (loc.run.clone(), design.keys.join(", ")),
+        Some(&j) => (loc.keys[j].clone(), design.keys[j].clone()),
     };
     let hint = match design.form {
         PlanForm::Sample => {

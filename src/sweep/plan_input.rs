@@ -36,8 +36,6 @@ pub(super) struct Design {
     pub extra_bytes: Vec<u8>,
     /// Per key of a sampled design, the ends of its range as `--set` takes them (empty otherwise).
     pub range_ends: Vec<(String, String)>,
-    /// Where the seeds come from (the `seeds` line, or the file).
-    pub seeds_at: PathBuf,
 }
 
 /// `path:LINE` where `key` is set in `text` under the table `table` (None: at
@@ -83,7 +81,10 @@ fn seeds_of(file: &PlanFile, path: &Path, text: &str, base: &Scenario) -> Result
         Some(s) if s.is_empty() => {
             Err(refuse(at, "seeds", "an empty list: give at least one seed, or leave `seeds` out"))
         }
-        Some(s) => Ok((s.clone(), at)),
+        Some(s) => match s.iter().enumerate().find(|(i, x)| s[..*i].contains(x)) {
+            Some((_, x)) => Err(refuse(at, "seeds", format!("seed {x} is given twice: every run is made once"))),
+            None => Ok((s.clone(), at)),
+        },
         None => Ok((vec![base.seed], at)),
     }
 }
@@ -145,11 +146,11 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
             "no keys: give at least one `\"key\" = [values]`",
         ));
     }
-    let (seeds, seeds_at) = seeds_of(file, path, text, base)?;
+    let (seeds, _) = seeds_of(file, path, text, base)?;
     let mut axes: Vec<(String, PathBuf, Vec<(String, String)>)> = Vec::new();
     for (k, at) in keys_in_file_order(g, path, text, "grid") {
         check_key_name(&k, &at)?;
-        let vals = match &g[&k] {
+        let vals: Vec<(String, String)> = match &g[&k] {
             toml::Value::Array(a) if !a.is_empty() => a.iter().map(value_texts).collect(),
             toml::Value::Array(_) => return Err(refuse(at, &k, "an empty list of values")),
             other => {
@@ -160,6 +161,9 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
                 ))
             }
         };
+        if let Some((_, v)) = vals.iter().enumerate().find(|(i, v)| vals[..*i].iter().any(|w| w.0 == v.0)) {
+            return Err(refuse(at, &k, format!("the value {} is given twice: every point is made once", v.0)));
+        }
         axes.push((k, at, vals));
     }
     let keys: Vec<String> = axes.iter().map(|a| a.0.clone()).collect();
@@ -180,11 +184,10 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
             let sets = axes.iter().zip(&pick).map(|(a, &p)| a.2[p].1.clone()).collect();
             runs.push(PlanRun { index: runs.len(), values, seed });
             let key_at = axes.iter().map(|a| a.1.clone()).collect();
-            let run_at = if seeds.len() > 1 { seeds_at.clone() } else { grid_at.clone() };
-            located.push(Located { sets, keys: key_at, run: run_at });
+            located.push(Located { sets, keys: key_at, run: grid_at.clone() });
         }
     }
-    Ok(Design { form: PlanForm::Grid, keys, runs, located, extra_bytes: Vec::new(), range_ends: Vec::new(), seeds_at })
+    Ok(Design { form: PlanForm::Grid, keys, runs, located, extra_bytes: Vec::new(), range_ends: Vec::new() })
 }
 
 /// Splits one CSV line into trimmed cells (RFC 4180 quotes, no line breaks inside).
@@ -265,7 +268,7 @@ fn points(rel: &Path, file: &PlanFile, path: &Path, text: &str, base: &Scenario)
             return Err(refuse(line_at(hn), k, "a column named twice"));
         }
     }
-    let (seeds, seeds_at) = match (seed_col, &file.seeds) {
+    let (seeds, _) = match (seed_col, &file.seeds) {
         (Some(_), Some(_)) => {
             return Err(refuse(
                 at_line(path, text, None, "seeds"),
@@ -305,7 +308,7 @@ fn points(rel: &Path, file: &PlanFile, path: &Path, text: &str, base: &Scenario)
     if runs.is_empty() {
         return Err(refuse(line_at(hn), "rows", "no points under the header"));
     }
-    Ok(Design { form: PlanForm::Points, keys, runs, located, extra_bytes: bytes, range_ends: Vec::new(), seeds_at })
+    Ok(Design { form: PlanForm::Points, keys, runs, located, extra_bytes: bytes, range_ends: Vec::new() })
 }
 
 /// One key's sampling range: `[low, high]`, integers when the key is.
@@ -402,7 +405,7 @@ fn sample(s: &SampleSpec, file: &PlanFile, path: &Path, text: &str, base: &Scena
         SampleMethod::Sobol => design::sobol(s.n, keys.len(), s.seed),
         SampleMethod::Random => design::random(s.n, keys.len(), s.seed),
     };
-    let (seeds, seeds_at) = seeds_of(file, path, text, base)?;
+    let (seeds, _) = seeds_of(file, path, text, base)?;
     let mut runs = Vec::with_capacity(s.n * seeds.len());
     let mut located = Vec::with_capacity(s.n * seeds.len());
     let run_at = at_line(path, text, Some("sample"), "");
@@ -414,7 +417,7 @@ fn sample(s: &SampleSpec, file: &PlanFile, path: &Path, text: &str, base: &Scena
         }
     }
     let range_ends = ranges.iter().map(|r| (r.end(r.lo), r.end(r.hi))).collect();
-    Ok(Design { form: PlanForm::Sample, keys, runs, located, extra_bytes: Vec::new(), range_ends, seeds_at })
+    Ok(Design { form: PlanForm::Sample, keys, runs, located, extra_bytes: Vec::new(), range_ends })
 }
 
 #[cfg(test)]
