@@ -50,8 +50,8 @@ fn not_a_sweep(path: &Path, e: Error) -> Error {
         Error::Parse { .. } if is_sweep => Error::Parse {
             path: path.to_path_buf(),
             message: format!(
-                "this is a sweep file (it has a sweep's axes: `delta_d`, `f_scale_factor`, `seeds`, or `angle`, \
-                 `analysis`, `seeds`), not a scenario: run it with `skinswarm sweep {}` (`skinswarm validate` checks \
+                "this is a sweep file (it has a sweep's `[grid]`, `[points]` or `[sample]`, or the axes \
+                 `delta_d`, `f_scale_factor`, `seeds`, or `angle`, `analysis`, `seeds`), not a scenario: run it with `skinswarm sweep {}` (`skinswarm validate` checks \
                  it too)",
                 path.display()
             ),
