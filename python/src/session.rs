@@ -240,7 +240,7 @@ pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bo
             let run = py.detach(|| plan.run_indices(&(0..n).collect::<Vec<_>>(), choice, None, &mut |_| {}));
             let run = run.map_err(to_py_err)?;
             for (j, k) in plan.keys().iter().enumerate() {
-                d.set_item(k, run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
+                d.set_item(k.as_str(), run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
             }
             d.set_item("seed", PyArray1::from_iter(py, run.rows.iter().map(|r| r.run.seed)))?;
             for (c, name) in skinswarm::sweep::FINALS_HEADER.split(',').enumerate() {

@@ -214,9 +214,17 @@ impl SweepPlan {
             let ov = Overrides { overlays: overlays.to_vec(), ..Overrides::from_set(set) };
             Ok(Scenario::from_toml_overlaid(&scenario_text, &scenario_path, &ov)?.0)
         };
-        let base = make(&common).map_err(|e| Error::Parse {
-            path: path.to_path_buf(),
-            message: format!("its scenario with the overrides and overlays: {e}"),
+        let base = make(&common).map_err(|e| match e {
+            // An override of the file's (not of the command's `--set`): name its line.
+            Error::Override { ref arg, .. } if !sets.contains(arg) => Error::SweepKey {
+                path: plan_input::at_line(path, &text, None, "overrides"),
+                key: "overrides".into(),
+                message: e.to_string(),
+            },
+            e => Error::Parse {
+                path: path.to_path_buf(),
+                message: format!("its scenario with the overlays, `overrides` and --set: {e}"),
+            },
         })?;
         let design = plan_input::read_design(&file, path, &text, &base)?;
         // A sampled key's range is checked at its ends, before any value inside it.

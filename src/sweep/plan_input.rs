@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::scenario::Scenario;
 
 /// The most runs a sampled design may have.
-pub const MAX_SAMPLE: usize = 1_000_000;
+pub const MAX_SAMPLE: usize = 100_000;
 
 /// Where a run's values come from, for messages, and what `--set` gets.
 pub(super) struct Located {
@@ -138,6 +138,13 @@ fn keys_in_file_order(t: &toml::Table, path: &Path, text: &str, table: &str) -> 
     keys.into_iter().map(|(_, k, at)| (k, at)).collect()
 }
 
+/// One key of a grid: its name, where the file sets it, its values (as written, as `--set` takes them).
+struct Axis {
+    key: String,
+    at: PathBuf,
+    values: Vec<(String, String)>,
+}
+
 fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenario) -> Result<Design> {
     if g.is_empty() {
         return Err(refuse(
@@ -147,7 +154,7 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
         ));
     }
     let (seeds, _) = seeds_of(file, path, text, base)?;
-    let mut axes: Vec<(String, PathBuf, Vec<(String, String)>)> = Vec::new();
+    let mut axes: Vec<Axis> = Vec::new();
     for (k, at) in keys_in_file_order(g, path, text, "grid") {
         check_key_name(&k, &at)?;
         let vals: Vec<(String, String)> = match &g[&k] {
@@ -164,10 +171,10 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
         if let Some((_, v)) = vals.iter().enumerate().find(|(i, v)| vals[..*i].iter().any(|w| w.0 == v.0)) {
             return Err(refuse(at, &k, format!("the value {} is given twice: every point is made once", v.0)));
         }
-        axes.push((k, at, vals));
+        axes.push(Axis { key: k, at, values: vals });
     }
-    let keys: Vec<String> = axes.iter().map(|a| a.0.clone()).collect();
-    let total = axes.iter().map(|a| a.2.len()).product::<usize>() * seeds.len();
+    let keys: Vec<String> = axes.iter().map(|a| a.key.clone()).collect();
+    let total = axes.iter().map(|a| a.values.len()).product::<usize>() * seeds.len();
     let mut runs = Vec::with_capacity(total);
     let mut located = Vec::with_capacity(total);
     let grid_at = at_line(path, text, Some("grid"), "");
@@ -176,14 +183,14 @@ fn grid(g: &toml::Table, file: &PlanFile, path: &Path, text: &str, base: &Scenar
         let mut rest = i;
         let mut pick = vec![0; axes.len()];
         for (j, a) in axes.iter().enumerate().rev() {
-            pick[j] = rest % a.2.len();
-            rest /= a.2.len();
+            pick[j] = rest % a.values.len();
+            rest /= a.values.len();
         }
         for &seed in &seeds {
-            let values = axes.iter().zip(&pick).map(|(a, &p)| a.2[p].0.clone()).collect();
-            let sets = axes.iter().zip(&pick).map(|(a, &p)| a.2[p].1.clone()).collect();
+            let values = axes.iter().zip(&pick).map(|(a, &p)| a.values[p].0.clone()).collect();
+            let sets = axes.iter().zip(&pick).map(|(a, &p)| a.values[p].1.clone()).collect();
             runs.push(PlanRun { index: runs.len(), values, seed });
-            let key_at = axes.iter().map(|a| a.1.clone()).collect();
+            let key_at = axes.iter().map(|a| a.at.clone()).collect();
             located.push(Located { sets, keys: key_at, run: grid_at.clone() });
         }
     }
