@@ -6,8 +6,10 @@
 //! them and `sweep-merge` combines the shards into the same files as an
 //! unsharded run (the part files and the merge are in [`crate::shard`]).
 //! The fronts sweep of issue 13 (the angle between two threat fronts times the
-//! threat analysis, DSR, CAIP and DRUR per run) is the other kind of sweep
-//! file, in [`fronts`]; both share the manifest, the shards and the merge.
+//! threat analysis, DSR, CAIP and DRUR per run) is another kind of sweep
+//! file, in [`fronts`]; the general sweeps of issue 20 (`[grid]`, `[points]`,
+//! `[sample]` over any keys `--set` takes) are the third, in [`plan`]. All
+//! share the manifest, the shards and the merge.
 //!
 //! An interrupted sweep (SIGINT, SIGTERM) has no finished run: the ensemble
 //! steps every run together, so it writes only its manifest, saying
