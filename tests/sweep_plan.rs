@@ -5,7 +5,8 @@
 //! exactly as a run alone). Shards merged equal the unsharded sweep byte for
 //! byte; the library's chunks give the same `sweep.csv`; bad keys, values and
 //! duplicates are refused before any run, naming the file, the line and the
-//! key. Every run is 30 steps of barrier.toml: the file takes about two seconds.
+//! key; a grid over `steps` runs one ensemble per step count. Every run is 20
+//! or 30 steps of barrier.toml: the file takes about two to three seconds.
 
 use std::path::{Path, PathBuf};
 
@@ -278,4 +279,23 @@ fn rows_equal_runs_alone_robustness(csv: &Path, scenario: &Path, tmp: &Path) {
     let text: Vec<String> = std::iter::once(head[2..].join(",")).chain(rows.iter().map(|r| r[2..].join(","))).collect();
     std::fs::write(&trimmed, text.join("\n") + "\n").unwrap();
     rows_equal_runs_alone(&trimmed, scenario, &["skin.k_damp=0.5", "steps=20", "output.snapshots=[]"], tmp);
+}
+
+#[test]
+fn a_grid_over_steps_and_a_string_key_runs_as_separate_ensembles_equal_to_runs_alone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    let scenario = base(&dir);
+    let file = write(
+        &dir,
+        "g.toml",
+        "scenario = \"barrier.toml\"\nseeds = [3]\n[grid]\nsteps = [20, 30]\n\"response.analysis\" = [\"single\", \"clustered\"]\n",
+    );
+    let out = tmp.path().join("out");
+    sweep(&file, &out, &[]);
+    let (head, rows) = read_csv(&out.join("sweep.csv"));
+    assert_eq!(&head[..3], ["steps", "response.analysis", "seed"]);
+    let points: Vec<String> = rows.iter().map(|r| r[..2].join(",")).collect();
+    assert_eq!(points, ["20,single", "20,clustered", "30,single", "30,clustered"]);
+    rows_equal_runs_alone(&out.join("sweep.csv"), &scenario, &["output.snapshots=[]"], tmp.path());
 }
