@@ -27,6 +27,8 @@ __all__ = [
     "Ensemble",
     "sweep",
     "sweep_members",
+    "run_points",
+    "METRICS",
     "render",
     "ScenarioError",
     "GpuError",
@@ -78,11 +80,14 @@ class Scenario:
     Create one with :meth:`Scenario.load`.
     """
 
-    __slots__ = ("_native",)
+    __slots__ = ("_native", "_recipe")
 
-    def __init__(self, native: "_native.Scenario") -> None:
-        """Wraps a native scenario (use :meth:`Scenario.load`)."""
+    def __init__(self, native: "_native.Scenario", recipe: Optional[Tuple[str, Tuple[str, ...], Tuple[str, ...]]] = None) -> None:
+        """Wraps a native scenario (use :meth:`Scenario.load`); ``recipe`` is
+        how it was loaded (file, overlays, ``key=value`` overrides), which
+        :func:`run_points` loads again with each row's overrides."""
         self._native = native
+        self._recipe = recipe
 
     @classmethod
     def load(cls, path: PathLike, overlays: Sequence[PathLike] = (), **overrides: Any) -> "Scenario":
@@ -95,12 +100,13 @@ class Scenario:
         its ``path``, ``key`` and ``line`` attributes where known.
         """
         sets = [f"{k}={_toml_literal(k, v)}" for k, v in overrides.items()]
-        native = _native.Scenario.load(os.fspath(path), [os.fspath(o) for o in overlays], sets)
-        return cls(native)
+        ovs = [os.fspath(o) for o in overlays]
+        native = _native.Scenario.load(os.fspath(path), ovs, sets)
+        return cls(native, (os.fspath(path), tuple(ovs), tuple(sets)))
 
     def with_seed(self, seed: int) -> "Scenario":
         """A copy of this scenario with another seed."""
-        return Scenario(self._native.with_seed(int(seed)))
+        return Scenario(self._native.with_seed(int(seed)), self._recipe)
 
     def resolved(self) -> Dict[str, Any]:
         """Every key of the scenario, defaults filled in, as a nested dict."""
@@ -363,3 +369,6 @@ def render(sim: Simulation, size: Tuple[int, int] = (800, 600)) -> np.ndarray:
         raise TypeError(f"render: expected a Simulation, got {type(sim).__name__}")
     width, height = size
     return sim._session.render(int(width), int(height))
+
+
+from ._experiments import METRICS, run_points  # noqa: E402  (uses Scenario above)

@@ -1,6 +1,7 @@
 //! `skinswarm._native`: the PyO3 extension behind the `skinswarm` Python
 //! package. It wraps the library crate (one implementation): scenarios
-//! ([`scenario`]), stepped simulations and ensembles ([`session`]), and maps
+//! ([`scenario`]), stepped simulations and ensembles ([`session`]), designs of
+//! runs ([`points`]), and maps
 //! the library's errors to Python exceptions ([`to_py_err`]).
 
 use pyo3::exceptions::{PyFileExistsError, PyOSError, PyRuntimeError, PyValueError};
@@ -10,6 +11,7 @@ use skinswarm::run::BackendChoice;
 use skinswarm::Error;
 
 mod convert;
+mod points;
 mod scenario;
 mod session;
 
@@ -103,5 +105,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<session::PySession>()?;
     m.add_function(wrap_pyfunction!(session::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(session::sweep_members, m)?)?;
+    m.add_function(wrap_pyfunction!(points::check_points, m)?)?;
+    m.add_function(wrap_pyfunction!(points::run_points, m)?)?;
     Ok(())
 }
