@@ -26,6 +26,7 @@ __all__ = [
     "Simulation",
     "Ensemble",
     "sweep",
+    "sweep_csv",
     "sweep_members",
     "run_points",
     "METRICS",
@@ -342,18 +343,6 @@ class Ensemble(_Base):
         return f"Ensemble({len(self)} members, backend={self.backend!r}, step={self.step_index})"
 
 
-def sweep(path: PathLike, backend: str = "auto", frame: bool = False) -> Any:
-    """Runs the sweep file ``path`` (``skinswarm sweep``) as one ensemble and
-    returns the table of ``sweep.csv``, one row per run in the sweep's order. A
-    robustness sweep: columns ``delta_d, f_scale_factor, seed, lqi, ct`` (``ct``
-    NaN where a run never converged). A fronts sweep (``angle``, ``analysis``):
-    ``angle, analysis, seed, dsr, caip, drur, drur_avg, first_detected_0,
-    first_detected_1`` (-1 where a group was never detected), ``core_steps_0,
-    core_steps_1``. With ``frame=True`` a pandas DataFrame."""
-    cols, _used = _native.sweep(os.fspath(path), _check_backend(backend))
-    return _frame(cols) if frame else cols
-
-
 def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[Any, ...]]]:
     """The scenarios of the sweep file ``path``, one per point, and each point:
     ``(delta_d, f_scale_factor, seed)`` for a robustness sweep, ``(angle,
@@ -371,4 +360,4 @@ def render(sim: Simulation, size: Tuple[int, int] = (800, 600)) -> np.ndarray:
     return sim._session.render(int(width), int(height))
 
 
-from ._experiments import METRICS, run_points  # noqa: E402  (uses Scenario above)
+from ._experiments import METRICS, run_points, sweep, sweep_csv  # noqa: E402  (they use Scenario above)

@@ -176,8 +176,7 @@ def run_points(
     unknown = [m for m in names if m not in METRICS]
     if unknown:
         raise ValueError(f"metrics: unknown {', '.join(map(repr, unknown))}; allowed: {', '.join(METRICS)}")
-    if not isinstance(chunk_size, int) or not 1 <= chunk_size <= 100_000:
-        raise ValueError(f"chunk_size: {chunk_size!r}; allowed: an integer in 1..=100000 runs per task")
+    _chunks(0, chunk_size)  # checks it
     cols = _columns(keys)
     a = _design(X, len(cols))
     if seeds is not None:
@@ -194,3 +193,149 @@ def run_points(
     summaries = run_chunks(source, rows, backend, executor, chunk_size)
     table = [finals(s) for s in summaries]
     return {m: np.array([t[m] for t in table], dtype=np.float64) for m in names}
+
+
+def _sweep_chunk(
+    token: str, path: str, overlays: List[str], sets: List[str], indices: List[int], backend: str
+) -> Tuple[List[str], str]:
+    """One task of a general sweep: the runs ``indices`` as ensembles; their lines of ``sweep.csv``."""
+    return _native.sweep_lines(token, path, overlays, sets, indices, backend)
+
+
+def _old_sweep_chunk(
+    path: str, overlays: List[str], sets: List[str], indices: List[int], backend: str
+) -> Dict[str, Any]:
+    """One task of a robustness or fronts sweep: the points ``indices``' columns."""
+    cols, _used = _native.sweep(path, backend, overlays, sets, indices)
+    return {k: np.asarray(v) for k, v in cols.items()}
+
+
+def _submit_all(executor: Any, fn: Any, chunks: List[List[int]], *args: Any) -> List[Any]:
+    """``fn(*args[:-1], chunk, args[-1])`` for every chunk, in chunk order; as tasks of ``executor`` if given."""
+    head, backend = list(args[:-1]), args[-1]
+    if executor is None:
+        return [fn(*head, c, backend) for c in chunks]
+    futures = [executor.submit(fn, *head, c, backend) for c in chunks]
+    return [f.result() for f in futures]
+
+
+def sweep_csv(
+    path: Any,
+    backend: str = "auto",
+    executor: Any = None,
+    chunk_size: int = DEFAULT_CHUNK,
+    overlays: Sequence[Any] = (),
+    overrides: Sequence[str] = (),
+) -> str:
+    """The text of ``sweep.csv`` for the general sweep file ``path`` (``[grid]``,
+    ``[points]`` or ``[sample]``): the whole sweep checked first (a bad key or
+    value raises :class:`ScenarioError` naming the file, line and key, and
+    nothing runs), then its runs in chunks of at most ``chunk_size``, each
+    chunk a task of ``executor`` when one is given (each chunk's runs with one
+    step count are one ensemble). On the CPU backend the text equals the CLI's
+    ``skinswarm sweep`` file byte for byte, whatever the executor and chunking."""
+    p, ovs, sets = os.fspath(path), [os.fspath(o) for o in overlays], [str(s) for s in overrides]
+    kind, n, header = _native.sweep_plan(p, ovs, sets)
+    if kind != "general":
+        raise ValueError(f"{p}: a {kind} sweep file; sweep_csv() takes [grid], [points] and [sample] sweeps (use sweep())")
+    return _general_csv(p, ovs, sets, n, header, backend, executor, chunk_size)
+
+
+def _chunks(n: int, chunk_size: int) -> List[List[int]]:
+    if not isinstance(chunk_size, int) or not 1 <= chunk_size <= 100_000:
+        raise ValueError(f"chunk_size: {chunk_size!r}; allowed: an integer in 1..=100000 runs per task")
+    return [list(range(s, min(s + chunk_size, n))) for s in range(0, n, chunk_size)]
+
+
+def _general_csv(
+    p: str, ovs: List[str], sets: List[str], n: int, header: str, backend: str, executor: Any, chunk_size: int
+) -> str:
+    import uuid
+
+    # The token lets a worker that runs several chunks of this call load the plan once.
+    parts = _submit_all(executor, _sweep_chunk, _chunks(n, chunk_size), uuid.uuid4().hex, p, ovs, sets, backend)
+    return header + "\n" + "".join(line + "\n" for lines, _used in parts for line in lines)
+
+
+#: The metrics that are counts (int64 columns); every other metric is float64.
+COUNTS = ("n_perceived", "n_barrier", "core_intrusion")
+
+
+def _metric_dtypes() -> Dict[str, Any]:
+    return {m: (np.int64 if m in COUNTS else np.float64) for m in METRICS}
+
+
+def _column(name: str, cells: List[str]) -> np.ndarray:
+    """A column of ``sweep.csv``: a metric as float64 (``never`` in ``ct``: NaN;
+    the counts int64); a key or the seed as ``pandas.read_csv`` types it: int64
+    if every cell is an integer, float64 if every cell is a number, else the strings."""
+    if name in METRICS:
+        if name in COUNTS:
+            return np.array([int(c) for c in cells], dtype=np.int64)
+        return np.array([math.nan if c == "never" else float(c) for c in cells], dtype=np.float64)
+    for dtype in (np.int64, np.float64):
+        try:
+            return np.array([int(c) if dtype is np.int64 else float(c) for c in cells], dtype=dtype)
+        except ValueError:
+            continue
+    return np.array(cells)
+
+
+def table(text: str, frame: bool) -> Any:
+    """``sweep.csv``'s text as a DataFrame (``pandas.read_csv`` of it, ``never``
+    in ``ct`` read as NaN, the metrics float64 but the counts int64) or, with
+    ``frame=False``, a dict of arrays typed the same way."""
+    import csv
+    import io
+
+    if frame:
+        try:
+            import pandas as pd
+        except ImportError as e:  # pragma: no cover - depends on the environment
+            raise ImportError("sweep(frame=True) needs pandas: pip install pandas, or pass frame=False") from e
+        return pd.read_csv(
+            io.StringIO(text), na_values={"ct": ["never"]}, keep_default_na=False, dtype=_metric_dtypes()
+        )
+    rows = list(csv.reader(io.StringIO(text)))
+    header, body = rows[0], rows[1:]
+    return {name: _column(name, [r[j] for r in body]) for j, name in enumerate(header)}
+
+
+def sweep(
+    path: Any,
+    backend: str = "auto",
+    executor: Any = None,
+    frame: bool = True,
+    chunk_size: int = DEFAULT_CHUNK,
+    overlays: Sequence[Any] = (),
+    overrides: Sequence[str] = (),
+) -> Any:
+    """Runs the sweep file ``path`` (``skinswarm sweep``) and returns its table,
+    one row per run: a pandas DataFrame, or with ``frame=False`` a dict of
+    NumPy arrays.
+
+    A general sweep file (``[grid]``, ``[points]``, ``[sample]``): the table
+    of the CLI's ``sweep.csv`` for the same file (``pandas.read_csv`` of the
+    text :func:`sweep_csv` returns, in run order; ``ct`` NaN where the CLI
+    writes ``never``): a column per key as written, ``seed``, then every final
+    metric (:data:`METRICS`). A robustness sweep: ``delta_d, f_scale_factor,
+    seed, lqi, ct``; a fronts sweep: ``angle, analysis, seed, dsr, caip, drur,
+    drur_avg, first_detected_0, first_detected_1`` (-1: never detected),
+    ``core_steps_0, core_steps_1``; both in the sweep's point order.
+
+    The whole sweep is checked before anything runs. The runs go in chunks of
+    at most ``chunk_size``, each chunk a task of ``executor`` (any
+    :class:`concurrent.futures.Executor`) when one is given; the result is the
+    same whatever the executor and chunking. ``overlays`` and ``overrides``
+    (``"key=value"`` strings) apply as the CLI's ``--overlay`` and ``--set``.
+    """
+    from . import _check_backend, _frame
+
+    _check_backend(backend)
+    p, ovs, sets = os.fspath(path), [os.fspath(o) for o in overlays], [str(s) for s in overrides]
+    kind, n, header = _native.sweep_plan(p, ovs, sets)
+    if kind == "general":
+        return table(_general_csv(p, ovs, sets, n, header, backend, executor, chunk_size), frame)
+    parts = _submit_all(executor, _old_sweep_chunk, _chunks(n, chunk_size), p, ovs, sets, backend)
+    cols = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
+    return _frame(cols) if frame else cols

@@ -14,6 +14,7 @@ mod convert;
 mod points;
 mod scenario;
 mod session;
+mod sweeps;
 
 pyo3::create_exception!(
     skinswarm,
@@ -33,6 +34,15 @@ fn line_in(message: &str) -> Option<usize> {
     let rest = &message[message.find("line ")? + 5..];
     let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
     digits.parse().ok()
+}
+
+/// `file:LINE` as the file and the line (a path without a line: itself, None).
+fn file_and_line(path: &std::path::Path) -> (String, Option<usize>) {
+    let p = path.display().to_string();
+    match p.rsplit_once(':').map(|(f, l)| (f, l.parse::<usize>())) {
+        Some((f, Ok(l))) => (f.to_string(), Some(l)),
+        _ => (p, None),
+    }
 }
 
 /// A `ScenarioError` with its `path`, `key` and `line` attributes.
@@ -55,13 +65,9 @@ pub(crate) fn to_py_err(e: Error) -> PyErr {
         Error::Parse { path, message: m } => {
             scenario_error(message, Some(path.display().to_string()), None, line_in(&m))
         }
-        Error::Invalid { path, key, .. } => {
-            // The path carries the key's line as `file:LINE` where it is known.
-            let p = path.display().to_string();
-            let (file, line) = match p.rsplit_once(':').map(|(f, l)| (f, l.parse::<usize>())) {
-                Some((f, Ok(l))) => (f.to_string(), Some(l)),
-                _ => (p, None),
-            };
+        // The path carries the key's line as `file:LINE` where it is known.
+        Error::Invalid { path, key, .. } | Error::SweepKey { path, key, .. } => {
+            let (file, line) = file_and_line(&path);
             scenario_error(message, Some(file), Some(key), line)
         }
         Error::Override { arg, .. } => {
@@ -107,5 +113,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(session::sweep_members, m)?)?;
     m.add_function(wrap_pyfunction!(points::check_points, m)?)?;
     m.add_function(wrap_pyfunction!(points::run_points, m)?)?;
+    m.add_function(wrap_pyfunction!(sweeps::sweep_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(sweeps::sweep_lines, m)?)?;
     Ok(())
 }

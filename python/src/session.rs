@@ -14,6 +14,7 @@ use pyo3::types::{PyDict, PyList};
 use skinswarm::Session;
 
 use crate::convert::{analysis_dict, metrics_dict, state_dict};
+use crate::points::pool;
 use crate::scenario::PyScenario;
 use crate::{backend_choice, to_py_err};
 
@@ -197,16 +198,35 @@ impl PySession {
 /// fronts sweep: `angle, analysis, seed, dsr, caip, drur, drur_avg,
 /// first_detected_0, first_detected_1` (-1: never), `core_steps_0, core_steps_1`.
 /// Rows in the sweep's point order.
+///
+/// `overlays` and `sets` apply as the CLI's `--overlay` and `--set`; `indices`
+/// (ascending; None: all) picks the points to run (a chunk of the sweep).
 #[pyfunction]
-#[pyo3(signature = (path, backend))]
-pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bound<'py, PyDict>, &'static str)> {
+#[pyo3(signature = (path, backend, overlays=Vec::new(), sets=Vec::new(), indices=None))]
+pub fn sweep<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    backend: &str,
+    overlays: Vec<PathBuf>,
+    sets: Vec<String>,
+    indices: Option<Vec<usize>>,
+) -> PyResult<(Bound<'py, PyDict>, &'static str)> {
     use skinswarm::sweep::AnySweep;
     let choice = backend_choice(backend)?;
-    let sw = py.detach(|| AnySweep::load_with(&path, &[], &[])).map_err(to_py_err)?;
+    let sw = py.detach(|| AnySweep::load_with(&path, &overlays, &sets)).map_err(to_py_err)?;
+    let pick = |n: usize| -> PyResult<Vec<usize>> {
+        let idx = indices.clone().unwrap_or_else(|| (0..n).collect());
+        if idx.windows(2).any(|w| w[0] >= w[1]) || idx.last().is_some_and(|&i| i >= n) {
+            return Err(PyValueError::new_err(format!("indices: expected ascending indices of the {n} runs, each once")));
+        }
+        Ok(idx)
+    };
     let d = PyDict::new(py);
     let used = match sw {
-        AnySweep::Robustness(sw) => {
-            let run = py.detach(|| skinswarm::sweep::run_points_on(&sw.base, &sw.points, choice));
+        AnySweep::Robustness(mut sw) => {
+            let idx = pick(sw.points.len())?;
+            sw.points = idx.iter().map(|&i| sw.points[i]).collect();
+            let run = py.detach(|| pool().install(|| skinswarm::sweep::run_points_on(&sw.base, &sw.points, choice)));
             let (rows, used) = run.map_err(to_py_err)?;
             d.set_item("delta_d", PyArray1::from_iter(py, rows.iter().map(|r| r.point.delta_d)))?;
             d.set_item("f_scale_factor", PyArray1::from_iter(py, rows.iter().map(|r| r.point.f_scale_factor)))?;
@@ -215,8 +235,11 @@ pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bo
             d.set_item("ct", PyArray1::from_iter(py, rows.iter().map(|r| r.ct.map_or(f64::NAN, f64::from))))?;
             used
         }
-        AnySweep::Fronts(sw) => {
-            let run = py.detach(|| skinswarm::sweep::run_fronts_until(&sw.base, &sw.points, choice, None));
+        AnySweep::Fronts(mut sw) => {
+            let idx = pick(sw.points.len())?;
+            sw.points = idx.iter().map(|&i| sw.points[i]).collect();
+            let run =
+                py.detach(|| pool().install(|| skinswarm::sweep::run_fronts_until(&sw.base, &sw.points, choice, None)));
             let run = run.map_err(to_py_err)?;
             let rows = &run.rows;
             let names: Vec<&str> = rows.iter().map(|r| skinswarm::sweep::analysis_name(r.point.analysis)).collect();
@@ -236,8 +259,8 @@ pub fn sweep<'py>(py: Python<'py>, path: PathBuf, backend: &str) -> PyResult<(Bo
             run.backend
         }
         AnySweep::General(plan) => {
-            let n = plan.runs().len();
-            let run = py.detach(|| plan.run_indices(&(0..n).collect::<Vec<_>>(), choice, None, &mut |_| {}));
+            let idx = pick(plan.runs().len())?;
+            let run = py.detach(|| pool().install(|| plan.run_indices(&idx, choice, None, &mut |_| {})));
             let run = run.map_err(to_py_err)?;
             for (j, k) in plan.keys().iter().enumerate() {
                 d.set_item(k, run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
