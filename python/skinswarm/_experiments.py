@@ -338,4 +338,7 @@ def sweep(
         return table(_general_csv(p, ovs, sets, n, header, backend, executor, chunk_size), frame)
     parts = _submit_all(executor, _old_sweep_chunk, _chunks(n, chunk_size), p, ovs, sets, backend)
     cols = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
+    for k in COUNTS:
+        if k in cols:
+            cols[k] = cols[k].astype(np.int64)
     return _frame(cols) if frame else cols

@@ -192,9 +192,11 @@ impl PySession {
     }
 }
 
-/// The sweep of `path` (a sweep file of either kind) as one ensemble on
+/// The sweep of `path` (a sweep file of any kind) as one ensemble on
 /// `backend`: (columns, backend used). A robustness sweep: `delta_d,
-/// f_scale_factor, seed, lqi, ct` (`ct` NaN where the run never converged). A
+/// f_scale_factor, seed`, then the metric columns of `sweep.csv` (`ct` NaN
+/// where the run never converged). A general sweep: the keys (the values as
+/// written), `seed`, the metric columns. A
 /// fronts sweep: `angle, analysis, seed, dsr, caip, drur, drur_avg,
 /// first_detected_0, first_detected_1` (-1: never), `core_steps_0, core_steps_1`.
 /// Rows in the sweep's point order.
@@ -231,8 +233,7 @@ pub fn sweep<'py>(
             d.set_item("delta_d", PyArray1::from_iter(py, rows.iter().map(|r| r.point.delta_d)))?;
             d.set_item("f_scale_factor", PyArray1::from_iter(py, rows.iter().map(|r| r.point.f_scale_factor)))?;
             d.set_item("seed", PyArray1::from_iter(py, rows.iter().map(|r| r.point.seed)))?;
-            d.set_item("lqi", PyArray1::from_iter(py, rows.iter().map(|r| r.lqi)))?;
-            d.set_item("ct", PyArray1::from_iter(py, rows.iter().map(|r| r.ct.map_or(f64::NAN, f64::from))))?;
+            finals_columns(py, &d, rows.iter().map(|r| &r.finals))?;
             used
         }
         AnySweep::Fronts(mut sw) => {
@@ -266,22 +267,28 @@ pub fn sweep<'py>(
                 d.set_item(k, run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
             }
             d.set_item("seed", PyArray1::from_iter(py, run.rows.iter().map(|r| r.run.seed)))?;
-            for (c, name) in skinswarm::sweep::FINALS_HEADER.split(',').enumerate() {
-                let col = run.rows.iter().map(|r| {
-                    let cells = r.finals.cells();
-                    let v = cells.split(',').nth(c).unwrap_or("nan");
-                    if v == "never" {
-                        f64::NAN
-                    } else {
-                        v.parse().unwrap_or(f64::NAN)
-                    }
-                });
-                d.set_item(name, PyArray1::from_iter(py, col))?;
-            }
+            finals_columns(py, &d, run.rows.iter().map(|r| &r.finals))?;
             run.backend
         }
     };
     Ok((d, used))
+}
+
+/// The metric columns of `sweep.csv` ([`skinswarm::sweep::FINALS_HEADER`])
+/// into `d`: each value as `sweep.csv` writes it, read back as a float64
+/// (`never` in `ct`: NaN), so the columns equal `pandas.read_csv` of the file.
+fn finals_columns<'a>(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    rows: impl Iterator<Item = &'a skinswarm::sweep::Finals>,
+) -> PyResult<()> {
+    let cells: Vec<String> = rows.map(|f| f.cells()).collect();
+    let cells: Vec<Vec<&str>> = cells.iter().map(|c| c.split(',').collect()).collect();
+    for (c, name) in skinswarm::sweep::FINALS_HEADER.split(',').enumerate() {
+        let col = cells.iter().map(|r| if r[c] == "never" { f64::NAN } else { r[c].parse().unwrap_or(f64::NAN) });
+        d.set_item(name, PyArray1::from_iter(py, col))?;
+    }
+    Ok(())
 }
 
 /// The members of the sweep `path`, one scenario per point, and each point:

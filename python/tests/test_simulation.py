@@ -139,7 +139,8 @@ def test_sweep_table_equals_the_cli(scenarios, cli, tmp_path):
            zip(t["delta_d"], t["f_scale_factor"], t["seed"], t["lqi"], t["ct"])}
     for r in rows:
         lqi, ct = got[(int(r["delta_d"]), repr(float(np.float32(r["f_scale_factor"]))), int(r["seed"]))]
-        assert lqi == float(np.float32(r["lqi"]))
+        # The table holds the CSV's numbers (the f32 written shortest, read back as float64).
+        assert lqi == float(r["lqi"])
         assert (np.isnan(ct) and r["ct"] == "never") or ct == float(r["ct"])
 
 
