@@ -33,3 +33,29 @@ def test_run_points_on_a_dask_cluster_equals_the_serial_run(client, scenarios):
         assert np.array_equal(got[k], serial[k], equal_nan=True), k
     # Both workers took tasks (a distributed run, not one process's).
     assert len(tasks.data) == 9 and len({t["worker"] for t in tasks.data}) == 2
+
+
+def test_a_sweep_on_a_dask_cluster_equals_the_cli_sweep_csv(client, scenarios, cli, tmp_path):
+    from conftest import run_cli
+
+    f = tmp_path / "grid.toml"
+    f.write_text(
+        f'scenario = "{(scenarios / "barrier.toml").as_posix()}"\noverrides = ["steps=120"]\nseeds = [1, 2, 3]\n'
+        '[grid]\n"response.k_repel" = [0.5, 1.5, 3.0]\n"defense.c1a[2][2]" = [1.5, 4.0]\n'
+    )
+    p = run_cli(cli, "sweep", str(f), "--backend", "cpu", "--out", str(tmp_path / "out"))
+    assert p.returncode == 0, p.stderr
+    want = (tmp_path / "out" / "sweep.csv").read_text()
+    assert want.count("\n") == 1 + 18
+    # Chunks of 4 runs: five tasks; each worker loads the plan once per call.
+    with distributed.get_task_stream(client) as tasks:
+        got = skinswarm.sweep_csv(f, backend="cpu", executor=client.get_executor(), chunk_size=4)
+    assert got == want
+    assert len(tasks.data) == 5 and len({t["worker"] for t in tasks.data}) == 2
+    # The DataFrame is that CSV read back.
+    pd = pytest.importorskip("pandas")
+    import io
+
+    df = skinswarm.sweep(f, backend="cpu", executor=client.get_executor(), chunk_size=4)
+    plain = pd.read_csv(io.StringIO(want), na_values={"ct": ["never"]}, keep_default_na=False)
+    pd.testing.assert_frame_equal(df, plain, check_dtype=False)
