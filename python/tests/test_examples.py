@@ -1,6 +1,7 @@
-"""The examples run: the quickstart notebook (executed cell by cell) and the
+"""The examples run: the quickstart and sensitivity notebooks (executed cell by cell) and the
 closed-loop controller script."""
 
+import json
 import pathlib
 import subprocess
 import sys
@@ -37,3 +38,26 @@ def test_controller_script_steers_the_threats():
     # Uncontrolled, the swarm comes within ~18 of the defense's centre (the barrier stops
     # it); pushed sideways within 150 of it, it passes ~59 away: at least twice as far.
     assert approach["steered"] > 2 * approach["uncontrolled"], p.stdout
+
+
+def test_sensitivity_notebook_gives_the_inert_key_zero_indices(monkeypatch):
+    # Test mode: N = 16 base samples (128 runs per scenario, seconds on the CPU backend).
+    monkeypatch.setenv("SKINSWARM_BACKEND", "cpu")
+    monkeypatch.setenv("SKINSWARM_SENSITIVITY_TEST", "1")
+    nb = nbformat.read(EXAMPLES / "sensitivity.ipynb", as_version=4)
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(EXAMPLES)}}).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
+    # The notebook proved the key inert (bit-identical metrics and state) on both scenarios.
+    assert text.count("metrics bit-identical True, final state bit-identical True") == 2
+    assert sum("image/png" in o.get("data", {}) for o in outputs) == 1
+    line = next(l for l in text.splitlines() if l.startswith("INDICES_JSON "))
+    data = json.loads(line[len("INDICES_JSON "):])
+    j = data["names"].index(data["inert"])
+    assert data["results"], "no claim varied over the design"
+    for claim, r in data["results"].items():
+        # The key the model never reads: zero within the 95% confidence interval.
+        assert abs(r["S1"][j]) <= r["S1_conf"][j] and abs(r["ST"][j]) <= r["ST_conf"][j], claim
+    # ... while the design is not degenerate: some parameter's total index is clearly above zero
+    # (defense.v_max on CT: the speed limit sets how fast the rings form).
+    assert any(st - c > 0 for r in data["results"].values() for st, c in zip(r["ST"], r["ST_conf"]))
