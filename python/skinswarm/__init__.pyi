@@ -1,6 +1,7 @@
 """Type stubs of the skinswarm package (see __init__.py for the docs)."""
 
 import os
+from concurrent.futures import Executor
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -17,6 +18,8 @@ class ScenarioError(ValueError):
     path: Optional[str]
     key: Optional[str]
     line: Optional[int]
+    #: The design's row (run_points only).
+    row: Optional[int]
 
 class GpuError(RuntimeError):
     """The GPU backend failed; the message says what to do."""
@@ -114,8 +117,48 @@ class Ensemble(_Base):
     def save(self, out_dir: PathLike, force: bool = False) -> List[str]:
         """Writes each member's files into ``out_dir/member_NNN``."""
 
-def sweep(path: PathLike, backend: str = "auto", frame: bool = False) -> Any:
-    """Runs a sweep file as one ensemble; returns the sweep table."""
+#: The final metrics of a run (the metric columns of sweep.csv).
+METRICS: Tuple[str, ...]
+
+Key = Union[str, Sequence[str]]
+
+def run_points(
+    scenario: Union[Scenario, PathLike],
+    keys: Sequence[Key],
+    X: npt.ArrayLike,
+    metrics: Optional[Sequence[str]] = None,
+    backend: str = "auto",
+    executor: Optional[Executor] = None,
+    seeds: Optional[Sequence[int]] = None,
+    chunk_size: int = 256,
+    overlays: Sequence[PathLike] = (),
+) -> Dict[str, npt.NDArray[np.float64]]:
+    """Runs an (n, k) design (a row per run, a column per dotted key or tuple of
+    tied keys, applied as ``--set``); metric name to a float64 array in row order.
+    Every row is checked first (ScenarioError with ``row`` and ``key``); chunks
+    of at most ``chunk_size`` runs are ensembles, tasks of ``executor`` if given."""
+
+def sweep(
+    path: PathLike,
+    backend: str = "auto",
+    executor: Optional[Executor] = None,
+    frame: bool = True,
+    chunk_size: int = 256,
+    overlays: Sequence[PathLike] = (),
+    overrides: Sequence[str] = (),
+) -> Any:
+    """Runs a sweep file; its table (a DataFrame, or a dict of arrays with
+    ``frame=False``): for [grid]/[points]/[sample] files the CLI's sweep.csv."""
+
+def sweep_csv(
+    path: PathLike,
+    backend: str = "auto",
+    executor: Optional[Executor] = None,
+    chunk_size: int = 256,
+    overlays: Sequence[PathLike] = (),
+    overrides: Sequence[str] = (),
+) -> str:
+    """The text of sweep.csv for a general sweep file (the CLI's, byte for byte on the CPU)."""
 
 def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[Any, ...]]]:
     """The sweep's scenarios and points."""
