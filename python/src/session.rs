@@ -219,7 +219,9 @@ pub fn sweep<'py>(
     let pick = |n: usize| -> PyResult<Vec<usize>> {
         let idx = indices.clone().unwrap_or_else(|| (0..n).collect());
         if idx.windows(2).any(|w| w[0] >= w[1]) || idx.last().is_some_and(|&i| i >= n) {
-            return Err(PyValueError::new_err(format!("indices: expected ascending indices of the {n} runs, each once")));
+            return Err(PyValueError::new_err(format!(
+                "indices: expected ascending indices of the {n} runs, each once"
+            )));
         }
         Ok(idx)
     };

@@ -21,9 +21,16 @@ const CACHED_PLANS: usize = 4;
 /// The plans loaded in this process, by the token of the `sweep()` call.
 type PlanCache = Mutex<Vec<(String, Arc<SweepPlan>)>>;
 
-fn cached_plan(py: Python<'_>, token: &str, path: PathBuf, overlays: &[PathBuf], sets: &[String]) -> PyResult<Arc<SweepPlan>> {
+fn cached_plan(
+    py: Python<'_>,
+    token: &str,
+    path: PathBuf,
+    overlays: &[PathBuf],
+    sets: &[String],
+) -> PyResult<Arc<SweepPlan>> {
     static PLANS: PlanCache = Mutex::new(Vec::new());
-    let found = PLANS.lock().unwrap_or_else(|e| e.into_inner()).iter().find(|(t, _)| t == token).map(|(_, p)| p.clone());
+    let found =
+        PLANS.lock().unwrap_or_else(|e| e.into_inner()).iter().find(|(t, _)| t == token).map(|(_, p)| p.clone());
     if let Some(p) = found {
         return Ok(p);
     }
