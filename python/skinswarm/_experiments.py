@@ -103,8 +103,9 @@ def _source(scenario: Any, overlays: Sequence[Any]) -> Tuple[Source, Optional[in
         if recipe is None:  # not loaded from a file (sweep_members): overrides apply over its resolved TOML
             return (scenario.path, [], scenario.to_toml(), []), scenario.seed
         path, ovs, sets = recipe
-        return (path, list(ovs), None, list(sets)), scenario.seed
-    return (os.fspath(scenario), [os.fspath(o) for o in overlays], None, []), None
+        return (os.path.abspath(path), [os.path.abspath(o) for o in ovs], None, list(sets)), scenario.seed
+    # Absolute paths: a worker of an executor may run in another directory (the files must be there too).
+    return (os.path.abspath(os.fspath(scenario)), [os.path.abspath(os.fspath(o)) for o in overlays], None, []), None
 
 
 def _run_chunk(source: Source, rows: List[List[str]], backend: str, first_row: int) -> Tuple[List[str], str]:
@@ -234,11 +235,16 @@ def sweep_csv(
     chunk a task of ``executor`` when one is given (each chunk's runs with one
     step count are one ensemble). On the CPU backend the text equals the CLI's
     ``skinswarm sweep`` file byte for byte, whatever the executor and chunking."""
-    p, ovs, sets = os.fspath(path), [os.fspath(o) for o in overlays], [str(s) for s in overrides]
+    p, ovs, sets = _sweep_args(path, overlays, overrides)
     kind, n, header = _native.sweep_plan(p, ovs, sets)
     if kind != "general":
         raise ValueError(f"{p}: a {kind} sweep file; sweep_csv() takes [grid], [points] and [sample] sweeps (use sweep())")
     return _general_csv(p, ovs, sets, n, header, backend, executor, chunk_size)
+
+
+def _sweep_args(path: Any, overlays: Sequence[Any], overrides: Sequence[str]) -> Tuple[str, List[str], List[str]]:
+    """The sweep file and overlays as absolute paths (for workers elsewhere), the overrides as strings."""
+    return os.path.abspath(os.fspath(path)), [os.path.abspath(os.fspath(o)) for o in overlays], [str(x) for x in overrides]
 
 
 def _chunks(n: int, chunk_size: int) -> List[List[int]]:
@@ -332,7 +338,7 @@ def sweep(
     from . import _check_backend, _frame
 
     _check_backend(backend)
-    p, ovs, sets = os.fspath(path), [os.fspath(o) for o in overlays], [str(s) for s in overrides]
+    p, ovs, sets = _sweep_args(path, overlays, overrides)
     kind, n, header = _native.sweep_plan(p, ovs, sets)
     if kind == "general":
         return table(_general_csv(p, ovs, sets, n, header, backend, executor, chunk_size), frame)
