@@ -266,7 +266,7 @@ pub fn sweep<'py>(
             let run = py.detach(|| pool().install(|| plan.run_indices(&idx, choice, None, &mut |_| {})));
             let run = run.map_err(to_py_err)?;
             for (j, k) in plan.keys().iter().enumerate() {
-                d.set_item(k, run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
+                d.set_item(k.as_str(), run.rows.iter().map(|r| r.run.values[j].clone()).collect::<Vec<_>>())?;
             }
             d.set_item("seed", PyArray1::from_iter(py, run.rows.iter().map(|r| r.run.seed)))?;
             finals_columns(py, &d, run.rows.iter().map(|r| &r.finals))?;

@@ -214,9 +214,17 @@ impl SweepPlan {
             let ov = Overrides { overlays: overlays.to_vec(), ..Overrides::from_set(set) };
             Ok(Scenario::from_toml_overlaid(&scenario_text, &scenario_path, &ov)?.0)
         };
-        let base = make(&common).map_err(|e| Error::Parse {
-            path: path.to_path_buf(),
-            message: format!("its scenario with the overrides and overlays: {e}"),
+        let base = make(&common).map_err(|e| match e {
+            // An override of the file's (not of the command's `--set`): name its line.
+            Error::Override { ref arg, .. } if !sets.contains(arg) => Error::SweepKey {
+                path: plan_input::at_line(path, &text, None, "overrides"),
+                key: "overrides".into(),
+                message: e.to_string(),
+            },
+            e => Error::Parse {
+                path: path.to_path_buf(),
+                message: format!("its scenario with the overlays, `overrides` and --set: {e}"),
+            },
         })?;
         let design = plan_input::read_design(&file, path, &text, &base)?;
         // A sampled key's range is checked at its ends, before any value inside it.
@@ -407,11 +415,11 @@ pub fn csv_text(keys: &[String], rows: &[PlanRow]) -> String {
 fn duplicate(design: &plan_input::Design, r: &PlanRun, first: usize, loc: &Located) -> Error {
     let earlier = &design.runs[first];
     let differ: Vec<usize> = (0..design.keys.len()).filter(|&j| r.values[j] != earlier.values[j]).collect();
-    let (path, key) = match (design.form, differ.first()) {
-        // Equal values: a repeated seed (grid, sample) or a repeated row (points).
-        (PlanForm::Points, None) => (loc.run.clone(), design.keys.join(", ")),
-        (_, None) => (design.seeds_at.clone(), "seeds".to_string()),
-        (_, Some(&j)) => (loc.keys[j].clone(), design.keys[j].clone()),
+    // The seeds and a grid's values are checked distinct as written: equal
+    // values here are a repeated row (points) or sampled point.
+    let (path, key) = match differ.first() {
+        None => (loc.run.clone(), design.keys.join(", ")),
+        Some(&j) => (loc.keys[j].clone(), design.keys[j].clone()),
     };
     let hint = match design.form {
         PlanForm::Sample => {
