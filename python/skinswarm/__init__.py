@@ -26,7 +26,10 @@ __all__ = [
     "Simulation",
     "Ensemble",
     "sweep",
+    "sweep_csv",
     "sweep_members",
+    "run_points",
+    "METRICS",
     "render",
     "ScenarioError",
     "GpuError",
@@ -78,11 +81,14 @@ class Scenario:
     Create one with :meth:`Scenario.load`.
     """
 
-    __slots__ = ("_native",)
+    __slots__ = ("_native", "_recipe")
 
-    def __init__(self, native: "_native.Scenario") -> None:
-        """Wraps a native scenario (use :meth:`Scenario.load`)."""
+    def __init__(self, native: "_native.Scenario", recipe: Optional[Tuple[str, Tuple[str, ...], Tuple[str, ...]]] = None) -> None:
+        """Wraps a native scenario (use :meth:`Scenario.load`); ``recipe`` is
+        how it was loaded (file, overlays, ``key=value`` overrides), which
+        :func:`run_points` loads again with each row's overrides."""
         self._native = native
+        self._recipe = recipe
 
     @classmethod
     def load(cls, path: PathLike, overlays: Sequence[PathLike] = (), **overrides: Any) -> "Scenario":
@@ -95,12 +101,13 @@ class Scenario:
         its ``path``, ``key`` and ``line`` attributes where known.
         """
         sets = [f"{k}={_toml_literal(k, v)}" for k, v in overrides.items()]
-        native = _native.Scenario.load(os.fspath(path), [os.fspath(o) for o in overlays], sets)
-        return cls(native)
+        ovs = [os.fspath(o) for o in overlays]
+        native = _native.Scenario.load(os.fspath(path), ovs, sets)
+        return cls(native, (os.fspath(path), tuple(ovs), tuple(sets)))
 
     def with_seed(self, seed: int) -> "Scenario":
         """A copy of this scenario with another seed."""
-        return Scenario(self._native.with_seed(int(seed)))
+        return Scenario(self._native.with_seed(int(seed)), self._recipe)
 
     def resolved(self) -> Dict[str, Any]:
         """Every key of the scenario, defaults filled in, as a nested dict."""
@@ -336,18 +343,6 @@ class Ensemble(_Base):
         return f"Ensemble({len(self)} members, backend={self.backend!r}, step={self.step_index})"
 
 
-def sweep(path: PathLike, backend: str = "auto", frame: bool = False) -> Any:
-    """Runs the sweep file ``path`` (``skinswarm sweep``) as one ensemble and
-    returns the table of ``sweep.csv``, one row per run in the sweep's order. A
-    robustness sweep: columns ``delta_d, f_scale_factor, seed, lqi, ct`` (``ct``
-    NaN where a run never converged). A fronts sweep (``angle``, ``analysis``):
-    ``angle, analysis, seed, dsr, caip, drur, drur_avg, first_detected_0,
-    first_detected_1`` (-1 where a group was never detected), ``core_steps_0,
-    core_steps_1``. With ``frame=True`` a pandas DataFrame."""
-    cols, _used = _native.sweep(os.fspath(path), _check_backend(backend))
-    return _frame(cols) if frame else cols
-
-
 def sweep_members(path: PathLike) -> Tuple[List[Scenario], List[Tuple[Any, ...]]]:
     """The scenarios of the sweep file ``path``, one per point, and each point:
     ``(delta_d, f_scale_factor, seed)`` for a robustness sweep, ``(angle,
@@ -363,3 +358,6 @@ def render(sim: Simulation, size: Tuple[int, int] = (800, 600)) -> np.ndarray:
         raise TypeError(f"render: expected a Simulation, got {type(sim).__name__}")
     width, height = size
     return sim._session.render(int(width), int(height))
+
+
+from ._experiments import METRICS, run_points, sweep, sweep_csv  # noqa: E402  (they use Scenario above)
