@@ -114,19 +114,24 @@ pub fn run_all(
         "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5} {:>10}",
         "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps", "trips/step"
     );
+    let extra = sweep.map_or(0, |_| backends.len());
+    let bar = crate::progress::Progress::new((backends.len() * sizes.len() + extra) as u64, "measurements", "bench");
     for &backend in backends {
         for &n in sizes {
             if stop.is_set() {
                 return Ok(false);
             }
+            bar.label(&format!("bench {} N = {n}", name_of(backend)));
             let r = match crate::bench::measure(base, n, backend, (steps / 3).max(2), steps) {
                 Ok(r) => r,
                 Err(e) => {
-                    eprintln!("{} at N = {n}: {e}", name_of(backend));
+                    bar.println(&format!("{} at N = {n}: {e}", name_of(backend)));
+                    bar.inc(1);
                     continue;
                 }
             };
-            println!(
+            bar.inc(1);
+            bar.suspend(|| println!(
                 "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
                 r.backend,
                 r.adapter,
@@ -138,10 +143,10 @@ pub fn run_all(
                 r.gpu_bytes_per_agent,
                 r.reps,
                 r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
-            );
+            ));
             if !r.pass_ms.is_empty() {
                 let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
-                println!("     ms/step by pass: {}", parts.join(", "));
+                bar.suspend(|| println!("     ms/step by pass: {}", parts.join(", ")));
             }
             done.push(format!("{} N={}", r.backend, r.n));
             rows.push(r);
@@ -150,9 +155,11 @@ pub fn run_all(
     }
     if let Some((sw, label)) = sweep {
         for &b in backends {
+            bar.label(&format!("bench sweep {}", name_of(b)));
             if !sweep_throughput(sw, label, b, stop, done) {
                 return Ok(false);
             }
+            bar.inc(1);
         }
     }
     Ok(true)

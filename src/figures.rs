@@ -288,25 +288,32 @@ fn all_figures(
     sections: &mut std::collections::BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
+    // One bar over the figures (the runs they make draw none of their own).
+    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 3, "figures", "figures");
     for f in &SNAPSHOTS {
+        bar.label(&format!("figure {} ({})", f.number, f.scenario));
         if crate::interrupt::requested(interrupt).is_some()
             || !snapshot_figure(f, scenarios_dir, out, (backend, size), interrupt, sections, done)?
         {
             return Ok(false);
         }
+        bar.inc(1);
     }
     // Figure 10: the two-fronts panel, single and clustered analysis (issue 13).
+    bar.label("figure 10 (two_fronts)");
     if crate::interrupt::requested(interrupt).is_some()
         || !fronts::two_fronts_figure(scenarios_dir, out, (backend, size), interrupt, sections, done)?
     {
         return Ok(false);
     }
+    bar.inc(1);
     // Figure 3: the robustness sweep of simulation 1.
+    bar.label("figure 3 (the robustness sweep)");
     if let Some(sw) = load_sweep(scenarios_dir)? {
         if crate::interrupt::requested(interrupt).is_some() {
             return Ok(false);
         }
-        let e = crate::sweep::run_points_until(&sw.base, &sw.points, BackendChoice::Cpu, interrupt)?;
+        let e = crate::sweep::run_points_until(&sw.base, &sw.points, backend, interrupt)?;
         if e.interrupted.is_some() {
             return Ok(false);
         }
@@ -325,6 +332,8 @@ fn all_figures(
             ),
         );
     }
+    bar.inc(1);
     // The fronts sweep (issue 13), its code in src/sweep/fronts_out.rs.
-    crate::sweep::fronts_figure(scenarios_dir, out, interrupt, sections, done)
+    bar.label("figure 11 (the fronts sweep)");
+    crate::sweep::fronts_figure(scenarios_dir, out, backend, interrupt, sections, done)
 }

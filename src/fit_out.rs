@@ -109,6 +109,8 @@ pub fn run_fit(
     let csv_path = out.join("fit.csv");
     let mut write_err: Option<Error> = None;
     let budget = fit.file.budget.evaluations;
+    // One bar over the evaluations (the ensembles they run draw none); the eval lines print above it.
+    let bar = crate::progress::Progress::maybe(progress, budget as u64, "evaluations", "fit");
     let on_eval = Box::new(|records: &[Evaluation]| {
         if let Err(e) = write_atomic(&csv_path, csv(&fit.file, records).as_bytes()) {
             write_err.get_or_insert(e);
@@ -116,7 +118,14 @@ pub fn run_fit(
         if progress {
             let e = records.last().expect("one record");
             let best = records.iter().map(|r| r.loss).fold(f64::INFINITY, f64::min);
-            eprintln!("eval {:>4}/{budget}  loss {:>12.4}  best {:>12.4}  {:.2} s", e.index + 1, e.loss, best, e.secs);
+            bar.println(&format!(
+                "eval {:>4}/{budget}  loss {:>12.4}  best {:>12.4}  {:.2} s",
+                e.index + 1,
+                e.loss,
+                best,
+                e.secs
+            ));
+            bar.set(records.len() as u64);
         }
     });
     let mut ev = Evaluator::new(fit, backend, interrupt, on_eval);
@@ -124,6 +133,7 @@ pub fn run_fit(
     let secs = ev.elapsed();
     let (records, stop, error) = (std::mem::take(&mut ev.records), ev.stop, ev.error.take());
     drop(ev);
+    drop(bar);
     if let Some(e) = error.or(write_err) {
         return Err(e);
     }

@@ -33,6 +33,7 @@ pub mod overlay;
 pub mod params;
 pub mod plots;
 pub mod preflight;
+pub mod progress;
 pub mod render;
 pub mod reproduce;
 pub mod rng;

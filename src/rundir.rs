@@ -104,7 +104,7 @@ pub fn run_engine_to_dir(
     note: Option<String>,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
-        eprintln!("backend: {n}");
+        crate::progress::note_once("backend", n);
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     prepare_out_dir(&dir, opts.force)?;
@@ -125,7 +125,7 @@ pub fn resume_engine_to_dir(
     ckpt: Checkpoint,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
-        eprintln!("backend: {n}");
+        crate::progress::note_once("backend", n);
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     engine.restore(ckpt.agents.clone(), ckpt.leaders, ckpt.step)?;
@@ -140,20 +140,10 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "a panic without a message".into())
 }
 
-fn progress_bar(sc: &Scenario, from: u32, on: bool) -> Option<indicatif::ProgressBar> {
-    on.then(|| {
-        let b = indicatif::ProgressBar::new(sc.steps as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} {msg} [{bar:40}] {pos}/{len} steps ({per_sec}, eta {eta})",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        b.set_message(sc.name.clone());
-        b.set_position(from as u64);
-        b
-    })
+fn progress_bar(sc: &Scenario, from: u32, on: bool) -> crate::progress::Progress {
+    let b = crate::progress::Progress::maybe(on, sc.steps as u64, "steps", &sc.name);
+    b.set(from as u64);
+    b
 }
 
 /// The loop of a run in the prepared `dir`, fresh or from a checkpoint.
@@ -185,9 +175,7 @@ fn run_in_dir(
                 first = Some(e);
                 return false;
             }
-            if let Some(b) = &bar {
-                b.inc(1);
-            }
+            bar.inc(1);
             if opts.interrupt.as_ref().is_some_and(|i| i.is_set()) {
                 interrupted = true;
                 return false;
@@ -195,9 +183,7 @@ fn run_in_dir(
             true
         })
     }));
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
+    drop(bar);
     let summary = match run {
         Ok(Ok(mut out)) => {
             if let Some(e) = out.error.take() {

@@ -38,6 +38,31 @@ pub struct ScaleParams {
     /// the density stays constant. Interaction and sensing ranges do not scale
     /// (they are the agents' own), so the cost per agent-step stays constant.
     pub agents: u64,
+    /// How the threat's path scales: `scaled` (the default: every waypoint's
+    /// distance from `q_d` times sqrt(N / N0), so the threat travels that much
+    /// longer to arrive) or `keep_gap` (a waypoint outside the outer ring keeps
+    /// its gap to the ring, which grows by sqrt(N / N0): the threat meets the
+    /// defense after the steps it takes at the scenario's own size, at any N).
+    #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
+    pub threat_path: ThreatPath,
+}
+
+/// How `--scale` moves the threat's waypoints (`scale.threat_path`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThreatPath {
+    /// Distances from `q_d` scale by sqrt(N / N0) (the whole picture at constant density).
+    #[default]
+    Scaled,
+    /// A waypoint outside the outer ring keeps its distance to the ring; one inside scales.
+    KeepGap,
+}
+
+impl ThreatPath {
+    /// Whether this is the default (left out of written scenarios, so their identity is unchanged).
+    pub fn is_scaled(&self) -> bool {
+        *self == ThreatPath::Scaled
+    }
 }
 
 /// A complete, resolved scenario.

@@ -286,10 +286,12 @@ pub fn run_points_until(
     }
     let (mut engine, note) = Engine::ensemble(&members, backend)?;
     if let Some(n) = note {
-        eprintln!("note: {n}");
+        crate::progress::note_once("backend", &n);
     }
     let mut interrupted = None;
+    let bar = crate::progress::Progress::new(base.steps as u64, "steps", &format!("sweep of {} runs", members.len()));
     let summaries = simulate_members(&members, &mut engine, |_, _| {
+        bar.inc(1);
         interrupted = crate::interrupt::requested(interrupt);
         interrupted.is_none()
     })

@@ -150,7 +150,7 @@ fn rejects_unknown_keys_with_file_line_and_column() {
 fn rejects_wrong_types() {
     let (ok, err) = validate_text("dt = \"fast\"\n");
     assert!(!ok);
-    assert!(err.contains("line 1") && err.contains("expected f32"), "{err}");
+    assert!(err.contains("line 1") && err.contains("expected a number"), "{err}");
     let (ok, err) = validate_text("[skin]\nr_target = [12, 25]\n");
     assert!(!ok);
     assert!(err.contains("line 2") && err.contains("length 3"), "{err}");

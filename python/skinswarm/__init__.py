@@ -19,7 +19,7 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from . import _native
-from ._native import GpuError, ScenarioError
+from ._native import GpuError, ScenarioError, SimulationError
 
 __all__ = [
     "Scenario",
@@ -29,6 +29,8 @@ __all__ = [
     "sweep_members",
     "render",
     "ScenarioError",
+    "SimulationError",
+    "GROUPS",
     "GpuError",
     "BACKENDS",
     "__version__",
@@ -66,6 +68,23 @@ def _toml_literal(key: str, value: Any) -> str:
     )
 
 
+def _keyword_form(e: "ScenarioError", sets: List[str], overrides: Dict[str, Any]) -> "ScenarioError":
+    """The library's error about an override, in the form the caller wrote it: the
+    keyword ``**{"defense.v_max": 8}`` where the CLI's message says ``--set defense.v_max=8``."""
+    msg = str(e)
+    for s, (k, v) in zip(sets, overrides.items()):
+        msg = msg.replace(f"--set {s}: ", f"override **{{{k!r}: {v!r}}}: ", 1)
+    msg = msg.replace("--set (over ", "a keyword override (over ")
+    path = e.path
+    if isinstance(path, str) and path.startswith("--set (over "):
+        path = path.replace("--set (over ", "a keyword override (over ", 1)
+    elif path == "--set":
+        path = "keyword override"
+    new = ScenarioError(msg)
+    new.path, new.key, new.line = path, e.key, e.line
+    return new
+
+
 def _check_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise ValueError(f"backend: unknown backend {backend!r}; allowed: " + ", ".join(map(repr, BACKENDS)))
@@ -95,7 +114,10 @@ class Scenario:
         its ``path``, ``key`` and ``line`` attributes where known.
         """
         sets = [f"{k}={_toml_literal(k, v)}" for k, v in overrides.items()]
-        native = _native.Scenario.load(os.fspath(path), [os.fspath(o) for o in overlays], sets)
+        try:
+            native = _native.Scenario.load(os.fspath(path), [os.fspath(o) for o in overlays], sets)
+        except ScenarioError as e:
+            raise _keyword_form(e, sets, overrides) from None
         return cls(native)
 
     def with_seed(self, seed: int) -> "Scenario":
@@ -162,8 +184,9 @@ def _scenario(s: Union[Scenario, PathLike], seed: Optional[int]) -> Scenario:
 def _external(force: Any, n: int) -> np.ndarray:
     """Checks an external force array and returns it as C-contiguous float32."""
     a = np.asarray(force)
-    if a.dtype.kind != "f":
-        raise TypeError(f"external_force: dtype {a.dtype}; allowed: float32 or float64 (shape ({n}, 2))")
+    # Integers are forces too (cast to float32); booleans, strings and objects are not.
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"external_force: dtype {a.dtype}; allowed: a float or integer array (shape ({n}, 2))")
     if a.shape != (n, 2):
         raise ValueError(f"external_force: shape {a.shape}; expected ({n}, 2), one (fx, fy) per agent by original id")
     if not np.all(np.isfinite(a)):
@@ -172,11 +195,11 @@ def _external(force: Any, n: int) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
-_GROUPS = np.array(["defense", "threat"])
+GROUPS = ("defense", "threat")
+"""The names of the ``group`` codes of :meth:`Simulation.state`: ``GROUPS[code]``."""
 
 
 def _state(native: Dict[str, np.ndarray]) -> Dict[str, np.ndarray]:
-    native["group"] = _GROUPS[native["group"]]
     return native
 
 
@@ -255,9 +278,11 @@ class Simulation(_Base):
 
     def state(self) -> Dict[str, np.ndarray]:
         """The agents after the last step, by original id (defense first):
-        ``x, y, vx, vy`` (float32), ``group`` (``"defense"``/``"threat"``),
-        ``class`` (int8: 0 inner, 1 middle, 2 outer, -1 threat), ``alerted``
-        and ``barrier`` (bool)."""
+        ``x, y, vx, vy`` (float32), ``group`` (uint8 code: 0 defense, 1 threat;
+        ``skinswarm.GROUPS[code]`` is its name, as in the snapshots' ``group``),
+        ``class`` (int8: 0 inner, 1 middle, 2 outer, -1 threat), ``alerted`` (bool)
+        and ``barrier`` (uint32, as the snapshots' column: 0, or the front of a
+        barrier unit, 1 in the paper's single analysis, 1 to 4 in the clustered one)."""
         return _state(self._session.state(0))
 
     def metrics(self, frame: bool = False) -> Any:

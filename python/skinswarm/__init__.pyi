@@ -21,6 +21,11 @@ class ScenarioError(ValueError):
 class GpuError(RuntimeError):
     """The GPU backend failed; the message says what to do."""
 
+class SimulationError(RuntimeError):
+    """The state became non-finite (a blow-up) on either backend; the message names the step and cause."""
+
+GROUPS: Tuple[str, str]
+
 class Scenario:
     """A validated scenario: the parameters of one run."""
 

@@ -11,12 +11,13 @@ use skinswarm::params::THREAT_CLASS;
 use skinswarm::state::Agents;
 
 /// `x, y, vx, vy` (float32), `group` (uint8: 0 defense, 1 threat), `class`
-/// (int8, -1 for threats), `alerted`, `barrier` (bool), indexed by original id.
+/// (int8, -1 for threats), `alerted` (bool), `barrier` (uint32: 0, or the
+/// front of a barrier unit, 1 to 4, as the snapshots' `barrier` column), indexed by original id.
 pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py, PyDict>> {
     let n = a.len();
     let (mut x, mut y, mut vx, mut vy) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
     let (mut group, mut class) = (vec![0u8; n], vec![0i8; n]);
-    let (mut alerted, mut barrier) = (vec![false; n], vec![false; n]);
+    let (mut alerted, mut barrier) = (vec![false; n], vec![0u32; n]);
     for i in 0..n {
         let id = a.orig_id[i] as usize;
         (x[id], y[id], vx[id], vy[id]) = (a.pos[i].x, a.pos[i].y, a.vel[i].x, a.vel[i].y);
@@ -24,7 +25,7 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py
         group[id] = threat as u8;
         class[id] = if threat { -1 } else { a.class[i] as i8 };
         alerted[id] = a.alert[i] != 0;
-        barrier[id] = a.barrier[i] != 0;
+        barrier[id] = a.barrier[i];
     }
     let d = PyDict::new(py);
     d.set_item("x", PyArray1::from_vec(py, x))?;

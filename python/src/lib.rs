@@ -26,6 +26,13 @@ pyo3::create_exception!(
     "The GPU backend failed (no adapter, out of memory, a buffer above the adapter's limits, device lost); the message says what to do."
 );
 
+pyo3::create_exception!(
+    skinswarm,
+    SimulationError,
+    PyRuntimeError,
+    "The simulation's state became non-finite (a blow-up), on either backend: the message names the step, the first agent and the likely cause (a smaller dt, gentler gains)."
+);
+
 /// The line number in a toml parser message ("... at line 3, column 5 ...").
 fn line_in(message: &str) -> Option<usize> {
     let rest = &message[message.find("line ")? + 5..];
@@ -69,7 +76,15 @@ pub(crate) fn to_py_err(e: Error) -> PyErr {
         Error::OutputNotEmpty(_) => PyFileExistsError::new_err(message),
         Error::Io { .. } => PyOSError::new_err(message),
         Error::BadOption { .. } => PyValueError::new_err(message),
-        _ => GpuError::new_err(message),
+        Error::NonFinite { .. } => SimulationError::new_err(message),
+        Error::NotEnoughMemory { .. } => pyo3::exceptions::PyMemoryError::new_err(message),
+        Error::NoAdapter { .. }
+        | Error::ShaderValidation { .. }
+        | Error::OutOfMemory { .. }
+        | Error::TooLarge { .. }
+        | Error::DeviceLost { .. }
+        | Error::Gpu { .. } => GpuError::new_err(message),
+        _ => PyRuntimeError::new_err(message),
     }
 }
 
@@ -98,6 +113,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("ScenarioError", py.get_type::<ScenarioError>())?;
     m.add("GpuError", py.get_type::<GpuError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<scenario::PyScenario>()?;
     m.add_class::<session::PySession>()?;

@@ -54,7 +54,9 @@ def test_state_by_original_id(finished, barrier):
     assert s["x"].dtype == np.float32 and s["alerted"].dtype == np.bool_
     # Defense first (ids 0..n_defense, classes 0..2), then threats (class -1).
     nd = barrier.n_defense
-    assert (s["group"][:nd] == "defense").all() and (s["group"][nd:] == "threat").all()
+    assert s["group"].dtype == np.uint8 and s["barrier"].dtype == np.uint32
+    assert (s["group"][:nd] == 0).all() and (s["group"][nd:] == 1).all()
+    assert [skinswarm.GROUPS[g] for g in (0, 1)] == ["defense", "threat"]
     assert set(np.unique(s["class"][:nd])) <= {0, 1, 2} and (s["class"][nd:] == -1).all()
     assert not s["alerted"][nd:].any()
     assert s["alerted"][:nd].any()  # by step 130 the threat has been detected

@@ -1,11 +1,12 @@
 //! Helpers shared by the commands: loading a scenario with its notes and
 //! warnings, checking `--threads`, the exit code of a signal.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use skinswarm::interrupt::Signal;
 use skinswarm::scenario::Overrides;
+use skinswarm::shipped::Source;
 use skinswarm::{Error, Scenario};
 
 /// `--threads` above this multiple of the available parallelism is refused.
@@ -34,21 +35,27 @@ pub fn warn_stability(sc: &Scenario) {
     }
 }
 
-/// Loads a scenario with its overrides (flags and `--set`), printing the loader's notes.
-pub fn load(path: &Path, overrides: &Overrides) -> Result<Scenario, Error> {
-    let (sc, notes) = Scenario::load_with(path, overrides).map_err(|e| not_a_sweep(path, e))?;
+/// Loads the scenario an argument names (a file, or a shipped scenario by
+/// name: [`skinswarm::shipped::resolve`]) with its overrides (flags and
+/// `--set`), printing the loader's notes; returns the scenario and the label
+/// of its source (the path, or `built-in:scenarios/NAME.toml`).
+pub fn load(arg: &Path, overrides: &Overrides) -> Result<(Scenario, PathBuf), Error> {
+    let src = skinswarm::shipped::resolve(arg);
+    let (sc, notes) = skinswarm::shipped::load_scenario(&src, overrides).map_err(|e| not_a_sweep(&src, e))?;
     for n in notes {
         eprintln!("note: {n}");
     }
-    Ok(sc)
+    Ok((sc, src.label()))
 }
 
-/// A scenario error on a sweep file becomes a pointer to `skinswarm sweep`.
-fn not_a_sweep(path: &Path, e: Error) -> Error {
-    let is_sweep = std::fs::read_to_string(path).is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
+/// A scenario error on a sweep file becomes a pointer to `skinswarm sweep`;
+/// a missing file names the shipped scenarios that work by name.
+fn not_a_sweep(src: &Source, e: Error) -> Error {
+    let path = src.label();
+    let is_sweep = src.text().is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
     match e {
         Error::Parse { .. } if is_sweep => Error::Parse {
-            path: path.to_path_buf(),
+            path: path.clone(),
             message: format!(
                 "this is a sweep file (it has a sweep's axes: `delta_d`, `f_scale_factor`, `seeds`, or `angle`, \
                  `analysis`, `seeds`), not a scenario: run it with `skinswarm sweep {}` (`skinswarm validate` checks \
@@ -56,6 +63,12 @@ fn not_a_sweep(path: &Path, e: Error) -> Error {
                 path.display()
             ),
         },
+        Error::Io { path: p, action, source } if source.kind() == std::io::ErrorKind::NotFound => {
+            match skinswarm::shipped::missing_hint(&p) {
+                Some(hint) => Error::BadOption { option: "scenario", message: hint },
+                None => Error::Io { path: p, action, source },
+            }
+        }
         e => e,
     }
 }

@@ -19,7 +19,7 @@ pub struct FiguresArgs {
     /// Directory of the scenario files [default: the built-in copies of the shipped ones].
     #[arg(long)]
     scenarios: Option<PathBuf>,
-    /// Backend.
+    /// Backend: `auto` (the default of every command): a hardware GPU if wgpu finds one, else the CPU; `cpu` is bit-for-bit reproducible on any machine; or `gpu`.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
     /// Frame size in pixels.

@@ -25,8 +25,8 @@ pub struct FitArgs {
     /// Override the fit file's evaluation budget.
     #[arg(long, value_name = "N")]
     evaluations: Option<u32>,
-    /// Backend of the ensembles: cpu (bit-for-bit reproducible, the default), gpu, or auto.
-    #[arg(long, value_enum, default_value = "cpu")]
+    /// Backend: `auto` (the default of every command): a hardware GPU if wgpu finds one, else the CPU; `cpu` is bit-for-bit reproducible on any machine; or `gpu`.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
     /// Overwrite a non-empty output directory.
     #[arg(long)]

@@ -29,8 +29,8 @@ pub struct ReproduceArgs {
     /// Directory of the shipped scenarios.
     #[arg(long, default_value = "scenarios")]
     scenarios: PathBuf,
-    /// Backend of the ensembles: cpu (the default), gpu, or auto.
-    #[arg(long, value_enum, default_value = "cpu")]
+    /// Backend: `auto` (the default of every command): a hardware GPU if wgpu finds one, else the CPU; `cpu` is bit-for-bit reproducible on any machine; or `gpu`.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
 }
 
@@ -42,6 +42,7 @@ pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
     }
     let report = report.unwrap_or_else(|| out.join("REPRODUCTION.md"));
     let overlay = (overlay != "none").then(|| PathBuf::from(&overlay));
+    check_inputs(&scenarios, overlay.as_deref())?;
     let stop = Interrupt::install()?;
     let t0 = std::time::Instant::now();
     let opts = skinswarm::reproduce::ReproduceOptions {
@@ -59,4 +60,22 @@ pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
     }
     eprintln!("reproduce: {:.1} s -> {}", t0.elapsed().as_secs_f64(), report.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `reproduce` reads the checkout's scenarios and overlay: outside it, say where they come from.
+fn check_inputs(scenarios: &std::path::Path, overlay: Option<&std::path::Path>) -> Result<(), Error> {
+    let hint = "`reproduce` runs the claims from the shipped scenario files and the fitted overlay of \
+                the repository (its scenarios/ and scenarios/overlays/paper_fit.toml): run it from the \
+                repository's root, or give --scenarios DIR (a copy of scenarios/) and --overlay FILE \
+                (or --overlay none for the defaults alone)";
+    if !scenarios.join("sweep_robustness.toml").is_file() {
+        return Err(Error::BadOption {
+            option: "--scenarios",
+            message: format!("no {} here; {hint}", scenarios.join("sweep_robustness.toml").display()),
+        });
+    }
+    if let Some(o) = overlay.filter(|o| !o.is_file()) {
+        return Err(Error::BadOption { option: "--overlay", message: format!("no file {}; {hint}", o.display()) });
+    }
+    Ok(())
 }

@@ -17,8 +17,10 @@ use super::common::{check_threads, exit_for, load, warn_stability};
 /// The arguments of `run`.
 #[derive(Args)]
 pub struct RunArgs {
-    /// Scenario file (TOML).
-    scenario: PathBuf,
+    /// Scenario file (TOML), or a shipped scenario by name (`barrier`): a file path wins.
+    /// With `--resume DIR` it may be left out: the run continues the scenario that DIR/run.json records.
+    #[arg(required_unless_present = "resume")]
+    scenario: Option<PathBuf>,
     /// Output directory [default: output/<scenario name>/].
     #[arg(long)]
     out: Option<PathBuf>,
@@ -49,7 +51,7 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
-    /// Backend: `auto` takes a GPU adapter if one exists, else the CPU.
+    /// Backend: `auto` (the default of every command): a hardware GPU if wgpu finds one, else the CPU; `cpu` is bit-for-bit reproducible on any machine; or `gpu`.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
     /// Render frames: `every=N` or `at=100,120,150` (PNG files in DIR/frames/).
@@ -61,29 +63,42 @@ pub struct RunArgs {
     /// Also write the frames as an animated GIF (DIR/frames.gif).
     #[arg(long)]
     gif: bool,
+    /// The frames' camera: `run` (one camera for every frame, fitted to the whole run by a run
+    /// without outputs first, so the scale bar stays put) or `frame` (each frame fits its own state).
+    /// A scenario's `render.camera_center` fixes the camera either way.
+    #[arg(long, value_enum, default_value_t = CameraMode::Run)]
+    camera: CameraMode,
     /// Write plots of the metrics (figures 6-8) next to metrics.csv.
     #[arg(long)]
     plots: bool,
     /// Write the whole state to DIR/checkpoint.bin every K steps (an interrupted run always writes one).
     #[arg(long, value_name = "K", default_value_t = 0)]
     checkpoint_every: u32,
-    /// Continue the run in DIR from its checkpoint.bin, with the same scenario, --set and --seed
-    /// (--steps may go further). The files there are completed as if the run had never stopped.
+    /// Continue the run in DIR from its checkpoint.bin (--steps may go further). Alone, it takes the
+    /// resolved scenario that DIR/run.json records; with a scenario (and --set, --seed, ...) they must
+    /// resolve to the checkpoint's. The files there are completed as if the run had never stopped.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["force", "out"])]
     resume: Option<PathBuf>,
 }
 
 /// Runs `run`: exit 0 when the run completes, the signal's code when one stops it.
 pub fn exec(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let overrides = skinswarm::scenario::Overrides {
-        overlays: a.overlay.clone(),
-        set: a.set.clone(),
-        seed: a.seed,
-        steps: a.steps,
-        snapshots: a.snapshots.clone(),
-        scale: a.scale,
+    let (sc, source, overlays) = match (&a.scenario, &a.resume) {
+        (Some(path), _) => {
+            let overrides = skinswarm::scenario::Overrides {
+                overlays: a.overlay.clone(),
+                set: a.set.clone(),
+                seed: a.seed,
+                steps: a.steps,
+                snapshots: a.snapshots.clone(),
+                scale: a.scale,
+            };
+            let (sc, source) = load(path, &overrides)?;
+            (sc, source, a.overlay.clone())
+        }
+        (None, Some(dir)) => recorded_scenario(&a, dir)?,
+        (None, None) => unreachable!("clap requires the scenario without --resume"),
     };
-    let sc = load(&a.scenario, &overrides)?;
     warn_stability(&sc);
     if let Some(t) = a.threads {
         check_threads(t)?;
@@ -92,11 +107,11 @@ pub fn exec(a: RunArgs) -> anyhow::Result<ExitCode> {
     let out_dir = skinswarm::outdir::normalize(
         &a.resume.clone().or(a.out.clone()).unwrap_or_else(|| PathBuf::from("output").join(&sc.name)),
     )?;
-    let frames = frame_options(&a, &sc)?;
     let stop = Interrupt::install()?;
+    let frames = frame_options(&a, &sc, &stop)?;
     let opts = RunOptions {
-        scenario_file: a.scenario.clone(),
-        overlays: a.overlay.clone(),
+        scenario_file: source,
+        overlays,
         out_dir: out_dir.clone(),
         force: a.force,
         progress: !a.quiet,
@@ -118,11 +133,12 @@ pub fn exec(a: RunArgs) -> anyhow::Result<ExitCode> {
     print_summary(&sc, &summary, &on, &opts);
     if status == RunStatus::Interrupted {
         let sig = stop.signal().unwrap_or(Signal::Int);
+        // run.json records the resolved scenario (--set, --seed, --scale, overlays applied): the
+        // directory alone continues it.
         eprintln!(
             "  interrupted by {sig}: the files hold the {} steps completed (see run.json); continue with \
-             `skinswarm run {} --resume {}` (and the same --set/--seed)",
+             `skinswarm run --resume {}`",
             summary.steps_completed,
-            a.scenario.display(),
             out_dir.display()
         );
         return Ok(exit_for(sig));
@@ -130,17 +146,80 @@ pub fn exec(a: RunArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `--frames`, `--size` and `--gif` as the run's frame options (`--gif` needs `--frames`).
-fn frame_options(a: &RunArgs, sc: &Scenario) -> Result<Option<FrameOptions>, Error> {
+/// `run --resume DIR` without a scenario: the resolved scenario, its source and
+/// overlays as DIR/run.json records them (`--steps` may go further; the
+/// checkpoint is matched against it as against a scenario given again).
+fn recorded_scenario(a: &RunArgs, dir: &std::path::Path) -> anyhow::Result<(Scenario, PathBuf, Vec<PathBuf>)> {
+    let given: Vec<&str> = [
+        ("--set", !a.set.is_empty()),
+        ("--seed", a.seed.is_some()),
+        ("--scale", a.scale.is_some()),
+        ("--overlay", !a.overlay.is_empty()),
+        ("--snapshots", a.snapshots.is_some()),
+    ]
+    .into_iter()
+    .filter_map(|(f, on)| on.then_some(f))
+    .collect();
+    if !given.is_empty() {
+        return Err(Error::BadOption {
+            option: "--resume",
+            message: format!(
+                "{} change the scenario, which `--resume DIR` alone takes from DIR/run.json: give the scenario \
+                 too (`skinswarm run SCENARIO {} --resume DIR`, checked against the checkpoint), or leave them out",
+                given.join(", "),
+                given.join(" ... ")
+            ),
+        }
+        .into());
+    }
+    let path = dir.join("run.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, "reading", e))?;
+    let bad = |message: String| Error::Parse { path: path.clone(), message };
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let mut recorded: Scenario = serde_json::from_value(v["scenario"].clone())
+        .map_err(|e| bad(format!("`scenario` is not a resolved scenario: {e}")))?;
+    let source = PathBuf::from(v["scenario_file"].as_str().unwrap_or("(run.json)"));
+    // Validated again (with --steps); it is scaled already, so not scaled twice.
+    let agents = std::mem::take(&mut recorded.scale.agents);
+    let text = toml::to_string(&recorded).map_err(|e| bad(format!("`scenario`: {e}")))?;
+    let flags = skinswarm::scenario::Overrides { steps: a.steps, ..Default::default() };
+    let (mut sc, notes) = Scenario::from_text_with(&text, &path, &flags)?;
+    for n in notes {
+        eprintln!("note: {n}");
+    }
+    sc.scale.agents = agents;
+    let overlays = v["overlays"]
+        .as_array()
+        .map(|o| o.iter().filter_map(|p| p.as_str()).map(PathBuf::from).collect())
+        .unwrap_or_default();
+    eprintln!("note: the scenario of {} ({}, {} steps)", path.display(), source.display(), sc.steps);
+    Ok((sc, source, overlays))
+}
+
+/// How the frames of a run are framed (`--camera`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum CameraMode {
+    /// One camera for the whole run: the box of every frame's agents, leaders and rings.
+    Run,
+    /// Each frame fits its own state.
+    Frame,
+}
+
+/// `--frames`, `--size`, `--gif` and `--camera` as the run's frame options (`--gif` needs `--frames`).
+fn frame_options(a: &RunArgs, sc: &Scenario, stop: &Interrupt) -> Result<Option<FrameOptions>, Error> {
     let (width, height) = skinswarm::render::parse_size(&a.size)?;
     match &a.frames {
-        Some(f) => Ok(Some(FrameOptions {
-            schedule: skinswarm::render::FrameSchedule::parse(f, sc.steps)?,
-            width,
-            height,
-            gif: a.gif,
-            camera: None,
-        })),
+        Some(f) => {
+            let schedule = skinswarm::render::FrameSchedule::parse(f, sc.steps)?;
+            let camera = match a.camera {
+                CameraMode::Run if sc.render.camera_center.is_none() => {
+                    let steps: Vec<u32> = (0..=sc.steps).filter(|&s| schedule.contains(s)).collect();
+                    skinswarm::figures::panel_bounds(sc, &steps, a.backend, Some(stop))?
+                }
+                _ => None,
+            };
+            Ok(Some(FrameOptions { schedule, width, height, gif: a.gif, camera }))
+        }
         None if a.gif => Err(Error::BadOption { option: "--gif", message: "needs --frames every=N or at=LIST".into() }),
         None => Ok(None),
     }

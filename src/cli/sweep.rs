@@ -15,7 +15,7 @@ use super::common::exit_for;
 /// The arguments of `sweep`.
 #[derive(Args)]
 pub struct SweepArgs {
-    /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml.
+    /// Sweep file (TOML), e.g. scenarios/sweep_robustness.toml, or a shipped sweep by name (`sweep_robustness`).
     sweep: PathBuf,
     /// Partial scenario merged over the sweep's base scenario before its overrides (repeatable; later ones win).
     #[arg(long = "overlay", value_name = "FILE")]
@@ -29,25 +29,27 @@ pub struct SweepArgs {
     /// Overwrite a non-empty output directory (not needed for shards writing their parts).
     #[arg(long)]
     force: bool,
-    /// Backend of the ensemble: cpu (bit-for-bit reproducible, the default), gpu, or auto.
-    #[arg(long, value_enum, default_value = "cpu")]
+    /// Backend: `auto` (the default of every command): a hardware GPU if wgpu finds one, else the CPU; `cpu` is bit-for-bit reproducible on any machine; or `gpu`.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
 }
 
 /// Runs `sweep`: the whole sweep, or one shard's part file.
 pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(&a.out)?;
-    let sw = AnySweep::load_with(&a.sweep, &a.overlay, &[])?;
+    let src = skinswarm::shipped::resolve(&a.sweep);
+    let sweep_file = src.label();
+    let sw = skinswarm::shipped::load_sweep(&src, &a.overlay)?;
     let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
     let manifest_name = prepare(out, shard, a.force)?;
     let stop = Interrupt::install()?;
     let t0 = std::time::Instant::now();
     let e = match &sw {
         AnySweep::Robustness(s) => {
-            strip(skinswarm::sweep::run_sweep_to_dir(s, &a.sweep, out, shard, a.backend, Some(&stop))?)
+            strip(skinswarm::sweep::run_sweep_to_dir(s, &sweep_file, out, shard, a.backend, Some(&stop))?)
         }
         AnySweep::Fronts(s) => {
-            strip(skinswarm::sweep::fronts::run_fronts_to_dir(s, &a.sweep, out, shard, a.backend, Some(&stop))?)
+            strip(skinswarm::sweep::fronts::run_fronts_to_dir(s, &sweep_file, out, shard, a.backend, Some(&stop))?)
         }
     };
     let secs = t0.elapsed().as_secs_f64();

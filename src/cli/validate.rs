@@ -1,12 +1,11 @@
 //! `skinswarm validate`: checks a scenario (or sweep) file and prints what it resolves to.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Args;
 
-use skinswarm::sweep::AnySweep;
 use skinswarm::Error;
 
 use super::common::{load, sets, warn_stability};
@@ -14,7 +13,7 @@ use super::common::{load, sets, warn_stability};
 /// The arguments of `validate`.
 #[derive(Args)]
 pub struct ValidateArgs {
-    /// Scenario file (TOML).
+    /// Scenario file (TOML), or a shipped scenario by name (`barrier`): a file path wins.
     scenario: PathBuf,
     /// Partial scenario merged over the scenario before `--set` (repeatable; later ones win).
     #[arg(long = "overlay", value_name = "FILE")]
@@ -30,17 +29,17 @@ pub struct ValidateArgs {
 /// Runs `validate`.
 pub fn exec(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     let ValidateArgs { scenario, overlay, set, print } = a;
-    let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
-    if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
-        return validate_sweep(&scenario);
+    let src = skinswarm::shipped::resolve(&scenario);
+    if src.text().is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t)) && set.is_empty() && !print {
+        return validate_sweep(&src);
     }
-    let sc = load(&scenario, &skinswarm::scenario::Overrides { overlays: overlay.clone(), ..sets(&set) })?;
+    let (sc, label) = load(&scenario, &skinswarm::scenario::Overrides { overlays: overlay.clone(), ..sets(&set) })?;
     if print {
         print!("{}", toml::to_string(&sc).context("serializing the scenario")?);
     }
     eprintln!(
         "{}: valid ({} defense + {} threat agents, {} steps, {} model)",
-        scenario.display(),
+        label.display(),
         sc.n_defense(),
         sc.n_threat(),
         sc.steps,
@@ -55,8 +54,10 @@ pub fn exec(a: ValidateArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// A sweep file: loads it (and its base scenario) and says how to run it.
-fn validate_sweep(scenario: &Path) -> anyhow::Result<ExitCode> {
-    let sw = AnySweep::load_with(scenario, &[], &[]).map_err(|e| match e {
+fn validate_sweep(src: &skinswarm::shipped::Source) -> anyhow::Result<ExitCode> {
+    let label = src.label();
+    let scenario = label.as_path();
+    let sw = skinswarm::shipped::load_sweep(src, &[]).map_err(|e| match e {
         // The sweep's base scenario is another file: say which sweep asked for it.
         e @ (Error::Io { .. } | Error::Parse { .. } | Error::Invalid { .. }) => {
             Error::Parse { path: scenario.to_path_buf(), message: format!("in the sweep's base scenario: {e}") }
@@ -69,7 +70,7 @@ fn validate_sweep(scenario: &Path) -> anyhow::Result<ExitCode> {
         sw.runs(),
         sw.base().name,
         sw.base().steps,
-        scenario.display()
+        src.arg()
     );
     Ok(ExitCode::SUCCESS)
 }

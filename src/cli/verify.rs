@@ -13,7 +13,7 @@ use super::common::{exit_for, load, sets, warn_stability};
 /// The arguments of `verify`.
 #[derive(Args)]
 pub struct VerifyArgs {
-    /// Scenario file (TOML).
+    /// Scenario file (TOML), or a shipped scenario by name (`barrier`): a file path wins.
     scenario: PathBuf,
     /// Steps to compare (each from the CPU's state at that step).
     #[arg(long, default_value_t = 3)]
@@ -33,7 +33,7 @@ pub fn exec(a: VerifyArgs) -> anyhow::Result<ExitCode> {
         }
         .into());
     }
-    let sc = load(&scenario, &sets(&set))?;
+    let (sc, _) = load(&scenario, &sets(&set))?;
     warn_stability(&sc);
     let stop = Interrupt::install()?;
     let t0 = std::time::Instant::now();

@@ -40,6 +40,9 @@ pub struct Session {
     /// Seconds spent stepping (the summary's `wall_time_s`).
     wall_time_s: f64,
     start_time: f64,
+    /// The error that stopped the simulation (a blow-up), if one did: `save`
+    /// records it in `run.json`, with the steps whose rows were recorded.
+    failure: Option<String>,
 }
 
 impl Session {
@@ -79,6 +82,7 @@ impl Session {
             analyses: vec![ThreatAnalysis::default(); k],
             wall_time_s: 0.0,
             start_time: now_s(),
+            failure: None,
         };
         s.take_snapshots()?;
         Ok(s)
@@ -146,7 +150,24 @@ impl Session {
     }
 
     /// Advances one step and records every member's metrics (and snapshots).
+    /// A step that fails (a non-finite state) is kept as the session's failure:
+    /// its row is not recorded, and [`Session::save`] writes a `failed` manifest
+    /// with the error; a failed session takes no more steps.
     pub fn step(&mut self) -> Result<()> {
+        if let Some(f) = &self.failure {
+            return Err(Error::BadOption {
+                option: "step",
+                message: format!("the simulation failed earlier ({f}); start a new one"),
+            });
+        }
+        let r = self.step_recorded();
+        if let Err(e) = &r {
+            self.failure = Some(e.to_string());
+        }
+        r
+    }
+
+    fn step_recorded(&mut self) -> Result<()> {
         let t = Instant::now();
         self.analyses.copy_from_slice(self.engine.step()?);
         let step = self.engine.step_index();
@@ -203,7 +224,8 @@ impl Session {
     pub fn summary(&self, m: usize) -> Summary {
         let r = &self.records[m];
         Summary {
-            steps_completed: self.step_index(),
+            // The steps whose rows were recorded (a failed step has none).
+            steps_completed: self.step_index().min(r.rows.len() as u32),
             last: r.rows.last().copied().unwrap_or_default(),
             ct: r.tracker.ct,
             mean_radius_by_class: r.radii,
@@ -217,6 +239,8 @@ impl Session {
     /// `skinswarm run` writes; `scenario_file` is recorded in `run.json`. Like
     /// the CLI, refuses a non-empty `dir` unless `force`.
     pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
+        // `a/missing/../b` is `a/b`, as for the CLI's --out.
+        let dir = &crate::outdir::normalize(dir)?;
         prepare_out_dir(dir, force)?;
         let r = &self.records[m];
         let mut metrics = MetricsWriter::create(
@@ -240,7 +264,11 @@ impl Session {
         write_atomic(&dir.join("summary.json"), json.as_bytes())?;
         let sc = &self.members[m];
         let manifest = Manifest {
-            status: if summary.steps_completed >= sc.steps { RunStatus::Completed } else { RunStatus::Interrupted },
+            status: match &self.failure {
+                Some(_) => RunStatus::Failed,
+                None if summary.steps_completed >= sc.steps => RunStatus::Completed,
+                None => RunStatus::Interrupted,
+            },
             scenario_file: scenario_file.display().to_string(),
             seed: sc.seed,
             steps_requested: sc.steps,
@@ -253,7 +281,7 @@ impl Session {
             threads: rayon::current_num_threads(),
             start_time: rfc3339(self.start_time),
             end_time: Some(rfc3339(now_s())),
-            error: None,
+            error: self.failure.clone(),
             snapshots_written: r.snapshots.iter().map(|(s, _)| *s).collect(),
             frames_written: 0,
             plots: Vec::new(),

@@ -130,6 +130,8 @@ pub(crate) fn reference_table() -> toml::Table {
     let mut sc = Scenario::default();
     // Every `Option` field of the scenario types, given a value of its type.
     sc.render.camera_center = Some([0.0, 0.0]);
+    // A key left out of written scenarios at its default.
+    sc.scale.threat_path = crate::scenario::ThreatPath::KeepGap;
     // `threats[g].key` overrides: each [[threats]] table has the keys of [threat].
     sc.threats = vec![sc.threat.clone()];
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
@@ -163,6 +165,7 @@ pub(crate) fn min_scale_agents(sc: &Scenario) -> Option<u64> {
 /// was cut and the column named); `backtick` spans over 80 characters and any
 /// other line over 1,000 characters are cut too.
 pub fn clip_message(msg: &str) -> String {
+    let msg = humane(msg);
     let lines: Vec<&str> = msg.lines().collect();
     let mut out: Vec<String> = Vec::with_capacity(lines.len());
     let mut i = 0;
@@ -193,6 +196,101 @@ pub fn clip_message(msg: &str) -> String {
         i += 1;
     }
     out.join("\n")
+}
+
+/// The parser's words for the user: a type as what to write (`expected f32`
+/// becomes `expected a number`), and an unknown key with the known key it
+/// most likely meant (`did you mean `v_max`?`).
+pub fn humane(msg: &str) -> String {
+    let mut out = msg.to_string();
+    for (rust, plain) in [
+        ("f32", "a number"),
+        ("f64", "a number"),
+        ("u8", "a whole number of 0 or more"),
+        ("u16", "a whole number of 0 or more"),
+        ("u32", "a whole number of 0 or more"),
+        ("u64", "a whole number of 0 or more"),
+        ("usize", "a whole number of 0 or more"),
+        ("i32", "a whole number"),
+        ("i64", "a whole number"),
+        ("a boolean", "true or false"),
+    ] {
+        for end in [",", "\n", ")", ""] {
+            let from = format!("expected {rust}{end}");
+            if end.is_empty() {
+                if out.ends_with(&format!("expected {rust}")) {
+                    let cut = out.len() - from.len();
+                    out = format!("{}expected {plain}", &out[..cut]);
+                }
+            } else {
+                out = out.replace(&from, &format!("expected {plain}{end}"));
+            }
+        }
+    }
+    suggest_in(&out)
+}
+
+/// Appends "did you mean `k`?" to a line `unknown field `x`, expected one of `a`, `b`` (the
+/// parser's) or `unknown key `x`; known keys here: a, b` (`--set`'s) when a known key is close.
+fn suggest_in(msg: &str) -> String {
+    let lines: Vec<String> = msg
+        .lines()
+        .map(|line| {
+            let (marker, list_from) = if let Some(i) = line.find("unknown field `") {
+                (i + "unknown field `".len(), line.find("expected one of ").map(|j| j + "expected one of ".len()))
+            } else if let Some(i) = line.find("unknown key `") {
+                (i + "unknown key `".len(), line.find("known keys here: ").map(|j| j + "known keys here: ".len()))
+            } else {
+                return line.to_string();
+            };
+            let Some(from) = list_from else { return line.to_string() };
+            let Some(end) = line[marker..].find('`') else { return line.to_string() };
+            let typed = &line[marker..marker + end];
+            let known: Vec<&str> =
+                line[from..].split(',').map(|k| k.trim().trim_matches('`')).filter(|k| !k.is_empty()).collect();
+            match closest(typed, &known) {
+                Some(k) => format!("{line}; did you mean `{k}`?"),
+                None => line.to_string(),
+            }
+        })
+        .collect();
+    lines.join("\n")
+}
+
+/// The known key closest to `typed` by edit distance, if it is close: at most
+/// 2 edits, and fewer than half the typed key's length (so `a` suggests nothing).
+pub fn closest<'a>(typed: &str, known: &[&'a str]) -> Option<&'a str> {
+    let typed_l = typed.to_lowercase();
+    known
+        .iter()
+        .map(|k| (edit_distance(&typed_l, &k.to_lowercase()), *k))
+        .filter(|&(d, _)| d <= 2 && 2 * d < typed.chars().count())
+        .min_by_key(|&(d, _)| d)
+        .map(|(_, k)| k)
+}
+
+/// Levenshtein distance, counting a swap of two neighbouring characters as one edit.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
+    }
+    for j in 0..=b.len() {
+        d[0][j] = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut v = (d[i - 1][j] + 1).min(d[i][j - 1] + 1).min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                v = v.min(d[i - 2][j - 2] + 1);
+            }
+            d[i][j] = v;
+        }
+    }
+    d[a.len()][b.len()]
 }
 
 /// Cuts one line of a message: long `backtick` spans, then the line itself.

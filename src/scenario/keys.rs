@@ -10,8 +10,10 @@ use crate::error::{Error, Result};
 /// Parses a (partial) scenario document: checked against the scenario's keys
 /// and types first, so that an error carries the file's line and column.
 pub(super) fn parse_partial(text: &str, path: &Path) -> Result<toml::Table> {
-    let parse_err =
-        |e: toml::de::Error| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() };
+    let parse_err = |e: toml::de::Error| Error::Parse {
+        path: path.to_path_buf(),
+        message: input::clip_message(e.to_string().trim_end()),
+    };
     let _: Scenario = toml::from_str(text).map_err(parse_err)?;
     toml::from_str(text).map_err(parse_err)
 }

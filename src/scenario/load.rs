@@ -24,6 +24,13 @@ impl Scenario {
     /// the last overlay holding it, else the scenario file.
     pub fn load_with(path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        Self::from_text_with(&text, path, overrides)
+    }
+
+    /// [`Scenario::load_with`] on the text of a scenario file (`path` names it in
+    /// messages and gives the default name): a built-in scenario, for one.
+    pub fn from_text_with(text: &str, path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
+        let text = text.to_string();
         if overrides.overlays.is_empty() {
             return Self::from_toml_with(&text, path, overrides);
         }
@@ -131,10 +138,22 @@ impl Scenario {
             *c = (*c as f64 * ratio).round() as u32;
         }
         let q = self.defense.leader_position;
-        for t in std::iter::once(&mut self.threat).chain(self.threats.iter_mut()) {
+        let keep_gap = self.scale.threat_path == super::ThreatPath::KeepGap;
+        // The outer ring before scaling: the gap a `keep_gap` path keeps is measured from it.
+        let ring = self.skin.r_target.iter().copied().fold(0.0f32, f32::max);
+        // The groups that run: `[threat]`, or the `[[threats]]` tables (the unused
+        // `[threat]` stays at its defaults, as validation requires).
+        let groups: Vec<&mut crate::params::ThreatParams> =
+            if self.threats.is_empty() { vec![&mut self.threat] } else { self.threats.iter_mut().collect() };
+        for t in groups {
             t.count = (t.count as f64 * ratio).round() as u32;
             for w in &mut t.waypoints {
-                *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
+                let (dx, dy) = (w[0] - q[0], w[1] - q[1]);
+                let d = (dx * dx + dy * dy).sqrt();
+                // Distance from q_d after scaling: times s inside the ring; outside it, the
+                // ring's growth added to the distance (the gap to the ring stays).
+                let f = if keep_gap && d > ring { (d + ring * (s - 1.0)) / d } else { s };
+                *w = [q[0] + dx * f, q[1] + dy * f];
             }
         }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);

@@ -260,11 +260,13 @@ pub fn run_fronts_until(
     }
     let (mut engine, note) = Engine::ensemble(&members, backend)?;
     if let Some(n) = note {
-        eprintln!("note: {n}");
+        crate::progress::note_once("backend", &n);
     }
     let mut tally = vec![Tally::default(); members.len()];
     let mut interrupted = None;
+    let bar = crate::progress::Progress::new(base.steps as u64, "steps", &format!("fronts sweep of {} runs", members.len()));
     let summaries = simulate_members(&members, &mut engine, |ms, _| {
+        bar.inc(1);
         for (t, m) in tally.iter_mut().zip(ms) {
             t.drur_sum += m.drur as f64;
             t.steps += 1;

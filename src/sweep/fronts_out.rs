@@ -241,12 +241,13 @@ pub fn write_fronts_outputs(rows: &mut [FrontsRow], dir: &Path) -> Result<()> {
 /// The fronts figure of `skinswarm figures`: the fronts sweep from
 /// `scenarios_dir` (skipped when the directory has no `sweep_fronts.toml`)
 /// or the built-in one, every run of it (520 runs of 300 steps: about 16 s on
-/// two cores), on the CPU, into
+/// two cores), on `backend` (the one `figures` was given), into
 /// `out/sweep_fronts/`, and its plot copied to `out/fig11_fronts_sweep.png`.
 /// Returns false when interrupted.
 pub fn fronts_figure(
     scenarios_dir: Option<&Path>,
     out: &Path,
+    backend: BackendChoice,
     interrupt: Option<&Interrupt>,
     sections: &mut BTreeMap<u32, String>,
     done: &mut Vec<String>,
@@ -264,7 +265,7 @@ pub fn fronts_figure(
     if crate::interrupt::requested(interrupt).is_some() {
         return Ok(false);
     }
-    let e = run_fronts_until(&sw.base, &sw.points, BackendChoice::Cpu, interrupt)?;
+    let e = run_fronts_until(&sw.base, &sw.points, backend, interrupt)?;
     if e.interrupted.is_some() {
         return Ok(false);
     }
