@@ -116,7 +116,7 @@ fn small_sweep(dir: &Path, steps: u32) -> PathBuf {
     std::fs::write(
         &p,
         format!(
-            "scenario = {:?}\noverrides = [\"skin.k_damp=0.5\", \"steps={steps}\"]\ndelta_d = [-1, 0]\nf_scale_factor = [1.0]\nseeds = [1, 2]\n",
+            "scenario = {:?}\noverrides = [\"skin.k_damp=0.5\", \"steps={steps}\", \"output.snapshots=[]\"]\ndelta_d = [-1, 0]\nf_scale_factor = [1.0]\nseeds = [1, 2]\n",
             base.display().to_string()
         ),
     )
