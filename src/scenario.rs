@@ -40,9 +40,10 @@ pub struct ScaleParams {
     pub agents: u64,
     /// How the threat's path scales: `scaled` (the default: every waypoint's
     /// distance from `q_d` times sqrt(N / N0), so the threat travels that much
-    /// longer to arrive) or `keep_gap` (a waypoint outside the outer ring keeps
-    /// its gap to the ring, which grows by sqrt(N / N0): the threat meets the
-    /// defense after the steps it takes at the scenario's own size, at any N).
+    /// longer to arrive) or `keep_gap` (a waypoint beyond the reach, the outer
+    /// ring's radius plus the threat swarm's placement radius, keeps its
+    /// distance beyond it while the reach grows by sqrt(N / N0): the swarm's edge
+    /// meets the outer ring after the steps it takes at the scenario's own size, at any N).
     #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
     pub threat_path: ThreatPath,
 }
@@ -54,7 +55,7 @@ pub enum ThreatPath {
     /// Distances from `q_d` scale by sqrt(N / N0) (the whole picture at constant density).
     #[default]
     Scaled,
-    /// A waypoint outside the outer ring keeps its distance to the ring; one inside scales.
+    /// A waypoint beyond the outer ring plus the threat swarm's radius keeps its distance beyond them; one within scales.
     KeepGap,
 }
 

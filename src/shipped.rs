@@ -102,8 +102,13 @@ pub fn names() -> String {
 }
 
 /// A hint for an argument that named no file: the shipped names that work from any directory.
-pub fn missing_hint(arg: &Path) -> Option<String> {
-    (!arg.exists()).then(|| format!("no file `{}`; the shipped scenarios and sweeps work by name from any directory: {}", arg.display(), names()))
+pub fn missing_hint(arg: &Path) -> String {
+    format!(
+        "no file `{}` here, and no shipped scenario of that name; the shipped scenarios and sweeps work by name \
+         from any directory: {}",
+        arg.display(),
+        names()
+    )
 }
 
 /// The scenario at `src` with `overrides` (overlays, `--set`, flags); returns the loader's notes too.

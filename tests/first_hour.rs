@@ -235,13 +235,14 @@ fn keep_gap_scaling_brings_the_threat_to_the_ring_at_any_size() {
     };
     let base = skinswarm::Scenario::load(&scenario_path("barrier.toml"), &[]).unwrap();
     let n0 = (base.n_defense() + base.n_threat()) as f64;
-    let ring0 = base.skin.r_target[2];
-    let gap0 = base.threat.waypoints[0][0] - ring0;
+    // The threat swarm's edge to the outer ring: leader start - swarm radius - ring radius.
+    let gap_of = |sc: &skinswarm::Scenario| sc.threat.waypoints[0][0] - sc.placement.threat_radius - sc.skin.r_target[2];
+    let gap0 = gap_of(&base);
     for n in [10_000u64, 1_000_000] {
         let s = (n as f64 / n0).sqrt() as f32;
         let kept = load(n, "keep_gap");
-        // The start keeps its gap to the (scaled) outer ring; the end, q_d, stays.
-        let gap = kept.threat.waypoints[0][0] - kept.skin.r_target[2];
+        // The swarm starts as far from the (scaled) outer ring; the end, q_d, stays.
+        let gap = gap_of(&kept);
         assert!((gap - gap0).abs() < 1e-3 * gap0, "N = {n}: gap {gap} vs {gap0}");
         assert_eq!(kept.threat.waypoints[1], base.threat.waypoints[1]);
         // The default scales the whole path.

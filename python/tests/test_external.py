@@ -90,7 +90,7 @@ def test_force_steers_the_group(free):
         (np.zeros((3, 2)), ValueError, r"shape \(3, 2\); expected"),
         (np.zeros(10), ValueError, r"shape \(10,\); expected"),
         ("n_by_3", ValueError, r"expected \(\d+, 2\)"),
-        ("ints", TypeError, "dtype int64; allowed: float32 or float64"),
+        ("strings", TypeError, "dtype <U1; allowed: a float or integer array"),
         ("nan", ValueError, "row 7 is not finite"),
     ],
 )
@@ -100,7 +100,7 @@ def test_bad_arrays(free, force, exc, message):
     if isinstance(force, str):
         force = {
             "n_by_3": np.zeros((n, 3)),
-            "ints": np.zeros((n, 2), dtype=np.int64),
+            "strings": np.full((n, 2), "a"),
             "nan": np.where(np.arange(n)[:, None] == 7, np.nan, np.zeros((n, 2))),
         }[force]
     with pytest.raises(exc, match=message):

@@ -62,7 +62,9 @@ def test_unknown_key_has_the_cli_message(scenarios, cli):
     assert isinstance(e.value, ValueError)
     assert e.value.key == "defense.v_maxx"
     assert "unknown key `v_maxx`" in str(e.value)
-    assert str(e.value) == cli_error(cli, str(scenarios / "barrier.toml"), "--set", "defense.v_maxx=8")
+    # The CLI's message, with the override in the keyword form it was given in.
+    cli_msg = cli_error(cli, str(scenarios / "barrier.toml"), "--set", "defense.v_maxx=8")
+    assert str(e.value) == cli_msg.replace("--set defense.v_maxx=8: ", "override **{'defense.v_maxx': 8}: ")
 
 
 def test_nan_is_out_of_range(scenarios, cli):
@@ -70,7 +72,8 @@ def test_nan_is_out_of_range(scenarios, cli):
         skinswarm.Scenario.load(scenarios / "barrier.toml", **{"defense.v_max": math.nan})
     assert e.value.key == "defense.v_max"
     assert "out of range" in str(e.value)
-    assert str(e.value) == cli_error(cli, str(scenarios / "barrier.toml"), "--set", "defense.v_max=nan")
+    cli_msg = cli_error(cli, str(scenarios / "barrier.toml"), "--set", "defense.v_max=nan")
+    assert str(e.value) == cli_msg.replace("--set (over ", "a keyword override (over ")
 
 
 def test_range_error_in_a_file_has_its_line(tmp_path, scenarios, cli):

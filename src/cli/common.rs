@@ -63,10 +63,13 @@ fn not_a_sweep(src: &Source, e: Error) -> Error {
                 path.display()
             ),
         },
-        Error::Io { path: p, action, source } if source.kind() == std::io::ErrorKind::NotFound => {
-            match skinswarm::shipped::missing_hint(&p) {
-                Some(hint) => Error::BadOption { option: "scenario", message: hint },
-                None => Error::Io { path: p, action, source },
+        // A bare name that is no file and no shipped one: say which names work.
+        Error::Io { path: p, source, .. }
+            if source.kind() == std::io::ErrorKind::NotFound && p.components().count() == 1 =>
+        {
+            Error::BadOption {
+                option: "scenario",
+                message: format!("{source}; {}", skinswarm::shipped::missing_hint(&p)),
             }
         }
         e => e,

@@ -139,8 +139,10 @@ impl Scenario {
         }
         let q = self.defense.leader_position;
         let keep_gap = self.scale.threat_path == super::ThreatPath::KeepGap;
-        // The outer ring before scaling: the gap a `keep_gap` path keeps is measured from it.
-        let ring = self.skin.r_target.iter().copied().fold(0.0f32, f32::max);
+        // Where the threat swarm touches the outer ring before scaling: the ring plus the
+        // swarm's placement radius (both grow by s); a `keep_gap` path keeps its distance
+        // beyond that reach, so the swarm's edge is as far from the ring as at the file's size.
+        let reach = self.skin.r_target.iter().copied().fold(0.0f32, f32::max) + self.placement.threat_radius;
         // The groups that run: `[threat]`, or the `[[threats]]` tables (the unused
         // `[threat]` stays at its defaults, as validation requires).
         let groups: Vec<&mut crate::params::ThreatParams> =
@@ -150,9 +152,9 @@ impl Scenario {
             for w in &mut t.waypoints {
                 let (dx, dy) = (w[0] - q[0], w[1] - q[1]);
                 let d = (dx * dx + dy * dy).sqrt();
-                // Distance from q_d after scaling: times s inside the ring; outside it, the
-                // ring's growth added to the distance (the gap to the ring stays).
-                let f = if keep_gap && d > ring { (d + ring * (s - 1.0)) / d } else { s };
+                // Distance from q_d after scaling: times s within the reach; beyond it,
+                // the reach's growth added to the distance (the gap stays).
+                let f = if keep_gap && d > reach { (d + reach * (s - 1.0)) / d } else { s };
                 *w = [q[0] + dx * f, q[1] + dy * f];
             }
         }
