@@ -47,7 +47,7 @@ def test_save_after_a_blow_up_says_failed_with_rows_for_every_completed_step(exp
 
 
 def test_save_normalises_its_path_as_the_cli_does(scenarios, tmp_path):
-    sim = skinswarm.Simulation(skinswarm.Scenario.load(scenarios / "barrier.toml", steps=2), backend="cpu")
+    sim = skinswarm.Simulation(skinswarm.Scenario.load(scenarios / "barrier.toml", **{"steps": 2, "output.snapshots": []}), backend="cpu")
     sim.run()
     (tmp_path / "x").mkdir()
     sim.save(tmp_path / "x" / "missing" / ".." / "y")
