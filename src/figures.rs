@@ -170,9 +170,12 @@ pub fn panel_bounds(
     short.steps = steps.iter().copied().max().unwrap_or(0);
     let (mut engine, _) = Engine::new(&short, backend)?;
     let mut b = Bounds::EMPTY;
-    let done = at_steps(&short, &mut engine, steps, interrupt, |_, a, leaders| {
+    let bar = crate::progress::Progress::new(short.steps as u64, "steps", &format!("{}: fitting the camera", sc.name));
+    let done = at_steps(&short, &mut engine, steps, interrupt, |s, a, leaders| {
+        bar.set(s as u64);
         b = b.union(Bounds::of_frame(&short, leaders, &a.pos));
     })?;
+    drop(bar);
     Ok(done.then_some(b))
 }
 

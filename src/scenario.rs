@@ -40,10 +40,11 @@ pub struct ScaleParams {
     pub agents: u64,
     /// How the threat's path scales: `scaled` (the default: every waypoint's
     /// distance from `q_d` times sqrt(N / N0), so the threat travels that much
-    /// longer to arrive) or `keep_gap` (a waypoint beyond the reach, the outer
-    /// ring's radius plus the threat swarm's placement radius, keeps its
-    /// distance beyond it while the reach grows by sqrt(N / N0): the swarm's edge
-    /// meets the outer ring after the steps it takes at the scenario's own size, at any N).
+    /// longer to arrive) or `keep_gap` (a waypoint beyond the reach, the defense's
+    /// extent, the larger of its outer ring and its placement radius, plus the
+    /// threat swarm's placement radius, keeps its distance beyond it while the
+    /// reach grows by sqrt(N / N0): the swarm's edge meets the defense after the
+    /// steps it takes at the scenario's own size, at any N).
     #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
     pub threat_path: ThreatPath,
 }
@@ -55,7 +56,7 @@ pub enum ThreatPath {
     /// Distances from `q_d` scale by sqrt(N / N0) (the whole picture at constant density).
     #[default]
     Scaled,
-    /// A waypoint beyond the outer ring plus the threat swarm's radius keeps its distance beyond them; one within scales.
+    /// A waypoint beyond the defense's extent plus the threat swarm's radius keeps its distance beyond them; one within scales.
     KeepGap,
 }
 

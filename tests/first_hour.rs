@@ -235,13 +235,17 @@ fn keep_gap_scaling_brings_the_threat_to_the_ring_at_any_size() {
     };
     let base = skinswarm::Scenario::load(&scenario_path("barrier.toml"), &[]).unwrap();
     let n0 = (base.n_defense() + base.n_threat()) as f64;
-    // The threat swarm's edge to the outer ring: leader start - swarm radius - ring radius.
-    let gap_of = |sc: &skinswarm::Scenario| sc.threat.waypoints[0][0] - sc.placement.threat_radius - sc.skin.r_target[2];
+    // The threat swarm's edge to the defense's extent (barrier.toml: its initial scatter,
+    // placement radius 45, wider than the outer ring, 35): start - swarm radius - extent.
+    let gap_of = |sc: &skinswarm::Scenario| {
+        let extent = sc.skin.r_target[2].max(sc.placement.defense_radius);
+        sc.threat.waypoints[0][0] - sc.placement.threat_radius - extent
+    };
     let gap0 = gap_of(&base);
     for n in [10_000u64, 1_000_000] {
         let s = (n as f64 / n0).sqrt() as f32;
         let kept = load(n, "keep_gap");
-        // The swarm starts as far from the (scaled) outer ring; the end, q_d, stays.
+        // The swarm starts as far from the (scaled) defense; the end, q_d, stays.
         let gap = gap_of(&kept);
         assert!((gap - gap0).abs() < 1e-3 * gap0, "N = {n}: gap {gap} vs {gap0}");
         assert_eq!(kept.threat.waypoints[1], base.threat.waypoints[1]);

@@ -214,7 +214,9 @@ fn frame_options(a: &RunArgs, sc: &Scenario, stop: &Interrupt) -> Result<Option<
             let camera = match a.camera {
                 CameraMode::Run if sc.render.camera_center.is_none() => {
                     let steps: Vec<u32> = (0..=sc.steps).filter(|&s| schedule.contains(s)).collect();
-                    skinswarm::figures::panel_bounds(sc, &steps, a.backend, Some(stop))?
+                    // A run that fails (a blow-up, a GPU error) fails again in earnest, with
+                    // its files and manifest: the camera then fits each frame.
+                    skinswarm::figures::panel_bounds(sc, &steps, a.backend, Some(stop)).unwrap_or(None)
                 }
                 _ => None,
             };

@@ -139,10 +139,12 @@ impl Scenario {
         }
         let q = self.defense.leader_position;
         let keep_gap = self.scale.threat_path == super::ThreatPath::KeepGap;
-        // Where the threat swarm touches the outer ring before scaling: the ring plus the
-        // swarm's placement radius (both grow by s); a `keep_gap` path keeps its distance
-        // beyond that reach, so the swarm's edge is as far from the ring as at the file's size.
-        let reach = self.skin.r_target.iter().copied().fold(0.0f32, f32::max) + self.placement.threat_radius;
+        // Where the threat swarm touches the defense before scaling: the defense's extent
+        // (its outer ring, or its initial scatter where that is wider) plus the swarm's
+        // placement radius, all growing by s; a `keep_gap` path keeps its distance beyond
+        // that reach, so the swarm's edge is as far from the defense as at the file's size.
+        let extent = self.skin.r_target.iter().copied().fold(self.placement.defense_radius, f32::max);
+        let reach = extent + self.placement.threat_radius;
         // The groups that run: `[threat]`, or the `[[threats]]` tables (the unused
         // `[threat]` stays at its defaults, as validation requires).
         let groups: Vec<&mut crate::params::ThreatParams> =
