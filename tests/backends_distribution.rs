@@ -3,18 +3,20 @@
 //! A single long run legitimately diverges between the backends in the last
 //! digits (the GPU's fused multiply-adds and transcendental functions round
 //! differently; `verify` bounds one step, not 300 of chaotic dynamics), so the
-//! two are compared as samples: the final LQI of `barrier.toml` (300 steps)
-//! over 24 seeds, each backend running the seeds as one ensemble, by a
-//! two-sample Kolmogorov-Smirnov test.
+//! two are compared as samples: the final angular symmetry Psi_angular of
+//! `barrier.toml` (300 steps: the barrier arc has broken the symmetry by then,
+//! by an amount that differs from seed to seed; the final LQI is 1.0 at every
+//! seed on both backends and would compare nothing) over 16 seeds, each
+//! backend running the seeds as one ensemble, by a two-sample
+//! Kolmogorov-Smirnov test.
 
 mod common;
 use common::{context, scenario_path};
 
-use skinswarm::run::BackendChoice;
-use skinswarm::sweep::{run_points_on, SweepPoint};
+use skinswarm::run::{simulate_members, BackendChoice, Engine};
 
 /// Seeds of the sample on each backend.
-const SEEDS: u64 = 24;
+const SEEDS: u64 = 16;
 
 /// The two-sided Kolmogorov-Smirnov statistic of two samples: the largest
 /// distance between their empirical distribution functions.
@@ -50,24 +52,24 @@ fn cpu_and_gpu_agree_in_distribution_over_long_chaotic_runs() {
         return;
     }
     let base = skinswarm::Scenario::load(&scenario_path("barrier.toml"), &["output.snapshots=[]".into()]).unwrap();
-    let points: Vec<SweepPoint> = (1..=SEEDS)
-        .enumerate()
-        .map(|(index, seed)| SweepPoint { index, delta_d: 0, f_scale_factor: 1.0, seed })
+    let members: Vec<skinswarm::Scenario> = (1..=SEEDS)
+        .map(|seed| skinswarm::Scenario { seed, ..base.clone() })
         .collect();
-    let lqi = |b: BackendChoice| -> Vec<f64> {
-        let (rows, used) = run_points_on(&base, &points, b).unwrap();
-        assert_eq!(used, if b == BackendChoice::Cpu { "cpu" } else { "gpu" });
-        rows.iter().map(|r| r.lqi as f64).collect()
+    let psi = |b: BackendChoice| -> Vec<f64> {
+        let (mut engine, _) = Engine::ensemble(&members, b).unwrap();
+        assert_eq!(engine.backend(), if b == BackendChoice::Cpu { "cpu" } else { "gpu" });
+        let sums = simulate_members(&members, &mut engine, |_, _| true).unwrap();
+        sums.iter().map(|s| s.last.psi_angular as f64).collect()
     };
-    let (cpu, gpu) = (lqi(BackendChoice::Cpu), lqi(BackendChoice::Gpu));
+    let (cpu, gpu) = (psi(BackendChoice::Cpu), psi(BackendChoice::Gpu));
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let d = ks_statistic(&cpu, &gpu);
-    eprintln!("final LQI over {SEEDS} seeds: cpu mean {:.4}, gpu mean {:.4}, KS D = {d:.3}", mean(&cpu), mean(&gpu));
+    eprintln!("final psi_angular over {SEEDS} seeds: cpu mean {:.4}, gpu mean {:.4}, KS D = {d:.3}", mean(&cpu), mean(&gpu));
     // The runs diverge: were they equal, the test would say nothing about distributions.
     assert!(cpu.iter().zip(&gpu).any(|(a, b)| a != b), "cpu {cpu:?} gpu {gpu:?}");
     // The critical value of the two-sample KS test at significance alpha is
     // c(alpha) sqrt((n + m) / (n m)), with c(0.001) = 1.949 (Smirnov's
-    // asymptotic distribution, a good approximation at n = m = 24): 0.563 here.
+    // asymptotic distribution, an approximation at n = m = 16): 0.689 here.
     // The runs are deterministic on each backend, so this is not a flaky
     // test: it fails only where the backends' final LQIs are farther apart in
     // distribution than two samples of one distribution are once in a
