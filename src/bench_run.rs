@@ -131,19 +131,21 @@ pub fn run_all(
                 }
             };
             bar.inc(1);
-            bar.suspend(|| println!(
-                "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
-                r.backend,
-                r.adapter,
-                r.n,
-                r.steps,
-                r.steps_per_s,
-                r.agent_steps_per_s,
-                r.host_bytes_per_agent,
-                r.gpu_bytes_per_agent,
-                r.reps,
-                r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
-            ));
+            bar.suspend(|| {
+                println!(
+                    "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
+                    r.backend,
+                    r.adapter,
+                    r.n,
+                    r.steps,
+                    r.steps_per_s,
+                    r.agent_steps_per_s,
+                    r.host_bytes_per_agent,
+                    r.gpu_bytes_per_agent,
+                    r.reps,
+                    r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
+                )
+            });
             if !r.pass_ms.is_empty() {
                 let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
                 bar.suspend(|| println!("     ms/step by pass: {}", parts.join(", ")));

@@ -149,7 +149,8 @@ pub fn run_all(
         experiments.iter().map(|ex| vec![MemberResult::default(); ex.members.len()]).collect();
     let total_steps: u64 = groups.iter().map(|g| g.0 .0 as u64).sum();
     let runs: usize = groups.iter().map(|g| g.1.len()).sum();
-    let bar = crate::progress::Progress::new(total_steps, "steps", &format!("{runs} runs in {} ensembles", groups.len()));
+    let bar =
+        crate::progress::Progress::new(total_steps, "steps", &format!("{runs} runs in {} ensembles", groups.len()));
     for (_, pairs) in groups {
         let members: Vec<Scenario> = pairs.iter().map(|&(e, m)| experiments[e].members[m].clone()).collect();
         let (mut engine, _) = Engine::ensemble(&members, backend)?;

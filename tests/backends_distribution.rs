@@ -52,9 +52,8 @@ fn cpu_and_gpu_agree_in_distribution_over_long_chaotic_runs() {
         return;
     }
     let base = skinswarm::Scenario::load(&scenario_path("barrier.toml"), &["output.snapshots=[]".into()]).unwrap();
-    let members: Vec<skinswarm::Scenario> = (1..=SEEDS)
-        .map(|seed| skinswarm::Scenario { seed, ..base.clone() })
-        .collect();
+    let members: Vec<skinswarm::Scenario> =
+        (1..=SEEDS).map(|seed| skinswarm::Scenario { seed, ..base.clone() }).collect();
     let psi = |b: BackendChoice| -> Vec<f64> {
         let (mut engine, _) = Engine::ensemble(&members, b).unwrap();
         assert_eq!(engine.backend(), if b == BackendChoice::Cpu { "cpu" } else { "gpu" });
@@ -64,7 +63,11 @@ fn cpu_and_gpu_agree_in_distribution_over_long_chaotic_runs() {
     let (cpu, gpu) = (psi(BackendChoice::Cpu), psi(BackendChoice::Gpu));
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let d = ks_statistic(&cpu, &gpu);
-    eprintln!("final psi_angular over {SEEDS} seeds: cpu mean {:.4}, gpu mean {:.4}, KS D = {d:.3}", mean(&cpu), mean(&gpu));
+    eprintln!(
+        "final psi_angular over {SEEDS} seeds: cpu mean {:.4}, gpu mean {:.4}, KS D = {d:.3}",
+        mean(&cpu),
+        mean(&gpu)
+    );
     // The runs diverge: were they equal, the test would say nothing about distributions.
     assert!(cpu.iter().zip(&gpu).any(|(a, b)| a != b), "cpu {cpu:?} gpu {gpu:?}");
     // The critical value of the two-sample KS test at significance alpha is

@@ -51,7 +51,11 @@ fn shipped_scenarios_run_by_name_from_any_directory() {
     // A file path wins over the built-in name.
     std::fs::write(tmp.path().join("barrier"), "name = \"mine\"\nsteps = 2\n").unwrap();
     let o = run_in(tmp.path(), &["validate", "barrier"]);
-    assert!(o.status.success() && stderr(&o).contains("barrier: valid (") && stderr(&o).contains("2 steps"), "{}", stderr(&o));
+    assert!(
+        o.status.success() && stderr(&o).contains("barrier: valid (") && stderr(&o).contains("2 steps"),
+        "{}",
+        stderr(&o)
+    );
     // A name that is neither: exit 2, naming the shipped ones.
     let o = run_in(tmp.path(), &["run", "barier", "--out", "c"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
@@ -157,9 +161,11 @@ fn a_command_of_many_runs_says_its_backend_once() {
     std::fs::create_dir(&sc).unwrap();
     for (name, text) in skinswarm::shipped::FILES {
         let text = match name {
-            n if n.starts_with("sweep") => {
-                text.lines().map(|l| if l.starts_with("seeds") { "seeds = [1]" } else { l }).collect::<Vec<_>>().join("\n")
-            }
+            n if n.starts_with("sweep") => text
+                .lines()
+                .map(|l| if l.starts_with("seeds") { "seeds = [1]" } else { l })
+                .collect::<Vec<_>>()
+                .join("\n"),
             n if n.starts_with("fit") || n.starts_with("scaling") || n.ends_with("_large.toml") => text.to_string(),
             _ => format!("{text}\n[scale]\nagents = 60\n"),
         };
@@ -193,7 +199,19 @@ fn resume_needs_only_the_directory_and_its_hint_says_so() {
     let straight = tmp.path().join("s");
     let o = run_in(
         tmp.path(),
-        &["run", "barrier", "--scale", "400", "--steps", "20", "--backend", "cpu", "--quiet", "--out", straight.to_str().unwrap()],
+        &[
+            "run",
+            "barrier",
+            "--scale",
+            "400",
+            "--steps",
+            "20",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--out",
+            straight.to_str().unwrap(),
+        ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), std::fs::read(straight.join("metrics.csv")).unwrap());
@@ -251,7 +269,10 @@ fn keep_gap_scaling_brings_the_threat_to_the_ring_at_any_size() {
         assert_eq!(kept.threat.waypoints[1], base.threat.waypoints[1]);
         // The default scales the whole path.
         let scaled = load(n, "scaled");
-        assert!((scaled.threat.waypoints[0][0] - base.threat.waypoints[0][0] * s).abs() < 1e-3 * scaled.threat.waypoints[0][0]);
+        assert!(
+            (scaled.threat.waypoints[0][0] - base.threat.waypoints[0][0] * s).abs()
+                < 1e-3 * scaled.threat.waypoints[0][0]
+        );
     }
     // The shipped large scenario uses it.
     let big = skinswarm::shipped::scenario("barrier_large.toml", &[]).unwrap();

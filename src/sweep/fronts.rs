@@ -264,7 +264,8 @@ pub fn run_fronts_until(
     }
     let mut tally = vec![Tally::default(); members.len()];
     let mut interrupted = None;
-    let bar = crate::progress::Progress::new(base.steps as u64, "steps", &format!("fronts sweep of {} runs", members.len()));
+    let bar =
+        crate::progress::Progress::new(base.steps as u64, "steps", &format!("fronts sweep of {} runs", members.len()));
     let summaries = simulate_members(&members, &mut engine, |ms, _| {
         bar.inc(1);
         for (t, m) in tally.iter_mut().zip(ms) {
