@@ -299,13 +299,29 @@ fn the_shipped_fronts_sweep_is_built_in_and_figures_draws_a_fronts_sweep() {
     let out = tmp.path().join("figs");
     std::fs::create_dir_all(&out).unwrap();
     let (mut sections, mut done) = (std::collections::BTreeMap::new(), Vec::new());
-    assert!(skinswarm::sweep::fronts_figure(Some(tmp.path()), &out, None, &mut sections, &mut done).unwrap());
+    assert!(skinswarm::sweep::fronts_figure(
+        Some(tmp.path()),
+        &out,
+        skinswarm::run::BackendChoice::Cpu,
+        None,
+        &mut sections,
+        &mut done
+    )
+    .unwrap());
     assert_eq!(done, ["fig11_fronts_sweep.png"]);
     assert!(out.join("fig11_fronts_sweep.png").is_file() && out.join("sweep_fronts/sweep_summary.csv").is_file());
     assert!(sections[&11].contains("8 runs of 80 steps"), "{}", sections[&11]);
     // A directory without the sweep file: no figure, not an error.
     let empty = tempfile::tempdir().unwrap();
     let (mut sections, mut done) = (std::collections::BTreeMap::new(), Vec::new());
-    assert!(skinswarm::sweep::fronts_figure(Some(empty.path()), &out, None, &mut sections, &mut done).unwrap());
+    assert!(skinswarm::sweep::fronts_figure(
+        Some(empty.path()),
+        &out,
+        skinswarm::run::BackendChoice::Cpu,
+        None,
+        &mut sections,
+        &mut done
+    )
+    .unwrap());
     assert!(done.is_empty() && sections.is_empty());
 }
