@@ -35,6 +35,7 @@ pub mod params;
 pub mod plots;
 pub mod preflight;
 pub mod reach;
+pub mod progress;
 pub mod render;
 pub mod reproduce;
 pub mod rng;

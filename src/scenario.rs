@@ -38,6 +38,33 @@ pub struct ScaleParams {
     /// the density stays constant. Interaction and sensing ranges do not scale
     /// (they are the agents' own), so the cost per agent-step stays constant.
     pub agents: u64,
+    /// How the threat's path scales: `scaled` (the default: every waypoint's
+    /// distance from `q_d` times sqrt(N / N0), so the threat travels that much
+    /// longer to arrive) or `keep_gap` (a waypoint beyond the reach, the defense's
+    /// extent, the larger of its outer ring and its placement radius, plus the
+    /// threat swarm's placement radius, keeps its distance beyond it while the
+    /// reach grows by sqrt(N / N0): the swarm's edge meets the defense after the
+    /// steps it takes at the scenario's own size, at any N).
+    #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
+    pub threat_path: ThreatPath,
+}
+
+/// How `--scale` moves the threat's waypoints (`scale.threat_path`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThreatPath {
+    /// Distances from `q_d` scale by sqrt(N / N0) (the whole picture at constant density).
+    #[default]
+    Scaled,
+    /// A waypoint beyond the defense's extent plus the threat swarm's radius keeps its distance beyond them; one within scales.
+    KeepGap,
+}
+
+impl ThreatPath {
+    /// Whether this is the default (left out of written scenarios, so their identity is unchanged).
+    pub fn is_scaled(&self) -> bool {
+        *self == ThreatPath::Scaled
+    }
 }
 
 /// A complete, resolved scenario.

@@ -137,10 +137,26 @@ impl Scenario {
             *c = (*c as f64 * ratio).round() as u32;
         }
         let q = self.defense.leader_position;
-        for t in std::iter::once(&mut self.threat).chain(self.threats.iter_mut()) {
+        let keep_gap = self.scale.threat_path == super::ThreatPath::KeepGap;
+        // Where the threat swarm touches the defense before scaling: the defense's extent
+        // (its outer ring, or its initial scatter where that is wider) plus the swarm's
+        // placement radius, all growing by s; a `keep_gap` path keeps its distance beyond
+        // that reach, so the swarm's edge is as far from the defense as at the file's size.
+        let extent = self.skin.r_target.iter().copied().fold(self.placement.defense_radius, f32::max);
+        let reach = extent + self.placement.threat_radius;
+        // The groups that run: `[threat]`, or the `[[threats]]` tables (the unused
+        // `[threat]` stays at its defaults, as validation requires).
+        let groups: Vec<&mut crate::params::ThreatParams> =
+            if self.threats.is_empty() { vec![&mut self.threat] } else { self.threats.iter_mut().collect() };
+        for t in groups {
             t.count = (t.count as f64 * ratio).round() as u32;
             for w in &mut t.waypoints {
-                *w = [q[0] + (w[0] - q[0]) * s, q[1] + (w[1] - q[1]) * s];
+                let (dx, dy) = (w[0] - q[0], w[1] - q[1]);
+                let d = (dx * dx + dy * dy).sqrt();
+                // Distance from q_d after scaling: times s within the reach; beyond it,
+                // the reach's growth added to the distance (the gap stays).
+                let f = if keep_gap && d > reach { (d + reach * (s - 1.0)) / d } else { s };
+                *w = [q[0] + dx * f, q[1] + dy * f];
             }
         }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);
