@@ -235,7 +235,7 @@ impl Checkpoint {
     /// Reads `dir/checkpoint.bin`.
     pub fn read(dir: &Path) -> Result<Self> {
         let path = dir.join(FILE);
-        let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, "reading the checkpoint", e))?;
+        let bytes = crate::infile::read_bytes(&path, u64::MAX / 2)?;
         Self::decode(&bytes, &path)
     }
 

@@ -43,6 +43,14 @@ pub enum Error {
         /// What is wrong with it.
         message: String,
     },
+    /// An input file is not a regular file, or too large to be one of its kind.
+    #[error("{path}: {message}")]
+    InputFile {
+        /// The input file.
+        path: PathBuf,
+        /// What it is instead, and the limit.
+        message: String,
+    },
     /// The output directory holds files from an earlier run.
     #[error("output directory {0} is not empty; pass --force to overwrite it or --out to choose another")]
     OutputNotEmpty(PathBuf),

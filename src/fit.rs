@@ -189,7 +189,7 @@ fn invalid(path: &Path, key: &str, value: impl ToString, allowed: &str) -> Error
 impl Fit {
     /// Reads and checks a fit file; `overlays` apply to every experiment.
     pub fn load(path: &Path, overlays: &[PathBuf]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         let file: FitFile = toml::from_str(&text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         check_file(&file, path)?;

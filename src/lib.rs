@@ -22,6 +22,7 @@ pub mod fit;
 pub mod fit_out;
 pub mod gpu;
 pub mod guard;
+pub mod infile;
 pub mod interrupt;
 pub mod kernel;
 pub mod metrics;

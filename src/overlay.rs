@@ -80,7 +80,7 @@ fn shortest_f32(t: &mut toml::Table) {
 /// whole), so it can be applied after an experiment's own overrides, the way
 /// `fit` applied the fitted keys.
 pub fn to_overrides(path: &Path) -> crate::Result<Vec<String>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let text = crate::infile::read_toml_text(path)?;
     let _: crate::Scenario = toml::from_str(&text)
         .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
     let table: toml::Table = toml::from_str(&text)

@@ -417,7 +417,7 @@ fn render(
         seeds[seeds.len() - 1]
     );
     if let Some(p) = &o.overlay {
-        if let Ok(text) = std::fs::read_to_string(p) {
+        if let Ok(text) = crate::infile::read_toml_text(p) {
             let _ = writeln!(s, "The overlay's own header (what the fit reached):\n\n```text");
             for l in text.lines().take_while(|l| l.starts_with('#')) {
                 let _ = writeln!(s, "{}", l.trim_start_matches('#').trim());

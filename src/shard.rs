@@ -139,7 +139,7 @@ fn list_parts(dir: &Path) -> Result<Found> {
 }
 
 fn read_manifest(path: &Path) -> Result<SweepManifest> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let text = crate::infile::read_toml_text(path)?;
     serde_json::from_str(&text).map_err(|e| refuse(path, format!("not a sweep part manifest ({e})")))
 }
 
@@ -233,7 +233,7 @@ fn check_manifest(path: &Path, m: &SweepManifest, i: usize, n: usize, first: &Sw
 
 /// Parses and checks one part file's rows against its manifest.
 fn check_rows<R: PartRow>(path: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<Vec<R>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let text = crate::infile::read_text(path, crate::infile::PART_MAX_BYTES)?;
     let mut lines = text.lines();
     let want = part_header(i, n, m);
     let head = lines.next().unwrap_or_default();

@@ -128,7 +128,7 @@ impl Sweep {
     /// Reads a sweep file and its base scenario with `overlays` merged over the
     /// base scenario and `extra` overrides applied after the sweep file's own.
     pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let mut sw = Self::from_toml(&text, path, |base: &Path, overrides: &[String]| {
             let p = dir.join(base);
@@ -204,7 +204,7 @@ impl AnySweep {
     /// Reads a sweep file of either kind ([`is_fronts`] tells them apart)
     /// with `overlays` merged over its base scenario and `extra` overrides after its own.
     pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         Ok(if is_fronts(&text) {
             AnySweep::Fronts(FrontsSweep::load_with(path, overlays, extra)?)
         } else {

@@ -45,7 +45,7 @@ pub fn load(path: &Path, overrides: &Overrides) -> Result<Scenario, Error> {
 
 /// A scenario error on a sweep file becomes a pointer to `skinswarm sweep`.
 fn not_a_sweep(path: &Path, e: Error) -> Error {
-    let is_sweep = std::fs::read_to_string(path).is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
+    let is_sweep = skinswarm::infile::read_toml_text(path).is_ok_and(|t| skinswarm::sweep::looks_like_sweep(&t));
     match e {
         Error::Parse { .. } if is_sweep => Error::Parse {
             path: path.to_path_buf(),

@@ -30,7 +30,7 @@ pub struct ValidateArgs {
 /// Runs `validate`.
 pub fn exec(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     let ValidateArgs { scenario, overlay, set, print } = a;
-    let text = std::fs::read_to_string(&scenario).map_err(|e| Error::io(&scenario, "reading", e))?;
+    let text = skinswarm::infile::read_toml_text(&scenario)?;
     if skinswarm::sweep::looks_like_sweep(&text) && set.is_empty() && !print {
         return validate_sweep(&scenario);
     }

@@ -23,14 +23,14 @@ impl Scenario {
     /// A range error names the file (with the line) that set the key last:
     /// the last overlay holding it, else the scenario file.
     pub fn load_with(path: &Path, overrides: &Overrides) -> Result<(Self, Vec<String>)> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         if overrides.overlays.is_empty() {
             return Self::from_toml_with(&text, path, overrides);
         }
         let mut table = parse_partial(&text, path)?;
         let mut layers = Vec::with_capacity(overrides.overlays.len());
         for o in &overrides.overlays {
-            let otext = std::fs::read_to_string(o).map_err(|e| Error::io(o, "reading", e))?;
+            let otext = crate::infile::read_toml_text(o)?;
             crate::overlay::merge(&mut table, parse_partial(&otext, o)?);
             layers.push((o.as_path(), otext));
         }

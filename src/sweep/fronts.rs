@@ -196,7 +196,7 @@ impl FrontsSweep {
     /// file) with `overlays` merged over the base scenario and `extra`
     /// overrides applied after the sweep file's own.
     pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let mut sw = Self::from_toml(&text, path, |base: &Path, overrides: &[String]| {
             let p = dir.join(base);
