@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 pub use crate::codec::{fnv1a64, Reader, Truncated, Writer};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
-use crate::params::MAX_THREAT_GROUPS;
+use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders, ThreatLeader};
 
@@ -150,7 +150,127 @@ impl Checkpoint {
         if version != VERSION {
             return Err(bad(&format!("format version {version}; this binary reads version {VERSION}")));
         }
-        Self::decode_fields(&mut r).map_err(|_| bad("truncated or inconsistent fields"))
+        let ck = Self::decode_fields(&mut r).map_err(|_| bad("truncated or inconsistent fields"))?;
+        ck.check_fields().map_err(|why| bad(&format!("{why}; the file was damaged or edited")))?;
+        Ok(ck)
+    }
+
+    /// Checks every decoded field's range before anything runs on it: the
+    /// classes (defense first, then the threat groups), the original ids as a
+    /// permutation, finite positions, velocities, leaders, accumulators and
+    /// metric rows, the rows' steps, the snapshots and the wall time.
+    fn check_fields(&self) -> std::result::Result<(), String> {
+        let a = &self.agents;
+        let n = a.len();
+        let n_groups = self.leaders.n_groups as u32;
+        for i in 0..n {
+            let c = a.class[i];
+            let ok = if i < a.n_defense {
+                (c as usize) < NUM_CLASSES
+            } else {
+                (THREAT_CLASS..THREAT_CLASS + n_groups).contains(&c)
+            };
+            if !ok {
+                let allowed = if i < a.n_defense {
+                    format!("0 to {} for a defense agent", NUM_CLASSES - 1)
+                } else {
+                    format!("{THREAT_CLASS} to {} for a threat agent", THREAT_CLASS + n_groups - 1)
+                };
+                return Err(format!("agent {i} has class {c} (allowed {allowed})"));
+            }
+            if a.alert[i] > 1 {
+                return Err(format!("agent {i} has alert flag {} (allowed 0 or 1)", a.alert[i]));
+            }
+            if a.barrier[i] as usize > MAX_CLUSTERS {
+                return Err(format!("agent {i} has barrier front {} (allowed 0 to {MAX_CLUSTERS})", a.barrier[i]));
+            }
+            if !(a.pos[i].is_finite() && a.vel[i].is_finite()) {
+                return Err(format!("agent {i} has a non-finite position or velocity"));
+            }
+        }
+        let mut seen = vec![false; n];
+        for (i, &id) in a.orig_id.iter().enumerate() {
+            match seen.get_mut(id as usize) {
+                None => return Err(format!("agent {i} has original id {id}, outside 0 to {}", n.saturating_sub(1))),
+                Some(true) => return Err(format!("original id {id} appears twice (the ids must be a permutation)")),
+                Some(s) => *s = true,
+            }
+            // Renumbering keeps the defense first: a defense id sits among the defense.
+            if (i < a.n_defense) != ((id as usize) < a.n_defense) {
+                return Err(format!(
+                    "agent {i} has original id {id} on the wrong side of the {} defense agents",
+                    a.n_defense
+                ));
+            }
+        }
+        let l = &self.leaders;
+        let mut lv = vec![l.q_d, l.p_d];
+        lv.extend(l.threats().iter().flat_map(|t| [t.q, t.p]));
+        if lv.iter().any(|v| !v.is_finite()) {
+            return Err("a leader's position or velocity is not finite".into());
+        }
+        if !self.tracker.is_finite() {
+            return Err("a metric accumulator is not finite".into());
+        }
+        for (k, r) in self.rows.iter().enumerate() {
+            if r.step as usize != k + 1 {
+                return Err(format!(
+                    "metrics row {} says step {} (the rows are steps 1 to {})",
+                    k + 1,
+                    r.step,
+                    self.step
+                ));
+            }
+            if let Some(c) = r.first_non_finite() {
+                return Err(format!("metrics row of step {} has a non-finite {c}", r.step));
+            }
+        }
+        if !(self.wall_time_s.is_finite() && self.wall_time_s >= 0.0) {
+            return Err(format!(
+                "the wall time is {} (allowed a finite number of seconds, 0 or more)",
+                self.wall_time_s
+            ));
+        }
+        let sw = &self.snapshots_written;
+        if sw.windows(2).any(|w| w[0] >= w[1]) || sw.last().is_some_and(|&s| s > self.step) {
+            return Err(format!("the snapshots written {sw:?} are not increasing steps up to {}", self.step));
+        }
+        if self.frames_written as u64 > self.step as u64 + 1 {
+            return Err(format!("it lists {} frames for {} steps", self.frames_written, self.step));
+        }
+        Ok(())
+    }
+
+    /// Checks the checkpoint's sizes against the scenario it resumes: the
+    /// defense and threat counts, the threat groups, their waypoints and the
+    /// tracker's per-agent headings.
+    fn check_sizes(&self, sc: &Scenario) -> std::result::Result<(), String> {
+        let a = &self.agents;
+        let (nd, nt) = (sc.n_defense(), sc.n_threat());
+        if a.n_defense != nd || a.len() != nd + nt {
+            return Err(format!(
+                "it holds {} defense and {} threat agents, the scenario has {nd} and {nt}",
+                a.n_defense,
+                a.len() - a.n_defense
+            ));
+        }
+        let groups = sc.threat_groups();
+        if self.leaders.n_groups != groups.len() {
+            return Err(format!("it has {} threat groups, the scenario {}", self.leaders.n_groups, groups.len()));
+        }
+        for (g, (t, p)) in self.leaders.threats().iter().zip(groups).enumerate() {
+            if t.next_waypoint > p.waypoints.len() {
+                return Err(format!(
+                    "threat group {g} heads for waypoint {} of {}",
+                    t.next_waypoint,
+                    p.waypoints.len()
+                ));
+            }
+        }
+        if !self.tracker.fits(nt, groups.len()) {
+            return Err(format!("its metric accumulators do not fit {nt} threat agents in {} groups", groups.len()));
+        }
+        Ok(())
     }
 
     fn decode_fields(r: &mut Reader<'_>) -> std::result::Result<Self, Truncated> {
@@ -243,6 +363,7 @@ impl Checkpoint {
     /// scenario (step count aside) and goes at least as far.
     pub fn check_matches(&self, sc: &Scenario, path: &Path) -> Result<()> {
         let bad = |why: String| Error::Checkpoint { path: path.to_path_buf(), message: why };
+        self.check_sizes(sc).map_err(|why| bad(format!("{why}; the file was damaged or edited")))?;
         let (text, h) = scenario_identity(sc);
         if h != self.scenario_hash {
             let first = text

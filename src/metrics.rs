@@ -165,6 +165,29 @@ impl StepMetrics {
         }
     }
 
+    /// The first float column that is not finite (a forged or damaged
+    /// checkpoint's row), by its name in `metrics.csv`.
+    pub fn first_non_finite(&self) -> Option<&'static str> {
+        let cols = [
+            ("lqi", self.lqi),
+            ("lqi_strict", self.lqi_strict),
+            ("psi", self.psi),
+            ("psi_radial", self.psi_radial),
+            ("psi_angular", self.psi_angular),
+            ("rho_perception", self.rho_perception),
+            ("kappa", self.kappa),
+            ("i_threat", self.i_threat),
+            ("sigma_repel", self.sigma_repel),
+            ("beta_barrier", self.beta_barrier),
+            ("sigma_strength", self.sigma_strength),
+            ("dsr", self.dsr),
+            ("caip", self.caip),
+            ("drur", self.drur),
+            ("tdt", self.tdt),
+        ];
+        cols.iter().find(|(_, x)| !x.is_finite()).map(|(c, _)| *c)
+    }
+
     /// Reads what [`StepMetrics::encode`] wrote.
     pub fn decode(r: &mut crate::codec::Reader<'_>) -> Result<Self, crate::codec::Truncated> {
         let mut v = [0u32; COLUMNS.len()];

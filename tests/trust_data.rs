@@ -71,3 +71,78 @@ fn non_regular_input_paths_are_refused_naming_them() {
     assert!(!out.exists(), "a refused input wrote its output directory");
     let _ = small;
 }
+
+/// A checkpoint of barrier.toml after 20 steps, in `dir`.
+fn checkpointed(dir: &Path) {
+    let o = bin()
+        .args(["run", "-q", "--backend", "cpu", "--steps", "20", "--checkpoint-every", "10"])
+        .arg("--out")
+        .arg(dir)
+        .arg(scenario("barrier.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Each forged field, written with a valid checksum (the file re-encoded),
+/// is refused by `run --resume` with exit 2 and a message naming the field,
+/// before anything runs (run.json stays `completed`, metrics.csv unchanged).
+#[test]
+fn forged_checkpoints_with_valid_checksums_are_refused_before_running() {
+    use skinswarm::checkpoint::Checkpoint;
+    type Forge = fn(&mut Checkpoint);
+    let cases: &[(&str, Forge, &str)] = &[
+        ("class 99", |c| c.agents.class[3] = 99, "class 99"),
+        ("threat with a defense class", |c| *c.agents.class.last_mut().unwrap() = 0, "class 0"),
+        ("duplicate id", |c| c.agents.orig_id[1] = c.agents.orig_id[0], "twice"),
+        ("id out of range", |c| c.agents.orig_id[0] = 100_000, "original id 100000"),
+        ("NaN position", |c| c.agents.pos[5].x = f32::NAN, "non-finite position"),
+        ("NaN metric row", |c| c.rows[4].lqi = f32::NAN, "non-finite lqi"),
+        ("infinite tdt", |c| c.rows[0].tdt = f32::INFINITY, "non-finite tdt"),
+        ("NaN wall time", |c| c.wall_time_s = f64::NAN, "wall time"),
+        ("negative wall time", |c| c.wall_time_s = -1.0, "wall time"),
+        ("rows out of order", |c| c.rows.swap(2, 3), "metrics row 3"),
+        ("alert flag 7", |c| c.agents.alert[0] = 7, "alert flag 7"),
+        ("barrier front 9", |c| c.agents.barrier[0] = 9, "barrier front 9"),
+        ("snapshot after the step", |c| c.snapshots_written = vec![0, 500], "snapshots"),
+        ("NaN leader", |c| c.leaders.q_d.y = f32::NAN, "leader"),
+        (
+            "one agent fewer",
+            |c| {
+                let a = &mut c.agents;
+                let n = a.len() - 1;
+                let last = a.orig_id.iter().position(|&i| i as usize == n).unwrap();
+                for v in [&mut a.class, &mut a.alert, &mut a.barrier, &mut a.orig_id] {
+                    v.remove(last);
+                }
+                a.pos.remove(last);
+                a.vel.remove(last);
+            },
+            "threat agents",
+        ),
+        ("waypoint past the last", |c| c.leaders.threat[0].next_waypoint = 99, "waypoint 99"),
+    ];
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    checkpointed(&dir);
+    let good = std::fs::read(dir.join("checkpoint.bin")).unwrap();
+    let manifest = std::fs::read(dir.join("run.json")).unwrap();
+    let metrics = std::fs::read(dir.join("metrics.csv")).unwrap();
+    for (what, forge, says) in cases {
+        let mut ck = Checkpoint::decode(&good, Path::new("checkpoint.bin")).unwrap();
+        forge(&mut ck);
+        std::fs::write(dir.join("checkpoint.bin"), ck.encode()).unwrap();
+        let o = bin()
+            .args(["run", "-q", "--backend", "cpu", "--steps", "30", "--resume"])
+            .arg(&dir)
+            .arg(scenario("barrier.toml"))
+            .output()
+            .unwrap();
+        let e = stderr(&o);
+        assert_eq!(code(&o), 2, "{what}: {e}");
+        assert!(e.contains("checkpoint.bin") && e.contains(says), "{what}: {e}");
+        assert_eq!(std::fs::read(dir.join("run.json")).unwrap(), manifest, "{what}: run.json changed");
+        assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), metrics, "{what}: metrics.csv changed");
+        assert!(!dir.join("metrics.csv.partial").exists(), "{what}");
+    }
+}

@@ -76,6 +76,20 @@ impl MetricsTracker {
         })
     }
 
+    /// Whether every float accumulator is finite (checked on a checkpoint's).
+    pub fn is_finite(&self) -> bool {
+        self.max_rho_perception.is_finite()
+            && self.prev_heading.is_none_or(f32::is_finite)
+            && self.agent_heading.iter().all(|h| h.is_none_or(f32::is_finite))
+    }
+
+    /// Whether the accumulators' sizes fit a run of `n_threat` threat agents in
+    /// `n_groups` groups (checked on a checkpoint's): a heading per threat agent
+    /// at most, a first detection per group (several groups only).
+    pub fn fits(&self, n_threat: usize, n_groups: usize) -> bool {
+        self.agent_heading.len() <= n_threat && self.first_detected.len() == if n_groups > 1 { n_groups } else { 0 }
+    }
+
     /// The step's per-group values (several groups only), and the first detections so far.
     fn observe_groups(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> GroupMetrics {
         let n = sc.threat_groups().len();
