@@ -195,6 +195,14 @@ pub enum Error {
         /// What is wrong, and what to do.
         message: String,
     },
+    /// An error followed by others (a run whose files failed in several places).
+    #[error("{first}; also: {also}")]
+    Several {
+        /// The first error.
+        first: Box<Error>,
+        /// The others, each naming its file.
+        also: String,
+    },
     /// skinswarm itself failed (a panic caught at the edge of a run): a bug.
     #[error("internal error (a bug in skinswarm, please report it): {message}")]
     Internal {

@@ -16,13 +16,32 @@ use crate::state::Agents;
 /// failure the temporary file is removed, so nothing half-written stays behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_name(path);
-    let done = std::fs::write(&tmp, bytes)
+    let done = full_disk_fault(path)
+        .map_or_else(|| std::fs::write(&tmp, bytes), Err)
         .map_err(|e| Error::io(&tmp, "writing", e))
         .and_then(|_| std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "renaming into place", e)));
     if done.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     done
+}
+
+/// A test seam: `SKINSWARM_FAULT=enospc:NAME[,NAME]...` makes every write of
+/// a file named `NAME` (or of a file in a directory named `NAME`, such as
+/// `snapshots`) fail as on a full disk (ENOSPC), so tests can check what a
+/// full disk leaves without mounting a small file system. Read once per
+/// process; unset, it costs one lookup.
+fn full_disk_fault(path: &Path) -> Option<std::io::Error> {
+    static NAMES: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+    let names = NAMES.get_or_init(|| {
+        std::env::var("SKINSWARM_FAULT")
+            .ok()
+            .and_then(|v| v.strip_prefix("enospc:").map(|l| l.split(',').map(str::to_owned).collect()))
+            .unwrap_or_default()
+    });
+    let hit = |c: Option<&std::ffi::OsStr>| c.is_some_and(|c| names.iter().any(|n| c == n.as_str()));
+    (hit(path.file_name()) || hit(path.parent().and_then(Path::file_name)))
+        .then(|| std::io::Error::from_raw_os_error(28))
 }
 
 /// The temporary name under which `path` is written (`NAME.partial`).
@@ -71,7 +90,8 @@ impl MetricsWriter {
 
     /// Flushes and renames into place. On failure the temporary file is removed.
     pub fn finish(mut self) -> Result<()> {
-        let done = self.out.flush().map_err(|e| Error::io(&self.tmp, "writing", e)).and_then(|_| {
+        let flushed = full_disk_fault(&self.path).map_or_else(|| self.out.flush(), Err);
+        let done = flushed.map_err(|e| Error::io(&self.tmp, "writing", e)).and_then(|_| {
             std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, "renaming into place", e))
         });
         if done.is_err() {

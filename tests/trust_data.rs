@@ -146,3 +146,110 @@ fn forged_checkpoints_with_valid_checksums_are_refused_before_running() {
         assert!(!dir.join("metrics.csv.partial").exists(), "{what}");
     }
 }
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
+}
+
+/// Every `.partial` file directly in `dir` or one level down.
+fn partials(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(std::fs::read_dir(&p).unwrap().flatten().map(|e| e.path()));
+        } else {
+            out.push(p);
+        }
+    }
+    out.retain(|p| p.to_string_lossy().ends_with(".partial"));
+    out
+}
+
+/// `run` of barrier.toml on the CPU into `dir`, with extra arguments (and environment).
+fn run_in(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = bin();
+    c.args(["run", "-q", "--backend", "cpu"]).args(args).arg("--out").arg(dir).arg(scenario("barrier.toml"));
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+fn resume_in(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = bin();
+    c.args(["run", "-q", "--backend", "cpu"]).args(args).arg("--resume").arg(dir).arg(scenario("barrier.toml"));
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+/// A run that fails before its first step (`frames` or `snapshots` is a
+/// user's file) says `failed` with the error and leaves no `.partial` file; a
+/// resume that fails so leaves the `completed` manifest it found.
+#[test]
+fn early_failures_leave_a_failed_manifest_or_the_previous_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (blocker, args) in [("frames", &["--frames", "every=5"][..]), ("snapshots", &["--snapshots", "0,10"][..])] {
+        let dir = tmp.path().join(format!("fresh-{blocker}"));
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::write(dir.join(blocker), "the user's file").unwrap();
+        let o = run_in(&dir, &[&["--steps", "10", "--force"][..], args].concat(), &[]);
+        assert_eq!(code(&o), 2, "{}", stderr(&o));
+        assert!(stderr(&o).contains(blocker), "{}", stderr(&o));
+        let m = manifest(&dir);
+        assert_eq!(m["status"], "failed", "{m}");
+        assert!(m["error"].as_str().unwrap().contains(blocker), "{m}");
+        assert_eq!(partials(&dir), Vec::<PathBuf>::new());
+        assert_eq!(std::fs::read_to_string(dir.join(blocker)).unwrap(), "the user's file");
+    }
+    // Resume into a completed run whose `frames` became a file.
+    let dir = tmp.path().join("resumed");
+    let o = run_in(&dir, &["--steps", "10", "--checkpoint-every", "5"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(dir.join("frames"), "the user's file").unwrap();
+    let before = std::fs::read(dir.join("run.json")).unwrap();
+    let o = resume_in(&dir, &["--steps", "20", "--frames", "every=5"], &[]);
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert_eq!(std::fs::read(dir.join("run.json")).unwrap(), before, "the completed manifest was replaced");
+    assert_eq!(partials(&dir), Vec::<PathBuf>::new());
+}
+
+/// On a full disk (the `SKINSWARM_FAULT=enospc:NAME` seam: writes of that
+/// file fail with ENOSPC) run.json is never left empty: the previous one
+/// stays whole; a resumed run whose snapshot and metrics cannot be written
+/// names both, and its manifest's `steps_completed` is the rows metrics.csv holds.
+#[test]
+fn a_full_disk_never_leaves_an_empty_manifest_or_a_wrong_step_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = run_in(&dir, &["--steps", "20", "--checkpoint-every", "10"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(dir.join("run.json")).unwrap();
+    let o = resume_in(&dir, &["--steps", "30"], &[("SKINSWARM_FAULT", "enospc:run.json")]);
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(stderr(&o).contains("run.json") && stderr(&o).contains("No space left"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(dir.join("run.json")).unwrap(), before, "run.json is not the previous one, whole");
+    assert_eq!(partials(&dir), Vec::<PathBuf>::new());
+    // A fresh run that cannot write run.json leaves none (not a 0-byte file).
+    let fresh = tmp.path().join("fresh");
+    let o = run_in(&fresh, &["--steps", "5"], &[("SKINSWARM_FAULT", "enospc:run.json")]);
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(!fresh.join("run.json").exists());
+    // The resumed run's snapshot at 25 and its metrics.csv both fail.
+    let o = resume_in(
+        &dir,
+        &["--steps", "30", "--snapshots", "25"],
+        &[("SKINSWARM_FAULT", "enospc:snapshots,metrics.csv")],
+    );
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("step_000025.csv") && e.contains("metrics.csv"), "{e}");
+    let m = manifest(&dir);
+    assert_eq!(m["status"], "failed");
+    let rows = std::fs::read_to_string(dir.join("metrics.csv")).unwrap().lines().count() - 1;
+    assert_eq!(m["steps_completed"], rows as u64, "{m}");
+    assert_eq!(rows, 20, "the metrics.csv of the run resumed from stays");
+    assert_eq!(partials(&dir), Vec::<PathBuf>::new());
+}

@@ -45,10 +45,6 @@ impl<'a> RunFiles<'a> {
         backend_reason: Option<String>,
         ck: Option<&Checkpoint>,
     ) -> Result<Self> {
-        if !sc.output.snapshots.is_empty() {
-            let s = dir.join("snapshots");
-            std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
-        }
         let manifest = Manifest {
             status: RunStatus::Running,
             scenario_file: opts.scenario_file.display().to_string(),
@@ -88,28 +84,52 @@ impl<'a> RunFiles<'a> {
             wants_plots: opts.plots,
             fault: fault_step(),
         };
-        f.write_manifest()?;
-        let mut metrics =
-            MetricsWriter::create(&dir.join("metrics.csv"), f.sc.threat_groups().len(), f.sc.clustered())?;
-        for r in &f.rows {
+        // Everything that can fail before the first step, before run.json says `running`:
+        // a fresh run that fails here says `failed`; a resumed one leaves the manifest
+        // it found (its files are as that run left them).
+        match f.open_files(opts, ck).and_then(|()| f.write_manifest()) {
+            Ok(()) => Ok(f),
+            Err(e) => {
+                if let Some(m) = f.metrics.take() {
+                    m.abandon();
+                }
+                if ck.is_none() {
+                    f.manifest.status = RunStatus::Failed;
+                    f.manifest.end_time = Some(rfc3339(now_s()));
+                    f.manifest.error = Some(e.to_string());
+                    let _ = f.write_manifest();
+                }
+                Err(e)
+            }
+        }
+    }
+
+    /// The snapshot directory, the metrics file (with a resumed run's rows) and the frames.
+    fn open_files(&mut self, opts: &RunOptions, ck: Option<&Checkpoint>) -> Result<()> {
+        let dir = self.dir.clone();
+        if !self.sc.output.snapshots.is_empty() {
+            let s = dir.join("snapshots");
+            std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
+        }
+        self.metrics =
+            Some(MetricsWriter::create(&dir.join("metrics.csv"), self.sc.threat_groups().len(), self.sc.clustered())?);
+        let metrics = self.metrics.as_mut().expect("just opened");
+        for r in &self.rows {
             metrics.row(r)?;
         }
-        f.metrics = Some(metrics);
-        let mut frames = FrameWriter::new(dir, opts.frames.clone())?;
+        let mut frames = FrameWriter::new(&dir, opts.frames.clone())?;
         if let Some(c) = ck {
             frames.replay(c.step, c.frames_written)?;
         }
-        f.frames = Some(frames);
-        Ok(f)
+        self.frames = Some(frames);
+        Ok(())
     }
 
+    /// Writes run.json atomically: on a full disk it fails and the previous
+    /// run.json stays whole (never a file truncated in place).
     fn write_manifest(&self) -> Result<()> {
         let json = serde_json::to_string_pretty(&self.manifest).expect("manifest serializes");
-        let path = self.dir.join("run.json");
-        write_atomic(&path, json.as_bytes()).or_else(|e| {
-            // A full disk may refuse a new file but not the blocks run.json already has.
-            std::fs::write(&path, json.as_bytes()).map_err(|_| e)
-        })
+        write_atomic(&self.dir.join("run.json"), json.as_bytes())
     }
 
     /// The snapshot and frame of the engine's current step, as scheduled.
@@ -172,18 +192,26 @@ impl<'a> RunFiles<'a> {
         first: Option<Error>,
     ) -> Result<(RunStatus, Summary)> {
         let mut err = first;
+        // The errors after the first, so that the message names every file that failed.
+        let mut also: Vec<String> = Vec::new();
+        let keep = |err: &mut Option<Error>, also: &mut Vec<String>, e: Error| match err {
+            Some(_) => also.push(e.to_string()),
+            None => *err = Some(e),
+        };
         let ok = err.is_none();
         let metrics = self.metrics.take().expect("open");
         // A run that could not write its rows keeps none (the file would be short).
         let metrics_broken = matches!(&err, Some(Error::Io { path, .. }) if path.ends_with("metrics.csv.partial"));
+        let mut metrics_written = !metrics_broken;
         if metrics_broken {
             metrics.abandon();
         } else if let Err(e) = metrics.finish() {
-            err.get_or_insert(e);
+            metrics_written = false;
+            keep(&mut err, &mut also, e);
         }
         let frames = self.frames.take().expect("open");
         if let Err(e) = frames.finish(ok, &mut self.manifest.frames_written) {
-            err.get_or_insert(e);
+            keep(&mut err, &mut also, e);
         }
         if self.manifest.plots.is_empty() && self.wants_plots && !self.rows.is_empty() {
             match crate::plots::write_all(
@@ -196,9 +224,7 @@ impl<'a> RunFiles<'a> {
                     self.manifest.plots =
                         paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()
                 }
-                Err(e) => {
-                    err.get_or_insert(e);
-                }
+                Err(e) => keep(&mut err, &mut also, e),
             }
         }
         summary.wall_time_s += self.wall_before;
@@ -208,22 +234,55 @@ impl<'a> RunFiles<'a> {
                 summary.last = *r;
             }
         }
+        // The steps the manifest reports are the rows metrics.csv holds: when the
+        // new one could not be written, the one left from before (a resumed
+        // run's) or none.
+        if !metrics_written {
+            let rows = metrics_rows(&self.dir.join("metrics.csv"));
+            if rows != Some(summary.steps_completed) {
+                let rows = rows.unwrap_or(0);
+                also.push(format!(
+                    "metrics.csv holds {rows} steps, so the run reports {rows} steps completed (it reached step {})",
+                    summary.steps_completed
+                ));
+                summary.steps_completed = rows;
+            }
+        }
+        let summary_json = serde_json::to_string_pretty(&summary).expect("summary serializes");
+        if let Err(e) = write_atomic(&self.dir.join("summary.json"), summary_json.as_bytes()) {
+            keep(&mut err, &mut also, e);
+        }
         self.manifest.steps_completed = summary.steps_completed;
         self.manifest.end_time = Some(rfc3339(now_s()));
         self.manifest.status = if err.is_some() { RunStatus::Failed } else { status };
+        let err = err.map(|e| with_also(e, &also));
         self.manifest.error = err.as_ref().map(|e| e.to_string());
-        let summary_json = serde_json::to_string_pretty(&summary).expect("summary serializes");
-        if let Err(e) = write_atomic(&self.dir.join("summary.json"), summary_json.as_bytes()) {
-            err.get_or_insert(e);
-            self.manifest.status = RunStatus::Failed;
-            self.manifest.error = err.as_ref().map(|e| e.to_string());
-        }
-        if let Err(e) = self.write_manifest() {
-            err.get_or_insert(e);
-        }
+        let err = match (self.write_manifest(), err) {
+            (Err(e), None) => Some(e),
+            (Err(m), Some(e)) => Some(with_also(e, &[m.to_string()])),
+            (Ok(()), e) => e,
+        };
         match err {
             Some(e) => Err(e),
             None => Ok((self.manifest.status, summary)),
         }
+    }
+}
+
+/// The data rows of a `metrics.csv` (lines after the header), `None` when it cannot be read.
+fn metrics_rows(path: &Path) -> Option<u32> {
+    let text = std::fs::read_to_string(path).ok()?;
+    Some(text.lines().count().saturating_sub(1) as u32)
+}
+
+/// `e` with the errors that followed it named too (a caught panic stays
+/// [`Error::Internal`], its exit code that of a bug).
+fn with_also(e: Error, also: &[String]) -> Error {
+    if also.is_empty() {
+        return e;
+    }
+    match e {
+        Error::Internal { message } => Error::Internal { message: format!("{message}; also: {}", also.join("; ")) },
+        e => Error::Several { first: Box::new(e), also: also.join("; ") },
     }
 }
