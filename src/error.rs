@@ -195,6 +195,14 @@ pub enum Error {
         /// What is wrong, and what to do.
         message: String,
     },
+    /// Another command holds the output directory's lock.
+    #[error("output directory {dir} is in use by {holder}; wait for it to end or choose another --out")]
+    Locked {
+        /// The output directory.
+        dir: PathBuf,
+        /// Who holds it (`skinswarm (pid N)`).
+        holder: String,
+    },
     /// An error followed by others (a run whose files failed in several places).
     #[error("{first}; also: {also}")]
     Several {

@@ -129,7 +129,7 @@ pub fn make_figures(
 ) -> Result<FiguresRun> {
     let t0 = Instant::now();
     let out = &crate::outdir::normalize(out)?;
-    crate::outdir::prepare(out, force, crate::outdir::FIGURE_FILES)?;
+    let _lock = crate::outdir::prepare(out, force, crate::outdir::FIGURE_FILES)?;
     let mut manifest = CommandManifest::start("figures");
     let manifest_path = out.join("figures.json");
     manifest.write(&manifest_path)?;

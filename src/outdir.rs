@@ -46,6 +46,76 @@ pub const FIGURE_FILES: &[&str] = &["fig#_*.png", "index.md", "figures.json"];
 /// The files `bench` writes.
 pub const BENCH_FILES: &[&str] = &["bench.csv", "passes.csv", "bench.json"];
 
+/// The lock file of an output directory ([`lock`]): it holds the pid of the
+/// command writing there, and is removed when that command ends.
+pub const LOCK_FILE: &str = ".skinswarm.lock";
+
+/// An exclusive lock on an output directory, held while it lives: an
+/// advisory `flock` on [`LOCK_FILE`], released by the kernel however the
+/// process ends (a crash or SIGKILL included); dropped, it removes the file.
+#[must_use = "the directory is locked only while the lock lives"]
+#[derive(Debug)]
+pub struct DirLock {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        // Unlinked while still locked, so a command that opened it meanwhile
+        // sees, once it has the lock, that the path names another file and retries.
+        let _ = std::fs::remove_file(&self.path);
+        let _ = self.file.unlock();
+    }
+}
+
+/// Takes the exclusive lock of the output directory `dir` (which exists).
+/// A second command into the same directory is refused, naming the first one's pid.
+pub fn lock(dir: &Path) -> Result<DirLock> {
+    use std::io::{Read, Seek, Write};
+    use std::os::unix::fs::MetadataExt;
+    let path = dir.join(LOCK_FILE);
+    for _ in 0..8 {
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| Error::io(&path, "opening the lock file", e))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut pid = String::new();
+                let _ = file.read_to_string(&mut pid);
+                let pid = pid.trim();
+                let who = if pid.is_empty() {
+                    "another skinswarm command".to_string()
+                } else {
+                    format!("skinswarm (pid {pid})")
+                };
+                return Err(Error::Locked { dir: dir.to_path_buf(), holder: who });
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&path, "locking", e)),
+        }
+        // The file locked must still be the one at the path (not one a finishing command unlinked).
+        let same = match (file.metadata(), std::fs::symlink_metadata(&path)) {
+            (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
+            _ => false,
+        };
+        if !same {
+            continue;
+        }
+        let pid = std::process::id().to_string();
+        file.set_len(0)
+            .and_then(|()| file.rewind())
+            .and_then(|()| file.write_all(pid.as_bytes()))
+            .map_err(|e| Error::io(&path, "writing the lock file", e))?;
+        return Ok(DirLock { file, path });
+    }
+    Err(Error::Locked { dir: dir.to_path_buf(), holder: "commands starting and ending in it".into() })
+}
+
 /// The sub-directories holding owned files; removed only when empty afterwards.
 const OWNED_DIRS: &[&str] = &["snapshots", "frames"];
 
@@ -157,29 +227,30 @@ pub fn remove_owned(dir: &Path, owned: &[&str]) -> Result<Vec<PathBuf>> {
     Ok(removed)
 }
 
-/// Makes sure `dir` exists and holds nothing; with `force`, removes the files
-/// the command writes there (`owned`, see [`remove_owned`]) and leaves every other file.
-pub fn prepare(dir: &Path, force: bool, owned: &[&str]) -> Result<()> {
+/// Makes sure `dir` exists, locks it ([`lock`]) and makes sure it holds
+/// nothing; with `force`, removes the files the command writes there
+/// (`owned`, see [`remove_owned`]) and leaves every other file. The
+/// directory stays locked while the returned lock lives.
+pub fn prepare(dir: &Path, force: bool, owned: &[&str]) -> Result<DirLock> {
     let dir = normalize(dir)?;
-    match std::fs::symlink_metadata(&dir) {
-        Ok(m) if !m.is_dir() && !m.file_type().is_symlink() => {
+    if let Ok(m) = std::fs::symlink_metadata(&dir) {
+        if !m.is_dir() && !m.file_type().is_symlink() {
             return Err(Error::BadOption {
                 option: "--out",
                 message: format!("{} exists and is not a directory", dir.display()),
-            })
+            });
         }
-        Ok(_) => {
-            let mut entries = std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, "listing", e))?;
-            if entries.next().is_some() {
-                if !force {
-                    return Err(Error::OutputNotEmpty(dir));
-                }
-                remove_owned(&dir, owned)?;
-            }
-        }
-        Err(_) => {}
     }
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "creating", e))
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "creating", e))?;
+    let lock = lock(&dir)?;
+    let mut entries = std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, "listing", e))?;
+    if entries.any(|e| e.map_or(true, |e| e.file_name() != LOCK_FILE)) {
+        if !force {
+            return Err(Error::OutputNotEmpty(dir));
+        }
+        remove_owned(&dir, owned)?;
+    }
+    Ok(lock)
 }
 
 #[cfg(test)]

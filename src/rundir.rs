@@ -85,7 +85,7 @@ fn now_s() -> f64 {
 
 /// Makes sure `dir` exists and holds nothing (or, with `force`, removes the
 /// files a run writes there and nothing else; see [`crate::outdir`]).
-pub fn prepare_out_dir(dir: &Path, force: bool) -> Result<()> {
+pub fn prepare_out_dir(dir: &Path, force: bool) -> Result<crate::outdir::DirLock> {
     crate::outdir::prepare(dir, force, crate::outdir::RUN_FILES)
 }
 
@@ -107,7 +107,7 @@ pub fn run_engine_to_dir(
         eprintln!("backend: {n}");
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
-    prepare_out_dir(&dir, opts.force)?;
+    let _lock = prepare_out_dir(&dir, opts.force)?;
     run_in_dir(sc, opts, &dir, engine, note, None)
 }
 
@@ -120,9 +120,23 @@ pub fn run_engine_to_dir(
 pub fn resume_engine_to_dir(
     sc: &Scenario,
     opts: &RunOptions,
+    engine: Engine,
+    note: Option<String>,
+    ckpt: Checkpoint,
+) -> Result<(RunStatus, Summary)> {
+    let lock = crate::outdir::lock(&crate::outdir::normalize(&opts.out_dir)?)?;
+    resume_locked(sc, opts, engine, note, ckpt, &lock)
+}
+
+/// [`resume_engine_to_dir`] in a directory whose lock the caller took (before
+/// reading its checkpoint, so that no other command changes it meanwhile).
+pub fn resume_locked(
+    sc: &Scenario,
+    opts: &RunOptions,
     mut engine: Engine,
     note: Option<String>,
     ckpt: Checkpoint,
+    _lock: &crate::outdir::DirLock,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
         eprintln!("backend: {n}");

@@ -253,3 +253,41 @@ fn a_full_disk_never_leaves_an_empty_manifest_or_a_wrong_step_count() {
     assert_eq!(rows, 20, "the metrics.csv of the run resumed from stays");
     assert_eq!(partials(&dir), Vec::<PathBuf>::new());
 }
+
+/// Two runs into one `--out`: the second is refused (exit 2) naming the
+/// first's pid, and writes nothing; once the first is killed (SIGKILL: the
+/// kernel releases the lock) the directory can be used again.
+#[test]
+fn a_second_run_into_a_locked_directory_is_refused_naming_the_first() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let mut first = bin()
+        .args(["run", "-q", "--backend", "cpu", "--steps", "1000000", "--out"])
+        .arg(&dir)
+        .arg(scenario("barrier.toml"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait (without a time limit on the outcome) until the first holds the lock and has started.
+    while !(dir.join(".skinswarm.lock").exists() && dir.join("run.json").exists()) {
+        assert!(first.try_wait().unwrap().is_none(), "the first run ended early");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let before = std::fs::read(dir.join("run.json")).unwrap();
+    for args in [&["--force"][..], &[][..]] {
+        let o = run_in(&dir, &[&["--steps", "5"][..], args].concat(), &[]);
+        let e = stderr(&o);
+        assert_eq!(code(&o), 2, "{e}");
+        assert!(e.contains(&format!("pid {}", first.id())) && e.contains("in use"), "{e}");
+    }
+    let o = resume_in(&dir, &["--steps", "5"], &[]);
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(stderr(&o).contains(&format!("pid {}", first.id())), "{}", stderr(&o));
+    assert_eq!(std::fs::read(dir.join("run.json")).unwrap(), before, "the refused run wrote run.json");
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let o = run_in(&dir, &["--steps", "5", "--force"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(manifest(&dir)["status"], "completed");
+    assert!(!dir.join(".skinswarm.lock").exists(), "the lock file stays after the run");
+}

@@ -47,7 +47,7 @@ pub fn exec(a: FitArgs) -> anyhow::Result<ExitCode> {
         f.file.budget.evaluations = n;
     }
     let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(&fit));
-    skinswarm::rundir::prepare_out_dir(&out, force)?;
+    let _lock = skinswarm::rundir::prepare_out_dir(&out, force)?;
     let stop = Interrupt::install()?;
     let command: Vec<String> = std::env::args().collect();
     let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(stop.clone()), &command.join(" "), !quiet)?;

@@ -153,6 +153,9 @@ fn resume(
     engine: Engine,
     note: Option<String>,
 ) -> skinswarm::Result<(RunStatus, Summary)> {
+    // Locked first, so that no other command changes the directory between the checks and the run.
+    let dir = skinswarm::outdir::normalize(&opts.out_dir)?;
+    let lock = if dir.is_dir() { Some(skinswarm::outdir::lock(&dir)?) } else { None };
     let ck = Checkpoint::read(&opts.out_dir)?;
     ck.check_matches(sc, &opts.out_dir.join(skinswarm::checkpoint::FILE))?;
     if ck.binary != binary_identity() {
@@ -172,7 +175,10 @@ fn resume(
         );
     }
     eprintln!("resuming {} from step {} of {}", sc.name, ck.step, sc.steps);
-    skinswarm::rundir::resume_engine_to_dir(sc, opts, engine, note, ck)
+    match &lock {
+        Some(l) => skinswarm::rundir::resume_locked(sc, opts, engine, note, ck, l),
+        None => skinswarm::rundir::resume_engine_to_dir(sc, opts, engine, note, ck),
+    }
 }
 
 /// The two lines a finished (or stopped) run prints.

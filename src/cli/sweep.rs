@@ -39,7 +39,7 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(&a.out)?;
     let sw = AnySweep::load_with(&a.sweep, &a.overlay, &[])?;
     let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
-    let manifest_name = prepare(out, shard, a.force)?;
+    let (manifest_name, _lock) = prepare(out, shard, a.force)?;
     let stop = Interrupt::install()?;
     let t0 = std::time::Instant::now();
     let e = match &sw {
@@ -89,7 +89,12 @@ fn strip<R>(e: EnsembleRun<R>) -> EnsembleRun<()> {
 }
 
 /// Prepares `out` for the whole sweep or for one shard; returns the name of the manifest it writes.
-fn prepare(out: &Path, shard: Option<(usize, usize)>, force: bool) -> anyhow::Result<String> {
+/// The whole sweep also locks `out` while the returned lock lives (shards of one sweep run side by side in it).
+fn prepare(
+    out: &Path,
+    shard: Option<(usize, usize)>,
+    force: bool,
+) -> anyhow::Result<(String, Option<skinswarm::outdir::DirLock>)> {
     Ok(match shard {
         Some((i, n)) => {
             std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
@@ -98,11 +103,11 @@ fn prepare(out: &Path, shard: Option<(usize, usize)>, force: bool) -> anyhow::Re
             if old.is_file() {
                 std::fs::remove_file(&old).map_err(|e| Error::io(&old, "removing", e))?;
             }
-            skinswarm::shard::part_manifest_name(i, n)
+            (skinswarm::shard::part_manifest_name(i, n), None)
         }
         None => {
-            skinswarm::outdir::prepare(out, force, skinswarm::outdir::SWEEP_FILES)?;
-            "sweep.json".to_string()
+            let lock = skinswarm::outdir::prepare(out, force, skinswarm::outdir::SWEEP_FILES)?;
+            ("sweep.json".to_string(), Some(lock))
         }
     })
 }

@@ -217,7 +217,7 @@ impl Session {
     /// `skinswarm run` writes; `scenario_file` is recorded in `run.json`. Like
     /// the CLI, refuses a non-empty `dir` unless `force`.
     pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
-        prepare_out_dir(dir, force)?;
+        let _lock = prepare_out_dir(dir, force)?;
         let r = &self.records[m];
         let mut metrics = MetricsWriter::create(
             &dir.join("metrics.csv"),
