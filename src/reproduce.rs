@@ -331,6 +331,9 @@ pub struct ReproduceOptions {
     pub report: PathBuf,
     /// Backend of the ensembles.
     pub backend: BackendChoice,
+    /// Replace the report and figures of an earlier `reproduce` (otherwise a
+    /// non-empty `out` and an existing report are refused).
+    pub force: bool,
     /// Set to stop between runs (nothing is written then).
     pub interrupt: Option<crate::interrupt::Interrupt>,
 }
@@ -339,6 +342,18 @@ pub struct ReproduceOptions {
 /// Returns false if interrupted (nothing written).
 pub fn reproduce(o: &ReproduceOptions) -> Result<bool> {
     let t0 = std::time::Instant::now();
+    // Refused before the (long) runs: nothing of the user's is overwritten without --force.
+    let out = crate::outdir::normalize(&o.out)?;
+    let nonempty = std::fs::read_dir(&out).is_ok_and(|mut e| e.next().is_some());
+    if nonempty && !o.force {
+        return Err(Error::OutputNotEmpty(out));
+    }
+    if o.report.exists() && !o.force {
+        return Err(Error::BadOption {
+            option: "--report",
+            message: format!("{} exists; pass --force to replace it or choose another file", o.report.display()),
+        });
+    }
     let seeds: Vec<u64> = (1..=o.seeds.max(1)).collect();
     let mut sets = vec![("defaults", Vec::new())];
     if let Some(p) = &o.overlay {

@@ -291,3 +291,64 @@ fn a_second_run_into_a_locked_directory_is_refused_naming_the_first() {
     assert_eq!(manifest(&dir)["status"], "completed");
     assert!(!dir.join(".skinswarm.lock").exists(), "the lock file stays after the run");
 }
+
+/// Without `--force`, nothing is overwritten: `bench` refuses a directory
+/// holding a bench.csv or passes.csv, `sweep-merge` an existing sweep.csv,
+/// `reproduce` a non-empty `--out` or an existing `--report`; each file keeps
+/// its bytes. With `--force`, bench replaces its own files and keeps the user's.
+#[test]
+fn nothing_is_overwritten_without_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let keep = b"the user's file";
+    // bench
+    for name in ["bench.csv", "passes.csv"] {
+        let dir = tmp.path().join(format!("bench-{name}"));
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::write(dir.join(name), keep).unwrap();
+        let bench = |force: bool| {
+            bin()
+                .args(["bench", "--backends", "cpu", "--sizes", "300", "--steps", "2", "--sweep", "", "--out"])
+                .arg(&dir)
+                .args(if force { &["--force"][..] } else { &[][..] })
+                .output()
+                .unwrap()
+        };
+        let o = bench(false);
+        assert_eq!(code(&o), 2, "{}", stderr(&o));
+        assert!(stderr(&o).contains("not empty") && stderr(&o).contains("--force"), "{}", stderr(&o));
+        assert_eq!(std::fs::read(dir.join(name)).unwrap(), keep);
+        std::fs::write(dir.join("notes.txt"), keep).unwrap();
+        let o = bench(true);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_ne!(std::fs::read(dir.join(name)).unwrap(), keep, "bench --force did not write its {name}");
+        assert_eq!(std::fs::read(dir.join("notes.txt")).unwrap(), keep);
+    }
+    // sweep-merge
+    let dir = tmp.path().join("merge");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::write(dir.join("sweep.csv"), keep).unwrap();
+    let o = bin().arg("sweep-merge").arg(&dir).output().unwrap();
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(stderr(&o).contains("sweep.csv") && stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(dir.join("sweep.csv")).unwrap(), keep);
+    // reproduce: refused before any run, so these cases take no time.
+    let out = tmp.path().join("repro");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("mine.md"), keep).unwrap();
+    let o = bin().args(["reproduce", "--seeds", "1", "--out"]).arg(&out).output().unwrap();
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(stderr(&o).contains("not empty"), "{}", stderr(&o));
+    let report = tmp.path().join("mine.md");
+    std::fs::write(&report, keep).unwrap();
+    let o = bin()
+        .args(["reproduce", "--seeds", "1", "--out"])
+        .arg(tmp.path().join("new"))
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(stderr(&o).contains("mine.md") && stderr(&o).contains("exists"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&report).unwrap(), keep);
+    assert_eq!(std::fs::read(out.join("mine.md")).unwrap(), keep);
+}

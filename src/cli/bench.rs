@@ -6,7 +6,6 @@ use std::process::ExitCode;
 use clap::Args;
 
 use skinswarm::interrupt::Interrupt;
-use skinswarm::Error;
 
 use super::common::exit_for;
 
@@ -32,6 +31,9 @@ pub struct BenchArgs {
     /// scenarios/sweep_robustness.toml].
     #[arg(long)]
     sweep: Option<String>,
+    /// Overwrite a non-empty output directory (removing only bench.csv, passes.csv and bench.json).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs `bench`; stops between measurements on SIGINT or SIGTERM, `bench.csv`
@@ -45,7 +47,7 @@ pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
         a.sweep.as_deref(),
     )?;
     let out = &skinswarm::outdir::normalize(&a.out)?;
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, "creating", e))?;
+    let _lock = skinswarm::outdir::prepare(out, a.force, skinswarm::outdir::BENCH_FILES)?;
     let stop = Interrupt::install()?;
     let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
     eprintln!("-> {}", out.join("bench.csv").display());

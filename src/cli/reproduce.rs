@@ -32,11 +32,15 @@ pub struct ReproduceArgs {
     /// Backend of the ensembles: cpu (the default), gpu, or auto.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: BackendChoice,
+    /// Replace the report and figures of an earlier run (a non-empty --out and an existing
+    /// --report are refused otherwise); nothing else is removed.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs `reproduce`.
 pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
-    let ReproduceArgs { out, report, overlay, seeds, scenarios, backend } = a;
+    let ReproduceArgs { out, report, overlay, seeds, scenarios, backend, force } = a;
     if !(1..=1000).contains(&seeds) {
         return Err(Error::BadOption { option: "--seeds", message: format!("{seeds}: allowed 1..=1000") }.into());
     }
@@ -51,6 +55,7 @@ pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
         out: out.clone(),
         report: report.clone(),
         backend,
+        force,
         interrupt: Some(stop.clone()),
     };
     if !skinswarm::reproduce::reproduce(&opts)? {

@@ -10,11 +10,23 @@ use clap::Args;
 pub struct SweepMergeArgs {
     /// Directory holding sweep.part-I-of-N.csv files.
     dir: PathBuf,
+    /// Replace an existing merged sweep.csv (and its summary, plot and sweep.json).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs `sweep-merge`.
 pub fn exec(a: SweepMergeArgs) -> anyhow::Result<ExitCode> {
-    let n = skinswarm::sweep::merge(&a.dir)?;
+    let dir = skinswarm::outdir::normalize(&a.dir)?;
+    let _lock = skinswarm::outdir::lock(&dir)?;
+    if dir.join("sweep.csv").exists() && !a.force {
+        return Err(skinswarm::Error::SweepMerge {
+            path: dir.join("sweep.csv"),
+            problem: "it exists already (an earlier merge or an unsharded sweep); pass --force to replace it".into(),
+        }
+        .into());
+    }
+    let n = skinswarm::sweep::merge(&dir)?;
     eprintln!("merged {n} runs -> {}", a.dir.join("sweep.csv").display());
     Ok(ExitCode::SUCCESS)
 }
