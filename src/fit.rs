@@ -261,6 +261,22 @@ fn check_file(f: &FitFile, path: &Path) -> Result<()> {
             }
         }
     }
+    // A scenario key written by two parameters (or twice by one) would take whichever came last.
+    let mut written: Vec<(&str, usize)> = Vec::new();
+    for (i, p) in f.parameters.iter().enumerate() {
+        for (j, k) in p.keys.iter().enumerate() {
+            let k = k.trim();
+            if let Some(&(_, first)) = written.iter().find(|(w, _)| *w == k) {
+                return Err(invalid(
+                    path,
+                    &format!("parameter[{i}].keys[{j}]"),
+                    format!("\"{k}\""),
+                    &format!("a key no other parameter writes (parameter[{first}] writes it already)"),
+                ));
+            }
+            written.push((k, i));
+        }
+    }
     let mut names: Vec<&str> = Vec::new();
     for (i, t) in f.targets.iter().enumerate() {
         let key = |k: &str| format!("target[{i}].{k}");

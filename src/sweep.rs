@@ -158,6 +158,9 @@ impl Sweep {
         if f.delta_d.is_empty() || f.f_scale_factor.is_empty() || f.seeds.is_empty() {
             return Err(invalid("delta_d / f_scale_factor / seeds", "[]".into(), "non-empty lists"));
         }
+        check_distinct(path, "delta_d", &f.delta_d)?;
+        check_distinct(path, "f_scale_factor", &f.f_scale_factor)?;
+        check_distinct(path, "seeds", &f.seeds)?;
         for (i, x) in f.f_scale_factor.iter().enumerate() {
             if !(x.is_finite() && *x > 0.0 && *x <= 10.0) {
                 return Err(invalid(&format!("f_scale_factor[{i}]"), x.to_string(), "a finite number in (0, 10]"));
@@ -370,4 +373,20 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
         return Err(bad());
     }
     Ok((i, n))
+}
+
+/// Refuses a sweep axis that lists a value twice (it would run the same
+/// point twice and count it twice in `runs`), naming the key and both positions.
+pub(crate) fn check_distinct<T: PartialEq + std::fmt::Debug>(path: &Path, key: &str, v: &[T]) -> Result<()> {
+    for (j, x) in v.iter().enumerate() {
+        if let Some(i) = v[..j].iter().position(|y| y == x) {
+            return Err(Error::Invalid {
+                path: path.to_path_buf(),
+                key: format!("{key}[{j}]"),
+                value: format!("{x:?}"),
+                allowed: format!("values not listed before (it repeats {key}[{i}]); each point runs once"),
+            });
+        }
+    }
+    Ok(())
 }

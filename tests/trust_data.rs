@@ -352,3 +352,38 @@ fn nothing_is_overwritten_without_force() {
     assert_eq!(std::fs::read(&report).unwrap(), keep);
     assert_eq!(std::fs::read(out.join("mine.md")).unwrap(), keep);
 }
+
+/// Malformed input: a sweep axis listing a value twice is refused naming the
+/// key and both positions (it would run and count the point twice), and so is
+/// a scenario key written by two fit parameters.
+#[test]
+fn duplicate_sweep_values_and_fit_keys_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let layering = scenario("layering.toml");
+    let base = format!("scenario = \"{}\"\noverrides = [\"steps=5\"]\n", layering.display());
+    for (axes, key) in [
+        ("delta_d = [0, 1, 0]\nf_scale_factor = [1.0]\nseeds = [1]\n", "delta_d[2]"),
+        ("delta_d = [0]\nf_scale_factor = [1.0, 1.0]\nseeds = [1]\n", "f_scale_factor[1]"),
+        ("delta_d = [0]\nf_scale_factor = [1.0]\nseeds = [1, 2, 1]\n", "seeds[2]"),
+    ] {
+        let p = tmp.path().join("sweep.toml");
+        std::fs::write(&p, format!("{base}{axes}")).unwrap();
+        let o = bin().args(["sweep", "--backend", "cpu", "--out"]).arg(tmp.path().join("s")).arg(&p).output().unwrap();
+        assert_eq!(code(&o), 2, "{}", stderr(&o));
+        assert!(stderr(&o).contains(key) && stderr(&o).contains("repeats"), "{key}: {}", stderr(&o));
+    }
+    let fit = format!(
+        "budget = {{ evaluations = 2 }}\n\
+         [[parameter]]\nkeys = [\"defense.v_max\"]\nmin = 2.0\nmax = 10.0\n\
+         [[parameter]]\nkeys = [\"skin.f_scale\", \"defense.v_max\"]\nmin = 2.0\nmax = 10.0\n\
+         [[experiment]]\nname = \"layer\"\nscenario = \"{}\"\nseeds = [1]\noverrides = [\"steps=5\"]\n\
+         [[target]]\nname = \"ct\"\nof = {{ experiment = \"layer\", statistic = \"ct\" }}\nvalue = 20.0\n",
+        layering.display()
+    );
+    let p = tmp.path().join("fit.toml");
+    std::fs::write(&p, fit).unwrap();
+    let o = bin().args(["fit", "-q", "--out"]).arg(tmp.path().join("f")).arg(&p).output().unwrap();
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("parameter[1].keys[1]") && e.contains("parameter[0]"), "{e}");
+}

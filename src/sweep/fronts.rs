@@ -152,6 +152,9 @@ fn check(f: &FrontsFile, path: &Path, base: &Scenario, base_path: &Path) -> Resu
     if f.angle.is_empty() || f.analysis.is_empty() || f.seeds.is_empty() {
         return Err(invalid("angle / analysis / seeds", "[]".into(), "non-empty lists"));
     }
+    crate::sweep::check_distinct(path, "angle", &f.angle)?;
+    crate::sweep::check_distinct(path, "analysis", &f.analysis)?;
+    crate::sweep::check_distinct(path, "seeds", &f.seeds)?;
     for (i, a) in f.angle.iter().enumerate() {
         if !(a.is_finite() && (0.0..=180.0).contains(a)) {
             return Err(invalid(&format!("angle[{i}]"), a.to_string(), "degrees in [0, 180]"));
