@@ -65,7 +65,8 @@ impl Drop for DirLock {
         // Unlinked while still locked, so a command that opened it meanwhile
         // sees, once it has the lock, that the path names another file and retries.
         let _ = std::fs::remove_file(&self.path);
-        let _ = self.file.unlock();
+        // Closing the file (dropping it right after) releases the flock.
+        let _ = &self.file;
     }
 }
 
@@ -83,9 +84,13 @@ pub fn lock(dir: &Path) -> Result<DirLock> {
             .truncate(false)
             .open(&path)
             .map_err(|e| Error::io(&path, "opening the lock file", e))?;
-        match file.try_lock() {
+        // flock(2) directly: std's File::try_lock is newer than this crate's MSRV.
+        // SAFETY: a valid, open file descriptor owned by `file`.
+        let rc = unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&file), libc::LOCK_EX | libc::LOCK_NB) };
+        let held = if rc == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) };
+        match held {
             Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => {
+            Err(e) if e.raw_os_error() == Some(libc::EWOULDBLOCK) => {
                 let mut pid = String::new();
                 let _ = file.read_to_string(&mut pid);
                 let pid = pid.trim();
@@ -96,7 +101,7 @@ pub fn lock(dir: &Path) -> Result<DirLock> {
                 };
                 return Err(Error::Locked { dir: dir.to_path_buf(), holder: who });
             }
-            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&path, "locking", e)),
+            Err(e) => return Err(Error::io(&path, "locking", e)),
         }
         // The file locked must still be the one at the path (not one a finishing command unlinked).
         let same = match (file.metadata(), std::fs::symlink_metadata(&path)) {

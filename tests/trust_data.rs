@@ -20,14 +20,6 @@ fn code(o: &Output) -> i32 {
     o.status.code().unwrap_or(-1)
 }
 
-/// A small, quick scenario file in `dir` (barrier.toml with 12 steps).
-fn small(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(scenario("barrier.toml")).unwrap();
-    let p = dir.join("small.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 #[test]
 fn non_regular_input_paths_are_refused_naming_them() {
     let tmp = tempfile::tempdir().unwrap();
@@ -69,7 +61,6 @@ fn non_regular_input_paths_are_refused_naming_them() {
     assert_eq!(code(&o), 2, "{}", stderr(&o));
     assert!(stderr(&o).contains("bytes"), "{}", stderr(&o));
     assert!(!out.exists(), "a refused input wrote its output directory");
-    let _ = small;
 }
 
 /// A checkpoint of barrier.toml after 20 steps, in `dir`.
