@@ -53,6 +53,14 @@ pub enum Error {
         /// What is wrong and what is allowed.
         message: String,
     },
+    /// An input file is not a regular file, or too large to be one of its kind.
+    #[error("{path}: {message}")]
+    InputFile {
+        /// The input file.
+        path: PathBuf,
+        /// What it is instead, and the limit.
+        message: String,
+    },
     /// The output directory holds files from an earlier run.
     #[error("output directory {0} is not empty; pass --force to overwrite it or --out to choose another")]
     OutputNotEmpty(PathBuf),
@@ -196,6 +204,22 @@ pub enum Error {
         path: PathBuf,
         /// What is wrong, and what to do.
         message: String,
+    },
+    /// Another command holds the output directory's lock.
+    #[error("output directory {dir} is in use by {holder}; wait for it to end or choose another --out")]
+    Locked {
+        /// The output directory.
+        dir: PathBuf,
+        /// Who holds it (`skinswarm (pid N)`).
+        holder: String,
+    },
+    /// An error followed by others (a run whose files failed in several places).
+    #[error("{first}; also: {also}")]
+    Several {
+        /// The first error.
+        first: Box<Error>,
+        /// The others, each naming its file.
+        also: String,
     },
     /// skinswarm itself failed (a panic caught at the edge of a run): a bug.
     #[error("internal error (a bug in skinswarm, please report it): {message}")]

@@ -390,7 +390,7 @@ fn invalid(path: &Path, key: &str, value: impl ToString, allowed: &str) -> Error
 impl Fit {
     /// Reads and checks a fit file; `overlays` apply to every experiment.
     pub fn load(path: &Path, overlays: &[PathBuf]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         let file: FitFile = toml::from_str(&text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         check_file(&file, path)?;
@@ -600,6 +600,22 @@ fn check_file(f: &FitFile, path: &Path) -> Result<()> {
             if !(s >= p.min && s <= p.max) {
                 return Err(invalid(path, &key("start"), s, &format!("a number in [{}, {}]", p.min, p.max)));
             }
+        }
+    }
+    // A scenario key written by two parameters (or twice by one) would take whichever came last.
+    let mut written: Vec<(&str, usize)> = Vec::new();
+    for (i, p) in f.parameters.iter().enumerate() {
+        for (j, k) in p.keys.iter().enumerate() {
+            let k = k.trim();
+            if let Some(&(_, first)) = written.iter().find(|(w, _)| *w == k) {
+                return Err(invalid(
+                    path,
+                    &format!("parameter[{i}].keys[{j}]"),
+                    format!("\"{k}\""),
+                    &format!("a key no other parameter writes (parameter[{first}] writes it already)"),
+                ));
+            }
+            written.push((k, i));
         }
     }
     let mut names: Vec<&str> = Vec::new();

@@ -82,6 +82,9 @@ pub struct ReproduceOptions {
     pub report: PathBuf,
     /// Backend of the ensembles.
     pub backend: BackendChoice,
+    /// Replace the report and figures of an earlier `reproduce` (otherwise a
+    /// non-empty `out` and an existing report are refused).
+    pub force: bool,
     /// Set to stop between runs (nothing is written then).
     pub interrupt: Option<crate::interrupt::Interrupt>,
     /// The fit file whose `[claims]` give each row its role (None: every claim held out).
@@ -94,6 +97,18 @@ pub struct ReproduceOptions {
 /// Returns false if interrupted (nothing written).
 pub fn reproduce(o: &ReproduceOptions) -> Result<bool> {
     let t0 = std::time::Instant::now();
+    // Refused before the (long) runs: nothing of the user's is overwritten without --force.
+    let out = crate::outdir::normalize(&o.out)?;
+    let nonempty = std::fs::read_dir(&out).is_ok_and(|mut e| e.next().is_some());
+    if nonempty && !o.force {
+        return Err(Error::OutputNotEmpty(out));
+    }
+    if o.report.exists() && !o.force {
+        return Err(Error::BadOption {
+            option: "--report",
+            message: format!("{} exists; pass --force to replace it or choose another file", o.report.display()),
+        });
+    }
     let seeds: Vec<u64> = (1..=o.seeds.max(1)).collect();
     let mut sets = vec![("defaults", Vec::new())];
     if let Some(p) = &o.overlay {
@@ -200,7 +215,7 @@ fn render(
         o.reach.as_ref().map_or(String::new(), |p| format!(", `{}`", p.display())),
     );
     if let Some(p) = &o.overlay {
-        if let Ok(text) = std::fs::read_to_string(p) {
+        if let Ok(text) = crate::infile::read_toml_text(p) {
             let _ = writeln!(s, "The overlay's own header (what the fit reached):\n\n```text");
             for l in text.lines().take_while(|l| l.starts_with('#')) {
                 let _ = writeln!(s, "{}", l.trim_start_matches('#').trim());

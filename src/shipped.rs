@@ -73,7 +73,7 @@ impl Source {
     /// The text of the file (read from disk, or the built-in copy).
     pub fn text(&self) -> Result<String> {
         match self {
-            Source::File(p) => std::fs::read_to_string(p).map_err(|e| Error::io(p, "reading", e)),
+            Source::File(p) => crate::infile::read_toml_text(p),
             Source::BuiltIn(n) => Ok(text(n).expect("a built-in name").to_string()),
         }
     }

@@ -40,6 +40,10 @@ pub struct ReproduceArgs {
     /// no column values [default: scenarios/overlays/paper_reach.csv where it exists].
     #[arg(long, value_name = "FILE")]
     reach: Option<String>,
+    /// Replace the report and figures of an earlier run (a non-empty --out and an existing
+    /// --report are refused otherwise); nothing else is removed.
+    #[arg(long)]
+    force: bool,
 }
 
 /// An optional input: `none` is none, a given path must exist (it is checked when read),
@@ -54,7 +58,7 @@ fn optional_input(given: Option<String>, default: &str) -> Option<PathBuf> {
 
 /// Runs `reproduce`.
 pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
-    let ReproduceArgs { out, report, overlay, seeds, scenarios, backend, fit, reach } = a;
+    let ReproduceArgs { out, report, overlay, seeds, scenarios, backend, fit, reach, force } = a;
     if !(1..=1000).contains(&seeds) {
         return Err(Error::BadOption { option: "--seeds", message: format!("{seeds}: allowed 1..=1000") }.into());
     }
@@ -70,6 +74,7 @@ pub fn exec(a: ReproduceArgs) -> anyhow::Result<ExitCode> {
         out: out.clone(),
         report: report.clone(),
         backend,
+        force,
         interrupt: Some(stop.clone()),
         fit: optional_input(fit, "scenarios/fit_paper.toml"),
         reach: optional_input(reach, "scenarios/overlays/paper_reach.csv"),

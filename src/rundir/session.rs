@@ -241,7 +241,7 @@ impl Session {
     pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
         // `a/missing/../b` is `a/b`, as for the CLI's --out.
         let dir = &crate::outdir::normalize(dir)?;
-        prepare_out_dir(dir, force)?;
+        let _lock = prepare_out_dir(dir, force)?;
         let r = &self.records[m];
         let mut metrics = MetricsWriter::create(
             &dir.join("metrics.csv"),

@@ -152,6 +152,9 @@ fn check(f: &FrontsFile, path: &Path, base: &Scenario, base_path: &Path) -> Resu
     if f.angle.is_empty() || f.analysis.is_empty() || f.seeds.is_empty() {
         return Err(invalid("angle / analysis / seeds", "[]".into(), "non-empty lists"));
     }
+    crate::sweep::check_distinct(path, "angle", &f.angle)?;
+    crate::sweep::check_distinct(path, "analysis", &f.analysis)?;
+    crate::sweep::check_distinct(path, "seeds", &f.seeds)?;
     for (i, a) in f.angle.iter().enumerate() {
         if !(a.is_finite() && (0.0..=180.0).contains(a)) {
             return Err(invalid(&format!("angle[{i}]"), a.to_string(), "degrees in [0, 180]"));
@@ -196,7 +199,7 @@ impl FrontsSweep {
     /// file) with `overlays` merged over the base scenario and `extra`
     /// overrides applied after the sweep file's own.
     pub fn load_with(path: &Path, overlays: &[PathBuf], extra: &[String]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let mut sw = Self::from_toml(&text, path, |base: &Path, overrides: &[String]| {
             let p = dir.join(base);
