@@ -363,7 +363,8 @@ impl Checkpoint {
     /// scenario (step count aside) and goes at least as far.
     pub fn check_matches(&self, sc: &Scenario, path: &Path) -> Result<()> {
         let bad = |why: String| Error::Checkpoint { path: path.to_path_buf(), message: why };
-        self.check_sizes(sc).map_err(|why| bad(format!("{why}; the file was damaged or edited")))?;
+        // Another scenario first (its sizes differ too, for a reason the user can act on); the
+        // same scenario with other sizes is a file that was damaged or edited.
         let (text, h) = scenario_identity(sc);
         if h != self.scenario_hash {
             let first = text
@@ -377,6 +378,7 @@ impl Checkpoint {
                  (only --steps may differ)"
             )));
         }
+        self.check_sizes(sc).map_err(|why| bad(format!("{why}; the file was damaged or edited")))?;
         if sc.steps < self.step {
             return Err(bad(format!(
                 "it is at step {} but the run asks for {} steps; give --steps {} or more",
