@@ -439,3 +439,21 @@ pub fn matches(id: &str, pattern: &str) -> bool {
         None => id == pattern,
     }
 }
+
+/// Decimals a value is printed with in the report: 1 from 10 up, else 3.
+pub fn digits(x: f64) -> usize {
+    if x.abs() >= 10.0 {
+        1
+    } else {
+        3
+    }
+}
+
+/// A band as the report prints it: `= x`, `>= lo`, `lo - hi`.
+pub fn fmt_band(b: (f64, f64)) -> String {
+    match b {
+        (lo, hi) if lo == hi => format!("= {lo}"),
+        (lo, hi) if hi.is_infinite() => format!(">= {lo}"),
+        (lo, hi) => format!("{lo} - {hi}"),
+    }
+}

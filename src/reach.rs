@@ -47,7 +47,7 @@ pub struct ReachRow {
 impl ReachRow {
     /// The report's cell: the best value and what it means.
     pub fn cell(&self, c: &Claim) -> String {
-        let d = crate::reproduce::digits(self.best);
+        let d = crate::claims::digits(self.best);
         if !self.met {
             return format!("{:.*}: not reached ({} evaluations)", d, self.best, self.evaluations);
         }
@@ -267,11 +267,9 @@ pub fn run_reach(
         // optimiser proposed outside the cube is run at the nearest bound (its recorded
         // parameters) and pays a bound penalty, yet its value is one the bounds reach.
         let objective = &all[k];
-        let nearest = ev
-            .records
-            .iter()
-            .filter(|r| r.invalid.is_none() && !r.targets.is_empty())
-            .min_by(|a, b| objective.loss(a.targets[0]).total_cmp(&objective.loss(b.targets[0])).then(a.index.cmp(&b.index)));
+        let nearest = ev.records.iter().filter(|r| r.invalid.is_none() && !r.targets.is_empty()).min_by(|a, b| {
+            objective.loss(a.targets[0]).total_cmp(&objective.loss(b.targets[0])).then(a.index.cmp(&b.index))
+        });
         let Some(best) = nearest.cloned() else { continue };
         report.evaluations += ev.records.len();
         let evaluations = ev.records.len();

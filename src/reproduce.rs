@@ -10,7 +10,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::claims;
+use crate::claims::{self, digits, fmt_band};
 use crate::error::{Error, Result};
 use crate::experiment::{run_all, Loaded, MemberResult, Value};
 use crate::run::BackendChoice;
@@ -41,24 +41,6 @@ fn run_set(
     let Some(results) = run_all(&loaded, backend, interrupt)? else { return Ok(None) };
     let values = claims::all(steps).iter().map(|c| c.value(&loaded, &results)).collect();
     Ok(Some(SetResult { values, loaded, results }))
-}
-
-/// Decimals a value is printed with in the report: 1 from 10 up, else 3.
-pub fn digits(x: f64) -> usize {
-    if x.abs() >= 10.0 {
-        1
-    } else {
-        3
-    }
-}
-
-/// A band as the report prints it: `= x`, `>= lo`, `lo - hi`.
-pub fn fmt_band(b: (f64, f64)) -> String {
-    match b {
-        (lo, hi) if lo == hi => format!("= {lo}"),
-        (lo, hi) if hi.is_infinite() => format!(">= {lo}"),
-        (lo, hi) => format!("{lo} - {hi}"),
-    }
 }
 
 fn fmt_value(v: &Value, band: (f64, f64)) -> String {

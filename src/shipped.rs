@@ -152,7 +152,9 @@ pub fn sweep_with(name: &str, overlays: &[PathBuf], extra: &[String]) -> Result<
 /// [`fronts_sweep`] with `overlays` merged over its base scenario and `extra` overrides after the sweep's own.
 pub fn fronts_sweep_with(name: &str, overlays: &[PathBuf], extra: &[String]) -> Result<FrontsSweep> {
     let t = text(name).ok_or_else(|| unknown(name))?;
-    FrontsSweep::from_toml(t, &label(name), |base: &Path, o: &[String]| sweep_base(base, overlays, &[o, extra].concat()))
+    FrontsSweep::from_toml(t, &label(name), |base: &Path, o: &[String]| {
+        sweep_base(base, overlays, &[o, extra].concat())
+    })
 }
 
 /// The sweep at `src`, of any kind, with `overlays` merged over its base scenario and

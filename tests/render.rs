@@ -224,15 +224,10 @@ fn run_writes_frames_and_gif() {
 fn figures_command_writes_every_figure_in_order() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("figs");
-    let r = skinswarm::figures::make_figures(
-        Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")),
-        &out,
-        skinswarm::run::BackendChoice::Cpu,
-        (160, 120),
-        false,
-        None,
-    )
-    .unwrap();
+    let src =
+        skinswarm::figures::Inputs::new(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")), &[]).unwrap();
+    let r = skinswarm::figures::make_figures(&src, &out, skinswarm::run::BackendChoice::Cpu, (160, 120), false, None)
+        .unwrap();
     assert!(r.secs > 0.0 && r.interrupted.is_none());
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();

@@ -301,6 +301,7 @@ fn the_shipped_fronts_sweep_is_built_in_and_figures_draws_a_fronts_sweep() {
     let (mut sections, mut done) = (std::collections::BTreeMap::new(), Vec::new());
     assert!(skinswarm::sweep::fronts_figure(
         Some(tmp.path()),
+        &[],
         &out,
         skinswarm::run::BackendChoice::Cpu,
         None,
@@ -316,6 +317,7 @@ fn the_shipped_fronts_sweep_is_built_in_and_figures_draws_a_fronts_sweep() {
     let (mut sections, mut done) = (std::collections::BTreeMap::new(), Vec::new());
     assert!(skinswarm::sweep::fronts_figure(
         Some(empty.path()),
+        &[],
         &out,
         skinswarm::run::BackendChoice::Cpu,
         None,

@@ -28,14 +28,20 @@ pub struct FiguresArgs {
     /// Overwrite a non-empty output directory.
     #[arg(long)]
     force: bool,
+    /// A parameter set (a partial scenario such as scenarios/overlays/paper_fit.toml) that
+    /// every figure is drawn with; its keys apply after each scenario's and sweep's own, as
+    /// `reproduce` applies the fitted set (repeatable, later files winning).
+    #[arg(long = "overlay", value_name = "FILE")]
+    overlay: Vec<PathBuf>,
 }
 
 /// Runs `figures`.
 pub fn exec(a: FiguresArgs) -> anyhow::Result<ExitCode> {
-    let FiguresArgs { out, scenarios, backend, size, force } = a;
+    let FiguresArgs { out, scenarios, backend, size, force, overlay } = a;
     let size = skinswarm::render::parse_size(&size)?;
     let stop = Interrupt::install()?;
-    let r = skinswarm::figures::make_figures(scenarios.as_deref(), &out, backend, size, force, Some(&stop))?;
+    let src = skinswarm::figures::Inputs::new(scenarios.as_deref(), &overlay)?;
+    let r = skinswarm::figures::make_figures(&src, &out, backend, size, force, Some(&stop))?;
     if let Some(sig) = r.interrupted {
         eprintln!(
             "figures interrupted by {sig} after {:.1} s: the finished ones are in {} (see figures.json)",

@@ -140,20 +140,20 @@ fn write_png(img: &image::RgbaImage, out: &Path) -> Result<()> {
 }
 
 /// Makes the two-fronts panel into `out` (its `index.md` section into
-/// `sections`, its file into `done`); skipped when `scenarios_dir` has no
+/// `sections`, its file into `done`); skipped when the inputs' directory has no
 /// `two_fronts.toml`. Returns false when interrupted.
 pub(super) fn two_fronts_figure(
-    scenarios_dir: Option<&Path>,
+    src: &super::Inputs,
     out: &Path,
     (backend, size): (BackendChoice, (u32, u32)),
     interrupt: Option<&Interrupt>,
     sections: &mut std::collections::BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
-    if scenarios_dir.is_some_and(|d| !d.join(SCENARIO).exists()) {
+    if src.dir.as_ref().is_some_and(|d| !d.join(SCENARIO).exists()) {
         return Ok(true);
     }
-    let (sc, _) = super::load_source(scenarios_dir, SCENARIO)?;
+    let (sc, _) = super::load_source(src, SCENARIO)?;
     let steps = panel_steps(&sc);
     let last = *steps.last().expect("at least one step");
     let scs: Vec<Scenario> = ROWS.iter().map(|&row| row_scenario(&sc, row, last)).collect();

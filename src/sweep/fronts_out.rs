@@ -243,12 +243,13 @@ pub fn write_fronts_outputs(rows: &mut [FrontsRow], dir: &Path) -> Result<()> {
 
 /// The fronts figure of `skinswarm figures`: the fronts sweep from
 /// `scenarios_dir` (skipped when the directory has no `sweep_fronts.toml`)
-/// or the built-in one, every run of it (520 runs of 300 steps: about 16 s on
+/// or the built-in one, with `extra` overrides after its own (`figures --overlay`), every run of it (520 runs of 300 steps: about 16 s on
 /// two cores), on `backend` (the one `figures` was given), into
 /// `out/sweep_fronts/`, and its plot copied to `out/fig11_fronts_sweep.png`.
 /// Returns false when interrupted.
 pub fn fronts_figure(
     scenarios_dir: Option<&Path>,
+    extra: &[String],
     out: &Path,
     backend: BackendChoice,
     interrupt: Option<&Interrupt>,
@@ -261,9 +262,9 @@ pub fn fronts_figure(
             if !p.exists() {
                 return Ok(true);
             }
-            FrontsSweep::load_with(&p, &[], &[])?
+            FrontsSweep::load_with(&p, &[], extra)?
         }
-        None => crate::shipped::fronts_sweep("sweep_fronts.toml")?,
+        None => crate::shipped::fronts_sweep_with("sweep_fronts.toml", &[], extra)?,
     };
     if crate::interrupt::requested(interrupt).is_some() {
         return Ok(false);
