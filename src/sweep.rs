@@ -204,11 +204,10 @@ impl Sweep {
 pub fn looks_like_sweep(text: &str) -> bool {
     toml::from_str::<toml::Table>(text)
         .map(|t| {
-            ["delta_d", "f_scale_factor", "seeds", "angle", "grid", "points", "sample"]
-                .iter()
-                .any(|k| t.contains_key(*k))
+            ["delta_d", "f_scale_factor", "seeds", "angle"].iter().any(|k| t.contains_key(*k))
         })
         .unwrap_or(false)
+        || is_plan(text)
 }
 
 /// A loaded sweep file of either kind.

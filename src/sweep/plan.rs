@@ -153,8 +153,12 @@ pub struct SweepPlan {
 
 /// Whether a TOML text is a general sweep file (it has `[grid]`, `[points]` or `[sample]`).
 pub fn is_plan(text: &str) -> bool {
-    toml::from_str::<toml::Table>(text)
-        .is_ok_and(|t| t.contains_key("grid") || t.contains_key("points") || t.contains_key("sample"))
+    // A scenario file has a `[grid]` table of its own (the neighbour grid), but no
+    // top-level `scenario`: a general sweep names its scenario.
+    toml::from_str::<toml::Table>(text).is_ok_and(|t| {
+        t.get("scenario").is_some_and(toml::Value::is_str)
+            && (t.contains_key("grid") || t.contains_key("points") || t.contains_key("sample"))
+    })
 }
 
 /// A CSV cell: quoted (RFC 4180) when it holds a comma, a quote or a line break.
