@@ -415,7 +415,7 @@ pub(crate) fn check_distinct<T: PartialEq + std::fmt::Debug>(path: &Path, key: &
                 path: path.to_path_buf(),
                 key: format!("{key}[{j}]"),
                 value: format!("{x:?}"),
-                allowed: format!("values not listed before (it repeats {key}[{i}]); each point runs once"),
+                allowed: format!("distinct values (it repeats {key}[{i}]); each point runs once"),
             });
         }
     }

@@ -152,7 +152,8 @@ fn merged_shards_equal_the_unsharded_fronts_sweep() {
         (text.replacen(&row, &format!("{row},1"), 1), "has 13 columns, expected 12"),
     ] {
         std::fs::write(&csv, edited).unwrap();
-        let o = bin().arg("sweep-merge").arg(&parts).output().unwrap();
+        // --force: the first merge's sweep.csv is there (refused without it, tests/trust_data.rs).
+        let o = bin().arg("sweep-merge").arg(&parts).arg("--force").output().unwrap();
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert!(err.contains("sweep.part-1-of-3.csv") && err.contains(problem), "expected `{problem}` in: {err}");
