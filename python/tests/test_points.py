@@ -103,7 +103,7 @@ def test_bad_rows_are_refused_before_anything_runs(barrier120):
         skinswarm.run_points(barrier120, ["defense.vmax"], [[3.0]], backend="cpu")
     assert e.value.row == 0 and e.value.key == "defense.vmax"
     # An integer key takes integral values (written as integers), not fractions.
-    with pytest.raises(skinswarm.ScenarioError, match=r"row 1 .*expected u32"):
+    with pytest.raises(skinswarm.ScenarioError, match=r"row 1 .*expected a whole number"):
         skinswarm.run_points(barrier120, ["defense.counts[0]"], [[12.0], [12.5]], backend="cpu")
     with pytest.raises(skinswarm.ScenarioError, match="not finite|finite number"):
         skinswarm.run_points(barrier120, ["defense.v_max"], [[np.nan]], backend="cpu")
