@@ -203,9 +203,7 @@ impl Sweep {
 /// has a sweep's own keys at the top level: the robustness sweep's or the fronts sweep's).
 pub fn looks_like_sweep(text: &str) -> bool {
     toml::from_str::<toml::Table>(text)
-        .map(|t| {
-            ["delta_d", "f_scale_factor", "seeds", "angle"].iter().any(|k| t.contains_key(*k))
-        })
+        .map(|t| ["delta_d", "f_scale_factor", "seeds", "angle"].iter().any(|k| t.contains_key(*k)))
         .unwrap_or(false)
         || is_plan(text)
 }
