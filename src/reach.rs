@@ -46,7 +46,7 @@ pub struct ReachRow {
 
 impl ReachRow {
     /// The report's cell: the best value and what it means.
-    pub fn cell(&self, c: &Claim) -> String {
+    pub fn cell(&self) -> String {
         let d = crate::claims::digits(self.best);
         if !self.met {
             return format!("{:.*}: not reached ({} evaluations)", d, self.best, self.evaluations);
@@ -54,7 +54,6 @@ impl ReachRow {
         if self.breaks.is_empty() {
             format!("{:.*}: met, breaks none", d, self.best)
         } else {
-            let _ = c;
             format!(
                 "{:.*}: met, breaks {}",
                 d,

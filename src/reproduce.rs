@@ -231,7 +231,7 @@ fn render(
         let reached = reach.iter().find(|x| x.claim == c.id);
         let cell = match reached {
             _ if c.met(results[last].values[i].mean) => String::new(),
-            Some(x) => x.cell(c),
+            Some(x) => x.cell(),
             None => "not searched".into(),
         };
         let _ = writeln!(s, "{row} {cell} |");
