@@ -285,7 +285,8 @@ class Simulation(_Base):
 
     def state(self) -> Dict[str, np.ndarray]:
         """The agents after the last step, by original id (defense first):
-        ``x, y, vx, vy`` (float32), ``group`` (uint8 code: 0 defense, 1 threat;
+        ``pos`` and ``vel`` (float32, shape ``(n_agents, dim)``, ``dim`` = 2 for the
+        planar model), ``x, y, vx, vy`` (float32, their columns), ``group`` (uint8 code: 0 defense, 1 threat;
         ``skinswarm.GROUPS[code]`` is its name, as in the snapshots' ``group``),
         ``class`` (int8: 0 inner, 1 middle, 2 outer, -1 threat), ``alerted`` (bool)
         and ``barrier`` (uint32, as the snapshots' column: 0, or the front of a

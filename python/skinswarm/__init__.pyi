@@ -93,7 +93,7 @@ class Simulation(_Base):
     def __init__(self, scenario: Union[Scenario, PathLike], backend: str = "auto", seed: Optional[int] = None) -> None:
         """Starts the simulation at its initial state."""
     def state(self) -> Dict[str, np.ndarray]:
-        """The agents by original id."""
+        """The agents by original id: ``pos``, ``vel`` (``(n_agents, dim)``), ``x, y, vx, vy``, ``group``, ``class``, ``alerted``, ``barrier``."""
     def metrics(self, frame: bool = False) -> Any:
         """The metrics columns (or a pandas DataFrame)."""
     def analysis(self) -> Dict[str, Any]:

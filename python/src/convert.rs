@@ -1,7 +1,8 @@
 //! Library values as Python objects: agent state by original id, metrics
 //! columns and the threat analysis, as dicts of NumPy arrays and scalars.
 
-use numpy::PyArray1;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -10,7 +11,8 @@ use skinswarm::metrics::StepMetrics;
 use skinswarm::params::THREAT_CLASS;
 use skinswarm::state::Agents;
 
-/// `x, y, vx, vy` (float32), `group` (uint8: 0 defense, 1 threat), `class`
+/// `pos` and `vel` (float32, shape `(n, dim)`: one row per agent, one column per
+/// component of the state's vector type), `x, y, vx, vy` (float32, their first two columns), `group` (uint8: 0 defense, 1 threat), `class`
 /// (int8, -1 for threats), `alerted` (bool), `barrier` (uint32: 0, or the
 /// front of a barrier unit, 1 to 4, as the snapshots' `barrier` column), indexed by original id.
 pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py, PyDict>> {
@@ -18,6 +20,7 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py
     let (mut x, mut y, mut vx, mut vy) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
     let (mut group, mut class) = (vec![0u8; n], vec![0i8; n]);
     let (mut alerted, mut barrier) = (vec![false; n], vec![0u32; n]);
+    let (pos, vel) = (by_id(&a.pos, &a.orig_id), by_id(&a.vel, &a.orig_id));
     for i in 0..n {
         let id = a.orig_id[i] as usize;
         (x[id], y[id], vx[id], vy[id]) = (a.pos[i].x, a.pos[i].y, a.vel[i].x, a.vel[i].y);
@@ -28,6 +31,8 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py
         barrier[id] = a.barrier[i];
     }
     let d = PyDict::new(py);
+    d.set_item("pos", pos.into_pyarray(py))?;
+    d.set_item("vel", vel.into_pyarray(py))?;
     d.set_item("x", PyArray1::from_vec(py, x))?;
     d.set_item("y", PyArray1::from_vec(py, y))?;
     d.set_item("vx", PyArray1::from_vec(py, vx))?;
@@ -37,6 +42,18 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py
     d.set_item("alerted", PyArray1::from_vec(py, alerted))?;
     d.set_item("barrier", PyArray1::from_vec(py, barrier))?;
     Ok(d)
+}
+
+/// The vectors `v` (one per agent, in the state's order) as an `(n, dim)` array whose
+/// row `orig_id[i]` is `v[i]`; `dim` is the number of `f32` components of the vector type.
+fn by_id<V: bytemuck::Pod>(v: &[V], orig_id: &[u32]) -> Array2<f32> {
+    let dim = std::mem::size_of::<V>() / std::mem::size_of::<f32>();
+    let flat: &[f32] = bytemuck::cast_slice(v);
+    let mut out = Array2::<f32>::zeros((v.len(), dim));
+    for (i, &id) in orig_id.iter().enumerate() {
+        out.row_mut(id as usize).assign(&numpy::ndarray::ArrayView1::from(&flat[i * dim..(i + 1) * dim]));
+    }
+    out
 }
 
 /// A metrics column: integers as int64, floats as float32 (the values `metrics.csv` prints).

@@ -49,9 +49,14 @@ def test_step_and_run_count_steps(barrier):
 def test_state_by_original_id(finished, barrier):
     s = finished.state()
     n = barrier.n_agents
-    assert set(s) == {"x", "y", "vx", "vy", "group", "class", "alerted", "barrier"}
+    assert set(s) == {"pos", "vel", "x", "y", "vx", "vy", "group", "class", "alerted", "barrier"}
     assert all(len(v) == n for v in s.values())
     assert s["x"].dtype == np.float32 and s["alerted"].dtype == np.bool_
+    # `pos` and `vel` are (n, dim) with the model's dimension (2 here); `x, y` and
+    # `vx, vy` are their columns, element for element (the same floats, so exactly).
+    assert s["pos"].shape == (n, 2) and s["vel"].shape == (n, 2) and s["pos"].dtype == np.float32
+    assert np.array_equal(s["pos"][:, 0], s["x"]) and np.array_equal(s["pos"][:, 1], s["y"])
+    assert np.array_equal(s["vel"][:, 0], s["vx"]) and np.array_equal(s["vel"][:, 1], s["vy"])
     # Defense first (ids 0..n_defense, classes 0..2), then threats (class -1).
     nd = barrier.n_defense
     assert s["group"].dtype == np.uint8 and s["barrier"].dtype == np.uint32
