@@ -1,10 +1,10 @@
 // alpha.wgsl: F_alpha + alpha_gamma F_gamma of the adaptive defense, twin of
 // src/cpu/alpha.rs. Writes force[i] for defense agents.
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read_write> force: array<vec2<f32>>;
 
 @compute @workgroup_size(WG)
 fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

@@ -3,12 +3,12 @@
 //                     threat, and its equal and opposite reaction
 //   barrier_reaction  per threat: the sum of the pushes aimed at it (a gather)
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(6) var<storage, read> barrier_bits: array<u32>;
-@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
-@group(0) @binding(8) var<storage, read_write> target_id: array<u32>;
-@group(0) @binding(9) var<storage, read_write> push: array<vec2<f32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> barrier_bits: array<u32>;
+var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read_write> target_id: array<u32>;
+var<storage, read_write> push: array<vec2<f32>>;
 
 fn sign0(x: f32) -> f32 {
     if (x > 0.0) { return 1.0; }

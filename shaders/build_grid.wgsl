@@ -11,15 +11,15 @@
 // Integer atomics are exact, and the per-bucket sort makes the result equal to
 // the CPU's stable counting sort whatever order the atomics ran in.
 
-@group(0) @binding(2) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(3) var<storage, read_write> agent_bucket: array<u32>;
-@group(0) @binding(4) var<storage, read_write> bucket_count: array<atomic<u32>>;
-@group(0) @binding(5) var<storage, read_write> bucket_start: array<u32>;
-@group(0) @binding(6) var<storage, read_write> block_sums: array<u32>;
-@group(0) @binding(7) var<storage, read_write> cursor: array<atomic<u32>>;
-@group(0) @binding(8) var<storage, read_write> sorted_ids: array<u32>;
-@group(0) @binding(9) var<storage, read_write> entries: array<GridEntry>;
-@group(0) @binding(10) var<storage, read_write> coarse: array<atomic<u32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read_write> agent_bucket: array<u32>;
+var<storage, read_write> bucket_count: array<atomic<u32>>;
+var<storage, read_write> bucket_start: array<u32>;
+var<storage, read_write> block_sums: array<u32>;
+var<storage, read_write> cursor: array<atomic<u32>>;
+var<storage, read_write> sorted_ids: array<u32>;
+var<storage, read_write> entries: array<GridEntry>;
+var<storage, read_write> coarse: array<atomic<u32>>;
 
 var<workgroup> scratch: array<u32, REDUCE_WG>;
 
@@ -213,10 +213,10 @@ fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 // Renumbering in grid order (twin of reorder_agents in build_grid.rs): every
 // per-agent array is gathered through entries[k].id into a scratch buffer and
 // copied back; then the entries are renumbered.
-@group(0) @binding(11) var<storage, read> src2: array<vec2<f32>>;
-@group(0) @binding(12) var<storage, read_write> dst2: array<vec2<f32>>;
-@group(0) @binding(13) var<storage, read> src1: array<u32>;
-@group(0) @binding(14) var<storage, read_write> dst1: array<u32>;
+var<storage, read> src2: array<vec2<f32>>;
+var<storage, read_write> dst2: array<vec2<f32>>;
+var<storage, read> src1: array<u32>;
+var<storage, read_write> dst1: array<u32>;
 
 @compute @workgroup_size(WG)
 fn reorder_vec2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

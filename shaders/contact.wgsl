@@ -2,9 +2,9 @@
 // src/cpu/contact.rs. Both ends use the vector p_threat - p_defense, so the
 // pair's forces are exactly opposite.
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(6) var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read_write> force: array<vec2<f32>>;
 
 fn contact_push(z: f32, k: u32) -> f32 {
     return P.k_contact * phi_repulsive(z, P.d[k]);

@@ -3,10 +3,10 @@
 // threat perceived by at least one defense agent. The search stops at the
 // first agent found.
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(6) var<storage, read> alert: array<u32>;
-@group(0) @binding(7) var<storage, read_write> sensed: array<u32>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> alert: array<u32>;
+var<storage, read_write> sensed: array<u32>;
 
 @compute @workgroup_size(WG)
 fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

@@ -4,8 +4,8 @@
 // each cell's bucket in id order, skipping entries of other cells that share
 // the bucket.
 
-@group(0) @binding(2) var<storage, read> bucket_start: array<u32>;
-@group(0) @binding(3) var<storage, read> entries: array<GridEntry>;
+var<storage, read> bucket_start: array<u32>;
+var<storage, read> entries: array<GridEntry>;
 
 struct CellRange { lo: vec2<i32>, hi: vec2<i32> }
 
@@ -66,7 +66,7 @@ fn next_neighbour(n: ptr<function, Neighbours>) -> bool {
 }
 
 // The coarse occupancy table (counts per coarse cell and group) for quick rejects.
-@group(0) @binding(15) var<storage, read> coarse: array<u32>;
+var<storage, read> coarse: array<u32>;
 
 // False when the coarse occupancy table says no agent of group g is within
 // radius of p (twin of Grid::may_have).

@@ -2,12 +2,12 @@
 // src/cpu/integrate.rs. `integrate_external` also adds the caller's external
 // force (by original id; bound only when one is set, src/gpu/external.rs).
 
-@group(0) @binding(4) var<storage, read_write> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read_write> vel: array<vec2<f32>>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read> force: array<vec2<f32>>;
-@group(0) @binding(8) var<storage, read> orig_id: array<u32>;
-@group(0) @binding(9) var<storage, read> external_force: array<vec2<f32>>;
+var<storage, read_write> pos: array<vec2<f32>>;
+var<storage, read_write> vel: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> force: array<vec2<f32>>;
+var<storage, read> orig_id: array<u32>;
+var<storage, read> external_force: array<vec2<f32>>;
 
 // Integrates agent i under the total force f.
 fn integrate_agent(i: u32, f: vec2<f32>) {

@@ -3,9 +3,9 @@
 // member of every agent. A kernel enters an agent's member first, which
 // copies that member's constants into the private P and S.
 
-@group(0) @binding(0) var<storage, read> member_params: array<Params>;
-@group(0) @binding(1) var<storage, read> member_steps: array<Step>;
-@group(0) @binding(16) var<storage, read> member_of: array<u32>;
+var<storage, read> member_params: array<Params>;
+var<storage, read> member_steps: array<Step>;
+var<storage, read> member_of: array<u32>;
 var<private> P: Params;
 var<private> S: Step;
 

@@ -1,8 +1,8 @@
 // members_one.wgsl: the prelude of a single simulation (composed before
 // common.wgsl): its Params and Step are uniforms, read directly.
 
-@group(0) @binding(0) var<uniform> P: Params;
-@group(0) @binding(1) var<uniform> S: Step;
+var<uniform> P: Params;
+var<uniform> S: Step;
 
 // Agents of the simulation.
 fn n_all() -> u32 {

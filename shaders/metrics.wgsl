@@ -28,16 +28,16 @@ struct MetricCounters {
     group_core: array<atomic<u32>, MAX_THREAT_GROUPS>,
 }
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read> alert: array<u32>;
-@group(0) @binding(8) var<storage, read> barrier_bits: array<u32>;
-@group(0) @binding(9) var<storage, read_write> mpartials: array<vec4<f32>>;
-@group(0) @binding(10) var<storage, read_write> mcounters: array<MetricCounters>;
-@group(0) @binding(11) var<storage, read_write> sort_keys: array<vec2<u32>>;
-@group(0) @binding(12) var<storage, read> views: array<MetricView>;
-@group(0) @binding(13) var<storage, read> blocks: array<Block>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> alert: array<u32>;
+var<storage, read> barrier_bits: array<u32>;
+var<storage, read_write> mpartials: array<vec4<f32>>;
+var<storage, read_write> mcounters: array<MetricCounters>;
+var<storage, read_write> sort_keys: array<vec2<u32>>;
+var<storage, read> views: array<MetricView>;
+var<storage, read> blocks: array<Block>;
 
 var<workgroup> block: array<vec4<f32>, REDUCE_WG>;
 

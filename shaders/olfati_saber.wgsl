@@ -3,10 +3,10 @@
 // under the traditional model. A threat flocks with its own group, toward
 // its group's leader, under its group's law.
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read_write> force: array<vec2<f32>>;
 
 @compute @workgroup_size(WG)
 fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

@@ -17,11 +17,11 @@
 // `flagged` holds table_all() fine-bucket counts (the grid's buckets, group 0
 // half used), then the coarse-bucket counts (indexed as `coarse`).
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(6) var<storage, read> sensed: array<u32>;
-@group(0) @binding(7) var<storage, read_write> alert: array<u32>;
-@group(0) @binding(8) var<storage, read_write> flagged: array<atomic<u32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> sensed: array<u32>;
+var<storage, read_write> alert: array<u32>;
+var<storage, read_write> flagged: array<atomic<u32>>;
 
 @compute @workgroup_size(WG)
 fn propagate_index(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,

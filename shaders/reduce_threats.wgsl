@@ -20,22 +20,22 @@
 //   cluster_centre  per member: each cluster's centre from the saved sums
 //   cluster_spread  per block and lane: level 0 of the cluster's (|p - p_k|, |p - p_k|^2)
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(6) var<storage, read> alert: array<u32>;
-@group(0) @binding(7) var<storage, read> sensed: array<u32>;
-@group(0) @binding(8) var<storage, read_write> partials: array<vec2<f32>>;
-@group(0) @binding(9) var<storage, read_write> counters: array<Counters>;
-@group(0) @binding(10) var<storage, read> blocks: array<Block>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> alert: array<u32>;
+var<storage, read> sensed: array<u32>;
+var<storage, read_write> partials: array<vec2<f32>>;
+var<storage, read_write> counters: array<Counters>;
+var<storage, read> blocks: array<Block>;
 // The host stage's readback: the members' sums of positions first (Slot::SumPos).
-@group(0) @binding(11) var<storage, read_write> readback: array<vec2<f32>>;
-@group(0) @binding(12) var<storage, read_write> centroid: array<vec2<f32>>;
+var<storage, read_write> readback: array<vec2<f32>>;
+var<storage, read_write> centroid: array<vec2<f32>>;
 // Per member: the histogram of azimuth bins (atomics), then each bin's cluster.
-@group(0) @binding(13) var<storage, read_write> azimuths: array<atomic<u32>>;
+var<storage, read_write> azimuths: array<atomic<u32>>;
 // Per agent: the azimuth bin, then the cluster, of a perceived threat (NO_CLUSTER otherwise).
-@group(0) @binding(14) var<storage, read_write> front_of: array<u32>;
+var<storage, read_write> front_of: array<u32>;
 // Per member and lane: the cluster's centre.
-@group(0) @binding(15) var<storage, read_write> front_centre: array<vec2<f32>>;
+var<storage, read_write> front_centre: array<vec2<f32>>;
 
 var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
 

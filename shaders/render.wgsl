@@ -22,13 +22,13 @@ struct Circle {
     color: vec4<f32>,
 }
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read> alert: array<u32>;
-@group(0) @binding(8) var<storage, read> barrier_bits: array<u32>;
-@group(0) @binding(9) var<storage, read> circles: array<Circle>;
-@group(0) @binding(10) var<uniform> V: View;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> alert: array<u32>;
+var<storage, read> barrier_bits: array<u32>;
+var<storage, read> circles: array<Circle>;
+var<uniform> V: View;
 
 struct Out {
     @builtin(position) clip: vec4<f32>,

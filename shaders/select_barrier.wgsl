@@ -17,22 +17,22 @@
 //   barrier_mark       per defense agent: barrier = lane + 1 if candidate && value >= its
 //                      lane's threshold, else 0
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read_write> keys: array<u32>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read> alert: array<u32>;
-@group(0) @binding(8) var<storage, read_write> hist: array<atomic<u32>>;
-@group(0) @binding(9) var<storage, read_write> barrier_bits: array<u32>;
-@group(0) @binding(10) var<storage, read_write> select_state: array<Select>;
-@group(0) @binding(11) var<storage, read_write> counters: array<Counters>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read_write> keys: array<u32>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read> alert: array<u32>;
+var<storage, read_write> hist: array<atomic<u32>>;
+var<storage, read_write> barrier_bits: array<u32>;
+var<storage, read_write> select_state: array<Select>;
+var<storage, read_write> counters: array<Counters>;
 // The next round's histogram dispatch: (x, y, 1) workgroups while a member's
 // select needs it, all zero (cleared before) when none does.
-@group(0) @binding(12) var<storage, read_write> select_args: array<atomic<u32>, 3>;
-@group(0) @binding(13) var<storage, read> select_grid: array<u32, 2>;
+var<storage, read_write> select_args: array<atomic<u32>, 3>;
+var<storage, read> select_grid: array<u32, 2>;
 // Per defense agent: its front lane.
-@group(0) @binding(14) var<storage, read_write> sector: array<u32>;
+var<storage, read_write> sector: array<u32>;
 // Per member and lane: the lane's candidates (counted with several fronts).
-@group(0) @binding(15) var<storage, read_write> lane_count: array<atomic<u32>>;
+var<storage, read_write> lane_count: array<atomic<u32>>;
 
 // Asks for a full histogram round (called by a member whose select is not done).
 fn need_round() {

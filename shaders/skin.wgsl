@@ -1,10 +1,10 @@
 // skin.wgsl: skin-effect radial force plus adaptive damping, twin of
 // src/cpu/skin.rs. Adds to force[i] for defense agents.
 
-@group(0) @binding(4) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(5) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(6) var<storage, read> agent_class: array<u32>;
-@group(0) @binding(7) var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> agent_class: array<u32>;
+var<storage, read_write> force: array<vec2<f32>>;
 
 fn skin_force(r_diff: f32, r_hat: vec2<f32>) -> vec2<f32> {
     let half = 0.5 * P.w_skin;

@@ -18,11 +18,11 @@ struct SortPass {
     n: u32, shift: u32, word: u32, tiles: u32,
 }
 
-@group(0) @binding(20) var<uniform> SP: SortPass;
-@group(0) @binding(21) var<storage, read> src: array<vec2<u32>>;
-@group(0) @binding(22) var<storage, read_write> dst: array<vec2<u32>>;
-@group(0) @binding(23) var<storage, read_write> hist: array<u32>;
-@group(0) @binding(24) var<storage, read_write> block_sums: array<u32>;
+var<uniform> SP: SortPass;
+var<storage, read> src: array<vec2<u32>>;
+var<storage, read_write> dst: array<vec2<u32>>;
+var<storage, read_write> hist: array<u32>;
+var<storage, read_write> block_sums: array<u32>;
 
 fn digit_of(p: vec2<u32>) -> u32 {
     return (p[SP.word] >> SP.shift) & (RADIX - 1u);

@@ -66,7 +66,7 @@ pub const MEMBERS_ONE_WGSL: &str = include_str!("../../shaders/members_one.wgsl"
 pub const MEMBERS_MANY_WGSL: &str = include_str!("../../shaders/members_many.wgsl");
 
 /// The full source of a pass: header, the members prelude, common, optionally
-/// grid access, the pass.
+/// grid access, the pass, with its resources numbered ([`number_bindings`]).
 pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
     let mut s = wgsl_header();
     s.push_str(match members {
@@ -78,7 +78,37 @@ pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
         s.push_str(GRID_WGSL);
     }
     s.push_str(pass_source);
-    s
+    number_bindings(&s)
+}
+
+/// Gives each resource variable of a composed module its binding: the shaders
+/// declare buffers without numbers (`var<storage, read> pos: array<vec2<f32>>;`,
+/// `var<uniform> P: Params;` at the start of a line), and each such declaration
+/// gets `@group(0) @binding(k)` in order of appearance, so no file keeps a
+/// number by hand and none can collide with another file's. The runners bind
+/// by the names that naga reflects, never by number. A declaration that names
+/// its binding already is kept as written (and its number is skipped).
+/// Prefixing keeps every line where it was, so naga's line numbers in errors
+/// stay those of the composed text.
+pub fn number_bindings(src: &str) -> String {
+    let taken: Vec<u32> = src
+        .lines()
+        .filter_map(|l| l.trim_start().strip_prefix("@group(0) @binding("))
+        .filter_map(|rest| rest.split(')').next()?.parse().ok())
+        .collect();
+    let mut next = 0u32;
+    let mut out = String::with_capacity(src.len() + 512);
+    for line in src.split_inclusive('\n') {
+        if line.starts_with("var<storage") || line.starts_with("var<uniform") {
+            while taken.contains(&next) {
+                next += 1;
+            }
+            out.push_str(&format!("@group(0) @binding({next}) "));
+            next += 1;
+        }
+        out.push_str(line);
+    }
+    out
 }
 
 /// Workgroups for `n` invocations of `size`, as a 2-D grid within the
@@ -88,4 +118,45 @@ pub fn groups(n: usize, size: u32, max_dim: u32) -> (u32, u32) {
     let x = g.min(max_dim as u64);
     let y = g.div_ceil(x);
     (x as u32, y as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resources_are_numbered_in_order_around_explicit_ones() {
+        let src = "var<uniform> P: Params;\n@group(0) @binding(1) var<storage, read> a: array<u32>;\n\
+                   var<storage, read_write> b: array<u32>;\nvar<private> q: u32;\n  var<storage> c: u32;\n";
+        let out = number_bindings(src);
+        let lines: Vec<&str> = out.lines().collect();
+        assert_eq!(lines[0], "@group(0) @binding(0) var<uniform> P: Params;");
+        assert_eq!(lines[1], "@group(0) @binding(1) var<storage, read> a: array<u32>;");
+        // 1 is taken by the explicit declaration, so b gets 2.
+        assert_eq!(lines[2], "@group(0) @binding(2) var<storage, read_write> b: array<u32>;");
+        // Private variables and indented (not module-scope) text are left alone.
+        assert_eq!(lines[3], "var<private> q: u32;");
+        assert_eq!(lines[4], "  var<storage> c: u32;");
+        assert_eq!(out.lines().count(), src.lines().count(), "lines stay where they were");
+    }
+
+    #[test]
+    fn every_composed_pass_numbers_each_resource_once() {
+        for name in ["build_grid", "detect", "alpha", "barrier", "integrate", "reduce_threats", "select_barrier"] {
+            let path = format!("{}/shaders/{name}.wgsl", env!("CARGO_MANIFEST_DIR"));
+            let src = std::fs::read_to_string(&path).unwrap();
+            assert!(!src.contains("@binding("), "{path}: a binding number by hand");
+            let full = compose(&src, true, Members::Many);
+            let mut numbers: Vec<u32> = full
+                .lines()
+                .filter_map(|l| l.strip_prefix("@group(0) @binding("))
+                .map(|r| r.split(')').next().unwrap().parse().unwrap())
+                .collect();
+            let n = numbers.len();
+            numbers.sort_unstable();
+            numbers.dedup();
+            assert_eq!(numbers.len(), n, "{name}: a binding number used twice");
+            assert!(n > 0);
+        }
+    }
 }
