@@ -1,6 +1,10 @@
 //! Counter-based random numbers: every draw is a pure function of
-//! (seed, agent id, purpose), so any backend (or a WGSL twin) reproduces it
-//! without carrying generator state. Only 32-bit integer operations are used.
+//! (seed, agent id, purpose), so a draw needs no generator state and does not
+//! depend on the order or the thread it is made in. Only 32-bit integer
+//! operations are used, so a shader could compute the same draws; none does
+//! today: the initial placement is drawn on the host for both backends (and
+//! uploaded to the GPU), and [`mix32`] also hashes the grid's cells and the
+//! ensembles' member order.
 
 /// What a random number is for; each purpose gets an independent stream.
 #[repr(u32)]
