@@ -45,6 +45,7 @@ pub mod rundir;
 pub mod scenario;
 pub mod shard;
 pub mod shipped;
+pub mod space;
 pub mod state;
 pub mod step;
 pub mod sweep;

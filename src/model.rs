@@ -11,6 +11,8 @@
 
 use glam::Vec2;
 
+use crate::space::Vector;
+
 use crate::params::{Navigation, OlfatiSaberParams, OsDistance, SkinExponent};
 
 /// Coefficients of the skin pair potential for one pair.
@@ -75,20 +77,20 @@ pub fn soft_core_x8(z: &[f32; 8], eps: f32) -> [f32; 8] {
 
 /// Unit vector from `c` to `p`, or zero when they coincide (no NaN).
 #[inline]
-pub fn radial_unit(p: Vec2, c: Vec2) -> Vec2 {
+pub fn radial_unit<V: Vector>(p: V, c: V) -> V {
     let r = p - c;
     let len = r.length();
     if len > 0.0 {
         r / len
     } else {
-        Vec2::ZERO
+        V::ZERO
     }
 }
 
 /// Skin-effect radial force (MODEL.md 2.3), given `r_diff = |p - q_d| - r_target`
 /// and the outward unit vector `r_hat`.
 #[inline]
-pub fn skin_force(r_diff: f32, r_hat: Vec2, f_scale: f32, w_skin: f32, a_fine: f32) -> Vec2 {
+pub fn skin_force<V: Vector>(r_diff: f32, r_hat: V, f_scale: f32, w_skin: f32, a_fine: f32) -> V {
     let half = 0.5 * w_skin;
     let s = if r_diff > half {
         -f_scale * r_diff.abs()
@@ -97,7 +99,8 @@ pub fn skin_force(r_diff: f32, r_hat: Vec2, f_scale: f32, w_skin: f32, a_fine: f
     } else {
         -f_scale * r_diff * a_fine
     };
-    s * r_hat
+    // `r_hat * s` is `s * r_hat` component for component (IEEE products commute).
+    r_hat * s
 }
 
 /// Adaptive damping coefficient `xi = xi_base + k_damp min(1, |r_diff| / w_skin)`.
@@ -108,8 +111,8 @@ pub fn damping_xi(r_diff: f32, w_skin: f32, xi_base: f32, k_damp: f32) -> f32 {
 
 /// Virtual-leader force `F_gamma = -c1 (p - q) - c2 (v - pv)`.
 #[inline]
-pub fn gamma_force(p: Vec2, v: Vec2, q: Vec2, pv: Vec2, c1: f32, c2: f32) -> Vec2 {
-    -c1 * (p - q) - c2 * (v - pv)
+pub fn gamma_force<V: Vector>(p: V, v: V, q: V, pv: V, c1: f32, c2: f32) -> V {
+    (p - q) * -c1 - (v - pv) * c2
 }
 
 /// `sign` with `sign(0) = 0`.
@@ -125,7 +128,8 @@ pub fn sign0(x: f32) -> f32 {
 }
 
 /// Tangential barrier force `F_tan sigma_strength sign(t_hat . d_threat) t_hat`,
-/// with `t_hat = r_hat` rotated by +90 degrees (MODEL.md 3.3).
+/// with `t_hat = r_hat` rotated by +90 degrees (MODEL.md 3.3). Planar by nature
+/// (the tangent of a circle), so on `Vec2` only.
 #[inline]
 pub fn tangential_force(r_hat: Vec2, d_threat: Vec2, f_tan: f32, sigma_strength: f32) -> Vec2 {
     let t_hat = r_hat.perp();
@@ -343,8 +347,8 @@ impl From<&OlfatiSaberParams> for OsNavigation {
 
 /// Olfati-Saber navigation (gamma-agent) term toward the leader (q_r, p_r).
 #[inline]
-pub fn os_navigation(p: Vec2, v: Vec2, q_r: Vec2, p_r: Vec2, nav: &OsNavigation) -> Vec2 {
+pub fn os_navigation<V: Vector>(p: V, v: V, q_r: V, p_r: V, nav: &OsNavigation) -> V {
     let dq = p - q_r;
     let pos_term = if nav.bounded { dq / (1.0 + dq.length_squared()).sqrt() } else { dq };
-    -nav.c1 * pos_term - nav.c2 * (v - p_r)
+    pos_term * -nav.c1 - (v - p_r) * nav.c2
 }

@@ -281,3 +281,33 @@ fn olfati_saber_navigation_terms() {
     let f = os_navigation(Vec2::new(3.0, 4.0), Vec2::X, Vec2::ZERO, Vec2::X, &OsNavigation::from(&law));
     assert_relative_eq!(f.x, -0.05 * 3.0 / 26f32.sqrt(), max_relative = REL);
 }
+
+/// The vector formulas are generic over the dimension (`skinswarm::space`): in
+/// 3-D they give the values worked out by hand, and a 3-D vector with z = 0 gives
+/// exactly the planar result in x and y (the same IEEE operations per component).
+#[test]
+fn the_vector_formulas_hold_in_three_dimensions() {
+    use glam::Vec3A;
+    // radial_unit((2, 3, 6), 0) = (2, 3, 6) / 7 (|(2, 3, 6)| = 7 exactly).
+    let r = radial_unit(Vec3A::new(2.0, 3.0, 6.0), Vec3A::ZERO);
+    assert_eq!(r, Vec3A::new(2.0 / 7.0, 3.0 / 7.0, 6.0 / 7.0));
+    assert_eq!(radial_unit(Vec3A::ONE, Vec3A::ONE), Vec3A::ZERO);
+    // gamma: -c1 (p - q) - c2 (v - pv) with p - q = (1, 2, -2), v - pv = (0, 0, 4),
+    // c1 = 0.5, c2 = 0.25: (-0.5, -1, 1) - (0, 0, 1) = (-0.5, -1, 0) (exact in binary).
+    let g = gamma_force(Vec3A::new(1.0, 2.0, -2.0), Vec3A::new(0.0, 0.0, 4.0), Vec3A::ZERO, Vec3A::ZERO, 0.5, 0.25);
+    assert_eq!(g, Vec3A::new(-0.5, -1.0, 0.0));
+    // skin: outside the band (r_diff = 5 > w/2 = 3): -F_scale |r_diff| r_hat = -60 e_z.
+    assert_eq!(skin_force(5.0, Vec3A::Z, 12.0, 6.0, 0.8), Vec3A::new(0.0, 0.0, -60.0));
+    // The planar embedding: z = 0 reproduces the 2-D values bit for bit.
+    let (p2, v2, q2) = (Vec2::new(3.25, -1.5), Vec2::new(0.3, 0.7), Vec2::new(-2.0, 4.0));
+    let lift = |v: Vec2| Vec3A::new(v.x, v.y, 0.0);
+    let nav = OsNavigation { c1: 0.7, c2: 0.3, bounded: true };
+    let (a2, a3) =
+        (os_navigation(p2, v2, q2, Vec2::ZERO, &nav), os_navigation(lift(p2), lift(v2), lift(q2), Vec3A::ZERO, &nav));
+    assert_eq!((a3.x, a3.y, a3.z), (a2.x, a2.y, 0.0));
+    let (s2, s3) = (
+        skin_force(1.0, radial_unit(p2, q2), 12.0, 6.0, 0.8),
+        skin_force(1.0, radial_unit(lift(p2), lift(q2)), 12.0, 6.0, 0.8),
+    );
+    assert_eq!((s3.x, s3.y, s3.z), (s2.x, s2.y, 0.0));
+}

@@ -1,0 +1,109 @@
+//! The model's space, generic over its dimension: [`Vector`] is what the
+//! model's formulas need of a vector (the arithmetic, the dot product and the
+//! length), implemented for the planar `glam::Vec2` that every backend runs
+//! today and for `glam::Vec3A` (the 16-byte 3-D vector, the layout of WGSL's
+//! `vec3<f32>` in a storage array), on which the model in three dimensions
+//! is to be built.
+//!
+//! Functions written over `V: Vector` are monomorphised: the 2-D instance is
+//! the same code as one written over `Vec2`, operation for operation, so the
+//! results are bit for bit those of the planar code (the shipped scenarios'
+//! outputs do not move). Where the model is planar by nature (the tangent
+//! `r_hat` rotated by 90 degrees, azimuth bins), the function stays on `Vec2`
+//! and says so.
+
+use std::fmt::Debug;
+use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
+
+use glam::{Vec2, Vec3A};
+
+/// A vector of the model's space (2-D or 3-D, `f32` components).
+pub trait Vector:
+    Copy
+    + Default
+    + PartialEq
+    + Debug
+    + Send
+    + Sync
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<f32, Output = Self>
+    + Div<f32, Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + 'static
+{
+    /// Number of components.
+    const DIM: usize;
+    /// The zero vector.
+    const ZERO: Self;
+    /// Every component `v`.
+    fn splat(v: f32) -> Self;
+    /// The dot product.
+    fn dot(self, other: Self) -> f32;
+    /// `|self|^2`.
+    fn length_squared(self) -> f32;
+    /// `|self|`.
+    fn length(self) -> f32;
+    /// Component `i` (`i < DIM`).
+    fn component(self, i: usize) -> f32;
+    /// Whether every component is finite.
+    fn is_finite(self) -> bool;
+}
+
+/// Implements [`Vector`] by glam's own methods, so that a generic formula
+/// computes exactly what the concrete one did.
+macro_rules! glam_vector {
+    ($t:ty, $dim:expr) => {
+        impl Vector for $t {
+            const DIM: usize = $dim;
+            const ZERO: Self = <$t>::ZERO;
+            #[inline]
+            fn splat(v: f32) -> Self {
+                <$t>::splat(v)
+            }
+            #[inline]
+            fn dot(self, other: Self) -> f32 {
+                <$t>::dot(self, other)
+            }
+            #[inline]
+            fn length_squared(self) -> f32 {
+                <$t>::length_squared(self)
+            }
+            #[inline]
+            fn length(self) -> f32 {
+                <$t>::length(self)
+            }
+            #[inline]
+            fn component(self, i: usize) -> f32 {
+                self[i]
+            }
+            #[inline]
+            fn is_finite(self) -> bool {
+                <$t>::is_finite(self)
+            }
+        }
+    };
+}
+
+glam_vector!(Vec2, 2);
+glam_vector!(Vec3A, 3);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_trait_is_glams_arithmetic() {
+        let (a, b) = (Vec2::new(3.0, -4.0), Vec2::new(0.5, 2.0));
+        assert_eq!(Vector::length(a), 5.0);
+        assert_eq!(Vector::dot(a, b), 1.5 - 8.0);
+        assert_eq!(<Vec2 as Vector>::DIM, 2);
+        let c = Vec3A::new(2.0, 3.0, 6.0);
+        assert_eq!(Vector::length(c), 7.0);
+        assert_eq!(Vector::component(c, 2), 6.0);
+        assert_eq!(<Vec3A as Vector>::DIM, 3);
+        assert!(!Vector::is_finite(Vec3A::new(0.0, f32::NAN, 0.0)));
+    }
+}
