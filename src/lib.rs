@@ -12,6 +12,7 @@
 pub mod analysis;
 pub mod bench;
 pub mod bench_run;
+pub mod buffers;
 pub mod checkpoint;
 pub mod claims;
 pub mod codec;

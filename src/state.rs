@@ -6,6 +6,9 @@
 
 use glam::Vec2;
 
+pub use crate::buffers::{AgentArray, Vector};
+use crate::buffers::{has_flag, step_buffers, Element};
+use crate::codec::{Reader, Truncated, Writer};
 use crate::params::{ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::rng::{uniform01, Purpose};
 use crate::scenario::Scenario;
@@ -13,12 +16,16 @@ use crate::scenario::Scenario;
 /// Minimum agents per rayon task in the per-agent passes (and the metric sums).
 pub const PAR_CHUNK: usize = 1024;
 
-/// Declares the per-agent arrays once: [`Agents`] and [`AgentSlices`] get a
-/// field per array, [`AGENT_ARRAYS`] lists them (the GPU backend's upload,
-/// readback and renumbering loop over it), and concatenation, member copies,
-/// slicing and byte views are written over the list.
+/// The agent state from the `state` rows of the buffer table
+/// ([`crate::buffers::step_buffers!`]): [`Agents`] and [`AgentSlices`] get a
+/// field per array; the byte views by [`AgentArray`] (the GPU backend's upload,
+/// readback and renumbering loop over [`AGENT_ARRAYS`]), concatenation, member
+/// copies, slicing and the checkpoint's arrays are written over the rows.
 macro_rules! agent_arrays {
-    ($($(#[$doc:meta])* $name:ident: $t:ty,)*) => {
+    (
+        state { $( $(#[$doc:meta])* $var:ident $name:ident $([$($alias:literal),+])? : $t:ty = $init:expr $(, $flag:ident)* ; )* }
+        $($rest:tt)*
+    ) => {
         /// Agent state (structure of arrays).
         #[derive(Clone, Debug, PartialEq)]
         pub struct Agents {
@@ -36,24 +43,57 @@ macro_rules! agent_arrays {
             $($(#[$doc])* pub $name: &'a mut [$t],)*
         }
 
-        /// The per-agent arrays of [`Agents`]: (name, bytes per agent).
-        pub const AGENT_ARRAYS: &[(&str, usize)] = &[$((stringify!($name), std::mem::size_of::<$t>()),)*];
-
         impl Agents {
-            /// The array `name` of [`AGENT_ARRAYS`] as bytes.
-            pub fn array_bytes(&self, name: &str) -> &[u8] {
-                match name {
-                    $(stringify!($name) => bytemuck::cast_slice(&self.$name),)*
-                    _ => panic!("no per-agent array `{name}`"),
+            /// `n` agents, the first `n_defense` of them defense, every array at
+            /// its initial value (the table's).
+            pub fn filled(n: usize, n_defense: usize) -> Agents {
+                Agents { n_defense, $($name: vec![$init; n],)* }
+            }
+
+            /// The array `a` as bytes.
+            pub fn bytes(&self, a: AgentArray) -> &[u8] {
+                match a {
+                    $(AgentArray::$var => bytemuck::cast_slice(&self.$name),)*
                 }
             }
 
-            /// The array `name` of [`AGENT_ARRAYS`] as mutable bytes.
-            pub fn array_bytes_mut(&mut self, name: &str) -> &mut [u8] {
-                match name {
-                    $(stringify!($name) => bytemuck::cast_slice_mut(&mut self.$name),)*
-                    _ => panic!("no per-agent array `{name}`"),
+            /// The array `a` as mutable bytes.
+            pub fn bytes_mut(&mut self, a: AgentArray) -> &mut [u8] {
+                match a {
+                    $(AgentArray::$var => bytemuck::cast_slice_mut(&mut self.$name),)*
                 }
+            }
+
+            /// Writes the checkpointed arrays, in the table's order (each as its
+            /// length, then its values' bits).
+            pub fn encode_arrays(&self, w: &mut Writer) {
+                $(if has_flag!(checkpoint [$($flag)*]) {
+                    <$t as Element>::put(w, &self.$name);
+                })*
+            }
+
+            /// Reads what [`Agents::encode_arrays`] wrote: the arrays must have
+            /// one length, at least `n_defense`; those not checkpointed start at
+            /// their initial value.
+            pub fn decode_arrays(r: &mut Reader<'_>, n_defense: usize) -> Result<Agents, Truncated> {
+                let mut n: Option<usize> = None;
+                $(let $name: Vec<$t> = if has_flag!(checkpoint [$($flag)*]) {
+                    let v = <$t as Element>::get(r)?;
+                    if *n.get_or_insert(v.len()) != v.len() {
+                        return Err(Truncated);
+                    }
+                    v
+                } else {
+                    Vec::new()
+                };)*
+                let n = n.ok_or(Truncated)?;
+                if n_defense > n {
+                    return Err(Truncated);
+                }
+                Ok(Agents {
+                    n_defense,
+                    $($name: if has_flag!(checkpoint [$($flag)*]) { $name } else { vec![$init; n] },)*
+                })
             }
 
             /// The members' agents back to back in one set of arrays, and where each
@@ -99,24 +139,22 @@ macro_rules! agent_arrays {
                 out
             }
         }
+
+        impl AgentSlices<'_> {
+            /// The member's array `a` as bytes.
+            pub fn bytes(&self, a: AgentArray) -> &[u8] {
+                match a {
+                    $(AgentArray::$var => bytemuck::cast_slice(&*self.$name),)*
+                }
+            }
+        }
     };
 }
 
-agent_arrays! {
-    /// Positions.
-    pos: Vec2,
-    /// Velocities.
-    vel: Vec2,
-    /// Defense class 0..3, or [`THREAT_CLASS`] plus the threat group for threat agents.
-    class: u32,
-    /// Alert bit `I_i` (0 or 1; always 0 for threats). Sticky.
-    alert: u32,
-    /// Barrier-unit bit `I_barrier` of the current step.
-    barrier: u32,
-    /// The id each agent had at the start of the run (agents are renumbered
-    /// when the state is reordered by cell; outputs use these ids).
-    orig_id: u32,
-}
+step_buffers!(agent_arrays);
+
+/// The per-agent arrays of [`Agents`], in the table's order.
+pub const AGENT_ARRAYS: &[AgentArray] = AgentArray::ALL;
 
 impl Agents {
     /// Total number of agents.
@@ -300,13 +338,10 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
             }
         })
         .collect();
-    Agents {
-        n_defense: n_def,
-        pos,
-        vel: vec![Vec2::ZERO; n],
-        class,
-        alert: vec![0; n],
-        barrier: vec![0; n],
-        orig_id: (0..n as u32).collect(),
-    }
+    // The rest at the table's initial values (at rest, no alerts).
+    let mut a = Agents::filled(n, n_def);
+    a.pos = pos;
+    a.class = class;
+    a.orig_id = (0..n as u32).collect();
+    a
 }

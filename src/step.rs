@@ -18,7 +18,10 @@
 use crate::cpu::passes as twin;
 use crate::cpu::passes::CpuStep;
 
+pub mod slot;
 pub mod when;
+pub use crate::buffers::{Buf, Extent};
+pub use slot::Slot;
 pub use when::{Conditions, When};
 
 /// What a dispatch runs over (its number of invocations).
@@ -47,14 +50,14 @@ pub enum Domain {
 /// What the GPU does for a pass: dispatches and the buffer operations between them.
 #[derive(Clone, Copy, Debug)]
 pub enum Gpu {
-    /// Zeroes the named buffers.
-    Clear(&'static [&'static str]),
+    /// Zeroes the buffers.
+    Clear(&'static [Buf]),
     /// Dispatches the pass module's entry point over the domain.
     Run(&'static str, Domain),
     /// Dispatches the entry point over the workgroup counts an earlier
-    /// dispatch wrote into the named buffer (a GPU-side early exit: none
+    /// dispatch wrote into the buffer (a GPU-side early exit: none
     /// when there is nothing left to do); at most the domain's.
-    RunIndirect(&'static str, Domain, &'static str),
+    RunIndirect(&'static str, Domain, Buf),
     /// A summation tree: the entry point over the level-0 blocks of every
     /// member's agents (binding `blocks`), then `reduce_level` up to one sum
     /// per member (see [`crate::gpu::types::TreePlan`]).
@@ -75,39 +78,13 @@ pub enum Gpu {
     Rounds(u32, &'static [Gpu]),
 }
 
-/// A region of the host stage's readback (`readback`, one value per member).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Slot {
-    /// The sum of the perceived threats' positions (a tree's final sums).
-    SumPos,
-    /// The sums of `|p - p_c|` and `|p - p_c|^2` (a tree's final sums).
-    Spread,
-    /// The clusters' sums of positions (a front tree's final sums, per lane).
-    FrontSums,
-    /// The clusters' spread sums (a front tree's final sums, per lane).
-    FrontSpread,
-    /// The reduction's counters.
-    Counters,
-    /// The previous step's barrier selection state (its consistency flag).
-    Select,
-}
-
-/// How many elements of a buffer a trace records.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Extent {
-    /// One per agent.
-    Agents,
-    /// One per defense agent.
-    Defense,
-}
-
 /// What `verify` records after a pass.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Out {
-    /// A buffer of integers and flags (compared exactly).
-    U32(&'static str, Extent),
-    /// A buffer of vectors (compared with a tolerance).
-    Vec2(&'static str, Extent),
+    /// A buffer of the step over the extent (one flagged `traced` in
+    /// [`crate::buffers::step_buffers!`]): integers compared exactly, vectors
+    /// with a tolerance.
+    Buf(Buf, Extent),
     /// The grid: bucket starts and the entries' ids, cells and positions.
     Grid,
     /// The threat reduction's results.
@@ -169,7 +146,7 @@ pub const STEP: &[Stage] = &[
         grid: false,
         when: When::Always,
         gpu: &[
-            Clear(&["bucket_count", "coarse"]),
+            Clear(&[Buf::BucketCount, Buf::Coarse]),
             Run("grid_count", Agents),
             Run("grid_scan_local", ScanBlocks),
             Run("grid_scan_blocks", One),
@@ -190,16 +167,16 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[Run("detect", Agents)],
         cpu: twin::detect,
-        traces: &[Out::U32("sensed", AllAgents)],
+        traces: &[Out::Buf(Buf::Sensed, AllAgents)],
     }),
     Stage::Pass(Pass {
         name: "propagate",
         shader: "propagate",
         grid: true,
         when: When::Adaptive,
-        gpu: &[Clear(&["flagged"]), Run("propagate_index", Defense), Run("propagate", Defense)],
+        gpu: &[Clear(&[Buf::Flagged]), Run("propagate_index", Defense), Run("propagate", Defense)],
         cpu: twin::propagate,
-        traces: &[Out::U32("alert", Def)],
+        traces: &[Out::Buf(Buf::Alert, Def)],
     }),
     // Threat analysis (MODEL.md 3.2-3.3): fixed-size reductions, then the host.
     Stage::Pass(Pass {
@@ -209,7 +186,7 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[
             Save(Slot::Select),
-            Clear(&["counters", "azimuths"]),
+            Clear(&[Buf::Counters, Buf::Azimuths]),
             Tree("reduce_threats"),
             Save(Slot::SumPos),
             Run("threat_centroid", Members),
@@ -241,22 +218,22 @@ pub const STEP: &[Stage] = &[
         grid: false,
         when: When::Adaptive,
         gpu: &[
-            Clear(&["lane_count"]),
+            Clear(&[Buf::LaneCount]),
             Run("barrier_keys", Defense),
-            Clear(&["select_args"]),
+            Clear(&[Buf::SelectArgs]),
             Run("barrier_init", LaneGroups),
             Rounds(
                 SELECT_ROUNDS,
                 &[
-                    RunIndirect("barrier_histogram", Defense, "select_args"),
-                    Clear(&["select_args"]),
+                    RunIndirect("barrier_histogram", Defense, Buf::SelectArgs),
+                    Clear(&[Buf::SelectArgs]),
                     Run("barrier_select", LaneGroups),
                 ],
             ),
             Run("barrier_mark", Defense),
         ],
         cpu: twin::select_barrier,
-        traces: &[Out::U32("barrier", Def)],
+        traces: &[Out::Buf(Buf::Barrier, Def)],
     }),
     Stage::Pass(Pass {
         name: "alpha",
@@ -265,7 +242,7 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[Run("alpha", Defense)],
         cpu: twin::alpha,
-        traces: &[Out::Vec2("force", Def)],
+        traces: &[Out::Buf(Buf::Force, Def)],
     }),
     Stage::Pass(Pass {
         name: "skin",
@@ -274,7 +251,7 @@ pub const STEP: &[Stage] = &[
         when: When::Skin,
         gpu: &[Run("skin", Defense)],
         cpu: twin::skin,
-        traces: &[Out::Vec2("force", Def)],
+        traces: &[Out::Buf(Buf::Force, Def)],
     }),
     Stage::Pass(Pass {
         name: "barrier",
@@ -283,7 +260,7 @@ pub const STEP: &[Stage] = &[
         when: When::Adaptive,
         gpu: &[Run("barrier", Defense)],
         cpu: twin::barrier,
-        traces: &[Out::Vec2("force", Def), Out::U32("target", Def), Out::Vec2("push", Def)],
+        traces: &[Out::Buf(Buf::Force, Def), Out::Buf(Buf::Target, Def), Out::Buf(Buf::Push, Def)],
     }),
     // The threat swarm (MODEL.md 4), and the traditional defense's own law (5).
     Stage::Pass(Pass {
@@ -293,7 +270,7 @@ pub const STEP: &[Stage] = &[
         when: When::Always,
         gpu: &[Run("olfati_saber", Agents)],
         cpu: twin::olfati_saber,
-        traces: &[Out::Vec2("force", AllAgents)],
+        traces: &[Out::Buf(Buf::Force, AllAgents)],
     }),
     Stage::Pass(Pass {
         name: "barrier_reaction",
@@ -302,7 +279,7 @@ pub const STEP: &[Stage] = &[
         when: When::Reaction,
         gpu: &[Run("barrier_reaction", Agents)],
         cpu: twin::barrier_reaction,
-        traces: &[Out::Vec2("force", AllAgents)],
+        traces: &[Out::Buf(Buf::Force, AllAgents)],
     }),
     Stage::Pass(Pass {
         name: "contact",
@@ -311,7 +288,7 @@ pub const STEP: &[Stage] = &[
         when: When::Always,
         gpu: &[Run("contact", Agents)],
         cpu: twin::contact,
-        traces: &[Out::Vec2("force", AllAgents)],
+        traces: &[Out::Buf(Buf::Force, AllAgents)],
     }),
     // Integration (MODEL.md 2.2).
     Stage::Pass(Pass {
@@ -324,7 +301,7 @@ pub const STEP: &[Stage] = &[
             If(When::External, &[Run("integrate_external", Agents)]),
         ],
         cpu: twin::integrate,
-        traces: &[Out::Vec2("pos", AllAgents), Out::Vec2("vel", AllAgents)],
+        traces: &[Out::Buf(Buf::Pos, AllAgents), Out::Buf(Buf::Vel, AllAgents)],
     }),
     Stage::Host(Host::AdvanceLeaders),
 ];

@@ -5,6 +5,7 @@
 use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
+use crate::buffers::ElemKind;
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
@@ -18,6 +19,16 @@ pub enum TraceData {
     Vec2(Vec<Vec2>),
     /// Named scalars (reduction results, analysis): compared with a tolerance.
     Scalars(Vec<(&'static str, f64)>),
+}
+
+impl TraceData {
+    /// A buffer's elements of kind `kind`, from their bytes.
+    pub fn of(kind: ElemKind, bytes: &[u8]) -> TraceData {
+        match kind {
+            ElemKind::U32 => TraceData::U32(bytemuck::pod_collect_to_vec(bytes)),
+            ElemKind::Vector => TraceData::Vec2(bytemuck::pod_collect_to_vec(bytes)),
+        }
+    }
 }
 
 /// One traced buffer after one pass.

@@ -291,13 +291,12 @@ fn trace_pass(t: &mut Trace, p: &Pass, s: &CpuStep<'_, '_>) {
     let mut trace = Some(t);
     for out in p.traces {
         match *out {
-            Out::U32(name, e) => {
-                let b = s.buffer_u32(name);
-                record(&mut trace, p.name, name, || TraceData::U32(b[..len(e, b.len())].to_vec()));
-            }
-            Out::Vec2(name, e) => {
-                let b = s.buffer_vec2(name);
-                record(&mut trace, p.name, name, || TraceData::Vec2(b[..len(e, b.len())].to_vec()));
+            Out::Buf(b, e) => {
+                // Every traced buffer has bytes and an element type (checked when compiling).
+                if let (Some(bytes), Some(kind)) = (s.buffer_bytes(b), b.kind()) {
+                    let bytes = &bytes[..len(e, bytes.len() / kind.bytes()) * kind.bytes()];
+                    record(&mut trace, p.name, b.name(), || TraceData::of(kind, bytes));
+                }
             }
             Out::Grid => {
                 record(&mut trace, p.name, "bucket_start", || TraceData::U32(s.b.grid.bucket_start.clone()));

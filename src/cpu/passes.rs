@@ -7,6 +7,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::analysis::{centroid, ThreatAnalysis};
+use crate::buffers::{has_flag, step_buffers, Buf, Extent, Vector};
 use crate::cpu::barrier::{BarrierOut, NO_TARGET};
 use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
 use crate::cpu::reduce_threats::cluster::{reduce_clusters, ClusterSums};
@@ -17,55 +18,86 @@ use crate::kernel::params::GpuParams;
 use crate::scenario::Scenario;
 use crate::state::{AgentSlices, Leaders, MemberRange};
 use crate::step::when::Conditions;
+use crate::step::{Out, Stage, STEP};
 
-/// The step's buffers of one member (besides its agents), allocated once.
-pub struct MemberBuffers {
-    /// The neighbour grid.
-    pub grid: Grid,
-    /// `sensed`: the detection flags of the step.
-    pub sensed: Vec<u32>,
-    /// `keys`: the barrier selection's alignment keys.
-    pub keys: Vec<u32>,
-    /// `sector`: each defense agent's front lane in the barrier selection.
-    pub sector: Vec<u32>,
-    /// The clustered analysis: the cluster of every agent (`front_of`).
-    pub front_of: Vec<u32>,
-    /// `force`: the total force of the step.
-    pub force: Vec<Vec2>,
-    /// The barrier pass's outputs per defense agent.
-    pub barrier_out: Vec<BarrierOut>,
-    /// `target`: each barrier unit's pushed threat.
-    pub target: Vec<u32>,
-    /// `push`: each barrier unit's push.
-    pub push: Vec<Vec2>,
-    /// Integration's new (position, velocity), written back after the pass.
-    new_state: Vec<(Vec2, Vec2)>,
-    /// The reductions' tree scratch.
-    reduce_scratch: Vec<Vec2>,
-    /// The renumbering's scratch.
-    reorder_scratch: Vec<u8>,
-}
-
-impl MemberBuffers {
-    /// The buffers of a member laid out as `range`.
-    pub fn new(sc: &Scenario, range: &MemberRange) -> Self {
-        let (n, n_def) = (range.len, range.n_defense);
-        MemberBuffers {
-            grid: Grid::with_coarse(n, sc.cell_size(), sc.coarse_cell_size()),
-            sensed: vec![0; n],
-            keys: vec![0; n_def],
-            sector: vec![0; n_def],
-            front_of: Vec::new(),
-            force: vec![Vec2::ZERO; n],
-            barrier_out: vec![BarrierOut::default(); n_def],
-            target: vec![NO_TARGET; n_def],
-            push: vec![Vec2::ZERO; n_def],
-            new_state: vec![(Vec2::ZERO, Vec2::ZERO); n],
-            reduce_scratch: Vec::new(),
-            reorder_scratch: Vec::new(),
+/// The CPU buffers from the `member` rows of the buffer table
+/// ([`crate::buffers::step_buffers!`]): [`MemberBuffers`] gets a field per row
+/// (with the CPU's own buffers beside them), sized by the row's extent, and
+/// [`CpuStep::buffer_bytes`] finds a state array or member buffer by its id.
+macro_rules! member_buffers {
+    (
+        state { $( $(#[$d1:meta])* $v1:ident $n1:ident $([$($a1:literal),+])? : $t1:ty = $i1:expr $(, $f1:ident)* ; )* }
+        member { $( $(#[$d2:meta])* $v2:ident $n2:ident $([$($a2:literal),+])? : $t2:ty [$e2:ident] = $i2:expr $(, $f2:ident)* ; )* }
+        gpu { $($gpu:tt)* }
+    ) => {
+        /// The step's buffers of one member (besides its agents), allocated once.
+        pub struct MemberBuffers {
+            /// The neighbour grid.
+            pub grid: Grid,
+            $($(#[$d2])* pub $n2: Vec<$t2>,)*
+            /// The barrier pass's outputs per defense agent.
+            pub barrier_out: Vec<BarrierOut>,
+            /// Integration's new (position, velocity), written back after the pass.
+            new_state: Vec<(Vec2, Vec2)>,
+            /// The reductions' tree scratch.
+            reduce_scratch: Vec<Vec2>,
+            /// The renumbering's scratch.
+            reorder_scratch: Vec<u8>,
         }
-    }
+
+        impl MemberBuffers {
+            /// The buffers of a member laid out as `range` (the rows flagged
+            /// `clustered` only for the clustered analysis).
+            pub fn new(sc: &Scenario, range: &MemberRange) -> Self {
+                let len = |e: Extent| match e {
+                    Extent::Agents => range.len,
+                    Extent::Defense => range.n_defense,
+                };
+                let sized = |e: Extent, clustered_only: bool| if clustered_only && !sc.clustered() { 0 } else { len(e) };
+                MemberBuffers {
+                    grid: Grid::with_coarse(range.len, sc.cell_size(), sc.coarse_cell_size()),
+                    $($n2: vec![$i2; sized(Extent::$e2, has_flag!(clustered [$($f2)*]))],)*
+                    barrier_out: vec![BarrierOut::default(); range.n_defense],
+                    new_state: vec![(Vec2::ZERO, Vec2::ZERO); range.len],
+                    reduce_scratch: Vec::new(),
+                    reorder_scratch: Vec::new(),
+                }
+            }
+        }
+
+        impl CpuStep<'_, '_> {
+            /// The member's buffer `b` as bytes: a state array or a member
+            /// buffer (`None` for the GPU's own buffers, which no pass traces).
+            pub fn buffer_bytes(&self, b: Buf) -> Option<&[u8]> {
+                match b {
+                    $(Buf::$v1 => Some(bytemuck::cast_slice(&*self.a.$n1)),)*
+                    $(Buf::$v2 => Some(bytemuck::cast_slice(&self.b.$n2)),)*
+                    _ => None,
+                }
+            }
+        }
+    };
 }
+
+step_buffers!(member_buffers);
+
+/// Every buffer a pass traces is flagged `traced` in the table (so both
+/// backends hold it): checked when compiling.
+const _: () = {
+    let mut i = 0;
+    while i < STEP.len() {
+        if let Stage::Pass(p) = &STEP[i] {
+            let mut j = 0;
+            while j < p.traces.len() {
+                if let Out::Buf(b, _) = p.traces[j] {
+                    assert!(b.traced(), "a pass traces a buffer that is not flagged `traced` in the buffer table");
+                }
+                j += 1;
+            }
+        }
+        i += 1;
+    }
+};
 
 /// One member's step as its passes see it.
 pub struct CpuStep<'s, 'a> {
@@ -93,30 +125,6 @@ pub struct CpuStep<'s, 'a> {
     pub clusters: ClusterSums,
     /// The threat analysis.
     pub analysis: ThreatAnalysis,
-}
-
-impl CpuStep<'_, '_> {
-    /// A traced integer buffer, by its WGSL name.
-    pub fn buffer_u32(&self, name: &str) -> &[u32] {
-        match name {
-            "sensed" => &self.b.sensed,
-            "alert" => self.a.alert,
-            "barrier" => self.a.barrier,
-            "target" => &self.b.target,
-            _ => panic!("no integer buffer `{name}` on the CPU backend"),
-        }
-    }
-
-    /// A traced vector buffer, by its WGSL name.
-    pub fn buffer_vec2(&self, name: &str) -> &[Vec2] {
-        match name {
-            "force" => &self.b.force,
-            "push" => &self.b.push,
-            "pos" => self.a.pos,
-            "vel" => self.a.vel,
-            _ => panic!("no vector buffer `{name}` on the CPU backend"),
-        }
-    }
 }
 
 /// The kernels' read-only inputs (a macro: the borrows stay per field, so a

@@ -1,17 +1,24 @@
-//! The GPU step's storage buffers, declared once: each with its name (the
-//! name the WGSL gives it, bar the aliases of [`buffer_name`]) and its size
-//! rule. The runner binds them by name; the per-agent state arrays among them
-//! are those of [`crate::state::AGENT_ARRAYS`].
+//! The GPU step's storage buffers: one per row of the buffer table
+//! ([`crate::buffers::step_buffers!`]), each made by its size rule ([`Size`]:
+//! the state and member rows' from their element type and extent, the `gpu`
+//! rows' own) and looked up by its typed id ([`Buf`]) or by the WGSL variable
+//! that binds it ([`Buffers::by_wgsl`]). Outside the table: the summation
+//! trees' block lists (one buffer per level) and the external force (made
+//! when one is set).
 
+use crate::buffers::{step_buffers, AgentArray, Buf, Vector};
+use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::REDUCE_WG;
 use crate::cpu::select_barrier::RADIX_BINS;
 use crate::error::Result;
 use crate::gpu::context::{GpuContext, Members};
-use crate::gpu::types::{GpuCounters, GpuSelect, GpuStep};
+use crate::gpu::types::{GpuCounters, GpuParams, GpuSelect, GpuStep};
+use crate::step::slot::Slot;
 
-/// The sizes the buffers are made from.
-pub(crate) struct Dims<'a> {
+/// The counts the buffers' sizes follow (all members together).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
     /// Agents of all members.
     pub n: usize,
     /// End of the last member's defense (per-defender buffers are indexed by agent).
@@ -24,6 +31,12 @@ pub(crate) struct Dims<'a> {
     pub partials: usize,
     /// Members.
     pub members: usize,
+}
+
+/// What the buffers are made from.
+pub(crate) struct Dims<'a> {
+    /// The counts.
+    pub c: Counts,
     /// How the members' constants are bound.
     pub mode: Members,
     /// The members' `GpuParams`, as bytes.
@@ -35,8 +48,8 @@ pub(crate) struct Dims<'a> {
 }
 
 /// How big a buffer is.
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum Size {
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Size {
     /// Bytes per agent.
     Agents(usize),
     /// Bytes per agent up to the last member's defense.
@@ -67,42 +80,84 @@ pub(crate) enum Size {
     DefenseGroups,
 }
 
+impl Size {
+    /// The size rule of a state or member row: its element bytes over its extent.
+    const fn of(extent: crate::buffers::Extent, bytes: usize) -> Size {
+        match extent {
+            crate::buffers::Extent::Agents => Size::Agents(bytes),
+            crate::buffers::Extent::Defense => Size::Defense(bytes),
+        }
+    }
+
+    /// (Bytes, bytes per agent) of a buffer of this size for `c` (the bytes
+    /// before the allocation's rounding; per agent: what the refusal of a too
+    /// large buffer divides by).
+    pub fn bytes(self, c: &Counts) -> (u64, u64) {
+        let member = |b: usize| ((b * c.members) as u64, 1);
+        let (bytes, per) = match self {
+            Size::Agents(b) => (b * c.n, b),
+            Size::Defense(b) => (b * c.def_end, b),
+            Size::Cells(b) => (b * c.table, 16),
+            Size::CellsPlus1 => (4 * (c.table + 1), 16),
+            Size::ScanBlocks => (4 * c.table.div_ceil(REDUCE_WG), 1),
+            Size::Coarse => (4 * c.coarse, 4),
+            Size::CellsAndCoarse => (4 * (c.table + c.coarse), 16),
+            Size::Partials => (std::mem::size_of::<Vector>() * c.partials, 1),
+            Size::Members(b) => return member(b),
+            Size::Params => return member(std::mem::size_of::<GpuParams>()),
+            Size::Step => return member(std::mem::size_of::<GpuStep>()),
+            Size::MemberOf => (4 * c.n, 1),
+            Size::Indirect => (16, 1),
+            Size::DefenseGroups => (8, 1),
+        };
+        (bytes as u64, per as u64)
+    }
+}
+
 impl Dims<'_> {
-    /// Creates buffer `name` of size `size`.
-    fn make(&self, ctx: &GpuContext, name: &str, size: Size) -> Result<wgpu::Buffer> {
-        let n = self.n;
-        let st = |bytes: usize, per: usize| ctx.storage(name, bytes as u64, n, per as u64);
+    /// Creates buffer `b` of size `size`.
+    fn make(&self, ctx: &GpuContext, b: Buf, size: Size) -> Result<wgpu::Buffer> {
+        let (name, n) = (b.name(), self.c.n);
+        let (bytes, per) = size.bytes(&self.c);
         match size {
-            Size::Agents(b) => st(b * n, b),
-            Size::Defense(b) => st(b * self.def_end, b),
-            Size::Cells(b) => st(b * self.table, 16),
-            Size::CellsPlus1 => st(4 * (self.table + 1), 16),
-            Size::ScanBlocks => st(4 * self.table.div_ceil(REDUCE_WG), 1),
-            Size::Coarse => st(4 * self.coarse, 4),
-            Size::CellsAndCoarse => st(4 * (self.table + self.coarse), 16),
-            Size::Partials => st(8 * self.partials, 1),
-            Size::Members(b) => st(b * self.members, 1),
             Size::Params => match self.mode {
                 Members::One => Ok(ctx.uniform(name, self.params)),
                 Members::Many => ctx.storage_init(name, self.params, n),
             },
             Size::Step => match self.mode {
                 Members::One => Ok(ctx.uniform(name, bytemuck::bytes_of(&GpuStep::default()))),
-                Members::Many => st(std::mem::size_of::<GpuStep>() * self.members, 0),
+                Members::Many => ctx.storage(name, bytes, n, 0),
             },
             Size::MemberOf => ctx.storage_init(name, self.member_of, n),
             Size::Indirect => ctx.indirect_args(name),
             Size::DefenseGroups => ctx.storage_init(name, bytemuck::cast_slice(&self.defense_groups), n),
+            _ => ctx.storage(name, bytes, n, per),
         }
     }
 }
 
-/// Declares the step's buffers: the struct, its construction and lookup by name.
-macro_rules! step_buffers {
-    ($($(#[$doc:meta])* $name:ident: $size:expr,)*) => {
+/// The GPU buffers from the buffer table: the struct, its construction, the
+/// size rule and the lookups.
+macro_rules! gpu_buffers {
+    (
+        state { $( $(#[$d1:meta])* $v1:ident $n1:ident $([$($a1:literal),+])? : $t1:ty = $i1:expr $(, $f1:ident)* ; )* }
+        member { $( $(#[$d2:meta])* $v2:ident $n2:ident $([$($a2:literal),+])? : $t2:ty [$e2:ident] = $i2:expr $(, $f2:ident)* ; )* }
+        gpu { $( $(#[$d3:meta])* $v3:ident $n3:ident $([$($a3:literal),+])? : $s3:expr ; )* }
+    ) => {
+        /// The size rule of buffer `b`.
+        pub fn size(b: Buf) -> Size {
+            match b {
+                $(Buf::$v1 => Size::Agents(std::mem::size_of::<$t1>()),)*
+                $(Buf::$v2 => Size::of(crate::buffers::Extent::$e2, std::mem::size_of::<$t2>()),)*
+                $(Buf::$v3 => $s3,)*
+            }
+        }
+
         /// The step's buffers (structure of arrays), sized once per run.
         pub(crate) struct Buffers {
-            $($(#[$doc])* pub(crate) $name: wgpu::Buffer,)*
+            $($(#[$d1])* pub(crate) $n1: wgpu::Buffer,)*
+            $($(#[$d2])* pub(crate) $n2: wgpu::Buffer,)*
+            $($(#[$d3])* pub(crate) $n3: wgpu::Buffer,)*
             /// The summation trees' block lists, one buffer per level (binding `blocks`).
             pub(crate) tree: Vec<wgpu::Buffer>,
             /// The clusters' trees (one per member and front lane), one buffer per level.
@@ -120,126 +175,55 @@ macro_rules! step_buffers {
                 front_tree: Vec<wgpu::Buffer>,
             ) -> Result<Self> {
                 Ok(Buffers {
-                    $($name: d.make(ctx, stringify!($name), $size)?,)*
+                    $($n1: d.make(ctx, Buf::$v1, size(Buf::$v1))?,)*
+                    $($n2: d.make(ctx, Buf::$v2, size(Buf::$v2))?,)*
+                    $($n3: d.make(ctx, Buf::$v3, size(Buf::$v3))?,)*
                     tree,
                     front_tree,
                     external_force: None,
                 })
             }
 
-            /// The buffer called `name` (a WGSL variable's name after [`buffer_name`]).
-            pub(crate) fn get(&self, name: &str) -> Option<&wgpu::Buffer> {
-                match name {
-                    $(stringify!($name) => Some(&self.$name),)*
-                    "external_force" => self.external_force.as_ref(),
-                    _ => None,
+            /// The buffer `b`.
+            pub(crate) fn get(&self, b: Buf) -> &wgpu::Buffer {
+                match b {
+                    $(Buf::$v1 => &self.$n1,)*
+                    $(Buf::$v2 => &self.$n2,)*
+                    $(Buf::$v3 => &self.$n3,)*
                 }
-            }
-
-            /// Every buffer, with its name.
-            pub(crate) fn all(&self) -> impl Iterator<Item = (&'static str, &wgpu::Buffer)> {
-                [$((stringify!($name), &self.$name),)*]
-                    .into_iter()
-                    .chain(self.tree.iter().chain(&self.front_tree).map(|b| ("blocks", b)))
-                    .chain(self.external_force.iter().map(|b| ("external_force", b)))
             }
         }
     };
 }
 
-step_buffers! {
-    /// `P`: the members' constants.
-    params: Size::Params,
-    /// `S`: the members' step values, written by the host stages.
-    step: Size::Step,
-    /// The member of every agent (ensembles).
-    member_of: Size::MemberOf,
-    /// Positions.
-    pos: Size::Agents(8),
-    /// Velocities.
-    vel: Size::Agents(8),
-    /// Classes.
-    class: Size::Agents(4),
-    /// Alert bits.
-    alert: Size::Agents(4),
-    /// Barrier-unit bits.
-    barrier: Size::Agents(4),
-    /// The ids at the start of the run.
-    orig_id: Size::Agents(4),
-    /// Detection flags of the step.
-    sensed: Size::Agents(4),
-    /// Total force of the step.
-    force: Size::Agents(8),
-    /// The bucket of every agent.
-    agent_bucket: Size::Agents(4),
-    /// Agents per bucket.
-    bucket_count: Size::Cells(4),
-    /// First entry of every bucket.
-    bucket_start: Size::CellsPlus1,
-    /// The bucket scan's per-workgroup totals.
-    block_sums: Size::ScanBlocks,
-    /// The scatter's cursors.
-    cursor: Size::Cells(4),
-    /// Agent ids in bucket order.
-    sorted_ids: Size::Agents(4),
-    /// The coarse occupancy table of detection and contact.
-    coarse: Size::Coarse,
-    /// Sensed defenders per grid bucket, then per coarse bucket (propagate's early exits).
-    flagged: Size::CellsAndCoarse,
-    /// Gather target of the renumbering.
-    scratch: Size::Agents(8),
-    /// The grid's entries in bucket order.
-    entries: Size::Agents(24),
-    /// The barrier selection's keys.
-    keys: Size::Defense(4),
-    /// The barrier selection's front lane of every defense agent.
-    sector: Size::Defense(4),
-    /// The clustered analysis: each agent's azimuth bin, then cluster.
-    front_of: Size::Agents(4),
-    /// Each barrier unit's target.
-    target: Size::Defense(4),
-    /// Each barrier unit's push.
-    push: Size::Defense(8),
-    /// The summation trees' partial sums.
-    partials: Size::Partials,
-    /// The threat reduction's counters.
-    counters: Size::Members(std::mem::size_of::<GpuCounters>()),
-    /// The radix select's histograms (per member and front lane).
-    hist: Size::Members(4 * RADIX_BINS * MAX_CLUSTERS),
-    /// The radix select's state (per member and front lane).
-    select_state: Size::Members(std::mem::size_of::<GpuSelect>() * MAX_CLUSTERS),
-    /// The front lanes' candidates (per member and lane).
-    lane_count: Size::Members(4 * MAX_CLUSTERS),
-    /// The centre of the perceived threats.
-    centroid: Size::Members(8),
-    /// The clustered analysis: the histogram of azimuth bins, then each bin's cluster.
-    azimuths: Size::Members(4 * 2 * CLUSTER_BINS),
-    /// The clustered analysis: each cluster's centre (per member and lane).
-    front_centre: Size::Members(8 * MAX_CLUSTERS),
-    /// The next selection round's histogram dispatch (0 workgroups once every member is done).
-    select_args: Size::Indirect,
-    /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.
-    select_grid: Size::DefenseGroups,
-    /// What the host stage reads: the slots of [`crate::step::Slot`].
-    readback: Size::Members(READBACK_PER_MEMBER),
-}
+step_buffers!(gpu_buffers);
 
-/// Bytes of the host stage's readback per member: sum of positions (8), spread
-/// sums (8), the clusters' sums of positions and spreads (8 per lane each),
-/// counters (64), the lanes' selection states (32 per lane).
-pub const READBACK_PER_MEMBER: usize =
-    8 + 8 + 2 * 8 * MAX_CLUSTERS + std::mem::size_of::<GpuCounters>() + std::mem::size_of::<GpuSelect>() * MAX_CLUSTERS;
+impl Buffers {
+    /// The buffer a WGSL variable binds (its name or an alias in the table;
+    /// `external_force` once set). `blocks` is bound by the passes themselves.
+    pub(crate) fn by_wgsl(&self, var: &str) -> Option<&wgpu::Buffer> {
+        match var {
+            "external_force" => self.external_force.as_ref(),
+            v => Buf::from_wgsl(v).map(|b| self.get(b)),
+        }
+    }
 
-/// The buffer a WGSL variable names: the same, except where WGSL cannot use
-/// the name (`class` is reserved; `barrier` and `target` are also entry points
-/// or builtins of their modules) and for the members' constants.
-pub(crate) fn buffer_name(var: &str) -> &str {
-    match var {
-        "agent_class" => "class",
-        "barrier_bits" => "barrier",
-        "target_id" => "target",
-        "P" | "member_params" => "params",
-        "S" | "member_steps" => "step",
-        v => v,
+    /// Every buffer, with its name.
+    pub(crate) fn all(&self) -> impl Iterator<Item = (&'static str, &wgpu::Buffer)> {
+        Buf::ALL
+            .iter()
+            .map(|&b| (b.name(), self.get(b)))
+            .chain(self.tree.iter().chain(&self.front_tree).map(|b| ("blocks", b)))
+            .chain(self.external_force.iter().map(|b| ("external_force", b)))
     }
 }
+
+/// The device bytes of the table's buffers for `c`, as allocated (a storage
+/// buffer at least 16 bytes, a multiple of 16; the memory estimate sums this).
+pub fn table_bytes(c: &Counts) -> u64 {
+    Buf::ALL.iter().map(|&b| size(b).bytes(c).0.max(16).next_multiple_of(16)).sum()
+}
+
+/// Bytes of the host stage's readback per member (the slots of [`Slot`]).
+pub const READBACK_PER_MEMBER: usize = Slot::PER_MEMBER;
+

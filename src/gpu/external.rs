@@ -21,13 +21,22 @@ impl GpuSim {
             return Ok(());
         };
         assert_eq!(f.len(), self.len(), "one external force per agent");
-        if self.buf.external_force.is_none() {
-            let n = self.len();
-            self.buf.external_force = Some(self.ctx.storage("external_force", (8 * n) as u64, n, 8)?);
+        let made = match &self.buf.external_force {
+            Some(buf) => {
+                self.ctx.queue.write_buffer(buf, 0, bytemuck::cast_slice(f));
+                false
+            }
+            None => {
+                let n = self.len();
+                let buf = self.ctx.storage("external_force", (std::mem::size_of::<Vec2>() * n) as u64, n, 8)?;
+                self.ctx.queue.write_buffer(&buf, 0, bytemuck::cast_slice(f));
+                self.buf.external_force = Some(buf);
+                true
+            }
+        };
+        if made {
             self.rebind("integrate")?;
         }
-        let buf = self.buf.external_force.as_ref().expect("created above");
-        self.ctx.queue.write_buffer(buf, 0, bytemuck::cast_slice(f));
         self.external = true;
         Ok(())
     }

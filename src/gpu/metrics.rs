@@ -7,7 +7,6 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::error::Result;
 use crate::gpu::bind::{bind_entry, reflected_module, Extent};
-use crate::gpu::buffers::buffer_name;
 use crate::gpu::reflect::Reflection;
 use crate::gpu::sim::{Bound, GpuSim};
 use crate::gpu::sort::GpuRadixSort;
@@ -172,7 +171,7 @@ impl Shared<'_> {
             "views" => Some(self.views),
             "sort_keys" => Some(sort_keys),
             "blocks" => Some(blocks),
-            v => self.sim.buf.get(buffer_name(v)),
+            v => self.sim.buf.by_wgsl(v),
         };
         bind_entry(&self.sim.ctx, self.m, entry, "the metrics or the simulation", lookup, extent)
     }

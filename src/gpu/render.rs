@@ -7,7 +7,6 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
 use crate::gpu::bind::{reflected_module, resolve, unbound};
-use crate::gpu::buffers::buffer_name;
 use crate::gpu::context::Bind;
 use crate::gpu::reflect::Reflection;
 use crate::gpu::GpuSim;
@@ -138,7 +137,7 @@ fn bind_group(
     let lookup = |var: &str| match var {
         "circles" => Some(circles),
         "V" => Some(view),
-        v => sim.buf.get(buffer_name(v)),
+        v => sim.buf.by_wgsl(v),
     };
     let (layout, bufs) = resolve(&refl.bindings(&ENTRIES)?, lookup)
         .map_err(|var| unbound("render", &var, "the renderer or the simulation"))?;

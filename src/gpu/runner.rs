@@ -8,7 +8,8 @@ use std::collections::HashMap;
 
 use crate::error::{Error, Result};
 use crate::gpu::bind::{resolve, unbound};
-use crate::gpu::buffers::{buffer_name, Buffers};
+use crate::buffers::{Buf, ElemKind};
+use crate::gpu::buffers::Buffers;
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
 use crate::gpu::sim::Bound;
@@ -31,18 +32,18 @@ pub(crate) struct Extents {
 /// One GPU operation of a pass, resolved against the run's buffers.
 pub(crate) enum Op {
     /// Zero these buffers.
-    Clear(Vec<&'static str>),
+    Clear(Vec<Buf>),
     /// A dispatch.
     Dispatch(Bound),
-    /// A dispatch over the workgroup counts in the named buffer.
-    Indirect(Bound, &'static str),
+    /// A dispatch over the workgroup counts in the buffer.
+    Indirect(Bound, Buf),
     /// A dispatch that cannot be bound yet (a buffer it needs is created later).
     Unbound { entry: &'static str, var: String },
     /// Copy the members' values into the readback.
     Save(Slot),
     /// For each per-agent array: gather it into `scratch` and copy it back
     /// (bytes per agent); then renumber the grid's ids.
-    Renumber(Vec<(Bound, &'static str, u64)>, Bound),
+    Renumber(Vec<(Bound, Buf, u64)>, Bound),
     /// Operations run when the condition holds.
     If(When, Vec<Op>),
     /// Operations repeated.
@@ -157,12 +158,14 @@ impl Builder<'_> {
     fn renumber(&self, module: &wgpu::ShaderModule, refl: &Reflection) -> Result<Op> {
         let scratch = &self.buf.scratch;
         let mut gathers = Vec::with_capacity(AGENT_ARRAYS.len());
-        for &(name, bytes) in AGENT_ARRAYS {
-            let array = self.buf.get(name).expect("every per-agent array has a buffer");
-            let (entry, src, dst) =
-                if bytes == 8 { ("reorder_vec2", "src2", "dst2") } else { ("reorder_u32", "src1", "dst1") };
+        for &a in AGENT_ARRAYS {
+            let array = self.buf.get(a.buf());
+            let (entry, src, dst) = match a.kind() {
+                ElemKind::Vector => ("reorder_vec2", "src2", "dst2"),
+                ElemKind::U32 => ("reorder_u32", "src1", "dst1"),
+            };
             match self.kernel(module, refl, entry, Some(Domain::Agents), &[(src, array), (dst, scratch)])? {
-                Op::Dispatch(b) => gathers.push((b, name, bytes as u64)),
+                Op::Dispatch(b) => gathers.push((b, a.buf(), a.bytes() as u64)),
                 _ => unreachable!("the renumbering binds only the step's buffers"),
             }
         }
@@ -183,8 +186,7 @@ impl Builder<'_> {
         with: &[(&str, &wgpu::Buffer)],
     ) -> Result<Op> {
         let iface = refl.entry(entry)?;
-        let lookup =
-            |var: &str| with.iter().find(|w| w.0 == var).map(|w| w.1).or_else(|| self.buf.get(buffer_name(var)));
+        let lookup = |var: &str| with.iter().find(|w| w.0 == var).map(|w| w.1).or_else(|| self.buf.by_wgsl(var));
         let (layout, bufs) = match resolve(&iface.bindings, lookup) {
             Ok(found) => found,
             Err(var) if var == "external_force" => return Ok(Op::Unbound { entry, var }),

@@ -11,7 +11,7 @@ use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::Grid;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
-use crate::gpu::buffers::Dims;
+use crate::gpu::buffers::{Counts, Dims};
 use crate::gpu::context::{groups, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
@@ -240,13 +240,15 @@ impl GpuSim {
             .map(|l| ctx.storage_init("front tree blocks", bytes_of(l), n))
             .collect::<Result<_>>()?;
         let dims = Dims {
-            n,
-            // Per-defender buffers are indexed by agent: up to the last member's defense.
-            def_end: members.iter().map(|m| m.range.start + m.range.n_defense).max().unwrap_or(0),
-            table,
-            coarse,
-            partials: plan.partials + front_plan.partials,
-            members: k,
+            c: Counts {
+                n,
+                // Per-defender buffers are indexed by agent: up to the last member's defense.
+                def_end: members.iter().map(|m| m.range.start + m.range.n_defense).max().unwrap_or(0),
+                table,
+                coarse,
+                partials: plan.partials + front_plan.partials,
+                members: k,
+            },
             mode,
             params: bytes_of(&params),
             member_of: bytes_of(&member_of),
@@ -311,9 +313,8 @@ impl GpuSim {
 
     /// Uploads the host copy of the agents.
     fn upload(&mut self) -> Result<()> {
-        for &(name, _) in AGENT_ARRAYS {
-            let b = self.buf.get(name).expect("every per-agent array has a buffer");
-            self.ctx.queue.write_buffer(b, 0, self.host.array_bytes(name));
+        for &a in AGENT_ARRAYS {
+            self.ctx.queue.write_buffer(self.buf.get(a.buf()), 0, self.host.bytes(a));
         }
         self.host_step = Some(self.step_index);
         self.ctx.check("uploading the agents")
@@ -330,10 +331,9 @@ impl GpuSim {
     /// The agents after the last step (read back from the GPU once per step at most).
     pub fn read_agents(&mut self) -> Result<&Agents> {
         if self.host_step != Some(self.step_index) {
-            for &(name, bytes) in AGENT_ARRAYS {
-                let b = self.buf.get(name).expect("every per-agent array has a buffer");
-                let raw = self.ctx.read(b, 0, (bytes * self.n) as u64)?;
-                self.host.array_bytes_mut(name).copy_from_slice(&raw);
+            for &a in AGENT_ARRAYS {
+                let raw = self.ctx.read(self.buf.get(a.buf()), 0, (a.bytes() * self.n) as u64)?;
+                self.host.bytes_mut(a).copy_from_slice(&raw);
             }
             self.host_step = Some(self.step_index);
         }

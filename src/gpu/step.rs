@@ -12,10 +12,10 @@ use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::{Error, Result};
-use crate::gpu::buffers::READBACK_PER_MEMBER;
 use crate::gpu::runner::{Op, PlanStage};
 use crate::gpu::sim::GpuSim;
 use crate::gpu::types::{GpuCounters, GpuSelect, GpuStep};
+use crate::buffers::ElemKind;
 use crate::params::{Analysis, DefenseModel};
 use crate::step::{Conditions, Extent, Host, Out, Pass, Slot};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
@@ -125,15 +125,13 @@ impl GpuSim {
     pub(crate) fn exec(&self, enc: &mut wgpu::CommandEncoder, ops: &[Op], cond: &Conditions) -> Result<()> {
         for op in ops {
             match op {
-                Op::Clear(names) => {
-                    for name in names {
-                        enc.clear_buffer(self.buf.get(name).expect("cleared buffers exist"), 0, None);
+                Op::Clear(bufs) => {
+                    for &b in bufs {
+                        enc.clear_buffer(self.buf.get(b), 0, None);
                     }
                 }
                 Op::Dispatch(b) => self.dispatch(enc, b),
-                Op::Indirect(b, args) => {
-                    self.dispatch_with(enc, b, Some(self.buf.get(args).expect("indirect arguments exist")))
-                }
+                Op::Indirect(b, args) => self.dispatch_with(enc, b, Some(self.buf.get(*args))),
                 Op::Unbound { entry, var } => {
                     return Err(Error::Internal {
                         message: format!("entry point {entry} ran before its buffer `{var}` was created"),
@@ -141,10 +139,9 @@ impl GpuSim {
                 }
                 Op::Save(slot) => self.save(enc, *slot),
                 Op::Renumber(gathers, ids) => {
-                    for (pass, name, bytes) in gathers {
+                    for &(ref pass, array, bytes) in gathers {
                         self.dispatch(enc, pass);
-                        let dst = self.buf.get(name).expect("every per-agent array has a buffer");
-                        enc.copy_buffer_to_buffer(&self.buf.scratch, 0, dst, 0, bytes * self.len() as u64);
+                        enc.copy_buffer_to_buffer(&self.buf.scratch, 0, self.buf.get(array), 0, bytes * self.len() as u64);
                     }
                     self.dispatch(enc, ids);
                 }
@@ -160,29 +157,14 @@ impl GpuSim {
         Ok(())
     }
 
-    /// Where a slot lies in the readback: (byte offset, bytes), for all members.
-    /// The clusters' sums follow the members' two sums (`cluster_centre` reads them there).
-    fn slot(&self, slot: Slot) -> (u64, u64) {
-        let k = self.members.len() as u64;
-        let l = MAX_CLUSTERS as u64;
-        let (c, s) = (std::mem::size_of::<GpuCounters>() as u64, std::mem::size_of::<GpuSelect>() as u64);
-        let counters = (16 + 16 * l) * k;
-        match slot {
-            Slot::SumPos => (0, 8 * k),
-            Slot::Spread => (8 * k, 8 * k),
-            Slot::FrontSums => (16 * k, 8 * l * k),
-            Slot::FrontSpread => ((16 + 8 * l) * k, 8 * l * k),
-            Slot::Counters => (counters, c * k),
-            Slot::Select => (counters + c * k, s * l * k),
-        }
-    }
-
-    /// Copies the members' values of `slot` into the readback.
+    /// Copies the members' values of `slot` into the readback (where [`Slot::range`] puts them).
     fn save(&self, enc: &mut wgpu::CommandEncoder, slot: Slot) {
-        let (at, bytes) = self.slot(slot);
+        let (at, bytes) = slot.range(self.members.len());
+        // The trees' final sums are `Vector`s of `partials`.
+        let sum = std::mem::size_of::<Vec2>() as u64;
         let (src, from) = match slot {
-            Slot::SumPos | Slot::Spread => (&self.buf.partials, 8 * self.finals),
-            Slot::FrontSums | Slot::FrontSpread => (&self.buf.partials, 8 * self.front_finals),
+            Slot::SumPos | Slot::Spread => (&self.buf.partials, sum * self.finals),
+            Slot::FrontSums | Slot::FrontSpread => (&self.buf.partials, sum * self.front_finals),
             Slot::Counters => (&self.buf.counters, 0),
             Slot::Select => (&self.buf.select_state, 0),
         };
@@ -192,17 +174,18 @@ impl GpuSim {
     /// Reads the host stage's readback: the step's one wait for the device.
     fn read_readback(&self) -> Result<Readback> {
         let k = self.members.len();
-        let raw = self.ctx.read(&self.buf.readback, 0, (READBACK_PER_MEMBER * k) as u64)?;
-        let part = |slot| {
-            let (at, bytes) = self.slot(slot);
-            &raw[at as usize..(at + bytes) as usize]
-        };
-        let sum_pos: &[Vec2] = bytemuck::cast_slice(part(Slot::SumPos));
-        let spread: &[Vec2] = bytemuck::cast_slice(part(Slot::Spread));
-        let counters: &[GpuCounters] = bytemuck::cast_slice(part(Slot::Counters));
-        let select: &[GpuSelect] = bytemuck::cast_slice(part(Slot::Select));
-        let front_sums: &[Vec2] = bytemuck::cast_slice(part(Slot::FrontSums));
-        let front_spread: &[Vec2] = bytemuck::cast_slice(part(Slot::FrontSpread));
+        let raw = self.ctx.read(&self.buf.readback, 0, (Slot::PER_MEMBER * k) as u64)?;
+        fn part<'r, T: bytemuck::Pod>(raw: &'r [u8], slot: Slot, k: usize) -> Result<&'r [T]> {
+            slot.values(raw, k).ok_or_else(|| Error::Internal {
+                message: format!("the readback's slot {slot:?} does not hold {k} members' values of its type"),
+            })
+        }
+        let sum_pos: &[Vec2] = part(&raw, Slot::SumPos, k)?;
+        let spread: &[Vec2] = part(&raw, Slot::Spread, k)?;
+        let counters: &[GpuCounters] = part(&raw, Slot::Counters, k)?;
+        let select: &[GpuSelect] = part(&raw, Slot::Select, k)?;
+        let front_sums: &[Vec2] = part(&raw, Slot::FrontSums, k)?;
+        let front_spread: &[Vec2] = part(&raw, Slot::FrontSpread, k)?;
         let lanes = |v: &[Vec2], m: usize| -> [Vec2; MAX_CLUSTERS] { std::array::from_fn(|l| v[m * MAX_CLUSTERS + l]) };
         Ok(Readback {
             sums: (0..k)
@@ -246,20 +229,19 @@ impl GpuSim {
     fn trace_pass(&self, trace: &mut Option<&mut Trace>, p: &Pass) -> Result<()> {
         let (n, n_def) = (self.len(), self.n_defense());
         let len = |e: Extent| if e == Extent::Defense { n_def } else { n };
-        let buffer = |name: &str| {
-            self.buf.get(name).ok_or_else(|| Error::Internal {
-                message: format!("pass {} traces `{name}`, which is not a buffer of the step", p.name),
-            })
-        };
         for out in p.traces {
             match *out {
-                Out::U32(name, e) => {
-                    let data = self.read_u32(buffer(name)?, len(e))?;
-                    record(trace, p.name, name, || TraceData::U32(data));
-                }
-                Out::Vec2(name, e) => {
-                    let data = self.read_vec2(buffer(name)?, len(e))?;
-                    record(trace, p.name, name, || TraceData::Vec2(data));
+                Out::Buf(b, e) => {
+                    let data = match b.kind() {
+                        Some(ElemKind::U32) => TraceData::U32(self.read_u32(self.buf.get(b), len(e))?),
+                        Some(ElemKind::Vector) => TraceData::Vec2(self.read_vec2(self.buf.get(b), len(e))?),
+                        None => {
+                            return Err(Error::Internal {
+                                message: format!("pass {} traces `{}`, which has no element type", p.name, b.name()),
+                            })
+                        }
+                    };
+                    record(trace, p.name, b.name(), || data);
                 }
                 Out::Grid => {
                     let raw = self.ctx.read(&self.buf.entries, 0, (std::mem::size_of::<GridEntry>() * n) as u64)?;
