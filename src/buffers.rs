@@ -36,6 +36,17 @@ pub enum Extent {
     Defense,
 }
 
+/// The sections of the buffer table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Section {
+    /// The agent state: uploaded, read back, renumbered, checkpointed where flagged.
+    State,
+    /// The per-step buffers both backends hold (per agent or per defense agent).
+    Member,
+    /// The GPU backend's own buffers.
+    Gpu,
+}
+
 /// The element types a state or member buffer may hold.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ElemKind {
@@ -254,6 +265,15 @@ macro_rules! buffer_ids {
                     $(stringify!($n2) $($(| $a2)+)? => Some(Buf::$v2),)*
                     $(stringify!($n3) $($(| $a3)+)? => Some(Buf::$v3),)*
                     _ => None,
+                }
+            }
+
+            /// Its section of the table.
+            pub const fn section(self) -> Section {
+                match self {
+                    $(Buf::$v1 => Section::State,)*
+                    $(Buf::$v2 => Section::Member,)*
+                    $(Buf::$v3 => Section::Gpu,)*
                 }
             }
 

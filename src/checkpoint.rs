@@ -80,7 +80,8 @@ pub fn scenario_identity(sc: &Scenario) -> (String, u64) {
 impl Checkpoint {
     /// The file's bytes.
     pub fn encode(&self) -> Vec<u8> {
-        let mut w = Writer(Vec::with_capacity(64 + self.agents.len() * 32 + self.rows.len() * 80));
+        let per_agent = crate::state::AgentArray::BYTES_PER_AGENT;
+        let mut w = Writer(Vec::with_capacity(64 + self.agents.len() * per_agent + self.rows.len() * 80));
         w.0.extend_from_slice(MAGIC);
         w.u32(VERSION);
         w.u32(self.step);
@@ -88,14 +89,11 @@ impl Checkpoint {
         w.str(&self.scenario_toml);
         w.str(&self.binary);
         w.str(&self.backend);
-        let a = &self.agents;
-        w.u64(a.n_defense as u64);
-        w.vec2s(&a.pos);
-        w.vec2s(&a.vel);
-        w.u32s(&a.class);
-        w.u32s(&a.alert);
-        w.u32s(&a.barrier);
-        w.u32s(&a.orig_id);
+        // The agents: the defense count, then the checkpointed arrays of the
+        // buffer table in its order (version 2: pos, vel, class, alert,
+        // barrier, orig_id; a test keeps the two equal).
+        w.u64(self.agents.n_defense as u64);
+        self.agents.encode_arrays(&mut w);
         let l = &self.leaders;
         // q_d, p_d, then each threat group's q_r, p_r; each group's waypoint
         // index with its remaining wait in the high word (one group, no wait:
@@ -280,21 +278,7 @@ impl Checkpoint {
         let binary = r.str()?;
         let backend = r.str()?;
         let n_defense = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
-        let agents = Agents {
-            n_defense,
-            pos: r.vec2s()?,
-            vel: r.vec2s()?,
-            class: r.u32s()?,
-            alert: r.u32s()?,
-            barrier: r.u32s()?,
-            orig_id: r.u32s()?,
-        };
-        let n = agents.len();
-        let lens =
-            [agents.vel.len(), agents.class.len(), agents.alert.len(), agents.barrier.len(), agents.orig_id.len()];
-        if n_defense > n || lens.iter().any(|&l| l != n) {
-            return Err(Truncated);
-        }
+        let agents = Agents::decode_arrays(r, n_defense)?;
         let lv = r.vec2s()?;
         let n_groups = lv.len().checked_sub(2).map(|n| n / 2).ok_or(Truncated)?;
         if lv.len() % 2 != 0 || n_groups == 0 || n_groups > MAX_THREAT_GROUPS {
@@ -419,4 +403,27 @@ fn decode_groups(
         row.groups.first_detected = first;
     }
     Ok(())
+}
+
+/// The agent arrays a checkpoint of [`VERSION`] holds, in order. The buffer
+/// table decides what is stored (its `checkpoint` rows); a row added to or
+/// taken from them changes the format, so a test ties this list to the table:
+/// change both and raise [`VERSION`] (files of the old version are then refused
+/// by their version number, with this binary's).
+const ARRAYS: &[&str] = &["pos", "vel", "class", "alert", "barrier", "orig_id"];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::state::AgentArray;
+
+    #[test]
+    fn the_format_version_follows_the_checkpointed_arrays() {
+        let stored: Vec<&str> = AgentArray::ALL.iter().filter(|a| a.checkpointed()).map(|a| a.name()).collect();
+        assert_eq!(
+            stored, ARRAYS,
+            "the buffer table's checkpointed arrays changed: update checkpoint::ARRAYS and raise checkpoint::VERSION"
+        );
+        assert_eq!(VERSION, 2);
+    }
 }

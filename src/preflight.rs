@@ -3,10 +3,13 @@
 //! is refused ([`Error::NotEnoughMemory`]) when that does not fit the memory
 //! available now.
 //!
-//! The estimates add up the actual buffer list, per agent and per table:
-//! [`cpu_host_bytes`] the CPU backend's agent arrays, grid and per-step
-//! buffers (`src/cpu/mod.rs`, `src/cpu/build_grid.rs`), [`gpu_device_bytes`]
-//! every storage buffer of `GpuSim::assemble` and of the metric reductions
+//! The estimates add up the buffer table ([`crate::buffers::step_buffers!`]:
+//! the agent state, the member buffers, the GPU's own) and what lies outside
+//! it, per agent and per table: [`cpu_host_bytes`] the CPU backend's agent
+//! arrays and member buffers from the table, its grid and its own scratch
+//! (`src/cpu/passes.rs`, `src/cpu/build_grid.rs`), [`gpu_device_bytes`] every
+//! buffer of the table by its size rule (`gpu::buffers::table_bytes`), the
+//! summation trees' blocks and the metric reductions' buffers
 //! (`src/gpu/metrics.rs`), [`gpu_host_bytes`] the GPU backend's host side
 //! (the host copy of the agents, the readback staging buffer and its copies).
 //! `tests/preflight.rs` checks them against `GpuSim::buffer_bytes` and the
@@ -25,11 +28,14 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::buffers::{Buf, Extent, Section, Vector};
 use crate::cpu::barrier::BarrierOut;
 use crate::cpu::build_grid::{Grid, GridEntry};
-use crate::cpu::reduce_threats::{tree_levels, REDUCE_WG};
+use crate::cpu::reduce_threats::tree_levels;
 use crate::error::{Error, Result};
-use crate::params::{CLUSTER_BINS, MAX_CLUSTERS};
+use crate::gpu::buffers::{table_bytes, Counts};
+use crate::params::MAX_CLUSTERS;
+use crate::state::AgentArray;
 use crate::scenario::Scenario;
 
 pub use crate::error::human_bytes;
@@ -46,9 +52,8 @@ pub fn enabled() -> bool {
     ENABLED.load(Ordering::SeqCst)
 }
 
-/// Bytes of the agent arrays per agent: pos, vel (vec2), class, alert,
-/// barrier, orig_id (u32).
-const AGENT_BYTES: u64 = 8 + 8 + 4 + 4 + 4 + 4;
+/// Bytes of the agent arrays per agent (the buffer table's state rows).
+const AGENT_BYTES: u64 = AgentArray::BYTES_PER_AGENT as u64;
 
 /// Bytes per agent of a snapshot while it is written: the CSV text (at most
 /// about 64 bytes a row, the capacity `output::snapshot_csv` reserves) and
@@ -82,13 +87,15 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
             + 4 * (2 * t + 1)
             + 4 * c
             + 4 * 3 * DENSE_CELLS_PER_AGENT * n;
-        // Member: sensed, force, new_state, the reorder scratch (the widest
-        // array, vec2), the clustered analysis' front_of (clustered only); per
-        // defender keys, sector, barrier_out, target, push and the metric
-        // scratch (radius, azimuth, two sort buffers).
-        let front_of = if sc.clustered() { 4 } else { 0 };
-        let step =
-            (4 + 8 + 16 + 8 + front_of) * n + (4 + 4 + std::mem::size_of::<BarrierOut>() as u64 + 4 + 8 + 16) * d;
+        // The member buffers of the table (those flagged `clustered` for the
+        // clustered analysis only); the CPU's own: new_state (a position and a
+        // velocity) and the reorder scratch (the widest agent array) per
+        // agent, barrier_out and the metric scratch (radius, azimuth, two sort
+        // buffers of f32) per defender.
+        let table = member_bytes(sc, n, d);
+        let own = (2 * size_of::<Vector>() + AgentArray::WIDEST) as u64 * n
+            + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
+        let step = table + own;
         let snapshots = if sc.output.snapshots.is_empty() { 0 } else { SNAPSHOT_BYTES * n };
         total += agents + grid + step + snapshots;
     }
@@ -97,6 +104,15 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
         total += members.iter().map(|sc| AGENT_BYTES * sizes(sc).0).sum::<u64>();
     }
     total
+}
+
+/// Host bytes of the table's member buffers of one member (`n` agents, `d`
+/// defenders), as the CPU backend allocates them.
+fn member_bytes(sc: &Scenario, n: u64, d: u64) -> u64 {
+    let rows = Buf::ALL.iter().filter(|b| b.section() == Section::Member && (!b.clustered_only() || sc.clustered()));
+    rows.filter_map(|b| Some((b.kind()?, b.extent()?)))
+        .map(|(kind, extent)| kind.bytes() as u64 * if extent == Extent::Defense { d } else { n })
+        .sum()
 }
 
 /// A storage buffer's allocated size (`GpuContext::storage`: at least 16, a multiple of 16).
@@ -128,33 +144,20 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     let table: u64 = lens.iter().map(|&l| Grid::table_size(l as usize) as u64).sum();
     let coarse: u64 = lens.iter().map(|&l| Grid::coarse_size(l as usize) as u64).sum();
     let def_end = n - lens.last().copied().unwrap_or(0) + defs.last().copied().unwrap_or(0);
-    let rw = REDUCE_WG as u64;
     let (t0, member_partials) = trees(&lens);
     // The clusters' trees: one per member and front lane, after the members' in `partials`.
     let lanes: Vec<u64> = lens.iter().flat_map(|&l| std::iter::repeat_n(l, MAX_CLUSTERS)).collect();
     let partials = member_partials + trees(&lanes).1;
-    let mut b = 0;
-    // pos, vel, scratch, force (vec2); class, alert, barrier, sensed,
-    // agent_bucket, sorted_ids, orig_id, member_of, front_of (u32); entries.
-    b += 4 * buf(8 * n) + 9 * buf(4 * n) + buf(24 * n);
-    // bucket_count, cursor; bucket_start; block_sums; coarse; flagged (fine and coarse buckets).
-    b += buf(4 * table) * 2 + buf(4 * (table + 1)) + buf(4 * table.div_ceil(rw)) + buf(4 * coarse);
-    b += buf(4 * (table + coarse));
-    // keys, sector, target (u32); push (vec2).
-    b += 3 * buf(4 * def_end) + buf(8 * def_end);
-    let counters = size_of::<crate::gpu::types::GpuCounters>() as u64;
-    let lanes_k = MAX_CLUSTERS as u64 * k;
-    b += buf(8 * partials) + buf(counters * k) + buf(4 * 256 * lanes_k);
-    // Per member: constants (P), step values (S), the lanes' selection states
-    // and candidate counts, the centroid, the azimuth histogram and labels, the
-    // clusters' centres and the host stage's readback.
-    let per = |t: usize| buf(t as u64 * k);
-    use crate::gpu::types::{GpuParams, GpuSelect, GpuStep};
-    b += per(size_of::<GpuParams>()) + per(size_of::<GpuStep>()) + per(size_of::<GpuSelect>() * MAX_CLUSTERS);
-    b += per(4 * MAX_CLUSTERS) + per(8) + per(8 * CLUSTER_BINS) + per(8 * MAX_CLUSTERS);
-    b += per(crate::gpu::buffers::READBACK_PER_MEMBER);
-    // The selection rounds' indirect arguments and full grid.
-    b += 2 * buf(16);
+    // Every buffer of the table, by its size rule.
+    let counts = Counts {
+        n: n as usize,
+        def_end: def_end as usize,
+        table: table as usize,
+        coarse: coarse as usize,
+        partials: partials as usize,
+        members: k as usize,
+    };
+    let mut b = table_bytes(&counts);
     // The sim's tree blocks: one buffer per level, members' and clusters'.
     b += tree_level_buffers(&lens) + tree_level_buffers(&lanes);
     // Metrics: partials (four vec4 trees), counters, results, sort keys, views, tree blocks.
