@@ -139,8 +139,10 @@ impl Checkpoint {
         if bytes.len() < MAGIC.len() + 12 || &bytes[..8] != MAGIC {
             return Err(bad("not a skinswarm checkpoint (bad magic)"));
         }
-        let (body, tail) = bytes.split_at(bytes.len() - 8);
-        if fnv1a64(body) != u64::from_le_bytes(tail.try_into().expect("8 bytes")) {
+        let Some((body, tail)) = bytes.split_last_chunk::<8>() else {
+            return Err(bad("truncated"));
+        };
+        if fnv1a64(body) != u64::from_le_bytes(*tail) {
             return Err(bad("the checksum does not match: the file is truncated or damaged"));
         }
         let mut r = Reader::new(body, 8);

@@ -131,6 +131,22 @@ fn a_checkpoint_round_trips_and_refuses_damage() {
     assert!(stderr(&o).contains("checkpoint.bin") && stderr(&o).contains("truncated or damaged"), "{}", stderr(&o));
 }
 
+/// A checkpoint written by main before the buffer table (376402e; `run
+/// scenarios/two_fronts.toml --backend cpu --steps 20 --checkpoint-every 10`:
+/// two threat groups, so the groups' section too) still reads, and writes back
+/// byte for byte: generating the checkpoint's agent arrays from the table kept
+/// the format (version 2).
+#[test]
+fn a_checkpoint_of_the_format_on_disk_reads_and_writes_back_byte_for_byte() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v2.bin");
+    let bytes = std::fs::read(&path).unwrap();
+    let ck = Checkpoint::decode(&bytes, &path).unwrap();
+    let sc = Scenario::load(&scenario("two_fronts.toml"), &[]).unwrap();
+    assert_eq!((ck.step, ck.rows.len(), ck.leaders.n_groups), (20, 20, 2));
+    assert_eq!((ck.agents.n_defense, ck.agents.n_threat()), (sc.n_defense(), sc.n_threat()));
+    assert!(ck.encode() == bytes, "the re-encoded checkpoint differs from the file");
+}
+
 #[test]
 fn resume_refuses_another_scenario_or_fewer_steps() {
     let tmp = tempfile::tempdir().unwrap();

@@ -284,6 +284,24 @@ impl Member {
     }
 }
 
+/// Every buffer a pass traces is flagged `traced` in the table (so both
+/// backends hold it): checked when compiling.
+const _: () = {
+    let mut i = 0;
+    while i < STEP.len() {
+        if let Stage::Pass(p) = &STEP[i] {
+            let mut j = 0;
+            while j < p.traces.len() {
+                if let Out::Buf(b, _) = p.traces[j] {
+                    assert!(b.traced(), "a pass traces a buffer that is not flagged `traced` in the buffer table");
+                }
+                j += 1;
+            }
+        }
+        i += 1;
+    }
+};
+
 /// Records what `verify` traces after pass `p`.
 fn trace_pass(t: &mut Trace, p: &Pass, s: &CpuStep<'_, '_>) {
     let n_def = s.a.n_defense;

@@ -18,7 +18,6 @@ use crate::kernel::params::GpuParams;
 use crate::scenario::Scenario;
 use crate::state::{AgentSlices, Leaders, MemberRange};
 use crate::step::when::Conditions;
-use crate::step::{Out, Stage, STEP};
 
 /// The CPU buffers from the `member` rows of the buffer table
 /// ([`crate::buffers::step_buffers!`]): [`MemberBuffers`] gets a field per row
@@ -80,24 +79,6 @@ macro_rules! member_buffers {
 }
 
 step_buffers!(member_buffers);
-
-/// Every buffer a pass traces is flagged `traced` in the table (so both
-/// backends hold it): checked when compiling.
-const _: () = {
-    let mut i = 0;
-    while i < STEP.len() {
-        if let Stage::Pass(p) = &STEP[i] {
-            let mut j = 0;
-            while j < p.traces.len() {
-                if let Out::Buf(b, _) = p.traces[j] {
-                    assert!(b.traced(), "a pass traces a buffer that is not flagged `traced` in the buffer table");
-                }
-                j += 1;
-            }
-        }
-        i += 1;
-    }
-};
 
 /// One member's step as its passes see it.
 pub struct CpuStep<'s, 'a> {

@@ -224,6 +224,4 @@ pub fn table_bytes(c: &Counts) -> u64 {
     Buf::ALL.iter().map(|&b| size(b).bytes(c).0.max(16).next_multiple_of(16)).sum()
 }
 
-/// Bytes of the host stage's readback per member (the slots of [`Slot`]).
-pub const READBACK_PER_MEMBER: usize = Slot::PER_MEMBER;
 

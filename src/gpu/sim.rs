@@ -11,6 +11,7 @@ use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::Grid;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
+use crate::buffers::Buf;
 use crate::gpu::buffers::{Counts, Dims};
 use crate::gpu::context::{groups, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
@@ -80,19 +81,13 @@ fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
 }
 
 /// The largest storage buffer a simulation of `n` agents needs: (name, bytes),
-/// with the sizes used by [`GpuSim::from_state`] and the metric reductions.
+/// by the buffer table's size rules (one member of `n` agents; the trees'
+/// partial sums, a few per 256 agents, left out) and the metric reductions'
+/// sort keys.
 fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
-    let table = Grid::table_size(n) as u64;
-    let n = n as u64;
-    [
-        ("entries", 24 * n),
-        ("pos", 8 * n),
-        ("bucket_start", 4 * (table + 1)),
-        ("coarse", 4 * Grid::coarse_size(n as usize) as u64),
-        ("sort keys", 8 * n),
-    ]
-    .into_iter()
-    .max_by_key(|&(_, b)| b)
+    let c = Counts { n, def_end: n, table: Grid::table_size(n), coarse: Grid::coarse_size(n), partials: 0, members: 1 };
+    let table = Buf::ALL.iter().map(|&b| (b.name(), crate::gpu::buffers::size(b).bytes(&c).0));
+    table.chain([("sort keys", 8 * n as u64)]).max_by_key(|&(_, b)| b)
 }
 
 /// Timestamp queries available per profiling round (two per pass).
