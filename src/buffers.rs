@@ -404,6 +404,14 @@ mod tests {
     }
 
     #[test]
+    fn the_guide_shows_a_row_of_the_table() {
+        // docs/developing.md, "Buffers, declared once", quotes this row.
+        let row = "Force force: Vector [Agents] = Vector::ZERO, traced;";
+        assert!(include_str!("buffers.rs").lines().any(|l| l.trim() == row));
+        assert!(include_str!("../docs/developing.md").lines().any(|l| l.trim() == row), "update docs/developing.md");
+    }
+
+    #[test]
     fn traced_buffers_have_an_element_type() {
         for &b in Buf::ALL {
             assert!(!b.traced() || (b.kind().is_some() && b.extent().is_some()), "{b:?}");

@@ -407,17 +407,17 @@ fn decode_groups(
     Ok(())
 }
 
-/// The agent arrays a checkpoint of [`VERSION`] holds, in order. The buffer
-/// table decides what is stored (its `checkpoint` rows); a row added to or
-/// taken from them changes the format, so a test ties this list to the table:
-/// change both and raise [`VERSION`] (files of the old version are then refused
-/// by their version number, with this binary's).
-const ARRAYS: &[&str] = &["pos", "vel", "class", "alert", "barrier", "orig_id"];
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::state::AgentArray;
+
+    /// The agent arrays a checkpoint of [`VERSION`] holds, in order. The buffer
+    /// table decides what is stored (its `checkpoint` rows); a row added to or
+    /// taken from them changes the format: change this list with it and raise
+    /// [`VERSION`] (files of the old version are then refused by their version
+    /// number, with this binary's).
+    const ARRAYS: &[&str] = &["pos", "vel", "class", "alert", "barrier", "orig_id"];
 
     #[test]
     fn the_format_version_follows_the_checkpointed_arrays() {

@@ -35,8 +35,8 @@ use crate::cpu::reduce_threats::tree_levels;
 use crate::error::{Error, Result};
 use crate::gpu::buffers::{table_bytes, Counts};
 use crate::params::MAX_CLUSTERS;
-use crate::state::AgentArray;
 use crate::scenario::Scenario;
+use crate::state::AgentArray;
 
 pub use crate::error::human_bytes;
 
@@ -93,8 +93,8 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
         // agent, barrier_out and the metric scratch (radius, azimuth, two sort
         // buffers of f32) per defender.
         let table = member_bytes(sc, n, d);
-        let own = (2 * size_of::<Vector>() + AgentArray::WIDEST) as u64 * n
-            + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
+        let own =
+            (2 * size_of::<Vector>() + AgentArray::WIDEST) as u64 * n + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
         let step = table + own;
         let snapshots = if sc.output.snapshots.is_empty() { 0 } else { SNAPSHOT_BYTES * n };
         total += agents + grid + step + snapshots;

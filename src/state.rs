@@ -6,8 +6,8 @@
 
 use glam::Vec2;
 
-pub use crate::buffers::{AgentArray, Vector};
 use crate::buffers::{has_flag, step_buffers, Element};
+pub use crate::buffers::{AgentArray, Vector};
 use crate::codec::{Reader, Truncated, Writer};
 use crate::params::{ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::rng::{uniform01, Purpose};

@@ -223,5 +223,3 @@ impl Buffers {
 pub fn table_bytes(c: &Counts) -> u64 {
     Buf::ALL.iter().map(|&b| size(b).bytes(c).0.max(16).next_multiple_of(16)).sum()
 }
-
-

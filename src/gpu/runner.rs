@@ -6,9 +6,9 @@
 
 use std::collections::HashMap;
 
+use crate::buffers::{Buf, ElemKind};
 use crate::error::{Error, Result};
 use crate::gpu::bind::{resolve, unbound};
-use crate::buffers::{Buf, ElemKind};
 use crate::gpu::buffers::Buffers;
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;

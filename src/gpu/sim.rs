@@ -8,10 +8,10 @@
 use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
+use crate::buffers::Buf;
 use crate::cpu::build_grid::Grid;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
-use crate::buffers::Buf;
 use crate::gpu::buffers::{Counts, Dims};
 use crate::gpu::context::{groups, GpuContext, Members, Pass};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};

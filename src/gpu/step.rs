@@ -8,6 +8,7 @@
 use glam::Vec2;
 
 use crate::analysis::{analyse, ThreatAnalysis};
+use crate::buffers::{ElemKind, Vector};
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
@@ -15,7 +16,6 @@ use crate::error::{Error, Result};
 use crate::gpu::runner::{Op, PlanStage};
 use crate::gpu::sim::GpuSim;
 use crate::gpu::types::{GpuCounters, GpuSelect, GpuStep};
-use crate::buffers::ElemKind;
 use crate::params::{Analysis, DefenseModel};
 use crate::step::{Conditions, Extent, Host, Out, Pass, Slot};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
@@ -141,7 +141,13 @@ impl GpuSim {
                 Op::Renumber(gathers, ids) => {
                     for &(ref pass, array, bytes) in gathers {
                         self.dispatch(enc, pass);
-                        enc.copy_buffer_to_buffer(&self.buf.scratch, 0, self.buf.get(array), 0, bytes * self.len() as u64);
+                        enc.copy_buffer_to_buffer(
+                            &self.buf.scratch,
+                            0,
+                            self.buf.get(array),
+                            0,
+                            bytes * self.len() as u64,
+                        );
                     }
                     self.dispatch(enc, ids);
                 }
@@ -161,7 +167,7 @@ impl GpuSim {
     fn save(&self, enc: &mut wgpu::CommandEncoder, slot: Slot) {
         let (at, bytes) = slot.range(self.members.len());
         // The trees' final sums are `Vector`s of `partials`.
-        let sum = std::mem::size_of::<Vec2>() as u64;
+        let sum = std::mem::size_of::<Vector>() as u64;
         let (src, from) = match slot {
             Slot::SumPos | Slot::Spread => (&self.buf.partials, sum * self.finals),
             Slot::FrontSums | Slot::FrontSpread => (&self.buf.partials, sum * self.front_finals),
