@@ -14,8 +14,10 @@
 //!   ([`Buf::traced`]);
 //! - the memory estimate (`crate::preflight` sums the table's sizes).
 //!
-//! A row is `Variant name ["wgsl alias", ..]: type ...;` with its doc comment.
-//! Element types of the `state` and `member` sections are [`Element`]s;
+//! A row is `Variant name ["wgsl alias", ..]: type ...;` with its doc comment:
+//! a `state` row gives its initial value by agent index (`|i| ..`), a `member`
+//! row its extent (`[Agents]` or `[Defense]`) and initial value. Element types
+//! of the `state` and `member` sections are [`Element`]s;
 //! the `gpu` section gives a size rule (`gpu::buffers::Size`) instead, resolved
 //! where the GPU buffers are made. Flags: `checkpoint` (state only: stored in
 //! a checkpoint, else restarted from its initial value on resume), `traced`
@@ -107,20 +109,20 @@ macro_rules! step_buffers {
         $consumer! {
             state {
                 /// Positions.
-                Pos pos: Vector = Vector::ZERO, checkpoint, traced;
+                Pos pos: Vector = |_| Vector::ZERO, checkpoint, traced;
                 /// Velocities.
-                Vel vel: Vector = Vector::ZERO, checkpoint, traced;
+                Vel vel: Vector = |_| Vector::ZERO, checkpoint, traced;
                 /// Defense class 0..3, or `THREAT_CLASS` plus the threat group for
                 /// threat agents (`class` is reserved in WGSL).
-                Class class ["agent_class"]: u32 = 0, checkpoint;
+                Class class ["agent_class"]: u32 = |_| 0, checkpoint;
                 /// Alert bit `I_i` (0 or 1; always 0 for threats). Sticky.
-                Alert alert: u32 = 0, checkpoint, traced;
+                Alert alert: u32 = |_| 0, checkpoint, traced;
                 /// Barrier-unit bit `I_barrier` of the current step (`barrier` is
                 /// also an entry point of its module).
-                Barrier barrier ["barrier_bits"]: u32 = 0, checkpoint, traced;
+                Barrier barrier ["barrier_bits"]: u32 = |_| 0, checkpoint, traced;
                 /// The id each agent had at the start of the run (agents are
                 /// renumbered when the state is reordered by cell; outputs use these ids).
-                OrigId orig_id: u32 = 0, checkpoint;
+                OrigId orig_id: u32 = |i| i as u32, checkpoint;
             }
             member {
                 /// Detection flags of the step.

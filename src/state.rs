@@ -45,9 +45,10 @@ macro_rules! agent_arrays {
 
         impl Agents {
             /// `n` agents, the first `n_defense` of them defense, every array at
-            /// its initial value (the table's).
+            /// the table's initial value (at rest, no alerts, class 0, each its
+            /// own id); a test sets what it needs with `Agents { pos, ..filled }`.
             pub fn filled(n: usize, n_defense: usize) -> Agents {
-                Agents { n_defense, $($name: vec![$init; n],)* }
+                Agents { n_defense, $($name: (0..n).map($init).collect(),)* }
             }
 
             /// The array `a` as bytes.
@@ -92,7 +93,7 @@ macro_rules! agent_arrays {
                 }
                 Ok(Agents {
                     n_defense,
-                    $($name: if has_flag!(checkpoint [$($flag)*]) { $name } else { vec![$init; n] },)*
+                    $($name: if has_flag!(checkpoint [$($flag)*]) { $name } else { (0..n).map($init).collect() },)*
                 })
             }
 
@@ -338,10 +339,6 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
             }
         })
         .collect();
-    // The rest at the table's initial values (at rest, no alerts).
-    let mut a = Agents::filled(n, n_def);
-    a.pos = pos;
-    a.class = class;
-    a.orig_id = (0..n as u32).collect();
-    a
+    // The rest at the table's initial values (at rest, no alerts, each its own id).
+    Agents { pos, class, ..Agents::filled(n, n_def) }
 }

@@ -158,13 +158,9 @@ fn barrier_repulsion_conserves_the_pair_momentum_exactly() {
     sc.defense.v_max = 0.0;
     sc.threat.v_max = 0.0;
     let agents = Agents {
-        n_defense: 1,
         pos: vec![Vec2::new(40.0, 0.0), Vec2::new(60.0, 0.0)],
-        vel: vec![Vec2::ZERO; 2],
         class: vec![OUTER as u32, THREAT_CLASS],
-        alert: vec![0; 2],
-        barrier: vec![0; 2],
-        orig_id: vec![0, 1],
+        ..Agents::filled(2, 1)
     };
     let mut sim = CpuSim::from_state(&sc, agents, Leaders::initial(&sc));
     let an = sim.step()[0];

@@ -66,7 +66,7 @@ fn agents_at(sc: &Scenario, pos: Vec<Vec2>, vel: Vec<Vec2>, alert: Vec<u32>) -> 
     class.extend(std::iter::repeat_n(THREAT_CLASS, sc.n_threat()));
     let n = class.len();
     assert_eq!(pos.len(), n);
-    Agents { n_defense: sc.n_defense(), pos, vel, class, alert, barrier: vec![0; n], orig_id: (0..n as u32).collect() }
+    Agents { pos, vel, class, alert, ..Agents::filled(n, sc.n_defense()) }
 }
 
 /// Deterministic pseudo-random number in [0, 1).

@@ -37,7 +37,6 @@ fn known_state() -> (Scenario, Agents, Leaders) {
     sc.render.camera_center = Some([0.0, 0.0]);
     sc.render.camera_width = 200.0;
     let agents = Agents {
-        n_defense: 4,
         pos: vec![
             Vec2::new(-12.0, 0.0),
             Vec2::new(0.0, 25.0),
@@ -50,7 +49,7 @@ fn known_state() -> (Scenario, Agents, Leaders) {
         class: vec![0, 1, 2, 2, THREAT_CLASS, THREAT_CLASS],
         alert: vec![0, 0, 1, 0, 0, 0],
         barrier: vec![0, 0, 0, 1, 0, 0],
-        orig_id: (0..6).collect(),
+        ..Agents::filled(6, 4)
     };
     let mut leaders = Leaders::initial(&sc);
     leaders.threat[0].q = Vec2::new(90.0, 60.0);

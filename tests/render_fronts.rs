@@ -88,15 +88,7 @@ fn known_state() -> (Scenario, Agents, Leaders) {
     barrier.extend([0, 0]);
     let mut class = vec![2; MAX_CLUSTERS];
     class.extend([THREAT_CLASS, THREAT_CLASS + 1]);
-    let agents = Agents {
-        n_defense: MAX_CLUSTERS,
-        pos,
-        vel: vec![Vec2::X; n],
-        class,
-        alert: vec![0; n],
-        barrier,
-        orig_id: (0..n as u32).collect(),
-    };
+    let agents = Agents { pos, vel: vec![Vec2::X; n], class, barrier, ..Agents::filled(n, MAX_CLUSTERS) };
     let mut leaders = Leaders::initial(&sc);
     leaders.q_d = Vec2::new(0.0, -80.0);
     (sc, agents, leaders)

@@ -181,7 +181,7 @@ impl GpuSim {
     fn read_readback(&self) -> Result<Readback> {
         let k = self.members.len();
         let raw = self.ctx.read(&self.buf.readback, 0, (Slot::PER_MEMBER * k) as u64)?;
-        fn part<'r, T: bytemuck::Pod>(raw: &'r [u8], slot: Slot, k: usize) -> Result<&'r [T]> {
+        fn part<T: bytemuck::Pod>(raw: &[u8], slot: Slot, k: usize) -> Result<&[T]> {
             slot.values(raw, k).ok_or_else(|| Error::Internal {
                 message: format!("the readback's slot {slot:?} does not hold {k} members' values of its type"),
             })
