@@ -27,7 +27,7 @@ fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
         let r = P.pair_r[k][l];
         let ev = e.pos - p;
         // Cheap reject before the square root (see the CPU twin).
-        if (dot(ev, ev) > r * r * 1.000001) { continue; }
+        if (dot(ev, ev) > r * r * RANGE_SLACK) { continue; }
         let z = length(ev);
         if (z >= r) { continue; }
         f = f + P.c1a[k][l] * phi_skin(z, d, r) * soft_core(z, P.eps) * ev;

@@ -1,41 +1,10 @@
-// common.wgsl: structs shared with Rust (src/kernel/params.rs, src/gpu/types.rs; a test compares
+// common.wgsl: structs shared with Rust (src/gpu/types.rs; a test compares
 // their layouts through naga) and the model's equations (twins of
 // src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER,
 // THREAT_CLASS, MAX_THREAT_GROUPS, NO_TARGET, CLUSTER_BINS, MAX_CLUSTERS,
-// NO_CLUSTER and the azimuth bins' edges BIN_EDGES are prepended from Rust.
-
-struct Law {
-    a: f32, b: f32, eps: f32, h: f32,
-    c1: f32, c2: f32, distance: u32, navigation: u32,
-}
-
-// One threat group's constants (GpuThreat).
-struct ThreatGroup {
-    law: Law,
-    mass: f32, v_max: f32, r: f32, r_alpha: f32,
-    d_alpha: f32, d: f32, _pad0: u32, _pad1: u32,
-}
-
-struct Params {
-    n_total: u32, n_defense: u32, mask: u32, adaptive: u32,
-    cell_size: f32, inv_cell: f32, dt: f32, eps: f32,
-    d: vec4<f32>, r: vec4<f32>, mass: vec4<f32>, rho_threat: vec4<f32>,
-    r_target: vec4<f32>, c1g: vec4<f32>, c2g: vec4<f32>, pair_query: vec4<f32>,
-    pair_d: array<vec4<f32>, 3>, pair_r: array<vec4<f32>, 3>,
-    c1a: array<vec4<f32>, 3>, c2a: array<vec4<f32>, 3>,
-    os_def_r: vec4<f32>, os_def_r_alpha: vec4<f32>, os_def_d_alpha: vec4<f32>, os_def_d: vec4<f32>,
-    a: f32, b: f32, lambda: f32, exponent: u32,
-    alignment: u32, bump_h: f32, alpha_gamma: f32, v_max_defense: f32,
-    skin_enabled: u32, f_scale: f32, w_skin: f32, a_fine: f32,
-    xi_base: f32, k_damp: f32, f_tan: f32, f_base: f32,
-    f_max: f32, rho_repel: f32, repel_cutoff: f32, k_contact: f32,
-    r_max: f32, d_max: f32, rho_threat_max: f32, coarse_inv: f32,
-    coarse_mask: u32, first: u32, n_all: u32, table_start: u32,
-    coarse_start: u32, table_all: u32, n_threat_groups: u32, analysis: u32,
-    defense_law: Law,
-    threat: array<ThreatGroup, MAX_THREAT_GROUPS>,
-    cluster_gap: u32, max_clusters: u32, _pad0: u32, _pad1: u32,
-}
+// NO_CLUSTER, RANGE_SLACK, the azimuth bins' edges BIN_EDGES and the
+// structs Params, Law and ThreatGroup (declared once in src/kernel/params.rs)
+// are prepended from Rust (src/gpu/shader.rs).
 
 struct Step {
     q_d: vec2<f32>, p_d: vec2<f32>,

@@ -46,7 +46,7 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         if ((j < P.n_defense) != defense || j == i || (!defense && agent_class[j] != ci)) { continue; }
         let ev = e.pos - p;
         // Cheap reject before the square root (see the CPU twin).
-        if (dot(ev, ev) > r * r * 1.000001) { continue; }
+        if (dot(ev, ev) > r * r * RANGE_SLACK) { continue; }
         let z = length(ev);
         if (z >= r) { continue; }
         let pa = os_pair(z, law, r, r_alpha, d_alpha, d);

@@ -96,8 +96,8 @@ fn barrier_histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgro
     // The bits above the byte counted are fixed (none in the first round).
     var mask_hi = 0u;
     var mask_lo = 0u;
-    if (st.shift < 56u) {
-        let s = st.shift + 8u;
+    if (st.shift < FIRST_SHIFT) {
+        let s = st.shift + RADIX_BITS;
         if (s >= 32u) {
             mask_hi = 0xffffffffu << (s - 32u);
         } else {
@@ -112,9 +112,9 @@ fn barrier_histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgro
     }
     var byte: u32;
     if (st.shift >= 32u) {
-        byte = (hi >> (st.shift - 32u)) & 0xffu;
+        byte = (hi >> (st.shift - 32u)) & (RADIX_BINS - 1u);
     } else {
-        byte = (lo >> st.shift) & 0xffu;
+        byte = (lo >> st.shift) & (RADIX_BINS - 1u);
     }
     atomicAdd(&hist[RADIX_BINS * m + byte], 1u);
 }
@@ -181,7 +181,7 @@ fn barrier_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         var st: Select;
         st.prefix_hi = 0u;
         st.prefix_lo = 0u;
-        st.shift = 56u;
+        st.shift = FIRST_SHIFT;
         st.need = n;
         // Nothing to select, or everything: the threshold 0 is already right.
         st.done = select(0u, 1u, n == 0u || n == candidates);
@@ -236,7 +236,7 @@ fn barrier_select(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
         if (h == next.need || st.shift == 0u) {
             next.done = 1u;
         } else {
-            next.shift = st.shift - 8u;
+            next.shift = st.shift - RADIX_BITS;
             need_round();
         }
         select_state[m] = next;

@@ -144,7 +144,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
     b += 3 * buf(4 * def_end) + buf(8 * def_end);
     let counters = size_of::<crate::gpu::types::GpuCounters>() as u64;
     let lanes_k = MAX_CLUSTERS as u64 * k;
-    b += buf(8 * partials) + buf(counters * k) + buf(4 * 256 * lanes_k);
+    b += buf(8 * partials) + buf(counters * k) + buf(4 * crate::cpu::select_barrier::RADIX_BINS as u64 * lanes_k);
     // Per member: constants (P), step values (S), the lanes' selection states
     // and candidate counts, the centroid, the azimuth histogram and labels, the
     // clusters' centres and the host stage's readback.

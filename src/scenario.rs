@@ -9,6 +9,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::params::decl::{self, param_table};
 use crate::params::*;
 
 pub mod input;
@@ -20,33 +21,24 @@ pub use input::Overrides;
 pub(crate) use keys::{apply_override, with_line};
 pub use keys::{key_line, value_at};
 
-/// Output options stored with the scenario.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default, deny_unknown_fields)]
-pub struct OutputParams {
-    /// Steps at which agent snapshots are written (0 is the initial state). Default: none.
-    pub snapshots: Vec<u32>,
+param_table! {
+    /// Output options stored with the scenario.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    pub struct OutputParams [o] {
+        snapshots: Vec<u32> = Vec::new(), code("[0, steps]"), "", choice, "Steps at which agent snapshots are written (0 is the initial state)";
+    }
 }
 
-/// Scaling of a scenario to another number of agents (`[scale]`, or `--scale N`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default, deny_unknown_fields)]
-pub struct ScaleParams {
-    /// Total agents (both groups) to scale to; 0 keeps the scenario as written.
-    /// Class proportions are kept; ring radii, layer width, placement radii, the
-    /// core radius and the threat's path (about `q_d`) scale by sqrt(N / N0), so
-    /// the density stays constant. Interaction and sensing ranges do not scale
-    /// (they are the agents' own), so the cost per agent-step stays constant.
-    pub agents: u64,
-    /// How the threat's path scales: `scaled` (the default: every waypoint's
-    /// distance from `q_d` times sqrt(N / N0), so the threat travels that much
-    /// longer to arrive) or `keep_gap` (a waypoint beyond the reach, the defense's
-    /// extent, the larger of its outer ring and its placement radius, plus the
-    /// threat swarm's placement radius, keeps its distance beyond it while the
-    /// reach grows by sqrt(N / N0): the swarm's edge meets the defense after the
-    /// steps it takes at the scenario's own size, at any N).
-    #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
-    pub threat_path: ThreatPath,
+param_table! {
+    /// Scaling of a scenario to another number of agents (`[scale]`, or `--scale N`).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    pub struct ScaleParams [s] {
+        agents: u64 = 0, code("0, or [1, 1e8]"), "", option, "Scale the scenario to this many agents (both groups) at constant density (0: as written): class proportions are kept; ring radii, layer width, placement radii, the core radius and the threat's path scale by sqrt(N / N0); interaction and sensing ranges do not; see \"Scale, sweeps and benchmarks\"";
+        #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
+        threat_path: ThreatPath = ThreatPath::Scaled, any, "", option, "How the threat's path scales: `\"scaled\"` (every waypoint's distance from `q_d` times sqrt(N / N0)) or `\"keep_gap\"` (a waypoint beyond the defense's extent plus the threat swarm's placement radius keeps its distance beyond it, so the swarm meets the defense after as many steps as at the scenario's own size)";
+    }
 }
 
 /// How `--scale` moves the threat's waypoints (`scale.threat_path`).
@@ -67,73 +59,45 @@ impl ThreatPath {
     }
 }
 
-/// A complete, resolved scenario.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Scenario {
-    /// Name; the default output directory is `output/<name>/`. Default: the file stem.
-    pub name: String,
-    /// One line on what the scenario shows.
-    pub description: String,
-    /// Seed of every random number of the run (initial placement).
-    pub seed: u64,
-    /// Number of steps to simulate, at least 1.
-    pub steps: u32,
-    /// Time step `dt`. \[choice\] 0.1.
-    pub dt: f32,
-    /// Which defense law runs: `adaptive` (the paper's model) or `traditional` (Table 2).
-    pub model: DefenseModel,
-    /// The defense group.
-    pub defense: DefenseParams,
-    /// Skin-effect radial force and damping.
-    pub skin: SkinParams,
-    /// Threat response.
-    pub response: ResponseParams,
-    /// The threat swarm (one group; ignored where `threats` is given).
-    pub threat: ThreatParams,
-    /// Several threat groups (`[[threats]]`, at most [`MAX_THREAT_GROUPS`]);
-    /// empty: the one group `threat`.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub threats: Vec<ThreatParams>,
-    /// The traditional baseline defense.
-    pub traditional: TraditionalParams,
-    /// Initial placement.
-    pub placement: PlacementParams,
-    /// Metric definitions.
-    pub metrics: MetricParams,
-    /// Neighbour grid.
-    pub grid: GridParams,
-    /// Output options.
-    pub output: OutputParams,
-    /// Frame rendering options.
-    pub render: RenderParams,
-    /// Scaling to N agents.
-    pub scale: ScaleParams,
+param_table! {
+    /// A complete, resolved scenario.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    pub struct Scenario [sc] {
+        name: String = String::new(), code("a file-name component"), "", choice, "Scenario name; empty means the file stem; the default output directory is `output/<name>/`";
+        description: String = String::new(), any, "", choice, "One line on what the scenario shows";
+        seed: u64 = 1, any, "", choice, "Seed of every random number of the run (initial placement)";
+        steps: u32 = 300, int(1, 1e8), "", choice, "Number of steps to simulate";
+        dt: f32 = 0.1, real(> 0.0, <= 1.0), "time", choice, "Time step `dt`";
+        model: DefenseModel = DefenseModel::Adaptive, any, "", option, "Defense law: `\"adaptive\"` (the paper's model) or `\"traditional\"` (Table 2 baseline)";
+        defense: DefenseParams = DefenseParams::default(), table, "The defense group";
+        skin: SkinParams = SkinParams::default(), table, "Skin-effect radial force and damping";
+        response: ResponseParams = ResponseParams::default(), table, "Threat response";
+        threat: ThreatParams = ThreatParams::default(), groups, "The threat swarm (one group; ignored where `threats` is given)";
+        #[serde(skip_serializing_if = "Vec::is_empty")]
+        threats: Vec<ThreatParams> = Vec::new(), hidden, "Several threat groups (`[[threats]]`, at most `MAX_THREAT_GROUPS`); empty: the one group `threat`";
+        traditional: TraditionalParams = TraditionalParams::default(), table, "The traditional baseline defense";
+        placement: PlacementParams = PlacementParams::default(), table, "Initial placement";
+        metrics: MetricParams = MetricParams::default(), table, "Metric definitions";
+        grid: GridParams = GridParams::default(), table, "Neighbour grid";
+        output: OutputParams = OutputParams::default(), table, "Output options";
+        render: RenderParams = RenderParams::default(), table, "Frame rendering options";
+        scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
+    }
 }
 
-impl Default for Scenario {
-    fn default() -> Self {
-        Self {
-            name: String::new(),
-            description: String::new(),
-            seed: 1,
-            steps: 300,
-            dt: 0.1,
-            model: DefenseModel::Adaptive,
-            defense: DefenseParams::default(),
-            skin: SkinParams::default(),
-            response: ResponseParams::default(),
-            threat: ThreatParams::default(),
-            threats: Vec::new(),
-            traditional: TraditionalParams::default(),
-            placement: PlacementParams::default(),
-            metrics: MetricParams::default(),
-            grid: GridParams::default(),
-            output: OutputParams::default(),
-            render: RenderParams::default(),
-            scale: ScaleParams::default(),
+/// The parameter tables of every scenario key, with the defaults of
+/// [`Scenario::default`]: what the README's "Parameters" section shows (one
+/// section per table; the top level is named `top`).
+pub fn parameter_sections() -> Vec<decl::Section> {
+    let mut out = Vec::new();
+    decl::Table::sections(&Scenario::default(), "", &mut out);
+    for s in &mut out {
+        if s.table.is_empty() {
+            s.table = "top".into();
         }
     }
+    out
 }
 
 impl Scenario {

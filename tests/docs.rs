@@ -1,4 +1,8 @@
-//! Every scenario key is documented in the README's parameter table.
+//! The README's parameter tables are the ones the declarations generate, and
+//! the guide's step list is the one the step prints.
+
+use skinswarm::params::decl::markdown;
+use skinswarm::scenario::parameter_sections;
 
 fn keys(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
     for (k, v) in t {
@@ -10,17 +14,52 @@ fn keys(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
     }
 }
 
+/// Every key a scenario writes has a row of the generated tables (so no
+/// parameter is declared outside `param_table!`).
 #[test]
-fn every_scenario_key_is_in_the_readme() {
-    let readme = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+fn every_scenario_key_has_a_generated_row() {
     let table = toml::Table::try_from(skinswarm::Scenario::default()).unwrap();
     let mut all = Vec::new();
     keys("", &table, &mut all);
     assert!(all.len() > 80, "found only {} keys", all.len());
-    let missing: Vec<&String> = all.iter().filter(|k| !readme.contains(&format!("| `{k}` |"))).collect();
-    assert!(missing.is_empty(), "keys missing from the README's parameter table: {missing:?}");
+    let rows: Vec<String> = parameter_sections().iter().flat_map(|s| s.rows.iter().map(|r| r.key.clone())).collect();
+    let missing: Vec<&String> = all.iter().filter(|k| !rows.contains(k)).collect();
+    assert!(missing.is_empty(), "keys without a declared row: {missing:?}");
 }
 
+const README_BLESS: &str = "SKINSWARM_BLESS";
+
+/// The README's parameter tables equal the generated text, table by table,
+/// between `<!-- params: NAME -->` and `<!-- /params -->`. With
+/// `SKINSWARM_BLESS=1` the test rewrites them instead (after a declaration changed).
+#[test]
+fn readme_parameter_tables_are_the_declared_ones() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md");
+    let mut readme = std::fs::read_to_string(&path).unwrap();
+    let bless = std::env::var(README_BLESS).is_ok_and(|v| v == "1");
+    let mut stale = Vec::new();
+    for s in parameter_sections() {
+        let open = format!("<!-- params: {} -->\n", s.table);
+        let start = readme.find(&open).unwrap_or_else(|| panic!("README.md has no `{}` marker", open.trim())) + open.len();
+        let end = readme[start..].find("<!-- /params -->").expect("the end marker") + start;
+        let want = markdown(&s);
+        if readme[start..end] != want {
+            stale.push(s.table.clone());
+            readme.replace_range(start..end, &want);
+        }
+    }
+    let markers = readme.matches("<!-- params: ").count();
+    assert_eq!(markers, parameter_sections().len(), "a README table marker names no declared table");
+    if bless && !stale.is_empty() {
+        std::fs::write(&path, &readme).unwrap();
+        return;
+    }
+    assert!(
+        stale.is_empty(),
+        "README.md's parameter tables {stale:?} differ from the declarations: rerun with {README_BLESS}=1 \
+         (`{README_BLESS}=1 cargo test --release --test docs readme_parameter_tables`) and review the diff"
+    );
+}
 /// docs/developing.md shows the step list as `step::describe` prints it.
 #[test]
 fn developing_md_shows_the_step_list() {

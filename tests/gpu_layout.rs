@@ -1,6 +1,8 @@
 //! The structs that cross to WGSL have the same size and field offsets in Rust
-//! (`src/gpu/types.rs`, `GridEntry`) and in `shaders/common.wgsl`, as naga
-//! reflects them; and every shader composes and validates with naga.
+//! and in WGSL, as naga reflects them: those declared with `gpu_struct!`
+//! against their generated field lists, the others (`src/gpu/types.rs`,
+//! `GridEntry`) against the lists below; and every shader composes and
+//! validates with naga.
 
 use std::mem::{offset_of, size_of};
 
@@ -54,44 +56,52 @@ macro_rules! fields {
     };
 }
 
+/// The structs declared with `gpu_struct!` (src/kernel/params.rs): naga lays
+/// out their generated WGSL by WGSL's rules, Rust by `repr(C)`; the sizes and
+/// every field's offset agree, and the WGSL has no member the declaration lacks.
 #[test]
-fn params_layout_matches() {
+fn declared_structs_match() {
     let m = module();
-    check(
-        &m,
-        "Params",
-        size_of::<GpuParams>(),
-        fields!(GpuParams;
-            n_total => "n_total", n_defense => "n_defense", mask => "mask", adaptive => "adaptive",
-            cell_size => "cell_size", inv_cell => "inv_cell", dt => "dt", eps => "eps",
-            d => "d", r => "r", mass => "mass", rho_threat => "rho_threat",
-            r_target => "r_target", c1g => "c1g", c2g => "c2g", pair_query => "pair_query",
-            pair_d => "pair_d", pair_r => "pair_r", c1a => "c1a", c2a => "c2a",
-            os_def_r => "os_def_r", os_def_r_alpha => "os_def_r_alpha", os_def_d_alpha => "os_def_d_alpha", os_def_d => "os_def_d",
-            a => "a", b => "b", lambda => "lambda", exponent => "exponent",
-            alignment => "alignment", bump_h => "bump_h", alpha_gamma => "alpha_gamma", v_max_defense => "v_max_defense",
-            skin_enabled => "skin_enabled", f_scale => "f_scale", w_skin => "w_skin", a_fine => "a_fine",
-            xi_base => "xi_base", k_damp => "k_damp", f_tan => "f_tan", f_base => "f_base",
-            f_max => "f_max", rho_repel => "rho_repel", repel_cutoff => "repel_cutoff", k_contact => "k_contact",
-            r_max => "r_max", d_max => "d_max", rho_threat_max => "rho_threat_max", coarse_inv => "coarse_inv",
-            coarse_mask => "coarse_mask", first => "first", n_all => "n_all", table_start => "table_start",
-            coarse_start => "coarse_start", table_all => "table_all", n_threat_groups => "n_threat_groups",
-            analysis => "analysis", defense_law => "defense_law", threat => "threat",
-            cluster_gap => "cluster_gap", max_clusters => "max_clusters",
-        ),
-    );
+    let declared: [(&str, usize, Vec<(&'static str, usize)>); 3] = [
+        (GpuParams::WGSL_NAME, size_of::<GpuParams>(), GpuParams::wgsl_fields()),
+        (GpuLaw::WGSL_NAME, size_of::<GpuLaw>(), GpuLaw::wgsl_fields()),
+        (GpuThreat::WGSL_NAME, size_of::<GpuThreat>(), GpuThreat::wgsl_fields()),
+    ];
+    for (name, size, fields) in &declared {
+        assert!(fields.len() >= 8, "{name}: only {} fields", fields.len());
+        check(&m, name, *size, fields);
+        // The members come in declaration order too (naga keeps the source order).
+        let (_, members) = wgsl_layout(&m, name);
+        let order: Vec<&str> = members.iter().map(|(n, _)| n.as_str()).filter(|n| !n.starts_with("_pad")).collect();
+        let want: Vec<&str> = fields.iter().map(|f| f.0).collect();
+        assert_eq!(order, want, "{name}: WGSL member order");
+    }
+    // The sizes the kernels were written for: a vec4 row per per-class field,
+    // 16-byte strides of the arrays (the uniform address space's rule).
+    assert_eq!(size_of::<GpuLaw>(), 32);
+    assert_eq!(size_of::<GpuThreat>(), 64, "56 bytes of fields, rounded up to 16");
+    assert_eq!(size_of::<GpuParams>() % 16, 0);
+}
+
+/// The declared structs reach the shaders only through the generated header:
+/// no shader declares them by hand.
+#[test]
+fn declared_structs_are_not_written_by_hand() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let src = std::fs::read_to_string(&p).unwrap();
+        for name in [GpuParams::WGSL_NAME, GpuLaw::WGSL_NAME, GpuThreat::WGSL_NAME] {
+            assert!(!src.contains(&format!("struct {name} {{")), "{} declares struct {name} by hand", p.display());
+        }
+    }
+    let full = compose("", true, Members::Many);
+    assert_eq!(full.matches(&GpuParams::wgsl_struct()).count(), 1, "the header holds the generated Params once");
 }
 
 #[test]
 fn small_structs_match() {
     let m = module();
-    check(
-        &m,
-        "Law",
-        size_of::<GpuLaw>(),
-        fields!(GpuLaw;
-        a => "a", b => "b", eps => "eps", h => "h", c1 => "c1", c2 => "c2", distance => "distance", navigation => "navigation"),
-    );
     check(
         &m,
         "Step",
@@ -101,14 +111,6 @@ fn small_structs_match() {
         sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", n_barrier => "n_barrier",
         reaction => "reaction", threat_leader => "threat_leader", front => "front", front_n => "front_n",
         n_fronts => "n_fronts"),
-    );
-    check(
-        &m,
-        "ThreatGroup",
-        size_of::<GpuThreat>(),
-        fields!(GpuThreat;
-        law => "law", mass => "mass", v_max => "v_max", r => "r", r_alpha => "r_alpha", d_alpha => "d_alpha",
-        d => "d"),
     );
     check(
         &m,

@@ -200,3 +200,94 @@ fn a_neighbour_query_spans_at_most_32_cells() {
     assert_eq!(code, 2);
     assert!(err.contains("`response.rho_threat[2]` = 500") && err.contains("15.625"), "{err}");
 }
+
+/// The value just outside one end of a declared range, or None where that end
+/// names another field (`(d, 1e6)`) or no whole number lies beyond it.
+fn beyond(end: &str, below: bool, int: bool) -> Option<f64> {
+    let x: f64 = end.parse().ok()?;
+    // f32 resolves 1e-7 relative near these bounds (all within 1e9), and a
+    // step of 1e-3 relative (at least 1e-3) is far beyond that rounding.
+    let step = if int { 1.0 } else { (x.abs() * 1e-3).max(1e-3) };
+    let v = if below { x - step } else { x + step };
+    (!(int && v < 0.0)).then_some(v)
+}
+
+/// Sets `key` (its first element where it is a list) to `v` in the default
+/// scenario's TOML and returns the text and the key the error names.
+fn with_value(key: &str, v: toml::Value) -> (String, String) {
+    let mut doc = toml::Table::try_from(Scenario::default()).unwrap();
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut t = &mut doc;
+    for p in &parts[..parts.len() - 1] {
+        t = t.get_mut(*p).and_then(toml::Value::as_table_mut).unwrap();
+    }
+    let leaf = parts[parts.len() - 1];
+    let mut named = key.to_string();
+    match t.get_mut(leaf) {
+        Some(toml::Value::Array(a)) => {
+            let mut x = &mut a[0];
+            named.push_str("[0]");
+            while let toml::Value::Array(inner) = x {
+                x = &mut inner[0];
+                named.push_str("[0]");
+            }
+            *x = v;
+        }
+        Some(x) => *x = v,
+        None => {
+            // An option that is absent by default (render.camera_center): a pair.
+            t.insert(leaf.into(), toml::Value::Array(vec![v, toml::Value::Float(0.0)]));
+            named.push_str("[0]");
+        }
+    }
+    (toml::to_string(&doc).unwrap(), named)
+}
+
+/// Every declared range of the generated tables refuses the values just beyond
+/// its ends, naming the key (with its index) and the range as the message of
+/// the hand-written checks did ("a finite number in (0, 1000000)", "an integer
+/// in [0, 50000000]"); the defaults themselves pass.
+#[test]
+fn every_declared_range_refuses_values_beyond_its_ends() {
+    let path = Path::new("case.toml");
+    let defaults = toml::to_string(&Scenario::default()).unwrap();
+    Scenario::from_toml(&defaults, path, &[]).expect("the defaults validate");
+    let mut tried = 0;
+    for section in skinswarm::scenario::parameter_sections() {
+        for row in section.rows.iter().filter(|r| r.range.starts_with(['[', '('])) {
+            let inner = row.range.trim_matches(|c| "[]()".contains(c));
+            let Some((lo, hi)) = inner.split_once(", ") else { continue };
+            for (end, below) in [(lo, true), (hi, false)] {
+                let Some(v) = beyond(end, below, false) else { continue }; // an end that names a field
+                // A real first; a whole-number key refuses a real as the wrong type.
+                let (text, named) = with_value(&row.key, toml::Value::Float(v));
+                let msg = Scenario::from_toml(&text, path, &[]).expect_err(&format!("{} = {v}", row.key)).to_string();
+                let (msg, v, kind) = if msg.contains("out of range") {
+                    (msg, v, "a finite number in ")
+                } else {
+                    let Some(v) = beyond(end, below, true) else { continue }; // below 0 in a u32
+                    let (text, _) = with_value(&row.key, toml::Value::Integer(v as i64));
+                    let msg =
+                        Scenario::from_toml(&text, path, &[]).expect_err(&format!("{} = {v}", row.key)).to_string();
+                    (msg, v, "an integer in [")
+                };
+                // The end as the message writes it (f32 or f64 Display: 1e6 as 1000000).
+                let shown = if kind.starts_with("an integer") {
+                    end.parse::<f64>().unwrap().to_string()
+                } else {
+                    end.parse::<f32>().unwrap().to_string()
+                };
+                assert!(
+                    msg.contains(&format!("key `{named}`"))
+                        && msg.contains("out of range")
+                        && msg.contains(kind)
+                        && msg.contains(&shown),
+                    "{} = {v}: {msg}",
+                    row.key
+                );
+                tried += 1;
+            }
+        }
+    }
+    assert!(tried > 150, "only {tried} range ends tried");
+}

@@ -86,7 +86,7 @@ fn alpha_scalar(i: usize, v: &View) -> Vec2 {
         let l = v.class[j] as usize;
         let pair = p.skin_pair(k, l);
         let e = pj - pos;
-        if e.length_squared() > pair.r * pair.r * 1.000_001 {
+        if e.length_squared() > pair.r * pair.r * skinswarm::kernel::consts::RANGE_SLACK {
             return;
         }
         let z = e.length();
@@ -117,7 +117,7 @@ fn olfati_saber_scalar(i: usize, v: &View) -> Vec2 {
             return;
         }
         let e = pj - pos;
-        if e.length_squared() > rg.r * rg.r * 1.000_001 {
+        if e.length_squared() > rg.r * rg.r * skinswarm::kernel::consts::RANGE_SLACK {
             return;
         }
         let z = e.length();
@@ -160,7 +160,7 @@ fn batched_pair_forces_equal_the_scalar_loops_bit_for_bit() {
             let rg = c.params.threat[0].os_ranges();
             if i >= c.n_def {
                 let range = |j: usize, _| (j >= c.n_def && j != i).then_some(rg.r);
-                let r2 = rg.r * rg.r * 1.000_001;
+                let r2 = rg.r * rg.r * skinswarm::kernel::consts::RANGE_SLACK;
                 c.grid.for_each_near_batch(c.pos[i], (rg.r, r2, 1), range, |b| full |= b.n == LANES);
                 full_batches += full as usize;
             }

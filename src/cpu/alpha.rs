@@ -26,7 +26,7 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
     // the same rounding margin as the pair test) every pair test rejects too:
     // a reject before the neighbour's class is read. Rounding is monotone, so
     // `query >= r` gives `query^2 (1 + 1e-6) >= r^2 (1 + 1e-6)` in f32 as well.
-    let q2 = query * query * 1.000_001;
+    let q2 = query * query * crate::kernel::consts::RANGE_SLACK;
     let n_def = v.n_defense;
     let range = |j: usize, l: u32| (j < n_def && j != i).then(|| p.pair_r[k][l as usize]);
     v.grid.for_each_near_batch(pos, (query, q2, 0), range, |b| {

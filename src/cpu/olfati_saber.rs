@@ -32,7 +32,7 @@ pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
     };
     let pair_law = law.pair_law();
     let mut f = Vec2::ZERO;
-    let r2 = rg.r * rg.r * 1.000_001;
+    let r2 = rg.r * rg.r * crate::kernel::consts::RANGE_SLACK;
     let n_def = v.n_defense;
     let range = |j: usize, cj: u32| ((j < n_def) == defense && j != i && (defense || cj == ci)).then_some(rg.r);
     v.grid.for_each_near_batch(pos, (rg.r, r2, !defense as u32), range, |b| {

@@ -22,8 +22,12 @@ use crate::analysis::ThreatAnalysis;
 use crate::model::radial_unit;
 use crate::params::{MAX_CLUSTERS, OUTER};
 
-/// Bins of one radix pass.
-pub const RADIX_BINS: usize = 256;
+/// Bits of the key one radix pass counts (a byte). Shared with WGSL.
+pub const RADIX_BITS: u32 = 8;
+/// Bins of one radix pass. Shared with WGSL.
+pub const RADIX_BINS: usize = 1 << RADIX_BITS;
+/// Shift of the first pass's byte: the top byte of the 64-bit composite key. Shared with WGSL.
+pub const FIRST_SHIFT: u32 = 64 - RADIX_BITS;
 
 pub use crate::order::order_key;
 
@@ -68,7 +72,7 @@ pub fn barrier_histogram(
         if is_candidate(i, class, alert) && sector[i] == lane {
             let v = composite(key, i as u32);
             if v & mask == sel.prefix & mask {
-                hist[((v >> sel.shift) & 0xff) as usize] += 1;
+                hist[((v >> sel.shift) & (RADIX_BINS as u64 - 1)) as usize] += 1;
             }
         }
     }
@@ -116,7 +120,7 @@ impl RadixSelect {
         let n = n.min(candidates);
         RadixSelect {
             prefix: 0,
-            shift: 56,
+            shift: FIRST_SHIFT,
             need: n,
             // Nothing to select, or everything: the threshold 0 is already right.
             done: n == 0 || n == candidates,
@@ -126,10 +130,10 @@ impl RadixSelect {
 
     /// Mask of the bits above the byte counted next.
     pub fn fixed_mask(&self) -> u64 {
-        if self.shift >= 56 {
+        if self.shift >= FIRST_SHIFT {
             0
         } else {
-            !0u64 << (self.shift + 8)
+            !0u64 << (self.shift + RADIX_BITS)
         }
     }
 
@@ -148,7 +152,7 @@ impl RadixSelect {
                 if hist[b] == self.need || self.shift == 0 {
                     self.done = true;
                 } else {
-                    self.shift -= 8;
+                    self.shift -= RADIX_BITS;
                 }
                 return true;
             }

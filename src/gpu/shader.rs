@@ -20,18 +20,22 @@ pub fn scan_invocations(table: usize) -> usize {
     table.div_ceil(SCAN_PER as usize)
 }
 
-/// Constants shared with Rust, prepended to every shader (one source: Rust).
+/// Constants and structs shared with Rust, prepended to every shader (one
+/// source: Rust): the constants below, [`crate::kernel::consts`], and the
+/// structs declared with `gpu_struct!` ([`crate::kernel::params::wgsl_structs`]).
 pub fn wgsl_header() -> String {
     let mut s = format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
          const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
-         const RADIX_BINS: u32 = {}u;\nconst SCAN_PER: u32 = {SCAN_PER}u;\n\
+         const RADIX_BINS: u32 = {}u;\nconst RADIX_BITS: u32 = {}u;\nconst FIRST_SHIFT: u32 = {}u;\nconst SCAN_PER: u32 = {SCAN_PER}u;\n\
          const THREAT_CLASS: u32 = {THREAT_CLASS}u;\nconst MAX_THREAT_GROUPS: u32 = {MAX_THREAT_GROUPS}u;\n",
         workgroup_size(),
         crate::cpu::reduce_threats::REDUCE_WG,
         crate::cpu::barrier::NO_TARGET,
         crate::cpu::build_grid::CELL_CLAMP,
-        crate::cpu::select_barrier::RADIX_BINS
+        crate::cpu::select_barrier::RADIX_BINS,
+        crate::cpu::select_barrier::RADIX_BITS,
+        crate::cpu::select_barrier::FIRST_SHIFT
     );
     // The clustered analysis' azimuth bins: the edges as exact f32 literals
     // (Rust's shortest round-trip form), in a private copy that can be indexed.
@@ -43,6 +47,8 @@ pub fn wgsl_header() -> String {
          var<private> BIN_EDGES: array<vec2<f32>, CLUSTER_BINS> = array<vec2<f32>, CLUSTER_BINS>({});\n",
         edges.join(", ")
     ));
+    s.push_str(&crate::kernel::consts::wgsl_consts());
+    s.push_str(&crate::kernel::params::wgsl_structs());
     s
 }
 

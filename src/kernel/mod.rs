@@ -1,5 +1,8 @@
 //! The passes layer shared by both backends: the parameter struct that every
 //! kernel reads ([`params::GpuParams`], WGSL `Params`), built once from the
-//! scenario.
+//! scenario; the declaration of the structs shared with WGSL ([`wgsl`]); and
+//! the constants both backends' kernels use ([`consts`]).
 
+pub mod consts;
 pub mod params;
+pub mod wgsl;

@@ -1,12 +1,12 @@
 //! The parameters every kernel reads, on both backends: [`GpuParams`] (WGSL
-//! `Params` in `shaders/common.wgsl`) is the one translation of a
-//! [`Scenario`]; the CPU kernels read `v.p.<field>` where the shaders read
+//! `Params`, generated with its layout from the one declaration below by
+//! [`gpu_struct!`](super::wgsl)) is the one translation of a [`Scenario`]; the CPU kernels read `v.p.<field>` where the shaders read
 //! `P.<field>`. [`Derived`] holds the per-run quantities that the translation
 //! computes (maxima over populated classes, pair tables, sigma-norm ranges).
-//! The WGSL layout is checked against these structs by `tests/gpu_layout.rs`.
+//! tests/gpu_layout.rs checks naga's reflection of the generated WGSL against
+//! the generated field lists.
 
-use bytemuck::{Pod, Zeroable};
-
+use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
@@ -74,28 +74,27 @@ impl Derived {
     }
 }
 
-/// One Olfati-Saber law (WGSL `Law`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuLaw {
-    /// Attraction bound `a`.
-    pub a: f32,
-    /// Repulsion bound `b`.
-    pub b: f32,
-    /// Sigma-norm `eps`.
-    pub eps: f32,
-    /// Bump `h`.
-    pub h: f32,
-    /// Leader position gain.
-    pub c1: f32,
-    /// Leader velocity gain.
-    pub c2: f32,
-    /// 0 sigma-norm, 1 Euclidean.
-    pub distance: u32,
-    /// 0 linear, 1 bounded.
-    pub navigation: u32,
+gpu_struct! {
+    /// One Olfati-Saber law (WGSL `Law`).
+    pub struct GpuLaw as "Law" {
+        /// Attraction bound `a`.
+        a: f32,
+        /// Repulsion bound `b`.
+        b: f32,
+        /// Sigma-norm `eps`.
+        eps: f32,
+        /// Bump `h`.
+        h: f32,
+        /// Leader position gain.
+        c1: f32,
+        /// Leader velocity gain.
+        c2: f32,
+        /// 0 sigma-norm, 1 Euclidean.
+        distance: u32,
+        /// 0 linear, 1 bounded.
+        navigation: u32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuLaw>() == 32);
 
 impl From<&OlfatiSaberParams> for GpuLaw {
     fn from(l: &OlfatiSaberParams) -> Self {
@@ -114,32 +113,30 @@ impl From<&OlfatiSaberParams> for GpuLaw {
                 Navigation::Linear => 0,
                 Navigation::Bounded => 1,
             },
+            _pad: Default::default(),
         }
     }
 }
 
-/// One threat group's constants (WGSL `ThreatGroup`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuThreat {
-    /// The group's Olfati-Saber law.
-    pub law: GpuLaw,
-    /// Mass of its agents.
-    pub mass: f32,
-    /// Speed limit of its agents.
-    pub v_max: f32,
-    /// Euclidean range `r`.
-    pub r: f32,
-    /// `r_alpha`.
-    pub r_alpha: f32,
-    /// `d_alpha` (or `d`).
-    pub d_alpha: f32,
-    /// Euclidean `d`.
-    pub d: f32,
-    /// Padding to 64 bytes.
-    pub _pad: [u32; 2],
+gpu_struct! {
+    /// One threat group's constants (WGSL `ThreatGroup`).
+    pub struct GpuThreat as "ThreatGroup" {
+        /// The group's Olfati-Saber law.
+        law: GpuLaw,
+        /// Mass of its agents.
+        mass: f32,
+        /// Speed limit of its agents.
+        v_max: f32,
+        /// Euclidean range `r`.
+        r: f32,
+        /// `r_alpha`.
+        r_alpha: f32,
+        /// `d_alpha` (or `d`).
+        d_alpha: f32,
+        /// Euclidean `d`.
+        d: f32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuThreat>() == 64);
 
 impl GpuThreat {
     fn new(t: &ThreatParams, rg: &OsRanges) -> Self {
@@ -151,7 +148,7 @@ impl GpuThreat {
             r_alpha: rg.r_alpha,
             d_alpha: rg.d_alpha,
             d: rg.d,
-            _pad: [0; 2],
+            _pad: Default::default(),
         }
     }
 }
@@ -163,136 +160,140 @@ fn per_class(v: [f32; NUM_CLASSES]) -> Vec4 {
     [v[0], v[1], v[2], 0.0]
 }
 
-/// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
-/// what every kernel of either backend reads of the scenario.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuParams {
-    /// End of the member's agents (global index: its agents are `first..n_total`).
-    pub n_total: u32,
-    /// End of the member's defense (its defense agents are `first..n_defense`).
-    pub n_defense: u32,
-    /// The member's grid table size minus one.
-    pub mask: u32,
-    /// 1 for the adaptive model, 0 for the traditional one.
-    pub adaptive: u32,
-    /// Grid cell edge.
-    pub cell_size: f32,
-    /// `1 / cell_size`.
-    pub inv_cell: f32,
-    /// Time step.
-    pub dt: f32,
-    /// Soft-core `eps` of the defense.
-    pub eps: f32,
-    /// Safety radius `d_k`.
-    pub d: Vec4,
-    /// Perception radius `r_k`.
-    pub r: Vec4,
-    /// Masses per class.
-    pub mass: Vec4,
-    /// Detection radius `rho_threat(k)`.
-    pub rho_threat: Vec4,
-    /// Target ring radius.
-    pub r_target: Vec4,
-    /// Leader position gain `c1g(k)`.
-    pub c1g: Vec4,
-    /// Leader velocity gain `c2g(k)`.
-    pub c2g: Vec4,
-    /// Query radius of `alpha` per class.
-    pub pair_query: Vec4,
-    /// Skin pair safety radius for (k, l): row k.
-    pub pair_d: [Vec4; NUM_CLASSES],
-    /// Skin pair perception radius for (k, l).
-    pub pair_r: [Vec4; NUM_CLASSES],
-    /// Coupling `c1a[k][l]`.
-    pub c1a: [Vec4; NUM_CLASSES],
-    /// Coupling `c2a[k][l]`.
-    pub c2a: [Vec4; NUM_CLASSES],
-    /// Traditional defense: Euclidean range per class.
-    pub os_def_r: Vec4,
-    /// Traditional defense: `r_alpha` per class.
-    pub os_def_r_alpha: Vec4,
-    /// Traditional defense: `d_alpha` (or `d`) per class.
-    pub os_def_d_alpha: Vec4,
-    /// Traditional defense: Euclidean `d` per class.
-    pub os_def_d: Vec4,
-    /// `phi_skin` repulsion coefficient.
-    pub a: f32,
-    /// `phi_skin` attraction coefficient.
-    pub b: f32,
-    /// `lambda_skin`.
-    pub lambda: f32,
-    /// 0 normalised, 1 literal.
-    pub exponent: u32,
-    /// 0 uniform, 1 bump.
-    pub alignment: u32,
-    /// Bump `h` of the alignment.
-    pub bump_h: f32,
-    /// `alpha_gamma`.
-    pub alpha_gamma: f32,
-    /// Defense speed limit.
-    pub v_max_defense: f32,
-    /// 1 when the skin force acts.
-    pub skin_enabled: u32,
-    /// `F_scale`.
-    pub f_scale: f32,
-    /// `w_skin`.
-    pub w_skin: f32,
-    /// `a_fine`.
-    pub a_fine: f32,
-    /// `xi_base`.
-    pub xi_base: f32,
-    /// `k_damp`.
-    pub k_damp: f32,
-    /// `F_tan`.
-    pub f_tan: f32,
-    /// `F_base`.
-    pub f_base: f32,
-    /// `F_max`.
-    pub f_max: f32,
-    /// `rho_repel`.
-    pub rho_repel: f32,
-    /// Barrier repulsion cut-off.
-    pub repel_cutoff: f32,
-    /// `k_contact`.
-    pub k_contact: f32,
-    /// Largest `r_k` of a populated class.
-    pub r_max: f32,
-    /// Largest `d_k` of a populated class.
-    pub d_max: f32,
-    /// Largest detection radius.
-    pub rho_threat_max: f32,
-    /// `1 / coarse cell edge` of the detection occupancy table.
-    pub coarse_inv: f32,
-    /// The member's coarse table size minus one.
-    pub coarse_mask: u32,
-    /// The member's first agent.
-    pub first: u32,
-    /// Agents of all members.
-    pub n_all: u32,
-    /// First bucket of the member's grid table.
-    pub table_start: u32,
-    /// First bucket of the member's coarse table.
-    pub coarse_start: u32,
-    /// Buckets of all members' grid tables.
-    pub table_all: u32,
-    /// Number of threat groups (the first entries of `threat`).
-    pub n_threat_groups: u32,
-    /// The threat analysis: 0 single, 1 clustered.
-    pub analysis: u32,
-    /// The traditional defense's law.
-    pub defense_law: GpuLaw,
-    /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
-    pub threat: [GpuThreat; MAX_THREAT_GROUPS],
-    /// Clustered analysis: the fewest empty bins that separate two clusters.
-    pub cluster_gap: u32,
-    /// Clustered analysis: the most clusters.
-    pub max_clusters: u32,
-    /// Padding to a 16-byte row.
-    pub _pad: [u32; 2],
+gpu_struct! {
+    /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
+    /// what every kernel of either backend reads of the scenario. A field's
+    /// place matters only for its WGSL alignment (a compile-time check says so);
+    /// the padding is computed.
+    pub struct GpuParams as "Params" {
+        /// End of the member's agents (global index: its agents are `first..n_total`).
+        n_total: u32,
+        /// End of the member's defense (its defense agents are `first..n_defense`).
+        n_defense: u32,
+        /// The member's grid table size minus one.
+        mask: u32,
+        /// 1 for the adaptive model, 0 for the traditional one.
+        adaptive: u32,
+        /// Grid cell edge.
+        cell_size: f32,
+        /// `1 / cell_size`.
+        inv_cell: f32,
+        /// Time step.
+        dt: f32,
+        /// Soft-core `eps` of the defense.
+        eps: f32,
+        /// Safety radius `d_k`.
+        d: Vec4,
+        /// Perception radius `r_k`.
+        r: Vec4,
+        /// Masses per class.
+        mass: Vec4,
+        /// Detection radius `rho_threat(k)`.
+        rho_threat: Vec4,
+        /// Target ring radius.
+        r_target: Vec4,
+        /// Leader position gain `c1g(k)`.
+        c1g: Vec4,
+        /// Leader velocity gain `c2g(k)`.
+        c2g: Vec4,
+        /// Query radius of `alpha` per class.
+        pair_query: Vec4,
+        /// Skin pair safety radius for (k, l): row k.
+        pair_d: [Vec4; NUM_CLASSES],
+        /// Skin pair perception radius for (k, l).
+        pair_r: [Vec4; NUM_CLASSES],
+        /// Coupling `c1a[k][l]`.
+        c1a: [Vec4; NUM_CLASSES],
+        /// Coupling `c2a[k][l]`.
+        c2a: [Vec4; NUM_CLASSES],
+        /// Traditional defense: Euclidean range per class.
+        os_def_r: Vec4,
+        /// Traditional defense: `r_alpha` per class.
+        os_def_r_alpha: Vec4,
+        /// Traditional defense: `d_alpha` (or `d`) per class.
+        os_def_d_alpha: Vec4,
+        /// Traditional defense: Euclidean `d` per class.
+        os_def_d: Vec4,
+        /// `phi_skin` repulsion coefficient.
+        a: f32,
+        /// `phi_skin` attraction coefficient.
+        b: f32,
+        /// `lambda_skin`.
+        lambda: f32,
+        /// 0 normalised, 1 literal.
+        exponent: u32,
+        /// 0 uniform, 1 bump.
+        alignment: u32,
+        /// Bump `h` of the alignment.
+        bump_h: f32,
+        /// `alpha_gamma`.
+        alpha_gamma: f32,
+        /// Defense speed limit.
+        v_max_defense: f32,
+        /// 1 when the skin force acts.
+        skin_enabled: u32,
+        /// `F_scale`.
+        f_scale: f32,
+        /// `w_skin`.
+        w_skin: f32,
+        /// `a_fine`.
+        a_fine: f32,
+        /// `xi_base`.
+        xi_base: f32,
+        /// `k_damp`.
+        k_damp: f32,
+        /// `F_tan`.
+        f_tan: f32,
+        /// `F_base`.
+        f_base: f32,
+        /// `F_max`.
+        f_max: f32,
+        /// `rho_repel`.
+        rho_repel: f32,
+        /// Barrier repulsion cut-off.
+        repel_cutoff: f32,
+        /// `k_contact`.
+        k_contact: f32,
+        /// Largest `r_k` of a populated class.
+        r_max: f32,
+        /// Largest `d_k` of a populated class.
+        d_max: f32,
+        /// Largest detection radius.
+        rho_threat_max: f32,
+        /// `1 / coarse cell edge` of the detection occupancy table.
+        coarse_inv: f32,
+        /// The member's coarse table size minus one.
+        coarse_mask: u32,
+        /// The member's first agent.
+        first: u32,
+        /// Agents of all members.
+        n_all: u32,
+        /// First bucket of the member's grid table.
+        table_start: u32,
+        /// First bucket of the member's coarse table.
+        coarse_start: u32,
+        /// Buckets of all members' grid tables.
+        table_all: u32,
+        /// Number of threat groups (the first entries of `threat`).
+        n_threat_groups: u32,
+        /// The threat analysis: 0 single, 1 clustered.
+        analysis: u32,
+        /// The traditional defense's law.
+        defense_law: GpuLaw,
+        /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
+        threat: [GpuThreat; MAX_THREAT_GROUPS],
+        /// Clustered analysis: the fewest empty bins that separate two clusters.
+        cluster_gap: u32,
+        /// Clustered analysis: the most clusters.
+        max_clusters: u32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuParams>() == 848);
-const _: () = assert!(std::mem::size_of::<GpuParams>() % 16 == 0);
+
+/// The WGSL declarations of the structs above, prepended to every shader
+/// with the shared constants (`crate::gpu::shader::wgsl_header`).
+pub fn wgsl_structs() -> String {
+    [GpuLaw::wgsl_struct(), GpuThreat::wgsl_struct(), GpuParams::wgsl_struct()].join("\n")
+}
 
 /// Where one member lies in the shared buffers of a GPU simulation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -417,7 +418,7 @@ impl GpuParams {
             }),
             cluster_gap: r.cluster_gap,
             max_clusters: r.max_clusters,
-            _pad: [0; 2],
+            _pad: Default::default(),
         }
     }
 }

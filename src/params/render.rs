@@ -3,26 +3,18 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Rendering options stored with the scenario (`[render]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RenderParams {
-    /// Draw lines between defense agents within communication radius. Default: true.
-    pub links: bool,
-    /// At most this many links drawn per agent (to its nearest-in-grid-order partners). Default: 12.
-    pub max_links: u32,
-    /// Draw the target rings as faint circles. Default: true.
-    pub rings: bool,
-    /// Fixed camera centre (world units); absent: the camera fits every agent and both groups' rings.
-    pub camera_center: Option<[f32; 2]>,
-    /// Fixed camera width (world units) with `camera_center`. Default: 200.
-    pub camera_width: f32,
-    /// Agent triangle half-length in pixels. Default: 6.
-    pub agent_size_px: f32,
-}
+use super::decl::param_table;
 
-impl Default for RenderParams {
-    fn default() -> Self {
-        Self { links: true, max_links: 12, rings: true, camera_center: None, camera_width: 200.0, agent_size_px: 6.0 }
+param_table! {
+    /// Rendering options stored with the scenario (`[render]`).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    pub struct RenderParams [r] {
+        links: bool = true, any, "", option, "Draw lines between defense agents within communication radius";
+        max_links: u32 = 12, int(0, 64), "", choice, "At most this many links drawn per agent (first partners in grid order)";
+        rings: bool = true, any, "", option, "Draw the target rings as faint circles";
+        camera_center: Option<[f32; 2]> = None, real(> -1e8, < 1e8), "world units", option, "Fixed camera centre; absent: each frame's camera fits every agent and the rings (a figure's panels share one)";
+        camera_width: f32 = 200.0, real(> 0.0, < 1e8), "world units", choice, "Width of the fixed camera";
+        agent_size_px: f32 = 6.0, real(>= 0.5, <= 100.0), "pixels", choice, "Agent triangle half-length";
     }
 }

@@ -38,11 +38,11 @@ impl Default for NearBatch {
 
 /// The distance test of one candidate neighbour at offset `e` against its
 /// pair range `r`: `|e| < r`, with the cheap reject before the square root
-/// (beyond `r` by more than the f32 rounding of both squares, 1e-6 >> 2 x 6e-8,
-/// so the exact test decides alone). The WGSL loops test the same.
+/// (beyond `r` by more than the f32 rounding of both squares: the margin
+/// [`RANGE_SLACK`](crate::kernel::consts::RANGE_SLACK)). The WGSL loops test the same.
 #[inline]
 pub fn within(e: Vec2, r: f32) -> Option<f32> {
-    if e.length_squared() > r * r * 1.000_001 {
+    if e.length_squared() > r * r * crate::kernel::consts::RANGE_SLACK {
         return None;
     }
     let z = e.length();

@@ -1,0 +1,459 @@
+//! Parameters declared once: [`param_table!`] turns one line per scenario
+//! parameter (name, type, default, allowed range, unit, source, meaning) into
+//! the serde struct of its table, the table's `Default`, its range checks
+//! ([`Table::check`]) and its rows of the README's parameter tables
+//! ([`Table::sections`], [`markdown`]).
+//!
+//! A line reads
+//!
+//! ```text
+//! v_max: f32 = 10.0, real(>= 0.0, < 1e6), "length / time", choice, "Speed limit; 0 disables it";
+//! ```
+//!
+//! The range is one of `real(OP lo, OP hi)` (`>`/`>=` and `<`/`<=`: open or
+//! closed ends; `f32` values), `int(lo, hi)` (closed; whole numbers), `zero_or(...)`
+//! (0, or a `real` range), `code("text")` (checked by code beside the table,
+//! the text documents it) or `any`. A range applies to every element of an
+//! array, list or option. A bound may name another field of the same table
+//! through the binding the table declares (`pub struct ThreatParams [t]`:
+//! `real(> t.d, < 1e6)`). A nested table is `name: Type = default, table, "doc";`
+//! (`table(paper: a, b)` where the nesting table's defaults of `a` and `b` come
+//! from the paper), `groups` (rows shown, checked by code) or `hidden`.
+
+use serde::Serialize;
+
+/// Where a parameter's default comes from (the README's `source` column).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The paper states it.
+    Paper,
+    /// The paper is silent or ambiguous: a choice, documented in docs/model.md.
+    Choice,
+    /// A switch between readings or features; the default is the paper's where it has one.
+    Option,
+    /// A mechanism beyond the paper (an extension of the model).
+    Extension,
+}
+
+impl Source {
+    /// The word of the README's `source` column.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Source::Paper => "paper",
+            Source::Choice => "choice",
+            Source::Option => "option",
+            Source::Extension => "extension",
+        }
+    }
+}
+
+/// Lower end of an allowed interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Lo {
+    /// Excluded.
+    Open(f32),
+    /// Included.
+    Closed(f32),
+}
+
+/// Upper end of an allowed interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Hi {
+    /// Excluded.
+    Open(f32),
+    /// Included.
+    Closed(f32),
+}
+
+/// A value outside its allowed range; the scenario layer adds the file (or flag).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    /// The key, with indices: `defense.counts[1]`.
+    pub key: String,
+    /// The value as written back.
+    pub value: String,
+    /// The allowed range in words.
+    pub allowed: String,
+}
+
+/// The outcome of a range check.
+pub type Checked = Result<(), Violation>;
+
+/// Checks a finite `v` against `lo` and `hi`.
+pub fn check_real(key: &str, v: f32, lo: Lo, hi: Hi) -> Checked {
+    let ok_lo = match lo {
+        Lo::Open(a) => v > a,
+        Lo::Closed(a) => v >= a,
+    };
+    let ok_hi = match hi {
+        Hi::Open(b) => v < b,
+        Hi::Closed(b) => v <= b,
+    };
+    if v.is_finite() && ok_lo && ok_hi {
+        return Ok(());
+    }
+    let (l, a) = match lo {
+        Lo::Open(a) => ("(", a),
+        Lo::Closed(a) => ("[", a),
+    };
+    let (h, b) = match hi {
+        Hi::Open(b) => (")", b),
+        Hi::Closed(b) => ("]", b),
+    };
+    Err(Violation { key: key.into(), value: v.to_string(), allowed: format!("a finite number in {l}{a}, {b}{h}") })
+}
+
+/// Checks a whole number `v` against the closed interval `[lo, hi]`.
+pub fn check_int(key: &str, v: f64, lo: f64, hi: f64) -> Checked {
+    if v >= lo && v <= hi {
+        return Ok(());
+    }
+    Err(Violation { key: key.into(), value: v.to_string(), allowed: format!("an integer in [{lo}, {hi}]") })
+}
+
+/// Real values checked element by element: an `f32`, or an array, list or option of them.
+pub trait Reals {
+    /// Calls `f` with each value and its key (`key[i]` for an element).
+    fn each_real(&self, key: &str, f: &mut dyn FnMut(&str, f32) -> Checked) -> Checked;
+}
+
+impl Reals for f32 {
+    fn each_real(&self, key: &str, f: &mut dyn FnMut(&str, f32) -> Checked) -> Checked {
+        f(key, *self)
+    }
+}
+
+impl<T: Reals, const N: usize> Reals for [T; N] {
+    fn each_real(&self, key: &str, f: &mut dyn FnMut(&str, f32) -> Checked) -> Checked {
+        self.as_slice().each_real(key, f)
+    }
+}
+
+impl<T: Reals> Reals for [T] {
+    fn each_real(&self, key: &str, f: &mut dyn FnMut(&str, f32) -> Checked) -> Checked {
+        self.iter().enumerate().try_for_each(|(i, v)| v.each_real(&format!("{key}[{i}]"), f))
+    }
+}
+
+impl<T: Reals> Reals for Vec<T> {
+    fn each_real(&self, key: &str, f: &mut dyn FnMut(&str, f32) -> Checked) -> Checked {
+        self.as_slice().each_real(key, f)
+    }
+}
+
+impl<T: Reals> Reals for Option<T> {
+    fn each_real(&self, key: &str, f: &mut dyn FnMut(&str, f32) -> Checked) -> Checked {
+        self.as_ref().map_or(Ok(()), |v| v.each_real(key, f))
+    }
+}
+
+/// Whole numbers checked element by element: a `u32` or `u64`, or an array or list of them.
+pub trait Ints {
+    /// Calls `f` with each value (as `f64`, exact below 2^53) and its key.
+    fn each_int(&self, key: &str, f: &mut dyn FnMut(&str, f64) -> Checked) -> Checked;
+}
+
+impl Ints for u32 {
+    fn each_int(&self, key: &str, f: &mut dyn FnMut(&str, f64) -> Checked) -> Checked {
+        f(key, *self as f64)
+    }
+}
+
+impl Ints for u64 {
+    fn each_int(&self, key: &str, f: &mut dyn FnMut(&str, f64) -> Checked) -> Checked {
+        f(key, *self as f64)
+    }
+}
+
+impl<T: Ints, const N: usize> Ints for [T; N] {
+    fn each_int(&self, key: &str, f: &mut dyn FnMut(&str, f64) -> Checked) -> Checked {
+        self.iter().enumerate().try_for_each(|(i, v)| v.each_int(&format!("{key}[{i}]"), f))
+    }
+}
+
+impl<T: Ints> Ints for Vec<T> {
+    fn each_int(&self, key: &str, f: &mut dyn FnMut(&str, f64) -> Checked) -> Checked {
+        self.iter().enumerate().try_for_each(|(i, v)| v.each_int(&format!("{key}[{i}]"), f))
+    }
+}
+
+/// One row of a parameter table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// The full key (`defense.counts`).
+    pub key: String,
+    /// The default, as TOML shows it (`[12, 52, 62]`, `"own"`), or `absent`.
+    pub default: String,
+    /// The allowed range (of each element), or empty.
+    pub range: String,
+    /// The unit, or empty.
+    pub unit: &'static str,
+    /// Where the default comes from.
+    pub source: Source,
+    /// What the parameter means.
+    pub meaning: &'static str,
+}
+
+/// The rows of one table (`defense`; the top level is the empty name).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Section {
+    /// The table's key prefix.
+    pub table: String,
+    /// Its parameters, in declaration order.
+    pub rows: Vec<Row>,
+}
+
+/// A table declared with [`param_table!`].
+pub trait Table {
+    /// Checks every declared range of this table and of its nested tables
+    /// (keys under `prefix`); the first value out of range is the error.
+    fn check(&self, prefix: &str) -> Checked;
+    /// Appends this table's section, then each nested table's, with defaults
+    /// read from `self`.
+    fn sections(&self, prefix: &str, out: &mut Vec<Section>);
+}
+
+/// `prefix.name`, or `name` at the top level.
+pub fn join(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() {
+        name.to_string()
+    } else {
+        format!("{prefix}.{name}")
+    }
+}
+
+/// A number as the tables show it: `5e7` for 50000000, `0.1`, `18`.
+pub fn short(x: f64) -> String {
+    if x == x.trunc() && x.abs() >= 1e4 {
+        let e = x.abs().log10().floor();
+        let m = x / 10f64.powf(e);
+        if m == m.trunc() {
+            return format!("{m}e{e}");
+        }
+    }
+    format!("{x}")
+}
+
+/// A bound of a range: the field it names (`t.d` -> `d`), or its value.
+pub fn bound_text(text: &str, value: f64) -> String {
+    let is_ref = text.contains('.')
+        && text.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
+        && text.starts_with(|c: char| c.is_ascii_alphabetic());
+    if is_ref {
+        text.rsplit('.').next().unwrap_or(text).to_string()
+    } else {
+        short(value)
+    }
+}
+
+/// The range text of a `real` range.
+pub fn real_text(lo: Lo, lo_text: &str, hi: Hi, hi_text: &str) -> String {
+    // Through the f32's own shortest form, so that 0.1 shows as 0.1.
+    let num = |v: f32| v.to_string().parse::<f64>().unwrap_or(v as f64);
+    let (l, a) = match lo {
+        Lo::Open(a) => ("(", a),
+        Lo::Closed(a) => ("[", a),
+    };
+    let (h, b) = match hi {
+        Hi::Open(b) => (")", b),
+        Hi::Closed(b) => ("]", b),
+    };
+    format!("{l}{}, {}{h}", bound_text(lo_text, num(a)), bound_text(hi_text, num(b)))
+}
+
+/// A default as the tables show it (TOML's form: `[12, 52, 62]`, `"own"`,
+/// `true`, `1.2`), or `absent` for an option that is not set.
+pub fn show_default<T: Serialize>(v: &T) -> String {
+    // serde_json writes an f32 in its shortest form (1.2, not 1.2000000476837158).
+    let text = serde_json::to_string(v).unwrap_or_default();
+    match serde_json::from_str::<serde_json::Value>(&text) {
+        Ok(serde_json::Value::Null) => "absent".into(),
+        Ok(value) => format!("`{}`", show_value(&value)),
+        Err(_) => text,
+    }
+}
+
+fn show_value(v: &serde_json::Value) -> String {
+    use serde_json::Value;
+    match v {
+        Value::Null => "absent".into(),
+        Value::Bool(b) => b.to_string(),
+        Value::Number(n) => n.as_u64().map(|u| u.to_string()).unwrap_or_else(|| format!("{}", n.as_f64().unwrap_or(0.0))),
+        Value::String(s) => format!("{s:?}"),
+        Value::Array(a) => format!("[{}]", a.iter().map(show_value).collect::<Vec<_>>().join(", ")),
+        Value::Object(o) => {
+            format!("{{ {} }}", o.iter().map(|(k, v)| format!("{k} = {}", show_value(v))).collect::<Vec<_>>().join(", "))
+        }
+    }
+}
+
+/// The markdown of one section's table (header, separator, a line per row).
+pub fn markdown(section: &Section) -> String {
+    let mut s = String::from("| key | default | range | unit | source | meaning |\n|---|---|---|---|---|---|\n");
+    for r in &section.rows {
+        s.push_str(&format!(
+            "| `{}` | {} | {} | {} | {} | {} |\n",
+            r.key,
+            r.default,
+            r.range,
+            r.unit,
+            r.source.as_str(),
+            r.meaning
+        ));
+    }
+    s
+}
+
+/// Declares a table of scenario parameters once (see the module's docs).
+macro_rules! param_table {
+    (
+        $(#[$sattr:meta])*
+        pub struct $name:ident [$me:ident] {
+            $(
+                $(#[$fattr:meta])*
+                $field:ident : $ty:ty = $default:expr,
+                    $kind:ident $( ( $($karg:tt)* ) )?, $first:literal $(, $source:ident, $meaning:literal)?;
+            )*
+        }
+    ) => {
+        $(#[$sattr])*
+        pub struct $name {
+            $(
+                #[doc = $crate::params::decl::param_table!(@doc $first $(, $source, $meaning)?)]
+                #[doc = ""]
+                #[doc = concat!("Default: `", stringify!($default), "`.")]
+                $(#[$fattr])*
+                pub $field: $ty,
+            )*
+        }
+
+        impl Default for $name {
+            fn default() -> Self {
+                Self { $($field: $default,)* }
+            }
+        }
+
+        impl $crate::params::decl::Table for $name {
+            fn check(&self, prefix: &str) -> $crate::params::decl::Checked {
+                let $me = self;
+                let _ = (&$me, prefix);
+                $(
+                    $crate::params::decl::param_table!(@check $me, prefix, $field, $kind $( ( $($karg)* ) )?);
+                )*
+                Ok(())
+            }
+
+            fn sections(&self, prefix: &str, out: &mut Vec<$crate::params::decl::Section>) {
+                let $me = self;
+                let _ = &$me;
+                let at = out.len();
+                out.push($crate::params::decl::Section { table: prefix.to_string(), rows: Vec::new() });
+                $(
+                    $crate::params::decl::param_table!(
+                        @rows $me, prefix, out, at, $field, $first $(, $source, $meaning)?; $kind $( ( $($karg)* ) )?
+                    );
+                )*
+                if out[at].rows.is_empty() {
+                    out.remove(at);
+                }
+            }
+        }
+    };
+
+    (@doc $unit:literal, $source:ident, $meaning:literal) => {
+        concat!($meaning, " (", $unit, "; ", stringify!($source), ").")
+    };
+    (@doc $doc:literal) => {
+        concat!($doc, ".")
+    };
+
+    (@lo >= $v:expr) => { $crate::params::decl::Lo::Closed($v) };
+    (@lo > $v:expr) => { $crate::params::decl::Lo::Open($v) };
+    (@hi <= $v:expr) => { $crate::params::decl::Hi::Closed($v) };
+    (@hi < $v:expr) => { $crate::params::decl::Hi::Open($v) };
+
+    (@source paper) => { $crate::params::decl::Source::Paper };
+    (@source choice) => { $crate::params::decl::Source::Choice };
+    (@source option) => { $crate::params::decl::Source::Option };
+    (@source extension) => { $crate::params::decl::Source::Extension };
+
+    (@check $me:ident, $prefix:ident, $field:ident, real($lop:tt $lo:expr, $hop:tt $hi:expr)) => {
+        $crate::params::decl::Reals::each_real(
+            &$me.$field,
+            &$crate::params::decl::join($prefix, stringify!($field)),
+            &mut |k, v| $crate::params::decl::check_real(
+                k, v, $crate::params::decl::param_table!(@lo $lop $lo), $crate::params::decl::param_table!(@hi $hop $hi)
+            ),
+        )?
+    };
+    (@check $me:ident, $prefix:ident, $field:ident, zero_or($lop:tt $lo:expr, $hop:tt $hi:expr)) => {
+        $crate::params::decl::Reals::each_real(
+            &$me.$field,
+            &$crate::params::decl::join($prefix, stringify!($field)),
+            &mut |k, v| if v == 0.0 { Ok(()) } else { $crate::params::decl::check_real(
+                k, v, $crate::params::decl::param_table!(@lo $lop $lo), $crate::params::decl::param_table!(@hi $hop $hi)
+            ) },
+        )?
+    };
+    (@check $me:ident, $prefix:ident, $field:ident, int($lo:expr, $hi:expr)) => {
+        $crate::params::decl::Ints::each_int(
+            &$me.$field,
+            &$crate::params::decl::join($prefix, stringify!($field)),
+            &mut |k, v| $crate::params::decl::check_int(k, v, ($lo) as f64, ($hi) as f64),
+        )?
+    };
+    (@check $me:ident, $prefix:ident, $field:ident, table $( ( $($x:tt)* ) )?) => {
+        $crate::params::decl::Table::check(&$me.$field, &$crate::params::decl::join($prefix, stringify!($field)))?
+    };
+    (@check $me:ident, $prefix:ident, $field:ident, $other:ident $( ( $($x:tt)* ) )?) => {};
+
+    (@range $me:ident, real($lop:tt $lo:expr, $hop:tt $hi:expr)) => {
+        $crate::params::decl::real_text(
+            $crate::params::decl::param_table!(@lo $lop $lo), stringify!($lo),
+            $crate::params::decl::param_table!(@hi $hop $hi), stringify!($hi),
+        )
+    };
+    (@range $me:ident, zero_or($lop:tt $lo:expr, $hop:tt $hi:expr)) => {
+        format!("0, or {}", $crate::params::decl::param_table!(@range $me, real($lop $lo, $hop $hi)))
+    };
+    (@range $me:ident, int($lo:expr, $hi:expr)) => {
+        format!(
+            "[{}, {}]",
+            $crate::params::decl::bound_text(stringify!($lo), ($lo) as f64),
+            $crate::params::decl::bound_text(stringify!($hi), ($hi) as f64),
+        )
+    };
+    (@range $me:ident, code($text:literal)) => { String::from($text) };
+    (@range $me:ident, any) => { String::new() };
+
+    (@rows $me:ident, $prefix:ident, $out:ident, $at:ident, $field:ident, $doc:literal; table) => {
+        $crate::params::decl::Table::sections(&$me.$field, &$crate::params::decl::join($prefix, stringify!($field)), $out)
+    };
+    (@rows $me:ident, $prefix:ident, $out:ident, $at:ident, $field:ident, $doc:literal; groups) => {
+        $crate::params::decl::Table::sections(&$me.$field, &$crate::params::decl::join($prefix, stringify!($field)), $out)
+    };
+    (@rows $me:ident, $prefix:ident, $out:ident, $at:ident, $field:ident, $doc:literal; hidden) => {};
+    (@rows $me:ident, $prefix:ident, $out:ident, $at:ident, $field:ident, $doc:literal; table(paper: $($pf:ident),*)) => {{
+        let from = $out.len();
+        $crate::params::decl::Table::sections(&$me.$field, &$crate::params::decl::join($prefix, stringify!($field)), $out);
+        for s in &mut $out[from..] {
+            for r in &mut s.rows {
+                if [$(stringify!($pf)),*].contains(&r.key.rsplit('.').next().unwrap_or("")) {
+                    r.source = $crate::params::decl::Source::Paper;
+                }
+            }
+        }
+    }};
+    (@rows $me:ident, $prefix:ident, $out:ident, $at:ident, $field:ident, $unit:literal, $source:ident, $meaning:literal;
+        $kind:ident $( ( $($karg:tt)* ) )?) => {
+        $out[$at].rows.push($crate::params::decl::Row {
+            key: $crate::params::decl::join($prefix, stringify!($field)),
+            default: $crate::params::decl::show_default(&$me.$field),
+            range: $crate::params::decl::param_table!(@range $me, $kind $( ( $($karg)* ) )?),
+            unit: $unit,
+            source: $crate::params::decl::param_table!(@source $source),
+            meaning: $meaning,
+        })
+    };
+}
+pub(crate) use param_table;
