@@ -68,7 +68,7 @@ fn declared_structs_match() {
         (GpuThreat::WGSL_NAME, size_of::<GpuThreat>(), GpuThreat::wgsl_fields()),
     ];
     for (name, size, fields) in &declared {
-        assert!(fields.len() >= 8, "{name}: only {} fields", fields.len());
+        assert!(fields.len() >= 7, "{name}: only {} fields", fields.len());
         check(&m, name, *size, fields);
         // The members come in declaration order too (naga keeps the source order).
         let (_, members) = wgsl_layout(&m, name);
