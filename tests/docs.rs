@@ -40,7 +40,8 @@ fn readme_parameter_tables_are_the_declared_ones() {
     let mut stale = Vec::new();
     for s in parameter_sections() {
         let open = format!("<!-- params: {} -->\n", s.table);
-        let start = readme.find(&open).unwrap_or_else(|| panic!("README.md has no `{}` marker", open.trim())) + open.len();
+        let start =
+            readme.find(&open).unwrap_or_else(|| panic!("README.md has no `{}` marker", open.trim())) + open.len();
         let end = readme[start..].find("<!-- /params -->").expect("the end marker") + start;
         let want = markdown(&s);
         if readme[start..end] != want {

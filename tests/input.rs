@@ -261,8 +261,9 @@ fn every_declared_range_refuses_values_beyond_its_ends() {
             let inner = row.range.trim_matches(|c| "[]()".contains(c));
             let Some((lo, hi)) = inner.split_once(", ") else { continue };
             for (end, below) in [(lo, true), (hi, false)] {
-                let Some(v) = beyond(end, below, false) else { continue }; // an end that names a field
-                // A real first; a whole-number key refuses a real as the wrong type.
+                // A real first (None: the end names a field); a whole-number key
+                // refuses a real as the wrong type.
+                let Some(v) = beyond(end, below, false) else { continue };
                 let (text, named) = with_value(&row.key, toml::Value::Float(v));
                 let msg = Scenario::from_toml(&text, path, &[]).expect_err(&format!("{} = {v}", row.key)).to_string();
                 let (msg, v, kind) = if msg.contains("out of range") {

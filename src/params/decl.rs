@@ -278,11 +278,16 @@ fn show_value(v: &serde_json::Value) -> String {
     match v {
         Value::Null => "absent".into(),
         Value::Bool(b) => b.to_string(),
-        Value::Number(n) => n.as_u64().map(|u| u.to_string()).unwrap_or_else(|| format!("{}", n.as_f64().unwrap_or(0.0))),
+        Value::Number(n) => {
+            n.as_u64().map(|u| u.to_string()).unwrap_or_else(|| format!("{}", n.as_f64().unwrap_or(0.0)))
+        }
         Value::String(s) => format!("{s:?}"),
         Value::Array(a) => format!("[{}]", a.iter().map(show_value).collect::<Vec<_>>().join(", ")),
         Value::Object(o) => {
-            format!("{{ {} }}", o.iter().map(|(k, v)| format!("{k} = {}", show_value(v))).collect::<Vec<_>>().join(", "))
+            format!(
+                "{{ {} }}",
+                o.iter().map(|(k, v)| format!("{k} = {}", show_value(v))).collect::<Vec<_>>().join(", ")
+            )
         }
     }
 }
