@@ -62,7 +62,7 @@ macro_rules! fields {
 #[test]
 fn declared_structs_match() {
     let m = module();
-    let declared: [(&str, usize, Vec<(&'static str, usize)>); 3] = [
+    let declared = [
         (GpuParams::WGSL_NAME, size_of::<GpuParams>(), GpuParams::wgsl_fields()),
         (GpuLaw::WGSL_NAME, size_of::<GpuLaw>(), GpuLaw::wgsl_fields()),
         (GpuThreat::WGSL_NAME, size_of::<GpuThreat>(), GpuThreat::wgsl_fields()),
