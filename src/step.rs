@@ -4,22 +4,28 @@
 //! spells out the pass order:
 //!
 //! - the CPU runner ([`crate::cpu::CpuSim::step`]) calls each pass's CPU twin
-//!   ([`Pass::cpu`]) over the member's buffers;
+//!   (the function of the pass's name in the generated registry
+//!   [`crate::cpu::twins`]) over the member's buffers;
 //! - the GPU runner ([`crate::gpu::GpuSim::step`]) turns each pass's
 //!   [`Pass::gpu`] dispatches into pipelines, binding buffers by the names the
 //!   WGSL declares (reflected with naga), and dispatches them;
-//! - tracing (`verify`) records each pass's [`Pass::traces`] after it runs;
-//!   profiling (`bench`) times each pass by its [`Pass::name`].
+//! - both walk it with the one loop [`run::run_step`], which also runs the
+//!   host stages (written once, [`run`]) and decides each entry's [`When`];
+//! - tracing (`verify`) records each pass's [`Pass::traces`] after it runs, and
+//!   its trace points ([`Gpu::Point`]) between its dispatches; profiling
+//!   (`bench`) times each pass by its [`Pass::name`].
 //!
-//! A new pass is a shader `shaders/<pass>.wgsl`, its CPU twin in
-//! `src/cpu/<pass>.rs` (with its entry in [`crate::cpu::passes`]), one entry of
-//! [`STEP`] and its parameters (docs/developing.md walks through it).
+//! The list names no function of either backend: a pass names its WGSL module
+//! and, by its name, its CPU twin; build.rs generates both registries
+//! ([`crate::gpu::sources`], [`crate::cpu::twins`]) from `shaders/` and
+//! `src/cpu/`. A new pass is a shader `shaders/<pass>.wgsl`, its CPU twin
+//! `pub fn <pass>(s: &mut CpuStep)` (in `src/cpu/passes.rs` or its own file
+//! `src/cpu/<pass>.rs`), one entry of [`STEP`] and its parameters
+//! (docs/developing.md walks through it).
 
-use crate::cpu::passes as twin;
-use crate::cpu::passes::CpuStep;
-
+pub mod run;
 pub mod when;
-pub use when::{Conditions, When};
+pub use when::{param, Conditions, Param, When};
 
 /// What a dispatch runs over (its number of invocations).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -73,6 +79,12 @@ pub enum Gpu {
     /// The dispatches repeated a fixed number of times (a bound, not a loop
     /// on the host: a round whose work is done returns at once).
     Rounds(u32, &'static [Gpu]),
+    /// A trace point between the pass's dispatches: what `verify` records
+    /// there (when tracing; nothing otherwise), under the point's name
+    /// (`<pass>:<point>`), so that a difference inside a pass of many
+    /// dispatches is localised. The CPU twin records the same point with
+    /// [`crate::cpu::passes::CpuStep::point`], its own values of the same buffers.
+    Point(&'static str, &'static [Out]),
 }
 
 /// A region of the host stage's readback (`readback`, one value per member).
@@ -99,6 +111,10 @@ pub enum Extent {
     Agents,
     /// One per defense agent.
     Defense,
+    /// One per bucket of the grid's table.
+    Cells,
+    /// One per member.
+    Members,
 }
 
 /// What `verify` records after a pass.
@@ -118,7 +134,9 @@ pub enum Out {
 
 /// One pass of the step.
 pub struct Pass {
-    /// Its name (traces, profiles, the CPU twin's file).
+    /// Its name: its traces and profiles, and its CPU twin, the function
+    /// `pub fn <name>(s: &mut CpuStep)` of `src/cpu/passes.rs` or
+    /// `src/cpu/<name>.rs` (found by build.rs, [`crate::cpu::twins`]).
     pub name: &'static str,
     /// The WGSL module: `shaders/<shader>.wgsl`.
     pub shader: &'static str,
@@ -128,10 +146,41 @@ pub struct Pass {
     pub when: When,
     /// Its GPU dispatches.
     pub gpu: &'static [Gpu],
-    /// Its CPU twin, over one member.
-    pub cpu: fn(&mut CpuStep<'_, '_>),
     /// What `verify` records after it.
     pub traces: &'static [Out],
+}
+
+impl Pass {
+    /// The (point, buffer) pairs its trace points record in a step under
+    /// `cond`, in order (the points inside an `If` whose condition fails are
+    /// not reached; a point inside `Rounds` is not allowed: a test checks).
+    pub fn points(&self, cond: &Conditions) -> Vec<(&'static str, &'static str)> {
+        fn walk(gpu: &[Gpu], cond: &Conditions, out: &mut Vec<(&'static str, &'static str)>) {
+            for g in gpu {
+                match *g {
+                    Gpu::Point(point, outs) => out.extend(outs.iter().map(|o| (point, o.buffer()))),
+                    Gpu::If(w, inner) if w.holds(cond) => walk(inner, cond, out),
+                    Gpu::Rounds(_, inner) => walk(inner, cond, out),
+                    _ => {}
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(self.gpu, cond, &mut out);
+        out
+    }
+}
+
+impl Out {
+    /// The name it is recorded under.
+    pub fn buffer(&self) -> &'static str {
+        match *self {
+            Out::U32(name, _) | Out::Vec2(name, _) => name,
+            Out::Grid => "grid",
+            Out::Sums => "sums",
+            Out::Analysis => "analysis",
+        }
+    }
 }
 
 /// A stage that runs on the host for both backends.
@@ -144,6 +193,16 @@ pub enum Host {
     AdvanceLeaders,
 }
 
+impl Host {
+    /// When it runs.
+    pub const fn when(self) -> When {
+        match self {
+            Host::AnalyseThreats => When::Adaptive,
+            Host::AdvanceLeaders => When::Always,
+        }
+    }
+}
+
 /// An entry of the step.
 pub enum Stage {
     /// A pass on the backend.
@@ -152,9 +211,19 @@ pub enum Stage {
     Host(Host),
 }
 
+impl Stage {
+    /// When it runs.
+    pub const fn when(&self) -> When {
+        match self {
+            Stage::Pass(p) => p.when,
+            Stage::Host(h) => h.when(),
+        }
+    }
+}
+
 use Domain::{Agents, Cells, Defense, LaneGroups, Members, One, ScanBlocks};
-use Extent::{Agents as AllAgents, Defense as Def};
-use Gpu::{Clear, FrontTree, If, Renumber, Rounds, Run, RunIndirect, Save, Tree};
+use Extent::{Agents as AllAgents, Cells as Buckets, Defense as Def, Members as PerMember};
+use Gpu::{Clear, FrontTree, If, Point, Renumber, Rounds, Run, RunIndirect, Save, Tree};
 
 /// Upper bound of the barrier selection's radix rounds: a candidate's value
 /// has 64 bits, 8 per round.
@@ -171,16 +240,18 @@ pub const STEP: &[Stage] = &[
         gpu: &[
             Clear(&["bucket_count", "coarse"]),
             Run("grid_count", Agents),
+            Point("build_grid:count", &[Out::U32("agent_bucket", AllAgents), Out::U32("bucket_count", Buckets)]),
             Run("grid_scan_local", ScanBlocks),
             Run("grid_scan_blocks", One),
             Run("grid_scan_add", Cells),
+            Point("build_grid:scan", &[Out::U32("bucket_start", Buckets)]),
             Run("grid_scatter", Agents),
             Run("grid_sort", Cells),
+            Point("build_grid:sort", &[Out::U32("sorted_ids", AllAgents)]),
             Run("grid_fill", Agents),
             Run("grid_coarse", Agents),
             If(When::Renumber, &[Renumber]),
         ],
-        cpu: twin::build_grid,
         traces: &[Out::Grid],
     }),
     Stage::Pass(Pass {
@@ -189,7 +260,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Adaptive,
         gpu: &[Run("detect", Agents)],
-        cpu: twin::detect,
         traces: &[Out::U32("sensed", AllAgents)],
     }),
     Stage::Pass(Pass {
@@ -198,7 +268,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Adaptive,
         gpu: &[Clear(&["flagged"]), Run("propagate_index", Defense), Run("propagate", Defense)],
-        cpu: twin::propagate,
         traces: &[Out::U32("alert", Def)],
     }),
     // Threat analysis (MODEL.md 3.2-3.3): fixed-size reductions, then the host.
@@ -213,6 +282,7 @@ pub const STEP: &[Stage] = &[
             Tree("reduce_threats"),
             Save(Slot::SumPos),
             Run("threat_centroid", Members),
+            Point("reduce_threats:centroid", &[Out::Vec2("centroid", PerMember)]),
             Tree("reduce_spread"),
             Save(Slot::Spread),
             // The clustered analysis: the clusters, then a tree per cluster.
@@ -221,6 +291,7 @@ pub const STEP: &[Stage] = &[
                 &[
                     Run("cluster_label", Members),
                     Run("cluster_assign", Agents),
+                    Point("reduce_threats:assign", &[Out::U32("front_of", AllAgents)]),
                     FrontTree("cluster_sum"),
                     Save(Slot::FrontSums),
                     Run("cluster_centre", Members),
@@ -230,7 +301,6 @@ pub const STEP: &[Stage] = &[
             ),
             Save(Slot::Counters),
         ],
-        cpu: twin::reduce_threats,
         traces: &[Out::Sums],
     }),
     Stage::Host(Host::AnalyseThreats),
@@ -255,7 +325,6 @@ pub const STEP: &[Stage] = &[
             ),
             Run("barrier_mark", Defense),
         ],
-        cpu: twin::select_barrier,
         traces: &[Out::U32("barrier", Def)],
     }),
     Stage::Pass(Pass {
@@ -264,7 +333,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Adaptive,
         gpu: &[Run("alpha", Defense)],
-        cpu: twin::alpha,
         traces: &[Out::Vec2("force", Def)],
     }),
     Stage::Pass(Pass {
@@ -273,7 +341,6 @@ pub const STEP: &[Stage] = &[
         grid: false,
         when: When::Skin,
         gpu: &[Run("skin", Defense)],
-        cpu: twin::skin,
         traces: &[Out::Vec2("force", Def)],
     }),
     Stage::Pass(Pass {
@@ -282,7 +349,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Adaptive,
         gpu: &[Run("barrier", Defense)],
-        cpu: twin::barrier,
         traces: &[Out::Vec2("force", Def), Out::U32("target", Def), Out::Vec2("push", Def)],
     }),
     // The threat swarm (MODEL.md 4), and the traditional defense's own law (5).
@@ -292,7 +358,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Always,
         gpu: &[Run("olfati_saber", Agents)],
-        cpu: twin::olfati_saber,
         traces: &[Out::Vec2("force", AllAgents)],
     }),
     Stage::Pass(Pass {
@@ -301,7 +366,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Reaction,
         gpu: &[Run("barrier_reaction", Agents)],
-        cpu: twin::barrier_reaction,
         traces: &[Out::Vec2("force", AllAgents)],
     }),
     Stage::Pass(Pass {
@@ -310,7 +374,6 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Always,
         gpu: &[Run("contact", Agents)],
-        cpu: twin::contact,
         traces: &[Out::Vec2("force", AllAgents)],
     }),
     // Integration (MODEL.md 2.2).
@@ -323,7 +386,6 @@ pub const STEP: &[Stage] = &[
             If(When::NoExternal, &[Run("integrate", Agents)]),
             If(When::External, &[Run("integrate_external", Agents)]),
         ],
-        cpu: twin::integrate,
         traces: &[Out::Vec2("pos", AllAgents), Out::Vec2("vel", AllAgents)],
     }),
     Stage::Host(Host::AdvanceLeaders),

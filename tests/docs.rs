@@ -32,8 +32,9 @@ fn developing_md_shows_the_step_list() {
     assert_eq!(&doc[start..end], skinswarm::step::describe(), "update docs/developing.md's step list");
 }
 
-/// Every pass of the step names a shader file and a CPU twin file of its name
-/// (or its shader's, for the second entry point of a module).
+/// Every pass of the step names a shader file and a CPU twin, and both are
+/// in the registries build.rs generates from shaders/ and src/cpu/ (so the
+/// runners find them); every registered shader is a file of shaders/.
 #[test]
 fn every_pass_of_the_step_has_its_files() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -44,7 +45,49 @@ fn every_pass_of_the_step_has_its_files() {
             p.name,
             p.shader
         );
-        let twin = [p.name, p.shader].iter().any(|n| root.join(format!("src/cpu/{n}.rs")).exists());
-        assert!(twin, "pass {}: no CPU twin src/cpu/{}.rs", p.name, p.name);
+        assert!(
+            skinswarm::gpu::sources::shader_source(p.shader).is_some(),
+            "pass {}: shaders/{}.wgsl has no entry point, so it is not in the shader registry",
+            p.name,
+            p.shader
+        );
+        assert!(
+            skinswarm::cpu::twins::twin(p.name).is_some(),
+            "pass {0}: no CPU twin `pub fn {0}(s: &mut CpuStep)` in src/cpu/passes.rs or src/cpu/{0}.rs",
+            p.name
+        );
     }
+    assert_eq!(skinswarm::cpu::twins::step_twins().len(), skinswarm::step::STEP.len());
+    for name in skinswarm::gpu::sources::SHADERS {
+        assert!(root.join(format!("shaders/{name}.wgsl")).exists(), "registered shader {name} is no file");
+    }
+    // Every registered twin is a pass of the step (a twin nothing runs is dead code).
+    for (name, _) in skinswarm::cpu::twins::TWINS {
+        assert!(skinswarm::step::passes().any(|p| p.name == *name), "CPU twin `{name}` is no pass of STEP");
+    }
+}
+
+/// A trace point names buffers and is reached once per pass: not inside
+/// `Rounds` (it would be recorded once per round on the GPU).
+#[test]
+fn trace_points_are_outside_rounds() {
+    use skinswarm::step::Gpu;
+    fn check(gpu: &[Gpu], in_rounds: bool, pass: &str) {
+        for g in gpu {
+            match g {
+                Gpu::Point(point, outs) => {
+                    assert!(!in_rounds, "pass {pass}: trace point {point} inside Rounds");
+                    assert!(point.starts_with(&format!("{pass}:")), "pass {pass}: point {point} is not `{pass}:<point>`");
+                    assert!(!outs.is_empty(), "pass {pass}: point {point} records nothing");
+                }
+                Gpu::If(_, inner) => check(inner, in_rounds, pass),
+                Gpu::Rounds(_, inner) => check(inner, true, pass),
+                _ => {}
+            }
+        }
+    }
+    for p in skinswarm::step::passes() {
+        check(p.gpu, false, p.name);
+    }
+}
 }

@@ -4,8 +4,9 @@
 //! outputs, so results do not depend on the thread count.
 //!
 //! The step is the list [`crate::step::STEP`]; this file is its CPU runner:
-//! [`Member::step`] walks the list and calls each pass's twin
-//! ([`passes`]) over the member's agents ([`CpuSim::step`] steps every member
+//! [`Member::step`] walks the list with the loop both runners share
+//! ([`crate::step::run::run_step`]) and calls each pass's twin (found in the
+//! generated registry [`twins`]) over the member's agents ([`CpuSim::step`] steps every member
 //! of an ensemble, in parallel). The metrics are computed after the step from
 //! [`CpuSim::metric_sums`].
 
@@ -21,21 +22,27 @@ pub mod propagate;
 pub mod reduce_threats;
 pub mod select_barrier;
 pub mod skin;
+pub mod twins;
 pub mod view;
+
+// The modules of the twins in their own files (`src/cpu/<pass>.rs` with
+// `pub fn <pass>(s: &mut CpuStep)`), declared by build.rs.
+include!(concat!(env!("OUT_DIR"), "/twin_modules.rs"));
 
 use glam::Vec2;
 use rayon::prelude::*;
 
-use crate::analysis::{analyse, ThreatAnalysis};
+use crate::analysis::ThreatAnalysis;
 use crate::kernel::params::{GpuParams, MemberLayout};
-use crate::params::DefenseModel;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
-use crate::step::{Conditions, Extent, Host, Out, Pass, Stage, STEP};
+use crate::step::run::{run_step, Reduced, Runner};
+use crate::step::{Conditions, Extent, Out, Pass};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 use build_grid::Grid;
 use passes::{CpuStep, MemberBuffers};
 use reduce_threats::{SpreadSums, ThreatSums};
+use twins::{step_twins, Twin};
 
 /// The per-run quantities of the parameter translation (moved to the passes layer).
 pub use crate::kernel::params::Derived;
@@ -228,83 +235,131 @@ impl CpuSim {
 }
 
 impl Member {
-    /// One step of this member over its agents `a`: the step list, pass by pass.
-    fn step(
-        &mut self,
-        a: &mut AgentSlices<'_>,
-        step_index: u32,
-        mut trace: Option<&mut Trace>,
-        lap: &mut Lap,
-    ) -> ThreatAnalysis {
-        let sc = &self.sc;
-        let every = sc.grid.reorder_every;
-        let cond = Conditions {
-            adaptive: sc.model == DefenseModel::Adaptive,
-            skin: sc.skin.enabled,
-            reaction: false,
-            renumber: every > 0 && step_index % every == 0,
-            external: self.external.is_some(),
-            clustered: sc.response.analysis == crate::params::Analysis::Clustered,
-        };
-        let mut s = CpuStep {
-            sc,
+    /// One step of this member over its agents `a`: the step list, by the one
+    /// loop of both runners ([`run_step`]).
+    fn step(&mut self, a: &mut AgentSlices<'_>, step_index: u32, trace: Option<&mut Trace>, lap: &mut Lap) -> ThreatAnalysis {
+        let mut cond = Conditions::of_step([(&self.sc, &self.params)], step_index, self.external.is_some());
+        let s = CpuStep {
+            sc: &self.sc,
             p: &self.params,
             leaders: &mut self.leaders,
             a,
             b: &mut self.bufs,
             external: self.external.as_deref(),
             cond,
-            traced: trace.is_some(),
+            trace,
             sums: ThreatSums::default(),
             spread: SpreadSums::default(),
             clusters: Default::default(),
             analysis: ThreatAnalysis::default(),
         };
-        for stage in STEP {
-            match stage {
-                Stage::Pass(p) if p.when.holds(&s.cond) => {
-                    (p.cpu)(&mut s);
-                    if let Some(t) = trace.as_deref_mut() {
-                        trace_pass(t, p, &s);
-                    }
-                    lap.mark(p.name);
-                }
-                Stage::Pass(_) => {}
-                Stage::Host(Host::AnalyseThreats) if s.cond.adaptive => {
-                    let n_def = s.a.n_defense;
-                    s.analysis = analyse(&s.sums, &s.spread, &s.clusters, n_def, s.leaders.q_d, &s.sc.response);
-                    s.cond.reaction = s.analysis.n_barrier > 0;
-                    record(&mut trace, "analyse_threats", "analysis", || analysis_scalars(&s.analysis));
-                }
-                Stage::Host(Host::AnalyseThreats) => {}
-                Stage::Host(Host::AdvanceLeaders) => s.leaders.advance(s.sc),
-            }
+        let mut run = MemberRun { s, lap, twins: step_twins() };
+        match run_step(&mut run, &mut cond) {
+            Ok(()) => run.s.analysis,
+            Err(never) => match never {},
         }
-        s.analysis
     }
 }
 
+/// The CPU's side of the step loop: one member's step, its passes' twins and
+/// the profile of its passes.
+struct MemberRun<'l, 's, 'a> {
+    s: CpuStep<'s, 'a>,
+    lap: &'l mut Lap,
+    twins: &'static [Option<Twin>],
+}
+
+impl Runner for MemberRun<'_, '_, '_> {
+    type Error = std::convert::Infallible;
+
+    fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<(), Self::Error> {
+        self.s.cond = *cond;
+        let recorded = self.s.trace.as_ref().map(|t| t.len());
+        if let Some(twin) = self.twins[stage] {
+            twin(&mut self.s);
+        }
+        if let Some(from) = recorded {
+            check_points(p, cond, &self.s, from);
+            trace_pass(p, &mut self.s);
+        }
+        self.lap.mark(p.name);
+        Ok(())
+    }
+
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<(), Self::Error> {
+        let s = &mut self.s;
+        f(Reduced {
+            sc: s.sc,
+            leaders: s.leaders,
+            n_defense: s.a.n_defense,
+            sums: &s.sums,
+            spread: &s.spread,
+            clusters: &s.clusters,
+            analysis: &mut s.analysis,
+        });
+        Ok(())
+    }
+
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders)) {
+        f(self.s.sc, self.s.leaders);
+    }
+
+    fn analyses(&self) -> &[ThreatAnalysis] {
+        std::slice::from_ref(&self.s.analysis)
+    }
+
+    fn trace(&mut self) -> Option<&mut Trace> {
+        self.s.trace.as_deref_mut()
+    }
+}
+
+/// Checks that the twin of `p` recorded (from entry `from` of the trace) the
+/// trace points its declaration names, in order: a twin that records another
+/// point, or none, would make `verify` compare unlike buffers.
+fn check_points(p: &Pass, cond: &Conditions, s: &CpuStep<'_, '_>, from: usize) {
+    let got: Vec<(&str, &str)> = s.trace.as_ref().map_or(Vec::new(), |t| t[from..].iter().map(|e| (e.pass, e.buffer)).collect());
+    let want = p.points(cond);
+    assert_eq!(
+        got, want,
+        "the CPU twin of pass `{}` recorded other trace points than its entry of STEP declares (CpuStep::point)",
+        p.name
+    );
+}
+
 /// Records what `verify` traces after pass `p`.
-fn trace_pass(t: &mut Trace, p: &Pass, s: &CpuStep<'_, '_>) {
+fn trace_pass(p: &Pass, s: &mut CpuStep<'_, '_>) {
     let n_def = s.a.n_defense;
     let len = |e: Extent, n: usize| if e == Extent::Defense { n_def } else { n };
-    let mut trace = Some(t);
     for out in p.traces {
         match *out {
             Out::U32(name, e) => {
-                let b = s.buffer_u32(name);
-                record(&mut trace, p.name, name, || TraceData::U32(b[..len(e, b.len())].to_vec()));
+                let data = TraceData::U32({
+                    let b = s.buffer_u32(name);
+                    b[..len(e, b.len())].to_vec()
+                });
+                record(&mut s.trace.as_deref_mut(), p.name, name, || data);
             }
             Out::Vec2(name, e) => {
-                let b = s.buffer_vec2(name);
-                record(&mut trace, p.name, name, || TraceData::Vec2(b[..len(e, b.len())].to_vec()));
+                let data = TraceData::Vec2({
+                    let b = s.buffer_vec2(name);
+                    b[..len(e, b.len())].to_vec()
+                });
+                record(&mut s.trace.as_deref_mut(), p.name, name, || data);
             }
             Out::Grid => {
-                record(&mut trace, p.name, "bucket_start", || TraceData::U32(s.b.grid.bucket_start.clone()));
+                let start = TraceData::U32(s.b.grid.bucket_start.clone());
+                let mut trace = s.trace.as_deref_mut();
+                record(&mut trace, p.name, "bucket_start", || start);
                 trace_entries(&mut trace, &s.b.grid.entries);
             }
-            Out::Sums => record(&mut trace, p.name, "sums", || sums_scalars(&s.sums, &s.spread, &s.clusters)),
-            Out::Analysis => record(&mut trace, p.name, "analysis", || analysis_scalars(&s.analysis)),
+            Out::Sums => {
+                let data = sums_scalars(&s.sums, &s.spread, &s.clusters);
+                record(&mut s.trace.as_deref_mut(), p.name, "sums", || data);
+            }
+            Out::Analysis => {
+                let data = analysis_scalars(&s.analysis);
+                record(&mut s.trace.as_deref_mut(), p.name, "analysis", || data);
+            }
         }
     }
 }

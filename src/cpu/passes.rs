@@ -17,6 +17,7 @@ use crate::kernel::params::GpuParams;
 use crate::scenario::Scenario;
 use crate::state::{AgentSlices, Leaders, MemberRange};
 use crate::step::when::Conditions;
+use crate::trace::{Trace, TraceData, TraceEntry};
 
 /// The step's buffers of one member (besides its agents), allocated once.
 pub struct MemberBuffers {
@@ -83,8 +84,8 @@ pub struct CpuStep<'s, 'a> {
     pub external: Option<&'s [Vec2]>,
     /// What decides which passes run.
     pub cond: Conditions,
-    /// Whether the step is traced (the grid then keeps its hashed entries).
-    pub traced: bool,
+    /// The trace, when the step is traced (the grid then keeps its hashed entries).
+    pub trace: Option<&'s mut Trace>,
     /// The threat reduction's results.
     pub sums: ThreatSums,
     /// The spread reduction's results.
@@ -96,6 +97,18 @@ pub struct CpuStep<'s, 'a> {
 }
 
 impl CpuStep<'_, '_> {
+    /// Records buffer `buffer` at trace point `point` of the running pass
+    /// (its entry of [`crate::step::STEP`] declares the point,
+    /// [`crate::step::Gpu::Point`]), when tracing; `data` is not called otherwise.
+    pub fn point(&mut self, point: &'static str, buffer: &'static str, data: impl FnOnce(&Self) -> TraceData) {
+        if self.trace.is_some() {
+            let data = data(self);
+            if let Some(t) = self.trace.as_deref_mut() {
+                t.push(TraceEntry { pass: point, buffer, data });
+            }
+        }
+    }
+
     /// A traced integer buffer, by its WGSL name.
     pub fn buffer_u32(&self, name: &str) -> &[u32] {
         match name {
@@ -147,7 +160,17 @@ fn par_add(out: &mut [Vec2], f: impl Fn(usize) -> Vec2 + Sync) {
 
 /// `build_grid`: the neighbour grid, and the renumbering by cell when due.
 pub fn build_grid(s: &mut CpuStep<'_, '_>) {
-    build_grid_with(&mut s.b.grid, s.a.pos, s.a.n_defense, s.cond.renumber || s.traced);
+    build_grid_with(&mut s.b.grid, s.a.pos, s.a.n_defense, s.cond.renumber || s.trace.is_some());
+    // The GPU's stages of the hashed table, as its trace points read them.
+    s.point("build_grid:count", "agent_bucket", |s| TraceData::U32(s.b.grid.agent_bucket.clone()));
+    s.point("build_grid:count", "bucket_count", |s| {
+        TraceData::U32(s.b.grid.bucket_start.windows(2).map(|w| w[1] - w[0]).collect())
+    });
+    s.point("build_grid:scan", "bucket_start", |s| {
+        let start = &s.b.grid.bucket_start;
+        TraceData::U32(start[..start.len() - 1].to_vec())
+    });
+    s.point("build_grid:sort", "sorted_ids", |s| TraceData::U32(s.b.grid.entries.iter().map(|e| e.id).collect()));
     if s.cond.renumber {
         reorder_agents(&mut s.b.grid, s.a, &mut s.b.reorder_scratch);
     }
@@ -182,6 +205,7 @@ pub fn reduce_threats(s: &mut CpuStep<'_, '_>) {
         &mut s.b.reduce_scratch,
     );
     let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
+    s.point("reduce_threats:centroid", "centroid", |_| TraceData::Vec2(vec![p_c]));
     s.spread = reduce_spread(s.a.pos, &s.b.sensed, n_def, p_c, &mut s.b.reduce_scratch);
     s.sums = sums;
     if s.p.analysis == 1 {
@@ -189,6 +213,7 @@ pub fn reduce_threats(s: &mut CpuStep<'_, '_>) {
         let (gap, max) = (s.p.cluster_gap, s.p.max_clusters);
         s.clusters =
             reduce_clusters(s.a.pos, &b.sensed, n_def, s.leaders.q_d, gap, max, &mut b.front_of, &mut b.reduce_scratch);
+        s.point("reduce_threats:assign", "front_of", |s| TraceData::U32(s.b.front_of.clone()));
     }
 }
 

@@ -12,6 +12,7 @@ pub(crate) mod runner;
 pub mod shader;
 pub mod sim;
 pub mod sort;
+pub mod sources;
 mod step;
 pub mod types;
 

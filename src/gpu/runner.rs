@@ -13,7 +13,7 @@ use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
 use crate::gpu::sim::Bound;
 use crate::state::AGENT_ARRAYS;
-use crate::step::{Domain, Gpu, Host, Pass, Slot, Stage, When, STEP};
+use crate::step::{Domain, Gpu, Out, Pass, Slot, Stage, When, STEP};
 
 /// How many invocations each domain has in this run.
 #[derive(Clone, Copy, Debug)]
@@ -47,14 +47,16 @@ pub(crate) enum Op {
     If(When, Vec<Op>),
     /// Operations repeated.
     Rounds(u32, Vec<Op>),
+    /// A trace point: when tracing, submit and record these buffers.
+    Point(&'static str, &'static [Out]),
 }
 
 /// One stage of the plan.
 pub(crate) enum PlanStage {
     /// A pass and its operations.
     Pass(&'static Pass, Vec<Op>),
-    /// A host stage.
-    Host(Host),
+    /// A host stage (run by [`crate::step::run::run_step`] itself).
+    Host,
 }
 
 /// The step as the GPU runs it.
@@ -78,24 +80,6 @@ pub(crate) struct Builder<'a> {
     pub ext: Extents,
 }
 
-/// The WGSL source of `shaders/<name>.wgsl`.
-pub(crate) fn shader_source(name: &str) -> Option<&'static str> {
-    Some(match name {
-        "build_grid" => include_str!("../../shaders/build_grid.wgsl"),
-        "detect" => include_str!("../../shaders/detect.wgsl"),
-        "propagate" => include_str!("../../shaders/propagate.wgsl"),
-        "reduce_threats" => include_str!("../../shaders/reduce_threats.wgsl"),
-        "select_barrier" => include_str!("../../shaders/select_barrier.wgsl"),
-        "alpha" => include_str!("../../shaders/alpha.wgsl"),
-        "skin" => include_str!("../../shaders/skin.wgsl"),
-        "barrier" => include_str!("../../shaders/barrier.wgsl"),
-        "olfati_saber" => include_str!("../../shaders/olfati_saber.wgsl"),
-        "contact" => include_str!("../../shaders/contact.wgsl"),
-        "integrate" => include_str!("../../shaders/integrate.wgsl"),
-        _ => return None,
-    })
-}
-
 impl Builder<'_> {
     /// The plan of the whole step.
     pub fn plan(&self) -> Result<Plan> {
@@ -104,7 +88,7 @@ impl Builder<'_> {
         for stage in STEP {
             stages.push(match stage {
                 Stage::Pass(p) => PlanStage::Pass(p, self.pass_ops(p, &mut modules)?),
-                Stage::Host(h) => PlanStage::Host(*h),
+                Stage::Host(_) => PlanStage::Host,
             });
         }
         self.ctx.check("creating the pipelines")?;
@@ -115,7 +99,7 @@ impl Builder<'_> {
     pub fn pass_ops(&self, p: &'static Pass, modules: &mut Modules) -> Result<Vec<Op>> {
         let key = (p.shader, p.grid);
         if let std::collections::hash_map::Entry::Vacant(slot) = modules.entry(key) {
-            let source = shader_source(p.shader).ok_or_else(|| Error::Internal {
+            let source = crate::gpu::sources::shader_source(p.shader).ok_or_else(|| Error::Internal {
                 message: format!("pass {} names shaders/{}.wgsl, which is not built in", p.name, p.shader),
             })?;
             let full = crate::gpu::context::compose(source, p.grid, self.mode);
@@ -148,6 +132,7 @@ impl Builder<'_> {
                 Gpu::Renumber => out.push(self.renumber(module, refl)?),
                 Gpu::If(w, inner) => out.push(Op::If(w, self.ops(inner, module, refl)?)),
                 Gpu::Rounds(n, inner) => out.push(Op::Rounds(n, self.ops(inner, module, refl)?)),
+                Gpu::Point(point, outs) => out.push(Op::Point(point, outs)),
             }
         }
         Ok(out)

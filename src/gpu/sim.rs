@@ -69,6 +69,8 @@ pub struct GpuSim {
     pub(crate) analyses: Vec<ThreatAnalysis>,
     pub(crate) sums: Vec<crate::metrics::MetricSums>,
     pub(crate) steps: Vec<GpuStep>,
+    /// The members' kernel parameters (as uploaded; the step's conditions read them).
+    pub(crate) params: Vec<GpuParams>,
     /// How the members' constants reach the shaders.
     pub(crate) mode: Members,
     /// Whether the external force is set (its buffer is `external_force`).
@@ -280,6 +282,7 @@ impl GpuSim {
             analyses: vec![ThreatAnalysis::default(); k],
             sums: vec![crate::metrics::MetricSums::default(); k],
             steps: vec![GpuStep::default(); k],
+            params,
             mode,
             members,
             external: false,
@@ -392,7 +395,7 @@ impl GpuSim {
         for stage in &self.plan.stages {
             if let PlanStage::Pass(p, ops) = stage {
                 if p.name == "build_grid" {
-                    self.exec(&mut enc, ops, &cond)?;
+                    self.exec(&mut enc, ops, &cond, &mut None)?;
                 }
             }
         }

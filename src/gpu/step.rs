@@ -7,17 +7,20 @@
 
 use glam::Vec2;
 
-use crate::analysis::{analyse, ThreatAnalysis};
+use crate::analysis::ThreatAnalysis;
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::{Error, Result};
 use crate::gpu::buffers::READBACK_PER_MEMBER;
-use crate::gpu::runner::{Op, PlanStage};
+use crate::gpu::runner::{Op, Plan, PlanStage};
 use crate::gpu::sim::GpuSim;
 use crate::gpu::types::{GpuCounters, GpuSelect, GpuStep};
-use crate::params::{Analysis, DefenseModel};
-use crate::step::{Conditions, Extent, Host, Out, Pass, Slot};
+use crate::params::Analysis;
+use crate::scenario::Scenario;
+use crate::state::Leaders;
+use crate::step::run::{run_step, Reduced, Runner};
+use crate::step::{Conditions, Extent, Out, Pass, Slot};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
 
 /// The host stage's readback, parsed: per member.
@@ -31,79 +34,39 @@ struct Readback {
 impl GpuSim {
     /// Advances one step; with `trace` (single simulations), records every
     /// pass's outputs. Returns each member's threat analysis.
-    pub fn step_traced(&mut self, mut trace: Option<&mut Trace>) -> Result<&[ThreatAnalysis]> {
+    pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> Result<&[ThreatAnalysis]> {
         if self.profiler_on() {
             // Fold the previous step's timestamps into the totals, freeing the queries.
             self.pass_milliseconds()?;
         }
         let k = self.members.len();
         assert!(trace.is_none() || k == 1, "traces are recorded for single simulations");
-        let sc0 = &self.members[0].sc;
-        let every = sc0.grid.reorder_every;
-        let mut cond = Conditions {
-            adaptive: sc0.model == DefenseModel::Adaptive,
-            skin: self.members.iter().any(|m| m.sc.skin.enabled),
-            reaction: false,
-            renumber: every > 0 && self.step_index % every == 0,
-            external: self.external,
-            clustered: self.members.iter().any(|m| m.sc.response.analysis == Analysis::Clustered),
-        };
+        let members = self.members.iter().map(|m| &m.sc).zip(&self.params);
+        let mut cond = Conditions::of_step(members, self.step_index, self.external);
         let mut analyses = std::mem::take(&mut self.analyses);
         analyses.clear();
         analyses.resize(k, ThreatAnalysis::default());
         self.write_steps(&analyses);
         let enc = self.ctx.device.create_command_encoder(&Default::default());
         let plan = std::mem::replace(&mut self.plan, crate::gpu::runner::Plan { stages: Vec::new() });
-        let result = self.run_stages(&plan, enc, &mut trace, &mut cond, &mut analyses);
+        let mut run = GpuRun { sim: self, plan: &plan, enc: Some(enc), trace, analyses };
+        let result = run_step(&mut run, &mut cond);
+        let (enc, analyses) = (run.enc.take(), std::mem::take(&mut run.analyses));
         self.plan = plan;
-        self.ctx.queue.submit([result?.finish()]);
+        self.analyses = analyses;
+        result?;
+        if let Some(enc) = enc {
+            self.ctx.queue.submit([enc.finish()]);
+        }
         self.ctx.check("running a step")?;
         self.step_index += 1;
-        self.analyses = analyses;
         Ok(&self.analyses)
     }
 
-    /// Runs the plan's stages, recording into `enc` and submitting at the host
-    /// stage (and after each pass when tracing); returns the open encoder.
-    fn run_stages(
-        &mut self,
-        plan: &crate::gpu::runner::Plan,
-        mut enc: wgpu::CommandEncoder,
-        trace: &mut Option<&mut Trace>,
-        cond: &mut Conditions,
-        analyses: &mut [ThreatAnalysis],
-    ) -> Result<wgpu::CommandEncoder> {
-        for stage in &plan.stages {
-            match stage {
-                PlanStage::Pass(p, ops) if p.when.holds(cond) => {
-                    self.exec(&mut enc, ops, cond)?;
-                    if trace.is_some() {
-                        enc = self.submit(enc);
-                        self.trace_pass(trace, p)?;
-                    }
-                }
-                PlanStage::Pass(..) => {}
-                PlanStage::Host(Host::AnalyseThreats) if cond.adaptive => {
-                    enc = self.submit(enc);
-                    self.analyse(trace, analyses)?;
-                    cond.reaction = analyses.iter().any(|a| a.n_barrier > 0);
-                    self.write_steps(analyses);
-                }
-                PlanStage::Host(Host::AnalyseThreats) => {}
-                PlanStage::Host(Host::AdvanceLeaders) => {
-                    for m in &mut self.members {
-                        m.leaders.advance(&m.sc);
-                    }
-                }
-            }
-        }
-        Ok(enc)
-    }
-
-    /// The host stage of the threat analysis, from the step's one readback.
-    fn analyse(&self, trace: &mut Option<&mut Trace>, analyses: &mut [ThreatAnalysis]) -> Result<()> {
+    /// The host stage's readback, checked: the step's one wait for the device.
+    fn reductions(&self) -> Result<Readback> {
         let rb = self.read_readback()?;
-        for (m, an) in analyses.iter_mut().enumerate() {
+        for m in 0..self.members.len() {
             if rb.select[m * MAX_CLUSTERS..(m + 1) * MAX_CLUSTERS].iter().any(|s| s.error != 0) {
                 return Err(Error::Gpu {
                     during: "selecting the barrier units".into(),
@@ -113,16 +76,19 @@ impl GpuSim {
                     ),
                 });
             }
-            let mb = &self.members[m];
-            let (n_def, q_d) = (mb.range.n_defense, mb.leaders.q_d);
-            *an = analyse(&rb.sums[m], &rb.spread[m], &rb.clusters[m], n_def, q_d, &mb.sc.response);
-            record(trace, "analyse_threats", "analysis", || analysis_scalars(an));
         }
-        Ok(())
+        Ok(rb)
     }
 
     /// Records the operations `ops` into `enc`.
-    pub(crate) fn exec(&self, enc: &mut wgpu::CommandEncoder, ops: &[Op], cond: &Conditions) -> Result<()> {
+    /// When tracing, each trace point submits what was recorded and reads its buffers.
+    pub(crate) fn exec(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        ops: &[Op],
+        cond: &Conditions,
+        trace: &mut Option<&mut Trace>,
+    ) -> Result<()> {
         for op in ops {
             match op {
                 Op::Clear(names) => {
@@ -148,11 +114,17 @@ impl GpuSim {
                     }
                     self.dispatch(enc, ids);
                 }
-                Op::If(w, inner) if w.holds(cond) => self.exec(enc, inner, cond)?,
+                Op::Point(point, outs) if trace.is_some() => {
+                    let recorded = std::mem::replace(enc, self.ctx.device.create_command_encoder(&Default::default()));
+                    self.ctx.queue.submit([recorded.finish()]);
+                    self.record_outs(trace, point, outs)?;
+                }
+                Op::Point(..) => {}
+                Op::If(w, inner) if w.holds(cond) => self.exec(enc, inner, cond, trace)?,
                 Op::If(..) => {}
                 Op::Rounds(n, inner) => {
                     for _ in 0..*n {
-                        self.exec(enc, inner, cond)?;
+                        self.exec(enc, inner, cond, trace)?;
                     }
                 }
             }
@@ -242,42 +214,117 @@ impl GpuSim {
         self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
     }
 
-    /// Records what `verify` traces after pass `p` (all submitted).
-    fn trace_pass(&self, trace: &mut Option<&mut Trace>, p: &Pass) -> Result<()> {
-        let (n, n_def) = (self.len(), self.n_defense());
-        let len = |e: Extent| if e == Extent::Defense { n_def } else { n };
+    /// Records `outs` under `label` (a pass's name after it, or a trace point's; all submitted).
+    fn record_outs(&self, trace: &mut Option<&mut Trace>, label: &'static str, outs: &[Out]) -> Result<()> {
+        let n = self.len();
+        let len = |e: Extent| match e {
+            Extent::Agents => n,
+            Extent::Defense => self.n_defense(),
+            Extent::Cells => self.table_len(),
+            Extent::Members => self.members.len(),
+        };
         let buffer = |name: &str| {
             self.buf.get(name).ok_or_else(|| Error::Internal {
-                message: format!("pass {} traces `{name}`, which is not a buffer of the step", p.name),
+                message: format!("{label} traces `{name}`, which is not a buffer of the step"),
             })
         };
-        for out in p.traces {
+        for out in outs {
             match *out {
                 Out::U32(name, e) => {
                     let data = self.read_u32(buffer(name)?, len(e))?;
-                    record(trace, p.name, name, || TraceData::U32(data));
+                    record(trace, label, name, || TraceData::U32(data));
                 }
                 Out::Vec2(name, e) => {
                     let data = self.read_vec2(buffer(name)?, len(e))?;
-                    record(trace, p.name, name, || TraceData::Vec2(data));
+                    record(trace, label, name, || TraceData::Vec2(data));
                 }
                 Out::Grid => {
                     let raw = self.ctx.read(&self.buf.entries, 0, (std::mem::size_of::<GridEntry>() * n) as u64)?;
                     let entries: Vec<GridEntry> = bytemuck::cast_slice(&raw).to_vec();
                     let start = self.read_u32(&self.buf.bucket_start, self.table_len() + 1)?;
-                    record(trace, p.name, "bucket_start", || TraceData::U32(start));
+                    record(trace, label, "bucket_start", || TraceData::U32(start));
                     trace_entries(trace, &entries);
                 }
                 Out::Sums => {
                     let rb = self.read_readback()?;
-                    record(trace, p.name, "sums", || sums_scalars(&rb.sums[0], &rb.spread[0], &rb.clusters[0]));
+                    record(trace, label, "sums", || sums_scalars(&rb.sums[0], &rb.spread[0], &rb.clusters[0]));
                 }
                 Out::Analysis => {
                     let a = self.analyses.first().copied().unwrap_or_default();
-                    record(trace, p.name, "analysis", || analysis_scalars(&a));
+                    record(trace, label, "analysis", || analysis_scalars(&a));
                 }
             }
         }
         Ok(())
+    }
+}
+
+/// The GPU's side of the step loop: the plan's operations recorded into one
+/// encoder, submitted at the host stage (and at each trace point and after
+/// each pass when tracing).
+struct GpuRun<'g, 't> {
+    sim: &'g mut GpuSim,
+    plan: &'g Plan,
+    /// The open encoder (taken by the caller at the end).
+    enc: Option<wgpu::CommandEncoder>,
+    trace: Option<&'t mut Trace>,
+    analyses: Vec<ThreatAnalysis>,
+}
+
+impl GpuRun<'_, '_> {
+    /// Submits what was recorded, opening a new encoder.
+    fn submit(&mut self) {
+        if let Some(enc) = self.enc.take() {
+            self.enc = Some(self.sim.submit(enc));
+        }
+    }
+}
+
+impl Runner for GpuRun<'_, '_> {
+    type Error = Error;
+
+    fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<()> {
+        let Some(PlanStage::Pass(_, ops)) = self.plan.stages.get(stage) else {
+            return Err(Error::Internal { message: format!("the GPU plan has no stage {stage} for pass {}", p.name) });
+        };
+        let enc = self.enc.get_or_insert_with(|| self.sim.ctx.device.create_command_encoder(&Default::default()));
+        self.sim.exec(enc, ops, cond, &mut self.trace)?;
+        if self.trace.is_some() {
+            self.submit();
+            self.sim.record_outs(&mut self.trace, p.name, p.traces)?;
+        }
+        Ok(())
+    }
+
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<()> {
+        self.submit();
+        let rb = self.sim.reductions()?;
+        for (m, (mb, analysis)) in self.sim.members.iter().zip(self.analyses.iter_mut()).enumerate() {
+            f(Reduced {
+                sc: &mb.sc,
+                leaders: &mb.leaders,
+                n_defense: mb.range.n_defense,
+                sums: &rb.sums[m],
+                spread: &rb.spread[m],
+                clusters: &rb.clusters[m],
+                analysis,
+            });
+        }
+        self.sim.write_steps(&self.analyses);
+        Ok(())
+    }
+
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders)) {
+        for m in &mut self.sim.members {
+            f(&m.sc, &mut m.leaders);
+        }
+    }
+
+    fn analyses(&self) -> &[ThreatAnalysis] {
+        &self.analyses
+    }
+
+    fn trace(&mut self) -> Option<&mut Trace> {
+        self.trace.as_deref_mut()
     }
 }
