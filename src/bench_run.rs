@@ -63,7 +63,7 @@ impl Inputs {
             Some("") => None,
             Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
             None => Some((
-                crate::shipped::sweep("sweep_robustness.toml")?,
+                crate::sweep::shipped::sweep("sweep_robustness.toml")?,
                 crate::shipped::label("sweep_robustness.toml").display().to_string(),
             )),
         };

@@ -111,7 +111,7 @@ impl Inputs {
     pub fn new(dir: Option<&Path>, overlays: &[PathBuf]) -> Result<Self> {
         let mut extra = Vec::new();
         for o in overlays {
-            extra.extend(crate::overlay::to_overrides(o)?);
+            extra.extend(crate::scenario::overlay::to_overrides(o)?);
         }
         Ok(Inputs { dir: dir.map(Path::to_path_buf), extra, overlays: overlays.to_vec() })
     }
@@ -135,7 +135,7 @@ fn load_sweep(src: &Inputs) -> Result<Option<crate::sweep::Sweep>> {
             let p = d.join("sweep_robustness.toml");
             p.exists().then(|| crate::sweep::Sweep::load_with(&p, &[], &src.extra)).transpose()
         }
-        None => crate::shipped::sweep_with("sweep_robustness.toml", &[], &src.extra).map(Some),
+        None => crate::sweep::shipped::sweep_with("sweep_robustness.toml", &[], &src.extra).map(Some),
     }
 }
 

@@ -475,7 +475,7 @@ impl Fit {
     /// The unit coordinates of the values an overlay gives the parameters' first
     /// keys (a parameter the overlay does not set keeps its start).
     pub fn unit_of_overlay(&self, overlay: &Path) -> Result<Vec<f64>> {
-        let sets = crate::overlay::to_overrides(overlay)?;
+        let sets = crate::scenario::overlay::to_overrides(overlay)?;
         let start = self.start_unit();
         let mut u = Vec::new();
         for (p, &u0) in self.file.parameters.iter().zip(&start) {

@@ -91,7 +91,7 @@ pub fn best_overlay(fit: &Fit, best: &Evaluation, command: &str) -> Result<Strin
         .and_then(|e| e.members.first())
         .ok_or_else(|| Error::BadOption { option: "fit", message: "the fit has no experiment members".into() })?;
     let reference = toml::Table::try_from(base).expect("a scenario serializes to TOML");
-    let table = crate::overlay::overlay_from_overrides(&reference, &fit.overrides(&u))?;
+    let table = crate::scenario::overlay::overlay_from_overrides(&reference, &fit.overrides(&u))?;
     let body = toml::to_string(&table).expect("an overlay serializes to TOML");
     let command = command_name(command);
     let mut head = format!(

@@ -34,7 +34,7 @@ fn run_set(
     // damping among them), as `fit` applied the fitted keys.
     let mut extra = Vec::new();
     for o in overlays {
-        extra.extend(crate::overlay::to_overrides(o)?);
+        extra.extend(crate::scenario::overlay::to_overrides(o)?);
     }
     let loaded = claims::load_experiments(scenarios, &[], &extra, seeds, None, &file)?;
     let steps = loaded.iter().find(|l| l.name == "sim34").map_or(300, |l| l.members[0].steps);

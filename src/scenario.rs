@@ -14,6 +14,7 @@ use crate::params::*;
 pub mod input;
 mod keys;
 mod load;
+pub mod overlay;
 mod validate;
 
 pub use input::Overrides;

@@ -4,7 +4,7 @@
 //! point; the two-panel plot of figure 3. The runs are one ensemble (every
 //! run a member, in one set of buffers, stepped together); `--shard I/N` runs a deterministic share of
 //! them and `sweep-merge` combines the shards into the same files as an
-//! unsharded run (the part files and the merge are in [`crate::shard`]).
+//! unsharded run (the part files and the merge are in [`shard`]).
 //! The fronts sweep of issue 13 (the angle between two threat fronts times the
 //! threat analysis, DSR, CAIP and DRUR per run) is another kind of sweep
 //! file, in [`fronts`]; the general sweeps of issue 20 (`[grid]`, `[points]`,
@@ -33,9 +33,11 @@ mod outputs;
 pub mod plan;
 mod plan_input;
 mod plan_out;
+pub mod shard;
+pub mod shipped;
 
 pub use crate::codec::fnv1a64;
-pub use crate::shard::{merge, part_name, shard_points, write_part, PartRow};
+pub use shard::{merge, part_name, shard_points, write_part, PartRow};
 pub use finals::{Finals, FINALS_HEADER};
 pub use fronts::{
     analysis_name, fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, run_fronts_until, FrontsFile,
@@ -369,7 +371,7 @@ pub(crate) fn drive_to_dir<R: PartRow>(
     write_whole: impl FnOnce(&mut [R], &Path) -> Result<()>,
 ) -> Result<EnsembleRun<R>> {
     let t0 = std::time::Instant::now();
-    let name = shard.map_or("sweep.json".to_string(), |(i, n)| crate::shard::part_manifest_name(i, n));
+    let name = shard.map_or("sweep.json".to_string(), |(i, n)| shard::part_manifest_name(i, n));
     m.write(dir, &name)?;
     let result = run().and_then(|mut e| {
         m.finish(&e, t0.elapsed().as_secs_f64());

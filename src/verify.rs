@@ -143,7 +143,7 @@ fn guard(cpu: &mut CpuSim) -> Result<()> {
 /// Prints the reports as a table.
 pub fn print_reports(reports: &[PassReport]) {
     println!(
-        "{:<18} {:<14} {:>9} {:>10} {:>12} {:>12} {:>12}  result",
+        "{:<24} {:<14} {:>9} {:>10} {:>12} {:>12} {:>12}  result",
         "pass", "buffer", "elements", "mismatch", "max |diff|", "max rel", "scale"
     );
     for r in reports {
@@ -153,7 +153,7 @@ pub fn print_reports(reports: &[PassReport]) {
             (format!("{:.3e}", r.diff.max_abs), format!("{:.3e}", r.diff.max_rel))
         };
         println!(
-            "{:<18} {:<14} {:>9} {:>10} {:>12} {:>12} {:>12.4e}  {}",
+            "{:<24} {:<14} {:>9} {:>10} {:>12} {:>12} {:>12.4e}  {}",
             r.pass,
             r.buffer,
             r.diff.len,

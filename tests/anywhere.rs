@@ -24,7 +24,7 @@ fn every_shipped_file_is_built_in_as_it_is_on_disk() {
     for (name, text) in skinswarm::shipped::FILES {
         assert_eq!(std::fs::read_to_string(shipped(name)).unwrap(), text, "{name}");
     }
-    let sw = skinswarm::shipped::sweep("sweep_robustness.toml").unwrap();
+    let sw = skinswarm::sweep::shipped::sweep("sweep_robustness.toml").unwrap();
     let from_disk = skinswarm::sweep::Sweep::load(&shipped("sweep_robustness.toml")).unwrap();
     assert_eq!((sw.sweep_hash, sw.base_hash, sw.points.len()), (from_disk.sweep_hash, from_disk.base_hash, 125));
     assert!(skinswarm::shipped::scenario("nope.toml", &[]).unwrap_err().to_string().contains("barrier.toml"));

@@ -289,7 +289,7 @@ fn the_gpu_ensemble_runs_the_fronts_sweep_like_the_cpu() {
 
 #[test]
 fn the_shipped_fronts_sweep_is_built_in_and_figures_draws_a_fronts_sweep() {
-    let built_in = skinswarm::shipped::fronts_sweep("sweep_fronts.toml").unwrap();
+    let built_in = skinswarm::sweep::shipped::fronts_sweep("sweep_fronts.toml").unwrap();
     let disk = FrontsSweep::load_with(&scenario_path("sweep_fronts.toml"), &[], &[]).unwrap();
     assert_eq!((built_in.sweep_hash, built_in.base_hash), (disk.sweep_hash, disk.base_hash));
     assert_eq!(disk.points.len(), 13 * 2 * 20, "13 angles x 2 analyses x 20 seeds");

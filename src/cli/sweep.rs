@@ -47,7 +47,7 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(&a.out)?;
     let src = skinswarm::shipped::resolve(&a.sweep);
     let sweep_file = src.label();
-    let sw = skinswarm::shipped::load_sweep(&src, &a.overlay, &a.set)?;
+    let sw = skinswarm::sweep::shipped::load_sweep(&src, &a.overlay, &a.set)?;
     let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
     let (manifest_name, _lock) = prepare(out, shard, a.force)?;
     let stop = Interrupt::install()?;
@@ -141,7 +141,7 @@ fn prepare(
             if old.is_file() {
                 std::fs::remove_file(&old).map_err(|e| Error::io(&old, "removing", e))?;
             }
-            (skinswarm::shard::part_manifest_name(i, n), None)
+            (skinswarm::sweep::shard::part_manifest_name(i, n), None)
         }
         None => {
             let lock = skinswarm::outdir::prepare(out, force, skinswarm::outdir::SWEEP_FILES)?;

@@ -57,7 +57,7 @@ pub fn exec(a: ValidateArgs) -> anyhow::Result<ExitCode> {
 fn validate_sweep(src: &skinswarm::shipped::Source) -> anyhow::Result<ExitCode> {
     let label = src.label();
     let scenario = label.as_path();
-    let sw = skinswarm::shipped::load_sweep(src, &[], &[]).map_err(|e| match e {
+    let sw = skinswarm::sweep::shipped::load_sweep(src, &[], &[]).map_err(|e| match e {
         // The sweep's base scenario is another file: say which sweep asked for it.
         e @ (Error::Io { .. } | Error::Parse { .. } | Error::Invalid { .. }) => {
             Error::Parse { path: scenario.to_path_buf(), message: format!("in the sweep's base scenario: {e}") }

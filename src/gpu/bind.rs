@@ -6,9 +6,16 @@
 //! on the Rust side.
 
 use crate::error::{Error, Result};
-use crate::gpu::context::{compose, Bind, GpuContext, Members};
+use crate::gpu::context::{compose, Bind, GpuContext, Members, Pass};
 use crate::gpu::reflect::{Binding, Reflection};
-use crate::gpu::sim::Bound;
+
+/// A pass with its bind group and how many invocations it runs.
+pub(crate) struct Bound {
+    pub(crate) pass: Pass,
+    pub(crate) group: wgpu::BindGroup,
+    pub(crate) invocations: usize,
+    pub(crate) size: u32,
+}
 
 /// How much work a dispatch does.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -9,10 +9,12 @@ use crate::error::Result;
 use crate::gpu::bind::{bind_entry, reflected_module, Extent};
 use crate::gpu::buffers::buffer_name;
 use crate::gpu::reflect::Reflection;
-use crate::gpu::sim::{Bound, GpuSim};
+use crate::gpu::bind::Bound;
+use crate::gpu::buffers::Buffers;
+use crate::gpu::context::{GpuContext, Members};
+use crate::gpu::types::GpuMember;
 use crate::gpu::sort::GpuRadixSort;
-use crate::gpu::types::{GpuBlock, GpuStep, TreePlan};
-use crate::metrics::MetricSums;
+use crate::gpu::types::{GpuBlock, TreePlan};
 use crate::params::NUM_CLASSES;
 
 /// Words of one member's WGSL `MetricCounters`: in_band, in_strict, core,
@@ -57,24 +59,24 @@ const _: () = assert!(NUM_CLASSES <= SEGMENTS_PER_MEMBER);
 
 /// Buffers and passes of the metric reductions.
 pub struct GpuMetrics {
-    views: wgpu::Buffer,
-    partials: wgpu::Buffer,
-    counters: wgpu::Buffer,
+    pub(crate) views: wgpu::Buffer,
+    pub(crate) partials: wgpu::Buffer,
+    pub(crate) counters: wgpu::Buffer,
     /// The values read back: trees 0-2 and 3 (K vec4 each), then K counter sets.
-    out: wgpu::Buffer,
-    base: Vec<GpuMetricView>,
-    agents: Bound,
-    levels_n: Vec<Bound>,
-    keys: Bound,
-    sort: GpuRadixSort,
-    gaps: Bound,
-    levels_d: Vec<Bound>,
+    pub(crate) out: wgpu::Buffer,
+    pub(crate) base: Vec<GpuMetricView>,
+    pub(crate) agents: Bound,
+    pub(crate) levels_n: Vec<Bound>,
+    pub(crate) keys: Bound,
+    pub(crate) sort: GpuRadixSort,
+    pub(crate) gaps: Bound,
+    pub(crate) levels_d: Vec<Bound>,
     /// Index of member 0's final sum of tree 0 and of tree 3.
-    final_n: u64,
-    final_d: u64,
-    stride: u64,
-    n_def_all: usize,
-    extra_bytes: u64,
+    pub(crate) final_n: u64,
+    pub(crate) final_d: u64,
+    pub(crate) stride: u64,
+    pub(crate) n_def_all: usize,
+    pub(crate) extra_bytes: u64,
 }
 
 impl GpuMetrics {
@@ -104,8 +106,8 @@ struct Layout {
 }
 
 impl Layout {
-    fn of(sim: &GpuSim) -> Self {
-        let ranges: Vec<_> = sim.members.iter().map(|m| m.range).collect();
+    fn of(members: &[GpuMember]) -> Self {
+        let ranges: Vec<_> = members.iter().map(|m| m.range).collect();
         let mut def_start = Vec::with_capacity(ranges.len());
         let mut acc = 0u32;
         for r in &ranges {
@@ -121,8 +123,8 @@ impl Layout {
 }
 
 /// Each member's view before the DRUR centre is known.
-fn member_views(sim: &GpuSim, lay: &Layout) -> Vec<GpuMetricView> {
-    sim.members
+fn member_views(members: &[GpuMember], lay: &Layout) -> Vec<GpuMetricView> {
+    members
         .iter()
         .zip(&lay.def_start)
         .map(|(m, &d)| {
@@ -152,9 +154,17 @@ fn member_views(sim: &GpuSim, lay: &Layout) -> Vec<GpuMetricView> {
         .collect()
 }
 
+/// What the metric passes bind of the simulation.
+struct Sim<'a> {
+    ctx: &'a GpuContext,
+    buf: &'a Buffers,
+    /// Agents of all members.
+    n: usize,
+}
+
 /// The metric buffers every pass shares.
 struct Shared<'a> {
-    sim: &'a GpuSim,
+    sim: &'a Sim<'a>,
     m: (&'a wgpu::ShaderModule, &'a Reflection),
     partials: &'a wgpu::Buffer,
     counters: &'a wgpu::Buffer,
@@ -182,7 +192,7 @@ impl Shared<'_> {
         let mut out = Vec::new();
         let mut bytes = 0;
         for l in levels {
-            let blocks = self.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(l), self.sim.len())?;
+            let blocks = self.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(l), self.sim.n)?;
             bytes += blocks.size();
             out.push(self.bind("metrics_level", keys, &blocks, Extent::Workgroups(l.len()))?);
         }
@@ -193,7 +203,7 @@ impl Shared<'_> {
 /// The passes over agents: `metrics_agents` (level 0 of trees 0-2) and
 /// `metrics_keys` (into `keys`); and the bytes of their block buffer.
 fn agent_passes(sh: &Shared, lay: &Layout, keys: &wgpu::Buffer) -> Result<(Bound, Bound, u64)> {
-    let n = sh.sim.len();
+    let n = sh.sim.n;
     let level0 = &lay.plan_n.levels[0];
     let blocks_n = sh.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(level0), n)?;
     let agents = sh.bind("metrics_agents", keys, &blocks_n, Extent::Workgroups(level0.len()))?;
@@ -205,25 +215,26 @@ fn agent_passes(sh: &Shared, lay: &Layout, keys: &wgpu::Buffer) -> Result<(Bound
 /// bytes of their block buffers.
 fn gap_passes(sh: &Shared, lay: &Layout, sorted: &wgpu::Buffer) -> Result<(Bound, Vec<Bound>, u64)> {
     let shifted_d = lay.plan_d.shifted(3 * lay.stride);
-    let blocks_d = sh.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), sh.sim.len())?;
+    let blocks_d = sh.sim.ctx.storage_init("metric tree blocks", bytemuck::cast_slice(&shifted_d[0]), sh.sim.n)?;
     let gaps = sh.bind("metrics_gaps", sorted, &blocks_d, Extent::Workgroups(shifted_d[0].len()))?;
     let (levels, bytes) = sh.levels(&shifted_d[1..], sorted)?;
     Ok((gaps, levels, bytes + blocks_d.size()))
 }
 
 impl GpuMetrics {
-    fn new(sim: &GpuSim) -> Result<Self> {
-        let ctx = &sim.ctx;
-        let n = sim.len();
-        let k = sim.members.len();
-        let lay = Layout::of(sim);
+    /// The metric passes of the simulation of `members` whose buffers are
+    /// `buf` (`n` agents, the members' constants bound as `mode`).
+    pub(crate) fn new(ctx: &GpuContext, buf: &Buffers, members: &[GpuMember], mode: Members, n: usize) -> Result<Self> {
+        let sim = &Sim { ctx, buf, n };
+        let k = members.len();
+        let lay = Layout::of(members);
         let stride = lay.stride;
         let partials = ctx.storage("metric partials", (16 * 4 * stride) as u64, n, 16)?;
         let counters = ctx.storage("metric counters", COUNTER_BYTES * k as u64, n, 1)?;
         let out = ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64, n, 1)?;
-        let base = member_views(sim, &lay);
+        let base = member_views(members, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
-        let (m, refl) = reflected_module(ctx, "metrics", include_str!("../../shaders/metrics.wgsl"), false, sim.mode)?;
+        let (m, refl) = reflected_module(ctx, "metrics", include_str!("../../shaders/metrics.wgsl"), false, mode)?;
         let sort = GpuRadixSort::new(ctx, lay.n_def_all, SEGMENTS_PER_MEMBER * k)?;
         let sh = Shared { sim, m: (&m, &refl), partials: &partials, counters: &counters, views: &views };
         let (agents, keys, mut extra_bytes) = agent_passes(&sh, &lay, sort.keys())?;
@@ -257,99 +268,3 @@ impl GpuMetrics {
     }
 }
 
-impl GpuSim {
-    /// The metric sums of the current state of every member, reduced on the GPU.
-    pub fn metric_sums(&mut self) -> Result<&[MetricSums]> {
-        if self.metrics.is_none() {
-            self.metrics = Some(GpuMetrics::new(self)?);
-        }
-        // The Steps hold the leaders of the state (after the last step).
-        for (m, st) in self.steps.iter_mut().enumerate() {
-            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default()));
-        }
-        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
-        self.metric_trees()?;
-        self.metric_gaps_and_counts()?;
-        Ok(&self.sums)
-    }
-
-    /// Phase 1: trees 0-2 (per-class sums of r and r^2, the threats' sums) into `self.sums`.
-    fn metric_trees(&mut self) -> Result<()> {
-        let gm = self.metrics.as_ref().expect("created by metric_sums");
-        let ctx = &self.ctx;
-        let k = self.members.len();
-        ctx.queue.write_buffer(&gm.views, 0, bytemuck::cast_slice(&gm.base));
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        enc.clear_buffer(&gm.counters, 0, None);
-        self.dispatch(&mut enc, &gm.agents);
-        for l in &gm.levels_n {
-            self.dispatch(&mut enc, l);
-        }
-        let kb = 16 * k as u64;
-        for t in 0..3u64 {
-            enc.copy_buffer_to_buffer(&gm.partials, 16 * (t * gm.stride + gm.final_n), &gm.out, t * kb, kb);
-        }
-        self.submit(enc);
-        let t: Vec<[f32; 4]> = bytemuck::cast_slice(&ctx.read(&gm.out, 0, 3 * kb)?).to_vec();
-        for (m, s) in self.sums.iter_mut().enumerate() {
-            let (t0, t1, t2) = (t[m], t[k + m], t[2 * k + m]);
-            *s = MetricSums {
-                sum_r: std::array::from_fn(|c| t0[c] as f64),
-                sum_r2: std::array::from_fn(|c| t1[c] as f64),
-                threat_sum_pos: [t2[0] as f64, t2[1] as f64],
-                threat_sum_vel: [t2[2] as f64, t2[3] as f64],
-                ..Default::default()
-            };
-        }
-        Ok(())
-    }
-
-    /// Phase 2, which needs each threat group's centre (for DRUR) from phase 1:
-    /// the sort keys and DRUR count, the sort, tree 3 (the gaps), the counters.
-    fn metric_gaps_and_counts(&mut self) -> Result<()> {
-        let gm = self.metrics.as_ref().expect("created by metric_sums");
-        let ctx = &self.ctx;
-        let k = self.members.len();
-        let kb = 16 * k as u64;
-        let mut views = gm.base.clone();
-        for ((v, s), mb) in views.iter_mut().zip(&self.sums).zip(&self.members) {
-            if let Some(c) = crate::metrics::threat_centre(s, mb.range.n_threat()) {
-                if c != mb.leaders.q_d {
-                    v.centre = c.into();
-                    v.has_centre = 1;
-                }
-            }
-        }
-        ctx.queue.write_buffer(&gm.views, 0, bytemuck::cast_slice(&views));
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        self.dispatch(&mut enc, &gm.keys);
-        if gm.n_def_all > 0 {
-            gm.sort.encode(|b| self.dispatch(&mut enc, b));
-            self.dispatch(&mut enc, &gm.gaps);
-            for l in &gm.levels_d {
-                self.dispatch(&mut enc, l);
-            }
-            enc.copy_buffer_to_buffer(&gm.partials, 16 * gm.final_d, &gm.out, 3 * kb, kb);
-        }
-        enc.copy_buffer_to_buffer(&gm.counters, 0, &gm.out, 4 * kb, COUNTER_BYTES * k as u64);
-        self.submit(enc);
-        let raw = ctx.read(&gm.out, 3 * kb, kb + COUNTER_BYTES * k as u64)?;
-        let (gaps, counts) = raw.split_at(kb as usize);
-        let gaps: &[[f32; 4]] = bytemuck::cast_slice(gaps);
-        let counts: &[[u32; COUNTER_WORDS]] = bytemuck::cast_slice(counts);
-        for (m, s) in self.sums.iter_mut().enumerate() {
-            if self.members[m].range.n_defense > 0 {
-                s.gap_dev2 = std::array::from_fn(|c| gaps[m][c] as f64);
-            }
-            let r = counts[m];
-            s.in_band = r[0];
-            s.in_strict = r[1];
-            s.core = r[2];
-            s.n_barrier = r[3];
-            s.drur_count = r[4];
-            s.non_finite = r[5];
-            s.group_core = std::array::from_fn(|g| r[8 + g]);
-        }
-        Ok(())
-    }
-}

@@ -4,7 +4,9 @@
 pub(crate) mod bind;
 pub mod buffers;
 pub mod context;
+pub mod draw;
 pub mod external;
+pub mod metric_sums;
 pub mod metrics;
 pub mod reflect;
 pub mod render;

@@ -1,75 +1,14 @@
-//! The off-screen wgpu renderer of the GPU backend: render pipelines that read
-//! the simulation's storage buffers directly (no agent readback), drawn into
-//! an RGBA8 texture that is read back with its row padding removed. The
-//! twin of [`crate::render::cpu::render_cpu`].
+//! The off-screen wgpu renderer of the GPU backend: what a frame shows (the
+//! camera's view, the palette, the rings and leaders) handed to the
+//! simulation's drawing ([`crate::gpu::draw`]). The twin of
+//! [`crate::render::cpu::render_cpu`].
 
-use bytemuck::{Pod, Zeroable};
-
-use crate::error::{Error, Result};
-use crate::gpu::bind::{reflected_module, resolve, unbound};
-use crate::gpu::buffers::buffer_name;
-use crate::gpu::context::Bind;
-use crate::gpu::reflect::Reflection;
-use crate::gpu::GpuSim;
-use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES};
+use crate::error::Result;
+pub use crate::gpu::draw::{GpuCircle, GpuView};
+use crate::gpu::draw::{Draws, GpuRenderer};
+use crate::gpu::sim::GpuSim;
 use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
 use crate::scenario::Scenario;
-
-/// Most circles a frame draws: the rings, the defense leader and every threat group's leader.
-const MAX_CIRCLES: usize = NUM_CLASSES + 1 + MAX_THREAT_GROUPS;
-/// Texture format of frames (not sRGB: bytes are written as given, like the CPU renderer).
-const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-
-/// The view of a frame (WGSL `View`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuView {
-    /// Camera centre (world).
-    pub center: [f32; 2],
-    /// Pixels per world unit.
-    pub scale: f32,
-    /// Agent half-length (pixels).
-    pub size_px: f32,
-    /// Image size (pixels).
-    pub viewport: [f32; 2],
-    /// Links per agent.
-    pub max_links: u32,
-    /// Threat size relative to defense.
-    pub threat_size: f32,
-    /// Barrier outline scale.
-    pub outline_scale: f32,
-    /// Padding.
-    pub _pad: [f32; 3],
-    /// Defense colours by class.
-    pub defense: [[f32; 4]; NUM_CLASSES],
-    /// Alerted colours by class.
-    pub alerted: [[f32; 4]; NUM_CLASSES],
-    /// Threat colours by group.
-    pub threat: [[f32; 4]; MAX_THREAT_GROUPS],
-    /// Barrier outline colours by cluster (the `barrier` value minus 1).
-    pub barrier: [[f32; 4]; MAX_CLUSTERS],
-    /// Link colour.
-    pub link: [f32; 4],
-}
-// WGSL `View`: 48 bytes of scalars, then vec4 colours (16 bytes each): 3 + 3
-// by class, MAX_THREAT_GROUPS threat, MAX_CLUSTERS barrier, one link.
-const _: () =
-    assert!(std::mem::size_of::<GpuView>() == 48 + 16 * (2 * NUM_CLASSES + MAX_THREAT_GROUPS + MAX_CLUSTERS + 1));
-
-/// One circle (WGSL `Circle`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuCircle {
-    /// Centre (pixels).
-    pub center: [f32; 2],
-    /// Radius (pixels).
-    pub radius: f32,
-    /// Stroke width (pixels).
-    pub thickness: f32,
-    /// Colour.
-    pub color: [f32; 4],
-}
-const _: () = assert!(std::mem::size_of::<GpuCircle>() == 32);
 
 fn unorm(c: [u8; 4]) -> [f32; 4] {
     c.map(|x| x as f32 / 255.0)
@@ -78,180 +17,6 @@ fn unorm(c: [u8; 4]) -> [f32; 4] {
 impl From<&Circle> for GpuCircle {
     fn from(c: &Circle) -> Self {
         GpuCircle { center: c.center.into(), radius: c.radius, thickness: c.thickness, color: unorm(c.color) }
-    }
-}
-
-/// The frame's texture and its readback buffer, for one size.
-struct Target {
-    width: u32,
-    height: u32,
-    /// Bytes per row of the readback buffer (rows padded to the copy alignment).
-    padded: u32,
-    tex: wgpu::Texture,
-    buf: wgpu::Buffer,
-}
-
-/// Pipelines and per-size target of the renderer.
-pub struct GpuRenderer {
-    agents: wgpu::RenderPipeline,
-    links: wgpu::RenderPipeline,
-    circles: wgpu::RenderPipeline,
-    group: wgpu::BindGroup,
-    view: wgpu::Buffer,
-    circle_buf: wgpu::Buffer,
-    target: Option<Target>,
-}
-
-/// The entry points of `shaders/render.wgsl` (vertex, then fragment).
-const ENTRIES: [&str; 5] = ["vs_agent", "vs_link", "vs_circle", "fs_flat", "fs_circle"];
-
-/// The bind group layout of `layout` (binding, access, reflected from the
-/// shader), seen by the vertex and fragment stages.
-fn bind_group_layout(dev: &wgpu::Device, layout: &[(u32, Bind)]) -> wgpu::BindGroupLayout {
-    let entries: Vec<wgpu::BindGroupLayoutEntry> = layout
-        .iter()
-        .map(|&(binding, kind)| {
-            let ty = match kind {
-                Bind::Uniform => wgpu::BufferBindingType::Uniform,
-                Bind::Read => wgpu::BufferBindingType::Storage { read_only: true },
-                Bind::Write => wgpu::BufferBindingType::Storage { read_only: false },
-            };
-            wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-                count: None,
-            }
-        })
-        .collect();
-    dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("render"), entries: &entries })
-}
-
-/// The render's bind group layout and group: every variable the entry points
-/// reach, bound by name to `circles`, `V` (`view`) or the simulation's buffers.
-fn bind_group(
-    sim: &GpuSim,
-    refl: &Reflection,
-    circles: &wgpu::Buffer,
-    view: &wgpu::Buffer,
-) -> Result<(wgpu::BindGroupLayout, wgpu::BindGroup)> {
-    let lookup = |var: &str| match var {
-        "circles" => Some(circles),
-        "V" => Some(view),
-        v => sim.buf.get(buffer_name(v)),
-    };
-    let (layout, bufs) = resolve(&refl.bindings(&ENTRIES)?, lookup)
-        .map_err(|var| unbound("render", &var, "the renderer or the simulation"))?;
-    let dev = &sim.ctx.device;
-    let bgl = bind_group_layout(dev, &layout);
-    let entries: Vec<wgpu::BindGroupEntry> = layout
-        .iter()
-        .zip(&bufs)
-        .map(|(&(binding, _), buf)| wgpu::BindGroupEntry { binding, resource: buf.as_entire_binding() })
-        .collect();
-    let group =
-        dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("render"), layout: &bgl, entries: &entries });
-    Ok((bgl, group))
-}
-
-/// A render pipeline of `module` drawing `topology` with the vertex entry `vs` and the fragment entry `fs`.
-fn pipeline(
-    dev: &wgpu::Device,
-    module: &wgpu::ShaderModule,
-    layout: &wgpu::PipelineLayout,
-    (vs, fs): (&str, &str),
-    topology: wgpu::PrimitiveTopology,
-) -> wgpu::RenderPipeline {
-    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some(vs),
-        layout: Some(layout),
-        vertex: wgpu::VertexState {
-            module,
-            entry_point: Some(vs),
-            compilation_options: Default::default(),
-            buffers: &[],
-        },
-        primitive: wgpu::PrimitiveState { topology, ..Default::default() },
-        depth_stencil: None,
-        multisample: wgpu::MultisampleState::default(),
-        fragment: Some(wgpu::FragmentState {
-            module,
-            entry_point: Some(fs),
-            compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState {
-                format: FORMAT,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })],
-        }),
-        multiview_mask: None,
-        cache: None,
-    })
-}
-
-impl GpuRenderer {
-    fn new(sim: &GpuSim) -> Result<Self> {
-        let ctx = &sim.ctx;
-        let dev = &ctx.device;
-        if sim.members.len() > 1 {
-            return Err(crate::Error::BadOption {
-                option: "render",
-                message: "frames are drawn of single simulations, not of ensembles".into(),
-            });
-        }
-        let (module, refl) =
-            reflected_module(ctx, "render", include_str!("../../shaders/render.wgsl"), true, sim.mode)?;
-        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
-        let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
-        let circle_buf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("circles"),
-            size: (MAX_CIRCLES * std::mem::size_of::<GpuCircle>()) as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let (layout, group) = bind_group(sim, &refl, &circle_buf, &view)?;
-        let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("render"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        use wgpu::PrimitiveTopology::{LineList, TriangleList};
-        let agents = pipeline(dev, &module, &pl, ("vs_agent", "fs_flat"), TriangleList);
-        let links = pipeline(dev, &module, &pl, ("vs_link", "fs_flat"), LineList);
-        let circles = pipeline(dev, &module, &pl, ("vs_circle", "fs_circle"), TriangleList);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::ShaderValidation {
-                pass: "render".into(),
-                adapter: ctx.summary.name.clone(),
-                message: e.to_string(),
-            });
-        }
-        Ok(GpuRenderer { agents, links, circles, group, view, circle_buf, target: None })
-    }
-
-    /// The target for `width` x `height` frames, made when the size changes.
-    fn target(&mut self, dev: &wgpu::Device, width: u32, height: u32) -> &Target {
-        if self.target.as_ref().is_none_or(|t| (t.width, t.height) != (width, height)) {
-            let padded = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-            let tex = dev.create_texture(&wgpu::TextureDescriptor {
-                label: Some("frame"),
-                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-                view_formats: &[],
-            });
-            let buf = dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("frame readback"),
-                size: padded as u64 * height as u64,
-                usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            self.target = Some(Target { width, height, padded, tex, buf });
-        }
-        self.target.as_ref().expect("target made above")
     }
 }
 
@@ -274,59 +39,11 @@ fn view_of(sc: &Scenario, cam: &Camera) -> GpuView {
     }
 }
 
-/// How many instances each draw of a frame has.
-struct Draws {
-    /// Target rings (the first circles).
-    rings: u32,
-    /// All circles: the rings, then the leaders.
-    circles: u32,
-    /// Link instances (`n_defense * max_links`; 0 without links).
-    links: u32,
-    /// Agents.
-    agents: u32,
-}
-
-/// Records the frame's render pass into `enc`: rings, links, agents, leaders.
-fn encode_draws(enc: &mut wgpu::CommandEncoder, r: &GpuRenderer, tv: &wgpu::TextureView, d: &Draws) {
-    let bg = palette::BACKGROUND.map(|c| c as f64 / 255.0);
-    let mut rp = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-        label: Some("frame"),
-        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-            view: tv,
-            depth_slice: None,
-            resolve_target: None,
-            ops: wgpu::Operations {
-                load: wgpu::LoadOp::Clear(wgpu::Color { r: bg[0], g: bg[1], b: bg[2], a: bg[3] }),
-                store: wgpu::StoreOp::Store,
-            },
-        })],
-        depth_stencil_attachment: None,
-        timestamp_writes: None,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    });
-    rp.set_bind_group(0, &r.group, &[]);
-    if d.rings > 0 {
-        rp.set_pipeline(&r.circles);
-        rp.draw(0..6, 0..d.rings);
-    }
-    if d.links > 0 {
-        rp.set_pipeline(&r.links);
-        rp.draw(0..2, 0..d.links);
-    }
-    if d.agents > 0 {
-        rp.set_pipeline(&r.agents);
-        rp.draw(0..6, 0..d.agents);
-    }
-    rp.set_pipeline(&r.circles);
-    rp.draw(0..6, d.rings..d.circles);
-}
-
 impl GpuSim {
     /// Renders the current state seen by `cam` (without the overlay) from the GPU buffers.
     pub fn render(&mut self, cam: &Camera) -> Result<Frame> {
         if self.renderer.is_none() {
-            self.renderer = Some(Box::new(GpuRenderer::new(self)?));
+            self.renderer = Some(GpuRenderer::new(&self.ctx, &self.buf, self.mode, self.members.len())?);
         }
         let sc = &self.members[0].sc;
         let leaders = self.leaders();
@@ -344,42 +61,11 @@ impl GpuSim {
             circles: circles.len() as u32,
             links: if links { n_def * view.max_links } else { 0 },
             agents: self.len() as u32,
+            background: palette::BACKGROUND.map(|c| c as f64 / 255.0),
         };
         let (width, height) = (cam.width, cam.height);
-        let ctx = &self.ctx;
-        let r =
-            self.renderer.as_mut().and_then(|r| r.downcast_mut::<GpuRenderer>()).expect("the renderer created above");
-        ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(&view));
-        ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(&circles));
-        r.target(&ctx.device, width, height);
-        let (r, t) = (&*r, r.target.as_ref().expect("target made above"));
-        let tv = t.tex.create_view(&Default::default());
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        encode_draws(&mut enc, r, &tv, &draws);
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &t.tex,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &t.buf,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(t.padded),
-                    rows_per_image: Some(height),
-                },
-            },
-            wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-        );
-        ctx.queue.submit([enc.finish()]);
-        let raw = ctx.read(&t.buf, 0, t.padded as u64 * height as u64)?;
-        let mut rgba = Vec::with_capacity((4 * width * height) as usize);
-        for row in raw.chunks_exact(t.padded as usize) {
-            rgba.extend_from_slice(&row[..(4 * width) as usize]);
-        }
-        ctx.check("rendering a frame")?;
+        let r = self.renderer.as_mut().ok_or_else(|| crate::Error::Internal { message: "the renderer was not created".into() })?;
+        let rgba = r.draw(&self.ctx, &view, &circles, &draws, (width, height))?;
         Ok(Frame { width, height, rgba })
     }
 }

@@ -12,31 +12,15 @@ use crate::cpu::build_grid::Grid;
 use crate::error::Result;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::Dims;
-use crate::gpu::context::{groups, GpuContext, Members, Pass};
+use crate::gpu::bind::Bound;
+use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
+pub use crate::gpu::types::GpuMember;
 use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
-
-/// A pass with its bind group and how many invocations it runs.
-pub(crate) struct Bound {
-    pub(crate) pass: Pass,
-    pub(crate) group: wgpu::BindGroup,
-    pub(crate) invocations: usize,
-    pub(crate) size: u32,
-}
-
-/// One member of a GPU simulation (the only one, for a single simulation).
-pub struct GpuMember {
-    /// The scenario.
-    pub sc: Scenario,
-    /// Leaders (advanced on the CPU, uploaded each step).
-    pub leaders: Leaders,
-    /// Where the member's agents lie in the shared buffers.
-    pub range: MemberRange,
-}
 
 /// A simulation on the GPU backend, or an ensemble of independent ones in
 /// one set of buffers: every pass is one dispatch over the agents of all
@@ -51,10 +35,8 @@ pub struct GpuSim {
     pub(crate) buf: Buffers,
     pub(crate) plan: Plan,
     ext: Extents,
-    /// The frame renderer's state, once a frame was drawn: owned here (it binds
-    /// this simulation's buffers) but typed by `gpu::render`, a layer above,
-    /// which creates and downcasts it.
-    pub(crate) renderer: Option<Box<dyn std::any::Any + Send>>,
+    /// The frame renderer, once a frame was drawn (it binds this simulation's buffers).
+    pub(crate) renderer: Option<crate::gpu::draw::GpuRenderer>,
     pub(crate) metrics: Option<crate::gpu::metrics::GpuMetrics>,
     n: usize,
     n_def: usize,

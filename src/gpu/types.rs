@@ -10,7 +10,8 @@ use crate::cpu::select_barrier::RadixSelect;
 /// The parameter structs moved to the passes layer (shared with the CPU kernels).
 pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
 use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS};
-use crate::state::Leaders;
+use crate::scenario::Scenario;
+use crate::state::{Leaders, MemberRange};
 
 /// Invocations per workgroup of the per-agent passes (default; see [`workgroup_size`]).
 /// Chosen by measurement: on lavapipe 128 ran 2-35 % faster than 32 and 64 and
@@ -236,3 +237,13 @@ pub struct GpuCounters {
     pub _pad1: [u32; 3],
 }
 const _: () = assert!(std::mem::size_of::<GpuCounters>() == 64);
+
+/// One member of a GPU simulation (the only one, for a single simulation).
+pub struct GpuMember {
+    /// The scenario.
+    pub sc: Scenario,
+    /// Leaders (advanced on the CPU, uploaded each step).
+    pub leaders: Leaders,
+    /// Where the member's agents lie in the shared buffers.
+    pub range: MemberRange,
+}

@@ -37,12 +37,12 @@ impl Scenario {
         let mut layers = Vec::with_capacity(overrides.overlays.len());
         for o in &overrides.overlays {
             let otext = crate::infile::read_toml_text(o)?;
-            crate::overlay::merge(&mut table, parse_partial(&otext, o)?);
+            crate::scenario::overlay::merge(&mut table, parse_partial(&otext, o)?);
             layers.push((o.as_path(), otext));
         }
         let merged = toml::to_string(&table)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: format!("merging the overlays: {e}") })?;
-        Self::from_toml_located(&merged, path, overrides, &|e| crate::overlay::attribute(e, path, text, &layers))
+        Self::from_toml_located(&merged, path, overrides, &|e| crate::scenario::overlay::attribute(e, path, text, &layers))
     }
 
     /// [`Scenario::load`] over `overlays` (see [`Scenario::load_with`]).

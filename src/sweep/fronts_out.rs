@@ -15,7 +15,7 @@ use crate::interrupt::Interrupt;
 use crate::params::Analysis;
 use crate::plots::{FrontsLine, FrontsStat};
 use crate::run::BackendChoice;
-use crate::shard::PartRow;
+use crate::sweep::shard::PartRow;
 
 /// Header of a fronts sweep's `sweep.csv`.
 pub const FRONTS_HEADER: &str =
@@ -264,7 +264,7 @@ pub fn fronts_figure(
             }
             FrontsSweep::load_with(&p, &[], extra)?
         }
-        None => crate::shipped::fronts_sweep_with("sweep_fronts.toml", &[], extra)?,
+        None => crate::sweep::shipped::fronts_sweep_with("sweep_fronts.toml", &[], extra)?,
     };
     if crate::interrupt::requested(interrupt).is_some() {
         return Ok(false);

@@ -12,7 +12,7 @@ use super::{drive_to_dir, EnsembleRun, SweepManifest, SweepOrigin, SweepSpec};
 use crate::error::Result;
 use crate::interrupt::Interrupt;
 use crate::run::BackendChoice;
-use crate::shard::PartRow;
+use crate::sweep::shard::PartRow;
 
 /// The metrics `sweep_summary.csv` gives the mean and standard deviation of, per point.
 pub const SUMMARY_METRICS: [&str; 8] = ["dsr", "caip", "lqi", "lqi_strict", "psi_radial", "psi_angular", "drur", "tdt"];

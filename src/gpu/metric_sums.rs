@@ -1,0 +1,106 @@
+//! The metric sums of a GPU simulation's state: the two phases of
+//! [`crate::gpu::metrics`]'s passes (trees 0-2; then the sort, the gaps and
+//! the counters), dispatched and read back.
+
+use crate::error::Result;
+use crate::gpu::metrics::{GpuMetrics, COUNTER_BYTES, COUNTER_WORDS};
+use crate::gpu::sim::GpuSim;
+use crate::gpu::types::GpuStep;
+use crate::metrics::MetricSums;
+
+impl GpuSim {
+    /// The metric sums of the current state of every member, reduced on the GPU.
+    pub fn metric_sums(&mut self) -> Result<&[MetricSums]> {
+        if self.metrics.is_none() {
+            self.metrics = Some(GpuMetrics::new(&self.ctx, &self.buf, &self.members, self.mode, self.len())?);
+        }
+        // The Steps hold the leaders of the state (after the last step).
+        for (m, st) in self.steps.iter_mut().enumerate() {
+            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default()));
+        }
+        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
+        self.metric_trees()?;
+        self.metric_gaps_and_counts()?;
+        Ok(&self.sums)
+    }
+
+    /// Phase 1: trees 0-2 (per-class sums of r and r^2, the threats' sums) into `self.sums`.
+    fn metric_trees(&mut self) -> Result<()> {
+        let gm = self.metrics.as_ref().expect("created by metric_sums");
+        let ctx = &self.ctx;
+        let k = self.members.len();
+        ctx.queue.write_buffer(&gm.views, 0, bytemuck::cast_slice(&gm.base));
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&gm.counters, 0, None);
+        self.dispatch(&mut enc, &gm.agents);
+        for l in &gm.levels_n {
+            self.dispatch(&mut enc, l);
+        }
+        let kb = 16 * k as u64;
+        for t in 0..3u64 {
+            enc.copy_buffer_to_buffer(&gm.partials, 16 * (t * gm.stride + gm.final_n), &gm.out, t * kb, kb);
+        }
+        self.submit(enc);
+        let t: Vec<[f32; 4]> = bytemuck::cast_slice(&ctx.read(&gm.out, 0, 3 * kb)?).to_vec();
+        for (m, s) in self.sums.iter_mut().enumerate() {
+            let (t0, t1, t2) = (t[m], t[k + m], t[2 * k + m]);
+            *s = MetricSums {
+                sum_r: std::array::from_fn(|c| t0[c] as f64),
+                sum_r2: std::array::from_fn(|c| t1[c] as f64),
+                threat_sum_pos: [t2[0] as f64, t2[1] as f64],
+                threat_sum_vel: [t2[2] as f64, t2[3] as f64],
+                ..Default::default()
+            };
+        }
+        Ok(())
+    }
+
+    /// Phase 2, which needs each threat group's centre (for DRUR) from phase 1:
+    /// the sort keys and DRUR count, the sort, tree 3 (the gaps), the counters.
+    fn metric_gaps_and_counts(&mut self) -> Result<()> {
+        let gm = self.metrics.as_ref().expect("created by metric_sums");
+        let ctx = &self.ctx;
+        let k = self.members.len();
+        let kb = 16 * k as u64;
+        let mut views = gm.base.clone();
+        for ((v, s), mb) in views.iter_mut().zip(&self.sums).zip(&self.members) {
+            if let Some(c) = crate::metrics::threat_centre(s, mb.range.n_threat()) {
+                if c != mb.leaders.q_d {
+                    v.centre = c.into();
+                    v.has_centre = 1;
+                }
+            }
+        }
+        ctx.queue.write_buffer(&gm.views, 0, bytemuck::cast_slice(&views));
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        self.dispatch(&mut enc, &gm.keys);
+        if gm.n_def_all > 0 {
+            gm.sort.encode(|b| self.dispatch(&mut enc, b));
+            self.dispatch(&mut enc, &gm.gaps);
+            for l in &gm.levels_d {
+                self.dispatch(&mut enc, l);
+            }
+            enc.copy_buffer_to_buffer(&gm.partials, 16 * gm.final_d, &gm.out, 3 * kb, kb);
+        }
+        enc.copy_buffer_to_buffer(&gm.counters, 0, &gm.out, 4 * kb, COUNTER_BYTES * k as u64);
+        self.submit(enc);
+        let raw = ctx.read(&gm.out, 3 * kb, kb + COUNTER_BYTES * k as u64)?;
+        let (gaps, counts) = raw.split_at(kb as usize);
+        let gaps: &[[f32; 4]] = bytemuck::cast_slice(gaps);
+        let counts: &[[u32; COUNTER_WORDS]] = bytemuck::cast_slice(counts);
+        for (m, s) in self.sums.iter_mut().enumerate() {
+            if self.members[m].range.n_defense > 0 {
+                s.gap_dev2 = std::array::from_fn(|c| gaps[m][c] as f64);
+            }
+            let r = counts[m];
+            s.in_band = r[0];
+            s.in_strict = r[1];
+            s.core = r[2];
+            s.n_barrier = r[3];
+            s.drur_count = r[4];
+            s.non_finite = r[5];
+            s.group_core = std::array::from_fn(|g| r[8 + g]);
+        }
+        Ok(())
+    }
+}
