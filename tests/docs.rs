@@ -90,4 +90,59 @@ fn trace_points_are_outside_rounds() {
         check(p.gpu, false, p.name);
     }
 }
+
+/// docs/developing.md's "Adding a pass" names the places of a pass: four, and
+/// every pass of the step has each (its shader file, its twin in one of the
+/// named twin files, its entry in the named list); the guide's example entry
+/// sets exactly the fields of `step::Pass`.
+#[test]
+fn the_guide_names_the_places_of_a_pass() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |p: &str| std::fs::read_to_string(root.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+    let doc = read("docs/developing.md");
+    let start = doc.find("<!-- add-pass -->\n").expect("the add-pass marker") + "<!-- add-pass -->\n".len();
+    let end = doc[start..].find("<!-- /add-pass -->").expect("the end marker") + start;
+    // Each line: "- `path` or `path`: what"; the paths are the backquoted parts before the colon.
+    let places: Vec<Vec<String>> = doc[start..end]
+        .lines()
+        .map(|l| {
+            let (paths, _) = l.trim_start_matches("- ").split_once(": ").expect("a `path`: what line");
+            paths.split('`').skip(1).step_by(2).map(str::to_string).collect()
+        })
+        .collect();
+    assert_eq!(places.len(), 4, "a pass is four places: {places:?}");
+    let [shader, twin, entry, params] = &places[..] else { unreachable!() };
+    assert_eq!(shader, &["shaders/<pass>.wgsl"]);
+    assert!(root.join(&params[0]).exists(), "the parameters' place {} is no file", params[0]);
+    let step_rs = read(&entry[0]);
+    for p in skinswarm::step::passes() {
+        assert!(root.join(shader[0].replace("<pass>", p.shader)).exists(), "pass {}: no shader", p.name);
+        let has_twin = twin.iter().any(|f| {
+            let path = root.join(f.replace("<pass>", p.name));
+            std::fs::read_to_string(path).is_ok_and(|t| t.contains(&format!("pub fn {}(s: &mut CpuStep", p.name)))
+        });
+        assert!(has_twin, "pass {}: its twin is in none of {twin:?}", p.name);
+        assert!(step_rs.contains(&format!("name: \"{}\"", p.name)), "pass {}: no entry in {}", p.name, entry[0]);
+    }
+    // The example entry of the walkthrough sets the fields of `Pass`, no more, no fewer.
+    let field_names = |text: &str| -> Vec<String> {
+        let mut v: Vec<String> = text
+            .split([',', '{'])
+            .filter_map(|f| f.trim().split_once(':').map(|(k, _)| k.trim().trim_start_matches("pub ").to_string()))
+            .filter(|k| !k.is_empty() && k.chars().all(|c| c.is_ascii_lowercase() || c == '_'))
+            .collect();
+        v.sort();
+        v
+    };
+    let ex = doc.find("`Stage::Pass(Pass {").expect("the guide's example entry");
+    let ex_end = doc[ex..].find("})`").expect("its end") + ex;
+    let s = step_rs.find("pub struct Pass {").expect("struct Pass");
+    let s_end = step_rs[s..].find("\n}").expect("its end") + s;
+    let struct_fields: Vec<String> = step_rs[s..s_end]
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("pub ").and_then(|f| f.split_once(':')).map(|(k, _)| k.to_string()))
+        .collect();
+    let mut struct_fields = struct_fields;
+    struct_fields.sort();
+    assert_eq!(field_names(&doc[ex + "`Stage::Pass(Pass ".len()..ex_end]), struct_fields, "the guide's entry vs step::Pass");
 }
