@@ -78,7 +78,32 @@ pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
         s.push_str(GRID_WGSL);
     }
     s.push_str(pass_source);
-    s
+    number_bindings(&s)
+}
+
+/// Gives every module-scope buffer declared without attributes
+/// (`var<storage, read> vel: array<vec2<f32>>;`) the next `@binding` number
+/// (of group 0) that the source does not use: a pass's buffers are bound by
+/// name ([`crate::gpu::reflect`]), so their numbers are nobody's business and
+/// a new shader need not know which ones the prelude reserves.
+pub fn number_bindings(source: &str) -> String {
+    let used: Vec<u32> = source
+        .match_indices("@binding(")
+        .filter_map(|(i, m)| source[i + m.len()..].split(')').next()?.trim().parse().ok())
+        .collect();
+    let mut next = 0u32;
+    let mut out = String::with_capacity(source.len() + 64);
+    for line in source.split_inclusive('\n') {
+        if line.starts_with("var<storage") || line.starts_with("var<uniform") {
+            while used.contains(&next) {
+                next += 1;
+            }
+            out.push_str(&format!("@group(0) @binding({next}) "));
+            next += 1;
+        }
+        out.push_str(line);
+    }
+    out
 }
 
 /// Workgroups for `n` invocations of `size`, as a 2-D grid within the
@@ -88,4 +113,28 @@ pub fn groups(n: usize, size: u32, max_dim: u32) -> (u32, u32) {
     let x = g.min(max_dim as u64);
     let y = g.div_ceil(x);
     (x as u32, y as u32)
+}
+
+#[cfg(test)]
+mod binding_tests {
+    use super::*;
+
+    /// A bare buffer declaration gets the lowest numbers nothing else uses;
+    /// declared numbers and other variables are left alone.
+    #[test]
+    fn bare_buffers_get_free_binding_numbers() {
+        let src = "@group(0) @binding(0) var<uniform> P: Params;\n@group(0) @binding(2) var<storage, read> a: array<u32>;\n\
+                   var<storage, read> vel: array<vec2<f32>>;\nvar<workgroup> w: array<u32, 4>;\n\
+                   var<storage, read_write> force: array<vec2<f32>>;\n";
+        let out = number_bindings(src);
+        assert!(out.contains("@group(0) @binding(1) var<storage, read> vel"), "{out}");
+        assert!(out.contains("@group(0) @binding(3) var<storage, read_write> force"), "{out}");
+        assert!(out.contains("\nvar<workgroup> w"), "{out}");
+        assert_eq!(number_bindings(&out), out, "numbering twice changes nothing");
+        // Every composed pass still parses with the numbers it declares.
+        for name in crate::gpu::sources::SHADERS {
+            let s = crate::gpu::sources::shader_source(name).expect("a registered shader");
+            assert_eq!(number_bindings(s), s, "shaders/{name}.wgsl declares all its numbers");
+        }
+    }
 }
