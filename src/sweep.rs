@@ -37,7 +37,6 @@ pub mod shard;
 pub mod shipped;
 
 pub use crate::codec::fnv1a64;
-pub use shard::{merge, part_name, shard_points, write_part, PartRow};
 pub use finals::{Finals, FINALS_HEADER};
 pub use fronts::{
     analysis_name, fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, run_fronts_until, FrontsFile,
@@ -49,6 +48,7 @@ pub(crate) use outputs::row_line;
 pub use outputs::{summarize, write_outputs, PointSummary, SUMMARY_HEADER, SWEEP_HEADER};
 pub use plan::{is_plan, PlanRow, PlanRun, PlanSpec, SweepPlan};
 pub use plan_out::{summary_text, write_plan_outputs, SUMMARY_METRICS};
+pub use shard::{merge, part_name, shard_points, write_part, PartRow};
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -77,7 +77,10 @@ fn trace_points_are_outside_rounds() {
             match g {
                 Gpu::Point(point, outs) => {
                     assert!(!in_rounds, "pass {pass}: trace point {point} inside Rounds");
-                    assert!(point.starts_with(&format!("{pass}:")), "pass {pass}: point {point} is not `{pass}:<point>`");
+                    assert!(
+                        point.starts_with(&format!("{pass}:")),
+                        "pass {pass}: point {point} is not `{pass}:<point>`"
+                    );
                     assert!(!outs.is_empty(), "pass {pass}: point {point} records nothing");
                 }
                 Gpu::If(_, inner) => check(inner, in_rounds, pass),
@@ -144,5 +147,9 @@ fn the_guide_names_the_places_of_a_pass() {
         .collect();
     let mut struct_fields = struct_fields;
     struct_fields.sort();
-    assert_eq!(field_names(&doc[ex + "`Stage::Pass(Pass ".len()..ex_end]), struct_fields, "the guide's entry vs step::Pass");
+    assert_eq!(
+        field_names(&doc[ex + "`Stage::Pass(Pass ".len()..ex_end]),
+        struct_fields,
+        "the guide's entry vs step::Pass"
+    );
 }

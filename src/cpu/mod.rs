@@ -237,7 +237,13 @@ impl CpuSim {
 impl Member {
     /// One step of this member over its agents `a`: the step list, by the one
     /// loop of both runners ([`run_step`]).
-    fn step(&mut self, a: &mut AgentSlices<'_>, step_index: u32, trace: Option<&mut Trace>, lap: &mut Lap) -> ThreatAnalysis {
+    fn step(
+        &mut self,
+        a: &mut AgentSlices<'_>,
+        step_index: u32,
+        trace: Option<&mut Trace>,
+        lap: &mut Lap,
+    ) -> ThreatAnalysis {
         let mut cond = Conditions::of_step([(&self.sc, &self.params)], step_index, self.external.is_some());
         let s = CpuStep {
             sc: &self.sc,
@@ -317,7 +323,8 @@ impl Runner for MemberRun<'_, '_, '_> {
 /// trace points its declaration names, in order: a twin that records another
 /// point, or none, would make `verify` compare unlike buffers.
 fn check_points(p: &Pass, cond: &Conditions, s: &CpuStep<'_, '_>, from: usize) {
-    let got: Vec<(&str, &str)> = s.trace.as_ref().map_or(Vec::new(), |t| t[from..].iter().map(|e| (e.pass, e.buffer)).collect());
+    let got: Vec<(&str, &str)> =
+        s.trace.as_ref().map_or(Vec::new(), |t| t[from..].iter().map(|e| (e.pass, e.buffer)).collect());
     let want = p.points(cond);
     assert_eq!(
         got, want,

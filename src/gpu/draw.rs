@@ -189,8 +189,7 @@ impl GpuRenderer {
                 message: "frames are drawn of single simulations, not of ensembles".into(),
             });
         }
-        let (module, refl) =
-            reflected_module(ctx, "render", include_str!("../../shaders/render.wgsl"), true, mode)?;
+        let (module, refl) = reflected_module(ctx, "render", include_str!("../../shaders/render.wgsl"), true, mode)?;
         let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
         let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
         let circle_buf = dev.create_buffer(&wgpu::BufferDescriptor {
@@ -294,7 +293,6 @@ fn encode_draws(enc: &mut wgpu::CommandEncoder, r: &GpuRenderer, tv: &wgpu::Text
     rp.set_pipeline(&r.circles);
     rp.draw(0..6, d.rings..d.circles);
 }
-
 
 impl GpuRenderer {
     /// Draws a `width` x `height` frame seen through `view`, with `circles`

@@ -6,14 +6,14 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::Result;
+use crate::gpu::bind::Bound;
 use crate::gpu::bind::{bind_entry, reflected_module, Extent};
 use crate::gpu::buffers::buffer_name;
-use crate::gpu::reflect::Reflection;
-use crate::gpu::bind::Bound;
 use crate::gpu::buffers::Buffers;
 use crate::gpu::context::{GpuContext, Members};
-use crate::gpu::types::GpuMember;
+use crate::gpu::reflect::Reflection;
 use crate::gpu::sort::GpuRadixSort;
+use crate::gpu::types::GpuMember;
 use crate::gpu::types::{GpuBlock, TreePlan};
 use crate::params::NUM_CLASSES;
 
@@ -267,4 +267,3 @@ impl GpuMetrics {
         })
     }
 }
-

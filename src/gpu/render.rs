@@ -4,8 +4,8 @@
 //! [`crate::render::cpu::render_cpu`].
 
 use crate::error::Result;
-pub use crate::gpu::draw::{GpuCircle, GpuView};
 use crate::gpu::draw::{Draws, GpuRenderer};
+pub use crate::gpu::draw::{GpuCircle, GpuView};
 use crate::gpu::sim::GpuSim;
 use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
 use crate::scenario::Scenario;
@@ -64,7 +64,10 @@ impl GpuSim {
             background: palette::BACKGROUND.map(|c| c as f64 / 255.0),
         };
         let (width, height) = (cam.width, cam.height);
-        let r = self.renderer.as_mut().ok_or_else(|| crate::Error::Internal { message: "the renderer was not created".into() })?;
+        let r = self
+            .renderer
+            .as_mut()
+            .ok_or_else(|| crate::Error::Internal { message: "the renderer was not created".into() })?;
         let rgba = r.draw(&self.ctx, &view, &circles, &draws, (width, height))?;
         Ok(Frame { width, height, rgba })
     }

@@ -7,11 +7,11 @@
 use std::collections::HashMap;
 
 use crate::error::{Error, Result};
+use crate::gpu::bind::Bound;
 use crate::gpu::bind::{resolve, unbound};
 use crate::gpu::buffers::{buffer_name, Buffers};
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
-use crate::gpu::bind::Bound;
 use crate::state::AGENT_ARRAYS;
 use crate::step::{Domain, Gpu, Out, Pass, Slot, Stage, When, STEP};
 

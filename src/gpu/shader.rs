@@ -123,7 +123,8 @@ mod binding_tests {
     /// declared numbers and other variables are left alone.
     #[test]
     fn bare_buffers_get_free_binding_numbers() {
-        let src = "@group(0) @binding(0) var<uniform> P: Params;\n@group(0) @binding(2) var<storage, read> a: array<u32>;\n\
+        let src =
+            "@group(0) @binding(0) var<uniform> P: Params;\n@group(0) @binding(2) var<storage, read> a: array<u32>;\n\
                    var<storage, read> vel: array<vec2<f32>>;\nvar<workgroup> w: array<u32, 4>;\n\
                    var<storage, read_write> force: array<vec2<f32>>;\n";
         let out = number_bindings(src);

@@ -8,9 +8,9 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::Result;
+use crate::gpu::bind::Bound;
 use crate::gpu::bind::{bind_entry, reflected_module, Extent};
 use crate::gpu::context::{GpuContext, Members};
-use crate::gpu::bind::Bound;
 
 /// Digit values of one pass (8 bits).
 pub const RADIX: usize = 256;

@@ -42,7 +42,9 @@ impl Scenario {
         }
         let merged = toml::to_string(&table)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: format!("merging the overlays: {e}") })?;
-        Self::from_toml_located(&merged, path, overrides, &|e| crate::scenario::overlay::attribute(e, path, text, &layers))
+        Self::from_toml_located(&merged, path, overrides, &|e| {
+            crate::scenario::overlay::attribute(e, path, text, &layers)
+        })
     }
 
     /// [`Scenario::load`] over `overlays` (see [`Scenario::load_with`]).

@@ -79,7 +79,9 @@ pub fn run_step<R: Runner>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Er
 /// The host stage of the threat analysis (MODEL.md 3.2-3.3), from each
 /// member's reductions; traced as `analyse_threats` (single simulations).
 fn analyse_threats<R: Runner>(r: &mut R) -> Result<(), R::Error> {
-    r.reductions(&mut |m| *m.analysis = analyse(m.sums, m.spread, m.clusters, m.n_defense, m.leaders.q_d, &m.sc.response))?;
+    r.reductions(&mut |m| {
+        *m.analysis = analyse(m.sums, m.spread, m.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
+    })?;
     if r.trace().is_some() {
         let first = r.analyses().first().copied().unwrap_or_default();
         let mut trace = r.trace();

@@ -199,7 +199,8 @@ mod tests {
         off.eps = 0.0;
         let mut minus = params(&sc);
         minus.eps = -0.0;
-        let holds = |ps: &[&GpuParams]| When::NonZero(eps).holds(&Conditions::of_step(ps.iter().map(|p| (&sc, *p)), 0, false));
+        let holds =
+            |ps: &[&GpuParams]| When::NonZero(eps).holds(&Conditions::of_step(ps.iter().map(|p| (&sc, *p)), 0, false));
         assert!(holds(&[&on]));
         assert!(!holds(&[&off]));
         assert!(!holds(&[&minus]));
