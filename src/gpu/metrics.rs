@@ -184,7 +184,7 @@ impl Shared<'_> {
             "blocks" => Some(blocks),
             v => self.sim.buf.get(buffer_name(v)),
         };
-        bind_entry(&self.sim.ctx, self.m, entry, "the metrics or the simulation", lookup, extent)
+        bind_entry(self.sim.ctx, self.m, entry, "the metrics or the simulation", lookup, extent)
     }
 
     /// Level passes of a tree whose levels after the first are `levels`.
