@@ -311,6 +311,10 @@ impl Runner for GpuRun<'_, '_> {
             });
         }
         self.sim.write_steps(&self.analyses);
+        if self.trace.is_some() {
+            // A pass after the analysis may trace it (`Out::Analysis`).
+            self.sim.analyses.clone_from(&self.analyses);
+        }
         Ok(())
     }
 
