@@ -148,9 +148,9 @@ mod tests {
 
     #[test]
     fn every_composed_pass_numbers_each_resource_once() {
-        for name in ["build_grid", "detect", "alpha", "barrier", "integrate", "reduce_threats", "select_barrier"] {
-            let path = format!("{}/shaders/{name}.wgsl", env!("CARGO_MANIFEST_DIR"));
-            let src = std::fs::read_to_string(&path).unwrap();
+        for name in crate::gpu::sources::SHADERS {
+            let path = format!("shaders/{name}.wgsl");
+            let src = crate::gpu::sources::shader_source(name).expect("a registered shader");
             assert!(!src.contains("@binding("), "{path}: a binding number by hand");
             let full = compose(&src, true, Members::Many);
             let mut numbers: Vec<u32> = full

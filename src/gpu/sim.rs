@@ -11,33 +11,17 @@ use crate::analysis::ThreatAnalysis;
 use crate::buffers::Buf;
 use crate::cpu::build_grid::Grid;
 use crate::error::Result;
+use crate::gpu::bind::Bound;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::{Counts, Dims};
-use crate::gpu::context::{groups, GpuContext, Members, Pass};
+use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
+pub use crate::gpu::types::GpuMember;
 use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
-
-/// A pass with its bind group and how many invocations it runs.
-pub(crate) struct Bound {
-    pub(crate) pass: Pass,
-    pub(crate) group: wgpu::BindGroup,
-    pub(crate) invocations: usize,
-    pub(crate) size: u32,
-}
-
-/// One member of a GPU simulation (the only one, for a single simulation).
-pub struct GpuMember {
-    /// The scenario.
-    pub sc: Scenario,
-    /// Leaders (advanced on the CPU, uploaded each step).
-    pub leaders: Leaders,
-    /// Where the member's agents lie in the shared buffers.
-    pub range: MemberRange,
-}
 
 /// A simulation on the GPU backend, or an ensemble of independent ones in
 /// one set of buffers: every pass is one dispatch over the agents of all
@@ -52,10 +36,8 @@ pub struct GpuSim {
     pub(crate) buf: Buffers,
     pub(crate) plan: Plan,
     ext: Extents,
-    /// The frame renderer's state, once a frame was drawn: owned here (it binds
-    /// this simulation's buffers) but typed by `gpu::render`, a layer above,
-    /// which creates and downcasts it.
-    pub(crate) renderer: Option<Box<dyn std::any::Any + Send>>,
+    /// The frame renderer, once a frame was drawn (it binds this simulation's buffers).
+    pub(crate) renderer: Option<crate::gpu::draw::GpuRenderer>,
     pub(crate) metrics: Option<crate::gpu::metrics::GpuMetrics>,
     n: usize,
     n_def: usize,
@@ -70,6 +52,8 @@ pub struct GpuSim {
     pub(crate) analyses: Vec<ThreatAnalysis>,
     pub(crate) sums: Vec<crate::metrics::MetricSums>,
     pub(crate) steps: Vec<GpuStep>,
+    /// The members' kernel parameters (as uploaded; the step's conditions read them).
+    pub(crate) params: Vec<GpuParams>,
     /// How the members' constants reach the shaders.
     pub(crate) mode: Members,
     /// Whether the external force is set (its buffer is `external_force`).
@@ -277,6 +261,7 @@ impl GpuSim {
             analyses: vec![ThreatAnalysis::default(); k],
             sums: vec![crate::metrics::MetricSums::default(); k],
             steps: vec![GpuStep::default(); k],
+            params,
             mode,
             members,
             external: false,
@@ -387,7 +372,7 @@ impl GpuSim {
         for stage in &self.plan.stages {
             if let PlanStage::Pass(p, ops) = stage {
                 if p.name == "build_grid" {
-                    self.exec(&mut enc, ops, &cond)?;
+                    self.exec(&mut enc, ops, &cond, &mut None)?;
                 }
             }
         }
