@@ -9,6 +9,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use crate::error::Result;
+use crate::interrupt::Interrupt;
 use crate::run::{BackendChoice, Engine};
 use crate::scenario::Scenario;
 
@@ -19,8 +20,10 @@ pub struct BenchRow {
     pub backend: &'static str,
     /// Adapter name (or the CPU's thread count).
     pub adapter: String,
-    /// Agents (both groups).
+    /// Agents (both groups) measured: the scaled scenario's count.
     pub n: usize,
+    /// Agents asked for (`--sizes`); `n` differs where each group's count was rounded.
+    pub n_requested: usize,
     /// Steps timed.
     pub steps: u32,
     /// Steps per second.
@@ -50,7 +53,7 @@ pub fn rss_bytes() -> u64 {
 }
 
 /// Header of `bench.csv`.
-pub const HEADER: &str = "backend,adapter,n,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step";
+pub const HEADER: &str = "backend,adapter,n,n_requested,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step";
 
 /// Header of `passes.csv`: milliseconds per step of each pass, one row per
 /// (measurement, pass), in the order the passes ran.
@@ -61,10 +64,11 @@ impl BenchRow {
     /// trips are empty where they were not counted.
     pub fn csv(&self) -> String {
         format!(
-            "{},\"{}\",{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{}",
+            "{},\"{}\",{},{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{}",
             self.backend,
             self.adapter,
             self.n,
+            self.n_requested,
             self.steps,
             self.steps_per_s,
             self.agent_steps_per_s,
@@ -104,14 +108,26 @@ pub const MAX_REPS: usize = 7;
 /// initial state (so every repetition times the same phase of the run) until
 /// [`MIN_TIMED_S`] of timed steps (at most [`MAX_REPS`]); the repetition with
 /// the median speed (the slower middle one of an even count) is returned (its host memory is the first repetition's:
-/// later ones reuse memory the process already holds).
-pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, steps: u32) -> Result<BenchRow> {
-    let mut rows = vec![measure_once(base, n, backend, warmup, steps)?];
-    let mut timed = steps as f64 / rows[0].steps_per_s;
-    while timed < MIN_TIMED_S && rows.len() < MAX_REPS {
-        let r = measure_once(base, n, backend, warmup, steps)?;
+/// later ones reuse memory the process already holds). When `stop` is set (a
+/// signal), it stops within a step: the repetitions finished so far make the row
+/// (`reps` says how many), None when not one had.
+pub fn measure(
+    base: &Scenario,
+    n: usize,
+    backend: BackendChoice,
+    warmup: u32,
+    steps: u32,
+    stop: Option<&Interrupt>,
+) -> Result<Option<BenchRow>> {
+    let mut rows = Vec::new();
+    let mut timed = 0.0;
+    while rows.is_empty() || (timed < MIN_TIMED_S && rows.len() < MAX_REPS) {
+        let Some(r) = measure_once(base, n, backend, warmup, steps, stop)? else { break };
         timed += steps as f64 / r.steps_per_s;
         rows.push(r);
+    }
+    if rows.is_empty() {
+        return Ok(None);
     }
     let reps = rows.len();
     let host = rows[0].host_bytes_per_agent;
@@ -119,12 +135,28 @@ pub fn measure(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, s
     let mut row = rows.swap_remove((reps - 1) / 2);
     row.host_bytes_per_agent = host;
     row.reps = reps;
-    Ok(row)
+    Ok(Some(row))
+}
+
+/// Agents of `base` scaled to `n` (each group's count rounds, so it may differ from `n`).
+pub fn scaled_count(base: &Scenario, n: usize) -> usize {
+    let mut sc = base.clone();
+    sc.scale_to(n);
+    sc.n_defense() + sc.n_threat()
 }
 
 /// One measurement: `warmup` steps, then `steps` timed steps (each a
-/// simulation step and its metric sums, as in a run).
-pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u32, steps: u32) -> Result<BenchRow> {
+/// simulation step and its metric sums, as in a run); None when `stop` was set
+/// before its last step.
+pub fn measure_once(
+    base: &Scenario,
+    n: usize,
+    backend: BackendChoice,
+    warmup: u32,
+    steps: u32,
+    stop: Option<&Interrupt>,
+) -> Result<Option<BenchRow>> {
+    let stopped = || stop.is_some_and(Interrupt::is_set);
     let mut sc = base.clone();
     sc.scale_to(n);
     sc.steps = warmup + steps;
@@ -141,6 +173,9 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
     }
     let trips0 = round_trips(&engine);
     for _ in 0..warmup {
+        if stopped() {
+            return Ok(None);
+        }
         engine.step()?;
         engine.metric_sums()?;
     }
@@ -154,6 +189,9 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
     };
     let t0 = Instant::now();
     for _ in 0..steps {
+        if stopped() {
+            return Ok(None);
+        }
         engine.step()?;
         engine.metric_sums()?;
     }
@@ -179,10 +217,11 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
             },
         ),
     };
-    Ok(BenchRow {
+    Ok(Some(BenchRow {
         backend: engine.backend(),
         adapter,
         n: n_real,
+        n_requested: n,
         steps,
         steps_per_s: steps as f64 / secs,
         agent_steps_per_s: n_real as f64 * steps as f64 / secs,
@@ -191,7 +230,7 @@ pub fn measure_once(base: &Scenario, n: usize, backend: BackendChoice, warmup: u
         pass_ms,
         reps: 1,
         round_trips_per_step,
-    })
+    }))
 }
 
 /// Writes `bench.csv` and `passes.csv` (the per-pass times of the same rows).

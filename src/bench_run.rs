@@ -1,14 +1,18 @@
 //! The `bench` command's loop: every backend at every size (a row of
 //! `bench.csv` and `passes.csv` after each), then the sweep's throughput as one ensemble and
-//! one run at a time. It stops between measurements once the interrupt is
-//! set; `bench.csv` then holds the finished ones.
+//! one run at a time. It stops within a step once the interrupt is set;
+//! `bench.csv` then holds the finished measurements (a size stopped after some
+//! of its repetitions keeps those), `bench.json` says `interrupted`. A size that
+//! cannot be measured (it does not fit memory, the backend cannot start) is
+//! skipped with its reason in `bench.json`, which then says `partial`; nothing
+//! measured at all is an error.
 
 use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::interrupt::{CommandManifest, Interrupt, Signal};
 use crate::run::BackendChoice;
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, MAX_SCALE_AGENTS};
 use crate::sweep::Sweep;
 
 /// What `bench` measures, checked and loaded.
@@ -26,8 +30,9 @@ pub struct Inputs {
 }
 
 impl Inputs {
-    /// Checks the options (sizes and steps at least 1, backends `cpu` or
-    /// `gpu`) and loads the scenario and the sweep: the built-in
+    /// Checks the options (sizes from the least that leaves a defense agent to
+    /// [`MAX_SCALE_AGENTS`], steps at least 1, backends `cpu` or `gpu`) and loads
+    /// the scenario and the sweep: the built-in
     /// `scaling.toml` and `sweep_robustness.toml` when no path is given,
     /// no sweep for an empty path.
     pub fn resolve(
@@ -37,8 +42,9 @@ impl Inputs {
         scenario: Option<&Path>,
         sweep: Option<&str>,
     ) -> Result<Self> {
-        if let Some(&z) = sizes.iter().find(|&&n| n == 0) {
-            let message = format!("{z} agents: every size must be at least 1");
+        let max = MAX_SCALE_AGENTS as usize;
+        if let Some(&z) = sizes.iter().find(|&&n| n == 0 || n > max) {
+            let message = format!("{z} agents is out of range: allowed 1 to {max} (as `scale.agents`)");
             return Err(Error::BadOption { option: "--sizes", message });
         }
         if steps == 0 {
@@ -59,6 +65,15 @@ impl Inputs {
             Some(p) => Scenario::load(p, &[])?,
             None => crate::shipped::scenario("scaling.toml", &[])?,
         };
+        let min = crate::scenario::input::min_scale_agents(&base).unwrap_or(1) as usize;
+        if let Some(&z) = sizes.iter().find(|&&n| n < min) {
+            let message = format!(
+                "{z} agents leaves no defense agent once {} is scaled to it (each group's count rounds): allowed \
+                 {min} to {max}",
+                scenario.map_or("scaling.toml".into(), |p| p.display().to_string())
+            );
+            return Err(Error::BadOption { option: "--sizes", message });
+        }
         let sweep = match sweep {
             Some("") => None,
             Some(p) => Some((Sweep::load(Path::new(p))?, p.to_string())),
@@ -72,19 +87,29 @@ impl Inputs {
 }
 
 /// Runs every measurement into `out` (which must exist): `bench.csv` after
-/// each, `bench.json` saying `running`, then how it ended. Returns the signal
-/// that stopped it early, if one did, and the number of finished measurements.
-pub fn bench_to_dir(out: &Path, inputs: &Inputs, stop: &Interrupt) -> Result<(Option<Signal>, usize)> {
+/// each, `bench.json` saying `running`, then how it ended (`completed`,
+/// `partial` with what was skipped and why, `interrupted`, or `failed`, which
+/// nothing measured is). Returns the signal that stopped it early, if one did,
+/// and the manifest.
+pub fn bench_to_dir(out: &Path, inputs: &Inputs, stop: &Interrupt) -> Result<(Option<Signal>, CommandManifest)> {
     let mut manifest = CommandManifest::start("bench");
     let manifest_path = out.join("bench.json");
     manifest.write(&manifest_path)?;
     let sweep = inputs.sweep.as_ref().map(|(s, l)| (s, l.as_str()));
-    let i = inputs;
-    let result = run_all(out, &i.sizes, &i.backends, i.steps, &i.base, sweep, stop, &mut manifest.done);
+    let result = run_all(out, inputs, sweep, stop, &mut manifest).and_then(|finished| {
+        if finished && manifest.done.is_empty() && !manifest.skipped.is_empty() {
+            let message = format!(
+                "nothing was measured: {} (bench.json lists every skipped size)",
+                manifest.skipped.first().map_or("", String::as_str)
+            );
+            return Err(Error::BadOption { option: "--sizes", message });
+        }
+        Ok(finished)
+    });
     let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
     manifest.end(signal, result.as_ref().err());
     manifest.write(&manifest_path)?;
-    result.map(|_| (signal, manifest.done.len()))
+    result.map(|_| (signal, manifest))
 }
 
 /// A backend as named on the command line.
@@ -96,19 +121,56 @@ fn name_of(b: BackendChoice) -> &'static str {
     }
 }
 
-/// The measurements of `bench`, each finished one named in `done`; returns
-/// whether all were made (false: interrupted).
-#[allow(clippy::too_many_arguments, reason = "the bench command's options, passed through once")]
+/// Prints a measurement's line (and its per-pass times) above the bar.
+fn print_row(bar: &crate::progress::Progress, r: &crate::bench::BenchRow) {
+    bar.suspend(|| {
+        println!(
+            "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
+            r.backend,
+            r.adapter,
+            r.n,
+            r.steps,
+            r.steps_per_s,
+            r.agent_steps_per_s,
+            r.host_bytes_per_agent,
+            r.gpu_bytes_per_agent,
+            r.reps,
+            r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
+        )
+    });
+    if !r.pass_ms.is_empty() {
+        let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
+        bar.suspend(|| println!("     ms/step by pass: {}", parts.join(", ")));
+    }
+}
+
+/// Says, once per size, where the scaled scenario has another count than asked for.
+fn rounding_notes(inputs: &Inputs) {
+    let mut said = Vec::new();
+    for &n in &inputs.sizes {
+        let real = crate::bench::scaled_count(&inputs.base, n);
+        if real != n && !said.contains(&n) {
+            eprintln!(
+                "note: --sizes {n}: the scenario scaled to {n} agents has {real} (each group's count rounds); \
+                 that size is measured and labelled {real} (bench.csv's n; n_requested is {n})"
+            );
+            said.push(n);
+        }
+    }
+}
+
+/// The measurements of `bench`, each finished one named in `m.done` and each
+/// skipped one, with its reason, in `m.skipped`; returns whether all were made
+/// (false: interrupted).
 pub fn run_all(
     out: &Path,
-    sizes: &[usize],
-    backends: &[BackendChoice],
-    steps: u32,
-    base: &Scenario,
+    inputs: &Inputs,
     sweep: Option<(&Sweep, &str)>,
     stop: &Interrupt,
-    done: &mut Vec<String>,
+    m: &mut CommandManifest,
 ) -> Result<bool> {
+    let (sizes, backends, steps, base) = (&inputs.sizes, &inputs.backends, inputs.steps, &inputs.base);
+    rounding_notes(inputs);
     let mut rows = Vec::new();
     println!(
         "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5} {:>10}",
@@ -121,55 +183,44 @@ pub fn run_all(
             if stop.is_set() {
                 return Ok(false);
             }
-            bar.label(&format!("bench {} N = {n}", name_of(backend)));
-            let r = match crate::bench::measure(base, n, backend, (steps / 3).max(2), steps) {
-                Ok(r) => r,
+            let real = crate::bench::scaled_count(base, n);
+            bar.label(&format!("bench {} N = {real}", name_of(backend)));
+            let r = match crate::bench::measure(base, n, backend, (steps / 3).max(2), steps, Some(stop)) {
+                Ok(Some(r)) => r,
+                Ok(None) => return Ok(false),
                 Err(e) => {
-                    bar.println(&format!("{} at N = {n}: {e}", name_of(backend)));
+                    bar.println(&format!("{} at N = {real}: skipped: {e}", name_of(backend)));
+                    m.skipped.push(format!("{} N={real}: {e}", name_of(backend)));
                     bar.inc(1);
                     continue;
                 }
             };
             bar.inc(1);
-            bar.suspend(|| {
-                println!(
-                    "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
-                    r.backend,
-                    r.adapter,
-                    r.n,
-                    r.steps,
-                    r.steps_per_s,
-                    r.agent_steps_per_s,
-                    r.host_bytes_per_agent,
-                    r.gpu_bytes_per_agent,
-                    r.reps,
-                    r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
-                )
-            });
-            if !r.pass_ms.is_empty() {
-                let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
-                bar.suspend(|| println!("     ms/step by pass: {}", parts.join(", ")));
-            }
-            done.push(format!("{} N={}", r.backend, r.n));
+            print_row(&bar, &r);
+            m.done.push(format!("{} N={}", r.backend, r.n));
             rows.push(r);
             crate::bench::write_csv(&rows, out)?;
+            // Stopped during this size's later repetitions: the finished ones are its row.
+            if stop.is_set() {
+                return Ok(false);
+            }
         }
     }
     if let Some((sw, label)) = sweep {
         for &b in backends {
             bar.label(&format!("bench sweep {}", name_of(b)));
-            if !sweep_throughput(sw, label, b, stop, done) {
+            if !sweep_throughput(sw, label, b, stop, m) {
                 return Ok(false);
             }
             bar.inc(1);
         }
     }
-    Ok(true)
+    Ok(!stop.is_set())
 }
 
 /// The sweep as one ensemble on backend `b` (one set of buffers), then a few
 /// of its runs one at a time, for the ratio; returns false when interrupted.
-fn sweep_throughput(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt, done: &mut Vec<String>) -> bool {
+fn sweep_throughput(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt, m: &mut CommandManifest) -> bool {
     if stop.is_set() {
         return false;
     }
@@ -178,7 +229,8 @@ fn sweep_throughput(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt,
         Ok(e) if e.interrupted.is_none() => e,
         Ok(_) => return false,
         Err(e) => {
-            eprintln!("sweep on {}: {e}", name_of(b));
+            eprintln!("sweep on {}: skipped: {e}", name_of(b));
+            m.skipped.push(format!("sweep {}: {e}", name_of(b)));
             return true;
         }
     };
@@ -193,7 +245,7 @@ fn sweep_throughput(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt,
         r.len() as f64 / secs,
         (r.len() * agents) as f64 * sw.base.steps as f64 / secs
     );
-    done.push(format!("sweep {used} ensemble"));
+    m.done.push(format!("sweep {used} ensemble"));
     let few = &sw.points[..sw.points.len().min(5)];
     let t0 = std::time::Instant::now();
     let mut ran = 0;
@@ -211,6 +263,6 @@ fn sweep_throughput(sw: &Sweep, label: &str, b: BackendChoice, stop: &Interrupt,
          ensemble / separate = {:.1}x",
         r.len() as f64 / secs / one_by_one
     );
-    done.push(format!("sweep {used} one at a time"));
+    m.done.push(format!("sweep {used} one at a time"));
     true
 }

@@ -155,19 +155,25 @@ pub fn run_fit(
     let (records, stop, error) = (std::mem::take(&mut ev.records), ev.stop, ev.error.take());
     drop(ev);
     drop(bar);
+    let best = records.iter().min_by(|a, b| a.loss.total_cmp(&b.loss).then(a.index.cmp(&b.index))).cloned();
+    let ended = Ended { start_time, command, backend };
     if let Some(e) = error.or(write_err) {
+        // As a failed run leaves run.json: fit.csv and fit.json with the evaluations so far
+        // (best-effort: the first error is the one reported).
+        let _ = write_atomic(&csv_path, csv(fit, &records).as_bytes());
+        let report = FitReport { evaluations: records.len(), stop: stop.unwrap_or(Stop::Evaluations), best, secs };
+        let _ = write_manifest(fit, out, &report, &ended, Some(&e));
         return Err(e);
     }
     let stop = stop.unwrap_or(Stop::Evaluations);
     write_atomic(&csv_path, csv(fit, &records).as_bytes())?;
-    let best = records.iter().min_by(|a, b| a.loss.total_cmp(&b.loss).then(a.index.cmp(&b.index))).cloned();
     if let Some(b) = &best {
         write_atomic(&out.join("best.toml"), best_overlay(fit, b, command)?.as_bytes())?;
     }
     let losses: Vec<f64> = records.iter().map(|r| r.loss).collect();
     crate::plots::plot_convergence(&losses, &out.join("fit_convergence.png"), (800, 480))?;
     let report = FitReport { evaluations: records.len(), stop, best, secs };
-    write_manifest(fit, out, &report, backend, command, start_time)?;
+    write_manifest(fit, out, &report, &ended, None)?;
     Ok(report)
 }
 
@@ -191,14 +197,23 @@ fn optimiser_settings(f: &FitFile) -> String {
     }
 }
 
-fn write_manifest(
-    fit: &Fit,
-    out: &Path,
-    r: &FitReport,
-    backend: BackendChoice,
-    command: &str,
+/// What `fit.json` records of the command besides the report.
+struct Ended<'a> {
     start_time: String,
-) -> Result<()> {
+    command: &'a str,
+    backend: BackendChoice,
+}
+
+/// Writes `fit.json`: `status` `completed`, `interrupted` (a signal; the
+/// evaluations so far are kept) or `failed` with `error` (an evaluation's backend
+/// failed, a state blew up, a file could not be written), then the evaluations so far.
+fn write_manifest(fit: &Fit, out: &Path, r: &FitReport, e: &Ended, error: Option<&Error>) -> Result<()> {
+    let (start_time, command, backend) = (e.start_time.clone(), e.command, e.backend);
+    let status = match (error, r.stop) {
+        (Some(_), _) => crate::run::RunStatus::Failed,
+        (None, Stop::Interrupted) => crate::run::RunStatus::Interrupted,
+        (None, _) => crate::run::RunStatus::Completed,
+    };
     #[derive(Serialize)]
     struct Experiment {
         name: String,
@@ -216,6 +231,8 @@ fn write_manifest(
     }
     #[derive(Serialize)]
     struct Manifest<'a> {
+        status: crate::run::RunStatus,
+        error: Option<String>,
         fit_file: String,
         command: &'a str,
         fit: &'a FitFile,
@@ -223,7 +240,7 @@ fn write_manifest(
         experiments: Vec<Experiment>,
         optimiser: String,
         evaluations: usize,
-        stop: Stop,
+        stop: Option<Stop>,
         best: Option<Best<'a>>,
         backend: String,
         threads: usize,
@@ -236,6 +253,8 @@ fn write_manifest(
     let f = &fit.file;
     let opt = optimiser_settings(f);
     let m = Manifest {
+        status,
+        error: error.map(|e| e.to_string()),
         fit_file: fit.path.display().to_string(),
         command,
         fit: f,
@@ -252,7 +271,7 @@ fn write_manifest(
             .collect(),
         optimiser: opt,
         evaluations: r.evaluations,
-        stop: r.stop,
+        stop: error.is_none().then_some(r.stop),
         best: r.best.as_ref().map(|b| Best {
             evaluation: b.index,
             loss: b.loss,

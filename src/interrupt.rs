@@ -141,6 +141,8 @@ pub struct CommandManifest {
     pub error: Option<String>,
     /// What it finished, in order (measurements, figures).
     pub done: Vec<String>,
+    /// What it skipped, each with the reason (bench: a size that does not fit memory).
+    pub skipped: Vec<String>,
     /// skinswarm's version.
     pub crate_version: &'static str,
     /// The git commit skinswarm was built from.
@@ -165,6 +167,7 @@ impl CommandManifest {
             signal: None,
             error: None,
             done: Vec::new(),
+            skipped: Vec::new(),
             crate_version: env!("CARGO_PKG_VERSION"),
             git_commit: env!("SKINSWARM_GIT_COMMIT"),
             start_time: now(),
@@ -172,12 +175,14 @@ impl CommandManifest {
         }
     }
 
-    /// Records the end: failed with `error`, else interrupted by `signal`, else completed.
+    /// Records the end: failed with `error`, else interrupted by `signal`, else
+    /// partial when something was skipped, else completed.
     pub fn end(&mut self, signal: Option<Signal>, error: Option<&Error>) {
         use crate::run::RunStatus;
         self.status = match (error, signal) {
             (Some(_), _) => RunStatus::Failed,
             (None, Some(_)) => RunStatus::Interrupted,
+            (None, None) if !self.skipped.is_empty() => RunStatus::Partial,
             (None, None) => RunStatus::Completed,
         };
         self.signal = signal;

@@ -28,6 +28,9 @@ pub enum RunStatus {
     Interrupted,
     /// Stopped by an error.
     Failed,
+    /// Finished with some of its work skipped (`bench`: a size that does not fit
+    /// memory, a backend that cannot start); its manifest's `skipped` says which and why.
+    Partial,
 }
 
 /// Which backend runs a simulation.

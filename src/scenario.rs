@@ -28,6 +28,9 @@ pub struct OutputParams {
     pub snapshots: Vec<u32>,
 }
 
+/// The most agents a scenario may be scaled to (`scale.agents`, `--scale`, `bench --sizes`).
+pub const MAX_SCALE_AGENTS: u64 = 100_000_000;
+
 /// Scaling of a scenario to another number of agents (`[scale]`, or `--scale N`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]

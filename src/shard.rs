@@ -4,8 +4,10 @@
 //! A shard writes `sweep.part-I-of-N.csv` (its rows, under a first line that
 //! names the shard, the sweep's size and the hashes of the sweep file and of
 //! the resolved base scenario) and `sweep.part-I-of-N.json` (its
-//! [`SweepManifest`], with the shard's run indices). The merge refuses a
-//! missing, duplicated, foreign, unfinished or malformed part, naming it and
+//! [`SweepManifest`], with the shard's run indices and the digest of the part
+//! file's bytes). The merge refuses a missing, duplicated, foreign, stray,
+//! edited, unfinished or malformed part, and parts of different builds
+//! (commit, version, backend) unless told to mix them, naming the part and
 //! the problem, and writes the same `sweep.csv`, `sweep_summary.csv`, plot and
 //! `sweep.json` fields as an unsharded sweep. Both kinds of sweep (the
 //! robustness sweep and the fronts sweep) shard the same way: their rows are
@@ -17,9 +19,18 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::run::RunStatus;
 use crate::sweep::{
-    hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, write_plan_outputs, Finals,
-    FrontsRow, PlanRow, SweepManifest, SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
+    fnv1a64, hash_hex, points_of, row_line, scenario_hash, write_fronts_outputs, write_outputs, write_plan_outputs,
+    Finals, FrontsRow, PartBuild, PlanRow, SweepManifest, SweepPoint, SweepRow, SweepSpec, SWEEP_HEADER,
 };
+
+/// The most runs a merged sweep may have, and so the largest shard count: far
+/// above any sweep an ensemble holds (the shipped ones have at most 520 runs; ten
+/// million rows are some 3 GB of part files). A part name or manifest claiming
+/// more is refused before anything is listed or allocated for it.
+pub const MAX_MERGE_RUNS: usize = 10_000_000;
+
+/// The build fields every part of a merge must share (unless `--allow-mixed`).
+const BUILD_FIELDS: [&str; 3] = ["git_commit", "crate_version", "backend"];
 
 /// A row of `sweep.csv` of one kind of sweep, as its part files hold it.
 pub trait PartRow: Sized {
@@ -101,16 +112,21 @@ fn part_header(i: usize, n: usize, m: &SweepManifest) -> String {
     )
 }
 
+/// The digest of a part file's bytes, as its manifest's `rows_digest` records it.
+pub fn rows_digest(bytes: &[u8]) -> String {
+    hash_hex(fnv1a64(bytes))
+}
+
 /// Writes shard `i` of `n`'s rows (with their run indices) to its part file;
-/// `m` is the shard's manifest (its hashes head the file).
-pub fn write_part<R: PartRow>(rows: &[R], dir: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<PathBuf> {
+/// `m` is the shard's manifest (its hashes head the file). Returns the file's
+/// [`rows_digest`], for the manifest.
+pub fn write_part<R: PartRow>(rows: &[R], dir: &Path, i: usize, n: usize, m: &SweepManifest) -> Result<String> {
     let mut s = format!("{}\nindex,{}\n", part_header(i, n, m), R::header(&m.sweep));
     for r in rows {
         s.push_str(&format!("{},{}\n", r.index(), r.line()));
     }
-    let path = dir.join(part_name(i, n));
-    crate::output::write_atomic(&path, s.as_bytes())?;
-    Ok(path)
+    crate::output::write_atomic(&dir.join(part_name(i, n)), s.as_bytes())?;
+    Ok(rows_digest(s.as_bytes()))
 }
 
 fn refuse(path: &Path, problem: impl Into<String>) -> Error {
@@ -127,18 +143,42 @@ fn parse_part_name(name: &str, ext: &str) -> Option<(usize, usize)> {
 /// The part files in `dir`: rows and manifests, keyed by `(n, i)`.
 type Found = (BTreeMap<(usize, usize), PathBuf>, BTreeMap<(usize, usize), PathBuf>);
 
+/// The part files in `dir`. A file that looks like a part (`sweep.part-*.csv` or
+/// `.json`) but is not one a shard writes (`sweep.part-I-of-N` with 0 <= I < N, no
+/// leading zeros or signs, N at most [`MAX_MERGE_RUNS`]) is refused, naming it: it
+/// is a stray (a renamed copy, or a part of another sharding), never skipped.
 fn list_parts(dir: &Path) -> Result<Found> {
     let (mut csv, mut json) = (BTreeMap::new(), BTreeMap::new());
     for e in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing", e))? {
         let p = e.map_err(|e| Error::io(dir, "listing", e))?.path();
         let name = p.file_name().unwrap_or_default().to_string_lossy().into_owned();
-        if let Some((i, n)) = parse_part_name(&name, ".csv") {
-            csv.insert((n, i), p);
-        } else if let Some((i, n)) = parse_part_name(&name, ".json") {
-            json.insert((n, i), p);
-        }
+        let Some(ext) = [".csv", ".json"].into_iter().find(|x| name.starts_with("sweep.part-") && name.ends_with(x))
+        else {
+            continue;
+        };
+        let parsed = parse_part_name(&name, ext)
+            .filter(|&(i, n)| i < n && n <= MAX_MERGE_RUNS && format!("sweep.part-{i}-of-{n}{ext}") == name);
+        let Some((i, n)) = parsed else {
+            return Err(refuse(
+                &p,
+                format!(
+                    "is not a part that `sweep --shard I/N` writes (sweep.part-I-of-N{ext} with 0 <= I < N <= \
+                     {MAX_MERGE_RUNS}): a stray or renamed file; move it out of the directory"
+                ),
+            ));
+        };
+        if ext == ".csv" { &mut csv } else { &mut json }.insert((n, i), p);
     }
     Ok((csv, json))
+}
+
+/// Up to four of `names`, then how many more.
+fn some_of(names: &[String]) -> String {
+    let shown = names.iter().take(4).cloned().collect::<Vec<_>>().join(", ");
+    match names.len() {
+        0..=4 => shown,
+        k => format!("{shown} and {} more", k - 4),
+    }
 }
 
 fn read_manifest(path: &Path) -> Result<SweepManifest> {
@@ -169,23 +209,42 @@ fn complete_set(dir: &Path, found: &Found) -> Result<usize> {
         }
         1 => *ns.iter().next().expect("one"),
         _ => {
-            let names: Vec<String> = csv.keys().chain(json.keys()).map(|&(n, i)| part_name(i, n)).collect();
+            // Each sharding's files by name, the smaller shardings (the strays, most often) first.
+            let mut by_n: Vec<(usize, Vec<String>)> = ns
+                .iter()
+                .map(|&k| {
+                    let files = csv.iter().chain(json.iter()).filter(|e| e.0 .0 == k);
+                    let mut names: Vec<String> =
+                        files.map(|e| e.1.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
+                    names.sort();
+                    (k, names)
+                })
+                .collect();
+            by_n.sort_by_key(|(k, names)| (names.len(), *k));
+            let said: Vec<String> =
+                by_n.iter().map(|(k, names)| format!("N = {k}: {}", some_of(names))).collect();
             return Err(refuse(
                 dir,
-                format!("parts of different shardings ({}): keep the parts of one N", names.join(", ")),
+                format!("parts of different shardings ({}): keep the parts of one N", said.join("; ")),
             ));
         }
     };
-    let missing: Vec<String> = (0..n)
+    // At most five described (the manifest read for each), the rest counted.
+    let absent = n - csv.len();
+    let mut missing: Vec<String> = (0..n)
         .filter(|&i| !csv.contains_key(&(n, i)))
+        .take(5)
         .map(|i| format!("{} (shard {i}/{n}{})", part_name(i, n), unfinished(json.get(&(n, i)))))
         .collect();
+    if absent > 5 {
+        missing.push(format!("and {} more", absent - 5));
+    }
     if !missing.is_empty() {
         return Err(refuse(
             dir,
             format!(
                 "found {}/{n} parts; missing {}: run `skinswarm sweep SWEEP --shard I/{n} --out DIR` for each",
-                n - missing.len(),
+                n - absent,
                 missing.join(", ")
             ),
         ));
@@ -226,10 +285,37 @@ fn check_manifest(path: &Path, m: &SweepManifest, i: usize, n: usize, first: &Sw
     if hash_hex(scenario_hash(&m.base_scenario)) != m.base_scenario_hash {
         return Err(refuse(path, "its base scenario does not match its recorded hash (edited, or another version)"));
     }
-    let points = m.sweep.runs();
+    // Counted before listed: a manifest may claim any number of runs.
+    let points = match m.sweep.run_count() {
+        Some(p) if p <= MAX_MERGE_RUNS && p == m.points => p,
+        count => {
+            return Err(refuse(
+                path,
+                format!(
+                    "its sweep has {} runs and its `points` says {}: they must agree, and be at most {MAX_MERGE_RUNS}",
+                    count.map_or("more than usize::MAX".into(), |c| c.to_string()),
+                    m.points
+                ),
+            ))
+        }
+    };
     let want: Vec<usize> = (i..points).step_by(n).collect();
     if m.points != points || m.run_indices.as_ref() != Some(&want) {
         return Err(refuse(path, format!("its run indices are not those of shard {i}/{n} of a {points}-run sweep")));
+    }
+    // What a completed shard's manifest says of its runs must agree with itself
+    // (the row checks read the steps: a CT is a step of the run).
+    if (m.steps_requested, m.runs_here) != (m.base_scenario.steps, want.len()) {
+        return Err(refuse(
+            path,
+            format!(
+                "says {} steps and {} runs here; shard {i}/{n} of this sweep runs {} steps (its base scenario's) and {}",
+                m.steps_requested,
+                m.runs_here,
+                m.base_scenario.steps,
+                want.len()
+            ),
+        ));
     }
     Ok(())
 }
@@ -276,7 +362,26 @@ fn check_rows<R: PartRow>(path: &Path, i: usize, n: usize, m: &SweepManifest) ->
     if rows.len() != expected.len() {
         return Err(refuse(path, format!("holds {} rows; shard {i}/{n} has {} runs", rows.len(), expected.len())));
     }
-    Ok(rows)
+    // Rows in range may still have been edited: the bytes must be those the shard wrote.
+    let digest = rows_digest(text.as_bytes());
+    match m.rows_digest.as_deref() {
+        Some(d) if d == digest => Ok(rows),
+        Some(d) => Err(refuse(
+            path,
+            format!(
+                "its bytes are not those its shard wrote (the manifest's rows_digest is {d}, the file's {digest}): \
+                 edited or replaced after the shard ran; rerun `sweep --shard {i}/{n}`"
+            ),
+        )),
+        None => Err(refuse(
+            path,
+            format!(
+                "its manifest {} records no rows_digest (written before parts carried one, or edited): rerun \
+                 `sweep --shard {i}/{n}`",
+                part_manifest_name(i, n)
+            ),
+        )),
+    }
 }
 
 /// One row `index,delta_d,f_scale_factor,seed,<final metrics>` with every
@@ -303,8 +408,51 @@ fn parse_row(l: &str, steps: u32) -> std::result::Result<SweepRow, String> {
     })
 }
 
-/// The merged `sweep.json`: the first part's origin, every part's backend and time.
-fn merged_manifest(parts: &[(String, SweepManifest)]) -> SweepManifest {
+/// A build field of a part's manifest (one of [`BUILD_FIELDS`]).
+fn build_field<'a>(m: &'a SweepManifest, field: &str) -> &'a str {
+    match field {
+        "git_commit" => &m.git_commit,
+        "crate_version" => &m.crate_version,
+        _ => &m.backend,
+    }
+}
+
+/// The build fields the parts differ in, each described (its values and the parts holding them).
+fn build_differences(parts: &[(String, SweepManifest)]) -> Vec<(&'static str, String)> {
+    let mut out = Vec::new();
+    for field in BUILD_FIELDS {
+        let mut by_value: BTreeMap<&str, Vec<String>> = BTreeMap::new();
+        for (name, m) in parts {
+            by_value.entry(build_field(m, field)).or_default().push(name.clone());
+        }
+        if by_value.len() > 1 {
+            let says: Vec<String> = by_value.iter().map(|(v, names)| format!("`{v}` in {}", some_of(names))).collect();
+            out.push((field, format!("{field} differs: {}", says.join("; "))));
+        }
+    }
+    out
+}
+
+/// Refuses parts of different builds unless `allow_mixed`; returns the fields they differ in.
+fn check_builds(dir: &Path, parts: &[(String, SweepManifest)], allow_mixed: bool) -> Result<Vec<String>> {
+    let diffs = build_differences(parts);
+    if !diffs.is_empty() && !allow_mixed {
+        let said: Vec<String> = diffs.iter().map(|d| d.1.clone()).collect();
+        return Err(refuse(
+            dir,
+            format!(
+                "parts of different builds ({}); rerun the odd parts with one build, or pass --allow-mixed to merge \
+                 them and record the mix in sweep.json",
+                said.join("; ")
+            ),
+        ));
+    }
+    Ok(diffs.into_iter().map(|d| d.0.to_string()).collect())
+}
+
+/// The merged `sweep.json`: the first part's origin, every part's backend and time,
+/// each part's build and the build fields they differ in (`mixed`).
+fn merged_manifest(parts: &[(String, SweepManifest)], mixed: Vec<String>) -> SweepManifest {
     let mut m = parts[0].1.clone();
     let backends: BTreeSet<&str> = parts.iter().map(|p| p.1.backend.as_str()).collect();
     let threads: BTreeSet<Option<usize>> = parts.iter().map(|p| p.1.threads).collect();
@@ -315,24 +463,40 @@ fn merged_manifest(parts: &[(String, SweepManifest)]) -> SweepManifest {
     m.shard = None;
     m.run_indices = None;
     m.parts = parts.iter().map(|p| p.0.clone()).collect();
+    m.part_builds = parts
+        .iter()
+        .map(|(part, p)| PartBuild {
+            part: part.clone(),
+            backend: p.backend.clone(),
+            crate_version: p.crate_version.clone(),
+            git_commit: p.git_commit.clone(),
+            rows_digest: p.rows_digest.clone(),
+        })
+        .collect();
+    m.rows_digest = None;
+    m.mixed = mixed;
     m.crate_version = env!("CARGO_PKG_VERSION").to_string();
     m.git_commit = env!("SKINSWARM_GIT_COMMIT").to_string();
     m
 }
 
 /// Reads every part in `dir`, checks that the shards are complete, of one
-/// sweep and well formed, and writes the same outputs as an unsharded sweep
-/// (`sweep.json` included). Returns the number of runs.
-pub fn merge(dir: &Path) -> Result<usize> {
+/// sweep, of one build (unless `allow_mixed`), unedited and well formed, and
+/// writes the same outputs as an unsharded sweep (`sweep.json` included).
+/// Returns the number of runs and the build fields the parts differ in (empty
+/// unless `allow_mixed`).
+pub fn merge(dir: &Path, allow_mixed: bool) -> Result<(usize, Vec<String>)> {
     let found = list_parts(dir)?;
     let n = complete_set(dir, &found)?;
     let first = read_manifest(&found.1[&(n, 0)])?;
     match first.sweep {
-        SweepSpec::Robustness(_) => merge_rows::<SweepRow>(dir, &found, n, write_outputs),
-        SweepSpec::Fronts(_) => merge_rows::<FrontsRow>(dir, &found, n, write_fronts_outputs),
-        SweepSpec::General(spec) => merge_rows::<PlanRow>(dir, &found, n, |rows: &mut [PlanRow], d: &Path| {
-            write_plan_outputs(&spec.keys, rows, d)
-        }),
+        SweepSpec::Robustness(_) => merge_rows::<SweepRow>(dir, &found, n, allow_mixed, write_outputs),
+        SweepSpec::Fronts(_) => merge_rows::<FrontsRow>(dir, &found, n, allow_mixed, write_fronts_outputs),
+        SweepSpec::General(spec) => {
+            merge_rows::<PlanRow>(dir, &found, n, allow_mixed, |rows: &mut [PlanRow], d: &Path| {
+                write_plan_outputs(&spec.keys, rows, d)
+            })
+        }
     }
 }
 
@@ -341,18 +505,22 @@ fn merge_rows<R: PartRow>(
     dir: &Path,
     found: &Found,
     n: usize,
+    allow_mixed: bool,
     write: impl FnOnce(&mut [R], &Path) -> Result<()>,
-) -> Result<usize> {
-    let mut manifests: Vec<(String, SweepManifest)> = Vec::with_capacity(n);
-    let mut rows = Vec::new();
+) -> Result<(usize, Vec<String>)> {
+    let mut manifests: Vec<(String, SweepManifest)> = Vec::new();
     for i in 0..n {
         let json = &found.1[&(n, i)];
         let m = read_manifest(json)?;
         check_manifest(json, &m, i, n, manifests.first().map_or(&m, |f| &f.1))?;
-        rows.extend(check_rows::<R>(&found.0[&(n, i)], i, n, &m)?);
         manifests.push((part_name(i, n), m));
     }
+    let mixed = check_builds(dir, &manifests, allow_mixed)?;
+    let mut rows = Vec::new();
+    for (i, (_, m)) in manifests.iter().enumerate() {
+        rows.extend(check_rows::<R>(&found.0[&(n, i)], i, n, m)?);
+    }
     write(&mut rows, dir)?;
-    merged_manifest(&manifests).write(dir, "sweep.json")?;
-    Ok(rows.len())
+    merged_manifest(&manifests, mixed.clone()).write(dir, "sweep.json")?;
+    Ok((rows.len(), mixed))
 }

@@ -42,7 +42,7 @@ pub use fronts::{
     FrontsPoint, FrontsRow, FrontsSweep,
 };
 pub use fronts_out::{fronts_figure, summarize_fronts, write_fronts_outputs, FrontsSummary, FRONTS_HEADER};
-pub use manifest::{SweepManifest, SweepOrigin, SweepSpec};
+pub use manifest::{PartBuild, SweepManifest, SweepOrigin, SweepSpec};
 pub(crate) use outputs::row_line;
 pub use outputs::{summarize, write_outputs, PointSummary, SUMMARY_HEADER, SWEEP_HEADER};
 pub use plan::{is_plan, PlanRow, PlanRun, PlanSpec, SweepPlan};
@@ -375,9 +375,7 @@ pub(crate) fn drive_to_dir<R: PartRow>(
         m.finish(&e, t0.elapsed().as_secs_f64());
         if e.interrupted.is_none() {
             match shard {
-                Some((i, n)) => {
-                    write_part(&e.rows, dir, i, n, &m)?;
-                }
+                Some((i, n)) => m.rows_digest = Some(write_part(&e.rows, dir, i, n, &m)?),
                 None => write_whole(&mut e.rows, dir)?,
             }
         }

@@ -100,3 +100,72 @@ fn round_trips_count_every_readback_and_wait() {
     ctx.wait().unwrap();
     assert_eq!(ctx.round_trips(), t0 + 2, "a blocking poll is one round trip");
 }
+
+/// `bench` on the CPU without the sweep, 2 timed steps, into `out`: (exit code, stderr).
+fn bench_cpu(out: &std::path::Path, sizes: &str, memory_limit: Option<&str>) -> (Option<i32>, String) {
+    let mut cmd = bin();
+    cmd.args(["bench", "--backends", "cpu", "--steps", "2", "--sweep", "", "--sizes", sizes, "--out"]).arg(out);
+    if let Some(l) = memory_limit {
+        cmd.env("SKINSWARM_MEMORY_LIMIT", l);
+    }
+    let o = cmd.output().unwrap();
+    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+fn manifest(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("bench.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_rounded_size_is_labelled_with_the_count_measured_and_said() {
+    // scaling.toml holds 12 + 52 + 62 defense and 126 threat agents (252); scaled to 3,
+    // each group's count rounds on its own: 12 x 3/252 = 0.14 -> 0, 0.62 -> 1, 0.74 -> 1
+    // and 1.5 -> 2 threats, so 4 agents are measured.
+    let tmp = tempfile::tempdir().unwrap();
+    let (code, err) = bench_cpu(tmp.path(), "3", None);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("--sizes 3: the scenario scaled to 3 agents has 4"), "{err}");
+    let (header, rows) = read_csv(&tmp.path().join("bench.csv"));
+    let col = |name: &str| rows[0][header.iter().position(|h| h == name).unwrap()].clone();
+    assert_eq!((col("n"), col("n_requested")), ("4".to_string(), "3".to_string()));
+    assert_eq!(manifest(tmp.path())["done"], serde_json::json!(["cpu N=4"]));
+}
+
+#[test]
+fn a_size_out_of_range_is_refused_naming_the_flag_and_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (size, allowed) in [("1000000000000", "allowed 1 to 100000000"), ("0", "allowed 1 to"), ("2", "allowed 3 to")] {
+        let (code, err) = bench_cpu(&tmp.path().join("b"), size, None);
+        assert_eq!(code, Some(2), "{size}: {err}");
+        assert!(err.contains("--sizes") && err.contains(&format!("{size} agents")) && err.contains(allowed), "{err}");
+        assert!(!tmp.path().join("b").exists(), "nothing written for a refused size");
+    }
+}
+
+#[test]
+fn sizes_that_do_not_fit_memory_are_skipped_and_said_and_none_measured_fails() {
+    // 100,000 agents need some 25 MB (256 B per agent on the CPU, `validate`'s estimate);
+    // 300 need 77 kB: a 5 MB limit fits the one, not the other.
+    let tmp = tempfile::tempdir().unwrap();
+    let some = tmp.path().join("some");
+    let (code, err) = bench_cpu(&some, "300,100000", Some("5000000"));
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("bench partial: 1 measured, 1 skipped"), "{err}");
+    let m = manifest(&some);
+    assert_eq!(m["status"], "partial");
+    assert_eq!(m["done"], serde_json::json!(["cpu N=300"]));
+    let skipped = m["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    let why = skipped[0].as_str().unwrap();
+    assert!(why.starts_with("cpu N=100000: ") && why.contains("at most") && why.contains("agents fit"), "{why}");
+    assert_eq!(read_csv(&some.join("bench.csv")).1.len(), 1);
+    // Nothing measured: exit 2, the manifest says failed, naming the skipped size.
+    let none = tmp.path().join("none");
+    let (code, err) = bench_cpu(&none, "100000", Some("5000000"));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("nothing was measured: cpu N=100000"), "{err}");
+    let m = manifest(&none);
+    assert_eq!(m["status"], "failed");
+    assert!(m["error"].as_str().unwrap().contains("nothing was measured"), "{m}");
+    assert_eq!(m["skipped"].as_array().unwrap().len(), 1);
+}

@@ -391,3 +391,58 @@ fn reach_searches_each_missed_claim_alone_and_reproduce_reports_it() {
         "{md}"
     );
 }
+
+/// A fit whose start is stable and whose upper bound blows up (tests/guard.rs's repro:
+/// dt = 0.5, no damping, no speed limit; dt^2 F_scale / m = 0.25 F_scale, stable below 4).
+const BLOW_UP_FIT: &str = r#"
+budget = { evaluations = 6 }
+initial_step = 0.9
+
+[[parameter]]
+keys = ["skin.f_scale"]
+min = 1.0
+max = 1000.0
+scale = "log"
+start = 1.0
+
+[[experiment]]
+name = "e"
+scenario = "BARRIER"
+seeds = [1]
+overrides = ["steps=40", "output.snapshots=[]", "dt=0.5", "defense.v_max=0", "skin.xi_base=0", "skin.k_damp=0"]
+
+[[target]]
+name = "ct"
+of = { experiment = "e", statistic = "ct" }
+band = [24.0, 30.0]
+"#;
+
+#[test]
+fn a_fit_that_fails_on_a_blow_up_leaves_fit_json_with_the_error_and_the_evaluations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let barrier = scenarios().join("barrier.toml");
+    let fit = write(tmp.path(), "boom.toml", &BLOW_UP_FIT.replace("BARRIER", barrier.to_str().unwrap()));
+    let out = tmp.path().join("out");
+    let o = bin().arg("fit").arg(&fit).args(["--backend", "cpu", "-q", "--out"]).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("non-finite"), "{}", stderr(&o));
+    // As a failed run leaves run.json: the manifest says failed, with the error and the
+    // evaluations made before it (the start, F_scale = 1, is stable: at least that one).
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(m["status"], "failed");
+    assert!(m["error"].as_str().unwrap().contains("non-finite"), "{}", m["error"]);
+    assert_eq!(m["stop"], serde_json::Value::Null);
+    let n = m["evaluations"].as_u64().unwrap();
+    assert!((1..6).contains(&n), "{n} evaluations");
+    assert_eq!(m["best"]["evaluation"], 0, "the stable start is the best so far");
+    let csv = std::fs::read_to_string(out.join("fit.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u64, 1 + n, "fit.csv holds the same evaluations:\n{csv}");
+    // A fit that completes says so.
+    let ok = tmp.path().join("ok");
+    let layering = scenarios().join("layering.toml");
+    let tiny = write(tmp.path(), "tiny.toml", &TINY_FIT.replace("LAYERING", layering.to_str().unwrap()));
+    let o = bin().arg("fit").arg(&tiny).args(["--evaluations", "2", "-q", "--out"]).arg(&ok).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ok.join("fit.json")).unwrap()).unwrap();
+    assert_eq!((m["status"].as_str(), m["error"].as_str(), m["stop"].as_str()), (Some("completed"), None, Some("evaluations")));
+}

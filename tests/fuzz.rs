@@ -1,6 +1,7 @@
 //! Fuzz harness of scenario input: generated scenario files (every key of the
 //! shipped scenarios mutated: wrong type, NaN, ±inf, 0, negative, huge, empty
-//! and over-long arrays, unknown and duplicate keys) and generated flags.
+//! and over-long arrays, unknown and duplicate keys) and generated flags; and
+//! hostile sweep parts for `sweep-merge` (`fuzz/parts.rs`).
 //! Every case must end in a scenario or a clear error (exit 0 or 2 with a
 //! message), never a panic, a hang or a non-finite number in an output file.
 //!
@@ -12,6 +13,8 @@
 
 #[path = "fuzz/gen.rs"]
 mod gen;
+#[path = "fuzz/parts.rs"]
+mod parts;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -347,6 +350,32 @@ fn generated_short_gpu_runs_exit_0_or_2_with_finite_outputs() {
     let (ran, refused) = short_runs("gpu", 3_000_000, GPU_RUNS);
     eprintln!("{GPU_RUNS} gpu runs: {ran} ran, {refused} refused");
     assert!(ran >= 1, "no generated GPU run passed validation: the harness runs nothing");
+}
+
+#[test]
+fn hostile_sweep_parts_are_refused_naming_a_part_never_a_panic() {
+    let start = Instant::now();
+    let t = parts::template();
+    let (mut merged, mut failures) = (0, Vec::new());
+    for seed in 0..parts::IN_PROCESS_CASES {
+        match parts::check_in_process(&t, seed) {
+            Ok(m) => merged += m as u64,
+            Err(why) => failures.push(why),
+        }
+    }
+    for seed in 0..parts::PROCESS_CASES {
+        if let Err(why) = parts::check_process(&t, 1_000_000 + seed) {
+            failures.push(why);
+        }
+    }
+    eprintln!(
+        "{} sweep-part cases: {merged} merged, the rest refused, {:.2} s",
+        parts::IN_PROCESS_CASES + parts::PROCESS_CASES,
+        start.elapsed().as_secs_f64()
+    );
+    assert!(failures.is_empty(), "{} sweep-part cases failed:\n{}", failures.len(), failures.join("\n"));
+    // Most cases are refused, and the benign ones (a wall time, a thread count) still merge.
+    assert!(merged >= 1 && merged < parts::IN_PROCESS_CASES / 2, "{merged} merged");
 }
 
 /// Prints case `FUZZ_CASE` (its seed; runs use seeds from 2,000,000) and its

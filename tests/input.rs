@@ -200,3 +200,37 @@ fn a_neighbour_query_spans_at_most_32_cells() {
     assert_eq!(code, 2);
     assert!(err.contains("`response.rho_threat[2]` = 500") && err.contains("15.625"), "{err}");
 }
+
+#[test]
+fn waypoints_of_other_than_two_components_are_refused_naming_the_key() {
+    let barrier = std::fs::read_to_string(scenario("barrier.toml")).unwrap();
+    let line = "waypoints = [[295.0, 0.0], [0.0, 0.0]]";
+    assert!(barrier.contains(line));
+    // Three to five components used to lose the extra ones silently; one is refused too.
+    for (bad, k, n) in [
+        ("[[295.0, 0.0], [0.0, 0.0], [1.0, 2.0, 3.0]]", 2, 3),
+        ("[[295.0, 0.0, 0.0, 0.0], [0.0, 0.0]]", 0, 4),
+        ("[[295.0, 0.0], [0.0, 0.0, 1, 2, 3]]", 1, 5),
+        ("[[295.0], [0.0, 0.0]]", 0, 1),
+    ] {
+        let (code, err) = validate(&barrier.replace(line, &format!("waypoints = {bad}")), &[]);
+        assert_eq!(code, 2, "{bad}: {err}");
+        let want = format!("key `threat.waypoints[{k}]`");
+        assert!(err.contains("case.toml:") && err.contains(&want), "{bad}: {err}");
+        assert!(err.contains(&format!("exactly 2 components [x, y] (a point in the plane); this one has {n}")), "{err}");
+    }
+    // A `[[threats]]` group's waypoints, and `--set`, the same.
+    let groups = std::fs::read_to_string(scenario("two_fronts.toml")).unwrap();
+    let i = groups.find("[[threats]]").unwrap();
+    let j = i + groups[i..].find("waypoints = ").unwrap();
+    let end = j + groups[j..].find('\n').unwrap();
+    let text = format!("{}waypoints = [[1.0, 2.0, 3.0], [0.0, 0.0]]{}", &groups[..j], &groups[end..]);
+    let (code, err) = validate(&text, &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key `threats[0].waypoints[0]`") && err.contains("this one has 3"), "{err}");
+    let (code, err) = validate(&barrier, &["--set", "threat.waypoints=[[1, 2], [3, 4, 5]]"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--set (over") && err.contains("key `threat.waypoints[1]`"), "{err}");
+    // Two components pass.
+    assert_eq!(validate(&barrier, &["--set", "threat.waypoints=[[1, 2], [3, 4]]"]).0, 0);
+}

@@ -305,3 +305,30 @@ fn sigint_stops_verify_between_steps() {
     assert_eq!(code, Some(130), "{err}");
     assert!(err.contains("interrupted by SIGINT") && err.contains("of 1000000 steps compared"), "{err}");
 }
+
+#[test]
+fn a_signal_during_benchs_last_size_stops_it_as_interrupted() {
+    // One size large enough that its measurement takes seconds (5 warm-up and 15 timed
+    // steps of 200,000 agents at some 5e6 agent-steps/s on 2 cores, then repetitions up
+    // to 3 s of timed steps): the signal arrives while it is measured.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("b");
+    let mut r = start(bin().args([
+        "bench", "--out", out.to_str().unwrap(), "--backends", "cpu", "--steps", "15", "--sweep", "", "--sizes", "200000",
+    ]));
+    let json_path = out.join("bench.json");
+    r.wait_for("bench.json", |_| json_path.exists());
+    std::thread::sleep(Duration::from_millis(300));
+    r.signal("TERM");
+    let (code, err) = r.finish();
+    assert_eq!(code, Some(143), "{err}");
+    let m = json(&json_path);
+    assert_eq!(m["status"], "interrupted", "{m}");
+    assert_eq!(m["signal"], "SIGTERM");
+    // What it measured is written: a finished repetition makes the row (reps says how many).
+    let done = m["done"].as_array().unwrap().len();
+    let rows = std::fs::read_to_string(out.join("bench.csv")).map_or(0, |t| t.lines().count().saturating_sub(1));
+    assert_eq!(rows, done, "bench.csv holds what bench.json lists");
+    assert!(err.contains("bench interrupted by SIGTERM"), "{err}");
+    assert_no_partial(tmp.path());
+}

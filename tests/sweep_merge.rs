@@ -233,3 +233,97 @@ fn refuses_an_empty_directory() {
     let tmp = tempfile::tempdir().unwrap();
     refused(tmp.path(), "no part files", "--shard I/N");
 }
+
+/// Edits the JSON manifest at `path` with `f`.
+fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn refuses_rows_edited_within_their_ranges_by_the_parts_digest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, parts) = two_parts(tmp.path());
+    let csv = parts.join("sweep.part-1-of-2.csv");
+    let good = std::fs::read(&csv).unwrap();
+    // Each part's manifest carries the digest of its file's bytes.
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(parts.join("sweep.part-1-of-2.json")).unwrap()).unwrap();
+    let digest = m["rows_digest"].as_str().unwrap().to_string();
+    assert!(digest.starts_with("fnv1a64:") && digest.len() == 8 + 16, "{digest}");
+    // Values still in range (an LQI of 0.5, a CT of 7 of the 20 steps) pass every row
+    // check; only the digest tells them from the shard's.
+    for (field, value) in [(6, "0.5"), (13, "7")] {
+        edit_field(&csv, 2, field, value);
+        refused(&parts, "sweep.part-1-of-2.csv", "its bytes are not those its shard wrote");
+        refused(&parts, "sweep.part-1-of-2.csv", &format!("rows_digest is {digest}"));
+        std::fs::write(&csv, &good).unwrap();
+    }
+    // A manifest without a digest is refused, not trusted.
+    let json = parts.join("sweep.part-0-of-2.json");
+    edit_json(&json, |v| v["rows_digest"] = serde_json::Value::Null);
+    refused(&parts, "sweep.part-0-of-2.csv", "records no rows_digest");
+    edit_json(&json, |v| {
+        v.as_object_mut().unwrap().remove("rows_digest");
+    });
+    refused(&parts, "sweep.part-0-of-2.csv", "records no rows_digest");
+}
+
+#[test]
+fn refuses_parts_of_other_builds_unless_allow_mixed_which_records_the_mix() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, parts) = two_parts(tmp.path());
+    let json = parts.join("sweep.part-1-of-2.json");
+    let good = std::fs::read(&json).unwrap();
+    for (field, value) in [("git_commit", "0123abc"), ("crate_version", "0.0.9"), ("backend", "gpu")] {
+        edit_json(&json, |v| v[field] = value.into());
+        // The message names the field, both parts and their values.
+        refused(&parts, "parts of different builds", &format!("{field} differs"));
+        refused(&parts, "sweep.part-0-of-2.csv", &format!("`{value}` in sweep.part-1-of-2.csv"));
+        refused(&parts, "--allow-mixed", field);
+        // With --allow-mixed they merge, and sweep.json says what was mixed, part by part.
+        let o = bin().arg("sweep-merge").arg(&parts).arg("--allow-mixed").output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains(&format!("the parts differ in {field}")), "{err}");
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(parts.join("sweep.json")).unwrap()).unwrap();
+        assert_eq!(m["mixed"], serde_json::json!([field]));
+        let builds = m["part_builds"].as_array().unwrap();
+        assert_eq!(builds.len(), 2);
+        assert_eq!(builds[1]["part"], "sweep.part-1-of-2.csv");
+        assert_eq!(builds[1][field], value);
+        assert_ne!(builds[0][field], value);
+        for f in ["sweep.csv", "sweep.json", "sweep_summary.csv", "fig3_robustness.png"] {
+            std::fs::remove_file(parts.join(f)).unwrap();
+        }
+        std::fs::write(&json, &good).unwrap();
+    }
+    // One build: nothing mixed, both parts recorded.
+    assert_eq!(merge(&parts).0, Some(0));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(parts.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(m["mixed"], serde_json::json!([]));
+    assert_eq!(m["part_builds"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn refuses_a_stray_part_file_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, parts) = two_parts(tmp.path());
+    let one = parts.join("sweep.part-1-of-2.csv");
+    // A shard index past the sharding, a name with a leading zero or a sign: no shard writes
+    // them, and a merge that skipped them would drop or double rows without a word.
+    for stray in ["sweep.part-2-of-2.csv", "sweep.part-01-of-2.csv", "sweep.part-+1-of-2.json", "sweep.part-x-of-2.csv"]
+    {
+        std::fs::copy(&one, parts.join(stray)).unwrap();
+        refused(&parts, stray, "is not a part that `sweep --shard I/N` writes");
+        std::fs::remove_file(parts.join(stray)).unwrap();
+    }
+    // A part of another sharding is named too (its count differs).
+    std::fs::copy(parts.join("sweep.part-0-of-2.json"), parts.join("sweep.part-0-of-3.json")).unwrap();
+    refused(&parts, "parts of different shardings (N = 3: sweep.part-0-of-3.json; N = 2: ", "keep the parts of one N");
+    std::fs::remove_file(parts.join("sweep.part-0-of-3.json")).unwrap();
+    assert_eq!(merge(&parts).0, Some(0));
+}

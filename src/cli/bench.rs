@@ -36,8 +36,8 @@ pub struct BenchArgs {
     force: bool,
 }
 
-/// Runs `bench`; stops between measurements on SIGINT or SIGTERM, `bench.csv`
-/// holding the finished ones.
+/// Runs `bench`; stops within a step on SIGINT or SIGTERM, `bench.csv`
+/// holding the finished measurements; a skipped size makes it `partial`.
 pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let inputs = skinswarm::bench_run::Inputs::resolve(
         &a.sizes,
@@ -49,11 +49,19 @@ pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let out = &skinswarm::outdir::normalize(&a.out)?;
     let _lock = skinswarm::outdir::prepare(out, a.force, skinswarm::outdir::BENCH_FILES)?;
     let stop = Interrupt::install()?;
-    let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
+    let (signal, m) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
     eprintln!("-> {}", out.join("bench.csv").display());
     if let Some(sig) = signal {
-        eprintln!("bench interrupted by {sig}: bench.csv holds the {done} finished measurements");
+        eprintln!("bench interrupted by {sig}: bench.csv holds the {} finished measurements", m.done.len());
         return Ok(exit_for(sig));
+    }
+    if !m.skipped.is_empty() {
+        eprintln!(
+            "bench partial: {} measured, {} skipped (bench.json lists them with the reason): {}",
+            m.done.len(),
+            m.skipped.len(),
+            m.skipped.join("; ")
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

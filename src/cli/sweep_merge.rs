@@ -13,6 +13,10 @@ pub struct SweepMergeArgs {
     /// Replace an existing merged sweep.csv (and its summary, plot and sweep.json).
     #[arg(long)]
     force: bool,
+    /// Merge parts of different builds (git commit, crate version or backend), recording
+    /// the mix in sweep.json (`mixed`, `part_builds`); without it they are refused.
+    #[arg(long)]
+    allow_mixed: bool,
 }
 
 /// Runs `sweep-merge`.
@@ -26,7 +30,14 @@ pub fn exec(a: SweepMergeArgs) -> anyhow::Result<ExitCode> {
         }
         .into());
     }
-    let n = skinswarm::sweep::merge(&dir)?;
+    let (n, mixed) = skinswarm::sweep::merge(&dir, a.allow_mixed)?;
     eprintln!("merged {n} runs -> {}", a.dir.join("sweep.csv").display());
+    if !mixed.is_empty() {
+        eprintln!(
+            "note: the parts differ in {} (--allow-mixed); sweep.json records each part's build (`part_builds`) \
+             and the fields (`mixed`)",
+            mixed.join(", ")
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

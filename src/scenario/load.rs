@@ -75,6 +75,11 @@ impl Scenario {
         };
         let mut ov = overrides.clone();
         ov.take_seed_sets();
+        // The shapes serde would cut silently, on the file as written (its own parse
+        // errors are left to the typed pass below, which gives line and column).
+        if let Ok(table) = toml::from_str::<toml::Table>(text) {
+            check_waypoint_shapes(&table, &Checker { path, overridden: &[] }).map_err(locate)?;
+        }
         // First pass on the file alone: the parser's errors carry line and column.
         let mut scenario: Scenario = toml::from_str(text).map_err(parse_err)?;
         let mut sources: Vec<(String, &'static str)> = Vec::new();
@@ -84,6 +89,7 @@ impl Scenario {
             for arg in &ov.set {
                 sources.push((apply_override(&mut table, &reference, arg).map_err(clip_override)?, "--set"));
             }
+            check_waypoint_shapes(&table, &Checker { path, overridden: &sources })?;
             scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
                 clip_override(Error::Override { arg: ov.set.join(" "), message: e.message().to_string() })
             })?;
@@ -105,7 +111,7 @@ impl Scenario {
     fn scale_checked(&mut self, path: &Path, sources: &[(String, &'static str)]) -> Result<()> {
         let c = Checker { path, overridden: sources };
         let n = self.scale.agents;
-        c.int("scale.agents", n as f64, 1.0, 1e8)?;
+        c.int("scale.agents", n as f64, 1.0, super::MAX_SCALE_AGENTS as f64)?;
         if let Some(min) = input::min_scale_agents(self) {
             if n < min {
                 return Err(c.invalid(
@@ -167,4 +173,41 @@ impl Scenario {
         self.render.camera_width *= s;
         self.scale.agents = n as u64;
     }
+}
+
+/// Refuses a waypoint that is not exactly two components `[x, y]` in `[threat]` or
+/// a `[[threats]]` group, naming the key (`threat.waypoints[2]`): deserializing a
+/// waypoint into `[f32; 2]` would keep the first two of three to five components
+/// and drop the rest without a word. Other shapes (not an array, not numbers) are
+/// left to the typed pass, whose messages say what was expected.
+fn check_waypoint_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
+    let mut groups: Vec<(String, &toml::Table)> = Vec::new();
+    if let Some(toml::Value::Table(t)) = table.get("threat") {
+        groups.push(("threat".into(), t));
+    }
+    if let Some(toml::Value::Array(a)) = table.get("threats") {
+        for (g, v) in a.iter().enumerate() {
+            if let toml::Value::Table(t) = v {
+                groups.push((format!("threats[{g}]"), t));
+            }
+        }
+    }
+    for (key, t) in groups {
+        let Some(toml::Value::Array(ws)) = t.get("waypoints") else { continue };
+        for (i, w) in ws.iter().enumerate() {
+            if let toml::Value::Array(xy) = w {
+                if xy.len() != 2 {
+                    return Err(c.invalid(
+                        &format!("{key}.waypoints[{i}]"),
+                        &input::clip_message(&w.to_string()),
+                        &format!(
+                            "exactly 2 components [x, y] (a point in the plane); this one has {}",
+                            xy.len()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }

@@ -52,12 +52,40 @@ pub struct SweepManifest {
     pub backend: String,
     /// Worker threads (null when merged parts used different counts).
     pub threads: Option<usize>,
+    /// A shard's digest of its rows: [`hash_hex`] of [`fnv1a64`] of the bytes of its part
+    /// file `sweep.part-I-of-N.csv` as written (null for a whole or merged sweep).
+    /// `sweep-merge` refuses a part whose bytes no longer match it.
+    #[serde(default)]
+    pub rows_digest: Option<String>,
+    /// A merged sweep's parts as they were built: each part's file, backend, version,
+    /// commit and rows digest (empty for a whole sweep or a shard).
+    #[serde(default)]
+    pub part_builds: Vec<PartBuild>,
+    /// The build fields the merged parts differ in (`git_commit`, `crate_version`,
+    /// `backend`), merged so only with `sweep-merge --allow-mixed`; empty otherwise.
+    #[serde(default)]
+    pub mixed: Vec<String>,
     /// skinswarm's version.
     pub crate_version: String,
     /// The git commit skinswarm was built from.
     pub git_commit: String,
     /// Wall time in seconds (the sum over the parts when merged).
     pub wall_time_s: f64,
+}
+
+/// One part of a merged sweep as its shard was built (`sweep.json`'s `part_builds`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PartBuild {
+    /// The part file, `sweep.part-I-of-N.csv`.
+    pub part: String,
+    /// The shard's backend.
+    pub backend: String,
+    /// The skinswarm version that ran the shard.
+    pub crate_version: String,
+    /// The git commit that skinswarm was built from.
+    pub git_commit: String,
+    /// The shard's rows digest.
+    pub rows_digest: Option<String>,
 }
 
 /// A sweep file as parsed: the robustness sweep's or the fronts sweep's
@@ -75,6 +103,18 @@ pub enum SweepSpec {
 }
 
 impl SweepSpec {
+    /// Runs in the sweep, counted without listing them (None past `usize`): what a
+    /// manifest read from disk is checked with before [`SweepSpec::runs`] lists them.
+    pub fn run_count(&self) -> Option<usize> {
+        match self {
+            SweepSpec::Robustness(f) => {
+                f.delta_d.len().checked_mul(f.f_scale_factor.len())?.checked_mul(f.seeds.len())
+            }
+            SweepSpec::Fronts(f) => f.angle.len().checked_mul(f.analysis.len())?.checked_mul(f.seeds.len()),
+            SweepSpec::General(s) => Some(s.runs.len()),
+        }
+    }
+
     /// Runs in the sweep.
     pub fn runs(&self) -> usize {
         match self {
@@ -134,6 +174,9 @@ impl SweepManifest {
             parts: Vec::new(),
             backend: String::new(),
             threads: Some(rayon::current_num_threads()),
+            rows_digest: None,
+            part_builds: Vec::new(),
+            mixed: Vec::new(),
             crate_version: env!("CARGO_PKG_VERSION").to_string(),
             git_commit: env!("SKINSWARM_GIT_COMMIT").to_string(),
             wall_time_s: 0.0,
