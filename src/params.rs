@@ -392,6 +392,12 @@ pub struct ThreatParams {
     /// Step at which the leader starts moving (it holds at its first waypoint
     /// until then). \[choice\] 0.
     pub start_step: u32,
+    /// How far (length) behind the leader's start the swarm's placement disk is
+    /// centred, against the first leg of its path (toward `q_d` when the path has
+    /// one waypoint): 0 centres it on the first waypoint. `scale.threat_path =
+    /// "keep_gap"` sets it, so that the swarm's front starts as far ahead of its
+    /// leader as at the file's own size. \[choice\] 0.
+    pub swarm_behind: f32,
 }
 
 impl Default for ThreatParams {
@@ -406,6 +412,7 @@ impl Default for ThreatParams {
             waypoints: vec![[295.0, 0.0], [0.0, 0.0]],
             leader_speed: 13.0,
             start_step: 0,
+            swarm_behind: 0.0,
         }
     }
 }

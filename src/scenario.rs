@@ -45,9 +45,11 @@ pub struct ScaleParams {
     /// distance from `q_d` times sqrt(N / N0), so the threat travels that much
     /// longer to arrive) or `keep_gap` (a waypoint beyond the reach, the defense's
     /// extent, the larger of its outer ring and its placement radius, plus the
-    /// threat swarm's placement radius, keeps its distance beyond it while the
-    /// reach grows by sqrt(N / N0): the swarm's edge meets the defense after the
-    /// steps it takes at the scenario's own size, at any N).
+    /// threat swarm's placement radius, keeps its distance beyond the extent while
+    /// the extent grows by sqrt(N / N0), and the swarm's placement disk grows
+    /// behind its leader (`swarm_behind`): the swarm's front starts as far ahead of
+    /// its leader and as far from the defense as at the scenario's own size, so it
+    /// meets the defense after about as many steps, at any N).
     #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
     pub threat_path: ThreatPath,
 }
@@ -59,7 +61,8 @@ pub enum ThreatPath {
     /// Distances from `q_d` scale by sqrt(N / N0) (the whole picture at constant density).
     #[default]
     Scaled,
-    /// A waypoint beyond the defense's extent plus the threat swarm's radius keeps its distance beyond them; one within scales.
+    /// A waypoint beyond the defense's extent plus the threat swarm's radius keeps its distance beyond the
+    /// extent, the swarm's disk growing behind its leader; one within scales.
     KeepGap,
 }
 

@@ -183,7 +183,9 @@ fn some_of(names: &[String]) -> String {
 
 fn read_manifest(path: &Path) -> Result<SweepManifest> {
     let text = crate::infile::read_toml_text(path)?;
-    serde_json::from_str(&text).map_err(|e| refuse(path, format!("not a sweep part manifest ({e})")))
+    // The parser's message may quote a long value of the file: cut as every input's echo.
+    let clip = |e: serde_json::Error| crate::scenario::input::clip_message(&e.to_string());
+    serde_json::from_str(&text).map_err(|e| refuse(path, format!("not a sweep part manifest ({})", clip(e))))
 }
 
 /// What a shard's manifest says about why it has no part file.
@@ -221,8 +223,7 @@ fn complete_set(dir: &Path, found: &Found) -> Result<usize> {
                 })
                 .collect();
             by_n.sort_by_key(|(k, names)| (names.len(), *k));
-            let said: Vec<String> =
-                by_n.iter().map(|(k, names)| format!("N = {k}: {}", some_of(names))).collect();
+            let said: Vec<String> = by_n.iter().map(|(k, names)| format!("N = {k}: {}", some_of(names))).collect();
             return Err(refuse(
                 dir,
                 format!("parts of different shardings ({}): keep the parts of one N", said.join("; ")),

@@ -275,9 +275,22 @@ pub fn place_in_disk(seed: u64, id: u32, centre: Vec2, radius: f32) -> Vec2 {
     centre + radius * u.sqrt() * Vec2::new(a.cos(), a.sin())
 }
 
+/// The centre of a threat group's placement disk: its first waypoint, moved
+/// `swarm_behind` against the first leg of its path (toward `q_d` for a path of
+/// one waypoint; not moved when that direction is undefined).
+pub fn swarm_centre(t: &crate::params::ThreatParams, q_d: Vec2) -> Vec2 {
+    let w0 = Vec2::from(t.waypoints[0]);
+    if t.swarm_behind == 0.0 {
+        return w0;
+    }
+    let ahead = t.waypoints.get(1).map_or(q_d, |&w| Vec2::from(w)) - w0;
+    w0 - ahead.normalize_or_zero() * t.swarm_behind
+}
+
 /// Initial agents of a scenario: defense uniform in a disk about `q_d`, each
 /// threat group's agents (after the previous groups', class
-/// `THREAT_CLASS + group`) uniform in a disk about its first waypoint, all at rest.
+/// `THREAT_CLASS + group`) uniform in a disk about its first waypoint (or
+/// `swarm_behind` behind it, [`swarm_centre`]), all at rest.
 pub fn initial_agents(sc: &Scenario) -> Agents {
     let n_def = sc.n_defense();
     let n = n_def + sc.n_threat();
@@ -289,7 +302,7 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
         class.extend(std::iter::repeat_n(THREAT_CLASS + g as u32, t.count as usize));
     }
     let q_d = Vec2::from(sc.defense.leader_position);
-    let centres: Vec<Vec2> = sc.threat_groups().iter().map(|t| Vec2::from(t.waypoints[0])).collect();
+    let centres: Vec<Vec2> = sc.threat_groups().iter().map(|t| swarm_centre(t, q_d)).collect();
     let pos = (0..n)
         .map(|i| {
             if i < n_def {

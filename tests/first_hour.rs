@@ -253,19 +253,27 @@ fn keep_gap_scaling_brings_the_threat_to_the_ring_at_any_size() {
     };
     let base = skinswarm::Scenario::load(&scenario_path("barrier.toml"), &[]).unwrap();
     let n0 = (base.n_defense() + base.n_threat()) as f64;
-    // The threat swarm's edge to the defense's extent (barrier.toml: its initial scatter,
-    // placement radius 45, wider than the outer ring, 35): start - swarm radius - extent.
-    let gap_of = |sc: &skinswarm::Scenario| {
-        let extent = sc.skin.r_target[2].max(sc.placement.defense_radius);
-        sc.threat.waypoints[0][0] - sc.placement.threat_radius - extent
-    };
-    let gap0 = gap_of(&base);
+    // The threat swarm's front to the defense's extent (barrier.toml: its initial scatter,
+    // placement radius 45, wider than the outer ring, 35): the disk's centre is
+    // `swarm_behind` behind the leader's start, on the x axis, so the front is at
+    // start - (swarm radius - swarm_behind); and the front's lead on the leader.
+    let extent_of = |sc: &skinswarm::Scenario| sc.skin.r_target[2].max(sc.placement.defense_radius);
+    let lead_of = |sc: &skinswarm::Scenario| sc.placement.threat_radius - sc.threat.swarm_behind;
+    let gap_of = |sc: &skinswarm::Scenario| sc.threat.waypoints[0][0] - lead_of(sc) - extent_of(sc);
+    let (gap0, lead0) = (gap_of(&base), lead_of(&base));
+    assert_eq!(base.threat.swarm_behind, 0.0);
     for n in [10_000u64, 1_000_000] {
         let s = (n as f64 / n0).sqrt() as f32;
         let kept = load(n, "keep_gap");
-        // The swarm starts as far from the (scaled) defense; the end, q_d, stays.
+        // The swarm's front starts as far from the (scaled) defense, and as far ahead of
+        // its leader, as at 252 agents (its disk grows behind the leader); the end, q_d, stays.
         let gap = gap_of(&kept);
         assert!((gap - gap0).abs() < 1e-3 * gap0, "N = {n}: gap {gap} vs {gap0}");
+        assert!((lead_of(&kept) - lead0).abs() < 1e-3 * lead0, "N = {n}: lead {} vs {lead0}", lead_of(&kept));
+        assert!(
+            (kept.placement.threat_radius - base.placement.threat_radius * s).abs()
+                < 1e-3 * kept.placement.threat_radius
+        );
         assert_eq!(kept.threat.waypoints[1], base.threat.waypoints[1]);
         // The default scales the whole path.
         let scaled = load(n, "scaled");
@@ -277,4 +285,64 @@ fn keep_gap_scaling_brings_the_threat_to_the_ring_at_any_size() {
     // The shipped large scenario uses it.
     let big = skinswarm::shipped::scenario("barrier_large.toml", &[]).unwrap();
     assert_eq!(big.scale.threat_path, skinswarm::scenario::ThreatPath::KeepGap);
+}
+
+/// Distance from `q_d` of the threat swarm's front (its agent nearest `q_d`).
+fn threat_front(a: &skinswarm::state::Agents, q_d: glam::Vec2) -> f32 {
+    let threat = |i: &usize| a.class[*i] >= skinswarm::params::THREAT_CLASS;
+    (0..a.pos.len()).filter(threat).map(|i| (a.pos[i] - q_d).length()).fold(f32::INFINITY, f32::min)
+}
+
+#[test]
+fn keep_gap_places_the_swarm_front_ahead_of_its_leader_at_1e5_agents() {
+    // No stepping: the initial placement of `barrier_large` (100,000 agents). Its front
+    // must start as far from the defense's extent, and as far ahead of its leader, as
+    // barrier.toml's own at 252 agents (the disk's edge: 30 ahead of the leader, which
+    // starts at 295; the extent is 45). Tolerance: the nearest of 50,000 points uniform
+    // in a disk of radius R = 598 lies within about (3 pi R^2 / (4 n sqrt(2 R)))^(2/3)
+    // = 0.6 of the disk's edge; 3 is five times that.
+    let big = skinswarm::shipped::scenario("barrier_large.toml", &[]).unwrap();
+    let q_d = glam::Vec2::from(big.defense.leader_position);
+    let a = skinswarm::state::initial_agents(&big);
+    let front = threat_front(&a, q_d);
+    let extent = big.skin.r_target[2].max(big.placement.defense_radius);
+    let leader = (glam::Vec2::from(big.threat.waypoints[0]) - q_d).length();
+    let (gap0, lead0) = (295.0 - 30.0 - 45.0, 30.0);
+    assert!((front - extent - gap0).abs() < 3.0, "front {front} - extent {extent} vs gap {gap0}");
+    assert!((leader - front - lead0).abs() < 3.0, "leader {leader}, front {front}: lead vs {lead0}");
+    // Every threat agent starts outside the defense's scatter.
+    let defense = (0..a.pos.len()).filter(|&i| a.class[i] < skinswarm::params::THREAT_CLASS);
+    let defense_max = defense.map(|i| (a.pos[i] - q_d).length()).fold(0.0, f32::max);
+    assert!(defense_max <= extent + 1e-3 && front > extent, "defense to {defense_max}, front {front}");
+}
+
+#[test]
+fn keep_gap_fronts_advance_as_at_the_files_size() {
+    // barrier.toml at 252 agents: its front advances 113 toward q_d in the first 100
+    // steps (266.0 -> 152.7, CPU, seed 1), its leader 130 (1.3 per step). Scaled to
+    // 10,000 agents with `keep_gap` the front must advance too, by at least half the
+    // leader's travel: centred on its leader (the placement before issue 19's fix) it
+    // fell back instead, by 188 at 100,000 agents. 1e6 agent-steps: well under a second.
+    use skinswarm::run::{BackendChoice, Engine};
+    let ov = skinswarm::scenario::Overrides {
+        scale: Some(10_000),
+        set: vec!["scale.threat_path=keep_gap".into(), "steps=100".into(), "output.snapshots=[]".into()],
+        ..Default::default()
+    };
+    let sc = skinswarm::Scenario::load_with(&scenario_path("barrier.toml"), &ov).unwrap().0;
+    let q_d = glam::Vec2::from(sc.defense.leader_position);
+    let start = threat_front(&skinswarm::state::initial_agents(&sc), q_d);
+    let (mut engine, _) = Engine::new(&sc, BackendChoice::Cpu).unwrap();
+    let mut fronts = Vec::new();
+    skinswarm::run::simulate(&sc, &mut engine, |m, a, _| {
+        if m.step % 25 == 0 {
+            fronts.push(threat_front(a, q_d));
+        }
+        true
+    })
+    .unwrap();
+    let end = *fronts.last().unwrap();
+    assert!(start - end >= 65.0, "the front went from {start} to {end} in 100 steps ({fronts:?})");
+    // It never falls back on the way.
+    assert!(fronts.iter().all(|&f| f <= start + 1.0), "{fronts:?} from {start}");
 }

@@ -444,5 +444,8 @@ fn a_fit_that_fails_on_a_blow_up_leaves_fit_json_with_the_error_and_the_evaluati
     let o = bin().arg("fit").arg(&tiny).args(["--evaluations", "2", "-q", "--out"]).arg(&ok).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ok.join("fit.json")).unwrap()).unwrap();
-    assert_eq!((m["status"].as_str(), m["error"].as_str(), m["stop"].as_str()), (Some("completed"), None, Some("evaluations")));
+    assert_eq!(
+        (m["status"].as_str(), m["error"].as_str(), m["stop"].as_str()),
+        (Some("completed"), None, Some("evaluations"))
+    );
 }

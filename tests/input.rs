@@ -217,7 +217,10 @@ fn waypoints_of_other_than_two_components_are_refused_naming_the_key() {
         assert_eq!(code, 2, "{bad}: {err}");
         let want = format!("key `threat.waypoints[{k}]`");
         assert!(err.contains("case.toml:") && err.contains(&want), "{bad}: {err}");
-        assert!(err.contains(&format!("exactly 2 components [x, y] (a point in the plane); this one has {n}")), "{err}");
+        assert!(
+            err.contains(&format!("exactly 2 components [x, y] (a point in the plane); this one has {n}")),
+            "{err}"
+        );
     }
     // A `[[threats]]` group's waypoints, and `--set`, the same.
     let groups = std::fs::read_to_string(scenario("two_fronts.toml")).unwrap();

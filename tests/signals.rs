@@ -314,7 +314,17 @@ fn a_signal_during_benchs_last_size_stops_it_as_interrupted() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("b");
     let mut r = start(bin().args([
-        "bench", "--out", out.to_str().unwrap(), "--backends", "cpu", "--steps", "15", "--sweep", "", "--sizes", "200000",
+        "bench",
+        "--out",
+        out.to_str().unwrap(),
+        "--backends",
+        "cpu",
+        "--steps",
+        "15",
+        "--sweep",
+        "",
+        "--sizes",
+        "200000",
     ]));
     let json_path = out.join("bench.json");
     r.wait_for("bench.json", |_| json_path.exists());

@@ -144,25 +144,37 @@ impl Scenario {
         }
         let q = self.defense.leader_position;
         let keep_gap = self.scale.threat_path == super::ThreatPath::KeepGap;
-        // Where the threat swarm touches the defense before scaling: the defense's extent
-        // (its outer ring, or its initial scatter where that is wider) plus the swarm's
-        // placement radius, all growing by s; a `keep_gap` path keeps its distance beyond
-        // that reach, so the swarm's edge is as far from the defense as at the file's size.
+        // The defense's extent before scaling (its outer ring, or its initial scatter
+        // where that is wider), growing by s. A `keep_gap` waypoint beyond the reach
+        // (that extent plus the swarm's placement radius) keeps its distance beyond the
+        // extent, so the leader starts as far from the defense as at the file's size;
+        // and the swarm's disk, growing by s too, grows behind the first waypoint (its
+        // `swarm_behind`), so that its front starts as far ahead of the leader, and as
+        // far from the defense, as at the file's size. (Centred on the leader, the front
+        // of a large swarm starts far ahead of it and falls back to it before it
+        // advances: at 1e5 agents it lost some 270 length units to step 150, issue 19.)
         let extent = self.skin.r_target.iter().copied().fold(self.placement.defense_radius, f32::max);
-        let reach = extent + self.placement.threat_radius;
+        let radius = self.placement.threat_radius;
+        let reach = extent + radius;
         // The groups that run: `[threat]`, or the `[[threats]]` tables (the unused
         // `[threat]` stays at its defaults, as validation requires).
         let groups: Vec<&mut crate::params::ThreatParams> =
             if self.threats.is_empty() { vec![&mut self.threat] } else { self.threats.iter_mut().collect() };
         for t in groups {
             t.count = (t.count as f64 * ratio).round() as u32;
-            for w in &mut t.waypoints {
+            for (i, w) in t.waypoints.iter_mut().enumerate() {
                 let (dx, dy) = (w[0] - q[0], w[1] - q[1]);
                 let d = (dx * dx + dy * dy).sqrt();
                 // Distance from q_d after scaling: times s within the reach; beyond it,
-                // the reach's growth added to the distance (the gap stays).
-                let f = if keep_gap && d > reach { (d + reach * (s - 1.0)) / d } else { s };
+                // the extent's growth added to the distance (the gap stays).
+                let beyond = keep_gap && d > reach;
+                let f = if beyond { (d + extent * (s - 1.0)) / d } else { s };
                 *w = [q[0] + dx * f, q[1] + dy * f];
+                if beyond && i == 0 {
+                    t.swarm_behind += radius * (s - 1.0);
+                } else if i == 0 {
+                    t.swarm_behind *= s;
+                }
             }
         }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);
@@ -200,10 +212,7 @@ fn check_waypoint_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
                     return Err(c.invalid(
                         &format!("{key}.waypoints[{i}]"),
                         &input::clip_message(&w.to_string()),
-                        &format!(
-                            "exactly 2 components [x, y] (a point in the plane); this one has {}",
-                            xy.len()
-                        ),
+                        &format!("exactly 2 components [x, y] (a point in the plane); this one has {}", xy.len()),
                     ));
                 }
             }

@@ -133,6 +133,7 @@ impl Scenario {
             c.real(&format!("{k}.r"), t.r, Lo::Open(t.d), Hi::Open(1e6))?;
             c.real(&format!("{k}.leader_speed"), t.leader_speed, Lo::Closed(0.0), Hi::Open(1e6))?;
             c.int(&format!("{k}.start_step"), t.start_step as f64, 0.0, 1e9)?;
+            c.real(&format!("{k}.swarm_behind"), t.swarm_behind, Lo::Closed(0.0), Hi::Open(1e7))?;
             c.law(&format!("{k}.law"), &t.law)?;
             if t.waypoints.is_empty() {
                 return Err(c.invalid(&format!("{k}.waypoints"), "[]", "at least one waypoint [x, y]"));

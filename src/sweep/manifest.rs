@@ -107,9 +107,7 @@ impl SweepSpec {
     /// manifest read from disk is checked with before [`SweepSpec::runs`] lists them.
     pub fn run_count(&self) -> Option<usize> {
         match self {
-            SweepSpec::Robustness(f) => {
-                f.delta_d.len().checked_mul(f.f_scale_factor.len())?.checked_mul(f.seeds.len())
-            }
+            SweepSpec::Robustness(f) => f.delta_d.len().checked_mul(f.f_scale_factor.len())?.checked_mul(f.seeds.len()),
             SweepSpec::Fronts(f) => f.angle.len().checked_mul(f.analysis.len())?.checked_mul(f.seeds.len()),
             SweepSpec::General(s) => Some(s.runs.len()),
         }

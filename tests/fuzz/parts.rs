@@ -20,18 +20,11 @@ pub const PROCESS_CASES: u64 = 12;
 
 /// The manifest fields that tie a part to its sweep, its shard and its build:
 /// a change to any of them must be refused (the build fields unless `--allow-mixed`).
-const IDENTITY: [&str; 10] = [
-    "status",
-    "sweep_hash",
-    "base_scenario_hash",
-    "sweep",
-    "base_scenario",
-    "points",
-    "steps_requested",
-    "runs_here",
-    "shard",
-    "run_indices",
-];
+/// A change inside `sweep` or `base_scenario` may be none once parsed (a key
+/// removed that holds its default, a value set to the one it had); those are held
+/// to the stricter check that a merge writes exactly the shards' rows.
+const IDENTITY: [&str; 8] =
+    ["status", "sweep_hash", "base_scenario_hash", "points", "steps_requested", "runs_here", "shard", "run_indices"];
 const BUILD: [&str; 3] = ["git_commit", "crate_version", "backend"];
 
 /// The template: both parts of a six-run sweep of 20 steps, and their merged `sweep.csv`.
@@ -61,7 +54,7 @@ pub fn template() -> Template {
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_skinswarm"))
             .arg("sweep")
             .arg(&sweep)
-            .args(["-q", "--shard", s, "--out"])
+            .args(["--shard", s, "--out"])
             .arg(parts.path())
             .output()
             .unwrap();
@@ -121,7 +114,20 @@ fn bad_json(rng: &mut Rng) -> serde_json::Value {
 /// A hostile CSV field.
 fn bad_field(rng: &mut Rng) -> &'static str {
     *rng.pick(&[
-        "NaN", "inf", "-inf", "-0", "1e39", "", "never", "18446744073709551616", "-1", "0.5", "1", "\u{0}", "é", "7",
+        "NaN",
+        "inf",
+        "-inf",
+        "-0",
+        "1e39",
+        "",
+        "never",
+        "18446744073709551616",
+        "-1",
+        "0.5",
+        "1",
+        "\u{0}",
+        "é",
+        "7",
     ])
 }
 
