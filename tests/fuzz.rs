@@ -375,7 +375,7 @@ fn hostile_sweep_parts_are_refused_naming_a_part_never_a_panic() {
     );
     assert!(failures.is_empty(), "{} sweep-part cases failed:\n{}", failures.len(), failures.join("\n"));
     // Most cases are refused, and the benign ones (a wall time, a thread count) still merge.
-    assert!(merged >= 1 && merged < parts::IN_PROCESS_CASES / 2, "{merged} merged");
+    assert!((1..parts::IN_PROCESS_CASES / 2).contains(&merged), "{merged} merged");
 }
 
 /// Prints case `FUZZ_CASE` (its seed; runs use seeds from 2,000,000) and its

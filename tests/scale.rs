@@ -74,7 +74,7 @@ fn sharded_and_merged_sweep_equals_the_unsharded_one() {
     for i in 0..4 {
         run_sweep_to_dir(&sw, &file, &parts, Some((i, 4)), BackendChoice::Cpu, None).unwrap();
     }
-    assert_eq!(merge(&parts).unwrap(), 125);
+    assert_eq!(merge(&parts, false).unwrap().0, 125);
     for f in ["sweep.csv", "sweep_summary.csv", "fig3_robustness.png"] {
         assert_eq!(std::fs::read(whole.join(f)).unwrap(), std::fs::read(parts.join(f)).unwrap(), "{f} differs");
     }

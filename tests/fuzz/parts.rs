@@ -111,24 +111,13 @@ fn bad_json(rng: &mut Rng) -> serde_json::Value {
     }
 }
 
+/// Hostile CSV fields.
+const BAD_FIELDS: [&str; 14] =
+    ["NaN", "inf", "-inf", "-0", "1e39", "", "never", "18446744073709551616", "-1", "0.5", "1", "\u{0}", "é", "7"];
+
 /// A hostile CSV field.
 fn bad_field(rng: &mut Rng) -> &'static str {
-    *rng.pick(&[
-        "NaN",
-        "inf",
-        "-inf",
-        "-0",
-        "1e39",
-        "",
-        "never",
-        "18446744073709551616",
-        "-1",
-        "0.5",
-        "1",
-        "\u{0}",
-        "é",
-        "7",
-    ])
+    BAD_FIELDS[rng.below(BAD_FIELDS.len())]
 }
 
 /// Every path (object keys and array indices) of the nodes of `v` under `at`.
@@ -201,7 +190,7 @@ fn mutate_csv(rng: &mut Rng, bytes: &mut Vec<u8>) -> String {
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
     let l = rng.below(lines.len());
     let what = match rng.below(8) {
-        0 | 1 | 2 => {
+        0..=2 => {
             let mut f: Vec<String> = lines[l].split(',').map(str::to_string).collect();
             let k = rng.below(f.len());
             let v = bad_field(rng);
