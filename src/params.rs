@@ -255,6 +255,7 @@ param_table! {
         waypoints: Vec<[f32; 2]> = vec![[295.0, 0.0], [0.0, 0.0]], real(> -1e7, < 1e7), "length", choice, "Leader path: starts at the first waypoint, follows the polyline, stops at the last; at least one waypoint";
         leader_speed: f32 = 13.0, real(>= 0.0, < 1e6), "length / time", choice, "Leader speed; 1.3 per step at `dt = 0.1`";
         start_step: u32 = 0, int(0, 1e9), "", choice, "Step at which the leader starts moving; until then it holds at its first waypoint";
+        swarm_behind: f32 = 0.0, real(>= 0.0, < 1e7), "length", choice, "How far behind the leader's start the swarm's placement disk is centred, against the first leg of its path (toward `q_d` when the path has one waypoint); 0 centres it on the first waypoint. `scale.threat_path = \"keep_gap\"` sets it, so that the swarm's front starts as far ahead of its leader as at the file's own size";
     }
 }
 

@@ -31,6 +31,9 @@ param_table! {
     }
 }
 
+/// The most agents a scenario may be scaled to (`scale.agents`, `--scale`, `bench --sizes`).
+pub const MAX_SCALE_AGENTS: u64 = 100_000_000;
+
 param_table! {
     /// Scaling of a scenario to another number of agents (`[scale]`, or `--scale N`).
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,7 +41,7 @@ param_table! {
     pub struct ScaleParams [s] {
         agents: u64 = 0, code("0, or [1, 1e8]"), "", option, "Scale the scenario to this many agents (both groups) at constant density (0: as written): class proportions are kept; ring radii, layer width, placement radii, the core radius and the threat's path scale by sqrt(N / N0); interaction and sensing ranges do not; see \"Scale, sweeps and benchmarks\"";
         #[serde(skip_serializing_if = "ThreatPath::is_scaled")]
-        threat_path: ThreatPath = ThreatPath::Scaled, any, "", option, "How the threat's path scales: `\"scaled\"` (every waypoint's distance from `q_d` times sqrt(N / N0)) or `\"keep_gap\"` (a waypoint beyond the defense's extent plus the threat swarm's placement radius keeps its distance beyond it, so the swarm meets the defense after as many steps as at the scenario's own size)";
+        threat_path: ThreatPath = ThreatPath::Scaled, any, "", option, "How the threat's path scales: `\"scaled\"` (every waypoint's distance from `q_d` times sqrt(N / N0)) or `\"keep_gap\"` (a waypoint beyond the defense's extent plus the threat swarm's placement radius keeps its distance beyond it, and the swarm's placement disk grows behind its leader, `threat.swarm_behind`: the swarm's front starts as far ahead of its leader and as far from the defense as at the scenario's own size, so it meets the defense after about as many steps, at any N)";
     }
 }
 
@@ -49,7 +52,8 @@ pub enum ThreatPath {
     /// Distances from `q_d` scale by sqrt(N / N0) (the whole picture at constant density).
     #[default]
     Scaled,
-    /// A waypoint beyond the defense's extent plus the threat swarm's radius keeps its distance beyond them; one within scales.
+    /// A waypoint beyond the defense's extent plus the threat swarm's radius keeps its distance beyond the
+    /// extent, the swarm's disk growing behind its leader; one within scales.
     KeepGap,
 }
 

@@ -77,6 +77,11 @@ impl Scenario {
         };
         let mut ov = overrides.clone();
         ov.take_seed_sets();
+        // The shapes serde would cut silently, on the file as written (its own parse
+        // errors are left to the typed pass below, which gives line and column).
+        if let Ok(table) = toml::from_str::<toml::Table>(text) {
+            check_waypoint_shapes(&table, &Checker { path, overridden: &[] }).map_err(locate)?;
+        }
         // First pass on the file alone: the parser's errors carry line and column.
         let mut scenario: Scenario = toml::from_str(text).map_err(parse_err)?;
         let mut sources: Vec<(String, &'static str)> = Vec::new();
@@ -86,6 +91,7 @@ impl Scenario {
             for arg in &ov.set {
                 sources.push((apply_override(&mut table, &reference, arg).map_err(clip_override)?, "--set"));
             }
+            check_waypoint_shapes(&table, &Checker { path, overridden: &sources })?;
             scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
                 clip_override(Error::Override { arg: ov.set.join(" "), message: e.message().to_string() })
             })?;
@@ -107,7 +113,7 @@ impl Scenario {
     fn scale_checked(&mut self, path: &Path, sources: &[(String, &'static str)]) -> Result<()> {
         let c = Checker { path, overridden: sources };
         let n = self.scale.agents;
-        c.int("scale.agents", n as f64, 1.0, 1e8)?;
+        c.int("scale.agents", n as f64, 1.0, super::MAX_SCALE_AGENTS as f64)?;
         if let Some(min) = input::min_scale_agents(self) {
             if n < min {
                 return Err(c.invalid(
@@ -140,25 +146,37 @@ impl Scenario {
         }
         let q = self.defense.leader_position;
         let keep_gap = self.scale.threat_path == super::ThreatPath::KeepGap;
-        // Where the threat swarm touches the defense before scaling: the defense's extent
-        // (its outer ring, or its initial scatter where that is wider) plus the swarm's
-        // placement radius, all growing by s; a `keep_gap` path keeps its distance beyond
-        // that reach, so the swarm's edge is as far from the defense as at the file's size.
+        // The defense's extent before scaling (its outer ring, or its initial scatter
+        // where that is wider), growing by s. A `keep_gap` waypoint beyond the reach
+        // (that extent plus the swarm's placement radius) keeps its distance beyond the
+        // extent, so the leader starts as far from the defense as at the file's size;
+        // and the swarm's disk, growing by s too, grows behind the first waypoint (its
+        // `swarm_behind`), so that its front starts as far ahead of the leader, and as
+        // far from the defense, as at the file's size. (Centred on the leader, the front
+        // of a large swarm starts far ahead of it and falls back to it before it
+        // advances: at 1e5 agents it lost some 270 length units to step 150, issue 19.)
         let extent = self.skin.r_target.iter().copied().fold(self.placement.defense_radius, f32::max);
-        let reach = extent + self.placement.threat_radius;
+        let radius = self.placement.threat_radius;
+        let reach = extent + radius;
         // The groups that run: `[threat]`, or the `[[threats]]` tables (the unused
         // `[threat]` stays at its defaults, as validation requires).
         let groups: Vec<&mut crate::params::ThreatParams> =
             if self.threats.is_empty() { vec![&mut self.threat] } else { self.threats.iter_mut().collect() };
         for t in groups {
             t.count = (t.count as f64 * ratio).round() as u32;
-            for w in &mut t.waypoints {
+            for (i, w) in t.waypoints.iter_mut().enumerate() {
                 let (dx, dy) = (w[0] - q[0], w[1] - q[1]);
                 let d = (dx * dx + dy * dy).sqrt();
                 // Distance from q_d after scaling: times s within the reach; beyond it,
-                // the reach's growth added to the distance (the gap stays).
-                let f = if keep_gap && d > reach { (d + reach * (s - 1.0)) / d } else { s };
+                // the extent's growth added to the distance (the gap stays).
+                let beyond = keep_gap && d > reach;
+                let f = if beyond { (d + extent * (s - 1.0)) / d } else { s };
                 *w = [q[0] + dx * f, q[1] + dy * f];
+                if beyond && i == 0 {
+                    t.swarm_behind += radius * (s - 1.0);
+                } else if i == 0 {
+                    t.swarm_behind *= s;
+                }
             }
         }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);
@@ -169,4 +187,38 @@ impl Scenario {
         self.render.camera_width *= s;
         self.scale.agents = n as u64;
     }
+}
+
+/// Refuses a waypoint that is not exactly two components `[x, y]` in `[threat]` or
+/// a `[[threats]]` group, naming the key (`threat.waypoints[2]`): deserializing a
+/// waypoint into `[f32; 2]` would keep the first two of three to five components
+/// and drop the rest without a word. Other shapes (not an array, not numbers) are
+/// left to the typed pass, whose messages say what was expected.
+fn check_waypoint_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
+    let mut groups: Vec<(String, &toml::Table)> = Vec::new();
+    if let Some(toml::Value::Table(t)) = table.get("threat") {
+        groups.push(("threat".into(), t));
+    }
+    if let Some(toml::Value::Array(a)) = table.get("threats") {
+        for (g, v) in a.iter().enumerate() {
+            if let toml::Value::Table(t) = v {
+                groups.push((format!("threats[{g}]"), t));
+            }
+        }
+    }
+    for (key, t) in groups {
+        let Some(toml::Value::Array(ws)) = t.get("waypoints") else { continue };
+        for (i, w) in ws.iter().enumerate() {
+            if let toml::Value::Array(xy) = w {
+                if xy.len() != 2 {
+                    return Err(c.invalid(
+                        &format!("{key}.waypoints[{i}]"),
+                        &input::clip_message(&w.to_string()),
+                        &format!("exactly 2 components [x, y] (a point in the plane); this one has {}", xy.len()),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
