@@ -76,6 +76,7 @@ impl Inputs {
 /// that stopped it early, if one did, and the number of finished measurements.
 pub fn bench_to_dir(out: &Path, inputs: &Inputs, stop: &Interrupt) -> Result<(Option<Signal>, usize)> {
     let mut manifest = CommandManifest::start("bench");
+    manifest.files = crate::ledger::Ledger::planned(OUTPUTS);
     let manifest_path = out.join("bench.json");
     manifest.write(&manifest_path)?;
     let sweep = inputs.sweep.as_ref().map(|(s, l)| (s, l.as_str()));
@@ -83,9 +84,13 @@ pub fn bench_to_dir(out: &Path, inputs: &Inputs, stop: &Interrupt) -> Result<(Op
     let result = run_all(out, &i.sizes, &i.backends, i.steps, &i.base, sweep, stop, &mut manifest.done);
     let signal = stop.signal().filter(|_| matches!(result, Ok(false)));
     manifest.end(signal, result.as_ref().err());
+    manifest.files = crate::ledger::Ledger::collect(out, OUTPUTS);
     manifest.write(&manifest_path)?;
     result.map(|_| (signal, manifest.done.len()))
 }
+
+/// The files `bench` writes besides `bench.json`.
+pub const OUTPUTS: [&str; 2] = ["bench.csv", "passes.csv"];
 
 /// A backend as named on the command line.
 fn name_of(b: BackendChoice) -> &'static str {

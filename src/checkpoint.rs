@@ -4,7 +4,7 @@
 //! `DIR/checkpoint.bin` holds the agents (in their current, possibly
 //! renumbered, order), the leaders, the metric accumulators behind DSR, CAIP,
 //! TDT and CT, every metrics row so far, the snapshots and frames already
-//! written, the step index, and the identity of the scenario (a hash of the
+//! written (with the digests of their files), the step index, and the identity of the scenario (a hash of the
 //! resolved scenario with what does not change the trajectory left out, and
 //! its text) and of the binary. Every float is stored as its bits, so a resumed CPU run continues
 //! exactly where the straight run would be. The file is written atomically and
@@ -26,7 +26,7 @@ use crate::state::{Agents, Leaders, ThreatLeader};
 /// Name of the checkpoint file in a run's output directory.
 pub const FILE: &str = "checkpoint.bin";
 const MAGIC: &[u8; 8] = b"SKSWCKPT";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 /// The state of a single run after `step` steps.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +55,10 @@ pub struct Checkpoint {
     pub frames_written: usize,
     /// Seconds of stepping so far.
     pub wall_time_s: f64,
+    /// The snapshots and frames written so far, as paths relative to the run's
+    /// directory with the digests of their bytes ([`crate::ledger::digest`]):
+    /// what a resumed run checks before it goes on.
+    pub outputs: Vec<(String, String)>,
 }
 
 /// The identity of the binary (`crate_version git_commit`).
@@ -112,6 +116,11 @@ impl Checkpoint {
         w.u32s(&self.snapshots_written);
         w.u64(self.frames_written as u64);
         w.f64(self.wall_time_s);
+        w.u64(self.outputs.len() as u64);
+        for (rel, d) in &self.outputs {
+            w.str(rel);
+            w.str(d);
+        }
         // Several threat groups only (one group: the one-group bytes): the
         // first detections and each row's per-group counts.
         let fd = &self.tracker.first_detected;
@@ -238,6 +247,47 @@ impl Checkpoint {
         if self.frames_written as u64 > self.step as u64 + 1 {
             return Err(format!("it lists {} frames for {} steps", self.frames_written, self.step));
         }
+        self.check_outputs()
+    }
+
+    /// The snapshots and frames listed with their digests: one entry per
+    /// snapshot written and one per frame written, each a file the run writes
+    /// at a step it reached, with a digest of the ledger's form.
+    fn check_outputs(&self) -> std::result::Result<(), String> {
+        let mut snaps = Vec::new();
+        let mut frames = 0usize;
+        let mut names = std::collections::BTreeSet::new();
+        for (rel, d) in &self.outputs {
+            let step = |pre: &str, ext: &str| {
+                rel.strip_prefix(pre)?.strip_suffix(ext).filter(|s| s.len() == 6).and_then(|s| s.parse::<u32>().ok())
+            };
+            let hex = d.strip_prefix("fnv1a64:").filter(|h| h.len() == 16 && h.bytes().all(|b| b.is_ascii_hexdigit()));
+            if hex.is_none() {
+                return Err(format!("the output {rel} has digest `{d}` (allowed `fnv1a64:` and 16 hex digits)"));
+            }
+            if !names.insert(rel.as_str()) {
+                return Err(format!("the output {rel} is listed twice"));
+            }
+            match (step("snapshots/step_", ".csv"), step("frames/frame_", ".png")) {
+                (Some(s), _) if s <= self.step => snaps.push(s),
+                (_, Some(s)) if s <= self.step => frames += 1,
+                _ => {
+                    return Err(format!(
+                        "it lists the output `{rel}` (allowed: snapshots/step_NNNNNN.csv and frames/frame_NNNNNN.png                          of steps 0 to {})",
+                        self.step
+                    ))
+                }
+            }
+        }
+        snaps.sort_unstable();
+        if snaps != self.snapshots_written || frames != self.frames_written {
+            return Err(format!(
+                "it lists {} snapshot and {frames} frame files, but {} snapshots and {} frames written",
+                snaps.len(),
+                self.snapshots_written.len(),
+                self.frames_written
+            ));
+        }
         Ok(())
     }
 
@@ -313,6 +363,8 @@ impl Checkpoint {
         let snapshots_written = r.u32s()?;
         let frames_written = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
         let wall_time_s = r.f64()?;
+        let n_outputs = r.len(16)?;
+        let outputs = (0..n_outputs).map(|_| Ok((r.str()?, r.str()?))).collect::<std::result::Result<Vec<_>, _>>()?;
         let (mut tracker, mut rows) = (tracker, rows);
         // The optional sections: the threat groups' (led by their number, 2 to
         // 4), then the clustered analysis' (led by its tag).
@@ -342,6 +394,7 @@ impl Checkpoint {
             snapshots_written,
             frames_written,
             wall_time_s,
+            outputs,
         })
     }
 

@@ -64,6 +64,15 @@ pub enum Error {
     /// The output directory holds files from an earlier run.
     #[error("output directory {0} is not empty; pass --force to overwrite it or --out to choose another")]
     OutputNotEmpty(PathBuf),
+    /// A file in the output directory would be overwritten, and it is not one
+    /// that skinswarm wrote there (or not any more as it wrote it).
+    #[error("{path} would be overwritten, and {why}. skinswarm replaces only the files it wrote there (the ones the previous manifest lists, unchanged): move this file away or choose another --out")]
+    NotOwned {
+        /// The file in the way.
+        path: PathBuf,
+        /// Why it is not skinswarm's to replace.
+        why: String,
+    },
     /// A command-line option has a bad value.
     #[error("{option}: {message}")]
     BadOption {

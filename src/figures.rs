@@ -152,8 +152,16 @@ pub fn make_figures(
 ) -> Result<FiguresRun> {
     let t0 = Instant::now();
     let out = &crate::outdir::normalize(out)?;
-    let _lock = crate::outdir::prepare(out, force, crate::outdir::FIGURE_FILES)?;
+    let outputs = figure_outputs();
+    let mut inputs = src.overlays.clone();
+    if let Some(d) = &src.dir {
+        let names = SNAPSHOTS.iter().map(|f| format!("{}.toml", f.scenario));
+        inputs.extend(names.chain(["sweep_robustness.toml".into(), "sweep_fronts.toml".into()]).map(|n| d.join(n)));
+    }
+    let plan = crate::outdir::Plan::new("figures.json", outputs.clone(), &inputs);
+    let _lock = crate::outdir::prepare(out, force, &plan)?;
     let mut manifest = CommandManifest::start("figures");
+    manifest.files = crate::ledger::Ledger::planned(&outputs);
     let manifest_path = out.join("figures.json");
     manifest.write(&manifest_path)?;
     let mut sections = std::collections::BTreeMap::new();
@@ -183,8 +191,22 @@ pub fn make_figures(
         crate::output::write_atomic(&out.join("index.md"), index.as_bytes())?;
     }
     manifest.end(signal, result.as_ref().err());
+    manifest.files = crate::ledger::Ledger::collect(out, &outputs);
     manifest.write(&manifest_path)?;
     result.map(|_| FiguresRun { secs, interrupted: signal })
+}
+
+/// Every file `figures` writes at the top of its directory and in `sweep/` and
+/// `sweep_fronts/` (each scenario's run has a directory of its own, with its
+/// own `run.json`).
+fn figure_outputs() -> Vec<String> {
+    let mut v: Vec<String> = SNAPSHOTS.iter().map(|f| format!("fig{}_{}.png", f.number, f.scenario)).collect();
+    v.extend(["fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png", fronts::FILE].map(String::from));
+    v.extend(["fig3_robustness.png", "fig11_fronts_sweep.png", "index.md"].map(String::from));
+    for (d, plot) in [("sweep", "fig3_robustness.png"), ("sweep_fronts", crate::sweep::FRONTS_PLOT)] {
+        v.extend(["sweep.csv", "sweep_summary.csv", plot].map(|f| format!("{d}/{f}")));
+    }
+    v
 }
 
 /// The world box that the panels of a figure share: the agents, leaders and

@@ -229,6 +229,8 @@ fn write_manifest(
         threads: usize,
         crate_version: &'static str,
         git_commit: &'static str,
+        /// The files the fit wrote, with their digests: what `fit --force` may remove.
+        files: crate::ledger::Ledger,
         start_time: String,
         end_time: String,
         wall_time_s: f64,
@@ -264,6 +266,7 @@ fn write_manifest(
         threads: rayon::current_num_threads(),
         crate_version: env!("CARGO_PKG_VERSION"),
         git_commit: env!("SKINSWARM_GIT_COMMIT"),
+        files: crate::ledger::Ledger::collect(out, OUTPUTS),
         start_time,
         end_time: rfc3339(now_s()),
         wall_time_s: r.secs,
@@ -271,6 +274,9 @@ fn write_manifest(
     let text = serde_json::to_string_pretty(&m).expect("the manifest serializes");
     write_atomic(&out.join("fit.json"), text.as_bytes())
 }
+
+/// The files a fit writes besides `fit.json`.
+pub const OUTPUTS: [&str; 3] = ["fit.csv", "best.toml", "fit_convergence.png"];
 
 /// The default output directory of a fit file: `output/fit-<stem>/`.
 pub fn default_out(path: &Path) -> PathBuf {

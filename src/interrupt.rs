@@ -149,6 +149,9 @@ pub struct CommandManifest {
     pub start_time: String,
     /// When it ended (null while running).
     pub end_time: Option<String>,
+    /// The files it wrote, with their digests (while running: the ones it may write, null):
+    /// what its `--force` may remove ([`crate::ledger`]).
+    pub files: crate::ledger::Ledger,
 }
 
 fn now() -> String {
@@ -169,6 +172,7 @@ impl CommandManifest {
             git_commit: env!("SKINSWARM_GIT_COMMIT"),
             start_time: now(),
             end_time: None,
+            files: Default::default(),
         }
     }
 

@@ -25,6 +25,7 @@ pub mod gpu;
 pub mod guard;
 pub mod infile;
 pub mod interrupt;
+pub mod ledger;
 pub mod kernel;
 pub mod metrics;
 pub mod model;

@@ -3,48 +3,15 @@
 //! A directory given by the user is first normalised ([`normalize`]): made
 //! absolute, `.` and `..` resolved, so that `some/dir/newdir/..` is checked as
 //! the `some/dir` it names. A non-empty directory is refused unless `--force`
-//! is given; with `--force`, only the files the command itself writes are
-//! removed ([`remove_owned`]): the known names and patterns of [`RUN_FILES`],
-//! [`SWEEP_FILES`], [`FIGURE_FILES`] or [`BENCH_FILES`], never following a
-//! symbolic link, and never any other file or directory.
+//! is given; with `--force`, only the files that the previous manifest there
+//! lists as the command's own ([`crate::ledger`]) and that still hold the bytes
+//! it wrote are removed ([`claim`]), never a symbolic link, a directory, an
+//! input of the command or any other file; and a file that stays is never
+//! overwritten: the command is refused, naming it.
 
 use std::path::{Component, Path, PathBuf};
 
 use crate::error::{Error, Result};
-
-/// The files `run` writes into its output directory, as patterns relative to
-/// it. `*` matches one or more characters other than `/`; `#` one or more
-/// ASCII digits. Each also covers its temporary `NAME.partial`.
-pub const RUN_FILES: &[&str] = &[
-    "metrics.csv",
-    "summary.json",
-    "run.json",
-    "checkpoint.bin",
-    "frames.gif",
-    "fig6_defense.png",
-    "fig7_analysis.png",
-    "fig8_symmetry.png",
-    "snapshots/step_#.csv",
-    "frames/frame_#.png",
-];
-
-/// The files `sweep` (and its shards, and `sweep-merge`) writes.
-pub const SWEEP_FILES: &[&str] = &[
-    "sweep.csv",
-    "sweep_summary.csv",
-    "sweep.json",
-    "fig3_robustness.png",
-    "fronts_sweep.png",
-    "sweep.part-#-of-#.csv",
-    "sweep.part-#-of-#.json",
-];
-
-/// The files `figures` writes at the top of its directory (each scenario's run
-/// and the sweep have directories of their own, prepared as those commands do).
-pub const FIGURE_FILES: &[&str] = &["fig#_*.png", "index.md", "figures.json"];
-
-/// The files `bench` writes.
-pub const BENCH_FILES: &[&str] = &["bench.csv", "passes.csv", "bench.json"];
 
 /// The lock file of an output directory ([`lock`]): it holds the pid of the
 /// command writing there, and is removed when that command ends.
@@ -121,9 +88,6 @@ pub fn lock(dir: &Path) -> Result<DirLock> {
     Err(Error::Locked { dir: dir.to_path_buf(), holder: "commands starting and ending in it".into() })
 }
 
-/// The sub-directories holding owned files; removed only when empty afterwards.
-const OWNED_DIRS: &[&str] = &["snapshots", "frames"];
-
 /// `path` made absolute and free of `.` and `..`: the longest existing
 /// prefix is resolved by the operating system (symbolic links included), the
 /// rest lexically (it does not exist, so it holds no links).
@@ -159,84 +123,141 @@ pub fn normalize(path: &Path) -> Result<PathBuf> {
     Ok(out)
 }
 
-/// Whether `name` (a path relative to the output directory, `/`-separated)
-/// matches one of the `owned` patterns or their `.partial` files.
-pub fn is_owned(name: &str, owned: &[&str]) -> bool {
-    let name = name.strip_suffix(".partial").unwrap_or(name);
-    owned.iter().any(|p| matches(p.as_bytes(), name.as_bytes()))
+/// What a command is about to write into its output directory, and what it reads.
+#[derive(Clone, Debug, Default)]
+pub struct Plan {
+    /// The command's manifest (`run.json`, `sweep.json`, ...): the previous
+    /// one there says which files are skinswarm's ([`crate::ledger`]).
+    pub manifest: String,
+    /// Every file it may write, relative to the directory (`/`-separated), its manifest aside.
+    pub outputs: Vec<String>,
+    /// Its input files (scenario, overlays, fit file, sweep parts ...): never
+    /// removed or overwritten, even when the previous manifest lists them.
+    pub inputs: Vec<PathBuf>,
 }
 
-/// A tiny glob: `*` one or more characters other than `/`, `#` one or more digits.
-fn matches(p: &[u8], s: &[u8]) -> bool {
-    match p.split_first() {
-        None => s.is_empty(),
-        Some((&c @ (b'*' | b'#'), rest)) => {
-            let ok = |b: u8| if c == b'#' { b.is_ascii_digit() } else { b != b'/' };
-            let mut i = 0;
-            while i < s.len() && ok(s[i]) {
-                i += 1;
-                if matches(rest, &s[i..]) {
-                    return true;
-                }
-            }
-            false
+impl Plan {
+    /// A plan writing `outputs` (and `manifest`), reading `inputs`.
+    pub fn new<S: Into<String>>(manifest: &str, outputs: impl IntoIterator<Item = S>, inputs: &[PathBuf]) -> Self {
+        Plan {
+            manifest: manifest.to_string(),
+            outputs: outputs.into_iter().map(Into::into).collect(),
+            inputs: inputs.to_vec(),
         }
-        Some((&c, rest)) => s.first() == Some(&c) && matches(rest, &s[1..]),
     }
 }
 
-/// Removes, in `dir`, the files a command writes (`owned`, see [`is_owned`]) and the owned
-/// sub-directories left empty by that. Symbolic links are removed as links,
-/// never followed; an owned sub-directory that is a link is refused (skinswarm
-/// would write through it). Everything else stays. Returns what was removed.
-pub fn remove_owned(dir: &Path, owned: &[&str]) -> Result<Vec<PathBuf>> {
+/// The temporary under which a command writes `p` (`NAME.partial`, as `output::write_atomic` does).
+fn partial(p: &Path) -> PathBuf {
+    let mut name = p.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(".partial");
+    p.with_file_name(name)
+}
+
+/// Whether `p`'s parent directories, up to `dir`, are real directories inside
+/// `dir` (no symbolic link on the way that would lead outside).
+fn inside(dir: &Path, p: &Path) -> bool {
+    p.parent().and_then(|d| std::fs::canonicalize(d).ok()).is_some_and(|d| d.starts_with(dir))
+}
+
+/// What `--force` found of a file in the way, for the refusal's message.
+enum Kept {
+    Input,
+    Changed,
+    NotRegular,
+}
+
+/// Makes room in `dir` (normalised, locked by the caller) for the outputs of
+/// `plan`: with `force`, removes the files that the previous manifest
+/// (`plan.manifest`) lists as skinswarm's and that still hold the bytes
+/// skinswarm wrote (or, listed as about to be written by a command that did
+/// not finish, any bytes), with their `.partial` temporaries; never an input
+/// of the command, never a symbolic link or a directory, never a file the
+/// manifest does not list. Then refuses (naming the file, and why it stays)
+/// if an output of `plan`, its manifest or a temporary of them would
+/// overwrite something still there. Returns the files removed.
+pub fn claim(dir: &Path, force: bool, plan: &Plan) -> Result<Vec<PathBuf>> {
+    let inputs: Vec<PathBuf> = plan.inputs.iter().filter_map(|p| std::fs::canonicalize(p).ok()).collect();
+    let is_input = |p: &Path| std::fs::canonicalize(p).is_ok_and(|c| inputs.contains(&c));
+    let manifest = dir.join(&plan.manifest);
+    let listed = crate::ledger::read_manifest_files(&manifest);
+    let mut kept: std::collections::BTreeMap<String, Kept> = Default::default();
     let mut removed = Vec::new();
-    let visit = |sub: &str, removed: &mut Vec<PathBuf>| -> Result<()> {
-        let d = if sub.is_empty() { dir.to_path_buf() } else { dir.join(sub) };
-        for entry in std::fs::read_dir(&d).map_err(|e| Error::io(&d, "listing", e))? {
-            let entry = entry.map_err(|e| Error::io(&d, "listing", e))?;
-            let ft = entry.file_type().map_err(|e| Error::io(entry.path(), "inspecting", e))?;
-            let Some(name) = entry.file_name().to_str().map(str::to_owned) else { continue };
-            let rel = if sub.is_empty() { name } else { format!("{sub}/{name}") };
-            if (ft.is_file() || ft.is_symlink()) && is_owned(&rel, owned) {
-                let p = entry.path();
-                std::fs::remove_file(&p).map_err(|e| Error::io(&p, "removing", e))?;
-                removed.push(p);
-            }
-        }
+    let remove = |p: &Path, removed: &mut Vec<PathBuf>| -> Result<()> {
+        std::fs::remove_file(p).map_err(|e| Error::io(p, "removing", e))?;
+        removed.push(p.to_path_buf());
         Ok(())
     };
-    visit("", &mut removed)?;
-    for sub in
-        OWNED_DIRS.iter().filter(|d| owned.iter().any(|p| p.strip_prefix(**d).is_some_and(|r| r.starts_with('/'))))
-    {
-        let d = dir.join(sub);
-        let Ok(meta) = std::fs::symlink_metadata(&d) else { continue };
-        if meta.file_type().is_symlink() {
-            return Err(Error::BadOption {
-                option: "--force",
-                message: format!(
-                    "{} is a symbolic link; skinswarm does not write through links. Remove it or choose another --out",
-                    d.display()
-                ),
-            });
-        }
-        if meta.is_dir() {
-            visit(sub, &mut removed)?;
-            // Only when nothing else is left in it.
-            if std::fs::read_dir(&d).map(|mut e| e.next().is_none()).unwrap_or(false) {
-                std::fs::remove_dir(&d).map_err(|e| Error::io(&d, "removing", e))?;
+    if let (true, Ok(ledger)) = (force, &listed) {
+        for (rel, digest) in &ledger.0 {
+            let p = dir.join(rel);
+            if !crate::ledger::is_plain_relative(rel) || !inside(dir, &p) {
+                continue;
             }
+            if is_input(&p) {
+                kept.insert(rel.clone(), Kept::Input);
+                continue;
+            }
+            let tmp = partial(&p);
+            if std::fs::symlink_metadata(&tmp).is_ok_and(|m| m.is_file()) && !is_input(&tmp) {
+                remove(&tmp, &mut removed)?;
+            }
+            let Ok(meta) = std::fs::symlink_metadata(&p) else { continue };
+            if !meta.is_file() {
+                kept.insert(rel.clone(), Kept::NotRegular);
+            } else if digest.as_ref().is_none_or(|d| crate::ledger::digest_file(&p).is_ok_and(|now| now == *d)) {
+                remove(&p, &mut removed)?;
+            } else {
+                kept.insert(rel.clone(), Kept::Changed);
+            }
+        }
+        // The manifest's own temporary, and the sub-directories emptied (snapshots/, frames/ ...).
+        let tmp = partial(&manifest);
+        if std::fs::symlink_metadata(&tmp).is_ok_and(|m| m.is_file()) {
+            remove(&tmp, &mut removed)?;
+        }
+        let subs: std::collections::BTreeSet<PathBuf> =
+            removed.iter().filter_map(|p| p.parent()).filter(|d| *d != dir).map(Path::to_path_buf).collect();
+        for d in subs {
+            let _ = std::fs::remove_dir(&d); // only when empty
+        }
+    }
+    // What would be overwritten: the outputs, their temporaries, and a manifest that is not skinswarm's.
+    let mut names: Vec<&str> = plan.outputs.iter().map(String::as_str).collect();
+    names.push(&plan.manifest);
+    for rel in names {
+        let p = dir.join(rel);
+        let ours_manifest = rel == plan.manifest && listed.is_ok() && !is_input(&p);
+        for cand in [p.clone(), partial(&p)] {
+            if std::fs::symlink_metadata(&cand).is_err() || (ours_manifest && cand == p) {
+                continue;
+            }
+            let why = if is_input(&cand) {
+                "it is an input of this command".to_string()
+            } else {
+                match (&listed, kept.get(rel)) {
+                    (_, Some(Kept::Changed)) => {
+                        format!("it changed since skinswarm wrote it (its digest is not the one {} records)", plan.manifest)
+                    }
+                    (_, Some(Kept::NotRegular)) => "it is not a regular file skinswarm wrote".to_string(),
+                    (_, Some(Kept::Input)) => "it is an input of this command".to_string(),
+                    (Err(why), None) => format!("{why}, so --force removes nothing there"),
+                    (Ok(_), None) if !force => "the command was not given --force".to_string(),
+                    (Ok(_), None) => format!("{} does not list it as a file skinswarm wrote", plan.manifest),
+                }
+            };
+            return Err(Error::NotOwned { path: cand, why });
         }
     }
     Ok(removed)
 }
 
 /// Makes sure `dir` exists, locks it ([`lock`]) and makes sure it holds
-/// nothing; with `force`, removes the files the command writes there
-/// (`owned`, see [`remove_owned`]) and leaves every other file. The
-/// directory stays locked while the returned lock lives.
-pub fn prepare(dir: &Path, force: bool, owned: &[&str]) -> Result<DirLock> {
+/// nothing; with `force`, removes what the previous manifest lists as
+/// skinswarm's and refuses what of the rest `plan` would overwrite
+/// ([`claim`]); every other file stays. The directory stays locked while the
+/// returned lock lives.
+pub fn prepare(dir: &Path, force: bool, plan: &Plan) -> Result<DirLock> {
     let dir = normalize(dir)?;
     if let Ok(m) = std::fs::symlink_metadata(&dir) {
         if !m.is_dir() && !m.file_type().is_symlink() {
@@ -253,7 +274,19 @@ pub fn prepare(dir: &Path, force: bool, owned: &[&str]) -> Result<DirLock> {
         if !force {
             return Err(Error::OutputNotEmpty(dir));
         }
-        remove_owned(&dir, owned)?;
+        for sub in ["snapshots", "frames"] {
+            let d = dir.join(sub);
+            if std::fs::symlink_metadata(&d).is_ok_and(|m| m.file_type().is_symlink()) {
+                return Err(Error::BadOption {
+                    option: "--force",
+                    message: format!(
+                        "{} is a symbolic link; skinswarm does not write through links. Remove it or choose another --out",
+                        d.display()
+                    ),
+                });
+            }
+        }
+        claim(&dir, force, plan)?;
     }
     Ok(lock)
 }
@@ -261,36 +294,6 @@ pub fn prepare(dir: &Path, force: bool, owned: &[&str]) -> Result<DirLock> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn owned_patterns() {
-        for yes in [
-            "metrics.csv",
-            "metrics.csv.partial",
-            "snapshots/step_000120.csv",
-            "frames/frame_000010.png",
-            "sweep.part-3-of-16.csv",
-            "checkpoint.bin.partial",
-        ] {
-            assert!(is_owned(yes, RUN_FILES) || is_owned(yes, SWEEP_FILES), "{yes}");
-        }
-        assert!(is_owned("fig2_layering.png", FIGURE_FILES) && !is_owned("fig2_layering.png", RUN_FILES));
-        assert!(is_owned("index.md", FIGURE_FILES) && !is_owned("index.md", RUN_FILES));
-        for no in ["fig_x.png", "figX_a.png", "fig2_.png"] {
-            assert!(!is_owned(no, FIGURE_FILES), "{no}");
-        }
-        for no in [
-            "notes.txt",
-            "metrics.csv.bak",
-            "snapshots/mine.csv",
-            "snapshots/step_.csv",
-            "frames/frame_12a.png",
-            "sub/metrics.csv",
-            "sweep.part-a-of-2.csv",
-        ] {
-            assert!(!is_owned(no, RUN_FILES) && !is_owned(no, SWEEP_FILES), "{no}");
-        }
-    }
 
     #[test]
     fn normalize_resolves_dot_dot_of_missing_directories() {

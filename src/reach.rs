@@ -326,6 +326,9 @@ pub fn run_reach(
     Ok(report)
 }
 
+/// The files `fit --reach` writes besides `reach.json`.
+pub const OUTPUTS: [&str; 1] = ["reach.csv"];
+
 fn write_manifest(
     fit: &Fit,
     from: &Path,
@@ -351,8 +354,11 @@ fn write_manifest(
         crate_version: &'static str,
         git_commit: &'static str,
         wall_time_s: f64,
+        /// The files it wrote, with their digests: what `fit --reach --force` may remove.
+        files: crate::ledger::Ledger,
     }
     let m = Manifest {
+        files: crate::ledger::Ledger::collect(out, OUTPUTS),
         fit_file: fit.path.display().to_string(),
         from: from.display().to_string(),
         budget_per_claim: budget,

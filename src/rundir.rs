@@ -76,6 +76,9 @@ struct Manifest<'a> {
     checkpoint_every: u32,
     /// The step this run continued from (`run --resume`), if it did.
     resumed_from: Option<u32>,
+    /// The files this run wrote here, with their digests ([`crate::ledger`]); while
+    /// `running`, also the ones it is about to write (digest null): what `--force` may remove.
+    files: crate::ledger::Ledger,
     scenario: &'a Scenario,
 }
 
@@ -83,10 +86,50 @@ fn now_s() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
+/// The name of a snapshot's file relative to the run's directory.
+pub fn snapshot_name(step: u32) -> String {
+    format!("snapshots/step_{step:06}.csv")
+}
+
+/// The name of a frame's file relative to the run's directory.
+pub fn frame_name(step: u32) -> String {
+    format!("frames/frame_{step:06}.png")
+}
+
+/// Every file a run of `sc` with `opts` may write besides `run.json`: the
+/// metrics, summary and checkpoint, the snapshots and frames of its steps,
+/// the GIF and the plots when asked.
+pub fn run_outputs(sc: &Scenario, opts: &RunOptions) -> Vec<String> {
+    let mut v: Vec<String> = ["metrics.csv", "summary.json", crate::checkpoint::FILE].map(String::from).to_vec();
+    let mut snaps: Vec<u32> = sc.output.snapshots.iter().copied().filter(|&s| s <= sc.steps).collect();
+    snaps.sort_unstable();
+    snaps.dedup();
+    v.extend(snaps.into_iter().map(snapshot_name));
+    if let Some(f) = &opts.frames {
+        v.extend((0..=sc.steps).filter(|&s| f.schedule.contains(s)).map(frame_name));
+        if f.gif {
+            v.push("frames.gif".into());
+        }
+    }
+    if opts.plots {
+        v.extend(["fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png"].map(String::from));
+    }
+    v
+}
+
+/// The plan of a run into its directory: [`run_outputs`] and `run.json`, the
+/// scenario file and overlays as its inputs.
+pub fn run_plan(sc: &Scenario, opts: &RunOptions) -> crate::outdir::Plan {
+    let mut inputs = vec![opts.scenario_file.clone()];
+    inputs.extend(opts.overlays.iter().cloned());
+    crate::outdir::Plan::new("run.json", run_outputs(sc, opts), &inputs)
+}
+
 /// Makes sure `dir` exists and holds nothing (or, with `force`, removes the
-/// files a run writes there and nothing else; see [`crate::outdir`]).
-pub fn prepare_out_dir(dir: &Path, force: bool) -> Result<crate::outdir::DirLock> {
-    crate::outdir::prepare(dir, force, crate::outdir::RUN_FILES)
+/// files an earlier run's `run.json` lists as its own and refuses what else
+/// `plan` would overwrite; see [`crate::outdir::prepare`]).
+pub fn prepare_out_dir(dir: &Path, force: bool, plan: &crate::outdir::Plan) -> Result<crate::outdir::DirLock> {
+    crate::outdir::prepare(dir, force, plan)
 }
 
 /// Runs a scenario and writes `metrics.csv`, `summary.json`, `run.json` and
@@ -107,7 +150,7 @@ pub fn run_engine_to_dir(
         crate::progress::note_once("backend", n);
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
-    let _lock = prepare_out_dir(&dir, opts.force)?;
+    let _lock = prepare_out_dir(&dir, opts.force, &run_plan(sc, opts))?;
     run_in_dir(sc, opts, &dir, engine, note, None)
 }
 

@@ -31,7 +31,8 @@ pub struct BenchArgs {
     /// scenarios/sweep_robustness.toml].
     #[arg(long)]
     sweep: Option<String>,
-    /// Overwrite a non-empty output directory (removing only bench.csv, passes.csv and bench.json).
+    /// Overwrite a non-empty output directory (removing only the bench.csv, passes.csv and bench.json
+    /// that an earlier bench.json lists as written by skinswarm, unchanged).
     #[arg(long)]
     force: bool,
 }
@@ -47,7 +48,10 @@ pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
         a.sweep.as_deref(),
     )?;
     let out = &skinswarm::outdir::normalize(&a.out)?;
-    let _lock = skinswarm::outdir::prepare(out, a.force, skinswarm::outdir::BENCH_FILES)?;
+    let read: Vec<PathBuf> =
+        a.scenario.iter().cloned().chain(a.sweep.iter().filter(|s| !s.is_empty()).map(PathBuf::from)).collect();
+    let plan = skinswarm::outdir::Plan::new("bench.json", skinswarm::bench_run::OUTPUTS, &read);
+    let _lock = skinswarm::outdir::prepare(out, a.force, &plan)?;
     let stop = Interrupt::install()?;
     let (signal, done) = skinswarm::bench_run::bench_to_dir(out, &inputs, &stop)?;
     eprintln!("-> {}", out.join("bench.csv").display());

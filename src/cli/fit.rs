@@ -54,7 +54,10 @@ pub fn exec(a: FitArgs) -> anyhow::Result<ExitCode> {
             let d = skinswarm::fit_out::default_out(&fit);
             d.with_file_name(format!("{}-reach", d.file_name().map_or("fit".into(), |n| n.to_string_lossy())))
         });
-        let _lock = skinswarm::rundir::prepare_out_dir(&out, force)?;
+        let mut inputs = vec![fit.clone(), from.clone()];
+        inputs.extend(overlay.iter().cloned());
+        let plan = skinswarm::outdir::Plan::new("reach.json", skinswarm::reach::OUTPUTS, &inputs);
+        let _lock = skinswarm::outdir::prepare(&out, force, &plan)?;
         let stop = Interrupt::install()?;
         let r = skinswarm::reach::run_reach(&f, &from, &out, backend, Some(stop.clone()), !quiet)?;
         let met = r.rows.iter().filter(|x| x.met).count();
@@ -80,7 +83,10 @@ pub fn exec(a: FitArgs) -> anyhow::Result<ExitCode> {
         f.file.budget.evaluations = n;
     }
     let out = out.unwrap_or_else(|| skinswarm::fit_out::default_out(&fit));
-    let _lock = skinswarm::rundir::prepare_out_dir(&out, force)?;
+    let mut inputs = vec![fit.clone()];
+    inputs.extend(overlay.iter().cloned());
+    let plan = skinswarm::outdir::Plan::new("fit.json", skinswarm::fit_out::OUTPUTS, &inputs);
+    let _lock = skinswarm::outdir::prepare(&out, force, &plan)?;
     let stop = Interrupt::install()?;
     let command: Vec<String> = std::env::args().collect();
     let r = skinswarm::fit_out::run_fit(&f, &out, backend, Some(stop.clone()), &command.join(" "), !quiet)?;

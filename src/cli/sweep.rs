@@ -49,7 +49,10 @@ pub fn exec(a: SweepArgs) -> anyhow::Result<ExitCode> {
     let sweep_file = src.label();
     let sw = skinswarm::shipped::load_sweep(&src, &a.overlay, &a.set)?;
     let shard = a.shard.as_deref().map(skinswarm::sweep::parse_shard).transpose()?;
-    let (manifest_name, _lock) = prepare(out, shard, a.force)?;
+    let mut inputs = vec![sweep_file.clone()];
+    inputs.extend(a.overlay.iter().cloned());
+    let plan = skinswarm::outdir::Plan::new("sweep.json", sweep_outputs(&sw), &inputs);
+    let (manifest_name, _lock) = prepare(out, shard, a.force, &plan)?;
     let stop = Interrupt::install()?;
     let t0 = std::time::Instant::now();
     let e = match &sw {
@@ -116,6 +119,16 @@ fn progress_bar(member_steps: u64, runs: usize) -> Option<indicatif::ProgressBar
     })
 }
 
+/// The files an unsharded sweep of `sw`'s kind writes besides `sweep.json`.
+fn sweep_outputs(sw: &AnySweep) -> Vec<String> {
+    let plot = match sw {
+        AnySweep::Robustness(_) => Some("fig3_robustness.png"),
+        AnySweep::Fronts(_) => Some(skinswarm::sweep::FRONTS_PLOT),
+        AnySweep::General(_) => None,
+    };
+    ["sweep.csv", "sweep_summary.csv"].into_iter().chain(plot).map(String::from).collect()
+}
+
 /// How an ensemble ended, without its rows' values (their count kept).
 fn strip<R>(e: EnsembleRun<R>) -> EnsembleRun<()> {
     EnsembleRun {
@@ -132,6 +145,7 @@ fn prepare(
     out: &Path,
     shard: Option<(usize, usize)>,
     force: bool,
+    plan: &skinswarm::outdir::Plan,
 ) -> anyhow::Result<(String, Option<skinswarm::outdir::DirLock>)> {
     Ok(match shard {
         Some((i, n)) => {
@@ -144,7 +158,7 @@ fn prepare(
             (skinswarm::shard::part_manifest_name(i, n), None)
         }
         None => {
-            let lock = skinswarm::outdir::prepare(out, force, skinswarm::outdir::SWEEP_FILES)?;
+            let lock = skinswarm::outdir::prepare(out, force, plan)?;
             ("sweep.json".to_string(), Some(lock))
         }
     })

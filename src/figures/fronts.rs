@@ -25,7 +25,7 @@ use crate::state::{Agents, Leaders};
 /// The figure's number in `index.md` (after the paper's 2-9).
 pub(super) const NUMBER: u32 = 10;
 /// The panel's file name.
-const FILE: &str = "fig10_two_fronts.png";
+pub(super) const FILE: &str = "fig10_two_fronts.png";
 /// The scenario file it runs.
 const SCENARIO: &str = "two_fronts.toml";
 /// The steps drawn when the scenario lists no `output.snapshots` (the shipped file's list).

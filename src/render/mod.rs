@@ -188,8 +188,9 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// Writes the frame as PNG, atomically.
-    pub fn write_png(&self, path: &Path) -> Result<()> {
+    /// Writes the frame as PNG, atomically; returns the digest of the bytes
+    /// written ([`crate::ledger::digest`]).
+    pub fn write_png(&self, path: &Path) -> Result<String> {
         let mut bytes = Vec::new();
         image::RgbaImage::from_raw(self.width, self.height, self.rgba.clone())
             .expect("frame buffer matches its size")
@@ -199,7 +200,8 @@ impl Frame {
                 action: "encoding PNG",
                 source: std::io::Error::other(e),
             })?;
-        crate::output::write_atomic(path, &bytes)
+        crate::output::write_atomic(path, &bytes)?;
+        Ok(crate::ledger::digest(&bytes))
     }
 }
 

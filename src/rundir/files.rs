@@ -67,6 +67,7 @@ impl<'a> RunFiles<'a> {
             checkpoint: ck.map(|c| c.step),
             checkpoint_every: opts.checkpoint_every,
             resumed_from: ck.map(|c| c.step),
+            files: resumed_ledger(super::run_outputs(sc, opts), ck),
             scenario: sc,
         };
         let mut snaps: Vec<u32> = sc.output.snapshots.clone();
@@ -94,6 +95,7 @@ impl<'a> RunFiles<'a> {
                     m.abandon();
                 }
                 if ck.is_none() {
+                    f.manifest.files = f.manifest.files.written();
                     f.manifest.status = RunStatus::Failed;
                     f.manifest.end_time = Some(rfc3339(now_s()));
                     f.manifest.error = Some(e.to_string());
@@ -136,10 +138,15 @@ impl<'a> RunFiles<'a> {
     pub(super) fn snapshot_and_frame(&mut self, engine: &mut Engine) -> Result<()> {
         let step = engine.step_index();
         if self.snaps.binary_search(&step).is_ok() {
-            write_atomic(&snapshot_path(&self.dir, step), snapshot_csv(engine.agents()?).as_bytes())?;
+            let csv = snapshot_csv(engine.agents()?);
+            write_atomic(&snapshot_path(&self.dir, step), csv.as_bytes())?;
+            self.manifest.files.wrote(&super::snapshot_name(step), csv.as_bytes());
             self.manifest.snapshots_written.push(step);
         }
-        self.frames.as_mut().expect("open").maybe(engine, self.sc)
+        if let Some(d) = self.frames.as_mut().expect("open").maybe(engine, self.sc)? {
+            self.manifest.files.0.insert(super::frame_name(step), Some(d));
+        }
+        Ok(())
     }
 
     /// Everything a step's row brings: the metrics row, snapshot, frame, checkpoint.
@@ -177,8 +184,18 @@ impl<'a> RunFiles<'a> {
             snapshots_written: self.manifest.snapshots_written.clone(),
             frames_written: self.frames.as_ref().map_or(0, |f| f.written),
             wall_time_s: self.wall_before,
+            outputs: self
+                .manifest
+                .files
+                .0
+                .iter()
+                .filter(|(k, _)| k.starts_with("snapshots/") || k.starts_with("frames/"))
+                .filter_map(|(k, d)| d.clone().map(|d| (k.clone(), d)))
+                .collect(),
         };
-        ck.write(&self.dir)?;
+        let bytes = ck.encode();
+        write_atomic(&self.dir.join(crate::checkpoint::FILE), &bytes)?;
+        self.manifest.files.wrote(crate::checkpoint::FILE, &bytes);
         self.manifest.checkpoint = Some(step);
         Ok(())
     }
@@ -209,9 +226,21 @@ impl<'a> RunFiles<'a> {
             metrics_written = false;
             keep(&mut err, &mut also, e);
         }
+        if metrics_written {
+            if let Err(e) = self.manifest.files.wrote_file(&self.dir, "metrics.csv") {
+                keep(&mut err, &mut also, e);
+            }
+        }
         let frames = self.frames.take().expect("open");
-        if let Err(e) = frames.finish(ok, &mut self.manifest.frames_written) {
-            keep(&mut err, &mut also, e);
+        let gif = frames.gif_path();
+        match frames.finish(ok, &mut self.manifest.frames_written) {
+            Err(e) => keep(&mut err, &mut also, e),
+            Ok(()) if ok && gif.is_some() => {
+                if let Err(e) = self.manifest.files.wrote_file(&self.dir, "frames.gif") {
+                    keep(&mut err, &mut also, e);
+                }
+            }
+            Ok(()) => {}
         }
         if self.manifest.plots.is_empty() && self.wants_plots && !self.rows.is_empty() {
             match crate::plots::write_all(
@@ -222,7 +251,12 @@ impl<'a> RunFiles<'a> {
             ) {
                 Ok(paths) => {
                     self.manifest.plots =
-                        paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect()
+                        paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
+                    for p in self.manifest.plots.clone() {
+                        if let Err(e) = self.manifest.files.wrote_file(&self.dir, &p) {
+                            keep(&mut err, &mut also, e);
+                        }
+                    }
                 }
                 Err(e) => keep(&mut err, &mut also, e),
             }
@@ -249,9 +283,12 @@ impl<'a> RunFiles<'a> {
             }
         }
         let summary_json = serde_json::to_string_pretty(&summary).expect("summary serializes");
-        if let Err(e) = write_atomic(&self.dir.join("summary.json"), summary_json.as_bytes()) {
-            keep(&mut err, &mut also, e);
+        match write_atomic(&self.dir.join("summary.json"), summary_json.as_bytes()) {
+            Err(e) => keep(&mut err, &mut also, e),
+            Ok(()) => self.manifest.files.wrote("summary.json", summary_json.as_bytes()),
         }
+        // What is on disk as this run wrote it; a file it was still to write is not listed.
+        self.manifest.files = self.manifest.files.written();
         self.manifest.steps_completed = summary.steps_completed;
         self.manifest.end_time = Some(rfc3339(now_s()));
         self.manifest.status = if err.is_some() { RunStatus::Failed } else { status };
@@ -267,6 +304,16 @@ impl<'a> RunFiles<'a> {
             None => Ok((self.manifest.status, summary)),
         }
     }
+}
+
+/// The ledger of a run about to write `outputs`: none written yet, but a
+/// resumed run's snapshots and frames as its checkpoint records them.
+fn resumed_ledger(outputs: Vec<String>, ck: Option<&Checkpoint>) -> crate::ledger::Ledger {
+    let mut l = crate::ledger::Ledger::planned(outputs);
+    for (rel, d) in ck.map(|c| c.outputs.as_slice()).unwrap_or_default() {
+        l.0.insert(rel.clone(), Some(d.clone()));
+    }
+    l
 }
 
 /// The data rows of a `metrics.csv` (lines after the header), `None` when it cannot be read.

@@ -61,21 +61,36 @@ impl FrameWriter {
         Ok(())
     }
 
-    /// Renders and writes a frame if the schedule asks for this step.
-    pub(super) fn maybe(&mut self, engine: &mut Engine, sc: &Scenario) -> Result<()> {
-        let Some(o) = &self.opts else { return Ok(()) };
+    /// Renders and writes a frame if the schedule asks for this step; returns
+    /// the digest of the PNG written, if one was.
+    pub(super) fn maybe(&mut self, engine: &mut Engine, sc: &Scenario) -> Result<Option<String>> {
+        let Some(o) = &self.opts else { return Ok(None) };
         let step = engine.step_index();
         if !o.schedule.contains(step) {
-            return Ok(());
+            return Ok(None);
         }
-        let frame = engine.render(sc, o.width, o.height, o.camera.as_ref())?;
-        frame.write_png(&self.path(step))?;
+        let (digest, frame) = self.render_png(engine, sc)?;
         if self.gif.is_some() {
             let img = image::RgbaImage::from_raw(frame.width, frame.height, frame.rgba).expect("frame size");
             self.add_to_gif(img)?;
         }
         self.written += 1;
-        Ok(())
+        Ok(Some(digest))
+    }
+
+    /// Renders the engine's current step and writes its PNG, whether the
+    /// schedule asks for it or not (a resumed run rewriting a frame); returns
+    /// its digest and the frame.
+    pub(super) fn render_png(&mut self, engine: &mut Engine, sc: &Scenario) -> Result<(String, crate::render::Frame)> {
+        let o = self.opts.as_ref().ok_or_else(|| Error::Internal { message: "a frame without --frames".into() })?;
+        let frame = engine.render(sc, o.width, o.height, o.camera.as_ref())?;
+        let digest = frame.write_png(&self.path(engine.step_index()))?;
+        Ok((digest, frame))
+    }
+
+    /// Whether frames are rendered at `step`.
+    pub(super) fn scheduled(&self, step: u32) -> bool {
+        self.opts.as_ref().is_some_and(|o| o.schedule.contains(step))
     }
 
     /// A resumed run: the frames of steps `0..=step` are on disk already; the
@@ -96,6 +111,11 @@ impl FrameWriter {
             self.add_to_gif(img.to_rgba8())?;
         }
         Ok(())
+    }
+
+    /// Where `frames.gif` is being written, if it is.
+    pub(super) fn gif_path(&self) -> Option<PathBuf> {
+        self.gif.as_ref().map(|_| self.dir.join("frames.gif"))
     }
 
     /// Completes `frames.gif` (or, after an error, removes its temporary file)

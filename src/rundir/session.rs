@@ -241,8 +241,12 @@ impl Session {
     pub fn save(&mut self, m: usize, dir: &Path, scenario_file: &Path, force: bool) -> Result<()> {
         // `a/missing/../b` is `a/b`, as for the CLI's --out.
         let dir = &crate::outdir::normalize(dir)?;
-        let _lock = prepare_out_dir(dir, force)?;
         let r = &self.records[m];
+        let mut outputs: Vec<String> = vec!["metrics.csv".into(), "summary.json".into()];
+        outputs.extend(r.snapshots.iter().map(|(s, _)| super::snapshot_name(*s)));
+        let plan = crate::outdir::Plan::new("run.json", outputs, &[scenario_file.to_path_buf()]);
+        let _lock = prepare_out_dir(dir, force, &plan)?;
+        let mut files = crate::ledger::Ledger::default();
         let mut metrics = MetricsWriter::create(
             &dir.join("metrics.csv"),
             self.members[m].threat_groups().len(),
@@ -252,16 +256,19 @@ impl Session {
             metrics.row(row)?;
         }
         metrics.finish()?;
+        files.wrote_file(dir, "metrics.csv")?;
         if !r.snapshots.is_empty() {
             let s = dir.join("snapshots");
             std::fs::create_dir_all(&s).map_err(|e| Error::io(&s, "creating", e))?;
         }
         for (step, csv) in &r.snapshots {
             write_atomic(&snapshot_path(dir, *step), csv.as_bytes())?;
+            files.wrote(&super::snapshot_name(*step), csv.as_bytes());
         }
         let summary = self.summary(m);
         let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
         write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+        files.wrote("summary.json", json.as_bytes());
         let sc = &self.members[m];
         let manifest = Manifest {
             status: match &self.failure {
@@ -288,6 +295,7 @@ impl Session {
             checkpoint: None,
             checkpoint_every: 0,
             resumed_from: None,
+            files,
             overlays: Vec::new(),
             scenario: sc,
         };

@@ -58,6 +58,10 @@ pub struct SweepManifest {
     pub git_commit: String,
     /// Wall time in seconds (the sum over the parts when merged).
     pub wall_time_s: f64,
+    /// `sweep.json` only: the files the sweep (or the merge) wrote, with their
+    /// digests; while running, the ones it may write (null). What `--force` may remove.
+    #[serde(default)]
+    pub files: crate::ledger::Ledger,
 }
 
 /// A sweep file as parsed: the robustness sweep's or the fronts sweep's
@@ -75,6 +79,16 @@ pub enum SweepSpec {
 }
 
 impl SweepSpec {
+    /// The files a sweep of this kind writes besides `sweep.json` (unsharded, or merged).
+    pub fn outputs(&self) -> Vec<String> {
+        let plot = match self {
+            SweepSpec::Robustness(_) => Some("fig3_robustness.png"),
+            SweepSpec::Fronts(_) => Some(super::FRONTS_PLOT),
+            SweepSpec::General(_) => None,
+        };
+        ["sweep.csv", "sweep_summary.csv"].into_iter().chain(plot).map(String::from).collect()
+    }
+
     /// Runs in the sweep.
     pub fn runs(&self) -> usize {
         match self {
@@ -137,6 +151,7 @@ impl SweepManifest {
             crate_version: env!("CARGO_PKG_VERSION").to_string(),
             git_commit: env!("SKINSWARM_GIT_COMMIT").to_string(),
             wall_time_s: 0.0,
+            files: Default::default(),
         }
     }
 
@@ -158,9 +173,20 @@ impl SweepManifest {
         self.wall_time_s = secs;
     }
 
-    /// Writes the manifest as `dir/name` (atomically).
+    /// Writes the manifest as `dir/name` (atomically). `sweep.json` lists the
+    /// sweep's files ([`SweepSpec::outputs`]): while running, every one it may
+    /// write; then the ones in `dir`, each written by this sweep (the
+    /// directory was checked for them before, see [`crate::outdir::claim`]).
     pub fn write(&self, dir: &Path, name: &str) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).expect("manifest serializes");
+        let mut m = self.clone();
+        if name == "sweep.json" {
+            let outputs = self.sweep.outputs();
+            m.files = match self.status {
+                RunStatus::Running => crate::ledger::Ledger::planned(&outputs),
+                _ => crate::ledger::Ledger::collect(dir, &outputs),
+            };
+        }
+        let text = serde_json::to_string_pretty(&m).expect("manifest serializes");
         crate::output::write_atomic(&dir.join(name), text.as_bytes())
     }
 }
