@@ -233,6 +233,14 @@ impl Checkpoint {
             if let Some(c) = r.first_non_finite() {
                 return Err(format!("metrics row of step {} has a non-finite {c}", r.step));
             }
+            row_in_range(r, a.n_defense as u32, (n - a.n_defense) as u32)
+                .map_err(|why| format!("metrics row of step {} has {why}", r.step))?;
+        }
+        if self.tracker.ct.is_some_and(|c| c > self.step) {
+            return Err(format!("CT is step {:?}, after the checkpoint's step {}", self.tracker.ct, self.step));
+        }
+        if !(0.0..=1.0).contains(&self.tracker.max_rho_perception) {
+            return Err(format!("max rho_perception is {} (allowed 0 to 1)", self.tracker.max_rho_perception));
         }
         if !(self.wall_time_s.is_finite() && self.wall_time_s >= 0.0) {
             return Err(format!(
@@ -440,6 +448,40 @@ impl Checkpoint {
         }
         Ok(())
     }
+}
+
+/// Whether a metrics row's fractions are in [0, 1] and its counts within the
+/// run's `n_defense` defense and `n_threat` threat agents (a row of a real run always is).
+fn row_in_range(r: &StepMetrics, n_defense: u32, n_threat: u32) -> std::result::Result<(), String> {
+    let fractions = [
+        ("lqi", r.lqi),
+        ("lqi_strict", r.lqi_strict),
+        ("rho_perception", r.rho_perception),
+        ("dsr", r.dsr),
+        ("caip", r.caip),
+        ("drur", r.drur),
+    ];
+    if let Some((c, x)) = fractions.iter().find(|(_, x)| !(0.0..=1.0).contains(x)) {
+        return Err(format!("{c} = {x} (allowed 0 to 1)"));
+    }
+    let g = &r.groups;
+    let k = g.n_groups as usize;
+    let threats = [("n_perceived", r.n_perceived), ("core_intrusion", r.core_intrusion)]
+        .into_iter()
+        .chain(g.core[..k].iter().map(|&c| ("a group's core_intrusion", c)))
+        .chain(g.perceived[..k].iter().map(|&c| ("a group's n_perceived", c)));
+    for (c, x) in threats {
+        if x > n_threat {
+            return Err(format!("{c} = {x} (allowed 0 to the {n_threat} threat agents)"));
+        }
+    }
+    if r.n_barrier > n_defense {
+        return Err(format!("n_barrier = {} (allowed 0 to the {n_defense} defense agents)", r.n_barrier));
+    }
+    if r.tdt < 0.0 {
+        return Err(format!("tdt = {} (allowed 0 or more)", r.tdt));
+    }
+    Ok(())
 }
 
 /// The tag of the checkpoint's section of the clustered analysis' per-row

@@ -234,6 +234,8 @@ pub fn claim(dir: &Path, force: bool, plan: &Plan) -> Result<Vec<PathBuf>> {
             }
             let why = if is_input(&cand) {
                 "it is an input of this command".to_string()
+            } else if !force {
+                "it exists, and --force was not given".to_string()
             } else {
                 match (&listed, kept.get(rel)) {
                     (_, Some(Kept::Changed)) => {
@@ -242,7 +244,6 @@ pub fn claim(dir: &Path, force: bool, plan: &Plan) -> Result<Vec<PathBuf>> {
                     (_, Some(Kept::NotRegular)) => "it is not a regular file skinswarm wrote".to_string(),
                     (_, Some(Kept::Input)) => "it is an input of this command".to_string(),
                     (Err(why), None) => format!("{why}, so --force removes nothing there"),
-                    (Ok(_), None) if !force => "the command was not given --force".to_string(),
                     (Ok(_), None) => format!("{} does not list it as a file skinswarm wrote", plan.manifest),
                 }
             };

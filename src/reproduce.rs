@@ -79,18 +79,35 @@ pub struct ReproduceOptions {
 /// Returns false if interrupted (nothing written).
 pub fn reproduce(o: &ReproduceOptions) -> Result<bool> {
     let t0 = std::time::Instant::now();
-    // Refused before the (long) runs: nothing of the user's is overwritten without --force.
+    let roles = read_roles(o)?;
+    // Refused before the (long) runs: nothing of the user's is overwritten, with --force or not.
     let out = crate::outdir::normalize(&o.out)?;
-    let nonempty = std::fs::read_dir(&out).is_ok_and(|mut e| e.next().is_some());
-    if nonempty && !o.force {
-        return Err(Error::OutputNotEmpty(out));
+    let report_path = crate::outdir::normalize(&o.report)?;
+    let sets_named: Vec<&str> = if o.overlay.is_some() { vec!["defaults", "fitted"] } else { vec!["defaults"] };
+    let mut outputs: Vec<String> =
+        sets_named.iter().flat_map(|s| FIGURES.iter().map(move |f| format!("{s}/{f}"))).collect();
+    let report_rel = report_path.strip_prefix(&out).ok().map(|r| r.to_string_lossy().into_owned());
+    outputs.extend(report_rel.clone());
+    let inputs: Vec<PathBuf> = o.overlay.iter().chain(&o.fit).chain(&o.reach).cloned().collect();
+    let plan = crate::outdir::Plan::new(MANIFEST, outputs.clone(), &inputs);
+    if report_rel.is_none() {
+        check_outside_report(&out.join(MANIFEST), &report_path, o.force, &inputs)?;
     }
-    if o.report.exists() && !o.force {
-        return Err(Error::BadOption {
-            option: "--report",
-            message: format!("{} exists; pass --force to replace it or choose another file", o.report.display()),
+    let _lock = crate::outdir::prepare(&out, o.force, &plan)?;
+    let write_manifest = |status: &str, files: crate::ledger::Ledger| -> Result<()> {
+        let manifest = serde_json::json!({
+            "command": "reproduce",
+            "status": status,
+            "crate_version": env!("CARGO_PKG_VERSION"),
+            "git_commit": env!("SKINSWARM_GIT_COMMIT"),
+            "report": report_path.display().to_string(),
+            "files": files,
         });
-    }
+        let text = serde_json::to_string_pretty(&manifest).expect("the manifest serializes");
+        crate::output::write_atomic(&out.join(MANIFEST), text.as_bytes())
+    };
+    // Until it ends, the files it may write (a killed reproduce's are known as its own).
+    write_manifest("running", crate::ledger::Ledger::planned(&outputs))?;
     let seeds: Vec<u64> = (1..=o.seeds.max(1)).collect();
     let mut sets = vec![("defaults", Vec::new())];
     if let Some(p) = &o.overlay {
@@ -99,17 +116,55 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<bool> {
     let mut results = Vec::new();
     for (name, overlays) in &sets {
         let Some(r) = run_set(&o.scenarios, overlays, &seeds, o.backend, o.interrupt.as_ref())? else {
+            write_manifest("interrupted", crate::ledger::Ledger::collect(&out, &outputs))?;
             return Ok(false);
         };
         write_figures(&r, &o.out.join(name))?;
         results.push(r);
     }
-    let report = render(o, &sets, &results, &seeds, t0.elapsed().as_secs_f64())?;
+    let report = render(o, (&sets, &results), roles, &seeds, t0.elapsed().as_secs_f64())?;
     if let Some(parent) = o.report.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, "creating", e))?;
     }
     crate::output::write_atomic(&o.report, report.as_bytes())?;
+    let mut files = crate::ledger::Ledger::collect(&out, &outputs);
+    if report_rel.is_none() {
+        files.wrote(&report_path.display().to_string(), report.as_bytes());
+    }
+    write_manifest("completed", files)?;
     Ok(true)
+}
+
+/// `reproduce`'s manifest in its `--out`: the files it wrote there (and the
+/// report, by its absolute path, when that is elsewhere), with their digests.
+const MANIFEST: &str = "reproduce.json";
+
+/// The figures of each parameter set, in `OUT/<set>/`.
+const FIGURES: [&str; 3] = ["fig3_robustness.png", "fig6_defense.png", "fig8_symmetry.png"];
+
+/// A `--report` outside `--out` that exists is replaced only with `force`, and
+/// only when `manifest` (the previous `reproduce.json` there) lists it with
+/// the bytes it holds now: a file reproduce did not write is never overwritten.
+fn check_outside_report(manifest: &Path, report: &Path, force: bool, inputs: &[PathBuf]) -> Result<()> {
+    if std::fs::symlink_metadata(report).is_err() {
+        return Ok(());
+    }
+    let ours = crate::ledger::read_manifest_files(manifest).ok().and_then(|l| {
+        let d = l.digest_of(&report.display().to_string())?.to_string();
+        crate::ledger::digest_file(report).ok().filter(|now| *now == d)
+    });
+    let is_input = inputs.iter().any(|i| std::fs::canonicalize(i).ok() == std::fs::canonicalize(report).ok());
+    if force && ours.is_some() && !is_input {
+        return Ok(());
+    }
+    let why = if !force {
+        "it exists, and --force was not given".to_string()
+    } else if is_input {
+        "it is an input of this command".to_string()
+    } else {
+        format!("{} does not list it as a report skinswarm wrote (unchanged)", manifest.display())
+    };
+    Err(Error::NotOwned { path: report.to_path_buf(), why })
 }
 
 fn write_figures(r: &SetResult, dir: &Path) -> Result<()> {
@@ -149,15 +204,9 @@ fn write_figures(r: &SetResult, dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn render(
-    o: &ReproduceOptions,
-    sets: &[(&str, Vec<PathBuf>)],
-    results: &[SetResult],
-    seeds: &[u64],
-    secs: f64,
-) -> Result<String> {
-    let steps = results[0].loaded.iter().find(|l| l.name == "sim34").map_or(300, |l| l.members[0].steps);
-    let cl = claims::all(steps);
+/// The claims' roles (`--fit`) and best reachable values (`--reach`): read
+/// before the runs, so that a bad file is refused at once, not after them.
+fn read_roles(o: &ReproduceOptions) -> Result<(crate::fit::ClaimRoles, Vec<crate::reach::ReachRow>)> {
     let roles = match &o.fit {
         Some(p) => crate::fit::claim_roles(p)?,
         None => Default::default(),
@@ -166,6 +215,18 @@ fn render(
         Some(p) => crate::reach::read(p)?,
         None => Vec::new(),
     };
+    Ok((roles, reach))
+}
+
+fn render(
+    o: &ReproduceOptions,
+    (sets, results): (&[(&str, Vec<PathBuf>)], &[SetResult]),
+    (roles, reach): (crate::fit::ClaimRoles, Vec<crate::reach::ReachRow>),
+    seeds: &[u64],
+    secs: f64,
+) -> Result<String> {
+    let steps = results[0].loaded.iter().find(|l| l.name == "sim34").map_or(300, |l| l.members[0].steps);
+    let cl = claims::all(steps);
     let mut s = String::new();
     let _ = writeln!(s, "# Reproduction of Ma et al. (2025)\n");
     let counts: Vec<String> = sets

@@ -19,6 +19,7 @@ use crate::scenario::Scenario;
 
 mod files;
 mod frames;
+mod resume;
 pub mod session;
 
 use files::RunFiles;
@@ -158,8 +159,10 @@ pub fn run_engine_to_dir(
 /// read and matched against `sc` by the caller, see [`Checkpoint::check_matches`])
 /// up to `sc.steps`: the engine is set to the checkpoint's state, `metrics.csv`
 /// is rewritten with the checkpoint's rows followed by the new ones, and the
-/// snapshots and frames already written stay. On the CPU backend the files
-/// are byte-identical to those of the run never interrupted.
+/// snapshots and frames already written stay, once checked against the
+/// digests the checkpoint records (one of the checkpoint's step missing or
+/// changed is written again; one of an earlier step refuses the resume). On the
+/// CPU backend the files are byte-identical to those of the run never interrupted.
 pub fn resume_engine_to_dir(
     sc: &Scenario,
     opts: &RunOptions,
@@ -178,7 +181,7 @@ pub fn resume_locked(
     opts: &RunOptions,
     mut engine: Engine,
     note: Option<String>,
-    ckpt: Checkpoint,
+    mut ckpt: Checkpoint,
     _lock: &crate::outdir::DirLock,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
@@ -186,6 +189,11 @@ pub fn resume_locked(
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     engine.restore(ckpt.agents.clone(), ckpt.leaders, ckpt.step)?;
+    // The files written so far, before run.json says `running` again.
+    for rel in resume::check_outputs(sc, opts, &dir, &mut engine, &mut ckpt)? {
+        let line = format!("{rel} was missing or changed; written again from the checkpoint (step {})", ckpt.step);
+        crate::progress::note_once("note", &line);
+    }
     run_in_dir(sc, opts, &dir, engine, note, Some(ckpt))
 }
 

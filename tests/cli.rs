@@ -108,14 +108,27 @@ fn refuses_a_non_empty_output_directory_without_force() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(out.join("metrics.csv")).unwrap(), "precious");
-    let o = bin()
-        .args(["run", "-q", "--force", "--steps", "3", "--out"])
-        .arg(&out)
-        .arg(scenario("layering.toml"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(std::fs::read_to_string(out.join("metrics.csv")).unwrap().starts_with("step,"));
+    // The metrics.csv is the user's (no run.json lists it): --force does not overwrite it either.
+    let force = || {
+        bin()
+            .args(["run", "-q", "--force", "--steps", "3", "--out"])
+            .arg(&out)
+            .arg(scenario("layering.toml"))
+            .output()
+            .unwrap()
+    };
+    let o = force();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("metrics.csv") && stderr(&o).contains("no run.json"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(out.join("metrics.csv")).unwrap(), "precious");
+    // Moved away, the run goes ahead; run again with --force, it replaces its own.
+    std::fs::rename(out.join("metrics.csv"), out.join("precious.csv")).unwrap();
+    for _ in 0..2 {
+        let o = force();
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(std::fs::read_to_string(out.join("metrics.csv")).unwrap().starts_with("step,"));
+    }
+    assert_eq!(std::fs::read_to_string(out.join("precious.csv")).unwrap(), "precious");
 }
 
 #[test]

@@ -12,6 +12,8 @@
 
 #[path = "fuzz/gen.rs"]
 mod gen;
+#[path = "fuzz/hostile.rs"]
+mod hostile;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -76,11 +76,17 @@ fn force_removes_only_what_skinswarm_wrote() {
     }
     std::fs::create_dir(dir.join("analysis")).unwrap();
     std::fs::write(dir.join("analysis/metrics.csv"), b"the user's").unwrap();
-    // A link named like an owned file: removed as a link, its target untouched.
+    // A link where the run wrote summary.json is not a file skinswarm wrote: it is
+    // neither followed nor replaced, and the run is refused, naming it.
     let target = tmp.path().join("precious.csv");
     std::fs::write(&target, b"precious").unwrap();
     std::fs::remove_file(dir.join("summary.json")).unwrap();
     std::os::unix::fs::symlink(&target, dir.join("summary.json")).unwrap();
+    let o = run(&dir, &["--force", "--snapshots", "20"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("summary.json") && stderr(&o).contains("not a regular file"), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(dir.join("summary.json")).unwrap().file_type().is_symlink());
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
 
     let o = run(&dir, &["--force", "--snapshots", "20"]);
     assert!(o.status.success(), "{}", stderr(&o));

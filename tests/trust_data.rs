@@ -286,7 +286,7 @@ fn a_second_run_into_a_locked_directory_is_refused_naming_the_first() {
 /// Without `--force`, nothing is overwritten: `bench` refuses a directory
 /// holding a bench.csv or passes.csv, `sweep-merge` an existing sweep.csv,
 /// `reproduce` a non-empty `--out` or an existing `--report`; each file keeps
-/// its bytes. With `--force`, bench replaces its own files and keeps the user's.
+/// its bytes. With `--force`, bench does not replace them either (they are the user's).
 #[test]
 fn nothing_is_overwritten_without_force() {
     let tmp = tempfile::tempdir().unwrap();
@@ -308,11 +308,12 @@ fn nothing_is_overwritten_without_force() {
         assert_eq!(code(&o), 2, "{}", stderr(&o));
         assert!(stderr(&o).contains("not empty") && stderr(&o).contains("--force"), "{}", stderr(&o));
         assert_eq!(std::fs::read(dir.join(name)).unwrap(), keep);
-        std::fs::write(dir.join("notes.txt"), keep).unwrap();
+        // The user's file, not bench's (no bench.json lists it): --force does not replace it either
+        // (tests/force_owned.rs: bench --force replaces its own files).
         let o = bench(true);
-        assert!(o.status.success(), "{}", stderr(&o));
-        assert_ne!(std::fs::read(dir.join(name)).unwrap(), keep, "bench --force did not write its {name}");
-        assert_eq!(std::fs::read(dir.join("notes.txt")).unwrap(), keep);
+        assert_eq!(code(&o), 2, "{}", stderr(&o));
+        assert!(stderr(&o).contains(name) && stderr(&o).contains("removes nothing"), "{}", stderr(&o));
+        assert_eq!(std::fs::read(dir.join(name)).unwrap(), keep);
     }
     // sweep-merge
     let dir = tmp.path().join("merge");

@@ -108,6 +108,11 @@ def test_save_equals_the_cli_byte_for_byte(barrier, scenarios, cli, tmp_path):
     # Times differ; the commit differs only when the CLI and the package were built from different trees.
     for k in ("start_time", "end_time", "git_commit"):
         ra.pop(k), rb.pop(k)
+    # The files each wrote, with their digests: the same but summary.json's (its wall time differs).
+    fa, fb = ra.pop("files"), rb.pop("files")
+    assert sorted(fa) == sorted(fb) == sorted(str(f) for f in files if f.name != "run.json")
+    fa.pop("summary.json"), fb.pop("summary.json")
+    assert fa == fb
     assert ra == rb
     with pytest.raises(FileExistsError, match="not empty"):
         sim.save(py_dir)

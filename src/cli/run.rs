@@ -173,7 +173,7 @@ fn recorded_scenario(a: &RunArgs, dir: &std::path::Path) -> anyhow::Result<(Scen
         .into());
     }
     let path = dir.join("run.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, "reading", e))?;
+    let text = skinswarm::infile::read_text(&path, 64 << 20)?;
     let bad = |message: String| Error::Parse { path: path.clone(), message };
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
     let mut recorded: Scenario = serde_json::from_value(v["scenario"].clone())

@@ -88,10 +88,6 @@ impl FrameWriter {
         Ok((digest, frame))
     }
 
-    /// Whether frames are rendered at `step`.
-    pub(super) fn scheduled(&self, step: u32) -> bool {
-        self.opts.as_ref().is_some_and(|o| o.schedule.contains(step))
-    }
 
     /// A resumed run: the frames of steps `0..=step` are on disk already; the
     /// GIF gets them again, read back from their PNGs.
