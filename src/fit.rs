@@ -352,7 +352,7 @@ impl ClaimRoles {
 
 /// The claim patterns of the fit file at `path` (empty when it has no `[claims]`).
 pub fn claim_roles(path: &Path) -> Result<ClaimRoles> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    let text = crate::infile::read_toml_text(path)?;
     let file: FitFile = toml::from_str(&text)
         .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
     Ok(file.claims.map_or_else(ClaimRoles::default, |c| ClaimRoles { targets: c.targets, constraints: c.constraints }))

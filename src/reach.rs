@@ -107,7 +107,8 @@ pub fn csv(params: &[String], rows: &[ReachRow]) -> String {
 
 /// Reads a `reach.csv`.
 pub fn read(path: &Path) -> Result<Vec<ReachRow>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    // A row per claim: a few kilobytes; the cap of a scenario file is ample.
+    let text = crate::infile::read_text(path, crate::infile::TOML_MAX_BYTES)?;
     let bad =
         |line: usize, what: &str| Error::Parse { path: path.to_path_buf(), message: format!("line {line}: {what}") };
     let mut lines = text.lines();

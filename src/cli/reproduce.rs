@@ -99,8 +99,12 @@ fn check_inputs(scenarios: &std::path::Path, overlay: Option<&std::path::Path>) 
             message: format!("no {} here; {hint}", scenarios.join("sweep_robustness.toml").display()),
         });
     }
-    if let Some(o) = overlay.filter(|o| !o.is_file()) {
-        return Err(Error::BadOption { option: "--overlay", message: format!("no file {}; {hint}", o.display()) });
+    if let Some(o) = overlay {
+        if std::fs::metadata(o).is_err() {
+            return Err(Error::BadOption { option: "--overlay", message: format!("no file {}; {hint}", o.display()) });
+        }
+        // A FIFO or a device is refused naming what it is (read later, it would block or never end).
+        skinswarm::infile::check_regular(o, skinswarm::infile::TOML_MAX_BYTES)?;
     }
     Ok(())
 }

@@ -175,7 +175,7 @@ fn scenario_source(file: &PlanFile, path: &Path, text: &str) -> Result<(String, 
     let dir = path.parent().unwrap_or(Path::new("."));
     let p = dir.join(&file.scenario);
     if p.is_file() {
-        let t = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, "reading", e))?;
+        let t = crate::infile::read_toml_text(&p)?;
         return Ok((t, p));
     }
     let name = if file.scenario.ends_with(".toml") { file.scenario.clone() } else { format!("{}.toml", file.scenario) };
@@ -204,7 +204,7 @@ impl SweepPlan {
     /// validated as `run --set` would), no run repeated. An error names the
     /// file, the line and the key.
     pub fn load(path: &Path, overlays: &[PathBuf], sets: &[String]) -> Result<SweepPlan> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+        let text = crate::infile::read_toml_text(path)?;
         let file: PlanFile = toml::from_str(&text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         let (scenario_text, scenario_path) = scenario_source(&file, path, &text)?;

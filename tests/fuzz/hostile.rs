@@ -201,10 +201,14 @@ fn random_bytes_with_a_valid_checksum_never_panic_the_decoder() {
         let mut body = good[..good.len() - 8].to_vec();
         for _ in 0..1 + rng.below(4) {
             // Past the magic and version, so that the fields are reached.
+            if body.len() <= 12 {
+                break;
+            }
             let at = 12 + rng.below(body.len() - 12);
+            let end = (at + 8).min(body.len());
             match rng.below(3) {
                 0 => body[at] = rng.next_u64() as u8,
-                1 => body[at..(at + 8).min(body.len())].fill(0xff),
+                1 => body[at..end].fill(0xff),
                 _ => body.truncate(at),
             }
         }
