@@ -239,7 +239,10 @@ pub fn claim(dir: &Path, force: bool, plan: &Plan) -> Result<Vec<PathBuf>> {
             } else {
                 match (&listed, kept.get(rel)) {
                     (_, Some(Kept::Changed)) => {
-                        format!("it changed since skinswarm wrote it (its digest is not the one {} records)", plan.manifest)
+                        format!(
+                            "it changed since skinswarm wrote it (its digest is not the one {} records)",
+                            plan.manifest
+                        )
                     }
                     (_, Some(Kept::NotRegular)) => "it is not a regular file skinswarm wrote".to_string(),
                     (_, Some(Kept::Input)) => "it is an input of this command".to_string(),

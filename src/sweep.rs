@@ -41,7 +41,9 @@ pub use fronts::{
     analysis_name, fronts_point_scenario, fronts_points, is_fronts, rotate_group_1, run_fronts_until, FrontsFile,
     FrontsPoint, FrontsRow, FrontsSweep,
 };
-pub use fronts_out::{fronts_figure, summarize_fronts, write_fronts_outputs, FrontsSummary, FRONTS_HEADER, FRONTS_PLOT};
+pub use fronts_out::{
+    fronts_figure, summarize_fronts, write_fronts_outputs, FrontsSummary, FRONTS_HEADER, FRONTS_PLOT,
+};
 pub use manifest::{SweepManifest, SweepOrigin, SweepSpec};
 pub(crate) use outputs::row_line;
 pub use outputs::{summarize, write_outputs, PointSummary, SUMMARY_HEADER, SWEEP_HEADER};

@@ -217,7 +217,12 @@ fn other_commands_refuse_to_overwrite_the_users_files_with_force() {
         ("sweep", vec!["sweep".into(), "--backend".into(), "cpu".into(), "sweep_robustness".into()], "sweep.csv"),
         (
             "fit",
-            vec!["fit".into(), "--backend".into(), "cpu".into(), root.join("scenarios/fit_paper.toml").display().to_string()],
+            vec![
+                "fit".into(),
+                "--backend".into(),
+                "cpu".into(),
+                root.join("scenarios/fit_paper.toml").display().to_string(),
+            ],
             "fit.csv",
         ),
         (

@@ -12,8 +12,20 @@ use std::process::Output;
 mod common;
 use common::{bin, scenario_path as scenario, stderr};
 
-const ARGS: [&str; 12] =
-    ["run", "-q", "--backend", "cpu", "--steps", "30", "--snapshots", "0,10,20,30", "--frames", "every=10", "--size", "96x64"];
+const ARGS: [&str; 12] = [
+    "run",
+    "-q",
+    "--backend",
+    "cpu",
+    "--steps",
+    "30",
+    "--snapshots",
+    "0,10,20,30",
+    "--frames",
+    "every=10",
+    "--size",
+    "96x64",
+];
 
 fn code(o: &Output) -> i32 {
     o.status.code().unwrap_or(-1)
@@ -39,7 +51,11 @@ fn stopped(dir: &Path) {
 }
 
 fn resume(dir: &Path) -> Output {
-    bin().args(["run", "-q", "--backend", "cpu", "--frames", "every=10", "--size", "96x64", "--resume"]).arg(dir).output().unwrap()
+    bin()
+        .args(["run", "-q", "--backend", "cpu", "--frames", "every=10", "--size", "96x64", "--resume"])
+        .arg(dir)
+        .output()
+        .unwrap()
 }
 
 /// The files a straight run and a resumed one must hold alike.

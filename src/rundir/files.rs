@@ -250,8 +250,10 @@ impl<'a> RunFiles<'a> {
                 (1000, 700),
             ) {
                 Ok(paths) => {
-                    self.manifest.plots =
-                        paths.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
+                    self.manifest.plots = paths
+                        .iter()
+                        .map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned())
+                        .collect();
                     for p in self.manifest.plots.clone() {
                         if let Err(e) = self.manifest.files.wrote_file(&self.dir, &p) {
                             keep(&mut err, &mut also, e);

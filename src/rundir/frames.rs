@@ -88,7 +88,6 @@ impl FrameWriter {
         Ok((digest, frame))
     }
 
-
     /// A resumed run: the frames of steps `0..=step` are on disk already; the
     /// GIF gets them again, read back from their PNGs.
     pub(super) fn replay(&mut self, step: u32, written: usize) -> Result<()> {

@@ -132,7 +132,8 @@ fn forge(rng: &mut Rng, c: &mut Checkpoint) -> String {
         }
         18 => {
             let e = rng.below(c.outputs.len());
-            c.outputs[e].0 = rng.pick(&["../../etc/passwd", "/etc/passwd", "metrics.csv", "snapshots/step_.csv"]).to_string();
+            c.outputs[e].0 =
+                rng.pick(&["../../etc/passwd", "/etc/passwd", "metrics.csv", "snapshots/step_.csv"]).to_string();
             format!("output {e} renamed {}", c.outputs[e].0)
         }
         19 => {
@@ -164,15 +165,28 @@ fn hostile_checkpoints_with_valid_checksums_are_refused() {
     let dir = tmp.path().join("run");
     checkpointed(&dir);
     let good = std::fs::read(dir.join("checkpoint.bin")).unwrap();
-    let kept: Vec<(&str, Vec<u8>)> =
-        ["run.json", "metrics.csv", "snapshots/step_000020.csv"].map(|f| (f, std::fs::read(dir.join(f)).unwrap())).into();
+    let kept: Vec<(&str, Vec<u8>)> = ["run.json", "metrics.csv", "snapshots/step_000020.csv"]
+        .map(|f| (f, std::fs::read(dir.join(f)).unwrap()))
+        .into();
     for seed in 0..CHECKPOINT_PROCESSES {
         let mut rng = Rng::new(seed ^ 0xC4EC_4901);
         let mut ck = Checkpoint::decode(&good, Path::new("checkpoint.bin")).unwrap();
         let changes: Vec<String> = (0..1 + rng.below(3)).map(|_| forge(&mut rng, &mut ck)).collect();
         std::fs::write(dir.join("checkpoint.bin"), ck.encode()).unwrap();
         let o = bin()
-            .args(["run", "-q", "--backend", "cpu", "--steps", "30", "--frames", "every=10", "--size", "64x64", "--resume"])
+            .args([
+                "run",
+                "-q",
+                "--backend",
+                "cpu",
+                "--steps",
+                "30",
+                "--frames",
+                "every=10",
+                "--size",
+                "64x64",
+                "--resume",
+            ])
             .arg(&dir)
             .output()
             .unwrap();
@@ -238,8 +252,13 @@ fn non_regular(dir: &Path) -> Vec<(PathBuf, &'static str)> {
     assert!(made.success());
     let sub = dir.join("adir.toml");
     std::fs::create_dir(&sub).unwrap();
-    let mut v = vec![(fifo.clone(), "FIFO"), (PathBuf::from("/dev/zero"), "character device"), (sub.clone(), "directory")];
-    for (target, what, name) in [(&fifo, "FIFO", "to_fifo.toml"), (&PathBuf::from("/dev/zero"), "character device", "to_zero.toml"), (&sub, "directory", "to_dir.toml")] {
+    let mut v =
+        vec![(fifo.clone(), "FIFO"), (PathBuf::from("/dev/zero"), "character device"), (sub.clone(), "directory")];
+    for (target, what, name) in [
+        (&fifo, "FIFO", "to_fifo.toml"),
+        (&PathBuf::from("/dev/zero"), "character device", "to_zero.toml"),
+        (&sub, "directory", "to_dir.toml"),
+    ] {
         let link = dir.join(name);
         std::os::unix::fs::symlink(target, &link).unwrap();
         v.push((link, what));
