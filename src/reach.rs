@@ -283,9 +283,9 @@ pub fn run_reach(
             match probe(fit, &all, &unit, backend, interrupt.clone())? {
                 Some(at) => {
                     report.evaluations += 1;
-                    for j in 0..all.len() {
-                        if all[j].met(start.targets[j]) && !all[j].met(at.targets[j]) {
-                            breaks.push(all[j].name.clone());
+                    for (j, c) in all.iter().enumerate() {
+                        if c.met(start.targets[j]) && !c.met(at.targets[j]) {
+                            breaks.push(c.name.clone());
                         }
                     }
                 }
