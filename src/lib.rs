@@ -27,6 +27,7 @@ pub mod guard;
 pub mod infile;
 pub mod interrupt;
 pub mod kernel;
+pub mod ledger;
 pub mod metrics;
 pub mod model;
 pub mod order;

@@ -107,7 +107,8 @@ pub fn csv(params: &[String], rows: &[ReachRow]) -> String {
 
 /// Reads a `reach.csv`.
 pub fn read(path: &Path) -> Result<Vec<ReachRow>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading", e))?;
+    // A row per claim: a few kilobytes; the cap of a scenario file is ample.
+    let text = crate::infile::read_text(path, crate::infile::TOML_MAX_BYTES)?;
     let bad =
         |line: usize, what: &str| Error::Parse { path: path.to_path_buf(), message: format!("line {line}: {what}") };
     let mut lines = text.lines();
@@ -326,6 +327,9 @@ pub fn run_reach(
     Ok(report)
 }
 
+/// The files `fit --reach` writes besides `reach.json`.
+pub const OUTPUTS: [&str; 1] = ["reach.csv"];
+
 fn write_manifest(
     fit: &Fit,
     from: &Path,
@@ -351,8 +355,11 @@ fn write_manifest(
         crate_version: &'static str,
         git_commit: &'static str,
         wall_time_s: f64,
+        /// The files it wrote, with their digests: what `fit --reach --force` may remove.
+        files: crate::ledger::Ledger,
     }
     let m = Manifest {
+        files: crate::ledger::Ledger::collect(out, OUTPUTS),
         fit_file: fit.path.display().to_string(),
         from: from.display().to_string(),
         budget_per_claim: budget,

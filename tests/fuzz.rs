@@ -15,6 +15,8 @@
 mod gen;
 #[path = "fuzz/parts.rs"]
 mod parts;
+#[path = "fuzz/hostile.rs"]
+mod hostile;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
