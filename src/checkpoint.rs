@@ -521,6 +521,8 @@ mod tests {
             stored, ARRAYS,
             "the buffer table's checkpointed arrays changed: update checkpoint::ARRAYS and raise checkpoint::VERSION"
         );
-        assert_eq!(VERSION, 2);
+        // Version 3 (issue 19) added the digests of the snapshots and frames written;
+        // the agent arrays are version 2's.
+        assert_eq!(VERSION, 3);
     }
 }

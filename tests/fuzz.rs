@@ -13,10 +13,10 @@
 
 #[path = "fuzz/gen.rs"]
 mod gen;
-#[path = "fuzz/parts.rs"]
-mod parts;
 #[path = "fuzz/hostile.rs"]
 mod hostile;
+#[path = "fuzz/parts.rs"]
+mod parts;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

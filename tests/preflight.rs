@@ -139,12 +139,13 @@ fn bench_refuses_bad_sizes_and_steps_and_goes_on_past_a_size_that_does_not_fit()
     let o = bin()
         .env("SKINSWARM_MEMORY_LIMIT", "100000000")
         .args(base)
-        .args(["--sizes", "1000000000,1000", "--steps", "1"])
+        // 1e8 agents (the largest size allowed) need about 50 GB: beyond the 100 MB given.
+        .args(["--sizes", "100000000,1000", "--steps", "1"])
         .output()
         .unwrap();
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("bench at N = 1000000000: 1000000000 agents need an estimated"), "{err}");
+    assert!(err.contains("bench at N = 100000000: 100000000 agents need an estimated"), "{err}");
     let csv = std::fs::read_to_string(tmp.path().join("bench.csv")).unwrap();
     assert_eq!(csv.lines().count(), 2, "the size that fits is measured: {csv}");
     assert!(!csv.contains("inf") && !csv.contains("NaN"), "{csv}");

@@ -131,20 +131,26 @@ fn a_checkpoint_round_trips_and_refuses_damage() {
     assert!(stderr(&o).contains("checkpoint.bin") && stderr(&o).contains("truncated or damaged"), "{}", stderr(&o));
 }
 
-/// A checkpoint written by main before the buffer table (376402e; `run
-/// scenarios/two_fronts.toml --backend cpu --steps 20 --checkpoint-every 10`:
-/// two threat groups, so the groups' section too) still reads, and writes back
-/// byte for byte: generating the checkpoint's agent arrays from the table kept
-/// the format (version 2).
+/// The format on disk is pinned by two files. `checkpoint-v3.bin` (`run
+/// scenarios/two_fronts.toml --backend cpu --steps 20 --checkpoint-every 10`: two
+/// threat groups, so the groups' section too, and the snapshot written at step 0)
+/// reads and writes back byte for byte: generating the checkpoint's agent arrays from
+/// the buffer table kept the format. `checkpoint-v2.bin`, the same run written by
+/// main at 376402e, before the output digests of version 3, is refused by its
+/// version number, naming the file, never misread.
 #[test]
 fn a_checkpoint_of_the_format_on_disk_reads_and_writes_back_byte_for_byte() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v2.bin");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v3.bin");
     let bytes = std::fs::read(&path).unwrap();
     let ck = Checkpoint::decode(&bytes, &path).unwrap();
     let sc = Scenario::load(&scenario("two_fronts.toml"), &[]).unwrap();
     assert_eq!((ck.step, ck.rows.len(), ck.leaders.n_groups), (20, 20, 2));
     assert_eq!((ck.agents.n_defense, ck.agents.n_threat()), (sc.n_defense(), sc.n_threat()));
     assert!(ck.encode() == bytes, "the re-encoded checkpoint differs from the file");
+    let old = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v2.bin");
+    let err =
+        Checkpoint::decode(&std::fs::read(&old).unwrap(), &old).err().expect("a version 2 file is refused").to_string();
+    assert!(err.contains("checkpoint-v2.bin") && err.contains("format version 2"), "{err}");
 }
 
 #[test]

@@ -262,7 +262,7 @@ pub fn case(seed: u64, dir: &Path) -> Case {
                 if rehash {
                     if let Ok(text) = std::fs::read_to_string(&json) {
                         if let Ok(mut v) = serde_json::from_str::<serde_json::Value>(&text) {
-                            v["rows_digest"] = skinswarm::shard::rows_digest(&bytes).into();
+                            v["rows_digest"] = skinswarm::sweep::shard::rows_digest(&bytes).into();
                             std::fs::write(&json, serde_json::to_string_pretty(&v).unwrap()).unwrap();
                         }
                     }
