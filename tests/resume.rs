@@ -148,8 +148,10 @@ fn a_checkpoint_of_the_format_on_disk_reads_and_writes_back_byte_for_byte() {
     assert_eq!((ck.agents.n_defense, ck.agents.n_threat()), (sc.n_defense(), sc.n_threat()));
     assert!(ck.encode() == bytes, "the re-encoded checkpoint differs from the file");
     let old = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v2.bin");
-    let err =
-        Checkpoint::decode(&std::fs::read(&old).unwrap(), &old).err().expect("a version 2 file is refused").to_string();
+    let err = match Checkpoint::decode(&std::fs::read(&old).unwrap(), &old) {
+        Ok(_) => panic!("a version 2 file was read as version 3"),
+        Err(e) => e.to_string(),
+    };
     assert!(err.contains("checkpoint-v2.bin") && err.contains("format version 2"), "{err}");
 }
 

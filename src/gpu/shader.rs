@@ -152,7 +152,7 @@ mod tests {
             let path = format!("shaders/{name}.wgsl");
             let src = crate::gpu::sources::shader_source(name).expect("a registered shader");
             assert!(!src.contains("@binding("), "{path}: a binding number by hand");
-            let full = compose(&src, true, Members::Many);
+            let full = compose(src, true, Members::Many);
             let mut numbers: Vec<u32> = full
                 .lines()
                 .filter_map(|l| l.strip_prefix("@group(0) @binding("))
