@@ -61,15 +61,27 @@ fn readme_parameter_tables_are_the_declared_ones() {
          (`{README_BLESS}=1 cargo test --release --test docs readme_parameter_tables`) and review the diff"
     );
 }
-/// docs/developing.md shows the step list as `step::describe` prints it.
+/// docs/developing.md shows the step list as `step::describe` prints it; with
+/// the README's bless variable set, the test writes it there (so a new pass
+/// needs no hand edit of the guide), otherwise it fails on a stale list.
 #[test]
 fn developing_md_shows_the_step_list() {
-    let doc =
-        std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/developing.md")).unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/developing.md");
+    let doc = std::fs::read_to_string(&path).unwrap();
     let start = doc.find("<!-- step-list -->\n```text\n").expect("the step-list marker")
         + "<!-- step-list -->\n```text\n".len();
     let end = doc[start..].find("```\n<!-- /step-list -->").expect("the end marker") + start;
-    assert_eq!(&doc[start..end], skinswarm::step::describe(), "update docs/developing.md's step list");
+    let want = skinswarm::step::describe();
+    if doc[start..end] != want && std::env::var(README_BLESS).is_ok_and(|v| v == "1") {
+        std::fs::write(&path, format!("{}{want}{}", &doc[..start], &doc[end..])).unwrap();
+        return;
+    }
+    assert_eq!(
+        &doc[start..end],
+        want,
+        "docs/developing.md's step list is stale: rerun with {README_BLESS}=1 (`{README_BLESS}=1 cargo test \
+         --release --test docs`) and review the diff"
+    );
 }
 
 /// Every pass of the step names a shader file and a CPU twin, and both are
