@@ -65,6 +65,26 @@ pub enum Hi {
     Closed(f32),
 }
 
+impl Lo {
+    /// The interval's opening bracket and the bound: `(` excluded, `[` included.
+    fn bracket(self) -> (&'static str, f32) {
+        match self {
+            Lo::Open(a) => ("(", a),
+            Lo::Closed(a) => ("[", a),
+        }
+    }
+}
+
+impl Hi {
+    /// The bound and the interval's closing bracket: `)` excluded, `]` included.
+    fn bracket(self) -> (&'static str, f32) {
+        match self {
+            Hi::Open(b) => (")", b),
+            Hi::Closed(b) => ("]", b),
+        }
+    }
+}
+
 /// A value outside its allowed range; the scenario layer adds the file (or flag).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Violation {
@@ -92,14 +112,7 @@ pub fn check_real(key: &str, v: f32, lo: Lo, hi: Hi) -> Checked {
     if v.is_finite() && ok_lo && ok_hi {
         return Ok(());
     }
-    let (l, a) = match lo {
-        Lo::Open(a) => ("(", a),
-        Lo::Closed(a) => ("[", a),
-    };
-    let (h, b) = match hi {
-        Hi::Open(b) => (")", b),
-        Hi::Closed(b) => ("]", b),
-    };
+    let ((l, a), (h, b)) = (lo.bracket(), hi.bracket());
     Err(Violation { key: key.into(), value: v.to_string(), allowed: format!("a finite number in {l}{a}, {b}{h}") })
 }
 
@@ -250,14 +263,7 @@ pub fn bound_text(text: &str, value: f64) -> String {
 pub fn real_text(lo: Lo, lo_text: &str, hi: Hi, hi_text: &str) -> String {
     // Through the f32's own shortest form, so that 0.1 shows as 0.1.
     let num = |v: f32| v.to_string().parse::<f64>().unwrap_or(v as f64);
-    let (l, a) = match lo {
-        Lo::Open(a) => ("(", a),
-        Lo::Closed(a) => ("[", a),
-    };
-    let (h, b) = match hi {
-        Hi::Open(b) => (")", b),
-        Hi::Closed(b) => ("]", b),
-    };
+    let ((l, a), (h, b)) = (lo.bracket(), hi.bracket());
     format!("{l}{}, {}{h}", bound_text(lo_text, num(a)), bound_text(hi_text, num(b)))
 }
 
