@@ -102,7 +102,8 @@ fn twin_fns(text: &str) -> Vec<String> {
         .filter_map(|l| l.strip_prefix("pub fn "))
         .filter_map(|l| l.split_once('('))
         .filter(|(_, args)| args.replace(' ', "").starts_with("s:&mut") && args.contains("CpuStep"))
-        .map(|(name, _)| name.trim().to_string())
+        // `NAME` or `NAME<V: Model>` (a twin generic over the dimension).
+        .map(|(name, _)| name.split('<').next().unwrap_or(name).trim().to_string())
         .collect()
 }
 

@@ -8,21 +8,22 @@ use crate::cpu::reduce_threats::cluster::{cluster_centre, ClusterSums, MAX_CLUST
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::model::radial_unit;
 use crate::params::{Analysis, ResponseParams};
+use crate::space::Vector;
 
 /// One front of the threat analysis: the barrier arc it gets. The single
 /// analysis has one (all perceived threats); the clustered one one per cluster.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Front {
+pub struct Front<V: Vector = Vec2> {
     /// Perceived threats of the front.
     pub n_p: u32,
     /// Their centre.
-    pub p_c: Vec2,
+    pub p_c: V,
     /// Their concentration `kappa`.
     pub kappa: f32,
     /// The front's intensity `I`.
     pub i_threat: f32,
     /// Unit direction from `q_d` toward the centre.
-    pub d_threat: Vec2,
+    pub d_threat: V,
     /// `sigma_repel` of its barrier units.
     pub sigma_repel: f32,
     /// `sigma_strength` of its barrier units.
@@ -33,11 +34,11 @@ pub struct Front {
 
 /// Result of the threat analysis of one step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ThreatAnalysis {
+pub struct ThreatAnalysis<V: Vector = Vec2> {
     /// `N_p`: threats perceived by at least one alerted defense agent.
     pub n_p: u32,
     /// `p_c`: mean position of the perceived threats (zero when `N_p = 0`).
-    pub p_c: Vec2,
+    pub p_c: V,
     /// `mu_d`: mean distance of perceived threats to `p_c`.
     pub mu_d: f32,
     /// `sigma_d`: standard deviation of those distances.
@@ -57,7 +58,7 @@ pub struct ThreatAnalysis {
     /// Whether the barrier is formed this step (`rho_perception > theta_barrier` and `N_p > 0`).
     pub barrier_active: bool,
     /// `d_threat`: unit vector from `q_d` toward `p_c` (zero when they coincide).
-    pub d_threat: Vec2,
+    pub d_threat: V,
     /// Number of barrier units to select: `ceil(beta_barrier * alerted outer agents)`, 0 when inactive.
     pub n_barrier: u32,
     /// Alerted outer agents (the barrier's candidates).
@@ -69,11 +70,11 @@ pub struct ThreatAnalysis {
     /// threat), the clusters in the clustered one.
     pub n_fronts: u32,
     /// The fronts; the barrier units of front `k` have `barrier = k + 1`.
-    pub fronts: [Front; MAX_CLUSTERS],
+    pub fronts: [Front<V>; MAX_CLUSTERS],
 }
 
 /// Centre of the perceived threats, `None` when there are none.
-pub fn centroid(s: &ThreatSums) -> Option<Vec2> {
+pub fn centroid<V: Vector>(s: &ThreatSums<V>) -> Option<V> {
     (s.n_perceived > 0).then(|| s.sum_pos / s.n_perceived as f32)
 }
 
@@ -97,14 +98,14 @@ fn intensity(n: u32, kappa: f32, r: &ResponseParams) -> f32 {
 /// The threat analysis of the scenario's `response.analysis`: the paper's
 /// ([`analyse_threats`]), split into the clusters' fronts when clustered
 /// ([`split_fronts`]).
-pub fn analyse(
-    s: &ThreatSums,
+pub fn analyse<V: Vector>(
+    s: &ThreatSums<V>,
     spread: &SpreadSums,
-    clusters: &ClusterSums,
+    clusters: &ClusterSums<V>,
     n_defense: usize,
-    q_d: Vec2,
+    q_d: V,
     r: &ResponseParams,
-) -> ThreatAnalysis {
+) -> ThreatAnalysis<V> {
     let mut an = analyse_threats(s, spread, n_defense, q_d, r);
     if r.analysis == Analysis::Clustered {
         split_fronts(&mut an, clusters, q_d, r);
@@ -122,7 +123,7 @@ pub fn analyse(
 /// concentrated as its fronts, not as its pooled centroid), which sets
 /// `beta_barrier` and so `n_barrier`; the units are shared among the fronts in
 /// proportion to `I_k` (largest remainders, ties to the lower front).
-pub fn split_fronts(an: &mut ThreatAnalysis, c: &ClusterSums, q_d: Vec2, r: &ResponseParams) {
+pub fn split_fronts<V: Vector>(an: &mut ThreatAnalysis<V>, c: &ClusterSums<V>, q_d: V, r: &ResponseParams) {
     let n = c.clusters.n as usize;
     if n < 2 {
         return;
@@ -198,17 +199,17 @@ pub fn apportion(n: u32, weights: &[f64], counts: &[u32]) -> Vec<u32> {
 /// The paper's threat analysis (MODEL.md 3.2-3.3, `response.analysis =
 /// "single"`): `kappa_p`, `I_threat`, the three adaptive parameters, and the
 /// barrier decision; one front.
-pub fn analyse_threats(
-    s: &ThreatSums,
+pub fn analyse_threats<V: Vector>(
+    s: &ThreatSums<V>,
     spread: &SpreadSums,
     n_defense: usize,
-    q_d: Vec2,
+    q_d: V,
     r: &ResponseParams,
-) -> ThreatAnalysis {
+) -> ThreatAnalysis<V> {
     let n_p = s.n_perceived;
     let rho_perception = if n_defense > 0 { s.n_alerted as f32 / n_defense as f32 } else { 0.0 };
     let (p_c, mu_d, sigma_d, kappa) = match centroid(s) {
-        None => (Vec2::ZERO, 0.0, 0.0, 0.0),
+        None => (V::ZERO, 0.0, 0.0, 0.0),
         Some(p_c) => {
             let (mu, sigma, kappa) = concentration(n_p, spread.sum_dist, spread.sum_dist2, r.n_sat);
             (p_c, mu, sigma, kappa)
@@ -219,7 +220,7 @@ pub fn analyse_threats(
     let beta_barrier = r.beta_barrier_base + r.k_barrier * i_threat;
     let sigma_strength = r.sigma_strength_base + r.k_strength * i_threat;
     let barrier_active = rho_perception > r.theta_barrier && n_p > 0;
-    let d_threat = if n_p > 0 { radial_unit(p_c, q_d) } else { Vec2::ZERO };
+    let d_threat = if n_p > 0 { radial_unit(p_c, q_d) } else { V::ZERO };
     let n_barrier = if barrier_active { barrier_units(beta_barrier, s.n_alerted_outer) } else { 0 };
     let mut fronts = [Front::default(); MAX_CLUSTERS];
     fronts[0] = Front { n_p, p_c, kappa, i_threat, d_threat, sigma_repel, sigma_strength, n_barrier };

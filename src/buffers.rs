@@ -26,8 +26,14 @@
 
 use crate::codec::{Reader, Truncated, Writer};
 
-/// The vector type of the state and of the step's vector buffers (2-D here).
-pub type Vector = glam::Vec2;
+use crate::space::Vector;
+
+/// The table's vector token `V` where a consumer is not generic over the
+/// dimension: the kinds, names and flags of the rows do not depend on it (a
+/// vector row is [`ElemKind::Vector`] in every dimension), so the ids' generator
+/// reads them at this representative. Sizes are per dimension
+/// ([`ElemKind::bytes`]).
+type V = glam::Vec2;
 
 /// How many elements a per-agent buffer holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -54,16 +60,17 @@ pub enum Section {
 pub enum ElemKind {
     /// Integers and flags (`u32`).
     U32,
-    /// Vectors ([`Vector`], `f32` components).
+    /// Vectors of the dimension ([`Vector`], `f32` components).
     Vector,
 }
 
 impl ElemKind {
-    /// Bytes of one element.
-    pub const fn bytes(self) -> usize {
+    /// Bytes of one element in the space of vector `W` (a `Vec2` is 8 bytes,
+    /// a `Vec3A` 16: the stride of WGSL's `vec3<f32>` in a storage array).
+    pub const fn bytes<W: Vector>(self) -> usize {
         match self {
             ElemKind::U32 => std::mem::size_of::<u32>(),
-            ElemKind::Vector => std::mem::size_of::<Vector>(),
+            ElemKind::Vector => std::mem::size_of::<W>(),
         }
     }
 }
@@ -89,13 +96,29 @@ impl Element for u32 {
     }
 }
 
-impl Element for Vector {
+/// 2-D vectors: a length, then x, y bits.
+impl Element for glam::Vec2 {
     const KIND: ElemKind = ElemKind::Vector;
     fn put(w: &mut Writer, v: &[Self]) {
         w.vec2s(v);
     }
     fn get(r: &mut Reader<'_>) -> Result<Vec<Self>, Truncated> {
         r.vec2s()
+    }
+}
+
+/// 3-D vectors: a length, then x, y, z bits (not the padding lane).
+impl Element for glam::Vec3A {
+    const KIND: ElemKind = ElemKind::Vector;
+    fn put(w: &mut Writer, v: &[Self]) {
+        w.u64(v.len() as u64);
+        for p in v {
+            (w.f32(p.x), w.f32(p.y), w.f32(p.z));
+        }
+    }
+    fn get(r: &mut Reader<'_>) -> Result<Vec<Self>, Truncated> {
+        let n = r.len(12)?;
+        (0..n).map(|_| Ok(glam::Vec3A::new(r.f32()?, r.f32()?, r.f32()?))).collect()
     }
 }
 
@@ -109,9 +132,9 @@ macro_rules! step_buffers {
         $consumer! {
             state {
                 /// Positions.
-                Pos pos: Vector = |_| Vector::ZERO, checkpoint, traced;
+                Pos pos: V = |_| V::ZERO, checkpoint, traced;
                 /// Velocities.
-                Vel vel: Vector = |_| Vector::ZERO, checkpoint, traced;
+                Vel vel: V = |_| V::ZERO, checkpoint, traced;
                 /// Defense class 0..3, or `THREAT_CLASS` plus the threat group for
                 /// threat agents (`class` is reserved in WGSL).
                 Class class ["agent_class"]: u32 = |_| 0, checkpoint;
@@ -128,7 +151,7 @@ macro_rules! step_buffers {
                 /// Detection flags of the step.
                 Sensed sensed: u32 [Agents] = 0, traced;
                 /// Total force of the step.
-                Force force: Vector [Agents] = Vector::ZERO, traced;
+                Force force: V [Agents] = V::ZERO, traced;
                 /// The clustered analysis: each agent's azimuth bin, then cluster
                 /// (the CPU backend allocates it for the clustered analysis only).
                 FrontOf front_of: u32 [Agents] = 0, clustered;
@@ -139,7 +162,7 @@ macro_rules! step_buffers {
                 /// Each barrier unit's pushed threat (`target` is a builtin of its module).
                 Target target ["target_id"]: u32 [Defense] = NO_TARGET, traced;
                 /// Each barrier unit's push.
-                Push push: Vector [Defense] = Vector::ZERO, traced;
+                Push push: V [Defense] = V::ZERO, traced;
             }
             gpu {
                 /// `P`: the members' constants.
@@ -165,7 +188,7 @@ macro_rules! step_buffers {
                 /// Sensed defenders per grid bucket, then per coarse bucket (propagate's early exits).
                 Flagged flagged: Size::CellsAndCoarse;
                 /// Gather target of the renumbering (the widest agent array).
-                Scratch scratch: Size::Agents(AgentArray::WIDEST);
+                Scratch scratch: Size::Agents(AgentArray::widest::<V>());
                 /// The grid's entries in bucket order.
                 Entries entries: Size::Agents(std::mem::size_of::<GridEntry>());
                 /// The summation trees' partial sums.
@@ -179,11 +202,11 @@ macro_rules! step_buffers {
                 /// The front lanes' candidates (per member and lane).
                 LaneCount lane_count: Size::Members(4 * MAX_CLUSTERS);
                 /// The centre of the perceived threats.
-                Centroid centroid: Size::Members(std::mem::size_of::<Vector>());
+                Centroid centroid: Size::Members(std::mem::size_of::<V>());
                 /// The clustered analysis: the histogram of azimuth bins, then each bin's cluster.
                 Azimuths azimuths: Size::Members(4 * 2 * CLUSTER_BINS);
                 /// The clustered analysis: each cluster's centre (per member and lane).
-                FrontCentre front_centre: Size::Members(std::mem::size_of::<Vector>() * MAX_CLUSTERS);
+                FrontCentre front_centre: Size::Members(std::mem::size_of::<V>() * MAX_CLUSTERS);
                 /// The next selection round's histogram dispatch (0 workgroups once every member is done).
                 SelectArgs select_args: Size::Indirect;
                 /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.
@@ -326,15 +349,17 @@ macro_rules! buffer_ids {
             /// Every agent array, in the table's (and the checkpoint's) order.
             pub const ALL: &'static [AgentArray] = &[$(AgentArray::$v1,)*];
 
-            /// Bytes per agent of all the arrays together.
-            pub const BYTES_PER_AGENT: usize = 0 $(+ std::mem::size_of::<$t1>())*;
+            /// Bytes per agent of all the arrays together, in the space of `W`.
+            pub const fn bytes_per_agent<W: Vector>() -> usize {
+                0 $(+ <$t1 as Element>::KIND.bytes::<W>())*
+            }
 
-            /// Bytes per agent of the widest array.
-            pub const WIDEST: usize = {
+            /// Bytes per agent of the widest array, in the space of `W`.
+            pub const fn widest<W: Vector>() -> usize {
                 let mut w = 0;
-                $(if std::mem::size_of::<$t1>() > w { w = std::mem::size_of::<$t1>(); })*
+                $(if <$t1 as Element>::KIND.bytes::<W>() > w { w = <$t1 as Element>::KIND.bytes::<W>(); })*
                 w
-            };
+            }
 
             /// The buffer it is.
             pub const fn buf(self) -> Buf {
@@ -355,9 +380,9 @@ macro_rules! buffer_ids {
                 }
             }
 
-            /// Bytes per agent.
-            pub const fn bytes(self) -> usize {
-                self.kind().bytes()
+            /// Bytes per agent in the space of `W`.
+            pub const fn bytes<W: Vector>(self) -> usize {
+                self.kind().bytes::<W>()
             }
 
             /// Whether a checkpoint stores it.
@@ -399,16 +424,19 @@ mod tests {
     fn the_agent_state_is_the_state_section() {
         let names: Vec<&str> = AgentArray::ALL.iter().map(|a| a.name()).collect();
         assert_eq!(names, ["pos", "vel", "class", "alert", "barrier", "orig_id"]);
-        // Two vectors and four integers of 4 bytes.
-        assert_eq!(AgentArray::BYTES_PER_AGENT, 2 * 8 + 4 * 4);
-        assert_eq!(AgentArray::WIDEST, 8);
+        // Two vectors and four integers of 4 bytes: a 2-D vector is 8 bytes,
+        // a 3-D one 16 (`Vec3A`, WGSL's `vec3<f32>` stride).
+        assert_eq!(AgentArray::bytes_per_agent::<glam::Vec2>(), 2 * 8 + 4 * 4);
+        assert_eq!(AgentArray::widest::<glam::Vec2>(), 8);
+        assert_eq!(AgentArray::bytes_per_agent::<glam::Vec3A>(), 2 * 16 + 4 * 4);
+        assert_eq!(AgentArray::widest::<glam::Vec3A>(), 16);
         assert!(AgentArray::ALL.iter().all(|a| a.buf().kind() == Some(a.kind())));
     }
 
     #[test]
     fn the_guide_shows_a_row_of_the_table() {
         // docs/developing.md, "Buffers, declared once", quotes this row.
-        let row = "Force force: Vector [Agents] = Vector::ZERO, traced;";
+        let row = "Force force: V [Agents] = V::ZERO, traced;";
         assert!(include_str!("buffers.rs").lines().any(|l| l.trim() == row));
         assert!(include_str!("../docs/developing.md").lines().any(|l| l.trim() == row), "update docs/developing.md");
     }

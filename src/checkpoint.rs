@@ -84,7 +84,7 @@ pub fn scenario_identity(sc: &Scenario) -> (String, u64) {
 impl Checkpoint {
     /// The file's bytes.
     pub fn encode(&self) -> Vec<u8> {
-        let per_agent = crate::state::AgentArray::BYTES_PER_AGENT;
+        let per_agent = crate::state::AgentArray::bytes_per_agent::<glam::Vec2>();
         let mut w = Writer(Vec::with_capacity(64 + self.agents.len() * per_agent + self.rows.len() * 80));
         w.0.extend_from_slice(MAGIC);
         w.u32(VERSION);

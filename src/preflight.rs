@@ -28,7 +28,9 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::buffers::{Buf, Extent, Section, Vector};
+use glam::Vec2;
+
+use crate::buffers::{Buf, Extent, Section};
 use crate::cpu::barrier::BarrierOut;
 use crate::cpu::build_grid::{Grid, GridEntry};
 use crate::cpu::reduce_threats::tree_levels;
@@ -53,7 +55,7 @@ pub fn enabled() -> bool {
 }
 
 /// Bytes of the agent arrays per agent (the buffer table's state rows).
-const AGENT_BYTES: u64 = AgentArray::BYTES_PER_AGENT as u64;
+const AGENT_BYTES: u64 = AgentArray::bytes_per_agent::<Vec2>() as u64;
 
 /// Bytes per agent of a snapshot while it is written: the CSV text (at most
 /// about 64 bytes a row, the capacity `output::snapshot_csv` reserves) and
@@ -94,7 +96,7 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
         // buffers of f32) per defender.
         let table = member_bytes(sc, n, d);
         let own =
-            (2 * size_of::<Vector>() + AgentArray::WIDEST) as u64 * n + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
+            (2 * size_of::<Vec2>() + AgentArray::widest::<Vec2>()) as u64 * n + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
         let step = table + own;
         let snapshots = if sc.output.snapshots.is_empty() { 0 } else { SNAPSHOT_BYTES * n };
         total += agents + grid + step + snapshots;
@@ -111,7 +113,7 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
 fn member_bytes(sc: &Scenario, n: u64, d: u64) -> u64 {
     let rows = Buf::ALL.iter().filter(|b| b.section() == Section::Member && (!b.clustered_only() || sc.clustered()));
     rows.filter_map(|b| Some((b.kind()?, b.extent()?)))
-        .map(|(kind, extent)| kind.bytes() as u64 * if extent == Extent::Defense { d } else { n })
+        .map(|(kind, extent)| kind.bytes::<Vec2>() as u64 * if extent == Extent::Defense { d } else { n })
         .sum()
 }
 

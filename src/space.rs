@@ -50,6 +50,8 @@ pub trait Vector:
     fn component(self, i: usize) -> f32;
     /// Whether every component is finite.
     fn is_finite(self) -> bool;
+    /// `f` applied component by component to `self` and `other`.
+    fn zip_map(self, other: Self, f: impl Fn(f32, f32) -> f32) -> Self;
 }
 
 /// Implements [`Vector`] by glam's own methods, so that a generic formula
@@ -82,6 +84,14 @@ macro_rules! glam_vector {
             #[inline]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
+            }
+            #[inline]
+            fn zip_map(self, other: Self, f: impl Fn(f32, f32) -> f32) -> Self {
+                let mut out = self;
+                for i in 0..$dim {
+                    out[i] = f(self[i], other[i]);
+                }
+                out
             }
         }
     };

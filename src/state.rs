@@ -6,8 +6,9 @@
 
 use glam::Vec2;
 
+pub use crate::buffers::AgentArray;
 use crate::buffers::{has_flag, step_buffers, Element};
-pub use crate::buffers::{AgentArray, Vector};
+use crate::space::Vector;
 use crate::codec::{Reader, Truncated, Writer};
 use crate::params::{ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::rng::{uniform01, Purpose};
@@ -26,9 +27,10 @@ macro_rules! agent_arrays {
         state { $( $(#[$doc:meta])* $var:ident $name:ident $([$($alias:literal),+])? : $t:ty = $init:expr $(, $flag:ident)* ; )* }
         $($rest:tt)*
     ) => {
-        /// Agent state (structure of arrays).
+        /// Agent state (structure of arrays), in the space of vector `V` (2-D:
+        /// `Vec2`, the only instance the runners build so far).
         #[derive(Clone, Debug, PartialEq)]
-        pub struct Agents {
+        pub struct Agents<V: Vector + Element = Vec2> {
             /// Number of defense agents (ids `0..n_defense` in one simulation; in an
             /// ensemble, the total of the members, each member's own first).
             pub n_defense: usize,
@@ -37,17 +39,17 @@ macro_rules! agent_arrays {
 
         /// One member's agents as mutable slices of the shared arrays, indexed by the
         /// member's own ids (`0..len`, defense first).
-        pub struct AgentSlices<'a> {
+        pub struct AgentSlices<'a, V: Vector + Element = Vec2> {
             /// Defense agents (ids `0..n_defense`).
             pub n_defense: usize,
             $($(#[$doc])* pub $name: &'a mut [$t],)*
         }
 
-        impl Agents {
+        impl<V: Vector + Element> Agents<V> {
             /// `n` agents, the first `n_defense` of them defense, every array at
             /// the table's initial value (at rest, no alerts, class 0, each its
             /// own id); a test sets what it needs with `Agents { pos, ..filled }`.
-            pub fn filled(n: usize, n_defense: usize) -> Agents {
+            pub fn filled(n: usize, n_defense: usize) -> Self {
                 Agents { n_defense, $($name: (0..n).map($init).collect(),)* }
             }
 
@@ -76,7 +78,7 @@ macro_rules! agent_arrays {
             /// Reads what [`Agents::encode_arrays`] wrote: the arrays must have
             /// one length, at least `n_defense`; those not checkpointed start at
             /// their initial value.
-            pub fn decode_arrays(r: &mut Reader<'_>, n_defense: usize) -> Result<Agents, Truncated> {
+            pub fn decode_arrays(r: &mut Reader<'_>, n_defense: usize) -> Result<Self, Truncated> {
                 let mut n: Option<usize> = None;
                 $(let $name: Vec<$t> = if has_flag!(checkpoint [$($flag)*]) {
                     let v = <$t as Element>::get(r)?;
@@ -99,7 +101,7 @@ macro_rules! agent_arrays {
 
             /// The members' agents back to back in one set of arrays, and where each
             /// member lies. Ids (`orig_id`) stay each member's own.
-            pub fn concat(parts: &[Agents]) -> (Agents, Vec<MemberRange>) {
+            pub fn concat(parts: &[Self]) -> (Self, Vec<MemberRange>) {
                 let n: usize = parts.iter().map(Agents::len).sum();
                 let mut all = Agents {
                     n_defense: parts.iter().map(|p| p.n_defense).sum(),
@@ -114,19 +116,19 @@ macro_rules! agent_arrays {
             }
 
             /// A copy of one member's agents (as if it ran alone).
-            pub fn member(&self, r: &MemberRange) -> Agents {
+            pub fn member(&self, r: &MemberRange) -> Self {
                 let s = r.start..r.start + r.len;
                 Agents { n_defense: r.n_defense, $($name: self.$name[s.clone()].to_vec(),)* }
             }
 
             /// All agents as one member's mutable slices (a single simulation).
-            pub fn as_slices(&mut self) -> AgentSlices<'_> {
+            pub fn as_slices(&mut self) -> AgentSlices<'_, V> {
                 AgentSlices { n_defense: self.n_defense, $($name: &mut self.$name,)* }
             }
 
             /// Mutable views of the members' agents (`ranges` back to back from 0, as
             /// made by [`Agents::concat`]).
-            pub fn split_members(&mut self, ranges: &[MemberRange]) -> Vec<AgentSlices<'_>> {
+            pub fn split_members(&mut self, ranges: &[MemberRange]) -> Vec<AgentSlices<'_, V>> {
                 fn take<'a, T>(v: &mut &'a mut [T], n: usize) -> &'a mut [T] {
                     let (head, tail) = std::mem::take(v).split_at_mut(n);
                     *v = tail;
@@ -141,7 +143,7 @@ macro_rules! agent_arrays {
             }
         }
 
-        impl AgentSlices<'_> {
+        impl<V: Vector + Element> AgentSlices<'_, V> {
             /// The member's array `a` as bytes.
             pub fn bytes(&self, a: AgentArray) -> &[u8] {
                 match a {
@@ -157,7 +159,7 @@ step_buffers!(agent_arrays);
 /// The per-agent arrays of [`Agents`], in the table's order.
 pub const AGENT_ARRAYS: &[AgentArray] = AgentArray::ALL;
 
-impl Agents {
+impl<V: Vector + Element> Agents<V> {
     /// Total number of agents.
     pub fn len(&self) -> usize {
         self.pos.len()
@@ -191,7 +193,7 @@ impl MemberRange {
     }
 }
 
-impl AgentSlices<'_> {
+impl<V: Vector + Element> AgentSlices<'_, V> {
     /// Agents of the member.
     pub fn len(&self) -> usize {
         self.pos.len()
@@ -208,11 +210,11 @@ impl AgentSlices<'_> {
 
 /// One threat group's virtual leader.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ThreatLeader {
+pub struct ThreatLeader<V: Vector = Vec2> {
     /// Position `q_r`.
-    pub q: Vec2,
+    pub q: V,
     /// Velocity `p_r`.
-    pub p: Vec2,
+    pub p: V,
     /// Index of the waypoint the leader is heading for.
     pub next_waypoint: usize,
     /// Steps the leader still holds at its first waypoint before it starts
@@ -222,17 +224,27 @@ pub struct ThreatLeader {
 
 /// The virtual leaders: the defense's and one per threat group.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Leaders {
+pub struct Leaders<V: Vector = Vec2> {
     /// Defense leader position `q_d`.
-    pub q_d: Vec2,
+    pub q_d: V,
     /// Defense leader velocity `p_d`.
-    pub p_d: Vec2,
+    pub p_d: V,
     /// The threat groups' leaders (the first `n_groups` are used).
-    pub threat: [ThreatLeader; MAX_THREAT_GROUPS],
+    pub threat: [ThreatLeader<V>; MAX_THREAT_GROUPS],
     /// Number of threat groups.
     pub n_groups: usize,
 }
 
+impl<V: Vector> Leaders<V> {
+    /// The used threat leaders.
+    pub fn threats(&self) -> &[ThreatLeader<V>] {
+        &self.threat[..self.n_groups]
+    }
+}
+
+/// The leaders' paths are the scenario's planar points (waypoints, the
+/// defense leader's position and velocity): 2-D until the scenario carries
+/// its dimension.
 impl Leaders {
     /// Leaders at the start of a run.
     pub fn initial(sc: &Scenario) -> Self {
@@ -250,11 +262,6 @@ impl Leaders {
             threat,
             n_groups: groups.len(),
         }
-    }
-
-    /// The used threat leaders.
-    pub fn threats(&self) -> &[ThreatLeader] {
-        &self.threat[..self.n_groups]
     }
 
     /// Advances the leaders by one step `dt`: the defense leader moves at

@@ -2,13 +2,14 @@
 //! each backend when asked, so that `skinswarm verify` and the equivalence
 //! tests can compare the CPU twin and the GPU pass by pass and buffer by buffer.
 
-use glam::Vec2;
+use glam::{Vec2, Vec3A};
 
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::ElemKind;
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
+use crate::space::Vector;
 
 /// The content of one traced buffer.
 #[derive(Clone, Debug, PartialEq)]
@@ -17,16 +18,27 @@ pub enum TraceData {
     U32(Vec<u32>),
     /// Vectors (forces, positions): compared with a tolerance.
     Vec2(Vec<Vec2>),
+    /// Vectors of a 3-D space, compared as [`TraceData::Vec2`].
+    Vec3(Vec<Vec3A>),
     /// Named scalars (reduction results, analysis): compared with a tolerance.
     Scalars(Vec<(&'static str, f64)>),
 }
 
 impl TraceData {
-    /// A buffer's elements of kind `kind`, from their bytes.
-    pub fn of(kind: ElemKind, bytes: &[u8]) -> TraceData {
+    /// A buffer's elements of kind `kind`, from their bytes, in the space of `V`.
+    pub fn of<V: Vector + bytemuck::Pod>(kind: ElemKind, bytes: &[u8]) -> TraceData {
         match kind {
             ElemKind::U32 => TraceData::U32(bytemuck::pod_collect_to_vec(bytes)),
-            ElemKind::Vector => TraceData::Vec2(bytemuck::pod_collect_to_vec(bytes)),
+            ElemKind::Vector => TraceData::vectors::<V>(&bytemuck::pod_collect_to_vec(bytes)),
+        }
+    }
+
+    /// Vectors of the space of `V` (2-D: [`TraceData::Vec2`], 3-D: [`TraceData::Vec3`]).
+    pub fn vectors<V: Vector>(v: &[V]) -> TraceData {
+        let c = |p: &V, i: usize| if i < V::DIM { p.component(i) } else { 0.0 };
+        match V::DIM {
+            2 => TraceData::Vec2(v.iter().map(|p| Vec2::new(c(p, 0), c(p, 1))).collect()),
+            _ => TraceData::Vec3(v.iter().map(|p| Vec3A::new(c(p, 0), c(p, 1), c(p, 2))).collect()),
         }
     }
 }
@@ -93,6 +105,14 @@ pub fn diff(a: &TraceData, b: &TraceData, floor: f64) -> Option<Diff> {
             for (p, q) in x.iter().zip(y) {
                 float(p.x as f64, q.x as f64);
                 float(p.y as f64, q.y as f64);
+            }
+        }
+        (TraceData::Vec3(x), TraceData::Vec3(y)) if x.len() == y.len() => {
+            d.len = x.len();
+            for (p, q) in x.iter().zip(y) {
+                for i in 0..3 {
+                    float(p[i] as f64, q[i] as f64);
+                }
             }
         }
         (TraceData::Scalars(x), TraceData::Scalars(y)) if x.len() == y.len() => {

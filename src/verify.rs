@@ -47,6 +47,7 @@ fn scale_of(d: &TraceData) -> f64 {
     match d {
         TraceData::U32(_) => 1.0,
         TraceData::Vec2(v) => v.iter().map(|p| p.abs().max_element() as f64).fold(0.0, f64::max),
+        TraceData::Vec3(v) => v.iter().map(|p| p.abs().max_element() as f64).fold(0.0, f64::max),
         TraceData::Scalars(v) => v.iter().map(|(_, x)| x.abs()).fold(0.0, f64::max),
     }
 }

@@ -11,7 +11,7 @@ use std::path::Path;
 use approx::assert_relative_eq;
 use glam::Vec2;
 use skinswarm::analysis::{analyse, analyse_threats, apportion, ThreatAnalysis};
-use skinswarm::cpu::reduce_threats::cluster::{reduce_clusters, ClusterSums};
+use skinswarm::cpu::reduce_threats::cluster::{azimuth_clusters, cluster_sums, ClusterSums};
 use skinswarm::cpu::reduce_threats::{reduce_spread, reduce_threats, SpreadSums, ThreatSums};
 use skinswarm::cpu::select_barrier::select_barrier;
 use skinswarm::cpu::CpuSim;
@@ -50,7 +50,8 @@ fn reductions(pts: &[Vec2], n_def: usize) -> (ThreatSums, SpreadSums, ClusterSum
     let p_c = sums.sum_pos / sums.n_perceived as f32;
     let spread = reduce_spread(&pos, &sensed, n_def, p_c, &mut scratch);
     let mut of = Vec::new();
-    let c = reduce_clusters(&pos, &sensed, n_def, Vec2::ZERO, 2, 4, &mut of, &mut scratch);
+    let clusters = azimuth_clusters(&pos, &sensed, n_def, Vec2::ZERO, (2, 4), &mut of);
+    let c = cluster_sums(&pos, &of, clusters, &mut scratch, &mut Vec::new());
     (sums, spread, c)
 }
 

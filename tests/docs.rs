@@ -174,7 +174,11 @@ fn the_guide_names_the_places_of_a_pass() {
         assert!(root.join(shader[0].replace("<pass>", p.shader)).exists(), "pass {}: no shader", p.name);
         let has_twin = twin.iter().any(|f| {
             let path = root.join(f.replace("<pass>", p.name));
-            std::fs::read_to_string(path).is_ok_and(|t| t.contains(&format!("pub fn {}(s: &mut CpuStep", p.name)))
+            std::fs::read_to_string(path).is_ok_and(|t| {
+                // A twin is generic over the space (`<V: Model>`), or planar only.
+                let generic = format!("pub fn {}<V: Model>(s: &mut CpuStep", p.name);
+                t.contains(&generic) || t.contains(&format!("pub fn {}(s: &mut CpuStep", p.name))
+            })
         });
         assert!(has_twin, "pass {}: its twin is in none of {twin:?}", p.name);
         assert!(step_rs.contains(&format!("name: \"{}\"", p.name)), "pass {}: no entry in {}", p.name, entry[0]);

@@ -15,6 +15,7 @@ pub mod barrier;
 pub mod build_grid;
 pub mod contact;
 pub mod detect;
+pub mod dimension;
 pub mod integrate;
 pub mod olfati_saber;
 pub mod passes;
@@ -342,8 +343,8 @@ fn trace_pass(p: &Pass, s: &mut CpuStep<'_, '_>) {
             Out::Buf(b, e) => {
                 // Every traced buffer has bytes and an element type (checked when compiling).
                 if let (Some(bytes), Some(kind)) = (s.buffer_bytes(b), b.kind()) {
-                    let bytes = &bytes[..len(e, bytes.len() / kind.bytes()) * kind.bytes()];
-                    let data = TraceData::of(kind, bytes);
+                    let bytes = &bytes[..len(e, bytes.len() / kind.bytes::<Vec2>()) * kind.bytes::<Vec2>()];
+                    let data = TraceData::of::<Vec2>(kind, bytes);
                     record(&mut s.trace.as_deref_mut(), p.name, b.name(), || data);
                 }
             }

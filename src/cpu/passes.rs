@@ -7,10 +7,11 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::analysis::{centroid, ThreatAnalysis};
-use crate::buffers::{has_flag, step_buffers, Buf, Extent, Vector};
+use crate::buffers::{has_flag, step_buffers, Buf, Extent};
 use crate::cpu::barrier::{BarrierOut, NO_TARGET};
 use crate::cpu::build_grid::{build_grid_with, reorder_agents, Grid, PAR_CHUNK};
-use crate::cpu::reduce_threats::cluster::{reduce_clusters, ClusterSums};
+use crate::cpu::dimension::Model;
+use crate::cpu::reduce_threats::cluster::{cluster_sums, ClusterSums};
 use crate::cpu::reduce_threats::{reduce_spread, SpreadSums, ThreatSums};
 use crate::cpu::view::View;
 use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};
@@ -30,22 +31,25 @@ macro_rules! member_buffers {
         member { $( $(#[$d2:meta])* $v2:ident $n2:ident $([$($a2:literal),+])? : $t2:ty [$e2:ident] = $i2:expr $(, $f2:ident)* ; )* }
         gpu { $($gpu:tt)* }
     ) => {
-        /// The step's buffers of one member (besides its agents), allocated once.
-        pub struct MemberBuffers {
+        /// The step's buffers of one member (besides its agents), allocated
+        /// once, in the space of vector `V`.
+        pub struct MemberBuffers<V: Model = Vec2> {
             /// The neighbour grid.
             pub grid: Grid,
             $($(#[$d2])* pub $n2: Vec<$t2>,)*
             /// The barrier pass's outputs per defense agent.
             pub barrier_out: Vec<BarrierOut>,
             /// Integration's new (position, velocity), written back after the pass.
-            new_state: Vec<(Vec2, Vec2)>,
-            /// The reductions' tree scratch.
-            reduce_scratch: Vec<Vec2>,
+            new_state: Vec<(V, V)>,
+            /// The reductions' tree scratch (vectors).
+            reduce_scratch: Vec<V>,
+            /// The reductions' tree scratch (pairs of scalars).
+            pair_scratch: Vec<Vec2>,
             /// The renumbering's scratch.
             reorder_scratch: Vec<u8>,
         }
 
-        impl MemberBuffers {
+        impl<V: Model> MemberBuffers<V> {
             /// The buffers of a member laid out as `range` (the rows flagged
             /// `clustered` only for the clustered analysis).
             pub fn new(sc: &Scenario, range: &MemberRange) -> Self {
@@ -58,14 +62,15 @@ macro_rules! member_buffers {
                     grid: Grid::with_coarse(range.len, sc.cell_size(), sc.coarse_cell_size()),
                     $($n2: vec![$i2; sized(Extent::$e2, has_flag!(clustered [$($f2)*]))],)*
                     barrier_out: vec![BarrierOut::default(); range.n_defense],
-                    new_state: vec![(Vec2::ZERO, Vec2::ZERO); range.len],
+                    new_state: vec![(V::ZERO, V::ZERO); range.len],
                     reduce_scratch: Vec::new(),
+                    pair_scratch: Vec::new(),
                     reorder_scratch: Vec::new(),
                 }
             }
         }
 
-        impl CpuStep<'_, '_> {
+        impl<V: Model> CpuStep<'_, '_, V> {
             /// The member's buffer `b` as bytes: a state array or a member
             /// buffer (`None` for the GPU's own buffers, which no pass traces).
             pub fn buffer_bytes(&self, b: Buf) -> Option<&[u8]> {
@@ -81,35 +86,35 @@ macro_rules! member_buffers {
 
 step_buffers!(member_buffers);
 
-/// One member's step as its passes see it.
-pub struct CpuStep<'s, 'a> {
+/// One member's step as its passes see it, in the space of vector `V`.
+pub struct CpuStep<'s, 'a, V: Model = Vec2> {
     /// The scenario.
     pub sc: &'s Scenario,
     /// The kernels' parameters (the WGSL `Params`).
     pub p: &'s GpuParams,
     /// The leaders (advanced by the last host stage).
-    pub leaders: &'s mut Leaders,
+    pub leaders: &'s mut Leaders<V>,
     /// The member's agents.
-    pub a: &'s mut AgentSlices<'a>,
+    pub a: &'s mut AgentSlices<'a, V>,
     /// The member's buffers.
-    pub b: &'s mut MemberBuffers,
+    pub b: &'s mut MemberBuffers<V>,
     /// The external force by original id, if one is set.
-    pub external: Option<&'s [Vec2]>,
+    pub external: Option<&'s [V]>,
     /// What decides which passes run.
     pub cond: Conditions,
     /// The trace, when the step is traced (the grid then keeps its hashed entries).
     pub trace: Option<&'s mut Trace>,
     /// The threat reduction's results.
-    pub sums: ThreatSums,
+    pub sums: ThreatSums<V>,
     /// The spread reduction's results.
     pub spread: SpreadSums,
     /// The clustered analysis' reductions (default in the single analysis).
-    pub clusters: ClusterSums,
+    pub clusters: ClusterSums<V>,
     /// The threat analysis.
-    pub analysis: ThreatAnalysis,
+    pub analysis: ThreatAnalysis<V>,
 }
 
-impl CpuStep<'_, '_> {
+impl<V: Model> CpuStep<'_, '_, V> {
     /// Records buffer `buffer` at trace point `point` of the running pass
     /// (its entry of [`crate::step::STEP`] declares the point,
     /// [`crate::step::Gpu::Point`]), when tracing; `data` is not called otherwise.
@@ -145,7 +150,7 @@ fn par_map<T: Send>(out: &mut [T], f: impl Fn(usize) -> T + Sync) {
 }
 
 /// Runs `f(i)` for every index and adds the result to `out[i]`, in parallel.
-fn par_add(out: &mut [Vec2], f: impl Fn(usize) -> Vec2 + Sync) {
+fn par_add<V: Model>(out: &mut [V], f: impl Fn(usize) -> V + Sync) {
     out.par_iter_mut().with_min_len(PAR_CHUNK).enumerate().for_each(|(i, o)| *o += f(i));
 }
 
@@ -185,7 +190,7 @@ pub fn propagate(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `reduce_threats`: the counts and sums of the threat analysis.
-pub fn reduce_threats(s: &mut CpuStep<'_, '_>) {
+pub fn reduce_threats<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let n_def = s.a.n_defense;
     let sums = crate::cpu::reduce_threats::reduce_threats(
         s.a.pos,
@@ -195,21 +200,21 @@ pub fn reduce_threats(s: &mut CpuStep<'_, '_>) {
         n_def,
         &mut s.b.reduce_scratch,
     );
-    let p_c = centroid(&sums).unwrap_or(Vec2::ZERO);
-    s.point("reduce_threats:centroid", "centroid", |_| TraceData::Vec2(vec![p_c]));
-    s.spread = reduce_spread(s.a.pos, &s.b.sensed, n_def, p_c, &mut s.b.reduce_scratch);
+    let p_c = centroid(&sums).unwrap_or(V::ZERO);
+    s.point("reduce_threats:centroid", "centroid", |_| TraceData::vectors(&[p_c]));
+    s.spread = reduce_spread(s.a.pos, &s.b.sensed, n_def, p_c, &mut s.b.pair_scratch);
     s.sums = sums;
     if s.p.analysis == 1 {
         let b = &mut *s.b;
         let (gap, max) = (s.p.cluster_gap, s.p.max_clusters);
-        s.clusters =
-            reduce_clusters(s.a.pos, &b.sensed, n_def, s.leaders.q_d, gap, max, &mut b.front_of, &mut b.reduce_scratch);
+        let clusters = V::front_clusters(s.a.pos, &b.sensed, n_def, s.leaders.q_d, (gap, max), &mut b.front_of);
+        s.clusters = cluster_sums(s.a.pos, &b.front_of, clusters, &mut b.reduce_scratch, &mut b.pair_scratch);
         s.point("reduce_threats:assign", "front_of", |s| TraceData::U32(s.b.front_of.clone()));
     }
 }
 
 /// `select_barrier`: the barrier units of the step.
-pub fn select_barrier(s: &mut CpuStep<'_, '_>) {
+pub fn select_barrier<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let n_def = s.a.n_defense;
     select_barrier::select_barrier(
         &mut s.a.barrier[..n_def],
@@ -230,7 +235,7 @@ pub fn alpha(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `skin`: the skin force, added.
-pub fn skin(s: &mut CpuStep<'_, '_>) {
+pub fn skin<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     par_add(&mut s.b.force[..s.a.n_defense], |i| skin::skin(i, &view));
 }
@@ -270,7 +275,7 @@ pub fn contact(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `integrate`: the new velocities and positions.
-pub fn integrate(s: &mut CpuStep<'_, '_>) {
+pub fn integrate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let orig_id = &*s.a.orig_id;
     let (force, external) = (&s.b.force, s.external);

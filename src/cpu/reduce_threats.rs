@@ -9,6 +9,7 @@
 use glam::Vec2;
 
 use crate::params::{MAX_THREAT_GROUPS, OUTER, THREAT_CLASS};
+use crate::space::Vector;
 
 pub mod cluster;
 
@@ -17,11 +18,11 @@ pub const REDUCE_WG: usize = 256;
 
 /// First reduction: counts and the sum of perceived threat positions.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ThreatSums {
+pub struct ThreatSums<V: Vector = Vec2> {
     /// `N_p`: number of perceived threats.
     pub n_perceived: u32,
     /// Sum of the perceived threats' positions.
-    pub sum_pos: Vec2,
+    pub sum_pos: V,
     /// Alerted defense agents.
     pub n_alerted: u32,
     /// Alerted defense agents of the outer class.
@@ -39,9 +40,10 @@ pub struct SpreadSums {
     pub sum_dist2: f32,
 }
 
-/// Sums one zero-padded block in place by halving strides; returns the sum.
+/// Sums one zero-padded block in place by halving strides; returns the sum
+/// (of vectors, or of pairs of scalars held in a `Vec2`).
 #[inline]
-pub fn tree_block(block: &mut [Vec2; REDUCE_WG]) -> Vec2 {
+pub fn tree_block<T: Vector>(block: &mut [T; REDUCE_WG]) -> T {
     let mut s = REDUCE_WG / 2;
     while s > 0 {
         for t in 0..s {
@@ -67,13 +69,13 @@ pub fn tree_levels(n: usize) -> Vec<usize> {
 }
 
 /// The tree sum of `value(i)` for `i` in `0..n`. `scratch` is reused between calls.
-pub fn tree_sum(n: usize, value: impl Fn(usize) -> Vec2, scratch: &mut Vec<Vec2>) -> Vec2 {
-    let mut block = [Vec2::ZERO; REDUCE_WG];
+pub fn tree_sum<T: Vector>(n: usize, value: impl Fn(usize) -> T, scratch: &mut Vec<T>) -> T {
+    let mut block = [T::ZERO; REDUCE_WG];
     scratch.clear();
     for b in 0..n.max(1).div_ceil(REDUCE_WG) {
         for (t, slot) in block.iter_mut().enumerate() {
             let i = b * REDUCE_WG + t;
-            *slot = if i < n { value(i) } else { Vec2::ZERO };
+            *slot = if i < n { value(i) } else { T::ZERO };
         }
         scratch.push(tree_block(&mut block));
     }
@@ -83,7 +85,7 @@ pub fn tree_sum(n: usize, value: impl Fn(usize) -> Vec2, scratch: &mut Vec<Vec2>
         for b in 0..m.div_ceil(REDUCE_WG) {
             for (t, slot) in block.iter_mut().enumerate() {
                 let i = b * REDUCE_WG + t;
-                *slot = if i < m { scratch[i] } else { Vec2::ZERO };
+                *slot = if i < m { scratch[i] } else { T::ZERO };
             }
             scratch[next] = tree_block(&mut block);
             next += 1;
@@ -95,17 +97,18 @@ pub fn tree_sum(n: usize, value: impl Fn(usize) -> Vec2, scratch: &mut Vec<Vec2>
 
 /// Value of agent `i` in the position sum: its position if it is a perceived threat.
 #[inline]
-pub fn threat_value(i: usize, pos: &[Vec2], sensed: &[u32], n_defense: usize) -> Vec2 {
+pub fn threat_value<V: Vector>(i: usize, pos: &[V], sensed: &[u32], n_defense: usize) -> V {
     if i >= n_defense && sensed[i] != 0 {
         pos[i]
     } else {
-        Vec2::ZERO
+        V::ZERO
     }
 }
 
-/// Value of agent `i` in the spread sums: `(d, d^2)` with `d = |p_i - p_c|` for a perceived threat.
+/// Value of agent `i` in the spread sums: `(d, d^2)` with `d = |p_i - p_c|` for a perceived threat
+/// (a pair of scalars in a `Vec2`, in every dimension).
 #[inline]
-pub fn spread_value(i: usize, pos: &[Vec2], sensed: &[u32], n_defense: usize, p_c: Vec2) -> Vec2 {
+pub fn spread_value<V: Vector>(i: usize, pos: &[V], sensed: &[u32], n_defense: usize, p_c: V) -> Vec2 {
     if i >= n_defense && sensed[i] != 0 {
         let d = (pos[i] - p_c).length();
         Vec2::new(d, d * d)
@@ -115,14 +118,14 @@ pub fn spread_value(i: usize, pos: &[Vec2], sensed: &[u32], n_defense: usize, p_
 }
 
 /// Counts and position sum over perceived threats (`sensed` of threats) and alerted defenders.
-pub fn reduce_threats(
-    pos: &[Vec2],
+pub fn reduce_threats<V: Vector>(
+    pos: &[V],
     class: &[u32],
     alert: &[u32],
     sensed: &[u32],
     n_defense: usize,
-    scratch: &mut Vec<Vec2>,
-) -> ThreatSums {
+    scratch: &mut Vec<V>,
+) -> ThreatSums<V> {
     let mut s = ThreatSums::default();
     for i in 0..n_defense {
         if alert[i] != 0 {
@@ -141,7 +144,13 @@ pub fn reduce_threats(
 }
 
 /// Distances of the perceived threats to `p_c`.
-pub fn reduce_spread(pos: &[Vec2], sensed: &[u32], n_defense: usize, p_c: Vec2, scratch: &mut Vec<Vec2>) -> SpreadSums {
+pub fn reduce_spread<V: Vector>(
+    pos: &[V],
+    sensed: &[u32],
+    n_defense: usize,
+    p_c: V,
+    scratch: &mut Vec<Vec2>,
+) -> SpreadSums {
     let v = tree_sum(pos.len(), |i| spread_value(i, pos, sensed, n_defense, p_c), scratch);
     SpreadSums { sum_dist: v.x, sum_dist2: v.y }
 }

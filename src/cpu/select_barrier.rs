@@ -16,9 +16,8 @@
 //! to the lanes with candidates to spare, [`lane_shares`]); a unit's `barrier`
 //! value is its lane + 1 (1 with one front).
 
-use glam::Vec2;
-
 use crate::analysis::ThreatAnalysis;
+use crate::space::Vector;
 use crate::model::radial_unit;
 use crate::params::{MAX_CLUSTERS, OUTER};
 
@@ -33,7 +32,7 @@ pub use crate::order::order_key;
 
 /// Alignment `r_hat . d_threat` of an agent at `p` about the centre `q_d`.
 #[inline]
-pub fn alignment(p: Vec2, q_d: Vec2, d_threat: Vec2) -> f32 {
+pub fn alignment<V: Vector>(p: V, q_d: V, d_threat: V) -> f32 {
     radial_unit(p, q_d).dot(d_threat)
 }
 
@@ -51,7 +50,7 @@ pub fn composite(key: u32, id: u32) -> u64 {
 
 /// Per defense agent: its alignment key (the pass `barrier_keys`).
 #[inline]
-pub fn barrier_key(i: usize, pos: &[Vec2], q_d: Vec2, d_threat: Vec2) -> u32 {
+pub fn barrier_key<V: Vector>(i: usize, pos: &[V], q_d: V, d_threat: V) -> u32 {
     order_key(alignment(pos[i], q_d, d_threat))
 }
 
@@ -168,7 +167,7 @@ impl RadixSelect {
 /// direction it is best aligned with (ties to the lower lane), its key that
 /// alignment.
 #[inline]
-pub fn front_key(p: Vec2, q_d: Vec2, an: &ThreatAnalysis) -> (u32, u32) {
+pub fn front_key<V: Vector>(p: V, q_d: V, an: &ThreatAnalysis<V>) -> (u32, u32) {
     let r_hat = radial_unit(p, q_d);
     if an.n_fronts <= 1 {
         return (0, order_key(r_hat.dot(an.d_threat)));
@@ -205,15 +204,15 @@ pub fn lane_shares(wanted: [u32; MAX_CLUSTERS], candidates: [u32; MAX_CLUSTERS])
 /// Runs the whole selection on the CPU: keys and lanes, then per front lane
 /// the radix passes over its candidates, then the mark (`barrier` = lane + 1).
 #[allow(clippy::too_many_arguments, reason = "mirrors the pass's bindings one to one")]
-pub fn select_barrier(
+pub fn select_barrier<V: Vector>(
     barrier: &mut [u32],
     keys: &mut [u32],
     sector: &mut [u32],
-    pos: &[Vec2],
+    pos: &[V],
     class: &[u32],
     alert: &[u32],
-    q_d: Vec2,
-    an: &ThreatAnalysis,
+    q_d: V,
+    an: &ThreatAnalysis<V>,
 ) {
     let n_def = barrier.len();
     let wanted = |k: usize| if an.n_fronts <= 1 && k == 0 { an.n_barrier } else { an.fronts[k].n_barrier };
@@ -253,14 +252,14 @@ pub fn select_barrier(
 /// The selection of one front (the paper's single analysis): the `n` best
 /// aligned with `d_threat` among `candidates` candidates (tests and tools).
 #[allow(clippy::too_many_arguments, reason = "the selection's inputs, one to one")]
-pub fn select_toward(
+pub fn select_toward<V: Vector>(
     barrier: &mut [u32],
     keys: &mut [u32],
-    pos: &[Vec2],
+    pos: &[V],
     class: &[u32],
     alert: &[u32],
-    q_d: Vec2,
-    d_threat: Vec2,
+    q_d: V,
+    d_threat: V,
     n: u32,
     candidates: u32,
 ) {

@@ -6,16 +6,17 @@ use glam::Vec2;
 
 use crate::cpu::build_grid::Grid;
 use crate::kernel::params::GpuParams;
+use crate::space::Vector;
 use crate::state::Leaders;
 
-/// Read-only inputs of a step's kernels.
-pub struct View<'a> {
+/// Read-only inputs of a step's kernels, in the space of vector `V`.
+pub struct View<'a, V: Vector = Vec2> {
     /// The parameters (the WGSL `Params`, one translation of the scenario).
     pub p: &'a GpuParams,
     /// Positions at the start of the step.
-    pub pos: &'a [Vec2],
+    pub pos: &'a [V],
     /// Velocities at the start of the step.
-    pub vel: &'a [Vec2],
+    pub vel: &'a [V],
     /// Classes.
     pub class: &'a [u32],
     /// Number of defense agents.
@@ -23,5 +24,5 @@ pub struct View<'a> {
     /// The grid built from `pos`.
     pub grid: &'a Grid,
     /// Leaders at the start of the step.
-    pub leaders: Leaders,
+    pub leaders: Leaders<V>,
 }

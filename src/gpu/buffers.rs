@@ -6,7 +6,10 @@
 //! trees' block lists (one buffer per level) and the external force (made
 //! when one is set).
 
-use crate::buffers::{step_buffers, AgentArray, Buf, Vector};
+use crate::buffers::{step_buffers, AgentArray, Buf};
+
+/// The buffer table's vector token: the GPU backend builds the planar step.
+type V = glam::Vec2;
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::REDUCE_WG;
@@ -102,7 +105,7 @@ impl Size {
             Size::ScanBlocks => (4 * c.table.div_ceil(REDUCE_WG), 1),
             Size::Coarse => (4 * c.coarse, 4),
             Size::CellsAndCoarse => (4 * (c.table + c.coarse), 16),
-            Size::Partials => (std::mem::size_of::<Vector>() * c.partials, 1),
+            Size::Partials => (std::mem::size_of::<V>() * c.partials, 1),
             Size::Members(b) => return member(b),
             Size::Params => return member(std::mem::size_of::<GpuParams>()),
             Size::Step => return member(std::mem::size_of::<GpuStep>()),

@@ -150,7 +150,7 @@ impl Builder<'_> {
                 ElemKind::U32 => ("reorder_u32", "src1", "dst1"),
             };
             match self.kernel(module, refl, entry, Some(Domain::Agents), &[(src, array), (dst, scratch)])? {
-                Op::Dispatch(b) => gathers.push((b, a.buf(), a.bytes() as u64)),
+                Op::Dispatch(b) => gathers.push((b, a.buf(), a.bytes::<glam::Vec2>() as u64)),
                 _ => unreachable!("the renumbering binds only the step's buffers"),
             }
         }

@@ -312,7 +312,7 @@ impl GpuSim {
     pub fn read_agents(&mut self) -> Result<&Agents> {
         if self.host_step != Some(self.step_index) {
             for &a in AGENT_ARRAYS {
-                let raw = self.ctx.read(self.buf.get(a.buf()), 0, (a.bytes() * self.n) as u64)?;
+                let raw = self.ctx.read(self.buf.get(a.buf()), 0, (a.bytes::<glam::Vec2>() * self.n) as u64)?;
                 self.host.bytes_mut(a).copy_from_slice(&raw);
             }
             self.host_step = Some(self.step_index);

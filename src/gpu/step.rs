@@ -8,7 +8,7 @@
 use glam::Vec2;
 
 use crate::analysis::ThreatAnalysis;
-use crate::buffers::{ElemKind, Vector};
+use crate::buffers::ElemKind;
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
@@ -138,8 +138,8 @@ impl GpuSim {
     /// Copies the members' values of `slot` into the readback (where [`Slot::range`] puts them).
     fn save(&self, enc: &mut wgpu::CommandEncoder, slot: Slot) {
         let (at, bytes) = slot.range(self.members.len());
-        // The trees' final sums are `Vector`s of `partials`.
-        let sum = std::mem::size_of::<Vector>() as u64;
+        // The trees' final sums are vectors of `partials` (2-D on the GPU).
+        let sum = std::mem::size_of::<Vec2>() as u64;
         let (src, from) = match slot {
             Slot::SumPos | Slot::Spread => (&self.buf.partials, sum * self.finals),
             Slot::FrontSums | Slot::FrontSpread => (&self.buf.partials, sum * self.front_finals),

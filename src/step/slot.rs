@@ -8,7 +8,7 @@
 //! sums of positions at 0, the clusters' sums after the two sums), which a
 //! test pins.
 
-use crate::buffers::Vector;
+use glam::Vec2;
 use crate::gpu::types::{GpuCounters, GpuSelect};
 use crate::params::MAX_CLUSTERS;
 
@@ -44,13 +44,13 @@ macro_rules! slots {
 
 slots! {
     /// The sum of the perceived threats' positions (a tree's final sums).
-    SumPos: Vector, 1;
+    SumPos: Vec2, 1;
     /// The sums of `|p - p_c|` and `|p - p_c|^2` (a tree's final sums).
-    Spread: Vector, 1;
+    Spread: Vec2, 1;
     /// The clusters' sums of positions (a front tree's final sums, per lane).
-    FrontSums: Vector, MAX_CLUSTERS;
+    FrontSums: Vec2, MAX_CLUSTERS;
     /// The clusters' spread sums (a front tree's final sums, per lane).
-    FrontSpread: Vector, MAX_CLUSTERS;
+    FrontSpread: Vec2, MAX_CLUSTERS;
     /// The reduction's counters.
     Counters: GpuCounters, 1;
     /// The previous step's barrier selection state (its consistency flag, per lane).
@@ -116,8 +116,8 @@ mod tests {
     fn values_check_the_element_type() {
         let raw = vec![0u8; Slot::PER_MEMBER * 2];
         assert_eq!(Slot::Counters.values::<GpuCounters>(&raw, 2).map(<[_]>::len), Some(2));
-        assert_eq!(Slot::FrontSums.values::<Vector>(&raw, 2).map(<[_]>::len), Some(2 * MAX_CLUSTERS));
-        assert!(Slot::Counters.values::<Vector>(&raw, 2).is_none());
+        assert_eq!(Slot::FrontSums.values::<Vec2>(&raw, 2).map(<[_]>::len), Some(2 * MAX_CLUSTERS));
+        assert!(Slot::Counters.values::<Vec2>(&raw, 2).is_none());
         assert!(Slot::Select.values::<GpuSelect>(&raw[..100], 2).is_none());
     }
 }

@@ -12,6 +12,7 @@
 use glam::Vec2;
 
 pub use crate::params::{CLUSTER_BINS, MAX_CLUSTERS};
+use crate::space::Vector;
 
 /// The label of a bin outside every cluster (an empty bin).
 pub const NO_CLUSTER: u32 = u32::MAX;
@@ -171,11 +172,11 @@ pub fn cluster_bins(hist: &[u32; CLUSTER_BINS], gap: u32, max: u32) -> Clusters 
 /// cluster the sum of its threats' positions and the sums of `|p - p_k|` and
 /// `|p - p_k|^2` about its centre `p_k` (zero beyond `clusters.n`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ClusterSums {
+pub struct ClusterSums<V: Vector = Vec2> {
     /// The clusters.
     pub clusters: Clusters,
     /// Sum of each cluster's threats' positions.
-    pub sum_pos: [Vec2; MAX_CLUSTERS],
+    pub sum_pos: [V; MAX_CLUSTERS],
     /// Each cluster's `(sum |p - p_k|, sum |p - p_k|^2)`.
     pub spread: [Vec2; MAX_CLUSTERS],
 }
@@ -183,32 +184,27 @@ pub struct ClusterSums {
 /// The centre of cluster `k`: its sum over its count (zero when empty), as
 /// [`crate::analysis::centroid`] for all threats.
 #[inline]
-pub fn cluster_centre(s: &ClusterSums, k: usize) -> Vec2 {
+pub fn cluster_centre<V: Vector>(s: &ClusterSums<V>, k: usize) -> V {
     let n = s.clusters.count[k];
     if n > 0 {
         s.sum_pos[k] / n as f32
     } else {
-        Vec2::ZERO
+        V::ZERO
     }
 }
 
-/// The clustered reductions over a member's agents: the histogram of the
-/// perceived threats' azimuth bins about `q_d`, its clusters, then one
-/// summation tree per cluster over every agent (the value zero outside the
-/// cluster: the tree of all threats, masked). `of` is reused: the cluster of
-/// every agent, [`NO_CLUSTER`] for all but the perceived threats.
-#[allow(clippy::too_many_arguments, reason = "mirrors the pass's bindings one to one")]
-pub fn reduce_clusters(
+/// The planar clusters of a member's perceived threats: the histogram of
+/// their azimuth bins about `q_d` and its clusters ([`cluster_bins`]). `of`
+/// is reused: the cluster of every agent, [`NO_CLUSTER`] for all but the
+/// perceived threats.
+pub fn azimuth_clusters(
     pos: &[Vec2],
     sensed: &[u32],
     n_defense: usize,
     q_d: Vec2,
-    gap: u32,
-    max: u32,
+    (gap, max): (u32, u32),
     of: &mut Vec<u32>,
-    scratch: &mut Vec<Vec2>,
-) -> ClusterSums {
-    use super::tree_sum;
+) -> Clusters {
     let edges = bin_edges();
     let mut hist = [0u32; CLUSTER_BINS];
     of.clear();
@@ -224,11 +220,26 @@ pub fn reduce_clusters(
     for c in of.iter_mut().filter(|c| **c != NO_CLUSTER) {
         *c = clusters.label[*c as usize];
     }
+    clusters
+}
+
+/// The clustered reductions of `clusters` (each agent's cluster in `of`, as
+/// [`azimuth_clusters`] leaves it): one summation tree per cluster over every
+/// agent (the value zero outside the cluster: the tree of all threats,
+/// masked), of the positions, then of `(|p - p_k|, |p - p_k|^2)` about the
+/// cluster's centre `p_k`. Dimension-free.
+pub fn cluster_sums<V: Vector>(
+    pos: &[V],
+    of: &[u32],
+    clusters: Clusters,
+    scratch: &mut Vec<V>,
+    pair_scratch: &mut Vec<Vec2>,
+) -> ClusterSums<V> {
+    use super::tree_sum;
     let mut s = ClusterSums { clusters, ..Default::default() };
-    let of = &*of;
     for k in 0..clusters.n as usize {
         let mine = |i: usize| of[i] == k as u32;
-        s.sum_pos[k] = tree_sum(pos.len(), |i| if mine(i) { pos[i] } else { Vec2::ZERO }, scratch);
+        s.sum_pos[k] = tree_sum(pos.len(), |i| if mine(i) { pos[i] } else { V::ZERO }, scratch);
         let p_k = cluster_centre(&s, k);
         s.spread[k] = tree_sum(
             pos.len(),
@@ -240,7 +251,7 @@ pub fn reduce_clusters(
                     Vec2::ZERO
                 }
             },
-            scratch,
+            pair_scratch,
         );
     }
     s
