@@ -95,8 +95,8 @@ pub fn cpu_host_bytes(members: &[Scenario]) -> u64 {
         // agent, barrier_out and the metric scratch (radius, azimuth, two sort
         // buffers of f32) per defender.
         let table = member_bytes(sc, n, d);
-        let own =
-            (2 * size_of::<Vec2>() + AgentArray::widest::<Vec2>()) as u64 * n + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
+        let own = (2 * size_of::<Vec2>() + AgentArray::widest::<Vec2>()) as u64 * n
+            + (size_of::<BarrierOut>() as u64 + 4 * 4) * d;
         let step = table + own;
         let snapshots = if sc.output.snapshots.is_empty() { 0 } else { SNAPSHOT_BYTES * n };
         total += agents + grid + step + snapshots;

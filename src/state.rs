@@ -8,11 +8,11 @@ use glam::Vec2;
 
 pub use crate::buffers::AgentArray;
 use crate::buffers::{has_flag, step_buffers, Element};
-use crate::space::Vector;
 use crate::codec::{Reader, Truncated, Writer};
 use crate::params::{ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::rng::{uniform01, Purpose};
 use crate::scenario::Scenario;
+use crate::space::Vector;
 
 /// Minimum agents per rayon task in the per-agent passes (and the metric sums).
 pub const PAR_CHUNK: usize = 1024;

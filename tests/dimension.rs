@@ -96,7 +96,10 @@ fn reductions_in_the_plane_are_the_planar_bits() {
     let sums2 = reduce_threats(&s.pos, &s.class, &s.alert, &s.sensed, s.n_def, &mut sc2);
     let sums3 = reduce_threats(&pos3, &s.class, &s.alert, &s.sensed, s.n_def, &mut sc3);
     assert_eq!(flat(sums3.sum_pos), sums2.sum_pos);
-    assert_eq!((sums3.n_perceived, sums3.n_alerted, sums3.n_alerted_outer), (sums2.n_perceived, sums2.n_alerted, sums2.n_alerted_outer));
+    assert_eq!(
+        (sums3.n_perceived, sums3.n_alerted, sums3.n_alerted_outer),
+        (sums2.n_perceived, sums2.n_alerted, sums2.n_alerted_outer)
+    );
     let (p2, p3) = (centroid(&sums2).expect("threats"), centroid(&sums3).expect("threats"));
     let mut pairs = Vec::new();
     let spread2 = reduce_spread(&s.pos, &s.sensed, s.n_def, p2, &mut pairs);
@@ -145,7 +148,12 @@ fn reductions_off_the_plane() {
     // threat direction from q_d = 0 is +z.
     let n_def = 2;
     let mut pos = vec![Vec3A::ZERO; n_def];
-    pos.extend([Vec3A::new(1.0, 0.0, 5.0), Vec3A::new(-1.0, 0.0, 5.0), Vec3A::new(0.0, 1.0, 5.0), Vec3A::new(0.0, -1.0, 5.0)]);
+    pos.extend([
+        Vec3A::new(1.0, 0.0, 5.0),
+        Vec3A::new(-1.0, 0.0, 5.0),
+        Vec3A::new(0.0, 1.0, 5.0),
+        Vec3A::new(0.0, -1.0, 5.0),
+    ]);
     let class: Vec<u32> = (0..pos.len()).map(|i| if i < n_def { OUTER as u32 } else { THREAT_CLASS }).collect();
     let alert: Vec<u32> = (0..pos.len()).map(|i| (i < n_def) as u32).collect();
     let sensed: Vec<u32> = (0..pos.len()).map(|i| (i >= n_def) as u32).collect();
@@ -171,4 +179,34 @@ fn reductions_off_the_plane() {
     select_toward(&mut barrier, &mut keys, &pos, &class, &alert, Vec3A::ZERO, Vec3A::Z, 2, 4);
     assert_eq!(barrier, [0, 0, 1, 1]);
     assert_eq!(<Vec3A as Vector>::DIM, 3);
+}
+
+#[test]
+fn two_fronts_at_different_elevations_are_two_clusters_on_the_sphere() {
+    use skinswarm::cpu::dimension::Model;
+    // Defense at the origin; 30 threats 200 away at elevation +40 degrees,
+    // azimuth 0 (spread over a few degrees), and 20 at elevation -20 degrees,
+    // azimuth 120: two directions 87 degrees apart, each front a few bins wide.
+    let at = |elev: f32, azim: f32, d: f32| {
+        let (e, a) = (elev.to_radians(), azim.to_radians());
+        Vec3A::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin()) * d
+    };
+    let n_def = 3;
+    let mut pos = vec![Vec3A::ZERO; n_def];
+    pos.extend((0..30).map(|k| at(40.0 + (k % 5) as f32, (k / 5) as f32, 200.0)));
+    pos.extend((0..20).map(|k| at(-20.0 - (k % 4) as f32, 120.0 + (k / 4) as f32, 200.0)));
+    let sensed: Vec<u32> = (0..pos.len()).map(|i| (i >= n_def) as u32).collect();
+    let mut of = Vec::new();
+    let clusters = <Vec3A as Model>::front_clusters(&pos, &sensed, n_def, Vec3A::ZERO, (2, 4), &mut of);
+    assert_eq!(clusters.n, 2);
+    assert_eq!(&clusters.count[..2], &[30, 20], "the larger front is cluster 0");
+    assert!(of[n_def..n_def + 30].iter().all(|&c| c == 0));
+    assert!(of[n_def + 30..].iter().all(|&c| c == 1));
+    // Their centres (the mean of each front's positions) point at the fronts:
+    // within the fronts' own spread of 5 degrees.
+    let s = cluster_sums(&pos, &of, clusters, &mut Vec::new(), &mut Vec::new());
+    let c0 = s.sum_pos[0] / 30.0;
+    let c1 = s.sum_pos[1] / 20.0;
+    assert!(c0.normalize().dot(at(42.0, 2.5, 1.0)) > 5f32.to_radians().cos());
+    assert!(c1.normalize().dot(at(-21.5, 122.0, 1.0)) > 5f32.to_radians().cos());
 }

@@ -12,6 +12,7 @@ use crate::params::{MAX_THREAT_GROUPS, OUTER, THREAT_CLASS};
 use crate::space::Vector;
 
 pub mod cluster;
+pub mod sphere;
 
 /// Values per block of the summation tree (the WGSL workgroup size of the reduction).
 pub const REDUCE_WG: usize = 256;

@@ -17,9 +17,9 @@
 //! value is its lane + 1 (1 with one front).
 
 use crate::analysis::ThreatAnalysis;
-use crate::space::Vector;
 use crate::model::radial_unit;
 use crate::params::{MAX_CLUSTERS, OUTER};
+use crate::space::Vector;
 
 /// Bits of the key one radix pass counts (a byte). Shared with WGSL.
 pub const RADIX_BITS: u32 = 8;

@@ -8,9 +8,9 @@
 //! sums of positions at 0, the clusters' sums after the two sums), which a
 //! test pins.
 
-use glam::Vec2;
 use crate::gpu::types::{GpuCounters, GpuSelect};
 use crate::params::MAX_CLUSTERS;
+use glam::Vec2;
 
 /// Declares the slots: the enum, their list and their sizes.
 macro_rules! slots {

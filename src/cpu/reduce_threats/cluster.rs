@@ -49,11 +49,18 @@ fn cross(e: Vec2, u: Vec2) -> f32 {
 /// its `atan2`).
 #[inline]
 pub fn azimuth_bin(u: Vec2, edges: &[Vec2; CLUSTER_BINS]) -> u32 {
-    let nb = CLUSTER_BINS as i32;
+    sector_bin(u, edges)
+}
+
+/// [`azimuth_bin`] over any number of equal sectors, `edges[s]` the unit
+/// vector of sector `s`'s first edge (at least one sector).
+#[inline]
+pub fn sector_bin(u: Vec2, edges: &[Vec2]) -> u32 {
+    let nb = edges.len() as i32;
     if u == Vec2::ZERO {
         return 0;
     }
-    let t = u.y.atan2(u.x) / std::f32::consts::TAU * CLUSTER_BINS as f32;
+    let t = u.y.atan2(u.x) / std::f32::consts::TAU * nb as f32;
     let mut b = (t.floor() as i32).rem_euclid(nb);
     // A guess is at most one bin off; two corrections bound the loop.
     for _ in 0..2 {
