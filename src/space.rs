@@ -11,11 +11,21 @@
 //! outputs do not move). Where the model is planar by nature (the tangent
 //! `r_hat` rotated by 90 degrees, azimuth bins), the function stays on `Vec2`
 //! and says so.
+//!
+//! The neighbour grid's cells per dimension (the associated [`Vector::Cell`],
+//! their buckets and box arithmetic, the grid table's [`Vector::Entry`]) are
+//! in `cell.rs`.
+
+mod cell;
+
+pub use cell::{floor_i32, morton, morton3, Cell, Clip, Entry, GridEntry, GridEntry3, CELL_CLAMP};
 
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
 
-use glam::{Vec2, Vec3A};
+use glam::{IVec2, IVec3, Vec2, Vec3A};
+
+use cell::cell_coord;
 
 /// A vector of the model's space (2-D or 3-D, `f32` components).
 pub trait Vector:
@@ -50,13 +60,28 @@ pub trait Vector:
     fn component(self, i: usize) -> f32;
     /// Whether every component is finite.
     fn is_finite(self) -> bool;
+    /// The grid's integer cell coordinates (`IVec2`, `IVec3`).
+    type Cell: Cell;
+    /// The grid table's element (the WGSL `GridEntry` of the dimension).
+    type Entry: Entry<Self>;
+    /// The cell of this position in a grid of cell edge `1 / inv_cell`:
+    /// `floor(x inv_cell)` per component, clamped to [`CELL_CLAMP`] first
+    /// (NaN to 0).
+    fn cell_of(self, inv_cell: f32) -> Self::Cell;
 }
 
 /// Implements [`Vector`] by glam's own methods, so that a generic formula
 /// computes exactly what the concrete one did.
 macro_rules! glam_vector {
-    ($t:ty, $dim:expr) => {
+    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr) => {
         impl Vector for $t {
+            type Cell = $cell;
+            type Entry = $entry;
+            #[inline]
+            fn cell_of(self, inv_cell: f32) -> $cell {
+                let ($p, $c) = (self, |x: f32| cell_coord(x, inv_cell));
+                $cell_of
+            }
             const DIM: usize = $dim;
             const ZERO: Self = <$t>::ZERO;
             #[inline]
@@ -87,8 +112,8 @@ macro_rules! glam_vector {
     };
 }
 
-glam_vector!(Vec2, 2);
-glam_vector!(Vec3A, 3);
+glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)));
+glam_vector!(Vec3A, 3, IVec3, GridEntry3, |p, c| IVec3::new(c(p.x), c(p.y), c(p.z)));
 
 #[cfg(test)]
 mod tests {

@@ -8,11 +8,15 @@
 //! soft-core factors of a batch are computed together
 //! ([`model::soft_core_x8`]), then the pair terms are added in visit order.
 //! Each term is the same IEEE expression, so the sum is bit for bit the same.
+//!
+//! The pair sum ([`alpha_pairs`]) is generic over the dimension; the leader
+//! term reads the planar leaders, so [`alpha`] is 2-D until they are generic.
 
 use glam::Vec2;
 
 use super::view::View;
 use crate::model::{self, bump, gamma_force, phi_skin};
+use crate::space::Vector;
 
 /// Defense agent `i`: `F_alpha,i + alpha_gamma F_gamma,i`.
 #[inline]
@@ -20,7 +24,18 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
     let p = v.p;
     let k = v.class[i] as usize;
     let (pos, vel) = (v.pos[i], v.vel[i]);
-    let mut f = Vec2::ZERO;
+    let f = alpha_pairs(i, v);
+    let g = gamma_force(pos, vel, v.leaders.q_d, v.leaders.p_d, p.c1g[k], p.c2g[k]);
+    f + p.alpha_gamma * g
+}
+
+/// Defense agent `i`: the pair force `F_alpha,i` alone (in any dimension).
+#[inline]
+pub fn alpha_pairs<V: Vector>(i: usize, v: &View<V>) -> V {
+    let p = v.p;
+    let k = v.class[i] as usize;
+    let (pos, vel) = (v.pos[i], v.vel[i]);
+    let mut f = V::ZERO;
     let query = p.pair_query[k];
     // The query radius is the largest pair range of class k, so beyond it (by
     // the same rounding margin as the pair test) every pair test rejects too:
@@ -34,11 +49,11 @@ pub fn alpha(i: usize, v: &View) -> Vec2 {
         for (t, &soft) in soft.iter().enumerate().take(b.n) {
             let (l, z) = (b.class[t] as usize, b.z[t]);
             let pair = p.skin_pair(k, l);
-            f += p.c1a[k][l] * phi_skin(z, &pair) * soft * b.e[t];
+            // Vector times scalar: the planar `s * e`, component by component.
+            f += b.e[t] * (p.c1a[k][l] * phi_skin(z, &pair) * soft);
             let a_ij = if p.alignment == 1 { bump(z / pair.r, p.bump_h) } else { 1.0 };
-            f += p.c2a[k][l] * a_ij * (b.vel[t] - vel);
+            f += (b.vel[t] - vel) * (p.c2a[k][l] * a_ij);
         }
     });
-    let g = gamma_force(pos, vel, v.leaders.q_d, v.leaders.p_d, p.c1g[k], p.c2g[k]);
-    f + p.alpha_gamma * g
+    f
 }

@@ -4,12 +4,17 @@
 //! unit receives the equal and opposite reaction. `barrier_reaction` gathers,
 //! for each threat, the pushes of the units that chose it, so no two agents
 //! write the same slot.
+//!
+//! The push on the nearest threat ([`barrier_push`]) and the reaction are
+//! generic over the dimension; the tangential force is planar by nature
+//! (`r_hat` turned by 90 degrees), so [`barrier`] itself is 2-D.
 
 use glam::Vec2;
 
 use super::view::View;
-use crate::analysis::ThreatAnalysis;
+use crate::analysis::{Front, ThreatAnalysis};
 use crate::model::{radial_unit, repulsion_magnitude, tangential_force};
+use crate::space::Vector;
 
 /// No repulsion target.
 pub const NO_TARGET: u32 = u32::MAX;
@@ -38,6 +43,21 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
     let front = &an.fronts[barrier[i] as usize - 1];
     let r_hat = radial_unit(p, v.leaders.q_d);
     out.force = tangential_force(r_hat, front.d_threat, r.f_tan, front.sigma_strength);
+    if let Some((target, push)) = barrier_push(i, v, front) {
+        out.target = target;
+        out.push = push;
+        out.force -= push;
+    }
+    out
+}
+
+/// Barrier unit `i` of front `front`: its nearest threat within
+/// `response.repel_cutoff` (ties to the lower id) and the push `F_rep` on it,
+/// None when there is none (in any dimension).
+#[inline]
+pub fn barrier_push<V: Vector>(i: usize, v: &View<V>, front: &Front) -> Option<(u32, V)> {
+    let r = v.p;
+    let p = v.pos[i];
     // Nearest threat, ties to the lower id.
     let mut best = (f32::INFINITY, NO_TARGET);
     v.grid.visit(p, r.repel_cutoff, 1, |j, pj| {
@@ -49,23 +69,23 @@ pub fn barrier(i: usize, v: &View, an: &ThreatAnalysis, barrier: &[u32]) -> Barr
             best = (z, j as u32);
         }
     });
-    if best.1 != NO_TARGET {
-        let z = best.0;
-        let ratio = r.mass[v.class[i] as usize] / r.threat_group(v.class[best.1 as usize]).mass;
-        let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, front.sigma_repel);
-        let e = v.pos[best.1 as usize] - p;
-        let u = if z > 0.0 { e / z } else { Vec2::ZERO };
-        out.target = best.1;
-        out.push = mag * u;
-        out.force -= out.push;
+    if best.1 == NO_TARGET {
+        return None;
     }
-    out
+    let z = best.0;
+    let ratio = r.mass[v.class[i] as usize] / r.threat_group(v.class[best.1 as usize]).mass;
+    let mag = repulsion_magnitude(z, r.f_base, r.f_max, r.rho_repel, ratio, front.sigma_repel);
+    let e = v.pos[best.1 as usize] - p;
+    let u = if z > 0.0 { e / z } else { V::ZERO };
+    // `u mag`: the planar `mag * u`, component by component.
+    Some((best.1, u * mag))
 }
 
-/// Threat agent `j`: the sum of the pushes of the barrier units that target it.
+/// Threat agent `j`: the sum of the pushes of the barrier units that target
+/// it (in any dimension).
 #[inline]
-pub fn barrier_reaction(j: usize, v: &View, target: &[u32], push: &[Vec2]) -> Vec2 {
-    let mut f = Vec2::ZERO;
+pub fn barrier_reaction<V: Vector>(j: usize, v: &View<V>, target: &[u32], push: &[V]) -> V {
+    let mut f = V::ZERO;
     v.grid.visit(v.pos[j], v.p.repel_cutoff, 0, |i, _| {
         if i < v.n_defense && target[i] == j as u32 {
             f += push[i];

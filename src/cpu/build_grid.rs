@@ -8,7 +8,14 @@
 //! neighbours.
 //!
 //! Query order is fixed: cells by row (y) then column (x), agents by id within
-//! a cell, so every sum over neighbours has one summation order.
+//! a cell (in 3-D: by z, then y, then x), so every sum over neighbours has one
+//! summation order.
+//!
+//! The grid is generic over the dimension's vector (`Grid<V: Vector = Vec2>`,
+//! monomorphised): what differs per dimension (the cell type, its bucket and
+//! coarse hash, the loops over a box of cells, the summed-area tables, the
+//! table's entry layout) is `crate::space`'s [`Cell`] and [`Entry`]; every
+//! loop here is written once. Only the 2-D instance runs a step today.
 //!
 //! The CPU queries read dense per-group tables instead where they fit
 //! (`dense.rs`); the queries are in `query.rs`, the batched neighbour iterator
@@ -26,72 +33,32 @@ pub use cache::Cache;
 pub use dense::Gathered;
 use dense::{build_dense, Dense, Sorted};
 
-use bytemuck::{Pod, Zeroable};
-use glam::{IVec2, Vec2};
+use glam::Vec2;
+use bytemuck::Pod;
 use rayon::prelude::*;
 
-use crate::rng::mix32;
-
+pub use crate::space::{floor_i32, morton, morton3, Cell, Entry, GridEntry, GridEntry3, CELL_CLAMP};
+use crate::space::Vector;
 pub use crate::state::PAR_CHUNK;
-
-/// Cell coordinates are clamped to `[-CELL_CLAMP, CELL_CLAMP]` (2^30) before
-/// the conversion, on both backends (`cell_at` in `shaders/common.wgsl`), so
-/// that a position at infinity gives a cell whose neighbour `c + 1` still
-/// exists: loops over cells always end (NaN goes to cell 0 on the CPU, to a
-/// finite cell on a GPU). Finite states of any real scenario lie far inside.
-pub const CELL_CLAMP: f32 = 1_073_741_824.0;
 
 /// Integer cell coordinates of a position (clamped, see [`CELL_CLAMP`]).
 #[inline]
-pub fn cell_of(p: Vec2, inv_cell: f32) -> IVec2 {
-    let c = |x: f32| floor_i32((x * inv_cell).clamp(-CELL_CLAMP, CELL_CLAMP));
-    IVec2::new(c(p.x), c(p.y))
+pub fn cell_of<V: Vector>(p: V, inv_cell: f32) -> V::Cell {
+    p.cell_of(inv_cell)
 }
 
-/// `x.floor() as i32`, bit for bit (saturating, NaN to 0), without the libm
-/// call that `floor` compiles to on baseline x86-64 (no SSE4.1 `roundss`): it
-/// was 7 % of a step. Truncation toward zero is one too high exactly when
-/// the truncated value exceeds `x` (negative non-integers); integers at or
-/// beyond 2^24 are exact, so the comparison is exact too.
+/// Bucket of a cell of group `g` in a table of `mask + 1` buckets (Morton
+/// order of the cell in the group's half of the table, [`Cell::bucket`]).
 #[inline]
-pub fn floor_i32(x: f32) -> i32 {
-    let t = x as i32;
-    t.saturating_sub((t as f32 > x) as i32)
-}
-
-/// Bucket of a cell of group `g` in a table of `mask + 1` buckets.
-#[inline]
-pub fn bucket_of(c: IVec2, g: u32, mask: u32) -> u32 {
-    // Morton order of the cell (low 16 bits of each coordinate), so that nearby
-    // cells have nearby buckets and a query reads few cache lines; each group
-    // has its own half of the table, so a query of one group never scans the
-    // other's agents.
-    let half = mask >> 1;
-    (morton(c.x as u32, c.y as u32) & half) | ((g & 1) * (half + 1))
-}
-
-/// Spreads the low 16 bits of `x` to the even bit positions.
-#[inline]
-fn part1by1(x: u32) -> u32 {
-    let mut x = x & 0x0000_ffff;
-    x = (x | (x << 8)) & 0x00ff_00ff;
-    x = (x | (x << 4)) & 0x0f0f_0f0f;
-    x = (x | (x << 2)) & 0x3333_3333;
-    (x | (x << 1)) & 0x5555_5555
-}
-
-/// Interleaves the low 16 bits of `x` (even bits) and `y` (odd bits).
-#[inline]
-pub fn morton(x: u32, y: u32) -> u32 {
-    part1by1(x) | (part1by1(y) << 1)
+pub fn bucket_of<C: Cell>(c: C, g: u32, mask: u32) -> u32 {
+    c.bucket(g, mask)
 }
 
 /// Bucket of a coarse cell of group `g` (a random hash: the coarse table only
 /// counts agents, and collisions can only say "maybe" where the answer is no).
 #[inline]
-pub fn coarse_bucket_of(c: IVec2, g: u32, mask: u32) -> u32 {
-    mix32((c.x as u32).wrapping_mul(0x8da6_b343) ^ (c.y as u32).wrapping_mul(0xd816_3841) ^ g.wrapping_mul(0x9e37_79b9))
-        & mask
+pub fn coarse_bucket_of<C: Cell>(c: C, g: u32, mask: u32) -> u32 {
+    c.coarse_bucket(g, mask)
 }
 
 /// `!(d2 > max)`: the complement of a caller's `d2 > max` reject, which keeps
@@ -108,24 +75,11 @@ pub fn group_of(i: usize, n_defense: usize) -> u32 {
     (i >= n_defense) as u32
 }
 
-/// One agent in cell order: its id, cell and position (the WGSL `GridEntry`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GridEntry {
-    /// Agent id.
-    pub id: u32,
-    /// Group: 0 defense, 1 threat.
-    pub group: u32,
-    /// Integer cell coordinates.
-    pub cell: IVec2,
-    /// Position.
-    pub pos: Vec2,
-}
-const _: () = assert!(std::mem::size_of::<GridEntry>() == 24);
-
 /// The neighbour grid and its counting-sort buffers (allocated once).
+/// Generic over the dimension's vector `V` (`Vec2` by default; the 2-D
+/// instance is the planar grid, operation for operation).
 #[derive(Clone, Debug)]
-pub struct Grid {
+pub struct Grid<V: Vector = Vec2> {
     /// Cell edge length.
     pub cell_size: f32,
     /// `1 / cell_size`.
@@ -137,7 +91,7 @@ pub struct Grid {
     /// Start of each bucket in `entries` (exclusive prefix sum; `mask + 2` entries).
     pub bucket_start: Vec<u32>,
     /// Agents sorted by bucket, by id within a bucket.
-    pub entries: Vec<GridEntry>,
+    pub entries: Vec<V::Entry>,
     /// Counting-sort cursor per bucket.
     cursor: Vec<u32>,
     /// `1 / coarse cell edge` (0: no coarse table).
@@ -153,36 +107,44 @@ pub struct Grid {
     agent_slot: Vec<u32>,
     /// Per group: the dense row-major cell table the CPU queries use, when
     /// the group's box fits one in the current build.
-    dense: [Cache<Dense>; 2],
+    dense: [Cache<Dense<V::Cell>>; 2],
     /// Agent ids in dense order: each group's agents by cell row, column, then
     /// id (group 0 in `0..n_defense`, group 1 after).
     sorted_id: Vec<u32>,
     /// Positions in the same order as `sorted_id`.
-    sorted_pos: Vec<Vec2>,
+    sorted_pos: Vec<V>,
     /// Summed-area table of flagged group-0 agents per cell, made by
     /// [`Grid::index_flags`] for the current build.
     flag_sat: Cache<Vec<u32>>,
     /// Velocities and classes in the query order, made by
     /// [`Grid::gather_agents`] for the current build.
-    gathered: Cache<Gathered>,
+    gathered: Cache<Gathered<V>>,
 }
 
 impl Grid {
-    /// Buckets of the table for `n` agents: a power of two, at least 2n and 64.
+    /// Buckets of the table for `n` agents: a power of two, at least 2n and 64
+    /// (in every dimension).
     pub fn table_size(n: usize) -> usize {
         (2 * n).max(64).next_power_of_two()
     }
 
+    /// Coarse table size for `n` agents (in every dimension).
+    pub fn coarse_size(n: usize) -> usize {
+        n.max(64).next_power_of_two()
+    }
+}
+
+impl<V: Vector> Grid<V> {
     /// A grid for `n` agents with cell edge `cell_size`.
     pub fn new(n: usize, cell_size: f32) -> Self {
-        let buckets = Self::table_size(n);
+        let buckets = Grid::table_size(n);
         Grid {
             cell_size,
             inv_cell: 1.0 / cell_size,
             mask: (buckets - 1) as u32,
             agent_bucket: vec![0; n],
             bucket_start: vec![0; buckets + 1],
-            entries: vec![GridEntry::default(); n],
+            entries: vec![V::Entry::default(); n],
             cursor: vec![0; buckets],
             coarse_inv: 0.0,
             coarse_mask: 0,
@@ -191,21 +153,16 @@ impl Grid {
             agent_slot: vec![0; n],
             dense: [Cache::default(), Cache::default()],
             sorted_id: vec![0; n],
-            sorted_pos: vec![Vec2::ZERO; n],
+            sorted_pos: vec![V::ZERO; n],
             flag_sat: Cache::default(),
             gathered: Cache::default(),
         }
     }
 
-    /// Coarse table size for `n` agents.
-    pub fn coarse_size(n: usize) -> usize {
-        n.max(64).next_power_of_two()
-    }
-
     /// A grid with a coarse occupancy table of cell edge `coarse_cell`.
     pub fn with_coarse(n: usize, cell_size: f32, coarse_cell: f32) -> Self {
         let mut g = Self::new(n, cell_size);
-        let size = Self::coarse_size(n);
+        let size = Grid::coarse_size(n);
         g.coarse_inv = 1.0 / coarse_cell;
         g.coarse_mask = (size - 1) as u32;
         g.coarse = vec![0; size];
@@ -217,6 +174,34 @@ impl Grid {
         self.flag_sat.invalidate();
         self.gathered.invalidate();
     }
+
+    /// Renumbers the agents in grid order (new id `k` for the agent of
+    /// `entries[k]`): the entries' and the dense order's ids follow, so the
+    /// grid stays valid; the tables made from the build are stale. The caller
+    /// permutes its per-agent arrays with [`Grid::gather_in_order`] first.
+    pub fn renumber(&mut self) {
+        // New id of old id `e.id` is `k` (`agent_slot` is free scratch here;
+        // the tables themselves are unchanged).
+        for (k, e) in self.entries.iter_mut().enumerate() {
+            self.agent_slot[e.id() as usize] = k as u32;
+            e.set_id(k as u32);
+        }
+        for j in self.sorted_id.iter_mut() {
+            *j = self.agent_slot[*j as usize];
+        }
+        self.invalidate_caches();
+    }
+
+    /// Permutes one per-agent array into grid order (`v[k]` becomes the old
+    /// `v[entries[k].id]`), before [`Grid::renumber`]. `scratch` is reused.
+    pub fn gather_in_order<T: Pod>(&self, v: &mut [T], scratch: &mut Vec<u8>) {
+        scratch.clear();
+        scratch.extend_from_slice(bytemuck::cast_slice(v));
+        let old: &[T] = bytemuck::cast_slice(scratch);
+        for (k, e) in self.entries.iter().enumerate() {
+            v[k] = old[e.id() as usize];
+        }
+    }
 }
 
 /// Renumbers the agents in grid order (the order of `grid.entries`, which
@@ -224,36 +209,19 @@ impl Grid {
 /// per-agent array of `a` and to the entries' ids, so the grid stays valid.
 /// `scratch` is reused.
 pub fn reorder_agents(grid: &mut Grid, a: &mut crate::state::AgentSlices<'_>, scratch: &mut Vec<u8>) {
-    fn gather<T: Copy + bytemuck::Pod>(v: &mut [T], perm: &[GridEntry], scratch: &mut Vec<u8>) {
-        scratch.clear();
-        scratch.extend_from_slice(bytemuck::cast_slice(v));
-        let old: &[T] = bytemuck::cast_slice(scratch);
-        for (k, e) in perm.iter().enumerate() {
-            v[k] = old[e.id as usize];
-        }
-    }
-    gather(a.pos, &grid.entries, scratch);
-    gather(a.vel, &grid.entries, scratch);
-    gather(a.class, &grid.entries, scratch);
-    gather(a.alert, &grid.entries, scratch);
-    gather(a.barrier, &grid.entries, scratch);
-    gather(a.orig_id, &grid.entries, scratch);
-    // The dense order's ids follow the renumbering: new id of old id `e.id` is `k`
-    // (`agent_slot` is free scratch here; the tables themselves are unchanged).
-    for (k, e) in grid.entries.iter_mut().enumerate() {
-        grid.agent_slot[e.id as usize] = k as u32;
-        e.id = k as u32;
-    }
-    for j in grid.sorted_id.iter_mut() {
-        *j = grid.agent_slot[*j as usize];
-    }
-    grid.invalidate_caches();
+    grid.gather_in_order(a.pos, scratch);
+    grid.gather_in_order(a.vel, scratch);
+    grid.gather_in_order(a.class, scratch);
+    grid.gather_in_order(a.alert, scratch);
+    grid.gather_in_order(a.barrier, scratch);
+    grid.gather_in_order(a.orig_id, scratch);
+    grid.renumber();
 }
 
 /// Builds the grid from positions (agents `0..n_defense` are group 0, the
 /// rest group 1): count, prefix sum, stable scatter; both the dense tables the
 /// CPU queries and the hashed table (`entries`, the GPU's layout).
-pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
+pub fn build_grid<V: Vector>(grid: &mut Grid<V>, pos: &[V], n_defense: usize) {
     build_grid_with(grid, pos, n_defense, true);
 }
 
@@ -261,7 +229,7 @@ pub fn build_grid(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
 /// group has no dense table (the queries then never read it). A step needs it
 /// when it renumbers the agents (in the hashed order, as the GPU does) or
 /// records a trace.
-pub fn build_grid_with(grid: &mut Grid, pos: &[Vec2], n_defense: usize, hashed: bool) {
+pub fn build_grid_with<V: Vector>(grid: &mut Grid<V>, pos: &[V], n_defense: usize, hashed: bool) {
     grid.invalidate_caches();
     let n_def = n_defense.min(pos.len());
     grid.n_defense = n_def;
@@ -290,7 +258,7 @@ pub fn build_grid_with(grid: &mut Grid, pos: &[Vec2], n_defense: usize, hashed: 
 }
 
 /// The hashed table: bucket per agent, count, prefix sum, stable scatter.
-fn build_hashed(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
+fn build_hashed<V: Vector>(grid: &mut Grid<V>, pos: &[V], n_defense: usize) {
     let (inv, mask) = (grid.inv_cell, grid.mask);
     // Per agent: its bucket.
     grid.agent_bucket
@@ -317,7 +285,6 @@ fn build_hashed(grid: &mut Grid, pos: &[Vec2], n_defense: usize) {
     for (i, &b) in grid.agent_bucket.iter().enumerate() {
         let slot = grid.cursor[b as usize] as usize;
         grid.cursor[b as usize] += 1;
-        grid.entries[slot] =
-            GridEntry { id: i as u32, group: group_of(i, n_defense), cell: cell_of(pos[i], inv), pos: pos[i] };
+        grid.entries[slot] = V::Entry::new(i as u32, group_of(i, n_defense), cell_of(pos[i], inv), pos[i]);
     }
 }

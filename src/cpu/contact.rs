@@ -3,24 +3,24 @@
 //! with magnitude `k_contact |phi_rep(z; d_k)|` along the line between them,
 //! equal and opposite (both ends compute the same vector `p_threat - p_defense`).
 
-use glam::Vec2;
-
 use super::view::View;
 use crate::model::phi_repulsive;
+use crate::space::Vector;
 
 #[inline]
-fn contact_push(v: &View, z: f32, k: usize) -> f32 {
+fn contact_push<V: Vector>(v: &View<V>, z: f32, k: usize) -> f32 {
     v.p.k_contact * phi_repulsive(z, v.p.a, v.p.lambda, v.p.d[k], v.p.skin_exponent())
 }
 
-/// Agent `i` (either group): the contact force from the other group.
+/// Agent `i` (either group): the contact force from the other group (in any
+/// dimension).
 #[inline]
-pub fn contact(i: usize, v: &View) -> Vec2 {
+pub fn contact<V: Vector>(i: usize, v: &View<V>) -> V {
     if v.p.k_contact == 0.0 {
-        return Vec2::ZERO;
+        return V::ZERO;
     }
     let p = v.pos[i];
-    let mut f = Vec2::ZERO;
+    let mut f = V::ZERO;
     // Most of the time the groups are apart: the coarse table says so at once.
     let other = (i < v.n_defense) as u32;
     if !v.grid.may_have(p, v.p.d_max, other) {
@@ -34,7 +34,8 @@ pub fn contact(i: usize, v: &View) -> Vec2 {
                 let e = pj - p;
                 let z = e.length();
                 if z < dk && z > 0.0 {
-                    f -= contact_push(v, z, k) / z * e;
+                    // `e (push / z)`: the product `push / z * e` of the planar code, component by component.
+                    f -= e * (contact_push(v, z, k) / z);
                 }
             }
         });
@@ -45,7 +46,7 @@ pub fn contact(i: usize, v: &View) -> Vec2 {
                 let e = p - pj;
                 let z = e.length();
                 if z < v.p.d[k] && z > 0.0 {
-                    f += contact_push(v, z, k) / z * e;
+                    f += e * (contact_push(v, z, k) / z);
                 }
             }
         });

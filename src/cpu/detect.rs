@@ -9,10 +9,11 @@
 //! step's detection (`alert_in` of `propagate`); for a threat, 1 if perceived.
 
 use super::view::View;
+use crate::space::Vector;
 
-/// `sensed[i]` for agent `i` of either group.
+/// `sensed[i]` for agent `i` of either group (in any dimension).
 #[inline]
-pub fn detect(i: usize, v: &View, alert: &[u32]) -> u32 {
+pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32]) -> u32 {
     let p = v.pos[i];
     if i < v.n_defense {
         let rho = v.p.rho_threat[v.class[i] as usize];

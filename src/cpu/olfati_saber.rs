@@ -10,11 +10,17 @@
 //! side by side, no branch between lanes), and the forces are then added in
 //! visit order. Every lane is [`model::os_pair_terms`], the expression of
 //! `os_pair`, so the result is bit for bit that of the one-pair-at-a-time loop.
+//!
+//! The pair sum ([`os_pairs`]) is generic over the dimension; the navigation
+//! term reads the planar leaders, so [`olfati_saber`] is 2-D until they are
+//! generic.
 
 use glam::Vec2;
 
 use super::view::View;
-use crate::model::{self, os_navigation};
+use crate::kernel::params::GpuLaw;
+use crate::model::{self, os_navigation, OsRanges};
+use crate::space::Vector;
 
 /// Agent `i`: its Olfati-Saber control input, with neighbours from its own
 /// group within its range (defense with defense; a threat with the agents of
@@ -22,25 +28,50 @@ use crate::model::{self, os_navigation};
 #[inline]
 pub fn olfati_saber(i: usize, v: &View) -> Vec2 {
     let (pos, vel) = (v.pos[i], v.vel[i]);
+    let ci = v.class[i];
+    let (law, rg) = os_law(i, v);
+    let (q_r, p_r) = if i < v.n_defense {
+        (v.leaders.q_d, v.leaders.p_d)
+    } else {
+        let l = &v.leaders.threat[(ci - crate::params::THREAT_CLASS) as usize];
+        (l.q, l.p)
+    };
+    let f = os_pairs(i, v, law, rg);
+    f + os_navigation(pos, vel, q_r, p_r, &law.navigation())
+}
+
+/// The law and ranges of agent `i` (its defense class's, or its threat group's).
+#[inline]
+pub fn os_law<'a, V: Vector>(i: usize, v: &View<'a, V>) -> (&'a GpuLaw, OsRanges) {
+    let ci = v.class[i];
+    if i < v.n_defense {
+        (&v.p.defense_law, v.p.os_defense(ci as usize))
+    } else {
+        let t = v.p.threat_group(ci);
+        (&t.law, t.os_ranges())
+    }
+}
+
+/// Agent `i`: the pair terms of its Olfati-Saber input alone (law and ranges
+/// from [`os_law`]), in any dimension.
+#[inline]
+pub fn os_pairs<V: Vector>(i: usize, v: &View<V>, law: &GpuLaw, rg: OsRanges) -> V {
+    let vel = v.vel[i];
+    let pos = v.pos[i];
     let defense = i < v.n_defense;
     let ci = v.class[i];
-    let (law, rg, q_r, p_r) = if defense {
-        (&v.p.defense_law, v.p.os_defense(ci as usize), v.leaders.q_d, v.leaders.p_d)
-    } else {
-        let (t, l) = (v.p.threat_group(ci), &v.leaders.threat[(ci - crate::params::THREAT_CLASS) as usize]);
-        (&t.law, t.os_ranges(), l.q, l.p)
-    };
     let pair_law = law.pair_law();
-    let mut f = Vec2::ZERO;
+    let mut f = V::ZERO;
     let r2 = rg.r * rg.r * crate::kernel::consts::RANGE_SLACK;
     let n_def = v.n_defense;
     let range = |j: usize, cj: u32| ((j < n_def) == defense && j != i && (defense || cj == ci)).then_some(rg.r);
     v.grid.for_each_near_batch(pos, (rg.r, r2, !defense as u32), range, |b| {
         let (phi_a, a_ij, root) = model::os_pair_x8(&b.z, &pair_law, &rg);
         for t in 0..b.n {
-            f += phi_a[t] / root[t] * b.e[t];
-            f += a_ij[t] * (b.vel[t] - vel);
+            // Vector times scalar: the planar `s * e`, component by component.
+            f += b.e[t] * (phi_a[t] / root[t]);
+            f += (b.vel[t] - vel) * a_ij[t];
         }
     });
-    f + os_navigation(pos, vel, q_r, p_r, &law.navigation())
+    f
 }

@@ -5,11 +5,12 @@
 //! serves both ends). Alerts are sticky.
 
 use super::view::View;
+use crate::space::Vector;
 
 /// Defense agent `i`: its alert bit after one hop, from `alert_in` (which
-/// already includes this step's detections).
+/// already includes this step's detections). In any dimension.
 #[inline]
-pub fn propagate(i: usize, v: &View, alert_in: &[u32]) -> u32 {
+pub fn propagate<V: Vector>(i: usize, v: &View<V>, alert_in: &[u32]) -> u32 {
     if alert_in[i] != 0 {
         return 1;
     }

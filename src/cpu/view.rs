@@ -1,27 +1,32 @@
 //! What every CPU pass kernel reads: the member's parameters (the WGSL
 //! `Params`), the agents' state at the start of the step and the grid (the
 //! kernels' read-only inputs, the twin of a shader's read bindings).
+//!
+//! Generic over the dimension's vector `V` (`Vec2` by default). The leaders
+//! are still the planar [`Leaders`] (`crate::state`): the kernels that read
+//! them take `View<Vec2>` for that part only.
 
 use glam::Vec2;
 
 use crate::cpu::build_grid::Grid;
 use crate::kernel::params::GpuParams;
+use crate::space::Vector;
 use crate::state::Leaders;
 
 /// Read-only inputs of a step's kernels.
-pub struct View<'a> {
+pub struct View<'a, V: Vector = Vec2> {
     /// The parameters (the WGSL `Params`, one translation of the scenario).
     pub p: &'a GpuParams,
     /// Positions at the start of the step.
-    pub pos: &'a [Vec2],
+    pub pos: &'a [V],
     /// Velocities at the start of the step.
-    pub vel: &'a [Vec2],
+    pub vel: &'a [V],
     /// Classes.
     pub class: &'a [u32],
     /// Number of defense agents.
     pub n_defense: usize,
     /// The grid built from `pos`.
-    pub grid: &'a Grid,
+    pub grid: &'a Grid<V>,
     /// Leaders at the start of the step.
     pub leaders: Leaders,
 }

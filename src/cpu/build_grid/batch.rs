@@ -9,6 +9,7 @@
 use glam::Vec2;
 
 use super::Grid;
+use crate::space::Vector;
 
 /// Neighbours per batch (two 4-lane SIMD vectors; most agents have about 6).
 pub const LANES: usize = 8;
@@ -17,22 +18,22 @@ pub const LANES: usize = 8;
 /// Lanes `n..` hold stale but finite values (earlier neighbours or zeros):
 /// lane functions may compute them; sums must stop at `n`.
 #[derive(Clone, Copy, Debug)]
-pub struct NearBatch {
+pub struct NearBatch<V: Vector = Vec2> {
     /// Lanes in use.
     pub n: usize,
     /// `p_j - p` per lane.
-    pub e: [Vec2; LANES],
+    pub e: [V; LANES],
     /// `|p_j - p|` per lane.
     pub z: [f32; LANES],
     /// Velocity of `j` at the start of the step.
-    pub vel: [Vec2; LANES],
+    pub vel: [V; LANES],
     /// Class of `j`.
     pub class: [u32; LANES],
 }
 
-impl Default for NearBatch {
+impl<V: Vector> Default for NearBatch<V> {
     fn default() -> Self {
-        NearBatch { n: 0, e: [Vec2::ZERO; LANES], z: [0.0; LANES], vel: [Vec2::ZERO; LANES], class: [0; LANES] }
+        NearBatch { n: 0, e: [V::ZERO; LANES], z: [0.0; LANES], vel: [V::ZERO; LANES], class: [0; LANES] }
     }
 }
 
@@ -41,7 +42,7 @@ impl Default for NearBatch {
 /// (beyond `r` by more than the f32 rounding of both squares: the margin
 /// [`RANGE_SLACK`](crate::kernel::consts::RANGE_SLACK)). The WGSL loops test the same.
 #[inline]
-pub fn within(e: Vec2, r: f32) -> Option<f32> {
+pub fn within<V: Vector>(e: V, r: f32) -> Option<f32> {
     if e.length_squared() > r * r * crate::kernel::consts::RANGE_SLACK {
         return None;
     }
@@ -49,9 +50,9 @@ pub fn within(e: Vec2, r: f32) -> Option<f32> {
     (z < r).then_some(z)
 }
 
-impl Grid {
+impl<V: Vector> Grid<V> {
     /// The neighbours of an agent at `p` among the agents of `group` in the
-    /// cells of the square of half-side `radius` with `|p_j - p|^2 <= max_d2`,
+    /// cells of the square (cube) of half-side `radius` with `|p_j - p|^2 <= max_d2`,
     /// in visit order, that the kernel accepts: `range(j, class_j)` gives the
     /// pair range of `j` (None: not a neighbour, e.g. the agent itself), and
     /// `j` is kept when [`within`] its range. Full batches, then the last
@@ -65,10 +66,10 @@ impl Grid {
     #[inline]
     pub fn for_each_near_batch(
         &self,
-        p: Vec2,
+        p: V,
         (radius, max_d2, group): (f32, f32, u32),
         mut range: impl FnMut(usize, u32) -> Option<f32>,
-        mut f: impl FnMut(&NearBatch),
+        mut f: impl FnMut(&NearBatch<V>),
     ) {
         let mut b = NearBatch::default();
         let gathered = self.visit_near_gathered(p, radius, max_d2, group, |j, pj, vj, cj| {

@@ -1,49 +1,42 @@
 //! The grid's queries: occupancy tests (`may_have`, `may_have_flagged`) and
 //! visits of one group's agents in the cells around a point, in the fixed
-//! query order (cell rows, then columns, then agent id), on the dense table
+//! query order (cell rows, then columns, then agent id; in 3-D rows by z,
+//! then y), on the dense table
 //! of the group where there is one and on the hashed table otherwise.
 
-use glam::{IVec2, Vec2};
-
-use super::dense::{rect_count, Clip, Dense};
+use super::dense::{rect_count, Dense};
 use super::{bucket_of, cell_of, coarse_bucket_of, not_beyond, Grid};
+use crate::space::{Cell, Entry, Vector};
 
-impl Grid {
+impl<V: Vector> Grid<V> {
     /// The dense table of `group`, when it has one in the current build.
     #[inline]
-    pub(super) fn dense_of(&self, group: u32) -> Option<&Dense> {
+    pub(super) fn dense_of(&self, group: u32) -> Option<&Dense<V::Cell>> {
         self.dense.get(group as usize).and_then(|d| d.get())
     }
 
-    /// The cells `lo..=hi` of the square of half-side `radius` about `p`.
+    /// The cells `lo..=hi` of the square (cube) of half-side `radius` about `p`.
     #[inline]
-    fn square(&self, p: Vec2, radius: f32) -> (IVec2, IVec2) {
-        (cell_of(p - Vec2::splat(radius), self.inv_cell), cell_of(p + Vec2::splat(radius), self.inv_cell))
+    fn square(&self, p: V, radius: f32) -> (V::Cell, V::Cell) {
+        (cell_of(p - V::splat(radius), self.inv_cell), cell_of(p + V::splat(radius), self.inv_cell))
     }
 
     /// False when no agent of `group` can be within `radius` of `p` (by the
     /// coarse table); true when one may be (or without a coarse table).
     #[inline]
-    pub fn may_have(&self, p: Vec2, radius: f32, group: u32) -> bool {
+    pub fn may_have(&self, p: V, radius: f32, group: u32) -> bool {
         if let Some(d) = self.dense_of(group) {
             // Exact for the cells the query visits (finer than the coarse
-            // table, no hash collisions): a count over a rectangle of cells.
+            // table, no hash collisions): a count over a box of cells.
             let (lo, hi) = self.square(p, radius);
-            return d.clip(lo, hi).is_some_and(|c| rect_count(&d.sat, d.w, c) > 0);
+            return d.clip(lo, hi).is_some_and(|c| rect_count(&d.sat, d.size, c) > 0);
         }
         if self.coarse.is_empty() {
             return true;
         }
-        let lo = cell_of(p - Vec2::splat(radius), self.coarse_inv);
-        let hi = cell_of(p + Vec2::splat(radius), self.coarse_inv);
-        for cy in lo.y..=hi.y {
-            for cx in lo.x..=hi.x {
-                if self.coarse[coarse_bucket_of(IVec2::new(cx, cy), group, self.coarse_mask) as usize] > 0 {
-                    return true;
-                }
-            }
-        }
-        false
+        let lo = cell_of(p - V::splat(radius), self.coarse_inv);
+        let hi = cell_of(p + V::splat(radius), self.coarse_inv);
+        V::Cell::any_in(lo, hi, |c| self.coarse[coarse_bucket_of(c, group, self.coarse_mask) as usize] > 0)
     }
 
     /// False when no defense (group 0) agent flagged in the last
@@ -51,19 +44,20 @@ impl Grid {
     /// reads; true when one may (and always true when nothing was indexed
     /// since the last build, or without a dense table).
     #[inline]
-    pub fn may_have_flagged(&self, p: Vec2, radius: f32) -> bool {
+    pub fn may_have_flagged(&self, p: V, radius: f32) -> bool {
         let (Some(d), Some(sat)) = (self.dense_of(0), self.flag_sat.get()) else {
             return true;
         };
         let (lo, hi) = self.square(p, radius);
-        d.clip(lo, hi).is_some_and(|c| rect_count(sat, d.w, c) > 0)
+        d.clip(lo, hi).is_some_and(|c| rect_count(sat, d.size, c) > 0)
     }
 
     /// Calls `f(j, p_j)` for every agent `j` of group `group` whose cell overlaps the square of
     /// half-side `radius` about `p` (a superset of the disk; callers test the
-    /// distance). Order: cell rows, then columns, then agent id.
+    /// distance). Order: cell rows, then columns, then agent id (in 3-D the
+    /// cube of cells about `p`, rows by z then y).
     #[inline]
-    pub fn visit(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2)) {
+    pub fn visit(&self, p: V, radius: f32, group: u32, mut f: impl FnMut(usize, V)) {
         self.visit_until(p, radius, group, |j, pj| {
             f(j, pj);
             false
@@ -72,7 +66,7 @@ impl Grid {
 
     /// [`Grid::visit`] that stops as soon as `f` returns true; returns whether it did.
     #[inline]
-    pub fn visit_until(&self, p: Vec2, radius: f32, group: u32, mut f: impl FnMut(usize, Vec2) -> bool) -> bool {
+    pub fn visit_until(&self, p: V, radius: f32, group: u32, mut f: impl FnMut(usize, V) -> bool) -> bool {
         if group > 1 {
             return false;
         }
@@ -83,32 +77,28 @@ impl Grid {
             let Some(c) = d.clip(lo, hi) else {
                 return false;
             };
-            let w = d.w as i64;
-            for cy in c.ya..=c.yb {
-                let row = cy * w;
-                let s = d.start[(row + c.xa) as usize] as usize;
-                let e = d.start[(row + c.xb + 1) as usize] as usize;
+            let (xa, xb) = (c.lo[0], c.hi[0]);
+            return V::Cell::rows_until(&c, d.size, |row| {
+                let s = d.start[(row + xa) as usize] as usize;
+                let e = d.start[(row + xb + 1) as usize] as usize;
                 for (&j, &pj) in self.sorted_id[s..e].iter().zip(&self.sorted_pos[s..e]) {
                     if f(j as usize, pj) {
                         return true;
                     }
                 }
-            }
-            return false;
+                false
+            });
         }
-        for cy in lo.y..=hi.y {
-            for cx in lo.x..=hi.x {
-                let c = IVec2::new(cx, cy);
-                let b = bucket_of(c, group, self.mask) as usize;
-                let (s, e) = (self.bucket_start[b] as usize, self.bucket_start[b + 1] as usize);
-                for e in &self.entries[s..e] {
-                    if e.cell == c && e.group == group && f(e.id as usize, e.pos) {
-                        return true;
-                    }
+        V::Cell::any_in(lo, hi, |c| {
+            let b = bucket_of(c, group, self.mask) as usize;
+            let (s, e) = (self.bucket_start[b] as usize, self.bucket_start[b + 1] as usize);
+            for e in &self.entries[s..e] {
+                if e.cell() == c && e.group() == group && f(e.id() as usize, e.pos()) {
+                    return true;
                 }
             }
-        }
-        false
+            false
+        })
     }
 
     /// [`Grid::visit`] that skips the agents `j` with `|p_j - p|^2 > max_d2`
@@ -119,7 +109,7 @@ impl Grid {
     /// reject of a typical query (two thirds of the candidates) costs no
     /// mispredicted branch.
     #[inline]
-    pub fn visit_near(&self, p: Vec2, radius: f32, max_d2: f32, group: u32, mut f: impl FnMut(usize, Vec2)) {
+    pub fn visit_near(&self, p: V, radius: f32, max_d2: f32, group: u32, mut f: impl FnMut(usize, V)) {
         if group > 1 {
             return;
         }
@@ -143,11 +133,11 @@ impl Grid {
     #[inline]
     pub(super) fn visit_near_gathered(
         &self,
-        p: Vec2,
+        p: V,
         radius: f32,
         max_d2: f32,
         group: u32,
-        mut f: impl FnMut(usize, Vec2, Vec2, u32),
+        mut f: impl FnMut(usize, V, V, u32),
     ) -> bool {
         let Some(g) = self.gathered.get() else {
             return false;
@@ -164,19 +154,18 @@ impl Grid {
 
     /// The dense-order indices `m` of the agents in `d`'s cells of the query
     /// with `|p_m - p|^2 <= max_d2`, in visit order: each row of the query
-    /// square is one run, tested branch-free in blocks, and only the survivors
+    /// box is one run, tested branch-free in blocks, and only the survivors
     /// reach `f`.
     #[inline]
-    fn dense_near(&self, d: &Dense, p: Vec2, radius: f32, max_d2: f32, mut f: impl FnMut(usize)) {
+    fn dense_near(&self, d: &Dense<V::Cell>, p: V, radius: f32, max_d2: f32, mut f: impl FnMut(usize)) {
         let (lo, hi) = self.square(p, radius);
-        let Some(Clip { xa, xb, ya, yb }) = d.clip(lo, hi) else {
+        let Some(c) = d.clip(lo, hi) else {
             return;
         };
         const BLOCK: usize = 16;
         let mut keep = [0u8; BLOCK];
-        let w = d.w as i64;
-        for cy in ya..=yb {
-            let row = cy * w;
+        let (xa, xb) = (c.lo[0], c.hi[0]);
+        V::Cell::rows_until(&c, d.size, |row| {
             let mut s = d.start[(row + xa) as usize] as usize;
             let e = d.start[(row + xb + 1) as usize] as usize;
             while s < e {
@@ -191,6 +180,7 @@ impl Grid {
                 }
                 s += b;
             }
-        }
+            false
+        });
     }
 }

@@ -1,6 +1,7 @@
 //! Tests of the grid: dense against hashed visits, the occupancy tests, `floor_i32`.
 
 use super::*;
+use crate::rng::mix32;
 
 /// Every visit of a query, in order.
 fn visits(grid: &Grid, p: Vec2, r: f32, group: u32) -> Vec<(usize, Vec2)> {
