@@ -27,6 +27,8 @@ mod dense;
 mod query;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_3d;
 
 pub use batch::{within, NearBatch, LANES};
 pub use cache::Cache;
