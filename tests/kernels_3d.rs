@@ -16,8 +16,8 @@ use skinswarm::kernel::params::{GpuParams, MemberLayout};
 use skinswarm::model::{bump, phi_skin, soft_core};
 use skinswarm::params::{SkinExponent, THREAT_CLASS};
 use skinswarm::rng::mix32;
-use skinswarm::state::Leaders;
 use skinswarm::space::Vector;
+use skinswarm::state::Leaders;
 use skinswarm::Scenario;
 
 /// One member's inputs in dimension `V`: agents, classes, grid and parameters.
@@ -155,7 +155,10 @@ fn contact_along_z_is_the_hand_derived_force() {
     let want = v.p.k_contact * a * x.exp() * (d - h);
     let (on_defense, on_threat) = (contact(0, &v), contact(1, &v));
     let tol = 2e-6 * want;
-    assert!(on_defense.x == 0.0 && on_defense.y == 0.0 && (on_defense.z + want).abs() <= tol, "{on_defense} vs -{want}");
+    assert!(
+        on_defense.x == 0.0 && on_defense.y == 0.0 && (on_defense.z + want).abs() <= tol,
+        "{on_defense} vs -{want}"
+    );
     assert!(on_threat.x == 0.0 && on_threat.y == 0.0 && (on_threat.z - want).abs() <= tol, "{on_threat} vs {want}");
     assert_eq!(contact(2, &v), Vec3A::ZERO);
 }
@@ -171,9 +174,11 @@ fn alpha_pairs_in_3d_equal_the_direct_sum() {
     let mut s = 99u32;
     let n = 120;
     let side = 2.0 * sc.defense.safety_radius[0];
-    let pos: Vec<Vec3A> =
-        (0..n).map(|_| Vec3A::new(rnd(&mut s) - 0.5, rnd(&mut s) - 0.5, rnd(&mut s) - 0.5) * side - Vec3A::splat(30.0)).collect();
-    let vel: Vec<Vec3A> = (0..n).map(|_| Vec3A::new(rnd(&mut s), rnd(&mut s), rnd(&mut s)) - Vec3A::splat(0.5)).collect();
+    let pos: Vec<Vec3A> = (0..n)
+        .map(|_| Vec3A::new(rnd(&mut s) - 0.5, rnd(&mut s) - 0.5, rnd(&mut s) - 0.5) * side - Vec3A::splat(30.0))
+        .collect();
+    let vel: Vec<Vec3A> =
+        (0..n).map(|_| Vec3A::new(rnd(&mut s), rnd(&mut s), rnd(&mut s)) - Vec3A::splat(0.5)).collect();
     let class: Vec<u32> = (0..n).map(|i| (i % 3) as u32).collect();
     let case = Case::new(&sc, pos, vel, class, n);
     let v = case.view();

@@ -35,12 +35,12 @@ pub use cache::Cache;
 pub use dense::Gathered;
 use dense::{build_dense, Dense, Sorted};
 
-use glam::Vec2;
 use bytemuck::Pod;
+use glam::Vec2;
 use rayon::prelude::*;
 
-pub use crate::space::{floor_i32, morton, morton3, Cell, Entry, GridEntry, GridEntry3, CELL_CLAMP};
 use crate::space::Vector;
+pub use crate::space::{floor_i32, morton, morton3, Cell, Entry, GridEntry, GridEntry3, CELL_CLAMP};
 pub use crate::state::PAR_CHUNK;
 
 /// Integer cell coordinates of a position (clamped, see [`CELL_CLAMP`]).

@@ -346,7 +346,8 @@ impl Cell for IVec3 {
                 for x in 0..w {
                     acc += count((z * h + y) * w + x);
                     // The plane below, plus this plane's rows before y, plus the row.
-                    let (below, before, corner) = (sat[at(x + 1, y + 1, z)], sat[at(x + 1, y, z + 1)], sat[at(x + 1, y, z)]);
+                    let (below, before, corner) =
+                        (sat[at(x + 1, y + 1, z)], sat[at(x + 1, y, z + 1)], sat[at(x + 1, y, z)]);
                     sat[at(x + 1, y + 1, z + 1)] = below + (before - corner) + acc;
                 }
             }
@@ -470,7 +471,9 @@ mod tests {
     /// Morton interleaving: each coordinate's bit `k` lands at `DIM k + axis`.
     #[test]
     fn morton_interleaves_the_low_bits() {
-        for (x, y, z) in [(0u32, 0u32, 0u32), (1, 0, 0), (0, 1, 0), (0, 0, 1), (0x3ff, 0x155, 0x2aa), (0xffff_ffff, 7, 1 << 10)] {
+        for (x, y, z) in
+            [(0u32, 0u32, 0u32), (1, 0, 0), (0, 1, 0), (0, 0, 1), (0x3ff, 0x155, 0x2aa), (0xffff_ffff, 7, 1 << 10)]
+        {
             let (mut want2, mut want3) = (0u32, 0u32);
             for k in 0..16 {
                 want2 |= ((x >> k) & 1) << (2 * k) | ((y >> k) & 1) << (2 * k + 1);

@@ -76,7 +76,13 @@ pub(super) struct Sorted<'a, V> {
 
 /// Builds one group's dense table over agents `a..a + out.id.len()` (counting
 /// sort by dense cell, stable by id); false when the box is too large for one.
-pub(super) fn build_dense<V: Vector>(d: &mut Dense<V::Cell>, out: Sorted<'_, V>, pos: &[V], a: usize, inv: f32) -> bool {
+pub(super) fn build_dense<V: Vector>(
+    d: &mut Dense<V::Cell>,
+    out: Sorted<'_, V>,
+    pos: &[V],
+    a: usize,
+    inv: f32,
+) -> bool {
     let b = a + out.id.len();
     let (mut lo, mut hi) = (V::Cell::MAX, V::Cell::MIN);
     for &p in &pos[a..b] {

@@ -38,12 +38,24 @@ fn visits(grid: &Grid<Vec3A>, p: Vec3A, r: f32, g: u32) -> Vec<Seen> {
 /// offset by `apart`; some coincident, some on cell borders, one NaN about
 /// the origin (group 0, in cell x = 0) and, with `outlier`, one group-1 agent far away (its
 /// group then has no dense table: the hashed fallback).
-fn state(rnd: &mut impl FnMut() -> f32, n: usize, n_def: usize, cell: f32, centre: Vec3A, apart: Vec3A, outlier: bool) -> Vec<Vec3A> {
+fn state(
+    rnd: &mut impl FnMut() -> f32,
+    n: usize,
+    n_def: usize,
+    cell: f32,
+    centre: Vec3A,
+    apart: Vec3A,
+    outlier: bool,
+) -> Vec<Vec3A> {
     let span = cell * (1.0 + rnd() * 8.0);
     let mut pos: Vec<Vec3A> = (0..n)
         .map(|j| {
             let u = Vec3A::new(rnd() - 0.5, rnd() - 0.5, (rnd() - 0.5) * 0.6) * span + centre;
-            if j >= n_def { u + apart } else { u }
+            if j >= n_def {
+                u + apart
+            } else {
+                u
+            }
         })
         .collect();
     pos[n / 2] = pos[n / 2 + 1];
@@ -97,7 +109,8 @@ fn grid_3d_equals_brute_force() {
             for k in (0..n).step_by(5) {
                 for r in [cell * 0.4, cell, cell * 2.2] {
                     for g in 0..3u32 {
-                        let p = if pos[k].is_nan() { Vec3A::ZERO } else { pos[k] } + Vec3A::new(0.2, -0.1, 0.3) * (cell * g as f32);
+                        let p = if pos[k].is_nan() { Vec3A::ZERO } else { pos[k] }
+                            + Vec3A::new(0.2, -0.1, 0.3) * (cell * g as f32);
                         let want = brute_visit(&pos, n_def, grid.inv_cell, p, r, g);
                         let got = visits(&grid, p, r, g);
                         assert_eq!(got, want, "visit: case {case} round {round} agent {k} r {r} group {g}");
@@ -120,7 +133,11 @@ fn grid_3d_equals_brute_force() {
                         let may = grid.may_have(p, r, g);
                         assert!(may || !in_range, "may_have: case {case} agent {k} r {r} group {g}");
                         if grid.dense[g as usize].get().is_some() {
-                            assert_eq!(may, !want.is_empty(), "may_have (dense): case {case} agent {k} r {r} group {g}");
+                            assert_eq!(
+                                may,
+                                !want.is_empty(),
+                                "may_have (dense): case {case} agent {k} r {r} group {g}"
+                            );
                         }
                         if g == 0 {
                             let any = want.iter().any(|&(j, _)| flags[j] != 0);
@@ -139,7 +156,12 @@ fn grid_3d_equals_brute_force() {
                         grid.for_each_near_batch(p, (r, r * r, g), range, |b| {
                             assert!(b.n >= 1 && b.n <= LANES);
                             for t in 0..b.n {
-                                batched.push((b.e[t].to_array().map(f32::to_bits), b.z[t].to_bits(), b.vel[t], b.class[t]));
+                                batched.push((
+                                    b.e[t].to_array().map(f32::to_bits),
+                                    b.z[t].to_bits(),
+                                    b.vel[t],
+                                    b.class[t],
+                                ));
                             }
                         });
                         assert_eq!(batched, scalar, "batches: case {case} round {round} agent {k} r {r} group {g}");
@@ -152,7 +174,10 @@ fn grid_3d_equals_brute_force() {
             vel = order.iter().map(|&j| vel[j]).collect();
             class = order.iter().map(|&j| class[j]).collect();
             grid.renumber();
-            assert!(grid.gathered.get().is_none() && grid.flag_sat.get().is_none(), "renumbering makes the copies stale");
+            assert!(
+                grid.gathered.get().is_none() && grid.flag_sat.get().is_none(),
+                "renumbering makes the copies stale"
+            );
         }
     }
     assert!(nan_kept > 0, "some query reached the NaN agent and kept it");
