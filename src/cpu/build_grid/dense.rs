@@ -4,6 +4,7 @@
 //! ([`Grid::index_flags`]) and the velocities and classes in the query order
 //! ([`Grid::gather_agents`]). Both are [`Cache`]s: unreadable once stale.
 
+use glam::Vec2;
 use rayon::prelude::*;
 
 use super::{cell_of, Grid, PAR_CHUNK};
@@ -56,7 +57,7 @@ pub(super) fn rect_count<C: Cell>(sat: &[u32], size: C, c: Clip) -> u32 {
 /// positions: per group, the dense order where the group has a dense table,
 /// id order otherwise (the hashed fallback reads by id).
 #[derive(Clone, Debug, Default)]
-pub struct Gathered<V> {
+pub struct Gathered<V = Vec2> {
     /// Velocities.
     pub vel: Vec<V>,
     /// Classes.
