@@ -144,6 +144,12 @@ macro_rules! agent_arrays {
         }
 
         impl<V: Vector + Element> AgentSlices<'_, V> {
+            /// Hands every array of the member to `visitor`, in the table's
+            /// order (the renumbering permutes them all alike).
+            pub fn visit_arrays<A: ArrayVisitor>(&mut self, visitor: &mut A) {
+                $(visitor.visit(&mut *self.$name);)*
+            }
+
             /// The member's array `a` as bytes.
             pub fn bytes(&self, a: AgentArray) -> &[u8] {
                 match a {
@@ -155,6 +161,12 @@ macro_rules! agent_arrays {
 }
 
 step_buffers!(agent_arrays);
+
+/// What is done to each agent array alike ([`AgentSlices::visit_arrays`]).
+pub trait ArrayVisitor {
+    /// Visits one array.
+    fn visit<T: bytemuck::Pod>(&mut self, v: &mut [T]);
+}
 
 /// The per-agent arrays of [`Agents`], in the table's order.
 pub const AGENT_ARRAYS: &[AgentArray] = AgentArray::ALL;

@@ -17,6 +17,7 @@ use crate::cpu::view::View;
 use crate::cpu::{alpha, barrier, contact, detect, integrate, olfati_saber, propagate, select_barrier, skin};
 use crate::kernel::params::GpuParams;
 use crate::scenario::Scenario;
+use crate::space::Entry;
 use crate::state::{AgentSlices, Leaders, MemberRange};
 use crate::step::when::Conditions;
 use crate::trace::{Trace, TraceData, TraceEntry};
@@ -35,10 +36,10 @@ macro_rules! member_buffers {
         /// once, in the space of vector `V`.
         pub struct MemberBuffers<V: Model = Vec2> {
             /// The neighbour grid.
-            pub grid: Grid,
+            pub grid: Grid<V>,
             $($(#[$d2])* pub $n2: Vec<$t2>,)*
             /// The barrier pass's outputs per defense agent.
-            pub barrier_out: Vec<BarrierOut>,
+            pub barrier_out: Vec<BarrierOut<V>>,
             /// Integration's new (position, velocity), written back after the pass.
             new_state: Vec<(V, V)>,
             /// The reductions' tree scratch (vectors).
@@ -155,7 +156,7 @@ fn par_add<V: Model>(out: &mut [V], f: impl Fn(usize) -> V + Sync) {
 }
 
 /// `build_grid`: the neighbour grid, and the renumbering by cell when due.
-pub fn build_grid(s: &mut CpuStep<'_, '_>) {
+pub fn build_grid<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     build_grid_with(&mut s.b.grid, s.a.pos, s.a.n_defense, s.cond.renumber || s.trace.is_some());
     // The GPU's stages of the hashed table, as its trace points read them.
     s.point("build_grid:count", "agent_bucket", |s| TraceData::U32(s.b.grid.agent_bucket.clone()));
@@ -166,7 +167,7 @@ pub fn build_grid(s: &mut CpuStep<'_, '_>) {
         let start = &s.b.grid.bucket_start;
         TraceData::U32(start[..start.len() - 1].to_vec())
     });
-    s.point("build_grid:sort", "sorted_ids", |s| TraceData::U32(s.b.grid.entries.iter().map(|e| e.id).collect()));
+    s.point("build_grid:sort", "sorted_ids", |s| TraceData::U32(s.b.grid.entries.iter().map(|e| e.id()).collect()));
     if s.cond.renumber {
         reorder_agents(&mut s.b.grid, s.a, &mut s.b.reorder_scratch);
     }
@@ -175,7 +176,7 @@ pub fn build_grid(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `detect`: the sensed flags, then their index for propagate's early exit.
-pub fn detect(s: &mut CpuStep<'_, '_>) {
+pub fn detect<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let alert = &*s.a.alert;
     par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert));
@@ -183,7 +184,7 @@ pub fn detect(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `propagate`: the alert bits of the defense.
-pub fn propagate(s: &mut CpuStep<'_, '_>) {
+pub fn propagate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let sensed = &s.b.sensed;
     par_map(&mut s.a.alert[..s.a.n_defense], |i| propagate::propagate(i, &view, sensed));
@@ -229,7 +230,7 @@ pub fn select_barrier<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 }
 
 /// `alpha`: the pair forces on the defense (the pass sets the defense's force).
-pub fn alpha(s: &mut CpuStep<'_, '_>) {
+pub fn alpha<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     par_map(&mut s.b.force[..s.a.n_defense], |i| alpha::alpha(i, &view));
 }
@@ -241,7 +242,7 @@ pub fn skin<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 }
 
 /// `barrier`: the barrier units' forces, added, with their targets and pushes.
-pub fn barrier(s: &mut CpuStep<'_, '_>) {
+pub fn barrier<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let (analysis, bits) = (&s.analysis, &*s.a.barrier);
     par_map(&mut s.b.barrier_out, |i| barrier::barrier(i, &view, analysis, bits));
@@ -254,14 +255,14 @@ pub fn barrier(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `olfati_saber`: the threats' law (and the traditional defense's); sets the force.
-pub fn olfati_saber(s: &mut CpuStep<'_, '_>) {
+pub fn olfati_saber<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let first = if s.cond.adaptive { s.a.n_defense } else { 0 };
     par_map(&mut s.b.force[first..], |j| olfati_saber::olfati_saber(j + first, &view));
 }
 
 /// `barrier_reaction`: the reactions of the barrier units' pushes on the threats, added.
-pub fn barrier_reaction(s: &mut CpuStep<'_, '_>) {
+pub fn barrier_reaction<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let n_def = s.a.n_defense;
     let (target, push) = (&s.b.target, &s.b.push);
@@ -269,7 +270,7 @@ pub fn barrier_reaction(s: &mut CpuStep<'_, '_>) {
 }
 
 /// `contact`: contact between the groups, added at both ends.
-pub fn contact(s: &mut CpuStep<'_, '_>) {
+pub fn contact<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     par_add(&mut s.b.force, |i| contact::contact(i, &view));
 }

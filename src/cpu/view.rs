@@ -1,6 +1,9 @@
 //! What every CPU pass kernel reads: the member's parameters (the WGSL
 //! `Params`), the agents' state at the start of the step and the grid (the
 //! kernels' read-only inputs, the twin of a shader's read bindings).
+//!
+//! Generic over the dimension's vector `V` (`Vec2` by default), the leaders
+//! included.
 
 use glam::Vec2;
 
@@ -22,7 +25,7 @@ pub struct View<'a, V: Vector = Vec2> {
     /// Number of defense agents.
     pub n_defense: usize,
     /// The grid built from `pos`.
-    pub grid: &'a Grid,
+    pub grid: &'a Grid<V>,
     /// Leaders at the start of the step.
     pub leaders: Leaders<V>,
 }
