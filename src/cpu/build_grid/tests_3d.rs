@@ -88,7 +88,7 @@ fn grid_3d_equals_brute_force() {
         (Vec3A::new(-3.0e4, -1.2e4, -7.5e3), Vec3A::new(5.0, -2.0, 1.0)),
         (Vec3A::new(250.0, -90.0, 40.0), Vec3A::new(-4.0e5, 2.0e5, -1.0e5)),
     ];
-    let mut nan_kept = 0;
+    let (mut nan_kept, mut visited, mut in_batches, mut hashed_visited) = (0, 0, 0, 0);
     for case in 0..12u32 {
         let n = 40 + (rnd() * 260.0) as usize;
         let n_def = n / 3 + (rnd() * (n / 3) as f32) as usize;
@@ -114,6 +114,10 @@ fn grid_3d_equals_brute_force() {
                         let want = brute_visit(&pos, n_def, grid.inv_cell, p, r, g);
                         let got = visits(&grid, p, r, g);
                         assert_eq!(got, want, "visit: case {case} round {round} agent {k} r {r} group {g}");
+                        visited += want.len();
+                        if g == 1 && outlier {
+                            hashed_visited += want.len();
+                        }
                         // visit_near: the brute list filtered, NaN distances kept.
                         let near: Vec<Seen> = want
                             .iter()
@@ -165,6 +169,7 @@ fn grid_3d_equals_brute_force() {
                             }
                         });
                         assert_eq!(batched, scalar, "batches: case {case} round {round} agent {k} r {r} group {g}");
+                        in_batches += batched.len();
                     }
                 }
             }
@@ -180,7 +185,12 @@ fn grid_3d_equals_brute_force() {
             );
         }
     }
+    // The comparisons above are not of empty lists: crowded queries, on both tables.
     assert!(nan_kept > 0, "some query reached the NaN agent and kept it");
+    assert!(
+        visited > 100_000 && in_batches > 30_000 && hashed_visited > 20_000,
+        "{visited} {in_batches} {hashed_visited}"
+    );
 }
 
 /// The hashed table alone (both dense tables taken out) visits the same
