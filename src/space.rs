@@ -13,12 +13,14 @@
 //! and says so.
 //!
 //! The neighbour grid's cells per dimension (the associated [`Vector::Cell`],
-//! their buckets and box arithmetic, the grid table's [`Vector::Entry`]) are
-//! in `cell.rs`.
+//! their buckets and box arithmetic) are in `cell.rs`, the grid table's
+//! element ([`Vector::Entry`]) in `entry.rs`.
 
 mod cell;
+mod entry;
 
-pub use cell::{floor_i32, morton, morton3, Cell, Clip, Entry, GridEntry, GridEntry3, CELL_CLAMP};
+pub use cell::{floor_i32, morton, morton3, Cell, Clip, CELL_CLAMP};
+pub use entry::{Entry, GridEntry, GridEntry3};
 
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};

@@ -69,6 +69,78 @@ fn state(
     pos
 }
 
+/// One built state and the inputs the queries read.
+struct World<'a> {
+    grid: &'a Grid<Vec3A>,
+    pos: &'a [Vec3A],
+    vel: &'a [Vec3A],
+    class: &'a [u32],
+    flags: &'a [u32],
+    n_def: usize,
+}
+
+/// How much the checks compared (so that no test passes on empty lists).
+#[derive(Default)]
+struct Tally {
+    visited: usize,
+    hashed: usize,
+    batched: usize,
+    nan_kept: usize,
+}
+
+impl World<'_> {
+    /// Every query of agent `k`'s neighbourhood (about `p`, half-side `r`,
+    /// group `g`) against the brute force.
+    fn check(&self, k: usize, p: Vec3A, r: f32, g: u32, tally: &mut Tally, what: &str) {
+        let (grid, pos) = (self.grid, self.pos);
+        let want = brute_visit(pos, self.n_def, grid.inv_cell, p, r, g);
+        assert_eq!(visits(grid, p, r, g), want, "visit: {what}");
+        tally.visited += want.len();
+        if g <= 1 && grid.dense[g as usize].get().is_none() {
+            tally.hashed += want.len();
+        }
+        // visit_near: the brute list filtered, NaN distances kept.
+        let kept = |j: usize| not_beyond((pos[j] - p).length_squared(), r * r);
+        let near: Vec<Seen> = want.iter().copied().filter(|&(j, _)| kept(j)).collect();
+        let mut near_got = Vec::new();
+        grid.visit_near(p, r, r * r, g, |j, pj| near_got.push(seen(j, pj)));
+        assert_eq!(near_got, near, "visit_near: {what}");
+        tally.nan_kept += near.iter().filter(|&&(j, _)| pos[j].is_nan()).count();
+        if g > 1 {
+            return;
+        }
+        // may_have: never false with an agent within r (a NaN one counts:
+        // its cell is in the box); exact on a dense table.
+        let may = grid.may_have(p, r, g);
+        assert!(may || near.is_empty(), "may_have: {what}");
+        if grid.dense[g as usize].get().is_some() {
+            assert_eq!(may, !want.is_empty(), "may_have (dense): {what}");
+        }
+        if g == 0 {
+            let any = want.iter().any(|&(j, _)| self.flags[j] != 0);
+            assert_eq!(grid.may_have_flagged(p, r), any, "may_have_flagged: {what}");
+        }
+        // Batches: the scalar visit's accepted neighbours, in order.
+        let range = |j: usize, cj: u32| (j != k).then_some(r * (0.5 + 0.25 * cj as f32));
+        let mut scalar = Vec::new();
+        grid.visit_near(p, r, r * r, g, |j, pj| {
+            let e = pj - p;
+            if let Some(z) = range(j, self.class[j]).and_then(|rj| within(e, rj)) {
+                scalar.push((e.to_array().map(f32::to_bits), z.to_bits(), self.vel[j], self.class[j]));
+            }
+        });
+        let mut batched = Vec::new();
+        grid.for_each_near_batch(p, (r, r * r, g), range, |b| {
+            assert!(b.n >= 1 && b.n <= LANES);
+            for t in 0..b.n {
+                batched.push((b.e[t].to_array().map(f32::to_bits), b.z[t].to_bits(), b.vel[t], b.class[t]));
+            }
+        });
+        assert_eq!(batched, scalar, "batches: {what}");
+        tally.batched += batched.len();
+    }
+}
+
 /// The 3-D grid visits, for both groups and a group past the last (nobody),
 /// exactly the agents of the brute force in its order; `visit_near` is that
 /// list filtered by `!(d2 > max)`; `may_have` is never false when an agent is
@@ -88,7 +160,7 @@ fn grid_3d_equals_brute_force() {
         (Vec3A::new(-3.0e4, -1.2e4, -7.5e3), Vec3A::new(5.0, -2.0, 1.0)),
         (Vec3A::new(250.0, -90.0, 40.0), Vec3A::new(-4.0e5, 2.0e5, -1.0e5)),
     ];
-    let (mut nan_kept, mut visited, mut in_batches, mut hashed_visited) = (0, 0, 0, 0);
+    let mut tally = Tally::default();
     for case in 0..12u32 {
         let n = 40 + (rnd() * 260.0) as usize;
         let n_def = n / 3 + (rnd() * (n / 3) as f32) as usize;
@@ -106,74 +178,24 @@ fn grid_3d_equals_brute_force() {
             grid.gather_agents(&vel, &class);
             let flags: Vec<u32> = (0..n).map(|j| (mix32(j as u32 ^ case) % 11 == 0) as u32).collect();
             grid.index_flags(&flags);
+            let world = World { grid: &grid, pos: &pos, vel: &vel, class: &class, flags: &flags, n_def };
             for k in (0..n).step_by(5) {
                 for r in [cell * 0.4, cell, cell * 2.2] {
                     for g in 0..3u32 {
-                        let p = if pos[k].is_nan() { Vec3A::ZERO } else { pos[k] }
-                            + Vec3A::new(0.2, -0.1, 0.3) * (cell * g as f32);
-                        let want = brute_visit(&pos, n_def, grid.inv_cell, p, r, g);
-                        let got = visits(&grid, p, r, g);
-                        assert_eq!(got, want, "visit: case {case} round {round} agent {k} r {r} group {g}");
-                        visited += want.len();
-                        if g == 1 && outlier {
-                            hashed_visited += want.len();
-                        }
-                        // visit_near: the brute list filtered, NaN distances kept.
-                        let near: Vec<Seen> = want
-                            .iter()
-                            .copied()
-                            .filter(|&(j, _)| not_beyond((pos[j] - p).length_squared(), r * r))
-                            .collect();
-                        let mut near_got = Vec::new();
-                        grid.visit_near(p, r, r * r, g, |j, pj| near_got.push(seen(j, pj)));
-                        assert_eq!(near_got, near, "visit_near: case {case} round {round} agent {k} r {r} group {g}");
-                        nan_kept += near.iter().filter(|&&(j, _)| pos[j].is_nan()).count();
-                        if g > 1 {
-                            continue;
-                        }
-                        // may_have: never false with an agent within r (a NaN
-                        // one counts: its cell is 0); exact on a dense table.
-                        let in_range = want.iter().any(|&(j, _)| not_beyond((pos[j] - p).length_squared(), r * r));
-                        let may = grid.may_have(p, r, g);
-                        assert!(may || !in_range, "may_have: case {case} agent {k} r {r} group {g}");
-                        if grid.dense[g as usize].get().is_some() {
-                            assert_eq!(
-                                may,
-                                !want.is_empty(),
-                                "may_have (dense): case {case} agent {k} r {r} group {g}"
-                            );
-                        }
-                        if g == 0 {
-                            let any = want.iter().any(|&(j, _)| flags[j] != 0);
-                            assert_eq!(grid.may_have_flagged(p, r), any, "may_have_flagged: case {case} agent {k}");
-                        }
-                        // Batches: the scalar visit's accepted neighbours, in order.
-                        let range = |j: usize, cj: u32| (j != k).then_some(r * (0.5 + 0.25 * cj as f32));
-                        let mut scalar = Vec::new();
-                        grid.visit_near(p, r, r * r, g, |j, pj| {
-                            let e = pj - p;
-                            if let Some(z) = range(j, class[j]).and_then(|rj| within(e, rj)) {
-                                scalar.push((e.to_array().map(f32::to_bits), z.to_bits(), vel[j], class[j]));
-                            }
-                        });
-                        let mut batched = Vec::new();
-                        grid.for_each_near_batch(p, (r, r * r, g), range, |b| {
-                            assert!(b.n >= 1 && b.n <= LANES);
-                            for t in 0..b.n {
-                                batched.push((
-                                    b.e[t].to_array().map(f32::to_bits),
-                                    b.z[t].to_bits(),
-                                    b.vel[t],
-                                    b.class[t],
-                                ));
-                            }
-                        });
-                        assert_eq!(batched, scalar, "batches: case {case} round {round} agent {k} r {r} group {g}");
-                        in_batches += batched.len();
+                        let at = if pos[k].is_nan() { Vec3A::ZERO } else { pos[k] };
+                        let p = at + Vec3A::new(0.2, -0.1, 0.3) * (cell * g as f32);
+                        world.check(
+                            k,
+                            p,
+                            r,
+                            g,
+                            &mut tally,
+                            &format!("case {case} round {round} agent {k} r {r} group {g}"),
+                        );
                     }
                 }
             }
-            // Renumber in grid order (pos and vel follow), as a step does.
+            // Renumber in grid order (the agents' arrays follow), as a step does.
             let order: Vec<usize> = grid.entries.iter().map(|e| e.id() as usize).collect();
             pos = order.iter().map(|&j| pos[j]).collect();
             vel = order.iter().map(|&j| vel[j]).collect();
@@ -186,11 +208,9 @@ fn grid_3d_equals_brute_force() {
         }
     }
     // The comparisons above are not of empty lists: crowded queries, on both tables.
+    let Tally { visited, hashed, batched, nan_kept } = tally;
     assert!(nan_kept > 0, "some query reached the NaN agent and kept it");
-    assert!(
-        visited > 100_000 && in_batches > 30_000 && hashed_visited > 20_000,
-        "{visited} {in_batches} {hashed_visited}"
-    );
+    assert!(visited > 100_000 && batched > 30_000 && hashed > 20_000, "{visited} {batched} {hashed}");
 }
 
 /// The hashed table alone (both dense tables taken out) visits the same
