@@ -1,10 +1,10 @@
 // alpha.wgsl: F_alpha + alpha_gamma F_gamma of the adaptive defense, twin of
 // src/cpu/alpha.rs. Writes force[i] for defense agents.
 
-var<storage, read> pos: array<vec2<f32>>;
-var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
+var<storage, read> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
-var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read_write> force: array<vecN>;
 
 @compute @workgroup_size(WG)
 fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -16,7 +16,7 @@ fn alpha(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let k = agent_class[i];
     let p = pos[i];
     let v = vel[i];
-    var f = vec2<f32>(0.0);
+    var f = vecN(0.0);
     var it = neighbours(p, P.pair_query[k], 0u);
     while (next_neighbour(&it)) {
         let e = entries[it.cur];

@@ -3,12 +3,12 @@
 //                     threat, and its equal and opposite reaction
 //   barrier_reaction  per threat: the sum of the pushes aimed at it (a gather)
 
-var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> barrier_bits: array<u32>;
-var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read_write> force: array<vecN>;
 var<storage, read_write> target_id: array<u32>;
-var<storage, read_write> push: array<vec2<f32>>;
+var<storage, read_write> push: array<vecN>;
 
 fn sign0(x: f32) -> f32 {
     if (x > 0.0) { return 1.0; }
@@ -24,12 +24,14 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         return;
     }
     var tgt = NO_TARGET;
-    var pu = vec2<f32>(0.0);
+    var pu = vecN(0.0);
     if (barrier_bits[i] != 0u) {
         let p = pos[i];
         // Its front (lane barrier - 1): xy its direction, z sigma_repel, w sigma_strength.
         let front = S.front[barrier_bits[i] - 1u];
         let r_hat = radial_unit(p, S.q_d);
+        // The tangent: r_hat rotated by 90 degrees, planar by nature (this
+        // pass composes in 2-D only; the 3-D model defines its own push).
         let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
         var f = P.f_tan * front.w * sign0(dot(t_hat, front.xy)) * t_hat;
         var best_z = 3.4028235e38;
@@ -48,7 +50,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
             let ratio = P.mass[agent_class[i]] / P.threat[agent_class[tgt] - THREAT_CLASS].mass;
             let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * front.z, P.f_max);
             let ev = pos[tgt] - p;
-            var u = vec2<f32>(0.0);
+            var u = vecN(0.0);
             if (best_z > 0.0) {
                 u = ev / best_z;
             }
@@ -68,7 +70,7 @@ fn barrier_reaction(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgrou
     if (!enter_agent(j) || j < P.n_defense || S.reaction == 0u) {
         return;
     }
-    var f = vec2<f32>(0.0);
+    var f = vecN(0.0);
     var it = neighbours(pos[j], P.repel_cutoff, 0u);
     while (next_neighbour(&it)) {
         let e = entries[it.cur];

@@ -6,12 +6,12 @@
 //   grid_scan_add    per bucket: add the block offsets; copy to the scatter cursor
 //   grid_scatter     per agent: claim a slot in its bucket (atomics, any order)
 //   grid_sort        per bucket: sort its slots by agent id (the CPU's stable order)
-//   grid_fill        per slot: the GridEntry (id, group, cell, position)
+//   grid_fill        per slot: the GridEntry (id, group, cell, position; the header's layout)
 //   grid_coarse      per agent: count in the coarse occupancy table (detection's quick test)
 // Integer atomics are exact, and the per-bucket sort makes the result equal to
 // the CPU's stable counting sort whatever order the atomics ran in.
 
-var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
 var<storage, read_write> agent_bucket: array<u32>;
 var<storage, read_write> bucket_count: array<atomic<u32>>;
 var<storage, read_write> bucket_start: array<u32>;
@@ -196,7 +196,7 @@ fn grid_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     let id = sorted_ids[k];
     _ = enter_agent(id);
     let p = pos[id];
-    entries[k] = GridEntry(id, group_of(id), cell_of(p), p);
+    entries[k] = grid_entry(id, group_of(id), cell_of(p), p);
 }
 
 @compute @workgroup_size(WG)
@@ -212,18 +212,19 @@ fn grid_coarse(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 
 // Renumbering in grid order (twin of reorder_agents in build_grid.rs): every
 // per-agent array is gathered through entries[k].id into a scratch buffer and
-// copied back; then the entries are renumbered.
-var<storage, read> src2: array<vec2<f32>>;
-var<storage, read_write> dst2: array<vec2<f32>>;
+// copied back (reorder_vector for the vector arrays, reorder_u32 for the
+// integer ones); then the entries are renumbered.
+var<storage, read> src_vec: array<vecN>;
+var<storage, read_write> dst_vec: array<vecN>;
 var<storage, read> src1: array<u32>;
 var<storage, read_write> dst1: array<u32>;
 
 @compute @workgroup_size(WG)
-fn reorder_vec2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-                @builtin(local_invocation_index) lid: u32) {
+fn reorder_vector(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
     let k = linear_index(wid, nwg, lid, WG);
     if (k < n_all()) {
-        dst2[k] = src2[entries[k].id];
+        dst_vec[k] = src_vec[entries[k].id];
     }
 }
 

@@ -4,7 +4,14 @@
 // THREAT_CLASS, MAX_THREAT_GROUPS, NO_TARGET, CLUSTER_BINS, MAX_CLUSTERS,
 // NO_CLUSTER, RANGE_SLACK, the azimuth bins' edges BIN_EDGES and the
 // structs Params, Law and ThreatGroup (declared once in src/kernel/params.rs)
-// are prepended from Rust (src/gpu/shader.rs).
+// are prepended from Rust (src/gpu/shader.rs), and so is the dimension's part
+// (src/kernel/dim.rs): DIM, the aliases vecN (a vector of the space) and
+// ivecN (a grid cell), GridEntry, and the grid's morton, coarse_key and
+// next_cell. This file and the passes are the same text in 2-D and 3-D: a
+// spatial vector is written vecN; what is planar by nature (pairs of scalars
+// held as a vec2, the tangent, azimuths) says so where it stays vec2. Step
+// (GpuStep) is declared 2-D in Rust this issue, so the passes that read its
+// leaders compose in 2-D only (tests/gpu_dim.rs lists them).
 
 struct Step {
     q_d: vec2<f32>, p_d: vec2<f32>,
@@ -23,13 +30,6 @@ struct Step {
 struct Select {
     prefix_hi: u32, prefix_lo: u32, shift: u32, need: u32,
     done: u32, need_any: u32, error: u32, _pad: u32,
-}
-
-struct GridEntry {
-    id: u32,
-    group: u32,
-    cell: vec2<i32>,
-    pos: vec2<f32>,
 }
 
 // One block of a summation tree: its member, first input, number of inputs
@@ -82,11 +82,11 @@ fn order_key(x: f32) -> u32 {
 // Cell of p at 1 / inv cells, clamped to +-CELL_CLAMP (twin of cell_of in
 // build_grid.rs): a position at infinity or NaN still gives a cell whose
 // neighbour c + 1 does not wrap, so loops over cells end.
-fn cell_at(p: vec2<f32>, inv: f32) -> vec2<i32> {
-    return vec2<i32>(floor(clamp(p * inv, vec2<f32>(-CELL_CLAMP), vec2<f32>(CELL_CLAMP))));
+fn cell_at(p: vecN, inv: f32) -> ivecN {
+    return ivecN(floor(clamp(p * inv, vecN(-CELL_CLAMP), vecN(CELL_CLAMP))));
 }
 
-fn cell_of(p: vec2<f32>) -> vec2<i32> {
+fn cell_of(p: vecN) -> ivecN {
     return cell_at(p, P.inv_cell);
 }
 
@@ -95,33 +95,26 @@ fn group_of(i: u32) -> u32 {
     return select(0u, 1u, i >= P.n_defense);
 }
 
-fn part1by1(x0: u32) -> u32 {
-    var x = x0 & 0x0000ffffu;
-    x = (x | (x << 8u)) & 0x00ff00ffu;
-    x = (x | (x << 4u)) & 0x0f0f0f0fu;
-    x = (x | (x << 2u)) & 0x33333333u;
-    return (x | (x << 1u)) & 0x55555555u;
-}
-
-// Morton order of the cell in its group's half of the member's table (twin
-// of bucket_of in build_grid.rs); each member's table follows the previous one's.
-fn bucket_of(c: vec2<i32>, g: u32) -> u32 {
+// Morton order of the cell (the header's morton) in its group's half of the
+// member's table (twin of bucket_of in build_grid.rs); each member's table
+// follows the previous one's.
+fn bucket_of(c: ivecN, g: u32) -> u32 {
     let half = P.mask >> 1u;
-    return P.table_start + (((part1by1(u32(c.x)) | (part1by1(u32(c.y)) << 1u)) & half) | ((g & 1u) * (half + 1u)));
+    return P.table_start + ((morton(c) & half) | ((g & 1u) * (half + 1u)));
 }
 
-fn coarse_bucket_of(c: vec2<i32>, g: u32) -> u32 {
-    return P.coarse_start
-        + (mix32((u32(c.x) * 0x8da6b343u) ^ (u32(c.y) * 0xd8163841u) ^ (g * 0x9e3779b9u)) & P.coarse_mask);
+// The coarse table's bucket of cell c of group g: the header's key, mixed.
+fn coarse_bucket_of(c: ivecN, g: u32) -> u32 {
+    return P.coarse_start + (mix32(coarse_key(c, g)) & P.coarse_mask);
 }
 
-fn radial_unit(p: vec2<f32>, c: vec2<f32>) -> vec2<f32> {
+fn radial_unit(p: vecN, c: vecN) -> vecN {
     let r = p - c;
     let len = length(r);
     if (len > 0.0) {
         return r / len;
     }
-    return vec2<f32>(0.0);
+    return vecN(0.0);
 }
 
 fn phi_repulsive(z: f32, d: f32) -> f32 {
@@ -204,7 +197,8 @@ fn os_phi(z: f32, a: f32, b: f32) -> f32 {
     return 0.5 * ((a + b) * sigma_1(z + c) + (a - b));
 }
 
-// (phi_alpha, a_ij) of an Olfati-Saber pair at Euclidean distance z.
+// (phi_alpha, a_ij) of an Olfati-Saber pair at Euclidean distance z (two
+// scalars held as a vec2, not a vector of the space).
 fn os_pair(z: f32, law: Law, r: f32, r_alpha: f32, d_alpha: f32, d: f32) -> vec2<f32> {
     let zs = sigma_norm(z, law.eps);
     var phi_a: f32;
@@ -216,7 +210,7 @@ fn os_pair(z: f32, law: Law, r: f32, r_alpha: f32, d_alpha: f32, d: f32) -> vec2
     return vec2<f32>(phi_a, bump(zs / r_alpha, law.h));
 }
 
-fn os_navigation(p: vec2<f32>, v: vec2<f32>, q_r: vec2<f32>, p_r: vec2<f32>, law: Law) -> vec2<f32> {
+fn os_navigation(p: vecN, v: vecN, q_r: vecN, p_r: vecN, law: Law) -> vecN {
     let dq = p - q_r;
     var pos_term = dq;
     if (law.navigation == 1u) {

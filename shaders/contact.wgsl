@@ -2,9 +2,9 @@
 // src/cpu/contact.rs. Both ends use the vector p_threat - p_defense, so the
 // pair's forces are exactly opposite.
 
-var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
-var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read_write> force: array<vecN>;
 
 fn contact_push(z: f32, k: u32) -> f32 {
     return P.k_contact * phi_repulsive(z, P.d[k]);
@@ -18,7 +18,7 @@ fn contact(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         return;
     }
     let p = pos[i];
-    var f = vec2<f32>(0.0);
+    var f = vecN(0.0);
     // Most of the time the groups are apart: the coarse table says so at once.
     if (!may_have(p, P.d_max, select(0u, 1u, i < P.n_defense))) {
         return;

@@ -3,7 +3,7 @@
 // threat perceived by at least one defense agent. The search stops at the
 // first agent found.
 
-var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
 var<storage, read_write> sensed: array<u32>;

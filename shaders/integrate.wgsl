@@ -2,15 +2,15 @@
 // src/cpu/integrate.rs. `integrate_external` also adds the caller's external
 // force (by original id; bound only when one is set, src/gpu/external.rs).
 
-var<storage, read_write> pos: array<vec2<f32>>;
-var<storage, read_write> vel: array<vec2<f32>>;
+var<storage, read_write> pos: array<vecN>;
+var<storage, read_write> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
-var<storage, read> force: array<vec2<f32>>;
+var<storage, read> force: array<vecN>;
 var<storage, read> orig_id: array<u32>;
-var<storage, read> external_force: array<vec2<f32>>;
+var<storage, read> external_force: array<vecN>;
 
 // Integrates agent i under the total force f.
-fn integrate_agent(i: u32, f: vec2<f32>) {
+fn integrate_agent(i: u32, f: vecN) {
     var mass: f32;
     var v_max: f32;
     if (i < P.n_defense) {
@@ -53,5 +53,5 @@ fn integrate_external(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgr
     }
     let e = external_force[P.first + orig_id[i]];
     let f = force[i];
-    integrate_agent(i, select(f + e, f, e == vec2<f32>(0.0)));
+    integrate_agent(i, select(f + e, f, e == vecN(0.0)));
 }

@@ -28,8 +28,10 @@ struct MetricCounters {
     group_core: array<atomic<u32>, MAX_THREAT_GROUPS>,
 }
 
-var<storage, read> pos: array<vec2<f32>>;
-var<storage, read> vel: array<vec2<f32>>;
+// The sums pack a position and a velocity in one vec4 and the keys sort by
+// azimuth: planar this issue (the module composes in 2-D only).
+var<storage, read> pos: array<vecN>;
+var<storage, read> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
 var<storage, read> barrier_bits: array<u32>;

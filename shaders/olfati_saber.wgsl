@@ -3,10 +3,10 @@
 // under the traditional model. A threat flocks with its own group, toward
 // its group's leader, under its group's law.
 
-var<storage, read> pos: array<vec2<f32>>;
-var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
+var<storage, read> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
-var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read_write> force: array<vecN>;
 
 @compute @workgroup_size(WG)
 fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -23,7 +23,7 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     let v = vel[i];
     var law: Law;
     var r: f32; var r_alpha: f32; var d_alpha: f32; var d: f32;
-    var q_r: vec2<f32>; var p_r: vec2<f32>;
+    var q_r: vecN; var p_r: vecN;
     let ci = agent_class[i];
     if (defense) {
         law = P.defense_law;
@@ -34,10 +34,11 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         let tg = P.threat[g];
         law = tg.law;
         r = tg.r; r_alpha = tg.r_alpha; d_alpha = tg.d_alpha; d = tg.d;
+        // The group's leader, packed planar in Step (xy = q_r, zw = p_r).
         let l = S.threat_leader[g];
         q_r = l.xy; p_r = l.zw;
     }
-    var f = vec2<f32>(0.0);
+    var f = vecN(0.0);
     var it = neighbours(p, r, group_of(i));
     while (next_neighbour(&it)) {
         let e = entries[it.cur];

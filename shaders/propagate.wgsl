@@ -7,17 +7,17 @@
 //   propagate        per defense agent: its alert after one hop
 // The CPU twin's exact early exits are kept: a sensed agent is alerted without
 // a visit; an agent with no sensed defender in the coarse cells covering its
-// square (the detection's coarse table, edge at least the square's side, so
-// at most four cells) stops there, as the CPU's per-cell counts answer the
-// same question for the whole square at once; and the visit skips every cell
-// whose bucket holds no sensed defender. A bucket may also hold other cells
-// (hashing): its count can only say "maybe", never skip a sensed partner, so
-// the result is the full visit's, bit for bit.
+// box (the detection's coarse table, edge at least the box's side, so at
+// most four cells in 2-D, eight in 3-D) stops there, as the CPU's per-cell
+// counts answer the same question for the whole box at once; and the visit
+// skips every cell whose bucket holds no sensed defender. A bucket may also
+// hold other cells (hashing): its count can only say "maybe", never skip a
+// sensed partner, so the result is the full visit's, bit for bit.
 //
 // `flagged` holds table_all() fine-bucket counts (the grid's buckets, group 0
 // half used), then the coarse-bucket counts (indexed as `coarse`).
 
-var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> sensed: array<u32>;
 var<storage, read_write> alert: array<u32>;
@@ -40,16 +40,21 @@ fn propagate_index(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
 }
 
 // False when no sensed defender lies in the coarse cells that cover the
-// square of half-side radius about p (twin of may_have in grid.wgsl over the
+// box of half-side radius about p (twin of may_have in grid.wgsl over the
 // coarse counts of sensed defenders).
-fn may_be_flagged(p: vec2<f32>, radius: f32) -> bool {
-    let lo = cell_at(p - vec2<f32>(radius), P.coarse_inv);
-    let hi = cell_at(p + vec2<f32>(radius), P.coarse_inv);
-    for (var cy = lo.y; cy <= hi.y; cy++) {
-        for (var cx = lo.x; cx <= hi.x; cx++) {
-            if (atomicLoad(&flagged[table_all() + coarse_bucket_of(vec2<i32>(cx, cy), 0u)]) > 0u) {
-                return true;
-            }
+fn may_be_flagged(p: vecN, radius: f32) -> bool {
+    let lo = cell_at(p - vecN(radius), P.coarse_inv);
+    let hi = cell_at(p + vecN(radius), P.coarse_inv);
+    if (any(lo > hi)) {
+        return false;
+    }
+    var c = lo;
+    loop {
+        if (atomicLoad(&flagged[table_all() + coarse_bucket_of(c, 0u)]) > 0u) {
+            return true;
+        }
+        if (!next_cell(&c, lo, hi)) {
+            return false;
         }
     }
     return false;
@@ -72,17 +77,18 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
         return;
     }
     let rc_i = P.r[agent_class[i]];
-    // The cells of Grid::visit's square, in its order, each bucket's entries
-    // filtered by cell and group (as next_neighbour in grid.wgsl), buckets
-    // without a sensed defender skipped.
+    // The cells of Grid::visit's box, in its order (next_cell), each
+    // bucket's entries filtered by cell and group (as next_neighbour in
+    // grid.wgsl), buckets without a sensed defender skipped.
     let cr = cell_range(p, P.r_max);
-    for (var cy = cr.lo.y; cy <= cr.hi.y; cy++) {
-        for (var cx = cr.lo.x; cx <= cr.hi.x; cx++) {
-            let c = vec2<i32>(cx, cy);
-            let b = bucket_of(c, 0u);
-            if (atomicLoad(&flagged[b]) == 0u) {
-                continue;
-            }
+    if (any(cr.lo > cr.hi)) {
+        alert[i] = 0u;
+        return;
+    }
+    var c = cr.lo;
+    loop {
+        let b = bucket_of(c, 0u);
+        if (atomicLoad(&flagged[b]) != 0u) {
             let end = bucket_start[b + 1u];
             for (var k = bucket_start[b]; k < end; k++) {
                 let e = entries[k];
@@ -95,6 +101,9 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
                     }
                 }
             }
+        }
+        if (!next_cell(&c, cr.lo, cr.hi)) {
+            break;
         }
     }
     alert[i] = 0u;

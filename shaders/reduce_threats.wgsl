@@ -20,7 +20,10 @@
 //   cluster_centre  per member: each cluster's centre from the saved sums
 //   cluster_spread  per block and lane: level 0 of the cluster's (|p - p_k|, |p - p_k|^2)
 
-var<storage, read> pos: array<vec2<f32>>;
+// Planar this issue (the module composes in 2-D only): the azimuth bins are
+// angles in the plane, and the trees sum positions and the spread's pairs of
+// scalars (d, d^2) alike as vec2.
+var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
 var<storage, read> sensed: array<u32>;

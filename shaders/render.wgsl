@@ -2,7 +2,8 @@
 // twin of src/render/cpu.rs (same order and geometry). Draws, in order:
 // target rings (vs_circle), links (vs_link), agents with their barrier
 // outline (vs_agent; threats in their group's shade, outlines in their
-// cluster's), leaders (vs_circle).
+// cluster's), leaders (vs_circle). Pictures are planar: positions and
+// velocities stay vec2 here (the renderer composes in 2-D only).
 
 struct View {
     center: vec2<f32>, scale: f32, size_px: f32,

@@ -17,7 +17,7 @@
 //   barrier_mark       per defense agent: barrier = lane + 1 if candidate && value >= its
 //                      lane's threshold, else 0
 
-var<storage, read> pos: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
 var<storage, read_write> keys: array<u32>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;

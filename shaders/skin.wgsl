@@ -1,12 +1,12 @@
 // skin.wgsl: skin-effect radial force plus adaptive damping, twin of
 // src/cpu/skin.rs. Adds to force[i] for defense agents.
 
-var<storage, read> pos: array<vec2<f32>>;
-var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
+var<storage, read> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
-var<storage, read_write> force: array<vec2<f32>>;
+var<storage, read_write> force: array<vecN>;
 
-fn skin_force(r_diff: f32, r_hat: vec2<f32>) -> vec2<f32> {
+fn skin_force(r_diff: f32, r_hat: vecN) -> vecN {
     let half = 0.5 * P.w_skin;
     var s: f32;
     if (r_diff > half) {

@@ -165,9 +165,9 @@ macro_rules! step_buffers {
                 /// Sensed defenders per grid bucket, then per coarse bucket (propagate's early exits).
                 Flagged flagged: Size::CellsAndCoarse;
                 /// Gather target of the renumbering (the widest agent array).
-                Scratch scratch: Size::Agents(AgentArray::WIDEST);
+                Scratch scratch: Size::WidestAgent;
                 /// The grid's entries in bucket order.
-                Entries entries: Size::Agents(std::mem::size_of::<GridEntry>());
+                Entries entries: Size::GridEntries;
                 /// The summation trees' partial sums.
                 Partials partials: Size::Partials;
                 /// The threat reduction's counters.
@@ -179,11 +179,11 @@ macro_rules! step_buffers {
                 /// The front lanes' candidates (per member and lane).
                 LaneCount lane_count: Size::Members(4 * MAX_CLUSTERS);
                 /// The centre of the perceived threats.
-                Centroid centroid: Size::Members(std::mem::size_of::<Vector>());
+                Centroid centroid: Size::MemberVectors(1);
                 /// The clustered analysis: the histogram of azimuth bins, then each bin's cluster.
                 Azimuths azimuths: Size::Members(4 * 2 * CLUSTER_BINS);
                 /// The clustered analysis: each cluster's centre (per member and lane).
-                FrontCentre front_centre: Size::Members(std::mem::size_of::<Vector>() * MAX_CLUSTERS);
+                FrontCentre front_centre: Size::MemberVectors(MAX_CLUSTERS);
                 /// The next selection round's histogram dispatch (0 workgroups once every member is done).
                 SelectArgs select_args: Size::Indirect;
                 /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.

@@ -156,6 +156,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
         coarse: coarse as usize,
         partials: partials as usize,
         members: k as usize,
+        dim: crate::gpu::shader::GPU_DIM,
     };
     let mut b = table_bytes(&counts);
     // The sim's tree blocks: one buffer per level, members' and clusters'.

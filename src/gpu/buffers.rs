@@ -5,8 +5,16 @@
 //! that binds it ([`Buffers::by_wgsl`]). Outside the table: the summation
 //! trees' block lists (one buffer per level) and the external force (made
 //! when one is set).
+//!
+//! The size rules follow the dimension the buffers are laid out in
+//! ([`Counts::dim`]): a vector storage buffer (`array<vecN>`) holds 8 bytes
+//! per vector in 2-D (`vec2<f32>`) and 16 in 3-D (`vec3<f32>`'s array stride,
+//! the layout of `glam::Vec3A`), a grid entry 24 or 32 bytes
+//! ([`element_bytes`], [`Dim`]). The GPU backend lays them out in 2-D only
+//! ([`crate::gpu::shader::GPU_DIM`]).
 
-use crate::buffers::{step_buffers, AgentArray, Buf, Vector};
+// `Vector` is the state rows' element type, named by the table.
+use crate::buffers::{step_buffers, AgentArray, Buf, ElemKind, Element, Extent, Vector};
 use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{CLUSTER_BINS, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::REDUCE_WG;
@@ -14,7 +22,22 @@ use crate::cpu::select_barrier::RADIX_BINS;
 use crate::error::Result;
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::types::{GpuCounters, GpuParams, GpuSelect, GpuStep};
+pub use crate::kernel::dim::Dim;
 use crate::step::slot::Slot;
+
+/// Bytes of one element of kind `kind` in a storage buffer laid out in `dim`
+/// (a `u32`: 4; a vector: [`Dim::vector_bytes`], 8 in 2-D, 16 in 3-D). In 2-D
+/// this is [`ElemKind::bytes`], the Rust state's element size.
+pub const fn element_bytes(kind: ElemKind, dim: Dim) -> usize {
+    match kind {
+        ElemKind::U32 => std::mem::size_of::<u32>(),
+        ElemKind::Vector => dim.vector_bytes(),
+    }
+}
+
+// The 2-D layout is the Rust state's and the CPU grid's.
+const _: () = assert!(element_bytes(ElemKind::Vector, Dim::Two) == ElemKind::Vector.bytes());
+const _: () = assert!(Dim::Two.grid_entry_bytes() == std::mem::size_of::<GridEntry>());
 
 /// The counts the buffers' sizes follow (all members together).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -31,6 +54,8 @@ pub struct Counts {
     pub partials: usize,
     /// Members.
     pub members: usize,
+    /// The dimension the buffers are laid out in (vectors and grid entries).
+    pub dim: Dim,
 }
 
 /// What the buffers are made from.
@@ -54,6 +79,12 @@ pub enum Size {
     Agents(usize),
     /// Bytes per agent up to the last member's defense.
     Defense(usize),
+    /// One vector per agent (or per agent up to the last member's defense).
+    Vectors(Extent),
+    /// One grid entry per agent.
+    GridEntries,
+    /// Per agent, the bytes of the widest agent array (the renumbering's gather target).
+    WidestAgent,
     /// Bytes per grid bucket.
     Cells(usize),
     /// One `u32` per bucket, and one more (the end of the last).
@@ -64,10 +95,12 @@ pub enum Size {
     Coarse,
     /// One `u32` per grid bucket, then one per coarse bucket.
     CellsAndCoarse,
-    /// One `vec2<f32>` per partial sum of the trees.
+    /// One vector per partial sum of the trees.
     Partials,
     /// Bytes per member.
     Members(usize),
+    /// Vectors per member.
+    MemberVectors(usize),
     /// The members' constants (`P`: a uniform for one member).
     Params,
     /// The members' step values (`S`: a uniform for one member).
@@ -81,11 +114,12 @@ pub enum Size {
 }
 
 impl Size {
-    /// The size rule of a state or member row: its element bytes over its extent.
-    const fn of(extent: crate::buffers::Extent, bytes: usize) -> Size {
-        match extent {
-            crate::buffers::Extent::Agents => Size::Agents(bytes),
-            crate::buffers::Extent::Defense => Size::Defense(bytes),
+    /// The size rule of a state or member row: its elements over its extent.
+    const fn of(extent: Extent, kind: ElemKind) -> Size {
+        match (kind, extent) {
+            (ElemKind::Vector, _) => Size::Vectors(extent),
+            (ElemKind::U32, Extent::Agents) => Size::Agents(kind.bytes()),
+            (ElemKind::U32, Extent::Defense) => Size::Defense(kind.bytes()),
         }
     }
 
@@ -94,16 +128,25 @@ impl Size {
     /// large buffer divides by).
     pub fn bytes(self, c: &Counts) -> (u64, u64) {
         let member = |b: usize| ((b * c.members) as u64, 1);
+        let vector = c.dim.vector_bytes();
         let (bytes, per) = match self {
             Size::Agents(b) => (b * c.n, b),
             Size::Defense(b) => (b * c.def_end, b),
+            Size::Vectors(Extent::Agents) => (vector * c.n, vector),
+            Size::Vectors(Extent::Defense) => (vector * c.def_end, vector),
+            Size::GridEntries => (c.dim.grid_entry_bytes() * c.n, c.dim.grid_entry_bytes()),
+            Size::WidestAgent => {
+                let w = widest_agent_bytes(c.dim);
+                (w * c.n, w)
+            }
             Size::Cells(b) => (b * c.table, 16),
             Size::CellsPlus1 => (4 * (c.table + 1), 16),
             Size::ScanBlocks => (4 * c.table.div_ceil(REDUCE_WG), 1),
             Size::Coarse => (4 * c.coarse, 4),
             Size::CellsAndCoarse => (4 * (c.table + c.coarse), 16),
-            Size::Partials => (std::mem::size_of::<Vector>() * c.partials, 1),
+            Size::Partials => (vector * c.partials, 1),
             Size::Members(b) => return member(b),
+            Size::MemberVectors(k) => return member(k * vector),
             Size::Params => return member(std::mem::size_of::<GpuParams>()),
             Size::Step => return member(std::mem::size_of::<GpuStep>()),
             Size::MemberOf => (4 * c.n, 1),
@@ -147,8 +190,8 @@ macro_rules! gpu_buffers {
         /// The size rule of buffer `b`.
         pub fn size(b: Buf) -> Size {
             match b {
-                $(Buf::$v1 => Size::Agents(std::mem::size_of::<$t1>()),)*
-                $(Buf::$v2 => Size::of(crate::buffers::Extent::$e2, std::mem::size_of::<$t2>()),)*
+                $(Buf::$v1 => Size::of(Extent::Agents, <$t1 as Element>::KIND),)*
+                $(Buf::$v2 => Size::of(Extent::$e2, <$t2 as Element>::KIND),)*
                 $(Buf::$v3 => $s3,)*
             }
         }
@@ -218,8 +261,63 @@ impl Buffers {
     }
 }
 
+/// Bytes per agent of the widest agent array laid out in `dim`.
+pub const fn widest_agent_bytes(dim: Dim) -> usize {
+    let mut w = 0;
+    let mut k = 0;
+    while k < AgentArray::ALL.len() {
+        let b = element_bytes(AgentArray::ALL[k].kind(), dim);
+        if b > w {
+            w = b;
+        }
+        k += 1;
+    }
+    w
+}
+
 /// The device bytes of the table's buffers for `c`, as allocated (a storage
 /// buffer at least 16 bytes, a multiple of 16; the memory estimate sums this).
 pub fn table_bytes(c: &Counts) -> u64 {
     Buf::ALL.iter().map(|&b| size(b).bytes(c).0.max(16).next_multiple_of(16)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counts(dim: Dim) -> Counts {
+        Counts { n: 1000, def_end: 600, table: 4096, coarse: 256, partials: 40, members: 3, dim }
+    }
+
+    #[test]
+    fn vector_buffers_hold_8_bytes_per_vector_in_2d_and_16_in_3d() {
+        let (c2, c3) = (counts(Dim::Two), counts(Dim::Three));
+        for &b in Buf::ALL {
+            let (two, three) = (size(b).bytes(&c2).0, size(b).bytes(&c3).0);
+            match b.kind() {
+                // The state and member rows: 2-D is the Rust element's size.
+                Some(kind) => {
+                    let per = match b.extent() {
+                        Some(Extent::Defense) => c2.def_end,
+                        _ => c2.n,
+                    } as u64;
+                    assert_eq!(two, per * kind.bytes() as u64, "{b:?}");
+                    let wide = if kind == ElemKind::Vector { 16 } else { 4 };
+                    assert_eq!(three, per * wide, "{b:?}");
+                }
+                None => assert!(three >= two, "{b:?}"),
+            }
+        }
+        assert_eq!(size(Buf::Pos).bytes(&c3), (16_000, 16));
+        assert_eq!(size(Buf::Push).bytes(&c2), (4_800, 8));
+        assert_eq!(size(Buf::Entries).bytes(&c2), (24_000, 24));
+        assert_eq!(size(Buf::Entries).bytes(&c3), (32_000, 32));
+        assert_eq!(size(Buf::Scratch).bytes(&c2).0, 1000 * AgentArray::WIDEST as u64);
+        assert_eq!(size(Buf::Scratch).bytes(&c3).0, 16_000);
+        assert_eq!(size(Buf::Partials).bytes(&c3).0, 16 * 40);
+        assert_eq!(size(Buf::Centroid).bytes(&c2).0, 3 * 8);
+        assert_eq!(size(Buf::FrontCentre).bytes(&c3).0, (3 * 16 * MAX_CLUSTERS) as u64);
+        // Buffers of integers do not change with the dimension.
+        assert_eq!(size(Buf::BucketStart).bytes(&c2), size(Buf::BucketStart).bytes(&c3));
+    }
 }

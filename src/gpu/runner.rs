@@ -146,7 +146,7 @@ impl Builder<'_> {
         for &a in AGENT_ARRAYS {
             let array = self.buf.get(a.buf());
             let (entry, src, dst) = match a.kind() {
-                ElemKind::Vector => ("reorder_vec2", "src2", "dst2"),
+                ElemKind::Vector => ("reorder_vector", "src_vec", "dst_vec"),
                 ElemKind::U32 => ("reorder_u32", "src1", "dst1"),
             };
             match self.kernel(module, refl, entry, Some(Domain::Agents), &[(src, array), (dst, scratch)])? {

@@ -1,11 +1,14 @@
 //! How a pass's WGSL source is composed: the constants Rust shares with the
-//! shaders (one source, prepended as a header), the members prelude (one
-//! simulation or an ensemble), `shaders/common.wgsl` and, for the passes that
-//! read the neighbour grid, `shaders/grid.wgsl`; and how invocations become
-//! workgroups.
+//! shaders (one source, prepended as a header) and the dimension's types and
+//! grid functions ([`crate::kernel::dim::dim_header`]), the members prelude
+//! (one simulation or an ensemble), `shaders/common.wgsl` and, for the passes
+//! that read the neighbour grid, `shaders/grid.wgsl`; and how invocations
+//! become workgroups. The same files compose in 2-D and 3-D ([`compose_in`]);
+//! the GPU backend runs [`GPU_DIM`].
 
 use crate::cpu::reduce_threats::cluster::{bin_edges, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
 use crate::gpu::types::workgroup_size;
+pub use crate::kernel::dim::Dim;
 use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES, OUTER, THREAT_CLASS};
 
 /// Buckets each invocation of `grid_scan_local` (shaders/build_grid.wgsl)
@@ -20,10 +23,21 @@ pub fn scan_invocations(table: usize) -> usize {
     table.div_ceil(SCAN_PER as usize)
 }
 
-/// Constants and structs shared with Rust, prepended to every shader (one
-/// source: Rust): the constants below, [`crate::kernel::consts`], and the
-/// structs declared with `gpu_struct!` ([`crate::kernel::params::wgsl_structs`]).
+/// The dimension the GPU backend composes its modules for and lays its
+/// buffers out in (the 3-D model is the next issue's).
+pub const GPU_DIM: Dim = Dim::Two;
+
+/// The header of the GPU backend's modules ([`wgsl_header_in`] of [`GPU_DIM`]).
 pub fn wgsl_header() -> String {
+    wgsl_header_in(GPU_DIM)
+}
+
+/// Constants and structs shared with Rust, prepended to every shader (one
+/// source: Rust): the constants below, the dimension's aliases, `GridEntry`
+/// and grid functions ([`crate::kernel::dim::dim_header`]),
+/// [`crate::kernel::consts`], and the structs declared with `gpu_struct!`
+/// ([`crate::kernel::params::wgsl_structs`]).
+pub fn wgsl_header_in(dim: Dim) -> String {
     let mut s = format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
          const OUTER: u32 = {OUTER}u;\nconst NO_TARGET: u32 = {}u;\nconst CELL_CLAMP: f32 = {:.1};\n\
@@ -37,8 +51,9 @@ pub fn wgsl_header() -> String {
         crate::cpu::select_barrier::RADIX_BITS,
         crate::cpu::select_barrier::FIRST_SHIFT
     );
-    // The clustered analysis' azimuth bins: the edges as exact f32 literals
-    // (Rust's shortest round-trip form), in a private copy that can be indexed.
+    // The clustered analysis' azimuth bins (planar by nature: azimuths in the
+    // plane of the leader): the edges as exact f32 literals (Rust's shortest
+    // round-trip form), in a private copy that can be indexed.
     let edges: Vec<String> =
         bin_edges().iter().map(|e| format!("vec2<f32>({:?}, {:?})", e.x as f64, e.y as f64)).collect();
     s.push_str(&format!(
@@ -47,6 +62,7 @@ pub fn wgsl_header() -> String {
          var<private> BIN_EDGES: array<vec2<f32>, CLUSTER_BINS> = array<vec2<f32>, CLUSTER_BINS>({});\n",
         edges.join(", ")
     ));
+    s.push_str(&crate::kernel::dim::dim_header(dim));
     s.push_str(&crate::kernel::consts::wgsl_consts());
     s.push_str(&crate::kernel::params::wgsl_structs());
     s
@@ -71,10 +87,19 @@ pub const MEMBERS_ONE_WGSL: &str = include_str!("../../shaders/members_one.wgsl"
 /// `shaders/members_many.wgsl`.
 pub const MEMBERS_MANY_WGSL: &str = include_str!("../../shaders/members_many.wgsl");
 
-/// The full source of a pass: header, the members prelude, common, optionally
-/// grid access, the pass, with its resources numbered ([`number_bindings`]).
+/// The full source of a pass as the GPU backend runs it: [`compose_in`] of
+/// [`GPU_DIM`].
 pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
-    let mut s = wgsl_header();
+    compose_in(GPU_DIM, pass_source, with_grid, members)
+}
+
+/// The full source of a pass in dimension `dim`: header, the members prelude,
+/// common, optionally grid access, the pass, with its resources numbered
+/// ([`number_bindings`]). The shader files are the same text in both
+/// dimensions (spatial vectors are `vecN`, cells `ivecN`); what differs comes
+/// from the header.
+pub fn compose_in(dim: Dim, pass_source: &str, with_grid: bool, members: Members) -> String {
+    let mut s = wgsl_header_in(dim);
     s.push_str(match members {
         Members::One => MEMBERS_ONE_WGSL,
         Members::Many => MEMBERS_MANY_WGSL,

@@ -14,6 +14,7 @@ use crate::error::Result;
 use crate::gpu::bind::Bound;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::{Counts, Dims};
+use crate::gpu::shader::GPU_DIM;
 use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 pub use crate::gpu::types::GpuMember;
@@ -69,7 +70,7 @@ fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
 /// partial sums, a few per 256 agents, left out) and the metric reductions'
 /// sort keys.
 fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
-    let c = Counts { n, def_end: n, table: Grid::table_size(n), coarse: Grid::coarse_size(n), partials: 0, members: 1 };
+    let c = Counts { n, def_end: n, table: Grid::table_size(n), coarse: Grid::coarse_size(n), partials: 0, members: 1, dim: GPU_DIM };
     let table = Buf::ALL.iter().map(|&b| (b.name(), crate::gpu::buffers::size(b).bytes(&c).0));
     table.chain([("sort keys", 8 * n as u64)]).max_by_key(|&(_, b)| b)
 }
@@ -227,6 +228,7 @@ impl GpuSim {
                 coarse,
                 partials: plan.partials + front_plan.partials,
                 members: k,
+                dim: GPU_DIM,
             },
             mode,
             params: bytes_of(&params),
