@@ -14,9 +14,9 @@ use crate::error::Result;
 use crate::gpu::bind::Bound;
 pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::{Counts, Dims};
-use crate::gpu::shader::GPU_DIM;
 use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
+use crate::gpu::shader::GPU_DIM;
 pub use crate::gpu::types::GpuMember;
 use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
 use crate::params::MAX_CLUSTERS;
@@ -70,7 +70,15 @@ fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
 /// partial sums, a few per 256 agents, left out) and the metric reductions'
 /// sort keys.
 fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
-    let c = Counts { n, def_end: n, table: Grid::table_size(n), coarse: Grid::coarse_size(n), partials: 0, members: 1, dim: GPU_DIM };
+    let c = Counts {
+        n,
+        def_end: n,
+        table: Grid::table_size(n),
+        coarse: Grid::coarse_size(n),
+        partials: 0,
+        members: 1,
+        dim: GPU_DIM,
+    };
     let table = Buf::ALL.iter().map(|&b| (b.name(), crate::gpu::buffers::size(b).bytes(&c).0));
     table.chain([("sort keys", 8 * n as u64)]).max_by_key(|&(_, b)| b)
 }
