@@ -214,10 +214,8 @@ fn probe() {
 }
 ";
 
-#[test]
-fn the_3d_header_computes_the_stated_codes_and_order_on_a_gpu() {
-    use wgpu::util::DeviceExt;
-    let Some(ctx) = common::context() else { return };
+/// The probe's cells (x, y, z, group), then the box's low and high cells.
+fn probe_cells() -> Vec<[i32; 4]> {
     let mut cells: Vec<[i32; 4]> = vec![
         [0, 0, 0, 0],
         [1, 0, 0, 1],
@@ -239,10 +237,50 @@ fn the_3d_header_computes_the_stated_codes_and_order_on_a_gpu() {
         };
         cells.push([next(), next(), next(), (s & 1) as i32]);
     }
-    let n = cells.len();
-    let (lo, hi) = ([-1, 2, -3], [1, 3, -1]);
+    let (lo, hi) = PROBE_BOX;
     cells.push([lo[0], lo[1], lo[2], 0]);
     cells.push([hi[0], hi[1], hi[2], 0]);
+    cells
+}
+
+/// The probe's box of cells (3 x 2 x 3).
+const PROBE_BOX: ([i32; 3], [i32; 3]) = ([-1, 2, -3], [1, 3, -1]);
+
+/// The CPU grid's 3-D cells (`space::Cell` for `IVec3`) compute the split's
+/// Morton code, coarse key and box order: the same reference the GPU probe
+/// is checked against, so the two grids agree.
+#[test]
+fn the_cpu_grid_computes_the_stated_codes_and_order() {
+    use skinswarm::space::Cell;
+    let cells = probe_cells();
+    for c in &cells[..cells.len() - 2] {
+        let cell = [c[0], c[1], c[2]];
+        let ivec = glam::IVec3::from_array(cell);
+        let g = c[3] as u32;
+        assert_eq!(skinswarm::space::morton3(cell[0] as u32, cell[1] as u32, cell[2] as u32), morton3(cell));
+        let mask = (1u32 << 20) - 1;
+        assert_eq!(ivec.coarse_bucket(g, mask), skinswarm::rng::mix32(coarse_key3(cell, g)) & mask, "{cell:?}");
+        let half = mask >> 1;
+        assert_eq!(ivec.bucket(g, mask), (morton3(cell) & half) | ((g & 1) * (half + 1)), "{cell:?}");
+    }
+    let (lo, hi) = PROBE_BOX;
+    let mut order = Vec::new();
+    glam::IVec3::any_in(glam::IVec3::from_array(lo), glam::IVec3::from_array(hi), |c| {
+        order.push([c.x, c.y, c.z]);
+        false
+    });
+    let want: Vec<[i32; 3]> =
+        (lo[2]..=hi[2]).flat_map(|z| (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z]))).collect();
+    assert_eq!(order, want);
+}
+
+#[test]
+fn the_3d_header_computes_the_stated_codes_and_order_on_a_gpu() {
+    use wgpu::util::DeviceExt;
+    let Some(ctx) = common::context() else { return };
+    let cells = probe_cells();
+    let n = cells.len() - 2;
+    let (lo, hi) = PROBE_BOX;
     let box_cells = 3 * 2 * 3;
 
     // The 3-D header alone (no prelude: these functions read no P).

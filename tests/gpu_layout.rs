@@ -234,8 +234,9 @@ fn every_cpu_pass_has_a_wgsl_twin_of_the_same_name() {
         let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
         // mod.rs is the CPU runner, passes.rs the twins' entries it calls,
         // view.rs the kernels' inputs (a shader's read bindings), twins.rs the
-        // registry of the twins that build.rs generates.
-        if ["mod", "passes", "view", "twins"].contains(&stem.as_str()) {
+        // registry of the twins that build.rs generates, dimension.rs the
+        // model's definitions per dimension (the passes call them).
+        if ["mod", "passes", "view", "twins", "dimension"].contains(&stem.as_str()) {
             continue;
         }
         assert!(

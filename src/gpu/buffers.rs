@@ -305,9 +305,9 @@ mod tests {
                         Some(Extent::Defense) => c2.def_end,
                         _ => c2.n,
                     } as u64;
-                    assert_eq!(two, per * kind.bytes() as u64, "{b:?}");
-                    let wide = if kind == ElemKind::Vector { 16 } else { 4 };
-                    assert_eq!(three, per * wide, "{b:?}");
+                    assert_eq!(two, per * kind.bytes::<glam::Vec2>() as u64, "{b:?}");
+                    // 3-D: the Rust element's size too (`Vec3A`, 16 bytes).
+                    assert_eq!(three, per * kind.bytes::<glam::Vec3A>() as u64, "{b:?}");
                 }
                 None => assert!(three >= two, "{b:?}"),
             }
@@ -316,7 +316,7 @@ mod tests {
         assert_eq!(size(Buf::Push).bytes(&c2), (4_800, 8));
         assert_eq!(size(Buf::Entries).bytes(&c2), (24_000, 24));
         assert_eq!(size(Buf::Entries).bytes(&c3), (32_000, 32));
-        assert_eq!(size(Buf::Scratch).bytes(&c2).0, 1000 * AgentArray::WIDEST as u64);
+        assert_eq!(size(Buf::Scratch).bytes(&c2).0, 1000 * AgentArray::widest::<glam::Vec2>() as u64);
         assert_eq!(size(Buf::Scratch).bytes(&c3).0, 16_000);
         assert_eq!(size(Buf::Partials).bytes(&c3).0, 16 * 40);
         assert_eq!(size(Buf::Centroid).bytes(&c2).0, 3 * 8);
