@@ -137,29 +137,32 @@ pub enum Analysis {
 
 // Each line below is one parameter: `name: type = default, range, "unit",
 // source, "meaning"` (src/params/decl.rs). The README's parameter tables are
-// generated from these lines (tests/docs.rs keeps them equal).
+// generated from these lines (tests/docs.rs keeps them equal). A line ending
+// `=> kernel` (or `=> kernel as NAME`) is also a field of `GpuParams` that the
+// kernels read as it is (`P.NAME` in WGSL, `p.NAME` on the CPU): the table's
+// `kernel(...)` macro lists them for src/kernel/params.rs.
 
 param_table! {
     /// The defense group: composition, pair potential `phi_skin`, `F_alpha`, `F_gamma`.
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     #[serde(default, deny_unknown_fields)]
-    pub struct DefenseParams [d] {
+    pub struct DefenseParams [d] kernel(defense_kernel) {
         counts: PerClass<u32> = [12, 52, 62], int(0, 5e7), "", paper, "Agents per class [inner, middle, outer]; at least one in all";
         safety_radius: PerClass<f32> = [11.0, 7.0, 4.0], real(> 0.0, < 1e6), "length", paper, "Safety radius `d_k` per class";
         perception_factor: f32 = 1.2, real(> 1.0, <= 10.0), "", paper, "`r_k = perception_factor * d_k`, the perception and communication radius";
         mass: PerClass<f32> = [1.0; 3], real(> 0.0, < 1e6), "", choice, "Mass per class";
-        v_max: f32 = 10.0, real(>= 0.0, < 1e6), "length / time", choice, "Speed limit; 0 disables it";
-        a: f32 = 4.0, real(>= 0.0, < 1e6), "", paper, "Repulsion coefficient `a` of `phi_skin`";
-        b: f32 = 10.0, real(>= 0.0, < 1e6), "", paper, "Attraction coefficient `b` of `phi_skin`";
-        lambda_skin: f32 = 1.2, real(>= 0.0, <= 50.0), "", paper, "Skin factor `lambda_skin` of the repulsive branch";
+        v_max: f32 = 10.0, real(>= 0.0, < 1e6), "length / time", choice, "Speed limit; 0 disables it" => kernel as v_max_defense;
+        a: f32 = 4.0, real(>= 0.0, < 1e6), "", paper, "Repulsion coefficient `a` of `phi_skin`" => kernel;
+        b: f32 = 10.0, real(>= 0.0, < 1e6), "", paper, "Attraction coefficient `b` of `phi_skin`" => kernel;
+        lambda_skin: f32 = 1.2, real(>= 0.0, <= 50.0), "", paper, "Skin factor `lambda_skin` of the repulsive branch" => kernel as lambda;
         exponent: SkinExponent = SkinExponent::Normalised, any, "", option, "Form of the repulsive exponential: `\"normalised\"` or `\"literal\"`";
         pair_radius: PairRadius = PairRadius::Own, any, "", option, "Safety radius a pair uses: `\"own\"` (each agent its class's `d_k`) or `\"symmetric\"` (`d_kl`)";
-        eps: f32 = 0.1, real(> 0.0, < 1.0), "", choice, "Soft-core parameter `eps` in `1 / sqrt(1 + eps z^2)`";
+        eps: f32 = 0.1, real(> 0.0, < 1.0), "", choice, "Soft-core parameter `eps` in `1 / sqrt(1 + eps z^2)`" => kernel;
         c1a: PerClass<PerClass<f32>> = [[0.15, 0.3, 0.3], [0.3, 0.1, 0.05], [0.3, 0.05, 1.5]], real(>= 0.0, <= 1e3), "", choice, "Position coupling `c1a[k][l]` (row: class of agent i)";
         c2a: PerClass<PerClass<f32>> = [[0.1, 0.05, 0.05], [0.05, 0.1, 0.05], [0.05, 0.05, 0.1]], real(>= 0.0, <= 1e3), "", choice, "Velocity coupling `c2a[k][l]` (0.1 same class, 0.05 across)";
         alignment: Alignment = Alignment::Uniform, any, "", option, "Velocity-alignment weights: `\"uniform\"` (`a_ij = 1`) or `\"bump\"` (`rho_h(z / r_k)`)";
-        bump_h: f32 = 0.2, real(>= 0.0, < 1.0), "", choice, "Bump-function parameter `h` when `alignment = \"bump\"`";
-        alpha_gamma: f32 = 1.0, real(>= 0.0, <= 1e3), "", choice, "Weight `alpha_gamma` of the virtual-leader term";
+        bump_h: f32 = 0.2, real(>= 0.0, < 1.0), "", choice, "Bump-function parameter `h` when `alignment = \"bump\"`" => kernel;
+        alpha_gamma: f32 = 1.0, real(>= 0.0, <= 1e3), "", choice, "Weight `alpha_gamma` of the virtual-leader term" => kernel;
         c1g: PerClass<f32> = [0.02; 3], real(>= 0.0, <= 1e3), "", choice, "Leader position gain `c1g(k)` per class";
         c2g: PerClass<f32> = [0.3; 3], real(>= 0.0, <= 1e3), "", choice, "Leader velocity gain `c2g(k)` per class";
         leader_position: [f32; 2] = [0.0, 0.0], real(> -1e7, < 1e7), "length", choice, "Virtual leader position `q_d`, the symmetry centre";
@@ -182,14 +185,14 @@ param_table! {
     /// The skin-effect radial force and adaptive damping (MODEL.md 2.3).
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     #[serde(default, deny_unknown_fields)]
-    pub struct SkinParams [s] {
-        enabled: bool = true, any, "", paper, "`I_skin`: whether the skin force and damping act (on in the paper's model)";
-        f_scale: f32 = 12.0, real(>= 0.0, <= 1e4), "", paper, "Skin force scale `F_scale`";
-        w_skin: f32 = 6.0, real(> 0.0, < 1e6), "length", paper, "Layer width `w_skin`";
-        a_fine: f32 = 0.8, real(>= 0.0, <= 10.0), "", paper, "In-band fine-tuning coefficient `a_fine`";
+    pub struct SkinParams [s] kernel(skin_kernel) {
+        enabled: bool = true, any, "", paper, "`I_skin`: whether the skin force and damping act (on in the paper's model)" => kernel as skin_enabled;
+        f_scale: f32 = 12.0, real(>= 0.0, <= 1e4), "", paper, "Skin force scale `F_scale`" => kernel;
+        w_skin: f32 = 6.0, real(> 0.0, < 1e6), "length", paper, "Layer width `w_skin`" => kernel;
+        a_fine: f32 = 0.8, real(>= 0.0, <= 10.0), "", paper, "In-band fine-tuning coefficient `a_fine`" => kernel;
         r_target: PerClass<f32> = [12.0, 25.0, 35.0], real(>= 0.0, < 1e7), "length", paper, "Target ring radius per class; the paper gives about these values";
-        xi_base: f32 = 0.15, real(>= 0.0, <= 10.0), "", choice, "Base damping `xi_base`";
-        k_damp: f32 = 0.65, real(>= 0.0, <= 10.0), "", choice, "Adaptive damping gain `k_damp`";
+        xi_base: f32 = 0.15, real(>= 0.0, <= 10.0), "", choice, "Base damping `xi_base`" => kernel;
+        k_damp: f32 = 0.65, real(>= 0.0, <= 10.0), "", choice, "Adaptive damping gain `k_damp`" => kernel;
     }
 }
 
@@ -198,7 +201,7 @@ param_table! {
     /// selection and barrier forces, contact between groups (MODEL.md 3).
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     #[serde(default, deny_unknown_fields)]
-    pub struct ResponseParams [r] {
+    pub struct ResponseParams [r] kernel(response_kernel) {
         rho_threat: PerClass<f32> = [14.3, 84.0, 90.0], real(>= 0.0, < 1e7), "length", paper, "Threat detection radius `rho_threat(k)` per class";
         n_sat: f32 = 50.0, real(> 0.0, <= 1e9), "", choice, "Saturation count `N_sat` of `kappa_p`";
         n_i: f32 = 100.0, real(> 0.0, <= 1e9), "", choice, "Saturation count `N_I` of `I_threat`";
@@ -211,15 +214,15 @@ param_table! {
         sigma_strength_base: f32 = 1.0, real(>= 0.0, <= 1e3), "", paper, "`sigma_strength_base`";
         k_strength: f32 = 0.4, real(>= 0.0, <= 1e3), "", paper, "`k_strength` (gain of `sigma_strength` on `I_threat`)";
         theta_barrier: f32 = 0.2, real(>= 0.0, <= 1.0), "", paper, "Barrier activation threshold `theta_barrier` on `rho_perception`";
-        f_tan: f32 = 12.0, real(>= 0.0, <= 1e6), "", choice, "Tangential force scale `F_tan`";
-        f_base: f32 = 150.0, real(>= 0.0, <= 1e6), "", choice, "Repulsion scale `F_base`";
-        f_max: f32 = 25.0, real(>= 0.0, <= 1e6), "", choice, "Repulsion clamp `F_max`";
-        rho_repel: f32 = 10.0, real(> 0.0, < 1e6), "length", choice, "Repulsion decay length `rho_repel`";
-        repel_cutoff: f32 = 50.0, real(>= 0.0, < 1e7), "length", choice, "Barrier repulsion cut-off, 5 `rho_repel` (where `F_base exp(-10)` is below 0.01 per unit `sigma_repel`): beyond it a barrier unit ignores threats";
-        k_contact: f32 = 3.0, real(>= 0.0, <= 1e3), "", choice, "Contact repulsion gain `k_contact` between groups; 0 turns contact off";
+        f_tan: f32 = 12.0, real(>= 0.0, <= 1e6), "", choice, "Tangential force scale `F_tan`" => kernel;
+        f_base: f32 = 150.0, real(>= 0.0, <= 1e6), "", choice, "Repulsion scale `F_base`" => kernel;
+        f_max: f32 = 25.0, real(>= 0.0, <= 1e6), "", choice, "Repulsion clamp `F_max`" => kernel;
+        rho_repel: f32 = 10.0, real(> 0.0, < 1e6), "length", choice, "Repulsion decay length `rho_repel`" => kernel;
+        repel_cutoff: f32 = 50.0, real(>= 0.0, < 1e7), "length", choice, "Barrier repulsion cut-off, 5 `rho_repel` (where `F_base exp(-10)` is below 0.01 per unit `sigma_repel`): beyond it a barrier unit ignores threats" => kernel;
+        k_contact: f32 = 3.0, real(>= 0.0, <= 1e3), "", choice, "Contact repulsion gain `k_contact` between groups; 0 turns contact off" => kernel;
         analysis: Analysis = Analysis::Single, any, "", extension, "The threat analysis: `\"single\"` (the paper's: one centroid, one direction, one arc) or `\"clustered\"` (the perceived threats grouped by azimuth about `q_d`; one direction, intensity, share of the barrier units and arc per cluster; docs/model.md, \"Clustered threat analysis\")";
-        cluster_gap: u32 = 2, int(1, CLUSTER_BINS / 2), "", choice, "Clustered analysis: the fewest consecutive empty azimuth bins (of the 36 bins of 10 degrees) that separate two clusters";
-        max_clusters: u32 = MAX_CLUSTERS as u32, int(1, MAX_CLUSTERS), "", choice, "Clustered analysis: the most clusters; beyond it the clusters across the smallest gaps merge";
+        cluster_gap: u32 = 2, int(1, CLUSTER_BINS / 2), "", choice, "Clustered analysis: the fewest consecutive empty azimuth bins (of the 36 bins of 10 degrees) that separate two clusters" => kernel;
+        max_clusters: u32 = MAX_CLUSTERS as u32, int(1, MAX_CLUSTERS), "", choice, "Clustered analysis: the most clusters; beyond it the clusters across the smallest gaps merge" => kernel;
     }
 }
 

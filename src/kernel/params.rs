@@ -12,6 +12,8 @@ use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
     ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
+use crate::params::decl::KernelValue;
+use crate::params::{defense_kernel, response_kernel, skin_kernel};
 use crate::scenario::Scenario;
 
 /// Quantities derived once per run from the scenario.
@@ -160,11 +162,48 @@ fn per_class(v: [f32; NUM_CLASSES]) -> Vec4 {
     [v[0], v[1], v[2], 0.0]
 }
 
-gpu_struct! {
+/// Declares `GpuParams` from its hand-written fields (the values the
+/// translation computes) and the lists of kernel parameters that the tables
+/// append (`[mount: name: type = field, meaning; ...]`, one per table; see
+/// [`param_table!`](crate::params::decl)): each listed parameter is a field
+/// after the hand-written ones, named as the kernels read it, with the table
+/// line's meaning as its doc, and [`GpuParams::new`] copies its value from
+/// `sc.mount.field` ([`KernelValue::gpu`]).
+macro_rules! gpu_params {
+    (
+        $(#[$sattr:meta])*
+        pub struct $name:ident as $wgsl:literal { $($hand:tt)* }
+        $( [$mount:ident: $( $kname:ident : $kty:ty = $kfield:ident, $kdoc:literal; )*] )*
+    ) => {
+        gpu_struct! {
+            $(#[$sattr])*
+            pub struct $name as $wgsl {
+                $($hand)*
+                $($(
+                    #[doc = concat!($kdoc, " (`", stringify!($mount), ".", stringify!($kfield), "`, declared `=> kernel`).")]
+                    $kname: <$kty as KernelValue>::Gpu,
+                )*)*
+            }
+        }
+
+        impl $name {
+            /// The kernel parameters copied from their tables; every other field zero.
+            fn kernel_params(sc: &Scenario) -> Self {
+                Self { $($( $kname: KernelValue::gpu(sc.$mount.$kfield), )*)* ..bytemuck::Zeroable::zeroed() }
+            }
+        }
+    };
+}
+
+// The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
+// appended to the declaration below table by table.
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
-    /// what every kernel of either backend reads of the scenario. A field's
-    /// place matters only for its WGSL alignment (a compile-time check says so);
-    /// the padding is computed.
+    /// what every kernel of either backend reads of the scenario. The fields
+    /// below are the translated values; the parameters the kernels read as
+    /// they are follow them, declared on their own lines of `param_table!`
+    /// (`=> kernel`). A field's place matters only for its WGSL alignment (a
+    /// compile-time check says so); the padding is computed.
     pub struct GpuParams as "Params" {
         /// End of the member's agents (global index: its agents are `first..n_total`).
         n_total: u32,
@@ -180,8 +219,8 @@ gpu_struct! {
         inv_cell: f32,
         /// Time step.
         dt: f32,
-        /// Soft-core `eps` of the defense.
-        eps: f32,
+        /// The member's first agent.
+        first: u32,
         /// Safety radius `d_k`.
         d: Vec4,
         /// Perception radius `r_k`.
@@ -214,46 +253,14 @@ gpu_struct! {
         os_def_d_alpha: Vec4,
         /// Traditional defense: Euclidean `d` per class.
         os_def_d: Vec4,
-        /// `phi_skin` repulsion coefficient.
-        a: f32,
-        /// `phi_skin` attraction coefficient.
-        b: f32,
-        /// `lambda_skin`.
-        lambda: f32,
+        /// The traditional defense's law.
+        defense_law: GpuLaw,
+        /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
+        threat: [GpuThreat; MAX_THREAT_GROUPS],
         /// 0 normalised, 1 literal.
         exponent: u32,
         /// 0 uniform, 1 bump.
         alignment: u32,
-        /// Bump `h` of the alignment.
-        bump_h: f32,
-        /// `alpha_gamma`.
-        alpha_gamma: f32,
-        /// Defense speed limit.
-        v_max_defense: f32,
-        /// 1 when the skin force acts.
-        skin_enabled: u32,
-        /// `F_scale`.
-        f_scale: f32,
-        /// `w_skin`.
-        w_skin: f32,
-        /// `a_fine`.
-        a_fine: f32,
-        /// `xi_base`.
-        xi_base: f32,
-        /// `k_damp`.
-        k_damp: f32,
-        /// `F_tan`.
-        f_tan: f32,
-        /// `F_base`.
-        f_base: f32,
-        /// `F_max`.
-        f_max: f32,
-        /// `rho_repel`.
-        rho_repel: f32,
-        /// Barrier repulsion cut-off.
-        repel_cutoff: f32,
-        /// `k_contact`.
-        k_contact: f32,
         /// Largest `r_k` of a populated class.
         r_max: f32,
         /// Largest `d_k` of a populated class.
@@ -264,8 +271,6 @@ gpu_struct! {
         coarse_inv: f32,
         /// The member's coarse table size minus one.
         coarse_mask: u32,
-        /// The member's first agent.
-        first: u32,
         /// Agents of all members.
         n_all: u32,
         /// First bucket of the member's grid table.
@@ -278,16 +283,8 @@ gpu_struct! {
         n_threat_groups: u32,
         /// The threat analysis: 0 single, 1 clustered.
         analysis: u32,
-        /// The traditional defense's law.
-        defense_law: GpuLaw,
-        /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
-        threat: [GpuThreat; MAX_THREAT_GROUPS],
-        /// Clustered analysis: the fewest empty bins that separate two clusters.
-        cluster_gap: u32,
-        /// Clustered analysis: the most clusters.
-        max_clusters: u32,
     }
-}
+} } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
@@ -356,7 +353,6 @@ impl GpuParams {
             cell_size: sc.cell_size(),
             inv_cell: 1.0 / sc.cell_size(),
             dt: sc.dt,
-            eps: d.eps,
             d: per_class(d.safety_radius),
             r: per_class(dv.r),
             mass: per_class(d.mass),
@@ -373,9 +369,6 @@ impl GpuParams {
             os_def_r_alpha: per_class(std::array::from_fn(|k| dv.os_defense[k].r_alpha)),
             os_def_d_alpha: per_class(std::array::from_fn(|k| dv.os_defense[k].d_alpha)),
             os_def_d: per_class(std::array::from_fn(|k| dv.os_defense[k].d)),
-            a: d.a,
-            b: d.b,
-            lambda: d.lambda_skin,
             exponent: match d.exponent {
                 SkinExponent::Normalised => 0,
                 SkinExponent::Literal => 1,
@@ -384,21 +377,6 @@ impl GpuParams {
                 Alignment::Uniform => 0,
                 Alignment::Bump => 1,
             },
-            bump_h: d.bump_h,
-            alpha_gamma: d.alpha_gamma,
-            v_max_defense: d.v_max,
-            skin_enabled: s.enabled as u32,
-            f_scale: s.f_scale,
-            w_skin: s.w_skin,
-            a_fine: s.a_fine,
-            xi_base: s.xi_base,
-            k_damp: s.k_damp,
-            f_tan: r.f_tan,
-            f_base: r.f_base,
-            f_max: r.f_max,
-            rho_repel: r.rho_repel,
-            repel_cutoff: r.repel_cutoff,
-            k_contact: r.k_contact,
             r_max: dv.r_max,
             d_max: dv.d_max,
             rho_threat_max: dv.rho_threat_max,
@@ -416,9 +394,7 @@ impl GpuParams {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),
                 None => GpuThreat::default(),
             }),
-            cluster_gap: r.cluster_gap,
-            max_clusters: r.max_clusters,
-            _pad: Default::default(),
+            ..GpuParams::kernel_params(sc)
         }
     }
 }

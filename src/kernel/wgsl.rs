@@ -12,6 +12,12 @@
 //! Rust alignment is 4), so a field must already sit at a multiple of its WGSL
 //! alignment: a compile-time check names the field that does not (declare it
 //! after fields that fill the 16-byte row). The padding at the end is computed.
+//!
+//! A `vec2<f32>` (`[f32; 2]`) aligns to 8 and a `vec4<u32>` (`[u32; 4]`) to 16.
+//! A struct of counters that the shaders add to atomically (storage only) is
+//! declared `as atomic "Name"`: its `u32` fields are `atomic<u32>` in WGSL and
+//! its `[u32; N]` fields `array<atomic<u32>, N>` (stride 4, the storage address
+//! space's rule for an array of scalars); it does not nest in other structs.
 
 /// A type with a WGSL twin: its name there and its alignment under the
 /// uniform address space's rules.
@@ -47,6 +53,13 @@ impl Wgsl for f32 {
     }
 }
 
+impl Wgsl for [f32; 2] {
+    const ALIGN: usize = 8;
+    fn wgsl_type() -> String {
+        "vec2<f32>".into()
+    }
+}
+
 impl Wgsl for [f32; 4] {
     const ALIGN: usize = 16;
     fn wgsl_type() -> String {
@@ -55,10 +68,41 @@ impl Wgsl for [f32; 4] {
 }
 impl WgslElem for [f32; 4] {}
 
+impl Wgsl for [u32; 4] {
+    const ALIGN: usize = 16;
+    fn wgsl_type() -> String {
+        "vec4<u32>".into()
+    }
+}
+impl WgslElem for [u32; 4] {}
+
 impl<T: WgslElem, const N: usize> Wgsl for [T; N] {
     const ALIGN: usize = 16;
     fn wgsl_type() -> String {
         format!("array<{}, {N}>", T::wgsl_type())
+    }
+}
+
+/// A field type of a struct declared `as atomic` (see the module's docs): its
+/// WGSL twin made of atomics, laid out by the storage address space's rules.
+pub trait WgslAtomic {
+    /// Alignment in bytes.
+    const ALIGN: usize;
+    /// The WGSL type (`atomic<u32>`, `array<atomic<u32>, 4>`).
+    fn wgsl_type() -> String;
+}
+
+impl WgslAtomic for u32 {
+    const ALIGN: usize = 4;
+    fn wgsl_type() -> String {
+        "atomic<u32>".into()
+    }
+}
+
+impl<const N: usize> WgslAtomic for [u32; N] {
+    const ALIGN: usize = 4;
+    fn wgsl_type() -> String {
+        format!("array<atomic<u32>, {N}>")
     }
 }
 
@@ -82,9 +126,45 @@ pub const fn pad_words(size: usize) -> usize {
 ///
 /// gives `GpuLaw` (`#[repr(C)]`, Pod, with a computed `_pad` at the end),
 /// `GpuLaw::wgsl_struct()` (the WGSL `struct Law { ... }`) and
-/// `GpuLaw::wgsl_fields()` (each field's name and byte offset).
+/// `GpuLaw::wgsl_fields()` (each field's name and byte offset). A struct of
+/// atomic counters is declared `pub struct GpuCounters as atomic "Counters"`.
+/// Further derives go in the struct's attributes (`#[derive(Eq)]`).
 macro_rules! gpu_struct {
     (
+        $(#[$sattr:meta])*
+        pub struct $name:ident as atomic $wgsl:literal {
+            $( $(#[$fattr:meta])* $field:ident : $ty:ty, )*
+        }
+    ) => {
+        $crate::kernel::wgsl::gpu_struct! {
+            @def [$crate::kernel::wgsl::WgslAtomic]
+            $(#[$sattr])*
+            pub struct $name as $wgsl { $( $(#[$fattr])* $field: $ty, )* }
+        }
+    };
+    (
+        $(#[$sattr:meta])*
+        pub struct $name:ident as $wgsl:literal {
+            $( $(#[$fattr:meta])* $field:ident : $ty:ty, )*
+        }
+    ) => {
+        $crate::kernel::wgsl::gpu_struct! {
+            @def [$crate::kernel::wgsl::Wgsl]
+            $(#[$sattr])*
+            pub struct $name as $wgsl { $( $(#[$fattr])* $field: $ty, )* }
+        }
+
+        // A plain struct nests in others and makes arrays (16-byte aligned, size a multiple of 16).
+        impl $crate::kernel::wgsl::Wgsl for $name {
+            const ALIGN: usize = 16;
+            fn wgsl_type() -> String {
+                $wgsl.into()
+            }
+        }
+        impl $crate::kernel::wgsl::WgslElem for $name {}
+    };
+    (
+        @def [$tr:path]
         $(#[$sattr:meta])*
         pub struct $name:ident as $wgsl:literal {
             $( $(#[$fattr:meta])* $field:ident : $ty:ty, )*
@@ -103,7 +183,7 @@ macro_rules! gpu_struct {
         const _: () = {
             $(
                 assert!(
-                    std::mem::offset_of!($name, $field) % <$ty as $crate::kernel::wgsl::Wgsl>::ALIGN == 0,
+                    std::mem::offset_of!($name, $field) % <$ty as $tr>::ALIGN == 0,
                     concat!(
                         stringify!($name), ".", stringify!($field),
                         " is not at a multiple of its WGSL alignment: declare it after fields that fill the 16-byte row"
@@ -113,14 +193,6 @@ macro_rules! gpu_struct {
             assert!(std::mem::size_of::<$name>() % 16 == 0);
         };
 
-        impl $crate::kernel::wgsl::Wgsl for $name {
-            const ALIGN: usize = 16;
-            fn wgsl_type() -> String {
-                $wgsl.into()
-            }
-        }
-        impl $crate::kernel::wgsl::WgslElem for $name {}
-
         impl $name {
             /// The WGSL twin's name.
             pub const WGSL_NAME: &'static str = $wgsl;
@@ -129,11 +201,7 @@ macro_rules! gpu_struct {
             pub fn wgsl_struct() -> String {
                 let mut s = format!("struct {} {{\n", $wgsl);
                 $(
-                    s.push_str(&format!(
-                        "    {}: {},\n",
-                        stringify!($field),
-                        <$ty as $crate::kernel::wgsl::Wgsl>::wgsl_type()
-                    ));
+                    s.push_str(&format!("    {}: {},\n", stringify!($field), <$ty as $tr>::wgsl_type()));
                 )*
                 let pad = (std::mem::size_of::<Self>() - std::mem::offset_of!(Self, _pad)) / 4;
                 for i in 0..pad {

@@ -19,6 +19,15 @@
 //! `real(> t.d, < 1e6)`). A nested table is `name: Type = default, table, "doc";`
 //! (`table(paper: a, b)` where the nesting table's defaults of `a` and `b` come
 //! from the paper), `groups` (rows shown, checked by code) or `hidden`.
+//!
+//! A parameter that the kernels read as it is (an `f32`, `u32` or `bool`, see
+//! [`KernelValue`]) ends its line `=> kernel` (or `=> kernel as NAME` where the
+//! kernels call it otherwise): the table, declared `pub struct DefenseParams [d]
+//! kernel(defense_kernel)`, then also generates the macro `defense_kernel!`
+//! listing those parameters (name in the kernels, type, field, meaning), from
+//! which `GpuParams` (src/kernel/params.rs) declares each one's field, Rust and
+//! WGSL, and copies its value. A line marked so in a table without `kernel(...)`
+//! does not compile.
 
 use serde::Serialize;
 
@@ -190,6 +199,36 @@ impl<T: Ints> Ints for Vec<T> {
     }
 }
 
+/// The type of a parameter the kernels read as it is (a line ending `=> kernel`)
+/// and its value there: an `f32` or `u32` itself, a `bool` as 0 or 1.
+pub trait KernelValue: Copy {
+    /// The type of its field of `GpuParams`.
+    type Gpu;
+    /// The value the kernels read.
+    fn gpu(self) -> Self::Gpu;
+}
+
+impl KernelValue for f32 {
+    type Gpu = f32;
+    fn gpu(self) -> f32 {
+        self
+    }
+}
+
+impl KernelValue for u32 {
+    type Gpu = u32;
+    fn gpu(self) -> u32 {
+        self
+    }
+}
+
+impl KernelValue for bool {
+    type Gpu = u32;
+    fn gpu(self) -> u32 {
+        self as u32
+    }
+}
+
 /// One row of a parameter table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
@@ -319,14 +358,20 @@ pub fn markdown(section: &Section) -> String {
 macro_rules! param_table {
     (
         $(#[$sattr:meta])*
-        pub struct $name:ident [$me:ident] {
+        pub struct $name:ident [$me:ident] $( kernel($kmacro:ident) )? {
             $(
                 $(#[$fattr:meta])*
                 $field:ident : $ty:ty = $default:expr,
-                    $kind:ident $( ( $($karg:tt)* ) )?, $first:literal $(, $source:ident, $meaning:literal)?;
+                    $kind:ident $( ( $($karg:tt)* ) )?, $first:literal $(, $source:ident, $meaning:literal)?
+                    $( => $kflag:ident $( as $kname:ident )? )?;
             )*
         }
     ) => {
+        $crate::params::decl::param_table!(
+            @kernel_list ($) [$($kmacro)?] []
+            $( { $field : $ty ; $($meaning)? ; $( $kflag $($kname)? )? } )*
+        );
+
         $(#[$sattr])*
         pub struct $name {
             $(
@@ -369,6 +414,50 @@ macro_rules! param_table {
                 }
             }
         }
+    };
+
+    // The kernel parameters' list, one line at a time; at the end, the macro
+    // `$kmacro! { mount; next! { args } lists }` that calls
+    // `next! { args lists [mount: list] }`, so that the lists of several
+    // tables chain (src/kernel/params.rs).
+    (@kernel_list ($d:tt) [] [$($acc:tt)*]) => {};
+    (@kernel_list ($d:tt) [$kmacro:ident] [$($acc:tt)*]) => {
+        /// The kernel parameters of this table (lines ending `=> kernel`), for `GpuParams`.
+        macro_rules! $kmacro {
+            ($d mount:ident; $d next:ident ! { $d ($d args:tt)* } $d ($d lists:tt)*) => {
+                $d next! { $d ($d args)* $d ($d lists)* [$d mount: $($acc)*] }
+            };
+        }
+        pub(crate) use $kmacro;
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*]
+        { $field:ident : $ty:ty ; $meaning:literal ; kernel $kname:ident } $($rest:tt)*) => {
+        $crate::params::decl::param_table!(@kernel_table $field $($kmacro)?);
+        $crate::params::decl::param_table!(
+            @kernel_list ($d) [$($kmacro)?] [$($acc)* $kname: $ty = $field, $meaning;] $($rest)*
+        );
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*]
+        { $field:ident : $ty:ty ; $meaning:literal ; kernel } $($rest:tt)*) => {
+        $crate::params::decl::param_table!(@kernel_table $field $($kmacro)?);
+        $crate::params::decl::param_table!(
+            @kernel_list ($d) [$($kmacro)?] [$($acc)* $field: $ty = $field, $meaning;] $($rest)*
+        );
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*] { $field:ident : $ty:ty ; $($meaning:literal)? ; $($flag:tt)+ } $($rest:tt)*) => {
+        compile_error!(concat!(
+            "parameter `", stringify!($field), "`: a kernel parameter's line (with unit, source and meaning) ends \
+             `=> kernel` or `=> kernel as NAME`"
+        ));
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*] { $($line:tt)* } $($rest:tt)*) => {
+        $crate::params::decl::param_table!(@kernel_list ($d) [$($kmacro)?] [$($acc)*] $($rest)*);
+    };
+    (@kernel_table $field:ident $kmacro:ident) => {};
+    (@kernel_table $field:ident) => {
+        compile_error!(concat!(
+            "parameter `", stringify!($field), "` ends `=> kernel` in a table without `kernel(NAME)` after its binding"
+        ));
     };
 
     (@doc $unit:literal, $source:ident, $meaning:literal) => {
