@@ -6,44 +6,11 @@
 // structs Params, Law and ThreatGroup (declared once in src/kernel/params.rs)
 // are prepended from Rust (src/gpu/shader.rs).
 
-struct Step {
-    q_d: vec2<f32>, p_d: vec2<f32>,
-    p_c: vec2<f32>, d_threat: vec2<f32>,
-    sigma_repel: f32, sigma_strength: f32, n_barrier: u32, reaction: u32,
-    // Each threat group's leader: xy = q_r, zw = p_r.
-    threat_leader: array<vec4<f32>, MAX_THREAT_GROUPS>,
-    // Each front (barrier lane): xy = its direction, z = sigma_repel, w = sigma_strength.
-    front: array<vec4<f32>, MAX_CLUSTERS>,
-    // Each front's barrier units.
-    front_n: vec4<u32>,
-    n_fronts: u32, _pad0: u32, _pad1: u32, _pad2: u32,
-}
-
-// One member's radix select of the barrier units (GpuSelect).
-struct Select {
-    prefix_hi: u32, prefix_lo: u32, shift: u32, need: u32,
-    done: u32, need_any: u32, error: u32, _pad: u32,
-}
-
 struct GridEntry {
     id: u32,
     group: u32,
     cell: vec2<i32>,
     pos: vec2<f32>,
-}
-
-// One block of a summation tree: its member, first input, number of inputs
-// (at most REDUCE_WG) and where its sum goes.
-struct Block {
-    member: u32, first: u32, count: u32, out: u32,
-}
-
-struct Counters {
-    n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
-    group_perceived: array<atomic<u32>, MAX_THREAT_GROUPS>,
-    // The clustered analysis: each cluster's perceived threats, and how many clusters.
-    cluster_count: array<atomic<u32>, MAX_CLUSTERS>,
-    n_clusters: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>, _pad3: atomic<u32>,
 }
 
 // P (the constants) and S (the step's values) of the agent's simulation come

@@ -13,21 +13,6 @@
 //   (the keys are then sorted by the radix sort of sort.wgsl, src/gpu/sort.rs)
 //   metrics_gaps     per block of a member's sorted keys: (gap - 2 pi / n_k)^2 into lane k of tree 3
 
-struct MetricView {
-    centre: vec2<f32>, has_centre: u32, half_angle: f32,
-    class_start: vec4<u32>,
-    class_count: vec4<u32>,
-    w_skin: f32, core_radius: f32, tree_stride: u32, def_start: u32,
-    n_def_all: u32, _pad0: u32, _pad1: u32, _pad2: u32,
-}
-
-struct MetricCounters {
-    in_band: atomic<u32>, in_strict: atomic<u32>, core: atomic<u32>, n_barrier: atomic<u32>,
-    drur: atomic<u32>, non_finite: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>,
-    // Threats in the core per threat group (added per agent: few are).
-    group_core: array<atomic<u32>, MAX_THREAT_GROUPS>,
-}
-
 var<storage, read> pos: array<vec2<f32>>;
 var<storage, read> vel: array<vec2<f32>>;
 var<storage, read> agent_class: array<u32>;

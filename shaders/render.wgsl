@@ -4,24 +4,6 @@
 // outline (vs_agent; threats in their group's shade, outlines in their
 // cluster's), leaders (vs_circle).
 
-struct View {
-    center: vec2<f32>, scale: f32, size_px: f32,
-    viewport: vec2<f32>, max_links: u32, threat_size: f32,
-    outline_scale: f32, _pad0: f32, _pad1: f32, _pad2: f32,
-    defense: array<vec4<f32>, 3>,
-    alerted: array<vec4<f32>, 3>,
-    // By threat group (class - THREAT_CLASS).
-    threat: array<vec4<f32>, MAX_THREAT_GROUPS>,
-    // By barrier cluster (the barrier value - 1).
-    barrier: array<vec4<f32>, MAX_CLUSTERS>,
-    link: vec4<f32>,
-}
-
-struct Circle {
-    center: vec2<f32>, radius: f32, thickness: f32,
-    color: vec4<f32>,
-}
-
 var<storage, read> pos: array<vec2<f32>>;
 var<storage, read> vel: array<vec2<f32>>;
 var<storage, read> agent_class: array<u32>;

@@ -14,10 +14,6 @@
 //                   rank among the tile's earlier pairs of the same digit (from
 //                   bit masks in shared memory, which makes the scatter stable)
 
-struct SortPass {
-    n: u32, shift: u32, word: u32, tiles: u32,
-}
-
 var<uniform> SP: SortPass;
 var<storage, read> src: array<vec2<u32>>;
 var<storage, read_write> dst: array<vec2<u32>>;

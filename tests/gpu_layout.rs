@@ -1,26 +1,44 @@
 //! The structs that cross to WGSL have the same size and field offsets in Rust
 //! and in WGSL, as naga reflects them: those declared with `gpu_struct!`
-//! against their generated field lists, the others (`src/gpu/types.rs`,
-//! `GridEntry`) against the lists below; and every shader composes and
+//! (src/kernel/params.rs, src/gpu/types.rs) against their generated field
+//! lists, `GridEntry` against the list below; the parameters declared
+//! `=> kernel` reach their `GpuParams` field; and every shader composes and
 //! validates with naga.
 
 use std::mem::{offset_of, size_of};
 
 use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::{compose, Members};
-use skinswarm::gpu::metrics::GpuMetricView;
-use skinswarm::gpu::render::{GpuCircle, GpuView};
-use skinswarm::gpu::sort::GpuSortPass;
-use skinswarm::gpu::types::{GpuBlock, GpuCounters, GpuSelect, GpuStep};
-use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat};
+use skinswarm::gpu::types::{
+    GpuBlock, GpuCircle, GpuCounters, GpuMetricCounters, GpuMetricView, GpuSelect, GpuSortPass, GpuStep, GpuView,
+};
+use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat, MemberLayout};
+
+/// (WGSL name, Rust size, generated (field, offset) list, WGSL declaration) of every declared struct.
+fn declared() -> Vec<(&'static str, usize, Vec<(&'static str, usize)>, String)> {
+    macro_rules! of {
+        ($($t:ty),*) => {
+            vec![$((<$t>::WGSL_NAME, size_of::<$t>(), <$t>::wgsl_fields(), <$t>::wgsl_struct())),*]
+        };
+    }
+    of!(
+        GpuParams,
+        GpuLaw,
+        GpuThreat,
+        GpuStep,
+        GpuSelect,
+        GpuBlock,
+        GpuCounters,
+        GpuMetricCounters,
+        GpuMetricView,
+        GpuView,
+        GpuCircle,
+        GpuSortPass
+    )
+}
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(&compose("", true, Members::One)).expect("common.wgsl parses")
-}
-
-fn render_module() -> naga::Module {
-    let src = compose(include_str!("../shaders/render.wgsl"), true, Members::One);
-    naga::front::wgsl::parse_str(&src).expect("render.wgsl parses")
 }
 
 /// (size, [(member name, offset)]) of the WGSL struct `name`.
@@ -56,19 +74,17 @@ macro_rules! fields {
     };
 }
 
-/// The structs declared with `gpu_struct!` (src/kernel/params.rs): naga lays
-/// out their generated WGSL by WGSL's rules, Rust by `repr(C)`; the sizes and
-/// every field's offset agree, and the WGSL has no member the declaration lacks.
+/// The structs declared with `gpu_struct!`: naga lays out their generated
+/// WGSL (in the header of every shader) by WGSL's rules, Rust by `repr(C)`;
+/// the sizes and every field's offset agree, the members come in declaration
+/// order, and the WGSL has no member the declaration lacks.
 #[test]
 fn declared_structs_match() {
     let m = module();
-    let declared = [
-        (GpuParams::WGSL_NAME, size_of::<GpuParams>(), GpuParams::wgsl_fields()),
-        (GpuLaw::WGSL_NAME, size_of::<GpuLaw>(), GpuLaw::wgsl_fields()),
-        (GpuThreat::WGSL_NAME, size_of::<GpuThreat>(), GpuThreat::wgsl_fields()),
-    ];
-    for (name, size, fields) in &declared {
-        assert!(fields.len() >= 7, "{name}: only {} fields", fields.len());
+    let all = declared();
+    assert_eq!(all.len(), 12);
+    for (name, size, fields, _) in &all {
+        assert!(!fields.is_empty(), "{name}: no fields");
         check(&m, name, *size, fields);
         // The members come in declaration order too (naga keeps the source order).
         let (_, members) = wgsl_layout(&m, name);
@@ -77,116 +93,90 @@ fn declared_structs_match() {
         assert_eq!(order, want, "{name}: WGSL member order");
     }
     // The sizes the kernels were written for: a vec4 row per per-class field,
-    // 16-byte strides of the arrays (the uniform address space's rule).
+    // 16-byte strides of the arrays (the uniform address space's rule), vec2 at 8.
     assert_eq!(size_of::<GpuLaw>(), 32);
     assert_eq!(size_of::<GpuThreat>(), 64, "56 bytes of fields, rounded up to 16");
     assert_eq!(size_of::<GpuParams>() % 16, 0);
+    assert_eq!(size_of::<GpuStep>(), 208, "4 vec2, 4 scalars, 8 vec4 rows, a vec4<u32>, n_fronts padded to 16");
+    assert_eq!(offset_of!(GpuStep, threat_leader), 48);
+    assert_eq!(size_of::<GpuView>(), 16 * 15 + 48, "15 colours, then 9 scalar words padded to 48 bytes");
+    assert_eq!(offset_of!(GpuCircle, color), 16);
+    // The atomic counters: arrays of atomic<u32> have stride 4 (storage rules).
+    assert_eq!(offset_of!(GpuCounters, group_perceived), 12);
+    assert_eq!(size_of::<GpuCounters>(), 48);
+    assert_eq!(size_of::<GpuMetricCounters>(), 48, "10 words padded to 48 bytes");
 }
 
 /// The declared structs reach the shaders only through the generated header:
-/// no shader declares them by hand.
+/// no shader declares them by hand, and the header holds each once.
 #[test]
 fn declared_structs_are_not_written_by_hand() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
         let src = std::fs::read_to_string(&p).unwrap();
-        for name in [GpuParams::WGSL_NAME, GpuLaw::WGSL_NAME, GpuThreat::WGSL_NAME] {
+        for (name, ..) in declared() {
             assert!(!src.contains(&format!("struct {name} {{")), "{} declares struct {name} by hand", p.display());
         }
     }
     let full = compose("", true, Members::Many);
-    assert_eq!(full.matches(&GpuParams::wgsl_struct()).count(), 1, "the header holds the generated Params once");
+    for (name, _, _, text) in declared() {
+        assert_eq!(full.matches(&text).count(), 1, "the header holds the generated {name} once");
+    }
 }
 
+/// Each parameter declared `=> kernel` (src/params.rs) reaches its field of
+/// `GpuParams`: every one set to a value of its own in a scenario, the field
+/// at its offset holds exactly that value (f32 bits, u32, bool as 0 / 1).
 #[test]
-fn small_structs_match() {
-    let m = module();
+fn kernel_parameters_reach_their_fields() {
+    let kernel = GpuParams::KERNEL_PARAMS;
+    assert!(kernel.len() >= 20, "only {} kernel parameters", kernel.len());
+    for key in ["defense.v_max", "skin.enabled", "response.k_contact", "response.cluster_gap"] {
+        assert!(kernel.iter().any(|(k, _)| *k == key), "{key} is not declared => kernel");
+    }
+    let mut table = toml::Table::try_from(skinswarm::Scenario::default()).unwrap();
+    let mut want = Vec::new();
+    for (i, (key, field)) in kernel.iter().enumerate() {
+        let (t, name) = key.split_once('.').unwrap();
+        let v = table[t].as_table_mut().unwrap().get_mut(name).unwrap_or_else(|| panic!("no key {key}"));
+        // A value of its own per parameter (exact in f32), so a copy from the wrong field shows.
+        let bits = match v {
+            toml::Value::Float(_) => {
+                let x = 0.5 + i as f32 / 8.0;
+                *v = toml::Value::Float(x as f64);
+                x.to_bits()
+            }
+            toml::Value::Integer(_) => {
+                *v = toml::Value::Integer(3 + i as i64);
+                3 + i as u32
+            }
+            toml::Value::Boolean(b) => {
+                *b = !*b;
+                *b as u32
+            }
+            other => panic!("{key}: {other:?} is no f32, u32 or bool"),
+        };
+        want.push((*field, bits));
+    }
+    let sc: skinswarm::Scenario = table.try_into().unwrap();
+    let p = GpuParams::new(&sc, &MemberLayout::alone(10, 20, 64, 16));
+    let words: &[u32] = bytemuck::cast_slice(std::slice::from_ref(&p));
+    let fields = GpuParams::wgsl_fields();
+    for (field, bits) in want {
+        let off = fields.iter().find(|f| f.0 == field).unwrap_or_else(|| panic!("no field {field}")).1;
+        assert_eq!(words[off / 4], bits, "GpuParams.{field}");
+    }
+}
+
+/// `GridEntry` is written by hand on both sides (its layout is per dimension).
+#[test]
+fn grid_entry_matches() {
     check(
-        &m,
-        "Step",
-        size_of::<GpuStep>(),
-        fields!(GpuStep;
-        q_d => "q_d", p_d => "p_d", p_c => "p_c", d_threat => "d_threat",
-        sigma_repel => "sigma_repel", sigma_strength => "sigma_strength", n_barrier => "n_barrier",
-        reaction => "reaction", threat_leader => "threat_leader", front => "front", front_n => "front_n",
-        n_fronts => "n_fronts"),
-    );
-    check(
-        &m,
-        "Select",
-        size_of::<GpuSelect>(),
-        fields!(GpuSelect;
-        prefix_hi => "prefix_hi", prefix_lo => "prefix_lo", shift => "shift", need => "need", done => "done",
-        need_any => "need_any", error => "error"),
-    );
-    check(
-        &m,
+        &module(),
         "GridEntry",
         size_of::<GridEntry>(),
         fields!(GridEntry; id => "id", group => "group", cell => "cell", pos => "pos"),
-    );
-    check(
-        &m,
-        "Block",
-        size_of::<GpuBlock>(),
-        fields!(GpuBlock; member => "member", first => "first", count => "count", out => "out"),
-    );
-    check(
-        &m,
-        "Counters",
-        size_of::<GpuCounters>(),
-        fields!(GpuCounters;
-        n_perceived => "n_perceived", n_alerted => "n_alerted", n_alerted_outer => "n_alerted_outer",
-        group_perceived => "group_perceived", cluster_count => "cluster_count", n_clusters => "n_clusters"),
-    );
-}
-
-#[test]
-fn metric_view_matches() {
-    let src = compose(include_str!("../shaders/metrics.wgsl"), false, Members::Many);
-    let m = naga::front::wgsl::parse_str(&src).expect("metrics.wgsl parses");
-    check(
-        &m,
-        "MetricView",
-        size_of::<GpuMetricView>(),
-        fields!(GpuMetricView;
-        centre => "centre", has_centre => "has_centre", half_angle => "half_angle", class_start => "class_start",
-        class_count => "class_count", w_skin => "w_skin", core_radius => "core_radius",
-        tree_stride => "tree_stride", def_start => "def_start", n_def_all => "n_def_all"),
-    );
-}
-
-#[test]
-fn sort_pass_matches() {
-    let src = compose(&skinswarm::gpu::sort::sort_wgsl(), false, Members::One);
-    let m = naga::front::wgsl::parse_str(&src).expect("sort.wgsl parses");
-    check(
-        &m,
-        "SortPass",
-        size_of::<GpuSortPass>(),
-        fields!(GpuSortPass; n => "n", shift => "shift", word => "word", tiles => "tiles"),
-    );
-}
-
-#[test]
-fn render_structs_match() {
-    let m = render_module();
-    check(
-        &m,
-        "View",
-        size_of::<GpuView>(),
-        fields!(GpuView;
-        center => "center", scale => "scale", size_px => "size_px", viewport => "viewport",
-        max_links => "max_links", threat_size => "threat_size", outline_scale => "outline_scale",
-        defense => "defense", alerted => "alerted", threat => "threat", barrier => "barrier", link => "link"),
-    );
-    check(
-        &m,
-        "Circle",
-        size_of::<GpuCircle>(),
-        fields!(GpuCircle;
-        center => "center", radius => "radius", thickness => "thickness", color => "color"),
     );
 }
 

@@ -5,70 +5,18 @@
 //! (the camera, the palette, the rings) is decided above, in
 //! [`crate::gpu::render`], which hands this module plain values.
 
-use bytemuck::{Pod, Zeroable};
-
 use crate::error::{Error, Result};
 use crate::gpu::bind::{reflected_module, resolve, unbound};
 use crate::gpu::buffers::Buffers;
 use crate::gpu::context::{Bind, GpuContext, Members};
 use crate::gpu::reflect::Reflection;
-use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES};
+pub use crate::gpu::types::{GpuCircle, GpuView};
+use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES};
 
 /// Most circles a frame draws: the rings, the defense leader and every threat group's leader.
 const MAX_CIRCLES: usize = NUM_CLASSES + 1 + MAX_THREAT_GROUPS;
 /// Texture format of frames (not sRGB: bytes are written as given, like the CPU renderer).
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-
-/// The view of a frame (WGSL `View`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuView {
-    /// Camera centre (world).
-    pub center: [f32; 2],
-    /// Pixels per world unit.
-    pub scale: f32,
-    /// Agent half-length (pixels).
-    pub size_px: f32,
-    /// Image size (pixels).
-    pub viewport: [f32; 2],
-    /// Links per agent.
-    pub max_links: u32,
-    /// Threat size relative to defense.
-    pub threat_size: f32,
-    /// Barrier outline scale.
-    pub outline_scale: f32,
-    /// Padding.
-    pub _pad: [f32; 3],
-    /// Defense colours by class.
-    pub defense: [[f32; 4]; NUM_CLASSES],
-    /// Alerted colours by class.
-    pub alerted: [[f32; 4]; NUM_CLASSES],
-    /// Threat colours by group.
-    pub threat: [[f32; 4]; MAX_THREAT_GROUPS],
-    /// Barrier outline colours by cluster (the `barrier` value minus 1).
-    pub barrier: [[f32; 4]; MAX_CLUSTERS],
-    /// Link colour.
-    pub link: [f32; 4],
-}
-// WGSL `View`: 48 bytes of scalars, then vec4 colours (16 bytes each): 3 + 3
-// by class, MAX_THREAT_GROUPS threat, MAX_CLUSTERS barrier, one link.
-const _: () =
-    assert!(std::mem::size_of::<GpuView>() == 48 + 16 * (2 * NUM_CLASSES + MAX_THREAT_GROUPS + MAX_CLUSTERS + 1));
-
-/// One circle (WGSL `Circle`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuCircle {
-    /// Centre (pixels).
-    pub center: [f32; 2],
-    /// Radius (pixels).
-    pub radius: f32,
-    /// Stroke width (pixels).
-    pub thickness: f32,
-    /// Colour.
-    pub color: [f32; 4],
-}
-const _: () = assert!(std::mem::size_of::<GpuCircle>() == 32);
 
 /// The frame's texture and its readback buffer, for one size.
 struct Target {

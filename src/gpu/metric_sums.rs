@@ -3,7 +3,7 @@
 //! the counters), dispatched and read back.
 
 use crate::error::Result;
-use crate::gpu::metrics::{GpuMetrics, COUNTER_BYTES, COUNTER_WORDS};
+use crate::gpu::metrics::{GpuMetricCounters, GpuMetrics, COUNTER_BYTES};
 use crate::gpu::sim::GpuSim;
 use crate::gpu::types::GpuStep;
 use crate::metrics::MetricSums;
@@ -87,19 +87,19 @@ impl GpuSim {
         let raw = ctx.read(&gm.out, 3 * kb, kb + COUNTER_BYTES * k as u64)?;
         let (gaps, counts) = raw.split_at(kb as usize);
         let gaps: &[[f32; 4]] = bytemuck::cast_slice(gaps);
-        let counts: &[[u32; COUNTER_WORDS]] = bytemuck::cast_slice(counts);
+        let counts: &[GpuMetricCounters] = bytemuck::cast_slice(counts);
         for (m, s) in self.sums.iter_mut().enumerate() {
             if self.members[m].range.n_defense > 0 {
                 s.gap_dev2 = std::array::from_fn(|c| gaps[m][c] as f64);
             }
-            let r = counts[m];
-            s.in_band = r[0];
-            s.in_strict = r[1];
-            s.core = r[2];
-            s.n_barrier = r[3];
-            s.drur_count = r[4];
-            s.non_finite = r[5];
-            s.group_core = std::array::from_fn(|g| r[8 + g]);
+            let r = &counts[m];
+            s.in_band = r.in_band;
+            s.in_strict = r.in_strict;
+            s.core = r.core;
+            s.n_barrier = r.n_barrier;
+            s.drur_count = r.drur;
+            s.non_finite = r.non_finite;
+            s.group_core = r.group_core;
         }
         Ok(())
     }

@@ -3,8 +3,6 @@
 //! The angular gaps sort the defense azimuths by (member, class) with the
 //! radix sort of [`crate::gpu::sort`].
 
-use bytemuck::{Pod, Zeroable};
-
 use crate::error::Result;
 use crate::gpu::bind::Bound;
 use crate::gpu::bind::{bind_entry, reflected_module, Extent};
@@ -14,42 +12,11 @@ use crate::gpu::reflect::Reflection;
 use crate::gpu::sort::GpuRadixSort;
 use crate::gpu::types::GpuMember;
 use crate::gpu::types::{GpuBlock, TreePlan};
+pub use crate::gpu::types::{GpuMetricCounters, GpuMetricView};
 use crate::params::NUM_CLASSES;
 
-/// Words of one member's WGSL `MetricCounters`: in_band, in_strict, core,
-/// n_barrier, drur, non_finite, two pads, then the core count of each threat group.
-pub(crate) const COUNTER_WORDS: usize = 8 + crate::params::MAX_THREAT_GROUPS;
-/// Bytes of one member's `MetricCounters`.
-pub(crate) const COUNTER_BYTES: u64 = 4 * COUNTER_WORDS as u64;
-
-/// What the metric passes need of a member besides its `Params` and `Step` (WGSL `MetricView`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuMetricView {
-    /// Centre of the member's threat group (for DRUR).
-    pub centre: [f32; 2],
-    /// 1 when `centre` is defined and differs from `q_d`.
-    pub has_centre: u32,
-    /// DRUR half-angle (radians).
-    pub half_angle: f32,
-    /// First of each class among the member's sorted keys.
-    pub class_start: [u32; 4],
-    /// Agents per class.
-    pub class_count: [u32; 4],
-    /// Layer width.
-    pub w_skin: f32,
-    /// Core radius.
-    pub core_radius: f32,
-    /// Distance between the four trees in the partials buffer.
-    pub tree_stride: u32,
-    /// The member's first sort slot (the defense agents of the members before it).
-    pub def_start: u32,
-    /// Defense agents of all members.
-    pub n_def_all: u32,
-    /// Padding.
-    pub _pad: [u32; 3],
-}
-const _: () = assert!(std::mem::size_of::<GpuMetricView>() == 80);
+/// Bytes of one member's `MetricCounters` ([`GpuMetricCounters`]).
+pub(crate) const COUNTER_BYTES: u64 = std::mem::size_of::<GpuMetricCounters>() as u64;
 
 /// Sort segments per member: `metrics_keys` keys a defender by `4 m + class`
 /// (a lane of a vec4 per class).
@@ -147,7 +114,7 @@ fn member_views(members: &[GpuMember], lay: &Layout) -> Vec<GpuMetricView> {
                 tree_stride: lay.stride as u32,
                 def_start: d,
                 n_def_all: lay.n_def_all as u32,
-                _pad: [0; 3],
+                _pad: Default::default(),
             }
         })
         .collect()

@@ -16,7 +16,13 @@ fn unorm(c: [u8; 4]) -> [f32; 4] {
 
 impl From<&Circle> for GpuCircle {
     fn from(c: &Circle) -> Self {
-        GpuCircle { center: c.center.into(), radius: c.radius, thickness: c.thickness, color: unorm(c.color) }
+        GpuCircle {
+            center: c.center.into(),
+            radius: c.radius,
+            thickness: c.thickness,
+            color: unorm(c.color),
+            _pad: Default::default(),
+        }
     }
 }
 
@@ -30,12 +36,12 @@ fn view_of(sc: &Scenario, cam: &Camera) -> GpuView {
         max_links: sc.render.max_links.max(1),
         threat_size: THREAT_SIZE,
         outline_scale: BARRIER_OUTLINE_SCALE,
-        _pad: [0.0; 3],
         defense: palette::DEFENSE.map(unorm),
         alerted: palette::ALERTED.map(unorm),
         threat: palette::THREAT_GROUPS.map(unorm),
         barrier: palette::BARRIER_CLUSTERS.map(unorm),
         link: unorm(palette::LINK),
+        _pad: Default::default(),
     }
 }
 

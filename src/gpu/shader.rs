@@ -49,6 +49,7 @@ pub fn wgsl_header() -> String {
     ));
     s.push_str(&crate::kernel::consts::wgsl_consts());
     s.push_str(&crate::kernel::params::wgsl_structs());
+    s.push_str(&crate::gpu::types::wgsl_structs());
     s
 }
 

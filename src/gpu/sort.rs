@@ -5,12 +5,11 @@
 //! scan of the block sums, down-sweep) and a stable scatter: O(n) work and
 //! five dispatches a pass, whatever n.
 
-use bytemuck::{Pod, Zeroable};
-
 use crate::error::Result;
 use crate::gpu::bind::Bound;
 use crate::gpu::bind::{bind_entry, reflected_module, Extent};
 use crate::gpu::context::{GpuContext, Members};
+pub use crate::gpu::types::GpuSortPass;
 
 /// Digit values of one pass (8 bits).
 pub const RADIX: usize = 256;
@@ -28,21 +27,6 @@ const _: () = assert!(RADIX == SORT_WG && SORT_WG % 32 == 0);
 
 /// Passes over the key (a `u32`, 8 bits a pass).
 const KEY_PASSES: u32 = 4;
-
-/// One pass (WGSL `SortPass`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuSortPass {
-    /// Pairs sorted.
-    pub n: u32,
-    /// Lowest bit of the digit.
-    pub shift: u32,
-    /// The component holding the digit: 1 the key, 0 the segment.
-    pub word: u32,
-    /// Tiles of `TILE` pairs.
-    pub tiles: u32,
-}
-const _: () = assert!(std::mem::size_of::<GpuSortPass>() == 16);
 
 /// The sort's passes for `n` pairs: their uniforms, bound to two ping-pong buffers.
 pub struct GpuRadixSort {
@@ -93,7 +77,7 @@ impl GpuRadixSort {
         let mut passes = Vec::new();
         for p in 0..pass_count(segments) {
             let (word, shift) = if p < KEY_PASSES { (1, 8 * p) } else { (0, 8 * (p - KEY_PASSES)) };
-            let sp = GpuSortPass { n: n as u32, shift, word, tiles: tiles as u32 };
+            let sp = GpuSortPass { n: n as u32, shift, word, tiles: tiles as u32, _pad: Default::default() };
             let u = ctx.uniform("sort pass", bytemuck::bytes_of(&sp));
             let (src, dst) = if p % 2 == 0 { (&keys, &other) } else { (&other, &keys) };
             let lookup = |var: &str| match var {

@@ -1,15 +1,18 @@
-//! Structs that cross to WGSL: `#[repr(C)]`, `Pod`, a `Gpu` prefix, built from
-//! host types with `From`, with compile-time size checks. The WGSL
-//! declarations are in `shaders/common.wgsl`; a test reflects them with naga
-//! and compares sizes and field offsets, so the two cannot drift.
-
-use bytemuck::{Pod, Zeroable};
+//! Structs that cross to WGSL, each declared once with
+//! [`gpu_struct!`](crate::kernel::wgsl): the `#[repr(C)]` Pod struct (a `Gpu`
+//! prefix) with its padding computed, and its WGSL twin, which
+//! [`wgsl_structs`] hands to the header of every shader
+//! (`crate::gpu::shader::wgsl_header`); tests/gpu_layout.rs checks each one's
+//! fields against naga's reflection of that text. Built from host types with
+//! `From`. The frame's and the metric passes' structs are declared here too
+//! (re-exported by `gpu::draw` and `gpu::metrics`), so the header can hold them.
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::select_barrier::RadixSelect;
+use crate::kernel::wgsl::gpu_struct;
 /// The parameter structs moved to the passes layer (shared with the CPU kernels).
 pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
-use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS};
+use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::scenario::Scenario;
 use crate::state::{Leaders, MemberRange};
 
@@ -32,39 +35,36 @@ pub fn workgroup_size() -> u32 {
     })
 }
 
-/// Values of one step that the host stages set (WGSL `Step`): the leaders at
-/// the start of the step, then the threat analysis.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuStep {
-    /// Defense leader position `q_d`.
-    pub q_d: [f32; 2],
-    /// Defense leader velocity `p_d`.
-    pub p_d: [f32; 2],
-    /// Centre of the perceived threats.
-    pub p_c: [f32; 2],
-    /// Unit threat direction.
-    pub d_threat: [f32; 2],
-    /// `sigma_repel`.
-    pub sigma_repel: f32,
-    /// `sigma_strength`.
-    pub sigma_strength: f32,
-    /// Barrier units wanted, `n_barrier` (the selection takes at most the candidates).
-    pub n_barrier: u32,
-    /// 1 when the barrier units' reactions act this step (`n_barrier > 0`).
-    pub reaction: u32,
-    /// Each threat group's leader: `[q_r.x, q_r.y, p_r.x, p_r.y]` (unused groups zero).
-    pub threat_leader: [[f32; 4]; MAX_THREAT_GROUPS],
-    /// Each front (barrier lane): `[d.x, d.y, sigma_repel, sigma_strength]`.
-    pub front: [[f32; 4]; MAX_CLUSTERS],
-    /// Each front's barrier units.
-    pub front_n: [u32; MAX_CLUSTERS],
-    /// Fronts of the analysis (the lanes in use).
-    pub n_fronts: u32,
-    /// Padding to a 16-byte row.
-    pub _pad: [u32; 3],
+gpu_struct! {
+    /// Values of one step that the host stages set (WGSL `Step`): the leaders at
+    /// the start of the step, then the threat analysis.
+    pub struct GpuStep as "Step" {
+        /// Defense leader position `q_d`.
+        q_d: [f32; 2],
+        /// Defense leader velocity `p_d`.
+        p_d: [f32; 2],
+        /// Centre of the perceived threats.
+        p_c: [f32; 2],
+        /// Unit threat direction.
+        d_threat: [f32; 2],
+        /// `sigma_repel`.
+        sigma_repel: f32,
+        /// `sigma_strength`.
+        sigma_strength: f32,
+        /// Barrier units wanted, `n_barrier` (the selection takes at most the candidates).
+        n_barrier: u32,
+        /// 1 when the barrier units' reactions act this step (`n_barrier > 0`).
+        reaction: u32,
+        /// Each threat group's leader: `[q_r.x, q_r.y, p_r.x, p_r.y]` (unused groups zero).
+        threat_leader: [[f32; 4]; MAX_THREAT_GROUPS],
+        /// Each front (barrier lane): `[d.x, d.y, sigma_repel, sigma_strength]`.
+        front: [[f32; 4]; MAX_CLUSTERS],
+        /// Each front's barrier units (a `vec4<u32>`).
+        front_n: [u32; MAX_CLUSTERS],
+        /// Fronts of the analysis (the lanes in use).
+        n_fronts: u32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuStep>() == 208);
 
 impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
     fn from((l, an): (&Leaders, &ThreatAnalysis)) -> Self {
@@ -84,35 +84,33 @@ impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
             front: an.fronts.map(|f| [f.d_threat.x, f.d_threat.y, f.sigma_repel, f.sigma_strength]),
             front_n: an.fronts.map(|f| f.n_barrier),
             n_fronts: an.n_fronts,
-            _pad: [0; 3],
+            _pad: Default::default(),
         }
     }
 }
 
-/// The state of one member's radix select of the barrier units on the GPU
-/// (WGSL `Select`): [`RadixSelect`] with the 64-bit prefix in two words, kept
-/// on the device between the rounds.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
-pub struct GpuSelect {
-    /// Prefix (the threshold once done), high word.
-    pub prefix_hi: u32,
-    /// Prefix, low word.
-    pub prefix_lo: u32,
-    /// Shift of the byte the next round counts (56 .. 0).
-    pub shift: u32,
-    /// Candidates still to select among those matching the prefix.
-    pub need: u32,
-    /// 1 once the threshold is known.
-    pub done: u32,
-    /// 1 when anything is selected.
-    pub need_any: u32,
-    /// 1 when a histogram held fewer candidates than needed (inconsistent inputs).
-    pub error: u32,
-    /// Padding.
-    pub _pad: u32,
+gpu_struct! {
+    /// The state of one member's radix select of the barrier units on the GPU
+    /// (WGSL `Select`): [`RadixSelect`] with the 64-bit prefix in two words, kept
+    /// on the device between the rounds.
+    #[derive(Eq)]
+    pub struct GpuSelect as "Select" {
+        /// Prefix (the threshold once done), high word.
+        prefix_hi: u32,
+        /// Prefix, low word.
+        prefix_lo: u32,
+        /// Shift of the byte the next round counts (56 .. 0).
+        shift: u32,
+        /// Candidates still to select among those matching the prefix.
+        need: u32,
+        /// 1 once the threshold is known.
+        done: u32,
+        /// 1 when anything is selected.
+        need_any: u32,
+        /// 1 when a histogram held fewer candidates than needed (inconsistent inputs).
+        error: u32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuSelect>() == 32);
 
 impl From<&RadixSelect> for GpuSelect {
     fn from(s: &RadixSelect) -> Self {
@@ -124,26 +122,26 @@ impl From<&RadixSelect> for GpuSelect {
             done: s.done as u32,
             need_any: s.need_any as u32,
             error: 0,
-            _pad: 0,
+            _pad: Default::default(),
         }
     }
 }
 
-/// One block of a summation tree (WGSL `Block`): its member, first input,
-/// number of inputs (at most `REDUCE_WG`) and the index its sum is written to.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
-pub struct GpuBlock {
-    /// Member.
-    pub member: u32,
-    /// First input.
-    pub first: u32,
-    /// Inputs of the block.
-    pub count: u32,
-    /// Where the block's sum goes.
-    pub out: u32,
+gpu_struct! {
+    /// One block of a summation tree (WGSL `Block`): its member, first input,
+    /// number of inputs (at most `REDUCE_WG`) and the index its sum is written to.
+    #[derive(Eq)]
+    pub struct GpuBlock as "Block" {
+        /// Member.
+        member: u32,
+        /// First input.
+        first: u32,
+        /// Inputs of the block.
+        count: u32,
+        /// Where the block's sum goes.
+        out: u32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuBlock>() == 16);
 
 /// The summation trees of several members at once: each member's tree has
 /// exactly the blocks of [`crate::cpu::reduce_threats::tree_sum`] over its own
@@ -188,6 +186,7 @@ impl TreePlan {
                         first: (first + b * REDUCE_WG) as u32,
                         count: inputs.saturating_sub(b * REDUCE_WG).min(REDUCE_WG) as u32,
                         out: out as u32,
+                        _pad: Default::default(),
                     });
                 }
             }
@@ -215,28 +214,146 @@ impl TreePlan {
     }
 }
 
-/// Counters of the threat reduction (WGSL `Counters`, atomics).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuCounters {
-    /// Perceived threats.
-    pub n_perceived: u32,
-    /// Alerted defenders.
-    pub n_alerted: u32,
-    /// Alerted outer defenders.
-    pub n_alerted_outer: u32,
-    /// Padding.
-    pub _pad: u32,
-    /// Perceived threats of each threat group.
-    pub group_perceived: [u32; MAX_THREAT_GROUPS],
-    /// The clustered analysis: each cluster's perceived threats.
-    pub cluster_count: [u32; MAX_CLUSTERS],
-    /// The clustered analysis: how many clusters.
-    pub n_clusters: u32,
-    /// Padding.
-    pub _pad1: [u32; 3],
+gpu_struct! {
+    /// Counters of the threat reduction (WGSL `Counters`, atomics).
+    pub struct GpuCounters as atomic "Counters" {
+        /// Perceived threats.
+        n_perceived: u32,
+        /// Alerted defenders.
+        n_alerted: u32,
+        /// Alerted outer defenders.
+        n_alerted_outer: u32,
+        /// Perceived threats of each threat group.
+        group_perceived: [u32; MAX_THREAT_GROUPS],
+        /// The clustered analysis: each cluster's perceived threats.
+        cluster_count: [u32; MAX_CLUSTERS],
+        /// The clustered analysis: how many clusters.
+        n_clusters: u32,
+    }
 }
-const _: () = assert!(std::mem::size_of::<GpuCounters>() == 64);
+
+gpu_struct! {
+    /// One member's counters of the metric passes (WGSL `MetricCounters`,
+    /// atomics; `shaders/metrics.wgsl`).
+    pub struct GpuMetricCounters as atomic "MetricCounters" {
+        /// Defense agents within `w_skin` of their class's target ring.
+        in_band: u32,
+        /// Defense agents within `w_skin / 2` of it.
+        in_strict: u32,
+        /// Threat agents in the core (within `core_radius` of `q_d`).
+        core: u32,
+        /// Barrier units.
+        n_barrier: u32,
+        /// DRUR: alerted defense agents within the half-angle of the threat direction.
+        drur: u32,
+        /// Agents with a non-finite position or velocity (the guard).
+        non_finite: u32,
+        /// Threat agents in the core, per threat group.
+        group_core: [u32; MAX_THREAT_GROUPS],
+    }
+}
+
+gpu_struct! {
+    /// What the metric passes need of a member besides its `Params` and `Step`
+    /// (WGSL `MetricView`).
+    pub struct GpuMetricView as "MetricView" {
+        /// Centre of the member's threat group (for DRUR).
+        centre: [f32; 2],
+        /// 1 when `centre` is defined and differs from `q_d`.
+        has_centre: u32,
+        /// DRUR half-angle (radians).
+        half_angle: f32,
+        /// First of each class among the member's sorted keys (a `vec4<u32>`).
+        class_start: [u32; 4],
+        /// Agents per class.
+        class_count: [u32; 4],
+        /// Layer width.
+        w_skin: f32,
+        /// Core radius.
+        core_radius: f32,
+        /// Distance between the four trees in the partials buffer.
+        tree_stride: u32,
+        /// The member's first sort slot (the defense agents of the members before it).
+        def_start: u32,
+        /// Defense agents of all members.
+        n_def_all: u32,
+    }
+}
+
+gpu_struct! {
+    /// The view of a frame (WGSL `View`; `shaders/render.wgsl`): the colours
+    /// (16-byte rows) first, then the scalars.
+    pub struct GpuView as "View" {
+        /// Defense colours by class.
+        defense: [[f32; 4]; NUM_CLASSES],
+        /// Alerted colours by class.
+        alerted: [[f32; 4]; NUM_CLASSES],
+        /// Threat colours by group.
+        threat: [[f32; 4]; MAX_THREAT_GROUPS],
+        /// Barrier outline colours by cluster (the `barrier` value minus 1).
+        barrier: [[f32; 4]; MAX_CLUSTERS],
+        /// Link colour.
+        link: [f32; 4],
+        /// Camera centre (world).
+        center: [f32; 2],
+        /// Pixels per world unit.
+        scale: f32,
+        /// Agent half-length (pixels).
+        size_px: f32,
+        /// Image size (pixels).
+        viewport: [f32; 2],
+        /// Links per agent.
+        max_links: u32,
+        /// Threat size relative to defense.
+        threat_size: f32,
+        /// Barrier outline scale.
+        outline_scale: f32,
+    }
+}
+
+gpu_struct! {
+    /// One circle of a frame (WGSL `Circle`).
+    pub struct GpuCircle as "Circle" {
+        /// Centre (pixels).
+        center: [f32; 2],
+        /// Radius (pixels).
+        radius: f32,
+        /// Stroke width (pixels).
+        thickness: f32,
+        /// Colour.
+        color: [f32; 4],
+    }
+}
+
+gpu_struct! {
+    /// One pass of the radix sort (WGSL `SortPass`; `gpu::sort`).
+    pub struct GpuSortPass as "SortPass" {
+        /// Pairs sorted.
+        n: u32,
+        /// Lowest bit of the digit.
+        shift: u32,
+        /// The component holding the digit: 1 the key, 0 the segment.
+        word: u32,
+        /// Tiles of `TILE` pairs.
+        tiles: u32,
+    }
+}
+
+/// The WGSL declarations of the structs above, for the header of every shader.
+pub fn wgsl_structs() -> String {
+    [
+        GpuStep::wgsl_struct(),
+        GpuSelect::wgsl_struct(),
+        GpuBlock::wgsl_struct(),
+        GpuCounters::wgsl_struct(),
+        GpuMetricCounters::wgsl_struct(),
+        GpuMetricView::wgsl_struct(),
+        GpuView::wgsl_struct(),
+        GpuCircle::wgsl_struct(),
+        GpuSortPass::wgsl_struct(),
+    ]
+    .join("\n")
+}
 
 /// One member of a GPU simulation (the only one, for a single simulation).
 pub struct GpuMember {

@@ -187,6 +187,11 @@ macro_rules! gpu_params {
         }
 
         impl $name {
+            /// The parameters declared `=> kernel`: (scenario key, field), in field order.
+            pub const KERNEL_PARAMS: &'static [(&'static str, &'static str)] = &[
+                $($( (concat!(stringify!($mount), ".", stringify!($kfield)), stringify!($kname)), )*)*
+            ];
+
             /// The kernel parameters copied from their tables; every other field zero.
             fn kernel_params(sc: &Scenario) -> Self {
                 Self { $($( $kname: KernelValue::gpu(sc.$mount.$kfield), )*)* ..bytemuck::Zeroable::zeroed() }
