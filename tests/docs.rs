@@ -204,4 +204,24 @@ fn the_guide_names_the_places_of_a_pass() {
         struct_fields,
         "the guide's entry vs step::Pass"
     );
+    // The walkthrough (the drag) is four numbered steps and edits no file beyond
+    // the four places: every source file it names is one of them (`<pass>` = drag).
+    let walk_end = doc[end..].find("The guide's step list above").expect("the walkthrough's end") + end;
+    let walk = &doc[end..walk_end];
+    let steps = walk.lines().filter(|l| l.split_once(". ").is_some_and(|(n, _)| n.parse::<u32>().is_ok())).count();
+    assert_eq!(steps, 4, "the walkthrough's numbered steps");
+    let allowed: Vec<String> = places.iter().flatten().map(|p| p.replace("<pass>", "drag")).collect();
+    let named: Vec<&str> = walk
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .filter(|w| w.contains('/') && (w.ends_with(".rs") || w.ends_with(".wgsl")) && !w.contains(' '))
+        .collect();
+    assert!(named.len() >= 4, "the walkthrough names only {named:?}");
+    for f in named {
+        assert!(allowed.iter().any(|a| a == f), "the walkthrough edits {f}, which is none of the four places {allowed:?}");
+    }
+    // Its parameter reaches the kernels from its own line (`=> kernel`), so
+    // declaring it takes no other file.
+    assert!(walk.contains("ending `=> kernel`"), "step 4 declares the parameter `=> kernel`");
 }
