@@ -219,7 +219,10 @@ fn the_guide_names_the_places_of_a_pass() {
         .collect();
     assert!(named.len() >= 4, "the walkthrough names only {named:?}");
     for f in named {
-        assert!(allowed.iter().any(|a| a == f), "the walkthrough edits {f}, which is none of the four places {allowed:?}");
+        assert!(
+            allowed.iter().any(|a| a == f),
+            "the walkthrough edits {f}, which is none of the four places {allowed:?}"
+        );
     }
     // Its parameter reaches the kernels from its own line (`=> kernel`), so
     // declaring it takes no other file.

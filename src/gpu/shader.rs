@@ -22,7 +22,8 @@ pub fn scan_invocations(table: usize) -> usize {
 
 /// Constants and structs shared with Rust, prepended to every shader (one
 /// source: Rust): the constants below, [`crate::kernel::consts`], and the
-/// structs declared with `gpu_struct!` ([`crate::kernel::params::wgsl_structs`]).
+/// structs declared with `gpu_struct!` ([`crate::kernel::params::wgsl_structs`],
+/// [`crate::gpu::types::wgsl_structs`]).
 pub fn wgsl_header() -> String {
     let mut s = format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\

@@ -9,9 +9,9 @@
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::select_barrier::RadixSelect;
-use crate::kernel::wgsl::gpu_struct;
 /// The parameter structs moved to the passes layer (shared with the CPU kernels).
 pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
+use crate::kernel::wgsl::gpu_struct;
 use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::scenario::Scenario;
 use crate::state::{Leaders, MemberRange};

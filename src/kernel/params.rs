@@ -8,12 +8,12 @@
 
 use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
+use crate::params::decl::KernelValue;
+use crate::params::{defense_kernel, response_kernel, skin_kernel};
 use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
     ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
-use crate::params::decl::KernelValue;
-use crate::params::{defense_kernel, response_kernel, skin_kernel};
 use crate::scenario::Scenario;
 
 /// Quantities derived once per run from the scenario.
