@@ -14,11 +14,28 @@ use skinswarm::gpu::types::{
 };
 use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat, MemberLayout};
 
-/// (WGSL name, Rust size, generated (field, offset) list, WGSL declaration) of every declared struct.
-fn declared() -> Vec<(&'static str, usize, Vec<(&'static str, usize)>, String)> {
+/// What `gpu_struct!` generates for one struct.
+struct Declared {
+    /// The WGSL name.
+    name: &'static str,
+    /// The Rust size.
+    size: usize,
+    /// Each field's name and Rust offset.
+    fields: Vec<(&'static str, usize)>,
+    /// The WGSL declaration.
+    wgsl: String,
+}
+
+/// Every struct declared with `gpu_struct!`.
+fn declared() -> Vec<Declared> {
     macro_rules! of {
         ($($t:ty),*) => {
-            vec![$((<$t>::WGSL_NAME, size_of::<$t>(), <$t>::wgsl_fields(), <$t>::wgsl_struct())),*]
+            vec![$(Declared {
+                name: <$t>::WGSL_NAME,
+                size: size_of::<$t>(),
+                fields: <$t>::wgsl_fields(),
+                wgsl: <$t>::wgsl_struct(),
+            }),*]
         };
     }
     of!(
@@ -83,7 +100,7 @@ fn declared_structs_match() {
     let m = module();
     let all = declared();
     assert_eq!(all.len(), 12);
-    for (name, size, fields, _) in &all {
+    for Declared { name, size, fields, .. } in &all {
         assert!(!fields.is_empty(), "{name}: no fields");
         check(&m, name, *size, fields);
         // The members come in declaration order too (naga keeps the source order).
@@ -115,13 +132,13 @@ fn declared_structs_are_not_written_by_hand() {
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
         let src = std::fs::read_to_string(&p).unwrap();
-        for (name, ..) in declared() {
+        for Declared { name, .. } in declared() {
             assert!(!src.contains(&format!("struct {name} {{")), "{} declares struct {name} by hand", p.display());
         }
     }
     let full = compose("", true, Members::Many);
-    for (name, _, _, text) in declared() {
-        assert_eq!(full.matches(&text).count(), 1, "the header holds the generated {name} once");
+    for Declared { name, wgsl, .. } in declared() {
+        assert_eq!(full.matches(&wgsl).count(), 1, "the header holds the generated {name} once");
     }
 }
 
