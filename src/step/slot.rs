@@ -94,8 +94,8 @@ mod tests {
 
     #[test]
     fn the_layout_is_what_the_shader_reads() {
-        // 8 + 8 + 2 * 8 * 4 lanes + 64 (counters) + 32 * 4 lanes.
-        assert_eq!(Slot::PER_MEMBER, 8 + 8 + 2 * 8 * MAX_CLUSTERS + 64 + 32 * MAX_CLUSTERS);
+        // 8 + 8 + 2 * 8 * 4 lanes + 48 (counters: 12 atomic words) + 32 * 4 lanes.
+        assert_eq!(Slot::PER_MEMBER, 8 + 8 + 2 * 8 * MAX_CLUSTERS + 48 + 32 * MAX_CLUSTERS);
         for k in [1usize, 3] {
             // reduce_threats.wgsl: `readback[m]` is member m's sum of positions, and
             // `readback[2 * n_members + MAX_CLUSTERS * m + lane]` its clusters' sums.
