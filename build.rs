@@ -5,7 +5,7 @@
 //! - `shaders.rs`: every WGSL module of `shaders/` with an entry point
 //!   (`@compute`, `@vertex`), by name (`shaders/<name>.wgsl`), included in
 //!   `crate::gpu::sources`;
-//! - `twins.rs`: every CPU twin, a function `pub fn <pass>(s: &mut CpuStep ...)`
+//! - `twins.rs`: every CPU twin, a function `pub fn <pass>(s: &mut CpuStep ...)` (or `<pass><V: Model>(..)`)
 //!   of `src/cpu/passes.rs` or of its own file `src/cpu/<pass>.rs`, by pass
 //!   name, included in `crate::cpu::twins`; `twin_modules.rs` declares the
 //!   modules of the twins' own files (included in `crate::cpu`, so such a

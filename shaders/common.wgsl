@@ -1,10 +1,11 @@
-// common.wgsl: structs shared with Rust (src/gpu/types.rs; a test compares
-// their layouts through naga) and the model's equations (twins of
-// src/model.rs). The constants WG, REDUCE_WG, NUM_CLASSES, OUTER,
+// common.wgsl: the model's equations (twins of src/model.rs) and the
+// helpers every pass uses. The constants WG, REDUCE_WG, NUM_CLASSES, OUTER,
 // THREAT_CLASS, MAX_THREAT_GROUPS, NO_TARGET, CLUSTER_BINS, MAX_CLUSTERS,
-// NO_CLUSTER, RANGE_SLACK, the azimuth bins' edges BIN_EDGES and the
-// structs Params, Law and ThreatGroup (declared once in src/kernel/params.rs)
-// are prepended from Rust (src/gpu/shader.rs), and so is the dimension's part
+// NO_CLUSTER, RANGE_SLACK, the azimuth bins' edges BIN_EDGES and every struct
+// shared with Rust (Params, Law, ThreatGroup in src/kernel/params.rs; Step,
+// Select, Block, Counters and the metrics', renderer's and sort's structs in
+// src/gpu/types.rs, all declared once with gpu_struct!, their layouts checked
+// through naga) are prepended from Rust (src/gpu/shader.rs), and so is the dimension's part
 // (src/kernel/dim.rs): DIM, the aliases vecN (a vector of the space) and
 // ivecN (a grid cell), GridEntry, and the grid's morton, coarse_key and
 // next_cell. This file and the passes are the same text in 2-D and 3-D: a
@@ -12,39 +13,6 @@
 // held as a vec2, the tangent, azimuths) says so where it stays vec2. Step
 // (GpuStep) is declared 2-D in Rust this issue, so the passes that read its
 // leaders compose in 2-D only (tests/gpu_dim.rs lists them).
-
-struct Step {
-    q_d: vec2<f32>, p_d: vec2<f32>,
-    p_c: vec2<f32>, d_threat: vec2<f32>,
-    sigma_repel: f32, sigma_strength: f32, n_barrier: u32, reaction: u32,
-    // Each threat group's leader: xy = q_r, zw = p_r.
-    threat_leader: array<vec4<f32>, MAX_THREAT_GROUPS>,
-    // Each front (barrier lane): xy = its direction, z = sigma_repel, w = sigma_strength.
-    front: array<vec4<f32>, MAX_CLUSTERS>,
-    // Each front's barrier units.
-    front_n: vec4<u32>,
-    n_fronts: u32, _pad0: u32, _pad1: u32, _pad2: u32,
-}
-
-// One member's radix select of the barrier units (GpuSelect).
-struct Select {
-    prefix_hi: u32, prefix_lo: u32, shift: u32, need: u32,
-    done: u32, need_any: u32, error: u32, _pad: u32,
-}
-
-// One block of a summation tree: its member, first input, number of inputs
-// (at most REDUCE_WG) and where its sum goes.
-struct Block {
-    member: u32, first: u32, count: u32, out: u32,
-}
-
-struct Counters {
-    n_perceived: atomic<u32>, n_alerted: atomic<u32>, n_alerted_outer: atomic<u32>, _pad: atomic<u32>,
-    group_perceived: array<atomic<u32>, MAX_THREAT_GROUPS>,
-    // The clustered analysis: each cluster's perceived threats, and how many clusters.
-    cluster_count: array<atomic<u32>, MAX_CLUSTERS>,
-    n_clusters: atomic<u32>, _pad1: atomic<u32>, _pad2: atomic<u32>, _pad3: atomic<u32>,
-}
 
 // P (the constants) and S (the step's values) of the agent's simulation come
 // from the prelude composed before this file: members_one.wgsl (a single

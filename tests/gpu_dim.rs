@@ -269,8 +269,9 @@ fn the_cpu_grid_computes_the_stated_codes_and_order() {
         order.push([c.x, c.y, c.z]);
         false
     });
-    let want: Vec<[i32; 3]> =
-        (lo[2]..=hi[2]).flat_map(|z| (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z]))).collect();
+    let want: Vec<[i32; 3]> = (lo[2]..=hi[2])
+        .flat_map(|z| (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z])))
+        .collect();
     assert_eq!(order, want);
 }
 

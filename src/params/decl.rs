@@ -19,8 +19,18 @@
 //! `real(> t.d, < 1e6)`). A nested table is `name: Type = default, table, "doc";`
 //! (`table(paper: a, b)` where the nesting table's defaults of `a` and `b` come
 //! from the paper), `groups` (rows shown, checked by code) or `hidden`.
+//!
+//! A parameter that the kernels read as it is (an `f32`, `u32` or `bool`, see
+//! [`KernelValue`]) ends its line `=> kernel` (or `=> kernel as NAME` where the
+//! kernels call it otherwise): the table, declared `pub struct DefenseParams [d]
+//! kernel(defense_kernel)`, then also generates the macro `defense_kernel!`
+//! listing those parameters (name in the kernels, type, field, meaning), from
+//! which `GpuParams` (src/kernel/params.rs) declares each one's field, Rust and
+//! WGSL, and copies its value. A line marked so in a table without `kernel(...)`
+//! does not compile.
 
-use serde::Serialize;
+mod text;
+pub use text::{bound_text, markdown, real_text, short, show_default};
 
 /// Where a parameter's default comes from (the README's `source` column).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -190,6 +200,36 @@ impl<T: Ints> Ints for Vec<T> {
     }
 }
 
+/// The type of a parameter the kernels read as it is (a line ending `=> kernel`)
+/// and its value there: an `f32` or `u32` itself, a `bool` as 0 or 1.
+pub trait KernelValue: Copy {
+    /// The type of its field of `GpuParams`.
+    type Gpu;
+    /// The value the kernels read.
+    fn gpu(self) -> Self::Gpu;
+}
+
+impl KernelValue for f32 {
+    type Gpu = f32;
+    fn gpu(self) -> f32 {
+        self
+    }
+}
+
+impl KernelValue for u32 {
+    type Gpu = u32;
+    fn gpu(self) -> u32 {
+        self
+    }
+}
+
+impl KernelValue for bool {
+    type Gpu = u32;
+    fn gpu(self) -> u32 {
+        self as u32
+    }
+}
+
 /// One row of a parameter table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
@@ -235,98 +275,24 @@ pub fn join(prefix: &str, name: &str) -> String {
     }
 }
 
-/// A number as the tables show it: `5e7` for 50000000, `0.1`, `18`.
-pub fn short(x: f64) -> String {
-    if x == x.trunc() && x.abs() >= 1e4 {
-        let e = x.abs().log10().floor();
-        let m = x / 10f64.powf(e);
-        if m == m.trunc() {
-            return format!("{m}e{e}");
-        }
-    }
-    format!("{x}")
-}
-
-/// A bound of a range: the field it names (`t.d` -> `d`), or its value.
-pub fn bound_text(text: &str, value: f64) -> String {
-    let is_ref = text.contains('.')
-        && text.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
-        && text.starts_with(|c: char| c.is_ascii_alphabetic());
-    if is_ref {
-        text.rsplit('.').next().unwrap_or(text).to_string()
-    } else {
-        short(value)
-    }
-}
-
-/// The range text of a `real` range.
-pub fn real_text(lo: Lo, lo_text: &str, hi: Hi, hi_text: &str) -> String {
-    // Through the f32's own shortest form, so that 0.1 shows as 0.1.
-    let num = |v: f32| v.to_string().parse::<f64>().unwrap_or(v as f64);
-    let ((l, a), (h, b)) = (lo.bracket(), hi.bracket());
-    format!("{l}{}, {}{h}", bound_text(lo_text, num(a)), bound_text(hi_text, num(b)))
-}
-
-/// A default as the tables show it (TOML's form: `[12, 52, 62]`, `"own"`,
-/// `true`, `1.2`), or `absent` for an option that is not set.
-pub fn show_default<T: Serialize>(v: &T) -> String {
-    // serde_json writes an f32 in its shortest form (1.2, not 1.2000000476837158).
-    let text = serde_json::to_string(v).unwrap_or_default();
-    match serde_json::from_str::<serde_json::Value>(&text) {
-        Ok(serde_json::Value::Null) => "absent".into(),
-        Ok(value) => format!("`{}`", show_value(&value)),
-        Err(_) => text,
-    }
-}
-
-fn show_value(v: &serde_json::Value) -> String {
-    use serde_json::Value;
-    match v {
-        Value::Null => "absent".into(),
-        Value::Bool(b) => b.to_string(),
-        Value::Number(n) => {
-            n.as_u64().map(|u| u.to_string()).unwrap_or_else(|| format!("{}", n.as_f64().unwrap_or(0.0)))
-        }
-        Value::String(s) => format!("{s:?}"),
-        Value::Array(a) => format!("[{}]", a.iter().map(show_value).collect::<Vec<_>>().join(", ")),
-        Value::Object(o) => {
-            format!(
-                "{{ {} }}",
-                o.iter().map(|(k, v)| format!("{k} = {}", show_value(v))).collect::<Vec<_>>().join(", ")
-            )
-        }
-    }
-}
-
-/// The markdown of one section's table (header, separator, a line per row).
-pub fn markdown(section: &Section) -> String {
-    let mut s = String::from("| key | default | range | unit | source | meaning |\n|---|---|---|---|---|---|\n");
-    for r in &section.rows {
-        s.push_str(&format!(
-            "| `{}` | {} | {} | {} | {} | {} |\n",
-            r.key,
-            r.default,
-            r.range,
-            r.unit,
-            r.source.as_str(),
-            r.meaning
-        ));
-    }
-    s
-}
-
 /// Declares a table of scenario parameters once (see the module's docs).
 macro_rules! param_table {
     (
         $(#[$sattr:meta])*
-        pub struct $name:ident [$me:ident] {
+        pub struct $name:ident [$me:ident] $( kernel($kmacro:ident) )? {
             $(
                 $(#[$fattr:meta])*
                 $field:ident : $ty:ty = $default:expr,
-                    $kind:ident $( ( $($karg:tt)* ) )?, $first:literal $(, $source:ident, $meaning:literal)?;
+                    $kind:ident $( ( $($karg:tt)* ) )?, $first:literal $(, $source:ident, $meaning:literal)?
+                    $( => $kflag:ident $( as $kname:ident )? )?;
             )*
         }
     ) => {
+        $crate::params::decl::param_table!(
+            @kernel_list ($) [$($kmacro)?] []
+            $( { $field : $ty ; $($meaning)? ; $( $kflag $($kname)? )? } )*
+        );
+
         $(#[$sattr])*
         pub struct $name {
             $(
@@ -369,6 +335,50 @@ macro_rules! param_table {
                 }
             }
         }
+    };
+
+    // The kernel parameters' list, one line at a time; at the end, the macro
+    // `$kmacro! { mount; next! { args } lists }` that calls
+    // `next! { args lists [mount: list] }`, so that the lists of several
+    // tables chain (src/kernel/params.rs).
+    (@kernel_list ($d:tt) [] [$($acc:tt)*]) => {};
+    (@kernel_list ($d:tt) [$kmacro:ident] [$($acc:tt)*]) => {
+        /// The kernel parameters of this table (lines ending `=> kernel`), for `GpuParams`.
+        macro_rules! $kmacro {
+            ($d mount:ident; $d next:ident ! { $d ($d args:tt)* } $d ($d lists:tt)*) => {
+                $d next! { $d ($d args)* $d ($d lists)* [$d mount: $($acc)*] }
+            };
+        }
+        pub(crate) use $kmacro;
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*]
+        { $field:ident : $ty:ty ; $meaning:literal ; kernel $kname:ident } $($rest:tt)*) => {
+        $crate::params::decl::param_table!(@kernel_table $field $($kmacro)?);
+        $crate::params::decl::param_table!(
+            @kernel_list ($d) [$($kmacro)?] [$($acc)* $kname: $ty = $field, $meaning;] $($rest)*
+        );
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*]
+        { $field:ident : $ty:ty ; $meaning:literal ; kernel } $($rest:tt)*) => {
+        $crate::params::decl::param_table!(@kernel_table $field $($kmacro)?);
+        $crate::params::decl::param_table!(
+            @kernel_list ($d) [$($kmacro)?] [$($acc)* $field: $ty = $field, $meaning;] $($rest)*
+        );
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*] { $field:ident : $ty:ty ; $($meaning:literal)? ; $($flag:tt)+ } $($rest:tt)*) => {
+        compile_error!(concat!(
+            "parameter `", stringify!($field), "`: a kernel parameter's line (with unit, source and meaning) ends \
+             `=> kernel` or `=> kernel as NAME`"
+        ));
+    };
+    (@kernel_list ($d:tt) [$($kmacro:ident)?] [$($acc:tt)*] { $($line:tt)* } $($rest:tt)*) => {
+        $crate::params::decl::param_table!(@kernel_list ($d) [$($kmacro)?] [$($acc)*] $($rest)*);
+    };
+    (@kernel_table $field:ident $kmacro:ident) => {};
+    (@kernel_table $field:ident) => {
+        compile_error!(concat!(
+            "parameter `", stringify!($field), "` ends `=> kernel` in a table without `kernel(NAME)` after its binding"
+        ));
     };
 
     (@doc $unit:literal, $source:ident, $meaning:literal) => {
