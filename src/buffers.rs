@@ -113,7 +113,9 @@ impl Element for glam::Vec3A {
     fn put(w: &mut Writer, v: &[Self]) {
         w.u64(v.len() as u64);
         for p in v {
-            (w.f32(p.x), w.f32(p.y), w.f32(p.z));
+            w.f32(p.x);
+            w.f32(p.y);
+            w.f32(p.z);
         }
     }
     fn get(r: &mut Reader<'_>) -> Result<Vec<Self>, Truncated> {

@@ -212,13 +212,13 @@ impl Sphere {
         }
         let mut sets: Vec<Vec<usize>> = Vec::new();
         let mut set_of = vec![usize::MAX; occupied.len()];
-        for i in 0..occupied.len() {
+        for (i, &bin) in occupied.iter().enumerate() {
             let r = find(&mut root, i);
             if set_of[r] == usize::MAX {
                 set_of[r] = sets.len();
                 sets.push(Vec::new());
             }
-            sets[set_of[r]].push(occupied[i]);
+            sets[set_of[r]].push(bin);
         }
         // At most `max`: merge the two nearest sets (largest dot product of
         // any two of their centres; ties to the lower pair of sets, which are
