@@ -41,6 +41,10 @@ pub const fn element_bytes(kind: ElemKind, dim: Dim) -> usize {
 // The 2-D layout is the Rust state's and the CPU grid's.
 const _: () = assert!(element_bytes(ElemKind::Vector, Dim::Two) == ElemKind::Vector.bytes::<glam::Vec2>());
 const _: () = assert!(element_bytes(ElemKind::Vector, Dim::Three) == ElemKind::Vector.bytes::<glam::Vec3A>());
+// The grid entries: the header's struct is the CPU grid's, in both dimensions.
+const _: () = assert!(Dim::Two.grid_entry_bytes() == std::mem::size_of::<crate::space::GridEntry>());
+const _: () = assert!(Dim::Three.grid_entry_bytes() == std::mem::size_of::<crate::space::GridEntry3>());
+const _: () = assert!(matches!(Dim::of::<glam::Vec3A>(), Dim::Three) && matches!(Dim::of::<glam::Vec2>(), Dim::Two));
 const _: () = assert!(Dim::Two.grid_entry_bytes() == std::mem::size_of::<GridEntry>());
 
 /// The counts the buffers' sizes follow (all members together).

@@ -10,9 +10,10 @@ use crate::buffers::{Buf, ElemKind};
 use crate::error::{Error, Result};
 use crate::gpu::bind::Bound;
 use crate::gpu::bind::{resolve, unbound};
-use crate::gpu::buffers::Buffers;
+use crate::gpu::buffers::{element_bytes, Buffers};
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
+use crate::gpu::shader::GPU_DIM;
 use crate::state::AGENT_ARRAYS;
 use crate::step::{Domain, Gpu, Out, Pass, Slot, Stage, When, STEP};
 
@@ -150,7 +151,7 @@ impl Builder<'_> {
                 ElemKind::U32 => ("reorder_u32", "src1", "dst1"),
             };
             match self.kernel(module, refl, entry, Some(Domain::Agents), &[(src, array), (dst, scratch)])? {
-                Op::Dispatch(b) => gathers.push((b, a.buf(), a.bytes::<glam::Vec2>() as u64)),
+                Op::Dispatch(b) => gathers.push((b, a.buf(), element_bytes(a.kind(), GPU_DIM) as u64)),
                 _ => unreachable!("the renumbering binds only the step's buffers"),
             }
         }

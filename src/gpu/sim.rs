@@ -13,7 +13,7 @@ use crate::cpu::build_grid::Grid;
 use crate::error::Result;
 use crate::gpu::bind::Bound;
 pub(crate) use crate::gpu::buffers::Buffers;
-use crate::gpu::buffers::{Counts, Dims};
+use crate::gpu::buffers::{element_bytes, Counts, Dims};
 use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 use crate::gpu::shader::GPU_DIM;
@@ -322,7 +322,8 @@ impl GpuSim {
     pub fn read_agents(&mut self) -> Result<&Agents> {
         if self.host_step != Some(self.step_index) {
             for &a in AGENT_ARRAYS {
-                let raw = self.ctx.read(self.buf.get(a.buf()), 0, (a.bytes::<glam::Vec2>() * self.n) as u64)?;
+                let raw =
+                    self.ctx.read(self.buf.get(a.buf()), 0, (element_bytes(a.kind(), GPU_DIM) * self.n) as u64)?;
                 self.host.bytes_mut(a).copy_from_slice(&raw);
             }
             self.host_step = Some(self.step_index);
