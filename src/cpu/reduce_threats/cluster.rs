@@ -214,20 +214,41 @@ pub fn azimuth_clusters(
 ) -> Clusters {
     let edges = bin_edges();
     let mut hist = [0u32; CLUSTER_BINS];
+    bin_threats(pos, sensed, n_defense, |p| azimuth_bin(p - q_d, &edges), &mut hist, of);
+    let clusters = cluster_bins(&hist, gap, max.min(MAX_CLUSTERS as u32));
+    relabel(of, &clusters.label);
+    clusters
+}
+
+/// Bins the perceived threats (`sensed` among agents `n_defense..`) by
+/// `bin(p)`: counts them in `hist` and leaves each one's bin in `of`
+/// ([`NO_CLUSTER`] for every other agent). The first half of a clustering,
+/// in any dimension.
+pub fn bin_threats<V: Vector>(
+    pos: &[V],
+    sensed: &[u32],
+    n_defense: usize,
+    bin: impl Fn(V) -> u32,
+    hist: &mut [u32],
+    of: &mut Vec<u32>,
+) {
     of.clear();
     of.resize(pos.len(), NO_CLUSTER);
     for i in n_defense..pos.len() {
         if sensed[i] != 0 {
-            let b = azimuth_bin(pos[i] - q_d, &edges);
+            let b = bin(pos[i]);
             hist[b as usize] += 1;
             of[i] = b;
         }
     }
-    let clusters = cluster_bins(&hist, gap, max.min(MAX_CLUSTERS as u32));
+}
+
+/// The second half: each binned agent's bin in `of` replaced by its
+/// cluster, `label[bin]`.
+pub fn relabel(of: &mut [u32], label: &[u32]) {
     for c in of.iter_mut().filter(|c| **c != NO_CLUSTER) {
-        *c = clusters.label[*c as usize];
+        *c = label[*c as usize];
     }
-    clusters
 }
 
 /// The clustered reductions of `clusters` (each agent's cluster in `of`, as

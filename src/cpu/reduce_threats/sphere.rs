@@ -33,7 +33,7 @@ use std::sync::OnceLock;
 
 use glam::{Vec2, Vec3A};
 
-use super::cluster::{sector_bin, Clusters, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
+use super::cluster::{bin_threats, relabel, sector_bin, Clusters, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
 
 /// Bins of the sphere: `round(4 pi / w^2)` for the planar bin width
 /// `w = 2 pi / CLUSTER_BINS` (412 for 36 azimuth bins of 10 degrees).
@@ -289,19 +289,9 @@ pub fn sphere_clusters(
 ) -> Clusters {
     let sphere = Sphere::shared();
     let mut hist = vec![0u32; sphere.len()];
-    of.clear();
-    of.resize(pos.len(), NO_CLUSTER);
-    for i in n_defense..pos.len() {
-        if sensed[i] != 0 {
-            let b = sphere.bin(pos[i] - q_d);
-            hist[b as usize] += 1;
-            of[i] = b;
-        }
-    }
+    bin_threats(pos, sensed, n_defense, |p| sphere.bin(p - q_d), &mut hist, of);
     let (clusters, label) = sphere.clusters(&hist, gap, max);
-    for c in of.iter_mut().filter(|c| **c != NO_CLUSTER) {
-        *c = label[*c as usize];
-    }
+    relabel(of, &label);
     clusters
 }
 
