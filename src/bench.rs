@@ -92,7 +92,7 @@ impl BenchRow {
 fn round_trips(engine: &Engine) -> u64 {
     match engine {
         Engine::Gpu(g) => g.ctx.round_trips(),
-        Engine::Cpu(_) => 0,
+        Engine::Cpu(_) | Engine::Cpu3(_) => 0,
     }
 }
 
@@ -168,8 +168,10 @@ pub fn measure_once(
     sc.validate(Path::new("--sizes"), &[])?;
     let rss0 = rss_bytes();
     let (mut engine, _) = Engine::new(&sc, backend)?;
-    if let Engine::Cpu(s) = &mut engine {
-        s.profile = true;
+    match &mut engine {
+        Engine::Cpu(s) => s.profile = true,
+        Engine::Cpu3(s) => s.profile = true,
+        Engine::Gpu(_) => {}
     }
     let trips0 = round_trips(&engine);
     for _ in 0..warmup {
@@ -180,12 +182,14 @@ pub fn measure_once(
         engine.metric_sums()?;
     }
     let round_trips_per_step = (warmup > 0).then(|| (round_trips(&engine) - trips0) as f64 / warmup as f64);
-    if let Engine::Cpu(s) = &mut engine {
-        s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0);
+    match &mut engine {
+        Engine::Cpu(s) => s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0),
+        Engine::Cpu3(s) => s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0),
+        Engine::Gpu(_) => {}
     }
     let profiling = match &engine {
         Engine::Gpu(g) => g.enable_profiling(),
-        Engine::Cpu(_) => false,
+        Engine::Cpu(_) | Engine::Cpu3(_) => false,
     };
     let t0 = Instant::now();
     for _ in 0..steps {
@@ -201,12 +205,16 @@ pub fn measure_once(
     let secs = t0.elapsed().as_secs_f64();
     let rss1 = rss_bytes();
     let n_real = sc.n_defense() + sc.n_threat();
-    let (adapter, gpu_bytes, pass_ms) = match &engine {
-        Engine::Cpu(s) => (
+    let cpu_row = |pass_seconds: &[(&'static str, f64)]| {
+        (
             format!("{} threads", rayon::current_num_threads()),
             0.0,
-            s.pass_seconds.iter().map(|(name, t)| (name.to_string(), 1e3 * t / steps as f64)).collect(),
-        ),
+            pass_seconds.iter().map(|(name, t)| (name.to_string(), 1e3 * t / steps as f64)).collect(),
+        )
+    };
+    let (adapter, gpu_bytes, pass_ms) = match &engine {
+        Engine::Cpu(s) => cpu_row(&s.pass_seconds),
+        Engine::Cpu3(s) => cpu_row(&s.pass_seconds),
         Engine::Gpu(g) => (
             format!("{} (wg {})", g.adapter_name(), crate::gpu::types::workgroup_size()),
             g.buffer_bytes() as f64 / n_real as f64,

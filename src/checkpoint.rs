@@ -21,16 +21,20 @@ use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::scenario::Scenario;
+use crate::cpu::dimension::Model;
 use crate::state::{Agents, Leaders, ThreatLeader};
+use glam::Vec2;
 
 /// Name of the checkpoint file in a run's output directory.
 pub const FILE: &str = "checkpoint.bin";
 const MAGIC: &[u8; 8] = b"SKSWCKPT";
 const VERSION: u32 = 3;
 
-/// The state of a single run after `step` steps.
+/// The state of a single run after `step` steps, in the space of `V` (2-D:
+/// the format's bytes as before; 3-D: the same fields with three components
+/// per vector, the space named by the embedded scenario's `dim`).
 #[derive(Clone, Debug, PartialEq)]
-pub struct Checkpoint {
+pub struct Checkpoint<V: Model = Vec2> {
     /// Steps completed.
     pub step: u32,
     /// [`scenario_identity`] of the run's scenario.
@@ -42,9 +46,9 @@ pub struct Checkpoint {
     /// Backend that ran the steps (`cpu` or `gpu`).
     pub backend: String,
     /// Agents after `step` steps.
-    pub agents: Agents,
+    pub agents: Agents<V>,
     /// Leaders after `step` steps.
-    pub leaders: Leaders,
+    pub leaders: Leaders<V>,
     /// The metric accumulators.
     pub tracker: MetricsTracker,
     /// Every metrics row so far (steps 1..=step).
@@ -81,10 +85,10 @@ pub fn scenario_identity(sc: &Scenario) -> (String, u64) {
     (text, h)
 }
 
-impl Checkpoint {
+impl<V: Model> Checkpoint<V> {
     /// The file's bytes.
     pub fn encode(&self) -> Vec<u8> {
-        let per_agent = crate::state::AgentArray::bytes_per_agent::<glam::Vec2>();
+        let per_agent = crate::state::AgentArray::bytes_per_agent::<V>();
         let mut w = Writer(Vec::with_capacity(64 + self.agents.len() * per_agent + self.rows.len() * 80));
         w.0.extend_from_slice(MAGIC);
         w.u32(VERSION);
@@ -104,7 +108,7 @@ impl Checkpoint {
         // the bytes of the one-leader format).
         let mut lv = vec![l.q_d, l.p_d];
         lv.extend(l.threats().iter().flat_map(|t| [t.q, t.p]));
-        w.vec2s(&lv);
+        V::put(&mut w, &lv);
         for t in l.threats() {
             w.u64(t.next_waypoint as u64 | (t.wait as u64) << 32);
         }
@@ -160,6 +164,13 @@ impl Checkpoint {
             return Err(bad(&format!("format version {version}; this binary reads version {VERSION}")));
         }
         let ck = Self::decode_fields(&mut r).map_err(|_| bad("truncated or inconsistent fields"))?;
+        let dim = toml::from_str::<toml::Table>(&ck.scenario_toml)
+            .ok()
+            .and_then(|t| t.get("dim").and_then(|d| d.as_integer()))
+            .unwrap_or(2);
+        if dim != V::DIM as i64 {
+            return Err(bad(&format!("it holds a run of dim = {dim}, read as dim = {}", V::DIM)));
+        }
         ck.check_fields().map_err(|why| bad(&format!("{why}; the file was damaged or edited")))?;
         Ok(ck)
     }
@@ -339,7 +350,7 @@ impl Checkpoint {
         let backend = r.str()?;
         let n_defense = usize::try_from(r.u64()?).map_err(|_| Truncated)?;
         let agents = Agents::decode_arrays(r, n_defense)?;
-        let lv = r.vec2s()?;
+        let lv = V::get(r)?;
         let n_groups = lv.len().checked_sub(2).map(|n| n / 2).ok_or(Truncated)?;
         if lv.len() % 2 != 0 || n_groups == 0 || n_groups > MAX_THREAT_GROUPS {
             return Err(Truncated);

@@ -242,7 +242,7 @@ pub(crate) fn at_steps(
     mut at: impl FnMut(u32, &crate::state::Agents, &crate::state::Leaders),
 ) -> Result<bool> {
     if steps.contains(&0) {
-        let leaders = engine.leaders();
+        let leaders = engine.leaders()?;
         at(0, engine.agents()?, &leaders);
     }
     let mut failed = None;
@@ -250,9 +250,8 @@ pub(crate) fn at_steps(
     crate::run::simulate_with(sc, engine, |_, e| {
         let step = e.step_index();
         if steps.contains(&step) {
-            let leaders = e.leaders();
-            match e.agents() {
-                Ok(a) => at(step, a, &leaders),
+            match e.leaders().and_then(|l| Ok((l, e.agents()?))) {
+                Ok((leaders, a)) => at(step, a, &leaders),
                 Err(err) => failed = Some(err),
             }
         }

@@ -17,6 +17,8 @@
 use crate::error::Error;
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
+use crate::buffers::Element;
+use crate::space::Vector;
 use crate::state::{Agents, MemberRange};
 
 /// Largest `dt (xi_base + k_damp) F_scale / m` for which explicit damping is
@@ -100,22 +102,24 @@ pub fn likely_causes(sc: &Scenario) -> String {
 }
 
 /// The first non-finite component of an agent, as (name, value).
-fn non_finite_component(a: &Agents, i: usize) -> Option<(&'static str, f32)> {
+fn non_finite_component<V: Vector + Element>(a: &Agents<V>, i: usize) -> Option<(&'static str, f32)> {
     let (p, v) = (a.pos[i], a.vel[i]);
-    [("x", p.x), ("y", p.y), ("vx", v.x), ("vy", v.y)].into_iter().find(|(_, x)| !x.is_finite())
+    let (pos, vel) = (["x", "y", "z"], ["vx", "vy", "vz"]);
+    let of = |names: [&'static str; 3], u: V| (0..V::DIM).map(move |k| (names[k], u.component(k)));
+    of(pos, p).chain(of(vel, v)).find(|(_, x)| !x.is_finite())
 }
 
 /// The error for a member whose metric sums counted `count` non-finite agents
 /// after `step` steps: the non-finite agent of `range` in `agents` with the
 /// smallest original id, its group, class and offending component, and the
 /// likely cause. `member` names the member in an ensemble.
-pub fn non_finite_error(
+pub fn non_finite_error<V: Vector + Element>(
     step: u32,
     member: Option<usize>,
     count: u32,
     sc: &Scenario,
     range: MemberRange,
-    agents: &Agents,
+    agents: &Agents<V>,
 ) -> Error {
     let first = (range.start..range.start + range.len)
         .filter_map(|i| non_finite_component(agents, i).map(|c| (agents.orig_id[i], i, c)))

@@ -5,7 +5,8 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use glam::Vec2;
+use crate::buffers::Element;
+use crate::space::Vector;
 
 use crate::error::{Error, Result};
 use crate::metrics::{GroupMetrics, StepMetrics, COLUMNS};
@@ -108,15 +109,20 @@ impl MetricsWriter {
     }
 }
 
-/// Header of a snapshot CSV.
+/// Header of a snapshot CSV (2-D).
 pub const SNAPSHOT_COLUMNS: &str = "id,group,class,x,y,vx,vy,alerted,barrier";
+
+/// Header of a snapshot CSV of a 3-D run: the 2-D columns with `z` after `y`
+/// and `vz` after `vy`.
+pub const SNAPSHOT_COLUMNS_3D: &str = "id,group,class,x,y,z,vx,vy,vz,alerted,barrier";
 
 /// A snapshot of every agent as CSV: `id, group (defense|threat), class
 /// (0..2 for defense; for threats their threat group, 1..3, empty for the
-/// first group, so one-group files are unchanged), x, y, vx, vy, alerted, barrier`.
-pub fn snapshot_csv(a: &Agents) -> String {
+/// first group, so one-group files are unchanged), x, y, vx, vy, alerted,
+/// barrier`; in 3-D `x, y, z` and `vx, vy, vz` ([`SNAPSHOT_COLUMNS_3D`]).
+pub fn snapshot_csv<V: Vector + Element>(a: &Agents<V>) -> String {
     let mut s = String::with_capacity(64 * a.len() + 64);
-    s.push_str(SNAPSHOT_COLUMNS);
+    s.push_str(if V::DIM == 3 { SNAPSHOT_COLUMNS_3D } else { SNAPSHOT_COLUMNS });
     s.push('\n');
     // Rows in the order of the original ids (the state may have been reordered).
     let mut order: Vec<usize> = (0..a.len()).collect();
@@ -127,11 +133,14 @@ pub fn snapshot_csv(a: &Agents) -> String {
             Some(g) => ("threat", g.to_string()),
             None => ("defense", a.class[i].to_string()),
         };
-        let (p, v): (Vec2, Vec2) = (a.pos[i], a.vel[i]);
-        s.push_str(&format!(
-            "{},{group},{class},{},{},{},{},{},{}\n",
-            a.orig_id[i], p.x, p.y, v.x, v.y, a.alert[i], a.barrier[i]
-        ));
+        let (p, v) = (a.pos[i], a.vel[i]);
+        s.push_str(&format!("{},{group},{class}", a.orig_id[i]));
+        for u in [p, v] {
+            for k in 0..V::DIM {
+                s.push_str(&format!(",{}", u.component(k)));
+            }
+        }
+        s.push_str(&format!(",{},{}\n", a.alert[i], a.barrier[i]));
     }
     s
 }

@@ -12,8 +12,10 @@
 use serde::{Deserialize, Serialize};
 
 pub mod decl;
+mod point;
 pub mod render;
 use decl::param_table;
+pub use point::Point;
 pub use render::RenderParams;
 
 /// Number of defense classes (inner, middle, outer).
@@ -165,8 +167,8 @@ param_table! {
         alpha_gamma: f32 = 1.0, real(>= 0.0, <= 1e3), "", choice, "Weight `alpha_gamma` of the virtual-leader term" => kernel;
         c1g: PerClass<f32> = [0.02; 3], real(>= 0.0, <= 1e3), "", choice, "Leader position gain `c1g(k)` per class";
         c2g: PerClass<f32> = [0.3; 3], real(>= 0.0, <= 1e3), "", choice, "Leader velocity gain `c2g(k)` per class";
-        leader_position: [f32; 2] = [0.0, 0.0], real(> -1e7, < 1e7), "length", choice, "Virtual leader position `q_d`, the symmetry centre";
-        leader_velocity: [f32; 2] = [0.0, 0.0], real(> -1e6, < 1e6), "length / time", choice, "Virtual leader velocity `p_d`; 0 keeps the leader fixed";
+        leader_position: Point = Point::xy(0.0, 0.0), real(> -1e7, < 1e7), "length", choice, "Virtual leader position `q_d`, the symmetry centre (`[x, y]`; `[x, y, z]` where `dim = 3`)";
+        leader_velocity: Point = Point::xy(0.0, 0.0), real(> -1e6, < 1e6), "length / time", choice, "Virtual leader velocity `p_d`; 0 keeps the leader fixed (`dim` components)";
     }
 }
 
@@ -255,7 +257,7 @@ param_table! {
         d: f32 = 6.0, real(> 0.0, < 1e6), "length", choice, "Desired distance `d` (Euclidean; `d_alpha` is its sigma-norm)";
         r: f32 = 7.2, real(> t.d, < 1e6), "length", choice, "Interaction range `r` (Euclidean; `r_alpha` is its sigma-norm)";
         law: OlfatiSaberParams = OlfatiSaberParams::default(), table, "The Olfati-Saber law";
-        waypoints: Vec<[f32; 2]> = vec![[295.0, 0.0], [0.0, 0.0]], real(> -1e7, < 1e7), "length", choice, "Leader path: starts at the first waypoint, follows the polyline, stops at the last; at least one waypoint";
+        waypoints: Vec<Point> = vec![Point::xy(295.0, 0.0), Point::xy(0.0, 0.0)], real(> -1e7, < 1e7), "length", choice, "Leader path: starts at the first waypoint, follows the polyline, stops at the last; at least one waypoint, each `[x, y]` (`[x, y, z]` where `dim = 3`)";
         leader_speed: f32 = 13.0, real(>= 0.0, < 1e6), "length / time", choice, "Leader speed; 1.3 per step at `dt = 0.1`";
         start_step: u32 = 0, int(0, 1e9), "", choice, "Step at which the leader starts moving; until then it holds at its first waypoint";
         swarm_behind: f32 = 0.0, real(>= 0.0, < 1e7), "length", choice, "How far behind the leader's start the swarm's placement disk is centred, against the first leg of its path (toward `q_d` when the path has one waypoint); 0 centres it on the first waypoint. `scale.threat_path = \"keep_gap\"` sets it, so that the swarm's front starts as far ahead of its leader as at the file's own size";

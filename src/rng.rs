@@ -14,6 +14,8 @@ pub enum Purpose {
     PlaceRadius = 1,
     /// Angle of the initial placement in a disk.
     PlaceAngle = 2,
+    /// Height `z` of the initial placement in a ball (3-D).
+    PlaceElevation = 3,
 }
 
 /// A 32-bit integer finalizer (xorshift-multiply; the constants are chosen

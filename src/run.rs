@@ -14,7 +14,9 @@ use crate::gpu::{GpuContext, GpuSim};
 use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
-use crate::state::{Agents, Leaders};
+use crate::state::{Agents, Leaders, MemberRange};
+use crate::cpu::dimension::Model;
+use glam::Vec3A;
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -46,12 +48,95 @@ pub enum BackendChoice {
     Auto,
 }
 
-/// A simulation on either backend.
+/// A simulation on either backend, in the plane or in space (the scenario's
+/// `dim`). The engine's state in the space of its dimension is [`State`]; code
+/// that reads it is written over the dimension and compiled for each variant
+/// (by [`with_state!`](crate::with_state)), so nothing inside a step branches on it.
 pub enum Engine {
-    /// CPU backend.
+    /// CPU backend, 2-D.
     Cpu(Box<CpuSim>),
-    /// GPU backend.
+    /// GPU backend, 2-D.
     Gpu(Box<GpuSim>),
+    /// CPU backend, 3-D.
+    Cpu3(Box<CpuSim<Vec3A>>),
+}
+
+/// The agents and leaders of an engine after its last step, in its dimension.
+pub enum State<'a> {
+    /// 2-D.
+    Plane(&'a Agents, Leaders),
+    /// 3-D.
+    Space(&'a Agents<Vec3A>, Leaders<Vec3A>),
+}
+
+/// `$body` with `$a` the agents and `$l` the leaders of a [`State`]: the body
+/// is compiled once per dimension, so it may call functions generic over it.
+#[macro_export]
+macro_rules! with_state {
+    ($state:expr, |$a:ident, $l:ident| $body:expr) => {
+        match $state {
+            $crate::run::State::Plane($a, $l) => $body,
+            $crate::run::State::Space($a, $l) => $body,
+        }
+    };
+}
+
+/// The threat analyses of an engine's last step, per member, in its dimension.
+#[derive(Clone, Copy)]
+pub enum Analyses<'a> {
+    /// 2-D.
+    Plane(&'a [ThreatAnalysis]),
+    /// 3-D.
+    Space(&'a [ThreatAnalysis<Vec3A>]),
+}
+
+impl Analyses<'_> {
+    /// A copy that outlives the engine's borrow.
+    pub fn to_buf(self) -> AnalysesBuf {
+        match self {
+            Analyses::Plane(a) => AnalysesBuf::Plane(a.to_vec()),
+            Analyses::Space(a) => AnalysesBuf::Space(a.to_vec()),
+        }
+    }
+}
+
+/// The threat analyses of a step, per member, owned ([`Analyses::to_buf`]).
+#[derive(Clone, Debug)]
+pub enum AnalysesBuf {
+    /// 2-D.
+    Plane(Vec<ThreatAnalysis>),
+    /// 3-D.
+    Space(Vec<ThreatAnalysis<Vec3A>>),
+}
+
+impl AnalysesBuf {
+    /// Default analyses (before the first step) of `k` members in `dim` dimensions.
+    pub fn new(dim: u32, k: usize) -> Self {
+        match dim {
+            3 => AnalysesBuf::Space(vec![ThreatAnalysis::default(); k]),
+            _ => AnalysesBuf::Plane(vec![ThreatAnalysis::default(); k]),
+        }
+    }
+
+    /// The analyses, borrowed.
+    pub fn get(&self) -> Analyses<'_> {
+        match self {
+            AnalysesBuf::Plane(a) => Analyses::Plane(a),
+            AnalysesBuf::Space(a) => Analyses::Space(a),
+        }
+    }
+}
+
+/// `$body` for the engine's simulation `$s`: `cpu` for either dimension's CPU
+/// simulation, `gpu` for the GPU's (each arm compiled once per dimension).
+macro_rules! by_backend {
+    ($e:expr, cpu $c:ident => $cb:expr, gpu $g:ident => $gb:expr) => {
+        match $e {
+            Engine::Cpu($c) => $cb,
+            Engine::Cpu3($c) => $cb,
+            Engine::Gpu($g) => $gb,
+        }
+    };
 }
 
 impl Engine {
@@ -65,20 +150,31 @@ impl Engine {
     }
 
     /// Starts an ensemble: one member per scenario, in one set of buffers, on
-    /// the chosen backend (chosen as by [`Engine::new`]).
+    /// the chosen backend (chosen as by [`Engine::new`]). The members share
+    /// their dimension.
     pub fn ensemble(members: &[Scenario], choice: BackendChoice) -> Result<(Engine, Option<String>)> {
         Self::start(members, choice, true)
     }
 
     fn start(members: &[Scenario], choice: BackendChoice, ensemble: bool) -> Result<(Engine, Option<String>)> {
+        let dim = check_same_dim(members)?;
         let cpu = |why: &str| -> Result<(Engine, Option<String>)> {
             crate::preflight::check_cpu("the cpu backend", members)?;
-            let sim = if ensemble { CpuSim::ensemble(members) } else { CpuSim::new(&members[0]) };
-            Ok((Engine::Cpu(Box::new(sim)), Some(format!("cpu backend ({why})"))))
+            let engine = match dim {
+                3 => Engine::Cpu3(Box::new(cpu_sim(members, ensemble))),
+                _ => Engine::Cpu(Box::new(cpu_sim(members, ensemble))),
+            };
+            Ok((engine, Some(format!("cpu backend ({why})"))))
         };
         let gpu = |ctx: GpuContext, why: &str| -> Result<(Engine, Option<String>)> {
             let desc = format!("{} ({})", ctx.summary.name, ctx.summary.device_type);
             crate::preflight::check_gpu(&format!("the gpu backend on {desc}"), members, &ctx.summary.device_type)?;
+            if dim == 3 {
+                return Err(Error::BadOption {
+                    option: "--backend",
+                    message: "the GPU backend runs 2-D scenarios only so far: use --backend cpu for `dim = 3`".into(),
+                });
+            }
             let sim = if ensemble {
                 GpuSim::ensemble(members, ctx)?
             } else {
@@ -107,113 +203,157 @@ impl Engine {
         }
     }
 
-    /// Advances one step; returns each member's threat analysis (one for a single simulation).
-    pub fn step(&mut self) -> Result<&[ThreatAnalysis]> {
+    /// The dimension of the engine's space (2 or 3).
+    pub fn dim(&self) -> u32 {
         match self {
-            Engine::Cpu(s) => Ok(s.step()),
-            Engine::Gpu(s) => s.step(),
+            Engine::Cpu(_) | Engine::Gpu(_) => 2,
+            Engine::Cpu3(_) => 3,
         }
     }
 
-    /// The agents after the last step (a readback on the GPU backend).
+    /// Advances one step; returns each member's threat analysis (one for a single simulation).
+    pub fn step(&mut self) -> Result<Analyses<'_>> {
+        Ok(match self {
+            Engine::Cpu(s) => Analyses::Plane(s.step()),
+            Engine::Cpu3(s) => Analyses::Space(s.step()),
+            Engine::Gpu(s) => Analyses::Plane(s.step()?),
+        })
+    }
+
+    /// The agents and leaders after the last step (a readback on the GPU backend).
+    pub fn state(&mut self) -> Result<State<'_>> {
+        Ok(match self {
+            Engine::Cpu(s) => State::Plane(&s.agents, s.leaders()),
+            Engine::Cpu3(s) => State::Space(&s.agents, s.leaders()),
+            Engine::Gpu(s) => {
+                let leaders = s.leaders();
+                State::Plane(s.read_agents()?, leaders)
+            }
+        })
+    }
+
+    /// The agents after the last step, of a 2-D engine (a readback on the GPU
+    /// backend); in 3-D, [`Engine::state`].
     pub fn agents(&mut self) -> Result<&Agents> {
-        match self {
-            Engine::Cpu(s) => Ok(&s.agents),
-            Engine::Gpu(s) => s.read_agents(),
+        match self.state()? {
+            State::Plane(a, _) => Ok(a),
+            State::Space(..) => Err(Error::BadOption {
+                option: "dim",
+                message: "this reads the agents of a 2-D run; a 3-D run's are read through Engine::state".into(),
+            }),
+        }
+    }
+
+    /// The leaders after the last step, of a 2-D engine; in 3-D, [`Engine::state`].
+    pub fn leaders(&mut self) -> Result<Leaders> {
+        match self.state()? {
+            State::Plane(_, l) => Ok(l),
+            State::Space(..) => Err(Error::BadOption {
+                option: "dim",
+                message: "this reads the leaders of a 2-D run; a 3-D run's are read through Engine::state".into(),
+            }),
         }
     }
 
     /// Sets a single simulation to a saved state: its agents (in their saved
     /// order), leaders and step index (a resumed run; see [`crate::checkpoint`]).
-    pub fn restore(&mut self, agents: Agents, leaders: Leaders, step: u32) -> Result<()> {
+    pub fn restore<V: Model>(&mut self, agents: Agents<V>, leaders: Leaders<V>, step: u32) -> Result<()> {
+        let (len, n_defense) = by_backend!(self, cpu s => (s.agents.len(), s.agents.n_defense), gpu s => (s.len(), s.n_defense()));
+        if agents.len() != len || agents.n_defense != n_defense || V::DIM as u32 != self.dim() {
+            return Err(Error::BadOption {
+                option: "--resume",
+                message: "the checkpoint's agents do not match the scenario's counts and dimension".into(),
+            });
+        }
+        let any: Box<dyn std::any::Any> = Box::new((agents, leaders));
         match self {
-            Engine::Cpu(s) => {
-                if s.members.len() != 1 || agents.len() != s.agents.len() || agents.n_defense != s.agents.n_defense {
-                    return Err(Error::BadOption {
-                        option: "--resume",
-                        message: "the checkpoint's agents do not match the scenario's counts".into(),
-                    });
-                }
-                let sc = s.scenario().clone();
-                let profile = s.profile;
-                **s = CpuSim::from_state(&sc, agents, leaders);
-                s.step_index = step;
-                s.profile = profile;
-                Ok(())
-            }
+            Engine::Cpu(s) => restore_cpu(s, any, step),
+            Engine::Cpu3(s) => restore_cpu(s, any, step),
             Engine::Gpu(s) => {
-                if agents.len() != s.len() || agents.n_defense != s.n_defense() {
-                    return Err(Error::BadOption {
-                        option: "--resume",
-                        message: "the checkpoint's agents do not match the scenario's counts".into(),
-                    });
-                }
+                let (agents, leaders) = *any.downcast::<(Agents, Leaders)>().expect("the dimension was checked");
                 s.set_state(&agents, leaders, step)
             }
         }
     }
 
-    /// The leaders after the last step.
-    pub fn leaders(&self) -> Leaders {
-        match self {
-            Engine::Cpu(s) => s.leaders(),
-            Engine::Gpu(s) => s.leaders(),
-        }
-    }
-
     /// Steps taken.
     pub fn step_index(&self) -> u32 {
-        match self {
-            Engine::Cpu(s) => s.step_index,
-            Engine::Gpu(s) => s.step_index,
-        }
+        by_backend!(self, cpu s => s.step_index, gpu s => s.step_index)
     }
 
     /// `"cpu"` or `"gpu"`.
     pub fn backend(&self) -> &'static str {
-        match self {
-            Engine::Cpu(_) => "cpu",
-            Engine::Gpu(_) => "gpu",
-        }
+        by_backend!(self, cpu _s => "cpu", gpu _s => "gpu")
     }
 
     /// The metric sums of the current state, per member (no agent readback on
     /// the GPU). The finite-state guard: fails with [`Error::NonFinite`] when a
     /// member has an agent with a non-finite position or velocity.
     pub fn metric_sums(&mut self) -> Result<&[crate::metrics::MetricSums]> {
-        let bad = match self {
-            Engine::Cpu(s) => first_non_finite(s.metric_sums()),
-            Engine::Gpu(s) => first_non_finite(s.metric_sums()?),
-        };
+        let bad = by_backend!(self, cpu s => first_non_finite(s.metric_sums()), gpu s => first_non_finite(s.metric_sums()?));
         if let Some((m, count)) = bad {
             return Err(self.non_finite_error(m, count));
         }
-        Ok(match self {
-            Engine::Cpu(s) => s.last_metric_sums(),
-            Engine::Gpu(s) => &s.sums,
-        })
+        Ok(by_backend!(self, cpu s => s.last_metric_sums(), gpu s => &s.sums))
+    }
+
+    /// The scenario and range of member `m`, and the number of members.
+    pub fn member(&self, m: usize) -> (&Scenario, MemberRange, usize) {
+        by_backend!(self, cpu s => (&s.members[m].sc, s.members[m].range, s.members.len()),
+            gpu s => (&s.members[m].sc, s.members[m].range, s.members.len()))
     }
 
     /// The guard's error for member `m` with `count` non-finite agents.
     fn non_finite_error(&mut self, m: usize, count: u32) -> Error {
         let step = self.step_index();
-        let (sc, range, k) = match self {
-            Engine::Cpu(s) => (s.members[m].sc.clone(), s.members[m].range, s.members.len()),
-            Engine::Gpu(s) => (s.members[m].sc.clone(), s.members[m].range, s.members.len()),
-        };
-        let member = (k > 1).then_some(m);
-        match self.agents() {
-            Ok(a) => crate::guard::non_finite_error(step, member, count, &sc, range, a),
+        let (sc, range, k) = self.member(m);
+        let (sc, member) = (sc.clone(), (k > 1).then_some(m));
+        match self.state() {
+            Ok(st) => crate::with_state!(st, |a, _l| crate::guard::non_finite_error(step, member, count, &sc, range, a)),
             Err(e) => e,
         }
     }
 
     /// The GPU adapter's name, if on the GPU.
     pub fn adapter(&self) -> Option<String> {
-        match self {
-            Engine::Cpu(_) => None,
-            Engine::Gpu(s) => Some(s.adapter_name().to_string()),
-        }
+        by_backend!(self, cpu _s => None, gpu s => Some(s.adapter_name().to_string()))
+    }
+}
+
+/// A CPU simulation of `members` at their initial states: one alone, or an ensemble.
+fn cpu_sim<V: Model>(members: &[Scenario], ensemble: bool) -> CpuSim<V> {
+    if ensemble {
+        CpuSim::ensemble(members)
+    } else {
+        CpuSim::new(&members[0])
+    }
+}
+
+/// A single CPU simulation set to a saved state (`state` holds its agents and leaders).
+fn restore_cpu<V: Model>(s: &mut CpuSim<V>, state: Box<dyn std::any::Any>, step: u32) -> Result<()> {
+    if s.members.len() != 1 {
+        return Err(Error::BadOption { option: "--resume", message: "an ensemble is not resumed".into() });
+    }
+    let (agents, leaders) = *state.downcast::<(Agents<V>, Leaders<V>)>().expect("the dimension was checked");
+    let sc = s.scenario().clone();
+    let profile = s.profile;
+    *s = CpuSim::from_state(&sc, agents, leaders);
+    s.step_index = step;
+    s.profile = profile;
+    Ok(())
+}
+
+/// The members' shared dimension: an ensemble's members run in one space.
+fn check_same_dim(members: &[Scenario]) -> Result<u32> {
+    match members.iter().enumerate().find(|(_, sc)| sc.dim != members[0].dim) {
+        Some((m, sc)) => Err(Error::BadOption {
+            option: "ensemble",
+            message: format!(
+                "member {m} ({}) has dim = {} and member 0 has {}: an ensemble's members run in one space",
+                sc.name, sc.dim, members[0].dim
+            ),
+        }),
+        None => Ok(members[0].dim),
     }
 }
 
@@ -249,9 +389,15 @@ pub fn simulate(
 ) -> Result<Summary> {
     let mut failed = None;
     let summary = simulate_with(sc, engine, |m, e| {
-        let leaders = e.leaders();
-        match e.agents() {
-            Ok(a) => observe(m, a, &leaders),
+        match e.state() {
+            Ok(State::Plane(a, leaders)) => observe(m, a, &leaders),
+            Ok(State::Space(..)) => {
+                failed = Some(Error::BadOption {
+                    option: "dim",
+                    message: "simulate observes 2-D agents; a 3-D run is observed through simulate_with".into(),
+                });
+                false
+            }
             Err(err) => {
                 failed = Some(err);
                 false
@@ -317,14 +463,37 @@ fn check_same_steps(members: &[Scenario]) -> Result<()> {
 /// The per-agent TDT reading: each member's threat headings after a step, from
 /// the agents' velocities (a readback on the GPU).
 fn observe_headings(engine: &mut Engine, trackers: &mut [MetricsTracker], members: &[Scenario]) -> Result<()> {
-    let a = engine.agents()?;
-    let mut first = 0;
-    for (t, sc) in trackers.iter_mut().zip(members) {
-        let n = sc.n_defense() + sc.n_threat();
-        t.observe_agents(a, first..first + n, sc);
-        first += n;
-    }
+    crate::with_state!(engine.state()?, |a, _l| {
+        let mut first = 0;
+        for (t, sc) in trackers.iter_mut().zip(members) {
+            let n = sc.n_defense() + sc.n_threat();
+            t.observe_agents(a, first..first + n, sc);
+            first += n;
+        }
+    });
     Ok(())
+}
+
+/// Each member's metrics row after step `step`, from its sums and the step's analyses.
+fn observe_members(
+    trackers: &mut [MetricsTracker],
+    step: u32,
+    sums: &[crate::metrics::MetricSums],
+    analyses: Analyses<'_>,
+    members: &[Scenario],
+    last: &mut [StepMetrics],
+) {
+    macro_rules! each {
+        ($an:expr) => {
+            for (m, sc) in members.iter().enumerate() {
+                last[m] = trackers[m].observe(step, &sums[m], &$an[m], sc);
+            }
+        };
+    }
+    match analyses {
+        Analyses::Plane(an) => each!(an),
+        Analyses::Space(an) => each!(an),
+    }
 }
 
 /// [`simulate_members`] from the engine's current step (a resumed run) up to
@@ -349,16 +518,18 @@ pub fn simulate_members_from(
         }
     };
     record_radii(engine.metric_sums()?, &mut radii);
-    let mut analyses = vec![ThreatAnalysis::default(); k];
     let agent_tdt = members.iter().any(|sc| sc.metrics.tdt_reading == crate::params::TdtReading::AgentMeanCount);
     let mut error = None;
     // The steps completed (a step that fails does not count).
     let mut done = engine.step_index();
     while engine.step_index() < members[0].steps {
-        if let Err(e) = engine.step().map(|a| analyses.copy_from_slice(a)) {
-            error = Some(e);
-            break;
-        }
+        let analyses = match engine.step() {
+            Ok(a) => a.to_buf(),
+            Err(e) => {
+                error = Some(e);
+                break;
+            }
+        };
         let step = engine.step_index();
         if agent_tdt {
             if let Err(e) = observe_headings(engine, &mut trackers, members) {
@@ -374,9 +545,7 @@ pub fn simulate_members_from(
             }
         };
         done = step;
-        for (m, sc) in members.iter().enumerate() {
-            last[m] = trackers[m].observe(step, &sums[m], &analyses[m], sc);
-        }
+        observe_members(&mut trackers, step, sums, analyses.get(), members, &mut last);
         record_radii(sums, &mut radii);
         if !observe(&last, engine, &trackers) {
             break;

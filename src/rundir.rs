@@ -12,6 +12,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::Serialize;
 
 use crate::checkpoint::Checkpoint;
+use crate::cpu::dimension::Model;
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::run::{simulate_members_from, BackendChoice, Engine, RunStatus, Summary};
@@ -152,7 +153,7 @@ pub fn run_engine_to_dir(
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     let _lock = prepare_out_dir(&dir, opts.force, &run_plan(sc, opts))?;
-    run_in_dir(sc, opts, &dir, engine, note, None)
+    run_in_dir::<glam::Vec2>(sc, opts, &dir, engine, note, None)
 }
 
 /// Continues the run in `opts.out_dir` from its `checkpoint.bin` (already
@@ -163,12 +164,12 @@ pub fn run_engine_to_dir(
 /// digests the checkpoint records (one of the checkpoint's step missing or
 /// changed is written again; one of an earlier step refuses the resume). On the
 /// CPU backend the files are byte-identical to those of the run never interrupted.
-pub fn resume_engine_to_dir(
+pub fn resume_engine_to_dir<V: Model>(
     sc: &Scenario,
     opts: &RunOptions,
     engine: Engine,
     note: Option<String>,
-    ckpt: Checkpoint,
+    ckpt: Checkpoint<V>,
 ) -> Result<(RunStatus, Summary)> {
     let lock = crate::outdir::lock(&crate::outdir::normalize(&opts.out_dir)?)?;
     resume_locked(sc, opts, engine, note, ckpt, &lock)
@@ -176,12 +177,12 @@ pub fn resume_engine_to_dir(
 
 /// [`resume_engine_to_dir`] in a directory whose lock the caller took (before
 /// reading its checkpoint, so that no other command changes it meanwhile).
-pub fn resume_locked(
+pub fn resume_locked<V: Model>(
     sc: &Scenario,
     opts: &RunOptions,
     mut engine: Engine,
     note: Option<String>,
-    mut ckpt: Checkpoint,
+    mut ckpt: Checkpoint<V>,
     _lock: &crate::outdir::DirLock,
 ) -> Result<(RunStatus, Summary)> {
     if let Some(n) = &note {
@@ -212,13 +213,13 @@ fn progress_bar(sc: &Scenario, from: u32, on: bool) -> crate::progress::Progress
 }
 
 /// The loop of a run in the prepared `dir`, fresh or from a checkpoint.
-fn run_in_dir(
+fn run_in_dir<V: Model>(
     sc: &Scenario,
     opts: &RunOptions,
     dir: &Path,
     mut engine: Engine,
     backend_reason: Option<String>,
-    ck: Option<Checkpoint>,
+    ck: Option<Checkpoint<V>>,
 ) -> Result<(RunStatus, Summary)> {
     let mut files = RunFiles::open(sc, opts, dir, &engine, backend_reason, ck.as_ref())?;
     let trackers: Vec<MetricsTracker> = ck.map(|c| vec![c.tracker]).unwrap_or_default();

@@ -74,6 +74,8 @@ param_table! {
         seed: u64 = 1, any, "", choice, "Seed of every random number of the run (initial placement)";
         steps: u32 = 300, int(1, 1e8), "", choice, "Number of steps to simulate";
         dt: f32 = 0.1, real(> 0.0, <= 1.0), "time", choice, "Time step `dt`";
+        #[serde(skip_serializing_if = "is_planar")]
+        dim: u32 = 2, int(2, 3), "", option, "Dimension of the space: 2 (the paper's plane) or 3 (shells, a spherical barrier cap, fronts on the sphere; every point then has three components); see \"The model in three dimensions\" in docs/model.md";
         model: DefenseModel = DefenseModel::Adaptive, any, "", option, "Defense law: `\"adaptive\"` (the paper's model) or `\"traditional\"` (Table 2 baseline)";
         defense: DefenseParams = DefenseParams::default(), table, "The defense group";
         skin: SkinParams = SkinParams::default(), table, "Skin-effect radial force and damping";
@@ -89,6 +91,12 @@ param_table! {
         render: RenderParams = RenderParams::default(), table, "Frame rendering options";
         scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
     }
+}
+
+/// Whether `dim` is the default 2 (left out of written scenarios, so a planar
+/// scenario's identity and its written files are what they were before 3-D).
+fn is_planar(dim: &u32) -> bool {
+    *dim == 2
 }
 
 /// The parameter tables of every scenario key, with the defaults of

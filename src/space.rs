@@ -62,6 +62,8 @@ pub trait Vector:
     fn component(self, i: usize) -> f32;
     /// Whether every component is finite.
     fn is_finite(self) -> bool;
+    /// The vector of the first `DIM` values of `c` (`c.len() >= DIM`).
+    fn from_slice(c: &[f32]) -> Self;
     /// `f` applied component by component to `self` and `other`.
     fn zip_map(self, other: Self, f: impl Fn(f32, f32) -> f32) -> Self;
     /// The grid's integer cell coordinates (`IVec2`, `IVec3`).
@@ -111,6 +113,10 @@ macro_rules! glam_vector {
             #[inline]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
+            }
+            #[inline]
+            fn from_slice(c: &[f32]) -> Self {
+                <$t>::from_slice(c)
             }
             #[inline]
             fn zip_map(self, other: Self, f: impl Fn(f32, f32) -> f32) -> Self {

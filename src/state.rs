@@ -4,7 +4,7 @@
 //! follow. An ensemble keeps its members back to back in one set of arrays,
 //! each member laid out as if alone ([`MemberRange`]).
 
-use glam::Vec2;
+use glam::{Vec2, Vec3A};
 
 pub use crate::buffers::AgentArray;
 use crate::buffers::{has_flag, step_buffers, Element};
@@ -254,23 +254,23 @@ impl<V: Vector> Leaders<V> {
     }
 }
 
-/// The leaders' paths are the scenario's planar points (waypoints, the
-/// defense leader's position and velocity): 2-D until the scenario carries
-/// its dimension.
-impl Leaders {
+/// The leaders' paths are the scenario's points (waypoints, the defense
+/// leader's position and velocity) in the space of `V` (their first `V::DIM`
+/// components: the loader has checked that a scenario's points have `dim`).
+impl<V: Vector> Leaders<V> {
     /// Leaders at the start of a run.
     pub fn initial(sc: &Scenario) -> Self {
         let groups = sc.threat_groups();
         let mut threat = [ThreatLeader::default(); MAX_THREAT_GROUPS];
         for (l, g) in threat.iter_mut().zip(groups) {
-            *l = ThreatLeader { q: Vec2::from(g.waypoints[0]), p: Vec2::ZERO, next_waypoint: 1, wait: g.start_step };
+            *l = ThreatLeader { q: g.waypoints[0].to(), p: V::ZERO, next_waypoint: 1, wait: g.start_step };
             if l.wait == 0 {
                 l.p = l.velocity(g);
             }
         }
         Leaders {
-            q_d: Vec2::from(sc.defense.leader_position),
-            p_d: Vec2::from(sc.defense.leader_velocity),
+            q_d: sc.defense.leader_position.to(),
+            p_d: sc.defense.leader_velocity.to(),
             threat,
             n_groups: groups.len(),
         }
@@ -287,12 +287,12 @@ impl Leaders {
     }
 }
 
-impl ThreatLeader {
+impl<V: Vector> ThreatLeader<V> {
     /// Velocity toward the next waypoint (zero once arrived).
-    fn velocity(&self, g: &ThreatParams) -> Vec2 {
+    fn velocity(&self, g: &ThreatParams) -> V {
         match g.waypoints.get(self.next_waypoint) {
-            Some(&w) => crate::model::radial_unit(Vec2::from(w), self.q) * g.leader_speed,
-            None => Vec2::ZERO,
+            Some(w) => crate::model::radial_unit(w.to::<V>(), self.q) * g.leader_speed,
+            None => V::ZERO,
         }
     }
 
@@ -307,10 +307,10 @@ impl ThreatLeader {
         }
         let mut travel = g.leader_speed * dt;
         while travel > 0.0 {
-            let Some(&w) = g.waypoints.get(self.next_waypoint) else {
+            let Some(w) = g.waypoints.get(self.next_waypoint) else {
                 break;
             };
-            let w = Vec2::from(w);
+            let w: V = w.to();
             let gap = (w - self.q).length();
             if gap <= travel {
                 self.q = w;
@@ -333,23 +333,51 @@ pub fn place_in_disk(seed: u64, id: u32, centre: Vec2, radius: f32) -> Vec2 {
     centre + radius * u.sqrt() * Vec2::new(a.cos(), a.sin())
 }
 
-/// The centre of a threat group's placement disk: its first waypoint, moved
-/// `swarm_behind` against the first leg of its path (toward `q_d` for a path of
-/// one waypoint; not moved when that direction is undefined).
-pub fn swarm_centre(t: &crate::params::ThreatParams, q_d: Vec2) -> Vec2 {
-    let w0 = Vec2::from(t.waypoints[0]);
+/// A point uniform in the ball of radius `radius` about `centre` (3-D), from
+/// the counter-based streams of agent `id`: the distance `radius u^(1/3)`, the
+/// direction uniform on the sphere (`z = 1 - 2 v` uniform in [-1, 1], the
+/// azimuth the disk's angle stream). Its projection is not the disk's point:
+/// the streams are shared, the distributions are each dimension's own.
+pub fn place_in_ball(seed: u64, id: u32, centre: Vec3A, radius: f32) -> Vec3A {
+    let u = uniform01(seed, id, Purpose::PlaceRadius);
+    let a = uniform01(seed, id, Purpose::PlaceAngle) * std::f32::consts::TAU;
+    let z = 1.0 - 2.0 * uniform01(seed, id, Purpose::PlaceElevation);
+    let s = (1.0 - z * z).max(0.0).sqrt();
+    centre + radius * u.cbrt() * Vec3A::new(s * a.cos(), s * a.sin(), z)
+}
+
+/// A point uniform in the disk (2-D) or the ball (3-D) of radius `radius`
+/// about `centre`: [`place_in_disk`] or [`place_in_ball`].
+pub fn place_uniform<V: Vector>(seed: u64, id: u32, centre: V, radius: f32) -> V {
+    let c = crate::params::Point::of(centre).xyz_array();
+    let p = match V::DIM {
+        2 => place_in_disk(seed, id, Vec2::new(c[0], c[1]), radius).extend(0.0).to_array(),
+        _ => place_in_ball(seed, id, Vec3A::from_array(c), radius).to_array(),
+    };
+    V::from_slice(&p)
+}
+
+/// The centre of a threat group's placement disk (ball): its first waypoint,
+/// moved `swarm_behind` against the first leg of its path (toward `q_d` for a
+/// path of one waypoint; not moved when that direction is undefined).
+pub fn swarm_centre<V: Vector>(t: &crate::params::ThreatParams, q_d: V) -> V {
+    let w0: V = t.waypoints[0].to();
     if t.swarm_behind == 0.0 {
         return w0;
     }
-    let ahead = t.waypoints.get(1).map_or(q_d, |&w| Vec2::from(w)) - w0;
-    w0 - ahead.normalize_or_zero() * t.swarm_behind
+    let ahead = t.waypoints.get(1).map_or(q_d, |w| w.to()) - w0;
+    // glam's `normalize_or_zero`, written over `Vector`: `ahead * (1 / |ahead|)`,
+    // zero where that reciprocal is not finite and positive.
+    let rcp = 1.0 / ahead.length();
+    let unit = if rcp.is_finite() && rcp > 0.0 { ahead * rcp } else { V::ZERO };
+    w0 - unit * t.swarm_behind
 }
 
 /// Initial agents of a scenario: defense uniform in a disk about `q_d`, each
 /// threat group's agents (after the previous groups', class
 /// `THREAT_CLASS + group`) uniform in a disk about its first waypoint (or
 /// `swarm_behind` behind it, [`swarm_centre`]), all at rest.
-pub fn initial_agents(sc: &Scenario) -> Agents {
+pub fn initial_agents<V: Vector + Element>(sc: &Scenario) -> Agents<V> {
     let n_def = sc.n_defense();
     let n = n_def + sc.n_threat();
     let mut class = Vec::with_capacity(n);
@@ -359,15 +387,15 @@ pub fn initial_agents(sc: &Scenario) -> Agents {
     for (g, t) in sc.threat_groups().iter().enumerate() {
         class.extend(std::iter::repeat_n(THREAT_CLASS + g as u32, t.count as usize));
     }
-    let q_d = Vec2::from(sc.defense.leader_position);
-    let centres: Vec<Vec2> = sc.threat_groups().iter().map(|t| swarm_centre(t, q_d)).collect();
+    let q_d: V = sc.defense.leader_position.to();
+    let centres: Vec<V> = sc.threat_groups().iter().map(|t| swarm_centre(t, q_d)).collect();
     let pos = (0..n)
         .map(|i| {
             if i < n_def {
-                place_in_disk(sc.seed, i as u32, q_d, sc.placement.defense_radius)
+                place_uniform(sc.seed, i as u32, q_d, sc.placement.defense_radius)
             } else {
                 let g = (class[i] - THREAT_CLASS) as usize;
-                place_in_disk(sc.seed, i as u32, centres[g], sc.placement.threat_radius)
+                place_uniform(sc.seed, i as u32, centres[g], sc.placement.threat_radius)
             }
         })
         .collect();

@@ -6,10 +6,9 @@ use glam::{Vec2, Vec3A};
 
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::ElemKind;
-use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
-use crate::space::Vector;
+use crate::space::{Cell, Entry, Vector};
 
 /// The content of one traced buffer.
 #[derive(Clone, Debug, PartialEq)]
@@ -129,13 +128,15 @@ pub fn diff(a: &TraceData, b: &TraceData, floor: f64) -> Option<Diff> {
     Some(d)
 }
 
-/// Records the grid entries as ids, cells and positions.
-pub fn trace_entries(trace: &mut Option<&mut Trace>, entries: &[GridEntry]) {
-    record(trace, "build_grid", "entries.id", || TraceData::U32(entries.iter().map(|e| e.id).collect()));
+/// Records the grid entries as ids, cells (their coordinates in turn) and positions.
+pub fn trace_entries<V: Vector>(trace: &mut Option<&mut Trace>, entries: &[V::Entry]) {
+    record(trace, "build_grid", "entries.id", || TraceData::U32(entries.iter().map(|e| e.id()).collect()));
     record(trace, "build_grid", "entries.cell", || {
-        TraceData::U32(entries.iter().flat_map(|e| [e.cell.x as u32, e.cell.y as u32]).collect())
+        TraceData::U32(entries.iter().flat_map(|e| e.cell().coords()).map(|c| c as u32).collect())
     });
-    record(trace, "build_grid", "entries.pos", || TraceData::Vec2(entries.iter().map(|e| e.pos).collect()));
+    record(trace, "build_grid", "entries.pos", || {
+        TraceData::vectors::<V>(&entries.iter().map(|e| e.pos()).collect::<Vec<V>>())
+    });
 }
 
 /// Names of the clustered reductions' scalars, per cluster.
@@ -154,28 +155,49 @@ const FRONT_SCALARS: [[&str; 4]; MAX_CLUSTERS] = [
     ["front3_n_barrier", "front3_d_x", "front3_d_y", "front3_i_threat"],
 ];
 
-/// The reduction results as named scalars (the clusters' always, zero in the single analysis).
-pub fn sums_scalars(s: &ThreatSums, sp: &SpreadSums, c: &ClusterSums) -> TraceData {
+/// Names of the third components of the reductions' scalars (3-D only,
+/// after every planar name, so a 2-D trace is what it was).
+const Z_SUMS: [&str; 1 + MAX_CLUSTERS] = ["sum_z", "cluster0_sum_z", "cluster1_sum_z", "cluster2_sum_z", "cluster3_sum_z"];
+
+/// Names of the third components of the analysis' scalars (3-D only).
+const Z_ANALYSIS: [&str; 1 + MAX_CLUSTERS] = ["d_threat_z", "front0_d_z", "front1_d_z", "front2_d_z", "front3_d_z"];
+
+/// Component 2 of `v` (0 in the plane: only called in 3-D).
+fn z_of<V: Vector>(v: V) -> f64 {
+    if V::DIM > 2 {
+        v.component(2) as f64
+    } else {
+        0.0
+    }
+}
+
+/// The reduction results as named scalars (the clusters' always, zero in the
+/// single analysis); in 3-D the `z` components follow the planar list.
+pub fn sums_scalars<V: Vector>(s: &ThreatSums<V>, sp: &SpreadSums, c: &ClusterSums<V>) -> TraceData {
     let mut v = vec![
         ("n_perceived", s.n_perceived as f64),
         ("n_alerted", s.n_alerted as f64),
         ("n_alerted_outer", s.n_alerted_outer as f64),
-        ("sum_x", s.sum_pos.x as f64),
-        ("sum_y", s.sum_pos.y as f64),
+        ("sum_x", s.sum_pos.component(0) as f64),
+        ("sum_y", s.sum_pos.component(1) as f64),
         ("sum_dist", sp.sum_dist as f64),
         ("sum_dist2", sp.sum_dist2 as f64),
         ("n_clusters", c.clusters.n as f64),
     ];
     for (k, names) in CLUSTER_SCALARS.iter().enumerate() {
-        let values = [c.clusters.count[k] as f64, c.sum_pos[k].x as f64, c.sum_pos[k].y as f64];
+        let values = [c.clusters.count[k] as f64, c.sum_pos[k].component(0) as f64, c.sum_pos[k].component(1) as f64];
         let spread = [c.spread[k].x as f64, c.spread[k].y as f64];
         v.extend(names.iter().copied().zip(values.into_iter().chain(spread)));
+    }
+    if V::DIM > 2 {
+        let z = std::iter::once(z_of(s.sum_pos)).chain(c.sum_pos.iter().map(|&p| z_of(p)));
+        v.extend(Z_SUMS.into_iter().zip(z));
     }
     TraceData::Scalars(v)
 }
 
-/// The analysis as named scalars.
-pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
+/// The analysis as named scalars; in 3-D the `z` components follow the planar list.
+pub fn analysis_scalars<V: Vector>(a: &ThreatAnalysis<V>) -> TraceData {
     let mut v = vec![
         ("n_p", a.n_p as f64),
         ("kappa", a.kappa as f64),
@@ -185,13 +207,18 @@ pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
         ("sigma_strength", a.sigma_strength as f64),
         ("rho_perception", a.rho_perception as f64),
         ("n_barrier", a.n_barrier as f64),
-        ("d_threat_x", a.d_threat.x as f64),
-        ("d_threat_y", a.d_threat.y as f64),
+        ("d_threat_x", a.d_threat.component(0) as f64),
+        ("d_threat_y", a.d_threat.component(1) as f64),
         ("n_fronts", a.n_fronts as f64),
     ];
     for (f, names) in a.fronts.iter().zip(FRONT_SCALARS) {
-        let values = [f.n_barrier as f64, f.d_threat.x as f64, f.d_threat.y as f64, f.i_threat as f64];
+        let d = f.d_threat;
+        let values = [f.n_barrier as f64, d.component(0) as f64, d.component(1) as f64, f.i_threat as f64];
         v.extend(names.into_iter().zip(values));
+    }
+    if V::DIM > 2 {
+        let z = std::iter::once(z_of(a.d_threat)).chain(a.fronts.iter().map(|f| z_of(f.d_threat)));
+        v.extend(Z_ANALYSIS.into_iter().zip(z));
     }
     TraceData::Scalars(v)
 }

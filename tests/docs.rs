@@ -104,18 +104,18 @@ fn every_pass_of_the_step_has_its_files() {
             p.shader
         );
         assert!(
-            skinswarm::cpu::twins::twin(p.name).is_some(),
+            skinswarm::cpu::twins::twin::<glam::Vec2>(p.name).is_some(),
             "pass {0}: no CPU twin `pub fn {0}<V: Model>(s: &mut CpuStep<V>)` in src/cpu/passes.rs or src/cpu/{0}.rs",
             p.name
         );
     }
-    assert_eq!(skinswarm::cpu::twins::step_twins().len(), skinswarm::step::STEP.len());
+    assert_eq!(skinswarm::cpu::twins::step_twins::<glam::Vec2>().len(), skinswarm::step::STEP.len());
     for name in skinswarm::gpu::sources::SHADERS {
         assert!(root.join(format!("shaders/{name}.wgsl")).exists(), "registered shader {name} is no file");
     }
     // Every registered twin is a pass of the step (a twin nothing runs is dead code).
-    for (name, _) in skinswarm::cpu::twins::TWINS {
-        assert!(skinswarm::step::passes().any(|p| p.name == *name), "CPU twin `{name}` is no pass of STEP");
+    for (name, _) in skinswarm::cpu::twins::twins_in::<glam::Vec2>() {
+        assert!(skinswarm::step::passes().any(|p| p.name == name), "CPU twin `{name}` is no pass of STEP");
     }
 }
 

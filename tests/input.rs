@@ -299,7 +299,7 @@ fn every_declared_range_refuses_values_beyond_its_ends() {
 }
 
 #[test]
-fn waypoints_of_other_than_two_components_are_refused_naming_the_key() {
+fn points_of_other_than_dim_components_are_refused_naming_the_key() {
     let barrier = std::fs::read_to_string(scenario("barrier.toml")).unwrap();
     let line = "waypoints = [[295.0, 0.0], [0.0, 0.0]]";
     assert!(barrier.contains(line));
@@ -315,7 +315,7 @@ fn waypoints_of_other_than_two_components_are_refused_naming_the_key() {
         let want = format!("key `threat.waypoints[{k}]`");
         assert!(err.contains("case.toml:") && err.contains(&want), "{bad}: {err}");
         assert!(
-            err.contains(&format!("exactly 2 components [x, y] (a point in the plane); this one has {n}")),
+            err.contains(&format!("exactly 2 components [x, y] (a point in the plane, `dim = 2`); this one has {n}")),
             "{err}"
         );
     }
@@ -333,4 +333,16 @@ fn waypoints_of_other_than_two_components_are_refused_naming_the_key() {
     assert!(err.contains("--set (over") && err.contains("key `threat.waypoints[1]`"), "{err}");
     // Two components pass.
     assert_eq!(validate(&barrier, &["--set", "threat.waypoints=[[1, 2], [3, 4]]"]).0, 0);
+    // The defense leader's point, and a point of space where `dim = 3` (and a planar one refused there).
+    let (code, err) = validate(&barrier, &["--set", "defense.leader_position=[1, 2, 3]"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key `defense.leader_position`") && err.contains("this one has 3"), "{err}");
+    let space = barrier.replace(line, "waypoints = [[295.0, 0.0, 40.0], [0.0, 0.0, 0.0]]").replace("[threat]", "dim = 3\n[threat]");
+    assert_eq!(validate(&space, &[]).0, 0, "{}", validate(&space, &[]).1);
+    let (code, err) = validate(&space, &["--set", "threat.waypoints=[[1, 2], [3, 4]]"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key `threat.waypoints[0]`") && err.contains("exactly 3 components [x, y, z]"), "{err}");
+    let (code, err) = validate(&barrier, &["--set", "dim=4"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key `dim`"), "{err}");
 }

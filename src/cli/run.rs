@@ -234,10 +234,23 @@ fn resume(
     engine: Engine,
     note: Option<String>,
 ) -> skinswarm::Result<(RunStatus, Summary)> {
+    match sc.dim {
+        3 => resume_in::<glam::Vec3A>(sc, opts, engine, note),
+        _ => resume_in::<glam::Vec2>(sc, opts, engine, note),
+    }
+}
+
+/// [`resume`] of a run in the space of `V` (the scenario's `dim`).
+fn resume_in<V: skinswarm::cpu::dimension::Model>(
+    sc: &Scenario,
+    opts: &RunOptions,
+    engine: Engine,
+    note: Option<String>,
+) -> skinswarm::Result<(RunStatus, Summary)> {
     // Locked first, so that no other command changes the directory between the checks and the run.
     let dir = skinswarm::outdir::normalize(&opts.out_dir)?;
     let lock = if dir.is_dir() { Some(skinswarm::outdir::lock(&dir)?) } else { None };
-    let ck = Checkpoint::read(&opts.out_dir)?;
+    let ck = Checkpoint::<V>::read(&opts.out_dir)?;
     ck.check_matches(sc, &opts.out_dir.join(skinswarm::checkpoint::FILE))?;
     if ck.binary != binary_identity() {
         eprintln!(

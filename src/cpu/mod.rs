@@ -33,6 +33,8 @@ include!(concat!(env!("OUT_DIR"), "/twin_modules.rs"));
 use glam::Vec2;
 use rayon::prelude::*;
 
+use dimension::Model;
+
 use crate::analysis::ThreatAnalysis;
 use crate::kernel::params::{GpuParams, MemberLayout};
 use crate::scenario::Scenario;
@@ -81,20 +83,22 @@ impl Lap {
 /// One simulation's context on the CPU backend: its scenario, leaders, grid
 /// and every buffer of its step (allocated once). Its agents live in the
 /// shared arrays of [`CpuSim`] and reach its step as [`AgentSlices`].
-pub struct Member {
+pub struct Member<V: Model = Vec2> {
     /// The scenario.
     pub sc: Scenario,
     /// The kernels' parameters (the same struct as the GPU's `Params`).
     pub params: GpuParams,
     /// Leaders.
-    pub leaders: Leaders,
+    pub leaders: Leaders<V>,
     /// Where the member lies in the shared agent arrays.
     pub range: MemberRange,
     /// The step's buffers.
-    bufs: MemberBuffers,
+    bufs: MemberBuffers<V>,
     metric_scratch: Vec<f32>,
     /// External force by original id, added before integration (none: nothing added).
-    external: Option<Vec<Vec2>>,
+    external: Option<Vec<V>>,
+    /// The step's twins in this space, by stage.
+    twins: Vec<Option<Twin<V>>>,
 }
 
 /// A simulation on the CPU backend, or an ensemble of independent ones: the
@@ -102,16 +106,16 @@ pub struct Member {
 /// out as if alone), one [`Member`] context per member. Members interact only
 /// with themselves; each member's results are bit-for-bit those of the member
 /// run alone.
-pub struct CpuSim {
+pub struct CpuSim<V: Model = Vec2> {
     /// Agent state of all members.
-    pub agents: Agents,
+    pub agents: Agents<V>,
     /// The members (one for a single simulation).
-    pub members: Vec<Member>,
+    pub members: Vec<Member<V>>,
     /// Steps taken so far.
     pub step_index: u32,
     /// The members' ranges (fixed for the run; the slices of each step).
     ranges: Vec<MemberRange>,
-    analyses: Vec<ThreatAnalysis>,
+    analyses: Vec<ThreatAnalysis<V>>,
     sums: Vec<crate::metrics::MetricSums>,
     /// Time each pass (for `skinswarm bench`; single simulations only).
     pub profile: bool,
@@ -119,8 +123,8 @@ pub struct CpuSim {
     pub pass_seconds: Vec<(&'static str, f64)>,
 }
 
-impl Member {
-    fn new(sc: &Scenario, range: MemberRange, leaders: Leaders) -> Self {
+impl<V: Model> Member<V> {
+    fn new(sc: &Scenario, range: MemberRange, leaders: Leaders<V>) -> Self {
         let (table, coarse) = (Grid::table_size(range.len) as u32, Grid::coarse_size(range.len) as u32);
         Member {
             sc: sc.clone(),
@@ -130,18 +134,19 @@ impl Member {
             bufs: MemberBuffers::new(sc, &range),
             metric_scratch: Vec::new(),
             external: None,
+            twins: step_twins::<V>(),
         }
     }
 }
 
-impl CpuSim {
+impl<V: Model> CpuSim<V> {
     /// A simulation at its initial state.
     pub fn new(sc: &Scenario) -> Self {
         Self::from_state(sc, initial_agents(sc), Leaders::initial(sc))
     }
 
     /// A simulation from a given state (used by tests and by `verify`).
-    pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders) -> Self {
+    pub fn from_state(sc: &Scenario, agents: Agents<V>, leaders: Leaders<V>) -> Self {
         let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
         Self::assemble(agents, vec![Member::new(sc, range, leaders)])
     }
@@ -149,13 +154,13 @@ impl CpuSim {
     /// An ensemble of independent simulations at their initial states, one per
     /// scenario (each with its own parameters, seed and agent counts).
     pub fn ensemble(members: &[Scenario]) -> Self {
-        let parts: Vec<Agents> = members.iter().map(initial_agents).collect();
+        let parts: Vec<Agents<V>> = members.iter().map(initial_agents).collect();
         let (agents, ranges) = Agents::concat(&parts);
         let members = members.iter().zip(ranges).map(|(sc, r)| Member::new(sc, r, Leaders::initial(sc))).collect();
         Self::assemble(agents, members)
     }
 
-    fn assemble(agents: Agents, members: Vec<Member>) -> Self {
+    fn assemble(agents: Agents<V>, members: Vec<Member<V>>) -> Self {
         let k = members.len();
         CpuSim {
             agents,
@@ -175,7 +180,7 @@ impl CpuSim {
     }
 
     /// The leaders of the first member.
-    pub fn leaders(&self) -> Leaders {
+    pub fn leaders(&self) -> Leaders<V> {
         self.members[0].leaders
     }
 
@@ -195,7 +200,7 @@ impl CpuSim {
     /// Sets member `m`'s external force, by the member's original ids (one
     /// per agent), added to each agent's total force before integration from
     /// the next step on; `None` removes it.
-    pub fn set_external_force(&mut self, m: usize, force: Option<Vec<Vec2>>) {
+    pub fn set_external_force(&mut self, m: usize, force: Option<Vec<V>>) {
         if let Some(f) = &force {
             assert_eq!(f.len(), self.members[m].range.len, "one external force per agent of the member");
         }
@@ -208,13 +213,13 @@ impl CpuSim {
     }
 
     /// Advances one step and returns each member's threat analysis.
-    pub fn step(&mut self) -> &[ThreatAnalysis] {
+    pub fn step(&mut self) -> &[ThreatAnalysis<V>] {
         self.step_traced(None)
     }
 
     /// Advances one step; with `trace` (single simulations), records every
     /// pass's outputs (the same passes and buffers as the GPU backend's trace).
-    pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> &[ThreatAnalysis] {
+    pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> &[ThreatAnalysis<V>] {
         let step_index = self.step_index;
         if let ([m], [out]) = (&mut self.members[..], &mut self.analyses[..]) {
             let mut a = self.agents.as_slices();
@@ -235,16 +240,16 @@ impl CpuSim {
     }
 }
 
-impl Member {
+impl<V: Model> Member<V> {
     /// One step of this member over its agents `a`: the step list, by the one
     /// loop of both runners ([`run_step`]).
     fn step(
         &mut self,
-        a: &mut AgentSlices<'_>,
+        a: &mut AgentSlices<'_, V>,
         step_index: u32,
         trace: Option<&mut Trace>,
         lap: &mut Lap,
-    ) -> ThreatAnalysis {
+    ) -> ThreatAnalysis<V> {
         let mut cond = Conditions::of_step([(&self.sc, &self.params)], step_index, self.external.is_some());
         let s = CpuStep {
             sc: &self.sc,
@@ -260,7 +265,7 @@ impl Member {
             clusters: Default::default(),
             analysis: ThreatAnalysis::default(),
         };
-        let mut run = MemberRun { s, lap, twins: step_twins() };
+        let mut run = MemberRun { s, lap, twins: &self.twins };
         match run_step(&mut run, &mut cond) {
             Ok(()) => run.s.analysis,
             Err(never) => match never {},
@@ -270,13 +275,14 @@ impl Member {
 
 /// The CPU's side of the step loop: one member's step, its passes' twins and
 /// the profile of its passes.
-struct MemberRun<'l, 's, 'a> {
-    s: CpuStep<'s, 'a>,
+struct MemberRun<'l, 's, 'a, V: Model> {
+    s: CpuStep<'s, 'a, V>,
     lap: &'l mut Lap,
-    twins: &'static [Option<Twin>],
+    twins: &'l [Option<Twin<V>>],
 }
 
-impl Runner for MemberRun<'_, '_, '_> {
+impl<V: Model> Runner for MemberRun<'_, '_, '_, V> {
+    type V = V;
     type Error = std::convert::Infallible;
 
     fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<(), Self::Error> {
@@ -293,7 +299,7 @@ impl Runner for MemberRun<'_, '_, '_> {
         Ok(())
     }
 
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<(), Self::Error> {
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, V>)) -> Result<(), Self::Error> {
         let s = &mut self.s;
         f(Reduced {
             sc: s.sc,
@@ -307,11 +313,11 @@ impl Runner for MemberRun<'_, '_, '_> {
         Ok(())
     }
 
-    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders)) {
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<V>)) {
         f(self.s.sc, self.s.leaders);
     }
 
-    fn analyses(&self) -> &[ThreatAnalysis] {
+    fn analyses(&self) -> &[ThreatAnalysis<V>] {
         std::slice::from_ref(&self.s.analysis)
     }
 
@@ -323,7 +329,7 @@ impl Runner for MemberRun<'_, '_, '_> {
 /// Checks that the twin of `p` recorded (from entry `from` of the trace) the
 /// trace points its declaration names, in order: a twin that records another
 /// point, or none, would make `verify` compare unlike buffers.
-fn check_points(p: &Pass, cond: &Conditions, s: &CpuStep<'_, '_>, from: usize) {
+fn check_points<V: Model>(p: &Pass, cond: &Conditions, s: &CpuStep<'_, '_, V>, from: usize) {
     let got: Vec<(&str, &str)> =
         s.trace.as_ref().map_or(Vec::new(), |t| t[from..].iter().map(|e| (e.pass, e.buffer)).collect());
     let want = p.points(cond);
@@ -335,7 +341,7 @@ fn check_points(p: &Pass, cond: &Conditions, s: &CpuStep<'_, '_>, from: usize) {
 }
 
 /// Records what `verify` traces after pass `p`.
-fn trace_pass(p: &Pass, s: &mut CpuStep<'_, '_>) {
+fn trace_pass<V: Model>(p: &Pass, s: &mut CpuStep<'_, '_, V>) {
     let n_def = s.a.n_defense;
     let len = |e: Extent, n: usize| if e == Extent::Defense { n_def } else { n };
     for out in p.traces {
@@ -343,8 +349,8 @@ fn trace_pass(p: &Pass, s: &mut CpuStep<'_, '_>) {
             Out::Buf(b, e) => {
                 // Every traced buffer has bytes and an element type (checked when compiling).
                 if let (Some(bytes), Some(kind)) = (s.buffer_bytes(b), b.kind()) {
-                    let bytes = &bytes[..len(e, bytes.len() / kind.bytes::<Vec2>()) * kind.bytes::<Vec2>()];
-                    let data = TraceData::of::<Vec2>(kind, bytes);
+                    let bytes = &bytes[..len(e, bytes.len() / kind.bytes::<V>()) * kind.bytes::<V>()];
+                    let data = TraceData::of::<V>(kind, bytes);
                     record(&mut s.trace.as_deref_mut(), p.name, b.name(), || data);
                 }
             }
@@ -355,7 +361,7 @@ fn trace_pass(p: &Pass, s: &mut CpuStep<'_, '_>) {
                 let start = TraceData::U32(s.b.grid.bucket_start.clone());
                 let mut trace = s.trace.as_deref_mut();
                 record(&mut trace, p.name, "bucket_start", || start);
-                trace_entries(&mut trace, &s.b.grid.entries);
+                trace_entries::<V>(&mut trace, &s.b.grid.entries);
             }
             Out::Sums => {
                 let data = sums_scalars(&s.sums, &s.spread, &s.clusters);

@@ -80,10 +80,11 @@ pub fn shared_camera(rows: &[Scenario], b: &Bounds, (width, height): (u32, u32))
 
 /// The engine's current state drawn by its backend's renderer seen by `cam`, with the overlay of `sc`.
 fn draw(engine: &mut Engine, sc: &Scenario, cam: &Camera) -> Result<Frame> {
-    let (step, leaders) = (engine.step_index(), engine.leaders());
+    let (step, leaders) = (engine.step_index(), engine.leaders()?);
     let mut frame = match engine {
         Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &leaders, cam),
         Engine::Gpu(s) => s.render(cam)?,
+        Engine::Cpu3(_) => unreachable!("the fronts figure is planar: leaders() refused a 3-D engine"),
     };
     crate::render::overlay(&mut frame, step, sc, cam);
     Ok(frame)

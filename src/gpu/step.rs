@@ -231,7 +231,7 @@ impl GpuSim {
                     let entries: Vec<GridEntry> = bytemuck::cast_slice(&raw).to_vec();
                     let start = self.read_u32(&self.buf.bucket_start, self.table_len() + 1)?;
                     record(trace, label, "bucket_start", || TraceData::U32(start));
-                    trace_entries(trace, &entries);
+                    trace_entries::<Vec2>(trace, &entries);
                 }
                 Out::Sums => {
                     let rb = self.read_readback()?;
@@ -269,6 +269,7 @@ impl GpuRun<'_, '_> {
 }
 
 impl Runner for GpuRun<'_, '_> {
+    type V = Vec2;
     type Error = Error;
 
     fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<()> {
@@ -284,7 +285,7 @@ impl Runner for GpuRun<'_, '_> {
         Ok(())
     }
 
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<()> {
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, Vec2>)) -> Result<()> {
         self.submit();
         let rb = self.sim.reductions()?;
         for (m, (mb, analysis)) in self.sim.members.iter().zip(self.analyses.iter_mut()).enumerate() {

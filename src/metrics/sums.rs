@@ -15,7 +15,7 @@ use crate::state::{AgentSlices, PAR_CHUNK};
 /// The per-agent values (distance and azimuth about `q`) are computed in
 /// parallel; every floating-point sum is then taken sequentially in agent
 /// order, so the sums do not depend on the thread count.
-pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Vec<f32>) -> MetricSums {
+pub fn metric_sums<V: crate::cpu::dimension::Model>(a: &AgentSlices<'_, V>, q: V, sc: &Scenario, scratch: &mut Vec<f32>) -> MetricSums {
     let n_def = a.n_defense;
     let mut s = MetricSums::default();
     let w = sc.skin.w_skin;
@@ -29,7 +29,7 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         for (t, (r, az)) in r.iter_mut().zip(az.iter_mut()).enumerate() {
             let e = a.pos[c * PAR_CHUNK + t] - q;
             *r = e.length();
-            *az = e.y.atan2(e.x);
+            *az = e.component(1).atan2(e.component(0));
         }
     });
     for (i, &r) in radius.iter().enumerate() {
@@ -48,14 +48,14 @@ pub fn metric_sums(a: &AgentSlices<'_>, q: Vec2, sc: &Scenario, scratch: &mut Ve
         let inside = ((a.pos[j] - q).length_squared() < core2) as u32;
         s.core += inside;
         s.group_core[(a.class[j] - crate::params::THREAT_CLASS) as usize] += inside;
-        s.threat_sum_pos[0] += a.pos[j].x as f64;
-        s.threat_sum_pos[1] += a.pos[j].y as f64;
-        s.threat_sum_vel[0] += a.vel[j].x as f64;
-        s.threat_sum_vel[1] += a.vel[j].y as f64;
+        s.threat_sum_pos[0] += a.pos[j].component(0) as f64;
+        s.threat_sum_pos[1] += a.pos[j].component(1) as f64;
+        s.threat_sum_vel[0] += a.vel[j].component(0) as f64;
+        s.threat_sum_vel[1] += a.vel[j].component(1) as f64;
         s.non_finite += !(a.pos[j].is_finite() && a.vel[j].is_finite()) as u32;
     }
     if let Some(c) = threat_centre(&s, a.n_threat()) {
-        let dir = c - q;
+        let dir = c - Vec2::new(q.component(0), q.component(1));
         if dir != Vec2::ZERO {
             let theta = dir.y.atan2(dir.x);
             let half = sc.metrics.drur_half_angle_deg.to_radians();

@@ -1,7 +1,6 @@
 //! The running state behind the time-series metrics (DSR, CAIP, TDT, CT):
 //! each step's row follows from the step's sums, its threat analysis and this.
 
-use glam::Vec2;
 
 use super::{symmetry, wrap_angle, GroupMetrics, MetricSums, StepMetrics};
 use crate::analysis::ThreatAnalysis;
@@ -91,7 +90,7 @@ impl MetricsTracker {
     }
 
     /// The step's per-group values (several groups only), and the first detections so far.
-    fn observe_groups(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> GroupMetrics {
+    fn observe_groups<V: crate::space::Vector>(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis<V>, sc: &Scenario) -> GroupMetrics {
         let n = sc.threat_groups().len();
         if n < 2 {
             return GroupMetrics::default();
@@ -113,7 +112,7 @@ impl MetricsTracker {
     }
 
     /// Metrics of the state after `step` steps, from its sums and that step's analysis.
-    pub fn observe(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> StepMetrics {
+    pub fn observe<V: crate::space::Vector>(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis<V>, sc: &Scenario) -> StepMetrics {
         let m = &sc.metrics;
         let n_def = sc.n_defense();
         let frac = |c: u32| if n_def > 0 { c as f32 / n_def as f32 } else { 0.0 };
@@ -189,7 +188,7 @@ impl MetricsTracker {
     /// Counts the turns of each threat agent's own heading (the `agent_mean_count`
     /// reading), from the velocities of one simulation's agents (`range` of `a`)
     /// after a step; call it before [`MetricsTracker::observe`] of that step.
-    pub fn observe_agents(&mut self, a: &crate::state::Agents, range: std::ops::Range<usize>, sc: &Scenario) {
+    pub fn observe_agents<V: crate::cpu::dimension::Model>(&mut self, a: &crate::state::Agents<V>, range: std::ops::Range<usize>, sc: &Scenario) {
         let n_def = sc.n_defense();
         let threshold = sc.metrics.tdt_threshold_deg.to_radians();
         self.agent_heading.resize(sc.n_threat(), None);
@@ -202,10 +201,10 @@ impl MetricsTracker {
             else {
                 continue;
             };
-            if v == Vec2::ZERO {
+            if v == V::ZERO {
                 continue;
             }
-            let h = v.y.atan2(v.x);
+            let h = v.component(1).atan2(v.component(0));
             if let Some(prev) = *slot {
                 self.agent_turns += (wrap_angle(h - prev).abs() > threshold) as u64;
             }

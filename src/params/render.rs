@@ -13,7 +13,7 @@ param_table! {
         links: bool = true, any, "", option, "Draw lines between defense agents within communication radius";
         max_links: u32 = 12, int(0, 64), "", choice, "At most this many links drawn per agent (first partners in grid order)";
         rings: bool = true, any, "", option, "Draw the target rings as faint circles";
-        camera_center: Option<[f32; 2]> = None, real(> -1e8, < 1e8), "world units", option, "Fixed camera centre; absent: each frame's camera fits every agent and the rings (a figure's panels share one)";
+        camera_center: Option<super::Point> = None, real(> -1e8, < 1e8), "world units", option, "Fixed camera centre (`dim` components); absent: each frame's camera fits every agent and the rings (a figure's panels share one)";
         camera_width: f32 = 200.0, real(> 0.0, < 1e8), "world units", choice, "Width of the fixed camera";
         agent_size_px: f32 = 6.0, real(>= 0.5, <= 100.0), "pixels", choice, "Agent triangle half-length";
     }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use super::frames::FrameWriter;
 use super::{now_s, Manifest, RunOptions};
 use crate::checkpoint::{binary_identity, scenario_identity, Checkpoint};
+use crate::cpu::dimension::Model;
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
@@ -37,13 +38,13 @@ fn fault_step() -> Option<u32> {
 }
 
 impl<'a> RunFiles<'a> {
-    pub(super) fn open(
+    pub(super) fn open<V: Model>(
         sc: &'a Scenario,
         opts: &RunOptions,
         dir: &Path,
         engine: &Engine,
         backend_reason: Option<String>,
-        ck: Option<&Checkpoint>,
+        ck: Option<&Checkpoint<V>>,
     ) -> Result<Self> {
         let manifest = Manifest {
             status: RunStatus::Running,
@@ -107,7 +108,7 @@ impl<'a> RunFiles<'a> {
     }
 
     /// The snapshot directory, the metrics file (with a resumed run's rows) and the frames.
-    fn open_files(&mut self, opts: &RunOptions, ck: Option<&Checkpoint>) -> Result<()> {
+    fn open_files<V: Model>(&mut self, opts: &RunOptions, ck: Option<&Checkpoint<V>>) -> Result<()> {
         let dir = self.dir.clone();
         if !self.sc.output.snapshots.is_empty() {
             let s = dir.join("snapshots");
@@ -138,7 +139,7 @@ impl<'a> RunFiles<'a> {
     pub(super) fn snapshot_and_frame(&mut self, engine: &mut Engine) -> Result<()> {
         let step = engine.step_index();
         if self.snaps.binary_search(&step).is_ok() {
-            let csv = snapshot_csv(engine.agents()?);
+            let csv = crate::with_state!(engine.state()?, |a, _l| snapshot_csv(a));
             write_atomic(&snapshot_path(&self.dir, step), csv.as_bytes())?;
             self.manifest.files.wrote(&super::snapshot_name(step), csv.as_bytes());
             self.manifest.snapshots_written.push(step);
@@ -171,29 +172,34 @@ impl<'a> RunFiles<'a> {
     pub(super) fn checkpoint(&mut self, engine: &mut Engine, tracker: &MetricsTracker) -> Result<()> {
         let (scenario_toml, scenario_hash) = scenario_identity(self.sc);
         let step = engine.step_index();
-        let ck = Checkpoint {
+        let backend = engine.backend().to_string();
+        let outputs = self
+            .manifest
+            .files
+            .0
+            .iter()
+            .filter(|(k, _)| k.starts_with("snapshots/") || k.starts_with("frames/"))
+            .filter_map(|(k, d)| d.clone().map(|d| (k.clone(), d)))
+            .collect();
+        let (rows, snapshots_written) = (self.rows.clone(), self.manifest.snapshots_written.clone());
+        let frames_written = self.frames.as_ref().map_or(0, |f| f.written);
+        let wall_time_s = self.wall_before;
+        let bytes = crate::with_state!(engine.state()?, |a, l| Checkpoint {
             step,
             scenario_hash,
             scenario_toml,
             binary: binary_identity(),
-            backend: engine.backend().to_string(),
-            agents: engine.agents()?.clone(),
-            leaders: engine.leaders(),
+            backend,
+            agents: a.clone(),
+            leaders: l,
             tracker: tracker.clone(),
-            rows: self.rows.clone(),
-            snapshots_written: self.manifest.snapshots_written.clone(),
-            frames_written: self.frames.as_ref().map_or(0, |f| f.written),
-            wall_time_s: self.wall_before,
-            outputs: self
-                .manifest
-                .files
-                .0
-                .iter()
-                .filter(|(k, _)| k.starts_with("snapshots/") || k.starts_with("frames/"))
-                .filter_map(|(k, d)| d.clone().map(|d| (k.clone(), d)))
-                .collect(),
-        };
-        let bytes = ck.encode();
+            rows,
+            snapshots_written,
+            frames_written,
+            wall_time_s,
+            outputs,
+        }
+        .encode());
         write_atomic(&self.dir.join(crate::checkpoint::FILE), &bytes)?;
         self.manifest.files.wrote(crate::checkpoint::FILE, &bytes);
         self.manifest.checkpoint = Some(step);
@@ -310,7 +316,7 @@ impl<'a> RunFiles<'a> {
 
 /// The ledger of a run about to write `outputs`: none written yet, but a
 /// resumed run's snapshots and frames as its checkpoint records them.
-fn resumed_ledger(outputs: Vec<String>, ck: Option<&Checkpoint>) -> crate::ledger::Ledger {
+fn resumed_ledger<V: Model>(outputs: Vec<String>, ck: Option<&Checkpoint<V>>) -> crate::ledger::Ledger {
     let mut l = crate::ledger::Ledger::planned(outputs);
     for (rel, d) in ck.map(|c| c.outputs.as_slice()).unwrap_or_default() {
         l.0.insert(rel.clone(), Some(d.clone()));

@@ -148,7 +148,7 @@ impl Engine {
         height: u32,
         shared: Option<&crate::render::Bounds>,
     ) -> Result<crate::render::Frame> {
-        let (step, leaders) = (self.step_index(), self.leaders());
+        let (step, leaders) = (self.step_index(), self.leaders()?);
         let cam = if shared.is_none() && sc.render.camera_center.is_none() {
             crate::render::frame_camera(sc, &leaders, &self.agents()?.pos, None, width, height)
         } else {
@@ -157,6 +157,7 @@ impl Engine {
         let mut frame = match self {
             Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &leaders, &cam),
             Engine::Gpu(s) => s.render(&cam)?,
+            Engine::Cpu3(_) => unreachable!("leaders() refused a 3-D engine"),
         };
         crate::render::overlay(&mut frame, step, sc, &cam);
         Ok(frame)

@@ -9,6 +9,7 @@ use std::path::Path;
 
 use super::{frame_name, snapshot_name, RunOptions};
 use crate::checkpoint::Checkpoint;
+use crate::cpu::dimension::Model;
 use crate::error::{Error, Result};
 use crate::run::Engine;
 use crate::scenario::Scenario;
@@ -30,12 +31,12 @@ fn problem(path: &Path, digest: &str) -> Option<&'static str> {
 /// of the checkpoint's step from `engine` (restored to it) when they are
 /// missing or changed, and records their new digests in `ck`. Refuses a bad
 /// one of an earlier step. Returns the files rewritten.
-pub(super) fn check_outputs(
+pub(super) fn check_outputs<V: Model>(
     sc: &Scenario,
     opts: &RunOptions,
     dir: &Path,
     engine: &mut Engine,
-    ck: &mut Checkpoint,
+    ck: &mut Checkpoint<V>,
 ) -> Result<Vec<String>> {
     let mut rewritten = Vec::new();
     let step = ck.step;
@@ -66,7 +67,7 @@ pub(super) fn check_outputs(
             });
         }
         *digest = if snapshot {
-            let csv = crate::output::snapshot_csv(engine.agents()?);
+            let csv = crate::with_state!(engine.state()?, |a, _l| crate::output::snapshot_csv(a));
             crate::output::write_atomic(&path, csv.as_bytes())?;
             crate::ledger::digest(csv.as_bytes())
         } else {

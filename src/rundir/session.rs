@@ -6,15 +6,15 @@
 use std::path::Path;
 use std::time::Instant;
 
-use glam::Vec2;
+use glam::{Vec2, Vec3A};
 
 use super::{now_s, prepare_out_dir, Manifest};
-use crate::analysis::ThreatAnalysis;
+use crate::cpu::dimension::Model;
 use crate::error::{Error, Result};
 use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
 use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
 use crate::params::NUM_CLASSES;
-use crate::run::{BackendChoice, Engine, RunStatus, Summary};
+use crate::run::{Analyses, AnalysesBuf, BackendChoice, Engine, RunStatus, State, Summary};
 use crate::scenario::Scenario;
 use crate::state::{Agents, MemberRange};
 
@@ -36,7 +36,7 @@ pub struct Session {
     engine: Engine,
     note: Option<String>,
     records: Vec<Record>,
-    analyses: Vec<ThreatAnalysis>,
+    analyses: AnalysesBuf,
     /// Seconds spent stepping (the summary's `wall_time_s`).
     wall_time_s: f64,
     start_time: f64,
@@ -74,12 +74,13 @@ impl Session {
             })
             .collect();
         let k = members.len();
+        let dim = engine.dim();
         let mut s = Session {
             members,
             engine,
             note,
             records,
-            analyses: vec![ThreatAnalysis::default(); k],
+            analyses: AnalysesBuf::new(dim, k),
             wall_time_s: 0.0,
             start_time: now_s(),
             failure: None,
@@ -122,30 +123,33 @@ impl Session {
     }
 
     /// Sets the external force added to every agent's total force from the next
-    /// step on, until changed: `force[r.start + id]` for the agent of original id
-    /// `id` of the member at `r` (see [`Session::ranges`]); `None` removes it.
-    /// A force of exactly zero on an agent leaves its step bit for bit as without one.
-    pub fn set_external_force(&mut self, force: Option<&[Vec2]>) -> Result<()> {
+    /// step on, until changed: row `r.start + id` of `force` (`dim` components
+    /// per row, rows back to back) for the agent of original id `id` of the
+    /// member at `r` (see [`Session::ranges`]); `None` removes it. A force of
+    /// exactly zero on an agent leaves its step bit for bit as without one.
+    pub fn set_external_force(&mut self, force: Option<&[f32]>) -> Result<()> {
         let n: usize = self.ranges().iter().map(|r| r.len).sum();
+        let dim = self.engine.dim() as usize;
         if let Some(f) = force {
-            if f.len() != n {
+            if f.len() != n * dim {
+                let row = if dim == 3 { "(fx, fy, fz)" } else { "(fx, fy)" };
                 return Err(Error::BadOption {
                     option: "external_force",
                     message: format!(
-                        "has {} rows, the simulation has {n} agents: give one (fx, fy) per agent",
-                        f.len()
+                        "has {} rows, the simulation has {n} agents: give one {row} per agent",
+                        f.len() / dim
                     ),
                 });
             }
             if let Some(i) = f.iter().position(|v| !v.is_finite()) {
                 return Err(Error::BadOption {
                     option: "external_force",
-                    message: format!("row {i} is {:?}: every component must be finite", f[i]),
+                    message: format!("row {} is {:?}: every component must be finite", i / dim, &f[i / dim * dim..][..dim]),
                 });
             }
         }
         // An all-zero force is no force: the step dispatches exactly what it does without one.
-        let force = force.filter(|f| f.iter().any(|v| *v != Vec2::ZERO));
+        let force = force.filter(|f| f.iter().any(|v| *v != 0.0));
         self.engine.set_external_force(&self.ranges(), force)
     }
 
@@ -169,13 +173,21 @@ impl Session {
 
     fn step_recorded(&mut self) -> Result<()> {
         let t = Instant::now();
-        self.analyses.copy_from_slice(self.engine.step()?);
+        self.analyses = self.engine.step()?.to_buf();
         let step = self.engine.step_index();
         let sums = self.engine.metric_sums()?;
-        for ((r, sc), (s, an)) in self.records.iter_mut().zip(&self.members).zip(sums.iter().zip(&self.analyses)) {
-            let m = r.tracker.observe(step, s, an, sc);
-            r.rows.push(m);
-            r.radii = mean_radius_by_class(s, sc);
+        macro_rules! observe {
+            ($an:expr) => {
+                for ((r, sc), (s, an)) in self.records.iter_mut().zip(&self.members).zip(sums.iter().zip($an)) {
+                    let m = r.tracker.observe(step, s, an, sc);
+                    r.rows.push(m);
+                    r.radii = mean_radius_by_class(s, sc);
+                }
+            };
+        }
+        match self.analyses.get() {
+            Analyses::Plane(an) => observe!(an),
+            Analyses::Space(an) => observe!(an),
         }
         self.wall_time_s += t.elapsed().as_secs_f64();
         self.take_snapshots()
@@ -195,12 +207,13 @@ impl Session {
             return Ok(());
         }
         let ranges = self.ranges();
-        let agents = self.engine.agents()?;
-        for ((r, sc), range) in self.records.iter_mut().zip(&self.members).zip(&ranges) {
-            if sc.output.snapshots.contains(&step) && !r.snapshots.iter().any(|(s, _)| *s == step) {
-                r.snapshots.push((step, snapshot_csv(&agents.member(range))));
+        crate::with_state!(self.engine.state()?, |agents, _l| {
+            for ((r, sc), range) in self.records.iter_mut().zip(&self.members).zip(&ranges) {
+                if sc.output.snapshots.contains(&step) && !r.snapshots.iter().any(|(s, _)| *s == step) {
+                    r.snapshots.push((step, snapshot_csv(&agents.member(range))));
+                }
             }
-        }
+        });
         Ok(())
     }
 
@@ -210,14 +223,18 @@ impl Session {
     }
 
     /// The threat analyses of the last step, per member (defaults before the first step).
-    pub fn analyses(&self) -> &[ThreatAnalysis] {
-        &self.analyses
+    pub fn analyses(&self) -> Analyses<'_> {
+        self.analyses.get()
     }
 
-    /// Member `m`'s agents, by current index (a readback on the GPU).
-    pub fn member_agents(&mut self, m: usize) -> Result<Agents> {
+    /// Member `m`'s agents, by current index (a readback on the GPU), in the
+    /// session's dimension.
+    pub fn member_state(&mut self, m: usize) -> Result<MemberState> {
         let range = self.ranges()[m];
-        Ok(self.engine.agents()?.member(&range))
+        Ok(match self.engine.state()? {
+            State::Plane(a, _) => MemberState::Plane(a.member(&range)),
+            State::Space(a, _) => MemberState::Space(a.member(&range)),
+        })
     }
 
     /// Member `m`'s summary so far (what `summary.json` holds).
@@ -308,15 +325,42 @@ impl Engine {
     /// Sets (or, with `None`, removes) the external force added to every
     /// agent's total force before integration, by member and original id:
     /// `force[ranges[m].start + id]` (see [`Session::set_external_force`]).
-    pub fn set_external_force(&mut self, ranges: &[MemberRange], force: Option<&[Vec2]>) -> Result<()> {
+    pub fn set_external_force(&mut self, ranges: &[MemberRange], force: Option<&[f32]>) -> Result<()> {
         match self {
             Engine::Cpu(s) => {
-                for (m, r) in ranges.iter().enumerate() {
-                    s.set_external_force(m, force.map(|f| f[r.start..r.start + r.len].to_vec()));
-                }
+                set_cpu_force(s, ranges, force);
                 Ok(())
             }
-            Engine::Gpu(s) => s.set_external_force(force),
+            Engine::Cpu3(s) => {
+                set_cpu_force(s, ranges, force);
+                Ok(())
+            }
+            Engine::Gpu(s) => {
+                let v: Option<Vec<Vec2>> = force.map(vectors);
+                s.set_external_force(v.as_deref())
+            }
         }
     }
+}
+
+/// Rows of `V::DIM` components as vectors.
+fn vectors<V: Model>(f: &[f32]) -> Vec<V> {
+    f.chunks_exact(V::DIM).map(V::from_slice).collect()
+}
+
+/// The external force of each member of a CPU simulation, from the rows of all members.
+fn set_cpu_force<V: Model>(s: &mut crate::cpu::CpuSim<V>, ranges: &[MemberRange], force: Option<&[f32]>) {
+    let all: Option<Vec<V>> = force.map(vectors);
+    for (m, r) in ranges.iter().enumerate() {
+        s.set_external_force(m, all.as_ref().map(|f| f[r.start..r.start + r.len].to_vec()));
+    }
+}
+
+/// One member's agents in its session's dimension ([`Session::member_state`]).
+#[derive(Clone, Debug)]
+pub enum MemberState {
+    /// 2-D.
+    Plane(Agents),
+    /// 3-D.
+    Space(Agents<Vec3A>),
 }

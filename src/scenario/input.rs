@@ -129,7 +129,7 @@ impl Overrides {
 pub(crate) fn reference_table() -> toml::Table {
     let mut sc = Scenario::default();
     // Every `Option` field of the scenario types, given a value of its type.
-    sc.render.camera_center = Some([0.0, 0.0]);
+    sc.render.camera_center = Some(crate::params::Point::xy(0.0, 0.0));
     // A key left out of written scenarios at its default.
     sc.scale.threat_path = crate::scenario::ThreatPath::KeepGap;
     // `threats[g].key` overrides: each [[threats]] table has the keys of [threat].

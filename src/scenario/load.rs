@@ -80,7 +80,7 @@ impl Scenario {
         // The shapes serde would cut silently, on the file as written (its own parse
         // errors are left to the typed pass below, which gives line and column).
         if let Ok(table) = toml::from_str::<toml::Table>(text) {
-            check_waypoint_shapes(&table, &Checker { path, overridden: &[] }).map_err(locate)?;
+            check_point_shapes(&table, &Checker { path, overridden: &[] }).map_err(locate)?;
         }
         // First pass on the file alone: the parser's errors carry line and column.
         let mut scenario: Scenario = toml::from_str(text).map_err(parse_err)?;
@@ -91,7 +91,7 @@ impl Scenario {
             for arg in &ov.set {
                 sources.push((apply_override(&mut table, &reference, arg).map_err(clip_override)?, "--set"));
             }
-            check_waypoint_shapes(&table, &Checker { path, overridden: &sources })?;
+            check_point_shapes(&table, &Checker { path, overridden: &sources })?;
             scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
                 clip_override(Error::Override { arg: ov.set.join(" "), message: e.message().to_string() })
             })?;
@@ -140,7 +140,8 @@ impl Scenario {
         if ratio == 1.0 {
             return;
         }
-        let s = ratio.sqrt() as f32;
+        // Constant density: lengths scale by (N / N0)^(1 / dim).
+        let s = if self.dim == 3 { ratio.cbrt() as f32 } else { ratio.sqrt() as f32 };
         for c in self.defense.counts.iter_mut() {
             *c = (*c as f64 * ratio).round() as u32;
         }
@@ -165,13 +166,15 @@ impl Scenario {
         for t in groups {
             t.count = (t.count as f64 * ratio).round() as u32;
             for (i, w) in t.waypoints.iter_mut().enumerate() {
-                let (dx, dy) = (w[0] - q[0], w[1] - q[1]);
-                let d = (dx * dx + dy * dy).sqrt();
+                let dq: Vec<f32> = w.as_slice().iter().zip(q.as_slice()).map(|(w, q)| w - q).collect();
+                let d = dq.iter().map(|x| x * x).reduce(|a, b| a + b).unwrap_or(0.0).sqrt();
                 // Distance from q_d after scaling: times s within the reach; beyond it,
                 // the extent's growth added to the distance (the gap stays).
                 let beyond = keep_gap && d > reach;
                 let f = if beyond { (d + extent * (s - 1.0)) / d } else { s };
-                *w = [q[0] + dx * f, q[1] + dy * f];
+                for (i, x) in w.as_mut_slice().iter_mut().enumerate() {
+                    *x = q[i] + dq[i] * f;
+                }
                 if beyond && i == 0 {
                     t.swarm_behind += radius * (s - 1.0);
                 } else if i == 0 {
@@ -189,34 +192,51 @@ impl Scenario {
     }
 }
 
-/// Refuses a waypoint that is not exactly two components `[x, y]` in `[threat]` or
-/// a `[[threats]]` group, naming the key (`threat.waypoints[2]`): deserializing a
-/// waypoint into `[f32; 2]` would keep the first two of three to five components
-/// and drop the rest without a word. Other shapes (not an array, not numbers) are
-/// left to the typed pass, whose messages say what was expected.
-fn check_waypoint_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
-    let mut groups: Vec<(String, &toml::Table)> = Vec::new();
-    if let Some(toml::Value::Table(t)) = table.get("threat") {
-        groups.push(("threat".into(), t));
-    }
-    if let Some(toml::Value::Array(a)) = table.get("threats") {
-        for (g, v) in a.iter().enumerate() {
-            if let toml::Value::Table(t) = v {
-                groups.push((format!("threats[{g}]"), t));
+/// Refuses a point (a waypoint in `[threat]` or a `[[threats]]` group,
+/// `defense.leader_position`, `defense.leader_velocity`,
+/// `render.camera_center`) whose number of components is not the scenario's
+/// `dim` (2 unless written), naming the key (`threat.waypoints[2]`): a point of
+/// space in a planar scenario, or a planar one in space, is a mistake the
+/// typed pass cannot see. Other shapes (not an array, not numbers) are left to
+/// the typed pass, whose messages say what was expected.
+fn check_point_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
+    // A `dim` that is not 2 or 3 is the range check's to refuse; the shapes are
+    // checked against 2 until then.
+    let dim = match table.get("dim") {
+        Some(toml::Value::Integer(3)) => 3,
+        _ => 2,
+    };
+    fn of_table<'a>(points: &mut Vec<(String, &'a toml::Value)>, name: &str, t: Option<&'a toml::Value>, keys: &[&str]) {
+        if let Some(toml::Value::Table(t)) = t {
+            for k in keys {
+                if let Some(v) = t.get(*k) {
+                    points.push((format!("{name}.{k}"), v));
+                }
+            }
+            if let Some(toml::Value::Array(ws)) = t.get("waypoints") {
+                points.extend(ws.iter().enumerate().map(|(i, w)| (format!("{name}.waypoints[{i}]"), w)));
             }
         }
     }
-    for (key, t) in groups {
-        let Some(toml::Value::Array(ws)) = t.get("waypoints") else { continue };
-        for (i, w) in ws.iter().enumerate() {
-            if let toml::Value::Array(xy) = w {
-                if xy.len() != 2 {
-                    return Err(c.invalid(
-                        &format!("{key}.waypoints[{i}]"),
-                        &input::clip_message(&w.to_string()),
-                        &format!("exactly 2 components [x, y] (a point in the plane); this one has {}", xy.len()),
-                    ));
-                }
+    let mut points = Vec::new();
+    of_table(&mut points, "defense", table.get("defense"), &["leader_position", "leader_velocity"]);
+    of_table(&mut points, "render", table.get("render"), &["camera_center"]);
+    of_table(&mut points, "threat", table.get("threat"), &[]);
+    if let Some(toml::Value::Array(a)) = table.get("threats") {
+        for (g, v) in a.iter().enumerate() {
+            of_table(&mut points, &format!("threats[{g}]"), Some(v), &[]);
+        }
+    }
+    for (key, p) in points {
+        if let toml::Value::Array(xs) = p {
+            if xs.len() != dim {
+                let (shape, space) =
+                    if dim == 2 { ("[x, y]", "a point in the plane") } else { ("[x, y, z]", "a point in space") };
+                return Err(c.invalid(
+                    &key,
+                    &input::clip_message(&p.to_string()),
+                    &format!("exactly {dim} components {shape} ({space}, `dim = {dim}`); this one has {}", xs.len()),
+                ));
             }
         }
     }

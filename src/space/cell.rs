@@ -91,6 +91,8 @@ pub trait Cell: Copy + PartialEq + Default + Debug + Send + Sync + 'static {
     const MAX: Self;
     /// The lowest cell (every component `i32::MIN`).
     const MIN: Self;
+    /// The coordinates, x first (as many as the dimension).
+    fn coords(self) -> Vec<i32>;
     /// The component-wise minimum.
     fn min(self, o: Self) -> Self;
     /// The component-wise maximum.
@@ -131,6 +133,9 @@ pub trait Cell: Copy + PartialEq + Default + Debug + Send + Sync + 'static {
 impl Cell for IVec2 {
     const MAX: Self = IVec2::MAX;
     const MIN: Self = IVec2::MIN;
+    fn coords(self) -> Vec<i32> {
+        self.to_array().to_vec()
+    }
     #[inline]
     fn min(self, o: Self) -> Self {
         IVec2::min(self, o)
@@ -237,6 +242,9 @@ impl Cell for IVec2 {
 impl Cell for IVec3 {
     const MAX: Self = IVec3::MAX;
     const MIN: Self = IVec3::MIN;
+    fn coords(self) -> Vec<i32> {
+        self.to_array().to_vec()
+    }
     #[inline]
     fn min(self, o: Self) -> Self {
         IVec3::min(self, o)

@@ -9,6 +9,7 @@
 //! where their values live.
 
 use crate::analysis::{analyse, ThreatAnalysis};
+use crate::cpu::dimension::Model;
 use crate::cpu::reduce_threats::cluster::ClusterSums;
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::scenario::Scenario;
@@ -16,26 +17,28 @@ use crate::state::Leaders;
 use crate::step::{Conditions, Host, Pass, Stage, STEP};
 use crate::trace::{analysis_scalars, record, Trace};
 
-/// What the threat analysis reads and writes of one member.
-pub struct Reduced<'a> {
+/// What the threat analysis reads and writes of one member (in the space of `V`).
+pub struct Reduced<'a, V: Model> {
     /// The member's scenario.
     pub sc: &'a Scenario,
     /// Its leaders.
-    pub leaders: &'a Leaders,
+    pub leaders: &'a Leaders<V>,
     /// Its number of defense agents.
     pub n_defense: usize,
     /// The threat reduction's results.
-    pub sums: &'a ThreatSums,
+    pub sums: &'a ThreatSums<V>,
     /// The spread reduction's results.
     pub spread: &'a SpreadSums,
     /// The clusters' reductions (default in the single analysis).
-    pub clusters: &'a ClusterSums,
+    pub clusters: &'a ClusterSums<V>,
     /// The analysis, written here.
-    pub analysis: &'a mut ThreatAnalysis,
+    pub analysis: &'a mut ThreatAnalysis<V>,
 }
 
-/// A backend's side of the step.
+/// A backend's side of the step, in the space of `V` (the members' dimension).
 pub trait Runner {
+    /// The space's vector (`Vec2`, `Vec3A`).
+    type V: Model;
     /// What running a pass may fail with.
     type Error;
 
@@ -46,13 +49,13 @@ pub trait Runner {
     /// Calls `f` for every member with the step's reductions (the GPU waits
     /// for the device here, the step's one wait), then keeps the analyses
     /// `f` wrote for the passes after it (the GPU uploads them).
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<(), Self::Error>;
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, Self::V>)) -> Result<(), Self::Error>;
 
     /// Calls `f` for every member's scenario and leaders.
-    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders));
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<Self::V>));
 
     /// The members' analyses (after [`Runner::reductions`]).
-    fn analyses(&self) -> &[ThreatAnalysis];
+    fn analyses(&self) -> &[ThreatAnalysis<Self::V>];
 
     /// The trace being recorded, if any.
     fn trace(&mut self) -> Option<&mut Trace>;

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::{drive_to_dir, fnv1a64, scenario_hash, EnsembleRun, SweepManifest, SweepOrigin, SweepSpec};
 use crate::error::{Error, Result};
 use crate::interrupt::Interrupt;
-use crate::params::Analysis;
+use crate::params::{Analysis, Point};
 use crate::run::{simulate_members, BackendChoice, Engine};
 use crate::scenario::Scenario;
 
@@ -103,14 +103,15 @@ pub fn fronts_points(f: &FrontsFile) -> Vec<FrontsPoint> {
 }
 
 /// Azimuth (radians) of a point about `c`.
-fn azimuth(p: [f32; 2], c: [f32; 2]) -> f64 {
+fn azimuth(p: Point, c: Point) -> f64 {
     (p[1] as f64 - c[1] as f64).atan2(p[0] as f64 - c[0] as f64)
 }
 
 /// Rotates threat group 1's waypoints about `q_d` so that its first waypoint
 /// lies `angle` degrees counter-clockwise of group 0's first waypoint, seen
 /// from `q_d` (each waypoint keeps its distance to `q_d`). The scenario must
-/// have two groups ([`FrontsSweep::from_toml`] checks it).
+/// have two groups ([`FrontsSweep::from_toml`] checks it). In 3-D the rotation
+/// is about the vertical axis through `q_d` (heights unchanged).
 pub fn rotate_group_1(sc: &mut Scenario, angle: f32) {
     let q = sc.defense.leader_position;
     let a0 = azimuth(sc.threats[0].waypoints[0], q);
@@ -118,7 +119,7 @@ pub fn rotate_group_1(sc: &mut Scenario, angle: f32) {
     let (s, c) = (a0 + (angle as f64).to_radians() - a1).sin_cos();
     for w in sc.threats[1].waypoints.iter_mut() {
         let (x, y) = (w[0] as f64 - q[0] as f64, w[1] as f64 - q[1] as f64);
-        *w = [(q[0] as f64 + c * x - s * y) as f32, (q[1] as f64 + s * x + c * y) as f32];
+        (w[0], w[1]) = ((q[0] as f64 + c * x - s * y) as f32, (q[1] as f64 + s * x + c * y) as f32);
     }
 }
 
