@@ -9,21 +9,22 @@ use pyo3::types::PyDict;
 use skinswarm::analysis::ThreatAnalysis;
 use skinswarm::metrics::StepMetrics;
 use skinswarm::params::THREAT_CLASS;
+use skinswarm::buffers::Element;
+use skinswarm::space::Vector;
 use skinswarm::state::Agents;
 
 /// `pos` and `vel` (float32, shape `(n, dim)`: one row per agent, one column per
-/// component of the state's vector type), `x, y, vx, vy` (float32, their first two columns), `group` (uint8: 0 defense, 1 threat), `class`
-/// (int8, -1 for threats), `alerted` (bool), `barrier` (uint32: 0, or the
-/// front of a barrier unit, 1 to 4, as the snapshots' `barrier` column), indexed by original id.
-pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py, PyDict>> {
+/// component of the space, 2 or 3), `x, y, vx, vy` (float32, their columns; in 3-D
+/// also `z, vz`), `group` (uint8: 0 defense, 1 threat), `class` (int8, -1 for
+/// threats), `alerted` (bool), `barrier` (uint32: 0, or the front of a barrier
+/// unit, 1 to 4, as the snapshots' `barrier` column), indexed by original id.
+pub(crate) fn state_dict<'py, V: Vector + Element>(py: Python<'py>, a: &Agents<V>) -> PyResult<Bound<'py, PyDict>> {
     let n = a.len();
-    let (mut x, mut y, mut vx, mut vy) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
     let (mut group, mut class) = (vec![0u8; n], vec![0i8; n]);
     let (mut alerted, mut barrier) = (vec![false; n], vec![0u32; n]);
     let (pos, vel) = (by_id(&a.pos, &a.orig_id), by_id(&a.vel, &a.orig_id));
     for i in 0..n {
         let id = a.orig_id[i] as usize;
-        (x[id], y[id], vx[id], vy[id]) = (a.pos[i].x, a.pos[i].y, a.vel[i].x, a.vel[i].y);
         let threat = a.class[i] == THREAT_CLASS;
         group[id] = threat as u8;
         class[id] = if threat { -1 } else { a.class[i] as i8 };
@@ -31,12 +32,12 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py
         barrier[id] = a.barrier[i];
     }
     let d = PyDict::new(py);
+    for (k, (p, v)) in [("x", "vx"), ("y", "vy"), ("z", "vz")].into_iter().take(V::DIM).enumerate() {
+        d.set_item(p, PyArray1::from_vec(py, pos.column(k).to_vec()))?;
+        d.set_item(v, PyArray1::from_vec(py, vel.column(k).to_vec()))?;
+    }
     d.set_item("pos", pos.into_pyarray(py))?;
     d.set_item("vel", vel.into_pyarray(py))?;
-    d.set_item("x", PyArray1::from_vec(py, x))?;
-    d.set_item("y", PyArray1::from_vec(py, y))?;
-    d.set_item("vx", PyArray1::from_vec(py, vx))?;
-    d.set_item("vy", PyArray1::from_vec(py, vy))?;
     d.set_item("group", PyArray1::from_vec(py, group))?;
     d.set_item("class", PyArray1::from_vec(py, class))?;
     d.set_item("alerted", PyArray1::from_vec(py, alerted))?;
@@ -45,15 +46,20 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, a: &Agents) -> PyResult<Bound<'py
 }
 
 /// The vectors `v` (one per agent, in the state's order) as an `(n, dim)` array whose
-/// row `orig_id[i]` is `v[i]`; `dim` is the number of `f32` components of the vector type.
-fn by_id<V: bytemuck::Pod>(v: &[V], orig_id: &[u32]) -> Array2<f32> {
-    let dim = std::mem::size_of::<V>() / std::mem::size_of::<f32>();
-    let flat: &[f32] = bytemuck::cast_slice(v);
-    let mut out = Array2::<f32>::zeros((v.len(), dim));
+/// row `orig_id[i]` is `v[i]`.
+fn by_id<V: Vector>(v: &[V], orig_id: &[u32]) -> Array2<f32> {
+    let mut out = Array2::<f32>::zeros((v.len(), V::DIM));
     for (i, &id) in orig_id.iter().enumerate() {
-        out.row_mut(id as usize).assign(&numpy::ndarray::ArrayView1::from(&flat[i * dim..(i + 1) * dim]));
+        for k in 0..V::DIM {
+            out[[id as usize, k]] = v[i].component(k);
+        }
     }
     out
+}
+
+/// A vector as a tuple-like Python list of its components.
+fn components<V: Vector>(v: V) -> Vec<f32> {
+    (0..V::DIM).map(|k| v.component(k)).collect()
 }
 
 /// A metrics column: integers as int64, floats as float32 (the values `metrics.csv` prints).
@@ -111,10 +117,10 @@ pub(crate) fn metrics_dict<'py>(py: Python<'py>, rows: &[StepMetrics]) -> PyResu
 }
 
 /// The threat analysis of a step as a dict of Python scalars (vectors as (x, y) tuples).
-pub(crate) fn analysis_dict<'py>(py: Python<'py>, a: &ThreatAnalysis) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn analysis_dict<'py, V: Vector>(py: Python<'py>, a: &ThreatAnalysis<V>) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("n_p", a.n_p)?;
-    d.set_item("p_c", (a.p_c.x, a.p_c.y))?;
+    d.set_item("p_c", pyo3::types::PyTuple::new(py, components(a.p_c))?)?;
     d.set_item("mu_d", a.mu_d)?;
     d.set_item("sigma_d", a.sigma_d)?;
     d.set_item("kappa", a.kappa)?;
@@ -124,7 +130,7 @@ pub(crate) fn analysis_dict<'py>(py: Python<'py>, a: &ThreatAnalysis) -> PyResul
     d.set_item("sigma_strength", a.sigma_strength)?;
     d.set_item("rho_perception", a.rho_perception)?;
     d.set_item("barrier_active", a.barrier_active)?;
-    d.set_item("d_threat", (a.d_threat.x, a.d_threat.y))?;
+    d.set_item("d_threat", pyo3::types::PyTuple::new(py, components(a.d_threat))?)?;
     d.set_item("n_barrier", a.n_barrier)?;
     // The fronts (barrier arcs): one in the single analysis, the clusters' in the clustered one.
     d.set_item("n_fronts", a.n_fronts)?;
@@ -132,10 +138,10 @@ pub(crate) fn analysis_dict<'py>(py: Python<'py>, a: &ThreatAnalysis) -> PyResul
     for f in &a.fronts[..a.n_fronts as usize] {
         let fd = PyDict::new(py);
         fd.set_item("n_p", f.n_p)?;
-        fd.set_item("p_c", (f.p_c.x, f.p_c.y))?;
+        fd.set_item("p_c", pyo3::types::PyTuple::new(py, components(f.p_c))?)?;
         fd.set_item("kappa", f.kappa)?;
         fd.set_item("i_threat", f.i_threat)?;
-        fd.set_item("d_threat", (f.d_threat.x, f.d_threat.y))?;
+        fd.set_item("d_threat", pyo3::types::PyTuple::new(py, components(f.d_threat))?)?;
         fd.set_item("sigma_repel", f.sigma_repel)?;
         fd.set_item("sigma_strength", f.sigma_strength)?;
         fd.set_item("n_barrier", f.n_barrier)?;

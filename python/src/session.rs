@@ -5,12 +5,13 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use glam::Vec2;
 use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
+use skinswarm::rundir::session::MemberState;
+use skinswarm::run::Analyses;
 use skinswarm::Session;
 
 use crate::convert::{analysis_dict, metrics_dict, state_dict};
@@ -87,18 +88,19 @@ impl PySession {
         Ok(PySession { inner: std::sync::Mutex::new(inner), files })
     }
 
-    /// Advances `n` steps; `external_force` (float32, shape (n_agents, 2), by
+    /// Advances `n` steps; `external_force` (float32, shape (n_agents, dim), by
     /// member and original id) is added to every agent's total force during them.
     #[pyo3(signature = (n, external_force=None))]
     fn step(&mut self, py: Python<'_>, n: u32, external_force: Option<PyReadonlyArray2<'_, f32>>) -> PyResult<()> {
         let Some(f) = external_force else { return self.advance(py, n, false) };
-        if f.shape()[1] != 2 {
+        let dim = self.session().engine().dim() as usize;
+        if f.shape()[1] != dim {
             return Err(PyValueError::new_err(format!(
-                "external_force: shape {:?}, expected (n_agents, 2)",
+                "external_force: shape {:?}, expected (n_agents, {dim}) for a dim = {dim} simulation",
                 f.shape()
             )));
         }
-        let forces: Vec<Vec2> = f.as_array().rows().into_iter().map(|r| Vec2::new(r[0], r[1])).collect();
+        let forces: Vec<f32> = f.as_array().iter().copied().collect();
         self.session().set_external_force(Some(&forces)).map_err(to_py_err)?;
         let r = self.advance(py, n, false);
         self.session().set_external_force(None).map_err(to_py_err)?;
@@ -116,8 +118,10 @@ impl PySession {
     /// Member `m`'s agents by original id (see `convert::state_dict`).
     fn state<'py>(&mut self, py: Python<'py>, m: usize) -> PyResult<Bound<'py, PyDict>> {
         let m = self.member(m)?;
-        let agents = self.session().member_agents(m).map_err(to_py_err)?;
-        state_dict(py, &agents)
+        match self.session().member_state(m).map_err(to_py_err)? {
+            MemberState::Plane(a) => state_dict(py, &a),
+            MemberState::Space(a) => state_dict(py, &a),
+        }
     }
 
     /// Member `m`'s metrics so far, column name to array.
@@ -129,7 +133,10 @@ impl PySession {
     /// Member `m`'s threat analysis of the last step.
     fn analysis<'py>(&mut self, py: Python<'py>, m: usize) -> PyResult<Bound<'py, PyDict>> {
         let m = self.member(m)?;
-        analysis_dict(py, &self.session().analyses()[m])
+        match self.session().analyses() {
+            Analyses::Plane(a) => analysis_dict(py, &a[m]),
+            Analyses::Space(a) => analysis_dict(py, &a[m]),
+        }
     }
 
     /// Member `m`'s summary (`summary.json`) as JSON text.

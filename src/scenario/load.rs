@@ -96,6 +96,11 @@ impl Scenario {
                 clip_override(Error::Override { arg: ov.set.join(" "), message: e.message().to_string() })
             })?;
         }
+        // The points not written take their default's components: a 3-D
+        // scenario's defaults get z = 0, so the scenario reads back as written.
+        if scenario.dim == 3 {
+            scenario.set_point_dims(3);
+        }
         let (flag_keys, notes) = ov.apply_flags(&mut scenario);
         sources.extend(flag_keys);
         if scenario.name.is_empty() {
@@ -130,6 +135,21 @@ impl Scenario {
         }
         self.scale_to(n as usize);
         Ok(())
+    }
+
+    /// Gives every point of the scenario (waypoints, the defense leader's
+    /// position and velocity, the camera centre) `n` components.
+    pub fn set_point_dims(&mut self, n: usize) {
+        let d = &mut self.defense;
+        d.leader_position = d.leader_position.with_dim(n);
+        d.leader_velocity = d.leader_velocity.with_dim(n);
+        self.render.camera_center = self.render.camera_center.map(|c| c.with_dim(n));
+        // The groups that run (an unused `[threat]` stays at its defaults, as validation requires).
+        let groups: Vec<&mut crate::params::ThreatParams> =
+            if self.threats.is_empty() { vec![&mut self.threat] } else { self.threats.iter_mut().collect() };
+        for t in groups {
+            t.waypoints.iter_mut().for_each(|w| *w = w.with_dim(n));
+        }
     }
 
     /// Scales the scenario to about `n` agents in all (see [`ScaleParams`]).
