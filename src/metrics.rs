@@ -1,18 +1,22 @@
 //! The paper's metrics (MODEL.md 6), computed per step from the state and the
 //! step's threat analysis: LQI, CT, DSR, CAIP, DRUR, TDT, the symmetry indices
-//! Psi, Psi_radial, Psi_angular, and the adaptive parameters.
+//! Psi, Psi_radial, Psi_angular, and the adaptive parameters. Generic over
+//! the dimension: what differs between the plane and space (the angular
+//! uniformity, the DRUR sector or cone, the heading of TDT) is
+//! [`MetricSpace`]'s (`space.rs`), the rest is written once.
 
 use std::f32::consts::{PI, TAU};
 
-use glam::Vec2;
 use serde::Serialize;
 
 use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::scenario::Scenario;
 
+mod space;
 mod sums;
 mod tracker;
 
+pub use space::{angular_regions, regions_sphere, MetricSpace, AGENTS_PER_REGION};
 pub use sums::metric_sums;
 pub use tracker::MetricsTracker;
 
@@ -29,7 +33,9 @@ pub struct StepMetrics {
     pub psi: f32,
     /// Psi_radial = exp(-k_sym sigma_r / mu_r), class-size weighted.
     pub psi_radial: f32,
-    /// Psi_angular = exp(-Var(dtheta) / theta_ideal^2), class-size weighted.
+    /// Psi_angular, class-size weighted: in the plane `exp(-Var(dtheta) /
+    /// theta_ideal^2)` over the azimuth gaps, in space `exp(-Var(c) / mean(c))`
+    /// over the counts in equal-area regions of the sphere.
     pub psi_angular: f32,
     /// Alerted defense agents / N_defense.
     pub rho_perception: f32,
@@ -51,7 +57,8 @@ pub struct StepMetrics {
     pub dsr: f32,
     /// CAIP(t): steps so far with core intrusion / steps so far.
     pub caip: f32,
-    /// DRUR(t): alerted defenders within the half-angle of the threat direction / N_defense.
+    /// DRUR(t): alerted defenders within the half-angle of the threat
+    /// direction (a sector in the plane, a cone in space) / N_defense.
     pub drur: f32,
     /// TDT(t) in the scenario's reading (`metrics.tdt_reading`); by default the
     /// steps so far at which the threat group's mean heading turned by more than the threshold.
@@ -274,18 +281,21 @@ pub struct MetricSums {
     pub sum_r: [f64; NUM_CLASSES],
     /// Per class: sum of the squared distances to `q_d`.
     pub sum_r2: [f64; NUM_CLASSES],
-    /// Per class: sum over the n gaps between sorted azimuths of `(gap - 2 pi / n)^2`.
+    /// Per class, Psi_angular's sum: in the plane, over the n gaps between
+    /// sorted azimuths, of `(gap - 2 pi / n)^2`; in space, over the `M`
+    /// regions of the sphere ([`angular_regions`]), of `(c_b - n / M)^2`
+    /// (`c_b` the class's agents whose direction from `q_d` is in region `b`).
     pub gap_dev2: [f64; NUM_CLASSES],
     /// Threat agents inside the core radius.
     pub core: u32,
     /// Threat agents inside the core radius, per threat group.
     pub group_core: [u32; crate::params::MAX_THREAT_GROUPS],
-    /// Sum of the threat agents' positions.
-    pub threat_sum_pos: [f64; 2],
-    /// Sum of the threat agents' velocities.
-    pub threat_sum_vel: [f64; 2],
+    /// Sum of the threat agents' positions (`x, y, z`; `z` is 0 in the plane).
+    pub threat_sum_pos: [f64; 3],
+    /// Sum of the threat agents' velocities (`z` is 0 in the plane).
+    pub threat_sum_vel: [f64; 3],
     /// Alerted defenders within the DRUR half-angle of the direction from `q_d`
-    /// to the threat group's centre.
+    /// to the threat group's centre (the sector in the plane, the cone in space).
     pub drur_count: u32,
     /// Barrier units.
     pub n_barrier: u32,
@@ -305,16 +315,16 @@ pub fn wrap_angle(a: f32) -> f32 {
     a
 }
 
-/// Centre of the threat group from the sums (None without threats).
-pub fn threat_centre(s: &MetricSums, n_threat: usize) -> Option<Vec2> {
-    (n_threat > 0).then(|| {
-        Vec2::new((s.threat_sum_pos[0] / n_threat as f64) as f32, (s.threat_sum_pos[1] / n_threat as f64) as f32)
-    })
+/// Centre of the threat group from the sums, in the space of `V` (None without threats).
+pub fn threat_centre<V: MetricSpace>(s: &MetricSums, n_threat: usize) -> Option<V> {
+    (n_threat > 0).then(|| V::from_f64(s.threat_sum_pos.map(|x| x / n_threat as f64)))
 }
 
-/// Symmetry indices from the sums: per class `exp(-k_sym sigma_r / mu_r)` and
-/// `exp(-Var(dtheta) / theta_ideal^2)`, averaged weighted by class size.
-pub fn symmetry(s: &MetricSums, sc: &Scenario) -> Symmetry {
+/// Symmetry indices from the sums, in the space of `V`: per class
+/// `exp(-k_sym sigma_r / mu_r)` and Psi_angular ([`MetricSpace::psi_angular`]:
+/// `exp(-Var(dtheta) / theta_ideal^2)` in the plane, `exp(-Var(c) / mean(c))`
+/// in space), averaged weighted by class size.
+pub fn symmetry<V: MetricSpace>(s: &MetricSums, sc: &Scenario) -> Symmetry {
     let m = &sc.metrics;
     let (mut rad, mut ang, mut total) = (0.0f64, 0.0f64, 0.0f64);
     for k in 0..NUM_CLASSES {
@@ -325,8 +335,7 @@ pub fn symmetry(s: &MetricSums, sc: &Scenario) -> Symmetry {
         let mu = s.sum_r[k] / n;
         let sigma = (s.sum_r2[k] / n - mu * mu).max(0.0).sqrt();
         let radial = if mu > 0.0 { (-(m.k_sym as f64) * sigma / mu).exp() } else { 0.0 };
-        let ideal = std::f64::consts::TAU / n;
-        let angular = (-(s.gap_dev2[k] / n) / (ideal * ideal)).exp();
+        let angular = V::psi_angular(s.gap_dev2[k], n);
         rad += radial * n;
         ang += angular * n;
         total += n;

@@ -47,8 +47,8 @@ impl GpuSim {
             *s = MetricSums {
                 sum_r: std::array::from_fn(|c| t0[c] as f64),
                 sum_r2: std::array::from_fn(|c| t1[c] as f64),
-                threat_sum_pos: [t2[0] as f64, t2[1] as f64],
-                threat_sum_vel: [t2[2] as f64, t2[3] as f64],
+                threat_sum_pos: [t2[0] as f64, t2[1] as f64, 0.0],
+                threat_sum_vel: [t2[2] as f64, t2[3] as f64, 0.0],
                 ..Default::default()
             };
         }
@@ -64,7 +64,7 @@ impl GpuSim {
         let kb = 16 * k as u64;
         let mut views = gm.base.clone();
         for ((v, s), mb) in views.iter_mut().zip(&self.sums).zip(&self.members) {
-            if let Some(c) = crate::metrics::threat_centre(s, mb.range.n_threat()) {
+            if let Some(c) = crate::metrics::threat_centre::<glam::Vec2>(s, mb.range.n_threat()) {
                 if c != mb.leaders.q_d {
                     v.centre = c.into();
                     v.has_centre = 1;

@@ -1,24 +1,27 @@
 //! The running state behind the time-series metrics (DSR, CAIP, TDT, CT):
 //! each step's row follows from the step's sums, its threat analysis and this.
+//! Generic over the dimension: a heading is the dimension's
+//! ([`MetricSpace::Heading`]: an azimuth in the plane, a velocity vector in
+//! space) and a turn the angle between two of them.
 
 use glam::Vec2;
 
-use super::{symmetry, wrap_angle, GroupMetrics, MetricSums, StepMetrics};
+use super::{symmetry, GroupMetrics, MetricSpace, MetricSums, StepMetrics};
 use crate::analysis::ThreatAnalysis;
 use crate::params::TdtReading;
 use crate::scenario::Scenario;
 
-/// Running state of the time-series metrics.
+/// Running state of the time-series metrics, in the space of `V`.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct MetricsTracker {
+pub struct MetricsTracker<V: MetricSpace = Vec2> {
     steps: u32,
     intrusion_steps: u32,
     tdt: u32,
-    prev_heading: Option<f32>,
+    prev_heading: Option<V::Heading>,
     /// Steps of the first and the latest group-heading turn (for the interval reading).
     turn_steps: Option<(u32, u32)>,
     /// Each threat agent's previous heading, by original id less N_defense (agent reading).
-    agent_heading: Vec<Option<f32>>,
+    agent_heading: Vec<Option<V::Heading>>,
     /// Turns of all threat agents so far (agent reading).
     agent_turns: u64,
     /// First step with LQI above the CT threshold.
@@ -31,13 +34,13 @@ pub struct MetricsTracker {
     pub first_detected: Vec<Option<u32>>,
 }
 
-impl MetricsTracker {
+impl<V: MetricSpace> MetricsTracker<V> {
     /// Appends the accumulators to a checkpoint (floats as bits: a resumed run continues exactly).
     pub fn encode(&self, w: &mut crate::codec::Writer) {
         w.u32(self.steps);
         w.u32(self.intrusion_steps);
         w.u32(self.tdt);
-        w.opt_u32(self.prev_heading.map(f32::to_bits));
+        V::encode_heading(w, self.prev_heading);
         w.opt_u32(self.ct);
         w.f32(self.max_rho_perception);
         w.opt_u32(self.turn_steps.map(|t| t.0));
@@ -46,7 +49,7 @@ impl MetricsTracker {
         w.u32((self.agent_turns >> 32) as u32);
         w.u32(self.agent_heading.len() as u32);
         for h in &self.agent_heading {
-            w.opt_u32(h.map(f32::to_bits));
+            V::encode_heading(w, *h);
         }
     }
 
@@ -56,7 +59,7 @@ impl MetricsTracker {
             steps: r.u32()?,
             intrusion_steps: r.u32()?,
             tdt: r.u32()?,
-            prev_heading: r.opt_u32()?.map(f32::from_bits),
+            prev_heading: V::decode_heading(r)?,
             ct: r.opt_u32()?,
             max_rho_perception: r.f32()?,
             turn_steps: match (r.opt_u32()?, r.opt_u32()?) {
@@ -68,7 +71,7 @@ impl MetricsTracker {
                 let n = r.u32()? as usize;
                 let mut v = Vec::with_capacity(n.min(1 << 24));
                 for _ in 0..n {
-                    v.push(r.opt_u32()?.map(f32::from_bits));
+                    v.push(V::decode_heading(r)?);
                 }
                 v
             },
@@ -79,8 +82,8 @@ impl MetricsTracker {
     /// Whether every float accumulator is finite (checked on a checkpoint's).
     pub fn is_finite(&self) -> bool {
         self.max_rho_perception.is_finite()
-            && self.prev_heading.is_none_or(f32::is_finite)
-            && self.agent_heading.iter().all(|h| h.is_none_or(f32::is_finite))
+            && self.prev_heading.is_none_or(V::heading_is_finite)
+            && self.agent_heading.iter().all(|h| h.is_none_or(V::heading_is_finite))
     }
 
     /// Whether the accumulators' sizes fit a run of `n_threat` threat agents in
@@ -91,7 +94,7 @@ impl MetricsTracker {
     }
 
     /// The step's per-group values (several groups only), and the first detections so far.
-    fn observe_groups(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> GroupMetrics {
+    fn observe_groups(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis<V>, sc: &Scenario) -> GroupMetrics {
         let n = sc.threat_groups().len();
         if n < 2 {
             return GroupMetrics::default();
@@ -113,7 +116,7 @@ impl MetricsTracker {
     }
 
     /// Metrics of the state after `step` steps, from its sums and that step's analysis.
-    pub fn observe(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis, sc: &Scenario) -> StepMetrics {
+    pub fn observe(&mut self, step: u32, s: &MetricSums, an: &ThreatAnalysis<V>, sc: &Scenario) -> StepMetrics {
         let m = &sc.metrics;
         let n_def = sc.n_defense();
         let frac = |c: u32| if n_def > 0 { c as f32 / n_def as f32 } else { 0.0 };
@@ -121,17 +124,16 @@ impl MetricsTracker {
         if self.ct.is_none() && lqi > m.ct_threshold {
             self.ct = Some(step);
         }
-        let sym = symmetry(s, sc);
+        let sym = symmetry::<V>(s, sc);
         self.steps += 1;
         self.intrusion_steps += (s.core > 0) as u32;
         let caip = self.intrusion_steps as f32 / self.steps as f32;
         let dsr = (self.steps - self.intrusion_steps) as f32 / self.steps as f32;
-        // TDT: turns of the threat group's mean heading above the threshold.
-        let v = s.threat_sum_vel;
-        if sc.n_threat() > 0 && (v[0] != 0.0 || v[1] != 0.0) {
-            let h = (v[1] as f32).atan2(v[0] as f32);
+        // TDT: turns of the threat group's mean heading above the threshold
+        // (the heading of the summed velocity: the mean's direction).
+        if let Some(h) = V::heading(s.threat_sum_vel).filter(|_| sc.n_threat() > 0) {
             if let Some(prev) = self.prev_heading {
-                if wrap_angle(h - prev).abs() > m.tdt_threshold_deg.to_radians() {
+                if V::turn(prev, h) > m.tdt_threshold_deg.to_radians() {
                     self.tdt += 1;
                     let first = self.turn_steps.map_or(step, |t| t.0);
                     self.turn_steps = Some((first, step));
@@ -166,7 +168,7 @@ impl MetricsTracker {
     }
 }
 
-impl MetricsTracker {
+impl<V: MetricSpace> MetricsTracker<V> {
     /// TDT in the scenario's reading.
     fn tdt_value(&self, sc: &Scenario) -> f32 {
         match sc.metrics.tdt_reading {
@@ -189,7 +191,7 @@ impl MetricsTracker {
     /// Counts the turns of each threat agent's own heading (the `agent_mean_count`
     /// reading), from the velocities of one simulation's agents (`range` of `a`)
     /// after a step; call it before [`MetricsTracker::observe`] of that step.
-    pub fn observe_agents(&mut self, a: &crate::state::Agents, range: std::ops::Range<usize>, sc: &Scenario) {
+    pub fn observe_agents(&mut self, a: &crate::state::Agents<V>, range: std::ops::Range<usize>, sc: &Scenario) {
         let n_def = sc.n_defense();
         let threshold = sc.metrics.tdt_threshold_deg.to_radians();
         self.agent_heading.resize(sc.n_threat(), None);
@@ -202,12 +204,11 @@ impl MetricsTracker {
             else {
                 continue;
             };
-            if v == Vec2::ZERO {
+            let Some(h) = V::agent_heading(v) else {
                 continue;
-            }
-            let h = v.y.atan2(v.x);
+            };
             if let Some(prev) = *slot {
-                self.agent_turns += (wrap_angle(h - prev).abs() > threshold) as u64;
+                self.agent_turns += (V::turn(prev, h) > threshold) as u64;
             }
             *slot = Some(h);
         }

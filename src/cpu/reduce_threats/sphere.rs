@@ -79,10 +79,20 @@ fn sector_edges(m: usize) -> Vec<Vec2> {
 }
 
 impl Sphere {
-    /// Leopardi's EQ partition of the sphere into `n` regions (`n >= 3`).
+    /// Leopardi's EQ partition of the sphere into `n` regions (`n >= 1`):
+    /// for `n >= 3` two polar caps and collars; `n = 2` the two hemispheres
+    /// (the caps alone), `n = 1` the whole sphere (one cap, centred on the
+    /// north pole).
     pub fn new(n: usize) -> Sphere {
         use std::f64::consts::{PI, TAU};
-        assert!(n >= 3, "a partition into caps and at least one collar");
+        assert!(n >= 1, "a partition into at least one region");
+        if n <= 2 {
+            let bands: Vec<Band> = (0..n)
+                .map(|k| Band { first: k, z_lo: (1.0 - 2.0 * (k + 1) as f64 / n as f64) as f32, edges: vec![Vec2::X] })
+                .collect();
+            let centres = (0..n).map(|k| [0.0, 0.0, if k == 0 { 1.0 } else { -1.0 }]).collect();
+            return Sphere { bands, centres };
+        }
         let area = 2.0 * TAU / n as f64;
         // The caps: 2 pi (1 - cos theta_c) = area.
         let theta_c = 2.0 * (1.0 / n as f64).sqrt().asin();
@@ -164,8 +174,12 @@ impl Sphere {
                 u.z < 0.0 && u.z * u.z > z * z * len2
             }
         };
+        // The first band that `u` is not below, by bisection: `below` holds
+        // for a prefix of the bands (their `z_lo` fall from north to south,
+        // and `below(z)` implies `below(z')` for every `z' >= z`, the f32
+        // products being monotone), so this is the first such band in order.
         let last = self.bands.len() - 1;
-        let band = self.bands.iter().position(|b| !below(b.z_lo)).unwrap_or(last);
+        let band = self.bands.partition_point(|b| below(b.z_lo)).min(last);
         let b = &self.bands[band];
         if b.edges.len() == 1 {
             return b.first as u32;
