@@ -342,6 +342,47 @@ mod tests {
     }
 
     #[test]
+    fn every_size_partitions_the_sphere_and_bisection_finds_the_band() {
+        // Every n from 1 (the metrics' partitions of n_k / 4 regions): n
+        // regions in bands of equal area per region (as above), and the band
+        // found by bisection is the first not above the direction, as a scan
+        // finds it.
+        let dirs: Vec<Vec3A> =
+            (0..400).map(|i| dir(0.45 * i as f64 + 0.01, 137.5 * i as f64) * (1.0 + i as f32 * 0.5)).collect();
+        for n in (1..=1200).chain([4093, 25_000]) {
+            let s = Sphere::new(n);
+            assert_eq!(s.len(), n);
+            let mut z_hi = 1.0f32;
+            for b in &s.bands {
+                let per_bin = 2.0 * (z_hi - b.z_lo) as f64 / b.edges.len() as f64;
+                // As above: the band heights are exact to ~6e-8 n relative.
+                assert!((per_bin * n as f64 / 4.0 - 1.0).abs() < 5e-5 + 1.2e-7 * n as f64, "n {n}: {b:?}");
+                z_hi = b.z_lo;
+            }
+            for &u in &dirs {
+                let len2 = u.length_squared();
+                let below = |z: f32| {
+                    if z >= 0.0 {
+                        u.z < 0.0 || u.z * u.z < z * z * len2
+                    } else {
+                        u.z < 0.0 && u.z * u.z > z * z * len2
+                    }
+                };
+                let scan = s.bands.iter().position(|b| !below(b.z_lo)).unwrap_or(s.bands.len() - 1);
+                let b = s.bin(u) as usize;
+                assert!(
+                    (s.bands[scan].first..s.bands[scan].first + s.bands[scan].edges.len()).contains(&b),
+                    "n {n}, {u}"
+                );
+            }
+        }
+        assert_eq!(
+            (Sphere::new(1).bin(-Vec3A::Z), Sphere::new(2).bin(Vec3A::Z), Sphere::new(2).bin(-Vec3A::Z)),
+            (0, 0, 1)
+        );
+    }
+
+    #[test]
     fn every_direction_falls_in_the_bin_whose_centre_is_near() {
         // Over a grid of directions, the bin found holds the direction: its
         // centre is within the bin's diameter (at most ~1.5 of the 10-degree
