@@ -126,15 +126,13 @@ fn psi_angular_on_the_sphere_scores_scatter_spread_and_clump() {
     // (3) Even without the partition's help: a Fibonacci lattice (each point
     // alone in an area 4 pi / n, spacing about half a region's width), whose
     // counts stray from 4 only where the lattice and the region boundaries
-    // cross. Measured with this seedless lattice: 0.83 (n = 4000), far above
-    // the scatter's 0.37; the bound 0.75 leaves room for the lattice's
-    // rounding only.
+    // cross. The lattice has no seed: measured 0.909 (n = 4000), far above
+    // the scatter's 0.37; the bound 0.85 only guards the definition.
     let def: Vec<(u32, Vec3A, bool)> = fibonacci(4000).into_iter().map(|d| (0, d, false)).collect();
     let mut a = state(&mut sc, q, &def, &[]);
     let s = sums3(&mut a, q, &sc);
     let psi = symmetry::<Vec3A>(&s, &sc).angular;
-    println!("fibonacci 4000: Psi_angular {psi}");
-    assert!(psi > 0.75, "Fibonacci lattice: Psi_angular {psi}");
+    assert!(psi > 0.85, "Fibonacci lattice: Psi_angular {psi}");
 
     // (4) A clump: all n agents of a class in one direction. One region holds
     // n, the other M - 1 none: sum = (n - n/M)^2 + (M - 1)(n/M)^2 =
