@@ -18,10 +18,9 @@ use std::path::{Path, PathBuf};
 
 pub use crate::codec::{fnv1a64, Reader, Truncated, Writer};
 use crate::error::{Error, Result};
-use crate::metrics::{MetricsTracker, StepMetrics};
+use crate::metrics::{MetricSpace, MetricsTracker, StepMetrics};
 use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS};
 use crate::scenario::Scenario;
-use crate::cpu::dimension::Model;
 use crate::state::{Agents, Leaders, ThreatLeader};
 use glam::Vec2;
 
@@ -34,7 +33,7 @@ const VERSION: u32 = 3;
 /// the format's bytes as before; 3-D: the same fields with three components
 /// per vector, the space named by the embedded scenario's `dim`).
 #[derive(Clone, Debug, PartialEq)]
-pub struct Checkpoint<V: Model = Vec2> {
+pub struct Checkpoint<V: MetricSpace = Vec2> {
     /// Steps completed.
     pub step: u32,
     /// [`scenario_identity`] of the run's scenario.
@@ -50,7 +49,7 @@ pub struct Checkpoint<V: Model = Vec2> {
     /// Leaders after `step` steps.
     pub leaders: Leaders<V>,
     /// The metric accumulators.
-    pub tracker: MetricsTracker,
+    pub tracker: MetricsTracker<V>,
     /// Every metrics row so far (steps 1..=step).
     pub rows: Vec<StepMetrics>,
     /// Snapshot steps already written.
@@ -85,7 +84,7 @@ pub fn scenario_identity(sc: &Scenario) -> (String, u64) {
     (text, h)
 }
 
-impl<V: Model> Checkpoint<V> {
+impl<V: MetricSpace> Checkpoint<V> {
     /// The file's bytes.
     pub fn encode(&self) -> Vec<u8> {
         let per_agent = crate::state::AgentArray::bytes_per_agent::<V>();
@@ -487,10 +486,10 @@ const FRONTS_SECTION: u32 = 0x4652_4f4e;
 
 /// Reads the checkpoint's threat-group section (several groups only): the
 /// tracker's first detections and each row's per-group values.
-fn decode_groups(
+fn decode_groups<V: MetricSpace>(
     n: usize,
     r: &mut Reader<'_>,
-    tracker: &mut MetricsTracker,
+    tracker: &mut MetricsTracker<V>,
     rows: &mut [StepMetrics],
 ) -> std::result::Result<(), Truncated> {
     if !(2..=MAX_THREAT_GROUPS).contains(&n) {

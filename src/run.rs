@@ -11,12 +11,12 @@ use crate::analysis::ThreatAnalysis;
 use crate::cpu::CpuSim;
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuSim};
-use crate::metrics::{mean_radius_by_class, MetricsTracker, StepMetrics};
+use crate::metrics::{mean_radius_by_class, MetricSpace, MetricsTracker, StepMetrics};
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders, MemberRange};
 use crate::cpu::dimension::Model;
-use glam::Vec3A;
+use glam::{Vec2, Vec3A};
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -69,6 +69,22 @@ pub enum State<'a> {
     Space(&'a Agents<Vec3A>, Leaders<Vec3A>),
 }
 
+impl<'a> State<'a> {
+    /// The agents and leaders, when the state is of the space of `V`.
+    pub fn of<V: Model>(self) -> Option<(&'a Agents<V>, Leaders<V>)> {
+        use std::any::Any;
+        fn cast<'a, V: Model, W: Model>(a: &'a Agents<W>, l: Leaders<W>) -> Option<(&'a Agents<V>, Leaders<V>)> {
+            let a = (a as &dyn Any).downcast_ref::<Agents<V>>()?;
+            let l = *(&l as &dyn Any).downcast_ref::<Leaders<V>>()?;
+            Some((a, l))
+        }
+        match self {
+            State::Plane(a, l) => cast(a, l),
+            State::Space(a, l) => cast(a, l),
+        }
+    }
+}
+
 /// `$body` with `$a` the agents and `$l` the leaders of a [`State`]: the body
 /// is compiled once per dimension, so it may call functions generic over it.
 #[macro_export]
@@ -110,6 +126,16 @@ pub enum AnalysesBuf {
 }
 
 impl AnalysesBuf {
+    /// The analyses, when they are of the space of `V`.
+    pub fn of<V: Model>(&self) -> Option<&[ThreatAnalysis<V>]> {
+        use std::any::Any;
+        let v: &dyn Any = match self {
+            AnalysesBuf::Plane(v) => v,
+            AnalysesBuf::Space(v) => v,
+        };
+        v.downcast_ref::<Vec<ThreatAnalysis<V>>>().map(|v| &v[..])
+    }
+
     /// Default analyses (before the first step) of `k` members in `dim` dimensions.
     pub fn new(dim: u32, k: usize) -> Self {
         match dim {
@@ -257,7 +283,7 @@ impl Engine {
 
     /// Sets a single simulation to a saved state: its agents (in their saved
     /// order), leaders and step index (a resumed run; see [`crate::checkpoint`]).
-    pub fn restore<V: Model>(&mut self, agents: Agents<V>, leaders: Leaders<V>, step: u32) -> Result<()> {
+    pub fn restore<V: MetricSpace>(&mut self, agents: Agents<V>, leaders: Leaders<V>, step: u32) -> Result<()> {
         let (len, n_defense) = by_backend!(self, cpu s => (s.agents.len(), s.agents.n_defense), gpu s => (s.len(), s.n_defense()));
         if agents.len() != len || agents.n_defense != n_defense || V::DIM as u32 != self.dim() {
             return Err(Error::BadOption {
@@ -321,7 +347,7 @@ impl Engine {
 }
 
 /// A CPU simulation of `members` at their initial states: one alone, or an ensemble.
-fn cpu_sim<V: Model>(members: &[Scenario], ensemble: bool) -> CpuSim<V> {
+fn cpu_sim<V: MetricSpace>(members: &[Scenario], ensemble: bool) -> CpuSim<V> {
     if ensemble {
         CpuSim::ensemble(members)
     } else {
@@ -330,7 +356,7 @@ fn cpu_sim<V: Model>(members: &[Scenario], ensemble: bool) -> CpuSim<V> {
 }
 
 /// A single CPU simulation set to a saved state (`state` holds its agents and leaders).
-fn restore_cpu<V: Model>(s: &mut CpuSim<V>, state: Box<dyn std::any::Any>, step: u32) -> Result<()> {
+fn restore_cpu<V: MetricSpace>(s: &mut CpuSim<V>, state: Box<dyn std::any::Any>, step: u32) -> Result<()> {
     if s.members.len() != 1 {
         return Err(Error::BadOption { option: "--resume", message: "an ensemble is not resumed".into() });
     }
@@ -428,7 +454,10 @@ pub fn simulate_members(
     engine: &mut Engine,
     mut observe: impl FnMut(&[StepMetrics], &mut Engine) -> bool,
 ) -> Result<Vec<Summary>> {
-    let out = simulate_members_from(members, engine, Vec::new(), |m, e, _| observe(m, e))?;
+    let out = match engine.dim() {
+        3 => simulate_members_from::<Vec3A>(members, engine, Vec::new(), |m, e, _| observe(m, e))?.without_trackers(),
+        _ => simulate_members_from::<Vec2>(members, engine, Vec::new(), |m, e, _| observe(m, e))?.without_trackers(),
+    };
     match out.error {
         Some(e) => Err(e),
         None => Ok(out.summaries),
@@ -437,13 +466,20 @@ pub fn simulate_members(
 
 /// What [`simulate_members_from`] ends with: a summary per member of the steps
 /// completed, the metric accumulators, and the error that stopped it early, if any.
-pub struct Outcome {
+pub struct Outcome<V: MetricSpace = Vec2> {
     /// Per member, the summary of the steps completed.
     pub summaries: Vec<Summary>,
     /// Per member, the metric accumulators after the last completed step.
-    pub trackers: Vec<MetricsTracker>,
+    pub trackers: Vec<MetricsTracker<V>>,
     /// The error of the step that failed (the summaries hold the steps before it).
     pub error: Option<Error>,
+}
+
+impl<V: MetricSpace> Outcome<V> {
+    /// The outcome without its accumulators (in the plane's type: none are kept).
+    fn without_trackers(self) -> Outcome {
+        Outcome { summaries: self.summaries, trackers: Vec::new(), error: self.error }
+    }
 }
 
 /// An ensemble's members run the same number of steps.
@@ -462,37 +498,33 @@ fn check_same_steps(members: &[Scenario]) -> Result<()> {
 
 /// The per-agent TDT reading: each member's threat headings after a step, from
 /// the agents' velocities (a readback on the GPU).
-fn observe_headings(engine: &mut Engine, trackers: &mut [MetricsTracker], members: &[Scenario]) -> Result<()> {
-    crate::with_state!(engine.state()?, |a, _l| {
-        let mut first = 0;
-        for (t, sc) in trackers.iter_mut().zip(members) {
-            let n = sc.n_defense() + sc.n_threat();
-            t.observe_agents(a, first..first + n, sc);
-            first += n;
-        }
-    });
+fn observe_headings<V: MetricSpace>(
+    engine: &mut Engine,
+    trackers: &mut [MetricsTracker<V>],
+    members: &[Scenario],
+) -> Result<()> {
+    let (a, _) = engine.state()?.of::<V>().expect("the engine's dimension was checked");
+    let mut first = 0;
+    for (t, sc) in trackers.iter_mut().zip(members) {
+        let n = sc.n_defense() + sc.n_threat();
+        t.observe_agents(a, first..first + n, sc);
+        first += n;
+    }
     Ok(())
 }
 
 /// Each member's metrics row after step `step`, from its sums and the step's analyses.
-fn observe_members(
-    trackers: &mut [MetricsTracker],
+fn observe_members<V: MetricSpace>(
+    trackers: &mut [MetricsTracker<V>],
     step: u32,
     sums: &[crate::metrics::MetricSums],
-    analyses: Analyses<'_>,
+    analyses: &AnalysesBuf,
     members: &[Scenario],
     last: &mut [StepMetrics],
 ) {
-    macro_rules! each {
-        ($an:expr) => {
-            for (m, sc) in members.iter().enumerate() {
-                last[m] = trackers[m].observe(step, &sums[m], &$an[m], sc);
-            }
-        };
-    }
-    match analyses {
-        Analyses::Plane(an) => each!(an),
-        Analyses::Space(an) => each!(an),
+    let an = analyses.of::<V>().expect("the engine's dimension was checked");
+    for (m, sc) in members.iter().enumerate() {
+        last[m] = trackers[m].observe(step, &sums[m], &an[m], sc);
     }
 }
 
@@ -500,15 +532,21 @@ fn observe_members(
 /// the members' `steps`, with the metric accumulators `trackers` of the steps
 /// already taken (empty: fresh ones), passing them to `observe` too. A step that
 /// fails ends the loop; the outcome keeps the summaries of the steps before it.
-pub fn simulate_members_from(
+pub fn simulate_members_from<V: MetricSpace>(
     members: &[Scenario],
     engine: &mut Engine,
-    trackers: Vec<MetricsTracker>,
-    mut observe: impl FnMut(&[StepMetrics], &mut Engine, &[MetricsTracker]) -> bool,
-) -> Result<Outcome> {
+    trackers: Vec<MetricsTracker<V>>,
+    mut observe: impl FnMut(&[StepMetrics], &mut Engine, &[MetricsTracker<V>]) -> bool,
+) -> Result<Outcome<V>> {
     let start = Instant::now();
     let k = members.len();
     check_same_steps(members)?;
+    if engine.dim() as usize != V::DIM {
+        return Err(Error::BadOption {
+            option: "dim",
+            message: format!("a {}-D engine stepped with {}-D metrics", engine.dim(), V::DIM),
+        });
+    }
     let mut trackers = if trackers.is_empty() { vec![MetricsTracker::default(); k] } else { trackers };
     let mut last = vec![StepMetrics::default(); k];
     let mut radii = vec![[0.0f32; NUM_CLASSES]; k];
@@ -545,7 +583,7 @@ pub fn simulate_members_from(
             }
         };
         done = step;
-        observe_members(&mut trackers, step, sums, analyses.get(), members, &mut last);
+        observe_members(&mut trackers, step, sums, &analyses, members, &mut last);
         record_radii(sums, &mut radii);
         if !observe(&last, engine, &trackers) {
             break;

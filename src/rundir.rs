@@ -12,7 +12,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::Serialize;
 
 use crate::checkpoint::Checkpoint;
-use crate::cpu::dimension::Model;
+use crate::metrics::MetricSpace;
 use crate::error::{Error, Result};
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::run::{simulate_members_from, BackendChoice, Engine, RunStatus, Summary};
@@ -153,7 +153,10 @@ pub fn run_engine_to_dir(
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     let _lock = prepare_out_dir(&dir, opts.force, &run_plan(sc, opts))?;
-    run_in_dir::<glam::Vec2>(sc, opts, &dir, engine, note, None)
+    match sc.dim {
+        3 => run_in_dir::<glam::Vec3A>(sc, opts, &dir, engine, note, None),
+        _ => run_in_dir::<glam::Vec2>(sc, opts, &dir, engine, note, None),
+    }
 }
 
 /// Continues the run in `opts.out_dir` from its `checkpoint.bin` (already
@@ -164,7 +167,7 @@ pub fn run_engine_to_dir(
 /// digests the checkpoint records (one of the checkpoint's step missing or
 /// changed is written again; one of an earlier step refuses the resume). On the
 /// CPU backend the files are byte-identical to those of the run never interrupted.
-pub fn resume_engine_to_dir<V: Model>(
+pub fn resume_engine_to_dir<V: MetricSpace>(
     sc: &Scenario,
     opts: &RunOptions,
     engine: Engine,
@@ -177,7 +180,7 @@ pub fn resume_engine_to_dir<V: Model>(
 
 /// [`resume_engine_to_dir`] in a directory whose lock the caller took (before
 /// reading its checkpoint, so that no other command changes it meanwhile).
-pub fn resume_locked<V: Model>(
+pub fn resume_locked<V: MetricSpace>(
     sc: &Scenario,
     opts: &RunOptions,
     mut engine: Engine,
@@ -213,7 +216,7 @@ fn progress_bar(sc: &Scenario, from: u32, on: bool) -> crate::progress::Progress
 }
 
 /// The loop of a run in the prepared `dir`, fresh or from a checkpoint.
-fn run_in_dir<V: Model>(
+fn run_in_dir<V: MetricSpace>(
     sc: &Scenario,
     opts: &RunOptions,
     dir: &Path,
@@ -222,7 +225,7 @@ fn run_in_dir<V: Model>(
     ck: Option<Checkpoint<V>>,
 ) -> Result<(RunStatus, Summary)> {
     let mut files = RunFiles::open(sc, opts, dir, &engine, backend_reason, ck.as_ref())?;
-    let trackers: Vec<MetricsTracker> = ck.map(|c| vec![c.tracker]).unwrap_or_default();
+    let trackers: Vec<MetricsTracker<V>> = ck.map(|c| vec![c.tracker]).unwrap_or_default();
     let mut first: Option<Error> = None;
     if engine.step_index() == 0 {
         if let Err(e) = files.snapshot_and_frame(&mut engine) {

@@ -241,7 +241,7 @@ fn resume(
 }
 
 /// [`resume`] of a run in the space of `V` (the scenario's `dim`).
-fn resume_in<V: skinswarm::cpu::dimension::Model>(
+fn resume_in<V: skinswarm::metrics::MetricSpace>(
     sc: &Scenario,
     opts: &RunOptions,
     engine: Engine,

@@ -139,7 +139,7 @@ impl<V: Model> Member<V> {
     }
 }
 
-impl<V: Model> CpuSim<V> {
+impl<V: crate::metrics::MetricSpace> CpuSim<V> {
     /// A simulation at its initial state.
     pub fn new(sc: &Scenario) -> Self {
         Self::from_state(sc, initial_agents(sc), Leaders::initial(sc))

@@ -7,9 +7,8 @@ use std::path::{Path, PathBuf};
 use super::frames::FrameWriter;
 use super::{now_s, Manifest, RunOptions};
 use crate::checkpoint::{binary_identity, scenario_identity, Checkpoint};
-use crate::cpu::dimension::Model;
 use crate::error::{Error, Result};
-use crate::metrics::{MetricsTracker, StepMetrics};
+use crate::metrics::{MetricSpace, MetricsTracker, StepMetrics};
 use crate::output::{rfc3339, snapshot_csv, snapshot_path, write_atomic, MetricsWriter};
 use crate::run::{Engine, RunStatus, Summary};
 use crate::scenario::Scenario;
@@ -38,7 +37,7 @@ fn fault_step() -> Option<u32> {
 }
 
 impl<'a> RunFiles<'a> {
-    pub(super) fn open<V: Model>(
+    pub(super) fn open<V: MetricSpace>(
         sc: &'a Scenario,
         opts: &RunOptions,
         dir: &Path,
@@ -108,7 +107,7 @@ impl<'a> RunFiles<'a> {
     }
 
     /// The snapshot directory, the metrics file (with a resumed run's rows) and the frames.
-    fn open_files<V: Model>(&mut self, opts: &RunOptions, ck: Option<&Checkpoint<V>>) -> Result<()> {
+    fn open_files<V: MetricSpace>(&mut self, opts: &RunOptions, ck: Option<&Checkpoint<V>>) -> Result<()> {
         let dir = self.dir.clone();
         if !self.sc.output.snapshots.is_empty() {
             let s = dir.join("snapshots");
@@ -151,11 +150,11 @@ impl<'a> RunFiles<'a> {
     }
 
     /// Everything a step's row brings: the metrics row, snapshot, frame, checkpoint.
-    pub(super) fn on_step(
+    pub(super) fn on_step<V: MetricSpace>(
         &mut self,
         m: &StepMetrics,
         engine: &mut Engine,
-        tracker: &MetricsTracker,
+        tracker: &MetricsTracker<V>,
         every: u32,
     ) -> Result<()> {
         assert!(self.fault != Some(m.step), "SKINSWARM_FAULT: a panic injected after step {}", m.step);
@@ -169,7 +168,7 @@ impl<'a> RunFiles<'a> {
         Ok(())
     }
 
-    pub(super) fn checkpoint(&mut self, engine: &mut Engine, tracker: &MetricsTracker) -> Result<()> {
+    pub(super) fn checkpoint<V: MetricSpace>(&mut self, engine: &mut Engine, tracker: &MetricsTracker<V>) -> Result<()> {
         let (scenario_toml, scenario_hash) = scenario_identity(self.sc);
         let step = engine.step_index();
         let backend = engine.backend().to_string();
@@ -184,7 +183,8 @@ impl<'a> RunFiles<'a> {
         let (rows, snapshots_written) = (self.rows.clone(), self.manifest.snapshots_written.clone());
         let frames_written = self.frames.as_ref().map_or(0, |f| f.written);
         let wall_time_s = self.wall_before;
-        let bytes = crate::with_state!(engine.state()?, |a, l| Checkpoint {
+        let (a, l) = engine.state()?.of::<V>().expect("the run's tracker is of the engine's dimension");
+        let bytes = Checkpoint {
             step,
             scenario_hash,
             scenario_toml,
@@ -199,7 +199,7 @@ impl<'a> RunFiles<'a> {
             wall_time_s,
             outputs,
         }
-        .encode());
+        .encode();
         write_atomic(&self.dir.join(crate::checkpoint::FILE), &bytes)?;
         self.manifest.files.wrote(crate::checkpoint::FILE, &bytes);
         self.manifest.checkpoint = Some(step);
@@ -316,7 +316,7 @@ impl<'a> RunFiles<'a> {
 
 /// The ledger of a run about to write `outputs`: none written yet, but a
 /// resumed run's snapshots and frames as its checkpoint records them.
-fn resumed_ledger<V: Model>(outputs: Vec<String>, ck: Option<&Checkpoint<V>>) -> crate::ledger::Ledger {
+fn resumed_ledger<V: MetricSpace>(outputs: Vec<String>, ck: Option<&Checkpoint<V>>) -> crate::ledger::Ledger {
     let mut l = crate::ledger::Ledger::planned(outputs);
     for (rel, d) in ck.map(|c| c.outputs.as_slice()).unwrap_or_default() {
         l.0.insert(rel.clone(), Some(d.clone()));

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use super::{frame_name, snapshot_name, RunOptions};
 use crate::checkpoint::Checkpoint;
-use crate::cpu::dimension::Model;
+use crate::metrics::MetricSpace;
 use crate::error::{Error, Result};
 use crate::run::Engine;
 use crate::scenario::Scenario;
@@ -31,7 +31,7 @@ fn problem(path: &Path, digest: &str) -> Option<&'static str> {
 /// of the checkpoint's step from `engine` (restored to it) when they are
 /// missing or changed, and records their new digests in `ck`. Refuses a bad
 /// one of an earlier step. Returns the files rewritten.
-pub(super) fn check_outputs<V: Model>(
+pub(super) fn check_outputs<V: MetricSpace>(
     sc: &Scenario,
     opts: &RunOptions,
     dir: &Path,

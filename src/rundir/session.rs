@@ -18,9 +18,32 @@ use crate::run::{Analyses, AnalysesBuf, BackendChoice, Engine, RunStatus, State,
 use crate::scenario::Scenario;
 use crate::state::{Agents, MemberRange};
 
+/// A member's metric accumulators, in the session's dimension.
+#[derive(Clone, Debug)]
+enum Tracker {
+    Plane(MetricsTracker),
+    Space(MetricsTracker<Vec3A>),
+}
+
+impl Tracker {
+    fn ct(&self) -> Option<u32> {
+        match self {
+            Tracker::Plane(t) => t.ct,
+            Tracker::Space(t) => t.ct,
+        }
+    }
+
+    fn max_rho_perception(&self) -> f32 {
+        match self {
+            Tracker::Plane(t) => t.max_rho_perception,
+            Tracker::Space(t) => t.max_rho_perception,
+        }
+    }
+}
+
 /// One member's record of a session.
 struct Record {
-    tracker: MetricsTracker,
+    tracker: Tracker,
     rows: Vec<StepMetrics>,
     radii: [f32; NUM_CLASSES],
     /// Snapshot CSVs taken at the scenario's snapshot steps: (step, text).
@@ -62,19 +85,23 @@ impl Session {
     }
 
     fn with_engine(members: Vec<Scenario>, mut engine: Engine, note: Option<String>) -> Result<Self> {
+        let dim = engine.dim();
         let sums = engine.metric_sums()?.to_vec();
         let records = members
             .iter()
             .zip(&sums)
             .map(|(sc, s)| Record {
-                tracker: MetricsTracker::default(),
+                tracker: if dim == 3 {
+                    Tracker::Space(MetricsTracker::default())
+                } else {
+                    Tracker::Plane(MetricsTracker::default())
+                },
                 rows: Vec::new(),
                 radii: mean_radius_by_class(s, sc),
                 snapshots: Vec::new(),
             })
             .collect();
         let k = members.len();
-        let dim = engine.dim();
         let mut s = Session {
             members,
             engine,
@@ -176,18 +203,15 @@ impl Session {
         self.analyses = self.engine.step()?.to_buf();
         let step = self.engine.step_index();
         let sums = self.engine.metric_sums()?;
-        macro_rules! observe {
-            ($an:expr) => {
-                for ((r, sc), (s, an)) in self.records.iter_mut().zip(&self.members).zip(sums.iter().zip($an)) {
-                    let m = r.tracker.observe(step, s, an, sc);
-                    r.rows.push(m);
-                    r.radii = mean_radius_by_class(s, sc);
-                }
+        for (m, (r, sc)) in self.records.iter_mut().zip(&self.members).enumerate() {
+            let s = &sums[m];
+            let row = match (&mut r.tracker, self.analyses.get()) {
+                (Tracker::Plane(t), Analyses::Plane(an)) => t.observe(step, s, &an[m], sc),
+                (Tracker::Space(t), Analyses::Space(an)) => t.observe(step, s, &an[m], sc),
+                _ => unreachable!("the trackers and the analyses are of the session's dimension"),
             };
-        }
-        match self.analyses.get() {
-            Analyses::Plane(an) => observe!(an),
-            Analyses::Space(an) => observe!(an),
+            r.rows.push(row);
+            r.radii = mean_radius_by_class(s, sc);
         }
         self.wall_time_s += t.elapsed().as_secs_f64();
         self.take_snapshots()
@@ -244,9 +268,9 @@ impl Session {
             // The steps whose rows were recorded (a failed step has none).
             steps_completed: self.step_index().min(r.rows.len() as u32),
             last: r.rows.last().copied().unwrap_or_default(),
-            ct: r.tracker.ct,
+            ct: r.tracker.ct(),
             mean_radius_by_class: r.radii,
-            max_rho_perception: r.tracker.max_rho_perception,
+            max_rho_perception: r.tracker.max_rho_perception(),
             wall_time_s: self.wall_time_s,
         }
     }
@@ -349,7 +373,7 @@ fn vectors<V: Model>(f: &[f32]) -> Vec<V> {
 }
 
 /// The external force of each member of a CPU simulation, from the rows of all members.
-fn set_cpu_force<V: Model>(s: &mut crate::cpu::CpuSim<V>, ranges: &[MemberRange], force: Option<&[f32]>) {
+fn set_cpu_force<V: crate::metrics::MetricSpace>(s: &mut crate::cpu::CpuSim<V>, ranges: &[MemberRange], force: Option<&[f32]>) {
     let all: Option<Vec<V>> = force.map(vectors);
     for (m, r) in ranges.iter().enumerate() {
         s.set_external_force(m, all.as_ref().map(|f| f[r.start..r.start + r.len].to_vec()));

@@ -79,10 +79,20 @@ fn sector_edges(m: usize) -> Vec<Vec2> {
 }
 
 impl Sphere {
-    /// Leopardi's EQ partition of the sphere into `n` regions (`n >= 3`).
+    /// Leopardi's EQ partition of the sphere into `n` regions (`n >= 1`):
+    /// for `n >= 3` two polar caps and collars; `n = 2` the two hemispheres
+    /// (the caps alone), `n = 1` the whole sphere (one cap, centred on the
+    /// north pole).
     pub fn new(n: usize) -> Sphere {
         use std::f64::consts::{PI, TAU};
-        assert!(n >= 3, "a partition into caps and at least one collar");
+        assert!(n >= 1, "a partition into at least one region");
+        if n <= 2 {
+            let bands: Vec<Band> = (0..n)
+                .map(|k| Band { first: k, z_lo: (1.0 - 2.0 * (k + 1) as f64 / n as f64) as f32, edges: vec![Vec2::X] })
+                .collect();
+            let centres = (0..n).map(|k| [0.0, 0.0, if k == 0 { 1.0 } else { -1.0 }]).collect();
+            return Sphere { bands, centres };
+        }
         let area = 2.0 * TAU / n as f64;
         // The caps: 2 pi (1 - cos theta_c) = area.
         let theta_c = 2.0 * (1.0 / n as f64).sqrt().asin();
@@ -164,8 +174,12 @@ impl Sphere {
                 u.z < 0.0 && u.z * u.z > z * z * len2
             }
         };
+        // The first band that `u` is not below, by bisection: `below` holds
+        // for a prefix of the bands (their `z_lo` fall from north to south,
+        // and `below(z)` implies `below(z')` for every `z' >= z`, the f32
+        // products being monotone), so this is the first such band in order.
         let last = self.bands.len() - 1;
-        let band = self.bands.iter().position(|b| !below(b.z_lo)).unwrap_or(last);
+        let band = self.bands.partition_point(|b| below(b.z_lo)).min(last);
         let b = &self.bands[band];
         if b.edges.len() == 1 {
             return b.first as u32;
@@ -325,6 +339,47 @@ mod tests {
         assert_eq!(s.bin(-Vec3A::Z) as usize, SPHERE_BINS - 1);
         let equator = s.bands.iter().find(|b| b.z_lo <= 0.0).expect("a band down to the equator");
         assert!((33..=39).contains(&equator.edges.len()), "{}", equator.edges.len());
+    }
+
+    #[test]
+    fn every_size_partitions_the_sphere_and_bisection_finds_the_band() {
+        // Every n from 1 (the metrics' partitions of n_k / 4 regions): n
+        // regions in bands of equal area per region (as above), and the band
+        // found by bisection is the first not above the direction, as a scan
+        // finds it.
+        let dirs: Vec<Vec3A> =
+            (0..400).map(|i| dir(0.45 * i as f64 + 0.01, 137.5 * i as f64) * (1.0 + i as f32 * 0.5)).collect();
+        for n in (1..=1200).chain([4093, 25_000]) {
+            let s = Sphere::new(n);
+            assert_eq!(s.len(), n);
+            let mut z_hi = 1.0f32;
+            for b in &s.bands {
+                let per_bin = 2.0 * (z_hi - b.z_lo) as f64 / b.edges.len() as f64;
+                // As above: the band heights are exact to ~6e-8 n relative.
+                assert!((per_bin * n as f64 / 4.0 - 1.0).abs() < 5e-5 + 1.2e-7 * n as f64, "n {n}: {b:?}");
+                z_hi = b.z_lo;
+            }
+            for &u in &dirs {
+                let len2 = u.length_squared();
+                let below = |z: f32| {
+                    if z >= 0.0 {
+                        u.z < 0.0 || u.z * u.z < z * z * len2
+                    } else {
+                        u.z < 0.0 && u.z * u.z > z * z * len2
+                    }
+                };
+                let scan = s.bands.iter().position(|b| !below(b.z_lo)).unwrap_or(s.bands.len() - 1);
+                let b = s.bin(u) as usize;
+                assert!(
+                    (s.bands[scan].first..s.bands[scan].first + s.bands[scan].edges.len()).contains(&b),
+                    "n {n}, {u}"
+                );
+            }
+        }
+        assert_eq!(
+            (Sphere::new(1).bin(-Vec3A::Z), Sphere::new(2).bin(Vec3A::Z), Sphere::new(2).bin(-Vec3A::Z)),
+            (0, 0, 1)
+        );
     }
 
     #[test]
