@@ -42,6 +42,8 @@ pub struct BenchRow {
     /// blocking polls), counted over the warm-up steps, where the profiler
     /// reads no timestamps back; 0 on the CPU, None without warm-up steps.
     pub round_trips_per_step: Option<f64>,
+    /// The scenario's dimension (2 or 3).
+    pub dim: u32,
 }
 
 /// Resident set size of this process in bytes (Linux; 0 elsewhere).
@@ -53,7 +55,7 @@ pub fn rss_bytes() -> u64 {
 }
 
 /// Header of `bench.csv`.
-pub const HEADER: &str = "backend,adapter,n,n_requested,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step";
+pub const HEADER: &str = "backend,adapter,n,n_requested,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step,dim";
 
 /// Header of `passes.csv`: milliseconds per step of each pass, one row per
 /// (measurement, pass), in the order the passes ran.
@@ -64,7 +66,7 @@ impl BenchRow {
     /// trips are empty where they were not counted.
     pub fn csv(&self) -> String {
         format!(
-            "{},\"{}\",{},{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{}",
+            "{},\"{}\",{},{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{},{}",
             self.backend,
             self.adapter,
             self.n,
@@ -77,7 +79,8 @@ impl BenchRow {
             self.gpu_bytes_per_agent,
             1e3 / self.steps_per_s,
             self.reps,
-            self.round_trips_per_step.map_or(String::new(), |t| format!("{t:.2}"))
+            self.round_trips_per_step.map_or(String::new(), |t| format!("{t:.2}")),
+            self.dim
         )
     }
 
@@ -238,6 +241,7 @@ pub fn measure_once(
         pass_ms,
         reps: 1,
         round_trips_per_step,
+        dim: sc.dim,
     }))
 }
 

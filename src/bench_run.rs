@@ -130,7 +130,7 @@ fn name_of(b: BackendChoice) -> &'static str {
 fn print_row(bar: &crate::progress::Progress, r: &crate::bench::BenchRow) {
     bar.suspend(|| {
         println!(
-            "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10}",
+            "{:<4} {:<34} {:>9} {:>6} {:>10.2} {:>13.3e} {:>10.1} {:>10.1} {:>5} {:>10} {:>3}",
             r.backend,
             r.adapter,
             r.n,
@@ -140,7 +140,8 @@ fn print_row(bar: &crate::progress::Progress, r: &crate::bench::BenchRow) {
             r.host_bytes_per_agent,
             r.gpu_bytes_per_agent,
             r.reps,
-            r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}"))
+            r.round_trips_per_step.map_or("-".to_string(), |t| format!("{t:.2}")),
+            format!("{}d", r.dim)
         )
     });
     if !r.pass_ms.is_empty() {
@@ -178,8 +179,8 @@ pub fn run_all(
     rounding_notes(inputs);
     let mut rows = Vec::new();
     println!(
-        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5} {:>10}",
-        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps", "trips/step"
+        "{:<4} {:<34} {:>9} {:>6} {:>10} {:>13} {:>10} {:>10} {:>5} {:>10} {:>3}",
+        "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps", "trips/step", "dim"
     );
     let extra = sweep.map_or(0, |_| backends.len());
     let bar = crate::progress::Progress::new((backends.len() * sizes.len() + extra) as u64, "measurements", "bench");
