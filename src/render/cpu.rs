@@ -34,7 +34,8 @@ pub fn fill_triangle(pm: &mut PixmapMut, t: [Vec2; 3], color: [u8; 4]) {
     }
 }
 
-fn stroke_circle(pm: &mut PixmapMut, c: &Circle) {
+/// Strokes a circle (pixel coordinates).
+pub fn stroke_circle(pm: &mut PixmapMut, c: &Circle) {
     if let Some(path) = PathBuilder::from_circle(c.center.x, c.center.y, c.radius) {
         let stroke = Stroke { width: c.thickness, ..Stroke::default() };
         pm.stroke_path(&path, &paint(c.color), &stroke, Transform::identity(), None);

@@ -12,8 +12,13 @@
 
 pub mod camera;
 pub mod cpu;
+pub mod cpu3;
+pub mod dim;
 pub mod overlay;
+pub mod points;
+pub mod scene3;
 pub mod text;
+pub mod view3;
 
 use std::path::Path;
 
@@ -25,7 +30,9 @@ use glam::Vec2;
 
 pub use crate::params::RenderParams;
 pub use camera::{Bounds, Camera, Inset};
+pub use dim::Drawn;
 pub use overlay::overlay;
+pub use view3::{Bounds3, Camera3, View3, ViewKind};
 
 /// RGBA colours (0..=255) of the picture.
 pub mod palette {
@@ -59,6 +66,9 @@ pub mod palette {
     pub const LINK: [u8; 4] = [200, 200, 200, 255];
     /// Target rings.
     pub const RING: [u8; 4] = [225, 225, 225, 255];
+    /// Target shells' outlines in a 3-D frame (darker than the rings: agents
+    /// fill the disc inside each, so the outline must read over them).
+    pub const SHELL: [u8; 4] = [170, 170, 170, 255];
     /// Defense leader circle.
     pub const DEFENSE_LEADER: [u8; 4] = [200, 0, 0, 255];
     /// Threat leader circle by group: each a darker shade of its group's colour.
@@ -165,12 +175,19 @@ pub fn ring_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circl
 
 /// The two leaders' circles, drawn last.
 pub fn leader_circles(sc: &Scenario, cam: &Camera, leaders: &Leaders) -> Vec<Circle> {
-    let circle =
-        |p, color| Circle { center: cam.to_px(p), radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
-    let mut v = vec![circle(leaders.q_d, palette::DEFENSE_LEADER)];
-    for (g, (l, t)) in leaders.threats().iter().zip(sc.threat_groups()).enumerate() {
+    let threats: Vec<Vec2> = leaders.threats().iter().map(|l| cam.to_px(l.q)).collect();
+    leader_circles_at(sc, cam.to_px(leaders.q_d), &threats)
+}
+
+/// The leaders' circles with the defense leader at pixel `q_d` and each used
+/// threat group's leader at `threats[g]` (pixels): the defense leader's, then
+/// those of the groups that have agents.
+pub fn leader_circles_at(sc: &Scenario, q_d: Vec2, threats: &[Vec2]) -> Vec<Circle> {
+    let circle = |center, color| Circle { center, radius: LEADER_RADIUS_PX, thickness: LEADER_STROKE_PX, color };
+    let mut v = vec![circle(q_d, palette::DEFENSE_LEADER)];
+    for (g, (&q, t)) in threats.iter().zip(sc.threat_groups()).enumerate() {
         if t.count > 0 {
-            v.push(circle(l.q, palette::THREAT_LEADERS[g.min(MAX_THREAT_GROUPS - 1)]));
+            v.push(circle(q, palette::THREAT_LEADERS[g.min(MAX_THREAT_GROUPS - 1)]));
         }
     }
     v
