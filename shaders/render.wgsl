@@ -1,16 +1,23 @@
-// render.wgsl: the frame drawn straight from the simulation's storage buffers,
-// twin of src/render/cpu.rs (same order and geometry). Draws, in order:
-// target rings (vs_circle), links (vs_link), agents with their barrier
-// outline (vs_agent; threats in their group's shade, outlines in their
-// cluster's), leaders (vs_circle). Pictures are planar: positions and
-// velocities stay vec2 here (the renderer composes in 2-D only).
+// render.wgsl: a frame (or one view of a 3-D frame) drawn from the agents'
+// storage buffers, twin of src/render/cpu.rs (planar) and src/render/cpu3.rs
+// (a 3-D view): same order and geometry. Draws, in order: the circles under
+// the agents (target rings; in 3-D the shells' outlines and the waypoints,
+// vs_circle), links (planar frames, vs_link) or path segments (3-D views,
+// vs_segment), agents with their barrier outline (vs_agent; threats in their
+// group's shade, outlines in their cluster's; in 3-D instance k draws agent
+// order[k], back to front, shaded and sized by depth), leaders (vs_circle).
+// Positions are vecN: a view sees the plane of two of their components
+// (V.axis_u, V.axis_v; x and y in a planar frame, which is then the same
+// arithmetic as before) and, with V.cue, the depth along a third.
 
-var<storage, read> pos: array<vec2<f32>>;
-var<storage, read> vel: array<vec2<f32>>;
+var<storage, read> pos: array<vecN>;
+var<storage, read> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
 var<storage, read> barrier_bits: array<u32>;
 var<storage, read> circles: array<Circle>;
+var<storage, read> segments: array<Segment>;
+var<storage, read> order: array<u32>;
 var<uniform> V: View;
 
 struct Out {
@@ -19,8 +26,13 @@ struct Out {
     @location(1) @interpolate(flat) circle: u32,
 }
 
-fn to_px(p: vec2<f32>) -> vec2<f32> {
-    let d = (p - V.center) * V.scale;
+// The point's coordinates in the view's plane.
+fn plane(p: vecN) -> vec2<f32> {
+    return vec2<f32>(p[V.axis_u], p[V.axis_v]);
+}
+
+fn to_px(p: vecN) -> vec2<f32> {
+    let d = (plane(p) - V.center) * V.scale;
     return vec2<f32>(V.viewport.x * 0.5 + d.x, V.viewport.y * 0.5 - d.y);
 }
 
@@ -47,16 +59,38 @@ fn triangle_corner(c: vec2<f32>, w: vec2<f32>, s: f32, v: u32) -> vec2<f32> {
     return c - dir * (0.6 * s) - perp * (0.55 * s);
 }
 
+// The depth cue of a point: (shade, size), linear in its nearness between
+// the far (V.shade_far, V.size_far) and the near face (1, 1) of the view's
+// box (render::view3::depth_cue); (1, 1) without the cue.
+fn depth_cue(p: vecN) -> vec2<f32> {
+    if (V.cue == 0u) {
+        return vec2<f32>(1.0, 1.0);
+    }
+    let span = V.depth_near - V.depth_far;
+    var t = 1.0;
+    if (span > 0.0) {
+        t = clamp((V.depth_sign * p[V.axis_d] - V.depth_far) / span, 0.0, 1.0);
+    }
+    return vec2<f32>(V.shade_far + (1.0 - V.shade_far) * t, V.size_far + (1.0 - V.size_far) * t);
+}
+
 @vertex
-fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> Out {
+fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) inst: u32) -> Out {
     var o: Out;
     o.circle = 0u;
-    let defense = i < P.n_defense;
+    var i = inst;
+    if (V.sorted != 0u) {
+        i = order[inst];
+    }
+    let defense = i < V.n_defense;
+    let cue = depth_cue(pos[i]);
     var s = V.size_px;
     if (!defense) {
         s = s * V.threat_size;
     }
+    s = s * cue.y;
     let c = to_px(pos[i]);
+    let w = plane(vel[i]);
     if (vi < 3u) {
         // The barrier outline, behind the agent.
         if (!defense || barrier_bits[i] == 0u) {
@@ -64,12 +98,12 @@ fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> 
             o.color = vec4<f32>(0.0);
             return o;
         }
-        o.clip = px_to_clip(triangle_corner(c, vel[i], s * V.outline_scale, vi));
+        o.clip = px_to_clip(triangle_corner(c, w, s * V.outline_scale, vi));
         // Clusters past the last shade take it (render::barrier_outline clamps alike).
         o.color = V.barrier[min(barrier_bits[i] - 1u, MAX_CLUSTERS - 1u)];
         return o;
     }
-    o.clip = px_to_clip(triangle_corner(c, vel[i], s, vi - 3u));
+    o.clip = px_to_clip(triangle_corner(c, w, s, vi - 3u));
     if (defense) {
         let k = agent_class[i];
         if (alert[i] != 0u) {
@@ -80,6 +114,21 @@ fn vs_agent(@builtin(vertex_index) vi: u32, @builtin(instance_index) i: u32) -> 
     } else {
         // The group's shade; past the last group the last (render::threat_color clamps alike).
         o.color = V.threat[min(agent_class[i] - THREAT_CLASS, MAX_THREAT_GROUPS - 1u)];
+    }
+    o.color = vec4<f32>(o.color.rgb * cue.x, o.color.a);
+    return o;
+}
+
+@vertex
+fn vs_segment(@builtin(vertex_index) vi: u32, @builtin(instance_index) k: u32) -> Out {
+    var o: Out;
+    o.circle = 0u;
+    let seg = segments[k];
+    o.color = seg.color;
+    if (vi == 0u) {
+        o.clip = px_to_clip(seg.a);
+    } else {
+        o.clip = px_to_clip(seg.b);
     }
     return o;
 }

@@ -16,7 +16,7 @@ use skinswarm::gpu::shader::{compose_in, Dim, Members};
 mod common;
 
 /// The modules that are the same text in both dimensions.
-const DIMENSION_FREE: &[&str] = &["build_grid", "contact", "detect", "integrate", "propagate", "sort"];
+const DIMENSION_FREE: &[&str] = &["build_grid", "contact", "detect", "integrate", "propagate", "render", "sort"];
 
 /// The modules that compose in 2-D only this issue, and why.
 const PLANAR: &[(&str, &str)] = &[
@@ -27,7 +27,6 @@ const PLANAR: &[(&str, &str)] = &[
     ("select_barrier", "the alignment r_hat . d with the fronts' planar directions from Step"),
     ("reduce_threats", "azimuth bins; the trees sum positions and (d, d^2) pairs alike as vec2"),
     ("metrics", "the sums pack position and velocity in one vec4; keys sort by azimuth"),
-    ("render", "pictures are planar"),
 ];
 
 /// The source of `shaders/<name>.wgsl` as the GPU composes it (sort with the

@@ -16,6 +16,9 @@ use skinswarm::render::cpu3::{overlay3, render_cpu_3d, render_cpu_3d_with_paths,
 use skinswarm::render::view3::{depth_cue, layout3, SHADE_FAR};
 use skinswarm::render::{agent_triangle, palette, Bounds3, Camera3, Drawn, Frame, ViewKind};
 use skinswarm::state::{Agents, Leaders, ThreatLeader};
+use skinswarm::gpu::render::GpuFrames3;
+use skinswarm::gpu::GpuContext;
+use skinswarm::render::{difference_image, frame_difference};
 use skinswarm::Scenario;
 
 fn scenario(name: &str) -> Scenario {
@@ -263,4 +266,41 @@ fn a_synthetic_layering_and_a_cap_are_written_as_pictures() {
         assert!(outline > 50, "{:?}: {outline} outline pixels", v.kind);
     }
     let _ = (Bounds3::EMPTY, layout3(&sc, 10, 10), Camera3::fit);
+}
+
+#[test]
+fn gpu_and_cpu_3d_frames_agree() {
+    let ctx = match GpuContext::new() {
+        Ok(c) => c,
+        Err(e) => {
+            assert!(std::env::var_os("CI").is_none(), "CI is set but no GPU adapter: {e}");
+            eprintln!("\n*** SKIPPED: no GPU adapter ({e}) ***\n");
+            return;
+        }
+    };
+    let mut gpu = GpuFrames3::new(ctx);
+    let (sc, agents, l) = layering();
+    let (sc_cap, cap_agents, cap_l, paths) = cap();
+    let cases = [("layering_3d", &sc, &agents, &l, vec![]), ("cap_3d", &sc_cap, &cap_agents, &cap_l, paths)];
+    for (name, sc, agents, l, paths) in cases {
+        let (w, h) = (900, 420);
+        let cam = <Vec3A as Drawn>::camera(sc, l, &agents.pos, None, w, h);
+        let c = render_cpu_3d_with_paths(sc, agents, l, &cam, &paths);
+        let g = gpu.render_with_paths(sc, agents, l, &cam, &paths).unwrap_or_else(|e| panic!("{e}"));
+        let (mean, far) = frame_difference(&g, &c);
+        eprintln!("{name}: gpu vs cpu 3-D frame: mean {mean:.4}/255, far {:.4} %", far * 100.0);
+        // The planar test's bounds (tests/render.rs): the rasterisers differ only
+        // along edges (coverage at pixel centres, and the depth cue's shade
+        // rounded once on each side, at most 1/255 on a channel); one agent drawn
+        // wrong costs ~60 pixels (0.02 %), a wrong order, shade or view far more.
+        if mean > 1.0 || far > 0.005 {
+            let dir = picture_dir();
+            g.write_png(&dir.join(format!("{name}_gpu.png"))).unwrap();
+            c.write_png(&dir.join(format!("{name}_cpu.png"))).unwrap();
+            difference_image(&g, &c).write_png(&dir.join(format!("{name}_diff.png"))).unwrap();
+            panic!("{name}: renderers differ: mean {mean:.3}/255, far {:.3} %; images in {}", far * 100.0, dir.display());
+        }
+        let drawn = c.rgba.chunks_exact(4).filter(|p| *p != palette::BACKGROUND).count() as f64 / (w * h) as f64;
+        assert!(drawn > 0.02, "{name}: only {drawn} of the frame drawn");
+    }
 }

@@ -1,20 +1,27 @@
-//! The GPU's frame drawing: render pipelines that read the simulation's
-//! storage buffers directly (no agent readback), drawn into an RGBA8 texture
-//! that is read back with its row padding removed. The simulation owns its
-//! [`GpuRenderer`] (it binds the simulation's buffers); what a frame shows
-//! (the camera, the palette, the rings) is decided above, in
+//! The GPU's frame drawing: render pipelines that read the agents' storage
+//! buffers directly (a simulation's, bound by name, or a state uploaded for
+//! the purpose), drawn into an RGBA8 texture that is read back with its row
+//! padding removed. The module composes in the agents' dimension (`pos` is
+//! `array<vecN>`); a planar frame draws links from the simulation's grid, a
+//! view of a 3-D frame draws path segments instead and its agents in the
+//! order of an index buffer (back to front). What a frame shows (the camera,
+//! the palette, the rings, the order) is decided above, in
 //! [`crate::gpu::render`], which hands this module plain values.
 
 use crate::error::{Error, Result};
-use crate::gpu::bind::{reflected_module, resolve, unbound};
-use crate::gpu::buffers::Buffers;
+use crate::gpu::bind::{resolve, unbound};
 use crate::gpu::context::{Bind, GpuContext, Members};
 use crate::gpu::reflect::Reflection;
-pub use crate::gpu::types::{GpuCircle, GpuView};
+use crate::gpu::shader::{compose_in, Dim};
+pub use crate::gpu::types::{GpuCircle, GpuSegment, GpuView};
 use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES};
 
-/// Most circles a frame draws: the rings, the defense leader and every threat group's leader.
-const MAX_CIRCLES: usize = NUM_CLASSES + 1 + MAX_THREAT_GROUPS;
+/// Most waypoint circles (and path segments) a view draws: the paths past
+/// that many points are cut (`render::scene3` cuts them alike).
+pub const MAX_PATH_POINTS: usize = 64;
+/// Most circles a frame draws: the rings, the waypoints, the defense leader
+/// and every threat group's leader.
+const MAX_CIRCLES: usize = NUM_CLASSES + MAX_PATH_POINTS + 1 + MAX_THREAT_GROUPS;
 /// Texture format of frames (not sRGB: bytes are written as given, like the CPU renderer).
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
@@ -28,19 +35,25 @@ struct Target {
     buf: wgpu::Buffer,
 }
 
-/// Pipelines and per-size target of the renderer.
+/// Pipelines and per-size targets of the renderer.
 pub struct GpuRenderer {
     agents: wgpu::RenderPipeline,
-    links: wgpu::RenderPipeline,
+    links: Option<wgpu::RenderPipeline>,
+    segments: wgpu::RenderPipeline,
     circles: wgpu::RenderPipeline,
     group: wgpu::BindGroup,
     view: wgpu::Buffer,
     circle_buf: wgpu::Buffer,
-    target: Option<Target>,
+    segment_buf: wgpu::Buffer,
+    order_buf: wgpu::Buffer,
+    /// The last sizes drawn (a 3-D frame's two views may differ in width).
+    targets: Vec<Target>,
 }
 
-/// The entry points of `shaders/render.wgsl` (vertex, then fragment).
-const ENTRIES: [&str; 5] = ["vs_agent", "vs_link", "vs_circle", "fs_flat", "fs_circle"];
+/// The entry points of `shaders/render.wgsl` (vertex, then fragment) a frame without links uses.
+const ENTRIES: [&str; 5] = ["vs_agent", "vs_segment", "vs_circle", "fs_flat", "fs_circle"];
+/// The links' entry point (it reads the simulation's grid).
+const LINKS: &str = "vs_link";
 
 /// The bind group layout of `layout` (binding, access, reflected from the
 /// shader), seen by the vertex and fragment stages.
@@ -64,22 +77,34 @@ fn bind_group_layout(dev: &wgpu::Device, layout: &[(u32, Bind)]) -> wgpu::BindGr
     dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("render"), entries: &entries })
 }
 
+/// The renderer's own buffers, bound by name.
+struct Own<'a> {
+    circles: &'a wgpu::Buffer,
+    segments: &'a wgpu::Buffer,
+    order: &'a wgpu::Buffer,
+    view: &'a wgpu::Buffer,
+}
+
 /// The render's bind group layout and group: every variable the entry points
-/// reach, bound by name to `circles`, `V` (`view`) or the simulation's buffers.
-fn bind_group(
+/// `entries` reach, bound by name to the renderer's own buffers or those `agents` names.
+fn bind_group<'a: 'o, 'o>(
     ctx: &GpuContext,
-    buf: &Buffers,
+    agents: &dyn Fn(&str) -> Option<&'a wgpu::Buffer>,
     refl: &Reflection,
-    circles: &wgpu::Buffer,
-    view: &wgpu::Buffer,
+    entries: &[&str],
+    own: Own<'o>,
 ) -> Result<(wgpu::BindGroupLayout, wgpu::BindGroup)> {
-    let lookup = |var: &str| match var {
-        "circles" => Some(circles),
-        "V" => Some(view),
-        v => buf.by_wgsl(v),
+    let lookup = |var: &str| -> Option<&'o wgpu::Buffer> {
+        match var {
+        "circles" => Some(own.circles),
+        "segments" => Some(own.segments),
+        "order" => Some(own.order),
+        "V" => Some(own.view),
+        v => agents(v),
+        }
     };
-    let (layout, bufs) = resolve(&refl.bindings(&ENTRIES)?, lookup)
-        .map_err(|var| unbound("render", &var, "the renderer or the simulation"))?;
+    let (layout, bufs) = resolve(&refl.bindings(entries)?, lookup)
+        .map_err(|var| unbound("render", &var, "the renderer or the agents' buffers"))?;
     let dev = &ctx.device;
     let bgl = bind_group_layout(dev, &layout);
     let entries: Vec<wgpu::BindGroupEntry> = layout
@@ -127,26 +152,70 @@ fn pipeline(
     })
 }
 
+/// A storage buffer the renderer writes each frame.
+fn frame_buffer(dev: &wgpu::Device, label: &str, bytes: usize) -> wgpu::Buffer {
+    dev.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: bytes.max(16).next_multiple_of(16) as u64,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+/// `shaders/render.wgsl` composed in `dim` (with the grid, for the links)
+/// and compiled, with its reflection.
+fn render_module(ctx: &GpuContext, dim: Dim, mode: Members) -> Result<(wgpu::ShaderModule, Reflection)> {
+    let full = compose_in(dim, include_str!("../../shaders/render.wgsl"), true, mode);
+    let refl = Reflection::new("render", &full)?;
+    let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let module = ctx
+        .device
+        .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("render"), source: wgpu::ShaderSource::Wgsl(full.into()) });
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(Error::ShaderValidation { pass: "render".into(), adapter: ctx.summary.name.clone(), message: e.to_string() });
+    }
+    Ok((module, refl))
+}
+
+/// What a renderer binds and draws.
+pub(crate) struct RendererSpec<'a> {
+    /// The agents' buffers by WGSL name (`pos`, `vel`, `agent_class`, ...;
+    /// with `links`, the grid and `P` too).
+    pub agents: &'a dyn Fn(&str) -> Option<&'a wgpu::Buffer>,
+    /// The dimension the agents' vectors are laid out in.
+    pub dim: Dim,
+    /// How the simulation's constants are bound.
+    pub mode: Members,
+    /// Members of the simulation (frames are drawn of one only).
+    pub members: usize,
+    /// Agents (the length of the draw order).
+    pub n_agents: usize,
+    /// Whether frames draw links (planar frames: from the simulation's grid).
+    pub links: bool,
+}
+
 impl GpuRenderer {
-    /// The renderer of the simulation whose buffers are `buf` (`members` of them, bound as `mode`).
-    pub(crate) fn new(ctx: &GpuContext, buf: &Buffers, mode: Members, members: usize) -> Result<Self> {
+    /// The renderer of the agents `spec` names.
+    pub(crate) fn new(ctx: &GpuContext, spec: &RendererSpec<'_>) -> Result<Self> {
         let dev = &ctx.device;
-        if members > 1 {
+        if spec.members > 1 {
             return Err(crate::Error::BadOption {
                 option: "render",
                 message: "frames are drawn of single simulations, not of ensembles".into(),
             });
         }
-        let (module, refl) = reflected_module(ctx, "render", include_str!("../../shaders/render.wgsl"), true, mode)?;
+        let (module, refl) = render_module(ctx, spec.dim, spec.mode)?;
         let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
         let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
-        let circle_buf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("circles"),
-            size: (MAX_CIRCLES * std::mem::size_of::<GpuCircle>()) as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let (layout, group) = bind_group(ctx, buf, &refl, &circle_buf, &view)?;
+        let circle_buf = frame_buffer(dev, "circles", MAX_CIRCLES * std::mem::size_of::<GpuCircle>());
+        let segment_buf = frame_buffer(dev, "segments", MAX_PATH_POINTS * std::mem::size_of::<GpuSegment>());
+        let order_buf = frame_buffer(dev, "draw order", 4 * spec.n_agents);
+        let mut entries = ENTRIES.to_vec();
+        if spec.links {
+            entries.push(LINKS);
+        }
+        let own = Own { circles: &circle_buf, segments: &segment_buf, order: &order_buf, view: &view };
+        let (layout, group) = bind_group(ctx, spec.agents, &refl, &entries, own)?;
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("render"),
             bind_group_layouts: &[Some(&layout)],
@@ -154,7 +223,8 @@ impl GpuRenderer {
         });
         use wgpu::PrimitiveTopology::{LineList, TriangleList};
         let agents = pipeline(dev, &module, &pl, ("vs_agent", "fs_flat"), TriangleList);
-        let links = pipeline(dev, &module, &pl, ("vs_link", "fs_flat"), LineList);
+        let links = spec.links.then(|| pipeline(dev, &module, &pl, (LINKS, "fs_flat"), LineList));
+        let segments = pipeline(dev, &module, &pl, ("vs_segment", "fs_flat"), LineList);
         let circles = pipeline(dev, &module, &pl, ("vs_circle", "fs_circle"), TriangleList);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::ShaderValidation {
@@ -163,12 +233,26 @@ impl GpuRenderer {
                 message: e.to_string(),
             });
         }
-        Ok(GpuRenderer { agents, links, circles, group, view, circle_buf, target: None })
+        Ok(GpuRenderer {
+            agents,
+            links,
+            segments,
+            circles,
+            group,
+            view,
+            circle_buf,
+            segment_buf,
+            order_buf,
+            targets: Vec::new(),
+        })
     }
 
-    /// The target for `width` x `height` frames, made when the size changes.
-    fn target(&mut self, dev: &wgpu::Device, width: u32, height: u32) -> &Target {
-        if self.target.as_ref().is_none_or(|t| (t.width, t.height) != (width, height)) {
+    /// The target for `width` x `height` frames (the last two sizes are kept).
+    fn target(&mut self, dev: &wgpu::Device, width: u32, height: u32) -> usize {
+        if let Some(k) = self.targets.iter().position(|t| (t.width, t.height) == (width, height)) {
+            return k;
+        }
+        {
             let padded = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
             let tex = dev.create_texture(&wgpu::TextureDescriptor {
                 label: Some("frame"),
@@ -186,9 +270,12 @@ impl GpuRenderer {
                 usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            self.target = Some(Target { width, height, padded, tex, buf });
+            if self.targets.len() >= 2 {
+                self.targets.remove(0);
+            }
+            self.targets.push(Target { width, height, padded, tex, buf });
         }
-        self.target.as_ref().expect("target made above")
+        self.targets.len() - 1
     }
 }
 
@@ -200,6 +287,8 @@ pub(crate) struct Draws {
     pub circles: u32,
     /// Link instances (`n_defense * max_links`; 0 without links).
     pub links: u32,
+    /// Path segments (3-D views).
+    pub segments: u32,
     /// Agents.
     pub agents: u32,
     /// The background colour (RGBA in 0..=1).
@@ -230,9 +319,13 @@ fn encode_draws(enc: &mut wgpu::CommandEncoder, r: &GpuRenderer, tv: &wgpu::Text
         rp.set_pipeline(&r.circles);
         rp.draw(0..6, 0..d.rings);
     }
-    if d.links > 0 {
-        rp.set_pipeline(&r.links);
+    if let (Some(links), true) = (&r.links, d.links > 0) {
+        rp.set_pipeline(links);
         rp.draw(0..2, 0..d.links);
+    }
+    if d.segments > 0 {
+        rp.set_pipeline(&r.segments);
+        rp.draw(0..2, 0..d.segments);
     }
     if d.agents > 0 {
         rp.set_pipeline(&r.agents);
@@ -244,21 +337,32 @@ fn encode_draws(enc: &mut wgpu::CommandEncoder, r: &GpuRenderer, tv: &wgpu::Text
 
 impl GpuRenderer {
     /// Draws a `width` x `height` frame seen through `view`, with `circles`
-    /// (the rings, then the leaders) and the instances `draws`; returns its
-    /// RGBA bytes, row after row.
+    /// (the rings, then the leaders), `segments`, the agents in `order` (when
+    /// the view says `sorted`) and the instances `draws`; returns its RGBA
+    /// bytes, row after row.
     pub(crate) fn draw(
         &mut self,
         ctx: &GpuContext,
         view: &GpuView,
-        circles: &[GpuCircle],
+        (circles, segments, order): (&[GpuCircle], &[GpuSegment], &[u32]),
         draws: &Draws,
         (width, height): (u32, u32),
     ) -> Result<Vec<u8>> {
         let r = self;
+        let (circles, segments) = (&circles[..circles.len().min(MAX_CIRCLES)], &segments[..segments.len().min(MAX_PATH_POINTS)]);
         ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(view));
         ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(circles));
-        r.target(&ctx.device, width, height);
-        let (r, t) = (&*r, r.target.as_ref().expect("target made above"));
+        if !segments.is_empty() {
+            ctx.queue.write_buffer(&r.segment_buf, 0, bytemuck::cast_slice(segments));
+        }
+        if !order.is_empty() {
+            if (order.len() * 4) as u64 > r.order_buf.size() {
+                return Err(Error::Internal { message: format!("a draw order of {} agents for a renderer made for fewer", order.len()) });
+            }
+            ctx.queue.write_buffer(&r.order_buf, 0, bytemuck::cast_slice(order));
+        }
+        let k = r.target(&ctx.device, width, height);
+        let (r, t) = (&*r, &r.targets[k]);
         let tv = t.tex.create_view(&Default::default());
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         encode_draws(&mut enc, r, &tv, draws);

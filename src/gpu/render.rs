@@ -1,16 +1,21 @@
 //! The off-screen wgpu renderer of the GPU backend: what a frame shows (the
 //! camera's view, the palette, the rings and leaders) handed to the
 //! simulation's drawing ([`crate::gpu::draw`]). The twin of
-//! [`crate::render::cpu::render_cpu`].
+//! [`crate::render::cpu::render_cpu`]; for 3-D frames ([`GpuFrames3`]) of
+//! [`crate::render::cpu3::render_cpu_3d`].
 
 use crate::error::Result;
-use crate::gpu::draw::{Draws, GpuRenderer};
-pub use crate::gpu::draw::{GpuCircle, GpuView};
+use crate::gpu::draw::{Draws, GpuRenderer, RendererSpec};
+pub use crate::gpu::draw::{GpuCircle, GpuSegment, GpuView};
+use crate::gpu::shader::Dim;
 use crate::gpu::sim::GpuSim;
 use crate::render::{leader_circles, palette, ring_circles, Camera, Circle, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
 use crate::scenario::Scenario;
 
-fn unorm(c: [u8; 4]) -> [f32; 4] {
+mod frames3;
+pub use frames3::GpuFrames3;
+
+pub(crate) fn unorm(c: [u8; 4]) -> [f32; 4] {
     c.map(|x| x as f32 / 255.0)
 }
 
@@ -26,9 +31,21 @@ impl From<&Circle> for GpuCircle {
     }
 }
 
-/// The WGSL `View` of a frame of `sc` seen by `cam`.
-fn view_of(sc: &Scenario, cam: &Camera) -> GpuView {
+/// The WGSL `View` of a planar frame of `sc` seen by `cam` (`n_defense`
+/// defense agents; the plane x-y, no depth cue, agents in id order).
+pub(crate) fn view_of(sc: &Scenario, cam: &Camera, n_defense: usize) -> GpuView {
     GpuView {
+        n_defense: n_defense as u32,
+        axis_u: 0,
+        axis_v: 1,
+        axis_d: 0,
+        depth_sign: 1.0,
+        depth_far: 0.0,
+        depth_near: 0.0,
+        shade_far: 1.0,
+        size_far: 1.0,
+        cue: 0,
+        sorted: 0,
         center: cam.center.into(),
         scale: cam.scale,
         size_px: sc.render.agent_size_px,
@@ -49,14 +66,24 @@ impl GpuSim {
     /// Renders the current state seen by `cam` (without the overlay) from the GPU buffers.
     pub fn render(&mut self, cam: &Camera) -> Result<Frame> {
         if self.renderer.is_none() {
-            self.renderer = Some(GpuRenderer::new(&self.ctx, &self.buf, self.mode, self.members.len())?);
+            let buf = &self.buf;
+            let agents = |v: &str| buf.by_wgsl(v);
+            let spec = RendererSpec {
+                agents: &agents,
+                dim: Dim::Two,
+                mode: self.mode,
+                members: self.members.len(),
+                n_agents: 1,
+                links: true,
+            };
+            self.renderer = Some(GpuRenderer::new(&self.ctx, &spec)?);
         }
         let sc = &self.members[0].sc;
         let leaders = self.leaders();
         let rings = ring_circles(sc, cam, &leaders);
         let leader_marks = leader_circles(sc, cam, &leaders);
         let circles: Vec<GpuCircle> = rings.iter().chain(&leader_marks).map(GpuCircle::from).collect();
-        let view = view_of(sc, cam);
+        let view = view_of(sc, cam, self.n_defense());
         let links = sc.render.links && sc.render.max_links > 0;
         if sc.render.links {
             self.rebuild_grid()?;
@@ -66,6 +93,7 @@ impl GpuSim {
             rings: rings.len() as u32,
             circles: circles.len() as u32,
             links: if links { n_def * view.max_links } else { 0 },
+            segments: 0,
             agents: self.len() as u32,
             background: palette::BACKGROUND.map(|c| c as f64 / 255.0),
         };
@@ -74,7 +102,7 @@ impl GpuSim {
             .renderer
             .as_mut()
             .ok_or_else(|| crate::Error::Internal { message: "the renderer was not created".into() })?;
-        let rgba = r.draw(&self.ctx, &view, &circles, &draws, (width, height))?;
+        let rgba = r.draw(&self.ctx, &view, (&circles, &[], &[]), &draws, (width, height))?;
         Ok(Frame { width, height, rgba })
     }
 }

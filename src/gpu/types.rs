@@ -308,6 +308,40 @@ gpu_struct! {
         threat_size: f32,
         /// Barrier outline scale.
         outline_scale: f32,
+        /// Defense agents (ids below are defense).
+        n_defense: u32,
+        /// The view plane's horizontal axis (a component of the space's vector).
+        axis_u: u32,
+        /// Its vertical axis.
+        axis_v: u32,
+        /// The depth axis (3-D views; read only with `cue`).
+        axis_d: u32,
+        /// The sign that makes depth grow toward the viewer.
+        depth_sign: f32,
+        /// Depth of the depth cue's far face.
+        depth_far: f32,
+        /// Depth of its near face.
+        depth_near: f32,
+        /// The depth cue's shade at the far face.
+        shade_far: f32,
+        /// The depth cue's size at the far face.
+        size_far: f32,
+        /// 1: shade and size by depth (3-D views); 0: not (planar frames).
+        cue: u32,
+        /// 1: instance k draws agent `order[k]` (back to front); 0: agent k.
+        sorted: u32,
+    }
+}
+
+gpu_struct! {
+    /// One line segment of a frame (WGSL `Segment`): a threat path's leg in 3-D views.
+    pub struct GpuSegment as "Segment" {
+        /// Colour.
+        color: [f32; 4],
+        /// One end (pixels).
+        a: [f32; 2],
+        /// The other end (pixels).
+        b: [f32; 2],
     }
 }
 
@@ -350,6 +384,7 @@ pub fn wgsl_structs() -> String {
         GpuMetricView::wgsl_struct(),
         GpuView::wgsl_struct(),
         GpuCircle::wgsl_struct(),
+        GpuSegment::wgsl_struct(),
         GpuSortPass::wgsl_struct(),
     ]
     .join("\n")

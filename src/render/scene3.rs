@@ -16,6 +16,7 @@ use glam::{Vec2, Vec3A};
 
 use super::view3::View3;
 use super::{leader_circles_at, palette, Circle};
+pub use crate::gpu::draw::MAX_PATH_POINTS;
 use crate::params::{DefenseModel, MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::scenario::Scenario;
 use crate::state::Leaders;
@@ -69,10 +70,14 @@ pub fn view_scene(sc: &Scenario, view: &View3, leaders: &Leaders<Vec3A>, paths: 
         }
     }
     let mut segments = Vec::new();
+    let mut points = 0;
     for (g, (t, path)) in sc.threat_groups().iter().zip(paths).enumerate() {
         if t.count == 0 {
             continue;
         }
+        // At most MAX_PATH_POINTS waypoints (and segments) in all, as the GPU draws.
+        let path = &path[..path.len().min(MAX_PATH_POINTS - points)];
+        points += path.len();
         let color = path_color(g);
         for w in path.windows(2) {
             segments.push(Segment { a: view.to_px(w[0]), b: view.to_px(w[1]), color });
