@@ -20,6 +20,7 @@ use crate::run::{BackendChoice, Engine, RunStatus};
 use crate::rundir::{run_to_dir, FrameOptions, RunOptions};
 use crate::scenario::Scenario;
 
+pub mod dim3;
 mod fronts;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.

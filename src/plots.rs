@@ -331,12 +331,28 @@ pub fn plot_analysis(rows: &[StepMetrics], path: &Path, size: (u32, u32)) -> Res
 
 /// Figure 8: Psi, Psi_radial and Psi_angular, with rho_perception on a second axis.
 pub fn plot_symmetry(rows: &[StepMetrics], path: &Path, size: (u32, u32)) -> Result<()> {
+    plot_symmetry_titled(rows, "Symmetry indices and perception (figure 8)", path, size)
+}
+
+/// The caption of the 3-D symmetry plot ([`plot_symmetry_3d`]).
+pub const SYMMETRY_3D_TITLE: &str = "Symmetry indices in 3-D (Psi_angular: EQSP counts' dispersion)";
+
+/// The 3-D run's symmetry indices: Psi, Psi_radial and Psi_angular (in 3-D
+/// Fisher's index of dispersion of the counts in equal-area regions of the
+/// sphere, see docs/model.md), with rho_perception on a second axis, as
+/// figure 8.
+pub fn plot_symmetry_3d(rows: &[StepMetrics], path: &Path, size: (u32, u32)) -> Result<()> {
+    plot_symmetry_titled(rows, SYMMETRY_3D_TITLE, path, size)
+}
+
+/// The symmetry plot captioned `title`.
+fn plot_symmetry_titled(rows: &[StepMetrics], title: &str, path: &Path, size: (u32, u32)) -> Result<()> {
     let steps = col(rows, |m| m.step as f64);
     let x_max = steps.last().copied().unwrap_or(1.0).max(1.0);
     draw_png(path, size, |root| {
         let x = || Ticked::new(0.0, x_max, 8, true);
         let mut chart = ChartBuilder::on(root)
-            .caption("Symmetry indices and perception (figure 8)", (FONT, 20))
+            .caption(title, (FONT, 20))
             .margin(12)
             .x_label_area_size(32)
             .y_label_area_size(48)

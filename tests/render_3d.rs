@@ -304,3 +304,75 @@ fn gpu_and_cpu_3d_frames_agree() {
         assert!(drawn > 0.02, "{name}: only {drawn} of the frame drawn");
     }
 }
+
+/// A synthetic layering run: each step's agents at `t` of the way from a
+/// scatter in a ball of radius 45 to their shells.
+fn synthetic_run(sc: &Scenario, steps: &[u32]) -> Vec<(u32, Agents<Vec3A>, Leaders<Vec3A>)> {
+    let q_d = Vec3A::ZERO;
+    let done = shells(sc, q_d);
+    let l = leaders(sc, q_d, &[]);
+    steps
+        .iter()
+        .map(|&s| {
+            let t = s as f32 / *steps.last().unwrap() as f32;
+            let mut a = done.clone();
+            for (i, p) in a.pos.iter_mut().enumerate() {
+                let start = direction(50_000 + i as u64) * 45.0 * unit(60_000 + i as u64).cbrt();
+                *p = start + (*p - start) * t;
+            }
+            (s, a, l)
+        })
+        .collect()
+}
+
+#[test]
+fn a_3d_panel_shares_one_camera_in_a_grid_and_the_3d_symmetry_plot_is_drawn() {
+    use skinswarm::figures::dim3::{panel_bounds_3d, panel_frames_3d, panels_3d, FIGURES_3D, PANEL_COLS};
+    let sc = scenario("layering");
+    let fig = &FIGURES_3D[0];
+    let states = synthetic_run(&sc, fig.steps);
+    let (w, h) = (480u32, 240u32);
+    // The shared box holds every state's agents and the shells.
+    let b = panel_bounds_3d(&sc, &states);
+    for (_, a, _) in &states {
+        assert!(a.pos.iter().all(|p| p.cmpge(b.lo).all() && p.cmple(b.hi).all()));
+    }
+    assert!(b.hi.x >= sc.skin.r_target[2] && b.lo.z <= -sc.skin.r_target[2]);
+    // Every frame is drawn with the one camera: the same world point lands on the
+    // same pixel in each (q_d's leader circle, the same colour at the same place).
+    let frames = panel_frames_3d(&sc, &states, (w, h), None).unwrap();
+    let cam = Camera3::for_frame(&sc, &b, w, h);
+    for v in &cam.views {
+        let q = v.to_px(Vec3A::ZERO) + Vec2::new(v.x0 as f32 + 7.0, 0.0);
+        for f in &frames {
+            assert_eq!(pixel(f, q), palette::DEFENSE_LEADER, "{:?}: the leader's circle in every frame", v.kind);
+        }
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join(fig.file);
+    panels_3d(&sc, &states, (w, h), None, &out).unwrap();
+    let img = image::open(&out).unwrap();
+    let rows = fig.steps.len().div_ceil(PANEL_COLS) as u32;
+    assert_eq!((img.width(), img.height()), (PANEL_COLS as u32 * (w + 6) - 6, rows * (h + 6) - 6));
+    std::fs::copy(&out, picture_dir().join(fig.file)).unwrap();
+    // The symmetry plot over synthetic metric rows (Psi rising to 1).
+    let metric_rows: Vec<skinswarm::metrics::StepMetrics> = (0..=100)
+        .map(|s| {
+            let t = s as f32 / 100.0;
+            skinswarm::metrics::StepMetrics {
+                step: s,
+                psi: t,
+                psi_radial: 0.5 + 0.5 * t,
+                psi_angular: (-1.0 + t).exp(),
+                ..Default::default()
+            }
+        })
+        .collect();
+    let plot = tmp.path().join("fig14_symmetry_3d.png");
+    skinswarm::plots::plot_symmetry_3d(&metric_rows, &plot, (640, 400)).unwrap();
+    let img = image::open(&plot).unwrap().to_rgb8();
+    assert_eq!((img.width(), img.height()), (640, 400));
+    let ink = img.pixels().filter(|p| p.0 != [255, 255, 255]).count() as f64 / (640.0 * 400.0);
+    assert!(ink > 0.02, "only {ink} ink");
+    std::fs::copy(&plot, picture_dir().join("fig14_symmetry_3d.png")).unwrap();
+}

@@ -129,7 +129,7 @@ pub fn compose_rows(rows: &[Vec<Frame>]) -> image::RgbaImage {
 }
 
 /// Writes `img` as PNG at `out`, atomically.
-fn write_png(img: &image::RgbaImage, out: &Path) -> Result<()> {
+pub(super) fn write_png(img: &image::RgbaImage, out: &Path) -> Result<()> {
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| Error::Io {
         path: out.to_path_buf(),
