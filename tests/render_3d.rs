@@ -11,14 +11,14 @@
 use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3A};
+use skinswarm::gpu::render::GpuFrames3;
+use skinswarm::gpu::GpuContext;
 use skinswarm::params::{MAX_THREAT_GROUPS, THREAT_CLASS};
 use skinswarm::render::cpu3::{overlay3, render_cpu_3d, render_cpu_3d_with_paths, shaded};
 use skinswarm::render::view3::{depth_cue, layout3, SHADE_FAR};
 use skinswarm::render::{agent_triangle, palette, Bounds3, Camera3, Drawn, Frame, ViewKind};
-use skinswarm::state::{Agents, Leaders, ThreatLeader};
-use skinswarm::gpu::render::GpuFrames3;
-use skinswarm::gpu::GpuContext;
 use skinswarm::render::{difference_image, frame_difference};
+use skinswarm::state::{Agents, Leaders, ThreatLeader};
 use skinswarm::Scenario;
 
 fn scenario(name: &str) -> Scenario {
@@ -174,9 +174,8 @@ fn the_nearer_of_two_agents_at_one_point_of_a_view_is_drawn_on_top_and_brighter(
         // inside the near one: drawn first, it is covered wherever they overlap.
         let t = agent_triangle(c, Vec2::X, s);
         assert_eq!(pixel(&f, (t[0] + t[1] + t[2]) / 3.0), near_color, "z = ({z0}, {z1}): the nearer is on top");
-        let in_top = (0..f.height).all(|y| {
-            (top.x0..top.x0 + top.cam.width).all(|x| pixel(&f, Vec2::new(x as f32, y as f32)) != far_color)
-        });
+        let in_top = (0..f.height)
+            .all(|y| (top.x0..top.x0 + top.cam.width).all(|x| pixel(&f, Vec2::new(x as f32, y as f32)) != far_color));
         assert!(in_top, "z = ({z0}, {z1}): the farther is hidden in the top view");
         // Drawn apart (the far one moved 40 along x), the far one shows its darkest shade.
         a.pos[far].x += 40.0;
@@ -194,8 +193,9 @@ fn the_nearer_of_two_agents_at_one_point_of_a_view_is_drawn_on_top_and_brighter(
         assert!(lum(shaded(c, depth_cue(0.5).0)) > lum(shaded(c, depth_cue(0.0).0)));
     }
     // The side view looks along +y: smaller y is nearer.
-    let side = <Vec3A as Drawn>::camera(&sc, &l, &[Vec3A::new(0.0, -5.0, 0.0), Vec3A::new(0.0, 5.0, 0.0)], None, 800, 400)
-        .views[1];
+    let side =
+        <Vec3A as Drawn>::camera(&sc, &l, &[Vec3A::new(0.0, -5.0, 0.0), Vec3A::new(0.0, 5.0, 0.0)], None, 800, 400)
+            .views[1];
     assert_eq!(side.kind, ViewKind::Side);
     assert!(side.nearness(Vec3A::new(0.0, -5.0, 0.0)) > side.nearness(Vec3A::new(0.0, 5.0, 0.0)));
 }
@@ -298,7 +298,11 @@ fn gpu_and_cpu_3d_frames_agree() {
             g.write_png(&dir.join(format!("{name}_gpu.png"))).unwrap();
             c.write_png(&dir.join(format!("{name}_cpu.png"))).unwrap();
             difference_image(&g, &c).write_png(&dir.join(format!("{name}_diff.png"))).unwrap();
-            panic!("{name}: renderers differ: mean {mean:.3}/255, far {:.3} %; images in {}", far * 100.0, dir.display());
+            panic!(
+                "{name}: renderers differ: mean {mean:.3}/255, far {:.3} %; images in {}",
+                far * 100.0,
+                dir.display()
+            );
         }
         let drawn = c.rgba.chunks_exact(4).filter(|p| *p != palette::BACKGROUND).count() as f64 / (w * h) as f64;
         assert!(drawn > 0.02, "{name}: only {drawn} of the frame drawn");

@@ -96,11 +96,11 @@ fn bind_group<'a: 'o, 'o>(
 ) -> Result<(wgpu::BindGroupLayout, wgpu::BindGroup)> {
     let lookup = |var: &str| -> Option<&'o wgpu::Buffer> {
         match var {
-        "circles" => Some(own.circles),
-        "segments" => Some(own.segments),
-        "order" => Some(own.order),
-        "V" => Some(own.view),
-        v => agents(v),
+            "circles" => Some(own.circles),
+            "segments" => Some(own.segments),
+            "order" => Some(own.order),
+            "V" => Some(own.view),
+            v => agents(v),
         }
     };
     let (layout, bufs) = resolve(&refl.bindings(entries)?, lookup)
@@ -168,11 +168,16 @@ fn render_module(ctx: &GpuContext, dim: Dim, mode: Members) -> Result<(wgpu::Sha
     let full = compose_in(dim, include_str!("../../shaders/render.wgsl"), true, mode);
     let refl = Reflection::new("render", &full)?;
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module = ctx
-        .device
-        .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("render"), source: wgpu::ShaderSource::Wgsl(full.into()) });
+    let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("render"),
+        source: wgpu::ShaderSource::Wgsl(full.into()),
+    });
     if let Some(e) = pollster::block_on(scope.pop()) {
-        return Err(Error::ShaderValidation { pass: "render".into(), adapter: ctx.summary.name.clone(), message: e.to_string() });
+        return Err(Error::ShaderValidation {
+            pass: "render".into(),
+            adapter: ctx.summary.name.clone(),
+            message: e.to_string(),
+        });
     }
     Ok((module, refl))
 }
@@ -349,7 +354,8 @@ impl GpuRenderer {
         (width, height): (u32, u32),
     ) -> Result<Vec<u8>> {
         let r = self;
-        let (circles, segments) = (&circles[..circles.len().min(MAX_CIRCLES)], &segments[..segments.len().min(MAX_PATH_POINTS)]);
+        let (circles, segments) =
+            (&circles[..circles.len().min(MAX_CIRCLES)], &segments[..segments.len().min(MAX_PATH_POINTS)]);
         ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(view));
         ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(circles));
         if !segments.is_empty() {
@@ -357,7 +363,9 @@ impl GpuRenderer {
         }
         if !order.is_empty() {
             if (order.len() * 4) as u64 > r.order_buf.size() {
-                return Err(Error::Internal { message: format!("a draw order of {} agents for a renderer made for fewer", order.len()) });
+                return Err(Error::Internal {
+                    message: format!("a draw order of {} agents for a renderer made for fewer", order.len()),
+                });
             }
             ctx.queue.write_buffer(&r.order_buf, 0, bytemuck::cast_slice(order));
         }

@@ -53,7 +53,12 @@ pub struct ViewScene {
 /// The colour of threat group `g`'s path: its leader's shade, halfway to white.
 pub fn path_color(g: usize) -> [u8; 4] {
     let c = palette::THREAT_LEADERS[g.min(MAX_THREAT_GROUPS - 1)];
-    [(c[0] as u16 + 255).div_ceil(2) as u8, (c[1] as u16 + 255).div_ceil(2) as u8, (c[2] as u16 + 255).div_ceil(2) as u8, 255]
+    [
+        (c[0] as u16 + 255).div_ceil(2) as u8,
+        (c[1] as u16 + 255).div_ceil(2) as u8,
+        (c[2] as u16 + 255).div_ceil(2) as u8,
+        255,
+    ]
 }
 
 /// The view's scene of `sc` with `leaders`, the threat groups following `paths` (waypoints per group).

@@ -251,8 +251,7 @@ impl Camera3 {
             let (w, i) = (lay.columns[k].1, &lay.insets[k]);
             // The free area's centre in sub-frame pixels, and the plane point that lands there.
             let (cx, cy) = (i.left + 0.5 * aw, i.top + 0.5 * ah);
-            let center =
-                Vec2::new(mid[u] - (cx - 0.5 * w as f32) / scale, mid[v] + (cy - 0.5 * height as f32) / scale);
+            let center = Vec2::new(mid[u] - (cx - 0.5 * w as f32) / scale, mid[v] + (cy - 0.5 * height as f32) / scale);
             let (far, near) = if sign > 0.0 { (b.lo[d], b.hi[d]) } else { (-b.hi[d], -b.lo[d]) };
             View3 { kind, cam: Camera { center, scale, width: w, height }, x0: lay.columns[k].0, far, near }
         });

@@ -67,8 +67,14 @@ impl GpuFrames3 {
                 "barrier_bits" => Some(&s.barrier),
                 _ => None,
             };
-            let spec =
-                RendererSpec { agents: &agents, dim: Dim::Three, mode: Members::One, members: 1, n_agents: n, links: false };
+            let spec = RendererSpec {
+                agents: &agents,
+                dim: Dim::Three,
+                mode: Members::One,
+                members: 1,
+                n_agents: n,
+                links: false,
+            };
             let r = GpuRenderer::new(ctx, &spec)?;
             self.drawn = Some((s, r));
             return Ok(());
@@ -85,7 +91,13 @@ impl GpuFrames3 {
 
     /// The 3-D frame of `agents` seen by `cam` (without the overlay), the
     /// threat groups' paths through the scenario's waypoints.
-    pub fn render(&mut self, sc: &Scenario, agents: &Agents<Vec3A>, leaders: &Leaders<Vec3A>, cam: &Camera3) -> Result<Frame> {
+    pub fn render(
+        &mut self,
+        sc: &Scenario,
+        agents: &Agents<Vec3A>,
+        leaders: &Leaders<Vec3A>,
+        cam: &Camera3,
+    ) -> Result<Frame> {
         self.render_with_paths(sc, agents, leaders, cam, &crate::render::points::waypoints_3d(sc))
     }
 
