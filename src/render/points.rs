@@ -16,10 +16,10 @@ fn point3(p: &[f32]) -> Vec3A {
 
 /// The fixed camera's centre in 3-D, if the scenario fixes one.
 pub fn camera_center_3d(sc: &Scenario) -> Option<Vec3A> {
-    sc.render.camera_center.as_ref().map(|c| point3(&c[..]))
+    sc.render.camera_center.as_ref().map(|c| point3(c.as_slice()))
 }
 
 /// Each threat group's waypoints in 3-D (every group, used or not, in order).
 pub fn waypoints_3d(sc: &Scenario) -> Vec<Vec<Vec3A>> {
-    sc.threat_groups().iter().map(|g| g.waypoints.iter().map(|w| point3(&w[..])).collect()).collect()
+    sc.threat_groups().iter().map(|g| g.waypoints.iter().map(|w| point3(w.as_slice())).collect()).collect()
 }
