@@ -10,12 +10,6 @@ var<storage, read_write> force: array<vecN>;
 var<storage, read_write> target_id: array<u32>;
 var<storage, read_write> push: array<vecN>;
 
-fn sign0(x: f32) -> f32 {
-    if (x > 0.0) { return 1.0; }
-    if (x < 0.0) { return -1.0; }
-    return 0.0;
-}
-
 @compute @workgroup_size(WG)
 fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
@@ -27,13 +21,11 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     var pu = vecN(0.0);
     if (barrier_bits[i] != 0u) {
         let p = pos[i];
-        // Its front (lane barrier - 1): xy its direction, z sigma_repel, w sigma_strength.
-        let front = S.front[barrier_bits[i] - 1u];
+        // Its front (lane barrier - 1): its direction, sigma_repel, sigma_strength.
+        let lane = barrier_bits[i] - 1u;
         let r_hat = radial_unit(p, S.q_d);
-        // The tangent: r_hat rotated by 90 degrees, planar by nature (this
-        // pass composes in 2-D only; the 3-D model defines its own push).
-        let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
-        var f = P.f_tan * front.w * sign0(dot(t_hat, front.xy)) * t_hat;
+        // The tangential push (the header's, per dimension: Model::tangential_force).
+        var f = tangential_force(r_hat, front_dir(lane), P.f_tan, front_sigma_strength(lane));
         var best_z = 3.4028235e38;
         var it = neighbours(p, P.repel_cutoff, 1u);
         while (next_neighbour(&it)) {
@@ -48,7 +40,7 @@ fn barrier(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         }
         if (tgt != NO_TARGET) {
             let ratio = P.mass[agent_class[i]] / P.threat[agent_class[tgt] - THREAT_CLASS].mass;
-            let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * front.z, P.f_max);
+            let mag = min(P.f_base * exp_poly(-2.0 * best_z / P.rho_repel) * ratio * front_sigma_repel(lane), P.f_max);
             let ev = pos[tgt] - p;
             var u = vecN(0.0);
             if (best_z > 0.0) {

@@ -10,9 +10,13 @@
 // ivecN (a grid cell), GridEntry, and the grid's morton, coarse_key and
 // next_cell. This file and the passes are the same text in 2-D and 3-D: a
 // spatial vector is written vecN; what is planar by nature (pairs of scalars
-// held as a vec2, the tangent, azimuths) says so where it stays vec2. Step
-// (GpuStep) is declared 2-D in Rust this issue, so the passes that read its
-// leaders compose in 2-D only (tests/gpu_dim.rs lists them).
+// held as a vec2, azimuths) says so where it stays vec2. Step is declared per
+// dimension in Rust (GpuStep, GpuStep3): its leaders and the analysis' vectors
+// are vecN, and the threat leaders' and fronts' lanes are read through the
+// header's accessors leader_q, leader_p, front_dir, front_sigma_repel,
+// front_sigma_strength. What the model defines per dimension comes from the
+// header too: the barrier's tangential_force, the trees' pair_n (a pair of
+// scalars as a vecN), the DRUR test in_drur and the metric sums' threat_sums.
 
 // P (the constants) and S (the step's values) of the agent's simulation come
 // from the prelude composed before this file: members_one.wgsl (a single
@@ -185,4 +189,30 @@ fn os_navigation(p: vecN, v: vecN, q_r: vecN, p_r: vecN, law: Law) -> vecN {
         pos_term = dq / sqrt(1.0 + dot(dq, dq));
     }
     return -law.c1 * pos_term - law.c2 * (v - p_r);
+}
+
+// The bin of the azimuth of u (twin of cluster::azimuth_bin): atan2 guesses,
+// the signs of two cross products with the edges decide.
+fn azimuth_bin(u: vec2<f32>) -> u32 {
+    let nb = i32(CLUSTER_BINS);
+    if (u.x == 0.0 && u.y == 0.0) {
+        return 0u;
+    }
+    let t = atan2(u.y, u.x) / 6.28318530717958647692 * f32(CLUSTER_BINS);
+    var b = i32(floor(t)) % nb;
+    if (b < 0) {
+        b = b + nb;
+    }
+    for (var k = 0; k < 2; k = k + 1) {
+        let e0 = BIN_EDGES[b];
+        let e1 = BIN_EDGES[(b + 1) % nb];
+        if (e0.x * u.y - e0.y * u.x < 0.0) {
+            b = (b + nb - 1) % nb;
+        } else if (e1.x * u.y - e1.y * u.x >= 0.0) {
+            b = (b + 1) % nb;
+        } else {
+            break;
+        }
+    }
+    return u32(b);
 }

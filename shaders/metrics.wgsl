@@ -13,8 +13,11 @@
 //   (the keys are then sorted by the radix sort of sort.wgsl, src/gpu/sort.rs)
 //   metrics_gaps     per block of a member's sorted keys: (gap - 2 pi / n_k)^2 into lane k of tree 3
 
-// The sums pack a position and a velocity in one vec4 and the keys sort by
-// azimuth: planar this issue (the module composes in 2-D only).
+// A threat's position and velocity reach trees 0-2 through the header's
+// threat_sums (2-D: (p, v) in tree 2; 3-D: also lane 3 of trees 0 and 1), the
+// DRUR test is the header's in_drur (2-D: azimuths; 3-D: the cone). The sort
+// keys and tree 3 (the azimuth gaps) are the plane's Psi_angular; in 3-D the
+// counts in the classes' equal-area regions replace them (metrics_regions).
 var<storage, read> pos: array<vecN>;
 var<storage, read> vel: array<vecN>;
 var<storage, read> agent_class: array<u32>;
@@ -93,8 +96,9 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     if (lid < b.count) {
         // The finite-state guard: an exponent of all ones is inf or NaN (a
         // bit test, which no fast-math assumption removes).
-        let bits = bitcast<vec4<u32>>(vec4<f32>(pos[i], vel[i])) & vec4<u32>(0x7f800000u);
-        if (any(bits == vec4<u32>(0x7f800000u))) { atomicAdd(&wg_counts[4], 1u); }
+        let exp_p = bitcast<uvecN>(pos[i]) & uvecN(0x7f800000u);
+        let exp_v = bitcast<uvecN>(vel[i]) & uvecN(0x7f800000u);
+        if (any(exp_p == uvecN(0x7f800000u)) || any(exp_v == uvecN(0x7f800000u))) { atomicAdd(&wg_counts[4], 1u); }
         if (i < P.n_defense) {
             let k = agent_class[i];
             let r = length(pos[i] - S.q_d);
@@ -110,7 +114,7 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
                 atomicAdd(&wg_counts[2], 1u);
                 atomicAdd(&mcounters[b.member].group_core[agent_class[i] - THREAT_CLASS], 1u);
             }
-            t[2] = vec4<f32>(pos[i], vel[i]);
+            t = threat_sums(pos[i], vel[i]);
         }
     }
     tree_block3x4(lid, t, M.tree_stride, b.out);
@@ -164,10 +168,8 @@ fn metrics_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     sort_keys[M.def_start + t - P.first] = vec2<u32>(4u * m + agent_class[t], order_key(atan2(e.y, e.x)));
     // DRUR: the agent is alerted and in the sector about the threat direction.
     if (M.has_centre != 0u && alert[t] != 0u) {
-        let dir = M.centre - S.q_d;
-        var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
-        d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
-        if (abs(d) <= M.half_angle) {
+        let dir = to_vecN(M.centre) - S.q_d;
+        if (in_drur(e, dir, M.half_angle, M.cos_half)) {
             atomicAdd(&mcounters[m].drur, 1u);
         }
     }

@@ -34,9 +34,8 @@ fn olfati_saber(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         let tg = P.threat[g];
         law = tg.law;
         r = tg.r; r_alpha = tg.r_alpha; d_alpha = tg.d_alpha; d = tg.d;
-        // The group's leader, packed planar in Step (xy = q_r, zw = p_r).
-        let l = S.threat_leader[g];
-        q_r = l.xy; p_r = l.zw;
+        // The group's leader (Step's lane g).
+        q_r = leader_q(g); p_r = leader_p(g);
     }
     var f = vecN(0.0);
     var it = neighbours(p, r, group_of(i));

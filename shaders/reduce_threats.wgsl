@@ -20,31 +20,32 @@
 //   cluster_centre  per member: each cluster's centre from the saved sums
 //   cluster_spread  per block and lane: level 0 of the cluster's (|p - p_k|, |p - p_k|^2)
 
-// Planar this issue (the module composes in 2-D only): the azimuth bins are
-// angles in the plane, and the trees sum positions and the spread's pairs of
-// scalars (d, d^2) alike as vec2.
+// The trees sum positions and the spread's pairs of scalars (d, d^2, as
+// pair_n) alike as vecN. The azimuth bins are angles in the plane: a
+// direction's bin is the header's front_bin (2-D: azimuth_bin; the GPU
+// backend refuses the clustered analysis in 3-D, whose bins are the sphere's).
 var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
 var<storage, read> sensed: array<u32>;
-var<storage, read_write> partials: array<vec2<f32>>;
+var<storage, read_write> partials: array<vecN>;
 var<storage, read_write> counters: array<Counters>;
 var<storage, read> blocks: array<Block>;
 // The host stage's readback: the members' sums of positions first (Slot::SumPos).
-var<storage, read_write> readback: array<vec2<f32>>;
-var<storage, read_write> centroid: array<vec2<f32>>;
+var<storage, read_write> readback: array<vecN>;
+var<storage, read_write> centroid: array<vecN>;
 // Per member: the histogram of azimuth bins (atomics), then each bin's cluster.
 var<storage, read_write> azimuths: array<atomic<u32>>;
 // Per agent: the azimuth bin, then the cluster, of a perceived threat (NO_CLUSTER otherwise).
 var<storage, read_write> front_of: array<u32>;
 // Per member and lane: the cluster's centre.
-var<storage, read_write> front_centre: array<vec2<f32>>;
+var<storage, read_write> front_centre: array<vecN>;
 
-var<workgroup> block: array<vec2<f32>, REDUCE_WG>;
+var<workgroup> block: array<vecN, REDUCE_WG>;
 
 // Sums the workgroup's values `v` by halving strides and writes the block sum
 // to partials[out].
-fn tree_block(lid: u32, v: vec2<f32>, out: u32) {
+fn tree_block(lid: u32, v: vecN, out: u32) {
     block[lid] = v;
     for (var s = REDUCE_WG / 2u; s > 0u; s = s / 2u) {
         workgroupBarrier();
@@ -68,7 +69,7 @@ fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     let b = blocks[g];
     enter_member(b.member);
     let i = b.first + lid;
-    var v = vec2<f32>(0.0);
+    var v = vecN(0.0);
     if (lid < b.count) {
         if (i < P.n_defense) {
             if (alert[i] != 0u) {
@@ -85,39 +86,13 @@ fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
         if (P.analysis == 1u) {
             var f = NO_CLUSTER;
             if (i >= P.n_defense && sensed[i] != 0u) {
-                f = azimuth_bin(pos[i] - S.q_d);
+                f = front_bin(pos[i] - S.q_d);
                 atomicAdd(&azimuths[2u * CLUSTER_BINS * b.member + f], 1u);
             }
             front_of[i] = f;
         }
     }
     tree_block(lid, v, b.out);
-}
-
-// The bin of the azimuth of u (twin of cluster::azimuth_bin): atan2 guesses,
-// the signs of two cross products with the edges decide.
-fn azimuth_bin(u: vec2<f32>) -> u32 {
-    let nb = i32(CLUSTER_BINS);
-    if (u.x == 0.0 && u.y == 0.0) {
-        return 0u;
-    }
-    let t = atan2(u.y, u.x) / 6.28318530717958647692 * f32(CLUSTER_BINS);
-    var b = i32(floor(t)) % nb;
-    if (b < 0) {
-        b = b + nb;
-    }
-    for (var k = 0; k < 2; k = k + 1) {
-        let e0 = BIN_EDGES[b];
-        let e1 = BIN_EDGES[(b + 1) % nb];
-        if (e0.x * u.y - e0.y * u.x < 0.0) {
-            b = (b + nb - 1) % nb;
-        } else if (e1.x * u.y - e1.y * u.x >= 0.0) {
-            b = (b + 1) % nb;
-        } else {
-            break;
-        }
-    }
-    return u32(b);
 }
 
 // Member m's histogram cut into clusters (twin of cluster::cluster_bins).
@@ -258,7 +233,7 @@ fn cluster_sum(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
     if (g >= arrayLength(&blocks)) {
         return;
     }
-    var v = vec2<f32>(0.0);
+    var v = vecN(0.0);
     if (in_lane(g, lid)) {
         v = pos[blocks[g].first + lid];
     }
@@ -272,10 +247,10 @@ fn cluster_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     if (g >= arrayLength(&blocks)) {
         return;
     }
-    var v = vec2<f32>(0.0);
+    var v = vecN(0.0);
     if (in_lane(g, lid)) {
         let d = length(pos[blocks[g].first + lid] - front_centre[blocks[g].member]);
-        v = vec2<f32>(d, d * d);
+        v = pair_n(d, d * d);
     }
     tree_block(lid, v, blocks[g].out);
 }
@@ -292,7 +267,7 @@ fn cluster_centre(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     }
     for (var k = 0u; k < MAX_CLUSTERS; k = k + 1u) {
         let count = atomicLoad(&counters[m].cluster_count[k]);
-        var c = vec2<f32>(0.0);
+        var c = vecN(0.0);
         if (count > 0u) {
             c = readback[2u * n_members() + MAX_CLUSTERS * m + k] / f32(count);
         }
@@ -310,10 +285,10 @@ fn reduce_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
     let b = blocks[g];
     enter_member(b.member);
     let i = b.first + lid;
-    var v = vec2<f32>(0.0);
+    var v = vecN(0.0);
     if (lid < b.count && i >= P.n_defense && sensed[i] != 0u) {
         let d = length(pos[i] - centroid[b.member]);
-        v = vec2<f32>(d, d * d);
+        v = pair_n(d, d * d);
     }
     tree_block(lid, v, b.out);
 }
@@ -326,7 +301,7 @@ fn reduce_level(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let b = blocks[g];
-    var v = vec2<f32>(0.0);
+    var v = vecN(0.0);
     if (lid < b.count) {
         v = partials[b.first + lid];
     }
@@ -341,7 +316,7 @@ fn threat_centroid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
         return;
     }
     let count = atomicLoad(&counters[m].n_perceived);
-    var c = vec2<f32>(0.0);
+    var c = vecN(0.0);
     if (count > 0u) {
         c = readback[m] / f32(count);
     }

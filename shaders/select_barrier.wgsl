@@ -63,7 +63,7 @@ fn barrier_keys(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
     if (S.n_fronts > 1u) {
         var found = false;
         for (var k = 0u; k < S.n_fronts; k = k + 1u) {
-            let a = dot(r_hat, S.front[k].xy);
+            let a = dot(r_hat, front_dir(k));
             if (S.front_n[k] > 0u && (!found || a > best)) {
                 best = a;
                 lane = k;

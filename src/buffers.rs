@@ -214,7 +214,7 @@ macro_rules! step_buffers {
                 /// A full histogram dispatch's workgroups, which `select_args` is set to while needed.
                 SelectGrid select_grid: Size::DefenseGroups;
                 /// What the host stage reads: the slots of [`crate::step::Slot`].
-                Readback readback: Size::Members(Slot::PER_MEMBER);
+                Readback readback: Size::Readback;
             }
         }
     };

@@ -280,10 +280,10 @@ pub struct MetricSums {
     pub core: u32,
     /// Threat agents inside the core radius, per threat group.
     pub group_core: [u32; crate::params::MAX_THREAT_GROUPS],
-    /// Sum of the threat agents' positions.
-    pub threat_sum_pos: [f64; 2],
-    /// Sum of the threat agents' velocities.
-    pub threat_sum_vel: [f64; 2],
+    /// Sum of the threat agents' positions (`z` 0 in 2-D).
+    pub threat_sum_pos: [f64; 3],
+    /// Sum of the threat agents' velocities (`z` 0 in 2-D).
+    pub threat_sum_vel: [f64; 3],
     /// Alerted defenders within the DRUR half-angle of the direction from `q_d`
     /// to the threat group's centre.
     pub drur_count: u32,

@@ -158,7 +158,7 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
         coarse: coarse as usize,
         partials: partials as usize,
         members: k as usize,
-        dim: crate::gpu::shader::GPU_DIM,
+        dim: crate::kernel::dim::Dim::Two,
     };
     let mut b = table_bytes(&counts);
     // The sim's tree blocks: one buffer per level, members' and clusters'.

@@ -276,9 +276,13 @@ impl Leaders {
         }
     }
 
+}
+
+impl<V: Vector + Element> Leaders<V> {
     /// Advances the leaders by one step `dt`: the defense leader moves at
     /// `p_d`; each threat leader holds until its start step, then moves along
-    /// its waypoints at its speed and stops at the last.
+    /// its waypoints at its speed and stops at the last (the scenario's planar
+    /// waypoints, at z = 0 in space).
     pub fn advance(&mut self, sc: &Scenario) {
         self.q_d += self.p_d * sc.dt;
         for (l, g) in self.threat.iter_mut().zip(sc.threat_groups()) {
@@ -287,12 +291,19 @@ impl Leaders {
     }
 }
 
-impl ThreatLeader {
+/// A planar point of the scenario as a vector of the space of `V` (`z = 0`).
+fn waypoint<V: Vector + Element>(w: [f32; 2]) -> V {
+    let mut c = [0.0f32; 4];
+    c[..2].copy_from_slice(&w);
+    bytemuck::pod_read_unaligned(bytemuck::cast_slice(&c[..std::mem::size_of::<V>() / 4]))
+}
+
+impl<V: Vector + Element> ThreatLeader<V> {
     /// Velocity toward the next waypoint (zero once arrived).
-    fn velocity(&self, g: &ThreatParams) -> Vec2 {
+    fn velocity(&self, g: &ThreatParams) -> V {
         match g.waypoints.get(self.next_waypoint) {
-            Some(&w) => crate::model::radial_unit(Vec2::from(w), self.q) * g.leader_speed,
-            None => Vec2::ZERO,
+            Some(&w) => crate::model::radial_unit(waypoint::<V>(w), self.q) * g.leader_speed,
+            None => V::ZERO,
         }
     }
 
@@ -310,7 +321,7 @@ impl ThreatLeader {
             let Some(&w) = g.waypoints.get(self.next_waypoint) else {
                 break;
             };
-            let w = Vec2::from(w);
+            let w = waypoint::<V>(w);
             let gap = (w - self.q).length();
             if gap <= travel {
                 self.q = w;

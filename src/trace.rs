@@ -131,11 +131,21 @@ pub fn diff(a: &TraceData, b: &TraceData, floor: f64) -> Option<Diff> {
 
 /// Records the grid entries as ids, cells and positions.
 pub fn trace_entries(trace: &mut Option<&mut Trace>, entries: &[GridEntry]) {
-    record(trace, "build_grid", "entries.id", || TraceData::U32(entries.iter().map(|e| e.id).collect()));
+    trace_entries_of::<Vec2>(trace, entries);
+}
+
+/// [`trace_entries`] in the space of `V` (a cell's components in order, as
+/// the entry lays them out: words 2-3 of a 2-D entry, 0-2 of a 3-D one).
+pub fn trace_entries_of<V: Vector>(trace: &mut Option<&mut Trace>, entries: &[V::Entry]) {
+    use crate::space::Entry;
+    record(trace, "build_grid", "entries.id", || TraceData::U32(entries.iter().map(|e| e.id()).collect()));
     record(trace, "build_grid", "entries.cell", || {
-        TraceData::U32(entries.iter().flat_map(|e| [e.cell.x as u32, e.cell.y as u32]).collect())
+        let cell = if V::DIM == 2 { 2..4 } else { 0..3 };
+        TraceData::U32(
+            entries.iter().flat_map(|e| bytemuck::cast_slice::<_, u32>(std::slice::from_ref(e))[cell.clone()].to_vec()).collect(),
+        )
     });
-    record(trace, "build_grid", "entries.pos", || TraceData::Vec2(entries.iter().map(|e| e.pos).collect()));
+    record(trace, "build_grid", "entries.pos", || TraceData::vectors(&entries.iter().map(|e| e.pos()).collect::<Vec<V>>()));
 }
 
 /// Names of the clustered reductions' scalars, per cluster.
@@ -154,28 +164,41 @@ const FRONT_SCALARS: [[&str; 4]; MAX_CLUSTERS] = [
     ["front3_n_barrier", "front3_d_x", "front3_d_y", "front3_i_threat"],
 ];
 
-/// The reduction results as named scalars (the clusters' always, zero in the single analysis).
-pub fn sums_scalars(s: &ThreatSums, sp: &SpreadSums, c: &ClusterSums) -> TraceData {
+/// The reduction results as named scalars (the clusters' always, zero in the
+/// single analysis); in 3-D the `z` components follow the planar list.
+pub fn sums_scalars<V: Vector>(s: &ThreatSums<V>, sp: &SpreadSums, c: &ClusterSums<V>) -> TraceData {
     let mut v = vec![
         ("n_perceived", s.n_perceived as f64),
         ("n_alerted", s.n_alerted as f64),
         ("n_alerted_outer", s.n_alerted_outer as f64),
-        ("sum_x", s.sum_pos.x as f64),
-        ("sum_y", s.sum_pos.y as f64),
+        ("sum_x", s.sum_pos.component(0) as f64),
+        ("sum_y", s.sum_pos.component(1) as f64),
         ("sum_dist", sp.sum_dist as f64),
         ("sum_dist2", sp.sum_dist2 as f64),
         ("n_clusters", c.clusters.n as f64),
     ];
     for (k, names) in CLUSTER_SCALARS.iter().enumerate() {
-        let values = [c.clusters.count[k] as f64, c.sum_pos[k].x as f64, c.sum_pos[k].y as f64];
+        let values = [c.clusters.count[k] as f64, c.sum_pos[k].component(0) as f64, c.sum_pos[k].component(1) as f64];
         let spread = [c.spread[k].x as f64, c.spread[k].y as f64];
         v.extend(names.iter().copied().zip(values.into_iter().chain(spread)));
+    }
+    if V::DIM > 2 {
+        v.push(("sum_z", s.sum_pos.component(2) as f64));
+        for (k, name) in CLUSTER_Z.iter().enumerate() {
+            v.push((name, c.sum_pos[k].component(2) as f64));
+        }
     }
     TraceData::Scalars(v)
 }
 
-/// The analysis as named scalars.
-pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
+/// Names of the clusters' `z` sums (3-D).
+const CLUSTER_Z: [&str; MAX_CLUSTERS] = ["cluster0_sum_z", "cluster1_sum_z", "cluster2_sum_z", "cluster3_sum_z"];
+
+/// Names of the fronts' `z` directions (3-D).
+const FRONT_Z: [&str; MAX_CLUSTERS] = ["front0_d_z", "front1_d_z", "front2_d_z", "front3_d_z"];
+
+/// The analysis as named scalars; in 3-D the `z` components follow the planar list.
+pub fn analysis_scalars<V: Vector>(a: &ThreatAnalysis<V>) -> TraceData {
     let mut v = vec![
         ("n_p", a.n_p as f64),
         ("kappa", a.kappa as f64),
@@ -185,13 +208,20 @@ pub fn analysis_scalars(a: &ThreatAnalysis) -> TraceData {
         ("sigma_strength", a.sigma_strength as f64),
         ("rho_perception", a.rho_perception as f64),
         ("n_barrier", a.n_barrier as f64),
-        ("d_threat_x", a.d_threat.x as f64),
-        ("d_threat_y", a.d_threat.y as f64),
+        ("d_threat_x", a.d_threat.component(0) as f64),
+        ("d_threat_y", a.d_threat.component(1) as f64),
         ("n_fronts", a.n_fronts as f64),
     ];
     for (f, names) in a.fronts.iter().zip(FRONT_SCALARS) {
-        let values = [f.n_barrier as f64, f.d_threat.x as f64, f.d_threat.y as f64, f.i_threat as f64];
+        let values =
+            [f.n_barrier as f64, f.d_threat.component(0) as f64, f.d_threat.component(1) as f64, f.i_threat as f64];
         v.extend(names.into_iter().zip(values));
+    }
+    if V::DIM > 2 {
+        v.push(("d_threat_z", a.d_threat.component(2) as f64));
+        for (f, name) in a.fronts.iter().zip(FRONT_Z) {
+            v.push((name, f.d_threat.component(2) as f64));
+        }
     }
     TraceData::Scalars(v)
 }

@@ -6,7 +6,8 @@
 //! on the Rust side.
 
 use crate::error::{Error, Result};
-use crate::gpu::context::{compose, Bind, GpuContext, Members, Pass};
+use crate::gpu::context::{Bind, GpuContext, Members, Pass};
+use crate::gpu::shader::{compose_in, Dim};
 use crate::gpu::reflect::{Binding, Reflection};
 
 /// A pass with its bind group and how many invocations it runs.
@@ -27,7 +28,7 @@ pub(crate) enum Extent {
 }
 
 /// The module `name` (`source` composed with the shared WGSL, the grid's when
-/// `grid`) compiled, with the reflection of the same composed source.
+/// `grid`) compiled in the plane, with the reflection of the same composed source.
 pub(crate) fn reflected_module(
     ctx: &GpuContext,
     name: &str,
@@ -35,8 +36,20 @@ pub(crate) fn reflected_module(
     grid: bool,
     mode: Members,
 ) -> Result<(wgpu::ShaderModule, Reflection)> {
-    let reflection = Reflection::new(name, &compose(source, grid, mode))?;
-    Ok((ctx.module(name, source, grid, mode)?, reflection))
+    reflected_module_in(ctx, Dim::Two, name, source, grid, mode)
+}
+
+/// [`reflected_module`] composed in dimension `dim`.
+pub(crate) fn reflected_module_in(
+    ctx: &GpuContext,
+    dim: Dim,
+    name: &str,
+    source: &str,
+    grid: bool,
+    mode: Members,
+) -> Result<(wgpu::ShaderModule, Reflection)> {
+    let reflection = Reflection::new(name, &compose_in(dim, source, grid, mode))?;
+    Ok((ctx.module_in(dim, name, source, grid, mode)?, reflection))
 }
 
 /// A layout of (binding, access) pairs and the buffer bound at each.

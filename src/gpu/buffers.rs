@@ -10,8 +10,8 @@
 //! ([`Counts::dim`]): a vector storage buffer (`array<vecN>`) holds 8 bytes
 //! per vector in 2-D (`vec2<f32>`) and 16 in 3-D (`vec3<f32>`'s array stride,
 //! the layout of `glam::Vec3A`), a grid entry 24 or 32 bytes
-//! ([`element_bytes`], [`Dim`]). The GPU backend lays them out in 2-D only
-//! ([`crate::gpu::shader::GPU_DIM`]).
+//! ([`element_bytes`], [`Dim`]). A GPU simulation lays them out in its
+//! space's dimension (`Dim::of::<V>()`).
 
 use crate::buffers::{step_buffers, AgentArray, Buf, ElemKind, Element, Extent};
 
@@ -24,7 +24,7 @@ use crate::cpu::reduce_threats::REDUCE_WG;
 use crate::cpu::select_barrier::RADIX_BINS;
 use crate::error::Result;
 use crate::gpu::context::{GpuContext, Members};
-use crate::gpu::types::{GpuCounters, GpuParams, GpuSelect, GpuStep};
+use crate::gpu::types::{step_bytes, GpuCounters, GpuParams, GpuSelect};
 pub use crate::kernel::dim::Dim;
 use crate::step::slot::Slot;
 
@@ -113,6 +113,8 @@ pub enum Size {
     Params,
     /// The members' step values (`S`: a uniform for one member).
     Step,
+    /// The host stage's readback ([`Slot`]s, per member, in the dimension).
+    Readback,
     /// The member of every agent.
     MemberOf,
     /// Indirect dispatch arguments (x, y, z workgroups), written by the GPU.
@@ -156,7 +158,8 @@ impl Size {
             Size::Members(b) => return member(b),
             Size::MemberVectors(k) => return member(k * vector),
             Size::Params => return member(std::mem::size_of::<GpuParams>()),
-            Size::Step => return member(std::mem::size_of::<GpuStep>()),
+            Size::Step => return member(step_bytes(c.dim)),
+            Size::Readback => return member(Slot::per_member_in(c.dim)),
             Size::MemberOf => (4 * c.n, 1),
             Size::Indirect => (16, 1),
             Size::DefenseGroups => (8, 1),
@@ -176,7 +179,7 @@ impl Dims<'_> {
                 Members::Many => ctx.storage_init(name, self.params, n),
             },
             Size::Step => match self.mode {
-                Members::One => Ok(ctx.uniform(name, bytemuck::bytes_of(&GpuStep::default()))),
+                Members::One => Ok(ctx.uniform(name, &vec![0u8; step_bytes(self.c.dim)])),
                 Members::Many => ctx.storage(name, bytes, n, 0),
             },
             Size::MemberOf => ctx.storage_init(name, self.member_of, n),

@@ -231,7 +231,19 @@ impl GpuContext {
     /// Compiles `shaders/common.wgsl` (+ `grid.wgsl`) + the pass source into a module,
     /// reporting validation errors as [`Error::ShaderValidation`].
     pub fn module(&self, name: &str, source: &str, with_grid: bool, members: Members) -> Result<wgpu::ShaderModule> {
-        let full = compose(source, with_grid, members);
+        self.module_in(crate::kernel::dim::Dim::Two, name, source, with_grid, members)
+    }
+
+    /// [`GpuContext::module`] composed in dimension `dim`.
+    pub fn module_in(
+        &self,
+        dim: crate::kernel::dim::Dim,
+        name: &str,
+        source: &str,
+        with_grid: bool,
+        members: Members,
+    ) -> Result<wgpu::ShaderModule> {
+        let full = crate::gpu::shader::compose_in(dim, source, with_grid, members);
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let m = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(name),

@@ -2,23 +2,27 @@
 //! [`crate::gpu::metrics`]'s passes (trees 0-2; then the sort, the gaps and
 //! the counters), dispatched and read back.
 
+use crate::cpu::dimension::Model;
 use crate::error::Result;
 use crate::gpu::metrics::{GpuMetricCounters, GpuMetrics, COUNTER_BYTES};
 use crate::gpu::sim::GpuSim;
-use crate::gpu::types::GpuStep;
 use crate::metrics::MetricSums;
 
-impl GpuSim {
+/// The centre of a member's threats from its sums, in `dim` components (the
+/// rest 0; in 2-D the bits of [`crate::metrics::threat_centre`]).
+fn threat_centre_of(s: &MetricSums, n_threat: usize, dim: usize) -> Option<[f32; 3]> {
+    (n_threat > 0).then(|| std::array::from_fn(|i| if i < dim { (s.threat_sum_pos[i] / n_threat as f64) as f32 } else { 0.0 }))
+}
+
+impl<V: Model> GpuSim<V> {
     /// The metric sums of the current state of every member, reduced on the GPU.
     pub fn metric_sums(&mut self) -> Result<&[MetricSums]> {
         if self.metrics.is_none() {
-            self.metrics = Some(GpuMetrics::new(&self.ctx, &self.buf, &self.members, self.mode, self.len())?);
+            self.metrics =
+                Some(GpuMetrics::new(&self.ctx, &self.buf, &self.members, self.mode, self.len(), Self::DIM)?);
         }
         // The Steps hold the leaders of the state (after the last step).
-        for (m, st) in self.steps.iter_mut().enumerate() {
-            *st = GpuStep::from((&self.members[m].leaders, &crate::analysis::ThreatAnalysis::default()));
-        }
-        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
+        self.write_steps(&vec![crate::analysis::ThreatAnalysis::default(); self.members.len()]);
         self.metric_trees()?;
         self.metric_gaps_and_counts()?;
         Ok(&self.sums)
@@ -47,8 +51,8 @@ impl GpuSim {
             *s = MetricSums {
                 sum_r: std::array::from_fn(|c| t0[c] as f64),
                 sum_r2: std::array::from_fn(|c| t1[c] as f64),
-                threat_sum_pos: [t2[0] as f64, t2[1] as f64],
-                threat_sum_vel: [t2[2] as f64, t2[3] as f64],
+                threat_sum_pos: [t2[0] as f64, t2[1] as f64, 0.0],
+                threat_sum_vel: [t2[2] as f64, t2[3] as f64, 0.0],
                 ..Default::default()
             };
         }
@@ -64,9 +68,10 @@ impl GpuSim {
         let kb = 16 * k as u64;
         let mut views = gm.base.clone();
         for ((v, s), mb) in views.iter_mut().zip(&self.sums).zip(&self.members) {
-            if let Some(c) = crate::metrics::threat_centre(s, mb.range.n_threat()) {
-                if c != mb.leaders.q_d {
-                    v.centre = c.into();
+            if let Some(c) = threat_centre_of(s, mb.range.n_threat(), V::DIM) {
+                let q = mb.leaders.q_d;
+                if (0..V::DIM).any(|i| c[i] != q.component(i)) {
+                    v.centre = c;
                     v.has_centre = 1;
                 }
             }

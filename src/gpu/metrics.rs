@@ -5,7 +5,9 @@
 
 use crate::error::Result;
 use crate::gpu::bind::Bound;
-use crate::gpu::bind::{bind_entry, reflected_module, Extent};
+use crate::gpu::bind::{bind_entry, reflected_module_in, Extent};
+use crate::gpu::shader::Dim;
+use crate::space::Vector;
 use crate::gpu::buffers::Buffers;
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
@@ -72,7 +74,7 @@ struct Layout {
 }
 
 impl Layout {
-    fn of(members: &[GpuMember]) -> Self {
+    fn of<V: Vector>(members: &[GpuMember<V>]) -> Self {
         let ranges: Vec<_> = members.iter().map(|m| m.range).collect();
         let mut def_start = Vec::with_capacity(ranges.len());
         let mut acc = 0u32;
@@ -89,7 +91,7 @@ impl Layout {
 }
 
 /// Each member's view before the DRUR centre is known.
-fn member_views(members: &[GpuMember], lay: &Layout) -> Vec<GpuMetricView> {
+fn member_views<V: Vector>(members: &[GpuMember<V>], lay: &Layout) -> Vec<GpuMetricView> {
     members
         .iter()
         .zip(&lay.def_start)
@@ -104,9 +106,10 @@ fn member_views(members: &[GpuMember], lay: &Layout) -> Vec<GpuMetricView> {
                 acc += sc.defense.counts[c];
             }
             GpuMetricView {
-                centre: [0.0; 2],
+                centre: [0.0; 3],
                 has_centre: 0,
                 half_angle: sc.metrics.drur_half_angle_deg.to_radians(),
+                cos_half: sc.metrics.drur_half_angle_deg.to_radians().cos(),
                 class_start,
                 class_count,
                 w_skin: sc.skin.w_skin,
@@ -190,7 +193,14 @@ fn gap_passes(sh: &Shared, lay: &Layout, sorted: &wgpu::Buffer) -> Result<(Bound
 impl GpuMetrics {
     /// The metric passes of the simulation of `members` whose buffers are
     /// `buf` (`n` agents, the members' constants bound as `mode`).
-    pub(crate) fn new(ctx: &GpuContext, buf: &Buffers, members: &[GpuMember], mode: Members, n: usize) -> Result<Self> {
+    pub(crate) fn new<V: Vector>(
+        ctx: &GpuContext,
+        buf: &Buffers,
+        members: &[GpuMember<V>],
+        mode: Members,
+        n: usize,
+        dim: Dim,
+    ) -> Result<Self> {
         let sim = &Sim { ctx, buf, n };
         let k = members.len();
         let lay = Layout::of(members);
@@ -200,7 +210,7 @@ impl GpuMetrics {
         let out = ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64, n, 1)?;
         let base = member_views(members, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
-        let (m, refl) = reflected_module(ctx, "metrics", include_str!("../../shaders/metrics.wgsl"), false, mode)?;
+        let (m, refl) = reflected_module_in(ctx, dim, "metrics", include_str!("../../shaders/metrics.wgsl"), false, mode)?;
         let sort = GpuRadixSort::new(ctx, lay.n_def_all, SEGMENTS_PER_MEMBER * k)?;
         let sh = Shared { sim, m: (&m, &refl), partials: &partials, counters: &counters, views: &views };
         let (agents, keys, mut extra_bytes) = agent_passes(&sh, &lay, sort.keys())?;

@@ -13,7 +13,7 @@ use crate::gpu::bind::{resolve, unbound};
 use crate::gpu::buffers::{element_bytes, Buffers};
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
-use crate::gpu::shader::GPU_DIM;
+use crate::gpu::shader::{compose_in, Dim};
 use crate::state::AGENT_ARRAYS;
 use crate::step::{Domain, Gpu, Out, Pass, Slot, Stage, When, STEP};
 
@@ -80,6 +80,8 @@ pub(crate) struct Builder<'a> {
     pub mode: Members,
     /// The domains' sizes.
     pub ext: Extents,
+    /// The dimension the modules are composed in.
+    pub dim: Dim,
 }
 
 impl Builder<'_> {
@@ -104,9 +106,9 @@ impl Builder<'_> {
             let source = crate::gpu::sources::shader_source(p.shader).ok_or_else(|| Error::Internal {
                 message: format!("pass {} names shaders/{}.wgsl, which is not built in", p.name, p.shader),
             })?;
-            let full = crate::gpu::context::compose(source, p.grid, self.mode);
+            let full = compose_in(self.dim, source, p.grid, self.mode);
             let reflection = Reflection::new(p.shader, &full)?;
-            let module = self.ctx.module(p.shader, source, p.grid, self.mode)?;
+            let module = self.ctx.module_in(self.dim, p.shader, source, p.grid, self.mode)?;
             slot.insert((module, reflection));
         }
         let (module, refl) = &modules[&key];
@@ -151,7 +153,7 @@ impl Builder<'_> {
                 ElemKind::U32 => ("reorder_u32", "src1", "dst1"),
             };
             match self.kernel(module, refl, entry, Some(Domain::Agents), &[(src, array), (dst, scratch)])? {
-                Op::Dispatch(b) => gathers.push((b, a.buf(), element_bytes(a.kind(), GPU_DIM) as u64)),
+                Op::Dispatch(b) => gathers.push((b, a.buf(), element_bytes(a.kind(), self.dim) as u64)),
                 _ => unreachable!("the renumbering binds only the step's buffers"),
             }
         }

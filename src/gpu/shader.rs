@@ -4,7 +4,7 @@
 //! (one simulation or an ensemble), `shaders/common.wgsl` and, for the passes
 //! that read the neighbour grid, `shaders/grid.wgsl`; and how invocations
 //! become workgroups. The same files compose in 2-D and 3-D ([`compose_in`]);
-//! the GPU backend runs [`GPU_DIM`].
+//! a GPU simulation composes them in its space's dimension (`Dim::of::<V>()`).
 
 use crate::cpu::reduce_threats::cluster::{bin_edges, CLUSTER_BINS, MAX_CLUSTERS, NO_CLUSTER};
 use crate::gpu::types::workgroup_size;
@@ -23,20 +23,16 @@ pub fn scan_invocations(table: usize) -> usize {
     table.div_ceil(SCAN_PER as usize)
 }
 
-/// The dimension the GPU backend composes its modules for and lays its
-/// buffers out in (the 3-D model is the next issue's).
-pub const GPU_DIM: Dim = Dim::Two;
-
-/// The header of the GPU backend's modules ([`wgsl_header_in`] of [`GPU_DIM`]).
+/// The header of the plane's modules ([`wgsl_header_in`] of [`Dim::Two`]).
 pub fn wgsl_header() -> String {
-    wgsl_header_in(GPU_DIM)
+    wgsl_header_in(Dim::Two)
 }
 
 /// Constants and structs shared with Rust, prepended to every shader (one
 /// source: Rust): the constants below, the dimension's aliases, `GridEntry`
 /// and grid functions ([`crate::kernel::dim::dim_header`]),
 /// [`crate::kernel::consts`], and the structs declared with `gpu_struct!`
-/// ([`crate::kernel::params::wgsl_structs`], [`crate::gpu::types::wgsl_structs`]).
+/// ([`crate::kernel::params::wgsl_structs`], [`crate::gpu::types::wgsl_structs_in`]).
 pub fn wgsl_header_in(dim: Dim) -> String {
     let mut s = format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
@@ -65,7 +61,7 @@ pub fn wgsl_header_in(dim: Dim) -> String {
     s.push_str(&crate::kernel::dim::dim_header(dim));
     s.push_str(&crate::kernel::consts::wgsl_consts());
     s.push_str(&crate::kernel::params::wgsl_structs());
-    s.push_str(&crate::gpu::types::wgsl_structs());
+    s.push_str(&crate::gpu::types::wgsl_structs_in(dim));
     s
 }
 
@@ -88,10 +84,11 @@ pub const MEMBERS_ONE_WGSL: &str = include_str!("../../shaders/members_one.wgsl"
 /// `shaders/members_many.wgsl`.
 pub const MEMBERS_MANY_WGSL: &str = include_str!("../../shaders/members_many.wgsl");
 
-/// The full source of a pass as the GPU backend runs it: [`compose_in`] of
-/// [`GPU_DIM`].
+/// The full source of a pass in the plane: [`compose_in`] of [`Dim::Two`]
+/// (a simulation in space composes its modules with [`compose_in`] of
+/// `Dim::of::<V>()`).
 pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
-    compose_in(GPU_DIM, pass_source, with_grid, members)
+    compose_in(Dim::Two, pass_source, with_grid, members)
 }
 
 /// The full source of a pass in dimension `dim`: header, the members prelude,

@@ -7,6 +7,8 @@
 
 use glam::Vec2;
 
+use crate::cpu::dimension::Model;
+
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::Buf;
 use crate::cpu::build_grid::Grid;
@@ -16,9 +18,9 @@ pub(crate) use crate::gpu::buffers::Buffers;
 use crate::gpu::buffers::{element_bytes, Counts, Dims};
 use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
-use crate::gpu::shader::GPU_DIM;
+use crate::gpu::shader::Dim;
 pub use crate::gpu::types::GpuMember;
-use crate::gpu::types::{workgroup_size, GpuParams, GpuStep, MemberLayout, TreePlan};
+use crate::gpu::types::{step_bytes, workgroup_size, GpuParams, MemberLayout, TreePlan};
 use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
@@ -27,10 +29,12 @@ use crate::step::Conditions;
 /// A simulation on the GPU backend, or an ensemble of independent ones in
 /// one set of buffers: every pass is one dispatch over the agents of all
 /// members, each agent reading its member's constants; each analysis stage
-/// is one readback for all members.
-pub struct GpuSim {
+/// is one readback for all members. Generic over the space (`V`: `Vec2`, or
+/// `Vec3A` in 3-D): the modules are composed and the buffers laid out in
+/// `Dim::of::<V>()`.
+pub struct GpuSim<V: Model = Vec2> {
     /// The members (one for a single simulation).
-    pub members: Vec<GpuMember>,
+    pub members: Vec<GpuMember<V>>,
     /// Steps taken.
     pub step_index: u32,
     pub(crate) ctx: GpuContext,
@@ -43,16 +47,17 @@ pub struct GpuSim {
     n: usize,
     n_def: usize,
     table: usize,
-    /// Index (in vec2 values) of member 0's final tree sum in `partials`.
+    /// Index (in vectors) of member 0's final tree sum in `partials`.
     pub(crate) finals: u64,
-    /// Index (in vec2 values) of member 0's lane 0 final sum of the clusters' trees.
+    /// Index (in vectors) of member 0's lane 0 final sum of the clusters' trees.
     pub(crate) front_finals: u64,
-    host: Agents,
+    host: Agents<V>,
     host_step: Option<u32>,
     profiler: std::cell::RefCell<Option<Profiler>>,
-    pub(crate) analyses: Vec<ThreatAnalysis>,
+    pub(crate) analyses: Vec<ThreatAnalysis<V>>,
     pub(crate) sums: Vec<crate::metrics::MetricSums>,
-    pub(crate) steps: Vec<GpuStep>,
+    /// The members' `Step` values as uploaded (`GpuStep` or `GpuStep3`, back to back).
+    pub(crate) steps: Vec<u8>,
     /// The members' kernel parameters (as uploaded; the step's conditions read them).
     pub(crate) params: Vec<GpuParams>,
     /// How the members' constants reach the shaders.
@@ -68,8 +73,8 @@ fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
 /// The largest storage buffer a simulation of `n` agents needs: (name, bytes),
 /// by the buffer table's size rules (one member of `n` agents; the trees'
 /// partial sums, a few per 256 agents, left out) and the metric reductions'
-/// sort keys.
-fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
+/// sort keys, laid out in `dim`.
+fn largest_buffer(n: usize, dim: Dim) -> Option<(&'static str, u64)> {
     let c = Counts {
         n,
         def_end: n,
@@ -77,7 +82,7 @@ fn largest_buffer(n: usize) -> Option<(&'static str, u64)> {
         coarse: Grid::coarse_size(n),
         partials: 0,
         members: 1,
-        dim: GPU_DIM,
+        dim,
     };
     let table = Buf::ALL.iter().map(|&b| (b.name(), crate::gpu::buffers::size(b).bytes(&c).0));
     table.chain([("sort keys", 8 * n as u64)]).max_by_key(|&(_, b)| b)
@@ -108,7 +113,7 @@ impl Profiler {
 
 /// Where each member lies in the shared buffers (its grid and coarse tables
 /// one after another), and the tables' total sizes.
-fn member_layouts(members: &[GpuMember], n: usize) -> (Vec<MemberLayout>, usize, usize) {
+fn member_layouts<V: Model>(members: &[GpuMember<V>], n: usize) -> (Vec<MemberLayout>, usize, usize) {
     let mut layouts = Vec::with_capacity(members.len());
     let (mut table, mut coarse) = (0usize, 0usize);
     for m in members {
@@ -133,13 +138,13 @@ fn member_layouts(members: &[GpuMember], n: usize) -> (Vec<MemberLayout>, usize,
 
 /// Checks every size against the adapter's limit before allocating anything,
 /// and says how many agents would fit.
-fn check_fits(ctx: &GpuContext, n: usize) -> Result<()> {
+fn check_fits(ctx: &GpuContext, n: usize, dim: Dim) -> Result<()> {
     let limit = ctx.summary.max_storage_buffer_binding_size.min(ctx.summary.max_buffer_size);
-    let Some((what, bytes)) = largest_buffer(n).filter(|&(_, b)| b > limit) else { return Ok(()) };
+    let Some((what, bytes)) = largest_buffer(n, dim).filter(|&(_, b)| b > limit) else { return Ok(()) };
     let (mut lo, mut hi) = (1usize, n);
     while lo + 1 < hi {
         let mid = lo + (hi - lo) / 2;
-        if largest_buffer(mid).is_some_and(|(_, b)| b <= limit) {
+        if largest_buffer(mid, dim).is_some_and(|(_, b)| b <= limit) {
             lo = mid;
         } else {
             hi = mid;
@@ -152,12 +157,6 @@ impl GpuSim {
     /// A GPU simulation at the scenario's initial state, on the best adapter.
     pub fn new(sc: &Scenario) -> Result<Self> {
         Self::from_state(sc, initial_agents(sc), Leaders::initial(sc), GpuContext::new()?)
-    }
-
-    /// A GPU simulation from a given state on a given context.
-    pub fn from_state(sc: &Scenario, agents: Agents, leaders: Leaders, ctx: GpuContext) -> Result<Self> {
-        let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
-        Self::assemble(vec![GpuMember { sc: sc.clone(), leaders, range }], agents, ctx)
     }
 
     /// An ensemble at the members' initial states. The members may differ in
@@ -190,6 +189,17 @@ impl GpuSim {
             .collect();
         Self::assemble(members, agents, ctx)
     }
+}
+
+impl<V: Model> GpuSim<V> {
+    /// A GPU simulation from a given state on a given context.
+    pub fn from_state(sc: &Scenario, agents: Agents<V>, leaders: Leaders<V>, ctx: GpuContext) -> Result<Self> {
+        let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
+        Self::assemble(vec![GpuMember { sc: sc.clone(), leaders, range }], agents, ctx)
+    }
+
+    /// The dimension the modules are composed and the buffers laid out in.
+    pub const DIM: Dim = Dim::of::<V>();
 
     /// The scenario of the first member.
     pub fn scenario(&self) -> &Scenario {
@@ -197,18 +207,30 @@ impl GpuSim {
     }
 
     /// The leaders of the first member.
-    pub fn leaders(&self) -> Leaders {
+    pub fn leaders(&self) -> Leaders<V> {
         self.members[0].leaders
     }
 
-    fn assemble(members: Vec<GpuMember>, agents: Agents, ctx: GpuContext) -> Result<Self> {
+    fn assemble(members: Vec<GpuMember<V>>, agents: Agents<V>, ctx: GpuContext) -> Result<Self> {
+        if Self::DIM == Dim::Three {
+            if let Some(m) = members.iter().find(|m| m.sc.response.analysis == crate::params::Analysis::Clustered) {
+                return Err(crate::Error::BadOption {
+                    option: "response.analysis",
+                    message: format!(
+                        "{}: the GPU backend runs the clustered threat analysis in 2-D only (its clusters on the \
+                         sphere are the CPU's, cpu::reduce_threats::sphere); use analysis = \"single\" or the CPU backend",
+                        m.sc.name
+                    ),
+                });
+            }
+        }
         let n = agents.len();
         let n_def = agents.n_defense;
         let k = members.len();
         let (layouts, table, coarse) = member_layouts(&members, n);
         let plan =
             TreePlan::new(&members.iter().map(|m| (m.range.start as u32, m.range.len as u32)).collect::<Vec<_>>());
-        check_fits(&ctx, n)?;
+        check_fits(&ctx, n, Self::DIM)?;
         let params: Vec<GpuParams> = members.iter().zip(&layouts).map(|(m, l)| GpuParams::new(&m.sc, l)).collect();
         let member_of: Vec<u32> =
             members.iter().enumerate().flat_map(|(i, m)| std::iter::repeat_n(i as u32, m.range.len)).collect();
@@ -236,7 +258,7 @@ impl GpuSim {
                 coarse,
                 partials: plan.partials + front_plan.partials,
                 members: k,
-                dim: GPU_DIM,
+                dim: Self::DIM,
             },
             mode,
             params: bytes_of(&params),
@@ -251,7 +273,7 @@ impl GpuSim {
         // Defense passes: a single simulation's defense is 0..n_def; an
         // ensemble's lies in every member's range, so they run over all agents.
         let ext = Extents { n, nd: if mode == Members::One { n_def } else { n }, table, members: k };
-        let plan_gpu = Builder { ctx: &ctx, buf: &buf, mode, ext }.plan()?;
+        let plan_gpu = Builder { ctx: &ctx, buf: &buf, mode, ext, dim: Self::DIM }.plan()?;
         let mut sim = GpuSim {
             step_index: 0,
             ctx,
@@ -270,7 +292,7 @@ impl GpuSim {
             profiler: std::cell::RefCell::new(None),
             analyses: vec![ThreatAnalysis::default(); k],
             sums: vec![crate::metrics::MetricSums::default(); k],
-            steps: vec![GpuStep::default(); k],
+            steps: vec![0; k * step_bytes(Self::DIM)],
             params,
             mode,
             members,
@@ -292,7 +314,7 @@ impl GpuSim {
     }
 
     /// Replaces the state on the GPU (for `verify`: both backends from one state).
-    pub fn set_state(&mut self, agents: &Agents, leaders: Leaders, step_index: u32) -> Result<()> {
+    pub fn set_state(&mut self, agents: &Agents<V>, leaders: Leaders<V>, step_index: u32) -> Result<()> {
         assert_eq!(agents.len(), self.n, "agent count is fixed per run");
         assert_eq!(self.members.len(), 1, "set_state is for single simulations");
         self.host = agents.clone();
@@ -310,8 +332,10 @@ impl GpuSim {
         self.ctx.check("uploading the agents")
     }
 
-    pub(crate) fn read_vec2(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<Vec2>> {
-        Ok(bytemuck::cast_slice(&self.ctx.read(b, 0, 8 * count as u64)?).to_vec())
+    /// `count` vectors of the space from `b`.
+    pub(crate) fn read_vectors(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<V>> {
+        let raw = self.ctx.read(b, 0, (std::mem::size_of::<V>() * count) as u64)?;
+        Ok(bytemuck::cast_slice(&raw).to_vec())
     }
 
     pub(crate) fn read_u32(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<u32>> {
@@ -319,11 +343,11 @@ impl GpuSim {
     }
 
     /// The agents after the last step (read back from the GPU once per step at most).
-    pub fn read_agents(&mut self) -> Result<&Agents> {
+    pub fn read_agents(&mut self) -> Result<&Agents<V>> {
         if self.host_step != Some(self.step_index) {
             for &a in AGENT_ARRAYS {
                 let raw =
-                    self.ctx.read(self.buf.get(a.buf()), 0, (element_bytes(a.kind(), GPU_DIM) * self.n) as u64)?;
+                    self.ctx.read(self.buf.get(a.buf()), 0, (element_bytes(a.kind(), Self::DIM) * self.n) as u64)?;
                 self.host.bytes_mut(a).copy_from_slice(&raw);
             }
             self.host_step = Some(self.step_index);
@@ -452,7 +476,7 @@ impl GpuSim {
     }
 
     /// Advances one step.
-    pub fn step(&mut self) -> Result<&[ThreatAnalysis]> {
+    pub fn step(&mut self) -> Result<&[ThreatAnalysis<V>]> {
         self.step_traced(None)
     }
 

@@ -5,36 +5,39 @@
 //! flags), runs the shared analysis and writes the members' `Step` values
 //! for the passes after it. Tracing (`verify`) reads each pass's outputs.
 
-use glam::Vec2;
-
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::ElemKind;
-use crate::cpu::build_grid::GridEntry;
+use crate::cpu::dimension::Model;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::{Error, Result};
 use crate::gpu::runner::{Op, Plan, PlanStage};
 use crate::gpu::sim::GpuSim;
-use crate::gpu::types::{GpuCounters, GpuSelect, GpuStep};
+use crate::gpu::types::{push_step, GpuCounters, GpuSelect};
 use crate::params::Analysis;
 use crate::scenario::Scenario;
 use crate::state::Leaders;
 use crate::step::run::{run_step, Reduced, Runner};
 use crate::step::{Conditions, Extent, Out, Pass, Slot};
-use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
+use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries_of, Trace, TraceData};
 
 /// The host stage's readback, parsed: per member.
-struct Readback {
-    sums: Vec<ThreatSums>,
+struct Readback<V: Model> {
+    sums: Vec<ThreatSums<V>>,
     spread: Vec<SpreadSums>,
-    clusters: Vec<ClusterSums>,
+    clusters: Vec<ClusterSums<V>>,
     select: Vec<GpuSelect>,
 }
 
-impl GpuSim {
+/// The `(d, d^2)` pair of a spread tree's sum (its first two components).
+fn pair<V: Model>(v: V) -> glam::Vec2 {
+    glam::Vec2::new(v.component(0), v.component(1))
+}
+
+impl<V: Model> GpuSim<V> {
     /// Advances one step; with `trace` (single simulations), records every
     /// pass's outputs. Returns each member's threat analysis.
-    pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> Result<&[ThreatAnalysis]> {
+    pub fn step_traced(&mut self, trace: Option<&mut Trace>) -> Result<&[ThreatAnalysis<V>]> {
         if self.profiler_on() {
             // Fold the previous step's timestamps into the totals, freeing the queries.
             self.pass_milliseconds()?;
@@ -64,7 +67,7 @@ impl GpuSim {
     }
 
     /// The host stage's readback, checked: the step's one wait for the device.
-    fn reductions(&self) -> Result<Readback> {
+    fn reductions(&self) -> Result<Readback<V>> {
         let rb = self.read_readback()?;
         for m in 0..self.members.len() {
             if rb.select[m * MAX_CLUSTERS..(m + 1) * MAX_CLUSTERS].iter().any(|s| s.error != 0) {
@@ -137,9 +140,9 @@ impl GpuSim {
 
     /// Copies the members' values of `slot` into the readback (where [`Slot::range`] puts them).
     fn save(&self, enc: &mut wgpu::CommandEncoder, slot: Slot) {
-        let (at, bytes) = slot.range(self.members.len());
-        // The trees' final sums are vectors of `partials` (2-D on the GPU).
-        let sum = std::mem::size_of::<Vec2>() as u64;
+        let (at, bytes) = slot.range_in(Self::DIM, self.members.len());
+        // The trees' final sums are vectors of `partials`.
+        let sum = std::mem::size_of::<V>() as u64;
         let (src, from) = match slot {
             Slot::SumPos | Slot::Spread => (&self.buf.partials, sum * self.finals),
             Slot::FrontSums | Slot::FrontSpread => (&self.buf.partials, sum * self.front_finals),
@@ -150,21 +153,27 @@ impl GpuSim {
     }
 
     /// Reads the host stage's readback: the step's one wait for the device.
-    fn read_readback(&self) -> Result<Readback> {
+    fn read_readback(&self) -> Result<Readback<V>> {
         let k = self.members.len();
-        let raw = self.ctx.read(&self.buf.readback, 0, (Slot::PER_MEMBER * k) as u64)?;
-        fn part<T: bytemuck::Pod>(raw: &[u8], slot: Slot, k: usize) -> Result<&[T]> {
-            slot.values(raw, k).ok_or_else(|| Error::Internal {
-                message: format!("the readback's slot {slot:?} does not hold {k} members' values of its type"),
+        let dim = Self::DIM;
+        let raw = self.ctx.read(&self.buf.readback, 0, (Slot::per_member_in(dim) * k) as u64)?;
+        fn part<T: bytemuck::Pod>(raw: &[u8], slot: Slot, dim: crate::gpu::shader::Dim, k: usize) -> Result<Vec<T>> {
+            let (at, bytes) = slot.range_in(dim, k);
+            let fits = std::mem::size_of::<T>() == slot.elem_bytes_in(dim) && raw.len() as u64 >= at + bytes;
+            // Unaligned-safe: the vectors of 3-D are 16-byte aligned in Rust.
+            fits.then(|| bytemuck::pod_collect_to_vec(&raw[at as usize..(at + bytes) as usize])).ok_or_else(|| {
+                Error::Internal {
+                    message: format!("the readback's slot {slot:?} does not hold {k} members' values of its type"),
+                }
             })
         }
-        let sum_pos: &[Vec2] = part(&raw, Slot::SumPos, k)?;
-        let spread: &[Vec2] = part(&raw, Slot::Spread, k)?;
-        let counters: &[GpuCounters] = part(&raw, Slot::Counters, k)?;
-        let select: &[GpuSelect] = part(&raw, Slot::Select, k)?;
-        let front_sums: &[Vec2] = part(&raw, Slot::FrontSums, k)?;
-        let front_spread: &[Vec2] = part(&raw, Slot::FrontSpread, k)?;
-        let lanes = |v: &[Vec2], m: usize| -> [Vec2; MAX_CLUSTERS] { std::array::from_fn(|l| v[m * MAX_CLUSTERS + l]) };
+        let sum_pos: Vec<V> = part(&raw, Slot::SumPos, dim, k)?;
+        let spread: Vec<V> = part(&raw, Slot::Spread, dim, k)?;
+        let counters: Vec<GpuCounters> = part(&raw, Slot::Counters, dim, k)?;
+        let select: Vec<GpuSelect> = part(&raw, Slot::Select, dim, k)?;
+        let front_sums: Vec<V> = part(&raw, Slot::FrontSums, dim, k)?;
+        let front_spread: Vec<V> = part(&raw, Slot::FrontSpread, dim, k)?;
+        let lanes = |v: &[V], m: usize| -> [V; MAX_CLUSTERS] { std::array::from_fn(|l| v[m * MAX_CLUSTERS + l]) };
         Ok(Readback {
             sums: (0..k)
                 .map(|m| ThreatSums {
@@ -175,7 +184,7 @@ impl GpuSim {
                     group_perceived: counters[m].group_perceived,
                 })
                 .collect(),
-            spread: spread.iter().map(|v| SpreadSums { sum_dist: v.x, sum_dist2: v.y }).collect(),
+            spread: spread.iter().map(|&v| SpreadSums { sum_dist: v.component(0), sum_dist2: v.component(1) }).collect(),
             clusters: (0..k)
                 .map(|m| {
                     let c = &counters[m];
@@ -186,21 +195,22 @@ impl GpuSim {
                     }
                     ClusterSums {
                         clusters: Clusters { n, count: c.cluster_count, ..Default::default() },
-                        sum_pos: lanes(front_sums, m),
-                        spread: lanes(front_spread, m),
+                        sum_pos: lanes(&front_sums, m),
+                        spread: lanes(&front_spread, m).map(pair),
                     }
                 })
                 .collect(),
-            select: select.to_vec(),
+            select,
         })
     }
 
     /// Uploads every member's Step: its leaders and analysis.
-    fn write_steps(&mut self, an: &[ThreatAnalysis]) {
-        for (m, st) in self.steps.iter_mut().enumerate() {
-            *st = GpuStep::from((&self.members[m].leaders, &an[m]));
+    pub(crate) fn write_steps(&mut self, an: &[ThreatAnalysis<V>]) {
+        self.steps.clear();
+        for (m, a) in self.members.iter().zip(an) {
+            push_step(&mut self.steps, &m.leaders, a);
         }
-        self.ctx.queue.write_buffer(&self.buf.step, 0, bytemuck::cast_slice(&self.steps));
+        self.ctx.queue.write_buffer(&self.buf.step, 0, &self.steps);
     }
 
     /// Records `outs` under `label` (a pass's name after it, or a trace point's; all submitted).
@@ -217,7 +227,7 @@ impl GpuSim {
                 Out::Buf(b, e) | Out::Words(b, e) | Out::Vectors(b, e) => {
                     let data = match out.kind() {
                         Some(ElemKind::U32) => TraceData::U32(self.read_u32(self.buf.get(b), len(e))?),
-                        Some(ElemKind::Vector) => TraceData::Vec2(self.read_vec2(self.buf.get(b), len(e))?),
+                        Some(ElemKind::Vector) => TraceData::vectors(&self.read_vectors(self.buf.get(b), len(e))?),
                         None => {
                             return Err(Error::Internal {
                                 message: format!("{label} traces `{}`, which has no element type", b.name()),
@@ -227,11 +237,11 @@ impl GpuSim {
                     record(trace, label, b.name(), || data);
                 }
                 Out::Grid => {
-                    let raw = self.ctx.read(&self.buf.entries, 0, (std::mem::size_of::<GridEntry>() * n) as u64)?;
-                    let entries: Vec<GridEntry> = bytemuck::cast_slice(&raw).to_vec();
+                    let raw = self.ctx.read(&self.buf.entries, 0, (std::mem::size_of::<V::Entry>() * n) as u64)?;
+                    let entries: Vec<V::Entry> = bytemuck::pod_collect_to_vec(&raw);
                     let start = self.read_u32(&self.buf.bucket_start, self.table_len() + 1)?;
                     record(trace, label, "bucket_start", || TraceData::U32(start));
-                    trace_entries(trace, &entries);
+                    trace_entries_of::<V>(trace, &entries);
                 }
                 Out::Sums => {
                     let rb = self.read_readback()?;
@@ -250,16 +260,16 @@ impl GpuSim {
 /// The GPU's side of the step loop: the plan's operations recorded into one
 /// encoder, submitted at the host stage (and at each trace point and after
 /// each pass when tracing).
-struct GpuRun<'g, 't> {
-    sim: &'g mut GpuSim,
+struct GpuRun<'g, 't, V: Model> {
+    sim: &'g mut GpuSim<V>,
     plan: &'g Plan,
     /// The open encoder (taken by the caller at the end).
     enc: Option<wgpu::CommandEncoder>,
     trace: Option<&'t mut Trace>,
-    analyses: Vec<ThreatAnalysis>,
+    analyses: Vec<ThreatAnalysis<V>>,
 }
 
-impl GpuRun<'_, '_> {
+impl<V: Model> GpuRun<'_, '_, V> {
     /// Submits what was recorded, opening a new encoder.
     fn submit(&mut self) {
         if let Some(enc) = self.enc.take() {
@@ -268,7 +278,7 @@ impl GpuRun<'_, '_> {
     }
 }
 
-impl Runner for GpuRun<'_, '_> {
+impl<V: Model> Runner<V> for GpuRun<'_, '_, V> {
     type Error = Error;
 
     fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<()> {
@@ -284,7 +294,7 @@ impl Runner for GpuRun<'_, '_> {
         Ok(())
     }
 
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<()> {
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, V>)) -> Result<()> {
         self.submit();
         let rb = self.sim.reductions()?;
         for (m, (mb, analysis)) in self.sim.members.iter().zip(self.analyses.iter_mut()).enumerate() {
@@ -306,13 +316,13 @@ impl Runner for GpuRun<'_, '_> {
         Ok(())
     }
 
-    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders)) {
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<V>)) {
         for m in &mut self.sim.members {
             f(&m.sc, &mut m.leaders);
         }
     }
 
-    fn analyses(&self) -> &[ThreatAnalysis] {
+    fn analyses(&self) -> &[ThreatAnalysis<V>] {
         &self.analyses
     }
 

@@ -14,7 +14,10 @@ pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
 use crate::kernel::wgsl::gpu_struct;
 use crate::params::{MAX_CLUSTERS, MAX_THREAT_GROUPS, NUM_CLASSES};
 use crate::scenario::Scenario;
+use crate::space::Vector;
 use crate::state::{Leaders, MemberRange};
+use glam::Vec3A;
+pub use crate::kernel::dim::Dim;
 
 /// Invocations per workgroup of the per-agent passes (default; see [`workgroup_size`]).
 /// Chosen by measurement: on lavapipe 128 ran 2-35 % faster than 32 and 64 and
@@ -68,23 +71,153 @@ gpu_struct! {
 
 impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
     fn from((l, an): (&Leaders, &ThreatAnalysis)) -> Self {
+        GpuStep::of(l, an)
+    }
+}
+
+/// The first two components of `v`.
+fn xy<V: Vector>(v: V) -> [f32; 2] {
+    [v.component(0), v.component(1)]
+}
+
+/// The three components of `v` (the plane's `z` is 0).
+fn xyz<V: Vector>(v: V) -> [f32; 3] {
+    [v.component(0), v.component(1), if V::DIM > 2 { v.component(2) } else { 0.0 }]
+}
+
+impl GpuStep {
+    /// The planar Step of leaders `l` and analysis `an` (of a 2-D space; the
+    /// components beyond the plane's are not read).
+    pub fn of<V: Vector>(l: &Leaders<V>, an: &ThreatAnalysis<V>) -> Self {
         GpuStep {
-            q_d: l.q_d.into(),
-            p_d: l.p_d.into(),
-            p_c: an.p_c.into(),
-            d_threat: an.d_threat.into(),
+            q_d: xy(l.q_d),
+            p_d: xy(l.p_d),
+            p_c: xy(an.p_c),
+            d_threat: xy(an.d_threat),
             sigma_repel: an.sigma_repel,
             sigma_strength: an.sigma_strength,
             n_barrier: an.n_barrier,
             reaction: (an.n_barrier > 0) as u32,
             threat_leader: std::array::from_fn(|g| {
                 let t = &l.threat[g];
-                [t.q.x, t.q.y, t.p.x, t.p.y]
+                let ([qx, qy], [px, py]) = (xy(t.q), xy(t.p));
+                [qx, qy, px, py]
             }),
-            front: an.fronts.map(|f| [f.d_threat.x, f.d_threat.y, f.sigma_repel, f.sigma_strength]),
+            front: an.fronts.map(|f| {
+                let [dx, dy] = xy(f.d_threat);
+                [dx, dy, f.sigma_repel, f.sigma_strength]
+            }),
             front_n: an.fronts.map(|f| f.n_barrier),
             n_fronts: an.n_fronts,
             _pad: Default::default(),
+        }
+    }
+}
+
+gpu_struct! {
+    /// [`GpuStep`] in 3-D (WGSL `Step` of the 3-D modules): the leaders and the
+    /// analysis' vectors are `vec3<f32>` (each scalar in the fourth word of a
+    /// vector's row), the threat leaders' and the fronts' vectors arrays of
+    /// `vec3<f32>`. The shaders read either through the header's accessors
+    /// ([`step_accessors`]): `S.q_d`, `S.p_d`, `S.p_c`, `S.d_threat` are `vecN`
+    /// in both.
+    pub struct GpuStep3 as "Step" {
+        /// Defense leader position `q_d`.
+        q_d: [f32; 3],
+        /// `sigma_repel`.
+        sigma_repel: f32,
+        /// Defense leader velocity `p_d`.
+        p_d: [f32; 3],
+        /// `sigma_strength`.
+        sigma_strength: f32,
+        /// Centre of the perceived threats.
+        p_c: [f32; 3],
+        /// Barrier units wanted, `n_barrier`.
+        n_barrier: u32,
+        /// Unit threat direction.
+        d_threat: [f32; 3],
+        /// 1 when the barrier units' reactions act this step (`n_barrier > 0`).
+        reaction: u32,
+        /// Each threat group's leader position `q_r` (unused groups zero).
+        threat_q: [Vec3A; MAX_THREAT_GROUPS],
+        /// Each threat group's leader velocity `p_r`.
+        threat_p: [Vec3A; MAX_THREAT_GROUPS],
+        /// Each front's direction.
+        front_d: [Vec3A; MAX_CLUSTERS],
+        /// Each front's `sigma_repel` (a `vec4<f32>`).
+        front_repel: [f32; MAX_CLUSTERS],
+        /// Each front's `sigma_strength` (a `vec4<f32>`).
+        front_strength: [f32; MAX_CLUSTERS],
+        /// Each front's barrier units (a `vec4<u32>`).
+        front_n: [u32; MAX_CLUSTERS],
+        /// Fronts of the analysis (the lanes in use).
+        n_fronts: u32,
+    }
+}
+
+impl GpuStep3 {
+    /// The 3-D Step of leaders `l` and analysis `an`.
+    pub fn of<V: Vector>(l: &Leaders<V>, an: &ThreatAnalysis<V>) -> Self {
+        let v3 = |v: V| Vec3A::from(xyz(v));
+        GpuStep3 {
+            q_d: xyz(l.q_d),
+            sigma_repel: an.sigma_repel,
+            p_d: xyz(l.p_d),
+            sigma_strength: an.sigma_strength,
+            p_c: xyz(an.p_c),
+            n_barrier: an.n_barrier,
+            d_threat: xyz(an.d_threat),
+            reaction: (an.n_barrier > 0) as u32,
+            threat_q: l.threat.map(|t| v3(t.q)),
+            threat_p: l.threat.map(|t| v3(t.p)),
+            front_d: an.fronts.map(|f| v3(f.d_threat)),
+            front_repel: an.fronts.map(|f| f.sigma_repel),
+            front_strength: an.fronts.map(|f| f.sigma_strength),
+            front_n: an.fronts.map(|f| f.n_barrier),
+            n_fronts: an.n_fronts,
+            _pad: Default::default(),
+        }
+    }
+}
+
+/// Bytes of one member's `Step` in dimension `dim`.
+pub const fn step_bytes(dim: Dim) -> usize {
+    match dim {
+        Dim::Two => std::mem::size_of::<GpuStep>(),
+        Dim::Three => std::mem::size_of::<GpuStep3>(),
+    }
+}
+
+/// Appends the `Step` of leaders `l` and analysis `an` in the dimension of `V`
+/// ([`GpuStep`] or [`GpuStep3`]) to `out`.
+pub fn push_step<V: Vector>(out: &mut Vec<u8>, l: &Leaders<V>, an: &ThreatAnalysis<V>) {
+    match Dim::of::<V>() {
+        Dim::Two => out.extend_from_slice(bytemuck::bytes_of(&GpuStep::of(l, an))),
+        Dim::Three => out.extend_from_slice(bytemuck::bytes_of(&GpuStep3::of(l, an))),
+    }
+}
+
+/// The header's accessors of what `Step` holds per threat group and front,
+/// the same calls in both dimensions: `leader_q(g)`, `leader_p(g)`,
+/// `front_dir(k)` (`vecN`), `front_sigma_repel(k)`, `front_sigma_strength(k)`;
+/// and `to_vecN`, a `vec3<f32>` of the host's structs as a vector of the space.
+pub fn step_accessors(dim: Dim) -> &'static str {
+    match dim {
+        Dim::Two => {
+            "fn leader_q(g: u32) -> vecN { return S.threat_leader[g].xy; }\n\
+             fn leader_p(g: u32) -> vecN { return S.threat_leader[g].zw; }\n\
+             fn front_dir(k: u32) -> vecN { return S.front[k].xy; }\n\
+             fn front_sigma_repel(k: u32) -> f32 { return S.front[k].z; }\n\
+             fn front_sigma_strength(k: u32) -> f32 { return S.front[k].w; }\n\
+             fn to_vecN(v: vec3<f32>) -> vecN { return v.xy; }\n"
+        }
+        Dim::Three => {
+            "fn leader_q(g: u32) -> vecN { return S.threat_q[g]; }\n\
+             fn leader_p(g: u32) -> vecN { return S.threat_p[g]; }\n\
+             fn front_dir(k: u32) -> vecN { return S.front_d[k]; }\n\
+             fn front_sigma_repel(k: u32) -> f32 { return S.front_repel[k]; }\n\
+             fn front_sigma_strength(k: u32) -> f32 { return S.front_strength[k]; }\n\
+             fn to_vecN(v: vec3<f32>) -> vecN { return v; }\n"
         }
     }
 }
@@ -257,16 +390,19 @@ gpu_struct! {
     /// What the metric passes need of a member besides its `Params` and `Step`
     /// (WGSL `MetricView`).
     pub struct GpuMetricView as "MetricView" {
-        /// Centre of the member's threat group (for DRUR).
-        centre: [f32; 2],
+        /// Centre of the member's threat group (for DRUR; `z` 0 in 2-D, read
+        /// as `vecN` by `to_vecN`).
+        centre: [f32; 3],
         /// 1 when `centre` is defined and differs from `q_d`.
         has_centre: u32,
-        /// DRUR half-angle (radians).
-        half_angle: f32,
         /// First of each class among the member's sorted keys (a `vec4<u32>`).
         class_start: [u32; 4],
         /// Agents per class.
         class_count: [u32; 4],
+        /// DRUR half-angle (radians).
+        half_angle: f32,
+        /// Its cosine (the 3-D cone's test, computed on the host as the CPU does).
+        cos_half: f32,
         /// Layer width.
         w_skin: f32,
         /// Core radius.
@@ -339,10 +475,15 @@ gpu_struct! {
     }
 }
 
-/// The WGSL declarations of the structs above, for the header of every shader.
-pub fn wgsl_structs() -> String {
+/// The WGSL declarations of the structs above, for the header of every
+/// shader, in dimension `dim` (its `Step` and the accessors of its lanes).
+pub fn wgsl_structs_in(dim: Dim) -> String {
     [
-        GpuStep::wgsl_struct(),
+        match dim {
+            Dim::Two => GpuStep::wgsl_struct(),
+            Dim::Three => GpuStep3::wgsl_struct(),
+        },
+        step_accessors(dim).to_string(),
         GpuSelect::wgsl_struct(),
         GpuBlock::wgsl_struct(),
         GpuCounters::wgsl_struct(),
@@ -356,11 +497,11 @@ pub fn wgsl_structs() -> String {
 }
 
 /// One member of a GPU simulation (the only one, for a single simulation).
-pub struct GpuMember {
+pub struct GpuMember<V: Vector = glam::Vec2> {
     /// The scenario.
     pub sc: Scenario,
     /// Leaders (advanced on the CPU, uploaded each step).
-    pub leaders: Leaders,
+    pub leaders: Leaders<V>,
     /// Where the member's agents lie in the shared buffers.
     pub range: MemberRange,
 }

@@ -92,6 +92,7 @@ const HEADER_2D: &str = "\
 const DIM: u32 = 2u;
 alias vecN = vec2<f32>;
 alias ivecN = vec2<i32>;
+alias uvecN = vec2<u32>;
 
 struct GridEntry {
     id: u32,
@@ -128,6 +129,42 @@ fn next_cell(c: ptr<function, ivecN>, lo: ivecN, hi: ivecN) -> bool {
     }
     return (*c).y <= hi.y;
 }
+
+fn sign0(x: f32) -> f32 {
+    if (x > 0.0) { return 1.0; }
+    if (x < 0.0) { return -1.0; }
+    return 0.0;
+}
+
+// The barrier's tangential push (Model::tangential_force): along r_hat turned
+// by +90 degrees, toward the threat's side.
+fn tangential_force(r_hat: vecN, d: vecN, f_tan: f32, sigma: f32) -> vecN {
+    let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
+    return f_tan * sigma * sign0(dot(t_hat, d)) * t_hat;
+}
+
+// A pair of scalars summed by a tree of vectors.
+fn pair_n(a: f32, b: f32) -> vecN {
+    return vec2<f32>(a, b);
+}
+
+// The clustered analysis' bin of the direction u: its azimuth's.
+fn front_bin(u: vecN) -> u32 {
+    return azimuth_bin(u);
+}
+
+// DRUR: whether e (from q_d) lies within half_angle of dir, by azimuths.
+fn in_drur(e: vecN, dir: vecN, half_angle: f32, cos_half: f32) -> bool {
+    var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
+    d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
+    return abs(d) <= half_angle;
+}
+
+// A threat's position and velocity in the metric trees 0-2 (lanes 0-2 of
+// trees 0 and 1 are the classes'): tree 2 holds (p, v).
+fn threat_sums(p: vecN, v: vecN) -> array<vec4<f32>, 3> {
+    return array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(p, v));
+}
 ";
 
 const HEADER_3D: &str = "\
@@ -135,6 +172,7 @@ const HEADER_3D: &str = "\
 const DIM: u32 = 3u;
 alias vecN = vec3<f32>;
 alias ivecN = vec3<i32>;
+alias uvecN = vec3<u32>;
 
 struct GridEntry {
     cell: vec3<i32>,
@@ -174,6 +212,47 @@ fn next_cell(c: ptr<function, ivecN>, lo: ivecN, hi: ivecN) -> bool {
         }
     }
     return (*c).z <= hi.z;
+}
+fn sign0(x: f32) -> f32 {
+    if (x > 0.0) { return 1.0; }
+    if (x < 0.0) { return -1.0; }
+    return 0.0;
+}
+
+// The barrier's tangential push (Model::tangential_force): along the great
+// circle toward the threat axis, d minus its radial part, scaled to f_tan sigma.
+fn tangential_force(r_hat: vecN, d: vecN, f_tan: f32, sigma: f32) -> vecN {
+    let t = d - r_hat * dot(r_hat, d);
+    let len = length(t);
+    if (len > 0.0) {
+        return t * (f_tan * sigma / len);
+    }
+    return vecN(0.0);
+}
+
+// A pair of scalars summed by a tree of vectors (z unused).
+fn pair_n(a: f32, b: f32) -> vecN {
+    return vec3<f32>(a, b, 0.0);
+}
+
+// The clustered analysis' bins are the sphere's (cpu::reduce_threats::sphere),
+// which the GPU backend does not run: GpuSim refuses the clustered analysis in
+// 3-D, so this is never reached (the azimuth of the projection, to compose).
+fn front_bin(u: vecN) -> u32 {
+    return azimuth_bin(u.xy);
+}
+
+// DRUR: whether e (from q_d) lies in the cone of half-angle acos(cos_half)
+// about dir, as written: dot(e, dir) >= |e| |dir| cos(half_angle).
+fn in_drur(e: vecN, dir: vecN, half_angle: f32, cos_half: f32) -> bool {
+    return dot(e, dir) >= length(e) * length(dir) * cos_half;
+}
+
+// A threat's position and velocity in the metric trees 0-2 (lanes 0-2 of
+// trees 0 and 1 are the classes'): tree 2 holds (p, v.x), lane 3 of trees 0
+// and 1 v.y and v.z.
+fn threat_sums(p: vecN, v: vecN) -> array<vec4<f32>, 3> {
+    return array<vec4<f32>, 3>(vec4<f32>(0.0, 0.0, 0.0, v.y), vec4<f32>(0.0, 0.0, 0.0, v.z), vec4<f32>(p, v.x));
 }
 ";
 

@@ -13,7 +13,9 @@
 //! alignment: a compile-time check names the field that does not (declare it
 //! after fields that fill the 16-byte row). The padding at the end is computed.
 //!
-//! A `vec2<f32>` (`[f32; 2]`) aligns to 8 and a `vec4<u32>` (`[u32; 4]`) to 16.
+//! A `vec2<f32>` (`[f32; 2]`) aligns to 8, a `vec4<u32>` (`[u32; 4]`) to 16, a
+//! `vec3<f32>` (`[f32; 3]`) to 16 with 12 bytes (a scalar may follow in its row), and
+//! an `array<vec3<f32>, N>` is `[glam::Vec3A; N]` (stride 16).
 //! A struct of counters that the shaders add to atomically (storage only) is
 //! declared `as atomic "Name"`: its `u32` fields are `atomic<u32>` in WGSL and
 //! its `[u32; N]` fields `array<atomic<u32>, N>` (stride 4, the storage address
@@ -59,6 +61,24 @@ impl Wgsl for [f32; 2] {
         "vec2<f32>".into()
     }
 }
+
+/// A `vec3<f32>` member (16-aligned, 12 bytes: a scalar may follow it in its row).
+impl Wgsl for [f32; 3] {
+    const ALIGN: usize = 16;
+    fn wgsl_type() -> String {
+        "vec3<f32>".into()
+    }
+}
+
+/// A `vec3<f32>` of 16 bytes (its fourth word the padding WGSL gives a
+/// `vec3<f32>` array element): the element of `array<vec3<f32>, N>`.
+impl Wgsl for glam::Vec3A {
+    const ALIGN: usize = 16;
+    fn wgsl_type() -> String {
+        "vec3<f32>".into()
+    }
+}
+impl WgslElem for glam::Vec3A {}
 
 impl Wgsl for [f32; 4] {
     const ALIGN: usize = 16;

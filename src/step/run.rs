@@ -8,7 +8,10 @@
 //! [`Runner::leaders`]). The runners differ only in how they run a pass and
 //! where their values live.
 
+use glam::Vec2;
+
 use crate::analysis::{analyse, ThreatAnalysis};
+use crate::cpu::dimension::Model;
 use crate::cpu::reduce_threats::cluster::ClusterSums;
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::scenario::Scenario;
@@ -16,26 +19,26 @@ use crate::state::Leaders;
 use crate::step::{Conditions, Host, Pass, Stage, STEP};
 use crate::trace::{analysis_scalars, record, Trace};
 
-/// What the threat analysis reads and writes of one member.
-pub struct Reduced<'a> {
+/// What the threat analysis reads and writes of one member (in the space of `V`).
+pub struct Reduced<'a, V: Model = Vec2> {
     /// The member's scenario.
     pub sc: &'a Scenario,
     /// Its leaders.
-    pub leaders: &'a Leaders,
+    pub leaders: &'a Leaders<V>,
     /// Its number of defense agents.
     pub n_defense: usize,
     /// The threat reduction's results.
-    pub sums: &'a ThreatSums,
+    pub sums: &'a ThreatSums<V>,
     /// The spread reduction's results.
     pub spread: &'a SpreadSums,
     /// The clusters' reductions (default in the single analysis).
-    pub clusters: &'a ClusterSums,
+    pub clusters: &'a ClusterSums<V>,
     /// The analysis, written here.
-    pub analysis: &'a mut ThreatAnalysis,
+    pub analysis: &'a mut ThreatAnalysis<V>,
 }
 
-/// A backend's side of the step.
-pub trait Runner {
+/// A backend's side of the step (in the space of `V`).
+pub trait Runner<V: Model = Vec2> {
     /// What running a pass may fail with.
     type Error;
 
@@ -46,20 +49,20 @@ pub trait Runner {
     /// Calls `f` for every member with the step's reductions (the GPU waits
     /// for the device here, the step's one wait), then keeps the analyses
     /// `f` wrote for the passes after it (the GPU uploads them).
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_>)) -> Result<(), Self::Error>;
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, V>)) -> Result<(), Self::Error>;
 
     /// Calls `f` for every member's scenario and leaders.
-    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders));
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<V>));
 
     /// The members' analyses (after [`Runner::reductions`]).
-    fn analyses(&self) -> &[ThreatAnalysis];
+    fn analyses(&self) -> &[ThreatAnalysis<V>];
 
     /// The trace being recorded, if any.
     fn trace(&mut self) -> Option<&mut Trace>;
 }
 
 /// One step: every entry of [`STEP`] whose condition holds, in order.
-pub fn run_step<R: Runner>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Error> {
+pub fn run_step<V: Model, R: Runner<V>>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Error> {
     for (i, stage) in STEP.iter().enumerate() {
         if !stage.when().holds(cond) {
             continue;
@@ -78,7 +81,7 @@ pub fn run_step<R: Runner>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Er
 
 /// The host stage of the threat analysis (MODEL.md 3.2-3.3), from each
 /// member's reductions; traced as `analyse_threats` (single simulations).
-fn analyse_threats<R: Runner>(r: &mut R) -> Result<(), R::Error> {
+fn analyse_threats<V: Model, R: Runner<V>>(r: &mut R) -> Result<(), R::Error> {
     r.reductions(&mut |m| {
         *m.analysis = analyse(m.sums, m.spread, m.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
     })?;

@@ -6,10 +6,13 @@
 //! readback use [`Slot::range`], and the buffer's size is [`Slot::PER_MEMBER`]
 //! per member. `shaders/reduce_threats.wgsl` reads two of them in place (the
 //! sums of positions at 0, the clusters' sums after the two sums), which a
-//! test pins.
+//! test pins. The vector slots (the trees' final sums) hold a vector of the
+//! GPU's space: `vec2<f32>` in 2-D (the types below), `vec3<f32>` (16 bytes)
+//! in 3-D; [`Slot::range_in`] and [`Slot::values_in`] place them per dimension.
 
 use crate::gpu::types::{GpuCounters, GpuSelect};
 use crate::params::MAX_CLUSTERS;
+use crate::kernel::dim::Dim;
 use glam::Vec2;
 
 /// Declares the slots: the enum, their list and their sizes.
@@ -63,6 +66,52 @@ impl Slot {
         self.elem_bytes() * self.per_member()
     }
 
+    /// Whether the slot holds vectors of the space (a tree's final sums).
+    pub const fn is_vector(self) -> bool {
+        matches!(self, Slot::SumPos | Slot::Spread | Slot::FrontSums | Slot::FrontSpread)
+    }
+
+    /// Bytes of one element in dimension `dim`.
+    pub const fn elem_bytes_in(self, dim: Dim) -> usize {
+        if self.is_vector() {
+            dim.vector_bytes()
+        } else {
+            self.elem_bytes()
+        }
+    }
+
+    /// Bytes of one member's values in dimension `dim`.
+    pub const fn bytes_per_member_in(self, dim: Dim) -> usize {
+        self.elem_bytes_in(dim) * self.per_member()
+    }
+
+    /// Bytes of the readback per member in dimension `dim`.
+    pub const fn per_member_in(dim: Dim) -> usize {
+        let (mut sum, mut i) = (0, 0);
+        while i < Slot::ALL.len() {
+            sum += Slot::ALL[i].bytes_per_member_in(dim);
+            i += 1;
+        }
+        sum
+    }
+
+    /// Where the slot lies in the readback of `members` members in dimension
+    /// `dim`: (byte offset, bytes).
+    pub fn range_in(self, dim: Dim, members: usize) -> (u64, u64) {
+        let before: usize =
+            Slot::ALL.iter().take_while(|&&s| s != self).map(|s| s.bytes_per_member_in(dim)).sum();
+        ((before * members) as u64, (self.bytes_per_member_in(dim) * members) as u64)
+    }
+
+    /// The slot's values in a readback `raw` of `members` members in dimension
+    /// `dim` (`T` of the slot's element bytes there: `None` otherwise, or when
+    /// `raw` is short).
+    pub fn values_in<T: bytemuck::Pod>(self, dim: Dim, raw: &[u8], members: usize) -> Option<&[T]> {
+        let (at, bytes) = self.range_in(dim, members);
+        let part = raw.get(at as usize..(at + bytes) as usize)?;
+        (std::mem::size_of::<T>() == self.elem_bytes_in(dim)).then(|| bytemuck::try_cast_slice(part).ok()).flatten()
+    }
+
     /// Bytes of the readback per member: every slot's.
     pub const PER_MEMBER: usize = {
         let (mut sum, mut i) = (0, 0);
@@ -110,6 +159,24 @@ mod tests {
             }
             assert_eq!(at, (Slot::PER_MEMBER * k) as u64);
         }
+    }
+
+    #[test]
+    fn the_3d_layout_holds_vec3_sums_at_the_same_indices() {
+        // 16-byte vectors: reduce_threats.wgsl's indices (in vectors) are unchanged.
+        let d = Dim::Three;
+        assert_eq!(Slot::per_member_in(d), 16 + 16 + 2 * 16 * MAX_CLUSTERS + 48 + 32 * MAX_CLUSTERS);
+        assert_eq!(Slot::per_member_in(Dim::Two), Slot::PER_MEMBER);
+        for k in [1usize, 3] {
+            assert_eq!(Slot::SumPos.range_in(d, k), (0, 16 * k as u64));
+            assert_eq!(Slot::FrontSums.range_in(d, k).0, (2 * k * 16) as u64);
+            for &s in Slot::ALL {
+                assert_eq!(s.range_in(Dim::Two, k), s.range(k), "{s:?}");
+            }
+        }
+        let raw = vec![0u8; Slot::per_member_in(d) * 2];
+        assert_eq!(Slot::FrontSums.values_in::<glam::Vec3A>(d, &raw, 2).map(<[_]>::len), Some(2 * MAX_CLUSTERS));
+        assert!(Slot::FrontSums.values_in::<Vec2>(d, &raw, 2).is_none());
     }
 
     #[test]

@@ -150,7 +150,7 @@ impl Conditions {
 
     /// Records the threat analysis of the step (every member's): barrier
     /// units act when some member has any.
-    pub fn analysed(&mut self, analyses: &[ThreatAnalysis]) {
+    pub fn analysed<V: crate::space::Vector>(&mut self, analyses: &[ThreatAnalysis<V>]) {
         self.reaction = analyses.iter().any(|a| a.n_barrier > 0);
     }
 
