@@ -15,20 +15,27 @@ use skinswarm::gpu::shader::{compose_in, Dim, Members};
 
 mod common;
 
-/// The modules that are the same text in both dimensions.
-const DIMENSION_FREE: &[&str] = &["build_grid", "contact", "detect", "integrate", "propagate", "sort"];
-
-/// The modules that compose in 2-D only this issue, and why.
-const PLANAR: &[(&str, &str)] = &[
-    ("alpha", "reads the defense leader from Step (GpuStep, declared 2-D in Rust)"),
-    ("skin", "reads the defense leader from Step (GpuStep, declared 2-D in Rust)"),
-    ("olfati_saber", "reads the leaders from Step, the threat leaders packed xy/zw in a vec4"),
-    ("barrier", "the tangent is r_hat rotated by 90 degrees; the leader from Step"),
-    ("select_barrier", "the alignment r_hat . d with the fronts' planar directions from Step"),
-    ("reduce_threats", "azimuth bins; the trees sum positions and (d, d^2) pairs alike as vec2"),
-    ("metrics", "the sums pack position and velocity in one vec4; keys sort by azimuth"),
-    ("render", "pictures are planar"),
+/// The modules that are the same text in both dimensions: every module of the
+/// step and the metrics (what differs, `Step`'s layout and the model's
+/// per-dimension definitions, comes from the header).
+const DIMENSION_FREE: &[&str] = &[
+    "alpha",
+    "barrier",
+    "build_grid",
+    "contact",
+    "detect",
+    "integrate",
+    "metrics",
+    "olfati_saber",
+    "propagate",
+    "reduce_threats",
+    "select_barrier",
+    "skin",
+    "sort",
 ];
+
+/// The modules that compose in 2-D only, and why.
+const PLANAR: &[(&str, &str)] = &[("render", "pictures are planar")];
 
 /// The source of `shaders/<name>.wgsl` as the GPU composes it (sort with the
 /// constants Rust prepends), and whether it takes grid.wgsl.
@@ -154,7 +161,8 @@ fn vector_arrays_have_the_strides_of_the_size_rules() {
                 }
                 let naga::TypeInner::Array { base, stride, .. } = m.types[g.ty].inner else { continue };
                 if let naga::TypeInner::Vector { size, scalar } = m.types[base].inner {
-                    if scalar.kind == naga::ScalarKind::Float {
+                    // (vec4 arrays are the metric trees' lanes, not vectors of the space.)
+                    if scalar.kind == naga::ScalarKind::Float && size != naga::VectorSize::Quad {
                         assert_eq!(size as u32, dim.n(), "{name}.{:?} ({dim:?})", g.name);
                         assert_eq!(stride, want, "{name}.{:?} ({dim:?})", g.name);
                         seen += 1;

@@ -10,7 +10,7 @@ use std::mem::{offset_of, size_of};
 use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::types::{
-    GpuBlock, GpuCircle, GpuCounters, GpuMetricCounters, GpuMetricView, GpuSelect, GpuSortPass, GpuStep, GpuView,
+    GpuBlock, GpuCircle, GpuCounters, GpuMetricCounters, GpuMetricView, GpuSelect, GpuSortPass, GpuStep, GpuStep3, GpuView,
 };
 use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat, MemberLayout};
 
@@ -122,6 +122,21 @@ fn declared_structs_match() {
     assert_eq!(offset_of!(GpuCounters, group_perceived), 12);
     assert_eq!(size_of::<GpuCounters>(), 48);
     assert_eq!(size_of::<GpuMetricCounters>(), 48, "10 words padded to 48 bytes");
+}
+
+/// The 3-D `Step` ([`GpuStep3`]): naga lays out the header composed in 3-D
+/// as Rust does (every field at its offset, scalars in the fourth word of the
+/// vectors' rows, the lanes' arrays of vec3 at a stride of 16).
+#[test]
+fn the_3d_step_matches() {
+    let full = skinswarm::gpu::shader::compose_in(skinswarm::gpu::shader::Dim::Three, "", true, Members::One);
+    let m = naga::front::wgsl::parse_str(&full).expect("the 3-D header parses");
+    check(&m, GpuStep3::WGSL_NAME, size_of::<GpuStep3>(), &GpuStep3::wgsl_fields());
+    assert_eq!(offset_of!(GpuStep3, sigma_repel), 12, "a scalar after a vec3 in its row");
+    assert_eq!(offset_of!(GpuStep3, threat_q), 64);
+    assert_eq!(size_of::<GpuStep3>(), 64 + 3 * 64 + 3 * 16 + 16, "4 rows, 3 arrays of 4 vec3, 3 vec4, n_fronts");
+    // The metric view is the same struct in both dimensions.
+    check(&m, GpuMetricView::WGSL_NAME, size_of::<GpuMetricView>(), &GpuMetricView::wgsl_fields());
 }
 
 /// The declared structs reach the shaders only through the generated header:

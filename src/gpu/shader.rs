@@ -32,7 +32,8 @@ pub fn wgsl_header() -> String {
 /// source: Rust): the constants below, the dimension's aliases, `GridEntry`
 /// and grid functions ([`crate::kernel::dim::dim_header`]),
 /// [`crate::kernel::consts`], and the structs declared with `gpu_struct!`
-/// ([`crate::kernel::params::wgsl_structs`], [`crate::gpu::types::wgsl_structs_in`]).
+/// ([`crate::kernel::params::wgsl_structs`], [`crate::gpu::types::wgsl_structs_in`]), and
+/// the model's definitions of the dimension ([`crate::kernel::dim::model_header`]).
 pub fn wgsl_header_in(dim: Dim) -> String {
     let mut s = format!(
         "const WG: u32 = {}u;\nconst REDUCE_WG: u32 = {}u;\nconst NUM_CLASSES: u32 = {NUM_CLASSES}u;\n\
@@ -62,6 +63,7 @@ pub fn wgsl_header_in(dim: Dim) -> String {
     s.push_str(&crate::kernel::consts::wgsl_consts());
     s.push_str(&crate::kernel::params::wgsl_structs());
     s.push_str(&crate::gpu::types::wgsl_structs_in(dim));
+    s.push_str(crate::kernel::dim::model_header(dim));
     s
 }
 

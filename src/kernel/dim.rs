@@ -129,42 +129,6 @@ fn next_cell(c: ptr<function, ivecN>, lo: ivecN, hi: ivecN) -> bool {
     }
     return (*c).y <= hi.y;
 }
-
-fn sign0(x: f32) -> f32 {
-    if (x > 0.0) { return 1.0; }
-    if (x < 0.0) { return -1.0; }
-    return 0.0;
-}
-
-// The barrier's tangential push (Model::tangential_force): along r_hat turned
-// by +90 degrees, toward the threat's side.
-fn tangential_force(r_hat: vecN, d: vecN, f_tan: f32, sigma: f32) -> vecN {
-    let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
-    return f_tan * sigma * sign0(dot(t_hat, d)) * t_hat;
-}
-
-// A pair of scalars summed by a tree of vectors.
-fn pair_n(a: f32, b: f32) -> vecN {
-    return vec2<f32>(a, b);
-}
-
-// The clustered analysis' bin of the direction u: its azimuth's.
-fn front_bin(u: vecN) -> u32 {
-    return azimuth_bin(u);
-}
-
-// DRUR: whether e (from q_d) lies within half_angle of dir, by azimuths.
-fn in_drur(e: vecN, dir: vecN, half_angle: f32, cos_half: f32) -> bool {
-    var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
-    d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
-    return abs(d) <= half_angle;
-}
-
-// A threat's position and velocity in the metric trees 0-2 (lanes 0-2 of
-// trees 0 and 1 are the classes'): tree 2 holds (p, v).
-fn threat_sums(p: vecN, v: vecN) -> array<vec4<f32>, 3> {
-    return array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(p, v));
-}
 ";
 
 const HEADER_3D: &str = "\
@@ -212,8 +176,59 @@ fn next_cell(c: ptr<function, ivecN>, lo: ivecN, hi: ivecN) -> bool {
         }
     }
     return (*c).z <= hi.z;
+}";
+
+/// The model's definitions that differ by dimension, in WGSL (the twins of
+/// `cpu::dimension::Model` and of the metric sums' 3-D forms): the barrier's
+/// `tangential_force`, `pair_n` (a pair of scalars summed as a vector),
+/// `front_bin` (the clustered analysis' direction bin), `in_drur` and
+/// `threat_sums` (a threat's lanes of the metric trees). Prepended after the
+/// structs (`gpu::shader::wgsl_header_in`).
+pub fn model_header(dim: Dim) -> &'static str {
+    match dim {
+        Dim::Two => MODEL_2D,
+        Dim::Three => MODEL_3D,
+    }
 }
-fn sign0(x: f32) -> f32 {
+
+const MODEL_2D: &str = "fn sign0(x: f32) -> f32 {
+    if (x > 0.0) { return 1.0; }
+    if (x < 0.0) { return -1.0; }
+    return 0.0;
+}
+
+// The barrier's tangential push (Model::tangential_force): along r_hat turned
+// by +90 degrees, toward the threat's side.
+fn tangential_force(r_hat: vecN, d: vecN, f_tan: f32, sigma: f32) -> vecN {
+    let t_hat = vec2<f32>(-r_hat.y, r_hat.x);
+    return f_tan * sigma * sign0(dot(t_hat, d)) * t_hat;
+}
+
+// A pair of scalars summed by a tree of vectors.
+fn pair_n(a: f32, b: f32) -> vecN {
+    return vec2<f32>(a, b);
+}
+
+// The clustered analysis' bin of the direction u: its azimuth's.
+fn front_bin(u: vecN) -> u32 {
+    return azimuth_bin(u);
+}
+
+// DRUR: whether e (from q_d) lies within half_angle of dir, by azimuths.
+fn in_drur(e: vecN, dir: vecN, half_angle: f32, cos_half: f32) -> bool {
+    var d = atan2(e.y, e.x) - atan2(dir.y, dir.x);
+    d = d - 6.2831853071795864 * round(d / 6.2831853071795864);
+    return abs(d) <= half_angle;
+}
+
+// A threat's position and velocity in the metric trees 0-2 (lanes 0-2 of
+// trees 0 and 1 are the classes'): tree 2 holds (p, v).
+fn threat_sums(p: vecN, v: vecN) -> array<vec4<f32>, 3> {
+    return array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(p, v));
+}
+";
+
+const MODEL_3D: &str = "fn sign0(x: f32) -> f32 {
     if (x > 0.0) { return 1.0; }
     if (x < 0.0) { return -1.0; }
     return 0.0;

@@ -219,7 +219,7 @@ mod tests {
         assert!(c.renumber && c.external && !c.reaction);
         assert!(!Conditions::of_step([(&sc, &p)], 9, false).renumber);
         let mut c = c;
-        c.analysed(&[ThreatAnalysis::default(), ThreatAnalysis { n_barrier: 2, ..Default::default() }]);
+        c.analysed(&[ThreatAnalysis::<glam::Vec2>::default(), ThreatAnalysis { n_barrier: 2, ..Default::default() }]);
         assert_eq!(When::Reaction.holds(&c), c.adaptive);
     }
 }
