@@ -275,7 +275,6 @@ impl Leaders {
             n_groups: groups.len(),
         }
     }
-
 }
 
 impl<V: Vector + Element> Leaders<V> {

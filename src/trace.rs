@@ -142,10 +142,15 @@ pub fn trace_entries_of<V: Vector>(trace: &mut Option<&mut Trace>, entries: &[V:
     record(trace, "build_grid", "entries.cell", || {
         let cell = if V::DIM == 2 { 2..4 } else { 0..3 };
         TraceData::U32(
-            entries.iter().flat_map(|e| bytemuck::cast_slice::<_, u32>(std::slice::from_ref(e))[cell.clone()].to_vec()).collect(),
+            entries
+                .iter()
+                .flat_map(|e| bytemuck::cast_slice::<_, u32>(std::slice::from_ref(e))[cell.clone()].to_vec())
+                .collect(),
         )
     });
-    record(trace, "build_grid", "entries.pos", || TraceData::vectors(&entries.iter().map(|e| e.pos()).collect::<Vec<V>>()));
+    record(trace, "build_grid", "entries.pos", || {
+        TraceData::vectors(&entries.iter().map(|e| e.pos()).collect::<Vec<V>>())
+    });
 }
 
 /// Names of the clustered reductions' scalars, per cluster.

@@ -239,7 +239,8 @@ fn the_3d_step_equals_the_cpu_twins_pass_by_pass() {
     let (sc, agents, leaders) = lifted_barrier();
     let mut cpu = Cpu3Sim::new(&sc, agents.clone(), leaders);
     let mut gpu = GpuSim::<Vec3A>::from_state(&sc, agents, leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
-    let m_min = sc.defense.mass.iter().copied().chain(sc.threat_groups().iter().map(|t| t.mass)).fold(f32::INFINITY, f32::min);
+    let m_min =
+        sc.defense.mass.iter().copied().chain(sc.threat_groups().iter().map(|t| t.mass)).fold(f32::INFINITY, f32::min);
     let dt_over_m = (sc.dt / m_min) as f64;
     let mut reports: Vec<PassReport> = Vec::new();
     let (mut max_barrier, mut max_alerted, mut push_z) = (0u32, 0usize, 0.0f32);
@@ -271,4 +272,109 @@ fn the_3d_step_equals_the_cpu_twins_pass_by_pass() {
     assert!(max_alerted > 20, "alerts spread ({max_alerted} alerted)");
     assert!(max_barrier > 0, "the barrier formed");
     assert!(push_z > 0.0, "the barrier pushes along z");
+}
+
+/// Whether `a` and `b` agree to `rel` of `scale` (f32 tree sums against f64).
+fn close(a: f64, b: f64, rel: f64, scale: f64) -> bool {
+    (a - b).abs() <= rel * scale.max(1.0)
+}
+
+/// The 3-D metric sums of the split's definitions (SPLIT-S9.md), computed
+/// here from the state directly in f64: the shells' counts and sums, the
+/// core, the threats' sums with z, the DRUR cone `dot(e, dir) >= |e| |dir|
+/// cos(half)` in f32 as written, Psi_angular's counts in the Leopardi
+/// partition of `M_k = max(1, round(n_k / 4))` regions (`Sphere::new(M_k)`).
+fn reference(sc: &Scenario, a: &Agents<Vec3A>, q: Vec3A) -> skinswarm::metrics::MetricSums {
+    use skinswarm::cpu::reduce_threats::sphere::Sphere;
+    let mut s = skinswarm::metrics::MetricSums::default();
+    let n_def = a.n_defense;
+    let w = sc.skin.w_skin;
+    for i in 0..n_def {
+        let k = a.class[i] as usize;
+        let r = (a.pos[i] - q).length();
+        let d = (r - sc.skin.r_target[k]).abs();
+        s.in_band += (d <= w) as u32;
+        s.in_strict += (d <= 0.5 * w) as u32;
+        s.sum_r[k] += r as f64;
+        s.sum_r2[k] += r as f64 * r as f64;
+        s.n_barrier += (a.barrier[i] != 0) as u32;
+    }
+    let core2 = sc.metrics.core_radius * sc.metrics.core_radius;
+    for j in n_def..a.len() {
+        let inside = ((a.pos[j] - q).length_squared() < core2) as u32;
+        s.core += inside;
+        s.group_core[(a.class[j] - skinswarm::params::THREAT_CLASS) as usize] += inside;
+        for c in 0..3 {
+            s.threat_sum_pos[c] += a.pos[j][c] as f64;
+            s.threat_sum_vel[c] += a.vel[j][c] as f64;
+        }
+    }
+    let n_threat = a.len() - n_def;
+    let centre = Vec3A::from_array(std::array::from_fn(|c| (s.threat_sum_pos[c] / n_threat as f64) as f32));
+    let dir = centre - q;
+    let cos_half = sc.metrics.drur_half_angle_deg.to_radians().cos();
+    s.drur_count = (0..n_def)
+        .filter(|&i| {
+            let e = a.pos[i] - q;
+            a.alert[i] != 0 && e.dot(dir) >= e.length() * dir.length() * cos_half
+        })
+        .count() as u32;
+    for k in 0..skinswarm::params::NUM_CLASSES {
+        let members: Vec<usize> = (0..n_def).filter(|&i| a.class[i] as usize == k).collect();
+        let m = ((members.len() as f64 / 4.0).round() as usize).max(1);
+        assert!(m >= 3, "the case's classes all have partitions of at least 3 regions");
+        let sphere = Sphere::new(m);
+        let mut counts = vec![0u32; m];
+        for &i in &members {
+            counts[sphere.bin(a.pos[i] - q) as usize] += 1;
+        }
+        let mean = members.len() as f64 / m as f64;
+        s.gap_dev2[k] = counts.iter().map(|&c| (c as f64 - mean).powi(2)).sum();
+    }
+    s
+}
+
+#[test]
+fn the_3d_metric_sums_on_the_gpu_equal_the_reference() {
+    let Some(ctx) = common::context() else { return };
+    let (sc, agents, leaders) = lifted_barrier();
+    let mut cpu = Cpu3Sim::new(&sc, agents.clone(), leaders);
+    let mut gpu = GpuSim::<Vec3A>::from_state(&sc, agents, leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+    let mut drur_seen = 0;
+    for target in [0u32, 25, 40] {
+        while cpu.step_index < target {
+            cpu.step(None);
+        }
+        gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap_or_else(|e| panic!("{e}"));
+        let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}"))[0];
+        let c = reference(&sc, &cpu.agents, cpu.leaders.q_d);
+        // Integers exactly (the same f32 tests; the GPU's length may differ in
+        // the last ulp, which no agent of these states sits on).
+        let ints = |s: &skinswarm::metrics::MetricSums| {
+            (s.in_band, s.in_strict, s.core, s.group_core, s.n_barrier, s.drur_count, s.non_finite)
+        };
+        assert_eq!(
+            ints(&g),
+            ints(&c),
+            "step {target}: in_band, in_strict, core, group_core, n_barrier, drur, non_finite"
+        );
+        // Psi_angular's region counts: the same bins, so the same f64 sums.
+        assert_eq!(g.gap_dev2, c.gap_dev2, "step {target}: gap_dev2");
+        // Float sums: the GPU's f32 tree against the f64 sum. A sum of n
+        // positive f32 terms by halving strides has a relative error below
+        // ~log2(n) ulp (n = 126: 7 x 6e-8); 1e-5 leaves a wide margin.
+        for k in 0..skinswarm::params::NUM_CLASSES {
+            assert!(close(g.sum_r[k], c.sum_r[k], 1e-5, c.sum_r[k]), "step {target} sum_r[{k}]");
+            assert!(close(g.sum_r2[k], c.sum_r2[k], 1e-5, c.sum_r2[k]), "step {target} sum_r2[{k}]");
+        }
+        // Signed sums cancel: the scale is the sum of magnitudes, bounded by
+        // n times the largest (126 threats within ~100 of the origin, speeds ~20).
+        for d in 0..3 {
+            assert!(close(g.threat_sum_pos[d], c.threat_sum_pos[d], 1e-5, 126.0 * 100.0), "step {target} pos[{d}]");
+            assert!(close(g.threat_sum_vel[d], c.threat_sum_vel[d], 1e-5, 126.0 * 20.0), "step {target} vel[{d}]");
+        }
+        assert!(c.threat_sum_pos[2] > 0.0, "the threats are above the plane");
+        drur_seen += c.drur_count;
+    }
+    assert!(drur_seen > 0, "the DRUR cone counted alerted defenders");
 }

@@ -10,7 +10,8 @@ use std::mem::{offset_of, size_of};
 use skinswarm::cpu::build_grid::GridEntry;
 use skinswarm::gpu::context::{compose, Members};
 use skinswarm::gpu::types::{
-    GpuBlock, GpuCircle, GpuCounters, GpuMetricCounters, GpuMetricView, GpuSelect, GpuSortPass, GpuStep, GpuStep3, GpuView,
+    GpuBlock, GpuCircle, GpuCounters, GpuMetricCounters, GpuMetricView, GpuSelect, GpuSortPass, GpuStep, GpuStep3,
+    GpuView,
 };
 use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat, MemberLayout};
 

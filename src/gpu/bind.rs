@@ -7,8 +7,8 @@
 
 use crate::error::{Error, Result};
 use crate::gpu::context::{Bind, GpuContext, Members, Pass};
-use crate::gpu::shader::{compose_in, Dim};
 use crate::gpu::reflect::{Binding, Reflection};
+use crate::gpu::shader::{compose_in, Dim};
 
 /// A pass with its bind group and how many invocations it runs.
 pub(crate) struct Bound {

@@ -27,7 +27,12 @@ impl<V: Model> GpuSim<V> {
             }
             None => {
                 let n = self.len();
-                let buf = self.ctx.storage("external_force", (std::mem::size_of::<V>() * n) as u64, n, std::mem::size_of::<V>() as u64)?;
+                let buf = self.ctx.storage(
+                    "external_force",
+                    (std::mem::size_of::<V>() * n) as u64,
+                    n,
+                    std::mem::size_of::<V>() as u64,
+                )?;
                 self.ctx.queue.write_buffer(&buf, 0, bytemuck::cast_slice(f));
                 self.buf.external_force = Some(buf);
                 true

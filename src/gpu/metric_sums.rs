@@ -1,17 +1,31 @@
 //! The metric sums of a GPU simulation's state: the two phases of
 //! [`crate::gpu::metrics`]'s passes (trees 0-2; then the sort, the gaps and
 //! the counters), dispatched and read back.
+//!
+//! In 3-D the trees carry the threats' `z` sums and DRUR counts the cone
+//! (the header's `threat_sums` and `in_drur`); Psi_angular's sums are the
+//! counts of each class's directions in the Leopardi equal-area partition of
+//! the sphere into `M_k = max(1, round(n_k / 4))` regions
+//! ([`region_dev2`]): `gap_dev2[k] = sum_b (c_b - n_k / M_k)^2`. Those counts
+//! are binned on the host from a readback of the positions (the GPU-side
+//! binning is not written yet), with the CPU's own band and sector test
+//! ([`Sphere::bin`]), so they equal the CPU's exactly.
 
 use crate::cpu::dimension::Model;
+use glam::Vec3A;
+
+use crate::cpu::reduce_threats::sphere::Sphere;
 use crate::error::Result;
 use crate::gpu::metrics::{GpuMetricCounters, GpuMetrics, COUNTER_BYTES};
 use crate::gpu::sim::GpuSim;
 use crate::metrics::MetricSums;
+use crate::params::NUM_CLASSES;
 
 /// The centre of a member's threats from its sums, in `dim` components (the
 /// rest 0; in 2-D the bits of [`crate::metrics::threat_centre`]).
 fn threat_centre_of(s: &MetricSums, n_threat: usize, dim: usize) -> Option<[f32; 3]> {
-    (n_threat > 0).then(|| std::array::from_fn(|i| if i < dim { (s.threat_sum_pos[i] / n_threat as f64) as f32 } else { 0.0 }))
+    (n_threat > 0)
+        .then(|| std::array::from_fn(|i| if i < dim { (s.threat_sum_pos[i] / n_threat as f64) as f32 } else { 0.0 }))
 }
 
 impl<V: Model> GpuSim<V> {
@@ -25,6 +39,14 @@ impl<V: Model> GpuSim<V> {
         self.write_steps(&vec![crate::analysis::ThreatAnalysis::default(); self.members.len()]);
         self.metric_trees()?;
         self.metric_gaps_and_counts()?;
+        if V::DIM == 3 {
+            self.read_agents()?;
+            for (m, s) in self.members.iter().zip(self.sums.iter_mut()) {
+                let r = m.range;
+                let pos: Vec<Vec3A> = self.host.pos[r.start..r.start + r.n_defense].iter().map(|&p| vec3(p)).collect();
+                s.gap_dev2 = region_dev2(&pos, &self.host.class[r.start..r.start + r.n_defense], vec3(m.leaders.q_d));
+            }
+        }
         Ok(&self.sums)
     }
 
@@ -48,11 +70,18 @@ impl<V: Model> GpuSim<V> {
         let t: Vec<[f32; 4]> = bytemuck::cast_slice(&ctx.read(&gm.out, 0, 3 * kb)?).to_vec();
         for (m, s) in self.sums.iter_mut().enumerate() {
             let (t0, t1, t2) = (t[m], t[k + m], t[2 * k + m]);
+            // The header's threat_sums: 2-D (p, v) in tree 2; 3-D (p, v.x) in
+            // tree 2 and v.y, v.z in lane 3 of trees 0 and 1.
+            let (pos, vel) = if V::DIM == 2 {
+                ([t2[0] as f64, t2[1] as f64, 0.0], [t2[2] as f64, t2[3] as f64, 0.0])
+            } else {
+                ([t2[0] as f64, t2[1] as f64, t2[2] as f64], [t2[3] as f64, t0[3] as f64, t1[3] as f64])
+            };
             *s = MetricSums {
                 sum_r: std::array::from_fn(|c| t0[c] as f64),
                 sum_r2: std::array::from_fn(|c| t1[c] as f64),
-                threat_sum_pos: [t2[0] as f64, t2[1] as f64, 0.0],
-                threat_sum_vel: [t2[2] as f64, t2[3] as f64, 0.0],
+                threat_sum_pos: pos,
+                threat_sum_vel: vel,
                 ..Default::default()
             };
         }
@@ -79,7 +108,8 @@ impl<V: Model> GpuSim<V> {
         ctx.queue.write_buffer(&gm.views, 0, bytemuck::cast_slice(&views));
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         self.dispatch(&mut enc, &gm.keys);
-        if gm.n_def_all > 0 {
+        // The sorted azimuths' gaps are the plane's Psi_angular (3-D: the regions' counts).
+        if gm.n_def_all > 0 && V::DIM == 2 {
             gm.sort.encode(|b| self.dispatch(&mut enc, b));
             self.dispatch(&mut enc, &gm.gaps);
             for l in &gm.levels_d {
@@ -94,7 +124,7 @@ impl<V: Model> GpuSim<V> {
         let gaps: &[[f32; 4]] = bytemuck::cast_slice(gaps);
         let counts: &[GpuMetricCounters] = bytemuck::cast_slice(counts);
         for (m, s) in self.sums.iter_mut().enumerate() {
-            if self.members[m].range.n_defense > 0 {
+            if self.members[m].range.n_defense > 0 && V::DIM == 2 {
                 s.gap_dev2 = std::array::from_fn(|c| gaps[m][c] as f64);
             }
             let r = &counts[m];
@@ -108,4 +138,50 @@ impl<V: Model> GpuSim<V> {
         }
         Ok(())
     }
+}
+
+/// A vector of the space as a `Vec3A` (`z` 0 in the plane).
+fn vec3<V: Model>(v: V) -> Vec3A {
+    Vec3A::new(v.component(0), v.component(1), if V::DIM > 2 { v.component(2) } else { 0.0 })
+}
+
+/// Regions of class `k`'s partition for `n_k` agents: `max(1, round(n_k / 4))`.
+pub fn regions_for(n_k: usize) -> usize {
+    ((n_k as f64 / 4.0).round() as usize).max(1)
+}
+
+/// The region of the direction `u` in the Leopardi partition of the sphere
+/// into `m` regions: [`Sphere::bin`] for `m >= 3`; one region for `m = 1`;
+/// for `m = 2` the two caps of the partition, split at `z = 0` (the north
+/// one holding the equator, as `Sphere::bin`'s band test puts it).
+pub fn region_of(sphere: Option<&Sphere>, m: usize, u: Vec3A) -> usize {
+    match (sphere, m) {
+        (Some(s), _) => s.bin(u) as usize,
+        (None, 2) => (u.z < 0.0) as usize,
+        _ => 0,
+    }
+}
+
+/// Psi_angular's sums in 3-D for the defense agents at `pos` of classes
+/// `class` about `q_d`: per class, the counts `c_b` of the directions
+/// `p - q_d` in the regions of its partition ([`regions_for`],
+/// [`region_of`]) and `sum_b (c_b - n_k / M_k)^2` (f64, in region order).
+pub fn region_dev2(pos: &[Vec3A], class: &[u32], q_d: Vec3A) -> [f64; NUM_CLASSES] {
+    let mut n = [0usize; NUM_CLASSES];
+    for &c in class {
+        n[c as usize] += 1;
+    }
+    std::array::from_fn(|k| {
+        if n[k] == 0 {
+            return 0.0;
+        }
+        let m = regions_for(n[k]);
+        let sphere = (m >= 3).then(|| Sphere::new(m));
+        let mut counts = vec![0u32; m];
+        for (&p, _) in pos.iter().zip(class).filter(|(_, &c)| c as usize == k) {
+            counts[region_of(sphere.as_ref(), m, p - q_d)] += 1;
+        }
+        let mean = n[k] as f64 / m as f64;
+        counts.iter().map(|&c| (c as f64 - mean) * (c as f64 - mean)).sum()
+    })
 }

@@ -6,16 +6,16 @@
 use crate::error::Result;
 use crate::gpu::bind::Bound;
 use crate::gpu::bind::{bind_entry, reflected_module_in, Extent};
-use crate::gpu::shader::Dim;
-use crate::space::Vector;
 use crate::gpu::buffers::Buffers;
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::reflect::Reflection;
+use crate::gpu::shader::Dim;
 use crate::gpu::sort::GpuRadixSort;
 use crate::gpu::types::GpuMember;
 use crate::gpu::types::{GpuBlock, TreePlan};
 pub use crate::gpu::types::{GpuMetricCounters, GpuMetricView};
 use crate::params::NUM_CLASSES;
+use crate::space::Vector;
 
 /// Bytes of one member's `MetricCounters` ([`GpuMetricCounters`]).
 pub(crate) const COUNTER_BYTES: u64 = std::mem::size_of::<GpuMetricCounters>() as u64;
@@ -210,7 +210,8 @@ impl GpuMetrics {
         let out = ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64, n, 1)?;
         let base = member_views(members, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
-        let (m, refl) = reflected_module_in(ctx, dim, "metrics", include_str!("../../shaders/metrics.wgsl"), false, mode)?;
+        let (m, refl) =
+            reflected_module_in(ctx, dim, "metrics", include_str!("../../shaders/metrics.wgsl"), false, mode)?;
         let sort = GpuRadixSort::new(ctx, lay.n_def_all, SEGMENTS_PER_MEMBER * k)?;
         let sh = Shared { sim, m: (&m, &refl), partials: &partials, counters: &counters, views: &views };
         let (agents, keys, mut extra_bytes) = agent_passes(&sh, &lay, sort.keys())?;

@@ -51,7 +51,7 @@ pub struct GpuSim<V: Model = Vec2> {
     pub(crate) finals: u64,
     /// Index (in vectors) of member 0's lane 0 final sum of the clusters' trees.
     pub(crate) front_finals: u64,
-    host: Agents<V>,
+    pub(crate) host: Agents<V>,
     host_step: Option<u32>,
     profiler: std::cell::RefCell<Option<Profiler>>,
     pub(crate) analyses: Vec<ThreatAnalysis<V>>,

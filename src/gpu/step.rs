@@ -184,7 +184,10 @@ impl<V: Model> GpuSim<V> {
                     group_perceived: counters[m].group_perceived,
                 })
                 .collect(),
-            spread: spread.iter().map(|&v| SpreadSums { sum_dist: v.component(0), sum_dist2: v.component(1) }).collect(),
+            spread: spread
+                .iter()
+                .map(|&v| SpreadSums { sum_dist: v.component(0), sum_dist2: v.component(1) })
+                .collect(),
             clusters: (0..k)
                 .map(|m| {
                     let c = &counters[m];

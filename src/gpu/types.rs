@@ -9,6 +9,7 @@
 
 use crate::analysis::ThreatAnalysis;
 use crate::cpu::select_barrier::RadixSelect;
+pub use crate::kernel::dim::Dim;
 /// The parameter structs moved to the passes layer (shared with the CPU kernels).
 pub use crate::kernel::params::{GpuLaw, GpuParams, MemberLayout, Vec4};
 use crate::kernel::wgsl::gpu_struct;
@@ -17,7 +18,6 @@ use crate::scenario::Scenario;
 use crate::space::Vector;
 use crate::state::{Leaders, MemberRange};
 use glam::Vec3A;
-pub use crate::kernel::dim::Dim;
 
 /// Invocations per workgroup of the per-agent passes (default; see [`workgroup_size`]).
 /// Chosen by measurement: on lavapipe 128 ran 2-35 % faster than 32 and 64 and

@@ -11,8 +11,8 @@
 //! in 3-D; [`Slot::range_in`] and [`Slot::values_in`] place them per dimension.
 
 use crate::gpu::types::{GpuCounters, GpuSelect};
-use crate::params::MAX_CLUSTERS;
 use crate::kernel::dim::Dim;
+use crate::params::MAX_CLUSTERS;
 use glam::Vec2;
 
 /// Declares the slots: the enum, their list and their sizes.
@@ -98,8 +98,7 @@ impl Slot {
     /// Where the slot lies in the readback of `members` members in dimension
     /// `dim`: (byte offset, bytes).
     pub fn range_in(self, dim: Dim, members: usize) -> (u64, u64) {
-        let before: usize =
-            Slot::ALL.iter().take_while(|&&s| s != self).map(|s| s.bytes_per_member_in(dim)).sum();
+        let before: usize = Slot::ALL.iter().take_while(|&&s| s != self).map(|s| s.bytes_per_member_in(dim)).sum();
         ((before * members) as u64, (self.bytes_per_member_in(dim) * members) as u64)
     }
 
