@@ -12,6 +12,8 @@
 //                    member's slots; the DRUR count
 //   (the keys are then sorted by the radix sort of sort.wgsl, src/gpu/sort.rs)
 //   metrics_gaps     per block of a member's sorted keys: (gap - 2 pi / n_k)^2 into lane k of tree 3
+//   metrics_regions  3-D, per defense agent: its direction's region in its class's equal-area
+//                    partition of the sphere (twin of Sphere::bin), counted
 
 // A threat's position and velocity reach trees 0-2 through the header's
 // threat_sums (2-D: (p, v) in tree 2; 3-D: also lane 3 of trees 0 and 1), the
@@ -28,6 +30,14 @@ var<storage, read_write> mcounters: array<MetricCounters>;
 var<storage, read_write> sort_keys: array<vec2<u32>>;
 var<storage, read> views: array<MetricView>;
 var<storage, read> blocks: array<Block>;
+
+// Psi_angular's regions in 3-D (metrics_regions): per member and class slot
+// [first band, bands, first count, regions]; per band [first region, sectors,
+// first edge, bitcast z_lo], north to south; the sectors' first edges; the counts.
+var<storage, read> region_class: array<vec4<u32>>;
+var<storage, read> region_band: array<vec4<u32>>;
+var<storage, read> region_edge: array<vec2<f32>>;
+var<storage, read_write> region_count: array<atomic<u32>>;
 
 var<workgroup> block: array<vec4<f32>, REDUCE_WG>;
 
@@ -203,4 +213,72 @@ fn metrics_gaps(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) 
         v = lane(k, dev * dev);
     }
     tree_block4(lid, v, b.out);
+}
+
+// The sector of u among nb equal sectors whose first edges start at
+// region_edge[first] (twin of cluster::sector_bin): atan2 guesses, the
+// signs of two cross products with the edges decide.
+fn region_sector(u: vec2<f32>, first: u32, nb: u32) -> u32 {
+    let n = i32(nb);
+    if (u.x == 0.0 && u.y == 0.0) {
+        return 0u;
+    }
+    let t = atan2(u.y, u.x) / 6.28318530717958647692 * f32(nb);
+    var b = i32(floor(t)) % n;
+    if (b < 0) {
+        b = b + n;
+    }
+    for (var k = 0; k < 2; k = k + 1) {
+        let e0 = region_edge[first + u32(b)];
+        let e1 = region_edge[first + u32((b + 1) % n)];
+        if (e0.x * u.y - e0.y * u.x < 0.0) {
+            b = (b + n - 1) % n;
+        } else if (e1.x * u.y - e1.y * u.x >= 0.0) {
+            b = (b + 1) % n;
+        } else {
+            break;
+        }
+    }
+    return u32(b);
+}
+
+// The region of the direction of u in the partition `cls` (twin of
+// Sphere::bin): the first band whose lower boundary u is not below (by signs
+// and squares, no square root), then its sector.
+fn region_bin(u: vec3<f32>, cls: vec4<u32>) -> u32 {
+    if (u.x == 0.0 && u.y == 0.0 && u.z == 0.0) {
+        return 0u;
+    }
+    let len2 = dot(u, u);
+    var band = cls.x + cls.y - 1u;
+    for (var b = cls.x; b < cls.x + cls.y; b = b + 1u) {
+        let z = bitcast<f32>(region_band[b].w);
+        var below: bool;
+        if (z >= 0.0) {
+            below = u.z < 0.0 || u.z * u.z < z * z * len2;
+        } else {
+            below = u.z < 0.0 && u.z * u.z > z * z * len2;
+        }
+        if (!below) {
+            band = b;
+            break;
+        }
+    }
+    let bd = region_band[band];
+    if (bd.y == 1u) {
+        return bd.x;
+    }
+    return bd.x + region_sector(u.xy, bd.z, bd.y);
+}
+
+@compute @workgroup_size(WG)
+fn metrics_regions(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    let t = linear_index(wid, nwg, lid, WG);
+    if (!enter_agent(t) || t >= P.n_defense) {
+        return;
+    }
+    let cls = region_class[4u * member_index(t) + agent_class[t]];
+    let u = to_vec3(pos[t] - S.q_d);
+    atomicAdd(&region_count[cls.z + region_bin(u, cls)], 1u);
 }

@@ -161,8 +161,10 @@ fn vector_arrays_have_the_strides_of_the_size_rules() {
                 }
                 let naga::TypeInner::Array { base, stride, .. } = m.types[g.ty].inner else { continue };
                 if let naga::TypeInner::Vector { size, scalar } = m.types[base].inner {
-                    // (vec4 arrays are the metric trees' lanes, not vectors of the space.)
-                    if scalar.kind == naga::ScalarKind::Float && size != naga::VectorSize::Quad {
+                    // Not vectors of the space: vec4 arrays (the metric trees' lanes)
+                    // and region_edge (the sphere's sectors' planar edges).
+                    let planar = g.name.as_deref() == Some("region_edge");
+                    if scalar.kind == naga::ScalarKind::Float && size != naga::VectorSize::Quad && !planar {
                         assert_eq!(size as u32, dim.n(), "{name}.{:?} ({dim:?})", g.name);
                         assert_eq!(stride, want, "{name}.{:?} ({dim:?})", g.name);
                         seen += 1;

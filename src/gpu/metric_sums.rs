@@ -6,20 +6,21 @@
 //! (the header's `threat_sums` and `in_drur`); Psi_angular's sums are the
 //! counts of each class's directions in the Leopardi equal-area partition of
 //! the sphere into `M_k = max(1, round(n_k / 4))` regions
-//! ([`region_dev2`]): `gap_dev2[k] = sum_b (c_b - n_k / M_k)^2`. Those counts
-//! are binned on the host from a readback of the positions (the GPU-side
-//! binning is not written yet), with the CPU's own band and sector test
-//! ([`Sphere::bin`]), so they equal the CPU's exactly.
+//! ([`regions_for`], [`partition_bands`]): `gap_dev2[k] = sum_b (c_b - n_k /
+//! M_k)^2` ([`dev2_of_counts`]). The host uploads each class's partition
+//! (its bands, their boundaries and sectors' edges, from [`Sphere`]) and
+//! `metrics_regions` counts with [`Sphere::bin`]'s band and sector test, in
+//! the same f32 operations, so the counts equal the CPU's; they come back
+//! with the counters (no further wait).
 
 use crate::cpu::dimension::Model;
-use glam::Vec3A;
+use glam::Vec2;
 
 use crate::cpu::reduce_threats::sphere::Sphere;
 use crate::error::Result;
-use crate::gpu::metrics::{GpuMetricCounters, GpuMetrics, COUNTER_BYTES};
+use crate::gpu::metrics::{GpuMetricCounters, GpuMetrics, COUNTER_BYTES, SEGMENTS_PER_MEMBER};
 use crate::gpu::sim::GpuSim;
 use crate::metrics::MetricSums;
-use crate::params::NUM_CLASSES;
 
 /// The centre of a member's threats from its sums, in `dim` components (the
 /// rest 0; in 2-D the bits of [`crate::metrics::threat_centre`]).
@@ -39,14 +40,6 @@ impl<V: Model> GpuSim<V> {
         self.write_steps(&vec![crate::analysis::ThreatAnalysis::default(); self.members.len()]);
         self.metric_trees()?;
         self.metric_gaps_and_counts()?;
-        if V::DIM == 3 {
-            self.read_agents()?;
-            for (m, s) in self.members.iter().zip(self.sums.iter_mut()) {
-                let r = m.range;
-                let pos: Vec<Vec3A> = self.host.pos[r.start..r.start + r.n_defense].iter().map(|&p| vec3(p)).collect();
-                s.gap_dev2 = region_dev2(&pos, &self.host.class[r.start..r.start + r.n_defense], vec3(m.leaders.q_d));
-            }
-        }
         Ok(&self.sums)
     }
 
@@ -117,10 +110,19 @@ impl<V: Model> GpuSim<V> {
             }
             enc.copy_buffer_to_buffer(&gm.partials, 16 * gm.final_d, &gm.out, 3 * kb, kb);
         }
-        enc.copy_buffer_to_buffer(&gm.counters, 0, &gm.out, 4 * kb, COUNTER_BYTES * k as u64);
+        let count_bytes = COUNTER_BYTES * k as u64;
+        let region_bytes = gm.regions.as_ref().map_or(0, |r| 4 * r.n as u64);
+        if let Some(r) = gm.regions.as_ref().filter(|_| gm.n_def_all > 0) {
+            enc.clear_buffer(&r.count, 0, None);
+            self.dispatch(&mut enc, &r.pass);
+            enc.copy_buffer_to_buffer(&r.count, 0, &gm.out, 4 * kb + count_bytes, region_bytes);
+        }
+        enc.copy_buffer_to_buffer(&gm.counters, 0, &gm.out, 4 * kb, count_bytes);
         self.submit(enc);
-        let raw = ctx.read(&gm.out, 3 * kb, kb + COUNTER_BYTES * k as u64)?;
-        let (gaps, counts) = raw.split_at(kb as usize);
+        let raw = ctx.read(&gm.out, 3 * kb, kb + count_bytes + region_bytes)?;
+        let (gaps, rest) = raw.split_at(kb as usize);
+        let (counts, regions) = rest.split_at(count_bytes as usize);
+        let regions: Vec<u32> = bytemuck::pod_collect_to_vec(regions);
         let gaps: &[[f32; 4]] = bytemuck::cast_slice(gaps);
         let counts: &[GpuMetricCounters] = bytemuck::cast_slice(counts);
         for (m, s) in self.sums.iter_mut().enumerate() {
@@ -135,14 +137,22 @@ impl<V: Model> GpuSim<V> {
             s.drur_count = r.drur;
             s.non_finite = r.non_finite;
             s.group_core = r.group_core;
+            if let Some(rg) = &gm.regions {
+                // Psi_angular's region counts of each class (its slice of `regions`).
+                let mb = &self.members[m];
+                s.gap_dev2 = std::array::from_fn(|c| {
+                    let [_, _, first, n] = rg.class[SEGMENTS_PER_MEMBER * m + c];
+                    let n_k = mb.sc.defense.counts[c] as usize;
+                    if n_k == 0 {
+                        0.0
+                    } else {
+                        dev2_of_counts(&regions[first as usize..(first + n) as usize], n_k)
+                    }
+                });
+            }
         }
         Ok(())
     }
-}
-
-/// A vector of the space as a `Vec3A` (`z` 0 in the plane).
-fn vec3<V: Model>(v: V) -> Vec3A {
-    Vec3A::new(v.component(0), v.component(1), if V::DIM > 2 { v.component(2) } else { 0.0 })
 }
 
 /// Regions of class `k`'s partition for `n_k` agents: `max(1, round(n_k / 4))`.
@@ -150,38 +160,22 @@ pub fn regions_for(n_k: usize) -> usize {
     ((n_k as f64 / 4.0).round() as usize).max(1)
 }
 
-/// The region of the direction `u` in the Leopardi partition of the sphere
-/// into `m` regions: [`Sphere::bin`] for `m >= 3`; one region for `m = 1`;
-/// for `m = 2` the two caps of the partition, split at `z = 0` (the north
-/// one holding the equator, as `Sphere::bin`'s band test puts it).
-pub fn region_of(sphere: Option<&Sphere>, m: usize, u: Vec3A) -> usize {
-    match (sphere, m) {
-        (Some(s), _) => s.bin(u) as usize,
-        (None, 2) => (u.z < 0.0) as usize,
-        _ => 0,
+/// The bands of the Leopardi partition of the sphere into `m` regions, north
+/// to south, as (first region, lower boundary `z_lo`, sectors' first edges):
+/// [`Sphere::bands`] for `m >= 3`; for `m = 2` the two caps split at `z = 0`
+/// (the north one holding the equator, by `Sphere::bin`'s band test); for
+/// `m = 1` the whole sphere.
+pub fn partition_bands(m: usize) -> Vec<(usize, f32, Vec<Vec2>)> {
+    match m {
+        0 | 1 => vec![(0, -1.0, vec![Vec2::X])],
+        2 => vec![(0, 0.0, vec![Vec2::X]), (1, -1.0, vec![Vec2::X])],
+        _ => Sphere::new(m).bands().map(|(f, z, e)| (f, z, e.to_vec())).collect(),
     }
 }
 
-/// Psi_angular's sums in 3-D for the defense agents at `pos` of classes
-/// `class` about `q_d`: per class, the counts `c_b` of the directions
-/// `p - q_d` in the regions of its partition ([`regions_for`],
-/// [`region_of`]) and `sum_b (c_b - n_k / M_k)^2` (f64, in region order).
-pub fn region_dev2(pos: &[Vec3A], class: &[u32], q_d: Vec3A) -> [f64; NUM_CLASSES] {
-    let mut n = [0usize; NUM_CLASSES];
-    for &c in class {
-        n[c as usize] += 1;
-    }
-    std::array::from_fn(|k| {
-        if n[k] == 0 {
-            return 0.0;
-        }
-        let m = regions_for(n[k]);
-        let sphere = (m >= 3).then(|| Sphere::new(m));
-        let mut counts = vec![0u32; m];
-        for (&p, _) in pos.iter().zip(class).filter(|(_, &c)| c as usize == k) {
-            counts[region_of(sphere.as_ref(), m, p - q_d)] += 1;
-        }
-        let mean = n[k] as f64 / m as f64;
-        counts.iter().map(|&c| (c as f64 - mean) * (c as f64 - mean)).sum()
-    })
+/// Psi_angular's sum of one class in 3-D from its region counts `counts`
+/// (region order) of `n_k` agents: `sum_b (c_b - n_k / M_k)^2` (f64).
+pub fn dev2_of_counts(counts: &[u32], n_k: usize) -> f64 {
+    let mean = n_k as f64 / counts.len() as f64;
+    counts.iter().map(|&c| (c as f64 - mean) * (c as f64 - mean)).sum()
 }

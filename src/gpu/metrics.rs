@@ -25,6 +25,46 @@ pub(crate) const COUNTER_BYTES: u64 = std::mem::size_of::<GpuMetricCounters>() a
 pub const SEGMENTS_PER_MEMBER: usize = 4;
 const _: () = assert!(NUM_CLASSES <= SEGMENTS_PER_MEMBER);
 
+/// Psi_angular's regions in 3-D: each member's classes' partitions of the
+/// sphere as `metrics_regions` reads them, and their counts.
+pub(crate) struct Regions {
+    /// Per member and class slot ([`SEGMENTS_PER_MEMBER`] each): [first band,
+    /// bands, first count, regions].
+    pub(crate) class: Vec<[u32; 4]>,
+    /// Regions of all members and classes.
+    pub(crate) n: usize,
+    /// The counts (atomics).
+    pub(crate) count: wgpu::Buffer,
+    /// `metrics_regions`, over the agents.
+    pub(crate) pass: Bound,
+    /// Bytes of the tables and counts.
+    bytes: u64,
+    /// The tables (bound by `pass`).
+    _tables: [wgpu::Buffer; 3],
+}
+
+/// The partitions' tables of `members`: per member and class slot [first
+/// band, bands, first count, regions]; per band [first region, sectors, first
+/// edge, `z_lo` bits]; the sectors' first edges; and the regions in all.
+fn region_tables<V: Vector>(members: &[GpuMember<V>]) -> (Vec<[u32; 4]>, Vec<[u32; 4]>, Vec<[f32; 2]>, usize) {
+    use crate::gpu::metric_sums::{partition_bands, regions_for};
+    let (mut class, mut band, mut edge, mut n) = (Vec::new(), Vec::new(), Vec::new(), 0usize);
+    for m in members {
+        for c in 0..SEGMENTS_PER_MEMBER {
+            let n_k = if c < NUM_CLASSES { m.sc.defense.counts[c] as usize } else { 0 };
+            let regions = regions_for(n_k);
+            let bands = partition_bands(regions);
+            class.push([band.len() as u32, bands.len() as u32, n as u32, regions as u32]);
+            for (first, z_lo, edges) in bands {
+                band.push([first as u32, edges.len() as u32, edge.len() as u32, z_lo.to_bits()]);
+                edge.extend(edges.iter().map(|e| [e.x, e.y]));
+            }
+            n += regions;
+        }
+    }
+    (class, band, edge, n)
+}
+
 /// Buffers and passes of the metric reductions.
 pub struct GpuMetrics {
     pub(crate) views: wgpu::Buffer,
@@ -45,6 +85,8 @@ pub struct GpuMetrics {
     pub(crate) stride: u64,
     pub(crate) n_def_all: usize,
     pub(crate) extra_bytes: u64,
+    /// Psi_angular's regions (3-D only).
+    pub(crate) regions: Option<Regions>,
 }
 
 impl GpuMetrics {
@@ -56,6 +98,7 @@ impl GpuMetrics {
             + self.views.size()
             + self.sort.bytes()
             + self.extra_bytes
+            + self.regions.as_ref().map_or(0, |r| r.bytes)
     }
 }
 
@@ -145,13 +188,25 @@ impl Shared<'_> {
     /// variables bound by name: `sort_keys` and `blocks` to the given
     /// buffers, the metric buffers, then the simulation's (`pos`, `P`, ...).
     fn bind(&self, entry: &str, sort_keys: &wgpu::Buffer, blocks: &wgpu::Buffer, extent: Extent) -> Result<Bound> {
+        self.bind_with(entry, sort_keys, blocks, extent, &[])
+    }
+
+    /// [`Shared::bind`] with further buffers by name (`with`, looked up first).
+    fn bind_with(
+        &self,
+        entry: &str,
+        sort_keys: &wgpu::Buffer,
+        blocks: &wgpu::Buffer,
+        extent: Extent,
+        with: &[(&str, &wgpu::Buffer)],
+    ) -> Result<Bound> {
         let lookup = |var: &str| match var {
             "mpartials" => Some(self.partials),
             "mcounters" => Some(self.counters),
             "views" => Some(self.views),
             "sort_keys" => Some(sort_keys),
             "blocks" => Some(blocks),
-            v => self.sim.buf.by_wgsl(v),
+            v => with.iter().find(|w| w.0 == v).map(|w| w.1).or_else(|| self.sim.buf.by_wgsl(v)),
         };
         bind_entry(self.sim.ctx, self.m, entry, "the metrics or the simulation", lookup, extent)
     }
@@ -207,7 +262,10 @@ impl GpuMetrics {
         let stride = lay.stride;
         let partials = ctx.storage("metric partials", (16 * 4 * stride) as u64, n, 16)?;
         let counters = ctx.storage("metric counters", COUNTER_BYTES * k as u64, n, 1)?;
-        let out = ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64, n, 1)?;
+        let (class, band, edge, n_regions) = region_tables(members);
+        let n_regions = if dim == Dim::Three { n_regions } else { 0 };
+        let out =
+            ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64 + 4 * n_regions as u64, n, 1)?;
         let base = member_views(members, &lay);
         let views = ctx.storage_init("metric views", bytemuck::cast_slice(&base), n)?;
         let (m, refl) =
@@ -223,6 +281,21 @@ impl GpuMetrics {
             levels_n.extend(l);
             extra_bytes += bytes;
         }
+        let regions = if dim == Dim::Three {
+            let tables = [
+                ("region_class", ctx.storage_init("metric region classes", bytemuck::cast_slice(&class), n)?),
+                ("region_band", ctx.storage_init("metric region bands", bytemuck::cast_slice(&band), n)?),
+                ("region_edge", ctx.storage_init("metric region edges", bytemuck::cast_slice(&edge), n)?),
+            ];
+            let count = ctx.storage("metric region counts", 4 * n_regions as u64, n, 1)?;
+            let with: Vec<(&str, &wgpu::Buffer)> =
+                tables.iter().map(|(v, b)| (*v, b)).chain([("region_count", &count)]).collect();
+            let pass = sh.bind_with("metrics_regions", sort.keys(), sort.keys(), Extent::Invocations(n), &with)?;
+            let bytes = tables.iter().map(|t| t.1.size()).sum::<u64>() + count.size();
+            Some(Regions { class, n: n_regions, count, pass, bytes, _tables: tables.map(|t| t.1) })
+        } else {
+            None
+        };
         ctx.check("creating the metric passes")?;
         Ok(GpuMetrics {
             views,
@@ -241,6 +314,7 @@ impl GpuMetrics {
             stride: stride as u64,
             n_def_all: lay.n_def_all,
             extra_bytes,
+            regions,
         })
     }
 }

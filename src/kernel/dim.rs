@@ -226,6 +226,11 @@ fn in_drur(e: vecN, dir: vecN, half_angle: f32, cos_half: f32) -> bool {
 fn threat_sums(p: vecN, v: vecN) -> array<vec4<f32>, 3> {
     return array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(p, v));
 }
+
+// A vector of the space as a vec3 (z 0 in the plane).
+fn to_vec3(v: vecN) -> vec3<f32> {
+    return vec3<f32>(v, 0.0);
+}
 ";
 
 const MODEL_3D: &str = "fn sign0(x: f32) -> f32 {
@@ -268,6 +273,11 @@ fn in_drur(e: vecN, dir: vecN, half_angle: f32, cos_half: f32) -> bool {
 // and 1 v.y and v.z.
 fn threat_sums(p: vecN, v: vecN) -> array<vec4<f32>, 3> {
     return array<vec4<f32>, 3>(vec4<f32>(0.0, 0.0, 0.0, v.y), vec4<f32>(0.0, 0.0, 0.0, v.z), vec4<f32>(p, v.x));
+}
+
+// A vector of the space as a vec3.
+fn to_vec3(v: vecN) -> vec3<f32> {
+    return v;
 }
 ";
 

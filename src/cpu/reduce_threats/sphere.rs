@@ -150,6 +150,13 @@ impl Sphere {
         self.centres[b]
     }
 
+    /// The bands from north to south, each as (its first bin, its lower
+    /// boundary `z_lo`, its sectors' first edges): what [`Sphere::bin`] tests,
+    /// for a twin of it (the GPU's metric regions).
+    pub fn bands(&self) -> impl Iterator<Item = (usize, f32, &[Vec2])> {
+        self.bands.iter().map(|b| (b.first, b.z_lo, b.edges.as_slice()))
+    }
+
     /// The bin of the direction of `u` (bin 0, the north cap, for `u = 0`).
     pub fn bin(&self, u: Vec3A) -> u32 {
         if u == Vec3A::ZERO {
