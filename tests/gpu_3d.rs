@@ -378,3 +378,15 @@ fn the_3d_metric_sums_on_the_gpu_equal_the_reference() {
     }
     assert!(drur_seen > 0, "the DRUR cone counted alerted defenders");
 }
+
+#[test]
+fn the_clustered_analysis_in_3d_is_refused_naming_the_key() {
+    let Some(ctx) = common::context() else { return };
+    let (mut sc, agents, leaders) = lifted_barrier();
+    sc.response.analysis = skinswarm::params::Analysis::Clustered;
+    let err = match GpuSim::<Vec3A>::from_state(&sc, agents, leaders, ctx) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("the GPU ran the clustered analysis in 3-D"),
+    };
+    assert!(err.contains("response.analysis") && err.contains("2-D only"), "{err}");
+}
