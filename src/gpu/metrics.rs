@@ -43,10 +43,20 @@ pub(crate) struct Regions {
     _tables: [wgpu::Buffer; 3],
 }
 
-/// The partitions' tables of `members`: per member and class slot [first
-/// band, bands, first count, regions]; per band [first region, sectors, first
-/// edge, `z_lo` bits]; the sectors' first edges; and the regions in all.
-fn region_tables<V: Vector>(members: &[GpuMember<V>]) -> (Vec<[u32; 4]>, Vec<[u32; 4]>, Vec<[f32; 2]>, usize) {
+/// The partitions' tables of the members, as `metrics_regions` reads them.
+struct RegionTables {
+    /// Per member and class slot: [first band, bands, first count, regions].
+    class: Vec<[u32; 4]>,
+    /// Per band: [first region, sectors, first edge, `z_lo` bits].
+    band: Vec<[u32; 4]>,
+    /// The sectors' first edges.
+    edge: Vec<[f32; 2]>,
+    /// Regions in all.
+    n: usize,
+}
+
+/// The partitions' tables of `members`.
+fn region_tables<V: Vector>(members: &[GpuMember<V>]) -> RegionTables {
     use crate::gpu::metric_sums::{partition_bands, regions_for};
     let (mut class, mut band, mut edge, mut n) = (Vec::new(), Vec::new(), Vec::new(), 0usize);
     for m in members {
@@ -62,7 +72,7 @@ fn region_tables<V: Vector>(members: &[GpuMember<V>]) -> (Vec<[u32; 4]>, Vec<[u3
             n += regions;
         }
     }
-    (class, band, edge, n)
+    RegionTables { class, band, edge, n }
 }
 
 /// Buffers and passes of the metric reductions.
@@ -262,7 +272,7 @@ impl GpuMetrics {
         let stride = lay.stride;
         let partials = ctx.storage("metric partials", (16 * 4 * stride) as u64, n, 16)?;
         let counters = ctx.storage("metric counters", COUNTER_BYTES * k as u64, n, 1)?;
-        let (class, band, edge, n_regions) = region_tables(members);
+        let RegionTables { class, band, edge, n: n_regions } = region_tables(members);
         let n_regions = if dim == Dim::Three { n_regions } else { 0 };
         let out =
             ctx.storage("metric results", 4 * 16 * k as u64 + COUNTER_BYTES * k as u64 + 4 * n_regions as u64, n, 1)?;
