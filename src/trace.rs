@@ -6,9 +6,10 @@ use glam::{Vec2, Vec3A};
 
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::ElemKind;
+use crate::cpu::build_grid::GridEntry;
 use crate::cpu::reduce_threats::cluster::{ClusterSums, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
-use crate::space::{Cell, Entry, Vector};
+use crate::space::Vector;
 
 /// The content of one traced buffer.
 #[derive(Clone, Debug, PartialEq)]
@@ -128,14 +129,27 @@ pub fn diff(a: &TraceData, b: &TraceData, floor: f64) -> Option<Diff> {
     Some(d)
 }
 
-/// Records the grid entries as ids, cells (their coordinates in turn) and positions.
-pub fn trace_entries<V: Vector>(trace: &mut Option<&mut Trace>, entries: &[V::Entry]) {
+/// Records the grid entries as ids, cells and positions.
+pub fn trace_entries(trace: &mut Option<&mut Trace>, entries: &[GridEntry]) {
+    trace_entries_of::<Vec2>(trace, entries);
+}
+
+/// [`trace_entries`] in the space of `V` (a cell's components in order, as
+/// the entry lays them out: words 2-3 of a 2-D entry, 0-2 of a 3-D one).
+pub fn trace_entries_of<V: Vector>(trace: &mut Option<&mut Trace>, entries: &[V::Entry]) {
+    use crate::space::Entry;
     record(trace, "build_grid", "entries.id", || TraceData::U32(entries.iter().map(|e| e.id()).collect()));
     record(trace, "build_grid", "entries.cell", || {
-        TraceData::U32(entries.iter().flat_map(|e| e.cell().coords()).map(|c| c as u32).collect())
+        let cell = if V::DIM == 2 { 2..4 } else { 0..3 };
+        TraceData::U32(
+            entries
+                .iter()
+                .flat_map(|e| bytemuck::cast_slice::<_, u32>(std::slice::from_ref(e))[cell.clone()].to_vec())
+                .collect(),
+        )
     });
     record(trace, "build_grid", "entries.pos", || {
-        TraceData::vectors::<V>(&entries.iter().map(|e| e.pos()).collect::<Vec<V>>())
+        TraceData::vectors(&entries.iter().map(|e| e.pos()).collect::<Vec<V>>())
     });
 }
 
@@ -154,22 +168,6 @@ const FRONT_SCALARS: [[&str; 4]; MAX_CLUSTERS] = [
     ["front2_n_barrier", "front2_d_x", "front2_d_y", "front2_i_threat"],
     ["front3_n_barrier", "front3_d_x", "front3_d_y", "front3_i_threat"],
 ];
-
-/// Names of the third components of the reductions' scalars (3-D only,
-/// after every planar name, so a 2-D trace is what it was).
-const Z_SUMS: [&str; 1 + MAX_CLUSTERS] = ["sum_z", "cluster0_sum_z", "cluster1_sum_z", "cluster2_sum_z", "cluster3_sum_z"];
-
-/// Names of the third components of the analysis' scalars (3-D only).
-const Z_ANALYSIS: [&str; 1 + MAX_CLUSTERS] = ["d_threat_z", "front0_d_z", "front1_d_z", "front2_d_z", "front3_d_z"];
-
-/// Component 2 of `v` (0 in the plane: only called in 3-D).
-fn z_of<V: Vector>(v: V) -> f64 {
-    if V::DIM > 2 {
-        v.component(2) as f64
-    } else {
-        0.0
-    }
-}
 
 /// The reduction results as named scalars (the clusters' always, zero in the
 /// single analysis); in 3-D the `z` components follow the planar list.
@@ -190,11 +188,19 @@ pub fn sums_scalars<V: Vector>(s: &ThreatSums<V>, sp: &SpreadSums, c: &ClusterSu
         v.extend(names.iter().copied().zip(values.into_iter().chain(spread)));
     }
     if V::DIM > 2 {
-        let z = std::iter::once(z_of(s.sum_pos)).chain(c.sum_pos.iter().map(|&p| z_of(p)));
-        v.extend(Z_SUMS.into_iter().zip(z));
+        v.push(("sum_z", s.sum_pos.component(2) as f64));
+        for (k, name) in CLUSTER_Z.iter().enumerate() {
+            v.push((name, c.sum_pos[k].component(2) as f64));
+        }
     }
     TraceData::Scalars(v)
 }
+
+/// Names of the clusters' `z` sums (3-D).
+const CLUSTER_Z: [&str; MAX_CLUSTERS] = ["cluster0_sum_z", "cluster1_sum_z", "cluster2_sum_z", "cluster3_sum_z"];
+
+/// Names of the fronts' `z` directions (3-D).
+const FRONT_Z: [&str; MAX_CLUSTERS] = ["front0_d_z", "front1_d_z", "front2_d_z", "front3_d_z"];
 
 /// The analysis as named scalars; in 3-D the `z` components follow the planar list.
 pub fn analysis_scalars<V: Vector>(a: &ThreatAnalysis<V>) -> TraceData {
@@ -212,13 +218,15 @@ pub fn analysis_scalars<V: Vector>(a: &ThreatAnalysis<V>) -> TraceData {
         ("n_fronts", a.n_fronts as f64),
     ];
     for (f, names) in a.fronts.iter().zip(FRONT_SCALARS) {
-        let d = f.d_threat;
-        let values = [f.n_barrier as f64, d.component(0) as f64, d.component(1) as f64, f.i_threat as f64];
+        let values =
+            [f.n_barrier as f64, f.d_threat.component(0) as f64, f.d_threat.component(1) as f64, f.i_threat as f64];
         v.extend(names.into_iter().zip(values));
     }
     if V::DIM > 2 {
-        let z = std::iter::once(z_of(a.d_threat)).chain(a.fronts.iter().map(|f| z_of(f.d_threat)));
-        v.extend(Z_ANALYSIS.into_iter().zip(z));
+        v.push(("d_threat_z", a.d_threat.component(2) as f64));
+        for (f, name) in a.fronts.iter().zip(FRONT_Z) {
+            v.push((name, f.d_threat.component(2) as f64));
+        }
     }
     TraceData::Scalars(v)
 }

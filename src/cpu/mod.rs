@@ -41,7 +41,7 @@ use crate::scenario::Scenario;
 use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
 use crate::step::run::{run_step, Reduced, Runner};
 use crate::step::{Conditions, Extent, Out, Pass};
-use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries, Trace, TraceData};
+use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries_of, Trace, TraceData};
 use build_grid::Grid;
 use passes::{CpuStep, MemberBuffers};
 use reduce_threats::{SpreadSums, ThreatSums};
@@ -281,8 +281,7 @@ struct MemberRun<'l, 's, 'a, V: Model> {
     twins: &'l [Option<Twin<V>>],
 }
 
-impl<V: Model> Runner for MemberRun<'_, '_, '_, V> {
-    type V = V;
+impl<V: Model> Runner<V> for MemberRun<'_, '_, '_, V> {
     type Error = std::convert::Infallible;
 
     fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<(), Self::Error> {
@@ -361,7 +360,7 @@ fn trace_pass<V: Model>(p: &Pass, s: &mut CpuStep<'_, '_, V>) {
                 let start = TraceData::U32(s.b.grid.bucket_start.clone());
                 let mut trace = s.trace.as_deref_mut();
                 record(&mut trace, p.name, "bucket_start", || start);
-                trace_entries::<V>(&mut trace, &s.b.grid.entries);
+                trace_entries_of::<V>(&mut trace, &s.b.grid.entries);
             }
             Out::Sums => {
                 let data = sums_scalars(&s.sums, &s.spread, &s.clusters);

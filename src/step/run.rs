@@ -8,6 +8,8 @@
 //! [`Runner::leaders`]). The runners differ only in how they run a pass and
 //! where their values live.
 
+use glam::Vec2;
+
 use crate::analysis::{analyse, ThreatAnalysis};
 use crate::cpu::dimension::Model;
 use crate::cpu::reduce_threats::cluster::ClusterSums;
@@ -18,7 +20,7 @@ use crate::step::{Conditions, Host, Pass, Stage, STEP};
 use crate::trace::{analysis_scalars, record, Trace};
 
 /// What the threat analysis reads and writes of one member (in the space of `V`).
-pub struct Reduced<'a, V: Model> {
+pub struct Reduced<'a, V: Model = Vec2> {
     /// The member's scenario.
     pub sc: &'a Scenario,
     /// Its leaders.
@@ -35,10 +37,8 @@ pub struct Reduced<'a, V: Model> {
     pub analysis: &'a mut ThreatAnalysis<V>,
 }
 
-/// A backend's side of the step, in the space of `V` (the members' dimension).
-pub trait Runner {
-    /// The space's vector (`Vec2`, `Vec3A`).
-    type V: Model;
+/// A backend's side of the step (in the space of `V`).
+pub trait Runner<V: Model = Vec2> {
     /// What running a pass may fail with.
     type Error;
 
@@ -49,20 +49,20 @@ pub trait Runner {
     /// Calls `f` for every member with the step's reductions (the GPU waits
     /// for the device here, the step's one wait), then keeps the analyses
     /// `f` wrote for the passes after it (the GPU uploads them).
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, Self::V>)) -> Result<(), Self::Error>;
+    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, V>)) -> Result<(), Self::Error>;
 
     /// Calls `f` for every member's scenario and leaders.
-    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<Self::V>));
+    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<V>));
 
     /// The members' analyses (after [`Runner::reductions`]).
-    fn analyses(&self) -> &[ThreatAnalysis<Self::V>];
+    fn analyses(&self) -> &[ThreatAnalysis<V>];
 
     /// The trace being recorded, if any.
     fn trace(&mut self) -> Option<&mut Trace>;
 }
 
 /// One step: every entry of [`STEP`] whose condition holds, in order.
-pub fn run_step<R: Runner>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Error> {
+pub fn run_step<V: Model, R: Runner<V>>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Error> {
     for (i, stage) in STEP.iter().enumerate() {
         if !stage.when().holds(cond) {
             continue;
@@ -81,7 +81,7 @@ pub fn run_step<R: Runner>(r: &mut R, cond: &mut Conditions) -> Result<(), R::Er
 
 /// The host stage of the threat analysis (MODEL.md 3.2-3.3), from each
 /// member's reductions; traced as `analyse_threats` (single simulations).
-fn analyse_threats<R: Runner>(r: &mut R) -> Result<(), R::Error> {
+fn analyse_threats<V: Model, R: Runner<V>>(r: &mut R) -> Result<(), R::Error> {
     r.reductions(&mut |m| {
         *m.analysis = analyse(m.sums, m.spread, m.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
     })?;
