@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use crate::error::Result;
 use crate::interrupt::Interrupt;
-use crate::run::{BackendChoice, Engine};
+use crate::run::{by_backend, BackendChoice, Engine};
 use crate::scenario::Scenario;
 
 /// One measurement.
@@ -93,10 +93,7 @@ impl BenchRow {
 
 /// Host round trips so far on the engine's device (0 on the CPU).
 fn round_trips(engine: &Engine) -> u64 {
-    match engine {
-        Engine::Gpu(g) => g.ctx.round_trips(),
-        Engine::Cpu(_) | Engine::Cpu3(_) => 0,
-    }
+    by_backend!(engine, cpu _s => 0, gpu g => g.ctx.round_trips())
 }
 
 /// Seconds of timed steps a measurement gathers at least, over repetitions:
@@ -171,11 +168,7 @@ pub fn measure_once(
     sc.validate(Path::new("--sizes"), &[])?;
     let rss0 = rss_bytes();
     let (mut engine, _) = Engine::new(&sc, backend)?;
-    match &mut engine {
-        Engine::Cpu(s) => s.profile = true,
-        Engine::Cpu3(s) => s.profile = true,
-        Engine::Gpu(_) => {}
-    }
+    by_backend!(&mut engine, cpu s => s.profile = true, gpu _g => {});
     let trips0 = round_trips(&engine);
     for _ in 0..warmup {
         if stopped() {
@@ -185,15 +178,8 @@ pub fn measure_once(
         engine.metric_sums()?;
     }
     let round_trips_per_step = (warmup > 0).then(|| (round_trips(&engine) - trips0) as f64 / warmup as f64);
-    match &mut engine {
-        Engine::Cpu(s) => s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0),
-        Engine::Cpu3(s) => s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0),
-        Engine::Gpu(_) => {}
-    }
-    let profiling = match &engine {
-        Engine::Gpu(g) => g.enable_profiling(),
-        Engine::Cpu(_) | Engine::Cpu3(_) => false,
-    };
+    by_backend!(&mut engine, cpu s => s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0), gpu _g => {});
+    let profiling = by_backend!(&engine, cpu _s => false, gpu g => g.enable_profiling());
     let t0 = Instant::now();
     for _ in 0..steps {
         if stopped() {
@@ -202,9 +188,7 @@ pub fn measure_once(
         engine.step()?;
         engine.metric_sums()?;
     }
-    if let Engine::Gpu(g) = &engine {
-        g.finish()?;
-    }
+    by_backend!(&engine, cpu _s => {}, gpu g => g.finish()?);
     let secs = t0.elapsed().as_secs_f64();
     let rss1 = rss_bytes();
     let n_real = sc.n_defense() + sc.n_threat();
@@ -215,19 +199,15 @@ pub fn measure_once(
             pass_seconds.iter().map(|(name, t)| (name.to_string(), 1e3 * t / steps as f64)).collect(),
         )
     };
-    let (adapter, gpu_bytes, pass_ms) = match &engine {
-        Engine::Cpu(s) => cpu_row(&s.pass_seconds),
-        Engine::Cpu3(s) => cpu_row(&s.pass_seconds),
-        Engine::Gpu(g) => (
-            format!("{} (wg {})", g.adapter_name(), crate::gpu::types::workgroup_size()),
-            g.buffer_bytes() as f64 / n_real as f64,
-            if profiling {
-                g.pass_milliseconds()?.into_iter().map(|(name, ms)| (name, ms / steps as f64)).collect()
-            } else {
-                Vec::new()
-            },
-        ),
-    };
+    let (adapter, gpu_bytes, pass_ms) = by_backend!(&engine, cpu s => cpu_row(&s.pass_seconds), gpu g => (
+        format!("{} (wg {})", g.adapter_name(), crate::gpu::types::workgroup_size()),
+        g.buffer_bytes() as f64 / n_real as f64,
+        if profiling {
+            g.pass_milliseconds()?.into_iter().map(|(name, ms)| (name, ms / steps as f64)).collect()
+        } else {
+            Vec::new()
+        },
+    ));
     Ok(Some(BenchRow {
         backend: engine.backend(),
         adapter,

@@ -232,6 +232,50 @@ pub fn panel_bounds(
     Ok(done.then_some(b))
 }
 
+/// The box every frame of `sc` at `steps` shows, in its dimension (what a
+/// run's one camera fits, `run --camera run`); None when interrupted.
+pub fn run_bounds(
+    sc: &Scenario,
+    steps: &[u32],
+    backend: BackendChoice,
+    interrupt: Option<&Interrupt>,
+) -> Result<Option<crate::rundir::SharedBounds>> {
+    use crate::render::Drawn;
+    use crate::rundir::SharedBounds;
+    if sc.dim != 3 {
+        return Ok(panel_bounds(sc, steps, backend, interrupt)?.map(SharedBounds::Plane));
+    }
+    let mut short = sc.clone();
+    short.steps = steps.iter().copied().max().unwrap_or(0);
+    let (mut engine, _) = Engine::new(&short, backend)?;
+    let mut b = crate::render::Bounds3::default();
+    let bar = crate::progress::Progress::new(short.steps as u64, "steps", &format!("{}: fitting the camera", sc.name));
+    let mut add = |e: &mut Engine| -> Result<()> {
+        if let Some((a, l)) = e.state()?.of::<glam::Vec3A>() {
+            let f = glam::Vec3A::bounds_of_frame(&short, &l, &a.pos);
+            b = glam::Vec3A::union(b, f);
+        }
+        Ok(())
+    };
+    if steps.contains(&0) {
+        add(&mut engine)?;
+    }
+    let (mut failed, mut stopped) = (None, false);
+    crate::run::simulate_with(&short, &mut engine, |_, e| {
+        bar.set(e.step_index() as u64);
+        if steps.contains(&e.step_index()) {
+            failed = add(e).err();
+        }
+        stopped = crate::interrupt::requested(interrupt).is_some();
+        failed.is_none() && !stopped
+    })?;
+    drop(bar);
+    match failed {
+        Some(e) => Err(e),
+        None => Ok((!stopped).then_some(SharedBounds::Space(b))),
+    }
+}
+
 /// Runs `engine` (of `sc`, at its initial state) up to `sc.steps`, calling
 /// `at(step, agents, leaders)` at each of `steps` (step 0 first when listed; a
 /// readback at each on the GPU). Returns false when interrupted.
@@ -293,7 +337,7 @@ fn snapshot_figure(
             width: size.0,
             height: size.1,
             gif: false,
-            camera: Some(camera),
+            camera: Some(crate::rundir::SharedBounds::Plane(camera)),
         }),
         plots: is_barrier,
         checkpoint_every: 0,

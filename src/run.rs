@@ -59,6 +59,8 @@ pub enum Engine {
     Gpu(Box<GpuSim>),
     /// CPU backend, 3-D.
     Cpu3(Box<CpuSim<Vec3A>>),
+    /// GPU backend, 3-D.
+    Gpu3(Box<GpuSim<Vec3A>>),
 }
 
 /// The agents and leaders of an engine after its last step, in its dimension.
@@ -158,12 +160,14 @@ impl AnalysesBuf {
 macro_rules! by_backend {
     ($e:expr, cpu $c:ident => $cb:expr, gpu $g:ident => $gb:expr) => {
         match $e {
-            Engine::Cpu($c) => $cb,
-            Engine::Cpu3($c) => $cb,
-            Engine::Gpu($g) => $gb,
+            $crate::run::Engine::Cpu($c) => $cb,
+            $crate::run::Engine::Cpu3($c) => $cb,
+            $crate::run::Engine::Gpu($g) => $gb,
+            $crate::run::Engine::Gpu3($g) => $gb,
         }
     };
 }
+pub(crate) use by_backend;
 
 impl Engine {
     /// Starts a simulation of `sc` at its initial state on the chosen backend;
@@ -195,19 +199,11 @@ impl Engine {
         let gpu = |ctx: GpuContext, why: &str| -> Result<(Engine, Option<String>)> {
             let desc = format!("{} ({})", ctx.summary.name, ctx.summary.device_type);
             crate::preflight::check_gpu(&format!("the gpu backend on {desc}"), members, &ctx.summary.device_type)?;
-            if dim == 3 {
-                return Err(Error::BadOption {
-                    option: "--backend",
-                    message: "the GPU backend runs 2-D scenarios only so far: use --backend cpu for `dim = 3`".into(),
-                });
-            }
-            let sim = if ensemble {
-                GpuSim::ensemble(members, ctx)?
-            } else {
-                let sc = &members[0];
-                GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)?
+            let engine = match dim {
+                3 => Engine::Gpu3(Box::new(gpu_sim(members, ensemble, ctx)?)),
+                _ => Engine::Gpu(Box::new(gpu_sim(members, ensemble, ctx)?)),
             };
-            Ok((Engine::Gpu(Box::new(sim)), Some(format!("gpu backend on {desc} ({why})"))))
+            Ok((engine, Some(format!("gpu backend on {desc} ({why})"))))
         };
         match choice {
             BackendChoice::Cpu => cpu("requested with --backend cpu"),
@@ -233,7 +229,7 @@ impl Engine {
     pub fn dim(&self) -> u32 {
         match self {
             Engine::Cpu(_) | Engine::Gpu(_) => 2,
-            Engine::Cpu3(_) => 3,
+            Engine::Cpu3(_) | Engine::Gpu3(_) => 3,
         }
     }
 
@@ -243,6 +239,7 @@ impl Engine {
             Engine::Cpu(s) => Analyses::Plane(s.step()),
             Engine::Cpu3(s) => Analyses::Space(s.step()),
             Engine::Gpu(s) => Analyses::Plane(s.step()?),
+            Engine::Gpu3(s) => Analyses::Space(s.step()?),
         })
     }
 
@@ -254,6 +251,10 @@ impl Engine {
             Engine::Gpu(s) => {
                 let leaders = s.leaders();
                 State::Plane(s.read_agents()?, leaders)
+            }
+            Engine::Gpu3(s) => {
+                let leaders = s.leaders();
+                State::Space(s.read_agents()?, leaders)
             }
         })
     }
@@ -295,10 +296,8 @@ impl Engine {
         match self {
             Engine::Cpu(s) => restore_cpu(s, any, step),
             Engine::Cpu3(s) => restore_cpu(s, any, step),
-            Engine::Gpu(s) => {
-                let (agents, leaders) = *any.downcast::<(Agents, Leaders)>().expect("the dimension was checked");
-                s.set_state(&agents, leaders, step)
-            }
+            Engine::Gpu(s) => restore_gpu(s, any, step),
+            Engine::Gpu3(s) => restore_gpu(s, any, step),
         }
     }
 
@@ -367,6 +366,22 @@ fn restore_cpu<V: MetricSpace>(s: &mut CpuSim<V>, state: Box<dyn std::any::Any>,
     s.step_index = step;
     s.profile = profile;
     Ok(())
+}
+
+/// A GPU simulation of `members` at their initial states on `ctx`: one alone, or an ensemble.
+fn gpu_sim<V: Model>(members: &[Scenario], ensemble: bool, ctx: GpuContext) -> Result<GpuSim<V>> {
+    if ensemble {
+        GpuSim::ensemble(members, ctx)
+    } else {
+        let sc = &members[0];
+        GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)
+    }
+}
+
+/// A GPU simulation set to a saved state (`state` holds its agents and leaders).
+fn restore_gpu<V: Model>(s: &mut GpuSim<V>, state: Box<dyn std::any::Any>, step: u32) -> Result<()> {
+    let (agents, leaders) = *state.downcast::<(Agents<V>, Leaders<V>)>().expect("the dimension was checked");
+    s.set_state(&agents, leaders, step)
 }
 
 /// The members' shared dimension: an ensemble's members run in one space.

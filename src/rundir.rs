@@ -24,7 +24,7 @@ mod resume;
 pub mod session;
 
 use files::RunFiles;
-pub use frames::FrameOptions;
+pub use frames::{FrameOptions, SharedBounds};
 
 /// Options of [`run_to_dir`].
 #[derive(Clone, Debug, Default)]

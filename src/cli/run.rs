@@ -216,7 +216,7 @@ fn frame_options(a: &RunArgs, sc: &Scenario, stop: &Interrupt) -> Result<Option<
                     let steps: Vec<u32> = (0..=sc.steps).filter(|&s| schedule.contains(s)).collect();
                     // A run that fails (a blow-up, a GPU error) fails again in earnest, with
                     // its files and manifest: the camera then fits each frame.
-                    skinswarm::figures::panel_bounds(sc, &steps, a.backend, Some(stop)).unwrap_or(None)
+                    skinswarm::figures::run_bounds(sc, &steps, a.backend, Some(stop)).unwrap_or(None)
                 }
                 _ => None,
             };

@@ -153,7 +153,7 @@ fn check_fits(ctx: &GpuContext, n: usize, dim: Dim) -> Result<()> {
     Err(crate::Error::TooLarge { what: what.into(), n, bytes, limit, n_fit: lo, adapter: ctx.summary.name.clone() })
 }
 
-impl GpuSim {
+impl<V: Model> GpuSim<V> {
     /// A GPU simulation at the scenario's initial state, on the best adapter.
     pub fn new(sc: &Scenario) -> Result<Self> {
         Self::from_state(sc, initial_agents(sc), Leaders::initial(sc), GpuContext::new()?)
@@ -180,7 +180,7 @@ impl GpuSim {
                 });
             }
         }
-        let parts: Vec<Agents> = members.iter().map(initial_agents).collect();
+        let parts: Vec<Agents<V>> = members.iter().map(initial_agents).collect();
         let (agents, ranges) = Agents::concat(&parts);
         let members = members
             .iter()

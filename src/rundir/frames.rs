@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
+use crate::render::Drawn;
 use crate::run::Engine;
 use crate::scenario::Scenario;
 
@@ -20,7 +21,43 @@ pub struct FrameOptions {
     pub gif: bool,
     /// The world box every frame's camera fits (a figure's panels share it);
     /// `None`: each frame fits its own state's agents.
-    pub camera: Option<crate::render::Bounds>,
+    pub camera: Option<SharedBounds>,
+}
+
+/// The world box a run's frames share, in the run's dimension.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SharedBounds {
+    /// 2-D.
+    Plane(crate::render::Bounds),
+    /// 3-D (both views).
+    Space(crate::render::Bounds3),
+}
+
+impl SharedBounds {
+    /// The box of the space of `V`, when it is of that space.
+    fn of<V: Drawn>(&self) -> Option<&V::Bounds> {
+        use std::any::Any;
+        match self {
+            SharedBounds::Plane(b) => (b as &dyn Any).downcast_ref(),
+            SharedBounds::Space(b) => (b as &dyn Any).downcast_ref(),
+        }
+    }
+}
+
+/// A state's frame by the CPU renderer with its overlay, seen by the camera
+/// of `shared` (or of the state itself).
+fn cpu_frame<V: Drawn + crate::cpu::dimension::Model>(
+    sc: &Scenario,
+    step: u32,
+    agents: &crate::state::Agents<V>,
+    leaders: &crate::state::Leaders<V>,
+    shared: Option<&SharedBounds>,
+    (width, height): (u32, u32),
+) -> crate::render::Frame {
+    let cam = V::camera(sc, leaders, &agents.pos, shared.and_then(|b| b.of::<V>()), width, height);
+    let mut frame = V::render_cpu(sc, agents, leaders, &cam);
+    V::overlay(&mut frame, step, sc, &cam);
+    frame
 }
 
 /// Writes the frames of a run: PNGs in `frames/`, and optionally `frames.gif`.
@@ -139,27 +176,33 @@ fn gif_err(path: &Path, e: image::ImageError) -> Error {
 
 impl Engine {
     /// Renders the current state as a frame with its overlay (border, step
-    /// label, scale bar, legend). The camera fits `shared` when given (the box
-    /// of a figure's panels), else every agent of this state (a readback on the GPU).
+    /// label, scale bar, legend; in 3-D the top and side views, each
+    /// labelled). The camera fits `shared` when given (the box of a run's or a
+    /// figure's frames), else every agent of this state (a readback on the
+    /// GPU). A 2-D GPU run draws with the GPU's renderer from its own buffers;
+    /// a 3-D GPU run's frame is drawn by the CPU renderer from the read-back
+    /// state (the GPU's 3-D renderer, `gpu::render::GpuFrames3`, draws the
+    /// same pictures from a host state: tests/render_3d.rs).
     pub fn render(
         &mut self,
         sc: &Scenario,
         width: u32,
         height: u32,
-        shared: Option<&crate::render::Bounds>,
+        shared: Option<&SharedBounds>,
     ) -> Result<crate::render::Frame> {
-        let (step, leaders) = (self.step_index(), self.leaders()?);
-        let cam = if shared.is_none() && sc.render.camera_center.is_none() {
-            crate::render::frame_camera(sc, &leaders, &self.agents()?.pos, None, width, height)
-        } else {
-            crate::render::frame_camera(sc, &leaders, &[], shared, width, height)
-        };
-        let mut frame = match self {
-            Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &leaders, &cam),
-            Engine::Gpu(s) => s.render(&cam)?,
-            Engine::Cpu3(_) => unreachable!("leaders() refused a 3-D engine"),
-        };
-        crate::render::overlay(&mut frame, step, sc, &cam);
-        Ok(frame)
+        let step = self.step_index();
+        if let Engine::Gpu(s) = self {
+            let leaders = s.leaders();
+            let b = shared.and_then(|b| b.of::<glam::Vec2>());
+            let cam = if b.is_none() && sc.render.camera_center.is_none() {
+                crate::render::frame_camera(sc, &leaders, &s.read_agents()?.pos, None, width, height)
+            } else {
+                crate::render::frame_camera(sc, &leaders, &[], b, width, height)
+            };
+            let mut frame = s.render(&cam)?;
+            crate::render::overlay(&mut frame, step, sc, &cam);
+            return Ok(frame);
+        }
+        Ok(crate::with_state!(self.state()?, |a, l| cpu_frame(sc, step, a, &l, shared, (width, height))))
     }
 }

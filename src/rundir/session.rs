@@ -363,6 +363,10 @@ impl Engine {
                 let v: Option<Vec<Vec2>> = force.map(vectors);
                 s.set_external_force(v.as_deref())
             }
+            Engine::Gpu3(s) => {
+                let v: Option<Vec<Vec3A>> = force.map(vectors);
+                s.set_external_force(v.as_deref())
+            }
         }
     }
 }
