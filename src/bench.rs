@@ -42,6 +42,29 @@ pub struct BenchRow {
     /// blocking polls), counted over the warm-up steps, where the profiler
     /// reads no timestamps back; 0 on the CPU, None without warm-up steps.
     pub round_trips_per_step: Option<f64>,
+    /// The CPU's neighbour lists over the timed steps (None: no lists, or the GPU).
+    pub lists: Option<ListRow>,
+}
+
+/// The CPU neighbour lists' figures of a measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ListRow {
+    /// The skin (`grid.skin`).
+    pub skin: f32,
+    /// Rebuilds per 100 timed steps, defense and threat lists.
+    pub rebuilds_per_100: [f64; 2],
+    /// Bytes the lists hold at the end, per agent.
+    pub bytes_per_agent: f64,
+    /// List entries per agent at the end.
+    pub entries_per_agent: f64,
+}
+
+/// The lists' counters of a CPU engine (None: the GPU, or no lists).
+fn list_stats(engine: &Engine) -> Option<crate::cpu::build_grid::ListStats> {
+    match engine {
+        Engine::Cpu(s) if s.members[0].sc.grid.skin > 0.0 => Some(s.members[0].grid().list_stats()),
+        _ => None,
+    }
 }
 
 /// Resident set size of this process in bytes (Linux; 0 elsewhere).
@@ -53,7 +76,7 @@ pub fn rss_bytes() -> u64 {
 }
 
 /// Header of `bench.csv`.
-pub const HEADER: &str = "backend,adapter,n,n_requested,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step";
+pub const HEADER: &str = "backend,adapter,n,n_requested,steps,steps_per_s,agent_steps_per_s,bytes_per_agent,host_bytes_per_agent,gpu_bytes_per_agent,ms_per_step,reps,round_trips_per_step,skin,list_rebuilds_per_100_defense,list_rebuilds_per_100_threat,list_bytes_per_agent,list_entries_per_agent";
 
 /// Header of `passes.csv`: milliseconds per step of each pass, one row per
 /// (measurement, pass), in the order the passes ran.
@@ -61,10 +84,11 @@ pub const PASSES_HEADER: &str = "backend,n,pass,ms_per_step";
 
 impl BenchRow {
     /// The row as CSV; `bytes_per_agent` is host plus GPU bytes; the round
-    /// trips are empty where they were not counted.
+    /// trips are empty where they were not counted, the lists' columns where
+    /// there are none (the GPU, a skin of 0).
     pub fn csv(&self) -> String {
         format!(
-            "{},\"{}\",{},{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{}",
+            "{},\"{}\",{},{},{},{:.3},{:.4e},{:.1},{:.1},{:.1},{:.3},{},{},{}",
             self.backend,
             self.adapter,
             self.n,
@@ -77,7 +101,11 @@ impl BenchRow {
             self.gpu_bytes_per_agent,
             1e3 / self.steps_per_s,
             self.reps,
-            self.round_trips_per_step.map_or(String::new(), |t| format!("{t:.2}"))
+            self.round_trips_per_step.map_or(String::new(), |t| format!("{t:.2}")),
+            self.lists.map_or(",,,,".to_string(), |l| format!(
+                "{},{:.2},{:.2},{:.1},{:.2}",
+                l.skin, l.rebuilds_per_100[0], l.rebuilds_per_100[1], l.bytes_per_agent, l.entries_per_agent
+            ))
         )
     }
 
@@ -183,6 +211,7 @@ pub fn measure_once(
     if let Engine::Cpu(s) = &mut engine {
         s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0);
     }
+    let lists0 = list_stats(&engine);
     let profiling = match &engine {
         Engine::Gpu(g) => g.enable_profiling(),
         Engine::Cpu(_) => false,
@@ -201,6 +230,12 @@ pub fn measure_once(
     let secs = t0.elapsed().as_secs_f64();
     let rss1 = rss_bytes();
     let n_real = sc.n_defense() + sc.n_threat();
+    let lists = list_stats(&engine).zip(lists0).map(|(l1, l0)| ListRow {
+        skin: sc.grid.skin,
+        rebuilds_per_100: std::array::from_fn(|g| 100.0 * (l1.rebuilds[g] - l0.rebuilds[g]) as f64 / steps as f64),
+        bytes_per_agent: l1.bytes as f64 / n_real as f64,
+        entries_per_agent: l1.entries as f64 / n_real as f64,
+    });
     let (adapter, gpu_bytes, pass_ms) = match &engine {
         Engine::Cpu(s) => (
             format!("{} threads", rayon::current_num_threads()),
@@ -230,6 +265,7 @@ pub fn measure_once(
         pass_ms,
         reps: 1,
         round_trips_per_step,
+        lists,
     }))
 }
 

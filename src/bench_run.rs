@@ -27,6 +27,9 @@ pub struct Inputs {
     pub base: Scenario,
     /// The sweep whose throughput is measured, with the name to print.
     pub sweep: Option<(Sweep, String)>,
+    /// Skins of the CPU's neighbour lists to measure each size at (`grid.skin`;
+    /// empty: the scenario's own).
+    pub skins: Vec<f32>,
 }
 
 impl Inputs {
@@ -82,7 +85,18 @@ impl Inputs {
                 crate::shipped::label("sweep_robustness.toml").display().to_string(),
             )),
         };
-        Ok(Inputs { sizes: sizes.to_vec(), backends, steps, base, sweep })
+        Ok(Inputs { sizes: sizes.to_vec(), backends, steps, base, sweep, skins: Vec::new() })
+    }
+
+    /// The CPU measured at each of `skins` (the neighbour lists' `grid.skin`:
+    /// 0, or in (0, 1e6)) instead of the scenario's own.
+    pub fn with_skins(mut self, skins: &[f32]) -> Result<Self> {
+        if let Some(&s) = skins.iter().find(|&&s| !(s == 0.0 || (s > 0.0 && s < 1e6))) {
+            let message = format!("skin {s} is out of range: allowed 0 (no lists) or a length in (0, 1e6)");
+            return Err(Error::BadOption { option: "--skins", message });
+        }
+        self.skins = skins.to_vec();
+        Ok(self)
     }
 }
 
@@ -147,6 +161,14 @@ fn print_row(bar: &crate::progress::Progress, r: &crate::bench::BenchRow) {
         let parts: Vec<String> = r.pass_ms.iter().map(|(p, ms)| format!("{p} {ms:.2}")).collect();
         bar.suspend(|| println!("     ms/step by pass: {}", parts.join(", ")));
     }
+    if let Some(l) = r.lists {
+        bar.suspend(|| {
+            println!(
+                "     neighbour lists: skin {}, rebuilds per 100 steps {:.1} (defense) {:.1} (threat), {:.1} entries and {:.1} B per agent",
+                l.skin, l.rebuilds_per_100[0], l.rebuilds_per_100[1], l.entries_per_agent, l.bytes_per_agent
+            )
+        });
+    }
 }
 
 /// Says, once per size, where the scaled scenario has another count than asked for.
@@ -182,8 +204,23 @@ pub fn run_all(
         "", "adapter", "N", "steps", "steps/s", "agent-steps/s", "host B/ag", "gpu B/ag", "reps", "trips/step"
     );
     let extra = sweep.map_or(0, |_| backends.len());
-    let bar = crate::progress::Progress::new((backends.len() * sizes.len() + extra) as u64, "measurements", "bench");
-    for &backend in backends {
+    let runs = backends.len() + inputs.skins.len().saturating_sub(1) * backends.contains(&BackendChoice::Cpu) as usize;
+    let bar = crate::progress::Progress::new((runs * sizes.len() + extra) as u64, "measurements", "bench");
+    // The CPU at each skin asked for (the GPU has no lists: once).
+    let skinned: Vec<(BackendChoice, Scenario)> = backends
+        .iter()
+        .flat_map(|&b| {
+            let skins = if b == BackendChoice::Cpu { inputs.skins.clone() } else { Vec::new() };
+            let scs: Vec<Scenario> = if skins.is_empty() {
+                vec![base.clone()]
+            } else {
+                skins.iter().map(|&s| Scenario { grid: crate::params::GridParams { skin: s, ..base.grid }, ..base.clone() }).collect()
+            };
+            scs.into_iter().map(move |sc| (b, sc))
+        })
+        .collect();
+    for (backend, base) in &skinned {
+        let (backend, base) = (*backend, base);
         for &n in sizes {
             if stop.is_set() {
                 return Ok(false);

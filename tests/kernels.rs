@@ -8,6 +8,7 @@
 
 use glam::Vec2;
 use skinswarm::cpu::build_grid::{build_grid, Grid, LANES};
+use skinswarm::cpu::olfati_saber::pair_radius;
 use skinswarm::cpu::{alpha::alpha, olfati_saber::olfati_saber, View};
 use skinswarm::kernel::params::{GpuParams, MemberLayout};
 use skinswarm::model::*;
@@ -33,6 +34,12 @@ struct Case {
 
 impl Case {
     fn new(seed: u32, n: usize, outlier: usize, sc: Scenario) -> Case {
+        Case::with_lists(seed, n, outlier, sc, None)
+    }
+
+    /// The case with neighbour lists of skin `skin` (None: none) for both
+    /// kernels' queries (the defense's list covers both of its radii).
+    fn with_lists(seed: u32, n: usize, outlier: usize, sc: Scenario, skin: Option<f32>) -> Case {
         let mut s = seed;
         let mut rnd = || {
             s = mix32(s.wrapping_add(0x9e37_79b9));
@@ -55,6 +62,11 @@ impl Case {
         grid.gather_agents(&vel, &class);
         let layout = MemberLayout::alone(n_def, n, Grid::table_size(n) as u32, Grid::coarse_size(n) as u32);
         let params = GpuParams::new(&sc, &layout);
+        grid.set_skin(skin);
+        grid.refresh_lists(&pos, |i| {
+            let (a, b) = (pair_radius(i, &params, &class, n_def, true), pair_radius(i, &params, &class, n_def, false));
+            a.max(b)
+        });
         let mut leaders = Leaders { q_d: Vec2::new(3.0, -2.0), p_d: Vec2::X, ..Leaders::initial(&sc) };
         leaders.threat[0].q = Vec2::new(-5.0, 1.0);
         Case { sc, params, pos, vel, class, n_def, grid, leaders }
@@ -142,16 +154,21 @@ fn bits(v: Vec2) -> [u32; 2] {
 #[test]
 fn batched_pair_forces_equal_the_scalar_loops_bit_for_bit() {
     let mut full_batches = 0usize;
-    for (case, outlier) in [0, 1, 2, 0].into_iter().enumerate() {
+    let mut listed = 0usize;
+    // Cases 4 and 5: over neighbour lists (skin 1.5), with dense tables and
+    // with the defense on the hashed fallback.
+    for (case, outlier) in [0, 1, 2, 0, 0, 1].into_iter().enumerate() {
         let mut sc = Scenario::default();
-        if case == 3 {
+        if case == 3 || case == 5 {
             sc.defense.alignment = Alignment::Bump;
             sc.threat.law.distance = OsDistance::Euclidean;
             sc.traditional.law.distance = OsDistance::Euclidean;
         }
-        let c = Case::new(77 + case as u32, 900, outlier, sc);
+        let c = Case::with_lists(77 + case as u32, 900, outlier, sc, (case >= 4).then_some(1.5));
         let v = c.view();
         for i in 0..c.pos.len() {
+            let g = (i >= c.n_def) as u32;
+            listed += c.grid.neighbour_list(i, pair_radius(i, &c.params, &c.class, c.n_def, true), g).is_some() as usize;
             if i < c.n_def {
                 assert_eq!(bits(alpha(i, &v)), bits(alpha_scalar(i, &v)), "alpha: case {case} agent {i}");
             }
@@ -168,6 +185,8 @@ fn batched_pair_forces_equal_the_scalar_loops_bit_for_bit() {
         assert!(c.sc.threat.count > 0);
     }
     assert!(full_batches > 200, "only {full_batches} threats had a full batch");
+    // Both groups over lists in case 4, the threats in case 5.
+    assert_eq!(listed, 900 + 300, "queries served by neighbour lists");
 }
 
 /// The lane functions give each lane the bits of the scalar function, and

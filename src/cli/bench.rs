@@ -31,6 +31,10 @@ pub struct BenchArgs {
     /// scenarios/sweep_robustness.toml].
     #[arg(long)]
     sweep: Option<String>,
+    /// Skins of the CPU's neighbour lists to measure each size at (`grid.skin`; 0: no lists)
+    /// [default: the scenario's].
+    #[arg(long, value_delimiter = ',')]
+    skins: Vec<f32>,
     /// Overwrite a non-empty output directory (removing only the bench.csv, passes.csv and bench.json
     /// that an earlier bench.json lists as written by skinswarm, unchanged).
     #[arg(long)]
@@ -46,7 +50,8 @@ pub fn exec(a: BenchArgs) -> anyhow::Result<ExitCode> {
         a.steps,
         a.scenario.as_deref(),
         a.sweep.as_deref(),
-    )?;
+    )?
+    .with_skins(&a.skins)?;
     let out = &skinswarm::outdir::normalize(&a.out)?;
     let read: Vec<PathBuf> =
         a.scenario.iter().cloned().chain(a.sweep.iter().filter(|s| !s.is_empty()).map(PathBuf::from)).collect();

@@ -32,7 +32,7 @@ pub fn alpha<V: Vector>(i: usize, v: &View<V>) -> V {
 pub fn alpha_pairs<V: Vector>(i: usize, v: &View<V>) -> V {
     let p = v.p;
     let k = v.class[i] as usize;
-    let (pos, vel) = (v.pos[i], v.vel[i]);
+    let vel = v.vel[i];
     let mut f = V::ZERO;
     let query = p.pair_query[k];
     // The query radius is the largest pair range of class k, so beyond it (by
@@ -42,7 +42,7 @@ pub fn alpha_pairs<V: Vector>(i: usize, v: &View<V>) -> V {
     let q2 = query * query * crate::kernel::consts::RANGE_SLACK;
     let n_def = v.n_defense;
     let range = |j: usize, l: u32| (j < n_def && j != i).then(|| p.pair_r[k][l as usize]);
-    v.grid.for_each_near_batch(pos, (query, q2, 0), range, |b| {
+    v.grid.for_each_near_batch_of(i, &v.by_id(), (query, q2, 0), range, |b| {
         let soft = model::soft_core_x8(&b.z, p.eps);
         for (t, &soft) in soft.iter().enumerate().take(b.n) {
             let (l, z) = (b.class[t] as usize, b.z[t]);

@@ -19,11 +19,13 @@
 //!
 //! The CPU queries read dense per-group tables instead where they fit
 //! (`dense.rs`); the queries are in `query.rs`, the batched neighbour iterator
-//! of the pair forces in `batch.rs`, the per-build caches in `cache.rs`.
+//! of the pair forces in `batch.rs`, the per-build caches in `cache.rs`, the
+//! pair forces' neighbour lists with a skin in `nlist.rs`.
 
 mod batch;
 mod cache;
 mod dense;
+mod nlist;
 mod query;
 #[cfg(test)]
 mod tests;
@@ -33,6 +35,8 @@ mod tests_3d;
 pub use batch::{within, NearBatch, LANES};
 pub use cache::Cache;
 pub use dense::Gathered;
+pub use nlist::{ById, ListStats};
+use nlist::Lists;
 use dense::{build_dense, Dense, Sorted};
 
 use bytemuck::Pod;
@@ -107,7 +111,8 @@ pub struct Grid<V: Vector = Vec2> {
     pub coarse: Vec<u32>,
     /// Defense agents of the current build (group 0 is `0..n_defense`).
     n_defense: usize,
-    /// Dense cell index of each agent within its group's table (by id).
+    /// Dense cell index of each agent within its group's table (by id; kept
+    /// through a renumbering).
     agent_slot: Vec<u32>,
     /// Per group: the dense row-major cell table the CPU queries use, when
     /// the group's box fits one in the current build.
@@ -123,6 +128,9 @@ pub struct Grid<V: Vector = Vec2> {
     /// Velocities and classes in the query order, made by
     /// [`Grid::gather_agents`] for the current build.
     gathered: Cache<Gathered<V>>,
+    /// The pair forces' neighbour lists (none unless a skin is set,
+    /// [`Grid::set_skin`]); checked against each build by [`Grid::refresh_lists`].
+    lists: Lists<V>,
 }
 
 impl Grid {
@@ -160,6 +168,7 @@ impl<V: Vector> Grid<V> {
             sorted_pos: vec![V::ZERO; n],
             flag_sat: Cache::default(),
             gathered: Cache::default(),
+            lists: Lists::default(),
         }
     }
 
@@ -177,6 +186,7 @@ impl<V: Vector> Grid<V> {
     fn invalidate_caches(&mut self) {
         self.flag_sat.invalidate();
         self.gathered.invalidate();
+        self.lists.stale();
     }
 
     /// Renumbers the agents in grid order (new id `k` for the agent of
@@ -184,14 +194,26 @@ impl<V: Vector> Grid<V> {
     /// grid stays valid; the tables made from the build are stale. The caller
     /// permutes its per-agent arrays with [`Grid::gather_in_order`] first.
     pub fn renumber(&mut self) {
-        // New id of old id `e.id` is `k` (`agent_slot` is free scratch here;
-        // the tables themselves are unchanged).
+        // New id of old id `e.id` is `k` (`cursor`, the counting sort's, is
+        // free scratch here; the tables themselves are unchanged).
+        let n = self.entries.len();
+        for (k, e) in self.entries.iter().enumerate() {
+            self.cursor[e.id() as usize] = k as u32;
+        }
+        let new_of_old = &self.cursor[..n];
+        // The lists follow (checked again at the next refresh all the same),
+        // and so do the agents' dense slots, which order the lists.
+        let entries = &self.entries;
+        self.lists.remap(new_of_old, |k| entries[k].id() as usize);
+        let slots = &mut self.lists.slot_scratch;
+        slots.clear();
+        slots.extend(entries.iter().map(|e| self.agent_slot[e.id() as usize]));
+        std::mem::swap(&mut self.agent_slot, slots);
         for (k, e) in self.entries.iter_mut().enumerate() {
-            self.agent_slot[e.id() as usize] = k as u32;
             e.set_id(k as u32);
         }
         for j in self.sorted_id.iter_mut() {
-            *j = self.agent_slot[*j as usize];
+            *j = new_of_old[*j as usize];
         }
         self.invalidate_caches();
     }

@@ -120,6 +120,11 @@ pub struct CpuSim {
 }
 
 impl Member {
+    /// The member's neighbour grid (and its lists' counters, for `bench`).
+    pub fn grid(&self) -> &Grid {
+        &self.bufs.grid
+    }
+
     fn new(sc: &Scenario, range: MemberRange, leaders: Leaders) -> Self {
         let (table, coarse) = (Grid::table_size(range.len) as u32, Grid::coarse_size(range.len) as u32);
         Member {

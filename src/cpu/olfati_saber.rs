@@ -14,7 +14,7 @@
 //! Generic over the dimension, as its pair sum ([`os_pairs`]).
 
 use super::view::View;
-use crate::kernel::params::GpuLaw;
+use crate::kernel::params::{GpuLaw, GpuParams};
 use crate::model::{self, os_navigation, OsRanges};
 use crate::space::Vector;
 
@@ -48,12 +48,25 @@ pub fn os_law<'a, V: Vector>(i: usize, v: &View<'a, V>) -> (&'a GpuLaw, OsRanges
     }
 }
 
+/// The largest radius agent `i` queries its own group with in a step's pair
+/// forces (the neighbour lists' radius, [`crate::cpu::build_grid::Grid::refresh_lists`]):
+/// `alpha`'s query radius for the adaptive defense, the Olfati-Saber range
+/// otherwise (the traditional defense, a threat's group).
+#[inline]
+pub fn pair_radius(i: usize, p: &GpuParams, class: &[u32], n_defense: usize, adaptive: bool) -> f32 {
+    let ci = class[i];
+    match (i < n_defense, adaptive) {
+        (true, true) => p.pair_query[ci as usize],
+        (true, false) => p.os_defense(ci as usize).r,
+        (false, _) => p.threat_group(ci).os_ranges().r,
+    }
+}
+
 /// Agent `i`: the pair terms of its Olfati-Saber input alone (law and ranges
 /// from [`os_law`]), in any dimension.
 #[inline]
 pub fn os_pairs<V: Vector>(i: usize, v: &View<V>, law: &GpuLaw, rg: OsRanges) -> V {
     let vel = v.vel[i];
-    let pos = v.pos[i];
     let defense = i < v.n_defense;
     let ci = v.class[i];
     let pair_law = law.pair_law();
@@ -61,7 +74,7 @@ pub fn os_pairs<V: Vector>(i: usize, v: &View<V>, law: &GpuLaw, rg: OsRanges) ->
     let r2 = rg.r * rg.r * crate::kernel::consts::RANGE_SLACK;
     let n_def = v.n_defense;
     let range = |j: usize, cj: u32| ((j < n_def) == defense && j != i && (defense || cj == ci)).then_some(rg.r);
-    v.grid.for_each_near_batch(pos, (rg.r, r2, !defense as u32), range, |b| {
+    v.grid.for_each_near_batch_of(i, &v.by_id(), (rg.r, r2, !defense as u32), range, |b| {
         let (phi_a, a_ij, root) = model::os_pair_x8(&b.z, &pair_law, &rg);
         for t in 0..b.n {
             // Vector times scalar: the planar `s * e`, component by component.

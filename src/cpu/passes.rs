@@ -60,7 +60,8 @@ macro_rules! member_buffers {
                 };
                 let sized = |e: Extent, clustered_only: bool| if clustered_only && !sc.clustered() { 0 } else { len(e) };
                 MemberBuffers {
-                    grid: Grid::with_coarse(range.len, sc.cell_size(), sc.coarse_cell_size()),
+                    grid: Grid::with_coarse(range.len, sc.cell_size(), sc.coarse_cell_size())
+                        .with_skin((sc.grid.skin > 0.0).then_some(sc.grid.skin)),
                     $($n2: vec![$i2; sized(Extent::$e2, has_flag!(clustered [$($f2)*]))],)*
                     barrier_out: vec![BarrierOut::default(); range.n_defense],
                     new_state: vec![(V::ZERO, V::ZERO); range.len],
@@ -173,6 +174,9 @@ pub fn build_grid<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     }
     // Dense-order copies of the velocities and classes for the force passes.
     s.b.grid.gather_agents(s.a.vel, s.a.class);
+    // Their neighbour lists, checked against this build (rebuilt when due).
+    let (p, class, n_def, adaptive) = (s.p, &*s.a.class, s.a.n_defense, s.cond.adaptive);
+    s.b.grid.refresh_lists(s.a.pos, |i| olfati_saber::pair_radius(i, p, class, n_def, adaptive));
 }
 
 /// `detect`: the sensed flags, then their index for propagate's early exit.

@@ -7,7 +7,7 @@
 
 use glam::Vec2;
 
-use crate::cpu::build_grid::Grid;
+use crate::cpu::build_grid::{ById, Grid};
 use crate::kernel::params::GpuParams;
 use crate::space::Vector;
 use crate::state::Leaders;
@@ -28,4 +28,12 @@ pub struct View<'a, V: Vector = Vec2> {
     pub grid: &'a Grid<V>,
     /// Leaders at the start of the step.
     pub leaders: Leaders<V>,
+}
+
+impl<'a, V: Vector> View<'a, V> {
+    /// The per-agent arrays a neighbour-list query reads.
+    #[inline]
+    pub fn by_id(&self) -> ById<'a, V> {
+        ById { pos: self.pos, vel: self.vel, class: self.class }
+    }
 }

@@ -8,7 +8,7 @@
 
 use glam::Vec2;
 
-use super::Grid;
+use super::{ById, Grid};
 use crate::space::Vector;
 
 /// Neighbours per batch (two 4-lane SIMD vectors; most agents have about 6).
@@ -91,6 +91,26 @@ impl<V: Vector> Grid<V> {
         assert!(gathered, "Grid::gather_agents must run after every build, before the pair-force passes");
         if b.n > 0 {
             f(&b);
+        }
+    }
+
+    /// [`Grid::for_each_near_batch`] for agent `i` at `by_id.pos[i]`, over
+    /// its neighbour list where one serves the query (a current list of its
+    /// own group built for at least `radius`, see `nlist.rs`), over the grid
+    /// otherwise: the same neighbours with the same values in the same order
+    /// either way, so the same bits. `by_id` holds the arrays the grid was
+    /// built from (positions) and the step's velocities and classes.
+    #[inline]
+    pub fn for_each_near_batch_of(
+        &self,
+        i: usize,
+        by_id: &ById<'_, V>,
+        query: (f32, f32, u32),
+        mut range: impl FnMut(usize, u32) -> Option<f32>,
+        mut f: impl FnMut(&NearBatch<V>),
+    ) {
+        if !self.list_batches(i, by_id, query, &mut range, &mut f) {
+            self.for_each_near_batch(by_id.pos[i], query, range, f);
         }
     }
 }

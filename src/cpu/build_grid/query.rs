@@ -17,7 +17,7 @@ impl<V: Vector> Grid<V> {
 
     /// The cells `lo..=hi` of the square (cube) of half-side `radius` about `p`.
     #[inline]
-    fn square(&self, p: V, radius: f32) -> (V::Cell, V::Cell) {
+    pub(super) fn square(&self, p: V, radius: f32) -> (V::Cell, V::Cell) {
         (cell_of(p - V::splat(radius), self.inv_cell), cell_of(p + V::splat(radius), self.inv_cell))
     }
 
