@@ -69,23 +69,23 @@ fn different_seeds_differ() {
 }
 
 /// The pair forces' neighbour lists change no bit: the same run without lists
-/// (`grid.skin = 0`, 1 thread), with the default skin (2 threads) and with a
-/// skin of 6 (2 threads; rebuilt less often, longer lists, renumbered every 10
-/// steps so the lists are remapped) gives byte-identical files.
+/// (`grid.skin = 0`, 1 thread), with a skin of 1.5 (2 threads: rebuilt about
+/// every step) and of 6 (2 threads: rebuilt less often, longer lists), each
+/// renumbered every 10 steps so that the lists are remapped, gives
+/// byte-identical files.
 #[test]
 fn identical_bytes_with_and_without_neighbour_lists() {
     let mut sc = big_scenario();
     sc.grid.reorder_every = 10;
     let tmp = tempfile::tempdir().unwrap();
     let mut results = Vec::new();
-    for (skin, threads) in [(0.0, 1), (sc.grid.skin, 2), (6.0, 2)] {
+    for (skin, threads) in [(0.0, 1), (1.5, 2), (6.0, 2)] {
         let mut s = sc.clone();
         s.grid.skin = skin;
         let dir = tmp.path().join(format!("skin{skin}"));
         run_with_threads(&s, threads, &dir);
         results.push(files(&dir));
     }
-    assert!(sc.grid.skin > 0.0, "lists are on by default");
     for r in &results[1..] {
         assert_eq!(r.len(), results[0].len());
         for ((name_a, a), (name_b, b)) in results[0].iter().zip(r) {

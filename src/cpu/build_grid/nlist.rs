@@ -369,7 +369,10 @@ impl<V: Vector> Grid<V> {
             return false;
         };
         let p = by_id.pos[i];
-        let (lo, hi) = self.square(p, radius);
+        let in_box = |pj: V| {
+            let ((lo, hi), c) = (self.square(p, radius), cell_of(pj, self.inv_cell));
+            c.max(lo) == c && c.min(hi) == c
+        };
         let mut b = NearBatch::default();
         // The squared-distance reject branch-free over blocks of the list (as
         // over the grid's row runs), then the caller's range, the pair test
@@ -393,8 +396,14 @@ impl<V: Vector> Grid<V> {
                 let Some(z) = within(e, r) else {
                     continue;
                 };
-                let c = cell_of(pj, self.inv_cell);
-                if c.max(lo) != c || c.min(hi) != c {
+                // The visit reads only the cells of the query box. A pair range
+                // `r <= radius` needs no test: `z < r` bounds every component,
+                // `|fl(pj_k - p_k)| <= z` (a correctly rounded square root of
+                // a sum of correctly rounded squares is at least each |x_k|),
+                // so the exact `pj_k - p_k` is above `-radius`, hence
+                // `pj_k >= fl(p_k - radius)` (rounding is monotone) and the
+                // cell of `pj` is at least `lo` (and likewise at most `hi`).
+                if r > radius && !in_box(pj) {
                     continue;
                 }
                 let l = b.n;
