@@ -306,7 +306,7 @@ param_table! {
     #[serde(default, deny_unknown_fields)]
     pub struct GridParams [g] {
         cell_size: f32 = 0.0, zero_or(>= 0.1, < 1e6), "length", choice, "Neighbour-grid cell edge; 0 picks the largest short-range interaction radius; every neighbour query stays within 32 cells of it";
-        skin: f32 = 2.0, zero_or(> 0.0, < 1e6), "length", choice, "Skin of the pair forces' neighbour lists (HOOMD `r_buff`, LAMMPS `neighbor`): each agent lists its own group's agents within its query radius plus this, rebuilt when an agent has moved more than half of it (relative to its group's common translation); 0 turns the lists off. Outputs do not depend on it";
+        skin: f32 = 0.0, zero_or(> 0.0, < 1e6), "length", choice, "Skin of the CPU pair forces' neighbour lists (HOOMD `r_buff`, LAMMPS `neighbor`): each agent lists its own group's agents within its query radius plus this, rebuilt when an agent has moved more than half of it from its group's common translation; 0 (the default, by measurement: at the shipped speeds of 1-2 per step the lists are rebuilt nearly every step and cost more than the grid, BENCHMARKS.md) visits the grid. Outputs do not depend on it";
         reorder_every: u32 = 0, any, "", choice, "Renumber the agents in cell order at step 0 and every this many steps (0: never; 10 in `scaling.toml`), so that neighbours are near each other in memory; outputs keep the original ids, and ties broken \"by lower id\" use the current numbering";
     }
 }

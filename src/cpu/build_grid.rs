@@ -112,7 +112,7 @@ pub struct Grid<V: Vector = Vec2> {
     /// Defense agents of the current build (group 0 is `0..n_defense`).
     n_defense: usize,
     /// Dense cell index of each agent within its group's table (by id; kept
-    /// through a renumbering).
+    /// through a renumbering where there are lists, which read it).
     agent_slot: Vec<u32>,
     /// Per group: the dense row-major cell table the CPU queries use, when
     /// the group's box fits one in the current build.
@@ -204,11 +204,13 @@ impl<V: Vector> Grid<V> {
         // The lists follow (checked again at the next refresh all the same),
         // and so do the agents' dense slots, which order the lists.
         let entries = &self.entries;
-        self.lists.remap(new_of_old, |k| entries[k].id() as usize);
-        let slots = &mut self.lists.slot_scratch;
-        slots.clear();
-        slots.extend(entries.iter().map(|e| self.agent_slot[e.id() as usize]));
-        std::mem::swap(&mut self.agent_slot, slots);
+        if self.lists.skin.is_some() {
+            self.lists.remap(new_of_old, |k| entries[k].id() as usize);
+            let slots = &mut self.lists.slot_scratch;
+            slots.clear();
+            slots.extend(entries.iter().map(|e| self.agent_slot[e.id() as usize]));
+            std::mem::swap(&mut self.agent_slot, slots);
+        }
         for (k, e) in self.entries.iter_mut().enumerate() {
             e.set_id(k as u32);
         }
