@@ -214,7 +214,10 @@ pub fn run_all(
             let scs: Vec<Scenario> = if skins.is_empty() {
                 vec![base.clone()]
             } else {
-                skins.iter().map(|&s| Scenario { grid: crate::params::GridParams { skin: s, ..base.grid }, ..base.clone() }).collect()
+                skins
+                    .iter()
+                    .map(|&s| Scenario { grid: crate::params::GridParams { skin: s, ..base.grid }, ..base.clone() })
+                    .collect()
             };
             scs.into_iter().map(move |sc| (b, sc))
         })

@@ -168,7 +168,8 @@ fn batched_pair_forces_equal_the_scalar_loops_bit_for_bit() {
         let v = c.view();
         for i in 0..c.pos.len() {
             let g = (i >= c.n_def) as u32;
-            listed += c.grid.neighbour_list(i, pair_radius(i, &c.params, &c.class, c.n_def, true), g).is_some() as usize;
+            listed +=
+                c.grid.neighbour_list(i, pair_radius(i, &c.params, &c.class, c.n_def, true), g).is_some() as usize;
             if i < c.n_def {
                 assert_eq!(bits(alpha(i, &v)), bits(alpha_scalar(i, &v)), "alpha: case {case} agent {i}");
             }

@@ -54,7 +54,14 @@ fn bits<V: Vector>(v: V) -> Vec<u32> {
 /// The accepted neighbours of a pair query by brute force, in the visit's
 /// order: every agent of `group` in the cells of the query box, kept by the
 /// squared-distance reject, the range and `within`, sorted by (cell, index).
-fn brute<V: Space>(by: &ById<'_, V>, inv: f32, i: usize, (radius, max_d2, group): (f32, f32, u32), n_def: usize, range: impl Fn(usize, u32) -> Option<f32>) -> Vec<Seen> {
+fn brute<V: Space>(
+    by: &ById<'_, V>,
+    inv: f32,
+    i: usize,
+    (radius, max_d2, group): (f32, f32, u32),
+    n_def: usize,
+    range: impl Fn(usize, u32) -> Option<f32>,
+) -> Vec<Seen> {
     let p = by.pos[i];
     let (lo, hi) = (cell_of(p - V::splat(radius), inv).key(), cell_of(p + V::splat(radius), inv).key());
     let members = if group == 0 { 0..n_def } else { n_def..by.pos.len() };
@@ -98,7 +105,18 @@ struct Tally {
 /// `r` (defense) and `0.8 r` (threats); the moves of step `t` from `moves(t)`
 /// (per-agent jitter scale, common translation of the threats), a
 /// renumbering at step 3; an outlier far away in group 0 when `hashed`.
-fn run_case<V: Space>(seed: u32, n: usize, n_def: usize, side: f32, r: f32, skin: f32, hashed: bool, steps: usize, tally: &mut Tally) -> [u64; 2] {
+#[allow(clippy::too_many_arguments, reason = "the knobs of one test case, named at each call")]
+fn run_case<V: Space>(
+    seed: u32,
+    n: usize,
+    n_def: usize,
+    side: f32,
+    r: f32,
+    skin: f32,
+    hashed: bool,
+    steps: usize,
+    tally: &mut Tally,
+) -> [u64; 2] {
     let mut s = seed;
     let mut rnd = move || {
         s = mix32(s.wrapping_add(0x9e37_79b9));
@@ -192,7 +210,10 @@ fn check_space<V: Space>() {
     // Not empty comparisons: crowded queries, and agents whose visit order
     // is not their index order (the reorder by cell is exercised).
     let Tally { list_queries, neighbours, reordered } = tally;
-    assert!(list_queries > 10_000 && neighbours > 50_000 && reordered > 1_000, "{list_queries} {neighbours} {reordered}");
+    assert!(
+        list_queries > 10_000 && neighbours > 50_000 && reordered > 1_000,
+        "{list_queries} {neighbours} {reordered}"
+    );
 }
 
 #[test]

@@ -35,9 +35,9 @@ mod tests_3d;
 pub use batch::{within, NearBatch, LANES};
 pub use cache::Cache;
 pub use dense::Gathered;
-pub use nlist::{ById, ListStats};
-use nlist::Lists;
 use dense::{build_dense, Dense, Sorted};
+use nlist::Lists;
+pub use nlist::{ById, ListStats};
 
 use bytemuck::Pod;
 use glam::Vec2;

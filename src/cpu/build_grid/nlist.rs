@@ -232,7 +232,14 @@ impl<V: Vector> Grid<V> {
     }
 
     /// Whether group `g`'s lists (agents `a..`) no longer cover the query.
-    fn lists_need_rebuild(&self, g: usize, pos: &[V], a: usize, skin: f32, radius: &(impl Fn(usize) -> f32 + Sync)) -> bool {
+    fn lists_need_rebuild(
+        &self,
+        g: usize,
+        pos: &[V],
+        a: usize,
+        skin: f32,
+        radius: &(impl Fn(usize) -> f32 + Sync),
+    ) -> bool {
         let lists = &self.lists.groups[g];
         if !lists.built || lists.first != a || lists.len() != pos.len() {
             return true;
@@ -259,16 +266,16 @@ impl<V: Vector> Grid<V> {
         // The rounding of `d - c` is relative to |d| and |c|, not to their difference.
         let big = (0..V::DIM).map(|k| lo.component(k).abs().max(hi.component(k).abs())).fold(0.0f32, f32::max);
         let limit = 0.5 * skin * (1.0 - MOVE_MARGIN) - 1e-6 * big;
-        if !(limit > 0.0) {
+        if limit.is_nan() || limit <= 0.0 {
             return true;
         }
         let limit2 = limit * limit;
         let radii = &lists.radius;
         pos.par_iter().with_min_len(PAR_CHUNK).zip(refs.par_iter()).zip(radii.par_iter()).enumerate().any(
             |(k, ((&p, &q), &r))| {
-                let d = (p - q) - c;
+                let d2 = ((p - q) - c).length_squared();
                 // NaN moves count as moves; a query radius above the list's rebuilds.
-                !(d.length_squared() <= limit2) || radius(a + k) > r
+                d2.is_nan() || d2 > limit2 || radius(a + k) > r
             },
         )
     }
@@ -311,7 +318,15 @@ impl<V: Vector> Grid<V> {
 
     /// Rebuilds group `g`'s lists over agents `a..b` of `pos` from the grid's
     /// visit of radius `R_i + skin` (in the visit's order).
-    fn rebuild_group(&mut self, g: usize, pos: &[V], a: usize, b: usize, skin: f32, radius: &(impl Fn(usize) -> f32 + Sync)) {
+    fn rebuild_group(
+        &mut self,
+        g: usize,
+        pos: &[V],
+        a: usize,
+        b: usize,
+        skin: f32,
+        radius: &(impl Fn(usize) -> f32 + Sync),
+    ) {
         const CHUNK: usize = 2048;
         let grid = &*self;
         let parts: Vec<(Vec<u32>, Vec<u32>)> = (a..b)
@@ -421,4 +436,3 @@ impl<V: Vector> Grid<V> {
         true
     }
 }
-
