@@ -336,13 +336,14 @@ impl<V: Vector> Grid<V> {
             .map(|c0| {
                 let mut counts = Vec::with_capacity(CHUNK);
                 let mut ids = Vec::new();
-                for i in c0..(c0 + CHUNK).min(b) {
+                let c1 = (c0 + CHUNK).min(b);
+                for (i, &pi) in pos.iter().enumerate().take(c1).skip(c0) {
                     let reach = radius(i) + skin;
                     let before = ids.len();
                     // The box a little wider than the reach, so every agent the
                     // squared-distance test keeps is in its cells.
                     let max_d2 = reach * reach * (1.0 + BUILD_MARGIN);
-                    grid.visit_near(pos[i], reach * (1.0 + BUILD_MARGIN), max_d2, g as u32, |j, _| ids.push(j as u32));
+                    grid.visit_near(pi, reach * (1.0 + BUILD_MARGIN), max_d2, g as u32, |j, _| ids.push(j as u32));
                     counts.push((ids.len() - before) as u32);
                 }
                 (counts, ids)
