@@ -124,6 +124,11 @@ pub struct CpuSim<V: Model = Vec2> {
 }
 
 impl<V: Model> Member<V> {
+    /// The member's neighbour grid (and its lists' counters, for `bench`).
+    pub fn grid(&self) -> &Grid<V> {
+        &self.bufs.grid
+    }
+
     fn new(sc: &Scenario, range: MemberRange, leaders: Leaders<V>) -> Self {
         let (table, coarse) = (Grid::table_size(range.len) as u32, Grid::coarse_size(range.len) as u32);
         Member {
