@@ -6,7 +6,7 @@
 //! (the header's `threat_sums` and `in_drur`); Psi_angular's sums are the
 //! counts of each class's directions in the Leopardi equal-area partition of
 //! the sphere into `M_k = max(1, round(n_k / 4))` regions
-//! ([`regions_for`], [`partition_bands`]): `gap_dev2[k] = sum_b (c_b - n_k /
+//! ([`crate::metrics::angular_regions`], [`crate::gpu::metrics::partition_bands`]): `gap_dev2[k] = sum_b (c_b - n_k /
 //! M_k)^2` ([`dev2_of_counts`]). The host uploads each class's partition
 //! (its bands, their boundaries and sectors' edges, from [`Sphere`]) and
 //! `metrics_regions` counts with [`Sphere::bin`]'s band and sector test, in
@@ -14,9 +14,7 @@
 //! with the counters (no further wait).
 
 use crate::cpu::dimension::Model;
-use glam::Vec2;
 
-use crate::cpu::reduce_threats::sphere::Sphere;
 use crate::error::Result;
 use crate::gpu::metrics::{GpuMetricCounters, GpuMetrics, COUNTER_BYTES, SEGMENTS_PER_MEMBER};
 use crate::gpu::sim::GpuSim;
@@ -152,24 +150,6 @@ impl<V: Model> GpuSim<V> {
             }
         }
         Ok(())
-    }
-}
-
-/// Regions of class `k`'s partition for `n_k` agents: `max(1, round(n_k / 4))`.
-pub fn regions_for(n_k: usize) -> usize {
-    ((n_k as f64 / 4.0).round() as usize).max(1)
-}
-
-/// The bands of the Leopardi partition of the sphere into `m` regions, north
-/// to south, as (first region, lower boundary `z_lo`, sectors' first edges):
-/// [`Sphere::bands`] for `m >= 3`; for `m = 2` the two caps split at `z = 0`
-/// (the north one holding the equator, by `Sphere::bin`'s band test); for
-/// `m = 1` the whole sphere.
-pub fn partition_bands(m: usize) -> Vec<(usize, f32, Vec<Vec2>)> {
-    match m {
-        0 | 1 => vec![(0, -1.0, vec![Vec2::X])],
-        2 => vec![(0, 0.0, vec![Vec2::X]), (1, -1.0, vec![Vec2::X])],
-        _ => Sphere::new(m).bands().map(|(f, z, e)| (f, z, e.to_vec())).collect(),
     }
 }
 

@@ -55,14 +55,26 @@ struct RegionTables {
     n: usize,
 }
 
+/// The bands of the Leopardi partition of the sphere into `m` regions, north
+/// to south, as (first region, lower boundary `z_lo`, sectors' first edges):
+/// [`Sphere::bands`] for `m >= 3`; for `m = 2` the two caps split at `z = 0`
+/// (the north one holding the equator, by `Sphere::bin`'s band test); for
+/// `m = 1` the whole sphere.
+pub fn partition_bands(m: usize) -> Vec<(usize, f32, Vec<glam::Vec2>)> {
+    match m {
+        0 | 1 => vec![(0, -1.0, vec![glam::Vec2::X])],
+        2 => vec![(0, 0.0, vec![glam::Vec2::X]), (1, -1.0, vec![glam::Vec2::X])],
+        _ => crate::cpu::reduce_threats::sphere::Sphere::new(m).bands().map(|(f, z, e)| (f, z, e.to_vec())).collect(),
+    }
+}
+
 /// The partitions' tables of `members`.
 fn region_tables<V: Vector>(members: &[GpuMember<V>]) -> RegionTables {
-    use crate::gpu::metric_sums::{partition_bands, regions_for};
     let (mut class, mut band, mut edge, mut n) = (Vec::new(), Vec::new(), Vec::new(), 0usize);
     for m in members {
         for c in 0..SEGMENTS_PER_MEMBER {
             let n_k = if c < NUM_CLASSES { m.sc.defense.counts[c] as usize } else { 0 };
-            let regions = regions_for(n_k);
+            let regions = crate::metrics::angular_regions(n_k);
             let bands = partition_bands(regions);
             class.push([band.len() as u32, bands.len() as u32, n as u32, regions as u32]);
             for (first, z_lo, edges) in bands {
