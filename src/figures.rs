@@ -204,6 +204,7 @@ fn figure_outputs() -> Vec<String> {
     let mut v: Vec<String> = SNAPSHOTS.iter().map(|f| format!("fig{}_{}.png", f.number, f.scenario)).collect();
     v.extend(["fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png", fronts::FILE].map(String::from));
     v.extend(["fig3_robustness.png", "fig11_fronts_sweep.png", "index.md"].map(String::from));
+    v.extend(dim3::figure_3d_outputs());
     for (d, plot) in [("sweep", "fig3_robustness.png"), ("sweep_fronts", crate::sweep::FRONTS_PLOT)] {
         v.extend(["sweep.csv", "sweep_summary.csv", plot].map(|f| format!("{d}/{f}")));
     }
@@ -388,7 +389,7 @@ fn all_figures(
     done: &mut Vec<String>,
 ) -> Result<bool> {
     // One bar over the figures (the runs they make draw none of their own).
-    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 3, "figures", "figures");
+    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 4, "figures", "figures");
     for f in &SNAPSHOTS {
         bar.label(&format!("figure {} ({})", f.number, f.scenario));
         if crate::interrupt::requested(interrupt).is_some()
@@ -434,7 +435,13 @@ fn all_figures(
     bar.inc(1);
     // The fronts sweep (issue 13), its code in src/sweep/fronts_out.rs.
     bar.label("figure 11 (the fronts sweep)");
-    crate::sweep::fronts_figure(src.dir.as_deref(), &src.extra, out, backend, interrupt, sections, done)
+    if !crate::sweep::fronts_figure(src.dir.as_deref(), &src.extra, out, backend, interrupt, sections, done)? {
+        return Ok(false);
+    }
+    bar.inc(1);
+    // Figures 12-14: the model in 3-D (issue 21).
+    bar.label("figures 12-14 (3-D)");
+    dim3::figures_3d(src, out, (backend, size), interrupt, sections, done)
 }
 
 #[cfg(test)]

@@ -14,10 +14,10 @@
 //! before it runs (`validate` and `run` print them as warnings; they are not
 //! refusals, since a speed cap can keep a run that breaks them finite).
 
+use crate::buffers::Element;
 use crate::error::Error;
 use crate::params::DefenseModel;
 use crate::scenario::Scenario;
-use crate::buffers::Element;
 use crate::space::Vector;
 use crate::state::{Agents, MemberRange};
 

@@ -8,6 +8,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::ThreatAnalysis;
+use crate::cpu::dimension::Model;
 use crate::cpu::CpuSim;
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuSim};
@@ -15,7 +16,6 @@ use crate::metrics::{mean_radius_by_class, MetricSpace, MetricsTracker, StepMetr
 use crate::params::NUM_CLASSES;
 use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders, MemberRange};
-use crate::cpu::dimension::Model;
 use glam::{Vec2, Vec3A};
 
 /// How a run ended.
@@ -285,7 +285,8 @@ impl Engine {
     /// Sets a single simulation to a saved state: its agents (in their saved
     /// order), leaders and step index (a resumed run; see [`crate::checkpoint`]).
     pub fn restore<V: MetricSpace>(&mut self, agents: Agents<V>, leaders: Leaders<V>, step: u32) -> Result<()> {
-        let (len, n_defense) = by_backend!(self, cpu s => (s.agents.len(), s.agents.n_defense), gpu s => (s.len(), s.n_defense()));
+        let (len, n_defense) =
+            by_backend!(self, cpu s => (s.agents.len(), s.agents.n_defense), gpu s => (s.len(), s.n_defense()));
         if agents.len() != len || agents.n_defense != n_defense || V::DIM as u32 != self.dim() {
             return Err(Error::BadOption {
                 option: "--resume",
@@ -315,7 +316,8 @@ impl Engine {
     /// the GPU). The finite-state guard: fails with [`Error::NonFinite`] when a
     /// member has an agent with a non-finite position or velocity.
     pub fn metric_sums(&mut self) -> Result<&[crate::metrics::MetricSums]> {
-        let bad = by_backend!(self, cpu s => first_non_finite(s.metric_sums()), gpu s => first_non_finite(s.metric_sums()?));
+        let bad =
+            by_backend!(self, cpu s => first_non_finite(s.metric_sums()), gpu s => first_non_finite(s.metric_sums()?));
         if let Some((m, count)) = bad {
             return Err(self.non_finite_error(m, count));
         }
@@ -334,7 +336,9 @@ impl Engine {
         let (sc, range, k) = self.member(m);
         let (sc, member) = (sc.clone(), (k > 1).then_some(m));
         match self.state() {
-            Ok(st) => crate::with_state!(st, |a, _l| crate::guard::non_finite_error(step, member, count, &sc, range, a)),
+            Ok(st) => {
+                crate::with_state!(st, |a, _l| crate::guard::non_finite_error(step, member, count, &sc, range, a))
+            }
             Err(e) => e,
         }
     }
@@ -429,20 +433,18 @@ pub fn simulate(
     mut observe: impl FnMut(&StepMetrics, &Agents, &Leaders) -> bool,
 ) -> Result<Summary> {
     let mut failed = None;
-    let summary = simulate_with(sc, engine, |m, e| {
-        match e.state() {
-            Ok(State::Plane(a, leaders)) => observe(m, a, &leaders),
-            Ok(State::Space(..)) => {
-                failed = Some(Error::BadOption {
-                    option: "dim",
-                    message: "simulate observes 2-D agents; a 3-D run is observed through simulate_with".into(),
-                });
-                false
-            }
-            Err(err) => {
-                failed = Some(err);
-                false
-            }
+    let summary = simulate_with(sc, engine, |m, e| match e.state() {
+        Ok(State::Plane(a, leaders)) => observe(m, a, &leaders),
+        Ok(State::Space(..)) => {
+            failed = Some(Error::BadOption {
+                option: "dim",
+                message: "simulate observes 2-D agents; a 3-D run is observed through simulate_with".into(),
+            });
+            false
+        }
+        Err(err) => {
+            failed = Some(err);
+            false
         }
     })?;
     match failed {

@@ -12,8 +12,8 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::Serialize;
 
 use crate::checkpoint::Checkpoint;
-use crate::metrics::MetricSpace;
 use crate::error::{Error, Result};
+use crate::metrics::MetricSpace;
 use crate::metrics::{MetricsTracker, StepMetrics};
 use crate::run::{simulate_members_from, BackendChoice, Engine, RunStatus, Summary};
 use crate::scenario::Scenario;

@@ -10,12 +10,15 @@ use crate::error::{Error, Result};
 use crate::scenario::{Overrides, Scenario};
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 12] = [
+pub const FILES: [(&str, &str); 16] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
+    ("barrier_3d.toml", include_str!("../scenarios/barrier_3d.toml")),
     ("barrier_large.toml", include_str!("../scenarios/barrier_large.toml")),
     ("fit_paper.toml", include_str!("../scenarios/fit_paper.toml")),
     ("layering.toml", include_str!("../scenarios/layering.toml")),
+    ("layering_3d.toml", include_str!("../scenarios/layering_3d.toml")),
     ("scaling.toml", include_str!("../scenarios/scaling.toml")),
+    ("scaling_3d.toml", include_str!("../scenarios/scaling_3d.toml")),
     ("sweep_fig3a.toml", include_str!("../scenarios/sweep_fig3a.toml")),
     ("sweep_fig3b.toml", include_str!("../scenarios/sweep_fig3b.toml")),
     ("sweep_fronts.toml", include_str!("../scenarios/sweep_fronts.toml")),
@@ -23,6 +26,7 @@ pub const FILES: [(&str, &str); 12] = [
     ("threat_turn.toml", include_str!("../scenarios/threat_turn.toml")),
     ("traditional.toml", include_str!("../scenarios/traditional.toml")),
     ("two_fronts.toml", include_str!("../scenarios/two_fronts.toml")),
+    ("two_fronts_3d.toml", include_str!("../scenarios/two_fronts_3d.toml")),
 ];
 
 /// The text of the shipped file `name` (e.g. `barrier.toml`).

@@ -20,6 +20,7 @@
 use crate::cpu::CpuSim;
 use crate::error::Result;
 use crate::gpu::GpuSim;
+use crate::metrics::MetricSpace;
 use crate::scenario::Scenario;
 use crate::trace::{diff, Diff, Trace, TraceData};
 
@@ -91,19 +92,19 @@ pub fn compare(cpu: &Trace, gpu: &Trace, dt_over_m: f64, reports: &mut Vec<PassR
 /// Runs `steps` steps on the CPU; before each, the GPU is set to the CPU's
 /// state and both trace the step. Returns the per-pass reports and the GPU
 /// simulation (for further use).
-pub fn verify_passes(sc: &Scenario, steps: u32, gpu: &mut GpuSim) -> Result<Vec<PassReport>> {
+pub fn verify_passes<V: MetricSpace>(sc: &Scenario, steps: u32, gpu: &mut GpuSim<V>) -> Result<Vec<PassReport>> {
     Ok(verify_passes_until(sc, steps, gpu, None)?.0)
 }
 
 /// [`verify_passes`], stopping between steps once `interrupt` is set; also
 /// returns the number of steps compared.
-pub fn verify_passes_until(
+pub fn verify_passes_until<V: MetricSpace>(
     sc: &Scenario,
     steps: u32,
-    gpu: &mut GpuSim,
+    gpu: &mut GpuSim<V>,
     interrupt: Option<&crate::interrupt::Interrupt>,
 ) -> Result<(Vec<PassReport>, u32)> {
-    let mut cpu = CpuSim::new(sc);
+    let mut cpu = CpuSim::<V>::new(sc);
     let mut reports = Vec::new();
     let m_min = sc
         .defense
@@ -132,7 +133,7 @@ pub fn verify_passes_until(
 }
 
 /// Fails with [`crate::Error::NonFinite`] when the CPU's state is not finite.
-fn guard(cpu: &mut CpuSim) -> Result<()> {
+fn guard<V: MetricSpace>(cpu: &mut CpuSim<V>) -> Result<()> {
     let count = cpu.metric_sums()[0].non_finite;
     if count == 0 {
         return Ok(());

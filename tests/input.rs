@@ -337,7 +337,9 @@ fn points_of_other_than_dim_components_are_refused_naming_the_key() {
     let (code, err) = validate(&barrier, &["--set", "defense.leader_position=[1, 2, 3]"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("key `defense.leader_position`") && err.contains("this one has 3"), "{err}");
-    let space = barrier.replace(line, "waypoints = [[295.0, 0.0, 40.0], [0.0, 0.0, 0.0]]").replace("[threat]", "dim = 3\n[threat]");
+    let space = barrier
+        .replace(line, "waypoints = [[295.0, 0.0, 40.0], [0.0, 0.0, 0.0]]")
+        .replace("[threat]", "dim = 3\n[threat]");
     assert_eq!(validate(&space, &[]).0, 0, "{}", validate(&space, &[]).1);
     let (code, err) = validate(&space, &["--set", "threat.waypoints=[[1, 2], [3, 4]]"]);
     assert_eq!(code, 2, "{err}");

@@ -115,7 +115,8 @@ fn the_3d_cap_faces_the_threat() {
 fn two_fronts_3d_are_two_clusters_on_the_sphere() {
     let sc = load("two_fronts_3d.toml", &["steps=170", "output.snapshots=[]"]);
     let mut session = skinswarm::Session::new(&sc, BackendChoice::Cpu).unwrap();
-    let approach: Vec<glam::Vec3A> = sc.threats.iter().map(|t| t.waypoints[0].to::<glam::Vec3A>().normalize()).collect();
+    let approach: Vec<glam::Vec3A> =
+        sc.threats.iter().map(|t| t.waypoints[0].to::<glam::Vec3A>().normalize()).collect();
     let mut both = 0;
     while session.step_index() < sc.steps {
         session.step().unwrap();
@@ -141,7 +142,13 @@ fn a_3d_ensemble_equals_its_members_run_alone() {
         .map(|(seed, counts)| {
             load(
                 "barrier_3d.toml",
-                &[&format!("seed={seed}"), &format!("defense.counts={counts}"), "threat.count=200", "steps=60", "output.snapshots=[]"],
+                &[
+                    &format!("seed={seed}"),
+                    &format!("defense.counts={counts}"),
+                    "threat.count=200",
+                    "steps=60",
+                    "output.snapshots=[]",
+                ],
             )
         })
         .collect();
@@ -194,7 +201,8 @@ fn a_3d_run_is_reproducible_and_resumes_exactly() {
     assert_eq!(manifest["scenario"]["threat"]["waypoints"][0].as_array().unwrap().len(), 3);
     // Stopped at step 117 (in the approach, alerts spreading), then resumed.
     let parts = tmp.path().join("parts");
-    let stop = ["--steps", "117", "--snapshots", "0,100", "--checkpoint-every", "1000", "--set", "threat.count=300", sc];
+    let stop =
+        ["--steps", "117", "--snapshots", "0,100", "--checkpoint-every", "1000", "--set", "threat.count=300", sc];
     let o = cli_run(&stop, &parts);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = bin()

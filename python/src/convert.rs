@@ -7,9 +7,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use skinswarm::analysis::ThreatAnalysis;
+use skinswarm::buffers::Element;
 use skinswarm::metrics::StepMetrics;
 use skinswarm::params::THREAT_CLASS;
-use skinswarm::buffers::Element;
 use skinswarm::space::Vector;
 use skinswarm::state::Agents;
 

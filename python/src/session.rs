@@ -10,8 +10,8 @@ use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use skinswarm::rundir::session::MemberState;
 use skinswarm::run::Analyses;
+use skinswarm::rundir::session::MemberState;
 use skinswarm::Session;
 
 use crate::convert::{analysis_dict, metrics_dict, state_dict};

@@ -42,20 +42,10 @@ pub fn exec(a: VerifyArgs) -> anyhow::Result<ExitCode> {
     let ctx = skinswarm::gpu::GpuContext::new()?;
     let desc = format!("verify (the gpu side, {})", ctx.summary.name);
     skinswarm::preflight::check_gpu(&desc, one, &ctx.summary.device_type)?;
-    let mut gpu = skinswarm::gpu::GpuSim::from_state(
-        &sc,
-        skinswarm::state::initial_agents(&sc),
-        skinswarm::state::Leaders::initial(&sc),
-        ctx,
-    )?;
-    eprintln!(
-        "verify {}: {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
-        sc.name,
-        steps,
-        gpu.adapter_name(),
-        t0.elapsed().as_secs_f64() * 1e3
-    );
-    let (reports, compared) = skinswarm::verify::verify_passes_until(&sc, steps, &mut gpu, Some(&stop))?;
+    let (reports, compared) = match sc.dim {
+        3 => passes::<glam::Vec3A>(&sc, steps, ctx, &stop, t0)?,
+        _ => passes::<glam::Vec2>(&sc, steps, ctx, &stop, t0)?,
+    };
     skinswarm::verify::print_reports(&reports);
     if let Some(sig) = stop.signal().filter(|_| compared < steps) {
         eprintln!("interrupted by {sig}: {compared} of {steps} steps compared (the table covers those)");
@@ -71,4 +61,29 @@ pub fn exec(a: VerifyArgs) -> anyhow::Result<ExitCode> {
     }
     eprintln!("all passes agree within tolerance");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The per-pass reports of `steps` steps of `sc` in the space of `V` (its `dim`), and the steps compared.
+fn passes<V: skinswarm::metrics::MetricSpace>(
+    sc: &skinswarm::Scenario,
+    steps: u32,
+    ctx: skinswarm::gpu::GpuContext,
+    stop: &Interrupt,
+    t0: std::time::Instant,
+) -> skinswarm::Result<(Vec<skinswarm::verify::PassReport>, u32)> {
+    let mut gpu = skinswarm::gpu::GpuSim::<V>::from_state(
+        sc,
+        skinswarm::state::initial_agents(sc),
+        skinswarm::state::Leaders::initial(sc),
+        ctx,
+    )?;
+    eprintln!(
+        "verify {} ({}-D): {} steps, cpu vs gpu ({}), adapter + pipelines {:.0} ms",
+        sc.name,
+        V::DIM,
+        steps,
+        gpu.adapter_name(),
+        t0.elapsed().as_secs_f64() * 1e3
+    );
+    skinswarm::verify::verify_passes_until(sc, steps, &mut gpu, Some(stop))
 }

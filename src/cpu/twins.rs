@@ -29,11 +29,11 @@ pub fn step_twins<V: Model>() -> Vec<Option<Twin<V>>> {
     STEP.iter()
         .map(|stage| match stage {
             Stage::Pass(p) => Some(all.iter().find(|t| t.0 == p.name).map(|t| t.1).unwrap_or_else(|| {
-                    panic!(
-                        "pass `{0}` has no CPU twin: add `pub fn {0}<V: Model>(s: &mut CpuStep<V>)` to src/cpu/passes.rs \
+                panic!(
+                    "pass `{0}` has no CPU twin: add `pub fn {0}<V: Model>(s: &mut CpuStep<V>)` to src/cpu/passes.rs \
                          or to src/cpu/{0}.rs",
-                        p.name
-                    )
+                    p.name
+                )
             })),
             Stage::Host(_) => None,
         })

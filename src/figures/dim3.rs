@@ -138,3 +138,66 @@ pub fn symmetry_section_3d() -> String {
          rho_perception on the right axis.\n\n![figure {n}]({file})\n\n"
     )
 }
+
+/// Runs the 3-D figures' scenarios and writes figures 12 and 13 (their
+/// snapshots in the two views) and 14 (the symmetry indices of `barrier_3d`
+/// over its whole run); frames by the CPU renderer. With `--scenarios DIR` a
+/// figure whose scenario is absent from `DIR` is skipped. Returns false when
+/// interrupted.
+pub(crate) fn figures_3d(
+    src: &super::Inputs,
+    out: &Path,
+    (backend, size): (crate::run::BackendChoice, (u32, u32)),
+    interrupt: Option<&crate::interrupt::Interrupt>,
+    sections: &mut std::collections::BTreeMap<u32, String>,
+    done: &mut Vec<String>,
+) -> Result<bool> {
+    for f in &FIGURES_3D {
+        let file = format!("{}.toml", f.scenario);
+        if src.dir.as_ref().is_some_and(|d| !d.join(&file).exists()) {
+            continue;
+        }
+        let (mut sc, _) = super::load_source(src, &file)?;
+        let symmetry = f.scenario == "barrier_3d";
+        if !symmetry {
+            sc.steps = f.steps.iter().copied().max().unwrap_or(0).max(1);
+        }
+        sc.output.snapshots.clear();
+        let (mut engine, _) = crate::run::Engine::new(&sc, backend)?;
+        let mut states: Vec<State3> = Vec::new();
+        let record = |e: &mut crate::run::Engine, states: &mut Vec<State3>| -> Result<()> {
+            let step = e.step_index();
+            if let Some((a, l)) = e.state()?.of::<Vec3A>() {
+                states.push((step, a.clone(), l));
+            }
+            Ok(())
+        };
+        if f.steps.contains(&0) {
+            record(&mut engine, &mut states)?;
+        }
+        let (mut rows, mut failed, mut stopped) = (Vec::new(), None, false);
+        crate::run::simulate_with(&sc, &mut engine, |m, e| {
+            rows.push(*m);
+            if f.steps.contains(&e.step_index()) {
+                failed = record(e, &mut states).err();
+            }
+            stopped = crate::interrupt::requested(interrupt).is_some();
+            failed.is_none() && !stopped
+        })?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        if stopped {
+            return Ok(false);
+        }
+        panels_3d(&sc, &states, size, None, &out.join(f.file))?;
+        done.push(f.file.to_string());
+        sections.insert(f.number, section_3d(f));
+        if symmetry {
+            crate::plots::plot_symmetry_3d(&rows, &out.join(SYMMETRY_3D.1), size)?;
+            done.push(SYMMETRY_3D.1.to_string());
+            sections.insert(SYMMETRY_3D.0, symmetry_section_3d());
+        }
+    }
+    Ok(true)
+}

@@ -84,7 +84,9 @@ fn draw(engine: &mut Engine, sc: &Scenario, cam: &Camera) -> Result<Frame> {
     let mut frame = match engine {
         Engine::Cpu(s) => crate::render::cpu::render_cpu(sc, &s.agents, &leaders, cam),
         Engine::Gpu(s) => s.render(cam)?,
-        Engine::Cpu3(_) | Engine::Gpu3(_) => unreachable!("the fronts figure is planar: leaders() refused a 3-D engine"),
+        Engine::Cpu3(_) | Engine::Gpu3(_) => {
+            unreachable!("the fronts figure is planar: leaders() refused a 3-D engine")
+        }
     };
     crate::render::overlay(&mut frame, step, sc, cam);
     Ok(frame)

@@ -144,7 +144,9 @@ impl Camera {
     /// otherwise fitted to `b` inside `inset`.
     pub fn for_frame(sc: &Scenario, b: &Bounds, inset: &Inset, width: u32, height: u32) -> Camera {
         match sc.render.camera_center {
-            Some(c) => Camera { center: Vec2::new(c[0], c[1]), scale: width as f32 / sc.render.camera_width, width, height },
+            Some(c) => {
+                Camera { center: Vec2::new(c[0], c[1]), scale: width as f32 / sc.render.camera_width, width, height }
+            }
             None => Camera::fit(b, inset, width, height),
         }
     }

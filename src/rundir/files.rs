@@ -168,7 +168,11 @@ impl<'a> RunFiles<'a> {
         Ok(())
     }
 
-    pub(super) fn checkpoint<V: MetricSpace>(&mut self, engine: &mut Engine, tracker: &MetricsTracker<V>) -> Result<()> {
+    pub(super) fn checkpoint<V: MetricSpace>(
+        &mut self,
+        engine: &mut Engine,
+        tracker: &MetricsTracker<V>,
+    ) -> Result<()> {
         let (scenario_toml, scenario_hash) = scenario_identity(self.sc);
         let step = engine.step_index();
         let backend = engine.backend().to_string();

@@ -9,8 +9,8 @@ use std::path::Path;
 
 use super::{frame_name, snapshot_name, RunOptions};
 use crate::checkpoint::Checkpoint;
-use crate::metrics::MetricSpace;
 use crate::error::{Error, Result};
+use crate::metrics::MetricSpace;
 use crate::run::Engine;
 use crate::scenario::Scenario;
 

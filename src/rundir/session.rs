@@ -171,7 +171,11 @@ impl Session {
             if let Some(i) = f.iter().position(|v| !v.is_finite()) {
                 return Err(Error::BadOption {
                     option: "external_force",
-                    message: format!("row {} is {:?}: every component must be finite", i / dim, &f[i / dim * dim..][..dim]),
+                    message: format!(
+                        "row {} is {:?}: every component must be finite",
+                        i / dim,
+                        &f[i / dim * dim..][..dim]
+                    ),
                 });
             }
         }
@@ -377,7 +381,11 @@ fn vectors<V: Model>(f: &[f32]) -> Vec<V> {
 }
 
 /// The external force of each member of a CPU simulation, from the rows of all members.
-fn set_cpu_force<V: crate::metrics::MetricSpace>(s: &mut crate::cpu::CpuSim<V>, ranges: &[MemberRange], force: Option<&[f32]>) {
+fn set_cpu_force<V: crate::metrics::MetricSpace>(
+    s: &mut crate::cpu::CpuSim<V>,
+    ranges: &[MemberRange],
+    force: Option<&[f32]>,
+) {
     let all: Option<Vec<V>> = force.map(vectors);
     for (m, r) in ranges.iter().enumerate() {
         s.set_external_force(m, all.as_ref().map(|f| f[r.start..r.start + r.len].to_vec()));

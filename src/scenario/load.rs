@@ -226,7 +226,12 @@ fn check_point_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
         Some(toml::Value::Integer(3)) => 3,
         _ => 2,
     };
-    fn of_table<'a>(points: &mut Vec<(String, &'a toml::Value)>, name: &str, t: Option<&'a toml::Value>, keys: &[&str]) {
+    fn of_table<'a>(
+        points: &mut Vec<(String, &'a toml::Value)>,
+        name: &str,
+        t: Option<&'a toml::Value>,
+        keys: &[&str],
+    ) {
         if let Some(toml::Value::Table(t)) = t {
             for k in keys {
                 if let Some(v) = t.get(*k) {
