@@ -352,9 +352,9 @@ impl Engine {
 /// A CPU simulation of `members` at their initial states: one alone, or an ensemble.
 fn cpu_sim<V: MetricSpace>(members: &[Scenario], ensemble: bool) -> CpuSim<V> {
     if ensemble {
-        CpuSim::ensemble(members)
+        CpuSim::ensemble_in(members)
     } else {
-        CpuSim::new(&members[0])
+        CpuSim::new_in(&members[0])
     }
 }
 
@@ -375,10 +375,10 @@ fn restore_cpu<V: MetricSpace>(s: &mut CpuSim<V>, state: Box<dyn std::any::Any>,
 /// A GPU simulation of `members` at their initial states on `ctx`: one alone, or an ensemble.
 fn gpu_sim<V: Model>(members: &[Scenario], ensemble: bool, ctx: GpuContext) -> Result<GpuSim<V>> {
     if ensemble {
-        GpuSim::ensemble(members, ctx)
+        GpuSim::ensemble_in(members, ctx)
     } else {
         let sc = &members[0];
-        GpuSim::from_state(sc, crate::state::initial_agents(sc), Leaders::initial(sc), ctx)
+        GpuSim::from_state(sc, crate::state::initial_agents_in(sc), Leaders::initial_in(sc), ctx)
     }
 }
 

@@ -257,9 +257,16 @@ impl<V: Vector> Leaders<V> {
 /// The leaders' paths are the scenario's points (waypoints, the defense
 /// leader's position and velocity) in the space of `V` (their first `V::DIM`
 /// components: the loader has checked that a scenario's points have `dim`).
-impl<V: Vector> Leaders<V> {
-    /// Leaders at the start of a run.
+impl Leaders {
+    /// Leaders of a planar run at its start ([`Leaders::initial_in`] in the plane).
     pub fn initial(sc: &Scenario) -> Self {
+        Self::initial_in(sc)
+    }
+}
+
+impl<V: Vector> Leaders<V> {
+    /// Leaders at the start of a run, in the space of `V`.
+    pub fn initial_in(sc: &Scenario) -> Self {
         let groups = sc.threat_groups();
         let mut threat = [ThreatLeader::default(); MAX_THREAT_GROUPS];
         for (l, g) in threat.iter_mut().zip(groups) {
@@ -377,7 +384,12 @@ pub fn swarm_centre<V: Vector>(t: &crate::params::ThreatParams, q_d: V) -> V {
 /// threat group's agents (after the previous groups', class
 /// `THREAT_CLASS + group`) uniform in a disk about its first waypoint (or
 /// `swarm_behind` behind it, [`swarm_centre`]), all at rest.
-pub fn initial_agents<V: Vector + Element>(sc: &Scenario) -> Agents<V> {
+pub fn initial_agents(sc: &Scenario) -> Agents {
+    initial_agents_in(sc)
+}
+
+/// [`initial_agents`] in the space of `V`: the disks are balls in 3-D ([`place_uniform`]).
+pub fn initial_agents_in<V: Vector + Element>(sc: &Scenario) -> Agents<V> {
     let n_def = sc.n_defense();
     let n = n_def + sc.n_threat();
     let mut class = Vec::with_capacity(n);

@@ -104,7 +104,7 @@ pub fn verify_passes_until<V: MetricSpace>(
     gpu: &mut GpuSim<V>,
     interrupt: Option<&crate::interrupt::Interrupt>,
 ) -> Result<(Vec<PassReport>, u32)> {
-    let mut cpu = CpuSim::<V>::new(sc);
+    let mut cpu = CpuSim::<V>::new_in(sc);
     let mut reports = Vec::new();
     let m_min = sc
         .defense

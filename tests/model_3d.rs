@@ -152,8 +152,8 @@ fn a_3d_ensemble_equals_its_members_run_alone() {
             )
         })
         .collect();
-    let series = |ms: &[Scenario]| {
-        let (mut engine, _) = Engine::ensemble(ms, BackendChoice::Cpu).unwrap();
+    let series = |ms: &[Scenario], backend: BackendChoice| {
+        let (mut engine, _) = Engine::ensemble(ms, backend).unwrap();
         assert_eq!(engine.dim(), 3);
         let mut out = vec![Vec::new(); ms.len()];
         simulate_members(ms, &mut engine, |m, _| {
@@ -163,9 +163,22 @@ fn a_3d_ensemble_equals_its_members_run_alone() {
         .unwrap();
         out
     };
-    let together = series(&members);
+    let together = series(&members, BackendChoice::Cpu);
     for (m, sc) in members.iter().enumerate() {
-        assert!(together[m] == series(std::slice::from_ref(sc))[0], "member {m} differs from its run alone");
+        assert!(
+            together[m] == series(std::slice::from_ref(sc), BackendChoice::Cpu)[0],
+            "member {m} differs from its run alone"
+        );
+    }
+    // On the GPU too (lavapipe in CI), where an adapter exists: each member's
+    // rows equal its run alone on the GPU, bit for bit (the same dispatches
+    // over the member's own slice of the buffers).
+    if common::context().is_some() {
+        let together = series(&members, BackendChoice::Gpu);
+        for (m, sc) in members.iter().enumerate() {
+            let alone = series(std::slice::from_ref(sc), BackendChoice::Gpu);
+            assert!(together[m] == alone[0], "GPU member {m} differs from its run alone");
+        }
     }
     // The members of one ensemble share their dimension.
     let planar = Scenario::load(&scenario("barrier.toml"), &[]).unwrap();

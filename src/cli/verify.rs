@@ -73,8 +73,8 @@ fn passes<V: skinswarm::metrics::MetricSpace>(
 ) -> skinswarm::Result<(Vec<skinswarm::verify::PassReport>, u32)> {
     let mut gpu = skinswarm::gpu::GpuSim::<V>::from_state(
         sc,
-        skinswarm::state::initial_agents(sc),
-        skinswarm::state::Leaders::initial(sc),
+        skinswarm::state::initial_agents_in(sc),
+        skinswarm::state::Leaders::initial_in(sc),
         ctx,
     )?;
     eprintln!(

@@ -38,7 +38,7 @@ use dimension::Model;
 use crate::analysis::ThreatAnalysis;
 use crate::kernel::params::{GpuParams, MemberLayout};
 use crate::scenario::Scenario;
-use crate::state::{initial_agents, AgentSlices, Agents, Leaders, MemberRange};
+use crate::state::{initial_agents_in, AgentSlices, Agents, Leaders, MemberRange};
 use crate::step::run::{run_step, Reduced, Runner};
 use crate::step::{Conditions, Extent, Out, Pass};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries_of, Trace, TraceData};
@@ -144,10 +144,22 @@ impl<V: Model> Member<V> {
     }
 }
 
-impl<V: crate::metrics::MetricSpace> CpuSim<V> {
-    /// A simulation at its initial state.
+impl CpuSim {
+    /// A planar simulation at its initial state ([`CpuSim::new_in`] in the plane).
     pub fn new(sc: &Scenario) -> Self {
-        Self::from_state(sc, initial_agents(sc), Leaders::initial(sc))
+        Self::new_in(sc)
+    }
+
+    /// A planar ensemble ([`CpuSim::ensemble_in`] in the plane).
+    pub fn ensemble(members: &[Scenario]) -> Self {
+        Self::ensemble_in(members)
+    }
+}
+
+impl<V: crate::metrics::MetricSpace> CpuSim<V> {
+    /// A simulation at its initial state, in the space of `V`.
+    pub fn new_in(sc: &Scenario) -> Self {
+        Self::from_state(sc, initial_agents_in(sc), Leaders::initial_in(sc))
     }
 
     /// A simulation from a given state (used by tests and by `verify`).
@@ -158,10 +170,10 @@ impl<V: crate::metrics::MetricSpace> CpuSim<V> {
 
     /// An ensemble of independent simulations at their initial states, one per
     /// scenario (each with its own parameters, seed and agent counts).
-    pub fn ensemble(members: &[Scenario]) -> Self {
-        let parts: Vec<Agents<V>> = members.iter().map(initial_agents).collect();
+    pub fn ensemble_in(members: &[Scenario]) -> Self {
+        let parts: Vec<Agents<V>> = members.iter().map(initial_agents_in).collect();
         let (agents, ranges) = Agents::concat(&parts);
-        let members = members.iter().zip(ranges).map(|(sc, r)| Member::new(sc, r, Leaders::initial(sc))).collect();
+        let members = members.iter().zip(ranges).map(|(sc, r)| Member::new(sc, r, Leaders::initial_in(sc))).collect();
         Self::assemble(agents, members)
     }
 

@@ -23,7 +23,7 @@ pub use crate::gpu::types::GpuMember;
 use crate::gpu::types::{step_bytes, workgroup_size, GpuParams, MemberLayout, TreePlan};
 use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
-use crate::state::{initial_agents, Agents, Leaders, MemberRange, AGENT_ARRAYS};
+use crate::state::{initial_agents_in, Agents, Leaders, MemberRange, AGENT_ARRAYS};
 use crate::step::Conditions;
 
 /// A simulation on the GPU backend, or an ensemble of independent ones in
@@ -153,16 +153,28 @@ fn check_fits(ctx: &GpuContext, n: usize, dim: Dim) -> Result<()> {
     Err(crate::Error::TooLarge { what: what.into(), n, bytes, limit, n_fit: lo, adapter: ctx.summary.name.clone() })
 }
 
+impl GpuSim {
+    /// A planar GPU simulation at the scenario's initial state ([`GpuSim::new_in`]).
+    pub fn new(sc: &Scenario) -> Result<Self> {
+        Self::new_in(sc)
+    }
+
+    /// A planar ensemble ([`GpuSim::ensemble_in`]).
+    pub fn ensemble(members: &[Scenario], ctx: GpuContext) -> Result<Self> {
+        Self::ensemble_in(members, ctx)
+    }
+}
+
 impl<V: Model> GpuSim<V> {
     /// A GPU simulation at the scenario's initial state, on the best adapter.
-    pub fn new(sc: &Scenario) -> Result<Self> {
-        Self::from_state(sc, initial_agents(sc), Leaders::initial(sc), GpuContext::new()?)
+    pub fn new_in(sc: &Scenario) -> Result<Self> {
+        Self::from_state(sc, initial_agents_in(sc), Leaders::initial_in(sc), GpuContext::new()?)
     }
 
     /// An ensemble at the members' initial states. The members may differ in
     /// every parameter, seed and agent count, but share the defense model and
     /// the renumbering period (the passes dispatched depend on them).
-    pub fn ensemble(members: &[Scenario], ctx: GpuContext) -> Result<Self> {
+    pub fn ensemble_in(members: &[Scenario], ctx: GpuContext) -> Result<Self> {
         let first = members.first().ok_or_else(|| crate::Error::BadOption {
             option: "ensemble",
             message: "an ensemble needs at least one member".into(),
@@ -180,12 +192,12 @@ impl<V: Model> GpuSim<V> {
                 });
             }
         }
-        let parts: Vec<Agents<V>> = members.iter().map(initial_agents).collect();
+        let parts: Vec<Agents<V>> = members.iter().map(initial_agents_in).collect();
         let (agents, ranges) = Agents::concat(&parts);
         let members = members
             .iter()
             .zip(ranges)
-            .map(|(sc, range)| GpuMember { sc: sc.clone(), leaders: Leaders::initial(sc), range })
+            .map(|(sc, range)| GpuMember { sc: sc.clone(), leaders: Leaders::initial_in(sc), range })
             .collect();
         Self::assemble(members, agents, ctx)
     }
