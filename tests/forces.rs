@@ -152,7 +152,7 @@ fn barrier_repulsion_conserves_the_pair_momentum_exactly() {
     sc.threat.count = 1;
     sc.threat.law.c1 = 0.0;
     sc.threat.law.c2 = 0.0;
-    sc.threat.waypoints = vec![[60.0, 0.0]];
+    sc.threat.waypoints = vec![[60.0, 0.0].into()];
     sc.response.k_contact = 0.0;
     sc.response.f_tan = 0.0;
     sc.defense.v_max = 0.0;

@@ -55,7 +55,7 @@ fn shipped(name: &str) -> PathBuf {
 /// A shipped scenario resolved (every key present, the optional ones too), as a table.
 fn resolved(name: &str) -> toml::Table {
     let mut sc = Scenario::load(&shipped(name), &[]).expect("shipped scenarios are valid");
-    sc.render.camera_center = Some([1.0, -1.0]);
+    sc.render.camera_center = Some([1.0, -1.0].into());
     toml::Table::try_from(sc).expect("a scenario serializes")
 }
 

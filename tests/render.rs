@@ -34,7 +34,7 @@ fn known_state() -> (Scenario, Agents, Leaders) {
     sc.threat.count = 2;
     sc.render.links = false;
     sc.render.rings = false;
-    sc.render.camera_center = Some([0.0, 0.0]);
+    sc.render.camera_center = Some([0.0, 0.0].into());
     sc.render.camera_width = 200.0;
     let agents = Agents {
         pos: vec![

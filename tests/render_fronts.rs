@@ -79,7 +79,7 @@ fn known_state() -> (Scenario, Agents, Leaders) {
     sc.defense.counts = [0, 0, MAX_CLUSTERS as u32];
     sc.render.links = false;
     sc.render.rings = false;
-    sc.render.camera_center = Some([0.0, 0.0]);
+    sc.render.camera_center = Some([0.0, 0.0].into());
     sc.render.camera_width = 200.0;
     let mut pos: Vec<Vec2> = (0..MAX_CLUSTERS).map(|k| Vec2::new(-45.0 + 30.0 * k as f32, 0.0)).collect();
     pos.extend([Vec2::new(0.0, 50.0), Vec2::new(0.0, -50.0)]);

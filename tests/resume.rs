@@ -98,7 +98,7 @@ fn an_interrupted_run_leaves_a_checkpoint_that_resumes_exactly() {
     flag.trigger(Signal::Int);
     let (status, summary) = run_to_dir(&sc, &opts(&parts, Some(flag))).unwrap();
     assert_eq!((status, summary.steps_completed), (RunStatus::Interrupted, 1));
-    let ck = Checkpoint::read(&parts).unwrap();
+    let ck = Checkpoint::<glam::Vec2>::read(&parts).unwrap();
     assert_eq!(ck.step, 1);
     let (engine, _) = Engine::new(&sc, BackendChoice::Cpu).unwrap();
     let (status, _) = resume_engine_to_dir(&sc, &opts(&parts, Some(Interrupt::new())), engine, None, ck).unwrap();
@@ -112,18 +112,18 @@ fn a_checkpoint_round_trips_and_refuses_damage() {
     let dir = tmp.path().join("run");
     let o = cli(&["--backend", "cpu", "--steps", "30", "--checkpoint-every", "10"], &dir, "barrier.toml");
     assert!(o.status.success(), "{}", stderr(&o));
-    let ck = Checkpoint::read(&dir).unwrap();
+    let ck = Checkpoint::<glam::Vec2>::read(&dir).unwrap();
     assert_eq!((ck.step, ck.rows.len()), (30, 30));
     let bytes = ck.encode();
-    assert_eq!(Checkpoint::decode(&bytes, &dir).unwrap(), ck);
+    assert_eq!(Checkpoint::<glam::Vec2>::decode(&bytes, &dir).unwrap(), ck);
     // Any one flipped byte, and any truncation, is refused (the checksum).
     for at in [9, bytes.len() / 2, bytes.len() - 1] {
         let mut b = bytes.clone();
         b[at] ^= 0x40;
-        assert!(Checkpoint::decode(&b, &dir).is_err(), "a flipped byte at {at} was accepted");
+        assert!(Checkpoint::<glam::Vec2>::decode(&b, &dir).is_err(), "a flipped byte at {at} was accepted");
     }
     for len in [0, 7, 20, bytes.len() - 9] {
-        assert!(Checkpoint::decode(&bytes[..len], &dir).is_err(), "a file cut at {len} was accepted");
+        assert!(Checkpoint::<glam::Vec2>::decode(&bytes[..len], &dir).is_err(), "a file cut at {len} was accepted");
     }
     std::fs::write(dir.join("checkpoint.bin"), &bytes[..bytes.len() / 3]).unwrap();
     let o = resume(&["--backend", "cpu"], &dir, "barrier.toml");
@@ -142,13 +142,13 @@ fn a_checkpoint_round_trips_and_refuses_damage() {
 fn a_checkpoint_of_the_format_on_disk_reads_and_writes_back_byte_for_byte() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v3.bin");
     let bytes = std::fs::read(&path).unwrap();
-    let ck = Checkpoint::decode(&bytes, &path).unwrap();
+    let ck = Checkpoint::<glam::Vec2>::decode(&bytes, &path).unwrap();
     let sc = Scenario::load(&scenario("two_fronts.toml"), &[]).unwrap();
     assert_eq!((ck.step, ck.rows.len(), ck.leaders.n_groups), (20, 20, 2));
     assert_eq!((ck.agents.n_defense, ck.agents.n_threat()), (sc.n_defense(), sc.n_threat()));
     assert!(ck.encode() == bytes, "the re-encoded checkpoint differs from the file");
     let old = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v2.bin");
-    let err = match Checkpoint::decode(&std::fs::read(&old).unwrap(), &old) {
+    let err = match Checkpoint::<glam::Vec2>::decode(&std::fs::read(&old).unwrap(), &old) {
         Ok(_) => panic!("a version 2 file was read as version 3"),
         Err(e) => e.to_string(),
     };

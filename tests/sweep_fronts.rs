@@ -161,6 +161,11 @@ fn merged_shards_equal_the_unsharded_fronts_sweep() {
 }
 
 /// Angle (degrees, in [0, 180]) between `a` and `b` seen from `c`.
+/// A planar point's components.
+fn xy(p: skinswarm::params::Point) -> [f32; 2] {
+    [p[0], p[1]]
+}
+
 fn angle_about(a: [f32; 2], b: [f32; 2], c: [f32; 2]) -> f64 {
     let (u, v) = ([a[0] - c[0], a[1] - c[1]], [b[0] - c[0], b[1] - c[1]]);
     let (u, v) = (u.map(f64::from), v.map(f64::from));
@@ -176,7 +181,7 @@ fn the_angle_rotates_group_1_about_the_defended_point() {
     let q = [10.0f32, -5.0];
     let sw = FrontsSweep::from_toml(text, Path::new("fronts.toml"), |base: &Path, o: &[String]| {
         let mut sc = skinswarm::shipped::scenario(&base.to_string_lossy(), o)?;
-        sc.defense.leader_position = q;
+        sc.defense.leader_position = q.into();
         Ok((sc, base.to_path_buf()))
     })
     .unwrap();
@@ -188,7 +193,7 @@ fn the_angle_rotates_group_1_about_the_defended_point() {
         assert_eq!(sc.threats[0].waypoints, g0, "group 0 stays");
         let w = &sc.threats[1].waypoints;
         // f32 coordinates about 300 from q_d carry about 3e-5 of rounding: 1e-3 degrees is 100 times that.
-        let got = angle_about(g0[0], w[0], q);
+        let got = angle_about(xy(g0[0]), xy(w[0]), q);
         assert!((got - p.angle as f64).abs() < 1e-3, "angle {}: {got}", p.angle);
         // Counter-clockwise from group 0: the cross product's sign (0 and 180 aside).
         let cross = (g0[0][0] - q[0]) * (w[0][1] - q[1]) - (g0[0][1] - q[1]) * (w[0][0] - q[0]);
@@ -198,7 +203,7 @@ fn the_angle_rotates_group_1_about_the_defended_point() {
         // A rotation: every waypoint keeps its distance to q_d, and the waypoints their angles to each other.
         for (a, b) in w.iter().zip(&g1) {
             let d = |x: [f32; 2]| f64::from(x[0] - q[0]).hypot(f64::from(x[1] - q[1]));
-            assert!((d(*a) - d(*b)).abs() < 1e-3, "{a:?} vs {b:?}");
+            assert!((d(xy(*a)) - d(xy(*b))).abs() < 1e-3, "{a:?} vs {b:?}");
         }
         // The placement follows the first waypoint: every group-1 threat starts within
         // threat_radius of it (plus f32 rounding of positions about 300 from the origin).

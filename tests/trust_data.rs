@@ -120,7 +120,7 @@ fn forged_checkpoints_with_valid_checksums_are_refused_before_running() {
     let manifest = std::fs::read(dir.join("run.json")).unwrap();
     let metrics = std::fs::read(dir.join("metrics.csv")).unwrap();
     for (what, forge, says) in cases {
-        let mut ck = Checkpoint::decode(&good, Path::new("checkpoint.bin")).unwrap();
+        let mut ck = Checkpoint::<glam::Vec2>::decode(&good, Path::new("checkpoint.bin")).unwrap();
         forge(&mut ck);
         std::fs::write(dir.join("checkpoint.bin"), ck.encode()).unwrap();
         let o = bin()

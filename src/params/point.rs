@@ -89,6 +89,20 @@ impl From<[f32; 3]> for Point {
     }
 }
 
+/// A point's first two components (a planar scenario's point).
+impl From<Point> for glam::Vec2 {
+    fn from(p: Point) -> glam::Vec2 {
+        p.to()
+    }
+}
+
+/// A point's three components (`z = 0` for a planar one).
+impl From<Point> for glam::Vec3A {
+    fn from(p: Point) -> glam::Vec3A {
+        glam::Vec3A::from_array(p.xyz_array())
+    }
+}
+
 impl std::ops::Index<usize> for Point {
     type Output = f32;
     fn index(&self, i: usize) -> &f32 {

@@ -170,7 +170,7 @@ fn hostile_checkpoints_with_valid_checksums_are_refused() {
         .into();
     for seed in 0..CHECKPOINT_PROCESSES {
         let mut rng = Rng::new(seed ^ 0xC4EC_4901);
-        let mut ck = Checkpoint::decode(&good, Path::new("checkpoint.bin")).unwrap();
+        let mut ck = Checkpoint::<glam::Vec2>::decode(&good, Path::new("checkpoint.bin")).unwrap();
         let changes: Vec<String> = (0..1 + rng.below(3)).map(|_| forge(&mut rng, &mut ck)).collect();
         std::fs::write(dir.join("checkpoint.bin"), ck.encode()).unwrap();
         let o = bin()
@@ -229,7 +229,8 @@ fn random_bytes_with_a_valid_checksum_never_panic_the_decoder() {
         let h = fnv1a64(&body);
         body.extend_from_slice(&h.to_le_bytes());
         let r = std::panic::catch_unwind(|| {
-            Checkpoint::decode(&body, Path::new("checkpoint.bin")).map(|c| c.check_matches(&sc, Path::new("c")))
+            Checkpoint::<glam::Vec2>::decode(&body, Path::new("checkpoint.bin"))
+                .map(|c| c.check_matches(&sc, Path::new("c")))
         });
         match r {
             Err(_) => panic!("seed {seed}: the decoder panicked"),
