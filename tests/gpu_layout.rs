@@ -117,7 +117,11 @@ fn declared_structs_match() {
     assert_eq!(size_of::<GpuParams>() % 16, 0);
     assert_eq!(size_of::<GpuStep>(), 208, "4 vec2, 4 scalars, 8 vec4 rows, a vec4<u32>, n_fronts padded to 16");
     assert_eq!(offset_of!(GpuStep, threat_leader), 48);
-    assert_eq!(size_of::<GpuView>(), 16 * 15 + 48, "15 colours, then 9 scalar words padded to 48 bytes");
+    assert_eq!(
+        size_of::<GpuView>(),
+        16 * 15 + 80,
+        "15 colours, then 19 scalar words (10 of the view, 9 of the 3-D depth cue) padded to 80 bytes"
+    );
     assert_eq!(offset_of!(GpuCircle, color), 16);
     // The atomic counters: arrays of atomic<u32> have stride 4 (storage rules).
     assert_eq!(offset_of!(GpuCounters, group_perceived), 12);
