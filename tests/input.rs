@@ -237,6 +237,10 @@ fn with_value(key: &str, v: toml::Value) -> (String, String) {
             *x = v;
         }
         Some(x) => *x = v,
+        // A key left out of written scenarios at its default (`dim`): a scalar.
+        None if key == "dim" => {
+            t.insert(leaf.into(), v);
+        }
         None => {
             // An option that is absent by default (render.camera_center): a pair.
             t.insert(leaf.into(), toml::Value::Array(vec![v, toml::Value::Float(0.0)]));
