@@ -41,6 +41,29 @@ fn mix32(x0: u32) -> u32 {
     return x;
 }
 
+// Counter-based draws during a run, twins of src/rng.rs (the same 32-bit
+// operations): uniform u32 and [0, 1) for (P.seed_hash, key, step, purpose);
+// `purpose` is the value of `rng::Purpose`.
+fn draw_u32(seed_hash: u32, key: u32, step: u32, purpose: u32) -> u32 {
+    let h = mix32(seed_hash ^ key);
+    let h2 = mix32(h ^ (step * 0xc2b2ae35u));
+    return mix32(h2 ^ (purpose * 0x85ebca6bu));
+}
+
+fn draw01(seed_hash: u32, key: u32, step: u32, purpose: u32) -> f32 {
+    return f32(draw_u32(seed_hash, key, step, purpose) >> 8u) * (1.0 / 16777216.0);
+}
+
+// The key of an unordered pair of original ids (both ends draw alike).
+fn pair_key(a: u32, b: u32) -> u32 {
+    return mix32(min(a, b) ^ mix32(max(a, b) ^ 0x27d4eb2fu));
+}
+
+// The key of an ordered pair (observer, observed) of original ids.
+fn ordered_key(a: u32, b: u32) -> u32 {
+    return mix32(a ^ mix32(b ^ 0x165667b1u));
+}
+
 // Maps an f32 to a u32 whose unsigned order is the float order (twin of
 // select_barrier::order_key).
 fn order_key(x: f32) -> u32 {

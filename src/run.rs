@@ -75,7 +75,7 @@ impl<'a> State<'a> {
     /// The agents and leaders, when the state is of the space of `V`.
     pub fn of<V: Model>(self) -> Option<(&'a Agents<V>, Leaders<V>)> {
         use std::any::Any;
-        fn cast<'a, V: Model, W: Model>(a: &'a Agents<W>, l: Leaders<W>) -> Option<(&'a Agents<V>, Leaders<V>)> {
+        fn cast<V: Model, W: Model>(a: &Agents<W>, l: Leaders<W>) -> Option<(&Agents<V>, Leaders<V>)> {
             let a = (a as &dyn Any).downcast_ref::<Agents<V>>()?;
             let l = *(&l as &dyn Any).downcast_ref::<Leaders<V>>()?;
             Some((a, l))

@@ -211,7 +211,7 @@ impl<V: Model> GpuSim<V> {
     pub(crate) fn write_steps(&mut self, an: &[ThreatAnalysis<V>]) {
         self.steps.clear();
         for (m, a) in self.members.iter().zip(an) {
-            push_step(&mut self.steps, &m.leaders, a);
+            push_step(&mut self.steps, &m.leaders, a, self.step_index);
         }
         self.ctx.queue.write_buffer(&self.buf.step, 0, &self.steps);
     }

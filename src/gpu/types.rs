@@ -66,12 +66,14 @@ gpu_struct! {
         front_n: [u32; MAX_CLUSTERS],
         /// Fronts of the analysis (the lanes in use).
         n_fronts: u32,
+        /// The step being simulated (the counter of the run's draws, `rng::draw_u32`).
+        step: u32,
     }
 }
 
 impl From<(&Leaders, &ThreatAnalysis)> for GpuStep {
     fn from((l, an): (&Leaders, &ThreatAnalysis)) -> Self {
-        GpuStep::of(l, an)
+        GpuStep::of(l, an, 0)
     }
 }
 
@@ -86,9 +88,9 @@ fn xyz<V: Vector>(v: V) -> [f32; 3] {
 }
 
 impl GpuStep {
-    /// The planar Step of leaders `l` and analysis `an` (of a 2-D space; the
-    /// components beyond the plane's are not read).
-    pub fn of<V: Vector>(l: &Leaders<V>, an: &ThreatAnalysis<V>) -> Self {
+    /// The planar Step of leaders `l` and analysis `an` at step `step` (of a
+    /// 2-D space; the components beyond the plane's are not read).
+    pub fn of<V: Vector>(l: &Leaders<V>, an: &ThreatAnalysis<V>, step: u32) -> Self {
         GpuStep {
             q_d: xy(l.q_d),
             p_d: xy(l.p_d),
@@ -109,6 +111,7 @@ impl GpuStep {
             }),
             front_n: an.fronts.map(|f| f.n_barrier),
             n_fronts: an.n_fronts,
+            step,
             _pad: Default::default(),
         }
     }
@@ -152,12 +155,14 @@ gpu_struct! {
         front_n: [u32; MAX_CLUSTERS],
         /// Fronts of the analysis (the lanes in use).
         n_fronts: u32,
+        /// The step being simulated (the counter of the run's draws, `rng::draw_u32`).
+        step: u32,
     }
 }
 
 impl GpuStep3 {
-    /// The 3-D Step of leaders `l` and analysis `an`.
-    pub fn of<V: Vector>(l: &Leaders<V>, an: &ThreatAnalysis<V>) -> Self {
+    /// The 3-D Step of leaders `l` and analysis `an` at step `step`.
+    pub fn of<V: Vector>(l: &Leaders<V>, an: &ThreatAnalysis<V>, step: u32) -> Self {
         let v3 = |v: V| Vec3A::from(xyz(v));
         GpuStep3 {
             q_d: xyz(l.q_d),
@@ -175,6 +180,7 @@ impl GpuStep3 {
             front_strength: an.fronts.map(|f| f.sigma_strength),
             front_n: an.fronts.map(|f| f.n_barrier),
             n_fronts: an.n_fronts,
+            step,
             _pad: Default::default(),
         }
     }
@@ -190,10 +196,10 @@ pub const fn step_bytes(dim: Dim) -> usize {
 
 /// Appends the `Step` of leaders `l` and analysis `an` in the dimension of `V`
 /// ([`GpuStep`] or [`GpuStep3`]) to `out`.
-pub fn push_step<V: Vector>(out: &mut Vec<u8>, l: &Leaders<V>, an: &ThreatAnalysis<V>) {
+pub fn push_step<V: Vector>(out: &mut Vec<u8>, l: &Leaders<V>, an: &ThreatAnalysis<V>, step: u32) {
     match Dim::of::<V>() {
-        Dim::Two => out.extend_from_slice(bytemuck::bytes_of(&GpuStep::of(l, an))),
-        Dim::Three => out.extend_from_slice(bytemuck::bytes_of(&GpuStep3::of(l, an))),
+        Dim::Two => out.extend_from_slice(bytemuck::bytes_of(&GpuStep::of(l, an, step))),
+        Dim::Three => out.extend_from_slice(bytemuck::bytes_of(&GpuStep3::of(l, an, step))),
     }
 }
 

@@ -288,6 +288,9 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu
         n_threat_groups: u32,
         /// The threat analysis: 0 single, 1 clustered.
         analysis: u32,
+        /// The run's seed folded to 32 bits (`rng::seed_hash`), for the draws
+        /// made during the run (`draw_u32` of `shaders/common.wgsl`).
+        seed_hash: u32,
     }
 } } } }
 
@@ -394,6 +397,7 @@ impl GpuParams {
             table_all: at.table_all,
             n_threat_groups: sc.threat_groups().len() as u32,
             analysis: (r.analysis == Analysis::Clustered) as u32,
+            seed_hash: crate::rng::seed_hash(sc.seed),
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),

@@ -104,6 +104,9 @@ pub struct Conditions {
     pub external: bool,
     /// Some member's threat analysis is clustered.
     pub clustered: bool,
+    /// The step being simulated (the counter of the run's draws, `rng::draw_u32`;
+    /// the GPU's `S.step`).
+    pub step: u32,
     /// The members' parameter words, or-ed: a float word is non-zero (bar
     /// its sign bit) for some member exactly when the or is.
     params: [u32; WORDS],
@@ -118,6 +121,7 @@ impl Default for Conditions {
             renumber: false,
             external: false,
             clustered: false,
+            step: 0,
             params: [0; WORDS],
         }
     }
@@ -133,7 +137,7 @@ impl Conditions {
         step_index: u32,
         external: bool,
     ) -> Self {
-        let mut c = Conditions { external, ..Conditions::default() };
+        let mut c = Conditions { external, step: step_index, ..Conditions::default() };
         for (sc, p) in members {
             let every = sc.grid.reorder_every;
             c.adaptive |= sc.model == DefenseModel::Adaptive;
