@@ -215,6 +215,14 @@ macro_rules! step_buffers {
                 SelectGrid select_grid: Size::DefenseGroups;
                 /// What the host stage reads: the slots of [`crate::step::Slot`].
                 Readback readback: Size::Readback;
+                /// Every member's obstacles back to back (`crate::obstacle::GpuObstacle`, WGSL `Obstacle`).
+                Obstacles obstacles: Size::Obstacles;
+                /// The polygons' vertices of every member (`[x, y, 0, 0]`, counter-clockwise).
+                ObstacleVerts obstacle_verts: Size::ObstacleVerts;
+                /// The obstacle index's cells of every member: each cell's first entry of `obstacle_ids`.
+                ObstacleCells obstacle_cells: Size::ObstacleCells;
+                /// The obstacle index's entries of every member: obstacle numbers, cell after cell.
+                ObstacleIds obstacle_ids: Size::ObstacleIds;
             }
         }
     };

@@ -30,6 +30,7 @@ pub mod kernel;
 pub mod ledger;
 pub mod metrics;
 pub mod model;
+pub mod obstacle;
 pub mod order;
 pub mod outdir;
 pub mod output;

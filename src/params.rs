@@ -12,9 +12,11 @@
 use serde::{Deserialize, Serialize};
 
 pub mod decl;
+pub mod obstacle;
 mod point;
 pub mod render;
 use decl::param_table;
+pub use obstacle::{BetaParams, ObstacleParams, Shape};
 pub use point::Point;
 pub use render::RenderParams;
 

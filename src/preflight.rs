@@ -159,6 +159,10 @@ pub fn gpu_device_bytes(members: &[Scenario]) -> u64 {
         partials: partials as usize,
         members: k as usize,
         dim: crate::kernel::dim::Dim::Two,
+        // The obstacles and their index (issue 22): every member's, back to back.
+        obstacles: members.iter().fold(Default::default(), |s: crate::obstacle::ObstacleSizes, sc| {
+            s.plus(crate::obstacle::ObstacleSizes::of(&sc.obstacles, sc.dim as usize))
+        }),
     };
     let mut b = table_bytes(&counts);
     // The sim's tree blocks: one buffer per level, members' and clusters'.

@@ -90,6 +90,10 @@ param_table! {
         output: OutputParams = OutputParams::default(), table, "Output options";
         render: RenderParams = RenderParams::default(), table, "Frame rendering options";
         scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
+        #[serde(skip_serializing_if = "Vec::is_empty")]
+        obstacles: Vec<ObstacleParams> = Vec::new(), hidden, "The obstacles (`[[obstacles]]`, one table each; none by default): both groups avoid them (`[obstacle]`) and never enter them; see docs/model.md, \"Obstacles (issue 22)\"";
+        #[serde(skip_serializing_if = "BetaParams::is_default")]
+        obstacle: BetaParams = BetaParams::default(), table, "The beta-agents' force near obstacles";
     }
 }
 
@@ -105,6 +109,8 @@ fn is_planar(dim: &u32) -> bool {
 pub fn parameter_sections() -> Vec<decl::Section> {
     let mut out = Vec::new();
     decl::Table::sections(&Scenario::default(), "", &mut out);
+    // The keys of an `[[obstacles]]` table (the list is empty by default).
+    decl::Table::sections(&ObstacleParams::default(), "obstacles[]", &mut out);
     for s in &mut out {
         if s.table.is_empty() {
             s.table = "top".into();

@@ -167,6 +167,7 @@ impl Cpu3Sim {
             leaders: &mut self.leaders,
             a: &mut a,
             b: &mut self.bufs,
+            obstacles: &Default::default(),
             external: None,
             cond,
             trace,

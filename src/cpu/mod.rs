@@ -37,6 +37,7 @@ use dimension::Model;
 
 use crate::analysis::ThreatAnalysis;
 use crate::kernel::params::{GpuParams, MemberLayout};
+use crate::obstacle::ObstacleSet;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents_in, AgentSlices, Agents, Leaders, MemberRange};
 use crate::step::run::{run_step, Reduced, Runner};
@@ -99,6 +100,8 @@ pub struct Member<V: Model = Vec2> {
     external: Option<Vec<V>>,
     /// The step's twins in this space, by stage.
     twins: Vec<Option<Twin<V>>>,
+    /// Its obstacles and their index (issue 22; empty without `[[obstacles]]`).
+    pub obstacles: ObstacleSet,
 }
 
 /// A simulation on the CPU backend, or an ensemble of independent ones: the
@@ -131,9 +134,12 @@ impl<V: Model> Member<V> {
 
     fn new(sc: &Scenario, range: MemberRange, leaders: Leaders<V>) -> Self {
         let (table, coarse) = (Grid::table_size(range.len) as u32, Grid::coarse_size(range.len) as u32);
+        let obstacles = ObstacleSet::new(&sc.obstacles, V::DIM);
+        let layout = MemberLayout::alone(range.n_defense, range.len, table, coarse).with_obstacles(obstacles.layout);
         Member {
             sc: sc.clone(),
-            params: GpuParams::new(sc, &MemberLayout::alone(range.n_defense, range.len, table, coarse)),
+            params: GpuParams::new(sc, &layout),
+            obstacles,
             leaders,
             range,
             bufs: MemberBuffers::new(sc, &range),
@@ -274,6 +280,7 @@ impl<V: Model> Member<V> {
             leaders: &mut self.leaders,
             a,
             b: &mut self.bufs,
+            obstacles: &self.obstacles,
             external: self.external.as_deref(),
             cond,
             trace,

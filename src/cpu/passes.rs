@@ -100,6 +100,8 @@ pub struct CpuStep<'s, 'a, V: Model = Vec2> {
     pub a: &'s mut AgentSlices<'a, V>,
     /// The member's buffers.
     pub b: &'s mut MemberBuffers<V>,
+    /// The member's obstacles and their index (issue 22).
+    pub obstacles: &'s crate::obstacle::ObstacleSet,
     /// The external force by original id, if one is set.
     pub external: Option<&'s [V]>,
     /// What decides which passes run.

@@ -26,6 +26,7 @@ use crate::error::Result;
 use crate::gpu::context::{GpuContext, Members};
 use crate::gpu::types::{step_bytes, GpuCounters, GpuParams, GpuSelect};
 pub use crate::kernel::dim::Dim;
+use crate::obstacle::{GpuObstacle, ObstacleSizes};
 use crate::step::slot::Slot;
 
 /// Bytes of one element of kind `kind` in a storage buffer laid out in `dim`
@@ -64,6 +65,8 @@ pub struct Counts {
     pub members: usize,
     /// The dimension the buffers are laid out in (vectors and grid entries).
     pub dim: Dim,
+    /// The lengths of the members' obstacle arrays together (issue 22).
+    pub obstacles: ObstacleSizes,
 }
 
 /// What the buffers are made from.
@@ -121,6 +124,14 @@ pub enum Size {
     Indirect,
     /// The workgroups (x, y) of a full defense pass.
     DefenseGroups,
+    /// The obstacles (at least one element: a binding holds one).
+    Obstacles,
+    /// The polygons' vertices (`vec4<f32>`, at least one).
+    ObstacleVerts,
+    /// The obstacle index's cell starts (`u32`).
+    ObstacleCells,
+    /// The obstacle index's entries (`u32`, at least one).
+    ObstacleIds,
 }
 
 impl Size {
@@ -163,6 +174,10 @@ impl Size {
             Size::MemberOf => (4 * c.n, 1),
             Size::Indirect => (16, 1),
             Size::DefenseGroups => (8, 1),
+            Size::Obstacles => (std::mem::size_of::<GpuObstacle>() * c.obstacles.obstacles.max(1), 1),
+            Size::ObstacleVerts => (16 * c.obstacles.verts.max(1), 1),
+            Size::ObstacleCells => (4 * c.obstacles.cells.max(1), 1),
+            Size::ObstacleIds => (4 * c.obstacles.ids.max(1), 1),
         };
         (bytes as u64, per as u64)
     }
@@ -297,7 +312,7 @@ mod tests {
     use super::*;
 
     fn counts(dim: Dim) -> Counts {
-        Counts { n: 1000, def_end: 600, table: 4096, coarse: 256, partials: 40, members: 3, dim }
+        Counts { n: 1000, def_end: 600, table: 4096, coarse: 256, partials: 40, members: 3, dim, ..Default::default() }
     }
 
     #[test]

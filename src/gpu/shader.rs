@@ -62,6 +62,7 @@ pub fn wgsl_header_in(dim: Dim) -> String {
     s.push_str(&crate::kernel::dim::dim_header(dim));
     s.push_str(&crate::kernel::consts::wgsl_consts());
     s.push_str(&crate::kernel::params::wgsl_structs());
+    s.push_str(&crate::obstacle::wgsl_structs());
     s.push_str(&crate::gpu::types::wgsl_structs_in(dim));
     s.push_str(crate::kernel::dim::model_header(dim));
     s
@@ -71,6 +72,31 @@ pub fn wgsl_header_in(dim: Dim) -> String {
 pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
 /// `shaders/grid.wgsl`.
 pub const GRID_WGSL: &str = include_str!("../../shaders/grid.wgsl");
+/// `shaders/obstacle.wgsl`: the obstacles' geometry and index (issue 22).
+pub const OBSTACLE_WGSL: &str = include_str!("../../shaders/obstacle.wgsl");
+
+/// The modules a pass may ask for by a line `// compose: NAME ...` of its
+/// source (names separated by spaces): each is composed once, after
+/// common.wgsl and grid.wgsl, before the pass, in the order of this list.
+pub const MODULES: &[(&str, &str)] = &[("obstacle", OBSTACLE_WGSL)];
+
+/// The modules of [`MODULES`] that `pass_source` asks for (`// compose: NAME ...`
+/// lines), in the list's order; a name the list lacks is an error naming it.
+pub fn requested_modules(pass_source: &str) -> Result<Vec<&'static str>, String> {
+    let mut want: Vec<&str> = Vec::new();
+    for line in pass_source.lines() {
+        if let Some(names) = line.trim_start().strip_prefix("// compose:") {
+            for name in names.split_whitespace() {
+                if !MODULES.iter().any(|m| m.0 == name) {
+                    let known: Vec<&str> = MODULES.iter().map(|m| m.0).collect();
+                    return Err(format!("`// compose: {name}`: no such module (known: {})", known.join(", ")));
+                }
+                want.push(name);
+            }
+        }
+    }
+    Ok(MODULES.iter().filter(|m| want.contains(&m.0)).map(|m| m.1).collect())
+}
 
 /// How a simulation's constants reach the shaders.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -94,7 +120,8 @@ pub fn compose(pass_source: &str, with_grid: bool, members: Members) -> String {
 }
 
 /// The full source of a pass in dimension `dim`: header, the members prelude,
-/// common, optionally grid access, the pass, with its resources numbered
+/// common, optionally grid access, the modules it asks for (`// compose:`
+/// lines, [`MODULES`]), the pass, with its resources numbered
 /// ([`number_bindings`]). The shader files are the same text in both
 /// dimensions (spatial vectors are `vecN`, cells `ivecN`); what differs comes
 /// from the header.
@@ -107,6 +134,11 @@ pub fn compose_in(dim: Dim, pass_source: &str, with_grid: bool, members: Members
     s.push_str(COMMON_WGSL);
     if with_grid {
         s.push_str(GRID_WGSL);
+    }
+    // An unknown module name is left to naga to report (its functions are missing);
+    // tests/gpu_dim.rs composes every shader, and `requested_modules` names it.
+    for m in requested_modules(pass_source).unwrap_or_default() {
+        s.push_str(m);
     }
     s.push_str(pass_source);
     number_bindings(&s)
@@ -188,6 +220,7 @@ mod tests {
             numbers.dedup();
             assert_eq!(numbers.len(), n, "{name}: a binding number used twice");
             assert!(n > 0);
+            requested_modules(src).unwrap_or_else(|e| panic!("{path}: {e}"));
         }
     }
 }

@@ -21,6 +21,8 @@ use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 use crate::gpu::shader::Dim;
 pub use crate::gpu::types::GpuMember;
 use crate::gpu::types::{step_bytes, workgroup_size, GpuParams, MemberLayout, TreePlan};
+use crate::kernel::params::ObstacleLayout;
+use crate::obstacle::ObstacleSet;
 use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents_in, Agents, Leaders, MemberRange, AGENT_ARRAYS};
@@ -83,6 +85,7 @@ fn largest_buffer(n: usize, dim: Dim) -> Option<(&'static str, u64)> {
         partials: 0,
         members: 1,
         dim,
+        obstacles: Default::default(),
     };
     let table = Buf::ALL.iter().map(|&b| (b.name(), crate::gpu::buffers::size(b).bytes(&c).0));
     table.chain([("sort keys", 8 * n as u64)]).max_by_key(|&(_, b)| b)
@@ -113,10 +116,14 @@ impl Profiler {
 
 /// Where each member lies in the shared buffers (its grid and coarse tables
 /// one after another), and the tables' total sizes.
-fn member_layouts<V: Model>(members: &[GpuMember<V>], n: usize) -> (Vec<MemberLayout>, usize, usize) {
+fn member_layouts<V: Model>(
+    members: &[GpuMember<V>],
+    n: usize,
+    obstacles: &[ObstacleLayout],
+) -> (Vec<MemberLayout>, usize, usize) {
     let mut layouts = Vec::with_capacity(members.len());
     let (mut table, mut coarse) = (0usize, 0usize);
-    for m in members {
+    for (m, &o) in members.iter().zip(obstacles) {
         let (t, c) = (Grid::table_size(m.range.len), Grid::coarse_size(m.range.len));
         layouts.push(MemberLayout {
             first: m.range.start as u32,
@@ -128,12 +135,26 @@ fn member_layouts<V: Model>(members: &[GpuMember<V>], n: usize) -> (Vec<MemberLa
             coarse: c as u32,
             n_all: n as u32,
             table_all: 0,
+            obstacles: o,
         });
         table += t;
         coarse += c;
     }
     layouts.iter_mut().for_each(|l| l.table_all = table as u32);
     (layouts, table, coarse)
+}
+
+/// Writes the obstacle arrays (issue 22; left zero, one element each, without obstacles).
+fn upload_obstacles(ctx: &GpuContext, buf: &Buffers, o: &ObstacleSet) {
+    let write = |b: Buf, bytes: &[u8]| {
+        if !bytes.is_empty() {
+            ctx.queue.write_buffer(buf.get(b), 0, bytes);
+        }
+    };
+    write(Buf::Obstacles, bytes_of(&o.obstacles));
+    write(Buf::ObstacleVerts, bytes_of(&o.verts));
+    write(Buf::ObstacleCells, bytes_of(&o.cells));
+    write(Buf::ObstacleIds, bytes_of(&o.ids));
 }
 
 /// Checks every size against the adapter's limit before allocating anything,
@@ -239,7 +260,10 @@ impl<V: Model> GpuSim<V> {
         let n = agents.len();
         let n_def = agents.n_defense;
         let k = members.len();
-        let (layouts, table, coarse) = member_layouts(&members, n);
+        // Every member's obstacles back to back, each member's range in its params.
+        let sets: Vec<ObstacleSet> = members.iter().map(|m| ObstacleSet::new(&m.sc.obstacles, V::DIM)).collect();
+        let (obstacles, obstacle_layouts) = ObstacleSet::concat(&sets);
+        let (layouts, table, coarse) = member_layouts(&members, n, &obstacle_layouts);
         let plan =
             TreePlan::new(&members.iter().map(|m| (m.range.start as u32, m.range.len as u32)).collect::<Vec<_>>());
         check_fits(&ctx, n, Self::DIM)?;
@@ -271,6 +295,7 @@ impl<V: Model> GpuSim<V> {
                 partials: plan.partials + front_plan.partials,
                 members: k,
                 dim: Self::DIM,
+                obstacles: obstacles.sizes(),
             },
             mode,
             params: bytes_of(&params),
@@ -282,6 +307,7 @@ impl<V: Model> GpuSim<V> {
             },
         };
         let buf = Buffers::new(&ctx, &dims, tree, front_tree)?;
+        upload_obstacles(&ctx, &buf, &obstacles);
         // Defense passes: a single simulation's defense is 0..n_def; an
         // ensemble's lies in every member's range, so they run over all agents.
         let ext = Extents { n, nd: if mode == Members::One { n_def } else { n }, table, members: k };

@@ -77,6 +77,8 @@ impl Dim {
 ///   in bit 2), which `bucket_of` (common.wgsl) masks to its group's half;
 /// - `coarse_key(c, g)`: the word `coarse_bucket_of` mixes (the cell's
 ///   components and the group, each times its odd constant, xor-ed);
+/// - `vec_of(v)`, `uvec_of(u)`: the space's part of a `vec4<f32>` /
+///   `vec4<u32>` (`xy` or `xyz`: the obstacles' and their index's vectors);
 /// - `next_cell(&c, lo, hi)`: moves `c` to the next cell of the box
 ///   `[lo, hi]` (x first, then y, then z: the CPU's query order, cells by z,
 ///   then y, then x); false past the last cell.
@@ -103,6 +105,14 @@ struct GridEntry {
 
 fn grid_entry(id: u32, group: u32, cell: ivecN, pos: vecN) -> GridEntry {
     return GridEntry(id, group, cell, pos);
+}
+
+fn vec_of(v: vec4<f32>) -> vecN {
+    return v.xy;
+}
+
+fn uvec_of(v: vec4<u32>) -> uvecN {
+    return v.xy;
 }
 
 fn part1by1(x0: u32) -> u32 {
@@ -147,6 +157,14 @@ struct GridEntry {
 
 fn grid_entry(id: u32, group: u32, cell: ivecN, pos: vecN) -> GridEntry {
     return GridEntry(cell, id, pos, group);
+}
+
+fn vec_of(v: vec4<f32>) -> vecN {
+    return v.xyz;
+}
+
+fn uvec_of(v: vec4<u32>) -> uvecN {
+    return v.xyz;
 }
 
 fn part1by2(x0: u32) -> u32 {

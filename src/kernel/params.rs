@@ -9,6 +9,7 @@
 use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::decl::KernelValue;
+use crate::params::obstacle::obstacle_kernel;
 use crate::params::{defense_kernel, response_kernel, skin_kernel};
 use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
@@ -202,7 +203,7 @@ macro_rules! gpu_params {
 
 // The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
 // appended to the declaration below table by table.
-defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu_params! {
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obstacle_kernel! { obstacle; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
     /// what every kernel of either backend reads of the scenario. The fields
     /// below are the translated values; the parameters the kernels read as
@@ -258,6 +259,12 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu
         os_def_d_alpha: Vec4,
         /// Traditional defense: Euclidean `d` per class.
         os_def_d: Vec4,
+        /// The member's obstacle index: its lowest corner `[x, y, z]` and, in
+        /// `w`, the inverse of its cell edge (`crate::obstacle::index`).
+        obstacle_origin: Vec4,
+        /// The member's obstacle index: cells along x, y, z, and its first
+        /// entry of the cell array.
+        obstacle_grid: [u32; 4],
         /// The traditional defense's law.
         defense_law: GpuLaw,
         /// Each threat group's constants (group `g` of threat class `THREAT_CLASS + g`).
@@ -291,8 +298,16 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu
         /// The run's seed folded to 32 bits (`rng::seed_hash`), for the draws
         /// made during the run (`draw_u32` of `shaders/common.wgsl`).
         seed_hash: u32,
+        /// The member's first obstacle (in the obstacle array; issue 22).
+        obstacle_first: u32,
+        /// The member's number of obstacles (0: no obstacle pass runs for it).
+        obstacle_count: u32,
+        /// `d_beta = |obstacle.d_beta|_sigma` (sigma-norm with `obstacle.eps`).
+        beta_d_sigma: f32,
+        /// `r_beta = |obstacle.r_beta|_sigma`.
+        beta_r_sigma: f32,
     }
-} } } }
+} } } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
@@ -300,8 +315,22 @@ pub fn wgsl_structs() -> String {
     [GpuLaw::wgsl_struct(), GpuThreat::wgsl_struct(), GpuParams::wgsl_struct()].join("\n")
 }
 
+/// Where one member's obstacles lie in the obstacle arrays, and its index's
+/// geometry (made by `crate::obstacle::ObstacleSet`; all zero without obstacles).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleLayout {
+    /// First obstacle.
+    pub first: u32,
+    /// Number of obstacles.
+    pub count: u32,
+    /// The index's lowest corner and inverse cell edge (`GpuParams::obstacle_origin`).
+    pub origin: Vec4,
+    /// The index's cells per axis and first cell entry (`GpuParams::obstacle_grid`).
+    pub grid: [u32; 4],
+}
+
 /// Where one member lies in the shared buffers of a GPU simulation.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MemberLayout {
     /// First agent.
     pub first: u32,
@@ -321,9 +350,16 @@ pub struct MemberLayout {
     pub n_all: u32,
     /// Buckets of all members' grid tables.
     pub table_all: u32,
+    /// Its obstacles (none unless set, [`MemberLayout::with_obstacles`]).
+    pub obstacles: ObstacleLayout,
 }
 
 impl MemberLayout {
+    /// The same layout with the member's obstacles at `o`.
+    pub fn with_obstacles(self, o: ObstacleLayout) -> Self {
+        MemberLayout { obstacles: o, ..self }
+    }
+
     /// The layout of a simulation alone in its buffers (`n` agents, the first
     /// `n_defense` of them defense) with grid and coarse tables of `table` and
     /// `coarse` buckets, as the GPU lays out a single member.
@@ -338,6 +374,7 @@ impl MemberLayout {
             coarse,
             n_all: n as u32,
             table_all: table,
+            obstacles: ObstacleLayout::default(),
         }
     }
 }
@@ -398,6 +435,12 @@ impl GpuParams {
             n_threat_groups: sc.threat_groups().len() as u32,
             analysis: (r.analysis == Analysis::Clustered) as u32,
             seed_hash: crate::rng::seed_hash(sc.seed),
+            obstacle_first: at.obstacles.first,
+            obstacle_count: at.obstacles.count,
+            obstacle_origin: at.obstacles.origin,
+            obstacle_grid: at.obstacles.grid,
+            beta_d_sigma: crate::model::sigma_norm(sc.obstacle.d_beta, sc.obstacle.eps),
+            beta_r_sigma: crate::model::sigma_norm(sc.obstacle.r_beta, sc.obstacle.eps),
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),

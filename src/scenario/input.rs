@@ -134,6 +134,20 @@ pub(crate) fn reference_table() -> toml::Table {
     sc.scale.threat_path = crate::scenario::ThreatPath::KeepGap;
     // `threats[g].key` overrides: each [[threats]] table has the keys of [threat].
     sc.threats = vec![sc.threat.clone()];
+    // `obstacles[i].key` overrides: an [[obstacles]] table with every shape's key,
+    // and the [obstacle] table, left out of written scenarios at its defaults.
+    let p = crate::params::Point::xy(0.0, 0.0);
+    sc.obstacles = vec![crate::params::ObstacleParams {
+        center: Some(p),
+        radius: Some(1.0),
+        a: Some(p),
+        b: Some(p),
+        vertices: Some(vec![p]),
+        min: Some(p),
+        max: Some(p),
+        ..Default::default()
+    }];
+    sc.obstacle.c1 += 1.0;
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
 }
 

@@ -252,6 +252,16 @@ fn check_point_shapes(table: &toml::Table, c: &Checker) -> Result<()> {
             of_table(&mut points, &format!("threats[{g}]"), Some(v), &[]);
         }
     }
+    // The obstacles' points (issue 22): a polygon's vertices too.
+    if let Some(toml::Value::Array(a)) = table.get("obstacles") {
+        for (i, v) in a.iter().enumerate() {
+            let name = format!("obstacles[{i}]");
+            of_table(&mut points, &name, Some(v), &["center", "a", "b", "min", "max"]);
+            if let Some(toml::Value::Array(vs)) = v.get("vertices") {
+                points.extend(vs.iter().enumerate().map(|(j, w)| (format!("{name}.vertices[{j}]"), w)));
+            }
+        }
+    }
     for (key, p) in points {
         if let toml::Value::Array(xs) = p {
             if xs.len() != dim {

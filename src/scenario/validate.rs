@@ -37,7 +37,55 @@ impl Scenario {
         // The stability bounds (explicit damping, the skin spring) are warnings,
         // not refusals: see `crate::guard::stability_warnings`.
         self.check_threat_groups(&c)?;
+        self.check_obstacles(&c)?;
         self.check_across(&c)
+    }
+
+    /// Each `[[obstacles]]` table: its declared ranges, exactly its shape's
+    /// keys, a shape of the scenario's dimension, and no degenerate shape (a
+    /// wall of two distinct ends, a strictly convex polygon, a box with
+    /// `min < max`). A message names `obstacles[i].key`.
+    fn check_obstacles(&self, c: &Checker<'_>) -> Result<()> {
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let key = |k: &str| format!("obstacles[{i}].{k}");
+            o.check(&format!("obstacles[{i}]")).map_err(|v| c.violation(v))?;
+            let (name, want) = (o.shape.name(), o.shape.keys());
+            if !o.shape.in_space() && self.dim == 3 {
+                return Err(c.invalid(
+                    &key("shape"),
+                    &format!("{name:?}"),
+                    "\"disc\" (a ball) or \"box\" where dim = 3 (segments and polygons are planar)",
+                ));
+            }
+            let written = o.written();
+            if let Some(k) = written.iter().find(|k| !want.contains(k)) {
+                let allowed = format!("absent: a {name} takes {} (besides `shape`)", want.join(" and "));
+                return Err(c.invalid(&key(k), "a value", &allowed));
+            }
+            if let Some(k) = want.iter().find(|k| !written.contains(k)) {
+                let allowed = format!("a value: a {name} takes {}", want.join(" and "));
+                return Err(c.invalid(&key(k), "absent", &allowed));
+            }
+            if let (Some(a), Some(b)) = (o.a, o.b) {
+                if a == b {
+                    return Err(c.invalid(&key("b"), &format!("{:?}", b.as_slice()), "a point other than `a`"));
+                }
+            }
+            if let (Some(lo), Some(hi)) = (o.min, o.max) {
+                if let Some(d) = (0..lo.dim()).find(|&d| !(lo[d] < hi[d])) {
+                    let allowed = format!("above `min` in every component (component {d}: {} <= {})", hi[d], lo[d]);
+                    return Err(c.invalid(&key("max"), &format!("{:?}", hi.as_slice()), &allowed));
+                }
+            }
+            if let Some(v) = &o.vertices {
+                if let Err(why) = convex(v) {
+                    let shown =
+                        input::clip_message(&format!("{:?}", v.iter().map(|p| p.as_slice()).collect::<Vec<_>>()));
+                    return Err(c.invalid(&key("vertices"), &shown, &format!("a strictly convex polygon ({why})")));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// `[threat]` or each `[[threats]]` table (`threats[g].key` in messages).
@@ -92,6 +140,35 @@ impl Scenario {
         }
         Ok(())
     }
+}
+
+/// Whether the polygon `v` (in order around it, either way) is strictly
+/// convex: at least 3 vertices, every turn the same way and none straight,
+/// and one turn around in all (no star). The reason when not.
+fn convex(v: &[Point]) -> std::result::Result<(), String> {
+    let n = v.len();
+    if n < 3 {
+        return Err(format!("at least 3 vertices; this one has {n}"));
+    }
+    let (mut sign, mut turning) = (0.0f64, 0.0f64);
+    for i in 0..n {
+        let (p, q, r) = (v[i], v[(i + 1) % n], v[(i + 2) % n]);
+        let (ex, ey) = (q[0] as f64 - p[0] as f64, q[1] as f64 - p[1] as f64);
+        let (fx, fy) = (r[0] as f64 - q[0] as f64, r[1] as f64 - q[1] as f64);
+        let cross = ex * fy - ey * fx;
+        if cross == 0.0 || (ex == 0.0 && ey == 0.0) {
+            return Err(format!("vertices {} to {} are in a line or repeated", i, (i + 2) % n));
+        }
+        if sign != 0.0 && cross.signum() != sign {
+            return Err(format!("it turns the other way at vertex {}", (i + 1) % n));
+        }
+        sign = cross.signum();
+        turning += cross.atan2(ex * fx + ey * fy);
+    }
+    if (turning.abs() - std::f64::consts::TAU).abs() > 1e-6 {
+        return Err(format!("it winds {:.0} times around (a star)", turning.abs() / std::f64::consts::TAU));
+    }
+    Ok(())
 }
 
 /// Produces range errors that name the file (or `--set`) and the key.
