@@ -22,6 +22,7 @@
 //! clockwise polygon around), so that a point is inside when it lies strictly
 //! left of every edge.
 
+pub mod beta;
 pub mod index;
 
 use crate::kernel::params::ObstacleLayout;

@@ -401,7 +401,7 @@ pub fn initial_agents_in<V: Vector + Element>(sc: &Scenario) -> Agents<V> {
     }
     let q_d: V = sc.defense.leader_position.to();
     let centres: Vec<V> = sc.threat_groups().iter().map(|t| swarm_centre(t, q_d)).collect();
-    let pos = (0..n)
+    let mut pos: Vec<V> = (0..n)
         .map(|i| {
             if i < n_def {
                 place_uniform(sc.seed, i as u32, q_d, sc.placement.defense_radius)
@@ -411,6 +411,14 @@ pub fn initial_agents_in<V: Vector + Element>(sc: &Scenario) -> Agents<V> {
             }
         })
         .collect();
+    // An agent placed inside an obstacle (issue 22) starts just outside it, as
+    // the clamp of every step would put it (crate::obstacle::beta::clamp_agent).
+    if !sc.obstacles.is_empty() {
+        let set = crate::obstacle::ObstacleSet::new(&sc.obstacles, V::DIM);
+        for p in &mut pos {
+            *p = crate::obstacle::beta::clamp_agent(&set, *p, V::ZERO, 0.0).0;
+        }
+    }
     // The rest at the table's initial values (at rest, no alerts, each its own id).
     Agents { pos, class, ..Agents::filled(n, n_def) }
 }

@@ -380,6 +380,15 @@ pub const STEP: &[Stage] = &[
         gpu: &[Run("contact", Agents)],
         traces: &[Out::Buf(Buf::Force, AllAgents)],
     }),
+    // Obstacles (issue 22): the beta-agents' force on both groups.
+    Stage::Pass(Pass {
+        name: "obstacle",
+        shader: "beta",
+        grid: false,
+        when: When::Obstacles,
+        gpu: &[Run("obstacle", Agents)],
+        traces: &[Out::Buf(Buf::Force, AllAgents)],
+    }),
     // Integration (MODEL.md 2.2).
     Stage::Pass(Pass {
         name: "integrate",
@@ -390,6 +399,15 @@ pub const STEP: &[Stage] = &[
             If(When::NoExternal, &[Run("integrate", Agents)]),
             If(When::External, &[Run("integrate_external", Agents)]),
         ],
+        traces: &[Out::Buf(Buf::Pos, AllAgents), Out::Buf(Buf::Vel, AllAgents)],
+    }),
+    // No agent ends the step inside an obstacle (issue 22).
+    Stage::Pass(Pass {
+        name: "obstacle_clamp",
+        shader: "beta",
+        grid: false,
+        when: When::Obstacles,
+        gpu: &[Run("obstacle_clamp", Agents)],
         traces: &[Out::Buf(Buf::Pos, AllAgents), Out::Buf(Buf::Vel, AllAgents)],
     }),
     Stage::Host(Host::AdvanceLeaders),

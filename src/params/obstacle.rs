@@ -111,6 +111,20 @@ impl ObstacleParams {
         all.iter().filter(|k| k.1).map(|k| k.0).collect()
     }
 
+    /// The obstacle scaled by `s` about `c` (every point moved to `c + s (p - c)`,
+    /// the radius times `s`): `--scale`'s constant-density picture.
+    pub fn scale_about(&mut self, c: &Point, s: f32) {
+        let singles = [&mut self.center, &mut self.a, &mut self.b, &mut self.min, &mut self.max];
+        for p in singles.into_iter().flatten().chain(self.vertices.iter_mut().flatten()) {
+            for i in 0..p.dim() {
+                p[i] = c[i] + (p[i] - c[i]) * s;
+            }
+        }
+        if let Some(r) = &mut self.radius {
+            *r *= s;
+        }
+    }
+
     /// Every point it holds.
     pub fn points(&self) -> impl Iterator<Item = &Point> {
         let singles = [&self.center, &self.a, &self.b, &self.min, &self.max];

@@ -202,6 +202,10 @@ impl Scenario {
                 }
             }
         }
+        // The obstacles (issue 22) scale with the picture: every point about q_d, every size, by s.
+        for o in &mut self.obstacles {
+            o.scale_about(&q, s);
+        }
         self.skin.r_target = self.skin.r_target.map(|r| r * s);
         self.skin.w_skin *= s;
         self.placement.defense_radius *= s;

@@ -84,6 +84,8 @@ pub enum When {
     NoExternal,
     /// The adaptive model with the clustered threat analysis (of any member).
     Clustered,
+    /// The member has obstacles (`[[obstacles]]`, issue 22; of any member).
+    Obstacles,
     /// The float parameter is non-zero (not `0.0` nor `-0.0`): a mechanism
     /// that is off at its parameter's default 0 is not run at all.
     NonZero(Param),
@@ -104,6 +106,8 @@ pub struct Conditions {
     pub external: bool,
     /// Some member's threat analysis is clustered.
     pub clustered: bool,
+    /// Some member has obstacles.
+    pub obstacles: bool,
     /// The step being simulated (the counter of the run's draws, `rng::draw_u32`;
     /// the GPU's `S.step`).
     pub step: u32,
@@ -121,6 +125,7 @@ impl Default for Conditions {
             renumber: false,
             external: false,
             clustered: false,
+            obstacles: false,
             step: 0,
             params: [0; WORDS],
         }
@@ -144,6 +149,7 @@ impl Conditions {
             c.skin |= sc.skin.enabled;
             c.renumber |= every > 0 && step_index % every == 0;
             c.clustered |= sc.response.analysis == Analysis::Clustered;
+            c.obstacles |= !sc.obstacles.is_empty();
             let words: &[u32] = bytemuck::cast_slice(bytemuck::bytes_of(p));
             for (o, w) in c.params.iter_mut().zip(words) {
                 *o |= w;
@@ -176,6 +182,7 @@ impl When {
             When::External => c.external,
             When::NoExternal => !c.external,
             When::Clustered => c.adaptive && c.clustered,
+            When::Obstacles => c.obstacles,
             When::NonZero(p) => c.non_zero(p),
         }
     }
