@@ -25,7 +25,9 @@ fn scenario(name: &str, sets: &[&str]) -> Scenario {
 /// Members of the adaptive model: the barrier scenario (threat detection at
 /// ~step 120, so 160 steps cover detection, propagation, the barrier and its
 /// reactions), other seeds, shifted d_k and F_scale, a scaled member of
-/// another size and one renumbered by cell every 7 steps.
+/// another size and one renumbered by cell every 7 steps; two members with
+/// obstacles (issue 22) that differ in a gain and an obstacle's size, after
+/// members without (their obstacle ranges and indexes lie at offsets).
 pub fn adaptive_members() -> Vec<Scenario> {
     vec![
         scenario("barrier.toml", &["steps=160"]),
@@ -33,6 +35,8 @@ pub fn adaptive_members() -> Vec<Scenario> {
         scenario("layering.toml", &["steps=160", "seed=3", "skin.f_scale=10.8"]),
         scenario("scaling.toml", &["steps=160", "scale.agents=1500", "grid.reorder_every=7", "seed=4"]),
         scenario("threat_turn.toml", &["steps=160", "seed=5"]),
+        scenario("obstacles.toml", &["steps=160"]),
+        scenario("obstacles.toml", &["steps=160", "seed=6", "obstacle.c1=10.0", "obstacles[3].radius=15.0"]),
     ]
 }
 

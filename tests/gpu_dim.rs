@@ -21,6 +21,7 @@ mod common;
 const DIMENSION_FREE: &[&str] = &[
     "alpha",
     "barrier",
+    "beta",
     "build_grid",
     "contact",
     "detect",

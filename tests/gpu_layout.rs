@@ -51,7 +51,8 @@ fn declared() -> Vec<Declared> {
         GpuMetricView,
         GpuView,
         GpuCircle,
-        GpuSortPass
+        GpuSortPass,
+        skinswarm::obstacle::GpuObstacle
     )
 }
 
@@ -100,7 +101,7 @@ macro_rules! fields {
 fn declared_structs_match() {
     let m = module();
     let all = declared();
-    assert_eq!(all.len(), 12);
+    assert_eq!(all.len(), 13);
     for Declared { name, size, fields, .. } in &all {
         assert!(!fields.is_empty(), "{name}: no fields");
         check(&m, name, *size, fields);
@@ -114,6 +115,7 @@ fn declared_structs_match() {
     // 16-byte strides of the arrays (the uniform address space's rule), vec2 at 8.
     assert_eq!(size_of::<GpuLaw>(), 32);
     assert_eq!(size_of::<GpuThreat>(), 64, "56 bytes of fields, rounded up to 16");
+    assert_eq!(size_of::<skinswarm::obstacle::GpuObstacle>(), 48, "the obstacle format of issue 22");
     assert_eq!(size_of::<GpuParams>() % 16, 0);
     assert_eq!(size_of::<GpuStep>(), 208, "4 vec2, 4 scalars, 8 vec4 rows, a vec4<u32>, n_fronts padded to 16");
     assert_eq!(offset_of!(GpuStep, threat_leader), 48);
@@ -172,7 +174,11 @@ fn kernel_parameters_reach_their_fields() {
     for key in ["defense.v_max", "skin.enabled", "response.k_contact", "response.cluster_gap"] {
         assert!(kernel.iter().any(|(k, _)| *k == key), "{key} is not declared => kernel");
     }
-    let mut table = toml::Table::try_from(skinswarm::Scenario::default()).unwrap();
+    // A table left out of written scenarios at its defaults is written off them
+    // (its keys are overwritten below).
+    let mut sc = skinswarm::Scenario::default();
+    sc.obstacle.c1 += 1.0;
+    let mut table = toml::Table::try_from(sc).unwrap();
     let mut want = Vec::new();
     for (i, (key, field)) in kernel.iter().enumerate() {
         let (t, name) = key.split_once('.').unwrap();

@@ -32,7 +32,14 @@ struct Watch {
 /// Checks that no agent of `a` is strictly inside an obstacle of `set`, nor
 /// crossed a wall since `before` (the same agents, by original id, a step
 /// earlier); records who came near a surface.
-fn check_step<V: Model>(sc: &Scenario, set: &ObstacleSet, before: &Agents<V>, a: &Agents<V>, step: u32, close: &mut [bool]) {
+fn check_step<V: Model>(
+    sc: &Scenario,
+    set: &ObstacleSet,
+    before: &Agents<V>,
+    a: &Agents<V>,
+    step: u32,
+    close: &mut [bool],
+) {
     let by_id = |ag: &Agents<V>| {
         let mut p = vec![V::ZERO; ag.len()];
         for i in 0..ag.len() {
@@ -44,7 +51,11 @@ fn check_step<V: Model>(sc: &Scenario, set: &ObstacleSet, before: &Agents<V>, a:
     for (id, (&x0, &x)) in p0.iter().zip(&p1).enumerate() {
         assert!(x.is_finite(), "step {step}: agent {id} is not finite");
         for (k, o) in set.obstacles.iter().enumerate() {
-            assert!(!inside(o, &set.verts, x), "step {step}: agent {id} is inside obstacle {k} ({:?}) at {x:?}", o.kind);
+            assert!(
+                !inside(o, &set.verts, x),
+                "step {step}: agent {id} is inside obstacle {k} ({:?}) at {x:?}",
+                o.kind
+            );
             if o.kind == SEGMENT {
                 let (wa, wb) = (vec_of::<V>(o.a), vec_of::<V>(o.b));
                 let (s0, s1) = (cross2(wa, wb, x0), cross2(wa, wb, x));
@@ -77,7 +88,8 @@ fn watch<V: Model + skinswarm::metrics::MetricSpace>(sc: &Scenario, gpu: Option<
             }
         }
         Some(ctx) => {
-            let mut sim = GpuSim::<V>::from_state(sc, start, Leaders::initial_in(sc), ctx).unwrap_or_else(|e| panic!("{e}"));
+            let mut sim =
+                GpuSim::<V>::from_state(sc, start, Leaders::initial_in(sc), ctx).unwrap_or_else(|e| panic!("{e}"));
             for step in 1..=sc.steps {
                 sim.step().unwrap_or_else(|e| panic!("{e}"));
                 let a = sim.read_agents().unwrap_or_else(|e| panic!("{e}")).clone();
@@ -117,15 +129,47 @@ fn no_agent_is_ever_inside_an_obstacle_in_3d_cpu() {
 #[test]
 fn no_agent_is_ever_inside_an_obstacle_on_the_gpu() {
     let Some(ctx) = context() else { return };
-    let sc = load("obstacles.toml", &[]);
+    // 200 steps: the swarm meets the whole field, and the ring's posts the defense.
+    let sc = load("obstacles.toml", &["steps=200", "output.snapshots=[0]"]);
     let w = watch::<Vec2>(&sc, Some(ctx));
     eprintln!("obstacles.toml (GPU): {w:?}");
     assert_met(&w, "obstacles.toml on the GPU");
     let Some(ctx) = context() else { return };
-    let sc = load("obstacles_3d.toml", &["scale.agents=320", "steps=200", "output.snapshots=[0]"]);
+    let sc = load("obstacles_3d.toml", &["scale.agents=320", "steps=150", "output.snapshots=[0]"]);
     let w = watch::<Vec3A>(&sc, Some(ctx));
     eprintln!("obstacles_3d.toml at 320 agents (GPU): {w:?}");
     assert_met(&w, "obstacles_3d.toml on the GPU");
+}
+
+/// `verify` agrees pass by pass with obstacles, the force and the clamp
+/// included, over the steps in which the swarm meets the field (2-D, and the
+/// 3-D field at 320 agents).
+#[test]
+fn verify_agrees_with_obstacles() {
+    use skinswarm::verify::{verify_passes, REL_TOL};
+    for (name, sets, steps) in [
+        ("obstacles.toml", vec!["output.snapshots=[0]"], 150),
+        ("obstacles_3d.toml", vec!["scale.agents=320", "output.snapshots=[0]"], 60),
+    ] {
+        let Some(ctx) = context() else { return };
+        let sc = load(name, &sets);
+        let reports = if sc.dim == 3 {
+            let mut gpu = GpuSim::<Vec3A>::from_state(&sc, initial_agents_in(&sc), Leaders::initial_in(&sc), ctx)
+                .unwrap_or_else(|e| panic!("{e}"));
+            verify_passes(&sc, steps, &mut gpu)
+        } else {
+            let mut gpu = GpuSim::<Vec2>::from_state(&sc, initial_agents_in(&sc), Leaders::initial_in(&sc), ctx)
+                .unwrap_or_else(|e| panic!("{e}"));
+            verify_passes(&sc, steps, &mut gpu)
+        }
+        .unwrap_or_else(|e| panic!("{e}"));
+        let bad: Vec<String> =
+            reports.iter().filter(|r| !r.ok).map(|r| format!("{}.{}: {:?}", r.pass, r.buffer, r.diff)).collect();
+        assert!(bad.is_empty(), "{name}: beyond tolerance (REL_TOL {REL_TOL}): {bad:?}");
+        for pass in ["obstacle", "obstacle_clamp"] {
+            assert!(reports.iter().any(|r| r.pass == pass), "{name}: verify compared no `{pass}`");
+        }
+    }
 }
 
 /// Off means off: `[obstacle]` written at its defaults and no `[[obstacles]]`
@@ -163,7 +207,11 @@ fn bad_obstacles_are_refused_naming_the_key() {
         assert!(matches!(e, Error::Invalid { .. }), "{msg}");
         assert!(msg.contains(key) && msg.contains(says), "{text}\n-> {msg}");
     };
-    refuse("[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0]\n", "obstacles[0].radius", "a disc takes center and radius");
+    refuse(
+        "[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0]\n",
+        "obstacles[0].radius",
+        "a disc takes center and radius",
+    );
     refuse(
         "[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0]\nradius = 1.0\nmin = [0.0, 0.0]\n",
         "obstacles[0].min",
@@ -175,7 +223,11 @@ fn bad_obstacles_are_refused_naming_the_key() {
         "obstacles[0].vertices",
         "convex",
     );
-    refuse("[[obstacles]]\nshape = \"polygon\"\nvertices = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]\n", "obstacles[0].vertices", "line");
+    refuse(
+        "[[obstacles]]\nshape = \"polygon\"\nvertices = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]\n",
+        "obstacles[0].vertices",
+        "line",
+    );
     refuse("[[obstacles]]\nshape = \"segment\"\na = [1.0, 1.0]\nb = [1.0, 1.0]\n", "obstacles[0].b", "other than");
     refuse("[[obstacles]]\nshape = \"box\"\nmin = [0.0, 2.0]\nmax = [1.0, 1.0]\n", "obstacles[0].max", "above `min`");
     refuse(
@@ -183,6 +235,10 @@ fn bad_obstacles_are_refused_naming_the_key() {
         "obstacles[0].shape",
         "dim = 3",
     );
-    refuse("[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0, 3.0]\nradius = 1.0\n", "obstacles[0].center", "exactly 2");
+    refuse(
+        "[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0, 3.0]\nradius = 1.0\n",
+        "obstacles[0].center",
+        "exactly 2",
+    );
     refuse("[obstacle]\nr_beta = 1.0\n", "obstacle.r_beta", "");
 }

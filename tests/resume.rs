@@ -36,8 +36,14 @@ fn resumed_cpu_runs_are_byte_identical_to_straight_runs() {
         format!("--snapshots={}", s.join(","))
     };
     let snaps = &list(u32::MAX);
-    for (sc, stop) in [("barrier.toml", 117), ("layering.toml", 40), ("threat_turn.toml", 201), ("traditional.toml", 1)]
-    {
+    // obstacles.toml (issue 22): its obstacles come from the checkpoint's embedded scenario.
+    for (sc, stop) in [
+        ("barrier.toml", 117),
+        ("layering.toml", 40),
+        ("threat_turn.toml", 201),
+        ("traditional.toml", 1),
+        ("obstacles.toml", 131),
+    ] {
         let straight = tmp.path().join(format!("{sc}-straight"));
         let o = cli(&["--backend", "cpu", snaps], &straight, sc);
         assert!(o.status.success(), "{}", stderr(&o));
