@@ -45,6 +45,7 @@ pub mod run;
 pub mod rundir;
 pub mod scenario;
 pub mod shipped;
+pub mod sight;
 pub mod space;
 pub mod state;
 pub mod step;

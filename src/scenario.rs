@@ -89,6 +89,8 @@ param_table! {
         grid: GridParams = GridParams::default(), table, "Neighbour grid";
         output: OutputParams = OutputParams::default(), table, "Output options";
         render: RenderParams = RenderParams::default(), table, "Frame rendering options";
+        #[serde(skip_serializing_if = "SensingParams::is_default")]
+        sensing: SensingParams = SensingParams::default(), table, "Sensing: line of sight";
         scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
     }
 }

@@ -9,7 +9,7 @@
 use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::decl::KernelValue;
-use crate::params::{defense_kernel, response_kernel, skin_kernel};
+use crate::params::{defense_kernel, response_kernel, sensing_kernel, skin_kernel};
 use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
     ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
@@ -202,7 +202,7 @@ macro_rules! gpu_params {
 
 // The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
 // appended to the declaration below table by table.
-defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu_params! {
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; sensing_kernel! { sensing; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
     /// what every kernel of either backend reads of the scenario. The fields
     /// below are the translated values; the parameters the kernels read as
@@ -292,7 +292,7 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu
         /// made during the run (`draw_u32` of `shaders/common.wgsl`).
         seed_hash: u32,
     }
-} } } }
+} } } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
