@@ -1,7 +1,9 @@
 // detect.wgsl: threat detection, twin of src/cpu/detect.rs. sensed[i] is the
 // alert bit including this step's detection for a defense agent, and 1 for a
 // threat perceived by at least one defense agent. The search stops at the
-// first agent found.
+// first agent found. With P.line_of_sight an obstacle between the two agents
+// hides the threat (occluded, sight.wgsl; the same test in both branches).
+// compose: obstacle sight
 
 var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
@@ -23,7 +25,7 @@ fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             var it = neighbours(p, rho, 1u);
             while (next_neighbour(&it)) {
                 let e = entries[it.cur];
-                if (length(e.pos - p) < rho) {
+                if (length(e.pos - p) < rho && (P.line_of_sight == 0u || !occluded(p, e.pos))) {
                     found = 1u;
                     break;
                 }
@@ -35,7 +37,7 @@ fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             var it = neighbours(p, P.rho_threat_max, 0u);
             while (next_neighbour(&it)) {
                 let e = entries[it.cur];
-                if (length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
+                if (length(p - e.pos) < P.rho_threat[agent_class[e.id]] && (P.line_of_sight == 0u || !occluded(e.pos, p))) {
                     found = 1u;
                     break;
                 }

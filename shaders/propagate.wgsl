@@ -14,6 +14,10 @@
 // hold other cells (hashing): its count can only say "maybe", never skip a
 // sensed partner, so the result is the full visit's, bit for bit.
 //
+// With P.line_of_sight an obstacle between two defense agents cuts their link
+// (occluded, sight.wgsl).
+// compose: obstacle sight
+//
 // `flagged` holds table_all() fine-bucket counts (the grid's buckets, group 0
 // half used), then the coarse-bucket counts (indexed as `coarse`).
 
@@ -95,7 +99,7 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
                 let j = e.id;
                 if (all(e.cell == c) && e.group == 0u && j != i && sensed[j] != 0u) {
                     let link = max(rc_i, P.r[agent_class[j]]);
-                    if (length(e.pos - p) < link) {
+                    if (length(e.pos - p) < link && (P.line_of_sight == 0u || !occluded(e.pos, p))) {
                         alert[i] = 1u;
                         return;
                     }

@@ -1,5 +1,5 @@
 // sight.wgsl: line of sight, twin of src/sight.rs (composed after obstacle.wgsl
-// into the passes that test it: detect, propagate). occluded(a, b): does the
+// into the passes that test it, `// compose: obstacle sight`: detect, propagate). occluded(a, b): does the
 // segment a-b meet an obstacle of the member? Decided exactly on a lattice
 // (src/sight.rs's docs): the points of the query relative to a, scaled by the
 // power of two that holds them below 2^13 and floored, then integer arithmetic
@@ -13,15 +13,6 @@ const SIGHT_ERODE: i32 = 2;
 fn sight_scale(m: f32) -> f32 {
     let e = max((bitcast<u32>(m) >> 23u) & 0xffu, 12u);
     return bitcast<f32>((127u + 126u + 13u - e) << 23u);
-}
-
-// The first DIM components of a stored point.
-fn sight_point(v: vec4<f32>) -> vecN {
-    var p = vecN(0.0);
-    for (var k = 0u; k < DIM; k++) {
-        p[k] = v[k];
-    }
-    return p;
 }
 
 fn sight_span(x: vecN, a: vecN, m: f32) -> f32 {
@@ -161,11 +152,11 @@ fn sight_polygon(d: ivecN, a: vecN, s: f32, first: u32, n: u32) -> bool {
     if (n < 3u) {
         return false;
     }
-    let v0 = sight_lattice(sight_point(obstacle_vertices[first]), a, s);
+    let v0 = sight_lattice(vec_of(obstacle_verts[first]), a, s);
     var area = 0;
     for (var k = 1u; k + 1u < n; k++) {
-        let vk = sight_lattice(sight_point(obstacle_vertices[first + k]), a, s);
-        let vl = sight_lattice(sight_point(obstacle_vertices[first + k + 1u]), a, s);
+        let vk = sight_lattice(vec_of(obstacle_verts[first + k]), a, s);
+        let vl = sight_lattice(vec_of(obstacle_verts[first + k + 1u]), a, s);
         area += sight_orient(v0, vk, vl);
     }
     let o = sight_sign(area);
@@ -174,8 +165,8 @@ fn sight_polygon(d: ivecN, a: vecN, s: f32, first: u32, n: u32) -> bool {
     }
     var c = SightClip(vec2(0, 1), vec2(1, 1), false);
     for (var k = 0u; k < n; k++) {
-        let p = sight_lattice(sight_point(obstacle_vertices[first + k]), a, s);
-        let q = sight_lattice(sight_point(obstacle_vertices[first + (k + 1u) % n]), a, s);
+        let p = sight_lattice(vec_of(obstacle_verts[first + k]), a, s);
+        let q = sight_lattice(vec_of(obstacle_verts[first + (k + 1u) % n]), a, s);
         let e = q - p;
         let nx = e.y * o;
         let ny = -e.x * o;
@@ -187,8 +178,8 @@ fn sight_polygon(d: ivecN, a: vecN, s: f32, first: u32, n: u32) -> bool {
 
 // Whether the segment a-b is blocked by obstacle o (occluded_by in src/sight.rs).
 fn occluded_by(o: Obstacle, a: vecN, b: vecN) -> bool {
-    let oa = sight_point(o.a);
-    let ob = sight_point(o.b);
+    let oa = vec_of(o.a);
+    let ob = vec_of(o.b);
     var m = sight_span(b, a, 0.0);
     switch o.kind {
         case 0u: {
@@ -199,7 +190,7 @@ fn occluded_by(o: Obstacle, a: vecN, b: vecN) -> bool {
         }
         case 2u: {
             for (var k = 0u; k < o.count; k++) {
-                m = sight_span(sight_point(obstacle_vertices[o.first + k]), a, m);
+                m = sight_span(vec_of(obstacle_verts[o.first + k]), a, m);
             }
         }
         default: {
@@ -224,11 +215,27 @@ fn occluded_by(o: Obstacle, a: vecN, b: vecN) -> bool {
     }
 }
 
-// Whether an obstacle of the member blocks the segment a-b.
-fn occluded(a: vecN, b: vecN) -> bool {
-    let end = P.obstacle_first + P.obstacle_count;
-    for (var k = P.obstacle_first; k < end; k++) {
-        if (occluded_by(obstacles[k], a, b)) {
+// Whether a comes first of a segment's two ends (first_end in src/sight.rs).
+fn sight_first(a: vecN, b: vecN) -> bool {
+    for (var k = 0u; k < DIM; k++) {
+        if (a[k] != b[k]) {
+            return a[k] < b[k];
+        }
+    }
+    return true;
+}
+
+// Whether an obstacle of the member blocks the segment a-b (either order): those the index
+// finds near a within 1.25 times the segment's largest component (occluded in
+// src/sight.rs).
+fn occluded(a0: vecN, b0: vecN) -> bool {
+    let first = sight_first(a0, b0);
+    let a = select(b0, a0, first);
+    let b = select(a0, b0, first);
+    let r = sight_span(b, a, 0.0) * 1.25;
+    var it = obstacles_near(a, r);
+    while (next_obstacle(&it)) {
+        if (occluded_by(obstacles[it.k], a, b)) {
             return true;
         }
     }

@@ -12,10 +12,12 @@
 use serde::{Deserialize, Serialize};
 
 pub mod decl;
+pub mod obstacle;
 mod point;
 pub mod render;
 pub mod sensing;
 use decl::param_table;
+pub use obstacle::{BetaParams, ObstacleParams, Shape};
 pub use point::Point;
 pub use render::RenderParams;
 pub(crate) use sensing::sensing_kernel;

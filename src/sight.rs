@@ -40,14 +40,48 @@ pub const LATTICE_BITS: u32 = 13;
 /// Lattice steps by which an obstacle is eroded for the sight test.
 pub const ERODE: i32 = 2;
 
-/// Obstacle kinds of the flattened format (`GpuObstacle::kind`).
-pub const KIND_BALL: u32 = 0;
-/// A wall from `a` to `b` (2-D).
-pub const KIND_SEGMENT: u32 = 1;
-/// A convex polygon, `count` vertices from `first` (2-D).
-pub const KIND_POLYGON: u32 = 2;
-/// An axis-aligned box from `a` (min) to `b` (max).
-pub const KIND_BOX: u32 = 3;
+use crate::obstacle::{ObstacleSet, BALL, BOX, SEGMENT};
+use crate::space::Vector;
+
+/// Whether an obstacle of `set` blocks the segment between `a` and `b`
+/// (symmetric: the lattice's origin is the end first in the order of
+/// [`first_end`]): the obstacles the index finds near that end within 1.25
+/// times the segment's largest
+/// component (the segment's bounding box with a margin, so that an obstacle
+/// the index's rounding could add or leave out lies clear of the segment and
+/// cannot change the answer), each tested by [`occluded_by`]. The WGSL twin is
+/// `occluded` of shaders/sight.wgsl.
+pub fn occluded<V: Vector>(set: &ObstacleSet, a: V, b: V) -> bool {
+    let (a, b) = if first_end(a, b) { (a, b) } else { (b, a) };
+    let (mut a3, mut b3, mut r) = ([0.0; 3], [0.0; 3], 0.0f32);
+    for k in 0..V::DIM {
+        (a3[k], b3[k]) = (a.component(k), b.component(k));
+        r = r.max((b3[k] - a3[k]).abs());
+    }
+    let mut hit = false;
+    set.near(a, r * 1.25, |k| {
+        if !hit {
+            let o = set.get(k);
+            let verts = &set.verts[o.first as usize..(o.first + o.count) as usize];
+            hit = occluded_by(o.kind, &o.a, &o.b, verts, &a3, &b3, V::DIM);
+        }
+    });
+    hit
+}
+
+/// Whether `a` comes first of the two ends of a segment: the lower first
+/// component, ties broken by the next (the same order as `sight_first` in
+/// WGSL), so that a link's test is the same from both ends whatever the
+/// agents' indices.
+pub fn first_end<V: Vector>(a: V, b: V) -> bool {
+    for k in 0..V::DIM {
+        let (x, y) = (a.component(k), b.component(k));
+        if x != y {
+            return x < y;
+        }
+    }
+    true
+}
 
 /// The power of two `s` with `m s < 2^13` for a magnitude `m >= 0`: from the
 /// biased exponent `e` of `m`, `m < 2^(e - 126)`, so `s = 2^(139 - e)`
@@ -142,8 +176,8 @@ pub fn query_scale(
     let b4 = [b[0], b[1], b[2], 0.0];
     let m = span(&b4, a, dim, 0.0);
     let m = match kind {
-        KIND_BALL => span(oa, a, dim, m).max(oa[3]),
-        KIND_SEGMENT | KIND_BOX => span(ob, a, dim, span(oa, a, dim, m)),
+        BALL => span(oa, a, dim, m).max(oa[3]),
+        SEGMENT | BOX => span(ob, a, dim, span(oa, a, dim, m)),
         _ => verts.iter().fold(m, |m, v| span(v, a, dim, m)),
     };
     lattice_scale(m)
@@ -163,15 +197,15 @@ pub fn occluded_by(
     b: &[f32; 3],
     dim: usize,
 ) -> bool {
-    if kind > KIND_BOX {
+    if kind > BOX {
         return false;
     }
     let s = query_scale(kind, oa, ob, verts, a, b, dim);
     let d = lattice(&[b[0], b[1], b[2], 0.0], a, s, dim);
     match kind {
-        KIND_BALL => ball(d, lattice(oa, a, s, dim), (oa[3] * s).floor() as i32 - ERODE),
-        KIND_SEGMENT => wall(d, lattice(oa, a, s, dim), lattice(ob, a, s, dim)),
-        KIND_BOX => boxed(d, lattice(oa, a, s, dim), lattice(ob, a, s, dim), dim),
+        BALL => ball(d, lattice(oa, a, s, dim), (oa[3] * s).floor() as i32 - ERODE),
+        SEGMENT => wall(d, lattice(oa, a, s, dim), lattice(ob, a, s, dim)),
+        BOX => boxed(d, lattice(oa, a, s, dim), lattice(ob, a, s, dim), dim),
         _ => polygon(d, verts.len(), |k| lattice(&verts[k], a, s, dim)),
     }
 }

@@ -130,7 +130,7 @@ fn planar_states_give_the_2d_results_bit_for_bit() {
             let what = format!("seed {seed} agent {i}");
             same(contact(i, &v3), contact(i, &v2), &format!("contact, {what}"));
             touched += (contact(i, &v2) != Vec2::ZERO) as usize;
-            assert_eq!(detect(i, &v3, &alert), detect(i, &v2, &alert), "detect, {what}");
+            assert_eq!(detect(i, &v3, &alert, None), detect(i, &v2, &alert, None), "detect, {what}");
             let (law, rg) = os_law(i, &v2);
             same(os_pairs(i, &v3, law, rg), os_pairs(i, &v2, law, rg), &format!("os_pairs, {what}"));
             same(olfati_saber(i, &v3), olfati_saber(i, &v2), &format!("olfati_saber, {what}"));
@@ -142,7 +142,7 @@ fn planar_states_give_the_2d_results_bit_for_bit() {
                 same(alpha_pairs(i, &v3), alpha_pairs(i, &v2), &format!("alpha_pairs, {what}"));
                 same(alpha(i, &v3), alpha(i, &v2), &format!("alpha, {what}"));
                 same(skin(i, &v3), skin(i, &v2), &format!("skin, {what}"));
-                assert_eq!(propagate(i, &v3, &alert), propagate(i, &v2, &alert), "propagate, {what}");
+                assert_eq!(propagate(i, &v3, &alert, None), propagate(i, &v2, &alert, None), "propagate, {what}");
                 match (barrier_push(i, &v3, &front3), barrier_push(i, &v2, &front)) {
                     (Some((t3, p3)), Some((t2, p2))) => {
                         assert_eq!(t3, t2, "barrier target, {what}");

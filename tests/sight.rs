@@ -7,7 +7,8 @@
 
 mod common;
 
-use skinswarm::sight::{occluded_by, query_scale, ERODE, KIND_BALL, KIND_BOX, KIND_POLYGON, KIND_SEGMENT};
+use skinswarm::obstacle::{BALL as KIND_BALL, BOX as KIND_BOX, POLYGON as KIND_POLYGON, SEGMENT as KIND_SEGMENT};
+use skinswarm::sight::{occluded_by, query_scale, ERODE};
 
 /// One query: an obstacle (kind, a, b, vertices) and a segment, in `dim` dimensions.
 #[derive(Clone, Debug)]
@@ -346,19 +347,14 @@ fn outside_the_band_the_lattice_gives_the_geometric_answer() {
     assert!(blocked > cases.len() / 5 && blocked < cases.len() * 4 / 5, "{blocked} of {} blocked", cases.len());
 }
 
-/// The probe: the WGSL twin `occluded_by` over the cases (sight.wgsl composed
-/// after the dimension's header, the obstacle struct and buffers).
+/// The probe: the WGSL twin `occluded_by` over the cases, composed as a pass
+/// is (`compose_in`, asking for the obstacle and sight modules).
 const PROBE: &str = r#"
-struct Params { obstacle_first: u32, obstacle_count: u32 }
-var<private> P: Params;
+// compose: obstacle sight
 struct Query { a: vec4<f32>, b: vec4<f32>, obstacle: vec4<u32> }
-@group(0) @binding(0) var<storage, read> obstacles: array<Obstacle>;
-@group(0) @binding(1) var<storage, read> obstacle_vertices: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> queries: array<Query>;
-@group(0) @binding(3) var<storage, read_write> answers: array<u32>;
-"#;
+var<storage, read> queries: array<Query>;
+var<storage, read_write> answers: array<u32>;
 
-const PROBE_ENTRY: &str = r#"
 @compute @workgroup_size(64)
 fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
@@ -366,7 +362,7 @@ fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let q = queries[i];
-    answers[i] = select(0u, 1u, occluded_by(obstacles[q.obstacle.x], sight_point(q.a), sight_point(q.b)));
+    answers[i] = select(0u, 1u, occluded_by(obstacles[q.obstacle.x], vec_of(q.a), vec_of(q.b)));
 }
 "#;
 
@@ -389,16 +385,21 @@ fn gpu_answers(ctx: &skinswarm::gpu::GpuContext, cases: &[&Case], dim: skinswarm
         q[8] = k as u32;
         queries.push(q);
     }
-    let src = format!(
-        "{}{}{PROBE}{}{PROBE_ENTRY}",
-        skinswarm::kernel::dim::dim_header(dim),
-        OBSTACLE_STRUCT,
-        include_str!("../shaders/sight.wgsl")
-    );
+    let src = skinswarm::gpu::shader::compose_in(dim, PROBE, false, skinswarm::gpu::shader::Members::One);
     let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&src)));
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
         .validate(&module)
         .expect("the probe validates");
+    // The composer numbers the bindings: find each buffer's by name.
+    let binding = |name: &str| {
+        module
+            .global_variables
+            .iter()
+            .find(|(_, g)| g.name.as_deref() == Some(name))
+            .and_then(|(_, g)| g.binding.clone())
+            .map(|b| b.binding)
+            .unwrap_or_else(|| panic!("{name} is bound"))
+    };
     let dev = &ctx.device;
     let shader = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("sight probe"),
@@ -433,10 +434,10 @@ fn gpu_answers(ctx: &skinswarm::gpu::GpuContext, cases: &[&Case], dim: skinswarm
         label: Some("sight probe"),
         layout: &pipeline.get_bind_group_layout(0),
         entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: ob.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: vb.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: qb.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: binding("obstacles"), resource: ob.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: binding("obstacle_verts"), resource: vb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: binding("queries"), resource: qb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: binding("answers"), resource: out.as_entire_binding() },
         ],
     });
     let mut enc = dev.create_command_encoder(&Default::default());
@@ -479,7 +480,3 @@ fn the_wgsl_twin_gives_the_same_answer_at_every_edge() {
         eprintln!("{want_dim}-D: {} cases, {blocked} blocked, CPU and adapter agree", of_dim.len());
     }
 }
-
-/// The WGSL obstacle struct of the flattened format (kind, first, count, pad, a, b).
-const OBSTACLE_STRUCT: &str =
-    "struct Obstacle { kind: u32, first: u32, count: u32, pad: u32, a: vec4<f32>, b: vec4<f32> }\n";

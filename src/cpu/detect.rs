@@ -9,22 +9,28 @@
 //! step's detection (`alert_in` of `propagate`); for a threat, 1 if perceived.
 
 use super::view::View;
+use crate::obstacle::ObstacleSet;
+use crate::sight::occluded;
 use crate::space::Vector;
 
-/// `sensed[i]` for agent `i` of either group (in any dimension).
+/// `sensed[i]` for agent `i` of either group (in any dimension); `sight`: the
+/// member's obstacles where `sensing.line_of_sight` is on (an obstacle between
+/// the two agents then hides the threat, the same test in both branches).
 #[inline]
-pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32]) -> u32 {
+pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32], sight: Option<&ObstacleSet>) -> u32 {
+    let seen = |a: V, b: V| sight.is_none_or(|o| !occluded(o, a, b));
     let p = v.pos[i];
     if i < v.n_defense {
         let rho = v.p.rho_threat[v.class[i] as usize];
-        let found =
-            rho > 0.0 && v.grid.may_have(p, rho, 1) && v.grid.visit_until(p, rho, 1, |_, pj| (pj - p).length() < rho);
+        let found = rho > 0.0
+            && v.grid.may_have(p, rho, 1)
+            && v.grid.visit_until(p, rho, 1, |_, pj| (pj - p).length() < rho && seen(p, pj));
         found as u32 | alert[i]
     } else {
         let rho = &v.p.rho_threat;
         let r = v.p.rho_threat_max;
         let found = v.grid.may_have(p, r, 0)
-            && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize]);
+            && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize] && seen(pj, p));
         found as u32
     }
 }

@@ -100,6 +100,8 @@ pub struct CpuStep<'s, 'a, V: Model = Vec2> {
     pub a: &'s mut AgentSlices<'a, V>,
     /// The member's buffers.
     pub b: &'s mut MemberBuffers<V>,
+    /// The member's obstacles and their index (issue 22).
+    pub obstacles: &'s crate::obstacle::ObstacleSet,
     /// The external force by original id, if one is set.
     pub external: Option<&'s [V]>,
     /// What decides which passes run.
@@ -183,7 +185,8 @@ pub fn build_grid<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 pub fn detect<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let alert = &*s.a.alert;
-    par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert));
+    let sight = (s.p.line_of_sight != 0).then_some(s.obstacles);
+    par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert, sight));
     s.b.grid.index_flags(&s.b.sensed);
 }
 
@@ -191,7 +194,8 @@ pub fn detect<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 pub fn propagate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let sensed = &s.b.sensed;
-    par_map(&mut s.a.alert[..s.a.n_defense], |i| propagate::propagate(i, &view, sensed));
+    let sight = (s.p.line_of_sight != 0).then_some(s.obstacles);
+    par_map(&mut s.a.alert[..s.a.n_defense], |i| propagate::propagate(i, &view, sensed, sight));
 }
 
 /// `reduce_threats`: the counts and sums of the threat analysis.

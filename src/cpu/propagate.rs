@@ -5,12 +5,16 @@
 //! serves both ends). Alerts are sticky.
 
 use super::view::View;
+use crate::obstacle::ObstacleSet;
+use crate::sight::occluded;
 use crate::space::Vector;
 
 /// Defense agent `i`: its alert bit after one hop, from `alert_in` (which
-/// already includes this step's detections). In any dimension.
+/// already includes this step's detections). In any dimension. `sight`: the
+/// member's obstacles where `sensing.line_of_sight` is on (an obstacle between
+/// two defense agents then cuts their link).
 #[inline]
-pub fn propagate<V: Vector>(i: usize, v: &View<V>, alert_in: &[u32]) -> u32 {
+pub fn propagate<V: Vector>(i: usize, v: &View<V>, alert_in: &[u32], sight: Option<&ObstacleSet>) -> u32 {
     if alert_in[i] != 0 {
         return 1;
     }
@@ -23,6 +27,9 @@ pub fn propagate<V: Vector>(i: usize, v: &View<V>, alert_in: &[u32]) -> u32 {
     let rc_i = v.p.r[v.class[i] as usize];
     // The first alerted partner is enough.
     v.grid.visit_until(p, v.p.r_max, 0, |j, pj| {
-        j != i && alert_in[j] != 0 && (pj - p).length() < rc_i.max(v.p.r[v.class[j] as usize])
+        j != i
+            && alert_in[j] != 0
+            && (pj - p).length() < rc_i.max(v.p.r[v.class[j] as usize])
+            && sight.is_none_or(|o| !occluded(o, pj, p))
     }) as u32
 }
