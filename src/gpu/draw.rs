@@ -21,7 +21,14 @@ use crate::params::{MAX_THREAT_GROUPS, NUM_CLASSES};
 pub const MAX_PATH_POINTS: usize = 64;
 /// Most circles a frame draws: the rings, the waypoints, the defense leader
 /// and every threat group's leader.
-const MAX_CIRCLES: usize = NUM_CLASSES + MAX_PATH_POINTS + 1 + MAX_THREAT_GROUPS;
+const MAX_CIRCLES: usize = NUM_CLASSES + MAX_PATH_POINTS + 1 + MAX_THREAT_GROUPS + MAX_OBSTACLE_CIRCLES;
+/// Most obstacle circles a frame draws (`render::obstacles`).
+pub const MAX_OBSTACLE_CIRCLES: usize = 64;
+/// Most obstacle segments a frame draws (`render::obstacles`: spans, outlines,
+/// walls; past it the spans thin out to every second, third... row).
+pub const MAX_OBSTACLE_SEGMENTS: usize = 1024;
+/// Most segments a frame draws: the paths' and the obstacles' (spans, outlines, walls).
+const MAX_SEGMENTS: usize = MAX_PATH_POINTS + MAX_OBSTACLE_SEGMENTS;
 /// Texture format of frames (not sRGB: bytes are written as given, like the CPU renderer).
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
@@ -213,7 +220,7 @@ impl GpuRenderer {
         let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
         let view = ctx.uniform("view", bytemuck::bytes_of(&GpuView::default()));
         let circle_buf = frame_buffer(dev, "circles", MAX_CIRCLES * std::mem::size_of::<GpuCircle>());
-        let segment_buf = frame_buffer(dev, "segments", MAX_PATH_POINTS * std::mem::size_of::<GpuSegment>());
+        let segment_buf = frame_buffer(dev, "segments", MAX_SEGMENTS * std::mem::size_of::<GpuSegment>());
         let order_buf = frame_buffer(dev, "draw order", 4 * spec.n_agents);
         let mut entries = ENTRIES.to_vec();
         if spec.links {
@@ -355,7 +362,7 @@ impl GpuRenderer {
     ) -> Result<Vec<u8>> {
         let r = self;
         let (circles, segments) =
-            (&circles[..circles.len().min(MAX_CIRCLES)], &segments[..segments.len().min(MAX_PATH_POINTS)]);
+            (&circles[..circles.len().min(MAX_CIRCLES)], &segments[..segments.len().min(MAX_SEGMENTS)]);
         ctx.queue.write_buffer(&r.view, 0, bytemuck::bytes_of(view));
         ctx.queue.write_buffer(&r.circle_buf, 0, bytemuck::cast_slice(circles));
         if !segments.is_empty() {

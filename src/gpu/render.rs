@@ -82,7 +82,16 @@ impl GpuSim {
         let leaders = self.leaders();
         let rings = ring_circles(sc, cam, &leaders);
         let leader_marks = leader_circles(sc, cam, &leaders);
-        let circles: Vec<GpuCircle> = rings.iter().chain(&leader_marks).map(GpuCircle::from).collect();
+        // The obstacles' discs first of the circles (under the rings), their
+        // spans and lines as segments (render::obstacles; the CPU's order).
+        let obstacles = crate::render::obstacles::obstacle_marks(sc, cam, (0, 1));
+        let circles: Vec<GpuCircle> =
+            obstacles.circles.iter().chain(&rings).chain(&leader_marks).map(GpuCircle::from).collect();
+        let segments: Vec<GpuSegment> = obstacles
+            .segments
+            .iter()
+            .map(|s| GpuSegment { color: unorm(s.color), a: s.a.into(), b: s.b.into(), _pad: Default::default() })
+            .collect();
         let view = view_of(sc, cam, self.n_defense());
         let links = sc.render.links && sc.render.max_links > 0;
         if sc.render.links {
@@ -90,10 +99,10 @@ impl GpuSim {
         }
         let n_def = self.n_defense() as u32;
         let draws = Draws {
-            rings: rings.len() as u32,
+            rings: (obstacles.circles.len() + rings.len()) as u32,
             circles: circles.len() as u32,
             links: if links { n_def * view.max_links } else { 0 },
-            segments: 0,
+            segments: segments.len() as u32,
             agents: self.len() as u32,
             background: palette::BACKGROUND.map(|c| c as f64 / 255.0),
         };
@@ -102,7 +111,7 @@ impl GpuSim {
             .renderer
             .as_mut()
             .ok_or_else(|| crate::Error::Internal { message: "the renderer was not created".into() })?;
-        let rgba = r.draw(&self.ctx, &view, (&circles, &[], &[]), &draws, (width, height))?;
+        let rgba = r.draw(&self.ctx, &view, (&circles, &segments, &[]), &draws, (width, height))?;
         Ok(Frame { width, height, rgba })
     }
 }

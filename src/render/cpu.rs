@@ -34,6 +34,22 @@ pub fn fill_triangle(pm: &mut PixmapMut, t: [Vec2; 3], color: [u8; 4]) {
     }
 }
 
+/// Strokes a one-pixel line segment (pixel coordinates).
+pub fn stroke_segment(pm: &mut PixmapMut, s: &super::scene3::Segment) {
+    let mut pb = PathBuilder::new();
+    pb.move_to(s.a.x, s.a.y);
+    pb.line_to(s.b.x, s.b.y);
+    if let Some(path) = pb.finish() {
+        pm.stroke_path(
+            &path,
+            &paint(s.color),
+            &Stroke { width: 1.0, ..Stroke::default() },
+            Transform::identity(),
+            None,
+        );
+    }
+}
+
 /// Strokes a circle (pixel coordinates).
 pub fn stroke_circle(pm: &mut PixmapMut, c: &Circle) {
     if let Some(path) = PathBuilder::from_circle(c.center.x, c.center.y, c.radius) {
@@ -64,8 +80,11 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, cam: &Camer
     let (width, height) = (cam.width, cam.height);
     let mut frame = Frame { width, height, rgba: palette::BACKGROUND.repeat((width * height) as usize) };
     let mut pm = PixmapMut::from_bytes(&mut frame.rgba, width, height).expect("frame size");
-    for c in ring_circles(sc, cam, leaders) {
-        stroke_circle(&mut pm, &c);
+    // The obstacles' discs under the rings, their spans and lines after the
+    // links (the GPU's order: circles, links, segments, agents).
+    let obstacles = super::obstacles::obstacle_marks(sc, cam, (0, 1));
+    for c in obstacles.circles.iter().chain(&ring_circles(sc, cam, leaders)) {
+        stroke_circle(&mut pm, c);
     }
     if sc.render.links && agents.n_defense > 0 {
         let derived = crate::cpu::Derived::new(sc);
@@ -84,6 +103,9 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, cam: &Camer
                 }
             }
         }
+    }
+    for seg in &obstacles.segments {
+        stroke_segment(&mut pm, seg);
     }
     let s = sc.render.agent_size_px;
     for i in 0..agents.len() {

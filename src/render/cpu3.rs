@@ -7,10 +7,10 @@
 //! twin of the GPU's 3-D drawing (`shaders/render.wgsl` composed in 3-D).
 
 use glam::{Vec2, Vec3A};
-use tiny_skia::{Paint, PathBuilder, PixmapMut, Stroke, Transform};
+use tiny_skia::PixmapMut;
 
-use super::cpu::{fill_triangle, stroke_circle};
-use super::scene3::{depth_order, view_scene, Segment};
+use super::cpu::{fill_triangle, stroke_circle, stroke_segment};
+use super::scene3::{depth_order, view_scene};
 use super::view3::{depth_cue, layout3, Camera3, View3};
 use super::{agent_color, agent_triangle, barrier_outline, palette, text, Frame, BARRIER_OUTLINE_SCALE, THREAT_SIZE};
 use crate::scenario::Scenario;
@@ -20,18 +20,6 @@ use crate::state::{Agents, Leaders};
 pub fn shaded(color: [u8; 4], shade: f32) -> [u8; 4] {
     let s = |c: u8| (c as f32 * shade).round().clamp(0.0, 255.0) as u8;
     [s(color[0]), s(color[1]), s(color[2]), color[3]]
-}
-
-fn stroke_segment(pm: &mut PixmapMut, s: &Segment) {
-    let mut paint = Paint::default();
-    paint.set_color(tiny_skia::Color::from_rgba8(s.color[0], s.color[1], s.color[2], s.color[3]));
-    paint.anti_alias = false;
-    let mut pb = PathBuilder::new();
-    pb.move_to(s.a.x, s.a.y);
-    pb.line_to(s.b.x, s.b.y);
-    if let Some(path) = pb.finish() {
-        pm.stroke_path(&path, &paint, &Stroke { width: 1.0, ..Stroke::default() }, Transform::identity(), None);
-    }
 }
 
 /// Draws agent `i` of `agents` into `pm` as `view` sees it: its barrier

@@ -14,6 +14,7 @@ pub mod camera;
 pub mod cpu;
 pub mod cpu3;
 pub mod dim;
+pub mod obstacles;
 pub mod overlay;
 pub mod points;
 pub mod scene3;
@@ -66,6 +67,9 @@ pub mod palette {
     pub const LINK: [u8; 4] = [200, 200, 200, 255];
     /// Target rings.
     pub const RING: [u8; 4] = [225, 225, 225, 255];
+    /// Obstacles (issue 22): a warm grey, darker than the links and rings,
+    /// lighter than every agent colour.
+    pub const OBSTACLE: [u8; 4] = [176, 164, 146, 255];
     /// Target shells' outlines in a 3-D frame (darker than the rings: agents
     /// fill the disc inside each, so the outline must read over them).
     pub const SHELL: [u8; 4] = [170, 170, 170, 255];

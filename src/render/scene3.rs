@@ -63,7 +63,11 @@ pub fn path_color(g: usize) -> [u8; 4] {
 
 /// The view's scene of `sc` with `leaders`, the threat groups following `paths` (waypoints per group).
 pub fn view_scene(sc: &Scenario, view: &View3, leaders: &Leaders<Vec3A>, paths: &[Vec<Vec3A>]) -> ViewScene {
-    let mut under = Vec::new();
+    // The obstacles first: their discs under the shells, their spans and lines
+    // before the paths.
+    let (u, v, _, _) = view.kind.axes();
+    let obstacles = super::obstacles::obstacle_marks(sc, &view.cam, (u, v));
+    let mut under = obstacles.circles;
     if sc.render.rings && sc.model == DefenseModel::Adaptive {
         for k in (0..NUM_CLASSES).filter(|&k| sc.defense.counts[k] > 0) {
             under.push(Circle {
@@ -74,7 +78,7 @@ pub fn view_scene(sc: &Scenario, view: &View3, leaders: &Leaders<Vec3A>, paths: 
             });
         }
     }
-    let mut segments = Vec::new();
+    let mut segments = obstacles.segments;
     let mut points = 0;
     for (g, (t, path)) in sc.threat_groups().iter().zip(paths).enumerate() {
         if t.count == 0 {

@@ -148,6 +148,8 @@ pub(crate) fn reference_table() -> toml::Table {
         ..Default::default()
     }];
     sc.obstacle.c1 += 1.0;
+    // The [sensing] table, left out of written scenarios at its defaults.
+    sc.sensing.line_of_sight = true;
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
 }
 
