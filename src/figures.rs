@@ -1,7 +1,7 @@
 //! `skinswarm figures`: the paper's figures regenerated from the shipped
 //! scenarios: the snapshot panels of figures 2, 4, 5 and 9 at the paper's
 //! steps (MODEL.md section 7), the plots of figures 6-8, the robustness sweep
-//! of figure 3, the two-fronts panel of issue 13 (figure 10, src/figures/fronts.rs), and an index. Without a scenario directory the built-in
+//! of figure 3, the two-fronts panel of issue 13 (figure 10, src/figures/fronts.rs), the obstacle field with line of sight (figure 15, issue 22), and an index. Without a scenario directory the built-in
 //! copies of the shipped files are used ([`crate::shipped`]). The frames of
 //! one panel share one camera: a first run without outputs, up to the panel's
 //! last step, finds the box holding every agent of every panel (plus the
@@ -31,7 +31,7 @@ struct SnapshotFigure {
     caption: &'static str,
 }
 
-const SNAPSHOTS: [SnapshotFigure; 4] = [
+const SNAPSHOTS: [SnapshotFigure; 5] = [
     SnapshotFigure {
         number: 2,
         scenario: "layering",
@@ -55,6 +55,12 @@ const SNAPSHOTS: [SnapshotFigure; 4] = [
         scenario: "threat_turn",
         steps: &[100, 130, 160, 180, 210],
         caption: "The threat turns mid-attack and the barrier re-forms toward its new direction (simulation 5).",
+    },
+    SnapshotFigure {
+        number: 15,
+        scenario: "obstacles",
+        steps: &[60, 100, 150, 200],
+        caption: "Obstacles with line of sight (issue 22): the threat swarm flows around the field; the obstacles hide it from the defense and cut links until it clears them.",
     },
 ];
 

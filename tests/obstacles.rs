@@ -32,7 +32,14 @@ struct Watch {
 /// Checks that no agent of `a` is strictly inside an obstacle of `set`, nor
 /// crossed a wall since `before` (the same agents, by original id, a step
 /// earlier); records who came near a surface.
-fn check_step<V: Model>(sc: &Scenario, set: &ObstacleSet, before: &Agents<V>, a: &Agents<V>, step: u32, close: &mut [bool]) {
+fn check_step<V: Model>(
+    sc: &Scenario,
+    set: &ObstacleSet,
+    before: &Agents<V>,
+    a: &Agents<V>,
+    step: u32,
+    close: &mut [bool],
+) {
     let by_id = |ag: &Agents<V>| {
         let mut p = vec![V::ZERO; ag.len()];
         for i in 0..ag.len() {
@@ -44,7 +51,11 @@ fn check_step<V: Model>(sc: &Scenario, set: &ObstacleSet, before: &Agents<V>, a:
     for (id, (&x0, &x)) in p0.iter().zip(&p1).enumerate() {
         assert!(x.is_finite(), "step {step}: agent {id} is not finite");
         for (k, o) in set.obstacles.iter().enumerate() {
-            assert!(!inside(o, &set.verts, x), "step {step}: agent {id} is inside obstacle {k} ({:?}) at {x:?}", o.kind);
+            assert!(
+                !inside(o, &set.verts, x),
+                "step {step}: agent {id} is inside obstacle {k} ({:?}) at {x:?}",
+                o.kind
+            );
             if o.kind == SEGMENT {
                 let (wa, wb) = (vec_of::<V>(o.a), vec_of::<V>(o.b));
                 let (s0, s1) = (cross2(wa, wb, x0), cross2(wa, wb, x));
@@ -77,7 +88,8 @@ fn watch<V: Model + skinswarm::metrics::MetricSpace>(sc: &Scenario, gpu: Option<
             }
         }
         Some(ctx) => {
-            let mut sim = GpuSim::<V>::from_state(sc, start, Leaders::initial_in(sc), ctx).unwrap_or_else(|e| panic!("{e}"));
+            let mut sim =
+                GpuSim::<V>::from_state(sc, start, Leaders::initial_in(sc), ctx).unwrap_or_else(|e| panic!("{e}"));
             for step in 1..=sc.steps {
                 sim.step().unwrap_or_else(|e| panic!("{e}"));
                 let a = sim.read_agents().unwrap_or_else(|e| panic!("{e}")).clone();
@@ -163,7 +175,11 @@ fn bad_obstacles_are_refused_naming_the_key() {
         assert!(matches!(e, Error::Invalid { .. }), "{msg}");
         assert!(msg.contains(key) && msg.contains(says), "{text}\n-> {msg}");
     };
-    refuse("[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0]\n", "obstacles[0].radius", "a disc takes center and radius");
+    refuse(
+        "[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0]\n",
+        "obstacles[0].radius",
+        "a disc takes center and radius",
+    );
     refuse(
         "[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0]\nradius = 1.0\nmin = [0.0, 0.0]\n",
         "obstacles[0].min",
@@ -175,7 +191,11 @@ fn bad_obstacles_are_refused_naming_the_key() {
         "obstacles[0].vertices",
         "convex",
     );
-    refuse("[[obstacles]]\nshape = \"polygon\"\nvertices = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]\n", "obstacles[0].vertices", "line");
+    refuse(
+        "[[obstacles]]\nshape = \"polygon\"\nvertices = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]\n",
+        "obstacles[0].vertices",
+        "line",
+    );
     refuse("[[obstacles]]\nshape = \"segment\"\na = [1.0, 1.0]\nb = [1.0, 1.0]\n", "obstacles[0].b", "other than");
     refuse("[[obstacles]]\nshape = \"box\"\nmin = [0.0, 2.0]\nmax = [1.0, 1.0]\n", "obstacles[0].max", "above `min`");
     refuse(
@@ -183,6 +203,10 @@ fn bad_obstacles_are_refused_naming_the_key() {
         "obstacles[0].shape",
         "dim = 3",
     );
-    refuse("[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0, 3.0]\nradius = 1.0\n", "obstacles[0].center", "exactly 2");
+    refuse(
+        "[[obstacles]]\nshape = \"disc\"\ncenter = [1.0, 2.0, 3.0]\nradius = 1.0\n",
+        "obstacles[0].center",
+        "exactly 2",
+    );
     refuse("[obstacle]\nr_beta = 1.0\n", "obstacle.r_beta", "");
 }

@@ -231,18 +231,22 @@ fn figures_command_writes_every_figure_in_order() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();
     assert_eq!(m["status"], "completed");
-    assert_eq!(m["done"].as_array().unwrap().len(), 13, "every figure file is listed: {m}");
+    assert_eq!(m["done"].as_array().unwrap().len(), 14, "every figure file is listed: {m}");
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     let numbers: Vec<u32> = index
         .lines()
         .filter_map(|l| l.strip_prefix("## Figure "))
         .map(|l| l.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap())
         .collect();
-    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14]);
+    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 15]);
     // Snapshot panels: one 160x120 frame per paper step, side by side with 6 px gaps.
-    for (file, frames) in
-        [("fig2_layering.png", 4u32), ("fig4_traditional.png", 4), ("fig5_barrier.png", 5), ("fig9_threat_turn.png", 5)]
-    {
+    for (file, frames) in [
+        ("fig2_layering.png", 4u32),
+        ("fig4_traditional.png", 4),
+        ("fig5_barrier.png", 5),
+        ("fig9_threat_turn.png", 5),
+        ("fig15_obstacles.png", 4),
+    ] {
         let img = image::open(out.join(file)).unwrap();
         assert_eq!((img.width(), img.height()), (frames * 166 - 6, 120), "{file}");
     }

@@ -124,7 +124,7 @@ fn detections_and_links_are_the_brute_force_with_line_of_sight() {
     let sc = scenario(tmp.path(), false, &format!("[sensing]\nline_of_sight = true\n{FIELD_2D}"), &["steps=60"]);
     let mut sim: CpuSim<Vec2> = CpuSim::from_state(&sc, skinswarm::state::initial_agents(&sc), Leaders::initial(&sc));
     let (p, set) = (sim.members[0].params, sim.members[0].obstacles.clone());
-    assert_eq!(set.obstacles.len(), 4);
+    assert_eq!(set.obstacles.len(), 5);
     let nd = sim.agents.n_defense;
     let (mut hidden, mut cut, mut detected) = (0, 0, 0);
     for _ in 0..sc.steps {
@@ -229,10 +229,8 @@ fn frames_draw_the_obstacles_on_both_renderers() {
     let mut sc = scenario(tmp.path(), false, &format!("[sensing]\nline_of_sight = true\n{FIELD_2D}"), &["steps=40"]);
     sc.render.camera_center = Some([50.0, 0.0].into());
     sc.render.camera_width = 240.0;
-    let mut sim: CpuSim<Vec2> = CpuSim::new(&sc);
-    for _ in 0..sc.steps {
-        sim.step();
-    }
+    // The initial state: the threats around (150, 0), beyond every obstacle.
+    let sim: CpuSim<Vec2> = CpuSim::new(&sc);
     let (w, h) = (640, 480);
     let cam = frame_camera(&sc, &sim.leaders(), &sim.agents.pos, None, w, h);
     let c = render_cpu(&sc, &sim.agents, &sim.leaders(), &cam);
@@ -241,12 +239,11 @@ fn frames_draw_the_obstacles_on_both_renderers() {
         let i = ((q.y.floor() as u32 * w + q.x.floor() as u32) * 4) as usize;
         [c.rgba[i], c.rgba[i + 1], c.rgba[i + 2], c.rgba[i + 3]]
     };
-    // Points inside each obstacle, away from where agents could be drawn over
-    // them at step 40 (the threats are still beyond x = 100 at the far side).
+    // Points inside each obstacle, away from every agent.
     for p in [Vec2::new(105.0, 9.0), Vec2::new(96.0, -50.0), Vec2::new(65.0, 28.0), Vec2::new(95.0, 60.0)] {
         assert_eq!(at(p), palette::OBSTACLE, "obstacle colour at {p}");
     }
-    assert_eq!(at(Vec2::new(80.0, -90.0)), palette::BACKGROUND);
+    assert_eq!(at(Vec2::new(20.0, -75.0)), palette::BACKGROUND);
     let Some(ctx) = common::context() else { return };
     let mut gpu = skinswarm::gpu::GpuSim::from_state(&sc, sim.agents.clone(), sim.leaders(), ctx)
         .unwrap_or_else(|e| panic!("{e}"));

@@ -28,7 +28,9 @@
 //! agree that no agent is inside. Up to [`CLAMP_ROUNDS`] rounds over the
 //! nearby obstacles handle overlapping ones.
 
-use super::{closest_on_segment, closest_point, cross2, inside, vec_of, GpuObstacle, ObstacleSet, BALL, POLYGON, SEGMENT};
+use super::{
+    closest_on_segment, closest_point, cross2, inside, vec_of, GpuObstacle, ObstacleSet, BALL, POLYGON, SEGMENT,
+};
 use crate::kernel::params::GpuParams;
 use crate::model::{bump, sigma_1, sigma_norm};
 use crate::space::Vector;
@@ -90,7 +92,10 @@ fn inside_grown<V: Vector>(o: &GpuObstacle, verts: &[[f32; 4]], x: V, band: f32)
         BALL => (x - a).length_squared() < (o.a[3] + band) * (o.a[3] + band),
         SEGMENT => false,
         POLYGON => (0..o.count as usize).all(|i| {
-            let (u, w) = (vec_of::<V>(verts[o.first as usize + i]), vec_of::<V>(verts[o.first as usize + (i + 1) % o.count as usize]));
+            let (u, w) = (
+                vec_of::<V>(verts[o.first as usize + i]),
+                vec_of::<V>(verts[o.first as usize + (i + 1) % o.count as usize]),
+            );
             cross2(u, w, x) > -band * (w - u).length()
         }),
         _ => (0..V::DIM).all(|i| x.component(i) > a.component(i) - band && x.component(i) < b.component(i) + band),
@@ -124,7 +129,9 @@ fn surface_normal<V: Vector>(o: &GpuObstacle, verts: &[[f32; 4]], s: V) -> V {
             e[1] = -ex / l;
         }
         _ => {
-            let i = (0..V::DIM).find(|&i| s.component(i) <= a.component(i) || s.component(i) >= b.component(i)).unwrap_or(0);
+            let i = (0..V::DIM)
+                .find(|&i| s.component(i) <= a.component(i) || s.component(i) >= b.component(i))
+                .unwrap_or(0);
             e[i] = if s.component(i) <= a.component(i) { -1.0 } else { 1.0 };
         }
     }
