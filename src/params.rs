@@ -15,10 +15,13 @@ pub mod decl;
 pub mod obstacle;
 mod point;
 pub mod render;
+pub mod sensing;
 use decl::param_table;
 pub use obstacle::{BetaParams, ObstacleParams, Shape};
 pub use point::Point;
 pub use render::RenderParams;
+pub(crate) use sensing::sensing_kernel;
+pub use sensing::SensingParams;
 
 /// Number of defense classes (inner, middle, outer).
 pub const NUM_CLASSES: usize = 3;

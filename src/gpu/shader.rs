@@ -78,7 +78,10 @@ pub const OBSTACLE_WGSL: &str = include_str!("../../shaders/obstacle.wgsl");
 /// The modules a pass may ask for by a line `// compose: NAME ...` of its
 /// source (names separated by spaces): each is composed once, after
 /// common.wgsl and grid.wgsl, before the pass, in the order of this list.
-pub const MODULES: &[(&str, &str)] = &[("obstacle", OBSTACLE_WGSL)];
+pub const MODULES: &[(&str, &str)] = &[("obstacle", OBSTACLE_WGSL), ("sight", SIGHT_WGSL)];
+
+/// `shaders/sight.wgsl`: the line-of-sight predicate (issue 22; after `obstacle`).
+pub const SIGHT_WGSL: &str = include_str!("../../shaders/sight.wgsl");
 
 /// The modules of [`MODULES`] that `pass_source` asks for (`// compose: NAME ...`
 /// lines), in the list's order; a name the list lacks is an error naming it.

@@ -10,7 +10,7 @@ use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::decl::KernelValue;
 use crate::params::obstacle::obstacle_kernel;
-use crate::params::{defense_kernel, response_kernel, skin_kernel};
+use crate::params::{defense_kernel, response_kernel, sensing_kernel, skin_kernel};
 use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
     ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
@@ -203,7 +203,7 @@ macro_rules! gpu_params {
 
 // The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
 // appended to the declaration below table by table.
-defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obstacle_kernel! { obstacle; gpu_params! {
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obstacle_kernel! { obstacle; sensing_kernel! { sensing; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
     /// what every kernel of either backend reads of the scenario. The fields
     /// below are the translated values; the parameters the kernels read as
@@ -307,7 +307,7 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obs
         /// `r_beta = |obstacle.r_beta|_sigma`.
         beta_r_sigma: f32,
     }
-} } } } }
+} } } } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
