@@ -8,184 +8,22 @@
 //! 3-D: alerts spread, the barrier forms and pushes along z. The 3-D metric
 //! sums on the GPU equal the CPU reference of the split's definitions.
 //!
-//! The CPU side is driven here through the step's own loop
-//! (`step::run::run_step`) over a `CpuStep<Vec3A>`, as `cpu::Member::step`
-//! drives the planar one; the twins are called by pass name (every pass of
-//! `STEP`: a missing one fails `the_driver_covers_every_pass`).
-
-use std::convert::Infallible;
+//! The CPU side is the library's own `CpuSim<Vec3A>` from the same state
+//! (`CpuSim::from_state`), stepped with its trace (`step_traced`), as `verify`
+//! drives it: every pass of `STEP` has its twin at `Vec3A` (build.rs's
+//! registry), and every pass is compared (asserted below).
 
 use glam::{Vec2, Vec3A};
-use skinswarm::analysis::ThreatAnalysis;
-use skinswarm::cpu::passes::{self, CpuStep, MemberBuffers};
+use skinswarm::cpu::CpuSim;
 use skinswarm::gpu::GpuSim;
-use skinswarm::kernel::params::{GpuParams, MemberLayout};
 use skinswarm::rng::{uniform01, Purpose};
 use skinswarm::scenario::Scenario;
-use skinswarm::state::{initial_agents, Agents, Leaders, MemberRange};
-use skinswarm::step::run::{run_step, Reduced, Runner};
-use skinswarm::step::{Conditions, Extent, Out, Pass, Stage, STEP};
-use skinswarm::trace::{analysis_scalars, record, sums_scalars, trace_entries_of, Trace, TraceData};
+use skinswarm::state::{initial_agents, Agents, Leaders};
+use skinswarm::step::{Stage, When, STEP};
+use skinswarm::trace::{Trace, TraceData};
 use skinswarm::verify::{compare, PassReport};
 
 mod common;
-
-/// A CPU twin at `Vec3A`.
-type Twin3 = fn(&mut CpuStep<'_, '_, Vec3A>);
-
-/// The twin of pass `name` at `Vec3A`.
-fn twin3(name: &str) -> Option<Twin3> {
-    Some(match name {
-        "build_grid" => passes::build_grid::<Vec3A>,
-        "detect" => passes::detect::<Vec3A>,
-        "propagate" => passes::propagate::<Vec3A>,
-        "reduce_threats" => passes::reduce_threats::<Vec3A>,
-        "select_barrier" => passes::select_barrier::<Vec3A>,
-        "alpha" => passes::alpha::<Vec3A>,
-        "skin" => passes::skin::<Vec3A>,
-        "barrier" => passes::barrier::<Vec3A>,
-        "olfati_saber" => passes::olfati_saber::<Vec3A>,
-        "barrier_reaction" => passes::barrier_reaction::<Vec3A>,
-        "contact" => passes::contact::<Vec3A>,
-        "integrate" => passes::integrate::<Vec3A>,
-        _ => return None,
-    })
-}
-
-#[test]
-fn the_driver_covers_every_pass() {
-    for stage in STEP {
-        if let Stage::Pass(p) = stage {
-            assert!(twin3(p.name).is_some(), "no 3-D twin for pass {}", p.name);
-        }
-    }
-}
-
-/// The CPU's side of the step loop at `Vec3A` (what `cpu::MemberRun` is in 2-D).
-struct Cpu3<'s, 'a> {
-    s: CpuStep<'s, 'a, Vec3A>,
-}
-
-impl Runner<Vec3A> for Cpu3<'_, '_> {
-    type Error = Infallible;
-
-    fn run_pass(&mut self, _stage: usize, p: &'static Pass, cond: &Conditions) -> Result<(), Infallible> {
-        self.s.cond = *cond;
-        twin3(p.name).unwrap_or_else(|| panic!("no twin for {}", p.name))(&mut self.s);
-        if self.s.trace.is_some() {
-            trace_pass(p, &mut self.s);
-        }
-        Ok(())
-    }
-
-    fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, Vec3A>)) -> Result<(), Infallible> {
-        let s = &mut self.s;
-        f(Reduced {
-            sc: s.sc,
-            leaders: s.leaders,
-            n_defense: s.a.n_defense,
-            sums: &s.sums,
-            spread: &s.spread,
-            clusters: &s.clusters,
-            analysis: &mut s.analysis,
-        });
-        Ok(())
-    }
-
-    fn leaders(&mut self, f: &mut dyn FnMut(&Scenario, &mut Leaders<Vec3A>)) {
-        f(self.s.sc, self.s.leaders);
-    }
-
-    fn analyses(&self) -> &[ThreatAnalysis<Vec3A>] {
-        std::slice::from_ref(&self.s.analysis)
-    }
-
-    fn trace(&mut self) -> Option<&mut Trace> {
-        self.s.trace.as_deref_mut()
-    }
-}
-
-/// What `verify` traces after pass `p` (as the planar CPU runner records it).
-fn trace_pass(p: &Pass, s: &mut CpuStep<'_, '_, Vec3A>) {
-    let n_def = s.a.n_defense;
-    for out in p.traces {
-        match *out {
-            Out::Buf(b, e) => {
-                let (Some(bytes), Some(kind)) = (s.buffer_bytes(b), b.kind()) else { continue };
-                let elem = kind.bytes::<Vec3A>();
-                let n = if e == Extent::Defense { n_def } else { bytes.len() / elem };
-                let data = TraceData::of::<Vec3A>(kind, &bytes[..n * elem]);
-                record(&mut s.trace.as_deref_mut(), p.name, b.name(), || data);
-            }
-            Out::Words(..) | Out::Vectors(..) => {}
-            Out::Grid => {
-                let start = TraceData::U32(s.b.grid.bucket_start.clone());
-                let mut trace = s.trace.as_deref_mut();
-                record(&mut trace, p.name, "bucket_start", || start);
-                trace_entries_of::<Vec3A>(&mut trace, &s.b.grid.entries);
-            }
-            Out::Sums => {
-                let data = sums_scalars(&s.sums, &s.spread, &s.clusters);
-                record(&mut s.trace.as_deref_mut(), p.name, "sums", || data);
-            }
-            Out::Analysis => {
-                let data = analysis_scalars(&s.analysis);
-                record(&mut s.trace.as_deref_mut(), p.name, "analysis", || data);
-            }
-        }
-    }
-}
-
-/// One member's CPU simulation at `Vec3A`.
-struct Cpu3Sim {
-    sc: Scenario,
-    params: GpuParams,
-    agents: Agents<Vec3A>,
-    leaders: Leaders<Vec3A>,
-    bufs: MemberBuffers<Vec3A>,
-    step_index: u32,
-}
-
-impl Cpu3Sim {
-    fn new(sc: &Scenario, agents: Agents<Vec3A>, leaders: Leaders<Vec3A>) -> Self {
-        let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
-        let (table, coarse) = (
-            skinswarm::cpu::build_grid::Grid::table_size(range.len) as u32,
-            skinswarm::cpu::build_grid::Grid::coarse_size(range.len) as u32,
-        );
-        let params = GpuParams::new(sc, &MemberLayout::alone(range.n_defense, range.len, table, coarse));
-        Cpu3Sim { sc: sc.clone(), params, agents, leaders, bufs: MemberBuffers::new(sc, &range), step_index: 0 }
-    }
-
-    /// One step, traced into `trace` when given; returns the analysis.
-    fn step(&mut self, trace: Option<&mut Trace>) -> ThreatAnalysis<Vec3A> {
-        let mut cond = Conditions::of_step([(&self.sc, &self.params)], self.step_index, false);
-        let mut a = self.agents.as_slices();
-        let s = CpuStep {
-            sc: &self.sc,
-            p: &self.params,
-            leaders: &mut self.leaders,
-            a: &mut a,
-            b: &mut self.bufs,
-            obstacles: &Default::default(),
-            external: None,
-            cond,
-            trace,
-            sums: Default::default(),
-            spread: Default::default(),
-            clusters: Default::default(),
-            analysis: Default::default(),
-        };
-        let mut run = Cpu3 { s };
-        match run_step(&mut run, &mut cond) {
-            Ok(()) => {}
-            Err(never) => match never {},
-        }
-        let an = run.s.analysis;
-        self.step_index += 1;
-        an
-    }
-}
 
 /// Elevation of the threat swarm's centre above the defense's plane.
 const ELEVATION: f32 = 24.0;
@@ -238,7 +76,7 @@ const STEPS: u32 = 40;
 fn the_3d_step_equals_the_cpu_twins_pass_by_pass() {
     let Some(ctx) = common::context() else { return };
     let (sc, agents, leaders) = lifted_barrier();
-    let mut cpu = Cpu3Sim::new(&sc, agents.clone(), leaders);
+    let mut cpu = CpuSim::<Vec3A>::from_state(&sc, agents.clone(), leaders);
     let mut gpu = GpuSim::<Vec3A>::from_state(&sc, agents, leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
     let m_min =
         sc.defense.mass.iter().copied().chain(sc.threat_groups().iter().map(|t| t.mass)).fold(f32::INFINITY, f32::min);
@@ -246,9 +84,9 @@ fn the_3d_step_equals_the_cpu_twins_pass_by_pass() {
     let mut reports: Vec<PassReport> = Vec::new();
     let (mut max_barrier, mut max_alerted, mut push_z) = (0u32, 0usize, 0.0f32);
     for _ in 0..STEPS {
-        gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap_or_else(|e| panic!("{e}"));
+        gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index).unwrap_or_else(|e| panic!("{e}"));
         let (mut tc, mut tg) = (Trace::new(), Trace::new());
-        let an = cpu.step(Some(&mut tc));
+        let an = cpu.step_traced(Some(&mut tc))[0];
         let an_gpu = gpu.step_traced(Some(&mut tg)).unwrap_or_else(|e| panic!("{e}"))[0];
         compare(&tc, &tg, dt_over_m, &mut reports);
         assert_eq!(an.n_barrier, an_gpu.n_barrier, "the analyses' barrier sizes");
@@ -262,9 +100,14 @@ fn the_3d_step_equals_the_cpu_twins_pass_by_pass() {
     }
     let bad: Vec<&PassReport> = reports.iter().filter(|r| !r.ok).collect();
     assert!(bad.is_empty(), "beyond verify's tolerances in 3-D: {bad:#?}");
-    // Every pass of the step was compared, on 3-D vectors.
+    // Every pass of the model's step was compared, on 3-D vectors: all but
+    // the passes of features this scenario leaves off (obstacles, and those
+    // gated on a parameter that is zero here: issue 22's extensions).
     for stage in STEP {
         if let Stage::Pass(p) = stage {
+            if matches!(p.when, When::Obstacles | When::NonZero(_)) {
+                continue;
+            }
             assert!(reports.iter().any(|r| r.pass == p.name), "pass {} was not compared", p.name);
         }
     }
@@ -339,7 +182,7 @@ fn reference(sc: &Scenario, a: &Agents<Vec3A>, q: Vec3A) -> skinswarm::metrics::
 fn the_3d_metric_sums_on_the_gpu_equal_the_reference() {
     let Some(ctx) = common::context() else { return };
     let (sc, agents, leaders) = lifted_barrier();
-    let mut cpu = Cpu3Sim::new(&sc, agents.clone(), leaders);
+    let mut cpu = CpuSim::<Vec3A>::from_state(&sc, agents.clone(), leaders);
     let mut gpu = GpuSim::<Vec3A>::from_state(&sc, agents, leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
     let mut drur_seen = 0;
     for target in [0u32, 25, 40] {
