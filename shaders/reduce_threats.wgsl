@@ -28,6 +28,16 @@ var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
 var<storage, read> sensed: array<u32>;
+var<storage, read> perceived_pos: array<vecN>;
+
+// A perceived threat's position as the analysis reads it: its sensed estimate
+// (written by detect) where sensing.noise_sigma > 0, its true position otherwise.
+fn threat_pos(i: u32) -> vecN {
+    if (P.sensing_estimate != 0u) {
+        return perceived_pos[i];
+    }
+    return pos[i];
+}
 var<storage, read_write> partials: array<vecN>;
 var<storage, read_write> counters: array<Counters>;
 var<storage, read> blocks: array<Block>;
@@ -81,12 +91,12 @@ fn reduce_threats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
         } else if (sensed[i] != 0u) {
             atomicAdd(&counters[b.member].n_perceived, 1u);
             atomicAdd(&counters[b.member].group_perceived[agent_class[i] - THREAT_CLASS], 1u);
-            v = pos[i];
+            v = threat_pos(i);
         }
         if (P.analysis == 1u) {
             var f = NO_CLUSTER;
             if (i >= P.n_defense && sensed[i] != 0u) {
-                f = front_bin(pos[i] - S.q_d);
+                f = front_bin(threat_pos(i) - S.q_d);
                 atomicAdd(&azimuths[2u * CLUSTER_BINS * b.member + f], 1u);
             }
             front_of[i] = f;
@@ -235,7 +245,7 @@ fn cluster_sum(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
     }
     var v = vecN(0.0);
     if (in_lane(g, lid)) {
-        v = pos[blocks[g].first + lid];
+        v = threat_pos(blocks[g].first + lid);
     }
     tree_block(lid, v, blocks[g].out);
 }
@@ -249,7 +259,7 @@ fn cluster_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
     }
     var v = vecN(0.0);
     if (in_lane(g, lid)) {
-        let d = length(pos[blocks[g].first + lid] - front_centre[blocks[g].member]);
+        let d = length(threat_pos(blocks[g].first + lid) - front_centre[blocks[g].member]);
         v = pair_n(d, d * d);
     }
     tree_block(lid, v, blocks[g].out);
@@ -287,7 +297,7 @@ fn reduce_spread(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups)
     let i = b.first + lid;
     var v = vecN(0.0);
     if (lid < b.count && i >= P.n_defense && sensed[i] != 0u) {
-        let d = length(pos[i] - centroid[b.member]);
+        let d = length(threat_pos(i) - centroid[b.member]);
         v = pair_n(d, d * d);
     }
     tree_block(lid, v, b.out);

@@ -152,6 +152,10 @@ macro_rules! step_buffers {
             member {
                 /// Detection flags of the step.
                 Sensed sensed: u32 [Agents] = 0, traced;
+                /// A perceived threat's estimated position (the fusion of its noisy
+                /// observations), written by `detect` where `sensing.noise_sigma > 0`
+                /// and read by the threat analysis instead of `pos`.
+                PerceivedPos perceived_pos: V [Agents] = V::ZERO, traced;
                 /// Total force of the step.
                 Force force: V [Agents] = V::ZERO, traced;
                 /// The clustered analysis: each agent's azimuth bin, then cluster

@@ -14,9 +14,12 @@ use serde::{Deserialize, Serialize};
 pub mod decl;
 mod point;
 pub mod render;
+pub mod sensing;
 use decl::param_table;
 pub use point::Point;
 pub use render::RenderParams;
+pub(crate) use sensing::sensing_kernel;
+pub use sensing::{Detection, Fusion, SensingParams};
 
 /// Number of defense classes (inner, middle, outer).
 pub const NUM_CLASSES: usize = 3;

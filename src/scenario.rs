@@ -90,6 +90,8 @@ param_table! {
         output: OutputParams = OutputParams::default(), table, "Output options";
         render: RenderParams = RenderParams::default(), table, "Frame rendering options";
         scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
+        #[serde(skip_serializing_if = "SensingParams::is_default")]
+        sensing: SensingParams = SensingParams::default(), table, "Uncertain sensing and fused reports (issue 22)";
     }
 }
 

@@ -264,7 +264,7 @@ pub const STEP: &[Stage] = &[
         grid: true,
         when: When::Adaptive,
         gpu: &[Run("detect", Agents)],
-        traces: &[Out::Buf(Buf::Sensed, AllAgents)],
+        traces: &[Out::Buf(Buf::Sensed, AllAgents), Out::Buf(Buf::PerceivedPos, AllAgents)],
     }),
     Stage::Pass(Pass {
         name: "propagate",

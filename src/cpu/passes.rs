@@ -180,10 +180,20 @@ pub fn build_grid<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 }
 
 /// `detect`: the sensed flags, then their index for propagate's early exit.
+/// Under uncertain sensing (`[sensing]`) also each perceived threat's
+/// estimated position; with its keys at their defaults the paper's kernel.
 pub fn detect<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let alert = &*s.a.alert;
-    par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert));
+    if s.p.detection == 0 && s.p.sensing_estimate == 0 {
+        par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert));
+    } else {
+        let (orig, step) = (&*s.a.orig_id, s.cond.step);
+        let out = s.b.sensed.par_iter_mut().zip(s.b.perceived_pos.par_iter_mut());
+        out.with_min_len(PAR_CHUNK)
+            .enumerate()
+            .for_each(|(i, (f, e))| (*f, *e) = detect::sense(i, &view, alert, orig, step));
+    }
     s.b.grid.index_flags(&s.b.sensed);
 }
 
@@ -195,10 +205,13 @@ pub fn propagate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 }
 
 /// `reduce_threats`: the counts and sums of the threat analysis.
+/// The perceived threats' positions are their sensed estimates where
+/// `sensing.noise_sigma > 0` (`perceived_pos`, written by `detect`).
 pub fn reduce_threats<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let n_def = s.a.n_defense;
+    let pos: &[V] = if s.p.sensing_estimate != 0 { &s.b.perceived_pos } else { s.a.pos };
     let sums = crate::cpu::reduce_threats::reduce_threats(
-        s.a.pos,
+        pos,
         s.a.class,
         s.a.alert,
         &s.b.sensed,
@@ -207,13 +220,15 @@ pub fn reduce_threats<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     );
     let p_c = centroid(&sums).unwrap_or(V::ZERO);
     s.point("reduce_threats:centroid", "centroid", |_| TraceData::vectors(&[p_c]));
-    s.spread = reduce_spread(s.a.pos, &s.b.sensed, n_def, p_c, &mut s.b.pair_scratch);
+    let pos: &[V] = if s.p.sensing_estimate != 0 { &s.b.perceived_pos } else { s.a.pos };
+    s.spread = reduce_spread(pos, &s.b.sensed, n_def, p_c, &mut s.b.pair_scratch);
     s.sums = sums;
     if s.p.analysis == 1 {
         let b = &mut *s.b;
+        let pos: &[V] = if s.p.sensing_estimate != 0 { &b.perceived_pos } else { s.a.pos };
         let (gap, max) = (s.p.cluster_gap, s.p.max_clusters);
-        let clusters = V::front_clusters(s.a.pos, &b.sensed, n_def, s.leaders.q_d, (gap, max), &mut b.front_of);
-        s.clusters = cluster_sums(s.a.pos, &b.front_of, clusters, &mut b.reduce_scratch, &mut b.pair_scratch);
+        let clusters = V::front_clusters(pos, &b.sensed, n_def, s.leaders.q_d, (gap, max), &mut b.front_of);
+        s.clusters = cluster_sums(pos, &b.front_of, clusters, &mut b.reduce_scratch, &mut b.pair_scratch);
         s.point("reduce_threats:assign", "front_of", |s| TraceData::U32(s.b.front_of.clone()));
     }
 }

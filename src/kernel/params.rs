@@ -9,10 +9,10 @@
 use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::decl::KernelValue;
-use crate::params::{defense_kernel, response_kernel, skin_kernel};
+use crate::params::{defense_kernel, response_kernel, sensing_kernel, skin_kernel};
 use crate::params::{
-    Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
-    ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
+    Alignment, Analysis, DefenseModel, Detection, Fusion, Navigation, OlfatiSaberParams, OsDistance, PairRadius,
+    SkinExponent, ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
 use crate::scenario::Scenario;
 
@@ -202,7 +202,7 @@ macro_rules! gpu_params {
 
 // The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
 // appended to the declaration below table by table.
-defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu_params! {
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; sensing_kernel! { sensing; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
     /// what every kernel of either backend reads of the scenario. The fields
     /// below are the translated values; the parameters the kernels read as
@@ -291,8 +291,11 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu
         /// The run's seed folded to 32 bits (`rng::seed_hash`), for the draws
         /// made during the run (`draw_u32` of `shaders/common.wgsl`).
         seed_hash: u32,
+        /// 1 where the analysis reads the sensed estimates (`perceived_pos`,
+        /// written by `detect`) instead of the true positions: `sensing.noise_sigma > 0`.
+        sensing_estimate: u32,
     }
-} } } }
+} } } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
@@ -398,6 +401,7 @@ impl GpuParams {
             n_threat_groups: sc.threat_groups().len() as u32,
             analysis: (r.analysis == Analysis::Clustered) as u32,
             seed_hash: crate::rng::seed_hash(sc.seed),
+            sensing_estimate: (sc.sensing.noise_sigma > 0.0) as u32,
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),
