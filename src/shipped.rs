@@ -10,13 +10,14 @@ use crate::error::{Error, Result};
 use crate::scenario::{Overrides, Scenario};
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 16] = [
+pub const FILES: [(&str, &str); 17] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
     ("barrier_3d.toml", include_str!("../scenarios/barrier_3d.toml")),
     ("barrier_large.toml", include_str!("../scenarios/barrier_large.toml")),
     ("fit_paper.toml", include_str!("../scenarios/fit_paper.toml")),
     ("layering.toml", include_str!("../scenarios/layering.toml")),
     ("layering_3d.toml", include_str!("../scenarios/layering_3d.toml")),
+    ("noisy_sensing.toml", include_str!("../scenarios/noisy_sensing.toml")),
     ("scaling.toml", include_str!("../scenarios/scaling.toml")),
     ("scaling_3d.toml", include_str!("../scenarios/scaling_3d.toml")),
     ("sweep_fig3a.toml", include_str!("../scenarios/sweep_fig3a.toml")),

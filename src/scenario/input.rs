@@ -132,6 +132,8 @@ pub(crate) fn reference_table() -> toml::Table {
     sc.render.camera_center = Some(crate::params::Point::xy(0.0, 0.0));
     // A key left out of written scenarios at its default.
     sc.scale.threat_path = crate::scenario::ThreatPath::KeepGap;
+    // The `[sensing]` table, left out of written scenarios at its defaults.
+    sc.sensing.noise_sigma = 1.0;
     // `threats[g].key` overrides: each [[threats]] table has the keys of [threat].
     sc.threats = vec![sc.threat.clone()];
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
