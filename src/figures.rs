@@ -22,6 +22,7 @@ use crate::scenario::Scenario;
 
 pub mod dim3;
 mod fronts;
+pub mod sensing;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.
 struct SnapshotFigure {
@@ -157,7 +158,11 @@ pub fn make_figures(
     let mut inputs = src.overlays.clone();
     if let Some(d) = &src.dir {
         let names = SNAPSHOTS.iter().map(|f| format!("{}.toml", f.scenario));
-        inputs.extend(names.chain(["sweep_robustness.toml".into(), "sweep_fronts.toml".into()]).map(|n| d.join(n)));
+        inputs.extend(
+            names
+                .chain(["sweep_robustness.toml".into(), "sweep_fronts.toml".into(), "noisy_sensing.toml".into()])
+                .map(|n| d.join(n)),
+        );
     }
     let plan = crate::outdir::Plan::new("figures.json", outputs.clone(), &inputs);
     let _lock = crate::outdir::prepare(out, force, &plan)?;
@@ -205,6 +210,7 @@ fn figure_outputs() -> Vec<String> {
     v.extend(["fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png", fronts::FILE].map(String::from));
     v.extend(["fig3_robustness.png", "fig11_fronts_sweep.png", "index.md"].map(String::from));
     v.extend(dim3::figure_3d_outputs());
+    v.extend([sensing::FILE, sensing::CSV].map(String::from));
     for (d, plot) in [("sweep", "fig3_robustness.png"), ("sweep_fronts", crate::sweep::FRONTS_PLOT)] {
         v.extend(["sweep.csv", "sweep_summary.csv", plot].map(|f| format!("{d}/{f}")));
     }
@@ -441,7 +447,11 @@ fn all_figures(
     bar.inc(1);
     // Figures 12-14: the model in 3-D (issue 21).
     bar.label("figures 12-14 (3-D)");
-    dim3::figures_3d(src, out, (backend, size), interrupt, sections, done)
+    if !dim3::figures_3d(src, out, (backend, size), interrupt, sections, done)? {
+        return Ok(false);
+    }
+    // Figure 16: uncertain sensing, fused and own reports (issue 22).
+    sensing::sensing_figure(src, out, size, interrupt, sections, done)
 }
 
 #[cfg(test)]

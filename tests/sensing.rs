@@ -185,3 +185,35 @@ fn noise_moves_the_analysis_and_not_the_detection() {
     assert_eq!(first(&a[0]), first(&b[0]), "the first detection does not depend on the noise");
     assert_ne!(a[0], b[0], "the analysis reads the noisy estimates");
 }
+
+/// Ensemble members that differ in every `[sensing]` key (and one without the
+/// table), the threat starting nearer (detection by ~step 50) for 100 steps.
+fn sensing_members() -> Vec<Scenario> {
+    let load = |sets: &[&str]| {
+        let base = ["steps=100", "output.snapshots=[]", "threat.waypoints=[[200.0, 0.0], [0.0, 0.0]]"];
+        let sets: Vec<String> = base.iter().chain(sets).map(|s| s.to_string()).collect();
+        Scenario::load(&scenario_path("noisy_sensing.toml"), &sets).unwrap_or_else(|e| panic!("{e}"))
+    };
+    vec![
+        load(&[]),
+        load(&["seed=2", "sensing.fusion=\"own\"", "sensing.noise_sigma=20.0", "sensing.p_edge=0.5"]),
+        load(&["seed=3", "sensing.detection=\"disc\"", "sensing.noise_sigma=5.0", "sensing.noise_near=1.0"]),
+        load(&["sensing.noise_sigma=0.0", "sensing.falloff_start=0.8"]),
+        load(&["sensing.detection=\"disc\"", "sensing.noise_sigma=0.0"]),
+    ]
+}
+
+#[test]
+fn each_member_of_a_sensing_ensemble_equals_its_run_alone() {
+    let members = sensing_members();
+    let (together, alone) = common::cpu_together_and_alone(&members);
+    for (m, (t, a)) in together.iter().zip(&alone).enumerate() {
+        assert_eq!(t.len(), 100);
+        assert_eq!(t, a, "member {m} differs from its run alone");
+    }
+    // The members are different runs, and they detect.
+    for m in 1..members.len() {
+        assert_ne!(together[0], together[m], "member {m} equals member 0");
+    }
+    assert!(together.iter().all(|s| s.iter().any(|x| x.n_perceived > 0)));
+}

@@ -129,6 +129,17 @@ impl<V: Model> Member<V> {
         &self.bufs.grid
     }
 
+    /// The detection flags of the last step (`detect`'s `sensed`).
+    pub fn sensed(&self) -> &[u32] {
+        &self.bufs.sensed
+    }
+
+    /// The perceived threats' estimated positions of the last step (`detect`'s
+    /// `perceived_pos`, written where `sensing.noise_sigma > 0`).
+    pub fn perceived_pos(&self) -> &[V] {
+        &self.bufs.perceived_pos
+    }
+
     fn new(sc: &Scenario, range: MemberRange, leaders: Leaders<V>) -> Self {
         let (table, coarse) = (Grid::table_size(range.len) as u32, Grid::coarse_size(range.len) as u32);
         Member {
