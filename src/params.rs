@@ -21,7 +21,7 @@ pub use obstacle::{BetaParams, ObstacleParams, Shape};
 pub use point::Point;
 pub use render::RenderParams;
 pub(crate) use sensing::sensing_kernel;
-pub use sensing::SensingParams;
+pub use sensing::{Detection, Fusion, SensingParams};
 
 /// Number of defense classes (inner, middle, outer).
 pub const NUM_CLASSES: usize = 3;

@@ -90,7 +90,7 @@ param_table! {
         output: OutputParams = OutputParams::default(), table, "Output options";
         render: RenderParams = RenderParams::default(), table, "Frame rendering options";
         #[serde(skip_serializing_if = "SensingParams::is_default")]
-        sensing: SensingParams = SensingParams::default(), table, "Sensing: line of sight";
+        sensing: SensingParams = SensingParams::default(), table, "Sensing: line of sight, uncertain detection and fused reports (issue 22)";
         scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
         #[serde(skip_serializing_if = "Vec::is_empty")]
         obstacles: Vec<ObstacleParams> = Vec::new(), hidden, "The obstacles (`[[obstacles]]`, one table each; none by default): both groups avoid them (`[obstacle]`) and never enter them; see docs/model.md, \"Obstacles (issue 22)\"";

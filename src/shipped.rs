@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::scenario::{Overrides, Scenario};
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 18] = [
+pub const FILES: [(&str, &str); 19] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
     ("barrier_3d.toml", include_str!("../scenarios/barrier_3d.toml")),
     ("barrier_large.toml", include_str!("../scenarios/barrier_large.toml")),
@@ -19,6 +19,7 @@ pub const FILES: [(&str, &str); 18] = [
     ("layering_3d.toml", include_str!("../scenarios/layering_3d.toml")),
     ("obstacles.toml", include_str!("../scenarios/obstacles.toml")),
     ("obstacles_3d.toml", include_str!("../scenarios/obstacles_3d.toml")),
+    ("noisy_sensing.toml", include_str!("../scenarios/noisy_sensing.toml")),
     ("scaling.toml", include_str!("../scenarios/scaling.toml")),
     ("scaling_3d.toml", include_str!("../scenarios/scaling_3d.toml")),
     ("sweep_fig3a.toml", include_str!("../scenarios/sweep_fig3a.toml")),

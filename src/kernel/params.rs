@@ -12,8 +12,8 @@ use crate::params::decl::KernelValue;
 use crate::params::obstacle::obstacle_kernel;
 use crate::params::{defense_kernel, response_kernel, sensing_kernel, skin_kernel};
 use crate::params::{
-    Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
-    ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
+    Alignment, Analysis, DefenseModel, Detection, Fusion, Navigation, OlfatiSaberParams, OsDistance, PairRadius,
+    SkinExponent, ThreatParams, MAX_THREAT_GROUPS, NUM_CLASSES, THREAT_CLASS,
 };
 use crate::scenario::Scenario;
 
@@ -306,6 +306,9 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obs
         beta_d_sigma: f32,
         /// `r_beta = |obstacle.r_beta|_sigma`.
         beta_r_sigma: f32,
+        /// 1 where the analysis reads the sensed estimates (`perceived_pos`,
+        /// written by `detect`) instead of the true positions: `sensing.noise_sigma > 0`.
+        sensing_estimate: u32,
     }
 } } } } } }
 
@@ -441,6 +444,7 @@ impl GpuParams {
             obstacle_grid: at.obstacles.grid,
             beta_d_sigma: crate::model::sigma_norm(sc.obstacle.d_beta, sc.obstacle.eps),
             beta_r_sigma: crate::model::sigma_norm(sc.obstacle.r_beta, sc.obstacle.eps),
+            sensing_estimate: (sc.sensing.noise_sigma > 0.0) as u32,
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),
