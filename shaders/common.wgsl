@@ -64,6 +64,13 @@ fn ordered_key(a: u32, b: u32) -> u32 {
     return mix32(a ^ mix32(b ^ 0x165667b1u));
 }
 
+// The constrained network (issue 22): whether defender d's report of threat t
+// (original ids) is lost this step (ReportLoss = 9), twin of
+// cpu::network::Reports::lost; never at P.net_loss = 0 (no draw).
+fn report_lost(d: u32, t: u32) -> bool {
+    return P.net_loss > 0.0 && draw01(P.seed_hash, ordered_key(d, t), S.step, 9u) < P.net_loss;
+}
+
 // Maps an f32 to a u32 whose unsigned order is the float order (twin of
 // select_barrier::order_key).
 fn order_key(x: f32) -> u32 {

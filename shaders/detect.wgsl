@@ -6,6 +6,7 @@
 var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
 var<storage, read> alert: array<u32>;
+var<storage, read> orig_id: array<u32>;
 var<storage, read_write> sensed: array<u32>;
 
 @compute @workgroup_size(WG)
@@ -35,7 +36,7 @@ fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             var it = neighbours(p, P.rho_threat_max, 0u);
             while (next_neighbour(&it)) {
                 let e = entries[it.cur];
-                if (length(p - e.pos) < P.rho_threat[agent_class[e.id]]) {
+                if (length(p - e.pos) < P.rho_threat[agent_class[e.id]] && !report_lost(orig_id[e.id], orig_id[i])) {
                     found = 1u;
                     break;
                 }

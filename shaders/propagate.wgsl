@@ -1,6 +1,8 @@
 // propagate.wgsl: one hop of alert propagation, twin of src/cpu/propagate.rs.
 // Linked when closer than the larger of the two communication radii r_k; the
-// first alerted partner is enough. Entry points, in dispatch order:
+// first alerted partner is enough. A member whose network is constrained
+// (P.network_on != 0) returns at once: the network pass propagates for it.
+// Entry points, in dispatch order:
 //   propagate_index  per defense agent: count the sensed ones per grid bucket
 //                    and per coarse bucket (into `flagged`, cleared before;
 //                    twin of Grid::index_flags)
@@ -27,7 +29,7 @@ var<storage, read_write> flagged: array<atomic<u32>>;
 fn propagate_index(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                    @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (!enter_agent(i) || i >= P.n_defense) {
+    if (!enter_agent(i) || i >= P.n_defense || P.network_on != 0.0) {
         return;
     }
     if (sensed[i] != 0u) {
@@ -64,7 +66,7 @@ fn may_be_flagged(p: vecN, radius: f32) -> bool {
 fn propagate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid, WG);
-    if (!enter_agent(i) || i >= P.n_defense) {
+    if (!enter_agent(i) || i >= P.n_defense || P.network_on != 0.0) {
         return;
     }
     if (sensed[i] != 0u) {

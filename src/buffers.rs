@@ -148,6 +148,12 @@ macro_rules! step_buffers {
                 /// The id each agent had at the start of the run (agents are
                 /// renumbered when the state is reordered by cell; outputs use these ids).
                 OrigId orig_id: u32 = |i| i as u32, checkpoint;
+                /// The first step a defense agent was sensed at (`sensed`: it
+                /// detected a threat, or it was alerted the step before;
+                /// `NEVER`: not yet, and always for threats): the constrained
+                /// network's neighbours hear its alert from this step plus
+                /// `network.delay_steps` on (written by the `network` pass only).
+                SensedSince sensed_since: u32 = |_| crate::kernel::consts::NEVER, checkpoint, traced;
             }
             member {
                 /// Detection flags of the step.
@@ -165,6 +171,12 @@ macro_rules! step_buffers {
                 Target target ["target_id"]: u32 [Defense] = NO_TARGET, traced;
                 /// Each barrier unit's push.
                 Push push: V [Defense] = V::ZERO, traced;
+                /// The constrained network's relay cut of every defender: the
+                /// relay key of the last of its `network.bandwidth` recipients
+                /// this step (`u32::MAX`: it reaches every linked neighbour).
+                RelayCut relay_cut: u32 [Defense] = u32::MAX, traced;
+                /// The original id that breaks a tie at the relay cut.
+                RelayCutId relay_cut_id: u32 [Defense] = u32::MAX, traced;
             }
             gpu {
                 /// `P`: the members' constants.

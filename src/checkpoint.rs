@@ -27,7 +27,7 @@ use glam::Vec2;
 /// Name of the checkpoint file in a run's output directory.
 pub const FILE: &str = "checkpoint.bin";
 const MAGIC: &[u8; 8] = b"SKSWCKPT";
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 
 /// The state of a single run after `step` steps, in the space of `V` (2-D:
 /// the format's bytes as before; 3-D: the same fields with three components
@@ -62,6 +62,10 @@ pub struct Checkpoint<V: MetricSpace = Vec2> {
     /// directory with the digests of their bytes ([`crate::ledger::digest`]):
     /// what a resumed run checks before it goes on.
     pub outputs: Vec<(String, String)>,
+    /// The constrained network's reductions in flight to the threat analysis
+    /// (`network.delay_steps` > 0 only; else empty): the words of
+    /// `Engine::report_rings`.
+    pub reports: Vec<u8>,
 }
 
 /// The identity of the binary (`crate_version git_commit`).
@@ -98,7 +102,7 @@ impl<V: MetricSpace> Checkpoint<V> {
         w.str(&self.backend);
         // The agents: the defense count, then the checkpointed arrays of the
         // buffer table in its order (version 2: pos, vel, class, alert,
-        // barrier, orig_id; a test keeps the two equal).
+        // barrier, orig_id, and from version 4 sensed_since; a test keeps the two equal).
         w.u64(self.agents.n_defense as u64);
         self.agents.encode_arrays(&mut w);
         let l = &self.leaders;
@@ -139,6 +143,11 @@ impl<V: MetricSpace> Checkpoint<V> {
         if self.rows.first().is_some_and(|r| r.n_fronts.is_some()) {
             w.u32(FRONTS_SECTION);
             self.rows.iter().for_each(|r| w.u32(r.n_fronts.unwrap_or(0)));
+        }
+        // A delayed network only: its tag, then the reports in flight (words).
+        if !self.reports.is_empty() {
+            w.u32(NETWORK_SECTION);
+            w.u32s(&self.reports.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>());
         }
         let h = fnv1a64(&w.0);
         w.u64(h);
@@ -369,7 +378,7 @@ impl<V: MetricSpace> Checkpoint<V> {
         let wall_time_s = r.f64()?;
         let n_outputs = r.len(16)?;
         let outputs = (0..n_outputs).map(|_| Ok((r.str()?, r.str()?))).collect::<std::result::Result<Vec<_>, _>>()?;
-        let (mut tracker, mut rows) = (tracker, rows);
+        let (mut tracker, mut rows, mut reports) = (tracker, rows, Vec::new());
         // The optional sections: the threat groups' (led by their number, 2 to
         // 4), then the clustered analysis' (led by its tag).
         while !r.at_end() {
@@ -379,6 +388,7 @@ impl<V: MetricSpace> Checkpoint<V> {
                         row.n_fronts = Some(r.u32()?);
                     }
                 }
+                NETWORK_SECTION => reports = r.u32s()?.iter().flat_map(|w| w.to_le_bytes()).collect(),
                 n => decode_groups(n as usize, r, &mut tracker, &mut rows)?,
             }
         }
@@ -399,6 +409,7 @@ impl<V: MetricSpace> Checkpoint<V> {
             frames_written,
             wall_time_s,
             outputs,
+            reports,
         })
     }
 
@@ -483,6 +494,8 @@ fn row_in_range(r: &StepMetrics, n_defense: u32, n_threat: u32) -> std::result::
 /// The tag of the checkpoint's section of the clustered analysis' per-row
 /// fronts (after the threat groups' section, whose first word is 2 to 4).
 const FRONTS_SECTION: u32 = 0x4652_4f4e;
+/// The tag of the network's section ("NETW").
+const NETWORK_SECTION: u32 = 0x4e45_5457;
 
 /// Reads the checkpoint's threat-group section (several groups only): the
 /// tracker's first detections and each row's per-group values.
@@ -522,7 +535,7 @@ mod tests {
     /// taken from them changes the format: change this list with it and raise
     /// [`VERSION`] (files of the old version are then refused by their version
     /// number, with this binary's).
-    const ARRAYS: &[&str] = &["pos", "vel", "class", "alert", "barrier", "orig_id"];
+    const ARRAYS: &[&str] = &["pos", "vel", "class", "alert", "barrier", "orig_id", "sensed_since"];
 
     #[test]
     fn the_format_version_follows_the_checkpointed_arrays() {
@@ -532,7 +545,8 @@ mod tests {
             "the buffer table's checkpointed arrays changed: update checkpoint::ARRAYS and raise checkpoint::VERSION"
         );
         // Version 3 (issue 19) added the digests of the snapshots and frames written;
-        // the agent arrays are version 2's.
-        assert_eq!(VERSION, 3);
+        // version 4 (issue 22) the agent array sensed_since (and the optional
+        // network section).
+        assert_eq!(VERSION, 4);
     }
 }

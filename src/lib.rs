@@ -29,6 +29,7 @@ pub mod interrupt;
 pub mod kernel;
 pub mod ledger;
 pub mod metrics;
+pub mod network;
 pub mod model;
 pub mod order;
 pub mod outdir;

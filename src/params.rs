@@ -12,10 +12,12 @@
 use serde::{Deserialize, Serialize};
 
 pub mod decl;
+pub mod network;
 mod point;
 pub mod render;
 use decl::param_table;
 pub use point::Point;
+pub use network::NetworkParams;
 pub use render::RenderParams;
 
 /// Number of defense classes (inner, middle, outer).

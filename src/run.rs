@@ -302,6 +302,29 @@ impl Engine {
         }
     }
 
+    /// The reductions in flight to the threat analysis of each member
+    /// (`network.delay_steps`; [`crate::network::ReportRing`]), as the
+    /// checkpoint's bytes: per member, its ring's encoding.
+    pub fn report_rings(&self) -> Vec<u8> {
+        let mut w = crate::codec::Writer(Vec::new());
+        by_backend!(self, cpu s => s.members.iter().for_each(|m| m.reports.encode(&mut w)),
+            gpu s => s.members.iter().for_each(|m| m.reports.encode(&mut w)));
+        w.0
+    }
+
+    /// Sets the reductions in flight from [`Engine::report_rings`]'s bytes
+    /// (a resumed run; `what` names the file in the error).
+    pub fn set_report_rings(&mut self, bytes: &[u8], what: &std::path::Path) -> Result<()> {
+        let mut r = crate::codec::Reader::new(bytes, 0);
+        let bad = |_| Error::Checkpoint { path: what.to_path_buf(), message: "the network's report ring is truncated".into() };
+        by_backend!(self, cpu s => for m in &mut s.members {
+                m.reports = crate::network::ReportRing::decode(&mut r).map_err(bad)?;
+            }, gpu s => for m in &mut s.members {
+                m.reports = crate::network::ReportRing::decode(&mut r).map_err(bad)?;
+            });
+        Ok(())
+    }
+
     /// Steps taken.
     pub fn step_index(&self) -> u32 {
         by_backend!(self, cpu s => s.step_index, gpu s => s.step_index)

@@ -193,6 +193,9 @@ pub fn resume_locked<V: MetricSpace>(
     }
     let dir = crate::outdir::normalize(&opts.out_dir)?;
     engine.restore(ckpt.agents.clone(), ckpt.leaders, ckpt.step)?;
+    if !ckpt.reports.is_empty() {
+        engine.set_report_rings(&ckpt.reports, &dir.join(crate::checkpoint::FILE))?;
+    }
     // The files written so far, before run.json says `running` again.
     for rel in resume::check_outputs(sc, opts, &dir, &mut engine, &mut ckpt)? {
         let line = format!("{rel} was missing or changed; written again from the checkpoint (step {})", ckpt.step);

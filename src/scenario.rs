@@ -90,6 +90,8 @@ param_table! {
         output: OutputParams = OutputParams::default(), table, "Output options";
         render: RenderParams = RenderParams::default(), table, "Frame rendering options";
         scale: ScaleParams = ScaleParams::default(), table, "Scaling to N agents";
+        #[serde(skip_serializing_if = "NetworkParams::is_ideal")]
+        network: NetworkParams = NetworkParams::default(), table, "The network's delay, loss and bandwidth (issue 22)";
     }
 }
 

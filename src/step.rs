@@ -274,6 +274,24 @@ pub const STEP: &[Stage] = &[
         gpu: &[Clear(&[Buf::Flagged]), Run("propagate_index", Defense), Run("propagate", Defense)],
         traces: &[Out::Buf(Buf::Alert, Def)],
     }),
+    // The constrained network (issue 22): alerts with a delay, a loss and a
+    // bandwidth, for the members whose `[network]` is not ideal (propagate
+    // returns at once for them; this pass returns at once for the others).
+    Stage::Pass(Pass {
+        name: "network",
+        shader: "network",
+        grid: true,
+        when: When::NonZero(param!(network_on)),
+        gpu: &[
+            Run("network_cut", Defense),
+            Point(
+                "network:cut",
+                &[Out::Buf(Buf::SensedSince, Def), Out::Buf(Buf::RelayCut, Def), Out::Buf(Buf::RelayCutId, Def)],
+            ),
+            Run("network", Defense),
+        ],
+        traces: &[Out::Buf(Buf::Alert, Def), Out::Buf(Buf::SensedSince, Def)],
+    }),
     // Threat analysis (MODEL.md 3.2-3.3): fixed-size reductions, then the host.
     Stage::Pass(Pass {
         name: "reduce_threats",

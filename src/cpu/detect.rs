@@ -8,12 +8,14 @@
 //! Output `sensed[i]`: for a defense agent, its alert bit including this
 //! step's detection (`alert_in` of `propagate`); for a threat, 1 if perceived.
 
+use crate::network::Reports;
 use super::view::View;
 use crate::space::Vector;
 
-/// `sensed[i]` for agent `i` of either group (in any dimension).
+/// `sensed[i]` for agent `i` of either group (in any dimension); a threat's
+/// reports that the network loses do not count (`Reports::lost`).
 #[inline]
-pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32]) -> u32 {
+pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32], reports: &Reports<'_>) -> u32 {
     let p = v.pos[i];
     if i < v.n_defense {
         let rho = v.p.rho_threat[v.class[i] as usize];
@@ -24,7 +26,7 @@ pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32]) -> u32 {
         let rho = &v.p.rho_threat;
         let r = v.p.rho_threat_max;
         let found = v.grid.may_have(p, r, 0)
-            && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize]);
+            && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize] && !reports.lost(j, i));
         found as u32
     }
 }

@@ -99,6 +99,8 @@ pub struct Member<V: Model = Vec2> {
     external: Option<Vec<V>>,
     /// The step's twins in this space, by stage.
     twins: Vec<Option<Twin<V>>>,
+    /// The reductions in flight to the threat analysis (`network.delay_steps`).
+    pub reports: crate::network::ReportRing<V>,
 }
 
 /// A simulation on the CPU backend, or an ensemble of independent ones: the
@@ -140,6 +142,7 @@ impl<V: Model> Member<V> {
             metric_scratch: Vec::new(),
             external: None,
             twins: step_twins::<V>(),
+            reports: Default::default(),
         }
     }
 }
@@ -282,7 +285,7 @@ impl<V: Model> Member<V> {
             clusters: Default::default(),
             analysis: ThreatAnalysis::default(),
         };
-        let mut run = MemberRun { s, lap, twins: &self.twins };
+        let mut run = MemberRun { s, lap, twins: &self.twins, reports: &mut self.reports };
         match run_step(&mut run, &mut cond) {
             Ok(()) => run.s.analysis,
             Err(never) => match never {},
@@ -296,6 +299,7 @@ struct MemberRun<'l, 's, 'a, V: Model> {
     s: CpuStep<'s, 'a, V>,
     lap: &'l mut Lap,
     twins: &'l [Option<Twin<V>>],
+    reports: &'l mut crate::network::ReportRing<V>,
 }
 
 impl<V: Model> Runner<V> for MemberRun<'_, '_, '_, V> {
@@ -325,6 +329,7 @@ impl<V: Model> Runner<V> for MemberRun<'_, '_, '_, V> {
             spread: &s.spread,
             clusters: &s.clusters,
             analysis: &mut s.analysis,
+            reports: self.reports,
         });
         Ok(())
     }

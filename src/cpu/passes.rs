@@ -183,12 +183,17 @@ pub fn build_grid<V: Model>(s: &mut CpuStep<'_, '_, V>) {
 pub fn detect<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let alert = &*s.a.alert;
-    par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert));
+    let reports = crate::network::Reports { p: s.p, orig: &*s.a.orig_id, step: s.cond.step };
+    par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert, &reports));
     s.b.grid.index_flags(&s.b.sensed);
 }
 
 /// `propagate`: the alert bits of the defense.
 pub fn propagate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
+    // A constrained network: the `network` pass propagates instead.
+    if s.p.network_on != 0.0 {
+        return;
+    }
     let view = view!(s);
     let sensed = &s.b.sensed;
     par_map(&mut s.a.alert[..s.a.n_defense], |i| propagate::propagate(i, &view, sensed));

@@ -2,7 +2,8 @@
 //! `I_i(t+1) = I_i(t) OR (OR of I_j(t) over linked j)`. Two defense agents are
 //! linked when their distance is below the larger of their communication
 //! radii `r_c(k) = r_k` (\[choice\]: links are mutual, so the larger radius
-//! serves both ends). Alerts are sticky.
+//! serves both ends). Alerts are sticky. A constrained network (`[network]`)
+//! propagates in the `network` pass instead (`src/cpu/network.rs`).
 
 use super::view::View;
 use crate::space::Vector;

@@ -197,7 +197,7 @@ impl<V: Model> GpuSim<V> {
         let members = members
             .iter()
             .zip(ranges)
-            .map(|(sc, range)| GpuMember { sc: sc.clone(), leaders: Leaders::initial_in(sc), range })
+            .map(|(sc, range)| GpuMember { sc: sc.clone(), leaders: Leaders::initial_in(sc), range, reports: Default::default() })
             .collect();
         Self::assemble(members, agents, ctx)
     }
@@ -207,7 +207,7 @@ impl<V: Model> GpuSim<V> {
     /// A GPU simulation from a given state on a given context.
     pub fn from_state(sc: &Scenario, agents: Agents<V>, leaders: Leaders<V>, ctx: GpuContext) -> Result<Self> {
         let range = MemberRange { start: 0, n_defense: agents.n_defense, len: agents.len() };
-        Self::assemble(vec![GpuMember { sc: sc.clone(), leaders, range }], agents, ctx)
+        Self::assemble(vec![GpuMember { sc: sc.clone(), leaders, range, reports: Default::default() }], agents, ctx)
     }
 
     /// The dimension the modules are composed and the buffers laid out in.

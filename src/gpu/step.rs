@@ -300,7 +300,7 @@ impl<V: Model> Runner<V> for GpuRun<'_, '_, V> {
     fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, V>)) -> Result<()> {
         self.submit();
         let rb = self.sim.reductions()?;
-        for (m, (mb, analysis)) in self.sim.members.iter().zip(self.analyses.iter_mut()).enumerate() {
+        for (m, (mb, analysis)) in self.sim.members.iter_mut().zip(self.analyses.iter_mut()).enumerate() {
             f(Reduced {
                 sc: &mb.sc,
                 leaders: &mb.leaders,
@@ -309,6 +309,7 @@ impl<V: Model> Runner<V> for GpuRun<'_, '_, V> {
                 spread: &rb.spread[m],
                 clusters: &rb.clusters[m],
                 analysis,
+                reports: &mut mb.reports,
             });
         }
         self.sim.write_steps(&self.analyses);

@@ -545,4 +545,6 @@ pub struct GpuMember<V: Vector = glam::Vec2> {
     pub leaders: Leaders<V>,
     /// Where the member's agents lie in the shared buffers.
     pub range: MemberRange,
+    /// The reductions in flight to the threat analysis (`network.delay_steps`).
+    pub reports: crate::network::ReportRing<V>,
 }

@@ -11,7 +11,14 @@
 /// `olfati_saber`, and their WGSL loops).
 pub const RANGE_SLACK: f32 = 1.000_001;
 
+/// `sensed_since` of an agent never sensed (the constrained network, `NEVER` in WGSL).
+pub const NEVER: u32 = u32::MAX;
+
 /// The WGSL declarations of this module's constants.
 pub fn wgsl_consts() -> String {
-    format!("const RANGE_SLACK: f32 = {RANGE_SLACK:?};\n")
+    format!(
+        "const RANGE_SLACK: f32 = {RANGE_SLACK:?};\nconst MAX_RELAY: u32 = {}u;\nconst NEVER: u32 = {}u;\n",
+        crate::params::network::MAX_RELAY,
+        NEVER
+    )
 }

@@ -9,6 +9,7 @@
 use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::decl::KernelValue;
+use crate::params::network::network_kernel;
 use crate::params::{defense_kernel, response_kernel, skin_kernel};
 use crate::params::{
     Alignment, Analysis, DefenseModel, Navigation, OlfatiSaberParams, OsDistance, PairRadius, SkinExponent,
@@ -202,7 +203,7 @@ macro_rules! gpu_params {
 
 // The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
 // appended to the declaration below table by table.
-defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu_params! {
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; network_kernel! { network; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
     /// what every kernel of either backend reads of the scenario. The fields
     /// below are the translated values; the parameters the kernels read as
@@ -291,8 +292,11 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; gpu
         /// The run's seed folded to 32 bits (`rng::seed_hash`), for the draws
         /// made during the run (`draw_u32` of `shaders/common.wgsl`).
         seed_hash: u32,
+        /// 1 when the `[network]` table constrains the network (a key off its
+        /// default), else 0: the `network` pass's condition (`When::NonZero`).
+        network_on: f32,
     }
-} } } }
+} } } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
@@ -398,6 +402,7 @@ impl GpuParams {
             n_threat_groups: sc.threat_groups().len() as u32,
             analysis: (r.analysis == Analysis::Clustered) as u32,
             seed_hash: crate::rng::seed_hash(sc.seed),
+            network_on: if sc.network.is_ideal() { 0.0 } else { 1.0 },
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),

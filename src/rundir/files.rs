@@ -202,6 +202,7 @@ impl<'a> RunFiles<'a> {
             frames_written,
             wall_time_s,
             outputs,
+            reports: if self.sc.network.delay_steps > 0 { engine.report_rings() } else { Vec::new() },
         }
         .encode();
         write_atomic(&self.dir.join(crate::checkpoint::FILE), &bytes)?;

@@ -14,6 +14,7 @@ use crate::analysis::{analyse, ThreatAnalysis};
 use crate::cpu::dimension::Model;
 use crate::cpu::reduce_threats::cluster::ClusterSums;
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
+use crate::network::{Reduction, ReportRing};
 use crate::scenario::Scenario;
 use crate::state::Leaders;
 use crate::step::{Conditions, Host, Pass, Stage, STEP};
@@ -35,6 +36,8 @@ pub struct Reduced<'a, V: Model = Vec2> {
     pub clusters: &'a ClusterSums<V>,
     /// The analysis, written here.
     pub analysis: &'a mut ThreatAnalysis<V>,
+    /// The reductions in flight to the analysis (`network.delay_steps`).
+    pub reports: &'a mut ReportRing<V>,
 }
 
 /// A backend's side of the step (in the space of `V`).
@@ -83,7 +86,12 @@ pub fn run_step<V: Model, R: Runner<V>>(r: &mut R, cond: &mut Conditions) -> Res
 /// member's reductions; traced as `analyse_threats` (single simulations).
 fn analyse_threats<V: Model, R: Runner<V>>(r: &mut R) -> Result<(), R::Error> {
     r.reductions(&mut |m| {
-        *m.analysis = analyse(m.sums, m.spread, m.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
+        // What reached the analysis: this step's reductions, or those of
+        // `network.delay_steps` steps ago (crate::network).
+        let now = Reduction { sums: *m.sums, spread: *m.spread, clusters: *m.clusters };
+        let seen = m.reports.arrive(now, m.sc.network.delay_steps as usize);
+        *m.analysis =
+            analyse(&seen.sums, &seen.spread, &seen.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
     })?;
     if r.trace().is_some() {
         let first = r.analyses().first().copied().unwrap_or_default();
