@@ -147,7 +147,9 @@ impl<V: MetricSpace> Checkpoint<V> {
         // A delayed network only: its tag, then the reports in flight (words).
         if !self.reports.is_empty() {
             w.u32(NETWORK_SECTION);
-            w.u32s(&self.reports.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>());
+            w.u32s(
+                &self.reports.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>(),
+            );
         }
         let h = fnv1a64(&w.0);
         w.u64(h);

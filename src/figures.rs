@@ -22,6 +22,7 @@ use crate::scenario::Scenario;
 
 pub mod dim3;
 mod fronts;
+pub mod network;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.
 struct SnapshotFigure {
@@ -157,7 +158,8 @@ pub fn make_figures(
     let mut inputs = src.overlays.clone();
     if let Some(d) = &src.dir {
         let names = SNAPSHOTS.iter().map(|f| format!("{}.toml", f.scenario));
-        inputs.extend(names.chain(["sweep_robustness.toml".into(), "sweep_fronts.toml".into()]).map(|n| d.join(n)));
+        let more = ["sweep_robustness.toml", "sweep_fronts.toml", "lossy_network.toml", "sweep_network.toml"];
+        inputs.extend(names.chain(more.map(String::from)).map(|n| d.join(n)));
     }
     let plan = crate::outdir::Plan::new("figures.json", outputs.clone(), &inputs);
     let _lock = crate::outdir::prepare(out, force, &plan)?;
@@ -205,6 +207,7 @@ fn figure_outputs() -> Vec<String> {
     v.extend(["fig6_defense.png", "fig7_analysis.png", "fig8_symmetry.png", fronts::FILE].map(String::from));
     v.extend(["fig3_robustness.png", "fig11_fronts_sweep.png", "index.md"].map(String::from));
     v.extend(dim3::figure_3d_outputs());
+    v.extend(network::outputs());
     for (d, plot) in [("sweep", "fig3_robustness.png"), ("sweep_fronts", crate::sweep::FRONTS_PLOT)] {
         v.extend(["sweep.csv", "sweep_summary.csv", plot].map(|f| format!("{d}/{f}")));
     }
@@ -389,7 +392,7 @@ fn all_figures(
     done: &mut Vec<String>,
 ) -> Result<bool> {
     // One bar over the figures (the runs they make draw none of their own).
-    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 4, "figures", "figures");
+    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 5, "figures", "figures");
     for f in &SNAPSHOTS {
         bar.label(&format!("figure {} ({})", f.number, f.scenario));
         if crate::interrupt::requested(interrupt).is_some()
@@ -441,7 +444,13 @@ fn all_figures(
     bar.inc(1);
     // Figures 12-14: the model in 3-D (issue 21).
     bar.label("figures 12-14 (3-D)");
-    dim3::figures_3d(src, out, (backend, size), interrupt, sections, done)
+    if !dim3::figures_3d(src, out, (backend, size), interrupt, sections, done)? {
+        return Ok(false);
+    }
+    bar.inc(1);
+    // Figures 17-18: the constrained network (issue 22), src/figures/network.rs.
+    bar.label("figures 17-18 (the network)");
+    network::network_figures(src, out, (backend, size), interrupt, sections, done)
 }
 
 #[cfg(test)]

@@ -8,8 +8,10 @@
 //!   not perceived that step). The WGSL twin is `report_lost` in
 //!   `shaders/common.wgsl`.
 //! - [`ReportRing`]: the reports arrive `network.delay_steps` steps late: the
-//!   host analysis of step `t` reads the reductions of step `t - k` (before
-//!   step `k` nothing has arrived: the empty reductions). The ring holds the
+//!   host analysis of step `t` reads the threat reductions of step `t - k`
+//!   (before step `k` nothing has arrived: the empty reductions); the counts
+//!   of alerted defenders stay the step's own (`step::run` puts them back:
+//!   the alert network's delay acts on them already). The ring holds the
 //!   last `k` reductions of a member; a checkpoint carries it
 //!   ([`ReportRing::encode`]).
 
@@ -159,7 +161,10 @@ mod tests {
     /// the empty one before; `k = 0` is the reduction itself.
     #[test]
     fn reports_arrive_k_steps_late() {
-        let at = |t: u32| Reduction::<Vec2> { sums: ThreatSums { n_perceived: t, ..Default::default() }, ..Default::default() };
+        let at = |t: u32| Reduction::<Vec2> {
+            sums: ThreatSums { n_perceived: t, ..Default::default() },
+            ..Default::default()
+        };
         let mut ring = ReportRing::default();
         assert_eq!(ring.arrive(at(7), 0), at(7));
         assert!(ring.is_empty());

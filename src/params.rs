@@ -16,8 +16,8 @@ pub mod network;
 mod point;
 pub mod render;
 use decl::param_table;
-pub use point::Point;
 pub use network::NetworkParams;
+pub use point::Point;
 pub use render::RenderParams;
 
 /// Number of defense classes (inner, middle, outer).

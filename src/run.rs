@@ -316,12 +316,15 @@ impl Engine {
     /// (a resumed run; `what` names the file in the error).
     pub fn set_report_rings(&mut self, bytes: &[u8], what: &std::path::Path) -> Result<()> {
         let mut r = crate::codec::Reader::new(bytes, 0);
-        let bad = |_| Error::Checkpoint { path: what.to_path_buf(), message: "the network's report ring is truncated".into() };
+        let bad = |_| Error::Checkpoint {
+            path: what.to_path_buf(),
+            message: "the network's report ring is truncated".into(),
+        };
         by_backend!(self, cpu s => for m in &mut s.members {
-                m.reports = crate::network::ReportRing::decode(&mut r).map_err(bad)?;
-            }, gpu s => for m in &mut s.members {
-                m.reports = crate::network::ReportRing::decode(&mut r).map_err(bad)?;
-            });
+            m.reports = crate::network::ReportRing::decode(&mut r).map_err(bad)?;
+        }, gpu s => for m in &mut s.members {
+            m.reports = crate::network::ReportRing::decode(&mut r).map_err(bad)?;
+        });
         Ok(())
     }
 
@@ -444,6 +447,9 @@ pub struct Summary {
     pub mean_radius_by_class: [f32; NUM_CLASSES],
     /// Largest rho_perception of the run.
     pub max_rho_perception: f32,
+    /// The alert latency: steps from the first detection until rho_perception
+    /// > 0.9 (`metrics::tracker::ALERT_LEVEL`), null if never.
+    pub alert_latency: Option<u32>,
     /// Wall time of the step loop (seconds).
     pub wall_time_s: f64,
 }
@@ -637,6 +643,7 @@ pub fn simulate_members_from<V: MetricSpace>(
             ct: trackers[m].ct,
             mean_radius_by_class: radii[m],
             max_rho_perception: trackers[m].max_rho_perception,
+            alert_latency: trackers[m].alert_latency(),
             wall_time_s,
         })
         .collect();

@@ -292,6 +292,7 @@ fn empty_summary(steps_completed: u32, last: Option<StepMetrics>) -> Summary {
         ct: None,
         mean_radius_by_class: Default::default(),
         max_rho_perception: 0.0,
+        alert_latency: None,
         wall_time_s: 0.0,
     }
 }

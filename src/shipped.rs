@@ -10,18 +10,20 @@ use crate::error::{Error, Result};
 use crate::scenario::{Overrides, Scenario};
 
 /// Every shipped file: (file name, text).
-pub const FILES: [(&str, &str); 16] = [
+pub const FILES: [(&str, &str); 18] = [
     ("barrier.toml", include_str!("../scenarios/barrier.toml")),
     ("barrier_3d.toml", include_str!("../scenarios/barrier_3d.toml")),
     ("barrier_large.toml", include_str!("../scenarios/barrier_large.toml")),
     ("fit_paper.toml", include_str!("../scenarios/fit_paper.toml")),
     ("layering.toml", include_str!("../scenarios/layering.toml")),
     ("layering_3d.toml", include_str!("../scenarios/layering_3d.toml")),
+    ("lossy_network.toml", include_str!("../scenarios/lossy_network.toml")),
     ("scaling.toml", include_str!("../scenarios/scaling.toml")),
     ("scaling_3d.toml", include_str!("../scenarios/scaling_3d.toml")),
     ("sweep_fig3a.toml", include_str!("../scenarios/sweep_fig3a.toml")),
     ("sweep_fig3b.toml", include_str!("../scenarios/sweep_fig3b.toml")),
     ("sweep_fronts.toml", include_str!("../scenarios/sweep_fronts.toml")),
+    ("sweep_network.toml", include_str!("../scenarios/sweep_network.toml")),
     ("sweep_robustness.toml", include_str!("../scenarios/sweep_robustness.toml")),
     ("threat_turn.toml", include_str!("../scenarios/threat_turn.toml")),
     ("traditional.toml", include_str!("../scenarios/traditional.toml")),

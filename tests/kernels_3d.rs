@@ -130,7 +130,9 @@ fn planar_states_give_the_2d_results_bit_for_bit() {
             let what = format!("seed {seed} agent {i}");
             same(contact(i, &v3), contact(i, &v2), &format!("contact, {what}"));
             touched += (contact(i, &v2) != Vec2::ZERO) as usize;
-            assert_eq!(detect(i, &v3, &alert), detect(i, &v2, &alert), "detect, {what}");
+            let ids: Vec<u32> = (0..n as u32).collect();
+            let reports = skinswarm::network::Reports { p: v2.p, orig: &ids, step: 0 };
+            assert_eq!(detect(i, &v3, &alert, &reports), detect(i, &v2, &alert, &reports), "detect, {what}");
             let (law, rg) = os_law(i, &v2);
             same(os_pairs(i, &v3, law, rg), os_pairs(i, &v2, law, rg), &format!("os_pairs, {what}"));
             same(olfati_saber(i, &v3), olfati_saber(i, &v2), &format!("olfati_saber, {what}"));

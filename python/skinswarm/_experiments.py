@@ -23,12 +23,13 @@ from . import _native
 
 #: The final metrics of a run, as the columns of ``sweep.csv`` name them: every
 #: value of ``summary.json``'s ``final`` but the step, ``ct`` (NaN: never
-#: converged), ``max_rho_perception`` and the mean radius of each class.
+#: converged), ``max_rho_perception``, the mean radius of each class and
+#: ``alert_latency`` (NaN: rho_perception never passed 0.9).
 METRICS: Tuple[str, ...] = (
     "dsr", "caip", "lqi", "lqi_strict", "psi", "psi_radial", "psi_angular", "drur", "tdt", "ct",
     "rho_perception", "n_perceived", "kappa", "i_threat", "sigma_repel", "beta_barrier",
     "sigma_strength", "n_barrier", "core_intrusion", "max_rho_perception",
-    "mean_radius_class_0", "mean_radius_class_1", "mean_radius_class_2",
+    "mean_radius_class_0", "mean_radius_class_1", "mean_radius_class_2", "alert_latency",
 )
 
 #: Runs per task (one ensemble) unless ``chunk_size`` says otherwise.
@@ -46,6 +47,8 @@ def finals(summary: Dict[str, Any]) -> Dict[str, float]:
     out["max_rho_perception"] = float(summary["max_rho_perception"])
     for c, r in enumerate(summary["mean_radius_by_class"]):
         out[f"mean_radius_class_{c}"] = float(r)
+    latency = summary.get("alert_latency")
+    out["alert_latency"] = math.nan if latency is None else float(latency)
     return out
 
 
@@ -300,7 +303,7 @@ def table(text: str, frame: bool) -> Any:
         except ImportError as e:  # pragma: no cover - depends on the environment
             raise ImportError("sweep(frame=True) needs pandas: pip install pandas, or pass frame=False") from e
         return pd.read_csv(
-            io.StringIO(text), na_values={"ct": ["never"]}, keep_default_na=False, dtype=_metric_dtypes()
+            io.StringIO(text), na_values={"ct": ["never"], "alert_latency": ["never"]}, keep_default_na=False, dtype=_metric_dtypes()
         )
     rows = list(csv.reader(io.StringIO(text)))
     header, body = rows[0], rows[1:]

@@ -8,8 +8,8 @@
 //! Output `sensed[i]`: for a defense agent, its alert bit including this
 //! step's detection (`alert_in` of `propagate`); for a threat, 1 if perceived.
 
-use crate::network::Reports;
 use super::view::View;
+use crate::network::Reports;
 use crate::space::Vector;
 
 /// `sensed[i]` for agent `i` of either group (in any dimension); a threat's

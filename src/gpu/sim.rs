@@ -197,7 +197,12 @@ impl<V: Model> GpuSim<V> {
         let members = members
             .iter()
             .zip(ranges)
-            .map(|(sc, range)| GpuMember { sc: sc.clone(), leaders: Leaders::initial_in(sc), range, reports: Default::default() })
+            .map(|(sc, range)| GpuMember {
+                sc: sc.clone(),
+                leaders: Leaders::initial_in(sc),
+                range,
+                reports: Default::default(),
+            })
             .collect();
         Self::assemble(members, agents, ctx)
     }

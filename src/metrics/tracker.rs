@@ -32,7 +32,15 @@ pub struct MetricsTracker<V: MetricSpace = Vec2> {
     /// groups only; empty for one group). Kept in the checkpoint's group
     /// section, not in [`MetricsTracker::encode`].
     pub first_detected: Vec<Option<u32>>,
+    /// First step with an alerted defender (`rho_perception > 0`: the first detection).
+    pub first_alert: Option<u32>,
+    /// First step with `rho_perception` above [`ALERT_LEVEL`].
+    pub alerted: Option<u32>,
 }
+
+/// The `rho_perception` the alert latency waits for (issue 22: "steps from the
+/// first detection until rho_perception > 0.9").
+pub const ALERT_LEVEL: f32 = 0.9;
 
 impl<V: MetricSpace> MetricsTracker<V> {
     /// Appends the accumulators to a checkpoint (floats as bits: a resumed run continues exactly).
@@ -51,6 +59,14 @@ impl<V: MetricSpace> MetricsTracker<V> {
         for h in &self.agent_heading {
             V::encode_heading(w, *h);
         }
+        w.opt_u32(self.first_alert);
+        w.opt_u32(self.alerted);
+    }
+
+    /// The alert latency: steps from the first detection (the first alerted
+    /// defender) until `rho_perception` > [`ALERT_LEVEL`] (None: not reached).
+    pub fn alert_latency(&self) -> Option<u32> {
+        Some(self.alerted? - self.first_alert?)
     }
 
     /// Reads what [`MetricsTracker::encode`] wrote.
@@ -76,6 +92,8 @@ impl<V: MetricSpace> MetricsTracker<V> {
                 v
             },
             first_detected: Vec::new(),
+            first_alert: r.opt_u32()?,
+            alerted: r.opt_u32()?,
         })
     }
 
@@ -142,6 +160,12 @@ impl<V: MetricSpace> MetricsTracker<V> {
             self.prev_heading = Some(h);
         }
         self.max_rho_perception = self.max_rho_perception.max(an.rho_perception);
+        if self.first_alert.is_none() && an.rho_perception > 0.0 {
+            self.first_alert = Some(step);
+        }
+        if self.alerted.is_none() && an.rho_perception > ALERT_LEVEL {
+            self.alerted = Some(step);
+        }
         StepMetrics {
             step,
             lqi,

@@ -33,6 +33,13 @@ impl Tracker {
         }
     }
 
+    fn alert_latency(&self) -> Option<u32> {
+        match self {
+            Tracker::Plane(t) => t.alert_latency(),
+            Tracker::Space(t) => t.alert_latency(),
+        }
+    }
+
     fn max_rho_perception(&self) -> f32 {
         match self {
             Tracker::Plane(t) => t.max_rho_perception,
@@ -275,6 +282,7 @@ impl Session {
             ct: r.tracker.ct(),
             mean_radius_by_class: r.radii,
             max_rho_perception: r.tracker.max_rho_perception(),
+            alert_latency: r.tracker.alert_latency(),
             wall_time_s: self.wall_time_s,
         }
     }

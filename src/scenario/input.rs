@@ -134,6 +134,8 @@ pub(crate) fn reference_table() -> toml::Table {
     sc.scale.threat_path = crate::scenario::ThreatPath::KeepGap;
     // `threats[g].key` overrides: each [[threats]] table has the keys of [threat].
     sc.threats = vec![sc.threat.clone()];
+    // `[network]` is left out of written scenarios while ideal.
+    sc.network.loss = 0.5;
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
 }
 

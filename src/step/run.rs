@@ -86,12 +86,14 @@ pub fn run_step<V: Model, R: Runner<V>>(r: &mut R, cond: &mut Conditions) -> Res
 /// member's reductions; traced as `analyse_threats` (single simulations).
 fn analyse_threats<V: Model, R: Runner<V>>(r: &mut R) -> Result<(), R::Error> {
     r.reductions(&mut |m| {
-        // What reached the analysis: this step's reductions, or those of
-        // `network.delay_steps` steps ago (crate::network).
+        // What reached the analysis: this step's threat reports, or those of
+        // `network.delay_steps` steps ago (crate::network); the alert counts
+        // are the alert state's own (the alerts' delay acts on them already).
         let now = Reduction { sums: *m.sums, spread: *m.spread, clusters: *m.clusters };
-        let seen = m.reports.arrive(now, m.sc.network.delay_steps as usize);
-        *m.analysis =
-            analyse(&seen.sums, &seen.spread, &seen.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
+        let mut seen = m.reports.arrive(now, m.sc.network.delay_steps as usize);
+        seen.sums.n_alerted = m.sums.n_alerted;
+        seen.sums.n_alerted_outer = m.sums.n_alerted_outer;
+        *m.analysis = analyse(&seen.sums, &seen.spread, &seen.clusters, m.n_defense, m.leaders.q_d, &m.sc.response)
     })?;
     if r.trace().is_some() {
         let first = r.analyses().first().copied().unwrap_or_default();

@@ -19,15 +19,17 @@ pub struct Finals {
     pub max_rho_perception: f32,
     /// Mean distance to `q_d` per defense class at the last step.
     pub mean_radius_by_class: [f32; NUM_CLASSES],
+    /// The alert latency (None: rho_perception never passed 0.9; written `never`).
+    pub alert_latency: Option<u32>,
 }
 
 /// The metric columns of `sweep.csv`, in order (the same for every form of sweep).
 pub const FINALS_HEADER: &str = "dsr,caip,lqi,lqi_strict,psi,psi_radial,psi_angular,drur,tdt,ct,rho_perception,\
 n_perceived,kappa,i_threat,sigma_repel,beta_barrier,sigma_strength,n_barrier,core_intrusion,max_rho_perception,\
-mean_radius_class_0,mean_radius_class_1,mean_radius_class_2";
+mean_radius_class_0,mean_radius_class_1,mean_radius_class_2,alert_latency";
 
 /// Number of metric columns.
-pub const FINALS_COLUMNS: usize = 20 + NUM_CLASSES;
+pub const FINALS_COLUMNS: usize = 21 + NUM_CLASSES;
 
 impl Finals {
     /// The final metrics of a run's summary.
@@ -37,6 +39,7 @@ impl Finals {
             ct: s.ct,
             max_rho_perception: s.max_rho_perception,
             mean_radius_by_class: s.mean_radius_by_class,
+            alert_latency: s.alert_latency,
         }
     }
 
@@ -69,6 +72,7 @@ impl Finals {
         for r in self.mean_radius_by_class {
             s.push_str(&format!(",{r}"));
         }
+        s.push_str(&format!(",{}", self.alert_latency.map_or("never".to_string(), |l| l.to_string())));
         s
     }
 
@@ -127,7 +131,15 @@ impl Finals {
         for (c, r) in mean_radius_by_class.iter_mut().enumerate() {
             *r = float(20 + c)?;
         }
-        Ok(Finals { last, ct, max_rho_perception: frac(19)?, mean_radius_by_class })
+        let at = 20 + NUM_CLASSES;
+        let alert_latency = match cells[at] {
+            "never" => None,
+            c => match c.parse::<u32>() {
+                Ok(v) if v < steps => Some(v),
+                _ => return Err(format!("alert_latency `{c}` is neither `never` nor a step count below {steps}")),
+            },
+        };
+        Ok(Finals { last, ct, max_rho_perception: frac(19)?, mean_radius_by_class, alert_latency })
     }
 }
 
@@ -148,6 +160,7 @@ mod tests {
         f.last.tdt = 3.0;
         f.last.n_perceived = 17;
         f.ct = Some(42);
+        f.alert_latency = Some(7);
         f.mean_radius_by_class = [1.5, 2.25, 1e-7];
         let text = f.cells();
         let cells: Vec<&str> = text.split(',').collect();

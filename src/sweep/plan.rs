@@ -204,7 +204,12 @@ impl SweepPlan {
     /// validated as `run --set` would), no run repeated. An error names the
     /// file, the line and the key.
     pub fn load(path: &Path, overlays: &[PathBuf], sets: &[String]) -> Result<SweepPlan> {
-        let text = crate::infile::read_toml_text(path)?;
+        Self::from_text(crate::infile::read_toml_text(path)?, path, overlays, sets)
+    }
+
+    /// [`SweepPlan::load`] of the text of a sweep file named `path` (a built-in
+    /// one's label: its scenario is then a shipped one).
+    pub fn from_text(text: String, path: &Path, overlays: &[PathBuf], sets: &[String]) -> Result<SweepPlan> {
         let file: PlanFile = toml::from_str(&text)
             .map_err(|e| Error::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         let (scenario_text, scenario_path) = scenario_source(&file, path, &text)?;

@@ -91,14 +91,15 @@ pub fn write_plan_outputs(keys: &[String], rows: &mut [PlanRow], dir: &Path) -> 
 /// `sweep_summary.csv`: per point (the runs with the same values, over their
 /// seeds), in the order of its first run: the values, the runs, the mean and
 /// population standard deviation of [`SUMMARY_METRICS`], CT's over the runs
-/// that converged (`never` if none did) and how many did.
+/// that converged (`never` if none did) and how many did, and the alert
+/// latency's likewise over the runs whose rho_perception passed 0.9.
 pub fn summary_text(keys: &[String], rows: &[PlanRow]) -> String {
     let mut head: Vec<String> = keys.iter().map(|k| csv_cell(k)).collect();
     head.push("runs".into());
     for m in SUMMARY_METRICS {
         head.push(format!("{m}_mean,{m}_std"));
     }
-    head.push("ct_mean,ct_std,converged".into());
+    head.push("ct_mean,ct_std,converged,alert_latency_mean,alert_latency_std,alerted".into());
     let mut s = head.join(",") + "\n";
     for g in group_in_order(rows, |r| r.run.values.clone()) {
         let mut cells: Vec<String> = g[0].run.values.iter().map(|v| csv_cell(v)).collect();
@@ -116,6 +117,15 @@ pub fn summary_text(keys: &[String], rows: &[PlanRow]) -> String {
             cells.push(format!("{m:.3},{sd:.3}"));
         }
         cells.push(ct.len().to_string());
+        // The alert latency over the runs whose rho_perception passed 0.9 (`never` if none did).
+        let lat: Vec<f64> = g.iter().filter_map(|r| r.finals.alert_latency.map(f64::from)).collect();
+        if lat.is_empty() {
+            cells.push("never,never".into());
+        } else {
+            let (m, sd) = mean_std(&lat);
+            cells.push(format!("{m:.3},{sd:.3}"));
+        }
+        cells.push(lat.len().to_string());
         s.push_str(&cells.join(","));
         s.push('\n');
     }
