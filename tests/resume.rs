@@ -131,28 +131,31 @@ fn a_checkpoint_round_trips_and_refuses_damage() {
     assert!(stderr(&o).contains("checkpoint.bin") && stderr(&o).contains("truncated or damaged"), "{}", stderr(&o));
 }
 
-/// The format on disk is pinned by two files. `checkpoint-v3.bin` (`run
+/// The format on disk is pinned by files. `checkpoint-v4.bin` (`run
 /// scenarios/two_fronts.toml --backend cpu --steps 20 --checkpoint-every 10`: two
 /// threat groups, so the groups' section too, and the snapshot written at step 0)
 /// reads and writes back byte for byte: generating the checkpoint's agent arrays from
-/// the buffer table kept the format. `checkpoint-v2.bin`, the same run written by
-/// main at 376402e, before the output digests of version 3, is refused by its
-/// version number, naming the file, never misread.
+/// the buffer table kept the format. `checkpoint-v3.bin` (the same run before issue
+/// 22's `sensed_since`) and `checkpoint-v2.bin` (main at 376402e, before the output
+/// digests of version 3) are refused by their version numbers, naming the file,
+/// never misread.
 #[test]
 fn a_checkpoint_of_the_format_on_disk_reads_and_writes_back_byte_for_byte() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v3.bin");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v4.bin");
     let bytes = std::fs::read(&path).unwrap();
     let ck = Checkpoint::<glam::Vec2>::decode(&bytes, &path).unwrap();
     let sc = Scenario::load(&scenario("two_fronts.toml"), &[]).unwrap();
     assert_eq!((ck.step, ck.rows.len(), ck.leaders.n_groups), (20, 20, 2));
     assert_eq!((ck.agents.n_defense, ck.agents.n_threat()), (sc.n_defense(), sc.n_threat()));
     assert!(ck.encode() == bytes, "the re-encoded checkpoint differs from the file");
-    let old = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/checkpoint-v2.bin");
-    let err = match Checkpoint::<glam::Vec2>::decode(&std::fs::read(&old).unwrap(), &old) {
-        Ok(_) => panic!("a version 2 file was read as version 3"),
-        Err(e) => e.to_string(),
-    };
-    assert!(err.contains("checkpoint-v2.bin") && err.contains("format version 2"), "{err}");
+    for v in [2, 3] {
+        let old = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/data/checkpoint-v{v}.bin"));
+        let err = match Checkpoint::<glam::Vec2>::decode(&std::fs::read(&old).unwrap(), &old) {
+            Ok(_) => panic!("a version {v} file was read as version 4"),
+            Err(e) => e.to_string(),
+        };
+        assert!(err.contains(&format!("checkpoint-v{v}.bin")) && err.contains(&format!("format version {v}")), "{err}");
+    }
 }
 
 #[test]

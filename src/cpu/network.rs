@@ -167,7 +167,7 @@ pub fn network<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     s.b.relay_cut_id.copy_from_slice(&cut_id);
     s.a.alert[..n].copy_from_slice(&alert);
     use crate::trace::TraceData::U32;
-    s.point("network:cut", "sensed_since", |s| U32(s.a.sensed_since.to_vec()));
+    s.point("network:cut", "sensed_since", |s| U32(s.a.sensed_since[..s.a.n_defense].to_vec()));
     s.point("network:cut", "relay_cut", |s| U32(s.b.relay_cut.clone()));
     s.point("network:cut", "relay_cut_id", |s| U32(s.b.relay_cut_id.clone()));
 }
