@@ -231,14 +231,14 @@ fn figures_command_writes_every_figure_in_order() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();
     assert_eq!(m["status"], "completed");
-    assert_eq!(m["done"].as_array().unwrap().len(), 13, "every figure file is listed: {m}");
+    assert_eq!(m["done"].as_array().unwrap().len(), 15, "every figure file is listed: {m}");
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     let numbers: Vec<u32> = index
         .lines()
         .filter_map(|l| l.strip_prefix("## Figure "))
         .map(|l| l.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap())
         .collect();
-    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14]);
+    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 17, 18]);
     // Snapshot panels: one 160x120 frame per paper step, side by side with 6 px gaps.
     for (file, frames) in
         [("fig2_layering.png", 4u32), ("fig4_traditional.png", 4), ("fig5_barrier.png", 5), ("fig9_threat_turn.png", 5)]
@@ -261,6 +261,11 @@ fn figures_command_writes_every_figure_in_order() {
         assert_eq!(img.width(), 2 * 166 - 6, "{file}");
     }
     assert!(image::open(out.join("fig14_symmetry_3d.png")).is_ok());
+    // The network (issue 22): the sweep's plot and data, the lossy scenario's panels.
+    for file in ["fig17_network_sweep.png", "fig18_lossy_network.png"] {
+        assert!(image::open(out.join(file)).is_ok(), "{file}");
+    }
+    assert!(out.join("sweep_network/sweep_summary.csv").exists());
 }
 
 /// The largest channel difference of two colours.
