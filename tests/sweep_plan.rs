@@ -52,7 +52,7 @@ fn summary_value(s: &serde_json::Value, column: &str) -> serde_json::Value {
         return s["mean_radius_by_class"][c.parse::<usize>().unwrap()].clone();
     }
     match column {
-        "ct" | "max_rho_perception" => s[column].clone(),
+        "ct" | "max_rho_perception" | "alert_latency" => s[column].clone(),
         _ => s["final"][column].clone(),
     }
 }

@@ -303,7 +303,10 @@ def table(text: str, frame: bool) -> Any:
         except ImportError as e:  # pragma: no cover - depends on the environment
             raise ImportError("sweep(frame=True) needs pandas: pip install pandas, or pass frame=False") from e
         return pd.read_csv(
-            io.StringIO(text), na_values={"ct": ["never"], "alert_latency": ["never"]}, keep_default_na=False, dtype=_metric_dtypes()
+            io.StringIO(text),
+            na_values={"ct": ["never"], "alert_latency": ["never"]},
+            keep_default_na=False,
+            dtype=_metric_dtypes(),
         )
     rows = list(csv.reader(io.StringIO(text)))
     header, body = rows[0], rows[1:]

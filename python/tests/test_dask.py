@@ -57,5 +57,6 @@ def test_a_sweep_on_a_dask_cluster_equals_the_cli_sweep_csv(client, scenarios, c
     import io
 
     df = skinswarm.sweep(f, backend="cpu", executor=client.get_executor(), chunk_size=4)
-    plain = pd.read_csv(io.StringIO(want), na_values={"ct": ["never"]}, keep_default_na=False)
+    never = {"ct": ["never"], "alert_latency": ["never"]}
+    plain = pd.read_csv(io.StringIO(want), na_values=never, keep_default_na=False)
     pd.testing.assert_frame_equal(df, plain, check_dtype=False)

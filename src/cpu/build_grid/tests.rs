@@ -45,6 +45,7 @@ fn dense_visits_equal_hashed_visits() {
             alert: vec![0; n],
             barrier: vec![0; n],
             orig_id: (0..n as u32).collect(),
+            sensed_since: vec![u32::MAX; n],
         };
         for round in 0..2 {
             // Flags on some agents (none in a few cases): may_have_flagged
