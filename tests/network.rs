@@ -48,6 +48,28 @@ fn an_ideal_network_table_changes_nothing() {
     assert!(a == b && fa == fb);
 }
 
+/// A scenario file with `[network]` written at its "off" values runs to the
+/// same `metrics.csv` and snapshots, byte for byte, as the file without it.
+#[test]
+fn a_file_with_the_off_table_writes_the_same_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario_path("barrier.toml")).unwrap();
+    let off = tmp.path().join("off.toml");
+    std::fs::write(&off, format!("{text}\n[network]\ndelay_steps = 0\nloss = 0.0\nbandwidth = 0\n")).unwrap();
+    let run = |sc: &std::path::Path, out: &str| {
+        let dir = tmp.path().join(out);
+        let o = bin()
+            .args(["run", "-q", "--backend", "cpu", "--steps", "150", "--snapshots=0,120,150", "--out"])
+            .arg(&dir)
+            .arg(sc)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        run_files(&dir)
+    };
+    assert!(run(&scenario_path("barrier.toml"), "plain") == run(&off, "off"));
+}
+
 /// The network pass forced on at delay 0, loss 0 and unlimited bandwidth
 /// (the `network_on` switch set by hand) is `propagate` bit for bit: every
 /// analysis and the final state, through detection (~step 120) and the barrier.
