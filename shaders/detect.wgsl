@@ -107,7 +107,8 @@ fn sense_threat(i: u32, p: vecN) {
             let rho = P.rho_threat[agent_class[e.id]];
             let d = length(p - e.pos);
             let key = ordered_key(orig_id[e.id], orig_id[i]);
-            if (!(d < rho) || !seen(e.pos, p) || !detected(key, S.step, d, rho)) {
+            if (!(d < rho) || !seen(e.pos, p) || !detected(key, S.step, d, rho)
+                || report_lost(orig_id[e.id], orig_id[i])) {
                 continue;
             }
             found = true;
@@ -174,7 +175,8 @@ fn detect(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             var it = neighbours(p, P.rho_threat_max, 0u);
             while (next_neighbour(&it)) {
                 let e = entries[it.cur];
-                if (length(p - e.pos) < P.rho_threat[agent_class[e.id]] && seen(e.pos, p)) {
+                if (length(p - e.pos) < P.rho_threat[agent_class[e.id]] && seen(e.pos, p)
+                    && !report_lost(orig_id[e.id], orig_id[i])) {
                     found = 1u;
                     break;
                 }

@@ -23,6 +23,7 @@ use crate::scenario::Scenario;
 pub mod dim3;
 mod fronts;
 pub mod sensing;
+pub mod network;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.
 struct SnapshotFigure {
@@ -166,7 +167,16 @@ pub fn make_figures(
         let names = SNAPSHOTS.iter().map(|f| format!("{}.toml", f.scenario));
         inputs.extend(
             names
-                .chain(["sweep_robustness.toml".into(), "sweep_fronts.toml".into(), "noisy_sensing.toml".into()])
+                .chain(
+                    [
+                        "sweep_robustness.toml",
+                        "sweep_fronts.toml",
+                        "noisy_sensing.toml",
+                        "lossy_network.toml",
+                        "sweep_network.toml",
+                    ]
+                    .map(String::from),
+                )
                 .map(|n| d.join(n)),
         );
     }
@@ -217,6 +227,7 @@ fn figure_outputs() -> Vec<String> {
     v.extend(["fig3_robustness.png", "fig11_fronts_sweep.png", "index.md"].map(String::from));
     v.extend(dim3::figure_3d_outputs());
     v.extend([sensing::FILE, sensing::CSV].map(String::from));
+    v.extend(network::outputs());
     for (d, plot) in [("sweep", "fig3_robustness.png"), ("sweep_fronts", crate::sweep::FRONTS_PLOT)] {
         v.extend(["sweep.csv", "sweep_summary.csv", plot].map(|f| format!("{d}/{f}")));
     }
@@ -401,7 +412,7 @@ fn all_figures(
     done: &mut Vec<String>,
 ) -> Result<bool> {
     // One bar over the figures (the runs they make draw none of their own).
-    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 4, "figures", "figures");
+    let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 6, "figures", "figures");
     for f in &SNAPSHOTS {
         bar.label(&format!("figure {} ({})", f.number, f.scenario));
         if crate::interrupt::requested(interrupt).is_some()
@@ -456,8 +467,16 @@ fn all_figures(
     if !dim3::figures_3d(src, out, (backend, size), interrupt, sections, done)? {
         return Ok(false);
     }
+    bar.inc(1);
     // Figure 16: uncertain sensing, fused and own reports (issue 22).
-    sensing::sensing_figure(src, out, size, interrupt, sections, done)
+    bar.label("figure 16 (uncertain sensing)");
+    if !sensing::sensing_figure(src, out, size, interrupt, sections, done)? {
+        return Ok(false);
+    }
+    bar.inc(1);
+    // Figures 17-18: the constrained network (issue 22), src/figures/network.rs.
+    bar.label("figures 17-18 (the network)");
+    network::network_figures(src, out, (backend, size), interrupt, sections, done)
 }
 
 #[cfg(test)]

@@ -12,11 +12,13 @@
 use serde::{Deserialize, Serialize};
 
 pub mod decl;
+pub mod network;
 pub mod obstacle;
 mod point;
 pub mod render;
 pub mod sensing;
 use decl::param_table;
+pub use network::NetworkParams;
 pub use obstacle::{BetaParams, ObstacleParams, Shape};
 pub use point::Point;
 pub use render::RenderParams;

@@ -96,6 +96,8 @@ param_table! {
         obstacles: Vec<ObstacleParams> = Vec::new(), hidden, "The obstacles (`[[obstacles]]`, one table each; none by default): both groups avoid them (`[obstacle]`) and never enter them; see docs/model.md, \"Obstacles (issue 22)\"";
         #[serde(skip_serializing_if = "BetaParams::is_default")]
         obstacle: BetaParams = BetaParams::default(), table, "The beta-agents' force near obstacles";
+        #[serde(skip_serializing_if = "NetworkParams::is_ideal")]
+        network: NetworkParams = NetworkParams::default(), table, "The network's delay, loss and bandwidth (issue 22)";
     }
 }
 

@@ -238,7 +238,7 @@ fn figures_command_writes_every_figure_in_order() {
         .filter_map(|l| l.strip_prefix("## Figure "))
         .map(|l| l.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap())
         .collect();
-    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 15]);
+    assert_eq!(numbers, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 15, 16, 17, 18]);
     // Snapshot panels: one 160x120 frame per paper step, side by side with 6 px gaps.
     for (file, frames) in [
         ("fig2_layering.png", 4u32),
@@ -265,6 +265,11 @@ fn figures_command_writes_every_figure_in_order() {
         assert_eq!(img.width(), 2 * 166 - 6, "{file}");
     }
     assert!(image::open(out.join("fig14_symmetry_3d.png")).is_ok());
+    // The network (issue 22): the sweep's plot and data, the lossy scenario's panels.
+    for file in ["fig17_network_sweep.png", "fig18_lossy_network.png"] {
+        assert!(image::open(out.join(file)).is_ok(), "{file}");
+    }
+    assert!(out.join("sweep_network/sweep_summary.csv").exists());
 }
 
 /// The largest channel difference of two colours.

@@ -25,16 +25,24 @@
 
 use super::view::View;
 use crate::model::cos_pi;
+use crate::network::Reports;
 use crate::obstacle::ObstacleSet;
-use crate::sight::occluded;
 use crate::rng::{draw01, mix32, ordered_key, Purpose};
+use crate::sight::occluded;
 use crate::space::Vector;
 
 /// `sensed[i]` for agent `i` of either group (in any dimension); `sight`: the
 /// member's obstacles where `sensing.line_of_sight` is on (an obstacle between
-/// the two agents then hides the threat, the same test in both branches).
+/// the two agents then hides the threat, the same test in both branches); a
+/// threat's reports that the network loses do not count (`Reports::lost`).
 #[inline]
-pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32], sight: Option<&ObstacleSet>) -> u32 {
+pub fn detect<V: Vector>(
+    i: usize,
+    v: &View<V>,
+    alert: &[u32],
+    sight: Option<&ObstacleSet>,
+    reports: &Reports<'_>,
+) -> u32 {
     let seen = |a: V, b: V| sight.is_none_or(|o| !occluded(o, a, b));
     let p = v.pos[i];
     if i < v.n_defense {
@@ -47,7 +55,9 @@ pub fn detect<V: Vector>(i: usize, v: &View<V>, alert: &[u32], sight: Option<&Ob
         let rho = &v.p.rho_threat;
         let r = v.p.rho_threat_max;
         let found = v.grid.may_have(p, r, 0)
-            && v.grid.visit_until(p, r, 0, |j, pj| (p - pj).length() < rho[v.class[j] as usize] && seen(pj, p));
+            && v.grid.visit_until(p, r, 0, |j, pj| {
+                (p - pj).length() < rho[v.class[j] as usize] && seen(pj, p) && !reports.lost(j, i)
+        });
         found as u32
     }
 }
@@ -133,16 +143,18 @@ fn detected<V: Vector>(v: &View<V>, key: u32, step: u32, d: f32, rho: f32) -> bo
 /// threat its flag and the estimate of its position: the inverse-variance
 /// weighted mean of the successful observations (`fusion = "fused"`, weights
 /// `1 / s^2`), or the nearest detecting defender's (`"own"`); the true
-/// position where it is not perceived or the noise is off. `sight` as for [`detect`].
+/// position where it is not perceived or the noise is off. `sight` and
+/// `reports` as for [`detect`]: a lost report is an observation that did not
+/// arrive (it neither perceives the threat nor enters its estimate).
 #[inline]
 pub fn sense<V: Vector>(
     i: usize,
     v: &View<V>,
     alert: &[u32],
-    orig: &[u32],
-    step: u32,
     sight: Option<&ObstacleSet>,
+    reports: &Reports<'_>,
 ) -> (u32, V) {
+    let (orig, step) = (reports.orig, reports.step);
     let seen = |a: V, b: V| sight.is_none_or(|o| !occluded(o, a, b));
     let p = v.pos[i];
     if i < v.n_defense {
@@ -162,7 +174,7 @@ pub fn sense<V: Vector>(
             let rho = v.p.rho_threat[v.class[j] as usize];
             let d = (p - pj).length();
             let key = ordered_key(orig[j], orig[i]);
-            if !(d < rho) || !seen(pj, p) || !detected(v, key, step, d, rho) {
+            if !(d < rho) || !seen(pj, p) || !detected(v, key, step, d, rho) || reports.lost(j, i) {
                 return false;
             }
             found = true;

@@ -102,6 +102,8 @@ pub struct Member<V: Model = Vec2> {
     twins: Vec<Option<Twin<V>>>,
     /// Its obstacles and their index (issue 22; empty without `[[obstacles]]`).
     pub obstacles: ObstacleSet,
+    /// The reductions in flight to the threat analysis (`network.delay_steps`).
+    pub reports: crate::network::ReportRing<V>,
 }
 
 /// A simulation on the CPU backend, or an ensemble of independent ones: the
@@ -157,6 +159,7 @@ impl<V: Model> Member<V> {
             metric_scratch: Vec::new(),
             external: None,
             twins: step_twins::<V>(),
+            reports: Default::default(),
         }
     }
 }
@@ -300,7 +303,7 @@ impl<V: Model> Member<V> {
             clusters: Default::default(),
             analysis: ThreatAnalysis::default(),
         };
-        let mut run = MemberRun { s, lap, twins: &self.twins };
+        let mut run = MemberRun { s, lap, twins: &self.twins, reports: &mut self.reports };
         match run_step(&mut run, &mut cond) {
             Ok(()) => run.s.analysis,
             Err(never) => match never {},
@@ -314,6 +317,7 @@ struct MemberRun<'l, 's, 'a, V: Model> {
     s: CpuStep<'s, 'a, V>,
     lap: &'l mut Lap,
     twins: &'l [Option<Twin<V>>],
+    reports: &'l mut crate::network::ReportRing<V>,
 }
 
 impl<V: Model> Runner<V> for MemberRun<'_, '_, '_, V> {
@@ -343,6 +347,7 @@ impl<V: Model> Runner<V> for MemberRun<'_, '_, '_, V> {
             spread: &s.spread,
             clusters: &s.clusters,
             analysis: &mut s.analysis,
+            reports: self.reports,
         });
         Ok(())
     }

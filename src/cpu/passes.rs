@@ -188,20 +188,24 @@ pub fn detect<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);
     let alert = &*s.a.alert;
     let sight = (s.p.line_of_sight != 0).then_some(s.obstacles);
+    let reports = crate::network::Reports { p: s.p, orig: &*s.a.orig_id, step: s.cond.step };
     if s.p.detection == 0 && s.p.sensing_estimate == 0 {
-        par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert, sight));
+        par_map(&mut s.b.sensed, |i| detect::detect(i, &view, alert, sight, &reports));
     } else {
-        let (orig, step) = (&*s.a.orig_id, s.cond.step);
         let out = s.b.sensed.par_iter_mut().zip(s.b.perceived_pos.par_iter_mut());
         out.with_min_len(PAR_CHUNK)
             .enumerate()
-            .for_each(|(i, (f, e))| (*f, *e) = detect::sense(i, &view, alert, orig, step, sight));
+            .for_each(|(i, (f, e))| (*f, *e) = detect::sense(i, &view, alert, sight, &reports));
     }
     s.b.grid.index_flags(&s.b.sensed);
 }
 
 /// `propagate`: the alert bits of the defense.
 pub fn propagate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
+    // A constrained network: the `network` pass propagates instead.
+    if s.p.network_on != 0.0 {
+        return;
+    }
     let view = view!(s);
     let sensed = &s.b.sensed;
     let sight = (s.p.line_of_sight != 0).then_some(s.obstacles);

@@ -9,6 +9,7 @@
 use super::wgsl::gpu_struct;
 use crate::model::{OsNavigation, OsPairLaw, OsRanges, SkinPair};
 use crate::params::decl::KernelValue;
+use crate::params::network::network_kernel;
 use crate::params::obstacle::obstacle_kernel;
 use crate::params::{defense_kernel, response_kernel, sensing_kernel, skin_kernel};
 use crate::params::{
@@ -203,7 +204,7 @@ macro_rules! gpu_params {
 
 // The tables' kernel parameters (lines ending `=> kernel` in src/params.rs),
 // appended to the declaration below table by table.
-defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obstacle_kernel! { obstacle; sensing_kernel! { sensing; gpu_params! {
+defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obstacle_kernel! { obstacle; sensing_kernel! { sensing; network_kernel! { network; gpu_params! {
     /// Constants of a run (WGSL `Params`; bound as storage where ensembles run):
     /// what every kernel of either backend reads of the scenario. The fields
     /// below are the translated values; the parameters the kernels read as
@@ -309,8 +310,11 @@ defense_kernel! { defense; skin_kernel! { skin; response_kernel! { response; obs
         /// 1 where the analysis reads the sensed estimates (`perceived_pos`,
         /// written by `detect`) instead of the true positions: `sensing.noise_sigma > 0`.
         sensing_estimate: u32,
+        /// 1 when the `[network]` table constrains the network (a key off its
+        /// default), else 0: the `network` pass's condition (`When::NonZero`).
+        network_on: f32,
     }
-} } } } } }
+} } } } } } }
 
 /// The WGSL declarations of the structs above, prepended to every shader
 /// with the shared constants (`crate::gpu::shader::wgsl_header`).
@@ -445,6 +449,7 @@ impl GpuParams {
             beta_d_sigma: crate::model::sigma_norm(sc.obstacle.d_beta, sc.obstacle.eps),
             beta_r_sigma: crate::model::sigma_norm(sc.obstacle.r_beta, sc.obstacle.eps),
             sensing_estimate: (sc.sensing.noise_sigma > 0.0) as u32,
+            network_on: if sc.network.is_ideal() { 0.0 } else { 1.0 },
             defense_law: GpuLaw::from(&sc.traditional.law),
             threat: std::array::from_fn(|g| match sc.threat_groups().get(g) {
                 Some(t) => GpuThreat::new(t, &dv.os_threat[g]),

@@ -152,6 +152,8 @@ pub(crate) fn reference_table() -> toml::Table {
     sc.obstacle.c1 += 1.0;
     // The [sensing] table, left out of written scenarios at its defaults.
     sc.sensing.line_of_sight = true;
+    // `[network]` is left out of written scenarios while ideal.
+    sc.network.loss = 0.5;
     toml::Table::try_from(sc).expect("the default scenario serializes to TOML")
 }
 
