@@ -11,6 +11,9 @@
 //                  the others' sensed_since, written by the dispatch before)
 // The selections are sets (the m smallest distinct (key, id) pairs; an "any"
 // over the senders), so the visit's order cannot change a result.
+// With P.line_of_sight an obstacle between two defenders cuts their link
+// (occluded(sender, receiver), sight.wgsl, as in propagate).
+// compose: obstacle sight
 
 var<storage, read> pos: array<vecN>;
 var<storage, read> agent_class: array<u32>;
@@ -42,7 +45,8 @@ fn link_drops(a: u32, b: u32) -> bool {
 }
 
 fn linked(i: u32, j: u32, pi: vecN, pj: vecN) -> bool {
-    return length(pj - pi) < max(P.r[agent_class[i]], P.r[agent_class[j]]);
+    return length(pj - pi) < max(P.r[agent_class[i]], P.r[agent_class[j]])
+        && (P.line_of_sight == 0u || !occluded(pj, pi));
 }
 
 @compute @workgroup_size(WG)

@@ -31,8 +31,10 @@ use super::dimension::Model;
 use super::passes::CpuStep;
 use super::view::View;
 use crate::kernel::params::GpuParams;
+use crate::obstacle::ObstacleSet;
 use crate::params::network::MAX_RELAY;
 use crate::rng::{draw01, draw_u32, ordered_key, pair_key, Purpose};
+use crate::sight::occluded;
 use crate::space::Vector;
 
 pub use crate::kernel::consts::NEVER;
@@ -47,6 +49,9 @@ pub struct Net<'a> {
     pub since: &'a [u32],
     /// The step (the draws' counter).
     pub step: u32,
+    /// The member's obstacles where `sensing.line_of_sight` is on: an
+    /// obstacle between two defenders cuts their link (as in `propagate`).
+    pub sight: Option<&'a ObstacleSet>,
 }
 
 impl Net<'_> {
@@ -82,10 +87,13 @@ pub fn link_drops(p: &GpuParams, step: u32, a: u32, b: u32) -> bool {
     p.net_loss > 0.0 && draw01(p.seed_hash, pair_key(a, b), step, Purpose::LinkLoss) < p.net_loss
 }
 
-/// Whether defenders `i` and `j` are linked (the larger communication radius).
+/// Whether defenders `i` (receiving) and `j` (sending) are linked: the larger
+/// communication radius, and no obstacle between them where the line of
+/// sight is on (`sight::occluded(sender, receiver)`, as `propagate` asks it).
 #[inline]
-fn linked<V: Vector>(v: &View<V>, i: usize, j: usize, pi: V, pj: V) -> bool {
+fn linked<V: Vector>(v: &View<V>, net: &Net<'_>, i: usize, j: usize, pi: V, pj: V) -> bool {
     (pj - pi).length() < v.p.r[v.class[i] as usize].max(v.p.r[v.class[j] as usize])
+        && net.sight.is_none_or(|o| !occluded(o, pj, pi))
 }
 
 /// Sender `j`'s relay cut: the `m`-th smallest relay key over its linked
@@ -101,7 +109,7 @@ pub fn relay_cut<V: Vector>(j: usize, v: &View<V>, net: &Net<'_>) -> (u32, u32) 
     let mut best = [(u32::MAX, u32::MAX); MAX_RELAY];
     let mut count = 0usize;
     v.grid.visit(pj, v.p.r_max, 0, |i, pi| {
-        if i == j || !linked(v, i, j, pi, pj) {
+        if i == j || !linked(v, net, i, j, pi, pj) {
             return;
         }
         let key = relay_key(v.p, net.step, net.orig[j], net.orig[i]);
@@ -132,7 +140,7 @@ pub fn receive<V: Vector>(i: usize, v: &View<V>, net: &Net<'_>, cut: &[u32], cut
     v.grid.visit_until(pi, v.p.r_max, 0, |j, pj| {
         j != i
             && net.sends(v.p, j)
-            && linked(v, i, j, pi, pj)
+            && linked(v, net, i, j, pi, pj)
             && (v.p.net_bandwidth == 0 || relay_key(v.p, net.step, net.orig[j], oi) <= (cut[j], cut_id[j]))
             && !link_drops(v.p, net.step, oi, net.orig[j])
     }) as u32
@@ -157,7 +165,8 @@ pub fn network<V: Model>(s: &mut CpuStep<'_, '_, V>) {
         grid: &s.b.grid,
         leaders: *s.leaders,
     };
-    let net = Net { orig: &*s.a.orig_id, sensed: &s.b.sensed, since: &*s.a.sensed_since, step };
+    let sight = (s.p.line_of_sight != 0).then_some(s.obstacles);
+    let net = Net { orig: &*s.a.orig_id, sensed: &s.b.sensed, since: &*s.a.sensed_since, step, sight };
     let chunk = super::build_grid::PAR_CHUNK;
     let (cut, cut_id): (Vec<u32>, Vec<u32>) =
         (0..n).into_par_iter().with_min_len(chunk).map(|j| relay_cut(j, &view, &net)).unzip();
