@@ -8,6 +8,8 @@
 //                    threat position and velocity sums (tree 2), core count, barrier count,
 //                    the count of agents with a non-finite position or velocity (the guard)
 //   metrics_level    further levels of a tree
+//   metrics_centre   per member: the centre of its threats from tree 2's final sum (for DRUR),
+//                    into its view, so that the host need not read tree 2 before the keys
 //   metrics_keys     per defense agent: sort key (4 member + class, order_key(azimuth)) in the
 //                    member's slots; the DRUR count
 //   (the keys are then sorted by the radix sort of sort.wgsl, src/gpu/sort.rs)
@@ -28,7 +30,7 @@ var<storage, read> barrier_bits: array<u32>;
 var<storage, read_write> mpartials: array<vec4<f32>>;
 var<storage, read_write> mcounters: array<MetricCounters>;
 var<storage, read_write> sort_keys: array<vec2<u32>>;
-var<storage, read> views: array<MetricView>;
+var<storage, read_write> views: array<MetricView>;
 var<storage, read> blocks: array<Block>;
 
 // Psi_angular's regions in 3-D (metrics_regions): per member and class slot
@@ -141,6 +143,38 @@ fn metrics_agents(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups
             }
         }
     }
+}
+
+// The centre of member m's threats for DRUR, the host's threat_centre_of:
+// tree 2's final sum (the threats' positions) over their count, kept when it
+// differs from q_d in some component. The host divided in f64 and rounded to
+// f32, which is the correctly rounded f32 quotient (an f64 quotient rounded to
+// f32 rounds once: 53 >= 2 * 24 + 2); the f32 division here equals it where
+// division is correctly rounded (lavapipe; the count, below 2^24, is exact in
+// f32), as threat_centroid's does the analysis's.
+@compute @workgroup_size(WG)
+fn metrics_centre(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    let m = linear_index(wid, nwg, lid, WG);
+    if (m >= n_members()) {
+        return;
+    }
+    enter_member(m);
+    var v = views[m];
+    v.centre = vec3<f32>(0.0);
+    v.has_centre = 0u;
+    if (v.n_threat > 0u) {
+        let s = mpartials[2u * v.tree_stride + v.tree_final + m];
+        var c = s.xyz / f32(v.n_threat);
+        if (DIM == 2u) {
+            c.z = 0.0;
+        }
+        if (any(to_vecN(c) != S.q_d)) {
+            v.centre = c;
+            v.has_centre = 1u;
+        }
+    }
+    views[m] = v;
 }
 
 @compute @workgroup_size(REDUCE_WG)

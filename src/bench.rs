@@ -39,8 +39,10 @@ pub struct BenchRow {
     /// Repetitions measured (the row is the median one).
     pub reps: usize,
     /// Host round trips per step (waits on the device: readbacks and
-    /// blocking polls), counted over the warm-up steps, where the profiler
-    /// reads no timestamps back; 0 on the CPU, None without warm-up steps.
+    /// blocking polls), counted over the warm-up steps after the first (the
+    /// steady state: the first has no look-ahead before it), where the
+    /// profiler reads no timestamps back; 0 on the CPU, None with fewer than
+    /// two warm-up steps.
     pub round_trips_per_step: Option<f64>,
     /// The scenario's dimension (2 or 3).
     pub dim: u32,
@@ -198,15 +200,23 @@ pub fn measure_once(
     let rss0 = rss_bytes();
     let (mut engine, _) = Engine::new(&sc, backend)?;
     by_backend!(&mut engine, cpu s => s.profile = true, gpu _g => {});
-    let trips0 = round_trips(&engine);
-    for _ in 0..warmup {
+    // As in a run: each step's metric sums run the next step's first half (the GPU's look-ahead).
+    engine.set_lookahead(true)?;
+    // Host waits per step in the steady state: over the warm-up steps after
+    // the first (which has no look-ahead before it), before pass timing
+    // (whose timestamps are one more readback per step).
+    let mut trips0 = 0;
+    for i in 0..warmup {
         if stopped() {
             return Ok(None);
         }
         engine.step()?;
         engine.metric_sums()?;
+        if i == 0 {
+            trips0 = round_trips(&engine);
+        }
     }
-    let round_trips_per_step = (warmup > 0).then(|| (round_trips(&engine) - trips0) as f64 / warmup as f64);
+    let round_trips_per_step = (warmup > 1).then(|| (round_trips(&engine) - trips0) as f64 / (warmup - 1) as f64);
     by_backend!(&mut engine, cpu s => s.pass_seconds.iter_mut().for_each(|p| p.1 = 0.0), gpu _g => {});
     let lists0 = list_stats(&engine);
     let profiling = by_backend!(&engine, cpu _s => false, gpu g => g.enable_profiling());

@@ -324,6 +324,15 @@ impl Engine {
         Ok(by_backend!(self, cpu s => s.last_metric_sums(), gpu s => &s.sums))
     }
 
+    /// Turns the GPU backend's look-ahead on or off ([`crate::gpu::ahead`]):
+    /// while on, [`Engine::metric_sums`] also runs the next step's first half
+    /// and reads its readback in the same wait, so a step and its metric sums
+    /// cost one host wait. Ask for it only when another step follows; the
+    /// outputs are the same either way. Nothing on the CPU backend.
+    pub fn set_lookahead(&mut self, on: bool) -> Result<()> {
+        by_backend!(self, cpu _s => Ok(()), gpu s => s.set_lookahead(on))
+    }
+
     /// The scenario and range of member `m`, and the number of members.
     pub fn member(&self, m: usize) -> (&Scenario, MemberRange, usize) {
         by_backend!(self, cpu s => (&s.members[m].sc, s.members[m].range, s.members.len()),
@@ -592,7 +601,8 @@ pub fn simulate_members_from<V: MetricSpace>(
                 break;
             }
         }
-        let sums = match engine.metric_sums() {
+        // Another step follows: its first half runs with these sums (one wait for both).
+        let sums = match engine.set_lookahead(step < members[0].steps).and_then(|_| engine.metric_sums()) {
             Ok(s) => s,
             Err(e) => {
                 error = Some(e);

@@ -404,21 +404,40 @@ impl GpuContext {
     /// Copies `bytes` bytes at `offset` of `buf` back to the host (blocking,
     /// one host round trip). One staging buffer is kept and grown as needed.
     pub fn read(&self, buf: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>> {
-        let bytes4 = bytes.next_multiple_of(4);
+        Ok(self.read_many(&[(buf, offset, bytes)])?.pop().expect("one part read"))
+    }
+
+    /// Copies several ranges `(buffer, offset, bytes)` back to the host in one
+    /// map of the staging buffer: one host round trip for them all (each part
+    /// placed at a multiple of 4 bytes in the staging buffer).
+    pub fn read_many(&self, parts: &[(&wgpu::Buffer, u64, u64)]) -> Result<Vec<Vec<u8>>> {
+        let at: Vec<u64> = parts
+            .iter()
+            .scan(0u64, |end, &(_, _, bytes)| {
+                let start = *end;
+                *end += bytes.next_multiple_of(4);
+                Some(start)
+            })
+            .collect();
+        let total = parts.iter().map(|p| p.2.next_multiple_of(4)).sum::<u64>().max(4);
         let mut guard = self.staging.lock().expect("staging lock");
-        if guard.as_ref().is_none_or(|s| s.size() < bytes4) {
+        if guard.as_ref().is_none_or(|s| s.size() < total) {
             *guard = Some(self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("staging"),
-                size: bytes4.max(4096).next_power_of_two(),
+                size: total.max(4096).next_power_of_two(),
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }));
         }
         let staging = guard.as_ref().expect("staging buffer exists");
         let mut enc = self.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(buf, offset, staging, 0, bytes4);
+        for (&(buf, offset, bytes), &to) in parts.iter().zip(&at) {
+            if bytes > 0 {
+                enc.copy_buffer_to_buffer(buf, offset, staging, to, bytes.next_multiple_of(4));
+            }
+        }
         self.queue.submit([enc.finish()]);
-        let slice = staging.slice(..bytes4);
+        let slice = staging.slice(..total);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -431,7 +450,7 @@ impl GpuContext {
             let view = slice
                 .get_mapped_range()
                 .map_err(|e| Error::Gpu { during: "mapping a readback buffer".into(), message: e.to_string() })?;
-            view[..bytes as usize].to_vec()
+            parts.iter().zip(&at).map(|(p, &to)| view[to as usize..(to + p.2) as usize].to_vec()).collect()
         };
         staging.unmap();
         self.check("reading back a buffer")?;

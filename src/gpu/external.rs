@@ -15,6 +15,8 @@ impl<V: Model> GpuSim<V> {
     /// original id `id` of the member whose agents start at `first`; `None`
     /// removes it. Panics if `force` does not hold one value per agent.
     pub fn set_external_force(&mut self, force: Option<&[V]>) -> Result<()> {
+        // The force decides the step's conditions: a look-ahead made without it is undone.
+        self.settle()?;
         let Some(f) = force else {
             self.external = false;
             return Ok(());

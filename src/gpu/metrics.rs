@@ -97,6 +97,8 @@ pub struct GpuMetrics {
     pub(crate) base: Vec<GpuMetricView>,
     pub(crate) agents: Bound,
     pub(crate) levels_n: Vec<Bound>,
+    /// `metrics_centre`: each member's DRUR centre from tree 2, on the GPU.
+    pub(crate) centre: Bound,
     pub(crate) keys: Bound,
     pub(crate) sort: GpuRadixSort,
     pub(crate) gaps: Bound,
@@ -182,6 +184,8 @@ fn member_views<V: Vector>(members: &[GpuMember<V>], lay: &Layout) -> Vec<GpuMet
                 tree_stride: lay.stride as u32,
                 def_start: d,
                 n_def_all: lay.n_def_all as u32,
+                n_threat: m.range.n_threat() as u32,
+                tree_final: lay.plan_n.finals as u32,
                 _pad: Default::default(),
             }
         })
@@ -303,6 +307,7 @@ impl GpuMetrics {
             levels_n.extend(l);
             extra_bytes += bytes;
         }
+        let centre = sh.bind("metrics_centre", sort.keys(), sort.keys(), Extent::Invocations(k))?;
         let regions = if dim == Dim::Three {
             let tables = [
                 ("region_class", ctx.storage_init("metric region classes", bytemuck::cast_slice(&class), n)?),
@@ -327,6 +332,7 @@ impl GpuMetrics {
             base,
             agents,
             levels_n,
+            centre,
             keys,
             sort,
             gaps,

@@ -1,6 +1,7 @@
 //! The GPU backend on wgpu: WGSL twins of every CPU pass (`shaders/<pass>.wgsl`),
 //! device setup with typed errors, and the step.
 
+pub mod ahead;
 pub(crate) mod bind;
 pub mod buffers;
 pub mod context;

@@ -65,6 +65,8 @@ pub(crate) fn view_of(sc: &Scenario, cam: &Camera, n_defense: usize) -> GpuView 
 impl GpuSim {
     /// Renders the current state seen by `cam` (without the overlay) from the GPU buffers.
     pub fn render(&mut self, cam: &Camera) -> Result<Frame> {
+        // The renderer binds the agent arrays: undo a look-ahead first.
+        self.settle()?;
         if self.renderer.is_none() {
             let buf = &self.buf;
             let agents = |v: &str| buf.by_wgsl(v);

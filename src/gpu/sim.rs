@@ -2,8 +2,10 @@
 //! dispatches over storage buffers that stay on the GPU (the plan of
 //! [`crate::gpu::runner`]). The host waits on the device once per step of the
 //! adaptive model, for the threat analysis's fixed-size readback (counters and
-//! tree sums); the barrier selection runs wholly on the GPU. Agent state is
-//! read back only when asked ([`GpuSim::read_agents`]: snapshots, metrics, frames).
+//! tree sums); the barrier selection runs wholly on the GPU. The metric sums
+//! are one more wait, or none: with the look-ahead ([`crate::gpu::ahead`]) they
+//! come back in one map with the next step's readback. Agent state is read
+//! back only when asked ([`GpuSim::read_agents`]: snapshots, frames, checkpoints).
 
 use glam::Vec2;
 
@@ -12,6 +14,8 @@ use crate::cpu::dimension::Model;
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::Buf;
 use crate::cpu::build_grid::Grid;
+use crate::cpu::reduce_threats::cluster::ClusterSums;
+use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::Result;
 use crate::gpu::bind::Bound;
 pub(crate) use crate::gpu::buffers::Buffers;
@@ -20,7 +24,7 @@ use crate::gpu::context::{groups, GpuContext, Members};
 use crate::gpu::runner::{Builder, Extents, Plan, PlanStage};
 use crate::gpu::shader::Dim;
 pub use crate::gpu::types::GpuMember;
-use crate::gpu::types::{step_bytes, workgroup_size, GpuParams, MemberLayout, TreePlan};
+use crate::gpu::types::{step_bytes, workgroup_size, GpuParams, GpuSelect, MemberLayout, TreePlan};
 use crate::params::MAX_CLUSTERS;
 use crate::scenario::Scenario;
 use crate::state::{initial_agents_in, Agents, Leaders, MemberRange, AGENT_ARRAYS};
@@ -64,6 +68,23 @@ pub struct GpuSim<V: Model = Vec2> {
     pub(crate) mode: Members,
     /// Whether the external force is set (its buffer is `external_force`).
     pub(crate) external: bool,
+    /// Whether [`GpuSim::metric_sums`] runs the next step's first half with
+    /// the metric passes ([`crate::gpu::ahead`]); off until asked.
+    pub(crate) lookahead: bool,
+    /// The next step's readback when the look-ahead read it (its first half
+    /// has run on the GPU; undone by [`GpuSim::settle`] when the state is used).
+    pub(crate) ahead: std::cell::RefCell<Option<Readback<V>>>,
+    /// The agent arrays as they were before the look-ahead (one per
+    /// [`AGENT_ARRAYS`] entry, made with the first look-ahead).
+    pub(crate) backup: Vec<wgpu::Buffer>,
+}
+
+/// The host stage's readback, parsed: per member.
+pub(crate) struct Readback<V: Model> {
+    pub(crate) sums: Vec<ThreatSums<V>>,
+    pub(crate) spread: Vec<SpreadSums>,
+    pub(crate) clusters: Vec<ClusterSums<V>>,
+    pub(crate) select: Vec<GpuSelect>,
 }
 
 fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
@@ -309,6 +330,9 @@ impl<V: Model> GpuSim<V> {
             mode,
             members,
             external: false,
+            lookahead: false,
+            ahead: std::cell::RefCell::new(None),
+            backup: Vec::new(),
         };
         sim.upload()?;
         Ok(sim)
@@ -322,13 +346,17 @@ impl<V: Model> GpuSim<V> {
     /// Bytes of the GPU buffers: the step's, and the metric reductions' once
     /// created (the renderer's frame target is not counted).
     pub fn buffer_bytes(&self) -> u64 {
-        self.buf.all().map(|(_, b)| b.size()).sum::<u64>() + self.metrics.as_ref().map_or(0, |m| m.bytes())
+        self.buf.all().map(|(_, b)| b.size()).sum::<u64>()
+            + self.metrics.as_ref().map_or(0, |m| m.bytes())
+            + self.backup.iter().map(wgpu::Buffer::size).sum::<u64>()
     }
 
     /// Replaces the state on the GPU (for `verify`: both backends from one state).
     pub fn set_state(&mut self, agents: &Agents<V>, leaders: Leaders<V>, step_index: u32) -> Result<()> {
         assert_eq!(agents.len(), self.n, "agent count is fixed per run");
         assert_eq!(self.members.len(), 1, "set_state is for single simulations");
+        // Every agent array is replaced: a look-ahead is dropped, not undone.
+        self.ahead.get_mut().take();
         self.host = agents.clone();
         self.members[0].leaders = leaders;
         self.step_index = step_index;
@@ -346,21 +374,29 @@ impl<V: Model> GpuSim<V> {
 
     /// `count` vectors of the space from `b`.
     pub(crate) fn read_vectors(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<V>> {
+        self.settle()?;
         let raw = self.ctx.read(b, 0, (std::mem::size_of::<V>() * count) as u64)?;
         Ok(bytemuck::cast_slice(&raw).to_vec())
     }
 
     pub(crate) fn read_u32(&self, b: &wgpu::Buffer, count: usize) -> Result<Vec<u32>> {
+        self.settle()?;
         Ok(bytemuck::cast_slice(&self.ctx.read(b, 0, 4 * count as u64)?).to_vec())
     }
 
-    /// The agents after the last step (read back from the GPU once per step at most).
+    /// The agents after the last step (read back from the GPU once per step at
+    /// most, every array in one wait).
     pub fn read_agents(&mut self) -> Result<&Agents<V>> {
         if self.host_step != Some(self.step_index) {
-            for &a in AGENT_ARRAYS {
-                let raw =
-                    self.ctx.read(self.buf.get(a.buf()), 0, (element_bytes(a.kind(), Self::DIM) * self.n) as u64)?;
-                self.host.bytes_mut(a).copy_from_slice(&raw);
+            self.settle()?;
+            // Every array in one map: one wait.
+            let parts: Vec<(&wgpu::Buffer, u64, u64)> = AGENT_ARRAYS
+                .iter()
+                .map(|&a| (self.buf.get(a.buf()), 0, (element_bytes(a.kind(), Self::DIM) * self.n) as u64))
+                .collect();
+            let raw = self.ctx.read_many(&parts)?;
+            for (&a, raw) in AGENT_ARRAYS.iter().zip(&raw) {
+                self.host.bytes_mut(a).copy_from_slice(raw);
             }
             self.host_step = Some(self.step_index);
         }
@@ -414,6 +450,7 @@ impl<V: Model> GpuSim<V> {
 
     /// Rebuilds the neighbour grid from the current positions (for rendering links).
     pub(crate) fn rebuild_grid(&self) -> Result<()> {
+        self.settle()?;
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         let cond = Conditions::default();
         for stage in &self.plan.stages {

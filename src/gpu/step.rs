@@ -3,7 +3,10 @@
 //! host stage of the threat analysis submits it and waits for the one
 //! fixed-size readback of the step (counters, tree sums, the selection's
 //! flags), runs the shared analysis and writes the members' `Step` values
-//! for the passes after it. Tracing (`verify`) reads each pass's outputs.
+//! for the passes after it. With the look-ahead ([`crate::gpu::ahead`]) that
+//! readback came with the last metric sums, and the passes before the host
+//! stage have run already: the step then does not wait at all. Tracing
+//! (`verify`) reads each pass's outputs.
 
 use crate::analysis::ThreatAnalysis;
 use crate::buffers::ElemKind;
@@ -12,7 +15,7 @@ use crate::cpu::reduce_threats::cluster::{ClusterSums, Clusters, MAX_CLUSTERS};
 use crate::cpu::reduce_threats::{SpreadSums, ThreatSums};
 use crate::error::{Error, Result};
 use crate::gpu::runner::{Op, Plan, PlanStage};
-use crate::gpu::sim::GpuSim;
+use crate::gpu::sim::{GpuSim, Readback};
 use crate::gpu::types::{push_step, GpuCounters, GpuSelect};
 use crate::params::Analysis;
 use crate::scenario::Scenario;
@@ -20,14 +23,6 @@ use crate::state::Leaders;
 use crate::step::run::{run_step, Reduced, Runner};
 use crate::step::{Conditions, Extent, Out, Pass, Slot};
 use crate::trace::{analysis_scalars, record, sums_scalars, trace_entries_of, Trace, TraceData};
-
-/// The host stage's readback, parsed: per member.
-struct Readback<V: Model> {
-    sums: Vec<ThreatSums<V>>,
-    spread: Vec<SpreadSums>,
-    clusters: Vec<ClusterSums<V>>,
-    select: Vec<GpuSelect>,
-}
 
 /// The `(d, d^2)` pair of a spread tree's sum (its first two components).
 fn pair<V: Model>(v: V) -> glam::Vec2 {
@@ -44,6 +39,15 @@ impl<V: Model> GpuSim<V> {
         }
         let k = self.members.len();
         assert!(trace.is_none() || k == 1, "traces are recorded for single simulations");
+        // The first half of this step already ran with the last metric sums
+        // (the look-ahead, crate::gpu::ahead): go on from its readback. A traced
+        // step runs whole (its passes' outputs are recorded as they run).
+        let prefetched = if trace.is_some() {
+            self.settle()?;
+            None
+        } else {
+            self.take_ahead()
+        };
         let members = self.members.iter().map(|m| &m.sc).zip(&self.params);
         let mut cond = Conditions::of_step(members, self.step_index, self.external);
         let mut analyses = std::mem::take(&mut self.analyses);
@@ -52,7 +56,8 @@ impl<V: Model> GpuSim<V> {
         self.write_steps(&analyses);
         let enc = self.ctx.device.create_command_encoder(&Default::default());
         let plan = std::mem::replace(&mut self.plan, crate::gpu::runner::Plan { stages: Vec::new() });
-        let mut run = GpuRun { sim: self, plan: &plan, enc: Some(enc), trace, analyses };
+        let skip = if prefetched.is_some() { crate::gpu::ahead::host_stage().unwrap_or(0) } else { 0 };
+        let mut run = GpuRun { sim: self, plan: &plan, enc: Some(enc), trace, analyses, prefetched, skip };
         let result = run_step(&mut run, &mut cond);
         let (enc, analyses) = (run.enc.take(), std::mem::take(&mut run.analyses));
         self.plan = plan;
@@ -66,9 +71,8 @@ impl<V: Model> GpuSim<V> {
         Ok(&self.analyses)
     }
 
-    /// The host stage's readback, checked: the step's one wait for the device.
-    fn reductions(&self) -> Result<Readback<V>> {
-        let rb = self.read_readback()?;
+    /// The host stage's readback `rb`, checked.
+    fn checked(&self, rb: Readback<V>) -> Result<Readback<V>> {
         for m in 0..self.members.len() {
             if rb.select[m * MAX_CLUSTERS..(m + 1) * MAX_CLUSTERS].iter().any(|s| s.error != 0) {
                 return Err(Error::Gpu {
@@ -152,11 +156,21 @@ impl<V: Model> GpuSim<V> {
         enc.copy_buffer_to_buffer(src, from, &self.buf.readback, at, bytes);
     }
 
+    /// Bytes of the host stage's readback (all members).
+    pub(crate) fn readback_bytes(&self) -> u64 {
+        (Slot::per_member_in(Self::DIM) * self.members.len()) as u64
+    }
+
     /// Reads the host stage's readback: the step's one wait for the device.
     fn read_readback(&self) -> Result<Readback<V>> {
+        let raw = self.ctx.read(&self.buf.readback, 0, self.readback_bytes())?;
+        self.parse_readback(&raw)
+    }
+
+    /// The host stage's readback from its bytes `raw`.
+    pub(crate) fn parse_readback(&self, raw: &[u8]) -> Result<Readback<V>> {
         let k = self.members.len();
         let dim = Self::DIM;
-        let raw = self.ctx.read(&self.buf.readback, 0, (Slot::per_member_in(dim) * k) as u64)?;
         fn part<T: bytemuck::Pod>(raw: &[u8], slot: Slot, dim: crate::gpu::shader::Dim, k: usize) -> Result<Vec<T>> {
             let (at, bytes) = slot.range_in(dim, k);
             let fits = std::mem::size_of::<T>() == slot.elem_bytes_in(dim) && raw.len() as u64 >= at + bytes;
@@ -167,12 +181,12 @@ impl<V: Model> GpuSim<V> {
                 }
             })
         }
-        let sum_pos: Vec<V> = part(&raw, Slot::SumPos, dim, k)?;
-        let spread: Vec<V> = part(&raw, Slot::Spread, dim, k)?;
-        let counters: Vec<GpuCounters> = part(&raw, Slot::Counters, dim, k)?;
-        let select: Vec<GpuSelect> = part(&raw, Slot::Select, dim, k)?;
-        let front_sums: Vec<V> = part(&raw, Slot::FrontSums, dim, k)?;
-        let front_spread: Vec<V> = part(&raw, Slot::FrontSpread, dim, k)?;
+        let sum_pos: Vec<V> = part(raw, Slot::SumPos, dim, k)?;
+        let spread: Vec<V> = part(raw, Slot::Spread, dim, k)?;
+        let counters: Vec<GpuCounters> = part(raw, Slot::Counters, dim, k)?;
+        let select: Vec<GpuSelect> = part(raw, Slot::Select, dim, k)?;
+        let front_sums: Vec<V> = part(raw, Slot::FrontSums, dim, k)?;
+        let front_spread: Vec<V> = part(raw, Slot::FrontSpread, dim, k)?;
         let lanes = |v: &[V], m: usize| -> [V; MAX_CLUSTERS] { std::array::from_fn(|l| v[m * MAX_CLUSTERS + l]) };
         Ok(Readback {
             sums: (0..k)
@@ -270,6 +284,10 @@ struct GpuRun<'g, 't, V: Model> {
     enc: Option<wgpu::CommandEncoder>,
     trace: Option<&'t mut Trace>,
     analyses: Vec<ThreatAnalysis<V>>,
+    /// The readback of this step's reductions when the look-ahead read it.
+    prefetched: Option<Readback<V>>,
+    /// Stages before this one already ran (the look-ahead's first half).
+    skip: usize,
 }
 
 impl<V: Model> GpuRun<'_, '_, V> {
@@ -285,6 +303,9 @@ impl<V: Model> Runner<V> for GpuRun<'_, '_, V> {
     type Error = Error;
 
     fn run_pass(&mut self, stage: usize, p: &'static Pass, cond: &Conditions) -> Result<()> {
+        if stage < self.skip {
+            return Ok(());
+        }
         let Some(PlanStage::Pass(_, ops)) = self.plan.stages.get(stage) else {
             return Err(Error::Internal { message: format!("the GPU plan has no stage {stage} for pass {}", p.name) });
         };
@@ -298,8 +319,15 @@ impl<V: Model> Runner<V> for GpuRun<'_, '_, V> {
     }
 
     fn reductions(&mut self, f: &mut dyn FnMut(Reduced<'_, V>)) -> Result<()> {
-        self.submit();
-        let rb = self.sim.reductions()?;
+        let rb = match self.prefetched.take() {
+            Some(rb) => rb,
+            None => {
+                // The step's one wait for the device.
+                self.submit();
+                self.sim.read_readback()?
+            }
+        };
+        let rb = self.sim.checked(rb)?;
         for (m, (mb, analysis)) in self.sim.members.iter().zip(self.analyses.iter_mut()).enumerate() {
             f(Reduced {
                 sc: &mb.sc,

@@ -419,6 +419,11 @@ gpu_struct! {
         def_start: u32,
         /// Defense agents of all members.
         n_def_all: u32,
+        /// The member's threat agents (the DRUR centre's divisor, `metrics_centre`).
+        n_threat: u32,
+        /// Index of member 0's final sum of trees 0-2 (in each tree), where
+        /// `metrics_centre` reads tree 2's.
+        tree_final: u32,
     }
 }
 

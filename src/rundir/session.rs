@@ -206,6 +206,8 @@ impl Session {
         let t = Instant::now();
         self.analyses = self.engine.step()?.to_buf();
         let step = self.engine.step_index();
+        // Another step follows: its first half runs with these sums (one wait for both).
+        self.engine.set_lookahead(step < self.members[0].steps)?;
         let sums = self.engine.metric_sums()?;
         for (m, (r, sc)) in self.records.iter_mut().zip(&self.members).enumerate() {
             let s = &sums[m];
