@@ -61,9 +61,10 @@ fn bench_writes_round_trips_per_step_and_the_pass_times() {
         if backend == "cpu" {
             assert_eq!(trips, 0.0, "the CPU backend waits on no device");
         } else {
-            // A GPU step reads the threat-analysis inputs back at least once,
-            // and the metric sums once (DESIGN.md: the fewest the model allows).
-            assert!(trips >= 2.0, "gpu: {trips} round trips per step");
+            // A GPU step and its metric sums wait on the device once in the
+            // steady state (issue 23): the metric sums of step t come back in
+            // one map with the threat analysis's readback of step t + 1.
+            assert_eq!(trips, 1.0, "gpu: {trips} round trips per step");
         }
         let mine: Vec<&Vec<String>> = passes.iter().filter(|p| p[0] == backend && p[1] == col(row, "n")).collect();
         if backend == "gpu" && mine.is_empty() {

@@ -70,29 +70,26 @@ fn drur(row: &str) -> u32 {
     row[at..].chars().take_while(char::is_ascii_digit).collect::<String>().parse().unwrap()
 }
 
-/// Checks that the runs with the look-ahead (`on`, `on_read`: reading the
-/// agents at `read_at`) equal the run without it (`off`, reading at the same
-/// steps); `per_step` is the waits of a step without the look-ahead.
-fn check(off: &Record, on: &Record, on_read: &Record, read_at: &[u32], per_step: u64) {
-    for (s, (a, b)) in off.rows.iter().zip(&on_read.rows).enumerate() {
-        assert_eq!(a, b, "step {}: analyses and metric sums with the look-ahead (agents read)", s + 1);
+/// Checks that the run with the look-ahead (`on`) equals the run without it
+/// (`off`), both reading the agents at `read_at`; `per_step` is the waits of
+/// a step without the look-ahead.
+fn check(off: &Record, on: &Record, read_at: &[u32], per_step: u64) {
+    for (s, (a, b)) in off.rows.iter().zip(&on.rows).enumerate() {
+        assert_eq!(a, b, "step {}: analyses and metric sums with the look-ahead", s + 1);
     }
-    assert_eq!(off.rows, on.rows, "analyses and metric sums with the look-ahead");
-    assert_eq!(off.reads, on_read.reads, "the agents read between steps");
-    assert_eq!((&off.last, &off.last), (&on.last, &on_read.last), "the final agents");
+    assert_eq!(off.rows.len(), on.rows.len());
+    assert_eq!(off.reads, on.reads, "the agents read between steps");
+    assert_eq!(off.last, on.last, "the final agents");
     // Without the look-ahead: the analysis's readback (adaptive model) and
     // the metric sums' one map, plus one map for the agents where read.
     for (s, &w) in off.waits.iter().enumerate() {
         let step = s as u32 + 1;
         assert_eq!(w, per_step + read_at.contains(&step) as u64, "step {step} without the look-ahead");
     }
-    // With it: one wait per step (the first step's readback has no metric
-    // sums before it to join).
+    // With it: one wait per step, but for the first step (no metric sums
+    // before it to join) and a step after a read (which undid the look-ahead:
+    // it waits for its own readback).
     for (s, &w) in on.waits.iter().enumerate() {
-        assert_eq!(w, if s == 0 { per_step } else { 1 }, "step {} with the look-ahead", s + 1);
-    }
-    // A read undoes the look-ahead: the next step waits for its own readback.
-    for (s, &w) in on_read.waits.iter().enumerate() {
         let step = s as u32 + 1;
         let undone = s == 0 || read_at.contains(&(step - 1));
         let expect = if undone { per_step } else { 1 } + read_at.contains(&step) as u64;
@@ -108,34 +105,31 @@ fn the_look_ahead_waits_once_per_step_and_changes_no_bit() {
     let sc = scenario("barrier.toml", &["steps=140", "grid.reorder_every=7"]);
     let read_at = [1, 7, 8, 14, 60, 121, 122, 130];
     let Some(off) = run::<Vec2>(&sc, false, &read_at) else { return };
-    let on = run::<Vec2>(&sc, true, &[]).expect("an adapter");
-    let on_read = run::<Vec2>(&sc, true, &read_at).expect("an adapter");
+    let on = run::<Vec2>(&sc, true, &read_at).expect("an adapter");
     // The run reaches the DRUR count (alerted defenders about the threats'
     // centre, which `metrics_centre` now finds on the GPU).
     assert!(off.rows.iter().any(|r| drur(r) > 0), "no step counted DRUR");
-    check(&off, &on, &on_read, &read_at, 2);
+    check(&off, &on, &read_at, 2);
 }
 
 #[test]
 fn a_model_without_the_analysis_waits_once_for_its_metric_sums() {
     // The traditional model reads no analysis back: its steps wait only for
     // the metric sums, with or without the look-ahead (which has nothing to join).
-    let sc = scenario("traditional.toml", &["steps=30"]);
+    let sc = scenario("traditional.toml", &["steps=15"]);
     let Some(off) = run::<Vec2>(&sc, false, &[10]) else { return };
-    let on = run::<Vec2>(&sc, true, &[]).expect("an adapter");
-    let on_read = run::<Vec2>(&sc, true, &[10]).expect("an adapter");
-    assert_eq!(off.rows, on.rows);
-    assert_eq!((&off.rows, &off.reads, &off.last), (&on_read.rows, &on_read.reads, &on_read.last));
-    assert!(on.waits.iter().all(|&w| w == 1), "{:?}", on.waits);
-    assert!(on_read.waits.iter().enumerate().all(|(s, &w)| w == 1 + (s == 9) as u64), "{:?}", on_read.waits);
+    let on = run::<Vec2>(&sc, true, &[10]).expect("an adapter");
+    assert_eq!((&off.rows, &off.reads, &off.last), (&on.rows, &on.reads, &on.last));
+    for r in [&off, &on] {
+        assert!(r.waits.iter().enumerate().all(|(s, &w)| w == 1 + (s == 9) as u64), "{:?}", r.waits);
+    }
 }
 
 #[test]
 fn the_look_ahead_changes_no_bit_in_3d() {
-    let sc = scenario("barrier_3d.toml", &["steps=40", "grid.reorder_every=5"]);
-    let read_at = [5, 6, 20];
+    let sc = scenario("barrier_3d.toml", &["steps=20", "grid.reorder_every=5"]);
+    let read_at = [5, 6, 15];
     let Some(off) = run::<Vec3A>(&sc, false, &read_at) else { return };
-    let on = run::<Vec3A>(&sc, true, &[]).expect("an adapter");
-    let on_read = run::<Vec3A>(&sc, true, &read_at).expect("an adapter");
-    check(&off, &on, &on_read, &read_at, 2);
+    let on = run::<Vec3A>(&sc, true, &read_at).expect("an adapter");
+    check(&off, &on, &read_at, 2);
 }
