@@ -187,11 +187,11 @@ fn the_3d_metric_sums_on_the_gpu_equal_the_reference() {
     let mut drur_seen = 0;
     for target in [0u32, 25, 40] {
         while cpu.step_index < target {
-            cpu.step(None);
+            cpu.step();
         }
-        gpu.set_state(&cpu.agents, cpu.leaders, cpu.step_index).unwrap_or_else(|e| panic!("{e}"));
+        gpu.set_state(&cpu.agents, cpu.leaders(), cpu.step_index).unwrap_or_else(|e| panic!("{e}"));
         let g = gpu.metric_sums().unwrap_or_else(|e| panic!("{e}"))[0];
-        let c = reference(&sc, &cpu.agents, cpu.leaders.q_d);
+        let c = reference(&sc, &cpu.agents, cpu.leaders().q_d);
         // Integers exactly (the same f32 tests; the GPU's length may differ in
         // the last ulp, which no agent of these states sits on).
         let ints = |s: &skinswarm::metrics::MetricSums| {
