@@ -19,12 +19,13 @@ mod common;
 
 /// An obstacle field in front of the defense, across the threat's approach
 /// from (150, 0): a disc on the axis, a wall, a box and a triangle beside it;
-/// and a small disc inside the outer ring, which cuts links.
+/// and a short wall across the inner ring (radius 12, link range 13.2), which
+/// cuts links.
 const FIELD_2D: &str = r#"
 [[obstacles]]
-shape = "disc"
-center = [0.0, 30.0]
-radius = 4.0
+shape = "segment"
+a = [0.0, 5.0]
+b = [0.0, 20.0]
 
 [[obstacles]]
 shape = "disc"
@@ -156,11 +157,12 @@ fn detections_and_links_are_the_brute_force_with_line_of_sight() {
             };
             let want = sensed[i] != 0 || (0..nd).any(|j| link(j, true));
             assert_eq!(alert[i] != 0, want, "alert of {i}");
-            cut += (!want && (0..nd).any(|j| link(j, false))) as usize;
+            cut += (0..nd).filter(|&j| link(j, false) && !link(j, true)).count();
         }
     }
-    // The field hides threats from defenders and cuts links at some steps, and
-    // detection happens (the comparison covers both answers).
+    // The field hides threats from defenders and cuts links (to sensed
+    // partners) at some steps, and detection happens (the comparison covers
+    // both answers).
     assert!(hidden > 0 && cut > 0 && detected > 0, "hidden {hidden}, cut {cut}, detected {detected}");
 }
 
