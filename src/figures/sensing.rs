@@ -37,9 +37,11 @@ pub(super) const CSV: &str = "fig16_sensing.csv";
 /// The scenario file it runs.
 const SCENARIO: &str = "noisy_sensing.toml";
 /// The noise levels (`sensing.noise_sigma`, length units at the detection edge).
-pub const NOISE: [f32; 5] = [0.0, 5.0, 10.0, 20.0, 40.0];
+pub const NOISE: [f32; 6] = [0.0, 5.0, 10.0, 20.0, 40.0, 80.0];
 /// The seeds of every point.
 pub const SEEDS: [u64; 3] = [1, 2, 3];
+/// Steps from the first detection over which the early perceived count is averaged.
+pub const WINDOW: u32 = 20;
 
 /// One run's measurements.
 #[derive(Clone, Debug, PartialEq)]
@@ -54,6 +56,8 @@ pub struct SensingRun {
     pub seed: u64,
     /// First step with a perceived threat.
     pub first_detected: Option<u32>,
+    /// Mean `N_p` over the [`WINDOW`] steps from the first detection on.
+    pub early_perceived: f64,
     /// Mean over the steps with perceived threats of `|c_est - c_true|`, the
     /// perceived threats' estimated centroid against their true one.
     pub centroid_error: f64,
@@ -77,6 +81,7 @@ struct Errors {
     direction: f64,
     estimate: f64,
     first: Option<u32>,
+    early: u64,
     peak: u32,
 }
 
@@ -149,6 +154,9 @@ pub fn measure(members: &[Scenario], interrupt: Option<&Interrupt>) -> Result<Op
             if x.n_perceived > 0 && acc[m].first.is_none() {
                 acc[m].first = Some(x.step);
             }
+            if acc[m].first.is_some_and(|f| x.step < f + WINDOW) {
+                acc[m].early += x.n_perceived as u64;
+            }
             acc[m].peak = acc[m].peak.max(x.n_barrier);
             observe(sim, m, &mut acc[m]);
             last[m] = *x;
@@ -170,6 +178,7 @@ pub fn measure(members: &[Scenario], interrupt: Option<&Interrupt>) -> Result<Op
                 fusion: s.sensing.fusion,
                 seed: s.seed,
                 first_detected: e.first,
+                early_perceived: e.early as f64 / WINDOW as f64,
                 centroid_error: mean(e.centroid, e.steps),
                 direction_error: mean(e.direction, e.steps),
                 estimate_error: mean(e.estimate, e.steps),
@@ -198,16 +207,17 @@ fn detection_name(d: Detection) -> &'static str {
 /// Every run as CSV.
 pub fn csv(runs: &[SensingRun]) -> String {
     let mut s = String::from(
-        "detection,noise_sigma,fusion,seed,first_detected,centroid_error,direction_error_deg,estimate_error,dsr,caip,peak_barrier\n",
+        "detection,noise_sigma,fusion,seed,first_detected,early_perceived,centroid_error,direction_error_deg,estimate_error,dsr,caip,peak_barrier\n",
     );
     for r in runs {
         s.push_str(&format!(
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{}\n",
+            "{},{},{},{},{},{:.2},{:.4},{:.4},{:.4},{},{},{}\n",
             detection_name(r.detection),
             r.noise_sigma,
             fusion_name(r.fusion),
             r.seed,
             r.first_detected.map_or(String::new(), |f| f.to_string()),
+            r.early_perceived,
             r.centroid_error,
             r.direction_error,
             r.estimate_error,
@@ -260,7 +270,8 @@ pub fn table(runs: &[SensingRun], detection: Detection) -> String {
     s
 }
 
-/// The first detection step per seed, disc against the scenario's detection without noise.
+/// The first detection step per seed and the mean `N_p` over the [`WINDOW`]
+/// steps from it, disc against the scenario's detection without noise.
 pub fn first_detection(runs: &[SensingRun], detection: Detection) -> String {
     let steps = |d: Detection| -> Vec<String> {
         point(runs, d, 0.0, Fusion::Fused)
@@ -268,12 +279,18 @@ pub fn first_detection(runs: &[SensingRun], detection: Detection) -> String {
             .map(|r| r.first_detected.map_or("none".into(), |f| f.to_string()))
             .collect()
     };
+    let early = |d: Detection| -> Vec<String> {
+        point(runs, d, 0.0, Fusion::Fused).iter().map(|r| format!("{:.1}", r.early_perceived)).collect()
+    };
     format!(
-        "first detection step over seeds {:?}: disc {}, {} {}",
+        "first detection step over seeds {:?}: disc {}, {} {}; mean N_p over the {WINDOW} steps from it: disc {}, {} {}",
         SEEDS,
         steps(Detection::Disc).join(" / "),
         detection_name(detection),
-        steps(detection).join(" / ")
+        steps(detection).join(" / "),
+        early(Detection::Disc).join(" / "),
+        detection_name(detection),
+        early(detection).join(" / ")
     )
 }
 
