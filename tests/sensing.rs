@@ -15,7 +15,7 @@ use skinswarm::trace::{Trace, TraceData};
 use skinswarm::Scenario;
 
 mod common;
-use common::{scenario_path, series_of};
+use common::{bin, run_files, scenario_path, series_of, stderr};
 
 /// The outer class's detection radius (`response.rho_threat[2]`, the default).
 const RHO: f32 = 90.0;
@@ -216,4 +216,22 @@ fn each_member_of_a_sensing_ensemble_equals_its_run_alone() {
         assert_ne!(together[0], together[m], "member {m} equals member 0");
     }
     assert!(together.iter().all(|s| s.iter().any(|x| x.n_perceived > 0)));
+}
+
+#[test]
+fn a_noisy_run_resumes_exactly() {
+    // Stopped mid-detection (step 130) and resumed: the draws are keyed by the
+    // step and the original ids, and the estimates are rewritten every step
+    // before the analysis reads them (no sensing state to checkpoint).
+    let tmp = tempfile::tempdir().unwrap();
+    let sc = scenario_path("noisy_sensing.toml");
+    let run = |args: &[&str], out: &std::path::Path, flag: &str| {
+        let o = bin().args(["run", "-q", "--backend", "cpu"]).args(args).arg(flag).arg(out).arg(&sc).output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    let (straight, parts) = (tmp.path().join("straight"), tmp.path().join("parts"));
+    run(&["--steps", "180", "--snapshots=0,150,180"], &straight, "--out");
+    run(&["--steps", "130", "--snapshots=0", "--checkpoint-every", "1000"], &parts, "--out");
+    run(&["--steps", "180", "--snapshots=0,150,180", "--threads", "1"], &parts, "--resume");
+    assert!(run_files(&straight) == run_files(&parts), "resumed from step 130 differs from the straight run");
 }
