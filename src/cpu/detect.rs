@@ -143,7 +143,8 @@ pub fn sense<V: Vector>(i: usize, v: &View<V>, alert: &[u32], orig: &[u32], step
             let rho = v.p.rho_threat[v.class[j] as usize];
             let d = (p - pj).length();
             let key = ordered_key(orig[j], orig[i]);
-            if !(d < rho) || !detected(v, key, step, d, rho) {
+            let in_range = d < rho;
+            if !in_range || !detected(v, key, step, d, rho) {
                 return false;
             }
             found = true;

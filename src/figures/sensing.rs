@@ -238,7 +238,7 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
 }
 
 /// The runs of (detection, noise, fusion), every seed.
-fn point<'a>(runs: &'a [SensingRun], d: Detection, noise: f32, f: Fusion) -> Vec<&'a SensingRun> {
+fn point(runs: &[SensingRun], d: Detection, noise: f32, f: Fusion) -> Vec<&SensingRun> {
     runs.iter().filter(|r| r.detection == d && r.noise_sigma == noise && r.fusion == f).collect()
 }
 
