@@ -174,7 +174,8 @@ pub fn sense<V: Vector>(
             let rho = v.p.rho_threat[v.class[j] as usize];
             let d = (p - pj).length();
             let key = ordered_key(orig[j], orig[i]);
-            if !(d < rho) || !seen(pj, p) || !detected(v, key, step, d, rho) || reports.lost(j, i) {
+            let in_range = d < rho;
+            if !in_range || !seen(pj, p) || !detected(v, key, step, d, rho) || reports.lost(j, i) {
                 return false;
             }
             found = true;
