@@ -172,7 +172,10 @@ fn kernel_parameters_reach_their_fields() {
     for key in ["defense.v_max", "skin.enabled", "response.k_contact", "response.cluster_gap"] {
         assert!(kernel.iter().any(|(k, _)| *k == key), "{key} is not declared => kernel");
     }
-    let mut table = toml::Table::try_from(skinswarm::Scenario::default()).unwrap();
+    // `[network]` is left out of written scenarios while ideal: one key off its default keeps it.
+    let mut base = skinswarm::Scenario::default();
+    base.network.loss = 0.5;
+    let mut table = toml::Table::try_from(base).unwrap();
     let mut want = Vec::new();
     for (i, (key, field)) in kernel.iter().enumerate() {
         let (t, name) = key.split_once('.').unwrap();

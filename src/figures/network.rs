@@ -37,16 +37,17 @@ pub(super) fn outputs() -> Vec<String> {
     v
 }
 
-/// Makes figures 17 and 18 into `out`; false when interrupted.
+/// Makes figures 17 and 18 into `out`; false when interrupted. Both are plots
+/// of their own size: the frame size (the pair's second) is the snapshots'.
 pub(super) fn network_figures(
     src: &Inputs,
     out: &Path,
-    (backend, size): (BackendChoice, (u32, u32)),
+    (backend, _frame): (BackendChoice, (u32, u32)),
     interrupt: Option<&Interrupt>,
     sections: &mut BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
-    Ok(lossy_figure(src, out, (backend, size), interrupt, sections, done)?
+    Ok(lossy_figure(src, out, backend, interrupt, sections, done)?
         && sweep_figure(src, out, backend, interrupt, sections, done)?)
 }
 
@@ -69,7 +70,7 @@ fn rows_of(
 fn lossy_figure(
     src: &Inputs,
     out: &Path,
-    (backend, size): (BackendChoice, (u32, u32)),
+    backend: BackendChoice,
     interrupt: Option<&Interrupt>,
     sections: &mut BTreeMap<u32, String>,
     done: &mut Vec<String>,
@@ -90,7 +91,7 @@ fn lossy_figure(
         ],
     };
     let fig = PanelFigure {
-        title: format!("{}: the ideal network and the constrained one (seed {})", lossy.name, lossy.seed),
+        title: format!("{}: ideal and constrained network (seed {})", lossy.name, lossy.seed),
         cols: 2,
         steps: a.iter().map(|m| m.step as f64).collect(),
         panels: vec![
@@ -100,7 +101,8 @@ fn lossy_figure(
             panel("core intrusions", Axis::Count, |m| m.core_intrusion as f64),
         ],
     };
-    crate::plots::plot_panels(&fig, &out.join(LOSSY_PLOT), size)?;
+    // A plot, not a frame: its own size, as the sweep's (the frame size is for the snapshots).
+    crate::plots::plot_panels(&fig, &out.join(LOSSY_PLOT), (1200, 800))?;
     done.push(LOSSY_PLOT.into());
     let (la, lb) = (a.last().copied().unwrap_or_default(), b.last().copied().unwrap_or_default());
     sections.insert(
