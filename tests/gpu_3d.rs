@@ -64,6 +64,8 @@ fn the_driver_covers_every_pass() {
 /// The CPU's side of the step loop at `Vec3A` (what `cpu::MemberRun` is in 2-D).
 struct Cpu3<'s, 'a> {
     s: CpuStep<'s, 'a, Vec3A>,
+    /// The reports in flight to the analysis (empty: the scenarios here have an ideal network).
+    reports: skinswarm::network::ReportRing<Vec3A>,
 }
 
 impl Runner<Vec3A> for Cpu3<'_, '_> {
@@ -88,6 +90,7 @@ impl Runner<Vec3A> for Cpu3<'_, '_> {
             spread: &s.spread,
             clusters: &s.clusters,
             analysis: &mut s.analysis,
+            reports: &mut self.reports,
         });
         Ok(())
     }
@@ -175,7 +178,7 @@ impl Cpu3Sim {
             clusters: Default::default(),
             analysis: Default::default(),
         };
-        let mut run = Cpu3 { s };
+        let mut run = Cpu3 { s, reports: Default::default() };
         match run_step(&mut run, &mut cond) {
             Ok(()) => {}
             Err(never) => match never {},
