@@ -437,12 +437,12 @@ mod tests {
     #[test]
     fn the_agent_state_is_the_state_section() {
         let names: Vec<&str> = AgentArray::ALL.iter().map(|a| a.name()).collect();
-        assert_eq!(names, ["pos", "vel", "class", "alert", "barrier", "orig_id"]);
-        // Two vectors and four integers of 4 bytes: a 2-D vector is 8 bytes,
+        assert_eq!(names, ["pos", "vel", "class", "alert", "barrier", "orig_id", "sensed_since"]);
+        // Two vectors and five integers of 4 bytes: a 2-D vector is 8 bytes,
         // a 3-D one 16 (`Vec3A`, WGSL's `vec3<f32>` stride).
-        assert_eq!(AgentArray::bytes_per_agent::<glam::Vec2>(), 2 * 8 + 4 * 4);
+        assert_eq!(AgentArray::bytes_per_agent::<glam::Vec2>(), 2 * 8 + 5 * 4);
         assert_eq!(AgentArray::widest::<glam::Vec2>(), 8);
-        assert_eq!(AgentArray::bytes_per_agent::<glam::Vec3A>(), 2 * 16 + 4 * 4);
+        assert_eq!(AgentArray::bytes_per_agent::<glam::Vec3A>(), 2 * 16 + 5 * 4);
         assert_eq!(AgentArray::widest::<glam::Vec3A>(), 16);
         assert!(AgentArray::ALL.iter().all(|a| a.buf().kind() == Some(a.kind())));
     }

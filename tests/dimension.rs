@@ -58,9 +58,9 @@ fn the_state_holds_vectors_of_its_space() {
     let mut a = Agents::<Vec3A>::filled(5, 2);
     a.pos = (0..5).map(|i| Vec3A::new(i as f32, -(i as f32), 0.5 * i as f32)).collect();
     a.vel[3] = Vec3A::new(1.0, 2.0, 3.0);
-    // A 3-D vector is 16 bytes (WGSL's `vec3<f32>` stride); four u32 arrays of 4.
+    // A 3-D vector is 16 bytes (WGSL's `vec3<f32>` stride); five u32 arrays of 4.
     assert_eq!(a.bytes(AgentArray::Pos).len(), 5 * 16);
-    assert_eq!(AgentArray::bytes_per_agent::<Vec3A>(), 2 * 16 + 4 * 4);
+    assert_eq!(AgentArray::bytes_per_agent::<Vec3A>(), 2 * 16 + 5 * 4);
     // The checkpoint's arrays round-trip, z included.
     let mut w = Writer::default();
     a.encode_arrays(&mut w);
