@@ -175,9 +175,11 @@ fn kernel_parameters_reach_their_fields() {
         assert!(kernel.iter().any(|(k, _)| *k == key), "{key} is not declared => kernel");
     }
     // A table left out of written scenarios at its defaults is written off them
-    // (its keys are overwritten below).
+    // (its keys are overwritten below): `[obstacle]`, `[sensing]` and `[network]` (ideal).
     let mut sc = skinswarm::Scenario::default();
     sc.obstacle.c1 += 1.0;
+    sc.sensing.line_of_sight = true;
+    sc.network.loss = 0.5;
     let mut table = toml::Table::try_from(sc).unwrap();
     let mut want = Vec::new();
     for (i, (key, field)) in kernel.iter().enumerate() {
