@@ -22,8 +22,8 @@ use crate::scenario::Scenario;
 
 pub mod dim3;
 mod fronts;
-pub mod sensing;
 pub mod network;
+pub mod sensing;
 
 /// One snapshot figure: the scenario, the paper's steps, the file and its caption.
 struct SnapshotFigure {

@@ -57,7 +57,7 @@ pub fn detect<V: Vector>(
         let found = v.grid.may_have(p, r, 0)
             && v.grid.visit_until(p, r, 0, |j, pj| {
                 (p - pj).length() < rho[v.class[j] as usize] && seen(pj, p) && !reports.lost(j, i)
-        });
+            });
         found as u32
     }
 }
