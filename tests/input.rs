@@ -216,6 +216,28 @@ fn beyond(end: &str, below: bool, int: bool) -> Option<f64> {
 /// scenario's TOML and returns the text and the key the error names.
 fn with_value(key: &str, v: toml::Value) -> (String, String) {
     let mut doc = toml::Table::try_from(Scenario::default()).unwrap();
+    // A key of an [[obstacles]] table (issue 22): one obstacle of a shape that
+    // takes it, its other keys valid.
+    if let Some(leaf) = key.strip_prefix("obstacles[].") {
+        let shapes = [
+            ("disc", "center = [0.0, 0.0]\nradius = 1.0"),
+            ("segment", "a = [0.0, 0.0]\nb = [1.0, 0.0]"),
+            ("polygon", "vertices = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]"),
+            ("box", "min = [0.0, 0.0]\nmax = [1.0, 1.0]"),
+        ];
+        let (shape, keys) =
+            shapes.into_iter().find(|(_, k)| k.lines().any(|l| l.starts_with(&format!("{leaf} ")))).unwrap();
+        let mut o: toml::Table = toml::from_str(&format!("shape = \"{shape}\"\n{keys}")).unwrap();
+        let mut named = format!("obstacles[0].{leaf}");
+        let mut x = o.get_mut(leaf).unwrap();
+        while let toml::Value::Array(inner) = x {
+            x = &mut inner[0];
+            named.push_str("[0]");
+        }
+        *x = v;
+        doc.insert("obstacles".into(), toml::Value::Array(vec![toml::Value::Table(o)]));
+        return (toml::to_string(&doc).unwrap(), named);
+    }
     let parts: Vec<&str> = key.split('.').collect();
     let mut t = &mut doc;
     for p in &parts[..parts.len() - 1] {

@@ -1,4 +1,6 @@
-//! Obstacles (issue 22): in the shipped obstacle scenarios no agent of either
+//! Obstacles (issue 22): the kernels' format, the geometry and the index
+//! against their definitions (the index against a brute force); in the
+//! shipped obstacle scenarios no agent of either
 //! group is inside an obstacle at any step, nor crosses a wall, on the CPU and
 //! on the GPU (lavapipe in CI), in 2-D and in 3-D; the beta-agents' force acts
 //! on both groups (the test is not vacuous); the obstacles' tables at their
@@ -9,12 +11,153 @@ use glam::{Vec2, Vec3A};
 use skinswarm::cpu::dimension::Model;
 use skinswarm::cpu::CpuSim;
 use skinswarm::gpu::GpuSim;
-use skinswarm::obstacle::{closest_point, cross2, inside, vec_of, ObstacleSet, SEGMENT};
+use skinswarm::obstacle::{aabb, closest_point, cross2, inside, signed_area2, vec_of, ObstacleSet, SEGMENT};
+use skinswarm::obstacle::{GpuObstacle, BALL, BOX, POLYGON};
+use skinswarm::params::{ObstacleParams, Point};
 use skinswarm::state::{initial_agents_in, Agents, Leaders};
 use skinswarm::{Error, Scenario};
 
 mod common;
 use common::{context, scenario_path};
+
+// The kernels' format, the geometry and the index (src/obstacle.rs, src/obstacle/index.rs).
+fn set(o: &[ObstacleParams]) -> ObstacleSet {
+    ObstacleSet::new(o, o.first().map_or(2, |o| o.points().next().map_or(2, |p| p.dim())))
+}
+
+#[test]
+fn each_shape_flattens_to_the_stated_format() {
+    let s = set(&[
+        ObstacleParams::disc(Point::xy(1.0, 2.0), 3.0),
+        ObstacleParams::segment(Point::xy(0.0, 0.0), Point::xy(4.0, 0.0)),
+        // Clockwise: turned around.
+        ObstacleParams::polygon(vec![Point::xy(0.0, 0.0), Point::xy(0.0, 2.0), Point::xy(2.0, 0.0)]),
+        ObstacleParams::cuboid(Point::xy(-1.0, -2.0), Point::xy(1.0, 2.0)),
+    ]);
+    let k: Vec<u32> = s.obstacles.iter().map(|o| o.kind).collect();
+    assert_eq!(k, [BALL, SEGMENT, POLYGON, BOX]);
+    assert_eq!(s.obstacles[0].a, [1.0, 2.0, 0.0, 3.0]);
+    assert_eq!((s.obstacles[2].first, s.obstacles[2].count), (0, 3));
+    assert_eq!(s.verts, vec![[2.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]);
+    assert!(signed_area2(&[Point::xy(2.0, 0.0), Point::xy(0.0, 2.0), Point::xy(0.0, 0.0)]) > 0.0);
+    assert_eq!((s.obstacles[2].a, s.obstacles[2].b), ([0.0; 4], [2.0, 2.0, 0.0, 0.0]));
+    assert_eq!(std::mem::size_of::<GpuObstacle>(), 48);
+}
+
+#[test]
+fn closest_points_and_insides_of_each_shape() {
+    let s = set(&[
+        ObstacleParams::disc(Point::xy(0.0, 0.0), 2.0),
+        ObstacleParams::segment(Point::xy(0.0, 0.0), Point::xy(4.0, 0.0)),
+        ObstacleParams::polygon(vec![Point::xy(0.0, 0.0), Point::xy(4.0, 0.0), Point::xy(0.0, 4.0)]),
+        ObstacleParams::cuboid(Point::xy(0.0, 0.0), Point::xy(4.0, 2.0)),
+    ]);
+    let v = Vec2::new;
+    assert_eq!(s.closest_point(0, v(4.0, 0.0)), v(2.0, 0.0));
+    assert_eq!(s.closest_point(0, v(0.0, 0.0)), v(2.0, 0.0));
+    assert!(s.inside(0, v(1.0, 1.0)) && !s.inside(0, v(2.0, 0.0)));
+    assert_eq!(s.closest_point(1, v(2.0, 3.0)), v(2.0, 0.0));
+    assert_eq!(s.closest_point(1, v(-3.0, 1.0)), v(0.0, 0.0));
+    assert!(!s.inside(1, v(2.0, 0.0)));
+    // The hypotenuse x + y = 4: (3, 3) projects to (2, 2).
+    assert_eq!(s.closest_point(2, v(3.0, 3.0)), v(2.0, 2.0));
+    assert!(s.inside(2, v(1.0, 1.0)) && !s.inside(2, v(3.0, 3.0)) && !s.inside(2, v(0.0, 1.0)));
+    assert_eq!(s.closest_point(2, v(1.0, 0.5)), v(1.0, 0.0), "inside: the nearest edge");
+    assert_eq!(s.closest_point(3, v(5.0, 3.0)), v(4.0, 2.0));
+    assert_eq!(s.closest_point(3, v(1.0, 1.5)), v(1.0, 2.0), "inside: the nearest face");
+    assert!(s.inside(3, v(1.0, 1.0)) && !s.inside(3, v(4.0, 1.0)));
+    // In space: a ball and a box.
+    let b = set(&[
+        ObstacleParams::disc(Point::xyz(0.0, 0.0, 0.0), 1.0),
+        ObstacleParams::cuboid(Point::xyz(0.0, 0.0, 0.0), Point::xyz(1.0, 1.0, 4.0)),
+    ]);
+    let w = Vec3A::new;
+    assert_eq!(b.closest_point(0, w(0.0, 0.0, 3.0)), w(0.0, 0.0, 1.0));
+    assert_eq!(b.closest_point(1, w(0.5, 0.5, 3.5)), w(0.5, 0.5, 4.0));
+    assert!(b.inside(1, w(0.5, 0.5, 3.5)) && !b.inside(1, w(0.5, 0.5, 4.5)));
+}
+
+#[test]
+fn sets_concatenate_with_absolute_offsets() {
+    let one = set(&[ObstacleParams::polygon(vec![Point::xy(0.0, 0.0), Point::xy(1.0, 0.0), Point::xy(0.0, 1.0)])]);
+    let two = set(&[
+        ObstacleParams::disc(Point::xy(5.0, 5.0), 1.0),
+        ObstacleParams::polygon(vec![Point::xy(0.0, 0.0), Point::xy(2.0, 0.0), Point::xy(0.0, 2.0)]),
+    ]);
+    let (all, layouts) = ObstacleSet::concat(&[one.clone(), two.clone()]);
+    assert_eq!(all.obstacles.len(), 3);
+    assert_eq!(all.obstacles[2].first, 3, "the second member's polygon follows the first's vertices");
+    assert_eq!((layouts[1].first, layouts[1].count), (1, 2));
+    assert_eq!(layouts[1].grid[3] as usize, one.cells.len());
+    // The same obstacles are near the same point, by their absolute numbers.
+    let (mut solo, mut joined) = (Vec::new(), Vec::new());
+    two.near(Vec2::new(1.0, 1.0), 3.0, |k| solo.push(k));
+    let mut member = all.clone();
+    member.layout = layouts[1];
+    member.near(Vec2::new(1.0, 1.0), 3.0, |k| joined.push(k));
+    assert_eq!(joined, solo.iter().map(|k| k + 1).collect::<Vec<_>>());
+}
+
+/// The index finds exactly the obstacles whose bounding box meets the
+/// query box (a brute force over every obstacle), each once, over a field
+/// of discs and walls and points in and around it.
+#[test]
+fn near_is_the_brute_force_each_once() {
+    let mut obs = Vec::new();
+    for i in 0..7 {
+        for j in 0..5 {
+            obs.push(ObstacleParams::disc(Point::xy(i as f32 * 13.0, j as f32 * 9.0 - 20.0), 1.0 + (i % 3) as f32));
+        }
+    }
+    obs.push(ObstacleParams::segment(Point::xy(-10.0, 40.0), Point::xy(90.0, 30.0)));
+    obs.push(ObstacleParams::cuboid(Point::xy(20.0, -5.0), Point::xy(60.0, 5.0)));
+    let set = ObstacleSet::new(&obs, 2);
+    assert!(set.layout.grid[0] > 1 && set.layout.grid[1] > 1 && set.layout.grid[2] == 1);
+    for px in -3..12 {
+        for py in -4..8 {
+            let p = Vec2::new(px as f32 * 9.0 - 5.0, py as f32 * 8.0 - 10.0);
+            for r in [0.0, 3.0, 15.0] {
+                let mut got = Vec::new();
+                set.near(p, r, |k| got.push(k));
+                let mut sorted = got.clone();
+                sorted.sort_unstable();
+                sorted.dedup();
+                assert_eq!(sorted.len(), got.len(), "visited once at {p} r {r}");
+                // Every obstacle whose box meets the query box is visited (the
+                // index may add some whose box only shares a cell with it).
+                for (k, o) in set.obstacles.iter().enumerate() {
+                    let (l, h) = aabb::<Vec2>(o);
+                    let meets = l.x <= p.x + r && h.x >= p.x - r && l.y <= p.y + r && h.y >= p.y - r;
+                    if meets {
+                        assert!(got.contains(&(k as u32)), "obstacle {k} at {p} r {r}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_index_covers_space_and_refuses_far_queries() {
+    let set = ObstacleSet::new(
+        &[
+            ObstacleParams::disc(Point::xyz(0.0, 0.0, 0.0), 2.0),
+            ObstacleParams::cuboid(Point::xyz(10.0, 10.0, 10.0), Point::xyz(12.0, 12.0, 30.0)),
+        ],
+        3,
+    );
+    assert!(set.layout.grid[2] > 1);
+    let near = |p: Vec3A, r: f32| {
+        let mut v = Vec::new();
+        set.near(p, r, |k| v.push(k));
+        v
+    };
+    assert_eq!(near(Vec3A::new(0.0, 0.0, 0.0), 0.0), [0]);
+    assert_eq!(near(Vec3A::new(11.0, 11.0, 25.0), 0.5), [1]);
+    assert!(near(Vec3A::new(100.0, 0.0, 0.0), 5.0).is_empty());
+    assert!(near(Vec3A::new(f32::NAN, 0.0, 0.0), 5.0).is_empty());
+    assert!(ObstacleSet::new(&[], 2).ids.is_empty());
+}
 
 fn load(name: &str, extra: &[&str]) -> Scenario {
     let set: Vec<String> = extra.iter().map(|s| s.to_string()).collect();

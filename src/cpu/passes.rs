@@ -281,6 +281,23 @@ pub fn contact<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     par_add(&mut s.b.force, |i| contact::contact(i, &view));
 }
 
+/// `obstacle` (issue 22): the beta-agents' force of the obstacles near each
+/// agent of either group, added (`crate::obstacle::beta::beta_force`).
+pub fn obstacle<V: Model>(s: &mut CpuStep<'_, '_, V>) {
+    let (set, p, pos, vel) = (s.obstacles, s.p, &*s.a.pos, &*s.a.vel);
+    par_add(&mut s.b.force, |i| crate::obstacle::beta::beta_force(set, p, pos[i], vel[i]));
+}
+
+/// `obstacle_clamp` (issue 22): every agent back outside every obstacle after
+/// integration (`crate::obstacle::beta::clamp_agent`).
+pub fn obstacle_clamp<V: Model>(s: &mut CpuStep<'_, '_, V>) {
+    let (set, dt) = (s.obstacles, s.p.dt);
+    let (pos, vel) = (&mut *s.a.pos, &mut *s.a.vel);
+    pos.par_iter_mut().zip(vel.par_iter_mut()).with_min_len(PAR_CHUNK).for_each(|(x, v)| {
+        (*x, *v) = crate::obstacle::beta::clamp_agent(set, *x, *v, dt);
+    });
+}
+
 /// `integrate`: the new velocities and positions.
 pub fn integrate<V: Model>(s: &mut CpuStep<'_, '_, V>) {
     let view = view!(s);

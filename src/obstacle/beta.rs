@@ -1,7 +1,8 @@
 //! The beta-agents (Olfati-Saber 2006, algorithm 3) and the guarantee that no
 //! agent ends a step inside an obstacle: the per-agent kernels of the passes
 //! `obstacle` (after `contact`) and `obstacle_clamp` (after `integrate`),
-//! twins of `shaders/beta.wgsl` (docs/model.md, "Obstacles (issue 22)").
+//! whose twins in `src/cpu/passes.rs` call them, and whose shaders are
+//! `shaders/beta.wgsl` (docs/model.md, "Obstacles (issue 22)").
 //!
 //! **The force.** For each obstacle `k` whose surface lies within `r_beta` of
 //! agent `i` (position `q`, velocity `p`; not inside it), the closest point

@@ -14,7 +14,7 @@
 //! several cells of the box is visited in the first of them only (the cell
 //! whose coordinates are the larger of its box's lowest cell and the query's),
 //! so each once. The WGSL twin is `obstacles_near` / `next_obstacle` in
-//! shaders/obstacle.wgsl.
+//! shaders/obstacle.wgsl; tests/obstacles.rs checks the query against a brute force.
 
 use super::{aabb, GpuObstacle, ObstacleSet};
 use crate::space::Vector;
@@ -67,10 +67,8 @@ impl ObstacleIndex {
         let mut lo = [f32::MAX; 3];
         let mut hi = [f32::MIN; 3];
         for (l, h) in &boxes {
-            for i in 0..3 {
-                lo[i] = lo[i].min(l[i]);
-                hi[i] = hi[i].max(h[i]);
-            }
+            lo = std::array::from_fn(|i| lo[i].min(l[i]));
+            hi = std::array::from_fn(|i| hi[i].max(h[i]));
         }
         let ext: Vec<f64> = (0..d).map(|i| (hi[i] - lo[i]) as f64).collect();
         let longest = ext.iter().copied().fold(0.0, f64::max).max(1e-3);
@@ -80,8 +78,8 @@ impl ObstacleIndex {
         let cell = (longest / per_axis).max(longest / (MAX_INDEX_CELLS - 1) as f64) as f32;
         let inv = 1.0 / cell;
         let mut grid = [1u32, 1, 1, 0];
-        for i in 0..d {
-            grid[i] = (((hi[i] - lo[i]) * inv).floor() as u32 + 1).min(MAX_INDEX_CELLS);
+        for (i, g) in grid.iter_mut().enumerate().take(d) {
+            *g = (((hi[i] - lo[i]) * inv).floor() as u32 + 1).min(MAX_INDEX_CELLS);
         }
         let origin = [lo[0], lo[1], if d == 3 { lo[2] } else { 0.0 }, inv];
         let n_cells = (grid[0] * grid[1] * grid[2]) as usize;
@@ -159,73 +157,5 @@ pub fn near<V: Vector>(set: &ObstacleSet, p: V, r: f32, mut f: impl FnMut(u32)) 
                 }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::params::{ObstacleParams, Point};
-    use glam::{Vec2, Vec3A};
-
-    /// The index finds exactly the obstacles whose bounding box meets the
-    /// query box (a brute force over every obstacle), each once, over a field
-    /// of discs and walls and points in and around it.
-    #[test]
-    fn near_is_the_brute_force_each_once() {
-        let mut obs = Vec::new();
-        for i in 0..7 {
-            for j in 0..5 {
-                obs.push(ObstacleParams::disc(Point::xy(i as f32 * 13.0, j as f32 * 9.0 - 20.0), 1.0 + (i % 3) as f32));
-            }
-        }
-        obs.push(ObstacleParams::segment(Point::xy(-10.0, 40.0), Point::xy(90.0, 30.0)));
-        obs.push(ObstacleParams::cuboid(Point::xy(20.0, -5.0), Point::xy(60.0, 5.0)));
-        let set = ObstacleSet::new(&obs, 2);
-        assert!(set.layout.grid[0] > 1 && set.layout.grid[1] > 1 && set.layout.grid[2] == 1);
-        for px in -3..12 {
-            for py in -4..8 {
-                let p = Vec2::new(px as f32 * 9.0 - 5.0, py as f32 * 8.0 - 10.0);
-                for r in [0.0, 3.0, 15.0] {
-                    let mut got = Vec::new();
-                    set.near(p, r, |k| got.push(k));
-                    let mut sorted = got.clone();
-                    sorted.sort_unstable();
-                    sorted.dedup();
-                    assert_eq!(sorted.len(), got.len(), "visited once at {p} r {r}");
-                    // Every obstacle whose box meets the query box is visited (the
-                    // index may add some whose box only shares a cell with it).
-                    for (k, o) in set.obstacles.iter().enumerate() {
-                        let (l, h) = aabb::<Vec2>(o);
-                        let meets = l.x <= p.x + r && h.x >= p.x - r && l.y <= p.y + r && h.y >= p.y - r;
-                        if meets {
-                            assert!(got.contains(&(k as u32)), "obstacle {k} at {p} r {r}");
-                        }
-                    }
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn the_index_covers_space_and_refuses_far_queries() {
-        let set = ObstacleSet::new(
-            &[
-                ObstacleParams::disc(Point::xyz(0.0, 0.0, 0.0), 2.0),
-                ObstacleParams::cuboid(Point::xyz(10.0, 10.0, 10.0), Point::xyz(12.0, 12.0, 30.0)),
-            ],
-            3,
-        );
-        assert!(set.layout.grid[2] > 1);
-        let near = |p: Vec3A, r: f32| {
-            let mut v = Vec::new();
-            set.near(p, r, |k| v.push(k));
-            v
-        };
-        assert_eq!(near(Vec3A::new(0.0, 0.0, 0.0), 0.0), [0]);
-        assert_eq!(near(Vec3A::new(11.0, 11.0, 25.0), 0.5), [1]);
-        assert!(near(Vec3A::new(100.0, 0.0, 0.0), 5.0).is_empty());
-        assert!(near(Vec3A::new(f32::NAN, 0.0, 0.0), 5.0).is_empty());
-        assert!(ObstacleSet::new(&[], 2).ids.is_empty());
     }
 }
