@@ -32,6 +32,8 @@
 use super::{
     closest_on_segment, closest_point, cross2, inside, vec_of, GpuObstacle, ObstacleSet, BALL, POLYGON, SEGMENT,
 };
+use std::cmp::Ordering;
+
 use crate::kernel::params::GpuParams;
 use crate::model::{bump, sigma_1, sigma_norm};
 use crate::space::Vector;
@@ -66,7 +68,8 @@ pub fn beta_force<V: Vector>(set: &ObstacleSet, p: &GpuParams, q: V, v: V) -> V 
         }
         let z = closest_point(o, &set.verts, q) - q;
         let d = z.length();
-        if !(d < p.beta_r) || d == 0.0 {
+        // Beyond the range, or not a number.
+        if d.partial_cmp(&p.beta_r) != Some(Ordering::Less) || d == 0.0 {
             return;
         }
         let zs = sigma_norm(d, p.beta_eps);
@@ -157,7 +160,7 @@ fn clamp_wall<V: Vector>(o: &GpuObstacle, old: V, x: V, v: V, band: f32) -> Opti
     let (m_a, m_b) = (cross2(old, x, a), cross2(old, x, b));
     let crossed = opposite && !((m_a > 0.0 && m_b > 0.0) || (m_a < 0.0 && m_b < 0.0));
     let q = closest_on_segment(a, b, x);
-    if !crossed && !((x - q).length() < band) {
+    if !crossed && (x - q).length().partial_cmp(&band) != Some(Ordering::Less) {
         return None;
     }
     let side = if s_old != 0.0 {

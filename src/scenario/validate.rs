@@ -72,7 +72,7 @@ impl Scenario {
                 }
             }
             if let (Some(lo), Some(hi)) = (o.min, o.max) {
-                if let Some(d) = (0..lo.dim()).find(|&d| !(lo[d] < hi[d])) {
+                if let Some(d) = (0..lo.dim()).find(|&d| lo[d].partial_cmp(&hi[d]) != Some(std::cmp::Ordering::Less)) {
                     let allowed = format!("above `min` in every component (component {d}: {} <= {})", hi[d], lo[d]);
                     return Err(c.invalid(&key("max"), &format!("{:?}", hi.as_slice()), &allowed));
                 }
