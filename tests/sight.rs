@@ -305,7 +305,14 @@ fn edge_cases() -> Vec<Case> {
 fn ulps(x: f32, k: i32) -> f32 {
     let mut y = x;
     for _ in 0..k.abs() {
-        y = if k > 0 { y.next_up() } else { y.next_down() };
+        // The next float up or down (f32::next_up is newer than the MSRV).
+        y = if y == 0.0 {
+            f32::from_bits(1) * k.signum() as f32
+        } else if (y > 0.0) == (k > 0) {
+            f32::from_bits(y.to_bits() + 1)
+        } else {
+            f32::from_bits(y.to_bits() - 1)
+        };
     }
     y
 }
@@ -396,7 +403,7 @@ fn gpu_answers(ctx: &skinswarm::gpu::GpuContext, cases: &[&Case], dim: skinswarm
             .global_variables
             .iter()
             .find(|(_, g)| g.name.as_deref() == Some(name))
-            .and_then(|(_, g)| g.binding.clone())
+            .and_then(|(_, g)| g.binding)
             .map(|b| b.binding)
             .unwrap_or_else(|| panic!("{name} is bound"))
     };

@@ -143,9 +143,9 @@ fn detections_and_links_are_the_brute_force_with_line_of_sight() {
             assert_eq!(sensed[i] != 0, want, "defender {i}");
             hidden += (!want && (nd..n).any(|j| sees(i, j, false))) as usize;
         }
-        for j in nd..n {
+        for (j, &flag) in sensed.iter().enumerate().take(n).skip(nd) {
             let want = (0..nd).any(|i| sees(i, j, true));
-            assert_eq!(sensed[j] != 0, want, "threat {j}");
+            assert_eq!(flag != 0, want, "threat {j}");
             detected += want as usize;
         }
         for i in 0..nd {
