@@ -31,6 +31,9 @@ struct SnapshotFigure {
     scenario: &'static str,
     steps: &'static [u32],
     caption: &'static str,
+    /// A figure beyond the paper's: skipped, like the other extensions' figures,
+    /// when a scenario directory is given without its scenario.
+    extension: bool,
 }
 
 const SNAPSHOTS: [SnapshotFigure; 5] = [
@@ -38,30 +41,35 @@ const SNAPSHOTS: [SnapshotFigure; 5] = [
         number: 2,
         scenario: "layering",
         steps: &[0, 30, 60, 100],
+        extension: false,
         caption: "Layering from a random scatter: the three classes settle into concentric rings (simulation 1).",
     },
     SnapshotFigure {
         number: 4,
         scenario: "traditional",
         steps: &[100, 150, 180, 200],
+        extension: false,
         caption: "Traditional aggregation defense: the threat penetrates and the structure erodes (simulation 2).",
     },
     SnapshotFigure {
         number: 5,
         scenario: "barrier",
         steps: &[100, 120, 150, 180, 210],
+        extension: false,
         caption: "Adaptive barrier: alerts spread, outer agents slide into an arc toward the threat, which bypasses the flanks (simulation 3).",
     },
     SnapshotFigure {
         number: 9,
         scenario: "threat_turn",
         steps: &[100, 130, 160, 180, 210],
+        extension: false,
         caption: "The threat turns mid-attack and the barrier re-forms toward its new direction (simulation 5).",
     },
     SnapshotFigure {
         number: 15,
         scenario: "obstacles",
         steps: &[60, 100, 150, 200],
+        extension: true,
         caption: "Obstacles with line of sight (issue 22): the threat swarm flows around the field; the obstacles hide it from the defense and cut links until it clears them.",
     },
 ];
@@ -415,6 +423,10 @@ fn all_figures(
     let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 6, "figures", "figures");
     for f in &SNAPSHOTS {
         bar.label(&format!("figure {} ({})", f.number, f.scenario));
+        if f.extension && src.dir.as_ref().is_some_and(|d| !d.join(format!("{}.toml", f.scenario)).exists()) {
+            bar.inc(1);
+            continue;
+        }
         if crate::interrupt::requested(interrupt).is_some()
             || !snapshot_figure(f, src, out, (backend, size), interrupt, sections, done)?
         {

@@ -315,11 +315,11 @@ fn check_outputs(dir: &Path, case: &Case) {
         if f.extension().is_some_and(|e| e == "json") {
             let v: serde_json::Value = serde_json::from_str(&text).unwrap();
             // serde_json writes a non-finite float as null. The numbers checked: the
-            // whole summary (its `ct` is null for "never") and the scenario of the
+            // whole summary (its `ct` and `alert_latency` are null for "never") and the scenario of the
             // manifest (its `render.camera_center` is null for "follow the groups");
             // the manifest's other nulls mean "none" (adapter, error, checkpoint).
             let checked = |k: &String| {
-                let summary = f.ends_with("summary.json") && k != "ct";
+                let summary = f.ends_with("summary.json") && k != "ct" && k != "alert_latency";
                 summary || (k.starts_with("scenario.") && k != "scenario.render.camera_center")
             };
             let bad: Vec<String> = nulls_in(&v, "").into_iter().filter(checked).collect();

@@ -27,6 +27,7 @@ const DIMENSION_FREE: &[&str] = &[
     "detect",
     "integrate",
     "metrics",
+    "network",
     "olfati_saber",
     "propagate",
     "reduce_threats",

@@ -14,6 +14,8 @@ use skinswarm::gpu::types::{
     GpuView,
 };
 use skinswarm::kernel::params::{GpuLaw, GpuParams, GpuThreat, MemberLayout};
+use skinswarm::params::decl::KernelValue;
+use skinswarm::params::{Detection, Fusion};
 
 /// What `gpu_struct!` generates for one struct.
 struct Declared {
@@ -200,7 +202,18 @@ fn kernel_parameters_reach_their_fields() {
                 *b = !*b;
                 *b as u32
             }
-            other => panic!("{key}: {other:?} is no f32, u32 or bool"),
+            toml::Value::String(s) => {
+                // An enumeration: its other variant, and the code the kernels read for it.
+                let (other, code) = match *key {
+                    "sensing.detection" => ("falloff", Detection::Falloff.gpu()),
+                    "sensing.fusion" => ("own", Fusion::Own.gpu()),
+                    _ => panic!("{key}: an enumeration this test does not know; add its variants"),
+                };
+                assert_ne!(s.as_str(), other, "{key}: the default is the variant the test switches to");
+                *s = other.to_string();
+                code
+            }
+            other => panic!("{key}: {other:?} is no f32, u32, bool or enumeration"),
         };
         want.push((*field, bits));
     }
@@ -232,7 +245,11 @@ fn every_shader_validates_with_naga() {
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        // Fragments: the prelude pieces, and the modules a pass asks for by
+        // `// compose:` (validated inside the passes that compose them).
+        let module = skinswarm::gpu::shader::MODULES.iter().any(|m| format!("{}.wgsl", m.0) == name);
         if ["common.wgsl", "grid.wgsl", "members_one.wgsl", "members_many.wgsl"].contains(&name.as_str())
+            || module
             || !name.ends_with(".wgsl")
         {
             continue;

@@ -216,8 +216,11 @@ fn beyond(end: &str, below: bool, int: bool) -> Option<f64> {
 /// scenario's TOML and returns the text and the key the error names.
 fn with_value(key: &str, v: toml::Value) -> (String, String) {
     let mut doc = toml::Table::try_from(Scenario::default()).unwrap();
-    // A table left out of written scenarios at its defaults (`[obstacle]`), written.
+    // The tables left out of written scenarios at their defaults (`[obstacle]`,
+    // `[sensing]`, `[network]`), written.
     doc.insert("obstacle".into(), toml::Value::try_from(skinswarm::params::BetaParams::default()).unwrap());
+    doc.insert("sensing".into(), toml::Value::try_from(skinswarm::params::SensingParams::default()).unwrap());
+    doc.insert("network".into(), toml::Value::try_from(skinswarm::params::NetworkParams::default()).unwrap());
     // A key of an [[obstacles]] table (issue 22): one obstacle of a shape that
     // takes it, its other keys valid.
     if let Some(leaf) = key.strip_prefix("obstacles[].") {

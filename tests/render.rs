@@ -231,7 +231,8 @@ fn figures_command_writes_every_figure_in_order() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("figures.json")).unwrap()).unwrap();
     assert_eq!(m["status"], "completed");
-    assert_eq!(m["done"].as_array().unwrap().len(), 14, "every figure file is listed: {m}");
+    // Figures 2-18 (17 images) and figure 16's table of numbers (fig16_sensing.csv).
+    assert_eq!(m["done"].as_array().unwrap().len(), 18, "every figure file is listed: {m}");
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     let numbers: Vec<u32> = index
         .lines()

@@ -210,8 +210,10 @@ fn refuses_malformed_rows_naming_part_row_and_problem() {
     edit_field(&csv, 2, 13, "21");
     refused(&parts, "sweep.part-1-of-2.csv", "ct `21` is neither `never` nor a step in 1..=20");
     restore();
+    // One column more than a row has (the count taken from the row itself).
+    let columns = std::fs::read_to_string(&csv).unwrap().lines().nth(2).unwrap().split(',').count();
     edit_line(&csv, 2, |l| format!("{l},1"));
-    refused(&parts, "sweep.part-1-of-2.csv", "has 28 columns, expected 27");
+    refused(&parts, "sweep.part-1-of-2.csv", &format!("has {} columns, expected {columns}", columns + 1));
     restore();
     edit_line(&csv, 1, |_| "index,delta_d,f_scale_factor,seed,lqi".into());
     refused(&parts, "sweep.part-1-of-2.csv", "its columns are `index,delta_d,f_scale_factor,seed,lqi`");

@@ -103,7 +103,7 @@ fn forged_checkpoints_with_valid_checksums_are_refused_before_running() {
                 let a = &mut c.agents;
                 let n = a.len() - 1;
                 let last = a.orig_id.iter().position(|&i| i as usize == n).unwrap();
-                for v in [&mut a.class, &mut a.alert, &mut a.barrier, &mut a.orig_id] {
+                for v in [&mut a.class, &mut a.alert, &mut a.barrier, &mut a.orig_id, &mut a.sensed_since] {
                     v.remove(last);
                 }
                 a.pos.remove(last);

@@ -66,7 +66,11 @@ fn rows_of(
     Ok((rows.len() == sc.steps as usize).then_some(rows))
 }
 
-/// Figure 18: the lossy scenario against its ideal network.
+/// The scenario of figure 18.
+const LOSSY_SCENARIO: &str = "lossy_network.toml";
+
+/// Figure 18: the lossy scenario against its ideal network (skipped when the
+/// inputs' directory has no `lossy_network.toml`).
 fn lossy_figure(
     src: &Inputs,
     out: &Path,
@@ -75,7 +79,11 @@ fn lossy_figure(
     sections: &mut BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
-    let (lossy, _) = load_source(src, "lossy_network.toml")?;
+    // Skipped, like the other extensions' figures, when the inputs' directory lacks its scenario.
+    if src.dir.as_ref().is_some_and(|d| !d.join(LOSSY_SCENARIO).exists()) {
+        return Ok(true);
+    }
+    let (lossy, _) = load_source(src, LOSSY_SCENARIO)?;
     let mut ideal = lossy.clone();
     ideal.network = Default::default();
     let Some(a) = rows_of(&ideal, backend, interrupt)? else { return Ok(false) };
