@@ -74,15 +74,29 @@ pub trait Vector:
     /// `floor(x inv_cell)` per component, clamped to [`CELL_CLAMP`] first
     /// (NaN to 0).
     fn cell_of(self, inv_cell: f32) -> Self::Cell;
+    /// The cells `(lo, hi)` of the square (cube) of half-side `radius` about
+    /// `self`: `(cell_of(self - splat(radius)), cell_of(self + splat(radius)))`,
+    /// bit for bit (a query computes it once or twice per agent and pass; on
+    /// x86-64 the planar box is four lanes of one SSE2 register, `cell.rs`).
+    #[inline]
+    fn cell_box(self, radius: f32, inv_cell: f32) -> (Self::Cell, Self::Cell) {
+        ((self - Self::splat(radius)).cell_of(inv_cell), (self + Self::splat(radius)).cell_of(inv_cell))
+    }
 }
 
 /// Implements [`Vector`] by glam's own methods, so that a generic formula
 /// computes exactly what the concrete one did.
 macro_rules! glam_vector {
-    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr) => {
+    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr $(, box: $cell_box:path)?) => {
         impl Vector for $t {
             type Cell = $cell;
             type Entry = $entry;
+            $(
+                #[inline]
+                fn cell_box(self, radius: f32, inv_cell: f32) -> ($cell, $cell) {
+                    $cell_box(self, radius, inv_cell)
+                }
+            )?
             #[inline]
             fn cell_of(self, inv_cell: f32) -> $cell {
                 let ($p, $c) = (self, |x: f32| cell_coord(x, inv_cell));
@@ -130,12 +144,77 @@ macro_rules! glam_vector {
     };
 }
 
+#[cfg(target_arch = "x86_64")]
+glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)), box: cell::cell_box_sse2);
+#[cfg(not(target_arch = "x86_64"))]
 glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)));
 glam_vector!(Vec3A, 3, IVec3, GridEntry3, |p, c| IVec3::new(c(p.x), c(p.y), c(p.z)));
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The box of cells (SSE2 on x86-64) is the two scalar `cell_of`s, bit for
+    /// bit, at the edges (NaN, infinities, beyond the clamp, negative zero,
+    /// integers and their neighbours, where the floor's correction acts) and
+    /// at a million pseudo-random positions, radii and cell edges.
+    #[test]
+    fn the_box_of_cells_is_the_scalar_cells() {
+        fn scalar<V: Vector>(p: V, r: f32, inv: f32) -> (V::Cell, V::Cell) {
+            ((p - V::splat(r)).cell_of(inv), (p + V::splat(r)).cell_of(inv))
+        }
+        let edges = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            -0.5,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e30,
+            -1e30,
+            CELL_CLAMP,
+            -CELL_CLAMP,
+            16_777_217.0,
+            -16_777_215.0,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1.0 - f32::EPSILON,
+            -(1.0 - f32::EPSILON),
+            13.2,
+            -13.2,
+        ];
+        let mut n = 0;
+        for &x in &edges {
+            for &y in &edges {
+                for (r, inv) in [(0.0, 1.0), (7.2, 1.0 / 13.2), (90.0, 1.0 / 13.2), (1.0, 1e-3), (f32::NAN, 1.0)] {
+                    let p = Vec2::new(x, y);
+                    assert_eq!(p.cell_box(r, inv), scalar(p, r, inv), "{p} {r} {inv}");
+                    n += 1;
+                }
+            }
+        }
+        let mut s = 0x9e37_79b9u32;
+        let mut next = || {
+            s = crate::rng::mix32(s.wrapping_add(0x6d2b_79f5));
+            s
+        };
+        for _ in 0..1_000_000 {
+            // Positions over +-2^k for k up to 24, radii up to 128, cells from 1/64 to 64.
+            let k = (next() % 25) as i32;
+            let unit = |u: u32| (u as f32 / u32::MAX as f32) * 2.0 - 1.0;
+            let p = Vec2::new(unit(next()), unit(next())) * 2f32.powi(k);
+            let r = (next() % 1024) as f32 / 8.0;
+            let inv = 2f32.powf(unit(next()) * 6.0);
+            assert_eq!(p.cell_box(r, inv), scalar(p, r, inv), "{p} {r} {inv}");
+            let q = Vec3A::new(p.x, p.y, unit(next()) * 100.0);
+            assert_eq!(q.cell_box(r, inv), scalar(q, r, inv), "{q} {r} {inv}");
+            n += 1;
+        }
+        assert_eq!(n, edges.len() * edges.len() * 5 + 1_000_000);
+    }
 
     #[test]
     fn the_trait_is_glams_arithmetic() {

@@ -50,8 +50,8 @@ def test_the_table_is_the_csv_read_back(grid, cli, tmp_path):
     assert list(df.columns) == text.splitlines()[0].split(",")
     assert list(df.columns[:3]) == ["defense.v_max", "defense.c1a[2][2]", "seed"]
     assert list(df.columns[3:]) == list(skinswarm.METRICS)
-    # Every cell is the CSV's number (read by pandas; `never` in ct as NaN).
-    plain = pd.read_csv(io.StringIO(text), na_values={"ct": ["never"]}, keep_default_na=False)
+    # Every cell is the CSV's number (read by pandas; `never` in ct and alert_latency as NaN).
+    plain = pd.read_csv(io.StringIO(text), na_values={"ct": ["never"], "alert_latency": ["never"]}, keep_default_na=False)
     pd.testing.assert_frame_equal(df, plain, check_dtype=False)
     assert df["dsr"].dtype == np.float64 and df["n_barrier"].dtype == np.int64
     # frame=False: the same columns as arrays, typed as the frame's.

@@ -33,6 +33,33 @@ pub fn floor_i32(x: f32) -> i32 {
     t.saturating_sub((t as f32 > x) as i32)
 }
 
+/// The planar box of cells `(cell_of(p - r), cell_of(p + r))` in one SSE2
+/// register: lanes `(p.x - r, p.y - r, p.x + r, p.y + r)`, each times
+/// `inv_cell`, NaN to 0, clamped, truncated and then lowered by one where the
+/// truncation rose above the value: the scalar [`cell_coord`] lane by lane
+/// (the same IEEE subtraction, addition, product and conversions; `max`/`min`
+/// are `clamp` once NaN is gone), so the same cells bit for bit (a test).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[allow(unused_unsafe)] // the SSE2 intrinsics are safe from Rust 1.87 on, unsafe before (MSRV 1.85)
+pub(super) fn cell_box_sse2(p: glam::Vec2, radius: f32, inv_cell: f32) -> (IVec2, IVec2) {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86-64 baseline; no memory is accessed but
+    // the local array the lanes are stored to.
+    unsafe {
+        let p4 = _mm_set_ps(p.y, p.x, p.y, p.x);
+        let r4 = _mm_set_ps(radius, radius, -radius, -radius);
+        let x = _mm_mul_ps(_mm_add_ps(p4, r4), _mm_set1_ps(inv_cell));
+        let x = _mm_and_ps(x, _mm_cmpord_ps(x, x));
+        let x = _mm_min_ps(_mm_max_ps(x, _mm_set1_ps(-CELL_CLAMP)), _mm_set1_ps(CELL_CLAMP));
+        let t = _mm_cvttps_epi32(x);
+        let above = _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(t), x));
+        let mut out = [0i32; 4];
+        _mm_storeu_si128(out.as_mut_ptr().cast(), _mm_add_epi32(t, above));
+        (IVec2::new(out[0], out[1]), IVec2::new(out[2], out[3]))
+    }
+}
+
 /// The cell coordinate of one component: `floor(x inv_cell)`, clamped.
 #[inline]
 pub(super) fn cell_coord(x: f32, inv_cell: f32) -> i32 {

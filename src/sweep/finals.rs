@@ -23,10 +23,19 @@ pub struct Finals {
     pub alert_latency: Option<u32>,
 }
 
-/// The metric columns of `sweep.csv`, in order (the same for every form of sweep).
-pub const FINALS_HEADER: &str = "dsr,caip,lqi,lqi_strict,psi,psi_radial,psi_angular,drur,tdt,ct,rho_perception,\
+/// The literal of [`FINALS_HEADER`], for the headers that `concat!` it
+/// (the robustness sweep's `SWEEP_HEADER`): the columns are written once.
+macro_rules! finals_header {
+    () => {
+        "dsr,caip,lqi,lqi_strict,psi,psi_radial,psi_angular,drur,tdt,ct,rho_perception,\
 n_perceived,kappa,i_threat,sigma_repel,beta_barrier,sigma_strength,n_barrier,core_intrusion,max_rho_perception,\
-mean_radius_class_0,mean_radius_class_1,mean_radius_class_2,alert_latency";
+mean_radius_class_0,mean_radius_class_1,mean_radius_class_2,alert_latency"
+    };
+}
+pub(crate) use finals_header;
+
+/// The metric columns of `sweep.csv`, in order (the same for every form of sweep).
+pub const FINALS_HEADER: &str = finals_header!();
 
 /// Number of metric columns.
 pub const FINALS_COLUMNS: usize = 21 + NUM_CLASSES;
@@ -150,6 +159,7 @@ mod tests {
     #[test]
     fn header_has_a_name_per_column() {
         assert_eq!(FINALS_HEADER.split(',').count(), FINALS_COLUMNS);
+        assert_eq!(super::super::SWEEP_HEADER.split(',').count(), 3 + FINALS_COLUMNS, "the robustness sweep's header");
     }
 
     #[test]

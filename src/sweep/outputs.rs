@@ -7,9 +7,7 @@ use super::SweepRow;
 use crate::error::Result;
 
 /// Header of `sweep.csv`: the point, the seed, then every final metric ([`super::FINALS_HEADER`]).
-pub const SWEEP_HEADER: &str = "delta_d,f_scale_factor,seed,dsr,caip,lqi,lqi_strict,psi,psi_radial,psi_angular,drur,\
-tdt,ct,rho_perception,n_perceived,kappa,i_threat,sigma_repel,beta_barrier,sigma_strength,n_barrier,core_intrusion,\
-max_rho_perception,mean_radius_class_0,mean_radius_class_1,mean_radius_class_2";
+pub const SWEEP_HEADER: &str = concat!("delta_d,f_scale_factor,seed,", super::finals::finals_header!());
 /// Header of `sweep_summary.csv`.
 pub const SUMMARY_HEADER: &str = "delta_d,f_scale_factor,runs,lqi_mean,lqi_std,ct_mean,ct_std,converged";
 

@@ -5,7 +5,7 @@
 //! of the group where there is one and on the hashed table otherwise.
 
 use super::dense::{rect_count, Dense};
-use super::{bucket_of, cell_of, coarse_bucket_of, not_beyond, Grid};
+use super::{bucket_of, coarse_bucket_of, not_beyond, Grid};
 use crate::space::{Cell, Entry, Vector};
 
 impl<V: Vector> Grid<V> {
@@ -18,7 +18,7 @@ impl<V: Vector> Grid<V> {
     /// The cells `lo..=hi` of the square (cube) of half-side `radius` about `p`.
     #[inline]
     pub(super) fn square(&self, p: V, radius: f32) -> (V::Cell, V::Cell) {
-        (cell_of(p - V::splat(radius), self.inv_cell), cell_of(p + V::splat(radius), self.inv_cell))
+        p.cell_box(radius, self.inv_cell)
     }
 
     /// False when no agent of `group` can be within `radius` of `p` (by the
@@ -34,8 +34,7 @@ impl<V: Vector> Grid<V> {
         if self.coarse.is_empty() {
             return true;
         }
-        let lo = cell_of(p - V::splat(radius), self.coarse_inv);
-        let hi = cell_of(p + V::splat(radius), self.coarse_inv);
+        let (lo, hi) = p.cell_box(radius, self.coarse_inv);
         V::Cell::any_in(lo, hi, |c| self.coarse[coarse_bucket_of(c, group, self.coarse_mask) as usize] > 0)
     }
 
