@@ -18,6 +18,7 @@
 
 mod cell;
 mod entry;
+pub mod near;
 
 pub use cell::{floor_i32, morton, morton3, Cell, Clip, CELL_CLAMP};
 pub use entry::{Entry, GridEntry, GridEntry3};
@@ -82,12 +83,20 @@ pub trait Vector:
     fn cell_box(self, radius: f32, inv_cell: f32) -> (Self::Cell, Self::Cell) {
         ((self - Self::splat(radius)).cell_of(inv_cell), (self + Self::splat(radius)).cell_of(inv_cell))
     }
+    /// The offsets `t` (in order) of the positions of `run` (at most
+    /// [`near::KEEP`]) with `!((run[t] - p).length_squared() > max_d2)`, in
+    /// `keep[..n]`; returns `n` ([`near::keep_near_scalar`], bit for bit; on
+    /// x86-64 the planar filter runs four lanes wide).
+    #[inline]
+    fn keep_near(run: &[Self], p: Self, max_d2: f32, keep: &mut [u8; near::KEEP]) -> usize {
+        near::keep_near_scalar(run, p, max_d2, keep)
+    }
 }
 
 /// Implements [`Vector`] by glam's own methods, so that a generic formula
 /// computes exactly what the concrete one did.
 macro_rules! glam_vector {
-    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr $(, box: $cell_box:path)?) => {
+    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr $(, box: $cell_box:path, near: $near:path)?) => {
         impl Vector for $t {
             type Cell = $cell;
             type Entry = $entry;
@@ -95,6 +104,10 @@ macro_rules! glam_vector {
                 #[inline]
                 fn cell_box(self, radius: f32, inv_cell: f32) -> ($cell, $cell) {
                     $cell_box(self, radius, inv_cell)
+                }
+                #[inline]
+                fn keep_near(run: &[Self], p: Self, max_d2: f32, keep: &mut [u8; near::KEEP]) -> usize {
+                    $near(run, p, max_d2, keep)
                 }
             )?
             #[inline]
@@ -145,7 +158,7 @@ macro_rules! glam_vector {
 }
 
 #[cfg(target_arch = "x86_64")]
-glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)), box: cell::cell_box_sse2);
+glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)), box: cell::cell_box_sse2, near: near::keep_near_sse2);
 #[cfg(not(target_arch = "x86_64"))]
 glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)));
 glam_vector!(Vec3A, 3, IVec3, GridEntry3, |p, c| IVec3::new(c(p.x), c(p.y), c(p.z)));

@@ -6,6 +6,7 @@
 
 use super::dense::{rect_count, Dense};
 use super::{bucket_of, coarse_bucket_of, not_beyond, Grid};
+use crate::space::near::KEEP;
 use crate::space::{Cell, Entry, Vector};
 
 impl<V: Vector> Grid<V> {
@@ -161,7 +162,7 @@ impl<V: Vector> Grid<V> {
         let Some(c) = d.clip(lo, hi) else {
             return;
         };
-        const BLOCK: usize = 16;
+        const BLOCK: usize = KEEP;
         let mut keep = [0u8; BLOCK];
         let (xa, xb) = (c.lo[0], c.hi[0]);
         V::Cell::rows_until(&c, d.size, |row| {
@@ -169,11 +170,7 @@ impl<V: Vector> Grid<V> {
             let e = d.start[(row + xb + 1) as usize] as usize;
             while s < e {
                 let b = (e - s).min(BLOCK);
-                let mut n = 0;
-                for (t, &pj) in self.sorted_pos[s..s + b].iter().enumerate() {
-                    keep[n] = t as u8;
-                    n += not_beyond((pj - p).length_squared(), max_d2) as usize;
-                }
+                let n = V::keep_near(&self.sorted_pos[s..s + b], p, max_d2, &mut keep);
                 for &t in &keep[..n] {
                     f(s + t as usize);
                 }
