@@ -204,6 +204,10 @@ fn lane_functions_equal_the_scalar_functions_bit_for_bit() {
                 (s as f32 / u32::MAX as f32) * 7.5
             });
             let (phi_a, a_ij, root) = os_pair_x8(&z, &law, &rg);
+            // The dispatch (AVX where the processor has it) and the baseline lanes: the same bits.
+            let bits = |a: [f32; 8]| a.map(f32::to_bits);
+            let base = os_pair_x8_lanes(&z, &law, &rg);
+            assert_eq!((bits(phi_a), bits(a_ij), bits(root)), (bits(base.0), bits(base.1), bits(base.2)));
             let soft = soft_core_x8(&z, law.eps);
             for t in 0..8 {
                 let (pa, aij) = os_pair(z[t], &law, &rg);
@@ -219,6 +223,39 @@ fn lane_functions_equal_the_scalar_functions_bit_for_bit() {
                 };
                 assert_eq!(pa.to_bits(), def.to_bits(), "z {}", z[t]);
                 assert_eq!(aij.to_bits(), bump(zs / rg.r_alpha, law.h).to_bits());
+            }
+        }
+    }
+}
+
+/// `phi_skin_x8` gives each lane the bits of `phi_skin` (both exponent forms,
+/// distances on both sides of `d` and `r` and exactly at them, per-lane radii),
+/// by the dispatch (AVX where the processor has it) and by the baseline lanes.
+#[test]
+fn the_skin_potential_lanes_equal_phi_skin_bit_for_bit() {
+    use skinswarm::params::SkinExponent;
+    let mut s = 11u32;
+    let mut unit = || {
+        s = mix32(s.wrapping_add(1));
+        s as f32 / u32::MAX as f32
+    };
+    for exponent in [SkinExponent::Normalised, SkinExponent::Literal] {
+        for _ in 0..2000 {
+            let shared =
+                SkinPair { a: 1.0 + unit() * 20.0, b: unit() * 5.0, lambda: unit() * 4.0, d: 0.0, r: 0.0, exponent };
+            let d: [f32; 8] = std::array::from_fn(|_| 0.5 + unit() * 8.0);
+            let r: [f32; 8] = std::array::from_fn(|t| d[t] * (1.05 + unit()));
+            let z: [f32; 8] = std::array::from_fn(|t| match t {
+                0 => d[t],
+                1 => r[t],
+                2 => 0.0,
+                _ => unit() * r[t] * 1.3,
+            });
+            let (lanes, base) = (phi_skin_x8(&z, &d, &r, &shared), phi_skin_x8_lanes(&z, &d, &r, &shared));
+            for t in 0..8 {
+                let want = phi_skin(z[t], &SkinPair { d: d[t], r: r[t], ..shared });
+                assert_eq!(lanes[t].to_bits(), want.to_bits(), "z {} d {} r {} {exponent:?}", z[t], d[t], r[t]);
+                assert_eq!(base[t].to_bits(), want.to_bits(), "baseline lanes, z {}", z[t]);
             }
         }
     }
