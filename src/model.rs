@@ -59,60 +59,6 @@ pub fn phi_skin(z: f32, p: &SkinPair) -> f32 {
     }
 }
 
-/// [`phi_skin`] of eight lanes whose pairs share `a`, `b`, `lambda` and the
-/// exponent's form (the scenario's) and have their own `d` and `r` (the
-/// classes'): both branches computed and one selected per lane, the same
-/// expressions, so each lane has the bits of [`phi_skin`] (tests/kernels.rs).
-/// On x86-64 with AVX the lanes are one 256-bit register, as [`os_pair_x8`].
-#[inline]
-pub fn phi_skin_x8(z: &[f32; 8], d: &[f32; 8], r: &[f32; 8], shared: &SkinPair) -> [f32; 8] {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX (detected above).
-        return unsafe { phi_skin_x8_avx(z, d, r, shared) };
-    }
-    phi_skin_x8_lanes(z, d, r, shared)
-}
-
-/// [`phi_skin_x8`] compiled for AVX (called only where it was detected).
-///
-/// # Safety
-/// The processor must support AVX.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-pub unsafe fn phi_skin_x8_avx(z: &[f32; 8], d: &[f32; 8], r: &[f32; 8], shared: &SkinPair) -> [f32; 8] {
-    phi_skin_x8_lanes(z, d, r, shared)
-}
-
-/// The lanes of [`phi_skin_x8`] for the baseline instruction set.
-#[inline(always)]
-pub fn phi_skin_x8_lanes(z: &[f32; 8], d: &[f32; 8], r: &[f32; 8], shared: &SkinPair) -> [f32; 8] {
-    let (a, b, lambda) = (shared.a, shared.b, shared.lambda);
-    let mut out = [0.0f32; 8];
-    // The exponent's form is one for all lanes: one loop per form, each branch-free.
-    macro_rules! lanes {
-        (|$z:ident, $d:ident| $rep_arg:expr) => {
-            for t in 0..8 {
-                let ($z, $d, r) = (z[t], d[t], r[t]);
-                let rep = a * exp_poly($rep_arg) * ($d - $z);
-                let att = b * (1.0 - exp_poly(-($z - $d) / (r - $d))) * ($z - $d);
-                out[t] = if $z < $d {
-                    -rep
-                } else if $z <= r {
-                    att
-                } else {
-                    0.0
-                };
-            }
-        };
-    }
-    match shared.exponent {
-        SkinExponent::Normalised => lanes!(|z, d| lambda * (d - z) / d),
-        SkinExponent::Literal => lanes!(|z, d| -lambda * z / d),
-    }
-    out
-}
-
 /// Soft-core factor `1 / sqrt(1 + eps z^2)` applied to the pair direction.
 #[inline]
 pub fn soft_core(z: f32, eps: f32) -> f32 {

@@ -228,39 +228,6 @@ fn lane_functions_equal_the_scalar_functions_bit_for_bit() {
     }
 }
 
-/// `phi_skin_x8` gives each lane the bits of `phi_skin` (both exponent forms,
-/// distances on both sides of `d` and `r` and exactly at them, per-lane radii),
-/// by the dispatch (AVX where the processor has it) and by the baseline lanes.
-#[test]
-fn the_skin_potential_lanes_equal_phi_skin_bit_for_bit() {
-    use skinswarm::params::SkinExponent;
-    let mut s = 11u32;
-    let mut unit = || {
-        s = mix32(s.wrapping_add(1));
-        s as f32 / u32::MAX as f32
-    };
-    for exponent in [SkinExponent::Normalised, SkinExponent::Literal] {
-        for _ in 0..2000 {
-            let shared =
-                SkinPair { a: 1.0 + unit() * 20.0, b: unit() * 5.0, lambda: unit() * 4.0, d: 0.0, r: 0.0, exponent };
-            let d: [f32; 8] = std::array::from_fn(|_| 0.5 + unit() * 8.0);
-            let r: [f32; 8] = std::array::from_fn(|t| d[t] * (1.05 + unit()));
-            let z: [f32; 8] = std::array::from_fn(|t| match t {
-                0 => d[t],
-                1 => r[t],
-                2 => 0.0,
-                _ => unit() * r[t] * 1.3,
-            });
-            let (lanes, base) = (phi_skin_x8(&z, &d, &r, &shared), phi_skin_x8_lanes(&z, &d, &r, &shared));
-            for t in 0..8 {
-                let want = phi_skin(z[t], &SkinPair { d: d[t], r: r[t], ..shared });
-                assert_eq!(lanes[t].to_bits(), want.to_bits(), "z {} d {} r {} {exponent:?}", z[t], d[t], r[t]);
-                assert_eq!(base[t].to_bits(), want.to_bits(), "baseline lanes, z {}", z[t]);
-            }
-        }
-    }
-}
-
 /// A pair-force query reads only the copies gathered for the current build:
 /// after a new build it refuses to run until they are gathered again.
 #[test]

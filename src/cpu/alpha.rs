@@ -12,7 +12,7 @@
 //! Generic over the dimension, as its pair sum ([`alpha_pairs`]).
 
 use super::view::View;
-use crate::model::{self, bump, gamma_force};
+use crate::model::{self, bump, gamma_force, phi_skin};
 use crate::space::Vector;
 
 /// Defense agent `i`: `F_alpha,i + alpha_gamma F_gamma,i`.
@@ -42,19 +42,14 @@ pub fn alpha_pairs<V: Vector>(i: usize, v: &View<V>) -> V {
     let q2 = query * query * crate::kernel::consts::RANGE_SLACK;
     let n_def = v.n_defense;
     let range = |j: usize, l: u32| (j < n_def && j != i).then(|| p.pair_r[k][l as usize]);
-    // The pair constants shared by every class pair (`d` and `r` are per lane).
-    let shared = p.skin_pair(k, k);
     v.grid.for_each_near_batch_of(i, &v.by_id(), (query, q2, 0), range, |b| {
         let soft = model::soft_core_x8(&b.z, p.eps);
-        let d: [f32; 8] = std::array::from_fn(|t| p.pair_d[k][b.class[t] as usize]);
-        let r: [f32; 8] = std::array::from_fn(|t| p.pair_r[k][b.class[t] as usize]);
-        let phi = model::phi_skin_x8(&b.z, &d, &r, &shared);
         for (t, &soft) in soft.iter().enumerate().take(b.n) {
             let (l, z) = (b.class[t] as usize, b.z[t]);
-            // Vector times scalar: the planar `s * e`, component by component;
-            // `phi[t]` is `phi_skin(z, &p.skin_pair(k, l))`, bit for bit.
-            f += b.e[t] * (p.c1a[k][l] * phi[t] * soft);
-            let a_ij = if p.alignment == 1 { bump(z / r[t], p.bump_h) } else { 1.0 };
+            let pair = p.skin_pair(k, l);
+            // Vector times scalar: the planar `s * e`, component by component.
+            f += b.e[t] * (p.c1a[k][l] * phi_skin(z, &pair) * soft);
+            let a_ij = if p.alignment == 1 { bump(z / pair.r, p.bump_h) } else { 1.0 };
             f += (b.vel[t] - vel) * (p.c2a[k][l] * a_ij);
         }
     });
