@@ -8,7 +8,10 @@
 // order[k], back to front, shaded and sized by depth), leaders (vs_circle).
 // Positions are vecN: a view sees the plane of two of their components
 // (V.axis_u, V.axis_v; x and y in a planar frame, which is then the same
-// arithmetic as before) and, with V.cue, the depth along a third.
+// arithmetic as before) and, with V.cue, the depth along a third. With
+// P.line_of_sight a link cut by an obstacle is not drawn (the links that are
+// up; the obstacle buffers are bound only where vs_link is drawn).
+// compose: obstacle sight
 
 var<storage, read> pos: array<vecN>;
 var<storage, read> vel: array<vecN>;
@@ -153,7 +156,7 @@ fn vs_link(@builtin(vertex_index) vi: u32, @builtin(instance_index) inst: u32) -
         let e = entries[it.cur];
         let j = e.id;
         if (j < P.n_defense && j > i && count < V.max_links) {
-            if (length(e.pos - p) < max(ri, P.r[agent_class[j]])) {
+            if (length(e.pos - p) < max(ri, P.r[agent_class[j]]) && (P.line_of_sight == 0u || !occluded(p, e.pos))) {
                 if (count == slot) {
                     partner = j;
                 }

@@ -137,6 +137,76 @@ fn gpu_and_cpu_renderers_agree() {
     assert!(drawn > 0.02, "only {drawn} of the frame drawn");
 }
 
+/// Two inner-ring defenders 12 apart (within their communication radius, 13.2) with
+/// a disc between them, seen close up: with `sensing.line_of_sight` the link
+/// is cut (issue 22: frames draw the links that are up).
+fn screened_pair(line_of_sight: bool) -> (Scenario, Agents, Leaders) {
+    let mut sc = scenario("barrier");
+    sc.defense.counts = [2, 0, 0];
+    sc.threat.count = 1;
+    sc.render.links = true;
+    sc.render.rings = false;
+    sc.render.camera_center = Some([0.0, 0.0].into());
+    sc.render.camera_width = 40.0;
+    sc.obstacles = toml::from_str::<toml::Table>("[[o]]\nshape = \"disc\"\ncenter = [0.0, 0.0]\nradius = 2.0").unwrap()
+        ["o"]
+        .clone()
+        .try_into()
+        .unwrap();
+    sc.sensing.line_of_sight = line_of_sight;
+    let agents = Agents {
+        pos: vec![Vec2::new(-6.0, 0.0), Vec2::new(6.0, 0.0), Vec2::new(300.0, 300.0)],
+        vel: vec![Vec2::ZERO; 3],
+        class: vec![0, 0, THREAT_CLASS],
+        ..Agents::filled(3, 2)
+    };
+    let leaders = Leaders::initial(&sc);
+    (sc, agents, leaders)
+}
+
+#[test]
+fn links_cut_by_an_obstacle_are_not_drawn_with_line_of_sight() {
+    let link_pixels = |f: &Frame| f.rgba.chunks_exact(4).filter(|p| *p == palette::LINK).count();
+    let mut frames = Vec::new();
+    for los in [false, true] {
+        let (sc, agents, leaders) = screened_pair(los);
+        let derived = skinswarm::cpu::Derived::new(&sc);
+        assert!(derived.r[0] > 12.0, "the pair is within its communication radius ({})", derived.r[0]);
+        let mut grid = skinswarm::cpu::build_grid::Grid::new(agents.len(), sc.cell_size());
+        skinswarm::cpu::build_grid::build_grid(&mut grid, &agents.pos, agents.n_defense);
+        let set = los.then(|| skinswarm::obstacle::ObstacleSet::new(&sc.obstacles, 2));
+        let links = skinswarm::render::cpu::links_of(0, &agents, &grid, (&sc, set.as_ref()), &derived.r, derived.r_max);
+        assert_eq!(links, if los { vec![] } else { vec![1] }, "line of sight {los}");
+        let cam = frame_camera(&sc, &leaders, &agents.pos, None, 640, 480);
+        let c = render_cpu(&sc, &agents, &leaders, &cam);
+        frames.push((sc, agents, leaders, cam, c));
+    }
+    // 12 units at 16 px per unit, less the agents' discs and the obstacle's: over 100 px of link.
+    let (off, on) = (link_pixels(&frames[0].4), link_pixels(&frames[1].4));
+    assert!(off > 100 && on == 0, "link pixels without / with line of sight: {off} / {on}");
+    if let Err(e) = GpuContext::new() {
+        assert!(std::env::var_os("CI").is_none(), "CI is set but no GPU adapter: {e}");
+        eprintln!("\n*** SKIPPED (GPU part): no GPU adapter ({e}) ***\n");
+        return;
+    }
+    for (sc, agents, leaders, cam, c) in frames {
+        let ctx = GpuContext::new().unwrap();
+        let mut gpu = GpuSim::from_state(&sc, agents, leaders, ctx).unwrap_or_else(|e| panic!("{e}"));
+        let g = gpu.render(&cam).unwrap_or_else(|e| panic!("{e}"));
+        // The rasterisers differ along edges only (gpu_and_cpu_renderers_agree's
+        // bounds); a link drawn on one side only is over 100 pixels, 0.03 % of the frame,
+        // so compare the link pixels themselves, within a tenth of the line.
+        let (lg, lc) = (link_pixels(&g), link_pixels(&c));
+        assert!(
+            lg.abs_diff(lc) <= lc / 10 + 2,
+            "line of sight {}: GPU {lg} link pixels, CPU {lc}",
+            sc.sensing.line_of_sight
+        );
+        let (mean, _) = frame_difference(&g, &c);
+        assert!(mean < 1.0, "renderers differ: mean {mean:.3}/255");
+    }
+}
+
 #[test]
 fn plots_are_valid_pngs_of_the_requested_size() {
     let sc = scenario("barrier");

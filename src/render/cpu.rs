@@ -12,6 +12,7 @@ use super::{
     BARRIER_OUTLINE_SCALE, THREAT_SIZE,
 };
 use crate::cpu::build_grid::{build_grid, Grid};
+use crate::obstacle::ObstacleSet;
 use crate::scenario::Scenario;
 use crate::state::{Agents, Leaders};
 
@@ -59,15 +60,25 @@ pub fn stroke_circle(pm: &mut PixmapMut, c: &Circle) {
 }
 
 /// The links drawn for agent `i`: the first `max_links` defense agents `j > i`
-/// (in grid visit order) closer than the larger of the two communication radii.
-pub fn links_of(i: usize, a: &Agents, grid: &Grid, sc: &Scenario, r: &[f32; 3], r_max: f32) -> Vec<usize> {
+/// (in grid visit order) closer than the larger of the two communication
+/// radii and, with `sight` (the scenario's obstacles where
+/// `sensing.line_of_sight` is on), not cut by an obstacle: the links that are
+/// up (issue 22; the network's per-step losses are not drawn).
+pub fn links_of(
+    i: usize,
+    a: &Agents,
+    grid: &Grid,
+    (sc, sight): (&Scenario, Option<&ObstacleSet>),
+    r: &[f32; 3],
+    r_max: f32,
+) -> Vec<usize> {
     let mut out = Vec::new();
     let p = a.pos[i];
     let ri = r[a.class[i] as usize];
     grid.visit(p, r_max, 0, |j, pj| {
         if j < a.n_defense && j > i && out.len() < sc.render.max_links as usize {
             let link = ri.max(r[a.class[j] as usize]);
-            if (pj - p).length() < link {
+            if (pj - p).length() < link && sight.is_none_or(|o| !crate::sight::occluded(o, p, pj)) {
                 out.push(j);
             }
         }
@@ -92,8 +103,9 @@ pub fn render_cpu(sc: &Scenario, agents: &Agents, leaders: &Leaders, cam: &Camer
         build_grid(&mut grid, &agents.pos, agents.n_defense);
         let line = paint(palette::LINK);
         let stroke = Stroke { width: 1.0, ..Stroke::default() };
+        let set = sc.sensing.line_of_sight.then(|| ObstacleSet::new(&sc.obstacles, 2));
         for i in 0..agents.n_defense {
-            for j in links_of(i, agents, &grid, sc, &derived.r, derived.r_max) {
+            for j in links_of(i, agents, &grid, (sc, set.as_ref()), &derived.r, derived.r_max) {
                 let (p, q) = (cam.to_px(agents.pos[i]), cam.to_px(agents.pos[j]));
                 let mut pb = PathBuilder::new();
                 pb.move_to(p.x, p.y);
