@@ -145,6 +145,20 @@ fn load_source(src: &Inputs, file: &str) -> Result<(Scenario, PathBuf)> {
     }
 }
 
+/// [`load_source`] for a figure beyond the paper's: None (the figure is
+/// skipped) when a scenario directory is given without `file`.
+fn optional_source(src: &Inputs, file: &str) -> Result<Option<(Scenario, PathBuf)>> {
+    if absent(src, file) {
+        return Ok(None);
+    }
+    load_source(src, file).map(Some)
+}
+
+/// Whether a scenario directory is given without `file`.
+fn absent(src: &Inputs, file: &str) -> bool {
+    src.dir.as_ref().is_some_and(|d| !d.join(file).exists())
+}
+
 /// The sweep of figure 3 from the inputs' directory (skipped when it has none) or the built-in one.
 fn load_sweep(src: &Inputs) -> Result<Option<crate::sweep::Sweep>> {
     match &src.dir {
@@ -423,7 +437,7 @@ fn all_figures(
     let bar = crate::progress::Progress::new(SNAPSHOTS.len() as u64 + 6, "figures", "figures");
     for f in &SNAPSHOTS {
         bar.label(&format!("figure {} ({})", f.number, f.scenario));
-        if f.extension && src.dir.as_ref().is_some_and(|d| !d.join(format!("{}.toml", f.scenario)).exists()) {
+        if f.extension && absent(src, &format!("{}.toml", f.scenario)) {
             bar.inc(1);
             continue;
         }

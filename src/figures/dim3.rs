@@ -154,10 +154,7 @@ pub(crate) fn figures_3d(
 ) -> Result<bool> {
     for f in &FIGURES_3D {
         let file = format!("{}.toml", f.scenario);
-        if src.dir.as_ref().is_some_and(|d| !d.join(&file).exists()) {
-            continue;
-        }
-        let (mut sc, _) = super::load_source(src, &file)?;
+        let Some((mut sc, _)) = super::optional_source(src, &file)? else { continue };
         let symmetry = f.scenario == "barrier_3d";
         if !symmetry {
             sc.steps = f.steps.iter().copied().max().unwrap_or(0).max(1);

@@ -153,10 +153,7 @@ pub(super) fn two_fronts_figure(
     sections: &mut std::collections::BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
-    if src.dir.as_ref().is_some_and(|d| !d.join(SCENARIO).exists()) {
-        return Ok(true);
-    }
-    let (sc, _) = super::load_source(src, SCENARIO)?;
+    let Some((sc, _)) = super::optional_source(src, SCENARIO)? else { return Ok(true) };
     let steps = panel_steps(&sc);
     let last = *steps.last().expect("at least one step");
     let scs: Vec<Scenario> = ROWS.iter().map(|&row| row_scenario(&sc, row, last)).collect();

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{load_source, Inputs};
+use super::{optional_source, Inputs};
 use crate::error::{Error, Result};
 use crate::interrupt::Interrupt;
 use crate::metrics::StepMetrics;
@@ -79,11 +79,7 @@ fn lossy_figure(
     sections: &mut BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
-    // Skipped, like the other extensions' figures, when the inputs' directory lacks its scenario.
-    if src.dir.as_ref().is_some_and(|d| !d.join(LOSSY_SCENARIO).exists()) {
-        return Ok(true);
-    }
-    let (lossy, _) = load_source(src, LOSSY_SCENARIO)?;
+    let Some((lossy, _)) = optional_source(src, LOSSY_SCENARIO)? else { return Ok(true) };
     let mut ideal = lossy.clone();
     ideal.network = Default::default();
     let Some(a) = rows_of(&ideal, backend, interrupt)? else { return Ok(false) };

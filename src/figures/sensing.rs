@@ -336,10 +336,7 @@ pub(super) fn sensing_figure(
     sections: &mut std::collections::BTreeMap<u32, String>,
     done: &mut Vec<String>,
 ) -> Result<bool> {
-    if src.dir.as_ref().is_some_and(|d| !d.join(SCENARIO).exists()) {
-        return Ok(true);
-    }
-    let (sc, _) = super::load_source(src, SCENARIO)?;
+    let Some((sc, _)) = super::optional_source(src, SCENARIO)? else { return Ok(true) };
     let Some(runs) = measure(&members(&sc), interrupt)? else { return Ok(false) };
     crate::output::write_atomic(&out.join(CSV), csv(&runs).as_bytes())?;
     plot_panels(&panel(&runs, sc.sensing.detection), &out.join(FILE), size)?;
