@@ -78,7 +78,8 @@ pub trait Vector:
     /// The cells `(lo, hi)` of the square (cube) of half-side `radius` about
     /// `self`: `(cell_of(self - splat(radius)), cell_of(self + splat(radius)))`,
     /// bit for bit (a query computes it once or twice per agent and pass; on
-    /// x86-64 the planar box is four lanes of one SSE2 register, `cell.rs`).
+    /// x86-64 the planar box is four lanes of one SSE2 register and the box in
+    /// space two, `cell.rs`).
     #[inline]
     fn cell_box(self, radius: f32, inv_cell: f32) -> (Self::Cell, Self::Cell) {
         ((self - Self::splat(radius)).cell_of(inv_cell), (self + Self::splat(radius)).cell_of(inv_cell))
@@ -96,7 +97,7 @@ pub trait Vector:
 /// Implements [`Vector`] by glam's own methods, so that a generic formula
 /// computes exactly what the concrete one did.
 macro_rules! glam_vector {
-    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr $(, box: $cell_box:path, near: $near:path)?) => {
+    ($t:ty, $dim:expr, $cell:ty, $entry:ty, |$p:ident, $c:ident| $cell_of:expr $(, box: $cell_box:path)? $(, near: $near:path)?) => {
         impl Vector for $t {
             type Cell = $cell;
             type Entry = $entry;
@@ -105,6 +106,8 @@ macro_rules! glam_vector {
                 fn cell_box(self, radius: f32, inv_cell: f32) -> ($cell, $cell) {
                     $cell_box(self, radius, inv_cell)
                 }
+            )?
+            $(
                 #[inline]
                 fn keep_near(run: &[Self], p: Self, max_d2: f32, keep: &mut [u8; near::KEEP]) -> usize {
                     $near(run, p, max_d2, keep)
@@ -161,6 +164,9 @@ macro_rules! glam_vector {
 glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)), box: cell::cell_box_sse2, near: near::keep_near_sse2);
 #[cfg(not(target_arch = "x86_64"))]
 glam_vector!(Vec2, 2, IVec2, GridEntry, |p, c| IVec2::new(c(p.x), c(p.y)));
+#[cfg(target_arch = "x86_64")]
+glam_vector!(Vec3A, 3, IVec3, GridEntry3, |p, c| IVec3::new(c(p.x), c(p.y), c(p.z)), box: cell::cell_box3_sse2);
+#[cfg(not(target_arch = "x86_64"))]
 glam_vector!(Vec3A, 3, IVec3, GridEntry3, |p, c| IVec3::new(c(p.x), c(p.y), c(p.z)));
 
 #[cfg(test)]
@@ -205,6 +211,8 @@ mod tests {
                 for (r, inv) in [(0.0, 1.0), (7.2, 1.0 / 13.2), (90.0, 1.0 / 13.2), (1.0, 1e-3), (f32::NAN, 1.0)] {
                     let p = Vec2::new(x, y);
                     assert_eq!(p.cell_box(r, inv), scalar(p, r, inv), "{p} {r} {inv}");
+                    let q = Vec3A::new(y, -x, x);
+                    assert_eq!(q.cell_box(r, inv), scalar(q, r, inv), "{q} {r} {inv}");
                     n += 1;
                 }
             }

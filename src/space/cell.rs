@@ -33,31 +33,58 @@ pub fn floor_i32(x: f32) -> i32 {
     t.saturating_sub((t as f32 > x) as i32)
 }
 
-/// The planar box of cells `(cell_of(p - r), cell_of(p + r))` in one SSE2
-/// register: lanes `(p.x - r, p.y - r, p.x + r, p.y + r)`, each times
+/// [`cell_coord`] of four lanes in one SSE2 register: each lane times
 /// `inv_cell`, NaN to 0, clamped, truncated and then lowered by one where the
-/// truncation rose above the value: the scalar [`cell_coord`] lane by lane
-/// (the same IEEE subtraction, addition, product and conversions; `max`/`min`
-/// are `clamp` once NaN is gone), so the same cells bit for bit (a test).
+/// truncation rose above the value: the scalar function lane by lane (the
+/// same IEEE product and conversions; `max`/`min` are `clamp` once NaN is
+/// gone), so the same cells bit for bit (a test).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[allow(unused_unsafe)] // the SSE2 intrinsics are safe from Rust 1.87 on, unsafe before (MSRV 1.85)
-pub(super) fn cell_box_sse2(p: glam::Vec2, radius: f32, inv_cell: f32) -> (IVec2, IVec2) {
+fn cell_coords_sse2(x: std::arch::x86_64::__m128, inv_cell: f32) -> [i32; 4] {
     use std::arch::x86_64::*;
     // SAFETY: SSE2 is part of the x86-64 baseline; no memory is accessed but
     // the local array the lanes are stored to.
     unsafe {
-        let p4 = _mm_set_ps(p.y, p.x, p.y, p.x);
-        let r4 = _mm_set_ps(radius, radius, -radius, -radius);
-        let x = _mm_mul_ps(_mm_add_ps(p4, r4), _mm_set1_ps(inv_cell));
+        let x = _mm_mul_ps(x, _mm_set1_ps(inv_cell));
         let x = _mm_and_ps(x, _mm_cmpord_ps(x, x));
         let x = _mm_min_ps(_mm_max_ps(x, _mm_set1_ps(-CELL_CLAMP)), _mm_set1_ps(CELL_CLAMP));
         let t = _mm_cvttps_epi32(x);
         let above = _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(t), x));
         let mut out = [0i32; 4];
         _mm_storeu_si128(out.as_mut_ptr().cast(), _mm_add_epi32(t, above));
-        (IVec2::new(out[0], out[1]), IVec2::new(out[2], out[3]))
+        out
     }
+}
+
+/// The planar box of cells `(cell_of(p - r), cell_of(p + r))` in one SSE2
+/// register: lanes `(p.x - r, p.y - r, p.x + r, p.y + r)` (the same IEEE
+/// subtraction and addition), then [`cell_coords_sse2`].
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[allow(unused_unsafe)] // as above
+pub(super) fn cell_box_sse2(p: glam::Vec2, radius: f32, inv_cell: f32) -> (IVec2, IVec2) {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86-64 baseline; register arithmetic only.
+    let x = unsafe { _mm_add_ps(_mm_set_ps(p.y, p.x, p.y, p.x), _mm_set_ps(radius, radius, -radius, -radius)) };
+    let c = cell_coords_sse2(x, inv_cell);
+    (IVec2::new(c[0], c[1]), IVec2::new(c[2], c[3]))
+}
+
+/// The box of cells of a point in space: two registers of [`cell_coords_sse2`]
+/// (lanes x, y, z and an unused fourth), `p - r` and `p + r`.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[allow(unused_unsafe)] // as above
+pub(super) fn cell_box3_sse2(p: glam::Vec3A, radius: f32, inv_cell: f32) -> (IVec3, IVec3) {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86-64 baseline; register arithmetic only.
+    let (lo, hi) = unsafe {
+        let (v, r) = (_mm_set_ps(0.0, p.z, p.y, p.x), _mm_set1_ps(radius));
+        (_mm_sub_ps(v, r), _mm_add_ps(v, r))
+    };
+    let (l, h) = (cell_coords_sse2(lo, inv_cell), cell_coords_sse2(hi, inv_cell));
+    (IVec3::new(l[0], l[1], l[2]), IVec3::new(h[0], h[1], h[2]))
 }
 
 /// The cell coordinate of one component: `floor(x inv_cell)`, clamped.
